@@ -20,7 +20,7 @@ from typing import Any
 
 __version__ = "0.1.0"
 
-__all__ = ["build_model", "load_scenario", "read_log", "simulate", "sweep"]
+__all__ = ["build_model", "load_scenario", "read_log", "run", "simulate", "sweep"]
 
 
 def __getattr__(name: str) -> Any:

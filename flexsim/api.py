@@ -13,9 +13,10 @@ Worked example (the paper's Figs. 5-8 maneuver, shortened to 1.2 s)::
     >>> _ = write_log(log, "results/seed.h5")         # what ``flexsim run`` writes ...
     >>> back = flexsim.read_log("results/seed.h5")    # ... and reads back
 
-``simulate`` dispatches exactly as ``flexsim run`` does (closed loop when a ``controller`` is
-given, prescribed joint motion for ``input.prescribe``, a chain for more than the paper's single
-link, else the single link of Eqs. 54-55) and applies the same validity monitors
+``simulate`` dispatches exactly as ``flexsim run`` does (``flexsim.system``: closed loop when a
+``controller`` is given, prescribed joint motion for ``input.prescribe``, a chain for more than
+the paper's single link, the exact engine for ``model.engine: exact``, else the single link of
+Eqs. 54-55) and applies the same validity monitors
 (``flexsim.monitors``), so the returned log holds the datasets and attributes ``flexsim run``
 writes (bar the file's ``flexsim_version`` and ``created`` stamps).  Invalid input raises
 ``flexsim.errors.ScenarioError`` (``key``, ``message``); a diverged run raises
@@ -35,7 +36,7 @@ from flexsim.scenario import Scenario
 from flexsim.scenario import load_scenario as _load_scenario
 from flexsim.simulate import DivergenceError
 
-__all__ = ["DivergenceError", "ScenarioError", "build_model", "load_scenario", "read_log",
+__all__ = ["DivergenceError", "ScenarioError", "build_model", "load_scenario", "read_log", "run",
            "simulate", "sweep"]
 
 
@@ -60,43 +61,22 @@ def _as_scenario(scenario: Scenario | str | Path, overrides: Sequence[str]) -> S
     return load_scenario(scenario, overrides)
 
 
-def _drivers(scenario: Scenario) -> tuple[Any, Any, Any]:
-    """(build, simulate, summary) of a scenario, chosen as ``flexsim run`` chooses them."""
-    from flexsim.build import build
-    from flexsim.build_chain import needs_chain
-    from flexsim.prescribed import is_prescribed
-    from flexsim.simulate import simulate as run
-    from flexsim.simulate import summary
-
-    if scenario.spec.controller is not None:  # closed loop (issue #4)
-        if needs_chain(scenario.spec):
-            raise ScenarioError("controller", "closed-loop control is implemented for the "
-                                              "single link in a horizontal plane only")
-        from flexsim.closed_loop import build_closed_loop, closed_loop_summary, simulate_closed_loop
-
-        return build_closed_loop, simulate_closed_loop, closed_loop_summary
-    if is_prescribed(scenario):  # kinematic driving of the joint (issue #6)
-        from flexsim.prescribed import build_prescribed, prescribed_summary, simulate_prescribed
-
-        return build_prescribed, simulate_prescribed, prescribed_summary
-    return build, run, summary
-
-
 def build_model(scenario: Scenario | str | Path, overrides: Sequence[str] = ()) -> Any:
-    """Assemble a scenario's run without running it.
+    """Assemble a scenario's run without running it (``flexsim.system.build_system``).
 
-    Returns a ``flexsim.build.System`` (single link), ``flexsim.build_chain.ChainSystem``
-    (chains), ``flexsim.closed_loop.ClosedLoopSystem`` (with a ``controller``) or
-    ``flexsim.prescribed.PrescribedSystem`` (``input.prescribe``).  ``system.warnings`` holds
-    the build's warnings (also written into the log's ``warnings`` attribute).
+    Returns the built system of the scenario's kind of run: a ``flexsim.build.System``
+    (single link), ``flexsim.build_chain.ChainSystem`` (chains), a closed-loop, prescribed or
+    exact-engine system.  ``system.warnings`` holds the build's warnings (also written into the
+    log's ``warnings`` attribute).
 
     Example::
 
         system = flexsim.build_model("scenarios/seed_open_loop.yaml")
         system.modes.omega  # the pinned-free frequencies [rad/s]
     """
-    sc = _as_scenario(scenario, overrides)
-    return _drivers(sc)[0](sc)
+    from flexsim.system import build_system
+
+    return build_system(_as_scenario(scenario, overrides)).system
 
 
 def simulate(scenario: Scenario | str | Path, overrides: Sequence[str] = (), *,
@@ -113,26 +93,19 @@ def simulate(scenario: Scenario | str | Path, overrides: Sequence[str] = (), *,
     ``DivergenceError``; its ``log`` attribute is the partial log (``complete = False``).  With
     ``raise_on_divergence=False`` that partial log is returned instead.
     """
-    from flexsim.build_chain import ChainSystem
-    from flexsim.monitors import monitor_run
-    from flexsim.simulate_chain import simulate_chain
+    res = run(scenario, overrides)
+    if res.diverged is not None and raise_on_divergence:
+        raise DivergenceError(res.diverged, res.log)
+    return res.log
 
-    sc = _as_scenario(scenario, overrides)
-    build, run, _ = _drivers(sc)
-    system = build(sc)
-    if isinstance(system, ChainSystem):  # chains of links (issue #3)
-        run = simulate_chain
-    try:
-        log = run(system)
-    except DivergenceError as exc:
-        partial = monitor_run(exc.log, system)[0]
-        if not raise_on_divergence:
-            return partial
-        raise DivergenceError(str(exc), partial) from None
-    log, rep = monitor_run(log, system)
-    if rep is not None and rep.diverged and raise_on_divergence:
-        raise DivergenceError(f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s", log)
-    return log
+
+def run(scenario: Scenario | str | Path, overrides: Sequence[str] = ()) -> Any:
+    """Run a scenario and return a ``flexsim.system.RunResult``: ``log``, ``summary`` (the
+    numbers ``flexsim run --json`` prints), ``monitor_warnings`` and ``diverged`` (None, or
+    why the run stopped)."""
+    from flexsim.system import build_system, run_system
+
+    return run_system(build_system(_as_scenario(scenario, overrides)))
 
 
 def sweep(path: str | Path, out_dir: str | Path, vary: Sequence[str] = (),

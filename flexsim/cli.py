@@ -90,55 +90,27 @@ def run(
     """
 
     def body() -> None:
-        from flexsim.build import build
-        from flexsim.build_chain import ChainSystem
-        from flexsim.closed_loop_chain import uses_chain_driver
         from flexsim.log import write_log
-        from flexsim.monitors import monitor_run
-        from flexsim.prescribed import is_prescribed
         from flexsim.scenario import load_scenario
-        from flexsim.simulate import DivergenceError, simulate, summary
+        from flexsim.system import build_system, run_system
 
         sc = load_scenario(scenario, set_ or [])
-        if sc.spec.controller is not None and uses_chain_driver(sc.spec):
-            # closed loop on the chain engine: chains, Eqs. 28-30, actuators (issue #4)
-            from flexsim.closed_loop_chain import build_chain_closed_loop as build
-            from flexsim.closed_loop_chain import chain_closed_loop_summary as summary
-            from flexsim.closed_loop_chain import simulate_chain_closed_loop as simulate
-        elif sc.spec.controller is not None:  # closed loop (issue #4)
-            from flexsim.closed_loop import build_closed_loop as build
-            from flexsim.closed_loop import closed_loop_summary as summary
-            from flexsim.closed_loop import simulate_closed_loop as simulate
-        elif is_prescribed(sc):  # kinematic driving of the joint (issue #6)
-            from flexsim.prescribed import build_prescribed as build
-            from flexsim.prescribed import prescribed_summary as summary
-            from flexsim.prescribed import simulate_prescribed as simulate
-        system = build(sc)
-        if isinstance(system, ChainSystem):  # chains of links (issue #3)
-            from flexsim.simulate_chain import chain_summary as summary
-            from flexsim.simulate_chain import simulate_chain as simulate
+        built = build_system(sc)
         path = out_file or Path("results") / f"{_safe_name(sc.name)}.h5"
         _check_writable(path)
-        for w in system.warnings:
+        for w in built.warnings:
             err.print(f"warning: {w}", markup=False)
-        try:
-            log = simulate(system)
-        except DivergenceError as exc:
-            write_log(monitor_run(exc.log, system)[0], path)
-            err.print(f"error: diverged: {exc}; partial log (complete = False) in {path}",
-                      markup=False)
-            raise typer.Exit(EXIT_DIVERGED) from None
-        log, rep = monitor_run(log, system)  # validity monitors (issue #6)
-        if rep is not None and rep.diverged:
-            write_log(log, path)
-            err.print(f"error: diverged: {rep.diverged_check} at t = {rep.diverged_at:.4g} s; "
-                      f"partial log (complete = False) in {path}", markup=False)
+        res = run_system(built)
+        if res.diverged is not None:
+            write_log(res.log, path)
+            err.print(f"error: diverged: {res.diverged}; partial log (complete = False) in "
+                      f"{path}", markup=False)
             raise typer.Exit(EXIT_DIVERGED)
-        for w in rep.warnings if rep is not None else ():
+        for w in res.monitor_warnings:
             err.print(f"warning: {w}", markup=False)
-        write_log(log, path)
-        plots = [] if no_plots else _plots(log, path)
-        s = summary(log) | (rep.values() if rep is not None else {})
+        write_log(res.log, path)
+        plots = [] if no_plots else _plots(res.log, path)
+        s = res.summary
         if as_json:
             print(json.dumps({"log": str(path), "plots": [str(p) for p in plots], **s}))
         else:

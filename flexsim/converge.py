@@ -71,33 +71,11 @@ class Convergence:
 
 
 def _run(sc: Scenario) -> tuple[dict[str, float], str | None]:
-    """Summary + monitor values of one single-link run (``flexsim run``'s dispatch)."""
-    from flexsim.build import build
-    from flexsim.monitors import monitor_run
-    from flexsim.prescribed import (
-        build_prescribed,
-        is_prescribed,
-        prescribed_summary,
-        simulate_prescribed,
-    )
-    from flexsim.simulate import DivergenceError, simulate, summary
+    """Summary + monitor values of one run, exactly as ``flexsim run`` computes them."""
+    from flexsim.system import build_system, run_system
 
-    if sc.spec.controller is not None:
-        from flexsim.closed_loop import build_closed_loop, closed_loop_summary, simulate_closed_loop
-        b, sim, summ = build_closed_loop, simulate_closed_loop, closed_loop_summary
-    elif is_prescribed(sc):
-        b, sim, summ = build_prescribed, simulate_prescribed, prescribed_summary
-    else:
-        b, sim, summ = build, simulate, summary
-    system = b(sc)
-    try:
-        log = sim(system)
-    except DivergenceError as exc:
-        return {}, str(exc)
-    log, rep = monitor_run(log, system)
-    if rep is not None and rep.diverged:
-        return {}, f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s"
-    return summ(log) | (rep.values() if rep is not None else {}), None
+    res = run_system(build_system(sc))
+    return res.summary, res.diverged
 
 
 def common_dt(sc: Scenario, n_max: int) -> float:
@@ -112,6 +90,8 @@ def common_dt(sc: Scenario, n_max: int) -> float:
     dt = spec.simulation.dt
     if n_max == 0:
         return dt
+    if len(spec.links) > 1 or spec.model.engine != "modal":
+        return _chain_common_dt(sc, n_max)
     ints = modal_integrals(beam_modes(link.shape or "pinned-free", n_max, link.length,
                                       link.mass_per_length, link.EI))
     S = stiffening_matrix(ints, spec.model.stiffening, spec.model.softening)
@@ -122,18 +102,50 @@ def common_dt(sc: Scenario, n_max: int) -> float:
     return dt / max(1, math.ceil(dt * w / (0.5 * RK4_IMAG_LIMIT) - 1e-9))
 
 
+def _chain_common_dt(sc: Scenario, n_max: int) -> float:
+    """dt_c for a chain: its highest elastic frequency in the initial configuration at n_max
+    modes per link and direction (``flexsim.build_chain.chain_frequencies``)."""
+    from flexsim.build_chain import chain_frequencies, gravity_of, initial_state, link_data
+    from flexsim.model.chain import chain_model
+    from flexsim.rk4 import RK4_IMAG_LIMIT
+
+    spec = sc.spec
+    data = sc.spec.model_dump()
+    for j, link in enumerate(data["links"]):
+        link["modes"] = n_max
+        if link.get("modes_out"):
+            link["modes_out"] = n_max
+    spec = type(spec).model_validate(data)
+    ints = link_data(spec)[1]
+    model = chain_model([ints], spec.base_rotation, gravity_of(spec))
+    if model.n_modes == 0:
+        return spec.simulation.dt
+    w = float(chain_frequencies(model, initial_state(spec, model)[:, :model.n])[-1])
+    dt = spec.simulation.dt
+    return dt / max(1, math.ceil(dt * w / (0.5 * RK4_IMAG_LIMIT) - 1e-9))
+
+
+def mode_overrides(sc: Scenario, n: int) -> list[str]:
+    """``--set`` items giving every link ``n`` in-plane modes (and ``n`` out-of-plane modes
+    where it has any): the row ``n`` of a convergence study."""
+    items = []
+    for j, link in enumerate(sc.spec.links):
+        items.append(f"links.{j}.modes={n}")
+        if link.modes_out:
+            items.append(f"links.{j}.modes_out={n}")
+    return items
+
+
 def convergence(path: str | Path, modes: list[int], overrides: list[str] | tuple = (),
                 metrics: list[str] | None = None) -> Convergence:
     """Run the scenario at ``path`` for each mode count in ``modes``; see the module doc."""
     base = load_scenario(path, list(overrides))
-    if len(base.spec.links) != 1:
-        raise ScenarioError("links", "convergence studies are implemented for a single link")
     dt = common_dt(base, max(modes))
     k = int(round(base.spec.simulation.dt / dt))
     every = base.spec.simulation.log_every * k
     results, diverged = [], []
     for n in modes:
-        sc = load_scenario(path, [*overrides, f"links.0.modes={n}", f"simulation.dt={dt!r}",
+        sc = load_scenario(path, [*overrides, *mode_overrides(base, n), f"simulation.dt={dt!r}",
                                   f"simulation.log_every={every}"])
         vals, why = _run(sc)
         results.append(vals)

@@ -412,13 +412,10 @@ def _build_key(spec) -> str:
 
 
 def _case_kind(sc: Scenario) -> str:
-    from flexsim.prescribed import is_prescribed
+    """The case's kind of run (``flexsim.system.kind_name``, the one dispatch)."""
+    from flexsim.system import kind_name
 
-    if sc.spec.controller is not None:
-        return "closed-loop"
-    if is_prescribed(sc):
-        return "prescribed"
-    return "chain" if needs_chain(sc.spec) else "single-link"
+    return kind_name(sc.spec)
 
 
 def plan_cases(sweep: SweepDef, indices: list[int] | None = None,
@@ -467,29 +464,27 @@ def plan_cases(sweep: SweepDef, indices: list[int] | None = None,
 
 
 def _build_other(kind: str, sc: Scenario) -> Any:
-    if kind == "chain":
-        from flexsim.build_chain import build_chain
+    from flexsim.system import run_kind
 
-        return build_chain(sc)
-    if kind == "closed-loop":
-        from flexsim.closed_loop import build_closed_loop
+    return run_kind(sc).build(sc)
 
-        return build_closed_loop(sc)
-    from flexsim.prescribed import build_prescribed
 
-    return build_prescribed(sc)
+#: where each kind of run keeps its integrated plant system (the one with ``scenario``)
+_PLANT_FIELD = {"closed-loop": "system", "prescribed": "system", "closed-loop-chain": "chain"}
 
 
 def _with_scenario(kind: str, system: Any, sc: Scenario) -> Any:
     """The same built system under another (equal) scenario object (its own name/text)."""
-    if kind == "chain":
+    name = _PLANT_FIELD.get(kind)
+    if name is None:
         return replace(system, scenario=sc)
-    return replace(system, system=replace(system.system, scenario=sc))
+    return replace(system, **{name: replace(getattr(system, name), scenario=sc)})
 
 
 def _plant(case: Case) -> Any:
     """The integrated system of a case (the plant of a closed loop or a prescribed run)."""
-    return case.system.system if case.kind in ("closed-loop", "prescribed") else case.system
+    name = _PLANT_FIELD.get(case.kind)
+    return case.system if name is None else getattr(case.system, name)
 
 
 def _input_key(tq: Any) -> tuple:
@@ -506,8 +501,8 @@ def _group_key(case: Case) -> tuple:
     stream is drawn for the whole batch)."""
     spec = _plant(case).scenario.spec
     cl = case.system
-    alone = case.kind == "prescribed" or bool(getattr(getattr(cl, "sensors", None), "noisy",
-                                                      False))
+    alone = case.kind != "closed-loop" or bool(getattr(getattr(cl, "sensors", None), "noisy",
+                                                         False))
     return (case.kind, case.index if alone else
             spec.model_dump_json(exclude={"initial", "name", "description", "source"}))
 
@@ -517,7 +512,7 @@ def structure_key(case: Case | System) -> tuple:
     if not isinstance(case, Case):
         case = Case(-1, case)
     system = case.system
-    if case.kind in ("closed-loop", "prescribed"):
+    if case.kind not in ("chain", "single-link"):
         return _group_key(case)
     if case.kind == "chain":
         m = system.model
@@ -671,7 +666,7 @@ def make_batch(cases: list[Case], keep_histories: bool = False) -> AnyBatch:
     kind = cases[0].kind
     if kind == "chain":
         return make_chain_batch(cases, keep_histories)
-    if kind in ("closed-loop", "prescribed"):
+    if kind not in ("single-link", "chain"):
         return GroupBatch(np.array([c.index for c in cases]), kind,
                           tuple(c.system for c in cases), keep_histories)
     systems = [c.system for c in cases]
@@ -1001,56 +996,82 @@ def _slice_records(obj: Any, j: int) -> Any:
     return obj
 
 
-def _log_metrics(log: Log, kind: str, length: float) -> dict[str, float]:
-    """The common metrics of one closed-loop or prescribed run, from its log."""
+def _log_metrics(log: Log, kind: str, lengths: np.ndarray) -> dict[str, float]:
+    """The sweep columns of one run reduced from its log (closed loops, prescribed motion, the
+    exact engine), from the same summary ``flexsim run`` prints (``flexsim.system``).
+
+    One-coordinate runs fill the single-link columns; runs with several coordinates (chains)
+    leave those NaN, as chain batches do, and fill the per-coordinate and per-link columns.
+    """
+    from flexsim.system import kind_by_name
+
     t = log["time"]
-    th = log["theta"][:, 0]
-    w = np.abs(log["tip_deflection"][:, 0])
+    s = kind_by_name(kind).summary(log)
     T = log.attrs.get("maneuver_time")
     i = int(np.argmin(np.abs(t - T))) if T is not None and t[-1] >= T else None
     out = {k: float("nan") for k in METRICS if k not in FLAGS}
-    if kind == "closed-loop":
-        from flexsim.closed_loop import closed_loop_summary
-
-        s = closed_loop_summary(log)
-        ref = log["reference/theta"][:, 0]
-        out["theta_final_rad"] = s["reference_end_rad"]
-        out["max_tracking_error_rad"] = s["max_abs_tracking_error_rad"]
-        out["rms_tracking_error_rad"] = s["rms_tracking_error_rad"]
-        if i is not None:
-            out["theta_error_at_T_rad"] = float(th[i] - ref[i])
-    else:
-        from flexsim.prescribed import prescribed_summary
-
-        s = prescribed_summary(log)
-    if i is not None:
-        out["maneuver_time_s"] = float(t[i])
-        out["theta_at_T_rad"] = float(th[i])
-        out["work_at_T_J"] = float(log["energy/work"][i])
-    out["theta_end_rad"] = float(th[-1])
-    out["theta_error_end_rad"] = float(th[-1]) - out["theta_final_rad"]
-    out["max_abs_tip_deflection_m"] = float(np.max(w))
-    out["tip_deflection_ratio"] = float(np.max(w)) / length
+    tip = np.abs(log["tip_deflection"])
+    tip_out = np.abs(log.data.get("tip_deflection_out", np.zeros_like(tip)))
+    out["tip_deflection_ratio"] = float(np.max(np.maximum(tip, tip_out).max(axis=0) / lengths))
+    out["max_abs_tip_deflection_m"] = float(np.max(tip))
     out["max_abs_torque_Nm"] = s["max_abs_torque_Nm"]
     out["work_end_J"] = float(log["energy/work"][-1])
     out["residual_elastic_energy_J"] = float(log["energy/kinetic_elastic"][-1]
-                                             + log["energy/potential"][-1])
+                                             + log["energy/potential"][-1]
+                                             - log.data.get("energy/potential_gravity",
+                                                            np.zeros(1))[-1])
+    if i is not None:
+        out["maneuver_time_s"] = float(t[i])
+        out["work_at_T_J"] = float(log["energy/work"][i])
+    if "tracking_error" in log.data:
+        out["max_tracking_error_rad"] = s["max_abs_tracking_error_rad"]
+        out["rms_tracking_error_rad"] = s["rms_tracking_error_rad"]
+    th = log["theta"]
+    ref = log.data.get("reference/theta")
+    target = (ref[-1] if ref is not None
+              else np.asarray(log.attrs.get("theta_final", np.nan), float).reshape(-1))
+    if th.shape[1] == 1:
+        out["theta_final_rad"] = float(target[0]) if target.size else float("nan")
+        if i is not None:
+            out["theta_at_T_rad"] = float(th[i, 0])
+            if ref is not None:
+                out["theta_error_at_T_rad"] = float(th[i, 0] - ref[i, 0])
+        out["theta_end_rad"] = float(th[-1, 0])
+        out["theta_error_end_rad"] = float(th[-1, 0]) - out["theta_final_rad"]
+        return out
+    names = str(log.attrs.get("coordinates", "")).split(",")
+    target = np.broadcast_to(target, (th.shape[1],)) if target.size in (1, th.shape[1]) \
+        else np.full(th.shape[1], np.nan)
+    for c, name in enumerate(names[:th.shape[1]]):
+        out[f"{name}_final_rad"] = float(target[c])
+        if i is not None:
+            out[f"{name}_at_T_rad"] = float(th[i, c])
+            out[f"{name}_error_at_T_rad"] = float(th[i, c] - target[c])
+        out[f"{name}_end_rad"] = float(th[-1, c])
+        out[f"{name}_error_end_rad"] = float(th[-1, c] - target[c])
+        if c < log["torque"].shape[1]:
+            out[f"max_abs_torque_{name}_Nm"] = float(np.max(np.abs(log["torque"][:, c])))
+    for j in range(tip.shape[1]):
+        out[f"max_abs_tip_deflection_link{j + 1}_m"] = float(np.max(tip[:, j]))
+        if np.any(tip_out[:, j]):
+            out[f"max_abs_tip_deflection_out_link{j + 1}_m"] = float(np.max(tip_out[:, j]))
     return out
 
 
 def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
-    """(log, steps done, finished) per case of a closed-loop or prescribed batch."""
-    from flexsim.simulate import DivergenceError
+    """(log, steps done, finished) per case of a batch run with its own driver: the closed
+    loops of the single link batched along the case axis, every other kind case by case
+    through ``flexsim.system.run_system`` (what ``flexsim run`` does)."""
+    from flexsim.system import Built, kind_by_name, run_system
 
     out: list[tuple[Log, int, bool]] = []
-    if batch.kind == "prescribed":
-        from flexsim.prescribed import simulate_prescribed
-
-        for ps in batch.systems:
-            try:
-                out.append((simulate_prescribed(ps), ps.system.n_steps, True))
-            except DivergenceError as exc:
-                out.append((exc.log, int(round(exc.log["time"][-1] / ps.system.dt)), False))
+    if batch.kind != "closed-loop":
+        kind = kind_by_name(batch.kind)
+        for system in batch.systems:
+            res = run_system(Built(kind, system))
+            dt = float(res.log.attrs["dt"])
+            n = int(round(res.log["time"][-1] / dt))
+            out.append((res.log, n, res.diverged is None))
         return out
     from flexsim.closed_loop import run_closed_loop, to_closed_loop_log
 
@@ -1071,9 +1092,9 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
 
 
 def run_group_task(batch: GroupBatch) -> BatchResult:
-    """Closed loops (``flexsim.closed_loop.run_closed_loop`` on the cases of one controller)
-    and prescribed motion (``simulate_prescribed``, one case at a time); metrics from the
-    per-case logs, so they are the single-case run's by construction."""
+    """Closed loops (``flexsim.closed_loop.run_closed_loop`` on the cases of one controller),
+    prescribed motion, chain closed loops and the exact engine (one case at a time); metrics
+    from the per-case logs, so they are the single-case run's by construction."""
     t_start = time.perf_counter()
     runs = _run_group(batch)
     B = batch.size
@@ -1082,15 +1103,15 @@ def run_group_task(batch: GroupBatch) -> BatchResult:
     logs = []
     steps = 0
     for j, ((log, n_done, ok), sys_) in enumerate(zip(runs, batch.systems)):
-        plant = sys_.system
+        plant = _plant(Case(-1, sys_, batch.kind))
         steps += n_done
         if not ok:
             bad[j] = True
             m["diverged_at_s"][j] = n_done * plant.dt
         else:
-            length = float(plant.model.length[0])
-            for k, v in _log_metrics(log, batch.kind, length).items():
-                m[k][j] = v
+            lengths = np.array([L.length for L in plant.scenario.spec.links])
+            for k, v in _log_metrics(log, batch.kind, lengths).items():
+                m.setdefault(k, np.full(B, np.nan))[j] = v
         logs.append(log)
     m["diverged"] = bad
     m["small_motion_violated"] = ~bad & (m["tip_deflection_ratio"] > SMALL_MOTION_LIMIT)

@@ -1,0 +1,171 @@
+"""Scenario -> System -> Log: the one place that decides what kind of run a scenario is.
+
+Every entry point (``flexsim run``, ``flexsim.simulate``, ``flexsim converge``, the sweep's
+per-case path, ``flexsim verify``) goes through ``build_system`` and ``run_system``, so the
+same scenario gives the same answer everywhere (tested over every shipped scenario).
+
+Kinds of run, chosen from the scenario once (``run_kind``):
+
+=====================  =====================================================================
+``exact``              ``model.engine: exact``: the geometrically exact plant
+                       (``flexsim.model.exact``), open loop, closed loop or prescribed
+``closed-loop-chain``  a controller on a chain, or with ``model: reduced|top-row|full``,
+                       ``actuators`` or a per-coordinate reference (``flexsim.closed_loop_chain``)
+``closed-loop``        a controller on the paper's single link (``flexsim.closed_loop``)
+``prescribed``         ``input.prescribe`` (``flexsim.prescribed``)
+``chain``              open loop on the modal chain (``flexsim.build_chain``)
+``single-link``        open loop on the closed form of Eqs. 54-55 (``flexsim.build``)
+=====================  =====================================================================
+
+The divergence policy lives here too (``run_system``): a non-finite state or the monitors'
+runaway check ends the run; the partial log (``complete = False``) carries the monitors'
+report, and ``RunResult.diverged`` says why.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from flexsim.log import Log
+from flexsim.scenario import Scenario, ScenarioSpec
+
+
+@dataclass(frozen=True)
+class RunKind:
+    """The build, driver and summary of one kind of run (module docstring)."""
+
+    name: str
+    build: Callable[[Scenario], Any]
+    simulate: Callable[[Any], Log]
+    summary: Callable[[Log], dict[str, float]]
+
+
+def _single_link() -> RunKind:
+    from flexsim.build import build
+    from flexsim.simulate import simulate, summary
+
+    return RunKind("single-link", build, simulate, summary)
+
+
+def _chain() -> RunKind:
+    from flexsim.build_chain import build_chain
+    from flexsim.simulate_chain import chain_summary, simulate_chain
+
+    return RunKind("chain", build_chain, simulate_chain, chain_summary)
+
+
+def _closed_loop() -> RunKind:
+    from flexsim.closed_loop import build_closed_loop, closed_loop_summary, simulate_closed_loop
+
+    return RunKind("closed-loop", build_closed_loop, simulate_closed_loop, closed_loop_summary)
+
+
+def _closed_loop_chain() -> RunKind:
+    from flexsim.closed_loop_chain import (
+        build_chain_closed_loop,
+        chain_closed_loop_summary,
+        simulate_chain_closed_loop,
+    )
+
+    return RunKind("closed-loop-chain", build_chain_closed_loop, simulate_chain_closed_loop,
+                   chain_closed_loop_summary)
+
+
+def _prescribed() -> RunKind:
+    from flexsim.prescribed import build_prescribed, prescribed_summary, simulate_prescribed
+
+    return RunKind("prescribed", build_prescribed, simulate_prescribed, prescribed_summary)
+
+
+def _exact() -> RunKind:
+    from flexsim.exact_run import build_exact, exact_summary, simulate_exact
+
+    return RunKind("exact", build_exact, simulate_exact, exact_summary)
+
+
+def kind_name(spec: ScenarioSpec) -> str:
+    """The kind of run of a scenario (module docstring); the only dispatch in flexsim."""
+    from flexsim.build_chain import needs_chain
+    from flexsim.closed_loop_chain import uses_chain_driver
+
+    if getattr(spec.model, "engine", "modal") == "exact":
+        return "exact"
+    if spec.controller is not None:
+        return "closed-loop-chain" if uses_chain_driver(spec) else "closed-loop"
+    inp = spec.input
+    if inp is not None and not isinstance(inp, list) and inp.prescribe is not None:
+        return "prescribed"
+    return "chain" if needs_chain(spec) else "single-link"
+
+
+_KINDS: dict[str, Callable[[], RunKind]] = {
+    "single-link": _single_link, "chain": _chain, "closed-loop": _closed_loop,
+    "closed-loop-chain": _closed_loop_chain, "prescribed": _prescribed, "exact": _exact,
+}
+
+
+def kind_by_name(name: str) -> RunKind:
+    """The ``RunKind`` called ``name`` (a value of ``kind_name``)."""
+    return _KINDS[name]()
+
+
+def run_kind(scenario: Scenario | ScenarioSpec) -> RunKind:
+    """The ``RunKind`` of a scenario (or of its validated spec)."""
+    spec = scenario.spec if isinstance(scenario, Scenario) else scenario
+    return _KINDS[kind_name(spec)]()
+
+
+@dataclass(frozen=True)
+class Built:
+    """A built run: its kind and the kind's system (``system.warnings``: build warnings)."""
+
+    kind: RunKind
+    system: Any
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        return tuple(self.system.warnings)
+
+
+def build_system(scenario: Scenario) -> Built:
+    """Assemble a scenario's run; raises ``ScenarioError`` for inputs that cannot run."""
+    kind = run_kind(scenario)
+    return Built(kind, kind.build(scenario))
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """A finished (or diverged) run: the log with the monitors' report attached, the summary
+    (the kind's headline numbers and the monitors' values) and, when it diverged, why."""
+
+    log: Log
+    summary: dict[str, float]
+    monitor_warnings: tuple[str, ...]
+    diverged: str | None
+
+
+def run_system(built: Built) -> RunResult:
+    """Run a built system and apply the validity monitors (``flexsim.monitors``).
+
+    Numpy's floating-point warnings are silenced: a run that overflows is caught by the
+    divergence checks and reported once, in ``diverged``.
+    """
+    from flexsim.monitors import monitor_run
+    from flexsim.simulate import DivergenceError
+
+    with np.errstate(all="ignore"):
+        try:
+            log = built.kind.simulate(built.system)
+        except DivergenceError as exc:
+            partial, rep = monitor_run(exc.log, built.system)
+            return RunResult(partial, {}, tuple(rep.warnings) if rep else (), str(exc))
+        log, rep = monitor_run(log, built.system)
+        if rep is not None and rep.diverged:
+            return RunResult(log, {}, tuple(rep.warnings),
+                             f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s")
+        summary = built.kind.summary(log) | (rep.values() if rep is not None else {})
+    return RunResult(log, summary, tuple(rep.warnings) if rep else (), None)
