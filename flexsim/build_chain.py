@@ -74,6 +74,20 @@ class ChainSystem:
     joint_names: tuple[str, ...]
     warnings: tuple[str, ...]
 
+    @property
+    def plant(self):
+        """The modal chain as a ``flexsim.model.plant.Plant``."""
+        from flexsim.model.plant import ChainPlant
+
+        return ChainPlant(self.model)
+
+    @property
+    def rigid_plant(self):
+        """The rigid arm (all modes removed) as a ``Plant``."""
+        from flexsim.model.plant import ChainPlant
+
+        return ChainPlant(self.rigid_model)
+
 
 def link_data(spec: ScenarioSpec, rigid: bool = False,
            ) -> tuple[list[tuple[BeamModes, BeamModes | None]], list[LinkIntegrals]]:
@@ -157,14 +171,35 @@ def build_chain(scenario: Scenario) -> ChainSystem:
             raise ScenarioError("simulation.dt", f"{dt:g} s is beyond the RK4 stability limit "
                                 f"of the highest mode (ω = {w[-1]:.1f} rad/s in the initial "
                                 f"configuration): need dt ≤ {RK4_IMAG_LIMIT / w[-1]:.3g} s")
-    # inputs
-    p = n_joints(spec)
-    names = (("psi",) if spec.base_rotation else ()) + tuple(
+    torque, theta_f, T_max, w = joint_inputs(scenario, rigid, x0)
+    warnings += w
+    return ChainSystem(scenario, tuple(modes), tuple(ints), model, rigid, torque, x0, dt,
+                       steps_for(spec.simulation.duration, dt), spec.simulation.log_every,
+                       theta_f, T_max, joint_names(spec), tuple(warnings))
+
+
+def joint_names(spec: ScenarioSpec) -> tuple[str, ...]:
+    """The actuated coordinates: ``psi`` (with a base rotation), ``theta1``, ``theta2``, ..."""
+    return (("psi",) if spec.base_rotation else ()) + tuple(
         f"theta{j + 1}" for j in range(len(spec.links)))
+
+
+def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
+                 ) -> tuple[JointInputs, tuple[float | None, ...], float | None, list[str]]:
+    """The open-loop joint torques of a scenario's ``input`` (one profile per actuated
+    coordinate), their targets θ_f, the longest maneuver time and warnings.
+
+    ``rigid`` is the rigid arm (its mass matrix in the initial configuration ``x0`` designs
+    the rest-to-rest amplitudes, module docstring).  Shared by every plant (modal, exact)."""
+    spec = scenario.spec
+    dt = spec.simulation.dt
+    warnings: list[str] = []
+    p = n_joints(spec)
     items = spec.input if isinstance(spec.input, list) else [spec.input] * (p if spec.input
                                                                              else 0)
     items = list(items) + [None] * (p - len(items))
-    yr = x0[:, :rigid.n].copy()
+    yr = np.zeros((1, rigid.n))
+    yr[0, :rigid.n] = x0[0, :rigid.n]
     yr[0, rigid.theta_index] = spec.initial.theta
     Mr = mass_matrix(rigid, yr)[0]
     profiles, theta_f, T_max = [], [], None
@@ -192,6 +227,4 @@ def build_chain(scenario: Scenario) -> ChainSystem:
     if off.size and not any(isinstance(pr, TableProfile) for pr in profiles):
         warnings.append(f"input: switching time {off[0]:g} s is not a multiple of dt; RK4 "
                         "loses accuracy in that step")
-    return ChainSystem(scenario, tuple(modes), tuple(ints), model, rigid, torque, x0, dt,
-                       steps_for(spec.simulation.duration, dt), spec.simulation.log_every,
-                       tuple(theta_f), T_max, names, tuple(warnings))
+    return torque, tuple(theta_f), T_max, warnings

@@ -111,7 +111,7 @@ def _chain_common_dt(sc: Scenario, n_max: int) -> float:
 
     spec = sc.spec
     data = sc.spec.model_dump()
-    for j, link in enumerate(data["links"]):
+    for link in data["links"]:
         link["modes"] = n_max
         if link.get("modes_out"):
             link["modes_out"] = n_max

@@ -1,4 +1,5 @@
-"""Run a chain (flexsim.build_chain.ChainSystem) with RK4 and turn it into the run log.
+"""The open-loop driver of every plant (``flexsim.model.plant``: the modal chain of
+``flexsim.build_chain.ChainSystem``, the exact engine): RK4, the rigid arm beside it, the log.
 
 Log layout for chains (DESIGN.md "Log", extended): ``theta``/``theta_dot`` (N, p) frame angles,
 ψ first with a base rotation; ``q``/``q_dot`` (N, p) encoder readings (Eq. 27); ``modal``,
@@ -14,63 +15,52 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexsim.build_chain import ChainSystem
 from flexsim.log import Log
-from flexsim.model.chain import energy, outputs, rhs
+from flexsim.model.plant import ChainPlant, Plant
 from flexsim.rk4 import integrate
 from flexsim.simulate import DivergenceError, Trajectory
 
 
-def run_chain_batch(model, torque, x0: np.ndarray, dt: float, n_steps: int,
+def run_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_steps: int,
                     record_every: int = 1) -> Trajectory:
-    """Integrate a batch of chains (x0 : (B, 2n+1)); result time, batch, state."""
-    t, X, n_done = integrate(rhs(model, torque), np.ascontiguousarray(x0.T), dt, n_steps,
+    """Integrate a batch of cases of one plant (x0 : (B, n_state)); result time, batch, state.
+
+    The open-loop driver of every ``flexsim.model.plant.Plant`` (modal chain, exact engine)."""
+    t, X, n_done = integrate(plant.dynamics(torque), np.ascontiguousarray(x0.T), dt, n_steps,
                              record_every)
     tau = np.stack([torque(ti, ti + 0.5 * dt) for ti in t])
     return Trajectory(t, X.transpose(0, 2, 1), tau, n_done)
 
 
-def chain_log(system: ChainSystem, traj: Trajectory, rigid: Trajectory) -> Log:
-    model = system.model
-    n = model.n
-    X = traj.X[:, 0, :]
-    y, yd = X[:, :n], X[:, n:2 * n]
-    rig = np.concatenate([model.theta_index] if not model.base_rotation
-                         else [[0], model.theta_index])
-    out = outputs(model, y)
-    outd = outputs(model, yd)  # encoder readings are linear in y: the same map gives rates
-    E = energy(model, y, yd)
-    qi = np.concatenate([L.q_index for L in model.links])
+def run_chain_batch(model, torque, x0: np.ndarray, dt: float, n_steps: int,
+                    record_every: int = 1) -> Trajectory:
+    """Integrate a batch of modal chains (x0 : (B, 2n+1)); result time, batch, state."""
+    return run_plant_batch(ChainPlant(model), torque, x0, dt, n_steps, record_every)
+
+
+def plant_log(system, traj: Trajectory, rigid: Trajectory) -> Log:
+    """Case 0 of an open-loop run of ``system.plant`` as the log (module docstring).
+
+    ``system`` provides ``plant``, ``rigid_plant`` (the rigid arm, driven by the same torques),
+    ``scenario``, ``n_steps``, ``dt``, ``warnings``, ``joint_names``, ``theta_final`` and
+    ``maneuver_time``; ``rigid`` is the rigid arm's trajectory."""
+    plant = system.plant
+    data = {"time": traj.t, **plant.outputs(traj.X[:, 0, :])}
+    data["torque"] = traj.torque[:, 0, :]
     R = rigid.X.shape[0]
-    nr = system.rigid_model.n
-    data = {
-        "time": traj.t,
-        "theta": y[:, rig], "theta_dot": yd[:, rig],
-        "q": out["q"], "q_dot": outd["q"],
-        "modal": y[:, qi], "modal_dot": yd[:, qi],
-        "torque": traj.torque[:, 0, :],
-        "tip_deflection": out["tip_deflection"],
-        "tip_deflection_out": out["tip_deflection_out"],
-        "tip_position": out["tip_position"],
-        "energy/work": X[:, 2 * n],
-        "energy/kinetic": E["kinetic"],
-        "energy/kinetic_rigid": E["kinetic_rigid"],
-        "energy/kinetic_elastic": E["kinetic_elastic"],
-        "energy/potential": E["potential"] + E["gravity"],
-        "energy/potential_elastic": E["potential"],
-        "energy/potential_gravity": E["gravity"],
-        "rigid/theta": rigid.X[:R, 0, :nr],
-        "rigid/theta_dot": rigid.X[:R, 0, nr:2 * nr],
-    }
-    units = {"time": "s", "modal": "sqrt(kg) m", "modal_dot": "sqrt(kg) m/s", "torque": "N m",
-             "tip_deflection": "m", "tip_deflection_out": "m", "tip_position": "m"}
-    units.update({k: "rad" for k in ("theta", "q", "rigid/theta")})
-    units.update({k: "rad/s" for k in ("theta_dot", "q_dot", "rigid/theta_dot")})
+    nr = (system.rigid_plant.n_state - 1) // 2
+    data["rigid/theta"] = rigid.X[:R, 0, :nr]
+    data["rigid/theta_dot"] = rigid.X[:R, 0, nr:2 * nr]
+    units = {"time": "s", "torque": "N m", "rigid/theta": "rad", "rigid/theta_dot": "rad/s",
+             **{k: v for k, v in plant.units().items() if k in data}}
     units.update({k: "J" for k in data if k.startswith("energy/")})
     attrs = {"scenario": system.scenario.text, "name": system.scenario.name,
              "complete": traj.n_done == system.n_steps, "dt": system.dt,
              "warnings": "\n".join(system.warnings),
-             "coordinates": ",".join(system.joint_names), "n_links": len(model.links)}
+             "coordinates": ",".join(system.joint_names),
+             "n_links": len(system.scenario.spec.links)}
+    if plant.engine != "modal-chain":
+        attrs["engine"] = plant.engine
     if system.maneuver_time is not None:
         attrs["maneuver_time"] = system.maneuver_time
     tf = [np.nan if v is None else v for v in system.theta_final]
@@ -79,21 +69,34 @@ def chain_log(system: ChainSystem, traj: Trajectory, rigid: Trajectory) -> Log:
     return Log(data, units, attrs)
 
 
-def simulate_chain(system: ChainSystem) -> Log:
-    """Run one chain scenario; raises ``DivergenceError`` (with the partial log) on divergence."""
-    traj = run_chain_batch(system.model, system.torque, system.x0, system.dt, system.n_steps,
-                           system.record_every)
-    n, nr = system.model.n, system.rigid_model.n
+chain_log = plant_log  # the modal chain's log is the plant log of its ChainPlant
+
+
+def rigid_initial_state(system) -> np.ndarray:
+    """The rigid arm's initial state (1, 2n_r+1): the plant's frame angles and rates at t = 0."""
+    nr = (system.rigid_plant.n_state - 1) // 2
+    out = system.plant.outputs(np.asarray(system.x0[:1], float))
     x0r = np.zeros((1, 2 * nr + 1))
-    x0r[0, :nr] = system.x0[0, :nr]
-    x0r[0, nr:2 * nr] = system.x0[0, n:n + nr]
-    rigid = run_chain_batch(system.rigid_model, system.torque, x0r, system.dt, traj.n_done,
-                            system.record_every)
-    log = chain_log(system, traj, rigid)
+    x0r[0, :nr] = out["theta"][0]
+    x0r[0, nr:2 * nr] = out["theta_dot"][0]
+    return x0r
+
+
+def simulate_plant(system) -> Log:
+    """Run one open-loop scenario on ``system.plant``, and the rigid arm beside it; raises
+    ``DivergenceError`` (with the partial log) on divergence."""
+    traj = run_plant_batch(system.plant, system.torque, system.x0, system.dt, system.n_steps,
+                           system.record_every)
+    rigid = run_plant_batch(system.rigid_plant, system.torque, rigid_initial_state(system),
+                            system.dt, traj.n_done, system.record_every)
+    log = plant_log(system, traj, rigid)
     if traj.n_done < system.n_steps:
         raise DivergenceError(f"the state became non-finite by t = "
                               f"{traj.n_done * system.dt:.4g} s", log)
     return log
+
+
+simulate_chain = simulate_plant
 
 
 def chain_summary(log: Log) -> dict[str, float]:

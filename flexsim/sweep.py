@@ -103,9 +103,12 @@ import json
 import math
 import os
 import re
+import signal
+import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -113,10 +116,11 @@ import numpy as np
 import yaml
 
 from flexsim.build import System, build, build_input
-from flexsim.build_chain import needs_chain
 from flexsim.controllers.profiles import NoInput, Profile, TableProfile
 from flexsim.errors import ScenarioError
-from flexsim.log import Log, atomic_target
+from flexsim.log import Log
+from flexsim.outputs import (atomic_write, check_case_count, check_output, check_target,
+                             check_value_size, file_digest, folder_lock, table_files)
 from flexsim.model.single_link import SingleLinkModel, energy, rhs
 from flexsim.monitors import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
 from flexsim.rk4 import RK4, rk_step
@@ -202,6 +206,7 @@ def _count(key: str, text: str) -> int:
             from None
     if n < 1:
         raise ScenarioError(key, f"sweep spec: count must be an integer >= 1, got {n}")
+    check_case_count(n, len(METRICS) + 1, key)   # before any value is made (issue #13)
     return n
 
 
@@ -213,6 +218,8 @@ def parse_spec(key: str, spec: Any) -> VarySpec:
     """Parse one ``KEY=SPEC`` value (a string, a YAML list or a scalar) into a ``VarySpec``."""
     if not key or any(not p for p in key.split(".")):
         raise ScenarioError("--vary", f"bad key {key!r}: expected a dotted scenario path")
+    if isinstance(spec, (list, tuple, dict)):
+        check_value_size(key, spec)     # labels and the identity never expand an alias bomb
     if isinstance(spec, (list, tuple)):
         if not spec:
             raise ScenarioError(key, "sweep spec: empty list")
@@ -258,8 +265,9 @@ def parse_spec(key: str, spec: Any) -> VarySpec:
     for p in items:
         try:
             vals.append(yaml.safe_load(p))
-        except yaml.YAMLError:
+        except (yaml.YAMLError, RecursionError, ValueError):
             raise ScenarioError(key, f"sweep spec: item {p!r} is not a valid value") from None
+        check_value_size(key, vals[-1])
     return VarySpec(key, tuple(vals), "list")
 
 
@@ -297,11 +305,37 @@ class SweepDef:
     def base_text(self) -> str:
         return yaml.safe_dump(self.base, sort_keys=False, allow_unicode=True)
 
-    @property
+    @cached_property
+    def input_files(self) -> dict[str, str]:
+        """Every table file the cases read (``file:`` under ``input`` / ``reference``, in the
+        base scenario or in a varied value), as written -> sha256 of its bytes (taken once)."""
+        names = [str(f) for f in table_files(self.base, Path(""))]
+        for v in self.vary:
+            if v.kind != "list":
+                continue
+            last = v.key.split(".")[-1]
+            for x in v.values:
+                if last == "file" and isinstance(x, str) and x:
+                    names.append(x)
+                elif isinstance(x, (dict, list)):
+                    names += [str(f) for f in table_files({"input": x}, Path(""))]
+        return {n: file_digest(self.base_dir / n) for n in sorted(set(names))}
+
+    @cached_property
     def sweep_id(self) -> str:
-        """Hash of the base scenario and the case table: what ``--resume`` must match."""
-        blob = json.dumps([self.base_text, self.keys, self.cases], default=str)
-        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+        """Hash of the base scenario, the case table and the bytes of every file the cases read
+        (``input_files``): what ``--resume`` must match."""
+        return _sweep_hash(self, self.input_files)
+
+
+def _sweep_hash(sweep: SweepDef, files: dict[str, str]) -> str:
+    """The identity of ``sweep`` had its input files the digests ``files`` (none: the hash of
+    the scenario and cases alone, as summaries without table files have always carried)."""
+    parts: list[Any] = [sweep.base_text, sweep.keys, sweep.cases]
+    if files:
+        parts.append(sorted(files.items()))
+    blob = json.dumps(parts, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 def _random_cases(vary: tuple[VarySpec, ...], n: int, seed: int) -> list[tuple[Any, ...]]:
@@ -361,7 +395,9 @@ def load_sweep(path: str | Path, vary: list[str] | tuple[str, ...] = (),
     if mode not in ("grid", "zip", "random"):
         raise ScenarioError("sweep.mode", f"must be grid, zip or random, got {mode!r}")
     vs = tuple(specs.values())
+    n_cols = len(METRICS) + len(vs)
     if mode == "grid":
+        check_case_count(math.prod(len(v.values) for v in vs), n_cols, "--vary")
         cases = list(itertools.product(*(v.values for v in vs)))
     elif mode == "zip":
         lengths = {v.key: len(v.values) for v in vs}
@@ -375,6 +411,7 @@ def load_sweep(path: str | Path, vary: list[str] | tuple[str, ...] = (),
             raise ScenarioError("--random", f"needs a number of samples >= 1, got {samples!r}")
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ScenarioError("--seed", f"must be an integer, got {seed!r}")
+        check_case_count(samples, n_cols, "--random")
         cases = _random_cases(vs, samples, seed)
     metrics = section.get("metrics", list(DEFAULT_PLOTS))
     if not isinstance(metrics, list) or any(not is_metric(m) for m in metrics):
@@ -1149,26 +1186,63 @@ class SummaryStore:
         self.done[res.case_ids] = True
 
     def load(self) -> None:
-        """Take the finished rows of an existing summary.h5 (for --resume)."""
+        """Take the finished rows of an existing summary.h5 (for --resume).
+
+        A summary of another sweep, of the same sweep with edited input files, or a malformed
+        or unreadable one raises ``ScenarioError("--resume", one line)``."""
         import h5py
 
         path = self.h5_path
-        if not path.exists():
+        if not os.path.lexists(path):
             return
+        n = len(self.sweep.cases)
+
+        def malformed(why: str) -> ScenarioError:
+            return ScenarioError("--resume", f"{path} is malformed ({why}); remove it or run "
+                                             "with --overwrite instead of --resume")
+
         try:
             with h5py.File(path, "r") as fh:
-                sid = fh.attrs.get("sweep_id")
-                sid = sid.decode() if isinstance(sid, bytes) else sid
+                sid = _attr_text(fh.attrs.get("sweep_id"))
                 if sid != self.sweep.sweep_id:
-                    raise ScenarioError("--resume", f"{path} holds a different sweep (other "
-                                                    "base scenario or cases); use another --out")
-                ids = fh["cases/case"][()]
-                for k, ds in fh["cases"].items():
-                    if is_metric(k) and not isinstance(ds, h5py.Group):
-                        self._column(k)[ids] = ds[()]
-        except OSError as exc:
-            raise ScenarioError("--resume", f"cannot read {path}: {exc}") from None
+                    raise ScenarioError("--resume", self._mismatch(path, sid, fh))
+                g = fh.get("cases")
+                ds = g.get("case") if isinstance(g, h5py.Group) else None
+                if not isinstance(ds, h5py.Dataset):
+                    raise malformed("no cases/case table")
+                ids = np.asarray(ds[()])
+                if (ids.ndim != 1 or ids.dtype.kind not in "iu"
+                        or (ids.size and (ids.min() < 0 or ids.max() >= n))
+                        or np.unique(ids).size != ids.size):
+                    raise malformed(f"cases/case is not a list of distinct case indices < {n}")
+                cols: dict[str, np.ndarray] = {}
+                for k, d in g.items():
+                    if is_metric(k) and isinstance(d, h5py.Dataset):
+                        v = np.asarray(d[()])
+                        if v.shape != ids.shape or v.dtype.kind not in "biuf":
+                            raise malformed(f"column cases/{k} does not match cases/case")
+                        cols[k] = v
+        except ScenarioError:
+            raise
+        except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+            raise ScenarioError("--resume", f"cannot read {path}: {_one_line(exc)}") from None
+        for k, v in cols.items():
+            self._column(k)[ids] = v
         self.done[ids] = True
+
+    def _mismatch(self, path: Path, sid: str | None, fh: Any) -> str:
+        """Why a summary's identity differs: edited input files, or another sweep."""
+        try:
+            old = json.loads(_attr_text(fh.attrs.get("input_files")) or "{}")
+        except ValueError:
+            old = {}
+        new = self.sweep.input_files
+        if isinstance(old, dict) and (old or new) and _sweep_hash(self.sweep, old) == sid:
+            changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+            return (f"inputs changed since {path} was written: {', '.join(changed)}; restore "
+                    "them, or run without --resume (--overwrite) to start the sweep again")
+        return (f"{path} holds a different sweep (other base scenario or cases); use another "
+                "--out, or --overwrite to replace it")
 
     def _columns(self) -> tuple[np.ndarray, list[tuple[str, list]], dict[str, np.ndarray]]:
         ids = np.flatnonzero(self.done)
@@ -1177,15 +1251,19 @@ class SummaryStore:
         return ids, varied, {k: v[ids] for k, v in self.metrics.items()}
 
     def write(self) -> None:
-        """Rewrite summary.h5 and summary.csv atomically with every finished case."""
+        """Rewrite summary.h5 and summary.csv atomically with every finished case
+        (``flexsim.outputs.atomic_write``: Ctrl-C during a write keeps the previous table)."""
         import h5py
 
         ids, varied, metrics = self._columns()
-        tmp = atomic_target(self.h5_path, ".tmp")
-        try:
+
+        def write_h5(tmp: Path) -> None:
             with h5py.File(tmp, "w") as fh:
                 fh.attrs["scenario"] = self.sweep.base_text
                 fh.attrs["sweep_id"] = self.sweep.sweep_id
+                if self.sweep.input_files:
+                    fh.attrs["input_files"] = json.dumps(self.sweep.input_files,
+                                                         sort_keys=True)
                 fh.attrs["varied"] = json.dumps(list(self.sweep.keys))
                 fh.attrs["mode"] = self.sweep.mode
                 fh.attrs["n_cases"] = len(self.sweep.cases)
@@ -1204,10 +1282,8 @@ class SummaryStore:
                 for k, v in metrics.items():
                     ds = g.create_dataset(k, data=v)
                     ds.attrs["units"] = metric_unit(k) or ""
-            os.replace(tmp, self.h5_path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+
+        atomic_write(self.h5_path, write_h5)
         buf = io.StringIO()
         w = csv.writer(buf)
         w.writerow(["case", *self.sweep.keys, *metrics])
@@ -1216,34 +1292,69 @@ class SummaryStore:
             for k, v in metrics.items():
                 row.append(bool(v[r]) if k in FLAGS else repr(float(v[r])))
             w.writerow(row)
-        csv_path = self.dir / "summary.csv"
-        tmp = atomic_target(csv_path, ".tmp")
-        try:
-            tmp.write_text(buf.getvalue(), encoding="utf-8")
-            os.replace(tmp, csv_path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+        atomic_write(self.dir / "summary.csv",
+                     lambda tmp: tmp.write_text(buf.getvalue(), encoding="utf-8"))
+
+
+def _attr_text(v: Any) -> str | None:
+    return v.decode() if isinstance(v, bytes) else (None if v is None else str(v))
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else exc.__class__.__name__
 
 
 def read_summary(path: str | Path) -> dict[str, np.ndarray]:
-    """summary.h5 -> columns: ``case``, every varied key, every metric."""
+    """summary.h5 -> columns: ``case``, every varied key, every metric.
+
+    A missing, unreadable or malformed file raises ``ScenarioError("SUMMARY", one line)``."""
     import h5py
 
     out: dict[str, np.ndarray] = {}
-    with h5py.File(path, "r") as fh:
-        g = fh["cases"]
-        out["case"] = g["case"][()]
-        for k in json.loads(fh.attrs["varied"]):
-            v = g[f"varied/{k}"][()]
-            out[k] = v.astype(str) if v.dtype.kind in "OS" else v
-        for k, ds in g.items():
-            if is_metric(k) and not isinstance(ds, h5py.Group):
-                out[k] = ds[()]
+    try:
+        with h5py.File(path, "r") as fh:
+            g = fh["cases"]
+            out["case"] = g["case"][()]
+            for k in json.loads(_attr_text(fh.attrs["varied"]) or "[]"):
+                v = g[f"varied/{k}"][()]
+                out[k] = v.astype(str) if v.dtype.kind in "OS" else v
+            for k, ds in g.items():
+                if is_metric(k) and not isinstance(ds, h5py.Group):
+                    out[k] = ds[()]
+    except (OSError, KeyError, ValueError, TypeError, AttributeError) as exc:
+        raise ScenarioError("SUMMARY", f"{path} is not a readable flexsim sweep summary: "
+                                       f"{_one_line(exc)}") from None
     return out
 
 
 # ------------------------------------------------------------------------------ runners ---
+
+def _worker_init(parent: int) -> None:
+    """Start-up of a pool worker: it exits when the sweep that started it is gone, also after
+    ``kill -9`` of the sweep (Linux: ``PR_SET_PDEATHSIG``; everywhere: a watchdog thread that
+    polls the parent pid), and leaves Ctrl-C to the sweep (which stops the pool)."""
+    import threading
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)
+        except (OSError, AttributeError):    # pragma: no cover - no prctl
+            pass
+    if os.getppid() != parent:               # the sweep died before this worker started
+        os._exit(1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="flexsim-parent-watch", daemon=True).start()
+
 
 def _batches_local(batches: list[Batch], workers: int) -> Iterator[BatchResult]:
     if workers <= 1 or len(batches) <= 1:
@@ -1257,27 +1368,47 @@ def _batches_local(batches: list[Batch], workers: int) -> Iterator[BatchResult]:
                                             "MKL_NUM_THREADS")}
     for k in saved:
         os.environ[k] = "1"
+    ex = None
+    futs: list = []
+    finished = False
     try:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-            futs = [ex.submit(run_batch_task, b) for b in batches]
-            try:
-                for fut in as_completed(futs):
-                    yield fut.result()
-            except BaseException:
-                for fu in futs:
-                    fu.cancel()
-                raise
+        ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                 initializer=_worker_init, initargs=(os.getpid(),))
+        futs = [ex.submit(run_batch_task, b) for b in batches]
+        for fut in as_completed(futs):
+            yield fut.result()
+        finished = True
     finally:
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+        if ex is not None:
+            if finished:
+                ex.shutdown(wait=True)
+            else:                            # error, Ctrl-C or closed early: stop the workers
+                for fu in futs:
+                    fu.cancel()
+                procs = list((getattr(ex, "_processes", None) or {}).values())
+                ex.shutdown(wait=False, cancel_futures=True)
+                for p in procs:
+                    try:
+                        p.terminate()
+                    except (OSError, AttributeError, ValueError):
+                        pass
+                for p in procs:
+                    try:
+                        p.join(5)
+                    except (OSError, AttributeError, ValueError, AssertionError):
+                        pass
 
 
 def _batches_dask(batches: list[Batch], address: str, workers: int) -> Iterator[BatchResult]:
+    """Connect to the scheduler (or start a LocalCluster) now, so that a bad address fails
+    before any work; the returned iterator yields the results as they finish."""
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster
     except ImportError:
         raise ScenarioError("--dask", "needs dask: pip install 'flexsim[dask]'") from None
     cluster = None
@@ -1289,9 +1420,20 @@ def _batches_dask(batches: list[Batch], address: str, workers: int) -> Iterator[
         else:
             try:
                 client = Client(address, timeout=15)
-            except (OSError, TimeoutError, ValueError) as exc:
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:
                 raise ScenarioError("--dask", f"cannot connect to scheduler {address!r}: "
-                                              f"{exc}") from None
+                                              f"{_one_line(exc)}") from None
+    except BaseException:
+        if cluster is not None:
+            cluster.close()
+        raise
+    return _dask_results(client, cluster, batches)
+
+
+def _dask_results(client: Any, cluster: Any, batches: list[Batch]) -> Iterator[BatchResult]:
+    from dask.distributed import as_completed
+
+    try:
         try:
             futs = [client.submit(run_batch_task, b, pure=False) for b in batches]
             for _, res in as_completed(futs, with_results=True):
@@ -1321,27 +1463,169 @@ class SweepReport:
     out_dir: Path
 
 
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C during ``run_sweep``: ``n_rows`` of ``n_cases`` cases of this sweep are in
+    ``summary`` (0: none finished, nothing of this sweep was written)."""
+
+    def __init__(self, summary: Path, n_rows: int, n_cases: int) -> None:
+        super().__init__(f"{n_rows} of {n_cases} cases in {summary}")
+        self.summary, self.n_rows, self.n_cases = summary, n_rows, n_cases
+
+
 def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
               dask: str | None = None, resume: bool = False, keep_histories: bool = False,
               batch_size: int | None = None, plots: bool = True,
               progress: Callable[[int, int], None] | None = None,
-              on_start: Callable[[int, int], None] | None = None) -> SweepReport:
+              on_start: Callable[[int, int], None] | None = None,
+              overwrite: bool = False) -> SweepReport:
     """Plan, run (locally, in processes or on Dask) and write a sweep; see the module doc.
 
     ``progress(n_new, case_steps)`` is called after each batch; ``on_start(n_total, n_done)``
-    once before the first batch runs.
+    once before the first batch runs.  The folder is locked while the sweep runs; one that
+    holds a summary.h5 is refused unless ``resume`` (continue it) or ``overwrite`` (replace
+    it, once the first new case finished); a folder this call created is removed again if it
+    fails before writing anything.  Ctrl-C raises ``SweepInterrupted`` (a KeyboardInterrupt)
+    saying how many cases summary.h5 holds.  Guarantees: ``flexsim.outputs``.
     """
     out = Path(out_dir)
+    workers = workers if workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise ScenarioError("--workers", f"must be >= 1, got {workers}")
+    if resume and overwrite:
+        raise ScenarioError("--overwrite", "give either --resume or --overwrite, not both")
+    _check_sweep_folder(sweep, out, keep_histories)
+    created = _make_folder(out)
+    ok = False
+    try:
+        with folder_lock(out):
+            try:
+                rep = _run_locked(sweep, out, workers, dask, resume, keep_histories, batch_size,
+                                  plots, progress, on_start, overwrite)
+            except KeyboardInterrupt as exc:
+                if isinstance(exc, SweepInterrupted):
+                    raise
+                raise SweepInterrupted(out / "summary.h5", _rows_on_disk(out, sweep),
+                                       len(sweep.cases)) from None
+        ok = True
+        return rep
+    finally:
+        if not ok and created is not None:
+            _remove_empty(out, created)
+
+
+def _check_sweep_folder(sweep: SweepDef, out: Path, keep_histories: bool) -> None:
+    """Refuse a sweep folder before anything is made: not a folder, under /proc, /sys, /dev,
+    unwritable, or tables that cannot be written (a link, a folder, an input of the sweep)."""
+    if os.path.lexists(out) and not os.path.isdir(out):
+        raise ScenarioError("--out", f"{out} exists and is not a folder")
+    check_target(out / "summary.h5")
+    inputs = [sweep.base_dir / f for f in sweep.input_files]
+    check_output(out / "summary.h5", inputs, (".h5",))
+    check_output(out / "summary.csv", inputs, (".csv",))
+    hist = out / "histories"
+    if keep_histories and os.path.lexists(hist) and (os.path.islink(hist)
+                                                      or not os.path.isdir(hist)):
+        raise ScenarioError("--out", f"{hist} exists and is not a folder")
+
+
+def _make_folder(out: Path) -> Path | None:
+    """Create ``out`` (and missing parents); the top-most folder created, or None."""
+    top = None
+    p = out
+    while not os.path.lexists(p):
+        top = p
+        if p.parent == p:
+            break
+        p = p.parent
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ScenarioError("--out", f"cannot create folder {out}: {exc.strerror}") from None
-    if not os.access(out, os.W_OK):
-        raise ScenarioError("--out", f"folder {out} is not writable")
-    workers = workers if workers is not None else (os.cpu_count() or 1)
-    if workers < 1:
-        raise ScenarioError("--workers", f"must be >= 1, got {workers}")
+    return top
+
+
+def _remove_empty(out: Path, top: Path) -> None:
+    """Remove ``out`` and its parents up to ``top`` (the folders a failed call created) where
+    they are empty."""
+    p = out
+    while True:
+        try:
+            os.rmdir(p)
+        except OSError:
+            return
+        if p == top or p.parent == p:
+            return
+        p = p.parent
+
+
+def _rows_on_disk(out: Path, sweep: SweepDef) -> int:
+    """Rows of this sweep in ``out/summary.h5`` (0: none, another sweep, unreadable)."""
+    import h5py
+
+    try:
+        with h5py.File(out / "summary.h5", "r") as fh:
+            if _attr_text(fh.attrs.get("sweep_id")) != sweep.sweep_id:
+                return 0
+            return int(fh["cases/case"].shape[0])
+    except (OSError, KeyError, ValueError, TypeError, AttributeError):
+        return 0
+
+
+def _describe_summary(path: Path) -> str:
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as fh:
+            n_done, n = int(fh.attrs["n_done"]), int(fh.attrs["n_cases"])
+    except (OSError, KeyError, ValueError, TypeError):
+        return "sweep (summary.h5, unreadable)"
+    state = "finished" if n_done >= n else "partial"
+    return f"{state} sweep ({n_done} of {n} cases in summary.h5)"
+
+
+def _clear_sweep_files(out: Path) -> None:
+    """--overwrite: remove what an earlier sweep wrote in ``out`` (its tables, histories and
+    plots, recognised by name) before the new sweep writes its own."""
+    import h5py
+
+    keys: list[str] = []
+    try:
+        with h5py.File(out / "summary.h5", "r") as fh:
+            keys = [str(k) for k in json.loads(_attr_text(fh.attrs.get("varied")) or "[]")]
+    except (OSError, ValueError, TypeError):
+        pass
+    doomed = [out / "summary.h5", out / "summary.csv"]
+    hist = out / "histories"
+    if os.path.isdir(hist) and not os.path.islink(hist):
+        doomed += [p for p in hist.glob("case_*.h5") if re.fullmatch(r"case_\d+\.h5", p.name)]
+    for p in out.glob("heatmap_*.png"):
+        if is_metric(p.name[len("heatmap_"):-len(".png")]):
+            doomed.append(p)
+    for k in keys:
+        tail = f"_vs_{k}.png".replace("/", "_")
+        for p in out.glob("*.png"):
+            if p.name.endswith(tail) and is_metric(p.name[:-len(tail)]):
+                doomed.append(p)
+    for p in doomed:
+        try:
+            if os.path.islink(p) or os.path.isfile(p):
+                os.unlink(p)
+        except OSError:
+            pass
+    try:
+        os.rmdir(hist)
+    except OSError:
+        pass
+
+
+def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resume: bool,
+                keep_histories: bool, batch_size: int | None, plots: bool,
+                progress: Callable[[int, int], None] | None,
+                on_start: Callable[[int, int], None] | None, overwrite: bool) -> SweepReport:
     store = SummaryStore(sweep, out)
+    if os.path.lexists(store.h5_path) and not (resume or overwrite):
+        raise ScenarioError("--out", f"{out} holds a {_describe_summary(store.h5_path)}; use "
+                                     "--resume to continue or --overwrite to replace it")
     if resume:
         store.load()
     t0 = time.perf_counter()
@@ -1353,18 +1637,26 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
         bs = min(bs, HISTORY_BATCH)
     batches = make_batches(cases, bs, keep_histories)
     t_plan = time.perf_counter() - t0
+    it = _batches_dask(batches, dask, workers) if dask else _batches_local(batches, workers)
     if on_start:
         on_start(len(sweep.cases), int(store.done.sum()))
     hist_dir = out / "histories"
-    if keep_histories:
-        hist_dir.mkdir(exist_ok=True)
     t1 = time.perf_counter()
     steps = 0
     integ = 0.0
-    last_write = 0.0
-    it = _batches_dask(batches, dask, workers) if dask else _batches_local(batches, workers)
+    last_write = -math.inf
+    cleared = not overwrite
+
+    def final_write() -> int:
+        if store.done.any():
+            store.write()
+        return int(store.done.sum())
+
     try:
         for res in it:
+            if not cleared:                  # --overwrite: the old sweep goes now
+                _clear_sweep_files(out)
+                cleared = True
             store.add(res)
             steps += res.case_steps
             integ += res.seconds
@@ -1379,8 +1671,21 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
                 last_write = now
             if progress:
                 progress(len(res.case_ids), res.case_steps)
-    finally:
-        store.write()
+    except KeyboardInterrupt:
+        it.close()
+        try:
+            n_rows = final_write()
+        except KeyboardInterrupt:            # a second Ctrl-C: the last periodic table stays
+            n_rows = _rows_on_disk(out, sweep)
+        raise SweepInterrupted(store.h5_path, n_rows, len(sweep.cases)) from None
+    except BaseException:
+        it.close()
+        try:
+            final_write()
+        except Exception:                    # the first error is the one to report
+            pass
+        raise
+    final_write()
     t_run = time.perf_counter() - t1
     plot_paths = plot_sweep(out, sweep, store) if plots else []
     done = store.done
@@ -1420,62 +1725,10 @@ def _first_period(sweep: SweepDef) -> float | None:
 
 
 def plot_sweep(out_dir: Path, sweep: SweepDef, store: SummaryStore) -> list[Path]:
-    """Metric against one varied key (lines), or a heatmap for a two-key grid; PNG paths."""
-    from flexsim.plots import plt, save_figure
+    """Metric against one varied key (lines, or bars for a categorical key), or a heatmap for a
+    two-key grid (``flexsim.plots.sweep_figures``: units on the axes, diverged and small-motion
+    cases marked, T₁ on a maneuver-time axis); PNG paths."""
+    from flexsim.plots import save_figure, sweep_figures
 
-    ids = np.flatnonzero(store.done)
-    if not len(ids):
-        return []
-    keys = sweep.keys
-    labels = [sweep.labels(i) for i in ids]
-    cols = [[lab[j] for lab in labels] for j in range(len(keys))]
-    numeric = [all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in c)
-               for c in cols]
-    T1 = _first_period(sweep) if "input.maneuver_time" in keys else None
-    paths = []
-    for metric in sweep.metrics:
-        if metric not in store.metrics:
-            continue                    # a chain column of a study without that coordinate
-        y = store.metrics[metric][ids].astype(float)
-        unit = metric_unit(metric)
-        if len(keys) == 2 and sweep.mode == "grid" and all(numeric):
-            xs = np.array(sorted(set(cols[0])), float)
-            ys = np.array(sorted(set(cols[1])), float)
-            Z = np.full((len(ys), len(xs)), np.nan)
-            xi = np.searchsorted(xs, np.array(cols[0], float))
-            yi = np.searchsorted(ys, np.array(cols[1], float))
-            Z[yi, xi] = y
-            fig, ax = plt.subplots(figsize=(6.4, 4.8))
-            im = ax.pcolormesh(xs, ys, Z, shading="nearest", cmap="viridis")
-            fig.colorbar(im, ax=ax, label=f"{metric} [{unit}]")
-            ax.set_xlabel(keys[0])
-            ax.set_ylabel(keys[1])
-            if T1 is not None and keys[0] == "input.maneuver_time":
-                ax.axvline(T1, color="w", ls="--", lw=1, label=f"T₁ = 2π/ω₁ = {T1:.3f} s")
-                ax.legend(loc="upper right", fontsize=8)
-            name = f"heatmap_{metric}.png"
-        else:
-            fig, ax = plt.subplots(figsize=(6.4, 4.0))
-            x = cols[0]
-            if numeric[0]:
-                xv = np.array(x, float)
-                order = np.argsort(xv, kind="stable")
-                style = "o" if sweep.mode == "random" or len(keys) > 1 else "o-"
-                ax.plot(xv[order], y[order], style, ms=3, lw=1)
-            else:
-                cats = list(dict.fromkeys(str(v) for v in x))
-                pos = [cats.index(str(v)) for v in x]
-                ax.plot(pos, y, "o", ms=6)
-                ax.set_xticks(range(len(cats)), cats)
-            if T1 is not None and keys[0] == "input.maneuver_time":
-                ax.axvline(T1, color="C3", ls="--", lw=1,
-                           label=f"first natural period T₁ = 2π/ω₁ = {T1:.3f} s")
-                ax.legend(fontsize=8)
-            ax.set_xlabel(keys[0])
-            ax.set_ylabel(f"{metric} [{unit}]")
-            ax.grid(alpha=0.3)
-            name = f"{metric}_vs_{keys[0]}.png"
-        ax.set_title(f"{sweep.name}: {metric}", fontsize=10)
-        fig.tight_layout()
-        paths.append(save_figure(fig, out_dir / name.replace("/", "_")))
-    return paths
+    T1 = _first_period(sweep) if "input.maneuver_time" in sweep.keys else None
+    return [save_figure(fig, out_dir / name) for name, fig in sweep_figures(sweep, store, T1)]

@@ -1,0 +1,113 @@
+"""One interface over every physics engine: the ``Plant`` protocol (DESIGN.md, "Data flow").
+
+A plant is the physics of one arm, built once and never mutated (Pinocchio's Model; per-run
+state lives in the driver).  What a driver needs of it:
+
+``engine``        ``"modal-chain"`` (substructure synthesis, ``flexsim.model.chain``) or
+                  ``"exact"`` (geometrically exact links, ``flexsim.model.exact``)
+``coordinates``   the actuated coordinates, ψ first with a base rotation: ``psi``,
+                  ``theta1``, ``theta2``, ... (one joint torque each)
+``n_state``       rows of the batch-last state x (n_state, B); the last row is the work
+                  W = ∫ Tᵀ q̇ dt of the joint torques on the joint rates (Eq. 57 generalised)
+``dynamics(torque)``  the right-hand side f(t, x, t_mid) -> ẋ for ``flexsim.rk4.integrate``,
+                  the joint torques ``torque(t, t_mid) -> (B, p)`` [N m] evaluated inside
+                  each stage (``t_mid`` keeps piecewise inputs fourth order)
+``outputs(X)``    recorded states X (R, n_state) -> the log datasets with the same meaning for
+                  every engine: ``theta``/``theta_dot`` (R, p) frame angles, ``q``/``q_dot``
+                  encoders, ``tip_deflection``/``tip_deflection_out`` (R, l), ``tip_position``
+                  (R, 3), ``energy/kinetic``, ``energy/potential``, ... [SI]; ``units`` gives
+                  their units
+``omega_max``     the highest elastic frequency [rad/s] at the initial configuration, for the
+                  RK4 stability check dt·ω_max ≤ 2√2
+
+The single link of Eqs. 54-55 keeps its closed-form batch kernel (``flexsim.model.single_link``,
+the fast path and the oracle: the modal chain reproduces it to 1e-11, tested).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from flexsim.model.chain import ChainModel, energy, outputs, rhs
+
+RHS = Callable[[float, np.ndarray, float], np.ndarray]
+Torque = Callable[[float, float], np.ndarray]
+
+
+class Plant(Protocol):
+    """What every physics engine provides (module docstring)."""
+
+    engine: str
+
+    @property
+    def coordinates(self) -> tuple[str, ...]: ...
+
+    @property
+    def n_state(self) -> int: ...
+
+    def dynamics(self, torque: Torque) -> RHS: ...
+
+    def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]: ...
+
+    def units(self) -> dict[str, str]: ...
+
+
+COMMON_UNITS = {"theta": "rad", "q": "rad", "theta_dot": "rad/s", "q_dot": "rad/s",
+                "tip_deflection": "m", "tip_deflection_out": "m", "tip_position": "m",
+                "modal": "sqrt(kg) m", "modal_dot": "sqrt(kg) m/s"}
+
+
+@dataclass(frozen=True)
+class ChainPlant:
+    """The modal chain (``flexsim.model.chain``) as a ``Plant``: y = [ψ?, θ, q], x = [y, ẏ, W]."""
+
+    model: ChainModel
+    engine: str = "modal-chain"
+
+    @property
+    def coordinates(self) -> tuple[str, ...]:
+        m = self.model
+        return (("psi",) if m.base_rotation else ()) + tuple(
+            f"theta{j + 1}" for j in range(len(m.links)))
+
+    @property
+    def n_state(self) -> int:
+        return 2 * self.model.n + 1
+
+    def dynamics(self, torque: Torque) -> RHS:
+        return rhs(self.model, torque)
+
+    def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
+        """Datasets of recorded states X (R, 2n+1): ``flexsim.model.chain.outputs`` (encoders of
+        Eq. 27, tip deflections, end point) and ``energy``, plus the modal coordinates."""
+        model = self.model
+        n = model.n
+        y, yd = X[:, :n], X[:, n:2 * n]
+        rig = np.concatenate([model.theta_index] if not model.base_rotation
+                             else [[0], model.theta_index])
+        out = outputs(model, y)
+        outd = outputs(model, yd)  # encoder readings are linear in y: the same map gives rates
+        E = energy(model, y, yd)
+        qi = (np.concatenate([L.q_index for L in model.links]) if model.links
+              else np.zeros(0, int))
+        data = {
+            "theta": y[:, rig], "theta_dot": yd[:, rig],
+            "q": out["q"], "q_dot": outd["q"],
+            "modal": y[:, qi], "modal_dot": yd[:, qi],
+            "tip_deflection": out["tip_deflection"],
+            "tip_deflection_out": out["tip_deflection_out"],
+            "tip_position": out["tip_position"],
+            "energy/work": X[:, 2 * n],
+            "energy/potential": E["potential"] + E["gravity"],
+            "energy/potential_elastic": E["potential"],
+            "energy/potential_gravity": E["gravity"],
+        }
+        data.update({f"energy/{k}": v for k, v in E.items() if k.startswith("kinetic")})
+        return data
+
+    def units(self) -> dict[str, str]:
+        return COMMON_UNITS
