@@ -11,6 +11,7 @@ import json
 import os
 import re
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated
 
@@ -22,8 +23,9 @@ from flexsim.errors import ScenarioError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Simulate robots with flexible arms (Baruh & Tadikonda).")
-err = Console(stderr=True, highlight=False)
-out = Console(highlight=False)
+# messages are plain text: no markup, no :emoji: codes, no wrapping (paths stay whole)
+err = Console(stderr=True, highlight=False, emoji=False, markup=False, soft_wrap=True)
+out = Console(highlight=False, emoji=False, markup=False, soft_wrap=True)
 
 EXIT_INVALID, EXIT_DIVERGED, EXIT_FAILED = 2, 3, 1
 
@@ -58,16 +60,16 @@ def _safe_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "run"
 
 
-def _check_writable(path: Path) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ScenarioError("--out", f"cannot create folder {path.parent}: "
-                                     f"{exc.strerror}") from None
-    if path.is_dir():
-        raise ScenarioError("--out", f"{path} is a folder; give a file name ending in .h5")
-    if not os.access(path.parent, os.W_OK):
-        raise ScenarioError("--out", f"folder {path.parent} is not writable")
+def _check_writable(path: Path, inputs: Sequence[Path] = (),
+                    suffixes: Sequence[str] | None = None) -> None:
+    """Refuse an output target before any work (``flexsim.outputs.check_output``): not a
+    regular writable file or new, one of ``inputs`` (the scenario file and the tables it reads:
+    ``flexsim.outputs.scenario_inputs``), a suffix not in ``suffixes`` (default: any file kind
+    flexsim writes; ``flexsim run`` passes ``(".h5",)``), under /proc, /sys, /dev, a name
+    too long.  Creates nothing; raises ``ScenarioError("--out", ...)``."""
+    from flexsim.outputs import OUTPUT_SUFFIXES, check_output
+
+    check_output(path, inputs, OUTPUT_SUFFIXES if suffixes is None else suffixes)
 
 
 @app.command()
@@ -249,6 +251,10 @@ def sweep_cmd(
                        "LocalCluster")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="run only the cases missing from "
                                                           "OUT/summary.h5")] = False,
+    overwrite: Annotated[bool, typer.Option(
+        "--overwrite", help="replace the sweep in OUT (its summary, histories and plots; "
+                            "without --resume or --overwrite an OUT holding a summary.h5 is "
+                            "refused)")] = False,
     keep_histories: Annotated[bool, typer.Option(
         "--keep-histories", help="also write every case's log to OUT/histories/")] = False,
     batch_size: Annotated[int | None, typer.Option(
@@ -287,11 +293,15 @@ def sweep_cmd(
 
         try:
             rep = run_sweep(sw, target, workers, dask, resume, keep_histories, batch_size,
-                            not no_plots, progress, on_start)
-        except KeyboardInterrupt:
+                            not no_plots, progress, on_start, overwrite=overwrite)
+        except KeyboardInterrupt as exc:
             bar.stop()
-            err.print(f"interrupted: finished cases are in {target}/summary.h5; "
-                      "run again with --resume to complete the sweep", markup=False)
+            n_rows = getattr(exc, "n_rows", 0)
+            if n_rows:
+                err.print(f"interrupted: {n_rows} of {exc.n_cases} cases are in "
+                          f"{exc.summary}; run again with --resume to complete the sweep")
+            else:
+                err.print(f"interrupted: no case finished; nothing written to {target}")
             raise typer.Exit(130) from None
         finally:
             bar.stop()
@@ -412,6 +422,66 @@ def converge_cmd(
             cells = [f"{rep.metrics[k][i]:.6g}" if k in rep.metrics else "-" for k in rep.shown]
             t.add_row(str(n), *cells, f"diverged: {rep.diverged[i]}" if rep.diverged[i] else "")
         out.print(t)
+
+    _guard(body)
+
+
+@app.command("verify")
+def verify_cmd(
+    scenario: Annotated[Path, typer.Argument(help="scenario YAML file", show_default=False)],
+    tolerance: Annotated[float, typer.Option(
+        "--tolerance", help="largest scaled deviation accepted (0.05 = 5 %; the scales are "
+                            "listed in the table)")] = 0.05,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", help="override a scenario key, KEY=VALUE; repeatable")] = None,
+    out_dir: Annotated[Path | None, typer.Option(
+        "--out", help="folder for both logs and the overlay plot "
+                      "[default: results/verify-<scenario name>]")] = None,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="write the logs only")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="print the result as JSON")] = False,
+) -> None:
+    """Run the scenario on the modal engine and on the exact engine and compare them.
+
+    Prints the deviations (max and final: frame angles, encoders, tip position, tip
+    deflections, work, residual elastic energy) and each divided by its scale.  Exit status 0
+    when every scaled deviation is within --tolerance, 4 when not, 3 if the exact run
+    diverged, 2 for invalid input."""
+
+    def body() -> None:
+        from flexsim.log import write_log
+        from flexsim.verify import EXIT_OUT_OF_TOLERANCE, plot_verify, verify
+
+        v = verify(scenario, set_ or [], tolerance)
+        folder = out_dir or Path("results") / f"verify-{_safe_name(v.name)}"
+        paths = [folder / "modal.h5", folder / "exact.h5"]
+        for p in paths:
+            _check_writable(p)
+        write_log(v.modal, paths[0])
+        write_log(v.exact, paths[1])
+        plots = [] if no_plots or v.exact_diverged else plot_verify(v, folder / _safe_name(v.name))
+        if as_json:
+            print(json.dumps({**v.as_json(), "logs": [str(p) for p in paths],
+                              "plots": [str(p) for p in plots]}))
+        else:
+            t = Table(title=f"flexsim verify: {v.name} (modal engine against the exact engine)")
+            for col in ("quantity", "max |Δ|", "final |Δ|", "unit", "scale", "max/scale"):
+                t.add_column(col, justify="left" if col == "quantity" else "right")
+            for d in v.deviations:
+                t.add_row(d.quantity, f"{d.max:.4g}", f"{d.final:.4g}", d.unit,
+                          f"{d.scale:.4g}", f"{d.relative:.3g}")
+            out.print(t)
+            for n in v.notes:
+                out.print(f"note: {n}", markup=False)
+            verdict = "within" if v.within_tolerance else "NOT within"
+            out.print(f"modal engine {verdict} tolerance {tolerance:g}; logs: "
+                      f"{', '.join(str(p) for p in paths)}"
+                      + (f"; plot: {', '.join(str(p) for p in plots)}" if plots else ""),
+                      markup=False)
+        if v.exact_diverged is not None:
+            err.print(f"error: diverged: exact engine: {v.exact_diverged}", markup=False)
+            raise typer.Exit(EXIT_DIVERGED)
+        if not v.within_tolerance:
+            raise typer.Exit(EXIT_OUT_OF_TOLERANCE)
 
     _guard(body)
 

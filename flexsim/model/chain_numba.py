@@ -335,8 +335,7 @@ if HAVE_NUMBA:  # pragma: no branch
                 sacc -= M[k, i] * out[k]
             out[i] = sacc / M[i, i]
 
-    @njit(cache=True, parallel=True)
-    def _batch_accel(Y, YD, F, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, A, KC, coef, Ns, q0s, offs,
+    def _batch_accel_py(Y, YD, F, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, A, KC, coef, Ns, q0s, offs,
                      w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi,
                      g, q_lo, nq, pay, Jp, Nmax, YDD):
         n = Y.shape[1]
@@ -352,6 +351,16 @@ if HAVE_NUMBA:  # pragma: no branch
                 rr[i] = F[b, i] - G[i]
             _cholesky_solve(M, rr, YDD[b])
 
+    # the same loop twice: threads over cases for batches, none for a single run (a thread
+    # pool per evaluation costs more than the case and stalls when another process holds a
+    # core; prange is range in a serial compile)
+    _batch_accel = njit(cache=True, parallel=True)(_batch_accel_py)
+    _batch_accel_serial = njit(cache=True)(_batch_accel_py)
+
+
+#: batches smaller than this run the serial kernel (threads only where a batch amortises them)
+PARALLEL_MIN_CASES = 32
+
 
 def _args(k: dict) -> tuple:
     return (k["V0"], *k["DV"], k["A"], k["KC"], k["coef"], k["Ns"], k["q0"], k["offs"], *k["W"],
@@ -364,7 +373,8 @@ def accelerations_numba(packed: dict, y: np.ndarray, yd: np.ndarray, F: np.ndarr
     """ÿ = M⁻¹ (F − G) for batch-first y, yd, F (B, n); NaN rows where M is not positive
     definite (the truncated model outside its range: caught as divergence)."""
     out = np.empty_like(y)
-    _batch_accel(np.ascontiguousarray(y), np.ascontiguousarray(yd), np.ascontiguousarray(F),
+    kernel = _batch_accel if y.shape[0] >= PARALLEL_MIN_CASES else _batch_accel_serial
+    kernel(np.ascontiguousarray(y), np.ascontiguousarray(yd), np.ascontiguousarray(F),
                  *_args(packed), out)
     return out
 
