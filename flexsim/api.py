@@ -40,7 +40,8 @@ __all__ = ["DivergenceError", "ScenarioError", "build_model", "load_scenario", "
            "simulate", "sweep"]
 
 
-def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+def load_scenario(path: str | Path, overrides: Sequence[str] = (),
+                  allow_outside: bool = False) -> Scenario:
     """Read and validate a scenario file, with ``KEY=VALUE`` overrides as ``--set`` takes them.
 
     Example::
@@ -48,9 +49,10 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
         sc = flexsim.load_scenario("scenarios/seed_open_loop.yaml", ["links.0.EI=800"])
         sc.spec.links[0].EI  # 800.0
 
-    Raises ``ScenarioError`` naming the key for any invalid input.
+    Tables (``input.file``, ...) are read only from under the scenario's folder unless
+    ``allow_outside``.  Raises ``ScenarioError`` naming the key for any invalid input.
     """
-    return _load_scenario(path, list(overrides))
+    return _load_scenario(path, list(overrides), allow_outside)
 
 
 def _as_scenario(scenario: Scenario | str | Path, overrides: Sequence[str]) -> Scenario:
@@ -111,7 +113,8 @@ def run(scenario: Scenario | str | Path, overrides: Sequence[str] = ()) -> Any:
 def sweep(path: str | Path, out_dir: str | Path, vary: Sequence[str] = (),
           overrides: Sequence[str] = (), *, zip_: bool = False, random: int | None = None,
           seed: int | None = None, workers: int | None = None, resume: bool = False,
-          keep_histories: bool = False, plots: bool = False, **kwargs: Any):
+          keep_histories: bool = False, plots: bool = False, allow_outside: bool = False,
+          **kwargs: Any):
     """Parameter study (``flexsim sweep``): ``flexsim.sweep.load_sweep`` + ``run_sweep``.
 
     ``vary`` items are ``KEY=SPEC`` (``start:stop:count``, ``log:start:stop:count``, ``a,b,c``);
@@ -128,7 +131,7 @@ def sweep(path: str | Path, out_dir: str | Path, vary: Sequence[str] = (),
     """
     from flexsim.sweep import load_sweep, run_sweep
 
-    sw = load_sweep(path, list(vary), list(overrides), zip_, random, seed)
+    sw = load_sweep(path, list(vary), list(overrides), zip_, random, seed, allow_outside)
     return run_sweep(sw, out_dir, workers, resume=resume, keep_histories=keep_histories,
                      plots=plots, **kwargs)
 

@@ -18,13 +18,14 @@ from flexsim.controllers.profiles import (
     TableProfile,
     design_amplitude,
     read_torque_table,
+    torque_table_warning,
 )
 from flexsim.errors import ScenarioError
 from flexsim.model.beam import BeamModes, beam_modes
 from flexsim.model.integrals import ModalIntegrals, modal_integrals
 from flexsim.model.single_link import SingleLinkModel, single_link_model
 from flexsim.rk4 import RK4_IMAG_LIMIT
-from flexsim.scenario import Scenario, steps_for
+from flexsim.scenario import Scenario, one_input, steps_for
 
 
 @dataclass(frozen=True)
@@ -75,7 +76,7 @@ def linear_frequencies(integrals: ModalIntegrals) -> np.ndarray:
 def build_input(scenario: Scenario, I1: float) -> tuple[Profile | TableProfile | NoInput,
                                                         float | None, float | None]:
     """The torque profile, θ_f and T of a scenario's ``input`` (None where they do not apply)."""
-    inp = scenario.spec.input
+    inp = one_input(scenario.spec)
     if inp is None or getattr(inp, "prescribe", None) is not None:  # kinematic: no torque input
         return NoInput(), None, None  # (flexsim.prescribed drives the joint, issue #6)
     if inp.profile == "table":
@@ -121,6 +122,9 @@ def build(scenario: Scenario):
         warnings.append("gravity: the single link moves in a horizontal plane; gravity is "
                         "normal to it and does not enter the equations")
     torque, theta_f, T = build_input(scenario, integrals.I_origin)
+    if isinstance(torque, TableProfile):
+        w = torque_table_warning(torque.time, torque.torque, "input.file")
+        warnings += [w] if w else []
     if isinstance(torque, Profile) and not np.all(np.isfinite(torque.A)):
         raise ScenarioError("input", "the designed torque amplitude is not finite; check the "
                                      "magnitudes of the link data and theta_final")

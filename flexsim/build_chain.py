@@ -25,6 +25,7 @@ from flexsim.controllers.profiles import (
     TableProfile,
     design_amplitude,
     read_torque_table,
+    torque_table_warning,
 )
 from flexsim.errors import ScenarioError
 from flexsim.model.beam import BeamModes, beam_modes
@@ -162,9 +163,13 @@ def build_chain(scenario: Scenario) -> ChainSystem:
                         "(plane: vertical or base_rotation: true to include it)")
     M0 = mass_matrix(model, x0[:, :model.n])[0]
     if not np.all(np.isfinite(M0)) or np.linalg.eigvalsh(M0)[0] <= 0.0:
-        raise ScenarioError("initial.modal", "the initial deformation is outside the range of "
-                                             "the small-motions model: the mass matrix is not "
-                                             "positive definite there")
+        if spec.initial.modal is not None and np.any(np.asarray(spec.initial.modal) != 0.0):
+            raise ScenarioError("initial.modal", "the initial deformation is outside the range "
+                                                 "of the small-motions model: the mass matrix "
+                                                 "is not positive definite there")
+        raise ScenarioError("links", "the link and payload data give a mass matrix that is not "
+                                     "finite and positive definite; check the magnitudes of "
+                                     "length, mass_per_length, EI and payload")
     if model.n_modes:
         w = chain_frequencies(model, x0[:, :model.n])
         if dt * w[-1] > RK4_IMAG_LIMIT:
@@ -212,6 +217,8 @@ def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
         if inp.profile == "table":
             t, tau = read_torque_table(scenario.base_dir / inp.file, f"{key}.file")
             profiles.append(TableProfile(t, tau))
+            w = torque_table_warning(t, tau, f"{key}.file")
+            warnings += [w] if w else []
             theta_f.append(None)
             T = float(t[-1])
         else:

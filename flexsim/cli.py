@@ -22,12 +22,25 @@ from rich.table import Table
 from flexsim.errors import ScenarioError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  rich_markup_mode=None,
                   help="Simulate robots with flexible arms (Baruh & Tadikonda).")
 # messages are plain text: no markup, no :emoji: codes, no wrapping (paths stay whole)
 err = Console(stderr=True, highlight=False, emoji=False, markup=False, soft_wrap=True)
 out = Console(highlight=False, emoji=False, markup=False, soft_wrap=True)
 
 EXIT_INVALID, EXIT_DIVERGED, EXIT_FAILED = 2, 3, 1
+
+#: shared option: tables (torque, reference, angle) outside the scenario's folder
+ScenarioArg = Annotated[Path, typer.Argument(help="scenario YAML file", show_default=False,
+                                            metavar="SCENARIO")]
+LogArg = Annotated[Path, typer.Argument(help="HDF5 run log", show_default=False,
+                                        metavar="LOG.h5")]
+SetOpt = Annotated[list[str] | None, typer.Option(
+    "--set", metavar="KEY=VALUE", help="override a scenario key, KEY=VALUE (dotted path, list "
+                                       "items by index: links.0.EI=800); repeatable")]
+AllowOutside = Annotated[bool, typer.Option(
+    "--allow-outside", help="read table files (input.file, reference.file) also from outside "
+                            "the scenario file's folder")]
 
 
 def _guard(fn):
@@ -74,14 +87,13 @@ def _check_writable(path: Path, inputs: Sequence[Path] = (),
 
 @app.command()
 def run(
-    scenario: Annotated[Path, typer.Argument(help="scenario YAML file", show_default=False)],
+    scenario: ScenarioArg,
     out_file: Annotated[Path | None, typer.Option(
         "--out", help="HDF5 log to write [default: results/<scenario name>.h5]")] = None,
-    set_: Annotated[list[str] | None, typer.Option(
-        "--set", help="override a scenario key, KEY=VALUE (dotted path, list items by index: "
-                      "links.0.EI=800); repeatable")] = None,
+    set_: SetOpt = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="write the log only")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+    allow_outside: AllowOutside = False,
 ) -> None:
     """Simulate a scenario: HDF5 log, PNG plots beside it, and a summary table.
 
@@ -93,13 +105,14 @@ def run(
 
     def body() -> None:
         from flexsim.log import write_log
+        from flexsim.outputs import scenario_inputs
         from flexsim.scenario import load_scenario
         from flexsim.system import build_system, run_system
 
-        sc = load_scenario(scenario, set_ or [])
+        sc = load_scenario(scenario, set_ or [], allow_outside)
         built = build_system(sc)
         path = out_file or Path("results") / f"{_safe_name(sc.name)}.h5"
-        _check_writable(path)
+        _check_writable(path, scenario_inputs(sc, scenario), suffixes=(".h5",))
         for w in built.warnings:
             err.print(f"warning: {w}", markup=False)
         res = run_system(built)
@@ -230,10 +243,11 @@ def table1_cmd(
 @app.command("sweep")
 def sweep_cmd(
     scenario: Annotated[Path, typer.Argument(help="scenario YAML file (may hold a sweep: "
-                                                  "section)", show_default=False)],
+                                                  "section)", show_default=False,
+                                             metavar="SCENARIO")],
     vary: Annotated[list[str] | None, typer.Option(
-        "--vary", help="KEY=SPEC: start:stop:count, log:start:stop:count or a,b,c; "
-                       "repeatable")] = None,
+        "--vary", metavar="KEY=SPEC", help="KEY=SPEC: start:stop:count, "
+                                           "log:start:stop:count or a,b,c; repeatable")] = None,
     zip_: Annotated[bool, typer.Option("--zip", help="pair the value lists instead of the "
                                                      "full grid")] = False,
     random: Annotated[int | None, typer.Option(
@@ -241,7 +255,8 @@ def sweep_cmd(
     seed: Annotated[int | None, typer.Option("--seed", help="seed for --random "
                                                                "[default: 0]")] = None,
     set_: Annotated[list[str] | None, typer.Option(
-        "--set", help="fixed override KEY=VALUE for every case; repeatable")] = None,
+        "--set", metavar="KEY=VALUE", help="fixed override KEY=VALUE for every case; "
+                                           "repeatable")] = None,
     out_dir: Annotated[Path | None, typer.Option(
         "--out", help="output folder [default: results/sweep-<scenario name>]")] = None,
     workers: Annotated[int | None, typer.Option(
@@ -261,6 +276,7 @@ def sweep_cmd(
         "--batch-size", help="cases per vectorised batch [default: 2500]")] = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="write the tables only")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the report as JSON")] = False,
+    allow_outside: AllowOutside = False,
 ) -> None:
     """Parameter study: vary scenario keys over a grid, a zip or a random sample."""
 
@@ -273,7 +289,7 @@ def sweep_cmd(
             raise ScenarioError("--batch-size", f"must be >= 1, got {batch_size}")
         if dask is not None and not dask.strip():
             raise ScenarioError("--dask", "give a scheduler address or 'local'")
-        sw = load_sweep(scenario, vary or [], set_ or [], zip_, random, seed)
+        sw = load_sweep(scenario, vary or [], set_ or [], zip_, random, seed, allow_outside)
         target = out_dir or Path("results") / f"sweep-{_safe_name(sw.name)}"
         bar = rp.Progress(rp.TextColumn("sweep"), rp.BarColumn(), rp.MofNCompleteColumn(),
                           rp.TextColumn("{task.fields[rate]:>8} cases/s"),
@@ -330,23 +346,25 @@ def sweep_cmd(
 
 @app.command("modes")
 def modes_cmd(
-    scenario: Annotated[Path, typer.Argument(help="scenario YAML file", show_default=False)],
+    scenario: ScenarioArg,
     speed: Annotated[str | None, typer.Option(
         "--speed", help="START:STOP:COUNT or a,b,c [rad/s] [default: 0 to the spin-up's "
-                        "omega_s, or to 3 ω_1, 11 values]")] = None,
+                        "omega_s, or to 3 ω_1, 51 values]")] = None,
     joint: Annotated[str | None, typer.Option(
         "--joint", help="locked (prescribed motion) | free (no torque) [default: locked when "
                         "the input is prescribed, else free]")] = None,
     n_modes: Annotated[int | None, typer.Option(
         "--modes", help="modes per direction [default: the link's]")] = None,
-    set_: Annotated[list[str] | None, typer.Option(
-        "--set", help="override a scenario key, KEY=VALUE; repeatable")] = None,
+    set_: SetOpt = None,
     out_stem: Annotated[Path | None, typer.Option(
         "--out", help="plot stem [default: results/modes-<scenario name>]")] = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="print only")] = False,
     as_json: Annotated[bool, typer.Option(
         "--json", help='print {"speed": [...], "in_plane": [[...], ...], '
                        '"out_of_plane": [[...], ...]} [rad/s]')] = False,
+    allow_outside: AllowOutside = False,
+    hz: Annotated[bool, typer.Option("--hz", help="plot frequencies in Hz (the table stays "
+                                                  "in rad/s)")] = False,
 ) -> None:
     """Frequencies linearised about steady rotation against speed, and the Campbell plot.
 
@@ -358,7 +376,7 @@ def modes_cmd(
         from flexsim.modes import campbell, parse_speeds, plot_campbell
         from flexsim.scenario import MAX_MODES, load_scenario
 
-        sc = load_scenario(scenario, set_ or [])
+        sc = load_scenario(scenario, set_ or [], allow_outside)
         if n_modes is not None and not 1 <= n_modes <= MAX_MODES:
             raise ScenarioError("--modes", f"must be between 1 and {MAX_MODES}, got {n_modes}")
         speeds = parse_speeds(speed) if speed is not None else None
@@ -367,7 +385,7 @@ def modes_cmd(
         if not no_plots:
             stem = out_stem or Path("results") / f"modes-{_safe_name(sc.name)}"
             _check_writable(Path(f"{stem}_campbell.png"))
-            plots = plot_campbell(c, stem)
+            plots = plot_campbell(c, stem, hz)
         if as_json:
             print(json.dumps(c.as_json()))
             return
@@ -396,20 +414,20 @@ def modes_cmd(
 
 @app.command("converge")
 def converge_cmd(
-    scenario: Annotated[Path, typer.Argument(help="scenario YAML file", show_default=False)],
+    scenario: ScenarioArg,
     modes: Annotated[str, typer.Option("--modes", help="mode counts: START:STOP, a,b,c")] = "1:6",
     metric: Annotated[list[str] | None, typer.Option(
         "--metric", help="summary/monitor key to tabulate; repeatable")] = None,
-    set_: Annotated[list[str] | None, typer.Option(
-        "--set", help="override a scenario key, KEY=VALUE; repeatable")] = None,
+    set_: SetOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="print every metric as JSON")] = False,
+    allow_outside: AllowOutside = False,
 ) -> None:
     """Mode-count convergence: the run's metrics against the number of elastic modes."""
 
     def body() -> None:
         from flexsim.converge import convergence, parse_modes
 
-        rep = convergence(scenario, parse_modes(modes), set_ or [], metric)
+        rep = convergence(scenario, parse_modes(modes), set_ or [], metric, allow_outside)
         if as_json:
             print(json.dumps(rep.as_json()))
             return
@@ -428,17 +446,17 @@ def converge_cmd(
 
 @app.command("verify")
 def verify_cmd(
-    scenario: Annotated[Path, typer.Argument(help="scenario YAML file", show_default=False)],
+    scenario: ScenarioArg,
     tolerance: Annotated[float, typer.Option(
         "--tolerance", help="largest scaled deviation accepted (0.05 = 5 %; the scales are "
                             "listed in the table)")] = 0.05,
-    set_: Annotated[list[str] | None, typer.Option(
-        "--set", help="override a scenario key, KEY=VALUE; repeatable")] = None,
+    set_: SetOpt = None,
     out_dir: Annotated[Path | None, typer.Option(
         "--out", help="folder for both logs and the overlay plot "
                       "[default: results/verify-<scenario name>]")] = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="write the logs only")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the result as JSON")] = False,
+    allow_outside: AllowOutside = False,
 ) -> None:
     """Run the scenario on the modal engine and on the exact engine and compare them.
 
@@ -451,14 +469,15 @@ def verify_cmd(
         from flexsim.log import write_log
         from flexsim.verify import EXIT_OUT_OF_TOLERANCE, plot_verify, verify
 
-        v = verify(scenario, set_ or [], tolerance)
+        v = verify(scenario, set_ or [], tolerance, allow_outside)
         folder = out_dir or Path("results") / f"verify-{_safe_name(v.name)}"
         paths = [folder / "modal.h5", folder / "exact.h5"]
         for p in paths:
             _check_writable(p)
         write_log(v.modal, paths[0])
         write_log(v.exact, paths[1])
-        plots = [] if no_plots or v.exact_diverged else plot_verify(v, folder / _safe_name(v.name))
+        plots = ([] if no_plots or v.exact_diverged
+                 else plot_verify(v, folder / _safe_name(v.name)))
         if as_json:
             print(json.dumps({**v.as_json(), "logs": [str(p) for p in paths],
                               "plots": [str(p) for p in plots]}))
@@ -486,9 +505,30 @@ def verify_cmd(
     _guard(body)
 
 
+@app.command("export")
+def export_cmd(
+    log_file: LogArg,
+    csv: Annotated[bool, typer.Option("--csv", help="one CSV per group of the log, units in "
+                                                    "the headers (the only format so far)")
+                   ] = True,
+    out_dir: Annotated[Path | None, typer.Option(
+        "--out", help="folder for the CSV files [default: the log's folder]")] = None,
+) -> None:
+    """Export a run log for spreadsheets: <stem>.csv (time and the root datasets), then
+    <stem>_energy.csv, <stem>_rigid.csv, ... one per group; headers like theta_1 \\[rad]."""
+
+    def body() -> None:
+        from flexsim.export import export_csv
+
+        for p in export_csv(log_file, out_dir):
+            out.print(str(p), markup=False)
+
+    _guard(body)
+
+
 @app.command("animate")
 def animate_cmd(
-    log_file: Annotated[Path, typer.Argument(help="HDF5 run log", show_default=False)],
+    log_file: LogArg,
     out_file: Annotated[Path | None, typer.Option(
         "--out", help="animation to write, .gif (Pillow) or .mp4 (needs ffmpeg on PATH) "
                       "[default: the log's name with .gif]")] = None,
@@ -513,7 +553,7 @@ def animate_cmd(
 
 @app.command("plot")
 def plot_cmd(
-    log_file: Annotated[Path, typer.Argument(help="HDF5 run log", show_default=False)],
+    log_file: LogArg,
     out_stem: Annotated[Path | None, typer.Option(
         "--out", help="stem of the PNG files [default: beside the log, <log stem>_*.png]")] = None,
 ) -> None:
@@ -539,17 +579,16 @@ def plot_cmd(
 
 @app.command("linearize")
 def linearize_cmd(
-    scenario: Annotated[Path, typer.Argument(help="scenario YAML file",
-                                             show_default=False)],
+    scenario: ScenarioArg,
     speed: Annotated[float, typer.Option(
         "--speed", help="steady rotation rate Ω to linearise about [rad/s] (0: rest)")] = 0.0,
     out_file: Annotated[Path | None, typer.Option(
         "--out", help="FILE.h5 or FILE.mat; both are written [default: "
                       "results/linear-<scenario name>.h5 and .mat]")] = None,
-    set_: Annotated[list[str] | None, typer.Option(
-        "--set", help="override a scenario key, KEY=VALUE; repeatable")] = None,
+    set_: SetOpt = None,
     as_json: Annotated[bool, typer.Option(
         "--json", help='print {"files": [...], "poles_real": [...], "poles_imag": [...]}')] = False,
+    allow_outside: AllowOutside = False,
 ) -> None:
     """Linear model A, B, C, D about rest or steady rotation (states y, ẏ; inputs the joint
     torques; outputs the encoders and their rates, then the configured sensors (single link) or
@@ -561,7 +600,7 @@ def linearize_cmd(
         from flexsim.linearize import linearize, write_linear
         from flexsim.scenario import load_scenario
 
-        sc = load_scenario(scenario, set_ or [])
+        sc = load_scenario(scenario, set_ or [], allow_outside)
         lm = linearize(sc, speed)
         path = out_file or Path("results") / f"linear-{_safe_name(sc.name)}.h5"
         _check_writable(path)

@@ -137,16 +137,16 @@ def mode_overrides(sc: Scenario, n: int) -> list[str]:
 
 
 def convergence(path: str | Path, modes: list[int], overrides: list[str] | tuple = (),
-                metrics: list[str] | None = None) -> Convergence:
+                metrics: list[str] | None = None, allow_outside: bool = False) -> Convergence:
     """Run the scenario at ``path`` for each mode count in ``modes``; see the module doc."""
-    base = load_scenario(path, list(overrides))
+    base = load_scenario(path, list(overrides), allow_outside)
     dt = common_dt(base, max(modes))
     k = int(round(base.spec.simulation.dt / dt))
     every = base.spec.simulation.log_every * k
     results, diverged = [], []
     for n in modes:
         sc = load_scenario(path, [*overrides, *mode_overrides(base, n), f"simulation.dt={dt!r}",
-                                  f"simulation.log_every={every}"])
+                                  f"simulation.log_every={every}"], allow_outside)
         vals, why = _run(sc)
         results.append(vals)
         diverged.append(why)

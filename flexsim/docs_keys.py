@@ -74,8 +74,13 @@ def _is_model(tp: Any) -> bool:
 
 def _union_args(tp: Any) -> tuple[Any, ...]:
     if typing.get_origin(tp) in (typing.Union, types.UnionType):
-        return typing.get_args(tp)
-    return (tp,)
+        return tuple(_plain(a) for a in typing.get_args(tp))
+    return (_plain(tp),)
+
+
+def _plain(tp: Any) -> Any:
+    """``Annotated[float, Field(le=...)]`` -> ``float`` (its constraints: ``_item_constraints``)."""
+    return typing.get_args(tp)[0] if typing.get_origin(tp) is typing.Annotated else tp
 
 
 def _type_name(tp: Any) -> str:
@@ -123,14 +128,36 @@ def _default(field) -> str:
     return _yaml_value(field.default)
 
 
-def _constraints(field) -> str:
+def _bounds(metadata) -> list[str]:
     out = []
-    for c in field.metadata:
+    for c in metadata:
         for cls, op, attr in ((at.Gt, ">", "gt"), (at.Ge, "≥", "ge"), (at.Lt, "<", "lt"),
                               (at.Le, "≤", "le"), (at.MinLen, "length ≥", "min_length"),
                               (at.MaxLen, "length ≤", "max_length")):
             if isinstance(c, cls):
-                out.append(f"{op} {getattr(c, attr)}")
+                out.append(f"{op} {getattr(c, attr):g}")
+    return out
+
+
+def _item_constraints(tp: Any) -> list[str]:
+    """Bounds on the items of a list annotation (``list[Annotated[float, Field(...)]]``)."""
+    for a in typing.get_args(tp) if typing.get_origin(tp) in (typing.Union,
+                                                               types.UnionType) else (tp,):
+        if typing.get_origin(a) is list:
+            (item,) = typing.get_args(a)
+            if typing.get_origin(item) is typing.Annotated:
+                found = []
+                for m in typing.get_args(item)[1:]:
+                    found += _bounds(getattr(m, "metadata", [m]))
+                return found
+    return []
+
+
+def _constraints(field) -> str:
+    out = _bounds(field.metadata)
+    each = _item_constraints(field.annotation)
+    if each:
+        out.append("each " + ", ".join(each))
     return ", ".join(out)
 
 
@@ -218,6 +245,18 @@ def _cell(s: str) -> str:
     return s.replace("|", "\\|") if "`" not in s else s
 
 
+def _steps_text() -> str:
+    from flexsim.scenario import MAX_STEPS
+
+    return f"{MAX_STEPS:,}".replace(",", " ")
+
+
+def _table_limits_text() -> str:
+    from flexsim.tables import MAX_TABLE_BYTES, MAX_TABLE_ROWS
+
+    return f"{MAX_TABLE_BYTES >> 20} MiB and {MAX_TABLE_ROWS:,} rows".replace(",", " ")
+
+
 def render_keys_markdown() -> str:
     """The reference page: one table per mapping (dotted path, type, unit, default, meaning)."""
     lines = [
@@ -232,6 +271,28 @@ def render_keys_markdown() -> str:
         "refused, values are checked strictly (`\"3\"` is not read as 3; NaN and infinity are "
         "refused). Checks between keys (which keys a profile needs, the RK4 step limit, ...) are "
         "described with the keys and reported by the loader as one-line errors naming the key.",
+        "",
+        "## How values are read",
+        "",
+        "- **Numbers follow YAML 1.2** in files, in `--set KEY=VALUE` and in `--vary` lists: "
+        "`1e-3`, `1E3`, `-2.5e-4` and `.5` are numbers; `010` is ten (decimal; write `0o10` for "
+        "octal, `0x1F` for hexadecimal); `1:30` is not 90 but a string, refused where a number "
+        "is expected; `1_000` is a string too. Only `true` and `false` are booleans (`yes`, `no`, "
+        "`on`, `off` are strings). Tags such as `!!python/...` are refused, never executed.",
+        "- **Unknown keys** are reported first, with the closest valid key: "
+        "`links[0].mass_per_lenght: unknown key; did you mean mass_per_length?`.",
+        "- **Bounds**: the constraint column gives the range of each magnitude (lengths up to "
+        "10 km, rates up to 10⁴ rad/s, times from 1 ns to 10⁹ s, ...), chosen so that no product "
+        "of them overflows; `name` has at most 100 characters (it names the output files). A run "
+        f"has at most {_steps_text()} steps (`simulation.duration` / `simulation.dt`), and its "
+        "log (every `simulation.log_every`-th step) must fit in half the available memory; both "
+        "are checked before any work, naming `simulation.duration`.",
+        "- **Table files** (`input.file`, `reference.file`) are read relative to the scenario's "
+        "folder and must lie under it (after `..` and symbolic links are resolved); pass "
+        "`--allow-outside` to read one elsewhere. They must be regular files (no FIFOs, devices "
+        f"or folders) of at most {_table_limits_text()}. A first row is a header only when none "
+        "of its fields is a number; a torque table gives zero torque after its last row (a "
+        "warning says so when its last torque is not zero).",
         "",
     ]
     for sec in sections():

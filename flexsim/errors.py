@@ -13,6 +13,14 @@ class ScenarioError(ValueError):
         super().__init__(f"{key}: {message}")
 
 
+def one_line(text: object) -> str:
+    """``text`` as it may appear in a one-line message: non-printable characters (line breaks,
+    NUL, ...) escaped as Python writes them; printable text, colons included, kept verbatim (the
+    CLI prints messages without rich markup or emoji codes)."""
+    s = str(text)
+    return s if s.isprintable() else repr(s)[1:-1]
+
+
 def key_path(loc: tuple | list) -> str:
     """('links', 0, 'EI') -> 'links[0].EI'."""
     out = ""
@@ -20,8 +28,5 @@ def key_path(loc: tuple | list) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
-            text = str(part)
-            if not text.isprintable():
-                text = repr(text)[1:-1]  # keep the message on one line
-            out += ("." if out else "") + text
+            out += ("." if out else "") + one_line(part)  # keep the message on one line
     return out or "scenario"

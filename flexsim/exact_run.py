@@ -27,7 +27,7 @@ from flexsim.errors import ScenarioError
 from flexsim.log import Log
 from flexsim.model import exact
 from flexsim.model.plant import COMMON_UNITS, ChainPlant, Torque
-from flexsim.scenario import Scenario, steps_for
+from flexsim.scenario import Scenario, one_input, steps_for
 
 EXACT_RK4_MARGIN = 2.5
 
@@ -111,7 +111,7 @@ def build_exact(scenario: Scenario) -> ExactSystem:
     if spec.controller is not None:
         raise ScenarioError("model.engine", "closed loops run on the modal engine only so far "
                                             "(engine: exact is open loop)")
-    inp = spec.input
+    inp = one_input(spec)
     if inp is not None and not isinstance(inp, list) and inp.prescribe is not None:
         raise ScenarioError("model.engine", "prescribed motion runs on the modal engine only "
                                             "so far")

@@ -1,13 +1,12 @@
 """The run log: named arrays (time first, SI units) and their HDF5 file (DESIGN.md, "Log").
 
 Files are written atomically: to a temporary file in the target folder, then renamed over the
-target, so a failed or interrupted run never leaves a half-written log.
+target, so a failed or interrupted run never leaves a half-written log (the policy and its
+guarantees: ``flexsim.outputs``).
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -16,6 +15,8 @@ import h5py
 import numpy as np
 
 from flexsim import __version__
+from flexsim.outputs import atomic_target as _atomic_target
+from flexsim.outputs import atomic_write
 
 
 @dataclass(frozen=True)
@@ -31,21 +32,19 @@ class Log:
 
 
 def atomic_target(path: Path, suffix: str):
-    """A temporary path beside ``path``; the caller renames it with ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would make results private by accident
-    return Path(tmp)
+    """A new temporary file beside ``path`` (``flexsim.outputs.atomic_target``: the target is
+    checked first, stale temporary files of dead writers are removed); the caller renames it
+    with ``os.replace``, or uses ``flexsim.outputs.atomic_write``."""
+    return _atomic_target(path, suffix)
 
 
 def write_log(log: Log, path: str | Path) -> Path:
-    """Write ``log`` to an HDF5 file atomically; returns the path."""
-    path = Path(path)
-    tmp = atomic_target(path, ".tmp")
-    try:
+    """Write ``log`` to an HDF5 file atomically; returns the path.
+
+    An exception or Ctrl-C during the write leaves ``path`` as it was and no temporary file
+    (``flexsim.outputs.atomic_write``); the KeyboardInterrupt is re-raised."""
+
+    def write(tmp: Path) -> None:
         with h5py.File(tmp, "w") as fh:
             for key, arr in log.data.items():
                 ds = fh.create_dataset(key, data=np.asarray(arr, dtype=np.float64))
@@ -54,11 +53,8 @@ def write_log(log: Log, path: str | Path) -> Path:
                 fh.attrs[key] = val
             fh.attrs["flexsim_version"] = __version__
             fh.attrs["created"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+
+    return atomic_write(Path(path), write, ".tmp")
 
 
 def read_log(path: str | Path) -> Log:

@@ -164,6 +164,12 @@ class Campbell:
                 "out_of_plane": clean(self.out_of_plane)}
 
 
+#: a Campbell diagram of more speeds is not a plot; faster than this the link would fly apart
+MAX_SPEEDS = 10_000
+DEFAULT_SPEEDS = 51  # enough for smooth Campbell curves
+MAX_SPEED = 1e4  # [rad/s], the bound of scenario rates (flexsim.scenario)
+
+
 def parse_speeds(spec: str, key: str = "--speed") -> np.ndarray:
     """'START:STOP:COUNT' (inclusive, COUNT >= 1) or 'a,b,c' -> speeds [rad/s]."""
     try:
@@ -174,13 +180,18 @@ def parse_speeds(spec: str, key: str = "--speed") -> np.ndarray:
             a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
             if n < 1:
                 raise ScenarioError(key, f"COUNT must be >= 1, got {n}")
+            if n > MAX_SPEEDS:
+                raise ScenarioError(key, f"COUNT must be <= {MAX_SPEEDS}, got {n}")
             vals = np.linspace(a, b, n)
         else:
             vals = np.array([float(v) for v in spec.split(",")])
     except ValueError:
         raise ScenarioError(key, f"expected START:STOP:COUNT or a,b,c, got {spec!r}") from None
-    if not np.isfinite(vals).all() or (vals < 0).any():
-        raise ScenarioError(key, f"speeds must be finite and >= 0, got {spec!r}")
+    if vals.size > MAX_SPEEDS:
+        raise ScenarioError(key, f"at most {MAX_SPEEDS} speeds, got {vals.size}")
+    if not np.isfinite(vals).all() or (vals < 0).any() or (vals > MAX_SPEED).any():
+        raise ScenarioError(key, f"speeds must be finite, >= 0 and <= {MAX_SPEED:g} rad/s, "
+                                 f"got {spec!r}")
     return vals
 
 
@@ -200,7 +211,7 @@ def default_joint(scenario: Scenario) -> str:
 def campbell(scenario: Scenario, speeds: np.ndarray | None = None, joint: str | None = None,
              n_modes: int | None = None) -> Campbell:
     """Frequencies of the scenario's first link against speed (default speeds: 0 to the
-    spin-up's Ω_s, or to 3 ω_1 at rest, 11 values); chains (``uses_chain``) through
+    spin-up's Ω_s, or to 3 ω_1 at rest, 51 values); chains (``uses_chain``) through
     ``chain_campbell``."""
     spec = scenario.spec
     if uses_chain(spec):
@@ -220,7 +231,7 @@ def campbell(scenario: Scenario, speeds: np.ndarray | None = None, joint: str | 
         if top is None:
             w0 = in_plane_frequencies(ints, [0.0], S, joint)[0]
             top = 3.0 * float(w0[0]) if N else 10.0
-        speeds = np.linspace(0.0, top, 11)
+        speeds = np.linspace(0.0, top, DEFAULT_SPEEDS)
     EI_out = getattr(link, "EI_out", None) or link.EI
     n_out = getattr(link, "modes_out", 0) or N
     out_ints = out_of_plane_integrals(link.length, link.mass_per_length, EI_out, n_out)
@@ -383,7 +394,7 @@ def chain_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
                    joint: str | None = None, n_modes: int | None = None) -> Campbell:
     """Frequencies of a chain (or of a link with out-of-plane modes) against speed, linearised
     about the initial configuration (module doc).  Default speeds: 0 to a spin-up's Ω_s, or to
-    3 ω_1 at rest, 11 values."""
+    3 ω_1 at rest, 51 values (``DEFAULT_SPEEDS``)."""
     spec = scenario.spec
     joint = default_joint(scenario) if joint is None else joint
     if joint not in JOINTS:
@@ -398,7 +409,7 @@ def chain_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
         else:
             w0 = np.concatenate(_split_eig(chain_linearisation(model, y0, 0.0, joint))[:2])
             top = 3.0 * float(np.nanmin(w0)) if w0.size and np.isfinite(w0).any() else 10.0
-        speeds = np.linspace(0.0, top, 11)
+        speeds = np.linspace(0.0, top, DEFAULT_SPEEDS)
     speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
     rows_in, rows_out, notes = [], [], []
     gyro = asym = cross_max = 0.0
@@ -436,38 +447,9 @@ def chain_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
                     _model_name(spec.model.stiffening, spec.model.softening), tuple(notes))
 
 
-def plot_campbell(c: Campbell, stem: Path) -> list[Path]:
-    """``<stem>_campbell.png`` (ω against Ω, with the line ω = Ω) and ``<stem>_campbell_nondim.png``
-    (λ against μ); returns the paths."""
-    import matplotlib
+def plot_campbell(c: Campbell, stem: Path, hz: bool = False) -> list[Path]:
+    """``<stem>_campbell.png`` (ω against Ω, with the lines ω = Ω, 2Ω, 3Ω; ``hz``: in Hz) and
+    ``<stem>_campbell_nondim.png`` (λ against μ); returns the paths."""
+    from flexsim.plots import campbell_figures, save_figures
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from flexsim.plots import save_figure
-
-    paths = []
-    for suffix, sc, xl, yl in (("campbell", 1.0, "rotation speed Ω [rad/s]",
-                                "natural frequency ω [rad/s]"),
-                               ("campbell_nondim", c.scale, "μ = Ω √(mL⁴/EI)",
-                                "λ = ω √(mL⁴/EI)")):
-        fig, ax = plt.subplots(figsize=(6.4, 4.4))
-        x = c.speed * sc
-        for j in range(c.in_plane.shape[1]):
-            ax.plot(x, c.in_plane[:, j] * sc, "C0-", lw=1.2,
-                    label="in-plane" if j == 0 else None)
-        for j in range(c.out_of_plane.shape[1]):
-            ax.plot(x, c.out_of_plane[:, j] * sc, "C1--", lw=1.2,
-                    label="out-of-plane" if j == 0 else None)
-        ax.plot(x, x, color="0.5", lw=0.8, ls=":", label="ω = Ω")
-        top = np.nanmax(np.concatenate([c.in_plane[:, :3].ravel(), c.out_of_plane[:, :3].ravel(),
-                                        [1.0]])) * sc
-        ax.set_ylim(0.0, 1.15 * top)
-        ax.set_xlabel(xl)
-        ax.set_ylabel(yl)
-        ax.set_title(f"{c.name}: frequencies against speed ({c.model}, joint {c.joint})",
-                     fontsize=9)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        paths.append(save_figure(fig, Path(f"{stem}_{suffix}.png")))
-    return paths
+    return save_figures(campbell_figures(c, hz), Path(stem))

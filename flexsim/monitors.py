@@ -15,6 +15,15 @@ RK4 margin               dt·ω_max, ω_max the highest elastic frequency linear
 divergence               the log is incomplete (the state stopped being finite) or runs away:
     |tip deflection| > RUNAWAY_LIMIT·L = 1·L, a deflection longer than the link itself.
 
+Against the exact engine (``flexsim verify``): the paper's model truncates the kinetic energy at
+second order, so its error grows like the square of the deflection.  Measured on the seed link
+(3 modes, against the exact engine at 16 segments), the scaled tip-deflection deviation minus
+its small-amplitude floor (the 3-mode truncation, ~2 %) is 40·(max |tip|/L)² within a factor
+1.5 over max |tip|/L = 0.01-0.07 (T = 1 s and 2 s, θ_f = 0.25-2 rad) and saturates beyond
+(phase error, ~150 %): ``predicted_deviation`` = 40 (max |tip|/L)², warning above 5 %
+(max |tip|/L > 0.035).  The seed maneuver (θ_f = 2 rad, T = 1 s, 0.28) predicts 300 % (measured
+155 %); θ_f = 1 rad, T = 2 s (0.023) predicts 2 % (measured 3.3 % with the floor).
+
 Why these thresholds.  The shipped seed maneuvers (the paper's Section V link) reach
 max |tip|/L = 0.28 (the Figs. 5-8 maneuver; the paper reports 0.7 m = 0.19 L and calls it
 "consistent with a small motions assumption") and up to 0.37 (bang-bang, versine, resonant), with
@@ -38,6 +47,10 @@ SMALL_MOTION_LIMIT = 0.5     # max |tip deflection| / L
 INERTIA_RATIO_LIMIT = 0.25   # min (I_1 + (m − h)uu) / I_1
 RK4_MARGIN_LIMIT = 0.5 * RK4_IMAG_LIMIT  # dt·ω_max (= √2)
 RUNAWAY_LIMIT = 1.0          # |tip deflection| / L that counts as divergence
+#: predicted relative deviation of the modal tip deflection from the exact engine's,
+#: GEOMETRIC_DEVIATION_COEFF · (max |tip deflection| / L)², and the warning level
+GEOMETRIC_DEVIATION_COEFF = 40.0
+GEOMETRIC_DEVIATION_LIMIT = 0.05
 
 
 @dataclass(frozen=True)
@@ -56,9 +69,16 @@ class MonitorReport:
     diverged_check: str
     warnings: tuple[str, ...]
 
+    @property
+    def predicted_deviation(self) -> float:
+        """Predicted max |w_modal − w_exact| / max |w_exact| of the tip deflection (module
+        docstring, "Against the exact engine")."""
+        return predicted_deviation(self.max_tip_ratio)
+
     def values(self) -> dict[str, float]:
         """The numbers, keyed as in the run summary (units in the names)."""
         return {"monitor_min_inertia_ratio": self.min_inertia_ratio,
+                "monitor_predicted_modal_deviation": self.predicted_deviation,
                 "monitor_max_tip_ratio": self.max_tip_ratio,
                 "monitor_peak_speed_rad_s": self.peak_speed,
                 "monitor_omega_max_rad_s": self.omega_max,
@@ -100,10 +120,21 @@ def _divergence(t: np.ndarray, finite: np.ndarray, tip: np.ndarray, complete: bo
     return diverged, at, which
 
 
+def predicted_deviation(tip_ratio: float) -> float:
+    """GEOMETRIC_DEVIATION_COEFF · tip_ratio², the geometric error of the paper's model."""
+    return GEOMETRIC_DEVIATION_COEFF * tip_ratio**2 if np.isfinite(tip_ratio) else float("nan")
+
+
 def _common_warnings(tip_ratio: float, t_tip: float, margin: float, omega_text: str,
                      ) -> list[str]:
     """The tip and RK4-margin warnings shared by the single-link and chain checks."""
     out = []
+    dev = predicted_deviation(tip_ratio)
+    if dev > GEOMETRIC_DEVIATION_LIMIT:
+        out.append(f"small motion: |tip deflection|/L reaches {tip_ratio:.3g} at t = "
+                   f"{t_tip:.4g} s; beyond small motions the paper's model is expected to "
+                   f"deviate from the exact engine by ~{100 * min(dev, 9.99):.0f} % in tip "
+                   "deflection (run flexsim verify, or model.engine: exact)")
     if tip_ratio > SMALL_MOTION_LIMIT:
         out.append(f"small motions: |tip deflection|/L reaches {tip_ratio:.3g} > "
                    f"{SMALL_MOTION_LIMIT:g} at t = {t_tip:.4g} s")

@@ -54,7 +54,7 @@ from flexsim.log import Log
 from flexsim.model.single_link import SingleLinkModel, mass_matrix, matvec
 from flexsim.monitors import RUNAWAY_LIMIT, attach_monitors
 from flexsim.rk4 import RK4, rk_step
-from flexsim.scenario import Scenario
+from flexsim.scenario import Scenario, one_input
 from flexsim.simulate import DivergenceError, Trajectory, to_log
 from flexsim.tables import read_time_table
 
@@ -113,7 +113,7 @@ Motion = SpinUp | RestToRest | AngleTable
 
 def build_motion(scenario: Scenario) -> Motion:
     """The prescribed law of a scenario's ``input`` (validated by ``flexsim.scenario``)."""
-    inp = scenario.spec.input
+    inp = one_input(scenario.spec)
     start = float(scenario.spec.initial.theta[0])
     if inp.prescribe == "spin-up":
         return SpinUp(float(inp.omega_s), float(inp.t_s), start)
@@ -147,7 +147,7 @@ class PrescribedSystem:
 
 
 def is_prescribed(scenario: Scenario) -> bool:
-    inp = scenario.spec.input
+    inp = one_input(scenario.spec)
     return inp is not None and not isinstance(inp, list) and inp.prescribe is not None
 
 
@@ -303,7 +303,8 @@ def simulate_prescribed(ps: PrescribedSystem) -> Log:
     with np.errstate(all="ignore"):
         log = to_log(sys_, traj, rigid)
     attrs = dict(log.attrs)
-    attrs.update({"prescribed": sys_.scenario.spec.input.prescribe, "complete": reason is None})
+    attrs.update({"prescribed": one_input(sys_.scenario.spec).prescribe,
+                  "complete": reason is None})
     log = Log(log.data, log.units, attrs)
     log = attach_monitors(log, ps, joint="locked")
     if reason is not None:

@@ -6,8 +6,9 @@ Recorded quantities (time first):
 * ``tip_deflection = φ_a(L) u_a``  in-plane deflection of the free end, in the link frame
 * ``tip_position``  end point in the inertial frame: (L + u_x(L)) b_1 + u_y(L) b_2 with the
   foreshortening u_x(L) = -½ G_ab(L) u_a u_b (Eq. 35) when stiffening is modelled
-* ``energy/work`` (Eq. 57), ``energy/kinetic`` (= ``kinetic_rigid`` ½ I_1 θ̇² + ``kinetic_elastic``),
-  ``energy/potential`` (½ k u u)
+* ``energy/work`` (Eq. 57), ``energy/kinetic`` (= ``kinetic_rigid`` ½ I_1 θ̇² +
+  ``kinetic_elastic`` ½ m u̇u̇, the elastic rates relative to the frame, never negative, +
+  ``kinetic_coupling`` f u̇ θ̇ + ½ S uu θ̇², either sign), ``energy/potential`` (½ k u u)
 * ``rigid/theta``, ``rigid/theta_dot``: the same torque applied to a rigid link (Figs. 6-7).
 """
 
@@ -89,6 +90,7 @@ def to_log(system: System, traj: Trajectory, rigid: Trajectory) -> Log:
         "energy/kinetic": E.kinetic[:, 0],
         "energy/kinetic_rigid": E.kinetic_rigid[:, 0],
         "energy/kinetic_elastic": E.kinetic_elastic[:, 0],
+        "energy/kinetic_coupling": E.kinetic_coupling[:, 0],
         "energy/potential": E.potential[:, 0],
         "rigid/theta": rigid.X[:R, 0, 0:1],
         "rigid/theta_dot": rigid.X[:R, 0, 1:2],
@@ -123,6 +125,14 @@ def simulate(system: System) -> Log:
     return log
 
 
+def residual_elastic_energy(log: Log) -> float:
+    """K − K_rigid + strain energy at the end of the run [J]: the energy not in the rigid
+    motion of the frames, defined alike for every engine (after a rest-to-rest maneuver the
+    frames are at rest and it is the residual vibration energy, never negative then)."""
+    pot = log.data.get("energy/potential_elastic", log["energy/potential"])
+    return float(log["energy/kinetic"][-1] - log["energy/kinetic_rigid"][-1] + pot[-1])
+
+
 def summary(log: Log) -> dict[str, float]:
     """Headline numbers of a run (units in the names)."""
     t = log["time"]
@@ -139,7 +149,6 @@ def summary(log: Log) -> dict[str, float]:
     out["theta_end_rad"] = float(log["theta"][-1, 0])
     out["max_abs_tip_deflection_m"] = float(np.max(np.abs(log["tip_deflection"])))
     out["work_end_J"] = float(log["energy/work"][-1])
-    out["residual_elastic_energy_J"] = float(log["energy/kinetic_elastic"][-1]
-                                             + log["energy/potential"][-1])
+    out["residual_elastic_energy_J"] = residual_elastic_energy(log)
     out["max_abs_torque_Nm"] = float(np.max(np.abs(log["torque"])))
     return out

@@ -18,7 +18,7 @@ import numpy as np
 from flexsim.log import Log
 from flexsim.model.plant import ChainPlant, Plant
 from flexsim.rk4 import integrate
-from flexsim.simulate import DivergenceError, Trajectory
+from flexsim.simulate import DivergenceError, Trajectory, residual_elastic_energy
 
 
 def run_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_steps: int,
@@ -125,6 +125,5 @@ def chain_summary(log: Log) -> dict[str, float]:
     out["max_abs_tip_deflection_m"] = float(np.max(np.abs(log["tip_deflection"])))
     out["max_abs_torque_Nm"] = float(np.max(np.abs(log["torque"])))
     out["work_end_J"] = float(log["energy/work"][-1])
-    out["residual_elastic_energy_J"] = float(log["energy/kinetic_elastic"][-1]
-                                             + log["energy/potential_elastic"][-1])
+    out["residual_elastic_energy_J"] = residual_elastic_energy(log)
     return out

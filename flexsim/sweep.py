@@ -119,12 +119,27 @@ from flexsim.build import System, build, build_input
 from flexsim.controllers.profiles import NoInput, Profile, TableProfile
 from flexsim.errors import ScenarioError
 from flexsim.log import Log
-from flexsim.outputs import (atomic_write, check_case_count, check_output, check_target,
-                             check_value_size, file_digest, folder_lock, table_files)
 from flexsim.model.single_link import SingleLinkModel, energy, rhs
 from flexsim.monitors import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
+from flexsim.outputs import (
+    atomic_write,
+    check_case_count,
+    check_output,
+    check_target,
+    check_value_size,
+    file_digest,
+    folder_lock,
+    table_files,
+)
 from flexsim.rk4 import RK4, rk_step
-from flexsim.scenario import Scenario, _read_yaml, apply_override, parse_override, validate
+from flexsim.scenario import (
+    Scenario,
+    _read_yaml,
+    apply_override,
+    parse_override,
+    parse_scalar,
+    validate,
+)
 
 DEFAULT_BATCH = 2500      # cases per batch (peak memory ~ 30 state-sized arrays of this width)
 HISTORY_BATCH = 64        # cases per batch with --keep-histories (full records are kept)
@@ -263,10 +278,7 @@ def parse_spec(key: str, spec: Any) -> VarySpec:
         raise ScenarioError(key, f"sweep spec {text!r}: empty item in list")
     vals = []
     for p in items:
-        try:
-            vals.append(yaml.safe_load(p))
-        except (yaml.YAMLError, RecursionError, ValueError):
-            raise ScenarioError(key, f"sweep spec: item {p!r} is not a valid value") from None
+        vals.append(parse_scalar(p, key))
         check_value_size(key, vals[-1])
     return VarySpec(key, tuple(vals), "list")
 
@@ -292,6 +304,7 @@ class SweepDef:
     metrics: tuple[str, ...]
     batch_size: int | None
     seed: int | None
+    allow_outside: bool = False   # tables may lie outside the scenario's folder
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -357,7 +370,8 @@ def _random_cases(vary: tuple[VarySpec, ...], n: int, seed: int) -> list[tuple[A
 
 def load_sweep(path: str | Path, vary: list[str] | tuple[str, ...] = (),
                overrides: list[str] | tuple[str, ...] = (), zip_: bool = False,
-               random: int | None = None, seed: int | None = None) -> SweepDef:
+               random: int | None = None, seed: int | None = None,
+               allow_outside: bool = False) -> SweepDef:
     """Read a scenario (with an optional ``sweep:`` section) and the command-line options."""
     path = Path(path)
     data = _read_yaml(path)
@@ -424,7 +438,7 @@ def load_sweep(path: str | Path, vary: list[str] | tuple[str, ...] = (),
         raise ScenarioError("sweep.batch_size", f"must be an integer >= 1, got {bs!r}")
     return SweepDef(data, path.resolve().parent, str(data.get("name") or path.stem), vs, mode,
                     tuple(tuple(c) for c in cases), tuple(metrics), bs,
-                    seed if mode == "random" else None)
+                    seed if mode == "random" else None, allow_outside)
 
 
 # ----------------------------------------------------------------------------- planning ---
@@ -475,7 +489,8 @@ def plan_cases(sweep: SweepDef, indices: list[int] | None = None,
         try:
             for k, v in zip(sweep.keys, values):
                 apply_override(data, k, copy.deepcopy(v))
-            sc = validate(data, sweep.base_dir, sweep.name, keep_text=keep_text)
+            sc = validate(data, sweep.base_dir, sweep.name, keep_text=keep_text,
+                          allow_outside=sweep.allow_outside)
             kind = _case_kind(sc)
             if kind == "single-link":
                 key = _build_key(sc.spec)
@@ -858,7 +873,7 @@ def run_single_task(batch: Batch) -> BatchResult:
         "rms_tracking_error_rad": np.full(B, np.nan),
         "work_at_T_J": work_T,
         "work_end_J": x[2 * n].copy(),
-        "residual_elastic_energy_J": E.kinetic_elastic + E.potential,
+        "residual_elastic_energy_J": E.kinetic_elastic + E.kinetic_coupling + E.potential,
     }
     _nan_where(bad, m, ("theta_final_rad",))
     _flag_divergence(m, bad, done * dt, ratio)
@@ -975,7 +990,7 @@ def run_chain_task(batch: ChainBatch) -> BatchResult:
         "max_abs_torque_Nm": np.max(max_tau, axis=0),
         "max_tracking_error_rad": nanB, "rms_tracking_error_rad": nanB,
         "work_at_T_J": work_T, "work_end_J": x[2 * n].copy(),
-        "residual_elastic_energy_J": E["kinetic_elastic"] + E["potential"],
+        "residual_elastic_energy_J": E["kinetic"] - E["kinetic_rigid"] + E["potential"],
     }
     for c, name in enumerate(batch.names):
         m[f"{name}_final_rad"] = th_f[c]
@@ -1040,6 +1055,7 @@ def _log_metrics(log: Log, kind: str, lengths: np.ndarray) -> dict[str, float]:
     One-coordinate runs fill the single-link columns; runs with several coordinates (chains)
     leave those NaN, as chain batches do, and fill the per-coordinate and per-link columns.
     """
+    from flexsim.simulate import residual_elastic_energy
     from flexsim.system import kind_by_name
 
     t = log["time"]
@@ -1053,10 +1069,7 @@ def _log_metrics(log: Log, kind: str, lengths: np.ndarray) -> dict[str, float]:
     out["max_abs_tip_deflection_m"] = float(np.max(tip))
     out["max_abs_torque_Nm"] = s["max_abs_torque_Nm"]
     out["work_end_J"] = float(log["energy/work"][-1])
-    out["residual_elastic_energy_J"] = float(log["energy/kinetic_elastic"][-1]
-                                             + log["energy/potential"][-1]
-                                             - log.data.get("energy/potential_gravity",
-                                                            np.zeros(1))[-1])
+    out["residual_elastic_energy_J"] = residual_elastic_energy(log)
     if i is not None:
         out["maneuver_time_s"] = float(t[i])
         out["work_at_T_J"] = float(log["energy/work"][i])
@@ -1715,7 +1728,8 @@ def _first_period(sweep: SweepDef) -> float | None:
     if any(k.startswith("links") for k in sweep.keys):
         return None
     try:
-        sc: Scenario = validate(copy.deepcopy(sweep.base), sweep.base_dir, sweep.name)
+        sc: Scenario = validate(copy.deepcopy(sweep.base), sweep.base_dir, sweep.name,
+                                allow_outside=sweep.allow_outside)
         system = build(sc)
     except ScenarioError:
         return None

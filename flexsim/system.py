@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from flexsim.log import Log
-from flexsim.scenario import Scenario, ScenarioSpec
+from flexsim.scenario import Scenario, ScenarioSpec, one_input
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,7 @@ def kind_name(spec: ScenarioSpec) -> str:
         return "exact"
     if spec.controller is not None:
         return "closed-loop-chain" if uses_chain_driver(spec) else "closed-loop"
-    inp = spec.input
+    inp = one_input(spec)
     if inp is not None and not isinstance(inp, list) and inp.prescribe is not None:
         return "prescribed"
     return "chain" if needs_chain(spec) else "single-link"

@@ -16,8 +16,8 @@ quantity                   deviation                                           s
 ``tip_deflection`` (link)  |w_modal − w_exact| [m]                             max |w_exact|
 ``tip_deflection_out``     the same, out of plane (when either is nonzero)     max |w_exact|
 ``work``                   |W_modal − W_exact| [J]                             max |W_exact|
-``residual_elastic``       |E_modal − E_exact| at the end [J], E = elastic     max |W_exact|
-                           kinetic + strain energy
+``residual_elastic``       |E_modal − E_exact| at the end [J], E = K −         max |W_exact|
+                           K_rigid + strain energy
 =========================  ==================================================  =============
 
 Each deviation is reported as its maximum over the run and its final value, and divided by
@@ -101,8 +101,10 @@ def _dev(quantity: str, unit: str, a: np.ndarray, b: np.ndarray, scale: float) -
 
 
 def _elastic(log: Log) -> np.ndarray:
+    """K − K_rigid + strain energy along the run (``flexsim.simulate.residual_elastic_energy``
+    at its end): defined alike in both engines."""
     pot = log.data.get("energy/potential_elastic", log["energy/potential"])
-    return log["energy/kinetic_elastic"] + pot
+    return log["energy/kinetic"] - log["energy/kinetic_rigid"] + pot
 
 
 def compare(modal: Log, exact: Log, lengths: np.ndarray) -> tuple[Deviation, ...]:
@@ -143,16 +145,16 @@ def compare(modal: Log, exact: Log, lengths: np.ndarray) -> tuple[Deviation, ...
 
 
 def verify(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
-           tolerance: float = DEFAULT_TOLERANCE) -> Verification:
+           tolerance: float = DEFAULT_TOLERANCE, allow_outside: bool = False) -> Verification:
     """Run the scenario file ``path`` (with ``--set`` style ``overrides``) on both engines and
     compare (module docstring)."""
     from flexsim.system import build_system, run_system
 
     if not np.isfinite(tolerance) or tolerance <= 0:
         raise ScenarioError("--tolerance", f"must be a positive number, got {tolerance!r}")
-    base = load_scenario(path, list(overrides))
-    modal_sc = load_scenario(path, [*overrides, "model.engine=modal"])
-    exact_sc = load_scenario(path, [*overrides, "model.engine=exact"])
+    base = load_scenario(path, list(overrides), allow_outside)
+    modal_sc = load_scenario(path, [*overrides, "model.engine=modal"], allow_outside)
+    exact_sc = load_scenario(path, [*overrides, "model.engine=exact"], allow_outside)
     exact_built = build_system(exact_sc)          # refuses what the exact engine cannot run
     modal = run_system(build_system(modal_sc))
     ex = run_system(exact_built)

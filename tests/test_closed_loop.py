@@ -341,7 +341,8 @@ def test_cli_closed_loop_run_and_errors(tmp_path):
                             str(out), "--json", "--set", "simulation.duration=0.7"])
     assert r.exit_code == 0, r.output
     s = json.loads(r.stdout)
-    assert s["max_abs_tracking_error_rad"] < 2e-4 and len(s["plots"]) == 4
+    # theta, theta_dot, torque, error, and (issue 14) tip, energy, estimated-vs-true modes
+    assert s["max_abs_tracking_error_rad"] < 2e-4 and len(s["plots"]) == 7
     assert all(Path(p).exists() for p in s["plots"])
     bad = tmp_path / "bad.h5"
     r = runner.invoke(app, ["run", str(SCEN / "closed_loop_fig9_rigid_frame.yaml"), "--out",

@@ -33,9 +33,13 @@ def test_one_small_motion_constant():
 
 @pytest.mark.parametrize("path", SEEDS, ids=[p.stem for p in SEEDS])
 def test_quiet_on_the_seed_scenarios(path):
+    """The model's own checks (Eq. 54 inertia, tip beyond 0.5 L, RK4 margin) stay quiet on the
+    paper's maneuvers; the exact-engine calibrated "small motion:" warning (issue 11,
+    tests/test_verify.py) speaks on all of them, since all reach 0.28-0.37 L."""
     system = build(load_scenario(path))
     rep = check_system(simulate(system), system)
-    assert rep.warnings == ()
+    assert [w for w in rep.warnings if not w.startswith("small motion:")] == []
+    assert [w for w in rep.warnings if w.startswith("small motion:")]
     assert not rep.diverged
     assert 0.4 < rep.min_inertia_ratio < 1.0 + 1e-12 and 0.2 < rep.max_tip_ratio < 0.4
 

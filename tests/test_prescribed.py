@@ -116,7 +116,8 @@ def test_table_law_reproduces_the_torque_driven_run(tmp_path):
     csv = tmp_path / "q.csv"
     np.savetxt(csv, np.c_[t[keep], q[keep]], delimiter=",", header="time,angle", comments="")
     sc = load_scenario(SC / "seed_open_loop.yaml", [
-        "input={prescribe: table, file: " + str(csv) + "}", "simulation.duration=1.2"])
+        "input={prescribe: table, file: " + str(csv) + "}", "simulation.duration=1.2"],
+        allow_outside=True)  # the table lies in pytest's tmp folder
     plog = simulate_prescribed(build_prescribed(sc))
     tp, Tp = plog["time"], plog["torque"][:, 0]
     T0 = log["torque"][: tp.size, 0]

@@ -226,8 +226,9 @@ def test_prescribed_spin_up_equals_single(tmp_path):
         for k in ("theta_end_rad", "max_abs_tip_deflection_m", "max_abs_torque_Nm",
                   "work_end_J"):
             assert close(rows[k][j], ref[k]), k
-        assert close(rows["residual_elastic_energy_J"][j],
-                     log["energy/kinetic_elastic"][-1] + log["energy/potential"][-1])
+        assert close(rows["residual_elastic_energy_J"][j],  # K − K_rigid + strain energy
+                     log["energy/kinetic"][-1] - log["energy/kinetic_rigid"][-1]
+                     + log["energy/potential"][-1])
 
 
 # ------------------------------------------------------------------------------ planning ---

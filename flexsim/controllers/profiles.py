@@ -100,5 +100,24 @@ class NoInput:
 
 
 def read_torque_table(path: Path, key: str = "input.file") -> tuple[np.ndarray, np.ndarray]:
-    """Two columns, time [s] and torque [N m]; an optional header line; times increasing."""
+    """Two columns, time [s] and torque [N m]; an optional header line; times increasing.
+
+    After its last row a torque table gives zero torque (like the analytic profiles after T; the
+    ``TableProfile`` interpolation, unchanged).  A table that ends at a nonzero torque therefore
+    drops to zero there: ``torque_table_warning`` says so, for the run's warnings.
+    """
     return read_time_table(path, key, ("time", "torque"))
+
+
+def torque_table_warning(time: np.ndarray, torque: np.ndarray,
+                         key: str = "input.file") -> str | None:
+    """The warning for a torque table whose last torque is not zero (None when it is zero).
+
+    flexsim does not hold the last value: the torque drops to 0 after the table's last time, as
+    documented in ``read_torque_table``; the builder adds this string to the run's warnings.
+    """
+    last = float(torque[-1])
+    if last == 0.0:
+        return None
+    return (f"{key}: the table ends at {last:g} N m (t = {float(time[-1]):g} s); the torque "
+            "drops to 0 after its last row (end the table with a 0 row to make that explicit)")

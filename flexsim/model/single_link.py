@@ -223,13 +223,14 @@ def rhs(model: SingleLinkModel, torque) -> Callable:
 class Energy:
     """Energy split (Fig. 8) [J]; each (…,) over the leading axes of the state."""
 
-    kinetic_rigid: np.ndarray    # ½ I_1 θ̇²
-    kinetic_elastic: np.ndarray  # the rest of K: ½ (m u̇u̇ + 2 f u̇ θ̇ + S uu θ̇²)
-    potential: np.ndarray        # ½ k u u
+    kinetic_rigid: np.ndarray     # ½ I_1 θ̇²
+    kinetic_elastic: np.ndarray   # ½ m u̇u̇: the elastic rates relative to the frame, ≥ 0
+    kinetic_coupling: np.ndarray  # the rest of K: f u̇ θ̇ + ½ S uu θ̇² (either sign)
+    potential: np.ndarray         # ½ k u u
 
     @property
     def kinetic(self) -> np.ndarray:
-        return self.kinetic_rigid + self.kinetic_elastic
+        return self.kinetic_rigid + self.kinetic_elastic + self.kinetic_coupling
 
     @property
     def total(self) -> np.ndarray:
@@ -248,7 +249,7 @@ def energy(model: SingleLinkModel, u: np.ndarray, th_d: np.ndarray, u_d: np.ndar
     f = np.broadcast_to(model.f, u.shape)
     return Energy(
         kinetic_rigid=0.5 * I1 * th_d**2,
-        kinetic_elastic=0.5 * (_quad(model.m, u_d, u_d) + 2.0 * th_d * np.sum(f * u_d, -1)
-                               + th_d**2 * _quad(model.S, u, u)),
+        kinetic_elastic=0.5 * _quad(model.m, u_d, u_d),
+        kinetic_coupling=th_d * np.sum(f * u_d, -1) + 0.5 * th_d**2 * _quad(model.S, u, u),
         potential=0.5 * _quad(model.k, u, u),
     )

@@ -1,0 +1,160 @@
+"""Run logs to CSV for spreadsheets: ``flexsim export LOG.h5 --csv``.
+
+One CSV per group of the log: the root datasets in ``<log stem>.csv``, each group in
+``<log stem>_<group>.csv`` (``energy``, ``rigid``, ``reference``, ``estimate``, ...; nested groups
+joined with ``_``).  Every file has time as its first column (``time [s]``), then one column
+per dataset and component, the unit in the header: ``theta_1 [rad]``, ``tip_position_x [m]``,
+``energy/work`` as ``work [J]`` in the ``energy`` file.  A one-dimensional dataset keeps its name
+(``work [J]``); the columns of a two-dimensional one are numbered from 1 in the log's order
+(``theta_1``, ``theta_2``; chains: the order of the log's ``coordinates`` attribute, e.g. ψ,
+θ1, θ2; ``modal_k``: the modal coordinates in coordinate order), ``tip_position`` by x, y, z.
+Values are written with ``repr`` precision (they read back exactly).  Datasets whose first
+axis is not the time axis (none in a flexsim run log) go to ``<log stem>_other.csv``, one per
+row, name and unit first.  Each file is written atomically (temporary file beside it, then
+``os.replace``); the log itself is never written to.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from flexsim.errors import ScenarioError
+from flexsim.log import atomic_target
+
+XYZ = ("x", "y", "z")
+
+
+def _read(log_path: Path) -> tuple[dict[str, np.ndarray], dict[str, str], dict[str, object]]:
+    data: dict[str, np.ndarray] = {}
+    units: dict[str, str] = {}
+    try:
+        with h5py.File(log_path, "r") as fh:
+            def visit(name: str, obj) -> None:
+                if isinstance(obj, h5py.Dataset):
+                    data[name] = np.asarray(obj[()])
+                    u = obj.attrs.get("units", "")
+                    units[name] = u.decode() if isinstance(u, bytes) else str(u)
+            fh.visititems(visit)
+            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}
+    except FileNotFoundError:
+        raise ScenarioError("LOG", f"{log_path}: no such file") from None
+    except (OSError, KeyError) as exc:
+        raise ScenarioError("LOG", f"{log_path} is not an HDF5 run log ({exc})") from None
+    if "time" not in data:
+        raise ScenarioError("LOG", f"{log_path} has no dataset 'time'; not a flexsim run log")
+    return data, units, attrs
+
+
+def _component_names(name: str, n: int, ndim: int) -> list[str]:
+    """``work`` (one-dimensional), ``tip_position_x/y/z``, else ``theta_1 .. theta_n``."""
+    if ndim == 1:
+        return [name]
+    if name.endswith("position") and n == 3:
+        return [f"{name}_{c}" for c in XYZ]
+    return [f"{name}_{j + 1}" for j in range(n)]
+
+
+def _header(label: str, unit: str) -> str:
+    return f"{label} [{unit}]" if unit else label
+
+
+def _write_csv(path: Path, rows_header: list[str], columns: list[np.ndarray]) -> Path:
+    tmp = atomic_target(path, ".csv")
+    try:
+        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(rows_header)
+            for row in zip(*columns):
+                w.writerow([repr(float(v)) for v in row])
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def export_csv(log_path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
+    """Write the CSV files of the run log ``log_path`` into ``out_dir`` (default: the log's
+    folder); returns their paths, the root file first.  See the module doc for the layout.
+
+    Raises ``ScenarioError`` (key ``LOG``) for a missing or unreadable log and (key ``--out``)
+    for a folder that cannot be created or a target that would overwrite the log.
+    """
+    log_path = Path(log_path)
+    out = Path(out_dir) if out_dir is not None else log_path.parent
+    data, units, _attrs = _read(log_path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError("--out", f"cannot create folder {out}: {exc.strerror}") from None
+    t = np.asarray(data["time"], float).reshape(-1)
+    N = t.size
+    groups: dict[str, list[str]] = {}
+    other: list[str] = []
+    for name in data:
+        if name == "time":
+            continue
+        arr = data[name]
+        if arr.ndim == 0 or arr.shape[0] != N or arr.ndim > 2:
+            other.append(name)
+            continue
+        group = name.rsplit("/", 1)[0].replace("/", "_") if "/" in name else ""
+        groups.setdefault(group, []).append(name)
+    stem = log_path.stem
+    plan: list[tuple[Path, list[str], list[np.ndarray]]] = []
+    for group in sorted(groups, key=lambda g: (g != "", g)):
+        header = [_header("time", units.get("time", "s") or "s")]
+        cols = [t]
+        for name in groups[group]:
+            ndim = np.asarray(data[name]).ndim
+            arr = np.asarray(data[name], float).reshape(N, -1)
+            short = name.rsplit("/", 1)[-1]
+            for label, j in zip(_component_names(short, arr.shape[1], ndim),
+                                range(arr.shape[1])):
+                header.append(_header(label, units.get(name, "")))
+                cols.append(arr[:, j])
+        fname = f"{stem}.csv" if group == "" else f"{stem}_{group}.csv"
+        plan.append((out / fname, header, cols))
+    if other:
+        width = max(int(np.asarray(data[n]).size) for n in other)
+        header = ["dataset", "unit"] + [f"value_{j + 1}" for j in range(width)]
+        plan.append((out / f"{stem}_other.csv", header, []))
+    for path, _, _ in plan:
+        if path.resolve() == log_path.resolve():
+            raise ScenarioError("--out", f"{path} would overwrite the log")
+    written = []
+    for path, header, cols in plan:
+        if cols:
+            written.append(_write_csv(path, header, cols))
+        else:
+            written.append(_write_other(path, header, other, data, units))
+    return written
+
+
+def _write_other(path: Path, header: list[str], names: list[str], data, units) -> Path:
+    tmp = atomic_target(path, ".csv")
+    try:
+        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            for name in names:
+                flat = np.asarray(data[name], float).reshape(-1)
+                w.writerow([name, units.get(name, "")] + [repr(float(v)) for v in flat])
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
+    """Header and values (rows, columns) of a CSV written by ``export_csv``."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], np.array([[float(v) for v in r] for r in rows[1:]], float).reshape(
+        len(rows) - 1, len(rows[0]))

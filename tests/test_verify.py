@@ -1,0 +1,72 @@
+"""``model.engine: exact`` through the product, ``flexsim verify`` and the monitors that predict
+the modal engine's geometric error (issue 11).
+
+References: issue 11's two independent geometrically exact codes (a finite-element beam code
+and a chain of rigid segments with bending springs, agreeing to 1e-4): the seed link at
+θ_f = 1 rad, T = 2 s gives θ(T) = 1.00144 rad and max |tip deflection| 0.0813 m; at θ_f = 2 rad,
+T = 1 s, θ(T) = 2.347 rad and 0.813 m where the paper's model gives 2.260 rad and 1.008 m.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import flexsim
+from flexsim.cli import app
+from flexsim.monitors import GEOMETRIC_DEVIATION_LIMIT
+from flexsim.verify import verify
+from tests.conftest import ROOT
+
+SEED = ROOT / "scenarios" / "seed_open_loop.yaml"
+GENTLE = ["input.theta_final=1.0", "input.maneuver_time=2.0", "simulation.duration=4.0"]
+
+
+def test_exact_engine_through_the_api_meets_the_independent_codes():
+    res = flexsim.run(SEED, ["model.engine=exact", *GENTLE])
+    assert res.diverged is None
+    s = res.summary
+    # 16 segments: the engine's default; its own error at this N is ~3e-5 rad / 2e-4 m
+    assert abs(s["theta_at_T_rad"] - 1.00144) < 2e-4
+    assert abs(s["max_abs_tip_deflection_m"] - 0.0813) < 5e-4
+    assert res.log.attrs["engine"] == "exact"
+    # the work of the joint torque equals the energy change (free of damping): conservation
+    log = res.log
+    E = log["energy/kinetic"] + log["energy/potential"]
+    assert np.max(np.abs(log["energy/work"] - (E - E[0]))) < 1e-4 * np.max(log["energy/work"])
+
+
+def test_verify_gentle_maneuver_within_tolerance_and_seed_maneuver_not(tmp_path):
+    v = verify(SEED, GENTLE)
+    assert v.within_tolerance, [d.as_json() for d in v.deviations]
+    theta = next(d for d in v.deviations if d.quantity.startswith("theta"))
+    assert theta.max < 2e-4          # both engines track the same frame angle
+    r = CliRunner().invoke(app, ["verify", str(SEED), "--set", "simulation.duration=1.5",
+                                 "--out", str(tmp_path / "v"), "--no-plots", "--json"])
+    assert r.exit_code == 4, r.output
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["within_tolerance"] is False
+    dev = {d["quantity"]: d for d in out["deviations"]}
+    # the paper's model overshoots the exact θ(T) = 2.347 rad by less, and its tip deflection
+    # (1.008 m against 0.813 m) by 24 %
+    assert dev["theta[theta1]"]["max"] > 0.05
+    assert dev["tip_deflection[link1]"]["relative"] > 0.2
+    assert (tmp_path / "v" / "modal.h5").is_file() and (tmp_path / "v" / "exact.h5").is_file()
+
+
+@pytest.mark.parametrize("overrides, warns", [([], True), (GENTLE, False)])
+def test_small_motion_monitor_predicts_the_geometric_error(overrides, warns):
+    res = flexsim.run(SEED, overrides)
+    pred = res.summary["monitor_predicted_modal_deviation"]
+    assert (pred > GEOMETRIC_DEVIATION_LIMIT) == warns
+    assert any("small motion:" in w for w in res.monitor_warnings) == warns
+
+
+def test_exact_engine_refuses_what_it_cannot_run():
+    path = ROOT / "scenarios" / "closed_loop_fig9_rigid_frame.yaml"
+    r = CliRunner().invoke(app, ["run", str(path), "--set", "model.engine=exact", "--no-plots"])
+    assert r.exit_code == 2
+    assert "model.engine" in r.output
