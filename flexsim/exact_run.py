@@ -34,10 +34,20 @@ EXACT_RK4_MARGIN = 2.5
 
 @dataclass(frozen=True)
 class ExactPlant:
-    """The exact engine as a ``flexsim.model.plant.Plant``: x = [α, α̇, W] (2nv + 1 rows)."""
+    """The exact engine as a ``flexsim.model.plant.Plant``: x = [α, α̇, W] (2nv + 1 rows).
+
+    ``clamped_root``: link 1 uses clamped-free functions in the modal engine, whose frame is the
+    root tangent (θ_1 = the joint angle, the tip deflection measured from it); otherwise the
+    exact engine's frames are those of pinned-free / free-free functions
+    (``flexsim.model.exact``).  ``out_mean`` (per link): the modal out-of-plane functions are
+    pinned-free or free-free, so the out-of-plane tip deflection is measured from the link's
+    out-of-plane mean line (``tip_deflection_out_mean``), else from the root tangent.
+    """
 
     model: exact.ExactModel
     engine: str = "exact"
+    clamped_root: bool = False
+    out_mean: tuple[bool, ...] = ()
 
     @property
     def coordinates(self) -> tuple[str, ...]:
@@ -65,14 +75,102 @@ class ExactPlant:
         return f
 
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
-        nv = self.model.nv
-        data = exact.outputs(self.model, X[:, :2 * nv])
+        model = self.model
+        nv = model.nv
+        data = exact.outputs(model, X[:, :2 * nv])
         data["energy/work"] = X[:, 2 * nv]
+        for j, mean in enumerate(self.out_mean):
+            if mean:
+                data["tip_deflection_out"][:, j] = data["tip_deflection_out_mean"][:, j]
+        if self.clamped_root:
+            c = 1 if model.base_rotation else 0
+            j1 = model.links[0].joint
+            _, _, org, tips, _ = exact.frame_angles(model, X[:, :nv], None)
+            q1, q1d = X[:, j1], X[:, nv + j1]
+            rel = tips[:, 0] - org[:, 0]
+            data["theta"][:, c], data["theta_dot"][:, c] = q1, q1d
+            data["tip_deflection"][:, 0] = -np.sin(q1) * rel[:, 0] + np.cos(q1) * rel[:, 1]
+            data.update(_rigid_energy(model, data["theta"], data["theta_dot"], data))
         return data
 
     def units(self) -> dict[str, str]:
         return {**COMMON_UNITS, "tip_deflection_out_mean": "m", "theta_principal": "rad",
                 "tip_deflection_principal": "m"}
+
+
+def _rigid_energy(model: exact.ExactModel, theta: np.ndarray, theta_dot: np.ndarray,
+                  data: dict) -> dict[str, np.ndarray]:
+    """``energy/kinetic_rigid`` (the undeformed arm moving with the frame angles ``theta``)
+    and ``energy/kinetic_elastic`` = kinetic − kinetic_rigid, as ``exact.outputs`` defines them,
+    for frame angles other than the engine's own."""
+    nv = model.nv
+    T = theta.shape[0]
+    Qr, Vr = np.zeros((T, nv)), np.zeros((T, nv))
+    c = 1 if model.base_rotation else 0
+    if c:
+        Qr[:, 0], Vr[:, 0] = theta[:, 0], theta_dot[:, 0]
+    idx = np.array([lk.joint for lk in model.links])
+    Qr[:, idx] = np.diff(theta[:, c:], axis=1, prepend=0.0)
+    Vr[:, idx] = np.diff(theta_dot[:, c:], axis=1, prepend=0.0)
+    kin_rigid = exact._kinetic(model, *exact.kinematics(model, Qr, Vr))
+    return {"energy/kinetic_rigid": kin_rigid,
+            "energy/kinetic_elastic": data["energy/kinetic"] - kin_rigid}
+
+
+@dataclass(frozen=True)
+class ExactPrescribedPlant(ExactPlant):
+    """The exact plant with joint 1 following a prescribed law ``motion`` (``flexsim.prescribed``:
+    q(t), q̇(t), q̈(t)); the drive torque is the constraint force (module docstring of
+    ``flexsim.prescribed``).  With M the mass matrix (``pin.crba``), h the nonlinear effects
+    (``pin.nonLinearEffects``) and f the spring and damping forces, the other coordinates o
+    obey M_oo α̈_o = f_o − h_o − M_oj q̈ and the drive torque is T = (M α̈ + h − f)_j."""
+
+    motion: object = None
+
+    def accelerations(self, q: np.ndarray, v: np.ndarray, qdd: float, work
+                      ) -> tuple[np.ndarray, float]:
+        """α̈ (nv,) and the drive torque [N m] at one state under q̈_j = ``qdd``."""
+        import pinocchio as pin
+
+        model = self.model
+        pm, d, f = model.pin_model, work.data, work.f
+        exact._forces(model, q, v, np.zeros(model.actuated.size), f)
+        M = pin.crba(pm, d, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        h = pin.nonLinearEffects(pm, d, q, v)
+        j = int(model.actuated[0])
+        o = np.arange(model.nv) != j
+        a = np.empty(model.nv)
+        a[j] = qdd
+        a[o] = np.linalg.solve(M[np.ix_(o, o)], f[o] - h[o] - M[o, j] * qdd)
+        return a, float(M[j] @ a + h[j] - f[j])
+
+    def dynamics(self, torque: Torque):
+        from flexsim.prescribed import _eval_time
+
+        model = self.model
+        nv, j = model.nv, int(model.actuated[0])
+        work = exact.workspace(model)
+
+        def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
+            qdd = float(np.ravel(self.motion(_eval_time(t, t_mid))[2])[0])
+            out = np.empty_like(x)
+            out[:nv] = x[nv:2 * nv]
+            for b in range(x.shape[1]):
+                a, T = self.accelerations(x[:nv, b], x[nv:2 * nv, b], qdd, work)
+                out[nv:2 * nv, b] = a
+                out[2 * nv, b] = T * x[nv + j, b]
+            return out
+
+        return f
+
+    def drive_torque(self, t: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """The drive torque [N m] at records X (R, n_state) at times t (R,)."""
+        nv = self.model.nv
+        work = exact.workspace(self.model)
+        qdd = np.broadcast_to(np.ravel(self.motion(t)[2]), t.shape)
+        return np.array([self.accelerations(X[i, :nv], X[i, nv:2 * nv], float(qdd[i]),
+                                            work)[1] for i in range(t.size)])
 
 
 @dataclass(frozen=True)
@@ -112,9 +210,10 @@ def build_exact(scenario: Scenario) -> ExactSystem:
         raise ScenarioError("model.engine", "closed loops run on the modal engine only so far "
                                             "(engine: exact is open loop)")
     inp = one_input(spec)
-    if inp is not None and not isinstance(inp, list) and inp.prescribe is not None:
-        raise ScenarioError("model.engine", "prescribed motion runs on the modal engine only "
-                                            "so far")
+    prescribed = inp is not None and not isinstance(inp, list) and inp.prescribe is not None
+    if prescribed and (len(spec.links) > 1 or spec.base_rotation):
+        raise ScenarioError("input.prescribe", "prescribed motion is implemented for a single "
+                                               "link in the horizontal plane")
     for key in ("modal", "modal_dot"):
         val = getattr(spec.initial, key)
         if val is not None and np.any(np.asarray(val) != 0.0):
@@ -122,7 +221,16 @@ def build_exact(scenario: Scenario) -> ExactSystem:
                                                   "no initial modal coordinates")
     segs = segments_of(spec)
     model = exact.exact_model(spec, segs)
-    plant = ExactPlant(model)
+    shapes = [(L.shape or ("pinned-free" if j == 0 else "free-free"))
+              for j, L in enumerate(spec.links)]
+    out_mean = tuple((L.shape_out or shapes[j]) != "clamped-free" for j, L in
+                     enumerate(spec.links))
+    plant = ExactPlant(model, clamped_root=shapes[0] == "clamped-free", out_mean=out_mean)
+    if prescribed:
+        from flexsim.prescribed import build_motion
+
+        plant = ExactPrescribedPlant(model, plant.clamped_root, out_mean,
+                                     motion=build_motion(scenario))
     _, rigid_ints = link_data(spec, rigid=True)
     rigid = chain_model([rigid_ints], spec.base_rotation, gravity_of(spec))
     x0 = np.zeros((1, plant.n_state))
@@ -131,7 +239,17 @@ def build_exact(scenario: Scenario) -> ExactSystem:
     if spec.base_rotation:
         xr[0, 0] = spec.initial.psi
     xr[0, rigid.theta_index] = spec.initial.theta
-    torque, theta_f, T_max, warnings = joint_inputs(scenario, rigid, xr)
+    if prescribed:  # start on the law: the joint angle and rate at t = 0, no torque input
+        from flexsim.build_chain import JointInputs
+        from flexsim.controllers.profiles import NoInput
+
+        q0, qd0, _ = (float(np.ravel(v)[0]) for v in plant.motion(0.0))
+        j1 = model.links[0].joint
+        x0[0, j1], x0[0, model.nv + j1] = q0, qd0
+        torque, theta_f, T_max, warnings = (JointInputs((NoInput(),)), (None,),
+                                            plant.motion.end_time, [])
+    else:
+        torque, theta_f, T_max, warnings = joint_inputs(scenario, rigid, xr)
     dt = spec.simulation.dt
     sub = max(1, math.ceil(dt * model.omega_max / EXACT_RK4_MARGIN - 1e-12))
     warnings = list(warnings)
@@ -145,10 +263,29 @@ def build_exact(scenario: Scenario) -> ExactSystem:
 
 
 def simulate_exact(system: ExactSystem) -> Log:
-    """Run one exact-engine scenario (the open-loop driver of every plant)."""
-    from flexsim.simulate_chain import simulate_plant
+    """Run one exact-engine scenario (the open-loop driver of every plant; prescribed motion:
+    the same driver, then the drive torque at the records and the prescribed law as the rigid
+    arm, as ``flexsim.prescribed`` logs them)."""
+    from flexsim.simulate import DivergenceError, Trajectory
+    from flexsim.simulate_chain import plant_log, run_plant_batch, simulate_plant
 
-    log = simulate_plant(system)
+    if isinstance(system.plant, ExactPrescribedPlant):
+        plant = system.plant
+        traj = run_plant_batch(plant, system.torque, system.x0, system.dt, system.n_steps,
+                               system.record_every)
+        t = traj.t
+        tau = plant.drive_torque(t + 1e-9 * system.dt, traj.X[:, 0, :])
+        q, qd, _ = plant.motion(t)
+        XR = np.zeros((t.size, 1, 3))
+        XR[:, 0, 0], XR[:, 0, 1] = q, qd
+        traj = Trajectory(t, traj.X, tau[:, None, None], traj.n_done)
+        log = plant_log(system, traj, Trajectory(t, XR, traj.torque, traj.n_done))
+        log.attrs["prescribed"] = one_input(system.scenario.spec).prescribe
+        if traj.n_done < system.n_steps:
+            raise DivergenceError(f"the state became non-finite by t = "
+                                  f"{traj.n_done * system.dt:.4g} s", log)
+    else:
+        log = simulate_plant(system)
     log.attrs.update({"engine": "exact", "segments": np.array(system.segments),
                       "substeps": system.substeps})
     tf = log.attrs.get("theta_final")
@@ -163,6 +300,10 @@ def exact_summary(log: Log) -> dict[str, float]:
     from flexsim.simulate import summary
     from flexsim.simulate_chain import chain_summary
 
+    if "prescribed" in log.attrs:
+        from flexsim.prescribed import prescribed_summary
+
+        return prescribed_summary(log)
     if log["theta"].shape[1] == 1 and log["tip_deflection"].shape[1] == 1:
         return summary(log)
     return chain_summary(log)

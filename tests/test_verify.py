@@ -70,3 +70,23 @@ def test_exact_engine_refuses_what_it_cannot_run():
     r = CliRunner().invoke(app, ["run", str(path), "--set", "model.engine=exact", "--no-plots"])
     assert r.exit_code == 2
     assert "model.engine" in r.output
+
+
+def test_exact_spin_up_confirms_the_stiffening_model():
+    """Kane, Ryan & Banerjee's spin-up (the cantilever on a hub, prescribed joint): the exact
+    engine has no stiffening terms to get right or wrong, so it judges them: the modal model
+    with stiffening agrees with it; the conventional model (no stiffening) runs away."""
+    path = ROOT / "scenarios" / "spinup_6_stiffening.yaml"
+    fast = ["input.t_s=5.0", "simulation.duration=5.0"]
+    ex = flexsim.run(path, ["model.engine=exact", *fast])
+    mo = flexsim.run(path, fast)
+    assert ex.diverged is None and mo.diverged is None
+    a, b = ex.summary, mo.summary
+    assert a["max_abs_tip_deflection_m"] > 0.1
+    # measured: 1.4 % at this faster spin-up (max |tip|/L = 0.18), 0.4 % with T_s = 15 s
+    assert abs(a["max_abs_tip_deflection_m"] / b["max_abs_tip_deflection_m"] - 1) < 0.02
+    assert abs(a["max_abs_torque_Nm"] / b["max_abs_torque_Nm"] - 1) < 0.01
+    assert abs(a["work_end_J"] / b["work_end_J"] - 1) < 1e-3
+    conv = flexsim.run(ROOT / "scenarios" / "spinup_6_conventional.yaml",
+                       ["model.engine=exact", "simulation.duration=8.0"])
+    assert conv.diverged is None   # physics does not run away; the conventional model does
