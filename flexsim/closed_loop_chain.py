@@ -154,6 +154,16 @@ class ChainClosedLoop:
     seed: int
     b_cond: float | None
     warnings: tuple[str, ...]
+    exact: object = None      # flexsim.exact_run.ExactSystem: the plant, when engine: exact
+
+    @property
+    def plant_system(self):
+        """The system integrated: the modal ``chain``, or the exact plant."""
+        return self.chain if self.exact is None else self.exact
+
+    @property
+    def scenario(self):
+        return self.chain.scenario
 
     @property
     def p(self) -> int:
@@ -169,15 +179,15 @@ class ChainClosedLoop:
 
     @property
     def dt(self) -> float:
-        return self.chain.dt
+        return self.plant_system.dt
 
     @property
     def n_steps(self) -> int:
-        return self.chain.n_steps
+        return self.plant_system.n_steps
 
     @property
     def record_every(self) -> int:
-        return self.chain.record_every
+        return self.plant_system.record_every
 
 
 def _rigid_index(model: ChainModel) -> np.ndarray:
@@ -300,10 +310,17 @@ def build_chain_closed_loop(scenario: Scenario) -> ChainClosedLoop:
     if c.delay_steps and not c.predict:
         warnings.append(f"controller: the torque is applied {c.delay_steps} sample(s) late "
                         "without prediction (predict: false)")
+    ex = None
+    if spec.model.engine == "exact":  # the controller as built; the plant it drives is exact
+        from flexsim.exact_run import build_exact_plant
+
+        ex = build_exact_plant(scenario)
+        warnings += [w for w in ex.warnings if w not in warnings]
+    dt = cs.dt if ex is None else ex.dt
     return ChainClosedLoop(cs, c.law, po, ct, kind, control, plant_act, control_act, rigid_act,
                            tuple(links), enc_noise, enc_rate, enc_res, c.feedback, refs, h,
-                           int(round(h / cs.dt)), c.delay_steps, c.predict, c.noise_seed, b_cond,
-                           tuple(warnings))
+                           int(round(h / dt)), c.delay_steps, c.predict, c.noise_seed, b_cond,
+                           tuple(warnings), ex)
 
 
 def _references(scenario: Scenario, p: int) -> tuple:
@@ -350,17 +367,26 @@ class ChainEstimate:
 
 def measure(cl: ChainClosedLoop, x: np.ndarray, rng: np.random.Generator,
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Encoders q, q̇ (B, p) (Eq. 27) and the distributed readings y, ẏ (B, S) in link order."""
-    n = cl.chain.model.n
-    yv, ydv = x[:n].T, x[n:2 * n].T
-    q, q_d = outputs(cl.chain.model, yv)["q"], outputs(cl.chain.model, ydv)["q"]
-    B = q.shape[0]
-    ys, yds = [], []
-    for ls in cl.links:
-        ys.append(yv[:, ls.q_plant] @ ls.C.T)
-        yds.append(ydv[:, ls.q_plant] @ ls.C.T)
-    y = np.concatenate(ys, axis=1) if ys else np.zeros((B, 0))
-    y_d = np.concatenate(yds, axis=1) if yds else np.zeros((B, 0))
+    """Encoders q, q̇ (B, p) (Eq. 27) and the distributed readings y, ẏ (B, S) in link order
+    (from the exact plant's geometry when ``cl.exact``: ``flexsim.exact_run.measure``)."""
+    if cl.exact is not None:
+        from flexsim.exact_run import measure as measure_exact
+
+        where = [(j, k, float(a)) for j, ls in enumerate(cl.links)
+                 for k, a in zip(ls.kinds, ls.at)]
+        q, q_d, y, y_d = measure_exact(cl.exact.plant, x, where)
+        B = q.shape[0]
+    else:
+        n = cl.chain.model.n
+        yv, ydv = x[:n].T, x[n:2 * n].T
+        q, q_d = outputs(cl.chain.model, yv)["q"], outputs(cl.chain.model, ydv)["q"]
+        B = q.shape[0]
+        ys, yds = [], []
+        for ls in cl.links:
+            ys.append(yv[:, ls.q_plant] @ ls.C.T)
+            yds.append(ydv[:, ls.q_plant] @ ls.C.T)
+        y = np.concatenate(ys, axis=1) if ys else np.zeros((B, 0))
+        y_d = np.concatenate(yds, axis=1) if yds else np.zeros((B, 0))
     noisy = (np.any(cl.enc_noise) or np.any(cl.enc_rate_noise)
              or any(np.any(ls.noise) or np.any(ls.rate_noise) for ls in cl.links))
     if noisy:
@@ -537,20 +563,24 @@ def run_chain_closed_loop(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
 
 def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
          record_every: int) -> ChainClosedLoopTrajectory:
-    plant, rigid = cl.chain.model, cl.chain.rigid_model
-    n, nr = plant.n, rigid.n
+    rigid = cl.chain.rigid_model
+    nr = rigid.n
     dt, sps = cl.dt, cl.steps_per_sample
     B = x0.shape[0]
     P = cl.n_inputs
     held = [np.zeros((B, P))]
-    f = _rhs(plant, cl.plant_act, held)
+    if cl.exact is None:
+        f = _rhs(cl.chain.model, cl.plant_act, held)
+    else:  # the exact plant, driven by the held joint torques
+        f = cl.exact.plant.dynamics(lambda t, t_mid: held[0])
     fr = _rhs(rigid, cl.rigid_act, held)
     rng = np.random.default_rng(cl.seed)
     x = np.ascontiguousarray(x0.T, dtype=float)
+    start = cl.plant_system.plant.outputs(np.asarray(x0, float))   # frame angles, rates
     xr = np.zeros((2 * nr + 1, B))
-    xr[:nr], xr[nr:2 * nr] = x[:nr], x[n:n + nr]
+    xr[:nr], xr[nr:2 * nr] = start["theta"].T, start["theta_dot"].T
     n_rec = n_steps // record_every + 1
-    X, XR = np.empty((n_rec, B, 2 * n + 1)), np.empty((n_rec, B, 2 * nr + 1))
+    X, XR = np.empty((n_rec, B, x.shape[0])), np.empty((n_rec, B, 2 * nr + 1))
     rec: dict[str, list] = {k: [] for k in ("tau", "tau_c", "y", "yd", "q", "qd", "s", "sd")}
     pending = [np.zeros((B, P)) for _ in range(cl.delay)]
     nv = _modal_index(cl.control).size
@@ -595,7 +625,7 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
 def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory) -> Log:
     """Case 0 of a closed-loop chain run as the log (module docstring)."""
     cs = cl.chain
-    log = chain_log(cs, res.traj, res.rigid)
+    log = chain_log(cl.plant_system, res.traj, res.rigid)
     data, units, attrs = dict(log.data), dict(log.units), dict(log.attrs)
     t = res.traj.t
     p = cl.p
@@ -652,7 +682,7 @@ def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory
                                        if s.kind != "encoder"),
                   "actuators": ", ".join(f"{a.link}:{a.at:g}" for a in spec.actuators),
                   "maneuver_time": T_end, "warnings": "\n".join(cl.warnings),
-                  "complete": res.traj.n_done == cs.n_steps})
+                  "complete": res.traj.n_done == cl.n_steps})
     if cl.b_cond is not None:
         attrs["input_matrix_cond"] = cl.b_cond
     return Log(data, units, attrs)
@@ -662,7 +692,7 @@ def simulate_chain_closed_loop(cl: ChainClosedLoop) -> Log:
     """Run one closed-loop chain scenario; raises ``DivergenceError`` (with the partial log)."""
     from flexsim.closed_loop import run_to_log
 
-    return run_to_log(run_chain_closed_loop, to_chain_closed_loop_log, cl, cl.chain)
+    return run_to_log(run_chain_closed_loop, to_chain_closed_loop_log, cl, cl.plant_system)
 
 
 def chain_closed_loop_summary(log: Log) -> dict[str, float]:

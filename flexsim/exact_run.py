@@ -173,6 +173,57 @@ class ExactPrescribedPlant(ExactPlant):
                                             work)[1] for i in range(t.size)])
 
 
+def sensor_readings(plant: ExactPlant, Q: np.ndarray, kinds_at: list[tuple[int, str, float]],
+                    ) -> np.ndarray:
+    """Distributed sensor readings (B, S) of the exact plant at coordinates Q (B, nv), with the
+    modal engine's meaning (``flexsim.sensing``: on link j at ``at`` [m] from its root, in
+    the link's frame): ``deflection`` e2(θ_j)·(r(s) − o_j) [m], ``slope`` the material angle
+    at s minus θ_j [rad], ``curvature`` the in-plane spring angle of the part holding s over Δ
+    [1/m] (the rigid-finite-element curvature)."""
+    model = plant.model
+    B = Q.shape[0]
+    theta, _, org, _, _ = exact.frame_angles(model, Q, None)
+    if plant.clamped_root:
+        theta[:, 0] = Q[:, model.links[0].joint]
+    Qf, _ = exact._zero_psi(model, Q, None)
+    R, p, _, _ = exact.kinematics(model, Qf, None)
+    out = np.zeros((B, len(kinds_at)))
+    for i, (j, kind, at) in enumerate(kinds_at):
+        lk = model.links[j]
+        if kind == "curvature":
+            part = min(int(at // lk.delta), lk.parts - 1)
+            zs = lk.spring_index[lk.spring_axis == 2]
+            out[:, i] = Q[:, zs[part]] / lk.delta
+            continue
+        g, u, ell, _, _, _ = exact._elements(model, R, p, None, None, j)
+        start = np.concatenate([[0.0], np.cumsum(ell)[:-1]])
+        e = int(np.clip(np.searchsorted(start, at, side="right") - 1, 0, ell.size - 1))
+        th = theta[:, j]
+        if kind == "slope":
+            a = np.arctan2(u[:, e, 1], u[:, e, 0]) - th
+            out[:, i] = (a + np.pi) % (2.0 * np.pi) - np.pi
+        else:  # deflection
+            r = g[:, e] + (at - start[e] - 0.5 * ell[e]) * u[:, e]
+            rel = r - org[:, j]
+            out[:, i] = -np.sin(th) * rel[:, 0] + np.cos(th) * rel[:, 1]
+    return out
+
+
+def measure(plant: ExactPlant, x: np.ndarray, kinds_at: list[tuple[int, str, float]],
+            eps: float = 1e-6) -> tuple[np.ndarray, ...]:
+    """Encoders q, q̇ (B, p) (the joint coordinates) and the distributed readings y, ẏ (B, S)
+    of the batch-last state x (n_state, B); ẏ by a central difference along the velocity
+    (y(α + ε α̇) − y(α − ε α̇)) / 2ε, ε = ``eps`` [s] (error O(ε²))."""
+    model = plant.model
+    nv = model.nv
+    Q, V = x[:nv].T, x[nv:2 * nv].T
+    act = model.actuated
+    y = sensor_readings(plant, Q, kinds_at)
+    y_d = (sensor_readings(plant, Q + eps * V, kinds_at)
+           - sensor_readings(plant, Q - eps * V, kinds_at)) / (2.0 * eps)
+    return Q[:, act], V[:, act], y, y_d
+
+
 @dataclass(frozen=True)
 class ExactSystem:
     """A built exact-engine run (open loop).  ``x0`` : (1, 2nv+1); ``dt`` the RK4 step."""
@@ -192,6 +243,11 @@ class ExactSystem:
     substeps: int
     warnings: tuple[str, ...]
 
+    @property
+    def rigid_model(self):
+        """The rigid comparison arm's ``ChainModel`` (as ``ChainSystem.rigid_model``)."""
+        return self.rigid_plant.model
+
 
 def segments_of(spec) -> list[int]:
     """Segments per link: ``links[j].segments``, else ``model.segments``, else the engine's
@@ -200,17 +256,30 @@ def segments_of(spec) -> list[int]:
     return [L.segments or spec.model.segments or default[j] for j, L in enumerate(spec.links)]
 
 
-def build_exact(scenario: Scenario) -> ExactSystem:
-    """Assemble an exact-engine run; raises ``ScenarioError`` for what it cannot run."""
+def build_exact(scenario: Scenario):
+    """Assemble an exact-engine run: an ``ExactSystem`` (open loop, prescribed motion) or, with
+    a ``controller``, the closed loop of ``flexsim.closed_loop_chain`` whose controller keeps
+    its control model while the plant it senses and drives is exact."""
+    if scenario.spec.controller is not None:
+        from flexsim.closed_loop_chain import build_chain_closed_loop
+
+        return build_chain_closed_loop(scenario)
+    return build_exact_plant(scenario)
+
+
+def build_exact_plant(scenario: Scenario) -> ExactSystem:
+    """The exact plant of a scenario (its controller, if any, is the caller's); raises
+    ``ScenarioError`` for what the exact engine cannot run."""
     from flexsim.build_chain import gravity_of, joint_inputs, joint_names, link_data
     from flexsim.model.chain import chain_model
 
     spec = scenario.spec
-    if spec.controller is not None:
-        raise ScenarioError("model.engine", "closed loops run on the modal engine only so far "
-                                            "(engine: exact is open loop)")
+    if spec.actuators:
+        raise ScenarioError("actuators", "point torquers along the links (Eq. 30) are not "
+                                         "modelled by the exact engine yet")
     inp = one_input(spec)
-    prescribed = inp is not None and not isinstance(inp, list) and inp.prescribe is not None
+    prescribed = (spec.controller is None and inp is not None and not isinstance(inp, list)
+                  and inp.prescribe is not None)
     if prescribed and (len(spec.links) > 1 or spec.base_rotation):
         raise ScenarioError("input.prescribe", "prescribed motion is implemented for a single "
                                                "link in the horizontal plane")
@@ -248,6 +317,13 @@ def build_exact(scenario: Scenario) -> ExactSystem:
         x0[0, j1], x0[0, model.nv + j1] = q0, qd0
         torque, theta_f, T_max, warnings = (JointInputs((NoInput(),)), (None,),
                                             plant.motion.end_time, [])
+    elif spec.controller is not None:  # the controller's torques replace the input
+        from flexsim.build_chain import JointInputs
+        from flexsim.controllers.profiles import NoInput
+
+        torque, theta_f, T_max, warnings = (JointInputs(tuple(NoInput() for _ in
+                                                              joint_names(spec))),
+                                            tuple(None for _ in joint_names(spec)), None, [])
     else:
         torque, theta_f, T_max, warnings = joint_inputs(scenario, rigid, xr)
     dt = spec.simulation.dt
@@ -269,6 +345,13 @@ def simulate_exact(system: ExactSystem) -> Log:
     from flexsim.simulate import DivergenceError, Trajectory
     from flexsim.simulate_chain import plant_log, run_plant_batch, simulate_plant
 
+    if not isinstance(system, ExactSystem):  # a closed loop around the exact plant
+        from flexsim.closed_loop_chain import simulate_chain_closed_loop
+
+        log = simulate_chain_closed_loop(system)
+        log.attrs.update({"engine": "exact", "segments": np.array(system.exact.segments),
+                          "substeps": system.exact.substeps})
+        return log
     if isinstance(system.plant, ExactPrescribedPlant):
         plant = system.plant
         traj = run_plant_batch(plant, system.torque, system.x0, system.dt, system.n_steps,
@@ -304,6 +387,10 @@ def exact_summary(log: Log) -> dict[str, float]:
         from flexsim.prescribed import prescribed_summary
 
         return prescribed_summary(log)
+    if log.attrs.get("closed_loop"):
+        from flexsim.closed_loop_chain import chain_closed_loop_summary
+
+        return chain_closed_loop_summary(log)
     if log["theta"].shape[1] == 1 and log["tip_deflection"].shape[1] == 1:
         return summary(log)
     return chain_summary(log)

@@ -90,3 +90,23 @@ def test_exact_spin_up_confirms_the_stiffening_model():
     conv = flexsim.run(ROOT / "scenarios" / "spinup_6_conventional.yaml",
                        ["model.engine=exact", "simulation.duration=8.0"])
     assert conv.diverged is None   # physics does not run away; the conventional model does
+
+
+@pytest.mark.parametrize("name", ["closed_loop_fig9_rigid_frame",
+                                  "closed_loop_gentle_three_sensors"])
+def test_closed_loop_on_the_exact_plant_in_the_stiff_limit(name):
+    """The controller keeps its control model (rigid, or three extracted modes) while the plant
+    it senses and drives is exact.  With the link 100x stiffer both plants are nearly rigid and
+    the loops must agree; on the paper's
+    flexible link the exact plant's joint compliance and unmodelled modes destabilise these
+    sampled loops (README), which the modal plant with as many modes as the controller hides.
+    Measured at 100x: max error, RMS error and peak torque equal to 2.6e-4 relative or better
+    (the stiff arm still bends a little, differently in the two plants)."""
+    path = ROOT / "scenarios" / f"{name}.yaml"
+    stiff = ["links.0.EI=75665.0", "simulation.duration=0.8"]
+    ex = flexsim.run(path, [*stiff, "model.engine=exact", "model.segments=8"])
+    mo = flexsim.run(path, stiff)
+    assert ex.diverged is None and mo.diverged is None
+    assert ex.log.attrs["engine"] == "exact" and ex.log.attrs["closed_loop"]
+    for k in ("max_abs_tracking_error_rad", "rms_tracking_error_rad", "max_abs_torque_Nm"):
+        assert abs(ex.summary[k] / mo.summary[k] - 1) < 1e-3, k

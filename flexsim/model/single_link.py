@@ -139,6 +139,25 @@ def accelerations(model: SingleLinkModel, u: np.ndarray, th_d: np.ndarray, u_d: 
     return th_dd, u_dd.T
 
 
+def rhs_constants(model: SingleLinkModel) -> tuple[np.ndarray, ...]:
+    """The constant arrays of ``rhs`` (batch-last, B' = 1 for a shared link or B):
+
+    Q (3N+2, N, B') rows [S; m⁻¹k; m⁻¹S; kᵀg; Sᵀg], a = 1 − g·φ'₀ (B'), m⁻¹φ'₀ (N, B'),
+    g (N, B'), φ'₀ (N, B'), I₁ − f·g (B').  Shared by the numpy right-hand side and the compiled
+    kernel (``flexsim.model.single_link_numba``), so both start from the same numbers.
+    """
+    S, k, mi, g, d0 = model.S, model.k, model.m_inv, model.g, model.dphi0
+    Q = np.concatenate([S, mi @ k, mi @ S, np.einsum("bji,bj->bi", k, g)[:, None],
+                        np.einsum("bji,bj->bi", S, g)[:, None]], axis=1)
+    Q = np.ascontiguousarray(np.moveaxis(Q, 0, -1))
+    a = 1.0 - np.einsum("bi,bi->b", g, d0)
+    bvec = np.ascontiguousarray(np.einsum("bij,bj->ib", mi, d0))
+    gcol = np.ascontiguousarray(g.T)
+    d0c = np.ascontiguousarray(d0.T)
+    den0 = model.I1 - model.c
+    return Q, a, bvec, gcol, d0c, den0
+
+
 def rhs(model: SingleLinkModel, torque) -> Callable:
     """Right-hand side of Eqs. 54-55 in the batch-last layout: x (2N+3, B) -> ẋ (2N+3, B).
 
@@ -154,16 +173,7 @@ def rhs(model: SingleLinkModel, torque) -> Callable:
     """
     N = model.n_modes
     n = N + 1
-    S, k, mi, g, d0 = model.S, model.k, model.m_inv, model.g, model.dphi0
-    # Q : (K, N, B') rows [S; m⁻¹k; m⁻¹S; kᵀg; Sᵀg] per case (B' = 1 shared or B)
-    Q = np.concatenate([S, mi @ k, mi @ S, np.einsum("bji,bj->bi", k, g)[:, None],
-                        np.einsum("bji,bj->bi", S, g)[:, None]], axis=1)
-    Q = np.ascontiguousarray(np.moveaxis(Q, 0, -1))
-    a = 1.0 - np.einsum("bi,bi->b", g, d0)
-    bvec = np.ascontiguousarray(np.einsum("bij,bj->ib", mi, d0))
-    gcol = np.ascontiguousarray(g.T)
-    d0c = np.ascontiguousarray(d0.T)
-    den0 = model.I1 - model.c
+    Q, a, bvec, gcol, d0c, den0 = rhs_constants(model)
     K = 3 * N + 2
     Q2 = np.ascontiguousarray(Q[:, :, 0]) if Q.shape[-1] == 1 and N else None  # shared link
     buffers: dict[int, tuple[np.ndarray, np.ndarray]] = {}
