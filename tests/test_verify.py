@@ -66,10 +66,13 @@ def test_small_motion_monitor_predicts_the_geometric_error(overrides, warns):
 
 
 def test_exact_engine_refuses_what_it_cannot_run():
-    path = ROOT / "scenarios" / "closed_loop_fig9_rigid_frame.yaml"
+    path = ROOT / "scenarios" / "closed_loop_full_actuation.yaml"   # point torquers, Eq. 30
     r = CliRunner().invoke(app, ["run", str(path), "--set", "model.engine=exact", "--no-plots"])
     assert r.exit_code == 2
-    assert "model.engine" in r.output
+    assert "actuators" in r.output
+    r = CliRunner().invoke(app, ["run", str(SEED), "--set", "model.engine=exact", "--set",
+                                 "initial.modal=[0.01, 0.0, 0.0]", "--no-plots"])
+    assert r.exit_code == 2 and "initial.modal" in r.output
 
 
 def test_exact_spin_up_confirms_the_stiffening_model():
