@@ -267,9 +267,10 @@ def build_exact(scenario: Scenario):
     return build_exact_plant(scenario)
 
 
-def build_exact_plant(scenario: Scenario) -> ExactSystem:
-    """The exact plant of a scenario (its controller, if any, is the caller's); raises
-    ``ScenarioError`` for what the exact engine cannot run."""
+def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> ExactSystem:
+    """The exact plant of a scenario (its controller, if any, is the caller's), with
+    ``segments`` per link (default ``segments_of``); raises ``ScenarioError`` for what the exact
+    engine cannot run."""
     from flexsim.build_chain import gravity_of, joint_inputs, joint_names, link_data
     from flexsim.model.chain import chain_model
 
@@ -288,7 +289,7 @@ def build_exact_plant(scenario: Scenario) -> ExactSystem:
         if val is not None and np.any(np.asarray(val) != 0.0):
             raise ScenarioError(f"initial.{key}", "the exact engine starts undeformed; give "
                                                   "no initial modal coordinates")
-    segs = segments_of(spec)
+    segs = list(segments) if segments is not None else segments_of(spec)
     model = exact.exact_model(spec, segs)
     shapes = [(L.shape or ("pinned-free" if j == 0 else "free-free"))
               for j, L in enumerate(spec.links)]
@@ -338,10 +339,11 @@ def build_exact_plant(scenario: Scenario) -> ExactSystem:
                        tuple(segs), sub, tuple(warnings))
 
 
-def simulate_exact(system: ExactSystem) -> Log:
+def simulate_exact(system: ExactSystem, estimate: bool = True) -> Log:
     """Run one exact-engine scenario (the open-loop driver of every plant; prescribed motion:
     the same driver, then the drive torque at the records and the prescribed law as the rigid
-    arm, as ``flexsim.prescribed`` logs them)."""
+    arm, as ``flexsim.prescribed`` logs them).  ``estimate``: add the Richardson error estimate
+    of the discretisation (``error_estimate``) to the log's attributes."""
     from flexsim.simulate import DivergenceError, Trajectory
     from flexsim.simulate_chain import plant_log, run_plant_batch, simulate_plant
 
@@ -371,10 +373,37 @@ def simulate_exact(system: ExactSystem) -> Log:
         log = simulate_plant(system)
     log.attrs.update({"engine": "exact", "segments": np.array(system.segments),
                       "substeps": system.substeps})
+    if estimate:
+        log.attrs.update(error_estimate(system, log))
     tf = log.attrs.get("theta_final")
     if tf is not None and np.size(tf) == 1:  # one coordinate: a number, as the single link's
         log.attrs["theta_final"] = float(np.ravel(tf)[0])
     return log
+
+
+def error_estimate(system: ExactSystem, log: Log) -> dict[str, float]:
+    """The exact engine's own discretisation error, by Richardson's estimate from N and N/2
+    segments per link (the method converges at order 2 in N, measured): |f_N − f_{N/2}| / 3
+    over the run, for the frame angles [rad] and the tip deflections [m]
+    (``error_estimate_theta_rad``, ``error_estimate_tip_deflection_m``).  The N/2 run costs
+    about 1/8 of the main one."""
+    coarse = [max(2, n // 2) for n in system.segments]
+    if coarse == list(system.segments):
+        return {}
+    try:
+        small = build_exact_plant(system.scenario, coarse)
+        other = simulate_exact(small, estimate=False)
+    except Exception:  # the coarse run diverged or cannot run: no estimate
+        return {}
+    R = min(len(log["time"]), len(other["time"]))
+    if not np.allclose(log["time"][:R], other["time"][:R], atol=1e-9):
+        return {}
+    out = {}
+    for key, name in (("theta", "error_estimate_theta_rad"),
+                      ("tip_deflection", "error_estimate_tip_deflection_m")):
+        d = np.abs(log[key][:R] - other[key][:R])
+        out[name] = float(np.max(d)) / 3.0 if d.size else 0.0
+    return out
 
 
 def exact_summary(log: Log) -> dict[str, float]:
@@ -386,11 +415,17 @@ def exact_summary(log: Log) -> dict[str, float]:
     if "prescribed" in log.attrs:
         from flexsim.prescribed import prescribed_summary
 
-        return prescribed_summary(log)
+        return prescribed_summary(log) | {
+            f"exact_{k}": float(log.attrs[k]) for k in ("error_estimate_theta_rad",
+                                                        "error_estimate_tip_deflection_m")
+            if k in log.attrs}
+    est = {f"exact_{k}": float(log.attrs[k]) for k in ("error_estimate_theta_rad",
+                                                       "error_estimate_tip_deflection_m")
+           if k in log.attrs}
     if log.attrs.get("closed_loop"):
         from flexsim.closed_loop_chain import chain_closed_loop_summary
 
-        return chain_closed_loop_summary(log)
+        return chain_closed_loop_summary(log) | est
     if log["theta"].shape[1] == 1 and log["tip_deflection"].shape[1] == 1:
-        return summary(log)
-    return chain_summary(log)
+        return summary(log) | est
+    return chain_summary(log) | est

@@ -33,6 +33,9 @@ def test_exact_engine_through_the_api_meets_the_independent_codes():
     assert abs(s["theta_at_T_rad"] - 1.00144) < 2e-4
     assert abs(s["max_abs_tip_deflection_m"] - 0.0813) < 5e-4
     assert res.log.attrs["engine"] == "exact"
+    # Richardson's estimate of its own error from N and N/2 (the true error at N = 16 against
+    # the converged 1.0014371 rad is 2.8e-5)
+    assert 1e-5 < s["exact_error_estimate_theta_rad"] < 5e-5
     # the work of the joint torque equals the energy change (free of damping): conservation
     log = res.log
     E = log["energy/kinetic"] + log["energy/potential"]
