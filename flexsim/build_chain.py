@@ -5,10 +5,10 @@ horizontal plane (several links, base rotation, vertical plane with gravity, out
 modes, payload or damping); the single horizontal link keeps its closed-form kernel of Eqs.
 54-55, which the chain engine reproduces to round-off (tested).
 
-Rest-to-rest design for a chain (``theta_final`` of one joint's profile): the amplitude is
-designed as for a single rigid body whose inertia is the diagonal entry of the rigid arm's mass
-matrix for that coordinate in the initial configuration.  This is exact for one joint and only
-a first guess for coupled joints; give ``amplitude`` for full control.
+Rest-to-rest design for a chain (``theta_final`` of a joint's profile): the rigid arm reaches
+θ_f at T exactly, through the rigid inverse dynamics along the profile's rest-to-rest
+trajectory (a feed-forward torque table; ``joint_inputs``).  Give ``amplitude`` for the bare
+profile instead.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import eigh
 
-from flexsim.build import check_finite
 from flexsim.controllers.profiles import (
     NoInput,
     Profile,
@@ -27,11 +26,17 @@ from flexsim.controllers.profiles import (
     read_torque_table,
     torque_table_warning,
 )
-from flexsim.errors import ScenarioError
+from flexsim.errors import ScenarioError, check_finite
 from flexsim.model.beam import BeamModes, beam_modes
 from flexsim.model.chain import ChainModel, LinkIntegrals, chain_model, link_integrals, mass_matrix
 from flexsim.rk4 import RK4_IMAG_LIMIT
-from flexsim.scenario import Scenario, ScenarioSpec, n_joints, steps_for
+from flexsim.scenario import (
+    Scenario,
+    ScenarioSpec,
+    check_tip_deflection,
+    n_joints,
+    steps_for,
+)
 
 
 def needs_chain(spec: ScenarioSpec) -> bool:
@@ -127,6 +132,15 @@ def initial_state(spec: ScenarioSpec, model: ChainModel) -> np.ndarray:
     qi = np.concatenate([L.q_index for L in model.links]) if model.links else np.zeros(0, int)
     if ini.modal is not None:
         x0[0, qi] = ini.modal
+    tip = check_tip_deflection(spec)
+    if tip is not None:   # the static shape of a tip force per link
+        from flexsim.build import tip_deflection_coordinates
+
+        for j, (L, link) in enumerate(zip(model.links, spec.links)):
+            if L.N_y:
+                shape = link.shape or ("pinned-free" if j == 0 else "free-free")
+                my = beam_modes(shape, L.N_y, link.length, link.mass_per_length, link.EI)
+                x0[0, L.q_index[:L.N_y]] = tip_deflection_coordinates(my, tip[j])
     if ini.modal_dot is not None:
         x0[0, n + qi] = ini.modal_dot
     return x0
@@ -163,6 +177,11 @@ def build_chain(scenario: Scenario) -> ChainSystem:
                         "(plane: vertical or base_rotation: true to include it)")
     M0 = mass_matrix(model, x0[:, :model.n])[0]
     if not np.all(np.isfinite(M0)) or np.linalg.eigvalsh(M0)[0] <= 0.0:
+        if spec.initial.tip_deflection is not None and any(spec.initial.tip_deflection):
+            raise ScenarioError("initial.tip_deflection", "the initial deformation is outside "
+                                                          "the range of the small-motions "
+                                                          "model: the mass matrix is not "
+                                                          "positive definite there")
         if spec.initial.modal is not None and np.any(np.asarray(spec.initial.modal) != 0.0):
             raise ScenarioError("initial.modal", "the initial deformation is outside the range "
                                                  "of the small-motions model: the mass matrix "
@@ -192,10 +211,37 @@ def joint_names(spec: ScenarioSpec) -> tuple[str, ...]:
 def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
                  ) -> tuple[JointInputs, tuple[float | None, ...], float | None, list[str]]:
     """The open-loop joint torques of a scenario's ``input`` (one profile per actuated
-    coordinate), their targets θ_f, the longest maneuver time and warnings.
+    coordinate), their targets θ_f, the longest maneuver time and warnings.  Shared by every
+    plant (modal chain, exact engine); ``rigid`` is the rigid arm (all modes removed).
 
-    ``rigid`` is the rigid arm (its mass matrix in the initial configuration ``x0`` designs
-    the rest-to-rest amplitudes, module docstring).  Shared by every plant (modal, exact)."""
+    Rest-to-rest design (``theta_final`` of a sine, versine or bang-bang profile): the *rigid*
+    arm reaches θ_f at T exactly.  Each designed coordinate i (ψ, θ_1, ... in the rigid arm's
+    order: frame angles, absolute) follows the rest-to-rest trajectory of its own profile,
+
+        θ_i(t) = θ_i(0) + θ̇_i(0) t + θ_f,i s(t/T_i),     s(1) = 1, s'(0) = s'(1) = 0,
+
+    s the normalised displacement the profile produces on a rigid body (its shape integrated
+    twice, ``rest_to_rest_shape``; s = 1 after T_i), and the torques are the rigid arm's inverse
+    dynamics along it, T = B_r⁻¹ (M_r(θ) θ̈ + G_r(θ, θ̇)) (``flexsim.model.chain.dynamics`` of
+    ``rigid``; B_r maps the joint torques onto the frame angles, as for
+    ``reference/torque_rigid`` in ``flexsim.closed_loop_chain``).  After T_i the torque holds
+    the arm there (zero without gravity, the static gravity torque with it).  Coordinates
+    without ``theta_final`` keep their own torque (``amplitude`` profile, table, or none):
+    where some coordinates are designed and others are not, the inverse dynamics is solved
+    for the designed coordinates' torques and the other coordinates' accelerations together,
+    M_r[:, F] θ̈_F − B_r[:, D] T_D = B_r[:, F] T_F − G_r − M_r[:, D] θ̈_D, integrating θ_F
+    with RK4 at dt (the rigid arm then moves the free coordinates as the given torques make it).
+
+    The designed torque is a ``TableProfile`` sampled at every half step dt/2 (every RK4 stage
+    time, so linear interpolation is exact at the stages), with the mean of the two one-sided
+    values at a switching time (bang-bang at T/2 and T: RK4 then integrates the jump as the
+    analytic ``Profile`` does) and the one-sided values a hair on either side.
+
+    One coordinate without gravity (the single link, also on the exact engine) keeps the
+    closed-form amplitude of ``flexsim.controllers.profiles.design_amplitude`` with the rigid
+    inertia I = M_r (A = 2π I θ_f / T² for sine, ...): the inverse dynamics there is that
+    scalar design, exactly.
+    """
     spec = scenario.spec
     dt = spec.simulation.dt
     warnings: list[str] = []
@@ -203,11 +249,14 @@ def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
     items = spec.input if isinstance(spec.input, list) else [spec.input] * (p if spec.input
                                                                              else 0)
     items = list(items) + [None] * (p - len(items))
-    yr = np.zeros((1, rigid.n))
-    yr[0, :rigid.n] = x0[0, :rigid.n]
-    yr[0, rigid.theta_index] = spec.initial.theta
-    Mr = mass_matrix(rigid, yr)[0]
-    profiles, theta_f, T_max = [], [], None
+    y0r, yd0r = _rigid_initial(spec, rigid)
+    Mr = mass_matrix(rigid, y0r[None])[0]
+    scalar = rigid.n == 1 and not np.any(rigid.gravity)
+    profiles: list = []
+    theta_f: list[float | None] = []
+    designed: dict[int, tuple[str, float, float]] = {}   # i -> (profile, θ_f, T)
+    T_max = None
+    user_table = False
     for i, inp in enumerate(items):
         key = f"input[{i}]" if isinstance(spec.input, list) else "input"
         if inp is None:
@@ -217,21 +266,234 @@ def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
         if inp.profile == "table":
             t, tau = read_torque_table(scenario.base_dir / inp.file, f"{key}.file")
             profiles.append(TableProfile(t, tau))
+            user_table = True
             w = torque_table_warning(t, tau, f"{key}.file")
             warnings += [w] if w else []
             theta_f.append(None)
             T = float(t[-1])
         else:
             T = float(inp.maneuver_time)
-            A = (inp.amplitude if inp.amplitude is not None
-                 else float(design_amplitude(inp.profile, Mr[i, i], inp.theta_final, T)))
-            profiles.append(Profile(inp.profile, np.array([A]), np.array([T])))
+            if inp.amplitude is None and not scalar:
+                designed[i] = (inp.profile, float(inp.theta_final), T)
+                profiles.append(None)        # filled by the inverse dynamics below
+            else:
+                A = (inp.amplitude if inp.amplitude is not None
+                     else float(design_amplitude(inp.profile, Mr[i, i], inp.theta_final, T)))
+                profiles.append(Profile(inp.profile, np.array([A]), np.array([T])))
             theta_f.append(None if inp.theta_final is None else float(inp.theta_final))
         T_max = T if T_max is None else max(T_max, T)
+    analytic_bp = [float(b) for pr in profiles if isinstance(pr, Profile)
+                   for b in pr.breakpoints.ravel()]
+    analytic_bp += [b for kind, _, T in designed.values()
+                    for b in ((0.5 * T, T) if kind == "bang-bang" else (T,))]
+    if designed:
+        t_end = steps_for(spec.simulation.duration, dt) * dt
+        time, tau = _designed_torques(rigid, designed, profiles, y0r, yd0r, dt, t_end,
+                                      analytic_bp)
+        if not np.all(np.isfinite(tau)):
+            raise ScenarioError("input", "the designed joint torques are not finite; check the "
+                                         "magnitudes of the link data and theta_final")
+        for c, i in enumerate(sorted(designed)):
+            profiles[i] = TableProfile(time, np.ascontiguousarray(tau[:, c]))
     torque = JointInputs(tuple(profiles))
-    bp = torque.breakpoints.ravel()
+    bp = np.array(analytic_bp)
     off = bp[np.abs(bp / dt - np.round(bp / dt)) > 1e-6]
-    if off.size and not any(isinstance(pr, TableProfile) for pr in profiles):
+    if off.size and not user_table:
         warnings.append(f"input: switching time {off[0]:g} s is not a multiple of dt; RK4 "
                         "loses accuracy in that step")
     return torque, tuple(theta_f), T_max, warnings
+
+
+def _rigid_initial(spec: ScenarioSpec, rigid: ChainModel) -> tuple[np.ndarray, np.ndarray]:
+    """The rigid arm's initial coordinates and rates (n_r,) from ``spec.initial``."""
+    y, yd = np.zeros(rigid.n), np.zeros(rigid.n)
+    ini = spec.initial
+    if rigid.base_rotation:
+        y[rigid.psi_index], yd[rigid.psi_index] = ini.psi, ini.psi_dot
+    y[rigid.theta_index] = ini.theta
+    yd[rigid.theta_index] = ini.theta_dot
+    return y, yd
+
+
+def rest_to_rest_shape(kind: str, sigma: np.ndarray, branch: np.ndarray,
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """s, s', s'' (derivatives in σ) of the normalised rest-to-rest displacement of a rigid
+    body driven by the profile ``kind`` (``flexsim.controllers.profiles``: s'' = p/κ), at
+    σ = t/T; ``branch`` (σ at which the piece is chosen, as ``t_mid`` for ``Profile``) selects
+    the bang-bang half and whether the maneuver is over (then s = 1, s' = s'' = 0).
+
+    sine:      s = σ − sin(2πσ)/(2π)
+    versine:   s = σ − 2 sin(2πσ)/(3π) + sin(4πσ)/(12π)
+    bang-bang: s = 2σ² (σ < ½), 1 − 2(1 − σ)² (½ ≤ σ < 1)
+    """
+    s_ = np.clip(sigma, 0.0, 1.0)
+    w = 2.0 * np.pi * s_
+    if kind == "sine":
+        s, d1, d2 = s_ - np.sin(w) / (2 * np.pi), 1.0 - np.cos(w), 2 * np.pi * np.sin(w)
+    elif kind == "versine":
+        s = s_ - 2.0 * np.sin(w) / (3 * np.pi) + np.sin(2 * w) / (12 * np.pi)
+        d1 = (4.0 / 3.0) * (1.0 - np.cos(w)) - (1.0 / 3.0) * (1.0 - np.cos(2 * w))
+        d2 = (8 * np.pi / 3) * np.sin(w) - (4 * np.pi / 3) * np.sin(2 * w)
+    elif kind == "bang-bang":
+        first = branch < 0.5
+        s = np.where(first, 2.0 * s_**2, 1.0 - 2.0 * (1.0 - s_)**2)
+        d1 = np.where(first, 4.0 * s_, 4.0 * (1.0 - s_))
+        d2 = np.where(first, 4.0, -4.0)
+    else:
+        raise ValueError(kind)
+    on = branch < 1.0
+    started = branch >= 0.0
+    s = np.where(on, np.where(started, s, 0.0), 1.0)
+    d1 = np.where(on & started, d1, 0.0)
+    d2 = np.where(on & started, d2, 0.0)
+    return s, d1, d2
+
+
+def _designed_motion(designed: dict, y0: np.ndarray, yd0: np.ndarray, t: np.ndarray,
+                     tb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """θ_D, θ̇_D, θ̈_D (K, |D|) of the designed coordinates at times t (branch times tb)."""
+    cols = [[], [], []]
+    for i in sorted(designed):
+        kind, th_f, T = designed[i]
+        s, d1, d2 = rest_to_rest_shape(kind, t / T, tb / T)
+        cols[0].append(y0[i] + yd0[i] * t + th_f * s)
+        cols[1].append(yd0[i] + th_f * d1 / T)
+        cols[2].append(th_f * d2 / T**2)
+    return tuple(np.stack(c, axis=-1) for c in cols)
+
+
+def _designed_torques(rigid: ChainModel, designed: dict, profiles: list, y0: np.ndarray,
+                      yd0: np.ndarray, dt: float, t_end: float, breakpoints: list[float],
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """The table (time (K,), torques (K, |D|)) of the designed coordinates (``joint_inputs``)."""
+    from flexsim.model.chain import dynamics
+
+    D = sorted(designed)
+    F = [i for i in range(rigid.n) if i not in designed]
+    eps = 1e-9 * dt                     # one-sided branches at a node
+    hair = 1e-4 * dt                    # the extra nodes beside a switching time
+    bps = sorted({b for b in breakpoints if 0.0 < b < t_end + dt})
+    if F:
+        return _designed_torques_mixed(rigid, designed, profiles, D, F, y0, yd0, dt, t_end,
+                                       bps, hair)
+    resting = not np.any(yd0)
+    t_stop = min(t_end + dt, max(T for _, _, T in designed.values())) if resting else t_end + dt
+    k = int(np.ceil(t_stop / (0.5 * dt) - 1e-9))
+    extra = [b + h for b in bps if b <= t_stop for h in (-hair, hair)]
+    t = np.unique(np.concatenate([0.5 * dt * np.arange(k + 1), extra]))
+
+    def tau_at(tb: np.ndarray) -> np.ndarray:
+        out = np.empty((t.size, len(D)))
+        for a in range(0, t.size, 50_000):              # bounded intermediates
+            sl = slice(a, a + 50_000)
+            y = np.broadcast_to(y0, (t[sl].size, rigid.n)).copy()
+            yd = np.broadcast_to(yd0, y.shape).copy()
+            yD, ydD, yddD = _designed_motion(designed, y0, yd0, t[sl], tb[sl])
+            y[:, D], yd[:, D] = yD, ydD
+            M, G, Bm = dynamics(rigid, y, yd)
+            out[sl] = np.linalg.solve(Bm, (np.einsum("bij,bj->bi", M, yddD) + G)[..., None]
+                                      )[..., 0]
+        return out
+
+    right = tau_at(t + eps)
+    tau = 0.5 * (tau_at(t - eps) + right)   # the mean of both sides at a switching time
+    tau[0] = right[0]                   # t = 0: the maneuver starts (nothing before it)
+    if resting and t[-1] < t_end + dt:  # at rest after the maneuvers: hold the last torque
+        t = np.append(t, t_end + dt)
+        tau = np.vstack([tau, tau[-1:]])
+    return t, tau
+
+
+def _profile_values(pr, t: np.ndarray, tb: np.ndarray) -> np.ndarray:
+    """A one-case profile (``Profile``, ``TableProfile``, ``NoInput``) at times t (branch tb)."""
+    if isinstance(pr, TableProfile):
+        return np.interp(t, pr.time, pr.torque, left=0.0, right=0.0)
+    if isinstance(pr, Profile):
+        return np.broadcast_to(pr(t, tb), t.shape).astype(float)
+    return np.zeros(t.shape)
+
+
+def _designed_torques_mixed(rigid: ChainModel, designed: dict, profiles: list, D: list,
+                            F: list, y0: np.ndarray, yd0: np.ndarray, dt: float, t_end: float,
+                            bps: list[float], hair: float) -> tuple[np.ndarray, np.ndarray]:
+    """``_designed_torques`` with free coordinates F (given torques): RK4 on θ_F at dt, the
+    stages at the times and branches ``flexsim.rk4.rk_step`` uses.
+
+    The rigid arm's ÿ is affine in the joint torques, ÿ = a₀ + C T (one call of the
+    accelerations for T_D = 0 and one per unit T_D), so T_D = C_DD⁻¹ (θ̈_D − a₀_D) and
+    θ̈_F = a₀_F + C_FD T_D."""
+    from flexsim.model.chain import input_matrix
+
+    n, nD = rigid.n, len(D)
+    Bm = input_matrix(rigid, y0[None])[0]          # constant on the rigid arm
+    n_steps = int(round(t_end / dt))
+    k = np.arange(n_steps + 1)
+    tb = k * dt + 0.5 * dt
+    stages = {1: k * dt, 2: k * dt + 0.5 * dt, 4: (k + 1) * dt}
+    motion = {c: _designed_motion(designed, y0, yd0, ts, tb) for c, ts in stages.items()}
+    force = {c: np.stack([_profile_values(profiles[i], ts, tb) for i in F], axis=-1) @ Bm[:, F].T
+             for c, ts in stages.items()}
+    Y = np.broadcast_to(y0, (nD + 1, n)).copy()
+    Yd = np.broadcast_to(yd0, (nD + 1, n)).copy()
+    unit = np.vstack([np.zeros(n), Bm[:, D].T])    # rows: T_D = 0, then each unit T_D
+    if rigid.packed is not None:
+        from flexsim.model.chain_numba import accelerations_numba
+
+        def acc(Fg: np.ndarray) -> np.ndarray:
+            return accelerations_numba(rigid.packed, Y, Yd, Fg)
+    else:
+        from flexsim.model.chain_fast import dynamics_T
+
+        def acc(Fg: np.ndarray) -> np.ndarray:
+            M, G, _ = dynamics_T(rigid, np.ascontiguousarray(Y.T), np.ascontiguousarray(Yd.T))
+            return np.linalg.solve(M.transpose(2, 0, 1), (Fg - G.T)[..., None])[..., 0]
+
+    def stage(c: int, j: int, yF: np.ndarray, ydF: np.ndarray):
+        yD, ydD, yddD = (v[j] for v in motion[c])
+        Y[:, D], Yd[:, D], Y[:, F], Yd[:, F] = yD, ydD, yF, ydF
+        a = acc(force[c][j] + unit)
+        C = (a[1:] - a[0]).T                       # (n, |D|)
+        TD = np.linalg.solve(C[D], yddD - a[0, D])
+        return a[0, F] + C[F] @ TD, TD
+
+    K = 2 * n_steps + 1
+    left = np.full((K, nD), np.nan)
+    right = np.full((K, nD), np.nan)
+    mid = np.zeros((K, nD))
+    zF, zFd = y0[F].copy(), yd0[F].copy()
+    h = 0.5 * dt
+    try:
+        for j in range(n_steps + 1):
+            a1, right[2 * j] = stage(1, j, zF, zFd)
+            if j == n_steps:
+                break
+            v2 = zFd + h * a1
+            a2, T2 = stage(2, j, zF + h * zFd, v2)
+            v3 = zFd + h * a2
+            a3, T3 = stage(2, j, zF + h * v2, v3)
+            v4 = zFd + dt * a3
+            a4, left[2 * j + 2] = stage(4, j, zF + dt * v3, v4)
+            mid[2 * j + 1] = 0.5 * (T2 + T3)
+            zF = zF + dt / 6.0 * (zFd + 2 * v2 + 2 * v3 + v4)
+            zFd = zFd + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+    except np.linalg.LinAlgError:
+        raise ScenarioError("input", "theta_final cannot be met with the other joints' given "
+                                     "torques here (the designed coordinates do not respond "
+                                     "independently to their torques); give theta_final or "
+                                     "amplitude on every joint") from None
+    t = h * np.arange(K)
+    tau = mid
+    even = slice(0, K, 2)
+    tau[even] = np.where(np.isnan(left[even]), right[even], 0.5 * (left[even] + right[even]))
+    extra_t, extra_v = [], []
+    for b in bps:                                  # one-sided values beside a switching time
+        i = int(round(b / h))
+        if i % 2 == 0 and 0 < i < K and abs(i * h - b) < 1e-6 * dt:
+            extra_t += [b - hair, b + hair]
+            extra_v += [left[i], right[i]]
+    if extra_t:
+        t = np.concatenate([t, extra_t])
+        tau = np.vstack([tau, np.array(extra_v)])
+        order = np.argsort(t, kind="stable")
+        t, tau = t[order], tau[order]
+    return np.append(t, t_end + dt), np.vstack([tau, tau[-1:]])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 
 class ScenarioError(ValueError):
     """Invalid input.  ``key`` is the dotted path of the offending scenario key (``links[0].EI``),
@@ -30,3 +32,11 @@ def key_path(loc: tuple | list) -> str:
         else:
             out += ("." if out else "") + one_line(part)  # keep the message on one line
     return out or "scenario"
+
+
+def check_finite(integrals, key: str) -> None:
+    """Refuse link data so extreme that the modal integrals overflow (e.g. L = 1e102 m)."""
+    for name, value in vars(integrals).items():
+        if isinstance(value, (np.ndarray, float)) and not np.all(np.isfinite(value)):
+            raise ScenarioError(key, f"the link data give a non-finite modal integral ({name}); "
+                                     "check the magnitudes of length, mass_per_length, EI")

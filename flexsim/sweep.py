@@ -119,6 +119,13 @@ from flexsim.build import System, build, build_input
 from flexsim.controllers.profiles import NoInput, Profile, TableProfile
 from flexsim.errors import ScenarioError
 from flexsim.log import Log
+from flexsim.metrics import (  # noqa: F401  (METRICS and friends: part of this module's API)
+    CHAIN_METRICS,
+    FLAGS,
+    METRICS,
+    is_metric,
+    metric_unit,
+)
 from flexsim.model.single_link import SingleLinkModel, energy, rhs
 from flexsim.monitors import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
 from flexsim.outputs import (
@@ -144,36 +151,6 @@ from flexsim.scenario import (
 DEFAULT_BATCH = 2500      # cases per batch (peak memory ~ 30 state-sized arrays of this width)
 HISTORY_BATCH = 64        # cases per batch with --keep-histories (full records are kept)
 
-METRICS: dict[str, str] = {
-    "theta_final_rad": "rad", "maneuver_time_s": "s", "theta_at_T_rad": "rad",
-    "theta_error_at_T_rad": "rad", "theta_end_rad": "rad", "theta_error_end_rad": "rad",
-    "max_abs_tip_deflection_m": "m", "tip_deflection_ratio": "1", "max_abs_torque_Nm": "N m",
-    "max_tracking_error_rad": "rad", "rms_tracking_error_rad": "rad", "work_at_T_J": "J",
-    "work_end_J": "J", "residual_elastic_energy_J": "J", "diverged": "bool",
-    "diverged_at_s": "s", "small_motion_violated": "bool",
-}
-FLAGS = ("diverged", "small_motion_violated")
-#: chain columns, per actuated coordinate C (psi, theta1, theta2, ...) and per link J (1, 2, ...)
-CHAIN_METRICS: dict[str, str] = {
-    r"(psi|theta\d+)_final_rad": "rad", r"(psi|theta\d+)_at_T_rad": "rad",
-    r"(psi|theta\d+)_error_at_T_rad": "rad", r"(psi|theta\d+)_end_rad": "rad",
-    r"(psi|theta\d+)_error_end_rad": "rad", r"max_abs_torque_(psi|theta\d+)_Nm": "N m",
-    r"max_abs_tip_deflection_link\d+_m": "m", r"max_abs_tip_deflection_out_link\d+_m": "m",
-}
-
-
-def metric_unit(name: str) -> str | None:
-    """Unit of a metric column (``None``: not a metric)."""
-    if name in METRICS:
-        return METRICS[name]
-    for pat, unit in CHAIN_METRICS.items():
-        if re.fullmatch(pat, name):
-            return unit
-    return None
-
-
-def is_metric(name: Any) -> bool:
-    return isinstance(name, str) and metric_unit(name) is not None
 DEFAULT_PLOTS = ("theta_error_at_T_rad", "max_abs_tip_deflection_m", "max_abs_torque_Nm",
                  "residual_elastic_energy_J")
 

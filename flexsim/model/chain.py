@@ -432,15 +432,6 @@ def kinematics(model: ChainModel, y: np.ndarray, yd: np.ndarray) -> Kinematics:
     return Kinematics(C, CD, J, Acc)
 
 
-def _payload_vector(model: ChainModel) -> np.ndarray:
-    """s with ½ J (s·ẏ)² the payload's rotary kinetic energy: (B, n)."""
-    L = model.links[-1]
-    s = np.zeros((L.J_payload.shape[0], model.n))
-    s[:, model.theta_index[-1]] = 1.0
-    s[:, L.q_index[:L.N_y]] = L.slope_E[:, :L.N_y]
-    return s
-
-
 def _mass_from(model: ChainModel, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
     """M = Σ_kl W_kl J_k·J_l and J W (B, n, 3K), from the slot partials."""
     B, n = kin.J.shape[:2]
@@ -452,7 +443,9 @@ def _mass_from(model: ChainModel, kin: Kinematics) -> tuple[np.ndarray, np.ndarr
     M = np.matmul(JW, kin.J.reshape(B, n, -1).transpose(0, 2, 1))
     Lp = model.links[-1]
     if np.any(Lp.J_payload):
-        s = _payload_vector(model)
+        from flexsim.model.chain_fast import payload_vector
+
+        s = payload_vector(model)
         M += Lp.J_payload[:, None, None] * s[:, :, None] * s[:, None, :]
     return M, JW
 

@@ -121,8 +121,7 @@ def precompute(model) -> Invariants:
     Lp = links[-1]
     pay, pay_s = None, None
     if np.any(Lp.J_payload):
-        from flexsim.model.chain import _payload_vector
-        pay, pay_s = Lp.J_payload.copy(), _last(_payload_vector(model))
+        pay, pay_s = Lp.J_payload.copy(), _last(payload_vector(model))
     return Invariants(tuple(lt), pairs, W, _last(model.gw), pay, pay_s,
                       bool(np.any(model.gravity)), Kall, q_lo, nq)
 
@@ -283,3 +282,12 @@ def dynamics_T(model, y: np.ndarray, yd: np.ndarray, with_G: bool = True,
         s = inv.payload_s
         M += inv.payload * s[:, None] * s[None, :]
     return M, G, C
+
+
+def payload_vector(model) -> np.ndarray:
+    """s with ½ J (s·ẏ)² the payload's rotary kinetic energy: (B, n)."""
+    L = model.links[-1]
+    s = np.zeros((L.J_payload.shape[0], model.n))
+    s[:, model.theta_index[-1]] = 1.0
+    s[:, L.q_index[:L.N_y]] = L.slope_E[:, :L.N_y]
+    return s
