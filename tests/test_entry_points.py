@@ -26,11 +26,15 @@ from flexsim.system import kind_name
 from tests.conftest import ROOT
 
 SCENARIOS = sorted(p.stem for p in (ROOT / "scenarios").glob("*.yaml"))
+#: the exact engine through the same entry points (open loop, prescribed, closed loop)
+EXACT = ["seed_open_loop", "spinup_6_stiffening", "closed_loop_gentle_three_sensors",
+         "planar_two_link"]
 SHORT = "simulation.duration=0.1"
 
 
-def _cli(path, tmp_path) -> tuple[int, dict]:
-    res = CliRunner().invoke(app, ["run", str(path), "--set", SHORT, "--out",
+def _cli(path, tmp_path, short) -> tuple[int, dict]:
+    res = CliRunner().invoke(app, ["run", str(path), *[a for s in short for a in ("--set", s)],
+                                   "--out",
                                    str(tmp_path / "run.h5"), "--no-plots", "--json"])
     if res.exit_code != 0:
         return res.exit_code, {}
@@ -38,12 +42,14 @@ def _cli(path, tmp_path) -> tuple[int, dict]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", SCENARIOS)
-def test_every_entry_point_agrees(tmp_path, name):
+@pytest.mark.parametrize("name, engine", [(n, "modal") for n in SCENARIOS]
+                         + [(n, "exact") for n in EXACT])
+def test_every_entry_point_agrees(tmp_path, name, engine):
     path = ROOT / "scenarios" / f"{name}.yaml"
-    sc = flexsim.load_scenario(path, [SHORT])
-    code, cli = _cli(path, tmp_path)
-    res = flexsim.run(path, [SHORT])
+    short = [SHORT] + (["model.engine=exact"] if engine == "exact" else [])
+    sc = flexsim.load_scenario(path, short)
+    code, cli = _cli(path, tmp_path, short)
+    res = flexsim.run(path, short)
     # CLI and API: the same run
     assert (code == 3) == (res.diverged is not None), (code, res.diverged)
     if res.diverged is None:
@@ -53,17 +59,17 @@ def test_every_entry_point_agrees(tmp_path, name):
         assert cli_nums.keys() == api.keys()
         for k, v in api.items():
             assert cli_nums[k] == v or (np.isnan(v) and np.isnan(cli_nums[k])), k
-        log = flexsim.simulate(path, [SHORT])
+        log = flexsim.simulate(path, short)
         np.testing.assert_array_equal(log["theta"], res.log["theta"])
     # converge at the scenario's own mode count: the same run again
     own = sc.spec.links[0].modes
     same_counts = all(L.modes == own and L.modes_out in (0, own) for L in sc.spec.links)
     if same_counts:
-        conv = convergence(path, [own], [SHORT])
+        conv = convergence(path, [own], short)
         ref = res
         if conv.dt != sc.spec.simulation.dt:  # converge refines dt (its table says so)
             k = round(sc.spec.simulation.dt / conv.dt)
-            ref = flexsim.run(path, [SHORT, f"simulation.dt={conv.dt!r}",
+            ref = flexsim.run(path, [*short, f"simulation.dt={conv.dt!r}",
                                      f"simulation.log_every={k * sc.spec.simulation.log_every}"])
         assert (conv.diverged[0] is not None) == (ref.diverged is not None)
         if ref.diverged is None:
@@ -71,7 +77,7 @@ def test_every_entry_point_agrees(tmp_path, name):
                 got = conv.metrics[k][0]
                 assert got == v or (np.isnan(v) and np.isnan(got)), k
     # a one-case sweep
-    rep = flexsim.sweep(path, tmp_path / "sweep", [SHORT], workers=1)
+    rep = flexsim.sweep(path, tmp_path / "sweep", [SHORT], short[1:], workers=1)
     row = {k: v[0] for k, v in read_summary(rep.out_dir / "summary.h5").items()
            if np.ndim(v) == 1}
     assert bool(row["diverged"]) == (res.diverged is not None)
