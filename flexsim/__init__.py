@@ -6,6 +6,7 @@ The Python API (``flexsim.api``) is re-exported here::
     sc = flexsim.load_scenario("scenarios/seed_open_loop.yaml", ["simulation.duration=1.2"])
     log = flexsim.simulate(sc)          # the log ``flexsim run`` would write
     log2 = flexsim.read_log("results/seed-open-loop.h5")
+    table = flexsim.read_summary("results/sweep-seed-open-loop/summary.h5")  # a sweep's rows
 
 ``flexsim.simulate`` and ``flexsim.sweep`` are the API functions, not the submodules of the same
 name: import those by their full name (``from flexsim.simulate import summary``).  The functions
@@ -20,7 +21,8 @@ from typing import Any
 
 __version__ = "0.1.0"
 
-__all__ = ["build_model", "load_scenario", "read_log", "run", "simulate", "sweep"]
+__all__ = ["build_model", "load_scenario", "read_log", "read_summary", "run", "simulate",
+           "sweep"]
 
 
 def __getattr__(name: str) -> Any:

@@ -36,8 +36,8 @@ from flexsim.scenario import Scenario
 from flexsim.scenario import load_scenario as _load_scenario
 from flexsim.simulate import DivergenceError
 
-__all__ = ["DivergenceError", "ScenarioError", "build_model", "load_scenario", "read_log", "run",
-           "simulate", "sweep"]
+__all__ = ["DivergenceError", "ScenarioError", "build_model", "load_scenario", "read_log",
+           "read_summary", "run", "simulate", "sweep"]
 
 
 def load_scenario(path: str | Path, overrides: Sequence[str] = (),
@@ -120,7 +120,8 @@ def sweep(path: str | Path, out_dir: str | Path, vary: Sequence[str] = (),
     ``vary`` items are ``KEY=SPEC`` (``start:stop:count``, ``log:start:stop:count``, ``a,b,c``);
     further keyword arguments (``dask``, ``batch_size``, ``progress``, ``on_start``) go to
     ``run_sweep``.  Returns its ``SweepReport``; the table is ``out_dir/summary.h5`` (read it
-    with ``flexsim.sweep.read_summary``).
+    with ``flexsim.read_summary``, also ``flexsim.sweep.read_summary``).  ``resume=True``
+    without ``vary`` reads the sweep's definition back from ``out_dir/summary.h5``.
 
     Example::
 
@@ -131,9 +132,32 @@ def sweep(path: str | Path, out_dir: str | Path, vary: Sequence[str] = (),
     """
     from flexsim.sweep import load_sweep, run_sweep
 
-    sw = load_sweep(path, list(vary), list(overrides), zip_, random, seed, allow_outside)
+    sw = load_sweep(path, list(vary), list(overrides), zip_, random, seed, allow_outside,
+                    resume_from=out_dir if resume and not vary else None)
     return run_sweep(sw, out_dir, workers, resume=resume, keep_histories=keep_histories,
                      plots=plots, **kwargs)
+
+
+def read_summary(path: str | Path) -> dict[str, Any]:
+    """A sweep's ``summary.h5`` as columns (``flexsim.sweep.read_summary``): ``case``, every
+    varied key, every metric, each an array in case-row order.
+
+    Example::
+
+        rep = flexsim.sweep("scenarios/seed_open_loop.yaml", "results/sw",
+                            ["input.maneuver_time=0.8:1.2:5"])
+        table = flexsim.read_summary(rep.out_dir / "summary.h5")
+        table["theta_error_end_rad"]
+
+    Also reachable as ``flexsim.sweep.read_summary`` (an attribute of the API function, which
+    hides the submodule of the same name).  A missing or malformed file raises
+    ``ScenarioError("SUMMARY", ...)``."""
+    from flexsim.sweep import read_summary as _read_summary
+
+    return _read_summary(path)
+
+
+sweep.read_summary = read_summary   # flexsim.sweep.read_summary(...) as the docstrings write it
 
 
 def read_log(path: str | Path) -> Log:

@@ -263,6 +263,10 @@ def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
             profiles.append(NoInput())
             theta_f.append(None)
             continue
+        if getattr(inp, "prescribe", None) is not None:
+            raise ScenarioError(f"{key}.prescribe", "prescribed motion drives the single link "
+                                                    "only so far; a chain's joints take torque "
+                                                    "profiles (theta_final designs them)")
         if inp.profile == "table":
             t, tau = read_torque_table(scenario.base_dir / inp.file, f"{key}.file")
             profiles.append(TableProfile(t, tau))

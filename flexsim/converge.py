@@ -32,6 +32,32 @@ DEFAULT_METRICS = {
 }
 
 
+#: column headers of the convergence table (two short lines each, so that the default table
+#: fits 80 columns); other metrics get ``metric_label``'s generic form
+LABELS = {
+    "theta_at_T_rad": "θ(T)\n[rad]", "theta_end_rad": "θ(end)\n[rad]",
+    "max_abs_tip_deflection_m": "max |w_tip|\n[m]", "max_abs_torque_Nm": "max |τ|\n[N m]",
+    "monitor_min_inertia_ratio": "min inertia\nratio [-]",
+    "tip_deflection_at_T_m": "w_tip(T)\n[m]",
+    "max_abs_tip_deflection_after_T_m": "max |w_tip|\nafter T [m]",
+    "monitor_omega_max_rad_s": "ω_max\n[rad/s]",
+}
+_UNIT_SUFFIXES = (("_rad_s", "rad/s"), ("_rad", "rad"), ("_Nm", "N m"), ("_m", "m"),
+                  ("_J", "J"), ("_s", "s"))
+
+
+def metric_label(key: str) -> str:
+    """The header of a metric's column: ``LABELS``, else its words (underscores as spaces, so
+    the table can wrap them) and its unit in brackets (``theta1_at_T_rad`` -> ``theta1 at T
+    [rad]``)."""
+    if key in LABELS:
+        return LABELS[key]
+    for suffix, unit in _UNIT_SUFFIXES:
+        if key.endswith(suffix) and len(key) > len(suffix):
+            return f"{key[:-len(suffix)].replace('_', ' ')} [{unit}]"
+    return key.replace("_", " ")
+
+
 def parse_modes(spec: str, key: str = "--modes") -> list[int]:
     """'1:10' (inclusive), '2,4,8' or '6' -> mode counts (0 .. MAX_MODES, increasing)."""
     try:
@@ -61,6 +87,10 @@ class Convergence:
     metrics: dict[str, list[float]]
     diverged: list[str | None]
     shown: tuple[str, ...]
+
+    def legend(self) -> str:
+        """What each column of the table is: header = metric key (for ``--metric`` and JSON)."""
+        return "; ".join(f"{metric_label(k).replace(chr(10), ' ')} = {k}" for k in self.shown)
 
     def as_json(self) -> dict:
         def num(v: float) -> float | None:

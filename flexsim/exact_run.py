@@ -284,8 +284,8 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
     if prescribed and (len(spec.links) > 1 or spec.base_rotation):
         raise ScenarioError("input.prescribe", "prescribed motion is implemented for a single "
                                                "link in the horizontal plane")
-    for key in ("modal", "modal_dot"):
-        val = getattr(spec.initial, key)
+    for key in ("modal", "modal_dot", "tip_deflection"):
+        val = getattr(spec.initial, key, None)
         if val is not None and np.any(np.asarray(val) != 0.0):
             raise ScenarioError(f"initial.{key}", "the exact engine starts undeformed; give "
                                                   "no initial modal coordinates")

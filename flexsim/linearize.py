@@ -52,11 +52,62 @@ class LinearModel:
     outputs: tuple[str, ...]
     output_units: tuple[str, ...]
     name: str
+    #: the generalised force G(y*, ẏ*) at the linearisation point, one per coordinate of y
+    #: (N m on frame angles); zero at an equilibrium.  The model drops it (see ``warnings``).
+    residual_force: np.ndarray | None = None
+    warnings: tuple[str, ...] = ()
 
     def poles(self) -> np.ndarray:
         """Eigenvalues of A [1/s], sorted by imaginary part."""
         ev = np.linalg.eigvals(self.A)
         return ev[np.lexsort((ev.real, ev.imag))]
+
+    @property
+    def is_equilibrium(self) -> bool:
+        """Whether the linearisation point is an equilibrium (no residual force)."""
+        return not self.warnings
+
+    def to_statespace(self):
+        """This model as a python-control ``StateSpace`` (``to_statespace``)."""
+        return to_statespace(self)
+
+
+def to_statespace(lm: LinearModel):
+    """A python-control ``StateSpace`` of ``lm`` with its named inputs, states and outputs
+    (``control.ss(A, B, C, D, inputs=..., outputs=..., states=..., name=...)``).
+
+    Example::
+
+        from flexsim.linearize import linearize, to_statespace
+        sys = to_statespace(linearize(flexsim.load_scenario("scenarios/fig2_arm.yaml")))
+        sys.input_labels    # ['T_psi', 'T_theta1', 'T_theta2']
+
+    Needs python-control (``pip install control``; in flexsim's test extra): without it an
+    ``ImportError`` says so."""
+    try:
+        import control
+    except ImportError:
+        raise ImportError("to_statespace needs python-control: pip install control") from None
+    return control.ss(lm.A, lm.B, lm.C, lm.D, inputs=list(lm.inputs),
+                      outputs=list(lm.outputs), states=list(lm.states),
+                      name=lm.name or "flexsim")
+
+
+def _equilibrium_warning(model, G0: np.ndarray, names: list[str], M: np.ndarray,
+                         speed: float) -> tuple[str, ...]:
+    """The warning for a linearisation point that is not an equilibrium (none if it is)."""
+    g = float(np.max(np.abs(model.gravity))) if np.size(model.gravity) else 0.0
+    scale = max(1.0, float(np.abs(M).max())) * max(1.0, speed**2, g)
+    if not np.all(np.isfinite(G0)) or float(np.max(np.abs(G0), initial=0.0)) > 1e-9 * scale:
+        r = len(names)
+        rigid = np.abs(G0[:r])
+        i = int(np.argmax(rigid)) if r else 0
+        cause = "gravity" if g else "the steady rotation"
+        where = (f" (|G| = {rigid[i]:.4g} N m on {names[i]})" if r and rigid[i] > 0 else "")
+        return (f"the linearisation point is not an equilibrium: {cause} leaves a generalised "
+                f"force there{where}; the model drops it (stored as residual_force in the "
+                "files), as if a feed-forward torque held the arm",)
+    return ()
 
 
 def linearize(scenario: Scenario, speed: float = 0.0) -> LinearModel:
@@ -108,7 +159,7 @@ def linearize(scenario: Scenario, speed: float = 0.0) -> LinearModel:
               *[f"u{a + 1}_dot" for a in range(N)])
     sunits = ("rad", *["sqrt(kg) m"] * N, "rad/s", *["sqrt(kg) m/s"] * N)
     return LinearModel(A, B, C, D, float(speed), states, sunits, ("torque",), tuple(outputs),
-                       tuple(units), scenario.name)
+                       tuple(units), scenario.name, np.zeros(n))
 
 
 def linearize_chain(scenario: Scenario, speed: float = 0.0) -> LinearModel:
@@ -122,7 +173,8 @@ def linearize_chain(scenario: Scenario, speed: float = 0.0) -> LinearModel:
     from the chain engine's M, G, B (Eqs. 18-22; Jacobians by ``flexsim.modes.chain_jacobians``).
     Where G(y*, ẏ*) ≠ 0 (gravity, or a rotation that is not an equilibrium) the linearisation
     point is not an equilibrium: the model is still the Jacobian there and that constant force
-    is dropped (as when gravity is compensated by a feedforward torque).  Outputs: the encoders
+    is dropped (as when gravity is compensated by a feedforward torque); it is kept as
+    ``residual_force`` (also in the files) and ``warnings`` says so.  Outputs: the encoders
     (Eq. 27) and their rates, then each link's in-plane tip deflection and its rate
     (distributed sensors of chains are not wired here yet).
     """
@@ -163,7 +215,8 @@ def linearize_chain(scenario: Scenario, speed: float = 0.0) -> LinearModel:
                    + ["rad/s"] * len(names) + ["sqrt(kg) m/s"] * len(modal))
     lm = LinearModel(A, B, C, np.zeros((C.shape[0], B.shape[1])), float(speed), states, sunits,
                      tuple(f"T_{nm}" for nm in names), tuple(outs), tuple(ounits),
-                     scenario.name)
+                     scenario.name, np.asarray(G0, float).copy(),
+                     _equilibrium_warning(model, np.asarray(G0, float), names, M, speed))
     return lm
 
 
@@ -186,10 +239,15 @@ def write_linear(lm: LinearModel, path: str | Path) -> list[Path]:
                 fh.attrs[key] = ",".join(getattr(lm, key))
             fh.attrs["speed"] = lm.speed
             fh.attrs["name"] = lm.name
+            fh.attrs["equilibrium"] = lm.is_equilibrium
+            if lm.residual_force is not None:
+                ds = fh.create_dataset("residual_force", data=lm.residual_force)
+                ds.attrs["units"] = "N m (frame angles), sqrt(kg) m/s^2 (modal coordinates)"
+        extra = {} if lm.residual_force is None else {"residual_force": lm.residual_force}
         savemat(tmp_mat, {"A": lm.A, "B": lm.B, "C": lm.C, "D": lm.D, "speed": lm.speed,
                           "states": np.array(lm.states, dtype=object),
                           "inputs": np.array(lm.inputs, dtype=object),
-                          "outputs": np.array(lm.outputs, dtype=object)})
+                          "outputs": np.array(lm.outputs, dtype=object), **extra})
         os.replace(tmp_h5, h5)
         os.replace(tmp_mat, mat)
     except BaseException:

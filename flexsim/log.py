@@ -30,6 +30,22 @@ class Log:
     def __getitem__(self, key: str) -> np.ndarray:
         return self.data[key]
 
+    def __repr__(self) -> str:
+        """A short summary (``print(log)``): name, records, time span, datasets with their
+        shapes and units, not the arrays themselves."""
+        t = self.data.get("time")
+        n = int(np.size(t)) if t is not None else 0
+        span = (f", t = {float(t[0]):g} … {float(t[-1]):g} s" if n else "")
+        state = "" if self.attrs.get("complete", True) in (True, 1) else ", incomplete"
+        shown = []
+        for key, arr in self.data.items():
+            unit = self.units.get(key, "")
+            shape = "×".join(str(d) for d in np.shape(arr)) or "scalar"
+            shown.append(f"{key} ({shape}{', ' + unit if unit else ''})")
+        name = self.attrs.get("name", "")
+        return (f"Log({str(name)!r}, {n} records{span}{state}; {len(shown)} datasets: "
+                + ", ".join(shown) + ")")
+
 
 def atomic_target(path: Path, suffix: str):
     """A new temporary file beside ``path`` (``flexsim.outputs.atomic_target``: the target is

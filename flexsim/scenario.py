@@ -132,9 +132,36 @@ class InitialSpec(_Strict):
                                       description="modal coordinates u_a [sqrt(kg) m]")
     modal_dot: list[ModalRate] | None = Field(default=None,
                                               description="modal rates [sqrt(kg) m/s]")
+    tip_deflection: list[Annotated[float, Field(ge=-MAX_LENGTH, le=MAX_LENGTH)]] | None = Field(
+        default=None, description="in-plane tip deflection of each link [m], instead of modal: "
+                                  "the link starts in the static shape of a tip force on it "
+                                  "clamped at its root, w(x) ∝ 3x²L − x³, projected onto its "
+                                  "modes and scaled to this tip deflection in its frame")
     psi: float = Field(default=0.0, ge=-MAX_ANGLE, le=MAX_ANGLE,
                        description="base angle ψ [rad] (base_rotation)")
     psi_dot: float = Field(default=0.0, ge=-MAX_RATE, le=MAX_RATE, description="[rad/s]")
+
+
+def check_tip_deflection(spec: ScenarioSpec) -> list[float] | None:
+    """``initial.tip_deflection`` against the arm: one value per link, not with
+    ``initial.modal``, zero on a link without in-plane modes.  Returns the values (None: the
+    key is not given); raises ``ScenarioError("initial.tip_deflection", ...)``.  Called by the
+    builders (``flexsim.build``, ``flexsim.build_chain.initial_state``)."""
+    ini = spec.initial
+    w = ini.tip_deflection
+    if w is None:
+        return None
+    key = "initial.tip_deflection"
+    if ini.modal is not None:
+        raise ScenarioError(key, "give either initial.modal or initial.tip_deflection, not both")
+    if len(w) != len(spec.links):
+        raise ScenarioError(key, f"needs {len(spec.links)} value(s), one per link [m], got "
+                                 f"{len(w)}")
+    for j, (v, link) in enumerate(zip(w, spec.links)):
+        if v != 0.0 and link.modes == 0:
+            raise ScenarioError(key, f"link {j + 1} has no in-plane modes (links[{j}].modes = "
+                                     "0): its tip deflection can only be 0")
+    return list(w)
 
 
 class InputSpec(_Strict):

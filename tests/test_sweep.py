@@ -203,4 +203,4 @@ def test_cli_sweep_section_and_plots(tmp_path):
     assert np.allclose(rows["input.maneuver_time"], [0.3, 0.5, 0.7, 0.9, 1.1])
     assert (tmp_path / "o" / "theta_error_at_T_rad_vs_input.maneuver_time.png").stat().st_size
     csv_lines = (tmp_path / "o" / "summary.csv").read_text().splitlines()
-    assert len(csv_lines) == 6 and csv_lines[0].startswith("case,input.maneuver_time,")
+    assert len(csv_lines) == 6 and csv_lines[0].startswith("case,input.maneuver_time [s],")
