@@ -15,6 +15,11 @@ METRICS: dict[str, str] = {
     "diverged_at_s": "s", "small_motion_violated": "bool",
 }
 FLAGS = ("diverged", "small_motion_violated")
+#: ``flexsim sweep --verify`` (flexsim.verify.VERIFY_COLUMNS; here to keep this module a leaf)
+VERIFY_METRICS: dict[str, str] = {
+    "verify_max_scaled_deviation": "1", "verify_theta_max_dev_rad": "rad",
+    "verify_tip_deflection_scaled": "1", "verify_work_scaled": "1",
+    "verify_within_tolerance": "1"}
 #: chain columns, per actuated coordinate C (psi, theta1, theta2, ...) and per link J (1, 2, ...)
 CHAIN_METRICS: dict[str, str] = {
     r"(psi|theta\d+)_final_rad": "rad", r"(psi|theta\d+)_at_T_rad": "rad",
@@ -28,6 +33,8 @@ def metric_unit(name: str) -> str | None:
     """Unit of a metric column (``None``: not a metric)."""
     if name in METRICS:
         return METRICS[name]
+    if name in VERIFY_METRICS:
+        return VERIFY_METRICS[name]
     for pat, unit in CHAIN_METRICS.items():
         if re.fullmatch(pat, name):
             return unit

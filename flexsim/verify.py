@@ -37,7 +37,8 @@ import numpy as np
 
 from flexsim.errors import ScenarioError
 from flexsim.log import Log
-from flexsim.scenario import load_scenario
+from flexsim.metrics import VERIFY_METRICS
+from flexsim.scenario import Scenario, load_scenario
 
 DEFAULT_TOLERANCE = 0.05
 EXIT_OUT_OF_TOLERANCE = 4
@@ -148,13 +149,19 @@ def verify(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
            tolerance: float = DEFAULT_TOLERANCE, allow_outside: bool = False) -> Verification:
     """Run the scenario file ``path`` (with ``--set`` style ``overrides``) on both engines and
     compare (module docstring)."""
-    from flexsim.system import build_system, run_system
-
     if not np.isfinite(tolerance) or tolerance <= 0:
         raise ScenarioError("--tolerance", f"must be a positive number, got {tolerance!r}")
-    base = load_scenario(path, list(overrides), allow_outside)
     modal_sc = load_scenario(path, [*overrides, "model.engine=modal"], allow_outside)
     exact_sc = load_scenario(path, [*overrides, "model.engine=exact"], allow_outside)
+    return verify_scenarios(modal_sc, exact_sc, tolerance)
+
+
+def verify_scenarios(modal_sc: Scenario, exact_sc: Scenario,
+                     tolerance: float = DEFAULT_TOLERANCE) -> Verification:
+    """``verify`` on two validated scenarios that differ in ``model.engine`` only."""
+    from flexsim.system import build_system, run_system
+
+    base = modal_sc
     exact_built = build_system(exact_sc)          # refuses what the exact engine cannot run
     modal = run_system(build_system(modal_sc))
     ex = run_system(exact_built)
@@ -165,6 +172,27 @@ def verify(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
         notes.append(f"modal engine diverged: {modal.diverged}")
     return Verification(base.name, float(tolerance), devs, modal.log, ex.log, modal.diverged,
                         ex.diverged, tuple(notes))
+
+
+#: the sweep's verification columns (``flexsim sweep --verify``), unit "1" = scaled deviation
+VERIFY_COLUMNS = VERIFY_METRICS
+
+
+def verify_columns(v: Verification) -> dict[str, float]:
+    """One sweep row of a verification: the largest scaled deviation, the frame-angle and tip
+    deviations, the work's, and 1/0 for within tolerance (NaN where the exact run diverged)."""
+    nan = float("nan")
+    if v.exact_diverged is not None:
+        return dict.fromkeys(VERIFY_COLUMNS, nan)
+    if v.modal_diverged is not None:
+        return {**dict.fromkeys(VERIFY_COLUMNS, nan), "verify_within_tolerance": 0.0}
+    d = v.deviations
+    pick = [x.relative for x in d if x.quantity.startswith("tip_deflection")]
+    return {"verify_max_scaled_deviation": max(x.relative for x in d),
+            "verify_theta_max_dev_rad": max(x.max for x in d if x.quantity.startswith("theta")),
+            "verify_tip_deflection_scaled": max(pick) if pick else nan,
+            "verify_work_scaled": next(x.relative for x in d if x.quantity == "work"),
+            "verify_within_tolerance": float(v.within_tolerance)}
 
 
 def plot_verify(v: Verification, stem) -> list:

@@ -392,3 +392,18 @@ def test_designed_joint_beside_an_unactuated_one():
     moved = _rigid_at(log, 0.3)
     assert abs(moved[1] - 0.1) < 1e-6 and abs(moved[0]) > 1e-3
     np.testing.assert_array_equal(log["torque"][:, 0], 0.0)
+
+
+def test_diverged_run_draws_the_partial_log(tmp_path):
+    """A run that diverges keeps its partial log and draws its plots from it (exit 3)."""
+    from typer.testing import CliRunner
+
+    from flexsim.cli import app
+
+    out = tmp_path / "conv.h5"
+    r = CliRunner().invoke(app, ["run", str(ROOT / "scenarios" / "spinup_6_conventional.yaml"),
+                                 "--set", "simulation.duration=9.5", "--out", str(out)])
+    assert r.exit_code == 3, r.output
+    assert "plots of the run so far" in r.output
+    pngs = sorted(p.name for p in tmp_path.glob("conv_*.png"))
+    assert "conv_tip.png" in pngs and len(pngs) >= 3

@@ -116,3 +116,22 @@ def test_closed_loop_on_the_exact_plant_in_the_stiff_limit(name):
     assert ex.log.attrs["engine"] == "exact" and ex.log.attrs["closed_loop"]
     for k in ("max_abs_tracking_error_rad", "rms_tracking_error_rad", "max_abs_torque_Nm"):
         assert abs(ex.summary[k] / mo.summary[k] - 1) < 1e-3, k
+
+
+def test_sweep_verify_adds_the_deviation_columns(tmp_path):
+    """``flexsim sweep --verify``: each case also on the exact engine; the columns are
+    ``flexsim verify``'s numbers for that case (the same comparison, case by case)."""
+    vary = ["input.theta_final=0.5,2.0"]
+    fixed = ["input.maneuver_time=2.0", "simulation.duration=3.0"]
+    r = CliRunner().invoke(app, ["sweep", str(SEED), "--vary", vary[0], "--set", fixed[0],
+                                 "--set", fixed[1], "--verify", "--out", str(tmp_path / "s"),
+                                 "--no-plots", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    rows = flexsim.read_summary(tmp_path / "s" / "summary.h5")
+    for i, tf in enumerate((0.5, 2.0)):
+        j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])
+        v = verify(SEED, [*fixed, f"input.theta_final={tf}"])
+        assert rows["verify_within_tolerance"][j] == float(v.within_tolerance)
+        assert rows["verify_max_scaled_deviation"][j] == max(d.relative for d in v.deviations)
+    # θ_f = 0.5 rad in 2 s is within 5 %, 2 rad (0.047 L of tip deflection) is not
+    assert list(rows["verify_within_tolerance"][np.argsort(rows["case"])]) == [1.0, 0.0]
