@@ -21,7 +21,7 @@ from flexsim.controllers.profiles import (
     torque_table_warning,
 )
 from flexsim.errors import ScenarioError, check_finite  # noqa: F401  (re-exported)
-from flexsim.model.beam import BeamModes, beam_modes
+from flexsim.model.beam import BeamModes, beam_modes, tip_deflection_coordinates
 from flexsim.model.integrals import ModalIntegrals, modal_integrals
 from flexsim.model.single_link import SingleLinkModel, single_link_model
 from flexsim.rk4 import RK4_IMAG_LIMIT
@@ -63,35 +63,6 @@ def linear_frequencies(integrals: ModalIntegrals) -> np.ndarray:
     K[1:, 1:] = integrals.k
     lam = eigh(K, M, eigvals_only=True)
     return np.sqrt(np.clip(lam[1:], 0.0, None))
-
-
-def tip_deflection_coordinates(modes: BeamModes, tip: float) -> np.ndarray:
-    """Modal coordinates (N,) [√kg m] of a link bent into the static shape of a tip force,
-    with its in-plane tip deflection φ(E)·u equal to ``tip`` [m] (``initial.tip_deflection``).
-
-    The shape is that of the link clamped at its root under a force at its free end,
-    w(ξ) = (3ξ²L − ξ³)/(2L³) (ξ from the root, 1 at the tip), projected onto the link's
-    admissible functions in the mass inner product (u = G⁻¹ ∫ m φ w dξ, G = ∫ m φ φᵀ dξ = I
-    for the mass-orthonormal modes; what the functions cannot represent, the rigid rotation
-    (pinned-free) or rotation and translation (free-free) of the link's frame, drops out), then
-    scaled so that the tip deflection in the link frame, as the log reports it, is ``tip``
-    exactly.  For clamped-free functions the scale is 1 to the accuracy of the projection
-    (≈ 0.5 % with 3 modes)."""
-    N = modes.n
-    if N == 0 or tip == 0.0:
-        return np.zeros(N)
-    L, m = modes.length, modes.mass_per_length
-    xg, wg = np.polynomial.legendre.leggauss(8 * N + 64)
-    xi, wq = 0.5 * L * (xg + 1.0), 0.5 * L * wg
-    shape = (3.0 * xi**2 * L - xi**3) / (2.0 * L**3)
-    phi = modes.phi(modes.x0 + xi)                          # (N, G)
-    gram = m * (phi * wq) @ phi.T
-    u = np.linalg.solve(gram, m * phi @ (wq * shape))
-    end = float(modes.phi(np.array([modes.x0 + L]))[:, 0] @ u)
-    if not np.isfinite(end) or abs(end) < 1e-9:
-        raise ScenarioError("initial.tip_deflection", "the link's modes cannot represent a tip "
-                                                      "deflection; give initial.modal instead")
-    return u * (tip / end)
 
 
 def build_input(scenario: Scenario, I1: float) -> tuple[Profile | TableProfile | NoInput,

@@ -134,7 +134,7 @@ def initial_state(spec: ScenarioSpec, model: ChainModel) -> np.ndarray:
         x0[0, qi] = ini.modal
     tip = check_tip_deflection(spec)
     if tip is not None:   # the static shape of a tip force per link
-        from flexsim.build import tip_deflection_coordinates
+        from flexsim.model.beam import tip_deflection_coordinates
 
         for j, (L, link) in enumerate(zip(model.links, spec.links)):
             if L.N_y:

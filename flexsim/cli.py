@@ -30,6 +30,21 @@ out = Console(highlight=False, emoji=False, markup=False, soft_wrap=True)
 
 EXIT_INVALID, EXIT_DIVERGED, EXIT_FAILED = 2, 3, 1
 
+
+def _version(value: bool) -> None:
+    if value:
+        from flexsim import __version__
+
+        out.print(f"flexsim {__version__}", markup=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(version: Annotated[bool, typer.Option(
+        "--version", help="print the version and exit", callback=_version,
+        is_eager=True)] = False) -> None:
+    pass
+
 #: shared option: tables (torque, reference, angle) outside the scenario's folder
 ScenarioArg = Annotated[Path, typer.Argument(help="scenario YAML file", show_default=False,
                                             metavar="SCENARIO")]
@@ -71,6 +86,19 @@ def _guard(fn):
 
 def _safe_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "run"
+
+
+def _scenario_name(path: Path) -> str:
+    """A scenario file's ``name`` (its stem when it has none or cannot be read: the error
+    comes from the loader that follows)."""
+    from flexsim.scenario import _read_yaml
+
+    try:
+        data = _read_yaml(Path(path))
+    except (ScenarioError, OSError):
+        return Path(path).stem
+    name = data.get("name") if isinstance(data, dict) else None
+    return str(name) if name else Path(path).stem
 
 
 def _check_writable(path: Path, inputs: Sequence[Path] = (),
@@ -115,11 +143,17 @@ def run(
         _check_writable(path, scenario_inputs(sc, scenario), suffixes=(".h5",))
         for w in built.warnings:
             err.print(f"warning: {w}", markup=False)
-        res = run_system(built)
+        steps = getattr(built.system, "n_steps", None)
+        with err.status(f"simulating {sc.name} ({built.kind.name}"
+                        + (f", {steps} RK4 steps" if steps else "") + ") ...",
+                        spinner="dots") if err.is_terminal and not as_json else _nothing():
+            res = run_system(built)
         if res.diverged is not None:
             write_log(res.log, path)
+            plots = [] if no_plots else _partial_plots(res.log, path)
             err.print(f"error: diverged: {res.diverged}; partial log (complete = False) in "
-                      f"{path}", markup=False)
+                      f"{path}" + (", plots of the run so far beside it" if plots else ""),
+                      markup=False)
             raise typer.Exit(EXIT_DIVERGED)
         for w in res.monitor_warnings:
             err.print(f"warning: {w}", markup=False)
@@ -132,6 +166,30 @@ def run(
             _print_summary(sc.name, s, path, plots)
 
     _guard(body)
+
+
+class _nothing:
+    """A context manager that does nothing (no spinner when not on a terminal)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        return False
+
+
+def _partial_plots(log, path: Path) -> list[Path]:
+    """The plots of a diverged run's partial log (none if the records are too few or too
+    broken to draw: the log is what matters then)."""
+    import numpy as np
+
+    if len(log["time"]) < 2:
+        return []
+    try:
+        with np.errstate(all="ignore"):
+            return _plots(log, path)
+    except Exception:  # a partial log with non-finite records may not plot
+        return []
 
 
 def _plots(log, path: Path) -> list[Path]:
@@ -258,14 +316,16 @@ def sweep_cmd(
         "--set", metavar="KEY=VALUE", help="fixed override KEY=VALUE for every case; "
                                            "repeatable")] = None,
     out_dir: Annotated[Path | None, typer.Option(
-        "--out", help="output folder [default: results/sweep-<scenario name>]")] = None,
+        "--out", help="output folder [default: results/sweep-<scenario name>, or "
+                      "results/<scenario name> when that starts with 'sweep']")] = None,
     workers: Annotated[int | None, typer.Option(
         "--workers", help="local processes [default: the machine's cores]")] = None,
     dask: Annotated[str | None, typer.Option(
         "--dask", help="run batches on a Dask scheduler ADDRESS, or 'local' for a "
                        "LocalCluster")] = None,
-    resume: Annotated[bool, typer.Option("--resume", help="run only the cases missing from "
-                                                          "OUT/summary.h5")] = False,
+    resume: Annotated[bool, typer.Option(
+        "--resume", help="run only the cases missing from OUT/summary.h5; without --vary the "
+                         "sweep's definition is read back from there")] = False,
     overwrite: Annotated[bool, typer.Option(
         "--overwrite", help="replace the sweep in OUT (its summary, histories and plots; "
                             "without --resume or --overwrite an OUT holding a summary.h5 is "
@@ -277,20 +337,29 @@ def sweep_cmd(
     no_plots: Annotated[bool, typer.Option("--no-plots", help="write the tables only")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the report as JSON")] = False,
     allow_outside: AllowOutside = False,
+    verify: Annotated[bool, typer.Option(
+        "--verify", help="also run every case on the exact engine and add the deviation "
+                         "columns verify_* (flexsim verify's scaled deviations)")] = False,
+    verify_tol: Annotated[float, typer.Option(
+        "--verify-tolerance", help="tolerance of --verify's verify_within_tolerance")] = 0.05,
 ) -> None:
     """Parameter study: vary scenario keys over a grid, a zip or a random sample."""
 
     def body() -> None:
         import rich.progress as rp
 
-        from flexsim.sweep import load_sweep, run_sweep
+        from flexsim.sweep import default_out_dir, load_sweep, run_sweep
 
         if batch_size is not None and batch_size < 1:
             raise ScenarioError("--batch-size", f"must be >= 1, got {batch_size}")
         if dask is not None and not dask.strip():
             raise ScenarioError("--dask", "give a scheduler address or 'local'")
-        sw = load_sweep(scenario, vary or [], set_ or [], zip_, random, seed, allow_outside)
-        target = out_dir or Path("results") / f"sweep-{_safe_name(sw.name)}"
+        resume_from = None
+        if resume and not vary:     # the definition may come back from OUT/summary.h5
+            resume_from = out_dir or default_out_dir(_scenario_name(scenario))
+        sw = load_sweep(scenario, vary or [], set_ or [], zip_, random, seed, allow_outside,
+                        resume_from=resume_from)
+        target = out_dir or default_out_dir(sw.name)
         bar = rp.Progress(rp.TextColumn("sweep"), rp.BarColumn(), rp.MofNCompleteColumn(),
                           rp.TextColumn("{task.fields[rate]:>8} cases/s"),
                           rp.TimeElapsedColumn(), rp.TextColumn("ETA"),
@@ -309,7 +378,8 @@ def sweep_cmd(
 
         try:
             rep = run_sweep(sw, target, workers, dask, resume, keep_histories, batch_size,
-                            not no_plots, progress, on_start, overwrite=overwrite)
+                            not no_plots, progress, on_start, overwrite=overwrite,
+                            verify=verify_tol if verify else None)
         except KeyboardInterrupt as exc:
             bar.stop()
             n_rows = getattr(exc, "n_rows", 0)
@@ -431,15 +501,20 @@ def converge_cmd(
         if as_json:
             print(json.dumps(rep.as_json()))
             return
+        from flexsim.converge import metric_label
+
         t = Table(title=f"flexsim converge: {rep.name} (dt = {rep.dt:.4g} s for every row)")
         t.add_column("modes", justify="right")
         for k in rep.shown:
-            t.add_column(k, justify="right")
-        t.add_column("note")
+            t.add_column(metric_label(k), justify="right")
+        if any(rep.diverged):
+            t.add_column("note")
         for i, n in enumerate(rep.modes):
             cells = [f"{rep.metrics[k][i]:.6g}" if k in rep.metrics else "-" for k in rep.shown]
-            t.add_row(str(n), *cells, f"diverged: {rep.diverged[i]}" if rep.diverged[i] else "")
+            note = [f"diverged: {rep.diverged[i]}" if rep.diverged[i] else ""]
+            t.add_row(str(n), *cells, *(note if any(rep.diverged) else []))
         out.print(t)
+        out.print(f"columns: {rep.legend()}", markup=False)
 
     _guard(body)
 
@@ -587,12 +662,18 @@ def linearize_cmd(
                       "results/linear-<scenario name>.h5 and .mat]")] = None,
     set_: SetOpt = None,
     as_json: Annotated[bool, typer.Option(
-        "--json", help='print {"files": [...], "poles_real": [...], "poles_imag": [...]}')] = False,
+        "--json", help='print {"files": [...], "states": [...], "inputs": [...], "outputs": '
+                       '[...], "equilibrium": true, "poles_real": [...], "poles_imag": [...]}'
+    )] = False,
     allow_outside: AllowOutside = False,
 ) -> None:
     """Linear model A, B, C, D about rest or steady rotation (states y, ẏ; inputs the joint
     torques; outputs the encoders and their rates, then the configured sensors (single link) or
-    the tip deflections (chains)), to HDF5 and MATLAB .mat."""
+    the tip deflections (chains)), to HDF5 and MATLAB .mat.
+
+    A point that is not an equilibrium (gravity) is linearised all the same; a warning says
+    so and the files keep the dropped force as residual_force.  In Python,
+    flexsim.linearize.to_statespace(lm) gives a python-control StateSpace."""
 
     def body() -> None:
         import numpy as np
@@ -605,16 +686,21 @@ def linearize_cmd(
         path = out_file or Path("results") / f"linear-{_safe_name(sc.name)}.h5"
         _check_writable(path)
         files = write_linear(lm, path)
+        for w in lm.warnings:
+            err.print(f"warning: {w}", markup=False)
         poles = lm.poles()
         if as_json:
             print(json.dumps({"files": [str(f) for f in files], "states": list(lm.states),
-                              "outputs": list(lm.outputs), "poles_real": poles.real.tolist(),
+                              "inputs": list(lm.inputs), "outputs": list(lm.outputs),
+                              "equilibrium": lm.is_equilibrium,
+                              "poles_real": poles.real.tolist(),
                               "poles_imag": poles.imag.tolist()}))
             return
         w = np.sort(poles.imag[poles.imag > 1e-9])
+        n_in = len(lm.inputs)
         out.print(f"flexsim linearize: {sc.name} about Ω = {speed:g} rad/s: {len(lm.states)} "
-                  f"states, 1 input (torque), {len(lm.outputs)} outputs "
-                  f"({', '.join(lm.outputs)})", markup=False)
+                  f"states, {n_in} input{'s' if n_in != 1 else ''} ({', '.join(lm.inputs)}), "
+                  f"{len(lm.outputs)} outputs ({', '.join(lm.outputs)})", markup=False)
         out.print("elastic frequencies [rad/s]: " + ", ".join(f"{v:.6g}" for v in w),
                   markup=False)
         out.print(f"written: {', '.join(str(f) for f in files)}", markup=False)

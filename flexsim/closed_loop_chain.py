@@ -1,22 +1,31 @@
-r"""Sampled closed-loop runs on the chain engine: chains of links, the control models of Eqs. 28-29
-and the paper's third approach (Eq. 30, point torquers along the links).
+r"""The closed-loop driver: every sampled closed loop — the paper's single link, chains of links,
+point torquers along the links (Eq. 30), the exact engine — with the control models of Eqs. 23
+and 28-30.
 
-Used by ``flexsim run`` for every closed-loop scenario that is more than the paper's single link
-in a horizontal plane with the ``rigid``/``modal`` models (those keep ``flexsim.closed_loop``):
-a chain (``flexsim.build_chain.needs_chain``), ``model: reduced | top-row | full``,
-``actuators``, or a per-coordinate ``reference`` list (``uses_chain_driver``).
+The plant, chosen from the scenario once (``build_chain_closed_loop``): the paper's single link
+(``closed_form``: one undamped link in a horizontal plane, in-plane modes only, no point
+torquers) integrates Eqs. 54-55 in closed form (``flexsim.closed_loop.SingleLinkLoopPlant``, log
+of ``flexsim.simulate.to_log``); any other arm the modal chain (``ModalChainLoopPlant``, log of
+``flexsim.simulate_chain.chain_log``); ``model.engine: exact`` the exact plant
+(``ExactLoopPlant``), the controller keeping the modal chain's control model.  A plant provides
+``dynamics(held)`` (the RK4 right-hand side under the held torques ``held[0]``, (B, p + a)),
+``readings(x)`` (noise-free q, q̇ (B, p), y, ẏ (B, S)), ``rigid_start``/``rigid_step`` (the
+rigid comparison arm ``rigid/*``, driven by the same torques), ``torque_rigid`` and ``base_log``.
 
 Coordinates (``flexsim.model.chain``): y = [ψ?, θ_1..θ_l, q_1, q_2, ...], θ_j absolute frame
 angles; the plant obeys M(y) ÿ + G(y, ẏ) = B(y) T (Eqs. 18-22), partitioned as Eq. 20 into the
 rigid coordinates r = [ψ?, θ] (p of them, one per joint torquer) and the elastic ones v.
 
-Every ``sample_time`` h the controller
+Every ``sample_time`` h (a whole number of RK4 steps dt) the controller
 
 1. reads the encoders q (Eq. 27: relative joint angles, ψ first) with their rates and the
-   distributed sensors of each link (``flexsim.sensing``; ``at`` from the link root);
+   distributed sensors of each link (``flexsim.sensing``; ``at`` from the link root), with
+   Gaussian noise from one generator seeded by ``controller.noise_seed`` (drawn per sample for
+   q, q̇, y, ẏ in that order) and the encoders' ``resolution``;
 2. extracts each link's modal coordinates û_j = B_M,j⁺ y_j (Eqs. 62-63) for its N_c,j modes
-   (``controller.modes``, default: as many as the link has distributed sensors) and the frame
-   angles by inverting Eq. 27 link by link with the estimated slopes,
+   (``controller.modes``, default: as many as the link has distributed sensors; with the rigid
+   model only for frame feedback) and the frame angles by inverting Eq. 27 link by link with the
+   estimated slopes (one link: θ̂ = q − φ'(0)·û, Eq. 58),
 
        θ̂_j = θ̂_{j−1} + q_j − φ'_j(B_j)·û_j + φ'_{j−1}(E_{j−1})·û_{j−1}      (feedback: frame)
        θ̂_j = θ̂_{j−1} + q_j                                                 (feedback: joint);
@@ -27,7 +36,7 @@ Every ``sample_time`` h the controller
 
    ``rigid``    (Eq. 23) M' = M_rr, G' = G_r of the rigid arm, B' = B_r;
    ``reduced``  (Eq. 28) M' = M_rr − M_rv M_vv⁻¹ M_vr, G' = G_r − M_rv M_vv⁻¹ G_v,
-                B' = B_r − M_rv M_vv⁻¹ B_v  (``modal`` on a chain is this model);
+                B' = B_r − M_rv M_vv⁻¹ B_v  (``modal`` is this model);
    ``top-row``  (Eq. 29) M' = M_rr, G' = G_r + M_rv v̈̂, B' = B_r, with v̈̂ the finite difference
                 of the estimated modal rates over the previous sample (zero at the first);
    ``full``     (Eq. 30) all coordinates: M' = M, G' = G, B' = [B, B_act] square (n_c inputs:
@@ -37,32 +46,41 @@ Every ``sample_time`` h the controller
    and hands the law (``flexsim.controllers.laws``, Eq. 24 or 26 with gains C·I) the model
    M'' = B'⁻¹ M', G'' = B'⁻¹ G' so that its output is the torque vector itself,
    T = B'⁻¹ M' {…} (Eq. 30's form; for the rigid chain B_r is the bidiagonal map of relative
-   joint torques onto absolute frame angles, not the identity of Eq. 23's rigid robot);
-4. with ``delay_steps``/``predict`` as ``flexsim.closed_loop`` (Eq. 25 over the pending torques;
-   uncontrolled û advanced at constant rate); zero-order hold.
+   joint torques onto absolute frame angles, not the identity of Eq. 23's rigid robot).  On the
+   closed-form single link ``rigid``, ``reduced`` and ``top-row`` are evaluated in closed form on
+   the link's own integrals and model flags (``flexsim.controllers.models``; pinned-free, f = 0:
+   Eqs. 28 and 29 are both Eq. 54 on N_c modes);
+4. with ``delay_steps: d`` and ``predict: true`` advances the estimate d samples with Eq. 25
+   under the torques already committed and evaluates the law there (the paper's remedy for the
+   one-step delay; the uncontrolled û advance at constant rate);
+5. computes the torque with the law against the reference at the next sample (at the
+   evaluation time for computed torque, θ̈_a mid-sample) and queues it: it is applied d samples
+   later and held (zero-order hold) for one sample; before the first arrives the torque is 0.
 
 A point torquer at x on link j (frame coordinate, ``at`` from the root) applies a pure moment
 about z; its generalised force is M (δθ_j + φ'_j(x)·δq_j) (the point-moment form of Eq. 21), a
-constant column of B.  The rigid comparison arm (``rigid/*``) is driven by the same applied
-torques (point torquers acting on θ_j).
+constant column of B (on the rigid arm: acting on θ_j).
 
-Log: ``flexsim.simulate_chain.chain_log`` plus ``reference/theta``, ``reference/theta_dot``,
-``reference/theta_ddot`` (N, p), ``reference/torque_rigid`` (N, p: B_r⁻¹(M_r θ̈_a + G_r) of the
-rigid arm along the reference, Fig. 12's comparison), ``tracking_error`` (θ_a − θ, N, p),
+Log: the plant's log plus ``reference/theta``, ``reference/theta_dot``, ``reference/theta_ddot``
+(N, p), ``reference/torque_rigid`` (N, p: B_r⁻¹(M_r θ̈_a + G_r) of the rigid arm along the
+reference, I_1 θ̈_a on one link; Fig. 12), ``tracking_error`` (θ_a − θ, N, p),
 ``tracking_error_rate``, ``estimate/theta``, ``estimate/theta_dot`` (N, p), ``estimate/modal``,
 ``estimate/modal_dot`` (N, Σ N_c,j), ``measurement/q``, ``measurement/q_dot`` (N, p),
-``measurement/s<i>_<kind>`` (+ ``_rate``; i the index in ``sensors``) and
-``control/torque_computed`` (N, p + a); ``torque`` (N, p + a) is what is applied, joint torquers
-first.
+``measurement/s<i>_<kind>`` (+ ``_rate``; i counts the distributed sensors, encoders left out)
+and ``control/torque_computed`` (N, p + a: the law's output, before the delay); ``torque``
+(N, p + a) is what is applied, joint torquers first.  Values are held from sample to sample.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
 
 import numpy as np
 
-from flexsim.build_chain import ChainSystem, build_chain, gravity_of, needs_chain
+from flexsim.build_chain import build_chain, gravity_of, needs_chain
+from flexsim.closed_loop import closed_loop_summary, single_link_control, single_link_plant
 from flexsim.controllers.laws import (
     PointwiseOptimalGains,
     computed_torque,
@@ -75,22 +93,21 @@ from flexsim.errors import ScenarioError
 from flexsim.log import Log
 from flexsim.model.beam import BeamModes, beam_modes
 from flexsim.model.chain import ChainModel, chain_model, dynamics, link_integrals, outputs
+from flexsim.model.plant import ChainPlant
 from flexsim.rk4 import RK4, rk_step
 from flexsim.scenario import Scenario, ScenarioSpec
 from flexsim.sensing import UNITS, ModalExtractor, modal_extractor, output_matrix
-from flexsim.simulate import Trajectory
+from flexsim.simulate import DivergenceError, Trajectory
 from flexsim.simulate_chain import chain_log, chain_summary
 
 B_COND_WARN = 1e3
 B_COND_SINGULAR = 1e8
 
 
-def uses_chain_driver(spec: ScenarioSpec) -> bool:
-    """True for the closed-loop scenarios this module runs (module docstring)."""
-    c = spec.controller
-    return c is not None and (needs_chain(spec) or bool(spec.actuators)
-                              or c.model in ("reduced", "top-row", "full")
-                              or isinstance(spec.reference, list))
+def closed_form(spec: ScenarioSpec) -> bool:
+    """The loop integrates the single link's closed form (module docstring)."""
+    return (not needs_chain(spec) and not spec.actuators and spec.controller.model != "full"
+            and spec.model.engine != "exact")
 
 
 @dataclass(frozen=True)
@@ -108,6 +125,151 @@ class HoldReference:
         return np.zeros(1)
 
 
+# --- plants on the modal chain and the exact engine -------------------------------------------
+
+def _rhs(model: ChainModel, act: np.ndarray, held: list[np.ndarray]):
+    """Batch-last right-hand side of M ÿ + G = [B, B_act] T with the held torque held[0]."""
+    n = model.n
+
+    def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
+        y, yd = x[:n].T, x[n:2 * n].T
+        T = held[0]
+        M, G, Bm = dynamics(model, y, yd)
+        if act.shape[1]:
+            Bm = np.concatenate([Bm, np.broadcast_to(act, (y.shape[0],) + act.shape)], axis=2)
+        F = np.einsum("bnp,bp->bn", Bm, T)
+        ydd = np.linalg.solve(M, (F - G)[..., None])[..., 0]
+        out = np.empty_like(x)
+        out[:n] = x[n:2 * n]
+        out[n:2 * n] = ydd.T
+        out[2 * n] = np.einsum("bn,bn->b", F, yd)
+        return out
+
+    return f
+
+
+def _rigid_index(model: ChainModel) -> np.ndarray:
+    return np.concatenate([[0] if model.base_rotation else [], model.theta_index]).astype(int)
+
+
+@dataclass(frozen=True)
+class _RigidArm:
+    """The rigid comparison arm of a chain plant (all modes removed), RK4 at dt."""
+
+    rigid: ChainModel
+    rigid_act: np.ndarray     # (p, a) point-torquer columns on the rigid arm
+
+    def rigid_start(self, x0: np.ndarray) -> np.ndarray:
+        start = self.outputs(x0)   # the plant's frame angles and rates
+        nr = self.rigid.n
+        xr = np.zeros((2 * nr + 1, x0.shape[0]))
+        xr[:nr], xr[nr:2 * nr] = start["theta"].T, start["theta_dot"].T
+        return xr
+
+    def rigid_step(self, held: list[np.ndarray]):
+        fr = _rhs(self.rigid, self.rigid_act, held)
+        return lambda t, xr, dt: rk_step(RK4, fr, t, xr, dt)
+
+    def torque_rigid(self, ref: np.ndarray, ref_d: np.ndarray, ref_dd: np.ndarray) -> np.ndarray:
+        rm, ri = self.rigid, _rigid_index(self.rigid)
+        yr, yrd = np.zeros((ref.shape[0], rm.n)), np.zeros((ref.shape[0], rm.n))
+        yr[:, ri], yrd[:, ri] = ref, ref_d
+        Mr, Gr, Br = dynamics(rm, yr, yrd)
+        return np.linalg.solve(Br, (np.einsum("bij,bj->bi", Mr, ref_dd) + Gr)[..., None])[..., 0]
+
+
+@dataclass(frozen=True)
+class ModalChainLoopPlant(_RigidArm):
+    """The modal chain (``flexsim.model.chain``) with its point torquers ``act`` (n, a)."""
+
+    model: ChainModel = None
+    act: np.ndarray = None
+    C: tuple = ()             # per link (S_j, N_y,j) on the plant's in-plane modes ...
+    q_plant: tuple = ()       # ... which are these coordinates of y
+
+    def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
+        return ChainPlant(self.model).outputs(X)
+
+    def dynamics(self, held: list[np.ndarray]):
+        return _rhs(self.model, self.act, held)
+
+    def readings(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
+        n = self.model.n
+        yv, ydv = x[:n].T, x[n:2 * n].T
+        q, q_d = outputs(self.model, yv)["q"], outputs(self.model, ydv)["q"]
+        B = q.shape[0]
+        y = [yv[:, qi] @ C.T for C, qi in zip(self.C, self.q_plant)]
+        y_d = [ydv[:, qi] @ C.T for C, qi in zip(self.C, self.q_plant)]
+        return (q, q_d, np.concatenate(y, axis=1) if y else np.zeros((B, 0)),
+                np.concatenate(y_d, axis=1) if y_d else np.zeros((B, 0)))
+
+    def base_log(self, cl: ChainClosedLoop, traj: Trajectory, rigid: Trajectory) -> Log:
+        return chain_log(cl.system, traj, rigid)
+
+
+@dataclass(frozen=True)
+class ExactLoopPlant(_RigidArm):
+    """The exact engine's plant (``flexsim.exact_run.ExactSystem``), joint torques only."""
+
+    exact: Any = None
+    where: tuple = ()         # (link, kind, at) of each distributed sensor
+
+    def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
+        return self.exact.plant.outputs(X)
+
+    def dynamics(self, held: list[np.ndarray]):
+        return self.exact.plant.dynamics(lambda t, t_mid: held[0])
+
+    def readings(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
+        from flexsim.exact_run import measure as measure_exact
+
+        return measure_exact(self.exact.plant, x, list(self.where))
+
+    def base_log(self, cl: ChainClosedLoop, traj: Trajectory, rigid: Trajectory) -> Log:
+        return chain_log(self.exact, traj, rigid)
+
+
+# --- the control model on a chain -------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ChainControl:
+    """The control model ``kind`` on the chain ``model`` with point torquers ``act`` (n, a)
+    (module docstring, step 3)."""
+
+    kind: str
+    model: ChainModel
+    act: np.ndarray
+
+    def terms(self, y: np.ndarray, y_d: np.ndarray, v_dd: np.ndarray,
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """M'' = B'⁻¹ M', G'' = B'⁻¹ G' on the controlled coordinates."""
+        M, G, Bj = dynamics(self.model, y, y_d)
+        r = _rigid_index(self.model)
+        v = np.setdiff1d(np.arange(self.model.n), r)
+        if self.kind == "full":
+            Bp = np.concatenate([Bj, np.broadcast_to(self.act, (y.shape[0],) + self.act.shape)],
+                                axis=2)
+            Mp, Gp = M, G
+        else:
+            Mrr, Gr, Br = M[:, r][:, :, r], G[:, r], Bj[:, r]
+            if self.kind == "reduced" and v.size:
+                Mrv, Mvv = M[:, r][:, :, v], M[:, v][:, :, v]
+                rhs_ = np.concatenate([M[:, v][:, :, r], G[:, v, None], Bj[:, v]], axis=2)
+                X = np.linalg.solve(Mvv, rhs_)
+                p = r.size
+                Mp = Mrr - Mrv @ X[:, :, :p]
+                Gp = Gr - (Mrv @ X[:, :, p:p + 1])[..., 0]
+                Bp = Br - Mrv @ X[:, :, p + 1:]
+            elif self.kind == "top-row" and v.size:
+                Mp, Bp = Mrr, Br
+                Gp = Gr + np.einsum("bij,bj->bi", M[:, r][:, :, v], v_dd)
+            else:
+                Mp, Gp, Bp = Mrr, Gr, Br
+        return np.linalg.solve(Bp, Mp), np.linalg.solve(Bp, Gp[..., None])[..., 0]
+
+
+# --- the built loop ---------------------------------------------------------------------------
+
 @dataclass(frozen=True)
 class LinkSensing:
     """The distributed sensors of one link and the extraction of its N_c,j modes (Eq. 62)."""
@@ -115,13 +277,12 @@ class LinkSensing:
     kinds: tuple[str, ...]
     at: np.ndarray            # (S_j,) from the link root [m]
     index: tuple[int, ...]    # positions in the scenario's ``sensors``
-    C: np.ndarray             # (S_j, N_y) on the plant's in-plane modes (frame coordinates)
     noise: np.ndarray
     rate_noise: np.ndarray
-    q_plant: np.ndarray       # in-plane coordinates of the link in the plant's y
     extractor: ModalExtractor | None
     slope_B: np.ndarray       # (N_c,j,) control-mode slopes at the joint end B_j
     slope_E: np.ndarray       # (N_c,j,) and at the free end E_j
+    u_index: np.ndarray       # the control model's coordinates of û_j (none on the rigid model)
 
     @property
     def n_c(self) -> int:
@@ -130,17 +291,24 @@ class LinkSensing:
 
 @dataclass(frozen=True)
 class ChainClosedLoop:
-    """A built closed-loop chain run (module docstring)."""
+    """A built closed-loop run (module docstring).  ``system``: what the controller is built on
+    and (but for the exact engine) the plant, a ``flexsim.build.System`` (closed-form single
+    link) or a ``flexsim.build_chain.ChainSystem``; ``plant`` integrates; ``control`` has
+    ``terms(y, ẏ, v̈) -> M'', G''`` on coordinates ``n_c``, ``theta_index``, ``rigid_index``
+    (r), ``modal_index`` (v) and ``controlled`` (r, or all for ``full``)."""
 
-    chain: ChainSystem
+    system: Any
+    plant: Any
+    kind: str                 # rigid | reduced | top-row | full
+    control: Any              # ChainControl | flexsim.controllers.models.*ControlModel
+    n_c: int
+    theta_index: np.ndarray
+    rigid_index: np.ndarray
+    modal_index: np.ndarray
+    controlled: np.ndarray
     law: str
     po_gains: PointwiseOptimalGains | None
     ct_gains: tuple[np.ndarray, np.ndarray] | None
-    kind: str                 # rigid | reduced | top-row | full
-    control: ChainModel       # the control model's chain
-    plant_act: np.ndarray     # (n, a) point-torquer columns of B in the plant
-    control_act: np.ndarray   # (n_c, a) in the control model
-    rigid_act: np.ndarray     # (p, a) on the rigid comparison arm
     links: tuple[LinkSensing, ...]
     enc_noise: np.ndarray     # (p,)
     enc_rate_noise: np.ndarray
@@ -154,28 +322,42 @@ class ChainClosedLoop:
     seed: int
     b_cond: float | None
     warnings: tuple[str, ...]
-    exact: object = None      # flexsim.exact_run.ExactSystem: the plant, when engine: exact
+
+    @property
+    def chain(self):
+        return self.system
+
+    @property
+    def exact(self):
+        """``flexsim.exact_run.ExactSystem``: the plant, when ``model.engine: exact``."""
+        return getattr(self.plant, "exact", None)
 
     @property
     def plant_system(self):
-        """The system integrated: the modal ``chain``, or the exact plant."""
-        return self.chain if self.exact is None else self.exact
+        """The system integrated (dt, steps, x0): ``system``, or the exact plant."""
+        return self.system if self.exact is None else self.exact
 
     @property
     def scenario(self):
-        return self.chain.scenario
+        return self.system.scenario
 
     @property
     def p(self) -> int:
-        return self.chain.model.n_joints
+        return self.rigid_index.size
 
     @property
     def n_inputs(self) -> int:
-        return self.p + self.plant_act.shape[1]
+        return self.p + len(self.scenario.spec.actuators)
 
-    @property
-    def n_controlled(self) -> int:
-        return self.control.n if self.kind == "full" else self.p
+    @cached_property
+    def free(self) -> np.ndarray:
+        return np.setdiff1d(np.arange(self.n_c), self.controlled)
+
+    @cached_property
+    def noisy(self) -> bool:
+        """Any sensor noise (its stream is drawn for the whole batch)."""
+        return bool(np.any(self.enc_noise) or np.any(self.enc_rate_noise)
+                    or any(np.any(ls.noise) or np.any(ls.rate_noise) for ls in self.links))
 
     @property
     def dt(self) -> float:
@@ -190,35 +372,23 @@ class ChainClosedLoop:
         return self.plant_system.record_every
 
 
-def _rigid_index(model: ChainModel) -> np.ndarray:
-    return np.concatenate([[0] if model.base_rotation else [], model.theta_index]).astype(int)
-
-
-def _modal_index(model: ChainModel) -> np.ndarray:
-    if not model.links:
-        return np.zeros(0, int)
-    return np.concatenate([L.q_index for L in model.links]).astype(int)
-
-
 def _link_modes(spec: ScenarioSpec, j: int, n: int) -> BeamModes:
     link = spec.links[j]
     shape = link.shape or ("pinned-free" if j == 0 else "free-free")
     return beam_modes(shape, n, link.length, link.mass_per_length, link.EI)
 
 
-def _control_chain(spec: ScenarioSpec, n_c: list[int]) -> tuple[ChainModel, list[BeamModes]]:
-    """The chain with n_c[j] in-plane modes per link (no out-of-plane ones), else as the plant."""
+def _control_chain(spec: ScenarioSpec, modes: list[BeamModes]) -> ChainModel:
+    """The chain with the in-plane ``modes`` per link (no out-of-plane ones), else as the plant."""
     pay = spec.payload
-    ints, modes = [], []
+    ints = []
     for j, link in enumerate(spec.links):
-        my = _link_modes(spec, j, n_c[j])
         last = j == len(spec.links) - 1
-        ints.append(link_integrals(my, None, None, link.damping,
+        ints.append(link_integrals(modes[j], None, None, link.damping,
                                    payload_mass=pay.mass if (pay and last) else 0.0,
                                    payload_inertia=pay.inertia if (pay and last) else 0.0,
                                    stiffening=spec.model.stiffening))
-        modes.append(my)
-    return chain_model([ints], spec.base_rotation, gravity_of(spec)), modes
+    return chain_model([ints], spec.base_rotation, gravity_of(spec))
 
 
 def _act_columns(model: ChainModel, modes: list[BeamModes], acts) -> np.ndarray:
@@ -234,16 +404,25 @@ def _act_columns(model: ChainModel, modes: list[BeamModes], acts) -> np.ndarray:
     return cols
 
 
-def build_chain_closed_loop(scenario: Scenario) -> ChainClosedLoop:
-    """Plant (``build_chain``), control model, sensors, estimators, references; checks B."""
+def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> ChainClosedLoop:
+    """Plant (``flexsim.build.build`` for the closed-form single link, ``build_chain`` else,
+    the exact plant for ``engine: exact``), control model, sensors, estimators, references;
+    checks B (Eq. 30).  ``modal_chain``: the modal chain's plant and control model even where
+    the closed form applies (the two cross-check each other)."""
     spec = scenario.spec
     c = spec.controller
     if c is None:
         raise ValueError("scenario has no controller")
-    cs = build_chain(scenario)
-    plant = cs.model
-    warnings = list(cs.warnings)
-    p = plant.n_joints
+    single = closed_form(spec) and not modal_chain
+    if single:
+        from flexsim.build import build
+
+        system = build(scenario)
+        plant_modes, p = [system.modes], 1
+    else:
+        system = build_chain(scenario)
+        plant_modes, p = [m[0] for m in system.modes], system.model.n_joints
+    warnings = list(system.warnings)
     p0 = 1 if spec.base_rotation else 0
     kind = "reduced" if c.model == "modal" else c.model
     if c.model == "modal" and needs_chain(spec):
@@ -254,51 +433,49 @@ def build_chain_closed_loop(scenario: Scenario) -> ChainClosedLoop:
         if s.kind == "encoder":
             enc_noise[p0 + s.link], enc_rate[p0 + s.link] = s.noise, s.rate_noise
             enc_res[p0 + s.link] = s.resolution or 0.0
-    # distributed sensors per link; modes the controller extracts
+    # distributed sensors per link; modes the controller extracts; the control model
     per_link = [[(i, s) for i, s in enumerate(spec.sensors)
                  if s.kind != "encoder" and s.link == j] for j in range(len(spec.links))]
     estimating = kind != "rigid" or c.feedback == "frame"
     n_c = [(c.modes if c.modes is not None else len(items)) if estimating else 0
            for items in per_link]
-    if kind == "rigid":
-        control = cs.rigid_model
-        _, modes_c = _control_chain(spec, n_c)
+    modes_c = [_link_modes(spec, j, n) for j, n in enumerate(n_c)]
+    if single:
+        control = single_link_control(spec, system, kind, modes_c[0])
+        n, theta_index = 1 + control.n_modes, np.array([0])
+        u_index = [np.arange(1, n)]
     else:
-        control, modes_c = _control_chain(spec, n_c)
-    links = []
+        cm = system.rigid_model if kind == "rigid" else _control_chain(spec, modes_c)
+        control = ChainControl(kind, cm, _act_columns(cm, modes_c, spec.actuators))
+        n, theta_index = cm.n, np.asarray(cm.theta_index)
+        u_index = [np.asarray(L.q_index, int) for L in cm.links]
+    rigid_index = np.concatenate([[0] if p0 else [], theta_index]).astype(int)
+    modal_index = np.concatenate(u_index).astype(int) if u_index else np.zeros(0, int)
+    links, C = [], []
     for j, items in enumerate(per_link):
-        my = cs.modes[j][0]
+        my, mc = plant_modes[j], modes_c[j]
         kinds = tuple(s.kind for _, s in items)
         at = np.array([s.at for _, s in items], dtype=float)
         idx = tuple(i for i, _ in items)
-        off = my.x_range[0]
-        Lp = plant.links[j]
         ext = None
-        mc = modes_c[j]
         if n_c[j]:
             ext, w = modal_extractor(mc, kinds, at, key="sensors", offset=mc.x_range[0],
                                      index=idx)
             warnings += w
-        ends = np.array(mc.x_range)
-        sl = mc.phi(ends, 1) if mc.n else np.zeros((0, 2))
-        links.append(LinkSensing(
-            kinds, at, idx, output_matrix(my, kinds, at, off) if kinds else np.zeros((0, my.n)),
-            np.array([s.noise for _, s in items]), np.array([s.rate_noise for _, s in items]),
-            Lp.q_index[:Lp.N_y], ext, sl[:, 0], sl[:, 1]))
-    plant_modes = [m[0] for m in cs.modes]
-    plant_act = _act_columns(plant, plant_modes, spec.actuators)
-    control_act = _act_columns(control, modes_c, spec.actuators)
-    rigid_act = _act_columns(cs.rigid_model, [_link_modes(spec, j, 0)
-                                              for j in range(len(spec.links))], spec.actuators)
+        sl = mc.phi(np.array(mc.x_range), 1) if mc.n else np.zeros((0, 2))
+        C.append(output_matrix(my, kinds, at, my.x_range[0]) if kinds else np.zeros((0, my.n)))
+        links.append(LinkSensing(kinds, at, idx, np.array([s.noise for _, s in items]),
+                                 np.array([s.rate_noise for _, s in items]), ext, sl[:, 0],
+                                 sl[:, 1], u_index[j]))
     b_cond = None
     if kind == "full":
-        b_cond = _check_full_actuation(spec, control, control_act, cs, n_c)
+        b_cond = _check_full_actuation(spec, control.model, control.act, n_c)
         if b_cond > B_COND_WARN:
             warnings.append(f"actuators: the input matrix B of Eq. 30 is ill-conditioned "
                             f"(condition number {b_cond:.3g}); the torques amplify the "
                             "estimation errors")
-    k = control.n if kind == "full" else p
-    I = np.eye(k)
+    controlled = np.arange(n) if kind == "full" else rigid_index
+    I = np.eye(controlled.size)
     h = c.sample_time
     po = ct = None
     if c.law == "pointwise-optimal":
@@ -306,24 +483,37 @@ def build_chain_closed_loop(scenario: Scenario) -> ChainClosedLoop:
         po = pointwise_optimal_gains(h, w_.position * I, w_.velocity * I, w_.effort * I)
     else:
         ct = (c.gains.C1 * I, c.gains.C2 * I)
-    refs = _references(scenario, p)
+    refs = _references(scenario)
     if c.delay_steps and not c.predict:
         warnings.append(f"controller: the torque is applied {c.delay_steps} sample(s) late "
                         "without prediction (predict: false)")
-    ex = None
-    if spec.model.engine == "exact":  # the controller as built; the plant it drives is exact
-        from flexsim.exact_run import build_exact_plant
+    dt = system.dt
+    if single:
+        plant: Any = single_link_plant(system, C[0])
+    else:
+        rigid_act = _act_columns(system.rigid_model, [_link_modes(spec, j, 0)
+                                                      for j in range(len(spec.links))],
+                                 spec.actuators)
+        if spec.model.engine == "exact":  # the controller as built; the plant it drives is exact
+            from flexsim.exact_run import build_exact_plant
 
-        ex = build_exact_plant(scenario)
-        warnings += [w for w in ex.warnings if w not in warnings]
-    dt = cs.dt if ex is None else ex.dt
-    return ChainClosedLoop(cs, c.law, po, ct, kind, control, plant_act, control_act, rigid_act,
-                           tuple(links), enc_noise, enc_rate, enc_res, c.feedback, refs, h,
-                           int(round(h / dt)), c.delay_steps, c.predict, c.noise_seed, b_cond,
-                           tuple(warnings), ex)
+            ex = build_exact_plant(scenario)
+            warnings += [w for w in ex.warnings if w not in warnings]
+            where = tuple((j, k, float(a)) for j, ls in enumerate(links)
+                          for k, a in zip(ls.kinds, ls.at))
+            plant, dt = ExactLoopPlant(system.rigid_model, rigid_act, exact=ex, where=where), ex.dt
+        else:
+            plant = ModalChainLoopPlant(
+                system.rigid_model, rigid_act, model=system.model,
+                act=_act_columns(system.model, plant_modes, spec.actuators), C=tuple(C),
+                q_plant=tuple(L.q_index[:L.N_y] for L in system.model.links))
+    return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
+                           modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,
+                           enc_rate, enc_res, c.feedback, refs, h, int(round(h / dt)),
+                           c.delay_steps, c.predict, c.noise_seed, b_cond, tuple(warnings))
 
 
-def _references(scenario: Scenario, p: int) -> tuple:
+def _references(scenario: Scenario) -> tuple:
     spec = scenario.spec
     ini = spec.initial
     starts = ([ini.psi] if spec.base_rotation else []) + list(ini.theta)
@@ -333,7 +523,7 @@ def _references(scenario: Scenario, p: int) -> tuple:
 
 
 def _check_full_actuation(spec: ScenarioSpec, control: ChainModel, act: np.ndarray,
-                          cs: ChainSystem, n_c: list[int]) -> float:
+                          n_c: list[int]) -> float:
     """Eq. 30 needs B square and nonsingular: one input per control-model coordinate."""
     p, a = control.n_joints, act.shape[1]
     names = ["the joint torquer(s)"] + [f"actuators[{i}] (link {x.link} at {x.at:g} m)"
@@ -361,35 +551,16 @@ def _check_full_actuation(spec: ScenarioSpec, control: ChainModel, act: np.ndarr
 
 @dataclass(frozen=True)
 class ChainEstimate:
-    y: np.ndarray    # (B, n_c) control-model coordinates [ψ?, θ, û]
+    y: np.ndarray    # (B, n_c) control-model coordinates [ψ?, θ, û] (rigid model: û appended)
     y_d: np.ndarray
 
 
 def measure(cl: ChainClosedLoop, x: np.ndarray, rng: np.random.Generator,
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Encoders q, q̇ (B, p) (Eq. 27) and the distributed readings y, ẏ (B, S) in link order
-    (from the exact plant's geometry when ``cl.exact``: ``flexsim.exact_run.measure``)."""
-    if cl.exact is not None:
-        from flexsim.exact_run import measure as measure_exact
-
-        where = [(j, k, float(a)) for j, ls in enumerate(cl.links)
-                 for k, a in zip(ls.kinds, ls.at)]
-        q, q_d, y, y_d = measure_exact(cl.exact.plant, x, where)
-        B = q.shape[0]
-    else:
-        n = cl.chain.model.n
-        yv, ydv = x[:n].T, x[n:2 * n].T
-        q, q_d = outputs(cl.chain.model, yv)["q"], outputs(cl.chain.model, ydv)["q"]
-        B = q.shape[0]
-        ys, yds = [], []
-        for ls in cl.links:
-            ys.append(yv[:, ls.q_plant] @ ls.C.T)
-            yds.append(ydv[:, ls.q_plant] @ ls.C.T)
-        y = np.concatenate(ys, axis=1) if ys else np.zeros((B, 0))
-        y_d = np.concatenate(yds, axis=1) if yds else np.zeros((B, 0))
-    noisy = (np.any(cl.enc_noise) or np.any(cl.enc_rate_noise)
-             or any(np.any(ls.noise) or np.any(ls.rate_noise) for ls in cl.links))
-    if noisy:
+    """Encoders q, q̇ (B, p) (Eq. 27) and the distributed readings y, ẏ (B, S) in link order,
+    with their noise and the encoder resolution (module docstring, step 1)."""
+    q, q_d, y, y_d = cl.plant.readings(x)
+    if cl.noisy:
         q = q + cl.enc_noise * rng.standard_normal(q.shape)
         q_d = q_d + cl.enc_rate_noise * rng.standard_normal(q.shape)
         nz = np.concatenate([ls.noise for ls in cl.links])
@@ -407,14 +578,14 @@ def estimate(cl: ChainClosedLoop, q: np.ndarray, q_d: np.ndarray, y: np.ndarray,
              y_d: np.ndarray) -> ChainEstimate:
     """û_j (Eqs. 62-63) and the frame angles by Eq. 27 inverted (module docstring, step 2)."""
     B = q.shape[0]
-    cm = cl.control
-    Y, Yd = np.zeros((B, cm.n)), np.zeros((B, cm.n))
-    p0 = 1 if cm.base_rotation else 0
+    Y, Yd = np.zeros((B, cl.n_c)), np.zeros((B, cl.n_c))
+    p0 = cl.p - len(cl.links)
     if p0:
         Y[:, 0], Yd[:, 0] = q[:, 0], q_d[:, 0]
     off = 0
     prev = None  # (slope_E·û, slope_E·û̇) of the previous link
     th, thd = np.zeros(B), np.zeros(B)
+    side, side_d = [Y], [Yd]  # the rigid model has no û: they follow, for the log
     for j, ls in enumerate(cl.links):
         S = len(ls.kinds)
         if ls.extractor is not None:
@@ -430,82 +601,39 @@ def estimate(cl: ChainClosedLoop, q: np.ndarray, q_d: np.ndarray, y: np.ndarray,
             if prev is not None:
                 th, thd = th + prev[0], thd + prev[1]
             prev = (u @ ls.slope_E, ud @ ls.slope_E)
-        Y[:, cm.theta_index[j]], Yd[:, cm.theta_index[j]] = th, thd
-        if cl.kind != "rigid" and u.shape[1]:
-            qi = cm.links[j].q_index
-            Y[:, qi], Yd[:, qi] = u, ud
-    if cl.kind == "rigid":
-        # the rigid model has no modal coordinates; keep û for the log in a side channel
-        mods = [ls.extractor(y[:, o:o + len(ls.kinds)]) for ls, o in _offsets(cl)
-                if ls.extractor is not None]
-        modd = [ls.extractor(y_d[:, o:o + len(ls.kinds)]) for ls, o in _offsets(cl)
-                if ls.extractor is not None]
-        U = np.concatenate(mods, axis=1) if mods else np.zeros((B, 0))
-        Ud = np.concatenate(modd, axis=1) if modd else np.zeros((B, 0))
-        return ChainEstimate(np.concatenate([Y, U], axis=1), np.concatenate([Yd, Ud], axis=1))
+        Y[:, cl.theta_index[j]], Yd[:, cl.theta_index[j]] = th, thd
+        if ls.u_index.size:
+            Y[:, ls.u_index], Yd[:, ls.u_index] = u, ud
+        elif u.shape[1]:
+            side.append(u)
+            side_d.append(ud)
+    if len(side) > 1:
+        return ChainEstimate(np.concatenate(side, axis=1), np.concatenate(side_d, axis=1))
     return ChainEstimate(Y, Yd)
-
-
-def _offsets(cl: ChainClosedLoop):
-    off = 0
-    for ls in cl.links:
-        yield ls, off
-        off += len(ls.kinds)
-
-
-def model_terms(cl: ChainClosedLoop, y: np.ndarray, y_d: np.ndarray, v_dd: np.ndarray,
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """M'' = B'⁻¹ M', G'' = B'⁻¹ G' of the control model on the controlled coordinates."""
-    cm = cl.control
-    M, G, Bj = dynamics(cm, y, y_d)
-    r, v = _rigid_index(cm), _modal_index(cm)
-    if cl.kind == "full":
-        Bp = np.concatenate([Bj, np.broadcast_to(cl.control_act, (y.shape[0],)
-                                                 + cl.control_act.shape)], axis=2)
-        Mp, Gp = M, G
-    else:
-        Mrr, Gr, Br = M[:, r][:, :, r], G[:, r], Bj[:, r]
-        if cl.kind == "reduced" and v.size:
-            Mrv, Mvv = M[:, r][:, :, v], M[:, v][:, :, v]
-            rhs_ = np.concatenate([M[:, v][:, :, r], G[:, v, None], Bj[:, v]], axis=2)
-            X = np.linalg.solve(Mvv, rhs_)
-            p = r.size
-            Mp = Mrr - Mrv @ X[:, :, :p]
-            Gp = Gr - (Mrv @ X[:, :, p:p + 1])[..., 0]
-            Bp = Br - Mrv @ X[:, :, p + 1:]
-        elif cl.kind == "top-row" and v.size:
-            Mp, Bp = Mrr, Br
-            Gp = Gr + np.einsum("bij,bj->bi", M[:, r][:, :, v], v_dd)
-        else:
-            Mp, Gp, Bp = Mrr, Gr, Br
-    return np.linalg.solve(Bp, Mp), np.linalg.solve(Bp, Gp[..., None])[..., 0]
 
 
 def _ref(cl: ChainClosedLoop, t: float, B: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Reference of the controlled coordinates (B, k); zero for the modal ones (``full``)."""
-    out = [np.zeros((B, cl.n_controlled)) for _ in range(3)]
+    out = np.zeros((3, B, cl.controlled.size))
     for i, f in enumerate(cl.references):
-        for o, v in zip(out, f(t)):
-            o[:, i] = np.broadcast_to(v, (B,))
-    return tuple(out)
+        out[0, :, i], out[1, :, i], out[2, :, i] = f(t)
+    return out[0], out[1], out[2]
 
 
 def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
                    pending: list[np.ndarray], v_dd: np.ndarray) -> np.ndarray:
     """The law's torques (B, p + a) from the estimate at t_k (``pending``: queued torques)."""
-    cm = cl.control
-    y, y_d = est.y[:, :cm.n].copy(), est.y_d[:, :cm.n].copy()
+    y, y_d = est.y[:, :cl.n_c].copy(), est.y_d[:, :cl.n_c].copy()
     B = y.shape[0]
-    ctl = np.arange(cm.n) if cl.kind == "full" else _rigid_index(cm)
-    free = np.setdiff1d(np.arange(cm.n), ctl)
-    M, G = model_terms(cl, y, y_d, v_dd)
+    ctl, free = cl.controlled, cl.free
+    M, G = cl.control.terms(y, y_d, v_dd)
     t_eval = t_k
     if cl.predict:
         for T_j in pending:
             th, thd = predict(M, G, y[:, ctl], y_d[:, ctl], T_j, cl.h)
             y[:, ctl], y_d[:, ctl] = th, thd
             y[:, free] += cl.h * y_d[:, free]
-            M, G = model_terms(cl, y, y_d, v_dd)
+            M, G = cl.control.terms(y, y_d, v_dd)
             t_eval = t_eval + cl.h
     th, thd = y[:, ctl], y_d[:, ctl]
     if cl.po_gains is not None:
@@ -518,27 +646,6 @@ def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
 
 
 # --- the run ----------------------------------------------------------------------------------
-
-def _rhs(model: ChainModel, act: np.ndarray, held: list[np.ndarray]):
-    """Batch-last right-hand side of M ÿ + G = [B, B_act] T with the held torque held[0]."""
-    n = model.n
-
-    def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
-        y, yd = x[:n].T, x[n:2 * n].T
-        T = held[0]
-        M, G, Bm = dynamics(model, y, yd)
-        if act.shape[1]:
-            Bm = np.concatenate([Bm, np.broadcast_to(act, (y.shape[0],) + act.shape)], axis=2)
-        F = np.einsum("bnp,bp->bn", Bm, T)
-        ydd = np.linalg.solve(M, (F - G)[..., None])[..., 0]
-        out = np.empty_like(x)
-        out[:n] = x[n:2 * n]
-        out[n:2 * n] = ydd.T
-        out[2 * n] = np.einsum("bn,bn->b", F, yd)
-        return out
-
-    return f
-
 
 @dataclass(frozen=True)
 class ChainClosedLoopTrajectory:
@@ -556,35 +663,31 @@ class ChainClosedLoopTrajectory:
 
 def run_chain_closed_loop(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
                           record_every: int = 1) -> ChainClosedLoopTrajectory:
-    """Integrate closed-loop chains (x0 : (B, 2n+1)) for ``n_steps`` RK4 steps of dt."""
+    """Integrate a batch of closed-loop cases (x0 : (B, n_state)) for ``n_steps`` RK4 steps.
+
+    Python work per sample and per step is independent of the batch size B.  A case that
+    diverges stops the run at the next sample (``traj.n_done``); the overflow on the way there
+    is expected and not warned about."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         return _run(cl, x0, n_steps, record_every)
 
 
 def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
          record_every: int) -> ChainClosedLoopTrajectory:
-    rigid = cl.chain.rigid_model
-    nr = rigid.n
     dt, sps = cl.dt, cl.steps_per_sample
     B = x0.shape[0]
     P = cl.n_inputs
     held = [np.zeros((B, P))]
-    if cl.exact is None:
-        f = _rhs(cl.chain.model, cl.plant_act, held)
-    else:  # the exact plant, driven by the held joint torques
-        f = cl.exact.plant.dynamics(lambda t, t_mid: held[0])
-    fr = _rhs(rigid, cl.rigid_act, held)
+    f, rigid_step = cl.plant.dynamics(held), cl.plant.rigid_step(held)
     rng = np.random.default_rng(cl.seed)
     x = np.ascontiguousarray(x0.T, dtype=float)
-    start = cl.plant_system.plant.outputs(np.asarray(x0, float))   # frame angles, rates
-    xr = np.zeros((2 * nr + 1, B))
-    xr[:nr], xr[nr:2 * nr] = start["theta"].T, start["theta_dot"].T
+    xr = cl.plant.rigid_start(np.asarray(x0, float))
     n_rec = n_steps // record_every + 1
-    X, XR = np.empty((n_rec, B, x.shape[0])), np.empty((n_rec, B, 2 * nr + 1))
+    X, XR = np.empty((n_rec, B, x.shape[0])), np.empty((n_rec, B, xr.shape[0]))
     rec: dict[str, list] = {k: [] for k in ("tau", "tau_c", "y", "yd", "q", "qd", "s", "sd")}
     pending = [np.zeros((B, P)) for _ in range(cl.delay)]
-    nv = _modal_index(cl.control).size
-    v_dd, ud_prev = np.zeros((B, nv)), None
+    vi = cl.modal_index
+    v_dd, ud_prev = np.zeros((B, vi.size)), None
     n_done, r = n_steps, 0
     for k in range(n_steps + 1):
         t = k * dt
@@ -595,7 +698,7 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
             q, q_d, s, s_d = measure(cl, x, rng)
             est = estimate(cl, q, q_d, s, s_d)
             if cl.kind == "top-row":
-                ud = est.y_d[:, _modal_index(cl.control)]
+                ud = est.y_d[:, vi]
                 v_dd = np.zeros_like(ud) if ud_prev is None else (ud - ud_prev) / cl.h
                 ud_prev = ud
             try:
@@ -613,7 +716,7 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
             r += 1
         if k < n_steps:
             x = rk_step(RK4, f, t, x, dt)
-            xr = rk_step(RK4, fr, t, xr, dt)
+            xr = rigid_step(t, xr, dt)
     tt = dt * record_every * np.arange(r)
     R = {key: np.stack(v) for key, v in rec.items()}
     traj = Trajectory(tt, X[:r], R["tau"], n_done)
@@ -623,37 +726,23 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
 
 
 def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory) -> Log:
-    """Case 0 of a closed-loop chain run as the log (module docstring)."""
-    cs = cl.chain
-    log = chain_log(cl.plant_system, res.traj, res.rigid)
+    """Case 0 of a closed-loop run as the log (module docstring)."""
+    log = cl.plant.base_log(cl, res.traj, res.rigid)
     data, units, attrs = dict(log.data), dict(log.units), dict(log.attrs)
     t = res.traj.t
-    p = cl.p
-    refs = [np.zeros((t.size, p)) for _ in range(3)]
+    refs = [np.zeros((t.size, cl.p)) for _ in range(3)]
     for i, fn in enumerate(cl.references):
         for o, v in zip(refs, fn(t[:, None])):
             o[:, i] = np.broadcast_to(v, (t.size, 1))[:, 0]
     ref, ref_d, ref_dd = refs
-    rm = cs.rigid_model
-    ri = _rigid_index(rm)
-    yr, yrd = np.zeros((t.size, rm.n)), np.zeros((t.size, rm.n))
-    yr[:, ri], yrd[:, ri] = ref, ref_d
-    Mr, Gr, Br = dynamics(rm, yr, yrd)
-    tau_rigid = np.linalg.solve(Br, (np.einsum("bij,bj->bi", Mr, ref_dd) + Gr)[..., None])[..., 0]
-    cm = cl.control
-    n_c = cm.n
-    if cl.kind == "rigid":
-        U, Ud = res.est.y[:, 0, n_c:], res.est.y_d[:, 0, n_c:]
-    else:
-        mi = _modal_index(cm)
-        U, Ud = res.est.y[:, 0, mi], res.est.y_d[:, 0, mi]
-    eri = _rigid_index(cm)
+    mi = slice(cl.n_c, None) if cl.kind == "rigid" else cl.modal_index
+    eri = cl.rigid_index
     data.update({
         "reference/theta": ref, "reference/theta_dot": ref_d, "reference/theta_ddot": ref_dd,
-        "reference/torque_rigid": tau_rigid,
+        "reference/torque_rigid": cl.plant.torque_rigid(ref, ref_d, ref_dd),
         "tracking_error": ref - data["theta"], "tracking_error_rate": ref_d - data["theta_dot"],
         "estimate/theta": res.est.y[:, 0, eri], "estimate/theta_dot": res.est.y_d[:, 0, eri],
-        "estimate/modal": U, "estimate/modal_dot": Ud,
+        "estimate/modal": res.est.y[:, 0, mi], "estimate/modal_dot": res.est.y_d[:, 0, mi],
         "measurement/q": res.q[:, 0], "measurement/q_dot": res.q_d[:, 0],
         "control/torque_computed": res.torque_computed[:, 0],
     })
@@ -664,35 +753,59 @@ def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory
                   "estimate/modal": "sqrt(kg) m", "estimate/modal_dot": "sqrt(kg) m/s",
                   "measurement/q": "rad", "measurement/q_dot": "rad/s",
                   "control/torque_computed": "N m"})
-    col = 0
-    for ls in cl.links:
-        for i, k in zip(ls.index, ls.kinds):
-            key = f"measurement/s{i}_{k}"
-            data[key], data[key + "_rate"] = res.y[:, 0, col:col + 1], res.y_d[:, 0, col:col + 1]
-            units[key], units[key + "_rate"] = UNITS[k], UNITS[k] + "/s"
-            col += 1
-    c = cs.scenario.spec.controller
-    spec = cs.scenario.spec
-    T_end = max(float(np.max(fn.end_time)) for fn in cl.references)
-    attrs.update({"closed_loop": True, "law": cl.law, "control_model": c.model,
+    kinds = [k for ls in cl.links for k in ls.kinds]
+    for i, k in enumerate(kinds):
+        key = f"measurement/s{i}_{k}"
+        data[key], data[key + "_rate"] = res.y[:, 0, i:i + 1], res.y_d[:, 0, i:i + 1]
+        units[key], units[key + "_rate"] = UNITS[k], UNITS[k] + "/s"
+    spec = cl.scenario.spec
+    one = len(spec.links) == 1
+    attrs.update({"closed_loop": True, "law": cl.law, "control_model": spec.controller.model,
                   "control_model_used": cl.kind, "feedback": cl.feedback,
                   "modes_estimated": int(sum(ls.n_c for ls in cl.links)),
                   "sample_time": cl.h, "delay_steps": cl.delay, "predict": cl.predict,
-                  "sensors": ", ".join(f"{s.kind}@{s.link}:{s.at:g}" for s in spec.sensors
-                                       if s.kind != "encoder"),
+                  "sensors": ", ".join(f"{s.kind}@{'' if one else f'{s.link}:'}{s.at:g}"
+                                       for s in spec.sensors if s.kind != "encoder"),
                   "actuators": ", ".join(f"{a.link}:{a.at:g}" for a in spec.actuators),
-                  "maneuver_time": T_end, "warnings": "\n".join(cl.warnings),
-                  "complete": res.traj.n_done == cl.n_steps})
+                  "maneuver_time": max(float(np.max(fn.end_time)) for fn in cl.references),
+                  "warnings": "\n".join(cl.warnings), "complete": res.traj.n_done == cl.n_steps})
+    if cl.po_gains is not None:  # the gains are C·I: their diagonal value
+        g = cl.po_gains
+        attrs.update({k: float(getattr(g, k)[0, 0]) for k in ("C1", "C2", "C3", "C4")})
+    conds = [ls.extractor.cond for ls in cl.links if ls.extractor is not None]
+    if conds:
+        attrs["extraction_cond"] = max(conds)
     if cl.b_cond is not None:
         attrs["input_matrix_cond"] = cl.b_cond
+    if cl.exact is not None:
+        attrs.update({"engine": "exact", "segments": np.array(cl.exact.segments),
+                      "substeps": cl.exact.substeps})
     return Log(data, units, attrs)
 
 
-def simulate_chain_closed_loop(cl: ChainClosedLoop) -> Log:
-    """Run one closed-loop chain scenario; raises ``DivergenceError`` (with the partial log)."""
-    from flexsim.closed_loop import run_to_log
+def finish_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory) -> Log:
+    """The log of a run (case 0 of ``res``); ``DivergenceError`` with it if it stopped early."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        log = to_chain_closed_loop_log(cl, res)
+    if res.traj.n_done < cl.n_steps:
+        raise DivergenceError(f"the state became non-finite by t = "
+                              f"{res.traj.n_done * cl.dt:.4g} s", log)
+    return log
 
-    return run_to_log(run_chain_closed_loop, to_chain_closed_loop_log, cl, cl.plant_system)
+
+def simulate_chain_closed_loop(cl: ChainClosedLoop) -> Log:
+    """Run one closed-loop scenario; raises ``DivergenceError`` (with the partial log)."""
+    return finish_log(cl, run_chain_closed_loop(cl, cl.plant_system.x0, cl.n_steps,
+                                                cl.record_every))
+
+
+def loop_summary(log: Log) -> dict[str, float]:
+    """A closed-loop log's summary: ``flexsim.closed_loop.closed_loop_summary`` for the
+    closed-form single link, ``chain_closed_loop_summary`` for a chain plant's log (which names
+    its ``coordinates``)."""
+    if "coordinates" in log.attrs:
+        return chain_closed_loop_summary(log)
+    return closed_loop_summary(log)
 
 
 def chain_closed_loop_summary(log: Log) -> dict[str, float]:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 
 class ScenarioError(ValueError):
     """Invalid input.  ``key`` is the dotted path of the offending scenario key (``links[0].EI``),
@@ -36,6 +34,8 @@ def key_path(loc: tuple | list) -> str:
 
 def check_finite(integrals, key: str) -> None:
     """Refuse link data so extreme that the modal integrals overflow (e.g. L = 1e102 m)."""
+    import numpy as np  # here: `flexsim --help` need not import numpy
+
     for name, value in vars(integrals).items():
         if isinstance(value, (np.ndarray, float)) and not np.all(np.isfinite(value)):
             raise ScenarioError(key, f"the link data give a non-finite modal integral ({name}); "

@@ -256,14 +256,10 @@ def segments_of(spec) -> list[int]:
     return [L.segments or spec.model.segments or default[j] for j, L in enumerate(spec.links)]
 
 
-def build_exact(scenario: Scenario):
-    """Assemble an exact-engine run: an ``ExactSystem`` (open loop, prescribed motion) or, with
-    a ``controller``, the closed loop of ``flexsim.closed_loop_chain`` whose controller keeps
-    its control model while the plant it senses and drives is exact."""
-    if scenario.spec.controller is not None:
-        from flexsim.closed_loop_chain import build_chain_closed_loop
-
-        return build_chain_closed_loop(scenario)
+def build_exact(scenario: Scenario) -> ExactSystem:
+    """Assemble an exact-engine run (open loop, prescribed motion).  Closed loops around the
+    exact plant are the closed-loop driver's (``flexsim.closed_loop_chain``): it keeps the
+    controller's control model and builds this plant with ``build_exact_plant``."""
     return build_exact_plant(scenario)
 
 
@@ -347,13 +343,6 @@ def simulate_exact(system: ExactSystem, estimate: bool = True) -> Log:
     from flexsim.simulate import DivergenceError, Trajectory
     from flexsim.simulate_chain import plant_log, run_plant_batch, simulate_plant
 
-    if not isinstance(system, ExactSystem):  # a closed loop around the exact plant
-        from flexsim.closed_loop_chain import simulate_chain_closed_loop
-
-        log = simulate_chain_closed_loop(system)
-        log.attrs.update({"engine": "exact", "segments": np.array(system.exact.segments),
-                          "substeps": system.exact.substeps})
-        return log
     if isinstance(system.plant, ExactPrescribedPlant):
         plant = system.plant
         traj = run_plant_batch(plant, system.torque, system.x0, system.dt, system.n_steps,
@@ -422,10 +411,6 @@ def exact_summary(log: Log) -> dict[str, float]:
     est = {f"exact_{k}": float(log.attrs[k]) for k in ("error_estimate_theta_rad",
                                                        "error_estimate_tip_deflection_m")
            if k in log.attrs}
-    if log.attrs.get("closed_loop"):
-        from flexsim.closed_loop_chain import chain_closed_loop_summary
-
-        return chain_closed_loop_summary(log) | est
     if log["theta"].shape[1] == 1 and log["tip_deflection"].shape[1] == 1:
         return summary(log) | est
     return chain_summary(log) | est

@@ -10,7 +10,8 @@ Measurements of one link (frame coordinate x from the pin, plant modes φ_a, a =
   ``curvature``   u''(x_i) = φ''_a(x_i) u_a  [1/m]      (what a strain gauge reads: ε = −y u'')
 
 so y = C u, ẏ = C u̇ with C_ia = φ_a^{(d_i)}(x_i).  Noise is ``noise`` [unit of the reading] and
-``rate_noise`` [unit/s] standard deviation, from one seeded generator (reproducible).
+``rate_noise`` [unit/s] standard deviation, from one seeded generator (reproducible;
+drawn by the closed-loop driver, ``flexsim.closed_loop_chain.measure``).
 
 Modal extraction (Eqs. 62-63): the controller assumes N_c modes, B_M,ia = φ_a^{(d_i)}(x_i) for
 a ≤ N_c, and estimates û = B_M⁺ y, û̇ = B_M⁺ ẏ — B_M⁻¹ when there are as many sensors as modes
@@ -45,53 +46,6 @@ def output_matrix(modes: BeamModes, kinds: list[str] | tuple[str, ...],
     for i, (k, x) in enumerate(zip(kinds, at)):
         C[i] = modes.phi(np.array([x + offset]), DERIV[k])[:, 0]
     return C
-
-
-@dataclass(frozen=True)
-class SensorSet:
-    """The encoder and the distributed sensors of the link, on the plant's N modes."""
-
-    kinds: tuple[str, ...]
-    at: np.ndarray            # (S,) [m]
-    C: np.ndarray             # (S, N) plant output matrix
-    noise: np.ndarray         # (S,)
-    rate_noise: np.ndarray    # (S,)
-    dphi0: np.ndarray         # (N,) φ'_a(0) of the plant
-    enc_noise: float = 0.0
-    enc_rate_noise: float = 0.0
-    enc_resolution: float | None = None
-
-    @property
-    def n(self) -> int:
-        return len(self.kinds)
-
-    @property
-    def noisy(self) -> bool:
-        return bool(self.enc_noise or self.enc_rate_noise or np.any(self.noise)
-                    or np.any(self.rate_noise))
-
-    def measure(self, x: np.ndarray, rng: np.random.Generator | None,
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Readings from the plant state x (2N+3, B) (batch-last rows [θ, u, θ̇, u̇, W]).
-
-        Returns q (B,) [rad], q̇ (B,) [rad/s], y (B, S), ẏ (B, S).
-        """
-        N = self.dphi0.size
-        n = N + 1
-        u, u_d = x[1:n], x[n + 1:2 * n]
-        q = x[0] + self.dphi0 @ u
-        q_d = x[n] + self.dphi0 @ u_d
-        y = (self.C @ u).T
-        y_d = (self.C @ u_d).T
-        if rng is not None and self.noisy:
-            B = x.shape[1]
-            q = q + self.enc_noise * rng.standard_normal(B)
-            q_d = q_d + self.enc_rate_noise * rng.standard_normal(B)
-            y = y + self.noise * rng.standard_normal((B, self.n))
-            y_d = y_d + self.rate_noise * rng.standard_normal((B, self.n))
-        if self.enc_resolution:
-            q = self.enc_resolution * np.round(q / self.enc_resolution)
-        return q, q_d, y, y_d
 
 
 @dataclass(frozen=True)

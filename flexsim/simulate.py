@@ -44,11 +44,40 @@ class Trajectory:
 
 
 def run_batch(model, torque, x0: np.ndarray, dt: float, n_steps: int,
-              record_every: int = 1) -> Trajectory:
+              record_every: int = 1, compiled: bool | None = None) -> Trajectory:
     """Integrate a batch of cases of one structure (x0 : (B, 2N+3)).
 
-    The loop runs in the batch-last layout (state (2N+3, B)); the result is time, batch, state.
+    ``compiled``: None (default) runs the compiled kernel (``flexsim.model.single_link_numba``)
+    when numba is installed, ``FLEXSIM_NO_NUMBA`` is not set and the torque is one of the
+    profiles it evaluates, else the numpy path; True runs the kernel (whatever the environment
+    says); False the numpy path.  Both give the records of ``flexsim.rk4.integrate`` (equal to
+    ~1e-15 relative): on divergence the records stop at the first check that finds a case not
+    finite.
+
+    The numpy loop runs in the batch-last layout (state (2N+3, B)); the result is time, batch,
+    state.
     """
+    if compiled:
+        from flexsim.model import single_link_numba as kernel
+
+        if not kernel.supports(torque):
+            raise TypeError(f"the compiled kernel does not evaluate {type(torque).__name__}")
+    elif compiled is None:
+        from flexsim.model.single_link import compiled_kernel
+
+        kernel = compiled_kernel()
+        if kernel is not None and not kernel.supports(torque):
+            kernel = None
+    else:
+        kernel = None
+    if kernel is not None and x0.shape[0]:
+        n_rec = n_steps // record_every + 1
+        t = 0.0 + dt * record_every * np.arange(n_rec)     # rk4.integrate's record times
+        res = kernel.integrate(model, torque, x0, dt, n_steps, record_every, isolate=False,
+                               keep=True, t_rec=t)
+        n_done = int(res.done.min())
+        r = n_done // record_every + 1 if n_done < n_steps else n_rec
+        return Trajectory(t[:r], res.X[:r], res.tau[:r], n_done)
     t, X, n_done = integrate(rhs(model, torque), np.ascontiguousarray(x0.T), dt, n_steps,
                              record_every)
     tau = np.stack([torque(ti, ti + 0.5 * dt) for ti in t])

@@ -348,8 +348,16 @@ def _random_cases(vary: tuple[VarySpec, ...], n: int, seed: int) -> list[tuple[A
 def load_sweep(path: str | Path, vary: list[str] | tuple[str, ...] = (),
                overrides: list[str] | tuple[str, ...] = (), zip_: bool = False,
                random: int | None = None, seed: int | None = None,
-               allow_outside: bool = False) -> SweepDef:
-    """Read a scenario (with an optional ``sweep:`` section) and the command-line options."""
+               allow_outside: bool = False, resume_from: str | Path | None = None) -> SweepDef:
+    """Read a scenario (with an optional ``sweep:`` section) and the command-line options.
+
+    ``resume_from`` (a sweep folder; ``--resume``): when neither ``vary`` nor the file's
+    ``sweep.vary`` defines what to vary, the sweep is read back from ``resume_from/summary.h5``
+    (``SummaryStore.write`` stores its definition: the base scenario as it was, with its
+    ``--set`` overrides, the varied keys and their values, mode, samples and seed); the
+    scenario file then only gives the folder its tables are read from, and ``overrides`` are
+    applied on top of the stored base (the same ``--set`` again changes nothing).
+    """
     path = Path(path)
     data = _read_yaml(path)
     section = data.pop("sweep", None) or {}
@@ -359,10 +367,13 @@ def load_sweep(path: str | Path, vary: list[str] | tuple[str, ...] = (),
     for k in section:
         if k not in known:
             raise ScenarioError(f"sweep.{k}", f"unknown key (known: {', '.join(sorted(known))})")
+    file_vary = section.get("vary") or {}
+    if not vary and not file_vary and resume_from is not None:
+        return _resumed_sweep(path, Path(resume_from), overrides, zip_, random, seed,
+                              allow_outside)
     for item in overrides:
         apply_override(data, *parse_override(item))
     specs: dict[str, VarySpec] = {}
-    file_vary = section.get("vary") or {}
     if not isinstance(file_vary, dict):
         raise ScenarioError("sweep.vary", "must be a mapping KEY: SPEC")
     for k, s in file_vary.items():
@@ -383,9 +394,19 @@ def load_sweep(path: str | Path, vary: list[str] | tuple[str, ...] = (),
         mode, samples = "random", random
     if seed is None:
         seed = section.get("seed", 0)
+    return _make_sweep(data, path.resolve().parent, str(data.get("name") or path.stem),
+                       tuple(specs.values()), mode, samples, seed,
+                       section.get("metrics", list(DEFAULT_PLOTS)), section.get("batch_size"),
+                       allow_outside)
+
+
+def _make_sweep(data: dict, base_dir: Path, name: str, vs: tuple[VarySpec, ...], mode: str,
+                samples: Any, seed: Any, metrics: Any, bs: Any,
+                allow_outside: bool) -> SweepDef:
+    """The ``SweepDef`` of a base mapping and its varied keys (``load_sweep``, and the
+    definition read back from a summary for ``--resume``)."""
     if mode not in ("grid", "zip", "random"):
         raise ScenarioError("sweep.mode", f"must be grid, zip or random, got {mode!r}")
-    vs = tuple(specs.values())
     n_cols = len(METRICS) + len(vs)
     if mode == "grid":
         check_case_count(math.prod(len(v.values) for v in vs), n_cols, "--vary")
@@ -404,18 +425,85 @@ def load_sweep(path: str | Path, vary: list[str] | tuple[str, ...] = (),
             raise ScenarioError("--seed", f"must be an integer, got {seed!r}")
         check_case_count(samples, n_cols, "--random")
         cases = _random_cases(vs, samples, seed)
-    metrics = section.get("metrics", list(DEFAULT_PLOTS))
     if not isinstance(metrics, list) or any(not is_metric(m) for m in metrics):
         bad = [m for m in (metrics if isinstance(metrics, list) else [metrics])
                if not is_metric(m)]
         raise ScenarioError("sweep.metrics", f"unknown metric {bad[0]!r} (known: "
                                              f"{', '.join(METRICS)})")
-    bs = section.get("batch_size")
     if bs is not None and (isinstance(bs, bool) or not isinstance(bs, int) or bs < 1):
         raise ScenarioError("sweep.batch_size", f"must be an integer >= 1, got {bs!r}")
-    return SweepDef(data, path.resolve().parent, str(data.get("name") or path.stem), vs, mode,
+    return SweepDef(data, base_dir, name, vs, mode,
                     tuple(tuple(c) for c in cases), tuple(metrics), bs,
                     seed if mode == "random" else None, allow_outside)
+
+
+#: format of the sweep definition stored in summary.h5 (dataset ``definition``, JSON)
+DEFINITION_FORMAT = 1
+
+
+def _definition(sweep: SweepDef) -> str:
+    """The JSON a summary stores so that ``--resume`` can rebuild ``sweep`` without its
+    ``--vary`` (``_resumed_sweep``): base mapping, varied specs, mode, samples, seed."""
+    vary = [{"key": v.key, "values": list(v.values), "kind": v.kind, "lo": v.lo, "hi": v.hi,
+             "integer": v.integer, "labels": None if v.labels is None else list(v.labels)}
+            for v in sweep.vary]
+    return json.dumps({"format": DEFINITION_FORMAT, "name": sweep.name, "base": sweep.base,
+                       "vary": vary, "mode": sweep.mode,
+                       "samples": len(sweep.cases) if sweep.mode == "random" else None,
+                       "seed": sweep.seed, "metrics": list(sweep.metrics),
+                       "batch_size": sweep.batch_size}, default=str)
+
+
+def _resumed_sweep(path: Path, folder: Path, overrides, zip_: bool, random: int | None,
+                   seed: int | None, allow_outside: bool) -> SweepDef:
+    """The sweep stored in ``folder/summary.h5`` (``load_sweep`` with ``resume_from``)."""
+    import h5py
+
+    h5 = folder / "summary.h5"
+    if not os.path.lexists(h5):
+        raise ScenarioError("--vary", "nothing to vary: give --vary KEY=SPEC or a sweep.vary "
+                                      f"section (no {h5} to resume from)")
+    if zip_ or random is not None or seed is not None:
+        opt = "--zip" if zip_ else "--random" if random is not None else "--seed"
+        raise ScenarioError(opt, f"with --resume and no --vary the sweep is read back from "
+                                 f"{h5}; leave out --zip, --random and --seed")
+    try:
+        with h5py.File(h5, "r") as fh:
+            ds = fh.get("definition")
+            text = _attr_text(ds[()]) if isinstance(ds, h5py.Dataset) else None
+    except (OSError, KeyError, ValueError, TypeError) as exc:
+        raise ScenarioError("--resume", f"cannot read {h5}: {_one_line(exc)}") from None
+    if text is None:
+        raise ScenarioError("--resume", f"{h5} holds no sweep definition (written by an older "
+                                        "flexsim): give the sweep's --vary options again")
+    try:
+        d = json.loads(text)
+        if d.get("format") != DEFINITION_FORMAT:
+            raise ValueError(f"definition format {d.get('format')!r}")
+        data = d["base"]
+        vs = tuple(VarySpec(str(v["key"]), tuple(v["values"]), str(v["kind"]), v.get("lo"),
+                            v.get("hi"), bool(v.get("integer")),
+                            None if v.get("labels") is None else tuple(v["labels"]))
+                   for v in d["vary"])
+        if not isinstance(data, dict) or not vs:
+            raise ValueError("no base scenario or no varied key")
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ScenarioError("--resume", f"{h5} is malformed (sweep definition: "
+                                        f"{_one_line(exc)}); give the sweep's --vary options "
+                                        "again, or --overwrite") from None
+    for item in overrides:
+        apply_override(data, *parse_override(item))
+    return _make_sweep(data, path.resolve().parent, str(d.get("name") or path.stem), vs,
+                       str(d.get("mode", "grid")), d.get("samples"), d.get("seed", 0),
+                       d.get("metrics", list(DEFAULT_PLOTS)), d.get("batch_size"),
+                       allow_outside)
+
+
+def default_out_dir(name: str) -> Path:
+    """The default folder of a sweep: ``results/sweep-<name>`` (``results/<name>`` when the
+    name already starts with "sweep": no ``sweep-sweep-...``); the name made file-safe."""
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "run"
+    return Path("results") / (safe if safe.lower().startswith("sweep") else f"sweep-{safe}")
 
 
 # ----------------------------------------------------------------------------- planning ---
@@ -526,14 +614,18 @@ def _input_key(tq: Any) -> tuple:
 
 def _group_key(case: Case) -> tuple:
     """Closed loops and prescribed runs: cases that differ in the initial state only share one
-    controller (or law) and so one batch; a noisy closed loop runs alone (its seeded noise
-    stream is drawn for the whole batch)."""
+    controller (or law) and so one batch of closed loops; a noisy closed loop runs alone (its
+    seeded noise stream is drawn for the whole batch), and a reference that holds a coordinate
+    at its initial angle (``null``) belongs to the controller."""
+    from flexsim.closed_loop_chain import HoldReference
+
     spec = _plant(case).scenario.spec
     cl = case.system
-    alone = case.kind != "closed-loop" or bool(getattr(getattr(cl, "sensors", None), "noisy",
-                                                         False))
+    alone = case.kind != "closed-loop" or cl.noisy
+    holds = () if alone else tuple(float(r.start[0]) for r in cl.references
+                                   if isinstance(r, HoldReference))
     return (case.kind, case.index if alone else
-            spec.model_dump_json(exclude={"initial", "name", "description", "source"}))
+            (spec.model_dump_json(exclude={"initial", "name", "description", "source"}), holds))
 
 
 def structure_key(case: Case | System) -> tuple:
@@ -788,50 +880,77 @@ def run_batch_task(batch: AnyBatch) -> BatchResult:
     return run_single_task(batch)
 
 
-def run_single_task(batch: Batch) -> BatchResult:
-    """Integrate a single-link batch (RK4, Eqs. 54-55) and reduce every case to its metrics."""
+def run_single_task(batch: Batch, compiled: bool | None = None) -> BatchResult:
+    """Integrate a single-link batch (RK4, Eqs. 54-55) and reduce every case to its metrics.
+
+    ``compiled`` as in ``flexsim.simulate.run_batch``: by default the compiled kernel
+    (``flexsim.model.single_link_numba``, threads over cases for large batches in the main
+    process, serial in pool workers), else the numpy loop; the same metrics either way (~1e-15
+    relative), and per case the same bits whatever the batch a case is integrated in.
+    """
     t_start = time.perf_counter()
     model, B, dt = batch.model, batch.size, batch.dt
     N = model.n_modes
     n = N + 1
     re, n_steps = batch.record_every, batch.n_steps
-    f = rhs(model, batch.torque)
     n_rec = n_steps // re + 1
     t_rec = dt * re * np.arange(n_rec)
     iT = _nearest_index(t_rec, batch.maneuver_time)
-    at_T = {int(r): np.flatnonzero(iT == r) for r in np.unique(iT[iT >= 0])}
-    phiL = np.ascontiguousarray(model.phi_tip.T)           # (N, B')
     keep = batch.systems is not None
-    hist = np.empty((n_rec, 2 * N + 3, B)) if keep else None
-    hist_tau = np.empty((n_rec, B)) if keep else None
-    x = np.ascontiguousarray(batch.x0.T)
-    max_w = np.zeros(B)
-    max_tau = np.zeros(B)
-    theta_T = np.full(B, np.nan)
-    work_T = np.full(B, np.nan)
-    done = np.full(B, n_steps)          # steps completed while finite
-    bad = np.zeros(B, bool)
+    if compiled:
+        from flexsim.model import single_link_numba as kernel
+    elif compiled is None:
+        from flexsim.model.single_link import compiled_kernel
 
-    def record(r: int, x: np.ndarray) -> None:
-        w = np.zeros(B)
-        for i in range(N):
-            w += phiL[i] * x[1 + i]
-        np.maximum(max_w, np.abs(w), out=max_w)
-        tr = t_rec[r]
-        tau = batch.torque(tr, tr + 0.5 * dt)
-        np.maximum(max_tau, np.abs(tau), out=max_tau)
-        rows = at_T.get(r)
-        if rows is not None:
-            theta_T[rows] = x[0, rows]
-            work_T[rows] = x[2 * n, rows]
-        if hist is not None:
-            hist[r] = x
-            hist_tau[r] = tau
+        kernel = compiled_kernel()
+    else:
+        kernel = None
+    if kernel is not None and not kernel.supports(batch.torque):
+        kernel = None
+    if kernel is not None:
+        res = kernel.integrate(model, batch.torque, batch.x0, dt, n_steps, re, isolate=True,
+                               keep=keep, t_rec=t_rec, i_T=iT)
+        x = np.ascontiguousarray(res.x_final.T)
+        max_w, max_tau, theta_T, work_T = res.max_w, res.max_tau, res.theta_T, res.work_T
+        done, bad = res.done, res.bad
+        hist = res.X.transpose(0, 2, 1) if keep else None       # (n_rec, 2N+3, B) views
+        hist_tau = res.tau if keep else None
+        with np.errstate(all="ignore"):
+            E = energy(model, x[1:n].T, x[n], x[n + 1:2 * n].T)
+    else:
+        f = rhs(model, batch.torque)
+        at_T = {int(r): np.flatnonzero(iT == r) for r in np.unique(iT[iT >= 0])}
+        phiL = np.ascontiguousarray(model.phi_tip.T)           # (N, B')
+        hist = np.empty((n_rec, 2 * N + 3, B)) if keep else None
+        hist_tau = np.empty((n_rec, B)) if keep else None
+        x = np.ascontiguousarray(batch.x0.T)
+        max_w = np.zeros(B)
+        max_tau = np.zeros(B)
+        theta_T = np.full(B, np.nan)
+        work_T = np.full(B, np.nan)
+        done = np.full(B, n_steps)          # steps completed while finite
+        bad = np.zeros(B, bool)
 
-    with np.errstate(all="ignore"):
-        x = _integrate_isolating(f, x, dt, n_steps, re, record, bad, done)
-        u, th_d, u_d = x[1:n].T, x[n], x[n + 1:2 * n].T
-        E = energy(model, u, th_d, u_d)
+        def record(r: int, x: np.ndarray) -> None:
+            w = np.zeros(B)
+            for i in range(N):
+                w += phiL[i] * x[1 + i]
+            np.maximum(max_w, np.abs(w), out=max_w)
+            tr = t_rec[r]
+            tau = batch.torque(tr, tr + 0.5 * dt)
+            np.maximum(max_tau, np.abs(tau), out=max_tau)
+            rows = at_T.get(r)
+            if rows is not None:
+                theta_T[rows] = x[0, rows]
+                work_T[rows] = x[2 * n, rows]
+            if hist is not None:
+                hist[r] = x
+                hist_tau[r] = tau
+
+        with np.errstate(all="ignore"):
+            x = _integrate_isolating(f, x, dt, n_steps, re, record, bad, done)
+            u, th_d, u_d = x[1:n].T, x[n], x[n + 1:2 * n].T
+            E = energy(model, u, th_d, u_d)
     L = batch.length
     th_f = batch.theta_final
     has_T = iT >= 0
@@ -884,9 +1003,12 @@ def _case_logs(batch: Batch, t_rec, hist, hist_tau, done) -> list[Log]:
 
 
 def _nan_where(bad: np.ndarray, m: dict[str, np.ndarray], keep: tuple[str, ...]) -> None:
-    """Metrics of diverged cases become NaN, except the ``keep`` keys (the case's inputs)."""
+    """Metrics of diverged cases become NaN, except the ``keep`` keys and the columns that
+    are the case's inputs, known before it runs: the targets ``theta_final_rad`` and
+    ``C_final_rad`` and ``maneuver_time_s`` (the recorded time nearest T of the planned run)."""
+    inputs = re.compile(r"theta_final_rad|maneuver_time_s|(psi|theta\d+)_final_rad")
     for key in m:
-        if key not in keep:
+        if key not in keep and not inputs.fullmatch(key):
             m[key] = np.where(bad, np.nan, m[key])
 
 
@@ -1086,42 +1208,46 @@ def _log_metrics(log: Log, kind: str, lengths: np.ndarray) -> dict[str, float]:
 
 
 def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
-    """(log, steps done, finished) per case of a batch run with its own driver: the closed
-    loops of the single link batched along the case axis, every other kind case by case
-    through ``flexsim.system.run_system`` (what ``flexsim run`` does)."""
+    """(log, steps done, finished) per case of a batch run with its own driver: closed loops
+    of one controller batched along the case axis (the one closed-loop driver,
+    ``flexsim.closed_loop_chain.run_chain_closed_loop``), every other kind case by case; every
+    case's log goes through ``flexsim.system.run_system`` (what ``flexsim run`` does: monitors,
+    divergence policy)."""
     from flexsim.system import Built, kind_by_name, run_system
 
+    kind = kind_by_name(batch.kind)
     out: list[tuple[Log, int, bool]] = []
     if batch.kind != "closed-loop":
-        kind = kind_by_name(batch.kind)
         for system in batch.systems:
             res = run_system(Built(kind, system))
             dt = float(res.log.attrs["dt"])
             n = int(round(res.log["time"][-1] / dt))
             out.append((res.log, n, res.diverged is None))
         return out
-    from flexsim.closed_loop import run_closed_loop, to_closed_loop_log
+    from flexsim.closed_loop_chain import finish_log, run_chain_closed_loop
 
     cl0 = batch.systems[0]
-    s0 = cl0.system
-    x0 = np.concatenate([cl.system.x0 for cl in batch.systems])
-    res = run_closed_loop(cl0, x0, s0.n_steps, s0.record_every)
-    if res.traj.n_done < s0.n_steps and batch.size > 1:  # the driver stops the whole batch
+    x0 = np.concatenate([cl.plant_system.x0 for cl in batch.systems])
+    res = run_chain_closed_loop(cl0, x0, cl0.n_steps, cl0.record_every)
+    stopped = res.traj.n_done < cl0.n_steps
+    if stopped and batch.size > 1:  # the driver stops the whole batch
         for j in range(batch.size):
             out += _run_group(GroupBatch(batch.case_ids[j:j + 1], batch.kind,
                                          batch.systems[j:j + 1], batch.keep))
         return out
     for j, cl in enumerate(batch.systems):
-        with np.errstate(all="ignore"):
-            log = to_closed_loop_log(cl, _slice_records(res, j))
-        out.append((log, res.traj.n_done, res.traj.n_done == s0.n_steps))
+        one = _slice_records(res, j)
+        ran = run_system(Built(replace(kind, simulate=lambda c, one=one: finish_log(c, one)), cl))
+        ok = ran.diverged is None
+        n = res.traj.n_done if ok or stopped else int(round(ran.log["time"][-1] / cl.dt))
+        out.append((ran.log, n, ok))
     return out
 
 
 def run_group_task(batch: GroupBatch) -> BatchResult:
-    """Closed loops (``flexsim.closed_loop.run_closed_loop`` on the cases of one controller),
-    prescribed motion, chain closed loops and the exact engine (one case at a time); metrics
-    from the per-case logs, so they are the single-case run's by construction."""
+    """Closed loops (``flexsim.closed_loop_chain.run_chain_closed_loop`` on the cases of one
+    controller), prescribed motion and the exact engine (one case at a time); metrics from the
+    per-case logs, so they are the single-case run's by construction."""
     t_start = time.perf_counter()
     runs = _run_group(batch)
     B = batch.size
@@ -1240,9 +1366,18 @@ class SummaryStore:
         varied = [(k, [lab[j] for lab in labels]) for j, k in enumerate(self.sweep.keys)]
         return ids, varied, {k: v[ids] for k, v in self.metrics.items()}
 
+    @cached_property
+    def _definition_text(self) -> str:
+        return _definition(self.sweep)
+
     def write(self) -> None:
         """Rewrite summary.h5 and summary.csv atomically with every finished case
-        (``flexsim.outputs.atomic_write``: Ctrl-C during a write keeps the previous table)."""
+        (``flexsim.outputs.atomic_write``: Ctrl-C during a write keeps the previous table).
+
+        summary.h5 keeps full precision and the sweep's definition (dataset ``definition``,
+        for ``--resume`` without ``--vary``); summary.csv writes numbers to 12 significant
+        digits (0.45, not 0.44999999999999996: ``_csv_value``) and the varied columns with
+        their units (``input.maneuver_time [s]``, ``flexsim.plots.key_unit``)."""
         import h5py
 
         ids, varied, metrics = self._columns()
@@ -1256,6 +1391,8 @@ class SummaryStore:
                                                          sort_keys=True)
                 fh.attrs["varied"] = json.dumps(list(self.sweep.keys))
                 fh.attrs["mode"] = self.sweep.mode
+                fh.create_dataset("definition", data=self._definition_text,
+                                  dtype=h5py.string_dtype())
                 fh.attrs["n_cases"] = len(self.sweep.cases)
                 fh.attrs["n_done"] = len(ids)
                 fh.attrs["complete"] = bool(self.done.all())
@@ -1274,16 +1411,26 @@ class SummaryStore:
                     ds.attrs["units"] = metric_unit(k) or ""
 
         atomic_write(self.h5_path, write_h5)
+        from flexsim.plots import axis_label, key_unit
+
         buf = io.StringIO()
         w = csv.writer(buf)
-        w.writerow(["case", *self.sweep.keys, *metrics])
+        w.writerow(["case", *[axis_label(k, key_unit(k)) for k in self.sweep.keys], *metrics])
         for r, i in enumerate(ids):
-            row = [int(i), *[vals[r] for _, vals in varied]]
+            row = [int(i), *[_csv_value(vals[r]) for _, vals in varied]]
             for k, v in metrics.items():
-                row.append(bool(v[r]) if k in FLAGS else repr(float(v[r])))
+                row.append(bool(v[r]) if k in FLAGS else _csv_value(float(v[r])))
             w.writerow(row)
         atomic_write(self.dir / "summary.csv",
                      lambda tmp: tmp.write_text(buf.getvalue(), encoding="utf-8"))
+
+
+def _csv_value(v: Any) -> Any:
+    """A table value as summary.csv writes it: floats rounded to 12 significant digits and
+    written as the shortest text that reads back as that (repr), other values unchanged."""
+    if isinstance(v, (float, np.floating)) and not isinstance(v, bool):
+        return repr(float(f"{float(v):.12g}"))
+    return v
 
 
 def _attr_text(v: Any) -> str | None:
@@ -1467,7 +1614,7 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
               batch_size: int | None = None, plots: bool = True,
               progress: Callable[[int, int], None] | None = None,
               on_start: Callable[[int, int], None] | None = None,
-              overwrite: bool = False) -> SweepReport:
+              overwrite: bool = False, verify: float | None = None) -> SweepReport:
     """Plan, run (locally, in processes or on Dask) and write a sweep; see the module doc.
 
     ``progress(n_new, case_steps)`` is called after each batch; ``on_start(n_total, n_done)``
@@ -1476,6 +1623,8 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
     it, once the first new case finished); a folder this call created is removed again if it
     fails before writing anything.  Ctrl-C raises ``SweepInterrupted`` (a KeyboardInterrupt)
     saying how many cases summary.h5 holds.  Guarantees: ``flexsim.outputs``.
+    ``verify``: a tolerance; every case is also run on the exact engine and compared
+    (``flexsim.verify``), adding the columns ``verify_*`` (one case at a time, in this process).
     """
     out = Path(out_dir)
     workers = workers if workers is not None else (os.cpu_count() or 1)
@@ -1490,7 +1639,7 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
         with folder_lock(out):
             try:
                 rep = _run_locked(sweep, out, workers, dask, resume, keep_histories, batch_size,
-                                  plots, progress, on_start, overwrite)
+                                  plots, progress, on_start, overwrite, verify)
             except KeyboardInterrupt as exc:
                 if isinstance(exc, SweepInterrupted):
                     raise
@@ -1611,7 +1760,8 @@ def _clear_sweep_files(out: Path) -> None:
 def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resume: bool,
                 keep_histories: bool, batch_size: int | None, plots: bool,
                 progress: Callable[[int, int], None] | None,
-                on_start: Callable[[int, int], None] | None, overwrite: bool) -> SweepReport:
+                on_start: Callable[[int, int], None] | None, overwrite: bool,
+                verify: float | None = None) -> SweepReport:
     store = SummaryStore(sweep, out)
     if os.path.lexists(store.h5_path) and not (resume or overwrite):
         raise ScenarioError("--out", f"{out} holds a {_describe_summary(store.h5_path)}; use "
@@ -1648,6 +1798,9 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
                 _clear_sweep_files(out)
                 cleared = True
             store.add(res)
+            if verify is not None:
+                for k, col in _verify_rows(sweep, res.case_ids, verify).items():
+                    store._column(k)[res.case_ids] = col
             steps += res.case_steps
             integ += res.seconds
             if res.logs:
@@ -1683,6 +1836,26 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
         len(sweep.cases), len(todo), len(batches), t_plan, t_run, steps, integ,
         int(store.metrics["diverged"][done].sum()),
         int(store.metrics["small_motion_violated"][done].sum()), warnings, plot_paths, out)
+
+
+def _verify_rows(sweep: SweepDef, ids: np.ndarray, tolerance: float) -> dict[str, np.ndarray]:
+    """``flexsim.verify`` of the cases ``ids`` (modal against exact): the ``verify_*`` columns."""
+    from flexsim.verify import VERIFY_COLUMNS, verify_columns, verify_scenarios
+
+    cols = {k: np.full(len(ids), np.nan) for k in VERIFY_COLUMNS}
+    for r, i in enumerate(ids):
+        data = copy.deepcopy(sweep.base)
+        for k, v in zip(sweep.keys, sweep.cases[int(i)]):
+            apply_override(data, k, copy.deepcopy(v))
+        scs = []
+        for engine in ("modal", "exact"):
+            d = copy.deepcopy(data)
+            apply_override(d, "model.engine", engine)
+            scs.append(validate(d, sweep.base_dir, sweep.name, keep_text=False,
+                                allow_outside=sweep.allow_outside))
+        for k, v in verify_columns(verify_scenarios(*scs, tolerance)).items():
+            cols[k][r] = v
+    return cols
 
 
 def _warnings(cases: list[Case]) -> list[str]:

@@ -9,9 +9,9 @@ Kinds of run, chosen from the scenario once (``run_kind``):
 =====================  =====================================================================
 ``exact``              ``model.engine: exact``: the geometrically exact plant
                        (``flexsim.model.exact``), open loop, closed loop or prescribed
-``closed-loop-chain``  a controller on a chain, or with ``model: reduced|top-row|full``,
-                       ``actuators`` or a per-coordinate reference (``flexsim.closed_loop_chain``)
-``closed-loop``        a controller on the paper's single link (``flexsim.closed_loop``)
+``closed-loop``        a controller, on any arm (the one closed-loop driver,
+                       ``flexsim.closed_loop_chain``: the single link's closed form or the
+                       modal chain as the plant); ``closed-loop-chain`` is another name for it
 ``prescribed``         ``input.prescribe`` (``flexsim.prescribed``)
 ``chain``              open loop on the modal chain (``flexsim.build_chain``)
 ``single-link``        open loop on the closed form of Eqs. 54-55 (``flexsim.build``)
@@ -59,20 +59,14 @@ def _chain() -> RunKind:
 
 
 def _closed_loop() -> RunKind:
-    from flexsim.closed_loop import build_closed_loop, closed_loop_summary, simulate_closed_loop
-
-    return RunKind("closed-loop", build_closed_loop, simulate_closed_loop, closed_loop_summary)
-
-
-def _closed_loop_chain() -> RunKind:
     from flexsim.closed_loop_chain import (
         build_chain_closed_loop,
-        chain_closed_loop_summary,
+        loop_summary,
         simulate_chain_closed_loop,
     )
 
-    return RunKind("closed-loop-chain", build_chain_closed_loop, simulate_chain_closed_loop,
-                   chain_closed_loop_summary)
+    return RunKind("closed-loop", build_chain_closed_loop, simulate_chain_closed_loop,
+                   loop_summary)
 
 
 def _prescribed() -> RunKind:
@@ -90,12 +84,11 @@ def _exact() -> RunKind:
 def kind_name(spec: ScenarioSpec) -> str:
     """The kind of run of a scenario (module docstring); the only dispatch in flexsim."""
     from flexsim.build_chain import needs_chain
-    from flexsim.closed_loop_chain import uses_chain_driver
 
+    if spec.controller is not None:  # any plant: the closed-loop driver builds it
+        return "closed-loop"
     if getattr(spec.model, "engine", "modal") == "exact":
         return "exact"
-    if spec.controller is not None:
-        return "closed-loop-chain" if uses_chain_driver(spec) else "closed-loop"
     inp = one_input(spec)
     if inp is not None and not isinstance(inp, list) and inp.prescribe is not None:
         return "prescribed"
@@ -104,7 +97,7 @@ def kind_name(spec: ScenarioSpec) -> str:
 
 _KINDS: dict[str, Callable[[], RunKind]] = {
     "single-link": _single_link, "chain": _chain, "closed-loop": _closed_loop,
-    "closed-loop-chain": _closed_loop_chain, "prescribed": _prescribed, "exact": _exact,
+    "closed-loop-chain": _closed_loop, "prescribed": _prescribed, "exact": _exact,
 }
 
 

@@ -44,11 +44,27 @@ def test_single_link_reduced_and_top_row_equal_the_modal_loop(model, tmp_path):
     d = _fig11()
     ref = simulate_closed_loop(build_closed_loop(validate(d, tmp_path, "a")))
     d["controller"]["model"] = model
-    got = simulate_chain_closed_loop(build_chain_closed_loop(validate(d, tmp_path, "b")))
+    got = simulate_chain_closed_loop(build_chain_closed_loop(validate(d, tmp_path, "b"),
+                                                             modal_chain=True))
     np.testing.assert_allclose(got["theta"], ref["theta"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(got["modal"], ref["modal"], rtol=0, atol=1e-11)
     np.testing.assert_allclose(got["torque"], ref["torque"], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(got["tracking_error"], ref["tracking_error"], atol=1e-12)
+
+
+def test_clamped_free_single_link_closed_form_equals_the_chain_engine(tmp_path):
+    # f ≠ 0: the single link's modal model (Eq. 28, B' = 1 − f·m⁻¹φ'(0) included) on the
+    # Eqs. 54-55 plant against the modal chain's plant and its reduced model
+    d = _fig11(0.1)
+    d["links"][0]["shape"] = "clamped-free"
+    d["sensors"][1]["at"] = 0.5
+    ref = simulate_chain_closed_loop(build_chain_closed_loop(validate(d, tmp_path, "c")))
+    got = simulate_chain_closed_loop(build_chain_closed_loop(validate(d, tmp_path, "d"),
+                                                             modal_chain=True))
+    assert got.attrs["control_model_used"] == ref.attrs["control_model_used"]
+    np.testing.assert_allclose(got["theta"], ref["theta"], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(got["torque"], ref["torque"], rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(got["tracking_error"], ref["tracking_error"], atol=1e-11)
 
 
 def _rigid_two_link(tmp_path: Path, e0: float, h: float = 0.01):

@@ -14,7 +14,12 @@
     row (Eq. 28): θ̈ = β T − γ with β, γ from the N_c-mode Eqs. 54-55 (``accelerations`` at
     T = 0 and T = 1), M' = 1/β, G' = γ/β — for f = 0 this reduces to the form above.
 
-Both return per-case (B,) arrays: M' [kg m²], G' [N m].
+Both return per-case (B,) arrays: M' [kg m²], G' [N m].  ``top_row``: Eq. 29 instead,
+M' = I_1 + ûSû, G' = 2θ̇ û̇·Sû + f·ü̂.  ``terms`` hands either to the closed-loop driver
+(``flexsim.closed_loop_chain``: coordinates y = [θ, û], B' = 1) as its ``rigid``, ``reduced``
+(= ``modal``: for f ≠ 0 the elimination of ü *is* Eq. 28, B' = 1 − f·m⁻¹φ'(0) included, since
+1/β = B'⁻¹M') and ``top-row`` models: the chain's models of those names, in closed form on the
+link's own integrals and ``stiffening``/``softening`` flags (which the chain engine lacks).
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsim.model.integrals import ModalIntegrals
-from flexsim.model.single_link import SingleLinkModel, accelerations, single_link_model
+from flexsim.model.single_link import SingleLinkModel, accelerations, matvec, single_link_model
 
 
 @dataclass(frozen=True)
@@ -39,12 +44,19 @@ class RigidControlModel:
         B = th_d.shape[0]
         return np.full(B, self.I1), np.zeros(B)
 
+    def terms(self, y: np.ndarray, y_d: np.ndarray, v_dd: np.ndarray,
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """M'' (B, 1, 1), G'' (B, 1) on y = [θ, û] for the closed-loop driver."""
+        M, G = self.inertia_bias(y_d[:, 0], y[:, 1:], y_d[:, 1:])
+        return M[:, None, None], G[:, None]
+
 
 @dataclass(frozen=True)
 class ModalControlModel:
     """Eq. 54 (Eq. 28 when f ≠ 0) on N_c modes; ``model`` holds their integrals."""
 
     model: SingleLinkModel
+    top_row: bool = False
 
     @property
     def n_modes(self) -> int:
@@ -59,10 +71,23 @@ class ModalControlModel:
         beta = a1 - a0
         return 1.0 / beta, -a0 / beta
 
+    def terms(self, y: np.ndarray, y_d: np.ndarray, v_dd: np.ndarray,
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """M'' (B, 1, 1), G'' (B, 1) on y = [θ, û] (v_dd: ü̂ for ``top_row``)."""
+        th_d, u, u_d = y_d[:, 0], y[:, 1:], y_d[:, 1:]
+        if not self.top_row:
+            M, G = self.inertia_bias(th_d, u, u_d)
+        else:
+            m = self.model
+            Su = matvec(m.S, u)
+            M = m.I1 + np.einsum("bi,bi->b", u, Su)
+            G = 2.0 * th_d * np.einsum("bi,bi->b", u_d, Su) + v_dd @ m.f[0]
+        return M[:, None, None], G[:, None]
+
 
 def modal_control_model(integrals: ModalIntegrals, length: float, n_modes: int,
                         stiffening: bool = True, softening: bool | None = None,
-                        ) -> ModalControlModel:
+                        top_row: bool = False) -> ModalControlModel:
     """The first ``n_modes`` modes of a link's integrals as a control model (Eqs. 54, 61)."""
     sl = slice(0, n_modes)
     sub = ModalIntegrals(
@@ -72,7 +97,8 @@ def modal_control_model(integrals: ModalIntegrals, length: float, n_modes: int,
         phi_tip=integrals.phi_tip[sl], dphi_tip=integrals.dphi_tip[sl],
         G_root=integrals.G_root[sl, sl], G_tip=integrals.G_tip[sl, sl],
         I_origin=integrals.I_origin, mass=integrals.mass)
-    return ModalControlModel(single_link_model([sub], [length], stiffening, softening))
+    return ModalControlModel(single_link_model([sub], [length], stiffening, softening),
+                             top_row)
 
 
 ControlModel = RigidControlModel | ModalControlModel

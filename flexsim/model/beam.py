@@ -39,7 +39,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy.optimize import brentq
+
+from flexsim.errors import ScenarioError
 
 Shape = Literal["pinned-free", "clamped-free", "free-free"]
 SHAPES: tuple[str, ...] = ("pinned-free", "clamped-free", "free-free")
@@ -77,6 +78,8 @@ def roots(shape: str, n: int) -> np.ndarray:
     -------
     lam : (n,) roots, e.g. pinned-free 3.9266, 7.0686, 10.2102 (Blevins, Table 8-1).
     """
+    from scipy.optimize import brentq  # here: scipy.optimize costs 0.3 s of start-up
+
     if shape not in SHAPES:
         raise ValueError(f"unknown shape {shape!r}; expected one of {', '.join(SHAPES)}")
     out = np.empty(n)
@@ -210,3 +213,32 @@ def gauss_legendre(modes: BeamModes, n_modes: int | None = None,
                                                                                 (0.0, b))))
         return np.concatenate(xs), np.concatenate(ws)
     return 0.5 * (b - a) * t + 0.5 * (a + b), 0.5 * (b - a) * w
+
+
+def tip_deflection_coordinates(modes: BeamModes, tip: float) -> np.ndarray:
+    """Modal coordinates (N,) [√kg m] of a link bent into the static shape of a tip force,
+    with its in-plane tip deflection φ(E)·u equal to ``tip`` [m] (``initial.tip_deflection``).
+
+    The shape is that of the link clamped at its root under a force at its free end,
+    w(ξ) = (3ξ²L − ξ³)/(2L³) (ξ from the root, 1 at the tip), projected onto the link's
+    admissible functions in the mass inner product (u = G⁻¹ ∫ m φ w dξ, G = ∫ m φ φᵀ dξ = I
+    for the mass-orthonormal modes; what the functions cannot represent, the rigid rotation
+    (pinned-free) or rotation and translation (free-free) of the link's frame, drops out), then
+    scaled so that the tip deflection in the link frame, as the log reports it, is ``tip``
+    exactly.  For clamped-free functions the scale is 1 to the accuracy of the projection
+    (≈ 0.5 % with 3 modes)."""
+    N = modes.n
+    if N == 0 or tip == 0.0:
+        return np.zeros(N)
+    L, m = modes.length, modes.mass_per_length
+    xg, wg = np.polynomial.legendre.leggauss(8 * N + 64)
+    xi, wq = 0.5 * L * (xg + 1.0), 0.5 * L * wg
+    shape = (3.0 * xi**2 * L - xi**3) / (2.0 * L**3)
+    phi = modes.phi(modes.x0 + xi)                          # (N, G)
+    gram = m * (phi * wq) @ phi.T
+    u = np.linalg.solve(gram, m * phi @ (wq * shape))
+    end = float(modes.phi(np.array([modes.x0 + L]))[:, 0] @ u)
+    if not np.isfinite(end) or abs(end) < 1e-9:
+        raise ScenarioError("initial.tip_deflection", "the link's modes cannot represent a tip "
+                                                      "deflection; give initial.modal instead")
+    return u * (tip / end)

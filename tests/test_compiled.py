@@ -1,0 +1,263 @@
+"""The compiled single-link integration (flexsim.model.single_link_numba) against the numpy path
+(single_link.rhs stepped by flexsim.rk4): the same records and metrics to 1e-12 relative on
+every kind of input, the same bits per case whatever its batch or kernel, the same divergence
+handling, the environment switch, the on-disk cache, and a start-up that imports only what a
+command uses."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+numba = pytest.importorskip("numba")
+
+from flexsim.build import build  # noqa: E402
+from flexsim.controllers.profiles import Profile, TableProfile  # noqa: E402
+from flexsim.model import single_link_numba as K  # noqa: E402
+from flexsim.model.single_link import compiled_kernel, single_link_model  # noqa: E402
+from flexsim.scenario import load_scenario  # noqa: E402
+from flexsim.simulate import run_batch  # noqa: E402
+from flexsim.sweep import load_sweep, make_batches, plan_cases, run_single_task  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SEED = ROOT / "scenarios" / "seed_open_loop.yaml"
+RTOL = 1e-12
+
+
+def system(*sets: str, path: Path = SEED):
+    return build(load_scenario(path, ["simulation.duration=0.6", "input.maneuver_time=0.5",
+                                      *sets]))
+
+
+def rel_dev(a: np.ndarray, b: np.ndarray) -> float:
+    """max |a − b| per state component over its largest |b| (records (R, B, n) or (R, B))."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    axes = tuple(range(b.ndim - 1)) if b.ndim == 3 else None
+    scale = np.maximum(np.max(np.abs(b), axis=axes), 1e-300)
+    return float(np.max(np.abs(a - b) / scale))
+
+
+def both(model, torque, x0, dt, n_steps, re=1):
+    c = run_batch(model, torque, x0, dt, n_steps, re, compiled=True)
+    p = run_batch(model, torque, x0, dt, n_steps, re, compiled=False)
+    assert c.n_done == p.n_done and c.X.shape == p.X.shape
+    np.testing.assert_array_equal(c.t, p.t)
+    return c, p
+
+
+TABLE = TableProfile(np.array([0.0, 0.1, 0.25, 0.25, 0.4, 0.5]),
+                     np.array([0.0, 80.0, 120.0, -60.0, -90.0, 0.0]))
+CASES = {
+    "seed": ((), None, 1),
+    "clamped-free f coupling": (("links.0.shape=clamped-free", "simulation.duration=0.15",
+                                 "input.theta_final=0.05"), None, 1),
+    "linear model": (("model.stiffening=false",), None, 1),
+    "conventional": (("model.stiffening=false", "model.softening=true"), None, 1),
+    "bang-bang on the grid": (("input.profile=bang-bang", "input.maneuver_time=0.5",
+                               "input.theta_final=0.5"), None, 1),
+    "versine": (("input.profile=versine", "input.maneuver_time=0.5", "input.theta_final=0.5"),
+                None, 3),
+    "table": ((), TABLE, 1),
+    "free motion": (("input=null", "initial.theta_dot=[1.5]",
+                     "initial.modal_dot=[0.8, -0.5, 0.3]"), None, 1),
+    "rigid": (("links.0.modes=0",), None, 1),
+    "1 mode": (("links.0.modes=1",), None, 7),
+    "5 modes": (("links.0.modes=5", "simulation.dt=0.0005"), None, 1),
+    "8 modes": (("links.0.modes=8", "simulation.dt=0.0002", "simulation.duration=0.2"),
+                None, 1),
+}
+
+
+def per_case(model, torque, x0):
+    """The same link twice as per-case constants: numpy then sums Q u in mode order (as the
+    kernel does) instead of handing the shared-link product to BLAS."""
+    names = ("length", "I1", "m", "k", "h", "f", "dphi0", "phi_tip", "G_tip", "S", "m_inv",
+             "g", "c")
+    m2 = replace(model, **{k: np.concatenate([getattr(model, k)] * 2) for k in names})
+    if isinstance(torque, Profile):
+        tq = Profile(torque.kind, np.repeat(torque.A, 2), np.repeat(torque.T, 2))
+    else:
+        tq = replace(torque, batch=2)
+    return m2, tq, np.repeat(x0, 2, axis=0)
+
+
+#: the measured deviations, for the record (``python -m pytest -s`` prints them)
+DEVIATIONS: dict[str, tuple[float, float]] = {}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_equals_numpy_path(name):
+    sets, torque, re = CASES[name]
+    s = system(*sets)
+    tq = s.torque if torque is None else torque
+    c, p = both(s.model, tq, s.x0, s.dt, s.n_steps, re)
+    assert c.n_done == s.n_steps
+    m2, tq2, x2 = per_case(s.model, tq, s.x0)
+    p2 = run_batch(m2, tq2, x2, s.dt, s.n_steps, re, compiled=False)
+    dev, dev2 = rel_dev(c.X, p.X), rel_dev(c.X, p2.X[:, :1])
+    DEVIATIONS[name] = (dev, dev2)
+    print(f"{name}: {dev:.2e} against the numpy path, {dev2:.2e} with per-case constants")
+    assert dev2 <= RTOL
+    assert rel_dev(c.torque[:, :1], p.torque[:, :1]) <= RTOL
+    if name == "clamped-free f coupling":
+        # I₁ − f·m⁻¹f is 1/700 of I₁ here: numpy's own two summation orders (BLAS for a shared
+        # link, mode order per case) already differ by ~1e-11 relative
+        assert np.abs(s.model.f).max() > 1.0
+        assert rel_dev(p.X, p2.X[:, :1]) > RTOL and dev <= 1e-10
+    else:
+        assert dev <= RTOL
+
+
+def test_table_interpolation_is_numpys():
+    ts = np.concatenate([np.linspace(-0.05, 0.6, 131), TABLE.time, [0.25 - 1e-17, 0.5 + 1e-16]])
+    mine = np.array([K._interp(t, TABLE.time, TABLE.torque) for t in ts])
+    np.testing.assert_array_equal(mine, [TABLE(t, t)[0] for t in ts])
+
+
+def test_per_case_links_and_profiles_in_one_batch():
+    cases = [system(f"links.0.EI={ei}", f"input.maneuver_time={T}")
+             for ei, T in ((756.65, 0.5), (500.0, 0.45), (900.0, 0.55))]
+    model = single_link_model([c.integrals for c in cases], [3.657] * 3)
+    prof = Profile("sine", np.concatenate([c.torque.A for c in cases]),
+                   np.concatenate([c.torque.T for c in cases]))
+    x0 = np.concatenate([c.x0 for c in cases])
+    c, p = both(model, prof, x0, 1e-3, 600)
+    assert rel_dev(c.X, p.X) <= RTOL
+    for j, s in enumerate(cases):        # each case alone: the same bits
+        one = run_batch(s.model, s.torque, s.x0, s.dt, 600, compiled=True)
+        np.testing.assert_array_equal(one.X[:, 0], c.X[:, j])
+
+
+def test_serial_and_parallel_kernels_give_the_same_bits():
+    s = system("simulation.duration=0.3")
+    B = K.PARALLEL_MIN_CASES + 6
+    T = np.linspace(0.25, 0.35, B)
+    prof = Profile("sine", s.torque.A[0] * np.linspace(0.5, 1.5, B), T)
+    x0 = np.repeat(s.x0, B, axis=0)
+    args = (s.model, prof, x0, s.dt, s.n_steps, 5)
+    ser = K.integrate(*args, isolate=True, parallel=False)
+    par = K.integrate(*args, isolate=True, parallel=True)
+    for f in ("X", "tau", "x_final", "done", "bad", "max_w", "max_tau"):
+        np.testing.assert_array_equal(getattr(ser, f), getattr(par, f), err_msg=f)
+    j = 17
+    one = K.integrate(s.model, Profile("sine", prof.A[j:j + 1], T[j:j + 1]), s.x0, s.dt,
+                      s.n_steps, 5, isolate=True)
+    np.testing.assert_array_equal(one.X[:, 0], ser.X[:, j])
+    assert not K.use_parallel(1) and not K.use_parallel(K.PARALLEL_MIN_CASES - 1)
+    # two Python functions: numba's disk cache keys entries by function and signature only, so
+    # one function compiled twice would load one compile (threads or none) for both
+    assert K._run_serial.py_func is not K._run_parallel.py_func
+    assert K._run_parallel.targetoptions.get("parallel") and \
+        not K._run_serial.targetoptions.get("parallel")
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_divergence_stops_where_the_numpy_path_stops():
+    s = system("input.maneuver_time=0.2", "simulation.duration=1.0")   # overturns
+    c, p = both(s.model, s.torque, s.x0, s.dt, s.n_steps, 1)
+    assert c.n_done < s.n_steps and c.n_done % 50 == 0
+    fin = np.isfinite(p.X)
+    np.testing.assert_array_equal(np.isfinite(c.X), fin)
+    assert rel_dev(c.X[:10], p.X[:10]) <= RTOL
+
+
+def metrics_close(c: dict, p: dict, rtol: float) -> None:
+    assert c.keys() == p.keys()
+    np.testing.assert_array_equal(c["diverged"], p["diverged"])
+    np.testing.assert_array_equal(c["diverged_at_s"], p["diverged_at_s"])
+    for k in c:
+        a, r = np.asarray(c[k], float), np.asarray(p[k], float)
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(r), err_msg=k)
+        ok = ~np.isnan(r)
+        if ok.any():
+            assert rel_dev(a[ok], r[ok]) <= rtol, (k, rel_dev(a[ok], r[ok]))
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_sweep_batch_metrics_equal_numpy_path_with_isolated_divergence():
+    sw = load_sweep(SEED, ["input.maneuver_time=0.2,0.8,1.0", "input.profile=sine,bang-bang"],
+                    ["simulation.duration=1.0"])
+    batches = make_batches(plan_cases(sw), 64)
+    assert len(batches) == 2
+    for b in batches:
+        c = run_single_task(b, compiled=True).metrics
+        metrics_close(c, run_single_task(b, compiled=False).metrics, RTOL)
+        names = ("length", "I1", "m", "k", "h", "f", "dphi0", "phi_tip", "G_tip", "S", "m_inv",
+                 "g", "c")
+        m = b.model            # one link for the batch: numpy's BLAS product; per case: none
+        pc = replace(b, model=replace(m, **{k: np.repeat(getattr(m, k), b.size, axis=0)
+                                            for k in names}))
+        metrics_close(c, run_single_task(pc, compiled=False).metrics, 0.0)
+        assert c["diverged"][0] and not c["diverged"][1:].any()
+
+
+def test_environment_selects_the_numpy_path(monkeypatch):
+    assert compiled_kernel() is K
+    monkeypatch.setenv("FLEXSIM_NO_NUMBA", "1")
+    assert compiled_kernel() is None
+    s = system("simulation.duration=0.05")
+    np.testing.assert_array_equal(run_batch(s.model, s.torque, s.x0, s.dt, s.n_steps).X,
+                                  run_batch(s.model, s.torque, s.x0, s.dt, s.n_steps,
+                                            compiled=False).X)
+    assert not K.supports(lambda t, tm: np.zeros(1))
+
+
+def _python(code: str, cwd: Path) -> str:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env.pop("FLEXSIM_NO_NUMBA", None)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                       cwd=cwd, timeout=120)
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+def test_second_process_loads_the_kernel_from_the_disk_cache(tmp_path):
+    s = system("simulation.duration=0.05")
+    run_batch(s.model, s.torque, s.x0, s.dt, s.n_steps, compiled=True)   # compiled or loaded
+    out = _python(
+        "from flexsim.model.single_link import warm_up_in_background\n"
+        "warm_up_in_background()\n"
+        "from flexsim.build import build\nfrom flexsim.scenario import load_scenario\n"
+        "from flexsim.simulate import run_batch\nfrom flexsim.sweep import run_single_task\n"
+        "from flexsim.sweep import load_sweep, make_batches, plan_cases\n"
+        f"s = build(load_scenario({str(SEED)!r}, ['simulation.duration=0.05']))\n"
+        "run_batch(s.model, s.torque, s.x0, s.dt, s.n_steps, compiled=True)\n"
+        f"sw = load_sweep({str(SEED)!r}, ['input.maneuver_time=0.5,0.6'],"
+        " ['simulation.duration=0.05'])\n"
+        "run_single_task(make_batches(plan_cases(sw), 8)[0], compiled=True)\n"
+        "from flexsim.model import single_link_numba as K\n"
+        "st = K._run_serial.stats\n"
+        "print(sum(st.cache_hits.values()), sum(st.cache_misses.values()),"
+        " len(K._run_serial.signatures))\n", tmp_path)
+    hits, misses, n_sigs = map(int, out.split())
+    assert hits >= 1 and misses == 0
+    assert n_sigs == 1           # warm-up, runs and sweep batches: one signature, one cache entry
+
+
+HEAVY = ("matplotlib", "dask", "pinocchio", "numba")
+
+
+@pytest.mark.parametrize("argv, allowed", [
+    (["--help"], ()),
+    (["run", str(SEED), "--set", "simulation.duration=0.05", "--no-plots", "--out", "r.h5"],
+     ("numba",)),
+])
+def test_start_up_imports_only_what_the_command_uses(tmp_path, argv, allowed):
+    out = _python(
+        "import atexit, sys\n"
+        "def report():\n"
+        f"    print(sorted(m for m in {HEAVY!r} if m in sys.modules))\n"
+        "    k = sys.modules.get('flexsim.model.single_link_numba')\n"
+        "    print(k is not None and len(k._run_parallel.signatures))\n"
+        "atexit.register(report)\n"
+        f"sys.argv = ['flexsim', *{argv!r}]\n"
+        "from flexsim.cli import main\nmain()\n", tmp_path)
+    heavy, parallel = out.strip().splitlines()[-2:]
+    assert heavy == str(sorted(allowed))
+    assert parallel in ("False", "0")          # a single run never loads the threaded kernel
