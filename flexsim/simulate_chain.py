@@ -25,11 +25,31 @@ def run_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_steps: in
                     record_every: int = 1) -> Trajectory:
     """Integrate a batch of cases of one plant (x0 : (B, n_state)); result time, batch, state.
 
-    The open-loop driver of every ``flexsim.model.plant.Plant`` (modal chain, exact engine)."""
+    The open-loop driver of every ``flexsim.model.plant.Plant`` (modal chain, exact engine).
+    A plant with a compiled whole integration (``ChainPlant.integrate``) runs it where it
+    applies (``compiled_plant_batch``); otherwise ``plant.dynamics`` is stepped by
+    ``flexsim.rk4.integrate`` — the same records to round-off."""
+    traj = compiled_plant_batch(plant, torque, x0, dt, n_steps, record_every)
+    if traj is not None:
+        return traj
     t, X, n_done = integrate(plant.dynamics(torque), np.ascontiguousarray(x0.T), dt, n_steps,
                              record_every)
     tau = np.stack([torque(ti, ti + 0.5 * dt) for ti in t])
     return Trajectory(t, X.transpose(0, 2, 1), tau, n_done)
+
+
+def compiled_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_steps: int,
+                         record_every: int = 1) -> Trajectory | None:
+    """``run_plant_batch`` through the plant's compiled whole integration
+    (``ChainPlant.integrate``: ``flexsim.model.chain_numba.integrate``), or None where the plant
+    has none or it does not apply (a torque it does not evaluate, numba missing,
+    ``FLEXSIM_NO_NUMBA`` set)."""
+    fn = getattr(plant, "integrate", None) if isinstance(plant, ChainPlant) else None
+    res = fn(torque, x0, dt, n_steps, record_every) if fn is not None else None
+    if res is None:
+        return None
+    t, X, tau, n_done = res
+    return Trajectory(t, X, tau, n_done)
 
 
 def run_chain_batch(model, torque, x0: np.ndarray, dt: float, n_steps: int,

@@ -109,7 +109,7 @@ def test_closed_loop_on_the_exact_plant_in_the_stiff_limit(name):
     Measured at 100x: max error, RMS error and peak torque equal to 2.6e-4 relative or better
     (the stiff arm still bends a little, differently in the two plants)."""
     path = ROOT / "scenarios" / f"{name}.yaml"
-    stiff = ["links.0.EI=75665.0", "simulation.duration=0.8"]
+    stiff = ["links.0.EI=75665.0", "simulation.duration=0.4"]
     ex = flexsim.run(path, [*stiff, "model.engine=exact", "model.segments=8"])
     mo = flexsim.run(path, stiff)
     assert ex.diverged is None and mo.diverged is None

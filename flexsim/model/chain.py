@@ -451,9 +451,13 @@ def _mass_from(model: ChainModel, kin: Kinematics) -> tuple[np.ndarray, np.ndarr
 
 
 def mass_matrix(model: ChainModel, y: np.ndarray) -> np.ndarray:
-    """M(y) (B, n, n) of Eq. 18."""
+    """M(y) (B, n, n) of Eq. 18 (the compiled kernel when the model is packed for it)."""
     from flexsim.model.chain_fast import dynamics_T
 
+    if model.packed is not None:
+        from flexsim.model.chain_numba import mass_positions_numba
+
+        return mass_positions_numba(model.packed, y)[0]
     yT = np.ascontiguousarray(y.T)
     return dynamics_T(model, yT, np.zeros_like(yT), with_G=False)[0].transpose(2, 0, 1)
 
@@ -558,12 +562,17 @@ def energy(model: ChainModel, y: np.ndarray, yd: np.ndarray) -> dict[str, np.nda
         y0[:, L.q_index] = 0.0
         yd0[:, L.q_index] = 0.0
     if np.any(model.gravity):
-        from flexsim.model.chain_fast import dynamics_T
+        gw = np.broadcast_to(model.gw, (y.shape[0], model.K_total))
+        if model.packed is not None:  # slot heights from the compiled kernel, (B, K)
+            from flexsim.model.chain_numba import mass_positions_numba
 
-        yT = np.ascontiguousarray(y.T)
-        c = dynamics_T(model, yT, np.zeros_like(yT), with_G=False)[2]   # (3, K, B)
-        grav = model.gravity * np.einsum("kb,bk->b", c[1], np.broadcast_to(
-            model.gw, (y.shape[0], model.K_total)))
+            heights = mass_positions_numba(model.packed, y)[1][:, :, 1]
+        else:
+            from flexsim.model.chain_fast import dynamics_T
+
+            yT = np.ascontiguousarray(y.T)
+            heights = dynamics_T(model, yT, np.zeros_like(yT), with_G=False)[2][1].T
+        grav = model.gravity * np.einsum("bk,bk->b", heights, gw)
     M0 = mass_matrix(model, y0)
     kin_rigid = 0.5 * np.einsum("ba,bac,bc->b", yd0, M0, yd0)
     vd = yd[:, qi]

@@ -7,6 +7,19 @@ Gram matrix W, of the constant partials DV1 and of the invariant matrices.  The 
 constants carry a leading case axis of size 1 (one arm for the whole batch) or B (a sweep over
 link properties: each case its own integrals).  Used whenever numba is installed; otherwise
 ``chain_fast`` runs.  Both are tested equal to the dense reference.
+
+``_case_ws`` evaluates M(y) and G(y, ẏ) of one case into scratch arrays allocated once
+(``_workspace``), slot-major so that the product with W runs over contiguous rows.  On it:
+
+* ``accelerations_numba`` / ``dynamics_numba`` / ``mass_positions_numba``: one call per batch
+  (``chain.rhs``, ``chain.dynamics``; M and the slot values over a recorded trajectory);
+* ``integrate``: the whole RK4 integration of ``rk4.integrate(chain.rhs(...))`` in one call,
+  the open-loop profiles evaluated inside (see the section below), for
+  ``ChainPlant.integrate`` and so ``simulate_chain.run_plant_batch``.
+
+Threads (``prange`` over cases, numba's thread count) only for batches of at least
+``PARALLEL_MIN_CASES`` from the main thread of the main process (``use_parallel``); a single
+run never starts a thread pool.  Kernels compile on first use and are cached on disk.
 """
 
 from __future__ import annotations
@@ -68,6 +81,18 @@ def pack(model, inv) -> dict | None:
         dv_c.append(c)
         dv_v.append(DV1[:, i][:, d, t, c])
         dv_ptr.append(dv_ptr[-1] + d.size)
+    # nonzeros of the quadratic forms A (i, r; a, b), row-major: about half are zero
+    qa_ptr, qa_a, qa_b, qa_v = [0], [], [], []
+    for i in range(l):
+        for r in range(4):
+            a_, b_ = np.nonzero(np.any(A[:, i, r] != 0.0, axis=0))
+            qa_a.append(a_)
+            qa_b.append(b_)
+            qa_v.append(A[:, i, r][:, a_, b_])
+            qa_ptr.append(qa_ptr[-1] + a_.size)
+    QA = (np.array(qa_ptr, np.int64), np.concatenate(qa_a).astype(np.int64),
+          np.concatenate(qa_b).astype(np.int64),
+          np.ascontiguousarray(np.concatenate(qa_v, axis=1)))
     dv = (np.array(dv_ptr, np.int64), np.concatenate(dv_d).astype(np.int64),
           np.concatenate(dv_t).astype(np.int64), np.concatenate(dv_c).astype(np.int64),
           np.ascontiguousarray(np.concatenate(dv_v, axis=1)))
@@ -91,38 +116,71 @@ def pack(model, inv) -> dict | None:
     else:
         pay = np.ascontiguousarray(np.moveaxis(pick(inv.payload_s), -1, 0))
         Jp = np.ascontiguousarray(np.broadcast_to(inv.payload, (Bc,)), dtype=float)
-    return dict(
-        V0=V0, DV=dv, A=A, KC=KC, coef=coef, Ns=Ns,
+    return _owned(dict(
+        V0=V0, DV=dv, A=A, QA=QA, KC=KC, coef=coef, Ns=Ns,
         q0=np.array([int(L.q_index[0]) if L.N else 0 for L in links], np.int64),
         offs=np.asarray(model.slot_offsets, np.int64), W=_csr_rows(W), gw=gw, Kall=Kall,
         pair_i=np.array([p[0] for p in inv.pairs], np.int64),
         pair_j=np.array([p[1] for p in inv.pairs], np.int64),
         theta=np.asarray(model.theta_index, np.int64),
         psi=-1 if model.psi_index is None else int(model.psi_index),
-        g=g, q_lo=q_lo, nq=nq, pay=pay, Jp=Jp, Nmax=Nmax, Bc=Bc)
+        g=g, q_lo=q_lo, nq=nq, pay=pay, Jp=Jp, Nmax=Nmax, Bc=Bc))
+
+
+def _twin(py_func, suffix: str):
+    """A copy of ``py_func`` under another name: numba's on-disk cache keys kernels by the
+    function's qualified name and line, not by ``parallel=``, so the serial and the threaded
+    compile of one loop must not share a function object (else one loads the other's code)."""
+    import types
+
+    f = types.FunctionType(py_func.__code__, py_func.__globals__, py_func.__name__ + suffix,
+                           py_func.__defaults__, py_func.__closure__)
+    f.__qualname__ = py_func.__qualname__ + suffix
+    return f
+
+
+def _owned(k: dict) -> dict:
+    """Every array C-contiguous and writeable (a read-only broadcast view is another numba
+    type: one more compilation of every kernel)."""
+    def own(a):
+        if isinstance(a, tuple):
+            return tuple(own(x) for x in a)
+        if isinstance(a, np.ndarray):
+            return np.array(a, order="C", copy=True) if not (a.flags.writeable and
+                                                              a.flags.c_contiguous) else a
+        return a
+    return {key: own(v) for key, v in k.items()}
 
 
 if HAVE_NUMBA:  # pragma: no branch
 
-    @njit(cache=True, inline="always")
-    def _acc(C, CD, stack, p, ri, k, rv0, rv1, rv2, cd0, cd1, cd2, a0, a1, a2, z0, z1):
-        """Add one rotated term to slot k: value, velocity, acceleration, θ_i partial."""
-        C[0, k] += rv0
-        C[1, k] += rv1
-        C[2, k] += rv2
-        CD[0, k] += cd0
-        CD[1, k] += cd1
-        CD[2, k] += cd2
-        stack[p, 0, k] += a0
-        stack[p, 1, k] += a1
-        stack[p, 2, k] += a2
-        stack[ri, 0, k] += z0
-        stack[ri, 1, k] += z1
+    FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
 
-    @njit(cache=True, fastmath={"contract", "reassoc", "arcp", "nsz"})
-    def _case(y, yd, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, A, KC, coef, Ns, q0s, offs, w_ptr,
-              w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
-              pay, Jp, Nmax, M, G):
+    @njit(cache=True, error_model="numpy")
+    def _workspace(n, l, Kt, m, ntmax, N1, P):
+        """Scratch arrays of ``_case_ws`` (one set per case and thread, reused every call)."""
+        return (np.zeros((Kt, 3)), np.zeros((Kt, 3)), np.zeros((Kt, 3 * m)),
+                np.zeros((Kt, 3 * m)), np.zeros((3, ntmax)), np.zeros((3, ntmax)),
+                np.zeros((3, ntmax)), np.zeros((ntmax, 3 * m)), np.zeros((N1, m)),
+                np.zeros((l, 4, N1)), np.zeros(N1), np.zeros(1 + 2 * P), np.zeros(m, np.int64),
+                np.zeros(l), np.zeros(l))
+
+    @njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+    def _case_ws(y, yd, cst, M, G, ws):
+        """M (n, n) and G (n) of one case (overwritten), the algorithm of ``chain_fast``.
+
+        ``cst``: the case's constants, the arrays of ``_args`` with the case axis taken (a
+        tuple: a call with more than 30 arguments is a ``*args`` call in Python 3.11 bytecode,
+        whose tuple costs about 1 µs per call here).
+
+        Slot arrays are slot-major with the components of the m = p + 1 rows (the p rigid
+        partials J_r, then the accelerations with ÿ = 0) contiguous: ST (Kt, 3m), so that the
+        product with the sparse slot Gram matrix W runs over contiguous rows.  ``ws`` from
+        ``_workspace``: no allocation here."""
+        (V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs,
+         w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
+         pay, Jp, Nmax) = cst
+        C, CD, ST, XW, V, VD, VDD, Y, Q, Aqs, Aqd, trig, rig, cth, sth = ws
         n = y.shape[0]
         l = Ns.shape[0]
         Kt = w_ptr.shape[0] - 1
@@ -130,11 +188,13 @@ if HAVE_NUMBA:  # pragma: no branch
         r0 = 1 if base else 0
         p = l + r0
         m = p + 1
-        C = np.zeros((3, Kt))
-        CD = np.zeros((3, Kt))
-        stack = np.zeros((m, 3, Kt))      # rigid partials J_r, then the accelerations
-        ntmax = V0.shape[2]
-        Aqs = np.zeros((l, 4, max(Nmax, 1)))
+        m3 = 3 * m
+        pa = 3 * p                       # column of the acceleration row's x component
+        G[:] = 0.0                       # M: every entry is assigned below
+        C[:, :] = 0.0
+        CD[:, :] = 0.0
+        ST[:, :] = 0.0
+        XW[:, :] = 0.0
         for i in range(l):
             N = Ns[i]
             nt = 9 + N
@@ -143,31 +203,38 @@ if HAVE_NUMBA:  # pragma: no branch
             w = yd[theta[i]]
             c = np.cos(th)
             s = np.sin(th)
-            V = V0[i].copy()
-            VD = np.zeros((3, ntmax))
-            VDD = np.zeros((3, ntmax))
+            cth[i] = c
+            sth[i] = s
+            for d in range(3):
+                for t in range(nt):
+                    V[d, t] = V0[i, d, t]
+                    VD[d, t] = 0.0
+                    VDD[d, t] = 0.0
             for e in range(dv_ptr[i], dv_ptr[i + 1]):
                 V[dv_d[e], dv_t[e]] += dv_v[e] * y[q0 + dv_c[e]]
                 VD[dv_d[e], dv_t[e]] += dv_v[e] * yd[q0 + dv_c[e]]
             for r in range(4):
                 col = QUAD_COLS[r] if QUAD_COLS[r] >= 0 else nt + QUAD_COLS[r]
+                for a in range(N):
+                    Aqs[i, r, a] = 0.0
+                    Aqd[a] = 0.0
+                for e in range(qa_ptr[4 * i + r], qa_ptr[4 * i + r + 1]):
+                    a = qa_a[e]
+                    b = qa_b[e]
+                    Aqs[i, r, a] += qa_v[e] * y[q0 + b]
+                    Aqd[a] += qa_v[e] * yd[q0 + b]
                 qAq = 0.0
                 qdAq = 0.0
                 qdAqd = 0.0
                 for a in range(N):
-                    sa = 0.0
-                    sd = 0.0
-                    for b in range(N):
-                        sa += A[i, r, a, b] * y[q0 + b]
-                        sd += A[i, r, a, b] * yd[q0 + b]
-                    Aqs[i, r, a] = sa
+                    sa = Aqs[i, r, a]
                     qAq += sa * y[q0 + a]
                     qdAq += sa * yd[q0 + a]
-                    qdAqd += sd * yd[q0 + a]
+                    qdAqd += Aqd[a] * yd[q0 + a]
                 V[0, col] += coef[i, r] * qAq
                 VD[0, col] += 2.0 * coef[i, r] * qdAq
                 VDD[0, col] = 2.0 * coef[i, r] * qdAqd
-            ri = r0 + i
+            zi = 3 * (r0 + i)
             for t in range(nt):
                 rv0 = c * V[0, t] - s * V[1, t]
                 rv1 = s * V[0, t] + c * V[1, t]
@@ -186,97 +253,121 @@ if HAVE_NUMBA:  # pragma: no branch
                 a0 = -w * w * rv0 - 2.0 * w * rd1 + rdd0
                 a1 = -w * w * rv1 + 2.0 * w * rd0 + rdd1
                 a2 = rdd2
-                if t >= 3:
-                    _acc(C, CD, stack, p, ri, offs[i] + t - 3, rv0, rv1, rv2, cd0, cd1, cd2,
-                         a0, a1, a2, z0, z1)
-                else:
-                    for j in range(i + 1, l):
-                        _acc(C, CD, stack, p, ri, offs[j] + t, rv0, rv1, rv2, cd0, cd1, cd2,
-                             a0, a1, a2, z0, z1)
+                # slot k: the link's own slot (t >= 3) or slot t of every outboard link
+                j0 = i if t >= 3 else i + 1
+                j1 = i + 1 if t >= 3 else l
+                for j in range(j0, j1):
+                    k = offs[i] + t - 3 if t >= 3 else offs[j] + t
+                    C[k, 0] += rv0
+                    C[k, 1] += rv1
+                    C[k, 2] += rv2
+                    CD[k, 0] += cd0
+                    CD[k, 1] += cd1
+                    CD[k, 2] += cd2
+                    ST[k, pa] += a0
+                    ST[k, pa + 1] += a1
+                    ST[k, pa + 2] += a2
+                    ST[k, zi] += z0
+                    ST[k, zi + 1] += z1
         if base:
             pd = yd[psi]
             for k in range(Kt):
-                stack[0, 0, k] = C[2, k]
-                stack[0, 1, k] = 0.0
-                stack[0, 2, k] = -C[0, k]
-                stack[p, 0, k] += 2.0 * pd * CD[2, k] - pd * pd * C[0, k]
-                stack[p, 2, k] -= 2.0 * pd * CD[0, k] + pd * pd * C[2, k]
-        # XW = stack W (W symmetric, sparse: CSR rows)
-        XW = np.zeros((m, 3, Kt))
+                ST[k, 0] = C[k, 2]
+                ST[k, 1] = 0.0
+                ST[k, 2] = -C[k, 0]
+                ST[k, pa] += 2.0 * pd * CD[k, 2] - pd * pd * C[k, 0]
+                ST[k, pa + 2] -= 2.0 * pd * CD[k, 0] + pd * pd * C[k, 2]
+        # XW = W ST (W symmetric, sparse: CSR rows), rows contiguous
         for k in range(Kt):
             for e in range(w_ptr[k], w_ptr[k + 1]):
                 k2 = w_idx[e]
                 wv = w_val[e]
-                for a in range(m):
-                    for d in range(3):
-                        XW[a, d, k] += wv * stack[a, d, k2]
+                for j in range(m3):
+                    XW[k, j] += wv * ST[k2, j]
         if g != 0.0:
             for k in range(Kt):
-                XW[p, 1, k] += g * gw[k]
-        rig = np.empty(p, np.int64)
+                XW[k, pa + 1] += g * gw[k]
         if base:
             rig[0] = psi
         for i in range(l):
             rig[r0 + i] = theta[i]
-        for a in range(p):
-            for b in range(p):
+        for a in range(p):               # M_rr' = J_r·W J_r' (symmetric), G_r = J_r·(W a + g)
+            for b in range(a, m):
                 sacc = 0.0
-                for d in range(3):
-                    for k in range(Kt):
-                        sacc += stack[a, d, k] * XW[b, d, k]
-                M[rig[a], rig[b]] = sacc
-            sacc = 0.0
-            for d in range(3):
                 for k in range(Kt):
-                    sacc += stack[a, d, k] * XW[p, d, k]
-            G[rig[a]] = sacc
+                    sacc += (ST[k, 3 * a] * XW[k, 3 * b] + ST[k, 3 * a + 1] * XW[k, 3 * b + 1]
+                             + ST[k, 3 * a + 2] * XW[k, 3 * b + 2])
+                if b < p:
+                    M[rig[a], rig[b]] = sacc
+                    M[rig[b], rig[a]] = sacc
+                else:
+                    G[rig[a]] = sacc
         for i in range(l):
             N = Ns[i]
             if N == 0:
                 continue
             nt = 9 + N
             q0 = q0s[i]
-            c = np.cos(y[theta[i]])
-            s = np.sin(y[theta[i]])
-            Y = np.zeros((m, 3, ntmax))
-            for a in range(m):
-                for d in range(3):
-                    for t in range(3, nt):
-                        Y[a, d, t] = XW[a, d, offs[i] + t - 3]
-                    for j in range(i + 1, l):
-                        for t in range(3):
-                            Y[a, d, t] += XW[a, d, offs[j] + t]
-            for a in range(m):
-                for t in range(nt):
-                    y0 = Y[a, 0, t]
-                    y1 = Y[a, 1, t]
-                    Y[a, 0, t] = c * y0 + s * y1
-                    Y[a, 1, t] = -s * y0 + c * y1
-            Q = np.zeros((m, N))
-            for e in range(dv_ptr[i], dv_ptr[i + 1]):
+            c = cth[i]
+            s = sth[i]
+            for t in range(3, nt):           # Y = R_iᵀ (the rows of XW each term maps onto)
+                kk = offs[i] + t - 3
+                for j in range(m3):
+                    Y[t, j] = XW[kk, j]
+            for t in range(3):
+                for j in range(m3):
+                    Y[t, j] = 0.0
+                for jj in range(i + 1, l):
+                    kk = offs[jj] + t
+                    for j in range(m3):
+                        Y[t, j] += XW[kk, j]
+            for t in range(nt):
                 for a in range(m):
-                    Q[a, dv_c[e]] += Y[a, dv_d[e], dv_t[e]] * dv_v[e]
-            for a in range(m):
-                for cc in range(N):
-                    sacc = Q[a, cc]
-                    for r in range(4):
-                        col = QUAD_COLS[r] if QUAD_COLS[r] >= 0 else nt + QUAD_COLS[r]
-                        sacc += Y[a, 0, col] * 2.0 * coef[i, r] * Aqs[i, r, cc]
+                    y0 = Y[t, 3 * a]
+                    y1 = Y[t, 3 * a + 1]
+                    Y[t, 3 * a] = c * y0 + s * y1
+                    Y[t, 3 * a + 1] = -s * y0 + c * y1
+            for cc in range(N):
+                for a in range(m):
+                    Q[cc, a] = 0.0
+            for e in range(dv_ptr[i], dv_ptr[i + 1]):
+                cc = dv_c[e]
+                tt = dv_t[e]
+                d = dv_d[e]
+                v = dv_v[e]
+                for a in range(m):
+                    Q[cc, a] += Y[tt, 3 * a + d] * v
+            c0, c1, c2, c3 = 2, 5, nt - 2, nt - 1        # QUAD_COLS
+            f0, f1, f2, f3 = (2.0 * coef[i, 0], 2.0 * coef[i, 1], 2.0 * coef[i, 2],
+                              2.0 * coef[i, 3])
+            for cc in range(N):
+                g0 = f0 * Aqs[i, 0, cc]
+                g1 = f1 * Aqs[i, 1, cc]
+                g2 = f2 * Aqs[i, 2, cc]
+                g3 = f3 * Aqs[i, 3, cc]
+                for a in range(m):
+                    sacc = Q[cc, a]
+                    sacc += Y[c0, 3 * a] * g0
+                    sacc += Y[c1, 3 * a] * g1
+                    sacc += Y[c2, 3 * a] * g2
+                    sacc += Y[c3, 3 * a] * g3
                     if a < p:
                         M[q0 + cc, rig[a]] = sacc
                         M[rig[a], q0 + cc] = sacc
                     else:
                         G[q0 + cc] += sacc
-            for cc in range(N):
                 sacc = 0.0
                 for k in range(N):
                     sacc += KC[i, cc, k] * y[q0 + k] + KC[i, cc, Nmax + k] * yd[q0 + k]
                 G[q0 + cc] += sacc
         if nq > 0:
             P = pair_i.shape[0]
-            trig = np.empty(1 + 2 * P)
             trig[0] = 1.0
             for kk in range(P):
+                if pair_i[kk] == pair_j[kk]:     # cos 0, sin 0
+                    trig[1 + 2 * kk] = 1.0
+                    trig[2 + 2 * kk] = 0.0
+                    continue
                 dlt = y[theta[pair_j[kk]]] - y[theta[pair_i[kk]]]
                 trig[1 + 2 * kk] = np.cos(dlt)
                 trig[2 + 2 * kk] = np.sin(dlt)
@@ -286,26 +377,39 @@ if HAVE_NUMBA:  # pragma: no branch
                     sacc = 0.0
                     for e in range(k_ptr[row], k_ptr[row + 1]):
                         sacc += k_val[e] * trig[k_idx[e]]
-                    M[q_lo + a, q_lo + b] += sacc
+                    M[q_lo + a, q_lo + b] = sacc
         if Jp != 0.0:
             for a in range(n):
+                pa_ = pay[a]
+                if pa_ == 0.0:
+                    continue
                 for b in range(n):
-                    M[a, b] += Jp * pay[a] * pay[b]
+                    if pay[b] != 0.0:
+                        M[a, b] += Jp * pa_ * pay[b]
+
+    @njit(cache=True, error_model="numpy")
+    def _ws_for(y, V0, Ns, w_ptr, pair_i, psi):
+        l = Ns.shape[0]
+        m = l + (2 if psi >= 0 else 1)
+        return _workspace(y.shape[0], l, w_ptr.shape[0] - 1, m, V0.shape[2],
+                          max(np.max(Ns), 1), pair_i.shape[0])
 
     QUAD_COLS = np.array(QUAD_NEG, np.int64)
 
-    @njit(cache=True, parallel=True)
-    def _batch(Y, YD, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, A, KC, coef, Ns, q0s, offs, w_ptr,
-               w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
-               pay, Jp, Nmax, M, G):
+    def _batch_py(Y, YD, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns,
+               q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi,
+               g, q_lo, nq, pay, Jp, Nmax, M, G):
         for b in prange(Y.shape[0]):
             cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
-            _case(Y[b], YD[b], V0[cb], dv_ptr, dv_d, dv_t, dv_c, dv_v[cb], A[cb], KC[cb], coef,
-                  Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx, k_val[cb],
-                  pair_i, pair_j, theta, psi, g[cb], q_lo, nq, pay[cb], Jp[cb], Nmax, M[b],
-                  G[b])
+            cst = (V0[cb], dv_ptr, dv_d, dv_t, dv_c, dv_v[cb], qa_ptr, qa_a, qa_b, qa_v[cb],
+                   KC[cb], coef, Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx,
+                   k_val[cb], pair_i, pair_j, theta, psi, g[cb], q_lo, nq, pay[cb], Jp[cb], Nmax)
+            _case_ws(Y[b], YD[b], cst, M[b], G[b], _ws_for(Y[b], V0[cb], Ns, w_ptr, pair_i, psi))
 
-    @njit(cache=True)
+    _batch = njit(cache=True, error_model="numpy", parallel=True)(_batch_py)
+    _batch_serial = njit(cache=True, error_model="numpy")(_twin(_batch_py, "_serial"))
+
+    @njit(cache=True, error_model="numpy")
     def _cholesky_solve(M, r, out):
         """out = M⁻¹ r for a symmetric positive definite M (overwritten by its factor)."""
         n = M.shape[0]
@@ -335,17 +439,18 @@ if HAVE_NUMBA:  # pragma: no branch
                 sacc -= M[k, i] * out[k]
             out[i] = sacc / M[i, i]
 
-    def _batch_accel_py(Y, YD, F, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, A, KC, coef, Ns, q0s, offs,
-                     w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi,
-                     g, q_lo, nq, pay, Jp, Nmax, YDD):
+    def _batch_accel_py(Y, YD, F, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC,
+                        coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i,
+                        pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, YDD):
         n = Y.shape[1]
         for b in prange(Y.shape[0]):
-            M = np.zeros((n, n))
-            G = np.zeros(n)
+            M = np.empty((n, n))
+            G = np.empty(n)
             cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
-            _case(Y[b], YD[b], V0[cb], dv_ptr, dv_d, dv_t, dv_c, dv_v[cb], A[cb], KC[cb], coef,
-                  Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx, k_val[cb],
-                  pair_i, pair_j, theta, psi, g[cb], q_lo, nq, pay[cb], Jp[cb], Nmax, M, G)
+            cst = (V0[cb], dv_ptr, dv_d, dv_t, dv_c, dv_v[cb], qa_ptr, qa_a, qa_b, qa_v[cb],
+                   KC[cb], coef, Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx,
+                   k_val[cb], pair_i, pair_j, theta, psi, g[cb], q_lo, nq, pay[cb], Jp[cb], Nmax)
+            _case_ws(Y[b], YD[b], cst, M, G, _ws_for(Y[b], V0[cb], Ns, w_ptr, pair_i, psi))
             rr = np.empty(n)
             for i in range(n):
                 rr[i] = F[b, i] - G[i]
@@ -354,16 +459,57 @@ if HAVE_NUMBA:  # pragma: no branch
     # the same loop twice: threads over cases for batches, none for a single run (a thread
     # pool per evaluation costs more than the case and stalls when another process holds a
     # core; prange is range in a serial compile)
-    _batch_accel = njit(cache=True, parallel=True)(_batch_accel_py)
-    _batch_accel_serial = njit(cache=True)(_batch_accel_py)
+    _batch_accel = njit(cache=True, error_model="numpy", parallel=True)(_batch_accel_py)
+    _batch_accel_serial = njit(cache=True, error_model="numpy")(_twin(_batch_accel_py, "_serial"))
+
+
+    def _batch_mass_py(Y, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC,
+                       coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i,
+                       pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, M, CS):
+        """M(y) and the slot values C (Kt, 3) per case (ẏ = 0); chunks of 64 cases share
+        one workspace."""
+        n = Y.shape[1]
+        B = Y.shape[0]
+        for ch in prange((B + 63) // 64):
+            ch = np.int64(ch)
+            yd = np.zeros(n)
+            G = np.empty(n)
+            ws = _ws_for(yd, V0[0], Ns, w_ptr, pair_i, psi)
+            for b in range(64 * ch, min(B, 64 * ch + 64)):
+                cb = b if V0.shape[0] > 1 else 0
+                cst = (V0[cb], dv_ptr, dv_d, dv_t, dv_c, dv_v[cb], qa_ptr, qa_a, qa_b, qa_v[cb],
+                       KC[cb], coef, Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx,
+                       k_val[cb], pair_i, pair_j, theta, psi, g[cb], q_lo, nq, pay[cb], Jp[cb],
+                       Nmax)
+                _case_ws(Y[b], yd, cst, M[b], G, ws)
+                CS[b] = ws[0]
+
+    _batch_mass = njit(cache=True, error_model="numpy", parallel=True)(_batch_mass_py)
+    _batch_mass_serial = njit(cache=True, error_model="numpy")(_twin(_batch_mass_py, "_serial"))
 
 
 #: batches smaller than this run the serial kernel (threads only where a batch amortises them)
 PARALLEL_MIN_CASES = 32
 
 
+def use_parallel(B: int) -> bool:
+    """Threads over cases: a batch of at least ``PARALLEL_MIN_CASES``, more than one numba
+    thread, and the main thread of the main process (a pool worker, Dask worker or thread runs
+    serially: its siblings hold the other cores)."""
+    if B < PARALLEL_MIN_CASES:
+        return False
+    import multiprocessing
+    import threading
+
+    if numba.get_num_threads() < 2:
+        return False
+    if multiprocessing.parent_process() is not None:
+        return False
+    return threading.current_thread() is threading.main_thread()
+
+
 def _args(k: dict) -> tuple:
-    return (k["V0"], *k["DV"], k["A"], k["KC"], k["coef"], k["Ns"], k["q0"], k["offs"], *k["W"],
+    return (k["V0"], *k["DV"], *k["QA"], k["KC"], k["coef"], k["Ns"], k["q0"], k["offs"], *k["W"],
             k["gw"], *k["Kall"], k["pair_i"], k["pair_j"], k["theta"], k["psi"], k["g"],
             k["q_lo"], k["nq"], k["pay"], k["Jp"], k["Nmax"])
 
@@ -373,10 +519,23 @@ def accelerations_numba(packed: dict, y: np.ndarray, yd: np.ndarray, F: np.ndarr
     """ÿ = M⁻¹ (F − G) for batch-first y, yd, F (B, n); NaN rows where M is not positive
     definite (the truncated model outside its range: caught as divergence)."""
     out = np.empty_like(y)
-    kernel = _batch_accel if y.shape[0] >= PARALLEL_MIN_CASES else _batch_accel_serial
+    kernel = _batch_accel if use_parallel(y.shape[0]) else _batch_accel_serial
     kernel(np.ascontiguousarray(y), np.ascontiguousarray(yd), np.ascontiguousarray(F),
                  *_args(packed), out)
     return out
+
+
+def mass_positions_numba(packed: dict, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """M(y) (B, n, n) and the slot values C (B, Kt, 3) (the third output of
+    ``chain_fast.dynamics_T``, components last) for batch-first y (B, n): what
+    ``chain.mass_matrix`` and the gravity potential of ``chain.energy`` need, compiled."""
+    y = np.array(y, dtype=float, order="C")
+    B, n = y.shape
+    M = np.empty((B, n, n))
+    CS = np.empty((B, packed["W"][0].size - 1, 3))
+    kernel = _batch_mass if use_parallel(B) else _batch_mass_serial
+    kernel(y, *_args(packed), M, CS)
+    return M, CS
 
 
 def dynamics_numba(model, packed: dict, y: np.ndarray, yd: np.ndarray):
@@ -384,6 +543,336 @@ def dynamics_numba(model, packed: dict, y: np.ndarray, yd: np.ndarray):
     B, n = y.shape
     M = np.zeros((B, n, n))
     G = np.zeros((B, n))
-    k = packed
-    _batch(np.ascontiguousarray(y), np.ascontiguousarray(yd), *_args(k), M, G)
+    kernel = _batch if use_parallel(B) else _batch_serial
+    kernel(np.ascontiguousarray(y), np.ascontiguousarray(yd), *_args(packed), M, G)
     return M, G
+
+
+# --------------------------------------------------------------- whole integration ---------
+#
+# ``integrate`` runs rk4.integrate(chain.rhs(model, torque), ...) in one compiled call: the RK4
+# steps and stages, the open-loop joint torques (``flexsim.controllers.profiles``: sine,
+# versine, bang-bang with per-case A and T and the branch chosen by the step midpoint t_mid,
+# tables, none), F = B(y) T with the base torque's −cos θ_1 φ'_z(0) row, the accelerations of
+# ``_case`` + ``_cholesky_solve`` (the kernel ``rhs`` calls), the work row W, the records and
+# the divergence checks every max(record_every, 50) steps and at the last step.
+#
+# Arithmetic: the operations of ``rhs`` and ``rk4.rk_step`` in their order, no fastmath in the
+# driver (``_case`` keeps its own flags); F = B₀ T and the work Fᵀẏ are summed in index order
+# where numpy may hand them to BLAS / einsum, and sin/cos come from libm where numpy may use
+# SIMD versions: the two paths agree to round-off (tested ≤ 1e-12 relative).  Each case's
+# numbers depend on that case alone (same in the serial and the parallel kernel).
+
+KIND_NONE, KIND_SINE, KIND_BANG, KIND_VERSINE, KIND_TABLE = 0, 1, 2, 3, 4
+_KINDS = {"sine": KIND_SINE, "bang-bang": KIND_BANG, "versine": KIND_VERSINE}
+TWO_PI = 2 * np.pi          # the constant of ``Profile.__call__`` (2 * np.pi * s)
+CHECK_MIN = 50              # rk4.integrate checks every max(record_every, 50) steps
+
+if HAVE_NUMBA:  # pragma: no branch
+
+    @njit(cache=True, error_model="numpy")
+    def _interp(x, xp, fp, lo, hi):
+        """np.interp(x, xp[lo:hi], fp[lo:hi], left=0, right=0) (numpy's branches and
+        arithmetic)."""
+        if x != x:
+            return x
+        if x < xp[lo] or x > xp[hi - 1]:
+            return 0.0
+        a, c = lo, hi                   # largest j with xp[j] <= x
+        while c - a > 1:
+            mid = (a + c) // 2
+            if xp[mid] <= x:
+                a = mid
+            else:
+                c = mid
+        j = a
+        if j == hi - 1 or xp[j] == x:
+            return fp[j]
+        slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+        r = slope * (x - xp[j]) + fp[j]
+        if r != r:
+            r = slope * (x - xp[j + 1]) + fp[j + 1]
+            if r != r and fp[j] == fp[j + 1]:
+                r = fp[j]
+        return r
+
+    @njit(cache=True, error_model="numpy")
+    def _joint_torques(ci, t, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, out):
+        """``JointInputs(profiles)(t, tm)[ci]`` into out (p,)."""
+        for j in range(kinds.shape[0]):
+            k = kinds[j]
+            if k == KIND_TABLE:
+                out[j] = _interp(t, tab_t, tab_v, tab_ptr[j], tab_ptr[j + 1])
+            elif k == KIND_NONE:
+                out[j] = 0.0
+            else:
+                A = PA[j, ci]
+                T = PT[j, ci]
+                if k == KIND_SINE:
+                    val = np.sin(TWO_PI * (t / T))
+                elif k == KIND_VERSINE:
+                    w = TWO_PI * (t / T)
+                    val = np.sin(w) * (1.0 - np.cos(w))
+                else:
+                    val = 1.0 if tm < 0.5 * T else -1.0
+                out[j] = A * val if tm < T else 0.0
+
+    @njit(cache=True, error_model="numpy")
+    def _torque_records(t_rec, dt, kinds, PA, PT, tab_ptr, tab_t, tab_v, TAU):
+        """TAU[r, c] = torque(t_r, t_r + dt/2)[c] for every torque case c (run_plant_batch)."""
+        for r in range(t_rec.shape[0]):
+            tr = t_rec[r]
+            for c in range(TAU.shape[1]):
+                _joint_torques(c, tr, tr + 0.5 * dt, kinds, PA, PT, tab_ptr, tab_t, tab_v,
+                               TAU[r, c])
+
+    @njit(cache=True, error_model="numpy")
+    def _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
+                  tab_v, B0, prow, slz, th0, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b,
+                  qa_v, KC, coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val,
+                  pair_i, pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, X, done):
+        """rk4.integrate of chain.rhs for case b, records into X[:, b]; done[b] the steps."""
+        S = x0.shape[1]
+        n = (S - 1) // 2
+        p = B0.shape[2]
+        cb = b if V0.shape[0] > 1 else 0
+        cp = b if B0.shape[0] > 1 else 0
+        ci = b if PA.shape[1] > 1 else 0
+        V0b, dvb, qvb, KCb, wb = V0[cb], dv_v[cb], qa_v[cb], KC[cb], w_val[cb]
+        gwb, kvb, gb, payb, Jpb = gw[cb], k_val[cb], g[cb], pay[cb], Jp[cb]
+        B0b, slzb = B0[cp], slz[cp]
+        npsi = prow.shape[0]
+        x = x0[b].copy()
+        xs = np.empty(S)
+        acc = np.empty(S)
+        kb = np.empty(S)
+        M = np.empty((n, n))
+        G = np.empty(n)
+        F = np.empty(n)
+        rr = np.empty(n)
+        ydd = np.empty(n)
+        Tq = np.empty(p)
+        ws = _ws_for(x[:n], V0b, Ns, w_ptr, pair_i, psi)
+        cst = (V0b, dv_ptr, dv_d, dv_t, dv_c, dvb, qa_ptr, qa_a, qa_b, qvb, KCb, coef, Ns, q0s,
+               offs, w_ptr, w_idx, wb, gwb, k_ptr, k_idx, kvb, pair_i, pair_j, theta, psi, gb,
+               q_lo, nq, payb, Jpb, Nmax)
+        for i in range(S):
+            X[0, b, i] = x[i]
+        done[b] = n_steps
+        half = 0.5 * dt
+        for s in range(1, n_steps + 1):
+            t = (s - 1) * dt
+            tm = t + half
+            for i in range(S):
+                xs[i] = x[i]
+            for stg in range(4):
+                ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
+                _joint_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
+                for i in range(n):
+                    f = 0.0
+                    for k in range(p):
+                        f += B0b[i, k] * Tq[k]
+                    F[i] = f
+                if npsi:
+                    cz = np.cos(xs[th0])
+                    for r in range(npsi):
+                        F[prow[r]] -= cz * slzb[r] * Tq[0]
+                _case_ws(xs[:n], xs[n:2 * n], cst, M, G, ws)
+                for i in range(n):
+                    rr[i] = F[i] - G[i]
+                _cholesky_solve(M, rr, ydd)
+                w = 0.0
+                for i in range(n):
+                    kb[i] = xs[n + i]
+                    kb[n + i] = ydd[i]
+                    w += F[i] * xs[n + i]
+                kb[2 * n] = w
+                if stg == 0:            # the combinations of rk4.rk_step
+                    for i in range(S):
+                        acc[i] = x[i] + cb1 * kb[i]
+                        xs[i] = x[i] + ca * kb[i]
+                elif stg == 1:
+                    for i in range(S):
+                        acc[i] += cb2 * kb[i]
+                        xs[i] = x[i] + ca * kb[i]
+                elif stg == 2:
+                    for i in range(S):
+                        acc[i] += cb2 * kb[i]
+                        xs[i] = x[i] + cc * kb[i]
+                else:
+                    for i in range(S):
+                        x[i] = acc[i] + cb1 * kb[i]
+            if s % re == 0:
+                r = s // re
+                for i in range(S):
+                    X[r, b, i] = x[i]
+            if s % chk == 0 or s == n_steps:
+                finite = True
+                for i in range(S):
+                    if not np.isfinite(x[i]):
+                        finite = False
+                if not finite:          # rk4.integrate: recorded, then stop
+                    done[b] = s
+                    return
+
+    def _run_py(x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t, tab_v,
+                B0, prow, slz, th0, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v,
+                KC, coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i,
+                pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, X, done):
+        for b in prange(x0.shape[0]):
+            b = np.int64(b)
+            _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr,
+                      tab_t, tab_v, B0, prow, slz, th0, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr,
+                      qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr,
+                      k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, X,
+                      done)
+
+    # the same loop twice: prange is range in the serial compile; threads only for batches
+    _run_serial = njit(cache=True, error_model="numpy")(_twin(_run_py, "_serial"))
+    _run_parallel = njit(cache=True, error_model="numpy", parallel=True)(_run_py)
+
+
+def pack_inputs(profiles) -> tuple | None:
+    """Kernel arrays of a tuple of one-joint profiles (``Profile`` sine / versine / bang-bang,
+    ``TableProfile``, ``NoInput``, each of one batch size Bt): (kinds (p,), A (p, Bt),
+    T (p, Bt), table offsets (p+1,), table times, table torques, Bt); None for anything else."""
+    from flexsim.controllers.profiles import NoInput, Profile, TableProfile
+
+    p = len(profiles)
+    sizes, kinds, As, Ts, tt, tv = [], [], [], [], [], []
+    ptr = [0]
+    for pr in profiles:
+        if type(pr) is Profile:
+            if pr.kind not in _KINDS:
+                return None
+            A, T = np.asarray(pr.A), np.asarray(pr.T)
+            if A.ndim != 1 or T.ndim != 1 or not (np.isrealobj(A) and np.isrealobj(T)):
+                return None
+            try:
+                size = np.broadcast_shapes(A.shape, T.shape)[0]
+            except ValueError:
+                return None
+            kinds.append(_KINDS[pr.kind])
+            As.append(np.broadcast_to(A.astype(float), (size,)))
+            Ts.append(np.broadcast_to(T.astype(float), (size,)))
+        elif type(pr) is TableProfile:
+            time, tau = np.asarray(pr.time), np.asarray(pr.torque)
+            if (time.ndim != 1 or time.shape != tau.shape or time.size == 0
+                    or not (np.isrealobj(time) and np.isrealobj(tau))):
+                return None
+            size = int(pr.batch)
+            kinds.append(KIND_TABLE)
+            tt.append(time.astype(float))
+            tv.append(tau.astype(float))
+            As.append(None)
+            Ts.append(None)
+        elif type(pr) is NoInput:
+            size = int(pr.batch)
+            kinds.append(KIND_NONE)
+            As.append(None)
+            Ts.append(None)
+        else:
+            return None
+        ptr.append(ptr[-1] + (tt[-1].size if kinds[-1] == KIND_TABLE else 0))
+        sizes.append(size)
+    if not p or len(set(sizes)) != 1 or sizes[0] < 1:
+        return None                      # np.stack in JointInputs fails: the numpy path says so
+    Bt = sizes[0]
+    PA = np.zeros((p, Bt))
+    PT = np.ones((p, Bt))
+    for j in range(p):
+        if As[j] is not None:
+            PA[j], PT[j] = As[j], Ts[j]
+    cat = lambda parts: np.ascontiguousarray(np.concatenate(parts)) if parts else np.zeros(1)  # noqa
+    return (np.array(kinds, np.int64), PA, PT, np.array(ptr, np.int64), cat(tt), cat(tv), Bt)
+
+
+def _input_constants(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """B₀ (Bc, n, p) with the ψ column's out-of-plane rows zeroed, those rows (k,), φ'_z(0)
+    (Bc, k) and θ_1's index: the constants of ``chain.rhs``."""
+    from flexsim.model.chain import input_matrix
+
+    n = model.n
+    Bc = max(L.slope_B.shape[0] for L in model.links)
+    B0 = input_matrix(model, np.zeros((Bc, n)))
+    rows = np.zeros(0, np.int64)
+    slz = np.zeros((Bc, 0))
+    if model.base_rotation:
+        L = model.links[0]
+        rows = np.asarray(L.q_index[L.N_y:], np.int64)
+        B0[:, rows, 0] = 0.0
+        slz = np.ascontiguousarray(L.slope_B[:, L.N_y:], dtype=float)
+    return (np.ascontiguousarray(B0, dtype=float), rows, slz, int(model.theta_index[0]))
+
+
+def integrate(model, torque, x0: np.ndarray, dt: float, n_steps: int, record_every: int = 1,
+              parallel: bool | None = None):
+    """``flexsim.rk4.integrate(chain.rhs(model, torque), x0.T, dt, n_steps, record_every)`` and
+    the torque records of ``simulate_chain.run_plant_batch`` in one compiled call.
+
+    x0 (B, 2n+1).  Returns (t (R,), X (R, B, 2n+1), tau, n_done) with the records cut after a
+    failure as ``rk4.integrate`` cuts them; tau (R, Bt, p) as ``np.stack`` of the torques at
+    the record times (R, Bt) for a bare profile.  None where the kernel does not apply (numba
+    missing or ``FLEXSIM_NO_NUMBA`` set, a torque it does not evaluate, inconsistent sizes):
+    the caller takes the numpy path.  ``parallel``: None chooses by ``use_parallel``.
+    """
+    import os
+
+    if not HAVE_NUMBA or model.packed is None:
+        return None
+    if os.environ.get("FLEXSIM_NO_NUMBA", "").strip() not in ("", "0"):
+        return None
+    from flexsim.controllers.profiles import NoInput, Profile, TableProfile
+
+    x0 = np.asarray(x0)
+    if x0.ndim != 2 or not np.isrealobj(x0):
+        return None
+    B, S = x0.shape
+    n = model.n
+    p = model.n_joints
+    if S != 2 * n + 1 or B == 0 or not model.links:
+        return None
+    bare = isinstance(torque, (Profile, TableProfile, NoInput))
+    if bare:
+        profiles = (torque,)
+    else:
+        from flexsim.build_chain import JointInputs
+
+        if type(torque) is not JointInputs:
+            return None
+        profiles = tuple(torque.profiles)
+    rec = pack_inputs(profiles)
+    if rec is None or len(profiles) not in (1, p) or rec[-1] not in (1, B):
+        return None
+    run = rec if len(profiles) == p else pack_inputs(profiles * p)
+    k = model.packed
+    if k["Bc"] not in (1, B):
+        return None
+    B0, rows, slz, th0 = _input_constants(model)
+    if B0.shape[0] not in (1, B) or B0.shape[2] != p:
+        return None
+    re = int(record_every)
+    n_steps = int(n_steps)
+    if re < 1 or n_steps < 0:
+        return None
+    n_rec = n_steps // re + 1
+    t = 0.0 + dt * re * np.arange(n_rec)          # rk4.integrate's record times
+    X = np.empty((n_rec, B, S))
+    done = np.empty(B, np.int64)
+    from flexsim.rk4 import RK4
+
+    b_, c_ = RK4.b, RK4.c
+    assert c_ == (0.0, 0.5, 0.5, 1.0) and b_[0] == b_[3] and b_[1] == b_[2]
+    ca, cc = dt * RK4.a[1][0], dt * RK4.a[3][2]    # the numpy path's (dt * a_ij) factors
+    cb1, cb2 = dt * b_[0], dt * b_[1]              # and (dt * b_i)
+    if parallel is None:
+        parallel = use_parallel(B)
+    kernel = _run_parallel if parallel else _run_serial
+    kernel(np.array(x0, dtype=float, order="C"), float(dt), n_steps, re, max(re, CHECK_MIN),
+           ca, cc, cb1, cb2, *run[:6], B0, rows, slz, th0, *_args(k), X, done)
+    n_done = int(done.min())
+    r = n_done // re + 1 if n_done < n_steps else n_rec
+    t, X = t[:r], X[:r]
+    TAU = np.empty((r, rec[-1], len(profiles)))
+    _torque_records(t, float(dt), *rec[:6], TAU)
+    return t, X, (TAU[:, :, 0] if bare else TAU), n_done

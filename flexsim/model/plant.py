@@ -81,6 +81,19 @@ class ChainPlant:
     def dynamics(self, torque: Torque) -> RHS:
         return rhs(self.model, torque)
 
+    def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
+                  record_every: int = 1):
+        """The whole RK4 integration compiled (``flexsim.model.chain_numba.integrate``):
+        (t (R,), X (R, B, 2n+1), torque records, n_done), equal to stepping ``dynamics`` with
+        ``flexsim.rk4.integrate`` to round-off; None where the kernel does not apply (numba
+        missing or ``FLEXSIM_NO_NUMBA`` set, a torque other than ``JointInputs`` of sine /
+        versine / bang-bang / table / no-input profiles): then step ``dynamics``."""
+        if self.model.packed is None:
+            return None
+        from flexsim.model.chain_numba import integrate
+
+        return integrate(self.model, torque, x0, dt, n_steps, record_every)
+
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
         """Datasets of recorded states X (R, 2n+1): ``flexsim.model.chain.outputs`` (encoders of
         Eq. 27, tip deflections, end point) and ``energy``, plus the modal coordinates."""
