@@ -116,7 +116,10 @@ def test_equals_numpy_path(name):
 
 def test_table_interpolation_is_numpys():
     ts = np.concatenate([np.linspace(-0.05, 0.6, 131), TABLE.time, [0.25 - 1e-17, 0.5 + 1e-16]])
-    mine = np.array([K._interp(t, TABLE.time, TABLE.torque) for t in ts])
+    from flexsim.controllers.profiles_numba import interp
+
+    n = TABLE.time.size
+    mine = np.array([interp(t, TABLE.time, TABLE.torque, 0, n) for t in ts])
     np.testing.assert_array_equal(mine, [TABLE(t, t)[0] for t in ts])
 
 

@@ -16,7 +16,6 @@ import copy
 import math
 import os
 import tempfile
-import time
 import tracemalloc
 from pathlib import Path
 
@@ -41,7 +40,6 @@ SINGLE = ("seed_open_loop", "closed_loop_fig9_rigid_frame", "spinup_6_stiffening
 _N = int(os.environ.get("FLEXSIM_FUZZ_EXAMPLES", "0"))
 FAST = settings(max_examples=_N or 150, deadline=2000, derandomize=not _N, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-LOAD_LIMIT_S = 2.0  # wall time any one load may take
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +48,8 @@ def folder(tmp_path_factory) -> Path:
 
 
 def _load(path: Path, overrides: list[str] | None = None) -> Scenario | ScenarioError:
-    """The property: a Scenario or a ScenarioError with a non-empty key and message, in time."""
-    t0 = time.perf_counter()
+    """The property: a Scenario or a ScenarioError with a non-empty key and message (no hang:
+    hypothesis' own deadline catches a slow case; no wall-clock assertion here)."""
     try:
         result: Scenario | ScenarioError = load_scenario(path, overrides or [])
     except ScenarioError as exc:
@@ -59,7 +57,6 @@ def _load(path: Path, overrides: list[str] | None = None) -> Scenario | Scenario
         if not any(c in exc.key for c in "\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"):
             assert "\n" not in str(exc)  # (keys with line breaks: see the end)
         result = exc
-    assert time.perf_counter() - t0 < LOAD_LIMIT_S
     return result
 
 

@@ -563,38 +563,19 @@ def dynamics_numba(model, packed: dict, y: np.ndarray, yd: np.ndarray):
 # SIMD versions: the two paths agree to round-off (tested ≤ 1e-12 relative).  Each case's
 # numbers depend on that case alone (same in the serial and the parallel kernel).
 
-KIND_NONE, KIND_SINE, KIND_BANG, KIND_VERSINE, KIND_TABLE = 0, 1, 2, 3, 4
-_KINDS = {"sine": KIND_SINE, "bang-bang": KIND_BANG, "versine": KIND_VERSINE}
-TWO_PI = 2 * np.pi          # the constant of ``Profile.__call__`` (2 * np.pi * s)
 CHECK_MIN = 50              # rk4.integrate checks every max(record_every, 50) steps
 
 if HAVE_NUMBA:  # pragma: no branch
+    from flexsim.controllers.profiles_numba import (
+        KIND_NONE,
+        KIND_TABLE,
+        KINDS,
+        interp,
+        shape,
+        torque,
+    )
 
-    @njit(cache=True, error_model="numpy")
-    def _interp(x, xp, fp, lo, hi):
-        """np.interp(x, xp[lo:hi], fp[lo:hi], left=0, right=0) (numpy's branches and
-        arithmetic)."""
-        if x != x:
-            return x
-        if x < xp[lo] or x > xp[hi - 1]:
-            return 0.0
-        a, c = lo, hi                   # largest j with xp[j] <= x
-        while c - a > 1:
-            mid = (a + c) // 2
-            if xp[mid] <= x:
-                a = mid
-            else:
-                c = mid
-        j = a
-        if j == hi - 1 or xp[j] == x:
-            return fp[j]
-        slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
-        r = slope * (x - xp[j]) + fp[j]
-        if r != r:
-            r = slope * (x - xp[j + 1]) + fp[j + 1]
-            if r != r and fp[j] == fp[j + 1]:
-                r = fp[j]
-        return r
+    _KINDS = KINDS
 
     @njit(cache=True, error_model="numpy")
     def _joint_torques(ci, t, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, out):
@@ -602,20 +583,12 @@ if HAVE_NUMBA:  # pragma: no branch
         for j in range(kinds.shape[0]):
             k = kinds[j]
             if k == KIND_TABLE:
-                out[j] = _interp(t, tab_t, tab_v, tab_ptr[j], tab_ptr[j + 1])
+                out[j] = interp(t, tab_t, tab_v, tab_ptr[j], tab_ptr[j + 1])
             elif k == KIND_NONE:
                 out[j] = 0.0
             else:
-                A = PA[j, ci]
                 T = PT[j, ci]
-                if k == KIND_SINE:
-                    val = np.sin(TWO_PI * (t / T))
-                elif k == KIND_VERSINE:
-                    w = TWO_PI * (t / T)
-                    val = np.sin(w) * (1.0 - np.cos(w))
-                else:
-                    val = 1.0 if tm < 0.5 * T else -1.0
-                out[j] = A * val if tm < T else 0.0
+                out[j] = torque(k, PA[j, ci], T, shape(k, T, t), tm)
 
     @njit(cache=True, error_model="numpy")
     def _torque_records(t_rec, dt, kinds, PA, PT, tab_ptr, tab_t, tab_v, TAU):

@@ -45,71 +45,25 @@ import numpy as np
 from numba import njit, prange
 
 from flexsim.controllers.profiles import NoInput, Profile, TableProfile
+from flexsim.controllers.profiles_numba import (
+    KIND_NONE,
+    KIND_TABLE,
+    KINDS,
+    interp,
+)
+from flexsim.controllers.profiles_numba import shape as _shape
+from flexsim.controllers.profiles_numba import torque as _torque
 from flexsim.model.single_link import SingleLinkModel, rhs_constants
 from flexsim.rk4 import RK4
 
 #: batches smaller than this run the serial kernel (threads only where a batch amortises them)
 PARALLEL_MIN_CASES = 64
 
-KIND_NONE, KIND_SINE, KIND_BANG, KIND_VERSINE, KIND_TABLE = 0, 1, 2, 3, 4
-_KINDS = {"sine": KIND_SINE, "bang-bang": KIND_BANG, "versine": KIND_VERSINE}
-TWO_PI = 2 * np.pi          # the constant of ``Profile.__call__`` (2 * np.pi * s)
+_KINDS = KINDS
 CHECK_MIN = 50              # divergence checks every max(record_every, 50) steps
 
 
 # ------------------------------------------------------------------------------ kernels ---
-
-@njit(cache=True, error_model="numpy")
-def _interp(x, xp, fp):
-    """np.interp(x, xp, fp, left=0, right=0) for one x (numpy's branches, same arithmetic)."""
-    n = xp.shape[0]
-    if x != x:
-        return x
-    if x < xp[0] or x > xp[n - 1]:
-        return 0.0
-    lo, hi = 0, n                       # largest j with xp[j] <= x
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if xp[mid] <= x:
-            lo = mid
-        else:
-            hi = mid
-    j = lo
-    if j == n - 1 or xp[j] == x:
-        return fp[j]
-    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
-    r = slope * (x - xp[j]) + fp[j]
-    if r != r:
-        r = slope * (x - xp[j + 1]) + fp[j + 1]
-        if r != r and fp[j] == fp[j + 1]:
-            r = fp[j]
-    return r
-
-
-@njit(cache=True, error_model="numpy")
-def _shape(kind, T, t):
-    """The part of an analytic profile that depends on the stage time t alone."""
-    if kind == KIND_SINE:
-        return np.sin(TWO_PI * (t / T))
-    if kind == KIND_VERSINE:
-        w = TWO_PI * (t / T)
-        return np.sin(w) * (1.0 - np.cos(w))
-    return 0.0
-
-
-@njit(cache=True, error_model="numpy")
-def _torque(kind, A, T, val, tm):
-    """``Profile.__call__`` given the shape value: the branch is chosen by the midpoint tm."""
-    if kind == KIND_SINE or kind == KIND_VERSINE:
-        return A * val if tm < T else 0.0
-    if kind == KIND_BANG:
-        if tm < T:
-            return A * (1.0 if tm < 0.5 * T else -1.0)
-        return 0.0
-    if kind == KIND_TABLE:
-        return val
-    return 0.0
-
 
 @njit(cache=True, error_model="numpy")
 def _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, n_steps, re,
@@ -146,7 +100,7 @@ def _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, 
                     ts = t if stg == 0 else (tm if stg == 1 else t + dt)
                     if ts != t_val:
                         if kind == KIND_TABLE:
-                            val = _interp(ts, tab_t, tab_f)
+                            val = interp(ts, tab_t, tab_f, 0, tab_t.shape[0])
                         else:
                             val = _shape(kind, Tb, ts)
                         t_val = ts
@@ -226,7 +180,7 @@ def _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, 
                 max_w[b] = aw
             tr = t_rec[r]
             if kind == KIND_TABLE:
-                vr = _interp(tr, tab_t, tab_f)
+                vr = interp(tr, tab_t, tab_f, 0, tab_t.shape[0])
             else:
                 vr = _shape(kind, Tb, tr)
             tau = _torque(kind, Ab, Tb, vr, tr + 0.5 * dt)
