@@ -19,6 +19,7 @@ import numpy as np
 from scipy.linalg import eigh
 
 from flexsim.controllers.profiles import (
+    JointInputs,
     NoInput,
     Profile,
     TableProfile,
@@ -45,20 +46,6 @@ def needs_chain(spec: ScenarioSpec) -> bool:
     return (len(spec.links) > 1 or spec.base_rotation or spec.payload is not None
             or link.modes_out > 0 or link.damping > 0
             or (spec.plane == "vertical" and spec.gravity > 0))
-
-
-@dataclass(frozen=True)
-class JointInputs:
-    """One open-loop profile per actuated coordinate; ``__call__`` returns (B, p) [N m]."""
-
-    profiles: tuple
-
-    def __call__(self, t: float, t_mid: float) -> np.ndarray:
-        return np.stack([p(t, t_mid) for p in self.profiles], axis=-1)
-
-    @property
-    def breakpoints(self) -> np.ndarray:
-        return np.concatenate([p.breakpoints.ravel() for p in self.profiles])[None, :]
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,9 @@ METRICS: dict[str, str] = {
     "diverged_at_s": "s", "small_motion_violated": "bool",
 }
 FLAGS = ("diverged", "small_motion_violated")
+#: max |tip deflection| / L beyond which a run is flagged ``small_motion_violated`` (and the
+#: monitors warn): one constant for flexsim.monitors, the sweep and its plots
+SMALL_MOTION_LIMIT = 0.5
 #: ``flexsim sweep --verify`` (flexsim.verify.VERIFY_COLUMNS; here to keep this module a leaf)
 VERIFY_METRICS: dict[str, str] = {
     "verify_max_scaled_deviation": "1", "verify_theta_max_dev_rad": "rad",

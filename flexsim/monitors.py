@@ -40,10 +40,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsim.log import Log
+from flexsim.metrics import SMALL_MOTION_LIMIT  # noqa: F401  max |tip deflection| / L (0.5)
 from flexsim.model.integrals import ModalIntegrals
 from flexsim.rk4 import RK4_IMAG_LIMIT
 
-SMALL_MOTION_LIMIT = 0.5     # max |tip deflection| / L
 INERTIA_RATIO_LIMIT = 0.25   # min (I_1 + (m − h)uu) / I_1
 RK4_MARGIN_LIMIT = 0.5 * RK4_IMAG_LIMIT  # dt·ω_max (= √2)
 RUNAWAY_LIMIT = 1.0          # |tip deflection| / L that counts as divergence

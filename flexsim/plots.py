@@ -456,8 +456,7 @@ def sweep_figures(sweep, store, T1: float | None = None) -> list[tuple[str, obje
     crosses) and small-motion ones (orange triangles) are marked and in the legend; ``T1``
     marks the first natural period on a maneuver-time axis.
     """
-    from flexsim.metrics import metric_unit
-    from flexsim.monitors import SMALL_MOTION_LIMIT
+    from flexsim.metrics import SMALL_MOTION_LIMIT, metric_unit
 
     ids = np.flatnonzero(store.done)
     if not len(ids):

@@ -121,3 +121,17 @@ def torque_table_warning(time: np.ndarray, torque: np.ndarray,
         return None
     return (f"{key}: the table ends at {last:g} N m (t = {float(time[-1]):g} s); the torque "
             "drops to 0 after its last row (end the table with a 0 row to make that explicit)")
+
+
+@dataclass(frozen=True)
+class JointInputs:
+    """One open-loop profile per actuated coordinate; ``__call__`` returns (B, p) [N m]."""
+
+    profiles: tuple
+
+    def __call__(self, t: float, t_mid: float) -> np.ndarray:
+        return np.stack([p(t, t_mid) for p in self.profiles], axis=-1)
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        return np.concatenate([p.breakpoints.ravel() for p in self.profiles])[None, :]

@@ -48,6 +48,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from flexsim.model.beam import BeamModes, gauss_legendre
+from flexsim.model.chain_fast import input_matrix  # noqa: F401  (Eq. 22, used here)
 from flexsim.model.integrals import G as G_of
 
 
@@ -460,27 +461,6 @@ def mass_matrix(model: ChainModel, y: np.ndarray) -> np.ndarray:
         return mass_positions_numba(model.packed, y)[0]
     yT = np.ascontiguousarray(y.T)
     return dynamics_T(model, yT, np.zeros_like(yT), with_G=False)[0].transpose(2, 0, 1)
-
-
-def input_matrix(model: ChainModel, y: np.ndarray) -> np.ndarray:
-    """B(y) (B, n, p) of Eq. 22: generalised forces of the joint torques [ψ?, θ_1..θ_l]."""
-    Bn = y.shape[0]
-    Bm = np.zeros((Bn, model.n, model.n_joints))
-    p0 = 1 if model.base_rotation else 0
-    for j, L in enumerate(model.links):
-        col = p0 + j
-        Bm[:, model.theta_index[j], col] += 1.0
-        Bm[:, L.q_index[:L.N_y], col] += L.slope_B[:, :L.N_y]
-        if j > 0:
-            P = model.links[j - 1]
-            Bm[:, model.theta_index[j - 1], col] -= 1.0
-            Bm[:, P.q_index[:P.N_y], col] -= P.slope_E[:, :P.N_y]
-    if model.base_rotation:
-        L = model.links[0]
-        Bm[:, 0, 0] = 1.0
-        Bm[:, L.q_index[L.N_y:], 0] -= (np.cos(y[:, model.theta_index[0]])[:, None]
-                                        * L.slope_B[:, L.N_y:])
-    return Bm
 
 
 def dynamics(model: ChainModel, y: np.ndarray, yd: np.ndarray,

@@ -291,3 +291,24 @@ def payload_vector(model) -> np.ndarray:
     s[:, model.theta_index[-1]] = 1.0
     s[:, L.q_index[:L.N_y]] = L.slope_E[:, :L.N_y]
     return s
+
+
+def input_matrix(model, y: np.ndarray) -> np.ndarray:
+    """B(y) (B, n, p) of Eq. 22: generalised forces of the joint torques [ψ?, θ_1..θ_l]."""
+    Bn = y.shape[0]
+    Bm = np.zeros((Bn, model.n, model.n_joints))
+    p0 = 1 if model.base_rotation else 0
+    for j, L in enumerate(model.links):
+        col = p0 + j
+        Bm[:, model.theta_index[j], col] += 1.0
+        Bm[:, L.q_index[:L.N_y], col] += L.slope_B[:, :L.N_y]
+        if j > 0:
+            P = model.links[j - 1]
+            Bm[:, model.theta_index[j - 1], col] -= 1.0
+            Bm[:, P.q_index[:P.N_y], col] -= P.slope_E[:, :P.N_y]
+    if model.base_rotation:
+        L = model.links[0]
+        Bm[:, 0, 0] = 1.0
+        Bm[:, L.q_index[L.N_y:], 0] -= (np.cos(y[:, model.theta_index[0]])[:, None]
+                                        * L.slope_B[:, L.N_y:])
+    return Bm

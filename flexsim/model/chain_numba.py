@@ -763,7 +763,7 @@ def pack_inputs(profiles) -> tuple | None:
 def _input_constants(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """B₀ (Bc, n, p) with the ψ column's out-of-plane rows zeroed, those rows (k,), φ'_z(0)
     (Bc, k) and θ_1's index: the constants of ``chain.rhs``."""
-    from flexsim.model.chain import input_matrix
+    from flexsim.model.chain_fast import input_matrix
 
     n = model.n
     Bc = max(L.slope_B.shape[0] for L in model.links)
@@ -809,7 +809,7 @@ def integrate(model, torque, x0: np.ndarray, dt: float, n_steps: int, record_eve
     if bare:
         profiles = (torque,)
     else:
-        from flexsim.build_chain import JointInputs
+        from flexsim.controllers.profiles import JointInputs
 
         if type(torque) is not JointInputs:
             return None
