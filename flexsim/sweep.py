@@ -1258,11 +1258,21 @@ def run_group_task(batch: GroupBatch) -> BatchResult:
     for j, ((log, n_done, ok), sys_) in enumerate(zip(runs, batch.systems)):
         plant = _plant(Case(-1, sys_, batch.kind))
         steps += n_done
+        lengths = np.array([L.length for L in plant.scenario.spec.links])
         if not ok:
             bad[j] = True
             m["diverged_at_s"][j] = n_done * plant.dt
+            try:  # a diverged case keeps its inputs (targets, maneuver time), as batches do
+                with np.errstate(all="ignore"):
+                    known = _log_metrics(log, batch.kind, lengths)
+            except Exception:  # a partial log too short or broken to reduce
+                known = {}
+            inputs = ("maneuver_time_s",) if "reference/theta" in log.data else None
+            for k, v in known.items():  # (a closed loop's reference is cut with its log)
+                if (k in inputs) if inputs else (k.endswith("_final_rad")
+                                                 or k == "maneuver_time_s"):
+                    m.setdefault(k, np.full(B, np.nan))[j] = v
         else:
-            lengths = np.array([L.length for L in plant.scenario.spec.links])
             for k, v in _log_metrics(log, batch.kind, lengths).items():
                 m.setdefault(k, np.full(B, np.nan))[j] = v
         logs.append(log)
