@@ -587,7 +587,7 @@ def _build_other(kind: str, sc: Scenario) -> Any:
 
 
 #: where each kind of run keeps its integrated plant system (the one with ``scenario``)
-_PLANT_FIELD = {"closed-loop": "system", "prescribed": "system", "closed-loop-chain": "chain"}
+_PLANT_FIELD = {"closed-loop": "system", "prescribed": "system"}
 
 
 def _with_scenario(kind: str, system: Any, sc: Scenario) -> Any:
@@ -600,6 +600,8 @@ def _with_scenario(kind: str, system: Any, sc: Scenario) -> Any:
 
 def _plant(case: Case) -> Any:
     """The integrated system of a case (the plant of a closed loop or a prescribed run)."""
+    if hasattr(case.system, "plant_system"):   # a closed loop: its plant (exact or modal)
+        return case.system.plant_system
     name = _PLANT_FIELD.get(case.kind)
     return case.system if name is None else getattr(case.system, name)
 

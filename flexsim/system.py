@@ -7,11 +7,11 @@ same scenario gives the same answer everywhere (tested over every shipped scenar
 Kinds of run, chosen from the scenario once (``run_kind``):
 
 =====================  =====================================================================
-``exact``              ``model.engine: exact``: the geometrically exact plant
-                       (``flexsim.model.exact``), open loop, closed loop or prescribed
-``closed-loop``        a controller, on any arm (the one closed-loop driver,
-                       ``flexsim.closed_loop_chain``: the single link's closed form or the
-                       modal chain as the plant); ``closed-loop-chain`` is another name for it
+``closed-loop``        a controller, on any arm and either engine (the one closed-loop driver,
+                       ``flexsim.closed_loop_chain``: the single link's closed form, the modal
+                       chain or the exact engine as the plant)
+``exact``              ``model.engine: exact`` without a controller: the geometrically exact
+                       plant (``flexsim.exact_run``), open loop or prescribed
 ``prescribed``         ``input.prescribe`` (``flexsim.prescribed``)
 ``chain``              open loop on the modal chain (``flexsim.build_chain``)
 ``single-link``        open loop on the closed form of Eqs. 54-55 (``flexsim.build``)
@@ -97,7 +97,7 @@ def kind_name(spec: ScenarioSpec) -> str:
 
 _KINDS: dict[str, Callable[[], RunKind]] = {
     "single-link": _single_link, "chain": _chain, "closed-loop": _closed_loop,
-    "closed-loop-chain": _closed_loop, "prescribed": _prescribed, "exact": _exact,
+    "prescribed": _prescribed, "exact": _exact,
 }
 
 
