@@ -530,7 +530,14 @@ def energy(model: ChainModel, y: np.ndarray, yd: np.ndarray) -> dict[str, np.nda
     ``kinetic_elastic``.  The elastic energy of the arm is ``kinetic_elastic + potential``
     (never negative).
     """
-    M = mass_matrix(model, y)
+    heights = None
+    if model.packed is not None:  # M and the slot heights of one compiled pass
+        from flexsim.model.chain_numba import mass_positions_numba
+
+        M, CS = mass_positions_numba(model.packed, y)
+        heights = CS[:, :, 1]
+    else:
+        M = mass_matrix(model, y)
     kin = 0.5 * np.einsum("ba,bac,bc->b", yd, M, yd)
     pot = np.zeros(y.shape[0])
     grav = np.zeros(y.shape[0])
@@ -543,11 +550,7 @@ def energy(model: ChainModel, y: np.ndarray, yd: np.ndarray) -> dict[str, np.nda
         yd0[:, L.q_index] = 0.0
     if np.any(model.gravity):
         gw = np.broadcast_to(model.gw, (y.shape[0], model.K_total))
-        if model.packed is not None:  # slot heights from the compiled kernel, (B, K)
-            from flexsim.model.chain_numba import mass_positions_numba
-
-            heights = mass_positions_numba(model.packed, y)[1][:, :, 1]
-        else:
+        if heights is None:
             from flexsim.model.chain_fast import dynamics_T
 
             yT = np.ascontiguousarray(y.T)
