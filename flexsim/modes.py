@@ -214,6 +214,8 @@ def campbell(scenario: Scenario, speeds: np.ndarray | None = None, joint: str | 
     spin-up's Ω_s, or to 3 ω_1 at rest, 51 values); chains (``uses_chain``) through
     ``chain_campbell``."""
     spec = scenario.spec
+    if spec.model.engine == "exact":
+        return exact_campbell(scenario, speeds, joint, n_modes)
     if uses_chain(spec):
         return chain_campbell(scenario, speeds, joint, n_modes)
     link = spec.links[0]
@@ -240,6 +242,55 @@ def campbell(scenario: Scenario, speeds: np.ndarray | None = None, joint: str | 
                     out_of_plane_frequencies(out_ints, speeds),
                     nondim_scale(link.mass_per_length, link.length, link.EI), joint,
                     _model_name(spec.model.stiffening, spec.model.softening))
+
+
+def exact_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
+                   joint: str | None = None, n_modes: int | None = None) -> Campbell:
+    """Frequencies against speed on the exact engine (``model.engine: exact``): the rigid
+    finite-element model linearised about the undeformed arm (``flexsim.model.exact.
+    frequencies``), in-plane and out-of-plane parts separately.  At a speed Ω > 0 the first
+    joint turns at Ω (prescribed, so the joint is locked at speed); at rest ``joint`` applies.
+    Centrifugal and Coriolis terms are included.  Columns: as many as the link's modes (or
+    ``n_modes``), the model's lowest frequencies."""
+    from flexsim.exact_run import segments_of
+    from flexsim.model import exact
+
+    spec = scenario.spec
+    link = spec.links[0]
+    joint = default_joint(scenario) if joint is None else joint
+    if joint not in JOINTS:
+        raise ScenarioError("--joint", f"must be one of {', '.join(JOINTS)}, got {joint!r}")
+    model = exact.exact_model(spec, segments_of(spec))
+    n_in = n_modes if n_modes is not None else max(link.modes, 1)
+    n_out = n_modes if n_modes is not None else max(link.modes_out or link.modes, 1)
+    if speeds is None:
+        inp = spec.input
+        top = getattr(inp, "omega_s", None) if inp is not None and not isinstance(inp, list) \
+            else None
+        if top is None:
+            top = 3.0 * float(exact.frequencies(model, joint == "locked", 0.0, "in")[0])
+        speeds = np.linspace(0.0, top, DEFAULT_SPEEDS)
+    speeds = np.asarray(speeds, float)
+
+    def row(part: str, n: int, W: float) -> np.ndarray:
+        try:
+            w = exact.frequencies(model, joint == "locked", float(W), part)
+        except ValueError:  # the parts do not decouple (a bent or 3-D arm): all together
+            w = exact.frequencies(model, joint == "locked", float(W))
+        out = np.full(n, np.nan)
+        out[:min(n, w.size)] = w[:n]
+        return out
+
+    rigid_out = link.EI_out is None
+    W_in = np.array([row("in", n_in, W) for W in speeds])
+    W_out = (np.full((speeds.size, 0), np.nan) if rigid_out
+             else np.array([row("out", n_out, W) for W in speeds]))
+    notes = ("exact engine: the first joint is prescribed at Ω > 0 (locked at speed)",)
+    if rigid_out:
+        notes += ("no EI_out: the links are rigid out of plane on the exact engine",)
+    return Campbell(scenario.name, speeds, W_in, W_out,
+                    nondim_scale(link.mass_per_length, link.length, link.EI), joint,
+                    "exact", notes)
 
 
 # --- chains and out-of-plane modes through the chain engine ---------------------------------

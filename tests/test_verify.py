@@ -135,3 +135,22 @@ def test_sweep_verify_adds_the_deviation_columns(tmp_path):
         assert rows["verify_max_scaled_deviation"][j] == max(d.relative for d in v.deviations)
     # θ_f = 0.5 rad in 2 s is within 5 %, 2 rad (0.047 L of tip deflection) is not
     assert list(rows["verify_within_tolerance"][np.argsort(rows["case"])]) == [1.0, 0.0]
+
+
+def test_modes_on_the_exact_engine_match_the_stiffened_modal_model():
+    """``flexsim modes`` with ``model.engine: exact``: the rotating cantilever of the spin-up
+    scenarios, in-plane and out-of-plane, against the modal engine's stiffened frequencies
+    (k + (h − m)Ω², k + hΩ²; Hamza-Cherif's table is checked on both engines elsewhere)."""
+    from flexsim.modes import campbell
+
+    path = ROOT / "scenarios" / "spinup_6_stiffening.yaml"
+    speeds = np.array([0.0, 3.0, 6.0])
+    mo = campbell(flexsim.load_scenario(path, ["links.0.EI_out=14000.0"]), speeds)
+    ex = campbell(flexsim.load_scenario(path, ["links.0.EI_out=14000.0", "model.engine=exact"]),
+                  speeds)
+    assert ex.model == "exact" and ex.in_plane.shape == mo.in_plane.shape
+    # measured: +0.09, +0.31 % at rest (the exact engine's own error at 16 segments), up to
+    # +0.51 % in plane at 6 rad/s
+    np.testing.assert_allclose(ex.in_plane[:, :2], mo.in_plane[:, :2], rtol=6e-3)
+    np.testing.assert_allclose(ex.out_of_plane[:, :2], mo.out_of_plane[:, :2], rtol=6e-3)
+    assert ex.out_of_plane[2, 0] > ex.in_plane[2, 0] * 1.5    # out of plane stiffens more
