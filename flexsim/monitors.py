@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsim.log import Log
-from flexsim.metrics import SMALL_MOTION_LIMIT  # noqa: F401  max |tip deflection| / L (0.5)
+from flexsim.metrics import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
 from flexsim.model.integrals import ModalIntegrals
 from flexsim.rk4 import RK4_IMAG_LIMIT
 

@@ -26,6 +26,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from flexsim.model.kernel_policy import twin
+from flexsim.model.kernel_policy import use_parallel as _use_parallel
+
 try:  # pragma: no cover - exercised when numba is present
     import numba  # noqa: F401
     from numba import njit, prange
@@ -125,18 +128,6 @@ def pack(model, inv) -> dict | None:
         theta=np.asarray(model.theta_index, np.int64),
         psi=-1 if model.psi_index is None else int(model.psi_index),
         g=g, q_lo=q_lo, nq=nq, pay=pay, Jp=Jp, Nmax=Nmax, Bc=Bc))
-
-
-def _twin(py_func, suffix: str):
-    """A copy of ``py_func`` under another name: numba's on-disk cache keys kernels by the
-    function's qualified name and line, not by ``parallel=``, so the serial and the threaded
-    compile of one loop must not share a function object (else one loads the other's code)."""
-    import types
-
-    f = types.FunctionType(py_func.__code__, py_func.__globals__, py_func.__name__ + suffix,
-                           py_func.__defaults__, py_func.__closure__)
-    f.__qualname__ = py_func.__qualname__ + suffix
-    return f
 
 
 def _owned(k: dict) -> dict:
@@ -407,7 +398,7 @@ if HAVE_NUMBA:  # pragma: no branch
             _case_ws(Y[b], YD[b], cst, M[b], G[b], _ws_for(Y[b], V0[cb], Ns, w_ptr, pair_i, psi))
 
     _batch = njit(cache=True, error_model="numpy", parallel=True)(_batch_py)
-    _batch_serial = njit(cache=True, error_model="numpy")(_twin(_batch_py, "_serial"))
+    _batch_serial = njit(cache=True, error_model="numpy")(twin(_batch_py, "_serial"))
 
     @njit(cache=True, error_model="numpy")
     def _cholesky_solve(M, r, out):
@@ -460,7 +451,7 @@ if HAVE_NUMBA:  # pragma: no branch
     # pool per evaluation costs more than the case and stalls when another process holds a
     # core; prange is range in a serial compile)
     _batch_accel = njit(cache=True, error_model="numpy", parallel=True)(_batch_accel_py)
-    _batch_accel_serial = njit(cache=True, error_model="numpy")(_twin(_batch_accel_py, "_serial"))
+    _batch_accel_serial = njit(cache=True, error_model="numpy")(twin(_batch_accel_py, "_serial"))
 
 
     def _batch_mass_py(Y, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC,
@@ -485,7 +476,7 @@ if HAVE_NUMBA:  # pragma: no branch
                 CS[b] = ws[0]
 
     _batch_mass = njit(cache=True, error_model="numpy", parallel=True)(_batch_mass_py)
-    _batch_mass_serial = njit(cache=True, error_model="numpy")(_twin(_batch_mass_py, "_serial"))
+    _batch_mass_serial = njit(cache=True, error_model="numpy")(twin(_batch_mass_py, "_serial"))
 
 
 #: batches smaller than this run the serial kernel (threads only where a batch amortises them)
@@ -493,19 +484,8 @@ PARALLEL_MIN_CASES = 32
 
 
 def use_parallel(B: int) -> bool:
-    """Threads over cases: a batch of at least ``PARALLEL_MIN_CASES``, more than one numba
-    thread, and the main thread of the main process (a pool worker, Dask worker or thread runs
-    serially: its siblings hold the other cores)."""
-    if B < PARALLEL_MIN_CASES:
-        return False
-    import multiprocessing
-    import threading
-
-    if numba.get_num_threads() < 2:
-        return False
-    if multiprocessing.parent_process() is not None:
-        return False
-    return threading.current_thread() is threading.main_thread()
+    """Threads for a batch of B cases (``flexsim.model.kernel_policy.use_parallel``)."""
+    return _use_parallel(B, PARALLEL_MIN_CASES)
 
 
 def _args(k: dict) -> tuple:
@@ -701,7 +681,7 @@ if HAVE_NUMBA:  # pragma: no branch
                       done)
 
     # the same loop twice: prange is range in the serial compile; threads only for batches
-    _run_serial = njit(cache=True, error_model="numpy")(_twin(_run_py, "_serial"))
+    _run_serial = njit(cache=True, error_model="numpy")(twin(_run_py, "_serial"))
     _run_parallel = njit(cache=True, error_model="numpy", parallel=True)(_run_py)
 
 

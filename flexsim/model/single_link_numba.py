@@ -37,8 +37,6 @@ Divergence: every ``max(record_every, 50)`` steps and at the last step (the sche
 from __future__ import annotations
 
 import math
-import multiprocessing
-import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,6 +51,8 @@ from flexsim.controllers.profiles_numba import (
 )
 from flexsim.controllers.profiles_numba import shape as _shape
 from flexsim.controllers.profiles_numba import torque as _torque
+from flexsim.model.kernel_policy import twin
+from flexsim.model.kernel_policy import use_parallel as _use_parallel
 from flexsim.model.single_link import SingleLinkModel, rhs_constants
 from flexsim.rk4 import RK4
 
@@ -202,26 +202,19 @@ def _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, 
         xf[b, i] = x[i]
 
 
-@njit(cache=True, error_model="numpy")
-def _run_serial(N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, n_steps,
-                re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
-                X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
-    for b in range(x0.shape[0]):
-        _case(np.int64(b), N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
-              n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
-              X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
-
-
-# Two functions, not one compiled twice: numba's cache keys an entry by the Python function and
-# the signature, not by ``parallel``, so one function would load either compile for both.
-@njit(cache=True, parallel=True, error_model="numpy")
-def _run_parallel(N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, n_steps,
-                  re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
-                  X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
+def _run_py(N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, n_steps,
+            re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
+            X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
     for b in prange(x0.shape[0]):
         _case(np.int64(b), N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
               n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
               X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
+
+
+# one loop, two compiles from distinct function copies (``kernel_policy.twin``); prange is
+# range in the serial one
+_run_serial = njit(cache=True, error_model="numpy")(twin(_run_py, "_serial"))
+_run_parallel = njit(cache=True, parallel=True, error_model="numpy")(_run_py)
 
 
 # ------------------------------------------------------------------------------ drivers ---
@@ -278,18 +271,8 @@ def _profile_args(torque, B: int) -> tuple:
 
 
 def use_parallel(B: int) -> bool:
-    """Threads over cases: a large batch, more than one numba thread, and the main thread of
-    the main process (a pool worker, Dask worker or thread runs serially: its siblings hold the
-    other cores)."""
-    if B < PARALLEL_MIN_CASES:
-        return False
-    import numba
-
-    if numba.get_num_threads() < 2:
-        return False
-    if multiprocessing.parent_process() is not None:
-        return False
-    return threading.current_thread() is threading.main_thread()
+    """Threads for a batch of B cases (``flexsim.model.kernel_policy.use_parallel``)."""
+    return _use_parallel(B, PARALLEL_MIN_CASES)
 
 
 def integrate(model: SingleLinkModel, torque, x0: np.ndarray, dt: float, n_steps: int,
