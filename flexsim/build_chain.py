@@ -30,6 +30,8 @@ from flexsim.controllers.profiles import (
 from flexsim.errors import ScenarioError, check_finite
 from flexsim.model.beam import BeamModes, beam_modes
 from flexsim.model.chain import ChainModel, LinkIntegrals, chain_model, link_integrals, mass_matrix
+from flexsim.model.chain_nl import frequencies as nl_frequencies
+from flexsim.model.plant import NLChainPlant
 from flexsim.rk4 import RK4_IMAG_LIMIT
 from flexsim.scenario import (
     Scenario,
@@ -41,11 +43,88 @@ from flexsim.scenario import (
 
 
 def needs_chain(spec: ScenarioSpec) -> bool:
-    """True unless the scenario is one undamped link, in-plane modes only, horizontal plane."""
+    """True unless the scenario is the paper's model (``paper_model``) of one undamped link,
+    in-plane modes only, horizontal plane, default (pinned-free) functions: the closed form
+    of Eqs. 54-55."""
     link = spec.links[0]
     return (len(spec.links) > 1 or spec.base_rotation or spec.payload is not None
             or link.modes_out > 0 or link.damping > 0
-            or (spec.plane == "vertical" and spec.gravity > 0))
+            or (spec.plane == "vertical" and spec.gravity > 0)
+            or not paper_model(spec))
+
+
+def paper_model(spec: ScenarioSpec) -> bool:
+    """The paper's reduced model: second-order field, kinetic energy truncated to quadratic
+    order, no orientation constraints (``flexsim.model.chain``, Eqs. 35-38, below Eq. 49).
+    Anything else runs on ``flexsim.model.chain_nl``."""
+    m = spec.model
+    return (m.kinematics == "second-order" and m.kinetic_energy == "quadratic"
+            and not m.orientation_constraints)
+
+
+def check_model_options(spec: ScenarioSpec) -> None:
+    """The combinations of ``model.kinematics / kinetic_energy / orientation_constraints``
+    that exist: the paper's model, or the full kinetic energy with either field and either
+    joint model (``flexsim.model.chain_nl``)."""
+    m = spec.model
+    if m.kinetic_energy == "quadratic" and not paper_model(spec):
+        key = ("model.kinematics" if m.kinematics == "exact"
+               else "model.orientation_constraints")
+        raise ScenarioError(key, "the quadratic kinetic energy (Eq. 38) is the paper's "
+                                 "truncation of its own second-order field without "
+                                 "orientation constraints; use kinetic_energy: full, or "
+                                 "kinematics: second-order with orientation_constraints: "
+                                 "false")
+    if not paper_model(spec) and (not m.stiffening or m.softening is not None):
+        raise ScenarioError("model.stiffening" if not m.stiffening else "model.softening",
+                            "the stiffening and softening terms are part of the full "
+                            "kinetic energy and cannot be dropped; the switches exist for the "
+                            "paper's model (kinetic_energy: quadratic)")
+
+
+def link_shapes(spec: ScenarioSpec, j: int) -> tuple[str, str]:
+    """(in-plane, out-of-plane) admissible functions of link j: the link's ``shape`` /
+    ``shape_out``, by default clamped-loaded (joint-tangent frames) when the joints carry
+    the orientation constraints, else the paper's pinned-free (link 1) / free-free."""
+    link = spec.links[j]
+    default = ("clamped-loaded" if spec.model.orientation_constraints
+               else ("pinned-free" if j == 0 else "free-free"))
+    shape = link.shape or default
+    return shape, link.shape_out or shape
+
+
+def tip_load(spec: ScenarioSpec, j: int, out_of_plane: bool = False,
+             ) -> tuple[float, float, float]:
+    """The end load of link j's clamped-loaded functions: mass [kg], first moment [kg m] and
+    rotary inertia [kg m²] about link j's tip of everything outboard of it (the next links
+    held straight along link j, and the payload; its rotary inertia acts about the joint
+    axis, so in plane only)."""
+    pay = spec.payload
+    mp = pay.mass if pay else 0.0
+    Jp = pay.inertia if (pay and not out_of_plane) else 0.0
+    mt = St = Jt = 0.0
+    d = 0.0
+    for link in spec.links[j + 1:]:
+        m, L = link.mass_per_length, link.length
+        mt += m * L
+        St += m * ((d + L) ** 2 - d**2) / 2
+        Jt += m * ((d + L) ** 3 - d**3) / 3
+        d += L
+    return mt + mp, St + mp * d, Jt + mp * d**2 + Jp
+
+
+def link_modes(spec: ScenarioSpec, j: int, n_y: int, n_z: int,
+               ) -> tuple[BeamModes, BeamModes | None]:
+    """Link j's in-plane and out-of-plane functions (``link_shapes``), n_y and n_z of them."""
+    link = spec.links[j]
+    shape, shape_out = link_shapes(spec, j)
+    my = beam_modes(shape, n_y, link.length, link.mass_per_length, link.EI,
+                    tip=tip_load(spec, j) if shape == "clamped-loaded" else (0.0, 0.0, 0.0))
+    mz = (beam_modes(shape_out, n_z, link.length, link.mass_per_length, link.EI_out,
+                     tip=(tip_load(spec, j, True) if shape_out == "clamped-loaded"
+                          else (0.0, 0.0, 0.0)))
+          if n_z else None)
+    return my, mz
 
 
 @dataclass(frozen=True)
@@ -66,13 +145,15 @@ class ChainSystem:
     maneuver_time: float | None
     joint_names: tuple[str, ...]
     warnings: tuple[str, ...]
+    nl: object = None   # flexsim.model.chain_nl.NLChain unless the paper's model
 
     @property
     def plant(self):
-        """The modal chain as a ``flexsim.model.plant.Plant``."""
-        from flexsim.model.plant import ChainPlant
+        """The modal chain as a ``flexsim.model.plant.Plant``: the paper's model
+        (``ChainPlant``) or the nonlinear chain (``NLChainPlant``, ``paper_model``)."""
+        from flexsim.model.plant import ChainPlant, NLChainPlant
 
-        return ChainPlant(self.model)
+        return NLChainPlant(self.nl) if self.nl is not None else ChainPlant(self.model)
 
     @property
     def rigid_plant(self):
@@ -87,12 +168,8 @@ def link_data(spec: ScenarioSpec, rigid: bool = False,
     modes, ints = [], []
     pay = spec.payload
     for j, link in enumerate(spec.links):
-        shape = link.shape or ("pinned-free" if j == 0 else "free-free")
-        shape_out = link.shape_out or shape
         n_y, n_z = (0, 0) if rigid else (link.modes, link.modes_out)
-        my = beam_modes(shape, n_y, link.length, link.mass_per_length, link.EI)
-        mz = (beam_modes(shape_out, n_z, link.length, link.mass_per_length, link.EI_out)
-              if n_z else None)
+        my, mz = link_modes(spec, j, n_y, n_z)
         last = j == len(spec.links) - 1
         ints.append(link_integrals(
             my, mz, link.EI_out, link.damping,
@@ -123,10 +200,9 @@ def initial_state(spec: ScenarioSpec, model: ChainModel) -> np.ndarray:
     if tip is not None:   # the static shape of a tip force per link
         from flexsim.model.beam import tip_deflection_coordinates
 
-        for j, (L, link) in enumerate(zip(model.links, spec.links)):
+        for j, L in enumerate(model.links):
             if L.N_y:
-                shape = link.shape or ("pinned-free" if j == 0 else "free-free")
-                my = beam_modes(shape, L.N_y, link.length, link.mass_per_length, link.EI)
+                my = link_modes(spec, j, L.N_y, 0)[0]
                 x0[0, L.q_index[:L.N_y]] = tip_deflection_coordinates(my, tip[j])
     if ini.modal_dot is not None:
         x0[0, n + qi] = ini.modal_dot
@@ -151,6 +227,7 @@ def build_chain(scenario: Scenario) -> ChainSystem:
         raise ScenarioError("model.softening", "false (the fully linear model) exists for the "
                                                "single link only; chains keep the softening "
                                                "terms")
+    check_model_options(spec)
     modes, ints = link_data(spec)
     g = gravity_of(spec)
     model = chain_model([ints], spec.base_rotation, g)
@@ -158,11 +235,13 @@ def build_chain(scenario: Scenario) -> ChainSystem:
     rigid = chain_model([rigid_ints], spec.base_rotation, g)
     x0 = initial_state(spec, model)
     dt = spec.simulation.dt
+    nl = None if paper_model(spec) else nonlinear_chain(spec, modes, ints)
     warnings: list[str] = []
     if spec.gravity and g == 0.0:
         warnings.append("gravity: the arm moves in a horizontal plane; gravity does not act "
                         "(plane: vertical or base_rotation: true to include it)")
-    M0 = mass_matrix(model, x0[:, :model.n])[0]
+    M0 = (mass_matrix(model, x0[:, :model.n]) if nl is None else
+          NLChainPlant(nl).mass_matrix(x0[:, :model.n]))[0]
     if not np.all(np.isfinite(M0)) or np.linalg.eigvalsh(M0)[0] <= 0.0:
         if spec.initial.tip_deflection is not None and any(spec.initial.tip_deflection):
             raise ScenarioError("initial.tip_deflection", "the initial deformation is outside "
@@ -177,7 +256,8 @@ def build_chain(scenario: Scenario) -> ChainSystem:
                                      "finite and positive definite; check the magnitudes of "
                                      "length, mass_per_length, EI and payload")
     if model.n_modes:
-        w = chain_frequencies(model, x0[:, :model.n])
+        w = (chain_frequencies(model, x0[:, :model.n]) if nl is None
+             else nl_frequencies(nl, x0[0, :model.n]))
         if dt * w[-1] > RK4_IMAG_LIMIT:
             raise ScenarioError("simulation.dt", f"{dt:g} s is beyond the RK4 stability limit "
                                 f"of the highest mode (ω = {w[-1]:.1f} rad/s in the initial "
@@ -186,7 +266,21 @@ def build_chain(scenario: Scenario) -> ChainSystem:
     warnings += w
     return ChainSystem(scenario, tuple(modes), tuple(ints), model, rigid, torque, x0, dt,
                        steps_for(spec.simulation.duration, dt), spec.simulation.log_every,
-                       theta_f, T_max, joint_names(spec), tuple(warnings))
+                       theta_f, T_max, joint_names(spec), tuple(warnings), nl)
+
+
+def nonlinear_chain(spec: ScenarioSpec, modes: list, ints: list[LinkIntegrals]):
+    """The ``flexsim.model.chain_nl.NLChain`` of a scenario: its modes, the links' stiffness
+    and damping matrices (Eq. 41 and the modal damping of ``link_integrals``) and the
+    ``model`` options."""
+    from flexsim.model.chain_nl import nl_chain
+
+    pay = spec.payload
+    return nl_chain(modes, [I.k for I in ints], [I.c for I in ints], spec.base_rotation,
+                    gravity_of(spec), pay.mass if pay else 0.0, pay.inertia if pay else 0.0,
+                    exact=spec.model.kinematics == "exact",
+                    constrained=spec.model.orientation_constraints,
+                    panels=spec.model.quadrature_panels)
 
 
 def joint_names(spec: ScenarioSpec) -> tuple[str, ...]:

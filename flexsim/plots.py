@@ -26,6 +26,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import yaml  # noqa: E402
 
 from flexsim.log import Log, atomic_target  # noqa: E402
+from flexsim.metrics import KEY_UNITS, axis_label, key_unit  # noqa: E402, F401
 
 FIGSIZE = (7.2, 4.5)
 
@@ -368,35 +369,8 @@ def campbell_figures(c, hz: bool = False) -> dict:
 
 # --- sweeps (flexsim.sweep.plot_sweep) -----------------------------------------------------
 
-#: units of scenario keys by their last name (``links.0.EI`` -> ``EI``); "1": dimensionless,
-#: "count": a number of things
-KEY_UNITS: dict[str, str] = {
-    "length": "m", "mass_per_length": "kg/m", "EI": "N m²", "EI_out": "N m²", "GJ": "N m²",
-    "damping": "1", "mass": "kg", "inertia": "kg m²", "duration": "s", "dt": "s",
-    "maneuver_time": "s", "t_s": "s", "sample_time": "s", "theta": "rad", "theta_final": "rad",
-    "start": "rad", "psi": "rad", "resolution": "rad", "theta_dot": "rad/s", "psi_dot": "rad/s",
-    "omega_s": "rad/s", "peak_rate": "rad/s", "amplitude": "N m", "gravity": "m/s²", "at": "m",
-    "position": "1/rad²", "velocity": "s²/rad²", "effort": "s⁴/rad²", "C1": "1/s",
-    "C2": "1/s²", "modes": "count", "modes_out": "count", "segments": "count",
-    "delay_steps": "count", "log_every": "count", "noise_seed": "count",
-}
-
-
-def key_unit(key: str) -> str | None:
-    """Unit of a varied scenario key from its name (``input.maneuver_time`` -> ``s``)."""
-    parts = [p for p in str(key).split(".") if p and not p.isdigit()]
-    return KEY_UNITS.get(parts[-1]) if parts else None
-
-
-def axis_label(name: str, unit: str | None) -> str:
-    """``name [unit]``; ``[-]`` for dimensionless, ``(count)`` for counts, bare without a unit."""
-    if unit is None or unit == "":
-        return name
-    if unit == "count":
-        return f"{name} (count)"
-    if unit in ("1", "bool"):
-        return f"{name} [-]" if unit == "1" else f"{name} (0/1)"
-    return f"{name} [{unit}]"
+# KEY_UNITS, key_unit and axis_label live in flexsim.metrics (no matplotlib: the sweep's
+# tables use them with --no-plots); re-exported here
 
 
 def cell_edges(values, log: bool = False) -> np.ndarray:

@@ -81,14 +81,15 @@ class LinkSpec(_Strict):
                                    description="m [kg/m]")
     EI: float = Field(ge=MIN_EI, le=MAX_EI, description="in-plane bending stiffness [N m^2]")
     modes: int = Field(default=3, ge=0, le=MAX_MODES, description="in-plane elastic modes")
-    shape: Literal["pinned-free", "clamped-free", "free-free"] | None = Field(
-        default=None, description="admissible functions; default pinned-free (link 1), "
-                                  "free-free (links 2, 3, ...)")
+    shape: Literal["pinned-free", "clamped-free", "free-free", "clamped-loaded"] | None = Field(
+        default=None, description="admissible functions; default clamped-loaded (joint-tangent "
+                                  "frames) with model.orientation_constraints, else the "
+                                  "paper's pinned-free (link 1), free-free (links 2, 3, ...)")
     modes_out: int = Field(default=0, ge=0, le=MAX_MODES,
                            description="out-of-plane elastic modes (z)")
     EI_out: float | None = Field(default=None, ge=MIN_EI, le=MAX_EI,
                                  description="out-of-plane bending stiffness [N m^2]")
-    shape_out: Literal["pinned-free", "clamped-free", "free-free"] | None = Field(
+    shape_out: Literal["pinned-free", "clamped-free", "free-free", "clamped-loaded"] | None = Field(
         default=None, description="out-of-plane admissible functions; default: shape")
     damping: float = Field(default=0.0, ge=0, lt=1, description="modal damping ratio ζ")
     GJ: float | None = Field(default=None, gt=0,
@@ -117,6 +118,21 @@ class ModelSpec(_Strict):
     segments: int | None = Field(default=None, ge=1, le=400,
                                  description="rigid segments per link of the exact engine "
                                              "[default: chosen for accuracy]")
+    kinematics: Literal["exact", "second-order"] = Field(
+        default="exact", description="modal engine's displacement field: exact (the modes "
+                                     "rotate the cross-sections, the centre line integrated "
+                                     "exactly) or second-order (the paper's Eq. 35)")
+    kinetic_energy: Literal["full", "quadratic"] = Field(
+        default="full", description="modal engine: the full kinetic energy, or the paper's "
+                                    "truncation to quadratic order (Eq. 38)")
+    orientation_constraints: bool = Field(
+        default=True, description="modal engine: the joints pass every rotation of the "
+                                  "previous link's end but the one about their axis (Eq. 13); "
+                                  "false: the paper's simplification (below Eq. 49)")
+    quadrature_panels: int | None = Field(
+        default=None, ge=1, le=200, description="modal engine with exact kinematics or the "
+                                                "full energy: Gauss panels (6 points) per link "
+                                                "[default: modes + 1, at least 4]")
 
 
 class SimulationSpec(_Strict):

@@ -15,6 +15,17 @@ Shapes (rigid-body modes are never included; the body frame carries them):
 ``clamped-free`` cos λ cosh λ = -1 (λ = 1.8751, 4.6941, 7.8548, ...), x ∈ [0, L], frame at the root.
 ``free-free``    cos λ cosh λ = 1 (λ = 4.7300, 7.8532, 10.9956, ...), x ∈ [-L/2, L/2], frame at
                  the mass centre (Eq. 47: the link treated as rotating about its midpoint).
+``clamped-loaded`` clamped at the joint end (frame along the root tangent: a joint-tangent
+                 frame) and loaded at the free end by a rigid body of mass m_t, first moment
+                 S_t and rotary inertia J_t about that end (the outboard arm and payload held
+                 straight): EI φ'' = ω² (S_t φ + J_t φ'), EI φ''' = −ω² (m_t φ + S_t φ') at
+                 s = L ("clamped-mass" assumed modes, as in De Luca & Siciliano 1991).
+                 Without a load they are the clamped-free functions.  They carry a bending
+                 moment and a shear force at both ends, so the joint torque at the root and
+                 the outboard link's moment at the tip converge fast (4 modes per link put the
+                 Fig. 2 arm's locked- and free-joint frequencies within 0.1 % of an FE model).
+                 Unit modal mass on the beam alone, ∫ m φ_a² dx = 1; orthogonal on the loaded
+                 operator, not on the beam's mass alone (m_ab and k_ab are full matrices).
 
 Numerical form
 --------------
@@ -35,6 +46,7 @@ sinh βL) sinh βx``, which reproduces the signs of the paper's Table 1); clampe
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -42,8 +54,8 @@ import numpy as np
 
 from flexsim.errors import ScenarioError
 
-Shape = Literal["pinned-free", "clamped-free", "free-free"]
-SHAPES: tuple[str, ...] = ("pinned-free", "clamped-free", "free-free")
+Shape = Literal["pinned-free", "clamped-free", "free-free", "clamped-loaded"]
+SHAPES: tuple[str, ...] = ("pinned-free", "clamped-free", "free-free", "clamped-loaded")
 
 
 def _characteristic(shape: str, lam: float) -> float:
@@ -78,16 +90,61 @@ def roots(shape: str, n: int) -> np.ndarray:
     -------
     lam : (n,) roots, e.g. pinned-free 3.9266, 7.0686, 10.2102 (Blevins, Table 8-1).
     """
-    from scipy.optimize import brentq  # here: scipy.optimize costs 0.3 s of start-up
-
     if shape not in SHAPES:
         raise ValueError(f"unknown shape {shape!r}; expected one of {', '.join(SHAPES)}")
+    if shape == "clamped-loaded":   # without a load
+        shape = "clamped-free"
     out = np.empty(n)
     for a in range(1, n + 1):
         lo, hi = _bracket(shape, a)
-        out[a - 1] = brentq(lambda z: _characteristic(shape, z), lo, hi, xtol=1e-15, rtol=1e-15,
-                            maxiter=200)
+        out[a - 1] = _brentq(lambda z: _characteristic(shape, z), lo, hi, xtol=1e-15,
+                             rtol=1e-15, maxiter=200)
     return out
+
+
+def _brentq(f, xa: float, xb: float, xtol: float, rtol: float, maxiter: int) -> float:
+    """Brent's method, step for step the C code of ``scipy.optimize.brentq`` (Charles Harris's
+    ``brentq.c``), so the roots are the same to the bit (tested against scipy).  Here rather
+    than scipy's: importing ``scipy.optimize`` costs ~0.15 s of every command's start, for a
+    dozen evaluations of a scalar function."""
+    xpre, xcur = float(xa), float(xb)
+    xblk = fblk = spre = scur = 0.0
+    fpre, fcur = float(f(xpre)), float(f(xcur))
+    if fpre == 0:
+        return xpre
+    if fcur == 0:
+        return xcur
+    if math.copysign(1.0, fpre) == math.copysign(1.0, fcur):
+        raise ValueError("f(a) and f(b) must have different signs")
+    for _ in range(maxiter):
+        if fpre != 0 and fcur != 0 and math.copysign(1.0, fpre) != math.copysign(1.0, fcur):
+            xblk, fblk = xpre, fpre
+            spre = scur = xcur - xpre
+        if abs(fblk) < abs(fcur):
+            xpre, xcur, xblk = xcur, xblk, xcur
+            fpre, fcur, fblk = fcur, fblk, fcur
+        delta = (xtol + rtol * abs(xcur)) / 2
+        sbis = (xblk - xcur) / 2
+        if fcur == 0 or abs(sbis) < delta:
+            return xcur
+        if abs(spre) > delta and abs(fcur) < abs(fpre):
+            if xpre == xblk:  # interpolate
+                stry = -fcur * (xcur - xpre) / (fcur - fpre)
+            else:  # extrapolate
+                dpre = (fpre - fcur) / (xpre - xcur)
+                dblk = (fblk - fcur) / (xblk - xcur)
+                stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
+            lim = 3 * abs(sbis) - delta
+            if 2 * abs(stry) < (abs(spre) if abs(spre) < lim else lim):  # good short step
+                spre, scur = scur, stry
+            else:  # bisect
+                spre = scur = sbis
+        else:  # bisect
+            spre = scur = sbis
+        xpre, fpre = xcur, fcur
+        xcur += scur if abs(scur) > delta else (delta if sbis > 0 else -delta)
+        fcur = float(f(xcur))
+    raise RuntimeError(f"brentq: no convergence in {maxiter} iterations")
 
 
 def _basis(beta: np.ndarray, L: float, s: np.ndarray, deriv: int) -> np.ndarray:
@@ -109,6 +166,7 @@ _BOUNDARY = {
     # (derivative orders imposed zero at s = 0, at s = L)
     "pinned-free": ((0, 2), (2, 3)),
     "clamped-free": ((0, 1), (2, 3)),
+    "clamped-loaded": ((0, 1), (2, 3)),   # without a load
     "free-free": ((2, 3), (2, 3)),
 }
 
@@ -160,9 +218,50 @@ class BeamModes:
         return np.einsum("apk,ak->ap", B, self.coef)
 
 
+def _loaded_rows(lam: float, L: float, m: float, tip: tuple[float, float, float],
+                 ) -> np.ndarray:
+    """The 4 boundary rows of a clamped-loaded beam at root λ, each of unit length."""
+    b = lam / L
+    ba = np.array([b])
+    mt, St, Jt = tip
+    at = [_basis(ba, L, np.array([L]), d)[0, 0] / b**d for d in range(4)]
+    rows = [_basis(ba, L, np.array([0.0]), d)[0, 0] / b**d for d in (0, 1)]
+    # phi2 - (b^4/m)(St phi + Jt phi1) = 0 and phi3 + (b^4/m)(mt phi + St phi1) = 0, / b^2, b^3
+    rows.append(at[2] - (b**2 / m) * St * at[0] - (b**3 / m) * Jt * at[1])
+    rows.append(at[3] + (b / m) * mt * at[0] + (b**2 / m) * St * at[1])
+    A = np.array(rows)
+    return A / np.linalg.norm(A, axis=1, keepdims=True)
+
+
+def loaded_roots(n: int, L: float, m: float, tip: tuple[float, float, float]) -> np.ndarray:
+    """The first ``n`` roots λ = βL of a clamped-loaded beam (det of ``_loaded_rows`` = 0),
+    bracketed on a grid of π/64 and polished by Brent's method."""
+    def f(z: float) -> float:
+        return float(np.linalg.det(_loaded_rows(z, L, m, tip)))
+
+    out: list[float] = []
+    step = np.pi / 64
+    z0, f0 = 1e-3, f(1e-3)
+    while len(out) < n:
+        z1 = z0 + step
+        f1 = f(z1)
+        if f0 * f1 < 0.0:
+            out.append(_brentq(f, z0, z1, xtol=1e-15, rtol=1e-15, maxiter=200))
+        z0, f0 = z1, f1
+        if z0 > (n + 4) * np.pi + 50:  # pragma: no cover - not for a physical load
+            raise ValueError("clamped-loaded roots not found")
+    return np.array(out[:n])
+
+
 def beam_modes(shape: str, n: int, length: float, mass_per_length: float, EI: float,
-               ) -> BeamModes:
-    """Build ``n`` mass-orthonormal elastic modes of a uniform beam (see module docstring)."""
+               tip: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> BeamModes:
+    """Build ``n`` elastic modes of unit modal mass of a uniform beam (module docstring).
+
+    ``tip``: the clamped-loaded end load (m_t [kg], S_t [kg m], J_t [kg m²]); the other
+    shapes take none."""
+    if shape == "clamped-loaded" and any(float(v) != 0.0 for v in tip):
+        return _loaded_modes(n, float(length), float(mass_per_length), float(EI),
+                             tuple(float(v) for v in tip))
     lam = roots(shape, n)
     L = float(length)
     beta = lam / L
@@ -174,6 +273,24 @@ def beam_modes(shape: str, n: int, length: float, mass_per_length: float, EI: fl
         _, _, vt = np.linalg.svd(np.array(rows))
         coef[a] = vt[-1]
     x0 = -0.5 * L if shape == "free-free" else 0.0
+    return _normalised(shape, L, float(mass_per_length), float(EI), lam, coef, x0)
+
+
+def _loaded_modes(n: int, L: float, m: float, EI: float, tip: tuple[float, float, float],
+                  ) -> BeamModes:
+    lam = loaded_roots(n, L, m, tip)
+    coef = np.empty((n, 4))
+    for a in range(n):
+        _, _, vt = np.linalg.svd(_loaded_rows(lam[a], L, m, tip))
+        coef[a] = vt[-1]
+    return _normalised("clamped-loaded", L, m, EI, lam, coef, 0.0)
+
+
+def _normalised(shape: str, L: float, mass_per_length: float, EI: float, lam: np.ndarray,
+                coef: np.ndarray, x0: float) -> BeamModes:
+    """Unit modal mass on the beam, and the sign convention of the module docstring."""
+    beta = lam / L
+    n = lam.size
     modes = BeamModes(shape, L, float(mass_per_length), float(EI), lam, coef, x0)
     # unit modal mass with a Gauss-Legendre rule fine enough for the highest mode
     xq, wq = gauss_legendre(modes, n)
@@ -183,7 +300,7 @@ def beam_modes(shape: str, n: int, length: float, mass_per_length: float, EI: fl
     if shape == "pinned-free":
         ref = _basis(beta, L, np.array([0.0]), 1)[:, 0] @ np.eye(4)
         ref = np.einsum("ak,ak->a", ref, coef)
-    elif shape == "clamped-free":
+    elif shape in ("clamped-free", "clamped-loaded"):
         ref = np.einsum("ak,ak->a", _basis(beta, L, np.array([L]), 0)[:, 0], coef)
     else:
         ref = np.einsum("ak,ak->a", _basis(beta, L, np.array([L]), 0)[:, 0], coef)

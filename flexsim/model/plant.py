@@ -124,3 +124,92 @@ class ChainPlant:
 
     def units(self) -> dict[str, str]:
         return COMMON_UNITS
+
+
+@dataclass(frozen=True)
+class NLChainPlant:
+    """The modal chain with exact kinematics / full kinetic energy / orientation constraints
+    (``flexsim.model.chain_nl``) as a ``Plant``: y = [ψ?, θ, q], x = [y, ẏ, W] as
+    ``ChainPlant``, with the same log datasets and definitions."""
+
+    nl: object                 # flexsim.model.chain_nl.NLChain
+    engine: str = "modal-chain"
+
+    @property
+    def coordinates(self) -> tuple[str, ...]:
+        m = self.nl
+        return (("psi",) if m.base_rotation else ()) + tuple(
+            f"theta{j + 1}" for j in range(m.n_links))
+
+    @property
+    def n_state(self) -> int:
+        return 2 * self.nl.n + 1
+
+    def dynamics(self, torque: Torque) -> RHS:
+        from flexsim.model.chain_nl import accelerations
+
+        m = self.nl
+        n = m.n
+
+        def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
+            T = np.atleast_2d(torque(t, t_mid))
+            ydd, pw = accelerations(m, x[:n].T, x[n:2 * n].T, T)
+            out = np.empty_like(x)
+            out[:n] = x[n:2 * n]
+            out[n:2 * n] = ydd.T
+            out[2 * n] = pw
+            return out
+
+        return f
+
+    def mass_matrix(self, y: np.ndarray) -> np.ndarray:
+        """M(y) (B, n, n) for y (B, n)."""
+        from flexsim.model.chain_nl import evaluate
+
+        return evaluate(self.nl, y, np.zeros_like(y))["M"]
+
+    def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
+        """Datasets of recorded states X (R, 2n+1), defined as ``ChainPlant.outputs``: the
+        tip deflections are the tip's transverse positions in each link's frame."""
+        from flexsim.model.chain_nl import encoder_matrix, evaluate, modal_index
+
+        m = self.nl
+        n = m.n
+        y, yd = X[:, :n], X[:, n:2 * n]
+        rig = np.arange(m.n_joints)
+        qi = modal_index(m)
+        E = encoder_matrix(m)
+        ev = evaluate(m, y, yd)
+        M = ev["M"]
+        y0, yd0 = y.copy(), yd.copy()
+        y0[:, qi] = 0.0
+        yd0[:, qi] = 0.0
+        M0 = evaluate(m, y0, yd0)["M"]
+        kin = 0.5 * np.einsum("ba,bac,bc->b", yd, M, yd)
+        kin_rigid = 0.5 * np.einsum("ba,bac,bc->b", yd0, M0, yd0)
+        vd = yd[:, qi]
+        kin_el = 0.5 * np.einsum("ba,bac,bc->b", vd, M[:, qi[:, None], qi[None, :]], vd)
+        pot = np.zeros(y.shape[0])
+        for j in range(m.n_links):
+            o, N = int(m.qoff[j]), int(m.Ny[j] + m.Nz[j])
+            q = y[:, o:o + N]
+            pot += 0.5 * np.einsum("bc,cd,bd->b", q, m.K[j, :N, :N], q)
+        tip_pos = ev["end"].copy()
+        return {
+            "theta": y[:, rig], "theta_dot": yd[:, rig],
+            "q": y @ E.T, "q_dot": yd @ E.T,
+            "modal": y[:, qi], "modal_dot": yd[:, qi],
+            "tip_deflection": ev["tip_deflection"],
+            "tip_deflection_out": ev["tip_deflection_out"],
+            "tip_position": tip_pos,
+            "energy/work": X[:, 2 * n],
+            "energy/potential": pot + ev["gravity"],
+            "energy/potential_elastic": pot,
+            "energy/potential_gravity": ev["gravity"],
+            "energy/kinetic": kin, "energy/kinetic_rigid": kin_rigid,
+            "energy/kinetic_elastic": kin_el,
+            "energy/kinetic_coupling": kin - kin_rigid - kin_el,
+        }
+
+    def units(self) -> dict[str, str]:
+        return COMMON_UNITS
