@@ -79,7 +79,7 @@ from typing import Any
 
 import numpy as np
 
-from flexsim.build_chain import build_chain, gravity_of, needs_chain
+from flexsim.build_chain import build_chain, gravity_of, link_modes, needs_chain
 from flexsim.closed_loop import closed_loop_summary, single_link_control, single_link_plant
 from flexsim.controllers.laws import (
     PointwiseOptimalGains,
@@ -91,9 +91,9 @@ from flexsim.controllers.laws import (
 from flexsim.controllers.references import build_reference
 from flexsim.errors import ScenarioError
 from flexsim.log import Log
-from flexsim.model.beam import BeamModes, beam_modes
+from flexsim.model.beam import BeamModes
 from flexsim.model.chain import ChainModel, chain_model, dynamics, link_integrals, outputs
-from flexsim.model.plant import ChainPlant
+from flexsim.model.plant import ChainPlant, NLChainPlant
 from flexsim.rk4 import RK4, rk_step
 from flexsim.scenario import Scenario, ScenarioSpec
 from flexsim.sensing import UNITS, ModalExtractor, modal_extractor, output_matrix
@@ -205,6 +205,37 @@ class ModalChainLoopPlant(_RigidArm):
 
     def base_log(self, cl: ChainClosedLoop, traj: Trajectory, rigid: Trajectory) -> Log:
         return chain_log(cl.system, traj, rigid)
+
+
+@dataclass(frozen=True)
+class NLChainLoopPlant(ModalChainLoopPlant):
+    """The nonlinear modal chain (``flexsim.model.chain_nl``: exact kinematics, full energy,
+    orientation constraints) with its point torquers; the sensors read the same modal
+    coordinates (slopes and curvatures of the field exactly, deflections to first order)."""
+
+    nl: Any = None
+
+    def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
+        return NLChainPlant(self.nl).outputs(X)
+
+    def dynamics(self, held: list[np.ndarray]):
+        from flexsim.model.chain_nl import accelerations
+
+        m, n, act = self.nl, self.nl.n, self.act
+        p = m.n_joints
+
+        def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
+            T = np.atleast_2d(held[0])
+            T = np.broadcast_to(T, (x.shape[1], T.shape[1]))
+            F = T[:, p:] @ act.T if act.shape[1] else None
+            ydd, pw = accelerations(m, x[:n].T, x[n:2 * n].T, T[:, :p], F)
+            out = np.empty_like(x)
+            out[:n] = x[n:2 * n]
+            out[n:2 * n] = ydd.T
+            out[2 * n] = pw
+            return out
+
+        return f
 
 
 @dataclass(frozen=True)
@@ -373,9 +404,7 @@ class ChainClosedLoop:
 
 
 def _link_modes(spec: ScenarioSpec, j: int, n: int) -> BeamModes:
-    link = spec.links[j]
-    shape = link.shape or ("pinned-free" if j == 0 else "free-free")
-    return beam_modes(shape, n, link.length, link.mass_per_length, link.EI)
+    return link_modes(spec, j, n, 0)[0]
 
 
 def _control_chain(spec: ScenarioSpec, modes: list[BeamModes]) -> ChainModel:
@@ -503,10 +532,12 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
                           for k, a in zip(ls.kinds, ls.at))
             plant, dt = ExactLoopPlant(system.rigid_model, rigid_act, exact=ex, where=where), ex.dt
         else:
-            plant = ModalChainLoopPlant(
-                system.rigid_model, rigid_act, model=system.model,
-                act=_act_columns(system.model, plant_modes, spec.actuators), C=tuple(C),
-                q_plant=tuple(L.q_index[:L.N_y] for L in system.model.links))
+            kw = dict(model=system.model,
+                      act=_act_columns(system.model, plant_modes, spec.actuators), C=tuple(C),
+                      q_plant=tuple(L.q_index[:L.N_y] for L in system.model.links))
+            plant = (ModalChainLoopPlant(system.rigid_model, rigid_act, **kw)
+                     if system.nl is None else
+                     NLChainLoopPlant(system.rigid_model, rigid_act, nl=system.nl, **kw))
     return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
                            modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,
                            enc_rate, enc_res, c.feedback, refs, h, int(round(h / dt)),

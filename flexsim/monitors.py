@@ -126,16 +126,18 @@ def predicted_deviation(tip_ratio: float) -> float:
 
 
 def _common_warnings(tip_ratio: float, t_tip: float, margin: float, omega_text: str,
-                     ) -> list[str]:
-    """The tip and RK4-margin warnings shared by the single-link and chain checks."""
+                     paper: bool = True) -> list[str]:
+    """The tip and RK4-margin warnings shared by the single-link and chain checks; the two
+    small-motion warnings concern the paper's model only (``paper``): the nonlinear chain
+    (exact kinematics, full energy) holds at large deflections."""
     out = []
-    dev = predicted_deviation(tip_ratio)
+    dev = predicted_deviation(tip_ratio) if paper else 0.0
     if dev > GEOMETRIC_DEVIATION_LIMIT:
         out.append(f"small motion: |tip deflection|/L reaches {tip_ratio:.3g} at t = "
                    f"{t_tip:.4g} s; beyond small motions the paper's model is expected to "
                    f"deviate from the exact engine by ~{100 * min(dev, 9.99):.0f} % in tip "
                    "deflection (run flexsim verify, or model.engine: exact)")
-    if tip_ratio > SMALL_MOTION_LIMIT:
+    if paper and tip_ratio > SMALL_MOTION_LIMIT:
         out.append(f"small motions: |tip deflection|/L reaches {tip_ratio:.3g} > "
                    f"{SMALL_MOTION_LIMIT:g} at t = {t_tip:.4g} s")
     if margin > RK4_MARGIN_LIMIT:
@@ -201,6 +203,8 @@ def check_chain(log: Log, system) -> MonitorReport:
     from flexsim.model.chain import mass_matrix
 
     model = system.model
+    nl = getattr(system, "nl", None)
+    mass = mass_matrix if nl is None else (lambda _m, yy: system.plant.mass_matrix(yy))
     t = np.asarray(log["time"])
     n = model.n
     rig = np.array(([model.psi_index] if model.base_rotation else []) + list(model.theta_index))
@@ -212,22 +216,30 @@ def check_chain(log: Log, system) -> MonitorReport:
     yf = np.where(finite[:, None], y, 0.0)
     y0 = yf.copy()
     y0[:, qi] = 0.0
-    lam = np.linalg.eigvalsh(mass_matrix(model, yf))[:, 0]
-    lam0 = np.linalg.eigvalsh(mass_matrix(model, y0))[:, 0]
+    lam = np.linalg.eigvalsh(mass(model, yf))[:, 0]
+    lam0 = np.linalg.eigvalsh(mass(model, y0))[:, 0]
     r = np.where(finite, lam / lam0, np.inf)
     L = np.array([float(Lk.L[0]) for Lk in model.links])
     tip = np.where(finite, np.max(np.abs(np.asarray(log["tip_deflection"])) / L, axis=1),
                    -np.inf)
     i_r, i_t = int(np.argmin(r)), int(np.argmax(tip))
     peak = float(np.max(np.abs(np.where(finite[:, None], np.asarray(log["theta_dot"]), 0.0))))
-    wmax = float(chain_frequencies(model, system.x0[:, :n])[-1]) if model.n_modes else 0.0
+    if not model.n_modes:
+        wmax = 0.0
+    elif nl is None:
+        wmax = float(chain_frequencies(model, system.x0[:, :n])[-1])
+    else:
+        from flexsim.model.chain_nl import frequencies
+
+        wmax = float(frequencies(nl, system.x0[0, :n])[-1])
     margin = system.dt * wmax
     diverged, at, which = _divergence(t, finite, tip, log.attrs.get("complete", True))
     warnings: list[str] = []
     if r[i_r] < INERTIA_RATIO_LIMIT:
         warnings.append(f"small motions: λ_min(M)/λ_min(M at q = 0) falls to {r[i_r]:.3g} "
                         f"< {INERTIA_RATIO_LIMIT:g} at t = {t[i_r]:.4g} s")
-    warnings += _common_warnings(tip[i_t], t[i_t], margin, f"{wmax:.4g} rad/s at rest")
+    warnings += _common_warnings(tip[i_t], t[i_t], margin, f"{wmax:.4g} rad/s at rest",
+                                 paper=nl is None)
     if diverged:
         warnings.append(f"diverged: {which} at t = {at:.4g} s")
     return MonitorReport(float(r[i_r]), float(t[i_r]), float(tip[i_t]), float(t[i_t]), peak,

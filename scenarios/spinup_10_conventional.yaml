@@ -13,6 +13,9 @@ links:
     modes: 4
     shape: clamped-free
 model:
+  kinematics: second-order        # the paper's model, explicit (the defaults are exact):
+  kinetic_energy: quadratic       #   second-order field (Eq. 35), energy to quadratic
+  orientation_constraints: false  #   order (Eq. 38), no orientation constraints (Eq. 13)
   stiffening: false
   softening: true      # S = m: the conventional model of Kane, Ryan & Banerjee
 simulation:

@@ -12,6 +12,9 @@ links:
     modes: 4
     shape: clamped-free
 model:
+  kinematics: second-order        # the paper's model, explicit (the defaults are exact):
+  kinetic_energy: quadratic       #   second-order field (Eq. 35), energy to quadratic
+  orientation_constraints: false  #   order (Eq. 38), no orientation constraints (Eq. 13)
   stiffening: true
 simulation:
   duration: 20.0  # [s]

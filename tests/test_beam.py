@@ -11,6 +11,7 @@ PUBLISHED = {
     "pinned-free": [3.92660231, 7.06858275, 10.21017612, 13.35176878, 16.49336143],
     "free-free": [4.73004074, 7.85320462, 10.9956078, 14.1371655, 17.2787597],
 }
+PUBLISHED["clamped-loaded"] = PUBLISHED["clamped-free"]   # without a load
 
 
 @pytest.mark.parametrize("shape", SHAPES)
@@ -23,7 +24,8 @@ def test_roots_match_published_values(shape):
 def test_high_roots_follow_asymptote(shape):
     # λ_a → (a + 1/4)π pinned-free, (a - 1/2)π clamped-free, (a + 1/2)π free-free
     a = np.arange(1, 31)
-    offset = {"pinned-free": 0.25, "clamped-free": -0.5, "free-free": 0.5}[shape]
+    offset = {"pinned-free": 0.25, "clamped-free": -0.5, "free-free": 0.5,
+              "clamped-loaded": -0.5}[shape]
     np.testing.assert_allclose(roots(shape, 30)[10:], ((a + offset) * np.pi)[10:], atol=1e-12)
 
 
@@ -49,7 +51,7 @@ def test_modes_satisfy_beam_equation_and_boundary_conditions(shape):
     scale = np.abs(rhs).max(axis=1, keepdims=True)
     assert np.abs(lhs - rhs).max() / scale.max() < 1e-10
     zero = {"pinned-free": ((0, 2), (2, 3)), "clamped-free": ((0, 1), (2, 3)),
-            "free-free": ((2, 3), (2, 3))}[shape]
+            "free-free": ((2, 3), (2, 3)), "clamped-loaded": ((0, 1), (2, 3))}[shape]
     for end, derivs in zip((lo, hi), zero):
         for d in derivs:
             val = modes.phi([end], d)[:, 0] / modes.beta**d
@@ -67,3 +69,25 @@ def test_pinned_free_mode_is_classic_form():
     classic /= np.sqrt(m * np.trapezoid(classic**2, x) if hasattr(np, "trapezoid")
                        else m * np.trapz(classic**2, x))
     np.testing.assert_allclose(modes.phi(x)[2], classic, atol=1e-7)
+
+
+@pytest.mark.parametrize("tip", [(0.7, 0.0, 0.0), (0.0, 0.0, 0.05), (1.46, 0.78, 0.46)])
+def test_clamped_loaded_modes_satisfy_beam_equation_and_loaded_end(tip):
+    """EI φ'''' = m ω² φ inside, φ = φ' = 0 at the root, and at the loaded end the rigid
+    body's inertia forces: EI φ'' = ω² (S φ + J φ'), EI φ''' = −ω² (m_t φ + S φ')."""
+    m, EI, L = 1.5, 400.0, 1.0
+    mt, St, Jt = tip
+    modes = beam_modes("clamped-loaded", 12, L, m, EI, tip=tip)
+    x = np.linspace(0.0, L, 41)
+    rhs = m * modes.omega[:, None] ** 2 * modes.phi(x)
+    assert np.abs(EI * modes.phi(x, 4) - rhs).max() < 1e-10 * np.abs(rhs).max()
+    for d in (0, 1):
+        assert np.abs(modes.phi([0.0], d)[:, 0] / modes.beta**d).max() < 1e-9
+    p0, p1, p2, p3 = (modes.phi([L], d)[:, 0] for d in range(4))
+    w2 = modes.omega**2
+    scale = EI * np.abs(modes.phi(x, 3)).max(axis=1)
+    assert np.all(np.abs(EI * p2 - w2 * (St * p0 + Jt * p1)) < 1e-9 * scale)
+    assert np.all(np.abs(EI * p3 + w2 * (mt * p0 + St * p1)) < 1e-9 * scale)
+    # the roots increase and lie below the unloaded ones (a load lowers every frequency)
+    free = roots("clamped-free", 12)
+    assert np.all(np.diff(modes.lam) > 0) and np.all(modes.lam < free + 1e-12)

@@ -31,6 +31,9 @@ FIG2 = "scenarios/fig2_arm.yaml"
 PAPER = ["model.kinematics=second-order", "model.kinetic_energy=quadratic",
          "model.orientation_constraints=false"]
 COMBOS = [(k, c) for k in ("exact", "second-order") for c in ("true", "false")]
+# the shipped Fig. 2 scenario sets the paper's model; these are flexsim's defaults
+DEFAULTS = ["model.kinematics=exact", "model.kinetic_energy=full",
+            "model.orientation_constraints=true"]
 
 
 def _Rz(a):
@@ -42,7 +45,7 @@ def _Ry(a):
 
 
 def _build(overrides=()):
-    spec = load_scenario(FIG2, list(overrides)).spec
+    spec = load_scenario(FIG2, DEFAULTS + list(overrides)).spec
     modes, ints = link_data(spec)
     return spec, modes, ints, nonlinear_chain(spec, modes, ints)
 
@@ -191,9 +194,8 @@ def test_small_deflection_limit_is_the_second_order_model():
     spec = load_scenario(planar, PAPER).spec
     pm, pints = link_data(spec)
     paper = chain_model([pints], False, 0.0)
-    so_free = nonlinear_chain(load_scenario(planar, ["model.kinematics=second-order",
-                                                     "model.orientation_constraints=false"]
-                                            ).spec, pm, pints)
+    so_free = nonlinear_chain(load_scenario(planar, ["model.kinetic_energy=full"]).spec,
+                              pm, pints)
     y0, yd0 = _random_state(so_free, pm, 1.0, 4)
     qi = nl.modal_index(so_free)
     dK = []
@@ -306,8 +308,8 @@ def test_fig2_arm_frequencies_against_finite_elements():
     loaded, orientation constraints), 6 modes per direction and link: locked joints (a
     stepped cantilever) and free joints (base hinge about y out of plane, hinges about z in
     plane, the elbow rigid out of plane), within 1 % of the FE model (in fact ~0.05 %)."""
-    spec = load_scenario(FIG2, [f"links.{j}.{k}=6" for j in (0, 1)
-                                for k in ("modes", "modes_out")]
+    spec = load_scenario(FIG2, DEFAULTS + [f"links.{j}.{k}=6" for j in (0, 1)
+                                           for k in ("modes", "modes_out")]
                          + ["gravity=0", "links.0.shape=clamped-loaded",
                             "links.1.shape=clamped-loaded"]).spec
     modes, ints = link_data(spec)
@@ -323,8 +325,7 @@ def test_fig2_arm_frequencies_against_finite_elements():
     # the published FE numbers of issue 15 (locked in-plane 13.93, 85.50, 247.7 rad/s)
     assert np.allclose(ref[0], [13.93, 85.50, 247.7], rtol=5e-4)
     # the paper's model misses the out-of-plane ones by 40-218 % (no orientation constraints)
-    paper = nonlinear_chain(load_scenario(FIG2, ["model.kinematics=second-order",
-                                                 "model.orientation_constraints=false",
+    paper = nonlinear_chain(load_scenario(FIG2, ["model.kinetic_energy=full",
                                                  "gravity=0"]).spec,
                             *link_data(load_scenario(FIG2, PAPER + ["gravity=0"]).spec))
     free_out = _nl_frequencies(paper)[3]
@@ -352,7 +353,8 @@ def test_large_deflection_statics_against_the_elastica():
     for kin in ("exact", "second-order"):
         for N in (4, 8):
             sc = load_scenario("scenarios/seed_open_loop.yaml", [
-                f"model.kinematics={kin}", f"links.0.modes={N}", "links.0.shape=clamped-free",
+                f"model.kinematics={kin}", "model.kinetic_energy=full",
+                f"links.0.modes={N}", "links.0.shape=clamped-free",
                 f"links.0.length={L}", f"links.0.mass_per_length={mass}", f"links.0.EI={EI}",
                 "plane=vertical", f"gravity={g}", "initial.theta=[0.0]"])
             modes, ints = link_data(sc.spec)

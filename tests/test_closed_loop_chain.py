@@ -98,6 +98,8 @@ def test_frame_angles_and_modes_estimated_exactly_on_a_two_link_chain(tmp_path):
     # as many sensors as modes on each link (link 2 free-free, frame at its mass centre):
     # Eqs. 62-63 and Eq. 27 inverted give the plant's own coordinates
     d = {"links": [dict(SHORT, modes=1), dict(SHORT, modes=1)],
+         "model": {"kinematics": "second-order", "kinetic_energy": "quadratic",
+                   "orientation_constraints": False},
          "simulation": {"duration": 0.01, "dt": 0.001},
          "initial": {"theta": [0.1, 0.3], "modal": [0.02, -0.03], "modal_dot": [0.1, 0.2]},
          "controller": {"law": "pointwise-optimal", "sample_time": 0.001,

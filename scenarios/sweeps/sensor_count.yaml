@@ -16,6 +16,10 @@ links:
     EI: 756.65
     modes: 3
     shape: pinned-free
+model:
+  kinematics: second-order        # the paper's model, explicit (the defaults are exact):
+  kinetic_energy: quadratic       #   second-order field (Eq. 35), energy to quadratic
+  orientation_constraints: false  #   order (Eq. 38), no orientation constraints (Eq. 13)
 simulation:
   duration: 1.0
   dt: 0.001
