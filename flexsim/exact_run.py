@@ -36,18 +36,22 @@ EXACT_RK4_MARGIN = 2.5
 class ExactPlant:
     """The exact engine as a ``flexsim.model.plant.Plant``: x = [α, α̇, W] (2nv + 1 rows).
 
-    ``clamped_root``: link 1 uses clamped-free functions in the modal engine, whose frame is the
-    root tangent (θ_1 = the joint angle, the tip deflection measured from it); otherwise the
-    exact engine's frames are those of pinned-free / free-free functions
-    (``flexsim.model.exact``).  ``out_mean`` (per link): the modal out-of-plane functions are
-    pinned-free or free-free, so the out-of-plane tip deflection is measured from the link's
-    out-of-plane mean line (``tip_deflection_out_mean``), else from the root tangent.
+    ``clamped`` (per link): the link uses clamped-free or clamped-loaded functions in the modal
+    engine, whose frame is the root tangent (a joint-tangent frame: θ_j the material root
+    angle, the tip deflection measured from it); otherwise the exact engine's frames are those
+    of pinned-free / free-free functions (``flexsim.model.exact``).  ``out_mean`` (per link):
+    the modal out-of-plane functions are pinned-free or free-free, so the out-of-plane tip
+    deflection is measured from the link's out-of-plane mean line (``tip_deflection_out_mean``), else from the root tangent.
     """
 
     model: exact.ExactModel
     engine: str = "exact"
-    clamped_root: bool = False
+    clamped: tuple[bool, ...] = ()
     out_mean: tuple[bool, ...] = ()
+
+    @property
+    def clamped_root(self) -> bool:
+        return bool(self.clamped and self.clamped[0])
 
     @property
     def coordinates(self) -> tuple[str, ...]:
@@ -77,20 +81,11 @@ class ExactPlant:
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
         model = self.model
         nv = model.nv
-        data = exact.outputs(model, X[:, :2 * nv])
+        data = exact.outputs(model, X[:, :2 * nv], clamped=self.clamped)
         data["energy/work"] = X[:, 2 * nv]
         for j, mean in enumerate(self.out_mean):
             if mean:
                 data["tip_deflection_out"][:, j] = data["tip_deflection_out_mean"][:, j]
-        if self.clamped_root:
-            c = 1 if model.base_rotation else 0
-            j1 = model.links[0].joint
-            _, _, org, tips, _ = exact.frame_angles(model, X[:, :nv], None)
-            q1, q1d = X[:, j1], X[:, nv + j1]
-            rel = tips[:, 0] - org[:, 0]
-            data["theta"][:, c], data["theta_dot"][:, c] = q1, q1d
-            data["tip_deflection"][:, 0] = -np.sin(q1) * rel[:, 0] + np.cos(q1) * rel[:, 1]
-            data.update(_rigid_energy(model, data["theta"], data["theta_dot"], data))
         return data
 
     def units(self) -> dict[str, str]:
@@ -182,9 +177,7 @@ def sensor_readings(plant: ExactPlant, Q: np.ndarray, kinds_at: list[tuple[int, 
     [1/m] (the rigid-finite-element curvature)."""
     model = plant.model
     B = Q.shape[0]
-    theta, _, org, _, _ = exact.frame_angles(model, Q, None)
-    if plant.clamped_root:
-        theta[:, 0] = Q[:, model.links[0].joint]
+    theta, _, org, _, _ = exact.frame_angles(model, Q, None, clamped=plant.clamped)
     Qf, _ = exact._zero_psi(model, Q, None)
     R, p, _, _ = exact.kinematics(model, Qf, None)
     out = np.zeros((B, len(kinds_at)))
@@ -267,7 +260,13 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
     """The exact plant of a scenario (its controller, if any, is the caller's), with
     ``segments`` per link (default ``segments_of``); raises ``ScenarioError`` for what the exact
     engine cannot run."""
-    from flexsim.build_chain import gravity_of, joint_inputs, joint_names, link_data
+    from flexsim.build_chain import (
+        gravity_of,
+        joint_inputs,
+        joint_names,
+        link_data,
+        link_shapes,
+    )
     from flexsim.model.chain import chain_model
 
     spec = scenario.spec
@@ -287,15 +286,15 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
                                                   "no initial modal coordinates")
     segs = list(segments) if segments is not None else segments_of(spec)
     model = exact.exact_model(spec, segs)
-    shapes = [(L.shape or ("pinned-free" if j == 0 else "free-free"))
-              for j, L in enumerate(spec.links)]
-    out_mean = tuple((L.shape_out or shapes[j]) != "clamped-free" for j, L in
-                     enumerate(spec.links))
-    plant = ExactPlant(model, clamped_root=shapes[0] == "clamped-free", out_mean=out_mean)
+    shapes = [link_shapes(spec, j) for j in range(len(spec.links))]
+    clamped_shapes = ("clamped-free", "clamped-loaded")
+    out_mean = tuple(so not in clamped_shapes for _, so in shapes)
+    plant = ExactPlant(model, clamped=tuple(si in clamped_shapes for si, _ in shapes),
+                       out_mean=out_mean)
     if prescribed:
         from flexsim.prescribed import build_motion
 
-        plant = ExactPrescribedPlant(model, plant.clamped_root, out_mean,
+        plant = ExactPrescribedPlant(model, clamped=plant.clamped, out_mean=out_mean,
                                      motion=build_motion(scenario))
     _, rigid_ints = link_data(spec, rigid=True)
     rigid = chain_model([rigid_ints], spec.base_rotation, gravity_of(spec))

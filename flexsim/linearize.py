@@ -178,8 +178,8 @@ def linearize_chain(scenario: Scenario, speed: float = 0.0) -> LinearModel:
     (Eq. 27) and their rates, then each link's in-plane tip deflection and its rate
     (distributed sensors of chains are not wired here yet).
     """
-    from flexsim.model.chain import input_matrix, mass_matrix, outputs
-    from flexsim.modes import chain_for_modes, chain_jacobians, steady_rates
+    from flexsim.model.chain import outputs
+    from flexsim.modes import _inputs, _mass, chain_for_modes, chain_jacobians, layout, steady_rates
 
     bare = scenario.spec.model_copy(update={"input": None, "controller": None,
                                             "reference": None, "sensors": []})
@@ -187,9 +187,9 @@ def linearize_chain(scenario: Scenario, speed: float = 0.0) -> LinearModel:
     n = model.n
     yd = steady_rates(model, speed)
     G0, K, Cv = chain_jacobians(model, y0[0], yd)
-    M = mass_matrix(model, y0)[0]
+    M = _mass(model, y0)[0]
     Minv = np.linalg.inv(M)
-    Bm = input_matrix(model, y0)[0]
+    Bm = _inputs(model, y0)[0]
     A = np.zeros((2 * n, 2 * n))
     A[:n, n:] = np.eye(n)
     A[n:, :n] = -Minv @ K
@@ -197,7 +197,7 @@ def linearize_chain(scenario: Scenario, speed: float = 0.0) -> LinearModel:
     B = np.zeros((2 * n, Bm.shape[1]))
     B[n:] = Minv @ Bm
     E = np.eye(n)
-    out = outputs(model, E)                      # linear maps: one row per unit coordinate
+    out = outputs(layout(model), E)   # linear maps (at q = 0 for the nonlinear chain)
     enc, tip = out["q"].T, out["tip_deflection"].T   # (p, n), (l, n)
     Z = np.zeros_like
     C = np.vstack([np.hstack([enc, Z(enc)]), np.hstack([Z(enc), enc]),

@@ -67,6 +67,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.linalg import eigh
@@ -304,11 +305,58 @@ def uses_chain(spec: ScenarioSpec) -> bool:
     return needs_chain(spec.model_copy(update={"links": links}))
 
 
+@dataclass(frozen=True)
+class NLForModes:
+    """The nonlinear chain (``flexsim.model.chain_nl``: exact kinematics, full energy,
+    orientation constraints) for the linearisations: its M, G and B, with the layout (n,
+    links, indices, linear output maps at q = 0) of the paper's ``ChainModel`` on the same
+    functions."""
+
+    chain: Any
+    nl: Any
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.chain, name)
+
+
+def _mass(model, y: np.ndarray) -> np.ndarray:
+    if isinstance(model, NLForModes):
+        from flexsim.model.chain_nl import evaluate
+
+        return evaluate(model.nl, y, np.zeros_like(y))["M"]
+    from flexsim.model.chain import mass_matrix
+
+    return mass_matrix(model, y)
+
+
+def _inputs(model, y: np.ndarray) -> np.ndarray:
+    if isinstance(model, NLForModes):
+        from flexsim.model.chain_nl import evaluate
+
+        return evaluate(model.nl, y, np.zeros_like(y))["B"]
+    from flexsim.model.chain import input_matrix
+
+    return input_matrix(model, y)
+
+
+def layout(model):
+    """The ``ChainModel`` whose layout and (at q = 0, linear) output maps a model has."""
+    return model.chain if isinstance(model, NLForModes) else model
+
+
 def chain_for_modes(spec: ScenarioSpec, n_modes: int | None = None):
-    """The scenario's ``ChainModel`` and its initial configuration y* (1, n), with ``n_modes``
-    modes per direction (out-of-plane only where the link has ``modes_out``).  Unlike
-    ``build_chain`` it does not check the RK4 step: no simulation is run."""
-    from flexsim.build_chain import gravity_of, initial_state, link_data
+    """The scenario's ``ChainModel`` (``NLForModes`` unless the paper's model) and its
+    initial configuration y* (1, n), with ``n_modes`` modes per direction (out-of-plane only
+    where the link has ``modes_out``).  Unlike ``build_chain`` it does not check the RK4
+    step: no simulation is run."""
+    from flexsim.build_chain import (
+        check_model_options,
+        gravity_of,
+        initial_state,
+        link_data,
+        nonlinear_chain,
+        paper_model,
+    )
     from flexsim.model.chain import chain_model
 
     if spec.model.softening is False:
@@ -320,9 +368,13 @@ def chain_for_modes(spec: ScenarioSpec, n_modes: int | None = None):
                                          "modes_out": n_modes if link.modes_out else 0})
                  for link in spec.links]
         spec = spec.model_copy(update={"links": links})
-    _, ints = link_data(spec)
+    check_model_options(spec)
+    modes, ints = link_data(spec)
     model = chain_model([ints], spec.base_rotation, gravity_of(spec))
-    return model, initial_state(spec, model)[:, :model.n]
+    y0 = initial_state(spec, model)[:, :model.n]
+    if not paper_model(spec):
+        model = NLForModes(model, nonlinear_chain(spec, modes, ints))
+    return model, y0
 
 
 def steady_rates(model, speed: float) -> np.ndarray:
@@ -337,9 +389,7 @@ def steady_rates(model, speed: float) -> np.ndarray:
 
 def locked_basis(model, y: np.ndarray) -> np.ndarray:
     """A (n, n_modes) spanning the motions with the joint rates Bᵀẏ = 0 (module doc)."""
-    from flexsim.model.chain import input_matrix
-
-    Bt = input_matrix(model, y.reshape(1, -1))[0].T          # (p, n)
+    Bt = _inputs(model, y.reshape(1, -1))[0].T               # (p, n)
     r = model.n - model.n_modes
     A = np.zeros((model.n, model.n_modes))
     A[:r] = -np.linalg.solve(Bt[:, :r], Bt[:, r:])
@@ -348,6 +398,10 @@ def locked_basis(model, y: np.ndarray) -> np.ndarray:
 
 
 def _G(model, Y: np.ndarray, YD: np.ndarray) -> np.ndarray:
+    if isinstance(model, NLForModes):
+        from flexsim.model.chain_nl import evaluate
+
+        return evaluate(model.nl, Y, YD)["G"]
     from flexsim.model.chain import dynamics
 
     return dynamics(model, np.ascontiguousarray(Y), np.ascontiguousarray(YD))[1]
@@ -367,13 +421,18 @@ def chain_jacobians(model, y: np.ndarray, yd: np.ndarray, rigid_columns: bool = 
     Yd = np.broadcast_to(yd, (n, n))
     Y = np.broadcast_to(y, (n, n))
     q = slice(r, n)
-    K[:, q] = 0.5 * (_G(model, y + E[q], Yd[q]) - _G(model, y - E[q], Yd[q])).T
+
+    def d(h: float, cols: slice) -> np.ndarray:
+        return ((_G(model, y + h * E[cols], Yd[cols]) - _G(model, y - h * E[cols], Yd[cols])).T
+                / (2.0 * h))
+
+    if isinstance(model, NLForModes):   # not a polynomial in q: Richardson differences
+        K[:, q] = (4.0 * d(0.5e-4, q) - d(1e-4, q)) / 3.0
+    else:
+        K[:, q] = 0.5 * (_G(model, y + E[q], Yd[q]) - _G(model, y - E[q], Yd[q])).T
     if rigid_columns and r:
-        def d(h: float) -> np.ndarray:
-            return ((_G(model, y + h * E[:r], Yd[:r]) - _G(model, y - h * E[:r], Yd[:r])).T
-                    / (2.0 * h))
         h = 1e-3
-        K[:, :r] = (4.0 * d(0.5 * h) - d(h)) / 3.0
+        K[:, :r] = (4.0 * d(0.5 * h, slice(0, r)) - d(h, slice(0, r))) / 3.0
     C = 0.5 * (_G(model, Y, yd + E) - _G(model, Y, yd - E)).T
     return _G(model, y[None], yd[None])[0], K, C
 
@@ -395,14 +454,12 @@ class ChainLinearisation:
 def chain_linearisation(model, y: np.ndarray, speed: float, joint: str = "locked",
                         ) -> ChainLinearisation:
     """K_eff, M_eff of the module doc about configuration y (n,) in steady rotation at Ω."""
-    from flexsim.model.chain import mass_matrix
-
     if joint not in JOINTS:
         raise ValueError(f"joint must be one of {JOINTS}, got {joint!r}")
     y = np.asarray(y, float).ravel()
     r = model.n - model.n_modes
     yd = steady_rates(model, speed)
-    M = mass_matrix(model, y[None])[0]
+    M = _mass(model, y[None])[0]
     if joint == "locked":
         A = locked_basis(model, y)
         G0, K, C = chain_jacobians(model, y, yd, rigid_columns=bool(np.any(A[:r])))
@@ -495,7 +552,11 @@ def chain_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
     return Campbell(scenario.name, speeds, np.array(rows_in).reshape(speeds.size, -1),
                     np.array(rows_out).reshape(speeds.size, -1),
                     nondim_scale(link.mass_per_length, link.length, link.EI), joint,
-                    _model_name(spec.model.stiffening, spec.model.softening), tuple(notes))
+                    (_model_name(spec.model.stiffening, spec.model.softening)
+                     if not isinstance(model, NLForModes) else
+                     f"{spec.model.kinematics} kinematics, full energy"
+                     + (", orientation constraints" if spec.model.orientation_constraints
+                        else "")), tuple(notes))
 
 
 def plot_campbell(c: Campbell, stem: Path, hz: bool = False) -> list[Path]:

@@ -155,6 +155,14 @@ def build_prescribed(scenario: Scenario) -> PrescribedSystem:
     """Plant (``flexsim.build.build`` without a torque) plus the prescribed law of the joint."""
     if not is_prescribed(scenario):
         raise ValueError("scenario has no prescribed input")
+    from flexsim.build_chain import paper_model
+
+    if not paper_model(scenario.spec):
+        raise ScenarioError("input.prescribe", "prescribed motion runs on the paper's model: "
+                                               "set model.kinematics: second-order, "
+                                               "model.kinetic_energy: quadratic and "
+                                               "model.orientation_constraints: false, or "
+                                               "model.engine: exact")
     bare = replace(scenario, spec=scenario.spec.model_copy(update={"input": None}))
     system = build(bare)
     if not isinstance(system, System):

@@ -96,6 +96,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import gc
 import hashlib
 import io
 import itertools
@@ -107,6 +108,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
@@ -544,16 +546,65 @@ def plan_cases(sweep: SweepDef, indices: list[int] | None = None,
     (``build_chain``, ``build_closed_loop``, ``build_prescribed``), identical scenarios once.
     ``keep_text``: keep each case's YAML text (only needed where its log is written).
     """
+    with _gc_paused():
+        return _plan_cases(sweep, indices, keep_text)
+
+
+@contextmanager
+def _gc_paused() -> Iterator[None]:
+    """The cyclic garbage collector off while inside (and on again after, if it was on).
+
+    Planning builds ~30 objects per case and keeps them all: the collector's full passes over
+    that growing heap cost ~40 % of the planning time of a 10,000-case sweep, and find nothing
+    to free (reference counting frees the temporaries)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+def _case_data(base: dict, keys: tuple[str, ...], values: tuple[Any, ...]) -> dict:
+    """The scenario mapping of one case: ``base`` with ``keys`` set to ``values``, as
+    ``apply_override`` on a ``copy.deepcopy(base)`` gives it (errors included), but copying
+    only the mappings and lists on the keys' paths: the rest is shared with ``base``, which
+    validation only reads."""
+    data = dict(base)
+    for k, v in zip(keys, values):
+        node: Any = data
+        for part in k.split(".")[:-1]:      # replace each container on the path by a copy
+            if isinstance(node, dict):
+                child = node.get(part)
+                key: Any = part
+            elif isinstance(node, list) and part.lstrip("-").isdigit() \
+                    and 0 <= int(part) < len(node):
+                key = int(part)
+                child = node[key]
+            else:
+                break
+            if isinstance(child, dict):
+                child = dict(child)
+            elif isinstance(child, list):
+                child = list(child)
+            else:
+                break                       # missing or a scalar: apply_override's business
+            node[key] = child
+            node = child
+        apply_override(data, k, copy.deepcopy(v))
+    return data
+
+
+def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool) -> list[Case]:
     cache: dict[str, System] = {}
     built: dict[str, Any] = {}
     out = []
+    keys = sweep.keys
     for i in (range(len(sweep.cases)) if indices is None else indices):
         values = sweep.cases[i]
-        data = copy.deepcopy(sweep.base)
-        where = ", ".join(f"{k}={lab}" for k, lab in zip(sweep.keys, sweep.labels(i)))
         try:
-            for k, v in zip(sweep.keys, values):
-                apply_override(data, k, copy.deepcopy(v))
+            data = _case_data(sweep.base, keys, values)
             sc = validate(data, sweep.base_dir, sweep.name, keep_text=keep_text,
                           allow_outside=sweep.allow_outside)
             kind = _case_kind(sc)
@@ -575,6 +626,7 @@ def plan_cases(sweep: SweepDef, indices: list[int] | None = None,
                 elif keep_text:
                     system = _with_scenario(kind, system, sc)
         except ScenarioError as exc:
+            where = ", ".join(f"{k}={lab}" for k, lab in zip(keys, sweep.labels(i)))
             raise ScenarioError(exc.key, f"{exc.message} (sweep case {i}: {where})") from None
         out.append(Case(i, system, kind))
     return out
@@ -637,6 +689,8 @@ def structure_key(case: Case | System) -> tuple:
     system = case.system
     if case.kind not in ("chain", "single-link"):
         return _group_key(case)
+    if case.kind == "chain" and getattr(system, "nl", None) is not None:
+        return ("chain-nl", case.index)   # the nonlinear chain runs case by case
     if case.kind == "chain":
         m = system.model
         return ("chain", tuple((L.N_y, L.N_z) for L in m.links), m.base_rotation,
@@ -787,9 +841,9 @@ def _rigid_link(I: Any) -> Any:
 def make_batch(cases: list[Case], keep_histories: bool = False) -> AnyBatch:
     """Stack cases of one structure into a batch."""
     kind = cases[0].kind
-    if kind == "chain":
+    if kind == "chain" and getattr(cases[0].system, "nl", None) is None:
         return make_chain_batch(cases, keep_histories)
-    if kind not in ("single-link", "chain"):
+    if kind != "single-link":   # closed loops, prescribed runs, the nonlinear chain
         return GroupBatch(np.array([c.index for c in cases]), kind,
                           tuple(c.system for c in cases), keep_histories)
     systems = [c.system for c in cases]
@@ -1297,6 +1351,9 @@ class SummaryStore:
         self.metrics = {k: np.full(n, np.nan) for k in METRICS}
         for k in FLAGS:
             self.metrics[k] = np.zeros(n, bool)
+        self._labels: dict[int, tuple[Any, ...]] = {}     # case -> its varied values' labels
+        self._csv_keys: tuple[str, ...] | None = None     # the metric columns of _csv_rows
+        self._csv_rows: dict[int, tuple[bytes, str]] = {}  # case -> (its values, CSV line)
 
     @property
     def h5_path(self) -> Path:
@@ -1374,9 +1431,51 @@ class SummaryStore:
 
     def _columns(self) -> tuple[np.ndarray, list[tuple[str, list]], dict[str, np.ndarray]]:
         ids = np.flatnonzero(self.done)
-        labels = [self.sweep.labels(i) for i in ids]
+        cache = self._labels
+        labels = []
+        for i in ids.tolist():
+            lab = cache.get(i)
+            if lab is None:
+                lab = cache[i] = self.sweep.labels(i)
+            labels.append(lab)
         varied = [(k, [lab[j] for lab in labels]) for j, k in enumerate(self.sweep.keys)]
         return ids, varied, {k: v[ids] for k, v in self.metrics.items()}
+
+    def _csv_lines(self, ids: np.ndarray, varied: list[tuple[str, list]],
+                   metrics: dict[str, np.ndarray]) -> list[str]:
+        """The CSV line of every row ``ids`` (``write``'s format), each formatted once: a row
+        keeps its text while its values (compared bit for bit) and the set of columns stay the
+        same, so the periodic rewrites of a long sweep format only the rows new since the last
+        one (the final table is written in bulk, not re-formatted whole)."""
+        keys = tuple(metrics)
+        if keys != self._csv_keys:
+            self._csv_keys, self._csv_rows = keys, {}
+        n = len(ids)
+        vals = (np.column_stack([np.asarray(metrics[k], float) for k in keys]) if keys
+                else np.zeros((n, 0)))
+        raw = [bytes(b) for b in np.ascontiguousarray(vals)] if n else []
+        cache = self._csv_rows
+        id_list = ids.tolist()
+        new = [r for r, i in enumerate(id_list)
+               if (c := cache.get(i)) is None or c[0] != raw[r]]
+        if new:
+            sel = np.array(new, dtype=np.intp)
+            cols: list[list] = [[_csv_value(vals_k[r]) for r in new] for _, vals_k in varied]
+            for k in keys:
+                col = metrics[k][sel]
+                if k in FLAGS:
+                    cols.append([bool(v) for v in col.tolist()])
+                else:
+                    cols.append([repr(float(f"{v:.12g}"))
+                                 for v in np.asarray(col, float).tolist()])
+            buf = io.StringIO()
+            w = csv.writer(buf)
+            for j, row in enumerate(zip(*cols)) if cols else enumerate([()] * len(new)):
+                buf.seek(0)
+                buf.truncate()
+                w.writerow([id_list[new[j]], *row])
+                cache[id_list[new[j]]] = (raw[new[j]], buf.getvalue())
+        return [cache[i][1] for i in id_list]
 
     @cached_property
     def _definition_text(self) -> str:
@@ -1423,18 +1522,14 @@ class SummaryStore:
                     ds.attrs["units"] = metric_unit(k) or ""
 
         atomic_write(self.h5_path, write_h5)
-        from flexsim.plots import axis_label, key_unit
+        from flexsim.metrics import axis_label, key_unit
 
         buf = io.StringIO()
         w = csv.writer(buf)
         w.writerow(["case", *[axis_label(k, key_unit(k)) for k in self.sweep.keys], *metrics])
-        for r, i in enumerate(ids):
-            row = [int(i), *[_csv_value(vals[r]) for _, vals in varied]]
-            for k, v in metrics.items():
-                row.append(bool(v[r]) if k in FLAGS else _csv_value(float(v[r])))
-            w.writerow(row)
+        text = buf.getvalue() + "".join(self._csv_lines(ids, varied, metrics))
         atomic_write(self.dir / "summary.csv",
-                     lambda tmp: tmp.write_text(buf.getvalue(), encoding="utf-8"))
+                     lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 def _csv_value(v: Any) -> Any:
@@ -1482,7 +1577,12 @@ def read_summary(path: str | Path) -> dict[str, np.ndarray]:
 def _worker_init(parent: int) -> None:
     """Start-up of a pool worker: it exits when the sweep that started it is gone, also after
     ``kill -9`` of the sweep (Linux: ``PR_SET_PDEATHSIG``; everywhere: a watchdog thread that
-    polls the parent pid), and leaves Ctrl-C to the sweep (which stops the pool)."""
+    polls the parent pid), and leaves Ctrl-C to the sweep (which stops the pool).  It then
+    loads the compiled kernel (numba's import and start, ~0.5 s: paid while the sweep plans
+    its cases when the pool starts first, ``_start_pool``) and, at its exit, skips the
+    collector's passes over numba's objects (``gc.freeze``: the sweep waits for its workers to
+    end)."""
+    import atexit
     import threading
 
     if sys.platform.startswith("linux"):
@@ -1503,54 +1603,127 @@ def _worker_init(parent: int) -> None:
                 os._exit(1)
 
     threading.Thread(target=watch, name="flexsim-parent-watch", daemon=True).start()
+    atexit.register(gc.freeze)
+    try:
+        from flexsim.model.single_link import compiled_kernel
+
+        kernel = compiled_kernel()
+        if kernel is not None:
+            kernel.warm_up()
+    except Exception:  # noqa: BLE001 - a batch that needs the kernel reports it
+        pass
 
 
-def _batches_local(batches: list[Batch], workers: int) -> Iterator[BatchResult]:
-    if workers <= 1 or len(batches) <= 1:
-        for b in batches:
-            yield run_batch_task(b)
-        return
+def _worker_started() -> None:
+    """A task that does nothing: submitting one starts a pool worker."""
+
+
+#: thread counts of the numerical libraries, 1 in pool workers (the pool runs one per core)
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _start_pool(workers: int) -> Any:
+    """A process pool of ``workers`` started now (each worker: ``_worker_init``), the
+    numerical libraries' thread counts set to 1 in their environment."""
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import ProcessPoolExecutor
 
-    saved = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
-                                            "MKL_NUM_THREADS")}
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     for k in saved:
         os.environ[k] = "1"
-    ex = None
-    futs: list = []
-    finished = False
     try:
         ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
                                  initializer=_worker_init, initargs=(os.getpid(),))
-        futs = [ex.submit(run_batch_task, b) for b in batches]
-        for fut in as_completed(futs):
-            yield fut.result()
-        finished = True
+        try:
+            for _ in range(workers):         # each submit spawns a worker while none is idle
+                ex.submit(_worker_started)
+        except BaseException:
+            _stop_pool(ex, [])
+            raise
     finally:
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+    return ex
+
+
+def _stop_pool(ex: Any, futs: list) -> None:
+    """Stop a pool at once (error, Ctrl-C, closed early): cancel, terminate, join."""
+    for fu in futs:
+        fu.cancel()
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        try:
+            p.terminate()
+        except (OSError, AttributeError, ValueError):
+            pass
+    for p in procs:
+        try:
+            p.join(5)
+        except (OSError, AttributeError, ValueError, AssertionError):
+            pass
+
+
+@contextmanager
+def _numba_threads(workers: int) -> Iterator[None]:
+    """In-process batches use at most ``workers`` of numba's threads (``--workers 1``: one
+    core), restored after; nothing without the compiled kernel."""
+    from flexsim.model.single_link import compiled_kernel
+
+    if compiled_kernel() is None:
+        yield
+        return
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(workers, numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
+def _batches_local(batches: list[Batch], workers: int, pool: Any = None
+                   ) -> Iterator[BatchResult]:
+    """The batches' results as they finish: in this process (one worker or one batch) or in
+    a pool of ``workers`` processes (``pool``: one started already, ``_start_pool``; this
+    generator shuts it down)."""
+    if pool is None and (workers <= 1 or len(batches) <= 1):
+        with _numba_threads(workers):
+            for b in batches:
+                yield run_batch_task(b)
+        return
+    from concurrent.futures import as_completed
+
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    if pool is None:
+        for k in saved:
+            os.environ[k] = "1"
+    ex = pool
+    futs: list = []
+    finished = False
+    try:
+        if ex is None:
+            ex = _start_pool(workers)
+        futs = [ex.submit(run_batch_task, b) for b in batches]
+        for fut in as_completed(futs):
+            yield fut.result()
+        finished = True
+    finally:
+        if pool is None:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
         if ex is not None:
             if finished:
                 ex.shutdown(wait=True)
             else:                            # error, Ctrl-C or closed early: stop the workers
-                for fu in futs:
-                    fu.cancel()
-                procs = list((getattr(ex, "_processes", None) or {}).values())
-                ex.shutdown(wait=False, cancel_futures=True)
-                for p in procs:
-                    try:
-                        p.terminate()
-                    except (OSError, AttributeError, ValueError):
-                        pass
-                for p in procs:
-                    try:
-                        p.join(5)
-                    except (OSError, AttributeError, ValueError, AssertionError):
-                        pass
+                _stop_pool(ex, futs)
 
 
 def _batches_dask(batches: list[Batch], address: str, workers: int) -> Iterator[BatchResult]:
@@ -1782,16 +1955,30 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
         store.load()
     t0 = time.perf_counter()
     todo = [i for i in range(len(sweep.cases)) if not store.done[i]]
-    cases = plan_cases(sweep, todo, keep_text=keep_histories)
-    warnings = _warnings(cases)
     bs = batch_size or sweep.batch_size or (HISTORY_BATCH if keep_histories else DEFAULT_BATCH)
     if keep_histories:
         bs = min(bs, HISTORY_BATCH)
-    batches = make_batches(cases, bs, keep_histories)
+    # more cases than one batch holds: at least two batches, so a local pool will run them;
+    # it starts now and its workers load the kernel while this process plans the cases
+    pool = _start_pool(workers) if not dask and workers > 1 and len(todo) > bs else None
+    try:
+        cases = plan_cases(sweep, todo, keep_text=keep_histories)
+        warnings = _warnings(cases)
+        batches = make_batches(cases, bs, keep_histories)
+    except BaseException:
+        if pool is not None:
+            _stop_pool(pool, [])
+        raise
     t_plan = time.perf_counter() - t0
-    it = _batches_dask(batches, dask, workers) if dask else _batches_local(batches, workers)
+    it = (_batches_dask(batches, dask, workers) if dask
+          else _batches_local(batches, workers, pool))
     if on_start:
-        on_start(len(sweep.cases), int(store.done.sum()))
+        try:
+            on_start(len(sweep.cases), int(store.done.sum()))
+        except BaseException:
+            if pool is not None:             # (the iterator, not started, would not stop it)
+                _stop_pool(pool, [])
+            raise
     hist_dir = out / "histories"
     t1 = time.perf_counter()
     steps = 0

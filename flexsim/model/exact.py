@@ -464,18 +464,23 @@ def exact_model(spec, segments: int | Sequence[int] | None = None,
     if len(rps) != n_links or any(r is not None and not r > 0 for r in rps):
         raise ValueError(f"polar_radius: one value > 0 per link ({n_links}), got "
                          f"{polar_radius!r}")
+    from flexsim.build_chain import link_shapes
+
     links_data = []
     for j, (lk, N, rp) in enumerate(zip(spec.links, segs, rps)):
         if rp is None:
             rp = float(np.sqrt(2.0 * lk.EI / lk.mass_per_length / SPECIFIC_STIFFNESS))
         GJ = getattr(lk, "GJ", None)
-        shape = lk.shape or ("pinned-free" if j == 0 else "free-free")
+        # the damping's boundary conditions: the modal engine's functions, clamped-loaded
+        # ones as clamped-free (the root the same; the damped modes are the link's own)
+        shape, shape_out = (sh.replace("clamped-loaded", "clamped-free")
+                            for sh in link_shapes(spec, j))
         links_data.append(dict(L=float(lk.length), m=float(lk.mass_per_length),
                                EI=float(lk.EI),
                                EI_out=None if lk.EI_out is None else float(lk.EI_out),
                                GJ=None if GJ is None else float(GJ), N=N, r_p=rp,
                                zeta=float(lk.damping), shape=shape,
-                               shape_out=lk.shape_out or shape, damping_modes=damping_modes))
+                               shape_out=shape_out, damping_modes=damping_modes))
     g = float(spec.gravity) if (spec.base_rotation or spec.plane == "vertical") else 0.0
     pay = spec.payload
     pm_, pi_ = (float(pay.mass), float(pay.inertia)) if pay is not None else (0.0, 0.0)
@@ -969,7 +974,7 @@ def _material_moment(lk, g, u, ell, mu, gd, ud, s0: float):
 
 
 def frame_angles(model: ExactModel, Q: np.ndarray, V: np.ndarray | None = None,
-                 definition: str = "material"):
+                 definition: str = "material", clamped: tuple[bool, ...] = ()):
     """Body-frame angles of the links in F_ψ (module docstring) for a trajectory.
 
     Parameters
@@ -978,6 +983,9 @@ def frame_angles(model: ExactModel, Q: np.ndarray, V: np.ndarray | None = None,
     definition : "material" (the modal engine's: ∫ m x W dx = 0 with x the material
         coordinate; the default) or "principal" (the principal axis of the deformed link's
         in-plane second moment: ∫ X W dm = 0 with X the deformed along-axis coordinate)
+    clamped : per link, True where the modal engine's functions are clamped at the root
+        (clamped-free, clamped-loaded): that link's frame is its root tangent (a joint-tangent
+        frame) with the origin at the joint, whatever ``definition``
 
     Returns
     -------
@@ -997,12 +1005,26 @@ def frame_angles(model: ExactModel, Q: np.ndarray, V: np.ndarray | None = None,
     tips = np.empty((T, nl, 3))
     vmom = np.zeros((T, nl, 3))
     ref = np.zeros(T)   # material root angle in the plane, for the branch
+    refd = np.zeros(T) if V is not None else None
     for j, lk in enumerate(model.links):
         g, u, ell, mu, gd, ud = _elements(model, R, p, w, pd, j)
         root = p[:, lk.joint]
         tip = g[:, -1] + 0.5 * ell[-1] * u[:, -1]
         c = np.einsum("e,tei->ti", mu, g) / mu.sum()
         ref = ref + Q[:, lk.joint]
+        if refd is not None:
+            refd = refd + V[:, lk.joint]
+        zs = lk.spring_index[lk.spring_axis == 2]
+        if j < len(clamped) and clamped[j]:
+            th[:, j] = ref
+            if thd is not None:
+                thd[:, j] = refd
+            org[:, j] = root
+            tips[:, j] = tip
+            ref = ref + Q[:, zs].sum(axis=1)
+            if refd is not None:
+                refd = refd + V[:, zs].sum(axis=1)
+            continue
         if definition == "material":
             # link 1: s from the pin (r from the pin = the origin); j ≥ 2: s from the
             # material midpoint (then ∫ m (s − s0) = 0 and the origin drops out)
@@ -1025,8 +1047,9 @@ def frame_angles(model: ExactModel, Q: np.ndarray, V: np.ndarray | None = None,
         org[:, j] = 0.0 if j == 0 else c
         tips[:, j] = tip
         # material angle of the link's tip, about z in the plane (for the next branch)
-        zs = lk.spring_index[lk.spring_axis == 2]
         ref = ref + Q[:, zs].sum(axis=1)
+        if refd is not None:
+            refd = refd + V[:, zs].sum(axis=1)
     return th, thd, org, tips, vmom
 
 
@@ -1061,7 +1084,8 @@ def _across(th: np.ndarray, rel: np.ndarray) -> np.ndarray:
     return -np.sin(th) * rel[..., 0] + np.cos(th) * rel[..., 1]
 
 
-def outputs(model: ExactModel, X: np.ndarray) -> dict[str, np.ndarray]:
+def outputs(model: ExactModel, X: np.ndarray, clamped: tuple[bool, ...] = (),
+            ) -> dict[str, np.ndarray]:
     """The log quantities of a recorded trajectory, with the modal engine's definitions.
 
     Parameters
@@ -1079,7 +1103,7 @@ def outputs(model: ExactModel, X: np.ndarray) -> dict[str, np.ndarray]:
     X = np.atleast_2d(np.asarray(X, float))
     nv = model.nv
     Q, V = X[:, :nv], X[:, nv:2 * nv]
-    th, thd, org, tips, vmom = frame_angles(model, Q, V)
+    th, thd, org, tips, vmom = frame_angles(model, Q, V, clamped=clamped)
     rel = tips - org
     tip_in = _across(th, rel)
     tip_out = rel[..., 2]
