@@ -41,7 +41,8 @@ class ExactPlant:
     angle, the tip deflection measured from it); otherwise the exact engine's frames are those
     of pinned-free / free-free functions (``flexsim.model.exact``).  ``out_mean`` (per link):
     the modal out-of-plane functions are pinned-free or free-free, so the out-of-plane tip
-    deflection is measured from the link's out-of-plane mean line (``tip_deflection_out_mean``), else from the root tangent.
+    deflection is measured from the link's out-of-plane mean line
+    (``tip_deflection_out_mean``), else from the root tangent.
     """
 
     model: exact.ExactModel
