@@ -10,8 +10,8 @@
   each: 1e7 case-steps):
   - integration alone in process (the batches of ``flexsim sweep``, metrics included): the
     serial kernel on one core, the parallel kernel on numba's threads;
-  - the whole ``flexsim sweep --no-plots`` command: --workers 1 with NUMBA_NUM_THREADS=1 (one
-    core), --workers 1 (threads in process), --workers 2 (two processes), and the numpy path;
+  - the whole ``flexsim sweep --no-plots`` command: --workers 1 (one core), --workers 2 with
+    one batch (numba's threads in process), --workers 2 (two processes), and the numpy path;
   - a scipy ``solve_ivp`` (RK45, rtol 1e-8) loop over a few cases of the grid, extrapolated to
     the 10,000 cases;
 * one seed run with a busy loop pinned to another core, against the quiet time above.
@@ -172,19 +172,24 @@ def main() -> None:
               f"{r2:.3g} case-steps/s = {r2 / r_proxy:.2f} x the scalar proxy "
               f"(target 1.6e7 and 0.8 x 2 = 1.6 x the proxy)")
 
-        def sweep_cmd(workers: int, env: dict | None = None) -> tuple[float, dict]:
+        def sweep_cmd(workers: int, env: dict | None = None,
+                      extra: tuple[str, ...] = ()) -> tuple[float, dict]:
             out = f"{tmp}/sw{workers}_{len(os.listdir(tmp))}"
             wall, so, _ = command(["sweep", str(SEED), *GRID, "--out", out, "--workers",
-                                   str(workers), "--no-plots", "--json"], env)
+                                   str(workers), "--no-plots", "--json", *extra], env)
             return wall, json.loads(so.strip().splitlines()[-1])
 
         rows = []
-        for label, w, env in (("--workers 1, NUMBA_NUM_THREADS=1", 1, {"NUMBA_NUM_THREADS": "1"}),
-                              ("--workers 1 (threads in process)", 1, None),
-                              ("--workers 2 (processes)", 2, None)):
+        # --workers N: N processes, or, in process (one worker or one batch), at most N of
+        # numba's threads
+        one_batch = ("--batch-size", str(len(sw.cases)))
+        for label, w, env, extra in (
+                ("--workers 1 (one core)", 1, None, ()),
+                ("--workers 2, one batch (threads in process)", 2, None, one_batch),
+                ("--workers 2 (processes)", 2, None, ())):
             walls, reps = [], []
             for _ in range(max(2, R // 2)):
-                wall, rep = sweep_cmd(w, env)
+                wall, rep = sweep_cmd(w, env, extra)
                 walls.append(wall)
                 reps.append(rep)
             rep = reps[walls.index(statistics.median_low(walls))]

@@ -709,6 +709,15 @@ def linearize_cmd(
 
 
 def main() -> None:  # console-script entry point
+    # A command keeps what it imported (numba's typing tables, scipy, pydantic: ~10^5 objects)
+    # to its end: fewer young-generation passes over them while it runs, and none at exit,
+    # where the interpreter's teardown would otherwise spend ~0.3 s collecting them (atexit
+    # runs before that teardown; gc.freeze moves every object out of the collector's sight).
+    import atexit
+    import gc
+
+    gc.set_threshold(10_000, 10, 10)
+    atexit.register(gc.freeze)
     app()
 
 

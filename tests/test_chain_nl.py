@@ -245,10 +245,9 @@ def _fe_arm(links, mp, Jp, hinge_base: bool, hinge_elbow: bool, in_plane: bool, 
     """Frequencies [rad/s] of a straight two-link beam (Hermite cubic elements, consistent
     mass), clamped or hinged at the base, rigid or hinged at the elbow, tip mass mp and (in
     plane) rotary inertia Jp."""
-    dofs = []   # per node: (w, slope) global indices; the elbow may have two slopes
     n = 0
-    nodes = []
-    for j, (L, m, EI) in enumerate(links):
+    nodes = []   # per node: (w, slope) global indices; a hinged elbow has two slopes
+    for j in range(len(links)):
         for i in range(ne + 1):
             if j == 1 and i == 0:
                 w = nodes[-1][0]
@@ -260,12 +259,15 @@ def _fe_arm(links, mp, Jp, hinge_base: bool, hinge_elbow: bool, in_plane: bool, 
             n += 2
     Kg, Mg = np.zeros((n, n)), np.zeros((n, n))
     k0 = 0
-    for j, (L, m, EI) in enumerate(links):
+    for L, m, EI in links:
         h = L / ne
-        ke = EI / h**3 * np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
-                                   [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]])
-        me = m * h / 420 * np.array([[156, 22 * h, 54, -13 * h], [22 * h, 4 * h * h, 13 * h, -3 * h * h],
-                                     [54, 13 * h, 156, -22 * h], [-13 * h, -3 * h * h, -22 * h, 4 * h * h]])
+        hh = h * h
+        ke = EI / h**3 * np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * hh, -6 * h, 2 * hh],
+                                   [-12, -6 * h, 12, -6 * h], [6 * h, 2 * hh, -6 * h, 4 * hh]])
+        me = m * h / 420 * np.array([[156, 22 * h, 54, -13 * h],
+                                     [22 * h, 4 * hh, 13 * h, -3 * hh],
+                                     [54, 13 * h, 156, -22 * h],
+                                     [-13 * h, -3 * hh, -22 * h, 4 * hh]])
         for e in range(ne):
             a, b = nodes[k0 + e], nodes[k0 + e + 1]
             idx = [a[0], a[1], b[0], b[1]]
@@ -281,6 +283,14 @@ def _fe_arm(links, mp, Jp, hinge_base: bool, hinge_elbow: bool, in_plane: bool, 
     lam = eigh(Kg[np.ix_(keep, keep)], Mg[np.ix_(keep, keep)], eigvals_only=True)
     w = np.sqrt(np.clip(lam, 0, None))
     return w[w > 1.0]   # the hinges' rigid-body modes are ~1e-3 numerically
+
+
+def fe_references(li, lo, mp, Jp):
+    """FE frequencies (locked in, locked out, free in, free out), the first three each, of
+    the straight arm with in-plane link data ``li`` and out-of-plane ``lo`` [(L, m, EI)]."""
+    return [_fe_arm(li, mp, Jp, False, False, True)[:3],
+            _fe_arm(lo, mp, Jp, False, False, False)[:3],
+            _fe_arm(li, mp, Jp, True, True, True)[:3], _fe_arm(lo, mp, Jp, True, False, False)[:3]]
 
 
 def _nl_frequencies(m):
@@ -317,8 +327,7 @@ def test_fig2_arm_frequencies_against_finite_elements():
     li = [(L.length, L.mass_per_length, L.EI) for L in spec.links]
     lo = [(L.length, L.mass_per_length, L.EI_out) for L in spec.links]
     mp, Jp = spec.payload.mass, spec.payload.inertia
-    ref = [_fe_arm(li, mp, Jp, False, False, True)[:3], _fe_arm(lo, mp, Jp, False, False, False)[:3],
-           _fe_arm(li, mp, Jp, True, True, True)[:3], _fe_arm(lo, mp, Jp, True, False, False)[:3]]
+    ref = fe_references(li, lo, mp, Jp)
     got = _nl_frequencies(m)
     for g, r in zip(got, ref):
         assert np.all(np.abs(g / r - 1.0) < 0.01), (g, r)

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import PAPER_MODEL
 from scipy.integrate import cumulative_trapezoid
 from scipy.optimize import minimize_scalar
 from typer.testing import CliRunner
@@ -190,6 +191,7 @@ def test_rest_to_rest_reference_is_the_rigid_open_loop_trajectory(profile):
 
 def flexible(tmp_path, sensors, model="modal", modes=None, **ctrl):
     data = {"links": [LINK], "simulation": {"duration": 0.3, "dt": 0.001},
+            "model": PAPER_MODEL,
             "controller": {"law": "pointwise-optimal", "sample_time": 0.002,
                            "weights": {"position": 250000.0, "velocity": 1.0},
                            "model": model, "modes": modes, **ctrl},

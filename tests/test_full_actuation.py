@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import PAPER_MODEL
 from typer.testing import CliRunner
 
 from flexsim.cli import app
@@ -26,7 +27,7 @@ LINK = {"length": 3.657, "mass_per_length": 4.015, "EI": 756.65, "shape": "pinne
 
 
 def _case(h: float, u0: float = 0.01, acts=(1.5, 3.657)) -> dict:
-    return {"links": [dict(LINK, modes=2)],
+    return {"links": [dict(LINK, modes=2)], "model": PAPER_MODEL,
             "simulation": {"duration": 12 * h, "dt": h / 5},
             "initial": {"modal": [u0, 0.0]},
             "controller": {"law": "pointwise-optimal", "sample_time": h,

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import PAPER_MODEL
 from typer.testing import CliRunner
 
 import flexsim
@@ -40,7 +41,7 @@ def _unit_link(n: int, **extra: object) -> Scenario:
     link = {"length": 1.0, "mass_per_length": 1.0, "EI": 1.0, "modes": n,
             "shape": "clamped-free", "modes_out": n, "EI_out": 1.0,
             "shape_out": "clamped-free"}
-    data = {"name": "unit-cantilever", "links": [link],
+    data = {"name": "unit-cantilever", "links": [link], "model": PAPER_MODEL,
             "simulation": {"duration": 1.0, "dt": 1e-4}, **extra}
     return validate(data, Path("."), "unit-cantilever")
 
@@ -94,6 +95,19 @@ def test_in_plane_and_out_of_plane_of_one_link_through_the_chain():
     np.testing.assert_allclose(b.in_plane, stiff, rtol=1e-9)
     np.testing.assert_allclose(b.out_of_plane, soft, rtol=1e-9)
     assert c.notes == () and b.notes == ()
+
+
+def test_nonlinear_chain_linearises_to_the_stiffened_frequencies():
+    """Exact kinematics with the full energy (flexsim's defaults), linearised about steady
+    rotation: the same k + (h − m)Ω² in plane and k + hΩ² out of plane as the paper's
+    second-order model (they differ at third order only), to the kernel's quadrature."""
+    ints = modal_integrals(beam_modes("clamped-free", 6, 1.0, 1.0, 1.0))
+    full = {"model": {"kinematics": "exact", "kinetic_energy": "full",
+                      "orientation_constraints": True}}
+    c = chain_campbell(_unit_link(6, **full), MU, "locked")
+    np.testing.assert_allclose(c.in_plane, in_plane_frequencies(ints, MU, joint="locked"),
+                               rtol=1e-6)
+    np.testing.assert_allclose(c.out_of_plane, out_of_plane_frequencies(ints, MU), rtol=1e-6)
 
 
 def test_two_link_at_rest_equals_chain_frequencies():

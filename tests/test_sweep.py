@@ -204,3 +204,81 @@ def test_cli_sweep_section_and_plots(tmp_path):
     assert (tmp_path / "o" / "theta_error_at_T_rad_vs_input.maneuver_time.png").stat().st_size
     csv_lines = (tmp_path / "o" / "summary.csv").read_text().splitlines()
     assert len(csv_lines) == 6 and csv_lines[0].startswith("case,input.maneuver_time [s],")
+
+
+# --------------------------------------------------------------- critical path (issue 12) ---
+
+def test_case_data_equals_a_deep_copy_with_overrides():
+    import copy
+
+    from flexsim.scenario import apply_override
+    from flexsim.sweep import _case_data
+
+    base = {"links": [{"EI": 1.0, "modes": 3}, {"EI": 2.0}], "input": {"profile": "sine"},
+            "x": 5, "l": [1, [2, 3]]}
+    frozen = copy.deepcopy(base)
+    for keys, values in [(("links.1.EI",), (7,)), (("links.0.modes", "links.0.EI"), (2, 9)),
+                         (("input.amplitude",), (3,)), (("new.deep.key",), (1,)),
+                         (("l.1.0",), (9,)), (("l.1",), ([4, {"a": 1}],)),
+                         (("links.2.EI",), (1,)), (("x.y",), (1,)), (("links.a",), (1,))]:
+        want = copy.deepcopy(base)
+        try:
+            for k, v in zip(keys, values):
+                apply_override(want, k, copy.deepcopy(v))
+        except ScenarioError as exc:
+            with pytest.raises(ScenarioError) as got:
+                _case_data(base, keys, values)
+            assert (got.value.key, got.value.message) == (exc.key, exc.message)
+        else:
+            assert _case_data(base, keys, values) == want
+        assert base == frozen                 # the shared base is never written
+
+
+def test_summary_written_in_pieces_equals_written_at_once(tmp_path):
+    from flexsim.sweep import SummaryStore, make_batches, plan_cases, run_batch_task
+
+    sw = _sweep()
+    results = [run_batch_task(b) for b in make_batches(plan_cases(sw), 4)]
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    pieces, once = SummaryStore(sw, tmp_path / "a"), SummaryStore(sw, tmp_path / "b")
+    for res in results:                       # rewritten after every batch (cached rows)
+        pieces.add(res)
+        pieces.write()
+    pieces.metrics["theta_end_rad"][0] = 0.5  # a changed row is formatted again
+    pieces._column("verify_work_scaled")[:] = 0.25   # and a new column reformats all
+    pieces.write()
+    for res in results:
+        once.add(res)
+    once.metrics["theta_end_rad"][0] = 0.5
+    once._column("verify_work_scaled")[:] = 0.25
+    once.write()
+    a = (tmp_path / "a" / "summary.csv").read_bytes()
+    assert a == (tmp_path / "b" / "summary.csv").read_bytes()
+    assert b",0.5," in a and a.count(b"\n") == len(sw.cases) + 1
+
+
+def test_workers_bound_the_threads_of_an_in_process_sweep(tmp_path, monkeypatch):
+    import importlib
+
+    numba = pytest.importorskip("numba")
+    sweep_mod = importlib.import_module("flexsim.sweep")    # the module, not flexsim.sweep()
+
+    seen = []
+    real = sweep_mod.run_batch_task
+
+    def spy(batch):
+        seen.append(numba.get_num_threads())
+        return real(batch)
+
+    monkeypatch.setattr(sweep_mod, "run_batch_task", spy)
+    before = numba.get_num_threads()
+    sw = load_sweep(SEED, ["input.maneuver_time=0.6:1.2:10", "input.theta_final=1:2:7"],
+                    ["simulation.duration=0.3"])
+    run_sweep(sw, tmp_path / "one", workers=1, plots=False)
+    run_sweep(sw, tmp_path / "two", workers=2, batch_size=len(sw.cases), plots=False)
+    assert seen == [1, min(2, numba.config.NUMBA_NUM_THREADS)]
+    assert numba.get_num_threads() == before
+    a, b = _table(tmp_path / "one" / "summary.h5"), _table(tmp_path / "two" / "summary.h5")
+    for k in a:                               # threads or not, the same bits per case
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
