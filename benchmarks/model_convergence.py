@@ -82,7 +82,8 @@ def maneuver_table(modes: list[int], segments: int) -> None:
 
     path = ROOT / "scenarios" / "two_link_large_motion.yaml"
     t0 = time.perf_counter()
-    ex = flexsim.run(path, ["model.engine=exact", f"model.segments={segments}"])
+    common = ["simulation.dt=0.0002", "simulation.log_every=5"]   # stable to 10 modes
+    ex = flexsim.run(path, ["model.engine=exact", f"model.segments={segments}", *common])
     print(f"\nB. {path.name} against the exact engine ({segments} segments per link, "
           f"{time.perf_counter() - t0:.0f} s; its own error estimate: θ "
           f"{ex.summary.get('exact_error_estimate_theta_rad', float('nan')):.2g} rad, tip "
@@ -97,7 +98,8 @@ def maneuver_table(modes: list[int], segments: int) -> None:
                           ("defaults (exact kinematics)", DEFAULTS)):
         for n in modes:
             t0 = time.perf_counter()
-            r = flexsim.run(path, options + [f"links.0.modes={n}", f"links.1.modes={n}"])
+            r = flexsim.run(path, options + common + [f"links.0.modes={n}",
+                                                      f"links.1.modes={n}"])
             dt_run = time.perf_counter() - t0
             if r.diverged:
                 print(f"   {name:<34} {n:>5}   diverged: {r.diverged}")

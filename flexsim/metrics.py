@@ -10,11 +10,14 @@ METRICS: dict[str, str] = {
     "theta_final_rad": "rad", "maneuver_time_s": "s", "theta_at_T_rad": "rad",
     "theta_error_at_T_rad": "rad", "theta_end_rad": "rad", "theta_error_end_rad": "rad",
     "max_abs_tip_deflection_m": "m", "tip_deflection_ratio": "1", "max_abs_torque_Nm": "N m",
-    "max_tracking_error_rad": "rad", "rms_tracking_error_rad": "rad", "work_at_T_J": "J",
+    "max_abs_tracking_error_rad": "rad", "rms_tracking_error_rad": "rad", "work_at_T_J": "J",
     "work_end_J": "J", "residual_elastic_energy_J": "J", "diverged": "bool",
     "diverged_at_s": "s", "small_motion_violated": "bool",
 }
 FLAGS = ("diverged", "small_motion_violated")
+#: metric names that were renamed (old -> current), so that summaries and sweep files written
+#: before keep working: ``--resume`` reads their columns, ``sweep.metrics`` accepts them
+RENAMED_METRICS: dict[str, str] = {"max_tracking_error_rad": "max_abs_tracking_error_rad"}
 #: max |tip deflection| / L beyond which a run is flagged ``small_motion_violated`` (and the
 #: monitors warn): one constant for flexsim.monitors, the sweep and its plots
 SMALL_MOTION_LIMIT = 0.5
@@ -32,8 +35,14 @@ CHAIN_METRICS: dict[str, str] = {
 }
 
 
+def canonical_metric(name: Any) -> Any:
+    """The current name of a metric (``RENAMED_METRICS``); anything else unchanged."""
+    return RENAMED_METRICS.get(name, name) if isinstance(name, str) else name
+
+
 def metric_unit(name: str) -> str | None:
-    """Unit of a metric column (``None``: not a metric)."""
+    """Unit of a metric column (``None``: not a metric); old names are understood."""
+    name = canonical_metric(name)
     if name in METRICS:
         return METRICS[name]
     if name in VERIFY_METRICS:

@@ -40,7 +40,9 @@ theta_error_end_rad            rad     θ(end) − θ_f: the final angle error
 max_abs_tip_deflection_m       m       max over time of |φ_a(L) u_a|
 tip_deflection_ratio           -       max |tip deflection| / L
 max_abs_torque_Nm              N m     peak |joint torque|
-max_tracking_error_rad         rad     closed loop: max |θ_a − θ| over the run (NaN otherwise)
+max_abs_tracking_error_rad     rad     closed loop: max |θ_a − θ| over the run (NaN otherwise)
+                                       (called max_tracking_error_rad before; old
+                                       summaries and sweep files are read with the new name)
 rms_tracking_error_rad         rad     closed loop: RMS of θ_a − θ over the recorded steps
 work_at_T_J, work_end_J        J       work of the torque W (Eq. 57) at T and at the end
 residual_elastic_energy_J      J       elastic kinetic + potential energy at the end
@@ -125,6 +127,7 @@ from flexsim.metrics import (  # noqa: F401  (METRICS and friends: part of this 
     CHAIN_METRICS,
     FLAGS,
     METRICS,
+    canonical_metric,
     is_metric,
     metric_unit,
 )
@@ -427,6 +430,8 @@ def _make_sweep(data: dict, base_dir: Path, name: str, vs: tuple[VarySpec, ...],
             raise ScenarioError("--seed", f"must be an integer, got {seed!r}")
         check_case_count(samples, n_cols, "--random")
         cases = _random_cases(vs, samples, seed)
+    if isinstance(metrics, list):
+        metrics = [canonical_metric(m) for m in metrics]
     if not isinstance(metrics, list) or any(not is_metric(m) for m in metrics):
         bad = [m for m in (metrics if isinstance(metrics, list) else [metrics])
                if not is_metric(m)]
@@ -1021,7 +1026,7 @@ def run_single_task(batch: Batch, compiled: bool | None = None) -> BatchResult:
         "max_abs_tip_deflection_m": max_w,
         "tip_deflection_ratio": ratio,
         "max_abs_torque_Nm": max_tau,
-        "max_tracking_error_rad": np.full(B, np.nan),
+        "max_abs_tracking_error_rad": np.full(B, np.nan),
         "rms_tracking_error_rad": np.full(B, np.nan),
         "work_at_T_J": work_T,
         "work_end_J": x[2 * n].copy(),
@@ -1143,7 +1148,7 @@ def run_chain_task(batch: ChainBatch) -> BatchResult:
         "max_abs_tip_deflection_m": np.max(max_w, axis=0),
         "tip_deflection_ratio": ratio,
         "max_abs_torque_Nm": np.max(max_tau, axis=0),
-        "max_tracking_error_rad": nanB, "rms_tracking_error_rad": nanB,
+        "max_abs_tracking_error_rad": nanB, "rms_tracking_error_rad": nanB,
         "work_at_T_J": work_T, "work_end_J": x[2 * n].copy(),
         "residual_elastic_energy_J": E["kinetic"] - E["kinetic_rigid"] + E["potential"],
     }
@@ -1229,7 +1234,7 @@ def _log_metrics(log: Log, kind: str, lengths: np.ndarray) -> dict[str, float]:
         out["maneuver_time_s"] = float(t[i])
         out["work_at_T_J"] = float(log["energy/work"][i])
     if "tracking_error" in log.data:
-        out["max_tracking_error_rad"] = s["max_abs_tracking_error_rad"]
+        out["max_abs_tracking_error_rad"] = s["max_abs_tracking_error_rad"]
         out["rms_tracking_error_rad"] = s["rms_tracking_error_rad"]
     th = log["theta"]
     ref = log.data.get("reference/theta")
@@ -1406,7 +1411,7 @@ class SummaryStore:
                         v = np.asarray(d[()])
                         if v.shape != ids.shape or v.dtype.kind not in "biuf":
                             raise malformed(f"column cases/{k} does not match cases/case")
-                        cols[k] = v
+                        cols[canonical_metric(k)] = v
         except ScenarioError:
             raise
         except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
@@ -1565,7 +1570,7 @@ def read_summary(path: str | Path) -> dict[str, np.ndarray]:
                 out[k] = v.astype(str) if v.dtype.kind in "OS" else v
             for k, ds in g.items():
                 if is_metric(k) and not isinstance(ds, h5py.Group):
-                    out[k] = ds[()]
+                    out[canonical_metric(k)] = ds[()]
     except (OSError, KeyError, ValueError, TypeError, AttributeError) as exc:
         raise ScenarioError("SUMMARY", f"{path} is not a readable flexsim sweep summary: "
                                        f"{_one_line(exc)}") from None

@@ -1,9 +1,11 @@
 """``flexsim verify``: one scenario on the modal engine and on the exact engine, compared.
 
-The modal engine is the paper's reduced model (quadratic kinetic energy, no orientation
-constraints at the joints); the exact engine (``flexsim.model.exact``) treats every link as a
-geometrically exact Euler-Bernoulli beam.  Both write the same log with the same definitions,
-so the comparison is dataset by dataset on the common record times:
+The modal engine runs with the scenario's model options (flexsim's defaults: exact
+kinematics, the full kinetic energy, orientation constraints, ``flexsim.model.chain_nl``; or
+the paper's reduced model: quadratic kinetic energy, no orientation constraints at the joints);
+the exact engine (``flexsim.model.exact``) treats every link as a geometrically exact
+Euler-Bernoulli beam, with the frames of the modal run's functions.  Both write the same log
+with the same definitions, so the comparison is dataset by dataset on the common record times:
 
 =========================  ==================================================  =============
 quantity                   deviation                                           scale

@@ -88,7 +88,7 @@ def test_every_entry_point_agrees(tmp_path, name, engine):
     pairs = [("max_abs_tip_deflection_m", "max_abs_tip_deflection_m"),
              ("max_abs_torque_Nm", "max_abs_torque_Nm"), ("work_end_J", "work_end_J")]
     if "max_abs_tracking_error_rad" in s:
-        pairs.append(("max_tracking_error_rad", "max_abs_tracking_error_rad"))
+        pairs.append(("max_abs_tracking_error_rad", "max_abs_tracking_error_rad"))
     if "theta_end_rad" in s:
         pairs.append(("theta_end_rad", "theta_end_rad"))
     for name_ in str(res.log.attrs.get("coordinates", "")).split(","):

@@ -282,3 +282,26 @@ def test_workers_bound_the_threads_of_an_in_process_sweep(tmp_path, monkeypatch)
     a, b = _table(tmp_path / "one" / "summary.h5"), _table(tmp_path / "two" / "summary.h5")
     for k in a:                               # threads or not, the same bits per case
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_renamed_metric_is_read_under_its_new_name(tmp_path):
+    """``max_tracking_error_rad`` is now ``max_abs_tracking_error_rad`` (the run summary's
+    name): ``sweep.metrics`` still accepts the old name, and a summary whose column has the old
+    name resumes with it under the new one (the rows are read back, not rerun)."""
+    import h5py
+
+    from flexsim.metrics import canonical_metric, is_metric
+    from flexsim.sweep import load_sweep, read_summary, run_sweep
+
+    assert is_metric("max_tracking_error_rad")
+    assert canonical_metric("max_tracking_error_rad") == "max_abs_tracking_error_rad"
+    sw = load_sweep(SEED, ["input.maneuver_time=1.0,2.0"], ["links.0.modes=1"])
+    run_sweep(sw, tmp_path, workers=1, plots=False)
+    with h5py.File(tmp_path / "summary.h5", "r+") as fh:
+        fh["cases"].move("max_abs_tracking_error_rad", "max_tracking_error_rad")
+        fh["cases/max_abs_torque_Nm"][...] = 123.0   # marks the rows as read back
+    rep = run_sweep(sw, tmp_path, workers=1, plots=False, resume=True)
+    assert rep.n_run == 0
+    rows = read_summary(tmp_path / "summary.h5")
+    assert np.all(rows["max_abs_torque_Nm"] == 123.0)
+    assert "max_abs_tracking_error_rad" in rows and "max_tracking_error_rad" not in rows

@@ -158,14 +158,14 @@ def test_closed_loop_sensor_sets_equal_single(tmp_path):
         ref = _cl_ref(path, {"sensors": sens, "controller.modes": modes})
         j = _row(rows, i)
         assert isinstance(ref, dict) and not rows["diverged"][j]
-        assert close(rows["max_tracking_error_rad"][j], ref["max_abs_tracking_error_rad"])
+        assert close(rows["max_abs_tracking_error_rad"][j], ref["max_abs_tracking_error_rad"])
         assert close(rows["rms_tracking_error_rad"][j], ref["rms_tracking_error_rad"])
         assert close(rows["max_abs_torque_Nm"][j], ref["max_abs_torque_Nm"])
         assert close(rows["theta_error_end_rad"][j],
                      ref["theta_end_rad"] - ref["reference_end_rad"])
     csv = (tmp_path / "o" / "summary.csv").read_text()
     assert '"3 (pin, middle, tip)"' in csv
-    assert (tmp_path / "o" / "max_tracking_error_rad_vs_sensors.png").exists()
+    assert (tmp_path / "o" / "max_abs_tracking_error_rad_vs_sensors.png").exists()
 
 
 def test_closed_loop_initial_states_share_a_batch(tmp_path):
@@ -183,7 +183,7 @@ def test_closed_loop_initial_states_share_a_batch(tmp_path):
         # the error θ_a − θ (~1e-6 rad) is a difference of angles ~0.45 rad: 1e-12 of those
         # (a batch of 3 evaluates the sensor/estimator products with other BLAS kernels)
         ang = ref["reference_end_rad"]
-        for k, r in (("max_tracking_error_rad", "max_abs_tracking_error_rad"),
+        for k, r in (("max_abs_tracking_error_rad", "max_abs_tracking_error_rad"),
                      ("rms_tracking_error_rad", "rms_tracking_error_rad")):
             assert abs(rows[k][j] - ref[r]) <= 1e-12 * ang, (i, k, rows[k][j], ref[r])
         assert close(rows["max_abs_tip_deflection_m"][j], ref["max_abs_tip_deflection_m"])
@@ -203,9 +203,9 @@ def test_closed_loop_diverged_case_isolated(tmp_path):
     ref1 = _cl_ref(path, {"initial.theta": [0.02]})
     assert isinstance(ref0, dict) and isinstance(ref1, float)
     assert list(rows["diverged"][np.argsort(rows["case"])]) == [False, True]
-    assert np.isnan(rows["max_tracking_error_rad"][_row(rows, 1)])
+    assert np.isnan(rows["max_abs_tracking_error_rad"][_row(rows, 1)])
     assert rows["diverged_at_s"][_row(rows, 1)] > ref1 - 0.0025   # by the sample after
-    assert close(rows["max_tracking_error_rad"][_row(rows, 0)],
+    assert close(rows["max_abs_tracking_error_rad"][_row(rows, 0)],
                  ref0["max_abs_tracking_error_rad"])
     assert close(rows["rms_tracking_error_rad"][_row(rows, 0)], ref0["rms_tracking_error_rad"])
 

@@ -58,5 +58,5 @@ sweep:
         - {kind: slope, at: 1.8285}
         - {kind: slope, at: 3.657}
     controller.modes: [1, 2, 3]
-  metrics: [max_tracking_error_rad, rms_tracking_error_rad, max_abs_tip_deflection_m,
+  metrics: [max_abs_tracking_error_rad, rms_tracking_error_rad, max_abs_tip_deflection_m,
             max_abs_torque_Nm]
