@@ -158,11 +158,7 @@ def build_prescribed(scenario: Scenario) -> PrescribedSystem:
     from flexsim.build_chain import paper_model
 
     if not paper_model(scenario.spec):
-        raise ScenarioError("input.prescribe", "prescribed motion runs on the paper's model: "
-                                               "set model.kinematics: second-order, "
-                                               "model.kinetic_energy: quadratic and "
-                                               "model.orientation_constraints: false, or "
-                                               "model.engine: exact")
+        return _build_nonlinear(scenario)
     bare = replace(scenario, spec=scenario.spec.model_copy(update={"input": None}))
     system = build(bare)
     if not isinstance(system, System):
@@ -191,6 +187,105 @@ def build_prescribed(scenario: Scenario) -> PrescribedSystem:
     system = replace(system, x0=x0, theta_final=None, maneuver_time=motion.end_time,
                      warnings=tuple(warnings))
     return PrescribedSystem(system, motion, tuple(warnings))
+
+
+# --- the nonlinear chain (flexsim.model.chain_nl) ---------------------------------------------
+
+def _build_nonlinear(scenario: Scenario) -> PrescribedSystem:
+    """A prescribed single link on the nonlinear chain (exact kinematics, full energy): the
+    chain build without the torque input, started on the law (undeformed, at rest relative
+    to the joint)."""
+    from flexsim.build_chain import build_chain
+
+    spec = scenario.spec
+    if len(spec.links) > 1 or spec.base_rotation:
+        raise ScenarioError("input.prescribe", "prescribed motion is implemented for a single "
+                                               "link in the horizontal plane")
+    bare = replace(scenario, spec=spec.model_copy(update={"input": None}))
+    system = build_chain(bare)
+    motion = build_motion(scenario)
+    q0, qd0, _ = (float(np.ravel(v)[0]) for v in motion(0.0))
+    ini = spec.initial
+    if ini.theta_dot[0] != 0.0 and abs(ini.theta_dot[0] - qd0) > 1e-9:
+        raise ScenarioError("initial.theta_dot", f"the prescribed law starts at {qd0:g} rad/s; "
+                                                 f"leave it out or give that, got "
+                                                 f"{ini.theta_dot[0]:g}")
+    nl = system.nl
+    from flexsim.model.chain_nl import encoder_matrix
+
+    c = encoder_matrix(nl)[0]                      # q = c·y (Eq. 27)
+    x0 = system.x0.copy()
+    n = nl.n
+    x0[0, 0] += q0 - float(c @ x0[0, :n])          # θ so that q(0) = q0
+    x0[0, n] += qd0 - float(c @ x0[0, n:2 * n])
+    system = replace(system, scenario=scenario, x0=x0, theta_final=(None,),
+                     maneuver_time=motion.end_time)
+    return PrescribedSystem(system, motion, tuple(system.warnings))
+
+
+def nonlinear_constrained(nl, y: np.ndarray, yd: np.ndarray, q_dd: np.ndarray,
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """ÿ (B, n) and the drive torque T (B,) of the nonlinear chain with joint 1 following q̈:
+    [[M, −b], [cᵀ, 0]] [ÿ; T] = [−G; q̈] with b the joint torque's column of B(y) and c the
+    encoder row (equal to b: with the orientation constraints the torque acts on exactly the
+    joint angle)."""
+    from flexsim.model.chain_nl import encoder_matrix, evaluate
+
+    ev = evaluate(nl, y, yd)
+    M, G, b = ev["M"], ev["G"], ev["B"][:, :, 0]
+    B, n = y.shape
+    c = encoder_matrix(nl)[0]
+    A = np.zeros((B, n + 1, n + 1))
+    A[:, :n, :n] = M
+    A[:, :n, n] = -b
+    A[:, n, :n] = c
+    r = np.concatenate([-G, np.broadcast_to(q_dd, (B,))[:, None]], axis=1)
+    sol = np.linalg.solve(A, r[..., None])[..., 0]
+    return sol[:, :n], sol[:, n]
+
+
+def _simulate_nonlinear(ps: PrescribedSystem) -> Log:
+    """RK4 over [y, ẏ, W] (``flexsim.rk4.integrate``), the drive's work W = ∫ T q̇ dt, and the
+    log of ``flexsim.simulate_chain.plant_log`` with ``rigid/theta`` the prescribed q, q̇."""
+    from flexsim.model.chain_nl import encoder_matrix
+    from flexsim.rk4 import integrate
+    from flexsim.simulate_chain import plant_log
+
+    sys_, motion = ps.system, ps.motion
+    nl = sys_.nl
+    n = nl.n
+    c = encoder_matrix(nl)[0]
+
+    def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
+        qdd = np.ravel(motion(_eval_time(t, t_mid))[2])[:1]
+        ydd, T = nonlinear_constrained(nl, x[:n].T, x[n:2 * n].T, qdd)
+        out = np.empty_like(x)
+        out[:n] = x[n:2 * n]
+        out[n:2 * n] = ydd.T
+        out[2 * n] = T * (c @ x[n:2 * n])
+        return out
+
+    with np.errstate(all="ignore"):
+        t, X, n_done = integrate(f, np.ascontiguousarray(sys_.x0.T), sys_.dt, sys_.n_steps,
+                                 sys_.record_every)
+        X = X.transpose(0, 2, 1)                        # (R, B, 2n+1)
+        _, _, qdd = motion(t + 1e-9 * sys_.dt)
+        qdd = np.broadcast_to(qdd, t.shape)
+        _, T = nonlinear_constrained(nl, X[:, 0, :n], X[:, 0, n:2 * n],
+                                     np.ascontiguousarray(qdd))
+    q, qd, _ = motion(t)
+    XR = np.zeros((t.size, 1, 3))
+    XR[:, 0, 0] = np.broadcast_to(q, t.shape)
+    XR[:, 0, 1] = np.broadcast_to(qd, t.shape)
+    tau = T.reshape(-1, 1, 1)
+    log = plant_log(sys_, Trajectory(t, X, tau, n_done), Trajectory(t, XR, tau, n_done))
+    attrs = dict(log.attrs)
+    attrs.update({"prescribed": one_input(sys_.scenario.spec).prescribe,
+                  "complete": n_done == sys_.n_steps})
+    log = Log(log.data, log.units, attrs)
+    if n_done < sys_.n_steps:
+        raise DivergenceError(f"non-finite state at t = {n_done * sys_.dt:.4g} s", log)
+    return log
 
 
 def constrained_accelerations(model: SingleLinkModel, u: np.ndarray, th_d: np.ndarray,
@@ -305,6 +400,8 @@ def run_prescribed(model: SingleLinkModel, motion: Motion, x0: np.ndarray, dt: f
 
 def simulate_prescribed(ps: PrescribedSystem) -> Log:
     """Run one prescribed-motion scenario; raises ``DivergenceError`` with the partial log."""
+    if getattr(ps.system, "nl", None) is not None:
+        return _simulate_nonlinear(ps)
     sys_ = ps.system
     traj, rigid, reason = run_prescribed(sys_.model, ps.motion, sys_.x0, sys_.dt, sys_.n_steps,
                                          sys_.record_every)

@@ -93,6 +93,14 @@ def test_exact_spin_up_confirms_the_stiffening_model():
     assert abs(a["max_abs_tip_deflection_m"] / b["max_abs_tip_deflection_m"] - 1) < 0.02
     assert abs(a["max_abs_torque_Nm"] / b["max_abs_torque_Nm"] - 1) < 0.01
     assert abs(a["work_end_J"] / b["work_end_J"] - 1) < 1e-3
+    # flexsim's defaults (exact kinematics, full energy) on the same prescribed spin-up
+    nl = flexsim.run(path, ["model.kinematics=exact", "model.kinetic_energy=full",
+                            "model.orientation_constraints=true", *fast])
+    c = nl.summary
+    assert nl.diverged is None
+    assert abs(a["max_abs_tip_deflection_m"] / c["max_abs_tip_deflection_m"] - 1) < 0.02
+    assert abs(a["max_abs_torque_Nm"] / c["max_abs_torque_Nm"] - 1) < 0.01
+    assert abs(a["work_end_J"] / c["work_end_J"] - 1) < 1e-3
     conv = flexsim.run(ROOT / "scenarios" / "spinup_6_conventional.yaml",
                        ["model.engine=exact", "simulation.duration=8.0"])
     assert conv.diverged is None   # physics does not run away; the conventional model does
