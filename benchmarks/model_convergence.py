@@ -115,7 +115,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer rows")
     a = ap.parse_args()
-    frequency_table([1, 2, 3, 6] if a.quick else [1, 2, 3, 4, 6, 8, 12])
+    frequency_table([1, 2, 3, 6] if a.quick else [1, 2, 3, 4, 6, 8, 12, 16, 20])
     maneuver_table([1, 3, 5] if a.quick else [1, 2, 3, 5, 8], 16 if a.quick else 32)
 
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexsim.log import Log
-from flexsim.model.plant import ChainPlant, Plant
+from flexsim.model.plant import ChainPlant, NLChainPlant, Plant
 from flexsim.rk4 import integrate
 from flexsim.simulate import DivergenceError, Trajectory, residual_elastic_energy
 
@@ -41,10 +41,13 @@ def run_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_steps: in
 def compiled_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_steps: int,
                          record_every: int = 1) -> Trajectory | None:
     """``run_plant_batch`` through the plant's compiled whole integration
-    (``ChainPlant.integrate``: ``flexsim.model.chain_numba.integrate``), or None where the plant
+    (``ChainPlant.integrate``: ``flexsim.model.chain_numba.integrate``;
+    ``NLChainPlant.integrate``: ``flexsim.model.chain_nl.integrate``), or None where the plant
     has none or it does not apply (a torque it does not evaluate, numba missing,
-    ``FLEXSIM_NO_NUMBA`` set)."""
-    fn = getattr(plant, "integrate", None) if isinstance(plant, ChainPlant) else None
+    ``FLEXSIM_NO_NUMBA`` set).  Only the plants whose ``integrate`` has that contract (the
+    modal chains) are asked; other engines' ``integrate`` means something else."""
+    fn = (getattr(plant, "integrate", None) if isinstance(plant, (ChainPlant, NLChainPlant))
+          else None)
     res = fn(torque, x0, dt, n_steps, record_every) if fn is not None else None
     if res is None:
         return None

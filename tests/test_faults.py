@@ -253,7 +253,7 @@ def test_resume_on_a_malformed_summary_exits_2(tmp_path):
 def test_interrupted_sweep_reports_what_was_kept(tmp_path, monkeypatch):
     import importlib
 
-    S = importlib.import_module("flexsim.sweep")   # (flexsim.sweep is also a function)
+    S = importlib.import_module("flexsim.sweep.kernel")   # (run_sweep calls it there)
 
     done = tmp_path / "done"
     run_sweep(load_sweep(SEED, VARY2, SHORT), done, workers=1, plots=False)

@@ -262,7 +262,7 @@ def test_workers_bound_the_threads_of_an_in_process_sweep(tmp_path, monkeypatch)
     import importlib
 
     numba = pytest.importorskip("numba")
-    sweep_mod = importlib.import_module("flexsim.sweep")    # the module, not flexsim.sweep()
+    sweep_mod = importlib.import_module("flexsim.sweep.kernel")   # run_sweep calls it
 
     seen = []
     real = sweep_mod.run_batch_task

@@ -48,8 +48,11 @@ plus a rotary inertia J about that section's z axis (as in ``flexsim.model.exact
 axis_jᵀ (J_ω,root_j − J_ω,prev_j) — with the constraints exactly ∂γ_j/∂y (constant); the base
 torque T_ψ about the vertical y (with the constraints on the turntable: ∂ψ/∂y).
 
-Everything per case is one compiled function (``_case``, numba ``cache=True``); the same
-Python function is the fallback when numba is missing.
+Everything per case is one compiled function (``_case``, numba ``cache=True``, scratch
+arrays from ``_workspace``: no allocation per call); the same Python function is the fallback
+when numba is missing.  ``_case_reference`` keeps the straightforward form as the oracle.
+``integrate`` runs a whole RK4 integration of ``NLChainPlant`` with the open-loop profiles in
+one compiled call (``NLChainPlant.integrate``, ``simulate_chain.run_plant_batch``).
 """
 
 from __future__ import annotations
@@ -60,12 +63,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsim.model.beam import BeamModes
+from flexsim.model.kernel_policy import twin
+from flexsim.model.kernel_policy import use_parallel as _use_parallel
 
 try:  # pragma: no cover - exercised when numba is present
     from numba import njit, prange
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover
     HAVE_NUMBA = False
+    prange = range
 
 #: Gauss points per quadrature panel.
 POINTS_PER_PANEL = 6
@@ -192,7 +198,7 @@ def nl_chain(modes: list[tuple[BeamModes, BeamModes | None]], stiffness: list[np
         payload_mass=float(payload_mass), payload_inertia=float(payload_inertia))
 
 
-# --- the per-case kernel (plain Python that numba compiles) ---------------------------------
+# --- the per-case reference (plain Python; the fast kernel's oracle) ---------------------
 
 def _cross(a, b, out):
     out[0] = a[1] * b[2] - a[2] * b[1]
@@ -228,11 +234,15 @@ def _rot_step(R, w, Jw, aw, axis, sgn, ang, rate, cvec, tmp):
         R[r_, i2] = -s * a1 + c * a2
 
 
-def _case(n, l, base, exact, constrained, g, P, G, mp, Jp,
-          Ny, Nz, qoff, thi, dPy, dPz, wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km, Cm,
-          y, yd, M, Gv, Bm, out):
-    """M (n, n), G (n,), B (n, p) of one case into the given arrays; out (8,): gravity
-    potential [J], tip position (3) [m] and spare slots."""
+def _case_reference(n, l, base, exact, constrained, g, P, G, mp, Jp,
+                    Ny, Nz, qoff, thi, dPy, dPz, wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz,
+                    Km, Cm, y, yd, M, Gv, Bm, out):
+    """M (n, n), G (n,), B (n, p) of one case into the given arrays; out (4 + 2l,): gravity
+    potential [J], end point (3) [m], tip deflections per link.
+
+    The straightforward form of the equations (module docstring), plain Python, never
+    compiled: the oracle of the fast kernel ``_case`` (``_evaluate_reference``; tested equal
+    to round-off)."""
     K = P * G
     for a in range(n):
         Gv[a] = 0.0
@@ -606,78 +616,511 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp,
             out[5 + 2 * j] = tzv
 
 
+
+# --- the fast per-case kernel ----------------------------------------------------------------
+#
+# ``_case`` evaluates what ``_case_reference`` does (the straightforward form of the module
+# docstring, kept as the test oracle) with the same per-node arithmetic, reorganised:
+#
+# * no allocation: every scratch array comes from ``_workspace`` (one set per batch call, or
+#   per chunk of cases and thread);
+# * the link's (6+N)² generalised mass from its moments over the nodes, m, S = Σ wρ,
+#   Σ wρρᵀ, Σ wΞ, Σ w ρ×Ξ, Σ wΞᵀΞ (the blocks of Σ w Hᵀ H, H = [I, −[ρ]×, Ξ]), and the
+#   gravity potential from m and S;
+# * Zᵀ 𝕄 Z with loops: Z's first six rows only on the columns where J_P or J_ω is not
+#   zero (``act``), its last N rows a selection of the link's modal coordinates;
+# * the joint vectors γ_j = cG_j·y precomputed (``_constants``); the in-plane modes' z
+#   components of the tangent's partials, identically zero, skipped.
+
+def _workspace(n, l, K, Nm, p):
+    """Scratch arrays of ``_case`` / ``_accel_case`` (one set per thread, reused)."""
+    nb = 6 + Nm
+    L = 9 + 3 * Nm
+    return (np.zeros((23, 3)), np.zeros((4, 3, 3)), np.zeros((5, 3, n)),
+            np.zeros((K, L)), np.zeros((K + 1, L)), np.zeros((nb, nb)),
+            np.zeros(nb), np.zeros((6, n)), np.zeros((nb, n)), np.zeros(n, np.int64),
+            np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros((n, p)),
+            np.zeros(4 + 2 * l), np.zeros(n), np.zeros(n))
+
+
+def _copy_frame(R0, w0, J0, a0, R1, w1, J1, a1):
+    """(R1, ω1, J_ω1, α⁰1) ← (R0, ω0, J_ω0, α⁰0)."""
+    for r in range(3):
+        w1[r] = w0[r]
+        a1[r] = a0[r]
+        for c in range(3):
+            R1[r, c] = R0[r, c]
+        for c in range(J0.shape[1]):
+            J1[r, c] = J0[r, c]
+
+
+def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, Bm, out, ws):
+    """M (n, n), G (n,), B (n, p) of one case into the given arrays; out (4 + 2l,): gravity
+    potential [J], end point (3) [m], tip deflections per link.  ``arrs``: ``_constants``;
+    ``ws``: ``_workspace`` (overwritten)."""
+    (Ny, Nz, qoff, thi, dPy, dPz, wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km, Cm,
+     cG, cpsi) = arrs
+    (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, _M, _G, _B, _o, _r, _z) = ws
+    K = P * G
+    p = Bm.shape[1]
+    for a in range(n):
+        Gv[a] = 0.0
+        for b in range(n):
+            M[a, b] = 0.0
+        for b in range(p):
+            Bm[a, b] = 0.0
+    p0 = 1 if base else 0
+    Rb, RE, R, Rr = R3[0], R3[1], R3[2], R3[3]
+    Jwb, JwE, Jw, Jwr, JP = J3[0], J3[1], J3[2], J3[3], J3[4]
+    wb, awb, wE, awE, w, aw, wr, awr = V3[0], V3[1], V3[2], V3[3], V3[4], V3[5], V3[6], V3[7]
+    Pp, aP, tmp, v1, v2, v3, wl, awl, aPl = (V3[8], V3[9], V3[10], V3[11], V3[12], V3[13],
+                                             V3[14], V3[15], V3[16])
+    cum, cumd, cumdd, Rr_, Rrd, Rrdd = V3[17], V3[18], V3[19], V3[20], V3[21], V3[22]
+    # base body (turntable): R_y(ψ)
+    for r in range(3):
+        wb[r] = 0.0
+        awb[r] = 0.0
+        Pp[r] = 0.0
+        aP[r] = 0.0
+        for c in range(3):
+            Rb[r, c] = 1.0 if r == c else 0.0
+        for a in range(n):
+            Jwb[r, a] = 0.0
+            JP[r, a] = 0.0
+    if base:
+        _rot_step(Rb, wb, Jwb, awb, 1, 1.0, y[0], yd[0], cpsi, tmp)
+        Bm[0, 0] = 1.0
+    # previous end section (starts as the base)
+    _copy_frame(Rb, wb, Jwb, awb, RE, wE, JwE, awE)
+    aP[1] = g          # gravity as a uniform upward acceleration of the base (d'Alembert)
+    Vg = 0.0
+    for j in range(l):
+        ny, nz = Ny[j], Nz[j]
+        N = ny + nz
+        o = qoff[j]
+        aB = 0.0
+        aE = 0.0
+        bB = 0.0
+        bE = 0.0
+        aBd = 0.0
+        aEd = 0.0
+        bBd = 0.0
+        bEd = 0.0
+        for a in range(n):
+            aB += cAB[j, a] * y[a]
+            aE += cAE[j, a] * y[a]
+            bB += cBB[j, a] * y[a]
+            bE += cBE[j, a] * y[a]
+            aBd += cAB[j, a] * yd[a]
+            aEd += cAE[j, a] * yd[a]
+            bBd += cBB[j, a] * yd[a]
+            bEd += cBE[j, a] * yd[a]
+        # link frame R_j, ω_j, J_ω, α⁰ and the joint axis (J_ω of the previous body: JwE,
+        # the base's before the first link)
+        if constrained:
+            _copy_frame(RE, wE, JwE, awE, R, w, Jw, aw)
+            ax0, ax1, ax2 = RE[0, 2], RE[1, 2], RE[2, 2]
+            gam = 0.0
+            gamd = 0.0
+            for a in range(n):
+                gam += cG[j, a] * y[a]
+                gamd += cG[j, a] * yd[a]
+            _rot_step(R, w, Jw, aw, 2, 1.0, gam, gamd, cG[j], tmp)
+            _rot_step(R, w, Jw, aw, 1, 1.0, bB, bBd, cBB[j], tmp)
+            _rot_step(R, w, Jw, aw, 2, -1.0, aB, aBd, cAB[j], tmp)
+        else:
+            _copy_frame(Rb, wb, Jwb, awb, R, w, Jw, aw)
+            ax0, ax1, ax2 = Rb[0, 2], Rb[1, 2], Rb[2, 2]
+            t_ = thi[j]
+            _rot_step(R, w, Jw, aw, 2, 1.0, y[t_], yd[t_], cG[j], tmp)
+        # root section (for the joint torques): R_j R_z(α_B) R_y(−β_B)
+        _copy_frame(R, w, Jw, aw, Rr, wr, Jwr, awr)
+        _rot_step(Rr, wr, Jwr, awr, 2, 1.0, aB, aBd, cAB[j], tmp)
+        _rot_step(Rr, wr, Jwr, awr, 1, -1.0, bB, bBd, cBB[j], tmp)
+        col = p0 + j
+        for a in range(n):
+            Bm[a, col] = (ax0 * (Jwr[0, a] - JwE[0, a]) + ax1 * (Jwr[1, a] - JwE[1, a])
+                          + ax2 * (Jwr[2, a] - JwE[2, a]))
+        if base and j == 0 and not constrained:
+            # the paper: T_ψ acts about the vertical on link 1 at the pin
+            for a in range(n):
+                Bm[a, 0] = Jwr[1, a]
+        # tangent field at the nodes, one row per node: FI[i] = [d, ḋ, d̈⁰, ∂d/∂q_c ..]
+        # (∂d/∂q_c at columns 9 + 3c ..; the z part of the in-plane ones is 0)
+        for i in range(K):
+            al = 0.0
+            ald = 0.0
+            for c in range(ny):
+                al += dPy[j, i, c] * y[o + c]
+                ald += dPy[j, i, c] * yd[o + c]
+            be = 0.0
+            bed = 0.0
+            for c in range(nz):
+                be += dPz[j, i, c] * y[o + ny + c]
+                bed += dPz[j, i, c] * yd[o + ny + c]
+            if exact:
+                ca, sa, cb, sb = np.cos(al), np.sin(al), np.cos(be), np.sin(be)
+                d0, d1, d2 = ca * cb, sa * cb, sb
+                da0, da1 = -sa * cb, ca * cb
+                db0, db1, db2 = -ca * sb, -sa * sb, cb
+                FI[i, 0], FI[i, 1], FI[i, 2] = d0, d1, d2
+                FI[i, 3] = da0 * ald + db0 * bed
+                FI[i, 4] = da1 * ald + db1 * bed
+                FI[i, 5] = db2 * bed
+                # ∂²d: daa = (−ca cb, −sa cb, 0), dab = (sa sb, −ca sb, 0), dbb = −d
+                FI[i, 6] = (-ca * cb * ald * ald + 2.0 * (sa * sb) * ald * bed
+                            - ca * cb * bed * bed)
+                FI[i, 7] = (-sa * cb * ald * ald + 2.0 * (-ca * sb) * ald * bed
+                            - sa * cb * bed * bed)
+                FI[i, 8] = -sb * bed * bed
+            else:
+                da0, da1 = -al, 1.0
+                db0, db1, db2 = -be, 0.0, 1.0
+                FI[i, 0], FI[i, 1], FI[i, 2] = 1.0 - 0.5 * al * al - 0.5 * be * be, al, be
+                FI[i, 3] = da0 * ald + db0 * bed
+                FI[i, 4] = ald
+                FI[i, 5] = bed
+                FI[i, 6] = -ald * ald - bed * bed
+                FI[i, 7] = 0.0
+                FI[i, 8] = 0.0
+            for c in range(ny):
+                f = dPy[j, i, c]
+                FI[i, 9 + 3 * c] = da0 * f
+                FI[i, 10 + 3 * c] = da1 * f
+                FI[i, 11 + 3 * c] = 0.0
+            for c in range(ny, N):
+                f = dPz[j, i, c - ny]
+                FI[i, 9 + 3 * c] = db0 * f
+                FI[i, 10 + 3 * c] = db1 * f
+                FI[i, 11 + 3 * c] = db2 * f
+        # cumulative integrals from the joint end, one row per node: CI[i] = [ρ, ρ̇, ρ̈⁰, Ξ]
+        # (Ξ_c at columns 9 + 3c ..), the running end values (ρ_E, Ξ_E, ...) in CI[K]
+        L = 9 + 3 * N
+        for col in range(L):
+            CI[K, col] = 0.0
+        for p_ in range(P):
+            b0 = p_ * G
+            for gg_ in range(G):
+                i = b0 + gg_
+                for col in range(L):
+                    CI[i, col] = CI[K, col]
+                for kk in range(G):
+                    q_ = Qm[j, gg_, kk]
+                    for col in range(L):
+                        CI[i, col] += q_ * FI[b0 + kk, col]
+            for kk in range(G):
+                f = Fw[j, kk]
+                for col in range(L):
+                    CI[K, col] += f * FI[b0 + kk, col]
+        for k in range(3):
+            cum[k] = CI[K, k]
+            cumd[k] = CI[K, 3 + k]
+            cumdd[k] = CI[K, 6 + k]
+        # frame quantities in link coordinates
+        for k in range(3):
+            wl[k] = R[0, k] * w[0] + R[1, k] * w[1] + R[2, k] * w[2]
+            awl[k] = R[0, k] * aw[0] + R[1, k] * aw[1] + R[2, k] * aw[2]
+            aPl[k] = R[0, k] * aP[0] + R[1, k] * aP[1] + R[2, k] * aP[2]
+        # the moments of the nodes (the payload the last node of the last link)
+        nb = 6 + N
+        for a in range(6, nb):
+            gg[a] = 0.0
+            for b in range(nb):
+                MM[b, a] = 0.0
+        last = j == l - 1
+        n_nodes = K + 1 if (last and mp > 0.0) else K
+        ms = 0.0
+        S0 = S1 = S2 = 0.0
+        I00 = I11 = I22 = I01 = I02 = I12 = 0.0
+        F0 = F1 = F2 = 0.0
+        T0 = T1 = T2 = 0.0
+        wl0, wl1, wl2 = wl[0], wl[1], wl[2]
+        al0, al1, al2 = awl[0], awl[1], awl[2]
+        for i in range(n_nodes):
+            wi = wts[j, i] if i < K else mp
+            r0, r1, r2 = CI[i, 0], CI[i, 1], CI[i, 2]
+            rd0, rd1, rd2 = CI[i, 3], CI[i, 4], CI[i, 5]
+            # a⁰ = aP + α⁰ × ρ + ω × (ω × ρ) + 2 ω × ρ̇ + ρ̈⁰ (link frame)
+            a0 = aPl[0] + (al1 * r2 - al2 * r1) + CI[i, 6]
+            a1 = aPl[1] + (al2 * r0 - al0 * r2) + CI[i, 7]
+            a2 = aPl[2] + (al0 * r1 - al1 * r0) + CI[i, 8]
+            c0 = wl1 * r2 - wl2 * r1
+            c1 = wl2 * r0 - wl0 * r2
+            c2 = wl0 * r1 - wl1 * r0
+            a0 += wl1 * c2 - wl2 * c1
+            a1 += wl2 * c0 - wl0 * c2
+            a2 += wl0 * c1 - wl1 * c0
+            a0 += 2.0 * (wl1 * rd2 - wl2 * rd1)
+            a1 += 2.0 * (wl2 * rd0 - wl0 * rd2)
+            a2 += 2.0 * (wl0 * rd1 - wl1 * rd0)
+            f0, f1, f2 = wi * a0, wi * a1, wi * a2
+            ms += wi
+            S0 += wi * r0
+            S1 += wi * r1
+            S2 += wi * r2
+            I00 += wi * (r0 * r0)
+            I11 += wi * (r1 * r1)
+            I22 += wi * (r2 * r2)
+            I01 += wi * (r0 * r1)
+            I02 += wi * (r0 * r2)
+            I12 += wi * (r1 * r2)
+            F0 += f0
+            F1 += f1
+            F2 += f2
+            T0 += r1 * f2 - r2 * f1
+            T1 += r2 * f0 - r0 * f2
+            T2 += r0 * f1 - r1 * f0
+            for c in range(N):
+                x0, x1, x2 = CI[i, 9 + 3 * c], CI[i, 10 + 3 * c], CI[i, 11 + 3 * c]
+                q = 6 + c
+                MM[0, q] += wi * x0
+                MM[1, q] += wi * x1
+                MM[2, q] += wi * x2
+                MM[3, q] += wi * (r1 * x2 - r2 * x1)
+                MM[4, q] += wi * (r2 * x0 - r0 * x2)
+                MM[5, q] += wi * (r0 * x1 - r1 * x0)
+                gg[q] += x0 * f0 + x1 * f1 + x2 * f2
+                for d in range(c, N):
+                    MM[q, 6 + d] += wi * (x0 * CI[i, 9 + 3 * d] + x1 * CI[i, 10 + 3 * d]
+                                          + x2 * CI[i, 11 + 3 * d])
+        # the 6 × 6 block: m I, −[S]×, Σ w (|ρ|² I − ρρᵀ)
+        for a in range(6):
+            for b in range(6):
+                MM[a, b] = 0.0
+        MM[0, 0] = MM[1, 1] = MM[2, 2] = ms
+        MM[0, 4] = MM[4, 0] = S2
+        MM[0, 5] = MM[5, 0] = -S1
+        MM[1, 3] = MM[3, 1] = -S2
+        MM[1, 5] = MM[5, 1] = S0
+        MM[2, 3] = MM[3, 2] = S1
+        MM[2, 4] = MM[4, 2] = -S0
+        MM[3, 3] = I11 + I22
+        MM[4, 4] = I00 + I22
+        MM[5, 5] = I00 + I11
+        MM[3, 4] = MM[4, 3] = -I01
+        MM[3, 5] = MM[5, 3] = -I02
+        MM[4, 5] = MM[5, 4] = -I12
+        gg[0], gg[1], gg[2] = F0, F1, F2
+        gg[3], gg[4], gg[5] = T0, T1, T2
+        # gravity potential: g × height of the nodes (inertial y)
+        Vg += g * (ms * Pp[1] + R[1, 0] * S0 + R[1, 1] * S1 + R[1, 2] * S2)
+        # Z = [Rᵀ J_P; Rᵀ J_ω; E] on its nonzero columns: M += Zᵀ 𝕄 Z, G += Zᵀ g
+        na = 0
+        for a in range(n):
+            if (JP[0, a] != 0.0 or JP[1, a] != 0.0 or JP[2, a] != 0.0 or Jw[0, a] != 0.0
+                    or Jw[1, a] != 0.0 or Jw[2, a] != 0.0):
+                act[na] = a
+                for k in range(3):
+                    Zr[k, na] = R[0, k] * JP[0, a] + R[1, k] * JP[1, a] + R[2, k] * JP[2, a]
+                    Zr[3 + k, na] = R[0, k] * Jw[0, a] + R[1, k] * Jw[1, a] + R[2, k] * Jw[2, a]
+                na += 1
+        for ia in range(na):
+            for s in range(6):
+                acc = 0.0
+                for r in range(6):
+                    acc += MM[s, r] * Zr[r, ia]
+                Yz[s, ia] = acc
+            for c in range(N):
+                acc = 0.0
+                for r in range(6):
+                    acc += MM[r, 6 + c] * Zr[r, ia]
+                Yz[6 + c, ia] = acc
+        for ia in range(na):
+            a = act[ia]
+            for ib in range(na):
+                acc = 0.0
+                for r in range(6):
+                    acc += Zr[r, ia] * Yz[r, ib]
+                M[a, act[ib]] += acc
+            acc = 0.0
+            for r in range(6):
+                acc += Zr[r, ia] * gg[r]
+            Gv[a] += acc
+        for c in range(N):
+            q = o + c
+            for ib in range(na):
+                b = act[ib]
+                v = Yz[6 + c, ib]
+                M[q, b] += v
+                M[b, q] += v
+            M[q, q] += MM[6 + c, 6 + c]
+            for d in range(c + 1, N):
+                v = MM[6 + c, 6 + d]
+                M[q, o + d] += v
+                M[o + d, q] += v
+            # elastic and damping forces
+            s = 0.0
+            for d in range(N):
+                s += Km[j, c, d] * y[o + d] + Cm[j, c, d] * yd[o + d]
+            Gv[q] += gg[6 + c] + s
+        # next joint point P ← P + R ρ_E, its Jacobian and a⁰
+        for k in range(3):
+            Rr_[k] = R[k, 0] * cum[0] + R[k, 1] * cum[1] + R[k, 2] * cum[2]
+            Rrd[k] = R[k, 0] * cumd[0] + R[k, 1] * cumd[1] + R[k, 2] * cumd[2]
+            Rrdd[k] = R[k, 0] * cumdd[0] + R[k, 1] * cumdd[1] + R[k, 2] * cumdd[2]
+        _cross(aw, Rr_, v2)
+        _cross(w, Rr_, v1)
+        _cross(w, v1, v3)
+        _cross(w, Rrd, tmp)
+        for k in range(3):
+            aP[k] += v2[k] + v3[k] + 2.0 * tmp[k] + Rrdd[k]
+            Pp[k] += Rr_[k]
+        # J_P ← J_P − [Rρ_E]× J_ω + R Ξ_E E
+        for a in range(n):
+            j0, j1, j2 = Jw[0, a], Jw[1, a], Jw[2, a]
+            JP[0, a] -= Rr_[1] * j2 - Rr_[2] * j1
+            JP[1, a] -= Rr_[2] * j0 - Rr_[0] * j2
+            JP[2, a] -= Rr_[0] * j1 - Rr_[1] * j0
+        for c in range(N):
+            for k in range(3):
+                JP[k, o + c] += (R[k, 0] * CI[K, 9 + 3 * c] + R[k, 1] * CI[K, 10 + 3 * c]
+                                 + R[k, 2] * CI[K, 11 + 3 * c])
+        # end section R_E = R R_z(α_E) R_y(−β_E)
+        _copy_frame(R, w, Jw, aw, RE, wE, JwE, awE)
+        _rot_step(RE, wE, JwE, awE, 2, 1.0, aE, aEd, cAE[j], tmp)
+        _rot_step(RE, wE, JwE, awE, 1, -1.0, bE, bEd, cBE[j], tmp)
+        if last and Jp > 0.0:
+            # payload rotary inertia diag(0, 0, J) in the end section: I α⁰ + ω × I ω
+            wbx = 0.0
+            wby = 0.0
+            wbz = 0.0
+            abz = 0.0
+            for m_ in range(3):
+                wbx += RE[m_, 0] * wE[m_]
+                wby += RE[m_, 1] * wE[m_]
+                wbz += RE[m_, 2] * wE[m_]
+                abz += RE[m_, 2] * awE[m_]
+            tx = wby * Jp * wbz
+            ty = -wbx * Jp * wbz
+            tz = Jp * abz
+            for a in range(n):
+                jx = RE[0, 0] * JwE[0, a] + RE[1, 0] * JwE[1, a] + RE[2, 0] * JwE[2, a]
+                jy = RE[0, 1] * JwE[0, a] + RE[1, 1] * JwE[1, a] + RE[2, 1] * JwE[2, a]
+                jz = RE[0, 2] * JwE[0, a] + RE[1, 2] * JwE[1, a] + RE[2, 2] * JwE[2, a]
+                Jv[2, a] = jz
+                Gv[a] += jx * tx + jy * ty + jz * tz
+            for a in range(n):
+                za = Jv[2, a]
+                if za != 0.0:
+                    for b in range(n):
+                        M[a, b] += Jp * za * Jv[2, b]
+        if last:
+            out[0] = Vg
+            out[1], out[2], out[3] = Pp[0], Pp[1], Pp[2]
+        # per-link tip deflection in its frame: φ(x_B)·q + ρ_E
+        tyv = cum[1]
+        tzv = cum[2]
+        for c in range(ny):
+            tyv += phiBy[j, c] * y[o + c]
+        for c in range(nz):
+            tzv += phiBz[j, c] * y[o + ny + c]
+        if 4 + 2 * j + 1 < out.shape[0]:
+            out[4 + 2 * j] = tyv
+            out[5 + 2 * j] = tzv
+
+
+def _solve_spd(M, r, out):
+    """out = M⁻¹ r by Cholesky (M's lower triangle overwritten by the factor); NaN when M is
+    not positive definite."""
+    n = M.shape[0]
+    for i in range(n):
+        for k in range(i + 1):
+            s = M[i, k]
+            for m_ in range(k):
+                s -= M[i, m_] * M[k, m_]
+            if i == k:
+                if s <= 0.0:
+                    for a in range(n):
+                        out[a] = np.nan
+                    return
+                M[i, i] = np.sqrt(s)
+            else:
+                M[i, k] = s / M[k, k]
+    for i in range(n):
+        s = r[i]
+        for m_ in range(i):
+            s -= M[i, m_] * out[m_]
+        out[i] = s / M[i, i]
+    for i in range(n - 1, -1, -1):
+        s = out[i]
+        for m_ in range(i + 1, n):
+            s -= M[m_, i] * out[m_]
+        out[i] = s / M[i, i]
+
+
+def _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, T, Fx, acc,
+                ws):
+    """ÿ = M⁻¹ (B T + F_x − G) into acc (n,) for one case; returns the power (B T + F_x)ᵀ ẏ."""
+    M, Gv, Bm, out, rhs = ws[11], ws[12], ws[13], ws[14], ws[15]
+    _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, Bm, out, ws)
+    p = T.shape[0]
+    pw = 0.0
+    for a in range(n):
+        s = Fx[a]
+        for k in range(p):
+            s += Bm[a, k] * T[k]
+        pw += s * yd[a]
+        rhs[a] = s - Gv[a]
+    _solve_spd(M, rhs, acc)
+    return pw
+
+
+#: cases per workspace in the batch kernels (a chunk is one task of the threaded loop)
+CHUNK = 16
+
+
 def _batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, Ms, Gs, Bs, outs):
-    (Ny, Nz, qoff, thi, dPy, dPz, wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km,
-     Cm) = arrs
-    for b in range(Y.shape[0]):
-        _case(n, l, base, exact, constrained, g, P, G, mp, Jp, Ny, Nz, qoff, thi, dPy, dPz,
-              wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km, Cm, Y[b], YD[b], Ms[b],
-              Gs[b], Bs[b], outs[b])
+    B = Y.shape[0]
+    K = P * G
+    Nm = arrs[4].shape[2] + arrs[5].shape[2]
+    for ch in prange((B + CHUNK - 1) // CHUNK):
+        ws = _workspace(n, l, K, Nm, Bs.shape[2])
+        for b in range(ch * CHUNK, min(B, ch * CHUNK + CHUNK)):
+            _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b], YD[b], Ms[b],
+                  Gs[b], Bs[b], outs[b], ws)
 
 
 def _accel_batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, T, Fx, Acc,
                  Pw):
     """ÿ (B, n) = M⁻¹ (B T + F_x − G) and the power (B T + F_x)ᵀ ẏ for each case."""
-    (Ny, Nz, qoff, thi, dPy, dPz, wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km,
-     Cm) = arrs
-    p = T.shape[1]
-    for b in prange(Y.shape[0]):
-        M = np.empty((n, n))
-        Gv = np.empty(n)
-        Bm = np.empty((n, p))
-        out = np.empty(4 + 2 * l)
-        _case(n, l, base, exact, constrained, g, P, G, mp, Jp, Ny, Nz, qoff, thi, dPy, dPz,
-              wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km, Cm, Y[b], YD[b], M, Gv, Bm,
-              out)
-        rhs = np.empty(n)
-        pw = 0.0
-        for a in range(n):
-            s = Fx[b, a]
-            for k in range(p):
-                s += Bm[a, k] * T[b, k]
-            pw += s * YD[b, a]
-            rhs[a] = s - Gv[a]
-        Pw[b] = pw
-        # Cholesky solve (NaN when M is not positive definite)
-        Lc = np.zeros((n, n))
-        ok = True
-        for i in range(n):
-            for k in range(i + 1):
-                s = M[i, k]
-                for m_ in range(k):
-                    s -= Lc[i, m_] * Lc[k, m_]
-                if i == k:
-                    if s <= 0.0:
-                        ok = False
-                        s = 1.0
-                    Lc[i, i] = np.sqrt(s)
-                else:
-                    Lc[i, k] = s / Lc[k, k]
-        z = np.empty(n)
-        for i in range(n):
-            s = rhs[i]
-            for m_ in range(i):
-                s -= Lc[i, m_] * z[m_]
-            z[i] = s / Lc[i, i]
-        for i in range(n - 1, -1, -1):
-            s = z[i]
-            for m_ in range(i + 1, n):
-                s -= Lc[m_, i] * Acc[b, m_]
-            Acc[b, i] = s / Lc[i, i]
-        if not ok:
-            for i in range(n):
-                Acc[b, i] = np.nan
+    B = Y.shape[0]
+    K = P * G
+    Nm = arrs[4].shape[2] + arrs[5].shape[2]
+    for ch in prange((B + CHUNK - 1) // CHUNK):
+        ws = _workspace(n, l, K, Nm, T.shape[1])
+        for b in range(ch * CHUNK, min(B, ch * CHUNK + CHUNK)):
+            Pw[b] = _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b],
+                                YD[b], T[b], Fx[b], Acc[b], ws)
 
 
-if HAVE_NUMBA and os.environ.get("FLEXSIM_NO_NUMBA", "").strip() in ("", "0"):
+#: whether the kernels above are compiled (numba present, ``FLEXSIM_NO_NUMBA`` unset at import)
+COMPILED = HAVE_NUMBA and os.environ.get("FLEXSIM_NO_NUMBA", "").strip() in ("", "0")
+
+if COMPILED:
     _cross = njit(cache=True, inline="always")(_cross)
     _rot_step = njit(cache=True)(_rot_step)
-    _case = njit(cache=True)(_case)
-    _batch = njit(cache=True)(_batch)
+    _copy_frame = njit(cache=True, inline="always")(_copy_frame)
+    _workspace = njit(cache=True)(_workspace)
+    _case = njit(cache=True, fastmath={"contract"})(_case)
+    _solve_spd = njit(cache=True)(_solve_spd)
+    _accel_case = njit(cache=True)(_accel_case)
+    # the same loops twice: prange is range in the serial compile; threads only for batches
+    # (``flexsim.model.kernel_policy``); ``twin`` keeps numba's disk cache entries apart
+    _batch_par = njit(cache=True, parallel=True)(_batch)
+    _batch = njit(cache=True)(twin(_batch, "_serial"))
     _accel_batch_par = njit(cache=True, parallel=True)(_accel_batch)
-    _accel_batch = njit(cache=True)(_accel_batch)
+    _accel_batch = njit(cache=True)(twin(_accel_batch, "_serial"))
 else:  # pragma: no cover
+    _batch_par = _batch
     _accel_batch_par = _accel_batch
+
+#: batches smaller than this run serially (``kernel_policy.use_parallel``)
+PARALLEL_MIN_CASES = 32
+
+
+def use_parallel(B: int) -> bool:
+    """Threads for a batch of B cases (``flexsim.model.kernel_policy.use_parallel``)."""
+    return COMPILED and _use_parallel(B, PARALLEL_MIN_CASES)
 
 
 # --- batch entry points --------------------------------------------------------------------
@@ -685,6 +1128,31 @@ else:  # pragma: no cover
 def _scal(m: NLChain) -> tuple:
     return (m.n, m.n_links, m.base_rotation, m.exact, m.constrained, m.gravity, m.panels,
             m.points, m.payload_mass, m.payload_inertia)
+
+
+def _constants(m: NLChain) -> tuple:
+    """The kernel's constant arrays: ``NLChain.arrays`` and the joint vectors cG (l, n)
+    (γ_j = cG_j·y with the constraints, θ_j without) and e_ψ (n,); built once per chain."""
+    c = m.__dict__.get("_kernel_constants")
+    if c is None:
+        l, n = m.n_links, m.n
+        cG = np.zeros((l, n))
+        for j in range(l):
+            if m.constrained:
+                cG[j] = m.cAB[j]
+                if j > 0:
+                    cG[j] -= m.cAE[j - 1]
+                cG[j, m.theta_idx[j]] += 1.0
+                if j > 0:
+                    cG[j, m.theta_idx[j - 1]] -= 1.0
+            else:
+                cG[j, m.theta_idx[j]] = 1.0
+        cpsi = np.zeros(n)
+        if m.base_rotation:
+            cpsi[0] = 1.0
+        c = tuple(np.ascontiguousarray(a) for a in m.arrays()) + (cG, cpsi)
+        object.__setattr__(m, "_kernel_constants", c)   # frozen: a cache, not a field
+    return c
 
 
 def evaluate(m: NLChain, y: np.ndarray, yd: np.ndarray) -> dict[str, np.ndarray]:
@@ -698,7 +1166,24 @@ def evaluate(m: NLChain, y: np.ndarray, yd: np.ndarray) -> dict[str, np.ndarray]
     Gs = np.empty((B, m.n))
     Bs = np.empty((B, m.n, m.n_joints))
     outs = np.zeros((B, 4 + 2 * m.n_links))
-    _batch(*_scal(m), m.arrays(), y, yd, Ms, Gs, Bs, outs)
+    fn = _batch_par if use_parallel(B) else _batch
+    fn(*_scal(m), _constants(m), y, yd, Ms, Gs, Bs, outs)
+    return {"M": Ms, "G": Gs, "B": Bs, "gravity": outs[:, 0], "end": outs[:, 1:4],
+            "tip_deflection": outs[:, 4::2], "tip_deflection_out": outs[:, 5::2]}
+
+
+def _evaluate_reference(m: NLChain, y: np.ndarray, yd: np.ndarray) -> dict[str, np.ndarray]:
+    """``evaluate`` by ``_case_reference`` (plain Python: the oracle of the fast kernel)."""
+    y = np.atleast_2d(np.asarray(y, float))
+    yd = np.atleast_2d(np.asarray(yd, float))
+    B = y.shape[0]
+    Ms = np.empty((B, m.n, m.n))
+    Gs = np.empty((B, m.n))
+    Bs = np.empty((B, m.n, m.n_joints))
+    outs = np.zeros((B, 4 + 2 * m.n_links))
+    for b in range(B):
+        _case_reference(*_scal(m), *m.arrays(), y[b].copy(), yd[b].copy(), Ms[b], Gs[b],
+                        Bs[b], outs[b])
     return {"M": Ms, "G": Gs, "B": Bs, "gravity": outs[:, 0], "end": outs[:, 1:4],
             "tip_deflection": outs[:, 4::2], "tip_deflection_out": outs[:, 5::2]}
 
@@ -718,8 +1203,154 @@ def accelerations(m: NLChain, y: np.ndarray, yd: np.ndarray, T: np.ndarray,
     acc = np.empty_like(y)
     pw = np.empty(B)
     fn = _accel_batch_par if parallel else _accel_batch
-    fn(*_scal(m), m.arrays(), y, yd, T, F, acc, pw)
+    fn(*_scal(m), _constants(m), y, yd, T, F, acc, pw)
     return acc, pw
+
+
+# --- whole integration ---------------------------------------------------------------------
+#
+# ``integrate`` runs rk4.integrate(NLChainPlant(m).dynamics(torque), ...) in one compiled
+# call: the RK4 steps and stages, the open-loop joint torques evaluated inside by the packed
+# profiles of ``flexsim.model.chain_numba`` (``pack_inputs``, ``_joint_torques``: sine,
+# versine, bang-bang with per-case A and T, the branch chosen by the step midpoint, tables,
+# none), the accelerations and the work row by ``_accel_case`` (what ``accelerations``
+# runs), the records and the divergence checks every max(record_every, 50) steps and at the
+# last step — the operations of the numpy path in its order, so the two agree to round-off
+# (sin/cos of the profiles from libm where numpy may use its own).
+
+if COMPILED:  # pragma: no branch
+    from flexsim.model.chain_numba import CHECK_MIN, _joint_torques, _torque_records
+
+    @njit(cache=True)
+    def _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr,
+                  tab_t, tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, X,
+                  done):
+        """rk4.integrate of the plant's dynamics for case b, records into X[:, b]; done[b]
+        the steps completed."""
+        S = x0.shape[1]
+        p = kinds.shape[0]
+        ci = b if PA.shape[1] > 1 else 0
+        ws = _workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p)
+        x = x0[b].copy()
+        xs = np.empty(S)
+        acc = np.empty(S)
+        kb = np.empty(S)
+        ydd = np.empty(n)
+        Tq = np.empty(p)
+        Fx = np.zeros(n)
+        for i in range(S):
+            X[0, b, i] = x[i]
+        done[b] = n_steps
+        half = 0.5 * dt
+        for s in range(1, n_steps + 1):
+            t = (s - 1) * dt
+            tm = t + half
+            for i in range(S):
+                xs[i] = x[i]
+            for stg in range(4):
+                ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
+                _joint_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
+                pw = _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs,
+                                 xs[:n], xs[n:2 * n], Tq, Fx, ydd, ws)
+                for i in range(n):
+                    kb[i] = xs[n + i]
+                    kb[n + i] = ydd[i]
+                kb[2 * n] = pw
+                if stg == 0:            # the combinations of rk4.rk_step
+                    for i in range(S):
+                        acc[i] = x[i] + cb1 * kb[i]
+                        xs[i] = x[i] + ca * kb[i]
+                elif stg == 1:
+                    for i in range(S):
+                        acc[i] += cb2 * kb[i]
+                        xs[i] = x[i] + ca * kb[i]
+                elif stg == 2:
+                    for i in range(S):
+                        acc[i] += cb2 * kb[i]
+                        xs[i] = x[i] + cc * kb[i]
+                else:
+                    for i in range(S):
+                        x[i] = acc[i] + cb1 * kb[i]
+            if s % re == 0:
+                r = s // re
+                for i in range(S):
+                    X[r, b, i] = x[i]
+            if s % chk == 0 or s == n_steps:
+                finite = True
+                for i in range(S):
+                    if not np.isfinite(x[i]):
+                        finite = False
+                if not finite:          # rk4.integrate: recorded, then stop
+                    done[b] = s
+                    return
+
+    def _run_py(x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
+                tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, X, done):
+        for b in prange(x0.shape[0]):
+            _run_case(np.int64(b), x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT,
+                      tab_ptr, tab_t, tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp,
+                      arrs, X, done)
+
+    _run_serial = njit(cache=True)(twin(_run_py, "_serial"))
+    _run_parallel = njit(cache=True, parallel=True)(_run_py)
+
+
+def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
+              record_every: int = 1, parallel: bool | None = None):
+    """``flexsim.rk4.integrate(NLChainPlant(m).dynamics(torque), x0.T, dt, n_steps,
+    record_every)`` and the torque records of ``simulate_chain.run_plant_batch`` in one
+    compiled call.
+
+    x0 (B, 2n+1); ``torque`` a ``JointInputs`` of sine / versine / bang-bang / table /
+    no-input profiles (one per joint, or one for all).  Returns (t (R,), X (R, B, 2n+1),
+    tau (R, Bt, p), n_done) with the records cut after a non-finite state as
+    ``rk4.integrate`` cuts them (``flexsim.model.chain_numba.integrate``'s tuple).  None where
+    it does not apply (numba missing or ``FLEXSIM_NO_NUMBA`` set, another torque,
+    inconsistent sizes): the caller steps the plant's dynamics.  ``parallel``: threads over
+    cases; None chooses by ``use_parallel``."""
+    if not COMPILED or os.environ.get("FLEXSIM_NO_NUMBA", "").strip() not in ("", "0"):
+        return None
+    from flexsim.controllers.profiles import JointInputs
+    from flexsim.model.chain_numba import pack_inputs
+    from flexsim.rk4 import RK4
+
+    if type(torque) is not JointInputs:
+        return None
+    x0 = np.asarray(x0)
+    if x0.ndim != 2 or not np.isrealobj(x0):
+        return None
+    B, S = x0.shape
+    p = m.n_joints
+    if S != 2 * m.n + 1 or B == 0:
+        return None
+    profiles = tuple(torque.profiles)
+    rec = pack_inputs(profiles)
+    if rec is None or len(profiles) not in (1, p) or rec[-1] not in (1, B):
+        return None
+    run = rec if len(profiles) == p else pack_inputs(profiles * p)
+    re = int(record_every)
+    n_steps = int(n_steps)
+    if re < 1 or n_steps < 0:
+        return None
+    n_rec = n_steps // re + 1
+    t = 0.0 + dt * re * np.arange(n_rec)          # rk4.integrate's record times
+    X = np.empty((n_rec, B, S))
+    done = np.empty(B, np.int64)
+    b_, c_ = RK4.b, RK4.c
+    assert c_ == (0.0, 0.5, 0.5, 1.0) and b_[0] == b_[3] and b_[1] == b_[2]
+    ca, cc = dt * RK4.a[1][0], dt * RK4.a[3][2]    # the numpy path's (dt * a_ij) factors
+    cb1, cb2 = dt * b_[0], dt * b_[1]              # and (dt * b_i)
+    if parallel is None:
+        parallel = use_parallel(B)
+    kernel = _run_parallel if parallel else _run_serial
+    kernel(np.array(x0, dtype=float, order="C"), float(dt), n_steps, re, max(re, CHECK_MIN),
+           ca, cc, cb1, cb2, *run[:6], *_scal(m), _constants(m), X, done)
+    n_done = int(done.min())
+    r = n_done // re + 1 if n_done < n_steps else n_rec
+    t, X = t[:r], X[:r]
+    TAU = np.empty((r, rec[-1], len(profiles)))
+    _torque_records(t, float(dt), *rec[:6], TAU)
+    return t, X, TAU, n_done
 
 
 def stiffness_matrix(m: NLChain) -> np.ndarray:

@@ -1107,6 +1107,13 @@ def outputs(model: ExactModel, X: np.ndarray, clamped: tuple[bool, ...] = (),
     rel = tips - org
     tip_in = _across(th, rel)
     tip_out = rel[..., 2]
+    if any(clamped):   # joint-tangent frames: the tip in the root section's own (tilted) axes
+        Rf = kinematics(model, *_zero_psi(model, Q, V))[0]
+        for j, lk in enumerate(model.links):
+            if j < len(clamped) and clamped[j]:
+                Rr = Rf[:, lk.joint]
+                tip_in[:, j] = np.einsum("ti,ti->t", rel[:, j], Rr[:, :, 1])
+                tip_out[:, j] = np.einsum("ti,ti->t", rel[:, j], Rr[:, :, 2])
     # out of plane about the tilted mean line (frame turned about e2 by β, ∫ m s̄ W_z = 0)
     c_, s_ = np.cos(th), np.sin(th)
     along = c_ * rel[..., 0] + s_ * rel[..., 1]

@@ -1,0 +1,543 @@
+"""Running a sweep (``run_sweep``): the output folder's policy (lock, ``--resume``,
+``--overwrite``, clean-up of a failed start), planning, the batches in this process, in a local
+process pool (spawned workers with a parent-death watchdog, started while the cases are
+planned) or on Dask, the periodic and final summary writes, Ctrl-C (``SweepInterrupted``),
+``--verify`` and the plots (``flexsim.sweep.plots``).
+
+Batches reach the pool and Dask as ``flexsim.sweep.kernel.run_batch_task`` (looked up on that
+module at each call, so it pickles by reference and can be replaced there).
+"""
+
+from __future__ import annotations
+
+import copy
+import gc
+import json
+import math
+import os
+import re
+import signal
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexsim.errors import ScenarioError
+from flexsim.metrics import is_metric
+from flexsim.outputs import check_output, check_target, folder_lock
+from flexsim.scenario import apply_override, validate
+from flexsim.sweep import kernel
+from flexsim.sweep.kernel import BatchResult
+from flexsim.sweep.plan import (
+    DEFAULT_BATCH,
+    HISTORY_BATCH,
+    Batch,
+    Case,
+    make_batches,
+    plan_cases,
+)
+from flexsim.sweep.plots import plot_sweep
+from flexsim.sweep.spec import SweepDef, attr_text, one_line
+from flexsim.sweep.store import SummaryStore
+
+# ------------------------------------------------------------------------------ runners ---
+
+def _worker_init(parent: int) -> None:
+    """Start-up of a pool worker: it exits when the sweep that started it is gone, also after
+    ``kill -9`` of the sweep (Linux: ``PR_SET_PDEATHSIG``; everywhere: a watchdog thread that
+    polls the parent pid), and leaves Ctrl-C to the sweep (which stops the pool).  It then
+    loads the compiled kernel (numba's import and start, ~0.5 s: paid while the sweep plans
+    its cases when the pool starts first, ``_start_pool``) and, at its exit, skips the
+    collector's passes over numba's objects (``gc.freeze``: the sweep waits for its workers to
+    end)."""
+    import atexit
+    import threading
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)
+        except (OSError, AttributeError):    # pragma: no cover - no prctl
+            pass
+    if os.getppid() != parent:               # the sweep died before this worker started
+        os._exit(1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="flexsim-parent-watch", daemon=True).start()
+    atexit.register(gc.freeze)
+    try:
+        from flexsim.model.single_link import compiled_kernel
+
+        kernel = compiled_kernel()
+        if kernel is not None:
+            kernel.warm_up()
+    except Exception:  # noqa: BLE001 - a batch that needs the kernel reports it
+        pass
+
+
+def _worker_started() -> None:
+    """A task that does nothing: submitting one starts a pool worker."""
+
+
+#: thread counts of the numerical libraries, 1 in pool workers (the pool runs one per core)
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _start_pool(workers: int) -> Any:
+    """A process pool of ``workers`` started now (each worker: ``_worker_init``), the
+    numerical libraries' thread counts set to 1 in their environment."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    for k in saved:
+        os.environ[k] = "1"
+    try:
+        ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                 initializer=_worker_init, initargs=(os.getpid(),))
+        try:
+            for _ in range(workers):         # each submit spawns a worker while none is idle
+                ex.submit(_worker_started)
+        except BaseException:
+            _stop_pool(ex, [])
+            raise
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return ex
+
+
+def _stop_pool(ex: Any, futs: list) -> None:
+    """Stop a pool at once (error, Ctrl-C, closed early): cancel, terminate, join."""
+    for fu in futs:
+        fu.cancel()
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        try:
+            p.terminate()
+        except (OSError, AttributeError, ValueError):
+            pass
+    for p in procs:
+        try:
+            p.join(5)
+        except (OSError, AttributeError, ValueError, AssertionError):
+            pass
+
+
+@contextmanager
+def _numba_threads(workers: int) -> Iterator[None]:
+    """In-process batches use at most ``workers`` of numba's threads (``--workers 1``: one
+    core), restored after; nothing without the compiled kernel."""
+    from flexsim.model.single_link import compiled_kernel
+
+    if compiled_kernel() is None:
+        yield
+        return
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(workers, numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
+def _batches_local(batches: list[Batch], workers: int, pool: Any = None
+                   ) -> Iterator[BatchResult]:
+    """The batches' results as they finish: in this process (one worker or one batch) or in
+    a pool of ``workers`` processes (``pool``: one started already, ``_start_pool``; this
+    generator shuts it down)."""
+    if pool is None and (workers <= 1 or len(batches) <= 1):
+        with _numba_threads(workers):
+            for b in batches:
+                yield kernel.run_batch_task(b)
+        return
+    from concurrent.futures import as_completed
+
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    if pool is None:
+        for k in saved:
+            os.environ[k] = "1"
+    ex = pool
+    futs: list = []
+    finished = False
+    try:
+        if ex is None:
+            ex = _start_pool(workers)
+        futs = [ex.submit(kernel.run_batch_task, b) for b in batches]
+        for fut in as_completed(futs):
+            yield fut.result()
+        finished = True
+    finally:
+        if pool is None:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        if ex is not None:
+            if finished:
+                ex.shutdown(wait=True)
+            else:                            # error, Ctrl-C or closed early: stop the workers
+                _stop_pool(ex, futs)
+
+
+def _batches_dask(batches: list[Batch], address: str, workers: int) -> Iterator[BatchResult]:
+    """Connect to the scheduler (or start a LocalCluster) now, so that a bad address fails
+    before any work; the returned iterator yields the results as they finish."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise ScenarioError("--dask", "needs dask: pip install 'flexsim[dask]'") from None
+    cluster = None
+    try:
+        if address == "local":
+            cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1,
+                                   processes=True, dashboard_address=None)
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(address, timeout=15)
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                raise ScenarioError("--dask", f"cannot connect to scheduler {address!r}: "
+                                              f"{one_line(exc)}") from None
+    except BaseException:
+        if cluster is not None:
+            cluster.close()
+        raise
+    return _dask_results(client, cluster, batches)
+
+
+def _dask_results(client: Any, cluster: Any, batches: list[Batch]) -> Iterator[BatchResult]:
+    from dask.distributed import as_completed
+
+    try:
+        try:
+            futs = [client.submit(kernel.run_batch_task, b, pure=False) for b in batches]
+            for _, res in as_completed(futs, with_results=True):
+                yield res
+        finally:
+            client.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+@dataclass
+class SweepReport:
+    """What a sweep did: counts and timing [s]."""
+
+    n_cases: int
+    n_run: int
+    n_batches: int
+    seconds_plan: float
+    seconds_run: float
+    case_steps: int
+    integration_seconds: float        # summed over batches (worker time)
+    diverged: int
+    small_motion_violated: int
+    warnings: list[str]
+    plots: list[Path]
+    out_dir: Path
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C during ``run_sweep``: ``n_rows`` of ``n_cases`` cases of this sweep are in
+    ``summary`` (0: none finished, nothing of this sweep was written)."""
+
+    def __init__(self, summary: Path, n_rows: int, n_cases: int) -> None:
+        super().__init__(f"{n_rows} of {n_cases} cases in {summary}")
+        self.summary, self.n_rows, self.n_cases = summary, n_rows, n_cases
+
+
+def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
+              dask: str | None = None, resume: bool = False, keep_histories: bool = False,
+              batch_size: int | None = None, plots: bool = True,
+              progress: Callable[[int, int], None] | None = None,
+              on_start: Callable[[int, int], None] | None = None,
+              overwrite: bool = False, verify: float | None = None) -> SweepReport:
+    """Plan, run (locally, in processes or on Dask) and write a sweep; see ``flexsim.sweep``.
+
+    ``progress(n_new, case_steps)`` is called after each batch; ``on_start(n_total, n_done)``
+    once before the first batch runs.  The folder is locked while the sweep runs; one that
+    holds a summary.h5 is refused unless ``resume`` (continue it) or ``overwrite`` (replace
+    it, once the first new case finished); a folder this call created is removed again if it
+    fails before writing anything.  Ctrl-C raises ``SweepInterrupted`` (a KeyboardInterrupt)
+    saying how many cases summary.h5 holds.  Guarantees: ``flexsim.outputs``.
+    ``verify``: a tolerance; every case is also run on the exact engine and compared
+    (``flexsim.verify``), adding the columns ``verify_*`` (one case at a time, in this process).
+    """
+    out = Path(out_dir)
+    workers = workers if workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise ScenarioError("--workers", f"must be >= 1, got {workers}")
+    if resume and overwrite:
+        raise ScenarioError("--overwrite", "give either --resume or --overwrite, not both")
+    _check_sweep_folder(sweep, out, keep_histories)
+    created = _make_folder(out)
+    ok = False
+    try:
+        with folder_lock(out):
+            try:
+                rep = _run_locked(sweep, out, workers, dask, resume, keep_histories, batch_size,
+                                  plots, progress, on_start, overwrite, verify)
+            except KeyboardInterrupt as exc:
+                if isinstance(exc, SweepInterrupted):
+                    raise
+                raise SweepInterrupted(out / "summary.h5", _rows_on_disk(out, sweep),
+                                       len(sweep.cases)) from None
+        ok = True
+        return rep
+    finally:
+        if not ok and created is not None:
+            _remove_empty(out, created)
+
+
+def _check_sweep_folder(sweep: SweepDef, out: Path, keep_histories: bool) -> None:
+    """Refuse a sweep folder before anything is made: not a folder, under /proc, /sys, /dev,
+    unwritable, or tables that cannot be written (a link, a folder, an input of the sweep)."""
+    if os.path.lexists(out) and not os.path.isdir(out):
+        raise ScenarioError("--out", f"{out} exists and is not a folder")
+    check_target(out / "summary.h5")
+    inputs = [sweep.base_dir / f for f in sweep.input_files]
+    check_output(out / "summary.h5", inputs, (".h5",))
+    check_output(out / "summary.csv", inputs, (".csv",))
+    hist = out / "histories"
+    if keep_histories and os.path.lexists(hist) and (os.path.islink(hist)
+                                                      or not os.path.isdir(hist)):
+        raise ScenarioError("--out", f"{hist} exists and is not a folder")
+
+
+def _make_folder(out: Path) -> Path | None:
+    """Create ``out`` (and missing parents); the top-most folder created, or None."""
+    top = None
+    p = out
+    while not os.path.lexists(p):
+        top = p
+        if p.parent == p:
+            break
+        p = p.parent
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError("--out", f"cannot create folder {out}: {exc.strerror}") from None
+    return top
+
+
+def _remove_empty(out: Path, top: Path) -> None:
+    """Remove ``out`` and its parents up to ``top`` (the folders a failed call created) where
+    they are empty."""
+    p = out
+    while True:
+        try:
+            os.rmdir(p)
+        except OSError:
+            return
+        if p == top or p.parent == p:
+            return
+        p = p.parent
+
+
+def _rows_on_disk(out: Path, sweep: SweepDef) -> int:
+    """Rows of this sweep in ``out/summary.h5`` (0: none, another sweep, unreadable)."""
+    import h5py
+
+    try:
+        with h5py.File(out / "summary.h5", "r") as fh:
+            if attr_text(fh.attrs.get("sweep_id")) != sweep.sweep_id:
+                return 0
+            return int(fh["cases/case"].shape[0])
+    except (OSError, KeyError, ValueError, TypeError, AttributeError):
+        return 0
+
+
+def _describe_summary(path: Path) -> str:
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as fh:
+            n_done, n = int(fh.attrs["n_done"]), int(fh.attrs["n_cases"])
+    except (OSError, KeyError, ValueError, TypeError):
+        return "sweep (summary.h5, unreadable)"
+    state = "finished" if n_done >= n else "partial"
+    return f"{state} sweep ({n_done} of {n} cases in summary.h5)"
+
+
+def _clear_sweep_files(out: Path) -> None:
+    """--overwrite: remove what an earlier sweep wrote in ``out`` (its tables, histories and
+    plots, recognised by name) before the new sweep writes its own."""
+    import h5py
+
+    keys: list[str] = []
+    try:
+        with h5py.File(out / "summary.h5", "r") as fh:
+            keys = [str(k) for k in json.loads(attr_text(fh.attrs.get("varied")) or "[]")]
+    except (OSError, ValueError, TypeError):
+        pass
+    doomed = [out / "summary.h5", out / "summary.csv"]
+    hist = out / "histories"
+    if os.path.isdir(hist) and not os.path.islink(hist):
+        doomed += [p for p in hist.glob("case_*.h5") if re.fullmatch(r"case_\d+\.h5", p.name)]
+    for p in out.glob("heatmap_*.png"):
+        if is_metric(p.name[len("heatmap_"):-len(".png")]):
+            doomed.append(p)
+    for k in keys:
+        tail = f"_vs_{k}.png".replace("/", "_")
+        for p in out.glob("*.png"):
+            if p.name.endswith(tail) and is_metric(p.name[:-len(tail)]):
+                doomed.append(p)
+    for p in doomed:
+        try:
+            if os.path.islink(p) or os.path.isfile(p):
+                os.unlink(p)
+        except OSError:
+            pass
+    try:
+        os.rmdir(hist)
+    except OSError:
+        pass
+
+
+def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resume: bool,
+                keep_histories: bool, batch_size: int | None, plots: bool,
+                progress: Callable[[int, int], None] | None,
+                on_start: Callable[[int, int], None] | None, overwrite: bool,
+                verify: float | None = None) -> SweepReport:
+    store = SummaryStore(sweep, out)
+    if os.path.lexists(store.h5_path) and not (resume or overwrite):
+        raise ScenarioError("--out", f"{out} holds a {_describe_summary(store.h5_path)}; use "
+                                     "--resume to continue or --overwrite to replace it")
+    if resume:
+        store.load()
+    t0 = time.perf_counter()
+    todo = [i for i in range(len(sweep.cases)) if not store.done[i]]
+    bs = batch_size or sweep.batch_size or (HISTORY_BATCH if keep_histories else DEFAULT_BATCH)
+    if keep_histories:
+        bs = min(bs, HISTORY_BATCH)
+    # more cases than one batch holds: at least two batches, so a local pool will run them;
+    # it starts now and its workers load the kernel while this process plans the cases
+    pool = _start_pool(workers) if not dask and workers > 1 and len(todo) > bs else None
+    try:
+        cases = plan_cases(sweep, todo, keep_text=keep_histories)
+        warnings = _warnings(cases)
+        batches = make_batches(cases, bs, keep_histories)
+    except BaseException:
+        if pool is not None:
+            _stop_pool(pool, [])
+        raise
+    t_plan = time.perf_counter() - t0
+    it = (_batches_dask(batches, dask, workers) if dask
+          else _batches_local(batches, workers, pool))
+    if on_start:
+        try:
+            on_start(len(sweep.cases), int(store.done.sum()))
+        except BaseException:
+            if pool is not None:             # (the iterator, not started, would not stop it)
+                _stop_pool(pool, [])
+            raise
+    hist_dir = out / "histories"
+    t1 = time.perf_counter()
+    steps = 0
+    integ = 0.0
+    last_write = -math.inf
+    cleared = not overwrite
+
+    def final_write() -> int:
+        if store.done.any():
+            store.write()
+        return int(store.done.sum())
+
+    try:
+        for res in it:
+            if not cleared:                  # --overwrite: the old sweep goes now
+                _clear_sweep_files(out)
+                cleared = True
+            store.add(res)
+            if verify is not None:
+                for k, col in _verify_rows(sweep, res.case_ids, verify).items():
+                    store.column(k)[res.case_ids] = col
+            steps += res.case_steps
+            integ += res.seconds
+            if res.logs:
+                from flexsim.log import write_log
+
+                for cid, log in zip(res.case_ids, res.logs):
+                    write_log(log, hist_dir / f"case_{int(cid):06d}.h5")
+            now = time.perf_counter()
+            if now - last_write > 1.0:
+                store.write()
+                last_write = now
+            if progress:
+                progress(len(res.case_ids), res.case_steps)
+    except KeyboardInterrupt:
+        it.close()
+        try:
+            n_rows = final_write()
+        except KeyboardInterrupt:            # a second Ctrl-C: the last periodic table stays
+            n_rows = _rows_on_disk(out, sweep)
+        raise SweepInterrupted(store.h5_path, n_rows, len(sweep.cases)) from None
+    except BaseException:
+        it.close()
+        try:
+            final_write()
+        except Exception:                    # the first error is the one to report
+            pass
+        raise
+    final_write()
+    t_run = time.perf_counter() - t1
+    plot_paths = plot_sweep(out, sweep, store) if plots else []
+    done = store.done
+    return SweepReport(
+        len(sweep.cases), len(todo), len(batches), t_plan, t_run, steps, integ,
+        int(store.metrics["diverged"][done].sum()),
+        int(store.metrics["small_motion_violated"][done].sum()), warnings, plot_paths, out)
+
+
+def _verify_rows(sweep: SweepDef, ids: np.ndarray, tolerance: float) -> dict[str, np.ndarray]:
+    """``flexsim.verify`` of the cases ``ids`` (modal against exact): the ``verify_*`` columns."""
+    from flexsim.verify import VERIFY_COLUMNS, verify_columns, verify_scenarios
+
+    cols = {k: np.full(len(ids), np.nan) for k in VERIFY_COLUMNS}
+    for r, i in enumerate(ids):
+        data = copy.deepcopy(sweep.base)
+        for k, v in zip(sweep.keys, sweep.cases[int(i)]):
+            apply_override(data, k, copy.deepcopy(v))
+        scs = []
+        for engine in ("modal", "exact"):
+            d = copy.deepcopy(data)
+            apply_override(d, "model.engine", engine)
+            scs.append(validate(d, sweep.base_dir, sweep.name, keep_text=False,
+                                allow_outside=sweep.allow_outside))
+        for k, v in verify_columns(verify_scenarios(*scs, tolerance)).items():
+            cols[k][r] = v
+    return cols
+
+
+def _warnings(cases: list[Case]) -> list[str]:
+    if not cases:
+        return []
+    out: dict[str, int] = {}
+    for c in cases:
+        for w in c.system.warnings:
+            w = w.split(":")[0] + ": " + ("switching time not a multiple of dt; RK4 loses "
+                                          "accuracy in that step" if "switching" in w
+                                          else w.split(":", 1)[-1].strip())
+            out[w] = out.get(w, 0) + 1
+    return [f"{w} ({n} of {len(cases)} cases)" for w, n in out.items()]

@@ -1,0 +1,421 @@
+"""Planning a sweep: every case validated and built (``plan_cases``), grouped by structure
+(``structure_key``) and stacked into batches along the case axis (``make_batches``).
+
+Execution
+---------
+Cases are validated and built first (any invalid value: ``ScenarioError`` before a case runs).
+Cases of one *structure* are integrated together along the batch axis.
+
+* Single link (structure: mode count, model flags, input kind, dt, steps): the state is held as
+  (2N+3, B), each case a column, and Eqs. 54-55 are evaluated with elementwise numpy operations
+  only, so a case's arithmetic does not depend on which other cases share its batch (results
+  are identical for any batch size, worker count or Dask).
+* Chains (structure: link count, in- and out-of-plane mode counts per link, base rotation,
+  gravity on/off, payload inertia on/off, input kind per joint, dt, steps): every case's link
+  integrals are stacked by ``flexsim.model.chain.chain_model`` (one shared model when all cases
+  have the same arm) and ``flexsim.model.chain.rhs`` runs on the (2n+1, B) state; results equal
+  ``simulate_chain`` to round-off (1e-12 relative, tested).
+* Closed loops: the driver (``flexsim.closed_loop.run_closed_loop``) holds one controller, so
+  the cases that differ in the initial state only form one batch, any other case its own (the
+  batches run in parallel); a noisy loop runs alone (its seeded noise stream is drawn for the
+  whole batch).  The metrics come from each case's log (``to_closed_loop_log``,
+  ``closed_loop_summary``), as ``flexsim run`` computes them.
+* Prescribed motion: each case runs alone (``simulate_prescribed``).
+
+A link property that varies gets its own modes and modal integrals (``flexsim.build`` /
+``build_chain`` run for every distinct link).  Planning skips the YAML text of each case
+(``validate(..., keep_text=False)``) unless ``--keep-histories`` writes the case logs.
+(How a diverging case is isolated: ``flexsim.sweep.kernel``.)
+"""
+
+from __future__ import annotations
+
+import copy
+import gc
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from flexsim.build import System, build, build_input
+from flexsim.controllers.profiles import NoInput, Profile, TableProfile
+from flexsim.errors import ScenarioError
+from flexsim.model.single_link import SingleLinkModel
+from flexsim.scenario import Scenario, apply_override, validate
+from flexsim.sweep.spec import SweepDef
+
+DEFAULT_BATCH = 2500      # cases per batch (peak memory ~ 30 state-sized arrays of this width)
+HISTORY_BATCH = 64        # cases per batch with --keep-histories (full records are kept)
+
+
+# ----------------------------------------------------------------------------- planning ---
+
+#: what a case runs: the single link (Eqs. 54-55), a chain, a closed loop, prescribed motion
+KINDS = ("single-link", "chain", "closed-loop", "prescribed")
+
+
+@dataclass(frozen=True)
+class Case:
+    """One validated, built case: ``system`` is a ``System`` (single link), a
+    ``flexsim.build_chain.ChainSystem``, a ``flexsim.closed_loop.ClosedLoopSystem`` or a
+    ``flexsim.prescribed.PrescribedSystem`` (``kind`` says which)."""
+
+    index: int
+    system: Any
+    kind: str = "single-link"
+
+
+def _build_key(spec) -> str:
+    return spec.model_dump_json(exclude={"input", "name", "description", "source"})
+
+
+def _case_kind(sc: Scenario) -> str:
+    """The case's kind of run (``flexsim.system.kind_name``, the one dispatch)."""
+    from flexsim.system import kind_name
+
+    return kind_name(sc.spec)
+
+
+def plan_cases(sweep: SweepDef, indices: list[int] | None = None,
+               keep_text: bool = False) -> list[Case]:
+    """Validate and build every case (or those in ``indices``); raises ``ScenarioError``.
+
+    Single link: ``build`` runs once per distinct scenario-without-input (so each distinct link
+    gets its own modes and integrals); the input of every case is built from its own values.
+    Chains, closed loops and prescribed motion: every case is built from its own scenario
+    (``build_chain``, ``build_closed_loop``, ``build_prescribed``), identical scenarios once.
+    ``keep_text``: keep each case's YAML text (only needed where its log is written).
+    """
+    with _gc_paused():
+        return _plan_cases(sweep, indices, keep_text)
+
+
+@contextmanager
+def _gc_paused() -> Iterator[None]:
+    """The cyclic garbage collector off while inside (and on again after, if it was on).
+
+    Planning builds ~30 objects per case and keeps them all: the collector's full passes over
+    that growing heap cost ~40 % of the planning time of a 10,000-case sweep, and find nothing
+    to free (reference counting frees the temporaries)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+def case_data(base: dict, keys: tuple[str, ...], values: tuple[Any, ...]) -> dict:
+    """The scenario mapping of one case: ``base`` with ``keys`` set to ``values``, as
+    ``apply_override`` on a ``copy.deepcopy(base)`` gives it (errors included), but copying
+    only the mappings and lists on the keys' paths: the rest is shared with ``base``, which
+    validation only reads."""
+    data = dict(base)
+    for k, v in zip(keys, values):
+        node: Any = data
+        for part in k.split(".")[:-1]:      # replace each container on the path by a copy
+            if isinstance(node, dict):
+                child = node.get(part)
+                key: Any = part
+            elif isinstance(node, list) and part.lstrip("-").isdigit() \
+                    and 0 <= int(part) < len(node):
+                key = int(part)
+                child = node[key]
+            else:
+                break
+            if isinstance(child, dict):
+                child = dict(child)
+            elif isinstance(child, list):
+                child = list(child)
+            else:
+                break                       # missing or a scalar: apply_override's business
+            node[key] = child
+            node = child
+        apply_override(data, k, copy.deepcopy(v))
+    return data
+
+
+def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool) -> list[Case]:
+    cache: dict[str, System] = {}
+    built: dict[str, Any] = {}
+    out = []
+    keys = sweep.keys
+    for i in (range(len(sweep.cases)) if indices is None else indices):
+        values = sweep.cases[i]
+        try:
+            data = case_data(sweep.base, keys, values)
+            sc = validate(data, sweep.base_dir, sweep.name, keep_text=keep_text,
+                          allow_outside=sweep.allow_outside)
+            kind = _case_kind(sc)
+            if kind == "single-link":
+                key = _build_key(sc.spec)
+                base = cache.get(key)
+                if base is None:
+                    base = cache[key] = build(sc)
+                    system = base
+                else:
+                    torque, theta_f, T = build_input(sc, base.integrals.I_origin)
+                    system = replace(base, scenario=sc, torque=torque, theta_final=theta_f,
+                                     maneuver_time=T)
+            else:
+                key = sc.spec.model_dump_json()
+                system = built.get(key)
+                if system is None:
+                    system = built[key] = _build_other(kind, sc)
+                elif keep_text:
+                    system = _with_scenario(kind, system, sc)
+        except ScenarioError as exc:
+            where = ", ".join(f"{k}={lab}" for k, lab in zip(keys, sweep.labels(i)))
+            raise ScenarioError(exc.key, f"{exc.message} (sweep case {i}: {where})") from None
+        out.append(Case(i, system, kind))
+    return out
+
+
+def _build_other(kind: str, sc: Scenario) -> Any:
+    from flexsim.system import run_kind
+
+    return run_kind(sc).build(sc)
+
+
+#: where each kind of run keeps its integrated plant system (the one with ``scenario``)
+_PLANT_FIELD = {"closed-loop": "system", "prescribed": "system"}
+
+
+def _with_scenario(kind: str, system: Any, sc: Scenario) -> Any:
+    """The same built system under another (equal) scenario object (its own name/text)."""
+    name = _PLANT_FIELD.get(kind)
+    if name is None:
+        return replace(system, scenario=sc)
+    return replace(system, **{name: replace(getattr(system, name), scenario=sc)})
+
+
+def case_plant(case: Case) -> Any:
+    """The integrated system of a case (the plant of a closed loop or a prescribed run)."""
+    if hasattr(case.system, "plant_system"):   # a closed loop: its plant (exact or modal)
+        return case.system.plant_system
+    name = _PLANT_FIELD.get(case.kind)
+    return case.system if name is None else getattr(case.system, name)
+
+
+def _input_key(tq: Any) -> tuple:
+    if isinstance(tq, Profile):
+        return ("profile", tq.kind)
+    if isinstance(tq, TableProfile):
+        return ("table", tq.time.tobytes(), tq.torque.tobytes())
+    return ("none",)
+
+
+def _group_key(case: Case) -> tuple:
+    """Closed loops and prescribed runs: cases that differ in the initial state only share one
+    controller (or law) and so one batch of closed loops; a noisy closed loop runs alone (its
+    seeded noise stream is drawn for the whole batch), and a reference that holds a coordinate
+    at its initial angle (``null``) belongs to the controller."""
+    from flexsim.closed_loop_chain import HoldReference
+
+    spec = case_plant(case).scenario.spec
+    cl = case.system
+    alone = case.kind != "closed-loop" or cl.noisy
+    holds = () if alone else tuple(float(r.start[0]) for r in cl.references
+                                   if isinstance(r, HoldReference))
+    return (case.kind, case.index if alone else
+            (spec.model_dump_json(exclude={"initial", "name", "description", "source"}), holds))
+
+
+def structure_key(case: Case | System) -> tuple:
+    """Cases with equal keys are integrated together in one batch."""
+    if not isinstance(case, Case):
+        case = Case(-1, case)
+    system = case.system
+    if case.kind not in ("chain", "single-link"):
+        return _group_key(case)
+    if case.kind == "chain" and getattr(system, "nl", None) is not None:
+        return ("chain-nl", case.index)   # the nonlinear chain runs case by case
+    if case.kind == "chain":
+        m = system.model
+        return ("chain", tuple((L.N_y, L.N_z) for L in m.links), m.base_rotation,
+                bool(np.any(m.gravity)), bool(np.any(m.links[-1].J_payload)),
+                tuple(_input_key(p) for p in system.torque.profiles), system.dt,
+                system.n_steps, system.record_every)
+    m = system.model
+    return ("single-link", m.n_modes, m.stiffening, m.softening, _input_key(system.torque),
+            system.dt, system.n_steps, system.record_every)
+
+
+@dataclass(frozen=True)
+class Batch:
+    """A picklable unit of work: cases of one structure, as arrays along the batch axis."""
+
+    case_ids: np.ndarray          # (B,) sweep case indices
+    model: SingleLinkModel        # leading size 1 (shared link) or B
+    torque: Profile | TableProfile | NoInput
+    x0: np.ndarray                # (B, 2N+3)
+    dt: float
+    n_steps: int
+    record_every: int
+    theta_final: np.ndarray       # (B,) NaN where none
+    maneuver_time: np.ndarray     # (B,) NaN where none
+    length: np.ndarray            # (B,)
+    systems: tuple[System, ...] | None = None   # only with --keep-histories
+
+    @property
+    def size(self) -> int:
+        return len(self.case_ids)
+
+
+@dataclass(frozen=True)
+class ChainBatch:
+    """Chain cases of one structure stacked along the batch axis (per-case link integrals)."""
+
+    case_ids: np.ndarray          # (B,)
+    model: Any                    # flexsim.model.chain.ChainModel, leading size B
+    rigid_model: Any              # the same arms without modes (for histories)
+    torque: Any                   # JointInputs, each profile (B,)
+    x0: np.ndarray                # (B, 2n+1)
+    dt: float
+    n_steps: int
+    record_every: int
+    theta_final: np.ndarray       # (B, p) target per actuated coordinate [rad], NaN: none
+    maneuver_time: np.ndarray     # (B,) longest maneuver [s], NaN: none
+    length: np.ndarray            # (B, l) link lengths [m]
+    names: tuple[str, ...]        # coordinate names: psi?, theta1, theta2, ...
+    systems: tuple[Any, ...] | None = None
+
+    @property
+    def size(self) -> int:
+        return len(self.case_ids)
+
+
+@dataclass(frozen=True)
+class GroupBatch:
+    """Closed-loop or prescribed cases run with their own driver (see ``_group_key``)."""
+
+    case_ids: np.ndarray
+    kind: str
+    systems: tuple[Any, ...]
+    keep: bool = False
+
+    @property
+    def size(self) -> int:
+        return len(self.case_ids)
+
+
+AnyBatch = Batch | ChainBatch | GroupBatch
+
+
+def _stack_models(models: list[SingleLinkModel]) -> SingleLinkModel:
+    first = models[0]
+    if all(m is first for m in models):
+        return first
+    kw = {}
+    for name in ("length", "I1", "m", "k", "h", "f", "dphi0", "phi_tip", "G_tip", "S", "m_inv",
+                 "g", "c"):
+        kw[name] = np.concatenate([getattr(m, name) for m in models])
+    return replace(first, **kw)
+
+
+def _stack_profile(profiles: list[Any], B: int) -> Any:
+    p0 = profiles[0]
+    if isinstance(p0, Profile):
+        return Profile(p0.kind, np.concatenate([p.A for p in profiles]),
+                       np.concatenate([p.T for p in profiles]))
+    if isinstance(p0, TableProfile):
+        return TableProfile(p0.time, p0.torque, B)
+    return NoInput(B)
+
+
+def make_chain_batch(cases: list[Case], keep_histories: bool = False) -> ChainBatch:
+    """Stack chain cases of one structure: ``chain_model`` over every case's link integrals."""
+    from flexsim.build_chain import JointInputs
+    from flexsim.model.chain import chain_model
+
+    systems = [c.system for c in cases]
+    s0 = systems[0]
+    B = len(cases)
+    m0 = s0.model
+    grav = np.array([float(s.model.gravity[0]) for s in systems])
+    if all(_same_arm(s, s0) for s in systems[1:]):      # one arm: leading size 1 (shared)
+        model, rigid = m0, s0.rigid_model
+    else:
+        model = chain_model([list(s.integrals) for s in systems], m0.base_rotation, grav)
+        rigid = chain_model([[_rigid_link(I) for I in s.integrals] for s in systems],
+                            m0.base_rotation, grav) if keep_histories else None
+    torque = JointInputs(tuple(_stack_profile([s.torque.profiles[i] for s in systems], B)
+                               for i in range(len(s0.torque.profiles))))
+    nan = float("nan")
+    return ChainBatch(
+        case_ids=np.array([c.index for c in cases]), model=model, rigid_model=rigid,
+        torque=torque, x0=np.concatenate([s.x0 for s in systems]), dt=s0.dt,
+        n_steps=s0.n_steps, record_every=s0.record_every,
+        theta_final=np.array([[nan if v is None else v for v in s.theta_final]
+                              for s in systems]).reshape(B, len(s0.joint_names)),
+        maneuver_time=np.array([nan if s.maneuver_time is None else s.maneuver_time
+                                for s in systems]),
+        length=np.array([[float(L.L[0]) for L in s.model.links] for s in systems]),
+        names=tuple(s0.joint_names), systems=tuple(systems) if keep_histories else None)
+
+
+def _same_arm(a: Any, b: Any) -> bool:
+    """Two chain systems with equal link integrals and gravity (one model serves both)."""
+    import dataclasses
+
+    if a.integrals is b.integrals:
+        return True
+    if float(a.model.gravity[0]) != float(b.model.gravity[0]):
+        return False
+    for Ia, Ib in zip(a.integrals, b.integrals):
+        for f in dataclasses.fields(Ia):
+            if not np.array_equal(getattr(Ia, f.name), getattr(Ib, f.name)):
+                return False
+    return True
+
+
+def _rigid_link(I: Any) -> Any:
+    """A link's integrals without its modes (the rigid arm of the histories)."""
+    z = np.zeros(0)
+    zz = np.zeros((0, 0))
+    return replace(I, N_y=0, N_z=0, t=z, f=z, m=zz, e=zz, h=zz, k=zz, c=zz,
+                   dirs=np.zeros((0, 3)), phi_B=z, phi_E=z, slope_B=z, slope_E=z, G_B=zz, G_E=zz)
+
+
+def make_batch(cases: list[Case], keep_histories: bool = False) -> AnyBatch:
+    """Stack cases of one structure into a batch."""
+    kind = cases[0].kind
+    if kind == "chain" and getattr(cases[0].system, "nl", None) is None:
+        return make_chain_batch(cases, keep_histories)
+    if kind != "single-link":   # closed loops, prescribed runs, the nonlinear chain
+        return GroupBatch(np.array([c.index for c in cases]), kind,
+                          tuple(c.system for c in cases), keep_histories)
+    systems = [c.system for c in cases]
+    s0 = systems[0]
+    B = len(cases)
+    nan = float("nan")
+    return Batch(
+        case_ids=np.array([c.index for c in cases]),
+        model=_stack_models([s.model for s in systems]),
+        torque=_stack_profile([s.torque for s in systems], B),
+        x0=np.concatenate([s.x0 for s in systems]), dt=s0.dt, n_steps=s0.n_steps,
+        record_every=s0.record_every,
+        theta_final=np.array([nan if s.theta_final is None else s.theta_final for s in systems]),
+        maneuver_time=np.array([nan if s.maneuver_time is None else s.maneuver_time
+                                for s in systems]),
+        length=np.array([float(s.model.length[0]) for s in systems]),
+        systems=tuple(systems) if keep_histories else None)
+
+
+def make_batches(cases: list[Case], batch_size: int, keep_histories: bool = False
+                 ) -> list[AnyBatch]:
+    """Group cases by structure, then split each group into batches of at most batch_size."""
+    groups: dict[tuple, list[Case]] = {}
+    for c in cases:
+        groups.setdefault(structure_key(c), []).append(c)
+    out = []
+    for group in groups.values():
+        n_chunks = math.ceil(len(group) / batch_size)
+        size = math.ceil(len(group) / n_chunks)
+        for j in range(0, len(group), size):
+            out.append(make_batch(group[j:j + size], keep_histories))
+    return out
