@@ -104,14 +104,9 @@ def test_accelerations_equal_reference(key):
         a_ref = np.linalg.solve(ref["M"][b], f - ref["G"][b])
         assert _rel(acc[b], a_ref) < 1e-10
         assert pw[b] == pytest.approx(f @ yd[b], rel=1e-12, abs=1e-12 * np.abs(f * yd[b]).sum())
-    acc_p, pw_p = nl.accelerations(m, y, yd, T, F, parallel=True)
-    assert np.array_equal(acc, acc_p) and np.array_equal(pw, pw_p)
-    ev_p = nl.evaluate(m, y, yd)                       # B ≥ 32: threads where available
-    ev_s = nl._batch
-    Ms = np.empty((B, m.n, m.n))
-    Gs, Bs, outs = np.empty((B, m.n)), np.empty((B, m.n, m.n_joints)), np.zeros((B, 8))
-    ev_s(*nl._scal(m), nl._constants(m), y, yd, Ms, Gs, Bs, outs)
-    assert np.array_equal(ev_p["M"], Ms) and np.array_equal(ev_p["G"], Gs)
+    # one case alone gives the same bits as inside a batch (workspaces are per chunk)
+    one, _ = nl.accelerations(m, y[7:8], yd[7:8], T[7:8], F[7:8])
+    assert np.array_equal(one[0], acc[7])
     # a state that is not finite gives NaN accelerations, the other cases are untouched
     y2 = y[:2].copy()
     y2[1, 0] = np.nan

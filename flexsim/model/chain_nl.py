@@ -63,7 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsim.model.beam import BeamModes
-from flexsim.model.kernel_policy import twin
+from flexsim.model.kernel_policy import c_array, twin
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 
 try:  # pragma: no cover - exercised when numba is present
@@ -1104,15 +1104,10 @@ if COMPILED:
     _case = njit(cache=True, fastmath={"contract"})(_case)
     _solve_spd = njit(cache=True)(_solve_spd)
     _accel_case = njit(cache=True)(_accel_case)
-    # the same loops twice: prange is range in the serial compile; threads only for batches
-    # (``flexsim.model.kernel_policy``); ``twin`` keeps numba's disk cache entries apart
-    _batch_par = njit(cache=True, parallel=True)(_batch)
-    _batch = njit(cache=True)(twin(_batch, "_serial"))
-    _accel_batch_par = njit(cache=True, parallel=True)(_accel_batch)
-    _accel_batch = njit(cache=True)(twin(_accel_batch, "_serial"))
-else:  # pragma: no cover
-    _batch_par = _batch
-    _accel_batch_par = _accel_batch
+    # serial: every compiled caller links (and LLVM re-optimises) the whole of ``_case``, so
+    # each one costs seconds of compile on a cold cache; threads only in ``integrate``
+    _batch = njit(cache=True)(_batch)
+    _accel_batch = njit(cache=True)(_accel_batch)
 
 #: batches smaller than this run serially (``kernel_policy.use_parallel``)
 PARALLEL_MIN_CASES = 32
@@ -1155,19 +1150,22 @@ def _constants(m: NLChain) -> tuple:
     return c
 
 
+def _writable(a: np.ndarray) -> np.ndarray:
+    """(B, n) C-contiguous, writable float64 (``kernel_policy.c_array``)."""
+    return c_array(np.atleast_2d(a))
+
+
 def evaluate(m: NLChain, y: np.ndarray, yd: np.ndarray) -> dict[str, np.ndarray]:
     """M (B, n, n), G (B, n), B (B, n, p), the gravity potential (B,) [J], the end point of
     the last link (B, 3) in F_ψ... inertial [m] and the tip deflections in each link's frame
     (B, l) in and out of plane, for y, ẏ (B, n)."""
-    y = np.ascontiguousarray(np.atleast_2d(y), float)
-    yd = np.ascontiguousarray(np.atleast_2d(yd), float)
+    y, yd = _writable(y), _writable(yd)
     B = y.shape[0]
     Ms = np.empty((B, m.n, m.n))
     Gs = np.empty((B, m.n))
     Bs = np.empty((B, m.n, m.n_joints))
     outs = np.zeros((B, 4 + 2 * m.n_links))
-    fn = _batch_par if use_parallel(B) else _batch
-    fn(*_scal(m), _constants(m), y, yd, Ms, Gs, Bs, outs)
+    _batch(*_scal(m), _constants(m), y, yd, Ms, Gs, Bs, outs)
     return {"M": Ms, "G": Gs, "B": Bs, "gravity": outs[:, 0], "end": outs[:, 1:4],
             "tip_deflection": outs[:, 4::2], "tip_deflection_out": outs[:, 5::2]}
 
@@ -1189,21 +1187,18 @@ def _evaluate_reference(m: NLChain, y: np.ndarray, yd: np.ndarray) -> dict[str, 
 
 
 def accelerations(m: NLChain, y: np.ndarray, yd: np.ndarray, T: np.ndarray,
-                  F: np.ndarray | None = None, parallel: bool = False,
-                  ) -> tuple[np.ndarray, np.ndarray]:
+                  F: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """ÿ (B, n) from M ÿ = B T + F − G and the input power (B T + F)ᵀ ẏ (B,) [W]; joint
     torques T (B, p) [N m], further generalised forces F (B, n) (point torquers, Eq. 30).
-    NaN rows where M is not positive definite."""
-    y = np.ascontiguousarray(y, float)
-    yd = np.ascontiguousarray(yd, float)
+    NaN rows where M is not positive definite.  Serial: the batches that pay for threads
+    run through ``integrate``."""
+    y, yd = _writable(y), _writable(yd)
     B = y.shape[0]
-    T = np.ascontiguousarray(np.broadcast_to(T, (B, m.n_joints)), float)
-    F = (np.zeros((B, m.n)) if F is None
-         else np.ascontiguousarray(np.broadcast_to(F, (B, m.n)), float))
+    T = _writable(np.broadcast_to(T, (B, m.n_joints)))
+    F = np.zeros((B, m.n)) if F is None else _writable(np.broadcast_to(F, (B, m.n)))
     acc = np.empty_like(y)
     pw = np.empty(B)
-    fn = _accel_batch_par if parallel else _accel_batch
-    fn(*_scal(m), _constants(m), y, yd, T, F, acc, pw)
+    _accel_batch(*_scal(m), _constants(m), y, yd, T, F, acc, pw)
     return acc, pw
 
 

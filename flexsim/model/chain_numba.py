@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexsim.model.kernel_policy import twin
+from flexsim.model.kernel_policy import c_array, twin
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 
 try:  # pragma: no cover - exercised when numba is present
@@ -500,8 +500,7 @@ def accelerations_numba(packed: dict, y: np.ndarray, yd: np.ndarray, F: np.ndarr
     definite (the truncated model outside its range: caught as divergence)."""
     out = np.empty_like(y)
     kernel = _batch_accel if use_parallel(y.shape[0]) else _batch_accel_serial
-    kernel(np.ascontiguousarray(y), np.ascontiguousarray(yd), np.ascontiguousarray(F),
-                 *_args(packed), out)
+    kernel(c_array(y), c_array(yd), c_array(F), *_args(packed), out)
     return out
 
 
@@ -524,7 +523,7 @@ def dynamics_numba(model, packed: dict, y: np.ndarray, yd: np.ndarray):
     M = np.zeros((B, n, n))
     G = np.zeros((B, n))
     kernel = _batch if use_parallel(B) else _batch_serial
-    kernel(np.ascontiguousarray(y), np.ascontiguousarray(yd), *_args(packed), M, G)
+    kernel(c_array(y), c_array(yd), *_args(packed), M, G)
     return M, G
 
 

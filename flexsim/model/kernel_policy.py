@@ -7,6 +7,8 @@ import multiprocessing
 import threading
 import types
 
+import numpy as np
+
 
 def use_parallel(B: int, min_cases: int) -> bool:
     """Threads over cases: a batch of at least ``min_cases``, more than one numba thread, and
@@ -31,3 +33,14 @@ def twin(py_func, suffix: str):
                            py_func.__defaults__, py_func.__closure__)
     f.__qualname__ = py_func.__qualname__ + suffix
     return f
+
+
+def c_array(a) -> np.ndarray:
+    """``a`` as a C-contiguous, writable float64 array (a copy only where needed).  A compiled
+    kernel's signature includes each array's layout and writability, so a read-only view
+    (``np.broadcast_to``, a row of one) would compile the whole kernel a second time —
+    seconds per kernel on a cold cache."""
+    a = np.asarray(a)
+    if a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return np.array(a, dtype=np.float64, order="C")
