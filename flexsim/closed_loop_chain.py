@@ -219,23 +219,7 @@ class NLChainLoopPlant(ModalChainLoopPlant):
         return NLChainPlant(self.nl).outputs(X)
 
     def dynamics(self, held: list[np.ndarray]):
-        from flexsim.model.chain_nl import accelerations
-
-        m, n, act = self.nl, self.nl.n, self.act
-        p = m.n_joints
-
-        def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
-            T = np.atleast_2d(held[0])
-            T = np.broadcast_to(T, (x.shape[1], T.shape[1]))
-            F = T[:, p:] @ act.T if act.shape[1] else None
-            ydd, pw = accelerations(m, x[:n].T, x[n:2 * n].T, T[:, :p], F)
-            out = np.empty_like(x)
-            out[:n] = x[n:2 * n]
-            out[n:2 * n] = ydd.T
-            out[2 * n] = pw
-            return out
-
-        return f
+        return NLChainPlant(self.nl).dynamics(lambda t, t_mid: held[0], self.act)
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fe_reference import fe_chain
 from scipy.integrate import solve_ivp
 from scipy.linalg import eigh, null_space
 from scipy.optimize import brentq, fsolve
@@ -241,56 +242,15 @@ def test_energy_conserved_free_motion(kin, cons):
 
 # --- frequencies against an Euler-Bernoulli FE model -----------------------------------------
 
-def _fe_arm(links, mp, Jp, hinge_base: bool, hinge_elbow: bool, in_plane: bool, ne=40):
-    """Frequencies [rad/s] of a straight two-link beam (Hermite cubic elements, consistent
-    mass), clamped or hinged at the base, rigid or hinged at the elbow, tip mass mp and (in
-    plane) rotary inertia Jp."""
-    n = 0
-    nodes = []   # per node: (w, slope) global indices; a hinged elbow has two slopes
-    for j in range(len(links)):
-        for i in range(ne + 1):
-            if j == 1 and i == 0:
-                w = nodes[-1][0]
-                s = nodes[-1][1] if not hinge_elbow else n
-                n += 0 if not hinge_elbow else 1
-                nodes.append((w, s))
-                continue
-            nodes.append((n, n + 1))
-            n += 2
-    Kg, Mg = np.zeros((n, n)), np.zeros((n, n))
-    k0 = 0
-    for L, m, EI in links:
-        h = L / ne
-        hh = h * h
-        ke = EI / h**3 * np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * hh, -6 * h, 2 * hh],
-                                   [-12, -6 * h, 12, -6 * h], [6 * h, 2 * hh, -6 * h, 4 * hh]])
-        me = m * h / 420 * np.array([[156, 22 * h, 54, -13 * h],
-                                     [22 * h, 4 * hh, 13 * h, -3 * hh],
-                                     [54, 13 * h, 156, -22 * h],
-                                     [-13 * h, -3 * hh, -22 * h, 4 * hh]])
-        for e in range(ne):
-            a, b = nodes[k0 + e], nodes[k0 + e + 1]
-            idx = [a[0], a[1], b[0], b[1]]
-            Kg[np.ix_(idx, idx)] += ke
-            Mg[np.ix_(idx, idx)] += me
-        k0 += ne + 1
-    tip = nodes[-1]
-    Mg[tip[0], tip[0]] += mp
-    if in_plane:
-        Mg[tip[1], tip[1]] += Jp
-    fixed = [nodes[0][0]] + ([] if hinge_base else [nodes[0][1]])
-    keep = np.setdiff1d(np.arange(n), fixed)
-    lam = eigh(Kg[np.ix_(keep, keep)], Mg[np.ix_(keep, keep)], eigvals_only=True)
-    w = np.sqrt(np.clip(lam, 0, None))
-    return w[w > 1.0]   # the hinges' rigid-body modes are ~1e-3 numerically
-
-
 def fe_references(li, lo, mp, Jp):
-    """FE frequencies (locked in, locked out, free in, free out), the first three each, of
-    the straight arm with in-plane link data ``li`` and out-of-plane ``lo`` [(L, m, EI)]."""
-    return [_fe_arm(li, mp, Jp, False, False, True)[:3],
-            _fe_arm(lo, mp, Jp, False, False, False)[:3],
-            _fe_arm(li, mp, Jp, True, True, True)[:3], _fe_arm(lo, mp, Jp, True, False, False)[:3]]
+    """FE frequencies (locked in, locked out, free in, free out), the first three elastic
+    ones each, of the straight arm with in-plane link data ``li`` and out-of-plane ``lo``
+    [(L, m, EI)], payload mass mp and (in plane) rotary inertia Jp (``fe_reference``)."""
+    def first3(w):
+        return w[w > 1.0][:3]   # the hinges' rigid-body modes are ~1e-3 numerically
+
+    return [first3(fe_chain(li, True, False, mp, Jp)), first3(fe_chain(lo, True, False, mp)),
+            first3(fe_chain(li, False, True, mp, Jp)), first3(fe_chain(lo, False, False, mp))]
 
 
 def _nl_frequencies(m):
@@ -382,3 +342,21 @@ def test_large_deflection_statics_against_the_elastica():
     assert abs(tips["exact", 8] - tip_y) < 2e-5 * L
     assert abs(tips["exact", 8] - tip_y) < abs(tips["exact", 4] - tip_y) + 1e-9
     assert abs(tips["second-order", 8] - tip_y) > 1e-3 * L
+
+
+@pytest.mark.parametrize("name", ["closed_loop_fig9_rigid_frame",
+                                  "closed_loop_gentle_three_sensors"])
+def test_closed_loop_on_the_nonlinear_plant_in_the_stiff_limit(name):
+    """The paper's sampled loops driving the nonlinear chain (defaults, the scenario's
+    pinned-free functions): with the link 100× stiffer the plant's nonlinear terms vanish and
+    the loop gives the paper-plant loop's tracking error and torques (measured 1e-7
+    relative); on the paper's flexible link they diverge (README)."""
+    import flexsim
+
+    path = f"scenarios/{name}.yaml"
+    stiff = ["links.0.EI=75665.0"]
+    a = flexsim.run(path, stiff)
+    b = flexsim.run(path, stiff + DEFAULTS + ["links.0.shape=pinned-free"])
+    assert a.diverged is None and b.diverged is None
+    for k in ("max_abs_tracking_error_rad", "max_abs_torque_Nm"):
+        assert b.summary[k] == pytest.approx(a.summary[k], rel=1e-5)

@@ -145,15 +145,22 @@ class NLChainPlant:
     def n_state(self) -> int:
         return 2 * self.nl.n + 1
 
-    def dynamics(self, torque: Torque) -> RHS:
+    def dynamics(self, torque: Torque, act: np.ndarray | None = None) -> RHS:
+        """f(t, x, t_mid) on the batch-last x (2n+1, B); ``torque(t, t_mid)`` gives the joint
+        torques (B|1, p) and, with point torquers ``act`` (n, a) (Eq. 30), their torques
+        after them (B|1, p + a); the last row integrates the input power."""
         from flexsim.model.chain_nl import accelerations
 
         m = self.nl
-        n = m.n
+        n, p = m.n, m.n_joints
 
         def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
             T = np.atleast_2d(torque(t, t_mid))
-            ydd, pw = accelerations(m, x[:n].T, x[n:2 * n].T, T)
+            F = None
+            if act is not None and act.shape[1]:
+                T = np.broadcast_to(T, (x.shape[1], T.shape[1]))
+                F = T[:, p:] @ act.T
+            ydd, pw = accelerations(m, x[:n].T, x[n:2 * n].T, T[:, :p], F)
             out = np.empty_like(x)
             out[:n] = x[n:2 * n]
             out[n:2 * n] = ydd.T
