@@ -1,7 +1,7 @@
 """The fast kernel and the compiled whole integration of the nonlinear modal chain
 (``flexsim.model.chain_nl``: ``_case``, ``integrate``; ``NLChainPlant.integrate``).
 
-References: the straightforward kernel ``_case_reference`` (plain Python, the form of the
+References: the straightforward kernel of ``tests/nl_reference.py`` (plain Python, the form of the
 module docstring) for M, G, B and the outputs; ``NLChainPlant.dynamics`` stepped by
 ``flexsim.rk4.integrate`` for the integration; ``flexsim.system.run_system`` with the
 compiled path switched off for a whole run.
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from nl_reference import evaluate_reference
 
 from flexsim.build import build
 from flexsim.controllers.profiles import JointInputs, NoInput, Profile, TableProfile
@@ -78,7 +79,7 @@ def test_fast_kernel_equals_reference(key):
     m, _ = _chain(path, sets)
     y, yd = _states(m, 3, 11)
     got = nl.evaluate(m, y, yd)
-    ref = nl._evaluate_reference(m, y, yd)
+    ref = evaluate_reference(m, y, yd)
     for k in ("M", "G", "B", "gravity", "end", "tip_deflection", "tip_deflection_out"):
         assert _rel(got[k], ref[k]) < 1e-12, (k, _rel(got[k], ref[k]))
     assert np.array_equal(got["M"], np.swapaxes(got["M"], 1, 2)) or _rel(
@@ -98,7 +99,7 @@ def test_accelerations_equal_reference(key):
     T = rng.normal(size=(B, m.n_joints))
     F = rng.normal(size=(B, m.n))
     acc, pw = nl.accelerations(m, y, yd, T, F)
-    ref = nl._evaluate_reference(m, y[:4], yd[:4])
+    ref = evaluate_reference(m, y[:4], yd[:4])
     for b in range(4):
         f = ref["B"][b] @ T[b] + F[b]
         a_ref = np.linalg.solve(ref["M"][b], f - ref["G"][b])
