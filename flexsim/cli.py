@@ -443,7 +443,7 @@ def modes_cmd(
     whole arm turning rigidly about joint 1; velocity (gyroscopic) terms are left out."""
 
     def body() -> None:
-        from flexsim.modes import campbell, parse_speeds, plot_campbell
+        from flexsim.analysis.modes import campbell, parse_speeds, plot_campbell
         from flexsim.scenario import MAX_MODES, load_scenario
 
         sc = load_scenario(scenario, set_ or [], allow_outside)
@@ -495,13 +495,13 @@ def converge_cmd(
     """Mode-count convergence: the run's metrics against the number of elastic modes."""
 
     def body() -> None:
-        from flexsim.converge import convergence, parse_modes
+        from flexsim.analysis.converge import convergence, parse_modes
 
         rep = convergence(scenario, parse_modes(modes), set_ or [], metric, allow_outside)
         if as_json:
             print(json.dumps(rep.as_json()))
             return
-        from flexsim.converge import metric_label
+        from flexsim.analysis.converge import metric_label
 
         t = Table(title=f"flexsim converge: {rep.name} (dt = {rep.dt:.4g} s for every row)")
         t.add_column("modes", justify="right")
@@ -673,12 +673,12 @@ def linearize_cmd(
 
     A point that is not an equilibrium (gravity) is linearised all the same; a warning says
     so and the files keep the dropped force as residual_force.  In Python,
-    flexsim.linearize.to_statespace(lm) gives a python-control StateSpace."""
+    flexsim.analysis.linearize.to_statespace(lm) gives a python-control StateSpace."""
 
     def body() -> None:
         import numpy as np
 
-        from flexsim.linearize import linearize, write_linear
+        from flexsim.analysis.linearize import linearize, write_linear
         from flexsim.scenario import load_scenario
 
         sc = load_scenario(scenario, set_ or [], allow_outside)

@@ -9,7 +9,8 @@ small motions, inertia   r(t) = (I_1 + (m − h)_ab u_a u_b) / I_1, the θ̈ coe
     are judged on the same scale.  Warning when min r < INERTIA_RATIO_LIMIT = 0.25.
 small motions, tip       max |φ_a(L) u_a| / L.  Warning above SMALL_MOTION_LIMIT = 0.5.
 RK4 margin               dt·ω_max, ω_max the highest elastic frequency linearised about the
-    run's peak |θ̇| (stiffening included, ``flexsim.modes``; also at rest, the larger taken).
+    run's peak |θ̇| (stiffening included, ``flexsim.analysis.modes``; also at rest, the
+    larger taken).
     RK4 is unstable beyond 2√2 for undamped modes; warning above RK4_MARGIN_LIMIT = √2, half the
     limit, where the highest mode's RK4 amplitude and phase errors are no longer small.
 divergence               the log is incomplete (the state stopped being finite) or runs away:
@@ -94,7 +95,7 @@ def inertia_ratio(integrals: ModalIntegrals, u: np.ndarray) -> np.ndarray:
 
 def omega_max(integrals: ModalIntegrals, speed: float, S: np.ndarray, joint: str) -> float:
     """Highest elastic frequency [rad/s] at rest and at ``speed`` (the larger; 0 without modes)."""
-    from flexsim.modes import in_plane_frequencies
+    from flexsim.analysis.modes import in_plane_frequencies
 
     if integrals.m.shape[0] == 0:
         return 0.0
@@ -180,7 +181,7 @@ def check(log: Log, integrals: ModalIntegrals, length: float, dt: float, S: np.n
 def check_system(log: Log, system, joint: str = "free") -> MonitorReport:
     """``check`` with the data of a built ``flexsim.build.System`` (or anything with
     ``.system``: closed-loop and prescribed runs)."""
-    from flexsim.modes import stiffening_matrix
+    from flexsim.analysis.modes import stiffening_matrix
 
     base = getattr(system, "system", system)
     model = base.model

@@ -311,12 +311,12 @@ def plot_log(log: Log, stem: Path) -> list[Path]:
     return save_figures(log_figures(log), Path(stem))
 
 
-# --- Campbell diagram (flexsim.modes.plot_campbell) ------------------------------------------
+# --- Campbell diagram (flexsim.analysis.modes.plot_campbell) --------------------------------
 
 def campbell_figures(c, hz: bool = False) -> dict:
     """The Campbell figures (name -> matplotlib Figure): ``campbell`` (ω against Ω, [rad/s] or
     with ``hz`` [Hz], i.e. ω/2π against the rotation rate Ω/2π in rev/s) and ``campbell_nondim``
-    (λ against μ), of a ``flexsim.modes.Campbell``.  Modes are numbered at their curves
+    (λ against μ), of a ``flexsim.analysis.modes.Campbell``.  Modes are numbered at their curves
     (in 1, in 2, ..., out 1, ...); the engine-order lines ω = Ω, 2Ω, 3Ω are drawn and labelled."""
     figs = {}
     to_hz = 1.0 / (2.0 * np.pi) if hz else 1.0

@@ -19,8 +19,8 @@ import pytest
 from typer.testing import CliRunner
 
 import flexsim
+from flexsim.analysis.converge import convergence
 from flexsim.cli import app
-from flexsim.converge import convergence
 from flexsim.sweep import read_summary
 from flexsim.system import kind_name
 from tests.conftest import ROOT

@@ -220,7 +220,7 @@ def test_linearize_chain_inputs_and_equilibrium_warning(tmp_path):
 
 def test_python_control_statespace_with_names():
     control = pytest.importorskip("control")
-    from flexsim.linearize import linearize, to_statespace
+    from flexsim.analysis.linearize import linearize, to_statespace
 
     lm = linearize(flexsim.load_scenario(FIG2))
     ss = to_statespace(lm)

@@ -12,8 +12,8 @@ from scipy.linalg import eigh
 from typer.testing import CliRunner
 
 import flexsim
+from flexsim.analysis.linearize import linearize
 from flexsim.cli import app
-from flexsim.linearize import linearize
 from flexsim.model.single_link import rhs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,7 +44,7 @@ def test_poles_in_steady_rotation(speed):
 
 
 def test_poles_match_flexsim_modes_with_coupling():
-    from flexsim.modes import in_plane_frequencies
+    from flexsim.analysis.modes import in_plane_frequencies
 
     sc = flexsim.load_scenario(SPIN)
     ig = flexsim.build_model(sc).system.integrals
@@ -162,9 +162,9 @@ def test_chain_poles_equal_the_chain_frequencies():
     # and the two rigid coordinates give zeros; checked through python-control
     import control
 
+    from flexsim.analysis.linearize import linearize
     from flexsim.build import build
     from flexsim.build_chain import chain_frequencies
-    from flexsim.linearize import linearize
     from flexsim.scenario import load_scenario
     sc = load_scenario("scenarios/planar_two_link.yaml")
     lm = linearize(sc)

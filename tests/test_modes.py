@@ -1,4 +1,5 @@
-"""Frequencies against rotation speed (flexsim.modes, `flexsim modes`): issue #6, item 2."""
+"""Frequencies against rotation speed (flexsim.analysis.modes, `flexsim modes`): issue #6,
+item 2."""
 
 from __future__ import annotations
 
@@ -9,14 +10,14 @@ import sys
 import numpy as np
 import pytest
 
-from flexsim.model.beam import beam_modes
-from flexsim.model.integrals import modal_integrals
-from flexsim.modes import (
+from flexsim.analysis.modes import (
     in_plane_frequencies,
     out_of_plane_frequencies,
     out_of_plane_integrals,
     stiffening_matrix,
 )
+from flexsim.model.beam import beam_modes
+from flexsim.model.integrals import modal_integrals
 from tests.conftest import ROOT
 
 # βL of the clamped-free and pinned-free beams (roots of 1 + cos cosh = 0, tan = tanh)

@@ -1,5 +1,5 @@
 """`flexsim modes` through the chain engine (issue 6, item 2): chains, base rotation and
-out-of-plane modes, linearised about steady rotation (``flexsim.modes.chain_campbell``)."""
+out-of-plane modes, linearised about steady rotation (``flexsim.analysis.modes.chain_campbell``)."""
 
 from __future__ import annotations
 
@@ -12,12 +12,7 @@ from conftest import PAPER_MODEL
 from typer.testing import CliRunner
 
 import flexsim
-from flexsim.build_chain import build_chain, chain_frequencies
-from flexsim.cli import app
-from flexsim.model.beam import beam_modes
-from flexsim.model.chain import dynamics
-from flexsim.model.integrals import modal_integrals
-from flexsim.modes import (
+from flexsim.analysis.modes import (
     campbell,
     chain_campbell,
     chain_for_modes,
@@ -26,6 +21,11 @@ from flexsim.modes import (
     out_of_plane_frequencies,
     steady_rates,
 )
+from flexsim.build_chain import build_chain, chain_frequencies
+from flexsim.cli import app
+from flexsim.model.beam import beam_modes
+from flexsim.model.chain import dynamics
+from flexsim.model.integrals import modal_integrals
 from flexsim.scenario import Scenario, validate
 from tests.conftest import ROOT
 
@@ -186,7 +186,7 @@ def test_cli_json_for_a_chain(tmp_path):
 def test_coupled_families_are_split_by_mass_fraction():
     """Where in-plane and out-of-plane coordinates couple, the eigenproblem is solved whole and
     each frequency goes to the family holding most of its mode's mass: a 2 × 2 case by hand."""
-    from flexsim.modes import ChainLinearisation, _split_eig
+    from flexsim.analysis.modes import ChainLinearisation, _split_eig
 
     K = np.array([[4.0, 0.5], [0.5, 9.0]])
     lin = ChainLinearisation(K, np.eye(2), np.zeros((2, 2)), np.zeros(2), np.array([1]),

@@ -8,9 +8,9 @@ import sys
 import numpy as np
 import pytest
 
+from flexsim.analysis.modes import in_plane_frequencies
 from flexsim.build import build
 from flexsim.log import Log, read_log
-from flexsim.modes import in_plane_frequencies
 from flexsim.monitors import (
     INERTIA_RATIO_LIMIT,
     RK4_MARGIN_LIMIT,

@@ -281,7 +281,7 @@ def test_chain_energy_agrees_with_the_single_link():
 # --- Campbell diagram -----------------------------------------------------------------------
 
 def test_campbell_figures(tmp_path):
-    from flexsim.modes import campbell, plot_campbell
+    from flexsim.analysis.modes import campbell, plot_campbell
 
     sc = flexsim.load_scenario(SCEN / "spinup_6_stiffening.yaml")
     c = campbell(sc, np.linspace(0.0, 8.0, 50))

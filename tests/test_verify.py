@@ -149,7 +149,7 @@ def test_modes_on_the_exact_engine_match_the_stiffened_modal_model():
     """``flexsim modes`` with ``model.engine: exact``: the rotating cantilever of the spin-up
     scenarios, in-plane and out-of-plane, against the modal engine's stiffened frequencies
     (k + (h − m)Ω², k + hΩ²; Hamza-Cherif's table is checked on both engines elsewhere)."""
-    from flexsim.modes import campbell
+    from flexsim.analysis.modes import campbell
 
     path = ROOT / "scenarios" / "spinup_6_stiffening.yaml"
     speeds = np.array([0.0, 3.0, 6.0])

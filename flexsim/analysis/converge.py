@@ -110,9 +110,9 @@ def _run(sc: Scenario) -> tuple[dict[str, float], str | None]:
 
 def common_dt(sc: Scenario, n_max: int) -> float:
     """dt_c of the module doc for the largest mode count."""
+    from flexsim.analysis.modes import in_plane_frequencies, stiffening_matrix
     from flexsim.model.beam import beam_modes
     from flexsim.model.integrals import modal_integrals
-    from flexsim.modes import in_plane_frequencies, stiffening_matrix
     from flexsim.rk4 import RK4_IMAG_LIMIT
 
     spec = sc.spec

@@ -78,7 +78,7 @@ def to_statespace(lm: LinearModel):
 
     Example::
 
-        from flexsim.linearize import linearize, to_statespace
+        from flexsim.analysis.linearize import linearize, to_statespace
         sys = to_statespace(linearize(flexsim.load_scenario("scenarios/fig2_arm.yaml")))
         sys.input_labels    # ['T_psi', 'T_theta1', 'T_theta2']
 
@@ -112,9 +112,9 @@ def _equilibrium_warning(model, G0: np.ndarray, names: list[str], M: np.ndarray,
 
 def linearize(scenario: Scenario, speed: float = 0.0) -> LinearModel:
     """A, B, C, D of a single-link scenario about steady rotation at ``speed`` Ω [rad/s]."""
+    from flexsim.analysis.modes import stiffening_matrix
     from flexsim.build import System, build
     from flexsim.build_chain import needs_chain
-    from flexsim.modes import stiffening_matrix
 
     if not np.isfinite(speed):
         raise ScenarioError("--speed", f"must be a finite number, got {speed}")
@@ -170,7 +170,8 @@ def linearize_chain(scenario: Scenario, speed: float = 0.0) -> LinearModel:
 
         A = [[0, I], [−M⁻¹ ∂G/∂y, −M⁻¹ ∂G/∂ẏ]],   B = [[0], [M⁻¹ B(y*)]]
 
-    from the chain engine's M, G, B (Eqs. 18-22; Jacobians by ``flexsim.modes.chain_jacobians``).
+    from the chain engine's M, G, B (Eqs. 18-22; Jacobians by
+    ``flexsim.analysis.modes.chain_jacobians``).
     Where G(y*, ẏ*) ≠ 0 (gravity, or a rotation that is not an equilibrium) the linearisation
     point is not an equilibrium: the model is still the Jacobian there and that constant force
     is dropped (as when gravity is compensated by a feedforward torque); it is kept as
@@ -178,8 +179,15 @@ def linearize_chain(scenario: Scenario, speed: float = 0.0) -> LinearModel:
     (Eq. 27) and their rates, then each link's in-plane tip deflection and its rate
     (distributed sensors of chains are not wired here yet).
     """
+    from flexsim.analysis.modes import (
+        _inputs,
+        _mass,
+        chain_for_modes,
+        chain_jacobians,
+        layout,
+        steady_rates,
+    )
     from flexsim.model.chain import outputs
-    from flexsim.modes import _inputs, _mass, chain_for_modes, chain_jacobians, layout, steady_rates
 
     bare = scenario.spec.model_copy(update={"input": None, "controller": None,
                                             "reference": None, "sensors": []})
