@@ -21,9 +21,9 @@ from scipy.integrate import solve_ivp
 
 from flexsim.build import build
 from flexsim.controllers.profiles import Profile
+from flexsim.drivers.simulate import run_batch
 from flexsim.model.single_link import rhs
 from flexsim.scenario import load_scenario
-from flexsim.simulate import run_batch
 
 SEED = Path(__file__).resolve().parents[1] / "scenarios" / "seed_open_loop.yaml"
 

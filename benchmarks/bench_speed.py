@@ -2,8 +2,8 @@
 
 * seed link, one run (scenarios/seed_open_loop.yaml: 3 modes, 3 s at dt = 1 ms):
   - the whole ``flexsim run ... --no-plots`` command, compiled and with FLEXSIM_NO_NUMBA=1;
-  - the integration alone (``flexsim.simulate.run_batch``, 3000 RK4 steps, every step recorded),
-    compiled and numpy, in RK4 steps/s;
+  - the integration alone (``flexsim.drivers.simulate.run_batch``, 3000 RK4 steps, every step
+    recorded), compiled and numpy, in RK4 steps/s;
   - the compiled scalar RK4 proxy of the same equations: the serial kernel with one case and no
     records over 200,000 steps (``single_link_numba.integrate``);
 * the 10,000-case seed sweep (maneuver time 0.8..1.5 s x theta_f 0.5..2.5 rad, 100 x 100, 1 s
@@ -105,9 +105,9 @@ def main() -> None:
     import numba
 
     from flexsim.build import build
+    from flexsim.drivers.simulate import run_batch
     from flexsim.model import single_link_numba as K
     from flexsim.scenario import load_scenario
-    from flexsim.simulate import run_batch
     from flexsim.sweep import DEFAULT_BATCH, load_sweep, make_batches, plan_cases, run_single_task
 
     print(f"machine: {os.cpu_count()} CPUs, numba {numba.__version__} with "

@@ -8,9 +8,10 @@ The Python API (``flexsim.api``) is re-exported here::
     log2 = flexsim.read_log("results/seed-open-loop.h5")
     table = flexsim.read_summary("results/sweep-seed-open-loop/summary.h5")  # a sweep's rows
 
-``flexsim.simulate`` and ``flexsim.sweep`` are the API functions, not the submodules of the same
-name: import those by their full name (``from flexsim.simulate import summary``).  The functions
-are loaded on first use, so ``import flexsim`` (and the CLI's start) stays light.
+``flexsim.simulate`` and ``flexsim.sweep`` are the API functions; ``flexsim.sweep`` also names
+the sweep package: import its parts by their full name (``from flexsim.sweep import
+load_sweep``; the single link's driver is ``flexsim.drivers.simulate``).  The functions are
+loaded on first use, so ``import flexsim`` (and the CLI's start) stays light.
 """
 
 from __future__ import annotations
@@ -38,8 +39,8 @@ def __dir__() -> list[str]:
 
 
 class _Package(types.ModuleType):
-    """Keeps the API names bound to the functions when the submodules ``flexsim.simulate`` and
-    ``flexsim.sweep`` are imported (the import system would set them as attributes here)."""
+    """Keeps the API names bound to the functions when the subpackage ``flexsim.sweep`` is
+    imported (the import system would set it as an attribute here)."""
 
     def __setattr__(self, name: str, value: Any) -> None:
         if name in __all__ and isinstance(value, types.ModuleType):

@@ -20,7 +20,7 @@ Eqs. 54-55) and applies the same validity monitors
 (``flexsim.monitors``), so the returned log holds the datasets and attributes ``flexsim run``
 writes (bar the file's ``flexsim_version`` and ``created`` stamps).  Invalid input raises
 ``flexsim.errors.ScenarioError`` (``key``, ``message``); a diverged run raises
-``flexsim.simulate.DivergenceError`` whose ``log`` is the partial log ``flexsim run`` keeps.
+``flexsim.drivers.simulate.DivergenceError`` whose ``log`` is the partial log ``flexsim run`` keeps.
 """
 
 from __future__ import annotations
@@ -29,12 +29,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from flexsim.drivers.simulate import DivergenceError
 from flexsim.errors import ScenarioError
 from flexsim.log import Log
 from flexsim.log import read_log as _read_log
 from flexsim.scenario import Scenario
 from flexsim.scenario import load_scenario as _load_scenario
-from flexsim.simulate import DivergenceError
 
 __all__ = ["DivergenceError", "ScenarioError", "build_model", "load_scenario", "read_log",
            "read_summary", "run", "simulate", "sweep"]

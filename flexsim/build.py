@@ -70,7 +70,7 @@ def build_input(scenario: Scenario, I1: float) -> tuple[Profile | TableProfile |
     """The torque profile, θ_f and T of a scenario's ``input`` (None where they do not apply)."""
     inp = one_input(scenario.spec)
     if inp is None or getattr(inp, "prescribe", None) is not None:  # kinematic: no torque input
-        return NoInput(), None, None  # (flexsim.prescribed drives the joint, issue #6)
+        return NoInput(), None, None  # (flexsim.drivers.prescribed drives the joint, issue #6)
     if inp.profile == "table":
         t, tau = read_torque_table(scenario.base_dir / inp.file)
         return TableProfile(t, tau), None, float(t[-1])

@@ -305,8 +305,8 @@ def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
     twice, ``rest_to_rest_shape``; s = 1 after T_i), and the torques are the rigid arm's inverse
     dynamics along it, T = B_r⁻¹ (M_r(θ) θ̈ + G_r(θ, θ̇)) (``flexsim.model.chain.dynamics`` of
     ``rigid``; B_r maps the joint torques onto the frame angles, as for
-    ``reference/torque_rigid`` in ``flexsim.closed_loop_chain``).  After T_i the torque holds
-    the arm there (zero without gravity, the static gravity torque with it).  Coordinates
+    ``reference/torque_rigid`` in ``flexsim.drivers.closed_loop_chain``).  After T_i the torque
+    holds the arm there (zero without gravity, the static gravity torque with it).  Coordinates
     without ``theta_final`` keep their own torque (``amplitude`` profile, table, or none):
     where some coordinates are designed and others are not, the inverse dynamics is solved
     for the designed coordinates' torques and the other coordinates' accelerations together,

@@ -188,7 +188,7 @@ class InputSpec(_Strict):
                                   "trajectory of this profile")
     prescribe: Literal["spin-up", "rest-to-rest", "table"] | None = Field(
         default=None, description="kinematic driving: the joint angle follows this law and the "
-                                  "log's torque is the drive torque (flexsim.prescribed)")
+                                  "log's torque is the drive torque (flexsim.drivers.prescribed)")
     omega_s: float | None = Field(default=None, gt=0, le=MAX_RATE,
                                    description="spin-up: final rate [rad/s]")
     t_s: float | None = Field(default=None, ge=MIN_TIME, le=MAX_TIME,

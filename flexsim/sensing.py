@@ -11,7 +11,7 @@ Measurements of one link (frame coordinate x from the pin, plant modes φ_a, a =
 
 so y = C u, ẏ = C u̇ with C_ia = φ_a^{(d_i)}(x_i).  Noise is ``noise`` [unit of the reading] and
 ``rate_noise`` [unit/s] standard deviation, from one seeded generator (reproducible;
-drawn by the closed-loop driver, ``flexsim.closed_loop_chain.measure``).
+drawn by the closed-loop driver, ``flexsim.drivers.closed_loop_chain.measure``).
 
 Modal extraction (Eqs. 62-63): the controller assumes N_c modes, B_M,ia = φ_a^{(d_i)}(x_i) for
 a ≤ N_c, and estimates û = B_M⁺ y, û̇ = B_M⁺ ẏ — B_M⁻¹ when there are as many sensors as modes

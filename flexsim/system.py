@@ -8,11 +8,11 @@ Kinds of run, chosen from the scenario once (``run_kind``):
 
 =====================  =====================================================================
 ``closed-loop``        a controller, on any arm and either engine (the one closed-loop driver,
-                       ``flexsim.closed_loop_chain``: the single link's closed form, the modal
-                       chain or the exact engine as the plant)
+                       ``flexsim.drivers.closed_loop_chain``: the single link's closed form, the
+                       modal chain or the exact engine as the plant)
 ``exact``              ``model.engine: exact`` without a controller: the geometrically exact
-                       plant (``flexsim.exact_run``), open loop or prescribed
-``prescribed``         ``input.prescribe`` (``flexsim.prescribed``)
+                       plant (``flexsim.drivers.exact_run``), open loop or prescribed
+``prescribed``         ``input.prescribe`` (``flexsim.drivers.prescribed``)
 ``chain``              open loop on the modal chain (``flexsim.build_chain``)
 ``single-link``        open loop on the closed form of Eqs. 54-55 (``flexsim.build``)
 =====================  =====================================================================
@@ -46,20 +46,20 @@ class RunKind:
 
 def _single_link() -> RunKind:
     from flexsim.build import build
-    from flexsim.simulate import simulate, summary
+    from flexsim.drivers.simulate import simulate, summary
 
     return RunKind("single-link", build, simulate, summary)
 
 
 def _chain() -> RunKind:
     from flexsim.build_chain import build_chain
-    from flexsim.simulate_chain import chain_summary, simulate_chain
+    from flexsim.drivers.simulate_chain import chain_summary, simulate_chain
 
     return RunKind("chain", build_chain, simulate_chain, chain_summary)
 
 
 def _closed_loop() -> RunKind:
-    from flexsim.closed_loop_chain import (
+    from flexsim.drivers.closed_loop_chain import (
         build_chain_closed_loop,
         loop_summary,
         simulate_chain_closed_loop,
@@ -70,13 +70,13 @@ def _closed_loop() -> RunKind:
 
 
 def _prescribed() -> RunKind:
-    from flexsim.prescribed import build_prescribed, prescribed_summary, simulate_prescribed
+    from flexsim.drivers.prescribed import build_prescribed, prescribed_summary, simulate_prescribed
 
     return RunKind("prescribed", build_prescribed, simulate_prescribed, prescribed_summary)
 
 
 def _exact() -> RunKind:
-    from flexsim.exact_run import build_exact, exact_summary, simulate_exact
+    from flexsim.drivers.exact_run import build_exact, exact_summary, simulate_exact
 
     return RunKind("exact", build_exact, simulate_exact, exact_summary)
 
@@ -147,8 +147,8 @@ def run_system(built: Built) -> RunResult:
     Numpy's floating-point warnings are silenced: a run that overflows is caught by the
     divergence checks and reported once, in ``diverged``.
     """
+    from flexsim.drivers.simulate import DivergenceError
     from flexsim.monitors import monitor_run
-    from flexsim.simulate import DivergenceError
 
     with np.errstate(all="ignore"):
         try:

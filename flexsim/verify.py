@@ -104,7 +104,8 @@ def _dev(quantity: str, unit: str, a: np.ndarray, b: np.ndarray, scale: float) -
 
 
 def _elastic(log: Log) -> np.ndarray:
-    """K − K_rigid + strain energy along the run (``flexsim.simulate.residual_elastic_energy``
+    """K − K_rigid + strain energy along the run
+    (``flexsim.drivers.simulate.residual_elastic_energy``
     at its end): defined alike in both engines."""
     pot = log.data.get("energy/potential_elastic", log["energy/potential"])
     return log["energy/kinetic"] - log["energy/kinetic_rigid"] + pot

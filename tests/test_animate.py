@@ -34,7 +34,7 @@ def single_log(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def chain_log(tmp_path_factory) -> Path:
     from flexsim.build import build
-    from flexsim.simulate_chain import simulate_chain
+    from flexsim.drivers.simulate_chain import simulate_chain
 
     sc = flexsim.load_scenario(ROOT / "scenarios" / "planar_two_link.yaml",
                                ["simulation.duration=0.1", "simulation.log_every=10"])

@@ -9,8 +9,8 @@ from typer.testing import CliRunner
 
 import flexsim
 from flexsim.cli import app
+from flexsim.drivers.simulate import DivergenceError
 from flexsim.errors import ScenarioError
-from flexsim.simulate import DivergenceError
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = {
@@ -74,7 +74,7 @@ def test_build_model_kinds():
 
 
 def test_names_are_the_functions_after_submodule_import():
-    import flexsim.simulate  # noqa: F401  (the submodule must not shadow the API function)
+    import flexsim.drivers.simulate  # noqa: F401  (the submodule must not shadow the API function)
     import flexsim.sweep  # noqa: F401
 
     assert flexsim.simulate is flexsim.api.simulate

@@ -6,6 +6,7 @@ import sympy as sp
 
 from flexsim.build import build
 from flexsim.build_chain import chain_frequencies
+from flexsim.drivers.simulate_chain import simulate_chain
 from flexsim.model import single_link as sl
 from flexsim.model.beam import beam_modes
 from flexsim.model.chain import (
@@ -21,7 +22,6 @@ from flexsim.model.chain import (
 from flexsim.model.integrals import G, modal_integrals
 from flexsim.rk4 import integrate
 from flexsim.scenario import load_scenario
-from flexsim.simulate_chain import simulate_chain
 
 RNG = np.random.default_rng(11)
 

@@ -11,16 +11,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flexsim import simulate_chain
 from flexsim.build import build
 from flexsim.build_chain import JointInputs
 from flexsim.controllers.profiles import NoInput, Profile, TableProfile
+from flexsim.drivers import simulate_chain
+from flexsim.drivers.simulate_chain import compiled_plant_batch, run_plant_batch
 from flexsim.model import chain_numba
 from flexsim.model.chain import chain_model
 from flexsim.model.plant import ChainPlant
 from flexsim.rk4 import integrate
 from flexsim.scenario import load_scenario
-from flexsim.simulate_chain import compiled_plant_batch, run_plant_batch
 from tests.conftest import ROOT
 
 pytestmark = pytest.mark.skipif(not chain_numba.HAVE_NUMBA, reason="numba is not installed")

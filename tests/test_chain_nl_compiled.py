@@ -15,11 +15,11 @@ from nl_reference import evaluate_reference
 
 from flexsim.build import build
 from flexsim.controllers.profiles import JointInputs, NoInput, Profile, TableProfile
+from flexsim.drivers.simulate_chain import compiled_plant_batch
 from flexsim.model import chain_nl as nl
 from flexsim.model.plant import NLChainPlant
 from flexsim.rk4 import integrate as rk4_integrate
 from flexsim.scenario import load_scenario
-from flexsim.simulate_chain import compiled_plant_batch
 
 pytestmark = pytest.mark.skipif(not nl.COMPILED, reason="the compiled kernels need numba")
 

@@ -20,19 +20,19 @@ from scipy.optimize import minimize_scalar
 from typer.testing import CliRunner
 
 from flexsim.cli import app
-from flexsim.closed_loop import (
+from flexsim.controllers.laws import pointwise_optimal_gains, pointwise_optimal_torque
+from flexsim.controllers.profiles import Profile, design_amplitude
+from flexsim.controllers.references import RestToRest, TriangularVelocity
+from flexsim.drivers.closed_loop import (
     build_closed_loop,
     closed_loop_summary,
     run_closed_loop,
     simulate_closed_loop,
 )
-from flexsim.controllers.laws import pointwise_optimal_gains, pointwise_optimal_torque
-from flexsim.controllers.profiles import Profile, design_amplitude
-from flexsim.controllers.references import RestToRest, TriangularVelocity
+from flexsim.drivers.simulate import DivergenceError
 from flexsim.errors import ScenarioError
 from flexsim.model.beam import beam_modes
 from flexsim.scenario import load_scenario, validate
-from flexsim.simulate import DivergenceError
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"

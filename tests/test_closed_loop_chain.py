@@ -1,6 +1,6 @@
-"""Closed loop on the chain engine (issue #4 for chains; flexsim.closed_loop_chain).
+"""Closed loop on the chain engine (issue #4 for chains; flexsim.drivers.closed_loop_chain).
 
-Independent references: the single-link closed loop of flexsim.closed_loop (Eq. 54 kernel),
+Independent references: the single-link closed loop of flexsim.drivers.closed_loop (Eq. 54 kernel),
 the deadbeat error dynamics of the sampled loop (tests/test_closed_loop.py, ρ = 4: e(1) = e(0)/2,
 then zero up to the frozen-model defect, which is second order in the error), and the plant's
 own coordinates for the estimator.
@@ -18,8 +18,8 @@ import yaml
 from typer.testing import CliRunner
 
 from flexsim.cli import app
-from flexsim.closed_loop import build_closed_loop, simulate_closed_loop
-from flexsim.closed_loop_chain import (
+from flexsim.drivers.closed_loop import build_closed_loop, simulate_closed_loop
+from flexsim.drivers.closed_loop_chain import (
     build_chain_closed_loop,
     estimate,
     measure,

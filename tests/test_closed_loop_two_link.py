@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from flexsim.api import load_scenario
-from flexsim.closed_loop_chain import (
+from flexsim.drivers.closed_loop_chain import (
     build_chain_closed_loop,
     run_chain_closed_loop,
     simulate_chain_closed_loop,

@@ -19,10 +19,10 @@ numba = pytest.importorskip("numba")
 
 from flexsim.build import build  # noqa: E402
 from flexsim.controllers.profiles import Profile, TableProfile  # noqa: E402
+from flexsim.drivers.simulate import run_batch  # noqa: E402
 from flexsim.model import single_link_numba as K  # noqa: E402
 from flexsim.model.single_link import compiled_kernel, single_link_model  # noqa: E402
 from flexsim.scenario import load_scenario  # noqa: E402
-from flexsim.simulate import run_batch  # noqa: E402
 from flexsim.sweep import load_sweep, make_batches, plan_cases, run_single_task  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -227,7 +227,8 @@ def test_second_process_loads_the_kernel_from_the_disk_cache(tmp_path):
         "from flexsim.model.single_link import warm_up_in_background\n"
         "warm_up_in_background()\n"
         "from flexsim.build import build\nfrom flexsim.scenario import load_scenario\n"
-        "from flexsim.simulate import run_batch\nfrom flexsim.sweep import run_single_task\n"
+        "from flexsim.drivers.simulate import run_batch\n"
+        "from flexsim.sweep import run_single_task\n"
         "from flexsim.sweep import load_sweep, make_batches, plan_cases\n"
         f"s = build(load_scenario({str(SEED)!r}, ['simulation.duration=0.05']))\n"
         "run_batch(s.model, s.torque, s.x0, s.dt, s.n_steps, compiled=True)\n"

@@ -17,8 +17,8 @@ from conftest import PAPER_MODEL
 from typer.testing import CliRunner
 
 from flexsim.cli import app
-from flexsim.closed_loop import build_closed_loop, simulate_closed_loop
-from flexsim.closed_loop_chain import build_chain_closed_loop, simulate_chain_closed_loop
+from flexsim.drivers.closed_loop import build_closed_loop, simulate_closed_loop
+from flexsim.drivers.closed_loop_chain import build_chain_closed_loop, simulate_chain_closed_loop
 from flexsim.errors import ScenarioError
 from flexsim.scenario import validate
 

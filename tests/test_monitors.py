@@ -10,6 +10,7 @@ import pytest
 
 from flexsim.analysis.modes import in_plane_frequencies
 from flexsim.build import build
+from flexsim.drivers.simulate import simulate
 from flexsim.log import Log, read_log
 from flexsim.monitors import (
     INERTIA_RATIO_LIMIT,
@@ -19,7 +20,6 @@ from flexsim.monitors import (
     inertia_ratio,
 )
 from flexsim.scenario import load_scenario
-from flexsim.simulate import simulate
 from flexsim.sweep import SMALL_MOTION_LIMIT as SWEEP_LIMIT
 from tests.conftest import ROOT
 

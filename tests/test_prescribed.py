@@ -1,4 +1,5 @@
-"""Prescribed joint motion (flexsim.prescribed): the spin-up benchmark and the drive torque."""
+"""Prescribed joint motion (flexsim.drivers.prescribed): the spin-up benchmark and the drive
+torque."""
 
 from __future__ import annotations
 
@@ -8,12 +9,12 @@ import sys
 import numpy as np
 import pytest
 
+from flexsim.drivers.prescribed import SpinUp, build_prescribed, simulate_prescribed
+from flexsim.drivers.simulate import DivergenceError
 from flexsim.log import read_log
 from flexsim.model.beam import beam_modes
 from flexsim.model.integrals import modal_integrals
-from flexsim.prescribed import SpinUp, build_prescribed, simulate_prescribed
 from flexsim.scenario import load_scenario
-from flexsim.simulate import DivergenceError
 from tests.conftest import ROOT
 
 SC = ROOT / "scenarios"
@@ -108,7 +109,7 @@ def test_table_law_reproduces_the_torque_driven_run(tmp_path):
     """Second method: record q(t) of a torque-driven seed run, prescribe it as a table; the drive
     torque must be the sine torque that produced it."""
     from flexsim.build import build
-    from flexsim.simulate import simulate
+    from flexsim.drivers.simulate import simulate
 
     log = simulate(build(load_scenario(SC / "seed_open_loop.yaml")))
     t, q = log["time"], log["q"][:, 0]

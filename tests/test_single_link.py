@@ -6,11 +6,11 @@ from scipy.linalg import eigh
 
 from flexsim.build import build
 from flexsim.controllers.profiles import KAPPA
+from flexsim.drivers.simulate import run_batch, simulate
 from flexsim.model.beam import beam_modes
 from flexsim.model.integrals import G, modal_integrals
 from flexsim.model.single_link import accelerations, energy, mass_matrix, matvec, single_link_model
 from flexsim.scenario import load_scenario
-from flexsim.simulate import run_batch, simulate
 
 
 def seed(path, *sets):

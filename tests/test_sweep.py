@@ -11,10 +11,10 @@ from typer.testing import CliRunner
 
 from flexsim.build import build
 from flexsim.cli import app
+from flexsim.drivers.simulate import DivergenceError, simulate, summary
 from flexsim.errors import ScenarioError
 from flexsim.log import read_log
 from flexsim.scenario import load_scenario
-from flexsim.simulate import DivergenceError, simulate, summary
 from flexsim.sweep import load_sweep, parse_spec, read_summary, run_sweep
 
 SEED = Path(__file__).resolve().parents[1] / "scenarios" / "seed_open_loop.yaml"

@@ -12,12 +12,12 @@ import pytest
 import yaml
 
 from flexsim.build import build
-from flexsim.closed_loop import build_closed_loop, closed_loop_summary, simulate_closed_loop
+from flexsim.drivers.closed_loop import build_closed_loop, closed_loop_summary, simulate_closed_loop
+from flexsim.drivers.prescribed import build_prescribed, prescribed_summary, simulate_prescribed
+from flexsim.drivers.simulate import DivergenceError
+from flexsim.drivers.simulate_chain import chain_summary, simulate_chain
 from flexsim.log import read_log
-from flexsim.prescribed import build_prescribed, prescribed_summary, simulate_prescribed
 from flexsim.scenario import load_scenario, validate
-from flexsim.simulate import DivergenceError
-from flexsim.simulate_chain import chain_summary, simulate_chain
 from flexsim.sweep import load_sweep, plan_cases, read_summary, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1] / "scenarios"

@@ -8,8 +8,8 @@ model, 0 for the linear one):
 with φ = θ − Ω t.  Two joint conditions:
 
 ``locked``  the joint angle q = θ + φ'_a(0) u_a follows the rotation exactly (prescribed motion,
-    ``flexsim.prescribed``): on the constraint θ = q − φ'(0)·u the generalised coordinates are u,
-    y = A u with A = [−φ'(0)ᵀ; I], and the frequencies are those of (AᵀKA, AᵀMA) with
+    ``flexsim.drivers.prescribed``): on the constraint θ = q − φ'(0)·u the generalised coordinates
+    are u, y = A u with A = [−φ'(0)ᵀ; I], and the frequencies are those of (AᵀKA, AᵀMA) with
     K = diag(0, k − SΩ²), M = [[I_1, fᵀ], [f, m]].  For clamped-free functions (φ'(0) = 0) this
     is eig(k + (h − m)Ω², m): the rotating cantilever.
 ``free``  the joint carries no torque (steady coasting): the rigid rotation is eliminated with
@@ -253,7 +253,7 @@ def exact_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
     joint turns at Ω (prescribed, so the joint is locked at speed); at rest ``joint`` applies.
     Centrifugal and Coriolis terms are included.  Columns: as many as the link's modes (or
     ``n_modes``), the model's lowest frequencies."""
-    from flexsim.exact_run import segments_of
+    from flexsim.drivers.exact_run import segments_of
     from flexsim.model import exact
 
     spec = scenario.spec

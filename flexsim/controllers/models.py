@@ -16,8 +16,9 @@
 
 Both return per-case (B,) arrays: M' [kg m²], G' [N m].  ``top_row``: Eq. 29 instead,
 M' = I_1 + ûSû, G' = 2θ̇ û̇·Sû + f·ü̂.  ``terms`` hands either to the closed-loop driver
-(``flexsim.closed_loop_chain``: coordinates y = [θ, û], B' = 1) as its ``rigid``, ``reduced``
-(= ``modal``: for f ≠ 0 the elimination of ü *is* Eq. 28, B' = 1 − f·m⁻¹φ'(0) included, since
+(``flexsim.drivers.closed_loop_chain``: coordinates y = [θ, û], B' = 1) as its ``rigid``,
+``reduced`` (= ``modal``: for f ≠ 0 the elimination of ü *is* Eq. 28, B' = 1 − f·m⁻¹φ'(0) included,
+since
 1/β = B'⁻¹M') and ``top-row`` models: the chain's models of those names, in closed form on the
 link's own integrals and ``stiffening``/``softening`` flags (which the chain engine lacks).
 """

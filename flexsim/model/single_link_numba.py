@@ -28,7 +28,7 @@ never starts a thread pool.  Kernels are compiled on first use and cached on dis
 Divergence: every ``max(record_every, 50)`` steps and at the last step (the schedule of
 ``flexsim.rk4.integrate``) a case whose state is not finite is either
 
-* ``isolate=False`` (``flexsim.simulate.run_batch``): recorded, then the case stops; the
+* ``isolate=False`` (``flexsim.drivers.simulate.run_batch``): recorded, then the case stops; the
   caller cuts the records at the earliest such step over the batch, as ``rk4.integrate`` does;
 * ``isolate=True`` (``flexsim.sweep.run_single_task``): flagged with that step, zeroed and
   integrated on from zero (as ``sweep._integrate_isolating``), before that step's record.

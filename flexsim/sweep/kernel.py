@@ -124,7 +124,7 @@ def run_batch_task(batch: AnyBatch) -> BatchResult:
 def run_single_task(batch: Batch, compiled: bool | None = None) -> BatchResult:
     """Integrate a single-link batch (RK4, Eqs. 54-55) and reduce every case to its metrics.
 
-    ``compiled`` as in ``flexsim.simulate.run_batch``: by default the compiled kernel
+    ``compiled`` as in ``flexsim.drivers.simulate.run_batch``: by default the compiled kernel
     (``flexsim.model.single_link_numba``, threads over cases for large batches in the main
     process, serial in pool workers), else the numpy loop; the same metrics either way (~1e-15
     relative), and per case the same bits whatever the batch a case is integrated in.
@@ -220,7 +220,7 @@ def run_single_task(batch: Batch, compiled: bool | None = None) -> BatchResult:
 
 def _case_logs(batch: Batch, t_rec, hist, hist_tau, done) -> list[Log]:
     """Per-case run logs (as ``flexsim run`` writes them) from the batch's records."""
-    from flexsim.simulate import Trajectory, _rigid_model, run_batch, to_log
+    from flexsim.drivers.simulate import Trajectory, _rigid_model, run_batch, to_log
 
     systems = batch.systems
     assert systems is not None
@@ -351,8 +351,8 @@ def run_chain_task(batch: ChainBatch) -> BatchResult:
 
 def _chain_logs(batch: ChainBatch, t_rec, hist, hist_tau, done) -> list[Log]:
     """Per-case chain logs (as ``flexsim run`` writes them) from the batch's records."""
-    from flexsim.simulate import Trajectory
-    from flexsim.simulate_chain import chain_log, run_chain_batch
+    from flexsim.drivers.simulate import Trajectory
+    from flexsim.drivers.simulate_chain import chain_log, run_chain_batch
 
     n, nr = batch.model.n, batch.rigid_model.n
     x0r = np.zeros((batch.size, 2 * nr + 1))
@@ -395,7 +395,7 @@ def _log_metrics(log: Log, kind: str, lengths: np.ndarray) -> dict[str, float]:
     One-coordinate runs fill the single-link columns; runs with several coordinates (chains)
     leave those NaN, as chain batches do, and fill the per-coordinate and per-link columns.
     """
-    from flexsim.simulate import residual_elastic_energy
+    from flexsim.drivers.simulate import residual_elastic_energy
     from flexsim.system import kind_by_name
 
     t = log["time"]
@@ -451,8 +451,9 @@ def _log_metrics(log: Log, kind: str, lengths: np.ndarray) -> dict[str, float]:
 def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
     """(log, steps done, finished) per case of a batch run with its own driver: closed loops
     of one controller batched along the case axis (the one closed-loop driver,
-    ``flexsim.closed_loop_chain.run_chain_closed_loop``), every other kind case by case; every
-    case's log goes through ``flexsim.system.run_system`` (what ``flexsim run`` does: monitors,
+    ``flexsim.drivers.closed_loop_chain.run_chain_closed_loop``), every other kind case by case;
+    every case's log goes through ``flexsim.system.run_system`` (what ``flexsim run`` does:
+    monitors,
     divergence policy)."""
     from flexsim.system import Built, kind_by_name, run_system
 
@@ -465,7 +466,7 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
             n = int(round(res.log["time"][-1] / dt))
             out.append((res.log, n, res.diverged is None))
         return out
-    from flexsim.closed_loop_chain import finish_log, run_chain_closed_loop
+    from flexsim.drivers.closed_loop_chain import finish_log, run_chain_closed_loop
 
     cl0 = batch.systems[0]
     x0 = np.concatenate([cl.plant_system.x0 for cl in batch.systems])
@@ -486,7 +487,7 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
 
 
 def run_group_task(batch: GroupBatch) -> BatchResult:
-    """Closed loops (``flexsim.closed_loop_chain.run_chain_closed_loop`` on the cases of one
+    """Closed loops (``flexsim.drivers.closed_loop_chain.run_chain_closed_loop`` on the cases of one
     controller), prescribed motion and the exact engine (one case at a time); metrics from the
     per-case logs, so they are the single-case run's by construction."""
     t_start = time.perf_counter()

@@ -15,8 +15,8 @@ Cases of one *structure* are integrated together along the batch axis.
   integrals are stacked by ``flexsim.model.chain.chain_model`` (one shared model when all cases
   have the same arm) and ``flexsim.model.chain.rhs`` runs on the (2n+1, B) state; results equal
   ``simulate_chain`` to round-off (1e-12 relative, tested).
-* Closed loops: the driver (``flexsim.closed_loop.run_closed_loop``) holds one controller, so
-  the cases that differ in the initial state only form one batch, any other case its own (the
+* Closed loops: the driver (``flexsim.drivers.closed_loop.run_closed_loop``) holds one controller,
+  so the cases that differ in the initial state only form one batch, any other case its own (the
   batches run in parallel); a noisy loop runs alone (its seeded noise stream is drawn for the
   whole batch).  The metrics come from each case's log (``to_closed_loop_log``,
   ``closed_loop_summary``), as ``flexsim run`` computes them.
@@ -60,8 +60,8 @@ KINDS = ("single-link", "chain", "closed-loop", "prescribed")
 @dataclass(frozen=True)
 class Case:
     """One validated, built case: ``system`` is a ``System`` (single link), a
-    ``flexsim.build_chain.ChainSystem``, a ``flexsim.closed_loop.ClosedLoopSystem`` or a
-    ``flexsim.prescribed.PrescribedSystem`` (``kind`` says which)."""
+    ``flexsim.build_chain.ChainSystem``, a ``flexsim.drivers.closed_loop.ClosedLoopSystem`` or a
+    ``flexsim.drivers.prescribed.PrescribedSystem`` (``kind`` says which)."""
 
     index: int
     system: Any
@@ -214,7 +214,7 @@ def _group_key(case: Case) -> tuple:
     controller (or law) and so one batch of closed loops; a noisy closed loop runs alone (its
     seeded noise stream is drawn for the whole batch), and a reference that holds a coordinate
     at its initial angle (``null``) belongs to the controller."""
-    from flexsim.closed_loop_chain import HoldReference
+    from flexsim.drivers.closed_loop_chain import HoldReference
 
     spec = case_plant(case).scenario.spec
     cl = case.system

@@ -31,8 +31,8 @@ functions f = 0 and the joint locks the link's root slope.  The formulation is w
 constraint matrices b, c so that a chain (several joints, some prescribed) is the same solve with
 more columns.
 
-The state integrated is [θ, u, θ̇, u̇, W] as in ``flexsim.simulate`` (W = ∫ T q̇ dt, the drive's
-work, Eq. 57), so the log has the same datasets; ``torque`` is the drive torque and
+The state integrated is [θ, u, θ̇, u̇, W] as in ``flexsim.drivers.simulate`` (W = ∫ T q̇ dt, the
+drive's work, Eq. 57), so the log has the same datasets; ``torque`` is the drive torque and
 ``rigid/theta``, ``rigid/theta_dot`` are the prescribed q, q̇ (a rigid link follows it exactly).
 
 The run stops when the state stops being finite or runs away (|tip deflection| > RUNAWAY_LIMIT·L,
@@ -49,13 +49,13 @@ from scipy.interpolate import CubicSpline
 
 from flexsim.build import System, build
 from flexsim.controllers.references import RestToRest
+from flexsim.drivers.simulate import DivergenceError, Trajectory, to_log
 from flexsim.errors import ScenarioError
 from flexsim.log import Log
 from flexsim.model.single_link import SingleLinkModel, mass_matrix, matvec
 from flexsim.monitors import RUNAWAY_LIMIT, attach_monitors
 from flexsim.rk4 import RK4, rk_step
 from flexsim.scenario import Scenario, one_input
-from flexsim.simulate import DivergenceError, Trajectory, to_log
 from flexsim.tables import read_time_table
 
 
@@ -246,10 +246,10 @@ def nonlinear_constrained(nl, y: np.ndarray, yd: np.ndarray, q_dd: np.ndarray,
 
 def _simulate_nonlinear(ps: PrescribedSystem) -> Log:
     """RK4 over [y, ẏ, W] (``flexsim.rk4.integrate``), the drive's work W = ∫ T q̇ dt, and the
-    log of ``flexsim.simulate_chain.plant_log`` with ``rigid/theta`` the prescribed q, q̇."""
+    log of ``flexsim.drivers.simulate_chain.plant_log`` with ``rigid/theta`` the prescribed q, q̇."""
+    from flexsim.drivers.simulate_chain import plant_log
     from flexsim.model.chain_nl import encoder_matrix
     from flexsim.rk4 import integrate
-    from flexsim.simulate_chain import plant_log
 
     sys_, motion = ps.system, ps.motion
     nl = sys_.nl

@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from flexsim.drivers.simulate import DivergenceError, Trajectory, residual_elastic_energy
 from flexsim.log import Log
 from flexsim.model.plant import ChainPlant, NLChainPlant, Plant
 from flexsim.rk4 import integrate
-from flexsim.simulate import DivergenceError, Trajectory, residual_elastic_energy
 
 
 def run_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_steps: int,

@@ -4,8 +4,8 @@ The exact engine (``flexsim.model.exact``: rigid finite elements on Pinocchio) r
 scenario files as the modal engine and writes the same log layout with the same definitions
 (frame angles, encoders, tip deflections, tip position, energies, work), so that the two can be
 compared (``flexsim verify``).  It is driven by the one open-loop driver of every plant
-(``flexsim.simulate_chain.simulate_plant``) with the same joint torques, designed on the same
-rigid arm (``flexsim.build_chain.joint_inputs``), and the same rigid comparison arm.
+(``flexsim.drivers.simulate_chain.simulate_plant``) with the same joint torques, designed on the
+same rigid arm (``flexsim.build_chain.joint_inputs``), and the same rigid comparison arm.
 
 Step.  The highest segment frequency of the exact model grows like N² with the segments per
 link; the run keeps the scenario's dt as its record grid and takes ``substeps`` RK4 steps per
@@ -115,9 +115,10 @@ def _rigid_energy(model: exact.ExactModel, theta: np.ndarray, theta_dot: np.ndar
 
 @dataclass(frozen=True)
 class ExactPrescribedPlant(ExactPlant):
-    """The exact plant with joint 1 following a prescribed law ``motion`` (``flexsim.prescribed``:
+    """The exact plant with joint 1 following a prescribed law ``motion``
+    (``flexsim.drivers.prescribed``:
     q(t), q̇(t), q̈(t)); the drive torque is the constraint force (module docstring of
-    ``flexsim.prescribed``).  With M the mass matrix (``pin.crba``), h the nonlinear effects
+    ``flexsim.drivers.prescribed``).  With M the mass matrix (``pin.crba``), h the nonlinear effects
     (``pin.nonLinearEffects``) and f the spring and damping forces, the other coordinates o
     obey M_oo α̈_o = f_o − h_o − M_oj q̈ and the drive torque is T = (M α̈ + h − f)_j."""
 
@@ -142,7 +143,7 @@ class ExactPrescribedPlant(ExactPlant):
         return a, float(M[j] @ a + h[j] - f[j])
 
     def dynamics(self, torque: Torque):
-        from flexsim.prescribed import _eval_time
+        from flexsim.drivers.prescribed import _eval_time
 
         model = self.model
         nv, j = model.nv, int(model.actuated[0])
@@ -252,7 +253,7 @@ def segments_of(spec) -> list[int]:
 
 def build_exact(scenario: Scenario) -> ExactSystem:
     """Assemble an exact-engine run (open loop, prescribed motion).  Closed loops around the
-    exact plant are the closed-loop driver's (``flexsim.closed_loop_chain``): it keeps the
+    exact plant are the closed-loop driver's (``flexsim.drivers.closed_loop_chain``): it keeps the
     controller's control model and builds this plant with ``build_exact_plant``."""
     return build_exact_plant(scenario)
 
@@ -293,7 +294,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
     plant = ExactPlant(model, clamped=tuple(si in clamped_shapes for si, _ in shapes),
                        out_mean=out_mean)
     if prescribed:
-        from flexsim.prescribed import build_motion
+        from flexsim.drivers.prescribed import build_motion
 
         plant = ExactPrescribedPlant(model, clamped=plant.clamped, out_mean=out_mean,
                                      motion=build_motion(scenario))
@@ -338,10 +339,10 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
 def simulate_exact(system: ExactSystem, estimate: bool = True) -> Log:
     """Run one exact-engine scenario (the open-loop driver of every plant; prescribed motion:
     the same driver, then the drive torque at the records and the prescribed law as the rigid
-    arm, as ``flexsim.prescribed`` logs them).  ``estimate``: add the Richardson error estimate
-    of the discretisation (``error_estimate``) to the log's attributes."""
-    from flexsim.simulate import DivergenceError, Trajectory
-    from flexsim.simulate_chain import plant_log, run_plant_batch, simulate_plant
+    arm, as ``flexsim.drivers.prescribed`` logs them).  ``estimate``: add the Richardson error
+    estimate of the discretisation (``error_estimate``) to the log's attributes."""
+    from flexsim.drivers.simulate import DivergenceError, Trajectory
+    from flexsim.drivers.simulate_chain import plant_log, run_plant_batch, simulate_plant
 
     if isinstance(system.plant, ExactPrescribedPlant):
         plant = system.plant
@@ -398,11 +399,11 @@ def error_estimate(system: ExactSystem, log: Log) -> dict[str, float]:
 def exact_summary(log: Log) -> dict[str, float]:
     """The summary the modal engine reports for the same scenario (single link: the Eqs.
     54-55 summary; chains: the chain summary), so the two compare key by key."""
-    from flexsim.simulate import summary
-    from flexsim.simulate_chain import chain_summary
+    from flexsim.drivers.simulate import summary
+    from flexsim.drivers.simulate_chain import chain_summary
 
     if "prescribed" in log.attrs:
-        from flexsim.prescribed import prescribed_summary
+        from flexsim.drivers.prescribed import prescribed_summary
 
         return prescribed_summary(log) | {
             f"exact_{k}": float(log.attrs[k]) for k in ("error_estimate_theta_rad",

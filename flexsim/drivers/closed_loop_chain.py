@@ -4,9 +4,10 @@ and 28-30.
 
 The plant, chosen from the scenario once (``build_chain_closed_loop``): the paper's single link
 (``closed_form``: one undamped link in a horizontal plane, in-plane modes only, no point
-torquers) integrates Eqs. 54-55 in closed form (``flexsim.closed_loop.SingleLinkLoopPlant``, log
-of ``flexsim.simulate.to_log``); any other arm the modal chain (``ModalChainLoopPlant``, log of
-``flexsim.simulate_chain.chain_log``); ``model.engine: exact`` the exact plant
+torquers) integrates Eqs. 54-55 in closed form
+(``flexsim.drivers.closed_loop.SingleLinkLoopPlant``, log
+of ``flexsim.drivers.simulate.to_log``); any other arm the modal chain (``ModalChainLoopPlant``,
+log of ``flexsim.drivers.simulate_chain.chain_log``); ``model.engine: exact`` the exact plant
 (``ExactLoopPlant``), the controller keeping the modal chain's control model.  A plant provides
 ``dynamics(held)`` (the RK4 right-hand side under the held torques ``held[0]``, (B, p + a)),
 ``readings(x)`` (noise-free q, q̇ (B, p), y, ẏ (B, S)), ``rigid_start``/``rigid_step`` (the
@@ -80,7 +81,6 @@ from typing import Any
 import numpy as np
 
 from flexsim.build_chain import build_chain, gravity_of, link_modes, needs_chain
-from flexsim.closed_loop import closed_loop_summary, single_link_control, single_link_plant
 from flexsim.controllers.laws import (
     PointwiseOptimalGains,
     computed_torque,
@@ -89,6 +89,9 @@ from flexsim.controllers.laws import (
     predict,
 )
 from flexsim.controllers.references import build_reference
+from flexsim.drivers.closed_loop import closed_loop_summary, single_link_control, single_link_plant
+from flexsim.drivers.simulate import DivergenceError, Trajectory
+from flexsim.drivers.simulate_chain import chain_log, chain_summary
 from flexsim.errors import ScenarioError
 from flexsim.log import Log
 from flexsim.model.beam import BeamModes
@@ -97,8 +100,6 @@ from flexsim.model.plant import ChainPlant, NLChainPlant
 from flexsim.rk4 import RK4, rk_step
 from flexsim.scenario import Scenario, ScenarioSpec
 from flexsim.sensing import UNITS, ModalExtractor, modal_extractor, output_matrix
-from flexsim.simulate import DivergenceError, Trajectory
-from flexsim.simulate_chain import chain_log, chain_summary
 
 B_COND_WARN = 1e3
 B_COND_SINGULAR = 1e8
@@ -224,7 +225,7 @@ class NLChainLoopPlant(ModalChainLoopPlant):
 
 @dataclass(frozen=True)
 class ExactLoopPlant(_RigidArm):
-    """The exact engine's plant (``flexsim.exact_run.ExactSystem``), joint torques only."""
+    """The exact engine's plant (``flexsim.drivers.exact_run.ExactSystem``), joint torques only."""
 
     exact: Any = None
     where: tuple = ()         # (link, kind, at) of each distributed sensor
@@ -236,7 +237,7 @@ class ExactLoopPlant(_RigidArm):
         return self.exact.plant.dynamics(lambda t, t_mid: held[0])
 
     def readings(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
-        from flexsim.exact_run import measure as measure_exact
+        from flexsim.drivers.exact_run import measure as measure_exact
 
         return measure_exact(self.exact.plant, x, list(self.where))
 
@@ -344,7 +345,7 @@ class ChainClosedLoop:
 
     @property
     def exact(self):
-        """``flexsim.exact_run.ExactSystem``: the plant, when ``model.engine: exact``."""
+        """``flexsim.drivers.exact_run.ExactSystem``: the plant, when ``model.engine: exact``."""
         return getattr(self.plant, "exact", None)
 
     @property
@@ -508,7 +509,7 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
                                                       for j in range(len(spec.links))],
                                  spec.actuators)
         if spec.model.engine == "exact":  # the controller as built; the plant it drives is exact
-            from flexsim.exact_run import build_exact_plant
+            from flexsim.drivers.exact_run import build_exact_plant
 
             ex = build_exact_plant(scenario)
             warnings += [w for w in ex.warnings if w not in warnings]
@@ -815,7 +816,7 @@ def simulate_chain_closed_loop(cl: ChainClosedLoop) -> Log:
 
 
 def loop_summary(log: Log) -> dict[str, float]:
-    """A closed-loop log's summary: ``flexsim.closed_loop.closed_loop_summary`` for the
+    """A closed-loop log's summary: ``flexsim.drivers.closed_loop.closed_loop_summary`` for the
     closed-form single link, ``chain_closed_loop_summary`` for a chain plant's log (which names
     its ``coordinates``)."""
     if "coordinates" in log.attrs:

@@ -1,22 +1,23 @@
 """The paper's single link in the closed-loop driver (Section III, Section V Figs. 9-12).
 
-Every closed loop runs in ``flexsim.closed_loop_chain`` (sense → estimate → control model → law →
-held torque; its module docstring).  What is particular to the paper's single link — one
+Every closed loop runs in ``flexsim.drivers.closed_loop_chain`` (sense → estimate → control model →
+law → held torque; its module docstring).  What is particular to the paper's single link — one
 undamped link in a horizontal plane, in-plane modes only, no point torquers
-(``flexsim.closed_loop_chain.closed_form``) — lives here:
+(``flexsim.drivers.closed_loop_chain.closed_form``) — lives here:
 
 * ``SingleLinkLoopPlant``: the plant integrated in closed form (Eqs. 54-55 with all N modes,
   ``flexsim.model.single_link.rhs``, the fast path), its encoder q = θ + φ'_a(0) u_a (Eq. 27)
   and distributed readings y = C u, the rigid comparison link I_1 θ̈ = T (integrated exactly
-  over each step of constant torque) and the log layout of ``flexsim.simulate.to_log``;
+  over each step of constant torque) and the log layout of ``flexsim.drivers.simulate.to_log``;
 * the control models on the link's own integrals with its ``stiffening``/``softening`` flags
   (``single_link_control``, ``flexsim.controllers.models``): ``rigid``
   I_1 θ̈ = T; ``modal`` = the driver's ``reduced`` (Eq. 28; on pinned-free functions f = 0 and
   it is Eq. 54 on N_c modes, Eq. 61 for one); ``top-row`` (Eq. 29);
 * the summary of a single-link closed-loop log (``closed_loop_summary``).
 
-The single-link log carries, beyond ``flexsim.simulate.to_log``, what the driver adds to every
-closed-loop log (``flexsim.closed_loop_chain``): ``reference/*`` (``reference/torque_rigid`` =
+The single-link log carries, beyond ``flexsim.drivers.simulate.to_log``, what the driver adds to
+every closed-loop log (``flexsim.drivers.closed_loop_chain``): ``reference/*``
+(``reference/torque_rigid`` =
 I_1 θ̈_a, Fig. 12), ``tracking_error`` (θ_a − θ), ``tracking_error_rate``, ``estimate/*``,
 ``measurement/*``, ``control/torque_computed`` and the attributes ``closed_loop``, ``law``,
 ``control_model``, ``feedback``, ``modes_estimated``, ``sample_time``, ``C1``..``C4``,
@@ -34,12 +35,12 @@ import numpy as np
 
 from flexsim.build import System
 from flexsim.controllers.models import ModalControlModel, RigidControlModel, modal_control_model
+from flexsim.drivers.simulate import Trajectory, to_log
 from flexsim.log import Log
 from flexsim.model.beam import BeamModes
 from flexsim.model.integrals import modal_integrals
 from flexsim.model.single_link import SingleLinkModel, rhs
 from flexsim.scenario import ScenarioSpec
-from flexsim.simulate import Trajectory, to_log
 
 
 @dataclass(frozen=True)
@@ -89,7 +90,7 @@ class SingleLinkLoopPlant:
         return self.I1 * ref_dd
 
     def base_log(self, cl, traj: Trajectory, rigid: Trajectory) -> Log:
-        """``flexsim.simulate.to_log`` of case 0 (``cl.system``: the built ``System``)."""
+        """``flexsim.drivers.simulate.to_log`` of case 0 (``cl.system``: the built ``System``)."""
         return to_log(cl.system, Trajectory(traj.t, traj.X, traj.torque[:, :, 0], traj.n_done),
                       rigid)
 
@@ -141,9 +142,9 @@ _ALIASES = {"build_closed_loop": "build_chain_closed_loop",
 
 def __getattr__(name: str):
     """The driver's functions under their single-link names (imported on first use:
-    ``flexsim.closed_loop_chain`` imports this module)."""
+    ``flexsim.drivers.closed_loop_chain`` imports this module)."""
     if name in _ALIASES:
-        from flexsim import closed_loop_chain
+        from flexsim.drivers import closed_loop_chain
 
         return getattr(closed_loop_chain, _ALIASES[name])
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
