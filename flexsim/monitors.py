@@ -69,6 +69,7 @@ class MonitorReport:
     diverged_at: float     # [s], NaN when not diverged
     diverged_check: str
     warnings: tuple[str, ...]
+    paper: bool = True     # the paper's model (the predicted-deviation fit concerns it only)
 
     @property
     def predicted_deviation(self) -> float:
@@ -77,9 +78,11 @@ class MonitorReport:
         return predicted_deviation(self.max_tip_ratio)
 
     def values(self) -> dict[str, float]:
-        """The numbers, keyed as in the run summary (units in the names)."""
-        return {"monitor_min_inertia_ratio": self.min_inertia_ratio,
-                "monitor_predicted_modal_deviation": self.predicted_deviation,
+        """The numbers, keyed as in the run summary (units in the names); the predicted
+        deviation from the exact engine only for the paper's model, whose fit it is."""
+        pred = ({"monitor_predicted_modal_deviation": self.predicted_deviation}
+                if self.paper else {})
+        return {"monitor_min_inertia_ratio": self.min_inertia_ratio, **pred,
                 "monitor_max_tip_ratio": self.max_tip_ratio,
                 "monitor_peak_speed_rad_s": self.peak_speed,
                 "monitor_omega_max_rad_s": self.omega_max,
@@ -236,7 +239,7 @@ def check_chain(log: Log, system) -> MonitorReport:
     margin = system.dt * wmax
     diverged, at, which = _divergence(t, finite, tip, log.attrs.get("complete", True))
     warnings: list[str] = []
-    if r[i_r] < INERTIA_RATIO_LIMIT:
+    if nl is None and r[i_r] < INERTIA_RATIO_LIMIT:   # the truncated M (the paper's model)
         warnings.append(f"small motions: λ_min(M)/λ_min(M at q = 0) falls to {r[i_r]:.3g} "
                         f"< {INERTIA_RATIO_LIMIT:g} at t = {t[i_r]:.4g} s")
     warnings += _common_warnings(tip[i_t], t[i_t], margin, f"{wmax:.4g} rad/s at rest",
@@ -244,7 +247,7 @@ def check_chain(log: Log, system) -> MonitorReport:
     if diverged:
         warnings.append(f"diverged: {which} at t = {at:.4g} s")
     return MonitorReport(float(r[i_r]), float(t[i_r]), float(tip[i_t]), float(t[i_t]), peak,
-                         wmax, margin, diverged, at, which, tuple(warnings))
+                         wmax, margin, diverged, at, which, tuple(warnings), nl is None)
 
 
 def with_report(log: Log, rep: MonitorReport) -> Log:

@@ -360,3 +360,19 @@ def test_closed_loop_on_the_nonlinear_plant_in_the_stiff_limit(name):
     assert a.diverged is None and b.diverged is None
     for k in ("max_abs_tracking_error_rad", "max_abs_torque_Nm"):
         assert b.summary[k] == pytest.approx(a.summary[k], rel=1e-5)
+
+
+def test_small_motion_warnings_concern_the_paper_model_only():
+    """The seed maneuver (max |tip|/L 0.27): the paper's model warns that it is expected to
+    deviate from the exact engine (the fit of README's table) and reports the prediction; on
+    the defaults (exact kinematics, full energy) neither, since that fit is not theirs."""
+    import flexsim
+
+    seed = "scenarios/seed_open_loop.yaml"
+    paper = flexsim.run(seed)
+    assert paper.summary["monitor_predicted_modal_deviation"] > 1.0
+    assert any(w.startswith("small motion:") for w in paper.monitor_warnings)
+    nl_run = flexsim.run(seed, DEFAULTS + ["links.0.shape=clamped-loaded"])
+    assert "monitor_predicted_modal_deviation" not in nl_run.summary
+    assert not any(w.startswith("small motion") for w in nl_run.monitor_warnings)
+    assert nl_run.summary["monitor_max_tip_ratio"] > 0.2       # the same large maneuver
