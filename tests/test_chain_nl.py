@@ -376,3 +376,54 @@ def test_small_motion_warnings_concern_the_paper_model_only():
     assert "monitor_predicted_modal_deviation" not in nl_run.summary
     assert not any(w.startswith("small motion") for w in nl_run.monitor_warnings)
     assert nl_run.summary["monitor_max_tip_ratio"] > 0.2       # the same large maneuver
+
+
+def _elastica_tip_load(alpha):
+    """The elastica of a cantilever under a dead tip load P (α = PL²/EI) in closed form: with
+    φ the slope, φ'² = (2P/EI)(sin φ_L − sin φ), so L√(2α)/L = ∫₀^φ_L dφ/√(sin φ_L − sin φ)
+    fixes the tip slope φ_L and the tip displacements are the same integrals of sin φ and
+    cos φ (Bisshopp & Drucker 1945: α = 1 → 0.30172 L down, 0.05643 L in).  Returns (φ_L,
+    vertical, horizontal) / L.  The integrals by quadrature after φ = φ_L − u²."""
+    from scipy.integrate import quad
+
+    def integral(fl, f):
+        return quad(lambda u: 2 * u * f(fl - u * u) / np.sqrt(np.sin(fl) - np.sin(fl - u * u)),
+                    0.0, np.sqrt(fl), limit=200)[0]
+
+    s = np.sqrt(2 * alpha)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fl = brentq(lambda f: integral(f, lambda p: 1.0) - s, 1e-6, np.pi / 2 - 1e-9)
+        return fl, integral(fl, np.sin) / s, 1.0 - integral(fl, np.cos) / s
+
+
+@pytest.mark.parametrize("alpha", [1.0, 2.0])
+def test_large_deflection_tip_load_against_the_elastica_closed_form(alpha):
+    """A clamped link (massless in effect: 1e-6 kg/m) with a 1 kg payload under gravity α:
+    the static equilibrium of exact kinematics (G = 0 at rest; tip slope 0.46 and 0.78 rad)
+    against the elastica's closed form, 8 modes within 1e-6 L; the second-order field is off by
+    more than 1e-3 L."""
+    fl, dv, dh = _elastica_tip_load(alpha)
+    if alpha == 1.0:
+        assert dv == pytest.approx(0.30172, abs=1e-5) and dh == pytest.approx(0.05643, abs=1e-5)
+    tips = {}
+    for kin in ("exact", "second-order"):
+        sc = load_scenario("scenarios/seed_open_loop.yaml", DEFAULTS + [
+            f"model.kinematics={kin}", "links.0.modes=8", "links.0.length=1.0",
+            "links.0.mass_per_length=1e-6", "links.0.EI=1.0", "links.0.shape=clamped-loaded",
+            "plane=vertical", f"gravity={alpha}", "payload.mass=1.0", "initial.theta=[0.0]"])
+        modes, ints = link_data(sc.spec)
+        m = nonlinear_chain(sc.spec, modes, ints)
+        qi = nl.modal_index(m)
+        z = np.zeros((1, m.n))
+
+        def res(q):
+            y = np.zeros(m.n)
+            y[qi] = q
+            return nl.evaluate(m, y[None], z)["G"][0][qi]
+
+        y = np.zeros(m.n)
+        y[qi] = fsolve(res, np.zeros(qi.size), xtol=1e-12)
+        tips[kin] = nl.evaluate(m, y[None], z)["end"][0]
+    ex = tips["exact"]
+    assert abs(ex[1] + dv) < 1e-6 and abs((1.0 - ex[0]) - dh) < 1e-6
+    assert abs(tips["second-order"][1] + dv) > 1e-3
