@@ -103,12 +103,16 @@ def _random_state(m, modes, slope, seed):
     return y, yd
 
 
+@pytest.mark.parametrize("shapes", ["paper", "clamped-loaded"])
 @pytest.mark.parametrize("kin,cons", COMBOS)
-def test_kinetic_and_gravity_energy_against_the_field(kin, cons):
+def test_kinetic_and_gravity_energy_against_the_field(kin, cons, shapes):
     """½ ẏᵀ M ẏ and the gravity potential equal ½∫|ṙ|² dm (+ payload mass and rotary
-    inertia) and ∫ g y dm of the field by fine quadrature, at tip slopes of 0.5 rad."""
+    inertia) and ∫ g y dm of the field by fine quadrature, at tip slopes of 0.5 rad, with the
+    paper's functions (pinned-free / free-free: frames tilted by the root slopes under the
+    constraints) and with the clamped-loaded ones."""
+    shape = [f"links.{j}.shape=clamped-loaded" for j in (0, 1)] if shapes != "paper" else []
     spec, modes, ints, m = _build([f"model.kinematics={kin}",
-                                   f"model.orientation_constraints={cons}"])
+                                   f"model.orientation_constraints={cons}", *shape])
     mp, Jp = spec.payload.mass, spec.payload.inertia
     exact, constrained = kin == "exact", cons == "true"
     for seed in (1, 2):
