@@ -36,7 +36,7 @@ def _case_reference(n, l, base, exact, constrained, g, P, G, mp, Jp,
     cpsi = np.zeros(n)
     if base:
         cpsi[0] = 1.0
-        _rot_step(Rb, wb, Jwb, awb, 1, 1.0, y[0], yd[0], cpsi, tmp)
+        _rot_step(Rb, wb, Jwb, awb, 1, 1.0, y[0], yd[0], cpsi)
         Bm[0, 0] = 1.0
     # previous end section (starts as the base)
     RE = Rb.copy()
@@ -106,9 +106,9 @@ def _case_reference(n, l, base, exact, constrained, g, P, G, mp, Jp,
             for a in range(n):
                 gam += cvec[a] * y[a]
                 gamd += cvec[a] * yd[a]
-            _rot_step(R, w, Jw, aw, 2, 1.0, gam, gamd, cvec, tmp)
-            _rot_step(R, w, Jw, aw, 1, 1.0, bB, bBd, cBB[j], tmp)
-            _rot_step(R, w, Jw, aw, 2, -1.0, aB, aBd, cAB[j], tmp)
+            _rot_step(R, w, Jw, aw, 2, 1.0, gam, gamd, cvec)
+            _rot_step(R, w, Jw, aw, 1, 1.0, bB, bBd, cBB[j])
+            _rot_step(R, w, Jw, aw, 2, -1.0, aB, aBd, cAB[j])
         else:
             R = Rb.copy()
             w = wb.copy()
@@ -119,14 +119,14 @@ def _case_reference(n, l, base, exact, constrained, g, P, G, mp, Jp,
             for a in range(n):
                 cvec[a] = 0.0
             cvec[thi[j]] = 1.0
-            _rot_step(R, w, Jw, aw, 2, 1.0, y[thi[j]], yd[thi[j]], cvec, tmp)
+            _rot_step(R, w, Jw, aw, 2, 1.0, y[thi[j]], yd[thi[j]], cvec)
         # root section (for the joint torques): R_j R_z(α_B) R_y(−β_B)
         Rr = R.copy()
         wr = w.copy()
         Jwr = Jw.copy()
         awr = aw.copy()
-        _rot_step(Rr, wr, Jwr, awr, 2, 1.0, aB, aBd, cAB[j], tmp)
-        _rot_step(Rr, wr, Jwr, awr, 1, -1.0, bB, bBd, cBB[j], tmp)
+        _rot_step(Rr, wr, Jwr, awr, 2, 1.0, aB, aBd, cAB[j])
+        _rot_step(Rr, wr, Jwr, awr, 1, -1.0, bB, bBd, cBB[j])
         col = p0 + j
         for a in range(n):
             Bm[a, col] = (ax0 * (Jwr[0, a] - Jprev[0, a]) + ax1 * (Jwr[1, a] - Jprev[1, a])
@@ -347,8 +347,8 @@ def _case_reference(n, l, base, exact, constrained, g, P, G, mp, Jp,
         wE = w.copy()
         JwE = Jw.copy()
         awE = aw.copy()
-        _rot_step(RE, wE, JwE, awE, 2, 1.0, aE, aEd, cAE[j], tmp)
-        _rot_step(RE, wE, JwE, awE, 1, -1.0, bE, bEd, cBE[j], tmp)
+        _rot_step(RE, wE, JwE, awE, 2, 1.0, aE, aEd, cAE[j])
+        _rot_step(RE, wE, JwE, awE, 1, -1.0, bE, bEd, cBE[j])
         if last and Jp > 0.0:
             # payload rotary inertia diag(0, 0, J) in the end section
             wbz = 0.0

@@ -151,6 +151,14 @@ def is_prescribed(scenario: Scenario) -> bool:
     return inp is not None and not isinstance(inp, list) and inp.prescribe is not None
 
 
+def _check_start_rate(scenario: Scenario, rate0: float) -> None:
+    """``initial.theta_dot`` must be left out (0: the law's) or equal the law's rate at 0."""
+    given = scenario.spec.initial.theta_dot[0]
+    if given != 0.0 and abs(given - rate0) > 1e-9:
+        raise ScenarioError("initial.theta_dot", f"the prescribed law starts at {rate0:g} rad/s; "
+                                                 f"leave it out or give that, got {given:g}")
+
+
 def build_prescribed(scenario: Scenario) -> PrescribedSystem:
     """Plant (``flexsim.build.build`` without a torque) plus the prescribed law of the joint."""
     if not is_prescribed(scenario):
@@ -166,12 +174,8 @@ def build_prescribed(scenario: Scenario) -> PrescribedSystem:
                                                "link in the horizontal plane")
     system = replace(system, scenario=scenario)
     motion = build_motion(scenario)
-    ini = scenario.spec.initial
     rate0 = float(np.ravel(motion(0.0)[1])[0])
-    if ini.theta_dot[0] != 0.0 and abs(ini.theta_dot[0] - rate0) > 1e-9:  # 0: take the law's
-        raise ScenarioError("initial.theta_dot", f"the prescribed law starts at {rate0:g} rad/s; "
-                                                 f"leave it out or give that, got "
-                                                 f"{ini.theta_dot[0]:g}")
+    _check_start_rate(scenario, rate0)
     warnings = list(system.warnings)
     dt = system.dt
     for tb in _motion_breaks(motion):
@@ -205,11 +209,7 @@ def _build_nonlinear(scenario: Scenario) -> PrescribedSystem:
     system = build_chain(bare)
     motion = build_motion(scenario)
     q0, qd0, _ = (float(np.ravel(v)[0]) for v in motion(0.0))
-    ini = spec.initial
-    if ini.theta_dot[0] != 0.0 and abs(ini.theta_dot[0] - qd0) > 1e-9:
-        raise ScenarioError("initial.theta_dot", f"the prescribed law starts at {qd0:g} rad/s; "
-                                                 f"leave it out or give that, got "
-                                                 f"{ini.theta_dot[0]:g}")
+    _check_start_rate(scenario, qd0)
     nl = system.nl
     from flexsim.model.chain_nl import encoder_matrix
 

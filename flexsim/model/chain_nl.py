@@ -206,7 +206,7 @@ def _cross(a, b, out):
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-def _rot_step(R, w, Jw, aw, axis, sgn, ang, rate, cvec, tmp):
+def _rot_step(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
     """R ← R R_axis(sgn·ang) for an angle ang = cvec·y with rate anġ: the angular velocity,
     its Jacobian and the velocity-product angular acceleration follow (module docstring)."""
     u0, u1, u2 = R[0, axis], R[1, axis], R[2, axis]
@@ -229,7 +229,6 @@ def _rot_step(R, w, Jw, aw, axis, sgn, ang, rate, cvec, tmp):
     i1, i2 = (axis + 1) % 3, (axis + 2) % 3
     for r_ in range(3):
         a1, a2 = R[r_, i1], R[r_, i2]
-        tmp[r_] = a1
         R[r_, i1] = c * a1 + s * a2
         R[r_, i2] = -s * a1 + c * a2
 
@@ -305,7 +304,7 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             Jwb[r, a] = 0.0
             JP[r, a] = 0.0
     if base:
-        _rot_step(Rb, wb, Jwb, awb, 1, 1.0, y[0], yd[0], cpsi, tmp)
+        _rot_step(Rb, wb, Jwb, awb, 1, 1.0, y[0], yd[0], cpsi)
         Bm[0, 0] = 1.0
     # previous end section (starts as the base)
     _copy_frame(Rb, wb, Jwb, awb, RE, wE, JwE, awE)
@@ -342,18 +341,18 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             for a in range(n):
                 gam += cG[j, a] * y[a]
                 gamd += cG[j, a] * yd[a]
-            _rot_step(R, w, Jw, aw, 2, 1.0, gam, gamd, cG[j], tmp)
-            _rot_step(R, w, Jw, aw, 1, 1.0, bB, bBd, cBB[j], tmp)
-            _rot_step(R, w, Jw, aw, 2, -1.0, aB, aBd, cAB[j], tmp)
+            _rot_step(R, w, Jw, aw, 2, 1.0, gam, gamd, cG[j])
+            _rot_step(R, w, Jw, aw, 1, 1.0, bB, bBd, cBB[j])
+            _rot_step(R, w, Jw, aw, 2, -1.0, aB, aBd, cAB[j])
         else:
             _copy_frame(Rb, wb, Jwb, awb, R, w, Jw, aw)
             ax0, ax1, ax2 = Rb[0, 2], Rb[1, 2], Rb[2, 2]
             t_ = thi[j]
-            _rot_step(R, w, Jw, aw, 2, 1.0, y[t_], yd[t_], cG[j], tmp)
+            _rot_step(R, w, Jw, aw, 2, 1.0, y[t_], yd[t_], cG[j])
         # root section (for the joint torques): R_j R_z(α_B) R_y(−β_B)
         _copy_frame(R, w, Jw, aw, Rr, wr, Jwr, awr)
-        _rot_step(Rr, wr, Jwr, awr, 2, 1.0, aB, aBd, cAB[j], tmp)
-        _rot_step(Rr, wr, Jwr, awr, 1, -1.0, bB, bBd, cBB[j], tmp)
+        _rot_step(Rr, wr, Jwr, awr, 2, 1.0, aB, aBd, cAB[j])
+        _rot_step(Rr, wr, Jwr, awr, 1, -1.0, bB, bBd, cBB[j])
         col = p0 + j
         for a in range(n):
             Bm[a, col] = (ax0 * (Jwr[0, a] - JwE[0, a]) + ax1 * (Jwr[1, a] - JwE[1, a])
@@ -594,8 +593,8 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
                                  + R[k, 2] * CI[K, 11 + 3 * c])
         # end section R_E = R R_z(α_E) R_y(−β_E)
         _copy_frame(R, w, Jw, aw, RE, wE, JwE, awE)
-        _rot_step(RE, wE, JwE, awE, 2, 1.0, aE, aEd, cAE[j], tmp)
-        _rot_step(RE, wE, JwE, awE, 1, -1.0, bE, bEd, cBE[j], tmp)
+        _rot_step(RE, wE, JwE, awE, 2, 1.0, aE, aEd, cAE[j])
+        _rot_step(RE, wE, JwE, awE, 1, -1.0, bE, bEd, cBE[j])
         if last and Jp > 0.0:
             # payload rotary inertia diag(0, 0, J) in the end section: I α⁰ + ω × I ω
             wbx = 0.0
@@ -682,32 +681,21 @@ def _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, T,
     return pw
 
 
-#: cases per workspace in the batch kernels (a chunk is one task of the threaded loop)
-CHUNK = 16
-
-
 def _batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, Ms, Gs, Bs, outs):
-    B = Y.shape[0]
-    K = P * G
-    Nm = arrs[4].shape[2] + arrs[5].shape[2]
-    for ch in prange((B + CHUNK - 1) // CHUNK):
-        ws = _workspace(n, l, K, Nm, Bs.shape[2])
-        for b in range(ch * CHUNK, min(B, ch * CHUNK + CHUNK)):
-            _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b], YD[b], Ms[b],
-                  Gs[b], Bs[b], outs[b], ws)
+    """M, G, B and the outputs of every case (serial: one workspace for the batch)."""
+    ws = _workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], Bs.shape[2])
+    for b in range(Y.shape[0]):
+        _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b], YD[b], Ms[b], Gs[b],
+              Bs[b], outs[b], ws)
 
 
 def _accel_batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, T, Fx, Acc,
                  Pw):
-    """ÿ (B, n) = M⁻¹ (B T + F_x − G) and the power (B T + F_x)ᵀ ẏ for each case."""
-    B = Y.shape[0]
-    K = P * G
-    Nm = arrs[4].shape[2] + arrs[5].shape[2]
-    for ch in prange((B + CHUNK - 1) // CHUNK):
-        ws = _workspace(n, l, K, Nm, T.shape[1])
-        for b in range(ch * CHUNK, min(B, ch * CHUNK + CHUNK)):
-            Pw[b] = _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b],
-                                YD[b], T[b], Fx[b], Acc[b], ws)
+    """ÿ (B, n) = M⁻¹ (B T + F_x − G) and the power (B T + F_x)ᵀ ẏ for each case (serial)."""
+    ws = _workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], T.shape[1])
+    for b in range(Y.shape[0]):
+        Pw[b] = _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b], YD[b],
+                            T[b], Fx[b], Acc[b], ws)
 
 
 #: whether the kernels above are compiled (numba present, ``FLEXSIM_NO_NUMBA`` unset at import)
@@ -816,6 +804,7 @@ def accelerations(m: NLChain, y: np.ndarray, yd: np.ndarray, T: np.ndarray,
 
 if COMPILED:  # pragma: no branch
     from flexsim.model.chain_numba import CHECK_MIN, _joint_torques, _torque_records
+    from flexsim.model.rk4_numba import record_and_check, rk4_stage
 
     @njit(cache=True)
     def _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr,
@@ -852,33 +841,9 @@ if COMPILED:  # pragma: no branch
                     kb[i] = xs[n + i]
                     kb[n + i] = ydd[i]
                 kb[2 * n] = pw
-                if stg == 0:            # the combinations of rk4.rk_step
-                    for i in range(S):
-                        acc[i] = x[i] + cb1 * kb[i]
-                        xs[i] = x[i] + ca * kb[i]
-                elif stg == 1:
-                    for i in range(S):
-                        acc[i] += cb2 * kb[i]
-                        xs[i] = x[i] + ca * kb[i]
-                elif stg == 2:
-                    for i in range(S):
-                        acc[i] += cb2 * kb[i]
-                        xs[i] = x[i] + cc * kb[i]
-                else:
-                    for i in range(S):
-                        x[i] = acc[i] + cb1 * kb[i]
-            if s % re == 0:
-                r = s // re
-                for i in range(S):
-                    X[r, b, i] = x[i]
-            if s % chk == 0 or s == n_steps:
-                finite = True
-                for i in range(S):
-                    if not np.isfinite(x[i]):
-                        finite = False
-                if not finite:          # rk4.integrate: recorded, then stop
-                    done[b] = s
-                    return
+                rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
+            if not record_and_check(s, re, chk, n_steps, x, X, b, done):
+                return
 
     def _run_py(x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
                 tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, X, done):

@@ -553,6 +553,7 @@ if HAVE_NUMBA:  # pragma: no branch
         shape,
         torque,
     )
+    from flexsim.model.rk4_numba import record_and_check, rk4_stage
 
     _KINDS = KINDS
 
@@ -639,33 +640,9 @@ if HAVE_NUMBA:  # pragma: no branch
                     kb[n + i] = ydd[i]
                     w += F[i] * xs[n + i]
                 kb[2 * n] = w
-                if stg == 0:            # the combinations of rk4.rk_step
-                    for i in range(S):
-                        acc[i] = x[i] + cb1 * kb[i]
-                        xs[i] = x[i] + ca * kb[i]
-                elif stg == 1:
-                    for i in range(S):
-                        acc[i] += cb2 * kb[i]
-                        xs[i] = x[i] + ca * kb[i]
-                elif stg == 2:
-                    for i in range(S):
-                        acc[i] += cb2 * kb[i]
-                        xs[i] = x[i] + cc * kb[i]
-                else:
-                    for i in range(S):
-                        x[i] = acc[i] + cb1 * kb[i]
-            if s % re == 0:
-                r = s // re
-                for i in range(S):
-                    X[r, b, i] = x[i]
-            if s % chk == 0 or s == n_steps:
-                finite = True
-                for i in range(S):
-                    if not np.isfinite(x[i]):
-                        finite = False
-                if not finite:          # rk4.integrate: recorded, then stop
-                    done[b] = s
-                    return
+                rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
+            if not record_and_check(s, re, chk, n_steps, x, X, b, done):
+                return
 
     def _run_py(x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t, tab_v,
                 B0, prow, slz, th0, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v,

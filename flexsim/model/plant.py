@@ -171,11 +171,7 @@ class NLChainPlant:
 
     def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
                   record_every: int = 1):
-        """The whole RK4 integration compiled (``flexsim.model.chain_nl.integrate``):
-        (t (R,), X (R, B, 2n+1), torque records, n_done), equal to stepping ``dynamics`` with
-        ``flexsim.rk4.integrate`` to round-off; None where the kernel does not apply (numba
-        missing or ``FLEXSIM_NO_NUMBA`` set, a torque other than ``JointInputs`` of sine /
-        versine / bang-bang / table / no-input profiles): then step ``dynamics``."""
+        """``ChainPlant.integrate``'s contract, by ``flexsim.model.chain_nl.integrate``."""
         from flexsim.model.chain_nl import integrate
 
         return integrate(self.nl, torque, x0, dt, n_steps, record_every)

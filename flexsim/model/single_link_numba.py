@@ -53,6 +53,7 @@ from flexsim.controllers.profiles_numba import shape as _shape
 from flexsim.controllers.profiles_numba import torque as _torque
 from flexsim.model.kernel_policy import twin
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
+from flexsim.model.rk4_numba import rk4_stage
 from flexsim.model.single_link import SingleLinkModel, rhs_constants
 from flexsim.rk4 import RK4
 
@@ -139,22 +140,7 @@ def _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, 
                     kb[n + 1 + i] = od
                     w += d0l[i] * xs[n + 1 + i]
                 kb[2 * n] = tq * w
-                # the RK4 combinations (rk4.rk_step)
-                if stg == 0:
-                    for i in range(ns):
-                        acc[i] = x[i] + cb1 * kb[i]
-                        xs[i] = x[i] + ca * kb[i]
-                elif stg == 1:
-                    for i in range(ns):
-                        acc[i] += cb2 * kb[i]
-                        xs[i] = x[i] + ca * kb[i]
-                elif stg == 2:
-                    for i in range(ns):
-                        acc[i] += cb2 * kb[i]
-                        xs[i] = x[i] + cc * kb[i]
-                else:
-                    for i in range(ns):
-                        x[i] = acc[i] + cb1 * kb[i]
+                rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)   # rk4.rk_step's combinations
             check = s % chk == 0 or s == n_steps
             finite = True
             if check:
