@@ -97,3 +97,11 @@ def integrate(f: RHS, x0: np.ndarray, dt: float, n_steps: int, record_every: int
             r = n // record_every + 1
             return t[:r], X[:r], n
     return t, X, n_steps
+
+
+def compiled_factors(dt: float) -> tuple[float, float, float, float]:
+    """(dt·a21 = dt·a32, dt·a43, dt·b1 = dt·b4, dt·b2 = dt·b3) of ``RK4``: the factors
+    ``rk_step`` multiplies by, for the compiled integrators' ``rk4_numba.rk4_stage``."""
+    b_, c_ = RK4.b, RK4.c
+    assert c_ == (0.0, 0.5, 0.5, 1.0) and b_[0] == b_[3] and b_[1] == b_[2]
+    return dt * RK4.a[1][0], dt * RK4.a[3][2], dt * b_[0], dt * b_[1]

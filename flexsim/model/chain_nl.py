@@ -803,7 +803,7 @@ def accelerations(m: NLChain, y: np.ndarray, yd: np.ndarray, T: np.ndarray,
 # (sin/cos of the profiles from libm where numpy may use its own).
 
 if COMPILED:  # pragma: no branch
-    from flexsim.model.chain_numba import CHECK_MIN, _joint_torques, _torque_records
+    from flexsim.model.chain_numba import CHECK_MIN, _joint_torques
     from flexsim.model.rk4_numba import record_and_check, rk4_stage
 
     @njit(cache=True)
@@ -872,8 +872,8 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
     if not COMPILED or os.environ.get("FLEXSIM_NO_NUMBA", "").strip() not in ("", "0"):
         return None
     from flexsim.controllers.profiles import JointInputs
-    from flexsim.model.chain_numba import pack_inputs
-    from flexsim.rk4 import RK4
+    from flexsim.model.chain_numba import finish_records, pack_inputs
+    from flexsim.rk4 import compiled_factors
 
     if type(torque) is not JointInputs:
         return None
@@ -897,21 +897,13 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
     t = 0.0 + dt * re * np.arange(n_rec)          # rk4.integrate's record times
     X = np.empty((n_rec, B, S))
     done = np.empty(B, np.int64)
-    b_, c_ = RK4.b, RK4.c
-    assert c_ == (0.0, 0.5, 0.5, 1.0) and b_[0] == b_[3] and b_[1] == b_[2]
-    ca, cc = dt * RK4.a[1][0], dt * RK4.a[3][2]    # the numpy path's (dt * a_ij) factors
-    cb1, cb2 = dt * b_[0], dt * b_[1]              # and (dt * b_i)
+    ca, cc, cb1, cb2 = compiled_factors(dt)
     if parallel is None:
         parallel = use_parallel(B)
     kernel = _run_parallel if parallel else _run_serial
     kernel(np.array(x0, dtype=float, order="C"), float(dt), n_steps, re, max(re, CHECK_MIN),
            ca, cc, cb1, cb2, *run[:6], *_scal(m), _constants(m), X, done)
-    n_done = int(done.min())
-    r = n_done // re + 1 if n_done < n_steps else n_rec
-    t, X = t[:r], X[:r]
-    TAU = np.empty((r, rec[-1], len(profiles)))
-    _torque_records(t, float(dt), *rec[:6], TAU)
-    return t, X, TAU, n_done
+    return finish_records(t, X, done, n_steps, re, float(dt), rec, len(profiles))
 
 
 def stiffness_matrix(m: NLChain) -> np.ndarray:

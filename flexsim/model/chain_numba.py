@@ -788,20 +788,26 @@ def integrate(model, torque, x0: np.ndarray, dt: float, n_steps: int, record_eve
     t = 0.0 + dt * re * np.arange(n_rec)          # rk4.integrate's record times
     X = np.empty((n_rec, B, S))
     done = np.empty(B, np.int64)
-    from flexsim.rk4 import RK4
+    from flexsim.rk4 import compiled_factors
 
-    b_, c_ = RK4.b, RK4.c
-    assert c_ == (0.0, 0.5, 0.5, 1.0) and b_[0] == b_[3] and b_[1] == b_[2]
-    ca, cc = dt * RK4.a[1][0], dt * RK4.a[3][2]    # the numpy path's (dt * a_ij) factors
-    cb1, cb2 = dt * b_[0], dt * b_[1]              # and (dt * b_i)
+    ca, cc, cb1, cb2 = compiled_factors(dt)
     if parallel is None:
         parallel = use_parallel(B)
     kernel = _run_parallel if parallel else _run_serial
     kernel(np.array(x0, dtype=float, order="C"), float(dt), n_steps, re, max(re, CHECK_MIN),
            ca, cc, cb1, cb2, *run[:6], B0, rows, slz, th0, *_args(k), X, done)
-    n_done = int(done.min())
-    r = n_done // re + 1 if n_done < n_steps else n_rec
-    t, X = t[:r], X[:r]
-    TAU = np.empty((r, rec[-1], len(profiles)))
-    _torque_records(t, float(dt), *rec[:6], TAU)
+    t, X, TAU, n_done = finish_records(t, X, done, n_steps, re, float(dt), rec, len(profiles))
     return t, X, (TAU[:, :, 0] if bare else TAU), n_done
+
+
+def finish_records(t: np.ndarray, X: np.ndarray, done: np.ndarray, n_steps: int, re: int,
+                   dt: float, rec: tuple, n_profiles: int):
+    """The records of a compiled whole integration cut as ``rk4.integrate`` cuts them after
+    a failure, and the torques at the record times: (t, X, TAU (R, Bt, n_profiles), n_done)
+    (shared by this module's ``integrate`` and ``flexsim.model.chain_nl.integrate``)."""
+    n_done = int(done.min())
+    r = n_done // re + 1 if n_done < n_steps else t.size
+    t, X = t[:r], X[:r]
+    TAU = np.empty((r, rec[-1], n_profiles))
+    _torque_records(t, dt, *rec[:6], TAU)
+    return t, X, TAU, n_done
