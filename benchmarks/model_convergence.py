@@ -78,7 +78,7 @@ def frequency_table(modes: list[int]) -> None:
 
 def maneuver_table(modes: list[int], segments: int) -> None:
     import flexsim
-    from flexsim.verify import compare
+    from flexsim.analysis.verify import compare
 
     path = ROOT / "scenarios" / "two_link_large_motion.yaml"
     t0 = time.perf_counter()

@@ -5,11 +5,11 @@ Worked example (the paper's Figs. 5-8 maneuver, shortened to 1.2 s)::
     >>> import flexsim
     >>> sc = flexsim.load_scenario("scenarios/seed_open_loop.yaml",
     ...                            ["simulation.duration=1.2"])
-    >>> log = flexsim.simulate(sc)                    # a flexsim.log.Log, nothing written
+    >>> log = flexsim.simulate(sc)                    # a flexsim.results.log.Log, nothing written
     >>> t, theta = log["time"], log["theta"][:, 0]   # [s], [rad]
     >>> round(float(log["rigid/theta"][1000, 0]), 6)  # the rigid link reaches θ_f = 2 at T = 1 s
     2.0
-    >>> from flexsim.log import write_log
+    >>> from flexsim.results.log import write_log
     >>> _ = write_log(log, "results/seed.h5")         # what ``flexsim run`` writes ...
     >>> back = flexsim.read_log("results/seed.h5")    # ... and reads back
 
@@ -17,7 +17,8 @@ Worked example (the paper's Figs. 5-8 maneuver, shortened to 1.2 s)::
 ``controller`` is given, prescribed joint motion for ``input.prescribe``, a chain for more than
 the paper's single link, the exact engine for ``model.engine: exact``, else the single link of
 Eqs. 54-55) and applies the same validity monitors
-(``flexsim.monitors``), so the returned log holds the datasets and attributes ``flexsim run``
+(``flexsim.results.monitors``), so the returned log holds the datasets and attributes
+``flexsim run``
 writes (bar the file's ``flexsim_version`` and ``created`` stamps).  Invalid input raises
 ``flexsim.errors.ScenarioError`` (``key``, ``message``); a diverged run raises
 ``flexsim.drivers.simulate.DivergenceError`` whose ``log`` is the partial log ``flexsim run`` keeps.
@@ -31,8 +32,8 @@ from typing import Any
 
 from flexsim.drivers.simulate import DivergenceError
 from flexsim.errors import ScenarioError
-from flexsim.log import Log
-from flexsim.log import read_log as _read_log
+from flexsim.results.log import Log
+from flexsim.results.log import read_log as _read_log
 from flexsim.scenario import Scenario
 from flexsim.scenario import load_scenario as _load_scenario
 
@@ -91,7 +92,8 @@ def simulate(scenario: Scenario | str | Path, overrides: Sequence[str] = (), *,
         log["theta"].shape       # (records, joints) [rad]
         log.attrs["n_links"]     # 2
 
-    A run that diverges (non-finite state, or the runaway check of ``flexsim.monitors``) raises
+    A run that diverges (non-finite state, or the runaway check of
+    ``flexsim.results.monitors``) raises
     ``DivergenceError``; its ``log`` attribute is the partial log (``complete = False``).  With
     ``raise_on_divergence=False`` that partial log is returned instead.
     """
@@ -161,7 +163,7 @@ sweep.read_summary = read_summary   # flexsim.sweep.read_summary(...) as the doc
 
 
 def read_log(path: str | Path) -> Log:
-    """Read an HDF5 log written by ``flexsim run`` (or ``flexsim.log.write_log``).
+    """Read an HDF5 log written by ``flexsim run`` (or ``flexsim.results.log.write_log``).
 
     A missing, unreadable or non-HDF5 file raises ``ScenarioError("LOG", ...)``.
 

@@ -103,12 +103,13 @@ def _scenario_name(path: Path) -> str:
 
 def _check_writable(path: Path, inputs: Sequence[Path] = (),
                     suffixes: Sequence[str] | None = None) -> None:
-    """Refuse an output target before any work (``flexsim.outputs.check_output``): not a
+    """Refuse an output target before any work (``flexsim.results.outputs.check_output``): not a
     regular writable file or new, one of ``inputs`` (the scenario file and the tables it reads:
-    ``flexsim.outputs.scenario_inputs``), a suffix not in ``suffixes`` (default: any file kind
+    ``flexsim.results.outputs.scenario_inputs``), a suffix not in ``suffixes`` (default: any file
+    kind
     flexsim writes; ``flexsim run`` passes ``(".h5",)``), under /proc, /sys, /dev, a name
     too long.  Creates nothing; raises ``ScenarioError("--out", ...)``."""
-    from flexsim.outputs import OUTPUT_SUFFIXES, check_output
+    from flexsim.results.outputs import OUTPUT_SUFFIXES, check_output
 
     check_output(path, inputs, OUTPUT_SUFFIXES if suffixes is None else suffixes)
 
@@ -132,8 +133,8 @@ def run(
     """
 
     def body() -> None:
-        from flexsim.log import write_log
-        from flexsim.outputs import scenario_inputs
+        from flexsim.results.log import write_log
+        from flexsim.results.outputs import scenario_inputs
         from flexsim.scenario import load_scenario
         from flexsim.system import build_system, run_system
 
@@ -193,17 +194,9 @@ def _partial_plots(log, path: Path) -> list[Path]:
 
 
 def _plots(log, path: Path) -> list[Path]:
-    from flexsim.plots import plot_log
+    from flexsim.plots import plot_run
 
-    if "n_links" in log.attrs:
-        from flexsim.plots_chain import plot_chain
-
-        return plot_chain(log, path.with_suffix(""))
-    if log.attrs.get("closed_loop"):
-        from flexsim.plots_closed_loop import plot_closed_loop
-
-        return plot_closed_loop(log, path.with_suffix(""))
-    return plot_log(log, path.with_suffix(""))
+    return plot_run(log, path.with_suffix(""))
 
 
 _LABELS = {
@@ -541,8 +534,8 @@ def verify_cmd(
     diverged, 2 for invalid input."""
 
     def body() -> None:
-        from flexsim.log import write_log
-        from flexsim.verify import EXIT_OUT_OF_TOLERANCE, plot_verify, verify
+        from flexsim.analysis.verify import EXIT_OUT_OF_TOLERANCE, plot_verify, verify
+        from flexsim.results.log import write_log
 
         v = verify(scenario, set_ or [], tolerance, allow_outside)
         folder = out_dir or Path("results") / f"verify-{_safe_name(v.name)}"
@@ -593,7 +586,7 @@ def export_cmd(
     <stem>_energy.csv, <stem>_rigid.csv, ... one per group; headers like theta_1 \\[rad]."""
 
     def body() -> None:
-        from flexsim.export import export_csv
+        from flexsim.results.export import export_csv
 
         for p in export_csv(log_file, out_dir):
             out.print(str(p), markup=False)
@@ -615,8 +608,8 @@ def animate_cmd(
     """Animate a run log: the deformed arm (mode shapes × modal coordinates), time and angles."""
 
     def body() -> None:
-        from flexsim.animate import animate
         from flexsim.api import read_log
+        from flexsim.plots.animate import animate
 
         log = read_log(log_file)
         path = out_file or log_file.with_suffix(".gif")

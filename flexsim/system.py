@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from flexsim.log import Log
+from flexsim.results.log import Log
 from flexsim.scenario import Scenario, ScenarioSpec, one_input
 
 
@@ -142,13 +142,13 @@ class RunResult:
 
 
 def run_system(built: Built) -> RunResult:
-    """Run a built system and apply the validity monitors (``flexsim.monitors``).
+    """Run a built system and apply the validity monitors (``flexsim.results.monitors``).
 
     Numpy's floating-point warnings are silenced: a run that overflows is caught by the
     divergence checks and reported once, in ``diverged``.
     """
     from flexsim.drivers.simulate import DivergenceError
-    from flexsim.monitors import monitor_run
+    from flexsim.results.monitors import monitor_run
 
     with np.errstate(all="ignore"):
         try:

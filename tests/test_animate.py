@@ -10,9 +10,9 @@ from PIL import Image
 from typer.testing import CliRunner
 
 import flexsim
-from flexsim.animate import arm_shapes, frame_times
 from flexsim.cli import app
-from flexsim.log import write_log
+from flexsim.plots.animate import arm_shapes, frame_times
+from flexsim.results.log import write_log
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()

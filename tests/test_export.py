@@ -1,4 +1,5 @@
-"""flexsim.export.export_csv: one CSV per group of a run log, units in the headers, time first,
+"""flexsim.results.export.export_csv: one CSV per group of a run log, units in the headers, time
+first,
 values that read back exactly, atomic writes, and the log left untouched."""
 
 from __future__ import annotations
@@ -11,8 +12,8 @@ import pytest
 
 import flexsim
 from flexsim.errors import ScenarioError
-from flexsim.export import export_csv, read_csv
-from flexsim.log import write_log
+from flexsim.results.export import export_csv, read_csv
+from flexsim.results.log import write_log
 
 SCEN = Path(__file__).resolve().parents[1] / "scenarios"
 

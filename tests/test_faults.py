@@ -1,6 +1,6 @@
 """Faults: hostile output paths, interrupted and killed writers, concurrent and resumed sweeps,
 edited inputs, oversized studies, plain messages (issue #13; the promises are in the docstring
-of flexsim.outputs)."""
+of flexsim.results.outputs)."""
 
 from __future__ import annotations
 
@@ -21,8 +21,8 @@ from typer.testing import CliRunner
 
 from flexsim.cli import _check_writable, app
 from flexsim.errors import ScenarioError
-from flexsim.log import Log, atomic_target, write_log
-from flexsim.outputs import TMP_TAG, check_output, scenario_inputs
+from flexsim.results.log import Log, atomic_target, write_log
+from flexsim.results.outputs import TMP_TAG, check_output, scenario_inputs
 from flexsim.scenario import load_scenario
 from flexsim.sweep import load_sweep, read_summary, run_sweep
 
@@ -140,7 +140,16 @@ class _Data(dict):
             yield kv
 
 
-def test_sigint_during_write_is_raised_and_cleans_up(tmp_path):
+@pytest.fixture
+def python_sigint_handler():
+    """Python's SIGINT handler for one test: a process started in the background by a shell
+    ignores SIGINT (and Python then installs no handler), as an interactive start would not."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_sigint_during_write_is_raised_and_cleans_up(tmp_path, python_sigint_handler):
     data = _Data(time=np.arange(3.0), a=np.ones(3), b=np.zeros(3))
     log = Log(data, {k: "s" for k in data})
     with pytest.raises(KeyboardInterrupt):
@@ -152,7 +161,7 @@ def test_sigint_during_write_is_raised_and_cleans_up(tmp_path):
 
 
 def test_temp_file_of_a_killed_writer_is_removed_by_the_next_write(tmp_path):
-    code = ("import os, signal, sys; from pathlib import Path; from flexsim.log import "
+    code = ("import os, signal, sys; from pathlib import Path; from flexsim.results.log import "
             "atomic_target; p = atomic_target(Path(sys.argv[1]) / 'x.h5', '.tmp'); "
             "print(p.name, flush=True); os.kill(os.getpid(), signal.SIGKILL)")
     r = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True,

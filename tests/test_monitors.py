@@ -1,4 +1,5 @@
-"""Validity monitors (flexsim.monitors): each trips on a case built for it, quiet on the seeds."""
+"""Validity monitors (flexsim.results.monitors): each trips on a case built for it, quiet on the
+seeds."""
 
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ import pytest
 from flexsim.analysis.modes import in_plane_frequencies
 from flexsim.build import build
 from flexsim.drivers.simulate import simulate
-from flexsim.log import Log, read_log
-from flexsim.monitors import (
+from flexsim.results.log import Log, read_log
+from flexsim.results.monitors import (
     INERTIA_RATIO_LIMIT,
     RK4_MARGIN_LIMIT,
     SMALL_MOTION_LIMIT,

@@ -17,17 +17,12 @@ from flexsim.model import single_link as sl
 from flexsim.model.beam import beam_modes
 from flexsim.model.chain import chain_model, energy, link_integrals
 from flexsim.model.integrals import modal_integrals
-from flexsim.plots import (
-    campbell_figures,
-    cell_edges,
-    key_unit,
-    log_figures,
-    plt,
-    save_figures,
-    sweep_figures,
-)
-from flexsim.plots_chain import _arm_shapes, chain_figures, exaggeration, nice_factor
-from flexsim.plots_closed_loop import closed_loop_figures, error_limits
+from flexsim.plots.base import key_unit, plt, save_figures
+from flexsim.plots.campbell import campbell_figures
+from flexsim.plots.chain import _arm_shapes, chain_figures, exaggeration, nice_factor
+from flexsim.plots.closed_loop import closed_loop_figures, error_limits
+from flexsim.plots.single_link import log_figures
+from flexsim.plots.sweep import cell_edges, sweep_figures
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"
@@ -229,7 +224,7 @@ def test_exaggerated_shapes_scale_the_deflection_only(fig2_log):
 
 
 def test_base_rotation_gif_is_3d_and_large(fig2_log, tmp_path):
-    from flexsim.animate import animate, speed_text
+    from flexsim.plots.animate import animate, speed_text
 
     out = animate(fig2_log, tmp_path / "a.gif", fps=10, frames=2)
     with Image.open(out) as im:

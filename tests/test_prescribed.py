@@ -11,9 +11,9 @@ import pytest
 
 from flexsim.drivers.prescribed import SpinUp, build_prescribed, simulate_prescribed
 from flexsim.drivers.simulate import DivergenceError
-from flexsim.log import read_log
 from flexsim.model.beam import beam_modes
 from flexsim.model.integrals import modal_integrals
+from flexsim.results.log import read_log
 from flexsim.scenario import load_scenario
 from tests.conftest import ROOT
 

@@ -13,7 +13,7 @@ from flexsim.build import build
 from flexsim.cli import app
 from flexsim.drivers.simulate import DivergenceError, simulate, summary
 from flexsim.errors import ScenarioError
-from flexsim.log import read_log
+from flexsim.results.log import read_log
 from flexsim.scenario import load_scenario
 from flexsim.sweep import load_sweep, parse_spec, read_summary, run_sweep
 
@@ -290,7 +290,7 @@ def test_renamed_metric_is_read_under_its_new_name(tmp_path):
     name resumes with it under the new one (the rows are read back, not rerun)."""
     import h5py
 
-    from flexsim.metrics import canonical_metric, is_metric
+    from flexsim.results.metrics import canonical_metric, is_metric
     from flexsim.sweep import load_sweep, read_summary, run_sweep
 
     assert is_metric("max_tracking_error_rad")

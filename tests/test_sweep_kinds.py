@@ -16,7 +16,7 @@ from flexsim.drivers.closed_loop import build_closed_loop, closed_loop_summary, 
 from flexsim.drivers.prescribed import build_prescribed, prescribed_summary, simulate_prescribed
 from flexsim.drivers.simulate import DivergenceError
 from flexsim.drivers.simulate_chain import chain_summary, simulate_chain
-from flexsim.log import read_log
+from flexsim.results.log import read_log
 from flexsim.scenario import load_scenario, validate
 from flexsim.sweep import load_sweep, plan_cases, read_summary, run_sweep
 

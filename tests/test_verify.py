@@ -16,9 +16,9 @@ import pytest
 from typer.testing import CliRunner
 
 import flexsim
+from flexsim.analysis.verify import verify
 from flexsim.cli import app
-from flexsim.monitors import GEOMETRIC_DEVIATION_LIMIT
-from flexsim.verify import verify
+from flexsim.results.monitors import GEOMETRIC_DEVIATION_LIMIT
 from tests.conftest import ROOT
 
 SEED = ROOT / "scenarios" / "seed_open_loop.yaml"

@@ -9,7 +9,7 @@ closed-loop, single link) for each mode count with one common step
 an integer division of the scenario's dt (the input's switching times stay on the grid) that
 keeps every run at least a factor 2 inside the RK4 stability limit of its highest mode, so that
 only the mode count changes between rows.  The metrics are the run summary's numbers and the
-validity monitors' (``flexsim.monitors``); a run that diverges gets NaN and its reason.
+validity monitors' (``flexsim.results.monitors``); a run that diverges gets NaN and its reason.
 """
 
 from __future__ import annotations

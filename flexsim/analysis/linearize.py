@@ -32,7 +32,7 @@ import h5py
 import numpy as np
 
 from flexsim.errors import ScenarioError
-from flexsim.log import atomic_target
+from flexsim.results.log import atomic_target
 from flexsim.scenario import Scenario
 from flexsim.sensing import UNITS, output_matrix
 

@@ -562,6 +562,7 @@ def chain_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
 def plot_campbell(c: Campbell, stem: Path, hz: bool = False) -> list[Path]:
     """``<stem>_campbell.png`` (ω against Ω, with the lines ω = Ω, 2Ω, 3Ω; ``hz``: in Hz) and
     ``<stem>_campbell_nondim.png`` (λ against μ); returns the paths."""
-    from flexsim.plots import campbell_figures, save_figures
+    from flexsim.plots.base import save_figures
+    from flexsim.plots.campbell import campbell_figures
 
     return save_figures(campbell_figures(c, hz), Path(stem))

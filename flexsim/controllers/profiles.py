@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexsim.tables import read_time_table
+from flexsim.scenario.tables import read_time_table
 
 KAPPA = {"sine": 1.0 / (2.0 * np.pi), "bang-bang": 0.25, "versine": 3.0 / (8.0 * np.pi)}
 PROFILES = (*KAPPA, "table")

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
-from flexsim.tables import read_time_table
+from flexsim.scenario.tables import read_time_table
 
 
 @dataclass(frozen=True)

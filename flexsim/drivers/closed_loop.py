@@ -36,10 +36,10 @@ import numpy as np
 from flexsim.build import System
 from flexsim.controllers.models import ModalControlModel, RigidControlModel, modal_control_model
 from flexsim.drivers.simulate import Trajectory, to_log
-from flexsim.log import Log
 from flexsim.model.beam import BeamModes
 from flexsim.model.integrals import modal_integrals
 from flexsim.model.single_link import SingleLinkModel, rhs
+from flexsim.results.log import Log
 from flexsim.scenario import ScenarioSpec
 
 

@@ -93,10 +93,10 @@ from flexsim.drivers.closed_loop import closed_loop_summary, single_link_control
 from flexsim.drivers.simulate import DivergenceError, Trajectory
 from flexsim.drivers.simulate_chain import chain_log, chain_summary
 from flexsim.errors import ScenarioError
-from flexsim.log import Log
 from flexsim.model.beam import BeamModes
 from flexsim.model.chain import ChainModel, chain_model, dynamics, link_integrals, outputs
 from flexsim.model.plant import ChainPlant, NLChainPlant
+from flexsim.results.log import Log
 from flexsim.rk4 import RK4, rk_step
 from flexsim.scenario import Scenario, ScenarioSpec
 from flexsim.sensing import UNITS, ModalExtractor, modal_extractor, output_matrix

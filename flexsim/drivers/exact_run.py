@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsim.errors import ScenarioError
-from flexsim.log import Log
 from flexsim.model import exact
 from flexsim.model.plant import COMMON_UNITS, ChainPlant, Torque
+from flexsim.results.log import Log
 from flexsim.scenario import Scenario, one_input, steps_for
 
 EXACT_RK4_MARGIN = 2.5

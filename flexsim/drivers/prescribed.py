@@ -36,7 +36,8 @@ drive's work, Eq. 57), so the log has the same datasets; ``torque`` is the drive
 ``rigid/theta``, ``rigid/theta_dot`` are the prescribed q, q̇ (a rigid link follows it exactly).
 
 The run stops when the state stops being finite or runs away (|tip deflection| > RUNAWAY_LIMIT·L,
-``flexsim.monitors``): the conventional model (``stiffening: false, softening: true``, S = m)
+``flexsim.results.monitors``): the conventional model (``stiffening: false, softening: true``,
+S = m)
 does so once Ω exceeds the first clamped bending frequency.
 """
 
@@ -51,12 +52,12 @@ from flexsim.build import System, build
 from flexsim.controllers.references import RestToRest
 from flexsim.drivers.simulate import DivergenceError, Trajectory, to_log
 from flexsim.errors import ScenarioError
-from flexsim.log import Log
 from flexsim.model.single_link import SingleLinkModel, mass_matrix, matvec
-from flexsim.monitors import RUNAWAY_LIMIT, attach_monitors
+from flexsim.results.log import Log
+from flexsim.results.monitors import RUNAWAY_LIMIT, attach_monitors
 from flexsim.rk4 import RK4, rk_step
 from flexsim.scenario import Scenario, one_input
-from flexsim.tables import read_time_table
+from flexsim.scenario.tables import read_time_table
 
 
 @dataclass(frozen=True)

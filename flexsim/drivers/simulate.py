@@ -19,9 +19,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from flexsim.build import System
-from flexsim.log import Log
 from flexsim.model.integrals import ModalIntegrals
 from flexsim.model.single_link import energy, rhs, single_link_model
+from flexsim.results.log import Log
 from flexsim.rk4 import integrate
 
 

@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from flexsim.drivers.simulate import DivergenceError, Trajectory, residual_elastic_energy
-from flexsim.log import Log
 from flexsim.model.plant import ChainPlant, NLChainPlant, Plant
+from flexsim.results.log import Log
 from flexsim.rk4 import integrate
 
 

@@ -22,7 +22,7 @@ Every name that code outside the package uses is importable from ``flexsim.sweep
 
 from __future__ import annotations
 
-from flexsim.metrics import (  # (METRICS and friends: part of this package's API)
+from flexsim.results.metrics import (  # (METRICS and friends: part of this package's API)
     CHAIN_METRICS,
     FLAGS,
     METRICS,
@@ -30,7 +30,7 @@ from flexsim.metrics import (  # (METRICS and friends: part of this package's AP
     is_metric,
     metric_unit,
 )
-from flexsim.monitors import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
+from flexsim.results.monitors import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
 from flexsim.sweep.execute import SweepInterrupted, SweepReport, run_sweep
 from flexsim.sweep.kernel import (
     BatchResult,

@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 
 from flexsim.errors import ScenarioError
-from flexsim.metrics import is_metric
-from flexsim.outputs import check_output, check_target, folder_lock
+from flexsim.results.metrics import is_metric
+from flexsim.results.outputs import check_output, check_target, folder_lock
 from flexsim.scenario import apply_override, validate
 from flexsim.sweep import kernel
 from flexsim.sweep.kernel import BatchResult
@@ -280,9 +280,10 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
     holds a summary.h5 is refused unless ``resume`` (continue it) or ``overwrite`` (replace
     it, once the first new case finished); a folder this call created is removed again if it
     fails before writing anything.  Ctrl-C raises ``SweepInterrupted`` (a KeyboardInterrupt)
-    saying how many cases summary.h5 holds.  Guarantees: ``flexsim.outputs``.
+    saying how many cases summary.h5 holds.  Guarantees: ``flexsim.results.outputs``.
     ``verify``: a tolerance; every case is also run on the exact engine and compared
-    (``flexsim.verify``), adding the columns ``verify_*`` (one case at a time, in this process).
+    (``flexsim.analysis.verify``), adding the columns ``verify_*`` (one case at a time, in this
+    process).
     """
     out = Path(out_dir)
     workers = workers if workers is not None else (os.cpu_count() or 1)
@@ -476,7 +477,7 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
             steps += res.case_steps
             integ += res.seconds
             if res.logs:
-                from flexsim.log import write_log
+                from flexsim.results.log import write_log
 
                 for cid, log in zip(res.case_ids, res.logs):
                     write_log(log, hist_dir / f"case_{int(cid):06d}.h5")
@@ -511,8 +512,9 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
 
 
 def _verify_rows(sweep: SweepDef, ids: np.ndarray, tolerance: float) -> dict[str, np.ndarray]:
-    """``flexsim.verify`` of the cases ``ids`` (modal against exact): the ``verify_*`` columns."""
-    from flexsim.verify import VERIFY_COLUMNS, verify_columns, verify_scenarios
+    """``flexsim.analysis.verify`` of the cases ``ids`` (modal against exact): the ``verify_*``
+    columns."""
+    from flexsim.analysis.verify import VERIFY_COLUMNS, verify_columns, verify_scenarios
 
     cols = {k: np.full(len(ids), np.nan) for k in VERIFY_COLUMNS}
     for r, i in enumerate(ids):

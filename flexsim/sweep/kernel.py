@@ -56,10 +56,10 @@ from typing import Any
 
 import numpy as np
 
-from flexsim.log import Log
-from flexsim.metrics import FLAGS, METRICS
 from flexsim.model.single_link import energy, rhs
-from flexsim.monitors import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
+from flexsim.results.log import Log
+from flexsim.results.metrics import FLAGS, METRICS
+from flexsim.results.monitors import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
 from flexsim.rk4 import RK4, rk_step
 from flexsim.sweep.plan import AnyBatch, Batch, Case, ChainBatch, GroupBatch, case_plant
 
@@ -256,7 +256,7 @@ def _nan_where(bad: np.ndarray, m: dict[str, np.ndarray], keep: tuple[str, ...])
 def _flag_divergence(m: dict[str, np.ndarray], bad: np.ndarray, t_bad: np.ndarray,
                      tip_ratio: np.ndarray) -> None:
     """The flags every batch reports: ``diverged``, ``diverged_at_s``, ``small_motion_violated``
-    (max |tip deflection| / L above ``flexsim.monitors.SMALL_MOTION_LIMIT``)."""
+    (max |tip deflection| / L above ``flexsim.results.monitors.SMALL_MOTION_LIMIT``)."""
     m["diverged"] = bad.copy()
     m["diverged_at_s"] = np.where(bad, t_bad, np.nan)
     m["small_motion_violated"] = ~bad & (tip_ratio > SMALL_MOTION_LIMIT)

@@ -38,7 +38,8 @@ def plot_sweep(out_dir: Path, sweep: SweepDef, store: SummaryStore) -> list[Path
     """Metric against one varied key (lines, or bars for a categorical key), or a heatmap for a
     two-key grid (``flexsim.plots.sweep_figures``: units on the axes, diverged and small-motion
     cases marked, T₁ on a maneuver-time axis); PNG paths."""
-    from flexsim.plots import save_figure, sweep_figures
+    from flexsim.plots.base import save_figure
+    from flexsim.plots.sweep import sweep_figures
 
     T1 = _first_period(sweep) if "input.maneuver_time" in sweep.keys else None
     return [save_figure(fig, out_dir / name) for name, fig in sweep_figures(sweep, store, T1)]

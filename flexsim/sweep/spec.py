@@ -46,8 +46,8 @@ import numpy as np
 import yaml
 
 from flexsim.errors import ScenarioError
-from flexsim.metrics import METRICS, canonical_metric, is_metric
-from flexsim.outputs import check_case_count, check_value_size, file_digest, table_files
+from flexsim.results.metrics import METRICS, canonical_metric, is_metric
+from flexsim.results.outputs import check_case_count, check_value_size, file_digest, table_files
 from flexsim.scenario import _read_yaml, apply_override, parse_override, parse_scalar
 
 DEFAULT_PLOTS = ("theta_error_at_T_rad", "max_abs_tip_deflection_m", "max_abs_torque_Nm",

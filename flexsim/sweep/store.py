@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from flexsim.errors import ScenarioError
-from flexsim.metrics import FLAGS, METRICS, canonical_metric, is_metric, metric_unit
-from flexsim.outputs import atomic_write
+from flexsim.results.metrics import FLAGS, METRICS, canonical_metric, is_metric, metric_unit
+from flexsim.results.outputs import atomic_write
 from flexsim.sweep.spec import SweepDef, attr_text, one_line, sweep_definition, sweep_hash
 
 if TYPE_CHECKING:
@@ -170,7 +170,7 @@ class SummaryStore:
 
     def write(self) -> None:
         """Rewrite summary.h5 and summary.csv atomically with every finished case
-        (``flexsim.outputs.atomic_write``: Ctrl-C during a write keeps the previous table).
+        (``flexsim.results.outputs.atomic_write``: Ctrl-C during a write keeps the previous table).
 
         summary.h5 keeps full precision and the sweep's definition (dataset ``definition``,
         for ``--resume`` without ``--vary``); summary.csv writes numbers to 12 significant
@@ -209,7 +209,7 @@ class SummaryStore:
                     ds.attrs["units"] = metric_unit(k) or ""
 
         atomic_write(self.h5_path, write_h5)
-        from flexsim.metrics import axis_label, key_unit
+        from flexsim.results.metrics import axis_label, key_unit
 
         buf = io.StringIO()
         w = csv.writer(buf)

@@ -19,9 +19,10 @@ FLAGS = ("diverged", "small_motion_violated")
 #: before keep working: ``--resume`` reads their columns, ``sweep.metrics`` accepts them
 RENAMED_METRICS: dict[str, str] = {"max_tracking_error_rad": "max_abs_tracking_error_rad"}
 #: max |tip deflection| / L beyond which a run is flagged ``small_motion_violated`` (and the
-#: monitors warn): one constant for flexsim.monitors, the sweep and its plots
+#: monitors warn): one constant for flexsim.results.monitors, the sweep and its plots
 SMALL_MOTION_LIMIT = 0.5
-#: ``flexsim sweep --verify`` (flexsim.verify.VERIFY_COLUMNS; here to keep this module a leaf)
+#: ``flexsim sweep --verify`` (flexsim.analysis.verify.VERIFY_COLUMNS; here to keep this module
+#: a leaf)
 VERIFY_METRICS: dict[str, str] = {
     "verify_max_scaled_deviation": "1", "verify_theta_max_dev_rad": "rad",
     "verify_tip_deflection_scaled": "1", "verify_work_scaled": "1",

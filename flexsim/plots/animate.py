@@ -3,12 +3,12 @@
 The centre line of each link is rebuilt on the animation frames from the log's modal
 coordinates and the mode shapes: w(x, t) = φ_a(x) u_a(t) in the link frame, rotated by the
 frame angle θ (single link: ``flexsim.model.beam.beam_modes`` with the link data of the log's
-scenario text; chains: ``flexsim.plots_chain._arm_shapes``).  The axial foreshortening (second
+scenario text; chains: ``flexsim.plots.chain._arm_shapes``).  The axial foreshortening (second
 order, Eq. 35) is not drawn.
 
 The frames are 640 px square or more (8 in at the default 80 dpi).  Deflections are multiplied
 by a factor (``exaggerate``; default the one of the chain snapshot strip,
-``flexsim.plots_chain.exaggeration``: the largest tip deflection shows as ~10 % of the arm
+``flexsim.plots.chain.exaggeration``: the largest tip deflection shows as ~10 % of the arm
 length, 1 when it is already that large), stated in the title, as is the playback speed
 (simulated seconds per second of animation, "× real time").  An arm with a base rotation ψ is
 drawn in 3-D (inertial frame, y up, out-of-plane deflections included); other arms in their
@@ -25,8 +25,8 @@ import numpy as np
 import yaml
 
 from flexsim.errors import ScenarioError
-from flexsim.log import Log, atomic_target
-from flexsim.plots import plt
+from flexsim.plots.base import plt
+from flexsim.results.log import Log, atomic_target
 
 MAX_FRAMES = 2000
 
@@ -86,7 +86,7 @@ def arm_shapes(log: Log, times: np.ndarray, scale: float = 1.0,
         if key not in log.data:
             raise ScenarioError("LOG", f"the log has no dataset {key!r}; not a flexsim run log")
     if "n_links" in log.attrs:
-        from flexsim.plots_chain import _arm_shapes
+        from flexsim.plots.chain import _arm_shapes
 
         return _arm_shapes(log, times, scale=scale, inertial=inertial)
     return single_link_shapes(log, times, scale=scale)
@@ -113,8 +113,8 @@ def _has_base_rotation(log: Log) -> bool:
 
 
 def _exaggeration(log: Log, three_d: bool) -> float:
-    from flexsim.plots import scenario_data
-    from flexsim.plots_chain import exaggeration
+    from flexsim.plots.base import scenario_data
+    from flexsim.plots.chain import exaggeration
 
     lengths = [float((L or {}).get("length") or 0.0)
                for L in scenario_data(log).get("links") or []]

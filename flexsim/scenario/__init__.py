@@ -21,7 +21,7 @@ Input rules (issues 13 and 14):
   the number of steps is capped (``MAX_STEPS``) and the log must fit in memory.
 * Table files (``input.file``, ``reference.file``) must lie under the scenario's folder (after
   ``..`` and symbolic links) unless ``allow_outside=True`` (``--allow-outside``); what a table may
-  be (a regular file, its size) is checked by ``flexsim.tables`` when it is read.
+  be (a regular file, its size) is checked by ``flexsim.scenario.tables`` when it is read.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from flexsim.errors import ScenarioError, key_path, one_line
-from flexsim.tables import inside_folder, read_regular_file
+from flexsim.scenario.tables import inside_folder, read_regular_file
 
 MAX_MODES = 50  # the shapes stay exact beyond, but RK4 would need dt < 2.8/ω_50 ≈ 4 µs
 

@@ -40,9 +40,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexsim.log import Log
-from flexsim.metrics import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
 from flexsim.model.integrals import ModalIntegrals
+from flexsim.results.log import Log
+from flexsim.results.metrics import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
 from flexsim.rk4 import RK4_IMAG_LIMIT
 
 INERTIA_RATIO_LIMIT = 0.25   # min (I_1 + (m − h)uu) / I_1

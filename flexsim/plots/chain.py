@@ -16,8 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexsim.log import Log
-from flexsim.plots import (
+from flexsim.plots.base import (
     elastic_energy,
     legend,
     plt,
@@ -26,6 +25,7 @@ from flexsim.plots import (
     time_axis,
     title,
 )
+from flexsim.results.log import Log
 
 SHOW_FRACTION = 0.10   # the exaggerated max deflection as a fraction of the arm length
 

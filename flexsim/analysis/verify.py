@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from flexsim.errors import ScenarioError
-from flexsim.log import Log
-from flexsim.metrics import VERIFY_METRICS
+from flexsim.results.log import Log
+from flexsim.results.metrics import VERIFY_METRICS
 from flexsim.scenario import Scenario, load_scenario
 
 DEFAULT_TOLERANCE = 0.05
@@ -205,7 +205,7 @@ def plot_verify(v: Verification, stem) -> list:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from flexsim.plots import save_figure
+    from flexsim.plots.base import save_figure
 
     m, e = v.modal, v.exact
     files = []

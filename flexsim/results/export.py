@@ -24,7 +24,7 @@ import h5py
 import numpy as np
 
 from flexsim.errors import ScenarioError
-from flexsim.log import atomic_target
+from flexsim.results.log import atomic_target
 
 XYZ = ("x", "y", "z")
 

@@ -2,7 +2,7 @@
 
 Files are written atomically: to a temporary file in the target folder, then renamed over the
 target, so a failed or interrupted run never leaves a half-written log (the policy and its
-guarantees: ``flexsim.outputs``).
+guarantees: ``flexsim.results.outputs``).
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import h5py
 import numpy as np
 
 from flexsim import __version__
-from flexsim.outputs import atomic_target as _atomic_target
-from flexsim.outputs import atomic_write
+from flexsim.results.outputs import atomic_target as _atomic_target
+from flexsim.results.outputs import atomic_write
 
 
 @dataclass(frozen=True)
@@ -48,9 +48,10 @@ class Log:
 
 
 def atomic_target(path: Path, suffix: str):
-    """A new temporary file beside ``path`` (``flexsim.outputs.atomic_target``: the target is
+    """A new temporary file beside ``path`` (``flexsim.results.outputs.atomic_target``: the target
+    is
     checked first, stale temporary files of dead writers are removed); the caller renames it
-    with ``os.replace``, or uses ``flexsim.outputs.atomic_write``."""
+    with ``os.replace``, or uses ``flexsim.results.outputs.atomic_write``."""
     return _atomic_target(path, suffix)
 
 
@@ -58,7 +59,7 @@ def write_log(log: Log, path: str | Path) -> Path:
     """Write ``log`` to an HDF5 file atomically; returns the path.
 
     An exception or Ctrl-C during the write leaves ``path`` as it was and no temporary file
-    (``flexsim.outputs.atomic_write``); the KeyboardInterrupt is re-raised."""
+    (``flexsim.results.outputs.atomic_write``); the KeyboardInterrupt is re-raised."""
 
     def write(tmp: Path) -> None:
         with h5py.File(tmp, "w") as fh:

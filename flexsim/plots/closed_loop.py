@@ -14,18 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from flexsim.log import Log
-from flexsim.plots import (
-    FIGSIZE,
-    _energy_figure,
-    _tip_figure,
-    column,
-    legend,
-    plt,
-    save_figures,
-    time_axis,
-    title,
-)
+from flexsim.plots.base import FIGSIZE, column, legend, plt, save_figures, time_axis, title
+from flexsim.plots.single_link import _energy_figure, _tip_figure
+from flexsim.results.log import Log
 
 
 def _angle_figure(log: Log, key: str, what: str, sym: str, unit: str) -> object:

@@ -1,0 +1,167 @@
+"""Figures of a run log (PNG): Figs. 5-8 of the paper, the encoder angle, the tip.
+
+Every plot module builds its figures first (``*_figures(log) -> dict[name, Figure]``, easy to
+test: each axis has its labels) and then writes them as ``<stem>_<name>.png``
+(``save_figures``).  Titles cite the paper's figures ("cf. Fig. 6") only for the paper's
+scenarios (the scenario's ``source`` names Baruh & Tadikonda), not for a user's own.
+
+Single link (``plot_log``): ``theta`` (frame angle θ, encoder q, rigid link, the target θ_f and
+the maneuver time T labelled), ``theta_dot``, ``torque``, ``energy`` (work dashed on top of the
+total energy; the elastic energy in its own panel) and ``tip`` (tip deflection against time and
+the inertial tip path x–y).  Prescribed spin-up runs (``prescribed: spin-up``): ``speed``,
+``torque`` (the drive torque), ``tip`` and ``energy`` (the elastic energy only; the drive's work
+is almost all rigid-body kinetic energy) instead of θ growing to tens of radians.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import yaml  # noqa: E402
+
+from flexsim.results.log import Log, atomic_target  # noqa: E402
+from flexsim.results.metrics import KEY_UNITS, axis_label, key_unit  # noqa: E402, F401
+
+FIGSIZE = (7.2, 4.5)
+
+
+def save_figure(fig, path: Path) -> Path:
+    """Write ``fig`` to ``path`` as PNG atomically (temporary file, then rename); close it."""
+    tmp = atomic_target(path, ".png")
+    try:
+        fig.savefig(tmp, dpi=110, format="png")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
+    return path
+
+
+def save_figures(figs: dict, stem: Path) -> list[Path]:
+    """Write each figure of ``figs`` (name -> Figure) as ``<stem>_<name>.png``; their paths.
+
+    Every figure is closed, also when one of them fails to write."""
+    stem = Path(stem)
+    out = []
+    try:
+        for key, fig in list(figs.items()):
+            out.append(save_figure(fig, stem.with_name(f"{stem.name}_{key}.png")))
+    finally:
+        for fig in figs.values():
+            plt.close(fig)
+    return out
+
+
+# --- shared helpers -------------------------------------------------------------------------
+
+def scenario_data(log: Log) -> dict:
+    """The log's scenario (its ``scenario`` attribute, the YAML text) as a mapping ({} if none)."""
+    text = log.attrs.get("scenario")
+    if not isinstance(text, str):
+        return {}
+    from flexsim.errors import ScenarioError
+    from flexsim.scenario import load_yaml_text
+
+    try:
+        data = load_yaml_text(text)
+    except (yaml.YAMLError, ScenarioError, RecursionError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def is_paper_scenario(log: Log) -> bool:
+    """True when the scenario's ``source`` names Baruh & Tadikonda (the paper's scenarios)."""
+    src = str(scenario_data(log).get("source") or "").lower()
+    return "baruh" in src and "tadikonda" in src
+
+
+def cite(log: Log, figure: str) -> str:
+    """`` (cf. Fig. 6)`` for the paper's scenarios, else ``""``."""
+    return f" (cf. {figure})" if is_paper_scenario(log) else ""
+
+
+def title(ax, log: Log, what: str, figure: str | None = None, **kw) -> None:
+    name = log.attrs.get("name", "")
+    ax.set_title(f"{name}: {what}" + (cite(log, figure) if figure else ""),
+                 fontsize=kw.pop("fontsize", 10), **kw)
+
+
+def maneuver_time(log: Log) -> float | None:
+    """The log's maneuver time T [s] (the longest, if several), None without one."""
+    T = log.attrs.get("maneuver_time")
+    if T is None:
+        return None
+    T = np.asarray(T, float).reshape(-1)
+    T = T[np.isfinite(T)]
+    return float(T.max()) if T.size else None
+
+
+def mark_T(ax, log: Log, label: bool = True) -> None:
+    """Dotted vertical line at the maneuver time T (labelled for the legend)."""
+    T = maneuver_time(log)
+    if T is not None:
+        ax.axvline(T, color="0.45", lw=0.9, ls=":",
+                   label=f"end of maneuver T = {T:.3g} s" if label else None)
+
+
+def time_axis(ax, log: Log, label: bool = True) -> None:
+    mark_T(ax, log, label)
+    ax.grid(alpha=0.3)
+    ax.set_xlabel("time [s]")
+
+
+def legend(ax, outside: bool = False, **kw) -> None:
+    """Legend of ``ax`` (if it has labelled artists): best place, or outside to the right."""
+    if not ax.get_legend_handles_labels()[0]:
+        return
+    kw.setdefault("fontsize", 8)
+    if outside:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kw)
+    else:
+        ax.legend(**kw)
+
+
+def column(log: Log, key: str, j: int = 0) -> np.ndarray:
+    a = np.asarray(log[key])
+    return a if a.ndim == 1 else a[:, j]
+
+
+def elastic_energy(log: Log) -> tuple[np.ndarray, np.ndarray, str]:
+    """(kinetic part, strain part, label of the kinetic part) of the elastic energy [J].
+
+    With ``energy/kinetic_coupling`` in the log, ``energy/kinetic_elastic`` is the kinetic
+    energy of the elastic velocities relative to the frames (≥ 0, ``flexsim.model.chain.energy``).
+    Without it, a single-link log's ``kinetic_elastic`` is K − ½I₁θ̇², which holds the
+    frame-elastic coupling too (either sign): it is labelled so."""
+    strain = np.asarray(log["energy/potential_elastic"] if "energy/potential_elastic" in log.data
+                        else log["energy/potential"])
+    ke = np.asarray(log["energy/kinetic_elastic"])
+    if "energy/kinetic_coupling" in log.data:
+        return ke, strain, "kinetic of the elastic rates ½v̇ᵀM_vv v̇"
+    if "n_links" in log.attrs:
+        return ke, strain, "kinetic, elastic part (log's kinetic_elastic)"
+    return ke, strain, "K − ½I₁θ̇² (elastic + coupling kinetic)"
+
+
+def tip_path_axes(ax, log: Log) -> None:
+    """Inertial tip path x–y (tip_position), start and end marked, equal aspect."""
+    p = np.asarray(log["tip_position"])
+    ax.plot(p[:, 0], p[:, 1], "-", color="C0", lw=1.2, label="tip path")
+    ax.plot(p[0, 0], p[0, 1], "o", color="C2", ms=6, label=f"start (t = {log['time'][0]:.3g} s)")
+    ax.plot(p[-1, 0], p[-1, 1], "s", color="C3", ms=6,
+            label=f"end (t = {log['time'][-1]:.3g} s)")
+    ax.plot([0], [0], "k+", ms=8, label="joint (pivot)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m] (inertial)")
+    ax.set_ylabel("y [m] (inertial)")
+    ax.grid(alpha=0.3)
+
+
