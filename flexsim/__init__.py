@@ -5,6 +5,8 @@ The Python API (``flexsim.api``) is re-exported here::
     import flexsim
     sc = flexsim.load_scenario("scenarios/seed_open_loop.yaml", ["simulation.duration=1.2"])
     log = flexsim.simulate(sc)          # the log ``flexsim run`` would write
+    res = flexsim.run(sc)               # log, summary, monitor warnings, diverged
+    flexsim.write_run(res, "results/seed.h5")  # the log and plots flexsim run writes
     log2 = flexsim.read_log("results/seed-open-loop.h5")
     table = flexsim.read_summary("results/sweep-seed-open-loop/summary.h5")  # a sweep's rows
 
@@ -23,7 +25,7 @@ from typing import Any
 __version__ = "0.1.0"
 
 __all__ = ["build_model", "load_scenario", "read_log", "read_summary", "run", "simulate",
-           "sweep"]
+           "sweep", "write_run"]
 
 
 def __getattr__(name: str) -> Any:

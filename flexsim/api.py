@@ -38,7 +38,7 @@ from flexsim.scenario import Scenario
 from flexsim.scenario import load_scenario as _load_scenario
 
 __all__ = ["DivergenceError", "ScenarioError", "build_model", "load_scenario", "read_log",
-           "read_summary", "run", "simulate", "sweep"]
+           "read_summary", "run", "simulate", "sweep", "write_run"]
 
 
 def load_scenario(path: str | Path, overrides: Sequence[str] = (),
@@ -110,6 +110,32 @@ def run(scenario: Scenario | str | Path, overrides: Sequence[str] = ()) -> Any:
     from flexsim.system import build_system, run_system
 
     return run_system(build_system(_as_scenario(scenario, overrides)))
+
+
+def write_run(result: Any, path: str | Path, plots: bool = True) -> list[Path]:
+    """Write a ``run`` result's log to ``path`` (HDF5, atomically) and, with ``plots``, its
+    figures beside it (``<path stem>_*.png``, ``flexsim.plots.plot_run``); return the plot
+    paths.  A diverged run's partial log (``complete = False``) is written all the same; its
+    figures are drawn when its records allow (none for fewer than two records or records too
+    broken to draw: the log is what matters then).  This is what ``flexsim run`` writes."""
+    import numpy as np
+
+    from flexsim.plots import plot_run
+    from flexsim.results.log import write_log
+
+    path = Path(path)
+    write_log(result.log, path)
+    if not plots:
+        return []
+    if result.diverged is None:
+        return plot_run(result.log, path.with_suffix(""))
+    if len(result.log["time"]) < 2:
+        return []
+    try:
+        with np.errstate(all="ignore"):
+            return plot_run(result.log, path.with_suffix(""))
+    except Exception:  # a partial log with non-finite records may not plot
+        return []
 
 
 def sweep(path: str | Path, out_dir: str | Path, vary: Sequence[str] = (),

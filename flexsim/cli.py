@@ -9,15 +9,13 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.table import Table
 
 from flexsim.errors import ScenarioError
 
@@ -56,6 +54,8 @@ SetOpt = Annotated[list[str] | None, typer.Option(
 AllowOutside = Annotated[bool, typer.Option(
     "--allow-outside", help="read table files (input.file, reference.file) also from outside "
                             "the scenario file's folder")]
+JsonOpt = Annotated[bool, typer.Option("--json", help="print the result as one JSON object")]
+NoPlotsOpt = Annotated[bool, typer.Option("--no-plots", help="write the data only, no PNG plots")]
 
 
 def _guard(fn):
@@ -85,7 +85,15 @@ def _guard(fn):
 
 
 def _safe_name(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "run"
+    from flexsim.results.outputs import safe_name
+
+    return safe_name(name)
+
+
+def _say(lines: list[Any]) -> None:
+    """Print a report (``flexsim.report``): rich tables and plain lines."""
+    for item in lines:
+        out.print(item, markup=False)
 
 
 def _scenario_name(path: Path) -> str:
@@ -120,8 +128,8 @@ def run(
     out_file: Annotated[Path | None, typer.Option(
         "--out", help="HDF5 log to write [default: results/<scenario name>.h5]")] = None,
     set_: SetOpt = None,
-    no_plots: Annotated[bool, typer.Option("--no-plots", help="write the log only")] = False,
-    as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+    no_plots: NoPlotsOpt = False,
+    as_json: JsonOpt = False,
     allow_outside: AllowOutside = False,
 ) -> None:
     """Simulate a scenario: HDF5 log, PNG plots beside it, and a summary table.
@@ -133,7 +141,8 @@ def run(
     """
 
     def body() -> None:
-        from flexsim.results.log import write_log
+        from flexsim.api import write_run
+        from flexsim.report import run_summary
         from flexsim.results.outputs import scenario_inputs
         from flexsim.scenario import load_scenario
         from flexsim.system import build_system, run_system
@@ -149,22 +158,20 @@ def run(
                         + (f", {steps} RK4 steps" if steps else "") + ") ...",
                         spinner="dots") if err.is_terminal and not as_json else _nothing():
             res = run_system(built)
+        if res.diverged is None:
+            for w in res.monitor_warnings:
+                err.print(f"warning: {w}", markup=False)
+        plots = write_run(res, path, not no_plots)
         if res.diverged is not None:
-            write_log(res.log, path)
-            plots = [] if no_plots else _partial_plots(res.log, path)
             err.print(f"error: diverged: {res.diverged}; partial log (complete = False) in "
                       f"{path}" + (", plots of the run so far beside it" if plots else ""),
                       markup=False)
             raise typer.Exit(EXIT_DIVERGED)
-        for w in res.monitor_warnings:
-            err.print(f"warning: {w}", markup=False)
-        write_log(res.log, path)
-        plots = [] if no_plots else _plots(res.log, path)
-        s = res.summary
         if as_json:
-            print(json.dumps({"log": str(path), "plots": [str(p) for p in plots], **s}))
+            print(json.dumps({"log": str(path), "plots": [str(p) for p in plots],
+                              **res.summary}))
         else:
-            _print_summary(sc.name, s, path, plots)
+            _say(run_summary(sc.name, res.summary, path, plots))
 
     _guard(body)
 
@@ -177,69 +184,6 @@ class _nothing:
 
     def __exit__(self, *exc) -> bool:
         return False
-
-
-def _partial_plots(log, path: Path) -> list[Path]:
-    """The plots of a diverged run's partial log (none if the records are too few or too
-    broken to draw: the log is what matters then)."""
-    import numpy as np
-
-    if len(log["time"]) < 2:
-        return []
-    try:
-        with np.errstate(all="ignore"):
-            return _plots(log, path)
-    except Exception:  # a partial log with non-finite records may not plot
-        return []
-
-
-def _plots(log, path: Path) -> list[Path]:
-    from flexsim.plots import plot_run
-
-    return plot_run(log, path.with_suffix(""))
-
-
-_LABELS = {
-    "theta_final_rad": ("target θ_f", "rad"),
-    "maneuver_time_s": ("maneuver time T", "s"),
-    "theta_at_T_rad": ("θ(T), flexible", "rad"),
-    "rigid_theta_at_T_rad": ("θ(T), rigid link", "rad"),
-    "theta_end_rad": ("θ at end of run", "rad"),
-    "max_abs_tip_deflection_m": ("max |tip deflection|", "m"),
-    "max_abs_torque_Nm": ("peak |torque|", "N m"),
-    "work_at_T_J": ("work W(T) (Eq. 57)", "J"),
-    "work_end_J": ("work at end of run", "J"),
-    "residual_elastic_energy_J": ("elastic energy at end of run", "J"),
-    "max_abs_tracking_error_rad": ("max |θ_a − θ| (tracking error)", "rad"),
-    "rms_tracking_error_rad": ("RMS tracking error", "rad"),
-    "tracking_error_at_T_rad": ("tracking error at end of reference", "rad"),
-    "max_abs_rate_error_rad_s": ("max |θ̇_a − θ̇|", "rad/s"),
-    "rms_rate_error_rad_s": ("RMS rate error", "rad/s"),
-    "max_abs_rigid_torque_Nm": ("peak |I₁ θ̈_a| (rigid arm)", "N m"),
-    "reference_end_rad": ("reference at end of run", "rad"),
-}
-
-
-def _print_summary(name: str, s: dict[str, float], path: Path, plots: list[Path]) -> None:
-    table = Table(title=f"flexsim run: {name}")
-    table.add_column("quantity")
-    table.add_column("value", justify="right")
-    table.add_column("unit")
-    for key, (label, unit) in _LABELS.items():
-        if key in s:
-            table.add_row(label, f"{s[key]:.6g}", unit)
-    for key, value in s.items():  # per-joint / per-link entries: the unit is in the name
-        if key not in _LABELS and isinstance(value, (int, float)):
-            stem, unit = key, ""
-            for suffix, u in (("_rad_s", "rad/s"), ("_rad", "rad"), ("_Nm", "N m"),
-                              ("_m", "m"), ("_J", "J"), ("_s", "s")):
-                if key.endswith(suffix):
-                    stem, unit = key[: -len(suffix)], u
-                    break
-            table.add_row(stem.replace("_", " "), f"{value:.6g}", unit)
-    out.print(table)
-    out.print(f"log: {path}" + (f"  plots: {path.with_suffix('')}_*.png" if plots else ""),
-              markup=False)
 
 
 @app.command("table1")
@@ -259,7 +203,8 @@ def table1_cmd(
         import math
 
         from flexsim.model.beam import SHAPES
-        from flexsim.table1 import PAPER, table1
+        from flexsim.report import table1_report
+        from flexsim.table1 import table1
 
         if not 1 <= modes <= 50:
             raise ScenarioError("--modes", f"must be between 1 and 50, got {modes}")
@@ -271,22 +216,8 @@ def table1_cmd(
         tab = table1(modes, shape, length, mass, EI)
         if as_json:
             print(json.dumps(tab.as_dict()))
-            return
-        t = Table(title=f"Table 1: h_ij, m_ii, k_ii ({shape}, m = {mass:g} kg/m, "
-                        f"EI = {EI:g} N m², L = {length:g} m)")
-        t.add_column("")
-        for j in range(modes):
-            t.add_column(f"h, j = {j + 1}", justify="right")
-        t.add_column("m_ii", justify="right")
-        t.add_column("k_ii [1/s²]", justify="right")
-        for i in range(modes):
-            t.add_row(f"i = {i + 1}", *[f"{v:.3f}" for v in tab.h[i]], f"{tab.m[i]:.3f}",
-                      f"{tab.k[i]:.2f}")
-        out.print(t)
-        if (shape, mass, EI, length) == ("pinned-free", 4.015, 756.65, 3.657):
-            printed = ", ".join(f"{v:.2f}" for v in PAPER["k"][:modes])
-            out.print(f"paper prints k_ii = {printed}: ours are ~0.05 % higher, as the given "
-                      "EI, m, L imply (see README).", markup=False)
+        else:
+            _say(table1_report(tab, modes, shape, mass, EI, length))
 
     _guard(body)
 
@@ -327,8 +258,8 @@ def sweep_cmd(
         "--keep-histories", help="also write every case's log to OUT/histories/")] = False,
     batch_size: Annotated[int | None, typer.Option(
         "--batch-size", help="cases per vectorised batch [default: 2500]")] = None,
-    no_plots: Annotated[bool, typer.Option("--no-plots", help="write the tables only")] = False,
-    as_json: Annotated[bool, typer.Option("--json", help="print the report as JSON")] = False,
+    no_plots: NoPlotsOpt = False,
+    as_json: JsonOpt = False,
     allow_outside: AllowOutside = False,
     verify: Annotated[bool, typer.Option(
         "--verify", help="also run every case on the exact engine and add the deviation "
@@ -339,8 +270,7 @@ def sweep_cmd(
     """Parameter study: vary scenario keys over a grid, a zip or a random sample."""
 
     def body() -> None:
-        import rich.progress as rp
-
+        from flexsim.report import sweep_report
         from flexsim.sweep import default_out_dir, load_sweep, run_sweep
 
         if batch_size is not None and batch_size < 1:
@@ -353,25 +283,10 @@ def sweep_cmd(
         sw = load_sweep(scenario, vary or [], set_ or [], zip_, random, seed, allow_outside,
                         resume_from=resume_from)
         target = out_dir or default_out_dir(sw.name)
-        bar = rp.Progress(rp.TextColumn("sweep"), rp.BarColumn(), rp.MofNCompleteColumn(),
-                          rp.TextColumn("{task.fields[rate]:>8} cases/s"),
-                          rp.TimeElapsedColumn(), rp.TextColumn("ETA"),
-                          rp.TimeRemainingColumn(), console=err, disable=as_json)
-        state: dict = {}
-
-        def on_start(total: int, done: int) -> None:
-            state["task"] = bar.add_task("sweep", total=total, completed=done, rate="-")
-            state["t0"], state["n"] = __import__("time").perf_counter(), 0
-            bar.start()
-
-        def progress(n_new: int, _steps: int) -> None:
-            state["n"] += n_new
-            dt = __import__("time").perf_counter() - state["t0"]
-            bar.update(state["task"], advance=n_new, rate=f"{state['n'] / max(dt, 1e-9):.0f}")
-
+        bar = _SweepProgress(disable=as_json)
         try:
             rep = run_sweep(sw, target, workers, dask, resume, keep_histories, batch_size,
-                            not no_plots, progress, on_start, overwrite=overwrite,
+                            not no_plots, bar.advance, bar.start, overwrite=overwrite,
                             verify=verify_tol if verify else None)
         except KeyboardInterrupt as exc:
             bar.stop()
@@ -386,25 +301,41 @@ def sweep_cmd(
             bar.stop()
         for w in rep.warnings:
             err.print(f"warning: {w}", markup=False)
-        info = {"out": str(rep.out_dir), "cases": rep.n_cases, "run": rep.n_run,
-                "batches": rep.n_batches, "diverged": rep.diverged,
-                "small_motion_violated": rep.small_motion_violated,
-                "plan_s": round(rep.seconds_plan, 3), "run_s": round(rep.seconds_run, 3),
-                "case_steps": rep.case_steps,
-                "case_steps_per_s": rep.case_steps / rep.seconds_run if rep.seconds_run else 0,
-                "plots": [str(p) for p in rep.plots]}
+        info, lines = sweep_report(sw.name, rep)
         if as_json:
             print(json.dumps(info))
         else:
-            out.print(f"sweep {sw.name}: {rep.n_run} of {rep.n_cases} cases run in "
-                      f"{rep.n_batches} batches ({rep.seconds_run:.2f} s, "
-                      f"{info['case_steps_per_s']:.3g} case-steps/s); diverged: "
-                      f"{rep.diverged}; small-motion violated: {rep.small_motion_violated}",
-                      markup=False)
-            out.print(f"table: {rep.out_dir}/summary.h5, summary.csv"
-                      + (f"  plots: {len(rep.plots)} PNG" if rep.plots else ""), markup=False)
+            _say(lines)
 
     _guard(body)
+
+
+class _SweepProgress:
+    """The sweep's progress bar on stderr: cases done, cases/s, elapsed time and ETA."""
+
+    def __init__(self, disable: bool) -> None:
+        import time
+
+        import rich.progress as rp
+
+        self._clock = time.perf_counter
+        self.bar = rp.Progress(rp.TextColumn("sweep"), rp.BarColumn(), rp.MofNCompleteColumn(),
+                               rp.TextColumn("{task.fields[rate]:>8} cases/s"),
+                               rp.TimeElapsedColumn(), rp.TextColumn("ETA"),
+                               rp.TimeRemainingColumn(), console=err, disable=disable)
+
+    def start(self, total: int, done: int) -> None:
+        self.task = self.bar.add_task("sweep", total=total, completed=done, rate="-")
+        self.t0, self.n = self._clock(), 0
+        self.bar.start()
+
+    def advance(self, n_new: int, _steps: int) -> None:
+        self.n += n_new
+        rate = self.n / max(self._clock() - self.t0, 1e-9)
+        self.bar.update(self.task, advance=n_new, rate=f"{rate:.0f}")
+
+    def stop(self) -> None:
+        self.bar.stop()
 
 
 @app.command("modes")
@@ -421,7 +352,7 @@ def modes_cmd(
     set_: SetOpt = None,
     out_stem: Annotated[Path | None, typer.Option(
         "--out", help="plot stem [default: results/modes-<scenario name>]")] = None,
-    no_plots: Annotated[bool, typer.Option("--no-plots", help="print only")] = False,
+    no_plots: NoPlotsOpt = False,
     as_json: Annotated[bool, typer.Option(
         "--json", help='print {"speed": [...], "in_plane": [[...], ...], '
                        '"out_of_plane": [[...], ...]} [rad/s]')] = False,
@@ -437,6 +368,7 @@ def modes_cmd(
 
     def body() -> None:
         from flexsim.analysis.modes import campbell, parse_speeds, plot_campbell
+        from flexsim.report import modes_report
         from flexsim.scenario import MAX_MODES, load_scenario
 
         sc = load_scenario(scenario, set_ or [], allow_outside)
@@ -451,26 +383,8 @@ def modes_cmd(
             plots = plot_campbell(c, stem, hz)
         if as_json:
             print(json.dumps(c.as_json()))
-            return
-        t = Table(title=f"flexsim modes: {sc.name} ({c.model}, joint {c.joint}) [rad/s]")
-        t.add_column("Ω [rad/s]", justify="right")
-        t.add_column("μ", justify="right")
-        n_in, n_out = c.in_plane.shape[1], c.out_of_plane.shape[1]
-        for j in range(n_in):
-            t.add_column(f"in {j + 1}", justify="right")
-        for j in range(n_out):
-            t.add_column(f"out {j + 1}", justify="right")
-        for i, W in enumerate(c.speed):
-            cells = [f"{v:.5g}" if v == v else "unstable"
-                     for v in (*c.in_plane[i], *c.out_of_plane[i])]
-            t.add_row(f"{W:.4g}", f"{W * c.scale:.4g}", *cells)
-        out.print(t)
-        link1 = " of link 1" if len(sc.spec.links) > 1 else ""
-        out.print(f"λ = ω·{c.scale:.5g} s, μ = Ω·{c.scale:.5g} s (√(mL⁴/EI){link1})"
-                  + (f"; plots: {', '.join(str(p) for p in plots)}" if plots else ""),
-                  markup=False)
-        for note in c.notes:
-            out.print(f"note: {note}", markup=False)
+        else:
+            _say(modes_report(c, sc.name, len(sc.spec.links), plots))
 
     _guard(body)
 
@@ -482,32 +396,20 @@ def converge_cmd(
     metric: Annotated[list[str] | None, typer.Option(
         "--metric", help="summary/monitor key to tabulate; repeatable")] = None,
     set_: SetOpt = None,
-    as_json: Annotated[bool, typer.Option("--json", help="print every metric as JSON")] = False,
+    as_json: JsonOpt = False,
     allow_outside: AllowOutside = False,
 ) -> None:
     """Mode-count convergence: the run's metrics against the number of elastic modes."""
 
     def body() -> None:
         from flexsim.analysis.converge import convergence, parse_modes
+        from flexsim.report import converge_report
 
         rep = convergence(scenario, parse_modes(modes), set_ or [], metric, allow_outside)
         if as_json:
             print(json.dumps(rep.as_json()))
-            return
-        from flexsim.analysis.converge import metric_label
-
-        t = Table(title=f"flexsim converge: {rep.name} (dt = {rep.dt:.4g} s for every row)")
-        t.add_column("modes", justify="right")
-        for k in rep.shown:
-            t.add_column(metric_label(k), justify="right")
-        if any(rep.diverged):
-            t.add_column("note")
-        for i, n in enumerate(rep.modes):
-            cells = [f"{rep.metrics[k][i]:.6g}" if k in rep.metrics else "-" for k in rep.shown]
-            note = [f"diverged: {rep.diverged[i]}" if rep.diverged[i] else ""]
-            t.add_row(str(n), *cells, *(note if any(rep.diverged) else []))
-        out.print(t)
-        out.print(f"columns: {rep.legend()}", markup=False)
+        else:
+            _say(converge_report(rep))
 
     _guard(body)
 
@@ -522,8 +424,8 @@ def verify_cmd(
     out_dir: Annotated[Path | None, typer.Option(
         "--out", help="folder for both logs and the overlay plot "
                       "[default: results/verify-<scenario name>]")] = None,
-    no_plots: Annotated[bool, typer.Option("--no-plots", help="write the logs only")] = False,
-    as_json: Annotated[bool, typer.Option("--json", help="print the result as JSON")] = False,
+    no_plots: NoPlotsOpt = False,
+    as_json: JsonOpt = False,
     allow_outside: AllowOutside = False,
 ) -> None:
     """Run the scenario on the modal engine and on the exact engine and compare them.
@@ -534,36 +436,17 @@ def verify_cmd(
     diverged, 2 for invalid input."""
 
     def body() -> None:
-        from flexsim.analysis.verify import EXIT_OUT_OF_TOLERANCE, plot_verify, verify
-        from flexsim.results.log import write_log
+        from flexsim.analysis.verify import EXIT_OUT_OF_TOLERANCE, verify, write_verify
+        from flexsim.report import verify_report
 
         v = verify(scenario, set_ or [], tolerance, allow_outside)
         folder = out_dir or Path("results") / f"verify-{_safe_name(v.name)}"
-        paths = [folder / "modal.h5", folder / "exact.h5"]
-        for p in paths:
-            _check_writable(p)
-        write_log(v.modal, paths[0])
-        write_log(v.exact, paths[1])
-        plots = ([] if no_plots or v.exact_diverged
-                 else plot_verify(v, folder / _safe_name(v.name)))
+        paths, plots = write_verify(v, folder, not no_plots)
         if as_json:
             print(json.dumps({**v.as_json(), "logs": [str(p) for p in paths],
                               "plots": [str(p) for p in plots]}))
         else:
-            t = Table(title=f"flexsim verify: {v.name} (modal engine against the exact engine)")
-            for col in ("quantity", "max |Δ|", "final |Δ|", "unit", "scale", "max/scale"):
-                t.add_column(col, justify="left" if col == "quantity" else "right")
-            for d in v.deviations:
-                t.add_row(d.quantity, f"{d.max:.4g}", f"{d.final:.4g}", d.unit,
-                          f"{d.scale:.4g}", f"{d.relative:.3g}")
-            out.print(t)
-            for n in v.notes:
-                out.print(f"note: {n}", markup=False)
-            verdict = "within" if v.within_tolerance else "NOT within"
-            out.print(f"modal engine {verdict} tolerance {tolerance:g}; logs: "
-                      f"{', '.join(str(p) for p in paths)}"
-                      + (f"; plot: {', '.join(str(p) for p in plots)}" if plots else ""),
-                      markup=False)
+            _say(verify_report(v, tolerance, paths, plots))
         if v.exact_diverged is not None:
             err.print(f"error: diverged: exact engine: {v.exact_diverged}", markup=False)
             raise typer.Exit(EXIT_DIVERGED)
@@ -588,8 +471,7 @@ def export_cmd(
     def body() -> None:
         from flexsim.results.export import export_csv
 
-        for p in export_csv(log_file, out_dir):
-            out.print(str(p), markup=False)
+        _say([str(p) for p in export_csv(log_file, out_dir)])
 
     _guard(body)
 
@@ -629,18 +511,17 @@ def plot_cmd(
 
     def body() -> None:
         from flexsim.api import read_log
+        from flexsim.plots import plot_run
 
         log = read_log(log_file)
         stem = out_stem or log_file.with_suffix("")
-        target = Path(f"{stem}.h5")
-        _check_writable(target)
+        _check_writable(Path(f"{stem}.h5"))
         try:
-            plots = _plots(log, target)
+            plots = plot_run(log, Path(stem))
         except KeyError as exc:
             raise ScenarioError("LOG", f"{log_file} lacks dataset {exc}; not a complete flexsim "
                                        "run log") from None
-        for p in plots:
-            out.print(str(p), markup=False)
+        _say([str(p) for p in plots])
 
     _guard(body)
 
@@ -669,9 +550,8 @@ def linearize_cmd(
     flexsim.analysis.linearize.to_statespace(lm) gives a python-control StateSpace."""
 
     def body() -> None:
-        import numpy as np
-
         from flexsim.analysis.linearize import linearize, write_linear
+        from flexsim.report import linearize_report
         from flexsim.scenario import load_scenario
 
         sc = load_scenario(scenario, set_ or [], allow_outside)
@@ -681,22 +561,11 @@ def linearize_cmd(
         files = write_linear(lm, path)
         for w in lm.warnings:
             err.print(f"warning: {w}", markup=False)
-        poles = lm.poles()
+        info, lines = linearize_report(lm, sc.name, speed, files)
         if as_json:
-            print(json.dumps({"files": [str(f) for f in files], "states": list(lm.states),
-                              "inputs": list(lm.inputs), "outputs": list(lm.outputs),
-                              "equilibrium": lm.is_equilibrium,
-                              "poles_real": poles.real.tolist(),
-                              "poles_imag": poles.imag.tolist()}))
-            return
-        w = np.sort(poles.imag[poles.imag > 1e-9])
-        n_in = len(lm.inputs)
-        out.print(f"flexsim linearize: {sc.name} about Ω = {speed:g} rad/s: {len(lm.states)} "
-                  f"states, {n_in} input{'s' if n_in != 1 else ''} ({', '.join(lm.inputs)}), "
-                  f"{len(lm.outputs)} outputs ({', '.join(lm.outputs)})", markup=False)
-        out.print("elastic frequencies [rad/s]: " + ", ".join(f"{v:.6g}" for v in w),
-                  markup=False)
-        out.print(f"written: {', '.join(str(f) for f in files)}", markup=False)
+            print(json.dumps(info))
+        else:
+            _say(lines)
 
     _guard(body)
 

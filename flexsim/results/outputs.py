@@ -71,6 +71,13 @@ from flexsim.errors import ScenarioError
 
 #: suffixes of the files flexsim writes (``flexsim run`` takes only ``.h5``)
 OUTPUT_SUFFIXES = (".h5", ".mat", ".png", ".gif", ".mp4")
+
+
+def safe_name(name: str) -> str:
+    """A scenario's ``name`` as a file-name stem: runs of characters other than letters,
+    digits, ``.``, ``_`` and ``-`` become ``_``; leading/trailing dots and underscores go
+    ("run" if nothing is left)."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "run"
 RUN_SUFFIXES = (".h5",)
 #: pseudo file systems no result belongs in (``/dev/shm`` is an ordinary tmpfs)
 FORBIDDEN_ROOTS = ("/proc", "/sys", "/dev")

@@ -1,0 +1,45 @@
+"""Overlay of the modal and the exact engine (``flexsim verify``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from flexsim.analysis.verify import Verification, _elastic
+
+
+def plot_verify(v: Verification, stem: Path) -> list[Path]:
+    """Overlay plots of the two engines: frame angles, tip deflections, energy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from flexsim.plots.base import save_figure
+
+    m, e = v.modal, v.exact
+    files = []
+    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    names = str(e.attrs.get("coordinates", "theta")).split(",")
+    for c in range(e["theta"].shape[1]):
+        lab = names[c] if c < len(names) else f"{c}"
+        axes[0].plot(e["time"], e["theta"][:, c], "-", label=f"{lab} exact")
+        axes[0].plot(m["time"], m["theta"][:, c], "--", label=f"{lab} modal")
+    axes[0].set_ylabel("frame angle θ [rad]")
+    for j in range(e["tip_deflection"].shape[1]):
+        axes[1].plot(e["time"], e["tip_deflection"][:, j], "-", label=f"link {j + 1} exact")
+        axes[1].plot(m["time"], m["tip_deflection"][:, j], "--", label=f"link {j + 1} modal")
+    axes[1].set_ylabel("tip deflection [m]")
+    axes[2].plot(e["time"], e["energy/work"], "-", label="work, exact")
+    axes[2].plot(m["time"], m["energy/work"], "--", label="work, modal")
+    axes[2].plot(e["time"], _elastic(e), "-", label="elastic energy, exact")
+    axes[2].plot(m["time"], _elastic(m), "--", label="elastic energy, modal")
+    axes[2].set_ylabel("energy [J]")
+    axes[2].set_xlabel("time t [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    verdict = "within" if v.within_tolerance else "NOT within"
+    fig.suptitle(f"{v.name}: modal (dashed) vs exact (solid), {verdict} "
+                 f"{100 * v.tolerance:g} %")
+    files.append(save_figure(fig, Path(f"{stem}_verify.png")))
+    return files
