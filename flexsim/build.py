@@ -45,6 +45,25 @@ class System:
     maneuver_time: float | None
     warnings: tuple[str, ...]
 
+    @property
+    def plant(self):
+        """The link as a ``flexsim.model.plant.SingleLinkPlant`` (the open-loop driver's)."""
+        from flexsim.model.plant import SingleLinkPlant
+
+        return SingleLinkPlant(self.model)
+
+    @property
+    def rigid_plant(self):
+        """The rigid comparison link I_1 θ̈ = T (``single_link.rigid_single_link``)."""
+        from flexsim.model.plant import SingleLinkPlant
+        from flexsim.model.single_link import rigid_single_link
+
+        return SingleLinkPlant(rigid_single_link(self.integrals, float(self.model.length[0])))
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return ("theta",)
+
 
 def linear_frequencies(integrals: ModalIntegrals) -> np.ndarray:
     """Elastic natural frequencies [rad/s] of the link linearised at rest, (N,).

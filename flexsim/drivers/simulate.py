@@ -14,13 +14,12 @@ Recorded quantities (time first):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from flexsim.build import System
-from flexsim.model.integrals import ModalIntegrals
-from flexsim.model.single_link import energy, rhs, single_link_model
+from flexsim.model.single_link import compiled_records, rhs
 from flexsim.results.log import Log
 from flexsim.rk4 import integrate
 
@@ -57,101 +56,31 @@ def run_batch(model, torque, x0: np.ndarray, dt: float, n_steps: int,
     The numpy loop runs in the batch-last layout (state (2N+3, B)); the result is time, batch,
     state.
     """
-    if compiled:
-        from flexsim.model import single_link_numba as kernel
-
-        if not kernel.supports(torque):
-            raise TypeError(f"the compiled kernel does not evaluate {type(torque).__name__}")
-    elif compiled is None:
-        from flexsim.model.single_link import compiled_kernel
-
-        kernel = compiled_kernel()
-        if kernel is not None and not kernel.supports(torque):
-            kernel = None
-    else:
-        kernel = None
-    if kernel is not None and x0.shape[0]:
-        n_rec = n_steps // record_every + 1
-        t = 0.0 + dt * record_every * np.arange(n_rec)     # rk4.integrate's record times
-        res = kernel.integrate(model, torque, x0, dt, n_steps, record_every, isolate=False,
-                               keep=True, t_rec=t)
-        n_done = int(res.done.min())
-        r = n_done // record_every + 1 if n_done < n_steps else n_rec
-        return Trajectory(t[:r], res.X[:r], res.tau[:r], n_done)
+    rec = compiled_records(model, torque, x0, dt, n_steps, record_every, compiled)
+    if rec is not None:
+        return Trajectory(*rec)
     t, X, n_done = integrate(rhs(model, torque), np.ascontiguousarray(x0.T), dt, n_steps,
                              record_every)
     tau = np.stack([torque(ti, ti + 0.5 * dt) for ti in t])
     return Trajectory(t, X.transpose(0, 2, 1), tau, n_done)
 
 
-def _rigid_model(integrals: ModalIntegrals, length: float):
-    empty = replace(integrals, m=np.zeros((0, 0)), k=np.zeros((0, 0)), h=np.zeros((0, 0)),
-                    e=np.zeros((0, 0)), f=np.zeros(0), t=np.zeros(0), phi_root=np.zeros(0),
-                    dphi_root=np.zeros(0), phi_tip=np.zeros(0), dphi_tip=np.zeros(0),
-                    G_root=np.zeros((0, 0)), G_tip=np.zeros((0, 0)))
-    return single_link_model([empty], [length])
-
-
 def to_log(system: System, traj: Trajectory, rigid: Trajectory) -> Log:
-    """Case 0 of a trajectory as the run log."""
-    model = system.model
-    N = model.n_modes
-    n = N + 1
-    X = traj.X[:, 0, :]
-    theta, u, th_d, u_d = X[:, 0], X[:, 1:n], X[:, n], X[:, n + 1:2 * n]
-    dphi0, phiL = model.dphi0[0], model.phi_tip[0]
-    w = u @ phiL
-    ux = -0.5 * np.einsum("ti,ij,tj->t", u, model.G_tip[0], u) if model.stiffening else 0.0
-    L = float(model.length[0])
-    c, s = np.cos(theta), np.sin(theta)
-    tip = np.stack([(L + ux) * c - w * s, (L + ux) * s + w * c, np.zeros_like(theta)], axis=-1)
-    E = energy(model, u[:, None, :], th_d[:, None], u_d[:, None, :])
-    R = rigid.X.shape[0]
-    data = {
-        "time": traj.t,
-        "theta": theta[:, None], "theta_dot": th_d[:, None],
-        "q": (theta + u @ dphi0)[:, None], "q_dot": (th_d + u_d @ dphi0)[:, None],
-        "modal": u, "modal_dot": u_d,
-        "torque": traj.torque[:, :1],
-        "tip_deflection": w[:, None],
-        "tip_position": tip,
-        "energy/work": X[:, 2 * n],
-        "energy/kinetic": E.kinetic[:, 0],
-        "energy/kinetic_rigid": E.kinetic_rigid[:, 0],
-        "energy/kinetic_elastic": E.kinetic_elastic[:, 0],
-        "energy/kinetic_coupling": E.kinetic_coupling[:, 0],
-        "energy/potential": E.potential[:, 0],
-        "rigid/theta": rigid.X[:R, 0, 0:1],
-        "rigid/theta_dot": rigid.X[:R, 0, 1:2],
-    }
-    units = {k: "rad" for k in ("theta", "q", "rigid/theta")}
-    units.update({k: "rad/s" for k in ("theta_dot", "q_dot", "rigid/theta_dot")})
-    units.update({"time": "s", "modal": "sqrt(kg) m", "modal_dot": "sqrt(kg) m/s",
-                  "torque": "N m", "tip_deflection": "m", "tip_position": "m"})
-    units.update({k: "J" for k in data if k.startswith("energy/")})
-    attrs = {"scenario": system.scenario.text, "name": system.scenario.name,
-             "complete": traj.n_done == system.n_steps, "dt": system.dt,
-             "warnings": "\n".join(system.warnings)}
-    if system.theta_final is not None:
-        attrs["theta_final"] = system.theta_final
-    if system.maneuver_time is not None:
-        attrs["maneuver_time"] = system.maneuver_time
-    return Log(data, units, attrs)
+    """Case 0 of a single-link trajectory (torque records (R, B)) as the run log: the plant log
+    of ``flexsim.drivers.simulate_chain.plant_log`` on ``System.plant``."""
+    from flexsim.drivers.simulate_chain import plant_log
+
+    tau = traj.torque.reshape(traj.torque.shape[0], traj.X.shape[1], -1)
+    return plant_log(system, Trajectory(traj.t, traj.X, tau, traj.n_done), rigid)
 
 
 def simulate(system: System) -> Log:
-    """Run one scenario; raises ``DivergenceError`` (carrying the partial log) if it diverges."""
-    traj = run_batch(system.model, system.torque, system.x0, system.dt, system.n_steps,
-                     system.record_every)
-    rigid_model = _rigid_model(system.integrals, float(system.model.length[0]))
-    x0r = np.array([[system.x0[0, 0], system.x0[0, system.model.n_dof], 0.0]])
-    rigid = run_batch(rigid_model, system.torque, x0r, system.dt, traj.n_done,
-                      system.record_every)
-    log = to_log(system, traj, rigid)
-    if traj.n_done < system.n_steps:
-        t_bad = traj.n_done * system.dt
-        raise DivergenceError(f"the state became non-finite by t = {t_bad:.4g} s", log)
-    return log
+    """Run one scenario (the open-loop driver of every plant,
+    ``flexsim.drivers.simulate_chain.simulate_plant``, on ``System.plant``); raises
+    ``DivergenceError`` (carrying the partial log) if it diverges."""
+    from flexsim.drivers.simulate_chain import simulate_plant
+
+    return simulate_plant(system)
 
 
 def residual_elastic_energy(log: Log) -> float:

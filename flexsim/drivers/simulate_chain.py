@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexsim.drivers.simulate import DivergenceError, Trajectory, residual_elastic_energy
-from flexsim.model.plant import ChainPlant, NLChainPlant, Plant
+from flexsim.model.plant import ChainPlant, NLChainPlant, Plant, SingleLinkPlant, chain_log_attrs
 from flexsim.results.log import Log
 from flexsim.rk4 import integrate
 
@@ -35,7 +35,7 @@ def run_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_steps: in
     t, X, n_done = integrate(plant.dynamics(torque), np.ascontiguousarray(x0.T), dt, n_steps,
                              record_every)
     tau = np.stack([torque(ti, ti + 0.5 * dt) for ti in t])
-    return Trajectory(t, X.transpose(0, 2, 1), tau, n_done)
+    return Trajectory(t, X.transpose(0, 2, 1), tau.reshape(len(t), x0.shape[0], -1), n_done)
 
 
 def compiled_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_steps: int,
@@ -46,8 +46,8 @@ def compiled_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_step
     has none or it does not apply (a torque it does not evaluate, numba missing,
     ``FLEXSIM_NO_NUMBA`` set).  Only the plants whose ``integrate`` has that contract (the
     modal chains) are asked; other engines' ``integrate`` means something else."""
-    fn = (getattr(plant, "integrate", None) if isinstance(plant, (ChainPlant, NLChainPlant))
-          else None)
+    fn = (getattr(plant, "integrate", None)
+          if isinstance(plant, (ChainPlant, NLChainPlant, SingleLinkPlant)) else None)
     res = fn(torque, x0, dt, n_steps, record_every) if fn is not None else None
     if res is None:
         return None
@@ -79,16 +79,17 @@ def plant_log(system, traj: Trajectory, rigid: Trajectory) -> Log:
     units.update({k: "J" for k in data if k.startswith("energy/")})
     attrs = {"scenario": system.scenario.text, "name": system.scenario.name,
              "complete": traj.n_done == system.n_steps, "dt": system.dt,
-             "warnings": "\n".join(system.warnings),
-             "coordinates": ",".join(system.joint_names),
-             "n_links": len(system.scenario.spec.links)}
-    if plant.engine != "modal-chain":
-        attrs["engine"] = plant.engine
+             "warnings": "\n".join(system.warnings)}
+    log_attrs = getattr(plant, "log_attrs", None)
+    attrs.update(log_attrs(system) if log_attrs is not None else chain_log_attrs(plant, system))
     if system.maneuver_time is not None:
         attrs["maneuver_time"] = system.maneuver_time
-    tf = [np.nan if v is None else v for v in system.theta_final]
-    if not all(np.isnan(tf)):
-        attrs["theta_final"] = np.array(tf)
+    if isinstance(system.theta_final, (tuple, list)):   # one per coordinate (None: not given)
+        tf = [np.nan if v is None else v for v in system.theta_final]
+        if not all(np.isnan(tf)):
+            attrs["theta_final"] = np.array(tf)
+    elif system.theta_final is not None:
+        attrs["theta_final"] = system.theta_final
     return Log(data, units, attrs)
 
 

@@ -20,8 +20,14 @@ state lives in the driver).  What a driver needs of it:
 ``omega_max``     the highest elastic frequency [rad/s] at the initial configuration, for the
                   RK4 stability check dt·ω_max ≤ 2√2
 
-The single link of Eqs. 54-55 keeps its closed-form batch kernel (``flexsim.model.single_link``,
-the fast path and the oracle: the modal chain reproduces it to 1e-11, tested).
+``log_attrs(system)``  the plant's own attributes of the run log (the chains: ``coordinates``,
+                  ``n_links``, ``engine``; the single link: none, the paper's layout)
+
+Implementations: ``SingleLinkPlant`` (the closed form of Eqs. 54-55, ``flexsim.model.single_link``:
+the fast path and the oracle; the modal chain reproduces it to 1e-11, tested), ``ChainPlant``
+(the paper's modal chain), ``NLChainPlant`` (the nonlinear modal chain) and the exact engine's
+``flexsim.model.exact.ExactPlant``.  The open-loop driver (``flexsim.drivers.simulate_chain``:
+``run_plant_batch``, ``plant_log``, ``simulate_plant``) runs every one of them.
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ from typing import Protocol
 
 import numpy as np
 
+from flexsim.model import single_link as _sl
 from flexsim.model.chain import ChainModel, energy, outputs, rhs
 
 RHS = Callable[[float, np.ndarray, float], np.ndarray]
@@ -56,9 +63,91 @@ class Plant(Protocol):
     def units(self) -> dict[str, str]: ...
 
 
+def chain_log_attrs(plant, system) -> dict:
+    """The log attributes of a chain plant (the default of ``plant_log``): the coordinate
+    names, the number of links and, for an engine other than the modal chain, its name."""
+    attrs = {"coordinates": ",".join(system.joint_names),
+             "n_links": len(system.scenario.spec.links)}
+    if plant.engine != "modal-chain":
+        attrs["engine"] = plant.engine
+    return attrs
+
+
 COMMON_UNITS = {"theta": "rad", "q": "rad", "theta_dot": "rad/s", "q_dot": "rad/s",
                 "tip_deflection": "m", "tip_deflection_out": "m", "tip_position": "m",
                 "modal": "sqrt(kg) m", "modal_dot": "sqrt(kg) m/s"}
+
+
+@dataclass(frozen=True)
+class SingleLinkPlant:
+    """The paper's single link (Eqs. 54-55, ``flexsim.model.single_link``) as a ``Plant``:
+    x = [θ, u, θ̇, u̇, W] (2N+3).  Its log is the paper's layout (DESIGN.md "Log"):
+
+    * ``q = θ + φ'_a(0) u_a``  the joint angle an encoder reads (Eq. 27, 58)
+    * ``tip_deflection = φ_a(L) u_a``  in-plane deflection of the free end, in the link frame
+    * ``tip_position``  end point in the inertial frame: (L + u_x(L)) b_1 + u_y(L) b_2 with the
+      foreshortening u_x(L) = -½ G_ab(L) u_a u_b (Eq. 35) when stiffening is modelled
+    * ``energy/work`` (Eq. 57), ``energy/kinetic`` (= ``kinetic_rigid`` ½ I_1 θ̇² +
+      ``kinetic_elastic`` ½ m u̇u̇, the elastic rates relative to the frame, never negative, +
+      ``kinetic_coupling`` f u̇ θ̇ + ½ S uu θ̇², either sign), ``energy/potential`` (½ k u u)
+    """
+
+    model: _sl.SingleLinkModel
+    engine: str = "single-link"
+
+    @property
+    def coordinates(self) -> tuple[str, ...]:
+        return ("theta",)
+
+    @property
+    def n_state(self) -> int:
+        return 2 * self.model.n_modes + 3
+
+    def dynamics(self, torque: Torque) -> RHS:
+        return _sl.rhs(self.model, torque)
+
+    def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
+                  record_every: int = 1):
+        """The whole RK4 integration compiled (``flexsim.model.single_link.compiled_records``):
+        (t, X (R, B, 2N+3), torque (R, B, 1), n_done); None where the kernel does not apply."""
+        rec = _sl.compiled_records(self.model, torque, x0, dt, n_steps, record_every)
+        if rec is None:
+            return None
+        t, X, tau, n_done = rec
+        return t, X, tau[:, :, None], n_done
+
+    def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
+        """Datasets of recorded states X (R, 2N+3) (class docstring)."""
+        model = self.model
+        n = model.n_modes + 1
+        theta, u, th_d, u_d = X[:, 0], X[:, 1:n], X[:, n], X[:, n + 1:2 * n]
+        dphi0, phiL = model.dphi0[0], model.phi_tip[0]
+        w = u @ phiL
+        ux = -0.5 * np.einsum("ti,ij,tj->t", u, model.G_tip[0], u) if model.stiffening else 0.0
+        L = float(model.length[0])
+        c, s = np.cos(theta), np.sin(theta)
+        tip = np.stack([(L + ux) * c - w * s, (L + ux) * s + w * c, np.zeros_like(theta)],
+                       axis=-1)
+        E = _sl.energy(model, u[:, None, :], th_d[:, None], u_d[:, None, :])
+        return {
+            "theta": theta[:, None], "theta_dot": th_d[:, None],
+            "q": (theta + u @ dphi0)[:, None], "q_dot": (th_d + u_d @ dphi0)[:, None],
+            "modal": u, "modal_dot": u_d,
+            "tip_deflection": w[:, None],
+            "tip_position": tip,
+            "energy/work": X[:, 2 * n],
+            "energy/kinetic": E.kinetic[:, 0],
+            "energy/kinetic_rigid": E.kinetic_rigid[:, 0],
+            "energy/kinetic_elastic": E.kinetic_elastic[:, 0],
+            "energy/kinetic_coupling": E.kinetic_coupling[:, 0],
+            "energy/potential": E.potential[:, 0],
+        }
+
+    def units(self) -> dict[str, str]:
+        return COMMON_UNITS
+
+    def log_attrs(self, system) -> dict:
+        return {}
 
 
 @dataclass(frozen=True)

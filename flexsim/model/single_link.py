@@ -324,3 +324,45 @@ def energy(model: SingleLinkModel, u: np.ndarray, th_d: np.ndarray, u_d: np.ndar
         kinetic_coupling=th_d * np.sum(f * u_d, -1) + 0.5 * th_d**2 * _quad(model.S, u, u),
         potential=0.5 * _quad(model.k, u, u),
     )
+
+
+def rigid_single_link(integrals: ModalIntegrals, length: float) -> SingleLinkModel:
+    """The link without its modes (I_1 θ̈ = T): the rigid comparison link of a run (Figs. 6-7)."""
+    from dataclasses import replace
+
+    empty = replace(integrals, m=np.zeros((0, 0)), k=np.zeros((0, 0)), h=np.zeros((0, 0)),
+                    e=np.zeros((0, 0)), f=np.zeros(0), t=np.zeros(0), phi_root=np.zeros(0),
+                    dphi_root=np.zeros(0), phi_tip=np.zeros(0), dphi_tip=np.zeros(0),
+                    G_root=np.zeros((0, 0)), G_tip=np.zeros((0, 0)))
+    return single_link_model([empty], [length])
+
+
+def compiled_records(model: SingleLinkModel, torque, x0: np.ndarray, dt: float, n_steps: int,
+                     record_every: int = 1, compiled: bool | None = None):
+    """The whole RK4 integration of a batch x0 (B, 2N+3) compiled
+    (``flexsim.model.single_link_numba.integrate``): (t (R,), X (R, B, 2N+3), torque (R, B),
+    n_done) with the records and the divergence cut of ``flexsim.rk4.integrate``; None where it
+    does not apply — ``compiled`` None: numba missing, ``FLEXSIM_NO_NUMBA`` set or a torque the
+    kernel does not evaluate; False: never; True: always (a torque it does not evaluate raises
+    TypeError).  Then step ``rhs`` with ``flexsim.rk4.integrate`` (the same records to ~1e-15
+    relative, tested)."""
+    if compiled:
+        from flexsim.model import single_link_numba as kernel
+
+        if not kernel.supports(torque):
+            raise TypeError(f"the compiled kernel does not evaluate {type(torque).__name__}")
+    elif compiled is None:
+        kernel = compiled_kernel()
+        if kernel is not None and not kernel.supports(torque):
+            kernel = None
+    else:
+        kernel = None
+    if kernel is None or not x0.shape[0]:
+        return None
+    n_rec = n_steps // record_every + 1
+    t = 0.0 + dt * record_every * np.arange(n_rec)     # rk4.integrate's record times
+    res = kernel.integrate(model, torque, x0, dt, n_steps, record_every, isolate=False,
+                           keep=True, t_rec=t)
+    n_done = int(res.done.min())
+    r = n_done // record_every + 1 if n_done < n_steps else n_rec
+    return t[:r], res.X[:r], res.tau[:r], n_done

@@ -220,11 +220,12 @@ def run_single_task(batch: Batch, compiled: bool | None = None) -> BatchResult:
 
 def _case_logs(batch: Batch, t_rec, hist, hist_tau, done) -> list[Log]:
     """Per-case run logs (as ``flexsim run`` writes them) from the batch's records."""
-    from flexsim.drivers.simulate import Trajectory, _rigid_model, run_batch, to_log
+    from flexsim.drivers.simulate import Trajectory, run_batch, to_log
+    from flexsim.model.single_link import rigid_single_link
 
     systems = batch.systems
     assert systems is not None
-    rigid_models = [_rigid_model(s.integrals, float(s.model.length[0])) for s in systems]
+    rigid_models = [rigid_single_link(s.integrals, float(s.model.length[0])) for s in systems]
     rm = rigid_models[0]
     if len({id(s.integrals) for s in systems}) > 1:
         rm = replace(rm, I1=np.concatenate([r.I1 for r in rigid_models]),
