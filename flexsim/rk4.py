@@ -66,10 +66,87 @@ def rk_step(tableau: ButcherTableau, f: RHS, t: float, x: np.ndarray, dt: float)
     return out
 
 
+@dataclass(frozen=True)
+class Steps:
+    """What ``run_steps`` did: the final state, the steps completed, the records made and why
+    it stopped early (None: it ran ``n_steps``, or the state stopped being finite)."""
+
+    x: np.ndarray
+    n_done: int
+    n_records: int
+    reason: str | None = None
+
+
+def run_steps(f: RHS, x0: np.ndarray, dt: float, n_steps: int, record_every: int,
+              record: Callable[[int, np.ndarray], None], *, tableau: ButcherTableau = RK4,
+              t0: float = 0.0,
+              sample: Callable[[int, float, np.ndarray], bool] | None = None,
+              sample_every: int = 1,
+              after_step: Callable[[float, np.ndarray], None] | None = None,
+              divergence: str = "stop",
+              isolated: tuple[np.ndarray, np.ndarray] | None = None,
+              stop: Callable[[int, np.ndarray], str | None] | None = None) -> Steps:
+    """The one fixed-step loop of flexsim: every driver's numpy path steps through here.
+
+    For k = 0 .. n_steps, in this order:
+
+    1. ``sample(k, t_k, x)`` at every ``sample_every``-th step (the closed loop's sampler:
+       measure, estimate, control, hold the torque); False stops the run at step k;
+    2. ``record(r, x)`` at every ``record_every``-th step (r = k / record_every);
+    3. one step x ← ``rk_step(tableau, f, t_k, x, dt)``, then ``after_step(t_k, x)`` (the
+       closed loop's rigid arm);
+    4. the checks of step s = k + 1: ``stop(s, x)`` (a reason stops the run; the stopping state
+       is recorded as one more record), then the divergence check every
+       ``max(record_every, 50)`` steps and at the last step — ``divergence="stop"``: a
+       non-finite state ends the run (recorded when s is a record step, as the records of
+       ``integrate`` are cut); ``"isolate"``: the non-finite cases (columns of the batch-last
+       state) are flagged in ``isolated = (bad, done)`` with their step and zeroed, and the
+       batch goes on (the sweep); ``"none"``: no check (the closed loop checks at its samples).
+
+    ``x0`` is not modified when ``f`` returns new arrays (``rk_step`` copies).
+    """
+    x = x0
+    check_every = max(record_every, 50)
+    r_next = 0
+    for k in range(n_steps + 1):
+        tk = t0 + k * dt
+        if sample is not None and k % sample_every == 0 and not sample(k, tk, x):
+            return Steps(x, k, r_next)
+        if k % record_every == 0:
+            record(k // record_every, x)
+            r_next = k // record_every + 1
+        if k == n_steps:
+            break
+        x = rk_step(tableau, f, tk, x, dt)
+        if after_step is not None:
+            after_step(tk, x)
+        s = k + 1
+        if stop is not None:
+            reason = stop(s, x)
+            if reason is not None:
+                record(r_next, x)
+                return Steps(x, s, r_next + 1, reason)
+        if divergence == "none" or not (s % check_every == 0 or s == n_steps):
+            continue
+        if divergence == "isolate":
+            fin = np.isfinite(x).all(axis=0)
+            if not fin.all():
+                bad, done = isolated
+                done[~fin & ~bad] = s
+                bad |= ~fin
+                x[:, ~fin] = 0.0
+        elif not np.isfinite(x).all():
+            if s % record_every == 0:
+                record(s // record_every, x)
+                r_next += 1
+            return Steps(x, s, r_next)
+    return Steps(x, n_steps, r_next)
+
+
 def integrate(f: RHS, x0: np.ndarray, dt: float, n_steps: int, record_every: int = 1,
               tableau: ButcherTableau = RK4, t0: float = 0.0,
               ) -> tuple[np.ndarray, np.ndarray, int]:
-    """Fixed-step integration into preallocated arrays.
+    """Fixed-step integration into preallocated arrays (``run_steps`` recording every state).
 
     Parameters
     ----------
@@ -86,17 +163,12 @@ def integrate(f: RHS, x0: np.ndarray, dt: float, n_steps: int, record_every: int
     n_rec = n_steps // record_every + 1
     X = np.empty((n_rec,) + x0.shape)
     t = t0 + dt * record_every * np.arange(n_rec)
-    X[0] = x0
-    x = x0
-    check_every = max(record_every, 50)
-    for n in range(1, n_steps + 1):
-        x = rk_step(tableau, f, t0 + (n - 1) * dt, x, dt)
-        if n % record_every == 0:
-            X[n // record_every] = x
-        if (n % check_every == 0 or n == n_steps) and not np.isfinite(x).all():
-            r = n // record_every + 1
-            return t[:r], X[:r], n
-    return t, X, n_steps
+
+    def record(r: int, x: np.ndarray) -> None:
+        X[r] = x
+
+    res = run_steps(f, x0, dt, n_steps, record_every, record, tableau=tableau, t0=t0)
+    return t[:res.n_records], X[:res.n_records], res.n_done
 
 
 def compiled_factors(dt: float) -> tuple[float, float, float, float]:

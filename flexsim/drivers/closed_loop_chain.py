@@ -97,7 +97,7 @@ from flexsim.model.beam import BeamModes
 from flexsim.model.chain import ChainModel, chain_model, dynamics, link_integrals, outputs
 from flexsim.model.plant import ChainPlant, NLChainPlant
 from flexsim.results.log import Log
-from flexsim.rk4 import RK4, rk_step
+from flexsim.rk4 import RK4, rk_step, run_steps
 from flexsim.scenario import Scenario, ScenarioSpec
 from flexsim.sensing import UNITS, ModalExtractor, modal_extractor, output_matrix
 
@@ -704,35 +704,42 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
     pending = [np.zeros((B, P)) for _ in range(cl.delay)]
     vi = cl.modal_index
     v_dd, ud_prev = np.zeros((B, vi.size)), None
-    n_done, r = n_steps, 0
-    for k in range(n_steps + 1):
-        t = k * dt
-        if k % sps == 0:
-            if not np.isfinite(x).all():
-                n_done = k
-                break
-            q, q_d, s, s_d = measure(cl, x, rng)
-            est = estimate(cl, q, q_d, s, s_d)
-            if cl.kind == "top-row":
-                ud = est.y_d[:, vi]
-                v_dd = np.zeros_like(ud) if ud_prev is None else (ud - ud_prev) / cl.h
-                ud_prev = ud
-            try:
-                T_c = control_torque(cl, est, t, pending, v_dd)
-            except np.linalg.LinAlgError:  # the estimate ran away (a singular M'' or B')
-                n_done = k
-                break
-            pending.append(T_c)
-            held[0] = pending.pop(0)
-        if k % record_every == 0:
-            X[r], XR[r] = x.T, xr.T
-            for key, v in (("tau", held[0]), ("tau_c", T_c), ("y", est.y), ("yd", est.y_d),
-                           ("q", q), ("qd", q_d), ("s", s), ("sd", s_d)):
-                rec[key].append(v)
-            r += 1
-        if k < n_steps:
-            x = rk_step(RK4, f, t, x, dt)
-            xr = rigid_step(t, xr, dt)
+    state: dict = {"xr": xr}
+
+    def sample(k: int, t: float, x: np.ndarray) -> bool:
+        """Measure, estimate, control; hold the (delayed) torque.  False: the run ends."""
+        nonlocal v_dd, ud_prev
+        if not np.isfinite(x).all():
+            return False
+        q, q_d, s, s_d = measure(cl, x, rng)
+        est = estimate(cl, q, q_d, s, s_d)
+        if cl.kind == "top-row":
+            ud = est.y_d[:, vi]
+            v_dd = np.zeros_like(ud) if ud_prev is None else (ud - ud_prev) / cl.h
+            ud_prev = ud
+        try:
+            T_c = control_torque(cl, est, t, pending, v_dd)
+        except np.linalg.LinAlgError:  # the estimate ran away (a singular M'' or B')
+            return False
+        pending.append(T_c)
+        held[0] = pending.pop(0)
+        state.update(T_c=T_c, est=est, q=q, q_d=q_d, s=s, s_d=s_d)
+        return True
+
+    def record(r: int, x: np.ndarray) -> None:
+        X[r], XR[r] = x.T, state["xr"].T
+        est = state["est"]
+        for key, v in (("tau", held[0]), ("tau_c", state["T_c"]), ("y", est.y),
+                       ("yd", est.y_d), ("q", state["q"]), ("qd", state["q_d"]),
+                       ("s", state["s"]), ("sd", state["s_d"])):
+            rec[key].append(v)
+
+    def after_step(t: float, x: np.ndarray) -> None:
+        state["xr"] = rigid_step(t, state["xr"], dt)
+
+    res = run_steps(f, x, dt, n_steps, record_every, record, sample=sample, sample_every=sps,
+                    after_step=after_step, divergence="none")
+    n_done, r = res.n_done, res.n_records
     tt = dt * record_every * np.arange(r)
     R = {key: np.stack(v) for key, v in rec.items()}
     traj = Trajectory(tt, X[:r], R["tau"], n_done)

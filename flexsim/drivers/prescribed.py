@@ -55,7 +55,7 @@ from flexsim.errors import ScenarioError
 from flexsim.model.single_link import SingleLinkModel, mass_matrix, matvec
 from flexsim.results.log import Log
 from flexsim.results.monitors import RUNAWAY_LIMIT, attach_monitors
-from flexsim.rk4 import RK4, rk_step
+from flexsim.rk4 import run_steps
 from flexsim.scenario import Scenario, one_input
 from flexsim.scenario.tables import read_time_table
 
@@ -149,7 +149,7 @@ class PrescribedSystem:
 
 def is_prescribed(scenario: Scenario) -> bool:
     inp = one_input(scenario.spec)
-    return inp is not None and not isinstance(inp, list) and inp.prescribe is not None
+    return getattr(inp, "prescribe", None) is not None  # (None, a list, a torque input: none)
 
 
 def _check_start_rate(scenario: Scenario, rate0: float) -> None:
@@ -359,24 +359,21 @@ def run_prescribed(model: SingleLinkModel, motion: Motion, x0: np.ndarray, dt: f
     x = np.array(x0, dtype=float)
     L = model.length
     phiL = model.phi_tip
-    n_done, reason = n_steps, None
+
+    def record(r: int, x: np.ndarray) -> None:
+        X[r] = x
+
+    def stop(s: int, x: np.ndarray) -> str | None:
+        if not np.isfinite(x).all():
+            return "non-finite state"
+        tip = np.abs(np.sum(phiL * x[:, 1:N + 1], axis=1)) / L
+        if N and (tip > runaway).any():
+            return f"runaway: |tip deflection| > {runaway:g} L"
+        return None
+
     with np.errstate(all="ignore"):
-        for s in range(1, n_steps + 1):
-            x = rk_step(RK4, f, (s - 1) * dt, x, dt)
-            if s % record_every == 0:
-                X[s // record_every] = x
-            tip = np.abs(np.sum(phiL * x[:, 1:N + 1], axis=1)) / L
-            if not np.isfinite(x).all():
-                n_done, reason = s, "non-finite state"
-            elif N and (tip > runaway).any():
-                n_done, reason = s, f"runaway: |tip deflection| > {runaway:g} L"
-            if reason is not None:
-                if s % record_every:
-                    X[s // record_every + 1] = x
-                    n_rec = s // record_every + 2
-                else:
-                    n_rec = s // record_every + 1
-                break
+        res = run_steps(f, x, dt, n_steps, record_every, record, stop=stop, divergence="none")
+    n_done, reason, n_rec = res.n_done, res.reason, res.n_records
     X = X[:n_rec]
     t = dt * record_every * np.arange(n_rec)
     if reason is not None:

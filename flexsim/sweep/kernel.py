@@ -60,7 +60,7 @@ from flexsim.model.single_link import energy, rhs
 from flexsim.results.log import Log
 from flexsim.results.metrics import FLAGS, METRICS
 from flexsim.results.monitors import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
-from flexsim.rk4 import RK4, rk_step
+from flexsim.rk4 import run_steps
 from flexsim.sweep.plan import AnyBatch, Batch, Case, ChainBatch, GroupBatch, case_plant
 
 # ----------------------------------------------------------------------------- kernel ---
@@ -96,20 +96,8 @@ def _integrate_isolating(f, x: np.ndarray, dt: float, n_steps: int, record_every
     ``done``, and its column zeroed so it cannot disturb the batch; ``record(r, x)`` is called
     for every recorded state.  Returns the final state.
     """
-    check_every = max(record_every, 50)
-    record(0, x)
-    for s in range(1, n_steps + 1):
-        x = rk_step(RK4, f, (s - 1) * dt, x, dt)
-        if s % check_every == 0 or s == n_steps:
-            fin = np.isfinite(x).all(axis=0)
-            if not fin.all():
-                new = ~fin & ~bad
-                done[new] = s
-                bad |= ~fin
-                x[:, ~fin] = 0.0
-        if s % record_every == 0:
-            record(s // record_every, x)
-    return x
+    return run_steps(f, x, dt, n_steps, record_every, record, divergence="isolate",
+                     isolated=(bad, done)).x
 
 
 def run_batch_task(batch: AnyBatch) -> BatchResult:
