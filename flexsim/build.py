@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import eigh
 
 from flexsim.controllers.profiles import (
     NoInput,
@@ -80,6 +79,8 @@ def linear_frequencies(integrals: ModalIntegrals) -> np.ndarray:
                                               integrals.m)
     K = np.zeros((N + 1, N + 1))
     K[1:, 1:] = integrals.k
+    from scipy.linalg import eigh
+
     lam = eigh(K, M, eigvals_only=True)
     return np.sqrt(np.clip(lam[1:], 0.0, None))
 
@@ -110,9 +111,11 @@ def build(scenario: Scenario):
     ``flexsim.build_chain.ChainSystem``.
     """
     spec = scenario.spec
-    from flexsim.build_chain import build_chain, needs_chain
+    from flexsim.system import needs_chain
 
     if needs_chain(spec):
+        from flexsim.build_chain import build_chain
+
         return build_chain(scenario)
     link = spec.links[0]
     shape = link.shape or "pinned-free"

@@ -40,26 +40,7 @@ from flexsim.scenario import (
     n_joints,
     steps_for,
 )
-
-
-def needs_chain(spec: ScenarioSpec) -> bool:
-    """True unless the scenario is the paper's model (``paper_model``) of one undamped link,
-    in-plane modes only, horizontal plane, default (pinned-free) functions: the closed form
-    of Eqs. 54-55."""
-    link = spec.links[0]
-    return (len(spec.links) > 1 or spec.base_rotation or spec.payload is not None
-            or link.modes_out > 0 or link.damping > 0
-            or (spec.plane == "vertical" and spec.gravity > 0)
-            or not paper_model(spec))
-
-
-def paper_model(spec: ScenarioSpec) -> bool:
-    """The paper's reduced model: second-order field, kinetic energy truncated to quadratic
-    order, no orientation constraints (``flexsim.model.chain``, Eqs. 35-38, below Eq. 49).
-    Anything else runs on ``flexsim.model.chain_nl``."""
-    m = spec.model
-    return (m.kinematics == "second-order" and m.kinetic_energy == "quadratic"
-            and not m.orientation_constraints)
+from flexsim.system import needs_chain, paper_model  # noqa: F401  (re-exported)
 
 
 def check_model_options(spec: ScenarioSpec) -> None:

@@ -81,16 +81,34 @@ def _exact() -> RunKind:
     return RunKind("exact", build_exact, simulate_exact, exact_summary)
 
 
+def needs_chain(spec: ScenarioSpec) -> bool:
+    """True unless the scenario is the paper's model (``paper_model``) of one undamped link,
+    in-plane modes only, horizontal plane, default (pinned-free) functions: the closed form
+    of Eqs. 54-55."""
+    link = spec.links[0]
+    return (len(spec.links) > 1 or spec.base_rotation or spec.payload is not None
+            or link.modes_out > 0 or link.damping > 0
+            or (spec.plane == "vertical" and spec.gravity > 0)
+            or not paper_model(spec))
+
+
+def paper_model(spec: ScenarioSpec) -> bool:
+    """The paper's reduced model: second-order field, kinetic energy truncated to quadratic
+    order, no orientation constraints (``flexsim.model.chain``, Eqs. 35-38, below Eq. 49).
+    Anything else runs on ``flexsim.model.chain_nl``."""
+    m = spec.model
+    return (m.kinematics == "second-order" and m.kinetic_energy == "quadratic"
+            and not m.orientation_constraints)
+
+
 def kind_name(spec: ScenarioSpec) -> str:
     """The kind of run of a scenario (module docstring); the only dispatch in flexsim."""
-    from flexsim.build_chain import needs_chain
-
     if spec.controller is not None:  # any plant: the closed-loop driver builds it
         return "closed-loop"
     if getattr(spec.model, "engine", "modal") == "exact":
         return "exact"
     inp = one_input(spec)
-    if inp is not None and not isinstance(inp, list) and inp.prescribe is not None:
+    if getattr(inp, "prescribe", None) is not None:  # (None, a list, a torque input: none)
         return "prescribed"
     return "chain" if needs_chain(spec) else "single-link"
 

@@ -299,7 +299,7 @@ def exact_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
 def uses_chain(spec: ScenarioSpec) -> bool:
     """True where ``campbell`` goes through the chain engine: ``needs_chain`` with the modal
     damping left out (it does not change the undamped frequencies)."""
-    from flexsim.build_chain import needs_chain
+    from flexsim.system import needs_chain
 
     links = [link.model_copy(update={"damping": 0.0}) for link in spec.links]
     return needs_chain(spec.model_copy(update={"links": links}))

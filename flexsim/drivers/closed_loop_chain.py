@@ -80,7 +80,7 @@ from typing import Any
 
 import numpy as np
 
-from flexsim.build_chain import build_chain, gravity_of, link_modes, needs_chain
+from flexsim.build_chain import build_chain, gravity_of, link_modes
 from flexsim.controllers.laws import (
     PointwiseOptimalGains,
     computed_torque,
@@ -100,6 +100,7 @@ from flexsim.results.log import Log
 from flexsim.rk4 import RK4, rk_step, run_steps
 from flexsim.scenario import Scenario, ScenarioSpec
 from flexsim.sensing import UNITS, ModalExtractor, modal_extractor, output_matrix
+from flexsim.system import needs_chain
 
 B_COND_WARN = 1e3
 B_COND_SINGULAR = 1e8

@@ -164,7 +164,7 @@ def build_prescribed(scenario: Scenario) -> PrescribedSystem:
     """Plant (``flexsim.build.build`` without a torque) plus the prescribed law of the joint."""
     if not is_prescribed(scenario):
         raise ValueError("scenario has no prescribed input")
-    from flexsim.build_chain import paper_model
+    from flexsim.system import paper_model
 
     if not paper_model(scenario.spec):
         return _build_nonlinear(scenario)

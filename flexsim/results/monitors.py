@@ -287,12 +287,13 @@ def monitor_run(log: Log, system) -> tuple[Log, MonitorReport | None]:
     torque and closed-loop runs are checked with the joint free, chains by ``check_chain``.  A
     run that diverged by the runaway check is cut at that time and marked incomplete.
     """
-    from flexsim.build_chain import ChainSystem
+    import sys
 
     base = getattr(system, "system", getattr(system, "chain", system))
     if not hasattr(base, "integrals") or "modal" not in log.data:
         return log, None
-    if isinstance(base, ChainSystem):
+    chains = sys.modules.get("flexsim.build_chain")  # not imported: no ChainSystem was built
+    if chains is not None and isinstance(base, chains.ChainSystem):
         rep = check_chain(log, base)
     else:
         joint = "locked" if "prescribed" in log.attrs else "free"
