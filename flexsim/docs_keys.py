@@ -1,7 +1,10 @@
 """Generate ``docs/scenario_keys.md``, the reference of every scenario key, from the schema.
 
 The page is rendered from ``flexsim.scenario.ScenarioSpec`` (its pydantic fields, walked
-recursively through nested mappings, list items and unions), so it cannot drift from the loader:
+recursively through nested mappings, list items and unions), so it cannot drift from the loader.
+A discriminated union of mappings (``input``, ``reference``: ``flexsim.scenario.schema.
+VariantUnion``) gets one table of every key of its members, with the members that use each key
+(the "used by" column) and, where the members differ, the default of each;
 ``tests/test_docs.py`` checks the committed page against ``render_keys_markdown()``.  Units are
 the bracketed part of each field's description (``"L [m]"`` -> unit ``m``, meaning ``L``).
 
@@ -24,6 +27,7 @@ from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
 from flexsim.scenario import ScenarioSpec
+from flexsim.scenario.schema import VariantUnion
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "scenario_keys.md"
 
@@ -66,10 +70,12 @@ class KeyRow:
     default: str
     constraints: str
     meaning: str
+    used_by: str | None = None  # keys of a union of mappings: the members that use the key
 
 
 def _is_model(tp: Any) -> bool:
-    return isinstance(tp, type) and issubclass(tp, BaseModel)
+    """A mapping type: a model, or a union of models (``VariantUnion``)."""
+    return (isinstance(tp, type) and issubclass(tp, BaseModel)) or isinstance(tp, VariantUnion)
 
 
 def _union_args(tp: Any) -> tuple[Any, ...]:
@@ -79,8 +85,12 @@ def _union_args(tp: Any) -> tuple[Any, ...]:
 
 
 def _plain(tp: Any) -> Any:
-    """``Annotated[float, Field(le=...)]`` -> ``float`` (its constraints: ``_item_constraints``)."""
-    return typing.get_args(tp)[0] if typing.get_origin(tp) is typing.Annotated else tp
+    """``Annotated[float, Field(le=...)]`` -> ``float`` (its constraints: ``_item_constraints``);
+    a discriminated union of mappings -> its ``VariantUnion``."""
+    if typing.get_origin(tp) is typing.Annotated:
+        unions = [m for m in tp.__metadata__ if isinstance(m, VariantUnion)]
+        return unions[0] if unions else typing.get_args(tp)[0]
+    return tp
 
 
 def _type_name(tp: Any) -> str:
@@ -201,7 +211,7 @@ class Section:
     """The keys of one nested mapping: where it sits (``paths``) and its rows."""
 
     paths: tuple[str, ...]
-    model: type[BaseModel]
+    model: type[BaseModel] | VariantUnion
     rows: tuple[KeyRow, ...]
 
 
@@ -209,26 +219,88 @@ def _index_name(prefix: str) -> str:
     return "j" if prefix.startswith("input") else "i"
 
 
+def _merged_type(fields: list) -> Any:
+    """One annotation for a key that several members declare: their literals merged (in order),
+    then the other types, null last."""
+    literals: list = []
+    others: list = []
+    for f in fields:
+        for a in _union_args(f.annotation):
+            if typing.get_origin(a) is Literal:
+                literals += [v for v in typing.get_args(a) if v not in literals]
+            elif a not in others:
+                others.append(a)
+    args = ([Literal[tuple(literals)]] if literals else []) + [a for a in others
+                                                              if a is not type(None)]
+    args += [type(None)] if type(None) in others else []
+    return typing.Union[tuple(args)] if len(args) > 1 else args[0]  # noqa: UP007
+
+
+def _merged(values: list[str], labels: list[str]) -> str:
+    """The one value of a column, or each distinct value with the members it is for."""
+    distinct = list(dict.fromkeys(values))
+    if len(distinct) == 1:
+        return distinct[0]
+    return "; ".join(f"{v} ({', '.join(lb for lb, x in zip(labels, values) if x == v)})"
+                     for v in distinct)
+
+
+@dataclass(frozen=True)
+class _Key:
+    """A key of a mapping type, as the page shows it (of a union: merged over its members)."""
+
+    name: str
+    annotation: Any
+    description: str | None
+    default: str
+    constraints: str
+    used_by: str | None  # None: not a union; "all" or the members' names
+
+
+def _keys(node: type[BaseModel] | VariantUnion) -> list[_Key]:
+    if not isinstance(node, VariantUnion):
+        return [_Key(n, f.annotation, f.description, _default(f), _constraints(f), None)
+                for n, f in node.model_fields.items()]
+    out = []
+    for name in node.keys:
+        members = node.using(name)
+        fields = [m.model_fields[name] for m in members]
+        labels = [m.variant for m in members]
+        desc = "; ".join(dict.fromkeys(f.description for f in fields if f.description))
+        used = ("all" if len(members) == len(node.members)
+                else "; ".join(f"`{lb}`" for lb in labels))
+        default = _merged([_default(f) for f in fields], labels)
+        if default == "required" and len(members) < len(node.members):
+            default = "required where used"
+        out.append(_Key(name, _merged_type(fields), desc or None, default,
+                        _merged([_constraints(f) for f in fields], labels), used))
+    return out
+
+
+def _doc(node: type[BaseModel] | VariantUnion) -> str | None:
+    return node.doc if isinstance(node, VariantUnion) else node.__doc__
+
+
 def sections() -> list[Section]:
     """Every mapping of the schema, depth first from the top level."""
     out: list[Section] = []
 
-    def walk(model: type[BaseModel], paths: tuple[str, ...]) -> None:
+    def walk(model: type[BaseModel] | VariantUnion, paths: tuple[str, ...]) -> None:
         rows, children = [], []
         base = paths[0]
-        for name, field in model.model_fields.items():
-            path = f"{base}.{name}" if base else name
-            unit, meaning = _unit_and_meaning(field.description)
-            nested = _models_in(field.annotation)
+        for key in _keys(model):
+            path = f"{base}.{key.name}" if base else key.name
+            unit, meaning = _unit_and_meaning(key.description)
+            nested = _models_in(key.annotation)
             fallback = _FALLBACK.get(re.sub(r"\[[ij]\]", "[i]", path))
             if fallback:
                 meaning = f"{fallback} ({meaning})" if meaning else fallback
             if not meaning and nested:
-                meaning = _first_line(nested[0][1].__doc__)
+                meaning = _first_line(_doc(nested[0][1]))
             if nested:
                 meaning = (meaning + "; " if meaning else "") + "keys below"
-            rows.append(KeyRow(path, _type_name(field.annotation), unit, _default(field),
-                               _constraints(field), meaning))
+            rows.append(KeyRow(path, _type_name(key.annotation), unit, key.default,
+                               key.constraints, meaning, key.used_by))
             if nested:
                 idx = _index_name(path)
                 sub = tuple(path + suffix.replace("i", idx) for suffix, _ in nested)
@@ -301,18 +373,27 @@ def render_keys_markdown() -> str:
         else:
             title = " / ".join(f"`{p}`" for p in sec.paths)
             lines += [f"## {title}", ""]
-            doc = " ".join((sec.model.__doc__ or "").split()).replace("``", "`")
-            if doc and not doc.startswith(sec.model.__name__ + "("):
+            doc = " ".join((_doc(sec.model) or "").split()).replace("``", "`")
+            if doc and not doc.startswith(getattr(sec.model, "__name__", "") + "("):
                 lines += [doc, ""]
             if len(sec.paths) > 1:
                 lines += [f"`{sec.paths[0]}` is one mapping, or a list with one item (a mapping "
                           f"or null) per actuated coordinate, `{sec.paths[1]}`; each item takes "
                           f"the keys below.", ""]
-        lines += ["| key | type | unit | default | constraint | meaning |",
-                  "|---|---|---|---|---|---|"]
+        union = isinstance(sec.model, VariantUnion)
+        if union:
+            lines += ["Each mapping is one of these kinds, and takes only the keys its kind uses "
+                      "(the column \"used by\"); a key of another kind is refused, naming it:", ""]
+            lines += [f"- `{m.variant}`: {_first_line(m.__doc__)}."
+                      for m in sec.model.members.values()]
+            lines.append("")
+        extra = (" used by |", "---|") if union else ("", "")
+        lines += [f"| key | type | unit | default | constraint | meaning |{extra[0]}",
+                  f"|---|---|---|---|---|---|{extra[1]}"]
         for r in sec.rows:
+            used = f" {_cell(r.used_by)} |" if union else ""
             lines.append(f"| `{r.path}` | {r.type} | {r.unit} | {_cell(r.default)} | "
-                         f"{r.constraints} | {_cell(r.meaning)} |")
+                         f"{r.constraints} | {_cell(r.meaning)} |{used}")
         lines.append("")
     return "\n".join(lines)
 

@@ -31,16 +31,51 @@ def _rows() -> dict[str, dict[str, str]]:
         m = re.match(r"^\| `([^`]+)` \| (.*) \|$", line)
         if m:
             cells = [c.strip() for c in re.split(r"(?<!\\)\|", m.group(2))]
-            rows[m.group(1)] = dict(zip(("type", "unit", "default", "constraint", "meaning"),
-                                        cells))
+            rows[m.group(1)] = dict(zip(("type", "unit", "default", "constraint", "meaning",
+                                         "used_by"), cells))
     return rows
 
 
 ROWS = _rows()
 
 
+def _variants(path: str) -> list[str]:
+    """The kinds of mapping that take ``path`` (the page's "used by" column: ``profile: sine,
+    bang-bang, versine``, ``prescribe: spin-up``, ...); [] outside a union or for "all"."""
+    return re.findall(r"`([^`]+)`", ROWS.get(path, {}).get("used_by", ""))
+
+
+def _variant_mapping(parent: str, variant: str) -> dict:
+    """The smallest mapping of one kind of a union at ``parent`` that the page describes: its
+    discriminating key and every key the page says that kind requires.  A designed torque
+    profile also needs its amplitude or its target (the kind's description: "of amplitude
+    ``amplitude``, or of the amplitude that brings the rigid arm from rest to rest at
+    ``theta_final``"): ``theta_final`` is added."""
+    key, values = variant.split(": ", 1)
+    out = {key: values.split(", ")[0]}
+    for p, r in ROWS.items():
+        if p.rsplit(".", 1)[0] != parent or p == f"{parent}.{key}":
+            continue
+        d = r["default"]
+        if variant in _variants(p) and (d == "required where used"
+                                        or f"required ({variant})" in d):
+            out[p.rsplit(".", 1)[1]] = _example(p)
+    if key == "profile" and out["profile"] != "table" and "amplitude" not in out:
+        out.setdefault("theta_final", 1.0)
+    return out
+
+
+def _union_mapping(parent: str) -> dict | None:
+    """For a union at ``parent`` (``input``, ``reference``): the mapping of its first kind."""
+    kinds = [v for p in ROWS if p.rsplit(".", 1)[0] == parent for v in _variants(p)]
+    return _variant_mapping(parent, kinds[0]) if kinds else None
+
+
 def _example(path: str):
     """A value of the documented type (within every documented constraint)."""
+    union = _union_mapping(path)
+    if union is not None:
+        return union
     t = ROWS[path]["type"]
     if t.startswith("`"):
         return re.findall(r"`([^`]+)`", t)[0]
@@ -96,7 +131,16 @@ def test_page_lists_the_known_keys():
 @pytest.mark.parametrize("path", sorted(ROWS))
 def test_every_documented_key_is_accepted(path):
     data = copy.deepcopy(SEED)
-    _place(data, path, _example(path))
+    kinds = _variants(path)
+    if kinds:  # a key of one kind of a union: in a mapping of the first kind that takes it
+        parent, key = path.rsplit(".", 1)
+        mapping = _variant_mapping(parent, kinds[0])
+        mapping[key] = _example(path)
+        if key == "amplitude":          # instead of theta_final (the page's meaning)
+            mapping.pop("theta_final", None)
+        _place(data, parent, mapping)
+    else:
+        _place(data, path, _example(path))
     # the strict schema of the loader takes the key with a value of the documented type ...
     ScenarioSpec.model_validate(data)
     # ... and the loader ends in a Scenario or a clean error of a cross-check (never "unknown key")

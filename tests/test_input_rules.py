@@ -19,11 +19,11 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from flexsim import scenario as scenario_mod
 from flexsim.cli import app
 from flexsim.controllers.profiles import TableProfile, read_torque_table, torque_table_warning
 from flexsim.errors import ScenarioError
 from flexsim.scenario import Yaml12Loader, load_scenario, load_yaml_text, parse_scalar, validate
+from flexsim.scenario import loader as scenario_mod
 from flexsim.scenario import tables as tables_mod
 from flexsim.scenario.tables import read_time_table
 

@@ -277,7 +277,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
                                          "modelled by the exact engine yet")
     inp = one_input(spec)
     prescribed = (spec.controller is None and inp is not None and not isinstance(inp, list)
-                  and inp.prescribe is not None)
+                  and getattr(inp, "prescribe", None) is not None)
     if prescribed and (len(spec.links) > 1 or spec.base_rotation):
         raise ScenarioError("input.prescribe", "prescribed motion is implemented for a single "
                                                "link in the horizontal plane")

@@ -1,0 +1,200 @@
+"""Cross-checks of a scenario: rules that need several keys, after the schema has validated each.
+
+Called by ``flexsim.scenario.loader.validate`` in this order: ``check_chain`` (links, one input
+per actuated coordinate), ``check_initial`` (initial state sizes), ``check_control`` (controller,
+reference, sensors, actuators), then ``check_files`` (tables under the scenario's folder).  Each
+raises one ``ScenarioError`` naming the key.  The keys each kind of ``input`` or ``reference``
+takes are the schema's (``flexsim.scenario.schema``), not checked here; ``check_tip_deflection``
+is called by the builders.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from flexsim.errors import ScenarioError, one_line
+from flexsim.scenario.schema import ScenarioSpec, n_joints
+from flexsim.scenario.tables import inside_folder
+
+
+def check_tip_deflection(spec: ScenarioSpec) -> list[float] | None:
+    """``initial.tip_deflection`` against the arm: one value per link, not with
+    ``initial.modal``, zero on a link without in-plane modes.  Returns the values (None: the
+    key is not given); raises ``ScenarioError("initial.tip_deflection", ...)``.  Called by the
+    builders (``flexsim.build``, ``flexsim.build_chain.initial_state``)."""
+    ini = spec.initial
+    w = ini.tip_deflection
+    if w is None:
+        return None
+    key = "initial.tip_deflection"
+    if ini.modal is not None:
+        raise ScenarioError(key, "give either initial.modal or initial.tip_deflection, not both")
+    if len(w) != len(spec.links):
+        raise ScenarioError(key, f"needs {len(spec.links)} value(s), one per link [m], got "
+                                 f"{len(w)}")
+    for j, (v, link) in enumerate(zip(w, spec.links)):
+        if v != 0.0 and link.modes == 0:
+            raise ScenarioError(key, f"link {j + 1} has no in-plane modes (links[{j}].modes = "
+                                     "0): its tip deflection can only be 0")
+    return list(w)
+
+
+def check_chain(spec: ScenarioSpec) -> None:
+    """Cross-checks of the chain keys (issue #3)."""
+    for j, link in enumerate(spec.links):
+        if j == 0 and link.shape == "free-free":
+            raise ScenarioError("links[0].shape", "free-free functions do not vanish at the pin "
+                                                  "of link 1; use pinned-free or clamped-free")
+        if j == 0 and link.shape_out == "free-free" and link.modes_out:
+            raise ScenarioError("links[0].shape_out", "free-free functions do not vanish at the "
+                                                      "pin of link 1")
+        if link.modes_out and link.EI_out is None:
+            raise ScenarioError(f"links[{j}].EI_out", "required when modes_out > 0")
+    p = n_joints(spec)
+    if isinstance(spec.input, list) and len(spec.input) != p:
+        raise ScenarioError("input", f"the arm has {p} actuated coordinate(s)"
+                                     f"{' (ψ first)' if spec.base_rotation else ''}; give one "
+                                     f"profile (or null) per coordinate, got {len(spec.input)}")
+    if spec.input is not None and not isinstance(spec.input, list) and p > 1:
+        raise ScenarioError("input", f"the arm has {p} actuated coordinates"
+                                     f"{' (ψ first)' if spec.base_rotation else ''}; give a list "
+                                     "of profiles, one per coordinate (null for none)")
+    if spec.base_rotation and spec.plane == "horizontal" and "plane" in spec.model_fields_set:
+        raise ScenarioError("plane", "with base_rotation the links move in a vertical plane; "
+                                     "leave plane out or set it to vertical")
+
+
+def check_initial(spec: ScenarioSpec) -> None:
+    n_joints = len(spec.links)
+    n_modes = sum(link.modes + link.modes_out for link in spec.links)
+    ini = spec.initial
+    for key in ("theta", "theta_dot"):
+        if len(getattr(ini, key)) != n_joints:
+            raise ScenarioError(f"initial.{key}", f"needs {n_joints} value(s), one per frame "
+                                                  f"angle, got {len(getattr(ini, key))}")
+    for key in ("modal", "modal_dot"):
+        v = getattr(ini, key)
+        if v is not None and len(v) != n_modes:
+            raise ScenarioError(f"initial.{key}", f"needs {n_modes} value(s), one per elastic "
+                                                  f"mode, got {len(v)}")
+
+
+def check_control(spec: ScenarioSpec) -> None:
+    """Cross-checks of the closed-loop keys (issue #4)."""
+    c, ref = spec.controller, spec.reference
+    for i, sen in enumerate(spec.sensors):
+        if sen.link >= len(spec.links):
+            raise ScenarioError(f"sensors[{i}].link", f"no link {sen.link}; there are "
+                                                     f"{len(spec.links)} (0-based)")
+        L = spec.links[sen.link].length
+        if sen.kind == "encoder":
+            if sen.at is not None:
+                raise ScenarioError(f"sensors[{i}].at", "an encoder sits at the joint; "
+                                                        "'at' is for distributed sensors")
+            if any(s.kind == "encoder" and s.link == sen.link for s in spec.sensors[:i]):
+                raise ScenarioError(f"sensors[{i}]", f"a second encoder on joint {sen.link}")
+        else:
+            if sen.at is None:
+                raise ScenarioError(f"sensors[{i}].at", f"required for a {sen.kind} sensor")
+            if not 0.0 <= sen.at <= L:
+                raise ScenarioError(f"sensors[{i}].at", f"must lie on the link, 0 <= at <= "
+                                                        f"{L:g} m, got {sen.at:g}")
+            if sen.resolution is not None:
+                raise ScenarioError(f"sensors[{i}].resolution", "only for an encoder")
+    if c is None:
+        if ref is not None:
+            raise ScenarioError("reference", "only used with a controller")
+        if spec.sensors:
+            raise ScenarioError("sensors", "only used with a controller (closed-loop runs)")
+        if spec.actuators:
+            raise ScenarioError("actuators", "only used with a controller (model: full)")
+        return
+    if ref is None:
+        raise ScenarioError("reference", "required when a controller is given")
+    if spec.input is not None:
+        raise ScenarioError("input", "a closed-loop run takes its torque from the controller; "
+                                     "remove input or controller")
+    dt = spec.simulation.dt
+    if c.sample_time > spec.simulation.duration:
+        raise ScenarioError("controller.sample_time", f"must not exceed simulation.duration "
+                                                      f"({spec.simulation.duration:g} s), got "
+                                                      f"{c.sample_time:g}")
+    ratio = c.sample_time / dt
+    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * max(ratio, 1.0):
+        raise ScenarioError("controller.sample_time", f"must be a whole multiple of "
+                                                      f"simulation.dt ({dt:g} s), got "
+                                                      f"{c.sample_time:g}")
+    if c.law == "pointwise-optimal":
+        if c.weights is None:
+            raise ScenarioError("controller.weights", "required for law 'pointwise-optimal'")
+        if c.gains is not None:
+            raise ScenarioError("controller.gains", "only for law 'computed-torque' (the "
+                                                    "pointwise-optimal gains follow from weights)")
+        w = c.weights
+        if w.position == 0 and w.velocity == 0:
+            raise ScenarioError("controller.weights", "position or velocity must be > 0")
+    else:
+        if c.gains is None:
+            raise ScenarioError("controller.gains", "required for law 'computed-torque'")
+        if c.weights is not None:
+            raise ScenarioError("controller.weights", "only for law 'pointwise-optimal'")
+    for i, act in enumerate(spec.actuators):
+        if act.link >= len(spec.links):
+            raise ScenarioError(f"actuators[{i}].link", f"no link {act.link}; there are "
+                                                       f"{len(spec.links)} (0-based)")
+        L = spec.links[act.link].length
+        if not 0.0 <= act.at <= L:
+            raise ScenarioError(f"actuators[{i}].at", f"must lie on the link, 0 <= at <= "
+                                                      f"{L:g} m, got {act.at:g}")
+    if spec.actuators and c.model != "full":
+        raise ScenarioError("actuators", "point torquers along the links are driven by the "
+                                         "full model only (controller.model: full, Eq. 30)")
+    n_dist = sum(s.kind != "encoder" for s in spec.sensors)
+    if c.model == "modal" and c.modes is None:
+        raise ScenarioError("controller.modes", "required for model 'modal'")
+    if c.model == "rigid" and c.feedback == "joint" and c.modes is not None:
+        raise ScenarioError("controller.modes", "not used by a rigid model with joint feedback")
+    needs = c.model != "rigid" or c.feedback == "frame"
+    if needs and n_dist == 0:
+        what = (f"model {c.model!r}" if c.model != "rigid"
+                else "feedback 'frame' (θ = q − u'(0))")
+        raise ScenarioError("sensors", f"{what} needs distributed sensors (slope, deflection "
+                                       "or curvature) to estimate the elastic motion")
+    p = n_joints(spec)
+    if isinstance(ref, list):
+        if len(ref) != p:
+            raise ScenarioError("reference", f"the arm has {p} actuated coordinate(s)"
+                                             f"{' (ψ first)' if spec.base_rotation else ''}; "
+                                             f"give one reference (or null) per coordinate, "
+                                             f"got {len(ref)}")
+    else:
+        if p > 1:
+            raise ScenarioError("reference", f"the arm has {p} actuated coordinates"
+                                             f"{' (ψ first)' if spec.base_rotation else ''}; "
+                                             "give a list of references, one per coordinate "
+                                             "(null holds the initial angle)")
+
+
+def table_files(spec: ScenarioSpec) -> list[tuple[str, str]]:
+    """(key, file) of every table the scenario reads: input.file, input[j].file, reference..."""
+    out = []
+    for top in ("input", "reference"):
+        value = getattr(spec, top)
+        items = list(enumerate(value)) if isinstance(value, list) else [(None, value)]
+        for i, item in items:
+            if getattr(item, "file", None) is not None:
+                out.append((f"{top}[{i}].file" if i is not None else f"{top}.file", item.file))
+    return out
+
+
+def check_files(spec: ScenarioSpec, base_dir: Path, allow_outside: bool) -> None:
+    """Tables lie under the scenario's folder (``..`` and symbolic links resolved), unless
+    ``allow_outside``.  (That they are regular files of bounded size is checked on reading.)"""
+    for key, file in table_files(spec):
+        if not file.strip() or "\x00" in file:
+            raise ScenarioError(key, "must be a file name (relative to the scenario's folder)")
+        if not allow_outside and not inside_folder(file, base_dir):
+            raise ScenarioError(key, f"{one_line(file)} lies outside the scenario's folder "
+                                     f"({one_line(base_dir)}); "
+                                     "tables are read only from under it unless you pass "
+                                     "--allow-outside (allow_outside=True)")

@@ -1,0 +1,261 @@
+"""Scenario files: YAML -> validated, frozen ``Scenario`` (SI units); ``--set`` overrides.
+
+Validation happens here, once, at the boundary (DESIGN.md "Contracts"): any problem raises one
+``ScenarioError`` naming the key, e.g. ``links[0].EI: must be > 0, got -3``.  ``validate`` runs
+the schema (``flexsim.scenario.schema``, pydantic in strict mode; its errors worded by
+``flexsim.scenario.messages``), then the cross-checks (``flexsim.scenario.checks``), then the
+size of the run: at most ``MAX_STEPS`` steps, and a log that fits in memory.  Checks that need the
+physics (the RK4 stability limit, which needs the mode frequencies) are done by ``flexsim.build``
+when the model is assembled.
+
+A scenario file is a regular file of at most ``MAX_SCENARIO_BYTES``, UTF-8, YAML 1.2
+(``flexsim.scenario.yaml12``).  Table files (``input.file``, ``reference.file``) must lie under
+the scenario's folder (after ``..`` and symbolic links) unless ``allow_outside=True``
+(``--allow-outside``); what a table may be (a regular file, its size) is checked by
+``flexsim.scenario.tables`` when it is read.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from flexsim.errors import ScenarioError, one_line
+from flexsim.scenario.checks import check_chain, check_control, check_files, check_initial
+from flexsim.scenario.messages import format_validation_error
+from flexsim.scenario.schema import MAX_NAME, MAX_STEPS, ScenarioSpec, n_joints
+from flexsim.scenario.tables import read_regular_file
+from flexsim.scenario.yaml12 import dump_yaml, load_yaml_text, parse_scalar
+
+LOG_MEMORY_FRACTION = 0.5                     # of the available memory, for one run's log
+MAX_SCENARIO_BYTES = 4 << 20                  # a scenario file: 4 MiB
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario: the schema object, its YAML text after overrides, where it lives.
+
+    ``allow_outside``: whether its tables may lie outside ``base_dir`` (as validated).
+    """
+
+    spec: ScenarioSpec
+    text: str
+    base_dir: Path
+    name: str
+    allow_outside: bool = False
+
+
+def parse_override(item: str) -> tuple[str, Any]:
+    """'links.0.EI=800' -> ('links.0.EI', 800.0); the value is read as a YAML 1.2 value
+    (``parse_scalar``)."""
+    if "=" not in item:
+        raise ScenarioError("--set", f"expected KEY=VALUE, got {item!r}")
+    key, _, value = item.partition("=")
+    key = key.strip()
+    if not key:
+        raise ScenarioError("--set", f"empty key in {item!r}")
+    return key, parse_scalar(value, key)
+
+
+def apply_override(data: dict, key: str, value: Any) -> None:
+    """Set ``data[key]`` for a dotted key (list items by index); missing mappings are created."""
+    parts = key.split(".")
+    node: Any = data
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        here = ".".join(parts[: depth + 1])
+        if isinstance(node, list):
+            if not part.lstrip("-").isdigit():
+                raise ScenarioError(here, f"{part!r} is not a list index")
+            idx = int(part)
+            if not 0 <= idx < len(node):
+                raise ScenarioError(here, f"index {idx} out of range (the list has {len(node)})")
+            if last:
+                node[idx] = value
+            else:
+                node = node[idx]
+        elif isinstance(node, dict):
+            if last:
+                node[part] = value
+            else:
+                if node.get(part) is None:
+                    node[part] = {}
+                node = node[part]
+        else:
+            raise ScenarioError(here, "cannot set a key inside a scalar value")
+
+
+def _read_yaml(path: Path) -> dict:
+    """The mapping of a scenario file: a regular file of at most ``MAX_SCENARIO_BYTES`` (FIFOs,
+    devices and folders are refused before reading), UTF-8, YAML 1.2 (``load_yaml_text``)."""
+    raw = read_regular_file(Path(path), "scenario", MAX_SCENARIO_BYTES)
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ScenarioError("scenario", f"{one_line(path)} is not UTF-8 text") from None
+    try:
+        data = load_yaml_text(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or exc.__class__.__name__
+        raise ScenarioError("scenario", f"malformed YAML{where}: {problem}") from None
+    except RecursionError:
+        raise ScenarioError("scenario", "nesting too deep to be a scenario") from None
+    except ValueError as exc:  # an integer beyond Python's 4300-digit limit, an alias bomb
+        raise ScenarioError("scenario", f"unreadable value: {str(exc).splitlines()[0]}") from None
+    if not isinstance(data, dict):
+        raise ScenarioError("scenario", f"top level must be a mapping of keys, got "
+                                        f"{type(data).__name__}")
+    return data
+
+
+def _default_initial(spec: ScenarioSpec) -> ScenarioSpec:
+    """Unset initial frame angles and rates default to zero for every link."""
+    ini = spec.initial
+    fill = {k: [0.0] * len(spec.links) for k in ("theta", "theta_dot")
+            if k not in ini.model_fields_set}
+    if not fill:
+        return spec
+    return spec.model_copy(update={"initial": ini.model_copy(update=fill)})
+
+
+_MEMORY_CACHE: list[float] = []  # [monotonic time, bytes] of the last reading
+
+
+def available_memory() -> int:
+    """Bytes of memory this process may still use: MemAvailable, or the cgroup's limit if
+    smaller; 4 GiB where neither can be read.  Read at most once a second (a sweep validates
+    every case)."""
+    import time
+
+    now = time.monotonic()
+    if _MEMORY_CACHE and now - _MEMORY_CACHE[0] < 1.0:
+        return int(_MEMORY_CACHE[1])
+    avail = _read_available_memory()
+    _MEMORY_CACHE[:] = [now, avail]
+    return avail
+
+
+def _read_available_memory() -> int:
+    avail = None
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError):
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (OSError, ValueError, AttributeError):
+            avail = 4 << 30
+    try:
+        cg = Path("/sys/fs/cgroup")
+        limit = (cg / "memory.max").read_text().strip()
+        if limit.isdigit():
+            used = int((cg / "memory.current").read_text().strip())
+            avail = min(avail, max(int(limit) - used, 0))
+    except (OSError, ValueError):
+        pass
+    return int(avail)
+
+
+def log_row_bytes(spec: ScenarioSpec) -> int:
+    """A generous estimate of the memory one logged record takes while a run is made and
+    written: the state (2n + 3 numbers, n coordinates), its rates and derived arrays, per link
+    tip data, sensor readings, the rigid reference run."""
+    n = (len(spec.links) + sum(link.modes + link.modes_out for link in spec.links)
+         + (1 if spec.base_rotation else 0))
+    floats = 4 * (2 * n + 3) + 16 * len(spec.links) + 4 * len(spec.sensors) + 32
+    return 8 * floats
+
+
+def _check_steps(spec: ScenarioSpec) -> None:
+    """At most ``MAX_STEPS`` steps, and a log that fits in half the available memory: refused
+    before any work, naming simulation.duration."""
+    sim = spec.simulation
+    if sim.dt > sim.duration:
+        raise ScenarioError("simulation.dt", f"must not exceed simulation.duration "
+                                             f"({sim.duration:g} s), got {sim.dt:g}")
+    ratio = sim.duration / sim.dt
+    if not math.isfinite(ratio) or ratio > MAX_STEPS:
+        raise ScenarioError("simulation.duration", f"{sim.duration:g} s at dt = {sim.dt:g} s "
+                                                   f"is {ratio:.3g} steps, more than the "
+                                                   f"{MAX_STEPS:.3g} of one run; shorten the "
+                                                   "duration or raise simulation.dt")
+    rows = steps_for(sim.duration, sim.dt) // sim.log_every + 1
+    need = rows * log_row_bytes(spec)
+    avail = available_memory()
+    if need > LOG_MEMORY_FRACTION * avail:
+        raise ScenarioError("simulation.duration", f"the log would hold {rows:.3g} records, about "
+                                                   f"{need / 2**20:.3g} MiB, more than "
+                                                   f"{LOG_MEMORY_FRACTION:.0%} of the available "
+                                                   f"memory ({avail / 2**20:.3g} MiB); shorten "
+                                                   "the duration or raise simulation.log_every")
+
+
+def _single_reference(spec: ScenarioSpec) -> ScenarioSpec:
+    """On an arm with one actuated coordinate, a list of one reference is that reference (the
+    single-link closed loop takes one).  (A list of one ``input`` stays a list: the builders
+    unwrap it.)"""
+    ref = spec.reference
+    if n_joints(spec) == 1 and isinstance(ref, list) and len(ref) == 1:
+        return spec.model_copy(update={"reference": ref[0]})
+    return spec
+
+
+def validate(data: dict, base_dir: Path, default_name: str, keep_text: bool = True,
+             allow_outside: bool = False) -> Scenario:
+    """Validate a scenario mapping (after overrides) into a ``Scenario``.
+
+    ``keep_text=False`` skips the YAML dump of ``data`` (``Scenario.text`` is then ``""``): for
+    callers that validate many variants and write no log of them (``flexsim sweep``).
+    ``allow_outside=True`` lets tables (``input.file``, ``reference.file``) lie outside
+    ``base_dir``; by default a path that resolves outside it is refused (``--allow-outside``).
+    """
+    try:
+        spec = ScenarioSpec.model_validate(data)
+    except ValidationError as exc:
+        raise format_validation_error(exc, data) from None
+    spec = _default_initial(spec)
+    check_chain(spec)
+    check_initial(spec)
+    check_control(spec)
+    _check_steps(spec)
+    check_files(spec, Path(base_dir), allow_outside)
+    spec = _single_reference(spec)
+    text = dump_yaml(data) if keep_text else ""
+    name = spec.name or default_name[:MAX_NAME]
+    return Scenario(spec=spec, text=text, base_dir=base_dir, name=name,
+                    allow_outside=allow_outside)
+
+
+def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
+                  allow_outside: bool = False) -> Scenario:
+    """Read, override and validate a scenario file.
+
+    Parameters
+    ----------
+    path : YAML file (a regular file; YAML 1.2 scalars)
+    overrides : ``KEY=VALUE`` strings, as ``flexsim run --set`` takes them
+    allow_outside : let tables lie outside the scenario's folder (``--allow-outside``)
+    """
+    path = Path(path)
+    data = _read_yaml(path)
+    for item in overrides:
+        apply_override(data, *parse_override(item))
+    return validate(data, path.resolve().parent, path.stem, allow_outside=allow_outside)
+
+
+def steps_for(duration: float, dt: float) -> int:
+    """Number of RK4 steps: the simulated time is rounded up to a whole number of steps."""
+    return max(1, math.ceil(duration / dt - 1e-9))
