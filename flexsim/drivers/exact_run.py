@@ -79,6 +79,26 @@ class ExactPlant:
 
         return f
 
+    def terms(self, y: np.ndarray, yd: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """M (Pinocchio's CRBA), G (its bias forces ``nle``, gravity included, plus the joint
+        springs and dampers K α + C α̇) and B (the actuated joints) of M α̈ + G = B T, at
+        y = α, ẏ = α̇ (B, nv); ``dynamics`` integrates them by the ABA."""
+        model = self.model
+        y, yd = np.atleast_2d(y), np.atleast_2d(yd)
+        nb, nv, act = y.shape[0], model.nv, model.actuated
+        M, G = np.empty((nb, nv, nv)), np.empty((nb, nv))
+        data, f = model.pin_model.createData(), np.empty(nv)
+        for b in range(nb):
+            q, v = np.ascontiguousarray(y[b]), np.ascontiguousarray(yd[b])
+            Mb = np.array(exact.pin.crba(model.pin_model, data, q))
+            M[b] = np.triu(Mb) + np.triu(Mb, 1).T
+            exact._forces(model, q, v, np.zeros(act.size), f)
+            G[b] = np.array(exact.pin.nle(model.pin_model, data, q, v)) - f
+        Bm = np.zeros((nb, nv, act.size))
+        Bm[:, act, np.arange(act.size)] = 1.0
+        return M, G, Bm
+
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
         model = self.model
         nv = model.nv

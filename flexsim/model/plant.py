@@ -12,6 +12,11 @@ state lives in the driver).  What a driver needs of it:
 ``dynamics(torque)``  the right-hand side f(t, x, t_mid) -> ẋ for ``flexsim.rk4.integrate``,
                   the joint torques ``torque(t, t_mid) -> (B, p)`` [N m] evaluated inside
                   each stage (``t_mid`` keeps piecewise inputs fourth order)
+``terms(y, ẏ)``   M (B, n, n), G (B, n), B (B, n, p) of M(y) ÿ + G(y, ẏ) = B(y) T (Eq. 18-22
+                  for the chains, Eqs. 54-55 for the single link; the exact engine's CRBA and
+                  bias forces): the mass matrix, the bias forces (Coriolis, centrifugal,
+                  elastic, gravity, damping) and the input matrix at the configurations
+                  y (B, n) with rates ẏ; ``dynamics`` integrates exactly these (tested)
 ``outputs(X)``    recorded states X (R, n_state) -> the log datasets with the same meaning for
                   every engine: ``theta``/``theta_dot`` (R, p) frame angles, ``q``/``q_dot``
                   encoders, ``tip_deflection``/``tip_deflection_out`` (R, l), ``tip_position``
@@ -57,6 +62,9 @@ class Plant(Protocol):
     def n_state(self) -> int: ...
 
     def dynamics(self, torque: Torque) -> RHS: ...
+
+    def terms(self, y: np.ndarray, yd: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]: ...
 
@@ -116,6 +124,20 @@ class SingleLinkPlant:
         t, X, tau, n_done = rec
         return t, X, tau[:, :, None], n_done
 
+    def terms(self, y: np.ndarray, yd: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Eqs. 54-55 as M ÿ + G = B T for y = [θ, u], ẏ (B, N+1): M = [[I_1 + uSu, fᵀ],
+        [f, m]], G = [2 θ̇ u̇·Su, k u − θ̇² S u], B = [1, φ'(0)]ᵀ (S = S_m m − S_h h)."""
+        model = self.model
+        u, th_d, u_d = y[:, 1:], yd[:, 0], yd[:, 1:]
+        Su = _sl.matvec(model.S, u)
+        G = np.empty_like(y, dtype=float)
+        G[:, 0] = 2.0 * th_d * np.einsum("bi,bi->b", u_d, Su)
+        G[:, 1:] = _sl.matvec(model.k, u) - (th_d * th_d)[:, None] * Su
+        Bm = np.ones((y.shape[0], y.shape[1], 1))
+        Bm[:, 1:, 0] = model.dphi0
+        return _sl.mass_matrix(model, u), G, Bm
+
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
         """Datasets of recorded states X (R, 2N+3) (class docstring)."""
         model = self.model
@@ -169,6 +191,13 @@ class ChainPlant:
 
     def dynamics(self, torque: Torque) -> RHS:
         return rhs(self.model, torque)
+
+    def terms(self, y: np.ndarray, yd: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """M, G, B of Eqs. 18-22 (``flexsim.model.chain.dynamics``)."""
+        from flexsim.model.chain import dynamics
+
+        return dynamics(self.model, np.atleast_2d(y), np.atleast_2d(yd))
 
     def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
                   record_every: int = 1):
@@ -270,6 +299,14 @@ class NLChainPlant:
         from flexsim.model.chain_nl import evaluate
 
         return evaluate(self.nl, y, np.zeros_like(y))["M"]
+
+    def terms(self, y: np.ndarray, yd: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """M, G, B of the nonlinear chain (``flexsim.model.chain_nl.evaluate``)."""
+        from flexsim.model.chain_nl import evaluate
+
+        e = evaluate(self.nl, np.atleast_2d(y), np.atleast_2d(yd))
+        return e["M"], e["G"], e["B"]
 
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
         """Datasets of recorded states X (R, 2n+1), defined as ``ChainPlant.outputs``: the
