@@ -118,6 +118,19 @@ def time_axis(ax, log: Log, label: bool = True) -> None:
     ax.set_xlabel("time [s]")
 
 
+def finish(fig, ax, log: Log, ylabel: str, what: str, figure: str | None = None, *,
+           outside: bool = False, **legend_kw) -> object:
+    """The common end of a one-axis figure against time: the y label, the title (citing the
+    paper's ``figure`` for its scenarios), the time axis and the legend; returns the laid-out
+    figure."""
+    ax.set_ylabel(ylabel)
+    title(ax, log, what, figure)
+    time_axis(ax, log)
+    legend(ax, outside=outside, **legend_kw)
+    fig.tight_layout()
+    return fig
+
+
 def legend(ax, outside: bool = False, **kw) -> None:
     """Legend of ``ax`` (if it has labelled artists): best place, or outside to the right."""
     if not ax.get_legend_handles_labels()[0]:

@@ -18,6 +18,7 @@ import numpy as np
 
 from flexsim.plots.base import (
     elastic_energy,
+    finish,
     legend,
     plt,
     save_figures,
@@ -155,12 +156,8 @@ def _tip_figure(log: Log) -> object:
         if "tip_deflection_out" in log.data and np.any(log["tip_deflection_out"][:, j]):
             ax.plot(t, log["tip_deflection_out"][:, j], "--", color=f"C{j}",
                     label=f"link {j + 1}, out-of-plane")
-    ax.set_ylabel("tip deflection [m]")
-    title(ax, log, "tip deflections (each in its link frame)")
-    time_axis(ax, log)
-    legend(ax, outside=True)
-    fig.tight_layout()
-    return fig
+    return finish(fig, ax, log, "tip deflection [m]", "tip deflections (each in its link frame)",
+                  outside=True)
 
 
 def _torque_figure(log: Log) -> object:
@@ -168,12 +165,7 @@ def _torque_figure(log: Log) -> object:
     fig, ax = plt.subplots(figsize=(9.0, 4.5))
     for c, nm in enumerate(_names(log)):
         ax.plot(t, log["torque"][:, c], color=f"C{c}", label=f"T_{_sym(nm)}")
-    ax.set_ylabel("torque [N m]")
-    title(ax, log, "joint torques")
-    time_axis(ax, log)
-    legend(ax, outside=True)
-    fig.tight_layout()
-    return fig
+    return finish(fig, ax, log, "torque [N m]", "joint torques", outside=True)
 
 
 def _damped(log: Log) -> bool:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexsim.plots.base import FIGSIZE, column, legend, plt, save_figures, time_axis, title
+from flexsim.plots.base import FIGSIZE, column, finish, legend, plt, save_figures, time_axis, title
 from flexsim.plots.single_link import _energy_figure, _tip_figure
 from flexsim.results.log import Log
 
@@ -30,12 +30,7 @@ def _angle_figure(log: Log, key: str, what: str, sym: str, unit: str) -> object:
     every = max(1, t.size // 25)
     ax.plot(t, est, color="C1", ls="-.", lw=1.1, marker="o", ms=3, markevery=every,
             label=f"fed back: estimated {sym}", zorder=4)
-    ax.set_ylabel(f"{sym} [{unit}]")
-    title(ax, log, f"{what} against the reference", "Figs. 9-11")
-    time_axis(ax, log)
-    legend(ax)
-    fig.tight_layout()
-    return fig
+    return finish(fig, ax, log, f"{sym} [{unit}]", f"{what} against the reference", "Figs. 9-11")
 
 
 def error_limits(t: np.ndarray, e: np.ndarray, h: float | None) -> tuple[tuple[float, float],
@@ -74,12 +69,7 @@ def _error_figure(log: Log) -> object:
         note += f"; start-up peak |e| = {clipped:.3g} rad off scale"
     ax.text(0.99, 0.02, note, transform=ax.transAxes, ha="right", va="bottom", fontsize=7,
             color="0.25")
-    ax.set_ylabel("θ_a − θ [rad]")
-    title(ax, log, "tracking error")
-    time_axis(ax, log)
-    legend(ax)
-    fig.tight_layout()
-    return fig
+    return finish(fig, ax, log, "θ_a − θ [rad]", "tracking error")
 
 
 def _torque_figure(log: Log) -> object:
@@ -88,12 +78,7 @@ def _torque_figure(log: Log) -> object:
     ax.plot(t, column(log, "torque"), color="C0", lw=1.5, label="applied (closed loop)")
     ax.plot(t, column(log, "reference/torque_rigid"), color="k", ls="--", lw=1.0,
             label="rigid arm: I₁ θ̈_a")
-    ax.set_ylabel("torque [N m]")
-    title(ax, log, "torque", "Fig. 12")
-    time_axis(ax, log)
-    legend(ax)
-    fig.tight_layout()
-    return fig
+    return finish(fig, ax, log, "torque [N m]", "torque", "Fig. 12")
 
 
 def _modal_figure(log: Log) -> object:

@@ -10,6 +10,7 @@ from flexsim.plots.base import (
     FIGSIZE,
     column,
     elastic_energy,
+    finish,
     legend,
     plt,
     save_figures,
@@ -40,24 +41,17 @@ def _angle_figure(log: Log, key: str) -> object:
         if np.isfinite(tf):
             ax.axhline(tf, color="C2", lw=0.9, ls=(0, (6, 3)),
                        label=f"target θ_f = {tf:.4g} rad")
-    ax.set_ylabel(f"{sym} [{'rad/s' if rate else 'rad'}]")
-    title(ax, log, "angular velocity" if rate else "angle", "Fig. 7" if rate else "Fig. 6")
-    time_axis(ax, log)
-    legend(ax, fontsize=8)
-    fig.tight_layout()
-    return fig
+    return finish(fig, ax, log, f"{sym} [{'rad/s' if rate else 'rad'}]",
+                  "angular velocity" if rate else "angle", "Fig. 7" if rate else "Fig. 6",
+                  fontsize=8)
 
 
 def _torque_figure(log: Log, drive: bool = False) -> object:
     fig, ax = plt.subplots(figsize=FIGSIZE)
     ax.plot(log["time"], column(log, "torque"), color="C0",
             label="drive torque (prescribed motion)" if drive else "joint torque T")
-    ax.set_ylabel("torque [N m]")
-    title(ax, log, "drive torque" if drive else "torque", None if drive else "Fig. 5")
-    time_axis(ax, log)
-    legend(ax)
-    fig.tight_layout()
-    return fig
+    return finish(fig, ax, log, "torque [N m]", "drive torque" if drive else "torque",
+                  None if drive else "Fig. 5")
 
 
 def _energy_figure(log: Log, figure: str | None = "Fig. 8") -> object:
@@ -122,12 +116,7 @@ def _speed_figure(log: Log) -> object:
     if isinstance(sc, dict) and sc.get("omega_s") is not None:
         ax.axhline(float(sc["omega_s"]), color="C2", lw=0.9, ls=(0, (6, 3)),
                    label=f"final speed Ω_s = {float(sc['omega_s']):.4g} rad/s")
-    ax.set_ylabel("speed [rad/s]")
-    title(ax, log, "spin-up speed")
-    time_axis(ax, log)
-    legend(ax)
-    fig.tight_layout()
-    return fig
+    return finish(fig, ax, log, "speed [rad/s]", "spin-up speed")
 
 
 def _spinup_energy_figure(log: Log) -> object:
@@ -141,12 +130,7 @@ def _spinup_energy_figure(log: Log) -> object:
     W = float(np.asarray(log["energy/work"])[-1])
     ax.text(0.02, 0.97, f"drive work at the end W = {W:.4g} J, almost all rigid-body "
             "kinetic energy ½I₁Ω² (not drawn)", transform=ax.transAxes, va="top", fontsize=8)
-    ax.set_ylabel("energy [J]")
-    title(ax, log, "elastic energy")
-    time_axis(ax, log)
-    legend(ax, loc="center right")
-    fig.tight_layout()
-    return fig
+    return finish(fig, ax, log, "energy [J]", "elastic energy", loc="center right")
 
 
 def log_figures(log: Log) -> dict:
