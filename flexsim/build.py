@@ -63,6 +63,12 @@ class System:
     def joint_names(self) -> tuple[str, ...]:
         return ("theta",)
 
+    def monitor(self, log, joint: str = "free"):
+        """The validity monitors of a run of this link (``flexsim.results.monitors``)."""
+        from flexsim.results.monitors import check_system
+
+        return check_system(log, self, joint)
+
 
 def linear_frequencies(integrals: ModalIntegrals) -> np.ndarray:
     """Elastic natural frequencies [rad/s] of the link linearised at rest, (N,).

@@ -143,6 +143,12 @@ class ChainSystem:
 
         return ChainPlant(self.rigid_model)
 
+    def monitor(self, log, joint: str = "free"):
+        """The validity monitors of a run of this chain (``flexsim.results.monitors``)."""
+        from flexsim.results.monitors import check_chain
+
+        return check_chain(log, self)
+
 
 def link_data(spec: ScenarioSpec, rigid: bool = False,
            ) -> tuple[list[tuple[BeamModes, BeamModes | None]], list[LinkIntegrals]]:

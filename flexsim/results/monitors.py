@@ -283,21 +283,18 @@ def truncate(log: Log, t_end: float) -> Log:
 def monitor_run(log: Log, system) -> tuple[Log, MonitorReport | None]:
     """The monitors of one ``flexsim run``: the log with the report in its attributes.
 
-    Prescribed runs carry their report already (checked with the joint locked); single-link
-    torque and closed-loop runs are checked with the joint free, chains by ``check_chain``.  A
-    run that diverged by the runaway check is cut at that time and marked incomplete.
+    The built system's ``monitor(log, joint)`` makes the report (``flexsim.build.System``:
+    ``check_system``; ``flexsim.build_chain.ChainSystem``: ``check_chain``; a closed loop or a
+    prescribed run: that of the system it wraps, ``.system``).  Prescribed runs carry their
+    report already (checked with the joint locked); torque-driven and closed-loop runs are
+    checked with the joint free.  A run that diverged by the runaway check is cut at that time
+    and marked incomplete.
     """
-    import sys
-
-    base = getattr(system, "system", getattr(system, "chain", system))
-    if not hasattr(base, "integrals") or "modal" not in log.data:
+    base = getattr(system, "system", system)   # closed loops, prescribed runs: their plant's
+    monitor = getattr(base, "monitor", None)    # System, ChainSystem (the exact engine: none)
+    if monitor is None or "modal" not in log.data:
         return log, None
-    chains = sys.modules.get("flexsim.build_chain")  # not imported: no ChainSystem was built
-    if chains is not None and isinstance(base, chains.ChainSystem):
-        rep = check_chain(log, base)
-    else:
-        joint = "locked" if "prescribed" in log.attrs else "free"
-        rep = check_system(log, system, joint)
+    rep = monitor(log, "locked" if "prescribed" in log.attrs else "free")
     if "monitor_warnings" in log.attrs:  # the driver attached it already
         return log, rep
     if rep.diverged and rep.diverged_check.startswith("runaway") and log.attrs.get("complete",
