@@ -153,11 +153,14 @@ def test_serial_and_parallel_kernels_give_the_same_bits():
                       s.n_steps, 5, isolate=True)
     np.testing.assert_array_equal(one.X[:, 0], ser.X[:, j])
     assert not K.use_parallel(1) and not K.use_parallel(K.PARALLEL_MIN_CASES - 1)
-    # two Python functions: numba's disk cache keys entries by function and signature only, so
-    # one function compiled twice would load one compile (threads or none) for both
-    assert K._run_serial.py_func is not K._run_parallel.py_func
-    assert K._run_parallel.targetoptions.get("parallel") and \
-        not K._run_serial.targetoptions.get("parallel")
+    # the threaded run is chunks of cases of the one serial compile, each on its own thread
+    from flexsim.model import kernel_policy
+
+    assert kernel_policy.chunks(B, False) == [0, B]
+    bounds = kernel_policy.chunks(B, True)
+    assert bounds[0] == 0 and bounds[-1] == B and len(bounds) == min(numba.get_num_threads(),
+                                                                       B) + 1
+    assert len(K._run.signatures) == 1 and K._run.targetoptions.get("nogil")
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
@@ -236,9 +239,9 @@ def test_second_process_loads_the_kernel_from_the_disk_cache(tmp_path):
         " ['simulation.duration=0.05'])\n"
         "run_single_task(make_batches(plan_cases(sw), 8)[0], compiled=True)\n"
         "from flexsim.model import single_link_numba as K\n"
-        "st = K._run_serial.stats\n"
+        "st = K._run.stats\n"
         "print(sum(st.cache_hits.values()), sum(st.cache_misses.values()),"
-        " len(K._run_serial.signatures))\n", tmp_path)
+        " len(K._run.signatures))\n", tmp_path)
     hits, misses, n_sigs = map(int, out.split())
     assert hits >= 1 and misses == 0
     assert n_sigs == 1           # warm-up, runs and sweep batches: one signature, one cache entry
@@ -258,10 +261,11 @@ def test_start_up_imports_only_what_the_command_uses(tmp_path, argv, allowed):
         "def report():\n"
         f"    print(sorted(m for m in {HEAVY!r} if m in sys.modules))\n"
         "    k = sys.modules.get('flexsim.model.single_link_numba')\n"
-        "    print(k is not None and len(k._run_parallel.signatures))\n"
+        "    p = sys.modules.get('flexsim.model.kernel_policy')\n"
+        "    print(p is not None and len(p._POOL))\n"
         "atexit.register(report)\n"
         f"sys.argv = ['flexsim', *{argv!r}]\n"
         "from flexsim.cli import main\nmain()\n", tmp_path)
     heavy, parallel = out.strip().splitlines()[-2:]
     assert heavy == str(sorted(allowed))
-    assert parallel in ("False", "0")          # a single run never loads the threaded kernel
+    assert parallel in ("False", "0")          # a single run never starts the threads

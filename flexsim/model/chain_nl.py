@@ -63,15 +63,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsim.model.beam import BeamModes
-from flexsim.model.kernel_policy import c_array, twin
+from flexsim.model.kernel_policy import c_array, run_cases
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 
 try:  # pragma: no cover - exercised when numba is present
-    from numba import njit, prange
+    from numba import njit
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover
     HAVE_NUMBA = False
-    prange = range
 
 #: Gauss points per quadrature panel.
 POINTS_PER_PANEL = 6
@@ -708,9 +707,12 @@ if COMPILED:
     _workspace = njit(cache=True)(_workspace)
     _case = njit(cache=True, fastmath={"contract"})(_case)
     _solve_spd = njit(cache=True)(_solve_spd)
-    _accel_case = njit(cache=True)(_accel_case)
+    # inlined into its two callers: one library less that links (and LLVM re-optimises) the
+    # whole of ``_case`` (~5 s of a cold compile each)
+    _accel_case = njit(cache=True, inline="always")(_accel_case)
     # serial: every compiled caller links (and LLVM re-optimises) the whole of ``_case``, so
-    # each one costs seconds of compile on a cold cache; threads only in ``integrate``
+    # each one costs seconds of compile on a cold cache; threads only in ``integrate``, which
+    # runs chunks of cases of its one serial compile on them (``kernel_policy.run_cases``)
     _batch = njit(cache=True)(_batch)
     _accel_batch = njit(cache=True)(_accel_batch)
 
@@ -806,7 +808,7 @@ if COMPILED:  # pragma: no branch
     from flexsim.model.chain_numba import CHECK_MIN, _joint_torques
     from flexsim.model.rk4_numba import record_and_check, rk4_stage
 
-    @njit(cache=True)
+    @njit(cache=True, inline="always")     # into ``_run``: no library of its own to link
     def _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr,
                   tab_t, tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, X,
                   done):
@@ -845,15 +847,14 @@ if COMPILED:  # pragma: no branch
             if not record_and_check(s, re, chk, n_steps, x, X, b, done):
                 return
 
-    def _run_py(x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
-                tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, X, done):
-        for b in prange(x0.shape[0]):
-            _run_case(np.int64(b), x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT,
+    @njit(cache=True, nogil=True)
+    def _run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
+             tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, X, done):
+        """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads)."""
+        for b in range(lo, hi):
+            _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT,
                       tab_ptr, tab_t, tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp,
                       arrs, X, done)
-
-    _run_serial = njit(cache=True)(twin(_run_py, "_serial"))
-    _run_parallel = njit(cache=True, parallel=True)(_run_py)
 
 
 def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
@@ -900,9 +901,9 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
     ca, cc, cb1, cb2 = compiled_factors(dt)
     if parallel is None:
         parallel = use_parallel(B)
-    kernel = _run_parallel if parallel else _run_serial
-    kernel(np.array(x0, dtype=float, order="C"), float(dt), n_steps, re, max(re, CHECK_MIN),
-           ca, cc, cb1, cb2, *run[:6], *_scal(m), _constants(m), X, done)
+    run_cases(_run, B, bool(parallel), np.array(x0, dtype=float, order="C"), float(dt), n_steps,
+              re, max(re, CHECK_MIN), ca, cc, cb1, cb2, *run[:6], *_scal(m), _constants(m), X,
+              done)
     return finish_records(t, X, done, n_steps, re, float(dt), rec, len(profiles))
 
 

@@ -1,6 +1,6 @@
 """Compiled evaluation of the chain equations (the algorithm of ``chain_fast``, per case).
 
-numba compiles one loop over the cases (parallel over the 2+ cores with ``prange``); each case
+numba compiles one loop over the cases (threads over chunks of them on 2+ cores); each case
 does the small algebra of ``chain_fast.dynamics_T`` without numpy's per-call overhead, which
 dominates there (one case: ~100 numpy calls per evaluation), and uses the sparsity of the slot
 Gram matrix W, of the constant partials DV1 and of the invariant matrices.  The model's
@@ -17,21 +17,23 @@ link properties: each case its own integrals).  Used whenever numba is installed
   the open-loop profiles evaluated inside (see the section below), for
   ``ChainPlant.integrate`` and so ``simulate_chain.run_plant_batch``.
 
-Threads (``prange`` over cases, numba's thread count) only for batches of at least
-``PARALLEL_MIN_CASES`` from the main thread of the main process (``use_parallel``); a single
-run never starts a thread pool.  Kernels compile on first use and are cached on disk.
+Threads (chunks of cases, numba's thread count, each running the one serial ``nogil`` kernel:
+``kernel_policy.run_cases``) only for batches of at least ``PARALLEL_MIN_CASES`` from the main
+thread of the main process (``use_parallel``); a single run never starts a thread.  Kernels
+compile on first use (once each: the threaded run calls the same compile) and are cached on
+disk.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from flexsim.model.kernel_policy import c_array, twin
+from flexsim.model.kernel_policy import c_array, run_cases
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 
 try:  # pragma: no cover - exercised when numba is present
     import numba  # noqa: F401
-    from numba import njit, prange
+    from numba import njit
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover
     HAVE_NUMBA = False
@@ -387,18 +389,18 @@ if HAVE_NUMBA:  # pragma: no branch
 
     QUAD_COLS = np.array(QUAD_NEG, np.int64)
 
-    def _batch_py(Y, YD, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns,
-               q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi,
-               g, q_lo, nq, pay, Jp, Nmax, M, G):
-        for b in prange(Y.shape[0]):
+    @njit(cache=True, error_model="numpy", nogil=True)
+    def _batch(lo, hi, Y, YD, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC,
+               coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j,
+               theta, psi, g, q_lo, nq, pay, Jp, Nmax, M, G):
+        """M and G of the cases lo <= b < hi."""
+        for b in range(lo, hi):
             cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
             cst = (V0[cb], dv_ptr, dv_d, dv_t, dv_c, dv_v[cb], qa_ptr, qa_a, qa_b, qa_v[cb],
                    KC[cb], coef, Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx,
                    k_val[cb], pair_i, pair_j, theta, psi, g[cb], q_lo, nq, pay[cb], Jp[cb], Nmax)
             _case_ws(Y[b], YD[b], cst, M[b], G[b], _ws_for(Y[b], V0[cb], Ns, w_ptr, pair_i, psi))
 
-    _batch = njit(cache=True, error_model="numpy", parallel=True)(_batch_py)
-    _batch_serial = njit(cache=True, error_model="numpy")(twin(_batch_py, "_serial"))
 
     @njit(cache=True, error_model="numpy")
     def _cholesky_solve(M, r, out):
@@ -430,11 +432,13 @@ if HAVE_NUMBA:  # pragma: no branch
                 sacc -= M[k, i] * out[k]
             out[i] = sacc / M[i, i]
 
-    def _batch_accel_py(Y, YD, F, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC,
-                        coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i,
-                        pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, YDD):
+    @njit(cache=True, error_model="numpy", nogil=True)
+    def _batch_accel(lo, hi, Y, YD, F, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b,
+                     qa_v, KC, coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val,
+                     pair_i, pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, YDD):
+        """ÿ of the cases lo <= b < hi."""
         n = Y.shape[1]
-        for b in prange(Y.shape[0]):
+        for b in range(lo, hi):
             M = np.empty((n, n))
             G = np.empty(n)
             cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
@@ -447,26 +451,19 @@ if HAVE_NUMBA:  # pragma: no branch
                 rr[i] = F[b, i] - G[i]
             _cholesky_solve(M, rr, YDD[b])
 
-    # the same loop twice: threads over cases for batches, none for a single run (a thread
-    # pool per evaluation costs more than the case and stalls when another process holds a
-    # core; prange is range in a serial compile)
-    _batch_accel = njit(cache=True, error_model="numpy", parallel=True)(_batch_accel_py)
-    _batch_accel_serial = njit(cache=True, error_model="numpy")(twin(_batch_accel_py, "_serial"))
 
-
-    def _batch_mass_py(Y, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC,
-                       coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i,
-                       pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, M, CS):
-        """M(y) and the slot values C (Kt, 3) per case (ẏ = 0); chunks of 64 cases share
-        one workspace."""
+    @njit(cache=True, error_model="numpy", nogil=True)
+    def _batch_mass(lo, hi, Y, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC,
+                    coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i,
+                    pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, M, CS):
+        """M(y) and the slot values C (Kt, 3) of the cases lo <= b < hi (ẏ = 0); chunks of 64
+        cases share one workspace."""
         n = Y.shape[1]
-        B = Y.shape[0]
-        for ch in prange((B + 63) // 64):
-            ch = np.int64(ch)
+        for c0 in range(lo, hi, 64):
             yd = np.zeros(n)
             G = np.empty(n)
             ws = _ws_for(yd, V0[0], Ns, w_ptr, pair_i, psi)
-            for b in range(64 * ch, min(B, 64 * ch + 64)):
+            for b in range(c0, min(hi, c0 + 64)):
                 cb = b if V0.shape[0] > 1 else 0
                 cst = (V0[cb], dv_ptr, dv_d, dv_t, dv_c, dv_v[cb], qa_ptr, qa_a, qa_b, qa_v[cb],
                        KC[cb], coef, Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx,
@@ -475,8 +472,6 @@ if HAVE_NUMBA:  # pragma: no branch
                 _case_ws(Y[b], yd, cst, M[b], G, ws)
                 CS[b] = ws[0]
 
-    _batch_mass = njit(cache=True, error_model="numpy", parallel=True)(_batch_mass_py)
-    _batch_mass_serial = njit(cache=True, error_model="numpy")(twin(_batch_mass_py, "_serial"))
 
 
 #: batches smaller than this run the serial kernel (threads only where a batch amortises them)
@@ -498,9 +493,10 @@ def accelerations_numba(packed: dict, y: np.ndarray, yd: np.ndarray, F: np.ndarr
                         ) -> np.ndarray:
     """ÿ = M⁻¹ (F − G) for batch-first y, yd, F (B, n); NaN rows where M is not positive
     definite (the truncated model outside its range: caught as divergence)."""
-    out = np.empty_like(y)
-    kernel = _batch_accel if use_parallel(y.shape[0]) else _batch_accel_serial
-    kernel(c_array(y), c_array(yd), c_array(F), *_args(packed), out)
+    B = y.shape[0]
+    out = np.empty(y.shape)      # C-contiguous whatever y's layout (one signature)
+    run_cases(_batch_accel, B, use_parallel(B), c_array(y), c_array(yd), c_array(F),
+              *_args(packed), out)
     return out
 
 
@@ -512,8 +508,7 @@ def mass_positions_numba(packed: dict, y: np.ndarray) -> tuple[np.ndarray, np.nd
     B, n = y.shape
     M = np.empty((B, n, n))
     CS = np.empty((B, packed["W"][0].size - 1, 3))
-    kernel = _batch_mass if use_parallel(B) else _batch_mass_serial
-    kernel(y, *_args(packed), M, CS)
+    run_cases(_batch_mass, B, use_parallel(B), y, *_args(packed), M, CS)
     return M, CS
 
 
@@ -522,8 +517,7 @@ def dynamics_numba(model, packed: dict, y: np.ndarray, yd: np.ndarray):
     B, n = y.shape
     M = np.zeros((B, n, n))
     G = np.zeros((B, n))
-    kernel = _batch if use_parallel(B) else _batch_serial
-    kernel(c_array(y), c_array(yd), *_args(packed), M, G)
+    run_cases(_batch, B, use_parallel(B), c_array(y), c_array(yd), *_args(packed), M, G)
     return M, G
 
 
@@ -644,21 +638,18 @@ if HAVE_NUMBA:  # pragma: no branch
             if not record_and_check(s, re, chk, n_steps, x, X, b, done):
                 return
 
-    def _run_py(x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t, tab_v,
-                B0, prow, slz, th0, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v,
-                KC, coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i,
-                pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, X, done):
-        for b in prange(x0.shape[0]):
-            b = np.int64(b)
+    @njit(cache=True, error_model="numpy", nogil=True)
+    def _run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
+             tab_v, B0, prow, slz, th0, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b,
+             qa_v, KC, coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i,
+             pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, X, done):
+        """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads)."""
+        for b in range(lo, hi):
             _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr,
                       tab_t, tab_v, B0, prow, slz, th0, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr,
                       qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr,
                       k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, X,
                       done)
-
-    # the same loop twice: prange is range in the serial compile; threads only for batches
-    _run_serial = njit(cache=True, error_model="numpy")(twin(_run_py, "_serial"))
-    _run_parallel = njit(cache=True, error_model="numpy", parallel=True)(_run_py)
 
 
 def pack_inputs(profiles) -> tuple | None:
@@ -793,9 +784,9 @@ def integrate(model, torque, x0: np.ndarray, dt: float, n_steps: int, record_eve
     ca, cc, cb1, cb2 = compiled_factors(dt)
     if parallel is None:
         parallel = use_parallel(B)
-    kernel = _run_parallel if parallel else _run_serial
-    kernel(np.array(x0, dtype=float, order="C"), float(dt), n_steps, re, max(re, CHECK_MIN),
-           ca, cc, cb1, cb2, *run[:6], B0, rows, slz, th0, *_args(k), X, done)
+    run_cases(_run, B, parallel, np.array(x0, dtype=float, order="C"), float(dt), n_steps, re,
+              max(re, CHECK_MIN), ca, cc, cb1, cb2, *run[:6], B0, rows, slz, th0, *_args(k), X,
+              done)
     t, X, TAU, n_done = finish_records(t, X, done, n_steps, re, float(dt), rec, len(profiles))
     return t, X, (TAU[:, :, 0] if bare else TAU), n_done
 

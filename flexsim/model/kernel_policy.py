@@ -1,13 +1,23 @@
-"""When the compiled integrators use threads, and how their serial and threaded compiles stay
-apart (shared by ``flexsim.model.single_link_numba`` and ``flexsim.model.chain_numba``)."""
+"""When the compiled integrators use threads, and how they run on them (shared by
+``flexsim.model.single_link_numba``, ``flexsim.model.chain_numba`` and
+``flexsim.model.chain_nl``).
+
+Each batch kernel is one serial loop over the cases ``lo <= b < hi``, compiled once with
+``nogil=True``; the threaded run (``run_cases``) splits the cases into contiguous chunks and
+calls that same compiled kernel on each chunk from its own thread.  So a threaded batch costs
+no second compile (a ``parallel=True`` twin of every kernel used to cost 5-15 s each on a cold
+cache), and every case runs the same machine code whether threaded or not: the same bits."""
 
 from __future__ import annotations
 
 import multiprocessing
 import threading
-import types
 
 import numpy as np
+
+#: the worker threads of ``run_cases`` (one executor, started on the first threaded batch)
+_POOL: list = []
+_POOL_LOCK = threading.Lock()
 
 
 def use_parallel(B: int, min_cases: int) -> bool:
@@ -25,14 +35,46 @@ def use_parallel(B: int, min_cases: int) -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
-def twin(py_func, suffix: str):
-    """A copy of ``py_func`` under another name: numba's on-disk cache keys kernels by the
-    function's qualified name and line, not by ``parallel=``, so the serial and the threaded
-    compile of one loop must not share a function object (else one loads the other's code)."""
-    f = types.FunctionType(py_func.__code__, py_func.__globals__, py_func.__name__ + suffix,
-                           py_func.__defaults__, py_func.__closure__)
-    f.__qualname__ = py_func.__qualname__ + suffix
-    return f
+def chunks(B: int, parallel: bool) -> list[int]:
+    """The bounds of the case chunks ``run_cases`` runs, one per thread: [0, B] serially, else
+    numba's thread count (``numba.get_num_threads``, what ``numba.set_num_threads`` and
+    ``NUMBA_NUM_THREADS`` set) of contiguous chunks as even as B allows."""
+    k = 1
+    if parallel and B > 1:
+        import numba
+
+        k = max(1, min(numba.get_num_threads(), B))
+    return [B * i // k for i in range(k + 1)]
+
+
+def _executor():
+    with _POOL_LOCK:
+        if not _POOL:
+            from concurrent.futures import ThreadPoolExecutor
+
+            import numba
+
+            _POOL.append(ThreadPoolExecutor(max(1, numba.config.NUMBA_NUM_THREADS - 1),
+                                            thread_name_prefix="flexsim-kernel"))
+        return _POOL[0]
+
+
+def run_cases(kernel, B: int, parallel: bool, *args) -> None:
+    """``kernel(lo, hi, *args)`` for the cases 0 <= b < B: one call here, or with ``parallel``
+    one call per chunk of ``chunks`` on the worker threads and this one (the kernel compiled
+    with ``nogil=True``, each case writing only its own rows of the outputs)."""
+    bounds = chunks(B, parallel)
+    if len(bounds) <= 2:
+        kernel(0, B, *args)
+        return
+    pool = _executor()
+    futures = [pool.submit(kernel, bounds[i], bounds[i + 1], *args)
+               for i in range(1, len(bounds) - 1)]
+    try:
+        kernel(bounds[0], bounds[1], *args)
+    finally:
+        for f in futures:
+            f.result()
 
 
 def c_array(a) -> np.ndarray:

@@ -19,11 +19,12 @@ parallel kernel and whatever the batch it is integrated in (tested bit-equal).
 
 Layout: one case is one scalar RK4 loop in one function body (``_case``: no calls with array
 arguments inside the step loop, each of which would cost the reference counts of its arrays).
-``_run_serial`` walks the cases in order; ``_run_parallel`` (``prange`` over cases, numba's
-thread count: ``NUMBA_NUM_THREADS`` or ``numba.set_num_threads``) is used only for batches of at
-least ``PARALLEL_MIN_CASES`` cases from the main thread of the main process — a single run
-never starts a thread pool.  Kernels are compiled on first use and cached on disk
-(``cache=True``): a second process loads them without compiling.
+``_run`` walks the cases lo <= b < hi in order (``nogil``); threads (``kernel_policy.run_cases``:
+contiguous chunks of cases, numba's thread count: ``NUMBA_NUM_THREADS`` or
+``numba.set_num_threads``, each chunk one call of the same compiled ``_run``) are used only for
+batches of at least ``PARALLEL_MIN_CASES`` cases from the main thread of the main process — a
+single run never starts a thread.  The kernel is compiled on first use, once, and cached on
+disk (``cache=True``): a second process loads it without compiling.
 
 Divergence: every ``max(record_every, 50)`` steps and at the last step (the schedule of
 ``flexsim.rk4.integrate``) a case whose state is not finite is either
@@ -40,7 +41,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from flexsim.controllers.profiles import NoInput, Profile, TableProfile
 from flexsim.controllers.profiles_numba import (
@@ -51,7 +52,7 @@ from flexsim.controllers.profiles_numba import (
 )
 from flexsim.controllers.profiles_numba import shape as _shape
 from flexsim.controllers.profiles_numba import torque as _torque
-from flexsim.model.kernel_policy import twin
+from flexsim.model.kernel_policy import run_cases
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 from flexsim.model.rk4_numba import rk4_stage
 from flexsim.model.single_link import SingleLinkModel, rhs_constants
@@ -188,19 +189,15 @@ def _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, 
         xf[b, i] = x[i]
 
 
-def _run_py(N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, n_steps,
-            re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
-            X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
-    for b in prange(x0.shape[0]):
-        _case(np.int64(b), N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
+@njit(cache=True, error_model="numpy", nogil=True)
+def _run(lo, hi, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, n_steps,
+         re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
+         X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
+    """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads)."""
+    for b in range(lo, hi):
+        _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
               n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
               X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
-
-
-# one loop, two compiles from distinct function copies (``kernel_policy.twin``); prange is
-# range in the serial one
-_run_serial = njit(cache=True, error_model="numpy")(twin(_run_py, "_serial"))
-_run_parallel = njit(cache=True, parallel=True, error_model="numpy")(_run_py)
 
 
 # ------------------------------------------------------------------------------ drivers ---
@@ -317,17 +314,17 @@ def integrate(model: SingleLinkModel, torque, x0: np.ndarray, dt: float, n_steps
     cb1, cb2 = dt * b_[0], dt * b_[1]              # and (dt * b_i)
     if parallel is None:
         parallel = use_parallel(B)
-    kernel = _run_parallel if parallel else _run_serial
     if B:
-        kernel(N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, float(dt),
-               n_steps, re, max(re, CHECK_MIN), ca, cc, cb1, cb2, bool(isolate), bool(keep),
-               t_rec, iT, X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
+        run_cases(_run, B, bool(parallel), N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t,
+                  tab_f, x0, float(dt), n_steps, re, max(re, CHECK_MIN), ca, cc, cb1, cb2,
+                  bool(isolate), bool(keep), t_rec, iT, X, TAU, xf, done, bad, max_w, max_tau,
+                  th_T, w_T)
     return KernelResult(X if keep else None, TAU if keep else None, xf, done, bad, max_w,
                         max_tau, th_T, w_T)
 
 
 def warm_up() -> None:
-    """Load the serial kernel (from the disk cache, else compile it): one step of a rigid link,
+    """Load the kernel (from the disk cache, else compile it): one step of a rigid link,
     with the argument types of every real call."""
     z2, z3 = np.zeros((1, 0)), np.zeros((1, 0, 0))
     model = SingleLinkModel(
