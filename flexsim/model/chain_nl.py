@@ -63,7 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsim.model.beam import BeamModes
-from flexsim.model.kernel_policy import c_array, run_cases
+from flexsim.model.kernel_policy import c_array
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 
 try:  # pragma: no cover - exercised when numba is present
@@ -805,7 +805,7 @@ def accelerations(m: NLChain, y: np.ndarray, yd: np.ndarray, T: np.ndarray,
 # (sin/cos of the profiles from libm where numpy may use its own).
 
 if COMPILED:  # pragma: no branch
-    from flexsim.model.chain_numba import CHECK_MIN, _joint_torques
+    from flexsim.model.chain_numba import _joint_torques
     from flexsim.model.rk4_numba import record_and_check, rk4_stage
 
     @njit(cache=True, inline="always")     # into ``_run``: no library of its own to link
@@ -870,41 +870,12 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
     it does not apply (numba missing or ``FLEXSIM_NO_NUMBA`` set, another torque,
     inconsistent sizes): the caller steps the plant's dynamics.  ``parallel``: threads over
     cases; None chooses by ``use_parallel``."""
-    if not COMPILED or os.environ.get("FLEXSIM_NO_NUMBA", "").strip() not in ("", "0"):
+    if not COMPILED:
         return None
-    from flexsim.controllers.profiles import JointInputs
-    from flexsim.model.chain_numba import finish_records, pack_inputs
-    from flexsim.rk4 import compiled_factors
+    from flexsim.model.chain_numba import run_compiled
 
-    if type(torque) is not JointInputs:
-        return None
-    x0 = np.asarray(x0)
-    if x0.ndim != 2 or not np.isrealobj(x0):
-        return None
-    B, S = x0.shape
-    p = m.n_joints
-    if S != 2 * m.n + 1 or B == 0:
-        return None
-    profiles = tuple(torque.profiles)
-    rec = pack_inputs(profiles)
-    if rec is None or len(profiles) not in (1, p) or rec[-1] not in (1, B):
-        return None
-    run = rec if len(profiles) == p else pack_inputs(profiles * p)
-    re = int(record_every)
-    n_steps = int(n_steps)
-    if re < 1 or n_steps < 0:
-        return None
-    n_rec = n_steps // re + 1
-    t = 0.0 + dt * re * np.arange(n_rec)          # rk4.integrate's record times
-    X = np.empty((n_rec, B, S))
-    done = np.empty(B, np.int64)
-    ca, cc, cb1, cb2 = compiled_factors(dt)
-    if parallel is None:
-        parallel = use_parallel(B)
-    run_cases(_run, B, bool(parallel), np.array(x0, dtype=float, order="C"), float(dt), n_steps,
-              re, max(re, CHECK_MIN), ca, cc, cb1, cb2, *run[:6], *_scal(m), _constants(m), X,
-              done)
-    return finish_records(t, X, done, n_steps, re, float(dt), rec, len(profiles))
+    return run_compiled(_run, torque, x0, m.n, m.n_joints, dt, n_steps, record_every, parallel,
+                        use_parallel, lambda B: (*_scal(m), _constants(m)))
 
 
 def stiffness_matrix(m: NLChain) -> np.ndarray:

@@ -736,44 +736,66 @@ def integrate(model, torque, x0: np.ndarray, dt: float, n_steps: int, record_eve
     missing or ``FLEXSIM_NO_NUMBA`` set, a torque it does not evaluate, inconsistent sizes):
     the caller takes the numpy path.  ``parallel``: None chooses by ``use_parallel``.
     """
-    import os
+    if not HAVE_NUMBA or model.packed is None or not model.links:
+        return None
+    k = model.packed
+    p = model.n_joints
 
-    if not HAVE_NUMBA or model.packed is None:
-        return None
-    if os.environ.get("FLEXSIM_NO_NUMBA", "").strip() not in ("", "0"):
-        return None
+    def engine_args(B: int) -> tuple | None:
+        if k["Bc"] not in (1, B):
+            return None
+        B0, rows, slz, th0 = _input_constants(model)
+        if B0.shape[0] not in (1, B) or B0.shape[2] != p:
+            return None
+        return (B0, rows, slz, th0, *_args(k))
+
     from flexsim.controllers.profiles import NoInput, Profile, TableProfile
 
+    bare = isinstance(torque, (Profile, TableProfile, NoInput))
+    res = run_compiled(_run, torque, x0, model.n, p, dt, n_steps, record_every, parallel,
+                       use_parallel, engine_args, bare_ok=True)
+    if res is None:
+        return None
+    t, X, TAU, n_done = res
+    return t, X, (TAU[:, :, 0] if bare else TAU), n_done
+
+
+def run_compiled(kernel, torque, x0: np.ndarray, n: int, p: int, dt: float, n_steps: int,
+                 record_every: int, parallel: bool | None, use_parallel_of, engine_args,
+                 bare_ok: bool = False):
+    """The shared entry of the chains' compiled whole integrations (this module's
+    ``integrate`` and ``flexsim.model.chain_nl.integrate``): the torque as packed profiles
+    (a ``JointInputs``, or with ``bare_ok`` one bare profile for every joint), the records and
+    the RK4 factors, then ``kernel(lo, hi, x0, dt, n_steps, re, check, ca, cc, cb1, cb2,
+    *profiles, *engine_args(B), X, done)`` over the cases (threads by ``run_cases`` where
+    ``parallel``, None: ``use_parallel_of(B)``) and the records cut by ``finish_records``.
+    Returns (t, X, TAU (R, Bt, n_profiles), n_done), or None where the kernel does not apply
+    (``FLEXSIM_NO_NUMBA`` set, another torque, inconsistent sizes, ``engine_args`` None)."""
+    import os
+
+    if os.environ.get("FLEXSIM_NO_NUMBA", "").strip() not in ("", "0"):
+        return None
+    from flexsim.controllers.profiles import JointInputs, NoInput, Profile, TableProfile
+
+    if bare_ok and isinstance(torque, (Profile, TableProfile, NoInput)):
+        profiles = (torque,)
+    elif type(torque) is JointInputs:
+        profiles = tuple(torque.profiles)
+    else:
+        return None
     x0 = np.asarray(x0)
     if x0.ndim != 2 or not np.isrealobj(x0):
         return None
     B, S = x0.shape
-    n = model.n
-    p = model.n_joints
-    if S != 2 * n + 1 or B == 0 or not model.links:
+    if S != 2 * n + 1 or B == 0:
         return None
-    bare = isinstance(torque, (Profile, TableProfile, NoInput))
-    if bare:
-        profiles = (torque,)
-    else:
-        from flexsim.controllers.profiles import JointInputs
-
-        if type(torque) is not JointInputs:
-            return None
-        profiles = tuple(torque.profiles)
     rec = pack_inputs(profiles)
     if rec is None or len(profiles) not in (1, p) or rec[-1] not in (1, B):
         return None
     run = rec if len(profiles) == p else pack_inputs(profiles * p)
-    k = model.packed
-    if k["Bc"] not in (1, B):
-        return None
-    B0, rows, slz, th0 = _input_constants(model)
-    if B0.shape[0] not in (1, B) or B0.shape[2] != p:
-        return None
-    re = int(record_every)
-    n_steps = int(n_steps)
-    if re < 1 or n_steps < 0:
+    args = engine_args(B)
+    re, n_steps = int(record_every), int(n_steps)
+    if args is None or re < 1 or n_steps < 0:
         return None
     n_rec = n_steps // re + 1
     t = 0.0 + dt * re * np.arange(n_rec)          # rk4.integrate's record times
@@ -783,12 +805,10 @@ def integrate(model, torque, x0: np.ndarray, dt: float, n_steps: int, record_eve
 
     ca, cc, cb1, cb2 = compiled_factors(dt)
     if parallel is None:
-        parallel = use_parallel(B)
-    run_cases(_run, B, parallel, np.array(x0, dtype=float, order="C"), float(dt), n_steps, re,
-              max(re, CHECK_MIN), ca, cc, cb1, cb2, *run[:6], B0, rows, slz, th0, *_args(k), X,
-              done)
-    t, X, TAU, n_done = finish_records(t, X, done, n_steps, re, float(dt), rec, len(profiles))
-    return t, X, (TAU[:, :, 0] if bare else TAU), n_done
+        parallel = use_parallel_of(B)
+    run_cases(kernel, B, bool(parallel), np.array(x0, dtype=float, order="C"), float(dt),
+              n_steps, re, max(re, CHECK_MIN), ca, cc, cb1, cb2, *run[:6], *args, X, done)
+    return finish_records(t, X, done, n_steps, re, float(dt), rec, len(profiles))
 
 
 def finish_records(t: np.ndarray, X: np.ndarray, done: np.ndarray, n_steps: int, re: int,
