@@ -277,6 +277,11 @@ class VariantUnion:
         self.name, self.doc, self.keys, self.members, self._pick = name, doc, keys, members, pick
         fields = {k for m in members.values() for k in m.model_fields}
         assert fields == set(keys), (name, fields ^ set(keys))
+        # per member, once: the keys it takes and those it requires (``check`` runs per case)
+        self._key_set = frozenset(keys)
+        self._fields = {m: frozenset(m.model_fields) for m in members.values()}
+        self._required = {m: tuple(k for k, f in m.model_fields.items() if f.is_required())
+                          for m in members.values()}
         _TAGS.update(members)
         tagged = tuple(Annotated[m, Tag(t)] for t, m in members.items())
         self.annotated = Annotated[Union[tagged], Discriminator(self.tag),  # noqa: UP007
@@ -291,18 +296,19 @@ class VariantUnion:
         return tags[0] if tags else next(iter(self.members))
 
     def check(self, raw: Any) -> Any:
-        if not isinstance(raw, dict) or any(k not in self.keys for k in raw):
+        if not isinstance(raw, dict) or not self._key_set.issuperset(raw):
             return raw
         model = self.members[self._pick(raw, True)]
-        foreign = [k for k in self.keys if raw.get(k) is not None and k not in model.model_fields]
+        fields = self._fields[model]
+        foreign = [k for k in self.keys if k not in fields and raw.get(k) is not None]
         for k in [k for k in foreign if k in model.foreign_first]:
             raise _key_error(k, model.foreign(k, raw))
-        for k, f in model.model_fields.items():
-            if f.is_required() and raw.get(k) is None:
+        for k in self._required[model]:
+            if raw.get(k) is None:
                 raise _key_error(k, model.required(k, raw))
         for k in foreign:
             raise _key_error(k, model.foreign(k, raw))
-        return {k: v for k, v in raw.items() if k in model.model_fields}
+        return {k: v for k, v in raw.items() if k in fields}
 
     def using(self, key: str) -> list[type[Variant]]:
         """The members that take ``key``."""
