@@ -171,3 +171,35 @@ def test_cli_bad_prescribed_input_exits_2(tmp_path, override, key):
     assert r.returncode == 2, r.stderr
     assert r.stderr.startswith(f"error: {key}:") and len(r.stderr.strip().splitlines()) == 1
     assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("name, sets, re", [
+    ("spinup_6_stiffening.yaml", ["simulation.duration=6.0"], 1),
+    ("spinup_10_conventional.yaml", ["simulation.duration=20.0"], 7),     # stops: runaway
+    ("seed_open_loop.yaml", ["input={prescribe: rest-to-rest, profile: sine, theta_final: 2.0, "
+                             "maneuver_time: 1.0}", "simulation.log_every=3"], 3),
+    ("seed_open_loop.yaml", ["input={prescribe: rest-to-rest, profile: bang-bang, "
+                             "theta_final: 1.0, maneuver_time: 1.0}"], 1),
+    ("seed_open_loop.yaml", ["input={prescribe: rest-to-rest, profile: versine, "
+                             "theta_final: 2.0, maneuver_time: 1.0}"], 1),
+])
+def test_compiled_prescribed_motion_equals_the_numpy_loop(name, sets, re):
+    """Second method: the compiled whole integration (flexsim.model.prescribed_numba, its own
+    Gaussian elimination) against the numpy loop (LAPACK's solve per stage): the same records,
+    stopping step and reason, to round-off."""
+    from flexsim.drivers.prescribed import run_prescribed
+
+    ps = build_prescribed(load_scenario(SC / name, sets))
+    s = ps.system
+    n_steps = s.n_steps
+    a = run_prescribed(s.model, ps.motion, s.x0, s.dt, n_steps, re, compiled=True)
+    b = run_prescribed(s.model, ps.motion, s.x0, s.dt, n_steps, re, compiled=False)
+    assert a[2] == b[2] and a[0].n_done == b[0].n_done
+    if "conventional" in name:
+        assert a[2] is not None and "runaway" in a[2]
+    np.testing.assert_array_equal(a[0].t, b[0].t)
+    scale = np.maximum(np.max(np.abs(b[0].X), axis=(0, 1)), 1e-300)   # per state variable
+    err = np.max(np.abs(a[0].X - b[0].X), axis=(0, 1)) / scale
+    assert err.max() < 1e-10, err
+    np.testing.assert_allclose(a[0].torque, b[0].torque, rtol=0,
+                               atol=1e-9 * np.abs(b[0].torque).max())

@@ -342,16 +342,52 @@ def prescribed_rhs(model: SingleLinkModel, motion: Motion):
     return f
 
 
+def _compiled_law(motion: Motion) -> tuple[int, float, float] | None:
+    """The law as ``flexsim.model.prescribed_numba`` takes it (kind, P0, P1), or None (a table
+    of angles, a batch of rest-to-rest laws)."""
+    if isinstance(motion, SpinUp):
+        return 0, float(motion.omega_s), float(motion.t_s)
+    if (isinstance(motion, RestToRest) and np.size(motion.theta_final) == 1
+            and np.size(motion.maneuver_time) == 1):
+        from flexsim.model.prescribed_numba import PROFILE_KIND
+
+        kind = PROFILE_KIND.get(motion.profile)
+        if kind is not None:
+            return (kind, float(np.ravel(motion.theta_final)[0]),
+                    float(np.ravel(motion.maneuver_time)[0]))
+    return None
+
+
 def run_prescribed(model: SingleLinkModel, motion: Motion, x0: np.ndarray, dt: float,
-                   n_steps: int, record_every: int = 1,
-                   runaway: float = RUNAWAY_LIMIT) -> tuple[Trajectory, Trajectory, str | None]:
+                   n_steps: int, record_every: int = 1, runaway: float = RUNAWAY_LIMIT,
+                   compiled: bool | None = None) -> tuple[Trajectory, Trajectory, str | None]:
     """Integrate a batch (x0 : (B, 2N+3)) with RK4; returns (traj, rigid, reason or None).
 
     ``traj.torque`` is the drive torque at the recorded states; ``rigid`` holds the prescribed
     q, q̇ in the layout ``simulate.to_log`` reads.  The run stops at the first step where a case
     is non-finite or its |tip deflection| exceeds ``runaway``·L; ``reason`` says which.
+
+    ``compiled``: None (default) steps one case of a spin-up or rest-to-rest law in one
+    compiled call (``flexsim.model.prescribed_numba``) where numba is available and
+    ``FLEXSIM_NO_NUMBA`` unset, else (a batch, a table of angles) the numpy loop below; False:
+    the numpy loop; True: the compiled call (which must apply).  The two agree to round-off
+    (≤ 1e-11 relative, tested).
     """
     N = model.n_modes
+    if compiled is not False:
+        from flexsim.model.single_link import compiled_kernel
+
+        law = _compiled_law(motion)
+        if law is not None and (compiled or compiled_kernel() is not None):
+            from flexsim.model import prescribed_numba
+
+            rec = prescribed_numba.integrate(model, law, x0, dt, n_steps, record_every, runaway)
+            if rec is not None:
+                X, n_done, reason = rec
+                return _prescribed_records(model, motion, X, dt, record_every, n_done, reason)
+        if compiled:
+            raise TypeError("the compiled prescribed motion runs one case of a spin-up or "
+                            "rest-to-rest law")
     f = prescribed_rhs(model, motion)
     n_rec = n_steps // record_every + 1
     X = np.empty((n_rec + 1,) + x0.shape)  # one spare row: the state that stopped the run
@@ -373,8 +409,17 @@ def run_prescribed(model: SingleLinkModel, motion: Motion, x0: np.ndarray, dt: f
 
     with np.errstate(all="ignore"):
         res = run_steps(f, x, dt, n_steps, record_every, record, stop=stop, divergence="none")
-    n_done, reason, n_rec = res.n_done, res.reason, res.n_records
-    X = X[:n_rec]
+    return _prescribed_records(model, motion, X[:res.n_records], dt, record_every, res.n_done,
+                               res.reason)
+
+
+def _prescribed_records(model: SingleLinkModel, motion: Motion, X: np.ndarray, dt: float,
+                        record_every: int, n_done: int, reason: str | None
+                        ) -> tuple[Trajectory, Trajectory, str | None]:
+    """``run_prescribed``'s result from its records X (R, B, 2N+3): the record times (the
+    last one the stopping step's), the drive torque at them and the prescribed q, q̇."""
+    N = model.n_modes
+    n_rec = X.shape[0]
     t = dt * record_every * np.arange(n_rec)
     if reason is not None:
         t[-1] = n_done * dt
