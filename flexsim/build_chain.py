@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import eigh
 
 from flexsim.controllers.profiles import (
     JointInputs,
@@ -30,7 +29,6 @@ from flexsim.controllers.profiles import (
 from flexsim.errors import ScenarioError, check_finite
 from flexsim.model.beam import BeamModes, beam_modes
 from flexsim.model.chain import ChainModel, LinkIntegrals, chain_model, link_integrals, mass_matrix
-from flexsim.model.chain_nl import frequencies as nl_frequencies
 from flexsim.model.plant import NLChainPlant
 from flexsim.rk4 import RK4_IMAG_LIMIT
 from flexsim.scenario import (
@@ -202,6 +200,8 @@ def chain_frequencies(model: ChainModel, y: np.ndarray) -> np.ndarray:
     K = np.zeros_like(M)
     for L in model.links:
         K[np.ix_(L.q_index, L.q_index)] = L.k[0]
+    from scipy.linalg import eigh
+
     lam = eigh(K, M, eigvals_only=True)
     n_rigid = model.n - model.n_modes
     return np.sqrt(np.clip(lam[n_rigid:], 0.0, None))
@@ -244,7 +244,7 @@ def build_chain(scenario: Scenario) -> ChainSystem:
                                      "length, mass_per_length, EI and payload")
     if model.n_modes:
         w = (chain_frequencies(model, x0[:, :model.n]) if nl is None
-             else nl_frequencies(nl, x0[0, :model.n]))
+             else _nl_frequencies(nl, x0[0, :model.n]))
         if dt * w[-1] > RK4_IMAG_LIMIT:
             raise ScenarioError("simulation.dt", f"{dt:g} s is beyond the RK4 stability limit "
                                 f"of the highest mode (ω = {w[-1]:.1f} rad/s in the initial "
@@ -569,3 +569,11 @@ def _designed_torques_mixed(rigid: ChainModel, designed: dict, profiles: list, D
         order = np.argsort(t, kind="stable")
         t, tau = t[order], tau[order]
     return np.append(t, t_end + dt), np.vstack([tau, tau[-1:]])
+
+
+def _nl_frequencies(nl, y: np.ndarray) -> np.ndarray:
+    """``flexsim.model.chain_nl.frequencies`` (imported on use: numba's start is paid only by
+    the runs that take the nonlinear chain)."""
+    from flexsim.model.chain_nl import frequencies
+
+    return frequencies(nl, y)

@@ -32,7 +32,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline
 
 from flexsim.scenario.tables import read_time_table
 
@@ -110,6 +109,8 @@ class TableReference:
     start: float = 0.0
 
     def __post_init__(self) -> None:
+        from scipy.interpolate import CubicHermiteSpline  # (scipy.interpolate: ~0.2 s to import)
+
         object.__setattr__(self, "_spline", CubicHermiteSpline(self.time, self.theta,
                                                                 self.theta_dot))
 

@@ -80,7 +80,6 @@ from typing import Any
 
 import numpy as np
 
-from flexsim.build_chain import build_chain, gravity_of, link_modes
 from flexsim.controllers.laws import (
     PointwiseOptimalGains,
     computed_torque,
@@ -390,6 +389,8 @@ class ChainClosedLoop:
 
 
 def _link_modes(spec: ScenarioSpec, j: int, n: int) -> BeamModes:
+    from flexsim.build_chain import link_modes
+
     return link_modes(spec, j, n, 0)[0]
 
 
@@ -403,6 +404,8 @@ def _control_chain(spec: ScenarioSpec, modes: list[BeamModes]) -> ChainModel:
                                    payload_mass=pay.mass if (pay and last) else 0.0,
                                    payload_inertia=pay.inertia if (pay and last) else 0.0,
                                    stiffening=spec.model.stiffening))
+    from flexsim.build_chain import gravity_of
+
     return chain_model([ints], spec.base_rotation, gravity_of(spec))
 
 
@@ -435,6 +438,8 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
         system = build(scenario)
         plant_modes, p = [system.modes], 1
     else:
+        from flexsim.build_chain import build_chain
+
         system = build_chain(scenario)
         plant_modes, p = [m[0] for m in system.modes], system.model.n_joints
     warnings = list(system.warnings)

@@ -46,7 +46,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from flexsim.build import System, build
 from flexsim.controllers.references import RestToRest
@@ -94,6 +93,8 @@ class AngleTable:
     start: float = 0.0
 
     def __post_init__(self) -> None:
+        from scipy.interpolate import CubicSpline  # (scipy.interpolate: ~0.2 s to import)
+
         object.__setattr__(self, "_spline", CubicSpline(self.time, self.angle))
 
     def __call__(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
