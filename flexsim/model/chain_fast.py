@@ -294,8 +294,35 @@ def payload_vector(model) -> np.ndarray:
 
 
 def input_matrix(model, y: np.ndarray) -> np.ndarray:
-    """B(y) (B, n, p) of Eq. 22: generalised forces of the joint torques [ψ?, θ_1..θ_l]."""
+    """B(y) (B, n, p) of Eq. 22: generalised forces of the joint torques [ψ?, θ_1..θ_l].
+
+    Only the base rotation's column depends on y (cos θ_1 on link 1's out-of-plane slopes);
+    the rest is computed once per model (``_constant_inputs``) and copied."""
     Bn = y.shape[0]
+    B0 = _constant_inputs(model)
+    if B0.shape[0] not in (1, Bn):
+        B0 = _constant_inputs(model, Bn)
+    if B0.shape[0] == Bn:
+        Bm = B0.copy()
+    else:
+        Bm = np.empty((Bn,) + B0.shape[1:])
+        Bm[...] = B0
+    if model.base_rotation:
+        L = model.links[0]
+        Bm[:, 0, 0] = 1.0
+        Bm[:, L.q_index[L.N_y:], 0] -= (np.cos(y[:, model.theta_index[0]])[:, None]
+                                        * L.slope_B[:, L.N_y:])
+    return Bm
+
+
+def _constant_inputs(model, Bn: int | None = None) -> np.ndarray:
+    """The y-independent part of B(y) (Bc, n, p), Bc the links' batch (1 for shared links);
+    kept on the model after the first call (``Bn``: for that many rows, not kept)."""
+    if Bn is None:
+        cached = getattr(model, "_constant_inputs", None)
+        if cached is not None:
+            return cached
+        Bn = max([1] + [a.shape[0] for L in model.links for a in (L.slope_B, L.slope_E)])
     Bm = np.zeros((Bn, model.n, model.n_joints))
     p0 = 1 if model.base_rotation else 0
     for j, L in enumerate(model.links):
@@ -306,9 +333,7 @@ def input_matrix(model, y: np.ndarray) -> np.ndarray:
             P = model.links[j - 1]
             Bm[:, model.theta_index[j - 1], col] -= 1.0
             Bm[:, P.q_index[:P.N_y], col] -= P.slope_E[:, :P.N_y]
-    if model.base_rotation:
-        L = model.links[0]
-        Bm[:, 0, 0] = 1.0
-        Bm[:, L.q_index[L.N_y:], 0] -= (np.cos(y[:, model.theta_index[0]])[:, None]
-                                        * L.slope_B[:, L.N_y:])
+    if getattr(model, "_constant_inputs", None) is None:
+        Bm.setflags(write=False)
+        object.__setattr__(model, "_constant_inputs", Bm)   # frozen: a cache, not state
     return Bm
