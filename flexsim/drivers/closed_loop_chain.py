@@ -130,16 +130,25 @@ class HoldReference:
 
 def _rhs(model: ChainModel, act: np.ndarray, held: list[np.ndarray]):
     """Batch-last right-hand side of M ÿ + G = [B, B_act] T with the held torque held[0]."""
+    from flexsim.model.chain_fast import input_matrix
+
     n = model.n
+    packed = model.packed
+    if packed is not None:   # compiled: M, G and the Cholesky solve per case, in one call
+        from flexsim.model.chain_numba import accelerations_numba
 
     def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
         y, yd = x[:n].T, x[n:2 * n].T
         T = held[0]
-        M, G, Bm = dynamics(model, y, yd)
+        Bm = input_matrix(model, y)
         if act.shape[1]:
             Bm = np.concatenate([Bm, np.broadcast_to(act, (y.shape[0],) + act.shape)], axis=2)
         F = np.einsum("bnp,bp->bn", Bm, T)
-        ydd = np.linalg.solve(M, (F - G)[..., None])[..., 0]
+        if packed is not None:
+            ydd = accelerations_numba(packed, y, yd, F)
+        else:
+            M, G, _ = dynamics(model, y, yd)
+            ydd = np.linalg.solve(M, (F - G)[..., None])[..., 0]
         out = np.empty_like(x)
         out[:n] = x[n:2 * n]
         out[n:2 * n] = ydd.T
