@@ -265,12 +265,17 @@ class ChainControl:
     model: ChainModel
     act: np.ndarray
 
+    @cached_property
+    def _split(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rigid coordinates r (frame angles) and the modal ones v of the model."""
+        r = _rigid_index(self.model)
+        return r, np.setdiff1d(np.arange(self.model.n), r)
+
     def terms(self, y: np.ndarray, y_d: np.ndarray, v_dd: np.ndarray,
               ) -> tuple[np.ndarray, np.ndarray]:
         """M'' = B'⁻¹ M', G'' = B'⁻¹ G' on the controlled coordinates."""
         M, G, Bj = dynamics(self.model, y, y_d)
-        r = _rigid_index(self.model)
-        v = np.setdiff1d(np.arange(self.model.n), r)
+        r, v = self._split
         if self.kind == "full":
             Bp = np.concatenate([Bj, np.broadcast_to(self.act, (y.shape[0],) + self.act.shape)],
                                 axis=2)
