@@ -124,6 +124,16 @@ def _sym(name: str) -> str:
     return {"psi": "ψ"}.get(name, name.replace("theta", "θ"))
 
 
+def _finish_two(fig, a1, a2, log: Log) -> object:
+    """Two stacked panels against time: time axes, legends outside, one time label."""
+    for ax in (a1, a2):
+        time_axis(ax, log, label=ax is a1)
+        legend(ax, outside=True)
+    a1.set_xlabel("")
+    fig.tight_layout()
+    return fig
+
+
 def _joints_figure(log: Log) -> object:
     t = log["time"]
     names = _names(log)
@@ -140,12 +150,7 @@ def _joints_figure(log: Log) -> object:
     a2.set_ylabel("encoder angle [rad]")
     a2.set_title("encoders: relative joint angles θ_j − θ_{j−1} + slopes (Eq. 27)",
                  fontsize=9)
-    for ax in (a1, a2):
-        time_axis(ax, log, label=ax is a1)
-        legend(ax, outside=True)
-    a1.set_xlabel("")
-    fig.tight_layout()
-    return fig
+    return _finish_two(fig, a1, a2, log)
 
 
 def _tip_figure(log: Log) -> object:
@@ -192,12 +197,7 @@ def _energy_figure(log: Log) -> object:
     a2.plot(t, strain, color="C2", ls="--", lw=1.0, label="strain ½qᵀkq")
     a2.plot(t, ke, color="C4", ls=":", lw=1.0, label=ke_label)
     a2.set_ylabel("energy [J]")
-    for ax in (a1, a2):
-        time_axis(ax, log, label=ax is a1)
-        legend(ax, outside=True)
-    a1.set_xlabel("")
-    fig.tight_layout()
-    return fig
+    return _finish_two(fig, a1, a2, log)
 
 
 def _snapshot_figure(log: Log, n: int = 6) -> object:
