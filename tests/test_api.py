@@ -103,3 +103,25 @@ def test_divergence_raises_with_partial_log():
     log = flexsim.simulate(CASES["single"][0], sets, raise_on_divergence=False)
     assert not log.attrs["complete"]
     assert log["time"][-1] < 0.5
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_write_run_writes_what_flexsim_run_writes(case, tmp_path):
+    """``flexsim.run`` + ``flexsim.write_run``: the same file contents as ``flexsim run``
+    (datasets to the bit, attributes but the creation stamp), and the plots beside it."""
+    path, sets = CASES[case]
+    ref, ref_attrs = _cli_log(path, sets, tmp_path / "cli.h5")
+    res = flexsim.run(path, sets)
+    plots = flexsim.write_run(res, tmp_path / "api.h5", plots=True)
+    assert plots and all(p.is_file() and p.name.startswith("api_") for p in plots)
+    got: dict[str, np.ndarray] = {}
+    with h5py.File(tmp_path / "api.h5") as fh:
+        fh.visititems(lambda k, o: got.__setitem__(k, o[()]) if isinstance(o, h5py.Dataset)
+                      else None)
+        attrs = dict(fh.attrs)
+    assert sorted(got) == sorted(ref)
+    for k in ref:
+        assert got[k].tobytes() == ref[k].tobytes(), k
+    skip = {"created"}
+    assert {k: str(v) for k, v in attrs.items() if k not in skip} == {
+        k: str(v) for k, v in ref_attrs.items() if k not in skip}
