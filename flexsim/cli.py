@@ -153,6 +153,9 @@ def run(
         _check_writable(path, scenario_inputs(sc, scenario), suffixes=(".h5",))
         for w in built.warnings:
             err.print(f"warning: {w}", markup=False)
+        note = built.compile_note()
+        if note and not as_json:
+            err.print(f"note: {note}", markup=False)
         steps = getattr(built.system, "n_steps", None)
         with err.status(f"simulating {sc.name} ({built.kind.name}"
                         + (f", {steps} RK4 steps" if steps else "") + ") ...",

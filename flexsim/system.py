@@ -141,6 +141,26 @@ class Built:
     def warnings(self) -> tuple[str, ...]:
         return tuple(self.system.warnings)
 
+    def compile_note(self) -> str | None:
+        """A line for the user when this run's compiled chain kernels are not in numba's disk
+        cache yet (the first run on a machine compiles them; later runs load them), else
+        None.  Only the chain engines' kernels take long enough to be worth saying."""
+        base = getattr(self.system, "system", self.system)
+        if getattr(base, "nl", None) is not None:
+            from flexsim.model.chain_nl import first_use_compiles
+
+            what = "the nonlinear chain's"
+        elif getattr(getattr(base, "model", None), "packed", None) is not None:
+            from flexsim.model.chain_numba import first_use_compiles
+
+            what = "the modal chain's"
+        else:
+            return None
+        if not first_use_compiles(stepped=self.kind.name == "closed-loop"):
+            return None
+        return (f"compiling {what} kernels (first run on this machine, up to a minute; numba "
+                "keeps them in its disk cache for the next runs)")
+
 
 def build_system(scenario: Scenario) -> Built:
     """Assemble a scenario's run; raises ``ScenarioError`` for inputs that cannot run."""

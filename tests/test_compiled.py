@@ -269,3 +269,22 @@ def test_start_up_imports_only_what_the_command_uses(tmp_path, argv, allowed):
     heavy, parallel = out.strip().splitlines()[-2:]
     assert heavy == str(sorted(allowed))
     assert parallel in ("False", "0")          # a single run never starts the threads
+
+
+def test_not_cached_tells_a_first_compile(tmp_path):
+    """kernel_policy.not_cached (behind `flexsim run`'s "compiling ... kernels" note): True for
+    a kernel numba's disk cache does not hold yet, False once its first call has saved it."""
+    import importlib.util
+
+    from flexsim.model.kernel_policy import not_cached
+
+    src = tmp_path / "tiny_kernel.py"
+    src.write_text("from numba import njit\n\n\n@njit(cache=True)\ndef twice(x):\n"
+                   "    return 2.0 * x\n")
+    spec = importlib.util.spec_from_file_location("tiny_kernel", src)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert not_cached(mod.twice)
+    assert mod.twice(1.5) == 3.0
+    assert not not_cached(mod.twice)
+    assert not not_cached(lambda x: x)      # not a numba kernel: cannot tell, no note

@@ -63,7 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsim.model.beam import BeamModes
-from flexsim.model.kernel_policy import c_array
+from flexsim.model.kernel_policy import c_array, not_cached
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 
 try:  # pragma: no cover - exercised when numba is present
@@ -919,3 +919,12 @@ def modal_index(m: NLChain) -> np.ndarray:
     """The coordinates of y that are modal (link 1 in-plane, out-of-plane, link 2, ...)."""
     return np.concatenate([np.arange(int(o), int(o + ny + nz)) for o, ny, nz in
                            zip(m.qoff, m.Ny, m.Nz)]).astype(int)
+
+
+def first_use_compiles(stepped: bool = False) -> bool:
+    """True when the nonlinear chain's kernel of a run is not in numba's disk cache yet (a
+    first run on this machine compiles it, ~20-60 s): the whole integration, or with
+    ``stepped`` the accelerations a Python-stepped run (a closed loop) calls."""
+    if not COMPILED:
+        return False
+    return not_cached(_accel_batch if stepped else _run)

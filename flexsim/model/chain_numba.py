@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexsim.model.kernel_policy import c_array, run_cases
+from flexsim.model.kernel_policy import c_array, not_cached, run_cases
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 
 try:  # pragma: no cover - exercised when numba is present
@@ -822,3 +822,12 @@ def finish_records(t: np.ndarray, X: np.ndarray, done: np.ndarray, n_steps: int,
     TAU = np.empty((r, rec[-1], n_profiles))
     _torque_records(t, dt, *rec[:6], TAU)
     return t, X, TAU, n_done
+
+
+def first_use_compiles(stepped: bool = False) -> bool:
+    """True when the paper's chain kernel of a run is not in numba's disk cache yet (a first
+    run on this machine compiles it, ~10-30 s): the whole integration, or with ``stepped``
+    the accelerations a Python-stepped run (a closed loop) calls."""
+    if not HAVE_NUMBA:
+        return False
+    return not_cached(_batch_accel if stepped else _run)

@@ -86,3 +86,15 @@ def c_array(a) -> np.ndarray:
     if a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
         return a
     return np.array(a, dtype=np.float64, order="C")
+
+
+def not_cached(*kernels) -> bool:
+    """True when numba's disk cache holds no compiled version of one of ``kernels`` yet (its
+    first call compiles it: seconds to a minute for the chain engines); False when all are
+    cached, or when this cannot be told (numba's cache layout is not a public API)."""
+    import os
+
+    try:
+        return any(not os.path.exists(k._cache._cache_file._index_path) for k in kernels)
+    except Exception:  # noqa: BLE001 - a hint only
+        return False
