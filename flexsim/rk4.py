@@ -77,10 +77,10 @@ class Steps:
     reason: str | None = None
 
 
-def run_steps(f: RHS, x0: np.ndarray, dt: float, n_steps: int, record_every: int,
+def run_steps(f: RHS | None, x0: np.ndarray, dt: float, n_steps: int, record_every: int,
               record: Callable[[int, np.ndarray], None], *, tableau: ButcherTableau = RK4,
               t0: float = 0.0,
-              sample: Callable[[int, float, np.ndarray], bool] | None = None,
+              sample: Callable[[int, float, np.ndarray], RHS | None] | None = None,
               sample_every: int = 1,
               after_step: Callable[[float, np.ndarray], None] | None = None,
               divergence: str = "stop",
@@ -91,7 +91,9 @@ def run_steps(f: RHS, x0: np.ndarray, dt: float, n_steps: int, record_every: int
     For k = 0 .. n_steps, in this order:
 
     1. ``sample(k, t_k, x)`` at every ``sample_every``-th step (the closed loop's sampler:
-       measure, estimate, control, hold the torque); False stops the run at step k;
+       measure, estimate, control): it returns the right-hand side to integrate until the next
+       sample (the plant under the torque it holds: the input passed explicitly, as a new
+       ``f``; ``f`` may then be None), or None to stop the run at step k;
     2. ``record(r, x)`` at every ``record_every``-th step (r = k / record_every);
     3. one step x ← ``rk_step(tableau, f, t_k, x, dt)``, then ``after_step(t_k, x)`` (the
        closed loop's rigid arm);
@@ -110,8 +112,10 @@ def run_steps(f: RHS, x0: np.ndarray, dt: float, n_steps: int, record_every: int
     r_next = 0
     for k in range(n_steps + 1):
         tk = t0 + k * dt
-        if sample is not None and k % sample_every == 0 and not sample(k, tk, x):
-            return Steps(x, k, r_next)
+        if sample is not None and k % sample_every == 0:
+            f = sample(k, tk, x)
+            if f is None:
+                return Steps(x, k, r_next)
         if k % record_every == 0:
             record(k // record_every, x)
             r_next = k // record_every + 1

@@ -63,18 +63,26 @@ def test_isolate_flags_the_failing_case_and_the_batch_goes_on():
 
 
 def test_sample_hook_runs_before_each_sampled_step_and_can_stop():
+    """The sampler returns the right-hand side until the next sample (the input passed
+    explicitly: here ẋ = u held over the sample, u = the sample's index) or None to stop."""
     seen = []
 
-    def sample(k: int, t: float, x: np.ndarray) -> bool:
+    def sample(k: int, t: float, x: np.ndarray):
         seen.append((k, round(t, 12)))
-        return k < 6
+        if k >= 6:
+            return None
+        u = float(k)
+        return lambda t, x, tm: np.full_like(x, u)
 
-    rec = []
-    res = run_steps(_oscillator(np.ones(1)), np.array([[1.0], [0.0]]), 0.1, 20, 1,
-                    lambda r, x: rec.append(r), sample=sample, sample_every=3,
+    rec: dict[int, np.ndarray] = {}
+    res = run_steps(None, np.zeros((1, 1)), 0.1, 20, 1,
+                    lambda r, x: rec.__setitem__(r, x.copy()), sample=sample, sample_every=3,
                     divergence="none")
     assert seen == [(0, 0.0), (3, 0.3), (6, 0.6)]
-    assert res.n_done == 6 and res.n_records == 6 and rec == list(range(6))
+    assert res.n_done == 6 and res.n_records == 6 and sorted(rec) == list(range(6))
+    # x grows by 0.1 u per step: 0 over steps 1-3 (u = 0), then 0.3 per step (u = 3)
+    np.testing.assert_allclose([rec[r][0, 0] for r in range(6)], [0, 0, 0, 0, 0.3, 0.6],
+                               atol=1e-12)
 
 
 def test_stop_hook_records_the_stopping_state_as_one_more_record():

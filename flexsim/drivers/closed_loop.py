@@ -47,15 +47,17 @@ from flexsim.scenario import ScenarioSpec
 class SingleLinkLoopPlant:
     """The single link of Eqs. 54-55 as the closed-loop driver's plant (module docstring).
 
-    State x (2N+3, B) batch-last, rows [θ, u, θ̇, u̇, W]; the held torque ``held[0]`` is (B, 1).
+    State x (2N+3, B) batch-last, rows [θ, u, θ̇, u̇, W]; the torque T held over a sample is
+    (B, 1).
     """
 
     model: SingleLinkModel
     C: np.ndarray     # (S, N) distributed sensors on the plant's modes
     I1: float
 
-    def dynamics(self, held: list[np.ndarray]):
-        return rhs(self.model, lambda t, t_mid: held[0][:, 0])
+    def dynamics(self, T: np.ndarray):
+        T0 = T[:, 0]
+        return rhs(self.model, lambda t, t_mid: T0)
 
     def readings(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
         """Noise-free q, q̇ (B, 1) (Eq. 27) and y, ẏ (B, S)."""
@@ -73,12 +75,12 @@ class SingleLinkLoopPlant:
         xr[0], xr[1] = x0[:, 0], x0[:, n]
         return xr
 
-    def rigid_step(self, held: list[np.ndarray]):
+    def rigid_step(self, T: np.ndarray):
         """One step of I_1 θ̈ = T under the held torque (exact for a constant T)."""
         I1 = self.I1
 
         def step(t: float, xr: np.ndarray, dt: float) -> np.ndarray:
-            acc = held[0][:, 0] / I1
+            acc = T[:, 0] / I1
             xr[0] += dt * xr[1] + 0.5 * dt * dt * acc
             xr[1] += dt * acc
             return xr

@@ -9,7 +9,8 @@ torquers) integrates Eqs. 54-55 in closed form
 of ``flexsim.drivers.simulate.to_log``); any other arm the modal chain (``ModalChainLoopPlant``,
 log of ``flexsim.drivers.simulate_chain.chain_log``); ``model.engine: exact`` the exact plant
 (``ExactLoopPlant``), the controller keeping the modal chain's control model.  A plant provides
-``dynamics(held)`` (the RK4 right-hand side under the held torques ``held[0]``, (B, p + a)),
+``dynamics(T)`` (the RK4 right-hand side under the torques T (B, p + a) held over a sample:
+the input passed explicitly, a new right-hand side per sample),
 ``readings(x)`` (noise-free q, q̇ (B, p), y, ẏ (B, S)), ``rigid_start``/``rigid_step`` (the
 rigid comparison arm ``rigid/*``, driven by the same torques), ``torque_rigid`` and ``base_log``.
 
@@ -128,8 +129,9 @@ class HoldReference:
 
 # --- plants on the modal chain and the exact engine -------------------------------------------
 
-def _rhs(model: ChainModel, act: np.ndarray, held: list[np.ndarray]):
-    """Batch-last right-hand side of M ÿ + G = [B, B_act] T with the held torque held[0]."""
+def _rhs(model: ChainModel, act: np.ndarray, T: np.ndarray):
+    """Batch-last right-hand side of M ÿ + G = [B, B_act] T under the held torques T
+    (B, p + a)."""
     from flexsim.model.chain_fast import input_matrix
 
     n = model.n
@@ -139,7 +141,6 @@ def _rhs(model: ChainModel, act: np.ndarray, held: list[np.ndarray]):
 
     def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
         y, yd = x[:n].T, x[n:2 * n].T
-        T = held[0]
         Bm = input_matrix(model, y)
         if act.shape[1]:
             Bm = np.concatenate([Bm, np.broadcast_to(act, (y.shape[0],) + act.shape)], axis=2)
@@ -176,8 +177,8 @@ class _RigidArm:
         xr[:nr], xr[nr:2 * nr] = start["theta"].T, start["theta_dot"].T
         return xr
 
-    def rigid_step(self, held: list[np.ndarray]):
-        fr = _rhs(self.rigid, self.rigid_act, held)
+    def rigid_step(self, T: np.ndarray):
+        fr = _rhs(self.rigid, self.rigid_act, T)
         return lambda t, xr, dt: rk_step(RK4, fr, t, xr, dt)
 
     def torque_rigid(self, ref: np.ndarray, ref_d: np.ndarray, ref_dd: np.ndarray) -> np.ndarray:
@@ -200,8 +201,8 @@ class ModalChainLoopPlant(_RigidArm):
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
         return ChainPlant(self.model).outputs(X)
 
-    def dynamics(self, held: list[np.ndarray]):
-        return _rhs(self.model, self.act, held)
+    def dynamics(self, T: np.ndarray):
+        return _rhs(self.model, self.act, T)
 
     def readings(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
         n = self.model.n
@@ -228,8 +229,8 @@ class NLChainLoopPlant(ModalChainLoopPlant):
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
         return NLChainPlant(self.nl).outputs(X)
 
-    def dynamics(self, held: list[np.ndarray]):
-        return NLChainPlant(self.nl).dynamics(lambda t, t_mid: held[0], self.act)
+    def dynamics(self, T: np.ndarray):
+        return NLChainPlant(self.nl).dynamics(lambda t, t_mid: T, self.act)
 
 
 @dataclass(frozen=True)
@@ -242,8 +243,15 @@ class ExactLoopPlant(_RigidArm):
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
         return self.exact.plant.outputs(X)
 
-    def dynamics(self, held: list[np.ndarray]):
-        return self.exact.plant.dynamics(lambda t, t_mid: held[0])
+    def dynamics(self, T: np.ndarray):
+        return self.exact.plant.dynamics(lambda t, t_mid: T, self._work)
+
+    @cached_property
+    def _work(self):
+        """The exact engine's scratch, made once for the run's right-hand sides."""
+        from flexsim.model import exact
+
+        return exact.workspace(self.exact.plant.model)
 
     def readings(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
         from flexsim.drivers.exact_run import measure as measure_exact
@@ -713,8 +721,6 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
     dt, sps = cl.dt, cl.steps_per_sample
     B = x0.shape[0]
     P = cl.n_inputs
-    held = [np.zeros((B, P))]
-    f, rigid_step = cl.plant.dynamics(held), cl.plant.rigid_step(held)
     rng = np.random.default_rng(cl.seed)
     x = np.ascontiguousarray(x0.T, dtype=float)
     xr = cl.plant.rigid_start(np.asarray(x0, float))
@@ -726,11 +732,12 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
     v_dd, ud_prev = np.zeros((B, vi.size)), None
     state: dict = {"xr": xr}
 
-    def sample(k: int, t: float, x: np.ndarray) -> bool:
-        """Measure, estimate, control; hold the (delayed) torque.  False: the run ends."""
+    def sample(k: int, t: float, x: np.ndarray):
+        """Measure, estimate, control; the plant's right-hand side under the (delayed) torque
+        held until the next sample, or None: the run ends."""
         nonlocal v_dd, ud_prev
         if not np.isfinite(x).all():
-            return False
+            return None
         q, q_d, s, s_d = measure(cl, x, rng)
         est = estimate(cl, q, q_d, s, s_d)
         if cl.kind == "top-row":
@@ -740,24 +747,25 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
         try:
             T_c = control_torque(cl, est, t, pending, v_dd)
         except np.linalg.LinAlgError:  # the estimate ran away (a singular M'' or B')
-            return False
+            return None
         pending.append(T_c)
-        held[0] = pending.pop(0)
-        state.update(T_c=T_c, est=est, q=q, q_d=q_d, s=s, s_d=s_d)
-        return True
+        T = pending.pop(0)
+        state.update(T=T, rigid_step=cl.plant.rigid_step(T), T_c=T_c, est=est, q=q, q_d=q_d,
+                     s=s, s_d=s_d)
+        return cl.plant.dynamics(T)
 
     def record(r: int, x: np.ndarray) -> None:
         X[r], XR[r] = x.T, state["xr"].T
         est = state["est"]
-        for key, v in (("tau", held[0]), ("tau_c", state["T_c"]), ("y", est.y),
+        for key, v in (("tau", state["T"]), ("tau_c", state["T_c"]), ("y", est.y),
                        ("yd", est.y_d), ("q", state["q"]), ("qd", state["q_d"]),
                        ("s", state["s"]), ("sd", state["s_d"])):
             rec[key].append(v)
 
     def after_step(t: float, x: np.ndarray) -> None:
-        state["xr"] = rigid_step(t, state["xr"], dt)
+        state["xr"] = state["rigid_step"](t, state["xr"], dt)
 
-    res = run_steps(f, x, dt, n_steps, record_every, record, sample=sample, sample_every=sps,
+    res = run_steps(None, x, dt, n_steps, record_every, record, sample=sample, sample_every=sps,
                     after_step=after_step, divergence="none")
     n_done, r = res.n_done, res.n_records
     tt = dt * record_every * np.arange(r)

@@ -63,11 +63,13 @@ class ExactPlant:
     def n_state(self) -> int:
         return 2 * self.model.nv + 1
 
-    def dynamics(self, torque: Torque):
+    def dynamics(self, torque: Torque, work: exact.ExactWork | None = None):
+        """f(t, x, t_mid) by Pinocchio's ABA; ``work``: scratch to reuse (a closed loop makes
+        one right-hand side per sample), else a fresh ``exact.workspace``."""
         model = self.model
         nv = model.nv
         act = model.actuated
-        work = exact.workspace(model)
+        work = exact.workspace(model) if work is None else work
 
         def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
             T = np.atleast_2d(torque(t, t_mid))                     # (B|1, p)

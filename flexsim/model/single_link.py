@@ -205,8 +205,12 @@ def rhs_constants(model: SingleLinkModel) -> tuple[np.ndarray, ...]:
 
     Q (3N+2, N, B') rows [S; m⁻¹k; m⁻¹S; kᵀg; Sᵀg], a = 1 − g·φ'₀ (B'), m⁻¹φ'₀ (N, B'),
     g (N, B'), φ'₀ (N, B'), I₁ − f·g (B').  Shared by the numpy right-hand side and the compiled
-    kernel (``flexsim.model.single_link_numba``), so both start from the same numbers.
+    kernel (``flexsim.model.single_link_numba``), so both start from the same numbers; computed
+    once per model (a closed loop builds a right-hand side per sample) and read-only.
     """
+    cached = model.__dict__.get("_rhs_constants")
+    if cached is not None:
+        return cached
     S, k, mi, g, d0 = model.S, model.k, model.m_inv, model.g, model.dphi0
     Q = np.concatenate([S, mi @ k, mi @ S, np.einsum("bji,bj->bi", k, g)[:, None],
                         np.einsum("bji,bj->bi", S, g)[:, None]], axis=1)
@@ -216,7 +220,11 @@ def rhs_constants(model: SingleLinkModel) -> tuple[np.ndarray, ...]:
     gcol = np.ascontiguousarray(g.T)
     d0c = np.ascontiguousarray(d0.T)
     den0 = model.I1 - model.c
-    return Q, a, bvec, gcol, d0c, den0
+    out = (Q, a, bvec, gcol, d0c, den0)
+    for arr in out:
+        arr.setflags(write=False)
+    object.__setattr__(model, "_rhs_constants", out)   # frozen model: a cache, not state
+    return out
 
 
 def rhs(model: SingleLinkModel, torque) -> Callable:
