@@ -227,8 +227,6 @@ def test_second_process_loads_the_kernel_from_the_disk_cache(tmp_path):
     s = system("simulation.duration=0.05")
     run_batch(s.model, s.torque, s.x0, s.dt, s.n_steps, compiled=True)   # compiled or loaded
     out = _python(
-        "from flexsim.model.single_link import warm_up_in_background\n"
-        "warm_up_in_background()\n"
         "from flexsim.build import build\nfrom flexsim.scenario import load_scenario\n"
         "from flexsim.drivers.simulate import run_batch\n"
         "from flexsim.sweep import run_single_task\n"

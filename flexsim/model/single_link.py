@@ -140,64 +140,20 @@ def accelerations(model: SingleLinkModel, u: np.ndarray, th_d: np.ndarray, u_d: 
     return th_dd, u_dd.T
 
 
-_WARM_UP: list = []       # the background warm-up thread, if one was started
-
-
 def compiled_kernel():
     """``flexsim.model.single_link_numba`` (the compiled whole integration) when numba is
     installed and the environment variable ``FLEXSIM_NO_NUMBA`` is unset, empty or ``0``; else
     None, and callers take the numpy path (``rhs`` stepped by ``flexsim.rk4``).  Imported on
-    first use: numba's import and start (~0.5 s) is paid only by commands that integrate a link
-    (``warm_up_in_background`` overlaps it with the rest of a command's start)."""
+    first use: numba's import and start (~0.5 s) is paid only by commands that integrate a
+    link.  (A background warm-up thread for it existed but no command used it; it was removed
+    as dead code.)"""
     if os.environ.get("FLEXSIM_NO_NUMBA", "").strip() not in ("", "0"):
         return None
-    while _WARM_UP:
-        _WARM_UP.pop().join()
     try:
         from flexsim.model import single_link_numba
     except ImportError:  # pragma: no cover - numba is a dependency
         return None
     return single_link_numba
-
-
-def warm_up_in_background() -> None:
-    """Import numba and load the serial kernel from its disk cache in a daemon thread, so that
-    the ~0.5 s they take (numba's import and target start; the kernel itself loads in ~20 ms)
-    overlaps the scenario's parsing, scipy's import and the mode shapes when a second core is
-    free; ``compiled_kernel`` waits for it.  For a command that will integrate a single link
-    (not wired into the CLI: one call at the start of ``flexsim run``'s body); a no-op with
-    ``FLEXSIM_NO_NUMBA``.  Any failure is left to the ordinary import in ``compiled_kernel``."""
-    if os.environ.get("FLEXSIM_NO_NUMBA", "").strip() not in ("", "0") or _WARM_UP:
-        return
-    # the modules both threads would import, imported here first: the thread then imports
-    # only numba's own, and no module lock can be wanted by both threads at once
-    import multiprocessing  # noqa: F401
-    import threading
-    import uuid  # noqa: F401
-
-    import numpy.linalg  # noqa: F401
-    import yaml  # noqa: F401
-
-    import flexsim.controllers.profiles  # noqa: F401
-    import flexsim.rk4  # noqa: F401
-
-    try:
-        import scipy._lib._ccallback  # noqa: F401
-        import scipy.linalg  # noqa: F401  (numba's start imports it for BLAS; so do the modes)
-    except ImportError:  # pragma: no cover
-        pass
-
-    def warm() -> None:
-        try:
-            from flexsim.model import single_link_numba
-
-            single_link_numba.warm_up()
-        except Exception:  # noqa: BLE001 - the main thread's import reports it
-            pass
-
-    th = threading.Thread(target=warm, name="flexsim-numba-warm-up", daemon=True)
-    _WARM_UP.append(th)
-    th.start()
 
 
 def rhs_constants(model: SingleLinkModel) -> tuple[np.ndarray, ...]:
