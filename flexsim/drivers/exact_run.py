@@ -116,25 +116,6 @@ class ExactPlant:
                 "tip_deflection_principal": "m"}
 
 
-def _rigid_energy(model: exact.ExactModel, theta: np.ndarray, theta_dot: np.ndarray,
-                  data: dict) -> dict[str, np.ndarray]:
-    """``energy/kinetic_rigid`` (the undeformed arm moving with the frame angles ``theta``)
-    and ``energy/kinetic_elastic`` = kinetic − kinetic_rigid, as ``exact.outputs`` defines them,
-    for frame angles other than the engine's own."""
-    nv = model.nv
-    T = theta.shape[0]
-    Qr, Vr = np.zeros((T, nv)), np.zeros((T, nv))
-    c = 1 if model.base_rotation else 0
-    if c:
-        Qr[:, 0], Vr[:, 0] = theta[:, 0], theta_dot[:, 0]
-    idx = np.array([lk.joint for lk in model.links])
-    Qr[:, idx] = np.diff(theta[:, c:], axis=1, prepend=0.0)
-    Vr[:, idx] = np.diff(theta_dot[:, c:], axis=1, prepend=0.0)
-    kin_rigid = exact._kinetic(model, *exact.kinematics(model, Qr, Vr))
-    return {"energy/kinetic_rigid": kin_rigid,
-            "energy/kinetic_elastic": data["energy/kinetic"] - kin_rigid}
-
-
 @dataclass(frozen=True)
 class ExactPrescribedPlant(ExactPlant):
     """The exact plant with joint 1 following a prescribed law ``motion``

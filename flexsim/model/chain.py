@@ -277,20 +277,6 @@ def chain_model(links: list[list[LinkIntegrals]], base_rotation: bool,
 
 # --- vector helpers (batch-first (B, 3, ...) arrays) ---------------------------------------
 
-def _ez_x(v: np.ndarray) -> np.ndarray:
-    """e_z × v over axis 1."""
-    out = np.zeros_like(v)
-    out[:, 0], out[:, 1] = -v[:, 1], v[:, 0]
-    return out
-
-
-def _ey_x(v: np.ndarray) -> np.ndarray:
-    """e_y × v over axis 1."""
-    out = np.zeros_like(v)
-    out[:, 0], out[:, 2] = v[:, 2], -v[:, 0]
-    return out
-
-
 def _rot_z(theta: np.ndarray) -> np.ndarray:
     c, s = np.cos(theta), np.sin(theta)
     R = np.zeros(theta.shape + (3, 3))
