@@ -17,7 +17,6 @@ plane.  Each frame shows the time and the joint angles.
 
 from __future__ import annotations
 
-import os
 import shutil
 from pathlib import Path
 
@@ -26,7 +25,8 @@ import yaml
 
 from flexsim.errors import ScenarioError
 from flexsim.plots.base import plt
-from flexsim.results.log import Log, atomic_target
+from flexsim.results.log import Log
+from flexsim.results.outputs import atomic_write
 
 MAX_FRAMES = 2000
 
@@ -187,8 +187,8 @@ def animate(log: Log, out: str | Path, fps: int = 20, frames: int | None = None,
                        fontsize=9)
     writer = (manim.PillowWriter(fps=fps) if suffix == ".gif"
               else manim.FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"]))
-    tmp = atomic_target(out, suffix)
-    try:
+
+    def write(tmp: Path) -> None:
         with writer.saving(fig, str(tmp), dpi):
             for tk, sh in zip(times, shapes):
                 i = int(np.argmin(np.abs(t - tk)))
@@ -202,10 +202,9 @@ def animate(log: Log, out: str | Path, fps: int = 20, frames: int | None = None,
                     f"{nm} = {theta[i, j]:+.4f} rad" for j, nm in enumerate(labels))
                 text.set_text(angles)
                 writer.grab_frame()
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+
+    try:
+        atomic_write(out, write, suffix)
     finally:
         plt.close(fig)
     return out

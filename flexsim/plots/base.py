@@ -15,7 +15,6 @@ is almost all rigid-body kinetic energy) instead of θ growing to tens of radian
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import matplotlib
@@ -25,24 +24,20 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import yaml  # noqa: E402
 
-from flexsim.results.log import Log, atomic_target  # noqa: E402
+from flexsim.results.log import Log  # noqa: E402
 from flexsim.results.metrics import KEY_UNITS, axis_label, key_unit  # noqa: E402, F401
+from flexsim.results.outputs import atomic_write  # noqa: E402
 
 FIGSIZE = (7.2, 4.5)
 
 
 def save_figure(fig, path: Path) -> Path:
-    """Write ``fig`` to ``path`` as PNG atomically (temporary file, then rename); close it."""
-    tmp = atomic_target(path, ".png")
+    """Write ``fig`` to ``path`` as PNG atomically (``flexsim.results.outputs.atomic_write``:
+    temporary file, then rename; Ctrl-C leaves no partial file); close it."""
     try:
-        fig.savefig(tmp, dpi=110, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"), ".png")
     finally:
         plt.close(fig)
-    return path
 
 
 def save_figures(figs: dict, stem: Path) -> list[Path]:
