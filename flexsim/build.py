@@ -85,9 +85,9 @@ def linear_frequencies(integrals: ModalIntegrals) -> np.ndarray:
                                               integrals.m)
     K = np.zeros((N + 1, N + 1))
     K[1:, 1:] = integrals.k
-    from scipy.linalg import eigh
+    from flexsim.model.linalg import eigvalsh_pair
 
-    lam = eigh(K, M, eigvals_only=True)
+    lam = eigvalsh_pair(K, M)
     return np.sqrt(np.clip(lam[1:], 0.0, None))
 
 

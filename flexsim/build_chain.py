@@ -200,9 +200,9 @@ def chain_frequencies(model: ChainModel, y: np.ndarray) -> np.ndarray:
     K = np.zeros_like(M)
     for L in model.links:
         K[np.ix_(L.q_index, L.q_index)] = L.k[0]
-    from scipy.linalg import eigh
+    from flexsim.model.linalg import eigvalsh_pair
 
-    lam = eigh(K, M, eigvals_only=True)
+    lam = eigvalsh_pair(K, M)
     n_rigid = model.n - model.n_modes
     return np.sqrt(np.clip(lam[n_rigid:], 0.0, None))
 

@@ -70,11 +70,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.linalg import eigh
 
 from flexsim.errors import ScenarioError
 from flexsim.model.beam import beam_modes
 from flexsim.model.integrals import ModalIntegrals, modal_integrals
+from flexsim.model.linalg import eigvalsh_pair
 from flexsim.scenario import Scenario, ScenarioSpec
 
 JOINTS = ("locked", "free")
@@ -116,7 +116,7 @@ def in_plane_frequencies(integrals: ModalIntegrals, speeds: np.ndarray | list[fl
     N = integrals.m.shape[0]
     out = np.empty((speeds.size, N))
     for i, W in enumerate(speeds):
-        out[i] = _freq(eigh(integrals.k - S * W**2, Mr, eigvals_only=True)) if N else []
+        out[i] = _freq(eigvalsh_pair(integrals.k - S * W**2, Mr)) if N else []
     return out
 
 
@@ -133,8 +133,7 @@ def out_of_plane_frequencies(integrals: ModalIntegrals,
     N = integrals.m.shape[0]
     out = np.empty((speeds.size, N))
     for i, W in enumerate(speeds):
-        out[i] = _freq(eigh(integrals.k + integrals.h * W**2, integrals.m,
-                            eigvals_only=True)) if N else []
+        out[i] = _freq(eigvalsh_pair(integrals.k + integrals.h * W**2, integrals.m)) if N else []
     return out
 
 
@@ -488,8 +487,10 @@ def _split_eig(lin: ChainLinearisation) -> tuple[np.ndarray, np.ndarray, float]:
         def block(ix: np.ndarray) -> np.ndarray:
             if not ix.size:
                 return np.zeros(0)
-            return _freq(eigh(K[np.ix_(ix, ix)], M[np.ix_(ix, ix)], eigvals_only=True))
+            return _freq(eigvalsh_pair(K[np.ix_(ix, ix)], M[np.ix_(ix, ix)]))
         return block(i), block(o), cross
+    from scipy.linalg import eigh
+
     lam, V = eigh(K, M)                       # V M-orthonormal
     frac = np.einsum("ak,ab,bk->k", V[i], M[np.ix_(i, i)], V[i])   # mass fraction in-plane
     is_in = np.zeros(lam.size, bool)

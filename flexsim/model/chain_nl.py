@@ -890,11 +890,11 @@ def stiffness_matrix(m: NLChain) -> np.ndarray:
 def frequencies(m: NLChain, y: np.ndarray) -> np.ndarray:
     """Elastic frequencies [rad/s] linearised at rest at configuration y (n,), joints free,
     no gravity stiffness (as ``flexsim.build_chain.chain_frequencies``)."""
-    from scipy.linalg import eigh
+    from flexsim.model.linalg import eigvalsh_pair
 
     y = np.atleast_2d(y)
     M = evaluate(m, y, np.zeros_like(y))["M"][0]
-    lam = eigh(stiffness_matrix(m), M, eigvals_only=True)
+    lam = eigvalsh_pair(stiffness_matrix(m), M)
     n_rigid = m.n_joints
     return np.sqrt(np.clip(lam[n_rigid:], 0.0, None))
 
