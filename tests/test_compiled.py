@@ -160,7 +160,34 @@ def test_serial_and_parallel_kernels_give_the_same_bits():
     bounds = kernel_policy.chunks(B, True)
     assert bounds[0] == 0 and bounds[-1] == B and len(bounds) == min(numba.get_num_threads(),
                                                                        B) + 1
-    assert len(K._run.signatures) == 1 and K._run.targetoptions.get("nogil")
+    assert len(K._run_blocks.signatures) == 1 and K._run_blocks.targetoptions.get("nogil")
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize("isolate", [True, False])
+def test_blocks_of_cases_give_each_case_its_own_bits(isolate):
+    """A shared link runs in blocks of ``LANES`` cases side by side (SIMD over cases): every
+    record of every case equals that case integrated alone (one case: the one-case loop), with
+    cases that overturn inside a block (isolated and zeroed, or — without ``isolate`` — the
+    block handed back to the one-case loop) and a tail after the last whole block."""
+    s = system("simulation.duration=0.6")
+    B = 2 * K.LANES + 3
+    T = np.linspace(0.12, 0.6, B)             # the short manoeuvres overturn the link
+    prof = Profile("sine", s.torque.A[0] * np.linspace(0.7, 1.3, B), T)
+    x0 = np.repeat(s.x0, B, axis=0)
+    i_T = np.arange(B) % 7
+    many = K.integrate(s.model, prof, x0, s.dt, s.n_steps, 3, isolate=isolate, i_T=i_T,
+                       parallel=False)
+    assert many.bad.any() and not many.bad.all()
+    for j in range(B):
+        one = K.integrate(s.model, Profile("sine", prof.A[j:j + 1], T[j:j + 1]), s.x0, s.dt,
+                          s.n_steps, 3, isolate=isolate, i_T=i_T[j:j + 1])
+        for f in ("x_final", "done", "bad", "max_w", "max_tau", "theta_T", "work_T"):
+            np.testing.assert_array_equal(getattr(one, f)[0], getattr(many, f)[j],
+                                          err_msg=f"{f}, case {j}")
+        r = one.done[0] // 3 + 1 if not isolate and one.bad[0] else one.X.shape[0]
+        np.testing.assert_array_equal(one.X[:r, 0], many.X[:r, j], err_msg=f"X, case {j}")
+        np.testing.assert_array_equal(one.tau[:r, 0], many.tau[:r, j])
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")

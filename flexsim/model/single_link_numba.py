@@ -19,12 +19,18 @@ parallel kernel and whatever the batch it is integrated in (tested bit-equal).
 
 Layout: one case is one scalar RK4 loop in one function body (``_case``: no calls with array
 arguments inside the step loop, each of which would cost the reference counts of its arrays).
-``_run`` walks the cases lo <= b < hi in order (``nogil``); threads (``kernel_policy.run_cases``:
-contiguous chunks of cases, numba's thread count: ``NUMBA_NUM_THREADS`` or
-``numba.set_num_threads``, each chunk one call of the same compiled ``_run``) are used only for
-batches of at least ``PARALLEL_MIN_CASES`` cases from the main thread of the main process — a
-single run never starts a thread.  The kernel is compiled on first use, once, and cached on
-disk (``cache=True``): a second process loads it without compiling.
+``_run`` walks the cases lo <= b < hi in order (``nogil``).  A batch of at least ``LANES``
+cases of one shared link (a sweep over the input, the initial state) runs ``_run_blocks``
+instead: ``LANES`` cases side by side in one loop body (``_block``, the coordinates
+(coordinate, lane) so that the innermost loops run over the lanes and compile to SIMD
+instructions), the same operations per case in the same order — the same bits as ``_case``
+(tested) — at 1.4-1.8x the one-case loop's rate on this host's AVX-512 cores.  Threads
+(``kernel_policy.run_cases``: contiguous chunks of cases, numba's thread count:
+``NUMBA_NUM_THREADS`` or ``numba.set_num_threads``, each chunk one call of the same compiled
+entry) are used only for batches of at least ``PARALLEL_MIN_CASES`` cases from the main thread
+of the main process — a single run never starts a thread.  The kernels are compiled on first
+use, once, and cached on disk (``cache=True``): a second process loads them without compiling;
+a single run loads only ``_run``.
 
 Divergence: every ``max(record_every, 50)`` steps and at the last step (the schedule of
 ``flexsim.rk4.integrate``) a case whose state is not finite is either
@@ -63,6 +69,9 @@ PARALLEL_MIN_CASES = 64
 
 _KINDS = KINDS
 CHECK_MIN = 50              # divergence checks every max(record_every, 50) steps
+#: cases integrated side by side by ``_block`` (SIMD over cases: 16 doubles = two AVX-512 or
+#: four AVX2 registers; 8 lanes measured 1.5x, 16 lanes 1.76x the one-case loop on this host)
+LANES = 16
 
 
 # ------------------------------------------------------------------------------ kernels ---
@@ -189,13 +198,210 @@ def _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, 
         xf[b, i] = x[i]
 
 
+@njit(cache=True, error_model="numpy")
+def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, n_steps, re,
+           chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
+           X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
+    """Integrate the ``LANES`` cases b0 <= b < b0 + LANES of one shared link (Q.shape[0] == 1)
+    side by side: ``_case``'s operations in ``_case``'s order for every case, each array
+    (coordinate, lane) so that the innermost loops run over the lanes with a compile-time trip
+    count and LLVM turns them into SIMD instructions (the same IEEE operations per lane: the
+    same bits as ``_case``, tested).  A case that diverges without ``isolate`` (it must stop
+    there) sends the whole block back to ``_case``, case by case, from the start."""
+    W = LANES
+    n = N + 1
+    ns = 2 * n + 1
+    K = 3 * N + 2
+    q = Q[0]
+    al, dl = a[0], den0[0]
+    bvl, gcl, d0l, phl = bv[0], gc[0], d0[0], phiL[0]
+    x = np.empty((ns, W))
+    xs = np.empty((ns, W))
+    acc = np.empty((ns, W))
+    kb = np.empty((ns, W))
+    U = np.empty((K, W))
+    Ab = np.empty(W)
+    Tb = np.empty(W)
+    val = np.empty(W)
+    tq = np.empty(W)
+    uSu = np.empty(W)
+    udSu = np.empty(W)
+    th2 = np.empty(W)
+    num = np.empty(W)
+    wv = np.empty(W)
+    for lane in range(W):
+        b = b0 + lane
+        bp = b if A.shape[0] > 1 else 0
+        Ab[lane] = A[bp]
+        Tb[lane] = T[bp]
+        for i in range(ns):
+            x[i, lane] = x0[b, i]
+    t_val = np.nan
+    half = 0.5 * dt
+    for s in range(n_steps + 1):
+        if s:
+            t = (s - 1) * dt
+            tm = t + half
+            for i in range(ns):
+                for lane in range(W):
+                    xs[i, lane] = x[i, lane]
+            for stg in range(4):
+                if stg != 2:
+                    ts = t if stg == 0 else (tm if stg == 1 else t + dt)
+                    if ts != t_val:
+                        for lane in range(W):
+                            if kind == KIND_TABLE:
+                                val[lane] = interp(ts, tab_t, tab_f, 0, tab_t.shape[0])
+                            else:
+                                val[lane] = _shape(kind, Tb[lane], ts)
+                        t_val = ts
+                    for lane in range(W):
+                        tq[lane] = _torque(kind, Ab[lane], Tb[lane], val[lane], tm)
+                for k in range(K):
+                    for lane in range(W):
+                        U[k, lane] = 0.0
+                for j in range(N):
+                    for k in range(K):
+                        qkj = q[k, j]
+                        for lane in range(W):
+                            U[k, lane] += qkj * xs[1 + j, lane]
+                for lane in range(W):
+                    uSu[lane] = 0.0
+                    udSu[lane] = 0.0
+                for i in range(N):
+                    for lane in range(W):
+                        uSu[lane] += xs[1 + i, lane] * U[i, lane]
+                        udSu[lane] += xs[n + 1 + i, lane] * U[i, lane]
+                for lane in range(W):
+                    th_d = xs[n, lane]
+                    t2 = th_d * th_d
+                    nm = tq[lane] * al
+                    if N:
+                        nm += U[3 * N, lane]
+                        nm -= t2 * U[3 * N + 1, lane]
+                        nm -= 2.0 * (udSu[lane] * th_d)
+                    nm /= uSu[lane] + dl
+                    th2[lane] = t2
+                    num[lane] = nm
+                    wv[lane] = th_d
+                for i in range(n):
+                    for lane in range(W):
+                        kb[i, lane] = xs[n + i, lane]
+                for lane in range(W):
+                    kb[n, lane] = num[lane]
+                for i in range(N):
+                    for lane in range(W):
+                        od = bvl[i] * tq[lane]
+                        od -= U[N + i, lane]
+                        od += th2[lane] * U[2 * N + i, lane]
+                        od -= gcl[i] * num[lane]
+                        kb[n + 1 + i, lane] = od
+                        wv[lane] += d0l[i] * xs[n + 1 + i, lane]
+                for lane in range(W):
+                    kb[2 * n, lane] = tq[lane] * wv[lane]
+                if stg == 0:                     # rk4_stage, lane by lane
+                    for i in range(ns):
+                        for lane in range(W):
+                            acc[i, lane] = x[i, lane] + cb1 * kb[i, lane]
+                            xs[i, lane] = x[i, lane] + ca * kb[i, lane]
+                elif stg == 1:
+                    for i in range(ns):
+                        for lane in range(W):
+                            acc[i, lane] += cb2 * kb[i, lane]
+                            xs[i, lane] = x[i, lane] + ca * kb[i, lane]
+                elif stg == 2:
+                    for i in range(ns):
+                        for lane in range(W):
+                            acc[i, lane] += cb2 * kb[i, lane]
+                            xs[i, lane] = x[i, lane] + cc * kb[i, lane]
+                else:
+                    for i in range(ns):
+                        for lane in range(W):
+                            x[i, lane] = acc[i, lane] + cb1 * kb[i, lane]
+            if s % chk == 0 or s == n_steps:
+                for lane in range(W):
+                    finite = True
+                    for i in range(ns):
+                        if not math.isfinite(x[i, lane]):
+                            finite = False
+                    if finite:
+                        continue
+                    if not isolate:              # this case stops here: _case for the block
+                        for b in range(b0, b0 + W):
+                            done[b] = n_steps
+                            bad[b] = False
+                            max_w[b] = 0.0
+                            max_tau[b] = 0.0
+                            th_T[b] = np.nan
+                            w_T[b] = np.nan
+                            _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f,
+                                  x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep,
+                                  t_rec, iT, X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
+                        return
+                    b = b0 + lane                # sweep._integrate_isolating: zero, go on
+                    if not bad[b]:
+                        bad[b] = True
+                        done[b] = s
+                    for i in range(ns):
+                        x[i, lane] = 0.0
+        if s % re == 0:                          # the record, as _case's
+            r = s // re
+            tr = t_rec[r]
+            for lane in range(W):
+                b = b0 + lane
+                w = 0.0
+                for i in range(N):
+                    w += phl[i] * x[1 + i, lane]
+                aw = abs(w)
+                if aw > max_w[b] or aw != aw:
+                    max_w[b] = aw
+                if kind == KIND_TABLE:
+                    vr = interp(tr, tab_t, tab_f, 0, tab_t.shape[0])
+                else:
+                    vr = _shape(kind, Tb[lane], tr)
+                tau = _torque(kind, Ab[lane], Tb[lane], vr, tr + 0.5 * dt)
+                at = abs(tau)
+                if at > max_tau[b] or at != at:
+                    max_tau[b] = at
+                if iT[b] == r:
+                    th_T[b] = x[0, lane]
+                    w_T[b] = x[2 * n, lane]
+                if keep:
+                    for i in range(ns):
+                        X[r, b, i] = x[i, lane]
+                    TAU[r, b] = tau
+    for lane in range(W):
+        for i in range(ns):
+            xf[b0 + lane, i] = x[i, lane]
+
+
 @njit(cache=True, error_model="numpy", nogil=True)
 def _run(lo, hi, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, n_steps,
          re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
          X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
-    """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads)."""
+    """The cases lo <= b < hi one by one, in order (``run_cases`` runs chunks of them on
+    threads)."""
     for b in range(lo, hi):
         _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
+              n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
+              X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def _run_blocks(lo, hi, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
+                n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
+                X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
+    """``_run`` for a shared link (Q.shape[0] == 1): the cases in blocks of ``LANES``
+    (``_block``), those after the last whole block one by one.  A separate compiled entry, so
+    that a single run loads only ``_run`` from the disk cache."""
+    b = lo
+    while b + LANES <= hi:
+        _block(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
+               n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
+               X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
+        b += LANES
+    for c in range(b, hi):
+        _case(c, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
               n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
               X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
 
@@ -315,8 +521,10 @@ def integrate(model: SingleLinkModel, torque, x0: np.ndarray, dt: float, n_steps
     if parallel is None:
         parallel = use_parallel(B)
     if B:
-        run_cases(_run, B, bool(parallel), N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t,
-                  tab_f, x0, float(dt), n_steps, re, max(re, CHECK_MIN), ca, cc, cb1, cb2,
+        blocks = Bm == 1 and B >= LANES
+        run_cases(_run_blocks if blocks else _run, B, bool(parallel), N, Q, a, bv, gc, d0,
+                  den0, phiL, kind, A, T, tab_t, tab_f, x0, float(dt), n_steps, re,
+                  max(re, CHECK_MIN), ca, cc, cb1, cb2,
                   bool(isolate), bool(keep), t_rec, iT, X, TAU, xf, done, bad, max_w, max_tau,
                   th_T, w_T)
     return KernelResult(X if keep else None, TAU if keep else None, xf, done, bad, max_w,
