@@ -37,6 +37,32 @@ def rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2):
 
 
 @njit(inline="always")
+def rk4_stage_lanes(stg, x, xs, acc, kb, ca, cc, cb1, cb2):
+    """``rk4_stage`` for states (S, W) of W cases side by side (``single_link_numba._block``):
+    the same combinations, the lanes innermost (a compile-time W vectorises)."""
+    S, W = x.shape
+    if stg == 0:
+        for i in range(S):
+            for lane in range(W):
+                acc[i, lane] = x[i, lane] + cb1 * kb[i, lane]
+                xs[i, lane] = x[i, lane] + ca * kb[i, lane]
+    elif stg == 1:
+        for i in range(S):
+            for lane in range(W):
+                acc[i, lane] += cb2 * kb[i, lane]
+                xs[i, lane] = x[i, lane] + ca * kb[i, lane]
+    elif stg == 2:
+        for i in range(S):
+            for lane in range(W):
+                acc[i, lane] += cb2 * kb[i, lane]
+                xs[i, lane] = x[i, lane] + cc * kb[i, lane]
+    else:
+        for i in range(S):
+            for lane in range(W):
+                x[i, lane] = acc[i, lane] + cb1 * kb[i, lane]
+
+
+@njit(inline="always")
 def record_and_check(s, re, chk, n_steps, x, X, b, done):
     """After step s: record x into X[s // re, b] every ``re`` steps; every ``chk`` steps and
     at the last one check it, and when it is not finite set done[b] = s and return False (the

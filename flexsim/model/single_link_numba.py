@@ -60,7 +60,7 @@ from flexsim.controllers.profiles_numba import shape as _shape
 from flexsim.controllers.profiles_numba import torque as _torque
 from flexsim.model.kernel_policy import run_cases
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
-from flexsim.model.rk4_numba import rk4_stage
+from flexsim.model.rk4_numba import rk4_stage, rk4_stage_lanes
 from flexsim.model.single_link import SingleLinkModel, rhs_constants
 from flexsim.rk4 import RK4
 
@@ -299,25 +299,7 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
                         wv[lane] += d0l[i] * xs[n + 1 + i, lane]
                 for lane in range(W):
                     kb[2 * n, lane] = tq[lane] * wv[lane]
-                if stg == 0:                     # rk4_stage, lane by lane
-                    for i in range(ns):
-                        for lane in range(W):
-                            acc[i, lane] = x[i, lane] + cb1 * kb[i, lane]
-                            xs[i, lane] = x[i, lane] + ca * kb[i, lane]
-                elif stg == 1:
-                    for i in range(ns):
-                        for lane in range(W):
-                            acc[i, lane] += cb2 * kb[i, lane]
-                            xs[i, lane] = x[i, lane] + ca * kb[i, lane]
-                elif stg == 2:
-                    for i in range(ns):
-                        for lane in range(W):
-                            acc[i, lane] += cb2 * kb[i, lane]
-                            xs[i, lane] = x[i, lane] + cc * kb[i, lane]
-                else:
-                    for i in range(ns):
-                        for lane in range(W):
-                            x[i, lane] = acc[i, lane] + cb1 * kb[i, lane]
+                rk4_stage_lanes(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
             if s % chk == 0 or s == n_steps:
                 for lane in range(W):
                     finite = True
