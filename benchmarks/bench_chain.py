@@ -167,7 +167,7 @@ def nl_section(args) -> None:
     fn()
     med, best = times_of(fn, 3)
     par = "threads" if chain_nl.use_parallel(B) else "serial"
-    print(f"  batch of {B}, compiled ({par}): {nb * B / med:10.0f} case-steps/s  "
+    print(f"  batch of {B} x {nb} steps, compiled ({par}): {nb * B / med:10.0f} case-steps/s  "
           f"({nb * B / best:.0f})   target 1e5")
     fn = stepped(torque, x0, max(2, nb // 5))
     fn()
@@ -221,7 +221,7 @@ def main() -> None:
     many_k = kernel_rate(s, torque, x0, nb, 3)
     many_n = numpy_rate(s, torque, x0, nb, 3)
     par = "threads" if chain_numba.use_parallel(B) else "serial"
-    print(f"  batch of {B}, compiled ({par}): {many_k[0] * B:10.0f} case-steps/s  "
+    print(f"  batch of {B} x {nb} steps, compiled ({par}): {many_k[0] * B:10.0f} case-steps/s  "
           f"({many_k[1] * B:.0f})")
     print(f"  batch of {B}, numpy path:      {many_n[0] * B:10.0f} case-steps/s  "
           f"({many_n[1] * B:.0f})   ratio {many_k[0] / many_n[0]:.1f}x")

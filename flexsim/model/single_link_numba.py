@@ -24,7 +24,7 @@ cases of one shared link (a sweep over the input, the initial state) runs ``_run
 instead: ``LANES`` cases side by side in one loop body (``_block``, the coordinates
 (coordinate, lane) so that the innermost loops run over the lanes and compile to SIMD
 instructions), the same operations per case in the same order — the same bits as ``_case``
-(tested) — at 1.4-1.8x the one-case loop's rate on this host's AVX-512 cores.  Threads
+(tested) — at ~3x the one-case loop's rate on this host (``LANES``).  Threads
 (``kernel_policy.run_cases``: contiguous chunks of cases, numba's thread count:
 ``NUMBA_NUM_THREADS`` or ``numba.set_num_threads``, each chunk one call of the same compiled
 entry) are used only for batches of at least ``PARALLEL_MIN_CASES`` cases from the main thread
@@ -69,9 +69,11 @@ PARALLEL_MIN_CASES = 64
 
 _KINDS = KINDS
 CHECK_MIN = 50              # divergence checks every max(record_every, 50) steps
-#: cases integrated side by side by ``_block`` (SIMD over cases: 16 doubles = two AVX-512 or
-#: four AVX2 registers; 8 lanes measured 1.5x, 16 lanes 1.76x the one-case loop on this host)
-LANES = 16
+#: cases integrated side by side by ``_block`` (SIMD over cases).  Measured on this host, one
+#: thread, the seed link's 3 modes, against the one-case loop: 8 or 16 lanes 1.5-1.8x (LLVM
+#: unrolls a loop of 16 fully and then vectorises little of it), 64 lanes 3.0x (the lane loops
+#: stay loops and are vectorised, with run-time alias checks), 128 lanes 2.5x
+LANES = 64
 
 
 # ------------------------------------------------------------------------------ kernels ---
