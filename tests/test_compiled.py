@@ -18,7 +18,7 @@ import pytest
 numba = pytest.importorskip("numba")
 
 from flexsim.build import build  # noqa: E402
-from flexsim.controllers.profiles import Profile, TableProfile  # noqa: E402
+from flexsim.controllers.profiles import NoInput, Profile, TableProfile  # noqa: E402
 from flexsim.drivers.simulate import run_batch  # noqa: E402
 from flexsim.model import single_link_numba as K  # noqa: E402
 from flexsim.model.single_link import compiled_kernel, single_link_model  # noqa: E402
@@ -163,25 +163,43 @@ def test_serial_and_parallel_kernels_give_the_same_bits():
     assert len(K._run_blocks.signatures) == 1 and K._run_blocks.targetoptions.get("nogil")
 
 
+def _one(prof, j: int):
+    """Case j of a batch torque, alone."""
+    if isinstance(prof, Profile):
+        return Profile(prof.kind, prof.A[j:j + 1], prof.T[j:j + 1])
+    return prof
+
+
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
-@pytest.mark.parametrize("isolate", [True, False])
-def test_blocks_of_cases_give_each_case_its_own_bits(isolate):
+@pytest.mark.parametrize("kind, isolate", [("sine", True), ("sine", False), ("bang-bang", True),
+                                           ("versine", False), ("table", True),
+                                           ("none", False)])
+def test_blocks_of_cases_give_each_case_its_own_bits(kind, isolate):
     """A shared link runs in blocks of ``LANES`` cases side by side (SIMD over cases): every
-    record of every case equals that case integrated alone (one case: the one-case loop), with
-    cases that overturn inside a block (isolated and zeroed, or — without ``isolate`` — the
-    block handed back to the one-case loop) and a tail after the last whole block."""
+    record of every case equals that case integrated alone (one case: the one-case loop), for
+    every kind of input, with cases that overturn inside a block (sine: isolated and zeroed,
+    or — without ``isolate`` — the block handed back to the one-case loop) and a tail after
+    the last whole block."""
     s = system("simulation.duration=0.6")
     B = 2 * K.LANES + 3
-    T = np.linspace(0.12, 0.6, B)             # the short manoeuvres overturn the link
-    prof = Profile("sine", s.torque.A[0] * np.linspace(0.7, 1.3, B), T)
+    T = np.linspace(0.12, 0.6, B)             # the short sine manoeuvres overturn the link
     x0 = np.repeat(s.x0, B, axis=0)
+    n = s.model.n_modes + 1
+    x0[:, n] = np.linspace(-0.5, 0.5, B)      # and every case starts at its own rate
+    if kind == "table":
+        prof = TABLE
+    elif kind == "none":
+        prof = NoInput()
+    else:
+        prof = Profile(kind, s.torque.A[0] * np.linspace(0.7, 1.3, B), T)
     i_T = np.arange(B) % 7
     many = K.integrate(s.model, prof, x0, s.dt, s.n_steps, 3, isolate=isolate, i_T=i_T,
                        parallel=False)
-    assert many.bad.any() and not many.bad.all()
+    if kind == "sine":
+        assert many.bad.any() and not many.bad.all()
     for j in range(B):
-        one = K.integrate(s.model, Profile("sine", prof.A[j:j + 1], T[j:j + 1]), s.x0, s.dt,
-                          s.n_steps, 3, isolate=isolate, i_T=i_T[j:j + 1])
+        one = K.integrate(s.model, _one(prof, j), x0[j:j + 1], s.dt, s.n_steps, 3,
+                          isolate=isolate, i_T=i_T[j:j + 1])
         for f in ("x_final", "done", "bad", "max_w", "max_tau", "theta_T", "work_T"):
             np.testing.assert_array_equal(getattr(one, f)[0], getattr(many, f)[j],
                                           err_msg=f"{f}, case {j}")

@@ -251,10 +251,12 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
                 if stg != 2:
                     ts = t if stg == 0 else (tm if stg == 1 else t + dt)
                     if ts != t_val:
-                        for lane in range(W):
-                            if kind == KIND_TABLE:
-                                val[lane] = interp(ts, tab_t, tab_f, 0, tab_t.shape[0])
-                            else:
+                        if kind == KIND_TABLE:      # one table for the block
+                            v = interp(ts, tab_t, tab_f, 0, tab_t.shape[0])
+                            for lane in range(W):
+                                val[lane] = v
+                        else:
+                            for lane in range(W):
                                 val[lane] = _shape(kind, Tb[lane], ts)
                         t_val = ts
                     for lane in range(W):
@@ -331,6 +333,7 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
         if s % re == 0:                          # the record, as _case's
             r = s // re
             tr = t_rec[r]
+            vr = interp(tr, tab_t, tab_f, 0, tab_t.shape[0]) if kind == KIND_TABLE else 0.0
             for lane in range(W):
                 b = b0 + lane
                 w = 0.0
@@ -339,9 +342,7 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
                 aw = abs(w)
                 if aw > max_w[b] or aw != aw:
                     max_w[b] = aw
-                if kind == KIND_TABLE:
-                    vr = interp(tr, tab_t, tab_f, 0, tab_t.shape[0])
-                else:
+                if kind != KIND_TABLE:
                     vr = _shape(kind, Tb[lane], tr)
                 tau = _torque(kind, Ab[lane], Tb[lane], vr, tr + 0.5 * dt)
                 at = abs(tau)
