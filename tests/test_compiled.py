@@ -160,6 +160,12 @@ def test_serial_and_parallel_kernels_give_the_same_bits():
     bounds = kernel_policy.chunks(B, True)
     assert bounds[0] == 0 and bounds[-1] == B and len(bounds) == min(numba.get_num_threads(),
                                                                        B) + 1
+    # chunks of whole blocks of cases for the block kernel: 2500 cases on 2 threads
+    assert kernel_policy.chunks(2500, False, 64) == [0, 2500]
+    if numba.get_num_threads() == 2:
+        assert kernel_policy.chunks(2500, True, 64) == [0, 1280, 2500]
+        assert kernel_policy.chunks(70, True, 64) == [0, 64, 70]
+        assert kernel_policy.chunks(40, True, 64) == [0, 40, 40]
     assert len(K._run_blocks.signatures) == 1 and K._run_blocks.targetoptions.get("nogil")
 
 

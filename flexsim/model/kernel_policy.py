@@ -35,16 +35,19 @@ def use_parallel(B: int, min_cases: int) -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
-def chunks(B: int, parallel: bool) -> list[int]:
+def chunks(B: int, parallel: bool, align: int = 1) -> list[int]:
     """The bounds of the case chunks ``run_cases`` runs, one per thread: [0, B] serially, else
     numba's thread count (``numba.get_num_threads``, what ``numba.set_num_threads`` and
-    ``NUMBA_NUM_THREADS`` set) of contiguous chunks as even as B allows."""
+    ``NUMBA_NUM_THREADS`` set) of contiguous chunks as even as B allows, the inner bounds
+    rounded up to multiples of ``align`` (a kernel that integrates blocks of ``align`` cases
+    side by side then runs whole blocks on every thread but the last)."""
     k = 1
     if parallel and B > 1:
         import numba
 
         k = max(1, min(numba.get_num_threads(), B))
-    return [B * i // k for i in range(k + 1)]
+    inner = [min(B, -(-(B * i // k) // align) * align) for i in range(1, k)]
+    return [0, *inner, B]
 
 
 def _executor():
@@ -59,11 +62,11 @@ def _executor():
         return _POOL[0]
 
 
-def run_cases(kernel, B: int, parallel: bool, *args) -> None:
+def run_cases(kernel, B: int, parallel: bool, *args, align: int = 1) -> None:
     """``kernel(lo, hi, *args)`` for the cases 0 <= b < B: one call here, or with ``parallel``
-    one call per chunk of ``chunks`` on the worker threads and this one (the kernel compiled
-    with ``nogil=True``, each case writing only its own rows of the outputs)."""
-    bounds = chunks(B, parallel)
+    one call per chunk of ``chunks`` (``align``) on the worker threads and this one (the kernel
+    compiled with ``nogil=True``, each case writing only its own rows of the outputs)."""
+    bounds = chunks(B, parallel, align)
     if len(bounds) <= 2:
         kernel(0, B, *args)
         return

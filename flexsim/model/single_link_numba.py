@@ -511,7 +511,7 @@ def integrate(model: SingleLinkModel, torque, x0: np.ndarray, dt: float, n_steps
                   den0, phiL, kind, A, T, tab_t, tab_f, x0, float(dt), n_steps, re,
                   max(re, CHECK_MIN), ca, cc, cb1, cb2,
                   bool(isolate), bool(keep), t_rec, iT, X, TAU, xf, done, bad, max_w, max_tau,
-                  th_T, w_T)
+                  th_T, w_T, align=LANES if blocks else 1)
     return KernelResult(X if keep else None, TAU if keep else None, xf, done, bad, max_w,
                         max_tau, th_T, w_T)
 
