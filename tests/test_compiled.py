@@ -296,13 +296,15 @@ def test_second_process_loads_the_kernel_from_the_disk_cache(tmp_path):
     assert n_sigs == 1           # warm-up, runs and sweep batches: one signature, one cache entry
 
 
-HEAVY = ("matplotlib", "dask", "pinocchio", "numba")
+#: what a command must not load unless it uses it (a single link needs no chain engine; scipy
+#: comes with numba's start, which imports scipy.linalg's BLAS)
+HEAVY = ("matplotlib", "dask", "pinocchio", "numba", "scipy", "flexsim.model.chain")
 
 
 @pytest.mark.parametrize("argv, allowed", [
     (["--help"], ()),
     (["run", str(SEED), "--set", "simulation.duration=0.05", "--no-plots", "--out", "r.h5"],
-     ("numba",)),
+     ("numba", "scipy")),
 ])
 def test_start_up_imports_only_what_the_command_uses(tmp_path, argv, allowed):
     out = _python(

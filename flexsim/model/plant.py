@@ -39,12 +39,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from flexsim.model import single_link as _sl
-from flexsim.model.chain import ChainModel, energy, outputs, rhs
+
+if TYPE_CHECKING:  # the chain's modules load with the first chain (a single link needs none)
+    from flexsim.model.chain import ChainModel
 
 RHS = Callable[[float, np.ndarray, float], np.ndarray]
 Torque = Callable[[float, float], np.ndarray]
@@ -190,6 +192,8 @@ class ChainPlant:
         return 2 * self.model.n + 1
 
     def dynamics(self, torque: Torque) -> RHS:
+        from flexsim.model.chain import rhs
+
         return rhs(self.model, torque)
 
     def terms(self, y: np.ndarray, yd: np.ndarray
@@ -215,6 +219,8 @@ class ChainPlant:
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
         """Datasets of recorded states X (R, 2n+1): ``flexsim.model.chain.outputs`` (encoders of
         Eq. 27, tip deflections, end point) and ``energy``, plus the modal coordinates."""
+        from flexsim.model.chain import energy, outputs
+
         model = self.model
         n = model.n
         y, yd = X[:, :n], X[:, n:2 * n]
