@@ -26,7 +26,7 @@ def invoke(*args):
 def single_log(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("anim") / "seed.h5"
     r = invoke("run", ROOT / "scenarios" / "seed_open_loop.yaml", "--out", path, "--no-plots",
-               "--set", "simulation.duration=0.6", "--set", "simulation.log_every=10")
+               "--set", "simulation.duration=0.6", "--set", "simulation.log_every=30")
     assert r.exit_code == 0, r.output
     return path
 
@@ -86,7 +86,7 @@ def test_default_out_and_frames(single_log):
     r = invoke("animate", single_log)
     assert r.exit_code == 0, r.output
     gif = single_log.with_suffix(".gif")
-    n_records = flexsim.read_log(single_log)["time"].size  # 61 records < 100
+    n_records = flexsim.read_log(single_log)["time"].size  # 21 records < 100
     assert _frames(gif) == n_records
 
 
