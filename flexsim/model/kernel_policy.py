@@ -62,13 +62,14 @@ def _executor():
         return _POOL[0]
 
 
-def run_cases(kernel, B: int, parallel: bool, *args, align: int = 1) -> None:
-    """``kernel(lo, hi, *args)`` for the cases 0 <= b < B: one call here, or with ``parallel``
-    one call per chunk of ``chunks`` (``align``) on the worker threads and this one (the kernel
-    compiled with ``nogil=True``, each case writing only its own rows of the outputs)."""
-    bounds = chunks(B, parallel, align)
+def run_cases(kernel, B: int, parallel: bool, *args, align: int = 1, offset: int = 0) -> None:
+    """``kernel(lo, hi, *args)`` for the cases offset <= b < offset + B: one call here, or with
+    ``parallel`` one call per chunk of ``chunks`` (``align``) on the worker threads and this one
+    (the kernel compiled with ``nogil=True``, each case writing only its own rows of the
+    outputs)."""
+    bounds = [offset + b for b in chunks(B, parallel, align)]
     if len(bounds) <= 2:
-        kernel(0, B, *args)
+        kernel(bounds[0], bounds[-1], *args)
         return
     pool = _executor()
     futures = [pool.submit(kernel, bounds[i], bounds[i + 1], *args)

@@ -19,18 +19,20 @@ parallel kernel and whatever the batch it is integrated in (tested bit-equal).
 
 Layout: one case is one scalar RK4 loop in one function body (``_case``: no calls with array
 arguments inside the step loop, each of which would cost the reference counts of its arrays).
-``_run`` walks the cases lo <= b < hi in order (``nogil``).  A batch of at least ``LANES``
-cases of one shared link (a sweep over the input, the initial state) runs ``_run_blocks``
-instead: ``LANES`` cases side by side in one loop body (``_block``, the coordinates
-(coordinate, lane) so that the innermost loops run over the lanes and compile to SIMD
-instructions), the same operations per case in the same order — the same bits as ``_case``
-(tested) — at ~3x the one-case loop's rate on this host (``LANES``).  Threads
-(``kernel_policy.run_cases``: contiguous chunks of cases, numba's thread count:
-``NUMBA_NUM_THREADS`` or ``numba.set_num_threads``, each chunk one call of the same compiled
-entry) are used only for batches of at least ``PARALLEL_MIN_CASES`` cases from the main thread
-of the main process — a single run never starts a thread.  The kernels are compiled on first
-use, once, and cached on disk (``cache=True``): a second process loads them without compiling;
-a single run loads only ``_run``.
+``_run`` walks the cases lo <= b < hi in order (``nogil``).  The whole blocks of ``LANES``
+cases of a batch of one shared link (a sweep over the input, the initial state) run
+``_run_blocks`` instead: ``LANES`` cases side by side in one loop body (``_block``, the
+coordinates (coordinate, lane) so that the innermost loops run over the lanes and compile to
+SIMD instructions), the same operations per case in the same order — the same bits as
+``_case`` (tested) — at ~3x the one-case loop's rate on this host (``LANES``); the cases after
+the last whole block, and a block in which a case stops (divergence without ``isolate``), go
+through ``_run``.  Threads (``kernel_policy.run_cases``: contiguous chunks of cases — of
+whole blocks — numba's thread count: ``NUMBA_NUM_THREADS`` or ``numba.set_num_threads``, each
+chunk one call of the same compiled entry) are used only for batches of at least
+``PARALLEL_MIN_CASES`` cases from the main thread of the main process — a single run never
+starts a thread.  The kernels are compiled on first use, once, and cached on disk
+(``cache=True``): a second process loads them without compiling; a single run loads only
+``_run``.
 
 Divergence: every ``max(record_every, 50)`` steps and at the last step (the schedule of
 ``flexsim.rk4.integrate``) a case whose state is not finite is either
@@ -312,18 +314,15 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
                             finite = False
                     if finite:
                         continue
-                    if not isolate:              # this case stops here: _case for the block
-                        for b in range(b0, b0 + W):
+                    if not isolate:              # this case stops here: the block is
+                        for b in range(b0, b0 + W):  # reset for the one-case loop
                             done[b] = n_steps
                             bad[b] = False
                             max_w[b] = 0.0
                             max_tau[b] = 0.0
                             th_T[b] = np.nan
                             w_T[b] = np.nan
-                            _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f,
-                                  x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep,
-                                  t_rec, iT, X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
-                        return
+                        return False
                     b = b0 + lane                # sweep._integrate_isolating: zero, go on
                     if not bad[b]:
                         bad[b] = True
@@ -358,6 +357,7 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
     for lane in range(W):
         for i in range(ns):
             xf[b0 + lane, i] = x[i, lane]
+    return True
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
@@ -375,20 +375,19 @@ def _run(lo, hi, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, 
 @njit(cache=True, error_model="numpy", nogil=True)
 def _run_blocks(lo, hi, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
                 n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
-                X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
-    """``_run`` for a shared link (Q.shape[0] == 1): the cases in blocks of ``LANES``
-    (``_block``), those after the last whole block one by one.  A separate compiled entry, so
-    that a single run loads only ``_run`` from the disk cache."""
+                X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T, redo):
+    """The whole blocks of ``LANES`` cases in lo <= b < hi (lo a multiple of ``LANES``) of a
+    shared link (Q.shape[0] == 1) by ``_block``; redo[k] = 1 where block k must be run again
+    by ``_run`` (a case that stops).  It does not call ``_case``: linking that would make LLVM
+    optimise the one-case loop again into this library (seconds of a cold compile), and a
+    single run, which needs only ``_run``, loads nothing of this."""
     b = lo
     while b + LANES <= hi:
-        _block(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
-               n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
-               X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
+        if not _block(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
+                      n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
+                      X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
+            redo[b // LANES] = 1
         b += LANES
-    for c in range(b, hi):
-        _case(c, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
-              n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
-              X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
 
 
 # ------------------------------------------------------------------------------ drivers ---
@@ -505,13 +504,18 @@ def integrate(model: SingleLinkModel, torque, x0: np.ndarray, dt: float, n_steps
     cb1, cb2 = dt * b_[0], dt * b_[1]              # and (dt * b_i)
     if parallel is None:
         parallel = use_parallel(B)
-    if B:
-        blocks = Bm == 1 and B >= LANES
-        run_cases(_run_blocks if blocks else _run, B, bool(parallel), N, Q, a, bv, gc, d0,
-                  den0, phiL, kind, A, T, tab_t, tab_f, x0, float(dt), n_steps, re,
-                  max(re, CHECK_MIN), ca, cc, cb1, cb2,
-                  bool(isolate), bool(keep), t_rec, iT, X, TAU, xf, done, bad, max_w, max_tau,
-                  th_T, w_T, align=LANES if blocks else 1)
+    args = (N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, float(dt), n_steps,
+            re, max(re, CHECK_MIN), ca, cc, cb1, cb2, bool(isolate), bool(keep), t_rec, iT, X,
+            TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
+    n_block = B // LANES if Bm == 1 else 0     # whole blocks of one shared link
+    if n_block:
+        redo = np.zeros(n_block, np.int8)
+        run_cases(_run_blocks, n_block * LANES, bool(parallel), *args, redo, align=LANES)
+        for k in np.flatnonzero(redo).tolist():       # a case stopped: one by one
+            _run(k * LANES, (k + 1) * LANES, *args)
+    if n_block * LANES < B:                           # per-case links, the tail
+        run_cases(_run, B - n_block * LANES, bool(parallel and not n_block), *args,
+                  offset=n_block * LANES)
     return KernelResult(X if keep else None, TAU if keep else None, xf, done, bad, max_w,
                         max_tau, th_T, w_T)
 
