@@ -210,8 +210,9 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
     side by side: ``_case``'s operations in ``_case``'s order for every case, each array
     (coordinate, lane) so that the innermost loops run over the lanes with a compile-time trip
     count and LLVM turns them into SIMD instructions (the same IEEE operations per lane: the
-    same bits as ``_case``, tested).  A case that diverges without ``isolate`` (it must stop
-    there) sends the whole block back to ``_case``, case by case, from the start."""
+    same bits as ``_case``, tested).  Returns False when a case diverged without ``isolate``
+    (it must stop there): the block's outputs are reset and the caller runs it again case by
+    case (``_run``); True otherwise."""
     W = LANES
     n = N + 1
     ns = 2 * n + 1
