@@ -28,21 +28,32 @@ from flexsim.scenario import Scenario, check_tip_deflection, one_input, steps_fo
 
 
 @dataclass(frozen=True)
-class System:
-    """A built single run.  ``x0`` : (1, 2N+3) initial state [θ, u, θ̇, u̇, W]."""
+class RunSetup:
+    """What every built open-loop run holds (``System``, ``flexsim.build_chain.ChainSystem``,
+    ``flexsim.drivers.exact_run.ExactSystem``): the scenario, the torque input, the initial
+    state x0 (1, n_state), the RK4 step dt [s] and steps, the record stride, the designed final
+    angle(s) θ_f [rad] and manoeuvre time [s] (None where they do not apply) and the build's
+    warnings."""
 
     scenario: Scenario
-    modes: BeamModes
-    integrals: ModalIntegrals
-    model: SingleLinkModel
-    torque: Profile | TableProfile | NoInput
+    torque: object
     x0: np.ndarray
     dt: float
     n_steps: int
     record_every: int
-    theta_final: float | None
+    theta_final: float | tuple[float | None, ...] | None
     maneuver_time: float | None
     warnings: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class System(RunSetup):
+    """A built single run (Eqs. 54-55).  ``x0`` : (1, 2N+3) initial state [θ, u, θ̇, u̇, W];
+    ``torque`` a ``Profile``, ``TableProfile`` or ``NoInput``."""
+
+    modes: BeamModes
+    integrals: ModalIntegrals
+    model: SingleLinkModel
 
     @property
     def plant(self):
@@ -165,6 +176,7 @@ def build(scenario: Scenario):
         x0[0, 1:N + 1] = tip_deflection_coordinates(modes, tip[0])
     if ini.modal_dot is not None:
         x0[0, N + 2:2 * N + 2] = ini.modal_dot
-    return System(scenario, modes, integrals, model, torque, x0, dt,
-                  steps_for(spec.simulation.duration, dt), spec.simulation.log_every, theta_f, T,
-                  tuple(warnings))
+    return System(scenario=scenario, torque=torque, x0=x0, dt=dt,
+                  n_steps=steps_for(spec.simulation.duration, dt),
+                  record_every=spec.simulation.log_every, theta_final=theta_f, maneuver_time=T,
+                  warnings=tuple(warnings), modes=modes, integrals=integrals, model=model)

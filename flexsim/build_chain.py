@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexsim.build import RunSetup
 from flexsim.controllers.profiles import (
     JointInputs,
     NoInput,
@@ -107,23 +108,15 @@ def link_modes(spec: ScenarioSpec, j: int, n_y: int, n_z: int,
 
 
 @dataclass(frozen=True)
-class ChainSystem:
-    """A built chain run.  x0 : (1, 2n+1) initial state [y, ẏ, W]."""
+class ChainSystem(RunSetup):
+    """A built chain run (``flexsim.build.RunSetup``'s fields and these).  x0 : (1, 2n+1)
+    initial state [y, ẏ, W]; ``torque`` a ``JointInputs``; ``theta_final`` one per joint."""
 
-    scenario: Scenario
     modes: tuple[tuple[BeamModes, BeamModes | None], ...]
     integrals: tuple[LinkIntegrals, ...]
     model: ChainModel
     rigid_model: ChainModel
-    torque: JointInputs
-    x0: np.ndarray
-    dt: float
-    n_steps: int
-    record_every: int
-    theta_final: tuple[float | None, ...]
-    maneuver_time: float | None
     joint_names: tuple[str, ...]
-    warnings: tuple[str, ...]
     nl: object = None   # flexsim.model.chain_nl.NLChain unless the paper's model
 
     @property
@@ -251,9 +244,12 @@ def build_chain(scenario: Scenario) -> ChainSystem:
                                 f"configuration): need dt ≤ {RK4_IMAG_LIMIT / w[-1]:.3g} s")
     torque, theta_f, T_max, w = joint_inputs(scenario, rigid, x0)
     warnings += w
-    return ChainSystem(scenario, tuple(modes), tuple(ints), model, rigid, torque, x0, dt,
-                       steps_for(spec.simulation.duration, dt), spec.simulation.log_every,
-                       theta_f, T_max, joint_names(spec), tuple(warnings), nl)
+    return ChainSystem(scenario=scenario, torque=torque, x0=x0, dt=dt,
+                       n_steps=steps_for(spec.simulation.duration, dt),
+                       record_every=spec.simulation.log_every, theta_final=theta_f,
+                       maneuver_time=T_max, warnings=tuple(warnings), modes=tuple(modes),
+                       integrals=tuple(ints), model=model, rigid_model=rigid,
+                       joint_names=joint_names(spec), nl=nl)
 
 
 def nonlinear_chain(spec: ScenarioSpec, modes: list, ints: list[LinkIntegrals]):

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexsim.build import RunSetup
 from flexsim.errors import ScenarioError
 from flexsim.model import exact
 from flexsim.model.plant import COMMON_UNITS, ChainPlant, Torque
@@ -223,23 +224,15 @@ def measure(plant: ExactPlant, x: np.ndarray, kinds_at: list[tuple[int, str, flo
 
 
 @dataclass(frozen=True)
-class ExactSystem:
-    """A built exact-engine run (open loop).  ``x0`` : (1, 2nv+1); ``dt`` the RK4 step."""
+class ExactSystem(RunSetup):
+    """A built exact-engine run (open loop; ``flexsim.build.RunSetup``'s fields and these).
+    ``x0`` : (1, 2nv+1); ``dt`` the RK4 step (the scenario's dt / ``substeps``)."""
 
-    scenario: Scenario
     plant: ExactPlant
     rigid_plant: ChainPlant
-    torque: object
-    x0: np.ndarray
-    dt: float
-    n_steps: int
-    record_every: int
-    theta_final: tuple[float | None, ...]
-    maneuver_time: float | None
     joint_names: tuple[str, ...]
     segments: tuple[int, ...]
     substeps: int
-    warnings: tuple[str, ...]
 
     @property
     def rigid_model(self):
@@ -333,10 +326,12 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
     if spec.gravity and gravity_of(spec) == 0.0:
         warnings.append("gravity: the arm moves in a horizontal plane; gravity does not act "
                         "(plane: vertical or base_rotation: true to include it)")
-    return ExactSystem(scenario, plant, ChainPlant(rigid), torque, x0, dt / sub,
-                       steps_for(spec.simulation.duration, dt) * sub,
-                       spec.simulation.log_every * sub, theta_f, T_max, joint_names(spec),
-                       tuple(segs), sub, tuple(warnings))
+    return ExactSystem(scenario=scenario, torque=torque, x0=x0, dt=dt / sub,
+                       n_steps=steps_for(spec.simulation.duration, dt) * sub,
+                       record_every=spec.simulation.log_every * sub, theta_final=theta_f,
+                       maneuver_time=T_max, warnings=tuple(warnings), plant=plant,
+                       rigid_plant=ChainPlant(rigid), joint_names=joint_names(spec),
+                       segments=tuple(segs), substeps=sub)
 
 
 def simulate_exact(system: ExactSystem, estimate: bool = True) -> Log:
