@@ -177,16 +177,21 @@ def _one(prof, j: int):
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
-@pytest.mark.parametrize("kind, isolate", [("sine", True), ("sine", False), ("bang-bang", True),
-                                           ("versine", False), ("table", True),
-                                           ("none", False)])
-def test_blocks_of_cases_give_each_case_its_own_bits(kind, isolate):
+@pytest.mark.parametrize("kind, isolate, sets", [
+    ("sine", True, ()), ("sine", False, ()), ("bang-bang", True, ()), ("versine", False, ()),
+    ("table", True, ()), ("none", False, ()),
+    ("sine", True, ("links.0.modes=0",)),
+    ("sine", True, ("links.0.modes=8", "simulation.dt=0.0002", "simulation.duration=0.2")),
+    ("sine", True, ("links.0.shape=clamped-free", "simulation.duration=0.15")),
+    ("sine", True, ("model.stiffening=false", "model.softening=true")),
+])
+def test_blocks_of_cases_give_each_case_its_own_bits(kind, isolate, sets):
     """A shared link runs in blocks of ``LANES`` cases side by side (SIMD over cases): every
     record of every case equals that case integrated alone (one case: the one-case loop), for
     every kind of input, with cases that overturn inside a block (sine: isolated and zeroed,
     or — without ``isolate`` — the block handed back to the one-case loop) and a tail after
     the last whole block."""
-    s = system("simulation.duration=0.6")
+    s = system("simulation.duration=0.6", *sets)
     B = 2 * K.LANES + 3
     T = np.linspace(0.12, 0.6, B)             # the short sine manoeuvres overturn the link
     x0 = np.repeat(s.x0, B, axis=0)
@@ -201,7 +206,7 @@ def test_blocks_of_cases_give_each_case_its_own_bits(kind, isolate):
     i_T = np.arange(B) % 7
     many = K.integrate(s.model, prof, x0, s.dt, s.n_steps, 3, isolate=isolate, i_T=i_T,
                        parallel=False)
-    if kind == "sine":
+    if kind == "sine" and not sets:
         assert many.bad.any() and not many.bad.all()
     for j in range(B):
         one = K.integrate(s.model, _one(prof, j), x0[j:j + 1], s.dt, s.n_steps, 3,
