@@ -219,6 +219,30 @@ def test_blocks_of_cases_give_each_case_its_own_bits(kind, isolate, sets):
         np.testing.assert_array_equal(one.tau[:r, 0], many.tau[:r, j])
 
 
+def test_blocks_of_per_case_links_give_each_case_its_own_bits():
+    """Blocks of cases that each have their own link (a sweep over EI): the constants are
+    copied per lane; every case equals itself integrated alone on its own link."""
+    eis = (756.65, 500.0, 900.0)
+    cases = [system(f"links.0.EI={ei}", "simulation.duration=0.4") for ei in eis]
+    B = 2 * K.LANES + 5
+    pick = [j % len(eis) for j in range(B)]
+    model = single_link_model([cases[c].integrals for c in pick], [3.657] * B)
+    T = np.linspace(0.3, 0.5, B)
+    prof = Profile("sine", cases[0].torque.A[0] * np.linspace(0.6, 1.4, B), T)
+    x0 = np.repeat(cases[0].x0, B, axis=0)
+    s = cases[0]
+    many = K.integrate(model, prof, x0, s.dt, s.n_steps, 4, isolate=True, parallel=False)
+    for j in range(B):
+        one = K.integrate(cases[pick[j]].model, Profile("sine", prof.A[j:j + 1], T[j:j + 1]),
+                          x0[j:j + 1], s.dt, s.n_steps, 4, isolate=True)
+        np.testing.assert_array_equal(one.X[:, 0], many.X[:, j], err_msg=f"case {j}")
+        for f in ("x_final", "done", "bad", "max_w", "max_tau"):
+            np.testing.assert_array_equal(getattr(one, f)[0], getattr(many, f)[j])
+    wrong = K.integrate(cases[0].model, Profile("sine", prof.A[1:2], T[1:2]), x0[1:2], s.dt,
+                        s.n_steps, 4, isolate=True)          # case 1 on link 0's constants
+    assert not np.array_equal(wrong.X[:, 0], many.X[:, 1])  # the links do differ
+
+
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_divergence_stops_where_the_numpy_path_stops():
     s = system("input.maneuver_time=0.2", "simulation.duration=1.0")   # overturns

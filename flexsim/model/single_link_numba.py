@@ -20,7 +20,7 @@ parallel kernel and whatever the batch it is integrated in (tested bit-equal).
 Layout: one case is one scalar RK4 loop in one function body (``_case``: no calls with array
 arguments inside the step loop, each of which would cost the reference counts of its arrays).
 ``_run`` walks the cases lo <= b < hi in order (``nogil``).  The whole blocks of ``LANES``
-cases of a batch of one shared link (a sweep over the input, the initial state) run
+cases of a batch (a sweep over the input, the initial state or the link itself) run
 ``_run_blocks`` instead: ``LANES`` cases side by side in one loop body (``_block``, the
 coordinates (coordinate, lane) so that the innermost loops run over the lanes and compile to
 SIMD instructions), the same operations per case in the same order — the same bits as
@@ -206,20 +206,37 @@ def _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, 
 def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, n_steps, re,
            chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
            X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
-    """Integrate the ``LANES`` cases b0 <= b < b0 + LANES of one shared link (Q.shape[0] == 1)
-    side by side: ``_case``'s operations in ``_case``'s order for every case, each array
-    (coordinate, lane) so that the innermost loops run over the lanes with a compile-time trip
-    count and LLVM turns them into SIMD instructions (the same IEEE operations per lane: the
-    same bits as ``_case``, tested).  Returns False when a case diverged without ``isolate``
-    (it must stop there): the block's outputs are reset and the caller runs it again case by
-    case (``_run``); True otherwise."""
+    """Integrate the ``LANES`` cases b0 <= b < b0 + LANES side by side (a shared link or, when
+    Q.shape[0] > 1, each case its own: the constants copied per lane at the start):
+    ``_case``'s operations in ``_case``'s order for every case, each array (coordinate, lane)
+    so that the innermost loops run over the lanes with a compile-time trip count and LLVM
+    turns them into SIMD instructions (the same IEEE operations per lane: the same bits as
+    ``_case``, tested).  Returns False when a case diverged without ``isolate`` (it must stop
+    there): the block's outputs are reset and the caller runs it again case by case
+    (``_run``); True otherwise."""
     W = LANES
     n = N + 1
     ns = 2 * n + 1
     K = 3 * N + 2
-    q = Q[0]
-    al, dl = a[0], den0[0]
-    bvl, gcl, d0l, phl = bv[0], gc[0], d0[0], phiL[0]
+    per = Q.shape[0] > 1            # per-case links: each lane its own constants
+    qL = np.empty((K, N, W))
+    alL = np.empty(W)
+    dlL = np.empty(W)
+    bvL = np.empty((N, W))
+    gcL = np.empty((N, W))
+    d0L = np.empty((N, W))
+    phL = np.empty((N, W))
+    for lane in range(W):
+        bm = b0 + lane if per else 0
+        alL[lane] = a[bm]
+        dlL[lane] = den0[bm]
+        for j in range(N):
+            bvL[j, lane] = bv[bm, j]
+            gcL[j, lane] = gc[bm, j]
+            d0L[j, lane] = d0[bm, j]
+            phL[j, lane] = phiL[bm, j]
+            for k in range(K):
+                qL[k, j, lane] = Q[bm, k, j]
     x = np.empty((ns, W))
     xs = np.empty((ns, W))
     acc = np.empty((ns, W))
@@ -267,11 +284,17 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
                 for k in range(K):
                     for lane in range(W):
                         U[k, lane] = 0.0
-                for j in range(N):
-                    for k in range(K):
-                        qkj = q[k, j]
-                        for lane in range(W):
-                            U[k, lane] += qkj * xs[1 + j, lane]
+                if per:                          # U = Q u, the stage's main cost
+                    for j in range(N):
+                        for k in range(K):
+                            for lane in range(W):
+                                U[k, lane] += qL[k, j, lane] * xs[1 + j, lane]
+                else:                            # one link: Q's entries broadcast
+                    for j in range(N):
+                        for k in range(K):
+                            qkj = Q[0, k, j]
+                            for lane in range(W):
+                                U[k, lane] += qkj * xs[1 + j, lane]
                 for lane in range(W):
                     uSu[lane] = 0.0
                     udSu[lane] = 0.0
@@ -282,12 +305,12 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
                 for lane in range(W):
                     th_d = xs[n, lane]
                     t2 = th_d * th_d
-                    nm = tq[lane] * al
+                    nm = tq[lane] * alL[lane]
                     if N:
                         nm += U[3 * N, lane]
                         nm -= t2 * U[3 * N + 1, lane]
                         nm -= 2.0 * (udSu[lane] * th_d)
-                    nm /= uSu[lane] + dl
+                    nm /= uSu[lane] + dlL[lane]
                     th2[lane] = t2
                     num[lane] = nm
                     wv[lane] = th_d
@@ -298,12 +321,12 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
                     kb[n, lane] = num[lane]
                 for i in range(N):
                     for lane in range(W):
-                        od = bvl[i] * tq[lane]
+                        od = bvL[i, lane] * tq[lane]
                         od -= U[N + i, lane]
                         od += th2[lane] * U[2 * N + i, lane]
-                        od -= gcl[i] * num[lane]
+                        od -= gcL[i, lane] * num[lane]
                         kb[n + 1 + i, lane] = od
-                        wv[lane] += d0l[i] * xs[n + 1 + i, lane]
+                        wv[lane] += d0L[i, lane] * xs[n + 1 + i, lane]
                 for lane in range(W):
                     kb[2 * n, lane] = tq[lane] * wv[lane]
                 rk4_stage_lanes(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
@@ -338,7 +361,7 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
                 b = b0 + lane
                 w = 0.0
                 for i in range(N):
-                    w += phl[i] * x[1 + i, lane]
+                    w += phL[i, lane] * x[1 + i, lane]
                 aw = abs(w)
                 if aw > max_w[b] or aw != aw:
                     max_w[b] = aw
@@ -377,8 +400,8 @@ def _run(lo, hi, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, 
 def _run_blocks(lo, hi, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
                 n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
                 X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T, redo):
-    """The whole blocks of ``LANES`` cases in lo <= b < hi (lo a multiple of ``LANES``) of a
-    shared link (Q.shape[0] == 1) by ``_block``; redo[k] = 1 where block k must be run again
+    """The whole blocks of ``LANES`` cases in lo <= b < hi (lo a multiple of ``LANES``) by
+    ``_block``; redo[k] = 1 where block k must be run again
     by ``_run`` (a case that stops).  It does not call ``_case``: linking that would make LLVM
     optimise the one-case loop again into this library (seconds of a cold compile), and a
     single run, which needs only ``_run``, loads nothing of this."""
@@ -508,13 +531,13 @@ def integrate(model: SingleLinkModel, torque, x0: np.ndarray, dt: float, n_steps
     args = (N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, float(dt), n_steps,
             re, max(re, CHECK_MIN), ca, cc, cb1, cb2, bool(isolate), bool(keep), t_rec, iT, X,
             TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
-    n_block = B // LANES if Bm == 1 else 0     # whole blocks of one shared link
+    n_block = B // LANES                       # whole blocks of cases
     if n_block:
         redo = np.zeros(n_block, np.int8)
         run_cases(_run_blocks, n_block * LANES, bool(parallel), *args, redo, align=LANES)
         for k in np.flatnonzero(redo).tolist():       # a case stopped: one by one
             _run(k * LANES, (k + 1) * LANES, *args)
-    if n_block * LANES < B:                           # per-case links, the tail
+    if n_block * LANES < B:                           # the tail
         run_cases(_run, B - n_block * LANES, bool(parallel and not n_block), *args,
                   offset=n_block * LANES)
     return KernelResult(X if keep else None, TAU if keep else None, xf, done, bad, max_w,
