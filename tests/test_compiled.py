@@ -368,3 +368,4 @@ def test_not_cached_tells_a_first_compile(tmp_path):
     assert mod.twice(1.5) == 3.0
     assert not not_cached(mod.twice)
     assert not not_cached(lambda x: x)      # not a numba kernel: cannot tell, no note
+

@@ -305,3 +305,16 @@ def test_renamed_metric_is_read_under_its_new_name(tmp_path):
     rows = read_summary(tmp_path / "summary.h5")
     assert np.all(rows["max_abs_torque_Nm"] == 123.0)
     assert "max_abs_tracking_error_rad" in rows and "max_tracking_error_rad" not in rows
+
+
+def test_nearest_record_index_is_argmins():
+    """The sweep's record nearest to T by bisection equals np.argmin over the distance table
+    (ties to the earlier record, T before the first and after the last record, NaN -> -1)."""
+    from flexsim.sweep.kernel import _nearest_index
+
+    rng = np.random.default_rng(5)
+    for t_rec in (0.002 * np.arange(501), np.array([0.0]), np.cumsum(rng.uniform(0.1, 1, 40))):
+        T = np.concatenate([rng.uniform(-0.5, t_rec[-1] + 0.5, 400), t_rec,
+                            0.5 * (t_rec[1:] + t_rec[:-1]), [np.nan]])
+        want = np.array([np.argmin(np.abs(t_rec - x)) if np.isfinite(x) else -1 for x in T])
+        np.testing.assert_array_equal(_nearest_index(t_rec, T), want)

@@ -78,12 +78,20 @@ class BatchResult:
 
 
 def _nearest_index(t_rec: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """Per case, the first index of ``t_rec`` nearest to T (np.argmin semantics); -1 for NaN."""
+    """Per case, the first index of the increasing ``t_rec`` nearest to T (what
+    ``np.argmin(np.abs(t_rec - T))`` gives, ties to the earlier record); -1 for NaN.  By
+    bisection: the nearest record is a neighbour of T's insertion point (the (records x cases)
+    distance table cost 15 ms per 2500-case batch)."""
     out = np.full(T.shape, -1)
     ok = np.isfinite(T)
     if ok.any():
-        d = np.abs(t_rec[:, None] - T[None, ok])
-        out[ok] = np.argmin(d, axis=0)
+        Tk = T[ok]
+        if t_rec.size == 1:
+            out[ok] = 0
+            return out
+        i = np.clip(np.searchsorted(t_rec, Tk), 1, t_rec.size - 1)
+        left = np.abs(t_rec[i - 1] - Tk) <= np.abs(t_rec[i] - Tk)
+        out[ok] = np.where(left, i - 1, i)
     return out
 
 
