@@ -116,14 +116,20 @@ def _read_yaml(path: Path) -> dict:
     return data
 
 
-def _default_initial(spec: ScenarioSpec) -> ScenarioSpec:
-    """Unset initial frame angles and rates default to zero for every link."""
-    ini = spec.initial
-    fill = {k: [0.0] * len(spec.links) for k in ("theta", "theta_dot")
-            if k not in ini.model_fields_set}
+def _default_initial(data: dict) -> dict:
+    """Unset initial frame angles and rates default to zero for every link: the mapping to
+    validate, with ``initial.theta`` / ``initial.theta_dot`` filled in where absent (a
+    mapping, or ``initial`` absent; anything else is left to validation).  Filled in the data,
+    not by copying the validated model (two ``model_copy`` calls: a third of a sweep's
+    per-case planning); the fields count as set either way."""
+    links = data.get("links")
+    ini = data.get("initial", {})
+    if not isinstance(links, list) or not isinstance(ini, dict):
+        return data
+    fill = {k: [0.0] * len(links) for k in ("theta", "theta_dot") if k not in ini}
     if not fill:
-        return spec
-    return spec.model_copy(update={"initial": ini.model_copy(update=fill)})
+        return data
+    return {**data, "initial": {**ini, **fill}}
 
 
 _MEMORY_CACHE: list[float] = []  # [monotonic time, bytes] of the last reading
@@ -222,11 +228,11 @@ def validate(data: dict, base_dir: Path, default_name: str, keep_text: bool = Tr
     ``allow_outside=True`` lets tables (``input.file``, ``reference.file``) lie outside
     ``base_dir``; by default a path that resolves outside it is refused (``--allow-outside``).
     """
+    filled = _default_initial(data)
     try:
-        spec = ScenarioSpec.model_validate(data)
+        spec = ScenarioSpec.model_validate(filled)
     except ValidationError as exc:
-        raise format_validation_error(exc, data) from None
-    spec = _default_initial(spec)
+        raise format_validation_error(exc, filled) from None
     check_chain(spec)
     check_initial(spec)
     check_control(spec)
