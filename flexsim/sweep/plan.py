@@ -144,6 +144,10 @@ def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool) -> 
     built: dict[str, Any] = {}
     out = []
     keys = sweep.keys
+    # a sweep over the input alone: every case's scenario-without-input is the base's (no
+    # validator derives another key from the input), so its build key is computed once
+    input_only = all(k == "input" or k.startswith("input.") for k in keys)
+    link_key: str | None = None
     for i in (range(len(sweep.cases)) if indices is None else indices):
         values = sweep.cases[i]
         try:
@@ -152,7 +156,9 @@ def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool) -> 
                           allow_outside=sweep.allow_outside)
             kind = _case_kind(sc)
             if kind == "single-link":
-                key = _build_key(sc.spec)
+                key = link_key if link_key is not None else _build_key(sc.spec)
+                if input_only:
+                    link_key = key
                 base = cache.get(key)
                 if base is None:
                     base = cache[key] = build(sc)
