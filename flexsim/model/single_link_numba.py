@@ -8,7 +8,9 @@ table / none, per case A and T, the branch chosen by the step midpoint ``t_mid``
 steps and the divergence checks — so a run is one call without per-step allocation.
 
 Arithmetic: the same operations in the same order as ``rhs`` and ``rk_step`` (the constants come
-from ``single_link.rhs_constants``, so both paths start from the same numbers).  Against the
+from ``single_link.rhs_constants``, so both paths start from the same numbers); ``_block`` repeats
+``_case``'s lane by lane, so a change to Eqs. 54-55 goes into ``single_link.rhs``, ``_case`` and
+``_block`` alike (tests/test_compiled.py fails otherwise).  Against the
 numpy path with per-case constants the records are bit-equal (tested); a shared link's product
 ``Q u`` numpy hands to BLAS, which sums in another order: 1e-15 to 6e-14 relative on the seed
 link with 0..8 modes, every profile and model switch (tested ≤ 1e-12), 9e-12 on a clamped-free
