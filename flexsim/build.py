@@ -22,6 +22,7 @@ from flexsim.controllers.profiles import (
 from flexsim.errors import ScenarioError, check_finite  # noqa: F401  (re-exported)
 from flexsim.model.beam import BeamModes, beam_modes, tip_deflection_coordinates
 from flexsim.model.integrals import ModalIntegrals, modal_integrals
+from flexsim.model.linalg import eigvalsh_pair
 from flexsim.model.single_link import SingleLinkModel, single_link_model
 from flexsim.rk4 import RK4_IMAG_LIMIT
 from flexsim.scenario import Scenario, check_tip_deflection, one_input, steps_for
@@ -96,8 +97,6 @@ def linear_frequencies(integrals: ModalIntegrals) -> np.ndarray:
                                               integrals.m)
     K = np.zeros((N + 1, N + 1))
     K[1:, 1:] = integrals.k
-    from flexsim.model.linalg import eigvalsh_pair
-
     lam = eigvalsh_pair(K, M)
     return np.sqrt(np.clip(lam[1:], 0.0, None))
 

@@ -30,6 +30,7 @@ from flexsim.controllers.profiles import (
 from flexsim.errors import ScenarioError, check_finite
 from flexsim.model.beam import BeamModes, beam_modes
 from flexsim.model.chain import ChainModel, LinkIntegrals, chain_model, link_integrals, mass_matrix
+from flexsim.model.linalg import eigvalsh_pair
 from flexsim.model.plant import NLChainPlant
 from flexsim.rk4 import RK4_IMAG_LIMIT
 from flexsim.scenario import (
@@ -193,8 +194,6 @@ def chain_frequencies(model: ChainModel, y: np.ndarray) -> np.ndarray:
     K = np.zeros_like(M)
     for L in model.links:
         K[np.ix_(L.q_index, L.q_index)] = L.k[0]
-    from flexsim.model.linalg import eigvalsh_pair
-
     lam = eigvalsh_pair(K, M)
     n_rigid = model.n - model.n_modes
     return np.sqrt(np.clip(lam[n_rigid:], 0.0, None))

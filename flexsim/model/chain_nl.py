@@ -65,6 +65,7 @@ import numpy as np
 from flexsim.model.beam import BeamModes
 from flexsim.model.kernel_policy import c_array, not_cached
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
+from flexsim.model.linalg import eigvalsh_pair
 
 try:  # pragma: no cover - exercised when numba is present
     from numba import njit
@@ -890,8 +891,6 @@ def stiffness_matrix(m: NLChain) -> np.ndarray:
 def frequencies(m: NLChain, y: np.ndarray) -> np.ndarray:
     """Elastic frequencies [rad/s] linearised at rest at configuration y (n,), joints free,
     no gravity stiffness (as ``flexsim.build_chain.chain_frequencies``)."""
-    from flexsim.model.linalg import eigvalsh_pair
-
     y = np.atleast_2d(y)
     M = evaluate(m, y, np.zeros_like(y))["M"][0]
     lam = eigvalsh_pair(stiffness_matrix(m), M)
