@@ -135,3 +135,24 @@ class JointInputs:
     @property
     def breakpoints(self) -> np.ndarray:
         return np.concatenate([p.breakpoints.ravel() for p in self.profiles])[None, :]
+
+
+def sample_inputs(torque, t: np.ndarray, t_mid: np.ndarray) -> np.ndarray | None:
+    """``torque(t_i, t_mid_i)`` of one case at many times at once: (K, p) [N m] for a
+    ``JointInputs`` of batch-1 ``Profile`` / ``TableProfile`` / ``NoInput`` profiles (the
+    values of the per-call evaluation, vectorised over the times), None for any other input
+    (call it per time instead).  ``t``, ``t_mid`` : (K,) [s]."""
+    if type(torque) is not JointInputs:
+        return None
+    t, t_mid = np.asarray(t, float), np.asarray(t_mid, float)
+    cols = []
+    for p in torque.profiles:
+        if type(p) is Profile and p.A.size == 1:
+            cols.append(p(t[:, None], t_mid[:, None])[:, 0])
+        elif type(p) is TableProfile and p.batch == 1:
+            cols.append(np.interp(t, p.time, p.torque, left=0.0, right=0.0))
+        elif type(p) is NoInput and p.batch == 1:
+            cols.append(np.zeros(t.size))
+        else:
+            return None
+    return np.stack(cols, axis=-1) if cols else np.zeros((t.size, 0))

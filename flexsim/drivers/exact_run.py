@@ -82,6 +82,39 @@ class ExactPlant:
 
         return f
 
+    def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
+                  record_every: int = 1):
+        """The open-loop integration with the torques sampled beforehand
+        (``flexsim.model.exact.integrate_stages``): (t (R,), X (R, 1, n_state), torque records
+        (R, 1, p), n_done), the scheme of stepping ``dynamics`` with ``flexsim.rk4.integrate``;
+        None for a batch or an input ``flexsim.controllers.profiles.sample_inputs`` cannot
+        sample (then the driver steps ``dynamics``)."""
+        from flexsim.controllers.profiles import sample_inputs
+
+        if x0.shape[0] != 1:
+            return None
+        p = self.model.actuated.size
+        chunk = record_every * max(1, 65536 // record_every)
+        X, x, done = [np.asarray(x0[0], float)[None]], np.asarray(x0[0], float), 0
+        while done < n_steps:
+            k = done + np.arange(min(chunk, n_steps - done))
+            tk = k * dt
+            stages = np.stack([tk, tk + 0.5 * dt, tk + dt], axis=-1).ravel()
+            tau = sample_inputs(torque, stages, np.repeat(tk + 0.5 * dt, 3))
+            if tau is None:
+                return None
+            Xc, n = exact.integrate_stages(self.model, tau.reshape(k.size, 3, p), x, dt,
+                                           k.size, record_every)
+            X.append(Xc[1:])
+            done += n
+            if n < k.size:
+                break
+            x = Xc[-1]
+        X = np.concatenate(X)
+        t = dt * record_every * np.arange(X.shape[0])
+        tau_rec = sample_inputs(torque, t, t + 0.5 * dt)
+        return t, X[:, None, :], tau_rec[:, None, :], done
+
     def terms(self, y: np.ndarray, yd: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """M (Pinocchio's CRBA), G (its bias forces ``nle``, gravity included, plus the joint
@@ -127,6 +160,7 @@ class ExactPrescribedPlant(ExactPlant):
     obey M_oo α̈_o = f_o − h_o − M_oj q̈ and the drive torque is T = (M α̈ + h − f)_j."""
 
     motion: object = None
+    integrate = None   # the drive torque is a constraint force: step ``dynamics``
 
     def accelerations(self, q: np.ndarray, v: np.ndarray, qdd: float, work
                       ) -> tuple[np.ndarray, float]:
@@ -335,10 +369,17 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
 
 
 def simulate_exact(system: ExactSystem, estimate: bool = True) -> Log:
-    """Run one exact-engine scenario (the open-loop driver of every plant; prescribed motion:
-    the same driver, then the drive torque at the records and the prescribed law as the rigid
-    arm, as ``flexsim.drivers.prescribed`` logs them).  ``estimate``: add the Richardson error
-    estimate of the discretisation (``error_estimate``) to the log's attributes."""
+    """Run one exact-engine scenario, converged to ``model.tolerance`` (``converged_log``);
+    ``estimate=False``: the one run at ``system.segments`` (``run_exact``), no estimate."""
+    if not estimate:
+        return run_exact(system)
+    return converged_log(system)
+
+
+def run_exact(system: ExactSystem) -> Log:
+    """One exact-engine run at ``system.segments`` (the open-loop driver of every plant;
+    prescribed motion: the same driver, then the drive torque at the records and the prescribed
+    law as the rigid arm, as ``flexsim.drivers.prescribed`` logs them)."""
     from flexsim.drivers.simulate import DivergenceError, Trajectory
     from flexsim.drivers.simulate_chain import plant_log, run_plant_batch, simulate_plant
 
@@ -361,55 +402,197 @@ def simulate_exact(system: ExactSystem, estimate: bool = True) -> Log:
         log = simulate_plant(system)
     log.attrs.update({"engine": "exact", "segments": np.array(system.segments),
                       "substeps": system.substeps})
-    if estimate:
-        log.attrs.update(error_estimate(system, log))
     tf = log.attrs.get("theta_final")
     if tf is not None and np.size(tf) == 1:  # one coordinate: a number, as the single link's
         log.attrs["theta_final"] = float(np.ravel(tf)[0])
     return log
 
 
-def error_estimate(system: ExactSystem, log: Log) -> dict[str, float]:
-    """The exact engine's own discretisation error, by Richardson's estimate from N and N/2
-    segments per link (the method converges at order 2 in N, measured): |f_N − f_{N/2}| / 3
-    over the run, for the frame angles [rad] and the tip deflections [m]
-    (``error_estimate_theta_rad``, ``error_estimate_tip_deflection_m``).  The N/2 run costs
-    about 1/8 of the main one."""
-    coarse = [max(2, n // 2) for n in system.segments]
-    if coarse == list(system.segments):
+#: the datasets whose estimated error is held against ``model.tolerance``
+ANGLE_KEYS = ("theta", "q")
+TIP_KEYS = ("tip_deflection", "tip_deflection_out", "tip_position")
+#: Richardson's factors: the rigid-element method converges at order 2 in N (measured
+#: 1.93-2.01 on the seed maneuver); after one extrapolation the encoder converges at order
+#: ~3 (3.03, 3.24) and the tip deflection at 4 (3.92, 3.97): the estimate of the
+#: extrapolated result assumes order 3, the slower (so it over- rather than under-estimates)
+ORDER, ORDER_AFTER = 2.0, 3.0
+
+
+def levels_of(system: ExactSystem) -> tuple[list[list[int]], bool]:
+    """The segment levels to run first (coarsest first, each twice the last) and whether the
+    finest may be refined: with no ``segments`` in the scenario, ½, 1 and 2 × the default
+    (8, 16, 32 per link), refined while ``model.tolerance`` is not met and the finest stays
+    within ``model.max_segments``; with ``segments`` N given, N/4, N/2 and N (those ≥ 2)."""
+    spec = system.scenario.spec
+    fixed = spec.model.segments is not None or any(L.segments for L in spec.links)
+    top = list(system.segments) if fixed else [2 * n for n in system.segments]
+    lv = [[max(1, n // 4) for n in top], [max(1, n // 2) for n in top], top]
+    out = []
+    for segs in lv:
+        if min(segs) >= 2 and segs not in out:
+            out.append(segs)
+    return (out or [top]), not fixed
+
+
+def _at(system: ExactSystem, segs: list[int]) -> ExactSystem:
+    """``system`` rebuilt with ``segs`` segments per link (itself at its own)."""
+    return system if segs == list(system.segments) else build_exact_plant(system.scenario, segs)
+
+
+def _series(log: Log) -> dict[str, np.ndarray]:
+    """The float datasets of a log along its records (those Richardson applies to)."""
+    R = len(log["time"])
+    return {k: np.asarray(v, float) for k, v in log.data.items()
+            if k != "time" and np.ndim(v) and len(v) == R and np.asarray(v).dtype.kind == "f"}
+
+
+def richardson_log(coarse: Log, fine: Log) -> Log:
+    """The log of (2^p f_N − f_{N/2}) / (2^p − 1), p = ``ORDER``, dataset by dataset and record
+    by record (datasets equal in both, such as an open loop's torque, are kept as they are)."""
+    a, b = _series(coarse), _series(fine)
+    data = dict(fine.data)
+    for k, v in b.items():
+        if k in a and a[k].shape == v.shape and not np.array_equal(a[k], v):
+            data[k] = exact.richardson(a[k], v, ORDER)
+    return Log(data, dict(fine.units), dict(fine.attrs))
+
+
+def estimated_errors(logs: list[Log]) -> dict[str, np.ndarray]:
+    """The estimated error of the answer of ``answer`` (logs coarsest first), per dataset: its
+    maximum over the records, per column (``tip_position``: the distance).  With three levels
+    or more, |R(N/2, N) − R(N/4, N/2)| / (2^q − 1), q = ``ORDER_AFTER``; with two, that of the
+    finest run itself, |f_N − f_{N/2}| / (2^p − 1) (larger); with one, none."""
+    if len(logs) < 2:
         return {}
-    try:
-        small = build_exact_plant(system.scenario, coarse)
-        other = simulate_exact(small, estimate=False)
-    except Exception:  # the coarse run diverged or cannot run: no estimate
-        return {}
-    R = min(len(log["time"]), len(other["time"]))
-    if not np.allclose(log["time"][:R], other["time"][:R], atol=1e-9):
-        return {}
+    if len(logs) >= 3:
+        lo, hi = richardson_log(logs[-3], logs[-2]), richardson_log(logs[-2], logs[-1])
+        div = 2.0**ORDER_AFTER - 1.0
+    else:
+        lo, hi, div = logs[-2], logs[-1], 2.0**ORDER - 1.0
+    a, b = _series(lo), _series(hi)
     out = {}
-    for key, name in (("theta", "error_estimate_theta_rad"),
-                      ("tip_deflection", "error_estimate_tip_deflection_m")):
-        d = np.abs(log[key][:R] - other[key][:R])
-        out[name] = float(np.max(d)) / 3.0 if d.size else 0.0
+    for k, v in b.items():
+        if k not in a or a[k].shape != v.shape:
+            continue
+        d = np.abs(v - a[k]) / div
+        if k == "tip_position":
+            d = np.sqrt(np.sum(d**2, axis=-1, keepdims=True))
+        out[k] = np.max(d.reshape(d.shape[0], -1), axis=0) if d.size else np.zeros(0)
     return out
+
+
+def tip_scale(log: Log, spec) -> float:
+    """The peak tip deflection [m] the tip tolerance is a fraction of (at least 1e-4 of the
+    arm length)."""
+    peak = max((float(np.nanmax(np.abs(log[k]))) for k in ("tip_deflection",
+               "tip_deflection_out") if k in log.data and np.size(log[k])), default=0.0)
+    return max(peak, 1e-4 * sum(L.length for L in spec.links))
+
+
+def error_summary(errors: dict[str, np.ndarray], log: Log, spec) -> dict[str, float]:
+    """The angle and tip estimates against ``model.tolerance``: ``error_estimate_angle_rad``,
+    ``error_estimate_tip_m``, ``error_estimate_tip_relative`` and ``tolerance_met`` (1/0)."""
+    nan = float("nan")
+    ang = max((float(np.max(errors[k])) for k in ANGLE_KEYS if k in errors
+               and errors[k].size), default=nan)
+    tip = max((float(np.max(errors[k])) for k in TIP_KEYS if k in errors
+               and errors[k].size), default=nan)
+    rel = tip / tip_scale(log, spec)
+    tol = spec.model.tolerance
+    met = bool(ang <= tol.angle and rel <= tol.tip)
+    return {"error_estimate_angle_rad": ang, "error_estimate_tip_m": tip,
+            "error_estimate_tip_relative": rel, "tolerance_met": float(met)}
+
+
+def converged_log(system: ExactSystem) -> Log:
+    """The exact engine's answer with its own error (issue 23).
+
+    Runs the segment levels of ``levels_of`` (each level one ``run_exact``), refines while the
+    estimated error exceeds ``model.tolerance`` and the finest stays within
+    ``model.max_segments``, and returns the Richardson extrapolation of the finest two levels
+    (``richardson_log``; ``model.extrapolate: false``: the finest run) with the estimate of its
+    error (``estimated_errors``) in the attributes: ``error_estimate_*`` (``error_summary``),
+    ``error_estimates`` (per dataset and column, a JSON object), ``segments`` (the finest
+    level), ``segment_levels``, ``extrapolated``, and a warning where the tolerance is not met.
+    A coarse level that diverges drops it and the coarser ones (Richardson needs successive
+    levels); the finest level's divergence is the run's (``DivergenceError``)."""
+    import json
+
+    from flexsim.drivers.simulate import DivergenceError
+
+    spec = system.scenario.spec
+    levels, refine = levels_of(system)
+    logs: list[Log] = []
+    for segs in levels[:-1]:
+        try:
+            logs.append(run_exact(_at(system, segs)))
+        except DivergenceError:
+            logs = []
+    logs.append(run_exact(_at(system, levels[-1])))
+    used = levels[len(levels) - len(logs):]
+    extrapolate = spec.model.extrapolate
+
+    def estimate() -> dict[str, np.ndarray]:
+        return estimated_errors(logs if extrapolate else logs[-2:])
+
+    errors = estimate()
+    summ = error_summary(errors, logs[-1], spec) if errors else {}
+    while (refine and summ and not summ["tolerance_met"]
+           and 2 * max(used[-1]) <= spec.model.max_segments):
+        segs = [2 * n for n in used[-1]]
+        try:
+            logs.append(run_exact(build_exact_plant(system.scenario, segs)))
+        except DivergenceError:
+            break
+        used.append(segs)
+        errors = estimate()
+        summ = error_summary(errors, logs[-1], spec)
+    out = richardson_log(logs[-2], logs[-1]) if extrapolate and len(logs) >= 2 else logs[-1]
+    attrs = out.attrs
+    attrs.update({"segments": np.array(used[-1]),
+                  "segment_levels": ";".join(",".join(map(str, s)) for s in used),
+                  "extrapolated": bool(extrapolate and len(logs) >= 2),
+                  "error_estimates": json.dumps({k: [float(x) for x in v]
+                                                 for k, v in errors.items()}), **summ})
+    warn = _tolerance_warning(summ, spec, used[-1])
+    if warn:
+        attrs["warnings"] = "\n".join(x for x in (str(attrs.get("warnings", "") or ""), warn)
+                                       if x)
+    return out
+
+
+def _tolerance_warning(summ: dict[str, float], spec, finest: list[int]) -> str | None:
+    """The warning of an exact run whose estimate misses ``model.tolerance`` (or has none)."""
+    if not summ:
+        return ("exact engine: no estimate of its discretisation error (too few segments, or "
+                "a coarser level diverged)")
+    if summ["tolerance_met"]:
+        return None
+    tol = spec.model.tolerance
+    return (f"exact engine: estimated discretisation error "
+            f"{summ['error_estimate_angle_rad']:.3g} rad, "
+            f"{100 * summ['error_estimate_tip_relative']:.3g} % of the peak tip deflection at "
+            f"{max(finest)} segments per link, above model.tolerance ({tol.angle:g} rad, "
+            f"{100 * tol.tip:g} %): raise model.max_segments or model.segments")
 
 
 def exact_summary(log: Log) -> dict[str, float]:
     """The summary the modal engine reports for the same scenario (single link: the Eqs.
-    54-55 summary; chains: the chain summary), so the two compare key by key."""
+    54-55 summary; chains: the chain summary), so the two compare key by key, and the exact
+    engine's own error (``converged_log``): ``exact_error_estimate_angle_rad``,
+    ``exact_error_estimate_tip_m``, ``exact_error_estimate_tip_relative``,
+    ``exact_tolerance_met``, ``exact_segments`` (the finest level)."""
     from flexsim.drivers.simulate import summary
     from flexsim.drivers.simulate_chain import chain_summary
 
+    est = {f"exact_{k}": float(log.attrs[k]) for k in (
+        "error_estimate_angle_rad", "error_estimate_tip_m", "error_estimate_tip_relative",
+        "tolerance_met") if k in log.attrs}
+    est["exact_segments"] = float(np.max(np.atleast_1d(log.attrs.get("segments", 0))))
     if "prescribed" in log.attrs:
         from flexsim.drivers.prescribed import prescribed_summary
 
-        return prescribed_summary(log) | {
-            f"exact_{k}": float(log.attrs[k]) for k in ("error_estimate_theta_rad",
-                                                        "error_estimate_tip_deflection_m")
-            if k in log.attrs}
-    est = {f"exact_{k}": float(log.attrs[k]) for k in ("error_estimate_theta_rad",
-                                                       "error_estimate_tip_deflection_m")
-           if k in log.attrs}
+        return prescribed_summary(log) | est
     if log["theta"].shape[1] == 1 and log["tip_deflection"].shape[1] == 1:
         return summary(log) | est
     return chain_summary(log) | est

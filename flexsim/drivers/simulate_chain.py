@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexsim.drivers.simulate import DivergenceError, Trajectory, residual_elastic_energy
-from flexsim.model.plant import ChainPlant, NLChainPlant, Plant, SingleLinkPlant, chain_log_attrs
+from flexsim.model.plant import ChainPlant, Plant, chain_log_attrs
 from flexsim.results.log import Log
 from flexsim.rk4 import integrate
 
@@ -42,12 +42,12 @@ def compiled_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_step
                          record_every: int = 1) -> Trajectory | None:
     """``run_plant_batch`` through the plant's compiled whole integration
     (``ChainPlant.integrate``: ``flexsim.model.chain_numba.integrate``;
-    ``NLChainPlant.integrate``: ``flexsim.model.chain_nl.integrate``), or None where the plant
-    has none or it does not apply (a torque it does not evaluate, numba missing,
-    ``FLEXSIM_NO_NUMBA`` set).  Only the plants whose ``integrate`` has that contract (the
-    modal chains) are asked; other engines' ``integrate`` means something else."""
-    fn = (getattr(plant, "integrate", None)
-          if isinstance(plant, (ChainPlant, NLChainPlant, SingleLinkPlant)) else None)
+    ``NLChainPlant.integrate``: ``flexsim.model.chain_nl.integrate``; the exact engine's
+    ``ExactPlant.integrate``: its inputs sampled beforehand), or None where the plant has none
+    or it does not apply (a torque it does not evaluate, numba missing, ``FLEXSIM_NO_NUMBA``
+    set).  Every plant's ``integrate`` has this contract: (t, X (R, B, n_state), torque
+    records (R, B, p), n_done), or None."""
+    fn = getattr(plant, "integrate", None)
     res = fn(torque, x0, dt, n_steps, record_every) if fn is not None else None
     if res is None:
         return None

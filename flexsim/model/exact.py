@@ -681,6 +681,74 @@ def integrate(model: ExactModel, torque, x0: np.ndarray, dt: float, n_steps: int
     return t, X
 
 
+def integrate_stages(model: ExactModel, tau: np.ndarray, x0: np.ndarray, h: float,
+                     n_steps: int, record_every: int = 1) -> tuple[np.ndarray, int]:
+    """Classical RK4 of the exact model with the input work, inputs given per stage.
+
+    The open-loop fast path of ``flexsim.drivers.exact_run.ExactPlant.integrate``: the same
+    scheme as ``flexsim.rk4.rk_step`` on the state x = [α, α̇, W] (dW/dt = Tᵀ α̇_act, the work
+    of the joint torques, Eq. 57 generalised), with the torques sampled beforehand, so a stage
+    is one ``pin.aba`` and a few in-place vector operations (no per-stage input call).
+
+    Parameters
+    ----------
+    tau : (n_steps, 3, p) joint torques [N m] at t_k, t_k + h/2 and t_k + h of every step
+    x0 : (2 nv + 1,) initial state; h : the RK4 step [s]; record_every : steps between records
+
+    Returns
+    -------
+    X : (R, 2 nv + 1) recorded states (time first, R = n_steps // record_every + 1, cut after
+    a non-finite state), n_done : steps completed (checked every 50 steps and at the end)
+    """
+    nv = model.nv
+    act = np.asarray(model.actuated)
+    pm, d = model.pin_model, model.pin_model.createData()
+    world = pin.Convention.WORLD
+    negk, damped = model._neg_stiffness, model._damped
+    x = np.array(x0, dtype=np.float64)
+    n = x.size
+    X = np.empty((n_steps // record_every + 1, n))
+    X[0] = x
+    ks = [np.empty(n) for _ in range(4)]
+    xs, f = np.empty(n), np.empty(nv)
+
+    def ev(y: np.ndarray, T: np.ndarray, k: np.ndarray) -> None:
+        q, v = y[:nv], y[nv:2 * nv]
+        np.multiply(negk, q, out=f)
+        for s, C in damped:
+            f[s] -= C @ v[s]
+        f[act] += T
+        k[:nv] = v
+        k[nv:2 * nv] = pin.aba(pm, d, q, v, f, world)
+        k[2 * nv] = T @ v[act]
+
+    k1, k2, k3, k4 = ks
+    for i in range(n_steps):
+        Ti = tau[i]
+        ev(x, Ti[0], k1)
+        np.multiply(k1, 0.5 * h, out=xs)
+        xs += x
+        ev(xs, Ti[1], k2)
+        np.multiply(k2, 0.5 * h, out=xs)
+        xs += x
+        ev(xs, Ti[1], k3)
+        np.multiply(k3, h, out=xs)
+        xs += x
+        ev(xs, Ti[2], k4)
+        k2 += k3
+        k2 *= 2.0
+        k2 += k1
+        k2 += k4
+        k2 *= h / 6.0
+        x += k2
+        s_ = i + 1
+        if s_ % record_every == 0:
+            X[s_ // record_every] = x
+        if (s_ % 50 == 0 or s_ == n_steps) and not np.isfinite(x).all():
+            return X[:s_ // record_every + 1], s_
+    return X, n_steps
+
+
 def make_rhs(model: ExactModel, torque):
     """f(t, x, t_mid) for ``flexsim.rk4.integrate`` on batch-last states (2 nv, B).
 

@@ -103,6 +103,16 @@ class PayloadSpec(_Strict):
                            description="rotary inertia about the joint axis [kg m^2]")
 
 
+class ToleranceSpec(_Strict):
+    """The error flexsim accepts in an answer of the exact engine, the judge (issue 23)."""
+
+    angle: float = Field(default=1e-3, gt=0, le=1.0,
+                         description="joint (encoder) and frame angles [rad]")
+    tip: float = Field(default=0.01, gt=0, le=1.0,
+                       description="tip deflection and position, as a fraction of the peak tip "
+                                   "deflection (at least 1e-4 of the arm length) [1]")
+
+
 class ModelSpec(_Strict):
     stiffening: bool = Field(default=True, description="centrifugal stiffening h_ab terms")
     softening: bool | None = Field(
@@ -112,7 +122,16 @@ class ModelSpec(_Strict):
                                      "exact links (rigid finite elements), the judge")
     segments: int | None = Field(default=None, ge=1, le=400,
                                  description="rigid segments per link of the exact engine "
-                                             "[default: chosen for accuracy]")
+                                             "[default: refined until model.tolerance is met]")
+    max_segments: int = Field(default=64, ge=2, le=400,
+                              description="exact engine: the finest segments per link the "
+                                          "refinement may reach [count]")
+    extrapolate: bool = Field(default=True,
+                              description="exact engine: output the Richardson extrapolation "
+                                          "of the finest two levels (false: the finest run)")
+    tolerance: ToleranceSpec = Field(default_factory=ToleranceSpec,
+                                     description="exact engine: the discretisation error it "
+                                                 "must reach (model.tolerance.angle, .tip)")
     kinematics: Literal["exact", "second-order"] = Field(
         default="exact", description="modal engine's displacement field: exact (the modes "
                                      "rotate the cross-sections, the centre line integrated "
