@@ -29,13 +29,17 @@ def test_exact_engine_through_the_api_meets_the_independent_codes():
     res = flexsim.run(SEED, ["model.engine=exact", *GENTLE])
     assert res.diverged is None
     s = res.summary
-    # 16 segments: the engine's default; its own error at this N is ~3e-5 rad / 2e-4 m
-    assert abs(s["theta_at_T_rad"] - 1.00144) < 2e-4
-    assert abs(s["max_abs_tip_deflection_m"] - 0.0813) < 5e-4
+    # the default answer is converged (issue 23): the Richardson extrapolation of 16 and 32
+    # segments; against the converged 1.0014371 rad (Richardson 32/64, issue 11's codes: 1.00144)
+    # it is off by 2e-8, where the raw 16-segment run was off by 2.8e-5
+    assert abs(s["theta_at_T_rad"] - 1.0014371) < 1e-6
+    assert abs(s["max_abs_tip_deflection_m"] - 0.0813) < 1e-4
     assert res.log.attrs["engine"] == "exact"
-    # Richardson's estimate of its own error from N and N/2 (the true error at N = 16 against
-    # the converged 1.0014371 rad is 2.8e-5)
-    assert 1e-5 < s["exact_error_estimate_theta_rad"] < 5e-5
+    # its own estimate (the largest over the run, so larger than the error at T) meets the
+    # default model.tolerance, 1e-3 rad, 1 % of the peak tip deflection
+    assert 1e-6 < s["exact_error_estimate_angle_rad"] < 1e-3
+    assert s["exact_error_estimate_tip_relative"] < 0.01
+    assert s["exact_tolerance_met"] == 1.0 and s["exact_segments"] == 32
     # the work of the joint torque equals the energy change (free of damping): conservation
     log = res.log
     E = log["energy/kinetic"] + log["energy/potential"]

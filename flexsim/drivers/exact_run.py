@@ -93,18 +93,17 @@ class ExactPlant:
 
         if x0.shape[0] != 1:
             return None
-        p = self.model.actuated.size
         chunk = record_every * max(1, 65536 // record_every)
         X, x, done = [np.asarray(x0[0], float)[None]], np.asarray(x0[0], float), 0
         while done < n_steps:
             k = done + np.arange(min(chunk, n_steps - done))
             tk = k * dt
             stages = np.stack([tk, tk + 0.5 * dt, tk + dt], axis=-1).ravel()
-            tau = sample_inputs(torque, stages, np.repeat(tk + 0.5 * dt, 3))
+            tau = self._stage_inputs(torque, stages, np.repeat(tk + 0.5 * dt, 3))
             if tau is None:
                 return None
-            Xc, n = exact.integrate_stages(self.model, tau.reshape(k.size, 3, p), x, dt,
-                                           k.size, record_every)
+            Xc, n = exact.integrate_stages(self.model, tau.reshape(k.size, 3, -1), x, dt,
+                                           k.size, record_every, self._drive)
             X.append(Xc[1:])
             done += n
             if n < k.size:
@@ -114,6 +113,15 @@ class ExactPlant:
         t = dt * record_every * np.arange(X.shape[0])
         tau_rec = sample_inputs(torque, t, t + 0.5 * dt)
         return t, X[:, None, :], tau_rec[:, None, :], done
+
+    _drive = None   # the driven coordinate of prescribed motion (``ExactPrescribedPlant``)
+
+    @staticmethod
+    def _stage_inputs(torque: Torque, t: np.ndarray, t_mid: np.ndarray) -> np.ndarray | None:
+        """What ``integrate_stages`` takes at the stage times: the joint torques (K, p)."""
+        from flexsim.controllers.profiles import sample_inputs
+
+        return sample_inputs(torque, t, t_mid)
 
     def terms(self, y: np.ndarray, yd: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -160,7 +168,27 @@ class ExactPrescribedPlant(ExactPlant):
     obey M_oo α̈_o = f_o − h_o − M_oj q̈ and the drive torque is T = (M α̈ + h − f)_j."""
 
     motion: object = None
-    integrate = None   # the drive torque is a constraint force: step ``dynamics``
+
+    @property
+    def _drive(self) -> int | None:
+        """The driven coordinate for ``integrate_stages`` (None where gravity acts: then
+        ``dynamics`` is stepped)."""
+        if np.any(np.asarray(self.model.pin_model.gravity.linear) != 0.0):
+            return None
+        return int(self.model.actuated[0])
+
+    def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
+                  record_every: int = 1):
+        """``ExactPlant.integrate`` with the prescribed q̈ at the stages (the drive torque the
+        constraint force, ``integrate_stages``); None where gravity acts."""
+        if self._drive is None:
+            return None
+        return ExactPlant.integrate(self, torque, x0, dt, n_steps, record_every)
+
+    def _stage_inputs(self, torque: Torque, t: np.ndarray, t_mid: np.ndarray) -> np.ndarray:
+        from flexsim.drivers.prescribed import _eval_time
+
+        return np.ravel(self.motion(_eval_time(t, t_mid))[2]) * np.ones(t.size)
 
     def accelerations(self, q: np.ndarray, v: np.ndarray, qdd: float, work
                       ) -> tuple[np.ndarray, float]:

@@ -682,7 +682,8 @@ def integrate(model: ExactModel, torque, x0: np.ndarray, dt: float, n_steps: int
 
 
 def integrate_stages(model: ExactModel, tau: np.ndarray, x0: np.ndarray, h: float,
-                     n_steps: int, record_every: int = 1) -> tuple[np.ndarray, int]:
+                     n_steps: int, record_every: int = 1, drive: int | None = None,
+                     ) -> tuple[np.ndarray, int]:
     """Classical RK4 of the exact model with the input work, inputs given per stage.
 
     The open-loop fast path of ``flexsim.drivers.exact_run.ExactPlant.integrate``: the same
@@ -690,9 +691,16 @@ def integrate_stages(model: ExactModel, tau: np.ndarray, x0: np.ndarray, h: floa
     of the joint torques, Eq. 57 generalised), with the torques sampled beforehand, so a stage
     is one ``pin.aba`` and a few in-place vector operations (no per-stage input call).
 
+    Prescribed motion (``drive`` = j, the index of the driven coordinate; gravity must not
+    act): ``tau`` holds the prescribed acceleration q̈_j instead, and the drive torque T is the
+    constraint force.  With a₀ = ABA(α, α̇, f) (f the spring and damper forces) and c = ABA(α,
+    0, e_j) = M⁻¹ e_j, α̈ = a₀ + c T with T = (q̈_j − a₀_j) / c_j: the solve M_oo α̈_o = f_o − h_o
+    − M_oj q̈_j of ``flexsim.drivers.exact_run.ExactPrescribedPlant`` by two O(n) passes.
+
     Parameters
     ----------
-    tau : (n_steps, 3, p) joint torques [N m] at t_k, t_k + h/2 and t_k + h of every step
+    tau : (n_steps, 3, p) joint torques [N m] (with ``drive``: (n_steps, 3, 1) q̈_j [rad/s²])
+        at t_k, t_k + h/2 and t_k + h of every step
     x0 : (2 nv + 1,) initial state; h : the RK4 step [s]; record_every : steps between records
 
     Returns
@@ -712,15 +720,26 @@ def integrate_stages(model: ExactModel, tau: np.ndarray, x0: np.ndarray, h: floa
     ks = [np.empty(n) for _ in range(4)]
     xs, f = np.empty(n), np.empty(nv)
 
+    zero, unit = np.zeros(nv), np.zeros(nv)
+    if drive is not None:
+        unit[drive] = 1.0
+
     def ev(y: np.ndarray, T: np.ndarray, k: np.ndarray) -> None:
         q, v = y[:nv], y[nv:2 * nv]
         np.multiply(negk, q, out=f)
         for s, C in damped:
             f[s] -= C @ v[s]
-        f[act] += T
         k[:nv] = v
-        k[nv:2 * nv] = pin.aba(pm, d, q, v, f, world)
-        k[2 * nv] = T @ v[act]
+        if drive is None:
+            f[act] += T
+            k[nv:2 * nv] = pin.aba(pm, d, q, v, f, world)
+            k[2 * nv] = T @ v[act]
+            return
+        a0 = pin.aba(pm, d, q, v, f, world)
+        c = pin.aba(pm, d, q, zero, unit, world)
+        drive_T = (T[0] - a0[drive]) / c[drive]
+        k[nv:2 * nv] = a0 + c * drive_T
+        k[2 * nv] = drive_T * v[drive]
 
     k1, k2, k3, k4 = ks
     for i in range(n_steps):
