@@ -434,12 +434,20 @@ def verify_cmd(
     """Run the scenario on the modal engine and on the exact engine and compare them.
 
     Prints the deviations (max and final: frame angles, encoders, tip position, tip
-    deflections, work, residual elastic energy) and each divided by its scale.  Exit status 0
-    when every scaled deviation is within --tolerance, 4 when not, 3 if the exact run
-    diverged, 2 for invalid input."""
+    deflections, work, residual elastic energy), each divided by its scale, with the exact
+    run's own error (judge/scale) and the verdict it allows.  Exit status 0 when every
+    quantity is within --tolerance whatever the judge's error, 4 when one is not, 5 when the
+    judge's own error is too large to tell, 3 if the exact run diverged, 2 for invalid
+    input."""
 
     def body() -> None:
-        from flexsim.analysis.verify import EXIT_OUT_OF_TOLERANCE, verify, write_verify
+        from flexsim.analysis.verify import (
+            EXIT_OUT_OF_TOLERANCE,
+            EXIT_UNDECIDED,
+            UNDECIDED,
+            verify,
+            write_verify,
+        )
         from flexsim.report import verify_report
 
         v = verify(scenario, set_ or [], tolerance, allow_outside)
@@ -453,6 +461,8 @@ def verify_cmd(
         if v.exact_diverged is not None:
             err.print(f"error: diverged: exact engine: {v.exact_diverged}", markup=False)
             raise typer.Exit(EXIT_DIVERGED)
+        if v.verdict == UNDECIDED:
+            raise typer.Exit(EXIT_UNDECIDED)
         if not v.within_tolerance:
             raise typer.Exit(EXIT_OUT_OF_TOLERANCE)
 

@@ -140,12 +140,15 @@ def converge_report(rep: Any) -> list[Any]:
 def verify_report(v: Any, tolerance: float, paths: list[Path], plots: list[Path]) -> list[Any]:
     """``flexsim verify``: the deviations of the modal engine from the exact engine."""
     t = Table(title=f"flexsim verify: {v.name} (modal engine against the exact engine)")
-    for col in ("quantity", "max |Δ|", "final |Δ|", "unit", "scale", "max/scale"):
-        t.add_column(col, justify="left" if col == "quantity" else "right")
+    for col in ("quantity", "max |Δ|", "final |Δ|", "unit", "scale", "max/scale",
+                "judge/scale", "verdict"):
+        t.add_column(col, justify="left" if col in ("quantity", "verdict") else "right")
     for d in v.deviations:
         t.add_row(d.quantity, f"{d.max:.4g}", f"{d.final:.4g}", d.unit, f"{d.scale:.4g}",
-                  f"{d.relative:.3g}")
-    verdict = "within" if v.within_tolerance else "NOT within"
+                  f"{d.relative:.3g}", f"{d.judge_relative:.2g}", d.verdict(tolerance))
+    verdict = {"within": "within", "not within": "NOT within",
+               "undecided": "undecided (the exact run's own error is too large to tell) at"
+               }[v.verdict]
     return [t, *(f"note: {n}" for n in v.notes),
             f"modal engine {verdict} tolerance {tolerance:g}; logs: "
             f"{', '.join(str(p) for p in paths)}"

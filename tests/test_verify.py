@@ -46,11 +46,19 @@ def test_exact_engine_through_the_api_meets_the_independent_codes():
     assert np.max(np.abs(log["energy/work"] - (E - E[0]))) < 1e-4 * np.max(log["energy/work"])
 
 
-def test_verify_gentle_maneuver_within_tolerance_and_seed_maneuver_not(tmp_path):
+def test_verify_gentle_maneuver_and_seed_maneuver_not(tmp_path):
     v = verify(SEED, GENTLE)
-    assert v.within_tolerance, [d.as_json() for d in v.deviations]
-    theta = next(d for d in v.deviations if d.quantity.startswith("theta"))
+    dev = {d.quantity: d for d in v.deviations}
+    theta = dev["theta[theta1]"]
     assert theta.max < 2e-4          # both engines track the same frame angle
+    # the paper's model on the gentle maneuver (0.023 L): every trajectory within 5 % whatever
+    # the judge's error, but the residual vibration energy, scaled by itself (issue 23), is
+    # 36 % off (0.0118 of 0.0327 J; 1.9 % at θ_f = 0.25 rad: it grows with the amplitude)
+    for name, d in dev.items():
+        want = "not within" if name == "residual_elastic_energy" else "within"
+        assert d.verdict(v.tolerance) == want, (name, d.as_json())
+    assert 0.25 < dev["residual_elastic_energy"].relative < 0.5
+    assert v.verdict == "not within" and not v.within_tolerance
     r = CliRunner().invoke(app, ["verify", str(SEED), "--set", "simulation.duration=1.5",
                                  "--out", str(tmp_path / "v"), "--no-plots", "--json"])
     assert r.exit_code == 4, r.output
@@ -62,6 +70,28 @@ def test_verify_gentle_maneuver_within_tolerance_and_seed_maneuver_not(tmp_path)
     assert dev["theta[theta1]"]["max"] > 0.05
     assert dev["tip_deflection[link1]"]["relative"] > 0.2
     assert (tmp_path / "v" / "modal.h5").is_file() and (tmp_path / "v" / "exact.h5").is_file()
+
+
+@pytest.mark.parametrize("extra, verdict, code", [
+    # a stiff link (EI x 100): the models agree to 0.4 % of the tip deflection
+    (["links.0.EI=75665"], "within", 0),
+    # a judge of 4 segments: its own error (4 % of the tip) is too large to tell a 2.7 %
+    # deviation from the 5 % tolerance; at the default segments the same case is "within"
+    # (measured: tip 0.41 %, residual vibration energy 1.9 %)
+    (["input.theta_final=0.25", "links.0.modes=6", "model.segments=4"], "undecided", 5),
+])
+def test_verify_verdict_carries_the_judge_error(tmp_path, extra, verdict, code):
+    args = ["verify", str(SEED), "--out", str(tmp_path / "v"), "--no-plots", "--json"]
+    for o in [*GENTLE, *extra]:
+        args += ["--set", o]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == code, r.output
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["verdict"] == verdict
+    for d in out["deviations"]:   # each quantity's verdict follows from its numbers
+        lo, hi = d["relative"] - d["judge_relative"], d["relative"] + d["judge_relative"]
+        want = "within" if hi <= 0.05 else "not within" if lo > 0.05 else "undecided"
+        assert d["verdict"] == want
 
 
 @pytest.mark.parametrize("overrides, warns", [([], True), (GENTLE, False)])
@@ -145,8 +175,10 @@ def test_sweep_verify_adds_the_deviation_columns(tmp_path):
         v = verify(SEED, [*fixed, f"input.theta_final={tf}"])
         assert rows["verify_within_tolerance"][j] == float(v.within_tolerance)
         assert rows["verify_max_scaled_deviation"][j] == max(d.relative for d in v.deviations)
-    # θ_f = 0.5 rad in 2 s is within 5 %, 2 rad (0.047 L of tip deflection) is not
-    assert list(rows["verify_within_tolerance"][np.argsort(rows["case"])]) == [1.0, 0.0]
+    # θ_f = 0.5 rad in 2 s is within 5 % but for the residual vibration energy (scaled by
+    # itself), 2 rad (0.047 L of tip deflection) is not within at all
+    assert list(rows["verify_within_tolerance"][np.argsort(rows["case"])]) == [0.0, 0.0]
+    assert list(rows["verify_undecided"]) == [0.0, 0.0]
 
 
 def test_modes_on_the_exact_engine_match_the_stiffened_modal_model():

@@ -486,8 +486,9 @@ def richardson_log(coarse: Log, fine: Log) -> Log:
 
 
 def estimated_errors(logs: list[Log]) -> dict[str, np.ndarray]:
-    """The estimated error of the answer of ``answer`` (logs coarsest first), per dataset: its
-    maximum over the records, per column (``tip_position``: the distance).  With three levels
+    """The estimated error of the answer ``converged_log`` gives from ``logs`` (coarsest
+    first), per dataset: its maximum over the records per column (``tip_position``: the
+    distance), and at the last record as ``<dataset>@end``.  With three levels
     or more, |R(N/2, N) − R(N/4, N/2)| / (2^q − 1), q = ``ORDER_AFTER``; with two, that of the
     finest run itself, |f_N − f_{N/2}| / (2^p − 1) (larger); with one, none."""
     if len(logs) < 2:
@@ -497,7 +498,7 @@ def estimated_errors(logs: list[Log]) -> dict[str, np.ndarray]:
         div = 2.0**ORDER_AFTER - 1.0
     else:
         lo, hi, div = logs[-2], logs[-1], 2.0**ORDER - 1.0
-    a, b = _series(lo), _series(hi)
+    a, b = _derived(_series(lo)), _derived(_series(hi))
     out = {}
     for k, v in b.items():
         if k not in a or a[k].shape != v.shape:
@@ -505,8 +506,21 @@ def estimated_errors(logs: list[Log]) -> dict[str, np.ndarray]:
         d = np.abs(v - a[k]) / div
         if k == "tip_position":
             d = np.sqrt(np.sum(d**2, axis=-1, keepdims=True))
-        out[k] = np.max(d.reshape(d.shape[0], -1), axis=0) if d.size else np.zeros(0)
+        d = d.reshape(d.shape[0], -1)
+        out[k] = np.max(d, axis=0) if d.size else np.zeros(0)
+        if d.size:
+            out[k + "@end"] = d[-1]
     return out
+
+
+def _derived(series: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``series`` with the combinations whose error is judged as one: the elastic energy
+    K − K_rigid + strain (``flexsim.analysis.verify``'s residual elastic energy)."""
+    keys = ("energy/kinetic", "energy/kinetic_rigid", "energy/strain")
+    if all(k in series for k in keys):
+        k, kr, st = (series[x] for x in keys)
+        series = {**series, "energy/elastic": k - kr + st}
+    return series
 
 
 def tip_scale(log: Log, spec) -> float:

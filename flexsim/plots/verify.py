@@ -38,7 +38,8 @@ def plot_verify(v: Verification, stem: Path) -> list[Path]:
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc="best")
-    verdict = "within" if v.within_tolerance else "NOT within"
+    verdict = {"within": "within", "not within": "NOT within",
+               "undecided": "undecided at"}[v.verdict]
     fig.suptitle(f"{v.name}: modal (dashed) vs exact (solid), {verdict} "
                  f"{100 * v.tolerance:g} %")
     files.append(save_figure(fig, Path(f"{stem}_verify.png")))

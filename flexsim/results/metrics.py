@@ -26,7 +26,8 @@ SMALL_MOTION_LIMIT = 0.5
 VERIFY_METRICS: dict[str, str] = {
     "verify_max_scaled_deviation": "1", "verify_theta_max_dev_rad": "rad",
     "verify_tip_deflection_scaled": "1", "verify_work_scaled": "1",
-    "verify_within_tolerance": "1"}
+    "verify_within_tolerance": "1", "verify_judge_max_scaled_error": "1",
+    "verify_undecided": "1"}
 #: chain columns, per actuated coordinate C (psi, theta1, theta2, ...) and per link J (1, 2, ...)
 CHAIN_METRICS: dict[str, str] = {
     r"(psi|theta\d+)_final_rad": "rad", r"(psi|theta\d+)_at_T_rad": "rad",

@@ -38,6 +38,7 @@ from flexsim.scenario.loader import (
     parse_override,
     steps_for,
     validate,
+    with_overrides,
 )
 from flexsim.scenario.messages import format_validation_error
 from flexsim.scenario.schema import (
@@ -115,5 +116,5 @@ __all__ = [
     "Yaml12Dumper", "Yaml12Loader", "_read_yaml", "apply_override", "available_memory",
     "check_tip_deflection", "dump_yaml", "format_validation_error", "load_scenario",
     "load_yaml_text", "log_row_bytes", "n_joints", "one_input", "parse_override", "parse_scalar",
-    "steps_for", "validate",
+    "steps_for", "validate", "with_overrides",
 ]

@@ -262,6 +262,17 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
     return validate(data, path.resolve().parent, path.stem, allow_outside=allow_outside)
 
 
+def with_overrides(scenario: Scenario, overrides: list[str] | tuple[str, ...]) -> Scenario:
+    """A validated scenario with ``KEY=VALUE`` overrides applied to its text (the variants
+    that estimate a run's own errors: fewer modes, twice the step, half the segments)."""
+    data = load_yaml_text(scenario.text) if scenario.text else None
+    if not isinstance(data, dict):
+        raise ScenarioError("scenario", "no scenario text to derive a variant from")
+    for item in overrides:
+        apply_override(data, *parse_override(item))
+    return validate(data, scenario.base_dir, scenario.name, allow_outside=scenario.allow_outside)
+
+
 def steps_for(duration: float, dt: float) -> int:
     """Number of RK4 steps: the simulated time is rounded up to a whole number of steps."""
     return max(1, math.ceil(duration / dt - 1e-9))
