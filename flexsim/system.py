@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from flexsim.errors import ScenarioError
 from flexsim.results.log import Log
 from flexsim.scenario import Scenario, ScenarioSpec, one_input
 
@@ -136,6 +137,7 @@ class Built:
 
     kind: RunKind
     system: Any
+    scenario: Scenario | None = None   # set by ``build_system``: the run estimates its errors
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -165,7 +167,7 @@ class Built:
 def build_system(scenario: Scenario) -> Built:
     """Assemble a scenario's run; raises ``ScenarioError`` for inputs that cannot run."""
     kind = run_kind(scenario)
-    return Built(kind, kind.build(scenario))
+    return Built(kind, kind.build(scenario), scenario)
 
 
 @dataclass(frozen=True)
@@ -199,4 +201,67 @@ def run_system(built: Built) -> RunResult:
             return RunResult(log, {}, tuple(rep.warnings),
                              f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s")
         summary = built.kind.summary(log) | (rep.values() if rep is not None else {})
-    return RunResult(log, summary, tuple(rep.warnings) if rep else (), None)
+    warnings = tuple(rep.warnings) if rep else ()
+    if estimates_apply(built):
+        est, more = own_errors(built.scenario, log)
+        summary |= est
+        log.attrs.update(est)
+        if more:
+            log.attrs["warnings"] = "\n".join(x for x in (str(log.attrs.get("warnings", "")
+                                                              or ""), *more) if x)
+            warnings += tuple(more)
+    return RunResult(log, summary, warnings, None)
+
+
+#: the kinds of run that estimate their truncation and time-step errors by variants (the exact
+#: engine reports its own discretisation error; closed loops are not covered yet)
+ESTIMATED_KINDS = ("single-link", "chain", "prescribed")
+
+
+def estimates_apply(built: Built) -> bool:
+    """Whether ``run_system`` estimates the run's own errors (``own_errors``): a scenario
+    built by ``build_system`` (the sweep's batched cases are not), a modal kind of run
+    (``ESTIMATED_KINDS``) and ``simulation.estimates`` true."""
+    sc = built.scenario
+    return (sc is not None and built.kind.name in ESTIMATED_KINDS
+            and sc.spec.simulation.estimates and bool(sc.text))
+
+
+def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str]]:
+    """The run's truncation and time-step estimates (``flexsim.results.estimates``): the
+    scenario with one mode fewer per link, and at twice the step, each run as ``run_system``
+    runs it (without estimates of its own); their summary entries and warnings."""
+    from flexsim.results import estimates as E
+    from flexsim.scenario import with_overrides
+
+    spec = scenario.spec
+    lengths = np.array([L.length for L in spec.links])
+    out: dict[str, float] = {}
+    warnings: list[str] = []
+    fewer = E.mode_variant(spec)
+    dt_ov, stride = E.dt_variant(spec)
+    for name, ov, div, st in (("modes", fewer, 1.0, 1),
+                              ("dt", dt_ov, 2.0**E.RK4_ORDER - 1.0, stride)):
+        if ov is None:
+            out |= dict.fromkeys((f"error_estimate_{name}_angle_rad",
+                                  f"error_estimate_{name}_tip_m",
+                                  f"error_estimate_{name}_scaled"), 0.0)
+            continue
+        try:
+            res = run_system(Built(*_built_parts(with_overrides(scenario, ov))))
+            why = res.diverged
+        except ScenarioError as exc:   # the variant is refused (e.g. 2·dt beyond RK4's limit)
+            res, why = None, str(exc)
+        variant = None if why is not None else res.log
+        vals = E.estimate(name, log, variant, lengths, div, st)
+        out |= vals
+        w = E.warning(name, vals, why)
+        if w:
+            warnings.append(w)
+    return out, warnings
+
+
+def _built_parts(scenario: Scenario) -> tuple[RunKind, Any]:
+    """(kind, system) of a scenario, without the scenario (so its run estimates nothing)."""
+    kind = run_kind(scenario)
+    return kind, kind.build(scenario)

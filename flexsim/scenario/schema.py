@@ -153,6 +153,10 @@ class SimulationSpec(_Strict):
     duration: float = Field(ge=MIN_TIME, le=MAX_TIME, description="simulated time [s]")
     dt: float = Field(ge=MIN_TIME, le=MAX_TIME, description="RK4 step [s]")
     log_every: int = Field(default=1, ge=1, description="record every n-th step")
+    estimates: bool = Field(default=True,
+                            description="estimate the run's own errors from the modes and the "
+                                        "time step (the run repeated with one mode fewer and "
+                                        "at twice the step; about 1.5-2x the run's time)")
 
 
 class InitialSpec(_Strict):

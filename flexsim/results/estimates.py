@@ -1,0 +1,133 @@
+"""A run's own errors from the modes and the time step (issue 23): the variants that estimate
+them and the comparison of their logs with the run's.
+
+Every modal run (``flexsim run``, ``flexsim.run``, ``flexsim converge``) is repeated twice,
+cheaply, by ``flexsim.system.run_system``:
+
+=========  ==========================================  ========================================
+estimate   the variant                                 error of the run, from the difference
+=========  ==========================================  ========================================
+``modes``  every link with one in-plane (and one       |f_N − f_{N−1}|: the error of the run
+           out-of-plane) mode fewer                    with one mode fewer, an upper estimate
+                                                       of the run's own while the modes converge
+                                                       (measured 1.8-3.1× the true error, below)
+``dt``     the step doubled (``simulation.dt`` × 2)    |f_dt − f_2dt| / 15 (RK4: order 4)
+=========  ==========================================  ========================================
+
+The difference is taken on the frame-independent outputs along the whole run, at the common
+record times: the encoders ``q`` [rad], the inertial ``tip_position`` [m] (distance) and the
+tip deflections in the run's own frame [m].  Each is scaled as ``flexsim verify`` scales it
+(angles by max(peak |q − q(0)|, 0.1 rad), the tip position by the arm length, the tip
+deflection by its peak, at least 1e-3 L), and the largest scaled value is the estimate's
+``..._scaled``; a warning says so when it exceeds ``WARN_SCALED`` = 5 %, the default tolerance
+of ``flexsim verify``: the truncation (or the step) alone could then make the modal answer fail
+verification.  The exact engine's answer, the judge, is held to the tighter ``model.tolerance``
+(1e-3 rad, 1 %) by ``flexsim.drivers.exact_run.converged_log``.
+
+Measured on the seed link on the defaults (clamped-loaded functions, θ_f = 2 rad, T = 1 s,
+3 s), true errors against the exact engine converged to 2e-5 rad: 3 modes: estimate 0.178 rad,
+0.150 m (true 0.057 rad, 0.071 m); 5 modes: 0.035 rad, 0.017 m (true 0.012 rad, 0.0058 m);
+8 modes: true 1.35 mrad, 0.55 mm (tests/test_estimates.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flexsim.results.log import Log
+
+#: scaled estimate above which a run warns (= flexsim.analysis.verify.DEFAULT_TOLERANCE)
+WARN_SCALED = 0.05
+#: RK4's global order: the error of the run at dt from the difference with 2·dt
+RK4_ORDER = 4
+
+
+def mode_variant(spec) -> list[str] | None:
+    """The overrides of the ``modes`` variant (one mode fewer per link and direction, where
+    a link has any), or None for a rigid arm."""
+    out = []
+    for j, L in enumerate(spec.links):
+        if L.modes > 0:
+            out.append(f"links.{j}.modes={L.modes - 1}")
+        if getattr(L, "modes_out", 0) > 0:
+            out.append(f"links.{j}.modes_out={L.modes_out - 1}")
+    return out or None
+
+
+def dt_variant(spec) -> tuple[list[str], int]:
+    """The overrides of the ``dt`` variant and the stride of the run's records that fall on
+    the variant's (2 where ``log_every`` is odd: every other record)."""
+    le = spec.simulation.log_every
+    ov = [f"simulation.dt={2.0 * spec.simulation.dt!r}"]
+    if le % 2 == 0:
+        return [*ov, f"simulation.log_every={le // 2}"], 1
+    return ov, 2
+
+
+def scales(log: Log, lengths: np.ndarray) -> dict[str, float]:
+    """The scale of each compared output (``flexsim verify``'s)."""
+    q = np.asarray(log["q"], float)
+    ang = max(float(np.nanmax(np.abs(q - q[:1]))) if q.size else 0.0, 0.1)
+    peak = float(np.nanmax(np.abs(log["tip_deflection"]))) if np.size(log["tip_deflection"]) \
+        else 0.0
+    return {"q": ang, "tip_position": float(np.sum(lengths)),
+            "tip_deflection": max(peak, 1e-3 * float(np.min(lengths)))}
+
+
+def difference(run: Log, variant: Log, stride: int = 1) -> dict[str, float]:
+    """max over the common records of |run − variant| per output [rad or m] (the run's records
+    ``::stride`` against the variant's); NaN where they do not line up."""
+    a_t = np.asarray(run["time"])[::stride]
+    b_t = np.asarray(variant["time"])
+    R = min(a_t.size, b_t.size)
+    nan = float("nan")
+    if R == 0 or not np.allclose(a_t[:R], b_t[:R], rtol=0, atol=1e-9 * max(1.0, a_t[R - 1])):
+        return dict.fromkeys(("q", "tip_position", "tip_deflection"), nan)
+    out = {}
+    for k in ("q", "tip_position", "tip_deflection"):
+        d = np.abs(np.asarray(run[k], float)[::stride][:R] - np.asarray(variant[k], float)[:R])
+        if k == "tip_position":
+            d = np.sqrt(np.sum(d**2, axis=-1))
+        out[k] = float(np.max(d)) if d.size else 0.0
+    if "tip_deflection_out" in run.data and "tip_deflection_out" in variant.data:
+        d = np.abs(np.asarray(run["tip_deflection_out"], float)[::stride][:R]
+                   - np.asarray(variant["tip_deflection_out"], float)[:R])
+        if d.size:
+            out["tip_deflection"] = max(out["tip_deflection"], float(np.max(d)))
+    return out
+
+
+def estimate(name: str, run: Log, variant: Log | None, lengths: np.ndarray,
+             divisor: float = 1.0, stride: int = 1) -> dict[str, float]:
+    """The summary entries of one estimate: ``error_estimate_<name>_angle_rad``,
+    ``..._tip_m`` (the larger of the tip position and tip deflection) and ``..._scaled``; NaN
+    where the variant diverged (``variant`` None)."""
+    nan = float("nan")
+    keys = [f"error_estimate_{name}_{s}" for s in ("angle_rad", "tip_m", "scaled")]
+    if variant is None:
+        return dict.fromkeys(keys, nan)
+    d = {k: v / divisor for k, v in difference(run, variant, stride).items()}
+    sc = scales(run, lengths)
+    scaled = max(d[k] / sc[k] for k in d)
+    return dict(zip(keys, (d["q"], max(d["tip_position"], d["tip_deflection"]), scaled)))
+
+
+def warning(name: str, values: dict[str, float], diverged: str | None = None) -> str | None:
+    """The run's warning for an estimate above ``WARN_SCALED`` (or a variant that diverged)."""
+    what = {"modes": ("the same run with one mode fewer per link", "add modes (see flexsim "
+                      "converge)"),
+            "dt": ("the same run at twice the step", "reduce simulation.dt")}[name]
+    if diverged is not None:
+        if name == "dt":
+            return (f"time step: {what[0]} diverges ({diverged}): dt is within a factor 2 of "
+                    f"RK4's stability limit, no estimate of the step's error; {what[1]}")
+        return f"modes: {what[0]} diverges ({diverged}): no estimate of the truncation error"
+    s = values.get(f"error_estimate_{name}_scaled", float("nan"))
+    if not s > WARN_SCALED:
+        return None
+    label = {"modes": "modes: the estimated truncation error", "dt": "time step: the "
+             "estimated RK4 error"}[name]
+    return (f"{label} ({what[0]}) reaches {100 * s:.3g} % of the scale flexsim verify uses "
+            f"({values[f'error_estimate_{name}_angle_rad']:.3g} rad on the encoders, "
+            f"{values[f'error_estimate_{name}_tip_m']:.3g} m at the tip), above "
+            f"{100 * WARN_SCALED:g} %: {what[1]}")
