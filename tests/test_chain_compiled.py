@@ -209,9 +209,9 @@ def test_run_plant_batch_routes_the_chain_through_the_kernel(monkeypatch):
     assert calls
     monkeypatch.delenv("FLEXSIM_NO_NUMBA")
 
-    class Other:                                       # e.g. the exact engine: generic path
+    class Other:             # a plant whose whole integration does not apply: generic path
         def integrate(self, *args):
-            raise AssertionError("only ChainPlant has the compiled integration")
+            return None
 
     assert compiled_plant_batch(Other(), s.torque, s.x0, s.dt, 4, 1) is None
 

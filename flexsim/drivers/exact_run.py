@@ -439,11 +439,20 @@ def run_exact(system: ExactSystem) -> Log:
 #: the datasets whose estimated error is held against ``model.tolerance``
 ANGLE_KEYS = ("theta", "q")
 TIP_KEYS = ("tip_deflection", "tip_deflection_out", "tip_position")
-#: Richardson's factors: the rigid-element method converges at order 2 in N (measured
-#: 1.93-2.01 on the seed maneuver); after one extrapolation the encoder converges at order
-#: ~3 (3.03, 3.24) and the tip deflection at 4 (3.92, 3.97): the estimate of the
-#: extrapolated result assumes order 3, the slower (so it over- rather than under-estimates)
-ORDER, ORDER_AFTER = 2.0, 3.0
+#: Richardson's factors: the rigid-element method converges at order 2 in N for smooth inputs
+#: (measured 1.93-2.01 on the seed maneuver); after one extrapolation the encoder converged at
+#: order ~3 (3.03, 3.24) and the tip deflection at 4 (3.92, 3.97) there, but at ~2.5 on the
+#: maneuver's first 0.5 s and from 4 segments up: the estimate of the extrapolated answer
+#: assumes order 2 (``ORDER_AFTER``), so that it over- rather than under-estimates (measured
+#: 2.0-9.6x the true encoder error, 2.9-4.5x the tip's, on three maneuvers at 16 segments;
+#: 2.9x and 4.8x on the seed maneuver at the default levels, tests/test_estimates.py).  A
+#: torque that jumps (bang-bang) excites the highest segment modes, which RK4 at
+#: dt·ω_max = 2.5 integrates stably but not accurately: there the observed order falls below
+#: ``MIN_ORDER`` (measured 1.7, 1.6, 0.8 between successive levels from 8 to 128 segments),
+#: Richardson does not apply, and the answer is the
+#: finest run with the estimate |f_N − f_{N/2}| / (2^p − 1) at the observed order p (at least
+#: 0.5).
+ORDER, ORDER_AFTER, MIN_ORDER = 2.0, 2.0, 1.8
 
 
 def levels_of(system: ExactSystem) -> tuple[list[list[int]], bool]:
@@ -485,19 +494,45 @@ def richardson_log(coarse: Log, fine: Log) -> Log:
     return Log(data, dict(fine.units), dict(fine.attrs))
 
 
-def estimated_errors(logs: list[Log]) -> dict[str, np.ndarray]:
+def observed_order(logs: list[Log]) -> float:
+    """The order of convergence the last three levels show, log2(d₁/d₂) with d the largest
+    difference between successive levels over the encoders, frame angles and tip positions
+    (NaN with fewer than three levels; inf where the finest two agree exactly)."""
+    if len(logs) < 3:
+        return float("nan")
+    s = [_series(lg) for lg in logs[-3:]]
+
+    def gap(a: dict, b: dict) -> float:
+        return max(float(np.max(np.abs(b[k] - a[k]))) for k in (*ANGLE_KEYS, "tip_position")
+                   if k in a and k in b and a[k].size)
+
+    d1, d2 = gap(s[0], s[1]), gap(s[1], s[2])
+    return float("inf") if d2 == 0.0 else float(np.log2(d1 / d2)) if d1 > 0 else 0.0
+
+
+def extrapolates(logs: list[Log]) -> bool:
+    """Whether Richardson applies to the finest two levels: two levels (nothing to say
+    otherwise), or an observed order of at least ``MIN_ORDER``."""
+    p = observed_order(logs)
+    return len(logs) >= 2 and (len(logs) == 2 or p >= MIN_ORDER)
+
+
+def estimated_errors(logs: list[Log], extrapolated: bool = True) -> dict[str, np.ndarray]:
     """The estimated error of the answer ``converged_log`` gives from ``logs`` (coarsest
     first), per dataset: its maximum over the records per column (``tip_position``: the
-    distance), and at the last record as ``<dataset>@end``.  With three levels
-    or more, |R(N/2, N) − R(N/4, N/2)| / (2^q − 1), q = ``ORDER_AFTER``; with two, that of the
-    finest run itself, |f_N − f_{N/2}| / (2^p − 1) (larger); with one, none."""
+    distance), and at the last record as ``<dataset>@end``.  The extrapolated answer from three
+    levels or more: |R(N/2, N) − R(N/4, N/2)| / (2^q − 1), q = ``ORDER_AFTER``; from two, or
+    the finest run (``extrapolated=False``): |f_N − f_{N/2}| / (2^p − 1) with p the observed
+    order (``ORDER`` with two levels; at least 0.5)."""
     if len(logs) < 2:
         return {}
-    if len(logs) >= 3:
+    if extrapolated and len(logs) >= 3:
         lo, hi = richardson_log(logs[-3], logs[-2]), richardson_log(logs[-2], logs[-1])
         div = 2.0**ORDER_AFTER - 1.0
     else:
-        lo, hi, div = logs[-2], logs[-1], 2.0**ORDER - 1.0
+        p = observed_order(logs)
+        p = ORDER if not np.isfinite(p) else float(np.clip(p, 0.5, ORDER))
+        lo, hi, div = logs[-2], logs[-1], 2.0**p - 1.0
     a, b = _derived(_series(lo)), _derived(_series(hi))
     out = {}
     for k, v in b.items():
@@ -572,10 +607,10 @@ def converged_log(system: ExactSystem) -> Log:
             logs = []
     logs.append(run_exact(_at(system, levels[-1])))
     used = levels[len(levels) - len(logs):]
-    extrapolate = spec.model.extrapolate
+    wanted = spec.model.extrapolate
 
     def estimate() -> dict[str, np.ndarray]:
-        return estimated_errors(logs if extrapolate else logs[-2:])
+        return estimated_errors(logs, wanted and extrapolates(logs))
 
     errors = estimate()
     summ = error_summary(errors, logs[-1], spec) if errors else {}
@@ -589,17 +624,23 @@ def converged_log(system: ExactSystem) -> Log:
         used.append(segs)
         errors = estimate()
         summ = error_summary(errors, logs[-1], spec)
-    out = richardson_log(logs[-2], logs[-1]) if extrapolate and len(logs) >= 2 else logs[-1]
+    extrapolate = wanted and extrapolates(logs)
+    out = richardson_log(logs[-2], logs[-1]) if extrapolate else logs[-1]
     attrs = out.attrs
+    order = observed_order(logs)
     attrs.update({"segments": np.array(used[-1]),
                   "segment_levels": ";".join(",".join(map(str, s)) for s in used),
-                  "extrapolated": bool(extrapolate and len(logs) >= 2),
+                  "extrapolated": bool(extrapolate), "observed_order": order,
                   "error_estimates": json.dumps({k: [float(x) for x in v]
                                                  for k, v in errors.items()}), **summ})
-    warn = _tolerance_warning(summ, spec, used[-1])
-    if warn:
-        attrs["warnings"] = "\n".join(x for x in (str(attrs.get("warnings", "") or ""), warn)
-                                       if x)
+    warns = [_tolerance_warning(summ, spec, used[-1])]
+    if wanted and len(logs) >= 3 and not extrapolate:
+        warns.append(f"exact engine: the levels converge at order {order:.2g} (below "
+                     f"{MIN_ORDER:g}: an input that jumps excites segment modes RK4 does not "
+                     "resolve), so the answer is the finest run, not its Richardson "
+                     "extrapolation, with the estimate at that order")
+    attrs["warnings"] = "\n".join(x for x in (str(attrs.get("warnings", "") or ""), *warns)
+                                   if x)
     return out
 
 

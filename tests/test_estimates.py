@@ -1,0 +1,171 @@
+"""Every answer carries its own error (issue 23): the exact engine's discretisation estimate,
+the modal engine's truncation estimate and the time-step estimate, each against a measured
+error (a finer or better run as the reference), and the exact engine's fast integration
+against the generic RK4 stepping of its dynamics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import flexsim
+from flexsim.drivers.exact_run import build_exact_plant, run_exact
+from flexsim.drivers.simulate_chain import run_plant_batch
+from flexsim.rk4 import integrate
+from tests.conftest import ROOT
+
+SEED = ROOT / "scenarios" / "seed_open_loop.yaml"
+DEFAULTS = ["model.kinematics=exact", "model.kinetic_energy=full",
+            "model.orientation_constraints=true", "links.0.shape=clamped-loaded"]
+
+
+@pytest.mark.parametrize("name, overrides", [
+    ("seed_open_loop", ["input.profile=bang-bang", "simulation.duration=0.2"]),
+    ("spinup_6_stiffening", ["input.t_s=0.3", "simulation.duration=0.3"]),
+    ("planar_two_link", ["simulation.duration=0.05"]),
+])
+def test_exact_fast_path_equals_stepping_its_dynamics(name, overrides):
+    """``ExactPlant.integrate`` (inputs sampled beforehand; prescribed motion by two ABA passes
+    per stage) against ``flexsim.rk4.integrate`` of the plant's ``dynamics`` (Pinocchio's ABA;
+    prescribed: the CRBA solve of ``ExactPrescribedPlant.accelerations``)."""
+    sc = flexsim.load_scenario(ROOT / "scenarios" / f"{name}.yaml",
+                               ["model.engine=exact", *overrides])
+    s = build_exact_plant(sc, [6] * len(sc.spec.links))
+    fast = s.plant.integrate(s.torque, s.x0, s.dt, s.n_steps, 2)
+    assert fast is not None
+    t, X, n_done = integrate(s.plant.dynamics(s.torque), np.ascontiguousarray(s.x0.T), s.dt,
+                             s.n_steps, 2)
+    assert n_done == fast[3] == s.n_steps
+    np.testing.assert_allclose(fast[0], t, rtol=0, atol=1e-12)
+    scale = np.max(np.abs(X), axis=(0, 2))
+    np.testing.assert_allclose(fast[1][:, 0, :], X[:, :, 0], rtol=0, atol=1e-10 * scale.max())
+    traj = run_plant_batch(s.plant, s.torque, s.x0, s.dt, s.n_steps, 2)
+    assert np.array_equal(traj.X, fast[1])     # the driver takes the fast path
+
+
+def _exact_at(overrides: list[str], segments: int, extrapolate: bool = True):
+    sc = flexsim.load_scenario(SEED, ["model.engine=exact", *overrides,
+                                      f"model.segments={segments}",
+                                      f"model.extrapolate={str(extrapolate).lower()}"])
+    return flexsim.run(sc)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("overrides", [
+    # the seed maneuver's start (0.37 rad of joint bending under 785 N m)
+    ["simulation.duration=0.5"],
+    # the gentle maneuver
+    ["input.theta_final=1.0", "input.maneuver_time=2.0", "simulation.duration=0.6"],
+    # the versine torque, smoother
+    ["input.profile=versine", "simulation.duration=0.5"],
+])
+def test_exact_estimate_bounds_its_measured_error(overrides):
+    """The exact engine at 16 segments (Richardson of 8 and 16, estimated from 4, 8, 16)
+    against a reference of 64 segments (Richardson of 32 and 64, 31-317× more accurate than
+    the 16-segment answer, measured against 128): the estimate bounds the true error and is not
+    20× too pessimistic.  Measured against 128: estimates 2.0-9.6× the true errors (angle),
+    2.9-4.5× (tip)."""
+    run = _exact_at(overrides, 16)
+    ref = _exact_at(overrides, 64).log
+    s = run.summary
+    err_q = float(np.max(np.abs(run.log["q"] - ref["q"])))
+    err_tip = float(np.max(np.linalg.norm(run.log["tip_position"] - ref["tip_position"],
+                                          axis=-1)))
+    assert err_q <= s["exact_error_estimate_angle_rad"] <= 20 * err_q
+    assert err_tip <= s["exact_error_estimate_tip_m"] <= 20 * err_tip
+    # the extrapolated answer is better than the raw finest run it comes from
+    raw = _exact_at(overrides, 16, extrapolate=False).log
+    assert np.max(np.abs(raw["q"] - ref["q"])) > 3 * err_q
+
+
+def test_exact_engine_does_not_extrapolate_a_jumping_torque():
+    """Bang-bang: the torque jumps at t = 0, T/2 and T and excites the highest segment modes;
+    the levels 4, 8, 16 converge at order < 1.8 (measured 0.88), so Richardson is not applied,
+    the answer is the finest run, and its estimate uses the observed order (it bounds the
+    difference with a run of twice the segments: measured 3.2× that difference)."""
+    ov = ["input.profile=bang-bang", "simulation.duration=0.5"]
+    run = _exact_at(ov, 16)
+    assert run.log.attrs["extrapolated"] is False or run.log.attrs["extrapolated"] == 0
+    assert run.log.attrs["observed_order"] < 1.8
+    assert any("order" in w for w in run.log.attrs["warnings"].splitlines())
+    finer = _exact_at(ov, 32, extrapolate=False).log
+    err = float(np.max(np.abs(run.log["q"] - finer["q"])))
+    assert err <= run.summary["exact_error_estimate_angle_rad"]
+
+
+def test_exact_default_refines_until_the_tolerance_is_met():
+    """No ``model.segments``: levels 8, 16, 32, refined while the estimate misses
+    ``model.tolerance``; a tolerance tighter than 64 segments can give warns."""
+    ov = ["model.engine=exact", "simulation.duration=0.3"]
+    loose = flexsim.run(SEED, [*ov, "model.tolerance.angle=0.5", "model.tolerance.tip=0.5"])
+    assert loose.log.attrs["segment_levels"] == "8;16;32"
+    assert loose.summary["exact_tolerance_met"] == 1.0
+    tight = flexsim.run(SEED, [*ov, "model.tolerance.angle=1e-9", "model.max_segments=32"])
+    assert tight.log.attrs["segment_levels"] == "8;16;32"       # 64 is beyond max_segments
+    assert tight.summary["exact_tolerance_met"] == 0.0
+    assert any("model.tolerance" in w for w in tight.log.attrs["warnings"].splitlines())
+
+
+def _modal(overrides: list[str]):
+    return flexsim.run(SEED, [*DEFAULTS, *overrides])
+
+
+@pytest.mark.parametrize("modes, overrides, warns", [
+    # the seed maneuver on the defaults: 3 modes are 57 mrad and 71 mm off the converged exact
+    # engine (measured), 8 modes 1.35 mrad and 0.55 mm; the gentle maneuver with 3 modes
+    # 1.3 mrad, 0.8 mm (issue 23's table)
+    (3, [], True),
+    (8, [], False),
+    (3, ["input.theta_final=1.0", "input.maneuver_time=2.0"], False),
+])
+def test_truncation_estimate_warns_where_the_modes_are_too_few(modes, overrides, warns):
+    run = _modal([f"links.0.modes={modes}", *overrides])
+    s = run.summary
+    assert (s["error_estimate_modes_scaled"] > 0.05) == warns
+    assert any(w.startswith("modes:") for w in run.monitor_warnings) == warns
+    assert "error_estimate_modes_scaled" in run.log.attrs
+
+
+def test_truncation_estimate_bounds_the_error_against_more_modes():
+    """3 and 5 modes against 10 (a reference whose own truncation is ~10× smaller than that of
+    5 modes, measured against the exact engine): the estimate is above the error, within 5×."""
+    ov = ["simulation.duration=1.5"]
+    ref = _modal(["links.0.modes=10", "simulation.estimates=false", *ov]).log
+    for n in (3, 5):
+        run = _modal([f"links.0.modes={n}", *ov])
+        err = float(np.max(np.abs(run.log["q"] - ref["q"])))
+        est = run.summary["error_estimate_modes_angle_rad"]
+        assert err <= est <= 5 * err, (n, err, est)
+
+
+@pytest.mark.parametrize("dt", [0.004, 0.002])
+def test_time_step_estimate_against_a_finer_step(dt):
+    """The paper's seed link, RK4 at dt against dt/8 (4096× smaller error): the step-doubling
+    estimate |f_dt − f_2dt| / 15 is within a factor 3 of the measured error."""
+    ov = ["input.theta_final=1.0", "simulation.duration=1.0"]
+    run = flexsim.run(SEED, [*ov, f"simulation.dt={dt}"])
+    fine = flexsim.run(SEED, [*ov, f"simulation.dt={dt / 8}", "simulation.log_every=8",
+                              "simulation.estimates=false"]).log
+    err = float(np.max(np.abs(run.log["q"] - fine["q"])))
+    est = run.summary["error_estimate_dt_angle_rad"]
+    assert err / 3 <= est <= 3 * err, (err, est)
+
+
+def test_exact_answer_is_the_one_every_entry_point_gives(tmp_path):
+    """The converged judge through ``flexsim run`` and the API: the same numbers."""
+    from typer.testing import CliRunner
+
+    from flexsim.cli import app
+
+    ov = ["model.engine=exact", "simulation.duration=0.2", "model.segments=8"]
+    api = flexsim.run(SEED, ov).log
+    args = ["run", str(SEED), "--out", str(tmp_path / "e.h5"), "--no-plots"]
+    for o in ov:
+        args += ["--set", o]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 0, r.output
+    cli = flexsim.read_log(tmp_path / "e.h5")
+    assert np.array_equal(cli["q"], api["q"]) and np.array_equal(cli["tip_position"],
+                                                                  api["tip_position"])
+    assert cli.attrs["error_estimate_angle_rad"] == api.attrs["error_estimate_angle_rad"]
