@@ -135,7 +135,8 @@ def run(
     """Simulate a scenario: HDF5 log, PNG plots beside it, and a summary table.
 
     Single links, chains, closed loops and prescribed motion, as the scenario says; validity
-    monitors (small motions, RK4 margin, divergence) in the summary.  Exit status: 0 success,
+    monitors (small motions, RK4 stability, divergence) and the run's own error estimates
+    (modes, time step; the exact engine's discretisation) in the summary.  Exit status: 0 success,
     2 invalid input (one line naming the key), 3 diverged (the log so far is kept, marked
     complete = False), 1 anything else.
     """

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import flexsim
-from flexsim.drivers.exact_run import build_exact_plant, run_exact
+from flexsim.drivers.exact_run import build_exact_plant
 from flexsim.drivers.simulate_chain import run_plant_batch
 from flexsim.rk4 import integrate
 from tests.conftest import ROOT

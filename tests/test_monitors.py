@@ -99,7 +99,7 @@ def test_rk4_margin_uses_the_stiffened_frequency_at_peak_speed():
     assert rep.peak_speed == pytest.approx(20.0, rel=1e-3)
     w_run = in_plane_frequencies(system.integrals, [rep.peak_speed], joint="free")[0, -1]
     assert rep.rk4_margin == pytest.approx(0.012 * w_run, rel=1e-12)
-    assert [x for x in rep.warnings if x.startswith("RK4 margin")]
+    assert [x for x in rep.warnings if x.startswith("RK4 stability")]
     slow = load_scenario(SC / "seed_open_loop.yaml", [
         "input=null", "initial.theta_dot=[1.0]", "simulation.dt=0.012",
         "simulation.duration=0.6"])

@@ -8,11 +8,14 @@ small motions, inertia   r(t) = (I_1 + (m − h)_ab u_a u_b) / I_1, the θ̈ coe
     check always uses the physical m − h (whatever the model flags), so the linear model's runs
     are judged on the same scale.  Warning when min r < INERTIA_RATIO_LIMIT = 0.25.
 small motions, tip       max |φ_a(L) u_a| / L.  Warning above SMALL_MOTION_LIMIT = 0.5.
-RK4 margin               dt·ω_max, ω_max the highest elastic frequency linearised about the
-    run's peak |θ̇| (stiffening included, ``flexsim.analysis.modes``; also at rest, the
-    larger taken).
-    RK4 is unstable beyond 2√2 for undamped modes; warning above RK4_MARGIN_LIMIT = √2, half the
-    limit, where the highest mode's RK4 amplitude and phase errors are no longer small.
+RK4 stability ratio      dt·ω_max / 2√2 (``monitor_rk4_stability_ratio``; 1 is the limit), ω_max
+    the highest elastic frequency linearised about the run's peak |θ̇| (stiffening included,
+    ``flexsim.analysis.modes``; also at rest, the larger taken).  RK4 is unstable beyond
+    dt·ω = 2√2 on the imaginary axis, where lightly damped modes sit (2.785 is the limit on the
+    negative real axis, for pure decay); warning above RK4_MARGIN_LIMIT = √2 (a ratio of 0.5),
+    where the highest mode's RK4 amplitude and phase errors are no longer small.  This is a
+    stability figure, bigger is worse; the error of the step itself is estimated by running
+    the scenario at twice the step (``flexsim.results.estimates``).
 divergence               the log is incomplete (the state stopped being finite) or runs away:
     |tip deflection| > RUNAWAY_LIMIT·L = 1·L, a deflection longer than the link itself.
 
@@ -86,7 +89,7 @@ class MonitorReport:
                 "monitor_max_tip_ratio": self.max_tip_ratio,
                 "monitor_peak_speed_rad_s": self.peak_speed,
                 "monitor_omega_max_rad_s": self.omega_max,
-                "monitor_rk4_margin": self.rk4_margin,
+                "monitor_rk4_stability_ratio": self.rk4_margin / RK4_IMAG_LIMIT,
                 "monitor_diverged": float(self.diverged)}
 
 
@@ -145,8 +148,9 @@ def _common_warnings(tip_ratio: float, t_tip: float, margin: float, omega_text: 
         out.append(f"small motions: |tip deflection|/L reaches {tip_ratio:.3g} > "
                    f"{SMALL_MOTION_LIMIT:g} at t = {t_tip:.4g} s")
     if margin > RK4_MARGIN_LIMIT:
-        out.append(f"RK4 margin: dt·ω_max = {margin:.3g} > {RK4_MARGIN_LIMIT:.3g} (ω_max = "
-                   f"{omega_text}; unstable beyond {RK4_IMAG_LIMIT:.3g})")
+        out.append(f"RK4 stability: dt·ω_max = {margin:.3g}, {margin / RK4_IMAG_LIMIT:.3g} of "
+                   f"RK4's limit 2√2 (ω_max = {omega_text}; warned above "
+                   f"{RK4_MARGIN_LIMIT / RK4_IMAG_LIMIT:g})")
     return out
 
 
