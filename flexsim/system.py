@@ -206,11 +206,21 @@ def run_system(built: Built) -> RunResult:
         est, more = own_errors(built.scenario, log)
         summary |= est
         log.attrs.update(est)
+        if "error_estimate_model_scaled" in est:   # measured: the fitted prediction is moot
+            warnings = tuple(w for w in warnings if not w.startswith(FITTED_WARNING))
+            for key in ("warnings", "monitor_warnings"):
+                log.attrs[key] = "\n".join(w for w in str(log.attrs.get(key, "") or "")
+                                           .splitlines() if not w.startswith(FITTED_WARNING))
         if more:
             log.attrs["warnings"] = "\n".join(x for x in (str(log.attrs.get("warnings", "")
                                                               or ""), *more) if x)
             warnings += tuple(more)
     return RunResult(log, summary, warnings, None)
+
+
+#: the monitors' fitted small-motion prediction (40 (w/L)²), superseded where the run measures
+#: the paper model's deviation by its ``model`` variant
+FITTED_WARNING = "small motion:"
 
 
 #: the kinds of run that estimate their truncation and time-step errors by variants (the exact
@@ -240,8 +250,10 @@ def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str
     warnings: list[str] = []
     fewer = E.mode_variant(spec)
     dt_ov, stride = E.dt_variant(spec)
-    for name, ov, div, st in (("modes", fewer, 1.0, 1),
-                              ("dt", dt_ov, 2.0**E.RK4_ORDER - 1.0, stride)):
+    variants = [("modes", fewer, 1.0, 1), ("dt", dt_ov, 2.0**E.RK4_ORDER - 1.0, stride)]
+    if paper_model(spec):
+        variants.append(("model", list(E.PHYSICS_MODEL), 1.0, 1))
+    for name, ov, div, st in variants:
         if ov is None:
             out |= dict.fromkeys((f"error_estimate_{name}_angle_rad",
                                   f"error_estimate_{name}_tip_m",
@@ -252,6 +264,10 @@ def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str
             why = res.diverged
         except ScenarioError as exc:   # the variant is refused (e.g. 2·dt beyond RK4's limit)
             res, why = None, str(exc)
+            if name == "dt":           # then half the step: |f_dt − f_dt/2| · 16/15
+                ov, div, st = E.half_dt_variant(spec)
+                res = run_system(Built(*_built_parts(with_overrides(scenario, ov))))
+                why = res.diverged
         variant = None if why is not None else res.log
         vals = E.estimate(name, log, variant, lengths, div, st)
         out |= vals

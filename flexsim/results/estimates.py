@@ -11,8 +11,21 @@ estimate   the variant                                 error of the run, from th
            out-of-plane) mode fewer                    with one mode fewer, an upper estimate
                                                        of the run's own while the modes converge
                                                        (measured 1.8-3.1× the true error, below)
-``dt``     the step doubled (``simulation.dt`` × 2)    |f_dt − f_2dt| / 15 (RK4: order 4)
+``dt``     the step doubled (``simulation.dt`` × 2;    |f_dt − f_2dt| / 15 (RK4: order 4;
+           halved where 2·dt is beyond RK4's limit)    halved: |f_dt − f_dt/2| · 16/15)
+``model``  the paper's reduced model only: the same run  |f_paper − f_defaults|: the paper's
+           on flexsim's defaults (``PHYSICS_MODEL``)   simplifications (second-order field,
+                                                       quadratic energy, no orientation
+                                                       constraints), measured by a second
+                                                       method that agrees with the exact
+                                                       engine to 0.02 mm on the seed link
 =========  ==========================================  ========================================
+
+The ``model`` estimate replaces a fitted prediction (40 (max |tip|/L)², the monitors'
+``predicted_deviation``): it sees what breaks the paper's model wherever it breaks — out-of-plane
+bending carried across a joint, the inertia about ψ near the vertical, the (w/L)² growth — and
+what does not (the stiffened spin-up).  Sweeps run no variants; their ``small_motion_violated``
+flag keeps the fitted rule and its threshold (``flexsim.results.monitors``).
 
 The difference is taken on the frame-independent outputs along the whole run, at the common
 record times: the encoders ``q`` [rad], the inertial ``tip_position`` [m] (distance) and the
@@ -54,6 +67,13 @@ def mode_variant(spec) -> list[str] | None:
     return out or None
 
 
+#: the ``model`` variant of a run on the paper's reduced model: flexsim's defaults with the
+#: same functions and modes (the stiffening is part of the full energy)
+PHYSICS_MODEL = ("model.kinematics=exact", "model.kinetic_energy=full",
+                 "model.orientation_constraints=true", "model.stiffening=true",
+                 "model.softening=null")
+
+
 def dt_variant(spec) -> tuple[list[str], int]:
     """The overrides of the ``dt`` variant and the stride of the run's records that fall on
     the variant's (2 where ``log_every`` is odd: every other record)."""
@@ -62,6 +82,15 @@ def dt_variant(spec) -> tuple[list[str], int]:
     if le % 2 == 0:
         return [*ov, f"simulation.log_every={le // 2}"], 1
     return ov, 2
+
+
+def half_dt_variant(spec) -> tuple[list[str], float, int]:
+    """Where twice the step is beyond RK4's stability limit: the overrides of the run at half
+    the step (every other record kept), the divisor of the difference (15/16: the error of the
+    run at dt is 16/15 of its difference with dt/2) and the stride (1)."""
+    ov = [f"simulation.dt={0.5 * spec.simulation.dt!r}",
+          f"simulation.log_every={2 * spec.simulation.log_every}"]
+    return ov, (2.0**RK4_ORDER - 1.0) / 2.0**RK4_ORDER, 1
 
 
 def scales(log: Log, lengths: np.ndarray) -> dict[str, float]:
@@ -116,17 +145,23 @@ def warning(name: str, values: dict[str, float], diverged: str | None = None) ->
     """The run's warning for an estimate above ``WARN_SCALED`` (or a variant that diverged)."""
     what = {"modes": ("the same run with one mode fewer per link", "add modes (see flexsim "
                       "converge)"),
-            "dt": ("the same run at twice the step", "reduce simulation.dt")}[name]
+            "dt": ("the same run at twice the step", "reduce simulation.dt"),
+            "model": ("the same run on flexsim's defaults: exact kinematics, the full kinetic "
+                      "energy, orientation constraints", "run the defaults, or verify against "
+                      "the exact engine (flexsim verify)")}[name]
     if diverged is not None:
         if name == "dt":
             return (f"time step: {what[0]} diverges ({diverged}): dt is within a factor 2 of "
                     f"RK4's stability limit, no estimate of the step's error; {what[1]}")
+        if name == "model":
+            return (f"paper's model: {what[0]} diverges ({diverged}): no estimate of the "
+                    "model's error")
         return f"modes: {what[0]} diverges ({diverged}): no estimate of the truncation error"
     s = values.get(f"error_estimate_{name}_scaled", float("nan"))
     if not s > WARN_SCALED:
         return None
     label = {"modes": "modes: the estimated truncation error", "dt": "time step: the "
-             "estimated RK4 error"}[name]
+             "estimated RK4 error", "model": "paper's model: its deviation from physics"}[name]
     return (f"{label} ({what[0]}) reaches {100 * s:.3g} % of the scale flexsim verify uses "
             f"({values[f'error_estimate_{name}_angle_rad']:.3g} rad on the encoders, "
             f"{values[f'error_estimate_{name}_tip_m']:.3g} m at the tip), above "
