@@ -375,10 +375,17 @@ def test_small_motion_warnings_concern_the_paper_model_only():
     seed = "scenarios/seed_open_loop.yaml"
     paper = flexsim.run(seed)
     assert paper.summary["monitor_predicted_modal_deviation"] > 1.0
-    assert any(w.startswith("small motion:") for w in paper.monitor_warnings)
+    # measured by the run on the defaults (issue 23), which supersedes the fitted warning
+    assert paper.summary["error_estimate_model_scaled"] > 1.0
+    assert any(w.startswith("paper's model:") for w in paper.monitor_warnings)
+    assert not any(w.startswith("small motion:") for w in paper.monitor_warnings)
+    fitted = flexsim.run(seed, ["simulation.estimates=false"])
+    assert any(w.startswith("small motion:") for w in fitted.monitor_warnings)
     nl_run = flexsim.run(seed, DEFAULTS + ["links.0.shape=clamped-loaded"])
     assert "monitor_predicted_modal_deviation" not in nl_run.summary
-    assert not any(w.startswith("small motion") for w in nl_run.monitor_warnings)
+    assert "error_estimate_model_scaled" not in nl_run.summary
+    assert not any(w.startswith(("small motion", "paper's model")) for w in
+                   nl_run.monitor_warnings)
     assert nl_run.summary["monitor_max_tip_ratio"] > 0.2       # the same large maneuver
 
 

@@ -13,12 +13,13 @@ from flexsim.analysis.modes import in_plane_frequencies
 from flexsim.build import build
 from flexsim.drivers.simulate import simulate
 from flexsim.results.log import Log, read_log
+from flexsim.results.metrics import SMALL_MOTION_LIMIT
 from flexsim.results.monitors import (
     INERTIA_RATIO_LIMIT,
     RK4_MARGIN_LIMIT,
-    SMALL_MOTION_LIMIT,
     check_system,
     inertia_ratio,
+    predicted_deviation,
 )
 from flexsim.scenario import load_scenario
 from flexsim.sweep import SMALL_MOTION_LIMIT as SWEEP_LIMIT
@@ -81,8 +82,10 @@ def test_tip_ratio_trips():
     u_tip = 0.6 * L / system.model.phi_tip[0, 0]  # |tip| = 0.6 L
     rep = check_system(_synthetic(system, np.array([[0.0], [0.5 * u_tip], [u_tip]])), system)
     assert rep.max_tip_ratio == pytest.approx(0.6, rel=1e-12)
-    assert any(f"|tip deflection|/L reaches 0.6 > {SMALL_MOTION_LIMIT:g}" in w
-               for w in rep.warnings)
+    assert any(w.startswith("small motion: |tip deflection|/L reaches 0.6 ") for w in
+               rep.warnings)
+    # the one threshold of the run's warning and the sweep's flag: where the fit reaches 5 %
+    assert predicted_deviation(SMALL_MOTION_LIMIT) == pytest.approx(0.05, rel=1e-12)
     assert not rep.diverged
 
 
@@ -154,7 +157,10 @@ def test_chain_monitors_quiet_on_shipped_and_trip_on_large_deflection(tmp_path):
     assert r.exit_code == 0, r.output
     d = json.loads(r.stdout)
     assert d["monitor_max_tip_ratio"] < 0.05 and d["monitor_min_inertia_ratio"] > 0.99
-    assert "warning" not in r.stderr
+    # the monitors are quiet; the truncation estimate is not (one mode fewer per link moves the
+    # answer by 6 % of verify's scale, and verify measures 25 % against the exact engine)
+    warned = [ln for ln in r.stderr.splitlines() if ln.startswith("warning")]
+    assert [ln.split(":")[1].strip() for ln in warned] == ["modes"]
     # an initial deflection of link 1 of 0.21 L: the mass matrix loses most of its smallest
     # eigenvalue (reference: λ_min(M) evaluated directly below), and the inertia check fires
     from flexsim.build import build

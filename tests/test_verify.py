@@ -96,10 +96,35 @@ def test_verify_verdict_carries_the_judge_error(tmp_path, extra, verdict, code):
 
 @pytest.mark.parametrize("overrides, warns", [([], True), (GENTLE, False)])
 def test_small_motion_monitor_predicts_the_geometric_error(overrides, warns):
-    res = flexsim.run(SEED, overrides)
+    """The fitted prediction 40 (max |tip|/L)² (what a sweep flags), where the run does not
+    measure the paper model's deviation (``simulation.estimates: false``)."""
+    res = flexsim.run(SEED, [*overrides, "simulation.estimates=false"])
     pred = res.summary["monitor_predicted_modal_deviation"]
     assert (pred > GEOMETRIC_DEVIATION_LIMIT) == warns
     assert any("small motion:" in w for w in res.monitor_warnings) == warns
+
+
+@pytest.mark.parametrize("name, overrides, warns, measured", [
+    # verify's largest scaled trajectory deviation, measured against the converged exact engine
+    ("seed_open_loop", ["simulation.duration=1.5"], True, 1.56),
+    ("seed_open_loop", GENTLE, False, 0.035),
+    # the stiffened spin-up: the fit predicted 127 % (13 % at T_s = 15 s); verify measures 1.2 %
+    ("spinup_6_stiffening", ["input.t_s=5.0", "simulation.duration=5.0"], False, 0.0122),
+    # the Fig. 2 arm: ψ off by 0.82 rad past the vertical, out-of-plane bending across the joint
+    # (the fit predicted 0.02 %)
+    ("fig2_arm", [], True, 3.7),
+])
+def test_paper_model_deviation_is_measured_by_the_defaults(name, overrides, warns, measured):
+    """The paper's model against flexsim's defaults with the same functions and modes (the
+    ``model`` estimate): it warns exactly where ``flexsim verify`` finds the paper's model
+    out of its 5 % tolerance, and is within a factor 4 of what verify measures (measured
+    0.79, 0.80, 0.99 and 3.3 of it)."""
+    res = flexsim.run(ROOT / "scenarios" / f"{name}.yaml", overrides)
+    est = res.summary["error_estimate_model_scaled"]
+    assert (est > 0.05) == warns
+    assert any(w.startswith("paper's model:") for w in res.monitor_warnings) == warns
+    assert not any(w.startswith("small motion:") for w in res.monitor_warnings)
+    assert measured / 4 < est < 4 * measured, est
 
 
 def test_exact_engine_refuses_what_it_cannot_run():

@@ -18,9 +18,14 @@ FLAGS = ("diverged", "small_motion_violated")
 #: metric names that were renamed (old -> current), so that summaries and sweep files written
 #: before keep working: ``--resume`` reads their columns, ``sweep.metrics`` accepts them
 RENAMED_METRICS: dict[str, str] = {"max_tracking_error_rad": "max_abs_tracking_error_rad"}
-#: max |tip deflection| / L beyond which a run is flagged ``small_motion_violated`` (and the
-#: monitors warn): one constant for flexsim.results.monitors, the sweep and its plots
-SMALL_MOTION_LIMIT = 0.5
+#: the paper model's fitted geometric error, GEOMETRIC_DEVIATION_COEFF · (max |tip| / L)²
+#: (flexsim.results.monitors), and the level at which a run warns and a sweep flags
+GEOMETRIC_DEVIATION_COEFF = 40.0
+GEOMETRIC_DEVIATION_LIMIT = 0.05
+#: max |tip deflection| / L beyond which a paper-model run warns "small motion" and a sweep
+#: flags ``small_motion_violated``: where the fit reaches its limit (0.0354), one rule and one
+#: threshold for flexsim.results.monitors, the sweep and its plots
+SMALL_MOTION_LIMIT = (GEOMETRIC_DEVIATION_LIMIT / GEOMETRIC_DEVIATION_COEFF) ** 0.5
 #: ``flexsim sweep --verify`` (flexsim.analysis.verify.VERIFY_COLUMNS; here to keep this module
 #: a leaf)
 VERIFY_METRICS: dict[str, str] = {

@@ -7,7 +7,7 @@ small motions, inertia   r(t) = (I_1 + (m − h)_ab u_a u_b) / I_1, the θ̈ coe
     towards zero the elastic motion is large and the small-motions model loses validity.  The
     check always uses the physical m − h (whatever the model flags), so the linear model's runs
     are judged on the same scale.  Warning when min r < INERTIA_RATIO_LIMIT = 0.25.
-small motions, tip       max |φ_a(L) u_a| / L.  Warning above SMALL_MOTION_LIMIT = 0.5.
+small motions, tip       max |φ_a(L) u_a| / L: the paper model's predicted deviation below.
 RK4 stability ratio      dt·ω_max / 2√2 (``monitor_rk4_stability_ratio``; 1 is the limit), ω_max
     the highest elastic frequency linearised about the run's peak |θ̇| (stiffening included,
     ``flexsim.analysis.modes``; also at rest, the larger taken).  RK4 is unstable beyond
@@ -31,10 +31,15 @@ its small-amplitude floor (the 3-mode truncation, ~2 %) is 40·(max |tip|/L)² w
 Why these thresholds.  The shipped seed maneuvers (the paper's Section V link) reach
 max |tip|/L = 0.28 (the Figs. 5-8 maneuver; the paper reports 0.7 m = 0.19 L and calls it
 "consistent with a small motions assumption") and up to 0.37 (bang-bang, versine, resonant), with
-r down to 0.42 — the regime the paper itself simulates and interprets.  The thresholds flag a run
-that goes clearly beyond it: half the link length, three quarters of the rigid inertia lost.
-They are heuristics of validity, not error bounds; ``flexsim.sweep`` flags
-``small_motion_violated`` with the same ``SMALL_MOTION_LIMIT``.
+r down to 0.42 — the regime the paper itself simulates and interprets.  The inertia threshold
+flags a run that goes clearly beyond it: three quarters of the rigid inertia lost.  The fit is a
+heuristic, not an error bound, and misses what it was not fitted on (the stiffened spin-up: a
+13 % false alarm where verify measures 0.5 %; the Fig. 2 arm: 0.02 % where the paper's model is
+off by 370 %): a run with its estimates (``flexsim.system.own_errors``) measures the paper
+model's deviation instead (``flexsim.results.estimates``, the ``model`` variant) and drops the
+fitted warning.  ``flexsim.sweep``, which runs no variants, flags ``small_motion_violated``
+with the fitted rule and the same threshold, ``SMALL_MOTION_LIMIT`` = sqrt(0.05 / 40) = 0.0354
+of the link length, for paper-model cases only.
 """
 
 from __future__ import annotations
@@ -45,16 +50,15 @@ import numpy as np
 
 from flexsim.model.integrals import ModalIntegrals
 from flexsim.results.log import Log
-from flexsim.results.metrics import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
+from flexsim.results.metrics import (  # the fit and its threshold, shared with the sweep
+    GEOMETRIC_DEVIATION_COEFF,
+    GEOMETRIC_DEVIATION_LIMIT,
+)
 from flexsim.rk4 import RK4_IMAG_LIMIT
 
 INERTIA_RATIO_LIMIT = 0.25   # min (I_1 + (m − h)uu) / I_1
 RK4_MARGIN_LIMIT = 0.5 * RK4_IMAG_LIMIT  # dt·ω_max (= √2)
 RUNAWAY_LIMIT = 1.0          # |tip deflection| / L that counts as divergence
-#: predicted relative deviation of the modal tip deflection from the exact engine's,
-#: GEOMETRIC_DEVIATION_COEFF · (max |tip deflection| / L)², and the warning level
-GEOMETRIC_DEVIATION_COEFF = 40.0
-GEOMETRIC_DEVIATION_LIMIT = 0.05
 
 
 @dataclass(frozen=True)
@@ -144,9 +148,6 @@ def _common_warnings(tip_ratio: float, t_tip: float, margin: float, omega_text: 
                    f"{t_tip:.4g} s; beyond small motions the paper's model is expected to "
                    f"deviate from the exact engine by ~{100 * min(dev, 9.99):.0f} % in tip "
                    "deflection (run flexsim verify, or model.engine: exact)")
-    if paper and tip_ratio > SMALL_MOTION_LIMIT:
-        out.append(f"small motions: |tip deflection|/L reaches {tip_ratio:.3g} > "
-                   f"{SMALL_MOTION_LIMIT:g} at t = {t_tip:.4g} s")
     if margin > RK4_MARGIN_LIMIT:
         out.append(f"RK4 stability: dt·ω_max = {margin:.3g}, {margin / RK4_IMAG_LIMIT:.3g} of "
                    f"RK4's limit 2√2 (ω_max = {omega_text}; warned above "

@@ -26,11 +26,11 @@ from flexsim.results.metrics import (  # (METRICS and friends: part of this pack
     CHAIN_METRICS,
     FLAGS,
     METRICS,
+    SMALL_MOTION_LIMIT,  # max |tip| / L of the fitted rule
     canonical_metric,
     is_metric,
     metric_unit,
 )
-from flexsim.results.monitors import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
 from flexsim.sweep.execute import SweepInterrupted, SweepReport, run_sweep
 from flexsim.sweep.kernel import (
     BatchResult,

@@ -22,7 +22,8 @@ work_at_T_J, work_end_J        J       work of the torque W (Eq. 57) at T and at
 residual_elastic_energy_J      J       elastic kinetic + potential energy at the end
 diverged                       -       the state became non-finite (other metrics NaN)
 diverged_at_s                  s       time by which it was non-finite (NaN otherwise)
-small_motion_violated          -       tip_deflection_ratio > SMALL_MOTION_LIMIT (0.5, monitors)
+small_motion_violated          -       the paper's model beyond small motions: the run's fitted
+                                       rule, tip_deflection_ratio > SMALL_MOTION_LIMIT (0.0354)
 =============================  ======  ==================================================
 
 Chains (several links, base rotation, gravity, payload, out-of-plane modes): the single-angle
@@ -58,8 +59,7 @@ import numpy as np
 
 from flexsim.model.single_link import energy, rhs
 from flexsim.results.log import Log
-from flexsim.results.metrics import FLAGS, METRICS
-from flexsim.results.monitors import SMALL_MOTION_LIMIT  # max |tip deflection| / L (0.5)
+from flexsim.results.metrics import FLAGS, GEOMETRIC_DEVIATION_LIMIT, METRICS, SMALL_MOTION_LIMIT
 from flexsim.rk4 import run_steps
 from flexsim.sweep.plan import AnyBatch, Batch, Case, ChainBatch, GroupBatch, case_plant
 
@@ -253,7 +253,8 @@ def _nan_where(bad: np.ndarray, m: dict[str, np.ndarray], keep: tuple[str, ...])
 def _flag_divergence(m: dict[str, np.ndarray], bad: np.ndarray, t_bad: np.ndarray,
                      tip_ratio: np.ndarray) -> None:
     """The flags every batch reports: ``diverged``, ``diverged_at_s``, ``small_motion_violated``
-    (max |tip deflection| / L above ``flexsim.results.monitors.SMALL_MOTION_LIMIT``)."""
+    (max |tip deflection| / L above ``flexsim.results.metrics.SMALL_MOTION_LIMIT``, the run's
+    fitted small-motion rule: these batches are the paper's model)."""
     m["diverged"] = bad.copy()
     m["diverged_at_s"] = np.where(bad, t_bad, np.nan)
     m["small_motion_violated"] = ~bad & (tip_ratio > SMALL_MOTION_LIMIT)
@@ -516,6 +517,9 @@ def run_group_task(batch: GroupBatch) -> BatchResult:
                 m.setdefault(k, np.full(B, np.nan))[j] = v
         logs.append(log)
     m["diverged"] = bad
-    m["small_motion_violated"] = ~bad & (m["tip_deflection_ratio"] > SMALL_MOTION_LIMIT)
+    # the run's fitted rule: the paper's model only (its log carries the prediction)
+    pred = np.array([float(lg.attrs.get("monitor_predicted_modal_deviation", 0.0))
+                     for lg in logs])
+    m["small_motion_violated"] = ~bad & (pred > GEOMETRIC_DEVIATION_LIMIT)
     return BatchResult(batch.case_ids, m, logs if batch.keep else None,
                        time.perf_counter() - t_start, steps)
