@@ -251,7 +251,7 @@ def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str
     fewer = E.mode_variant(spec)
     dt_ov, stride = E.dt_variant(spec)
     variants = [("modes", fewer, 1.0, 1), ("dt", dt_ov, 2.0**E.RK4_ORDER - 1.0, stride)]
-    if paper_model(spec):
+    if measures_model(spec, log):
         variants.append(("model", list(E.PHYSICS_MODEL), 1.0, 1))
     for name, ov, div, st in variants:
         if ov is None:
@@ -275,6 +275,25 @@ def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str
         if w:
             warnings.append(w)
     return out, warnings
+
+
+def measures_model(spec: ScenarioSpec, log: Log) -> bool:
+    """Whether a run measures the paper model's deviation by its ``model`` variant: a run on
+    the paper's model that is a chain (several links, base rotation, out of plane, gravity in
+    the plane: where the fitted prediction is blind, e.g. 0.02 % on the Fig. 2 arm that is off
+    by 370 %), or a single link whose fitted prediction warns (the variant confirms it, as on
+    the seed maneuver, or clears it, as on the stiffened spin-up).  A single planar link the
+    fit finds well inside small motions runs no variant: the fit holds there (measured 2.1 %
+    against verify's 3.5 % on θ_f = 1 rad, T = 2 s)."""
+    from flexsim.results.monitors import GEOMETRIC_DEVIATION_LIMIT
+
+    if not paper_model(spec):
+        return False
+    chain = (len(spec.links) > 1 or spec.base_rotation or spec.payload is not None
+             or any(L.modes_out > 0 for L in spec.links)
+             or (spec.plane == "vertical" and spec.gravity > 0))
+    fit = float(log.attrs.get("monitor_predicted_modal_deviation", float("inf")))
+    return chain or not fit <= GEOMETRIC_DEVIATION_LIMIT
 
 
 def _built_parts(scenario: Scenario) -> tuple[RunKind, Any]:

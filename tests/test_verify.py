@@ -116,11 +116,14 @@ def test_small_motion_monitor_predicts_the_geometric_error(overrides, warns):
 ])
 def test_paper_model_deviation_is_measured_by_the_defaults(name, overrides, warns, measured):
     """The paper's model against flexsim's defaults with the same functions and modes (the
-    ``model`` estimate): it warns exactly where ``flexsim verify`` finds the paper's model
-    out of its 5 % tolerance, and is within a factor 4 of what verify measures (measured
-    0.79, 0.80, 0.99 and 3.3 of it)."""
+    ``model`` estimate; a planar link well inside the fit keeps the fit): it warns exactly where
+    ``flexsim verify`` finds the paper's model out of its 5 % tolerance, and is within a factor
+    4 of what verify measures (measured 0.79, 0.60 (the fit), 0.99 and 3.3 of it)."""
     res = flexsim.run(ROOT / "scenarios" / f"{name}.yaml", overrides)
-    est = res.summary["error_estimate_model_scaled"]
+    if name == "seed_open_loop" and not warns:   # a planar link well inside the fit: no variant,
+        assert "error_estimate_model_scaled" not in res.summary     # the fit holds there
+    est = res.summary.get("error_estimate_model_scaled",
+                          res.summary["monitor_predicted_modal_deviation"])
     assert (est > 0.05) == warns
     assert any(w.startswith("paper's model:") for w in res.monitor_warnings) == warns
     assert not any(w.startswith("small motion:") for w in res.monitor_warnings)

@@ -123,7 +123,7 @@ class ModelSpec(_Strict):
     segments: int | None = Field(default=None, ge=1, le=400,
                                  description="rigid segments per link of the exact engine "
                                              "[default: refined until model.tolerance is met]")
-    max_segments: int = Field(default=64, ge=2, le=400,
+    max_segments: int = Field(default=64, ge=1, le=400,
                               description="exact engine: the finest segments per link the "
                                           "refinement may reach [count]")
     extrapolate: bool = Field(default=True,
