@@ -397,19 +397,25 @@ def modes_cmd(
 def converge_cmd(
     scenario: ScenarioArg,
     modes: Annotated[str, typer.Option("--modes", help="mode counts: START:STOP, a,b,c")] = "1:6",
+    dt: Annotated[str | None, typer.Option(
+        "--dt", help="time steps [s], decreasing (a,b,c): a time-step study at the scenario's "
+                     "modes instead of the mode counts")] = None,
     metric: Annotated[list[str] | None, typer.Option(
         "--metric", help="summary/monitor key to tabulate; repeatable")] = None,
     set_: SetOpt = None,
     as_json: JsonOpt = False,
     allow_outside: AllowOutside = False,
 ) -> None:
-    """Mode-count convergence: the run's metrics against the number of elastic modes."""
+    """Convergence: the run's metrics, and its own error estimates, against the number of
+    elastic modes (or, with --dt, against the time step)."""
 
     def body() -> None:
-        from flexsim.analysis.converge import convergence, parse_modes
+        from flexsim.analysis.converge import convergence, parse_dts, parse_modes
         from flexsim.report import converge_report
 
-        rep = convergence(scenario, parse_modes(modes), set_ or [], metric, allow_outside)
+        dts = parse_dts(dt) if dt is not None else None
+        rep = convergence(scenario, None if dts else parse_modes(modes), set_ or [], metric,
+                          allow_outside, dts)
         if as_json:
             print(json.dumps(rep.as_json()))
         else:

@@ -124,8 +124,12 @@ def converge_report(rep: Any) -> list[Any]:
     """``flexsim converge``: one row per mode count, one column per metric."""
     from flexsim.analysis.converge import metric_label
 
-    t = Table(title=f"flexsim converge: {rep.name} (dt = {rep.dt:.4g} s for every row)")
-    t.add_column("modes", justify="right")
+    if rep.dts:
+        t = Table(title=f"flexsim converge: {rep.name} (time step; {rep.modes[0]} modes)")
+        t.add_column("dt [s]", justify="right")
+    else:
+        t = Table(title=f"flexsim converge: {rep.name} (dt = {rep.dt:.4g} s for every row)")
+        t.add_column("modes", justify="right")
     for k in rep.shown:
         t.add_column(metric_label(k), justify="right")
     if any(rep.diverged):
@@ -133,7 +137,8 @@ def converge_report(rep: Any) -> list[Any]:
     for i, n in enumerate(rep.modes):
         cells = [f"{rep.metrics[k][i]:.6g}" if k in rep.metrics else "-" for k in rep.shown]
         note = [f"diverged: {rep.diverged[i]}" if rep.diverged[i] else ""]
-        t.add_row(str(n), *cells, *(note if any(rep.diverged) else []))
+        t.add_row(f"{rep.dts[i]:g}" if rep.dts else str(n), *cells,
+                  *(note if any(rep.diverged) else []))
     return [t, f"columns: {rep.legend()}"]
 
 

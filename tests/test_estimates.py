@@ -169,3 +169,17 @@ def test_exact_answer_is_the_one_every_entry_point_gives(tmp_path):
     assert np.array_equal(cli["q"], api["q"]) and np.array_equal(cli["tip_position"],
                                                                   api["tip_position"])
     assert cli.attrs["error_estimate_angle_rad"] == api.attrs["error_estimate_angle_rad"]
+
+
+def test_converge_over_the_time_step_reports_the_step_estimate():
+    """``flexsim converge --dt``: one row per step; the step estimate of each row falls as
+    dt⁴ (RK4) and bounds the row's distance from the finest row's θ(T)."""
+    from flexsim.analysis.converge import convergence
+
+    rep = convergence(SEED, None, ["simulation.duration=1.2", "input.theta_final=1.0"],
+                      dts=[0.004, 0.002, 0.001])
+    est = rep.metrics["error_estimate_dt_angle_rad"]
+    assert rep.dts == [0.004, 0.002, 0.001] and "error_estimate_dt_scaled" in rep.shown
+    assert 10 < est[0] / est[1] < 25 and 10 < est[1] / est[2] < 25     # 2⁴ = 16
+    th = rep.metrics["theta_at_T_rad"]
+    assert abs(th[0] - th[2]) <= est[0]

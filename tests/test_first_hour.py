@@ -194,7 +194,7 @@ def test_converge_table_fits_80_columns():
     assert "…" not in r.stdout and max(len(ln) for ln in table) <= 80
     assert "θ(T)" in r.stdout and "[rad]" in r.stdout
     legend = next(ln for ln in r.stdout.splitlines() if ln.startswith("columns:"))
-    for key in ("theta_at_T_rad", "max_abs_tip_deflection_m", "monitor_min_inertia_ratio"):
+    for key in ("theta_at_T_rad", "max_abs_tip_deflection_m", "error_estimate_modes_scaled"):
         assert key in legend
 
 

@@ -28,8 +28,10 @@ DEFAULT_METRICS = {
                    "max_abs_tip_deflection_after_T_m", "max_abs_torque_Nm",
                    "monitor_omega_max_rad_s"),
     "torque": ("theta_at_T_rad", "theta_end_rad", "max_abs_tip_deflection_m",
-               "max_abs_torque_Nm", "monitor_min_inertia_ratio"),
+               "max_abs_torque_Nm", "error_estimate_modes_scaled"),
 }
+#: the time-step study's own column (``--dt``): the step's estimated error, as every run has it
+DT_METRIC = "error_estimate_dt_scaled"
 
 
 #: column headers of the convergence table (two short lines each, so that the default table
@@ -41,6 +43,8 @@ LABELS = {
     "tip_deflection_at_T_m": "w_tip(T)\n[m]",
     "max_abs_tip_deflection_after_T_m": "max |w_tip|\nafter T [m]",
     "monitor_omega_max_rad_s": "ω_max\n[rad/s]",
+    "error_estimate_modes_scaled": "modes err\n[scaled]",
+    "error_estimate_dt_scaled": "dt err\n[scaled]",
 }
 _UNIT_SUFFIXES = (("_rad_s", "rad/s"), ("_rad", "rad"), ("_Nm", "N m"), ("_m", "m"),
                   ("_J", "J"), ("_s", "s"))
@@ -87,6 +91,7 @@ class Convergence:
     metrics: dict[str, list[float]]
     diverged: list[str | None]
     shown: tuple[str, ...]
+    dts: list[float] | None = None   # a time-step study (``--dt``): one row per step [s]
 
     def legend(self) -> str:
         """What each column of the table is: header = metric key (for ``--metric`` and JSON)."""
@@ -95,7 +100,7 @@ class Convergence:
     def as_json(self) -> dict:
         def num(v: float) -> float | None:
             return float(v) if np.isfinite(v) else None
-        return {"name": self.name, "modes": self.modes, "dt": self.dt,
+        return {"name": self.name, "modes": self.modes, "dt": self.dt, "dts": self.dts,
                 "diverged": self.diverged,
                 "metrics": {k: [num(v) for v in vals] for k, vals in self.metrics.items()}}
 
@@ -166,18 +171,40 @@ def mode_overrides(sc: Scenario, n: int) -> list[str]:
     return items
 
 
-def convergence(path: str | Path, modes: list[int], overrides: list[str] | tuple = (),
-                metrics: list[str] | None = None, allow_outside: bool = False) -> Convergence:
-    """Run the scenario at ``path`` for each mode count in ``modes``; see the module doc."""
+def parse_dts(spec: str, key: str = "--dt") -> list[float]:
+    """'0.001,0.0005' -> time steps [s] (positive, decreasing)."""
+    try:
+        vals = [float(v) for v in spec.split(",")]
+    except ValueError:
+        raise ScenarioError(key, f"expected a,b,c (steps in s), got {spec!r}") from None
+    if not vals or not all(np.isfinite(v) and v > 0 for v in vals):
+        raise ScenarioError(key, f"steps must be positive numbers, got {spec!r}")
+    if any(b >= a for a, b in zip(vals, vals[1:])):
+        raise ScenarioError(key, f"steps must decrease, got {spec!r}")
+    return vals
+
+
+def convergence(path: str | Path, modes: list[int] | None, overrides: list[str] | tuple = (),
+                metrics: list[str] | None = None, allow_outside: bool = False,
+                dts: list[float] | None = None) -> Convergence:
+    """Run the scenario at ``path`` for each mode count in ``modes`` (module doc), or, with
+    ``dts``, at the scenario's modes for each time step (every row also reports the run's own
+    estimates, ``flexsim.results.estimates``: the time-step study's column is
+    ``DT_METRIC``)."""
     base = load_scenario(path, list(overrides), allow_outside)
-    dt = common_dt(base, max(modes))
-    k = int(round(base.spec.simulation.dt / dt))
-    every = base.spec.simulation.log_every * k
     results, diverged = [], []
-    for n in modes:
-        sc = load_scenario(path, [*overrides, *mode_overrides(base, n), f"simulation.dt={dt!r}",
-                                  f"simulation.log_every={every}"], allow_outside)
-        vals, why = _run(sc)
+    if dts:
+        rows = [[f"simulation.dt={d!r}"] for d in dts]
+        modes_list = [max(L.modes for L in base.spec.links)] * len(dts)
+        dt = dts[-1]
+    else:
+        dt = common_dt(base, max(modes))
+        every = base.spec.simulation.log_every * int(round(base.spec.simulation.dt / dt))
+        rows = [[*mode_overrides(base, n), f"simulation.dt={dt!r}",
+                 f"simulation.log_every={every}"] for n in modes]
+        modes_list = list(modes)
+    for ov in rows:
+        vals, why = _run(load_scenario(path, [*overrides, *ov], allow_outside))
         results.append(vals)
         diverged.append(why)
     keys = sorted({k for r in results for k in r})
@@ -191,4 +218,8 @@ def convergence(path: str | Path, modes: list[int], overrides: list[str] | tuple
         shown = tuple(metrics)
     else:
         shown = tuple(m for m in DEFAULT_METRICS[kind] if m in table)
-    return Convergence(base.name, list(modes), dt, table, diverged, shown)
+        if dts:
+            shown = tuple(m for m in shown if m != "error_estimate_modes_scaled") + tuple(
+                m for m in (DT_METRIC,) if m in table)
+    return Convergence(base.name, modes_list, dt, table, diverged, shown, list(dts) if dts
+                       else None)
