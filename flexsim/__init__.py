@@ -22,10 +22,11 @@ import sys
 import types
 from typing import Any
 
-__version__ = "0.1.0"
+from flexsim._version import __version__
 
 __all__ = ["build_model", "load_scenario", "read_log", "read_summary", "run", "simulate",
            "sweep", "write_run"]
+_ = __version__   # re-exported: flexsim.__version__ (kept in flexsim._version, a leaf)
 
 
 def __getattr__(name: str) -> Any:

@@ -31,7 +31,7 @@ EXIT_INVALID, EXIT_DIVERGED, EXIT_FAILED = 2, 3, 1
 
 def _version(value: bool) -> None:
     if value:
-        from flexsim import __version__
+        from flexsim._version import __version__
 
         out.print(f"flexsim {__version__}", markup=False)
         raise typer.Exit()

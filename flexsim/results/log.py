@@ -14,7 +14,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from flexsim import __version__
+from flexsim._version import __version__
 from flexsim.results.outputs import atomic_target as _atomic_target
 from flexsim.results.outputs import atomic_write
 
