@@ -117,25 +117,38 @@ def write_run(result: Any, path: str | Path, plots: bool = True) -> list[Path]:
     figures beside it (``<path stem>_*.png``, ``flexsim.plots.plot_run``); return the plot
     paths.  A diverged run's partial log (``complete = False``) is written all the same; its
     figures are drawn when its records allow (none for fewer than two records or records too
-    broken to draw: the log is what matters then).  This is what ``flexsim run`` writes."""
+    broken to draw: the log is what matters then).  This is what ``flexsim run`` writes.
+
+    The output policy of the command line applies (``flexsim.results.outputs.check_outputs``):
+    before anything is written, ``path`` must end in ``.h5``, and neither it nor any plot name
+    derived from it may be one of the run's inputs (``result.inputs``: the scenario file and
+    its tables), a folder, a link, a read-only or non-regular file; else ``ScenarioError``
+    (key ``--out``).  The log and its plots are written as one set
+    (``flexsim.results.outputs.output_set``): an error or Ctrl-C leaves every target as it was.
+    """
     import numpy as np
 
     from flexsim.plots import plot_run
     from flexsim.results.log import write_log
+    from flexsim.results.outputs import RUN_SUFFIXES, check_output, check_outputs, output_set
+    from flexsim.results.outputs import run_outputs
 
-    path = Path(path)
-    write_log(result.log, path)
-    if not plots:
-        return []
-    if result.diverged is None:
-        return plot_run(result.log, path.with_suffix(""))
-    if len(result.log["time"]) < 2:
-        return []
-    try:
-        with np.errstate(all="ignore"):
+    inputs = tuple(getattr(result, "inputs", ()) or ())
+    path = check_output(path, inputs, RUN_SUFFIXES)
+    check_outputs(run_outputs(path, plots), inputs)
+    with output_set():
+        write_log(result.log, path)
+        if not plots:
+            return []
+        if result.diverged is None:
             return plot_run(result.log, path.with_suffix(""))
-    except Exception:  # a partial log with non-finite records may not plot
-        return []
+        if len(result.log["time"]) < 2:
+            return []
+        try:
+            with np.errstate(all="ignore"):
+                return plot_run(result.log, path.with_suffix(""))
+        except Exception:  # a partial log with non-finite records may not plot
+            return []
 
 
 def sweep(path: str | Path, out_dir: str | Path, vary: Sequence[str] = (),

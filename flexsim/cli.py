@@ -143,14 +143,16 @@ def run(
     def body() -> None:
         from flexsim.api import write_run
         from flexsim.report import run_summary
-        from flexsim.results.outputs import scenario_inputs
+        from flexsim.results.outputs import check_outputs, run_outputs, scenario_inputs
         from flexsim.scenario import load_scenario
         from flexsim.system import build_system, run_system
 
         sc = load_scenario(scenario, set_ or [], allow_outside)
-        built = build_system(sc)
         path = out_file or Path("results") / f"{_safe_name(sc.name)}.h5"
-        _check_writable(path, scenario_inputs(sc, scenario), suffixes=(".h5",))
+        inputs = scenario_inputs(sc, scenario)
+        _check_writable(path, inputs, suffixes=(".h5",))
+        check_outputs(run_outputs(path, not no_plots), inputs)   # every name, before the run
+        built = build_system(sc)
         for w in built.warnings:
             err.print(f"warning: {w}", markup=False)
         note = built.compile_note()
@@ -372,17 +374,20 @@ def modes_cmd(
     def body() -> None:
         from flexsim.analysis.modes import campbell, parse_speeds, plot_campbell
         from flexsim.report import modes_report
+        from flexsim.results.outputs import (CAMPBELL_PLOTS, check_outputs, plot_paths,
+                                             scenario_inputs)
         from flexsim.scenario import MAX_MODES, load_scenario
 
         sc = load_scenario(scenario, set_ or [], allow_outside)
         if n_modes is not None and not 1 <= n_modes <= MAX_MODES:
             raise ScenarioError("--modes", f"must be between 1 and {MAX_MODES}, got {n_modes}")
         speeds = parse_speeds(speed) if speed is not None else None
+        stem = out_stem or Path("results") / f"modes-{_safe_name(sc.name)}"
+        if not no_plots:      # every derived name, before the work
+            check_outputs(plot_paths(stem, CAMPBELL_PLOTS), scenario_inputs(sc, scenario))
         c = campbell(sc, speeds, joint, n_modes)
         plots = []
         if not no_plots:
-            stem = out_stem or Path("results") / f"modes-{_safe_name(sc.name)}"
-            _check_writable(Path(f"{stem}_campbell.png"))
             plots = plot_campbell(c, stem, hz)
         if as_json:
             print(json.dumps(c.as_json()))
@@ -439,12 +444,18 @@ def verify_cmd(
     diverged, 2 for invalid input."""
 
     def body() -> None:
-        from flexsim.analysis.verify import EXIT_OUT_OF_TOLERANCE, verify, write_verify
+        from flexsim.analysis.verify import (EXIT_OUT_OF_TOLERANCE, verify, verify_outputs,
+                                             write_verify)
         from flexsim.report import verify_report
+        from flexsim.results.outputs import check_outputs, scenario_inputs
+        from flexsim.scenario import load_scenario
 
+        sc = load_scenario(scenario, set_ or [], allow_outside)
+        folder = out_dir or Path("results") / f"verify-{_safe_name(sc.name)}"
+        check_outputs(verify_outputs(folder, sc.name, not no_plots),   # before the two runs
+                      scenario_inputs(sc, scenario))
         v = verify(scenario, set_ or [], tolerance, allow_outside)
-        folder = out_dir or Path("results") / f"verify-{_safe_name(v.name)}"
-        paths, plots = write_verify(v, folder, not no_plots)
+        paths, plots = write_verify(v, folder, not no_plots, scenario_inputs(sc, scenario))
         if as_json:
             print(json.dumps({**v.as_json(), "logs": [str(p) for p in paths],
                               "plots": [str(p) for p in plots]}))
@@ -467,6 +478,9 @@ def export_cmd(
                    ] = True,
     out_dir: Annotated[Path | None, typer.Option(
         "--out", help="folder for the CSV files [default: the log's folder]")] = None,
+    overwrite: Annotated[bool, typer.Option(
+        "--overwrite", help="replace existing CSV files of these names even when no earlier "
+                            "export wrote them")] = False,
 ) -> None:
     """Export a run log for spreadsheets: <stem>.csv (time and the root datasets), then
     <stem>_energy.csv, <stem>_rigid.csv, ... one per group; headers like theta_1 \\[rad]."""
@@ -474,7 +488,7 @@ def export_cmd(
     def body() -> None:
         from flexsim.results.export import export_csv
 
-        _say([str(p) for p in export_csv(log_file, out_dir)])
+        _say([str(p) for p in export_csv(log_file, out_dir, overwrite)])
 
     _guard(body)
 
@@ -496,9 +510,9 @@ def animate_cmd(
         from flexsim.api import read_log
         from flexsim.plots.animate import animate
 
-        log = read_log(log_file)
         path = out_file or log_file.with_suffix(".gif")
-        _check_writable(path)
+        _check_writable(path, [log_file])
+        log = read_log(log_file)
         out.print(f"animation: {animate(log, path, fps, frames)}", markup=False)
 
     _guard(body)
@@ -515,12 +529,15 @@ def plot_cmd(
     def body() -> None:
         from flexsim.api import read_log
         from flexsim.plots import plot_run
+        from flexsim.results.outputs import RUN_PLOTS, check_outputs, output_set, plot_paths
 
         log = read_log(log_file)
         stem = out_stem or log_file.with_suffix("")
         _check_writable(Path(f"{stem}.h5"))
+        check_outputs(plot_paths(stem, RUN_PLOTS), [log_file])
         try:
-            plots = plot_run(log, Path(stem))
+            with output_set():
+                plots = plot_run(log, Path(stem))
         except KeyError as exc:
             raise ScenarioError("LOG", f"{log_file} lacks dataset {exc}; not a complete flexsim "
                                        "run log") from None
@@ -553,15 +570,17 @@ def linearize_cmd(
     flexsim.analysis.linearize.to_statespace(lm) gives a python-control StateSpace."""
 
     def body() -> None:
-        from flexsim.analysis.linearize import linearize, write_linear
+        from flexsim.analysis.linearize import linear_outputs, linearize, write_linear
+        from flexsim.results.outputs import check_outputs, scenario_inputs
         from flexsim.report import linearize_report
         from flexsim.scenario import load_scenario
 
         sc = load_scenario(scenario, set_ or [], allow_outside)
-        lm = linearize(sc, speed)
         path = out_file or Path("results") / f"linear-{_safe_name(sc.name)}.h5"
-        _check_writable(path)
-        files = write_linear(lm, path)
+        inputs = scenario_inputs(sc, scenario)
+        check_outputs(linear_outputs(path), inputs)         # both files, before the work
+        lm = linearize(sc, speed)
+        files = write_linear(lm, path, inputs)
         for w in lm.warnings:
             err.print(f"warning: {w}", markup=False)
         info, lines = linearize_report(lm, sc.name, speed, files)

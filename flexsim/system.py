@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -136,6 +137,8 @@ class Built:
 
     kind: RunKind
     system: Any
+    #: the files the run reads (scenario file, tables): no output may replace them
+    inputs: tuple[Path, ...] = ()
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -164,8 +167,10 @@ class Built:
 
 def build_system(scenario: Scenario) -> Built:
     """Assemble a scenario's run; raises ``ScenarioError`` for inputs that cannot run."""
+    from flexsim.results.outputs import scenario_inputs
+
     kind = run_kind(scenario)
-    return Built(kind, kind.build(scenario))
+    return Built(kind, kind.build(scenario), tuple(scenario_inputs(scenario, scenario.path)))
 
 
 @dataclass(frozen=True)
@@ -177,6 +182,8 @@ class RunResult:
     summary: dict[str, float]
     monitor_warnings: tuple[str, ...]
     diverged: str | None
+    #: the files the run read (``Built.inputs``); ``flexsim.write_run`` never writes over them
+    inputs: tuple[Path, ...] = ()
 
 
 def run_system(built: Built) -> RunResult:
@@ -193,10 +200,12 @@ def run_system(built: Built) -> RunResult:
             log = built.kind.simulate(built.system)
         except DivergenceError as exc:
             partial, rep = monitor_run(exc.log, built.system)
-            return RunResult(partial, {}, tuple(rep.warnings) if rep else (), str(exc))
+            return RunResult(partial, {}, tuple(rep.warnings) if rep else (), str(exc),
+                             built.inputs)
         log, rep = monitor_run(log, built.system)
         if rep is not None and rep.diverged:
             return RunResult(log, {}, tuple(rep.warnings),
-                             f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s")
+                             f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s",
+                             built.inputs)
         summary = built.kind.summary(log) | (rep.values() if rep is not None else {})
-    return RunResult(log, summary, tuple(rep.warnings) if rep else (), None)
+    return RunResult(log, summary, tuple(rep.warnings) if rep else (), None, built.inputs)

@@ -27,7 +27,9 @@ def _round_trip(log_path: Path, out: Path) -> dict[str, tuple[list[str], np.ndar
     paths = export_csv(log_path, out)
     assert _digest(log_path) == before                       # the log is only read
     assert all(p.parent == out and p.suffix == ".csv" for p in paths)
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary left
+    # no temporary left; the one hidden file is the export's manifest
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == [
+        f".flexsim-export-{log_path.stem}.json"]
     return {p.name: read_csv(p) for p in paths}
 
 
@@ -70,7 +72,7 @@ def test_closed_loop_groups_and_default_folder(tmp_path):
     np.testing.assert_array_equal(vals[:, head.index("theta_ddot_1 [rad/s^2]")],
                                   log["reference/theta_ddot"][:, 0])
     export_csv(h5)                                           # a second export replaces the CSVs
-    assert {p.name for p in tmp_path.iterdir()} == names | {"cl.h5"}
+    assert {p.name for p in tmp_path.iterdir()} == names | {"cl.h5", ".flexsim-export-cl.json"}
 
 
 def test_bad_logs(tmp_path):

@@ -24,7 +24,7 @@ gives a double zero.
 
 from __future__ import annotations
 
-import os
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -32,7 +32,6 @@ import h5py
 import numpy as np
 
 from flexsim.errors import ScenarioError
-from flexsim.results.log import atomic_target
 from flexsim.scenario import Scenario
 from flexsim.sensing import UNITS, output_matrix
 
@@ -228,19 +227,30 @@ def linearize_chain(scenario: Scenario, speed: float = 0.0) -> LinearModel:
     return lm
 
 
-def write_linear(lm: LinearModel, path: str | Path) -> list[Path]:
-    """Write ``path`` (.h5) and the MATLAB file beside it (.mat), or the reverse; atomically.
+def linear_outputs(path: str | Path) -> list[Path]:
+    """The two files ``write_linear`` writes for ``path``: ``.h5`` first, then ``.mat``
+    (``ScenarioError("--out")`` for another suffix)."""
+    path = Path(path)
+    if path.suffix.lower() not in (".h5", ".mat"):
+        raise ScenarioError("--out", f"give a file ending in .h5 or .mat, got {path.name!r}")
+    return [path.with_suffix(".h5"), path.with_suffix(".mat")]
+
+
+def write_linear(lm: LinearModel, path: str | Path,
+                 inputs: Sequence[str | Path] = ()) -> list[Path]:
+    """Write ``path`` (.h5) and the MATLAB file beside it (.mat), or the reverse, as one
+    atomic set (``flexsim.results.outputs.output_set``), after checking both names
+    (``check_outputs``: neither one of ``inputs``, both regular writable files or new).
 
     Returns both paths (HDF5 first)."""
     from scipy.io import savemat
 
-    path = Path(path)
-    if path.suffix.lower() not in (".h5", ".mat"):
-        raise ScenarioError("--out", f"give a file ending in .h5 or .mat, got {path.name!r}")
-    h5, mat = path.with_suffix(".h5"), path.with_suffix(".mat")
-    tmp_h5, tmp_mat = atomic_target(h5, ".h5"), atomic_target(mat, ".mat")
-    try:
-        with h5py.File(tmp_h5, "w") as fh:
+    from flexsim.results.outputs import atomic_write, check_outputs, output_set
+
+    h5, mat = check_outputs(linear_outputs(path), inputs)
+
+    def write_h5(tmp: Path) -> None:
+        with h5py.File(tmp, "w") as fh:
             for key in ("A", "B", "C", "D"):
                 fh.create_dataset(key, data=getattr(lm, key))
             for key in ("states", "state_units", "inputs", "outputs", "output_units"):
@@ -251,15 +261,15 @@ def write_linear(lm: LinearModel, path: str | Path) -> list[Path]:
             if lm.residual_force is not None:
                 ds = fh.create_dataset("residual_force", data=lm.residual_force)
                 ds.attrs["units"] = "N m (frame angles), sqrt(kg) m/s^2 (modal coordinates)"
+
+    def write_mat(tmp: Path) -> None:
         extra = {} if lm.residual_force is None else {"residual_force": lm.residual_force}
-        savemat(tmp_mat, {"A": lm.A, "B": lm.B, "C": lm.C, "D": lm.D, "speed": lm.speed,
-                          "states": np.array(lm.states, dtype=object),
-                          "inputs": np.array(lm.inputs, dtype=object),
-                          "outputs": np.array(lm.outputs, dtype=object), **extra})
-        os.replace(tmp_h5, h5)
-        os.replace(tmp_mat, mat)
-    except BaseException:
-        tmp_h5.unlink(missing_ok=True)
-        tmp_mat.unlink(missing_ok=True)
-        raise
+        savemat(tmp, {"A": lm.A, "B": lm.B, "C": lm.C, "D": lm.D, "speed": lm.speed,
+                      "states": np.array(lm.states, dtype=object),
+                      "inputs": np.array(lm.inputs, dtype=object),
+                      "outputs": np.array(lm.outputs, dtype=object), **extra})
+
+    with output_set():
+        atomic_write(h5, write_h5, ".h5")
+        atomic_write(mat, write_mat, ".mat")
     return [h5, mat]

@@ -32,6 +32,7 @@ reported as a divergence (exit 3).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -198,22 +199,33 @@ def verify_columns(v: Verification) -> dict[str, float]:
             "verify_within_tolerance": float(v.within_tolerance)}
 
 
-def write_verify(v: Verification, folder: Path, plots: bool = True
-                 ) -> tuple[list[Path], list[Path]]:
+def verify_outputs(folder: str | Path, name: str, plots: bool = True) -> list[Path]:
+    """Every file ``write_verify`` may write into ``folder``: both logs and (``plots``) the
+    overlay ``<safe name>_verify.png``."""
+    from flexsim.results.outputs import safe_name
+
+    folder = Path(folder)
+    return [folder / "modal.h5", folder / "exact.h5"] + (
+        [folder / f"{safe_name(name)}_verify.png"] if plots else [])
+
+
+def write_verify(v: Verification, folder: Path, plots: bool = True,
+                 inputs: Sequence[str | Path] = ()) -> tuple[list[Path], list[Path]]:
     """Write a verification's two logs, ``folder/modal.h5`` and ``folder/exact.h5``, and (with
     ``plots``, unless the exact run diverged) the overlay plot ``folder/<name>_verify.png``;
-    return (log paths, plot paths).  Both targets are checked before anything is written
-    (``flexsim.results.outputs.check_output``)."""
+    return (log paths, plot paths).  Every target is checked before anything is written
+    (``flexsim.results.outputs.check_outputs``: none of ``inputs``, regular writable files)
+    and the files are written as one set (``output_set``)."""
     from flexsim.results.log import write_log
-    from flexsim.results.outputs import OUTPUT_SUFFIXES, check_output, safe_name
+    from flexsim.results.outputs import check_outputs, output_set
 
-    paths = [Path(folder) / "modal.h5", Path(folder) / "exact.h5"]
-    for p in paths:
-        check_output(p, (), OUTPUT_SUFFIXES)
-    write_log(v.modal, paths[0])
-    write_log(v.exact, paths[1])
-    if not plots or v.exact_diverged:
-        return paths, []
-    from flexsim.plots.verify import plot_verify
+    targets = check_outputs(verify_outputs(folder, v.name, plots), inputs)
+    paths = targets[:2]
+    with output_set():
+        write_log(v.modal, paths[0])
+        write_log(v.exact, paths[1])
+        if not plots or v.exact_diverged:
+            return paths, []
+        from flexsim.plots.verify import plot_verify
 
-    return paths, plot_verify(v, Path(folder) / safe_name(v.name))
+        return paths, plot_verify(v, targets[2].with_name(targets[2].name[:-len("_verify.png")]))

@@ -26,7 +26,7 @@ import yaml  # noqa: E402
 
 from flexsim.results.log import Log  # noqa: E402
 from flexsim.results.metrics import KEY_UNITS, axis_label, key_unit  # noqa: E402, F401
-from flexsim.results.outputs import atomic_write  # noqa: E402
+from flexsim.results.outputs import atomic_write, output_set  # noqa: E402
 
 FIGSIZE = (7.2, 4.5)
 
@@ -43,12 +43,15 @@ def save_figure(fig, path: Path) -> Path:
 def save_figures(figs: dict, stem: Path) -> list[Path]:
     """Write each figure of ``figs`` (name -> Figure) as ``<stem>_<name>.png``; their paths.
 
-    Every figure is closed, also when one of them fails to write."""
+    The figures are one set (``flexsim.results.outputs.output_set``): an error or Ctrl-C while
+    any is drawn leaves every target as it was.  Every figure is closed, also when one of them
+    fails to write."""
     stem = Path(stem)
     out = []
     try:
-        for key, fig in list(figs.items()):
-            out.append(save_figure(fig, stem.with_name(f"{stem.name}_{key}.png")))
+        with output_set():
+            for key, fig in list(figs.items()):
+                out.append(save_figure(fig, stem.with_name(f"{stem.name}_{key}.png")))
     finally:
         for fig in figs.values():
             plt.close(fig)

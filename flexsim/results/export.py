@@ -24,7 +24,8 @@ import h5py
 import numpy as np
 
 from flexsim.errors import ScenarioError
-from flexsim.results.log import atomic_target
+from flexsim.results.outputs import (atomic_write, check_outputs, file_stamp, output_set, owned,
+                                     read_manifest, write_manifest)
 
 XYZ = ("x", "y", "z")
 
@@ -64,34 +65,39 @@ def _header(label: str, unit: str) -> str:
 
 
 def _write_csv(path: Path, rows_header: list[str], columns: list[np.ndarray]) -> Path:
-    tmp = atomic_target(path, ".csv")
-    try:
+    def write(tmp: Path) -> None:
         with open(tmp, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(rows_header)
             for row in zip(*columns):
                 w.writerow([repr(float(v)) for v in row])
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+
+    return atomic_write(path, write, ".csv")
 
 
-def export_csv(log_path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
+def manifest_path(out: Path, stem: str) -> Path:
+    """The manifest of the CSV files exported from logs named ``<stem>.h5`` into ``out``."""
+    return out / f".flexsim-export-{stem}.json"
+
+
+def export_csv(log_path: str | Path, out_dir: str | Path | None = None,
+               overwrite: bool = False) -> list[Path]:
     """Write the CSV files of the run log ``log_path`` into ``out_dir`` (default: the log's
     folder); returns their paths, the root file first.  See the module doc for the layout.
 
-    Raises ``ScenarioError`` (key ``LOG``) for a missing or unreadable log and (key ``--out``)
-    for a folder that cannot be created or a target that would overwrite the log.
+    The output policy (``flexsim.results.outputs``): every name is checked before anything is
+    written (``check_outputs``: not the log, regular writable files or new); an existing file
+    is replaced only when an earlier export wrote it and it is unchanged since (the folder's
+    manifest ``.flexsim-export-<stem>.json`` records size and time), or with ``overwrite``;
+    the files are written as one set (``output_set``).
+
+    Raises ``ScenarioError`` (key ``LOG``) for a missing, unreadable or malformed log
+    (``flexsim.results.logcheck``) and (key ``--out``) for a folder that cannot be created or
+    a target it must not replace.
     """
     log_path = Path(log_path)
     out = Path(out_dir) if out_dir is not None else log_path.parent
     data, units, _attrs = _read(log_path)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ScenarioError("--out", f"cannot create folder {out}: {exc.strerror}") from None
     t = np.asarray(data["time"], float).reshape(-1)
     N = t.size
     groups: dict[str, list[str]] = {}
@@ -125,31 +131,43 @@ def export_csv(log_path: str | Path, out_dir: str | Path | None = None) -> list[
         header = ["dataset", "unit"] + [f"value_{j + 1}" for j in range(width)]
         plan.append((out / f"{stem}_other.csv", header, []))
     for path, _, _ in plan:
-        if path.resolve() == log_path.resolve():
+        if os.path.realpath(path) == os.path.realpath(log_path):
             raise ScenarioError("--out", f"{path} would overwrite the log")
+    mpath = manifest_path(out, stem)
+    check_outputs([p for p, _, _ in plan] + [mpath], [log_path])
+    files = read_manifest(mpath)
+    for path, _, _ in plan:
+        if os.path.lexists(path) and not overwrite and not owned(files, out, path.name):
+            raise ScenarioError("--out", f"{path} exists and was not written by an earlier "
+                                         "flexsim export of this log (or was edited since); "
+                                         "remove it, choose another --out, or give "
+                                         "--overwrite")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError("--out", f"cannot create folder {out}: {exc.strerror}") from None
     written = []
-    for path, header, cols in plan:
-        if cols:
-            written.append(_write_csv(path, header, cols))
-        else:
-            written.append(_write_other(path, header, other, data, units))
+    with output_set():
+        for path, header, cols in plan:
+            if cols:
+                written.append(_write_csv(path, header, cols))
+            else:
+                written.append(_write_other(path, header, other, data, units))
+    files.update({p.name: file_stamp(p) for p in written})
+    write_manifest(mpath, files)
     return written
 
 
 def _write_other(path: Path, header: list[str], names: list[str], data, units) -> Path:
-    tmp = atomic_target(path, ".csv")
-    try:
+    def write(tmp: Path) -> None:
         with open(tmp, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(header)
             for name in names:
                 flat = np.asarray(data[name], float).reshape(-1)
                 w.writerow([name, units.get(name, "")] + [repr(float(v)) for v in flat])
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+
+    return atomic_write(path, write, ".csv")
 
 
 def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:

@@ -74,10 +74,28 @@ OUTPUT_SUFFIXES = (".h5", ".mat", ".png", ".gif", ".mp4")
 
 
 def safe_name(name: str) -> str:
-    """A scenario's ``name`` as a file-name stem: runs of characters other than letters,
-    digits, ``.``, ``_`` and ``-`` become ``_``; leading/trailing dots and underscores go
-    ("run" if nothing is left)."""
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "run"
+    """A scenario's ``name`` as a file-name stem: runs of characters other than letters and
+    digits (any script: ``日本`` stays ``日本``), ``.``, ``_`` and ``-`` become ``_``;
+    leading/trailing dots and underscores go.  When nothing is left, ``run-<8 hex digits of
+    the name's sha256>`` (two different names never share the default ``run``)."""
+    stem = re.sub(r"[^\w.-]+", "_", name).strip("._")
+    if stem and len(os.fsencode(stem)) <= 200:
+        return stem
+    if stem:   # very long names: a prefix and the hash keep it unique and within NAME_MAX
+        return os.fsencode(stem)[:180].decode("utf-8", "ignore") + "-" + _name_hash(name)
+    return "run-" + _name_hash(name) if name else "run"
+
+
+def _name_hash(name: str) -> str:
+    return hashlib.sha256(name.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+
+
+#: names of the figures a run log may have (``<stem>_<name>.png``; ``flexsim.plots``): every
+#: ``*_figures`` function draws a subset of these (a test checks it), so that the output
+#: policy knows each derived name before the run
+RUN_PLOTS = ("theta", "theta_dot", "torque", "energy", "tip", "speed", "joints", "snapshots",
+             "error", "modal")
+CAMPBELL_PLOTS = ("campbell", "campbell_nondim")
 RUN_SUFFIXES = (".h5",)
 #: pseudo file systems no result belongs in (``/dev/shm`` is an ordinary tmpfs)
 FORBIDDEN_ROOTS = ("/proc", "/sys", "/dev")
@@ -220,6 +238,38 @@ def check_output(path: str | Path, inputs: Sequence[str | Path] = (),
     return p
 
 
+def run_outputs(path: str | Path, plots: bool = True) -> list[Path]:
+    """Every file ``flexsim run`` (``flexsim.write_run``) may write for the log ``path``: the log
+    and, with ``plots``, ``<stem>_<name>.png`` for each name of ``RUN_PLOTS``."""
+    path = Path(path)
+    return [path] + (plot_paths(path.with_suffix(""), RUN_PLOTS) if plots else [])
+
+
+def plot_paths(stem: str | Path, names: Sequence[str]) -> list[Path]:
+    """``<stem>_<name>.png`` for each of ``names`` (``flexsim.plots.base.save_figures``)."""
+    stem = Path(stem)
+    return [stem.with_name(f"{stem.name}_{n}.png") for n in names]
+
+
+def check_outputs(paths: Sequence[str | Path], inputs: Sequence[str | Path] = (),
+                  key: str = "--out") -> list[Path]:
+    """The output policy for a set of files one command writes, applied before any work:
+    ``check_output`` of each (the first against ``OUTPUT_SUFFIXES``-free rules: any suffix),
+    none of them one of ``inputs``, no two the same file.  Returns them as ``Path``s.  Every
+    writer (the CLI commands, ``flexsim.write_run``, ``write_linear``, ``write_verify``,
+    ``export_csv``, the sweep) calls it with every name it derives."""
+    out: list[Path] = []
+    seen: set[str] = set()
+    for item in paths:
+        p = check_output(item, inputs, None, key=key)
+        real = str(_real(p))
+        if real in seen:
+            raise ScenarioError(key, f"{p} would be written twice by this command")
+        seen.add(real)
+        out.append(p)
+    return out
+
+
 def scenario_inputs(sc: Any, scenario_path: str | Path | None = None) -> list[Path]:
     """The files a validated ``flexsim.scenario.Scenario`` reads: its YAML file (when given)
     and every table (``input.file``, ``input[i].file``, ``reference.file``,
@@ -278,6 +328,54 @@ def file_digest(path: str | Path) -> str:
     except OSError:
         return "unreadable"
     return h.hexdigest()
+
+
+# ------------------------------------------------------------------------- manifests ---
+# A writer that derives many names in a folder (``flexsim export``, ``flexsim sweep``) records
+# what it wrote in a manifest there, a JSON file ``.flexsim-<writer>.json``: {"files": {name:
+# [size, mtime_ns] or null}}.  It later replaces or removes only what the manifest lists (with
+# a stamp: only while the file still has that size and time, i.e. was not edited since), never
+# a file it did not write.
+
+def read_manifest(path: str | Path) -> dict[str, Any]:
+    """The ``files`` of a manifest (``{}`` when missing, not a regular file, or malformed)."""
+    import json
+
+    try:
+        st = os.lstat(path)
+        if not stat.S_ISREG(st.st_mode) or st.st_size > 64 << 20:
+            return {}
+        with open(path, encoding="utf-8") as fh:
+            files = json.load(fh).get("files", {})
+    except (OSError, ValueError, AttributeError):
+        return {}
+    return files if isinstance(files, dict) else {}
+
+
+def write_manifest(path: str | Path, files: dict[str, Any]) -> None:
+    """Write a manifest atomically (``atomic_write``)."""
+    import json
+
+    text = json.dumps({"writer": "flexsim", "files": files}, sort_keys=True)
+    atomic_write(Path(path), lambda tmp: Path(tmp).write_text(text, encoding="utf-8"), ".json")
+
+
+def file_stamp(path: str | Path) -> list[int] | None:
+    """``[size, mtime_ns]`` of a regular file (not following links), None otherwise."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return None
+    return [st.st_size, st.st_mtime_ns] if stat.S_ISREG(st.st_mode) else None
+
+
+def owned(files: dict[str, Any], folder: str | Path, name: str) -> bool:
+    """Whether ``folder/name`` is a file the manifest ``files`` lists (and, where it recorded a
+    stamp, unchanged since)."""
+    if name not in files:
+        return False
+    want = files[name]
+    return want is None or file_stamp(Path(folder) / name) == list(want)
 
 
 # ----------------------------------------------------------------------- atomic writing ---
@@ -383,15 +481,59 @@ def interrupts_deferred() -> Iterator[dict]:
         signal.signal(signal.SIGINT, previous)
 
 
+_SET = threading.local()     # the output set being written in this thread (``output_set``)
+
+
+@contextmanager
+def output_set() -> Iterator[list[tuple[Path, Path]]]:
+    """Write a set of files atomically as one: inside, ``atomic_write`` writes each file to its
+    temporary name only; on a normal exit every temporary file is renamed over its target
+    (Ctrl-C held meanwhile), on an exception or Ctrl-C all of them are removed and no target is
+    touched.  A log and its plots (``flexsim run``), both verification logs and the overlay,
+    the ``.h5``/``.mat`` pair of ``linearize`` and the CSV files of ``export`` are each one set.
+    Nested sets join the outer one."""
+    if getattr(_SET, "items", None) is not None:
+        yield _SET.items
+        return
+    items: list[tuple[Path, Path]] = []
+    _SET.items = items
+    try:
+        try:
+            yield items
+        finally:
+            _SET.items = None
+        with interrupts_deferred() as state:
+            if state["hit"]:           # pragma: no cover - Ctrl-C between write and commit
+                raise KeyboardInterrupt
+            for tmp, path in items:
+                os.replace(tmp, path)
+            items.clear()
+        if state["hit"]:
+            raise KeyboardInterrupt
+    finally:
+        for tmp, _ in items:
+            tmp.unlink(missing_ok=True)
+
+
 def atomic_write(path: str | Path, write: Callable[[Path], None], suffix: str = ".tmp",
                  key: str = "--out") -> Path:
     """``write(tmp)`` a temporary file, then rename it over ``path``; returns ``path``.
 
     Any exception, and Ctrl-C at any moment of it, removes the temporary file and leaves
     ``path`` as it was; the KeyboardInterrupt is re-raised after the cleanup (an interrupt that
-    arrives during the rename itself is raised just after it: the file is then complete)."""
+    arrives during the rename itself is raised just after it: the file is then complete).
+    Inside ``output_set`` the rename waits for the end of the set."""
     path = Path(path)
     tmp = atomic_target(path, suffix, key)
+    pending = getattr(_SET, "items", None)
+    if pending is not None:
+        try:
+            write(tmp)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        pending.append((tmp, path))
+        return path
     try:
         with interrupts_deferred() as state:
             write(tmp)

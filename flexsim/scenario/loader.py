@@ -17,6 +17,7 @@ the scenario's folder (after ``..`` and symbolic links) unless ``allow_outside=T
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from dataclasses import dataclass
@@ -42,6 +43,8 @@ class Scenario:
     """A validated scenario: the schema object, its YAML text after overrides, where it lives.
 
     ``allow_outside``: whether its tables may lie outside ``base_dir`` (as validated).
+    ``path``: the YAML file it was read from (``load_scenario``), None for one built in memory;
+    the output policy refuses to write over it.
     """
 
     spec: ScenarioSpec
@@ -49,6 +52,7 @@ class Scenario:
     base_dir: Path
     name: str
     allow_outside: bool = False
+    path: Path | None = None
 
 
 def parse_override(item: str) -> tuple[str, Any]:
@@ -259,7 +263,8 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
     data = _read_yaml(path)
     for item in overrides:
         apply_override(data, *parse_override(item))
-    return validate(data, path.resolve().parent, path.stem, allow_outside=allow_outside)
+    sc = validate(data, path.resolve().parent, path.stem, allow_outside=allow_outside)
+    return dataclasses.replace(sc, path=path)
 
 
 def steps_for(duration: float, dt: float) -> int:
