@@ -130,8 +130,13 @@ def write_run(result: Any, path: str | Path, plots: bool = True) -> list[Path]:
 
     from flexsim.plots import plot_run
     from flexsim.results.log import write_log
-    from flexsim.results.outputs import RUN_SUFFIXES, check_output, check_outputs, output_set
-    from flexsim.results.outputs import run_outputs
+    from flexsim.results.outputs import (
+        RUN_SUFFIXES,
+        check_output,
+        check_outputs,
+        output_set,
+        run_outputs,
+    )
 
     inputs = tuple(getattr(result, "inputs", ()) or ())
     path = check_output(path, inputs, RUN_SUFFIXES)
@@ -204,22 +209,13 @@ sweep.read_summary = read_summary   # flexsim.sweep.read_summary(...) as the doc
 def read_log(path: str | Path) -> Log:
     """Read an HDF5 log written by ``flexsim run`` (or ``flexsim.results.log.write_log``).
 
-    A missing, unreadable or non-HDF5 file raises ``ScenarioError("LOG", ...)``.
+    A missing, unreadable, non-HDF5 or malformed file (external or virtual storage, datasets
+    that are not numbers or too large to read, no proper ``time`` series:
+    ``flexsim.results.logcheck``) raises ``ScenarioError("LOG", ...)``.
 
     Example::
 
         log = flexsim.read_log("results/seed-open-loop.h5")
         log.units["tip_deflection"]  # 'm'
     """
-    p = Path(path)
-    if not p.exists():
-        raise ScenarioError("LOG", f"file not found: {p}")
-    if not p.is_file():
-        raise ScenarioError("LOG", f"{p} is not a file")
-    try:
-        log = _read_log(p)
-    except OSError as exc:
-        raise ScenarioError("LOG", f"{p} is not a readable HDF5 file ({exc})") from None
-    if "time" not in log.data:
-        raise ScenarioError("LOG", f"{p} is not a flexsim log (no 'time' dataset)")
-    return log
+    return _read_log(Path(path))

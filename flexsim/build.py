@@ -8,6 +8,7 @@ should keep a margin), and warnings for profile switching times off the step gri
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -120,6 +121,33 @@ def build_input(scenario: Scenario, I1: float) -> tuple[Profile | TableProfile |
     return Profile(inp.profile, A, T), theta_f, float(T[0])
 
 
+def input_warnings(torque: Profile | TableProfile | NoInput, dt: float) -> list[str]:
+    """The warnings of a single link's built input (a torque table's, a switching time off the
+    step grid); ``ScenarioError`` for a designed amplitude that is not finite.  A sweep
+    calls it for every case (its warnings are counted per case)."""
+    warnings: list[str] = []
+    if isinstance(torque, TableProfile):
+        w = torque_table_warning(torque.time, torque.torque, "input.file")
+        warnings += [w] if w else []
+    if isinstance(torque, Profile) and not np.all(np.isfinite(torque.A)):
+        raise ScenarioError("input", "the designed torque amplitude is not finite; check the "
+                                     "magnitudes of the link data and theta_final")
+    bp = torque.breakpoints.ravel()
+    off = bp[np.abs(bp / dt - np.round(bp / dt)) > 1e-6]
+    if off.size and not isinstance(torque, TableProfile):
+        warnings.append(f"input: switching time {off[0]:g} s is not a multiple of dt; RK4 "
+                        "loses accuracy in that step")
+    return warnings
+
+
+def link_warnings(spec: Any) -> list[str]:
+    """The warnings of a single link that do not depend on its input."""
+    if spec.gravity:
+        return ["gravity: the single link moves in a horizontal plane; gravity is normal to it "
+                "and does not enter the equations"]
+    return []
+
+
 def build(scenario: Scenario):
     """Assemble the run; raises ``ScenarioError`` for inputs that validate but cannot run.
 
@@ -148,21 +176,9 @@ def build(scenario: Scenario):
             raise ScenarioError(
                 "simulation.dt", f"{dt:g} s is beyond the RK4 stability limit of the highest "
                 f"mode (ω = {w_max:.1f} rad/s at rest): need dt ≤ {RK4_IMAG_LIMIT / w_max:.3g} s")
-    if spec.gravity:
-        warnings.append("gravity: the single link moves in a horizontal plane; gravity is "
-                        "normal to it and does not enter the equations")
+    warnings += link_warnings(spec)
     torque, theta_f, T = build_input(scenario, integrals.I_origin)
-    if isinstance(torque, TableProfile):
-        w = torque_table_warning(torque.time, torque.torque, "input.file")
-        warnings += [w] if w else []
-    if isinstance(torque, Profile) and not np.all(np.isfinite(torque.A)):
-        raise ScenarioError("input", "the designed torque amplitude is not finite; check the "
-                                     "magnitudes of the link data and theta_final")
-    bp = torque.breakpoints.ravel()
-    off = bp[np.abs(bp / dt - np.round(bp / dt)) > 1e-6]
-    if off.size and not isinstance(torque, TableProfile):
-        warnings.append(f"input: switching time {off[0]:g} s is not a multiple of dt; RK4 "
-                        "loses accuracy in that step")
+    warnings += input_warnings(torque, dt)
     ini = spec.initial
     N = modes.n
     x0 = np.zeros((1, 2 * N + 3))

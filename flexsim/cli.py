@@ -17,7 +17,7 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from flexsim.errors import ScenarioError
+from flexsim.errors import ScenarioError, one_line
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   rich_markup_mode=None,
@@ -69,7 +69,7 @@ def _guard(fn):
         with np.errstate(all="ignore"):
             return fn()
     except ScenarioError as exc:
-        err.print(f"error: {exc}", markup=False, soft_wrap=True)
+        err.print(f"error: {one_line(exc)}", markup=False, soft_wrap=True)
         raise typer.Exit(EXIT_INVALID) from None
     except typer.Exit:
         raise
@@ -205,20 +205,10 @@ def table1_cmd(
     """Table 1 of the paper: stiffening h_ij, modal mass m_ii, stiffness k_ii = ω_i² [1/s²]."""
 
     def body() -> None:
-        import math
-
-        from flexsim.model.beam import SHAPES
         from flexsim.report import table1_report
         from flexsim.table1 import table1
 
-        if not 1 <= modes <= 50:
-            raise ScenarioError("--modes", f"must be between 1 and 50, got {modes}")
-        for opt, v in (("--mass", mass), ("--EI", EI), ("--length", length)):
-            if not (math.isfinite(v) and v > 0):
-                raise ScenarioError(opt, f"must be a finite number > 0, got {v}")
-        if shape not in SHAPES:
-            raise ScenarioError("--shape", f"must be one of {', '.join(SHAPES)}, got {shape!r}")
-        tab = table1(modes, shape, length, mass, EI)
+        tab = table1(modes, shape, length, mass, EI)      # (its bounds: flexsim.scenario.bounds)
         if as_json:
             print(json.dumps(tab.as_dict()))
         else:
@@ -276,10 +266,14 @@ def sweep_cmd(
 
     def body() -> None:
         from flexsim.report import sweep_report
+        from flexsim.scenario.bounds import check_tolerance
         from flexsim.sweep import default_out_dir, load_sweep, run_sweep
+        from flexsim.sweep.execute import check_workers
 
         if batch_size is not None and batch_size < 1:
             raise ScenarioError("--batch-size", f"must be >= 1, got {batch_size}")
+        check_tolerance(verify_tol, "--verify-tolerance")   # the bound of verify --tolerance
+        check_workers(workers)
         if dask is not None and not dask.strip():
             raise ScenarioError("--dask", "give a scheduler address or 'local'")
         resume_from = None
@@ -374,8 +368,12 @@ def modes_cmd(
     def body() -> None:
         from flexsim.analysis.modes import campbell, parse_speeds, plot_campbell
         from flexsim.report import modes_report
-        from flexsim.results.outputs import (CAMPBELL_PLOTS, check_outputs, plot_paths,
-                                             scenario_inputs)
+        from flexsim.results.outputs import (
+            CAMPBELL_PLOTS,
+            check_outputs,
+            plot_paths,
+            scenario_inputs,
+        )
         from flexsim.scenario import MAX_MODES, load_scenario
 
         sc = load_scenario(scenario, set_ or [], allow_outside)
@@ -444,8 +442,12 @@ def verify_cmd(
     diverged, 2 for invalid input."""
 
     def body() -> None:
-        from flexsim.analysis.verify import (EXIT_OUT_OF_TOLERANCE, verify, verify_outputs,
-                                             write_verify)
+        from flexsim.analysis.verify import (
+            EXIT_OUT_OF_TOLERANCE,
+            verify,
+            verify_outputs,
+            write_verify,
+        )
         from flexsim.report import verify_report
         from flexsim.results.outputs import check_outputs, scenario_inputs
         from flexsim.scenario import load_scenario
@@ -509,10 +511,12 @@ def animate_cmd(
     def body() -> None:
         from flexsim.api import read_log
         from flexsim.plots.animate import animate
+        from flexsim.results.logcheck import check_drawable
 
         path = out_file or log_file.with_suffix(".gif")
         _check_writable(path, [log_file])
         log = read_log(log_file)
+        check_drawable(log.data, log.attrs, log_file)
         out.print(f"animation: {animate(log, path, fps, frames)}", markup=False)
 
     _guard(body)
@@ -529,12 +533,14 @@ def plot_cmd(
     def body() -> None:
         from flexsim.api import read_log
         from flexsim.plots import plot_run
+        from flexsim.results.logcheck import check_drawable
         from flexsim.results.outputs import RUN_PLOTS, check_outputs, output_set, plot_paths
 
-        log = read_log(log_file)
         stem = out_stem or log_file.with_suffix("")
         _check_writable(Path(f"{stem}.h5"))
         check_outputs(plot_paths(stem, RUN_PLOTS), [log_file])
+        log = read_log(log_file)
+        check_drawable(log.data, log.attrs, log_file)
         try:
             with output_set():
                 plots = plot_run(log, Path(stem))
@@ -571,8 +577,8 @@ def linearize_cmd(
 
     def body() -> None:
         from flexsim.analysis.linearize import linear_outputs, linearize, write_linear
-        from flexsim.results.outputs import check_outputs, scenario_inputs
         from flexsim.report import linearize_report
+        from flexsim.results.outputs import check_outputs, scenario_inputs
         from flexsim.scenario import load_scenario
 
         sc = load_scenario(scenario, set_ or [], allow_outside)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexsim.errors import ScenarioError
 from flexsim.model.beam import beam_modes
 from flexsim.model.integrals import modal_integrals
 
@@ -39,6 +40,14 @@ class Table1:
 def table1(modes: int = 4, shape: str = "pinned-free", length: float = SEED_BEAM["length"],
            mass_per_length: float = SEED_BEAM["mass_per_length"],
            EI: float = SEED_BEAM["EI"]) -> Table1:
-    """Compute Table 1 for any uniform beam."""
+    """Compute Table 1 for any uniform beam (the bounds of ``flexsim table1``: 1 .. 50 modes,
+    the scenario bounds of the beam data; outside them ``ScenarioError``)."""
+    from flexsim.model.beam import SHAPES
+    from flexsim.scenario.bounds import check_beam, check_modes
+
+    check_modes(modes, "--modes")
+    check_beam(length, mass_per_length, EI)
+    if shape not in SHAPES:
+        raise ScenarioError("--shape", f"must be one of {', '.join(SHAPES)}, got {shape!r}")
     I = modal_integrals(beam_modes(shape, modes, length, mass_per_length, EI))
     return Table1(h=I.h, m=np.diag(I.m).copy(), k=np.diag(I.k).copy())

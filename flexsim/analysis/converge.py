@@ -63,9 +63,15 @@ def parse_modes(spec: str, key: str = "--modes") -> list[int]:
     try:
         if ":" in spec:
             a, b = spec.split(":")
-            vals = list(range(int(a), int(b) + 1))
+            lo, hi = int(a), int(b)
+            if min(lo, hi) < 0 or max(lo, hi) > MAX_MODES:   # before the range is made
+                raise ScenarioError(key, f"mode counts must lie in 0..{MAX_MODES}, got {spec!r}")
+            vals = list(range(lo, hi + 1))
         else:
-            vals = [int(v) for v in spec.split(",")]
+            items = spec.split(",")
+            if len(items) > MAX_MODES + 1:
+                raise ScenarioError(key, f"at most {MAX_MODES + 1} mode counts, got {len(items)}")
+            vals = [int(v) for v in items]
     except ValueError:
         raise ScenarioError(key, f"expected START:STOP or a,b,c (integers), got {spec!r}") from None
     if not vals:

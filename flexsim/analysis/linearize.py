@@ -33,6 +33,7 @@ import numpy as np
 
 from flexsim.errors import ScenarioError
 from flexsim.scenario import Scenario
+from flexsim.scenario.bounds import check_speed
 from flexsim.sensing import UNITS, output_matrix
 
 
@@ -115,8 +116,7 @@ def linearize(scenario: Scenario, speed: float = 0.0) -> LinearModel:
     from flexsim.build import System, build
     from flexsim.system import needs_chain
 
-    if not np.isfinite(speed):
-        raise ScenarioError("--speed", f"must be a finite number, got {speed}")
+    speed = check_speed(speed, "--speed")        # the bound of scenario rates, as elsewhere
     spec = scenario.spec
     if needs_chain(spec):
         return linearize_chain(scenario, speed)

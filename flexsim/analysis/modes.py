@@ -76,6 +76,8 @@ from flexsim.model.beam import beam_modes
 from flexsim.model.integrals import ModalIntegrals, modal_integrals
 from flexsim.model.linalg import eigvalsh_pair
 from flexsim.scenario import Scenario, ScenarioSpec
+from flexsim.scenario.bounds import MAX_SPEEDS as BOUNDS_MAX_SPEEDS
+from flexsim.scenario.bounds import check_modes, check_speeds
 
 JOINTS = ("locked", "free")
 
@@ -165,13 +167,14 @@ class Campbell:
 
 
 #: a Campbell diagram of more speeds is not a plot; faster than this the link would fly apart
-MAX_SPEEDS = 10_000
+MAX_SPEEDS = BOUNDS_MAX_SPEEDS
 DEFAULT_SPEEDS = 51  # enough for smooth Campbell curves
 MAX_SPEED = 1e4  # [rad/s], the bound of scenario rates (flexsim.scenario)
 
 
 def parse_speeds(spec: str, key: str = "--speed") -> np.ndarray:
-    """'START:STOP:COUNT' (inclusive, COUNT >= 1) or 'a,b,c' -> speeds [rad/s]."""
+    """'START:STOP:COUNT' (inclusive, COUNT >= 1) or 'a,b,c' -> speeds [rad/s]
+    (``flexsim.scenario.bounds.check_speeds``)."""
     try:
         if ":" in spec:
             parts = spec.split(":")
@@ -184,15 +187,13 @@ def parse_speeds(spec: str, key: str = "--speed") -> np.ndarray:
                 raise ScenarioError(key, f"COUNT must be <= {MAX_SPEEDS}, got {n}")
             vals = np.linspace(a, b, n)
         else:
-            vals = np.array([float(v) for v in spec.split(",")])
+            items = spec.split(",")
+            if len(items) > MAX_SPEEDS:
+                raise ScenarioError(key, f"at most {MAX_SPEEDS} speeds, got {len(items)}")
+            vals = np.array([float(v) for v in items])
     except ValueError:
         raise ScenarioError(key, f"expected START:STOP:COUNT or a,b,c, got {spec!r}") from None
-    if vals.size > MAX_SPEEDS:
-        raise ScenarioError(key, f"at most {MAX_SPEEDS} speeds, got {vals.size}")
-    if not np.isfinite(vals).all() or (vals < 0).any() or (vals > MAX_SPEED).any():
-        raise ScenarioError(key, f"speeds must be finite, >= 0 and <= {MAX_SPEED:g} rad/s, "
-                                 f"got {spec!r}")
-    return vals
+    return check_speeds(vals, key)
 
 
 def _model_name(stiffening: bool, softening: bool | None) -> str:
@@ -212,7 +213,14 @@ def campbell(scenario: Scenario, speeds: np.ndarray | None = None, joint: str | 
              n_modes: int | None = None) -> Campbell:
     """Frequencies of the scenario's first link against speed (default speeds: 0 to the
     spin-up's Ω_s, or to 3 ω_1 at rest, 51 values); chains (``uses_chain``) through
-    ``chain_campbell``."""
+    ``chain_campbell``.  ``speeds`` and ``n_modes`` have the bounds of ``flexsim modes``
+    (``flexsim.scenario.bounds``); outside them ``ScenarioError``."""
+    if speeds is not None:
+        speeds = check_speeds(speeds, "--speed")
+    if n_modes is not None:
+        n_modes = check_modes(n_modes, "--modes")
+    if joint is not None and joint not in JOINTS:
+        raise ScenarioError("--joint", f"must be one of {', '.join(JOINTS)}, got {joint!r}")
     spec = scenario.spec
     if spec.model.engine == "exact":
         return exact_campbell(scenario, speeds, joint, n_modes)
@@ -512,7 +520,8 @@ def chain_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
     y0 = y0[0]
     if speeds is None:
         items = spec.input if isinstance(spec.input, list) else [spec.input]
-        tops = [it.omega_s for it in items if it is not None and it.omega_s is not None]
+        tops = [getattr(it, "omega_s", None) for it in items]
+        tops = [t for t in tops if t is not None]
         if tops:
             top = float(tops[0])
         else:

@@ -38,10 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
-from flexsim.errors import ScenarioError
 from flexsim.results.log import Log
 from flexsim.results.metrics import VERIFY_METRICS
 from flexsim.scenario import Scenario, load_scenario
+from flexsim.scenario.bounds import check_tolerance
 
 DEFAULT_TOLERANCE = 0.05
 EXIT_OUT_OF_TOLERANCE = 4
@@ -153,8 +153,7 @@ def verify(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
            tolerance: float = DEFAULT_TOLERANCE, allow_outside: bool = False) -> Verification:
     """Run the scenario file ``path`` (with ``--set`` style ``overrides``) on both engines and
     compare (module docstring)."""
-    if not np.isfinite(tolerance) or tolerance <= 0:
-        raise ScenarioError("--tolerance", f"must be a positive number, got {tolerance!r}")
+    tolerance = check_tolerance(tolerance, "--tolerance")
     modal_sc = load_scenario(path, [*overrides, "model.engine=modal"], allow_outside)
     exact_sc = load_scenario(path, [*overrides, "model.engine=exact"], allow_outside)
     return verify_scenarios(modal_sc, exact_sc, tolerance)

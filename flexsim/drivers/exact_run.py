@@ -28,7 +28,7 @@ from flexsim.errors import ScenarioError
 from flexsim.model import exact
 from flexsim.model.plant import COMMON_UNITS, ChainPlant, Torque
 from flexsim.results.log import Log
-from flexsim.scenario import Scenario, one_input, steps_for
+from flexsim.scenario import MAX_STEPS, Scenario, one_input, steps_for
 
 EXACT_RK4_MARGIN = 2.5
 
@@ -254,6 +254,28 @@ def build_exact(scenario: Scenario) -> ExactSystem:
     return build_exact_plant(scenario)
 
 
+#: peak memory of an exact-engine run per (total segments)³ [bytes]: measured 0.1 GB at 100
+#: segments, 0.78 GB at 200 (6.4 GB at 400)
+EXACT_BYTES_PER_SEGMENT3 = 100
+EXACT_MEMORY_FRACTION = 0.5
+
+
+def check_exact_memory(segs: list[int]) -> None:
+    """Refuse, before the model is built, segments whose run would take more than
+    ``EXACT_MEMORY_FRACTION`` of the available memory (key ``model.segments``)."""
+    from flexsim.scenario import available_memory
+
+    n = int(sum(segs))
+    need = EXACT_BYTES_PER_SEGMENT3 * n ** 3
+    avail = available_memory()
+    if need > EXACT_MEMORY_FRACTION * avail:
+        raise ScenarioError("model.segments", f"{n} segments in all would take about "
+                                              f"{need / 2**30:.3g} GiB, more than "
+                                              f"{EXACT_MEMORY_FRACTION:.0%} of the available "
+                                              f"memory ({avail / 2**30:.3g} GiB); use fewer "
+                                              "segments")
+
+
 def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> ExactSystem:
     """The exact plant of a scenario (its controller, if any, is the caller's), with
     ``segments`` per link (default ``segments_of``); raises ``ScenarioError`` for what the exact
@@ -283,6 +305,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
             raise ScenarioError(f"initial.{key}", "the exact engine starts undeformed; give "
                                                   "no initial modal coordinates")
     segs = list(segments) if segments is not None else segments_of(spec)
+    check_exact_memory(segs)
     model = exact.exact_model(spec, segs)
     shapes = [link_shapes(spec, j) for j in range(len(spec.links))]
     clamped_shapes = ("clamped-free", "clamped-loaded")
@@ -322,6 +345,13 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
         torque, theta_f, T_max, warnings = joint_inputs(scenario, rigid, xr)
     dt = spec.simulation.dt
     sub = max(1, math.ceil(dt * model.omega_max / EXACT_RK4_MARGIN - 1e-12))
+    total = steps_for(spec.simulation.duration, dt) * sub
+    if total > MAX_STEPS:             # the substeps count: the cap is on the RK4 steps taken
+        raise ScenarioError("simulation.duration", f"the exact engine needs {sub} RK4 substeps "
+                            f"per dt (its stiffest segment: ω_max = {model.omega_max:.3g} "
+                            f"rad/s), {total:.3g} steps in all, more than the {MAX_STEPS:.3g} of "
+                            "one run; shorten the duration, use fewer segments "
+                            "(model.segments) or check the stiffness (EI, GJ)")
     warnings = list(warnings)
     if spec.gravity and gravity_of(spec) == 0.0:
         warnings.append("gravity: the arm moves in a horizontal plane; gravity does not act "

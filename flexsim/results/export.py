@@ -20,35 +20,28 @@ import csv
 import os
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from flexsim.errors import ScenarioError
-from flexsim.results.outputs import (atomic_write, check_outputs, file_stamp, output_set, owned,
-                                     read_manifest, write_manifest)
+from flexsim.results.outputs import (
+    atomic_write,
+    check_outputs,
+    csv_text,
+    file_stamp,
+    output_set,
+    owned,
+    read_manifest,
+    write_manifest,
+)
 
 XYZ = ("x", "y", "z")
 
 
 def _read(log_path: Path) -> tuple[dict[str, np.ndarray], dict[str, str], dict[str, object]]:
-    data: dict[str, np.ndarray] = {}
-    units: dict[str, str] = {}
-    try:
-        with h5py.File(log_path, "r") as fh:
-            def visit(name: str, obj) -> None:
-                if isinstance(obj, h5py.Dataset):
-                    data[name] = np.asarray(obj[()])
-                    u = obj.attrs.get("units", "")
-                    units[name] = u.decode() if isinstance(u, bytes) else str(u)
-            fh.visititems(visit)
-            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}
-    except FileNotFoundError:
-        raise ScenarioError("LOG", f"{log_path}: no such file") from None
-    except (OSError, KeyError) as exc:
-        raise ScenarioError("LOG", f"{log_path} is not an HDF5 run log ({exc})") from None
-    if "time" not in data:
-        raise ScenarioError("LOG", f"{log_path} has no dataset 'time'; not a flexsim run log")
-    return data, units, attrs
+    """The log's data, units and attributes, validated (``flexsim.results.logcheck``)."""
+    from flexsim.results.logcheck import read_checked
+
+    return read_checked(log_path, "LOG")
 
 
 def _component_names(name: str, n: int, ndim: int) -> list[str]:
@@ -61,7 +54,7 @@ def _component_names(name: str, n: int, ndim: int) -> list[str]:
 
 
 def _header(label: str, unit: str) -> str:
-    return f"{label} [{unit}]" if unit else label
+    return csv_text(f"{label} [{unit}]" if unit else label)
 
 
 def _write_csv(path: Path, rows_header: list[str], columns: list[np.ndarray]) -> Path:
@@ -165,7 +158,8 @@ def _write_other(path: Path, header: list[str], names: list[str], data, units) -
             w.writerow(header)
             for name in names:
                 flat = np.asarray(data[name], float).reshape(-1)
-                w.writerow([name, units.get(name, "")] + [repr(float(v)) for v in flat])
+                w.writerow([csv_text(name), csv_text(units.get(name, ""))]
+                           + [repr(float(v)) for v in flat])
 
     return atomic_write(path, write, ".csv")
 

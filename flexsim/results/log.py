@@ -75,14 +75,10 @@ def write_log(log: Log, path: str | Path) -> Path:
 
 
 def read_log(path: str | Path) -> Log:
-    """Read a log written by ``write_log``."""
-    data: dict[str, np.ndarray] = {}
-    units: dict[str, str] = {}
-    with h5py.File(path, "r") as fh:
-        def visit(name: str, obj) -> None:
-            if isinstance(obj, h5py.Dataset):
-                data[name] = obj[()]
-                units[name] = str(obj.attrs.get("units", ""))
-        fh.visititems(visit)
-        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in fh.attrs.items()}
+    """Read a log written by ``write_log``, validated first (``flexsim.results.logcheck``: a
+    regular file, no external or virtual storage, numbers only, a size that fits in memory, a
+    proper ``time`` series); raises ``ScenarioError("LOG", ...)``."""
+    from flexsim.results.logcheck import read_checked
+
+    data, units, attrs = read_checked(path, "LOG")
     return Log(data, units, attrs)

@@ -311,15 +311,51 @@ def _file_keys(node: Any, limit: int = MAX_VALUE_ITEMS) -> list[str]:
     return out
 
 
-def file_digest(path: str | Path) -> str:
-    """sha256 of a regular file's bytes; ``missing`` / ``not a regular file`` otherwise (a FIFO
-    or a device is never opened)."""
+#: first characters that make a spreadsheet read a cell as a formula (OWASP, "CSV injection")
+FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_text(text: str) -> str:
+    """A text cell as flexsim writes it into a CSV file: a cell that a spreadsheet would run as
+    a formula (it begins with ``=``, ``+``, ``-``, ``@``, a tab or a carriage return) is
+    prefixed with a single quote, as OWASP advises; a cell that is a number (``-5``, ``+1e3``)
+    is left as it is; the csv module quotes the rest."""
+    if not text.startswith(FORMULA_START):
+        return text
+    try:
+        float(text)
+        return text
+    except ValueError:
+        return "'" + text
+
+
+def check_regular_input(path: str | Path, key: str) -> os.stat_result:
+    """The reader's side of the policy: ``path`` must exist and be a regular file (links
+    followed); a FIFO, a device, a socket or a folder is refused before it is opened (an
+    ``open`` of a FIFO blocks).  Returns its ``stat``; raises ``ScenarioError(key, ...)``."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise ScenarioError(key, f"file not found: {path}") from None
+    except OSError as exc:
+        raise ScenarioError(key, f"cannot read {path}: {exc.strerror}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ScenarioError(key, f"{path} is {_kind(st.st_mode)}, not a regular file")
+    return st
+
+
+def file_digest(path: str | Path, max_bytes: int | None = None) -> str:
+    """sha256 of a regular file's bytes; ``missing`` / ``not a regular file`` / ``too large``
+    (more than ``max_bytes``: the reader refuses it anyway) otherwise (a FIFO or a device is
+    never opened, a file beyond the cap never read)."""
     try:
         st = os.stat(path)
     except OSError:
         return "missing"
     if not stat.S_ISREG(st.st_mode):
         return "not a regular file"
+    if max_bytes is not None and st.st_size > max_bytes:
+        return f"too large ({st.st_size} bytes)"
     h = hashlib.sha256()
     try:
         with open(path, "rb") as fh:

@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from flexsim.errors import ScenarioError, one_line
-from flexsim.scenario.schema import ScenarioSpec, n_joints
+from flexsim.scenario.schema import MAX_COORDINATES, MAX_LINKS, ScenarioSpec, n_joints
 from flexsim.scenario.tables import inside_folder
 
 
@@ -40,7 +40,15 @@ def check_tip_deflection(spec: ScenarioSpec) -> list[float] | None:
 
 
 def check_chain(spec: ScenarioSpec) -> None:
-    """Cross-checks of the chain keys (issue #3)."""
+    """Cross-checks of the chain keys (issue #3); the size caps of an arm (issue #25): at most
+    ``MAX_LINKS`` links and ``MAX_COORDINATES`` coordinates (joint angles, ψ and every mode)."""
+    if len(spec.links) > MAX_LINKS:
+        raise ScenarioError("links", f"at most {MAX_LINKS} links, got {len(spec.links)}")
+    n = (len(spec.links) + sum(L.modes + L.modes_out for L in spec.links)
+         + (1 if spec.base_rotation else 0))
+    if n > MAX_COORDINATES:
+        raise ScenarioError("links", f"{n} coordinates (joint angles and modes), more than the "
+                                     f"{MAX_COORDINATES} of one arm; use fewer modes per link")
     for j, link in enumerate(spec.links):
         if j == 0 and link.shape == "free-free":
             raise ScenarioError("links[0].shape", "free-free functions do not vanish at the pin "

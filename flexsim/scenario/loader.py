@@ -58,6 +58,9 @@ class Scenario:
 def parse_override(item: str) -> tuple[str, Any]:
     """'links.0.EI=800' -> ('links.0.EI', 800.0); the value is read as a YAML 1.2 value
     (``parse_scalar``)."""
+    if not isinstance(item, str):
+        raise ScenarioError("--set", f"expected a KEY=VALUE string, got {type(item).__name__} "
+                                     f"{item!r}"[:200])
     if "=" not in item:
         raise ScenarioError("--set", f"expected KEY=VALUE, got {item!r}")
     key, _, value = item.partition("=")
@@ -65,6 +68,13 @@ def parse_override(item: str) -> tuple[str, Any]:
     if not key:
         raise ScenarioError("--set", f"empty key in {item!r}")
     return key, parse_scalar(value, key)
+
+
+def is_index(part: str) -> bool:
+    """Whether a key part is a list index: ASCII digits (``²``, ``①``, ``٣`` are not), an
+    optional leading minus (refused as out of range)."""
+    body = part[1:] if part.startswith("-") else part
+    return body.isascii() and body.isdigit() and len(body) <= 18
 
 
 def apply_override(data: dict, key: str, value: Any) -> None:
@@ -75,8 +85,8 @@ def apply_override(data: dict, key: str, value: Any) -> None:
         last = depth == len(parts) - 1
         here = ".".join(parts[: depth + 1])
         if isinstance(node, list):
-            if not part.lstrip("-").isdigit():
-                raise ScenarioError(here, f"{part!r} is not a list index")
+            if not is_index(part):
+                raise ScenarioError(here, f"{part!r} is not a list index (ASCII digits)")
             idx = int(part)
             if not 0 <= idx < len(node):
                 raise ScenarioError(here, f"index {idx} out of range (the list has {len(node)})")
@@ -202,7 +212,16 @@ def _check_steps(spec: ScenarioSpec) -> None:
                                                    f"is {ratio:.3g} steps, more than the "
                                                    f"{MAX_STEPS:.3g} of one run; shorten the "
                                                    "duration or raise simulation.dt")
-    rows = steps_for(sim.duration, sim.dt) // sim.log_every + 1
+    n_steps = steps_for(sim.duration, sim.dt)
+    if sim.log_every > n_steps or n_steps % sim.log_every:
+        divisors = [d for d in range(1, min(n_steps, 10_000) + 1) if n_steps % d == 0]
+        near = min(divisors, key=lambda d: (abs(d - sim.log_every), d))
+        raise ScenarioError("simulation.log_every", f"{sim.log_every} does not divide the "
+                                                    f"{n_steps} steps of the run, so its last "
+                                                    "step would not be logged (and the summary "
+                                                    "would end early); give a divisor, e.g. "
+                                                    f"{near}")
+    rows = n_steps // sim.log_every + 1
     need = rows * log_row_bytes(spec)
     avail = available_memory()
     if need > LOG_MEMORY_FRACTION * avail:
@@ -211,6 +230,26 @@ def _check_steps(spec: ScenarioSpec) -> None:
                                                    f"{LOG_MEMORY_FRACTION:.0%} of the available "
                                                    f"memory ({avail / 2**20:.3g} MiB); shorten "
                                                    "the duration or raise simulation.log_every")
+
+
+#: the shortest maneuver, in steps: RK4 samples the torque at t, t + dt/2 and t + dt, so a
+#: profile shorter than two steps falls between the samples (θ(T) = 0 without a word)
+MIN_MANEUVER_STEPS = 2
+
+
+def _check_maneuver_times(spec: ScenarioSpec) -> None:
+    """``maneuver_time`` of every input and reference at least ``MIN_MANEUVER_STEPS`` steps."""
+    dt = spec.simulation.dt
+    for field in ("input", "reference"):
+        items = getattr(spec, field, None)
+        many = isinstance(items, list)
+        for i, item in enumerate(items if many else [items]):
+            T = getattr(item, "maneuver_time", None)
+            if T is not None and T < MIN_MANEUVER_STEPS * dt * (1 - 1e-9):
+                key = f"{field}[{i}].maneuver_time" if many else f"{field}.maneuver_time"
+                raise ScenarioError(key, f"{T:g} s is shorter than {MIN_MANEUVER_STEPS} steps "
+                                         f"of dt = {dt:g} s: the integrator would not see the "
+                                         "maneuver; lengthen it or lower simulation.dt")
 
 
 def _single_reference(spec: ScenarioSpec) -> ScenarioSpec:
@@ -241,6 +280,7 @@ def validate(data: dict, base_dir: Path, default_name: str, keep_text: bool = Tr
     check_initial(spec)
     check_control(spec)
     _check_steps(spec)
+    _check_maneuver_times(spec)
     check_files(spec, Path(base_dir), allow_outside)
     spec = _single_reference(spec)
     text = dump_yaml(data) if keep_text else ""

@@ -56,7 +56,9 @@ MAX_NOISE = 1e6                               # sensor noise std [rad, m or 1/m 
 MIN_RESOLUTION, MAX_RESOLUTION = 1e-12, 1e3   # encoder step [rad]
 MAX_WEIGHT = 1e15                             # controller weights and gains
 MAX_NAME = 100                                # characters of ``name`` (it names output files)
-MAX_STEPS = 20_000_000                        # RK4 steps of one run
+MAX_STEPS = 20_000_000                        # RK4 steps of one run (exact engine: substeps)
+MAX_LINKS = 50                                # links of one arm
+MAX_COORDINATES = 400                         # generalized coordinates: angles and all modes
 
 Angle = Annotated[float, Field(ge=-MAX_ANGLE, le=MAX_ANGLE)]
 Rate = Annotated[float, Field(ge=-MAX_RATE, le=MAX_RATE)]
@@ -87,7 +89,7 @@ class LinkSpec(_Strict):
     shape_out: Literal["pinned-free", "clamped-free", "free-free", "clamped-loaded"] | None = Field(
         default=None, description="out-of-plane admissible functions; default: shape")
     damping: float = Field(default=0.0, ge=0, lt=1, description="modal damping ratio ζ")
-    GJ: float | None = Field(default=None, gt=0,
+    GJ: float | None = Field(default=None, ge=MIN_EI, le=MAX_EI,
                              description="torsional stiffness [N m^2] (exact engine; default: "
                                          "rigid in torsion)")
     segments: int | None = Field(default=None, ge=1, le=400,
@@ -133,7 +135,8 @@ class ModelSpec(_Strict):
 class SimulationSpec(_Strict):
     duration: float = Field(ge=MIN_TIME, le=MAX_TIME, description="simulated time [s]")
     dt: float = Field(ge=MIN_TIME, le=MAX_TIME, description="RK4 step [s]")
-    log_every: int = Field(default=1, ge=1, description="record every n-th step")
+    log_every: int = Field(default=1, ge=1, le=MAX_STEPS, description="record every n-th step "
+                                                                      "(a divisor of the steps)")
 
 
 class InitialSpec(_Strict):

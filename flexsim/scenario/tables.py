@@ -13,12 +13,14 @@ from __future__ import annotations
 import csv
 import io
 import os
+import re
 import stat
 from pathlib import Path
 
 import numpy as np
 
 from flexsim.errors import ScenarioError, one_line
+from flexsim.scenario.schema import MAX_ANGLE, MAX_RATE, MAX_TIME, MAX_TORQUE
 
 MAX_TABLE_BYTES = 64 << 20  # 64 MiB
 MAX_TABLE_ROWS = 2_000_000  # e.g. 2000 s at 1 kHz
@@ -88,9 +90,26 @@ def inside_folder(file: str | Path, folder: Path) -> bool:
     return target == root or root in target.parents
 
 
+#: a number in a table: ASCII digits, an optional sign, decimal point and exponent (``inf`` and
+#: ``nan`` read, to be refused as non-finite); not ``1_000``, not Arabic-Indic or fullwidth
+#: digits, which Python's ``float`` would take but the docs call strings
+_NUMBER = re.compile(r"\s*[-+]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+                     r"|inf|infinity|nan)\s*", re.ASCII | re.IGNORECASE)
+
+#: the largest magnitude of each table column: the bounds of the scenario keys they stand for
+_BOUNDS = {"time": MAX_TIME, "torque": MAX_TORQUE, "theta": MAX_ANGLE, "angle": MAX_ANGLE,
+           "theta_dot": MAX_RATE}
+
+
+def _number(text: str) -> float:
+    if not _NUMBER.fullmatch(text):
+        raise ValueError(text)
+    return float(text)
+
+
 def _is_number(text: str) -> bool:
     try:
-        float(text)
+        _number(text)
     except ValueError:
         return False
     return True
@@ -143,7 +162,7 @@ def read_time_table(path: Path, key: str, columns: tuple[str, ...],
                 raise ScenarioError(key, f"{name} line {line}: expected {n} numbers "
                                          f"({names}), got {len(row)} field(s)")
             try:
-                values.append(tuple(float(c) for c in row))
+                values.append(tuple(_number(c) for c in row))
             except ValueError:
                 bad = next(j for j, c in enumerate(row) if not _is_number(c))
                 raise ScenarioError(key, f"{name} line {line}: expected {n} numbers "
@@ -158,6 +177,12 @@ def read_time_table(path: Path, key: str, columns: tuple[str, ...],
     arr = np.array(values)
     if not np.isfinite(arr).all():
         raise ScenarioError(key, f"{name}: contains non-finite numbers")
+    for j, col in enumerate(columns):
+        bound = _BOUNDS.get(col)
+        if bound is not None and np.abs(arr[:, j]).max() > bound:
+            raise ScenarioError(key, f"{name}: {col} values must lie within ±{bound:g} (the "
+                                     f"bound of the scenario's {col}), got "
+                                     f"{np.abs(arr[:, j]).max():g}")
     if np.any(np.diff(arr[:, 0]) <= 0):
         raise ScenarioError(key, f"{name}: times must increase strictly")
     if start_at_zero and arr[0, 0] != 0.0:

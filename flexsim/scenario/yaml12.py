@@ -80,6 +80,29 @@ def _construct_bool(loader: yaml.SafeLoader, node: yaml.ScalarNode) -> bool:
     return text.lower() == "true"
 
 
+def _construct_mapping(loader: yaml.SafeLoader, node: yaml.Node, deep: bool = False) -> dict:
+    """A mapping whose keys are each given once: YAML 1.2 forbids a repeated key (PyYAML would
+    keep the last: ``EI: 756.65`` then ``EI: -5``); merged keys (``<<``) may be overridden."""
+    if isinstance(node, yaml.MappingNode):
+        seen: set = set()
+        for key_node, _ in node.value:
+            if key_node.tag == _TAG + "merge":
+                continue
+            key = loader.construct_object(key_node, deep=True)
+            try:
+                dup = key in seen
+            except TypeError:          # an unhashable key: PyYAML's own error follows
+                continue
+            if dup:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping", node.start_mark,
+                    f"duplicate key {key!r} (YAML 1.2 allows each key once)",
+                    key_node.start_mark)
+            seen.add(key)
+    return yaml.SafeLoader.construct_mapping(loader, node, deep)
+
+
+Yaml12Loader.construct_mapping = _construct_mapping
 Yaml12Loader.yaml_implicit_resolvers = {}
 for _tag, _rx, _first in (("bool", _BOOL12, "tTfF"), ("int", _INT12, "-+0123456789"),
                           ("float", _FLOAT12, "-+0123456789."),

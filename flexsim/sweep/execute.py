@@ -21,7 +21,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +29,16 @@ import numpy as np
 
 from flexsim.errors import ScenarioError
 from flexsim.results.metrics import is_metric
-from flexsim.results.outputs import check_output, check_target, folder_lock
+from flexsim.results.outputs import (
+    check_output,
+    check_outputs,
+    check_target,
+    folder_lock,
+    read_manifest,
+    write_manifest,
+)
 from flexsim.scenario import apply_override, validate
+from flexsim.scenario.bounds import check_tolerance
 from flexsim.sweep import kernel
 from flexsim.sweep.kernel import BatchResult
 from flexsim.sweep.plan import (
@@ -286,12 +294,17 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
     process).
     """
     out = Path(out_dir)
-    workers = workers if workers is not None else (os.cpu_count() or 1)
-    if workers < 1:
-        raise ScenarioError("--workers", f"must be >= 1, got {workers}")
+    workers = check_workers(workers)
+    if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, int)
+                                   or batch_size < 1):
+        raise ScenarioError("--batch-size", f"must be an integer >= 1, got {batch_size!r}")
+    if verify is not None:
+        verify = check_tolerance(verify, "--verify-tolerance")
     if resume and overwrite:
         raise ScenarioError("--overwrite", "give either --resume or --overwrite, not both")
-    _check_sweep_folder(sweep, out, keep_histories)
+    if verify != sweep.verify:       # --verify and its tolerance are part of the identity
+        sweep = replace(sweep, verify=verify)
+    _check_sweep_folder(sweep, out, keep_histories, plots)
     created = _make_folder(out)
     ok = False
     try:
@@ -311,19 +324,108 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
             _remove_empty(out, created)
 
 
-def _check_sweep_folder(sweep: SweepDef, out: Path, keep_histories: bool) -> None:
+MANIFEST = ".flexsim-sweep.json"   # what the sweeps in this folder wrote (relative names)
+
+
+def check_workers(workers: int | None) -> int:
+    """``--workers``: a whole number from 1 to 4 × the machine's cores (default: the cores)."""
+    cores = os.cpu_count() or 1
+    if workers is None:
+        return cores
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 4 * cores:
+        raise ScenarioError("--workers", f"must be a whole number from 1 to {4 * cores} (4 × "
+                                         f"the {cores} cores), got {workers!r}")
+    return workers
+
+
+def sweep_outputs(sweep: SweepDef, out: Path, keep_histories: bool, plots: bool,
+                  todo: list[int] | None = None) -> list[Path]:
+    """Every file a sweep may write in ``out``: the tables, the case logs of ``todo`` (all
+    cases by default) with ``keep_histories``, and (``plots``) for each plotted metric both
+    names it may take (``<metric>_vs_<key>.png``, ``heatmap_<metric>.png``)."""
+    names = [out / "summary.h5", out / "summary.csv"]
+    if plots and sweep.keys:
+        for m in sweep.metrics:
+            names.append(out / f"{m}_vs_{sweep.keys[0]}.png".replace("/", "_"))
+            names.append(out / f"heatmap_{m}.png".replace("/", "_"))
+    if keep_histories:
+        ids = range(len(sweep.cases)) if todo is None else todo
+        names += [out / "histories" / f"case_{int(i):06d}.h5" for i in ids]
+    return names
+
+
+def _check_sweep_folder(sweep: SweepDef, out: Path, keep_histories: bool,
+                        plots: bool = True) -> None:
     """Refuse a sweep folder before anything is made: not a folder, under /proc, /sys, /dev,
-    unwritable, or tables that cannot be written (a link, a folder, an input of the sweep)."""
+    unwritable, or tables, plots or case logs that cannot be written (a link, a folder, an
+    input of the sweep: the scenario file or a table)."""
     if os.path.lexists(out) and not os.path.isdir(out):
         raise ScenarioError("--out", f"{out} exists and is not a folder")
     check_target(out / "summary.h5")
     inputs = [sweep.base_dir / f for f in sweep.input_files]
+    if sweep.source is not None:
+        inputs.append(sweep.source)
     check_output(out / "summary.h5", inputs, (".h5",))
     check_output(out / "summary.csv", inputs, (".csv",))
     hist = out / "histories"
     if keep_histories and os.path.lexists(hist) and (os.path.islink(hist)
                                                       or not os.path.isdir(hist)):
         raise ScenarioError("--out", f"{hist} exists and is not a folder")
+    outside = [p for p in inputs if os.path.realpath(p).startswith(os.path.realpath(out) + os.sep)]
+    if outside:                       # an input inside the folder: none of its names may hit it
+        many = len(sweep.cases) > 10_000
+        check_outputs(sweep_outputs(sweep, out, keep_histories and not many, plots), inputs)
+
+
+def recorded_files(out: Path) -> set[str]:
+    """The files (names relative to ``out``) that earlier sweeps in ``out`` wrote: its
+    manifest, or for a folder of an older flexsim without one (a ``summary.h5`` with a sweep
+    identity), the names that flexsim wrote then (tables, ``histories/case_*.h5``, its
+    plots)."""
+    files = read_manifest(out / MANIFEST)
+    if files:
+        return set(files)
+    import h5py
+
+    try:
+        with h5py.File(out / "summary.h5", "r") as fh:
+            if attr_text(fh.attrs.get("sweep_id")) is None:
+                return set()
+            keys = [str(k) for k in json.loads(attr_text(fh.attrs.get("varied")) or "[]")]
+    except (OSError, ValueError, TypeError):
+        return set()
+    found = {"summary.h5", "summary.csv"}
+    hist = out / "histories"
+    if os.path.isdir(hist) and not os.path.islink(hist):
+        found |= {f"histories/{p.name}" for p in hist.glob("case_*.h5")
+                  if re.fullmatch(r"case_\d+\.h5", p.name)}
+    for p in out.glob("heatmap_*.png"):
+        if is_metric(p.name[len("heatmap_"):-len(".png")]):
+            found.add(p.name)
+    for k in keys:
+        tail = f"_vs_{k}.png".replace("/", "_")
+        for p in out.glob("*.png"):
+            if p.name.endswith(tail) and is_metric(p.name[:-len(tail)]):
+                found.add(p.name)
+    return found
+
+
+def _refuse_foreign(out: Path, targets: list[Path], recorded: set[str]) -> None:
+    """No target may replace a file that no sweep in ``out`` recorded as its own."""
+    for p in targets:
+        rel = p.relative_to(out).as_posix()
+        if os.path.lexists(p) and rel not in recorded:
+            raise ScenarioError("--out", f"{p} exists and was not written by a sweep in {out} "
+                                         "(no record in its manifest); move it away or choose "
+                                         "another --out")
+
+
+def _record(out: Path, recorded: set[str], paths: list[Path]) -> None:
+    """Add ``paths`` to the folder's manifest (written atomically when it grows)."""
+    new = {p.relative_to(out).as_posix() for p in paths} - recorded
+    if new:
+        recorded |= new
+        write_manifest(out / MANIFEST, {k: None for k in sorted(recorded)})
 
 
 def _make_folder(out: Path) -> Path | None:
@@ -381,37 +483,25 @@ def _describe_summary(path: Path) -> str:
     return f"{state} sweep ({n_done} of {n} cases in summary.h5)"
 
 
-def _clear_sweep_files(out: Path) -> None:
-    """--overwrite: remove what an earlier sweep wrote in ``out`` (its tables, histories and
-    plots, recognised by name) before the new sweep writes its own."""
-    import h5py
-
-    keys: list[str] = []
-    try:
-        with h5py.File(out / "summary.h5", "r") as fh:
-            keys = [str(k) for k in json.loads(attr_text(fh.attrs.get("varied")) or "[]")]
-    except (OSError, ValueError, TypeError):
-        pass
-    doomed = [out / "summary.h5", out / "summary.csv"]
-    hist = out / "histories"
-    if os.path.isdir(hist) and not os.path.islink(hist):
-        doomed += [p for p in hist.glob("case_*.h5") if re.fullmatch(r"case_\d+\.h5", p.name)]
-    for p in out.glob("heatmap_*.png"):
-        if is_metric(p.name[len("heatmap_"):-len(".png")]):
-            doomed.append(p)
-    for k in keys:
-        tail = f"_vs_{k}.png".replace("/", "_")
-        for p in out.glob("*.png"):
-            if p.name.endswith(tail) and is_metric(p.name[:-len(tail)]):
-                doomed.append(p)
-    for p in doomed:
+def _clear_sweep_files(out: Path, recorded: set[str]) -> None:
+    """--overwrite: remove what earlier sweeps recorded as written in ``out`` (``recorded``:
+    ``recorded_files``), nothing else, before the new sweep writes its own; the manifest is
+    emptied (``recorded`` too)."""
+    for rel in sorted(recorded):
+        p = out / rel
         try:
             if os.path.islink(p) or os.path.isfile(p):
                 os.unlink(p)
         except OSError:
             pass
+    if any(r.startswith("histories/") for r in recorded):
+        try:
+            os.rmdir(out / "histories")
+        except OSError:
+            pass
+    recorded.clear()
     try:
-        os.rmdir(hist)
+        os.unlink(out / MANIFEST)
     except OSError:
         pass
 
@@ -429,6 +519,10 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
         store.load()
     t0 = time.perf_counter()
     todo = [i for i in range(len(sweep.cases)) if not store.done[i]]
+    recorded = recorded_files(out)
+    # every name this sweep writes, before any work: none may replace a foreign file (with
+    # --overwrite the recorded ones go once the first case finished)
+    _refuse_foreign(out, sweep_outputs(sweep, out, keep_histories, plots, todo), recorded)
     bs = batch_size or sweep.batch_size or (HISTORY_BATCH if keep_histories else DEFAULT_BATCH)
     if keep_histories:
         bs = min(bs, HISTORY_BATCH)
@@ -468,8 +562,9 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
     try:
         for res in it:
             if not cleared:                  # --overwrite: the old sweep goes now
-                _clear_sweep_files(out)
+                _clear_sweep_files(out, recorded)
                 cleared = True
+            _record(out, recorded, [store.h5_path, out / "summary.csv"])
             store.add(res)
             if verify is not None:
                 for k, col in _verify_rows(sweep, res.case_ids, verify).items():
@@ -479,8 +574,10 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
             if res.logs:
                 from flexsim.results.log import write_log
 
-                for cid, log in zip(res.case_ids, res.logs):
-                    write_log(log, hist_dir / f"case_{int(cid):06d}.h5")
+                names = [hist_dir / f"case_{int(cid):06d}.h5" for cid in res.case_ids]
+                _record(out, recorded, names)      # recorded first: a kill leaves no orphan
+                for path, log in zip(names, res.logs):
+                    write_log(log, path)
             now = time.perf_counter()
             if now - last_write > 1.0:
                 store.write()
@@ -503,6 +600,8 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
         raise
     final_write()
     t_run = time.perf_counter() - t1
+    if plots:                                # recorded first: a kill leaves no orphan
+        _record(out, recorded, sweep_outputs(sweep, out, False, True)[2:])
     plot_paths = plot_sweep(out, sweep, store) if plots else []
     done = store.done
     return SweepReport(
@@ -536,10 +635,11 @@ def _warnings(cases: list[Case]) -> list[str]:
     if not cases:
         return []
     out: dict[str, int] = {}
-    for c in cases:
-        for w in c.system.warnings:
-            w = w.split(":")[0] + ": " + ("switching time not a multiple of dt; RK4 loses "
+    for c in cases:                          # each case's own warnings, each counted once
+        mine = {w.split(":")[0] + ": " + ("switching time not a multiple of dt; RK4 loses "
                                           "accuracy in that step" if "switching" in w
                                           else w.split(":", 1)[-1].strip())
+                for w in c.system.warnings}
+        for w in sorted(mine):
             out[w] = out.get(w, 0) + 1
     return [f"{w} ({n} of {len(cases)} cases)" for w, n in out.items()]

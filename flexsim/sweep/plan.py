@@ -40,11 +40,12 @@ from typing import Any
 
 import numpy as np
 
-from flexsim.build import System, build, build_input
+from flexsim.build import System, build, build_input, input_warnings, link_warnings
 from flexsim.controllers.profiles import NoInput, Profile, TableProfile
 from flexsim.errors import ScenarioError
 from flexsim.model.single_link import SingleLinkModel
 from flexsim.scenario import Scenario, apply_override, validate
+from flexsim.scenario.loader import is_index
 from flexsim.sweep.spec import SweepDef
 
 DEFAULT_BATCH = 2500      # cases per batch (peak memory ~ 30 state-sized arrays of this width)
@@ -121,8 +122,7 @@ def case_data(base: dict, keys: tuple[str, ...], values: tuple[Any, ...]) -> dic
             if isinstance(node, dict):
                 child = node.get(part)
                 key: Any = part
-            elif isinstance(node, list) and part.lstrip("-").isdigit() \
-                    and 0 <= int(part) < len(node):
+            elif isinstance(node, list) and is_index(part) and 0 <= int(part) < len(node):
                 key = int(part)
                 child = node[key]
             else:
@@ -165,8 +165,10 @@ def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool) -> 
                     system = base
                 else:
                     torque, theta_f, T = build_input(sc, base.integrals.I_origin)
+                    warns = tuple(link_warnings(sc.spec)
+                                  + input_warnings(torque, sc.spec.simulation.dt))
                     system = replace(base, scenario=sc, torque=torque, theta_final=theta_f,
-                                     maneuver_time=T)
+                                     maneuver_time=T, warnings=warns)   # this case's own
             else:
                 key = sc.spec.model_dump_json()
                 system = built.get(key)

@@ -46,9 +46,24 @@ import numpy as np
 import yaml
 
 from flexsim.errors import ScenarioError
+from flexsim.errors import one_line as one_line_text
 from flexsim.results.metrics import METRICS, canonical_metric, is_metric
-from flexsim.results.outputs import check_case_count, check_value_size, file_digest, table_files
-from flexsim.scenario import _read_yaml, apply_override, parse_override, parse_scalar
+from flexsim.results.outputs import (
+    check_case_count,
+    check_regular_input,
+    check_value_size,
+    file_digest,
+    table_files,
+)
+from flexsim.scenario import (
+    MAX_SCENARIO_BYTES,
+    _read_yaml,
+    apply_override,
+    parse_override,
+    parse_scalar,
+)
+from flexsim.scenario.bounds import check_seed
+from flexsim.scenario.tables import MAX_TABLE_BYTES
 
 DEFAULT_PLOTS = ("theta_error_at_T_rad", "max_abs_tip_deflection_m", "max_abs_torque_Nm",
                  "residual_elastic_energy_J")
@@ -161,6 +176,8 @@ def parse_spec(key: str, spec: Any) -> VarySpec:
 
 def parse_vary(item: str) -> VarySpec:
     """``'input.maneuver_time=0.2:3:15'`` -> ``VarySpec``."""
+    if not isinstance(item, str):
+        raise ScenarioError("--vary", f"expected a KEY=SPEC string, got {type(item).__name__}")
     if "=" not in item:
         raise ScenarioError("--vary", f"expected KEY=SPEC, got {item!r}")
     key, _, spec = item.partition("=")
@@ -181,6 +198,12 @@ class SweepDef:
     batch_size: int | None
     seed: int | None
     allow_outside: bool = False   # tables may lie outside the scenario's folder
+    #: the scenario file (an input no output may replace) and the sha256 of its bytes: part of
+    #: the identity, so that ``--resume`` refuses an edited scenario file
+    source: Path | None = None
+    source_digest: str | None = None
+    #: ``--verify``'s tolerance (None: no verification); part of the identity
+    verify: float | None = None
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -208,7 +231,16 @@ class SweepDef:
                     names.append(x)
                 elif isinstance(x, (dict, list)):
                     names += [str(f) for f in table_files({"input": x}, Path(""))]
-        return {n: file_digest(self.base_dir / n) for n in sorted(set(names))}
+        names = sorted(set(names))
+        if not self.allow_outside:      # refused before the file is opened (issue #25)
+            from flexsim.scenario.tables import inside_folder
+
+            for n in names:
+                if not inside_folder(n, self.base_dir):
+                    raise ScenarioError("input.file", f"{one_line_text(n)} lies outside the "
+                                        f"scenario's folder ({self.base_dir}); tables are read "
+                                        "only from under it unless you pass --allow-outside")
+        return {n: file_digest(self.base_dir / n, MAX_TABLE_BYTES) for n in names}
 
     @cached_property
     def sweep_id(self) -> str:
@@ -223,6 +255,10 @@ def sweep_hash(sweep: SweepDef, files: dict[str, str]) -> str:
     parts: list[Any] = [sweep.base_text, sweep.keys, sweep.cases]
     if files:
         parts.append(sorted(files.items()))
+    if sweep.source_digest is not None:
+        parts.append(["scenario file", sweep.source_digest])
+    if sweep.verify is not None:
+        parts.append(["verify", repr(float(sweep.verify))])
     blob = json.dumps(parts, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -277,8 +313,12 @@ def load_sweep(path: str | Path, vary: list[str] | tuple[str, ...] = (),
         raise ScenarioError("sweep.vary", "must be a mapping KEY: SPEC")
     for k, s in file_vary.items():
         specs[str(k)] = parse_spec(str(k), s)
+    cli_keys: set[str] = set()
     for item in vary:
         v = parse_vary(item)
+        if v.key in cli_keys:
+            raise ScenarioError("--vary", f"{v.key} is varied twice; give each key once")
+        cli_keys.add(v.key)
         specs[v.key] = v
     if not specs:
         raise ScenarioError("--vary", "nothing to vary: give --vary KEY=SPEC or a sweep.vary "
@@ -293,10 +333,18 @@ def load_sweep(path: str | Path, vary: list[str] | tuple[str, ...] = (),
         mode, samples = "random", random
     if seed is None:
         seed = section.get("seed", 0)
-    return _make_sweep(data, path.resolve().parent, str(data.get("name") or path.stem),
-                       tuple(specs.values()), mode, samples, seed,
-                       section.get("metrics", list(DEFAULT_PLOTS)), section.get("batch_size"),
-                       allow_outside)
+    sw = _make_sweep(data, path.resolve().parent, str(data.get("name") or path.stem),
+                     tuple(specs.values()), mode, samples, seed,
+                     section.get("metrics", list(DEFAULT_PLOTS)), section.get("batch_size"),
+                     allow_outside)
+    return _with_source(sw, path)
+
+
+def _with_source(sw: SweepDef, path: Path) -> SweepDef:
+    """``sw`` knowing its scenario file and that file's digest (part of the identity)."""
+    from dataclasses import replace
+
+    return replace(sw, source=path, source_digest=file_digest(path, MAX_SCENARIO_BYTES))
 
 
 def _make_sweep(data: dict, base_dir: Path, name: str, vs: tuple[VarySpec, ...], mode: str,
@@ -320,8 +368,7 @@ def _make_sweep(data: dict, base_dir: Path, name: str, vs: tuple[VarySpec, ...],
     else:
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
             raise ScenarioError("--random", f"needs a number of samples >= 1, got {samples!r}")
-        if isinstance(seed, bool) or not isinstance(seed, int):
-            raise ScenarioError("--seed", f"must be an integer, got {seed!r}")
+        seed = check_seed(seed, "--seed")       # numpy's generator: 0 .. 2**64 - 1
         check_case_count(samples, n_cols, "--random")
         cases = _random_cases(vs, samples, seed)
     if isinstance(metrics, list):
@@ -368,6 +415,7 @@ def _resumed_sweep(path: Path, folder: Path, overrides, zip_: bool, random: int 
         opt = "--zip" if zip_ else "--random" if random is not None else "--seed"
         raise ScenarioError(opt, f"with --resume and no --vary the sweep is read back from "
                                  f"{h5}; leave out --zip, --random and --seed")
+    check_regular_input(h5, "--resume")           # a FIFO or a device is never opened
     try:
         with h5py.File(h5, "r") as fh:
             ds = fh.get("definition")
@@ -394,10 +442,11 @@ def _resumed_sweep(path: Path, folder: Path, overrides, zip_: bool, random: int 
                                         "again, or --overwrite") from None
     for item in overrides:
         apply_override(data, *parse_override(item))
-    return _make_sweep(data, path.resolve().parent, str(d.get("name") or path.stem), vs,
-                       str(d.get("mode", "grid")), d.get("samples"), d.get("seed", 0),
-                       d.get("metrics", list(DEFAULT_PLOTS)), d.get("batch_size"),
-                       allow_outside)
+    return _with_source(_make_sweep(data, path.resolve().parent,
+                                    str(d.get("name") or path.stem), vs,
+                                    str(d.get("mode", "grid")), d.get("samples"),
+                                    d.get("seed", 0), d.get("metrics", list(DEFAULT_PLOTS)),
+                                    d.get("batch_size"), allow_outside), path)
 
 
 def default_out_dir(name: str) -> Path:

@@ -16,8 +16,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from flexsim.errors import ScenarioError
+from flexsim.results.logcheck import numeric_dataset
 from flexsim.results.metrics import FLAGS, METRICS, canonical_metric, is_metric, metric_unit
-from flexsim.results.outputs import atomic_write
+from flexsim.results.outputs import atomic_write, check_regular_input, csv_text
 from flexsim.sweep.spec import SweepDef, attr_text, one_line, sweep_definition, sweep_hash
 
 if TYPE_CHECKING:
@@ -73,6 +74,7 @@ class SummaryStore:
             return ScenarioError("--resume", f"{path} is malformed ({why}); remove it or run "
                                              "with --overwrite instead of --resume")
 
+        check_regular_input(path, "--resume")      # a FIFO is never opened
         try:
             with h5py.File(path, "r") as fh:
                 sid = attr_text(fh.attrs.get("sweep_id"))
@@ -82,6 +84,8 @@ class SummaryStore:
                 ds = g.get("case") if isinstance(g, h5py.Group) else None
                 if not isinstance(ds, h5py.Dataset):
                     raise malformed("no cases/case table")
+                if ds.ndim != 1 or ds.shape[0] > n or not numeric_dataset(ds):
+                    raise malformed(f"cases/case is not a list of at most {n} case indices")
                 ids = np.asarray(ds[()])
                 if (ids.ndim != 1 or ids.dtype.kind not in "iu"
                         or (ids.size and (ids.min() < 0 or ids.max() >= n))
@@ -90,6 +94,8 @@ class SummaryStore:
                 cols: dict[str, np.ndarray] = {}
                 for k, d in g.items():
                     if is_metric(k) and isinstance(d, h5py.Dataset):
+                        if d.shape != ids.shape or not numeric_dataset(d):  # before reading
+                            raise malformed(f"column cases/{k} does not match cases/case")
                         v = np.asarray(d[()])
                         if v.shape != ids.shape or v.dtype.kind not in "biuf":
                             raise malformed(f"column cases/{k} does not match cases/case")
@@ -109,6 +115,18 @@ class SummaryStore:
         except ValueError:
             old = {}
         new = self.sweep.input_files
+        verify = fh.attrs.get("verify_tolerance")
+        verify = None if verify is None or float(verify) < 0 else float(verify)
+        if verify != self.sweep.verify:
+            was = "without --verify" if verify is None else f"with --verify (tolerance {verify:g})"
+            now = ("without --verify" if self.sweep.verify is None
+                   else f"with --verify (tolerance {self.sweep.verify:g})")
+            return (f"{path} was written {was}, this run is {now}; give the same --verify "
+                    "options, or --overwrite to start again")
+        digest = attr_text(fh.attrs.get("scenario_sha256"))
+        if digest is not None and digest != self.sweep.source_digest:
+            return (f"the scenario file changed since {path} was written; restore it, or run "
+                    "with --overwrite to start the sweep again")
         if isinstance(old, dict) and (old or new) and sweep_hash(self.sweep, old) == sid:
             changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
             return (f"inputs changed since {path} was written: {', '.join(changed)}; restore "
@@ -184,6 +202,10 @@ class SummaryStore:
             with h5py.File(tmp, "w") as fh:
                 fh.attrs["scenario"] = self.sweep.base_text
                 fh.attrs["sweep_id"] = self.sweep.sweep_id
+                if self.sweep.source_digest is not None:
+                    fh.attrs["scenario_sha256"] = self.sweep.source_digest
+                fh.attrs["verify_tolerance"] = (-1.0 if self.sweep.verify is None
+                                                else float(self.sweep.verify))
                 if self.sweep.input_files:
                     fh.attrs["input_files"] = json.dumps(self.sweep.input_files,
                                                          sort_keys=True)
@@ -213,7 +235,8 @@ class SummaryStore:
 
         buf = io.StringIO()
         w = csv.writer(buf)
-        w.writerow(["case", *[axis_label(k, key_unit(k)) for k in self.sweep.keys], *metrics])
+        w.writerow(["case", *[csv_text(axis_label(k, key_unit(k))) for k in self.sweep.keys],
+                    *metrics])
         text = buf.getvalue() + "".join(self._csv_lines(ids, varied, metrics))
         atomic_write(self.dir / "summary.csv",
                      lambda tmp: tmp.write_text(text, encoding="utf-8"))
@@ -224,6 +247,8 @@ def _csv_value(v: Any) -> Any:
     written as the shortest text that reads back as that (repr), other values unchanged."""
     if isinstance(v, (float, np.floating)) and not isinstance(v, bool):
         return repr(float(f"{float(v):.12g}"))
+    if isinstance(v, str):
+        return csv_text(v)
     return v
 
 
