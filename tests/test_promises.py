@@ -355,7 +355,8 @@ def test_14_resume_from_a_fifo_does_not_block(s1, tmp_path):
     os.mkfifo(d / "summary.h5")
     r = subprocess.run([sys.executable, "-m", "flexsim.cli", "sweep", str(s1), "--resume",
                         "--out", str(d), "--workers", "1"], capture_output=True, text=True,
-                       timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})
+                       timeout=120,
+                       env={**os.environ, "PYTHONPATH": str(Path(flexsim.__file__).parents[1])})
     assert r.returncode == 2, r.stderr
     assert r.stderr.startswith("error: --resume:") and "FIFO" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
@@ -468,6 +469,10 @@ def test_07_external_storage_virtual_datasets_and_fifos_are_refused(tmp_path):
         with pytest.raises(ScenarioError):
             flexsim.read_log(bad)
     assert not list(tmp_path.glob("*.csv")) and not list(tmp_path.glob("ext_*.png"))
+
+
+def test_07_fifos_are_never_opened(tmp_path):
+    """Case 7: ``export``, ``plot`` and ``animate`` of a FIFO (the old code blocked in open)."""
     fifo = tmp_path / "pipe.fifo"
     os.mkfifo(fifo)
     for cmd in ("export", "plot", "animate"):
@@ -694,3 +699,79 @@ def test_30_table_numbers_are_ascii(s6, tmp_path):
     (tmp_path / "tq.csv").write_text("time,torque\n0, 1e1\n0.05,-0.5\n")
     res = flexsim.run(s6)
     assert res.log["torque"][0, 0] == 10.0
+
+
+# ------------------------------------------------------------- pool workers, signals ---
+
+def _sigint_ignored() -> bool:
+    """In a spawned child, before any flexsim code: is SIGINT ignored (from the parent)?"""
+    import signal
+
+    return signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+
+
+def test_18_pool_workers_ignore_ctrl_c_from_their_start(tmp_path):
+    """Case 18: workers are spawned with SIGINT ignored (an ignored signal survives exec), so
+    a Ctrl-C while they import prints no traceback; the sweep's own handler is restored."""
+    import multiprocessing as mp
+    import signal
+    from concurrent.futures import ProcessPoolExecutor
+
+    from flexsim.sweep.execute import _children_ignore_sigint
+
+    before = signal.getsignal(signal.SIGINT)
+    with _children_ignore_sigint():
+        ex = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
+        fut = ex.submit(_sigint_ignored)
+    assert signal.getsignal(signal.SIGINT) is before
+    try:
+        assert fut.result(timeout=120) is True
+    finally:
+        ex.shutdown()
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as plain:
+        assert plain.submit(_sigint_ignored).result(timeout=120) is False   # the control
+
+
+def test_31_kill_9_leaves_no_leaked_semaphore_warning(tmp_path):
+    """Case 31: after ``kill -9`` of a sweep with a process pool, the resource tracker cleans
+    up without printing "leaked semaphore"; the workers exit too."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    data = s1_data()
+    data["simulation"]["duration"] = 2.0
+    sc = write_yaml(tmp_path / "k.yaml", data)
+    p = subprocess.Popen([sys.executable, "-m", "flexsim.cli", "sweep", str(sc), "--vary",
+                          "input.maneuver_time=0.5:1.0:200", "--workers", "2", "--batch-size",
+                          "1", "--out", str(tmp_path / "K"), "--no-plots", "--json"],
+                         stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, cwd=tmp_path,
+                         env={**os.environ,
+                              "PYTHONPATH": str(Path(flexsim.__file__).parents[1])})
+    children = Path(f"/proc/{p.pid}/task/{p.pid}/children")
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 60 and len(children.read_text().split()) < 3:
+        time.sleep(0.05)                    # the resource tracker and two workers
+    workers = [int(x) for x in children.read_text().split()]
+    assert len(workers) >= 3
+    time.sleep(0.3)
+    os.kill(p.pid, signal.SIGKILL)
+    err = p.stderr.read().decode()          # until every holder of the pipe has exited
+    p.wait()
+    assert "leaked" not in err and "Traceback" not in err, err
+
+    def alive() -> list[int]:
+        out = []
+        for w in workers:
+            try:
+                if "zombie" not in Path(f"/proc/{w}/status").read_text():
+                    out.append(w)
+            except OSError:
+                pass
+        return out
+
+    t0 = time.monotonic()
+    while alive() and time.monotonic() - t0 < 20:
+        time.sleep(0.1)
+    assert not alive()

@@ -22,12 +22,26 @@ Outputs
     power cut) is removed by the next write into the same folder on the same host, once its
     process is gone.
 
+Derived names and sets (issue #25)
+    Every writer knows every name it derives before any work (``run_outputs``: the log and
+    ``<stem>_<name>.png`` for each of ``RUN_PLOTS``; ``CAMPBELL_PLOTS``; the verify folder's
+    two logs and overlay; the ``.h5``/``.mat`` pair of ``linearize``; export's CSV files; a
+    sweep's tables, plots and case logs) and checks them all with ``check_outputs``: none
+    may be an input of the run, a folder, a link, read-only or not a regular file.  The
+    files of one command are written as one set (``output_set``): an error or Ctrl-C leaves
+    every target as it was.  Writers that derive names in a folder they share with other
+    files (``export``, ``sweep``) record what they wrote in a manifest
+    (``.flexsim-export-<stem>.json``, ``.flexsim-sweep.json``) and replace or remove only
+    what it lists (export: only while unchanged since; ``--overwrite`` to replace anyway).
+
 Sweeps
     ``flexsim sweep`` locks its folder (``OUT/.lock``, ``flock``; removed when the sweep ends):
     a second sweep into the same folder at the same time exits 2 naming ``--out``.  A folder
     that already holds a ``summary.h5`` is refused unless ``--resume`` (continue it) or
-    ``--overwrite`` (replace it: the old table, histories and plots are removed when the first
-    new case finishes, so an overwrite interrupted before that keeps the old sweep).  The
+    ``--overwrite`` (replace it: what earlier sweeps recorded in the folder's manifest is
+    removed when the first new case finishes, so an overwrite interrupted before that keeps
+    the old sweep; a file no sweep recorded is never removed, and one in the way of this
+    sweep's names is refused before any work).  The
     table is rewritten atomically at least every second while cases finish and once at the
     end; Ctrl-C keeps every finished case, and the message says how many are in
     ``summary.h5`` (or that none finished and nothing was written).  A sweep that fails
@@ -39,8 +53,9 @@ Sweeps
 
 Resume
     ``--resume`` continues only the sweep that wrote ``summary.h5``: the identity is a hash of
-    the base scenario after overrides, the varied keys, the case table and the bytes of every
-    file the cases read (torque, reference and angle tables).  After an edit of any of them it
+    the base scenario after overrides, the varied keys, the case table, the bytes of the
+    scenario file and of every file the cases read (torque, reference and angle tables), and
+    ``--verify`` with its tolerance.  After an edit of any of them it
     exits 2 (``--resume: ... changed``) instead of mixing results; a malformed or unreadable
     ``summary.h5`` exits 2 with one line.  Resumed tables equal uninterrupted ones.
 

@@ -112,15 +112,18 @@ def _start_pool(workers: int) -> Any:
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     for k in saved:
         os.environ[k] = "1"
+    _quiet_resource_tracker()
     try:
-        ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                 initializer=_worker_init, initargs=(os.getpid(),))
-        try:
-            for _ in range(workers):         # each submit spawns a worker while none is idle
-                ex.submit(_worker_started)
-        except BaseException:
-            _stop_pool(ex, [])
-            raise
+        with _children_ignore_sigint():
+            ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                     initializer=_worker_init, initargs=(os.getpid(),))
+            _quiet_feeder(ex)
+            try:
+                for _ in range(workers):     # each submit spawns a worker while none is idle
+                    ex.submit(_worker_started)
+            except BaseException:
+                _stop_pool(ex, [])
+                raise
     finally:
         for k, v in saved.items():
             if v is None:
@@ -130,12 +133,66 @@ def _start_pool(workers: int) -> Any:
     return ex
 
 
+@contextmanager
+def _children_ignore_sigint() -> Iterator[None]:
+    """Processes spawned inside ignore Ctrl-C from their first instruction: SIGINT's
+    disposition is ``SIG_IGN`` while they are spawned (an ignored signal stays ignored through
+    ``exec``, and Python keeps it so), where before a Ctrl-C during their start-up printed a
+    traceback per worker.  This process blocks SIGINT meanwhile (on Linux a blocked signal is
+    kept pending even while ignored) and gets a Ctrl-C of that moment when the handler and
+    the mask are restored.  Main thread only; elsewhere a no-op."""
+    import threading
+
+    if (threading.current_thread() is not threading.main_thread()
+            or not hasattr(signal, "pthread_sigmask")):
+        yield
+        return
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, handler if handler is not None
+                      else signal.default_int_handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+
+#: the resource tracker's shutdown warning after ``kill -9`` of a sweep (it then unlinks the
+#: pool's semaphores, as it should; the warning only alarms)
+_TRACKER_FILTER = "ignore:resource_tracker:UserWarning"
+
+
+def _quiet_feeder(ex: Any) -> None:
+    """The pool's call-queue feeder thread writes to a pipe that ``_stop_pool`` closes: an
+    ``OSError`` there (a pool being stopped) is not reported; anything else is, as before."""
+    q = getattr(ex, "_call_queue", None)
+    report = getattr(q, "_on_queue_feeder_error", None)
+    if report is None:                       # pragma: no cover - another Python
+        return
+
+    def quiet(e: BaseException, obj: Any) -> None:
+        if not isinstance(e, OSError):
+            report(e, obj)
+
+    q._on_queue_feeder_error = quiet
+
+
+def _quiet_resource_tracker() -> None:
+    """Let multiprocessing's resource tracker (started with the pool, with this process's
+    ``-W`` options) clean up after a killed sweep without printing "leaked semaphore"."""
+    if _TRACKER_FILTER not in sys.warnoptions:
+        sys.warnoptions.append(_TRACKER_FILTER)
+
+
 def _stop_pool(ex: Any, futs: list) -> None:
-    """Stop a pool at once (error, Ctrl-C, closed early): cancel, terminate, join."""
-    for fu in futs:
-        fu.cancel()
+    """Stop a pool at once (error, Ctrl-C, closed early): cancel, terminate, join, then shut
+    the executor down.  The workers go first (SIGTERM: they end without a word), so that none
+    is left reading its start-up data from a pipe just closed (each such worker printed a
+    traceback).  The futures are not cancelled here: the executor's manager thread marks
+    them broken once it sees the workers gone (cancelling them first made it raise
+    ``InvalidStateError`` in that thread, a traceback on the terminal)."""
+    del futs                                 # (kept in the signature for the callers)
     procs = list((getattr(ex, "_processes", None) or {}).values())
-    ex.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         try:
             p.terminate()
@@ -146,6 +203,7 @@ def _stop_pool(ex: Any, futs: list) -> None:
             p.join(5)
         except (OSError, AttributeError, ValueError, AssertionError):
             pass
+    ex.shutdown(wait=False)
 
 
 @contextmanager
@@ -371,8 +429,8 @@ def _check_sweep_folder(sweep: SweepDef, out: Path, keep_histories: bool,
     if keep_histories and os.path.lexists(hist) and (os.path.islink(hist)
                                                       or not os.path.isdir(hist)):
         raise ScenarioError("--out", f"{hist} exists and is not a folder")
-    outside = [p for p in inputs if os.path.realpath(p).startswith(os.path.realpath(out) + os.sep)]
-    if outside:                       # an input inside the folder: none of its names may hit it
+    inside = [p for p in inputs if os.path.realpath(p).startswith(os.path.realpath(out) + os.sep)]
+    if inside:                        # an input inside the folder: none of its names may hit it
         many = len(sweep.cases) > 10_000
         check_outputs(sweep_outputs(sweep, out, keep_histories and not many, plots), inputs)
 
