@@ -7,6 +7,7 @@ should keep a margin), and warnings for profile switching times off the step gri
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -128,15 +129,26 @@ def input_warnings(torque: Profile | TableProfile | NoInput, dt: float) -> list[
     warnings: list[str] = []
     if isinstance(torque, TableProfile):
         w = torque_table_warning(torque.time, torque.torque, "input.file")
-        warnings += [w] if w else []
-    if isinstance(torque, Profile) and not np.all(np.isfinite(torque.A)):
-        raise ScenarioError("input", "the designed torque amplitude is not finite; check the "
-                                     "magnitudes of the link data and theta_final")
-    bp = torque.breakpoints.ravel()
-    off = bp[np.abs(bp / dt - np.round(bp / dt)) > 1e-6]
-    if off.size and not isinstance(torque, TableProfile):
-        warnings.append(f"input: switching time {off[0]:g} s is not a multiple of dt; RK4 "
-                        "loses accuracy in that step")
+        return [w] if w else []
+    if isinstance(torque, Profile):
+        if torque.A.size == 1 and torque.T.size == 1:   # one case (a sweep plans 10⁴): floats
+            if not math.isfinite(float(torque.A[0])):
+                raise ScenarioError("input", "the designed torque amplitude is not finite; "
+                                             "check the magnitudes of the link data and "
+                                             "theta_final")
+            T = float(torque.T[0])
+            bp = [0.5 * T, T] if torque.kind == "bang-bang" else [T]
+            off = [b for b in bp if abs(b / dt - round(b / dt)) > 1e-6]
+        else:
+            if not np.all(np.isfinite(torque.A)):
+                raise ScenarioError("input", "the designed torque amplitude is not finite; "
+                                             "check the magnitudes of the link data and "
+                                             "theta_final")
+            arr = torque.breakpoints.ravel()
+            off = arr[np.abs(arr / dt - np.round(arr / dt)) > 1e-6].tolist()
+        if off:
+            warnings.append(f"input: switching time {off[0]:g} s is not a multiple of dt; RK4 "
+                            "loses accuracy in that step")
     return warnings
 
 

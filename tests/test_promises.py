@@ -553,6 +553,7 @@ def s_angle(tmp_path) -> Path:
 
 @pytest.mark.parametrize("args, key", [
     (["run", "{s1}", "--set", "simulation.log_every=1e30"], "simulation.log_every"),
+    (["run", "{s1}", "--set", "simulation.log_every=" + "1" + "0" * 30], "simulation.log_every"),
     (["run", "{s1}", "--set", "links.².EI=1"], "links.²"),
     (["run", "{s1}", "--set", "links.¹.EI=1"], "links.¹"),
     (["run", "{s1}", "--set", "links.①.EI=1"], "links.①"),
@@ -680,12 +681,10 @@ def test_11_exact_engine_caps(s1, monkeypatch):
 @pytest.mark.parametrize("n_links, modes", [(300, 50), (3000, 3)])
 def test_12_links_and_modes_are_capped(n_links, modes, tmp_path):
     """Case 12: 300 links × 50 modes and 3,000 links × 3 modes are refused at validation."""
-    data = s1_data()
-    link = dict(data["links"][0], modes=modes, shape="pinned-free")
-    data["links"] = [dict(link) for _ in range(n_links)]
-    data["input"] = None
-    data.pop("model")
-    p = write_yaml(tmp_path / "big.yaml", data)
+    p = tmp_path / "big.yaml"              # one link, repeated by YAML aliases
+    p.write_text("simulation: {duration: 0.05, dt: 0.001}\nlinks:\n"
+                 f"  - &l {{length: 3.657, mass_per_length: 4.015, EI: 756.65, modes: {modes}}}\n"
+                 + "  - *l\n" * (n_links - 1))
     for cmd in ("run", "modes", "linearize"):
         refused(invoke(cmd, p, "--out", tmp_path / "big.h5"), "links")
 

@@ -30,7 +30,7 @@ from pydantic import ValidationError
 from flexsim.errors import ScenarioError, one_line
 from flexsim.scenario.checks import check_chain, check_control, check_files, check_initial
 from flexsim.scenario.messages import format_validation_error
-from flexsim.scenario.schema import MAX_NAME, MAX_STEPS, ScenarioSpec, n_joints
+from flexsim.scenario.schema import MAX_LINKS, MAX_NAME, MAX_STEPS, ScenarioSpec, n_joints
 from flexsim.scenario.tables import read_regular_file
 from flexsim.scenario.yaml12 import dump_yaml, load_yaml_text, parse_scalar
 
@@ -271,6 +271,9 @@ def validate(data: dict, base_dir: Path, default_name: str, keep_text: bool = Tr
     ``allow_outside=True`` lets tables (``input.file``, ``reference.file``) lie outside
     ``base_dir``; by default a path that resolves outside it is refused (``--allow-outside``).
     """
+    links = data.get("links") if isinstance(data, dict) else None
+    if isinstance(links, list) and len(links) > MAX_LINKS:   # before 3,000 links are validated
+        raise ScenarioError("links", f"at most {MAX_LINKS} links, got {len(links)}")
     filled = _default_initial(data)
     try:
         spec = ScenarioSpec.model_validate(filled)
