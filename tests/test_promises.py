@@ -339,6 +339,25 @@ def test_13_workers_are_capped(s1, tmp_path):
     assert e.value.key == "--workers" and not (tmp_path / "w").exists()
 
 
+def test_13_no_more_workers_than_cases(s1, tmp_path, monkeypatch):
+    """Case 13: 8 workers asked for 3 cases start a pool of 3."""
+    import importlib
+
+    execute = importlib.import_module("flexsim.sweep.execute")
+    asked: list[int] = []
+
+    def fake_pool(n):
+        asked.append(n)
+        raise RuntimeError("no pool in this test")
+
+    monkeypatch.setattr(execute, "_start_pool", fake_pool)
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    with pytest.raises(RuntimeError):
+        flexsim.sweep(s1, tmp_path / "w", ["input.maneuver_time=0.5,0.7,1.0"], workers=8,
+                      batch_size=1)
+    assert asked == [3]
+
+
 def _finished_sweep(s1: Path, d: Path, *extra) -> None:
     r = invoke("sweep", s1, *SWEEP2, "--out", d, "--workers", 1, "--no-plots", *extra)
     assert r.exit_code == 0, r.output

@@ -246,7 +246,7 @@ def _batches_local(batches: list[Batch], workers: int, pool: Any = None
     finished = False
     try:
         if ex is None:
-            ex = _start_pool(workers)
+            ex = _start_pool(min(workers, len(batches)))   # no idle workers
         futs = [ex.submit(kernel.run_batch_task, b) for b in batches]
         for fut in as_completed(futs):
             yield fut.result()
@@ -586,7 +586,9 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
         bs = min(bs, HISTORY_BATCH)
     # more cases than one batch holds: at least two batches, so a local pool will run them;
     # it starts now and its workers load the kernel while this process plans the cases
-    pool = _start_pool(workers) if not dask and workers > 1 and len(todo) > bs else None
+    # (never more workers than cases: each case is at most one batch)
+    pool = (_start_pool(min(workers, len(todo))) if not dask and workers > 1 and len(todo) > bs
+            else None)
     try:
         cases = plan_cases(sweep, todo, keep_text=keep_histories)
         warnings = _warnings(cases)
