@@ -17,7 +17,7 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from flexsim.errors import ScenarioError
+from flexsim.errors import ScenarioError, one_line
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   rich_markup_mode=None,
@@ -69,7 +69,7 @@ def _guard(fn):
         with np.errstate(all="ignore"):
             return fn()
     except ScenarioError as exc:
-        err.print(f"error: {exc}", markup=False, soft_wrap=True)
+        err.print(f"error: {one_line(exc)}", markup=False, soft_wrap=True)
         raise typer.Exit(EXIT_INVALID) from None
     except typer.Exit:
         raise
@@ -144,14 +144,16 @@ def run(
     def body() -> None:
         from flexsim.api import write_run
         from flexsim.report import run_summary
-        from flexsim.results.outputs import scenario_inputs
+        from flexsim.results.outputs import check_outputs, run_outputs, scenario_inputs
         from flexsim.scenario import load_scenario
         from flexsim.system import build_system, run_system
 
         sc = load_scenario(scenario, set_ or [], allow_outside)
-        built = build_system(sc)
         path = out_file or Path("results") / f"{_safe_name(sc.name)}.h5"
-        _check_writable(path, scenario_inputs(sc, scenario), suffixes=(".h5",))
+        inputs = scenario_inputs(sc, scenario)
+        _check_writable(path, inputs, suffixes=(".h5",))
+        check_outputs(run_outputs(path, not no_plots), inputs)   # every name, before the run
+        built = build_system(sc)
         for w in built.warnings:
             err.print(f"warning: {w}", markup=False)
         note = built.compile_note()
@@ -204,20 +206,10 @@ def table1_cmd(
     """Table 1 of the paper: stiffening h_ij, modal mass m_ii, stiffness k_ii = ω_i² [1/s²]."""
 
     def body() -> None:
-        import math
-
-        from flexsim.model.beam import SHAPES
         from flexsim.report import table1_report
         from flexsim.table1 import table1
 
-        if not 1 <= modes <= 50:
-            raise ScenarioError("--modes", f"must be between 1 and 50, got {modes}")
-        for opt, v in (("--mass", mass), ("--EI", EI), ("--length", length)):
-            if not (math.isfinite(v) and v > 0):
-                raise ScenarioError(opt, f"must be a finite number > 0, got {v}")
-        if shape not in SHAPES:
-            raise ScenarioError("--shape", f"must be one of {', '.join(SHAPES)}, got {shape!r}")
-        tab = table1(modes, shape, length, mass, EI)
+        tab = table1(modes, shape, length, mass, EI)      # (its bounds: flexsim.scenario.bounds)
         if as_json:
             print(json.dumps(tab.as_dict()))
         else:
@@ -275,10 +267,14 @@ def sweep_cmd(
 
     def body() -> None:
         from flexsim.report import sweep_report
+        from flexsim.scenario.bounds import check_tolerance
         from flexsim.sweep import default_out_dir, load_sweep, run_sweep
+        from flexsim.sweep.execute import check_workers
 
         if batch_size is not None and batch_size < 1:
             raise ScenarioError("--batch-size", f"must be >= 1, got {batch_size}")
+        check_tolerance(verify_tol, "--verify-tolerance")   # the bound of verify --tolerance
+        check_workers(workers)
         if dask is not None and not dask.strip():
             raise ScenarioError("--dask", "give a scheduler address or 'local'")
         resume_from = None
@@ -373,17 +369,24 @@ def modes_cmd(
     def body() -> None:
         from flexsim.analysis.modes import campbell, parse_speeds, plot_campbell
         from flexsim.report import modes_report
+        from flexsim.results.outputs import (
+            CAMPBELL_PLOTS,
+            check_outputs,
+            plot_paths,
+            scenario_inputs,
+        )
         from flexsim.scenario import MAX_MODES, load_scenario
 
         sc = load_scenario(scenario, set_ or [], allow_outside)
         if n_modes is not None and not 1 <= n_modes <= MAX_MODES:
             raise ScenarioError("--modes", f"must be between 1 and {MAX_MODES}, got {n_modes}")
         speeds = parse_speeds(speed) if speed is not None else None
+        stem = out_stem or Path("results") / f"modes-{_safe_name(sc.name)}"
+        if not no_plots:      # every derived name, before the work
+            check_outputs(plot_paths(stem, CAMPBELL_PLOTS), scenario_inputs(sc, scenario))
         c = campbell(sc, speeds, joint, n_modes)
         plots = []
         if not no_plots:
-            stem = out_stem or Path("results") / f"modes-{_safe_name(sc.name)}"
-            _check_writable(Path(f"{stem}_campbell.png"))
             plots = plot_campbell(c, stem, hz)
         if as_json:
             print(json.dumps(c.as_json()))
@@ -453,13 +456,19 @@ def verify_cmd(
             EXIT_UNDECIDED,
             UNDECIDED,
             verify,
+            verify_outputs,
             write_verify,
         )
         from flexsim.report import verify_report
+        from flexsim.results.outputs import check_outputs, scenario_inputs
+        from flexsim.scenario import load_scenario
 
+        sc = load_scenario(scenario, set_ or [], allow_outside)
+        folder = out_dir or Path("results") / f"verify-{_safe_name(sc.name)}"
+        check_outputs(verify_outputs(folder, sc.name, not no_plots),   # before the two runs
+                      scenario_inputs(sc, scenario))
         v = verify(scenario, set_ or [], tolerance, allow_outside)
-        folder = out_dir or Path("results") / f"verify-{_safe_name(v.name)}"
-        paths, plots = write_verify(v, folder, not no_plots)
+        paths, plots = write_verify(v, folder, not no_plots, scenario_inputs(sc, scenario))
         if as_json:
             print(json.dumps({**v.as_json(), "logs": [str(p) for p in paths],
                               "plots": [str(p) for p in plots]}))
@@ -484,6 +493,9 @@ def export_cmd(
                    ] = True,
     out_dir: Annotated[Path | None, typer.Option(
         "--out", help="folder for the CSV files [default: the log's folder]")] = None,
+    overwrite: Annotated[bool, typer.Option(
+        "--overwrite", help="replace existing CSV files of these names even when no earlier "
+                            "export wrote them")] = False,
 ) -> None:
     """Export a run log for spreadsheets: <stem>.csv (time and the root datasets), then
     <stem>_energy.csv, <stem>_rigid.csv, ... one per group; headers like theta_1 \\[rad]."""
@@ -491,7 +503,7 @@ def export_cmd(
     def body() -> None:
         from flexsim.results.export import export_csv
 
-        _say([str(p) for p in export_csv(log_file, out_dir)])
+        _say([str(p) for p in export_csv(log_file, out_dir, overwrite)])
 
     _guard(body)
 
@@ -512,10 +524,12 @@ def animate_cmd(
     def body() -> None:
         from flexsim.api import read_log
         from flexsim.plots.animate import animate
+        from flexsim.results.logcheck import check_drawable
 
-        log = read_log(log_file)
         path = out_file or log_file.with_suffix(".gif")
-        _check_writable(path)
+        _check_writable(path, [log_file])
+        log = read_log(log_file)
+        check_drawable(log.data, log.attrs, log_file)
         out.print(f"animation: {animate(log, path, fps, frames)}", markup=False)
 
     _guard(body)
@@ -532,12 +546,17 @@ def plot_cmd(
     def body() -> None:
         from flexsim.api import read_log
         from flexsim.plots import plot_run
+        from flexsim.results.logcheck import check_drawable
+        from flexsim.results.outputs import RUN_PLOTS, check_outputs, output_set, plot_paths
 
-        log = read_log(log_file)
         stem = out_stem or log_file.with_suffix("")
         _check_writable(Path(f"{stem}.h5"))
+        check_outputs(plot_paths(stem, RUN_PLOTS), [log_file])
+        log = read_log(log_file)
+        check_drawable(log.data, log.attrs, log_file)
         try:
-            plots = plot_run(log, Path(stem))
+            with output_set():
+                plots = plot_run(log, Path(stem))
         except KeyError as exc:
             raise ScenarioError("LOG", f"{log_file} lacks dataset {exc}; not a complete flexsim "
                                        "run log") from None
@@ -570,15 +589,17 @@ def linearize_cmd(
     flexsim.analysis.linearize.to_statespace(lm) gives a python-control StateSpace."""
 
     def body() -> None:
-        from flexsim.analysis.linearize import linearize, write_linear
+        from flexsim.analysis.linearize import linear_outputs, linearize, write_linear
         from flexsim.report import linearize_report
+        from flexsim.results.outputs import check_outputs, scenario_inputs
         from flexsim.scenario import load_scenario
 
         sc = load_scenario(scenario, set_ or [], allow_outside)
-        lm = linearize(sc, speed)
         path = out_file or Path("results") / f"linear-{_safe_name(sc.name)}.h5"
-        _check_writable(path)
-        files = write_linear(lm, path)
+        inputs = scenario_inputs(sc, scenario)
+        check_outputs(linear_outputs(path), inputs)         # both files, before the work
+        lm = linearize(sc, speed)
+        files = write_linear(lm, path, inputs)
         for w in lm.warnings:
             err.print(f"warning: {w}", markup=False)
         info, lines = linearize_report(lm, sc.name, speed, files)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -137,6 +138,8 @@ class Built:
 
     kind: RunKind
     system: Any
+    #: the files the run reads (scenario file, tables): no output may replace them
+    inputs: tuple[Path, ...] = ()
     scenario: Scenario | None = None   # set by ``build_system``: the run estimates its errors
 
     @property
@@ -166,8 +169,11 @@ class Built:
 
 def build_system(scenario: Scenario) -> Built:
     """Assemble a scenario's run; raises ``ScenarioError`` for inputs that cannot run."""
+    from flexsim.results.outputs import scenario_inputs
+
     kind = run_kind(scenario)
-    return Built(kind, kind.build(scenario), scenario)
+    return Built(kind, kind.build(scenario), tuple(scenario_inputs(scenario, scenario.path)),
+                 scenario)
 
 
 @dataclass(frozen=True)
@@ -179,6 +185,8 @@ class RunResult:
     summary: dict[str, float]
     monitor_warnings: tuple[str, ...]
     diverged: str | None
+    #: the files the run read (``Built.inputs``); ``flexsim.write_run`` never writes over them
+    inputs: tuple[Path, ...] = ()
 
 
 def run_system(built: Built) -> RunResult:
@@ -195,11 +203,13 @@ def run_system(built: Built) -> RunResult:
             log = built.kind.simulate(built.system)
         except DivergenceError as exc:
             partial, rep = monitor_run(exc.log, built.system)
-            return RunResult(partial, {}, tuple(rep.warnings) if rep else (), str(exc))
+            return RunResult(partial, {}, tuple(rep.warnings) if rep else (), str(exc),
+                             built.inputs)
         log, rep = monitor_run(log, built.system)
         if rep is not None and rep.diverged:
             return RunResult(log, {}, tuple(rep.warnings),
-                             f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s")
+                             f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s",
+                             built.inputs)
         summary = built.kind.summary(log) | (rep.values() if rep is not None else {})
     warnings = tuple(rep.warnings) if rep else ()
     if estimates_apply(built):
@@ -215,7 +225,7 @@ def run_system(built: Built) -> RunResult:
             log.attrs["warnings"] = "\n".join(x for x in (str(log.attrs.get("warnings", "")
                                                               or ""), *more) if x)
             warnings += tuple(more)
-    return RunResult(log, summary, warnings, None)
+    return RunResult(log, summary, warnings, None, built.inputs)
 
 
 #: the monitors' fitted small-motion prediction (40 (w/L)²), superseded where the run measures
