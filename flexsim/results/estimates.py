@@ -154,9 +154,10 @@ def warning(name: str, values: dict[str, float], diverged: str | None = None) ->
             return (f"time step: {what[0]} diverges ({diverged}): dt is within a factor 2 of "
                     f"RK4's stability limit, no estimate of the step's error; {what[1]}")
         if name == "model":
-            return (f"paper's model: {what[0]} does not run to its end ({diverged}): no estimate of the "
-                    "model's error")
-        return f"modes: {what[0]} does not run to its end ({diverged}): no estimate of the truncation error"
+            return (f"paper's model: {what[0]} does not run to its end ({diverged}): no "
+                    "estimate of the model's error")
+        return (f"modes: {what[0]} does not run to its end ({diverged}): no estimate of the "
+                "truncation error")
     s = values.get(f"error_estimate_{name}_scaled", float("nan"))
     if not s > WARN_SCALED:
         return None
