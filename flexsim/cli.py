@@ -262,6 +262,10 @@ def sweep_cmd(
                          "columns verify_* (flexsim verify's scaled deviations)")] = False,
     verify_tol: Annotated[float, typer.Option(
         "--verify-tolerance", help="tolerance of --verify's verify_within_tolerance")] = 0.05,
+    estimates: Annotated[bool, typer.Option(
+        "--estimates", help="also estimate every case's own errors (modes, time step, the "
+                            "paper's model), as flexsim run does: columns error_estimate_*; "
+                            "about 2-4x the time")] = False,
 ) -> None:
     """Parameter study: vary scenario keys over a grid, a zip or a random sample."""
 
@@ -287,7 +291,7 @@ def sweep_cmd(
         try:
             rep = run_sweep(sw, target, workers, dask, resume, keep_histories, batch_size,
                             not no_plots, bar.advance, bar.start, overwrite=overwrite,
-                            verify=verify_tol if verify else None)
+                            verify=verify_tol if verify else None, estimates=estimates)
         except KeyboardInterrupt as exc:
             bar.stop()
             n_rows = getattr(exc, "n_rows", 0)

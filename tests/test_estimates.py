@@ -183,3 +183,24 @@ def test_converge_over_the_time_step_reports_the_step_estimate():
     assert 10 < est[0] / est[1] < 25 and 10 < est[1] / est[2] < 25     # 2⁴ = 16
     th = rep.metrics["theta_at_T_rad"]
     assert abs(th[0] - th[2]) <= est[0]
+
+
+def test_sweep_rows_carry_the_estimates_flexsim_run_gives(tmp_path):
+    """``flexsim sweep --estimates``: each row's ``error_estimate_*`` columns are those of
+    ``flexsim run`` on that case; an exact-engine sweep carries the judge's own estimate in
+    every row without asking."""
+    ov = ["simulation.duration=0.4"]
+    vary = ["input.theta_final=0.5,2.0"]
+    flexsim.sweep(SEED, tmp_path / "m", vary, ov, workers=1, estimates=True)
+    rows = flexsim.read_summary(tmp_path / "m" / "summary.h5")
+    for i, tf in enumerate((0.5, 2.0)):
+        j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])
+        s = flexsim.run(SEED, [*ov, f"input.theta_final={tf}"]).summary
+        for k in ("error_estimate_modes_angle_rad", "error_estimate_dt_scaled"):
+            assert rows[k][j] == s[k], k
+    ex = ["simulation.duration=0.1", "model.engine=exact", "model.segments=8"]
+    flexsim.sweep(SEED, tmp_path / "e", vary, ex, workers=1)
+    rows = flexsim.read_summary(tmp_path / "e" / "summary.h5")
+    s = flexsim.run(SEED, [*ex, "input.theta_final=2.0"]).summary
+    j = int(np.flatnonzero(np.asarray(rows["case"]) == 1)[0])
+    assert rows["exact_error_estimate_angle_rad"][j] == s["exact_error_estimate_angle_rad"]

@@ -33,6 +33,13 @@ VERIFY_METRICS: dict[str, str] = {
     "verify_tip_deflection_scaled": "1", "verify_work_scaled": "1",
     "verify_within_tolerance": "1", "verify_judge_max_scaled_error": "1",
     "verify_undecided": "1"}
+#: a run's own errors (issue 23): the exact engine's, in every exact-engine row; the modal
+#: truncation, time-step and paper-model estimates with ``flexsim sweep --estimates``
+ESTIMATE_METRICS: dict[str, str] = {
+    "exact_error_estimate_angle_rad": "rad", "exact_error_estimate_tip_m": "m",
+    "exact_error_estimate_tip_relative": "1", "exact_tolerance_met": "1",
+    **{f"error_estimate_{n}_{q}": u for n in ("modes", "dt", "model")
+       for q, u in (("angle_rad", "rad"), ("tip_m", "m"), ("scaled", "1"))}}
 #: chain columns, per actuated coordinate C (psi, theta1, theta2, ...) and per link J (1, 2, ...)
 CHAIN_METRICS: dict[str, str] = {
     r"(psi|theta\d+)_final_rad": "rad", r"(psi|theta\d+)_at_T_rad": "rad",
@@ -54,6 +61,8 @@ def metric_unit(name: str) -> str | None:
         return METRICS[name]
     if name in VERIFY_METRICS:
         return VERIFY_METRICS[name]
+    if name in ESTIMATE_METRICS:
+        return ESTIMATE_METRICS[name]
     for pat, unit in CHAIN_METRICS.items():
         if re.fullmatch(pat, name):
             return unit

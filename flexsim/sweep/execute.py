@@ -338,7 +338,8 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
               batch_size: int | None = None, plots: bool = True,
               progress: Callable[[int, int], None] | None = None,
               on_start: Callable[[int, int], None] | None = None,
-              overwrite: bool = False, verify: float | None = None) -> SweepReport:
+              overwrite: bool = False, verify: float | None = None,
+              estimates: bool = False) -> SweepReport:
     """Plan, run (locally, in processes or on Dask) and write a sweep; see ``flexsim.sweep``.
 
     ``progress(n_new, case_steps)`` is called after each batch; ``on_start(n_total, n_done)``
@@ -349,7 +350,10 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
     saying how many cases summary.h5 holds.  Guarantees: ``flexsim.results.outputs``.
     ``verify``: a tolerance; every case is also run on the exact engine and compared
     (``flexsim.analysis.verify``), adding the columns ``verify_*`` (one case at a time, in this
-    process).
+    process).  ``estimates``: every case's own error estimates (modes, time step, the paper's
+    model: ``flexsim.results.estimates``), the columns ``error_estimate_*``, each case run as
+    ``flexsim run`` runs it (one case at a time, in this process; about 2-4x the sweep's
+    time).  Exact-engine cases carry their own ``exact_error_estimate_*`` always.
     """
     out = Path(out_dir)
     workers = check_workers(workers)
@@ -360,8 +364,8 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
         verify = check_tolerance(verify, "--verify-tolerance")
     if resume and overwrite:
         raise ScenarioError("--overwrite", "give either --resume or --overwrite, not both")
-    if verify != sweep.verify:       # --verify and its tolerance are part of the identity
-        sweep = replace(sweep, verify=verify)
+    if verify != sweep.verify or estimates != sweep.estimates:   # part of the identity
+        sweep = replace(sweep, verify=verify, estimates=bool(estimates))
     _check_sweep_folder(sweep, out, keep_histories, plots)
     created = _make_folder(out)
     ok = False
@@ -629,6 +633,9 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
             if verify is not None:
                 for k, col in _verify_rows(sweep, res.case_ids, verify).items():
                     store.column(k)[res.case_ids] = col
+            if sweep.estimates:
+                for k, col in _estimate_rows(sweep, res.case_ids).items():
+                    store.column(k)[res.case_ids] = col
             steps += res.case_steps
             integ += res.seconds
             if res.logs:
@@ -688,6 +695,27 @@ def _verify_rows(sweep: SweepDef, ids: np.ndarray, tolerance: float) -> dict[str
                                 allow_outside=sweep.allow_outside))
         for k, v in verify_columns(verify_scenarios(*scs, tolerance)).items():
             cols[k][r] = v
+    return cols
+
+
+def _estimate_rows(sweep: SweepDef, ids: np.ndarray) -> dict[str, np.ndarray]:
+    """The cases ``ids`` run as ``flexsim run`` runs them, with their own error estimates
+    (``flexsim.system.own_errors``): the ``error_estimate_*`` columns (NaN where a case
+    diverged or its kind has none)."""
+    from flexsim.results.metrics import ESTIMATE_METRICS
+    from flexsim.system import build_system, run_system
+
+    keys = [k for k in ESTIMATE_METRICS if k.startswith("error_estimate_")]
+    cols = {k: np.full(len(ids), np.nan) for k in keys}
+    for r, i in enumerate(ids):
+        data = copy.deepcopy(sweep.base)
+        for k, v in zip(sweep.keys, sweep.cases[int(i)]):
+            apply_override(data, k, copy.deepcopy(v))
+        res = run_system(build_system(validate(data, sweep.base_dir, sweep.name,
+                                               allow_outside=sweep.allow_outside)))
+        for k in keys:
+            if k in res.summary:
+                cols[k][r] = res.summary[k]
     return cols
 
 

@@ -59,7 +59,13 @@ import numpy as np
 
 from flexsim.model.single_link import energy, rhs
 from flexsim.results.log import Log
-from flexsim.results.metrics import FLAGS, GEOMETRIC_DEVIATION_LIMIT, METRICS, SMALL_MOTION_LIMIT
+from flexsim.results.metrics import (
+    ESTIMATE_METRICS,
+    FLAGS,
+    GEOMETRIC_DEVIATION_LIMIT,
+    METRICS,
+    SMALL_MOTION_LIMIT,
+)
 from flexsim.rk4 import run_steps
 from flexsim.sweep.plan import AnyBatch, Batch, Case, ChainBatch, GroupBatch, case_plant
 
@@ -414,6 +420,7 @@ def _log_metrics(log: Log, kind: str, lengths: np.ndarray) -> dict[str, float]:
     if "tracking_error" in log.data:
         out["max_abs_tracking_error_rad"] = s["max_abs_tracking_error_rad"]
         out["rms_tracking_error_rad"] = s["rms_tracking_error_rad"]
+    out.update({k: float(v) for k, v in s.items() if k in ESTIMATE_METRICS})  # the judge's own
     th = log["theta"]
     ref = log.data.get("reference/theta")
     target = (ref[-1] if ref is not None

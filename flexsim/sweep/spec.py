@@ -204,6 +204,8 @@ class SweepDef:
     source_digest: str | None = None
     #: ``--verify``'s tolerance (None: no verification); part of the identity
     verify: float | None = None
+    #: ``--estimates``: every case's own error estimates (issue 23); part of the identity
+    estimates: bool = False
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -259,6 +261,8 @@ def sweep_hash(sweep: SweepDef, files: dict[str, str]) -> str:
         parts.append(["scenario file", sweep.source_digest])
     if sweep.verify is not None:
         parts.append(["verify", repr(float(sweep.verify))])
+    if sweep.estimates:
+        parts.append(["estimates"])
     blob = json.dumps(parts, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
