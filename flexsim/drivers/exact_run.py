@@ -178,9 +178,20 @@ def sensor_readings(plant: ExactPlant, Q: np.ndarray, kinds_at: list[tuple[int, 
                     ) -> np.ndarray:
     """Distributed sensor readings (B, S) of the exact plant at coordinates Q (B, nv), with the
     modal engine's meaning (``flexsim.sensing``: on link j at ``at`` [m] from its root, in
-    the link's frame): ``deflection`` e2(θ_j)·(r(s) − o_j) [m], ``slope`` the material angle
-    at s minus θ_j [rad], ``curvature`` the in-plane spring angle of the part holding s over Δ
-    [1/m] (the rigid-finite-element curvature)."""
+    the link's frame): ``deflection`` e2(θ_j)·(r(s) − o_j) [m] (a point of the rigid-element
+    polygon, whose hinges lie on the centre line: second order in Δ), ``slope`` the material
+    angle at s minus θ_j [rad], ``curvature`` the in-plane spring angles over Δ [1/m].
+
+    Slope and curvature are read at the sensor's position, not as the value of the element
+    (part) holding it, which is first order in Δ (issue 21: a sensor at 0.3 m of a 1.8 m link
+    with 8 segments read the slope at 0.3375 m).  A rigid element's angle is the continuum's
+    slope at its centre to O(Δ²), so the slope is interpolated linearly between element
+    centres; the first and the last element (Δ/2 long, at the joint and the free end) are
+    taken at the ends s = 0 and s = L instead of their centres, where the continuum's slope is
+    flat to first order (no bending moment at a pin or a free end) and where the root element
+    *is* the joint's material angle (so θ̂ = q − slope(0) stays exact).  The curvature is
+    interpolated linearly between the springs at s_k = (k − ½)Δ, held outside [s_1, s_N].
+    """
     model = plant.model
     B = Q.shape[0]
     theta, _, org, _, _ = exact.frame_angles(model, Q, None, clamped=plant.clamped)
@@ -190,22 +201,36 @@ def sensor_readings(plant: ExactPlant, Q: np.ndarray, kinds_at: list[tuple[int, 
     for i, (j, kind, at) in enumerate(kinds_at):
         lk = model.links[j]
         if kind == "curvature":
-            part = min(int(at // lk.delta), lk.parts - 1)
             zs = lk.spring_index[lk.spring_axis == 2]
-            out[:, i] = Q[:, zs[part]] / lk.delta
+            s_k = (np.arange(lk.parts) + 0.5) * lk.delta
+            out[:, i] = _interp_rows(Q[:, zs], s_k, at) / lk.delta
             continue
         g, u, ell, _, _, _ = exact._elements(model, R, p, None, None, j)
         start = np.concatenate([[0.0], np.cumsum(ell)[:-1]])
         e = int(np.clip(np.searchsorted(start, at, side="right") - 1, 0, ell.size - 1))
         th = theta[:, j]
         if kind == "slope":
-            a = np.arctan2(u[:, e, 1], u[:, e, 0]) - th
+            ang = np.unwrap(np.arctan2(u[:, :, 1], u[:, :, 0]), axis=1)
+            nodes = start + 0.5 * ell
+            nodes[0], nodes[-1] = 0.0, lk.length
+            a = _interp_rows(ang, nodes, at) - th
             out[:, i] = (a + np.pi) % (2.0 * np.pi) - np.pi
         else:  # deflection
             r = g[:, e] + (at - start[e] - 0.5 * ell[e]) * u[:, e]
             rel = r - org[:, j]
             out[:, i] = -np.sin(th) * rel[:, 0] + np.cos(th) * rel[:, 1]
     return out
+
+
+def _interp_rows(V: np.ndarray, nodes: np.ndarray, at: float) -> np.ndarray:
+    """Row-wise linear interpolation of V (B, n) given at ``nodes`` (n,), held outside."""
+    if nodes.size == 1 or at <= nodes[0]:
+        return V[:, 0]
+    if at >= nodes[-1]:
+        return V[:, -1]
+    k = int(np.searchsorted(nodes, at, side="right") - 1)
+    w = (at - nodes[k]) / (nodes[k + 1] - nodes[k])
+    return (1.0 - w) * V[:, k] + w * V[:, k + 1]
 
 
 def measure(plant: ExactPlant, x: np.ndarray, kinds_at: list[tuple[int, str, float]],
