@@ -154,7 +154,8 @@ def link_data(spec: ScenarioSpec, rigid: bool = False,
             my, mz, link.EI_out, link.damping,
             payload_mass=pay.mass if (pay and last) else 0.0,
             payload_inertia=pay.inertia if (pay and last) else 0.0,
-            stiffening=spec.model.stiffening))
+            stiffening=spec.model.stiffening, hub_inertia=link.hub_inertia,
+            joint_damping=link.joint_damping))
         check_finite(ints[-1], f"links[{j}]")
         modes.append((my, mz))
     return modes, ints
@@ -216,6 +217,14 @@ def build_chain(scenario: Scenario) -> ChainSystem:
     dt = spec.simulation.dt
     nl = None if paper_model(spec) else nonlinear_chain(spec, modes, ints)
     warnings: list[str] = []
+    for j, lk in enumerate(spec.links):
+        if lk.hub_inertia > 0 and lk.modes and link_shapes(spec, j)[0] in ("pinned-free",
+                                                                              "free-free"):
+            warnings.append(f"links[{j}].hub_inertia: the {link_shapes(spec, j)[0]} functions "
+                            "have no curvature at the joint, where the hub puts a bending "
+                            "moment: the frequencies converge slowly with modes (2.4 % high at "
+                            "8 modes on the seed link with a 10 % hub); shape: clamped-free "
+                            "converges fast")
     if spec.gravity and g == 0.0:
         warnings.append("gravity: the arm moves in a horizontal plane; gravity does not act "
                         "(plane: vertical or base_rotation: true to include it)")
@@ -260,6 +269,8 @@ def nonlinear_chain(spec: ScenarioSpec, modes: list, ints: list[LinkIntegrals]):
     pay = spec.payload
     return nl_chain(modes, [I.k for I in ints], [I.c for I in ints], spec.base_rotation,
                     gravity_of(spec), pay.mass if pay else 0.0, pay.inertia if pay else 0.0,
+                    hub_inertia=[lk.hub_inertia for lk in spec.links],
+                    joint_damping=[lk.joint_damping for lk in spec.links],
                     exact=spec.model.kinematics == "exact",
                     constrained=spec.model.orientation_constraints,
                     panels=spec.model.quadrature_panels)

@@ -83,11 +83,12 @@ def _exact() -> RunKind:
 
 def needs_chain(spec: ScenarioSpec) -> bool:
     """True unless the scenario is the paper's model (``paper_model``) of one undamped link,
-    in-plane modes only, horizontal plane, default (pinned-free) functions: the closed form
-    of Eqs. 54-55."""
+    in-plane modes only, horizontal plane, default (pinned-free) functions, no hub inertia or
+    joint friction: the closed form of Eqs. 54-55."""
     link = spec.links[0]
     return (len(spec.links) > 1 or spec.base_rotation or spec.payload is not None
             or link.modes_out > 0 or link.damping > 0
+            or link.hub_inertia > 0 or link.joint_damping > 0
             or (spec.plane == "vertical" and spec.gravity > 0)
             or not paper_model(spec))
 

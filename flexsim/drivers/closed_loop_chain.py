@@ -425,7 +425,9 @@ def _control_chain(spec: ScenarioSpec, modes: list[BeamModes]) -> ChainModel:
         ints.append(link_integrals(modes[j], None, None, link.damping,
                                    payload_mass=pay.mass if (pay and last) else 0.0,
                                    payload_inertia=pay.inertia if (pay and last) else 0.0,
-                                   stiffening=spec.model.stiffening))
+                                   stiffening=spec.model.stiffening,
+                                   hub_inertia=link.hub_inertia,
+                                   joint_damping=link.joint_damping))
     from flexsim.build_chain import gravity_of
 
     return chain_model([ints], spec.base_rotation, gravity_of(spec))

@@ -33,6 +33,12 @@ moment crosses the joint), and the in-plane slope is absorbed by the revolute jo
 A payload (point mass at the end E of the last link) adds a Dirac mass to that link's
 integrals; its rotary inertia J acts about the joint axis: ½ J (θ̇_l + φ'_y(E)·q̇_y)².
 
+A hub (``links[j].hub_inertia`` J_h, the motor's rotor reflected to joint j) turns with link
+j's root: ½ J_h (θ̇_j + φ'_y(B_j)·q̇_y)², a constant rank-one term of M.  Joint friction
+(``links[j].joint_damping`` c) is the torque −c q̇_j on the encoder rate of Eq. 27 (acting like
+the joint torque T_j), a constant term c g_j g_jᵀ ẏ of G with q̇_j = g_j·ẏ
+(``flexsim.model.chain_fast.joint_rows``).
+
 Generalised forces (Eq. 21-22): the torque T_j of joint j acts about z on link j at B_j and
 oppositely on link j−1 at E_{j−1}; the material rotation about z at x is θ + φ'_y(x)·q_y.  The
 base torque T_ψ acts about y on link 1 at the pin, where the material rotation about y is
@@ -83,12 +89,17 @@ class LinkIntegrals:
     G_B: np.ndarray
     G_E: np.ndarray
     J_payload: float   # payload rotary inertia about the joint axis [kg m²]
+    J_hub: float = 0.0     # hub (rotor) inertia at the joint end B, turning with the root [kg m²]
+    c_joint: float = 0.0   # viscous friction of the joint at B [N m s/rad]
 
 
 def link_integrals(modes_y: BeamModes, modes_z: BeamModes | None, EI_out: float | None,
                    damping: float = 0.0, payload_mass: float = 0.0,
-                   payload_inertia: float = 0.0, stiffening: bool = True) -> LinkIntegrals:
-    """Modal integrals of one link (Eqs. 39, 41, 47, 49) for the chain engine."""
+                   payload_inertia: float = 0.0, stiffening: bool = True,
+                   hub_inertia: float = 0.0, joint_damping: float = 0.0) -> LinkIntegrals:
+    """Modal integrals of one link (Eqs. 39, 41, 47, 49) for the chain engine; the hub inertia
+    and joint friction of its joint are carried along (``flexsim.model.chain_fast.joint_rows``:
+    they enter M and G as constant terms, not the link's integrals)."""
     my = modes_y
     lo, hi = my.x_range
     mz = modes_z if modes_z is not None and modes_z.n else None
@@ -150,7 +161,8 @@ def link_integrals(modes_y: BeamModes, modes_z: BeamModes | None, EI_out: float 
         N_y=Ny, N_z=Nz, length=my.length, mass=mass, S1=S1, I0=I0, t=t, f=f, m=m_modal, e=e,
         h=h, k=k, c=np.diag(2.0 * damping * omega), dirs=dirs, x_B=lo, x_E=hi,
         phi_B=phi_ends[:, 0], phi_E=phi_ends[:, 1], slope_B=slope_ends[:, 0],
-        slope_E=slope_ends[:, 1], G_B=G_B, G_E=G_E, J_payload=float(payload_inertia))
+        slope_E=slope_ends[:, 1], G_B=G_B, G_E=G_E, J_payload=float(payload_inertia),
+        J_hub=float(hub_inertia), c_joint=float(joint_damping))
 
 
 # --- the assembled model --------------------------------------------------------------------
@@ -179,6 +191,8 @@ class ChainLinkArrays:
     G_E: np.ndarray
     J_payload: np.ndarray  # (B,)
     q_index: np.ndarray    # coordinates of this link's modes in y
+    J_hub: np.ndarray | None = None    # (B,) hub inertia at the joint [kg m²]
+    c_joint: np.ndarray | None = None  # (B,) joint friction [N m s/rad]
 
     @property
     def N(self) -> int:
@@ -250,7 +264,9 @@ def chain_model(links: list[list[LinkIntegrals]], base_rotation: bool,
             dirs=Is[0].dirs, W=np.stack(Ws), gw=np.stack(gws), e=st("e"), h=st("h"),
             k=st("k"), c=st("c"), phi_B=st("phi_B"), phi_E=st("phi_E"), slope_B=st("slope_B"),
             slope_E=st("slope_E"), G_B=st("G_B"), G_E=st("G_E"), J_payload=st("J_payload"),
-            q_index=np.arange(off, off + N)))
+            q_index=np.arange(off, off + N),
+            J_hub=np.array([float(getattr(I, "J_hub", 0.0)) for I in Is]),
+            c_joint=np.array([float(getattr(I, "c_joint", 0.0)) for I in Is])))
         off += N
     p0 = 1 if base_rotation else 0
     Ks = [6 + L.N for L in arrays]
@@ -434,6 +450,11 @@ def _mass_from(model: ChainModel, kin: Kinematics) -> tuple[np.ndarray, np.ndarr
 
         s = payload_vector(model)
         M += Lp.J_payload[:, None, None] * s[:, :, None] * s[:, None, :]
+    from flexsim.model.chain_fast import joint_matrices
+
+    hub, _ = joint_matrices(model)
+    if hub is not None:
+        M += hub
     return M, JW
 
 
@@ -480,6 +501,11 @@ def dynamics_reference(model: ChainModel, y: np.ndarray, yd: np.ndarray,
     for L in model.links:
         q, qd = y[:, L.q_index], yd[:, L.q_index]
         G[:, L.q_index] += np.einsum("bcd,bd->bc", L.k, q) + np.einsum("bcd,bd->bc", L.c, qd)
+    from flexsim.model.chain_fast import joint_matrices
+
+    _, damp = joint_matrices(model)
+    if damp is not None:
+        G += np.einsum("bij,bj->bi", damp, yd)
     return M, G, input_matrix(model, y)
 
 

@@ -60,6 +60,8 @@ class Invariants:
     Kall: np.ndarray | None = None   # (nq², 1 + 2 P) all pairs at once (shared links)
     q_lo: int = 0                    # first modal coordinate
     nq: int = 0                      # number of modal coordinates
+    hub: np.ndarray | None = None            # (n, n, Bc) the hubs' share of M
+    joint_damping: np.ndarray | None = None  # (n, n, Bc) joint friction D (G += D ẏ)
 
 
 def precompute(model) -> Invariants:
@@ -122,8 +124,10 @@ def precompute(model) -> Invariants:
     pay, pay_s = None, None
     if np.any(Lp.J_payload):
         pay, pay_s = Lp.J_payload.copy(), _last(payload_vector(model))
+    hub, damp = joint_matrices(model)
     return Invariants(tuple(lt), pairs, W, _last(model.gw), pay, pay_s,
-                      bool(np.any(model.gravity)), Kall, q_lo, nq)
+                      bool(np.any(model.gravity)), Kall, q_lo, nq,
+                      None if hub is None else _last(hub), None if damp is None else _last(damp))
 
 
 def _mv(A: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -281,7 +285,51 @@ def dynamics_T(model, y: np.ndarray, yd: np.ndarray, with_G: bool = True,
     if inv.payload is not None:
         s = inv.payload_s
         M += inv.payload * s[:, None] * s[None, :]
+    if inv.hub is not None:
+        M += inv.hub
+    if with_G and elastic and inv.joint_damping is not None:
+        G += _mv(inv.joint_damping, yd)
     return M, G, C
+
+
+def joint_rows(model) -> tuple[np.ndarray, np.ndarray]:
+    """Hub rows s_j and encoder rows g_j (B, l, n) of the links' joints: ½ J_h,j (s_j·ẏ)² is
+    hub j's kinetic energy (s_j: θ_j + φ'_y(B_j)·q_y, the root's material rotation) and
+    q̇_j = g_j·ẏ its encoder rate (Eq. 27, ``flexsim.model.chain.outputs``)."""
+    links = model.links
+    B = links[0].J_payload.shape[0]
+    S = np.zeros((B, len(links), model.n))
+    Gr = np.zeros((B, len(links), model.n))
+    for j, L in enumerate(links):
+        qy = L.q_index[:L.N_y]
+        S[:, j, model.theta_index[j]] = 1.0
+        S[:, j, qy] = L.slope_B[:, :L.N_y]
+        Gr[:, j] = S[:, j]
+        if j > 0:
+            P = links[j - 1]
+            Gr[:, j, model.theta_index[j - 1]] -= 1.0
+            Gr[:, j, P.q_index[:P.N_y]] -= P.slope_E[:, :P.N_y]
+    return S, Gr
+
+
+def joint_matrices(model) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Σ_j J_h,j s_j s_jᵀ (the hubs' share of M) and Σ_j c_j g_j g_jᵀ (joint friction in
+    G = … + D ẏ), each (B, n, n), or None where every hub / friction is zero."""
+    links = model.links
+    J = [L.J_hub for L in links if L.J_hub is not None]
+    c = [L.c_joint for L in links if L.c_joint is not None]
+    any_J = bool(J) and any(np.any(x) for x in J)
+    any_c = bool(c) and any(np.any(x) for x in c)
+    if not (any_J or any_c):
+        return None, None
+    S, Gr = joint_rows(model)
+    B = S.shape[0]
+    zero = np.zeros(B)
+    Jm = np.stack([zero if L.J_hub is None else L.J_hub for L in links], axis=1)
+    cm = np.stack([zero if L.c_joint is None else L.c_joint for L in links], axis=1)
+    hub = np.einsum("bj,bji,bjk->bik", Jm, S, S) if any_J else None
+    damp = np.einsum("bj,bji,bjk->bik", cm, Gr, Gr) if any_c else None
+    return hub, damp
 
 
 def payload_vector(model) -> np.ndarray:

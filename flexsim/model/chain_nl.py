@@ -131,6 +131,8 @@ class NLChain:
     C: np.ndarray
     payload_mass: float
     payload_inertia: float
+    hub_inertia: np.ndarray | None = None    # (l,) hub inertia at each joint [kg m²]
+    joint_damping: np.ndarray | None = None  # (l,) joint friction [N m s/rad]
 
     @property
     def n_joints(self) -> int:
@@ -145,9 +147,16 @@ class NLChain:
 def nl_chain(modes: list[tuple[BeamModes, BeamModes | None]], stiffness: list[np.ndarray],
              damping: list[np.ndarray], base_rotation: bool, gravity: float,
              payload_mass: float = 0.0, payload_inertia: float = 0.0, exact: bool = True,
-             constrained: bool = True, panels: int | None = None) -> NLChain:
+             constrained: bool = True, panels: int | None = None,
+             hub_inertia: list[float] | None = None,
+             joint_damping: list[float] | None = None) -> NLChain:
     """Build the constants from each link's in-plane and out-of-plane modes and its k, c
-    (``flexsim.model.chain.link_integrals``: the same Eq. 41 stiffness and modal damping)."""
+    (``flexsim.model.chain.link_integrals``: the same Eq. 41 stiffness and modal damping).
+
+    ``hub_inertia`` J_h,j [kg m²] turns with link j's root section about the joint axis,
+    ½ J_h,j (θ̇_j + α̇_B,j)² (exact in plane; its tilt out of plane is neglected);
+    ``joint_damping`` c_j [N m s/rad] is the torque −c_j q̇_j on the encoder rate
+    (``encoder_matrix``).  Both are constant rank-one terms of M and G (``_constants``)."""
     l = len(modes)
     p0 = 1 if base_rotation else 0
     Ny = np.array([my.n for my, _ in modes], np.int64)
@@ -195,7 +204,9 @@ def nl_chain(modes: list[tuple[BeamModes, BeamModes | None]], stiffness: list[np
         gravity=float(gravity), panels=P, points=G, Ny=Ny, Nz=Nz, qoff=qoff,
         theta_idx=np.arange(p0, p0 + l, dtype=np.int64), dPy=dPy, dPz=dPz, wts=wts, Qm=Qm,
         Fw=Fw, cAB=cAB, cAE=cAE, cBB=cBB, cBE=cBE, phiBy=phiBy, phiBz=phiBz, K=Km, C=Cm,
-        payload_mass=float(payload_mass), payload_inertia=float(payload_inertia))
+        payload_mass=float(payload_mass), payload_inertia=float(payload_inertia),
+        hub_inertia=None if hub_inertia is None else np.asarray(hub_inertia, float),
+        joint_damping=None if joint_damping is None else np.asarray(joint_damping, float))
 
 
 # --- small helpers of the kernel (also used by the tests' reference kernel) ---------------
@@ -275,7 +286,7 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
     potential [J], end point (3) [m], tip deflections per link.  ``arrs``: ``_constants``;
     ``ws``: ``_workspace`` (overwritten)."""
     (Ny, Nz, qoff, thi, dPy, dPz, wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km, Cm,
-     cG, cpsi) = arrs
+     cG, cpsi, jrows, jcoef) = arrs
     (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, _M, _G, _B, _o, _r, _z) = ws
     K = P * G
     p = Bm.shape[1]
@@ -633,6 +644,23 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
         if 4 + 2 * j + 1 < out.shape[0]:
             out[4 + 2 * j] = tyv
             out[5 + 2 * j] = tzv
+    # hubs and joint friction: M += jcoef[0, r] s_r s_rᵀ, G += jcoef[1, r] s_r (s_r·ẏ)
+    for r in range(jrows.shape[0]):
+        jr = jcoef[0, r]
+        if jr != 0.0:
+            for a in range(n):
+                sa = jrows[r, a]
+                if sa != 0.0:
+                    for b in range(n):
+                        M[a, b] += jr * sa * jrows[r, b]
+        cr = jcoef[1, r]
+        if cr != 0.0:
+            s = 0.0
+            for b in range(n):
+                s += jrows[r, b] * yd[b]
+            s *= cr
+            for a in range(n):
+                Gv[a] += s * jrows[r, a]
 
 
 def _solve_spd(M, r, out):
@@ -753,7 +781,22 @@ def _constants(m: NLChain) -> tuple:
         cpsi = np.zeros(n)
         if m.base_rotation:
             cpsi[0] = 1.0
-        c = tuple(np.ascontiguousarray(a) for a in m.arrays()) + (cG, cpsi)
+        rows, coef = [], []
+        E = encoder_matrix(m)
+        p0 = 1 if m.base_rotation else 0
+        for j in range(l):
+            for vals, k in ((m.hub_inertia, 0), (m.joint_damping, 1)):
+                if vals is not None and vals[j] != 0.0:
+                    if k == 0:
+                        row = m.cAB[j].copy()
+                        row[m.theta_idx[j]] += 1.0
+                    else:
+                        row = E[p0 + j]
+                    rows.append(row)
+                    coef.append((float(vals[j]), 0.0) if k == 0 else (0.0, float(vals[j])))
+        jrows = np.ascontiguousarray(np.array(rows, float).reshape(len(rows), n))
+        jcoef = np.ascontiguousarray(np.array(coef, float).reshape(len(rows), 2).T)
+        c = tuple(np.ascontiguousarray(a) for a in m.arrays()) + (cG, cpsi, jrows, jcoef)
         object.__setattr__(m, "_kernel_constants", c)   # frozen: a cache, not a field
     return c
 

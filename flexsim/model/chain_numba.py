@@ -116,11 +116,27 @@ def pack(model, inv) -> dict | None:
     W = np.broadcast_to(model.W, (Bc,) + model.W.shape[1:])
     gw = np.ascontiguousarray(np.broadcast_to(model.gw, (Bc, model.K_total)))
     g = np.ascontiguousarray(np.broadcast_to(model.gravity, (Bc,)), dtype=float)
-    if inv.payload is None:
-        pay, Jp = np.zeros((Bc, model.n)), np.zeros(Bc)
-    else:
-        pay = np.ascontiguousarray(np.moveaxis(pick(inv.payload_s), -1, 0))
-        Jp = np.ascontiguousarray(np.broadcast_to(inv.payload, (Bc,)), dtype=float)
+    # constant rank-one terms, rows r: M += Jp[0, r] s_r s_rᵀ, G += Jp[1, r] s_r (s_r·ẏ) — the
+    # payload's rotary inertia, the hubs (s_j) and the joint friction (g_j, Eq. 27)
+    rows, coefs = [], []
+    if inv.payload is not None:
+        rows.append(np.moveaxis(pick(inv.payload_s), -1, 0))
+        coefs.append((np.broadcast_to(inv.payload, (Bc,)), np.zeros(Bc)))
+    if inv.hub is not None or inv.joint_damping is not None:
+        from flexsim.model.chain_fast import joint_rows
+
+        S, Gr = joint_rows(model)
+        for j, L in enumerate(links):
+            for row, val, k in ((S, L.J_hub, 0), (Gr, L.c_joint, 1)):
+                if val is not None and np.any(val):
+                    rows.append(np.broadcast_to(row[:, j], (Bc, model.n)))
+                    cf = [np.zeros(Bc), np.zeros(Bc)]
+                    cf[k] = np.broadcast_to(val, (Bc,))
+                    coefs.append(tuple(cf))
+    pay = np.zeros((Bc, len(rows), model.n))
+    Jp = np.zeros((Bc, 2, len(rows)))
+    for r, (row, (cj, cc)) in enumerate(zip(rows, coefs)):
+        pay[:, r], Jp[:, 0, r], Jp[:, 1, r] = row, cj, cc
     return _owned(dict(
         V0=V0, DV=dv, A=A, QA=QA, KC=KC, coef=coef, Ns=Ns,
         q0=np.array([int(L.q_index[0]) if L.N else 0 for L in links], np.int64),
@@ -371,14 +387,24 @@ if HAVE_NUMBA:  # pragma: no branch
                     for e in range(k_ptr[row], k_ptr[row + 1]):
                         sacc += k_val[e] * trig[k_idx[e]]
                     M[q_lo + a, q_lo + b] = sacc
-        if Jp != 0.0:
-            for a in range(n):
-                pa_ = pay[a]
-                if pa_ == 0.0:
-                    continue
+        for r in range(pay.shape[0]):   # constant rank-one terms (``pack``)
+            jr = Jp[0, r]
+            if jr != 0.0:
+                for a in range(n):
+                    pa_ = pay[r, a]
+                    if pa_ == 0.0:
+                        continue
+                    for b in range(n):
+                        if pay[r, b] != 0.0:
+                            M[a, b] += jr * pa_ * pay[r, b]
+            cr = Jp[1, r]
+            if cr != 0.0:
+                sacc = 0.0
                 for b in range(n):
-                    if pay[b] != 0.0:
-                        M[a, b] += Jp * pa_ * pay[b]
+                    sacc += pay[r, b] * yd[b]
+                sacc *= cr
+                for a in range(n):
+                    G[a] += sacc * pay[r, a]
 
     @njit(cache=True, error_model="numpy")
     def _ws_for(y, V0, Ns, w_ptr, pair_i, psi):

@@ -51,7 +51,10 @@ link.  Gravity acts (g along −y) when ``base_rotation`` or ``plane == "vertica
 modal engine (``flexsim.build_chain.gravity_of``).
 
 Generalised forces: the joint torque T_j is the generalised force of q_j (it acts on link j
-and, oppositely, on link j−1), T_ψ that of ψ; springs −k α; damping −C α̇ (below).
+and, oppositely, on link j−1), T_ψ that of ψ; springs −k α; damping −C α̇ (below); joint
+friction (``links[j].joint_damping`` c) −c q̇_j.  A hub (``links[j].hub_inertia`` J_h, the
+rotor reflected to joint j) is a pure rotary inertia about z added to the root element of
+link j (the one rigidly fixed to the joint), so it turns with the link's root.
 
 Damping (link key ``damping`` = ζ): per link, the RFEM model of the link alone (undeformed,
 no payload, no gravity) with the root its modal-engine functions have — ``shape`` in plane,
@@ -249,6 +252,7 @@ class ExactModel:
     _work: ExactWork = field(repr=False, compare=False)
     _neg_stiffness: np.ndarray = field(repr=False, compare=False, default=None)
     _damped: tuple = field(repr=False, compare=False, default=())
+    _joint_friction: tuple = field(repr=False, compare=False, default=())
 
     @property
     def n_state(self) -> int:
@@ -337,8 +341,11 @@ def _build(links_data, base_rotation: bool, gravity: float, payload_mass: float,
                 s_k.append({2: ld["EI"], 1: ld["EI_out"], 0: ld["GJ"]}[a] / delta)
             elem_joint.append(cur - 1)
             elem_len.append(delta if k < N - 1 else 0.5 * delta)
-        for ej, el in zip(elem_joint, elem_len):
+        for k_e, (ej, el) in enumerate(zip(elem_joint, elem_len)):
             mu, cx, Id = _rod(ld["m"], el, ld["r_p"])
+            if k_e == 0 and root_joints is None and ld.get("J_hub", 0.0):
+                Id = Id.copy()   # the hub turns with the root element (a pure rotary inertia)
+                Id[2] += ld["J_hub"]
             pm.appendBodyToJoint(ej + 1, pin.Inertia(mu, np.array([cx, 0.0, 0.0]), np.diag(Id)),
                                  pin.SE3.Identity())
             bodies.append((ej, mu, cx, Id, j))
@@ -480,7 +487,9 @@ def exact_model(spec, segments: int | Sequence[int] | None = None,
                                EI_out=None if lk.EI_out is None else float(lk.EI_out),
                                GJ=None if GJ is None else float(GJ), N=N, r_p=rp,
                                zeta=float(lk.damping), shape=shape,
-                               shape_out=shape_out, damping_modes=damping_modes))
+                               shape_out=shape_out, damping_modes=damping_modes,
+                               J_hub=float(getattr(lk, "hub_inertia", 0.0)),
+                               c_joint=float(getattr(lk, "joint_damping", 0.0))))
     g = float(spec.gravity) if (spec.base_rotation or spec.plane == "vertical") else 0.0
     pay = spec.payload
     pm_, pi_ = (float(pay.mass), float(pay.inertia)) if pay is not None else (0.0, 0.0)
@@ -518,6 +527,8 @@ def exact_model(spec, segments: int | Sequence[int] | None = None,
     object.__setattr__(model, "_neg_stiffness", _frozen(-stiffness))
     object.__setattr__(model, "_damped", tuple((lk.spring_slice, lk.damping_matrix)
                                                for lk in links if lk.damping))
+    object.__setattr__(model, "_joint_friction", tuple(
+        (lk.joint, ld["c_joint"]) for lk, ld in zip(links, links_data) if ld["c_joint"]))
     wmax = float(np.max(_frequencies_all(model, free=np.arange(nv), speed=0.0,
                                          gravity=False, drop=0)))
     object.__setattr__(model, "omega_max", wmax)
@@ -567,10 +578,12 @@ def initial_state(model: ExactModel, spec) -> np.ndarray:
 
 
 def _forces(model: ExactModel, q: np.ndarray, v: np.ndarray, tau, f: np.ndarray) -> None:
-    """f ← B tau − K α − C α̇ (in place)."""
+    """f ← B tau − K α − C α̇ − c_j q̇_j (joint friction) (in place)."""
     np.multiply(model._neg_stiffness, q, out=f)
     for s, C in model._damped:
         f[s] -= C @ v[s]
+    for a, c in model._joint_friction:
+        f[a] -= c * v[a]
     for i, a in enumerate(model.actuated):
         f[a] += tau[i]
 
