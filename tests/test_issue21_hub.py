@@ -134,3 +134,17 @@ def test_friction_dissipates_c_qdot_squared(tmp_path, engine, model):
     diss = np.concatenate([[0.0], np.cumsum(0.5 * np.diff(t) * c * (qd[1:]**2 + qd[:-1]**2))])
     assert diss[-1] > 0.05 * work[-1]                    # friction matters here
     np.testing.assert_allclose(E - E[0], work - diss, atol=2e-5 * work[-1])
+
+
+def test_linearize_carries_hub_and_friction():
+    """``flexsim linearize``: the rigid link's pole −c/(I_1 + J) and the elastic poles ±iω of
+    the FE pinned beam with hub."""
+    from flexsim.analysis.linearize import linearize
+
+    J, c = 6.5, 20.0
+    lm = linearize(_scenario({"modes": 0, "hub_inertia": J, "joint_damping": c}, PAPER))
+    assert np.sort(lm.poles().real) == pytest.approx([-c / (I1 + J), 0.0], abs=1e-12)
+    lm = linearize(_scenario({"modes": 6, "shape": "clamped-free", "hub_inertia": J}, PAPER))
+    w = np.sort(np.abs(lm.poles().imag))
+    w = w[w > 1e-6][::2]
+    assert w[:2] == pytest.approx(fe_pinned_hub(J)[:2], rel=1e-6)
