@@ -91,6 +91,12 @@ class SingleLinkLoopPlant:
         """I_1 θ̈_a (R, 1): the torque a rigid link needs along the reference (Fig. 12)."""
         return self.I1 * ref_dd
 
+    def tip_rigid(self, ref: np.ndarray) -> np.ndarray:
+        """The rigid link's end point (R, 3) at the reference angle: L (cos θ_a, sin θ_a, 0)."""
+        L = float(self.model.length[0])
+        th = ref[:, 0]
+        return np.stack([L * np.cos(th), L * np.sin(th), np.zeros_like(th)], axis=1)
+
     def base_log(self, cl, traj: Trajectory, rigid: Trajectory) -> Log:
         """``flexsim.drivers.simulate.to_log`` of case 0 (``cl.system``: the built ``System``)."""
         return to_log(cl.system, Trajectory(traj.t, traj.X, traj.torque[:, :, 0], traj.n_done),

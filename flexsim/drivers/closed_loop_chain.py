@@ -188,6 +188,13 @@ class _RigidArm:
         Mr, Gr, Br = dynamics(rm, yr, yrd)
         return np.linalg.solve(Br, (np.einsum("bij,bj->bi", Mr, ref_dd) + Gr)[..., None])[..., 0]
 
+    def tip_rigid(self, ref: np.ndarray) -> np.ndarray:
+        """The rigid arm's end point (R, 3) at the reference angles."""
+        rm, ri = self.rigid, _rigid_index(self.rigid)
+        yr = np.zeros((ref.shape[0], rm.n))
+        yr[:, ri] = ref
+        return outputs(rm, yr)["tip_position"]
+
 
 @dataclass(frozen=True)
 class ModalChainLoopPlant(_RigidArm):
@@ -793,6 +800,7 @@ def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory
     data.update({
         "reference/theta": ref, "reference/theta_dot": ref_d, "reference/theta_ddot": ref_dd,
         "reference/torque_rigid": cl.plant.torque_rigid(ref, ref_d, ref_dd),
+        "reference/tip_position": cl.plant.tip_rigid(ref),
         "tracking_error": ref - data["theta"], "tracking_error_rate": ref_d - data["theta_dot"],
         "estimate/theta": res.est.y[:, 0, eri], "estimate/theta_dot": res.est.y_d[:, 0, eri],
         "estimate/modal": res.est.y[:, 0, mi], "estimate/modal_dot": res.est.y_d[:, 0, mi],
@@ -801,6 +809,7 @@ def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory
     })
     units.update({"reference/theta": "rad", "reference/theta_dot": "rad/s",
                   "reference/theta_ddot": "rad/s^2", "reference/torque_rigid": "N m",
+                  "reference/tip_position": "m",
                   "tracking_error": "rad", "tracking_error_rate": "rad/s",
                   "estimate/theta": "rad", "estimate/theta_dot": "rad/s",
                   "estimate/modal": "sqrt(kg) m", "estimate/modal_dot": "sqrt(kg) m/s",
@@ -855,10 +864,15 @@ def simulate_chain_closed_loop(cl: ChainClosedLoop) -> Log:
 def loop_summary(log: Log) -> dict[str, float]:
     """A closed-loop log's summary: ``flexsim.drivers.closed_loop.closed_loop_summary`` for the
     closed-form single link, ``chain_closed_loop_summary`` for a chain plant's log (which names
-    its ``coordinates``)."""
-    if "coordinates" in log.attrs:
-        return chain_closed_loop_summary(log)
-    return closed_loop_summary(log)
+    its ``coordinates``); both with ``flexsim.results.loop_metrics.loop_metrics`` (tip-angle
+    error, residual vibration, control energy)."""
+    from flexsim.results.loop_metrics import loop_metrics
+
+    out = (chain_closed_loop_summary(log) if "coordinates" in log.attrs
+           else closed_loop_summary(log))
+    if "reference/theta" in log.data:
+        out.update(loop_metrics(log))
+    return out
 
 
 def chain_closed_loop_summary(log: Log) -> dict[str, float]:

@@ -27,6 +27,14 @@ VERIFY_METRICS: dict[str, str] = {
     "verify_max_scaled_deviation": "1", "verify_theta_max_dev_rad": "rad",
     "verify_tip_deflection_scaled": "1", "verify_work_scaled": "1",
     "verify_within_tolerance": "1"}
+#: closed-loop columns (``flexsim.results.loop_metrics``; copied here to keep this module a leaf,
+#: tests/test_issue21_metrics.py checks the two agree)
+LOOP_METRICS: dict[str, str] = {
+    "max_abs_encoder_error_rad": "rad", "max_abs_tip_angle_error_rad": "rad",
+    "max_abs_tip_position_error_m": "m", "residual_tip_vibration_m": "m",
+    "residual_tip_vibration_rms_m": "m", "residual_tip_position_error_m": "m",
+    "residual_window_s": "s", "control_effort_N2m2s": "N² m² s", "control_energy_J": "J",
+}
 #: chain columns, per actuated coordinate C (psi, theta1, theta2, ...) and per link J (1, 2, ...)
 CHAIN_METRICS: dict[str, str] = {
     r"(psi|theta\d+)_final_rad": "rad", r"(psi|theta\d+)_at_T_rad": "rad",
@@ -48,6 +56,8 @@ def metric_unit(name: str) -> str | None:
         return METRICS[name]
     if name in VERIFY_METRICS:
         return VERIFY_METRICS[name]
+    if name in LOOP_METRICS:
+        return LOOP_METRICS[name]
     for pat, unit in CHAIN_METRICS.items():
         if re.fullmatch(pat, name):
             return unit

@@ -411,8 +411,11 @@ def _log_metrics(log: Log, kind: str, lengths: np.ndarray) -> dict[str, float]:
         out["maneuver_time_s"] = float(t[i])
         out["work_at_T_J"] = float(log["energy/work"][i])
     if "tracking_error" in log.data:
+        from flexsim.results.metrics import LOOP_METRICS
+
         out["max_abs_tracking_error_rad"] = s["max_abs_tracking_error_rad"]
         out["rms_tracking_error_rad"] = s["rms_tracking_error_rad"]
+        out.update({k: float(s.get(k, float("nan"))) for k in LOOP_METRICS})
     th = log["theta"]
     ref = log.data.get("reference/theta")
     target = (ref[-1] if ref is not None
