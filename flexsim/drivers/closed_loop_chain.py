@@ -89,7 +89,12 @@ from flexsim.controllers.laws import (
     predict,
 )
 from flexsim.controllers.references import build_reference
-from flexsim.drivers.closed_loop import closed_loop_summary, single_link_control, single_link_plant
+from flexsim.drivers.closed_loop import (
+    SingleLinkLoopPlant,
+    closed_loop_summary,
+    single_link_control,
+    single_link_plant,
+)
 from flexsim.drivers.simulate import DivergenceError, Trajectory
 from flexsim.drivers.simulate_chain import chain_log, chain_summary
 from flexsim.errors import ScenarioError
@@ -560,10 +565,91 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
             plant = (ModalChainLoopPlant(system.rigid_model, rigid_act, **kw)
                      if system.nl is None else
                      NLChainLoopPlant(system.rigid_model, rigid_act, nl=system.nl, **kw))
+    refs = shape_references(scenario, refs, system, plant)
     return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
                            modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,
                            enc_rate, enc_res, c.feedback, refs, h, int(round(h / dt)),
                            c.delay_steps, c.predict, c.noise_seed, b_cond, tuple(warnings))
+
+
+def plant_frequencies(system: Any, plant: Any, joint: str = "free") -> np.ndarray:
+    """The plant's elastic frequencies [rad/s] linearised at its start configuration, at rest,
+    with the joints ``free`` (torque driven) or ``locked``, ascending: the closed-form single
+    link (``flexsim.analysis.modes.in_plane_frequencies``), the modal chain (M(y0), K), the
+    nonlinear chain (its M at y0) or the exact engine (``flexsim.model.exact.frequencies``)."""
+    from flexsim.model.linalg import eigvalsh_pair
+
+    ex = getattr(plant, "exact", None)
+    if ex is not None:
+        from flexsim.model import exact
+
+        try:
+            return exact.frequencies(ex.plant.model, locked=joint == "locked", part="in")
+        except ValueError:
+            return exact.frequencies(ex.plant.model, locked=joint == "locked")
+    if isinstance(plant, SingleLinkLoopPlant):
+        from flexsim.analysis.modes import in_plane_frequencies, stiffening_matrix
+
+        m = system.model
+        S = stiffening_matrix(system.integrals, m.stiffening, m.softening)
+        return in_plane_frequencies(system.integrals, [0.0], S, joint)[0]
+    y0 = np.asarray(system.x0[:1, :system.model.n], float)
+    if system.nl is not None:
+        from flexsim.model.chain_nl import evaluate, modal_index, stiffness_matrix
+
+        M = evaluate(system.nl, y0, np.zeros_like(y0))["M"][0]
+        K = stiffness_matrix(system.nl)
+        qi = modal_index(system.nl)
+    else:
+        from flexsim.model.chain import mass_matrix
+
+        model = system.model
+        M = mass_matrix(model, y0)[0]
+        K = np.zeros_like(M)
+        for L in model.links:
+            K[np.ix_(L.q_index, L.q_index)] = L.k[0]
+        qi = np.concatenate([L.q_index for L in model.links]).astype(int)
+    if joint == "locked":
+        lam = eigvalsh_pair(K[np.ix_(qi, qi)], M[np.ix_(qi, qi)])
+    else:
+        lam = eigvalsh_pair(K, M)[M.shape[0] - qi.size:]
+    return np.sqrt(np.clip(lam, 0.0, None))
+
+
+def shape_references(scenario: Scenario, refs: tuple, system: Any, plant: Any) -> tuple:
+    """Each reference with a ``shaper`` convolved with its impulses
+    (``flexsim.controllers.shapers``), designed on the plant's frequencies
+    (``plant_frequencies``) of the listed modes, or on the given ``frequencies``."""
+    from flexsim.controllers.shapers import ShapedReference, design
+
+    spec = scenario.spec
+    items = spec.reference if isinstance(spec.reference, list) else [spec.reference]
+    out, cache = [], {}
+    for i, (r, fn) in enumerate(zip(items, refs)):
+        sh = getattr(r, "shaper", None)
+        if sh is None:
+            out.append(fn)
+            continue
+        key = "reference" + (f".{i}" if isinstance(spec.reference, list) else "") + ".shaper"
+        if sh.frequencies is not None:
+            omegas = list(sh.frequencies)
+        else:
+            if sh.joint not in cache:
+                cache[sh.joint] = plant_frequencies(system, plant, sh.joint)
+            w = cache[sh.joint]
+            bad = [k for k in sh.modes if k > w.size]
+            if bad:
+                raise ScenarioError(key + ".modes", f"mode {bad[0]} is above the plant's "
+                                                    f"{w.size} elastic mode(s)")
+            omegas = [float(w[k - 1]) for k in sh.modes]
+            if not all(x > 0 for x in omegas):
+                raise ScenarioError(key + ".modes", "the plant has a zero frequency there")
+        try:
+            A, t = design(sh.kind, omegas, sh.damping)
+        except ValueError as exc:
+            raise ScenarioError(key, str(exc)) from None
+        out.append(ShapedReference(fn, A, t, tuple(omegas)))
+    return tuple(out)
 
 
 def _references(scenario: Scenario) -> tuple:
@@ -831,6 +917,12 @@ def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory
                   "actuators": ", ".join(f"{a.link}:{a.at:g}" for a in spec.actuators),
                   "maneuver_time": max(float(np.max(fn.end_time)) for fn in cl.references),
                   "warnings": "\n".join(cl.warnings), "complete": res.traj.n_done == cl.n_steps})
+    shaped = [(i, fn) for i, fn in enumerate(cl.references) if hasattr(fn, "omegas")]
+    for i, fn in shaped:
+        tag = "" if len(cl.references) == 1 else f"{i}_"
+        attrs[f"shaper_{tag}frequencies_rad_s"] = np.array(fn.omegas)
+        attrs[f"shaper_{tag}impulse_times_s"] = np.array(fn.times)
+        attrs[f"shaper_{tag}impulse_amplitudes"] = np.array(fn.amplitudes)
     if cl.po_gains is not None:  # the gains are C·I: their diagonal value
         g = cl.po_gains
         attrs.update({k: float(getattr(g, k)[0, 0]) for k in ("C1", "C2", "C3", "C4")})
@@ -872,6 +964,10 @@ def loop_summary(log: Log) -> dict[str, float]:
            else closed_loop_summary(log))
     if "reference/theta" in log.data:
         out.update(loop_metrics(log))
+    for k, v in log.attrs.items():
+        if k.startswith("shaper_") and k.endswith("frequencies_rad_s"):
+            for m, w in enumerate(np.atleast_1d(v)):
+                out[f"{k[:-len('frequencies_rad_s')]}omega{m + 1}_rad_s"] = float(w)
     return out
 
 

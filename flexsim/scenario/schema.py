@@ -478,8 +478,27 @@ PRESCRIBED_INPUTS = (SpinUpInput, RestToRestInput, PrescribedTableInput)
 REFERENCE_SHAPES = ("triangular-velocity", "rest-to-rest", "table")
 
 
+class ShaperSpec(_Strict):
+    """Input shaping of a reference (issue 21, ``flexsim.controllers.shapers``)."""
+
+    kind: Literal["zv", "zvd", "ei"] = Field(description="zero vibration, ZV-derivative or "
+                                                         "extra insensitive (V = 5 %)")
+    modes: list[Annotated[int, Field(ge=1, le=MAX_MODES)]] = Field(
+        default_factory=lambda: [1], min_length=1,
+        description="elastic modes of the plant to cancel (1 = lowest), one shaper each, "
+                    "convolved")
+    damping: float = Field(default=0.0, ge=0, lt=1, description="damping ratio ζ of the modes")
+    joint: Literal["free", "locked"] = Field(
+        default="free", description="the plant's frequencies with the joints free (torque "
+                                    "driven) or locked, linearised at the start")
+    frequencies: list[Annotated[float, Field(gt=0, le=1e7)]] | None = Field(
+        default=None, description="design frequencies [rad/s] instead of the plant's")
+
+
 class _Reference(Variant):
     start: float = Field(default=0.0, ge=-MAX_ANGLE, le=MAX_ANGLE, description="θ_a(0) [rad]")
+    shaper: ShaperSpec | None = Field(default=None, description="input shaper of this "
+                                                                "reference")
 
     @classmethod
     def label(cls, raw: dict) -> str:
@@ -531,7 +550,7 @@ def _reference_member(raw: dict, strict: bool) -> str:
 REFERENCE = VariantUnion(
     "reference", "The desired frame angle θ_a(t) of a closed-loop run; ``shape`` picks it.",
     ("shape", "start", "peak_rate", "duration", "profile", "theta_final", "maneuver_time",
-     "file"),
+     "file", "shaper"),
     {"reference triangular-velocity": TriangularVelocityReference,
      "reference rest-to-rest": RestToRestReference, "reference table": TableReference},
     _reference_member)
