@@ -372,6 +372,9 @@ class ChainClosedLoop:
     seed: int
     b_cond: float | None
     warnings: tuple[str, ...]
+    pd: Any = None            # flexsim.controllers.designs.PDLaw (law: pd)
+    damping: Any = None       # flexsim.controllers.designs.PPFLayer (controller.damping)
+    user_law: Any = None      # flexsim.controllers.designs.CallableLaw (flexsim.run(law=...))
 
     @property
     def chain(self):
@@ -492,7 +495,7 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     # distributed sensors per link; modes the controller extracts; the control model
     per_link = [[(i, s) for i, s in enumerate(spec.sensors)
                  if s.kind != "encoder" and s.link == j] for j in range(len(spec.links))]
-    estimating = kind != "rigid" or c.feedback == "frame"
+    estimating = kind != "rigid" or c.feedback_kind == "frame"
     n_c = [(c.modes if c.modes is not None else len(items)) if estimating else 0
            for items in per_link]
     modes_c = [_link_modes(spec, j, n) for j, n in enumerate(n_c)]
@@ -537,7 +540,7 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     if c.law == "pointwise-optimal":
         w_ = c.weights
         po = pointwise_optimal_gains(h, w_.position * I, w_.velocity * I, w_.effort * I)
-    else:
+    elif c.gains is not None:
         ct = (c.gains.C1 * I, c.gains.C2 * I)
     refs = _references(scenario)
     if c.delay_steps and not c.predict:
@@ -566,10 +569,97 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
                      if system.nl is None else
                      NLChainLoopPlant(system.rigid_model, rigid_act, nl=system.nl, **kw))
     refs = shape_references(scenario, refs, system, plant)
+    pd = damping = None
+    if c.law == "pd" or c.omega is not None:
+        J = rigid_joint_inertia(spec, system, single)
+        z = 1.0 if c.zeta is None else c.zeta
+        if c.law == "computed-torque":
+            ct = (2.0 * z * c.omega * I, c.omega**2 * I)
+        else:
+            from flexsim.controllers.designs import PDLaw, relative_map
+
+            if c.omega is not None:
+                kp, kd = J * c.omega**2, 2.0 * z * c.omega * J
+            else:
+                kp = np.broadcast_to(np.asarray(c.kp, float), (p,)).copy()
+                kd = np.broadcast_to(np.asarray(0.0 if c.kd is None else c.kd, float),
+                                     (p,)).copy()
+            pd = PDLaw(kp, kd, relative_map(p, bool(spec.base_rotation)),
+                       plant.torque_rigid if c.feedforward == "rigid" else None)
+    if c.damping is not None:
+        damping = _damping_layer(spec, c, system, plant, single, links, C, h, p0)
     return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
                            modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,
-                           enc_rate, enc_res, c.feedback, refs, h, int(round(h / dt)),
-                           c.delay_steps, c.predict, c.noise_seed, b_cond, tuple(warnings))
+                           enc_rate, enc_res, c.feedback_kind, refs, h, int(round(h / dt)),
+                           c.delay_steps, c.predict, c.noise_seed, b_cond, tuple(warnings),
+                           pd=pd, damping=damping)
+
+
+def rigid_joint_inertia(spec: ScenarioSpec, system: Any, single: bool) -> np.ndarray:
+    """J (p,): the diagonal of the rigid arm's joint-space inertia B_r⁻¹ M_r D⁻¹ at the start
+    (I_1 on the closed-form single link)."""
+    if single:
+        return np.array([float(system.integrals.I_origin)])
+    from flexsim.controllers.designs import relative_map
+
+    rm = system.rigid_model
+    y0 = np.zeros((1, rm.n))
+    ri = _rigid_index(rm)
+    y0[0, ri] = ([spec.initial.psi] if spec.base_rotation else []) + list(spec.initial.theta)
+    Mr, _, Br = dynamics(rm, y0, np.zeros_like(y0))
+    D = relative_map(ri.size, bool(spec.base_rotation))
+    Mq = np.linalg.solve(Br[0][ri], Mr[0][np.ix_(ri, ri)]) @ np.linalg.inv(D)
+    return np.diag(Mq).copy()
+
+
+def linear_start(system: Any, single: bool, C: list) -> tuple:
+    """M, K, B of the plant model linearised at rest at the start, its rigid and elastic
+    coordinates and the map Cv (S, n_v) of the distributed sensors off the elastic ones."""
+    if single:
+        ig = system.integrals
+        N = ig.m.shape[0]
+        M = np.zeros((N + 1, N + 1))
+        M[0, 0], M[0, 1:], M[1:, 0], M[1:, 1:] = ig.I_origin, ig.f, ig.f, ig.m
+        K = np.zeros_like(M)
+        K[1:, 1:] = ig.k
+        Bm = np.concatenate([[1.0], ig.dphi_root])[:, None]
+        return M, K, Bm, np.array([0]), np.arange(1, N + 1), C[0]
+    model = system.model
+    y0 = np.asarray(system.x0[:1, :model.n], float)
+    if system.nl is not None:
+        from flexsim.model.chain_nl import evaluate, stiffness_matrix
+
+        ev = evaluate(system.nl, y0, np.zeros_like(y0))
+        M, Bm, K = ev["M"][0], ev["B"][0], stiffness_matrix(system.nl)
+    else:
+        M, _, Bm = dynamics(model, y0, np.zeros_like(y0))
+        M, Bm = M[0], Bm[0]
+        K = np.zeros_like(M)
+        for L in model.links:
+            K[np.ix_(L.q_index, L.q_index)] = L.k[0]
+    r = _rigid_index(model)
+    v = np.setdiff1d(np.arange(model.n), r)
+    rows = []
+    for L, Cj in zip(model.links, C):
+        block = np.zeros((Cj.shape[0], model.n))
+        block[:, L.q_index[:L.N_y]] = Cj
+        rows.append(block[:, v])
+    Cv = np.concatenate(rows, axis=0) if rows else np.zeros((0, v.size))
+    return M, K, Bm, r, v, Cv
+
+
+def _damping_layer(spec: ScenarioSpec, c: Any, system: Any, plant: Any, single: bool,
+                   links: list, C: list, h: float, p0: int):
+    """The PPF layer of ``controller.damping`` (``flexsim.controllers.designs``)."""
+    from flexsim.controllers.designs import ppf_layer, static_gains
+
+    d = c.damping
+    col = [i for ls in links for i in ls.index].index(d.sensor)
+    M, K, Bm, r, v, Cv = linear_start(system, single, C)
+    Gs = static_gains(M, K, Bm, r, v, Cv)[col]
+    omega = d.omega if d.omega is not None else float(plant_frequencies(system, plant)[0])
+    joint = p0 + spec.sensors[d.sensor].link
+    return ppf_layer(col, Gs, joint, omega, d.zeta, d.gain, d.static, h)
 
 
 def plant_frequencies(system: Any, plant: Any, joint: str = "free") -> np.ndarray:
@@ -760,8 +850,10 @@ def _ref(cl: ChainClosedLoop, t: float, B: int) -> tuple[np.ndarray, np.ndarray,
 
 
 def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
-                   pending: list[np.ndarray], v_dd: np.ndarray) -> np.ndarray:
-    """The law's torques (B, p + a) from the estimate at t_k (``pending``: queued torques)."""
+                   pending: list[np.ndarray], v_dd: np.ndarray,
+                   meas: tuple | None = None) -> np.ndarray:
+    """The law's torques (B, p + a) from the estimate at t_k (``pending``: queued torques;
+    ``meas``: the readings q, q̇, y, ẏ, for a Python law)."""
     y, y_d = est.y[:, :cl.n_c].copy(), est.y_d[:, :cl.n_c].copy()
     B = y.shape[0]
     ctl, free = cl.controlled, cl.free
@@ -775,11 +867,16 @@ def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
             M, G = cl.control.terms(y, y_d, v_dd)
             t_eval = t_eval + cl.h
     th, thd = y[:, ctl], y_d[:, ctl]
-    if cl.po_gains is not None:
+    if cl.po_gains is not None and cl.user_law is None:
         r, r_d, _ = _ref(cl, t_eval + cl.h, B)
         return pointwise_optimal_torque(cl.po_gains, M, G, th, thd, r, r_d)
     r, r_d, _ = _ref(cl, t_eval, B)
     _, _, r_dd = _ref(cl, t_eval + 0.5 * cl.h, B)
+    if cl.user_law is not None:
+        q, q_d, s, s_d = meas
+        return cl.user_law(t_eval, q, q_d, th, thd, s, s_d, r, r_d, r_dd)
+    if cl.pd is not None:
+        return cl.pd(th, thd, r, r_d, r_dd)
     C1, C2 = cl.ct_gains
     return computed_torque(C1, C2, M, G, th, thd, r, r_d, r_dd)
 
@@ -825,7 +922,7 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
     pending = [np.zeros((B, P)) for _ in range(cl.delay)]
     vi = cl.modal_index
     v_dd, ud_prev = np.zeros((B, vi.size)), None
-    state: dict = {"xr": xr}
+    state: dict = {"xr": xr, "xi": cl.damping.init(B) if cl.damping is not None else None}
 
     def sample(k: int, t: float, x: np.ndarray):
         """Measure, estimate, control; the plant's right-hand side under the (delayed) torque
@@ -840,9 +937,15 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
             v_dd = np.zeros_like(ud) if ud_prev is None else (ud - ud_prev) / cl.h
             ud_prev = ud
         try:
-            T_c = control_torque(cl, est, t, pending, v_dd)
+            T_c = control_torque(cl, est, t, pending, v_dd, (q, q_d, s, s_d))
         except np.linalg.LinAlgError:  # the estimate ran away (a singular M'' or B')
             return None
+        if cl.damping is not None:
+            T_held = state.get("T")
+            add, state["xi"] = cl.damping(state["xi"], s,
+                                          np.zeros((B, P)) if T_held is None else T_held)
+            T_c = T_c.copy()
+            T_c[:, :add.shape[1]] += add
         pending.append(T_c)
         T = pending.pop(0)
         state.update(T=T, rigid_step=cl.plant.rigid_step(T), T_c=T_c, est=est, q=q, q_d=q_d,

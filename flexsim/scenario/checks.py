@@ -133,11 +133,44 @@ def check_control(spec: ScenarioSpec) -> None:
         w = c.weights
         if w.position == 0 and w.velocity == 0:
             raise ScenarioError("controller.weights", "position or velocity must be > 0")
-    else:
-        if c.gains is None:
-            raise ScenarioError("controller.gains", "required for law 'computed-torque'")
+    elif c.law == "computed-torque":
+        if (c.gains is None) == (c.omega is None):
+            raise ScenarioError("controller.gains", "law 'computed-torque' takes gains "
+                                                    "(C1, C2) or omega (with zeta), one of them")
         if c.weights is not None:
             raise ScenarioError("controller.weights", "only for law 'pointwise-optimal'")
+    else:  # pd
+        for key in ("weights", "gains"):
+            if getattr(c, key) is not None:
+                raise ScenarioError(f"controller.{key}", "not used by law 'pd' (kp, kd or "
+                                                         "omega, zeta)")
+        if (c.kp is None) == (c.omega is None):
+            raise ScenarioError("controller.kp", "law 'pd' takes kp (and kd) or omega (with "
+                                                 "zeta), one of them")
+        p = len(spec.links) + (1 if spec.base_rotation else 0)
+        for key in ("kp", "kd"):
+            v = getattr(c, key)
+            if isinstance(v, list) and len(v) != p:
+                raise ScenarioError(f"controller.{key}", f"one gain per joint ({p}), got "
+                                                         f"{len(v)}")
+            if isinstance(v, float) and v < 0:
+                raise ScenarioError(f"controller.{key}", f"must be >= 0, got {v:g}")
+        if c.model != "rigid":
+            raise ScenarioError("controller.model", "law 'pd' uses no control model "
+                                                    "(its feedforward is the rigid arm's)")
+    if c.law != "pd":
+        for key in ("kp", "kd"):
+            if getattr(c, key) is not None:
+                raise ScenarioError(f"controller.{key}", "only for law 'pd'")
+    if c.law == "pointwise-optimal" and c.omega is not None:
+        raise ScenarioError("controller.omega", "not used by law 'pointwise-optimal'")
+    if c.zeta is not None and c.omega is None:
+        raise ScenarioError("controller.zeta", "only with controller.omega")
+    if c.damping is not None:
+        d = c.damping
+        if d.sensor >= len(spec.sensors) or spec.sensors[d.sensor].kind == "encoder":
+            raise ScenarioError("controller.damping.sensor", f"must index a distributed "
+                                                             f"sensor of sensors, got {d.sensor}")
     for i, act in enumerate(spec.actuators):
         if act.link >= len(spec.links):
             raise ScenarioError(f"actuators[{i}].link", f"no link {act.link}; there are "
@@ -152,9 +185,9 @@ def check_control(spec: ScenarioSpec) -> None:
     n_dist = sum(s.kind != "encoder" for s in spec.sensors)
     if c.model == "modal" and c.modes is None:
         raise ScenarioError("controller.modes", "required for model 'modal'")
-    if c.model == "rigid" and c.feedback == "joint" and c.modes is not None:
+    if c.model == "rigid" and c.feedback_kind == "joint" and c.modes is not None:
         raise ScenarioError("controller.modes", "not used by a rigid model with joint feedback")
-    needs = c.model != "rigid" or c.feedback == "frame"
+    needs = c.model != "rigid" or c.feedback_kind == "frame"
     if needs and n_dist == 0:
         what = (f"model {c.model!r}" if c.model != "rigid"
                 else "feedback 'frame' (θ = q − u'(0))")

@@ -179,8 +179,26 @@ class GainsSpec(_Strict):
     C2: float = Field(ge=0, le=MAX_WEIGHT, description="position gain [1/s^2]")
 
 
+class DampingSpec(_Strict):
+    """A damping layer added to the law's torque (issue 21): positive position feedback (PPF)
+    of one distributed sensor, its static part under the applied torque removed."""
+
+    kind: Literal["ppf"] = Field(description="positive position feedback")
+    sensor: int = Field(ge=0, description="index into sensors (a slope, curvature or "
+                                          "deflection sensor)")
+    gain: float = Field(gt=0, lt=1, description="g [-]: the torque is g ξ / G_s, G_s the "
+                                                "sensor's static reading per unit torque; "
+                                                "g < 1 keeps the static stiffness positive")
+    omega: float | None = Field(default=None, gt=0, le=1e6,
+                                description="filter frequency ω_f [rad/s] (default: the "
+                                            "plant's first free-joint frequency)")
+    zeta: float = Field(default=0.5, gt=0, le=10, description="filter damping ratio ζ_f")
+    static: bool = Field(default=True, description="remove the static part G_s T of the "
+                                                   "reading")
+
+
 class ControllerSpec(_Strict):
-    law: Literal["pointwise-optimal", "computed-torque"]
+    law: Literal["pointwise-optimal", "computed-torque", "pd"]
     sample_time: float = Field(ge=MIN_TIME, le=MAX_TIME,
                                description="h [s], a multiple of simulation.dt")
     weights: WeightsSpec | None = None
@@ -188,8 +206,29 @@ class ControllerSpec(_Strict):
     model: Literal["rigid", "modal", "reduced", "top-row", "full"] = Field(
         default="rigid", description="control model: rigid (Eq. 23), modal (Eqs. 54, 61), "
                                      "reduced (Eq. 28), top-row (Eq. 29), full (Eq. 30)")
-    feedback: Literal["joint", "frame"] = Field(
-        default="frame", description="angle fed back: encoder q, or frame θ = q − u'(0) (Eq. 58)")
+    feedback: Literal["joint", "encoder", "frame"] = Field(
+        default="frame", description="angle fed back: encoder q (joint, encoder: the same), or "
+                                     "frame θ = q − u'(0) (Eq. 58)")
+    omega: float | None = Field(default=None, gt=0, le=1e6,
+                                description="bandwidth ω [rad/s] of computed-torque (C1 = 2ζω, "
+                                            "C2 = ω²) or pd (kp = J ω², kd = 2ζω J, J the rigid "
+                                            "arm's joint inertia at the start)")
+    zeta: float | None = Field(default=None, gt=0, le=100,
+                               description="damping ratio ζ with omega [default 1]")
+    kp: float | list[Annotated[float, Field(ge=0, le=MAX_WEIGHT)]] | None = Field(
+        default=None, description="pd: position gain per joint [N m/rad]")
+    kd: float | list[Annotated[float, Field(ge=0, le=MAX_WEIGHT)]] | None = Field(
+        default=None, description="pd: rate gain per joint [N m s/rad]")
+    feedforward: Literal["none", "rigid"] = Field(
+        default="rigid", description="pd: none, or the rigid arm's inverse dynamics along the "
+                                     "reference")
+    damping: DampingSpec | None = Field(default=None, description="a damping layer added to "
+                                                                  "the law (PPF)")
+
+    @property
+    def feedback_kind(self) -> str:
+        """``joint`` or ``frame`` (``encoder`` is ``joint``)."""
+        return "joint" if self.feedback == "encoder" else self.feedback
     modes: int | None = Field(default=None, ge=1, le=MAX_MODES,
                               description="modes extracted / in the modal model")
     delay_steps: int = Field(default=0, ge=0, le=100, description="samples of delay")
