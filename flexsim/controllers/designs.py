@@ -85,36 +85,69 @@ class PPFLayer:
     zeta: float
     gain: float
     static: bool
+    joint: int = 0
+    Phi_w: np.ndarray | None = None   # (2, 2) the frame compensation over one sample ...
+    Gam_w: np.ndarray | None = None   # (2,) ... per unit torque (1/J of the joint)
+
+    n_state = 4
 
     def init(self, B: int) -> np.ndarray:
-        return np.zeros((B, 2))
+        """[ξ, ξ̇, θ_p, θ̇_p] per case."""
+        return np.zeros((B, 4))
 
     def __call__(self, xi: np.ndarray, y: np.ndarray, T_applied: np.ndarray,
                  ) -> tuple[np.ndarray, np.ndarray]:
-        """(torques (B, p), next filter state) from the readings y (B, S) and the torque held
-        over the sample that ended (B, p + a)."""
+        """(torques (B, p), next state) from the readings y (B, S) and the torque held over the
+        sample that ended (B, p + a); the state's θ_p, θ̇_p (``offset``) before this sample's
+        PPF torque."""
         e = y[:, self.sensor]
         if self.static:
             e = e - T_applied[:, :self.Gs.size] @ self.Gs
-        xi = xi @ self.Phi.T + e[:, None] * self.Gam
-        return xi[:, :1] * self.out, xi
+        f = xi[:, :2] @ self.Phi.T + e[:, None] * self.Gam
+        T = f[:, :1] * self.out
+        nxt = np.empty_like(xi)
+        nxt[:, :2] = f
+        if self.Phi_w is not None:
+            nxt[:, 2:] = xi[:, 2:] @ self.Phi_w.T + T[:, self.joint:self.joint + 1] * self.Gam_w
+        else:
+            nxt[:, 2:] = 0.0
+        return T, nxt
+
+    def offset(self, xi: np.ndarray, p: int) -> tuple[np.ndarray, np.ndarray]:
+        """The reference offset (B, p) of the frame compensation: θ_p, θ̇_p on the joint."""
+        off, off_d = np.zeros((xi.shape[0], p)), np.zeros((xi.shape[0], p))
+        off[:, self.joint], off_d[:, self.joint] = xi[:, 2], xi[:, 3]
+        return off, off_d
+
+
+def _zoh(A: np.ndarray, Bv: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    import scipy.linalg as sla
+
+    n = A.shape[0]
+    E = sla.expm(np.block([[A, Bv[:, None]], [np.zeros((1, n + 1))]]) * h)
+    return E[:n, :n], E[:n, n]
 
 
 def ppf_layer(sensor: int, Gs: np.ndarray, joint: int, omega: float, zeta: float, gain: float,
-              static: bool, h: float) -> PPFLayer:
-    """The PPF layer on joint ``joint`` with its filter discretised at the sample time h."""
-    import scipy.linalg as sla
+              static: bool, h: float, J: float | None = None,
+              washout: float | None = None) -> PPFLayer:
+    """The PPF layer on joint ``joint`` with its filter discretised at the sample time h; with
+    ``J`` the frame compensation (module docstring): θ̈_p = T_ppf/J − 2 ω_w θ̇_p − ω_w² θ_p,
+    ω_w = ``washout`` [rad/s]."""
 
     if not abs(Gs[joint]) > 0:
         raise ScenarioError("controller.damping.sensor", "the sensor does not respond to "
                                                          "the joint's torque (static gain 0)")
-    A = np.array([[0.0, 1.0], [-omega**2, -2.0 * zeta * omega]])
-    Bv = np.array([0.0, omega**2])
-    E = sla.expm(np.block([[A, Bv[:, None]], [np.zeros((1, 3))]]) * h)
+    Phi, Gam = _zoh(np.array([[0.0, 1.0], [-omega**2, -2.0 * zeta * omega]]),
+                    np.array([0.0, omega**2]), h)
     out = np.zeros(Gs.size)
     out[joint] = gain / Gs[joint]
-    return PPFLayer(sensor, np.asarray(Gs, float), out, E[:2, :2], E[:2, 2], float(omega),
-                    float(zeta), float(gain), bool(static))
+    Pw = Gw = None
+    if J is not None:
+        ww = 0.1 * omega if washout is None else washout
+        Pw, Gw = _zoh(np.array([[0.0, 1.0], [-ww**2, -2.0 * ww]]), np.array([0.0, 1.0 / J]), h)
+    return PPFLayer(sensor, np.asarray(Gs, float), out, Phi, Gam, float(omega), float(zeta),
+                    float(gain), bool(static), int(joint), Pw, Gw)
 
 
 def static_gains(M: np.ndarray, K: np.ndarray, Bm: np.ndarray, rigid: np.ndarray,

@@ -122,16 +122,13 @@ class ShapedReference:
     omegas: tuple[float, ...] = ()   # the design frequencies [rad/s], for the summary
 
     def __call__(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t = np.asarray(t, dtype=float)
-        th = thd = thdd = 0.0
-        for a, ti in zip(self.amplitudes, self.times):
-            tt = t - ti
-            x, xd, xdd = self.base(np.maximum(tt, 0.0))
-            before = tt < 0.0
-            th = th + a * x
-            thd = thd + a * np.where(before, 0.0, xd)
-            thdd = thdd + a * np.where(before, 0.0, xdd)
-        return th, thd, thdd
+        """θ_s, θ̇_s, θ̈_s at t (any shape; the impulses on one more, last axis, summed)."""
+        tt = np.asarray(t, dtype=float)[..., None] - self.times
+        x, xd, xdd = (np.broadcast_to(v, tt.shape) for v in self.base(np.maximum(tt, 0.0)))
+        after = tt >= 0.0
+        A = self.amplitudes
+        return (np.sum(A * x, axis=-1), np.sum(A * np.where(after, xd, 0.0), axis=-1),
+                np.sum(A * np.where(after, xdd, 0.0), axis=-1))
 
     @property
     def end_time(self) -> np.ndarray:

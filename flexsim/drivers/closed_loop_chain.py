@@ -659,7 +659,8 @@ def _damping_layer(spec: ScenarioSpec, c: Any, system: Any, plant: Any, single: 
     Gs = static_gains(M, K, Bm, r, v, Cv)[col]
     omega = d.omega if d.omega is not None else float(plant_frequencies(system, plant)[0])
     joint = p0 + spec.sensors[d.sensor].link
-    return ppf_layer(col, Gs, joint, omega, d.zeta, d.gain, d.static, h)
+    J = float(rigid_joint_inertia(spec, system, single)[joint]) if d.compensate else None
+    return ppf_layer(col, Gs, joint, omega, d.zeta, d.gain, d.static, h, J, d.washout)
 
 
 def plant_frequencies(system: Any, plant: Any, joint: str = "free") -> np.ndarray:
@@ -851,9 +852,10 @@ def _ref(cl: ChainClosedLoop, t: float, B: int) -> tuple[np.ndarray, np.ndarray,
 
 def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
                    pending: list[np.ndarray], v_dd: np.ndarray,
-                   meas: tuple | None = None) -> np.ndarray:
+                   meas: tuple | None = None, offset: tuple | None = None) -> np.ndarray:
     """The law's torques (B, p + a) from the estimate at t_k (``pending``: queued torques;
-    ``meas``: the readings q, q̇, y, ẏ, for a Python law)."""
+    ``meas``: the readings q, q̇, y, ẏ, for a Python law; ``offset``: θ_p, θ̇_p (B, p) added to
+    the reference, the damping layer's frame compensation)."""
     y, y_d = est.y[:, :cl.n_c].copy(), est.y_d[:, :cl.n_c].copy()
     B = y.shape[0]
     ctl, free = cl.controlled, cl.free
@@ -872,6 +874,8 @@ def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
         return pointwise_optimal_torque(cl.po_gains, M, G, th, thd, r, r_d)
     r, r_d, _ = _ref(cl, t_eval, B)
     _, _, r_dd = _ref(cl, t_eval + 0.5 * cl.h, B)
+    if offset is not None and cl.damping.Phi_w is not None:
+        r, r_d = r + offset[0], r_d + offset[1]
     if cl.user_law is not None:
         q, q_d, s, s_d = meas
         return cl.user_law(t_eval, q, q_d, th, thd, s, s_d, r, r_d, r_dd)
@@ -936,14 +940,17 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
             ud = est.y_d[:, vi]
             v_dd = np.zeros_like(ud) if ud_prev is None else (ud - ud_prev) / cl.h
             ud_prev = ud
+        off = None
+        if cl.damping is not None:
+            T_held = state.get("T")
+            off = cl.damping.offset(state["xi"], cl.p)
+            add, state["xi"] = cl.damping(state["xi"], s,
+                                          np.zeros((B, P)) if T_held is None else T_held)
         try:
-            T_c = control_torque(cl, est, t, pending, v_dd, (q, q_d, s, s_d))
+            T_c = control_torque(cl, est, t, pending, v_dd, (q, q_d, s, s_d), off)
         except np.linalg.LinAlgError:  # the estimate ran away (a singular M'' or B')
             return None
         if cl.damping is not None:
-            T_held = state.get("T")
-            add, state["xi"] = cl.damping(state["xi"], s,
-                                          np.zeros((B, P)) if T_held is None else T_held)
             T_c = T_c.copy()
             T_c[:, :add.shape[1]] += add
         pending.append(T_c)

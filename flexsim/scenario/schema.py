@@ -195,6 +195,12 @@ class DampingSpec(_Strict):
     zeta: float = Field(default=0.5, gt=0, le=10, description="filter damping ratio ζ_f")
     static: bool = Field(default=True, description="remove the static part G_s T of the "
                                                    "reading")
+    compensate: bool = Field(default=True, description="move the law's reference with the "
+                                                       "rigid motion the PPF torque causes, so "
+                                                       "that the law does not cancel it")
+    washout: float | None = Field(default=None, gt=0, le=1e6,
+                                  description="ω_w [rad/s] of that compensation's return to "
+                                              "zero [default 0.1 omega]")
 
 
 class ControllerSpec(_Strict):
