@@ -33,8 +33,10 @@ moment crosses the joint), and the in-plane slope is absorbed by the revolute jo
 A payload (point mass at the end E of the last link) adds a Dirac mass to that link's
 integrals; its rotary inertia J acts about the joint axis: ½ J (θ̇_l + φ'_y(E)·q̇_y)².
 
-A hub (``links[j].hub_inertia`` J_h, the motor's rotor reflected to joint j) turns with link
-j's root: ½ J_h (θ̇_j + φ'_y(B_j)·q̇_y)², a constant rank-one term of M.  Joint friction
+A hub (``links[j].hub_inertia`` J_h, the motor's rotor and gearbox reflected to joint j) has
+½ J_h q̇_j² on the encoder rate q̇_j = g_j·ẏ of Eq. 27 (joint 1: the root's rotation
+θ̇_1 + φ'_y(B_1)·q̇_y; j ≥ 2: link j relative to link j−1's end, as a geared drive reflects its
+rotor), a constant rank-one term J_h g_j g_jᵀ of M.  Joint friction
 (``links[j].joint_damping`` c) is the torque −c q̇_j on the encoder rate of Eq. 27 (acting like
 the joint torque T_j), a constant term c g_j g_jᵀ ẏ of G with q̇_j = g_j·ẏ
 (``flexsim.model.chain_fast.joint_rows``).

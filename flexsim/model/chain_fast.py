@@ -293,9 +293,10 @@ def dynamics_T(model, y: np.ndarray, yd: np.ndarray, with_G: bool = True,
 
 
 def joint_rows(model) -> tuple[np.ndarray, np.ndarray]:
-    """Hub rows s_j and encoder rows g_j (B, l, n) of the links' joints: ½ J_h,j (s_j·ẏ)² is
-    hub j's kinetic energy (s_j: θ_j + φ'_y(B_j)·q_y, the root's material rotation) and
-    q̇_j = g_j·ẏ its encoder rate (Eq. 27, ``flexsim.model.chain.outputs``)."""
+    """Root rows s_j (θ_j + φ'_y(B_j)·q_y, the root's material rotation) and encoder rows g_j
+    (B, l, n) of the links' joints: q̇_j = g_j·ẏ is joint j's encoder rate (Eq. 27,
+    ``flexsim.model.chain.outputs``); ½ J_h,j (g_j·ẏ)² the kinetic energy of its hub (the
+    rotor reflected to the joint coordinate; for joint 1 g_1 = s_1)."""
     links = model.links
     B = links[0].J_payload.shape[0]
     S = np.zeros((B, len(links), model.n))
@@ -327,7 +328,7 @@ def joint_matrices(model) -> tuple[np.ndarray | None, np.ndarray | None]:
     zero = np.zeros(B)
     Jm = np.stack([zero if L.J_hub is None else L.J_hub for L in links], axis=1)
     cm = np.stack([zero if L.c_joint is None else L.c_joint for L in links], axis=1)
-    hub = np.einsum("bj,bji,bjk->bik", Jm, S, S) if any_J else None
+    hub = np.einsum("bj,bji,bjk->bik", Jm, Gr, Gr) if any_J else None
     damp = np.einsum("bj,bji,bjk->bik", cm, Gr, Gr) if any_c else None
     return hub, damp
 

@@ -153,8 +153,8 @@ def nl_chain(modes: list[tuple[BeamModes, BeamModes | None]], stiffness: list[np
     """Build the constants from each link's in-plane and out-of-plane modes and its k, c
     (``flexsim.model.chain.link_integrals``: the same Eq. 41 stiffness and modal damping).
 
-    ``hub_inertia`` J_h,j [kg m²] turns with link j's root section about the joint axis,
-    ½ J_h,j (θ̇_j + α̇_B,j)² (exact in plane; its tilt out of plane is neglected);
+    ``hub_inertia`` J_h,j [kg m²] is the rotor reflected to joint j, ½ J_h,j q̇_j² on the
+    encoder rate (``encoder_matrix``; for joint 1 the root section's rotation θ_1 + α_B,1);
     ``joint_damping`` c_j [N m s/rad] is the torque −c_j q̇_j on the encoder rate
     (``encoder_matrix``).  Both are constant rank-one terms of M and G (``_constants``)."""
     l = len(modes)
@@ -787,12 +787,7 @@ def _constants(m: NLChain) -> tuple:
         for j in range(l):
             for vals, k in ((m.hub_inertia, 0), (m.joint_damping, 1)):
                 if vals is not None and vals[j] != 0.0:
-                    if k == 0:
-                        row = m.cAB[j].copy()
-                        row[m.theta_idx[j]] += 1.0
-                    else:
-                        row = E[p0 + j]
-                    rows.append(row)
+                    rows.append(E[p0 + j])
                     coef.append((float(vals[j]), 0.0) if k == 0 else (0.0, float(vals[j])))
         jrows = np.ascontiguousarray(np.array(rows, float).reshape(len(rows), n))
         jcoef = np.ascontiguousarray(np.array(coef, float).reshape(len(rows), 2).T)

@@ -117,7 +117,7 @@ def pack(model, inv) -> dict | None:
     gw = np.ascontiguousarray(np.broadcast_to(model.gw, (Bc, model.K_total)))
     g = np.ascontiguousarray(np.broadcast_to(model.gravity, (Bc,)), dtype=float)
     # constant rank-one terms, rows r: M += Jp[0, r] s_r s_rᵀ, G += Jp[1, r] s_r (s_r·ẏ) — the
-    # payload's rotary inertia, the hubs (s_j) and the joint friction (g_j, Eq. 27)
+    # payload's rotary inertia, the hubs and the joint friction (both on g_j, Eq. 27)
     rows, coefs = [], []
     if inv.payload is not None:
         rows.append(np.moveaxis(pick(inv.payload_s), -1, 0))
@@ -125,9 +125,9 @@ def pack(model, inv) -> dict | None:
     if inv.hub is not None or inv.joint_damping is not None:
         from flexsim.model.chain_fast import joint_rows
 
-        S, Gr = joint_rows(model)
+        _, Gr = joint_rows(model)
         for j, L in enumerate(links):
-            for row, val, k in ((S, L.J_hub, 0), (Gr, L.c_joint, 1)):
+            for row, val, k in ((Gr, L.J_hub, 0), (Gr, L.c_joint, 1)):
                 if val is not None and np.any(val):
                     rows.append(np.broadcast_to(row[:, j], (Bc, model.n)))
                     cf = [np.zeros(Bc), np.zeros(Bc)]

@@ -53,8 +53,9 @@ modal engine (``flexsim.build_chain.gravity_of``).
 Generalised forces: the joint torque T_j is the generalised force of q_j (it acts on link j
 and, oppositely, on link j−1), T_ψ that of ψ; springs −k α; damping −C α̇ (below); joint
 friction (``links[j].joint_damping`` c) −c q̇_j.  A hub (``links[j].hub_inertia`` J_h, the
-rotor reflected to joint j) is a pure rotary inertia about z added to the root element of
-link j (the one rigidly fixed to the joint), so it turns with the link's root.
+motor's rotor and gearbox reflected to joint j) is Pinocchio's armature of the joint:
+½ J_h q̇_j² on the joint coordinate (for joint 1 the root's rotation; for j ≥ 2 the rotation of
+link j relative to link j−1's end, the reflected inertia of a geared drive).
 
 Damping (link key ``damping`` = ζ): per link, the RFEM model of the link alone (undeformed,
 no payload, no gravity) with the root its modal-engine functions have — ``shape`` in plane,
@@ -253,6 +254,7 @@ class ExactModel:
     _neg_stiffness: np.ndarray = field(repr=False, compare=False, default=None)
     _damped: tuple = field(repr=False, compare=False, default=())
     _joint_friction: tuple = field(repr=False, compare=False, default=())
+    _armature: tuple = field(repr=False, compare=False, default=())
 
     @property
     def n_state(self) -> int:
@@ -341,11 +343,10 @@ def _build(links_data, base_rotation: bool, gravity: float, payload_mass: float,
                 s_k.append({2: ld["EI"], 1: ld["EI_out"], 0: ld["GJ"]}[a] / delta)
             elem_joint.append(cur - 1)
             elem_len.append(delta if k < N - 1 else 0.5 * delta)
-        for k_e, (ej, el) in enumerate(zip(elem_joint, elem_len)):
+        if root_joints is None and ld.get("J_hub", 0.0):
+            pm.armature[jid - 1] = ld["J_hub"]   # the rotor, reflected to the joint
+        for ej, el in zip(elem_joint, elem_len):
             mu, cx, Id = _rod(ld["m"], el, ld["r_p"])
-            if k_e == 0 and root_joints is None and ld.get("J_hub", 0.0):
-                Id = Id.copy()   # the hub turns with the root element (a pure rotary inertia)
-                Id[2] += ld["J_hub"]
             pm.appendBodyToJoint(ej + 1, pin.Inertia(mu, np.array([cx, 0.0, 0.0]), np.diag(Id)),
                                  pin.SE3.Identity())
             bodies.append((ej, mu, cx, Id, j))
@@ -527,6 +528,8 @@ def exact_model(spec, segments: int | Sequence[int] | None = None,
     object.__setattr__(model, "_neg_stiffness", _frozen(-stiffness))
     object.__setattr__(model, "_damped", tuple((lk.spring_slice, lk.damping_matrix)
                                                for lk in links if lk.damping))
+    object.__setattr__(model, "_armature", tuple(
+        (lk.joint, ld["J_hub"]) for lk, ld in zip(links, links_data) if ld["J_hub"]))
     object.__setattr__(model, "_joint_friction", tuple(
         (lk.joint, ld["c_joint"]) for lk, ld in zip(links, links_data) if ld["c_joint"]))
     wmax = float(np.max(_frequencies_all(model, free=np.arange(nv), speed=0.0,
@@ -1069,7 +1072,14 @@ def frame_angles(model: ExactModel, Q: np.ndarray, V: np.ndarray | None = None,
 def energies(model: ExactModel, Q: np.ndarray, V: np.ndarray) -> dict[str, np.ndarray]:
     """Kinetic, strain and gravity energy [J], each (T,), of a trajectory Q, V (T, nv)."""
     R, p, w, pd = kinematics(model, Q, V)
-    return _energies(model, Q, R, p, w, pd)
+    return _energies(model, Q, R, p, w, pd, V)
+
+
+def _rotor(model, V) -> np.ndarray | float:
+    """½ Σ_j J_h,j q̇_j²: the hubs' (armature) kinetic energy."""
+    if V is None or not model._armature:
+        return 0.0
+    return 0.5 * sum(J * V[:, a] ** 2 for a, J in model._armature)
 
 
 def _kinetic(model, R, p, w, pd):
@@ -1083,10 +1093,10 @@ def _kinetic(model, R, p, w, pd):
                   + np.einsum("bi,tbi,tbi->t", model.body_inertia, wl, wl))
 
 
-def _energies(model, Q, R, p, w, pd):
+def _energies(model, Q, R, p, w, pd, V=None):
     jj = model.body_joint
     yc = p[:, jj, 1] + R[:, jj, 1, 0] * model.body_com[None, :]
-    kin = _kinetic(model, R, p, w, pd)
+    kin = _kinetic(model, R, p, w, pd) + _rotor(model, V)
     grav = model.gravity * (yc @ model.body_mass)
     strain = 0.5 * np.einsum("i,ti,ti->t", model.stiffness, Q, Q)
     return {"kinetic": kin, "potential_elastic": strain, "potential_gravity": grav}
@@ -1137,7 +1147,7 @@ def outputs(model: ExactModel, X: np.ndarray, clamped: tuple[bool, ...] = (),
     last = model.links[-1]
     jl = last.element_joint[-1]
     tip_pos = p[:, jl] + R[:, jl, :, 0] * last.element_length[-1]
-    E = _energies(model, Q, R, p, w, pd)
+    E = _energies(model, Q, R, p, w, pd, V)
     # rigid arm moving with the frame angles
     Qr, Vr = np.zeros_like(Q), np.zeros_like(V)
     act = model.actuated
@@ -1146,7 +1156,7 @@ def outputs(model: ExactModel, X: np.ndarray, clamped: tuple[bool, ...] = (),
         Qr[:, 0], Vr[:, 0] = Q[:, 0], V[:, 0]
     Qr[:, jl_idx] = np.diff(th, axis=1, prepend=0.0)
     Vr[:, jl_idx] = np.diff(thd, axis=1, prepend=0.0)
-    kin_rigid = _kinetic(model, *kinematics(model, Qr, Vr))
+    kin_rigid = _kinetic(model, *kinematics(model, Qr, Vr)) + _rotor(model, Vr)
     if model.base_rotation:
         theta = np.concatenate([Q[:, :1], th], axis=1)
         theta_dot = np.concatenate([V[:, :1], thd], axis=1)

@@ -95,8 +95,8 @@ class LinkSpec(_Strict):
                                              "[default: model.segments]")
     hub_inertia: float = Field(default=0.0, ge=0, le=MAX_PAYLOAD_INERTIA,
                                description="motor and gearbox inertia reflected to this "
-                                           "link's joint, turning with the link's root "
-                                           "[kg m^2]")
+                                           "link's joint: ½ J q_dot² on the joint's encoder "
+                                           "angle [kg m^2]")
     joint_damping: float = Field(default=0.0, ge=0, le=MAX_WEIGHT,
                                  description="viscous friction of this link's joint, torque "
                                              "-c q_dot on the encoder rate [N m s/rad]")
