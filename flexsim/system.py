@@ -59,14 +59,10 @@ def _chain() -> RunKind:
 
 
 def _closed_loop() -> RunKind:
-    from flexsim.drivers.closed_loop_chain import (
-        build_chain_closed_loop,
-        loop_summary,
-        simulate_chain_closed_loop,
-    )
+    from flexsim.drivers.closed_loop_chain import loop_summary, simulate_chain_closed_loop
+    from flexsim.drivers.loop_map import build_loop
 
-    return RunKind("closed-loop", build_chain_closed_loop, simulate_chain_closed_loop,
-                   loop_summary)
+    return RunKind("closed-loop", build_loop, simulate_chain_closed_loop, loop_summary)
 
 
 def _prescribed() -> RunKind:

@@ -663,6 +663,25 @@ def _damping_layer(spec: ScenarioSpec, c: Any, system: Any, plant: Any, single: 
     return ppf_layer(col, Gs, joint, omega, d.zeta, d.gain, d.static, h, J, d.washout)
 
 
+@dataclass(frozen=True)
+class PendingShape:
+    """A reference whose shaper is designed on the closed loop's modes (``shaper.joint:
+    loop``): ``flexsim.drivers.loop_map.build_loop`` replaces it once the loop is built."""
+
+    base: Any
+    shaper: Any
+    key: str
+    pending: bool = True
+
+    def __call__(self, t):
+        raise RuntimeError("a shaper on the loop's modes: build with "
+                           "flexsim.drivers.loop_map.build_loop")
+
+    @property
+    def end_time(self) -> np.ndarray:
+        return np.asarray(self.base.end_time)
+
+
 def plant_frequencies(system: Any, plant: Any, joint: str = "free") -> np.ndarray:
     """The plant's elastic frequencies [rad/s] linearised at its start configuration, at rest,
     with the joints ``free`` (torque driven) or ``locked``, ascending: the closed-form single
@@ -722,6 +741,9 @@ def shape_references(scenario: Scenario, refs: tuple, system: Any, plant: Any) -
             out.append(fn)
             continue
         key = "reference" + (f".{i}" if isinstance(spec.reference, list) else "") + ".shaper"
+        if sh.frequencies is None and sh.joint == "loop":
+            out.append(PendingShape(fn, sh, key))   # flexsim.drivers.loop_map.build_loop
+            continue
         if sh.frequencies is not None:
             omegas = list(sh.frequencies)
         else:

@@ -533,9 +533,11 @@ class ShaperSpec(_Strict):
         description="elastic modes of the plant to cancel (1 = lowest), one shaper each, "
                     "convolved")
     damping: float = Field(default=0.0, ge=0, lt=1, description="damping ratio ζ of the modes")
-    joint: Literal["free", "locked"] = Field(
-        default="free", description="the plant's frequencies with the joints free (torque "
-                                    "driven) or locked, linearised at the start")
+    joint: Literal["free", "locked", "loop"] = Field(
+        default="free", description="design on the plant's frequencies with the joints free "
+                                    "(torque driven) or locked, linearised at the start, or on "
+                                    "the closed loop's own modes (frequency and damping of the "
+                                    "linearised sampled loop, flexsim loop)")
     frequencies: list[Annotated[float, Field(gt=0, le=1e7)]] | None = Field(
         default=None, description="design frequencies [rad/s] instead of the plant's")
 

@@ -1,0 +1,201 @@
+r"""The sampled closed loop linearised (issue 21): the sample-to-sample map of the driver
+(``flexsim.drivers.closed_loop_chain``) and its eigenvalues; the closed-loop build that uses them
+(``build_loop``: input shapers designed on the closed loop's own modes, ``shaper.joint: loop``).
+
+The closed loop is a map from one sample to the next: at t_k the controller reads the sensors
+(``measure``), estimates (``estimate``), evaluates its law (``control_torque``, the damping
+layer), queues the torque behind its delay, and the plant integrates under the held torque for
+h = ``sample_time`` (RK4 at dt, as the run does).  Its state is z = [plant state x (the work row
+left out), the torques already queued (delay), the damping layer's state, the previous
+modal-rate estimate (``top-row``), the torque held over the last sample].  ``analyse``
+linearises that map about the start with the reference held there, z_{k+1} ≈ Φ z_k, by central
+differences of the driver's own functions (step ``EPS``), so what is analysed is the loop that
+runs, sensing and hold and delay included (noise and encoder resolution left out).
+
+The spectral radius ρ = max |λ(Φ)| decides: stable (ρ < 1 − ``MARGIN``), marginal
+(|ρ − 1| ≤ ``MARGIN``: undamped modes that the law leaves alone; the finite differences resolve
+|λ| to ~1e-4 where undamped modes alias at the sample rate) or unstable.  Each eigenvalue is a
+closed-loop mode: s = ln(λ)/h, frequency ω = |s| [rad/s], damping ratio ζ = −Re s/|s|.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from flexsim.drivers.closed_loop_chain import (
+    HoldReference,
+    build_chain_closed_loop,
+    control_torque,
+    estimate,
+    measure,
+)
+from flexsim.errors import ScenarioError
+from flexsim.rk4 import RK4, rk_step
+from flexsim.scenario import Scenario
+
+EPS = 1e-4
+MARGIN = 1e-3
+
+
+@dataclass(frozen=True)
+class LoopModes:
+    """The linearised sampled loop: Φ's eigenvalues by decreasing modulus, h [s], n_z."""
+
+    eigenvalues: np.ndarray
+    h: float
+    n_states: int
+
+    @property
+    def spectral_radius(self) -> float:
+        return float(abs(self.eigenvalues[0]))
+
+    def s(self) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.log(self.eigenvalues.astype(complex)) / self.h
+
+    @property
+    def verdict(self) -> str:
+        rho = self.spectral_radius
+        return ("unstable" if rho > 1 + MARGIN else "marginal" if rho >= 1 - MARGIN
+                else "stable")
+
+    def oscillatory(self) -> tuple[np.ndarray, np.ndarray]:
+        """Frequencies ω [rad/s] and damping ratios of the oscillatory modes (one per
+        conjugate pair), ascending in ω."""
+        s = self.s()
+        keep = (self.eigenvalues.imag > 1e-12) & np.isfinite(s.real)
+        w = np.abs(s[keep])
+        z = -s[keep].real / w
+        o = np.argsort(w)
+        return w[o], z[o]
+
+
+def _quiet(cl):
+    """The loop without sensor noise and encoder resolution, the reference held at start."""
+    links = tuple(replace(ls, noise=0 * ls.noise, rate_noise=0 * ls.rate_noise)
+                  for ls in cl.links)
+    refs = tuple(HoldReference(np.asarray(fn(0.0)[0], float).reshape(1)) for fn in cl.references)
+    return replace(cl, links=links, enc_noise=0 * cl.enc_noise,
+                   enc_rate_noise=0 * cl.enc_rate_noise, enc_resolution=0 * cl.enc_resolution,
+                   references=refs)
+
+
+def sample_map(cl, z: np.ndarray) -> np.ndarray:
+    """z_{k+1} (n_z, B) from z_k (n_z, B) at t = 0 (module docstring)."""
+    x0 = cl.plant_system.x0
+    nx = x0.shape[1] - 1
+    B = z.shape[1]
+    P, d = cl.n_inputs, cl.delay
+    vi = cl.modal_index
+    nxi = cl.damping.n_state if cl.damping is not None else 0
+    x = np.vstack([z[:nx], np.zeros((1, B))])
+    o = nx
+    pending = [z[o + i * P:o + (i + 1) * P].T.copy() for i in range(d)]
+    o += d * P
+    xi = z[o:o + nxi].T.copy() if nxi else None
+    o += nxi
+    top = cl.kind == "top-row"
+    ud_prev = z[o:o + vi.size].T if top else None
+    rng = np.random.default_rng(0)
+    q, q_d, s, s_d = measure(cl, x, rng)
+    est = estimate(cl, q, q_d, s, s_d)
+    v_dd = np.zeros((B, vi.size))
+    ud = None
+    if top:
+        ud = est.y_d[:, vi]
+        v_dd = (ud - ud_prev) / cl.h
+    off = None
+    if cl.damping is not None:
+        off = cl.damping.offset(xi, cl.p)
+        add, xi = cl.damping(xi, s, z_applied_torque(cl, z, B))
+    T_c = control_torque(cl, est, 0.0, pending, v_dd, (q, q_d, s, s_d), off)
+    if cl.damping is not None:
+        T_c = T_c.copy()
+        T_c[:, :add.shape[1]] += add
+    pending.append(T_c)
+    T = pending.pop(0)
+    f = cl.plant.dynamics(T)
+    for i in range(cl.steps_per_sample):
+        x = rk_step(RK4, f, i * cl.dt, x, cl.dt)
+    parts = [x[:nx]] + [p.T for p in pending]
+    if nxi:
+        parts.append(xi.T)
+    if top:
+        parts.append(ud.T)
+    parts.append(T.T)  # the torque now held (the static part of the next PPF reading)
+    return np.vstack(parts)
+
+
+def z_applied_torque(cl, z: np.ndarray, B: int) -> np.ndarray:
+    """The torque held over the sample before t_k: the last block of z."""
+    P = cl.n_inputs
+    return z[-P:].T
+
+
+def _state_size(cl) -> tuple[int, np.ndarray]:
+    nx = cl.plant_system.x0.shape[1] - 1
+    n = (nx + cl.delay * cl.n_inputs + (cl.damping.n_state if cl.damping is not None else 0)
+         + (cl.modal_index.size if cl.kind == "top-row" else 0) + cl.n_inputs)
+    z0 = np.zeros(n)
+    z0[:nx] = cl.plant_system.x0[0, :nx]
+    return n, z0
+
+
+def analyse(cl) -> LoopModes:
+    """The linearised loop of a built closed loop ``cl`` (``build_chain_closed_loop``)."""
+    cl = _quiet(cl)
+    n, z0 = _state_size(cl)
+    Z = np.repeat(z0[:, None], 2 * n, axis=1)
+    idx = np.arange(n)
+    Z[idx, 2 * idx] += EPS
+    Z[idx, 2 * idx + 1] -= EPS
+    with np.errstate(all="ignore"):
+        out = sample_map(cl, Z)
+    Phi = (out[:, 0::2] - out[:, 1::2]) / (2 * EPS)
+    if not np.all(np.isfinite(Phi)):
+        raise ScenarioError("controller", "the sampled loop map is not finite at the start")
+    lam = np.linalg.eigvals(Phi)
+    lam = lam[np.argsort(-np.abs(lam), kind="stable")]
+    return LoopModes(lam, cl.h, n)
+
+
+def loop_warnings(cl) -> list[str]:
+    """A line for a closed loop that is linearly unstable on its plant (``analyse``)."""
+    lm = analyse(cl)
+    if lm.verdict != "unstable":
+        return []
+    s = lm.s()[0]
+    return [f"controller: the sampled loop is linearly unstable on its plant (max|z| = "
+            f"{lm.spectral_radius:.4g} at {abs(s):.4g} rad/s, flexsim loop); expect divergence"]
+
+
+def build_loop(scenario: Scenario):
+    """``build_chain_closed_loop`` with the shapers of ``shaper.joint: loop`` designed on the
+    closed loop's own oscillatory modes (frequency and damping of the linearised loop with the
+    references unshaped): the one closed-loop build of every entry point."""
+    from flexsim.controllers.shapers import ShapedReference, convolve, impulses
+
+    cl = build_chain_closed_loop(scenario)
+    if not any(getattr(fn, "pending", False) for fn in cl.references):
+        return cl
+    bare = replace(cl, references=tuple(getattr(fn, "base", fn) for fn in cl.references))
+    w, z = analyse(bare).oscillatory()
+    refs = []
+    for fn in cl.references:
+        if not getattr(fn, "pending", False):
+            refs.append(fn)
+            continue
+        sh, key = fn.shaper, fn.key
+        bad = [k for k in sh.modes if k > w.size]
+        if bad:
+            raise ScenarioError(key + ".modes", f"mode {bad[0]} is above the closed loop's "
+                                                f"{w.size} oscillatory mode(s)")
+        om = [float(w[k - 1]) for k in sh.modes]
+        ze = [float(min(max(z[k - 1], 0.0), 0.9)) for k in sh.modes]
+        A, t = convolve([impulses(sh.kind, a, b) for a, b in zip(om, ze)])
+        refs.append(ShapedReference(fn.base, A, t, tuple(om)))
+    return replace(cl, references=tuple(refs))
+
+
