@@ -83,7 +83,7 @@ def build_model(scenario: Scenario | str | Path, overrides: Sequence[str] = ()) 
 
 
 def simulate(scenario: Scenario | str | Path, overrides: Sequence[str] = (), *,
-             raise_on_divergence: bool = True) -> Log:
+             raise_on_divergence: bool = True, law: Any = None) -> Log:
     """Run a scenario (a ``Scenario`` or a path) and return its log, as ``flexsim run`` would.
 
     Example::
@@ -97,19 +97,49 @@ def simulate(scenario: Scenario | str | Path, overrides: Sequence[str] = (), *,
     ``DivergenceError``; its ``log`` attribute is the partial log (``complete = False``).  With
     ``raise_on_divergence=False`` that partial log is returned instead.
     """
-    res = run(scenario, overrides)
+    res = run(scenario, overrides, law=law)
     if res.diverged is not None and raise_on_divergence:
         raise DivergenceError(res.diverged, res.log)
     return res.log
 
 
-def run(scenario: Scenario | str | Path, overrides: Sequence[str] = ()) -> Any:
+def run(scenario: Scenario | str | Path, overrides: Sequence[str] = (), *,
+        law: Any = None) -> Any:
     """Run a scenario and return a ``flexsim.system.RunResult``: ``log``, ``summary`` (the
     numbers ``flexsim run --json`` prints), ``monitor_warnings`` and ``diverged`` (None, or
-    why the run stopped)."""
-    from flexsim.system import build_system, run_system
+    why the run stopped).
 
-    return run_system(build_system(_as_scenario(scenario, overrides)))
+    ``law``: a Python control law for a closed-loop scenario, called at every sample as
+    ``law(t, measurements, reference)`` and returning the joint torques [N m] (one per joint:
+    ψ first with a base rotation), in place of ``controller.law`` (whose sample time, delay,
+    sensors and estimator still apply; ``flexsim.controllers.designs.CallableLaw``).
+    ``measurements`` maps ``q``, ``q_dot`` (encoders, per joint), ``theta_hat``,
+    ``theta_hat_dot`` (the estimated absolute angles of ``controller.feedback``) and, per
+    distributed sensor i, ``s<i>_<kind>`` and ``s<i>_<kind>_rate``; ``reference`` maps
+    ``theta``, ``theta_dot``, ``theta_ddot``.  Example (joint PD with rigid feedforward)::
+
+        def pd(t, m, r):
+            return 65.5 * r["theta_ddot"] + 900.0 * (r["theta"] - m["q"]) \
+                + 60.0 * (r["theta_dot"] - m["q_dot"])
+
+        res = flexsim.run("scenarios/control/exact_single.yaml", law=pd)
+
+    A callable that returns the wrong shape or a non-finite value raises ``ScenarioError``
+    (key ``law``).
+    """
+    from flexsim.system import Built, build_system, run_system
+
+    built = build_system(_as_scenario(scenario, overrides))
+    if law is not None:
+        if built.kind.name != "closed-loop":
+            raise ScenarioError("law", "a Python law needs a closed-loop scenario (controller, "
+                                       "reference, sensors)")
+        if not callable(law):
+            raise ScenarioError("law", f"must be callable, got {type(law).__name__}")
+        from flexsim.drivers.closed_loop_chain import with_user_law
+
+        built = Built(built.kind, with_user_law(built.system, law))
+    return run_system(built)
 
 
 def write_run(result: Any, path: str | Path, plots: bool = True) -> list[Path]:

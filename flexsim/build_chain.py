@@ -218,8 +218,9 @@ def build_chain(scenario: Scenario) -> ChainSystem:
     nl = None if paper_model(spec) else nonlinear_chain(spec, modes, ints)
     warnings: list[str] = []
     for j, lk in enumerate(spec.links):
-        if lk.hub_inertia > 0 and lk.modes and link_shapes(spec, j)[0] in ("pinned-free",
-                                                                              "free-free"):
+        if (lk.hub_inertia > 0 and lk.modes and spec.model.engine == "modal"
+                and link_shapes(spec, j)[0] in ("pinned-free",
+                                                  "free-free")):
             warnings.append(f"links[{j}].hub_inertia: the {link_shapes(spec, j)[0]} functions "
                             "have no curvature at the joint, where the hub puts a bending "
                             "moment: the frequencies converge slowly with modes (2.4 % high at "

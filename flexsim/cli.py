@@ -153,6 +153,11 @@ def run(
         _check_writable(path, scenario_inputs(sc, scenario), suffixes=(".h5",))
         for w in built.warnings:
             err.print(f"warning: {w}", markup=False)
+        if built.kind.name == "closed-loop":
+            from flexsim.drivers.loop_map import loop_warnings
+
+            for w in loop_warnings(built.system):
+                err.print(f"warning: {w}", markup=False)
         note = built.compile_note()
         if note and not as_json:
             err.print(f"note: {note}", markup=False)
@@ -569,6 +574,39 @@ def linearize_cmd(
             print(json.dumps(info))
         else:
             _say(lines)
+
+    _guard(body)
+
+
+@app.command("loop")
+def loop_cmd(
+    scenario: ScenarioArg,
+    plant: Annotated[str | None, typer.Option(
+        "--plant", help="modal or exact: the plant to analyse the loop on [default: the "
+                        "scenario's model.engine]")] = None,
+    modes: Annotated[int | None, typer.Option(
+        "--modes", help="elastic modes of every link (the modal plant's, the control "
+                        "model's default) [default: the scenario's]")] = None,
+    set_: SetOpt = None,
+    as_json: Annotated[bool, typer.Option(
+        "--json", help='print {"spectral_radius": ..., "worst_frequency_rad_s": ..., '
+                       '"worst_damping_ratio": ..., "verdict": ...}')] = False,
+    allow_outside: AllowOutside = False,
+) -> None:
+    """Linearise the sampled closed loop (sensing, estimation, law, delay, hold, plant) about
+    the start: the spectral radius max|z| of its sample-to-sample map, the worst eigenvalue's
+    frequency and damping, and stable / marginal / unstable.  Writes nothing."""
+
+    def body() -> None:
+        from flexsim.analysis.loop import format_report, loop_analysis
+        from flexsim.scenario import load_scenario
+
+        sc = load_scenario(scenario, set_ or [], allow_outside)
+        rep = loop_analysis(sc, plant, modes)
+        if as_json:
+            print(json.dumps(rep.as_dict()))
+        else:
+            _say(format_report(rep).splitlines())
 
     _guard(body)
 

@@ -543,6 +543,16 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     elif c.gains is not None:
         ct = (c.gains.C1 * I, c.gains.C2 * I)
     refs = _references(scenario)
+    if c.law == "pointwise-optimal":
+        why = paper_law_mismatch(spec)
+        if why:
+            g = pointwise_optimal_gains(h, c.weights.position, c.weights.velocity,
+                                        c.weights.effort)
+            warnings.append(f"controller: the paper's pointwise-optimal law (Eq. 26, velocity "
+                            f"gain C1 = {float(g.C1[0, 0]):.4g} 1/s, about 1/h = {1 / h:.4g}) "
+                            f"assumes its control model is the plant, but {why}: the torque "
+                            "the model misses is fed back at that gain (issue 21: the Fig. 9 "
+                            "loop diverges on the exact plant at 0.08 s)")
     if c.delay_steps and not c.predict:
         warnings.append(f"controller: the torque is applied {c.delay_steps} sample(s) late "
                         "without prediction (predict: false)")
@@ -593,6 +603,32 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
                            enc_rate, enc_res, c.feedback_kind, refs, h, int(round(h / dt)),
                            c.delay_steps, c.predict, c.noise_seed, b_cond, tuple(warnings),
                            pd=pd, damping=damping)
+
+
+def paper_law_mismatch(spec: ScenarioSpec) -> str:
+    """Why the paper's model is not the plant ('' where it is: the modal engine with the
+    paper's second-order, quadratic-energy model and no hub or joint friction)."""
+    from flexsim.system import paper_model
+
+    if spec.model.engine == "exact":
+        return "the plant is the exact engine (geometrically exact links)"
+    if not paper_model(spec):
+        return ("the plant is the nonlinear modal chain (model.kinematics exact or full "
+                "kinetic energy or orientation constraints)")
+    if any(lk.hub_inertia or lk.joint_damping for lk in spec.links):
+        return "the plant has hub inertia or joint friction the paper's model lacks"
+    return ""
+
+
+def with_user_law(cl: ChainClosedLoop, fn: Any) -> ChainClosedLoop:
+    """The loop with a Python law in place of its own (``flexsim.api.run(..., law=fn)``)."""
+    from dataclasses import replace
+
+    from flexsim.controllers.designs import CallableLaw
+
+    kinds = [k for ls in cl.links for k in ls.kinds]
+    names = tuple(f"s{i}_{k}" for i, k in enumerate(kinds))
+    return replace(cl, user_law=CallableLaw(fn, cl.n_inputs, names), law="python")
 
 
 def rigid_joint_inertia(spec: ScenarioSpec, system: Any, single: bool) -> np.ndarray:
