@@ -85,7 +85,7 @@ def _example(path: str):
     if first == "list of mappings":
         return [_required_mapping(path + "[i]")]
     return {"number": 0.5, "integer": 1, "boolean": True, "string": "x",
-            "list of numbers": [0.0]}[first]
+            "list of numbers": [1.0], "list of integers": [1]}[first]
 
 
 def _required_mapping(path: str) -> dict:

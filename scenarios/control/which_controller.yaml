@@ -1,0 +1,70 @@
+# "Which controller copes with the elasticity of my arm?" (issue 21): seven controllers on the
+# same plant — the seed link on the exact engine, the Fig. 9 triangular reference (1.5 rad/s
+# peak in 0.6 s), 3 s — from the paper's deadbeat laws to flexsim's recommended design
+# (exact_single.yaml).  Run:  flexsim sweep scenarios/control/which_controller.yaml --out DIR
+# The summary table (DIR/summary.csv) and plots answer the question; docs/notes-issue21.md
+# lists the numbers.  The paper's laws and encoder PD on the bare link diverge: their rows
+# say when (diverged_at_s).  (noise_seed differs from case to case only to keep the labelled
+# controller mappings distinct: no sensor has noise.)
+name: control-which-controller
+source: issue 21 (Fig. 9 reference of Baruh & Tadikonda on the exact plant)
+links:
+  - length: 3.657
+    mass_per_length: 4.015
+    EI: 756.65
+    modes: 3             # the estimator's and the shaper's modal model (the plant is exact)
+    shape: pinned-free
+model:
+  engine: exact
+  kinematics: second-order        # the controller's modal model: the paper's
+  kinetic_energy: quadratic
+  orientation_constraints: false
+simulation:
+  duration: 3.0
+  dt: 0.001
+controller:
+  law: computed-torque
+  omega: 30.0            # [rad/s] closed-loop bandwidth: C1 = 2 zeta omega, C2 = omega^2
+  zeta: 1.0
+  sample_time: 0.002
+  model: rigid
+  feedback: frame
+reference:
+  shape: triangular-velocity
+  peak_rate: 1.5
+  duration: 0.6
+  shaper: {kind: zvd, modes: [1, 1, 1, 2, 3, 4, 5]}
+sensors:
+  - {kind: encoder}
+  - {kind: slope, at: 0.0}
+sweep:
+  mode: zip
+  vary:
+    controller:
+      "paper deadbeat, rigid, frame (Fig. 9)":
+        {law: pointwise-optimal, sample_time: 0.002, noise_seed: 1, model: rigid, feedback: frame,
+         weights: {position: 250000.0, velocity: 1.0}, delay_steps: 1, predict: true}
+      "paper deadbeat, modal 1 mode (Fig. 10)":
+        {law: pointwise-optimal, sample_time: 0.002, noise_seed: 2, model: modal, modes: 1, feedback: frame,
+         weights: {position: 250000.0, velocity: 1.0}, delay_steps: 1, predict: true}
+      "computed torque w=30, frame":
+        {law: computed-torque, omega: 30.0, sample_time: 0.002, noise_seed: 3, model: rigid, feedback: frame}
+      "computed torque w=30, frame, ZVD(1,2)":
+        {law: computed-torque, omega: 30.0, sample_time: 0.002, noise_seed: 4, model: rigid, feedback: frame}
+      "computed torque w=30, frame, ZVD(1,2), PPF":
+        {law: computed-torque, omega: 30.0, sample_time: 0.002, noise_seed: 5, model: rigid, feedback: frame,
+         damping: {kind: ppf, sensor: 1, gain: 0.5}}
+      "encoder PD w=10, rigid feedforward, ZVD x7":
+        {law: pd, omega: 10.0, sample_time: 0.002, noise_seed: 6, model: rigid, feedback: encoder}
+      "recommended: computed torque w=30, frame, ZVD x7":
+        {law: computed-torque, omega: 30.0, sample_time: 0.002, noise_seed: 7, model: rigid, feedback: frame}
+    reference.shaper:
+      - null
+      - null
+      - null
+      - {kind: zvd, modes: [1, 2]}
+      - {kind: zvd, modes: [1, 2]}
+      - {kind: zvd, modes: [1, 1, 1, 2, 3, 4, 5]}
+      - {kind: zvd, modes: [1, 1, 1, 2, 3, 4, 5]}
+  metrics: [max_abs_tracking_error_rad, max_abs_tip_angle_error_rad, residual_tip_vibration_m,
+            max_abs_torque_Nm]
