@@ -8,14 +8,13 @@ curvature κ(s) = κ0 (1 − s/L), so that its slope relative to the root tangen
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
-
-from flexsim.drivers.exact_run import build_exact_plant, sensor_readings
 from pathlib import Path
 
+import numpy as np
+import pytest
 import yaml
 
+from flexsim.drivers.exact_run import build_exact_plant, sensor_readings
 from flexsim.scenario import validate
 
 KAPPA0 = 0.02  # [1/m], small: the frame angle moves by O(κ0 L)
