@@ -58,11 +58,18 @@ def _chain() -> RunKind:
     return RunKind("chain", build_chain, simulate_chain, chain_summary)
 
 
+def _build_loop(scenario: Scenario) -> Any:
+    """The closed loop, its loop-designed shapers included (``flexsim.drivers.loop_map``)."""
+    from flexsim.drivers.closed_loop_chain import build_chain_closed_loop
+    from flexsim.drivers.loop_map import finish_loop
+
+    return finish_loop(build_chain_closed_loop(scenario))
+
+
 def _closed_loop() -> RunKind:
     from flexsim.drivers.closed_loop_chain import loop_summary, simulate_chain_closed_loop
-    from flexsim.drivers.loop_map import build_loop
 
-    return RunKind("closed-loop", build_loop, simulate_chain_closed_loop, loop_summary)
+    return RunKind("closed-loop", _build_loop, simulate_chain_closed_loop, loop_summary)
 
 
 def _prescribed() -> RunKind:

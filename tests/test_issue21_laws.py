@@ -42,7 +42,8 @@ def _single(controller: dict, link: dict | None = None, model: dict | None = Non
 
 
 def _loop(sc):
-    from flexsim.drivers.loop_map import analyse, build_loop
+    from flexsim.analysis.loop import build_loop
+    from flexsim.drivers.loop_map import analyse
 
     return analyse(build_loop(sc))
 
@@ -193,7 +194,7 @@ def test_python_law_bad_output_and_bad_keys():
 
 
 def test_paper_law_warns_on_a_plant_that_is_not_the_papers():
-    from flexsim.drivers.loop_map import build_loop
+    from flexsim.analysis.loop import build_loop
 
     po = {"law": "pointwise-optimal", "weights": {"position": 250000.0, "velocity": 1.0}}
     assert not any("paper's pointwise-optimal" in w for w in build_loop(_single(po)).warnings)

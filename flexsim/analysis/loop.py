@@ -10,6 +10,7 @@ amplitude (the nonlinear plant), which only a run shows.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -36,11 +37,21 @@ class LoopReport:
                 "worst_damping_ratio": self.worst_damping, "verdict": self.verdict}
 
 
+def build_loop(scenario: Scenario) -> Any:
+    """The scenario's closed loop as every entry point builds it
+    (``flexsim.drivers.closed_loop_chain.build_chain_closed_loop``, then
+    ``flexsim.drivers.loop_map.finish_loop``)."""
+    from flexsim.drivers.closed_loop_chain import build_chain_closed_loop
+    from flexsim.drivers.loop_map import finish_loop
+
+    return finish_loop(build_chain_closed_loop(scenario))
+
+
 def loop_analysis(scenario: Scenario, plant: str | None = None, modes: int | None = None,
                   ) -> LoopReport:
     """Linearise the scenario's sampled closed loop about its start; ``plant`` ``modal`` |
     ``exact`` overrides ``model.engine``, ``modes`` every link's ``modes``."""
-    from flexsim.drivers.loop_map import analyse, build_loop
+    from flexsim.drivers.loop_map import analyse
 
     spec = scenario.spec
     if spec.controller is None:

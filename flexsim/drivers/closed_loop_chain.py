@@ -381,6 +381,12 @@ class ChainClosedLoop:
         return self.system
 
     @property
+    def driver(self) -> tuple:
+        """(measure, estimate, control_torque) of this driver, for
+        ``flexsim.drivers.loop_map`` (which does not import this module)."""
+        return measure, estimate, control_torque
+
+    @property
     def exact(self):
         """``flexsim.drivers.exact_run.ExactSystem``: the plant, when ``model.engine: exact``."""
         return getattr(self.plant, "exact", None)

@@ -1,6 +1,7 @@
 r"""The sampled closed loop linearised (issue 21): the sample-to-sample map of the driver
 (``flexsim.drivers.closed_loop_chain``) and its eigenvalues; the closed-loop build that uses them
-(``build_loop``: input shapers designed on the closed loop's own modes, ``shaper.joint: loop``).
+(``finish_loop``: input shapers designed on the closed loop's own modes, ``shaper.joint:
+loop``).
 
 The closed loop is a map from one sample to the next: at t_k the controller reads the sensors
 (``measure``), estimates (``estimate``), evaluates its law (``control_torque``, the damping
@@ -24,16 +25,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from flexsim.drivers.closed_loop_chain import (
-    HoldReference,
-    build_chain_closed_loop,
-    control_torque,
-    estimate,
-    measure,
-)
 from flexsim.errors import ScenarioError
 from flexsim.rk4 import RK4, rk_step
-from flexsim.scenario import Scenario
+
+# (no import of flexsim.drivers.closed_loop_chain: the loop's own functions come with it, as
+# ``cl.driver``, so that this module stays out of the build's import cycle)
 
 EPS = 1e-4
 MARGIN = 1e-3
@@ -72,11 +68,26 @@ class LoopModes:
         return w[o], z[o]
 
 
+@dataclass(frozen=True)
+class _Hold:
+    """θ_a = ``start`` for all t."""
+
+    start: np.ndarray
+
+    def __call__(self, t):
+        z = np.zeros(np.broadcast(np.asarray(t), self.start).shape)
+        return self.start + z, z, z
+
+    @property
+    def end_time(self) -> np.ndarray:
+        return np.zeros(1)
+
+
 def _quiet(cl):
     """The loop without sensor noise and encoder resolution, the reference held at start."""
     links = tuple(replace(ls, noise=0 * ls.noise, rate_noise=0 * ls.rate_noise)
                   for ls in cl.links)
-    refs = tuple(HoldReference(np.asarray(fn(0.0)[0], float).reshape(1)) for fn in cl.references)
+    refs = tuple(_Hold(np.asarray(fn(0.0)[0], float).reshape(1)) for fn in cl.references)
     return replace(cl, links=links, enc_noise=0 * cl.enc_noise,
                    enc_rate_noise=0 * cl.enc_rate_noise, enc_resolution=0 * cl.enc_resolution,
                    references=refs)
@@ -98,6 +109,7 @@ def sample_map(cl, z: np.ndarray) -> np.ndarray:
     o += nxi
     top = cl.kind == "top-row"
     ud_prev = z[o:o + vi.size].T if top else None
+    measure, estimate, control_torque = cl.driver
     rng = np.random.default_rng(0)
     q, q_d, s, s_d = measure(cl, x, rng)
     est = estimate(cl, q, q_d, s, s_d)
@@ -171,13 +183,13 @@ def loop_warnings(cl) -> list[str]:
             f"{lm.spectral_radius:.4g} at {abs(s):.4g} rad/s, flexsim loop); expect divergence"]
 
 
-def build_loop(scenario: Scenario):
-    """``build_chain_closed_loop`` with the shapers of ``shaper.joint: loop`` designed on the
-    closed loop's own oscillatory modes (frequency and damping of the linearised loop with the
-    references unshaped): the one closed-loop build of every entry point."""
+def finish_loop(cl):
+    """A built loop (``build_chain_closed_loop``) with the shapers of ``shaper.joint: loop``
+    designed on the closed loop's own oscillatory modes (frequency and damping of the
+    linearised loop with the references unshaped): every entry point builds closed loops so
+    (``flexsim.system``)."""
     from flexsim.controllers.shapers import ShapedReference, convolve, impulses
 
-    cl = build_chain_closed_loop(scenario)
     if not any(getattr(fn, "pending", False) for fn in cl.references):
         return cl
     bare = replace(cl, references=tuple(getattr(fn, "base", fn) for fn in cl.references))
