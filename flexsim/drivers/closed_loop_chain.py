@@ -380,6 +380,10 @@ class ChainClosedLoop:
     def chain(self):
         return self.system
 
+    def plant_frequencies(self, joint: str = "free") -> np.ndarray:
+        """``plant_frequencies`` of this loop's plant."""
+        return plant_frequencies(self.system, self.plant, joint)
+
     @property
     def driver(self) -> tuple:
         """(measure, estimate, control_torque) of this driver, for

@@ -194,18 +194,22 @@ def finish_loop(cl):
         return cl
     bare = replace(cl, references=tuple(getattr(fn, "base", fn) for fn in cl.references))
     w, z = analyse(bare).oscillatory()
+    # elastic mode k of the loop: the loop mode nearest the plant's k-th locked-joint frequency
+    # (the loop's other oscillatory modes, e.g. the rigid arm under its gains, are not shaped)
+    w_plant = cl.plant_frequencies("locked")
     refs = []
     for fn in cl.references:
         if not getattr(fn, "pending", False):
             refs.append(fn)
             continue
         sh, key = fn.shaper, fn.key
-        bad = [k for k in sh.modes if k > w.size]
+        bad = [k for k in sh.modes if k > min(w.size, w_plant.size)]
         if bad:
             raise ScenarioError(key + ".modes", f"mode {bad[0]} is above the closed loop's "
-                                                f"{w.size} oscillatory mode(s)")
-        om = [float(w[k - 1]) for k in sh.modes]
-        ze = [float(min(max(z[k - 1], 0.0), 0.9)) for k in sh.modes]
+                                                f"{min(w.size, w_plant.size)} elastic mode(s)")
+        pick = [int(np.argmin(np.abs(np.log(w / w_plant[k - 1])))) for k in sh.modes]
+        om = [float(w[i]) for i in pick]
+        ze = [float(min(max(z[i], 0.0), 0.9)) for i in pick]
         A, t = convolve([impulses(sh.kind, a, b) for a, b in zip(om, ze)])
         refs.append(ShapedReference(fn.base, A, t, tuple(om)))
     return replace(cl, references=tuple(refs))
