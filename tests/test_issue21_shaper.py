@@ -96,17 +96,18 @@ def test_rigid_feedforward_move_leaves_no_vibration_with_zv():
 
 
 def test_sampled_loop_residual_drops_with_the_shaper():
-    """The same move run by flexsim (sampled rigid feedforward, h = dt = 0.1 ms) on the linear
-    link: ZV on the first mode leaves < 1 % of the unshaped residual vibration."""
+    """The same move run by flexsim (sampled rigid feedforward, h = dt = 0.5 ms) on the linear
+    link: ZV on the first mode leaves < 1e-4 of the unshaped residual vibration (measured
+    2.5e-6: the reference's breaks fall on samples; the shaped ones do not)."""
     import flexsim
     from flexsim.drivers.closed_loop_chain import loop_summary
 
     res = {}
     for name, sh in (("none", None), ("zv", {"kind": "zv"})):
-        log = flexsim.simulate(_loop(sh, dt=1e-4, h=1e-4, duration=1.5))
+        log = flexsim.simulate(_loop(sh, dt=5e-4, h=5e-4, duration=1.2))
         res[name] = loop_summary(log)["residual_tip_vibration_m"]
     assert res["none"] > 0.05
-    assert res["zv"] < 0.01 * res["none"]
+    assert res["zv"] < 1e-4 * res["none"]
 
 
 def test_exact_plant_frequencies_and_bad_modes():
