@@ -200,3 +200,58 @@ def test_paper_law_warns_on_a_plant_that_is_not_the_papers():
     assert not any("paper's pointwise-optimal" in w for w in build_loop(_single(po)).warnings)
     w = build_loop(_single(po, model={"engine": "exact", "segments": 4})).warnings
     assert any("paper's pointwise-optimal" in x and "exact engine" in x for x in w)
+
+
+LQG_LINK = {"hub_inertia": 6.5, "shape": "clamped-free", "modes": 3}
+LQG_SENSORS = [{"kind": "encoder"}, {"kind": "slope", "at": 0.9}]
+
+
+def _lqg(weights: dict, model: dict | None = None, duration: float = 0.3):
+    return _single({"law": "lqg", "feedback": "joint",
+                    "lqg": {"position": 1e6, "rate": 1e3, "effort": 1e-3,
+                            "process_noise": 0.1, **weights}},
+                   link=LQG_LINK, model=model, sensors=LQG_SENSORS, duration=duration)
+
+
+def test_lqg_gains_are_python_controls():
+    """K and L of ``flexsim.controllers.lqg.design`` against python-control's dlqr and dlqe
+    on the same discrete model."""
+    control = pytest.importorskip("control")
+    from flexsim.analysis.loop import build_loop
+
+    cl = build_loop(_lqg({"modal": 1e3, "modal_rate": 10.0}))
+    g = cl.lqg
+    n2 = g.Phi.shape[0]
+    spec = cl.scenario.spec.controller.lqg
+    n = g.n
+    qd = np.zeros(n2)
+    r, v = g.rigid, np.setdiff1d(np.arange(n), g.rigid)
+    qd[r], qd[v], qd[n + r], qd[n + v] = spec.position, spec.modal, spec.rate, spec.modal_rate
+    qd = np.maximum(qd, 1e-9 * qd.max())
+    K, _, _ = control.dlqr(g.Phi, g.Gam, np.diag(qd), spec.effort * np.eye(1))
+    np.testing.assert_allclose(g.K, K, rtol=1e-6, atol=1e-9 * np.abs(K).max())
+    W = spec.process_noise**2 * g.Gam @ g.Gam.T
+    W = W + 1e-9 * np.abs(W).max() * np.eye(n2)
+    V = np.diag([spec.encoder_noise**2, spec.sensor_noise**2])
+    # python-control's gain is the predictor's, Φ P Cᵀ (C P Cᵀ + V)⁻¹ = Φ L
+    Lp, _, _ = control.dlqe(g.Phi, np.eye(n2), g.C, W, V)
+    np.testing.assert_allclose(g.Phi @ g.L, Lp, rtol=1e-6, atol=1e-9 * np.abs(Lp).max())
+
+
+def test_lqg_on_the_exact_plant_is_stable_and_damps_the_first_mode():
+    ex = {"engine": "exact", "segments": 8}
+
+    def first(lm):
+        w, z = lm.oscillatory()
+        i = np.argmin(np.abs(w - 3.6))
+        return w[i], z[i]
+
+    plain = _loop(_lqg({}, ex))
+    damped = _loop(_lqg({"modal": 1e3, "modal_rate": 10.0}, ex))
+    assert plain.spectral_radius < 1.0 and damped.spectral_radius < 1.0
+    assert first(plain)[1] < 0.03 < 0.1 < first(damped)[1]
+    log = flexsim.simulate(_lqg({"modal": 1e3, "modal_rate": 10.0}, ex, duration=0.6))
+    assert np.max(np.abs(log["tracking_error"])) < 0.05
+    with pytest.raises(ScenarioError) as e:
+        _single({"law": "lqg", "lqg": {"position": 1.0, "effort": 1.0}, "delay_steps": 1})
+    assert e.value.key == "controller.delay_steps"

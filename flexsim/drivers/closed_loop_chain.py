@@ -375,10 +375,16 @@ class ChainClosedLoop:
     pd: Any = None            # flexsim.controllers.designs.PDLaw (law: pd)
     damping: Any = None       # flexsim.controllers.designs.PPFLayer (controller.damping)
     user_law: Any = None      # flexsim.controllers.designs.CallableLaw (flexsim.run(law=...))
+    lqg: Any = None           # flexsim.controllers.lqg.LQGLaw (law: lqg)
+    lqg_x0: Any = None        # its initial estimate (2n,)
 
     @property
     def chain(self):
         return self.system
+
+    def lqg_step(self, xp: np.ndarray, t: float, q: np.ndarray, s: np.ndarray) -> tuple:
+        """``lqg_torque`` of this loop (for ``flexsim.drivers.loop_map``)."""
+        return lqg_torque(self, xp, t, q, s)
 
     def plant_frequencies(self, joint: str = "free") -> np.ndarray:
         """``plant_frequencies`` of this loop's plant."""
@@ -608,11 +614,23 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
                        plant.torque_rigid if c.feedforward == "rigid" else None)
     if c.damping is not None:
         damping = _damping_layer(spec, c, system, plant, single, links, C, h, p0)
+    lqg = lqg_x0 = None
+    if c.law == "lqg":
+        from flexsim.controllers.lqg import design
+
+        M, K, Bm, r, v, Cv = linear_start(system, single, C)
+        E = encoder_rows(system, single)
+        n = M.shape[0]
+        Cz = np.zeros((E.shape[0] + Cv.shape[0], 2 * n))
+        Cz[:E.shape[0], :n] = E
+        Cz[E.shape[0]:, v] = Cv
+        lqg = design(M, K, Bm, Cz, r, v, h, c.lqg, plant.torque_rigid)
+        lqg_x0 = np.asarray(system.x0[0, :2 * n], float).copy()   # [y, ẏ] at the start
     return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
                            modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,
                            enc_rate, enc_res, c.feedback_kind, refs, h, int(round(h / dt)),
                            c.delay_steps, c.predict, c.noise_seed, b_cond, tuple(warnings),
-                           pd=pd, damping=damping)
+                           pd=pd, damping=damping, lqg=lqg, lqg_x0=lqg_x0)
 
 
 def paper_law_mismatch(spec: ScenarioSpec) -> str:
@@ -656,6 +674,17 @@ def rigid_joint_inertia(spec: ScenarioSpec, system: Any, single: bool) -> np.nda
     D = relative_map(ri.size, bool(spec.base_rotation))
     Mq = np.linalg.solve(Br[0][ri], Mr[0][np.ix_(ri, ri)]) @ np.linalg.inv(D)
     return np.diag(Mq).copy()
+
+
+def encoder_rows(system: Any, single: bool) -> np.ndarray:
+    """E (p, n): the encoders q = E y (Eq. 27) of the plant's modal model."""
+    if single:
+        return np.concatenate([[1.0], system.integrals.dphi_root])[None, :]
+    if system.nl is not None:
+        from flexsim.model.chain_nl import encoder_matrix
+
+        return encoder_matrix(system.nl)
+    return outputs(system.model, np.eye(system.model.n))["q"].T
 
 
 def linear_start(system: Any, single: bool, C: list) -> tuple:
@@ -910,6 +939,15 @@ def estimate(cl: ChainClosedLoop, q: np.ndarray, q_d: np.ndarray, y: np.ndarray,
     return ChainEstimate(Y, Yd)
 
 
+def lqg_torque(cl: ChainClosedLoop, xp: np.ndarray, t: float, q: np.ndarray,
+               s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Law ``lqg`` at t (``flexsim.controllers.lqg``): torques and the next estimate."""
+    B = q.shape[0]
+    r, r_d, _ = _ref(cl, t, B)
+    _, _, r_dd = _ref(cl, t + 0.5 * cl.h, B)
+    return cl.lqg(xp, q, s, r, r_d, r_dd)
+
+
 def _ref(cl: ChainClosedLoop, t: float, B: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Reference of the controlled coordinates (B, k); zero for the modal ones (``full``)."""
     out = np.zeros((3, B, cl.controlled.size))
@@ -994,7 +1032,8 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
     pending = [np.zeros((B, P)) for _ in range(cl.delay)]
     vi = cl.modal_index
     v_dd, ud_prev = np.zeros((B, vi.size)), None
-    state: dict = {"xr": xr, "xi": cl.damping.init(B) if cl.damping is not None else None}
+    state: dict = {"xr": xr, "xi": cl.damping.init(B) if cl.damping is not None else None,
+                   "lqg": cl.lqg.init(B, cl.lqg_x0) if cl.lqg is not None else None}
 
     def sample(k: int, t: float, x: np.ndarray):
         """Measure, estimate, control; the plant's right-hand side under the (delayed) torque
@@ -1008,6 +1047,13 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
             ud = est.y_d[:, vi]
             v_dd = np.zeros_like(ud) if ud_prev is None else (ud - ud_prev) / cl.h
             ud_prev = ud
+        if cl.lqg is not None and cl.user_law is None:
+            T_c, state["lqg"] = lqg_torque(cl, state["lqg"], t, q, s)
+            pending.append(T_c)
+            T = pending.pop(0)
+            state.update(T=T, rigid_step=cl.plant.rigid_step(T), T_c=T_c, est=est, q=q,
+                         q_d=q_d, s=s, s_d=s_d)
+            return cl.plant.dynamics(T)
         off = None
         if cl.damping is not None:
             T_held = state.get("T")

@@ -107,6 +107,9 @@ def sample_map(cl, z: np.ndarray) -> np.ndarray:
     o += d * P
     xi = z[o:o + nxi].T.copy() if nxi else None
     o += nxi
+    nlq = cl.lqg.n_state if cl.lqg is not None else 0
+    xl = z[o:o + nlq].T.copy() if nlq else None
+    o += nlq
     top = cl.kind == "top-row"
     ud_prev = z[o:o + vi.size].T if top else None
     measure, estimate, control_torque = cl.driver
@@ -122,7 +125,10 @@ def sample_map(cl, z: np.ndarray) -> np.ndarray:
     if cl.damping is not None:
         off = cl.damping.offset(xi, cl.p)
         add, xi = cl.damping(xi, s, z_applied_torque(cl, z, B))
-    T_c = control_torque(cl, est, 0.0, pending, v_dd, (q, q_d, s, s_d), off)
+    if nlq:
+        T_c, xl = cl.lqg_step(xl, 0.0, q, s)
+    else:
+        T_c = control_torque(cl, est, 0.0, pending, v_dd, (q, q_d, s, s_d), off)
     if cl.damping is not None:
         T_c = T_c.copy()
         T_c[:, :add.shape[1]] += add
@@ -134,6 +140,8 @@ def sample_map(cl, z: np.ndarray) -> np.ndarray:
     parts = [x[:nx]] + [p.T for p in pending]
     if nxi:
         parts.append(xi.T)
+    if nlq:
+        parts.append(xl.T)
     if top:
         parts.append(ud.T)
     parts.append(T.T)  # the torque now held (the static part of the next PPF reading)
@@ -149,9 +157,13 @@ def z_applied_torque(cl, z: np.ndarray, B: int) -> np.ndarray:
 def _state_size(cl) -> tuple[int, np.ndarray]:
     nx = cl.plant_system.x0.shape[1] - 1
     n = (nx + cl.delay * cl.n_inputs + (cl.damping.n_state if cl.damping is not None else 0)
+         + (cl.lqg.n_state if cl.lqg is not None else 0)
          + (cl.modal_index.size if cl.kind == "top-row" else 0) + cl.n_inputs)
     z0 = np.zeros(n)
     z0[:nx] = cl.plant_system.x0[0, :nx]
+    if cl.lqg is not None:
+        o = nx + cl.delay * cl.n_inputs + (cl.damping.n_state if cl.damping is not None else 0)
+        z0[o:o + cl.lqg.n_state] = cl.lqg_x0
     return n, z0
 
 

@@ -139,6 +139,18 @@ def check_control(spec: ScenarioSpec) -> None:
                                                     "(C1, C2) or omega (with zeta), one of them")
         if c.weights is not None:
             raise ScenarioError("controller.weights", "only for law 'pointwise-optimal'")
+    elif c.law == "lqg":
+        if c.lqg is None:
+            raise ScenarioError("controller.lqg", "required for law 'lqg'")
+        for key in ("weights", "gains", "omega"):
+            if getattr(c, key) is not None:
+                raise ScenarioError(f"controller.{key}", "not used by law 'lqg' (controller.lqg)")
+        if c.delay_steps:
+            raise ScenarioError("controller.delay_steps", "law 'lqg' is designed without delay: "
+                                                          "0")
+        if c.damping is not None:
+            raise ScenarioError("controller.damping", "law 'lqg' damps the modes of its model "
+                                                      "itself")
     else:  # pd
         for key in ("weights", "gains"):
             if getattr(c, key) is not None:
@@ -158,6 +170,8 @@ def check_control(spec: ScenarioSpec) -> None:
         if c.model != "rigid":
             raise ScenarioError("controller.model", "law 'pd' uses no control model "
                                                     "(its feedforward is the rigid arm's)")
+    if c.law != "lqg" and c.lqg is not None:
+        raise ScenarioError("controller.lqg", "only for law 'lqg'")
     if c.law != "pd":
         for key in ("kp", "kd"):
             if getattr(c, key) is not None:

@@ -203,8 +203,32 @@ class DampingSpec(_Strict):
                                               "zero [default 0.1 omega]")
 
 
+class LQGSpec(_Strict):
+    """Weights of the discrete LQR and noise levels of the Kalman estimator of law ``lqg``
+    (issue 21, ``flexsim.controllers.lqg``), on the linearised modal model at the start."""
+
+    position: float = Field(gt=0, le=MAX_WEIGHT, description="Q on each frame angle error "
+                                                             "[1/rad^2]")
+    rate: float = Field(default=0.0, ge=0, le=MAX_WEIGHT,
+                        description="Q on each frame rate error [s^2/rad^2]")
+    modal: float = Field(default=0.0, ge=0, le=MAX_WEIGHT,
+                         description="Q on each modal coordinate [1/(kg m^2)]")
+    modal_rate: float = Field(default=0.0, ge=0, le=MAX_WEIGHT,
+                              description="Q on each modal rate [s^2/(kg m^2)]")
+    effort: float = Field(gt=0, le=MAX_WEIGHT, description="R on each joint torque "
+                                                           "[1/(N m)^2]")
+    process_noise: float = Field(default=1.0, gt=0, le=MAX_WEIGHT,
+                                 description="std of a torque disturbance at each joint "
+                                             "[N m], held over a sample")
+    encoder_noise: float = Field(default=1e-4, gt=0, le=MAX_WEIGHT,
+                                 description="std the estimator assumes for the encoders [rad]")
+    sensor_noise: float = Field(default=1e-4, gt=0, le=MAX_WEIGHT,
+                                description="std it assumes for the distributed readings "
+                                            "[rad, m or 1/m]")
+
+
 class ControllerSpec(_Strict):
-    law: Literal["pointwise-optimal", "computed-torque", "pd"]
+    law: Literal["pointwise-optimal", "computed-torque", "pd", "lqg"]
     sample_time: float = Field(ge=MIN_TIME, le=MAX_TIME,
                                description="h [s], a multiple of simulation.dt")
     weights: WeightsSpec | None = None
@@ -230,6 +254,8 @@ class ControllerSpec(_Strict):
                                      "reference")
     damping: DampingSpec | None = Field(default=None, description="a damping layer added to "
                                                                   "the law (PPF)")
+    lqg: LQGSpec | None = Field(default=None, description="law lqg: LQR weights and the "
+                                                          "Kalman estimator's noise levels")
 
     @property
     def feedback_kind(self) -> str:
