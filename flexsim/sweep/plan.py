@@ -224,7 +224,8 @@ def _group_key(case: Case) -> tuple:
 
     spec = case_plant(case).scenario.spec
     cl = case.system
-    alone = case.kind != "closed-loop" or cl.noisy
+    # (law lqg: its estimator starts from the case's own initial state, so it runs alone too)
+    alone = case.kind != "closed-loop" or cl.noisy or getattr(cl, "lqg", None) is not None
     holds = () if alone else tuple(float(r.start[0]) for r in cl.references
                                    if isinstance(r, HoldReference))
     return (case.kind, case.index if alone else

@@ -1,13 +1,15 @@
 # The paper's planar two-link arm (scenarios/planar_two_link.yaml: two 1.8 m NASA Langley beams,
 # pinned-free and free-free) on the exact plant, with motor rotors at the joints (hub_inertia:
-# 10 % of the rigid arm's inertia about each joint): joint PD on the encoders at omega = 5 rad/s
+# 10 % of the rigid arm's inertia about each joint): joint PD on the encoders at omega = 10 rad/s
 # (kp = J omega^2, kd = 2 zeta omega J, J the rigid arm's joint inertia) with the rigid arm's
 # inverse dynamics as feedforward, the references ZV-shaped on the closed loop's own first mode
-# (joint: loop; 3.1 rad/s, damping 0.20 from flexsim loop).  Without the rotors no sampled
+# (joint: loop; 3.45 rad/s, damping 0.05 from flexsim loop).  Without the rotors no sampled
 # linear loop of the laws tried is stable on this arm (encoder feedback: |z| = 25 to 270; frame
 # feedback: the inertial coupling of link 2 to link 1's modes, |z| = 2 to 420; docs/notes-
 # issue21.md).  A gentle move: 0.5 and 0.6 rad in 1.5 s; the tip-angle error scales with the
-# reference's acceleration (0.21 rad for the 1.0 / 1.2 rad move of closed_loop_two_link.yaml).
+# reference's acceleration.  Measured (exact plant, 16 + 16 segments): frame error 0.13 rad,
+# encoder error 0.031 rad, tip-angle error 0.092 rad, residual tip vibration 0.45 mm, peak
+# torque 60 N m (docs/notes-issue21.md).
 name: control-exact-two-link
 source: issue 21 (the planar two-link arm of Baruh & Tadikonda, Sec. IV, on the exact plant)
 links:
@@ -34,7 +36,7 @@ simulation:
   dt: 0.0005
 controller:
   law: pd
-  omega: 5.0             # [rad/s]
+  omega: 10.0            # [rad/s]
   zeta: 1.0
   feedforward: rigid
   feedback: encoder

@@ -1,4 +1,4 @@
-# "Which controller copes with the elasticity of my arm?" (issue 21): seven controllers on the
+# "Which controller copes with the elasticity of my arm?" (issue 21): eight controllers on the
 # same plant — the seed link on the exact engine, the Fig. 9 triangular reference (1.5 rad/s
 # peak in 0.6 s), 3 s — from the paper's deadbeat laws to flexsim's recommended design
 # (exact_single.yaml).  Run:  flexsim sweep scenarios/control/which_controller.yaml --out DIR
@@ -56,6 +56,10 @@ sweep:
          damping: {kind: ppf, sensor: 1, gain: 0.5}}
       "encoder PD w=10, rigid feedforward, ZVD x7":
         {law: pd, omega: 10.0, sample_time: 0.002, noise_seed: 6, model: rigid, feedback: encoder}
+      "LQG (3-mode model), ZVD x7":
+        {law: lqg, sample_time: 0.002, noise_seed: 8, model: rigid, feedback: frame,
+         lqg: {position: 1.0e+6, rate: 1000.0, modal: 1000.0, modal_rate: 10.0, effort: 0.001,
+               process_noise: 0.1}}
       "recommended: computed torque w=30, frame, ZVD x7":
         {law: computed-torque, omega: 30.0, sample_time: 0.002, noise_seed: 7, model: rigid, feedback: frame}
     reference.shaper:
@@ -64,6 +68,7 @@ sweep:
       - null
       - {kind: zvd, modes: [1, 2]}
       - {kind: zvd, modes: [1, 2]}
+      - {kind: zvd, modes: [1, 1, 1, 2, 3, 4, 5]}
       - {kind: zvd, modes: [1, 1, 1, 2, 3, 4, 5]}
       - {kind: zvd, modes: [1, 1, 1, 2, 3, 4, 5]}
   metrics: [max_abs_tracking_error_rad, max_abs_tip_angle_error_rad, residual_tip_vibration_m,
