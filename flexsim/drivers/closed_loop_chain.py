@@ -618,14 +618,14 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     if c.law == "lqg":
         from flexsim.controllers.lqg import design
 
-        M, K, Bm, r, v, Cv = linear_start(system, single, C)
+        M_l, K_l, B_l, r_l, v_l, Cv = linear_start(system, single, C)
         E = encoder_rows(system, single)
-        n = M.shape[0]
-        Cz = np.zeros((E.shape[0] + Cv.shape[0], 2 * n))
-        Cz[:E.shape[0], :n] = E
-        Cz[E.shape[0]:, v] = Cv
-        lqg = design(M, K, Bm, Cz, r, v, h, c.lqg, plant.torque_rigid)
-        lqg_x0 = np.asarray(system.x0[0, :2 * n], float).copy()   # [y, ẏ] at the start
+        n_l = M_l.shape[0]
+        Cz = np.zeros((E.shape[0] + Cv.shape[0], 2 * n_l))
+        Cz[:E.shape[0], :n_l] = E
+        Cz[E.shape[0]:, v_l] = Cv
+        lqg = design(M_l, K_l, B_l, Cz, r_l, v_l, h, c.lqg, plant.torque_rigid)
+        lqg_x0 = np.asarray(system.x0[0, :2 * n_l], float).copy()   # [y, ẏ] at the start
     return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
                            modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,
                            enc_rate, enc_res, c.feedback_kind, refs, h, int(round(h / dt)),
