@@ -255,3 +255,39 @@ def test_lqg_on_the_exact_plant_is_stable_and_damps_the_first_mode():
     with pytest.raises(ScenarioError) as e:
         _single({"law": "lqg", "lqg": {"position": 1.0, "effort": 1.0}, "delay_steps": 1})
     assert e.value.key == "controller.delay_steps"
+
+
+CONTROL = ROOT / "scenarios" / "control"
+
+
+def test_shipped_control_scenarios_build_and_their_loops():
+    """The study's scenarios build; their shapers sit on the plant's frequencies (the seed
+    link's pinned-free 15.83, 51.29 rad/s ...); their linearised loops are not unstable, the
+    two-link loop without the rotors is."""
+    from flexsim.analysis.loop import build_loop, loop_analysis
+    from flexsim.sweep.spec import load_sweep
+
+    cl = build_loop(flexsim.load_scenario(CONTROL / "exact_single.yaml"))
+    assert cl.references[0].omegas[:4] == pytest.approx((15.83, 15.83, 15.83, 51.29), abs=0.01)
+    assert loop_analysis(flexsim.load_scenario(CONTROL / "exact_single.yaml")).verdict != \
+        "unstable"
+    two = flexsim.load_scenario(CONTROL / "exact_two_link.yaml", ["model.segments=8"])
+    assert loop_analysis(two).spectral_radius < 1.0
+    bare = flexsim.load_scenario(CONTROL / "exact_two_link.yaml",
+                                 ["model.segments=8", "links.0.hub_inertia=0",
+                                  "links.1.hub_inertia=0"])
+    assert loop_analysis(bare).verdict == "unstable"
+    sw = load_sweep(CONTROL / "which_controller.yaml")
+    assert len(sw.cases) == 8
+
+
+@pytest.mark.slow
+def test_recommended_single_link_design_meets_the_targets():
+    """exact_single.yaml on the exact plant (issue 21's targets): no divergence over 3 s, frame
+    error <= 1e-3 rad, tip-angle error <= 0.05 rad, residual tip vibration <= 5 mm."""
+    res = flexsim.run(CONTROL / "exact_single.yaml")
+    s = res.summary
+    assert res.diverged is None
+    assert s["max_abs_tracking_error_rad"] <= 1e-3
+    assert s["max_abs_tip_angle_error_rad"] <= 0.05
+    assert s["residual_tip_vibration_m"] <= 0.005
