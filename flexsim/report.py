@@ -32,6 +32,15 @@ SUMMARY_LABELS = {
     "rms_rate_error_rad_s": ("RMS rate error", "rad/s"),
     "max_abs_rigid_torque_Nm": ("peak |I₁ θ̈_a| (rigid arm)", "N m"),
     "reference_end_rad": ("reference at end of run", "rad"),
+    "max_abs_encoder_error_rad": ("max |θ_a − Σq| (encoder error)", "rad"),
+    "max_abs_tip_angle_error_rad": ("max tip-angle error (actual tip vs reference)", "rad"),
+    "max_abs_tip_position_error_m": ("max |tip − rigid tip at reference|", "m"),
+    "residual_tip_vibration_m": ("residual tip vibration (peak)", "m"),
+    "residual_tip_vibration_rms_m": ("residual tip vibration (RMS)", "m"),
+    "residual_window_s": ("residual window from", "s"),
+    "residual_tip_position_error_m": ("residual tip position error (peak)", "m"),
+    "control_effort_N2m2s": ("control effort ∫ΣT² dt", "N² m² s"),
+    "control_energy_J": ("control energy ∫Σ|T q̇| dt", "J"),
 }
 
 _UNIT_SUFFIXES = (("_rad_s", "rad/s"), ("_rad", "rad"), ("_Nm", "N m"), ("_m", "m"),
