@@ -4,7 +4,12 @@
 # (exact_single.yaml).  Run:  flexsim sweep scenarios/control/which_controller.yaml --out DIR
 # The summary table (DIR/summary.csv) and plots answer the question; docs/notes-issue21.md
 # lists the numbers.  The paper's laws and encoder PD on the bare link diverge: their rows
-# say when (diverged_at_s).  (noise_seed differs from case to case only to keep the labelled
+# say when (diverged_at_s).  Labels: "paper Fig9" / "paper Fig10" the paper's deadbeat
+# pointwise-optimal laws (rigid model; modal model, 1 mode; frame feedback, one sample of delay
+# with prediction), "CT30" computed torque at omega = 30 rad/s on the frame angle, "ZVD2" /
+# "ZVD7" ZVD shapers on modes 1, 2 / 1, 1, 1, 2, 3, 4, 5, "PPF" the PPF damping layer, "PD10
+# enc" encoder PD at omega = 10 with rigid feedforward, "LQG" law lqg on the 3-mode model,
+# "(rec.)" flexsim's recommended design, exact_single.yaml.  (noise_seed differs from case to case only to keep the labelled
 # controller mappings distinct: no sensor has noise.)
 name: control-which-controller
 source: issue 21 (Fig. 9 reference of Baruh & Tadikonda on the exact plant)
@@ -41,26 +46,26 @@ sweep:
   mode: zip
   vary:
     controller:
-      "paper deadbeat, rigid, frame (Fig. 9)":
+      "paper Fig9":
         {law: pointwise-optimal, sample_time: 0.002, noise_seed: 1, model: rigid, feedback: frame,
          weights: {position: 250000.0, velocity: 1.0}, delay_steps: 1, predict: true}
-      "paper deadbeat, modal 1 mode (Fig. 10)":
+      "paper Fig10":
         {law: pointwise-optimal, sample_time: 0.002, noise_seed: 2, model: modal, modes: 1, feedback: frame,
          weights: {position: 250000.0, velocity: 1.0}, delay_steps: 1, predict: true}
-      "computed torque w=30, frame":
+      "CT30":
         {law: computed-torque, omega: 30.0, sample_time: 0.002, noise_seed: 3, model: rigid, feedback: frame}
-      "computed torque w=30, frame, ZVD(1,2)":
+      "CT30 ZVD2":
         {law: computed-torque, omega: 30.0, sample_time: 0.002, noise_seed: 4, model: rigid, feedback: frame}
-      "computed torque w=30, frame, ZVD(1,2), PPF":
+      "CT30 ZVD2 PPF":
         {law: computed-torque, omega: 30.0, sample_time: 0.002, noise_seed: 5, model: rigid, feedback: frame,
          damping: {kind: ppf, sensor: 1, gain: 0.5}}
-      "encoder PD w=10, rigid feedforward, ZVD x7":
+      "PD10 enc":
         {law: pd, omega: 10.0, sample_time: 0.002, noise_seed: 6, model: rigid, feedback: encoder}
-      "LQG (3-mode model), ZVD x7":
+      "LQG":
         {law: lqg, sample_time: 0.002, noise_seed: 8, model: rigid, feedback: frame,
          lqg: {position: 1.0e+6, rate: 1000.0, modal: 1000.0, modal_rate: 10.0, effort: 0.001,
                process_noise: 0.1}}
-      "recommended: computed torque w=30, frame, ZVD x7":
+      "CT30 ZVD7 (rec.)":
         {law: computed-torque, omega: 30.0, sample_time: 0.002, noise_seed: 7, model: rigid, feedback: frame}
     reference.shaper:
       - null
