@@ -60,15 +60,18 @@ def _chain() -> RunKind:
     return RunKind("chain", build_chain, simulate_chain, chain_summary)
 
 
-def _closed_loop() -> RunKind:
-    from flexsim.drivers.closed_loop_chain import (
-        build_chain_closed_loop,
-        loop_summary,
-        simulate_chain_closed_loop,
-    )
+def _build_loop(scenario: Scenario) -> Any:
+    """The closed loop, its loop-designed shapers included (``flexsim.drivers.loop_map``)."""
+    from flexsim.drivers.closed_loop_chain import build_chain_closed_loop
+    from flexsim.drivers.loop_map import finish_loop
 
-    return RunKind("closed-loop", build_chain_closed_loop, simulate_chain_closed_loop,
-                   loop_summary)
+    return finish_loop(build_chain_closed_loop(scenario))
+
+
+def _closed_loop() -> RunKind:
+    from flexsim.drivers.closed_loop_chain import loop_summary, simulate_chain_closed_loop
+
+    return RunKind("closed-loop", _build_loop, simulate_chain_closed_loop, loop_summary)
 
 
 def _prescribed() -> RunKind:
@@ -85,11 +88,12 @@ def _exact() -> RunKind:
 
 def needs_chain(spec: ScenarioSpec) -> bool:
     """True unless the scenario is the paper's model (``paper_model``) of one undamped link,
-    in-plane modes only, horizontal plane, default (pinned-free) functions: the closed form
-    of Eqs. 54-55."""
+    in-plane modes only, horizontal plane, default (pinned-free) functions, no hub inertia or
+    joint friction: the closed form of Eqs. 54-55."""
     link = spec.links[0]
     return (len(spec.links) > 1 or spec.base_rotation or spec.payload is not None
             or link.modes_out > 0 or link.damping > 0
+            or link.hub_inertia > 0 or link.joint_damping > 0
             or (spec.plane == "vertical" and spec.gravity > 0)
             or not paper_model(spec))
 

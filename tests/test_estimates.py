@@ -24,6 +24,9 @@ DEFAULTS = ["model.kinematics=exact", "model.kinetic_energy=full",
     ("seed_open_loop", ["input.profile=bang-bang", "simulation.duration=0.2"]),
     ("spinup_6_stiffening", ["input.t_s=0.3", "simulation.duration=0.3"]),
     ("planar_two_link", ["simulation.duration=0.05"]),
+    # a hub and joint friction (issue 21): the armature in ABA, the friction in the forces
+    ("planar_two_link", ["simulation.duration=0.05", "links.0.hub_inertia=0.5",
+                         "links.1.joint_damping=2.0"]),
 ])
 def test_exact_fast_path_equals_stepping_its_dynamics(name, overrides):
     """``ExactPlant.integrate`` (inputs sampled beforehand; prescribed motion by two ABA passes

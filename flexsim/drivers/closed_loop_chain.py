@@ -89,7 +89,12 @@ from flexsim.controllers.laws import (
     predict,
 )
 from flexsim.controllers.references import build_reference
-from flexsim.drivers.closed_loop import closed_loop_summary, single_link_control, single_link_plant
+from flexsim.drivers.closed_loop import (
+    SingleLinkLoopPlant,
+    closed_loop_summary,
+    single_link_control,
+    single_link_plant,
+)
 from flexsim.drivers.simulate import DivergenceError, Trajectory
 from flexsim.drivers.simulate_chain import chain_log, chain_summary
 from flexsim.errors import ScenarioError
@@ -187,6 +192,13 @@ class _RigidArm:
         yr[:, ri], yrd[:, ri] = ref, ref_d
         Mr, Gr, Br = dynamics(rm, yr, yrd)
         return np.linalg.solve(Br, (np.einsum("bij,bj->bi", Mr, ref_dd) + Gr)[..., None])[..., 0]
+
+    def tip_rigid(self, ref: np.ndarray) -> np.ndarray:
+        """The rigid arm's end point (R, 3) at the reference angles."""
+        rm, ri = self.rigid, _rigid_index(self.rigid)
+        yr = np.zeros((ref.shape[0], rm.n))
+        yr[:, ri] = ref
+        return outputs(rm, yr)["tip_position"]
 
 
 @dataclass(frozen=True)
@@ -360,10 +372,29 @@ class ChainClosedLoop:
     seed: int
     b_cond: float | None
     warnings: tuple[str, ...]
+    pd: Any = None            # flexsim.controllers.designs.PDLaw (law: pd)
+    damping: Any = None       # flexsim.controllers.designs.PPFLayer (controller.damping)
+    user_law: Any = None      # flexsim.controllers.designs.CallableLaw (flexsim.run(law=...))
+    lqg: Any = None           # flexsim.controllers.lqg.LQGLaw (law: lqg)
+    lqg_x0: Any = None        # its initial estimate (2n,)
 
     @property
     def chain(self):
         return self.system
+
+    def lqg_step(self, xp: np.ndarray, t: float, q: np.ndarray, s: np.ndarray) -> tuple:
+        """``lqg_torque`` of this loop (for ``flexsim.drivers.loop_map``)."""
+        return lqg_torque(self, xp, t, q, s)
+
+    def plant_frequencies(self, joint: str = "free") -> np.ndarray:
+        """``plant_frequencies`` of this loop's plant."""
+        return plant_frequencies(self.system, self.plant, joint)
+
+    @property
+    def driver(self) -> tuple:
+        """(measure, estimate, control_torque) of this driver, for
+        ``flexsim.drivers.loop_map`` (which does not import this module)."""
+        return measure, estimate, control_torque
 
     @property
     def exact(self):
@@ -425,7 +456,9 @@ def _control_chain(spec: ScenarioSpec, modes: list[BeamModes]) -> ChainModel:
         ints.append(link_integrals(modes[j], None, None, link.damping,
                                    payload_mass=pay.mass if (pay and last) else 0.0,
                                    payload_inertia=pay.inertia if (pay and last) else 0.0,
-                                   stiffening=spec.model.stiffening))
+                                   stiffening=spec.model.stiffening,
+                                   hub_inertia=link.hub_inertia,
+                                   joint_damping=link.joint_damping))
     from flexsim.build_chain import gravity_of
 
     return chain_model([ints], spec.base_rotation, gravity_of(spec))
@@ -478,7 +511,7 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     # distributed sensors per link; modes the controller extracts; the control model
     per_link = [[(i, s) for i, s in enumerate(spec.sensors)
                  if s.kind != "encoder" and s.link == j] for j in range(len(spec.links))]
-    estimating = kind != "rigid" or c.feedback == "frame"
+    estimating = kind != "rigid" or c.feedback_kind == "frame"
     n_c = [(c.modes if c.modes is not None else len(items)) if estimating else 0
            for items in per_link]
     modes_c = [_link_modes(spec, j, n) for j, n in enumerate(n_c)]
@@ -523,9 +556,19 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     if c.law == "pointwise-optimal":
         w_ = c.weights
         po = pointwise_optimal_gains(h, w_.position * I, w_.velocity * I, w_.effort * I)
-    else:
+    elif c.gains is not None:
         ct = (c.gains.C1 * I, c.gains.C2 * I)
     refs = _references(scenario)
+    if c.law == "pointwise-optimal":
+        why = paper_law_mismatch(spec)
+        if why:
+            g = pointwise_optimal_gains(h, c.weights.position, c.weights.velocity,
+                                        c.weights.effort)
+            warnings.append(f"controller: the paper's pointwise-optimal law (Eq. 26, velocity "
+                            f"gain C1 = {float(g.C1[0, 0]):.4g} 1/s, about 1/h = {1 / h:.4g}) "
+                            f"assumes its control model is the plant, but {why}: the torque "
+                            "the model misses is fed back at that gain (issue 21: the Fig. 9 "
+                            "loop diverges on the exact plant at 0.08 s)")
     if c.delay_steps and not c.predict:
         warnings.append(f"controller: the torque is applied {c.delay_steps} sample(s) late "
                         "without prediction (predict: false)")
@@ -551,10 +594,250 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
             plant = (ModalChainLoopPlant(system.rigid_model, rigid_act, **kw)
                      if system.nl is None else
                      NLChainLoopPlant(system.rigid_model, rigid_act, nl=system.nl, **kw))
+    refs = shape_references(scenario, refs, system, plant)
+    pd = damping = None
+    if c.law == "pd" or c.omega is not None:
+        J = rigid_joint_inertia(spec, system, single)
+        z = 1.0 if c.zeta is None else c.zeta
+        if c.law == "computed-torque":
+            ct = (2.0 * z * c.omega * I, c.omega**2 * I)
+        else:
+            from flexsim.controllers.designs import PDLaw, relative_map
+
+            if c.omega is not None:
+                kp, kd = J * c.omega**2, 2.0 * z * c.omega * J
+            else:
+                kp = np.broadcast_to(np.asarray(c.kp, float), (p,)).copy()
+                kd = np.broadcast_to(np.asarray(0.0 if c.kd is None else c.kd, float),
+                                     (p,)).copy()
+            pd = PDLaw(kp, kd, relative_map(p, bool(spec.base_rotation)),
+                       plant.torque_rigid if c.feedforward == "rigid" else None)
+    if c.damping is not None:
+        damping = _damping_layer(spec, c, system, plant, single, links, C, h, p0)
+    lqg = lqg_x0 = None
+    if c.law == "lqg":
+        from flexsim.controllers.lqg import design
+
+        M_l, K_l, B_l, r_l, v_l, Cv = linear_start(system, single, C)
+        E = encoder_rows(system, single)
+        n_l = M_l.shape[0]
+        Cz = np.zeros((E.shape[0] + Cv.shape[0], 2 * n_l))
+        Cz[:E.shape[0], :n_l] = E
+        Cz[E.shape[0]:, v_l] = Cv
+        lqg = design(M_l, K_l, B_l, Cz, r_l, v_l, h, c.lqg, plant.torque_rigid)
+        lqg_x0 = np.asarray(system.x0[0, :2 * n_l], float).copy()   # [y, ẏ] at the start
     return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
                            modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,
-                           enc_rate, enc_res, c.feedback, refs, h, int(round(h / dt)),
-                           c.delay_steps, c.predict, c.noise_seed, b_cond, tuple(warnings))
+                           enc_rate, enc_res, c.feedback_kind, refs, h, int(round(h / dt)),
+                           c.delay_steps, c.predict, c.noise_seed, b_cond, tuple(warnings),
+                           pd=pd, damping=damping, lqg=lqg, lqg_x0=lqg_x0)
+
+
+def paper_law_mismatch(spec: ScenarioSpec) -> str:
+    """Why the paper's model is not the plant ('' where it is: the modal engine with the
+    paper's second-order, quadratic-energy model and no hub or joint friction)."""
+    from flexsim.system import paper_model
+
+    if spec.model.engine == "exact":
+        return "the plant is the exact engine (geometrically exact links)"
+    if not paper_model(spec):
+        return ("the plant is the nonlinear modal chain (model.kinematics exact or full "
+                "kinetic energy or orientation constraints)")
+    if any(lk.hub_inertia or lk.joint_damping for lk in spec.links):
+        return "the plant has hub inertia or joint friction the paper's model lacks"
+    return ""
+
+
+def with_user_law(cl: ChainClosedLoop, fn: Any) -> ChainClosedLoop:
+    """The loop with a Python law in place of its own (``flexsim.api.run(..., law=fn)``)."""
+    from dataclasses import replace
+
+    from flexsim.controllers.designs import CallableLaw
+
+    kinds = [k for ls in cl.links for k in ls.kinds]
+    names = tuple(f"s{i}_{k}" for i, k in enumerate(kinds))
+    return replace(cl, user_law=CallableLaw(fn, cl.n_inputs, names), law="python")
+
+
+def rigid_joint_inertia(spec: ScenarioSpec, system: Any, single: bool) -> np.ndarray:
+    """J (p,): the diagonal of the rigid arm's joint-space inertia B_r⁻¹ M_r D⁻¹ at the start
+    (I_1 on the closed-form single link)."""
+    if single:
+        return np.array([float(system.integrals.I_origin)])
+    from flexsim.controllers.designs import relative_map
+
+    rm = system.rigid_model
+    y0 = np.zeros((1, rm.n))
+    ri = _rigid_index(rm)
+    y0[0, ri] = ([spec.initial.psi] if spec.base_rotation else []) + list(spec.initial.theta)
+    Mr, _, Br = dynamics(rm, y0, np.zeros_like(y0))
+    D = relative_map(ri.size, bool(spec.base_rotation))
+    Mq = np.linalg.solve(Br[0][ri], Mr[0][np.ix_(ri, ri)]) @ np.linalg.inv(D)
+    return np.diag(Mq).copy()
+
+
+def encoder_rows(system: Any, single: bool) -> np.ndarray:
+    """E (p, n): the encoders q = E y (Eq. 27) of the plant's modal model."""
+    if single:
+        return np.concatenate([[1.0], system.integrals.dphi_root])[None, :]
+    if system.nl is not None:
+        from flexsim.model.chain_nl import encoder_matrix
+
+        return encoder_matrix(system.nl)
+    return outputs(system.model, np.eye(system.model.n))["q"].T
+
+
+def linear_start(system: Any, single: bool, C: list) -> tuple:
+    """M, K, B of the plant model linearised at rest at the start, its rigid and elastic
+    coordinates and the map Cv (S, n_v) of the distributed sensors off the elastic ones."""
+    if single:
+        ig = system.integrals
+        N = ig.m.shape[0]
+        M = np.zeros((N + 1, N + 1))
+        M[0, 0], M[0, 1:], M[1:, 0], M[1:, 1:] = ig.I_origin, ig.f, ig.f, ig.m
+        K = np.zeros_like(M)
+        K[1:, 1:] = ig.k
+        Bm = np.concatenate([[1.0], ig.dphi_root])[:, None]
+        return M, K, Bm, np.array([0]), np.arange(1, N + 1), C[0]
+    model = system.model
+    y0 = np.asarray(system.x0[:1, :model.n], float)
+    if system.nl is not None:
+        from flexsim.model.chain_nl import evaluate, stiffness_matrix
+
+        ev = evaluate(system.nl, y0, np.zeros_like(y0))
+        M, Bm, K = ev["M"][0], ev["B"][0], stiffness_matrix(system.nl)
+    else:
+        M, _, Bm = dynamics(model, y0, np.zeros_like(y0))
+        M, Bm = M[0], Bm[0]
+        K = np.zeros_like(M)
+        for L in model.links:
+            K[np.ix_(L.q_index, L.q_index)] = L.k[0]
+    r = _rigid_index(model)
+    v = np.setdiff1d(np.arange(model.n), r)
+    rows = []
+    for L, Cj in zip(model.links, C):
+        block = np.zeros((Cj.shape[0], model.n))
+        block[:, L.q_index[:L.N_y]] = Cj
+        rows.append(block[:, v])
+    Cv = np.concatenate(rows, axis=0) if rows else np.zeros((0, v.size))
+    return M, K, Bm, r, v, Cv
+
+
+def _damping_layer(spec: ScenarioSpec, c: Any, system: Any, plant: Any, single: bool,
+                   links: list, C: list, h: float, p0: int):
+    """The PPF layer of ``controller.damping`` (``flexsim.controllers.designs``)."""
+    from flexsim.controllers.designs import ppf_layer, static_gains
+
+    d = c.damping
+    col = [i for ls in links for i in ls.index].index(d.sensor)
+    M, K, Bm, r, v, Cv = linear_start(system, single, C)
+    Gs = static_gains(M, K, Bm, r, v, Cv)[col]
+    omega = d.omega if d.omega is not None else float(plant_frequencies(system, plant)[0])
+    joint = p0 + spec.sensors[d.sensor].link
+    J = float(rigid_joint_inertia(spec, system, single)[joint]) if d.compensate else None
+    return ppf_layer(col, Gs, joint, omega, d.zeta, d.gain, d.static, h, J, d.washout)
+
+
+@dataclass(frozen=True)
+class PendingShape:
+    """A reference whose shaper is designed on the closed loop's modes (``shaper.joint:
+    loop``): ``flexsim.drivers.loop_map.build_loop`` replaces it once the loop is built."""
+
+    base: Any
+    shaper: Any
+    key: str
+    pending: bool = True
+
+    def __call__(self, t):
+        raise RuntimeError("a shaper on the loop's modes: build with "
+                           "flexsim.drivers.loop_map.build_loop")
+
+    @property
+    def end_time(self) -> np.ndarray:
+        return np.asarray(self.base.end_time)
+
+
+def plant_frequencies(system: Any, plant: Any, joint: str = "free") -> np.ndarray:
+    """The plant's elastic frequencies [rad/s] linearised at its start configuration, at rest,
+    with the joints ``free`` (torque driven) or ``locked``, ascending: the closed-form single
+    link (``flexsim.analysis.modes.in_plane_frequencies``), the modal chain (M(y0), K), the
+    nonlinear chain (its M at y0) or the exact engine (``flexsim.model.exact.frequencies``)."""
+    from flexsim.model.linalg import eigvalsh_pair
+
+    ex = getattr(plant, "exact", None)
+    if ex is not None:
+        from flexsim.model import exact
+
+        try:
+            return exact.frequencies(ex.plant.model, locked=joint == "locked", part="in")
+        except ValueError:
+            return exact.frequencies(ex.plant.model, locked=joint == "locked")
+    if isinstance(plant, SingleLinkLoopPlant):
+        from flexsim.analysis.modes import in_plane_frequencies, stiffening_matrix
+
+        m = system.model
+        S = stiffening_matrix(system.integrals, m.stiffening, m.softening)
+        return in_plane_frequencies(system.integrals, [0.0], S, joint)[0]
+    y0 = np.asarray(system.x0[:1, :system.model.n], float)
+    if system.nl is not None:
+        from flexsim.model.chain_nl import evaluate, modal_index, stiffness_matrix
+
+        M = evaluate(system.nl, y0, np.zeros_like(y0))["M"][0]
+        K = stiffness_matrix(system.nl)
+        qi = modal_index(system.nl)
+    else:
+        from flexsim.model.chain import mass_matrix
+
+        model = system.model
+        M = mass_matrix(model, y0)[0]
+        K = np.zeros_like(M)
+        for L in model.links:
+            K[np.ix_(L.q_index, L.q_index)] = L.k[0]
+        qi = np.concatenate([L.q_index for L in model.links]).astype(int)
+    if joint == "locked":
+        lam = eigvalsh_pair(K[np.ix_(qi, qi)], M[np.ix_(qi, qi)])
+    else:
+        lam = eigvalsh_pair(K, M)[M.shape[0] - qi.size:]
+    return np.sqrt(np.clip(lam, 0.0, None))
+
+
+def shape_references(scenario: Scenario, refs: tuple, system: Any, plant: Any) -> tuple:
+    """Each reference with a ``shaper`` convolved with its impulses
+    (``flexsim.controllers.shapers``), designed on the plant's frequencies
+    (``plant_frequencies``) of the listed modes, or on the given ``frequencies``."""
+    from flexsim.controllers.shapers import ShapedReference, design
+
+    spec = scenario.spec
+    items = spec.reference if isinstance(spec.reference, list) else [spec.reference]
+    out, cache = [], {}
+    for i, (r, fn) in enumerate(zip(items, refs)):
+        sh = getattr(r, "shaper", None)
+        if sh is None:
+            out.append(fn)
+            continue
+        key = "reference" + (f".{i}" if isinstance(spec.reference, list) else "") + ".shaper"
+        if sh.frequencies is None and sh.joint == "loop":
+            out.append(PendingShape(fn, sh, key))   # flexsim.drivers.loop_map.build_loop
+            continue
+        if sh.frequencies is not None:
+            omegas = list(sh.frequencies)
+        else:
+            if sh.joint not in cache:
+                cache[sh.joint] = plant_frequencies(system, plant, sh.joint)
+            w = cache[sh.joint]
+            bad = [k for k in sh.modes if k > w.size]
+            if bad:
+                raise ScenarioError(key + ".modes", f"mode {bad[0]} is above the plant's "
+                                                    f"{w.size} elastic mode(s)")
+            omegas = [float(w[k - 1]) for k in sh.modes]
+            if not all(x > 0 for x in omegas):
+                raise ScenarioError(key + ".modes", "the plant has a zero frequency there")
+        try:
+            A, t = design(sh.kind, omegas, sh.damping)
+        except ValueError as exc:
+            raise ScenarioError(key, str(exc)) from None
+        out.append(ShapedReference(fn, A, t, tuple(omegas)))
+    return tuple(out)
 
 
 def _references(scenario: Scenario) -> tuple:
@@ -656,6 +939,15 @@ def estimate(cl: ChainClosedLoop, q: np.ndarray, q_d: np.ndarray, y: np.ndarray,
     return ChainEstimate(Y, Yd)
 
 
+def lqg_torque(cl: ChainClosedLoop, xp: np.ndarray, t: float, q: np.ndarray,
+               s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Law ``lqg`` at t (``flexsim.controllers.lqg``): torques and the next estimate."""
+    B = q.shape[0]
+    r, r_d, _ = _ref(cl, t, B)
+    _, _, r_dd = _ref(cl, t + 0.5 * cl.h, B)
+    return cl.lqg(xp, q, s, r, r_d, r_dd)
+
+
 def _ref(cl: ChainClosedLoop, t: float, B: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Reference of the controlled coordinates (B, k); zero for the modal ones (``full``)."""
     out = np.zeros((3, B, cl.controlled.size))
@@ -665,8 +957,11 @@ def _ref(cl: ChainClosedLoop, t: float, B: int) -> tuple[np.ndarray, np.ndarray,
 
 
 def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
-                   pending: list[np.ndarray], v_dd: np.ndarray) -> np.ndarray:
-    """The law's torques (B, p + a) from the estimate at t_k (``pending``: queued torques)."""
+                   pending: list[np.ndarray], v_dd: np.ndarray,
+                   meas: tuple | None = None, offset: tuple | None = None) -> np.ndarray:
+    """The law's torques (B, p + a) from the estimate at t_k (``pending``: queued torques;
+    ``meas``: the readings q, q̇, y, ẏ, for a Python law; ``offset``: θ_p, θ̇_p (B, p) added to
+    the reference, the damping layer's frame compensation)."""
     y, y_d = est.y[:, :cl.n_c].copy(), est.y_d[:, :cl.n_c].copy()
     B = y.shape[0]
     ctl, free = cl.controlled, cl.free
@@ -680,11 +975,18 @@ def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
             M, G = cl.control.terms(y, y_d, v_dd)
             t_eval = t_eval + cl.h
     th, thd = y[:, ctl], y_d[:, ctl]
-    if cl.po_gains is not None:
+    if cl.po_gains is not None and cl.user_law is None:
         r, r_d, _ = _ref(cl, t_eval + cl.h, B)
         return pointwise_optimal_torque(cl.po_gains, M, G, th, thd, r, r_d)
     r, r_d, _ = _ref(cl, t_eval, B)
     _, _, r_dd = _ref(cl, t_eval + 0.5 * cl.h, B)
+    if offset is not None and cl.damping.Phi_w is not None:
+        r, r_d = r + offset[0], r_d + offset[1]
+    if cl.user_law is not None:
+        q, q_d, s, s_d = meas
+        return cl.user_law(t_eval, q, q_d, th, thd, s, s_d, r, r_d, r_dd)
+    if cl.pd is not None:
+        return cl.pd(th, thd, r, r_d, r_dd)
     C1, C2 = cl.ct_gains
     return computed_torque(C1, C2, M, G, th, thd, r, r_d, r_dd)
 
@@ -730,7 +1032,8 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
     pending = [np.zeros((B, P)) for _ in range(cl.delay)]
     vi = cl.modal_index
     v_dd, ud_prev = np.zeros((B, vi.size)), None
-    state: dict = {"xr": xr}
+    state: dict = {"xr": xr, "xi": cl.damping.init(B) if cl.damping is not None else None,
+                   "lqg": cl.lqg.init(B, cl.lqg_x0) if cl.lqg is not None else None}
 
     def sample(k: int, t: float, x: np.ndarray):
         """Measure, estimate, control; the plant's right-hand side under the (delayed) torque
@@ -744,10 +1047,26 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
             ud = est.y_d[:, vi]
             v_dd = np.zeros_like(ud) if ud_prev is None else (ud - ud_prev) / cl.h
             ud_prev = ud
+        if cl.lqg is not None and cl.user_law is None:
+            T_c, state["lqg"] = lqg_torque(cl, state["lqg"], t, q, s)
+            pending.append(T_c)
+            T = pending.pop(0)
+            state.update(T=T, rigid_step=cl.plant.rigid_step(T), T_c=T_c, est=est, q=q,
+                         q_d=q_d, s=s, s_d=s_d)
+            return cl.plant.dynamics(T)
+        off = None
+        if cl.damping is not None:
+            T_held = state.get("T")
+            off = cl.damping.offset(state["xi"], cl.p)
+            add, state["xi"] = cl.damping(state["xi"], s,
+                                          np.zeros((B, P)) if T_held is None else T_held)
         try:
-            T_c = control_torque(cl, est, t, pending, v_dd)
+            T_c = control_torque(cl, est, t, pending, v_dd, (q, q_d, s, s_d), off)
         except np.linalg.LinAlgError:  # the estimate ran away (a singular M'' or B')
             return None
+        if cl.damping is not None:
+            T_c = T_c.copy()
+            T_c[:, :add.shape[1]] += add
         pending.append(T_c)
         T = pending.pop(0)
         state.update(T=T, rigid_step=cl.plant.rigid_step(T), T_c=T_c, est=est, q=q, q_d=q_d,
@@ -791,6 +1110,7 @@ def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory
     data.update({
         "reference/theta": ref, "reference/theta_dot": ref_d, "reference/theta_ddot": ref_dd,
         "reference/torque_rigid": cl.plant.torque_rigid(ref, ref_d, ref_dd),
+        "reference/tip_position": cl.plant.tip_rigid(ref),
         "tracking_error": ref - data["theta"], "tracking_error_rate": ref_d - data["theta_dot"],
         "estimate/theta": res.est.y[:, 0, eri], "estimate/theta_dot": res.est.y_d[:, 0, eri],
         "estimate/modal": res.est.y[:, 0, mi], "estimate/modal_dot": res.est.y_d[:, 0, mi],
@@ -799,6 +1119,7 @@ def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory
     })
     units.update({"reference/theta": "rad", "reference/theta_dot": "rad/s",
                   "reference/theta_ddot": "rad/s^2", "reference/torque_rigid": "N m",
+                  "reference/tip_position": "m",
                   "tracking_error": "rad", "tracking_error_rate": "rad/s",
                   "estimate/theta": "rad", "estimate/theta_dot": "rad/s",
                   "estimate/modal": "sqrt(kg) m", "estimate/modal_dot": "sqrt(kg) m/s",
@@ -820,6 +1141,12 @@ def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory
                   "actuators": ", ".join(f"{a.link}:{a.at:g}" for a in spec.actuators),
                   "maneuver_time": max(float(np.max(fn.end_time)) for fn in cl.references),
                   "warnings": "\n".join(cl.warnings), "complete": res.traj.n_done == cl.n_steps})
+    shaped = [(i, fn) for i, fn in enumerate(cl.references) if hasattr(fn, "omegas")]
+    for i, fn in shaped:
+        tag = "" if len(cl.references) == 1 else f"{i}_"
+        attrs[f"shaper_{tag}frequencies_rad_s"] = np.array(fn.omegas)
+        attrs[f"shaper_{tag}impulse_times_s"] = np.array(fn.times)
+        attrs[f"shaper_{tag}impulse_amplitudes"] = np.array(fn.amplitudes)
     if cl.po_gains is not None:  # the gains are C·I: their diagonal value
         g = cl.po_gains
         attrs.update({k: float(getattr(g, k)[0, 0]) for k in ("C1", "C2", "C3", "C4")})
@@ -853,10 +1180,19 @@ def simulate_chain_closed_loop(cl: ChainClosedLoop) -> Log:
 def loop_summary(log: Log) -> dict[str, float]:
     """A closed-loop log's summary: ``flexsim.drivers.closed_loop.closed_loop_summary`` for the
     closed-form single link, ``chain_closed_loop_summary`` for a chain plant's log (which names
-    its ``coordinates``)."""
-    if "coordinates" in log.attrs:
-        return chain_closed_loop_summary(log)
-    return closed_loop_summary(log)
+    its ``coordinates``); both with ``flexsim.results.loop_metrics.loop_metrics`` (tip-angle
+    error, residual vibration, control energy)."""
+    from flexsim.results.loop_metrics import loop_metrics
+
+    out = (chain_closed_loop_summary(log) if "coordinates" in log.attrs
+           else closed_loop_summary(log))
+    if "reference/theta" in log.data:
+        out.update(loop_metrics(log))
+    for k, v in log.attrs.items():
+        if k.startswith("shaper_") and k.endswith("frequencies_rad_s"):
+            for m, w in enumerate(np.atleast_1d(v)):
+                out[f"{k[:-len('frequencies_rad_s')]}omega{m + 1}_rad_s"] = float(w)
+    return out
 
 
 def chain_closed_loop_summary(log: Log) -> dict[str, float]:

@@ -95,6 +95,13 @@ class LinkSpec(_Strict):
     segments: int | None = Field(default=None, ge=1, le=400,
                                  description="rigid segments of the exact engine "
                                              "[default: model.segments]")
+    hub_inertia: float = Field(default=0.0, ge=0, le=MAX_PAYLOAD_INERTIA,
+                               description="motor and gearbox inertia reflected to this "
+                                           "link's joint: ½ J q_dot² on the joint's encoder "
+                                           "angle [kg m^2]")
+    joint_damping: float = Field(default=0.0, ge=0, le=MAX_WEIGHT,
+                                 description="viscous friction of this link's joint, torque "
+                                             "-c q_dot on the encoder rate [N m s/rad]")
 
 
 class PayloadSpec(_Strict):
@@ -198,8 +205,56 @@ class GainsSpec(_Strict):
     C2: float = Field(ge=0, le=MAX_WEIGHT, description="position gain [1/s^2]")
 
 
+class DampingSpec(_Strict):
+    """A damping layer added to the law's torque (issue 21): positive position feedback (PPF)
+    of one distributed sensor, its static part under the applied torque removed."""
+
+    kind: Literal["ppf"] = Field(description="positive position feedback")
+    sensor: int = Field(ge=0, description="index into sensors (a slope, curvature or "
+                                          "deflection sensor)")
+    gain: float = Field(gt=0, lt=1, description="g [-]: the torque is g ξ / G_s, G_s the "
+                                                "sensor's static reading per unit torque; "
+                                                "g < 1 keeps the static stiffness positive")
+    omega: float | None = Field(default=None, gt=0, le=1e6,
+                                description="filter frequency ω_f [rad/s] (default: the "
+                                            "plant's first free-joint frequency)")
+    zeta: float = Field(default=0.5, gt=0, le=10, description="filter damping ratio ζ_f")
+    static: bool = Field(default=True, description="remove the static part G_s T of the "
+                                                   "reading")
+    compensate: bool = Field(default=True, description="move the law's reference with the "
+                                                       "rigid motion the PPF torque causes, so "
+                                                       "that the law does not cancel it")
+    washout: float | None = Field(default=None, gt=0, le=1e6,
+                                  description="ω_w [rad/s] of that compensation's return to "
+                                              "zero [default 0.1 omega]")
+
+
+class LQGSpec(_Strict):
+    """Weights of the discrete LQR and noise levels of the Kalman estimator of law ``lqg``
+    (issue 21, ``flexsim.controllers.lqg``), on the linearised modal model at the start."""
+
+    position: float = Field(gt=0, le=MAX_WEIGHT, description="Q on each frame angle error "
+                                                             "[1/rad^2]")
+    rate: float = Field(default=0.0, ge=0, le=MAX_WEIGHT,
+                        description="Q on each frame rate error [s^2/rad^2]")
+    modal: float = Field(default=0.0, ge=0, le=MAX_WEIGHT,
+                         description="Q on each modal coordinate [1/(kg m^2)]")
+    modal_rate: float = Field(default=0.0, ge=0, le=MAX_WEIGHT,
+                              description="Q on each modal rate [s^2/(kg m^2)]")
+    effort: float = Field(gt=0, le=MAX_WEIGHT, description="R on each joint torque "
+                                                           "[1/(N m)^2]")
+    process_noise: float = Field(default=1.0, gt=0, le=MAX_WEIGHT,
+                                 description="std of a torque disturbance at each joint "
+                                             "[N m], held over a sample")
+    encoder_noise: float = Field(default=1e-4, gt=0, le=MAX_WEIGHT,
+                                 description="std the estimator assumes for the encoders [rad]")
+    sensor_noise: float = Field(default=1e-4, gt=0, le=MAX_WEIGHT,
+                                description="std it assumes for the distributed readings "
+                                            "[rad, m or 1/m]")
+
+
 class ControllerSpec(_Strict):
-    law: Literal["pointwise-optimal", "computed-torque"]
+    law: Literal["pointwise-optimal", "computed-torque", "pd", "lqg"]
     sample_time: float = Field(ge=MIN_TIME, le=MAX_TIME,
                                description="h [s], a multiple of simulation.dt")
     weights: WeightsSpec | None = None
@@ -207,8 +262,31 @@ class ControllerSpec(_Strict):
     model: Literal["rigid", "modal", "reduced", "top-row", "full"] = Field(
         default="rigid", description="control model: rigid (Eq. 23), modal (Eqs. 54, 61), "
                                      "reduced (Eq. 28), top-row (Eq. 29), full (Eq. 30)")
-    feedback: Literal["joint", "frame"] = Field(
-        default="frame", description="angle fed back: encoder q, or frame θ = q − u'(0) (Eq. 58)")
+    feedback: Literal["joint", "encoder", "frame"] = Field(
+        default="frame", description="angle fed back: encoder q (joint, encoder: the same), or "
+                                     "frame θ = q − u'(0) (Eq. 58)")
+    omega: float | None = Field(default=None, gt=0, le=1e6,
+                                description="bandwidth ω [rad/s] of computed-torque (C1 = 2ζω, "
+                                            "C2 = ω²) or pd (kp = J ω², kd = 2ζω J, J the rigid "
+                                            "arm's joint inertia at the start)")
+    zeta: float | None = Field(default=None, gt=0, le=100,
+                               description="damping ratio ζ with omega [default 1]")
+    kp: float | list[Annotated[float, Field(ge=0, le=MAX_WEIGHT)]] | None = Field(
+        default=None, description="pd: position gain per joint [N m/rad]")
+    kd: float | list[Annotated[float, Field(ge=0, le=MAX_WEIGHT)]] | None = Field(
+        default=None, description="pd: rate gain per joint [N m s/rad]")
+    feedforward: Literal["none", "rigid"] = Field(
+        default="rigid", description="pd: none, or the rigid arm's inverse dynamics along the "
+                                     "reference")
+    damping: DampingSpec | None = Field(default=None, description="a damping layer added to "
+                                                                  "the law (PPF)")
+    lqg: LQGSpec | None = Field(default=None, description="law lqg: LQR weights and the "
+                                                          "Kalman estimator's noise levels")
+
+    @property
+    def feedback_kind(self) -> str:
+        """``joint`` or ``frame`` (``encoder`` is ``joint``)."""
+        return "joint" if self.feedback == "encoder" else self.feedback
     modes: int | None = Field(default=None, ge=1, le=MAX_MODES,
                               description="modes extracted / in the modal model")
     delay_steps: int = Field(default=0, ge=0, le=100, description="samples of delay")
@@ -497,8 +575,29 @@ PRESCRIBED_INPUTS = (SpinUpInput, RestToRestInput, PrescribedTableInput)
 REFERENCE_SHAPES = ("triangular-velocity", "rest-to-rest", "table")
 
 
+class ShaperSpec(_Strict):
+    """Input shaping of a reference (issue 21, ``flexsim.controllers.shapers``)."""
+
+    kind: Literal["zv", "zvd", "ei"] = Field(description="zero vibration, ZV-derivative or "
+                                                         "extra insensitive (V = 5 %)")
+    modes: list[Annotated[int, Field(ge=1, le=MAX_MODES)]] = Field(
+        default_factory=lambda: [1], min_length=1,
+        description="elastic modes of the plant to cancel (1 = lowest), one shaper each, "
+                    "convolved")
+    damping: float = Field(default=0.0, ge=0, lt=1, description="damping ratio ζ of the modes")
+    joint: Literal["free", "locked", "loop"] = Field(
+        default="free", description="design on the plant's frequencies with the joints free "
+                                    "(torque driven) or locked, linearised at the start, or on "
+                                    "the closed loop's own modes (frequency and damping of the "
+                                    "linearised sampled loop, flexsim loop)")
+    frequencies: list[Annotated[float, Field(gt=0, le=1e7)]] | None = Field(
+        default=None, description="design frequencies [rad/s] instead of the plant's")
+
+
 class _Reference(Variant):
     start: float = Field(default=0.0, ge=-MAX_ANGLE, le=MAX_ANGLE, description="θ_a(0) [rad]")
+    shaper: ShaperSpec | None = Field(default=None, description="input shaper of this "
+                                                                "reference")
 
     @classmethod
     def label(cls, raw: dict) -> str:
@@ -550,7 +649,7 @@ def _reference_member(raw: dict, strict: bool) -> str:
 REFERENCE = VariantUnion(
     "reference", "The desired frame angle θ_a(t) of a closed-loop run; ``shape`` picks it.",
     ("shape", "start", "peak_rate", "duration", "profile", "theta_final", "maneuver_time",
-     "file"),
+     "file", "shaper"),
     {"reference triangular-velocity": TriangularVelocityReference,
      "reference rest-to-rest": RestToRestReference, "reference table": TableReference},
     _reference_member)
