@@ -24,7 +24,7 @@ SUMMARY_LABELS = {
     "max_abs_torque_Nm": ("peak |torque|", "N m"),
     "work_at_T_J": ("work W(T) (Eq. 57)", "J"),
     "work_end_J": ("work at end of run", "J"),
-    "residual_elastic_energy_J": ("elastic energy at end of run", "J"),
+    "residual_vibration_energy_J": ("vibration energy at end of run", "J"),
     "max_abs_tracking_error_rad": ("max |θ_a − θ| (tracking error)", "rad"),
     "rms_tracking_error_rad": ("RMS tracking error", "rad"),
     "tracking_error_at_T_rad": ("tracking error at end of reference", "rad"),

@@ -203,7 +203,7 @@ def _free_run(model, x0, dt, steps, torque=None):
     Es = []
     for k in range(len(t)):
         e = energy(model, X[k, :n].T, X[k, n:2 * n].T)
-        Es.append(e["kinetic"][0] + e["potential"][0] + e["gravity"][0])
+        Es.append(e["kinetic"][0] + e["strain"][0] + e["gravity"][0])
     return np.array(Es), X[:, 2 * n, 0]
 
 
@@ -232,7 +232,7 @@ def test_work_equals_energy_change_fig2_arm():
         s = build(load_scenario("scenarios/fig2_arm.yaml", ["simulation.duration=0.2",
                                                             f"simulation.dt={dt}"]))
         log = simulate_chain(s)
-        E = log["energy/kinetic"] + log["energy/potential"]
+        E = log["energy/kinetic"] + (log["energy/strain"] + log["energy/gravity"])
         W = log["energy/work"]
         assert np.abs(W).max() > 0.02
         errs.append(np.abs(W - (E - E[0])).max() / np.abs(E).max())

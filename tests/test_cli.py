@@ -62,7 +62,8 @@ def test_run_writes_log_plots_and_summary(tmp_path, seed_path):
                            ("q_dot", (N, 1)), ("modal", (N, 3)), ("modal_dot", (N, 3)),
                            ("torque", (N, 1)), ("tip_deflection", (N, 1)),
                            ("tip_position", (N, 3)), ("energy/work", (N,)),
-                           ("energy/kinetic", (N,)), ("energy/potential", (N,))]:
+                           ("energy/kinetic", (N,)), ("energy/strain", (N,)),
+                           ("energy/gravity", (N,)), ("energy/vibration", (N,))]:
             assert fh[key].shape == shape, key
             assert fh[key].dtype == np.float64
             assert fh[key].attrs["units"]

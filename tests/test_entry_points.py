@@ -83,6 +83,13 @@ def test_every_entry_point_agrees(tmp_path, name, engine):
     assert bool(row["diverged"]) == (res.diverged is not None)
     if res.diverged is not None:
         return
+    # the vibration energy (issue 24): 0 <= strain <= vibration <= K + strain on every shipped
+    # scenario and engine, the summary's and the sweep's its last value
+    K, S, V = (res.log[f"energy/{k}"] for k in ("kinetic", "strain", "vibration"))
+    assert S.min() >= 0 and np.all(V >= S) and np.all(V <= K + S + 1e-12 * max(K.max(), 1.0))
+    assert res.summary["residual_vibration_energy_J"] == V[-1]
+    np.testing.assert_allclose(row["residual_vibration_energy_J"], V[-1], rtol=1e-9,
+                               atol=1e-12)
     batched = kind_name(sc.spec) in ("single-link", "chain")
     s = res.summary
     pairs = [("max_abs_tip_deflection_m", "max_abs_tip_deflection_m"),

@@ -316,11 +316,15 @@ def test_energy_conservation_3d_with_gravity_torsion_payload():
         dt = 0.2 / ex.max_frequency(mo) / k
         n = int(0.15 / dt)
         _, X = ex.integrate(mo, lambda t, tm: (0.0, 0.0, 0.0), x0, dt, n)
-        E = ex.outputs(mo, X)["energy/total"]
+        E = _total(ex.outputs(mo, X))
         drift[k] = np.max(np.abs(E - E[0])) / np.max(ex.outputs(mo, X)["energy/kinetic"])
     print("energy drift", drift)
     assert drift[1] < 3e-6, drift
     assert drift[2] < drift[1] / 16, drift      # RK4's energy error: O(dt⁵) here
+
+
+def _total(out):
+    return out["energy/kinetic"] + out["energy/strain"] + out["energy/gravity"]
 
 
 def test_work_of_joint_torques_is_energy_change():
@@ -338,7 +342,7 @@ def test_work_of_joint_torques_is_energy_change():
     out = ex.outputs(mo, X)
     P = np.einsum("tp,tp->t", np.array([torque(ti, ti) for ti in t]), out["q_dot"])
     W = np.concatenate([[0.0], np.cumsum(0.5 * (P[1:] + P[:-1]) * dt)])
-    E = out["energy/total"] - out["energy/total"][0]
+    E = _total(out) - _total(out)[0]
     assert np.max(np.abs(E - W)) < 1e-6 * np.max(np.abs(W))   # trapezoid rule: 2e-7
 
 
@@ -348,7 +352,7 @@ def test_damping_dissipates():
     x0 = ex.initial_state(mo, spec)
     x0[mo.links[0].spring_slice] = 0.05
     _, X = ex.integrate(mo, lambda t, tm: (0.0,), x0, 1e-3, 1000)
-    E = ex.outputs(mo, X)["energy/total"]
+    E = _total(ex.outputs(mo, X))
     assert np.all(np.diff(E) < 1e-12)
     # the slowest elastic mode (ω₁, ratio ζ) bounds the decay: E ≲ E0 exp(−2 ζ ω₁ t)
     w1 = ex.frequencies(mo)[0]

@@ -48,7 +48,7 @@ def test_single_link_round_trip(tmp_path):
     np.testing.assert_array_equal(vals[:, head.index("tip_position_y [m]")],
                                   log["tip_position"][:, 1])
     head, vals = files["seed_energy.csv"]
-    assert head[0] == "time [s]" and "work [J]" in head and "kinetic_rigid [J]" in head
+    assert head[0] == "time [s]" and "work [J]" in head and "vibration [J]" in head
     np.testing.assert_array_equal(vals[:, head.index("work [J]")], log["energy/work"])
     head, vals = files["seed_rigid.csv"]
     assert head == ["time [s]", "theta_1 [rad]", "theta_dot_1 [rad/s]"]

@@ -13,10 +13,6 @@ import yaml
 from PIL import Image
 
 import flexsim
-from flexsim.model import single_link as sl
-from flexsim.model.beam import beam_modes
-from flexsim.model.chain import chain_model, energy, link_integrals
-from flexsim.model.integrals import modal_integrals
 from flexsim.plots.base import key_unit, plt, save_figures
 from flexsim.plots.campbell import campbell_figures
 from flexsim.plots.chain import _arm_shapes, chain_figures, exaggeration, nice_factor
@@ -139,7 +135,7 @@ def test_spinup_shows_speed_torque_and_tip():
     assert "drive torque" in titles(figs["torque"])
     # the energy plot holds the elastic energy only, not the drive's rigid-body work
     e_ax = figs["energy"].axes[0]
-    np.testing.assert_allclose(_line(e_ax, "strain").get_ydata(), log["energy/potential"])
+    np.testing.assert_allclose(_line(e_ax, "strain").get_ydata(), log["energy/strain"])
     assert e_ax.get_ylim()[1] < 0.01 * log["energy/work"][-1]
 
 
@@ -197,7 +193,8 @@ def test_chain_figures_damped(tmp_path):
         assert ax.get_legend().get_window_extent().x0 >= ax.get_window_extent().x1
     top = figs["energy"].axes[0]
     diss = _line(top, "dissipated")
-    W, E = log["energy/work"], log["energy/kinetic"] + log["energy/potential"]
+    W = log["energy/work"]
+    E = log["energy/kinetic"] + log["energy/strain"] + log["energy/gravity"]
     np.testing.assert_allclose(diss.get_ydata(), W - (E - E[0]))
     assert diss.get_ydata()[-1] > 0              # damping takes energy out
     # snapshots: six readable panels, the exaggeration stated and ~10 % of the arm length
@@ -233,44 +230,18 @@ def test_base_rotation_gif_is_3d_and_large(fig2_log, tmp_path):
     assert speed_text(np.array([0.0, 0.01]), 20).endswith("(slow motion)")
 
 
-# --- the energy split of chains (flexsim.model.chain.energy) -------------------------------
+# --- the vibration energy behind the energy curves (flexsim.model.energy) -----------------
 
-def test_fig2_elastic_energy_never_negative_and_parts_sum(fig2_log):
+def test_fig2_vibration_energy_never_negative_and_drawn(fig2_log):
     log = fig2_log
-    K = log["energy/kinetic"]
-    parts = (log["energy/kinetic_rigid"] + log["energy/kinetic_elastic"]
-             + log["energy/kinetic_coupling"])
-    np.testing.assert_allclose(parts, K, rtol=0, atol=1e-12 * np.abs(K).max())
-    assert log["energy/kinetic_elastic"].min() >= -1e-14 * np.abs(K).max()
-    assert (log["energy/kinetic_elastic"] + log["energy/potential_elastic"]).min() >= 0
-    assert log["energy/kinetic_elastic"].max() > 0        # the arm does vibrate
-    figs = chain_figures(log)                              # base rotation, gravity, payload
+    K, S, V = log["energy/kinetic"], log["energy/strain"], log["energy/vibration"]
+    assert V.min() >= 0 and np.all(V >= S) and np.all(V <= K + S + 1e-12 * K.max())
+    assert (V - S).max() > 0                        # the arm does vibrate
+    figs = chain_figures(log)                       # base rotation, gravity, payload
     for fig in figs.values():
         assert_labelled(fig)
-
-
-def test_chain_energy_agrees_with_the_single_link():
-    """One pinned-free link through the chain engine: the same split as the single link of
-    Eqs. 54-55 (kinetic, ½I₁θ̇², elastic ½u̇ᵀmu̇ and the coupling), part by part."""
-    rng = np.random.default_rng(5)
-    my = beam_modes("pinned-free", 3, 3.657, 4.015, 756.65)
-    chain = chain_model([[link_integrals(my, None, None)]], False, 0.0)
-    oracle = sl.single_link_model([modal_integrals(my)], [3.657], True)
-    y, yd = 0.2 * rng.normal(size=(6, 4)), rng.normal(size=(6, 4))
-    E = energy(chain, y, yd)
-    S = sl.energy(oracle, y[:, 1:], yd[:, 0], yd[:, 1:])
-    S0 = sl.energy(oracle, y[:, 1:], 0.0 * yd[:, 0], yd[:, 1:])
-    tol = dict(rtol=1e-11, atol=1e-11)
-    np.testing.assert_allclose(E["kinetic"], S.kinetic, **tol)
-    np.testing.assert_allclose(E["kinetic_rigid"], S.kinetic_rigid, **tol)
-    np.testing.assert_allclose(E["kinetic_elastic"], S.kinetic_elastic, **tol)
-    np.testing.assert_allclose(E["kinetic_coupling"], S.kinetic_coupling, **tol)
-    np.testing.assert_allclose(E["kinetic_elastic"], S0.kinetic_elastic, **tol)
-    np.testing.assert_allclose(E["kinetic_elastic"], 0.5 * np.sum(yd[:, 1:] ** 2, axis=1), **tol)
-    np.testing.assert_allclose(E["potential"], S.potential, **tol)
-    yd0 = yd.copy()
-    yd0[:, 0] = 0.0
-    assert np.abs(energy(chain, y, yd0)["kinetic_coupling"]).max() < 1e-12
+    ax = figs["energy"].axes[1]
+    np.testing.assert_allclose(_line(ax, "vibration energy").get_ydata(), V)
 
 
 # --- Campbell diagram -----------------------------------------------------------------------

@@ -74,7 +74,7 @@ def test_spin_up_with_stiffening_bounded_and_converged(omega_s):
 def test_drive_work_equals_energy_change_and_rigid_torque():
     """W = ∫ T q̇ dt (Eq. 57) equals the change of K + V; after the spin-up T ≈ 0."""
     log = _run("spinup_6_stiffening.yaml")
-    E = log["energy/kinetic"] + log["energy/potential"]
+    E = log["energy/kinetic"] + (log["energy/strain"] + log["energy/gravity"])
     np.testing.assert_allclose(log["energy/work"], E - E[0], atol=1e-6 * E.max())
     I1 = 1.2 * 10.0**3 / 3.0
     assert E[-1] == pytest.approx(0.5 * I1 * 36.0, rel=2e-3)
@@ -138,7 +138,7 @@ def test_rest_to_rest_pinned_free_keeps_the_constraint():
     from flexsim.controllers.references import RestToRest
     q_ref = RestToRest("versine", np.array([2.0]), np.array([1.0]), np.array([0.0]))(t)[0]
     np.testing.assert_allclose(log["q"][:, 0], q_ref, atol=1e-8)
-    E = log["energy/kinetic"] + log["energy/potential"]
+    E = log["energy/kinetic"] + (log["energy/strain"] + log["energy/gravity"])
     np.testing.assert_allclose(log["energy/work"], E - E[0], atol=1e-6 * E.max())
 
 

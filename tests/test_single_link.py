@@ -33,7 +33,7 @@ def test_free_motion_conserves_energy_to_rk4_accuracy(seed_path):
         s = seed(seed_path, "input=null", f"simulation.dt={dt}", "simulation.duration=2.0",
                  "initial.theta_dot=[1.5]", "initial.modal_dot=[0.8, -0.5, 0.3]")
         log = simulate(s)
-        E = log["energy/kinetic"] + log["energy/potential"]
+        E = log["energy/kinetic"] + (log["energy/strain"] + log["energy/gravity"])
         drifts.append(np.abs(E - E[0]).max() / E[0])
     assert drifts[0] < 1e-7
     assert drifts[0] / drifts[1] > 12  # fourth order: ideally 16
@@ -43,7 +43,7 @@ def test_free_motion_conserves_energy_to_rk4_accuracy(seed_path):
 def test_work_equals_energy_change(seed_path, profile):
     log = simulate(seed(seed_path, f"input.profile={profile}", "simulation.duration=1.5",
                         "simulation.dt=0.0005"))
-    E = log["energy/kinetic"] + log["energy/potential"]
+    E = log["energy/kinetic"] + (log["energy/strain"] + log["energy/gravity"])
     W = log["energy/work"]
     assert W.max() > 50.0
     assert np.abs(W - (E - E[0])).max() < 1e-6 * W.max()
@@ -149,7 +149,7 @@ def test_equations_follow_from_lagrangian(shape):
 
     def Lag(q, qd):
         E = energy(model, q[None, 1:], qd[:1], qd[None, 1:])
-        return E.kinetic[0] - E.potential[0]
+        return E.kinetic[0] - E.strain[0]
 
     th_dd, u_dd = accelerations(model, q[None, 1:], qd[:1], qd[None, 1:], np.array([T]))
     qdd = np.concatenate([th_dd, u_dd[0]])

@@ -20,7 +20,7 @@ from flexsim.sweep import load_sweep, parse_spec, read_summary, run_sweep
 SEED = Path(__file__).resolve().parents[1] / "scenarios" / "seed_open_loop.yaml"
 SHORT = ["simulation.duration=1.2"]   # keeps the single-case references quick
 SUMMARY_KEYS = ("theta_at_T_rad", "theta_end_rad", "max_abs_tip_deflection_m", "work_end_J",
-                "work_at_T_J", "residual_elastic_energy_J", "max_abs_torque_Nm")
+                "work_at_T_J", "residual_vibration_energy_J", "max_abs_torque_Nm")
 
 
 def close(a, b, rtol=1e-12):
@@ -116,7 +116,7 @@ def test_keep_histories_match_run_logs(tmp_path):
         log = read_log(tmp_path / "histories" / f"case_{i:06d}.h5")
         ref = single([f"input.maneuver_time={T}"])
         for k in ("theta", "modal", "modal_dot", "tip_deflection", "energy/work",
-                  "energy/potential", "rigid/theta", "torque"):
+                  "energy/vibration", "rigid/theta", "torque"):
             assert log[k].shape == ref[k].shape
             assert close(log[k], ref[k]), k
 

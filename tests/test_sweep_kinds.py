@@ -25,7 +25,7 @@ TWO = ROOT / "planar_two_link.yaml"
 SHORT2 = ["simulation.duration=0.12", "simulation.dt=0.0005"]
 CHAIN_KEYS = ("theta1_end_rad", "theta2_end_rad", "max_abs_tip_deflection_link1_m",
               "max_abs_tip_deflection_link2_m", "max_abs_tip_deflection_m", "max_abs_torque_Nm",
-              "work_end_J", "residual_elastic_energy_J")
+              "work_end_J", "residual_vibration_energy_J")
 
 
 def close(a, b, rtol=1e-12):
@@ -109,7 +109,7 @@ def test_chain_histories_match_run_logs(tmp_path):
         log = read_log(tmp_path / "histories" / f"case_{i:06d}.h5")
         ref = simulate_chain(build(load_scenario(TWO, SHORT2 + [f"input.1.amplitude={a1}"])))
         for k in ("theta", "modal", "tip_deflection", "torque", "energy/work",
-                  "energy/potential", "rigid/theta"):
+                  "energy/vibration", "rigid/theta"):
             assert log[k].shape == ref[k].shape, k
             assert close(log[k], ref[k]), k
         assert log.attrs["scenario"] == ref.attrs["scenario"]
@@ -226,9 +226,7 @@ def test_prescribed_spin_up_equals_single(tmp_path):
         for k in ("theta_end_rad", "max_abs_tip_deflection_m", "max_abs_torque_Nm",
                   "work_end_J"):
             assert close(rows[k][j], ref[k]), k
-        assert close(rows["residual_elastic_energy_J"][j],  # K − K_rigid + strain energy
-                     log["energy/kinetic"][-1] - log["energy/kinetic_rigid"][-1]
-                     + log["energy/potential"][-1])
+        assert close(rows["residual_vibration_energy_J"][j], log["energy/vibration"][-1])
 
 
 # ------------------------------------------------------------------------------ planning ---

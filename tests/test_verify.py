@@ -38,7 +38,7 @@ def test_exact_engine_through_the_api_meets_the_independent_codes():
     assert 1e-5 < s["exact_error_estimate_theta_rad"] < 5e-5
     # the work of the joint torque equals the energy change (free of damping): conservation
     log = res.log
-    E = log["energy/kinetic"] + log["energy/potential"]
+    E = log["energy/kinetic"] + (log["energy/strain"] + log["energy/gravity"])
     assert np.max(np.abs(log["energy/work"] - (E - E[0]))) < 1e-4 * np.max(log["energy/work"])
 
 

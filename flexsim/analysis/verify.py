@@ -18,8 +18,8 @@ quantity                   deviation                                           s
 ``tip_deflection`` (link)  |w_modal − w_exact| [m]                             max |w_exact|
 ``tip_deflection_out``     the same, out of plane (when either is nonzero)     max |w_exact|
 ``work``                   |W_modal − W_exact| [J]                             max |W_exact|
-``residual_elastic``       |E_modal − E_exact| at the end [J], E = K −         max |W_exact|
-                           K_rigid + strain energy
+``residual_vibration_``    |E_modal − E_exact| at the end [J], E the           max |W_exact|
+``energy``                 vibration energy (``energy/vibration``)
 =========================  ==================================================  =============
 
 Each deviation is reported as its maximum over the run and its final value, and divided by
@@ -104,11 +104,9 @@ def _dev(quantity: str, unit: str, a: np.ndarray, b: np.ndarray, scale: float) -
 
 
 def _elastic(log: Log) -> np.ndarray:
-    """K − K_rigid + strain energy along the run
-    (``flexsim.drivers.simulate.residual_elastic_energy``
-    at its end): defined alike in both engines."""
-    pot = log.data.get("energy/potential_elastic", log["energy/potential"])
-    return log["energy/kinetic"] - log["energy/kinetic_rigid"] + pot
+    """The vibration energy along the run (``flexsim.model.energy``; at its end
+    ``flexsim.drivers.simulate.residual_vibration_energy``): defined alike in both engines."""
+    return np.asarray(log["energy/vibration"])
 
 
 def compare(modal: Log, exact: Log, lengths: np.ndarray) -> tuple[Deviation, ...]:
@@ -143,7 +141,7 @@ def compare(modal: Log, exact: Log, lengths: np.ndarray) -> tuple[Deviation, ...
     wscale = max(float(np.max(np.abs(e["energy/work"]))), 1e-3)
     out.append(_dev("work", "J", m["energy/work"], e["energy/work"], wscale))
     Em, Ee = _elastic(modal)[:R], _elastic(exact)[:R]
-    out.append(Deviation("residual_elastic_energy", "J", float(abs(Em[-1] - Ee[-1])),
+    out.append(Deviation("residual_vibration_energy", "J", float(abs(Em[-1] - Ee[-1])),
                          float(abs(Em[-1] - Ee[-1])), wscale))
     return tuple(out)
 

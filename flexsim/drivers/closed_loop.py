@@ -127,6 +127,9 @@ def closed_loop_summary(log: Log) -> dict[str, float]:
         "reference_end_rad": float(log["reference/theta"][-1, 0]),
         "max_abs_tip_deflection_m": float(np.max(np.abs(log["tip_deflection"]))),
     }
+    if "energy/vibration" in log.data:
+        out["work_end_J"] = float(log["energy/work"][-1])
+        out["residual_vibration_energy_J"] = float(log["energy/vibration"][-1])
     T = log.attrs.get("maneuver_time")
     if T is not None and t[-1] >= T:
         i = int(np.argmin(np.abs(t - T)))

@@ -877,8 +877,9 @@ def chain_closed_loop_summary(log: Log) -> dict[str, float]:
             out[f"max_abs_tracking_error_{name}_rad"] = float(np.max(np.abs(e[:, i])))
             out[f"rms_tracking_error_{name}_rad"] = float(np.sqrt(np.mean(e[:, i] ** 2)))
     tau = log["torque"]
-    for i in range(tau.shape[1]):
-        out[f"max_abs_torque_input{i}_Nm"] = float(np.max(np.abs(tau[:, i])))
+    for i in range(tau.shape[1]):   # by joint; point torquers (Eq. 30) after the joints
+        who = names[i] if i < len(names) and names[i] else f"torquer{i - len(names) + 1}"
+        out[f"max_abs_torque_{who}_Nm"] = float(np.max(np.abs(tau[:, i])))
     T = log.attrs.get("maneuver_time")
     if T is not None and t[-1] >= T:
         after = t >= T - 1e-12

@@ -479,5 +479,6 @@ def prescribed_summary(log: Log) -> dict[str, float]:
     out["tip_deflection_end_m"] = float(w[-1])
     out["max_abs_torque_Nm"] = float(np.max(np.abs(log["torque"])))
     out["work_end_J"] = float(log["energy/work"][-1])
-    out["strain_energy_end_J"] = float(log["energy/potential"][-1])
+    out["strain_energy_end_J"] = float(log["energy/strain"][-1])
+    out["residual_vibration_energy_J"] = float(log["energy/vibration"][-1])
     return out

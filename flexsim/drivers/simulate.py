@@ -6,9 +6,8 @@ Recorded quantities (time first):
 * ``tip_deflection = φ_a(L) u_a``  in-plane deflection of the free end, in the link frame
 * ``tip_position``  end point in the inertial frame: (L + u_x(L)) b_1 + u_y(L) b_2 with the
   foreshortening u_x(L) = -½ G_ab(L) u_a u_b (Eq. 35) when stiffening is modelled
-* ``energy/work`` (Eq. 57), ``energy/kinetic`` (= ``kinetic_rigid`` ½ I_1 θ̇² +
-  ``kinetic_elastic`` ½ m u̇u̇, the elastic rates relative to the frame, never negative, +
-  ``kinetic_coupling`` f u̇ θ̇ + ½ S uu θ̇², either sign), ``energy/potential`` (½ k u u)
+* ``energy/kinetic``, ``energy/strain`` (½ k u u), ``energy/gravity``, ``energy/work``
+  (Eq. 57), ``energy/vibration``: one vocabulary for every engine (``flexsim.model.energy``)
 * ``rigid/theta``, ``rigid/theta_dot``: the same torque applied to a rigid link (Figs. 6-7).
 """
 
@@ -83,12 +82,11 @@ def simulate(system: System) -> Log:
     return simulate_plant(system)
 
 
-def residual_elastic_energy(log: Log) -> float:
-    """K − K_rigid + strain energy at the end of the run [J]: the energy not in the rigid
-    motion of the frames, defined alike for every engine (after a rest-to-rest maneuver the
-    frames are at rest and it is the residual vibration energy, never negative then)."""
-    pot = log.data.get("energy/potential_elastic", log["energy/potential"])
-    return float(log["energy/kinetic"][-1] - log["energy/kinetic_rigid"][-1] + pot[-1])
+def residual_vibration_energy(log: Log) -> float:
+    """``energy/vibration`` at the end of the run [J]: strain energy plus the kinetic energy
+    relative to the best-fit rigid arm (``flexsim.model.energy``), ≥ 0 and defined alike for
+    every engine and shape set."""
+    return float(log["energy/vibration"][-1])
 
 
 def summary(log: Log) -> dict[str, float]:
@@ -107,6 +105,6 @@ def summary(log: Log) -> dict[str, float]:
     out["theta_end_rad"] = float(log["theta"][-1, 0])
     out["max_abs_tip_deflection_m"] = float(np.max(np.abs(log["tip_deflection"])))
     out["work_end_J"] = float(log["energy/work"][-1])
-    out["residual_elastic_energy_J"] = residual_elastic_energy(log)
+    out["residual_vibration_energy_J"] = residual_vibration_energy(log)
     out["max_abs_torque_Nm"] = float(np.max(np.abs(log["torque"])))
     return out

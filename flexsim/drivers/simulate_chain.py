@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexsim.drivers.simulate import DivergenceError, Trajectory, residual_elastic_energy
+from flexsim.drivers.simulate import DivergenceError, Trajectory, residual_vibration_energy
 from flexsim.model.plant import ChainPlant, NLChainPlant, Plant, SingleLinkPlant, chain_log_attrs
 from flexsim.results.log import Log
 from flexsim.rk4 import integrate
@@ -149,5 +149,5 @@ def chain_summary(log: Log) -> dict[str, float]:
     out["max_abs_tip_deflection_m"] = float(np.max(np.abs(log["tip_deflection"])))
     out["max_abs_torque_Nm"] = float(np.max(np.abs(log["torque"])))
     out["work_end_J"] = float(log["energy/work"][-1])
-    out["residual_elastic_energy_J"] = residual_elastic_energy(log)
+    out["residual_vibration_energy_J"] = residual_vibration_energy(log)
     return out

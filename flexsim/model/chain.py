@@ -49,6 +49,7 @@ import numpy as np
 
 from flexsim.model.beam import BeamModes, gauss_legendre
 from flexsim.model.chain_fast import input_matrix  # noqa: F401  (Eq. 22, used here)
+from flexsim.model.energy import relative_kinetic
 from flexsim.model.integrals import G as G_of
 
 
@@ -491,30 +492,17 @@ def accelerations(model: ChainModel, y: np.ndarray, yd: np.ndarray, T: np.ndarra
 
 
 def energy(model: ChainModel, y: np.ndarray, yd: np.ndarray) -> dict[str, np.ndarray]:
-    """Energy split of the chain [J], each entry (B,) for y, ẏ (B, n).
+    """Energy of the chain [J] (``flexsim.model.energy``'s vocabulary), each (B,) for y, ẏ
+    (B, n), with M(y) the mass matrix of Eq. 18:
 
-    With ẏ = [ṙ_f; v̇] split into the frame rates ṙ_f (ψ̇?, θ̇_1..θ̇_l) and the elastic rates
-    v̇ (the modal rates q̇ of all links), and M(y) the mass matrix of Eq. 18:
+    ``kinetic``    K = ½ ẏᵀ M(y) ẏ, the total kinetic energy (Eq. 38).
+    ``strain``     ½ qᵀ k q, the elastic strain energy (Eq. 40, ≥ 0).
+    ``gravity``    the gravity potential Σ ∫ g y dm (zero datum at the base pivot height).
+    ``vibration``  strain + K_rel, K_rel the kinetic energy relative to the best-fit rigid arm
+                   (the frame coordinates ψ, θ_j against the modal ones;
+                   ``flexsim.model.energy.relative_kinetic``), ≥ 0.
 
-    ``kinetic``          K = ½ ẏᵀ M(y) ẏ, the total kinetic energy (Eq. 38).
-    ``kinetic_rigid``    ½ ṙ_fᵀ M_ff(q = 0) ṙ_f: the same motion of the frames with the arm
-                         undeformed (q = q̇ = 0), the rigid-arm kinetic energy.
-    ``kinetic_elastic``  ½ v̇ᵀ M_vv(y) v̇: the kinetic energy of the elastic velocities relative
-                         to the frames, i.e. the arm's kinetic energy were the frames at rest at
-                         that instant (M_vv the elastic block of M, positive definite), ≥ 0.
-    ``kinetic_coupling`` K − kinetic_rigid − kinetic_elastic = ṙ_fᵀ M_fv v̇ + ½ ṙ_fᵀ [M_ff(y) −
-                         M_ff(q = 0)] ṙ_f: the frame-elastic cross term and the change of the
-                         frames' inertia with the deformation (centrifugal softening/stiffening);
-                         either sign.  So kinetic = kinetic_rigid + kinetic_elastic +
-                         kinetic_coupling to round-off.
-    ``potential``        ½ qᵀ k q, the elastic strain energy (≥ 0).
-    ``gravity``          the gravity potential Σ ∫ g y dm (zero datum at the base pivot height).
-
-    For a single link ``kinetic_rigid`` is ½ I_1 θ̇², ``kinetic_elastic`` ½ u̇ᵀ m u̇ and
-    ``kinetic_coupling`` θ̇ fᵀu̇ + ½ θ̇² uᵀ(m − h)u (f = 0 for pinned-free functions; zero at
-    θ̇ = 0), which ``flexsim.model.single_link.energy`` reports summed as its
-    ``kinetic_elastic``.  The elastic energy of the arm is ``kinetic_elastic + potential``
-    (never negative).
+    For one link ``flexsim.model.single_link.energy`` gives the same numbers (tested).
     """
     heights = None
     if model.packed is not None:  # M and the slot heights of one compiled pass
@@ -527,13 +515,9 @@ def energy(model: ChainModel, y: np.ndarray, yd: np.ndarray) -> dict[str, np.nda
     kin = 0.5 * np.einsum("ba,bac,bc->b", yd, M, yd)
     pot = np.zeros(y.shape[0])
     grav = np.zeros(y.shape[0])
-    y0, yd0 = y.copy(), yd.copy()
-    qi = np.concatenate([L.q_index for L in model.links]).astype(int)
     for L in model.links:
         q = y[:, L.q_index]
         pot += 0.5 * np.einsum("bc,bcd,bd->b", q, L.k, q)
-        y0[:, L.q_index] = 0.0
-        yd0[:, L.q_index] = 0.0
     if np.any(model.gravity):
         gw = np.broadcast_to(model.gw, (y.shape[0], model.K_total))
         if heights is None:
@@ -542,12 +526,10 @@ def energy(model: ChainModel, y: np.ndarray, yd: np.ndarray) -> dict[str, np.nda
             yT = np.ascontiguousarray(y.T)
             heights = dynamics_T(model, yT, np.zeros_like(yT), with_G=False)[2][1].T
         grav = model.gravity * np.einsum("bk,bk->b", heights, gw)
-    M0 = mass_matrix(model, y0)
-    kin_rigid = 0.5 * np.einsum("ba,bac,bc->b", yd0, M0, yd0)
-    vd = yd[:, qi]
-    kin_el = 0.5 * np.einsum("ba,bac,bc->b", vd, M[:, qi[:, None], qi[None, :]], vd)
-    return {"kinetic": kin, "kinetic_rigid": kin_rigid, "kinetic_elastic": kin_el,
-            "kinetic_coupling": kin - kin_rigid - kin_el, "potential": pot, "gravity": grav}
+    rig = np.concatenate([[0], model.theta_index] if model.base_rotation
+                         else [model.theta_index]).astype(int)
+    return {"kinetic": kin, "strain": pot, "gravity": grav,
+            "vibration": pot + relative_kinetic(M, yd, rig)}
 
 
 def rhs(model: ChainModel, torque) -> callable:

@@ -116,12 +116,11 @@ out-of-plane mean line (the frame also tilted about e2 by β = atan2(v·e3, v·e
 ∫ m (s − s0) W_z ds = 0), which is what the modal engine's pinned-free / free-free out-of-plane
 functions measure.
 ``tip_position`` (N, 3): the inertial free end of the last link.
-``energy/kinetic`` ½ α̇ᵀ M α̇ (segments with their polar inertia, payload), ``energy/
-kinetic_rigid`` the kinetic energy of the rigid arm (springs zero) moving with the frame angles
-(joint j = θ_j − θ_{j−1}, rates alike), ``energy/kinetic_elastic`` the difference,
-``energy/potential_elastic`` = ``energy/strain`` ½ Σ k α², ``energy/potential_gravity``
-g Σ m y (zero at the pin's height), ``energy/potential`` their sum, ``energy/total``
-kinetic + potential (all (N,) [J]).  Work of the inputs is integrated by the driver.
+``energy/kinetic`` ½ α̇ᵀ M α̇ (segments with their polar inertia, payload), ``energy/strain``
+½ Σ k α², ``energy/gravity`` g Σ m y (zero at the pin's height), ``energy/vibration`` strain +
+the kinetic energy relative to the best-fit rigid arm (the actuated joints against the element
+joints, ``flexsim.model.energy``), all (N,) [J]: the modal engines' definitions.  Work of the
+inputs (``energy/work``) is integrated by the driver.
 
 Frequencies (``frequencies``): linearisation about the undeformed rest configuration
 (``ExactModel.q_rest``: the scenario's initial angles), without gravity unless asked, about a
@@ -136,6 +135,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 import scipy.linalg as sla
+
+from flexsim.model.energy import energy_datasets, relative_kinetic
 
 #: E/ρ of structural metals [m²/s²], for the default polar radius of gyration.
 SPECIFIC_STIFFNESS = 2.6e7
@@ -1096,9 +1097,8 @@ def outputs(model: ExactModel, X: np.ndarray, clamped: tuple[bool, ...] = (),
     -------
     dict of arrays, time first: ``theta``, ``theta_dot``, ``q``, ``q_dot`` (N, p) [rad, rad/s];
     ``tip_deflection``, ``tip_deflection_out`` (N, l) [m]; ``tip_position`` (N, 3) [m];
-    ``energy/kinetic``, ``energy/kinetic_rigid``, ``energy/kinetic_elastic``,
-    ``energy/potential``, ``energy/potential_elastic``, ``energy/strain``,
-    ``energy/potential_gravity``, ``energy/total`` (N,) [J].  Definitions: module docstring.
+    ``energy/kinetic``, ``energy/strain``, ``energy/gravity``, ``energy/vibration`` (N,) [J].
+    Definitions: module docstring.
     """
     X = np.atleast_2d(np.asarray(X, float))
     nv = model.nv
@@ -1125,31 +1125,31 @@ def outputs(model: ExactModel, X: np.ndarray, clamped: tuple[bool, ...] = (),
     jl = last.element_joint[-1]
     tip_pos = p[:, jl] + R[:, jl, :, 0] * last.element_length[-1]
     E = _energies(model, Q, R, p, w, pd)
-    # rigid arm moving with the frame angles
-    Qr, Vr = np.zeros_like(Q), np.zeros_like(V)
     act = model.actuated
-    jl_idx = np.array([lk.joint for lk in model.links])
-    if model.base_rotation:
-        Qr[:, 0], Vr[:, 0] = Q[:, 0], V[:, 0]
-    Qr[:, jl_idx] = np.diff(th, axis=1, prepend=0.0)
-    Vr[:, jl_idx] = np.diff(thd, axis=1, prepend=0.0)
-    kin_rigid = _kinetic(model, *kinematics(model, Qr, Vr))
+    k_rel = relative_kinetic(mass_matrices(model, Q), V, act)
     if model.base_rotation:
         theta = np.concatenate([Q[:, :1], th], axis=1)
         theta_dot = np.concatenate([V[:, :1], thd], axis=1)
     else:
         theta, theta_dot = th, thd
-    pot = E["potential_elastic"] + E["potential_gravity"]
     return {
         "theta": theta, "theta_dot": theta_dot,
         "q": Q[:, act].copy(), "q_dot": V[:, act].copy(),
         "tip_deflection": tip_in, "tip_deflection_out": tip_out, "tip_position": tip_pos,
         "tip_deflection_out_mean": tip_out_mean,
         "theta_principal": thp, "tip_deflection_principal": _across(thp, rel),
-        "energy/kinetic": E["kinetic"], "energy/kinetic_rigid": kin_rigid,
-        "energy/kinetic_elastic": E["kinetic"] - kin_rigid,
-        "energy/potential": pot, "energy/potential_elastic": E["potential_elastic"],
-        "energy/strain": E["potential_elastic"],
-        "energy/potential_gravity": E["potential_gravity"],
-        "energy/total": E["kinetic"] + pot,
+        **{k: v for k, v in energy_datasets(E["kinetic"], E["potential_elastic"],
+                                            E["potential_gravity"], np.zeros(len(Q)),
+                                            k_rel).items() if k != "energy/work"},
     }
+
+
+def mass_matrices(model: ExactModel, Q: np.ndarray) -> np.ndarray:
+    """M(α) (N, nv, nv) by Pinocchio's CRBA at the configurations Q (N, nv)."""
+    pm = model.pin_model
+    data = pm.createData()
+    out = np.empty((len(Q), model.nv, model.nv))
+    for i, q in enumerate(np.asarray(Q, float)):
+        Mb = np.array(pin.crba(pm, data, np.ascontiguousarray(q)))
+        out[i] = np.triu(Mb) + np.triu(Mb, 1).T
+    return out

@@ -20,7 +20,8 @@ state lives in the driver).  What a driver needs of it:
 ``outputs(X)``    recorded states X (R, n_state) -> the log datasets with the same meaning for
                   every engine: ``theta``/``theta_dot`` (R, p) frame angles, ``q``/``q_dot``
                   encoders, ``tip_deflection``/``tip_deflection_out`` (R, l), ``tip_position``
-                  (R, 3), ``energy/kinetic``, ``energy/potential``, ... [SI]; ``units`` gives
+                  (R, 3), ``energy/kinetic``, ``strain``, ``gravity``, ``work``, ``vibration``
+                  (``flexsim.model.energy``) [SI]; ``units`` gives
                   their units
 ``omega_max``     the highest elastic frequency [rad/s] at the initial configuration, for the
                   RK4 stability check dt·ω_max ≤ 2√2
@@ -44,6 +45,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from flexsim.model import single_link as _sl
+from flexsim.model.energy import energy_datasets, relative_kinetic
 
 if TYPE_CHECKING:  # the chain's modules load with the first chain (a single link needs none)
     from flexsim.model.chain import ChainModel
@@ -97,9 +99,8 @@ class SingleLinkPlant:
     * ``tip_deflection = φ_a(L) u_a``  in-plane deflection of the free end, in the link frame
     * ``tip_position``  end point in the inertial frame: (L + u_x(L)) b_1 + u_y(L) b_2 with the
       foreshortening u_x(L) = -½ G_ab(L) u_a u_b (Eq. 35) when stiffening is modelled
-    * ``energy/work`` (Eq. 57), ``energy/kinetic`` (= ``kinetic_rigid`` ½ I_1 θ̇² +
-      ``kinetic_elastic`` ½ m u̇u̇, the elastic rates relative to the frame, never negative, +
-      ``kinetic_coupling`` f u̇ θ̇ + ½ S uu θ̇², either sign), ``energy/potential`` (½ k u u)
+    * ``energy/kinetic``, ``energy/strain`` (½ k u u), ``energy/gravity`` (0), ``energy/work``
+      (Eq. 57), ``energy/vibration``: ``flexsim.model.energy``'s vocabulary
     """
 
     model: _sl.SingleLinkModel
@@ -153,18 +154,14 @@ class SingleLinkPlant:
         tip = np.stack([(L + ux) * c - w * s, (L + ux) * s + w * c, np.zeros_like(theta)],
                        axis=-1)
         E = _sl.energy(model, u[:, None, :], th_d[:, None], u_d[:, None, :])
+        en = energy_datasets(E.kinetic[:, 0], E.strain[:, 0], 0.0, X[:, 2 * n],
+                             E.vibration[:, 0] - E.strain[:, 0])
         return {
             "theta": theta[:, None], "theta_dot": th_d[:, None],
             "q": (theta + u @ dphi0)[:, None], "q_dot": (th_d + u_d @ dphi0)[:, None],
             "modal": u, "modal_dot": u_d,
             "tip_deflection": w[:, None],
-            "tip_position": tip,
-            "energy/work": X[:, 2 * n],
-            "energy/kinetic": E.kinetic[:, 0],
-            "energy/kinetic_rigid": E.kinetic_rigid[:, 0],
-            "energy/kinetic_elastic": E.kinetic_elastic[:, 0],
-            "energy/kinetic_coupling": E.kinetic_coupling[:, 0],
-            "energy/potential": E.potential[:, 0],
+            "tip_position": tip, **en,
         }
 
     def units(self) -> dict[str, str]:
@@ -229,6 +226,8 @@ class ChainPlant:
         out = outputs(model, y)
         outd = outputs(model, yd)  # encoder readings are linear in y: the same map gives rates
         E = energy(model, y, yd)
+        en = energy_datasets(E["kinetic"], E["strain"], E["gravity"], X[:, 2 * n],
+                             E["vibration"] - E["strain"])
         qi = (np.concatenate([L.q_index for L in model.links]) if model.links
               else np.zeros(0, int))
         data = {
@@ -237,13 +236,8 @@ class ChainPlant:
             "modal": y[:, qi], "modal_dot": yd[:, qi],
             "tip_deflection": out["tip_deflection"],
             "tip_deflection_out": out["tip_deflection_out"],
-            "tip_position": out["tip_position"],
-            "energy/work": X[:, 2 * n],
-            "energy/potential": E["potential"] + E["gravity"],
-            "energy/potential_elastic": E["potential"],
-            "energy/potential_gravity": E["gravity"],
+            "tip_position": out["tip_position"], **en,
         }
-        data.update({f"energy/{k}": v for k, v in E.items() if k.startswith("kinetic")})
         return data
 
     def units(self) -> dict[str, str]:
@@ -326,20 +320,14 @@ class NLChainPlant:
         qi = modal_index(m)
         E = encoder_matrix(m)
         ev = evaluate(m, y, yd)
-        M = ev["M"]
-        y0, yd0 = y.copy(), yd.copy()
-        y0[:, qi] = 0.0
-        yd0[:, qi] = 0.0
-        M0 = evaluate(m, y0, yd0)["M"]
-        kin = 0.5 * np.einsum("ba,bac,bc->b", yd, M, yd)
-        kin_rigid = 0.5 * np.einsum("ba,bac,bc->b", yd0, M0, yd0)
-        vd = yd[:, qi]
-        kin_el = 0.5 * np.einsum("ba,bac,bc->b", vd, M[:, qi[:, None], qi[None, :]], vd)
+        kin = 0.5 * np.einsum("ba,bac,bc->b", yd, ev["M"], yd)
         pot = np.zeros(y.shape[0])
         for j in range(m.n_links):
             o, N = int(m.qoff[j]), int(m.Ny[j] + m.Nz[j])
             q = y[:, o:o + N]
             pot += 0.5 * np.einsum("bc,cd,bd->b", q, m.K[j, :N, :N], q)
+        en = energy_datasets(kin, pot, ev["gravity"], X[:, 2 * n],
+                             relative_kinetic(ev["M"], yd, rig))
         tip_pos = ev["end"].copy()
         return {
             "theta": y[:, rig], "theta_dot": yd[:, rig],
@@ -347,14 +335,7 @@ class NLChainPlant:
             "modal": y[:, qi], "modal_dot": yd[:, qi],
             "tip_deflection": ev["tip_deflection"],
             "tip_deflection_out": ev["tip_deflection_out"],
-            "tip_position": tip_pos,
-            "energy/work": X[:, 2 * n],
-            "energy/potential": pot + ev["gravity"],
-            "energy/potential_elastic": pot,
-            "energy/potential_gravity": ev["gravity"],
-            "energy/kinetic": kin, "energy/kinetic_rigid": kin_rigid,
-            "energy/kinetic_elastic": kin_el,
-            "energy/kinetic_coupling": kin - kin_rigid - kin_el,
+            "tip_position": tip_pos, **en,
         }
 
     def units(self) -> dict[str, str]:

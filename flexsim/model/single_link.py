@@ -256,20 +256,16 @@ def rhs(model: SingleLinkModel, torque) -> Callable:
 
 @dataclass(frozen=True)
 class Energy:
-    """Energy split (Fig. 8) [J]; each (…,) over the leading axes of the state."""
+    """Energy [J] (``flexsim.model.energy``'s vocabulary); each (…,) over the leading axes of
+    the state."""
 
-    kinetic_rigid: np.ndarray     # ½ I_1 θ̇²
-    kinetic_elastic: np.ndarray   # ½ m u̇u̇: the elastic rates relative to the frame, ≥ 0
-    kinetic_coupling: np.ndarray  # the rest of K: f u̇ θ̇ + ½ S uu θ̇² (either sign)
-    potential: np.ndarray         # ½ k u u
-
-    @property
-    def kinetic(self) -> np.ndarray:
-        return self.kinetic_rigid + self.kinetic_elastic + self.kinetic_coupling
+    kinetic: np.ndarray    # K = ½ I_1 θ̇² + f u̇ θ̇ + ½ m u̇u̇ + ½ S uu θ̇² (Eq. 38)
+    strain: np.ndarray     # ½ k u u (Eq. 40)
+    vibration: np.ndarray  # strain + K_rel, K_rel = ½ u̇ᵀ(m − f fᵀ/(I_1 + uSu))u̇ ≥ 0
 
     @property
     def total(self) -> np.ndarray:
-        return self.kinetic + self.potential
+        return self.kinetic + self.strain
 
 
 def _quad(A: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -279,14 +275,23 @@ def _quad(A: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def energy(model: SingleLinkModel, u: np.ndarray, th_d: np.ndarray, u_d: np.ndarray) -> Energy:
-    """Kinetic and elastic potential energy (Eqs. 38, 40).  u, u_d : (..., B, N); th_d (..., B)."""
+    """Kinetic, strain and vibration energy (Eqs. 38, 40; ``flexsim.model.energy``).
+    u, u_d : (..., B, N); th_d (..., B).
+
+    The vibration energy's kinetic part is the Schur complement of M = [[I_1 + uSu, fᵀ],
+    [f, m]] on the modal rates: the kinetic energy of the motion relative to the rigid link
+    with the same angular momentum about the pin (for pinned-free functions f = 0 and it is
+    ½ u̇ᵀ m u̇)."""
     I1 = model.I1 if model.I1.shape[0] != 1 else model.I1[0]
     f = np.broadcast_to(model.f, u.shape)
+    fu = np.sum(f * u_d, -1)
+    J = I1 + _quad(model.S, u, u)
+    mu = _quad(model.m, u_d, u_d)
+    strain = 0.5 * _quad(model.k, u, u)
     return Energy(
-        kinetic_rigid=0.5 * I1 * th_d**2,
-        kinetic_elastic=0.5 * _quad(model.m, u_d, u_d),
-        kinetic_coupling=th_d * np.sum(f * u_d, -1) + 0.5 * th_d**2 * _quad(model.S, u, u),
-        potential=0.5 * _quad(model.k, u, u),
+        kinetic=0.5 * J * th_d**2 + th_d * fu + 0.5 * mu,
+        strain=strain,
+        vibration=strain + np.maximum(0.5 * (mu - fu * fu / J), 0.0),
     )
 
 

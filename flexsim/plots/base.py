@@ -142,21 +142,19 @@ def column(log: Log, key: str, j: int = 0) -> np.ndarray:
     return a if a.ndim == 1 else a[:, j]
 
 
-def elastic_energy(log: Log) -> tuple[np.ndarray, np.ndarray, str]:
-    """(kinetic part, strain part, label of the kinetic part) of the elastic energy [J].
+def total_energy(log: Log) -> np.ndarray:
+    """K + strain + gravity [J] along the run (``flexsim.model.energy``)."""
+    return (np.asarray(log["energy/kinetic"]) + np.asarray(log["energy/strain"])
+            + np.asarray(log["energy/gravity"]))
 
-    With ``energy/kinetic_coupling`` in the log, ``energy/kinetic_elastic`` is the kinetic
-    energy of the elastic velocities relative to the frames (≥ 0, ``flexsim.model.chain.energy``).
-    Without it, a single-link log's ``kinetic_elastic`` is K − ½I₁θ̇², which holds the
-    frame-elastic coupling too (either sign): it is labelled so."""
-    strain = np.asarray(log["energy/potential_elastic"] if "energy/potential_elastic" in log.data
-                        else log["energy/potential"])
-    ke = np.asarray(log["energy/kinetic_elastic"])
-    if "energy/kinetic_coupling" in log.data:
-        return ke, strain, "kinetic of the elastic rates ½v̇ᵀM_vv v̇"
-    if "n_links" in log.attrs:
-        return ke, strain, "kinetic, elastic part (log's kinetic_elastic)"
-    return ke, strain, "K − ½I₁θ̇² (elastic + coupling kinetic)"
+
+def vibration_energy(log: Log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(vibration, strain, relative kinetic) energy [J] along the run: ``energy/vibration``,
+    ``energy/strain`` and their difference, the kinetic energy relative to the best-fit rigid
+    arm (``flexsim.model.energy``; all ≥ 0, the same definition for every engine)."""
+    vib = np.asarray(log["energy/vibration"])
+    strain = np.asarray(log["energy/strain"])
+    return vib, strain, vib - strain
 
 
 def tip_path_axes(ax, log: Log) -> None:

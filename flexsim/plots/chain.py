@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 from flexsim.plots.base import (
-    elastic_energy,
     finish,
     legend,
     plt,
@@ -25,6 +24,8 @@ from flexsim.plots.base import (
     scenario_data,
     time_axis,
     title,
+    total_energy,
+    vibration_energy,
 )
 from flexsim.results.log import Log
 
@@ -182,7 +183,7 @@ def _energy_figure(log: Log) -> object:
     t = log["time"]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9.0, 6.6), sharex=True,
                                  gridspec_kw={"height_ratios": [3, 2]})
-    E = np.asarray(log["energy/kinetic"]) + np.asarray(log["energy/potential"])
+    E = total_energy(log)
     W = np.asarray(log["energy/work"])
     a1.plot(t, E - E[0], color="C0", lw=3.2, alpha=0.55, label="energy change ΔE = Δ(K + V)",
             zorder=2)
@@ -192,10 +193,11 @@ def _energy_figure(log: Log) -> object:
                 zorder=4)
     a1.set_ylabel("energy [J]")
     title(a1, log, "work and energy")
-    ke, strain, ke_label = elastic_energy(log)
-    a2.plot(t, ke + strain, color="C3", lw=1.5, label="elastic energy (sum)")
+    vib, strain, k_rel = vibration_energy(log)
+    a2.plot(t, vib, color="C3", lw=1.5, label="vibration energy (sum)")
     a2.plot(t, strain, color="C2", ls="--", lw=1.0, label="strain ½qᵀkq")
-    a2.plot(t, ke, color="C4", ls=":", lw=1.0, label=ke_label)
+    a2.plot(t, k_rel, color="C4", ls=":", lw=1.0, label="kinetic relative to the best-fit "
+            "rigid arm")
     a2.set_ylabel("energy [J]")
     return _finish_two(fig, a1, a2, log)
 

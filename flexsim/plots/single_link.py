@@ -9,7 +9,6 @@ import numpy as np
 from flexsim.plots.base import (
     FIGSIZE,
     column,
-    elastic_energy,
     finish,
     legend,
     plt,
@@ -18,6 +17,8 @@ from flexsim.plots.base import (
     time_axis,
     tip_path_axes,
     title,
+    total_energy,
+    vibration_energy,
 )
 from flexsim.results.log import Log
 
@@ -60,21 +61,22 @@ def _energy_figure(log: Log, figure: str | None = "Fig. 8") -> object:
     t = log["time"]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.2, 6.4), sharex=True,
                                  gridspec_kw={"height_ratios": [3, 2]})
-    E = np.asarray(log["energy/kinetic"]) + np.asarray(log["energy/potential"])
+    E = total_energy(log)
+    vib, strain, k_rel = vibration_energy(log)
     a1.plot(t, E, color="C0", lw=3.2, alpha=0.55, label="total energy K + V", zorder=2)
     a1.plot(t, log["energy/work"], color="k", lw=1.2, ls="--", label="work W of the torque "
             "(Eq. 57)", zorder=3)
-    a1.plot(t, log["energy/kinetic_rigid"], color="C1", lw=1.0,
-            label="rigid-body kinetic ½I₁θ̇²", zorder=1)
+    a1.plot(t, np.asarray(log["energy/kinetic"]) - k_rel, color="C1", lw=1.0,
+            label="kinetic of the best-fit rigid arm", zorder=1)
     a1.set_ylabel("energy [J]")
     title(a1, log, "work and energy", figure)
     time_axis(a1, log)
     a1.set_xlabel("")
     legend(a1)
-    ke, strain, ke_label = elastic_energy(log)
-    a2.plot(t, ke + strain, color="C3", lw=1.5, label="elastic energy (sum)")
+    a2.plot(t, vib, color="C3", lw=1.5, label="vibration energy (sum)")
     a2.plot(t, strain, color="C2", lw=1.0, ls="--", label="strain ½uᵀku")
-    a2.plot(t, ke, color="C4", lw=1.0, ls=":", label=ke_label)
+    a2.plot(t, k_rel, color="C4", lw=1.0, ls=":", label="kinetic relative to the best-fit "
+            "rigid arm")
     a2.set_ylabel("energy [J]")
     time_axis(a2, log, label=False)
     legend(a2, fontsize=7)
@@ -122,15 +124,15 @@ def _speed_figure(log: Log) -> object:
 def _spinup_energy_figure(log: Log) -> object:
     t = log["time"]
     fig, ax = plt.subplots(figsize=FIGSIZE)
-    ke, strain, ke_label = elastic_energy(log)
+    vib, strain, k_rel = vibration_energy(log)
     ax.plot(t, strain, color="C2", lw=1.5, label="strain energy ½uᵀku")
-    if "energy/kinetic_coupling" in log.data:
-        ax.plot(t, ke, color="C4", lw=1.0, ls=":", label=ke_label)
-        ax.plot(t, ke + strain, color="C3", lw=1.2, label="elastic energy (sum)")
+    ax.plot(t, k_rel, color="C4", lw=1.0, ls=":", label="kinetic relative to the best-fit "
+            "rigid arm")
+    ax.plot(t, vib, color="C3", lw=1.2, label="vibration energy (sum)")
     W = float(np.asarray(log["energy/work"])[-1])
     ax.text(0.02, 0.97, f"drive work at the end W = {W:.4g} J, almost all rigid-body "
-            "kinetic energy ½I₁Ω² (not drawn)", transform=ax.transAxes, va="top", fontsize=8)
-    return finish(fig, ax, log, "energy [J]", "elastic energy", loc="center right")
+            "kinetic energy (not drawn)", transform=ax.transAxes, va="top", fontsize=8)
+    return finish(fig, ax, log, "energy [J]", "vibration energy", loc="center right")
 
 
 def log_figures(log: Log) -> dict:

@@ -31,8 +31,8 @@ def plot_verify(v: Verification, stem: Path) -> list[Path]:
     axes[1].set_ylabel("tip deflection [m]")
     axes[2].plot(e["time"], e["energy/work"], "-", label="work, exact")
     axes[2].plot(m["time"], m["energy/work"], "--", label="work, modal")
-    axes[2].plot(e["time"], _elastic(e), "-", label="elastic energy, exact")
-    axes[2].plot(m["time"], _elastic(m), "--", label="elastic energy, modal")
+    axes[2].plot(e["time"], _elastic(e), "-", label="vibration energy, exact")
+    axes[2].plot(m["time"], _elastic(m), "--", label="vibration energy, modal")
     axes[2].set_ylabel("energy [J]")
     axes[2].set_xlabel("time t [s]")
     for ax in axes:

@@ -11,13 +11,18 @@ METRICS: dict[str, str] = {
     "theta_error_at_T_rad": "rad", "theta_end_rad": "rad", "theta_error_end_rad": "rad",
     "max_abs_tip_deflection_m": "m", "tip_deflection_ratio": "1", "max_abs_torque_Nm": "N m",
     "max_abs_tracking_error_rad": "rad", "rms_tracking_error_rad": "rad", "work_at_T_J": "J",
-    "work_end_J": "J", "residual_elastic_energy_J": "J", "diverged": "bool",
+    "work_end_J": "J", "residual_vibration_energy_J": "J", "diverged": "bool",
     "diverged_at_s": "s", "small_motion_violated": "bool",
 }
 FLAGS = ("diverged", "small_motion_violated")
 #: metric names that were renamed (old -> current), so that summaries and sweep files written
 #: before keep working: ``--resume`` reads their columns, ``sweep.metrics`` accepts them
 RENAMED_METRICS: dict[str, str] = {"max_tracking_error_rad": "max_abs_tracking_error_rad"}
+#: metrics that were replaced by one with another definition: refused with the replacement's
+#: name (an old summary's column keeps its old numbers and name, it is not relabelled)
+REPLACED_METRICS: dict[str, str] = {
+    "residual_elastic_energy_J": "residual_vibration_energy_J (strain + kinetic energy "
+                                 "relative to the best-fit rigid arm, >= 0)"}
 #: max |tip deflection| / L beyond which a run is flagged ``small_motion_violated`` (and the
 #: monitors warn): one constant for flexsim.results.monitors, the sweep and its plots
 SMALL_MOTION_LIMIT = 0.5

@@ -19,7 +19,9 @@ max_abs_tracking_error_rad     rad     closed loop: max |θ_a − θ| over the r
                                        summaries and sweep files are read with the new name)
 rms_tracking_error_rad         rad     closed loop: RMS of θ_a − θ over the recorded steps
 work_at_T_J, work_end_J        J       work of the torque W (Eq. 57) at T and at the end
-residual_elastic_energy_J      J       elastic kinetic + potential energy at the end
+residual_vibration_energy_J    J       vibration energy at the end: strain + kinetic energy
+                                       relative to the best-fit rigid arm (≥ 0,
+                                       ``flexsim.model.energy``; was residual_elastic_energy_J)
 diverged                       -       the state became non-finite (other metrics NaN)
 diverged_at_s                  s       time by which it was non-finite (NaN otherwise)
 small_motion_violated          -       tip_deflection_ratio > SMALL_MOTION_LIMIT (0.5, monitors)
@@ -34,8 +36,7 @@ out-of-plane modes, ``max_abs_tip_deflection_out_linkJ_m`` [m].  There ``maneuve
 the longest maneuver of the joints (NaN when the run ends before it), ``max_abs_tip_deflection_m``
 the largest in-plane tip deflection of any link, ``tip_deflection_ratio`` the largest of
 max |tip deflection| / L_J over links and directions, ``max_abs_torque_Nm`` over all joints,
-``residual_elastic_energy_J`` the chain's kinetic minus rigid-frame kinetic plus elastic
-potential energy (``flexsim.model.chain.energy``; the split can be negative), as
+``residual_vibration_energy_J`` the chain's vibration energy (``flexsim.model.chain.energy``), as
 ``chain_summary`` reports them.  Closed loops: ``theta_final_rad`` is the reference's end value,
 ``theta_error_*`` are θ − θ_a; prescribed motion: ``theta_final_rad`` is NaN.
 
@@ -206,7 +207,7 @@ def run_single_task(batch: Batch, compiled: bool | None = None) -> BatchResult:
         "rms_tracking_error_rad": np.full(B, np.nan),
         "work_at_T_J": work_T,
         "work_end_J": x[2 * n].copy(),
-        "residual_elastic_energy_J": E.kinetic_elastic + E.kinetic_coupling + E.potential,
+        "residual_vibration_energy_J": E.vibration,
     }
     _nan_where(bad, m, ("theta_final_rad",))
     _flag_divergence(m, bad, done * dt, ratio)
@@ -327,7 +328,7 @@ def run_chain_task(batch: ChainBatch) -> BatchResult:
         "max_abs_torque_Nm": np.max(max_tau, axis=0),
         "max_abs_tracking_error_rad": nanB, "rms_tracking_error_rad": nanB,
         "work_at_T_J": work_T, "work_end_J": x[2 * n].copy(),
-        "residual_elastic_energy_J": E["kinetic"] - E["kinetic_rigid"] + E["potential"],
+        "residual_vibration_energy_J": E["vibration"],
     }
     for c, name in enumerate(batch.names):
         m[f"{name}_final_rad"] = th_f[c]
@@ -392,7 +393,7 @@ def _log_metrics(log: Log, kind: str, lengths: np.ndarray) -> dict[str, float]:
     One-coordinate runs fill the single-link columns; runs with several coordinates (chains)
     leave those NaN, as chain batches do, and fill the per-coordinate and per-link columns.
     """
-    from flexsim.drivers.simulate import residual_elastic_energy
+    from flexsim.drivers.simulate import residual_vibration_energy
     from flexsim.system import kind_by_name
 
     t = log["time"]
@@ -406,7 +407,7 @@ def _log_metrics(log: Log, kind: str, lengths: np.ndarray) -> dict[str, float]:
     out["max_abs_tip_deflection_m"] = float(np.max(tip))
     out["max_abs_torque_Nm"] = s["max_abs_torque_Nm"]
     out["work_end_J"] = float(log["energy/work"][-1])
-    out["residual_elastic_energy_J"] = residual_elastic_energy(log)
+    out["residual_vibration_energy_J"] = residual_vibration_energy(log)
     if i is not None:
         out["maneuver_time_s"] = float(t[i])
         out["work_at_T_J"] = float(log["energy/work"][i])

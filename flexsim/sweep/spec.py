@@ -46,12 +46,12 @@ import numpy as np
 import yaml
 
 from flexsim.errors import ScenarioError
-from flexsim.results.metrics import METRICS, canonical_metric, is_metric
+from flexsim.results.metrics import METRICS, REPLACED_METRICS, canonical_metric, is_metric
 from flexsim.results.outputs import check_case_count, check_value_size, file_digest, table_files
 from flexsim.scenario import _read_yaml, apply_override, parse_override, parse_scalar
 
 DEFAULT_PLOTS = ("theta_error_at_T_rad", "max_abs_tip_deflection_m", "max_abs_torque_Nm",
-                 "residual_elastic_energy_J")
+                 "residual_vibration_energy_J")
 
 
 # ------------------------------------------------------------------------------------ specs ---
@@ -329,6 +329,9 @@ def _make_sweep(data: dict, base_dir: Path, name: str, vs: tuple[VarySpec, ...],
     if not isinstance(metrics, list) or any(not is_metric(m) for m in metrics):
         bad = [m for m in (metrics if isinstance(metrics, list) else [metrics])
                if not is_metric(m)]
+        if isinstance(bad[0], str) and bad[0] in REPLACED_METRICS:
+            raise ScenarioError("sweep.metrics", f"{bad[0]!r} is replaced by "
+                                                 f"{REPLACED_METRICS[bad[0]]}")
         raise ScenarioError("sweep.metrics", f"unknown metric {bad[0]!r} (known: "
                                              f"{', '.join(METRICS)})")
     if bs is not None and (isinstance(bs, bool) or not isinstance(bs, int) or bs < 1):

@@ -25,4 +25,4 @@ input:
 sweep:
   vary:
     input.maneuver_time: "0.2:3:57"
-  metrics: [theta_error_at_T_rad, max_abs_tip_deflection_m, residual_elastic_energy_J, max_abs_torque_Nm]
+  metrics: [theta_error_at_T_rad, max_abs_tip_deflection_m, residual_vibration_energy_J, max_abs_torque_Nm]

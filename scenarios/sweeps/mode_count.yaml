@@ -24,4 +24,4 @@ input:
 sweep:
   vary:
     links.0.modes: "1:10:10"
-  metrics: [theta_error_at_T_rad, max_abs_tip_deflection_m, residual_elastic_energy_J]
+  metrics: [theta_error_at_T_rad, max_abs_tip_deflection_m, residual_vibration_energy_J]

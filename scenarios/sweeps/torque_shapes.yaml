@@ -23,4 +23,4 @@ input:
 sweep:
   vary:
     input.profile: sine,bang-bang,versine
-  metrics: [theta_error_at_T_rad, max_abs_tip_deflection_m, residual_elastic_energy_J, max_abs_torque_Nm]
+  metrics: [theta_error_at_T_rad, max_abs_tip_deflection_m, residual_vibration_energy_J, max_abs_torque_Nm]

@@ -42,4 +42,4 @@ sweep:
   vary:
     payload.mass: "0:2:5"
   metrics: [max_abs_tip_deflection_link1_m, max_abs_tip_deflection_link2_m, theta1_end_rad,
-            theta2_end_rad, residual_elastic_energy_J]
+            theta2_end_rad, residual_vibration_energy_J]
