@@ -170,11 +170,13 @@ def run(
                       f"{path}" + (", plots of the run so far beside it" if plots else ""),
                       markup=False)
             raise typer.Exit(EXIT_DIVERGED)
+        frame = res.log.attrs.get("tip_deflection_frame")
         if as_json:
             print(json.dumps({"log": str(path), "plots": [str(p) for p in plots],
-                              **res.summary}))
+                              **res.summary, "tip_deflection_frame": frame,
+                              "warnings": [*built.warnings, *res.monitor_warnings]}))
         else:
-            _say(run_summary(sc.name, res.summary, path, plots))
+            _say(run_summary(sc.name, res.summary, path, plots, frame))
 
     _guard(body)
 

@@ -38,8 +38,13 @@ _UNIT_SUFFIXES = (("_rad_s", "rad/s"), ("_rad", "rad"), ("_Nm", "N m"), ("_m", "
                   ("_J", "J"), ("_s", "s"))
 
 
-def run_summary(name: str, s: dict[str, float], path: Path, plots: list[Path]) -> list[Any]:
-    """``flexsim run``'s table of the summary ``s`` and the line naming the log and plots."""
+def run_summary(name: str, s: dict[str, float], path: Path, plots: list[Path],
+                frame: str | None = None) -> list[Any]:
+    """``flexsim run``'s table of the summary ``s`` and the line naming the log and plots;
+    ``frame``: the log's ``tip_deflection_frame`` (``flexsim.results.labels``), a row of its
+    own."""
+    from flexsim.results.labels import frame_words
+
     table = Table(title=f"flexsim run: {name}")
     table.add_column("quantity")
     table.add_column("value", justify="right")
@@ -55,6 +60,8 @@ def run_summary(name: str, s: dict[str, float], path: Path, plots: list[Path]) -
                     stem, unit = key[: -len(suffix)], u
                     break
             table.add_row(stem.replace("_", " "), f"{value:.6g}", unit)
+    if frame:
+        table.add_row("tip deflection measured from", frame_words(frame), "")
     return [table, f"log: {path}" + (f"  plots: {path.with_suffix('')}_*.png" if plots else "")]
 
 

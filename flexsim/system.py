@@ -193,10 +193,47 @@ def run_system(built: Built) -> RunResult:
             log = built.kind.simulate(built.system)
         except DivergenceError as exc:
             partial, rep = monitor_run(exc.log, built.system)
+            partial = labelled(partial, built.system, diverged=True)[0]
             return RunResult(partial, {}, tuple(rep.warnings) if rep else (), str(exc))
         log, rep = monitor_run(log, built.system)
         if rep is not None and rep.diverged:
-            return RunResult(log, {}, tuple(rep.warnings),
+            return RunResult(labelled(log, built.system, diverged=True)[0], {},
+                             tuple(rep.warnings),
                              f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s")
         summary = built.kind.summary(log) | (rep.values() if rep is not None else {})
-    return RunResult(log, summary, tuple(rep.warnings) if rep else (), None)
+    log, notes = labelled(log, built.system)
+    return RunResult(log, summary, (tuple(rep.warnings) if rep else ()) + notes, None)
+
+
+def scenario_of(system: Any) -> Scenario | None:
+    """The scenario a built system runs (``system.scenario``, or its inner system's)."""
+    for _ in range(3):
+        sc = getattr(system, "scenario", None)
+        if isinstance(sc, Scenario):
+            return sc
+        system = getattr(system, "system", None)
+        if system is None:
+            return None
+    return None
+
+
+def labelled(log: Log, system: Any, diverged: bool = False) -> tuple[Log, tuple[str, ...]]:
+    """The log with what its numbers are measured against (``flexsim.results.labels``:
+    ``tip_deflection_frame``, ``modal_coordinates``) and the warning of a run that ends
+    before its maneuver time T (the summary then reports the end of the run, not T)."""
+    from flexsim.results.labels import label_attrs
+
+    sc = scenario_of(system)
+    attrs = dict(log.attrs)
+    if sc is not None:
+        attrs.update(label_attrs(sc.spec, log))
+    notes: tuple[str, ...] = ()
+    T, t = log.attrs.get("maneuver_time"), log.data.get("time")
+    if (not diverged and T is not None and t is not None and len(t)
+            and float(T) > float(t[-1]) + 1e-12):
+        notes = (f"the run ends at t = {float(t[-1]):.6g} s, before the maneuver time "
+                 f"T = {float(T):.6g} s: the summary's values are at the end of the run, "
+                 "not at T",)
+        attrs["warnings"] = "\n".join(w for w in (str(attrs.get("warnings") or ""), notes[0])
+                                      if w)
+    return Log(log.data, log.units, attrs), notes

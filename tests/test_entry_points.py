@@ -55,7 +55,9 @@ def test_every_entry_point_agrees(tmp_path, name, engine):
     if res.diverged is None:
         assert code == 0
         api = {k: v for k, v in res.summary.items()}
-        cli_nums = {k: v for k, v in cli.items() if k not in ("log", "plots")}
+        cli_nums = {k: v for k, v in cli.items()
+                    if k not in ("log", "plots", "warnings", "tip_deflection_frame")}
+        assert cli["tip_deflection_frame"] == res.log.attrs["tip_deflection_frame"]
         assert cli_nums.keys() == api.keys()
         for k, v in api.items():
             assert cli_nums[k] == v or (np.isnan(v) and np.isnan(cli_nums[k])), k

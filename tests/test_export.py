@@ -38,12 +38,13 @@ def test_single_link_round_trip(tmp_path):
     assert set(files) == {"seed.csv", "seed_energy.csv", "seed_rigid.csv"}
     head, vals = files["seed.csv"]
     assert head[0] == "time [s]" and vals.shape[0] == log["time"].size
-    for col in ("theta_1 [rad]", "theta_dot_1 [rad/s]", "torque_1 [N m]", "modal_3 [sqrt(kg) m]",
-                "tip_position_x [m]", "tip_position_z [m]", "tip_deflection_1 [m]"):
+    for col in ("theta_1 [rad]", "theta_dot_1 [rad/s]", "torque_1 [N m]",
+                "modal_1_in_3 [sqrt(kg) m]", "tip_position_x [m]", "tip_position_z [m]",
+                "tip_deflection_link1 [m]"):
         assert col in head, head
     np.testing.assert_array_equal(vals[:, 0], log["time"])          # exact, not rounded
     np.testing.assert_array_equal(vals[:, head.index("theta_1 [rad]")], log["theta"][:, 0])
-    np.testing.assert_array_equal(vals[:, head.index("modal_3 [sqrt(kg) m]")],
+    np.testing.assert_array_equal(vals[:, head.index("modal_1_in_3 [sqrt(kg) m]")],
                                   log["modal"][:, 2])
     np.testing.assert_array_equal(vals[:, head.index("tip_position_y [m]")],
                                   log["tip_position"][:, 1])
@@ -55,6 +56,30 @@ def test_single_link_round_trip(tmp_path):
     # every dataset of the log is in exactly one file
     n_cols = sum(len(h) - 1 for h, _ in files.values())
     assert n_cols == sum(int(np.prod(a.shape[1:])) for k, a in log.data.items() if k != "time")
+
+
+def test_chain_columns_named_by_coordinate_link_and_mode(tmp_path):
+    """Fig. 2 arm (ψ, θ1, θ2; 3 in-plane and 3 out-of-plane modes per link): the columns say
+    which coordinate, link and mode direction each is (issue 24)."""
+    log = flexsim.simulate(SCEN / "fig2_arm.yaml", ["simulation.duration=0.002",
+                                                    "links.1.modes_out=2"])
+    assert log.attrs["coordinates"] == "psi,theta1,theta2"
+    assert log.attrs["tip_deflection_frame"] == "mean-axis"      # pinned-free, free-free
+    files = _round_trip(write_log(log, tmp_path / "arm.h5"), tmp_path / "csv")
+    head, vals = files["arm.csv"]
+    for col in ("theta_psi [rad]", "theta_theta1 [rad]", "theta_dot_theta2 [rad/s]",
+                "torque_psi [N m]", "q_theta2 [rad]", "tip_deflection_link2 [m]",
+                "tip_deflection_out_link1 [m]"):
+        assert col in head, head
+    modal = [h.split(" [")[0] for h in head if h.startswith("modal_") and "dot" not in h]
+    assert modal == ["modal_1_in_1", "modal_1_in_2", "modal_1_in_3", "modal_1_out_1",
+                     "modal_1_out_2", "modal_1_out_3", "modal_2_in_1", "modal_2_in_2",
+                     "modal_2_in_3", "modal_2_out_1", "modal_2_out_2"]
+    # the names are the log's columns: link 2's first out-of-plane mode is modal column 9
+    np.testing.assert_array_equal(vals[:, head.index("modal_2_out_1 [sqrt(kg) m]")],
+                                  log["modal"][:, 9])
+    np.testing.assert_array_equal(vals[:, head.index("theta_theta1 [rad]")], log["theta"][:, 1])
+    assert files["arm_rigid.csv"][0][1] == "theta_psi [rad]"
 
 
 def test_closed_loop_groups_and_default_folder(tmp_path):

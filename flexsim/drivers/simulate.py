@@ -94,7 +94,7 @@ def summary(log: Log) -> dict[str, float]:
     t = log["time"]
     out: dict[str, float] = {}
     T = log.attrs.get("maneuver_time")
-    if T is not None:
+    if T is not None and T <= t[-1] + 1e-12:   # a run that ends before T: end-of-run values
         i = int(np.argmin(np.abs(t - T)))
         out["maneuver_time_s"] = float(t[i])
         out["theta_at_T_rad"] = float(log["theta"][i, 0])

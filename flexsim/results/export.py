@@ -5,9 +5,13 @@ One CSV per group of the log: the root datasets in ``<log stem>.csv``, each grou
 joined with ``_``).  Every file has time as its first column (``time [s]``), then one column
 per dataset and component, the unit in the header: ``theta_1 [rad]``, ``tip_position_x [m]``,
 ``energy/work`` as ``work [J]`` in the ``energy`` file.  A one-dimensional dataset keeps its name
-(``work [J]``); the columns of a two-dimensional one are numbered from 1 in the log's order
-(``theta_1``, ``theta_2``; chains: the order of the log's ``coordinates`` attribute, e.g. ψ,
-θ1, θ2; ``modal_k``: the modal coordinates in coordinate order), ``tip_position`` by x, y, z.
+(``work [J]``); the columns of a two-dimensional one are named by what they are: per actuated
+coordinate by the log's ``coordinates`` attribute (``theta_psi``, ``theta_theta1``,
+``torque_theta2``, ``rigid/theta`` as ``theta_theta1`` in the ``rigid`` file), per link
+(``tip_deflection_link1``), the modal coordinates by ``modal_coordinates``
+(``modal_1_in_1``, ``modal_2_out_3``: link, direction, mode; ``flexsim.results.labels``),
+``tip_position`` by x, y, z; a log without those attributes (the single link, whose one
+coordinate is θ) numbers them from 1 (``theta_1``).
 Values are written with ``repr`` precision (they read back exactly).  Datasets whose first
 axis is not the time axis (none in a flexsim run log) go to ``<log stem>_other.csv``, one per
 row, name and unit first.  Each file is written atomically (temporary file beside it, then
@@ -50,12 +54,33 @@ def _read(log_path: Path) -> tuple[dict[str, np.ndarray], dict[str, str], dict[s
     return data, units, attrs
 
 
-def _component_names(name: str, n: int, ndim: int) -> list[str]:
-    """``work`` (one-dimensional), ``tip_position_x/y/z``, else ``theta_1 .. theta_n``."""
+#: datasets with one column per link (the rest with p columns: one per coordinate)
+PER_LINK = ("tip_deflection", "tip_deflection_out", "tip_deflection_out_mean",
+            "tip_deflection_principal", "theta_principal")
+
+
+def _names(attrs: dict, key: str) -> list[str]:
+    return [c for c in str(attrs.get(key, "") or "").split(",") if c]
+
+
+def _component_names(name: str, n: int, ndim: int, attrs: dict | None = None) -> list[str]:
+    """``work`` (one-dimensional), ``tip_position_x/y/z``; ``modal_<link>_<in|out>_<k>`` by
+    the log's ``modal_coordinates``; per link ``tip_deflection_link1``; per coordinate
+    ``theta_psi``, ``torque_theta1`` by the log's ``coordinates``; else ``name_1 .. name_n``."""
+    attrs = attrs or {}
     if ndim == 1:
         return [name]
     if name.endswith("position") and n == 3:
         return [f"{name}_{c}" for c in XYZ]
+    modal = _names(attrs, "modal_coordinates")
+    if name in ("modal", "modal_dot") and len(modal) == n:
+        return [f"{name}_{c}" for c in modal]
+    n_links = int(attrs.get("n_links", 1) or 1)
+    if name in PER_LINK and n == n_links:
+        return [f"{name}_link{j + 1}" for j in range(n)]
+    coords = _names(attrs, "coordinates")
+    if coords and len(coords) == n:
+        return [f"{name}_{c}" for c in coords]
     return [f"{name}_{j + 1}" for j in range(n)]
 
 
@@ -87,7 +112,7 @@ def export_csv(log_path: str | Path, out_dir: str | Path | None = None) -> list[
     """
     log_path = Path(log_path)
     out = Path(out_dir) if out_dir is not None else log_path.parent
-    data, units, _attrs = _read(log_path)
+    data, units, attrs = _read(log_path)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -114,7 +139,7 @@ def export_csv(log_path: str | Path, out_dir: str | Path | None = None) -> list[
             ndim = np.asarray(data[name]).ndim
             arr = np.asarray(data[name], float).reshape(N, -1)
             short = name.rsplit("/", 1)[-1]
-            for label, j in zip(_component_names(short, arr.shape[1], ndim),
+            for label, j in zip(_component_names(short, arr.shape[1], ndim, attrs),
                                 range(arr.shape[1])):
                 header.append(_header(label, units.get(name, "")))
                 cols.append(arr[:, j])
