@@ -74,3 +74,22 @@ def test_closed_loop_chain_torques_named_by_joint():
     assert keys == ["max_abs_torque_theta1_Nm", "max_abs_torque_theta2_Nm"]
     tau = res.log["torque"]
     assert res.summary["max_abs_torque_theta2_Nm"] == float(abs(tau[:, 1]).max())
+
+
+def test_set_accepts_the_path_form_the_errors_print(tmp_path):
+    """``links[0].EI=800`` is ``links.0.EI=800`` (issue 24, item 5), in --set and --vary."""
+    from flexsim.scenario import normalize_key
+    from flexsim.sweep.spec import parse_vary
+
+    assert normalize_key("links[0].EI") == "links.0.EI"
+    assert normalize_key("input[1].amplitude") == "input.1.amplitude"
+    assert parse_vary("links[0].EI=700,800").key == "links.0.EI"
+    a = _run(tmp_path, SHORT, "links[0].EI=800")
+    b = _run(tmp_path, SHORT, "links.0.EI=800")
+    c = _run(tmp_path, SHORT)
+    assert a["max_abs_tip_deflection_m"] == b["max_abs_tip_deflection_m"]
+    assert a["max_abs_tip_deflection_m"] != c["max_abs_tip_deflection_m"]   # EI did change
+    r = CliRunner().invoke(app, ["run", str(SEED), "--set", "links[x].EI=1", "--no-plots",
+                                 "--out", str(tmp_path / "x.h5")])
+    assert r.exit_code == 2 and "links[x].EI" in r.output and "Traceback" not in r.output
+    assert not (tmp_path / "x.h5").exists()

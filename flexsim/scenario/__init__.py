@@ -35,6 +35,7 @@ from flexsim.scenario.loader import (
     available_memory,
     load_scenario,
     log_row_bytes,
+    normalize_key,
     parse_override,
     steps_for,
     validate,
@@ -114,6 +115,7 @@ __all__ = [
     "TorqueProfileInput", "TorqueTableInput", "TriangularVelocityReference", "WeightsSpec",
     "Yaml12Dumper", "Yaml12Loader", "_read_yaml", "apply_override", "available_memory",
     "check_tip_deflection", "dump_yaml", "format_validation_error", "load_scenario",
-    "load_yaml_text", "log_row_bytes", "n_joints", "one_input", "parse_override", "parse_scalar",
+    "load_yaml_text", "log_row_bytes", "n_joints", "normalize_key", "one_input", "parse_override",
+    "parse_scalar",
     "steps_for", "validate",
 ]

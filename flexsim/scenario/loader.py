@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -51,13 +52,27 @@ class Scenario:
     allow_outside: bool = False
 
 
+_INDEX = re.compile(r"\[\s*(-?\d+)\s*\]")
+
+
+def normalize_key(key: str, option: str = "--set") -> str:
+    """A scenario path in either form the messages and docs use, as the dotted form:
+    ``links[0].EI`` and ``links.0.EI`` -> ``links.0.EI``, ``input[1].amplitude`` ->
+    ``input.1.amplitude``; a bracket that is not ``[<integer>]`` is an error naming it."""
+    key = key.strip()
+    dotted = _INDEX.sub(lambda m: "." + m.group(1), key)
+    if "[" in dotted or "]" in dotted:
+        raise ScenarioError(option, f"bad key {key!r}: a list index is written [0] or .0")
+    return dotted[1:] if dotted.startswith(".") and key.startswith("[") else dotted
+
+
 def parse_override(item: str) -> tuple[str, Any]:
-    """'links.0.EI=800' -> ('links.0.EI', 800.0); the value is read as a YAML 1.2 value
-    (``parse_scalar``)."""
+    """'links.0.EI=800' (or 'links[0].EI=800') -> ('links.0.EI', 800.0); the value is read
+    as a YAML 1.2 value (``parse_scalar``)."""
     if "=" not in item:
         raise ScenarioError("--set", f"expected KEY=VALUE, got {item!r}")
     key, _, value = item.partition("=")
-    key = key.strip()
+    key = normalize_key(key)
     if not key:
         raise ScenarioError("--set", f"empty key in {item!r}")
     return key, parse_scalar(value, key)

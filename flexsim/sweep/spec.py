@@ -48,7 +48,13 @@ import yaml
 from flexsim.errors import ScenarioError
 from flexsim.results.metrics import METRICS, REPLACED_METRICS, canonical_metric, is_metric
 from flexsim.results.outputs import check_case_count, check_value_size, file_digest, table_files
-from flexsim.scenario import _read_yaml, apply_override, parse_override, parse_scalar
+from flexsim.scenario import (
+    _read_yaml,
+    apply_override,
+    normalize_key,
+    parse_override,
+    parse_scalar,
+)
 
 DEFAULT_PLOTS = ("theta_error_at_T_rad", "max_abs_tip_deflection_m", "max_abs_torque_Nm",
                  "residual_vibration_energy_J")
@@ -164,7 +170,7 @@ def parse_vary(item: str) -> VarySpec:
     if "=" not in item:
         raise ScenarioError("--vary", f"expected KEY=SPEC, got {item!r}")
     key, _, spec = item.partition("=")
-    return parse_spec(key.strip(), spec)
+    return parse_spec(normalize_key(key, "--vary"), spec)
 
 
 @dataclass(frozen=True)
