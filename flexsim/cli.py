@@ -84,6 +84,18 @@ def _guard(fn):
         raise typer.Exit(EXIT_FAILED) from None
 
 
+def _log_warnings(*logs: Any) -> list[str]:
+    """The warnings run logs carry (build and end-of-run warnings, the monitors'), each once,
+    in order: what ``--json`` reports beside the numbers."""
+    seen: list[str] = []
+    for log in logs:
+        for key in ("warnings", "monitor_warnings"):
+            for w in str(log.attrs.get(key) or "").split("\n"):
+                if w and w not in seen:
+                    seen.append(w)
+    return seen
+
+
 def _safe_name(name: str) -> str:
     from flexsim.results.outputs import safe_name
 
@@ -91,9 +103,22 @@ def _safe_name(name: str) -> str:
 
 
 def _say(lines: list[Any]) -> None:
-    """Print a report (``flexsim.report``): rich tables and plain lines."""
+    """Print a report (``flexsim.report``): rich tables and plain lines.  Nothing is cut:
+    every table column folds (never "…"), and off a terminal (a pipe, a file) a table is
+    printed at its natural width, whatever ``COLUMNS`` says (``flexsim.report.full_width``)."""
+    from flexsim.report import full_width
+
     for item in lines:
-        out.print(item, markup=False)
+        width = full_width(item, out)
+        if width is None:
+            out.print(item, markup=False)
+            continue
+        before = out.width
+        out.width = width
+        try:
+            out.print(item, markup=False, crop=False)
+        finally:
+            out.width = before
 
 
 def _scenario_name(path: Path) -> str:
@@ -308,7 +333,7 @@ def sweep_cmd(
             err.print(f"warning: {w}", markup=False)
         info, lines = sweep_report(sw.name, rep)
         if as_json:
-            print(json.dumps(info))
+            print(json.dumps({**info, "warnings": list(rep.warnings)}))
         else:
             _say(lines)
 
@@ -449,7 +474,8 @@ def verify_cmd(
         paths, plots = write_verify(v, folder, not no_plots)
         if as_json:
             print(json.dumps({**v.as_json(), "logs": [str(p) for p in paths],
-                              "plots": [str(p) for p in plots]}))
+                              "plots": [str(p) for p in plots],
+                              "warnings": _log_warnings(v.modal, v.exact)}))
         else:
             _say(verify_report(v, tolerance, paths, plots))
         if v.exact_diverged is not None:
@@ -568,7 +594,7 @@ def linearize_cmd(
             err.print(f"warning: {w}", markup=False)
         info, lines = linearize_report(lm, sc.name, speed, files)
         if as_json:
-            print(json.dumps(info))
+            print(json.dumps({**info, "warnings": list(lm.warnings)}))
         else:
             _say(lines)
 

@@ -34,6 +34,23 @@ SUMMARY_LABELS = {
     "reference_end_rad": ("reference at end of run", "rad"),
 }
 
+def full_width(item: Any, console: Any) -> int | None:
+    """Make a table drop nothing: every column folds its cells instead of cutting them with
+    "…"; returns the width to print it at off a terminal (its natural width, so that the
+    numbers stay on one line in a pipe or a file), None on a terminal or for other items."""
+    if not isinstance(item, Table):
+        return None
+    for col in item.columns:
+        col.overflow = "fold"
+        col.no_wrap = False
+    if console.is_terminal:
+        return None
+    from rich.measure import Measurement
+
+    return max(console.width, Measurement.get(console, console.options.update(width=10_000),
+                                              item).maximum)
+
+
 _UNIT_SUFFIXES = (("_rad_s", "rad/s"), ("_rad", "rad"), ("_Nm", "N m"), ("_m", "m"),
                   ("_J", "J"), ("_s", "s"))
 
@@ -145,7 +162,15 @@ def converge_report(rep: Any) -> list[Any]:
 
 
 def verify_report(v: Any, tolerance: float, paths: list[Path], plots: list[Path]) -> list[Any]:
-    """``flexsim verify``: the deviations of the modal engine from the exact engine."""
+    """``flexsim verify``: the deviations of the modal engine from the exact engine; when the
+    exact run (the judge) diverged, no table and no verdict, but why (the command exits 3)."""
+    logs = f"logs: {', '.join(str(p) for p in paths)}"
+    if getattr(v, "exact_diverged", None) is not None:
+        return [f"flexsim verify: {v.name}: no comparison: the exact engine (the judge) "
+                f"diverged: {v.exact_diverged}; the modal engine "
+                + ("diverged too" if v.modal_diverged is not None else "ran to the end")
+                + ". Try a smaller simulation.dt or more model.segments for the exact "
+                  f"engine; {logs}", *(f"note: {n}" for n in v.notes)]
     t = Table(title=f"flexsim verify: {v.name} (modal engine against the exact engine)")
     for col in ("quantity", "max |Δ|", "final |Δ|", "unit", "scale", "max/scale"):
         t.add_column(col, justify="left" if col == "quantity" else "right")

@@ -512,7 +512,7 @@ def chain_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
     y0 = y0[0]
     if speeds is None:
         items = spec.input if isinstance(spec.input, list) else [spec.input]
-        tops = [it.omega_s for it in items if it is not None and it.omega_s is not None]
+        tops = [it.omega_s for it in items if getattr(it, "omega_s", None) is not None]
         if tops:
             top = float(tops[0])
         else:

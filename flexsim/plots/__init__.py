@@ -25,7 +25,11 @@ from typing import Any
 def plot_run(log: Any, stem: Path) -> list[Path]:
     """Write the figures of a run log (``flexsim run``, ``flexsim plot``) as ``<stem>_*.png``:
     the chain's figures for a chain log, the closed loop's for a closed loop, else the single
-    link's; return their paths."""
+    link's; return their paths.  A diverged log is drawn up to where it diverged, marked
+    (``flexsim.plots.base.finite_part``)."""
+    from flexsim.plots.base import finite_part
+
+    log = finite_part(log)
     if "n_links" in log.attrs:
         from flexsim.plots.chain import plot_chain
 

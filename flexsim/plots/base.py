@@ -100,17 +100,70 @@ def maneuver_time(log: Log) -> float | None:
 
 
 def mark_T(ax, log: Log, label: bool = True) -> None:
-    """Dotted vertical line at the maneuver time T (labelled for the legend)."""
+    """Dotted vertical line at the maneuver time T (labelled for the legend); none when a
+    diverged run stopped before T (``finite_part``: the x axis then spans the data only)."""
     T = maneuver_time(log)
-    if T is not None:
+    td = log.attrs.get("plot_diverged_at")
+    if T is not None and (td is None or T <= float(td) + 1e-12):
         ax.axvline(T, color="0.45", lw=0.9, ls=":",
                    label=f"end of maneuver T = {T:.3g} s" if label else None)
 
 
+def mark_divergence(ax, log: Log, label: bool = True) -> None:
+    """A diverged run (``finite_part``): a red vertical line where it stopped, the x axis
+    ending there."""
+    td = log.attrs.get("plot_diverged_at")
+    if td is None:
+        return
+    why = log.attrs.get("diverged_check") or "non-finite state"
+    ax.axvline(float(td), color="C3", lw=1.2, ls="-",
+               label=f"run diverged at t = {float(td):.4g} s ({why})" if label else None)
+    t = np.asarray(log["time"])
+    if t.size:
+        ax.set_xlim(float(t[0]), max(float(td), float(t[-1])) * 1.02 or 1.0)
+
+
 def time_axis(ax, log: Log, label: bool = True) -> None:
     mark_T(ax, log, label)
+    mark_divergence(ax, log, label)
     ax.grid(alpha=0.3)
     ax.set_xlabel("time [s]")
+
+
+def finite_part(log: Log) -> Log:
+    """The part of a diverged log (``complete`` false) worth plotting: the records up to the
+    first one where any dataset is non-finite or the tip has left twice the arm's reach (the
+    numbers beyond are the blow-up, 1e75 and more), and no later than ``diverged_at``; the
+    attribute ``plot_diverged_at`` says where it was cut (``mark_divergence`` draws it).  A
+    complete log is returned as it is."""
+    if bool(log.attrs.get("complete", True)):
+        return log
+    t = np.asarray(log["time"])
+    n = t.size
+    ok = np.ones(n, bool)
+    for v in log.data.values():
+        a = np.asarray(v)
+        if a.ndim and a.shape[0] == n and a.dtype.kind == "f":
+            ok &= np.isfinite(a.reshape(n, -1)).all(axis=1)
+    tip = log.data.get("tip_position")
+    if tip is not None and n:
+        reach = max(float(np.linalg.norm(np.nan_to_num(tip[0]))), 1e-9)
+        with np.errstate(invalid="ignore"):
+            ok &= ~(np.linalg.norm(np.asarray(tip), axis=1) > 2.0 * reach)
+        defl = log.data.get("tip_deflection")
+        if defl is not None:
+            with np.errstate(invalid="ignore"):
+                ok &= ~(np.abs(np.asarray(defl)).reshape(n, -1).max(axis=1) > 2.0 * reach)
+    da = log.attrs.get("diverged_at")
+    if da is not None and np.isfinite(float(da)):
+        ok &= t <= float(da) + 1e-12
+    bad = np.flatnonzero(~ok)
+    keep = int(bad[0]) if bad.size else n
+    keep = max(keep, 1)
+    data = {k: (np.asarray(v)[:keep] if np.ndim(v) and np.shape(v)[0] == n else v)
+            for k, v in log.data.items()}
+    at = float(da) if da is not None else float(t[min(keep, n - 1)])
+    return Log(data, log.units, {**log.attrs, "plot_diverged_at": at})
 
 
 def finish(fig, ax, log: Log, ylabel: str, what: str, figure: str | None = None, *,

@@ -23,9 +23,10 @@ def campbell_figures(c, hz: bool = False) -> dict:
             ("campbell_nondim", c.scale, "μ = Ω √(mL⁴/EI)", "λ = ω √(mL⁴/EI)")):
         fig, ax = plt.subplots(figsize=(7.6, 5.0))
         x = c.speed * sc
-        top = np.nanmax(np.concatenate([c.in_plane[:, :3].ravel(), c.out_of_plane[:, :3].ravel(),
-                                        [1.0]])) * sc
-        ytop = 1.15 * top
+        every = np.concatenate([c.in_plane.ravel(), c.out_of_plane.ravel(), [1.0]])
+        top = np.nanmax(every[np.isfinite(every)]) * sc     # every requested mode is shown
+        ytop = 1.08 * top
+        ends = []                                           # (y at the curve's end, ...)
         for fam, data, style, col in (("in", c.in_plane, "-", "C0"),
                                       ("out", c.out_of_plane, "--", "C1")):
             for j in range(data.shape[1]):
@@ -33,12 +34,10 @@ def campbell_figures(c, hz: bool = False) -> dict:
                 ax.plot(x, y, style, color=col, lw=1.3,
                         label=(f"{'in-plane' if fam == 'in' else 'out-of-plane'} modes"
                                if j == 0 else None))
-                ok = np.flatnonzero(np.isfinite(y) & (y <= ytop))
+                ok = np.flatnonzero(np.isfinite(y))
                 if ok.size:
-                    k = ok[-1]
-                    ax.annotate(f"{fam} {j + 1}", (x[k], y[k]), xytext=(3, 2),
-                                textcoords="offset points", fontsize=7, color=col,
-                                ha="left", va="bottom", annotation_clip=False)
+                    ends.append((float(y[ok[-1]]), float(x[ok[-1]]), f"{fam} {j + 1}", col))
+        _label_ends(ax, fig, ends, ytop)
         xr = float(np.nanmax(x)) if x.size else 1.0
         for order, ls in ((1, ":"), (2, "--"), (3, "-.")):
             ax.plot(x, order * x, color="0.45", lw=0.9, ls=ls,
@@ -62,3 +61,28 @@ def campbell_figures(c, hz: bool = False) -> dict:
     return figs
 
 
+
+
+def _label_ends(ax, fig, ends: list, ytop: float, fontsize: float = 7.0) -> None:
+    """Name each curve at its right end, the labels pushed apart vertically so that no two
+    overlap (at least 1.5 font heights between baselines, in the axes' scale), a thin leader
+    from the curve's end to a label that had to move."""
+    if not ends:
+        return
+    height_pt = ax.get_position().height * fig.get_figheight() * 72.0
+    gap = 1.5 * fontsize / height_pt * ytop
+    ends = sorted(ends)
+    ys = [e[0] for e in ends]
+    for i in range(1, len(ys)):
+        ys[i] = max(ys[i], ys[i - 1] + gap)
+    over = ys[-1] - (ytop - 0.5 * gap)
+    if over > 0:                      # shift the stack down, keeping the gaps, not below 0
+        ys = [max(y - over, gap * i) for i, y in enumerate(ys)]
+        for i in range(1, len(ys)):
+            ys[i] = max(ys[i], ys[i - 1] + gap)
+    for (y0, x0, text, col), y in zip(ends, ys):
+        ax.annotate(text, (x0, y0), xytext=(x0, y), textcoords="data", fontsize=fontsize,
+                    color=col, ha="left", va="center", annotation_clip=False,
+                    xycoords="data",
+                    arrowprops=(dict(arrowstyle="-", color=col, lw=0.5)
+                                if abs(y - y0) > 0.25 * gap else None))
