@@ -37,7 +37,9 @@ _FALLBACK = {
     "description": "free text",
     "links": "the links, from the base outwards",
     "model": "which terms the equations of motion keep",
-    "gravity": "gravitational acceleration, acting in a vertical plane of motion",
+    "gravity": "gravitational acceleration, along −y of the inertial frame (y up, the links "
+               "in the x–y plane) when plane: vertical or base_rotation (ψ about y); none in a "
+               "horizontal plane",
     "simulation": "time stepping (fixed-step RK4)",
     "initial": "initial state; default: at rest, undeformed",
     "controller": "closed-loop control (issue #4)",
@@ -178,10 +180,10 @@ def _unit_and_meaning(description: str | None) -> tuple[str, str]:
     """``"h [s], a multiple of dt"`` -> (``s``, ``h, a multiple of dt``)."""
     if not description:
         return "", ""
-    found = _BRACKET.findall(description)
+    found = [b for b in _BRACKET.findall(description) if ":" not in b]  # [default: ...] is text
     if len(set(found)) != 1:  # none, or several units: keep the text whole
         return "", description
-    m = _BRACKET.search(description)
+    m = next(m for m in _BRACKET.finditer(description) if ":" not in m.group(1))
     meaning = (description[:m.start()] + description[m.end():]).strip()
     meaning = re.sub(r"^[,;]\s*", "", meaning)
     return m.group(1).strip(), meaning
@@ -190,7 +192,11 @@ def _unit_and_meaning(description: str | None) -> tuple[str, str]:
 def _first_line(doc: str | None) -> str:
     """First sentence of a docstring, reST literals as Markdown code, no final period."""
     text = " ".join((doc or "").split()).replace("``", "`")
-    return text.split(". ")[0].rstrip(".")
+    return _SENTENCE_END.split(text)[0].rstrip(".")
+
+
+# a sentence ends at ". " but not after an abbreviation ("Eq. 26", "Figs. 9", "e.g. ")
+_SENTENCE_END = re.compile(r"(?<!\bEq)(?<!\bEqs)(?<!\bFig)(?<!\bFigs)(?<!e\.g)(?<!i\.e)\. ")
 
 
 def _models_in(tp: Any) -> list[tuple[str, type[BaseModel]]]:

@@ -136,6 +136,7 @@ class Built:
 
     kind: RunKind
     system: Any
+    holding_torque: tuple[float, ...] | None = None   # initial.equilibrium: static
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -165,7 +166,27 @@ class Built:
 def build_system(scenario: Scenario) -> Built:
     """Assemble a scenario's run; raises ``ScenarioError`` for inputs that cannot run."""
     kind = run_kind(scenario)
-    return Built(kind, kind.build(scenario))
+    system = kind.build(scenario)
+    if scenario.spec.initial.equilibrium == "static":
+        return _static_start(scenario, kind, system)
+    return Built(kind, system)
+
+
+def _static_start(scenario: Scenario, kind: RunKind, system: Any) -> Built:
+    """``initial.equilibrium: static`` (``flexsim.model.statics``): open-loop runs only."""
+    from flexsim.errors import ScenarioError
+    from flexsim.model.statics import static_start
+
+    key = "initial.equilibrium"
+    if kind.name not in ("single-link", "chain", "exact") or not hasattr(system, "x0"):
+        raise ScenarioError(key, f"static is available for open-loop runs with torque inputs "
+                                 f"(this is a {kind.name} run)")
+    ini = scenario.spec.initial
+    if ini.modal is not None or ini.tip_deflection is not None:
+        raise ScenarioError(key, "static computes the initial shape: give it without "
+                                 "initial.modal / initial.tip_deflection")
+    system, T = static_start(system)
+    return Built(kind, system, tuple(float(v) for v in T))
 
 
 @dataclass(frozen=True)
@@ -202,6 +223,11 @@ def run_system(built: Built) -> RunResult:
                              f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s")
         summary = built.kind.summary(log) | (rep.values() if rep is not None else {})
     log, notes = labelled(log, built.system)
+    if built.holding_torque is not None:
+        names = built.system.plant.coordinates
+        summary |= {f"holding_torque_{c}_Nm": t for c, t in zip(names, built.holding_torque)}
+        log = Log(log.data, log.units, {**log.attrs,
+                                        "holding_torque": np.array(built.holding_torque)})
     return RunResult(log, summary, (tuple(rep.warnings) if rep else ()) + notes, None)
 
 

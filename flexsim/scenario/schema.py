@@ -100,7 +100,9 @@ class PayloadSpec(_Strict):
 
     mass: float = Field(default=0.0, ge=0, le=MAX_PAYLOAD_MASS, description="point mass [kg]")
     inertia: float = Field(default=0.0, ge=0, le=MAX_PAYLOAD_INERTIA,
-                           description="rotary inertia about the joint axis [kg m^2]")
+                           description="rotary inertia about the payload's own axis parallel "
+                                       "to the joint axes (z, normal to the plane of motion; "
+                                       "it sits at the last link's free end) [kg m^2]")
 
 
 class ModelSpec(_Strict):
@@ -108,8 +110,12 @@ class ModelSpec(_Strict):
     softening: bool | None = Field(
         default=None, description="the m_ab θ̇² u u (softening) terms; default: same as stiffening")
     engine: Literal["modal", "exact"] = Field(
-        default="modal", description="modal: the paper's reduced model; exact: geometrically "
-                                     "exact links (rigid finite elements), the judge")
+        default="modal", description="modal: substructure synthesis on admissible functions "
+                                     "(the model keys below; defaults exact kinematics, full "
+                                     "energy, orientation constraints; the paper's reduced "
+                                     "model with second-order / quadratic / false); exact: "
+                                     "geometrically exact links (rigid finite elements), the "
+                                     "judge")
     segments: int | None = Field(default=None, ge=1, le=400,
                                  description="rigid segments per link of the exact engine "
                                              "[default: chosen for accuracy]")
@@ -137,7 +143,10 @@ class SimulationSpec(_Strict):
 
 
 class InitialSpec(_Strict):
-    theta: list[Angle] = Field(default_factory=lambda: [0.0], description="frame angles [rad]")
+    theta: list[Angle] = Field(default_factory=lambda: [0.0],
+                               description="absolute frame angles of the links, each from the "
+                                           "inertial x axis, counter-clockwise about z (not "
+                                           "relative to the previous link) [rad]")
     theta_dot: list[Rate] = Field(default_factory=lambda: [0.0], description="[rad/s]")
     modal: list[Modal] | None = Field(default=None,
                                       description="modal coordinates u_a [sqrt(kg) m]")
@@ -151,6 +160,10 @@ class InitialSpec(_Strict):
     psi: float = Field(default=0.0, ge=-MAX_ANGLE, le=MAX_ANGLE,
                        description="base angle ψ [rad] (base_rotation)")
     psi_dot: float = Field(default=0.0, ge=-MAX_RATE, le=MAX_RATE, description="[rad/s]")
+    equilibrium: Literal["none", "static"] = Field(
+        default="none", description="static: start in the static shape under gravity at the "
+                                    "initial angles (K q = -gravity load), the holding torques "
+                                    "reported; none: undeformed (or initial.modal)")
 
 
 # ---- closed-loop control (issue #4): controller, reference, sensors ----------------------------
@@ -344,7 +357,8 @@ class TorqueProfileInput(_TorqueInput):
 
     profile: _RIGID_PROFILES = Field(description="torque profile")
     theta_final: float | None = Field(default=None, ge=-MAX_ANGLE, le=MAX_ANGLE,
-                                      description="rest-to-rest target [rad]")
+                                      description="rest-to-rest target: the absolute frame "
+                                                  "angle at T, from the inertial x axis [rad]")
     maneuver_time: float = Field(ge=MIN_TIME, le=MAX_TIME, description="T [s]")
     amplitude: float | None = Field(default=None, ge=-MAX_TORQUE, le=MAX_TORQUE,
                                     description="A [N m], instead of theta_final")
@@ -408,7 +422,8 @@ class RestToRestInput(_PrescribedInput):
     profile: _RIGID_PROFILES = Field(description="with prescribe: rest-to-rest, the rigid "
                                                  "trajectory of this profile")
     theta_final: float = Field(ge=-MAX_ANGLE, le=MAX_ANGLE,
-                               description="rest-to-rest target [rad]")
+                               description="rest-to-rest target: the absolute frame angle at "
+                                           "T, from the inertial x axis [rad]")
     maneuver_time: float = Field(ge=MIN_TIME, le=MAX_TIME, description="T [s]")
 
     @field_validator("profile", mode="before")
