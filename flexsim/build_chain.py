@@ -40,7 +40,7 @@ from flexsim.scenario import (
     n_joints,
     steps_for,
 )
-from flexsim.system import needs_chain, paper_model  # noqa: F401  (re-exported)
+from flexsim.system import link_shapes, needs_chain, paper_model  # noqa: F401  (re-exported)
 
 
 def check_model_options(spec: ScenarioSpec) -> None:
@@ -61,17 +61,6 @@ def check_model_options(spec: ScenarioSpec) -> None:
                             "the stiffening and softening terms are part of the full "
                             "kinetic energy and cannot be dropped; the switches exist for the "
                             "paper's model (kinetic_energy: quadratic)")
-
-
-def link_shapes(spec: ScenarioSpec, j: int) -> tuple[str, str]:
-    """(in-plane, out-of-plane) admissible functions of link j: the link's ``shape`` /
-    ``shape_out``, by default clamped-loaded (joint-tangent frames) when the joints carry
-    the orientation constraints, else the paper's pinned-free (link 1) / free-free."""
-    link = spec.links[j]
-    default = ("clamped-loaded" if spec.model.orientation_constraints
-               else ("pinned-free" if j == 0 else "free-free"))
-    shape = link.shape or default
-    return shape, link.shape_out or shape
 
 
 def tip_load(spec: ScenarioSpec, j: int, out_of_plane: bool = False,

@@ -182,9 +182,9 @@ def run(
         if note and not as_json:
             err.print(f"note: {note}", markup=False)
         steps = getattr(built.system, "n_steps", None)
-        with err.status(f"simulating {sc.name} ({built.kind.name}"
-                        + (f", {steps} RK4 steps" if steps else "") + ") ...",
-                        spinner="dots") if err.is_terminal and not as_json else _nothing():
+        with _Progress(f"simulating {sc.name}", err.is_terminal and not as_json,
+                       f"simulating {sc.name} ({built.kind.name}"
+                       + (f", {steps} RK4 steps" if steps else "") + ") ..."):
             res = run_system(built)
         if res.diverged is None:
             for w in res.monitor_warnings:
@@ -204,6 +204,58 @@ def run(
             _say(run_summary(sc.name, res.summary, path, plots, frame))
 
     _guard(body)
+
+
+class _Progress:
+    """% and ETA of a long computation on stderr (``flexsim.progress``): on a terminal only, and
+    only once it has run ~2 s (before that, ``spinner``'s line, if given); nothing on a pipe."""
+
+    DELAY_S = 2.0
+
+    def __init__(self, what: str, enabled: bool, spinner: str | None = None) -> None:
+        import time
+
+        self.what, self.enabled, self.spinner = what, enabled, spinner
+        self._clock = time.monotonic
+        self.bar = self.status = None
+
+    def __enter__(self):
+        from flexsim.progress import reporting
+
+        self.t0 = self._clock()
+        if self.enabled and self.spinner:
+            self.status = err.status(self.spinner, spinner="dots")
+            self.status.start()
+        self._ctx = reporting(self.sink if self.enabled else None)
+        self._ctx.__enter__()
+        return self
+
+    def sink(self, fraction: float) -> None:
+        if self.bar is None:
+            if self._clock() - self.t0 < self.DELAY_S or fraction >= 1.0:
+                return
+            import rich.progress as rp
+
+            if self.status is not None:
+                self.status.stop()
+                self.status = None
+            self.bar = rp.Progress(rp.TextColumn(self.what), rp.BarColumn(),
+                                   rp.TaskProgressColumn(), rp.TimeElapsedColumn(),
+                                   rp.TextColumn("ETA"), rp.TimeRemainingColumn(),
+                                   console=err, transient=True)
+            self.task = self.bar.add_task(self.what, total=1.0)
+            self.bar.start()
+        # never backwards: a computation that runs a second pass (the exact engine's error
+        # estimate) holds the bar until it passes the first
+        self.bar.update(self.task, completed=max(fraction, self.bar.tasks[0].completed))
+
+    def __exit__(self, *exc) -> bool:
+        self._ctx.__exit__(*exc)
+        if self.status is not None:
+            self.status.stop()
+        if self.bar is not None:
+            self.bar.stop()
+        return False
 
 
 class _nothing:
@@ -469,7 +521,9 @@ def verify_cmd(
         from flexsim.analysis.verify import EXIT_OUT_OF_TOLERANCE, verify, write_verify
         from flexsim.report import verify_report
 
-        v = verify(scenario, set_ or [], tolerance, allow_outside)
+        with _Progress(f"verify {_scenario_name(scenario)}", err.is_terminal and not as_json,
+                       "verify: the modal and the exact engine ..."):
+            v = verify(scenario, set_ or [], tolerance, allow_outside)
         folder = out_dir or Path("results") / f"verify-{_safe_name(v.name)}"
         paths, plots = write_verify(v, folder, not no_plots)
         if as_json:
@@ -527,7 +581,9 @@ def animate_cmd(
         log = read_log(log_file)
         path = out_file or log_file.with_suffix(".gif")
         _check_writable(path)
-        out.print(f"animation: {animate(log, path, fps, frames)}", markup=False)
+        with _Progress(f"animate {path.name}", err.is_terminal, "drawing frames ..."):
+            written = animate(log, path, fps, frames)
+        out.print(f"animation: {written}", markup=False)
 
     _guard(body)
 

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexsim.progress import report
+
 RHS = Callable[[float, np.ndarray, float], np.ndarray]
 
 
@@ -125,6 +127,8 @@ def run_steps(f: RHS | None, x0: np.ndarray, dt: float, n_steps: int, record_eve
         if after_step is not None:
             after_step(tk, x)
         s = k + 1
+        if s % check_every == 0:
+            report(s / n_steps)
         if stop is not None:
             reason = stop(s, x)
             if reason is not None:

@@ -101,6 +101,17 @@ def paper_model(spec: ScenarioSpec) -> bool:
             and not m.orientation_constraints)
 
 
+def link_shapes(spec: ScenarioSpec, j: int) -> tuple[str, str]:
+    """(in-plane, out-of-plane) admissible functions of link j: the link's ``shape`` /
+    ``shape_out``, by default clamped-loaded (joint-tangent frames) when the joints carry
+    the orientation constraints, else the paper's pinned-free (link 1) / free-free."""
+    link = spec.links[j]
+    default = ("clamped-loaded" if spec.model.orientation_constraints
+               else ("pinned-free" if j == 0 else "free-free"))
+    shape = link.shape or default
+    return shape, link.shape_out or shape
+
+
 def kind_name(spec: ScenarioSpec) -> str:
     """The kind of run of a scenario (module docstring); the only dispatch in flexsim."""
     if spec.controller is not None:  # any plant: the closed-loop driver builds it
@@ -252,7 +263,8 @@ def labelled(log: Log, system: Any, diverged: bool = False) -> tuple[Log, tuple[
     sc = scenario_of(system)
     attrs = dict(log.attrs)
     if sc is not None:
-        attrs.update(label_attrs(sc.spec, log))
+        shapes = [link_shapes(sc.spec, j)[0] for j in range(len(sc.spec.links))]
+        attrs.update(label_attrs(sc.spec, shapes, log))
     notes: tuple[str, ...] = ()
     T, t = log.attrs.get("maneuver_time"), log.data.get("time")
     if (not diverged and T is not None and t is not None and len(t)

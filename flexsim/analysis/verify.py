@@ -160,12 +160,15 @@ def verify(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
 def verify_scenarios(modal_sc: Scenario, exact_sc: Scenario,
                      tolerance: float = DEFAULT_TOLERANCE) -> Verification:
     """``verify`` on two validated scenarios that differ in ``model.engine`` only."""
+    from flexsim.progress import phase
     from flexsim.system import build_system, run_system
 
     base = modal_sc
     exact_built = build_system(exact_sc)          # refuses what the exact engine cannot run
-    modal = run_system(build_system(modal_sc))
-    ex = run_system(exact_built)
+    with phase(0.0, 0.25):                         # the modal run is the faster one
+        modal = run_system(build_system(modal_sc))
+    with phase(0.25, 1.0):
+        ex = run_system(exact_built)
     lengths = np.array([L.length for L in base.spec.links])
     devs = compare(modal.log, ex.log, lengths) if ex.diverged is None else ()
     notes = []

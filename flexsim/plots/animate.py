@@ -25,6 +25,7 @@ import yaml
 
 from flexsim.errors import ScenarioError
 from flexsim.plots.base import plt
+from flexsim.progress import report
 from flexsim.results.log import Log
 from flexsim.results.outputs import atomic_write
 
@@ -190,7 +191,8 @@ def animate(log: Log, out: str | Path, fps: int = 20, frames: int | None = None,
 
     def write(tmp: Path) -> None:
         with writer.saving(fig, str(tmp), dpi):
-            for tk, sh in zip(times, shapes):
+            for i_frame, (tk, sh) in enumerate(zip(times, shapes)):
+                report(i_frame / max(len(times), 1))
                 i = int(np.argmin(np.abs(t - tk)))
                 if three_d:
                     line.set_data_3d(sh[:, 0], -sh[:, 2], sh[:, 1])

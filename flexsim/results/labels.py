@@ -29,11 +29,11 @@ FRAME_OF_SHAPE = {"pinned-free": "mean-axis", "free-free": "mean-axis",
                   "clamped-free": "root-tangent", "clamped-loaded": "root-tangent"}
 
 
-def tip_deflection_frames(spec: Any) -> tuple[str, ...]:
-    """The reference line of each link's in-plane tip deflection (module docstring)."""
-    from flexsim.build_chain import link_shapes
-
-    return tuple(FRAME_OF_SHAPE[link_shapes(spec, j)[0]] for j in range(len(spec.links)))
+def tip_deflection_frames(shapes: Any) -> tuple[str, ...]:
+    """The reference line of each link's in-plane tip deflection (module docstring), from
+    the links' in-plane functions (``flexsim.build_chain.link_shapes``; this module imports
+    nothing of flexsim)."""
+    return tuple(FRAME_OF_SHAPE[s] for s in shapes)
 
 
 def modal_names(spec: Any) -> tuple[str, ...]:
@@ -48,11 +48,11 @@ def modal_names(spec: Any) -> tuple[str, ...]:
     return tuple(out)
 
 
-def label_attrs(spec: Any, log: Any = None) -> dict[str, str]:
-    """The attributes of the module docstring for a run of ``spec``; ``modal_coordinates``
-    only where the log's ``modal`` dataset has as many columns (the closed-form single link's
-    paper layout, the chains)."""
-    frames = tip_deflection_frames(spec)
+def label_attrs(spec: Any, shapes: Any, log: Any = None) -> dict[str, str]:
+    """The attributes of the module docstring for a run of ``spec`` whose links have the
+    in-plane functions ``shapes``; ``modal_coordinates`` only where the log's ``modal``
+    dataset has as many columns (the closed-form single link's paper layout, the chains)."""
+    frames = tip_deflection_frames(shapes)
     attrs = {"tip_deflection_frame": frames[0] if len(set(frames)) == 1 else ",".join(frames)}
     names = modal_names(spec)
     modal = None if log is None else log.data.get("modal")
