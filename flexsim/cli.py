@@ -50,7 +50,8 @@ LogArg = Annotated[Path, typer.Argument(help="HDF5 run log", show_default=False,
                                         metavar="LOG.h5")]
 SetOpt = Annotated[list[str] | None, typer.Option(
     "--set", metavar="KEY=VALUE", help="override a scenario key, KEY=VALUE (dotted path, list "
-                                       "items by index: links.0.EI=800); repeatable")]
+                                       "items by index: links[0].EI=800 or links.0.EI=800); "
+                                       "repeatable")]
 AllowOutside = Annotated[bool, typer.Option(
     "--allow-outside", help="read table files (input.file, reference.file) also from outside "
                             "the scenario file's folder")]

@@ -187,7 +187,8 @@ def test_help_units_and_defaults():
 
 
 def test_converge_table_fits_80_columns():
-    r = invoke("converge", SEED, "--modes", "1:2", "--set", "simulation.duration=0.2",
+    # (a run that ends before T reports no θ(T): it runs to T = 1 s here)
+    r = invoke("converge", SEED, "--modes", "1:2", "--set", "simulation.duration=1.0",
                env={"COLUMNS": "80"})
     assert r.exit_code == 0, r.output
     table = [ln for ln in r.stdout.splitlines() if not ln.startswith("columns:")]
@@ -407,3 +408,84 @@ def test_diverged_run_draws_the_partial_log(tmp_path):
     assert "plots of the run so far" in r.output
     pngs = sorted(p.name for p in tmp_path.glob("conv_*.png"))
     assert "conv_tip.png" in pngs and len(pngs) >= 3
+
+
+# ------------------------------------------------ 7. the README's examples, in its order ---
+
+README = ROOT / "README.md"
+QUICKSTART = ('pip install -e . && flexsim run scenarios/seed_open_loop.yaml\n'
+              'pip install -e ".[test]" && python -m pytest -q\n')
+
+
+def readme_examples() -> list[tuple[str, object, int]]:
+    """The README's examples in order: ("cli", argv, expected exit status) for every
+    ``flexsim`` command of its bash blocks (after ``&&`` in the Quickstart; a trailing
+    ``# exit N`` gives the status), ("python", code, 0) for its Python blocks."""
+    import re
+    import shlex
+
+    out: list[tuple[str, object, int]] = []
+    for lang, body in re.findall(r"```(bash|python)\n(.*?)```", README.read_text(), re.S):
+        if lang == "python":
+            out.append(("python", body, 0))
+            continue
+        for line in body.splitlines():
+            if "flexsim " not in line:
+                continue
+            cmd, _, comment = line[line.index("flexsim "):].partition("#")
+            code = re.match(r"\s*exit (\d+)", comment)
+            out.append(("cli", shlex.split(cmd)[1:], int(code.group(1)) if code else 0))
+    return out
+
+
+def test_readme_is_a_guide_with_its_quickstart():
+    text = README.read_text()
+    assert len(text.splitlines()) <= 360
+    assert f"```bash\n{QUICKSTART}```" in text          # the two commands, byte for byte
+    assert "python -m pytest -q" in (ROOT / ".ci" / "run").read_text()
+    for head in ("## Quickstart", "## What flexsim is", "## Frames, angles and signs",
+                 "## Commands", "## Scenario keys", "## Python API", "## What flexsim promises",
+                 "## Layout", "## Errors every answer carries",
+                 "## Closed loop: which controller copes"):
+        assert f"\n{head}\n" in text, head
+    for link in ("docs/scenario_keys.md", "docs/validation.md", "docs/benchmarks.md",
+                 "docs/frames.png"):
+        assert f"({link})" in text and (ROOT / link).is_file(), link
+    cmds = {a[0] for kind, a, _ in readme_examples() if kind == "cli"}
+    assert cmds == {"run", "verify", "export", "plot", "animate", "modes", "table1",
+                    "converge", "linearize", "sweep"}          # one example each, at least
+
+
+def test_frames_figure_is_drawn_by_its_script(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("frames_figure",
+                                                  ROOT / "docs" / "frames_figure.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    from PIL import Image
+
+    out = mod.draw(tmp_path / "frames.png")
+    with Image.open(out) as new, Image.open(ROOT / "docs" / "frames.png") as shipped:
+        assert new.size == shipped.size and min(new.size) >= 500
+
+
+@pytest.mark.slow
+def test_first_hour_runs_the_readme_examples_in_order(tmp_path, monkeypatch):
+    """A new user's first hour: every command and Python block of the README, in its order,
+    in a fresh folder with the shipped scenarios; each must exit as the README says."""
+    (tmp_path / "scenarios").symlink_to(ROOT / "scenarios")
+    monkeypatch.chdir(tmp_path)
+    steps = readme_examples()
+    assert steps[0] == ("cli", ["run", "scenarios/seed_open_loop.yaml"], 0)
+    for kind, what, code in steps:
+        if kind == "python":
+            exec(compile(what, "README.md", "exec"), {})
+            continue
+        r = CliRunner().invoke(app, what)
+        assert r.exit_code == code, (what, r.output[-2000:])
+    assert (tmp_path / "results" / "seed-open-loop.h5").is_file()
+    assert (tmp_path / "results" / "csv" / "seed-open-loop.csv").is_file()
+    assert (tmp_path / "results" / "seed-open-loop.gif").is_file()
+    assert (tmp_path / "results" / "sweep-T-EI" / "summary.csv").is_file()
+    assert not (ROOT / "scenarios" / "results").exists()

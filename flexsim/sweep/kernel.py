@@ -219,6 +219,7 @@ def _case_logs(batch: Batch, t_rec, hist, hist_tau, done) -> list[Log]:
     """Per-case run logs (as ``flexsim run`` writes them) from the batch's records."""
     from flexsim.drivers.simulate import Trajectory, run_batch, to_log
     from flexsim.model.single_link import rigid_single_link
+    from flexsim.system import labelled
 
     systems = batch.systems
     assert systems is not None
@@ -237,7 +238,7 @@ def _case_logs(batch: Batch, t_rec, hist, hist_tau, done) -> list[Log]:
                           hist_tau[:r, j:j + 1], int(done[j]))
         rig = Trajectory(rigid.t[:r], rigid.X[:r, j:j + 1], rigid.torque[:r, j:j + 1],
                          int(done[j]))
-        logs.append(to_log(s, traj, rig))
+        logs.append(labelled(to_log(s, traj, rig), s)[0])
     return logs
 
 
@@ -351,6 +352,7 @@ def _chain_logs(batch: ChainBatch, t_rec, hist, hist_tau, done) -> list[Log]:
     """Per-case chain logs (as ``flexsim run`` writes them) from the batch's records."""
     from flexsim.drivers.simulate import Trajectory
     from flexsim.drivers.simulate_chain import chain_log, run_chain_batch
+    from flexsim.system import labelled
 
     n, nr = batch.model.n, batch.rigid_model.n
     x0r = np.zeros((batch.size, 2 * nr + 1))
@@ -367,7 +369,7 @@ def _chain_logs(batch: ChainBatch, t_rec, hist, hist_tau, done) -> list[Log]:
         rig = Trajectory(rigid.t[:r], rigid.X[:r, j:j + 1], rigid.torque[:r, j:j + 1],
                          int(done[j]))
         with np.errstate(all="ignore"):
-            logs.append(chain_log(s, traj, rig))
+            logs.append(labelled(chain_log(s, traj, rig), s)[0])
     return logs
 
 
