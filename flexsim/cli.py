@@ -465,7 +465,7 @@ def modes_cmd(
             _check_writable(Path(f"{stem}_campbell.png"))
             plots = plot_campbell(c, stem, hz)
         if as_json:
-            print(json.dumps(c.as_json()))
+            print(json.dumps({**c.as_json(), "warnings": list(c.notes)}))
         else:
             _say(modes_report(c, sc.name, len(sc.spec.links), plots))
 

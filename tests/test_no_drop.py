@@ -115,3 +115,17 @@ def test_verify_on_a_diverged_judge_says_why_and_exits_3(tmp_path, monkeypatch):
     assert r.exit_code == 3 and d["exact_diverged"].startswith("non-finite")
     assert isinstance(d["warnings"], list)
     assert any("before the maneuver time" in w for w in d["warnings"])   # 0.02 s < T = 1 s
+
+
+def test_json_of_linearize_and_modes_carries_the_warnings(tmp_path):
+    """A raised arm under gravity is not an equilibrium: linearize warns, also in --json."""
+    two = str(ROOT / "scenarios" / "planar_two_link.yaml")
+    args = ["linearize", two, "--set", "plane=vertical", "--set", "gravity=9.81", "--set",
+            "initial.theta=[0.5, 0.5]", "--out", str(tmp_path / "lin.h5"), "--json"]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.stdout.strip().splitlines()[-1])
+    assert d["equilibrium"] is False
+    assert any("equilibrium" in w for w in d["warnings"])
+    r = CliRunner().invoke(app, ["modes", str(SEED), "--speed", "0,1", "--no-plots", "--json"])
+    assert isinstance(json.loads(r.stdout)["warnings"], list)
