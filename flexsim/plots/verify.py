@@ -14,9 +14,9 @@ def plot_verify(v: Verification, stem: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from flexsim.plots.base import save_figure
+    from flexsim.plots.base import finite_part, mark_divergence, save_figure
 
-    m, e = v.modal, v.exact
+    m, e = finite_part(v.modal), v.exact      # a diverged modal run: up to where it diverged
     files = []
     fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
     names = str(e.attrs.get("coordinates", "theta")).split(",")
@@ -36,6 +36,7 @@ def plot_verify(v: Verification, stem: Path) -> list[Path]:
     axes[2].set_ylabel("energy [J]")
     axes[2].set_xlabel("time t [s]")
     for ax in axes:
+        mark_divergence(ax, m)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc="best")
     verdict = "within" if v.within_tolerance else "NOT within"
