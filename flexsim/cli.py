@@ -514,7 +514,7 @@ def verify_cmd(
     """Run the scenario on the modal engine and on the exact engine and compare them.
 
     Prints the deviations (max and final: frame angles, encoders, tip position, tip
-    deflections, work, residual elastic energy) and each divided by its scale.  Exit status 0
+    deflections, work, residual vibration energy) and each divided by its scale.  Exit status 0
     when every scaled deviation is within --tolerance, 4 when not, 3 if the exact run
     diverged, 2 for invalid input."""
 

@@ -7,9 +7,9 @@ scenarios (the scenario's ``source`` names Baruh & Tadikonda), not for a user's 
 
 Single link (``plot_log``): ``theta`` (frame angle θ, encoder q, rigid link, the target θ_f and
 the maneuver time T labelled), ``theta_dot``, ``torque``, ``energy`` (work dashed on top of the
-total energy; the elastic energy in its own panel) and ``tip`` (tip deflection against time and
+total energy; the vibration energy in its own panel) and ``tip`` (tip deflection against time and
 the inertial tip path x–y).  Prescribed spin-up runs (``prescribed: spin-up``): ``speed``,
-``torque`` (the drive torque), ``tip`` and ``energy`` (the elastic energy only; the drive's work
+``torque`` (the drive torque), ``tip`` and ``energy`` (the vibration energy only; the drive's work
 is almost all rigid-body kinetic energy) instead of θ growing to tens of radians.
 """
 

@@ -3,11 +3,11 @@
 ``joints``: two panels, the absolute frame angles θ_j (with the rigid arm under the same
 torques) and the encoder readings (relative joint angles, Eq. 27); legends outside the data.
 ``energy``: the work of the joint torques (dashed, on top) against the energy change; with modal
-damping, the energy dissipated W − ΔE; below, the elastic energy (strain + kinetic energy of the
-elastic rates, ``flexsim.model.chain.energy``).  ``snapshots``: the deformed arm at six times,
-deflections multiplied by the factor stated in the title (a power-of-ten multiple of 1, 2 or 5
-chosen so that the largest tip deflection shows as about 10 % of the arm's length; 1 when the
-deflections are already that large).
+damping, the energy dissipated W − ΔE; below, the vibration energy (strain + kinetic energy
+relative to the best-fit rigid arm, ``flexsim.model.energy``).  ``snapshots``: the deformed
+arm at six times, deflections multiplied by the factor stated in the title (a power-of-ten
+multiple of 1, 2 or 5 chosen so that the largest tip deflection shows as about 10 % of the
+arm's length; 1 when the deflections are already that large).
 """
 
 from __future__ import annotations

@@ -56,8 +56,9 @@ def _torque_figure(log: Log, drive: bool = False) -> object:
 
 
 def _energy_figure(log: Log, figure: str | None = "Fig. 8") -> object:
-    """Top: total energy (solid, wide) and the work (dashed, on top), rigid-body kinetic energy;
-    bottom: the elastic energy and its parts."""
+    """Top: total energy (solid, wide), the work (dashed, on top) and the kinetic energy of the
+    best-fit rigid arm; bottom: the vibration energy and its parts (strain, kinetic energy
+    relative to the best-fit rigid arm; ``flexsim.model.energy``)."""
     t = log["time"]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.2, 6.4), sharex=True,
                                  gridspec_kw={"height_ratios": [3, 2]})
