@@ -438,7 +438,7 @@ def modes_cmd(
     no_plots: NoPlotsOpt = False,
     as_json: Annotated[bool, typer.Option(
         "--json", help='print {"speed": [...], "in_plane": [[...], ...], '
-                       '"out_of_plane": [[...], ...]} [rad/s]')] = False,
+                       '"out_of_plane": [[...], ...], "warnings": [...]} [rad/s]')] = False,
     allow_outside: AllowOutside = False,
     hz: Annotated[bool, typer.Option("--hz", help="plot frequencies in Hz (the table stays "
                                                   "in rad/s)")] = False,

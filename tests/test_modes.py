@@ -96,7 +96,7 @@ def test_cli_modes_json_and_plots(tmp_path):
     r = _cli("modes", str(sc), "--speed", "0:10:3", "--json", "--out", str(tmp_path / "c"))
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)
-    assert list(d) == ["speed", "in_plane", "out_of_plane"]
+    assert list(d) == ["speed", "in_plane", "out_of_plane", "warnings"]
     assert d["speed"] == [0.0, 5.0, 10.0]
     ints = modal_integrals(beam_modes("clamped-free", 4, 10.0, 1.2, 14000.0))
     np.testing.assert_allclose(d["in_plane"], in_plane_frequencies(ints, [0, 5, 10]), rtol=1e-12)

@@ -171,7 +171,7 @@ def test_cli_json_for_a_chain(tmp_path):
                                  "locked", "--out", str(tmp_path / "c")])
     assert r.exit_code == 0, r.output
     d = json.loads(r.stdout)
-    assert list(d) == ["speed", "in_plane", "out_of_plane"]
+    assert list(d) == ["speed", "in_plane", "out_of_plane", "warnings"]
     assert d["speed"] == [0.0, 2.0, 4.0]
     ref = chain_campbell(flexsim.load_scenario(sc), [0.0, 2.0, 4.0], "locked")
     np.testing.assert_allclose(d["in_plane"], ref.in_plane, rtol=1e-12)
