@@ -451,6 +451,13 @@ def test_readme_is_a_guide_with_its_quickstart():
     for link in ("docs/scenario_keys.md", "docs/validation.md", "docs/benchmarks.md",
                  "docs/frames.png"):
         assert f"({link})" in text and (ROOT / link).is_file(), link
+    import re
+
+    from flexsim.scenario import load_yaml_text, validate
+
+    (block,) = re.findall(r"```yaml\n(.*?)```", text, re.S)     # the scenario it shows loads
+    sc = validate(load_yaml_text(block), ROOT, "readme")
+    assert sc.spec.links[0].EI == 756.65 and sc.spec.initial.equilibrium == "none"
     cmds = {a[0] for kind, a, _ in readme_examples() if kind == "cli"}
     assert cmds == {"run", "verify", "export", "plot", "animate", "modes", "table1",
                     "converge", "linearize", "sweep"}          # one example each, at least
