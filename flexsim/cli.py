@@ -161,7 +161,8 @@ def run(
     """Simulate a scenario: HDF5 log, PNG plots beside it, and a summary table.
 
     Single links, chains, closed loops and prescribed motion, as the scenario says; validity
-    monitors (small motions, RK4 margin, divergence) in the summary.  Exit status: 0 success,
+    monitors (small motions, RK4 stability, divergence) and the run's own error estimates
+    (modes, time step; the exact engine's discretisation) in the summary.  Exit status: 0 success,
     2 invalid input (one line naming the key), 3 diverged (the log so far is kept, marked
     complete = False), 1 anything else.
     """
@@ -514,12 +515,20 @@ def verify_cmd(
     """Run the scenario on the modal engine and on the exact engine and compare them.
 
     Prints the deviations (max and final: frame angles, encoders, tip position, tip
-    deflections, work, residual vibration energy) and each divided by its scale.  Exit status 0
-    when every scaled deviation is within --tolerance, 4 when not, 3 if the exact run
-    diverged, 2 for invalid input."""
+    deflections, work, residual vibration energy), each divided by its scale, with the exact
+    run's own error (judge/scale) and the verdict it allows.  Exit status 0 when every
+    quantity is within --tolerance whatever the judge's error, 4 when one is not, 5 when the
+    judge's own error is too large to tell, 3 if the exact run diverged, 2 for invalid
+    input."""
 
     def body() -> None:
-        from flexsim.analysis.verify import EXIT_OUT_OF_TOLERANCE, verify, write_verify
+        from flexsim.analysis.verify import (
+            EXIT_OUT_OF_TOLERANCE,
+            EXIT_UNDECIDED,
+            UNDECIDED,
+            verify,
+            write_verify,
+        )
         from flexsim.report import verify_report
 
         with _Progress(f"verify {_scenario_name(scenario)}", err.is_terminal and not as_json,
@@ -536,6 +545,8 @@ def verify_cmd(
         if v.exact_diverged is not None:
             err.print(f"error: diverged: exact engine: {v.exact_diverged}", markup=False)
             raise typer.Exit(EXIT_DIVERGED)
+        if v.verdict == UNDECIDED:
+            raise typer.Exit(EXIT_UNDECIDED)
         if not v.within_tolerance:
             raise typer.Exit(EXIT_OUT_OF_TOLERANCE)
 

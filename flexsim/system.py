@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from flexsim.errors import ScenarioError
 from flexsim.results.log import Log
 from flexsim.scenario import Scenario, ScenarioSpec, one_input
 
@@ -147,6 +148,7 @@ class Built:
 
     kind: RunKind
     system: Any
+    scenario: Scenario | None = None   # set by ``build_system``: the run estimates its errors
     holding_torque: tuple[float, ...] | None = None   # initial.equilibrium: static
 
     @property
@@ -177,17 +179,21 @@ class Built:
 def build_system(scenario: Scenario) -> Built:
     """Assemble a scenario's run; raises ``ScenarioError`` for inputs that cannot run."""
     kind = run_kind(scenario)
-    system = kind.build(scenario)
-    if scenario.spec.initial.equilibrium == "static":
-        return _static_start(scenario, kind, system)
-    return Built(kind, system)
+    kind = run_kind(scenario)
+    system, holding = _build(kind, scenario)
+    return Built(kind, system, scenario, holding)
 
 
-def _static_start(scenario: Scenario, kind: RunKind, system: Any) -> Built:
-    """``initial.equilibrium: static`` (``flexsim.model.statics``): open-loop runs only."""
+def _build(kind: RunKind, scenario: Scenario) -> tuple[Any, tuple[float, ...] | None]:
+    """(system, holding torques or None): the kind's build and, with
+    ``initial.equilibrium: static``, the static start (``flexsim.model.statics``; open-loop
+    runs only)."""
     from flexsim.errors import ScenarioError
     from flexsim.model.statics import static_start
 
+    system = kind.build(scenario)
+    if scenario.spec.initial.equilibrium != "static":
+        return system, None
     key = "initial.equilibrium"
     if kind.name not in ("single-link", "chain", "exact") or not hasattr(system, "x0"):
         raise ScenarioError(key, f"static is available for open-loop runs with torque inputs "
@@ -197,7 +203,7 @@ def _static_start(scenario: Scenario, kind: RunKind, system: Any) -> Built:
         raise ScenarioError(key, "static computes the initial shape: give it without "
                                  "initial.modal / initial.tip_deflection")
     system, T = static_start(system)
-    return Built(kind, system, tuple(float(v) for v in T))
+    return system, tuple(float(v) for v in T)
 
 
 @dataclass(frozen=True)
@@ -239,7 +245,21 @@ def run_system(built: Built) -> RunResult:
         summary |= {f"holding_torque_{c}_Nm": t for c, t in zip(names, built.holding_torque)}
         log = Log(log.data, log.units, {**log.attrs,
                                         "holding_torque": np.array(built.holding_torque)})
-    return RunResult(log, summary, (tuple(rep.warnings) if rep else ()) + notes, None)
+    warnings = (tuple(rep.warnings) if rep else ()) + notes
+    if estimates_apply(built):
+        est, more = own_errors(built.scenario, log)
+        summary |= est
+        log.attrs.update(est)
+        if "error_estimate_model_scaled" in est:   # measured: the fitted prediction is moot
+            warnings = tuple(w for w in warnings if not w.startswith(FITTED_WARNING))
+            for key in ("warnings", "monitor_warnings"):
+                log.attrs[key] = "\n".join(w for w in str(log.attrs.get(key, "") or "")
+                                           .splitlines() if not w.startswith(FITTED_WARNING))
+        if more:
+            log.attrs["warnings"] = "\n".join(x for x in (str(log.attrs.get("warnings", "")
+                                                              or ""), *more) if x)
+            warnings += tuple(more)
+    return RunResult(log, summary, warnings, None)
 
 
 def scenario_of(system: Any) -> Scenario | None:
@@ -275,3 +295,89 @@ def labelled(log: Log, system: Any, diverged: bool = False) -> tuple[Log, tuple[
         attrs["warnings"] = "\n".join(w for w in (str(attrs.get("warnings") or ""), notes[0])
                                       if w)
     return Log(log.data, log.units, attrs), notes
+
+
+#: the monitors' fitted small-motion prediction (40 (w/L)²), superseded where the run measures
+#: the paper model's deviation by its ``model`` variant
+FITTED_WARNING = "small motion:"
+
+
+#: the kinds of run that estimate their truncation and time-step errors by variants (the exact
+#: engine reports its own discretisation error; closed loops are not covered yet)
+ESTIMATED_KINDS = ("single-link", "chain", "prescribed")
+
+
+def estimates_apply(built: Built) -> bool:
+    """Whether ``run_system`` estimates the run's own errors (``own_errors``): a scenario
+    built by ``build_system`` (the sweep's batched cases are not), a modal kind of run
+    (``ESTIMATED_KINDS``) and ``simulation.estimates`` true."""
+    sc = built.scenario
+    return (sc is not None and built.kind.name in ESTIMATED_KINDS
+            and sc.spec.simulation.estimates and bool(sc.text))
+
+
+def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str]]:
+    """The run's truncation and time-step estimates (``flexsim.results.estimates``): the
+    scenario with one mode fewer per link, and at twice the step, each run as ``run_system``
+    runs it (without estimates of its own); their summary entries and warnings."""
+    from flexsim.results import estimates as E
+    from flexsim.scenario import with_overrides
+
+    spec = scenario.spec
+    lengths = np.array([L.length for L in spec.links])
+    out: dict[str, float] = {}
+    warnings: list[str] = []
+    fewer = E.mode_variant(spec)
+    dt_ov, stride = E.dt_variant(spec)
+    variants = [("modes", fewer, 1.0, 1), ("dt", dt_ov, 2.0**E.RK4_ORDER - 1.0, stride)]
+    if measures_model(spec, log):
+        variants.append(("model", list(E.PHYSICS_MODEL), 1.0, 1))
+    for name, ov, div, st in variants:
+        if ov is None:
+            out |= dict.fromkeys((f"error_estimate_{name}_angle_rad",
+                                  f"error_estimate_{name}_tip_m",
+                                  f"error_estimate_{name}_scaled"), 0.0)
+            continue
+        try:
+            res = run_system(Built(*_built_parts(with_overrides(scenario, ov))))
+            why = res.diverged
+        except ScenarioError as exc:   # the variant is refused (e.g. 2·dt beyond RK4's limit)
+            res, why = None, str(exc)
+            if name == "dt":           # then half the step: |f_dt − f_dt/2| · 16/15
+                ov, div, st = E.half_dt_variant(spec)
+                res = run_system(Built(*_built_parts(with_overrides(scenario, ov))))
+                why = res.diverged
+        variant = None if why is not None else res.log
+        vals = E.estimate(name, log, variant, lengths, div, st)
+        out |= vals
+        w = E.warning(name, vals, why)
+        if w:
+            warnings.append(w)
+    return out, warnings
+
+
+def measures_model(spec: ScenarioSpec, log: Log) -> bool:
+    """Whether a run measures the paper model's deviation by its ``model`` variant: a run on
+    the paper's model that is a chain (several links, base rotation, out of plane, gravity in
+    the plane: where the fitted prediction is blind, e.g. 0.02 % on the Fig. 2 arm that is off
+    by 370 %), or a single link whose fitted prediction warns (the variant confirms it, as on
+    the seed maneuver, or clears it, as on the stiffened spin-up).  A single planar link the
+    fit finds well inside small motions runs no variant: the fit holds there (measured 2.1 %
+    against verify's 3.5 % on θ_f = 1 rad, T = 2 s)."""
+    from flexsim.results.monitors import GEOMETRIC_DEVIATION_LIMIT
+
+    if not paper_model(spec):
+        return False
+    chain = (len(spec.links) > 1 or spec.base_rotation or spec.payload is not None
+             or any(L.modes_out > 0 for L in spec.links)
+             or (spec.plane == "vertical" and spec.gravity > 0))
+    fit = float(log.attrs.get("monitor_predicted_modal_deviation", float("inf")))
+    return chain or not fit <= GEOMETRIC_DEVIATION_LIMIT
+
+
+def _built_parts(scenario: Scenario) -> tuple[RunKind, Any, None, tuple[float, ...] | None]:
+    """The ``Built`` fields of a scenario without the scenario (so its run estimates nothing);
+    a static start is started alike (``_build``)."""
+    kind = run_kind(scenario)
+    system, holding = _build(kind, scenario)
+    return kind, system, None, holding

@@ -29,24 +29,36 @@ def test_exact_engine_through_the_api_meets_the_independent_codes():
     res = flexsim.run(SEED, ["model.engine=exact", *GENTLE])
     assert res.diverged is None
     s = res.summary
-    # 16 segments: the engine's default; its own error at this N is ~3e-5 rad / 2e-4 m
-    assert abs(s["theta_at_T_rad"] - 1.00144) < 2e-4
-    assert abs(s["max_abs_tip_deflection_m"] - 0.0813) < 5e-4
+    # the default answer is converged (issue 23): the Richardson extrapolation of 16 and 32
+    # segments; against the converged 1.0014371 rad (Richardson 32/64, issue 11's codes: 1.00144)
+    # it is off by 2e-8, where the raw 16-segment run was off by 2.8e-5
+    assert abs(s["theta_at_T_rad"] - 1.0014371) < 1e-6
+    assert abs(s["max_abs_tip_deflection_m"] - 0.0813) < 1e-4
     assert res.log.attrs["engine"] == "exact"
-    # Richardson's estimate of its own error from N and N/2 (the true error at N = 16 against
-    # the converged 1.0014371 rad is 2.8e-5)
-    assert 1e-5 < s["exact_error_estimate_theta_rad"] < 5e-5
+    # its own estimate (the largest over the run, so larger than the error at T) meets the
+    # default model.tolerance, 1e-3 rad, 1 % of the peak tip deflection
+    assert 1e-6 < s["exact_error_estimate_angle_rad"] < 1e-3
+    assert s["exact_error_estimate_tip_relative"] < 0.01
+    assert s["exact_tolerance_met"] == 1.0 and s["exact_segments"] == 32
     # the work of the joint torque equals the energy change (free of damping): conservation
     log = res.log
     E = log["energy/kinetic"] + (log["energy/strain"] + log["energy/gravity"])
     assert np.max(np.abs(log["energy/work"] - (E - E[0]))) < 1e-4 * np.max(log["energy/work"])
 
 
-def test_verify_gentle_maneuver_within_tolerance_and_seed_maneuver_not(tmp_path):
+def test_verify_gentle_maneuver_and_seed_maneuver_not(tmp_path):
     v = verify(SEED, GENTLE)
-    assert v.within_tolerance, [d.as_json() for d in v.deviations]
-    theta = next(d for d in v.deviations if d.quantity.startswith("theta"))
+    dev = {d.quantity: d for d in v.deviations}
+    theta = dev["theta[theta1]"]
     assert theta.max < 2e-4          # both engines track the same frame angle
+    # the paper's model on the gentle maneuver (0.023 L): every trajectory within 5 % whatever
+    # the judge's error, but the residual vibration energy, scaled by itself (issue 23), is
+    # 36 % off (0.0118 of 0.0327 J; 1.9 % at θ_f = 0.25 rad: it grows with the amplitude)
+    for name, d in dev.items():
+        want = "not within" if name == "residual_vibration_energy" else "within"
+        assert d.verdict(v.tolerance) == want, (name, d.as_json())
+    assert 0.25 < dev["residual_vibration_energy"].relative < 0.5
+    assert v.verdict == "not within" and not v.within_tolerance
     r = CliRunner().invoke(app, ["verify", str(SEED), "--set", "simulation.duration=1.5",
                                  "--out", str(tmp_path / "v"), "--no-plots", "--json"])
     assert r.exit_code == 4, r.output
@@ -60,12 +72,62 @@ def test_verify_gentle_maneuver_within_tolerance_and_seed_maneuver_not(tmp_path)
     assert (tmp_path / "v" / "modal.h5").is_file() and (tmp_path / "v" / "exact.h5").is_file()
 
 
+@pytest.mark.parametrize("extra, verdict, code", [
+    # a stiff link (EI x 100): the models agree to 0.4 % of the tip deflection
+    (["links.0.EI=75665"], "within", 0),
+    # a judge of 4 segments: its own error (4 % of the tip) is too large to tell a 2.7 %
+    # deviation from the 5 % tolerance; at the default segments the same case is "within"
+    # (measured: tip 0.41 %, residual vibration energy 1.9 %)
+    (["input.theta_final=0.25", "links.0.modes=6", "model.segments=4"], "undecided", 5),
+])
+def test_verify_verdict_carries_the_judge_error(tmp_path, extra, verdict, code):
+    args = ["verify", str(SEED), "--out", str(tmp_path / "v"), "--no-plots", "--json"]
+    for o in [*GENTLE, *extra]:
+        args += ["--set", o]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == code, r.output
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["verdict"] == verdict
+    for d in out["deviations"]:   # each quantity's verdict follows from its numbers
+        lo, hi = d["relative"] - d["judge_relative"], d["relative"] + d["judge_relative"]
+        want = "within" if hi <= 0.05 else "not within" if lo > 0.05 else "undecided"
+        assert d["verdict"] == want
+
+
 @pytest.mark.parametrize("overrides, warns", [([], True), (GENTLE, False)])
 def test_small_motion_monitor_predicts_the_geometric_error(overrides, warns):
-    res = flexsim.run(SEED, overrides)
+    """The fitted prediction 40 (max |tip|/L)² (what a sweep flags), where the run does not
+    measure the paper model's deviation (``simulation.estimates: false``)."""
+    res = flexsim.run(SEED, [*overrides, "simulation.estimates=false"])
     pred = res.summary["monitor_predicted_modal_deviation"]
     assert (pred > GEOMETRIC_DEVIATION_LIMIT) == warns
     assert any("small motion:" in w for w in res.monitor_warnings) == warns
+
+
+@pytest.mark.parametrize("name, overrides, warns, measured", [
+    # verify's largest scaled trajectory deviation, measured against the converged exact engine
+    ("seed_open_loop", ["simulation.duration=1.5"], True, 1.56),
+    ("seed_open_loop", GENTLE, False, 0.035),
+    # the stiffened spin-up: the fit predicted 127 % (13 % at T_s = 15 s); verify measures 1.2 %
+    ("spinup_6_stiffening", ["input.t_s=5.0", "simulation.duration=5.0"], False, 0.0122),
+    # the Fig. 2 arm: ψ off by 0.82 rad past the vertical, out-of-plane bending across the joint
+    # (the fit predicted 0.02 %)
+    ("fig2_arm", [], True, 3.7),
+])
+def test_paper_model_deviation_is_measured_by_the_defaults(name, overrides, warns, measured):
+    """The paper's model against flexsim's defaults with the same functions and modes (the
+    ``model`` estimate; a planar link well inside the fit keeps the fit): it warns exactly where
+    ``flexsim verify`` finds the paper's model out of its 5 % tolerance, and is within a factor
+    4 of what verify measures (measured 0.79, 0.60 (the fit), 0.99 and 3.3 of it)."""
+    res = flexsim.run(ROOT / "scenarios" / f"{name}.yaml", overrides)
+    if name == "seed_open_loop" and not warns:   # a planar link well inside the fit: no variant,
+        assert "error_estimate_model_scaled" not in res.summary     # the fit holds there
+    est = res.summary.get("error_estimate_model_scaled",
+                          res.summary["monitor_predicted_modal_deviation"])
+    assert (est > 0.05) == warns
+    assert any(w.startswith("paper's model:") for w in res.monitor_warnings) == warns
+    assert not any(w.startswith("small motion:") for w in res.monitor_warnings)
+    assert measured / 4 < est < 4 * measured, est
 
 
 def test_exact_engine_refuses_what_it_cannot_run():
@@ -141,8 +203,10 @@ def test_sweep_verify_adds_the_deviation_columns(tmp_path):
         v = verify(SEED, [*fixed, f"input.theta_final={tf}"])
         assert rows["verify_within_tolerance"][j] == float(v.within_tolerance)
         assert rows["verify_max_scaled_deviation"][j] == max(d.relative for d in v.deviations)
-    # θ_f = 0.5 rad in 2 s is within 5 %, 2 rad (0.047 L of tip deflection) is not
-    assert list(rows["verify_within_tolerance"][np.argsort(rows["case"])]) == [1.0, 0.0]
+    # θ_f = 0.5 rad in 2 s is within 5 % but for the residual vibration energy (scaled by
+    # itself), 2 rad (0.047 L of tip deflection) is not within at all
+    assert list(rows["verify_within_tolerance"][np.argsort(rows["case"])]) == [0.0, 0.0]
+    assert list(rows["verify_undecided"]) == [0.0, 0.0]
 
 
 def test_modes_on_the_exact_engine_match_the_stiffened_modal_model():

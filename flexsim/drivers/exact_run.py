@@ -82,6 +82,47 @@ class ExactPlant:
 
         return f
 
+    def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
+                  record_every: int = 1):
+        """The open-loop integration with the torques sampled beforehand
+        (``flexsim.model.exact.integrate_stages``): (t (R,), X (R, 1, n_state), torque records
+        (R, 1, p), n_done), the scheme of stepping ``dynamics`` with ``flexsim.rk4.integrate``;
+        None for a batch or an input ``flexsim.controllers.profiles.sample_inputs`` cannot
+        sample (then the driver steps ``dynamics``)."""
+        from flexsim.controllers.profiles import sample_inputs
+
+        if x0.shape[0] != 1:
+            return None
+        chunk = record_every * max(1, 65536 // record_every)
+        X, x, done = [np.asarray(x0[0], float)[None]], np.asarray(x0[0], float), 0
+        while done < n_steps:
+            k = done + np.arange(min(chunk, n_steps - done))
+            tk = k * dt
+            stages = np.stack([tk, tk + 0.5 * dt, tk + dt], axis=-1).ravel()
+            tau = self._stage_inputs(torque, stages, np.repeat(tk + 0.5 * dt, 3))
+            if tau is None:
+                return None
+            Xc, n = exact.integrate_stages(self.model, tau.reshape(k.size, 3, -1), x, dt,
+                                           k.size, record_every, self._drive)
+            X.append(Xc[1:])
+            done += n
+            if n < k.size:
+                break
+            x = Xc[-1]
+        X = np.concatenate(X)
+        t = dt * record_every * np.arange(X.shape[0])
+        tau_rec = sample_inputs(torque, t, t + 0.5 * dt)
+        return t, X[:, None, :], tau_rec[:, None, :], done
+
+    _drive = None   # the driven coordinate of prescribed motion (``ExactPrescribedPlant``)
+
+    @staticmethod
+    def _stage_inputs(torque: Torque, t: np.ndarray, t_mid: np.ndarray) -> np.ndarray | None:
+        """What ``integrate_stages`` takes at the stage times: the joint torques (K, p)."""
+        from flexsim.controllers.profiles import sample_inputs
+
+        return sample_inputs(torque, t, t_mid)
+
     def terms(self, y: np.ndarray, yd: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """M (Pinocchio's CRBA), G (its bias forces ``nle``, gravity included, plus the joint
@@ -127,6 +168,27 @@ class ExactPrescribedPlant(ExactPlant):
     obey M_oo α̈_o = f_o − h_o − M_oj q̈ and the drive torque is T = (M α̈ + h − f)_j."""
 
     motion: object = None
+
+    @property
+    def _drive(self) -> int | None:
+        """The driven coordinate for ``integrate_stages`` (None where gravity acts: then
+        ``dynamics`` is stepped)."""
+        if np.any(np.asarray(self.model.pin_model.gravity.linear) != 0.0):
+            return None
+        return int(self.model.actuated[0])
+
+    def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
+                  record_every: int = 1):
+        """``ExactPlant.integrate`` with the prescribed q̈ at the stages (the drive torque the
+        constraint force, ``integrate_stages``); None where gravity acts."""
+        if self._drive is None:
+            return None
+        return ExactPlant.integrate(self, torque, x0, dt, n_steps, record_every)
+
+    def _stage_inputs(self, torque: Torque, t: np.ndarray, t_mid: np.ndarray) -> np.ndarray:
+        from flexsim.drivers.prescribed import _eval_time
+
+        return np.ravel(self.motion(_eval_time(t, t_mid))[2]) * np.ones(t.size)
 
     def accelerations(self, q: np.ndarray, v: np.ndarray, qdd: float, work
                       ) -> tuple[np.ndarray, float]:
@@ -335,10 +397,17 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
 
 
 def simulate_exact(system: ExactSystem, estimate: bool = True) -> Log:
-    """Run one exact-engine scenario (the open-loop driver of every plant; prescribed motion:
-    the same driver, then the drive torque at the records and the prescribed law as the rigid
-    arm, as ``flexsim.drivers.prescribed`` logs them).  ``estimate``: add the Richardson error
-    estimate of the discretisation (``error_estimate``) to the log's attributes."""
+    """Run one exact-engine scenario, converged to ``model.tolerance`` (``converged_log``);
+    ``estimate=False``: the one run at ``system.segments`` (``run_exact``), no estimate."""
+    if not estimate:
+        return run_exact(system)
+    return converged_log(system)
+
+
+def run_exact(system: ExactSystem) -> Log:
+    """One exact-engine run at ``system.segments`` (the open-loop driver of every plant;
+    prescribed motion: the same driver, then the drive torque at the records and the prescribed
+    law as the rigid arm, as ``flexsim.drivers.prescribed`` logs them)."""
     from flexsim.drivers.simulate import DivergenceError, Trajectory
     from flexsim.drivers.simulate_chain import plant_log, run_plant_batch, simulate_plant
 
@@ -361,55 +430,249 @@ def simulate_exact(system: ExactSystem, estimate: bool = True) -> Log:
         log = simulate_plant(system)
     log.attrs.update({"engine": "exact", "segments": np.array(system.segments),
                       "substeps": system.substeps})
-    if estimate:
-        log.attrs.update(error_estimate(system, log))
     tf = log.attrs.get("theta_final")
     if tf is not None and np.size(tf) == 1:  # one coordinate: a number, as the single link's
         log.attrs["theta_final"] = float(np.ravel(tf)[0])
     return log
 
 
-def error_estimate(system: ExactSystem, log: Log) -> dict[str, float]:
-    """The exact engine's own discretisation error, by Richardson's estimate from N and N/2
-    segments per link (the method converges at order 2 in N, measured): |f_N − f_{N/2}| / 3
-    over the run, for the frame angles [rad] and the tip deflections [m]
-    (``error_estimate_theta_rad``, ``error_estimate_tip_deflection_m``).  The N/2 run costs
-    about 1/8 of the main one."""
-    coarse = [max(2, n // 2) for n in system.segments]
-    if coarse == list(system.segments):
+#: the datasets whose estimated error is held against ``model.tolerance``
+ANGLE_KEYS = ("theta", "q")
+TIP_KEYS = ("tip_deflection", "tip_deflection_out", "tip_position")
+#: Richardson's factors: the rigid-element method converges at order 2 in N for smooth inputs
+#: (measured 1.93-2.01 on the seed maneuver); after one extrapolation the encoder converged at
+#: order ~3 (3.03, 3.24) and the tip deflection at 4 (3.92, 3.97) there, but at ~2.5 on the
+#: maneuver's first 0.5 s and from 4 segments up: the estimate of the extrapolated answer
+#: assumes order 2 (``ORDER_AFTER``), so that it over- rather than under-estimates (measured
+#: 2.0-9.6x the true encoder error, 2.9-4.5x the tip's, on three maneuvers at 16 segments;
+#: 2.9x and 4.8x on the seed maneuver at the default levels, tests/test_estimates.py).  A
+#: torque that jumps (bang-bang) excites the highest segment modes, which RK4 at
+#: dt·ω_max = 2.5 integrates stably but not accurately: there the observed order falls below
+#: ``MIN_ORDER`` (measured 1.7, 1.6, 0.8 between successive levels from 8 to 128 segments),
+#: Richardson does not apply, and the answer is the
+#: finest run with the estimate |f_N − f_{N/2}| / (2^p − 1) at the observed order p (at least
+#: 0.5).
+ORDER, ORDER_AFTER, MIN_ORDER = 2.0, 2.0, 1.8
+
+
+def levels_of(system: ExactSystem) -> tuple[list[list[int]], bool]:
+    """The segment levels to run first (coarsest first, each twice the last) and whether the
+    finest may be refined: with no ``segments`` in the scenario, ½, 1 and 2 × the default
+    (8, 16, 32 per link), refined while ``model.tolerance`` is not met and the finest stays
+    within ``model.max_segments``; with ``segments`` N given, N/4, N/2 and N (those ≥ 2)."""
+    spec = system.scenario.spec
+    fixed = spec.model.segments is not None or any(L.segments for L in spec.links)
+    top = list(system.segments) if fixed else [2 * n for n in system.segments]
+    lv = [[max(1, n // 4) for n in top], [max(1, n // 2) for n in top], top]
+    out = []
+    for segs in lv:
+        if min(segs) >= 2 and segs not in out:
+            out.append(segs)
+    return (out or [top]), not fixed
+
+
+def _at(system: ExactSystem, segs: list[int]) -> ExactSystem:
+    """``system`` rebuilt with ``segs`` segments per link (itself at its own)."""
+    return system if segs == list(system.segments) else build_exact_plant(system.scenario, segs)
+
+
+def _series(log: Log) -> dict[str, np.ndarray]:
+    """The float datasets of a log along its records (those Richardson applies to)."""
+    R = len(log["time"])
+    return {k: np.asarray(v, float) for k, v in log.data.items()
+            if k != "time" and np.ndim(v) and len(v) == R and np.asarray(v).dtype.kind == "f"}
+
+
+def richardson_log(coarse: Log, fine: Log) -> Log:
+    """The log of (2^p f_N − f_{N/2}) / (2^p − 1), p = ``ORDER``, dataset by dataset and record
+    by record (datasets equal in both, such as an open loop's torque, are kept as they are)."""
+    a, b = _series(coarse), _series(fine)
+    data = dict(fine.data)
+    for k, v in b.items():
+        if k in a and a[k].shape == v.shape and not np.array_equal(a[k], v):
+            data[k] = exact.richardson(a[k], v, ORDER)
+    return Log(data, dict(fine.units), dict(fine.attrs))
+
+
+def observed_order(logs: list[Log]) -> float:
+    """The order of convergence the last three levels show, log2(d₁/d₂) with d the largest
+    difference between successive levels over the encoders, frame angles and tip positions
+    (NaN with fewer than three levels; inf where the finest two agree exactly)."""
+    if len(logs) < 3:
+        return float("nan")
+    s = [_series(lg) for lg in logs[-3:]]
+
+    def gap(a: dict, b: dict) -> float:
+        return max(float(np.max(np.abs(b[k] - a[k]))) for k in (*ANGLE_KEYS, "tip_position")
+                   if k in a and k in b and a[k].size)
+
+    d1, d2 = gap(s[0], s[1]), gap(s[1], s[2])
+    return float("inf") if d2 == 0.0 else float(np.log2(d1 / d2)) if d1 > 0 else 0.0
+
+
+def extrapolates(logs: list[Log]) -> bool:
+    """Whether Richardson applies to the finest two levels: two levels (nothing to say
+    otherwise), or an observed order of at least ``MIN_ORDER``."""
+    p = observed_order(logs)
+    return len(logs) >= 2 and (len(logs) == 2 or p >= MIN_ORDER)
+
+
+def estimated_errors(logs: list[Log], extrapolated: bool = True) -> dict[str, np.ndarray]:
+    """The estimated error of the answer ``converged_log`` gives from ``logs`` (coarsest
+    first), per dataset: its maximum over the records per column (``tip_position``: the
+    distance), and at the last record as ``<dataset>@end``.  The extrapolated answer from three
+    levels or more: |R(N/2, N) − R(N/4, N/2)| / (2^q − 1), q = ``ORDER_AFTER``; from two, or
+    the finest run (``extrapolated=False``): |f_N − f_{N/2}| / (2^p − 1) with p the observed
+    order (``ORDER`` with two levels; at least 0.5)."""
+    if len(logs) < 2:
         return {}
-    try:
-        small = build_exact_plant(system.scenario, coarse)
-        other = simulate_exact(small, estimate=False)
-    except Exception:  # the coarse run diverged or cannot run: no estimate
-        return {}
-    R = min(len(log["time"]), len(other["time"]))
-    if not np.allclose(log["time"][:R], other["time"][:R], atol=1e-9):
-        return {}
+    if extrapolated and len(logs) >= 3:
+        lo, hi = richardson_log(logs[-3], logs[-2]), richardson_log(logs[-2], logs[-1])
+        div = 2.0**ORDER_AFTER - 1.0
+    else:
+        p = observed_order(logs)
+        p = ORDER if not np.isfinite(p) else float(np.clip(p, 0.5, ORDER))
+        lo, hi, div = logs[-2], logs[-1], 2.0**p - 1.0
+    a, b = _derived(_series(lo)), _derived(_series(hi))
     out = {}
-    for key, name in (("theta", "error_estimate_theta_rad"),
-                      ("tip_deflection", "error_estimate_tip_deflection_m")):
-        d = np.abs(log[key][:R] - other[key][:R])
-        out[name] = float(np.max(d)) / 3.0 if d.size else 0.0
+    for k, v in b.items():
+        if k not in a or a[k].shape != v.shape:
+            continue
+        d = np.abs(v - a[k]) / div
+        if k == "tip_position":
+            d = np.sqrt(np.sum(d**2, axis=-1, keepdims=True))
+        d = d.reshape(d.shape[0], -1)
+        out[k] = np.max(d, axis=0) if d.size else np.zeros(0)
+        if d.size:
+            out[k + "@end"] = d[-1]
     return out
+
+
+def _derived(series: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``series`` with the combinations whose error is judged as one: none since the log
+    carries ``energy/vibration`` itself (``flexsim.analysis.verify``'s residual vibration
+    energy, issue 24)."""
+    return series
+
+
+def tip_scale(log: Log, spec) -> float:
+    """The peak tip deflection [m] the tip tolerance is a fraction of (at least 1e-4 of the
+    arm length)."""
+    peak = max((float(np.nanmax(np.abs(log[k]))) for k in ("tip_deflection",
+               "tip_deflection_out") if k in log.data and np.size(log[k])), default=0.0)
+    return max(peak, 1e-4 * sum(L.length for L in spec.links))
+
+
+def error_summary(errors: dict[str, np.ndarray], log: Log, spec) -> dict[str, float]:
+    """The angle and tip estimates against ``model.tolerance``: ``error_estimate_angle_rad``,
+    ``error_estimate_tip_m``, ``error_estimate_tip_relative`` and ``tolerance_met`` (1/0)."""
+    nan = float("nan")
+    ang = max((float(np.max(errors[k])) for k in ANGLE_KEYS if k in errors
+               and errors[k].size), default=nan)
+    tip = max((float(np.max(errors[k])) for k in TIP_KEYS if k in errors
+               and errors[k].size), default=nan)
+    rel = tip / tip_scale(log, spec)
+    tol = spec.model.tolerance
+    met = bool(ang <= tol.angle and rel <= tol.tip)
+    return {"error_estimate_angle_rad": ang, "error_estimate_tip_m": tip,
+            "error_estimate_tip_relative": rel, "tolerance_met": float(met)}
+
+
+def converged_log(system: ExactSystem) -> Log:
+    """The exact engine's answer with its own error (issue 23).
+
+    Runs the segment levels of ``levels_of`` (each level one ``run_exact``), refines while the
+    estimated error exceeds ``model.tolerance`` and the finest stays within
+    ``model.max_segments``, and returns the Richardson extrapolation of the finest two levels
+    (``richardson_log``; ``model.extrapolate: false``: the finest run) with the estimate of its
+    error (``estimated_errors``) in the attributes: ``error_estimate_*`` (``error_summary``),
+    ``error_estimates`` (per dataset and column, a JSON object), ``segments`` (the finest
+    level), ``segment_levels``, ``extrapolated``, and a warning where the tolerance is not met.
+    A coarse level that diverges drops it and the coarser ones (Richardson needs successive
+    levels); the finest level's divergence is the run's (``DivergenceError``)."""
+    import json
+
+    from flexsim.drivers.simulate import DivergenceError
+
+    spec = system.scenario.spec
+    levels, refine = levels_of(system)
+    logs: list[Log] = []
+    for segs in levels[:-1]:
+        try:
+            logs.append(run_exact(_at(system, segs)))
+        except DivergenceError:
+            logs = []
+    logs.append(run_exact(_at(system, levels[-1])))
+    used = levels[len(levels) - len(logs):]
+    wanted = spec.model.extrapolate
+
+    def estimate() -> dict[str, np.ndarray]:
+        return estimated_errors(logs, wanted and extrapolates(logs))
+
+    errors = estimate()
+    summ = error_summary(errors, logs[-1], spec) if errors else {}
+    while (refine and summ and not summ["tolerance_met"]
+           and 2 * max(used[-1]) <= spec.model.max_segments):
+        segs = [2 * n for n in used[-1]]
+        try:
+            logs.append(run_exact(build_exact_plant(system.scenario, segs)))
+        except DivergenceError:
+            break
+        used.append(segs)
+        errors = estimate()
+        summ = error_summary(errors, logs[-1], spec)
+    extrapolate = wanted and extrapolates(logs)
+    out = richardson_log(logs[-2], logs[-1]) if extrapolate else logs[-1]
+    attrs = out.attrs
+    order = observed_order(logs)
+    attrs.update({"segments": np.array(used[-1]),
+                  "segment_levels": ";".join(",".join(map(str, s)) for s in used),
+                  "extrapolated": bool(extrapolate), "observed_order": order,
+                  "error_estimates": json.dumps({k: [float(x) for x in v]
+                                                 for k, v in errors.items()}), **summ})
+    warns = [_tolerance_warning(summ, spec, used[-1])]
+    if wanted and len(logs) >= 3 and not extrapolate:
+        warns.append(f"exact engine: the levels converge at order {order:.2g} (below "
+                     f"{MIN_ORDER:g}: an input that jumps excites segment modes RK4 does not "
+                     "resolve), so the answer is the finest run, not its Richardson "
+                     "extrapolation, with the estimate at that order")
+    attrs["warnings"] = "\n".join(x for x in (str(attrs.get("warnings", "") or ""), *warns)
+                                   if x)
+    return out
+
+
+def _tolerance_warning(summ: dict[str, float], spec, finest: list[int]) -> str | None:
+    """The warning of an exact run whose estimate misses ``model.tolerance`` (or has none)."""
+    if not summ:
+        return ("exact engine: no estimate of its discretisation error (too few segments, or "
+                "a coarser level diverged)")
+    if summ["tolerance_met"]:
+        return None
+    tol = spec.model.tolerance
+    return (f"exact engine: estimated discretisation error "
+            f"{summ['error_estimate_angle_rad']:.3g} rad, "
+            f"{100 * summ['error_estimate_tip_relative']:.3g} % of the peak tip deflection at "
+            f"{max(finest)} segments per link, above model.tolerance ({tol.angle:g} rad, "
+            f"{100 * tol.tip:g} %): raise model.max_segments or model.segments")
 
 
 def exact_summary(log: Log) -> dict[str, float]:
     """The summary the modal engine reports for the same scenario (single link: the Eqs.
-    54-55 summary; chains: the chain summary), so the two compare key by key."""
+    54-55 summary; chains: the chain summary), so the two compare key by key, and the exact
+    engine's own error (``converged_log``): ``exact_error_estimate_angle_rad``,
+    ``exact_error_estimate_tip_m``, ``exact_error_estimate_tip_relative``,
+    ``exact_tolerance_met``, ``exact_segments`` (the finest level)."""
     from flexsim.drivers.simulate import summary
     from flexsim.drivers.simulate_chain import chain_summary
 
+    est = {f"exact_{k}": float(log.attrs[k]) for k in (
+        "error_estimate_angle_rad", "error_estimate_tip_m", "error_estimate_tip_relative",
+        "tolerance_met") if k in log.attrs}
+    est["exact_segments"] = float(np.max(np.atleast_1d(log.attrs.get("segments", 0))))
     if "prescribed" in log.attrs:
         from flexsim.drivers.prescribed import prescribed_summary
 
-        return prescribed_summary(log) | {
-            f"exact_{k}": float(log.attrs[k]) for k in ("error_estimate_theta_rad",
-                                                        "error_estimate_tip_deflection_m")
-            if k in log.attrs}
-    est = {f"exact_{k}": float(log.attrs[k]) for k in ("error_estimate_theta_rad",
-                                                       "error_estimate_tip_deflection_m")
-           if k in log.attrs}
+        return prescribed_summary(log) | est
     if log["theta"].shape[1] == 1 and log["tip_deflection"].shape[1] == 1:
         return summary(log) | est
     return chain_summary(log) | est

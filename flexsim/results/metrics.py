@@ -23,15 +23,21 @@ RENAMED_METRICS: dict[str, str] = {"max_tracking_error_rad": "max_abs_tracking_e
 REPLACED_METRICS: dict[str, str] = {
     "residual_elastic_energy_J": "residual_vibration_energy_J (strain + kinetic energy "
                                  "relative to the best-fit rigid arm, >= 0)"}
-#: max |tip deflection| / L beyond which a run is flagged ``small_motion_violated`` (and the
-#: monitors warn): one constant for flexsim.results.monitors, the sweep and its plots
-SMALL_MOTION_LIMIT = 0.5
+#: the paper model's fitted geometric error, GEOMETRIC_DEVIATION_COEFF · (max |tip| / L)²
+#: (flexsim.results.monitors), and the level at which a run warns and a sweep flags
+GEOMETRIC_DEVIATION_COEFF = 40.0
+GEOMETRIC_DEVIATION_LIMIT = 0.05
+#: max |tip deflection| / L beyond which a paper-model run warns "small motion" and a sweep
+#: flags ``small_motion_violated``: where the fit reaches its limit (0.0354), one rule and one
+#: threshold for flexsim.results.monitors, the sweep and its plots
+SMALL_MOTION_LIMIT = (GEOMETRIC_DEVIATION_LIMIT / GEOMETRIC_DEVIATION_COEFF) ** 0.5
 #: ``flexsim sweep --verify`` (flexsim.analysis.verify.VERIFY_COLUMNS; here to keep this module
 #: a leaf)
 VERIFY_METRICS: dict[str, str] = {
     "verify_max_scaled_deviation": "1", "verify_theta_max_dev_rad": "rad",
     "verify_tip_deflection_scaled": "1", "verify_work_scaled": "1",
-    "verify_within_tolerance": "1"}
+    "verify_within_tolerance": "1", "verify_judge_max_scaled_error": "1",
+    "verify_undecided": "1"}
 #: chain columns, per actuated coordinate C (psi, theta1, theta2, ...) and per link J (1, 2, ...)
 CHAIN_METRICS: dict[str, str] = {
     r"(psi|theta\d+)_final_rad": "rad", r"(psi|theta\d+)_at_T_rad": "rad",

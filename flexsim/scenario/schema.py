@@ -105,6 +105,16 @@ class PayloadSpec(_Strict):
                                        "it sits at the last link's free end) [kg m^2]")
 
 
+class ToleranceSpec(_Strict):
+    """The error flexsim accepts in an answer of the exact engine, the judge (issue 23)."""
+
+    angle: float = Field(default=1e-3, gt=0, le=1.0,
+                         description="joint (encoder) and frame angles [rad]")
+    tip: float = Field(default=0.01, gt=0, le=1.0,
+                       description="tip deflection and position, as a fraction of the peak tip "
+                                   "deflection (at least 1e-4 of the arm length) [1]")
+
+
 class ModelSpec(_Strict):
     stiffening: bool = Field(default=True, description="centrifugal stiffening h_ab terms")
     softening: bool | None = Field(
@@ -118,7 +128,16 @@ class ModelSpec(_Strict):
                                      "judge")
     segments: int | None = Field(default=None, ge=1, le=400,
                                  description="rigid segments per link of the exact engine "
-                                             "[default: chosen for accuracy]")
+                                             "[default: refined until model.tolerance is met]")
+    max_segments: int = Field(default=64, ge=1, le=400,
+                              description="exact engine: the finest segments per link the "
+                                          "refinement may reach [count]")
+    extrapolate: bool = Field(default=True,
+                              description="exact engine: output the Richardson extrapolation "
+                                          "of the finest two levels (false: the finest run)")
+    tolerance: ToleranceSpec = Field(default_factory=ToleranceSpec,
+                                     description="exact engine: the discretisation error it "
+                                                 "must reach (model.tolerance.angle, .tip)")
     kinematics: Literal["exact", "second-order"] = Field(
         default="exact", description="modal engine's displacement field: exact (the modes "
                                      "rotate the cross-sections, the centre line integrated "
@@ -140,6 +159,10 @@ class SimulationSpec(_Strict):
     duration: float = Field(ge=MIN_TIME, le=MAX_TIME, description="simulated time [s]")
     dt: float = Field(ge=MIN_TIME, le=MAX_TIME, description="RK4 step [s]")
     log_every: int = Field(default=1, ge=1, description="record every n-th step")
+    estimates: bool = Field(default=True,
+                            description="estimate the run's own errors from the modes and the "
+                                        "time step (the run repeated with one mode fewer and "
+                                        "at twice the step; about 1.5-2x the run's time)")
 
 
 class InitialSpec(_Strict):
