@@ -195,7 +195,9 @@ def _build(kind: RunKind, scenario: Scenario) -> tuple[Any, tuple[float, ...] | 
     if scenario.spec.initial.equilibrium != "static":
         return system, None
     key = "initial.equilibrium"
-    if kind.name not in ("single-link", "chain", "exact") or not hasattr(system, "x0"):
+    prescribed = getattr(one_input(scenario.spec), "prescribe", None) is not None
+    if (kind.name not in ("single-link", "chain", "exact") or not hasattr(system, "x0")
+            or prescribed):
         raise ScenarioError(key, f"static is available for open-loop runs with torque inputs "
                                  f"(this is a {kind.name} run)")
     ini = scenario.spec.initial

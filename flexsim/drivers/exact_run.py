@@ -27,6 +27,7 @@ from flexsim.build import RunSetup
 from flexsim.errors import ScenarioError
 from flexsim.model import exact
 from flexsim.model.plant import COMMON_UNITS, ChainPlant, Torque
+from flexsim.progress import report
 from flexsim.results.log import Log
 from flexsim.scenario import Scenario, one_input, steps_for
 
@@ -93,7 +94,7 @@ class ExactPlant:
 
         if x0.shape[0] != 1:
             return None
-        chunk = record_every * max(1, 65536 // record_every)
+        chunk = record_every * max(1, 4096 // record_every)   # a progress report per chunk
         X, x, done = [np.asarray(x0[0], float)[None]], np.asarray(x0[0], float), 0
         while done < n_steps:
             k = done + np.arange(min(chunk, n_steps - done))
@@ -106,6 +107,7 @@ class ExactPlant:
                                            k.size, record_every, self._drive)
             X.append(Xc[1:])
             done += n
+            report(done / n_steps)
             if n < k.size:
                 break
             x = Xc[-1]
@@ -388,12 +390,18 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
     if spec.gravity and gravity_of(spec) == 0.0:
         warnings.append("gravity: the arm moves in a horizontal plane; gravity does not act "
                         "(plane: vertical or base_rotation: true to include it)")
-    return ExactSystem(scenario=scenario, torque=torque, x0=x0, dt=dt / sub,
-                       n_steps=steps_for(spec.simulation.duration, dt) * sub,
-                       record_every=spec.simulation.log_every * sub, theta_final=theta_f,
-                       maneuver_time=T_max, warnings=tuple(warnings), plant=plant,
-                       rigid_plant=ChainPlant(rigid), joint_names=joint_names(spec),
-                       segments=tuple(segs), substeps=sub)
+    system = ExactSystem(scenario=scenario, torque=torque, x0=x0, dt=dt / sub,
+                         n_steps=steps_for(spec.simulation.duration, dt) * sub,
+                         record_every=spec.simulation.log_every * sub, theta_final=theta_f,
+                         maneuver_time=T_max, warnings=tuple(warnings), plant=plant,
+                         rigid_plant=ChainPlant(rigid), joint_names=joint_names(spec),
+                         segments=tuple(segs), substeps=sub)
+    if (spec.initial.equilibrium == "static" and spec.controller is None
+            and not isinstance(plant, ExactPrescribedPlant)):
+        from flexsim.model.statics import static_start  # every segment level starts static
+
+        system = static_start(system)[0]
+    return system
 
 
 def simulate_exact(system: ExactSystem, estimate: bool = True) -> Log:
@@ -593,16 +601,21 @@ def converged_log(system: ExactSystem) -> Log:
     import json
 
     from flexsim.drivers.simulate import DivergenceError
+    from flexsim.progress import phase
 
     spec = system.scenario.spec
     levels, refine = levels_of(system)
+    cost = np.cumsum([0.0] + [float(sum(segs)) ** 3 for segs in levels])   # ~ N³ per level
+    cost /= cost[-1]
     logs: list[Log] = []
-    for segs in levels[:-1]:
+    for i, segs in enumerate(levels[:-1]):
         try:
-            logs.append(run_exact(_at(system, segs)))
+            with phase(cost[i], cost[i + 1]):
+                logs.append(run_exact(_at(system, segs)))
         except DivergenceError:
             logs = []
-    logs.append(run_exact(_at(system, levels[-1])))
+    with phase(cost[-2], 1.0):
+        logs.append(run_exact(_at(system, levels[-1])))
     used = levels[len(levels) - len(logs):]
     wanted = spec.model.extrapolate
 

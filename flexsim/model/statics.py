@@ -78,6 +78,9 @@ def static_equilibrium(plant, y0: np.ndarray, tol: float = 1e-11, max_iter: int 
     return y, z[el.size:], float(np.max(np.abs(r)))
 
 
+NOTE = "static equilibrium start:"
+
+
 def static_start(system):
     """The built open-loop ``system`` (``flexsim.build.RunSetup``) started from static
     equilibrium: its x0 with the elastic coordinates of ``static_equilibrium`` (rates as
@@ -90,6 +93,7 @@ def static_start(system):
     x0 = np.array(system.x0, float, copy=True)
     x0[0, :n] = y
     names = ", ".join(f"{c} {t:.6g}" for c, t in zip(plant.coordinates, T))
-    note = (f"static equilibrium start: the arm starts in its static shape under gravity; "
+    note = (f"{NOTE} the arm starts in its static shape under gravity; "
             f"holding torques {names} N m (the scenario's input torques are applied as given)")
-    return replace(system, x0=x0, warnings=(*system.warnings, note)), T
+    warnings = tuple(w for w in system.warnings if not w.startswith(NOTE))
+    return replace(system, x0=x0, warnings=(*warnings, note)), T
