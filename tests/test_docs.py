@@ -189,8 +189,8 @@ def test_documented_defaults_are_the_loader_defaults(path):
     data = copy.deepcopy(SEED)
     node = data
     parts = path.replace("[i]", ".0").split(".")
-    for part in parts[:-1]:
-        node = node[int(part)] if part.isdigit() else node[part]
+    for part in parts[:-1]:   # a nested mapping the seed does not set (model.tolerance): {}
+        node = node[int(part)] if part.isdigit() else node.setdefault(part, {})
     node.pop(parts[-1], None)
     spec = validate(data, ROOT / "scenarios", "x").spec
     assert _get(spec, path) == yaml.safe_load(ROWS[path]["default"])
