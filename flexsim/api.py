@@ -117,25 +117,43 @@ def write_run(result: Any, path: str | Path, plots: bool = True) -> list[Path]:
     figures beside it (``<path stem>_*.png``, ``flexsim.plots.plot_run``); return the plot
     paths.  A diverged run's partial log (``complete = False``) is written all the same; its
     figures are drawn when its records allow (none for fewer than two records or records too
-    broken to draw: the log is what matters then).  This is what ``flexsim run`` writes."""
+    broken to draw: the log is what matters then).  This is what ``flexsim run`` writes.
+
+    The output policy of the command line applies (``flexsim.results.outputs.check_outputs``):
+    before anything is written, ``path`` must end in ``.h5``, and neither it nor any plot name
+    derived from it may be one of the run's inputs (``result.inputs``: the scenario file and
+    its tables), a folder, a link, a read-only or non-regular file; else ``ScenarioError``
+    (key ``--out``).  The log and its plots are written as one set
+    (``flexsim.results.outputs.output_set``): an error or Ctrl-C leaves every target as it was.
+    """
     import numpy as np
 
     from flexsim.plots import plot_run
     from flexsim.results.log import write_log
+    from flexsim.results.outputs import (
+        RUN_SUFFIXES,
+        check_output,
+        check_outputs,
+        output_set,
+        run_outputs,
+    )
 
-    path = Path(path)
-    write_log(result.log, path)
-    if not plots:
-        return []
-    if result.diverged is None:
-        return plot_run(result.log, path.with_suffix(""))
-    if len(result.log["time"]) < 2:
-        return []
-    try:
-        with np.errstate(all="ignore"):
+    inputs = tuple(getattr(result, "inputs", ()) or ())
+    path = check_output(path, inputs, RUN_SUFFIXES)
+    check_outputs(run_outputs(path, plots), inputs)
+    with output_set():
+        write_log(result.log, path)
+        if not plots:
+            return []
+        if result.diverged is None:
             return plot_run(result.log, path.with_suffix(""))
-    except Exception:  # a partial log with non-finite records may not plot
-        return []
+        if len(result.log["time"]) < 2:
+            return []
+        try:
+            with np.errstate(all="ignore"):
+                return plot_run(result.log, path.with_suffix(""))
+        except Exception:  # a partial log with non-finite records may not plot
+            return []
 
 
 def sweep(path: str | Path, out_dir: str | Path, vary: Sequence[str] = (),
@@ -191,22 +209,13 @@ sweep.read_summary = read_summary   # flexsim.sweep.read_summary(...) as the doc
 def read_log(path: str | Path) -> Log:
     """Read an HDF5 log written by ``flexsim run`` (or ``flexsim.results.log.write_log``).
 
-    A missing, unreadable or non-HDF5 file raises ``ScenarioError("LOG", ...)``.
+    A missing, unreadable, non-HDF5 or malformed file (external or virtual storage, datasets
+    that are not numbers or too large to read, no proper ``time`` series:
+    ``flexsim.results.logcheck``) raises ``ScenarioError("LOG", ...)``.
 
     Example::
 
         log = flexsim.read_log("results/seed-open-loop.h5")
         log.units["tip_deflection"]  # 'm'
     """
-    p = Path(path)
-    if not p.exists():
-        raise ScenarioError("LOG", f"file not found: {p}")
-    if not p.is_file():
-        raise ScenarioError("LOG", f"{p} is not a file")
-    try:
-        log = _read_log(p)
-    except OSError as exc:
-        raise ScenarioError("LOG", f"{p} is not a readable HDF5 file ({exc})") from None
-    if "time" not in log.data:
-        raise ScenarioError("LOG", f"{p} is not a flexsim log (no 'time' dataset)")
-    return log
+    return _read_log(Path(path))

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -148,6 +149,8 @@ class Built:
 
     kind: RunKind
     system: Any
+    #: the files the run reads (scenario file, tables): no output may replace them
+    inputs: tuple[Path, ...] = ()
     scenario: Scenario | None = None   # set by ``build_system``: the run estimates its errors
     holding_torque: tuple[float, ...] | None = None   # initial.equilibrium: static
 
@@ -178,10 +181,12 @@ class Built:
 
 def build_system(scenario: Scenario) -> Built:
     """Assemble a scenario's run; raises ``ScenarioError`` for inputs that cannot run."""
-    kind = run_kind(scenario)
+    from flexsim.results.outputs import scenario_inputs
+
     kind = run_kind(scenario)
     system, holding = _build(kind, scenario)
-    return Built(kind, system, scenario, holding)
+    return Built(kind, system, tuple(scenario_inputs(scenario, scenario.path)), scenario,
+                 holding)
 
 
 def _build(kind: RunKind, scenario: Scenario) -> tuple[Any, tuple[float, ...] | None]:
@@ -217,6 +222,8 @@ class RunResult:
     summary: dict[str, float]
     monitor_warnings: tuple[str, ...]
     diverged: str | None
+    #: the files the run read (``Built.inputs``); ``flexsim.write_run`` never writes over them
+    inputs: tuple[Path, ...] = ()
 
 
 def run_system(built: Built) -> RunResult:
@@ -234,12 +241,14 @@ def run_system(built: Built) -> RunResult:
         except DivergenceError as exc:
             partial, rep = monitor_run(exc.log, built.system)
             partial = labelled(partial, built.system, diverged=True)[0]
-            return RunResult(partial, {}, tuple(rep.warnings) if rep else (), str(exc))
+            return RunResult(partial, {}, tuple(rep.warnings) if rep else (), str(exc),
+                             built.inputs)
         log, rep = monitor_run(log, built.system)
         if rep is not None and rep.diverged:
             return RunResult(labelled(log, built.system, diverged=True)[0], {},
                              tuple(rep.warnings),
-                             f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s")
+                             f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s",
+                             built.inputs)
         summary = built.kind.summary(log) | (rep.values() if rep is not None else {})
     log, notes = labelled(log, built.system)
     if built.holding_torque is not None:
@@ -261,7 +270,7 @@ def run_system(built: Built) -> RunResult:
             log.attrs["warnings"] = "\n".join(x for x in (str(log.attrs.get("warnings", "")
                                                               or ""), *more) if x)
             warnings += tuple(more)
-    return RunResult(log, summary, warnings, None)
+    return RunResult(log, summary, warnings, None, built.inputs)
 
 
 def scenario_of(system: Any) -> Scenario | None:
@@ -377,9 +386,10 @@ def measures_model(spec: ScenarioSpec, log: Log) -> bool:
     return chain or not fit <= GEOMETRIC_DEVIATION_LIMIT
 
 
-def _built_parts(scenario: Scenario) -> tuple[RunKind, Any, None, tuple[float, ...] | None]:
-    """The ``Built`` fields of a scenario without the scenario (so its run estimates nothing);
-    a static start is started alike (``_build``)."""
+def _built_parts(scenario: Scenario) -> tuple[RunKind, Any, tuple, None, tuple[float, ...] | None]:
+    """The ``Built`` fields (kind, system, inputs, scenario, holding torques) of a scenario
+    without the scenario (so its run estimates nothing); a static start is started alike
+    (``_build``)."""
     kind = run_kind(scenario)
     system, holding = _build(kind, scenario)
-    return kind, system, None, holding
+    return kind, system, (), None, holding

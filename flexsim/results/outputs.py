@@ -22,12 +22,26 @@ Outputs
     power cut) is removed by the next write into the same folder on the same host, once its
     process is gone.
 
+Derived names and sets (issue #25)
+    Every writer knows every name it derives before any work (``run_outputs``: the log and
+    ``<stem>_<name>.png`` for each of ``RUN_PLOTS``; ``CAMPBELL_PLOTS``; the verify folder's
+    two logs and overlay; the ``.h5``/``.mat`` pair of ``linearize``; export's CSV files; a
+    sweep's tables, plots and case logs) and checks them all with ``check_outputs``: none
+    may be an input of the run, a folder, a link, read-only or not a regular file.  The
+    files of one command are written as one set (``output_set``): an error or Ctrl-C leaves
+    every target as it was.  Writers that derive names in a folder they share with other
+    files (``export``, ``sweep``) record what they wrote in a manifest
+    (``.flexsim-export-<stem>.json``, ``.flexsim-sweep.json``) and replace or remove only
+    what it lists (export: only while unchanged since; ``--overwrite`` to replace anyway).
+
 Sweeps
     ``flexsim sweep`` locks its folder (``OUT/.lock``, ``flock``; removed when the sweep ends):
     a second sweep into the same folder at the same time exits 2 naming ``--out``.  A folder
     that already holds a ``summary.h5`` is refused unless ``--resume`` (continue it) or
-    ``--overwrite`` (replace it: the old table, histories and plots are removed when the first
-    new case finishes, so an overwrite interrupted before that keeps the old sweep).  The
+    ``--overwrite`` (replace it: what earlier sweeps recorded in the folder's manifest is
+    removed when the first new case finishes, so an overwrite interrupted before that keeps
+    the old sweep; a file no sweep recorded is never removed, and one in the way of this
+    sweep's names is refused before any work).  The
     table is rewritten atomically at least every second while cases finish and once at the
     end; Ctrl-C keeps every finished case, and the message says how many are in
     ``summary.h5`` (or that none finished and nothing was written).  A sweep that fails
@@ -39,8 +53,9 @@ Sweeps
 
 Resume
     ``--resume`` continues only the sweep that wrote ``summary.h5``: the identity is a hash of
-    the base scenario after overrides, the varied keys, the case table and the bytes of every
-    file the cases read (torque, reference and angle tables).  After an edit of any of them it
+    the base scenario after overrides, the varied keys, the case table, the bytes of the
+    scenario file and of every file the cases read (torque, reference and angle tables), and
+    ``--verify`` with its tolerance.  After an edit of any of them it
     exits 2 (``--resume: ... changed``) instead of mixing results; a malformed or unreadable
     ``summary.h5`` exits 2 with one line.  Resumed tables equal uninterrupted ones.
 
@@ -74,10 +89,28 @@ OUTPUT_SUFFIXES = (".h5", ".mat", ".png", ".gif", ".mp4")
 
 
 def safe_name(name: str) -> str:
-    """A scenario's ``name`` as a file-name stem: runs of characters other than letters,
-    digits, ``.``, ``_`` and ``-`` become ``_``; leading/trailing dots and underscores go
-    ("run" if nothing is left)."""
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "run"
+    """A scenario's ``name`` as a file-name stem: runs of characters other than letters and
+    digits (any script: ``日本`` stays ``日本``), ``.``, ``_`` and ``-`` become ``_``;
+    leading/trailing dots and underscores go.  When nothing is left, ``run-<8 hex digits of
+    the name's sha256>`` (two different names never share the default ``run``)."""
+    stem = re.sub(r"[^\w.-]+", "_", name).strip("._")
+    if stem and len(os.fsencode(stem)) <= 200:
+        return stem
+    if stem:   # very long names: a prefix and the hash keep it unique and within NAME_MAX
+        return os.fsencode(stem)[:180].decode("utf-8", "ignore") + "-" + _name_hash(name)
+    return "run-" + _name_hash(name) if name else "run"
+
+
+def _name_hash(name: str) -> str:
+    return hashlib.sha256(name.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+
+
+#: names of the figures a run log may have (``<stem>_<name>.png``; ``flexsim.plots``): every
+#: ``*_figures`` function draws a subset of these (a test checks it), so that the output
+#: policy knows each derived name before the run
+RUN_PLOTS = ("theta", "theta_dot", "torque", "energy", "tip", "speed", "joints", "snapshots",
+             "error", "modal")
+CAMPBELL_PLOTS = ("campbell", "campbell_nondim")
 RUN_SUFFIXES = (".h5",)
 #: pseudo file systems no result belongs in (``/dev/shm`` is an ordinary tmpfs)
 FORBIDDEN_ROOTS = ("/proc", "/sys", "/dev")
@@ -220,6 +253,38 @@ def check_output(path: str | Path, inputs: Sequence[str | Path] = (),
     return p
 
 
+def run_outputs(path: str | Path, plots: bool = True) -> list[Path]:
+    """Every file ``flexsim run`` (``flexsim.write_run``) may write for the log ``path``: the log
+    and, with ``plots``, ``<stem>_<name>.png`` for each name of ``RUN_PLOTS``."""
+    path = Path(path)
+    return [path] + (plot_paths(path.with_suffix(""), RUN_PLOTS) if plots else [])
+
+
+def plot_paths(stem: str | Path, names: Sequence[str]) -> list[Path]:
+    """``<stem>_<name>.png`` for each of ``names`` (``flexsim.plots.base.save_figures``)."""
+    stem = Path(stem)
+    return [stem.with_name(f"{stem.name}_{n}.png") for n in names]
+
+
+def check_outputs(paths: Sequence[str | Path], inputs: Sequence[str | Path] = (),
+                  key: str = "--out") -> list[Path]:
+    """The output policy for a set of files one command writes, applied before any work:
+    ``check_output`` of each (the first against ``OUTPUT_SUFFIXES``-free rules: any suffix),
+    none of them one of ``inputs``, no two the same file.  Returns them as ``Path``s.  Every
+    writer (the CLI commands, ``flexsim.write_run``, ``write_linear``, ``write_verify``,
+    ``export_csv``, the sweep) calls it with every name it derives."""
+    out: list[Path] = []
+    seen: set[str] = set()
+    for item in paths:
+        p = check_output(item, inputs, None, key=key)
+        real = str(_real(p))
+        if real in seen:
+            raise ScenarioError(key, f"{p} would be written twice by this command")
+        seen.add(real)
+        out.append(p)
+    return out
+
+
 def scenario_inputs(sc: Any, scenario_path: str | Path | None = None) -> list[Path]:
     """The files a validated ``flexsim.scenario.Scenario`` reads: its YAML file (when given)
     and every table (``input.file``, ``input[i].file``, ``reference.file``,
@@ -261,15 +326,51 @@ def _file_keys(node: Any, limit: int = MAX_VALUE_ITEMS) -> list[str]:
     return out
 
 
-def file_digest(path: str | Path) -> str:
-    """sha256 of a regular file's bytes; ``missing`` / ``not a regular file`` otherwise (a FIFO
-    or a device is never opened)."""
+#: first characters that make a spreadsheet read a cell as a formula (OWASP, "CSV injection")
+FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_text(text: str) -> str:
+    """A text cell as flexsim writes it into a CSV file: a cell that a spreadsheet would run as
+    a formula (it begins with ``=``, ``+``, ``-``, ``@``, a tab or a carriage return) is
+    prefixed with a single quote, as OWASP advises; a cell that is a number (``-5``, ``+1e3``)
+    is left as it is; the csv module quotes the rest."""
+    if not text.startswith(FORMULA_START):
+        return text
+    try:
+        float(text)
+        return text
+    except ValueError:
+        return "'" + text
+
+
+def check_regular_input(path: str | Path, key: str) -> os.stat_result:
+    """The reader's side of the policy: ``path`` must exist and be a regular file (links
+    followed); a FIFO, a device, a socket or a folder is refused before it is opened (an
+    ``open`` of a FIFO blocks).  Returns its ``stat``; raises ``ScenarioError(key, ...)``."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise ScenarioError(key, f"file not found: {path}") from None
+    except OSError as exc:
+        raise ScenarioError(key, f"cannot read {path}: {exc.strerror}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ScenarioError(key, f"{path} is {_kind(st.st_mode)}, not a regular file")
+    return st
+
+
+def file_digest(path: str | Path, max_bytes: int | None = None) -> str:
+    """sha256 of a regular file's bytes; ``missing`` / ``not a regular file`` / ``too large``
+    (more than ``max_bytes``: the reader refuses it anyway) otherwise (a FIFO or a device is
+    never opened, a file beyond the cap never read)."""
     try:
         st = os.stat(path)
     except OSError:
         return "missing"
     if not stat.S_ISREG(st.st_mode):
         return "not a regular file"
+    if max_bytes is not None and st.st_size > max_bytes:
+        return f"too large ({st.st_size} bytes)"
     h = hashlib.sha256()
     try:
         with open(path, "rb") as fh:
@@ -278,6 +379,54 @@ def file_digest(path: str | Path) -> str:
     except OSError:
         return "unreadable"
     return h.hexdigest()
+
+
+# ------------------------------------------------------------------------- manifests ---
+# A writer that derives many names in a folder (``flexsim export``, ``flexsim sweep``) records
+# what it wrote in a manifest there, a JSON file ``.flexsim-<writer>.json``: {"files": {name:
+# [size, mtime_ns] or null}}.  It later replaces or removes only what the manifest lists (with
+# a stamp: only while the file still has that size and time, i.e. was not edited since), never
+# a file it did not write.
+
+def read_manifest(path: str | Path) -> dict[str, Any]:
+    """The ``files`` of a manifest (``{}`` when missing, not a regular file, or malformed)."""
+    import json
+
+    try:
+        st = os.lstat(path)
+        if not stat.S_ISREG(st.st_mode) or st.st_size > 64 << 20:
+            return {}
+        with open(path, encoding="utf-8") as fh:
+            files = json.load(fh).get("files", {})
+    except (OSError, ValueError, AttributeError):
+        return {}
+    return files if isinstance(files, dict) else {}
+
+
+def write_manifest(path: str | Path, files: dict[str, Any]) -> None:
+    """Write a manifest atomically (``atomic_write``)."""
+    import json
+
+    text = json.dumps({"writer": "flexsim", "files": files}, sort_keys=True)
+    atomic_write(Path(path), lambda tmp: Path(tmp).write_text(text, encoding="utf-8"), ".json")
+
+
+def file_stamp(path: str | Path) -> list[int] | None:
+    """``[size, mtime_ns]`` of a regular file (not following links), None otherwise."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return None
+    return [st.st_size, st.st_mtime_ns] if stat.S_ISREG(st.st_mode) else None
+
+
+def owned(files: dict[str, Any], folder: str | Path, name: str) -> bool:
+    """Whether ``folder/name`` is a file the manifest ``files`` lists (and, where it recorded a
+    stamp, unchanged since)."""
+    if name not in files:
+        return False
+    want = files[name]
+    return want is None or file_stamp(Path(folder) / name) == list(want)
 
 
 # ----------------------------------------------------------------------- atomic writing ---
@@ -383,15 +532,59 @@ def interrupts_deferred() -> Iterator[dict]:
         signal.signal(signal.SIGINT, previous)
 
 
+_SET = threading.local()     # the output set being written in this thread (``output_set``)
+
+
+@contextmanager
+def output_set() -> Iterator[list[tuple[Path, Path]]]:
+    """Write a set of files atomically as one: inside, ``atomic_write`` writes each file to its
+    temporary name only; on a normal exit every temporary file is renamed over its target
+    (Ctrl-C held meanwhile), on an exception or Ctrl-C all of them are removed and no target is
+    touched.  A log and its plots (``flexsim run``), both verification logs and the overlay,
+    the ``.h5``/``.mat`` pair of ``linearize`` and the CSV files of ``export`` are each one set.
+    Nested sets join the outer one."""
+    if getattr(_SET, "items", None) is not None:
+        yield _SET.items
+        return
+    items: list[tuple[Path, Path]] = []
+    _SET.items = items
+    try:
+        try:
+            yield items
+        finally:
+            _SET.items = None
+        with interrupts_deferred() as state:
+            if state["hit"]:           # pragma: no cover - Ctrl-C between write and commit
+                raise KeyboardInterrupt
+            for tmp, path in items:
+                os.replace(tmp, path)
+            items.clear()
+        if state["hit"]:
+            raise KeyboardInterrupt
+    finally:
+        for tmp, _ in items:
+            tmp.unlink(missing_ok=True)
+
+
 def atomic_write(path: str | Path, write: Callable[[Path], None], suffix: str = ".tmp",
                  key: str = "--out") -> Path:
     """``write(tmp)`` a temporary file, then rename it over ``path``; returns ``path``.
 
     Any exception, and Ctrl-C at any moment of it, removes the temporary file and leaves
     ``path`` as it was; the KeyboardInterrupt is re-raised after the cleanup (an interrupt that
-    arrives during the rename itself is raised just after it: the file is then complete)."""
+    arrives during the rename itself is raised just after it: the file is then complete).
+    Inside ``output_set`` the rename waits for the end of the set."""
     path = Path(path)
     tmp = atomic_target(path, suffix, key)
+    pending = getattr(_SET, "items", None)
+    if pending is not None:
+        try:
+            write(tmp)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        pending.append((tmp, path))
+        return path
     try:
         with interrupts_deferred() as state:
             write(tmp)
