@@ -69,7 +69,10 @@ def _component_names(name: str, n: int, ndim: int, attrs: dict | None = None) ->
     modal = _names(attrs, "modal_coordinates")
     if name in ("modal", "modal_dot") and len(modal) == n:
         return [f"{name}_{c}" for c in modal]
-    n_links = int(attrs.get("n_links", 1) or 1)
+    try:                 # a crafted log's attribute names nothing (issue 25's promises)
+        n_links = int(attrs.get("n_links", 1) or 1)
+    except (TypeError, ValueError, OverflowError):
+        n_links = -1
     if name in PER_LINK and n == n_links:
         return [f"{name}_link{j + 1}" for j in range(n)]
     coords = _names(attrs, "coordinates")
