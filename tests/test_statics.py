@@ -84,3 +84,18 @@ def test_static_start_refusals(cantilever):
     with pytest.raises(ScenarioError, match="initial.equilibrium"):
         build_system(flexsim.load_scenario(
             ROOT / "scenarios" / "closed_loop_two_link.yaml", ["initial.equilibrium=static"]))
+
+
+def test_sweep_starts_static_as_run_does(cantilever, tmp_path):
+    """The sweep's batched chain kernel gets the static initial state of every case (the same
+    tip deflection at t = 0 and the same vibration energy at the end as ``flexsim run``)."""
+    from flexsim.sweep import read_summary
+
+    rep = flexsim.sweep(cantilever, tmp_path / "sw", ["links.0.EI=300,400"], workers=1)
+    rows = read_summary(rep.out_dir / "summary.h5")
+    for j, EI in enumerate(rows["links.0.EI"]):
+        ref = flexsim.run(cantilever, [f"links.0.EI={EI}"])
+        assert rows["residual_vibration_energy_J"][j] == pytest.approx(
+            ref.summary["residual_vibration_energy_J"], rel=1e-9)
+        assert rows["max_abs_tip_deflection_m"][j] == pytest.approx(
+            ref.summary["max_abs_tip_deflection_m"], rel=1e-9)

@@ -184,9 +184,11 @@ def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool) -> 
 
 
 def _build_other(kind: str, sc: Scenario) -> Any:
-    from flexsim.system import run_kind
+    """The kind's build, with ``initial.equilibrium: static`` started as ``flexsim run``
+    starts it (``flexsim.system._build``)."""
+    from flexsim.system import _build, run_kind
 
-    return run_kind(sc).build(sc)
+    return _build(run_kind(sc), sc)[0]
 
 
 #: where each kind of run keeps its integrated plant system (the one with ``scenario``)
