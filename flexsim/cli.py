@@ -50,7 +50,8 @@ LogArg = Annotated[Path, typer.Argument(help="HDF5 run log", show_default=False,
                                         metavar="LOG.h5")]
 SetOpt = Annotated[list[str] | None, typer.Option(
     "--set", metavar="KEY=VALUE", help="override a scenario key, KEY=VALUE (dotted path, list "
-                                       "items by index: links.0.EI=800); repeatable")]
+                                       "items by index: links[0].EI=800 or links.0.EI=800); "
+                                       "repeatable")]
 AllowOutside = Annotated[bool, typer.Option(
     "--allow-outside", help="read table files (input.file, reference.file) also from outside "
                             "the scenario file's folder")]
@@ -84,6 +85,18 @@ def _guard(fn):
         raise typer.Exit(EXIT_FAILED) from None
 
 
+def _log_warnings(*logs: Any) -> list[str]:
+    """The warnings run logs carry (build and end-of-run warnings, the monitors'), each once,
+    in order: what ``--json`` reports beside the numbers."""
+    seen: list[str] = []
+    for log in logs:
+        for key in ("warnings", "monitor_warnings"):
+            for w in str(log.attrs.get(key) or "").split("\n"):
+                if w and w not in seen:
+                    seen.append(w)
+    return seen
+
+
 def _safe_name(name: str) -> str:
     from flexsim.results.outputs import safe_name
 
@@ -91,9 +104,22 @@ def _safe_name(name: str) -> str:
 
 
 def _say(lines: list[Any]) -> None:
-    """Print a report (``flexsim.report``): rich tables and plain lines."""
+    """Print a report (``flexsim.report``): rich tables and plain lines.  Nothing is cut:
+    every table column folds (never "…"), and off a terminal (a pipe, a file) a table is
+    printed at its natural width, whatever ``COLUMNS`` says (``flexsim.report.full_width``)."""
+    from flexsim.report import full_width
+
     for item in lines:
-        out.print(item, markup=False)
+        width = full_width(item, out)
+        if width is None:
+            out.print(item, markup=False)
+            continue
+        before = out.width
+        out.width = width
+        try:
+            out.print(item, markup=False, crop=False)
+        finally:
+            out.width = before
 
 
 def _scenario_name(path: Path) -> str:
@@ -165,9 +191,9 @@ def run(
         if note and not as_json:
             err.print(f"note: {note}", markup=False)
         steps = getattr(built.system, "n_steps", None)
-        with err.status(f"simulating {sc.name} ({built.kind.name}"
-                        + (f", {steps} RK4 steps" if steps else "") + ") ...",
-                        spinner="dots") if err.is_terminal and not as_json else _nothing():
+        with _Progress(f"simulating {sc.name}", err.is_terminal and not as_json,
+                       f"simulating {sc.name} ({built.kind.name}"
+                       + (f", {steps} RK4 steps" if steps else "") + ") ..."):
             res = run_system(built)
         if res.diverged is None:
             for w in res.monitor_warnings:
@@ -178,13 +204,67 @@ def run(
                       f"{path}" + (", plots of the run so far beside it" if plots else ""),
                       markup=False)
             raise typer.Exit(EXIT_DIVERGED)
+        frame = res.log.attrs.get("tip_deflection_frame")
         if as_json:
             print(json.dumps({"log": str(path), "plots": [str(p) for p in plots],
-                              **res.summary}))
+                              **res.summary, "tip_deflection_frame": frame,
+                              "warnings": [*built.warnings, *res.monitor_warnings]}))
         else:
-            _say(run_summary(sc.name, res.summary, path, plots))
+            _say(run_summary(sc.name, res.summary, path, plots, frame))
 
     _guard(body)
+
+
+class _Progress:
+    """% and ETA of a long computation on stderr (``flexsim.progress``): on a terminal only, and
+    only once it has run ~2 s (before that, ``spinner``'s line, if given); nothing on a pipe."""
+
+    DELAY_S = 2.0
+
+    def __init__(self, what: str, enabled: bool, spinner: str | None = None) -> None:
+        import time
+
+        self.what, self.enabled, self.spinner = what, enabled, spinner
+        self._clock = time.monotonic
+        self.bar = self.status = None
+
+    def __enter__(self):
+        from flexsim.progress import reporting
+
+        self.t0 = self._clock()
+        if self.enabled and self.spinner:
+            self.status = err.status(self.spinner, spinner="dots")
+            self.status.start()
+        self._ctx = reporting(self.sink if self.enabled else None)
+        self._ctx.__enter__()
+        return self
+
+    def sink(self, fraction: float) -> None:
+        if self.bar is None:
+            if self._clock() - self.t0 < self.DELAY_S or fraction >= 1.0:
+                return
+            import rich.progress as rp
+
+            if self.status is not None:
+                self.status.stop()
+                self.status = None
+            self.bar = rp.Progress(rp.TextColumn(self.what), rp.BarColumn(),
+                                   rp.TaskProgressColumn(), rp.TimeElapsedColumn(),
+                                   rp.TextColumn("ETA"), rp.TimeRemainingColumn(),
+                                   console=err, transient=True)
+            self.task = self.bar.add_task(self.what, total=1.0)
+            self.bar.start()
+        # never backwards: a computation that runs a second pass (the exact engine's error
+        # estimate) holds the bar until it passes the first
+        self.bar.update(self.task, completed=max(fraction, self.bar.tasks[0].completed))
+
+    def __exit__(self, *exc) -> bool:
+        self._ctx.__exit__(*exc)
+        if self.status is not None:
+            self.status.stop()
+        if self.bar is not None:
+            self.bar.stop()
+        return False
 
 
 class _nothing:
@@ -312,7 +392,7 @@ def sweep_cmd(
             err.print(f"warning: {w}", markup=False)
         info, lines = sweep_report(sw.name, rep)
         if as_json:
-            print(json.dumps(info))
+            print(json.dumps({**info, "warnings": list(rep.warnings)}))
         else:
             _say(lines)
 
@@ -364,7 +444,7 @@ def modes_cmd(
     no_plots: NoPlotsOpt = False,
     as_json: Annotated[bool, typer.Option(
         "--json", help='print {"speed": [...], "in_plane": [[...], ...], '
-                       '"out_of_plane": [[...], ...]} [rad/s]')] = False,
+                       '"out_of_plane": [[...], ...], "warnings": [...]} [rad/s]')] = False,
     allow_outside: AllowOutside = False,
     hz: Annotated[bool, typer.Option("--hz", help="plot frequencies in Hz (the table stays "
                                                   "in rad/s)")] = False,
@@ -398,7 +478,7 @@ def modes_cmd(
         if not no_plots:
             plots = plot_campbell(c, stem, hz)
         if as_json:
-            print(json.dumps(c.as_json()))
+            print(json.dumps({**c.as_json(), "warnings": list(c.notes)}))
         else:
             _say(modes_report(c, sc.name, len(sc.spec.links), plots))
 
@@ -453,7 +533,7 @@ def verify_cmd(
     """Run the scenario on the modal engine and on the exact engine and compare them.
 
     Prints the deviations (max and final: frame angles, encoders, tip position, tip
-    deflections, work, residual elastic energy), each divided by its scale, with the exact
+    deflections, work, residual vibration energy), each divided by its scale, with the exact
     run's own error (judge/scale) and the verdict it allows.  Exit status 0 when every
     quantity is within --tolerance whatever the judge's error, 4 when one is not, 5 when the
     judge's own error is too large to tell, 3 if the exact run diverged, 2 for invalid
@@ -476,11 +556,14 @@ def verify_cmd(
         folder = out_dir or Path("results") / f"verify-{_safe_name(sc.name)}"
         check_outputs(verify_outputs(folder, sc.name, not no_plots),   # before the two runs
                       scenario_inputs(sc, scenario))
-        v = verify(scenario, set_ or [], tolerance, allow_outside)
+        with _Progress(f"verify {sc.name}", err.is_terminal and not as_json,
+                       "verify: the modal and the exact engine ..."):
+            v = verify(scenario, set_ or [], tolerance, allow_outside)
         paths, plots = write_verify(v, folder, not no_plots, scenario_inputs(sc, scenario))
         if as_json:
             print(json.dumps({**v.as_json(), "logs": [str(p) for p in paths],
-                              "plots": [str(p) for p in plots]}))
+                              "plots": [str(p) for p in plots],
+                              "warnings": _log_warnings(v.modal, v.exact)}))
         else:
             _say(verify_report(v, tolerance, paths, plots))
         if v.exact_diverged is not None:
@@ -539,7 +622,9 @@ def animate_cmd(
         _check_writable(path, [log_file])
         log = read_log(log_file)
         check_drawable(log.data, log.attrs, log_file)
-        out.print(f"animation: {animate(log, path, fps, frames)}", markup=False)
+        with _Progress(f"animate {path.name}", err.is_terminal, "drawing frames ..."):
+            written = animate(log, path, fps, frames)
+        out.print(f"animation: {written}", markup=False)
 
     _guard(body)
 
@@ -613,7 +698,7 @@ def linearize_cmd(
             err.print(f"warning: {w}", markup=False)
         info, lines = linearize_report(lm, sc.name, speed, files)
         if as_json:
-            print(json.dumps(info))
+            print(json.dumps({**info, "warnings": list(lm.warnings)}))
         else:
             _say(lines)
 

@@ -24,7 +24,7 @@ SUMMARY_LABELS = {
     "max_abs_torque_Nm": ("peak |torque|", "N m"),
     "work_at_T_J": ("work W(T) (Eq. 57)", "J"),
     "work_end_J": ("work at end of run", "J"),
-    "residual_elastic_energy_J": ("elastic energy at end of run", "J"),
+    "residual_vibration_energy_J": ("vibration energy at end of run", "J"),
     "max_abs_tracking_error_rad": ("max |θ_a − θ| (tracking error)", "rad"),
     "rms_tracking_error_rad": ("RMS tracking error", "rad"),
     "tracking_error_at_T_rad": ("tracking error at end of reference", "rad"),
@@ -43,12 +43,34 @@ SUMMARY_LABELS = {
     "control_energy_J": ("control energy ∫Σ|T q̇| dt", "J"),
 }
 
+def full_width(item: Any, console: Any) -> int | None:
+    """Make a table drop nothing: every column folds its cells instead of cutting them with
+    "…"; returns the width to print it at off a terminal (its natural width, so that the
+    numbers stay on one line in a pipe or a file), None on a terminal or for other items."""
+    if not isinstance(item, Table):
+        return None
+    for col in item.columns:
+        col.overflow = "fold"
+        col.no_wrap = False
+    if console.is_terminal:
+        return None
+    from rich.measure import Measurement
+
+    return max(console.width, Measurement.get(console, console.options.update(width=10_000),
+                                              item).maximum)
+
+
 _UNIT_SUFFIXES = (("_rad_s", "rad/s"), ("_rad", "rad"), ("_Nm", "N m"), ("_m", "m"),
                   ("_J", "J"), ("_s", "s"))
 
 
-def run_summary(name: str, s: dict[str, float], path: Path, plots: list[Path]) -> list[Any]:
-    """``flexsim run``'s table of the summary ``s`` and the line naming the log and plots."""
+def run_summary(name: str, s: dict[str, float], path: Path, plots: list[Path],
+                frame: str | None = None) -> list[Any]:
+    """``flexsim run``'s table of the summary ``s`` and the line naming the log and plots;
+    ``frame``: the log's ``tip_deflection_frame`` (``flexsim.results.labels``), a row of its
+    own."""
+    from flexsim.results.labels import frame_words
+
     table = Table(title=f"flexsim run: {name}")
     table.add_column("quantity")
     table.add_column("value", justify="right")
@@ -64,6 +86,8 @@ def run_summary(name: str, s: dict[str, float], path: Path, plots: list[Path]) -
                     stem, unit = key[: -len(suffix)], u
                     break
             table.add_row(stem.replace("_", " "), f"{value:.6g}", unit)
+    if frame:
+        table.add_row("tip deflection measured from", frame_words(frame), "")
     return [table, f"log: {path}" + (f"  plots: {path.with_suffix('')}_*.png" if plots else "")]
 
 
@@ -152,7 +176,15 @@ def converge_report(rep: Any) -> list[Any]:
 
 
 def verify_report(v: Any, tolerance: float, paths: list[Path], plots: list[Path]) -> list[Any]:
-    """``flexsim verify``: the deviations of the modal engine from the exact engine."""
+    """``flexsim verify``: the deviations of the modal engine from the exact engine; when the
+    exact run (the judge) diverged, no table and no verdict, but why (the command exits 3)."""
+    logs = f"logs: {', '.join(str(p) for p in paths)}"
+    if getattr(v, "exact_diverged", None) is not None:
+        return [f"flexsim verify: {v.name}: no comparison: the exact engine (the judge) "
+                f"diverged: {v.exact_diverged}; the modal engine "
+                + ("diverged too" if v.modal_diverged is not None else "ran to the end")
+                + ". Try a smaller simulation.dt or more model.segments for the exact "
+                  f"engine; {logs}", *(f"note: {n}" for n in v.notes)]
     t = Table(title=f"flexsim verify: {v.name} (modal engine against the exact engine)")
     for col in ("quantity", "max |Δ|", "final |Δ|", "unit", "scale", "max/scale",
                 "judge/scale", "verdict"):

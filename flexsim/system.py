@@ -107,6 +107,17 @@ def paper_model(spec: ScenarioSpec) -> bool:
             and not m.orientation_constraints)
 
 
+def link_shapes(spec: ScenarioSpec, j: int) -> tuple[str, str]:
+    """(in-plane, out-of-plane) admissible functions of link j: the link's ``shape`` /
+    ``shape_out``, by default clamped-loaded (joint-tangent frames) when the joints carry
+    the orientation constraints, else the paper's pinned-free (link 1) / free-free."""
+    link = spec.links[j]
+    default = ("clamped-loaded" if spec.model.orientation_constraints
+               else ("pinned-free" if j == 0 else "free-free"))
+    shape = link.shape or default
+    return shape, link.shape_out or shape
+
+
 def kind_name(spec: ScenarioSpec) -> str:
     """The kind of run of a scenario (module docstring); the only dispatch in flexsim."""
     if spec.controller is not None:  # any plant: the closed-loop driver builds it
@@ -145,6 +156,7 @@ class Built:
     #: the files the run reads (scenario file, tables): no output may replace them
     inputs: tuple[Path, ...] = ()
     scenario: Scenario | None = None   # set by ``build_system``: the run estimates its errors
+    holding_torque: tuple[float, ...] | None = None   # initial.equilibrium: static
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -176,8 +188,33 @@ def build_system(scenario: Scenario) -> Built:
     from flexsim.results.outputs import scenario_inputs
 
     kind = run_kind(scenario)
-    return Built(kind, kind.build(scenario), tuple(scenario_inputs(scenario, scenario.path)),
-                 scenario)
+    system, holding = _build(kind, scenario)
+    return Built(kind, system, tuple(scenario_inputs(scenario, scenario.path)), scenario,
+                 holding)
+
+
+def _build(kind: RunKind, scenario: Scenario) -> tuple[Any, tuple[float, ...] | None]:
+    """(system, holding torques or None): the kind's build and, with
+    ``initial.equilibrium: static``, the static start (``flexsim.model.statics``; open-loop
+    runs only)."""
+    from flexsim.errors import ScenarioError
+    from flexsim.model.statics import static_start
+
+    system = kind.build(scenario)
+    if scenario.spec.initial.equilibrium != "static":
+        return system, None
+    key = "initial.equilibrium"
+    prescribed = getattr(one_input(scenario.spec), "prescribe", None) is not None
+    if (kind.name not in ("single-link", "chain", "exact") or not hasattr(system, "x0")
+            or prescribed):
+        raise ScenarioError(key, f"static is available for open-loop runs with torque inputs "
+                                 f"(this is a {kind.name} run)")
+    ini = scenario.spec.initial
+    if ini.modal is not None or ini.tip_deflection is not None:
+        raise ScenarioError(key, "static computes the initial shape: give it without "
+                                 "initial.modal / initial.tip_deflection")
+    system, T = static_start(system)
+    return system, tuple(float(v) for v in T)
 
 
 @dataclass(frozen=True)
@@ -207,15 +244,23 @@ def run_system(built: Built) -> RunResult:
             log = built.kind.simulate(built.system)
         except DivergenceError as exc:
             partial, rep = monitor_run(exc.log, built.system)
+            partial = labelled(partial, built.system, diverged=True)[0]
             return RunResult(partial, {}, tuple(rep.warnings) if rep else (), str(exc),
                              built.inputs)
         log, rep = monitor_run(log, built.system)
         if rep is not None and rep.diverged:
-            return RunResult(log, {}, tuple(rep.warnings),
+            return RunResult(labelled(log, built.system, diverged=True)[0], {},
+                             tuple(rep.warnings),
                              f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s",
                              built.inputs)
         summary = built.kind.summary(log) | (rep.values() if rep is not None else {})
-    warnings = tuple(rep.warnings) if rep else ()
+    log, notes = labelled(log, built.system)
+    if built.holding_torque is not None:
+        names = built.system.plant.coordinates
+        summary |= {f"holding_torque_{c}_Nm": t for c, t in zip(names, built.holding_torque)}
+        log = Log(log.data, log.units, {**log.attrs,
+                                        "holding_torque": np.array(built.holding_torque)})
+    warnings = (tuple(rep.warnings) if rep else ()) + notes
     if estimates_apply(built):
         est, more = own_errors(built.scenario, log)
         summary |= est
@@ -230,6 +275,41 @@ def run_system(built: Built) -> RunResult:
                                                               or ""), *more) if x)
             warnings += tuple(more)
     return RunResult(log, summary, warnings, None, built.inputs)
+
+
+def scenario_of(system: Any) -> Scenario | None:
+    """The scenario a built system runs (``system.scenario``, or its inner system's)."""
+    for _ in range(3):
+        sc = getattr(system, "scenario", None)
+        if isinstance(sc, Scenario):
+            return sc
+        system = getattr(system, "system", None)
+        if system is None:
+            return None
+    return None
+
+
+def labelled(log: Log, system: Any, diverged: bool = False) -> tuple[Log, tuple[str, ...]]:
+    """The log with what its numbers are measured against (``flexsim.results.labels``:
+    ``tip_deflection_frame``, ``modal_coordinates``) and the warning of a run that ends
+    before its maneuver time T (the summary then reports the end of the run, not T)."""
+    from flexsim.results.labels import label_attrs
+
+    sc = scenario_of(system)
+    attrs = dict(log.attrs)
+    if sc is not None:
+        shapes = [link_shapes(sc.spec, j)[0] for j in range(len(sc.spec.links))]
+        attrs.update(label_attrs(sc.spec, shapes, log))
+    notes: tuple[str, ...] = ()
+    T, t = log.attrs.get("maneuver_time"), log.data.get("time")
+    if (not diverged and T is not None and t is not None and len(t)
+            and float(T) > float(t[-1]) + 1e-12):
+        notes = (f"the run ends at t = {float(t[-1]):.6g} s, before the maneuver time "
+                 f"T = {float(T):.6g} s: the summary's values are at the end of the run, "
+                 "not at T",)
+        attrs["warnings"] = "\n".join(w for w in (str(attrs.get("warnings") or ""), notes[0])
+                                      if w)
+    return Log(log.data, log.units, attrs), notes
 
 
 #: the monitors' fitted small-motion prediction (40 (w/L)²), superseded where the run measures
@@ -310,7 +390,10 @@ def measures_model(spec: ScenarioSpec, log: Log) -> bool:
     return chain or not fit <= GEOMETRIC_DEVIATION_LIMIT
 
 
-def _built_parts(scenario: Scenario) -> tuple[RunKind, Any]:
-    """(kind, system) of a scenario, without the scenario (so its run estimates nothing)."""
+def _built_parts(scenario: Scenario) -> tuple[RunKind, Any, tuple, None, tuple[float, ...] | None]:
+    """The ``Built`` fields (kind, system, inputs, scenario, holding torques) of a scenario
+    without the scenario (so its run estimates nothing); a static start is started alike
+    (``_build``)."""
     kind = run_kind(scenario)
-    return kind, kind.build(scenario)
+    system, holding = _build(kind, scenario)
+    return kind, system, (), None, holding

@@ -42,7 +42,7 @@ def test_exact_engine_through_the_api_meets_the_independent_codes():
     assert s["exact_tolerance_met"] == 1.0 and s["exact_segments"] == 32
     # the work of the joint torque equals the energy change (free of damping): conservation
     log = res.log
-    E = log["energy/kinetic"] + log["energy/potential"]
+    E = log["energy/kinetic"] + (log["energy/strain"] + log["energy/gravity"])
     assert np.max(np.abs(log["energy/work"] - (E - E[0]))) < 1e-4 * np.max(log["energy/work"])
 
 
@@ -55,9 +55,9 @@ def test_verify_gentle_maneuver_and_seed_maneuver_not(tmp_path):
     # the judge's error, but the residual vibration energy, scaled by itself (issue 23), is
     # 36 % off (0.0118 of 0.0327 J; 1.9 % at θ_f = 0.25 rad: it grows with the amplitude)
     for name, d in dev.items():
-        want = "not within" if name == "residual_elastic_energy" else "within"
+        want = "not within" if name == "residual_vibration_energy" else "within"
         assert d.verdict(v.tolerance) == want, (name, d.as_json())
-    assert 0.25 < dev["residual_elastic_energy"].relative < 0.5
+    assert 0.25 < dev["residual_vibration_energy"].relative < 0.5
     assert v.verdict == "not within" and not v.within_tolerance
     r = CliRunner().invoke(app, ["verify", str(SEED), "--set", "simulation.duration=1.5",
                                  "--out", str(tmp_path / "v"), "--no-plots", "--json"])

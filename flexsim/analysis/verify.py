@@ -18,8 +18,8 @@ quantity                   deviation                                           s
 ``tip_deflection`` (link)  |w_modal − w_exact| [m]                             max |w_exact|
 ``tip_deflection_out``     the same, out of plane (when either is nonzero)     max |w_exact|
 ``work``                   |W_modal − W_exact| [J]                             max |W_exact|
-``residual_elastic``       |E_modal − E_exact| at the end [J], E = K −         |E_exact| at
-                           K_rigid + strain energy                             the end
+``residual_vibration_``    |E_modal − E_exact| at the end [J], E the           |E_exact| at
+``energy``                 vibration energy (``energy/vibration``)              the end
 =========================  ==================================================  =============
 
 Each deviation is reported as its maximum over the run and its final value, and divided by
@@ -160,11 +160,9 @@ def _judge(errors: dict[str, np.ndarray], key: str, column: int = 0) -> float:
 
 
 def _elastic(log: Log) -> np.ndarray:
-    """K − K_rigid + strain energy along the run
-    (``flexsim.drivers.simulate.residual_elastic_energy``
-    at its end): defined alike in both engines."""
-    pot = log.data.get("energy/potential_elastic", log["energy/potential"])
-    return log["energy/kinetic"] - log["energy/kinetic_rigid"] + pot
+    """The vibration energy along the run (``flexsim.model.energy``; at its end
+    ``flexsim.drivers.simulate.residual_vibration_energy``): defined alike in both engines."""
+    return np.asarray(log["energy/vibration"])
 
 
 def compare(modal: Log, exact: Log, lengths: np.ndarray,
@@ -205,9 +203,9 @@ def compare(modal: Log, exact: Log, lengths: np.ndarray,
     out.append(_dev("work", "J", m["energy/work"], e["energy/work"], wscale,
                     _judge(errors, "energy/work")))
     Em, Ee = _elastic(modal)[:R], _elastic(exact)[:R]
-    judge_e = _judge(errors, "energy/elastic@end")
+    judge_e = _judge(errors, "energy/vibration@end")
     escale = max(abs(float(Ee[-1])), 1e-3 * wscale, 1e-3)
-    out.append(Deviation("residual_elastic_energy", "J", float(abs(Em[-1] - Ee[-1])),
+    out.append(Deviation("residual_vibration_energy", "J", float(abs(Em[-1] - Ee[-1])),
                          float(abs(Em[-1] - Ee[-1])), escale, judge_e))
     return tuple(out)
 
@@ -255,12 +253,15 @@ def verify(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
 def verify_scenarios(modal_sc: Scenario, exact_sc: Scenario,
                      tolerance: float = DEFAULT_TOLERANCE) -> Verification:
     """``verify`` on two validated scenarios that differ in ``model.engine`` only."""
+    from flexsim.progress import phase
     from flexsim.system import build_system, run_system
 
     base = modal_sc
     exact_built = build_system(exact_sc)          # refuses what the exact engine cannot run
-    modal = run_system(build_system(modal_sc))
-    ex = run_system(exact_built)
+    with phase(0.0, 0.25):                         # the modal run is the faster one
+        modal = run_system(build_system(modal_sc))
+    with phase(0.25, 1.0):
+        ex = run_system(exact_built)
     lengths = np.array([L.length for L in base.spec.links])
     notes = []
     devs: tuple[Deviation, ...] = ()

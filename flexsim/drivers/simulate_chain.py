@@ -6,8 +6,8 @@ Log layout for chains (DESIGN.md "Log", extended): ``theta``/``theta_dot`` (N, p
 ``modal_dot`` (N, k) in coordinate order (link 1 in-plane, link 1 out-of-plane, link 2, ...);
 ``torque`` (N, p); ``tip_deflection`` and ``tip_deflection_out`` (N, l) per link, in its frame;
 ``tip_position`` (N, 3) inertial end point; ``energy/work`` (Eq. 57 generalised:
-∫ Tᵀ Bᵀ ẏ dt), ``energy/kinetic`` (``kinetic_rigid`` + ``kinetic_elastic``),
-``energy/potential`` (= ``potential_elastic`` + ``potential_gravity``); ``rigid/theta``,
+∫ Tᵀ Bᵀ ẏ dt), ``energy/kinetic``, ``energy/strain``, ``energy/gravity``,
+``energy/vibration`` (``flexsim.model.energy``); ``rigid/theta``,
 ``rigid/theta_dot``: the same torques on the rigid arm (all modes removed).
 """
 
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexsim.drivers.simulate import DivergenceError, Trajectory, residual_elastic_energy
+from flexsim.drivers.simulate import DivergenceError, Trajectory, residual_vibration_energy
 from flexsim.model.plant import ChainPlant, Plant, chain_log_attrs
 from flexsim.results.log import Log
 from flexsim.rk4 import integrate
@@ -149,5 +149,5 @@ def chain_summary(log: Log) -> dict[str, float]:
     out["max_abs_tip_deflection_m"] = float(np.max(np.abs(log["tip_deflection"])))
     out["max_abs_torque_Nm"] = float(np.max(np.abs(log["torque"])))
     out["work_end_J"] = float(log["energy/work"][-1])
-    out["residual_elastic_energy_J"] = residual_elastic_energy(log)
+    out["residual_vibration_energy_J"] = residual_vibration_energy(log)
     return out

@@ -7,9 +7,9 @@ scenarios (the scenario's ``source`` names Baruh & Tadikonda), not for a user's 
 
 Single link (``plot_log``): ``theta`` (frame angle θ, encoder q, rigid link, the target θ_f and
 the maneuver time T labelled), ``theta_dot``, ``torque``, ``energy`` (work dashed on top of the
-total energy; the elastic energy in its own panel) and ``tip`` (tip deflection against time and
+total energy; the vibration energy in its own panel) and ``tip`` (tip deflection against time and
 the inertial tip path x–y).  Prescribed spin-up runs (``prescribed: spin-up``): ``speed``,
-``torque`` (the drive torque), ``tip`` and ``energy`` (the elastic energy only; the drive's work
+``torque`` (the drive torque), ``tip`` and ``energy`` (the vibration energy only; the drive's work
 is almost all rigid-body kinetic energy) instead of θ growing to tens of radians.
 """
 
@@ -103,17 +103,70 @@ def maneuver_time(log: Log) -> float | None:
 
 
 def mark_T(ax, log: Log, label: bool = True) -> None:
-    """Dotted vertical line at the maneuver time T (labelled for the legend)."""
+    """Dotted vertical line at the maneuver time T (labelled for the legend); none when a
+    diverged run stopped before T (``finite_part``: the x axis then spans the data only)."""
     T = maneuver_time(log)
-    if T is not None:
+    td = log.attrs.get("plot_diverged_at")
+    if T is not None and (td is None or T <= float(td) + 1e-12):
         ax.axvline(T, color="0.45", lw=0.9, ls=":",
                    label=f"end of maneuver T = {T:.3g} s" if label else None)
 
 
+def mark_divergence(ax, log: Log, label: bool = True) -> None:
+    """A diverged run (``finite_part``): a red vertical line where it stopped, the x axis
+    ending there."""
+    td = log.attrs.get("plot_diverged_at")
+    if td is None:
+        return
+    why = log.attrs.get("diverged_check") or "non-finite state"
+    ax.axvline(float(td), color="C3", lw=1.2, ls="-",
+               label=f"run diverged at t = {float(td):.4g} s ({why})" if label else None)
+    t = np.asarray(log["time"])
+    if t.size:
+        ax.set_xlim(float(t[0]), max(float(td), float(t[-1])) * 1.02 or 1.0)
+
+
 def time_axis(ax, log: Log, label: bool = True) -> None:
     mark_T(ax, log, label)
+    mark_divergence(ax, log, label)
     ax.grid(alpha=0.3)
     ax.set_xlabel("time [s]")
+
+
+def finite_part(log: Log) -> Log:
+    """The part of a diverged log (``complete`` false) worth plotting: the records up to the
+    first one where any dataset is non-finite or the tip has left twice the arm's reach (the
+    numbers beyond are the blow-up, 1e75 and more), and no later than ``diverged_at``; the
+    attribute ``plot_diverged_at`` says where it was cut (``mark_divergence`` draws it).  A
+    complete log is returned as it is."""
+    if bool(log.attrs.get("complete", True)):
+        return log
+    t = np.asarray(log["time"])
+    n = t.size
+    ok = np.ones(n, bool)
+    for v in log.data.values():
+        a = np.asarray(v)
+        if a.ndim and a.shape[0] == n and a.dtype.kind == "f":
+            ok &= np.isfinite(a.reshape(n, -1)).all(axis=1)
+    tip = log.data.get("tip_position")
+    if tip is not None and n:
+        reach = max(float(np.linalg.norm(np.nan_to_num(tip[0]))), 1e-9)
+        with np.errstate(invalid="ignore"):
+            ok &= ~(np.linalg.norm(np.asarray(tip), axis=1) > 2.0 * reach)
+        defl = log.data.get("tip_deflection")
+        if defl is not None:
+            with np.errstate(invalid="ignore"):
+                ok &= ~(np.abs(np.asarray(defl)).reshape(n, -1).max(axis=1) > 2.0 * reach)
+    da = log.attrs.get("diverged_at")
+    if da is not None and np.isfinite(float(da)):
+        ok &= t <= float(da) + 1e-12
+    bad = np.flatnonzero(~ok)
+    keep = int(bad[0]) if bad.size else n
+    keep = max(keep, 1)
+    data = {k: (np.asarray(v)[:keep] if np.ndim(v) and np.shape(v)[0] == n else v)
+            for k, v in log.data.items()}
+    at = float(da) if da is not None else float(t[min(keep, n - 1)])
+    return Log(data, log.units, {**log.attrs, "plot_diverged_at": at})
 
 
 def finish(fig, ax, log: Log, ylabel: str, what: str, figure: str | None = None, *,
@@ -145,21 +198,19 @@ def column(log: Log, key: str, j: int = 0) -> np.ndarray:
     return a if a.ndim == 1 else a[:, j]
 
 
-def elastic_energy(log: Log) -> tuple[np.ndarray, np.ndarray, str]:
-    """(kinetic part, strain part, label of the kinetic part) of the elastic energy [J].
+def total_energy(log: Log) -> np.ndarray:
+    """K + strain + gravity [J] along the run (``flexsim.model.energy``)."""
+    return (np.asarray(log["energy/kinetic"]) + np.asarray(log["energy/strain"])
+            + np.asarray(log["energy/gravity"]))
 
-    With ``energy/kinetic_coupling`` in the log, ``energy/kinetic_elastic`` is the kinetic
-    energy of the elastic velocities relative to the frames (≥ 0, ``flexsim.model.chain.energy``).
-    Without it, a single-link log's ``kinetic_elastic`` is K − ½I₁θ̇², which holds the
-    frame-elastic coupling too (either sign): it is labelled so."""
-    strain = np.asarray(log["energy/potential_elastic"] if "energy/potential_elastic" in log.data
-                        else log["energy/potential"])
-    ke = np.asarray(log["energy/kinetic_elastic"])
-    if "energy/kinetic_coupling" in log.data:
-        return ke, strain, "kinetic of the elastic rates ½v̇ᵀM_vv v̇"
-    if "n_links" in log.attrs:
-        return ke, strain, "kinetic, elastic part (log's kinetic_elastic)"
-    return ke, strain, "K − ½I₁θ̇² (elastic + coupling kinetic)"
+
+def vibration_energy(log: Log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(vibration, strain, relative kinetic) energy [J] along the run: ``energy/vibration``,
+    ``energy/strain`` and their difference, the kinetic energy relative to the best-fit rigid
+    arm (``flexsim.model.energy``; all ≥ 0, the same definition for every engine)."""
+    vib = np.asarray(log["energy/vibration"])
+    strain = np.asarray(log["energy/strain"])
+    return vib, strain, vib - strain
 
 
 def tip_path_axes(ax, log: Log) -> None:

@@ -3,11 +3,11 @@
 ``joints``: two panels, the absolute frame angles θ_j (with the rigid arm under the same
 torques) and the encoder readings (relative joint angles, Eq. 27); legends outside the data.
 ``energy``: the work of the joint torques (dashed, on top) against the energy change; with modal
-damping, the energy dissipated W − ΔE; below, the elastic energy (strain + kinetic energy of the
-elastic rates, ``flexsim.model.chain.energy``).  ``snapshots``: the deformed arm at six times,
-deflections multiplied by the factor stated in the title (a power-of-ten multiple of 1, 2 or 5
-chosen so that the largest tip deflection shows as about 10 % of the arm's length; 1 when the
-deflections are already that large).
+damping, the energy dissipated W − ΔE; below, the vibration energy (strain + kinetic energy
+relative to the best-fit rigid arm, ``flexsim.model.energy``).  ``snapshots``: the deformed
+arm at six times, deflections multiplied by the factor stated in the title (a power-of-ten
+multiple of 1, 2 or 5 chosen so that the largest tip deflection shows as about 10 % of the
+arm's length; 1 when the deflections are already that large).
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 from flexsim.plots.base import (
-    elastic_energy,
     finish,
     legend,
     plt,
@@ -25,6 +24,8 @@ from flexsim.plots.base import (
     scenario_data,
     time_axis,
     title,
+    total_energy,
+    vibration_energy,
 )
 from flexsim.results.log import Log
 
@@ -182,7 +183,7 @@ def _energy_figure(log: Log) -> object:
     t = log["time"]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9.0, 6.6), sharex=True,
                                  gridspec_kw={"height_ratios": [3, 2]})
-    E = np.asarray(log["energy/kinetic"]) + np.asarray(log["energy/potential"])
+    E = total_energy(log)
     W = np.asarray(log["energy/work"])
     a1.plot(t, E - E[0], color="C0", lw=3.2, alpha=0.55, label="energy change ΔE = Δ(K + V)",
             zorder=2)
@@ -192,10 +193,11 @@ def _energy_figure(log: Log) -> object:
                 zorder=4)
     a1.set_ylabel("energy [J]")
     title(a1, log, "work and energy")
-    ke, strain, ke_label = elastic_energy(log)
-    a2.plot(t, ke + strain, color="C3", lw=1.5, label="elastic energy (sum)")
+    vib, strain, k_rel = vibration_energy(log)
+    a2.plot(t, vib, color="C3", lw=1.5, label="vibration energy (sum)")
     a2.plot(t, strain, color="C2", ls="--", lw=1.0, label="strain ½qᵀkq")
-    a2.plot(t, ke, color="C4", ls=":", lw=1.0, label=ke_label)
+    a2.plot(t, k_rel, color="C4", ls=":", lw=1.0, label="kinetic relative to the best-fit "
+            "rigid arm")
     a2.set_ylabel("energy [J]")
     return _finish_two(fig, a1, a2, log)
 

@@ -47,7 +47,7 @@ import yaml
 
 from flexsim.errors import ScenarioError
 from flexsim.errors import one_line as one_line_text
-from flexsim.results.metrics import METRICS, canonical_metric, is_metric
+from flexsim.results.metrics import METRICS, REPLACED_METRICS, canonical_metric, is_metric
 from flexsim.results.outputs import (
     check_case_count,
     check_regular_input,
@@ -59,6 +59,7 @@ from flexsim.scenario import (
     MAX_SCENARIO_BYTES,
     _read_yaml,
     apply_override,
+    normalize_key,
     parse_override,
     parse_scalar,
 )
@@ -66,7 +67,7 @@ from flexsim.scenario.bounds import check_seed
 from flexsim.scenario.tables import MAX_TABLE_BYTES
 
 DEFAULT_PLOTS = ("theta_error_at_T_rad", "max_abs_tip_deflection_m", "max_abs_torque_Nm",
-                 "residual_elastic_energy_J")
+                 "residual_vibration_energy_J")
 
 
 # ------------------------------------------------------------------------------------ specs ---
@@ -181,7 +182,7 @@ def parse_vary(item: str) -> VarySpec:
     if "=" not in item:
         raise ScenarioError("--vary", f"expected KEY=SPEC, got {item!r}")
     key, _, spec = item.partition("=")
-    return parse_spec(key.strip(), spec)
+    return parse_spec(normalize_key(key, "--vary"), spec)
 
 
 @dataclass(frozen=True)
@@ -380,6 +381,9 @@ def _make_sweep(data: dict, base_dir: Path, name: str, vs: tuple[VarySpec, ...],
     if not isinstance(metrics, list) or any(not is_metric(m) for m in metrics):
         bad = [m for m in (metrics if isinstance(metrics, list) else [metrics])
                if not is_metric(m)]
+        if isinstance(bad[0], str) and bad[0] in REPLACED_METRICS:
+            raise ScenarioError("sweep.metrics", f"{bad[0]!r} is replaced by "
+                                                 f"{REPLACED_METRICS[bad[0]]}")
         raise ScenarioError("sweep.metrics", f"unknown metric {bad[0]!r} (known: "
                                              f"{', '.join(METRICS)})")
     if bs is not None and (isinstance(bs, bool) or not isinstance(bs, int) or bs < 1):
