@@ -1,6 +1,6 @@
 """The promises of flexsim on every path (issue #25): the 31 cases of the second adversarial
 pass, each a regression test with its fixture built here (``tmp_path``).  The promises and how
-each is checked: docs/notes-issue25.md.
+each is checked: docs/promises.md.
 
 Fixtures, as the issue names them: ``s1.yaml`` = the paper's seed maneuver (Baruh & Tadikonda,
 Figs. 5-8) shortened to 0.05 s; ``s2.yaml`` = the same link on the defaults with 2 modes;
