@@ -128,7 +128,7 @@ def test_friction_dissipates_c_qdot_squared(tmp_path, engine, model):
     log = simulate(_table_scenario(tmp_path, {"modes": 2, "hub_inertia": J, "joint_damping": c},
                                    model, T, duration=0.5, dt=2e-4, engine=engine))
     t, qd = log["time"], log["q_dot"][:, 0]
-    E = log["energy/kinetic"] + log["energy/potential"]
+    E = log["energy/kinetic"] + log["energy/strain"] + log["energy/gravity"]
     # trapezoidal rule on the recorded rates: O(dt²) ~ 1e-7 relative
     work = np.concatenate([[0.0], np.cumsum(0.5 * np.diff(t) * (T * (qd[1:] + qd[:-1])))])
     diss = np.concatenate([[0.0], np.cumsum(0.5 * np.diff(t) * c * (qd[1:]**2 + qd[:-1]**2))])

@@ -60,7 +60,8 @@ def test_verify_gentle_maneuver_and_seed_maneuver_not(tmp_path):
     assert 0.25 < dev["residual_vibration_energy"].relative < 0.5
     assert v.verdict == "not within" and not v.within_tolerance
     r = CliRunner().invoke(app, ["verify", str(SEED), "--set", "simulation.duration=1.5",
-                                 "--out", str(tmp_path / "v"), "--no-plots", "--json"])
+                                 "--set", "model.segments=16", "--out", str(tmp_path / "v"),
+                                 "--no-plots", "--json"])
     assert r.exit_code == 4, r.output
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["within_tolerance"] is False
@@ -73,8 +74,9 @@ def test_verify_gentle_maneuver_and_seed_maneuver_not(tmp_path):
 
 
 @pytest.mark.parametrize("extra, verdict, code", [
-    # a stiff link (EI x 100): the models agree to 0.4 % of the tip deflection
-    (["links.0.EI=75665"], "within", 0),
+    # a stiff link (EI x 100): the models agree to 0.4 % of the tip deflection (the judge at
+    # 16 segments, levels 4/8/16: its stiff segments need 10x the substeps)
+    (["links.0.EI=75665", "model.segments=16"], "within", 0),
     # a judge of 4 segments: its own error (4 % of the tip) is too large to tell a 2.7 %
     # deviation from the 5 % tolerance; at the default segments the same case is "within"
     # (measured: tip 0.41 %, residual vibration energy 1.9 %)
@@ -146,7 +148,7 @@ def test_exact_spin_up_confirms_the_stiffening_model():
     with stiffening agrees with it; the conventional model (no stiffening) runs away."""
     path = ROOT / "scenarios" / "spinup_6_stiffening.yaml"
     fast = ["input.t_s=5.0", "simulation.duration=5.0"]
-    ex = flexsim.run(path, ["model.engine=exact", *fast])
+    ex = flexsim.run(path, ["model.engine=exact", "model.segments=16", *fast])
     mo = flexsim.run(path, fast)
     assert ex.diverged is None and mo.diverged is None
     a, b = ex.summary, mo.summary
@@ -164,7 +166,7 @@ def test_exact_spin_up_confirms_the_stiffening_model():
     assert abs(a["max_abs_torque_Nm"] / c["max_abs_torque_Nm"] - 1) < 0.01
     assert abs(a["work_end_J"] / c["work_end_J"] - 1) < 1e-3
     conv = flexsim.run(ROOT / "scenarios" / "spinup_6_conventional.yaml",
-                       ["model.engine=exact", "simulation.duration=8.0"])
+                       ["model.engine=exact", "model.segments=8", "simulation.duration=8.0"])
     assert conv.diverged is None   # physics does not run away; the conventional model does
 
 
@@ -192,9 +194,10 @@ def test_sweep_verify_adds_the_deviation_columns(tmp_path):
     """``flexsim sweep --verify``: each case also on the exact engine; the columns are
     ``flexsim verify``'s numbers for that case (the same comparison, case by case)."""
     vary = ["input.theta_final=0.5,2.0"]
-    fixed = ["input.maneuver_time=2.0", "simulation.duration=3.0"]
+    fixed = ["input.maneuver_time=2.0", "simulation.duration=3.0", "model.segments=16"]
     r = CliRunner().invoke(app, ["sweep", str(SEED), "--vary", vary[0], "--set", fixed[0],
-                                 "--set", fixed[1], "--verify", "--out", str(tmp_path / "s"),
+                                 "--set", fixed[1], "--set", fixed[2], "--verify", "--out",
+                                 str(tmp_path / "s"),
                                  "--no-plots", "--workers", "1"])
     assert r.exit_code == 0, r.output
     rows = flexsim.read_summary(tmp_path / "s" / "summary.h5")

@@ -596,7 +596,7 @@ def estimated_errors(logs: list[Log], extrapolated: bool = True) -> dict[str, np
         p = observed_order(logs)
         p = ORDER if not np.isfinite(p) else float(np.clip(p, 0.5, ORDER))
         lo, hi, div = logs[-2], logs[-1], 2.0**p - 1.0
-    a, b = _derived(_series(lo)), _derived(_series(hi))
+    a, b = _series(lo), _series(hi)
     out = {}
     for k, v in b.items():
         if k not in a or a[k].shape != v.shape:
@@ -609,13 +609,6 @@ def estimated_errors(logs: list[Log], extrapolated: bool = True) -> dict[str, np
         if d.size:
             out[k + "@end"] = d[-1]
     return out
-
-
-def _derived(series: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """``series`` with the combinations whose error is judged as one: none since the log
-    carries ``energy/vibration`` itself (``flexsim.analysis.verify``'s residual vibration
-    energy, issue 24)."""
-    return series
 
 
 def tip_scale(log: Log, spec) -> float:
