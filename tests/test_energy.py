@@ -112,11 +112,12 @@ def seed_runs():
     """The seed maneuver (θ_f = 2 rad in T = 1 s) on the modal defaults with clamped-loaded
     and pinned-free functions, 3 and 6 modes each, and on the exact engine."""
     out = {}
+    short = ["simulation.duration=1.3"]      # the comparisons are at t <= 1.2 s
     for shape in ("clamped-loaded", "pinned-free"):
         for n in (3, 6):
-            out[shape, n] = flexsim.simulate(SEED, DEFAULTS + [f"links.0.shape={shape}",
-                                                               f"links.0.modes={n}"])
-    out["exact"] = flexsim.simulate(SEED, DEFAULTS + ["model.engine=exact"])
+            out[shape, n] = flexsim.simulate(SEED, DEFAULTS + short + [
+                f"links.0.shape={shape}", f"links.0.modes={n}"])
+    out["exact"] = flexsim.simulate(SEED, DEFAULTS + short + ["model.engine=exact"])
     return out
 
 
