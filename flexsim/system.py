@@ -176,11 +176,24 @@ class Built:
 
             what = "the modal chain's"
         else:
-            return None
+            return self._variant_note()
         if not first_use_compiles(stepped=self.kind.name == "closed-loop"):
-            return None
+            return self._variant_note()
         return (f"compiling {what} kernels (first run on this machine, up to a minute; numba "
                 "keeps them in its disk cache for the next runs)")
+
+    def _variant_note(self) -> str | None:
+        """The note for a run on the paper's model whose estimates may run the nonlinear
+        chain (the ``model`` variant, ``measures_model``) before its kernels are cached."""
+        if not (estimates_apply(self) and paper_model(self.scenario.spec)):
+            return None
+        from flexsim.model.chain_nl import first_use_compiles
+
+        if not first_use_compiles(stepped=False):
+            return None
+        return ("the paper model's deviation is measured on the nonlinear chain, whose kernels "
+                "this first run on the machine may compile (up to a minute; numba keeps them "
+                "in its disk cache for the next runs)")
 
 
 def build_system(scenario: Scenario) -> Built:
