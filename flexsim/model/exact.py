@@ -640,7 +640,8 @@ def rhs(model: ExactModel, t: float, x: np.ndarray, tau: np.ndarray,
 def integrate(model: ExactModel, torque, x0: np.ndarray, dt: float, n_steps: int,
               substeps: int = 1, record_every: int = 1, t0: float = 0.0,
               ) -> tuple[np.ndarray, np.ndarray]:
-    """Lean classical RK4 for one state (the fast path; same scheme as ``flexsim.rk4``).
+    """Classical RK4 for one state with a torque callable: ``integrate_stages`` with the torque
+    sampled at every stage beforehand (cut after a non-finite state, as it is).
 
     Parameters
     ----------
@@ -654,48 +655,21 @@ def integrate(model: ExactModel, torque, x0: np.ndarray, dt: float, n_steps: int
     -------
     t : (R,) [s], X : (R, 2 nv) recorded states (time first), R = n_steps // record_every + 1
     """
-    x = np.array(x0, float)
+    x0 = np.asarray(x0, float)
     nv = model.nv
-    w = workspace(model)
-    pm, d, f = model.pin_model, w.data, w.f
-    world = pin.Convention.WORLD
-    n_rec = n_steps // record_every + 1
-    X = np.empty((n_rec, x.size))
-    X[0] = x
     h = dt / substeps
-    k1, k2, k3, k4 = (np.empty_like(x) for _ in range(4))
-    xs = np.empty_like(x)
-
-    def ev(q, v, tau, k):
-        _forces(model, q, v, tau, f)
-        k[:nv] = v
-        k[nv:] = pin.aba(pm, d, q, v, f, world)
-
-    for n in range(n_steps):
-        tn = t0 + n * dt
-        tm = tn + 0.5 * dt
-        for s_ in range(substeps):
-            t = tn + s_ * h
-            ev(x[:nv], x[nv:], torque(t, tm), k1)
-            np.multiply(k1, 0.5 * h, out=xs)
-            xs += x
-            ev(xs[:nv], xs[nv:], torque(t + 0.5 * h, tm), k2)
-            np.multiply(k2, 0.5 * h, out=xs)
-            xs += x
-            ev(xs[:nv], xs[nv:], torque(t + 0.5 * h, tm), k3)
-            np.multiply(k3, h, out=xs)
-            xs += x
-            ev(xs[:nv], xs[nv:], torque(t + h, tm), k4)
-            k2 += k3
-            k2 *= 2.0
-            k2 += k1
-            k2 += k4
-            k2 *= h / 6.0
-            x += k2
-        if (n + 1) % record_every == 0:
-            X[(n + 1) // record_every] = x
-    t = t0 + dt * record_every * np.arange(n_rec)
-    return t, X
+    p = int(model.actuated.size)
+    k = np.arange(n_steps * substeps)
+    tk = t0 + (k // substeps) * dt + (k % substeps) * h     # substep starts
+    tm = t0 + (k // substeps + 0.5) * dt                    # the outer step's midpoint
+    tau = np.empty((k.size, 3, p))
+    for i in range(k.size):
+        for j, c in enumerate((0.0, 0.5, 1.0)):
+            tau[i, j] = np.asarray(torque(tk[i] + c * h, tm[i]), float).reshape(p)
+    x = np.concatenate([x0, [0.0]])                         # the work row of integrate_stages
+    Xw, _ = integrate_stages(model, tau, x, h, k.size, record_every * substeps)
+    t = t0 + dt * record_every * np.arange(Xw.shape[0])
+    return t, Xw[:, :2 * nv]
 
 
 def integrate_stages(model: ExactModel, tau: np.ndarray, x0: np.ndarray, h: float,
