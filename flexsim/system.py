@@ -355,9 +355,9 @@ def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str
     lengths = np.array([L.length for L in spec.links])
     out: dict[str, float] = {}
     warnings: list[str] = []
-    fewer = E.mode_variant(spec)
+    fewer, m_stride = E.mode_variant(spec)
     dt_ov, stride = E.dt_variant(spec)
-    variants = [("modes", fewer, 1.0, 1), ("dt", dt_ov, 2.0**E.RK4_ORDER - 1.0, stride)]
+    variants = [("modes", fewer, 1.0, m_stride), ("dt", dt_ov, 2.0**E.RK4_ORDER - 1.0, stride)]
     if measures_model(spec, log):
         variants.append(("model", list(E.PHYSICS_MODEL), 1.0, 1))
     for name, ov, div, st in variants:

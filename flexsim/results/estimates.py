@@ -55,16 +55,40 @@ WARN_SCALED = 0.05
 RK4_ORDER = 4
 
 
-def mode_variant(spec) -> list[str] | None:
+#: the records a variant keeps at most (every s-th of the run's: the comparison is on those;
+#: a variant's outputs, energies included, cost about as much as its integration)
+VARIANT_RECORDS = 400
+
+
+def _records(spec) -> tuple[int, int]:
+    """(steps, records) of a run."""
+    from flexsim.scenario import steps_for
+
+    n = steps_for(spec.simulation.duration, spec.simulation.dt)
+    return n, n // spec.simulation.log_every
+
+
+def _stride(R: int, ok=lambda s: True) -> int:
+    """The smallest divisor s of R with R / s ≤ ``VARIANT_RECORDS`` (and ``ok(s)``), else 1."""
+    for s in range(max(1, -(-R // VARIANT_RECORDS)), R + 1):
+        if R % s == 0 and ok(s):
+            return s
+    return 1
+
+
+def mode_variant(spec) -> tuple[list[str] | None, int]:
     """The overrides of the ``modes`` variant (one mode fewer per link and direction, where
-    a link has any), or None for a rigid arm."""
+    a link has any; None for a rigid arm) and the stride of the run's records it keeps."""
     out = []
     for j, L in enumerate(spec.links):
         if L.modes > 0:
             out.append(f"links.{j}.modes={L.modes - 1}")
         if getattr(L, "modes_out", 0) > 0:
             out.append(f"links.{j}.modes_out={L.modes_out - 1}")
-    return out or None
+    _, R = _records(spec)
+    s = _stride(R)
+    le = spec.simulation.log_every
+    return (out + [f"simulation.log_every={le * s}"] if out else None), s
 
 
 #: the ``model`` variant of a run on the paper's reduced model: flexsim's defaults with the
@@ -76,9 +100,16 @@ PHYSICS_MODEL = ("model.kinematics=exact", "model.kinetic_energy=full",
 
 def dt_variant(spec) -> tuple[list[str], int]:
     """The overrides of the ``dt`` variant and the stride of the run's records that fall on
-    the variant's (2 where ``log_every`` is odd: every other record)."""
+    the variant's: with an even number of steps, every s-th record (``VARIANT_RECORDS``), the
+    variant logging every le·s/2 of its steps; else every other record (``log_every`` odd) or
+    every record."""
     le = spec.simulation.log_every
     ov = [f"simulation.dt={2.0 * spec.simulation.dt!r}"]
+    n, R = _records(spec)
+    if n % 2 == 0:
+        s = _stride(R, lambda s: (le * s) % 2 == 0)
+        if (le * s) % 2 == 0:
+            return [*ov, f"simulation.log_every={le * s // 2}"], s
     if le % 2 == 0:
         return [*ov, f"simulation.log_every={le // 2}"], 1
     return ov, 2
@@ -86,11 +117,13 @@ def dt_variant(spec) -> tuple[list[str], int]:
 
 def half_dt_variant(spec) -> tuple[list[str], float, int]:
     """Where twice the step is beyond RK4's stability limit: the overrides of the run at half
-    the step (every other record kept), the divisor of the difference (15/16: the error of the
-    run at dt is 16/15 of its difference with dt/2) and the stride (1)."""
+    the step (every s-th record, ``VARIANT_RECORDS``), the divisor of the difference (15/16:
+    the error of the run at dt is 16/15 of its difference with dt/2) and the stride s."""
+    _, R = _records(spec)
+    s = _stride(R)
     ov = [f"simulation.dt={0.5 * spec.simulation.dt!r}",
-          f"simulation.log_every={2 * spec.simulation.log_every}"]
-    return ov, (2.0**RK4_ORDER - 1.0) / 2.0**RK4_ORDER, 1
+          f"simulation.log_every={2 * spec.simulation.log_every * s}"]
+    return ov, (2.0**RK4_ORDER - 1.0) / 2.0**RK4_ORDER, s
 
 
 def scales(log: Log, lengths: np.ndarray) -> dict[str, float]:
