@@ -349,7 +349,6 @@ def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str
     scenario with one mode fewer per link, and at twice the step, each run as ``run_system``
     runs it (without estimates of its own); their summary entries and warnings."""
     from flexsim.results import estimates as E
-    from flexsim.scenario import with_overrides
 
     spec = scenario.spec
     lengths = np.array([L.length for L in spec.links])
@@ -366,16 +365,10 @@ def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str
                                   f"error_estimate_{name}_tip_m",
                                   f"error_estimate_{name}_scaled"), 0.0)
             continue
-        try:
-            res = run_system(Built(*_built_parts(with_overrides(scenario, ov))))
-            why = res.diverged
-        except ScenarioError as exc:   # the variant is refused (e.g. 2·dt beyond RK4's limit)
-            res, why = None, str(exc)
-            if name == "dt":           # then half the step: |f_dt − f_dt/2| · 16/15
-                ov, div, st = E.half_dt_variant(spec)
-                res = run_system(Built(*_built_parts(with_overrides(scenario, ov))))
-                why = res.diverged
-        variant = None if why is not None else res.log
+        variant, why, refused = _variant(scenario, ov)
+        if refused and name == "dt":   # 2·dt beyond RK4's limit: half the step, 16/15 |Δ|
+            ov, div, st = E.half_dt_variant(spec)
+            variant, why, _ = _variant(scenario, ov)
         vals = E.estimate(name, log, variant, lengths, div, st)
         out |= vals
         w = E.warning(name, vals, why)
@@ -401,6 +394,19 @@ def measures_model(spec: ScenarioSpec, log: Log) -> bool:
              or (spec.plane == "vertical" and spec.gravity > 0))
     fit = float(log.attrs.get("monitor_predicted_modal_deviation", float("inf")))
     return chain or not fit <= GEOMETRIC_DEVIATION_LIMIT
+
+
+def _variant(scenario: Scenario, overrides: list[str]) -> tuple[Log | None, str | None, bool]:
+    """One estimate variant of ``scenario``, run as ``run_system`` runs it without estimates
+    of its own: (its log or None, why not, whether it was refused as input rather than
+    diverged).  A refused variant (2·dt beyond RK4's limit, a step cap) never fails the run."""
+    from flexsim.scenario import with_overrides
+
+    try:
+        res = run_system(Built(*_built_parts(with_overrides(scenario, overrides))))
+    except ScenarioError as exc:
+        return None, str(exc), True
+    return (res.log if res.diverged is None else None), res.diverged, False
 
 
 def _built_parts(scenario: Scenario) -> tuple[RunKind, Any, tuple, None, tuple[float, ...] | None]:

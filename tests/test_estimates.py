@@ -207,3 +207,20 @@ def test_sweep_rows_carry_the_estimates_flexsim_run_gives(tmp_path):
     s = flexsim.run(SEED, [*ex, "input.theta_final=2.0"]).summary
     j = int(np.flatnonzero(np.asarray(rows["case"]) == 1)[0])
     assert rows["exact_error_estimate_angle_rad"][j] == s["exact_error_estimate_angle_rad"]
+
+
+def test_a_refused_variant_never_fails_the_run(monkeypatch):
+    """The spin-up's 2·dt is beyond RK4's limit (refused as input), so its estimate runs at
+    dt/2; were that refused too (a step cap), the run still succeeds, with no step estimate
+    and a warning that says why."""
+    from flexsim.results import estimates as E
+
+    path = ROOT / "scenarios" / "spinup_6_stiffening.yaml"
+    ov = ["input.t_s=2.0", "simulation.duration=2.0"]
+    ok = flexsim.run(path, ov)
+    assert ok.diverged is None and ok.summary["error_estimate_dt_scaled"] >= 0.0        # measured at dt/2
+    monkeypatch.setattr(E, "half_dt_variant",
+                        lambda spec: (["simulation.dt=-1.0"], 15 / 16, 1))
+    res = flexsim.run(path, ov)
+    assert res.diverged is None and np.isnan(res.summary["error_estimate_dt_scaled"])
+    assert any(w.startswith("time step:") for w in res.monitor_warnings)
