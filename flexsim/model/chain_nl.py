@@ -63,6 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsim.model.beam import BeamModes
+from flexsim.model.cholesky import solve_spd
 from flexsim.model.kernel_policy import c_array, not_cached
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 from flexsim.model.linalg import eigvalsh_pair
@@ -663,35 +664,6 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
                 Gv[a] += s * jrows[r, a]
 
 
-def _solve_spd(M, r, out):
-    """out = M⁻¹ r by Cholesky (M's lower triangle overwritten by the factor); NaN when M is
-    not positive definite."""
-    n = M.shape[0]
-    for i in range(n):
-        for k in range(i + 1):
-            s = M[i, k]
-            for m_ in range(k):
-                s -= M[i, m_] * M[k, m_]
-            if i == k:
-                if s <= 0.0:
-                    for a in range(n):
-                        out[a] = np.nan
-                    return
-                M[i, i] = np.sqrt(s)
-            else:
-                M[i, k] = s / M[k, k]
-    for i in range(n):
-        s = r[i]
-        for m_ in range(i):
-            s -= M[i, m_] * out[m_]
-        out[i] = s / M[i, i]
-    for i in range(n - 1, -1, -1):
-        s = out[i]
-        for m_ in range(i + 1, n):
-            s -= M[m_, i] * out[m_]
-        out[i] = s / M[i, i]
-
-
 def _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, T, Fx, acc,
                 ws):
     """ÿ = M⁻¹ (B T + F_x − G) into acc (n,) for one case; returns the power (B T + F_x)ᵀ ẏ."""
@@ -728,6 +700,8 @@ def _accel_batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, T
 
 #: whether the kernels above are compiled (numba present, ``FLEXSIM_NO_NUMBA`` unset at import)
 COMPILED = HAVE_NUMBA and os.environ.get("FLEXSIM_NO_NUMBA", "").strip() in ("", "0")
+#: M ÿ = r by Cholesky (``flexsim.model.cholesky``; its Python form without the compiler)
+_solve_spd = solve_spd if COMPILED else solve_spd.py_func
 
 if COMPILED:
     _cross = njit(cache=True, inline="always")(_cross)
@@ -735,7 +709,6 @@ if COMPILED:
     _copy_frame = njit(cache=True, inline="always")(_copy_frame)
     _workspace = njit(cache=True)(_workspace)
     _case = njit(cache=True, fastmath={"contract"})(_case)
-    _solve_spd = njit(cache=True)(_solve_spd)
     # inlined into its two callers: one library less that links (and LLVM re-optimises) the
     # whole of ``_case`` (~5 s of a cold compile each)
     _accel_case = njit(cache=True, inline="always")(_accel_case)
@@ -796,6 +769,39 @@ def _constants(m: NLChain) -> tuple:
     return c
 
 
+def _planar(m: NLChain) -> tuple | None:
+    """The arguments of ``flexsim.model.single_link_nl``'s kernel when the chain is one planar
+    link (its own compiled kernel: the same equations, ~6x faster), else None; built once."""
+    if not (COMPILED and m.__dict__.get("_planar_ok", True)):
+        return None
+    c = m.__dict__.get("_planar_constants")
+    if c is None:
+        from flexsim.model import single_link_nl as one
+
+        if not one.applies(m.n_links, m.base_rotation, int(m.Nz[0]), m.points):
+            object.__setattr__(m, "_planar_ok", False)
+            return None
+        N = int(m.Ny[0])
+        hub = 0.0 if m.hub_inertia is None else float(m.hub_inertia[0])
+        fr = 0.0 if m.joint_damping is None else float(m.joint_damping[0])
+        c = one.constants(N, m.exact, m.gravity, m.panels, m.points, m.payload_mass,
+                          m.payload_inertia, m.dPy[0, :, :N], m.wts[0], m.Qm[0], m.Fw[0],
+                          m.cAB[0], m.cAE[0], m.phiBy[0, :N], m.K[0, :N, :N], m.C[0, :N, :N],
+                          hub, fr)
+        object.__setattr__(m, "_planar_constants", c)   # frozen: a cache, not a field
+    return c
+
+
+def general_kernel(m: NLChain) -> NLChain:
+    """The same chain on the general kernel only (``_case``), never the planar single link's:
+    the oracle of ``flexsim.model.single_link_nl`` in the tests and benchmarks."""
+    from dataclasses import replace
+
+    g = replace(m)
+    object.__setattr__(g, "_planar_ok", False)
+    return g
+
+
 def _writable(a: np.ndarray) -> np.ndarray:
     """(B, n) C-contiguous, writable float64 (``kernel_policy.c_array``)."""
     return c_array(np.atleast_2d(a))
@@ -811,7 +817,13 @@ def evaluate(m: NLChain, y: np.ndarray, yd: np.ndarray) -> dict[str, np.ndarray]
     Gs = np.empty((B, m.n))
     Bs = np.empty((B, m.n, m.n_joints))
     outs = np.zeros((B, 4 + 2 * m.n_links))
-    _batch(*_scal(m), _constants(m), y, yd, Ms, Gs, Bs, outs)
+    one = _planar(m)
+    if one is not None:
+        from flexsim.model.single_link_nl import batch
+
+        batch(*one, y, yd, Ms, Gs, Bs, outs)
+    else:
+        _batch(*_scal(m), _constants(m), y, yd, Ms, Gs, Bs, outs)
     return {"M": Ms, "G": Gs, "B": Bs, "gravity": outs[:, 0], "end": outs[:, 1:4],
             "tip_deflection": outs[:, 4::2], "tip_deflection_out": outs[:, 5::2]}
 
@@ -828,7 +840,13 @@ def accelerations(m: NLChain, y: np.ndarray, yd: np.ndarray, T: np.ndarray,
     F = np.zeros((B, m.n)) if F is None else _writable(np.broadcast_to(F, (B, m.n)))
     acc = np.empty_like(y)
     pw = np.empty(B)
-    _accel_batch(*_scal(m), _constants(m), y, yd, T, F, acc, pw)
+    one = _planar(m)
+    if one is not None:
+        from flexsim.model.single_link_nl import accel_batch
+
+        accel_batch(*one, y, yd, T, F, acc, pw)
+    else:
+        _accel_batch(*_scal(m), _constants(m), y, yd, T, F, acc, pw)
     return acc, pw
 
 
@@ -913,6 +931,12 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
         return None
     from flexsim.model.chain_numba import run_compiled
 
+    one = _planar(m)
+    if one is not None:
+        from flexsim.model.single_link_nl import run
+
+        return run_compiled(run, torque, x0, m.n, m.n_joints, dt, n_steps, record_every,
+                            parallel, use_parallel, lambda B: one)
     return run_compiled(_run, torque, x0, m.n, m.n_joints, dt, n_steps, record_every, parallel,
                         use_parallel, lambda B: (*_scal(m), _constants(m)))
 

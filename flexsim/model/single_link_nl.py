@@ -1,0 +1,284 @@
+"""One planar link on the modal defaults (exact kinematics, the full kinetic energy): its
+own compiled kernel (issue 26), the planar special case of ``flexsim.model.chain_nl``.
+
+y = [θ, q_1..q_N] (in-plane modes only, no turntable).  The cross-section at x is turned by
+α(x) = φ'(x)·q from the link frame R_z(θ), whose origin is the pin, and the centre line is
+its tangent integrated from the joint end B (``chain_nl``'s module docstring):
+
+    ρ(x) = ∫_{x_B}^{x} d dξ,  d = (cos α, sin α)        ("exact")
+    d = (1 − ½α², α)                                  ("second-order", Eqs. 35-37)
+    Ξ_c = ∂ρ/∂q_c = ∫ ∂d/∂q_c,  ρ̇ = Ξ q̇,  ρ̈⁰ = ∫ d̈⁰     (d̈⁰ = −(cos α, sin α) α̇² exact)
+
+and in the link frame a node's velocity is θ̇ e_z × ρ + Ξ q̇, so with the Jacobian
+J = [e_z × ρ, Ξ] and the velocity-product acceleration a⁰ = R⁻¹a_P + ρ̈⁰ − θ̇² ρ + 2 θ̇ e_z × ρ̇
+(a_P = g e_y, gravity as an upward acceleration of the base) Kane's equations (Eqs. 18-22) are
+
+    M = Σ w Jᵀ J + J_p j_E j_Eᵀ + J_h s sᵀ,   G = Σ w Jᵀ a⁰ + k q + c q̇ + c_j s (s·ẏ),
+    M ÿ + G = B T,   B = s = e_θ + φ'(x_B)                      (the encoder γ = θ + α_B)
+
+over ``chain_nl``'s quadrature nodes (weights w = m dx; the payload's point mass the last node
+at the end E, its rotary inertia J_p on the end section's rotation θ + α_E, j_E = e_θ + φ'(x_E);
+hub J_h and joint friction c_j on the encoder rate).  With one link the orientation
+constraints change nothing: the root section is the frame turned by α_B either way.
+
+Everything is O(nodes × modes) plus a (1+N)² Cholesky: ~1 µs per evaluation for N = 3
+(``benchmarks/bench_chain.py``), against ~6 µs for the general chain kernel, whose answers it
+reproduces to round-off (``tests/test_single_link_nl.py``).  ``chain_nl.evaluate``,
+``accelerations`` and ``integrate`` take this path by themselves where it applies
+(``applies``); ``chain_nl`` stays the oracle.  Importing this module needs numba.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from flexsim.model.chain_numba import _joint_torques
+from flexsim.model.cholesky import solve_spd
+from flexsim.model.rk4_numba import record_and_check, rk4_stage
+
+#: Gauss points per quadrature panel (``chain_nl.POINTS_PER_PANEL``), fixed at compile time
+GAUSS = 6
+
+
+def applies(n_links: int, base_rotation: bool, n_out_of_plane: int, points: int) -> bool:
+    """Whether a nonlinear chain is one planar link (this kernel's case)."""
+    return n_links == 1 and not base_rotation and n_out_of_plane == 0 and points == GAUSS
+
+
+def constants(N: int, exact: bool, gravity: float, panels: int, points: int,
+              payload_mass: float, payload_inertia: float, dP: np.ndarray, wts: np.ndarray,
+              Qm: np.ndarray, Fw: np.ndarray, cAB: np.ndarray, cAE: np.ndarray,
+              phiB: np.ndarray, K: np.ndarray, C: np.ndarray, hub: float,
+              friction: float) -> tuple:
+    """The kernel's argument pair (scalars, arrays) from ``chain_nl.NLChain``'s link-0
+    data: dP (nodes, N) φ' at the nodes, wts (nodes,) [kg] (the payload mass appended), Qm
+    (G, G) and Fw (G,) the panel rules [m], cAB/cAE (n,) the slopes at B and E on y, phiB
+    (N,) φ(x_B), K, C (N, N), the hub inertia [kg m²] and joint friction [N m s/rad] at the
+    joint.  The arrays carry s = e_θ + cAB (the encoder row, B) and e_θ + cAE (the end
+    section's rotation)."""
+    f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+    sB, sE = np.array(cAB, float), np.array(cAE, float)
+    sB[0] += 1.0                     # the encoder γ = θ + α_B and the end section θ + α_E
+    sE[0] += 1.0
+    w = np.append(np.asarray(wts, float), float(payload_mass))   # the payload: node K at E
+    scal = (int(N), bool(exact), float(gravity), int(panels), int(points),
+            float(payload_mass), float(payload_inertia), float(hub), float(friction))
+    return scal, (f(dP), f(w), f(Qm), f(Fw), f(sB), f(sE), f(phiB), f(K), f(C))
+
+
+@njit(cache=True)
+def workspace(N, K):
+    """Scratch of ``terms``: the tangent field F (4+2N, K) = [d, d̈⁰, ∂d/∂q] at the nodes,
+    its integrals C (4+2N, K+1) = [ρ, ρ̈⁰, Ξ] (the end E in column K), and M, G, B, outputs,
+    rhs of one case, and per node ρ̇ and the inertia forces w a⁰ (4, K+1)."""
+    L = 4 + 2 * N
+    n = 1 + N
+    return (np.zeros((L, K)), np.zeros((L, K + 1)), np.zeros((n, n)), np.zeros(n),
+            np.zeros((n, 1)), np.zeros(6), np.zeros(n), np.zeros((4, K + 1)))
+
+
+@njit(cache=True, fastmath={"contract", "reassoc"})
+def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
+    """M (n, n), G (n,), B (n, 1) of one state into the given arrays; out (6,): gravity
+    potential [J], the end point (3) [m] inertial, the tip deflection in the frame in and out
+    of plane [m] (``chain_nl._case``'s outputs for one link)."""
+    N, exact, g, P, G, mp, Jp, Jh, cj = scal
+    dP, wts, Qm, Fw, sB, sE, phiB, Kq, Cq = arrs
+    F, CI, V = ws[0], ws[1], ws[7]
+    K = P * G
+    n = 1 + N
+    L = 4 + 2 * N
+    th, thd = y[0], yd[0]
+    # the tangent field at the nodes, one row per quantity (nodes contiguous)
+    for i in range(K):
+        al = 0.0
+        ald = 0.0
+        for c in range(N):
+            al += dP[i, c] * y[1 + c]
+            ald += dP[i, c] * yd[1 + c]
+        if exact:
+            ca, sa = np.cos(al), np.sin(al)
+            a2 = ald * ald
+            F[0, i] = ca
+            F[1, i] = sa
+            F[2, i] = -ca * a2
+            F[3, i] = -sa * a2
+            for c in range(N):
+                f = dP[i, c]
+                F[4 + 2 * c, i] = -sa * f
+                F[5 + 2 * c, i] = ca * f
+        else:
+            F[0, i] = 1.0 - 0.5 * al * al
+            F[1, i] = al
+            F[2, i] = -ald * ald
+            F[3, i] = 0.0
+            for c in range(N):
+                f = dP[i, c]
+                F[4 + 2 * c, i] = -al * f
+                F[5 + 2 * c, i] = f
+    # cumulative integrals from the joint end, per quantity and panel (its GAUSS = 6 values
+    # in registers; the end values in column K)
+    for col in range(L):
+        run_ = 0.0
+        for p_ in range(P):
+            b0 = p_ * 6
+            f0 = F[col, b0]
+            f1 = F[col, b0 + 1]
+            f2 = F[col, b0 + 2]
+            f3 = F[col, b0 + 3]
+            f4 = F[col, b0 + 4]
+            f5 = F[col, b0 + 5]
+            for gg_ in range(6):
+                CI[col, b0 + gg_] = run_ + (Qm[gg_, 0] * f0 + Qm[gg_, 1] * f1 + Qm[gg_, 2] * f2
+                                            + Qm[gg_, 3] * f3 + Qm[gg_, 4] * f4 + Qm[gg_, 5] * f5)
+            run_ += (Fw[0] * f0 + Fw[1] * f1 + Fw[2] * f2 + Fw[3] * f3 + Fw[4] * f4
+                     + Fw[5] * f5)
+        CI[col, K] = run_
+    # node accelerations a⁰ and the moments over the nodes (the payload's mass the node at E),
+    # each a sum over the nodes
+    cth, sth = np.cos(th), np.sin(th)
+    ap0, ap1 = sth * g, cth * g          # R⁻¹ (0, g)
+    nn = K + 1 if mp > 0.0 else K
+    for i in range(nn):
+        V[0, i] = 0.0
+        V[1, i] = 0.0
+    for c in range(N):               # ρ̇ = Ξ q̇
+        ydc = yd[1 + c]
+        for i in range(nn):
+            V[0, i] += CI[4 + 2 * c, i] * ydc
+            V[1, i] += CI[5 + 2 * c, i] * ydc
+    t2 = thd * thd
+    S0 = 0.0
+    S1 = 0.0
+    M00 = 0.0
+    G0 = 0.0
+    for i in range(nn):
+        wi = wts[i]
+        r0, r1 = CI[0, i], CI[1, i]
+        f0 = wi * (ap0 + CI[2, i] - t2 * r0 - 2.0 * thd * V[1, i])
+        f1 = wi * (ap1 + CI[3, i] - t2 * r1 + 2.0 * thd * V[0, i])
+        V[2, i] = f0
+        V[3, i] = f1
+        S0 += wi * r0
+        S1 += wi * r1
+        M00 += wi * (r0 * r0 + r1 * r1)
+        G0 += r0 * f1 - r1 * f0
+    M[0, 0] = M00
+    Gv[0] = G0
+    for c in range(N):
+        m0 = 0.0
+        gc = 0.0
+        for i in range(nn):
+            x0, x1 = CI[4 + 2 * c, i], CI[5 + 2 * c, i]
+            m0 += wts[i] * (CI[0, i] * x1 - CI[1, i] * x0)
+            gc += x0 * V[2, i] + x1 * V[3, i]
+        M[0, 1 + c] = m0
+        s = gc
+        for d in range(N):
+            s += Kq[c, d] * y[1 + d] + Cq[c, d] * yd[1 + d]
+        Gv[1 + c] = s
+        for d in range(c, N):
+            mm = 0.0
+            for i in range(nn):
+                mm += wts[i] * (CI[4 + 2 * c, i] * CI[4 + 2 * d, i]
+                                + CI[5 + 2 * c, i] * CI[5 + 2 * d, i])
+            M[1 + c, 1 + d] = mm
+    # payload rotary inertia on the end section's rotation, hub and friction on the encoder
+    if Jp > 0.0:
+        for a in range(n):
+            for b in range(a, n):
+                M[a, b] += Jp * sE[a] * sE[b]
+    if Jh > 0.0:
+        for a in range(n):
+            for b in range(a, n):
+                M[a, b] += Jh * sB[a] * sB[b]
+    if cj != 0.0:
+        s = 0.0
+        for a in range(n):
+            s += sB[a] * yd[a]
+        for a in range(n):
+            Gv[a] += cj * s * sB[a]
+    for a in range(n):
+        for b in range(a + 1, n):
+            M[b, a] = M[a, b]
+        Bm[a, 0] = sB[a]
+    e0, e1 = CI[0, K], CI[1, K]
+    out[0] = g * (sth * S0 + cth * S1)
+    out[1] = cth * e0 - sth * e1
+    out[2] = sth * e0 + cth * e1
+    out[3] = 0.0
+    tip = e1
+    for c in range(N):
+        tip += phiB[c] * y[1 + c]
+    out[4] = tip
+    out[5] = 0.0
+
+
+@njit(cache=True)
+def batch(scal, arrs, Y, YD, Ms, Gs, Bs, outs):
+    """``terms`` of every state (serial)."""
+    ws = workspace(scal[0], scal[3] * scal[4])
+    for b in range(Y.shape[0]):
+        terms(scal, arrs, Y[b], YD[b], Ms[b], Gs[b], Bs[b], outs[b], ws)
+
+
+@njit(inline="always")
+def _accel(scal, arrs, y, yd, T0, Fx, acc, ws):
+    """ÿ = M⁻¹ (B T + F_x − G) into acc for one state; returns the power (B T + F_x)ᵀ ẏ."""
+    M, Gv, Bm, out, rhs = ws[2], ws[3], ws[4], ws[5], ws[6]
+    terms(scal, arrs, y, yd, M, Gv, Bm, out, ws)
+    pw = 0.0
+    for a in range(M.shape[0]):
+        s = Fx[a] + Bm[a, 0] * T0
+        pw += s * yd[a]
+        rhs[a] = s - Gv[a]
+    solve_spd(M, rhs, acc)
+    return pw
+
+
+@njit(cache=True)
+def accel_batch(scal, arrs, Y, YD, T, Fx, Acc, Pw):
+    """ÿ (B, n) and the input power (B,) of every state (serial)."""
+    ws = workspace(scal[0], scal[3] * scal[4])
+    for b in range(Y.shape[0]):
+        Pw[b] = _accel(scal, arrs, Y[b], YD[b], T[b, 0], Fx[b], Acc[b], ws)
+
+
+@njit(cache=True, nogil=True)
+def run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
+        tab_v, scal, arrs, X, done):
+    """rk4.integrate of the link's dynamics for the cases lo <= b < hi (``chain_nl._run``'s
+    contract: the profiles evaluated inside, records into X[:, b], done[b] the steps)."""
+    S = x0.shape[1]
+    n = (S - 1) // 2
+    ws = workspace(scal[0], scal[3] * scal[4])
+    xs = np.empty(S)
+    acc = np.empty(S)
+    kb = np.empty(S)
+    ydd = np.empty(n)
+    Tq = np.empty(1)
+    Fx = np.zeros(n)
+    half = 0.5 * dt
+    for b in range(lo, hi):
+        ci = b if PA.shape[1] > 1 else 0
+        x = x0[b].copy()
+        for i in range(S):
+            X[0, b, i] = x[i]
+        done[b] = n_steps
+        for s in range(1, n_steps + 1):
+            t = (s - 1) * dt
+            tm = t + half
+            for i in range(S):
+                xs[i] = x[i]
+            for stg in range(4):
+                ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
+                _joint_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
+                pw = _accel(scal, arrs, xs[:n], xs[n:2 * n], Tq[0], Fx, ydd, ws)
+                for i in range(n):
+                    kb[i] = xs[n + i]
+                    kb[n + i] = ydd[i]
+                kb[2 * n] = pw
+                rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
+            if not record_and_check(s, re, chk, n_steps, x, X, b, done):
+                break

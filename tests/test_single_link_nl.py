@@ -1,0 +1,162 @@
+"""The planar single link's own kernel on the modal defaults (``flexsim.model.single_link_nl``,
+issue 26), taken by ``chain_nl.evaluate`` / ``accelerations`` / ``integrate`` by themselves.
+
+References: the general nonlinear-chain kernel (``chain_nl.general_kernel``: ``_case``), and
+the straightforward form of ``tests/nl_reference.py``, for M, G, B and the outputs; the
+general kernel's compiled integration, and ``NLChainPlant.dynamics`` stepped by
+``flexsim.rk4.integrate``, for whole integrations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from nl_reference import evaluate_reference
+
+from flexsim.build import build
+from flexsim.controllers.profiles import JointInputs, NoInput, Profile, TableProfile
+from flexsim.model import chain_nl as nl
+from flexsim.rk4 import integrate as rk4_integrate
+from flexsim.scenario import load_scenario
+
+pytestmark = pytest.mark.skipif(not nl.COMPILED, reason="the compiled kernels need numba")
+
+SEED = "scenarios/seed_open_loop.yaml"
+DEFAULTS = ["model.kinematics=exact", "model.kinetic_energy=full",
+            "model.orientation_constraints=true"]
+CASES = {
+    "defaults": [],
+    "second-order": ["model.kinematics=second-order"],
+    "no-constraints": ["model.orientation_constraints=false"],
+    "vertical-payload": ["plane=vertical", "gravity=9.81", "payload.mass=1.5",
+                         "payload.inertia=0.3"],
+    "hub-friction-damping": ["links.0.hub_inertia=2.0", "links.0.joint_damping=0.7",
+                             "links.0.damping=0.02"],
+    "clamped-6-modes": ["links.0.shape=clamped-free", "links.0.modes=6"],
+    "one-mode-8-panels": ["links.0.modes=1", "model.quadrature_panels=8"],
+}
+
+
+def _system(*sets):
+    return build(load_scenario(SEED, DEFAULTS + list(sets)))
+
+
+def _states(m, B, seed, slope=0.4):
+    """Random angles and rates; modal coordinates scaled to tip slopes of order ``slope``."""
+    rng = np.random.default_rng(seed)
+    y, yd = rng.normal(size=(B, m.n)), rng.normal(size=(B, m.n))
+    scale = np.abs(m.dPy[0]).sum(axis=1).max()
+    y[:, 1:] *= slope / scale
+    yd[:, 1:] *= 5 * slope / scale
+    return y, yd
+
+
+def _rel(a, r):
+    return np.abs(a - r).max() / max(np.abs(r).max(), 1e-300)
+
+
+@pytest.mark.parametrize("key", list(CASES))
+def test_planar_kernel_equals_general_kernel_and_reference(key):
+    """M, G, B, the gravity potential, the end point and the tip deflection of the planar
+    kernel equal the general kernel's and the straightforward reference's to 1e-12 relative
+    at tip slopes of ~0.4 rad (exact / second-order field, constraints on / off, gravity,
+    payload mass and rotary inertia, hub, friction, damping, 1-6 modes, 4-8 panels)."""
+    s = _system(*CASES[key])
+    m = s.nl
+    assert nl._planar(m) is not None, "the seed link takes the planar kernel"
+    y, yd = _states(m, 6, 3)
+    fast = nl.evaluate(m, y, yd)
+    slow = nl.evaluate(nl.general_kernel(m), y, yd)
+    ref = evaluate_reference(m, y[:2], yd[:2])
+    for k in ("M", "G", "B", "gravity", "end", "tip_deflection", "tip_deflection_out"):
+        assert _rel(fast[k], slow[k]) < 1e-12, k
+    if "hub" not in key:            # the reference has no hub or joint friction
+        for k in ("M", "G", "B"):
+            assert _rel(fast[k][:2], ref[k]) < 1e-12, k
+    if "gravity=9.81" in CASES[key]:
+        assert np.abs(fast["gravity"]).max() > 1.0   # the gravity case does test gravity
+
+
+@pytest.mark.parametrize("key", ["defaults", "vertical-payload", "hub-friction-damping"])
+def test_planar_accelerations_equal_general(key):
+    """ÿ and the input power with joint torques and further generalised forces equal the
+    general kernel's; one state alone gives the same bits as inside a batch; a state that is
+    not finite gives NaN accelerations without touching the others."""
+    m = _system(*CASES[key]).nl
+    B = 12
+    y, yd = _states(m, B, 5)
+    rng = np.random.default_rng(6)
+    T, F = rng.normal(size=(B, 1)) * 50, rng.normal(size=(B, m.n))
+    acc, pw = nl.accelerations(m, y, yd, T, F)
+    a2, p2 = nl.accelerations(nl.general_kernel(m), y, yd, T, F)
+    assert _rel(acc, a2) < 1e-11 and _rel(pw, p2) < 1e-12
+    one, _ = nl.accelerations(m, y[7:8], yd[7:8], T[7:8], F[7:8])
+    assert np.array_equal(one[0], acc[7])
+    y[1, 0] = np.nan
+    a3, _ = nl.accelerations(m, y[:2], yd[:2], T[:2], F[:2])
+    assert np.all(np.isnan(a3[1])) and np.array_equal(a3[0], acc[0])
+
+
+def _torques(kind, B):
+    if kind == "sine":
+        return JointInputs((Profile("sine", np.linspace(200.0, 400.0, B), np.full(B, 0.02)),))
+    if kind == "versine":
+        return JointInputs((Profile("versine", np.array([300.0]), np.array([0.015])),))
+    if kind == "bang-bang":
+        return JointInputs((Profile("bang-bang", np.array([250.0]), np.array([0.012])),))
+    if kind == "table":
+        return JointInputs((TableProfile(np.array([0.0, 0.004, 0.009, 0.009, 0.015]),
+                                         np.array([0.0, 300.0, -100.0, 200.0, 0.0])),))
+    return JointInputs((NoInput(),))
+
+
+@pytest.mark.parametrize("kind", ["sine", "versine", "bang-bang", "table", "none"])
+def test_planar_integration_equals_general_and_python_stepping(kind):
+    """The planar kernel's compiled RK4 integration equals the general kernel's compiled one
+    and the plant's dynamics stepped by rk4.integrate, to 1e-10 of each state's range over
+    0.02 s, for every input kind (per-case amplitudes, records every 3rd step); serial and
+    threaded batches give the same bits."""
+    s = _system("links.0.damping=0.01")
+    m = s.nl
+    B = 3
+    x0 = np.repeat(s.x0, B, axis=0)
+    x0[:, 0] += [0.0, 0.3, -0.2]
+    x0[:, 1 + m.n] += [0.0, 2.0, -1.0]          # a modal rate: free vibration for "none"
+    torque = _torques(kind, B)
+    fast = nl.integrate(m, torque, x0, 5e-4, 40, 3, parallel=False)
+    thr = nl.integrate(m, torque, x0, 5e-4, 40, 3, parallel=True)
+    slow = nl.integrate(nl.general_kernel(m), torque, x0, 5e-4, 40, 3, parallel=False)
+    for a, b in zip(fast[:3], thr[:3]):
+        assert np.array_equal(a, b)
+    t, X, _, n = fast
+    t0, X0, n0 = rk4_integrate(s.plant.dynamics(torque), np.ascontiguousarray(x0.T), 5e-4,
+                               40, 3)
+    assert n == n0 == slow[3] == 40 and np.array_equal(t, t0) and np.array_equal(t, slow[0])
+    scale = np.maximum(np.abs(slow[1]).max(axis=(0, 1)), 1e-300)
+    assert (np.abs(X - slow[1]).max(axis=(0, 1)) / scale).max() < 1e-10
+    assert (np.abs(X - X0.transpose(0, 2, 1)).max(axis=(0, 1)) / scale).max() < 1e-10
+    assert np.array_equal(fast[2], slow[2])            # the torque records
+
+
+def test_planar_divergence_is_isolated_and_cut_as_rk4_cuts():
+    """A case whose state is not finite stops at the same step as in the general kernel and
+    rk4.integrate, and the other cases of the batch keep their bits."""
+    s = _system()
+    m = s.nl
+    x0 = np.repeat(s.x0, 3, axis=0)
+    x0[1, m.n + 1] = np.inf
+    torque = _torques("sine", 3)
+    res = nl.integrate(m, torque, x0, 5e-4, 120, 2, parallel=False)
+    ref = nl.integrate(nl.general_kernel(m), torque, x0, 5e-4, 120, 2, parallel=False)
+    first = JointInputs((Profile("sine", np.array([200.0]), np.array([0.02])),))   # case 0's
+    alone = nl.integrate(m, first, x0[[0]], 5e-4, 120, 2, parallel=False)
+    assert res[3] == ref[3] == 50 < 120
+    assert np.array_equal(np.isfinite(res[1]), np.isfinite(ref[1]))
+    assert np.array_equal(res[1][:, 0], alone[1][: res[1].shape[0], 0])
+
+
+def test_chains_and_out_of_plane_links_keep_the_general_kernel():
+    """The planar kernel is taken only for one link in the plane without a turntable."""
+    assert nl._planar(_system("links.0.modes_out=2", "links.0.EI_out=900").nl) is None
+    two = build(load_scenario("scenarios/planar_two_link.yaml", DEFAULTS))
+    assert nl._planar(two.nl) is None
