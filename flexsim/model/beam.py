@@ -46,6 +46,7 @@ sinh βL) sinh βx``, which reproduces the signs of the paper's Table 1); clampe
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -308,6 +309,21 @@ def _normalised(shape: str, L: float, mass_per_length: float, EI: float, lam: np
     return BeamModes(shape, L, float(mass_per_length), float(EI), lam, coef, x0)
 
 
+@functools.lru_cache(maxsize=64)
+def _leggauss(order: int) -> tuple[np.ndarray, np.ndarray]:
+    t, w = np.polynomial.legendre.leggauss(order)
+    t.setflags(write=False)
+    w.setflags(write=False)
+    return t, w
+
+
+def leggauss(order: int) -> tuple[np.ndarray, np.ndarray]:
+    """``numpy.polynomial.legendre.leggauss(order)``, computed once per order (its
+    eigenvalue problem costs ~5 ms at the orders used here, and every build asks again);
+    read-only arrays."""
+    return _leggauss(int(order))
+
+
 def quadrature_order(n_modes: int) -> int:
     """Gauss-Legendre points that integrate products of two mode-``n_modes`` shapes to round-off."""
     return 48 + 8 * max(n_modes, 1)
@@ -324,7 +340,7 @@ def gauss_legendre(modes: BeamModes, n_modes: int | None = None,
     a = lo if a is None else a
     b = hi if b is None else b
     order = quadrature_order(modes.n if n_modes is None else n_modes)
-    t, w = np.polynomial.legendre.leggauss(order)
+    t, w = leggauss(order)
     if a < 0.0 < b:  # free-free links: split at the frame origin, where ∫_0^x kernels kink
         xs, ws = zip(*(gauss_legendre(modes, n_modes, lo_, hi_) for lo_, hi_ in ((a, 0.0),
                                                                                 (0.0, b))))
@@ -348,7 +364,7 @@ def tip_deflection_coordinates(modes: BeamModes, tip: float) -> np.ndarray:
     if N == 0 or tip == 0.0:
         return np.zeros(N)
     L, m = modes.length, modes.mass_per_length
-    xg, wg = np.polynomial.legendre.leggauss(8 * N + 64)
+    xg, wg = leggauss(8 * N + 64)
     xi, wq = 0.5 * L * (xg + 1.0), 0.5 * L * wg
     shape = (3.0 * xi**2 * L - xi**3) / (2.0 * L**3)
     phi = modes.phi(modes.x0 + xi)                          # (N, G)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexsim.model.beam import BeamModes, gauss_legendre, quadrature_order
+from flexsim.model.beam import BeamModes, gauss_legendre, leggauss, quadrature_order
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,7 @@ def G(modes: BeamModes, x: np.ndarray | float) -> np.ndarray:
     Each point gets its own Gauss-Legendre rule on [0, x] (negative x integrates backwards).
     """
     xs = np.atleast_1d(np.asarray(x, dtype=float))
-    t, w = np.polynomial.legendre.leggauss(quadrature_order(modes.n))
+    t, w = leggauss(quadrature_order(modes.n))
     out = np.empty((xs.size, modes.n, modes.n))
     for i, xi in enumerate(xs):
         nodes, weights = 0.5 * xi * (t + 1.0), 0.5 * xi * w
