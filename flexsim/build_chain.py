@@ -13,7 +13,7 @@ profile instead.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -189,6 +189,34 @@ def chain_frequencies(model: ChainModel, y: np.ndarray) -> np.ndarray:
     return np.sqrt(np.clip(lam[n_rigid:], 0.0, None))
 
 
+def arm_warnings(spec: ScenarioSpec) -> list[str]:
+    """The warnings of a chain run that concern the arm, not its input."""
+    warnings: list[str] = []
+    for j, lk in enumerate(spec.links):
+        if (lk.hub_inertia > 0 and lk.modes and spec.model.engine == "modal"
+                and link_shapes(spec, j)[0] in ("pinned-free",
+                                                  "free-free")):
+            warnings.append(f"links[{j}].hub_inertia: the {link_shapes(spec, j)[0]} functions "
+                            "have no curvature at the joint, where the hub puts a bending "
+                            "moment: the frequencies converge slowly with modes (2.4 % high at "
+                            "8 modes on the seed link with a 10 % hub); shape: clamped-free "
+                            "converges fast")
+    if spec.gravity and gravity_of(spec) == 0.0:
+        warnings.append("gravity: the arm moves in a horizontal plane; gravity does not act "
+                        "(plane: vertical or base_rotation: true to include it)")
+    return warnings
+
+
+def chain_with_input(system: ChainSystem, scenario: Scenario) -> ChainSystem:
+    """``build_chain(scenario)`` for a scenario that differs from ``system.scenario`` in its
+    ``input`` (and name, description, source) only: the arm, modes and initial state are
+    reused, the joint torques, targets and their warnings are this scenario's (a sweep plans
+    its cases so: ``flexsim.sweep.plan``)."""
+    torque, theta_f, T_max, w = joint_inputs(scenario, system.rigid_model, system.x0)
+    return replace(system, scenario=scenario, torque=torque, theta_final=theta_f,
+                   maneuver_time=T_max, warnings=tuple(arm_warnings(scenario.spec) + w))
+
+
 def build_chain(scenario: Scenario) -> ChainSystem:
     """Assemble a chain run; raises ``ScenarioError`` for inputs that validate but cannot run."""
     spec = scenario.spec
@@ -205,19 +233,7 @@ def build_chain(scenario: Scenario) -> ChainSystem:
     x0 = initial_state(spec, model)
     dt = spec.simulation.dt
     nl = None if paper_model(spec) else nonlinear_chain(spec, modes, ints)
-    warnings: list[str] = []
-    for j, lk in enumerate(spec.links):
-        if (lk.hub_inertia > 0 and lk.modes and spec.model.engine == "modal"
-                and link_shapes(spec, j)[0] in ("pinned-free",
-                                                  "free-free")):
-            warnings.append(f"links[{j}].hub_inertia: the {link_shapes(spec, j)[0]} functions "
-                            "have no curvature at the joint, where the hub puts a bending "
-                            "moment: the frequencies converge slowly with modes (2.4 % high at "
-                            "8 modes on the seed link with a 10 % hub); shape: clamped-free "
-                            "converges fast")
-    if spec.gravity and g == 0.0:
-        warnings.append("gravity: the arm moves in a horizontal plane; gravity does not act "
-                        "(plane: vertical or base_rotation: true to include it)")
+    warnings = arm_warnings(spec)
     M0 = (mass_matrix(model, x0[:, :model.n]) if nl is None else
           NLChainPlant(nl).mass_matrix(x0[:, :model.n]))[0]
     if not np.all(np.isfinite(M0)) or np.linalg.eigvalsh(M0)[0] <= 0.0:
@@ -241,11 +257,10 @@ def build_chain(scenario: Scenario) -> ChainSystem:
                                 f"of the highest mode (ω = {w[-1]:.1f} rad/s in the initial "
                                 f"configuration): need dt ≤ {RK4_IMAG_LIMIT / w[-1]:.3g} s")
     torque, theta_f, T_max, w = joint_inputs(scenario, rigid, x0)
-    warnings += w
     return ChainSystem(scenario=scenario, torque=torque, x0=x0, dt=dt,
                        n_steps=steps_for(spec.simulation.duration, dt),
                        record_every=spec.simulation.log_every, theta_final=theta_f,
-                       maneuver_time=T_max, warnings=tuple(warnings), modes=tuple(modes),
+                       maneuver_time=T_max, warnings=tuple(warnings + w), modes=tuple(modes),
                        integrals=tuple(ints), model=model, rigid_model=rigid,
                        joint_names=joint_names(spec), nl=nl)
 

@@ -239,3 +239,41 @@ def test_planning_skips_the_text_unless_histories():
     assert all(c.system.scenario.text == "" for c in fast)
     ref = load_scenario(seed, ["simulation.duration=1.2", "input.maneuver_time=1.2"])
     assert kept[1].system.scenario.text == ref.text
+
+
+# ------------------------------------------------------------- the nonlinear chain ---
+
+SEED = ROOT / "seed_open_loop.yaml"
+DEFAULTS = ["model.kinematics=exact", "model.kinetic_energy=full",
+            "model.orientation_constraints=true"]
+
+
+@pytest.mark.parametrize("path,vary,sets", [
+    (SEED, ["input.theta_final=0.5,1.5,2.5", "input.maneuver_time=0.8,1.2"],
+     ["simulation.duration=0.3", "links.0.hub_inertia=0.5"]),
+    (TWO, ["input.0.amplitude=40,60", "input.1.amplitude=5,15"], SHORT2),
+])
+def test_nonlinear_chain_cases_of_one_arm_share_a_batch(tmp_path, path, vary, sets):
+    """The modal defaults (the nonlinear chain; the seed link on its planar kernel): cases
+    that differ in their input run as one batch, and every column equals the same sweep run
+    case by case (--batch-size 1: each case through ``run_system`` alone) bit for bit, and
+    ``flexsim.run``'s summary of the case."""
+    import flexsim
+
+    sw = load_sweep(path, vary, DEFAULTS + sets)
+    rep = run_sweep(sw, tmp_path / "batched", workers=1, plots=False)
+    assert rep.n_batches == 1 and rep.n_run == len(sw.cases)
+    one = run_sweep(sw, tmp_path / "alone", workers=1, plots=False, batch_size=1)
+    assert one.n_batches == len(sw.cases)
+    a = read_summary(tmp_path / "batched" / "summary.h5")
+    b = read_summary(tmp_path / "alone" / "summary.h5")
+    assert a.keys() == b.keys()
+    for k in a:
+        if np.asarray(a[k]).dtype.kind == "f":
+            assert np.array_equal(a[k], b[k], equal_nan=True), k
+    i = len(sw.cases) - 1
+    keys = [f"{kk}={v}" for kk, v in zip(sw.keys, sw.cases[i])]
+    ref = flexsim.run(load_scenario(path, DEFAULTS + sets + keys)).summary
+    j = _row(a, i)
+    assert a["max_abs_tip_deflection_m"][j] == ref["max_abs_tip_deflection_m"]
+    assert a["work_end_J"][j] == ref["work_end_J"]

@@ -86,10 +86,14 @@ class MonitorReport:
 
     def values(self) -> dict[str, float]:
         """The numbers, keyed as in the run summary (units in the names); the predicted
-        deviation from the exact engine only for the paper's model, whose fit it is."""
+        deviation from the exact engine and the inertia ratio only for the paper's model,
+        whose fit and validity check they are (the nonlinear chain's M, of the full kinetic
+        energy, is positive definite by construction: it is not evaluated at every record,
+        which cost as much as the integration)."""
         pred = ({"monitor_predicted_modal_deviation": self.predicted_deviation}
                 if self.paper else {})
-        return {"monitor_min_inertia_ratio": self.min_inertia_ratio, **pred,
+        ratio = {"monitor_min_inertia_ratio": self.min_inertia_ratio} if self.paper else {}
+        return {**ratio, **pred,
                 "monitor_max_tip_ratio": self.max_tip_ratio,
                 "monitor_peak_speed_rad_s": self.peak_speed,
                 "monitor_omega_max_rad_s": self.omega_max,
@@ -200,7 +204,8 @@ def check_system(log: Log, system, joint: str = "free") -> MonitorReport:
 def check_chain(log: Log, system) -> MonitorReport:
     """The monitors for a chain (``flexsim.build_chain.ChainSystem``).
 
-    The inertia check generalises Eq. 54's: r(t) = λ_min(M(y)) / λ_min(M(y with q = 0)), the
+    The inertia check (the paper's model only: the nonlinear chain's M is exact) generalises
+    Eq. 54's: r(t) = λ_min(M(y)) / λ_min(M(y with q = 0)), the
     smallest eigenvalue of the (truncated) mass matrix relative to the undeformed arm in the
     same configuration — for chains the quadratic terms can make M indefinite at modest
     deflections (the planar two-link arm at 0.3 L of link-1 tip deflection, while the
@@ -223,15 +228,18 @@ def check_chain(log: Log, system) -> MonitorReport:
     y[:, qi] = np.asarray(log["modal"])
     finite = np.isfinite(y).all(axis=1) & (np.abs(y).max(axis=1, initial=0.0) < 1e100)
     yf = np.where(finite[:, None], y, 0.0)
-    y0 = yf.copy()
-    y0[:, qi] = 0.0
-    lam = np.linalg.eigvalsh(mass(model, yf))[:, 0]
-    lam0 = np.linalg.eigvalsh(mass(model, y0))[:, 0]
-    r = np.where(finite, lam / lam0, np.inf)
+    if nl is None:   # the truncated M of the paper's model: its validity check
+        y0 = yf.copy()
+        y0[:, qi] = 0.0
+        lam = np.linalg.eigvalsh(mass(model, yf))[:, 0]
+        lam0 = np.linalg.eigvalsh(mass(model, y0))[:, 0]
+        r = np.where(finite, lam / lam0, np.inf)
+    else:            # the full kinetic energy's M is positive definite by construction
+        r = np.full(t.size, np.nan)
     L = np.array([float(Lk.L[0]) for Lk in model.links])
     tip = np.where(finite, np.max(np.abs(np.asarray(log["tip_deflection"])) / L, axis=1),
                    -np.inf)
-    i_r, i_t = int(np.argmin(r)), int(np.argmax(tip))
+    i_r, i_t = (int(np.argmin(r)) if nl is None else 0), int(np.argmax(tip))
     peak = float(np.max(np.abs(np.where(finite[:, None], np.asarray(log["theta_dot"]), 0.0))))
     if not model.n_modes:
         wmax = 0.0
@@ -251,7 +259,8 @@ def check_chain(log: Log, system) -> MonitorReport:
                                  paper=nl is None)
     if diverged:
         warnings.append(f"diverged: {which} at t = {at:.4g} s")
-    return MonitorReport(float(r[i_r]), float(t[i_r]), float(tip[i_t]), float(t[i_t]), peak,
+    return MonitorReport(float(r[i_r]), float(t[i_r]) if nl is None else float("nan"),
+                         float(tip[i_t]), float(t[i_t]), peak,
                          wmax, margin, diverged, at, which, tuple(warnings), nl is None)
 
 

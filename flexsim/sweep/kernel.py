@@ -470,6 +470,8 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
 
     kind = kind_by_name(batch.kind)
     out: list[tuple[Log, int, bool]] = []
+    if batch.kind == "chain" and batch.size > 1:
+        return _run_nl_batch(batch)
     if batch.kind != "closed-loop":
         for system in batch.systems:
             res = run_system(Built(kind, system))
@@ -494,6 +496,47 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
         ok = ran.diverged is None
         n = res.traj.n_done if ok or stopped else int(round(ran.log["time"][-1] / cl.dt))
         out.append((ran.log, n, ok))
+    return out
+
+
+def _run_nl_batch(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
+    """Nonlinear-chain cases of one arm, input kind and grid (``structure_key``): integrated
+    together (``run_plant_batch``: one compiled call for the batch, each case the bits of its
+    own run), then each case's log and summary as ``flexsim run`` makes them
+    (``plant_log``, ``flexsim.system.run_system``).  A batch in which a case stops being
+    finite is rerun case by case (the compiled call cuts every case's records there)."""
+    from flexsim.build_chain import JointInputs
+    from flexsim.drivers.simulate import Trajectory
+    from flexsim.drivers.simulate_chain import plant_log, rigid_initial_state, run_plant_batch
+    from flexsim.sweep.plan import _stack_profile
+    from flexsim.system import Built, kind_by_name, run_system
+
+    systems = batch.systems
+    s0, B = systems[0], batch.size
+    torque = JointInputs(tuple(_stack_profile([s.torque.profiles[i] for s in systems], B)
+                               for i in range(len(s0.torque.profiles))))
+    x0 = np.concatenate([s.x0 for s in systems])
+    traj = run_plant_batch(s0.plant, torque, x0, s0.dt, s0.n_steps, s0.record_every)
+    if traj.n_done < s0.n_steps:
+        out: list[tuple[Log, int, bool]] = []
+        for j in range(B):
+            out += _run_group(GroupBatch(batch.case_ids[j:j + 1], batch.kind,
+                                         systems[j:j + 1], batch.keep))
+        return out
+    x0r = np.concatenate([rigid_initial_state(s) for s in systems])
+    rigid = run_plant_batch(s0.rigid_plant, torque, x0r, s0.dt, s0.n_steps, s0.record_every)
+    kind = kind_by_name(batch.kind)
+
+    def case(tr: Trajectory, j: int) -> Trajectory:
+        tau = tr.torque[:, j:j + 1] if tr.torque.shape[1] > 1 else tr.torque
+        return Trajectory(tr.t, tr.X[:, j:j + 1], tau, tr.n_done)
+
+    out = []
+    for j, s in enumerate(systems):
+        log = plant_log(s, case(traj, j), case(rigid, j))
+        ran = run_system(Built(replace(kind, simulate=lambda c, log=log: log), s))
+        n = int(round(ran.log["time"][-1] / s0.dt))
+        out.append((ran.log, n, ran.diverged is None))
     return out
 
 

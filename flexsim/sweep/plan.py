@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from flexsim.build import System, build, build_input, input_warnings, link_warnings
+from flexsim.build_chain import chain_with_input
 from flexsim.controllers.profiles import NoInput, Profile, TableProfile
 from flexsim.errors import ScenarioError
 from flexsim.model.single_link import SingleLinkModel
@@ -169,6 +170,13 @@ def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool) -> 
                                   + input_warnings(torque, sc.spec.simulation.dt))
                     system = replace(base, scenario=sc, torque=torque, theta_final=theta_f,
                                      maneuver_time=T, warnings=warns)   # this case's own
+            elif kind == "chain" and sc.spec.initial.equilibrium != "static":
+                key = _build_key(sc.spec)        # the arm is built once, the input per case
+                base = built.get(key)
+                if base is None:
+                    system = built[key] = _build_other(kind, sc)
+                else:
+                    system = chain_with_input(base, sc)
             else:
                 key = sc.spec.model_dump_json()
                 system = built.get(key)
@@ -244,7 +252,13 @@ def structure_key(case: Case | System) -> tuple:
     if case.kind not in ("chain", "single-link"):
         return _group_key(case)
     if case.kind == "chain" and getattr(system, "nl", None) is not None:
-        return ("chain-nl", case.index)   # the nonlinear chain runs case by case
+        if system.scenario.spec.initial.equilibrium == "static":
+            return ("chain-nl", case.index)
+        # the nonlinear chain: cases of one arm, input kind and grid in one batch
+        # (``flexsim.sweep.kernel._run_nl_batch``)
+        return ("chain-nl", _build_key(system.scenario.spec),
+                tuple(_input_key(p) for p in system.torque.profiles), system.dt,
+                system.n_steps, system.record_every)
     if case.kind == "chain":
         m = system.model
         return ("chain", tuple((L.N_y, L.N_z) for L in m.links), m.base_rotation,
