@@ -108,6 +108,7 @@ class ChainSystem(RunSetup):
     rigid_model: ChainModel
     joint_names: tuple[str, ...]
     nl: object = None   # flexsim.model.chain_nl.NLChain unless the paper's model
+    rigid_nl: object = None   # the same nonlinear chain without modes (its rigid arm)
 
     @property
     def plant(self):
@@ -120,8 +121,10 @@ class ChainSystem(RunSetup):
     @property
     def rigid_plant(self):
         """The rigid arm (all modes removed) as a ``Plant``."""
-        from flexsim.model.plant import ChainPlant
+        from flexsim.model.plant import ChainPlant, NLChainPlant
 
+        if self.rigid_nl is not None:      # the flexible run's own compiled kernel, no other
+            return NLChainPlant(self.rigid_nl)
         return ChainPlant(self.rigid_model)
 
     def monitor(self, log, joint: str = "free"):
@@ -228,11 +231,12 @@ def build_chain(scenario: Scenario) -> ChainSystem:
     modes, ints = link_data(spec)
     g = gravity_of(spec)
     model = chain_model([ints], spec.base_rotation, g)
-    _, rigid_ints = link_data(spec, rigid=True)
+    rigid_modes, rigid_ints = link_data(spec, rigid=True)
     rigid = chain_model([rigid_ints], spec.base_rotation, g)
     x0 = initial_state(spec, model)
     dt = spec.simulation.dt
     nl = None if paper_model(spec) else nonlinear_chain(spec, modes, ints)
+    rigid_nl = None if nl is None else nonlinear_chain(spec, rigid_modes, rigid_ints)
     warnings = arm_warnings(spec)
     M0 = (mass_matrix(model, x0[:, :model.n]) if nl is None else
           NLChainPlant(nl).mass_matrix(x0[:, :model.n]))[0]
@@ -262,7 +266,7 @@ def build_chain(scenario: Scenario) -> ChainSystem:
                        record_every=spec.simulation.log_every, theta_final=theta_f,
                        maneuver_time=T_max, warnings=tuple(warnings + w), modes=tuple(modes),
                        integrals=tuple(ints), model=model, rigid_model=rigid,
-                       joint_names=joint_names(spec), nl=nl)
+                       joint_names=joint_names(spec), nl=nl, rigid_nl=rigid_nl)
 
 
 def nonlinear_chain(spec: ScenarioSpec, modes: list, ints: list[LinkIntegrals]):

@@ -19,6 +19,9 @@ from rich.console import Console
 
 from flexsim.errors import ScenarioError, one_line
 
+#: a run whose kernels took longer than this to compile [s] says so on stderr
+COMPILE_NOTE_S = 0.5
+
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   rich_markup_mode=None,
                   help="Simulate robots with flexible arms (Baruh & Tadikonda).")
@@ -191,10 +194,17 @@ def run(
         if note and not as_json:
             err.print(f"note: {note}", markup=False)
         steps = getattr(built.system, "n_steps", None)
+        from numba.core import event
+
         with _Progress(f"simulating {sc.name}", err.is_terminal and not as_json,
                        f"simulating {sc.name} ({built.kind.name}"
-                       + (f", {steps} RK4 steps" if steps else "") + ") ..."):
+                       + (f", {steps} RK4 steps" if steps else "") + ") ..."), \
+                event.install_listener("numba:compile", event.TimingListener()) as compiled:
             res = run_system(built)
+        if compiled.done and compiled.duration > COMPILE_NOTE_S and not as_json:
+            err.print(f"note: compiled flexsim's kernels in {compiled.duration:.1f} s (first run "
+                      "on this machine; numba keeps them in its disk cache for the next runs)",
+                      markup=False)
         if res.diverged is None:
             for w in res.monitor_warnings:
                 err.print(f"warning: {w}", markup=False)

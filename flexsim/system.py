@@ -168,9 +168,13 @@ class Built:
         None.  Only the chain engines' kernels take long enough to be worth saying."""
         base = getattr(self.system, "system", self.system)
         if getattr(base, "nl", None) is not None:
-            from flexsim.model.chain_nl import first_use_compiles
+            from flexsim.model.chain_nl import _planar, first_use_compiles
 
             what = "the nonlinear chain's"
+            if not first_use_compiles(stepped=self.kind.name == "closed-loop",
+                                      planar=_planar(base.nl) is not None):
+                return self._variant_note()
+            return f"compiling {what} kernels (first run on this machine)"
         elif getattr(getattr(base, "model", None), "packed", None) is not None:
             from flexsim.model.chain_numba import first_use_compiles
 
@@ -179,21 +183,24 @@ class Built:
             return self._variant_note()
         if not first_use_compiles(stepped=self.kind.name == "closed-loop"):
             return self._variant_note()
-        return (f"compiling {what} kernels (first run on this machine, up to a minute; numba "
-                "keeps them in its disk cache for the next runs)")
+        return f"compiling {what} kernels (first run on this machine)"
 
     def _variant_note(self) -> str | None:
         """The note for a run on the paper's model whose estimates may run the nonlinear
         chain (the ``model`` variant, ``measures_model``) before its kernels are cached."""
         if not (estimates_apply(self) and paper_model(self.scenario.spec)):
             return None
-        from flexsim.model.chain_nl import first_use_compiles
+        from flexsim.model import single_link_nl
+        from flexsim.model.chain_nl import POINTS_PER_PANEL, first_use_compiles
 
-        if not first_use_compiles(stepped=False):
+        spec = self.scenario.spec
+        planar = single_link_nl.applies(len(spec.links), spec.base_rotation,
+                                        spec.links[0].modes_out if spec.links else 1,
+                                        POINTS_PER_PANEL)
+        if not first_use_compiles(stepped=False, planar=planar):
             return None
         return ("the paper model's deviation is measured on the nonlinear chain, whose kernels "
-                "this first run on the machine may compile (up to a minute; numba keeps them "
-                "in its disk cache for the next runs)")
+                "this first run on the machine compiles")
 
 
 def build_system(scenario: Scenario) -> Built:

@@ -369,3 +369,32 @@ def test_not_cached_tells_a_first_compile(tmp_path):
     assert not not_cached(mod.twice)
     assert not not_cached(lambda x: x)      # not a numba kernel: cannot tell, no note
 
+
+
+def test_run_says_how_long_its_kernels_took_to_compile(tmp_path, monkeypatch):
+    """`flexsim run` measures numba's compile events during the run (a warm cache fires none)
+    and says once on stderr how long they took; --json stays quiet."""
+    from numba import njit
+    from typer.testing import CliRunner
+
+    import flexsim.cli as cli
+    import flexsim.system as system
+
+    real = system.run_system
+
+    def compiling_run(built):
+        njit(lambda x: x + 1.0)(1.0)          # a fresh kernel: one compile event
+        return real(built)
+
+    monkeypatch.setattr(system, "run_system", compiling_run)
+    monkeypatch.setattr(cli, "COMPILE_NOTE_S", 0.0)
+    args = ["run", "scenarios/seed_open_loop.yaml", "--no-plots", "--set",
+            "simulation.duration=0.01", "--set", "simulation.estimates=false"]
+    r = CliRunner().invoke(cli.app, [*args, "--out", str(tmp_path / "a.h5")])
+    assert r.exit_code == 0, r.output
+    notes = [ln for ln in r.stderr.splitlines() if "compiled flexsim's kernels in" in ln]
+    assert len(notes) == 1
+    seconds = float(notes[0].split(" in ")[1].split(" s ")[0])
+    assert 0.0 < seconds < 60.0
+    r = CliRunner().invoke(cli.app, [*args, "--json", "--out", str(tmp_path / "b.h5")])
+    assert r.exit_code == 0 and "compiled flexsim" not in r.stderr

@@ -461,11 +461,17 @@ def _mass_from(model: ChainModel, kin: Kinematics) -> tuple[np.ndarray, np.ndarr
     return M, JW
 
 
+#: batches of fewer states take numpy in ``mass_matrix`` (no compile for them)
+SMALL_BATCH = 8
+
+
 def mass_matrix(model: ChainModel, y: np.ndarray) -> np.ndarray:
-    """M(y) (B, n, n) of Eq. 18 (the compiled kernel when the model is packed for it)."""
+    """M(y) (B, n, n) of Eq. 18 (the compiled kernel when the model is packed for it and the
+    batch is large enough to repay its first compile, ~15 s on a cold cache: a handful of
+    states, the rest-to-rest design's, takes numpy; the two agree to round-off)."""
     from flexsim.model.chain_fast import dynamics_T
 
-    if model.packed is not None:
+    if model.packed is not None and np.shape(y)[0] >= SMALL_BATCH:
         from flexsim.model.chain_numba import mass_positions_numba
 
         return mass_positions_numba(model.packed, y)[0]

@@ -982,10 +982,16 @@ def modal_index(m: NLChain) -> np.ndarray:
                            zip(m.qoff, m.Ny, m.Nz)]).astype(int)
 
 
-def first_use_compiles(stepped: bool = False) -> bool:
+def first_use_compiles(stepped: bool = False, planar: bool = False) -> bool:
     """True when the nonlinear chain's kernel of a run is not in numba's disk cache yet (a
-    first run on this machine compiles it, ~20-60 s): the whole integration, or with
-    ``stepped`` the accelerations a Python-stepped run (a closed loop) calls."""
+    first run on this machine compiles it: ~5 s for the planar single link's, 20-60 s for
+    the general one): the whole integration, or with ``stepped`` the accelerations a
+    Python-stepped run (a closed loop) calls; ``planar``: the planar single link's kernel
+    (``_planar``)."""
     if not COMPILED:
         return False
+    if planar:
+        from flexsim.model import single_link_nl as one
+
+        return not_cached(one.accel_batch if stepped else one.run)
     return not_cached(_accel_batch if stepped else _run)

@@ -215,12 +215,27 @@ def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
     out[5] = 0.0
 
 
-@njit(cache=True)
 def batch(scal, arrs, Y, YD, Ms, Gs, Bs, outs):
-    """``terms`` of every state (serial)."""
-    ws = workspace(scal[0], scal[3] * scal[4])
-    for b in range(Y.shape[0]):
-        terms(scal, arrs, Y[b], YD[b], Ms[b], Gs[b], Bs[b], outs[b], ws)
+    """``terms`` of every state (B, n) into Ms (B, n, n), Gs (B, n), Bs (B, n, 1), outs (B, 6):
+    through ``run``'s evaluation mode (one compiled entry for runs and their outputs: a
+    second one costs seconds of compile on a cold cache)."""
+    B, n = Y.shape
+    x0 = np.zeros((B, 2 * n + 1))
+    x0[:, :n] = Y
+    x0[:, n:2 * n] = YD
+    X = np.empty((1, B, n * n + 2 * n + 6))
+    z1, zi = np.zeros(1), np.zeros(1, np.int64)
+    run(0, B, x0, 0.0, EVALUATE, 1, 1, 0.0, 0.0, 0.0, 0.0, zi, np.zeros((1, 1)),
+        np.ones((1, 1)), np.zeros(2, np.int64), z1, z1, scal, arrs, X,
+        np.zeros(B, np.int64))
+    Ms[:] = X[0, :, :n * n].reshape(B, n, n)
+    Gs[:] = X[0, :, n * n:n * n + n]
+    Bs[:] = X[0, :, n * n + n:n * n + 2 * n].reshape(B, n, 1)
+    outs[:] = X[0, :, n * n + 2 * n:]
+
+
+#: ``run``'s n_steps that asks for the terms of the states x0 instead of an integration
+EVALUATE = -1
 
 
 @njit(inline="always")
@@ -253,6 +268,21 @@ def run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_p
     S = x0.shape[1]
     n = (S - 1) // 2
     ws = workspace(scal[0], scal[3] * scal[4])
+    if n_steps == EVALUATE:           # the terms of the states (``batch``)
+        M, Gv, Bm, out = ws[2], ws[3], ws[4], ws[5]
+        for b in range(lo, hi):
+            terms(scal, arrs, x0[b, :n], x0[b, n:2 * n], M, Gv, Bm, out, ws)
+            k = 0
+            for a in range(n):
+                for c in range(n):
+                    X[0, b, k] = M[a, c]
+                    k += 1
+            for a in range(n):
+                X[0, b, k + a] = Gv[a]
+                X[0, b, k + n + a] = Bm[a, 0]
+            for a in range(6):
+                X[0, b, k + 2 * n + a] = out[a]
+        return
     xs = np.empty(S)
     acc = np.empty(S)
     kb = np.empty(S)
