@@ -30,7 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from flexsim.drivers.simulate import DivergenceError
+from flexsim.drivers.trajectory import DivergenceError
 from flexsim.errors import ScenarioError
 from flexsim.results.log import Log
 from flexsim.results.log import read_log as _read_log

@@ -26,27 +26,10 @@ from flexsim.model.beam import BeamModes, beam_modes, tip_deflection_coordinates
 from flexsim.model.integrals import ModalIntegrals, modal_integrals
 from flexsim.model.linalg import eigvalsh_pair
 from flexsim.model.single_link import SingleLinkModel, single_link_model
-from flexsim.rk4 import RK4_IMAG_LIMIT
+from flexsim.model.tableau import RK4_IMAG_LIMIT
+from flexsim.run_setup import RunSetup
 from flexsim.scenario import Scenario, check_tip_deflection, one_input, steps_for
-
-
-@dataclass(frozen=True)
-class RunSetup:
-    """What every built open-loop run holds (``System``, ``flexsim.build_chain.ChainSystem``,
-    ``flexsim.drivers.exact_run.ExactSystem``): the scenario, the torque input, the initial
-    state x0 (1, n_state), the RK4 step dt [s] and steps, the record stride, the designed final
-    angle(s) θ_f [rad] and manoeuvre time [s] (None where they do not apply) and the build's
-    warnings."""
-
-    scenario: Scenario
-    torque: object
-    x0: np.ndarray
-    dt: float
-    n_steps: int
-    record_every: int
-    theta_final: float | tuple[float | None, ...] | None
-    maneuver_time: float | None
-    warnings: tuple[str, ...]
+from flexsim.scenario.kind import needs_chain
 
 
 @dataclass(frozen=True)
@@ -76,12 +59,6 @@ class System(RunSetup):
     @property
     def joint_names(self) -> tuple[str, ...]:
         return ("theta",)
-
-    def monitor(self, log, joint: str = "free"):
-        """The validity monitors of a run of this link (``flexsim.results.monitors``)."""
-        from flexsim.results.monitors import check_system
-
-        return check_system(log, self, joint)
 
 
 def linear_frequencies(integrals: ModalIntegrals) -> np.ndarray:
@@ -167,10 +144,8 @@ def build(scenario: Scenario):
     ``flexsim.build_chain.ChainSystem``.
     """
     spec = scenario.spec
-    from flexsim.system import needs_chain
-
     if needs_chain(spec):
-        from flexsim.build_chain import build_chain
+        from flexsim.build_chain import build_chain  # (the chain's modules: not for one link)
 
         return build_chain(scenario)
     link = spec.links[0]

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexsim.build import RunSetup
 from flexsim.controllers.profiles import (
     JointInputs,
     NoInput,
@@ -28,11 +27,12 @@ from flexsim.controllers.profiles import (
     torque_table_warning,
 )
 from flexsim.errors import ScenarioError, check_finite
-from flexsim.model.beam import BeamModes, beam_modes
+from flexsim.model.beam import BeamModes, beam_modes, link_shapes
 from flexsim.model.chain import ChainModel, LinkIntegrals, chain_model, link_integrals, mass_matrix
 from flexsim.model.linalg import eigvalsh_pair
 from flexsim.model.plant import NLChainPlant
-from flexsim.rk4 import RK4_IMAG_LIMIT
+from flexsim.model.tableau import RK4_IMAG_LIMIT
+from flexsim.run_setup import RunSetup
 from flexsim.scenario import (
     Scenario,
     ScenarioSpec,
@@ -40,7 +40,7 @@ from flexsim.scenario import (
     n_joints,
     steps_for,
 )
-from flexsim.system import link_shapes, needs_chain, paper_model  # noqa: F401  (re-exported)
+from flexsim.scenario.kind import paper_model
 
 
 def check_model_options(spec: ScenarioSpec) -> None:
@@ -99,7 +99,7 @@ def link_modes(spec: ScenarioSpec, j: int, n_y: int, n_z: int,
 
 @dataclass(frozen=True)
 class ChainSystem(RunSetup):
-    """A built chain run (``flexsim.build.RunSetup``'s fields and these).  x0 : (1, 2n+1)
+    """A built chain run (``flexsim.run_setup.RunSetup``'s fields and these).  x0 : (1, 2n+1)
     initial state [y, ẏ, W]; ``torque`` a ``JointInputs``; ``theta_final`` one per joint."""
 
     modes: tuple[tuple[BeamModes, BeamModes | None], ...]
@@ -123,12 +123,6 @@ class ChainSystem(RunSetup):
         from flexsim.model.plant import ChainPlant
 
         return ChainPlant(self.rigid_model)
-
-    def monitor(self, log, joint: str = "free"):
-        """The validity monitors of a run of this chain (``flexsim.results.monitors``)."""
-        from flexsim.results.monitors import check_chain
-
-        return check_chain(log, self)
 
 
 def link_data(spec: ScenarioSpec, rigid: bool = False,

@@ -1,4 +1,5 @@
-"""Explicit Runge-Kutta step from a Butcher tableau; the classical RK4 tableau (paper: dt = 1 ms).
+"""Explicit Runge-Kutta steps from a Butcher tableau (``flexsim.model.tableau``: the classical
+RK4 tableau, paper: dt = 1 ms, its stability limit and the compiled kernels' factors).
 
     k_i = f(t + c_i dt, x + dt Σ_j a_ij k_j, t_mid),   x_{n+1} = x_n + dt Σ_i b_i k_i
 
@@ -14,42 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexsim.model.tableau import RK4, ButcherTableau
 from flexsim.progress import report
 
 RHS = Callable[[float, np.ndarray, float], np.ndarray]
-
-
-@dataclass(frozen=True)
-class ButcherTableau:
-    """An explicit tableau; checks its own consistency conditions on construction."""
-
-    a: tuple[tuple[float, ...], ...]
-    b: tuple[float, ...]
-    c: tuple[float, ...]
-    order: int
-
-    def __post_init__(self) -> None:
-        s = len(self.b)
-        if len(self.c) != s or len(self.a) != s:
-            raise ValueError("tableau sizes disagree")
-        for i, row in enumerate(self.a):
-            if len(row) != i:
-                raise ValueError("explicit tableau: row i must have i entries")
-            if abs(sum(row) - self.c[i]) > 1e-14:
-                raise ValueError(f"row {i}: c_i must equal Σ_j a_ij")
-        if abs(sum(self.b) - 1.0) > 1e-14:
-            raise ValueError("Σ b_i must be 1")
-
-
-RK4 = ButcherTableau(
-    a=((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)),
-    b=(1 / 6, 1 / 3, 1 / 3, 1 / 6),
-    c=(0.0, 0.5, 0.5, 1.0),
-    order=4,
-)
-
-#: RK4's stability region reaches the imaginary axis up to |λ dt| = 2√2 (undamped modes).
-RK4_IMAG_LIMIT = 2.0 * np.sqrt(2.0)
 
 
 def rk_step(tableau: ButcherTableau, f: RHS, t: float, x: np.ndarray, dt: float) -> np.ndarray:
@@ -177,11 +146,3 @@ def integrate(f: RHS, x0: np.ndarray, dt: float, n_steps: int, record_every: int
 
     res = run_steps(f, x0, dt, n_steps, record_every, record, tableau=tableau, t0=t0)
     return t[:res.n_records], X[:res.n_records], res.n_done
-
-
-def compiled_factors(dt: float) -> tuple[float, float, float, float]:
-    """(dt·a21 = dt·a32, dt·a43, dt·b1 = dt·b4, dt·b2 = dt·b3) of ``RK4``: the factors
-    ``rk_step`` multiplies by, for the compiled integrators' ``rk4_numba.rk4_stage``."""
-    b_, c_ = RK4.b, RK4.c
-    assert c_ == (0.0, 0.5, 0.5, 1.0) and b_[0] == b_[3] and b_[1] == b_[2]
-    return dt * RK4.a[1][0], dt * RK4.a[3][2], dt * b_[0], dt * b_[1]

@@ -4,7 +4,8 @@ Every entry point (``flexsim run``, ``flexsim.simulate``, ``flexsim converge``, 
 per-case path, ``flexsim verify``) goes through ``build_system`` and ``run_system``, so the
 same scenario gives the same answer everywhere (tested over every shipped scenario).
 
-Kinds of run, chosen from the scenario once (``run_kind``):
+Kinds of run, chosen from the scenario once (``flexsim.scenario.kind.kind_name``; ``run_kind``
+gives its build, driver and summary):
 
 =====================  =====================================================================
 ``closed-loop``        a controller, on any arm and either engine (the one closed-loop driver,
@@ -32,13 +33,17 @@ from typing import Any
 import numpy as np
 
 from flexsim.errors import ScenarioError
+from flexsim.model.beam import link_shapes
 from flexsim.results.log import Log
-from flexsim.scenario import Scenario, ScenarioSpec, one_input
+from flexsim.results.summary import summary
+from flexsim.scenario import Scenario, ScenarioSpec
+from flexsim.scenario.kind import beyond_single_link, kind_name, paper_model, prescribes_motion
 
 
 @dataclass(frozen=True)
 class RunKind:
-    """The build, driver and summary of one kind of run (module docstring)."""
+    """The build and driver of one kind of run (module docstring) and the summary of its log
+    (``flexsim.results.summary.summary``, the same function for every kind)."""
 
     name: str
     build: Callable[[Scenario], Any]
@@ -48,16 +53,16 @@ class RunKind:
 
 def _single_link() -> RunKind:
     from flexsim.build import build
-    from flexsim.drivers.simulate import simulate, summary
+    from flexsim.drivers.simulate import simulate
 
     return RunKind("single-link", build, simulate, summary)
 
 
 def _chain() -> RunKind:
     from flexsim.build_chain import build_chain
-    from flexsim.drivers.simulate_chain import chain_summary, simulate_chain
+    from flexsim.drivers.simulate_chain import simulate_chain
 
-    return RunKind("chain", build_chain, simulate_chain, chain_summary)
+    return RunKind("chain", build_chain, simulate_chain, summary)
 
 
 def _build_loop(scenario: Scenario) -> Any:
@@ -69,65 +74,21 @@ def _build_loop(scenario: Scenario) -> Any:
 
 
 def _closed_loop() -> RunKind:
-    from flexsim.drivers.closed_loop_chain import loop_summary, simulate_chain_closed_loop
+    from flexsim.drivers.closed_loop_chain import simulate_chain_closed_loop
 
-    return RunKind("closed-loop", _build_loop, simulate_chain_closed_loop, loop_summary)
+    return RunKind("closed-loop", _build_loop, simulate_chain_closed_loop, summary)
 
 
 def _prescribed() -> RunKind:
-    from flexsim.drivers.prescribed import build_prescribed, prescribed_summary, simulate_prescribed
+    from flexsim.drivers.prescribed import build_prescribed, simulate_prescribed
 
-    return RunKind("prescribed", build_prescribed, simulate_prescribed, prescribed_summary)
+    return RunKind("prescribed", build_prescribed, simulate_prescribed, summary)
 
 
 def _exact() -> RunKind:
-    from flexsim.drivers.exact_run import build_exact, exact_summary, simulate_exact
+    from flexsim.drivers.exact_run import build_exact, simulate_exact
 
-    return RunKind("exact", build_exact, simulate_exact, exact_summary)
-
-
-def needs_chain(spec: ScenarioSpec) -> bool:
-    """True unless the scenario is the paper's model (``paper_model``) of one undamped link,
-    in-plane modes only, horizontal plane, default (pinned-free) functions, no hub inertia or
-    joint friction: the closed form of Eqs. 54-55."""
-    link = spec.links[0]
-    return (len(spec.links) > 1 or spec.base_rotation or spec.payload is not None
-            or link.modes_out > 0 or link.damping > 0
-            or link.hub_inertia > 0 or link.joint_damping > 0
-            or (spec.plane == "vertical" and spec.gravity > 0)
-            or not paper_model(spec))
-
-
-def paper_model(spec: ScenarioSpec) -> bool:
-    """The paper's reduced model: second-order field, kinetic energy truncated to quadratic
-    order, no orientation constraints (``flexsim.model.chain``, Eqs. 35-38, below Eq. 49).
-    Anything else runs on ``flexsim.model.chain_nl``."""
-    m = spec.model
-    return (m.kinematics == "second-order" and m.kinetic_energy == "quadratic"
-            and not m.orientation_constraints)
-
-
-def link_shapes(spec: ScenarioSpec, j: int) -> tuple[str, str]:
-    """(in-plane, out-of-plane) admissible functions of link j: the link's ``shape`` /
-    ``shape_out``, by default clamped-loaded (joint-tangent frames) when the joints carry
-    the orientation constraints, else the paper's pinned-free (link 1) / free-free."""
-    link = spec.links[j]
-    default = ("clamped-loaded" if spec.model.orientation_constraints
-               else ("pinned-free" if j == 0 else "free-free"))
-    shape = link.shape or default
-    return shape, link.shape_out or shape
-
-
-def kind_name(spec: ScenarioSpec) -> str:
-    """The kind of run of a scenario (module docstring); the only dispatch in flexsim."""
-    if spec.controller is not None:  # any plant: the closed-loop driver builds it
-        return "closed-loop"
-    if getattr(spec.model, "engine", "modal") == "exact":
-        return "exact"
-    inp = one_input(spec)
-    if getattr(inp, "prescribe", None) is not None:  # (None, a list, a torque input: none)
-        return "prescribed"
-    return "chain" if needs_chain(spec) else "single-link"
+    return RunKind("exact", build_exact, simulate_exact, summary)
 
 
 _KINDS: dict[str, Callable[[], RunKind]] = {
@@ -217,9 +178,8 @@ def _build(kind: RunKind, scenario: Scenario) -> tuple[Any, tuple[float, ...] | 
     if scenario.spec.initial.equilibrium != "static":
         return system, None
     key = "initial.equilibrium"
-    prescribed = getattr(one_input(scenario.spec), "prescribe", None) is not None
     if (kind.name not in ("single-link", "chain", "exact") or not hasattr(system, "x0")
-            or prescribed):
+            or prescribes_motion(scenario.spec)):
         raise ScenarioError(key, f"static is available for open-loop runs with torque inputs "
                                  f"(this is a {kind.name} run)")
     ini = scenario.spec.initial
@@ -249,7 +209,7 @@ def run_system(built: Built) -> RunResult:
     Numpy's floating-point warnings are silenced: a run that overflows is caught by the
     divergence checks and reported once, in ``diverged``.
     """
-    from flexsim.drivers.simulate import DivergenceError
+    from flexsim.drivers.trajectory import DivergenceError
     from flexsim.results.monitors import monitor_run
 
     with np.errstate(all="ignore"):
@@ -389,11 +349,8 @@ def measures_model(spec: ScenarioSpec, log: Log) -> bool:
 
     if not paper_model(spec):
         return False
-    chain = (len(spec.links) > 1 or spec.base_rotation or spec.payload is not None
-             or any(L.modes_out > 0 for L in spec.links)
-             or (spec.plane == "vertical" and spec.gravity > 0))
     fit = float(log.attrs.get("monitor_predicted_modal_deviation", float("inf")))
-    return chain or not fit <= GEOMETRIC_DEVIATION_LIMIT
+    return beyond_single_link(spec) or not fit <= GEOMETRIC_DEVIATION_LIMIT
 
 
 def _variant(scenario: Scenario, overrides: list[str]) -> tuple[Log | None, str | None, bool]:

@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 import flexsim
 from flexsim.cli import app
-from flexsim.drivers.simulate import DivergenceError
+from flexsim.drivers.trajectory import DivergenceError
 from flexsim.errors import ScenarioError
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -23,15 +23,15 @@ from flexsim.cli import app
 from flexsim.controllers.laws import pointwise_optimal_gains, pointwise_optimal_torque
 from flexsim.controllers.profiles import Profile, design_amplitude
 from flexsim.controllers.references import RestToRest, TriangularVelocity
-from flexsim.drivers.closed_loop import (
-    build_closed_loop,
-    closed_loop_summary,
-    run_closed_loop,
-    simulate_closed_loop,
+from flexsim.drivers.closed_loop_chain import (
+    build_chain_closed_loop,
+    run_chain_closed_loop,
+    simulate_chain_closed_loop,
 )
-from flexsim.drivers.simulate import DivergenceError
+from flexsim.drivers.trajectory import DivergenceError
 from flexsim.errors import ScenarioError
 from flexsim.model.beam import beam_modes
+from flexsim.results.summary import closed_loop_summary
 from flexsim.scenario import load_scenario, validate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,11 +58,11 @@ def rigid_case(tmp_path: Path, rho: float, h: float = 0.01, delay: int = 0,
     if regulate:
         (tmp_path / "zero.csv").write_text("time,theta,theta_dot\n0,0,0\n10,0,0\n")
         data["reference"] = {"shape": "table", "file": "zero.csv"}
-    return build_closed_loop(validate(data, tmp_path, "rigid"))
+    return build_chain_closed_loop(validate(data, tmp_path, "rigid"))
 
 
 def sampled_errors(cl):
-    log = simulate_closed_loop(cl)
+    log = simulate_chain_closed_loop(cl)
     k = round(cl.h / cl.system.dt)
     return log["tracking_error"][::k, 0], log["tracking_error_rate"][::k, 0], log
 
@@ -150,7 +150,7 @@ def test_computed_torque_follows_the_second_order_error_equation(tmp_path):
                            "gains": {"C1": 20.0, "C2": 100.0}, "model": "rigid",
                            "feedback": "joint"},
             "reference": {"shape": "triangular-velocity"}}
-    log = simulate_closed_loop(build_closed_loop(validate(data, tmp_path, "ct")))
+    log = simulate_chain_closed_loop(build_chain_closed_loop(validate(data, tmp_path, "ct")))
     t = log["time"]
     e = log["tracking_error"][:, 0]
     exact = -0.1 * (1 + 10 * t) * np.exp(-10 * t)  # ë + 20ė + 100e = 0, e0 = −0.1, ė0 = 0
@@ -208,7 +208,7 @@ def slopes(*xs):
 def test_modal_extraction_exact_with_as_many_sensors_as_modes(tmp_path):
     sens = [{"kind": "encoder"}, {"kind": "slope", "at": 0.0},
             {"kind": "deflection", "at": 1.7}, {"kind": "curvature", "at": 2.9}]
-    log = simulate_closed_loop(build_closed_loop(flexible(tmp_path, sens, modes=3)))
+    log = simulate_chain_closed_loop(build_chain_closed_loop(flexible(tmp_path, sens, modes=3)))
     u, uh = log["modal"], log["estimate/modal"]
     assert np.max(np.abs(u)) > 0.1
     np.testing.assert_allclose(uh[::2], u[::2], atol=1e-10 * np.max(np.abs(u)))
@@ -216,7 +216,7 @@ def test_modal_extraction_exact_with_as_many_sensors_as_modes(tmp_path):
 
 
 def test_modal_extraction_error_is_eq63(tmp_path):
-    log = simulate_closed_loop(build_closed_loop(flexible(tmp_path, slopes(0.0, 2.0),
+    log = simulate_chain_closed_loop(build_chain_closed_loop(flexible(tmp_path, slopes(0.0, 2.0),
                                                           model="rigid", modes=2)))
     modes = beam_modes("pinned-free", 3, 3.657, 4.015, 756.65)
     B = modes.phi(np.array([0.0, 2.0]), 1).T  # rows sensors, columns modes
@@ -227,7 +227,7 @@ def test_modal_extraction_error_is_eq63(tmp_path):
 
 
 def test_least_squares_extraction_with_more_sensors(tmp_path):
-    log = simulate_closed_loop(build_closed_loop(
+    log = simulate_chain_closed_loop(build_chain_closed_loop(
         flexible(tmp_path, slopes(0.0, 1.0, 2.0, 3.0), modes=3)))
     np.testing.assert_allclose(log["estimate/modal"][::2], log["modal"][::2], atol=1e-10)
 
@@ -239,20 +239,20 @@ def test_least_squares_extraction_with_more_sensors(tmp_path):
 ])
 def test_singular_extraction_is_an_error_naming_the_sensors(tmp_path, sensors, modes, key):
     with pytest.raises(ScenarioError) as ei:
-        build_closed_loop(flexible(tmp_path, sensors, modes=modes))
+        build_chain_closed_loop(flexible(tmp_path, sensors, modes=modes))
     assert ei.value.key == key
 
 
 def test_ill_conditioned_extraction_warns(tmp_path):
-    cl = build_closed_loop(flexible(tmp_path, slopes(1.0, 1.0005), modes=2))
+    cl = build_chain_closed_loop(flexible(tmp_path, slopes(1.0, 1.0005), modes=2))
     assert any("ill-conditioned" in w and "1.0005" in w for w in cl.warnings)
 
 
 def test_noise_is_seeded_and_encoder_quantised(tmp_path):
     sens = [{"kind": "encoder", "resolution": 1e-4, "rate_noise": 1e-3},
             {"kind": "slope", "at": 0.0, "noise": 1e-5, "rate_noise": 1e-4}]
-    logs = [simulate_closed_loop(build_closed_loop(flexible(tmp_path, sens, model="rigid",
-                                                            noise_seed=s))) for s in (3, 3, 4)]
+    logs = [simulate_chain_closed_loop(build_chain_closed_loop(
+        flexible(tmp_path, sens, model="rigid", noise_seed=s))) for s in (3, 3, 4)]
     q = logs[0]["measurement/q"][:, 0]
     np.testing.assert_allclose(q / 1e-4, np.round(q / 1e-4), atol=1e-6)
     np.testing.assert_array_equal(logs[0]["torque"], logs[1]["torque"])
@@ -265,13 +265,13 @@ def test_noise_is_seeded_and_encoder_quantised(tmp_path):
 
 
 def test_batch_equals_single_runs(tmp_path):
-    cl = build_closed_loop(flexible(tmp_path, slopes(0.0, 1.8, 3.6), modes=3))
+    cl = build_chain_closed_loop(flexible(tmp_path, slopes(0.0, 1.8, 3.6), modes=3))
     x0 = np.zeros((3, 9))
     x0[:, 0] = [0.0, 0.02, -0.01]
     x0[:, 1] = [0.0, 0.1, 0.3]
-    batch = run_closed_loop(cl, x0, 100)
+    batch = run_chain_closed_loop(cl, x0, 100)
     for b in range(3):
-        one = run_closed_loop(cl, x0[b:b + 1], 100)
+        one = run_chain_closed_loop(cl, x0[b:b + 1], 100)
         np.testing.assert_allclose(batch.traj.X[:, b], one.traj.X[:, 0], rtol=1e-9,
                                    atol=1e-12)
 
@@ -279,13 +279,13 @@ def test_batch_equals_single_runs(tmp_path):
 # --- the paper's cases (shipped scenarios) --------------------------------------------------
 
 def summ(name: str) -> dict:
-    return closed_loop_summary(simulate_closed_loop(build_closed_loop(
+    return closed_loop_summary(simulate_chain_closed_loop(build_chain_closed_loop(
         load_scenario(SCEN / f"closed_loop_{name}.yaml"))))
 
 
 def test_rigid_model_with_joint_feedback_is_unstable():
     with pytest.raises(DivergenceError):
-        simulate_closed_loop(build_closed_loop(load_scenario(SCEN /
+        simulate_chain_closed_loop(build_chain_closed_loop(load_scenario(SCEN /
                                                              "closed_loop_rigid_joint.yaml")))
 
 

@@ -18,7 +18,6 @@ import yaml
 from typer.testing import CliRunner
 
 from flexsim.cli import app
-from flexsim.drivers.closed_loop import build_closed_loop, simulate_closed_loop
 from flexsim.drivers.closed_loop_chain import (
     build_chain_closed_loop,
     estimate,
@@ -42,7 +41,7 @@ def _fig11(duration: float = 0.2) -> dict:
 def test_single_link_reduced_and_top_row_equal_the_modal_loop(model, tmp_path):
     # pinned-free: M_θv = f = 0, so Eqs. 28 and 29 are the single-link modal model (Eq. 54)
     d = _fig11()
-    ref = simulate_closed_loop(build_closed_loop(validate(d, tmp_path, "a")))
+    ref = simulate_chain_closed_loop(build_chain_closed_loop(validate(d, tmp_path, "a")))
     d["controller"]["model"] = model
     got = simulate_chain_closed_loop(build_chain_closed_loop(validate(d, tmp_path, "b"),
                                                              modal_chain=True))

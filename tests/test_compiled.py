@@ -116,7 +116,7 @@ def test_equals_numpy_path(name):
 
 def test_table_interpolation_is_numpys():
     ts = np.concatenate([np.linspace(-0.05, 0.6, 131), TABLE.time, [0.25 - 1e-17, 0.5 + 1e-16]])
-    from flexsim.controllers.profiles_numba import interp
+    from flexsim.model.profiles_numba import interp
 
     n = TABLE.time.size
     mine = np.array([interp(t, TABLE.time, TABLE.torque, 0, n) for t in ts])

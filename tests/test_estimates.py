@@ -218,7 +218,8 @@ def test_a_refused_variant_never_fails_the_run(monkeypatch):
     path = ROOT / "scenarios" / "spinup_6_stiffening.yaml"
     ov = ["input.t_s=2.0", "simulation.duration=2.0"]
     ok = flexsim.run(path, ov)
-    assert ok.diverged is None and ok.summary["error_estimate_dt_scaled"] >= 0.0        # measured at dt/2
+    # measured at dt/2
+    assert ok.diverged is None and ok.summary["error_estimate_dt_scaled"] >= 0.0
     monkeypatch.setattr(E, "half_dt_variant",
                         lambda spec: (["simulation.dt=-1.0"], 15 / 16, 1))
     res = flexsim.run(path, ov)

@@ -262,7 +262,7 @@ def test_resume_on_a_malformed_summary_exits_2(tmp_path):
 def test_interrupted_sweep_reports_what_was_kept(tmp_path, monkeypatch):
     import importlib
 
-    S = importlib.import_module("flexsim.sweep.kernel")   # (run_sweep calls it there)
+    S = importlib.import_module("flexsim.sweep.execute")   # (run_sweep calls it there)
 
     done = tmp_path / "done"
     run_sweep(load_sweep(SEED, VARY2, SHORT), done, workers=1, plots=False)
@@ -280,7 +280,7 @@ def test_interrupted_sweep_reports_what_was_kept(tmp_path, monkeypatch):
     r = invoke("sweep", SEED, "--out", done, *args, "--overwrite")   # the old sweep stays
     assert r.exit_code == 130 and "no case finished" in r.stderr, r.output
     assert (done / "summary.h5").read_bytes() == before
-    real = S.run_single_task
+    real = importlib.import_module("flexsim.sweep.kernel").run_single_task
     calls = []
 
     def second_interrupted(batch):

@@ -17,7 +17,6 @@ from conftest import PAPER_MODEL
 from typer.testing import CliRunner
 
 from flexsim.cli import app
-from flexsim.drivers.closed_loop import build_closed_loop, simulate_closed_loop
 from flexsim.drivers.closed_loop_chain import build_chain_closed_loop, simulate_chain_closed_loop
 from flexsim.errors import ScenarioError
 from flexsim.scenario import validate
@@ -60,7 +59,7 @@ def test_full_actuation_scenario_leaves_no_vibration_where_fig11_does(tmp_path):
     full = simulate_chain_closed_loop(build_chain_closed_loop(validate(d, tmp_path, "f")))
     d11 = yaml.safe_load((SCEN / "closed_loop_fig11_modal3.yaml").read_text())
     d11["simulation"]["duration"] = 0.7
-    m11 = simulate_closed_loop(build_closed_loop(validate(d11, tmp_path, "m")))
+    m11 = simulate_chain_closed_loop(build_chain_closed_loop(validate(d11, tmp_path, "m")))
     after = full["time"] >= 0.6
     assert np.abs(m11["tip_deflection"][after]).max() > 0.1
     assert np.abs(full["tip_deflection"]).max() < 1e-9

@@ -55,7 +55,7 @@ def test_metrics_of_a_hand_made_log():
 
 def test_fig9_frame_error_hides_tip_error():
     import flexsim
-    from flexsim.drivers.closed_loop_chain import loop_summary
+    from flexsim.results.summary import loop_summary
 
     log = flexsim.simulate(ROOT / "scenarios" / "closed_loop_fig9_rigid_frame.yaml")
     s = loop_summary(log)

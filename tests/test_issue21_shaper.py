@@ -100,7 +100,7 @@ def test_sampled_loop_residual_drops_with_the_shaper():
     link: ZV on the first mode leaves < 1e-4 of the unshaped residual vibration (measured
     2.5e-6: the reference's breaks fall on samples; the shaped ones do not)."""
     import flexsim
-    from flexsim.drivers.closed_loop_chain import loop_summary
+    from flexsim.results.summary import loop_summary
 
     res = {}
     for name, sh in (("none", None), ("zv", {"kind": "zv"})):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from flexsim.drivers.prescribed import SpinUp, build_prescribed, simulate_prescribed
-from flexsim.drivers.simulate import DivergenceError
+from flexsim.drivers.trajectory import DivergenceError
 from flexsim.model.beam import beam_modes
 from flexsim.model.integrals import modal_integrals
 from flexsim.results.log import read_log

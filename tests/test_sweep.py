@@ -11,9 +11,11 @@ from typer.testing import CliRunner
 
 from flexsim.build import build
 from flexsim.cli import app
-from flexsim.drivers.simulate import DivergenceError, simulate, summary
+from flexsim.drivers.simulate import simulate
+from flexsim.drivers.trajectory import DivergenceError
 from flexsim.errors import ScenarioError
 from flexsim.results.log import read_log
+from flexsim.results.summary import summary
 from flexsim.scenario import load_scenario
 from flexsim.sweep import load_sweep, parse_spec, read_summary, run_sweep
 
@@ -262,7 +264,7 @@ def test_workers_bound_the_threads_of_an_in_process_sweep(tmp_path, monkeypatch)
     import importlib
 
     numba = pytest.importorskip("numba")
-    sweep_mod = importlib.import_module("flexsim.sweep.kernel")   # run_sweep calls it
+    sweep_mod = importlib.import_module("flexsim.sweep.execute")   # run_sweep calls it
 
     seen = []
     real = sweep_mod.run_batch_task

@@ -1,7 +1,8 @@
 """flexsim sweep beyond the single open-loop link: chains (batched along the batch axis, per-case
 link integrals), closed loops (list-valued ``sensors`` cases), prescribed motion, histories and
 the planning shortcut.  Every sweep row is checked against the single-case run of its scenario
-(``simulate_chain`` / ``simulate_closed_loop`` / ``simulate_prescribed`` and their summaries)."""
+(``simulate_chain`` / ``simulate_chain_closed_loop`` / ``simulate_prescribed`` and their
+summaries)."""
 
 from __future__ import annotations
 
@@ -12,11 +13,12 @@ import pytest
 import yaml
 
 from flexsim.build import build
-from flexsim.drivers.closed_loop import build_closed_loop, closed_loop_summary, simulate_closed_loop
-from flexsim.drivers.prescribed import build_prescribed, prescribed_summary, simulate_prescribed
-from flexsim.drivers.simulate import DivergenceError
-from flexsim.drivers.simulate_chain import chain_summary, simulate_chain
+from flexsim.drivers.closed_loop_chain import build_chain_closed_loop, simulate_chain_closed_loop
+from flexsim.drivers.prescribed import build_prescribed, simulate_prescribed
+from flexsim.drivers.simulate_chain import simulate_chain
+from flexsim.drivers.trajectory import DivergenceError
 from flexsim.results.log import read_log
+from flexsim.results.summary import chain_summary, closed_loop_summary, prescribed_summary
 from flexsim.scenario import load_scenario, validate
 from flexsim.sweep import load_sweep, plan_cases, read_summary, run_sweep
 
@@ -136,9 +138,9 @@ def _cl_ref(path: Path, values: dict) -> dict | float:
         for h in head:
             node = node.setdefault(h, {})
         node[last] = v
-    cl = build_closed_loop(validate(data, path.parent, "x"))
+    cl = build_chain_closed_loop(validate(data, path.parent, "x"))
     try:
-        return closed_loop_summary(simulate_closed_loop(cl))
+        return closed_loop_summary(simulate_chain_closed_loop(cl))
     except DivergenceError as exc:
         return float(exc.log["time"][-1])
 

@@ -124,7 +124,7 @@ def common_dt(sc: Scenario, n_max: int) -> float:
     from flexsim.analysis.modes import in_plane_frequencies, stiffening_matrix
     from flexsim.model.beam import beam_modes
     from flexsim.model.integrals import modal_integrals
-    from flexsim.rk4 import RK4_IMAG_LIMIT
+    from flexsim.model.tableau import RK4_IMAG_LIMIT
 
     spec = sc.spec
     link = spec.links[0]
@@ -148,7 +148,7 @@ def _chain_common_dt(sc: Scenario, n_max: int) -> float:
     modes per link and direction (``flexsim.build_chain.chain_frequencies``)."""
     from flexsim.build_chain import chain_frequencies, gravity_of, initial_state, link_data
     from flexsim.model.chain import chain_model
-    from flexsim.rk4 import RK4_IMAG_LIMIT
+    from flexsim.model.tableau import RK4_IMAG_LIMIT
 
     spec = sc.spec
     data = sc.spec.model_dump()

@@ -114,7 +114,7 @@ def linearize(scenario: Scenario, speed: float = 0.0) -> LinearModel:
     """A, B, C, D of a single-link scenario about steady rotation at ``speed`` Ω [rad/s]."""
     from flexsim.analysis.modes import stiffening_matrix
     from flexsim.build import System, build
-    from flexsim.system import needs_chain
+    from flexsim.scenario.kind import needs_chain
 
     speed = check_speed(speed, "--speed")        # the bound of scenario rates, as elsewhere
     spec = scenario.spec

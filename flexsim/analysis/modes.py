@@ -23,7 +23,7 @@ in-plane ones, with EI_out = EI; there is no softening term (the centrifugal fie
 plane of rotation).  A link with ``modes_out`` (its own ``EI_out``, ``shape_out``) goes through
 the chain engine below.
 
-Chains (``chain_campbell``; every scenario that ``flexsim.build_chain.needs_chain``, damping
+Chains (``chain_campbell``; every scenario that ``flexsim.scenario.kind.needs_chain``, damping
 aside): the chain equations M(y) ÿ + G(y, ẏ) = B T (``flexsim.model.chain``) are linearised
 about the initial configuration y* (``initial``) in steady rotation ẏ* — ψ̇ = Ω with
 ``base_rotation`` (θ̇_j = 0), else θ̇_1 = θ̇_2 = ... = Ω, the arm turning rigidly about joint 1
@@ -78,6 +78,7 @@ from flexsim.model.linalg import eigvalsh_pair
 from flexsim.scenario import Scenario, ScenarioSpec
 from flexsim.scenario.bounds import MAX_SPEEDS as BOUNDS_MAX_SPEEDS
 from flexsim.scenario.bounds import check_modes, check_speeds
+from flexsim.scenario.kind import exact_engine, needs_chain, paper_model
 
 JOINTS = ("locked", "free")
 
@@ -222,7 +223,7 @@ def campbell(scenario: Scenario, speeds: np.ndarray | None = None, joint: str | 
     if joint is not None and joint not in JOINTS:
         raise ScenarioError("--joint", f"must be one of {', '.join(JOINTS)}, got {joint!r}")
     spec = scenario.spec
-    if spec.model.engine == "exact":
+    if exact_engine(spec):
         return exact_campbell(scenario, speeds, joint, n_modes)
     if uses_chain(spec):
         return chain_campbell(scenario, speeds, joint, n_modes)
@@ -260,7 +261,6 @@ def exact_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
     joint turns at Ω (prescribed, so the joint is locked at speed); at rest ``joint`` applies.
     Centrifugal and Coriolis terms are included.  Columns: as many as the link's modes (or
     ``n_modes``), the model's lowest frequencies."""
-    from flexsim.drivers.exact_run import segments_of
     from flexsim.model import exact
 
     spec = scenario.spec
@@ -268,7 +268,7 @@ def exact_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
     joint = default_joint(scenario) if joint is None else joint
     if joint not in JOINTS:
         raise ScenarioError("--joint", f"must be one of {', '.join(JOINTS)}, got {joint!r}")
-    model = exact.exact_model(spec, segments_of(spec))
+    model = exact.exact_model(spec, exact.segments_of(spec))
     n_in = n_modes if n_modes is not None else max(link.modes, 1)
     n_out = n_modes if n_modes is not None else max(link.modes_out or link.modes, 1)
     if speeds is None:
@@ -306,10 +306,7 @@ def exact_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
 def uses_chain(spec: ScenarioSpec) -> bool:
     """True where ``campbell`` goes through the chain engine: ``needs_chain`` with the modal
     damping left out (it does not change the undamped frequencies)."""
-    from flexsim.system import needs_chain
-
-    links = [link.model_copy(update={"damping": 0.0}) for link in spec.links]
-    return needs_chain(spec.model_copy(update={"links": links}))
+    return needs_chain(spec, undamped=True)
 
 
 @dataclass(frozen=True)
@@ -362,7 +359,6 @@ def chain_for_modes(spec: ScenarioSpec, n_modes: int | None = None):
         initial_state,
         link_data,
         nonlinear_chain,
-        paper_model,
     )
     from flexsim.model.chain import chain_model
 

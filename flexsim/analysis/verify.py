@@ -53,6 +53,7 @@ import numpy as np
 
 from flexsim.results.log import Log
 from flexsim.results.metrics import VERIFY_METRICS
+from flexsim.results.summary import vibration_energy
 from flexsim.scenario import Scenario, load_scenario
 from flexsim.scenario.bounds import check_tolerance
 
@@ -159,12 +160,6 @@ def _judge(errors: dict[str, np.ndarray], key: str, column: int = 0) -> float:
     return float(v[column]) if v is not None and column < len(v) else float("nan")
 
 
-def _elastic(log: Log) -> np.ndarray:
-    """The vibration energy along the run (``flexsim.model.energy``; at its end
-    ``flexsim.drivers.simulate.residual_vibration_energy``): defined alike in both engines."""
-    return np.asarray(log["energy/vibration"])
-
-
 def compare(modal: Log, exact: Log, lengths: np.ndarray,
             errors: dict[str, np.ndarray] | None = None) -> tuple[Deviation, ...]:
     """The deviations of the module docstring between two logs of one scenario (modal first);
@@ -202,7 +197,7 @@ def compare(modal: Log, exact: Log, lengths: np.ndarray,
     wscale = max(float(np.max(np.abs(e["energy/work"]))), 1e-3)
     out.append(_dev("work", "J", m["energy/work"], e["energy/work"], wscale,
                     _judge(errors, "energy/work")))
-    Em, Ee = _elastic(modal)[:R], _elastic(exact)[:R]
+    Em, Ee = vibration_energy(modal)[:R], vibration_energy(exact)[:R]
     judge_e = _judge(errors, "energy/vibration@end")
     escale = max(abs(float(Ee[-1])), 1e-3 * wscale, 1e-3)
     out.append(Deviation("residual_vibration_energy", "J", float(abs(Em[-1] - Ee[-1])),
@@ -330,4 +325,8 @@ def write_verify(v: Verification, folder: Path, plots: bool = True,
             return paths, []
         from flexsim.plots.verify import plot_verify
 
-        return paths, plot_verify(v, targets[2].with_name(targets[2].name[:-len("_verify.png")]))
+        verdict = {WITHIN: "within", NOT_WITHIN: "NOT within", UNDECIDED: "undecided at"}
+        title = (f"{v.name}: modal (dashed) vs exact (solid), {verdict[v.verdict]} "
+                 f"{100 * v.tolerance:g} %")
+        return paths, plot_verify(v.modal, v.exact, title,
+                                  targets[2].with_name(targets[2].name[:-len("_verify.png")]))

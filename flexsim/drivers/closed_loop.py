@@ -3,7 +3,7 @@
 Every closed loop runs in ``flexsim.drivers.closed_loop_chain`` (sense → estimate → control model →
 law → held torque; its module docstring).  What is particular to the paper's single link — one
 undamped link in a horizontal plane, in-plane modes only, no point torquers
-(``flexsim.drivers.closed_loop_chain.closed_form``) — lives here:
+(``flexsim.scenario.kind.loop_closed_form``) — lives here:
 
 * ``SingleLinkLoopPlant``: the plant integrated in closed form (Eqs. 54-55 with all N modes,
   ``flexsim.model.single_link.rhs``, the fast path), its encoder q = θ + φ'_a(0) u_a (Eq. 27)
@@ -23,8 +23,9 @@ I_1 θ̈_a, Fig. 12), ``tracking_error`` (θ_a − θ), ``tracking_error_rate``,
 ``control_model``, ``feedback``, ``modes_estimated``, ``sample_time``, ``C1``..``C4``,
 ``extraction_cond``, ...
 
-``build_closed_loop``, ``run_closed_loop``, ``simulate_closed_loop`` and
-``to_closed_loop_log`` are the driver's functions under their single-link names.
+The driver's functions are ``flexsim.drivers.closed_loop_chain``'s (``build_chain_closed_loop``,
+``run_chain_closed_loop``, ``simulate_chain_closed_loop``, ``to_chain_closed_loop_log``); this
+module imports nothing of it (it sits below the driver).
 """
 
 from __future__ import annotations
@@ -35,7 +36,8 @@ import numpy as np
 
 from flexsim.build import System
 from flexsim.controllers.models import ModalControlModel, RigidControlModel, modal_control_model
-from flexsim.drivers.simulate import Trajectory, to_log
+from flexsim.drivers.simulate import to_log
+from flexsim.drivers.trajectory import Trajectory
 from flexsim.model.beam import BeamModes
 from flexsim.model.integrals import modal_integrals
 from flexsim.model.single_link import SingleLinkModel, rhs
@@ -118,44 +120,3 @@ def single_link_control(spec: ScenarioSpec, system: System, kind: str,
                                spec.model.stiffening, spec.model.softening, kind == "top-row")
 
 
-def closed_loop_summary(log: Log) -> dict[str, float]:
-    """Max and RMS tracking error (θ_a − θ, over the whole run), peak torque and more."""
-    e, e_d = log["tracking_error"][:, 0], log["tracking_error_rate"][:, 0]
-    t = log["time"]
-    out = {
-        "max_abs_tracking_error_rad": float(np.max(np.abs(e))),
-        "rms_tracking_error_rad": float(np.sqrt(np.mean(e**2))),
-        "max_abs_rate_error_rad_s": float(np.max(np.abs(e_d))),
-        "rms_rate_error_rad_s": float(np.sqrt(np.mean(e_d**2))),
-        "max_abs_torque_Nm": float(np.max(np.abs(log["torque"]))),
-        "max_abs_rigid_torque_Nm": float(np.max(np.abs(log["reference/torque_rigid"]))),
-        "theta_end_rad": float(log["theta"][-1, 0]),
-        "reference_end_rad": float(log["reference/theta"][-1, 0]),
-        "max_abs_tip_deflection_m": float(np.max(np.abs(log["tip_deflection"]))),
-    }
-    if "energy/vibration" in log.data:
-        out["work_end_J"] = float(log["energy/work"][-1])
-        out["residual_vibration_energy_J"] = float(log["energy/vibration"][-1])
-    T = log.attrs.get("maneuver_time")
-    if T is not None and t[-1] >= T:
-        i = int(np.argmin(np.abs(t - T)))
-        out["maneuver_time_s"] = float(t[i])
-        out["tracking_error_at_T_rad"] = float(e[i])
-    return out
-
-
-_ALIASES = {"build_closed_loop": "build_chain_closed_loop",
-            "run_closed_loop": "run_chain_closed_loop",
-            "simulate_closed_loop": "simulate_chain_closed_loop",
-            "to_closed_loop_log": "to_chain_closed_loop_log",
-            "ClosedLoopSystem": "ChainClosedLoop"}
-
-
-def __getattr__(name: str):
-    """The driver's functions under their single-link names (imported on first use:
-    ``flexsim.drivers.closed_loop_chain`` imports this module)."""
-    if name in _ALIASES:
-        from flexsim.drivers import closed_loop_chain
-
-        return getattr(closed_loop_chain, _ALIASES[name])
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -3,8 +3,8 @@ point torquers along the links (Eq. 30), the exact engine — with the control m
 and 28-30.
 
 The plant, chosen from the scenario once (``build_chain_closed_loop``): the paper's single link
-(``closed_form``: one undamped link in a horizontal plane, in-plane modes only, no point
-torquers) integrates Eqs. 54-55 in closed form
+(``flexsim.scenario.kind.loop_closed_form``: one undamped link in a horizontal plane, in-plane
+modes only, no point torquers) integrates Eqs. 54-55 in closed form
 (``flexsim.drivers.closed_loop.SingleLinkLoopPlant``, log
 of ``flexsim.drivers.simulate.to_log``); any other arm the modal chain (``ModalChainLoopPlant``,
 log of ``flexsim.drivers.simulate_chain.chain_log``); ``model.engine: exact`` the exact plant
@@ -91,12 +91,11 @@ from flexsim.controllers.laws import (
 from flexsim.controllers.references import build_reference
 from flexsim.drivers.closed_loop import (
     SingleLinkLoopPlant,
-    closed_loop_summary,
     single_link_control,
     single_link_plant,
 )
-from flexsim.drivers.simulate import DivergenceError, Trajectory
-from flexsim.drivers.simulate_chain import chain_log, chain_summary
+from flexsim.drivers.simulate_chain import chain_log
+from flexsim.drivers.trajectory import DivergenceError, Trajectory
 from flexsim.errors import ScenarioError
 from flexsim.model.beam import BeamModes
 from flexsim.model.chain import ChainModel, chain_model, dynamics, link_integrals, outputs
@@ -104,17 +103,11 @@ from flexsim.model.plant import ChainPlant, NLChainPlant
 from flexsim.results.log import Log
 from flexsim.rk4 import RK4, rk_step, run_steps
 from flexsim.scenario import Scenario, ScenarioSpec
+from flexsim.scenario.kind import exact_engine, loop_closed_form, needs_chain, paper_model
 from flexsim.sensing import UNITS, ModalExtractor, modal_extractor, output_matrix
-from flexsim.system import needs_chain
 
 B_COND_WARN = 1e3
 B_COND_SINGULAR = 1e8
-
-
-def closed_form(spec: ScenarioSpec) -> bool:
-    """The loop integrates the single link's closed form (module docstring)."""
-    return (not needs_chain(spec) and not spec.actuators and spec.controller.model != "full"
-            and spec.model.engine != "exact")
 
 
 @dataclass(frozen=True)
@@ -486,7 +479,7 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     c = spec.controller
     if c is None:
         raise ValueError("scenario has no controller")
-    single = closed_form(spec) and not modal_chain
+    single = loop_closed_form(spec) and not modal_chain
     if single:
         from flexsim.build import build
 
@@ -579,7 +572,7 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
         rigid_act = _act_columns(system.rigid_model, [_link_modes(spec, j, 0)
                                                       for j in range(len(spec.links))],
                                  spec.actuators)
-        if spec.model.engine == "exact":  # the controller as built; the plant it drives is exact
+        if exact_engine(spec):  # the controller as built; the plant it drives is exact
             from flexsim.drivers.exact_run import build_exact_plant
 
             ex = build_exact_plant(scenario)
@@ -636,9 +629,7 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
 def paper_law_mismatch(spec: ScenarioSpec) -> str:
     """Why the paper's model is not the plant ('' where it is: the modal engine with the
     paper's second-order, quadratic-energy model and no hub or joint friction)."""
-    from flexsim.system import paper_model
-
-    if spec.model.engine == "exact":
+    if exact_engine(spec):
         return "the plant is the exact engine (geometrically exact links)"
     if not paper_model(spec):
         return ("the plant is the nonlinear modal chain (model.kinematics exact or full "
@@ -1177,49 +1168,3 @@ def simulate_chain_closed_loop(cl: ChainClosedLoop) -> Log:
                                                 cl.record_every))
 
 
-def loop_summary(log: Log) -> dict[str, float]:
-    """A closed-loop log's summary: ``flexsim.drivers.closed_loop.closed_loop_summary`` for the
-    closed-form single link, ``chain_closed_loop_summary`` for a chain plant's log (which names
-    its ``coordinates``); both with ``flexsim.results.loop_metrics.loop_metrics`` (tip-angle
-    error, residual vibration, control energy)."""
-    from flexsim.results.loop_metrics import loop_metrics
-
-    out = (chain_closed_loop_summary(log) if "coordinates" in log.attrs
-           else closed_loop_summary(log))
-    if "reference/theta" in log.data:
-        out.update(loop_metrics(log))
-    for k, v in log.attrs.items():
-        if k.startswith("shaper_") and k.endswith("frequencies_rad_s"):
-            for m, w in enumerate(np.atleast_1d(v)):
-                out[f"{k[:-len('frequencies_rad_s')]}omega{m + 1}_rad_s"] = float(w)
-    return out
-
-
-def chain_closed_loop_summary(log: Log) -> dict[str, float]:
-    """``chain_summary`` plus max/RMS tracking error (all and per coordinate), peak torques and
-    the residual vibration after the maneuver (max |tip deflection| for t ≥ T)."""
-    out = chain_summary(log)
-    e, e_d = log["tracking_error"], log["tracking_error_rate"]
-    t = log["time"]
-    names = str(log.attrs.get("coordinates", "")).split(",")
-    out.update({
-        "max_abs_tracking_error_rad": float(np.max(np.abs(e))),
-        "rms_tracking_error_rad": float(np.sqrt(np.mean(e**2))),
-        "max_abs_rate_error_rad_s": float(np.max(np.abs(e_d))),
-        "max_abs_rigid_torque_Nm": float(np.max(np.abs(log["reference/torque_rigid"]))),
-    })
-    for i, name in enumerate(names):
-        if i < e.shape[1]:
-            out[f"max_abs_tracking_error_{name}_rad"] = float(np.max(np.abs(e[:, i])))
-            out[f"rms_tracking_error_{name}_rad"] = float(np.sqrt(np.mean(e[:, i] ** 2)))
-    tau = log["torque"]
-    for i in range(tau.shape[1]):   # by joint; point torquers (Eq. 30) after the joints
-        who = names[i] if i < len(names) and names[i] else f"torquer{i - len(names) + 1}"
-        out[f"max_abs_torque_{who}_Nm"] = float(np.max(np.abs(tau[:, i])))
-    T = log.attrs.get("maneuver_time")
-    if T is not None and t[-1] >= T:
-        after = t >= T - 1e-12
-        out["residual_max_abs_tip_deflection_m"] = float(
-            np.max(np.abs(log["tip_deflection"][after])))
-        out["residual_max_abs_tracking_error_rad"] = float(np.max(np.abs(e[after])))
-    return out

@@ -23,13 +23,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexsim.build import RunSetup
 from flexsim.errors import ScenarioError
 from flexsim.model import exact
 from flexsim.model.plant import COMMON_UNITS, ChainPlant, Torque
 from flexsim.progress import report
 from flexsim.results.log import Log
+from flexsim.run_setup import RunSetup
 from flexsim.scenario import MAX_STEPS, Scenario, one_input, steps_for
+from flexsim.scenario.kind import prescribes_motion
 
 EXACT_RK4_MARGIN = 2.5
 
@@ -314,7 +315,7 @@ def measure(plant: ExactPlant, x: np.ndarray, kinds_at: list[tuple[int, str, flo
 
 @dataclass(frozen=True)
 class ExactSystem(RunSetup):
-    """A built exact-engine run (open loop; ``flexsim.build.RunSetup``'s fields and these).
+    """A built exact-engine run (open loop; ``flexsim.run_setup.RunSetup``'s fields and these).
     ``x0`` : (1, 2nv+1); ``dt`` the RK4 step (the scenario's dt / ``substeps``)."""
 
     plant: ExactPlant
@@ -327,13 +328,6 @@ class ExactSystem(RunSetup):
     def rigid_model(self):
         """The rigid comparison arm's ``ChainModel`` (as ``ChainSystem.rigid_model``)."""
         return self.rigid_plant.model
-
-
-def segments_of(spec) -> list[int]:
-    """Segments per link: ``links[j].segments``, else ``model.segments``, else the engine's
-    default (``flexsim.model.exact.default_segments``)."""
-    default = exact.default_segments(spec)
-    return [L.segments or spec.model.segments or default[j] for j, L in enumerate(spec.links)]
 
 
 def build_exact(scenario: Scenario) -> ExactSystem:
@@ -367,15 +361,15 @@ def check_exact_memory(segs: list[int]) -> None:
 
 def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> ExactSystem:
     """The exact plant of a scenario (its controller, if any, is the caller's), with
-    ``segments`` per link (default ``segments_of``); raises ``ScenarioError`` for what the exact
-    engine cannot run."""
+    ``segments`` per link (default ``flexsim.model.exact.segments_of``); raises
+    ``ScenarioError`` for what the exact engine cannot run."""
     from flexsim.build_chain import (
         gravity_of,
         joint_inputs,
         joint_names,
         link_data,
-        link_shapes,
     )
+    from flexsim.model.beam import link_shapes
     from flexsim.model.chain import chain_model
 
     spec = scenario.spec
@@ -384,7 +378,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
                                          "modelled by the exact engine yet")
     inp = one_input(spec)
     prescribed = (spec.controller is None and inp is not None and not isinstance(inp, list)
-                  and getattr(inp, "prescribe", None) is not None)
+                  and prescribes_motion(spec))
     if prescribed and (len(spec.links) > 1 or spec.base_rotation):
         raise ScenarioError("input.prescribe", "prescribed motion is implemented for a single "
                                                "link in the horizontal plane")
@@ -393,7 +387,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
         if val is not None and np.any(np.asarray(val) != 0.0):
             raise ScenarioError(f"initial.{key}", "the exact engine starts undeformed; give "
                                                   "no initial modal coordinates")
-    segs = list(segments) if segments is not None else segments_of(spec)
+    segs = list(segments) if segments is not None else exact.segments_of(spec)
     check_exact_memory(segs)
     model = exact.exact_model(spec, segs)
     shapes = [link_shapes(spec, j) for j in range(len(spec.links))]
@@ -471,8 +465,8 @@ def run_exact(system: ExactSystem) -> Log:
     """One exact-engine run at ``system.segments`` (the open-loop driver of every plant;
     prescribed motion: the same driver, then the drive torque at the records and the prescribed
     law as the rigid arm, as ``flexsim.drivers.prescribed`` logs them)."""
-    from flexsim.drivers.simulate import DivergenceError, Trajectory
     from flexsim.drivers.simulate_chain import plant_log, run_plant_batch, simulate_plant
+    from flexsim.drivers.trajectory import DivergenceError, Trajectory
 
     if isinstance(system.plant, ExactPrescribedPlant):
         plant = system.plant
@@ -648,7 +642,7 @@ def converged_log(system: ExactSystem) -> Log:
     levels); the finest level's divergence is the run's (``DivergenceError``)."""
     import json
 
-    from flexsim.drivers.simulate import DivergenceError
+    from flexsim.drivers.trajectory import DivergenceError
     from flexsim.progress import phase
 
     spec = system.scenario.spec
@@ -717,23 +711,3 @@ def _tolerance_warning(summ: dict[str, float], spec, finest: list[int]) -> str |
             f"{100 * tol.tip:g} %): raise model.max_segments or model.segments")
 
 
-def exact_summary(log: Log) -> dict[str, float]:
-    """The summary the modal engine reports for the same scenario (single link: the Eqs.
-    54-55 summary; chains: the chain summary), so the two compare key by key, and the exact
-    engine's own error (``converged_log``): ``exact_error_estimate_angle_rad``,
-    ``exact_error_estimate_tip_m``, ``exact_error_estimate_tip_relative``,
-    ``exact_tolerance_met``, ``exact_segments`` (the finest level)."""
-    from flexsim.drivers.simulate import summary
-    from flexsim.drivers.simulate_chain import chain_summary
-
-    est = {f"exact_{k}": float(log.attrs[k]) for k in (
-        "error_estimate_angle_rad", "error_estimate_tip_m", "error_estimate_tip_relative",
-        "tolerance_met") if k in log.attrs}
-    est["exact_segments"] = float(np.max(np.atleast_1d(log.attrs.get("segments", 0))))
-    if "prescribed" in log.attrs:
-        from flexsim.drivers.prescribed import prescribed_summary
-
-        return prescribed_summary(log) | est
-    if log["theta"].shape[1] == 1 and log["tip_deflection"].shape[1] == 1:
-        return summary(log) | est
-    return chain_summary(log) | est

@@ -49,13 +49,15 @@ import numpy as np
 
 from flexsim.build import System, build
 from flexsim.controllers.references import RestToRest
-from flexsim.drivers.simulate import DivergenceError, Trajectory, to_log
+from flexsim.drivers.simulate import to_log
+from flexsim.drivers.trajectory import DivergenceError, Trajectory
 from flexsim.errors import ScenarioError
 from flexsim.model.single_link import SingleLinkModel, mass_matrix, matvec
 from flexsim.results.log import Log
 from flexsim.results.monitors import RUNAWAY_LIMIT, attach_monitors
 from flexsim.rk4 import run_steps
 from flexsim.scenario import Scenario, one_input
+from flexsim.scenario.kind import paper_model, prescribes_motion
 from flexsim.scenario.tables import read_time_table
 
 
@@ -148,11 +150,6 @@ class PrescribedSystem:
     warnings: tuple[str, ...]
 
 
-def is_prescribed(scenario: Scenario) -> bool:
-    inp = one_input(scenario.spec)
-    return getattr(inp, "prescribe", None) is not None  # (None, a list, a torque input: none)
-
-
 def _check_start_rate(scenario: Scenario, rate0: float) -> None:
     """``initial.theta_dot`` must be left out (0: the law's) or equal the law's rate at 0."""
     given = scenario.spec.initial.theta_dot[0]
@@ -163,10 +160,8 @@ def _check_start_rate(scenario: Scenario, rate0: float) -> None:
 
 def build_prescribed(scenario: Scenario) -> PrescribedSystem:
     """Plant (``flexsim.build.build`` without a torque) plus the prescribed law of the joint."""
-    if not is_prescribed(scenario):
+    if not prescribes_motion(scenario.spec):
         raise ValueError("scenario has no prescribed input")
-    from flexsim.system import paper_model
-
     if not paper_model(scenario.spec):
         return _build_nonlinear(scenario)
     bare = replace(scenario, spec=scenario.spec.model_copy(update={"input": None}))
@@ -461,24 +456,3 @@ def simulate_prescribed(ps: PrescribedSystem) -> Log:
     return log
 
 
-def prescribed_summary(log: Log) -> dict[str, float]:
-    """Headline numbers of a prescribed run (units in the names)."""
-    t = log["time"]
-    w = log["tip_deflection"][:, 0]
-    out: dict[str, float] = {}
-    T = log.attrs.get("maneuver_time")
-    if T is not None and t[-1] >= T:
-        i = int(np.argmin(np.abs(t - T)))
-        out["maneuver_time_s"] = float(t[i])
-        out["tip_deflection_at_T_m"] = float(w[i])
-        after = w[i:]
-        out["max_abs_tip_deflection_after_T_m"] = float(np.max(np.abs(after)))
-    out["theta_end_rad"] = float(log["theta"][-1, 0])
-    out["theta_dot_end_rad_s"] = float(log["theta_dot"][-1, 0])
-    out["max_abs_tip_deflection_m"] = float(np.max(np.abs(w)))
-    out["tip_deflection_end_m"] = float(w[-1])
-    out["max_abs_torque_Nm"] = float(np.max(np.abs(log["torque"])))
-    out["work_end_J"] = float(log["energy/work"][-1])
-    out["strain_energy_end_J"] = float(log["energy/strain"][-1])
-    out["residual_vibration_energy_J"] = float(log["energy/vibration"][-1])
-    return out

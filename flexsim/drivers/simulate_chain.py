@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexsim.drivers.simulate import DivergenceError, Trajectory, residual_vibration_energy
+from flexsim.drivers.trajectory import DivergenceError, Trajectory
 from flexsim.model.plant import ChainPlant, Plant, chain_log_attrs
 from flexsim.results.log import Log
 from flexsim.rk4 import integrate
@@ -123,31 +123,3 @@ def simulate_plant(system) -> Log:
 simulate_chain = simulate_plant
 
 
-def chain_summary(log: Log) -> dict[str, float]:
-    """Headline numbers of a chain run (units in the names; per coordinate / link suffixes)."""
-    t = log["time"]
-    names = str(log.attrs.get("coordinates", "")).split(",")
-    out: dict[str, float] = {}
-    T = log.attrs.get("maneuver_time")
-    if T is not None and T > t[-1] + 1e-12:
-        T = None  # the run ends before the maneuver does
-    i = int(np.argmin(np.abs(t - T))) if T is not None else len(t) - 1
-    if T is not None:
-        out["maneuver_time_s"] = float(t[i])
-    for c, name in enumerate(names):
-        if T is not None:
-            out[f"{name}_at_T_rad"] = float(log["theta"][i, c])
-            out[f"rigid_{name}_at_T_rad"] = float(log["rigid/theta"][i, c])
-        out[f"{name}_end_rad"] = float(log["theta"][-1, c])
-        out[f"rigid_{name}_end_rad"] = float(log["rigid/theta"][-1, c])
-    for j in range(log["tip_deflection"].shape[1]):
-        out[f"max_abs_tip_deflection_link{j + 1}_m"] = float(
-            np.max(np.abs(log["tip_deflection"][:, j])))
-        if np.any(log["tip_deflection_out"][:, j]):
-            out[f"max_abs_tip_deflection_out_link{j + 1}_m"] = float(
-                np.max(np.abs(log["tip_deflection_out"][:, j])))
-    out["max_abs_tip_deflection_m"] = float(np.max(np.abs(log["tip_deflection"])))
-    out["max_abs_torque_Nm"] = float(np.max(np.abs(log["torque"])))
-    out["work_end_J"] = float(log["energy/work"][-1])
-    out["residual_vibration_energy_J"] = residual_vibration_energy(log)
-    return out

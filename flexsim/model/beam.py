@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -359,3 +359,16 @@ def tip_deflection_coordinates(modes: BeamModes, tip: float) -> np.ndarray:
         raise ScenarioError("initial.tip_deflection", "the link's modes cannot represent a tip "
                                                       "deflection; give initial.modal instead")
     return u * (tip / end)
+
+
+def link_shapes(spec: Any, j: int) -> tuple[str, str]:
+    """(in-plane, out-of-plane) admissible functions of link j of a scenario spec: the link's
+    ``shape`` / ``shape_out``, by default clamped-loaded (joint-tangent frames) when the joints
+    carry the orientation constraints, else the paper's pinned-free (link 1) / free-free
+    (Sec. II: the outer links' functions are free at both ends).  Every engine's builder
+    (modal chain, exact engine, closed form) and the log labels read the shapes here."""
+    link = spec.links[j]
+    default = ("clamped-loaded" if spec.model.orientation_constraints
+               else ("pinned-free" if j == 0 else "free-free"))
+    shape = link.shape or default
+    return shape, link.shape_out or shape

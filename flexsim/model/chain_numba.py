@@ -565,7 +565,7 @@ def dynamics_numba(model, packed: dict, y: np.ndarray, yd: np.ndarray):
 CHECK_MIN = 50              # rk4.integrate checks every max(record_every, 50) steps
 
 if HAVE_NUMBA:  # pragma: no branch
-    from flexsim.controllers.profiles_numba import (
+    from flexsim.model.profiles_numba import (
         KIND_NONE,
         KIND_TABLE,
         KINDS,
@@ -682,7 +682,7 @@ def pack_inputs(profiles) -> tuple | None:
     """Kernel arrays of a tuple of one-joint profiles (``Profile`` sine / versine / bang-bang,
     ``TableProfile``, ``NoInput``, each of one batch size Bt): (kinds (p,), A (p, Bt),
     T (p, Bt), table offsets (p+1,), table times, table torques, Bt); None for anything else."""
-    from flexsim.controllers.profiles import NoInput, Profile, TableProfile
+    from flexsim.model.inputs import NoInput, Profile, TableProfile
 
     p = len(profiles)
     sizes, kinds, As, Ts, tt, tv = [], [], [], [], [], []
@@ -775,7 +775,7 @@ def integrate(model, torque, x0: np.ndarray, dt: float, n_steps: int, record_eve
             return None
         return (B0, rows, slz, th0, *_args(k))
 
-    from flexsim.controllers.profiles import NoInput, Profile, TableProfile
+    from flexsim.model.inputs import NoInput, Profile, TableProfile
 
     bare = isinstance(torque, (Profile, TableProfile, NoInput))
     res = run_compiled(_run, torque, x0, model.n, p, dt, n_steps, record_every, parallel,
@@ -801,7 +801,7 @@ def run_compiled(kernel, torque, x0: np.ndarray, n: int, p: int, dt: float, n_st
 
     if os.environ.get("FLEXSIM_NO_NUMBA", "").strip() not in ("", "0"):
         return None
-    from flexsim.controllers.profiles import JointInputs, NoInput, Profile, TableProfile
+    from flexsim.model.inputs import JointInputs, NoInput, Profile, TableProfile
 
     if bare_ok and isinstance(torque, (Profile, TableProfile, NoInput)):
         profiles = (torque,)
@@ -827,7 +827,7 @@ def run_compiled(kernel, torque, x0: np.ndarray, n: int, p: int, dt: float, n_st
     t = 0.0 + dt * re * np.arange(n_rec)          # rk4.integrate's record times
     X = np.empty((n_rec, B, S))
     done = np.empty(B, np.int64)
-    from flexsim.rk4 import compiled_factors
+    from flexsim.model.tableau import compiled_factors
 
     ca, cc, cb1, cb2 = compiled_factors(dt)
     if parallel is None:

@@ -140,6 +140,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg as sla
 
+from flexsim.model.beam import link_shapes
 from flexsim.model.energy import energy_datasets, relative_kinetic
 
 #: E/ρ of structural metals [m²/s²], for the default polar radius of gyration.
@@ -277,6 +278,13 @@ def default_segments(spec) -> list[int]:
     ``richardson`` for 1e-5-level results and an error estimate.
     """
     return [DEFAULT_SEGMENTS] * len(spec.links)
+
+
+def segments_of(spec) -> list[int]:
+    """Segments per link of a scenario: ``links[j].segments``, else ``model.segments``, else
+    the engine's default (``default_segments``)."""
+    default = default_segments(spec)
+    return [L.segments or spec.model.segments or default[j] for j, L in enumerate(spec.links)]
 
 
 def _rod(mass_per_length: float, ell: float, r_p: float) -> tuple[float, float, np.ndarray]:
@@ -473,8 +481,6 @@ def exact_model(spec, segments: int | Sequence[int] | None = None,
     if len(rps) != n_links or any(r is not None and not r > 0 for r in rps):
         raise ValueError(f"polar_radius: one value > 0 per link ({n_links}), got "
                          f"{polar_radius!r}")
-    from flexsim.build_chain import link_shapes
-
     links_data = []
     for j, (lk, N, rp) in enumerate(zip(spec.links, segs, rps)):
         if rp is None:

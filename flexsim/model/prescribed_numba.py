@@ -172,7 +172,7 @@ def integrate(model, law: tuple[int, float, float], x0: np.ndarray, dt: float,
     them, for one case x0 (1, 2N+3) of a link with shared constants under ``law`` = (kind, P0,
     P1): ``SPIN_UP`` (Ω_s, T_s) or ``SINE`` / ``BANG`` / ``VERSINE`` (θ_f, T) of the rigid
     rest-to-rest trajectory (``PROFILE_KIND``).  None for a batch or per-case constants."""
-    from flexsim.rk4 import compiled_factors
+    from flexsim.model.tableau import compiled_factors
 
     if x0.shape[0] != 1 or model.I1.shape[0] != 1:
         return None

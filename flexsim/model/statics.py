@@ -82,7 +82,7 @@ NOTE = "static equilibrium start:"
 
 
 def static_start(system):
-    """The built open-loop ``system`` (``flexsim.build.RunSetup``) started from static
+    """The built open-loop ``system`` (``flexsim.run_setup.RunSetup``) started from static
     equilibrium: its x0 with the elastic coordinates of ``static_equilibrium`` (rates as
     given), and the holding torques (p,) [N m]."""
     from dataclasses import replace

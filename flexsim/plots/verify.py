@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from flexsim.analysis.verify import Verification, _elastic
+from flexsim.results.log import Log
+from flexsim.results.summary import vibration_energy
 
 
-def plot_verify(v: Verification, stem: Path) -> list[Path]:
-    """Overlay plots of the two engines: frame angles, tip deflections, energy."""
+def plot_verify(modal: Log, exact: Log, title: str, stem: Path) -> list[Path]:
+    """Overlay plots of the two engines (``flexsim.analysis.verify.write_verify``): frame
+    angles, tip deflections, energy; ``title`` carries the name and the verdict."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -16,7 +18,7 @@ def plot_verify(v: Verification, stem: Path) -> list[Path]:
 
     from flexsim.plots.base import finite_part, mark_divergence, save_figure
 
-    m, e = finite_part(v.modal), v.exact      # a diverged modal run: up to where it diverged
+    m, e = finite_part(modal), exact      # a diverged modal run: up to where it diverged
     files = []
     fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
     names = str(e.attrs.get("coordinates", "theta")).split(",")
@@ -31,17 +33,14 @@ def plot_verify(v: Verification, stem: Path) -> list[Path]:
     axes[1].set_ylabel("tip deflection [m]")
     axes[2].plot(e["time"], e["energy/work"], "-", label="work, exact")
     axes[2].plot(m["time"], m["energy/work"], "--", label="work, modal")
-    axes[2].plot(e["time"], _elastic(e), "-", label="vibration energy, exact")
-    axes[2].plot(m["time"], _elastic(m), "--", label="vibration energy, modal")
+    axes[2].plot(e["time"], vibration_energy(e), "-", label="vibration energy, exact")
+    axes[2].plot(m["time"], vibration_energy(m), "--", label="vibration energy, modal")
     axes[2].set_ylabel("energy [J]")
     axes[2].set_xlabel("time t [s]")
     for ax in axes:
         mark_divergence(ax, m)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc="best")
-    verdict = {"within": "within", "not within": "NOT within",
-               "undecided": "undecided at"}[v.verdict]
-    fig.suptitle(f"{v.name}: modal (dashed) vs exact (solid), {verdict} "
-                 f"{100 * v.tolerance:g} %")
+    fig.suptitle(title)
     files.append(save_figure(fig, Path(f"{stem}_verify.png")))
     return files

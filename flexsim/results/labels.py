@@ -31,15 +31,16 @@ FRAME_OF_SHAPE = {"pinned-free": "mean-axis", "free-free": "mean-axis",
 
 def tip_deflection_frames(shapes: Any) -> tuple[str, ...]:
     """The reference line of each link's in-plane tip deflection (module docstring), from
-    the links' in-plane functions (``flexsim.build_chain.link_shapes``; this module imports
-    nothing of flexsim)."""
+    the links' in-plane functions (``flexsim.model.beam.link_shapes``)."""
     return tuple(FRAME_OF_SHAPE[s] for s in shapes)
 
 
 def modal_names(spec: Any) -> tuple[str, ...]:
     """``<link>_<in|out>_<k>`` of every modal coordinate in the log's order (link by link,
     in-plane then out-of-plane); empty for the exact engine."""
-    if getattr(spec.model, "engine", "modal") == "exact":
+    from flexsim.scenario.kind import exact_engine  # (pydantic: not for ``flexsim report``)
+
+    if exact_engine(spec):
         return ()
     out: list[str] = []
     for j, link in enumerate(spec.links):

@@ -1,6 +1,6 @@
 """Closed-loop metrics that tell the truth (issue 21): what the frame-angle error hides.
 
-Every closed-loop summary (``flexsim.drivers.closed_loop_chain.loop_summary``) and every
+Every closed-loop summary (``flexsim.results.summary.loop_summary``) and every
 closed-loop sweep row adds these to its tracking errors; ``LOOP_METRICS`` holds their units.
 
 ``max_abs_encoder_error_rad``   max over t and joints of |θ_a,j − Σ_{i≤j} q_i|: the reference

@@ -49,12 +49,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsim.model.integrals import ModalIntegrals
+from flexsim.model.tableau import RK4_IMAG_LIMIT
 from flexsim.results.log import Log
 from flexsim.results.metrics import (  # the fit and its threshold, shared with the sweep
     GEOMETRIC_DEVIATION_COEFF,
     GEOMETRIC_DEVIATION_LIMIT,
 )
-from flexsim.rk4 import RK4_IMAG_LIMIT
 
 INERTIA_RATIO_LIMIT = 0.25   # min (I_1 + (m − h)uu) / I_1
 RK4_MARGIN_LIMIT = 0.5 * RK4_IMAG_LIMIT  # dt·ω_max (= √2)
@@ -288,18 +288,26 @@ def truncate(log: Log, t_end: float) -> Log:
 def monitor_run(log: Log, system) -> tuple[Log, MonitorReport | None]:
     """The monitors of one ``flexsim run``: the log with the report in its attributes.
 
-    The built system's ``monitor(log, joint)`` makes the report (``flexsim.build.System``:
-    ``check_system``; ``flexsim.build_chain.ChainSystem``: ``check_chain``; a closed loop or a
-    prescribed run: that of the system it wraps, ``.system``).  Prescribed runs carry their
-    report already (checked with the joint locked); torque-driven and closed-loop runs are
-    checked with the joint free.  A run that diverged by the runaway check is cut at that time
-    and marked incomplete.
+    The report is ``check_system``'s for a single link (``flexsim.build.System``),
+    ``check_chain``'s for a chain (``flexsim.build_chain.ChainSystem``), that of the system it
+    wraps (``.system``) for a closed loop or a prescribed run; the exact engine has none.
+    Prescribed runs carry their report already (checked with the joint locked); torque-driven
+    and closed-loop runs are checked with the joint free.  A run that diverged by the runaway
+    check is cut at that time and marked incomplete.
     """
+    from flexsim.build import System
+
     base = getattr(system, "system", system)   # closed loops, prescribed runs: their plant's
-    monitor = getattr(base, "monitor", None)    # System, ChainSystem (the exact engine: none)
-    if monitor is None or "modal" not in log.data:
+    if "modal" not in log.data:
         return log, None
-    rep = monitor(log, "locked" if "prescribed" in log.attrs else "free")
+    if isinstance(base, System):
+        rep = check_system(log, base, "locked" if "prescribed" in log.attrs else "free")
+    else:
+        from flexsim.build_chain import ChainSystem  # (the chain's modules: not for one link)
+
+        if not isinstance(base, ChainSystem):   # the exact engine: no monitors
+            return log, None
+        rep = check_chain(log, base)
     if "monitor_warnings" in log.attrs:  # the driver attached it already
         return log, rep
     if rep.diverged and rep.diverged_check.startswith("runaway") and log.attrs.get("complete",

@@ -4,8 +4,8 @@ process pool (spawned workers with a parent-death watchdog, started while the ca
 planned) or on Dask, the periodic and final summary writes, Ctrl-C (``SweepInterrupted``),
 ``--verify`` and the plots (``flexsim.sweep.plots``).
 
-Batches reach the pool and Dask as ``flexsim.sweep.kernel.run_batch_task`` (looked up on that
-module at each call, so it pickles by reference and can be replaced there).
+Batches reach the pool and Dask as ``flexsim.sweep.kernel.run_batch_task`` (a module-level
+function: it pickles by reference); this module's name for it is the one a test replaces.
 """
 
 from __future__ import annotations
@@ -39,8 +39,7 @@ from flexsim.results.outputs import (
 )
 from flexsim.scenario import apply_override, validate
 from flexsim.scenario.bounds import check_tolerance
-from flexsim.sweep import kernel
-from flexsim.sweep.kernel import BatchResult
+from flexsim.sweep.kernel import BatchResult, run_batch_task
 from flexsim.sweep.plan import (
     DEFAULT_BATCH,
     HISTORY_BATCH,
@@ -233,7 +232,7 @@ def _batches_local(batches: list[Batch], workers: int, pool: Any = None
     if pool is None and (workers <= 1 or len(batches) <= 1):
         with _numba_threads(workers):
             for b in batches:
-                yield kernel.run_batch_task(b)
+                yield run_batch_task(b)
         return
     from concurrent.futures import as_completed
 
@@ -247,7 +246,7 @@ def _batches_local(batches: list[Batch], workers: int, pool: Any = None
     try:
         if ex is None:
             ex = _start_pool(min(workers, len(batches)))   # no idle workers
-        futs = [ex.submit(kernel.run_batch_task, b) for b in batches]
+        futs = [ex.submit(run_batch_task, b) for b in batches]
         for fut in as_completed(futs):
             yield fut.result()
         finished = True
@@ -296,7 +295,7 @@ def _dask_results(client: Any, cluster: Any, batches: list[Batch]) -> Iterator[B
 
     try:
         try:
-            futs = [client.submit(kernel.run_batch_task, b, pure=False) for b in batches]
+            futs = [client.submit(run_batch_task, b, pure=False) for b in batches]
             for _, res in as_completed(futs, with_results=True):
                 yield res
         finally:
