@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import math
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -31,6 +32,9 @@ import pinocchio as pin
 from flexsim.model import exact as ex
 from flexsim.rk4 import integrate as rk4_integrate
 from flexsim.scenario import load_scenario
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # tests.oracles
+from tests.oracles.exact_rk4 import make_rhs  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED = ROOT / "scenarios" / "seed_open_loop.yaml"
@@ -157,7 +161,7 @@ def main() -> None:
     mo = ex.exact_model(spec, segments=8)
     x0 = ex.initial_state(mo, spec)[:, None].copy()
     tq = seed_torque(spec)
-    f = ex.make_rhs(mo, lambda t, tm: np.array(tq(t, tm)))
+    f = make_rhs(mo, lambda t, tm: np.array(tq(t, tm)))
     t_gen, (_, X, _) = median_time(lambda: rk4_integrate(f, x0, 4e-3, 1000, 500), args.repeats)
     t_lean, _ = median_time(lambda: ex.integrate(mo, tq, x0[:, 0], 4e-3, 1000, record_every=500),
                             args.repeats)

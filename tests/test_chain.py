@@ -272,8 +272,8 @@ def test_invariant_evaluation_equals_dense_reference(path):
     # dense solve at states inside the model's range
     from dataclasses import replace
 
-    from flexsim.model.chain import dynamics_reference
     from flexsim.model.chain_numba import accelerations_numba
+    from tests.oracles.chain_dense import dynamics_reference
     rng = np.random.default_rng(5)
     m = build(load_scenario(path)).model
     assert m.packed is not None  # numba is a dependency: the compiled path is the default

@@ -20,6 +20,7 @@ from flexsim.model import exact as ex
 from flexsim.model.beam import beam_modes
 from flexsim.rk4 import integrate as rk4_integrate
 from flexsim.scenario import load_scenario
+from tests.oracles.exact_rk4 import make_rhs
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED = ROOT / "scenarios" / "seed_open_loop.yaml"
@@ -127,7 +128,7 @@ def test_flexsim_rk4_drives_make_rhs():
     torque = _sine(spec.links[0].length, spec.links[0].mass_per_length, 2.0, 1.0)
     x0 = ex.initial_state(mo, spec)
     t, X = ex.integrate(mo, torque, x0, 1e-3, 200)
-    _, X2, n = rk4_integrate(ex.make_rhs(mo, lambda t, tm: np.array(torque(t, tm))),
+    _, X2, n = rk4_integrate(make_rhs(mo, lambda t, tm: np.array(torque(t, tm))),
                              x0[:, None].copy(), 1e-3, 200)
     assert n == 200
     np.testing.assert_allclose(X2[:, :, 0], X, rtol=1e-12, atol=1e-13)

@@ -1,6 +1,7 @@
 """Fast evaluation of the chain equations (flexsim.model.chain) from precomputed invariants.
 
-Same equations as ``chain.dynamics_reference`` (tested equal to round-off), organised for speed:
+Same equations as the dense slot partials (``tests/oracles/chain_dense.py``, tested equal to
+round-off), organised for speed:
 
 * The partial of a slot coefficient with respect to a modal coordinate q_i is R_z(θ_i) times a
   *constant* body vector (``chain.TermTable.DV1``), except on the order-2 terms, whose

@@ -764,28 +764,6 @@ def integrate_stages(model: ExactModel, tau: np.ndarray, x0: np.ndarray, h: floa
     return X, n_steps
 
 
-def make_rhs(model: ExactModel, torque):
-    """f(t, x, t_mid) for ``flexsim.rk4.integrate`` on batch-last states (2 nv, B).
-
-    ``torque(t, t_mid)`` returns (p,) or (B, p) [N m] (the modal engine's ``JointInputs``
-    convention, batch first); a fresh workspace is used.
-    """
-    work = workspace(model)
-    p = n_joints(model)
-
-    def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
-        T = np.asarray(torque(t, t_mid), float)
-        if T.ndim == 2:
-            T = T.T
-        if x.ndim == 2 and x.shape[1] == 1:
-            out = np.empty_like(x)
-            out[:, 0] = rhs(model, t, x[:, 0], T.reshape(p), work)
-            return out
-        return rhs(model, t, x, T, work)
-
-    return f
-
-
 def richardson(f_N, f_2N, order: float = 2.0):
     """Richardson extrapolation from results at N and 2N parts: f_2N + (f_2N − f_N)/(2^p − 1).
 
