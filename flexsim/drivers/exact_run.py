@@ -12,8 +12,11 @@ link; the run keeps the scenario's dt as its record grid and takes ``substeps`` 
 dt so that (dt/substeps)·ω_max ≤ ``EXACT_RK4_MARGIN`` (2.5, inside RK4's 2√2 limit).  The log's
 ``dt`` attribute is the RK4 step used; ``substeps`` and ``segments`` are attributes too.
 
-Not (yet) on the exact engine: closed loops and prescribed motion (refused naming
-``model.engine``), initial modal deformation (``initial.modal``).
+Not on the exact engine (refused naming the key): point torquers along the links
+(``actuators``), prescribed motion of a chain or with a base rotation (``input.prescribe``: the
+single link only) and an initial deformation (``initial.modal``, ``modal_dot``,
+``tip_deflection``: the links start undeformed).  Closed loops run the exact plant in the
+closed-loop driver (``flexsim.drivers.closed_loop_chain``, ``build_exact_plant``).
 """
 
 from __future__ import annotations

@@ -5,8 +5,8 @@
 Each batch kernel is one serial loop over the cases ``lo <= b < hi``, compiled once with
 ``nogil=True``; the threaded run (``run_cases``) splits the cases into contiguous chunks and
 calls that same compiled kernel on each chunk from its own thread.  So a threaded batch costs
-no second compile (a ``parallel=True`` twin of every kernel used to cost 5-15 s each on a cold
-cache), and every case runs the same machine code whether threaded or not: the same bits."""
+no second compile (there is no ``parallel=True`` twin of a kernel), and every case runs the
+same machine code whether threaded or not: the same bits."""
 
 from __future__ import annotations
 

@@ -3,8 +3,10 @@
 A plant is the physics of one arm, built once and never mutated (Pinocchio's Model; per-run
 state lives in the driver).  What a driver needs of it:
 
-``engine``        ``"modal-chain"`` (substructure synthesis, ``flexsim.model.chain``) or
-                  ``"exact"`` (geometrically exact links, ``flexsim.model.exact``)
+``engine``        ``"single-link"`` (the closed form of Eqs. 54-55), ``"modal-chain"`` (the
+                  paper's substructure synthesis, ``flexsim.model.chain``),
+                  ``"nonlinear-chain"`` (``flexsim.model.chain_nl``) or ``"exact"``
+                  (geometrically exact links, ``flexsim.model.exact``)
 ``coordinates``   the actuated coordinates, ψ first with a base rotation: ``psi``,
                   ``theta1``, ``theta2``, ... (one joint torque each)
 ``n_state``       rows of the batch-last state x (n_state, B); the last row is the work
@@ -77,10 +79,11 @@ class Plant(Protocol):
 
 def chain_log_attrs(plant, system) -> dict:
     """The log attributes of a chain plant (the default of ``plant_log``): the coordinate
-    names, the number of links and, for an engine other than the modal chain, its name."""
+    names, the number of links and, for an engine other than the two modal chains, its name
+    (the scenario stored with the log says which modal model ran: logs stay as they were)."""
     attrs = {"coordinates": ",".join(system.joint_names),
              "n_links": len(system.scenario.spec.links)}
-    if plant.engine != "modal-chain":
+    if plant.engine not in ("modal-chain", "nonlinear-chain"):
         attrs["engine"] = plant.engine
     return attrs
 
@@ -251,7 +254,7 @@ class NLChainPlant:
     ``ChainPlant``, with the same log datasets and definitions."""
 
     nl: object                 # flexsim.model.chain_nl.NLChain
-    engine: str = "modal-chain"
+    engine: str = "nonlinear-chain"
 
     @property
     def coordinates(self) -> tuple[str, ...]:

@@ -145,8 +145,7 @@ def compiled_kernel():
     installed and the environment variable ``FLEXSIM_NO_NUMBA`` is unset, empty or ``0``; else
     None, and callers take the numpy path (``rhs`` stepped by ``flexsim.rk4``).  Imported on
     first use: numba's import and start (~0.5 s) is paid only by commands that integrate a
-    link.  (A background warm-up thread for it existed but no command used it; it was removed
-    as dead code.)"""
+    link."""
     if os.environ.get("FLEXSIM_NO_NUMBA", "").strip() not in ("", "0"):
         return None
     try:
