@@ -209,7 +209,12 @@ def chain_with_input(system: ChainSystem, scenario: Scenario) -> ChainSystem:
     ``input`` (and name, description, source) only: the arm, modes and initial state are
     reused, the joint torques, targets and their warnings are this scenario's (a sweep plans
     its cases so: ``flexsim.sweep.plan``)."""
-    torque, theta_f, T_max, w = joint_inputs(scenario, system.rigid_model, system.x0)
+    Mr = system.__dict__.get("_rigid_mass")
+    if Mr is None:      # the rigid arm's M at the start: the same for every input
+        y0r, _ = _rigid_initial(system.scenario.spec, system.rigid_model)
+        Mr = mass_matrix(system.rigid_model, y0r[None])[0]
+        object.__setattr__(system, "_rigid_mass", Mr)   # frozen: a cache, not a field
+    torque, theta_f, T_max, w = joint_inputs(scenario, system.rigid_model, system.x0, Mr)
     return replace(system, scenario=scenario, torque=torque, theta_final=theta_f,
                    maneuver_time=T_max, warnings=tuple(arm_warnings(scenario.spec) + w))
 
@@ -286,9 +291,11 @@ def joint_names(spec: ScenarioSpec) -> tuple[str, ...]:
 
 
 def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
+                 rigid_mass: np.ndarray | None = None,
                  ) -> tuple[JointInputs, tuple[float | None, ...], float | None, list[str]]:
     """The open-loop joint torques of a scenario's ``input`` (one profile per actuated
-    coordinate), their targets θ_f, the longest maneuver time and warnings.  Shared by every
+    coordinate), their targets θ_f, the longest maneuver time and warnings (``rigid_mass``:
+    the rigid arm's M at its initial state, when the caller has it).  Shared by every
     plant (modal chain, exact engine); ``rigid`` is the rigid arm (all modes removed).
 
     Rest-to-rest design (``theta_final`` of a sine, versine or bang-bang profile): the *rigid*
@@ -327,7 +334,7 @@ def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
                                                                              else 0)
     items = list(items) + [None] * (p - len(items))
     y0r, yd0r = _rigid_initial(spec, rigid)
-    Mr = mass_matrix(rigid, y0r[None])[0]
+    Mr = mass_matrix(rigid, y0r[None])[0] if rigid_mass is None else rigid_mass
     scalar = rigid.n == 1 and not np.any(rigid.gravity)
     profiles: list = []
     theta_f: list[float | None] = []
