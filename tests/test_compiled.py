@@ -398,3 +398,24 @@ def test_run_says_how_long_its_kernels_took_to_compile(tmp_path, monkeypatch):
     assert 0.0 < seconds < 60.0
     r = CliRunner().invoke(cli.app, [*args, "--json", "--out", str(tmp_path / "b.h5")])
     assert r.exit_code == 0 and "compiled flexsim" not in r.stderr
+
+
+@pytest.mark.parametrize("path,sets", [
+    ("scenarios/seed_open_loop.yaml", ["simulation.duration=0.3"]),
+    ("scenarios/fig2_arm.yaml", ["model.kinematics=exact", "model.kinetic_energy=full",
+                                 "model.orientation_constraints=true",
+                                 "simulation.duration=0.03"]),
+])
+def test_a_repeated_run_compiles_nothing(path, sets):
+    """Issue 26: a warm run fired numba compiles on every repeat (new signatures of the same
+    kernels).  The second run of a scenario in a process, its estimate variants included,
+    fires no compile event."""
+    from numba.core import event
+
+    import flexsim
+
+    first = flexsim.run(path, sets)
+    with event.install_listener("numba:compile", event.TimingListener()) as timer:
+        again = flexsim.run(path, sets)
+    assert not timer.done
+    assert again.summary == first.summary
