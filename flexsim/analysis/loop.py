@@ -2,7 +2,8 @@ r"""``flexsim loop SCENARIO``: the linear analysis of a sampled closed loop abou
 (``flexsim.drivers.loop_map``: the sample-to-sample map of the driver, linearised).
 
 Reported: the spectral radius ρ = max |λ|, the worst eigenvalue's frequency ω = |ln λ|/h and
-damping ratio ζ = −Re ln λ/|ln λ|, and stable / marginal / unstable.  A loop that is unstable
+damping ratio ζ = −Re ln λ/|ln λ|, and stable / marginal / unstable, with the resolution of ρ
+and the marginal band |ρ − 1| ≤ max(1e-6, 10 × resolution) (``flexsim.drivers.loop_map``).  A loop that is unstable
 here diverges from any small disturbance; one that is stable here may still diverge at large
 amplitude (the nonlinear plant), which only a run shows.
 """
@@ -29,12 +30,15 @@ class LoopReport:
     worst_frequency: float      # [rad/s]
     worst_damping: float        # [-]
     verdict: str                # stable | marginal | unstable
+    resolution: float = 0.0     # of the spectral radius (steps δ and 2δ)
+    band: float = 0.0           # marginal where |ρ − 1| <= band
 
     def as_dict(self) -> dict:
         return {"name": self.name, "plant": self.plant, "sample_time_s": self.sample_time,
                 "n_states": self.n_states, "spectral_radius": self.spectral_radius,
                 "worst_frequency_rad_s": self.worst_frequency,
-                "worst_damping_ratio": self.worst_damping, "verdict": self.verdict}
+                "worst_damping_ratio": self.worst_damping, "verdict": self.verdict,
+                "resolution": self.resolution, "marginal_band": self.band}
 
 
 def build_loop(scenario: Scenario) -> Any:
@@ -78,13 +82,19 @@ def loop_analysis(scenario: Scenario, plant: str | None = None, modes: int | Non
     freq = float(abs(s.imag)) if np.isfinite(s.real) else 0.0
     zeta = float(-s.real / abs(s)) if np.isfinite(s.real) and abs(s) > 0 else 1.0
     return LoopReport(scenario.name, plant or scenario.spec.model.engine, lm.h, lm.n_states,
-                      lm.eigenvalues, lm.spectral_radius, freq, zeta, lm.verdict)
+                      lm.eigenvalues, lm.spectral_radius, freq, zeta, lm.verdict,
+                      lm.resolution, lm.band)
 
 
 def format_report(rep: LoopReport) -> str:
     return "\n".join([
         f"closed loop {rep.name} on the {rep.plant} plant, h = {rep.sample_time:g} s, "
         f"{rep.n_states} states",
-        f"  spectral radius max|z| = {rep.spectral_radius:.6f}  ({rep.verdict})",
+        f"  spectral radius max|z| = {rep.spectral_radius:.6f} = 1 {_signed(rep.spectral_radius - 1)}"
+        f"  ({rep.verdict}; |max|z| - 1| <= {rep.band:.1g} counts as marginal, resolution {rep.resolution:.1g})",
         f"  worst eigenvalue: z = {rep.eigenvalues[0]:.6g}, frequency "
         f"{rep.worst_frequency:.4g} rad/s, damping ratio {rep.worst_damping:.4g}"])
+
+
+def _signed(x: float) -> str:
+    return f"{'+' if x >= 0 else '-'} {abs(x):.3g}"

@@ -16,6 +16,21 @@ encoder the continuous loop is passive (stable for any positive gains); sampled,
 hub (or joint) inertia at the motor — without one the pinned beam's root admittance does not
 roll off and the loop is unstable at any gain (|z| ≈ 3 on the seed link, issue 21).
 
+``quasi_static_lead``  (``feedforward: flexible``) the rigid feedforward plus a lead of the
+tracked angles that puts each link's chord, not its frame, on the reference.  On the linear
+model at the start (M ÿ + K y = B T, rigid coordinates r = the absolute frame angles, elastic
+v), a rigid acceleration a = θ̈_a driven by the torque T = B_r⁻¹ M_rr a bends the links
+quasi-statically (v̈ ≈ 0, the move slower than the first mode) into
+
+    v = S a,     S = K_vv⁻¹ (B_v B_r⁻¹ M_rr − M_vr),
+
+and link j's chord angle is χ_j = θ_j + (w_j(end) − w_j(root))/L_j = θ_j + (W v)_j.  Asking
+χ = θ_a gives θ = θ_a − W S θ̈_a: the frame leads by W S θ̈_a.  The law tracks
+θ_a + Λ θ̈_a (rate θ̇_a + Λ θ⃛_a) with Λ = −W S on the frame estimate and
+Λ = D⁻¹ (E_v − E_r W) S on the encoders (q = E_r θ + E_v v, θ̂ = D⁻¹ q).  The tip then lags
+the reference only by the dynamic part of the bending (which a shaper keeps small) and the
+PD's own error.
+
 ``PPFLayer``  positive position feedback (Goh & Caughey 1985; Fanson & Caughey 1990) of one
 distributed sensor y, added to any law's torque:
 
@@ -62,6 +77,7 @@ class PDLaw:
     kd: np.ndarray          # (p,) [N m s/rad]
     D: np.ndarray           # (p, p)
     feedforward: Callable | None   # (ref, ref_d, ref_dd) (B, p) -> T_ff (B, p)
+    lead: np.ndarray | None = None  # (p, p) Λ of ``feedforward: flexible`` (quasi_static_lead)
 
     def __call__(self, th: np.ndarray, thd: np.ndarray, r: np.ndarray, r_d: np.ndarray,
                  r_dd: np.ndarray) -> np.ndarray:
@@ -148,6 +164,24 @@ def ppf_layer(sensor: int, Gs: np.ndarray, joint: int, omega: float, zeta: float
         Pw, Gw = _zoh(np.array([[0.0, 1.0], [-ww**2, -2.0 * ww]]), np.array([0.0, 1.0 / J]), h)
     return PPFLayer(sensor, np.asarray(Gs, float), out, Phi, Gam, float(omega), float(zeta),
                     float(gain), bool(static), int(joint), Pw, Gw)
+
+
+def quasi_static_lead(M: np.ndarray, K: np.ndarray, Bm: np.ndarray, rigid: np.ndarray,
+                      elastic: np.ndarray, W: np.ndarray, E: np.ndarray | None,
+                      D: np.ndarray) -> np.ndarray:
+    """Λ (p, p) of ``feedforward: flexible`` (module docstring): W (l, n_v) the links' chord
+    rows off the elastic coordinates, E (p, n) the encoder rows (None: frame feedback), D the
+    relative-angle map.  Raises ValueError where B_r is not square."""
+    r, v = rigid, elastic
+    Br = Bm[r]
+    if Br.shape[0] != Br.shape[1]:
+        raise ValueError("the rigid coordinates are not one per joint torque")
+    Mrr, Mvr = M[np.ix_(r, r)], M[np.ix_(v, r)]
+    S = np.linalg.solve(K[np.ix_(v, v)], Bm[v] @ np.linalg.solve(Br, Mrr) - Mvr)
+    WS = W @ S
+    if E is None:
+        return -WS
+    return np.linalg.solve(D, (E[:, v] - E[:, r] @ W) @ S)
 
 
 def static_gains(M: np.ndarray, K: np.ndarray, Bm: np.ndarray, rigid: np.ndarray,

@@ -251,6 +251,7 @@ class ExactLoopPlant(_RigidArm):
 
     exact: Any = None
     where: tuple = ()         # (link, kind, at) of each distributed sensor
+    rate_eps: float = 1e-6    # [s] the sensor rates' central difference (``exact_run.measure``)
 
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
         return self.exact.plant.outputs(X)
@@ -268,7 +269,7 @@ class ExactLoopPlant(_RigidArm):
     def readings(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
         from flexsim.drivers.exact_run import measure as measure_exact
 
-        return measure_exact(self.exact.plant, x, list(self.where))
+        return measure_exact(self.exact.plant, x, list(self.where), self.rate_eps)
 
     def base_log(self, cl: ChainClosedLoop, traj: Trajectory, rigid: Trajectory) -> Log:
         return chain_log(self.exact, traj, rigid)
@@ -610,8 +611,11 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
                 kp = np.broadcast_to(np.asarray(c.kp, float), (p,)).copy()
                 kd = np.broadcast_to(np.asarray(0.0 if c.kd is None else c.kd, float),
                                      (p,)).copy()
-            pd = PDLaw(kp, kd, relative_map(p, bool(spec.base_rotation)),
-                       plant.torque_rigid if c.feedforward == "rigid" else None)
+            D = relative_map(p, bool(spec.base_rotation))
+            lead = (_flexible_lead(spec, c, system, single, plant_modes, D)
+                    if c.feedforward == "flexible" else None)
+            pd = PDLaw(kp, kd, D, None if c.feedforward == "none" else plant.torque_rigid,
+                       lead)
     if c.damping is not None:
         damping = _damping_layer(spec, c, system, plant, single, links, C, h, p0)
     lqg = lqg_x0 = None
@@ -721,6 +725,28 @@ def linear_start(system: Any, single: bool, C: list) -> tuple:
         rows.append(block[:, v])
     Cv = np.concatenate(rows, axis=0) if rows else np.zeros((0, v.size))
     return M, K, Bm, r, v, Cv
+
+
+def _flexible_lead(spec: ScenarioSpec, c: Any, system: Any, single: bool, plant_modes: list,
+                   D: np.ndarray) -> np.ndarray:
+    """Λ of ``feedforward: flexible`` (``flexsim.controllers.designs.quasi_static_lead``) on
+    the scenario's modal model at the start: the chord rows (w(end) − w(root))/L per link."""
+    from flexsim.controllers.designs import quasi_static_lead
+
+    W = []
+    for my, lk in zip(plant_modes, spec.links):
+        rows = output_matrix(my, ("deflection", "deflection"), np.array([0.0, lk.length]),
+                             my.x_range[0])
+        W.append((rows[1:] - rows[:1]) / lk.length)
+    M, K, Bm, r, v, Wv = linear_start(system, single, W)
+    E = None if c.feedback_kind == "frame" else encoder_rows(system, single)
+    if v.size == 0:
+        raise ScenarioError("controller.feedforward", "'flexible' needs elastic modes "
+                                                      "(links[j].modes > 0)")
+    try:
+        return quasi_static_lead(M, K, Bm, r, v, Wv, E, D)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ScenarioError("controller.feedforward", f"'flexible': {exc}") from None
 
 
 def _damping_layer(spec: ScenarioSpec, c: Any, system: Any, plant: Any, single: bool,
@@ -986,6 +1012,10 @@ def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
         q, q_d, s, s_d = meas
         return cl.user_law(t_eval, q, q_d, th, thd, s, s_d, r, r_d, r_dd)
     if cl.pd is not None:
+        if cl.pd.lead is not None:   # feedforward: flexible (the jerk over one sample)
+            a = _ref(cl, t_eval, B)[2]
+            jerk = (r_dd - _ref(cl, t_eval - 0.5 * cl.h, B)[2]) / cl.h
+            r, r_d = r + a @ cl.pd.lead.T, r_d + jerk @ cl.pd.lead.T
         return cl.pd(th, thd, r, r_d, r_dd)
     C1, C2 = cl.ct_gains
     return computed_torque(C1, C2, M, G, th, thd, r, r_d, r_dd)

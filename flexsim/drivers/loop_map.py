@@ -10,13 +10,26 @@ h = ``sample_time`` (RK4 at dt, as the run does).  Its state is z = [plant state
 left out), the torques already queued (delay), the damping layer's state, the previous
 modal-rate estimate (``top-row``), the torque held over the last sample].  ``analyse``
 linearises that map about the start with the reference held there, z_{k+1} ≈ Φ z_k, by central
-differences of the driver's own functions (step ``EPS``), so what is analysed is the loop that
-runs, sensing and hold and delay included (noise and encoder resolution left out).
+differences of the driver's own functions, so what is analysed is the loop that runs, sensing
+and hold and delay included (noise and encoder resolution left out).
 
-The spectral radius ρ = max |λ(Φ)| decides: stable (ρ < 1 − ``MARGIN``), marginal
-(|ρ − 1| ≤ ``MARGIN``: undamped modes that the law leaves alone; the finite differences resolve
-|λ| to ~1e-4 where undamped modes alias at the sample rate) or unstable.  Each eigenvalue is a
-closed-loop mode: s = ln(λ)/h, frequency ω = |s| [rad/s], damping ratio ζ = −Re s/|s|.
+Accuracy (issue 21).  The exact plant's sensor rates are themselves central differences along
+the velocity, ẏ = (y(α + ε α̇) − y(α − ε α̇)) / 2ε with ε = 1e-6 s in a run; nested inside a
+difference of step δ that loses round-off/(ε δ) (~1e-4 in |λ| where undamped modes alias into
+near-defective clusters).  About a start at rest (α̇₀ = 0) the rate reading is linear in α̇
+(y depends on α only), so the analysis takes ε = 1 s there: the rate column of Φ is then the
+same central difference of y with step δ as every other column, exact to O(δ²).  Φ is formed
+with δ = ``EPS`` and with 2 δ; the difference of their spectral radii is the linearisation's
+``resolution`` (measured: 1e-13 to 1e-11 on the exact plant, 1e-15 on the modal one).
+
+The spectral radius ρ = max |λ(Φ)| decides: stable (ρ < 1 − band), marginal (|ρ − 1| ≤ band)
+or unstable, band = max(``FLOOR``, 10 × resolution).  ``FLOOR`` = 1e-6: an eigenvalue within
+1e-6 of the unit circle decays or grows by e only after 1e6 samples (2000 s at h = 2 ms), which
+is no stability in any practical sense, and it is the order of the dissipation that RK4 itself
+adds to a mode with ω dt ≈ 0.2 ((ω dt)⁶/144 per step) — an undamped mode of the plant (the
+elastic modes that frame feedback leaves alone) is reported marginal, not stable by the
+integrator's grace.  Each eigenvalue is a closed-loop mode: s = ln(λ)/h, frequency ω = |s|
+[rad/s], damping ratio ζ = −Re s/|s|.
 """
 
 from __future__ import annotations
@@ -31,17 +44,24 @@ from flexsim.rk4 import RK4, rk_step
 # (no import of flexsim.drivers.closed_loop_chain: the loop's own functions come with it, as
 # ``cl.driver``, so that this module stays out of the build's import cycle)
 
-EPS = 1e-4
-MARGIN = 1e-3
+EPS = 1e-6
+FLOOR = 1e-6
 
 
 @dataclass(frozen=True)
 class LoopModes:
-    """The linearised sampled loop: Φ's eigenvalues by decreasing modulus, h [s], n_z."""
+    """The linearised sampled loop: Φ's eigenvalues by decreasing modulus, h [s], n_z, and
+    the spectral radius's resolution (module docstring)."""
 
     eigenvalues: np.ndarray
     h: float
     n_states: int
+    resolution: float = 0.0
+
+    @property
+    def band(self) -> float:
+        """|ρ − 1| up to which the loop is called marginal (module docstring)."""
+        return max(FLOOR, 10.0 * self.resolution)
 
     @property
     def spectral_radius(self) -> float:
@@ -53,8 +73,8 @@ class LoopModes:
 
     @property
     def verdict(self) -> str:
-        rho = self.spectral_radius
-        return ("unstable" if rho > 1 + MARGIN else "marginal" if rho >= 1 - MARGIN
+        rho, band = self.spectral_radius, self.band
+        return ("unstable" if rho > 1 + band else "marginal" if rho >= 1 - band
                 else "stable")
 
     def oscillatory(self) -> tuple[np.ndarray, np.ndarray]:
@@ -167,22 +187,41 @@ def _state_size(cl) -> tuple[int, np.ndarray]:
     return n, z0
 
 
+def _at_rest_rates(cl):
+    """The loop with the exact plant's sensor-rate step ε = 1 s where the start is at rest
+    (module docstring: the rate reading is then linear in α̇ and exact to O(δ²))."""
+    plant = cl.plant
+    if not hasattr(plant, "rate_eps"):
+        return cl
+    nv = plant.exact.plant.model.nv
+    if np.any(cl.plant_system.x0[0, nv:2 * nv]):
+        return cl
+    return replace(cl, plant=replace(plant, rate_eps=1.0))
+
+
 def analyse(cl) -> LoopModes:
-    """The linearised loop of a built closed loop ``cl`` (``build_chain_closed_loop``)."""
-    cl = _quiet(cl)
+    """The linearised loop of a built closed loop ``cl`` (``build_chain_closed_loop``): Φ by
+    central differences with steps δ and 2 δ (module docstring)."""
+    cl = _at_rest_rates(_quiet(cl))
     n, z0 = _state_size(cl)
-    Z = np.repeat(z0[:, None], 2 * n, axis=1)
+    steps = (EPS, 2.0 * EPS)
+    Z = np.repeat(z0[:, None], 4 * n, axis=1)
     idx = np.arange(n)
-    Z[idx, 2 * idx] += EPS
-    Z[idx, 2 * idx + 1] -= EPS
+    for i, d in enumerate(steps):
+        Z[idx, 2 * n * i + 2 * idx] += d
+        Z[idx, 2 * n * i + 2 * idx + 1] -= d
     with np.errstate(all="ignore"):
         out = sample_map(cl, Z)
-    Phi = (out[:, 0::2] - out[:, 1::2]) / (2 * EPS)
-    if not np.all(np.isfinite(Phi)):
-        raise ScenarioError("controller", "the sampled loop map is not finite at the start")
-    lam = np.linalg.eigvals(Phi)
-    lam = lam[np.argsort(-np.abs(lam), kind="stable")]
-    return LoopModes(lam, cl.h, n)
+    lams = []
+    for i, d in enumerate(steps):
+        o = out[:, 2 * n * i:2 * n * (i + 1)]
+        Phi = (o[:, 0::2] - o[:, 1::2]) / (2 * d)
+        if not np.all(np.isfinite(Phi)):
+            raise ScenarioError("controller", "the sampled loop map is not finite at the start")
+        lam = np.linalg.eigvals(Phi)
+        lams.append(lam[np.argsort(-np.abs(lam), kind="stable")])
+    res = abs(abs(lams[0][0]) - abs(lams[1][0]))
+    return LoopModes(lams[0], cl.h, n, float(res))
 
 
 def loop_warnings(cl) -> list[str]:

@@ -288,9 +288,10 @@ class ControllerSpec(_Strict):
         default=None, description="pd: position gain per joint [N m/rad]")
     kd: float | list[Annotated[float, Field(ge=0, le=MAX_WEIGHT)]] | None = Field(
         default=None, description="pd: rate gain per joint [N m s/rad]")
-    feedforward: Literal["none", "rigid"] = Field(
-        default="rigid", description="pd: none, or the rigid arm's inverse dynamics along the "
-                                     "reference")
+    feedforward: Literal["none", "rigid", "flexible"] = Field(
+        default="rigid", description="pd: none, the rigid arm's inverse dynamics along the "
+                                     "reference, or those plus the quasi-static lead that "
+                                     "keeps each link's chord on its reference (issue 21)")
     damping: DampingSpec | None = Field(default=None, description="a damping layer added to "
                                                                   "the law (PPF)")
     lqg: LQGSpec | None = Field(default=None, description="law lqg: LQR weights and the "

@@ -38,7 +38,8 @@ controller:
   law: pd
   omega: 10.0            # [rad/s]
   zeta: 1.0
-  feedforward: rigid
+  feedforward: flexible  # the rigid arm's inverse dynamics plus the quasi-static lead that
+                         # keeps each link's chord on its reference (docs/control.md)
   feedback: encoder
   sample_time: 0.002
   model: rigid
