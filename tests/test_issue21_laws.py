@@ -261,24 +261,30 @@ CONTROL = ROOT / "scenarios" / "control"
 
 
 def test_shipped_control_scenarios_build_and_their_loops():
-    """The study's scenarios build; their shapers sit on the plant's frequencies (the seed
-    link's pinned-free 15.83, 51.29 rad/s ...); their linearised loops are not unstable, the
-    two-link loop without the rotors is."""
+    """The study's scenarios build; exact_single's frozen shaper brackets the plant's own
+    frequencies (the seed link's pinned-free 15.83, 51.29 rad/s, each also × 2^±1/2); its
+    loop is marginal to 1e-9 (frame feedback leaves the undamped elastic modes alone), the
+    two-link design's stable, the two-link loop without the rotors unstable."""
     from flexsim.analysis.loop import build_loop, loop_analysis
+    from flexsim.drivers.closed_loop_chain import plant_frequencies
     from flexsim.sweep.spec import load_sweep
 
-    cl = build_loop(flexsim.load_scenario(CONTROL / "exact_single.yaml"))
-    assert cl.references[0].omegas[:4] == pytest.approx((15.83, 15.83, 15.83, 51.29), abs=0.01)
-    assert loop_analysis(flexsim.load_scenario(CONTROL / "exact_single.yaml")).verdict != \
-        "unstable"
+    sc = flexsim.load_scenario(CONTROL / "exact_single.yaml", ["model.segments=16"])
+    cl = build_loop(sc)
+    w = np.array(cl.references[0].omegas)
+    for wp in plant_frequencies(cl.system, cl.plant)[:2]:
+        for f in (2**-0.5, 1.0, 2**0.5):
+            assert np.min(np.abs(w / (f * wp) - 1)) < 1e-3
+    rep = loop_analysis(sc)
+    assert rep.verdict == "marginal" and abs(rep.spectral_radius - 1) < 1e-9
     two = flexsim.load_scenario(CONTROL / "exact_two_link.yaml", ["model.segments=8"])
-    assert loop_analysis(two).spectral_radius < 1.0
+    assert loop_analysis(two).verdict == "stable"
     bare = flexsim.load_scenario(CONTROL / "exact_two_link.yaml",
                                  ["model.segments=8", "links.0.hub_inertia=0",
                                   "links.1.hub_inertia=0"])
     assert loop_analysis(bare).verdict == "unstable"
     sw = load_sweep(CONTROL / "which_controller.yaml")
-    assert len(sw.cases) == 8
+    assert len(sw.cases) == 9
 
 
 @pytest.mark.slow

@@ -3,9 +3,9 @@ r"""``flexsim loop SCENARIO``: the linear analysis of a sampled closed loop abou
 
 Reported: the spectral radius ρ = max |λ|, the worst eigenvalue's frequency ω = |ln λ|/h and
 damping ratio ζ = −Re ln λ/|ln λ|, and stable / marginal / unstable, with the resolution of ρ
-and the marginal band |ρ − 1| ≤ max(1e-6, 10 × resolution) (``flexsim.drivers.loop_map``).  A loop that is unstable
-here diverges from any small disturbance; one that is stable here may still diverge at large
-amplitude (the nonlinear plant), which only a run shows.
+and the marginal band |ρ − 1| ≤ max(1e-6, 10 × resolution) (``flexsim.drivers.loop_map``).
+A loop that is unstable here diverges from any small disturbance; one that is stable here
+may still diverge at large amplitude (the nonlinear plant), which only a run shows.
 """
 
 from __future__ import annotations
@@ -87,11 +87,12 @@ def loop_analysis(scenario: Scenario, plant: str | None = None, modes: int | Non
 
 
 def format_report(rep: LoopReport) -> str:
+    rho = rep.spectral_radius
     return "\n".join([
         f"closed loop {rep.name} on the {rep.plant} plant, h = {rep.sample_time:g} s, "
         f"{rep.n_states} states",
-        f"  spectral radius max|z| = {rep.spectral_radius:.6f} = 1 {_signed(rep.spectral_radius - 1)}"
-        f"  ({rep.verdict}; |max|z| - 1| <= {rep.band:.1g} counts as marginal, resolution {rep.resolution:.1g})",
+        f"  spectral radius max|z| = {rho:.6f} = 1 {_signed(rho - 1)}  ({rep.verdict}; "
+        f"|max|z| - 1| <= {rep.band:.1g} counts as marginal, resolution {rep.resolution:.1g})",
         f"  worst eigenvalue: z = {rep.eigenvalues[0]:.6g}, frequency "
         f"{rep.worst_frequency:.4g} rad/s, damping ratio {rep.worst_damping:.4g}"])
 
