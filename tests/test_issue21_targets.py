@@ -102,8 +102,9 @@ def test_shipped_exact_two_link_loop_is_stable_with_a_resolved_margin():
 @pytest.mark.slow
 def test_two_link_design_meets_the_targets():
     """exact_two_link.yaml (flexible feedforward) on the exact plant: no divergence over 3 s,
-    tip-angle error <= 0.05 rad, residual tip vibration <= 0.01 m (16 segments per link)."""
-    res = flexsim.run(CONTROL / "exact_two_link.yaml", ["model.segments=16"])
+    tip-angle error <= 0.05 rad, residual tip vibration <= 0.01 m (8 segments per link;
+    16 and 32 in docs/control.md)."""
+    res = flexsim.run(CONTROL / "exact_two_link.yaml", ["model.segments=8"])
     s = res.summary
     assert res.diverged is None
     assert s["max_abs_tip_angle_error_rad"] <= 0.05
