@@ -285,16 +285,3 @@ def test_shipped_control_scenarios_build_and_their_loops():
     assert loop_analysis(bare).verdict == "unstable"
     sw = load_sweep(CONTROL / "which_controller.yaml")
     assert len(sw.cases) == 9
-
-
-@pytest.mark.slow
-def test_recommended_single_link_design_meets_the_targets():
-    """exact_single.yaml on the exact plant (issue 21's targets): no divergence over 3 s, frame
-    error <= 1e-3 rad, tip-angle error <= 0.05 rad, residual tip vibration <= 5 mm (8
-    segments, to stay lean; 16 and 32 in docs/control.md)."""
-    res = flexsim.run(CONTROL / "exact_single.yaml", ["model.segments=8"])
-    s = res.summary
-    assert res.diverged is None
-    assert s["max_abs_tracking_error_rad"] <= 1e-3
-    assert s["max_abs_tip_angle_error_rad"] <= 0.05
-    assert s["residual_tip_vibration_m"] <= 0.005

@@ -114,7 +114,8 @@ def test_two_link_design_meets_the_targets():
 @pytest.mark.slow
 def test_single_link_design_holds_at_half_the_stiffness():
     """exact_single.yaml's frozen shaper on a link of EI/2 (every frequency × 2^-1/2): the
-    targets still hold (8 segments)."""
+    targets still hold (8 segments).  This replaces the nominal check (the nominal numbers,
+    10-50 times inside the targets, are in docs/control.md): one 3 s run, not two."""
     res = flexsim.run(CONTROL / "exact_single.yaml",
                       ["model.segments=8", f"links.0.EI={EI / 2}"])
     s = res.summary

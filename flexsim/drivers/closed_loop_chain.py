@@ -1004,7 +1004,7 @@ def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
     if cl.po_gains is not None and cl.user_law is None:
         r, r_d, _ = _ref(cl, t_eval + cl.h, B)
         return pointwise_optimal_torque(cl.po_gains, M, G, th, thd, r, r_d)
-    r, r_d, _ = _ref(cl, t_eval, B)
+    r, r_d, r_dd_k = _ref(cl, t_eval, B)
     _, _, r_dd = _ref(cl, t_eval + 0.5 * cl.h, B)
     if offset is not None and cl.damping.Phi_w is not None:
         r, r_d = r + offset[0], r_d + offset[1]
@@ -1013,9 +1013,8 @@ def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
         return cl.user_law(t_eval, q, q_d, th, thd, s, s_d, r, r_d, r_dd)
     if cl.pd is not None:
         if cl.pd.lead is not None:   # feedforward: flexible (the jerk over one sample)
-            a = _ref(cl, t_eval, B)[2]
             jerk = (r_dd - _ref(cl, t_eval - 0.5 * cl.h, B)[2]) / cl.h
-            r, r_d = r + a @ cl.pd.lead.T, r_d + jerk @ cl.pd.lead.T
+            r, r_d = r + r_dd_k @ cl.pd.lead.T, r_d + jerk @ cl.pd.lead.T
         return cl.pd(th, thd, r, r_d, r_dd)
     C1, C2 = cl.ct_gains
     return computed_torque(C1, C2, M, G, th, thd, r, r_d, r_dd)

@@ -258,6 +258,8 @@ def sensor_readings(plant: ExactPlant, Q: np.ndarray, kinds_at: list[tuple[int, 
     """
     model = plant.model
     B = Q.shape[0]
+    if not kinds_at:
+        return np.zeros((B, 0))
     theta, _, org, _, _ = exact.frame_angles(model, Q, None, clamped=plant.clamped)
     Qf, _ = exact._zero_psi(model, Q, None)
     R, p, _, _ = exact.kinematics(model, Qf, None)
@@ -306,9 +308,9 @@ def measure(plant: ExactPlant, x: np.ndarray, kinds_at: list[tuple[int, str, flo
     nv = model.nv
     Q, V = x[:nv].T, x[nv:2 * nv].T
     act = model.actuated
-    y = sensor_readings(plant, Q, kinds_at)
-    y_d = (sensor_readings(plant, Q + eps * V, kinds_at)
-           - sensor_readings(plant, Q - eps * V, kinds_at)) / (2.0 * eps)
+    B = Q.shape[0]
+    Y = sensor_readings(plant, np.concatenate([Q, Q + eps * V, Q - eps * V]), kinds_at)
+    y, y_d = Y[:B], (Y[B:2 * B] - Y[2 * B:]) / (2.0 * eps)   # one batch: 1/3 of the calls
     return Q[:, act], V[:, act], y, y_d
 
 
