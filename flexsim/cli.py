@@ -185,7 +185,7 @@ def run(
         if built.kind.name == "closed-loop":
             from flexsim.drivers.loop_map import loop_warnings
 
-            for w in loop_warnings(built.system):
+            for w in loop_warnings(built.system, sc.spec.simulation.duration):
                 err.print(f"warning: {w}", markup=False)
         note = built.compile_note()
         if note and not as_json:

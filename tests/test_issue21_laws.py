@@ -96,6 +96,15 @@ def test_two_link_loop_on_the_exact_plant_is_unstable():
                                ["model.segments=6"])
     rep = loop_analysis(sc, plant="exact")
     assert rep.verdict == "unstable" and rep.spectral_radius > 50
+    # flexsim run's warning: the e-folding time h / ln ρ, and divergence expected in a 3 s run
+    from flexsim.analysis.loop import build_loop
+    from flexsim.drivers.loop_map import loop_warnings
+
+    sc = flexsim.load_scenario(ROOT / "scenarios" / "closed_loop_two_link.yaml",
+                               ["model.segments=6", "model.engine=exact"])
+    (w,) = loop_warnings(build_loop(sc), 3.0)
+    t_e = 0.002 / np.log(rep.spectral_radius)
+    assert f"grow by e every {t_e:.3g} s; expect divergence" in w
 
 
 def test_computed_torque_bandwidth_is_the_gains():

@@ -224,14 +224,20 @@ def analyse(cl) -> LoopModes:
     return LoopModes(lams[0], cl.h, n, float(res))
 
 
-def loop_warnings(cl) -> list[str]:
-    """A line for a closed loop that is linearly unstable on its plant (``analyse``)."""
+def loop_warnings(cl, duration: float | None = None) -> list[str]:
+    """A line for a closed loop that is linearly unstable on its plant (``analyse``), with the
+    time small errors take to grow by e, t_e = h / ln ρ; against a run of ``duration`` [s]
+    shorter than 5 t_e (a growth below e⁵ ≈ 150) it says the run will not show it."""
     lm = analyse(cl)
     if lm.verdict != "unstable":
         return []
     s = lm.s()[0]
+    t_e = lm.h / float(np.log(lm.spectral_radius))
+    tail = ("expect divergence" if duration is None or duration > 5.0 * t_e else
+            f"too slow to show in this {duration:g} s run")
     return [f"controller: the sampled loop is linearly unstable on its plant (max|z| = "
-            f"{lm.spectral_radius:.4g} at {abs(s):.4g} rad/s, flexsim loop); expect divergence"]
+            f"{lm.spectral_radius:.6g} at {abs(s):.4g} rad/s, flexsim loop): small errors "
+            f"grow by e every {t_e:.3g} s; {tail}"]
 
 
 def finish_loop(cl):
