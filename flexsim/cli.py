@@ -717,12 +717,14 @@ def loop_cmd(
     set_: SetOpt = None,
     as_json: Annotated[bool, typer.Option(
         "--json", help='print {"spectral_radius": ..., "worst_frequency_rad_s": ..., '
-                       '"worst_damping_ratio": ..., "verdict": ...}')] = False,
+                       '"worst_damping_ratio": ..., "verdict": ..., "resolution": ..., '
+                       '"marginal_band": ...}')] = False,
     allow_outside: AllowOutside = False,
 ) -> None:
     """Linearise the sampled closed loop (sensing, estimation, law, delay, hold, plant) about
     the start: the spectral radius max|z| of its sample-to-sample map, the worst eigenvalue's
-    frequency and damping, and stable / marginal / unstable.  Writes nothing."""
+    frequency and damping, and stable / marginal / unstable (marginal: |max|z| - 1| within
+    max(1e-6, 10 x the printed resolution)).  Writes nothing."""
 
     def body() -> None:
         from flexsim.analysis.loop import format_report, loop_analysis
