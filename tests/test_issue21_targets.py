@@ -123,3 +123,28 @@ def test_single_link_design_holds_at_half_the_stiffness():
     assert s["max_abs_tracking_error_rad"] <= 1e-3
     assert s["max_abs_tip_angle_error_rad"] <= 0.05
     assert s["residual_tip_vibration_m"] <= 0.005
+
+
+def test_lqg_flexible_reference_is_the_static_shape_and_bad_feedforward():
+    """law lqg with ``feedforward: flexible``: its modal reference S θ̈ bends the pinned link's
+    chord off its frame by the closed form −11 ρL⁴ θ̈/(840 EI) (8 pinned-free functions); a
+    feedforward a law does not use is refused with the key named."""
+    from flexsim.analysis.loop import build_loop
+    from flexsim.errors import ScenarioError
+    from flexsim.sensing import output_matrix
+
+    sc = _single({"law": "lqg", "feedback": "frame", "feedforward": "flexible",
+                  "lqg": {"position": 1e6, "rate": 1e3, "effort": 1e-3}},
+                 {"modes": 8, "shape": "pinned-free"})
+    cl = build_loop(sc)
+    modes = cl.system.modes
+    rows = output_matrix(modes, ("deflection", "deflection"), np.array([0.0, L]),
+                         modes.x_range[0])
+    chord = ((rows[1] - rows[0]) / L) @ cl.lqg.shape[:, 0]
+    assert chord == pytest.approx(-11 * RHO * L**4 / (840 * EI), rel=3e-3)
+    for law, ff in (("computed-torque", "flexible"), ("lqg", "none")):
+        ctl = {"law": law, "omega": 30.0} if law != "lqg" else {
+            "law": "lqg", "lqg": {"position": 1.0, "effort": 1.0}}
+        with pytest.raises(ScenarioError) as e:
+            _single({**ctl, "feedforward": ff}, {"modes": 2})
+        assert e.value.key == "controller.feedforward"

@@ -166,6 +166,19 @@ def ppf_layer(sensor: int, Gs: np.ndarray, joint: int, omega: float, zeta: float
                     float(gain), bool(static), int(joint), Pw, Gw)
 
 
+def quasi_static_shape(M: np.ndarray, K: np.ndarray, Bm: np.ndarray, rigid: np.ndarray,
+                       elastic: np.ndarray) -> np.ndarray:
+    """S (n_v, p): the elastic coordinates v = S a of the inertia-relieved quasi-static shape
+    under a rigid acceleration a driven by the joint torques (module docstring,
+    ``quasi_static_lead``).  Raises ValueError where B_r is not square."""
+    r, v = rigid, elastic
+    Br = Bm[r]
+    if Br.shape[0] != Br.shape[1]:
+        raise ValueError("the rigid coordinates are not one per joint torque")
+    Mrr, Mvr = M[np.ix_(r, r)], M[np.ix_(v, r)]
+    return np.linalg.solve(K[np.ix_(v, v)], Bm[v] @ np.linalg.solve(Br, Mrr) - Mvr)
+
+
 def quasi_static_lead(M: np.ndarray, K: np.ndarray, Bm: np.ndarray, rigid: np.ndarray,
                       elastic: np.ndarray, W: np.ndarray, E: np.ndarray | None,
                       D: np.ndarray) -> np.ndarray:
@@ -173,11 +186,7 @@ def quasi_static_lead(M: np.ndarray, K: np.ndarray, Bm: np.ndarray, rigid: np.nd
     rows off the elastic coordinates, E (p, n) the encoder rows (None: frame feedback), D the
     relative-angle map.  Raises ValueError where B_r is not square."""
     r, v = rigid, elastic
-    Br = Bm[r]
-    if Br.shape[0] != Br.shape[1]:
-        raise ValueError("the rigid coordinates are not one per joint torque")
-    Mrr, Mvr = M[np.ix_(r, r)], M[np.ix_(v, r)]
-    S = np.linalg.solve(K[np.ix_(v, v)], Bm[v] @ np.linalg.solve(Br, Mrr) - Mvr)
+    S = quasi_static_shape(M, K, Bm, r, v)
     WS = W @ S
     if E is None:
         return -WS

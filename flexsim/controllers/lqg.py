@@ -19,8 +19,13 @@ from ``scipy.linalg.solve_discrete_are`` (scipy is a dependency already; python-
 needed at run time); tests/test_issue21_laws.py checks K and L
 against python-control's ``dlqr`` and ``dlqe``.
 
-At each sample, with x_a = [θ_a, 0, θ̇_a, 0] and T_ff the rigid arm's inverse dynamics along the
-reference (as ``pd`` uses it):
+At each sample, with x_a = [θ_a, 0, θ̇_a, 0] (``feedforward: flexible``: x_a = [θ_a, S θ̈_a,
+θ̇_a, 0], the modal coordinates on the quasi-static shape the move bends the link into,
+``flexsim.controllers.designs.quasi_static_shape``, so that the LQR does not fight that
+bending; their rates S θ⃛_a are left at 0: a shaped reference's θ̈ steps at every impulse, and
+its jerk would kick the torque — measured on exact_single, peak torque 85 against 59 N m,
+residual 0.9 against 0.24 mm) and T_ff the rigid arm's inverse dynamics along the reference
+(as ``pd`` uses it):
 
     x̂ ← x̂⁻ + L (z − C x̂⁻),    T = T_ff − K (x̂ − x_a),    x̂⁻ ← Φ x̂ + Γ T.
 
@@ -49,6 +54,8 @@ class LQGLaw:
     rigid: np.ndarray    # positions of the frame angles in y
     n: int
     feedforward: object  # (ref, ref_d, ref_dd) (B, p) -> T_ff (B, p)
+    shape: np.ndarray | None = None    # (n_v, p) S of ``feedforward: flexible``
+    elastic: np.ndarray | None = None  # positions of the modal coordinates in y
 
     @property
     def n_state(self) -> int:
@@ -69,12 +76,15 @@ class LQGLaw:
         xa = np.zeros_like(xh)
         xa[:, self.rigid] = r
         xa[:, self.n + self.rigid] = r_d
+        if self.shape is not None:
+            xa[:, self.elastic] = r_dd @ self.shape.T
         T = self.feedforward(r, r_d, r_dd) - (xh - xa) @ self.K.T
         return T, xh @ self.Phi.T + T @ self.Gam.T
 
 
 def design(M: np.ndarray, Kst: np.ndarray, Bm: np.ndarray, C: np.ndarray, rigid: np.ndarray,
-           elastic: np.ndarray, h: float, spec, feedforward) -> LQGLaw:
+           elastic: np.ndarray, h: float, spec, feedforward, flexible: bool = False,
+           ) -> LQGLaw:
     """The law on the linear model M ÿ + K y = B T with readings z = C x (module docstring)."""
     import scipy.linalg as sla
 
@@ -108,4 +118,10 @@ def design(M: np.ndarray, Kst: np.ndarray, Bm: np.ndarray, C: np.ndarray, rigid:
             from None
     K = np.linalg.solve(R + Gam.T @ P @ Gam, Gam.T @ P @ Phi)
     L = S @ C.T @ np.linalg.inv(C @ S @ C.T + V)
-    return LQGLaw(K, L, Phi, Gam, C, np.asarray(rigid), n, feedforward)
+    shape = None
+    if flexible:
+        from flexsim.controllers.designs import quasi_static_shape
+
+        shape = quasi_static_shape(M, Kst, Bm, np.asarray(rigid), np.asarray(elastic))
+    return LQGLaw(K, L, Phi, Gam, C, np.asarray(rigid), n, feedforward, shape,
+                  np.asarray(elastic))

@@ -628,7 +628,11 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
         Cz = np.zeros((E.shape[0] + Cv.shape[0], 2 * n_l))
         Cz[:E.shape[0], :n_l] = E
         Cz[E.shape[0]:, v_l] = Cv
-        lqg = design(M_l, K_l, B_l, Cz, r_l, v_l, h, c.lqg, plant.torque_rigid)
+        try:
+            lqg = design(M_l, K_l, B_l, Cz, r_l, v_l, h, c.lqg, plant.torque_rigid,
+                         c.feedforward == "flexible")
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise ScenarioError("controller.feedforward", f"'flexible': {exc}") from None
         lqg_x0 = np.asarray(system.x0[0, :2 * n_l], float).copy()   # [y, ẏ] at the start
     return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
                            modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,

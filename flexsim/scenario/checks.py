@@ -184,6 +184,10 @@ def check_control(spec: ScenarioSpec) -> None:
         for key in ("kp", "kd"):
             if getattr(c, key) is not None:
                 raise ScenarioError(f"controller.{key}", "only for law 'pd'")
+        if c.feedforward == "none" or (c.feedforward == "flexible" and c.law != "lqg"):
+            laws = "laws 'pd' and 'lqg'" if c.feedforward == "flexible" else "law 'pd'"
+            raise ScenarioError("controller.feedforward", f"{c.feedforward!r} is for {laws}, "
+                                                          f"not {c.law!r}")
     if c.law == "pointwise-optimal" and c.omega is not None:
         raise ScenarioError("controller.omega", "not used by law 'pointwise-optimal'")
     if c.zeta is not None and c.omega is None:

@@ -291,7 +291,9 @@ class ControllerSpec(_Strict):
     feedforward: Literal["none", "rigid", "flexible"] = Field(
         default="rigid", description="pd: none, the rigid arm's inverse dynamics along the "
                                      "reference, or those plus the quasi-static lead that "
-                                     "keeps each link's chord on its reference (issue 21)")
+                                     "keeps each link's chord on its reference (issue 21); "
+                                     "lqg: flexible puts the modal reference on the "
+                                     "quasi-static shape of the move")
     damping: DampingSpec | None = Field(default=None, description="a damping layer added to "
                                                                   "the law (PPF)")
     lqg: LQGSpec | None = Field(default=None, description="law lqg: LQR weights and the "
