@@ -1,15 +1,15 @@
-# The paper's planar two-link arm (scenarios/planar_two_link.yaml: two 1.8 m NASA Langley beams,
-# pinned-free and free-free) on the exact plant, with motor rotors at the joints (hub_inertia:
-# 10 % of the rigid arm's inertia about each joint): joint PD on the encoders at omega = 10 rad/s
-# (kp = J omega^2, kd = 2 zeta omega J, J the rigid arm's joint inertia) with the rigid arm's
-# inverse dynamics as feedforward, the references ZV-shaped on the closed loop's own first mode
-# (joint: loop; 3.45 rad/s, damping 0.05 from flexsim loop).  Without the rotors no sampled
-# linear loop of the laws tried is stable on this arm (encoder feedback: |z| = 25 to 270; frame
-# feedback: the inertial coupling of link 2 to link 1's modes, |z| = 2 to 420; docs/notes-
-# issue21.md).  A gentle move: 0.5 and 0.6 rad in 1.5 s; the tip-angle error scales with the
-# reference's acceleration.  Measured (exact plant, 16 + 16 segments): frame error 0.13 rad,
-# encoder error 0.031 rad, tip-angle error 0.092 rad, residual tip vibration 0.45 mm, peak
-# torque 60 N m (docs/notes-issue21.md).
+# The paper's planar two-link arm (scenarios/planar_two_link.yaml: two 1.8 m NASA Langley beams)
+# on the exact plant, with motor rotors at the joints (hub_inertia: 10 % of the rigid arm's
+# inertia about each joint): joint PD on the encoders at omega = 10 rad/s (kp = J omega^2,
+# kd = 2 zeta omega J, J the rigid arm's joint inertia) with feedforward: flexible - the rigid
+# arm's inverse dynamics plus the quasi-static lead that keeps each link's chord, not its
+# encoder, on the reference (from the 3-mode control model at the start) - and
+# the references ZV-shaped on the closed loop's own first mode (joint: loop; 3.45 rad/s,
+# damping 0.05 from flexsim loop).  Without the rotors no sampled linear loop of the laws
+# tried is stable on this arm (docs/control.md).  A gentle move: 0.5 and 0.6 rad in 1.5 s.
+# Measured (exact plant, 16 + 16 segments): tip-angle error 0.0105 rad, residual tip
+# vibration 0.38 mm, encoder error 0.076 rad (the lead), peak torque 189 N m; with
+# feedforward: rigid the tip-angle error was 0.092 rad (docs/control.md, "Targets").
 name: control-exact-two-link
 source: issue 21 (the planar two-link arm of Baruh & Tadikonda, Sec. IV, on the exact plant)
 links:
@@ -17,7 +17,7 @@ links:
     mass_per_length: 4.015
     EI: 756.65
     modes: 3
-    shape: pinned-free
+    shape: pinned-free   # the control model's functions and the links' frames (the paper's)
     hub_inertia: 6.0     # [kg m^2] shoulder rotor (rigid arm about joint 1: 62 kg m^2)
   - length: 1.8
     mass_per_length: 4.015
