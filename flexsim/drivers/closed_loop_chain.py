@@ -244,6 +244,7 @@ class ExactLoopPlant(_RigidArm):
 
     exact: Any = None
     where: tuple = ()         # (link, kind, at) of each distributed sensor
+    rate_eps: float = 1e-6    # [s] the sensor rates' central difference (``exact_run.measure``)
 
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
         return self.exact.plant.outputs(X)
@@ -261,7 +262,7 @@ class ExactLoopPlant(_RigidArm):
     def readings(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
         from flexsim.drivers.exact_run import measure as measure_exact
 
-        return measure_exact(self.exact.plant, x, list(self.where))
+        return measure_exact(self.exact.plant, x, list(self.where), self.rate_eps)
 
     def base_log(self, cl: ChainClosedLoop, traj: Trajectory, rigid: Trajectory) -> Log:
         return chain_log(self.exact, traj, rigid)
@@ -603,8 +604,11 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
                 kp = np.broadcast_to(np.asarray(c.kp, float), (p,)).copy()
                 kd = np.broadcast_to(np.asarray(0.0 if c.kd is None else c.kd, float),
                                      (p,)).copy()
-            pd = PDLaw(kp, kd, relative_map(p, bool(spec.base_rotation)),
-                       plant.torque_rigid if c.feedforward == "rigid" else None)
+            D = relative_map(p, bool(spec.base_rotation))
+            lead = (_flexible_lead(spec, c, system, single, plant_modes, D)
+                    if c.feedforward == "flexible" else None)
+            pd = PDLaw(kp, kd, D, None if c.feedforward == "none" else plant.torque_rigid,
+                       lead)
     if c.damping is not None:
         damping = _damping_layer(spec, c, system, plant, single, links, C, h, p0)
     lqg = lqg_x0 = None
@@ -617,7 +621,11 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
         Cz = np.zeros((E.shape[0] + Cv.shape[0], 2 * n_l))
         Cz[:E.shape[0], :n_l] = E
         Cz[E.shape[0]:, v_l] = Cv
-        lqg = design(M_l, K_l, B_l, Cz, r_l, v_l, h, c.lqg, plant.torque_rigid)
+        try:
+            lqg = design(M_l, K_l, B_l, Cz, r_l, v_l, h, c.lqg, plant.torque_rigid,
+                         c.feedforward == "flexible")
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise ScenarioError("controller.feedforward", f"'flexible': {exc}") from None
         lqg_x0 = np.asarray(system.x0[0, :2 * n_l], float).copy()   # [y, ẏ] at the start
     return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
                            modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,
@@ -712,6 +720,28 @@ def linear_start(system: Any, single: bool, C: list) -> tuple:
         rows.append(block[:, v])
     Cv = np.concatenate(rows, axis=0) if rows else np.zeros((0, v.size))
     return M, K, Bm, r, v, Cv
+
+
+def _flexible_lead(spec: ScenarioSpec, c: Any, system: Any, single: bool, plant_modes: list,
+                   D: np.ndarray) -> np.ndarray:
+    """Λ of ``feedforward: flexible`` (``flexsim.controllers.designs.quasi_static_lead``) on
+    the scenario's modal model at the start: the chord rows (w(end) − w(root))/L per link."""
+    from flexsim.controllers.designs import quasi_static_lead
+
+    W = []
+    for my, lk in zip(plant_modes, spec.links):
+        rows = output_matrix(my, ("deflection", "deflection"), np.array([0.0, lk.length]),
+                             my.x_range[0])
+        W.append((rows[1:] - rows[:1]) / lk.length)
+    M, K, Bm, r, v, Wv = linear_start(system, single, W)
+    E = None if c.feedback_kind == "frame" else encoder_rows(system, single)
+    if v.size == 0:
+        raise ScenarioError("controller.feedforward", "'flexible' needs elastic modes "
+                                                      "(links[j].modes > 0)")
+    try:
+        return quasi_static_lead(M, K, Bm, r, v, Wv, E, D)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ScenarioError("controller.feedforward", f"'flexible': {exc}") from None
 
 
 def _damping_layer(spec: ScenarioSpec, c: Any, system: Any, plant: Any, single: bool,
@@ -969,7 +999,7 @@ def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
     if cl.po_gains is not None and cl.user_law is None:
         r, r_d, _ = _ref(cl, t_eval + cl.h, B)
         return pointwise_optimal_torque(cl.po_gains, M, G, th, thd, r, r_d)
-    r, r_d, _ = _ref(cl, t_eval, B)
+    r, r_d, r_dd_k = _ref(cl, t_eval, B)
     _, _, r_dd = _ref(cl, t_eval + 0.5 * cl.h, B)
     if offset is not None and cl.damping.Phi_w is not None:
         r, r_d = r + offset[0], r_d + offset[1]
@@ -977,6 +1007,9 @@ def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
         q, q_d, s, s_d = meas
         return cl.user_law(t_eval, q, q_d, th, thd, s, s_d, r, r_d, r_dd)
     if cl.pd is not None:
+        if cl.pd.lead is not None:   # feedforward: flexible (the jerk over one sample)
+            jerk = (r_dd - _ref(cl, t_eval - 0.5 * cl.h, B)[2]) / cl.h
+            r, r_d = r + r_dd_k @ cl.pd.lead.T, r_d + jerk @ cl.pd.lead.T
         return cl.pd(th, thd, r, r_d, r_dd)
     C1, C2 = cl.ct_gains
     return computed_torque(C1, C2, M, G, th, thd, r, r_d, r_dd)
