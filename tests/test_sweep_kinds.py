@@ -279,3 +279,26 @@ def test_nonlinear_chain_cases_of_one_arm_share_a_batch(tmp_path, path, vary, se
     j = _row(a, i)
     assert a["max_abs_tip_deflection_m"][j] == ref["max_abs_tip_deflection_m"]
     assert a["work_end_J"][j] == ref["work_end_J"]
+
+
+def test_closed_loop_gain_sweep_shares_a_batch(tmp_path):
+    """The paper's law (Eq. 26) over its weights: one batch of the closed-loop driver, each
+    case with its own gains along the batch axis; every row equals the case run alone
+    (--batch-size 1) to the batch contract above (1e-12 of the angles), and the weights do
+    change the answer."""
+    fig11 = ROOT / "closed_loop_fig11_modal3.yaml"
+    sw = load_sweep(fig11, ["controller.weights.position=1e4,1e5,2.5e5,1e6"],
+                    ["simulation.duration=0.3"])
+    rep = run_sweep(sw, tmp_path / "batched", workers=1, plots=False)
+    assert rep.n_batches == 1 and rep.n_run == 4
+    one = run_sweep(sw, tmp_path / "alone", workers=1, plots=False, batch_size=1)
+    assert one.n_batches == 4
+    a = read_summary(tmp_path / "batched" / "summary.h5")
+    b = read_summary(tmp_path / "alone" / "summary.h5")
+    ang = np.abs(b["theta_end_rad"]).max()
+    for k in ("max_abs_tracking_error_rad", "rms_tracking_error_rad", "theta_end_rad"):
+        assert np.abs(a[k] - b[k]).max() <= 1e-12 * ang, k
+    for k in ("max_abs_tip_deflection_m", "work_end_J", "max_abs_torque_Nm"):
+        assert close(a[k], b[k]), k
+    err = b["max_abs_tracking_error_rad"]
+    assert err.max() > 1.2 * err.min()          # the gains really differ per case

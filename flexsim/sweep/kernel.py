@@ -481,7 +481,7 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
         return out
     from flexsim.drivers.closed_loop_chain import finish_log, run_chain_closed_loop
 
-    cl0 = batch.systems[0]
+    cl0 = _stacked_gains(batch.systems)
     x0 = np.concatenate([cl.plant_system.x0 for cl in batch.systems])
     res = run_chain_closed_loop(cl0, x0, cl0.n_steps, cl0.record_every)
     stopped = res.traj.n_done < cl0.n_steps
@@ -497,6 +497,25 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
         n = res.traj.n_done if ok or stopped else int(round(ran.log["time"][-1] / cl.dt))
         out.append((ran.log, n, ok))
     return out
+
+
+def _stacked_gains(systems: tuple) -> Any:
+    """The closed loop that drives a batch: the first case's, with every case's own gains of
+    the pointwise-optimal law stacked along the batch axis where they differ (Eq. 26 takes
+    gains (B, n, n); ``flexsim.sweep.plan.gains_batch`` groups such cases)."""
+    import dataclasses
+
+    from flexsim.sweep.plan import gains_batch
+
+    cl0 = systems[0]
+    if len(systems) == 1 or not gains_batch(cl0):
+        return cl0
+    gs = [cl.po_gains for cl in systems]
+    names = [f.name for f in dataclasses.fields(gs[0]) if f.name != "h"]
+    if all(np.array_equal(getattr(g, k), getattr(gs[0], k)) for g in gs for k in names):
+        return cl0
+    stacked = {k: np.stack([getattr(g, k) for g in gs]) for k in names}
+    return replace(cl0, po_gains=replace(gs[0], **stacked))
 
 
 def _run_nl_batch(batch: GroupBatch) -> list[tuple[Log, int, bool]]:

@@ -240,8 +240,18 @@ def _group_key(case: Case) -> tuple:
     alone = case.kind != "closed-loop" or cl.noisy or getattr(cl, "lqg", None) is not None
     holds = () if alone else tuple(float(r.start[0]) for r in cl.references
                                    if isinstance(r, HoldReference))
-    return (case.kind, case.index if alone else
-            (spec.model_dump_json(exclude={"initial", "name", "description", "source"}), holds))
+    exclude: dict = {"initial": True, "name": True, "description": True, "source": True}
+    if not alone and gains_batch(cl):
+        # the paper's law: cases that differ in its weights too share one batch, each with
+        # its own gains along the batch axis (``flexsim.sweep.kernel._run_group``)
+        exclude["controller"] = {"weights": True}
+    return (case.kind, case.index if alone else (spec.model_dump_json(exclude=exclude), holds))
+
+
+def gains_batch(cl: Any) -> bool:
+    """Whether a closed loop's cases may differ in their controller weights within one batch:
+    the pointwise-optimal law (Eq. 26) with its gains from the weights alone."""
+    return getattr(cl, "po_gains", None) is not None and getattr(cl, "user_law", 1) is None
 
 
 def structure_key(case: Case | System) -> tuple:
