@@ -485,11 +485,8 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
     x0 = np.concatenate([cl.plant_system.x0 for cl in batch.systems])
     res = run_chain_closed_loop(cl0, x0, cl0.n_steps, cl0.record_every)
     stopped = res.traj.n_done < cl0.n_steps
-    if stopped and batch.size > 1:  # the driver stops the whole batch
-        for j in range(batch.size):
-            out += _run_group(GroupBatch(batch.case_ids[j:j + 1], batch.kind,
-                                         batch.systems[j:j + 1], batch.keep))
-        return out
+    if stopped and batch.size > 1:  # the driver stops the whole batch: rerun it in parts
+        return _rerun_parts(batch, ~np.isfinite(res.traj.X[-1]).all(axis=1))
     for j, cl in enumerate(batch.systems):
         one = _slice_records(res, j)
         ran = run_system(Built(replace(kind, simulate=lambda c, one=one: finish_log(c, one)), cl))
@@ -497,6 +494,21 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
         n = res.traj.n_done if ok or stopped else int(round(ran.log["time"][-1] / cl.dt))
         out.append((ran.log, n, ok))
     return out
+
+
+def _rerun_parts(batch: GroupBatch, bad: np.ndarray) -> list[tuple[Log, int, bool]]:
+    """A closed-loop batch that a divergence stopped: the cases whose state is not finite
+    at the stop run alone, the others again as one batch (where none or all are known bad:
+    every case alone); the results in the batch's order."""
+    B = batch.size
+    parts = ([np.flatnonzero(~bad)] + [np.array([j]) for j in np.flatnonzero(bad)]
+             if bad.any() and not bad.all() else [np.array([j]) for j in range(B)])
+    res: dict[int, tuple[Log, int, bool]] = {}
+    for idx in parts:
+        got = _run_group(GroupBatch(batch.case_ids[idx], batch.kind,
+                                    tuple(batch.systems[j] for j in idx), batch.keep))
+        res.update(zip(idx.tolist(), got))
+    return [res[j] for j in range(B)]
 
 
 def _stacked_gains(systems: tuple) -> Any:
