@@ -21,7 +21,8 @@ from flexsim.build import build  # noqa: E402
 from flexsim.controllers.profiles import NoInput, Profile, TableProfile  # noqa: E402
 from flexsim.drivers.simulate import run_batch  # noqa: E402
 from flexsim.model import single_link_numba as K  # noqa: E402
-from flexsim.model.single_link import compiled_kernel, single_link_model  # noqa: E402
+from flexsim.model.single_link import single_link_model  # noqa: E402
+from flexsim.model.single_link_numba import compiled_kernel  # noqa: E402
 from flexsim.scenario import load_scenario  # noqa: E402
 from flexsim.sweep import load_sweep, make_batches, plan_cases, run_single_task  # noqa: E402
 

@@ -21,17 +21,11 @@ PACKAGE = ROOT / "flexsim"
 #: (they import nothing of flexsim, checked below): the error types and the version string
 FOUNDATION = ("flexsim.errors", "flexsim._version")
 
-#: imports that are known and whose removal is pending in files this issue may not edit
-#: (issue 26 owns ``flexsim/model/single_link_numba.py`` and ``flexsim/sweep/kernel.py``).
-#: ``flexsim.model.single_link.compiled_kernel`` imports the compiled kernel, which imports
-#: ``single_link`` back; ``flexsim.sweep.kernel`` imports ``compiled_kernel`` from there.  The
-#: compiled kernel packs the scenario's torque profiles and reads the RK4 tableau from above
-#: the model layer.  Each entry must still exist (the test says when one can be deleted).
-PENDING_CYCLES = {frozenset({"flexsim.model.single_link", "flexsim.model.single_link_numba"})}
-PENDING_UP = {
-    "flexsim.model.single_link_numba": {"flexsim.controllers.profiles",
-                                        "flexsim.controllers.profiles_numba", "flexsim.rk4"},
-}
+#: imports that are known and whose removal is pending (none left: issue 26 moved
+#: ``compiled_kernel``/``compiled_records`` into ``flexsim.model.single_link_numba`` and its
+#: imports to the model layer); each entry must still exist (the test says when to delete one)
+PENDING_CYCLES: set[frozenset[str]] = set()
+PENDING_UP: dict[str, set[str]] = {}
 
 
 def _modules() -> dict[str, Path]:

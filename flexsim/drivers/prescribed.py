@@ -371,7 +371,7 @@ def run_prescribed(model: SingleLinkModel, motion: Motion, x0: np.ndarray, dt: f
     """
     N = model.n_modes
     if compiled is not False:
-        from flexsim.model.single_link import compiled_kernel
+        from flexsim.model.single_link_numba import compiled_kernel
 
         law = _compiled_law(motion)
         if law is not None and (compiled or compiled_kernel() is not None):

@@ -18,7 +18,7 @@ import numpy as np
 from flexsim.build import System
 from flexsim.drivers.simulate_chain import plant_log, simulate_plant
 from flexsim.drivers.trajectory import Trajectory
-from flexsim.model.single_link import compiled_records, rhs
+from flexsim.model.single_link import rhs
 from flexsim.results.log import Log
 from flexsim.results.summary import residual_vibration_energy  # noqa: F401  (issue 26: sweep.kernel)
 from flexsim.rk4 import integrate
@@ -38,6 +38,8 @@ def run_batch(model, torque, x0: np.ndarray, dt: float, n_steps: int,
     The numpy loop runs in the batch-last layout (state (2N+3, B)); the result is time, batch,
     state.
     """
+    from flexsim.model.single_link_numba import compiled_records  # numba on first use
+
     rec = compiled_records(model, torque, x0, dt, n_steps, record_every, compiled)
     if rec is not None:
         return Trajectory(*rec)

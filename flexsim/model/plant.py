@@ -122,9 +122,12 @@ class SingleLinkPlant:
 
     def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
                   record_every: int = 1):
-        """The whole RK4 integration compiled (``flexsim.model.single_link.compiled_records``):
-        (t, X (R, B, 2N+3), torque (R, B, 1), n_done); None where the kernel does not apply."""
-        rec = _sl.compiled_records(self.model, torque, x0, dt, n_steps, record_every)
+        """The whole RK4 integration compiled
+        (``flexsim.model.single_link_numba.compiled_records``): (t, X (R, B, 2N+3), torque
+        (R, B, 1), n_done); None where the kernel does not apply."""
+        from flexsim.model.single_link_numba import compiled_records
+
+        rec = compiled_records(self.model, torque, x0, dt, n_steps, record_every)
         if rec is None:
             return None
         t, X, tau, n_done = rec

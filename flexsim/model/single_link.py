@@ -32,7 +32,6 @@ All functions take a leading batch axis B; model arrays have leading size B or 1
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -138,21 +137,6 @@ def accelerations(model: SingleLinkModel, u: np.ndarray, th_d: np.ndarray, u_d: 
     """
     th_dd, u_dd = _accelerations_T(model, u.T, th_d, u_d.T, T)
     return th_dd, u_dd.T
-
-
-def compiled_kernel():
-    """``flexsim.model.single_link_numba`` (the compiled whole integration) when numba is
-    installed and the environment variable ``FLEXSIM_NO_NUMBA`` is unset, empty or ``0``; else
-    None, and callers take the numpy path (``rhs`` stepped by ``flexsim.rk4``).  Imported on
-    first use: numba's import and start (~0.5 s) is paid only by commands that integrate a
-    link."""
-    if os.environ.get("FLEXSIM_NO_NUMBA", "").strip() not in ("", "0"):
-        return None
-    try:
-        from flexsim.model import single_link_numba
-    except ImportError:  # pragma: no cover - numba is a dependency
-        return None
-    return single_link_numba
 
 
 def rhs_constants(model: SingleLinkModel) -> tuple[np.ndarray, ...]:
@@ -303,34 +287,3 @@ def rigid_single_link(integrals: ModalIntegrals, length: float) -> SingleLinkMod
                     dphi_root=np.zeros(0), phi_tip=np.zeros(0), dphi_tip=np.zeros(0),
                     G_root=np.zeros((0, 0)), G_tip=np.zeros((0, 0)))
     return single_link_model([empty], [length])
-
-
-def compiled_records(model: SingleLinkModel, torque, x0: np.ndarray, dt: float, n_steps: int,
-                     record_every: int = 1, compiled: bool | None = None):
-    """The whole RK4 integration of a batch x0 (B, 2N+3) compiled
-    (``flexsim.model.single_link_numba.integrate``): (t (R,), X (R, B, 2N+3), torque (R, B),
-    n_done) with the records and the divergence cut of ``flexsim.rk4.integrate``; None where it
-    does not apply — ``compiled`` None: numba missing, ``FLEXSIM_NO_NUMBA`` set or a torque the
-    kernel does not evaluate; False: never; True: always (a torque it does not evaluate raises
-    TypeError).  Then step ``rhs`` with ``flexsim.rk4.integrate`` (the same records to ~1e-15
-    relative, tested)."""
-    if compiled:
-        from flexsim.model import single_link_numba as kernel
-
-        if not kernel.supports(torque):
-            raise TypeError(f"the compiled kernel does not evaluate {type(torque).__name__}")
-    elif compiled is None:
-        kernel = compiled_kernel()
-        if kernel is not None and not kernel.supports(torque):
-            kernel = None
-    else:
-        kernel = None
-    if kernel is None or not x0.shape[0]:
-        return None
-    n_rec = n_steps // record_every + 1
-    t = 0.0 + dt * record_every * np.arange(n_rec)     # rk4.integrate's record times
-    res = kernel.integrate(model, torque, x0, dt, n_steps, record_every, isolate=False,
-                           keep=True, t_rec=t)
-    n_done = int(res.done.min())
-    r = n_done // record_every + 1 if n_done < n_steps else n_rec
-    return t[:r], res.X[:r], res.tau[:r], n_done

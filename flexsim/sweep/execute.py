@@ -85,7 +85,7 @@ def _worker_init(parent: int) -> None:
     threading.Thread(target=watch, name="flexsim-parent-watch", daemon=True).start()
     atexit.register(gc.freeze)
     try:
-        from flexsim.model.single_link import compiled_kernel
+        from flexsim.model.single_link_numba import compiled_kernel
 
         kernel = compiled_kernel()
         if kernel is not None:
@@ -209,7 +209,7 @@ def _stop_pool(ex: Any, futs: list) -> None:
 def _numba_threads(workers: int) -> Iterator[None]:
     """In-process batches use at most ``workers`` of numba's threads (``--workers 1``: one
     core), restored after; nothing without the compiled kernel."""
-    from flexsim.model.single_link import compiled_kernel
+    from flexsim.model.single_link_numba import compiled_kernel
 
     if compiled_kernel() is None:
         yield

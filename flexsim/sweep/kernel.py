@@ -144,7 +144,7 @@ def run_single_task(batch: Batch, compiled: bool | None = None) -> BatchResult:
     if compiled:
         from flexsim.model import single_link_numba as kernel
     elif compiled is None:
-        from flexsim.model.single_link import compiled_kernel
+        from flexsim.model.single_link_numba import compiled_kernel
 
         kernel = compiled_kernel()
     else:
