@@ -396,7 +396,7 @@ def test_run_says_how_long_its_kernels_took_to_compile(tmp_path, monkeypatch):
     notes = [ln for ln in r.stderr.splitlines() if "compiled flexsim's kernels in" in ln]
     assert len(notes) == 1
     seconds = float(notes[0].split(" in ")[1].split(" s ")[0])
-    assert 0.0 < seconds < 60.0
+    assert 0.0 <= seconds < 60.0        # (a tiny kernel: may print 0.0)
     r = CliRunner().invoke(cli.app, [*args, "--json", "--out", str(tmp_path / "b.h5")])
     assert r.exit_code == 0 and "compiled flexsim" not in r.stderr
 
