@@ -22,7 +22,10 @@ import sys
 import types
 from typing import Any
 
+from flexsim import _cache
 from flexsim._version import __version__
+
+_cache.configure()   # numba's cache folder per kernel source (before numba is imported)
 
 __all__ = ["build_model", "load_scenario", "read_log", "read_summary", "run", "simulate",
            "sweep", "write_run"]
