@@ -30,7 +30,7 @@ from flexsim.errors import ScenarioError, check_finite
 from flexsim.model.beam import BeamModes, beam_modes, link_shapes
 from flexsim.model.chain import ChainModel, LinkIntegrals, chain_model, link_integrals, mass_matrix
 from flexsim.model.linalg import eigvalsh_pair
-from flexsim.model.plant import NLChainPlant
+from flexsim.model.plant import NLChainPlant, coordinate_names
 from flexsim.model.tableau import RK4_IMAG_LIMIT
 from flexsim.run_setup import RunSetup
 from flexsim.scenario import (
@@ -261,9 +261,8 @@ def nonlinear_chain(spec: ScenarioSpec, modes: list, ints: list[LinkIntegrals]):
 
 
 def joint_names(spec: ScenarioSpec) -> tuple[str, ...]:
-    """The actuated coordinates: ``psi`` (with a base rotation), ``theta1``, ``theta2``, ..."""
-    return (("psi",) if spec.base_rotation else ()) + tuple(
-        f"theta{j + 1}" for j in range(len(spec.links)))
+    """The actuated coordinates of a scenario (``flexsim.model.plant.coordinate_names``)."""
+    return coordinate_names(bool(spec.base_rotation), len(spec.links))
 
 
 def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,

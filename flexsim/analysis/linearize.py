@@ -187,6 +187,7 @@ def linearize_chain(scenario: Scenario, speed: float = 0.0) -> LinearModel:
         steady_rates,
     )
     from flexsim.model.chain import outputs
+    from flexsim.model.plant import coordinate_names
 
     bare = scenario.spec.model_copy(update={"input": None, "controller": None,
                                             "reference": None, "sensors": []})
@@ -210,8 +211,7 @@ def linearize_chain(scenario: Scenario, speed: float = 0.0) -> LinearModel:
     C = np.vstack([np.hstack([enc, Z(enc)]), np.hstack([Z(enc), enc]),
                    np.hstack([tip, Z(tip)]), np.hstack([Z(tip), tip])])
     p, nl = enc.shape[0], tip.shape[0]
-    names = (["psi"] if model.base_rotation else []) + [f"theta{j + 1}" for j in
-                                                        range(len(model.links))]
+    names = list(coordinate_names(model.base_rotation, len(model.links)))
     joints = [f"q_{nm}" for nm in names]
     outs = (joints + [f"{j}_dot" for j in joints] + [f"tip{j + 1}" for j in range(nl)]
             + [f"tip{j + 1}_dot" for j in range(nl)])

@@ -28,7 +28,7 @@ import numpy as np
 
 from flexsim.errors import ScenarioError
 from flexsim.model import exact
-from flexsim.model.plant import COMMON_UNITS, ChainPlant, Torque
+from flexsim.model.plant import COMMON_UNITS, ChainPlant, Torque, coordinate_names
 from flexsim.progress import report
 from flexsim.results.log import Log
 from flexsim.run_setup import RunSetup
@@ -62,8 +62,7 @@ class ExactPlant:
 
     @property
     def coordinates(self) -> tuple[str, ...]:
-        return (("psi",) if self.model.base_rotation else ()) + tuple(
-            f"theta{j + 1}" for j in range(len(self.model.links)))
+        return coordinate_names(self.model.base_rotation, len(self.model.links))
 
     @property
     def n_state(self) -> int:

@@ -77,6 +77,14 @@ class Plant(Protocol):
     def units(self) -> dict[str, str]: ...
 
 
+def coordinate_names(base_rotation: bool, n_links: int) -> tuple[str, ...]:
+    """The actuated coordinates of an arm, in state order: ``psi`` (the base rotation about the
+    vertical, when there is one), then the absolute frame angles ``theta1``, ``theta2``, ...
+    (DESIGN.md conventions).  The one definition: every plant's ``coordinates``, the logs'
+    ``coordinates`` attribute and the linear models' output names read it."""
+    return (("psi",) if base_rotation else ()) + tuple(f"theta{j + 1}" for j in range(n_links))
+
+
 def chain_log_attrs(plant, system) -> dict:
     """The log attributes of a chain plant (the default of ``plant_log``): the coordinate
     names, the number of links and, for an engine other than the two modal chains, its name
@@ -183,9 +191,7 @@ class ChainPlant:
 
     @property
     def coordinates(self) -> tuple[str, ...]:
-        m = self.model
-        return (("psi",) if m.base_rotation else ()) + tuple(
-            f"theta{j + 1}" for j in range(len(m.links)))
+        return coordinate_names(self.model.base_rotation, len(self.model.links))
 
     @property
     def n_state(self) -> int:
@@ -258,9 +264,7 @@ class NLChainPlant:
 
     @property
     def coordinates(self) -> tuple[str, ...]:
-        m = self.nl
-        return (("psi",) if m.base_rotation else ()) + tuple(
-            f"theta{j + 1}" for j in range(m.n_links))
+        return coordinate_names(self.nl.base_rotation, self.nl.n_links)
 
     @property
     def n_state(self) -> int:
