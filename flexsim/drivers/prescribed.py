@@ -439,7 +439,7 @@ def _prescribed_records(model: SingleLinkModel, motion: Motion, X: np.ndarray, d
 
 def simulate_prescribed(ps: PrescribedSystem) -> Log:
     """Run one prescribed-motion scenario; raises ``DivergenceError`` with the partial log."""
-    if getattr(ps.system, "nl", None) is not None:
+    if ps.system.plant.engine == "nonlinear-chain":   # (not paper_model: build_prescribed)
         return _simulate_nonlinear(ps)
     sys_ = ps.system
     traj, rigid, reason = run_prescribed(sys_.model, ps.motion, sys_.x0, sys_.dt, sys_.n_steps,

@@ -27,17 +27,17 @@ import numpy as np
 
 
 def rigid_index(plant) -> np.ndarray:
-    """The indices of a plant's actuated (joint / frame) coordinates in y."""
-    if getattr(plant, "engine", "") == "exact":
+    """The indices of a plant's actuated (joint / frame) coordinates in y, by its ``engine``
+    (``flexsim.model.plant``)."""
+    if plant.engine == "exact":
         return np.asarray(plant.model.actuated, int)
-    nl = getattr(plant, "nl", None)
-    if nl is not None:
-        return np.arange(int(nl.n_joints))
-    model = plant.model
-    if hasattr(model, "theta_index"):
+    if plant.engine == "nonlinear-chain":
+        return np.arange(int(plant.nl.n_joints))
+    if plant.engine == "modal-chain":
+        model = plant.model
         lead = [0] if model.base_rotation else []
         return np.concatenate([lead, model.theta_index]).astype(int)
-    return np.array([0])
+    return np.array([0])   # the single link: θ first
 
 
 def static_equilibrium(plant, y0: np.ndarray, tol: float = 1e-11, max_iter: int = 40

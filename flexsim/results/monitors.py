@@ -212,7 +212,7 @@ def check_chain(log: Log, system) -> MonitorReport:
     from flexsim.model.chain import mass_matrix
 
     model = system.model
-    nl = getattr(system, "nl", None)
+    nl = system.nl   # the nonlinear chain's, None on the paper's model
     mass = mass_matrix if nl is None else (lambda _m, yy: system.plant.mass_matrix(yy))
     t = np.asarray(log["time"])
     n = model.n
