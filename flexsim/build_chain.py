@@ -320,28 +320,13 @@ def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
             profiles.append(NoInput())
             theta_f.append(None)
             continue
-        if getattr(inp, "prescribe", None) is not None:
-            raise ScenarioError(f"{key}.prescribe", "prescribed motion drives the single link "
-                                                    "only so far; a chain's joints take torque "
-                                                    "profiles (theta_final designs them)")
-        if inp.profile == "table":
-            t, tau = read_torque_table(scenario.base_dir / inp.file, f"{key}.file")
-            profiles.append(TableProfile(t, tau))
-            user_table = True
-            w = torque_table_warning(t, tau, f"{key}.file")
-            warnings += [w] if w else []
-            theta_f.append(None)
-            T = float(t[-1])
-        else:
-            T = float(inp.maneuver_time)
-            if inp.amplitude is None and not scalar:
-                designed[i] = (inp.profile, float(inp.theta_final), T)
-                profiles.append(None)        # filled by the inverse dynamics below
-            else:
-                A = (inp.amplitude if inp.amplitude is not None
-                     else float(design_amplitude(inp.profile, Mr[i, i], inp.theta_final, T)))
-                profiles.append(Profile(inp.profile, np.array([A]), np.array([T])))
-            theta_f.append(None if inp.theta_final is None else float(inp.theta_final))
+        profile, th_f, T, design, w = _joint_profile(scenario, key, inp, scalar, Mr[i, i])
+        profiles.append(profile)           # None where designed: filled by the inverse dynamics
+        theta_f.append(th_f)
+        if design is not None:
+            designed[i] = design
+        user_table |= isinstance(profile, TableProfile)
+        warnings += [w] if w else []
         T_max = T if T_max is None else max(T_max, T)
     analytic_bp = [float(b) for pr in profiles if isinstance(pr, Profile)
                    for b in pr.breakpoints.ravel()]
@@ -363,6 +348,27 @@ def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
         warnings.append(f"input: switching time {off[0]:g} s is not a multiple of dt; RK4 "
                         "loses accuracy in that step")
     return torque, tuple(theta_f), T_max, warnings
+
+
+def _joint_profile(scenario: Scenario, key: str, inp, scalar: bool, inertia: float):
+    """One coordinate's open-loop input of ``joint_inputs``: (profile, or None where the inverse
+    dynamics designs it; θ_f or None; its maneuver time T; (profile kind, θ_f, T) where designed,
+    else None; a torque table's warning or None)."""
+    if getattr(inp, "prescribe", None) is not None:
+        raise ScenarioError(f"{key}.prescribe", "prescribed motion drives the single link "
+                                                "only so far; a chain's joints take torque "
+                                                "profiles (theta_final designs them)")
+    if inp.profile == "table":
+        t, tau = read_torque_table(scenario.base_dir / inp.file, f"{key}.file")
+        return (TableProfile(t, tau), None, float(t[-1]), None,
+                torque_table_warning(t, tau, f"{key}.file"))
+    T = float(inp.maneuver_time)
+    th_f = None if inp.theta_final is None else float(inp.theta_final)
+    if inp.amplitude is None and not scalar:
+        return None, th_f, T, (inp.profile, float(inp.theta_final), T), None
+    A = (inp.amplitude if inp.amplitude is not None
+         else float(design_amplitude(inp.profile, inertia, inp.theta_final, T)))
+    return Profile(inp.profile, np.array([A]), np.array([T])), th_f, T, None, None
 
 
 def _rigid_initial(spec: ScenarioSpec, rigid: ChainModel) -> tuple[np.ndarray, np.ndarray]:

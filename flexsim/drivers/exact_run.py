@@ -375,20 +375,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
     from flexsim.model.chain import chain_model
 
     spec = scenario.spec
-    if spec.actuators:
-        raise ScenarioError("actuators", "point torquers along the links (Eq. 30) are not "
-                                         "modelled by the exact engine yet")
-    inp = one_input(spec)
-    prescribed = (spec.controller is None and inp is not None and not isinstance(inp, list)
-                  and prescribes_motion(spec))
-    if prescribed and (len(spec.links) > 1 or spec.base_rotation):
-        raise ScenarioError("input.prescribe", "prescribed motion is implemented for a single "
-                                               "link in the horizontal plane")
-    for key in ("modal", "modal_dot", "tip_deflection"):
-        val = getattr(spec.initial, key, None)
-        if val is not None and np.any(np.asarray(val) != 0.0):
-            raise ScenarioError(f"initial.{key}", "the exact engine starts undeformed; give "
-                                                  "no initial modal coordinates")
+    prescribed = _exact_prescribed(spec)
     segs = list(segments) if segments is not None else exact.segments_of(spec)
     check_exact_memory(segs)
     model = exact.exact_model(spec, segs)
@@ -429,14 +416,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
     else:
         torque, theta_f, T_max, warnings = joint_inputs(scenario, rigid, xr)
     dt = spec.simulation.dt
-    sub = max(1, math.ceil(dt * model.omega_max / EXACT_RK4_MARGIN - 1e-12))
-    total = steps_for(spec.simulation.duration, dt) * sub
-    if total > MAX_STEPS:             # the substeps count: the cap is on the RK4 steps taken
-        raise ScenarioError("simulation.duration", f"the exact engine needs {sub} RK4 substeps "
-                            f"per dt (its stiffest segment: ω_max = {model.omega_max:.3g} "
-                            f"rad/s), {total:.3g} steps in all, more than the {MAX_STEPS:.3g} of "
-                            "one run; shorten the duration, use fewer segments "
-                            "(model.segments) or check the stiffness (EI, GJ)")
+    sub = _substeps(spec, model)
     warnings = list(warnings)
     if spec.gravity and gravity_of(spec) == 0.0:
         warnings.append("gravity: the arm moves in a horizontal plane; gravity does not act "
@@ -453,6 +433,41 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
 
         system = static_start(system)[0]
     return system
+
+
+def _exact_prescribed(spec) -> bool:
+    """Whether an exact-engine scenario prescribes its joint's motion; ``ScenarioError`` for
+    what the engine does not model (point torquers, prescribed chains, initial deformation)."""
+    if spec.actuators:
+        raise ScenarioError("actuators", "point torquers along the links (Eq. 30) are not "
+                                         "modelled by the exact engine yet")
+    inp = one_input(spec)
+    prescribed = (spec.controller is None and inp is not None and not isinstance(inp, list)
+                  and prescribes_motion(spec))
+    if prescribed and (len(spec.links) > 1 or spec.base_rotation):
+        raise ScenarioError("input.prescribe", "prescribed motion is implemented for a single "
+                                               "link in the horizontal plane")
+    for key in ("modal", "modal_dot", "tip_deflection"):
+        val = getattr(spec.initial, key, None)
+        if val is not None and np.any(np.asarray(val) != 0.0):
+            raise ScenarioError(f"initial.{key}", "the exact engine starts undeformed; give "
+                                                  "no initial modal coordinates")
+    return prescribed
+
+
+def _substeps(spec, model) -> int:
+    """RK4 substeps per dt so that (dt/substeps)·ω_max ≤ ``EXACT_RK4_MARGIN``; ``ScenarioError``
+    where the run would take more than ``MAX_STEPS`` RK4 steps in all."""
+    dt = spec.simulation.dt
+    sub = max(1, math.ceil(dt * model.omega_max / EXACT_RK4_MARGIN - 1e-12))
+    total = steps_for(spec.simulation.duration, dt) * sub
+    if total > MAX_STEPS:             # the substeps count: the cap is on the RK4 steps taken
+        raise ScenarioError("simulation.duration", f"the exact engine needs {sub} RK4 substeps "
+                            f"per dt (its stiffest segment: ω_max = {model.omega_max:.3g} "
+                            f"rad/s), {total:.3g} steps in all, more than the {MAX_STEPS:.3g} of "
+                            "one run; shorten the duration, use fewer segments "
+                            "(model.segments) or check the stiffness (EI, GJ)")
+    return sub
 
 
 def simulate_exact(system: ExactSystem, estimate: bool = True) -> Log:

@@ -462,60 +462,14 @@ def exact_model(spec, segments: int | Sequence[int] | None = None,
     ExactModel
     """
     n_links = len(spec.links)
-    if segments is None:
-        segs = default_segments(spec)
-    elif np.ndim(segments) == 0:
-        segs = [int(segments)] * n_links
-    else:
-        segs = [int(s) for s in segments]
-    if len(segs) != n_links or min(segs) < 1:
-        raise ValueError(f"segments: one integer >= 1 per link ({n_links}), got {segments!r}")
-    if polar_radius is None:
-        rps = [None] * n_links
-    elif np.ndim(polar_radius) == 0:
-        rps = [float(polar_radius)] * n_links
-    else:
-        rps = [float(r) for r in polar_radius]
-    if damping_modes not in ("modal", "clamped"):
-        raise ValueError(f"damping_modes: 'modal' or 'clamped', got {damping_modes!r}")
-    if len(rps) != n_links or any(r is not None and not r > 0 for r in rps):
-        raise ValueError(f"polar_radius: one value > 0 per link ({n_links}), got "
-                         f"{polar_radius!r}")
-    links_data = []
-    for j, (lk, N, rp) in enumerate(zip(spec.links, segs, rps)):
-        if rp is None:
-            rp = float(np.sqrt(2.0 * lk.EI / lk.mass_per_length / SPECIFIC_STIFFNESS))
-        GJ = getattr(lk, "GJ", None)
-        # the damping's boundary conditions: the modal engine's functions, clamped-loaded
-        # ones as clamped-free (the root the same; the damped modes are the link's own)
-        shape, shape_out = (sh.replace("clamped-loaded", "clamped-free")
-                            for sh in link_shapes(spec, j))
-        links_data.append(dict(L=float(lk.length), m=float(lk.mass_per_length),
-                               EI=float(lk.EI),
-                               EI_out=None if lk.EI_out is None else float(lk.EI_out),
-                               GJ=None if GJ is None else float(GJ), N=N, r_p=rp,
-                               zeta=float(lk.damping), shape=shape,
-                               shape_out=shape_out, damping_modes=damping_modes,
-                               J_hub=float(getattr(lk, "hub_inertia", 0.0)),
-                               c_joint=float(getattr(lk, "joint_damping", 0.0))))
+    segs, rps = _per_link(spec, segments, polar_radius, damping_modes)
+    links_data = _links_data(spec, segs, rps, damping_modes)
     g = float(spec.gravity) if (spec.base_rotation or spec.plane == "vertical") else 0.0
     pay = spec.payload
     pm_, pi_ = (float(pay.mass), float(pay.inertia)) if pay is not None else (0.0, 0.0)
     pm, infos, tab = _build(links_data, bool(spec.base_rotation), g, pm_, pi_)
     nv = pm.nv
-    stiffness = np.zeros(nv)
-    links = []
-    for ld, inf in zip(links_data, infos):
-        stiffness[inf["s_idx"]] = inf["s_k"]
-        C = _link_damping(ld) if ld["zeta"] > 0 else np.zeros((inf["s_idx"].size,) * 2)
-        links.append(ExactLink(
-            length=ld["L"], mass_per_length=ld["m"], EI=ld["EI"], EI_out=ld["EI_out"],
-            GJ=ld["GJ"], damping=ld["zeta"], parts=ld["N"], delta=inf["delta"],
-            polar_radius=ld["r_p"], joint=inf["start"], v_slice=slice(inf["start"], inf["stop"]),
-            spring_index=_frozen(inf["s_idx"]), spring_axis=_frozen(inf["s_ax"]),
-            spring_k=_frozen(inf["s_k"]), element_joint=_frozen(inf["elem_joint"]),
-            element_length=_frozen(inf["elem_len"]), damping_matrix=_frozen(C),
-            tip_frame=int(inf["tip"])))
+    links, stiffness = _exact_links(links_data, infos, nv)
     q_rest = np.zeros(nv)
     ini = spec.initial
     th = list(ini.theta) + [0.0] * (n_links - len(ini.theta))
@@ -543,6 +497,75 @@ def exact_model(spec, segments: int | Sequence[int] | None = None,
                                          gravity=False, drop=0)))
     object.__setattr__(model, "omega_max", wmax)
     return model
+
+
+def _per_link(spec, segments, polar_radius, damping_modes: str,
+              ) -> tuple[list[int], list[float | None]]:
+    """``exact_model``'s segments and polar radii, one per link, checked."""
+    n_links = len(spec.links)
+    if segments is None:
+        segs = default_segments(spec)
+    elif np.ndim(segments) == 0:
+        segs = [int(segments)] * n_links
+    else:
+        segs = [int(s) for s in segments]
+    if len(segs) != n_links or min(segs) < 1:
+        raise ValueError(f"segments: one integer >= 1 per link ({n_links}), got {segments!r}")
+    if polar_radius is None:
+        rps = [None] * n_links
+    elif np.ndim(polar_radius) == 0:
+        rps = [float(polar_radius)] * n_links
+    else:
+        rps = [float(r) for r in polar_radius]
+    if damping_modes not in ("modal", "clamped"):
+        raise ValueError(f"damping_modes: 'modal' or 'clamped', got {damping_modes!r}")
+    if len(rps) != n_links or any(r is not None and not r > 0 for r in rps):
+        raise ValueError(f"polar_radius: one value > 0 per link ({n_links}), got "
+                         f"{polar_radius!r}")
+    return segs, rps
+
+
+def _links_data(spec, segs: list[int], rps: list[float | None], damping_modes: str,
+                ) -> list[dict]:
+    """Each link's data for ``_build``: length, mass, stiffnesses, parts, polar radius,
+    damping and the boundary conditions of its damped modes, hub inertia, joint friction."""
+    links_data = []
+    for j, (lk, N, rp) in enumerate(zip(spec.links, segs, rps)):
+        if rp is None:
+            rp = float(np.sqrt(2.0 * lk.EI / lk.mass_per_length / SPECIFIC_STIFFNESS))
+        GJ = getattr(lk, "GJ", None)
+        # the damping's boundary conditions: the modal engine's functions, clamped-loaded
+        # ones as clamped-free (the root the same; the damped modes are the link's own)
+        shape, shape_out = (sh.replace("clamped-loaded", "clamped-free")
+                            for sh in link_shapes(spec, j))
+        links_data.append(dict(L=float(lk.length), m=float(lk.mass_per_length),
+                               EI=float(lk.EI),
+                               EI_out=None if lk.EI_out is None else float(lk.EI_out),
+                               GJ=None if GJ is None else float(GJ), N=N, r_p=rp,
+                               zeta=float(lk.damping), shape=shape,
+                               shape_out=shape_out, damping_modes=damping_modes,
+                               J_hub=float(getattr(lk, "hub_inertia", 0.0)),
+                               c_joint=float(getattr(lk, "joint_damping", 0.0))))
+    return links_data
+
+
+def _exact_links(links_data: list[dict], infos: list[dict], nv: int,
+                 ) -> tuple[list[ExactLink], np.ndarray]:
+    """The ``ExactLink`` records of the built links and the joint stiffness vector (nv,)."""
+    stiffness = np.zeros(nv)
+    links = []
+    for ld, inf in zip(links_data, infos):
+        stiffness[inf["s_idx"]] = inf["s_k"]
+        C = _link_damping(ld) if ld["zeta"] > 0 else np.zeros((inf["s_idx"].size,) * 2)
+        links.append(ExactLink(
+            length=ld["L"], mass_per_length=ld["m"], EI=ld["EI"], EI_out=ld["EI_out"],
+            GJ=ld["GJ"], damping=ld["zeta"], parts=ld["N"], delta=inf["delta"],
+            polar_radius=ld["r_p"], joint=inf["start"], v_slice=slice(inf["start"], inf["stop"]),
+            spring_index=_frozen(inf["s_idx"]), spring_axis=_frozen(inf["s_ax"]),
+            spring_k=_frozen(inf["s_k"]), element_joint=_frozen(inf["elem_joint"]),
+            element_length=_frozen(inf["elem_len"]), damping_matrix=_frozen(C),
+            tip_frame=int(inf["tip"])))
+    return links, stiffness
 
 
 # ------------------------------------------------------------------------------------------
