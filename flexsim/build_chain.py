@@ -341,13 +341,17 @@ def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
                                          "magnitudes of the link data and theta_final")
         for c, i in enumerate(sorted(designed)):
             profiles[i] = TableProfile(time, np.ascontiguousarray(tau[:, c]))
-    torque = JointInputs(tuple(profiles))
-    bp = np.array(analytic_bp)
+    if not user_table:
+        warnings += _off_grid(analytic_bp, dt)
+    return JointInputs(tuple(profiles)), tuple(theta_f), T_max, warnings
+
+
+def _off_grid(breakpoints: list[float], dt: float) -> list[str]:
+    """The warning for the first switching time off the step grid (none if all are on it)."""
+    bp = np.array(breakpoints)
     off = bp[np.abs(bp / dt - np.round(bp / dt)) > 1e-6]
-    if off.size and not user_table:
-        warnings.append(f"input: switching time {off[0]:g} s is not a multiple of dt; RK4 "
-                        "loses accuracy in that step")
-    return torque, tuple(theta_f), T_max, warnings
+    return ([f"input: switching time {off[0]:g} s is not a multiple of dt; RK4 loses accuracy "
+             "in that step"] if off.size else [])
 
 
 def _joint_profile(scenario: Scenario, key: str, inp, scalar: bool, inertia: float):
@@ -548,6 +552,17 @@ def _designed_torques_mixed(rigid: ChainModel, designed: dict, profiles: list, D
                                      "torques here (the designed coordinates do not respond "
                                      "independently to their torques); give theta_final or "
                                      "amplitude on every joint") from None
+    return _stage_table(left, right, mid, bps, dt, t_end, hair)
+
+
+def _stage_table(left: np.ndarray, right: np.ndarray, mid: np.ndarray, bps: list[float],
+                 dt: float, t_end: float, hair: float) -> tuple[np.ndarray, np.ndarray]:
+    """The designed torque table of ``_designed_torques_mixed`` from its stage values
+    (K = 2 n_steps + 1 half-step nodes): the mid-step stages' mean at the odd nodes, the mean
+    of the two one-sided values at the even ones (the one side where only one exists), the
+    one-sided values a ``hair`` beside each switching time, the last value held to t_end + dt."""
+    K = mid.shape[0]
+    h = 0.5 * dt
     t = h * np.arange(K)
     tau = mid
     even = slice(0, K, 2)
