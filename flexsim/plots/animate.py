@@ -130,17 +130,7 @@ def animate(log: Log, out: str | Path, fps: int = 20, frames: int | None = None,
     import matplotlib.animation as manim
 
     out = Path(out)
-    suffix = out.suffix.lower()
-    if suffix not in (".gif", ".mp4"):
-        raise ScenarioError("--out", f"give a file ending in .gif or .mp4, got {out.name!r}")
-    if not 1 <= fps <= 120:
-        raise ScenarioError("--fps", f"must be between 1 and 120, got {fps}")
-    if frames is not None and not 1 <= frames <= MAX_FRAMES:
-        raise ScenarioError("--frames", f"must be between 1 and {MAX_FRAMES}, got {frames}")
-    if exaggerate is not None and not (np.isfinite(exaggerate) and exaggerate > 0):
-        raise ScenarioError("--exaggerate", f"must be a positive number, got {exaggerate}")
-    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
-        raise ScenarioError("--out", "MP4 needs ffmpeg on PATH; write a .gif instead")
+    suffix = _check_options(out, fps, frames, exaggerate)
     times = frame_times(log, frames)
     three_d = _has_base_rotation(log)
     k = float(exaggerate) if exaggerate is not None else _exaggeration(log, three_d)
@@ -153,39 +143,7 @@ def animate(log: Log, out: str | Path, fps: int = 20, frames: int | None = None,
     head = f"{name}: {speed_text(times, fps)}, {defl}"
     size = max(8.0, 640.0 / dpi)   # inches: ≥ 640 px
     fig = plt.figure(figsize=(size, size))
-    if three_d:
-        ax = fig.add_subplot(projection="3d")
-        pts = np.concatenate(shapes + [np.zeros((1, 3))])
-        reach = float(np.abs(pts).max()) * 1.05 or 1.0
-        # plot axes (X, Y, Z up) = inertial (x, −z, y): right-handed, vertical up
-        ax.set_xlim(-reach, reach)
-        ax.set_ylim(-reach, reach)
-        ax.set_zlim(-reach, reach)
-        ax.set_box_aspect((1, 1, 1))
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("−z [m]")
-        ax.set_zlabel("y (up) [m]")
-        ax.view_init(elev=22, azim=-55)
-        ax.plot([0], [0], [0], "ko", ms=5)
-        ax.plot([0, 0], [0, 0], [-reach, 0], color="0.6", lw=1.0)  # the vertical base axis
-        line, = ax.plot([], [], [], "-", lw=2.5)
-        shadow, = ax.plot([], [], [], "-", lw=1.0, color="0.75")
-        text = ax.text2D(0.02, 0.95, "", transform=ax.transAxes, va="top",
-                         family="monospace", fontsize=9)
-    else:
-        ax = fig.add_subplot()
-        reach = max(float(np.abs(s[:, :2]).max()) for s in shapes) * 1.1 or 1.0
-        ax.set_aspect("equal")
-        ax.set_xlim(-reach, reach)
-        ax.set_ylim(-reach, reach)
-        ax.grid(alpha=0.3)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.plot([0], [0], "ko", ms=5)
-        line, = ax.plot([], [], "-", lw=2.5)
-        shadow = None
-        text = ax.text(0.02, 0.98, "", transform=ax.transAxes, va="top", family="monospace",
-                       fontsize=9)
+    ax, line, shadow, text, reach = (_axes_3d if three_d else _axes_2d)(fig, shapes)
     writer = (manim.PillowWriter(fps=fps) if suffix == ".gif"
               else manim.FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"]))
 
@@ -210,3 +168,60 @@ def animate(log: Log, out: str | Path, fps: int = 20, frames: int | None = None,
     finally:
         plt.close(fig)
     return out
+
+
+def _check_options(out: Path, fps: int, frames: int | None, exaggerate: float | None) -> str:
+    """``animate``'s options checked (``ScenarioError`` naming the option); the file suffix."""
+    suffix = out.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise ScenarioError("--out", f"give a file ending in .gif or .mp4, got {out.name!r}")
+    if not 1 <= fps <= 120:
+        raise ScenarioError("--fps", f"must be between 1 and 120, got {fps}")
+    if frames is not None and not 1 <= frames <= MAX_FRAMES:
+        raise ScenarioError("--frames", f"must be between 1 and {MAX_FRAMES}, got {frames}")
+    if exaggerate is not None and not (np.isfinite(exaggerate) and exaggerate > 0):
+        raise ScenarioError("--exaggerate", f"must be a positive number, got {exaggerate}")
+    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
+        raise ScenarioError("--out", "MP4 needs ffmpeg on PATH; write a .gif instead")
+    return suffix
+
+
+def _axes_3d(fig, shapes):
+    """The 3-D axes of an arm with a base rotation: (axes, arm line, its shadow on the floor,
+    the angle text, the half-width).  Plot axes (X, Y, Z up) = inertial (x, −z, y)."""
+    ax = fig.add_subplot(projection="3d")
+    pts = np.concatenate(shapes + [np.zeros((1, 3))])
+    reach = float(np.abs(pts).max()) * 1.05 or 1.0
+    # plot axes (X, Y, Z up) = inertial (x, −z, y): right-handed, vertical up
+    ax.set_xlim(-reach, reach)
+    ax.set_ylim(-reach, reach)
+    ax.set_zlim(-reach, reach)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("−z [m]")
+    ax.set_zlabel("y (up) [m]")
+    ax.view_init(elev=22, azim=-55)
+    ax.plot([0], [0], [0], "ko", ms=5)
+    ax.plot([0, 0], [0, 0], [-reach, 0], color="0.6", lw=1.0)  # the vertical base axis
+    line, = ax.plot([], [], [], "-", lw=2.5)
+    shadow, = ax.plot([], [], [], "-", lw=1.0, color="0.75")
+    text = ax.text2D(0.02, 0.95, "", transform=ax.transAxes, va="top",
+                     family="monospace", fontsize=9)
+    return ax, line, shadow, text, reach
+
+
+def _axes_2d(fig, shapes):
+    """The plane axes of a planar arm: (axes, arm line, None, the angle text, half-width)."""
+    ax = fig.add_subplot()
+    reach = max(float(np.abs(s[:, :2]).max()) for s in shapes) * 1.1 or 1.0
+    ax.set_aspect("equal")
+    ax.set_xlim(-reach, reach)
+    ax.set_ylim(-reach, reach)
+    ax.grid(alpha=0.3)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.plot([0], [0], "ko", ms=5)
+    line, = ax.plot([], [], "-", lw=2.5)
+    text = ax.text(0.02, 0.98, "", transform=ax.transAxes, va="top", family="monospace",
+                   fontsize=9)
+    return ax, line, None, text, reach
