@@ -584,22 +584,7 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
     # every name this sweep writes, before any work: none may replace a foreign file (with
     # --overwrite the recorded ones go once the first case finished)
     _refuse_foreign(out, sweep_outputs(sweep, out, keep_histories, plots, todo), recorded)
-    bs = batch_size or sweep.batch_size or (HISTORY_BATCH if keep_histories else DEFAULT_BATCH)
-    if keep_histories:
-        bs = min(bs, HISTORY_BATCH)
-    # more cases than one batch holds: at least two batches, so a local pool will run them;
-    # it starts now and its workers load the kernel while this process plans the cases
-    # (never more workers than cases: each case is at most one batch)
-    pool = (_start_pool(min(workers, len(todo))) if not dask and workers > 1 and len(todo) > bs
-            else None)
-    try:
-        cases = plan_cases(sweep, todo, keep_text=keep_histories)
-        warnings = _warnings(cases)
-        batches = make_batches(cases, bs, keep_histories)
-    except BaseException:
-        if pool is not None:
-            _stop_pool(pool, [])
-        raise
+    pool, warnings, batches = _plan(sweep, todo, workers, dask, keep_histories, batch_size)
     t_plan = time.perf_counter() - t0
     it = (_batches_dask(batches, dask, workers) if dask
           else _batches_local(batches, workers, pool))
@@ -610,7 +595,6 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
             if pool is not None:             # (the iterator, not started, would not stop it)
                 _stop_pool(pool, [])
             raise
-    hist_dir = out / "histories"
     t1 = time.perf_counter()
     steps = 0
     integ = 0.0
@@ -628,22 +612,11 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
                 _clear_sweep_files(out, recorded)
                 cleared = True
             _record(out, recorded, [store.h5_path, out / "summary.csv"])
-            store.add(res)
-            if verify is not None:
-                for k, col in _verify_rows(sweep, res.case_ids, verify).items():
-                    store.column(k)[res.case_ids] = col
-            if sweep.estimates:
-                for k, col in _estimate_rows(sweep, res.case_ids).items():
-                    store.column(k)[res.case_ids] = col
+            _take(store, sweep, res, verify)
             steps += res.case_steps
             integ += res.seconds
             if res.logs:
-                from flexsim.results.log import write_log
-
-                names = [hist_dir / f"case_{int(cid):06d}.h5" for cid in res.case_ids]
-                _record(out, recorded, names)      # recorded first: a kill leaves no orphan
-                for path, log in zip(names, res.logs):
-                    write_log(log, path)
+                _write_histories(out, recorded, res)
             now = time.perf_counter()
             if now - last_write > 1.0:
                 store.write()
@@ -674,6 +647,48 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
         len(sweep.cases), len(todo), len(batches), t_plan, t_run, steps, integ,
         int(store.metrics["diverged"][done].sum()),
         int(store.metrics["small_motion_violated"][done].sum()), warnings, plot_paths, out)
+
+
+def _plan(sweep: SweepDef, todo: list[int], workers: int, dask: str | None,
+          keep_histories: bool, batch_size: int | None):
+    """(local pool or None, the planning warnings, the batches) of the cases ``todo``.  With
+    more cases than one batch holds (at least two batches) a local pool starts first and its
+    workers load the kernel while this process plans the cases (never more workers than
+    cases: each case is at most one batch); it is stopped if planning fails."""
+    bs = batch_size or sweep.batch_size or (HISTORY_BATCH if keep_histories else DEFAULT_BATCH)
+    if keep_histories:
+        bs = min(bs, HISTORY_BATCH)
+    pool = (_start_pool(min(workers, len(todo))) if not dask and workers > 1 and len(todo) > bs
+            else None)
+    try:
+        cases = plan_cases(sweep, todo, keep_text=keep_histories)
+        return pool, _warnings(cases), make_batches(cases, bs, keep_histories)
+    except BaseException:
+        if pool is not None:
+            _stop_pool(pool, [])
+        raise
+
+
+def _take(store: SummaryStore, sweep: SweepDef, res: BatchResult, verify: float | None) -> None:
+    """A finished batch's rows into the table, with its ``--verify`` and estimate columns."""
+    store.add(res)
+    if verify is not None:
+        for k, col in _verify_rows(sweep, res.case_ids, verify).items():
+            store.column(k)[res.case_ids] = col
+    if sweep.estimates:
+        for k, col in _estimate_rows(sweep, res.case_ids).items():
+            store.column(k)[res.case_ids] = col
+
+
+def _write_histories(out: Path, recorded, res: BatchResult) -> None:
+    """A batch's case logs (``--keep-histories``) as ``histories/case_NNNNNN.h5``, their names
+    recorded first (a kill leaves no orphan)."""
+    from flexsim.results.log import write_log
+
+    names = [out / "histories" / f"case_{int(cid):06d}.h5" for cid in res.case_ids]
+    _record(out, recorded, names)
+    for path, log in zip(names, res.logs):
+        write_log(log, path)
 
 
 def _verify_rows(sweep: SweepDef, ids: np.ndarray, tolerance: float) -> dict[str, np.ndarray]:
