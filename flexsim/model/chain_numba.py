@@ -77,31 +77,58 @@ def pack(model, inv) -> dict | None:
             KC[:, i, :N, :N] = kc[:, :, :N]
             KC[:, i, :N, N1:N1 + N] = kc[:, :, N:]
         coef[i] = lt.coef
-    # nonzeros of DV1 per link (d, t, c): about 3N of the 3 nt N entries, pattern over cases
+    dv, QA = _sparse_dv(DV1), _sparse_qa(A)
+    nq, q_lo = int(inv.nq), int(inv.q_lo)
+    Kall = _modal_block(links, inv, Bc)
+    W = np.broadcast_to(model.W, (Bc,) + model.W.shape[1:])
+    gw = np.ascontiguousarray(np.broadcast_to(model.gw, (Bc, model.K_total)))
+    g = np.ascontiguousarray(np.broadcast_to(model.gravity, (Bc,)), dtype=float)
+    pay, Jp = _rank_one_terms(model, inv, Bc, pick)
+    return _owned(dict(
+        V0=V0, DV=dv, A=A, QA=QA, KC=KC, coef=coef, Ns=Ns,
+        q0=np.array([int(L.q_index[0]) if L.N else 0 for L in links], np.int64),
+        offs=np.asarray(model.slot_offsets, np.int64), W=_csr_rows(W), gw=gw, Kall=Kall,
+        pair_i=np.array([p[0] for p in inv.pairs], np.int64),
+        pair_j=np.array([p[1] for p in inv.pairs], np.int64),
+        theta=np.asarray(model.theta_index, np.int64),
+        psi=-1 if model.psi_index is None else int(model.psi_index),
+        g=g, q_lo=q_lo, nq=nq, pay=pay, Jp=Jp, Nmax=Nmax, Bc=Bc))
+
+
+def _sparse_dv(DV1: np.ndarray) -> tuple:
+    """The nonzeros of DV1 per link (d, t, c), CSR over the links: about 3N of the 3 nt N
+    entries, one pattern over the cases (``pack``)."""
     dv_ptr, dv_d, dv_t, dv_c, dv_v = [0], [], [], [], []
-    for i in range(l):
+    for i in range(DV1.shape[1]):
         d, t, c = np.nonzero(np.any(DV1[:, i] != 0.0, axis=0))
         dv_d.append(d)
         dv_t.append(t)
         dv_c.append(c)
         dv_v.append(DV1[:, i][:, d, t, c])
         dv_ptr.append(dv_ptr[-1] + d.size)
-    # nonzeros of the quadratic forms A (i, r; a, b), row-major: about half are zero
+    return (np.array(dv_ptr, np.int64), np.concatenate(dv_d).astype(np.int64),
+            np.concatenate(dv_t).astype(np.int64), np.concatenate(dv_c).astype(np.int64),
+            np.ascontiguousarray(np.concatenate(dv_v, axis=1)))
+
+
+def _sparse_qa(A: np.ndarray) -> tuple:
+    """The nonzeros of the quadratic forms A (i, r; a, b), row-major, CSR over (link, row):
+    about half are zero (``pack``)."""
     qa_ptr, qa_a, qa_b, qa_v = [0], [], [], []
-    for i in range(l):
+    for i in range(A.shape[1]):
         for r in range(4):
             a_, b_ = np.nonzero(np.any(A[:, i, r] != 0.0, axis=0))
             qa_a.append(a_)
             qa_b.append(b_)
             qa_v.append(A[:, i, r][:, a_, b_])
             qa_ptr.append(qa_ptr[-1] + a_.size)
-    QA = (np.array(qa_ptr, np.int64), np.concatenate(qa_a).astype(np.int64),
-          np.concatenate(qa_b).astype(np.int64),
-          np.ascontiguousarray(np.concatenate(qa_v, axis=1)))
-    dv = (np.array(dv_ptr, np.int64), np.concatenate(dv_d).astype(np.int64),
-          np.concatenate(dv_t).astype(np.int64), np.concatenate(dv_c).astype(np.int64),
-          np.ascontiguousarray(np.concatenate(dv_v, axis=1)))
-    # the modal block of M: Kall (Bc, nq², 1 + 2P), as in chain_fast
+    return (np.array(qa_ptr, np.int64), np.concatenate(qa_a).astype(np.int64),
+            np.concatenate(qa_b).astype(np.int64),
+            np.ascontiguousarray(np.concatenate(qa_v, axis=1)))
+
+
+def _modal_block(links, inv, Bc: int):
+    """The modal block of M: Kall (Bc, nq², 1 + 2P) in CSR rows, as in ``chain_fast``."""
     nq, q_lo = int(inv.nq), int(inv.q_lo)
     P = len(inv.pairs)
     Kall = np.zeros((Bc, nq, nq, 1 + 2 * P))
@@ -112,12 +139,13 @@ def pack(model, inv) -> dict | None:
         Kall[:, a0:a0 + Na, b0:b0 + Nb, 0] += K[..., 0]
         Kall[:, a0:a0 + Na, b0:b0 + Nb, 1 + 2 * k] = K[..., 1]
         Kall[:, a0:a0 + Na, b0:b0 + Nb, 2 + 2 * k] = K[..., 2]
-    Kall = _csr_rows(Kall.reshape(Bc, nq * nq, 1 + 2 * P))
-    W = np.broadcast_to(model.W, (Bc,) + model.W.shape[1:])
-    gw = np.ascontiguousarray(np.broadcast_to(model.gw, (Bc, model.K_total)))
-    g = np.ascontiguousarray(np.broadcast_to(model.gravity, (Bc,)), dtype=float)
-    # constant rank-one terms, rows r: M += Jp[0, r] s_r s_rᵀ, G += Jp[1, r] s_r (s_r·ẏ) — the
-    # payload's rotary inertia, the hubs and the joint friction (both on g_j, Eq. 27)
+    return _csr_rows(Kall.reshape(Bc, nq * nq, 1 + 2 * P))
+
+
+def _rank_one_terms(model, inv, Bc: int, pick) -> tuple[np.ndarray, np.ndarray]:
+    """The constant rank-one terms, rows r: M += Jp[0, r] s_r s_rᵀ, G += Jp[1, r] s_r (s_r·ẏ)
+    — the payload's rotary inertia, the hubs and the joint friction (both on g_j, Eq. 27):
+    (s (Bc, R, n), Jp (Bc, 2, R))."""
     rows, coefs = [], []
     if inv.payload is not None:
         rows.append(np.moveaxis(pick(inv.payload_s), -1, 0))
@@ -126,7 +154,7 @@ def pack(model, inv) -> dict | None:
         from flexsim.model.chain_fast import joint_rows
 
         _, Gr = joint_rows(model)
-        for j, L in enumerate(links):
+        for j, L in enumerate(model.links):
             for row, val, k in ((Gr, L.J_hub, 0), (Gr, L.c_joint, 1)):
                 if val is not None and np.any(val):
                     rows.append(np.broadcast_to(row[:, j], (Bc, model.n)))
@@ -137,15 +165,7 @@ def pack(model, inv) -> dict | None:
     Jp = np.zeros((Bc, 2, len(rows)))
     for r, (row, (cj, cc)) in enumerate(zip(rows, coefs)):
         pay[:, r], Jp[:, 0, r], Jp[:, 1, r] = row, cj, cc
-    return _owned(dict(
-        V0=V0, DV=dv, A=A, QA=QA, KC=KC, coef=coef, Ns=Ns,
-        q0=np.array([int(L.q_index[0]) if L.N else 0 for L in links], np.int64),
-        offs=np.asarray(model.slot_offsets, np.int64), W=_csr_rows(W), gw=gw, Kall=Kall,
-        pair_i=np.array([p[0] for p in inv.pairs], np.int64),
-        pair_j=np.array([p[1] for p in inv.pairs], np.int64),
-        theta=np.asarray(model.theta_index, np.int64),
-        psi=-1 if model.psi_index is None else int(model.psi_index),
-        g=g, q_lo=q_lo, nq=nq, pay=pay, Jp=Jp, Nmax=Nmax, Bc=Bc))
+    return pay, Jp
 
 
 def _owned(k: dict) -> dict:
