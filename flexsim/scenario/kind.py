@@ -45,8 +45,9 @@ def beyond_single_link(spec: ScenarioSpec) -> bool:
 def needs_chain(spec: ScenarioSpec, *, undamped: bool = False) -> bool:
     """True unless the scenario is the paper's model (``paper_model``) of one undamped link,
     in-plane modes only, horizontal plane (or no gravity), no payload, hub inertia or joint
-    friction: the closed form of Eqs. 54-55 (with the link's own ``shape``).  ``undamped``: the modal damping left out
-    (the undamped frequencies of ``flexsim campbell`` do not depend on it)."""
+    friction: the closed form of Eqs. 54-55 (with the link's own ``shape``).  ``undamped``:
+    the modal damping left out (the undamped frequencies of ``flexsim campbell`` do not
+    depend on it)."""
     link = spec.links[0]
     return (beyond_single_link(spec) or (link.damping > 0 and not undamped)
             or link.hub_inertia > 0 or link.joint_damping > 0
