@@ -127,12 +127,13 @@ class Built:
         """A line for the user when this run's compiled chain kernels are not in numba's disk
         cache yet (the first run on a machine compiles them; later runs load them), else
         None.  Only the chain engines' kernels take long enough to be worth saying."""
-        base = getattr(self.system, "system", self.system)
-        if getattr(base, "nl", None) is not None:
+        base = getattr(self.system, "system", self.system)   # a closed loop's, a prescribed run's
+        engine = base.plant.engine
+        if engine == "nonlinear-chain":
             from flexsim.model.chain_nl import first_use_compiles
 
             what = "the nonlinear chain's"
-        elif getattr(getattr(base, "model", None), "packed", None) is not None:
+        elif engine == "modal-chain" and base.model.packed is not None:
             from flexsim.model.chain_numba import first_use_compiles
 
             what = "the modal chain's"

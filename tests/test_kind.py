@@ -95,3 +95,21 @@ def test_loop_closed_form_rules():
     assert not loop_closed_form(_spec("closed_loop_full_actuation"))   # point torquers
     assert not loop_closed_form(_spec("closed_loop_two_link"))         # a chain
     assert not loop_closed_form(_spec("closed_loop_fig11_modal3", "model.engine=exact"))
+
+
+@pytest.mark.parametrize("name, overrides, what", [
+    ("two_link_large_motion", [], "the nonlinear chain's"),
+    ("planar_two_link", [], "the modal chain's"),
+    ("closed_loop_two_link", [], "the modal chain's"),
+    ("seed_open_loop", ["simulation.estimates=false"], None),
+])
+def test_compile_note_names_the_engine_its_plant_runs(name, overrides, what, monkeypatch):
+    # the note reads the built plant's engine (no probing of the built system's fields)
+    import flexsim
+    from flexsim.model import chain_nl, chain_numba
+    from flexsim.system import build_system
+
+    for mod in (chain_nl, chain_numba):
+        monkeypatch.setattr(mod, "first_use_compiles", lambda stepped=False: True)
+    note = build_system(flexsim.load_scenario(SCEN / f"{name}.yaml", overrides)).compile_note()
+    assert (note is None) if what is None else note.startswith(f"compiling {what} kernels")
