@@ -40,27 +40,8 @@ from flexsim.scenario import (
     n_joints,
     steps_for,
 )
+from flexsim.scenario.checks import check_chain_model
 from flexsim.scenario.kind import paper_model
-
-
-def check_model_options(spec: ScenarioSpec) -> None:
-    """The combinations of ``model.kinematics / kinetic_energy / orientation_constraints``
-    that exist: the paper's model, or the full kinetic energy with either field and either
-    joint model (``flexsim.model.chain_nl``)."""
-    m = spec.model
-    if m.kinetic_energy == "quadratic" and not paper_model(spec):
-        key = ("model.kinematics" if m.kinematics == "exact"
-               else "model.orientation_constraints")
-        raise ScenarioError(key, "the quadratic kinetic energy (Eq. 38) is the paper's "
-                                 "truncation of its own second-order field without "
-                                 "orientation constraints; use kinetic_energy: full, or "
-                                 "kinematics: second-order with orientation_constraints: "
-                                 "false")
-    if not paper_model(spec) and (not m.stiffening or m.softening is not None):
-        raise ScenarioError("model.stiffening" if not m.stiffening else "model.softening",
-                            "the stiffening and softening terms are part of the full "
-                            "kinetic energy and cannot be dropped; the switches exist for the "
-                            "paper's model (kinetic_energy: quadratic)")
 
 
 def tip_load(spec: ScenarioSpec, j: int, out_of_plane: bool = False,
@@ -186,11 +167,7 @@ def chain_frequencies(model: ChainModel, y: np.ndarray) -> np.ndarray:
 def build_chain(scenario: Scenario) -> ChainSystem:
     """Assemble a chain run; raises ``ScenarioError`` for inputs that validate but cannot run."""
     spec = scenario.spec
-    if spec.model.softening is False:
-        raise ScenarioError("model.softening", "false (the fully linear model) exists for the "
-                                               "single link only; chains keep the softening "
-                                               "terms")
-    check_model_options(spec)
+    check_chain_model(spec)
     modes, ints = link_data(spec)
     g = gravity_of(spec)
     model = chain_model([ints], spec.base_rotation, g)

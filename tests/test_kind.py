@@ -113,3 +113,26 @@ def test_compile_note_names_the_engine_its_plant_runs(name, overrides, what, mon
         monkeypatch.setattr(mod, "first_use_compiles", lambda stepped=False: True)
     note = build_system(flexsim.load_scenario(SCEN / f"{name}.yaml", overrides)).compile_note()
     assert (note is None) if what is None else note.startswith(f"compiling {what} kernels")
+
+
+@pytest.mark.parametrize("overrides, key", [
+    (["model.softening=false"], "model.softening"),
+    (["model.kinematics=exact"], "model.kinematics"),                  # quadratic energy kept
+    (["model.orientation_constraints=true"], "model.orientation_constraints"),
+    (["model.kinetic_energy=full", "model.stiffening=false"], "model.stiffening"),
+])
+def test_chain_model_rules_apply_to_the_run_and_to_campbell_alike(overrides, key):
+    # one rule (flexsim.scenario.checks.check_chain_model), the builder's and campbell's
+    from flexsim.analysis.modes import chain_for_modes
+    from flexsim.errors import ScenarioError
+    from flexsim.system import build_system
+
+    sc = load_scenario(SCEN / "planar_two_link.yaml", overrides)
+    for call in (lambda: build_system(sc), lambda: chain_for_modes(sc.spec)):
+        with pytest.raises(ScenarioError) as e:
+            call()
+        assert e.value.key == key
+    # the paper's model and the full energy in both fields pass
+    for ok in ([], ["model.kinetic_energy=full"], ["model.kinematics=exact",
+                                                    "model.kinetic_energy=full"]):
+        chain_for_modes(load_scenario(SCEN / "planar_two_link.yaml", ok).spec)

@@ -78,6 +78,7 @@ from flexsim.model.linalg import eigvalsh_pair
 from flexsim.scenario import Scenario, ScenarioSpec
 from flexsim.scenario.bounds import MAX_SPEEDS as BOUNDS_MAX_SPEEDS
 from flexsim.scenario.bounds import check_modes, check_speeds
+from flexsim.scenario.checks import check_chain_model
 from flexsim.scenario.kind import exact_engine, needs_chain, paper_model
 
 JOINTS = ("locked", "free")
@@ -354,7 +355,6 @@ def chain_for_modes(spec: ScenarioSpec, n_modes: int | None = None):
     where the link has ``modes_out``).  Unlike ``build_chain`` it does not check the RK4
     step: no simulation is run."""
     from flexsim.build_chain import (
-        check_model_options,
         gravity_of,
         initial_state,
         link_data,
@@ -362,16 +362,12 @@ def chain_for_modes(spec: ScenarioSpec, n_modes: int | None = None):
     )
     from flexsim.model.chain import chain_model
 
-    if spec.model.softening is False:
-        raise ScenarioError("model.softening", "false (the fully linear model) exists for the "
-                                               "single link only; chains keep the softening "
-                                               "terms")
+    check_chain_model(spec)   # (before the mode counts change: the same rule either way)
     if n_modes is not None:
         links = [link.model_copy(update={"modes": n_modes,
                                          "modes_out": n_modes if link.modes_out else 0})
                  for link in spec.links]
         spec = spec.model_copy(update={"links": links})
-    check_model_options(spec)
     modes, ints = link_data(spec)
     model = chain_model([ints], spec.base_rotation, gravity_of(spec))
     y0 = initial_state(spec, model)[:, :model.n]

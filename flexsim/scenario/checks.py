@@ -13,6 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from flexsim.errors import ScenarioError, one_line
+from flexsim.scenario.kind import paper_model
 from flexsim.scenario.schema import MAX_COORDINATES, MAX_LINKS, ScenarioSpec, n_joints
 from flexsim.scenario.tables import inside_folder
 
@@ -253,3 +254,30 @@ def check_files(spec: ScenarioSpec, base_dir: Path, allow_outside: bool) -> None
                                      f"({one_line(base_dir)}); "
                                      "tables are read only from under it unless you pass "
                                      "--allow-outside (allow_outside=True)")
+
+
+def check_chain_model(spec: ScenarioSpec) -> None:
+    """The chain engines' rules on the ``model`` keys (called by the chain's builder and by
+    ``flexsim campbell`` on a chain, not at load: a single link may take them): no
+    ``softening: false`` (the fully linear model is the single link's), and the combinations of
+    ``kinematics / kinetic_energy / orientation_constraints`` that exist, the paper's model or
+    the full kinetic energy with either field and either joint model
+    (``flexsim.model.chain_nl``)."""
+    m = spec.model
+    if m.softening is False:
+        raise ScenarioError("model.softening", "false (the fully linear model) exists for the "
+                                               "single link only; chains keep the softening "
+                                               "terms")
+    if m.kinetic_energy == "quadratic" and not paper_model(spec):
+        key = ("model.kinematics" if m.kinematics == "exact"
+               else "model.orientation_constraints")
+        raise ScenarioError(key, "the quadratic kinetic energy (Eq. 38) is the paper's "
+                                 "truncation of its own second-order field without "
+                                 "orientation constraints; use kinetic_energy: full, or "
+                                 "kinematics: second-order with orientation_constraints: "
+                                 "false")
+    if not paper_model(spec) and (not m.stiffening or m.softening is not None):
+        raise ScenarioError("model.stiffening" if not m.stiffening else "model.softening",
+                            "the stiffening and softening terms are part of the full "
+                            "kinetic energy and cannot be dropped; the switches exist for the "
+                            "paper's model (kinetic_energy: quadratic)")
