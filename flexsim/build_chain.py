@@ -30,7 +30,7 @@ from flexsim.errors import ScenarioError, check_finite
 from flexsim.model.beam import BeamModes, beam_modes, link_shapes
 from flexsim.model.chain import ChainModel, LinkIntegrals, chain_model, link_integrals, mass_matrix
 from flexsim.model.linalg import eigvalsh_pair
-from flexsim.model.plant import NLChainPlant
+from flexsim.model.plant import NLChainPlant, coordinate_names
 from flexsim.model.tableau import RK4_IMAG_LIMIT
 from flexsim.run_setup import RunSetup
 from flexsim.scenario import (
@@ -40,27 +40,8 @@ from flexsim.scenario import (
     n_joints,
     steps_for,
 )
+from flexsim.scenario.checks import check_chain_model
 from flexsim.scenario.kind import paper_model
-
-
-def check_model_options(spec: ScenarioSpec) -> None:
-    """The combinations of ``model.kinematics / kinetic_energy / orientation_constraints``
-    that exist: the paper's model, or the full kinetic energy with either field and either
-    joint model (``flexsim.model.chain_nl``)."""
-    m = spec.model
-    if m.kinetic_energy == "quadratic" and not paper_model(spec):
-        key = ("model.kinematics" if m.kinematics == "exact"
-               else "model.orientation_constraints")
-        raise ScenarioError(key, "the quadratic kinetic energy (Eq. 38) is the paper's "
-                                 "truncation of its own second-order field without "
-                                 "orientation constraints; use kinetic_energy: full, or "
-                                 "kinematics: second-order with orientation_constraints: "
-                                 "false")
-    if not paper_model(spec) and (not m.stiffening or m.softening is not None):
-        raise ScenarioError("model.stiffening" if not m.stiffening else "model.softening",
-                            "the stiffening and softening terms are part of the full "
-                            "kinetic energy and cannot be dropped; the switches exist for the "
-                            "paper's model (kinetic_energy: quadratic)")
 
 
 def tip_load(spec: ScenarioSpec, j: int, out_of_plane: bool = False,
@@ -222,11 +203,7 @@ def chain_with_input(system: ChainSystem, scenario: Scenario) -> ChainSystem:
 def build_chain(scenario: Scenario) -> ChainSystem:
     """Assemble a chain run; raises ``ScenarioError`` for inputs that validate but cannot run."""
     spec = scenario.spec
-    if spec.model.softening is False:
-        raise ScenarioError("model.softening", "false (the fully linear model) exists for the "
-                                               "single link only; chains keep the softening "
-                                               "terms")
-    check_model_options(spec)
+    check_chain_model(spec)
     modes, ints = link_data(spec)
     g = gravity_of(spec)
     model = chain_model([ints], spec.base_rotation, g)
@@ -285,9 +262,8 @@ def nonlinear_chain(spec: ScenarioSpec, modes: list, ints: list[LinkIntegrals]):
 
 
 def joint_names(spec: ScenarioSpec) -> tuple[str, ...]:
-    """The actuated coordinates: ``psi`` (with a base rotation), ``theta1``, ``theta2``, ..."""
-    return (("psi",) if spec.base_rotation else ()) + tuple(
-        f"theta{j + 1}" for j in range(len(spec.links)))
+    """The actuated coordinates of a scenario (``flexsim.model.plant.coordinate_names``)."""
+    return coordinate_names(bool(spec.base_rotation), len(spec.links))
 
 
 def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
@@ -347,28 +323,13 @@ def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
             profiles.append(NoInput())
             theta_f.append(None)
             continue
-        if getattr(inp, "prescribe", None) is not None:
-            raise ScenarioError(f"{key}.prescribe", "prescribed motion drives the single link "
-                                                    "only so far; a chain's joints take torque "
-                                                    "profiles (theta_final designs them)")
-        if inp.profile == "table":
-            t, tau = read_torque_table(scenario.base_dir / inp.file, f"{key}.file")
-            profiles.append(TableProfile(t, tau))
-            user_table = True
-            w = torque_table_warning(t, tau, f"{key}.file")
-            warnings += [w] if w else []
-            theta_f.append(None)
-            T = float(t[-1])
-        else:
-            T = float(inp.maneuver_time)
-            if inp.amplitude is None and not scalar:
-                designed[i] = (inp.profile, float(inp.theta_final), T)
-                profiles.append(None)        # filled by the inverse dynamics below
-            else:
-                A = (inp.amplitude if inp.amplitude is not None
-                     else float(design_amplitude(inp.profile, Mr[i, i], inp.theta_final, T)))
-                profiles.append(Profile(inp.profile, np.array([A]), np.array([T])))
-            theta_f.append(None if inp.theta_final is None else float(inp.theta_final))
+        profile, th_f, T, design, w = _joint_profile(scenario, key, inp, scalar, Mr[i, i])
+        profiles.append(profile)           # None where designed: filled by the inverse dynamics
+        theta_f.append(th_f)
+        if design is not None:
+            designed[i] = design
+        user_table |= isinstance(profile, TableProfile)
+        warnings += [w] if w else []
         T_max = T if T_max is None else max(T_max, T)
     analytic_bp = [float(b) for pr in profiles if isinstance(pr, Profile)
                    for b in pr.breakpoints.ravel()]
@@ -383,13 +344,38 @@ def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
                                          "magnitudes of the link data and theta_final")
         for c, i in enumerate(sorted(designed)):
             profiles[i] = TableProfile(time, np.ascontiguousarray(tau[:, c]))
-    torque = JointInputs(tuple(profiles))
-    bp = np.array(analytic_bp)
+    if not user_table:
+        warnings += _off_grid(analytic_bp, dt)
+    return JointInputs(tuple(profiles)), tuple(theta_f), T_max, warnings
+
+
+def _off_grid(breakpoints: list[float], dt: float) -> list[str]:
+    """The warning for the first switching time off the step grid (none if all are on it)."""
+    bp = np.array(breakpoints)
     off = bp[np.abs(bp / dt - np.round(bp / dt)) > 1e-6]
-    if off.size and not user_table:
-        warnings.append(f"input: switching time {off[0]:g} s is not a multiple of dt; RK4 "
-                        "loses accuracy in that step")
-    return torque, tuple(theta_f), T_max, warnings
+    return ([f"input: switching time {off[0]:g} s is not a multiple of dt; RK4 loses accuracy "
+             "in that step"] if off.size else [])
+
+
+def _joint_profile(scenario: Scenario, key: str, inp, scalar: bool, inertia: float):
+    """One coordinate's open-loop input of ``joint_inputs``: (profile, or None where the inverse
+    dynamics designs it; θ_f or None; its maneuver time T; (profile kind, θ_f, T) where designed,
+    else None; a torque table's warning or None)."""
+    if getattr(inp, "prescribe", None) is not None:
+        raise ScenarioError(f"{key}.prescribe", "prescribed motion drives the single link "
+                                                "only so far; a chain's joints take torque "
+                                                "profiles (theta_final designs them)")
+    if inp.profile == "table":
+        t, tau = read_torque_table(scenario.base_dir / inp.file, f"{key}.file")
+        return (TableProfile(t, tau), None, float(t[-1]), None,
+                torque_table_warning(t, tau, f"{key}.file"))
+    T = float(inp.maneuver_time)
+    th_f = None if inp.theta_final is None else float(inp.theta_final)
+    if inp.amplitude is None and not scalar:
+        return None, th_f, T, (inp.profile, float(inp.theta_final), T), None
+    A = (inp.amplitude if inp.amplitude is not None
+         else float(design_amplitude(inp.profile, inertia, inp.theta_final, T)))
+    return Profile(inp.profile, np.array([A]), np.array([T])), th_f, T, None, None
 
 
 def _rigid_initial(spec: ScenarioSpec, rigid: ChainModel) -> tuple[np.ndarray, np.ndarray]:
@@ -569,6 +555,17 @@ def _designed_torques_mixed(rigid: ChainModel, designed: dict, profiles: list, D
                                      "torques here (the designed coordinates do not respond "
                                      "independently to their torques); give theta_final or "
                                      "amplitude on every joint") from None
+    return _stage_table(left, right, mid, bps, dt, t_end, hair)
+
+
+def _stage_table(left: np.ndarray, right: np.ndarray, mid: np.ndarray, bps: list[float],
+                 dt: float, t_end: float, hair: float) -> tuple[np.ndarray, np.ndarray]:
+    """The designed torque table of ``_designed_torques_mixed`` from its stage values
+    (K = 2 n_steps + 1 half-step nodes): the mid-step stages' mean at the odd nodes, the mean
+    of the two one-sided values at the even ones (the one side where only one exists), the
+    one-sided values a ``hair`` beside each switching time, the last value held to t_end + dt."""
+    K = mid.shape[0]
+    h = 0.5 * dt
     t = h * np.arange(K)
     tau = mid
     even = slice(0, K, 2)
