@@ -20,7 +20,6 @@ from flexsim.drivers.simulate_chain import plant_log, simulate_plant
 from flexsim.drivers.trajectory import Trajectory
 from flexsim.model.single_link import rhs
 from flexsim.results.log import Log
-from flexsim.results.summary import residual_vibration_energy  # noqa: F401  (issue 26: sweep.kernel)
 from flexsim.rk4 import integrate
 
 

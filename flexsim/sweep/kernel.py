@@ -402,7 +402,7 @@ def _log_metrics(log: Log, kind: str, lengths: np.ndarray) -> dict[str, float]:
     One-coordinate runs fill the single-link columns; runs with several coordinates (chains)
     leave those NaN, as chain batches do, and fill the per-coordinate and per-link columns.
     """
-    from flexsim.drivers.simulate import residual_vibration_energy
+    from flexsim.results.summary import residual_vibration_energy
     from flexsim.system import kind_by_name
 
     t = log["time"]

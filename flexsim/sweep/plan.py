@@ -62,8 +62,8 @@ KINDS = ("single-link", "chain", "closed-loop", "prescribed")
 @dataclass(frozen=True)
 class Case:
     """One validated, built case: ``system`` is a ``System`` (single link), a
-    ``flexsim.build_chain.ChainSystem``, a ``flexsim.drivers.closed_loop.ClosedLoopSystem`` or a
-    ``flexsim.drivers.prescribed.PrescribedSystem`` (``kind`` says which)."""
+    ``flexsim.build_chain.ChainSystem``, a ``flexsim.drivers.closed_loop_chain.ChainClosedLoop``
+    or a ``flexsim.drivers.prescribed.PrescribedSystem`` (``kind`` says which)."""
 
     index: int
     system: Any
@@ -85,10 +85,11 @@ def plan_cases(sweep: SweepDef, indices: list[int] | None = None,
                keep_text: bool = False) -> list[Case]:
     """Validate and build every case (or those in ``indices``); raises ``ScenarioError``.
 
-    Single link: ``build`` runs once per distinct scenario-without-input (so each distinct link
-    gets its own modes and integrals); the input of every case is built from its own values.
-    Chains, closed loops and prescribed motion: every case is built from its own scenario
-    (``build_chain``, ``build_closed_loop``, ``build_prescribed``), identical scenarios once.
+    Single link and chains: the arm is built once per distinct scenario-without-input (so each
+    distinct link gets its own modes and integrals; ``build``, ``build_chain``), the input of
+    every case from its own values (``build_input``, ``build_chain.chain_with_input``).  Closed
+    loops and prescribed motion: every case is built from its own scenario
+    (``build_chain_closed_loop``, ``build_prescribed``), identical scenarios once.
     ``keep_text``: keep each case's YAML text (only needed where its log is written).
     """
     with _gc_paused():
