@@ -110,7 +110,7 @@ def test_compile_note_names_the_engine_its_plant_runs(name, overrides, what, mon
     from flexsim.system import build_system
 
     for mod in (chain_nl, chain_numba):
-        monkeypatch.setattr(mod, "first_use_compiles", lambda stepped=False: True)
+        monkeypatch.setattr(mod, "first_use_compiles", lambda stepped=False, planar=False: True)
     note = build_system(flexsim.load_scenario(SCEN / f"{name}.yaml", overrides)).compile_note()
     assert (note is None) if what is None else note.startswith(f"compiling {what} kernels")
 
