@@ -15,11 +15,16 @@ Cases of one *structure* are integrated together along the batch axis.
   integrals are stacked by ``flexsim.model.chain.chain_model`` (one shared model when all cases
   have the same arm) and ``flexsim.model.chain.rhs`` runs on the (2n+1, B) state; results equal
   ``simulate_chain`` to round-off (1e-12 relative, tested).
-* Closed loops: the driver (``flexsim.drivers.closed_loop.run_closed_loop``) holds one controller,
-  so the cases that differ in the initial state only form one batch, any other case its own (the
-  batches run in parallel); a noisy loop runs alone (its seeded noise stream is drawn for the
-  whole batch).  The metrics come from each case's log (``to_closed_loop_log``,
-  ``closed_loop_summary``), as ``flexsim run`` computes them.
+* The nonlinear chain (the modal defaults; structure: the arm, the input kind, dt, steps): the
+  cases of one arm run as one compiled integration (``flexsim.sweep.kernel._run_nl_batch``),
+  each case the bits of its own run; each case's log and summary as ``flexsim run`` makes them.
+* Closed loops: the driver (``flexsim.drivers.closed_loop_chain.run_chain_closed_loop``) holds
+  one controller, so the cases that differ in the initial state only form one batch, and for
+  the paper's law (Eq. 26) also those that differ in its weights (each case's gains along the
+  batch axis); any other case its own (the batches run in parallel); a noisy loop runs alone
+  (its seeded noise stream is drawn for the whole batch).  The metrics come from each case's
+  log (``closed_loop_chain.finish_log``, ``flexsim.results.summary``), as ``flexsim run``
+  computes them.
 * Prescribed motion: each case runs alone (``simulate_prescribed``).
 
 A link property that varies gets its own modes and modal integrals (``flexsim.build`` /
