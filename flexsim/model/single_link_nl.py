@@ -21,9 +21,11 @@ at the end E, its rotary inertia J_p on the end section's rotation θ + α_E, j_
 hub J_h and joint friction c_j on the encoder rate).  With one link the orientation
 constraints change nothing: the root section is the frame turned by α_B either way.
 
-Everything is O(nodes × modes) plus a (1+N)² Cholesky: ~1 µs per evaluation for N = 3
-(``benchmarks/bench_chain.py``), against ~6 µs for the general chain kernel, whose answers it
-reproduces to round-off (``tests/test_single_link_nl.py``).  ``chain_nl.evaluate``,
+Everything is O(nodes × modes) plus a (1+N)² Cholesky: 1.6 µs per evaluation and solve for
+N = 3 (``benchmarks/bench_defaults.py``, quiet 2-core machine), against 4.3 µs for the general
+chain kernel, whose answers it reproduces to round-off (``tests/test_single_link_nl.py``).
+Its outputs (``batch``) go through the integration's compiled entry (``run``, n_steps
+``EVALUATE``): one compile, not two.  ``chain_nl.evaluate``,
 ``accelerations`` and ``integrate`` take this path by themselves where it applies
 (``applies``); ``chain_nl`` stays the oracle.  Importing this module needs numba.
 """
@@ -37,7 +39,8 @@ from flexsim.model.chain_numba import _joint_torques
 from flexsim.model.cholesky import solve_spd
 from flexsim.model.rk4_numba import record_and_check, rk4_stage
 
-#: Gauss points per quadrature panel (``chain_nl.POINTS_PER_PANEL``), fixed at compile time
+#: Gauss points per quadrature panel (``chain_nl.POINTS_PER_PANEL``): the cumulative
+#: integral of ``terms`` is written out for six (its values in registers)
 GAUSS = 6
 
 
