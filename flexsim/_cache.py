@@ -4,10 +4,11 @@ numba's disk cache (``cache=True``) checks only the source file of each cached f
 the files of the functions it calls and compiles in: after an upgrade that changes a callee
 (``chain_numba._joint_torques``, say) but not its caller (``chain_nl._run``), the caller's
 stale machine code would load and run.  So ``configure`` points ``NUMBA_CACHE_DIR`` at
-``<cache home>/flexsim/numba/<hash of flexsim/model/*.py>``: any change of a kernel's source
-starts a fresh folder (the first run compiles, and says so), and the newest few folders are
-kept.  A ``NUMBA_CACHE_DIR`` the user sets wins; where numba is already imported, or the
-folder cannot be made, numba's default (``__pycache__`` beside the sources) stays.
+``<cache home>/flexsim/numba/<hash of the kernel sources in flexsim/model>``: any change of a
+kernel's source starts a fresh folder (the first run compiles, and says so), and the newest
+few folders are kept.  A ``NUMBA_CACHE_DIR`` the user sets wins; where numba is already
+imported, or the folder cannot be made, numba's default (``__pycache__`` beside the sources)
+stays.
 
 A leaf: imports nothing of flexsim.
 """
@@ -26,12 +27,20 @@ KEEP = 3
 
 
 def kernel_source_hash(model_dir: Path) -> str:
-    """The first 12 hex digits of the SHA-1 of ``model_dir``'s ``*.py`` files (names and
-    contents, in name order)."""
+    """The first 12 hex digits of the SHA-1 of the kernel sources in ``model_dir``: the
+    ``*.py`` files that use numba and the model modules they import (their constants are
+    compiled in), names and contents in name order."""
+    texts = {p.name: p.read_bytes() for p in model_dir.glob("*.py")}
+    kernels = {n for n, t in texts.items() if b"numba" in t}
+    used = set(kernels)
+    for n in kernels:
+        for m in re.findall(rb"from flexsim\.model\.(\w+) import|from flexsim\.model import (\w+)",
+                            texts[n]):
+            used.add((m[0] or m[1]).decode() + ".py")
     h = hashlib.sha1()
-    for p in sorted(model_dir.glob("*.py")):
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
+    for n in sorted(used & texts.keys()):
+        h.update(n.encode())
+        h.update(texts[n])
     return h.hexdigest()[:12]
 
 

@@ -12,15 +12,22 @@ from flexsim import _cache
 
 
 def test_the_folder_changes_with_any_kernel_source(tmp_path):
-    (tmp_path / "a.py").write_text("x = 1\n")
-    (tmp_path / "b.py").write_text("y = 2\n")
+    """A kernel file (it uses numba), a model module it imports (its constants are compiled
+    in): a change in either gives a new folder; a model module no kernel imports does not."""
+    (tmp_path / "kern.py").write_text("from numba import njit\nfrom flexsim.model.tab import C\n")
+    (tmp_path / "tab.py").write_text("C = 1.0\n")
+    (tmp_path / "other.py").write_text("x = 1\n")
     h0 = _cache.kernel_source_hash(tmp_path)
     assert h0 == _cache.kernel_source_hash(tmp_path) and len(h0) == 12
-    (tmp_path / "b.py").write_text("y = 3\n")          # a callee's file only
+    (tmp_path / "tab.py").write_text("C = 2.0\n")          # a callee's file only
     h1 = _cache.kernel_source_hash(tmp_path)
     assert h1 != h0
-    (tmp_path / "b.py").write_text("y = 2\n")
+    (tmp_path / "tab.py").write_text("C = 1.0\n")
     assert _cache.kernel_source_hash(tmp_path) == h0
+    (tmp_path / "other.py").write_text("x = 2\n")         # no kernel's business
+    assert _cache.kernel_source_hash(tmp_path) == h0
+    (tmp_path / "kern.py").write_text("from numba import njit\n# edited\n")
+    assert _cache.kernel_source_hash(tmp_path) != h0
 
 
 def test_configure_sets_the_folder_unless_the_user_did(tmp_path):
