@@ -302,3 +302,25 @@ def test_closed_loop_gain_sweep_shares_a_batch(tmp_path):
         assert close(a[k], b[k]), k
     err = b["max_abs_tracking_error_rad"]
     assert err.max() > 1.2 * err.min()          # the gains really differ per case
+
+
+def test_nonlinear_chain_batch_with_a_diverging_case(tmp_path):
+    """A case of a nonlinear-chain batch that diverges (θ_f = 40 rad in 0.2 s: it runs away
+    by 0.05 s): flagged with its own divergence time as when run alone, and the other cases'
+    rows equal the sweep run case by case bit for bit (the batch reruns in parts)."""
+    import warnings
+
+    sw = load_sweep(SEED, ["input.theta_final=0.5,1.0,40.0"],
+                    DEFAULTS + ["simulation.duration=0.4", "input.maneuver_time=0.2"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run_sweep(sw, tmp_path / "b", workers=1, plots=False)
+        run_sweep(sw, tmp_path / "a", workers=1, plots=False, batch_size=1)
+    a = read_summary(tmp_path / "a" / "summary.h5")
+    b = read_summary(tmp_path / "b" / "summary.h5")
+    assert np.array_equal(a["diverged"], b["diverged"])
+    assert np.array_equal(a["diverged_at_s"], b["diverged_at_s"], equal_nan=True)
+    assert a["diverged"][np.argsort(a["case"])].tolist() == [False, False, True]
+    ok = ~a["diverged"]
+    for k in ("theta_end_rad", "max_abs_tip_deflection_m", "work_end_J"):
+        assert np.array_equal(a[k][ok], b[k][ok]), k

@@ -497,9 +497,10 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
 
 
 def _rerun_parts(batch: GroupBatch, bad: np.ndarray) -> list[tuple[Log, int, bool]]:
-    """A closed-loop batch that a divergence stopped: the cases whose state is not finite
-    at the stop run alone, the others again as one batch (where none or all are known bad:
-    every case alone); the results in the batch's order."""
+    """A batch that a divergence stopped (the closed-loop driver, the nonlinear chain's
+    compiled integration): the cases whose state is not finite at the stop run alone, the
+    others again as one batch (where none or all are known bad: every case alone); the
+    results in the batch's order."""
     B = batch.size
     parts = ([np.flatnonzero(~bad)] + [np.array([j]) for j in np.flatnonzero(bad)]
              if bad.any() and not bad.all() else [np.array([j]) for j in range(B)])
@@ -535,10 +536,11 @@ def _run_nl_batch(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
     together (``run_plant_batch``: one compiled call for the batch, each case the bits of its
     own run), then each case's log and summary as ``flexsim run`` makes them
     (``plant_log``, ``flexsim.system.run_system``).  A batch in which a case stops being
-    finite is rerun case by case (the compiled call cuts every case's records there)."""
+    finite is rerun in parts (``_rerun_parts``: the compiled call cuts every case's records
+    there)."""
     from flexsim.build_chain import JointInputs
-    from flexsim.drivers.simulate import Trajectory
     from flexsim.drivers.simulate_chain import plant_log, rigid_initial_state, run_plant_batch
+    from flexsim.drivers.trajectory import Trajectory
     from flexsim.sweep.plan import _stack_profile
     from flexsim.system import Built, kind_by_name, run_system
 
@@ -549,11 +551,7 @@ def _run_nl_batch(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
     x0 = np.concatenate([s.x0 for s in systems])
     traj = run_plant_batch(s0.plant, torque, x0, s0.dt, s0.n_steps, s0.record_every)
     if traj.n_done < s0.n_steps:
-        out: list[tuple[Log, int, bool]] = []
-        for j in range(B):
-            out += _run_group(GroupBatch(batch.case_ids[j:j + 1], batch.kind,
-                                         systems[j:j + 1], batch.keep))
-        return out
+        return _rerun_parts(batch, ~np.isfinite(traj.X[-1]).all(axis=1))
     x0r = np.concatenate([rigid_initial_state(s) for s in systems])
     rigid = run_plant_batch(s0.rigid_plant, torque, x0r, s0.dt, s0.n_steps, s0.record_every)
     kind = kind_by_name(batch.kind)
