@@ -182,6 +182,8 @@ def _owned(k: dict) -> dict:
 
 
 if HAVE_NUMBA:  # pragma: no branch
+    from flexsim.model.cholesky import solve_spd  # M ÿ = r (shared with chain_nl)
+
 
     FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
 
@@ -448,36 +450,6 @@ if HAVE_NUMBA:  # pragma: no branch
             _case_ws(Y[b], YD[b], cst, M[b], G[b], _ws_for(Y[b], V0[cb], Ns, w_ptr, pair_i, psi))
 
 
-    @njit(cache=True, error_model="numpy")
-    def _cholesky_solve(M, r, out):
-        """out = M⁻¹ r for a symmetric positive definite M (overwritten by its factor)."""
-        n = M.shape[0]
-        for j in range(n):
-            sacc = M[j, j]
-            for k in range(j):
-                sacc -= M[j, k] * M[j, k]
-            if sacc <= 0.0:
-                for i in range(n):
-                    out[i] = np.nan
-                return
-            d = np.sqrt(sacc)
-            M[j, j] = d
-            for i in range(j + 1, n):
-                sacc = M[i, j]
-                for k in range(j):
-                    sacc -= M[i, k] * M[j, k]
-                M[i, j] = sacc / d
-        for i in range(n):
-            sacc = r[i]
-            for k in range(i):
-                sacc -= M[i, k] * out[k]
-            out[i] = sacc / M[i, i]
-        for i in range(n - 1, -1, -1):
-            sacc = out[i]
-            for k in range(i + 1, n):
-                sacc -= M[k, i] * out[k]
-            out[i] = sacc / M[i, i]
-
     @njit(cache=True, error_model="numpy", nogil=True)
     def _batch_accel(lo, hi, Y, YD, F, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b,
                      qa_v, KC, coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val,
@@ -495,7 +467,7 @@ if HAVE_NUMBA:  # pragma: no branch
             rr = np.empty(n)
             for i in range(n):
                 rr[i] = F[b, i] - G[i]
-            _cholesky_solve(M, rr, YDD[b])
+            solve_spd(M, rr, YDD[b])
 
 
     @njit(cache=True, error_model="numpy", nogil=True)
@@ -673,7 +645,7 @@ if HAVE_NUMBA:  # pragma: no branch
                 _case_ws(xs[:n], xs[n:2 * n], cst, M, G, ws)
                 for i in range(n):
                     rr[i] = F[i] - G[i]
-                _cholesky_solve(M, rr, ydd)
+                solve_spd(M, rr, ydd)
                 w = 0.0
                 for i in range(n):
                     kb[i] = xs[n + i]

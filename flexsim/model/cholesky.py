@@ -1,6 +1,6 @@
-"""The small SPD solve of the compiled modal kernels (``flexsim.model.chain_nl``,
-``flexsim.model.single_link_nl``): M ÿ = r by Cholesky, in place, no allocation.  Importing
-this module needs numba."""
+"""The small SPD solve of the compiled modal kernels (``flexsim.model.chain_numba``,
+``flexsim.model.chain_nl``, ``flexsim.model.single_link_nl``): M ÿ = r by Cholesky, in
+place, no allocation.  Importing this module needs numba."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve_spd(M, r, out):
     """out = M⁻¹ r by Cholesky (M's lower triangle overwritten by the factor); NaN when M is
     not positive definite."""

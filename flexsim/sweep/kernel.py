@@ -540,7 +540,6 @@ def _run_nl_batch(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
     there)."""
     from flexsim.build_chain import JointInputs
     from flexsim.drivers.simulate_chain import plant_log, rigid_initial_state, run_plant_batch
-    from flexsim.drivers.trajectory import Trajectory
     from flexsim.sweep.plan import _stack_profile
     from flexsim.system import Built, kind_by_name, run_system
 
@@ -555,14 +554,9 @@ def _run_nl_batch(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
     x0r = np.concatenate([rigid_initial_state(s) for s in systems])
     rigid = run_plant_batch(s0.rigid_plant, torque, x0r, s0.dt, s0.n_steps, s0.record_every)
     kind = kind_by_name(batch.kind)
-
-    def case(tr: Trajectory, j: int) -> Trajectory:
-        tau = tr.torque[:, j:j + 1] if tr.torque.shape[1] > 1 else tr.torque
-        return Trajectory(tr.t, tr.X[:, j:j + 1], tau, tr.n_done)
-
     out = []
-    for j, s in enumerate(systems):
-        log = plant_log(s, case(traj, j), case(rigid, j))
+    for j, s in enumerate(systems):      # (the torques are stacked per case: (R, B, p))
+        log = plant_log(s, _slice_records(traj, j), _slice_records(rigid, j))
         ran = run_system(Built(replace(kind, simulate=lambda c, log=log: log), s))
         n = int(round(ran.log["time"][-1] / s0.dt))
         out.append((ran.log, n, ran.diverged is None))

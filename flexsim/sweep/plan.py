@@ -257,7 +257,7 @@ def _group_key(case: Case) -> tuple:
 def gains_batch(cl: Any) -> bool:
     """Whether a closed loop's cases may differ in their controller weights within one batch:
     the pointwise-optimal law (Eq. 26) with its gains from the weights alone."""
-    return getattr(cl, "po_gains", None) is not None and getattr(cl, "user_law", 1) is None
+    return getattr(cl, "po_gains", None) is not None and cl.user_law is None
 
 
 def structure_key(case: Case | System) -> tuple:
