@@ -45,7 +45,7 @@ def _states(m, B, seed, slope=0.4):
     """Random angles and rates; modal coordinates scaled to tip slopes of order ``slope``."""
     rng = np.random.default_rng(seed)
     y, yd = rng.normal(size=(B, m.n)), rng.normal(size=(B, m.n))
-    scale = np.abs(m.dPy[0]).sum(axis=1).max()
+    scale = max(np.abs(m.dPy[0]).sum(axis=1).max(), 1e-300)
     y[:, 1:] *= slope / scale
     yd[:, 1:] *= 5 * slope / scale
     return y, yd
@@ -160,3 +160,42 @@ def test_chains_and_out_of_plane_links_keep_the_general_kernel():
     assert nl._planar(_system("links.0.modes_out=2", "links.0.EI_out=900").nl) is None
     two = build(load_scenario("scenarios/planar_two_link.yaml", DEFAULTS))
     assert nl._planar(two.nl) is None
+
+
+def test_sincos_polynomials_within_an_ulp_of_libm():
+    """The node-vectorised cos/sin (fdlibm's kernel polynomials on |α| <= π/4, libm beyond)
+    against numpy's libm on 20,001 angles in [-π/4, π/4] and on a set with one beyond:
+    within 1.5 ulp of 1 (cos) and of |α| (sin); beyond π/4 libm's own values, bit for bit."""
+    from flexsim.model.single_link_nl import _sincos
+
+    a = np.linspace(-np.pi / 4, np.pi / 4, 20001)
+    ca, sa = np.empty_like(a), np.empty_like(a)
+    _sincos(a, ca, sa, a.size)
+    ulp = np.finfo(float).eps
+    assert np.abs(ca - np.cos(a)).max() <= 1.5 * ulp
+    assert (np.abs(sa - np.sin(a)) <= 1.5 * ulp * np.maximum(np.abs(a), 1e-300)).all()
+    b = np.array([0.1, -0.3, 2.5, 0.7])
+    cb, sb = np.empty_like(b), np.empty_like(b)
+    _sincos(b, cb, sb, b.size)
+    assert np.array_equal(cb, np.cos(b)) and np.array_equal(sb, np.sin(b))
+
+
+@pytest.mark.parametrize("slope", [1.3, 0.0])
+def test_planar_kernel_beyond_45_degrees_and_rigid(slope):
+    """Tip slopes of ~1.3 rad (the libm branch of the tangent field) and a link without
+    modes (the rigid arm: its integrals made once per call) equal the general kernel to
+    1e-12."""
+    s = _system(*(["links.0.modes=0"] if slope == 0.0 else []))
+    m = s.nl
+    assert nl._planar(m) is not None
+    y, yd = _states(m, 5, 7, slope=slope or 0.4)
+    if slope:
+        assert (np.abs(y[:, 1:] @ m.dPy[0, :, :m.n - 1].T).max(axis=1) > np.pi / 4).any()
+    fast = nl.evaluate(m, y, yd)
+    slow = nl.evaluate(nl.general_kernel(m), y, yd)
+    for k in ("M", "G", "B", "gravity", "end", "tip_deflection"):
+        assert _rel(fast[k], slow[k]) < 1e-12, k
+    T = np.linspace(-50, 50, 5)[:, None]
+    a, p = nl.accelerations(m, y, yd, T)
+    a2, p2 = nl.accelerations(nl.general_kernel(m), y, yd, T)
+    assert _rel(a, a2) < 1e-12 and _rel(p, p2) < 1e-12

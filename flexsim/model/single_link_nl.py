@@ -55,11 +55,11 @@ def constants(N: int, exact: bool, gravity: float, panels: int, points: int,
               phiB: np.ndarray, K: np.ndarray, C: np.ndarray, hub: float,
               friction: float) -> tuple:
     """The kernel's argument pair (scalars, arrays) from ``chain_nl.NLChain``'s link-0
-    data: dP (nodes, N) φ' at the nodes, wts (nodes,) [kg] (the payload mass appended), Qm
-    (G, G) and Fw (G,) the panel rules [m], cAB/cAE (n,) the slopes at B and E on y, phiB
-    (N,) φ(x_B), K, C (N, N), the hub inertia [kg m²] and joint friction [N m s/rad] at the
-    joint.  The arrays carry s = e_θ + cAB (the encoder row, B) and e_θ + cAE (the end
-    section's rotation)."""
+    data: dP (nodes, N) φ' at the nodes (kept transposed, (N, nodes)), wts (nodes,) [kg]
+    (the payload mass appended), Qm (G, G) and Fw (G,) the panel rules [m], cAB/cAE (n,) the
+    slopes at B and E on y, phiB (N,) φ(x_B), K, C (N, N), the hub inertia [kg m²] and
+    joint friction [N m s/rad] at the joint.  The arrays carry s = e_θ + cAB (the encoder
+    row, B) and e_θ + cAE (the end section's rotation)."""
     f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
     sB, sE = np.array(cAB, float), np.array(cAE, float)
     sB[0] += 1.0                     # the encoder γ = θ + α_B and the end section θ + α_E
@@ -67,58 +67,93 @@ def constants(N: int, exact: bool, gravity: float, panels: int, points: int,
     w = np.append(np.asarray(wts, float), float(payload_mass))   # the payload: node K at E
     scal = (int(N), bool(exact), float(gravity), int(panels), int(points),
             float(payload_mass), float(payload_inertia), float(hub), float(friction))
-    return scal, (f(dP), f(w), f(Qm), f(Fw), f(sB), f(sE), f(phiB), f(K), f(C))
+    return scal, (f(np.asarray(dP, float).T), f(w), f(Qm), f(Fw), f(sB), f(sE), f(phiB), f(K), f(C))
 
 
 @njit(cache=True)
 def workspace(N, K):
     """Scratch of ``terms``: the tangent field F (4+2N, K) = [d, d̈⁰, ∂d/∂q] at the nodes,
     its integrals C (4+2N, K+1) = [ρ, ρ̈⁰, Ξ] (the end E in column K), and M, G, B, outputs,
-    rhs of one case, and per node ρ̇ and the inertia forces w a⁰ (4, K+1)."""
+    rhs of one case, and per node ρ̇ and the inertia forces w a⁰ (4, K+1); the last, a flag:
+    the integrals of a link without modes (a rigid arm) are made (they are constant)."""
     L = 4 + 2 * N
     n = 1 + N
     return (np.zeros((L, K)), np.zeros((L, K + 1)), np.zeros((n, n)), np.zeros(n),
-            np.zeros((n, 1)), np.zeros(6), np.zeros(n), np.zeros((4, K + 1)))
+            np.zeros((n, 1)), np.zeros(6), np.zeros(n), np.zeros((4, K + 1)), np.zeros(1))
 
 
-@njit(cache=True, fastmath={"contract", "reassoc"})
-def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
-    """M (n, n), G (n,), B (n, 1) of one state into the given arrays; out (6,): gravity
-    potential [J], the end point (3) [m] inertial, the tip deflection in the frame in and out
-    of plane [m] (``chain_nl._case``'s outputs for one link)."""
-    N, exact, g, P, G, mp, Jp, Jh, cj = scal
-    dP, wts, Qm, Fw, sB, sE, phiB, Kq, Cq = arrs
-    F, CI, V = ws[0], ws[1], ws[7]
-    K = P * G
-    n = 1 + N
-    L = 4 + 2 * N
-    th, thd = y[0], yd[0]
-    # the tangent field at the nodes, one row per quantity (nodes contiguous)
+#: fdlibm's minimax coefficients of sin and cos on [-π/4, π/4] (``__kernel_sin``,
+#: ``__kernel_cos``: relative error below 2⁻⁵⁸, the polynomials glibc and musl evaluate there)
+_S = (-1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04,
+      2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10)
+_C = (4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05,
+      -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11)
+_QUARTER_PI = 0.7853981633974483
+
+
+@njit(inline="always")
+def _sincos(a, ca, sa, K):
+    """ca[i], sa[i] = cos a[i], sin a[i] for i < K.  Where every |a| <= π/4 (a link bent
+    less than 45° everywhere: always, short of a wreck) by fdlibm's kernel polynomials, which
+    vectorise over the nodes (numba calls libm's sin and cos one value at a time; its SVML
+    path needs an SVML-patched llvmlite, which the PyPI wheels are not), within an ulp of
+    libm; beyond, by libm.  Measured: 0.6 µs of the 1.7 µs of an evaluation went to 48 libm
+    calls."""
+    amax = 0.0
     for i in range(K):
-        al = 0.0
-        ald = 0.0
+        amax = max(amax, abs(a[i]))
+    if amax <= _QUARTER_PI:
+        s1, s2, s3, s4, s5, s6 = _S
+        c1, c2, c3, c4, c5, c6 = _C
+        for i in range(K):
+            x = a[i]
+            z = x * x
+            sa[i] = x + x * z * (s1 + z * (s2 + z * (s3 + z * (s4 + z * (s5 + z * s6)))))
+            r = c1 + z * (c2 + z * (c3 + z * (c4 + z * (c5 + z * c6))))
+            ca[i] = 1.0 - 0.5 * z + z * z * r
+    else:
+        for i in range(K):
+            ca[i] = np.cos(a[i])
+            sa[i] = np.sin(a[i])
+
+
+@njit(inline="always")
+def _integrals(N, exact, P, dP, Qm, Fw, y, yd, F, CI, V, K, L):
+    """The tangent field F (L, K) at the nodes of the state y, ẏ and its integrals from the
+    joint end CI (L, K+1) (``workspace``; V's rows 0 and 1 as scratch)."""
+    # the tangent field at the nodes, one row per quantity (nodes contiguous; every loop
+    # innermost over the nodes, so that it vectorises): α, α̇ first (V's rows 0, 1 are free
+    # until the moments), then d = (cos α, sin α) (``_sincos``), d̈⁰ and ∂d/∂q
+    for i in range(K):
+        V[0, i] = 0.0
+        V[1, i] = 0.0
+    for c in range(N):
+        yc, ydc = y[1 + c], yd[1 + c]
+        for i in range(K):
+            V[0, i] += dP[c, i] * yc
+            V[1, i] += dP[c, i] * ydc
+    if exact:
+        _sincos(V[0], F[0], F[1], K)
+        for i in range(K):
+            a2 = V[1, i] * V[1, i]
+            F[2, i] = -F[0, i] * a2
+            F[3, i] = -F[1, i] * a2
         for c in range(N):
-            al += dP[i, c] * y[1 + c]
-            ald += dP[i, c] * yd[1 + c]
-        if exact:
-            ca, sa = np.cos(al), np.sin(al)
-            a2 = ald * ald
-            F[0, i] = ca
-            F[1, i] = sa
-            F[2, i] = -ca * a2
-            F[3, i] = -sa * a2
-            for c in range(N):
-                f = dP[i, c]
-                F[4 + 2 * c, i] = -sa * f
-                F[5 + 2 * c, i] = ca * f
-        else:
+            for i in range(K):
+                f = dP[c, i]
+                F[4 + 2 * c, i] = -F[1, i] * f
+                F[5 + 2 * c, i] = F[0, i] * f
+    else:
+        for i in range(K):
+            al, ald = V[0, i], V[1, i]
             F[0, i] = 1.0 - 0.5 * al * al
             F[1, i] = al
             F[2, i] = -ald * ald
             F[3, i] = 0.0
-            for c in range(N):
-                f = dP[i, c]
-                F[4 + 2 * c, i] = -al * f
+        for c in range(N):
+            for i in range(K):
+                f = dP[c, i]
+                F[4 + 2 * c, i] = -V[0, i] * f
                 F[5 + 2 * c, i] = f
     # cumulative integrals from the joint end, per quantity and panel (its GAUSS = 6 values
     # in registers; the end values in column K)
@@ -138,6 +173,23 @@ def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
             run_ += (Fw[0] * f0 + Fw[1] * f1 + Fw[2] * f2 + Fw[3] * f3 + Fw[4] * f4
                      + Fw[5] * f5)
         CI[col, K] = run_
+
+
+@njit(cache=True, fastmath={"contract", "reassoc"})
+def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
+    """M (n, n), G (n,), B (n, 1) of one state into the given arrays; out (6,): gravity
+    potential [J], the end point (3) [m] inertial, the tip deflection in the frame in and out
+    of plane [m] (``chain_nl._case``'s outputs for one link)."""
+    N, exact, g, P, G, mp, Jp, Jh, cj = scal
+    dP, wts, Qm, Fw, sB, sE, phiB, Kq, Cq = arrs
+    F, CI, V = ws[0], ws[1], ws[7]
+    K = P * G
+    n = 1 + N
+    L = 4 + 2 * N
+    th, thd = y[0], yd[0]
+    if N > 0 or ws[8][0] == 0.0:       # (a rigid link: α ≡ 0, its integrals constant)
+        _integrals(N, exact, P, dP, Qm, Fw, y, yd, F, CI, V, K, L)
+        ws[8][0] = 1.0
     # node accelerations a⁰ and the moments over the nodes (the payload's mass the node at E),
     # each a sum over the nodes
     cth, sth = np.cos(th), np.sin(th)
