@@ -124,7 +124,7 @@ def _python_path(plant, torque, x0, dt, n_steps, re):
 
 
 def _assert_same(res, ref, tol=1e-10):
-    t, X, tau, n = res
+    t, X, tau, n = res[:4]      # (a plant may add its own records: Trajectory.records)
     t0, X0, tau0, n0 = ref
     assert n == n0 and X.shape == X0.shape and tau.shape == tau0.shape
     assert np.array_equal(t, t0)

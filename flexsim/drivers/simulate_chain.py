@@ -46,13 +46,14 @@ def compiled_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_step
     ``ExactPlant.integrate``: its inputs sampled beforehand), or None where the plant has none
     or it does not apply (a torque it does not evaluate, numba missing, ``FLEXSIM_NO_NUMBA``
     set).  Every plant's ``integrate`` has this contract: (t, X (R, B, n_state), torque
-    records (R, B, p), n_done), or None."""
+    records (R, B, p), n_done), or None; a fifth element, where present, is the log's values
+    the integration made itself (``Trajectory.records``)."""
     fn = getattr(plant, "integrate", None)
     res = fn(torque, x0, dt, n_steps, record_every) if fn is not None else None
     if res is None:
         return None
-    t, X, tau, n_done = res
-    return Trajectory(t, X, tau, n_done)
+    t, X, tau, n_done, *rec = res
+    return Trajectory(t, X, tau, n_done, rec[0] if rec else None)
 
 
 def run_chain_batch(model, torque, x0: np.ndarray, dt: float, n_steps: int,
@@ -68,7 +69,9 @@ def plant_log(system, traj: Trajectory, rigid: Trajectory) -> Log:
     ``scenario``, ``n_steps``, ``dt``, ``warnings``, ``joint_names``, ``theta_final`` and
     ``maneuver_time``; ``rigid`` is the rigid arm's trajectory."""
     plant = system.plant
-    data = {"time": traj.t, **plant.outputs(traj.X[:, 0, :])}
+    outs = (plant.outputs(traj.X[:, 0, :]) if traj.records is None else
+            plant.outputs(traj.X[:, 0, :], traj.records[:, 0, :]))
+    data = {"time": traj.t, **outs}
     data["torque"] = traj.torque[:, 0, :]
     R = rigid.X.shape[0]
     nr = (system.rigid_plant.n_state - 1) // 2

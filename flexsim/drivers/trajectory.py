@@ -23,10 +23,13 @@ class DivergenceError(RuntimeError):
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Raw result of ``run_batch``: t (R,), X (R, B, 2N+3), torque (R, B); n_done steps."""
+    """Raw result of ``run_batch``: t (R,), X (R, B, 2N+3), torque (R, B); n_done steps;
+    ``records`` (R, B, k) the log's values that the plant's integration made itself (its
+    ``outputs(X, records)`` takes them), or None."""
 
     t: np.ndarray
     X: np.ndarray
     torque: np.ndarray
     n_done: int
+    records: np.ndarray | None = None
 

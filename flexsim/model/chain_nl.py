@@ -810,7 +810,8 @@ def _writable(a: np.ndarray) -> np.ndarray:
 def evaluate(m: NLChain, y: np.ndarray, yd: np.ndarray) -> dict[str, np.ndarray]:
     """M (B, n, n), G (B, n), B (B, n, p), the gravity potential (B,) [J], the end point of
     the last link (B, 3) in F_ψ... inertial [m] and the tip deflections in each link's frame
-    (B, l) in and out of plane, for y, ẏ (B, n)."""
+    (B, l) in and out of plane, for y, ẏ (B, n); on the planar single link's kernel also
+    ``records``, the log's values of ``integrate(records=True)`` (B, N_RECORD), else None."""
     y, yd = _writable(y), _writable(yd)
     B = y.shape[0]
     Ms = np.empty((B, m.n, m.n))
@@ -818,14 +819,17 @@ def evaluate(m: NLChain, y: np.ndarray, yd: np.ndarray) -> dict[str, np.ndarray]
     Bs = np.empty((B, m.n, m.n_joints))
     outs = np.zeros((B, 4 + 2 * m.n_links))
     one = _planar(m)
+    recs = None
     if one is not None:
-        from flexsim.model.single_link_nl import batch
+        from flexsim.model.single_link_nl import N_RECORD, batch
 
-        batch(*one, y, yd, Ms, Gs, Bs, outs)
+        recs = np.empty((B, N_RECORD))
+        batch(*one, y, yd, Ms, Gs, Bs, outs, recs)
     else:
         _batch(*_scal(m), _constants(m), y, yd, Ms, Gs, Bs, outs)
     return {"M": Ms, "G": Gs, "B": Bs, "gravity": outs[:, 0], "end": outs[:, 1:4],
-            "tip_deflection": outs[:, 4::2], "tip_deflection_out": outs[:, 5::2]}
+            "tip_deflection": outs[:, 4::2], "tip_deflection_out": outs[:, 5::2],
+            "records": recs}
 
 
 def accelerations(m: NLChain, y: np.ndarray, yd: np.ndarray, T: np.ndarray,
@@ -915,7 +919,7 @@ if COMPILED:  # pragma: no branch
 
 
 def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
-              record_every: int = 1, parallel: bool | None = None):
+              record_every: int = 1, parallel: bool | None = None, records: bool = False):
     """``flexsim.rk4.integrate(NLChainPlant(m).dynamics(torque), x0.T, dt, n_steps,
     record_every)`` and the torque records of ``simulate_chain.run_plant_batch`` in one
     compiled call.
@@ -926,19 +930,33 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
     ``rk4.integrate`` cuts them (``flexsim.model.chain_numba.integrate``'s tuple).  None where
     it does not apply (numba missing or ``FLEXSIM_NO_NUMBA`` set, another torque,
     inconsistent sizes): the caller steps the plant's dynamics.  ``parallel``: threads over
-    cases; None chooses by ``use_parallel``."""
+    cases; None chooses by ``use_parallel``.  With ``records`` a fifth element: the log's
+    values of every record that need the terms (R, B, ``single_link_nl.N_RECORD``), made by
+    the integration itself on the planar single link's kernel, else None."""
     if not COMPILED:
         return None
     from flexsim.model.chain_numba import run_compiled
 
     one = _planar(m)
     if one is not None:
-        from flexsim.model.single_link_nl import run
+        from flexsim.model.single_link_nl import N_RECORD, run
 
-        return run_compiled(run, torque, x0, m.n, m.n_joints, dt, n_steps, record_every,
-                            parallel, use_parallel, lambda B: one)
-    return run_compiled(_run, torque, x0, m.n, m.n_joints, dt, n_steps, record_every, parallel,
-                        use_parallel, lambda B: (*_scal(m), _constants(m)))
+        n_rec = int(n_steps) // max(int(record_every), 1) + 1
+        O = np.empty((0, 0, N_RECORD))
+
+        def args(B):
+            nonlocal O
+            O = np.empty((n_rec, B, N_RECORD)) if records else O
+            return (*one, O)
+
+        res = run_compiled(run, torque, x0, m.n, m.n_joints, dt, n_steps, record_every,
+                           parallel, use_parallel, args)
+        if res is None or not records:
+            return res
+        return (*res, O[:res[0].size])
+    res = run_compiled(_run, torque, x0, m.n, m.n_joints, dt, n_steps, record_every, parallel,
+                       use_parallel, lambda B: (*_scal(m), _constants(m)))
+    return res if res is None or not records else (*res, None)
 
 
 def stiffness_matrix(m: NLChain) -> np.ndarray:

@@ -25,6 +25,11 @@ state lives in the driver).  What a driver needs of it:
                   (R, 3), ``energy/kinetic``, ``strain``, ``gravity``, ``work``, ``vibration``
                   (``flexsim.model.energy``) [SI]; ``units`` gives
                   their units
+``integrate(torque, x0, dt, n_steps, record_every)``  optional: the compiled whole
+                  integration (t, X (R, B, n_state), torque records (R, B, p), n_done), or
+                  None where it does not apply; a fifth element, where a plant adds one, is
+                  the log values its integration made (``outputs(X, records)`` takes them:
+                  the nonlinear chain's planar single link)
 ``omega_max``     the highest elastic frequency [rad/s] at the initial configuration, for the
                   RK4 stability check dt·ω_max ≤ 2√2
 
@@ -299,10 +304,12 @@ class NLChainPlant:
 
     def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
                   record_every: int = 1):
-        """``ChainPlant.integrate``'s contract, by ``flexsim.model.chain_nl.integrate``."""
+        """``ChainPlant.integrate``'s contract, by ``flexsim.model.chain_nl.integrate``, and a
+        fifth element: the log's values the planar single link's kernel makes during the
+        integration (``outputs``'s ``records``), else None."""
         from flexsim.model.chain_nl import integrate
 
-        return integrate(self.nl, torque, x0, dt, n_steps, record_every)
+        return integrate(self.nl, torque, x0, dt, n_steps, record_every, records=True)
 
     def mass_matrix(self, y: np.ndarray) -> np.ndarray:
         """M(y) (B, n, n) for y (B, n)."""
@@ -318,9 +325,13 @@ class NLChainPlant:
         e = evaluate(self.nl, np.atleast_2d(y), np.atleast_2d(yd))
         return e["M"], e["G"], e["B"]
 
-    def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
+    def outputs(self, X: np.ndarray, records: np.ndarray | None = None
+                ) -> dict[str, np.ndarray]:
         """Datasets of recorded states X (R, 2n+1), defined as ``ChainPlant.outputs``: the
-        tip deflections are the tip's transverse positions in each link's frame."""
+        tip deflections are the tip's transverse positions in each link's frame.  On the
+        planar single link's kernel the values that need the terms (energies, end point, tip)
+        are its ``records`` (R, N_RECORD): the integration's own (``integrate``), or made here
+        by the same compiled arithmetic, so both give the same bits."""
         from flexsim.model.chain_nl import encoder_matrix, evaluate, modal_index
 
         m = self.nl
@@ -329,23 +340,29 @@ class NLChainPlant:
         rig = np.arange(m.n_joints)
         qi = modal_index(m)
         E = encoder_matrix(m)
-        ev = evaluate(m, y, yd)
-        kin = 0.5 * np.einsum("ba,bac,bc->b", yd, ev["M"], yd)
         pot = np.zeros(y.shape[0])
         for j in range(m.n_links):
             o, N = int(m.qoff[j]), int(m.Ny[j] + m.Nz[j])
             q = y[:, o:o + N]
             pot += 0.5 * np.einsum("bc,cd,bd->b", q, m.K[j, :N, :N], q)
-        en = energy_datasets(kin, pot, ev["gravity"], X[:, 2 * n],
-                             relative_kinetic(ev["M"], yd, rig))
-        tip_pos = ev["end"].copy()
+        if records is None:
+            ev = evaluate(m, y, yd)
+            records = ev["records"]
+        if records is not None:     # the planar link: (kinetic, gravity, K_rel, end, tip)
+            en = energy_datasets(records[:, 0], pot, records[:, 1], X[:, 2 * n],
+                                 records[:, 2])
+            tips = records[:, 6:7], records[:, 7:8], records[:, 3:6].copy()
+        else:
+            kin = 0.5 * np.einsum("ba,bac,bc->b", yd, ev["M"], yd)
+            en = energy_datasets(kin, pot, ev["gravity"], X[:, 2 * n],
+                                 relative_kinetic(ev["M"], yd, rig))
+            tips = ev["tip_deflection"], ev["tip_deflection_out"], ev["end"].copy()
         return {
             "theta": y[:, rig], "theta_dot": yd[:, rig],
             "q": y @ E.T, "q_dot": yd @ E.T,
             "modal": y[:, qi], "modal_dot": yd[:, qi],
-            "tip_deflection": ev["tip_deflection"],
-            "tip_deflection_out": ev["tip_deflection_out"],
-            "tip_position": tip_pos, **en,
+            "tip_deflection": tips[0], "tip_deflection_out": tips[1],
+            "tip_position": tips[2], **en,
         }
 
     def units(self) -> dict[str, str]:

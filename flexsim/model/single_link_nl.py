@@ -270,23 +270,66 @@ def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
     out[5] = 0.0
 
 
-def batch(scal, arrs, Y, YD, Ms, Gs, Bs, outs):
-    """``terms`` of every state (B, n) into Ms (B, n, n), Gs (B, n), Bs (B, n, 1), outs (B, 6):
-    through ``run``'s evaluation mode (one compiled entry for runs and their outputs: a
-    second one costs seconds of compile on a cold cache)."""
+def batch(scal, arrs, Y, YD, Ms, Gs, Bs, outs, recs=None):
+    """``terms`` of every state (B, n) into Ms (B, n, n), Gs (B, n), Bs (B, n, 1), outs (B, 6),
+    and where given the log's records (B, ``N_RECORD``) (``_record``): through ``run``'s
+    evaluation mode (one compiled entry for runs and their outputs: a second one costs
+    seconds of compile on a cold cache)."""
     B, n = Y.shape
     x0 = np.zeros((B, 2 * n + 1))
     x0[:, :n] = Y
     x0[:, n:2 * n] = YD
     X = np.empty((1, B, n * n + 2 * n + 6))
+    O = np.empty((1, B, N_RECORD)) if recs is not None else np.empty((0, 0, N_RECORD))
     z1, zi = np.zeros(1), np.zeros(1, np.int64)
     run(0, B, x0, 0.0, EVALUATE, 1, 1, 0.0, 0.0, 0.0, 0.0, zi, np.zeros((1, 1)),
-        np.ones((1, 1)), np.zeros(2, np.int64), z1, z1, scal, arrs, X,
+        np.ones((1, 1)), np.zeros(2, np.int64), z1, z1, scal, arrs, O, X,
         np.zeros(B, np.int64))
     Ms[:] = X[0, :, :n * n].reshape(B, n, n)
     Gs[:] = X[0, :, n * n:n * n + n]
     Bs[:] = X[0, :, n * n + n:n * n + 2 * n].reshape(B, n, 1)
     outs[:] = X[0, :, n * n + 2 * n:]
+    if recs is not None:
+        recs[:] = O[0]
+
+
+#: the log's values of a state that need the terms (``_record``): the kinetic energy ½ ẏᵀMẏ,
+#: the gravity potential, the kinetic energy relative to the best-fit rigid arm
+#: (``flexsim.model.energy.relative_kinetic``) [J], the end point (3) inertial and the tip
+#: deflection in and out of plane [m]
+N_RECORD = 8
+
+
+@njit(inline="always")
+def _record(M, out, yd, O, r, b):
+    """O[r, b] = the log's values of the state whose terms M (upper triangle) and out
+    ``terms`` has just made (``N_RECORD``)."""
+    n = yd.shape[0]
+    kin = 0.0
+    for a in range(n):
+        s = M[a, a] * yd[a]
+        for c in range(a + 1, n):
+            s += 2.0 * M[a, c] * yd[c]
+        kin += yd[a] * s
+    krel = 0.0
+    if n > 1:                # δ = (−M₀₀⁻¹ M₀ₑ ẏₑ, ẏₑ): the rate relative to the rigid fit
+        d0 = 0.0
+        for c in range(1, n):
+            d0 += M[0, c] * yd[c]
+        d0 = -d0 / M[0, 0]
+        krel = M[0, 0] * d0 * d0
+        for c in range(1, n):
+            krel += 2.0 * M[0, c] * d0 * yd[c]
+            s = M[c, c] * yd[c]
+            for e in range(c + 1, n):
+                s += 2.0 * M[c, e] * yd[e]
+            krel += yd[c] * s
+        krel = max(0.5 * krel, 0.0)
+    O[r, b, 0] = 0.5 * kin
+    O[r, b, 1] = out[0]
+    O[r, b, 2] = krel
+    for a in range(5):
+        O[r, b, 3 + a] = out[1 + a]
 
 
 #: ``run``'s n_steps that asks for the terms of the states x0 instead of an integration
@@ -294,10 +337,13 @@ EVALUATE = -1
 
 
 @njit(inline="always")
-def _accel(scal, arrs, y, yd, T0, Fx, acc, ws):
-    """ÿ = M⁻¹ (B T + F_x − G) into acc for one state; returns the power (B T + F_x)ᵀ ẏ."""
+def _accel(scal, arrs, y, yd, T0, Fx, acc, ws, O, r, b):
+    """ÿ = M⁻¹ (B T + F_x − G) into acc for one state; returns the power (B T + F_x)ᵀ ẏ.
+    With r >= 0 the state's log values into O[r, b] (``_record``)."""
     M, Gv, Bm, out, rhs = ws[2], ws[3], ws[4], ws[5], ws[6]
     terms(scal, arrs, y, yd, M, Gv, Bm, out, ws)
+    if r >= 0:
+        _record(M, out, yd, O, r, b)
     pw = 0.0
     for a in range(M.shape[0]):
         s = Fx[a] + Bm[a, 0] * T0
@@ -311,18 +357,23 @@ def _accel(scal, arrs, y, yd, T0, Fx, acc, ws):
 def accel_batch(scal, arrs, Y, YD, T, Fx, Acc, Pw):
     """ÿ (B, n) and the input power (B,) of every state (serial)."""
     ws = workspace(scal[0], scal[3] * scal[4])
+    O = np.empty((0, 0, N_RECORD))
     for b in range(Y.shape[0]):
-        Pw[b] = _accel(scal, arrs, Y[b], YD[b], T[b, 0], Fx[b], Acc[b], ws)
+        Pw[b] = _accel(scal, arrs, Y[b], YD[b], T[b, 0], Fx[b], Acc[b], ws, O, -1, b)
 
 
 @njit(cache=True, nogil=True)
 def run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
-        tab_v, scal, arrs, X, done):
+        tab_v, scal, arrs, O, X, done):
     """rk4.integrate of the link's dynamics for the cases lo <= b < hi (``chain_nl._run``'s
-    contract: the profiles evaluated inside, records into X[:, b], done[b] the steps)."""
+    contract: the profiles evaluated inside, records into X[:, b], done[b] the steps).
+    O (R, B, ``N_RECORD``), unless empty: each record's log values (``_record``), from the
+    terms of the next step's first stage (which evaluates exactly the recorded state), the
+    last record's from one more evaluation: the log costs no second pass over the states."""
     S = x0.shape[1]
     n = (S - 1) // 2
     ws = workspace(scal[0], scal[3] * scal[4])
+    want = O.shape[0] == X.shape[0] and O.shape[1] == X.shape[1]
     if n_steps == EVALUATE:           # the terms of the states (``batch``)
         M, Gv, Bm, out = ws[2], ws[3], ws[4], ws[5]
         for b in range(lo, hi):
@@ -337,6 +388,8 @@ def run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_p
                 X[0, b, k + n + a] = Bm[a, 0]
             for a in range(6):
                 X[0, b, k + 2 * n + a] = out[a]
+            if want:
+                _record(M, out, x0[b, n:2 * n], O, 0, b)
         return
     xs = np.empty(S)
     acc = np.empty(S)
@@ -359,7 +412,8 @@ def run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_p
             for stg in range(4):
                 ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
                 _joint_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
-                pw = _accel(scal, arrs, xs[:n], xs[n:2 * n], Tq[0], Fx, ydd, ws)
+                r = (s - 1) // re if want and stg == 0 and (s - 1) % re == 0 else -1
+                pw = _accel(scal, arrs, xs[:n], xs[n:2 * n], Tq[0], Fx, ydd, ws, O, r, b)
                 for i in range(n):
                     kb[i] = xs[n + i]
                     kb[n + i] = ydd[i]
@@ -367,3 +421,7 @@ def run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_p
                 rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
             if not record_and_check(s, re, chk, n_steps, x, X, b, done):
                 break
+        if want and done[b] % re == 0:   # the last record: no step after it
+            M, Gv, Bm, out = ws[2], ws[3], ws[4], ws[5]
+            terms(scal, arrs, x[:n], x[n:2 * n], M, Gv, Bm, out, ws)
+            _record(M, out, x[n:2 * n], O, done[b] // re, b)
