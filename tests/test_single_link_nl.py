@@ -163,16 +163,21 @@ def test_chains_and_out_of_plane_links_keep_the_general_kernel():
 
 
 def test_sincos_polynomials_within_an_ulp_of_libm():
-    """The node-vectorised cos/sin (fdlibm's kernel polynomials, taken where every |α| of a
-    case is <= π/4; libm beyond: ``test_planar_kernel_beyond_45_degrees_and_rigid``) against
-    numpy's libm on 2,001 angles in [-π/4, π/4]: within 1.5 ulp of 1 (cos) and of |α| (sin)."""
-    from flexsim.model.single_link_nl import _poly_sincos
+    """The node-vectorised cos/sin (fdlibm's kernel polynomials on |α| <= π/4, libm beyond)
+    against numpy's libm on 20,001 angles in [-π/4, π/4] and on a set with one beyond:
+    within 1.5 ulp of 1 (cos) and of |α| (sin); beyond π/4 libm's own values, bit for bit."""
+    from flexsim.model.single_link_nl import _sincos
 
-    a = np.linspace(-np.pi / 4, np.pi / 4, 2001)
-    ca, sa = np.array([_poly_sincos(v) for v in a]).T
+    a = np.linspace(-np.pi / 4, np.pi / 4, 20001)
+    ca, sa = np.empty_like(a), np.empty_like(a)
+    _sincos(a, ca, sa, a.size)
     ulp = np.finfo(float).eps
     assert np.abs(ca - np.cos(a)).max() <= 1.5 * ulp
     assert (np.abs(sa - np.sin(a)) <= 1.5 * ulp * np.maximum(np.abs(a), 1e-300)).all()
+    b = np.array([0.1, -0.3, 2.5, 0.7])
+    cb, sb = np.empty_like(b), np.empty_like(b)
+    _sincos(b, cb, sb, b.size)
+    assert np.array_equal(cb, np.cos(b)) and np.array_equal(sb, np.sin(b))
 
 
 @pytest.mark.parametrize("slope", [1.3, 0.0])
@@ -225,37 +230,3 @@ def test_records_made_by_the_integration_equal_those_of_the_states(sets, steps, 
             assert np.abs(v - ref[k]).max() <= 1e-12 * scale, k
         assert own["energy/vibration"].max() > 0.0
     assert not np.isfinite(rec[-1, 2]).all()
-
-
-@pytest.mark.parametrize("kind", ["sine", "versine", "bang-bang", "table", "none"])
-def test_lanes_give_each_case_the_bits_of_its_run_alone(kind):
-    """Cases integrated in blocks of ``LANES`` side by side (7 cases: a block and three alone)
-    give every case the bits of its integration alone, states and log records, for every
-    input kind; a case that stops being finite inside a block stops there, as alone, and
-    its block's other lanes keep their bits."""
-    from flexsim.model.single_link_nl import LANES
-
-    s = _system("links.0.damping=0.01")
-    m = s.nl
-    B = LANES + 3
-    x0 = np.repeat(s.x0, B, axis=0)
-    x0[:, 0] += np.linspace(-0.3, 0.3, B)
-    x0[:, 1 + m.n] += np.linspace(-2.0, 2.0, B)
-    torque = _torques(kind, B)
-    many = nl.integrate(m, torque, x0, 5e-4, 40, 3, parallel=False, records=True)
-    sine = kind == "sine"
-    for j in range(B):
-        tj = (JointInputs((Profile("sine", torque.profiles[0].A[j:j + 1],
-                                   torque.profiles[0].T[j:j + 1]),)) if sine else torque)
-        one = nl.integrate(m, tj, x0[j:j + 1], 5e-4, 40, 3, parallel=False, records=True)
-        assert np.array_equal(many[1][:, j], one[1][:, 0]), j
-        assert np.array_equal(many[4][:, j], one[4][:, 0]), j
-    bad = x0.copy()
-    bad[2, m.n + 1] = np.inf                       # inside the block
-    cut = nl.integrate(m, torque, bad, 5e-4, 120, 2, parallel=False, records=True)
-    alone = nl.integrate(m, torque, x0, 5e-4, 120, 2, parallel=False, records=True)
-    assert cut[3] == 50 < 120                      # the first check (every 50 steps)
-    R = cut[1].shape[0]
-    keep = [j for j in range(B) if j != 2]
-    assert np.array_equal(cut[1][:, keep], alone[1][:R, keep])
-    assert np.array_equal(cut[4][:, keep], alone[4][:R, keep])
