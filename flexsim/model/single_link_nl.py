@@ -74,12 +74,13 @@ def constants(N: int, exact: bool, gravity: float, panels: int, points: int,
 def workspace(N, K):
     """Scratch of ``terms``: the tangent field F (4+2N, K) = [d, d̈⁰, ∂d/∂q] at the nodes,
     its integrals C (4+2N, K+1) = [ρ, ρ̈⁰, Ξ] (the end E in column K), and M, G, B, outputs,
-    rhs of one case, and per node ρ̇ and the inertia forces w a⁰ (4, K+1); the last, a flag:
-    the integrals of a link without modes (a rigid arm) are made (they are constant)."""
+    rhs of one case, and per node ρ̇ and the inertia forces w a⁰ (4, K+1); the last (4,), for
+    a link without modes (a rigid arm: its integrals are constant): whether they are made,
+    and its first moments Σ w ρ and its inertia Σ w |ρ|² about the pin."""
     L = 4 + 2 * N
     n = 1 + N
     return (np.zeros((L, K)), np.zeros((L, K + 1)), np.zeros((n, n)), np.zeros(n),
-            np.zeros((n, 1)), np.zeros(6), np.zeros(n), np.zeros((4, K + 1)), np.zeros(1))
+            np.zeros((n, 1)), np.zeros(6), np.zeros(n), np.zeros((4, K + 1)), np.zeros(4))
 
 
 #: fdlibm's minimax coefficients of sin and cos on [-π/4, π/4] (``__kernel_sin``,
@@ -175,24 +176,11 @@ def _integrals(N, exact, P, dP, Qm, Fw, y, yd, F, CI, V, K, L):
         CI[col, K] = run_
 
 
-@njit(cache=True, fastmath={"contract", "reassoc"})
-def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
-    """M (n, n), G (n,), B (n, 1) of one state into the given arrays; out (6,): gravity
-    potential [J], the end point (3) [m] inertial, the tip deflection in the frame in and out
-    of plane [m] (``chain_nl._case``'s outputs for one link)."""
-    N, exact, g, P, G, mp, Jp, Jh, cj = scal
-    dP, wts, Qm, Fw, sB, sE, phiB, Kq, Cq = arrs
-    F, CI, V = ws[0], ws[1], ws[7]
-    K = P * G
-    n = 1 + N
-    L = 4 + 2 * N
-    th, thd = y[0], yd[0]
-    if N > 0 or ws[8][0] == 0.0:       # (a rigid link: α ≡ 0, its integrals constant)
-        _integrals(N, exact, P, dP, Qm, Fw, y, yd, F, CI, V, K, L)
-        ws[8][0] = 1.0
-    # node accelerations a⁰ and the moments over the nodes (the payload's mass the node at E),
-    # each a sum over the nodes
-    cth, sth = np.cos(th), np.sin(th)
+@njit(inline="always")
+def _moments(N, g, K, mp, wts, CI, V, y, yd, M, Gv, Kq, Cq, cth, sth):
+    """The node accelerations a⁰ and the moments over the nodes (the payload's mass the node
+    at E) into M (upper triangle) and G; returns the first moments Σ w ρ (``terms``)."""
+    thd = yd[0]
     ap0, ap1 = sth * g, cth * g          # R⁻¹ (0, g)
     nn = K + 1 if mp > 0.0 else K
     for i in range(nn):
@@ -239,6 +227,39 @@ def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
                 mm += wts[i] * (CI[4 + 2 * c, i] * CI[4 + 2 * d, i]
                                 + CI[5 + 2 * c, i] * CI[5 + 2 * d, i])
             M[1 + c, 1 + d] = mm
+    return S0, S1
+
+
+@njit(inline="always")
+def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
+    """M (n, n), G (n,), B (n, 1) of one state into the given arrays; out (6,): gravity
+    potential [J], the end point (3) [m] inertial, the tip deflection in the frame in and out
+    of plane [m] (``chain_nl._case``'s outputs for one link)."""
+    N, exact, g, P, G, mp, Jp, Jh, cj = scal
+    dP, wts, Qm, Fw, sB, sE, phiB, Kq, Cq = arrs
+    F, CI, V = ws[0], ws[1], ws[7]
+    K = P * G
+    n = 1 + N
+    L = 4 + 2 * N
+    th = y[0]
+    cth, sth = np.cos(th), np.sin(th)
+    if N == 0:              # a rigid link (a rigid arm): α ≡ 0, ρ constant, G from gravity
+        rig = ws[8]
+        if rig[0] == 0.0:   # its integrals and first and second moments, once
+            _integrals(N, exact, P, dP, Qm, Fw, y, yd, F, CI, V, K, L)
+            nn = K + 1 if mp > 0.0 else K
+            for i in range(nn):
+                wi = wts[i]
+                rig[1] += wi * CI[0, i]
+                rig[2] += wi * CI[1, i]
+                rig[3] += wi * (CI[0, i] * CI[0, i] + CI[1, i] * CI[1, i])
+            rig[0] = 1.0
+        S0, S1 = rig[1], rig[2]
+        M[0, 0] = rig[3]
+        Gv[0] = g * (cth * S0 - sth * S1)   # Σ w ρ × a⁰: the centrifugal parts cancel
+    else:
+        _integrals(N, exact, P, dP, Qm, Fw, y, yd, F, CI, V, K, L)
+        S0, S1 = _moments(N, g, K, mp, wts, CI, V, y, yd, M, Gv, Kq, Cq, cth, sth)
     # payload rotary inertia on the end section's rotation, hub and friction on the encoder
     if Jp > 0.0:
         for a in range(n):
@@ -353,7 +374,7 @@ def _accel(scal, arrs, y, yd, T0, Fx, acc, ws, O, r, b):
     return pw
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"contract", "reassoc"})
 def accel_batch(scal, arrs, Y, YD, T, Fx, Acc, Pw):
     """ÿ (B, n) and the input power (B,) of every state (serial)."""
     ws = workspace(scal[0], scal[3] * scal[4])
@@ -362,7 +383,7 @@ def accel_batch(scal, arrs, Y, YD, T, Fx, Acc, Pw):
         Pw[b] = _accel(scal, arrs, Y[b], YD[b], T[b, 0], Fx[b], Acc[b], ws, O, -1, b)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath={"contract", "reassoc"})
 def run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
         tab_v, scal, arrs, O, X, done):
     """rk4.integrate of the link's dynamics for the cases lo <= b < hi (``chain_nl._run``'s
