@@ -970,8 +970,20 @@ def stiffness_matrix(m: NLChain) -> np.ndarray:
 
 def frequencies(m: NLChain, y: np.ndarray) -> np.ndarray:
     """Elastic frequencies [rad/s] linearised at rest at configuration y (n,), joints free,
-    no gravity stiffness (as ``flexsim.build_chain.chain_frequencies``)."""
-    y = np.atleast_2d(y)
+    no gravity stiffness (as ``flexsim.build_chain.chain_frequencies``).  Kept per chain and
+    configuration (the monitors ask for every case of a sweep on one arm; a copy is
+    returned)."""
+    y = np.atleast_2d(np.asarray(y, float))
+    cache = m.__dict__.setdefault("_frequencies", {})
+    key = y.tobytes()
+    if key not in cache:
+        if len(cache) > 64:
+            cache.clear()
+        cache[key] = _frequencies(m, y)
+    return cache[key].copy()
+
+
+def _frequencies(m: NLChain, y: np.ndarray) -> np.ndarray:
     M = evaluate(m, y, np.zeros_like(y))["M"][0]
     lam = eigvalsh_pair(stiffness_matrix(m), M)
     n_rigid = m.n_joints
@@ -980,7 +992,16 @@ def frequencies(m: NLChain, y: np.ndarray) -> np.ndarray:
 
 def encoder_matrix(m: NLChain) -> np.ndarray:
     """E (p, n): the encoder readings q = E y, [ψ?, γ_1, .., γ_l] (Eq. 27; with the
-    orientation constraints γ_j is exactly the joint's rotation)."""
+    orientation constraints γ_j is exactly the joint's rotation).  Made once per chain (a
+    copy returned)."""
+    E = m.__dict__.get("_encoder_matrix")
+    if E is None:
+        E = _encoder_matrix(m)
+        object.__setattr__(m, "_encoder_matrix", E)
+    return E.copy()
+
+
+def _encoder_matrix(m: NLChain) -> np.ndarray:
     p0 = 1 if m.base_rotation else 0
     E = np.zeros((m.n_joints, m.n))
     if p0:

@@ -344,7 +344,7 @@ class NLChainPlant:
         for j in range(m.n_links):
             o, N = int(m.qoff[j]), int(m.Ny[j] + m.Nz[j])
             q = y[:, o:o + N]
-            pot += 0.5 * np.einsum("bc,cd,bd->b", q, m.K[j, :N, :N], q)
+            pot += 0.5 * ((q @ m.K[j, :N, :N]) * q).sum(axis=1)
         if records is None:
             ev = evaluate(m, y, yd)
             records = ev["records"]

@@ -155,6 +155,7 @@ def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool) -> 
     # validator derives another key from the input), so its build key is computed once
     input_only = all(k == "input" or k.startswith("input.") for k in keys)
     link_key: str | None = None
+    chain_key: str | None = None
     for i in (range(len(sweep.cases)) if indices is None else indices):
         values = sweep.cases[i]
         try:
@@ -177,7 +178,10 @@ def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool) -> 
                     system = replace(base, scenario=sc, torque=torque, theta_final=theta_f,
                                      maneuver_time=T, warnings=warns)   # this case's own
             elif kind == "chain" and sc.spec.initial.equilibrium != "static":
-                key = _build_key(sc.spec)        # the arm is built once, the input per case
+                # the arm is built once, the input per case
+                key = chain_key if chain_key is not None else _build_key(sc.spec)
+                if input_only:
+                    chain_key = key
                 base = built.get(key)
                 if base is None:
                     system = built[key] = _build_other(kind, sc)
