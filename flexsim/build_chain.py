@@ -331,22 +331,38 @@ def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
         user_table |= isinstance(profile, TableProfile)
         warnings += [w] if w else []
         T_max = T if T_max is None else max(T_max, T)
-    analytic_bp = [float(b) for pr in profiles if isinstance(pr, Profile)
-                   for b in pr.breakpoints.ravel()]
-    analytic_bp += [b for kind, _, T in designed.values()
-                    for b in ((0.5 * T, T) if kind == "bang-bang" else (T,))]
+    analytic_bp = _analytic_breakpoints(profiles, designed)
     if designed:
-        t_end = steps_for(spec.simulation.duration, dt) * dt
-        time, tau = _designed_torques(rigid, designed, profiles, y0r, yd0r, dt, t_end,
-                                      analytic_bp)
-        if not np.all(np.isfinite(tau)):
-            raise ScenarioError("input", "the designed joint torques are not finite; check the "
-                                         "magnitudes of the link data and theta_final")
-        for c, i in enumerate(sorted(designed)):
-            profiles[i] = TableProfile(time, np.ascontiguousarray(tau[:, c]))
+        _fill_designed(profiles, rigid, designed, y0r, yd0r, spec, analytic_bp)
     if not user_table:
         warnings += _off_grid(analytic_bp, dt)
     return JointInputs(tuple(profiles)), tuple(theta_f), T_max, warnings
+
+
+def _analytic_breakpoints(profiles: list, designed: dict[int, tuple[str, float, float]],
+                          ) -> list[float]:
+    """The switching times of the analytic profiles and of the designed ones (T/2 and T of a
+    bang-bang design, T of the others)."""
+    bp = [float(b) for pr in profiles if isinstance(pr, Profile)
+          for b in pr.breakpoints.ravel()]
+    return bp + [b for kind, _, T in designed.values()
+                 for b in ((0.5 * T, T) if kind == "bang-bang" else (T,))]
+
+
+def _fill_designed(profiles: list, rigid: ChainModel,
+                   designed: dict[int, tuple[str, float, float]], y0r: np.ndarray,
+                   yd0r: np.ndarray, spec: ScenarioSpec, analytic_bp: list[float]) -> None:
+    """Put the rigid arm's inverse-dynamics torques of the designed coordinates into
+    ``profiles`` (``TableProfile`` on the half-step grid up to the run's end, see
+    ``joint_inputs``); a non-finite design is refused."""
+    dt = spec.simulation.dt
+    t_end = steps_for(spec.simulation.duration, dt) * dt
+    time, tau = _designed_torques(rigid, designed, profiles, y0r, yd0r, dt, t_end, analytic_bp)
+    if not np.all(np.isfinite(tau)):
+        raise ScenarioError("input", "the designed joint torques are not finite; check the "
+                                     "magnitudes of the link data and theta_final")
+    for c, i in enumerate(sorted(designed)):
+        profiles[i] = TableProfile(time, np.ascontiguousarray(tau[:, c]))
 
 
 def _off_grid(breakpoints: list[float], dt: float) -> list[str]:

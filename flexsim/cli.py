@@ -365,20 +365,12 @@ def sweep_cmd(
     """Parameter study: vary scenario keys over a grid, a zip or a random sample."""
 
     def body() -> None:
-        from flexsim.report import sweep_report
-        from flexsim.scenario.bounds import check_tolerance
         from flexsim.sweep import default_out_dir, load_sweep, run_sweep
-        from flexsim.sweep.execute import check_workers
 
-        if batch_size is not None and batch_size < 1:
-            raise ScenarioError("--batch-size", f"must be >= 1, got {batch_size}")
-        check_tolerance(verify_tol, "--verify-tolerance")   # the bound of verify --tolerance
-        check_workers(workers)
-        if dask is not None and not dask.strip():
-            raise ScenarioError("--dask", "give a scheduler address or 'local'")
-        resume_from = None
-        if resume and not vary:     # the definition may come back from OUT/summary.h5
-            resume_from = out_dir or default_out_dir(_scenario_name(scenario))
+        _check_sweep_options(batch_size, verify_tol, workers, dask)
+        # without --vary, --resume reads the sweep's definition back from OUT/summary.h5
+        resume_from = (out_dir or default_out_dir(_scenario_name(scenario))
+                       if resume and not vary else None)
         sw = load_sweep(scenario, vary or [], set_ or [], zip_, random, seed, allow_outside,
                         resume_from=resume_from)
         target = out_dir or default_out_dir(sw.name)
@@ -389,24 +381,51 @@ def sweep_cmd(
                             verify=verify_tol if verify else None, estimates=estimates)
         except KeyboardInterrupt as exc:
             bar.stop()
-            n_rows = getattr(exc, "n_rows", 0)
-            if n_rows:
-                err.print(f"interrupted: {n_rows} of {exc.n_cases} cases are in "
-                          f"{exc.summary}; run again with --resume to complete the sweep")
-            else:
-                err.print(f"interrupted: no case finished; nothing written to {target}")
+            _say_interrupted(exc, target)
             raise typer.Exit(130) from None
         finally:
             bar.stop()
-        for w in rep.warnings:
-            err.print(f"warning: {w}", markup=False)
-        info, lines = sweep_report(sw.name, rep)
-        if as_json:
-            print(json.dumps({**info, "warnings": list(rep.warnings)}))
-        else:
-            _say(lines)
+        _say_sweep(sw.name, rep, as_json)
 
     _guard(body)
+
+
+def _check_sweep_options(batch_size: int | None, verify_tol: float, workers: int | None,
+                         dask: str | None) -> None:
+    """Refuse `flexsim sweep`'s bad option values before the scenario is read."""
+    from flexsim.scenario.bounds import check_tolerance
+    from flexsim.sweep.execute import check_workers
+
+    if batch_size is not None and batch_size < 1:
+        raise ScenarioError("--batch-size", f"must be >= 1, got {batch_size}")
+    check_tolerance(verify_tol, "--verify-tolerance")   # the bound of verify --tolerance
+    check_workers(workers)
+    if dask is not None and not dask.strip():
+        raise ScenarioError("--dask", "give a scheduler address or 'local'")
+
+
+def _say_interrupted(exc: KeyboardInterrupt, target: Path) -> None:
+    """What an interrupted sweep left behind (the rows the summary holds, if any)."""
+    n_rows = getattr(exc, "n_rows", 0)
+    if n_rows:
+        err.print(f"interrupted: {n_rows} of {exc.n_cases} cases are in "
+                  f"{exc.summary}; run again with --resume to complete the sweep")
+    else:
+        err.print(f"interrupted: no case finished; nothing written to {target}")
+
+
+
+def _say_sweep(name: str, rep: Any, as_json: bool) -> None:
+    """A finished sweep's warnings (stderr) and report (stdout: the table or ``--json``)."""
+    from flexsim.report import sweep_report
+
+    for w in rep.warnings:
+        err.print(f"warning: {w}", markup=False)
+    info, lines = sweep_report(name, rep)
+    if as_json:
+        print(json.dumps({**info, "warnings": list(rep.warnings)}))
+    else:
+        _say(lines)
 
 
 class _SweepProgress:

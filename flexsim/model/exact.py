@@ -133,7 +133,7 @@ steady rotation ``speed`` of the first actuated coordinate if given.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -701,6 +701,39 @@ def integrate(model: ExactModel, torque, x0: np.ndarray, dt: float, n_steps: int
     return t, Xw[:, :2 * nv]
 
 
+def _stage_rhs(model: ExactModel, drive: int | None) -> Callable[..., None]:
+    """The state derivative of ``integrate_stages`` at one stage, ``ev(y, T, k)`` writing
+    [α̇, α̈, dW/dt] into k: one ``pin.aba`` with the joint torques T, or (``drive`` = j) the
+    two passes of the prescribed acceleration T[0] = q̈_j and its constraint torque."""
+    nv = model.nv
+    act = np.asarray(model.actuated)
+    pm, d = model.pin_model, model.pin_model.createData()
+    world = pin.Convention.WORLD
+    f = np.empty(nv)
+    zero, unit = np.zeros(nv), np.zeros(nv)
+    if drive is not None:
+        unit[drive] = 1.0
+
+    no_torque = np.zeros(act.size)
+
+    def ev(y: np.ndarray, T: np.ndarray, k: np.ndarray) -> None:
+        q, v = y[:nv], y[nv:2 * nv]
+        k[:nv] = v
+        if drive is None:
+            _forces(model, q, v, T, f)
+            k[nv:2 * nv] = pin.aba(pm, d, q, v, f, world)
+            k[2 * nv] = T @ v[act]
+            return
+        _forces(model, q, v, no_torque, f)
+        a0 = pin.aba(pm, d, q, v, f, world)
+        c = pin.aba(pm, d, q, zero, unit, world)
+        drive_T = (T[0] - a0[drive]) / c[drive]
+        k[nv:2 * nv] = a0 + c * drive_T
+        k[2 * nv] = drive_T * v[drive]
+
+    return ev
+
+
 def integrate_stages(model: ExactModel, tau: np.ndarray, x0: np.ndarray, h: float,
                      n_steps: int, record_every: int = 1, drive: int | None = None,
                      ) -> tuple[np.ndarray, int]:
@@ -728,37 +761,13 @@ def integrate_stages(model: ExactModel, tau: np.ndarray, x0: np.ndarray, h: floa
     X : (R, 2 nv + 1) recorded states (time first, R = n_steps // record_every + 1, cut after
     a non-finite state), n_done : steps completed (checked every 50 steps and at the end)
     """
-    nv = model.nv
-    act = np.asarray(model.actuated)
-    pm, d = model.pin_model, model.pin_model.createData()
-    world = pin.Convention.WORLD
     x = np.array(x0, dtype=np.float64)
     n = x.size
     X = np.empty((n_steps // record_every + 1, n))
     X[0] = x
     ks = [np.empty(n) for _ in range(4)]
-    xs, f = np.empty(n), np.empty(nv)
-
-    zero, unit = np.zeros(nv), np.zeros(nv)
-    if drive is not None:
-        unit[drive] = 1.0
-
-    no_torque = np.zeros(act.size)
-
-    def ev(y: np.ndarray, T: np.ndarray, k: np.ndarray) -> None:
-        q, v = y[:nv], y[nv:2 * nv]
-        k[:nv] = v
-        if drive is None:
-            _forces(model, q, v, T, f)
-            k[nv:2 * nv] = pin.aba(pm, d, q, v, f, world)
-            k[2 * nv] = T @ v[act]
-            return
-        _forces(model, q, v, no_torque, f)
-        a0 = pin.aba(pm, d, q, v, f, world)
-        c = pin.aba(pm, d, q, zero, unit, world)
-        drive_T = (T[0] - a0[drive]) / c[drive]
-        k[nv:2 * nv] = a0 + c * drive_T
-        k[2 * nv] = drive_T * v[drive]
+    xs = np.empty(n)
+    ev = _stage_rhs(model, drive)
 
     k1, k2, k3, k4 = ks
     for i in range(n_steps):
