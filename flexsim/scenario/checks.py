@@ -89,8 +89,22 @@ def check_initial(spec: ScenarioSpec) -> None:
 
 
 def check_control(spec: ScenarioSpec) -> None:
-    """Cross-checks of the closed-loop keys (issue #4)."""
-    c, ref = spec.controller, spec.reference
+    """Cross-checks of the closed-loop keys (issue #4), in this order: the sensors, the keys
+    that need a controller, the sampling, each law's own keys, the actuators, the sensors a
+    control model needs and one reference per actuated coordinate."""
+    _check_sensors(spec)
+    if spec.controller is None:
+        _check_open_loop_keys(spec)
+        return
+    _check_loop_timing(spec)
+    _check_law_keys(spec)
+    _check_actuators(spec)
+    _check_model_sensors(spec)
+    _check_reference_count(spec)
+
+
+def _check_sensors(spec: ScenarioSpec) -> None:
+    """Each sensor on an existing link: one encoder per joint, a distributed one on the link."""
     for i, sen in enumerate(spec.sensors):
         if sen.link >= len(spec.links):
             raise ScenarioError(f"sensors[{i}].link", f"no link {sen.link}; there are "
@@ -110,14 +124,22 @@ def check_control(spec: ScenarioSpec) -> None:
                                                         f"{L:g} m, got {sen.at:g}")
             if sen.resolution is not None:
                 raise ScenarioError(f"sensors[{i}].resolution", "only for an encoder")
-    if c is None:
-        if ref is not None:
-            raise ScenarioError("reference", "only used with a controller")
-        if spec.sensors:
-            raise ScenarioError("sensors", "only used with a controller (closed-loop runs)")
-        if spec.actuators:
-            raise ScenarioError("actuators", "only used with a controller (model: full)")
-        return
+
+
+def _check_open_loop_keys(spec: ScenarioSpec) -> None:
+    """Without a controller: no reference, sensors or actuators."""
+    if spec.reference is not None:
+        raise ScenarioError("reference", "only used with a controller")
+    if spec.sensors:
+        raise ScenarioError("sensors", "only used with a controller (closed-loop runs)")
+    if spec.actuators:
+        raise ScenarioError("actuators", "only used with a controller (model: full)")
+
+
+def _check_loop_timing(spec: ScenarioSpec) -> None:
+    """A closed loop: a reference, no open-loop input, a sample time that is a whole multiple
+    of dt and not longer than the run."""
+    c, ref = spec.controller, spec.reference
     if ref is None:
         raise ScenarioError("reference", "required when a controller is given")
     if spec.input is not None:
@@ -133,6 +155,11 @@ def check_control(spec: ScenarioSpec) -> None:
         raise ScenarioError("controller.sample_time", f"must be a whole multiple of "
                                                       f"simulation.dt ({dt:g} s), got "
                                                       f"{c.sample_time:g}")
+
+
+def _check_law_keys(spec: ScenarioSpec) -> None:
+    """The keys of the chosen law (weights, gains, omega, lqg, kp/kd, feedforward, zeta)."""
+    c = spec.controller
     if c.law == "pointwise-optimal":
         if c.weights is None:
             raise ScenarioError("controller.weights", "required for law 'pointwise-optimal'")
@@ -160,25 +187,8 @@ def check_control(spec: ScenarioSpec) -> None:
         if c.damping is not None:
             raise ScenarioError("controller.damping", "law 'lqg' damps the modes of its model "
                                                       "itself")
-    else:  # pd
-        for key in ("weights", "gains"):
-            if getattr(c, key) is not None:
-                raise ScenarioError(f"controller.{key}", "not used by law 'pd' (kp, kd or "
-                                                         "omega, zeta)")
-        if (c.kp is None) == (c.omega is None):
-            raise ScenarioError("controller.kp", "law 'pd' takes kp (and kd) or omega (with "
-                                                 "zeta), one of them")
-        p = len(spec.links) + (1 if spec.base_rotation else 0)
-        for key in ("kp", "kd"):
-            v = getattr(c, key)
-            if isinstance(v, list) and len(v) != p:
-                raise ScenarioError(f"controller.{key}", f"one gain per joint ({p}), got "
-                                                         f"{len(v)}")
-            if isinstance(v, float) and v < 0:
-                raise ScenarioError(f"controller.{key}", f"must be >= 0, got {v:g}")
-        if c.model != "rigid":
-            raise ScenarioError("controller.model", "law 'pd' uses no control model "
-                                                    "(its feedforward is the rigid arm's)")
+    else:
+        _check_pd(spec)
     if c.law != "lqg" and c.lqg is not None:
         raise ScenarioError("controller.lqg", "only for law 'lqg'")
     if c.law != "pd":
@@ -193,6 +203,34 @@ def check_control(spec: ScenarioSpec) -> None:
         raise ScenarioError("controller.omega", "not used by law 'pointwise-optimal'")
     if c.zeta is not None and c.omega is None:
         raise ScenarioError("controller.zeta", "only with controller.omega")
+
+
+def _check_pd(spec: ScenarioSpec) -> None:
+    """Law 'pd': kp (and kd) or omega, one gain or one per joint, on the rigid model."""
+    c = spec.controller
+    for key in ("weights", "gains"):
+        if getattr(c, key) is not None:
+            raise ScenarioError(f"controller.{key}", "not used by law 'pd' (kp, kd or "
+                                                     "omega, zeta)")
+    if (c.kp is None) == (c.omega is None):
+        raise ScenarioError("controller.kp", "law 'pd' takes kp (and kd) or omega (with "
+                                             "zeta), one of them")
+    p = len(spec.links) + (1 if spec.base_rotation else 0)
+    for key in ("kp", "kd"):
+        v = getattr(c, key)
+        if isinstance(v, list) and len(v) != p:
+            raise ScenarioError(f"controller.{key}", f"one gain per joint ({p}), got "
+                                                     f"{len(v)}")
+        if isinstance(v, float) and v < 0:
+            raise ScenarioError(f"controller.{key}", f"must be >= 0, got {v:g}")
+    if c.model != "rigid":
+        raise ScenarioError("controller.model", "law 'pd' uses no control model "
+                                                "(its feedforward is the rigid arm's)")
+
+
+def _check_actuators(spec: ScenarioSpec) -> None:
+    """The damping loop's sensor and the point torquers (full model only)."""
+    c = spec.controller
     if c.damping is not None:
         d = c.damping
         if d.sensor >= len(spec.sensors) or spec.sensors[d.sensor].kind == "encoder":
@@ -209,6 +247,11 @@ def check_control(spec: ScenarioSpec) -> None:
     if spec.actuators and c.model != "full":
         raise ScenarioError("actuators", "point torquers along the links are driven by the "
                                          "full model only (controller.model: full, Eq. 30)")
+
+
+def _check_model_sensors(spec: ScenarioSpec) -> None:
+    """The modes and distributed sensors a control model or frame feedback needs."""
+    c = spec.controller
     n_dist = sum(s.kind != "encoder" for s in spec.sensors)
     if c.model == "modal" and c.modes is None:
         raise ScenarioError("controller.modes", "required for model 'modal'")
@@ -220,6 +263,11 @@ def check_control(spec: ScenarioSpec) -> None:
                 else "feedback 'frame' (θ = q − u'(0))")
         raise ScenarioError("sensors", f"{what} needs distributed sensors (slope, deflection "
                                        "or curvature) to estimate the elastic motion")
+
+
+def _check_reference_count(spec: ScenarioSpec) -> None:
+    """One reference per actuated coordinate (a single one for a single coordinate)."""
+    ref = spec.reference
     p = n_joints(spec)
     if isinstance(ref, list):
         if len(ref) != p:
