@@ -481,27 +481,13 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     if c is None:
         raise ValueError("scenario has no controller")
     single = loop_closed_form(spec) and not modal_chain
-    if single:
-        from flexsim.build import build
-
-        system = build(scenario)
-        plant_modes, p = [system.modes], 1
-    else:
-        from flexsim.build_chain import build_chain
-
-        system = build_chain(scenario)
-        plant_modes, p = [m[0] for m in system.modes], system.model.n_joints
+    system, plant_modes, p = _loop_system(scenario, single)
     warnings = list(system.warnings)
     p0 = 1 if spec.base_rotation else 0
     kind = "reduced" if c.model == "modal" else c.model
     if c.model == "modal" and needs_chain(spec):
         warnings.append("controller: model 'modal' on a chain is the reduced model of Eq. 28")
-    # encoders
-    enc_noise, enc_rate, enc_res = np.zeros(p), np.zeros(p), np.zeros(p)
-    for s in spec.sensors:
-        if s.kind == "encoder":
-            enc_noise[p0 + s.link], enc_rate[p0 + s.link] = s.noise, s.rate_noise
-            enc_res[p0 + s.link] = s.resolution or 0.0
+    enc_noise, enc_rate, enc_res = _encoder_noise(spec, p, p0)
     # distributed sensors per link; modes the controller extracts; the control model
     per_link = [[(i, s) for i, s in enumerate(spec.sensors)
                  if s.kind != "encoder" and s.link == j] for j in range(len(spec.links))]
@@ -509,33 +495,10 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     n_c = [(c.modes if c.modes is not None else len(items)) if estimating else 0
            for items in per_link]
     modes_c = [_link_modes(spec, j, n) for j, n in enumerate(n_c)]
-    if single:
-        control = single_link_control(spec, system, kind, modes_c[0])
-        n, theta_index = 1 + control.n_modes, np.array([0])
-        u_index = [np.arange(1, n)]
-    else:
-        cm = system.rigid_model if kind == "rigid" else _control_chain(spec, modes_c)
-        control = ChainControl(kind, cm, _act_columns(cm, modes_c, spec.actuators))
-        n, theta_index = cm.n, np.asarray(cm.theta_index)
-        u_index = [np.asarray(L.q_index, int) for L in cm.links]
+    control, n, theta_index, u_index = _control_of(spec, system, kind, single, modes_c)
     rigid_index = np.concatenate([[0] if p0 else [], theta_index]).astype(int)
     modal_index = np.concatenate(u_index).astype(int) if u_index else np.zeros(0, int)
-    links, C = [], []
-    for j, items in enumerate(per_link):
-        my, mc = plant_modes[j], modes_c[j]
-        kinds = tuple(s.kind for _, s in items)
-        at = np.array([s.at for _, s in items], dtype=float)
-        idx = tuple(i for i, _ in items)
-        ext = None
-        if n_c[j]:
-            ext, w = modal_extractor(mc, kinds, at, key="sensors", offset=mc.x_range[0],
-                                     index=idx)
-            warnings += w
-        sl = mc.phi(np.array(mc.x_range), 1) if mc.n else np.zeros((0, 2))
-        C.append(output_matrix(my, kinds, at, my.x_range[0]) if kinds else np.zeros((0, my.n)))
-        links.append(LinkSensing(kinds, at, idx, np.array([s.noise for _, s in items]),
-                                 np.array([s.rate_noise for _, s in items]), ext, sl[:, 0],
-                                 sl[:, 1], u_index[j]))
+    links, C = _link_sensing(per_link, plant_modes, modes_c, n_c, u_index, warnings)
     b_cond = None
     if kind == "full":
         b_cond = _check_full_actuation(spec, control.model, control.act, n_c)
@@ -553,6 +516,93 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     elif c.gains is not None:
         ct = (c.gains.C1 * I, c.gains.C2 * I)
     refs = _references(scenario)
+    warnings += _law_warnings(spec, c, h)
+    plant, dt = _loop_plant(scenario, system, single, C, links, plant_modes, warnings)
+    refs = shape_references(scenario, refs, system, plant)
+    pd = damping = None
+    if c.law == "pd" or c.omega is not None:
+        pd, ct = _omega_laws(spec, c, system, single, plant_modes, plant, p, I, ct)
+    if c.damping is not None:
+        damping = _damping_layer(spec, c, system, plant, single, links, C, h, p0)
+    lqg = lqg_x0 = None
+    if c.law == "lqg":
+        lqg, lqg_x0 = _lqg_law(c, system, single, C, h, plant)
+    return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
+                           modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,
+                           enc_rate, enc_res, c.feedback_kind, refs, h, int(round(h / dt)),
+                           c.delay_steps, c.predict, c.noise_seed, b_cond, tuple(warnings),
+                           pd=pd, damping=damping, lqg=lqg, lqg_x0=lqg_x0)
+
+
+def _loop_system(scenario: Scenario, single: bool) -> tuple[Any, list, int]:
+    """The built open-loop system the loop drives (the closed-form single link or the chain),
+    its modes per link and its number of actuated coordinates."""
+    if single:
+        from flexsim.build import build
+
+        system = build(scenario)
+        return system, [system.modes], 1
+    from flexsim.build_chain import build_chain
+
+    system = build_chain(scenario)
+    return system, [m[0] for m in system.modes], system.model.n_joints
+
+
+def _encoder_noise(spec: ScenarioSpec, p: int, p0: int,
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per actuated coordinate: the encoders' angle noise, rate noise and resolution (zero
+    where a joint has no encoder)."""
+    enc_noise, enc_rate, enc_res = np.zeros(p), np.zeros(p), np.zeros(p)
+    for s in spec.sensors:
+        if s.kind == "encoder":
+            enc_noise[p0 + s.link], enc_rate[p0 + s.link] = s.noise, s.rate_noise
+            enc_res[p0 + s.link] = s.resolution or 0.0
+    return enc_noise, enc_rate, enc_res
+
+
+def _control_of(spec: ScenarioSpec, system: Any, kind: str, single: bool, modes_c: list,
+                ) -> tuple[Any, int, np.ndarray, list[np.ndarray]]:
+    """The control model (single link's or chain's), its size n, the rigid coordinates'
+    indices in it and each link's modal indices."""
+    if single:
+        control = single_link_control(spec, system, kind, modes_c[0])
+        n = 1 + control.n_modes
+        return control, n, np.array([0]), [np.arange(1, n)]
+    cm = system.rigid_model if kind == "rigid" else _control_chain(spec, modes_c)
+    control = ChainControl(kind, cm, _act_columns(cm, modes_c, spec.actuators))
+    return (control, cm.n, np.asarray(cm.theta_index),
+            [np.asarray(L.q_index, int) for L in cm.links])
+
+
+def _link_sensing(per_link: list, plant_modes: list, modes_c: list, n_c: list[int],
+                  u_index: list[np.ndarray], warnings: list[str],
+                  ) -> tuple[list[LinkSensing], list[np.ndarray]]:
+    """Each link's distributed sensors (``LinkSensing``: kinds, positions, noise, the modal
+    extractor of the controller's modes) and the plant's output matrix C of them; the
+    extractors' warnings are appended to ``warnings``."""
+    links, C = [], []
+    for j, items in enumerate(per_link):
+        my, mc = plant_modes[j], modes_c[j]
+        kinds = tuple(s.kind for _, s in items)
+        at = np.array([s.at for _, s in items], dtype=float)
+        idx = tuple(i for i, _ in items)
+        ext = None
+        if n_c[j]:
+            ext, w = modal_extractor(mc, kinds, at, key="sensors", offset=mc.x_range[0],
+                                     index=idx)
+            warnings += w
+        sl = mc.phi(np.array(mc.x_range), 1) if mc.n else np.zeros((0, 2))
+        C.append(output_matrix(my, kinds, at, my.x_range[0]) if kinds else np.zeros((0, my.n)))
+        links.append(LinkSensing(kinds, at, idx, np.array([s.noise for _, s in items]),
+                                 np.array([s.rate_noise for _, s in items]), ext, sl[:, 0],
+                                 sl[:, 1], u_index[j]))
+    return links, C
+
+
+def _law_warnings(spec: ScenarioSpec, c: Any, h: float) -> list[str]:
+    """The law's warnings: the paper's pointwise-optimal law on a plant its control model is
+    not, and a delay without prediction."""
+    warnings = []
     if c.law == "pointwise-optimal":
         why = paper_law_mismatch(spec)
         if why:
@@ -566,72 +616,77 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     if c.delay_steps and not c.predict:
         warnings.append(f"controller: the torque is applied {c.delay_steps} sample(s) late "
                         "without prediction (predict: false)")
-    dt = system.dt
+    return warnings
+
+
+def _loop_plant(scenario: Scenario, system: Any, single: bool, C: list[np.ndarray],
+                links: list[LinkSensing], plant_modes: list, warnings: list[str],
+                ) -> tuple[Any, float]:
+    """The loop plant the controller drives (single link, paper chain, nonlinear chain or the
+    exact engine) and its step dt; the exact plant's new warnings are appended."""
+    spec = scenario.spec
     if single:
-        plant: Any = single_link_plant(system, C[0])
+        return single_link_plant(system, C[0]), system.dt
+    rigid_act = _act_columns(system.rigid_model, [_link_modes(spec, j, 0)
+                                                  for j in range(len(spec.links))],
+                             spec.actuators)
+    if exact_engine(spec):  # the controller as built; the plant it drives is exact
+        from flexsim.drivers.exact_run import build_exact_plant
+
+        ex = build_exact_plant(scenario)
+        warnings += [w for w in ex.warnings if w not in warnings]
+        where = tuple((j, k, float(a)) for j, ls in enumerate(links)
+                      for k, a in zip(ls.kinds, ls.at))
+        return ExactLoopPlant(system.rigid_model, rigid_act, exact=ex, where=where), ex.dt
+    kw = dict(model=system.model,
+              act=_act_columns(system.model, plant_modes, spec.actuators), C=tuple(C),
+              q_plant=tuple(L.q_index[:L.N_y] for L in system.model.links))
+    plant = (ModalChainLoopPlant(system.rigid_model, rigid_act, **kw)
+             if system.nl is None else
+             NLChainLoopPlant(system.rigid_model, rigid_act, nl=system.nl, **kw))
+    return plant, system.dt
+
+
+def _omega_laws(spec: ScenarioSpec, c: Any, system: Any, single: bool, plant_modes: list,
+                plant: Any, p: int, I: np.ndarray, ct: Any) -> tuple[Any, Any]:
+    """Law 'pd' (``PDLaw``: kp, kd from the gains or from omega, zeta on the rigid joint
+    inertia; its feedforward) or the computed-torque gains of omega, zeta: (pd, ct)."""
+    J = rigid_joint_inertia(spec, system, single)
+    z = 1.0 if c.zeta is None else c.zeta
+    if c.law == "computed-torque":
+        return None, (2.0 * z * c.omega * I, c.omega**2 * I)
+    from flexsim.controllers.designs import PDLaw, relative_map
+
+    if c.omega is not None:
+        kp, kd = J * c.omega**2, 2.0 * z * c.omega * J
     else:
-        rigid_act = _act_columns(system.rigid_model, [_link_modes(spec, j, 0)
-                                                      for j in range(len(spec.links))],
-                                 spec.actuators)
-        if exact_engine(spec):  # the controller as built; the plant it drives is exact
-            from flexsim.drivers.exact_run import build_exact_plant
+        kp = np.broadcast_to(np.asarray(c.kp, float), (p,)).copy()
+        kd = np.broadcast_to(np.asarray(0.0 if c.kd is None else c.kd, float),
+                             (p,)).copy()
+    D = relative_map(p, bool(spec.base_rotation))
+    lead = (_flexible_lead(spec, c, system, single, plant_modes, D)
+            if c.feedforward == "flexible" else None)
+    return PDLaw(kp, kd, D, None if c.feedforward == "none" else plant.torque_rigid, lead), ct
 
-            ex = build_exact_plant(scenario)
-            warnings += [w for w in ex.warnings if w not in warnings]
-            where = tuple((j, k, float(a)) for j, ls in enumerate(links)
-                          for k, a in zip(ls.kinds, ls.at))
-            plant, dt = ExactLoopPlant(system.rigid_model, rigid_act, exact=ex, where=where), ex.dt
-        else:
-            kw = dict(model=system.model,
-                      act=_act_columns(system.model, plant_modes, spec.actuators), C=tuple(C),
-                      q_plant=tuple(L.q_index[:L.N_y] for L in system.model.links))
-            plant = (ModalChainLoopPlant(system.rigid_model, rigid_act, **kw)
-                     if system.nl is None else
-                     NLChainLoopPlant(system.rigid_model, rigid_act, nl=system.nl, **kw))
-    refs = shape_references(scenario, refs, system, plant)
-    pd = damping = None
-    if c.law == "pd" or c.omega is not None:
-        J = rigid_joint_inertia(spec, system, single)
-        z = 1.0 if c.zeta is None else c.zeta
-        if c.law == "computed-torque":
-            ct = (2.0 * z * c.omega * I, c.omega**2 * I)
-        else:
-            from flexsim.controllers.designs import PDLaw, relative_map
 
-            if c.omega is not None:
-                kp, kd = J * c.omega**2, 2.0 * z * c.omega * J
-            else:
-                kp = np.broadcast_to(np.asarray(c.kp, float), (p,)).copy()
-                kd = np.broadcast_to(np.asarray(0.0 if c.kd is None else c.kd, float),
-                                     (p,)).copy()
-            D = relative_map(p, bool(spec.base_rotation))
-            lead = (_flexible_lead(spec, c, system, single, plant_modes, D)
-                    if c.feedforward == "flexible" else None)
-            pd = PDLaw(kp, kd, D, None if c.feedforward == "none" else plant.torque_rigid,
-                       lead)
-    if c.damping is not None:
-        damping = _damping_layer(spec, c, system, plant, single, links, C, h, p0)
-    lqg = lqg_x0 = None
-    if c.law == "lqg":
-        from flexsim.controllers.lqg import design
+def _lqg_law(c: Any, system: Any, single: bool, C: list[np.ndarray], h: float, plant: Any,
+             ) -> tuple[Any, np.ndarray]:
+    """Law 'lqg': the design on the linearised start (encoders and distributed sensors as
+    outputs) and its estimator's initial state [y, ẏ]."""
+    from flexsim.controllers.lqg import design
 
-        M_l, K_l, B_l, r_l, v_l, Cv = linear_start(system, single, C)
-        E = encoder_rows(system, single)
-        n_l = M_l.shape[0]
-        Cz = np.zeros((E.shape[0] + Cv.shape[0], 2 * n_l))
-        Cz[:E.shape[0], :n_l] = E
-        Cz[E.shape[0]:, v_l] = Cv
-        try:
-            lqg = design(M_l, K_l, B_l, Cz, r_l, v_l, h, c.lqg, plant.torque_rigid,
-                         c.feedforward == "flexible")
-        except (ValueError, np.linalg.LinAlgError) as exc:
-            raise ScenarioError("controller.feedforward", f"'flexible': {exc}") from None
-        lqg_x0 = np.asarray(system.x0[0, :2 * n_l], float).copy()   # [y, ẏ] at the start
-    return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
-                           modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,
-                           enc_rate, enc_res, c.feedback_kind, refs, h, int(round(h / dt)),
-                           c.delay_steps, c.predict, c.noise_seed, b_cond, tuple(warnings),
-                           pd=pd, damping=damping, lqg=lqg, lqg_x0=lqg_x0)
+    M_l, K_l, B_l, r_l, v_l, Cv = linear_start(system, single, C)
+    E = encoder_rows(system, single)
+    n_l = M_l.shape[0]
+    Cz = np.zeros((E.shape[0] + Cv.shape[0], 2 * n_l))
+    Cz[:E.shape[0], :n_l] = E
+    Cz[E.shape[0]:, v_l] = Cv
+    try:
+        lqg = design(M_l, K_l, B_l, Cz, r_l, v_l, h, c.lqg, plant.torque_rigid,
+                     c.feedforward == "flexible")
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ScenarioError("controller.feedforward", f"'flexible': {exc}") from None
+    return lqg, np.asarray(system.x0[0, :2 * n_l], float).copy()   # [y, ẏ] at the start
 
 
 def paper_law_mismatch(spec: ScenarioSpec) -> str:
