@@ -170,14 +170,44 @@ def dynamics_T(model, y: np.ndarray, yd: np.ndarray, with_G: bool = True,
     """
     inv: Invariants = model.invariants
     n, B = y.shape
+    p = model.n_joints
+    rig = np.array(([model.psi_index] if model.base_rotation else []) + list(model.theta_index))
+    th = y[model.theta_index]
+    cos, sin = np.cos(th), np.sin(th)
+    stack, C, Aqs = _slot_partials(model, y, yd, cos, sin, with_G)
+    Jr = stack[:p]
+    # products with the slot Gram matrix (symmetric): XW[m, d, k] = Σ_l W_kl stack[m, d, l]
+    if inv.W.ndim == 2:
+        XW = np.matmul(inv.W, stack)
+    else:
+        XW = np.einsum("klb,mdlb->mdkb", inv.W, stack)
+    if with_G and inv.gravity:
+        XW[p, 1] += model.gravity * inv.gw
+    M = np.zeros((n, n, B))
+    M[rig[:, None], rig[None, :]] = np.einsum("rdkb,sdkb->rsb", Jr, XW[:p])
+    G = None
+    if with_G:
+        G = np.zeros((n, B))
+        G[rig] = np.einsum("rdkb,dkb->rb", Jr, XW[p])
+    _add_elastic_rows(model, M, G, XW, Aqs, cos, sin, y, yd, rig, elastic)
+    _add_couplings(model, M, th)
+    if with_G and elastic and inv.joint_damping is not None:
+        G += _mv(inv.joint_damping, yd)
+    return M, G, C
+
+
+def _slot_partials(model, y: np.ndarray, yd: np.ndarray, cos: np.ndarray, sin: np.ndarray,
+                   with_G: bool) -> tuple[np.ndarray, np.ndarray, list]:
+    """The slot values C (3, K, B), the stack of rigid partials J_r (p rows) and (``with_G``)
+    the slot accelerations at zero θ̈, q̈ (row p), and each link's A q (None without modes)."""
+    inv: Invariants = model.invariants
+    B = y.shape[1]
     Kt = model.K_total
     links, offs = model.links, model.slot_offsets
     l = len(links)
     p = model.n_joints
-    rig = np.array(([model.psi_index] if model.base_rotation else []) + list(model.theta_index))
     r0 = 1 if model.base_rotation else 0
-    th, thd = y[model.theta_index], yd[model.theta_index]
-    cos, sin = np.cos(th), np.sin(th)
+    thd = yd[model.theta_index]
     C = np.zeros((3, Kt, B))
     CD = np.zeros((3, Kt, B))
     Acc = np.zeros((3, Kt, B))
@@ -229,19 +259,20 @@ def dynamics_T(model, y: np.ndarray, yd: np.ndarray, with_G: bool = True,
             Acc[2] -= 2.0 * pd * CD[0] + pd2 * C[2]
     if with_G:
         stack[p] = Acc
-    # products with the slot Gram matrix (symmetric): XW[m, d, k] = Σ_l W_kl stack[m, d, l]
-    if inv.W.ndim == 2:
-        XW = np.matmul(inv.W, stack)
-    else:
-        XW = np.einsum("klb,mdlb->mdkb", inv.W, stack)
-    if with_G and inv.gravity:
-        XW[p, 1] += model.gravity * inv.gw
-    M = np.zeros((n, n, B))
-    M[rig[:, None], rig[None, :]] = np.einsum("rdkb,sdkb->rsb", Jr, XW[:p])
-    G = None
-    if with_G:
-        G = np.zeros((n, B))
-        G[rig] = np.einsum("rdkb,dkb->rb", Jr, XW[p])
+    return stack, C, Aqs
+
+
+def _add_elastic_rows(model, M: np.ndarray, G: np.ndarray | None, XW: np.ndarray, Aqs: list,
+                      cos: np.ndarray, sin: np.ndarray, y: np.ndarray, yd: np.ndarray,
+                      rig: np.ndarray, elastic: bool) -> None:
+    """Add each link's modal rows of M (coupled to the rigid coordinates) and of G (velocity
+    terms, gravity and, ``elastic``, its spring and damper forces) from the Gram products XW."""
+    inv: Invariants = model.invariants
+    links, offs = model.links, model.slot_offsets
+    l = len(links)
+    p = model.n_joints
+    with_G = G is not None
+    m, B = XW.shape[0], y.shape[1]
     for i, (L, lt) in enumerate(zip(links, inv.links)):
         N = L.N
         if not N:
@@ -266,6 +297,14 @@ def dynamics_T(model, y: np.ndarray, yd: np.ndarray, with_G: bool = True,
             G[q0:q0 + N] += Q[p]
             if elastic:
                 G[q0:q0 + N] += _mv(lt.kc, np.concatenate([y[q0:q0 + N], yd[q0:q0 + N]]))
+
+
+def _add_couplings(model, M: np.ndarray, th: np.ndarray) -> None:
+    """Add the modal couplings between links (their trigonometric tables), the payload's and
+    the hubs' inertia to M."""
+    inv: Invariants = model.invariants
+    links = model.links
+    B = th.shape[1]
     if inv.Kall is not None:
         trig = np.empty((inv.Kall.shape[1], B))
         trig[0] = 1.0
@@ -288,9 +327,6 @@ def dynamics_T(model, y: np.ndarray, yd: np.ndarray, with_G: bool = True,
         M += inv.payload * s[:, None] * s[None, :]
     if inv.hub is not None:
         M += inv.hub
-    if with_G and elastic and inv.joint_damping is not None:
-        G += _mv(inv.joint_damping, yd)
-    return M, G, C
 
 
 def joint_rows(model) -> tuple[np.ndarray, np.ndarray]:
