@@ -36,10 +36,6 @@ PENDING_WIDE = {
     "flexsim.model.single_link_nl.run",
     "flexsim.model.single_link_numba._run",
     "flexsim.model.single_link_numba._run_blocks",
-    # packed in the next commit
-    "flexsim.model.chain_numba._batch", "flexsim.model.chain_numba._batch_accel",
-    "flexsim.model.chain_numba._batch_mass", "flexsim.model.chain_numba._run",
-    "flexsim.model.prescribed_numba._run",
 }
 
 _COMPILER = re.compile(r"\b(njit|jit)\b")

@@ -437,33 +437,44 @@ if HAVE_NUMBA:  # pragma: no branch
 
     QUAD_COLS = np.array(QUAD_NEG, np.int64)
 
+    @njit(cache=True, error_model="numpy", inline="always")
+    def _case_cst(K, cb):
+        """The constants of case cb (index 0 where the batch shares one arm) from the packed
+        constants K (``_args``): ``_case_ws``'s ``cst``."""
+        (V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs,
+         w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
+         pay, Jp, Nmax) = K
+        return (V0[cb], dv_ptr, dv_d, dv_t, dv_c, dv_v[cb], qa_ptr, qa_a, qa_b, qa_v[cb],
+                KC[cb], coef, Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx,
+                k_val[cb], pair_i, pair_j, theta, psi, g[cb], q_lo, nq, pay[cb], Jp[cb], Nmax)
+
+    @njit(cache=True, error_model="numpy", inline="always")
+    def _ws_case(y, K, cb):
+        """``_ws_for`` of case cb on the packed constants K (V0, Ns, w_ptr, pair_i, psi are
+        entries 0, 12, 15, 22, 25 of ``_args``)."""
+        return _ws_for(y, K[0][cb], K[12], K[15], K[22], K[25])
+
     @njit(cache=True, error_model="numpy", nogil=True)
-    def _batch(lo, hi, Y, YD, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC,
-               coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j,
-               theta, psi, g, q_lo, nq, pay, Jp, Nmax, M, G):
-        """M and G of the cases lo <= b < hi."""
+    def _batch(lo, hi, Y, YD, K, M, G):
+        """M and G of the cases lo <= b < hi (K: the packed constants, ``_args``)."""
+        V0 = K[0]
         for b in range(lo, hi):
             cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
-            cst = (V0[cb], dv_ptr, dv_d, dv_t, dv_c, dv_v[cb], qa_ptr, qa_a, qa_b, qa_v[cb],
-                   KC[cb], coef, Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx,
-                   k_val[cb], pair_i, pair_j, theta, psi, g[cb], q_lo, nq, pay[cb], Jp[cb], Nmax)
-            _case_ws(Y[b], YD[b], cst, M[b], G[b], _ws_for(Y[b], V0[cb], Ns, w_ptr, pair_i, psi))
+            _case_ws(Y[b], YD[b], _case_cst(K, cb), M[b], G[b],
+                     _ws_case(Y[b], K, cb))
 
 
     @njit(cache=True, error_model="numpy", nogil=True)
-    def _batch_accel(lo, hi, Y, YD, F, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b,
-                     qa_v, KC, coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val,
-                     pair_i, pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, YDD):
-        """ÿ of the cases lo <= b < hi."""
+    def _batch_accel(lo, hi, Y, YD, F, K, YDD):
+        """ÿ of the cases lo <= b < hi (K: the packed constants, ``_args``)."""
         n = Y.shape[1]
+        V0 = K[0]
         for b in range(lo, hi):
             M = np.empty((n, n))
             G = np.empty(n)
             cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
-            cst = (V0[cb], dv_ptr, dv_d, dv_t, dv_c, dv_v[cb], qa_ptr, qa_a, qa_b, qa_v[cb],
-                   KC[cb], coef, Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx,
-                   k_val[cb], pair_i, pair_j, theta, psi, g[cb], q_lo, nq, pay[cb], Jp[cb], Nmax)
-            _case_ws(Y[b], YD[b], cst, M, G, _ws_for(Y[b], V0[cb], Ns, w_ptr, pair_i, psi))
+            _case_ws(Y[b], YD[b], _case_cst(K, cb), M, G,
+                     _ws_case(Y[b], K, cb))
             rr = np.empty(n)
             for i in range(n):
                 rr[i] = F[b, i] - G[i]
@@ -471,23 +482,18 @@ if HAVE_NUMBA:  # pragma: no branch
 
 
     @njit(cache=True, error_model="numpy", nogil=True)
-    def _batch_mass(lo, hi, Y, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC,
-                    coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i,
-                    pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, M, CS):
+    def _batch_mass(lo, hi, Y, K, M, CS):
         """M(y) and the slot values C (Kt, 3) of the cases lo <= b < hi (ẏ = 0); chunks of 64
-        cases share one workspace."""
+        cases share one workspace (K: the packed constants, ``_args``)."""
         n = Y.shape[1]
+        V0 = K[0]
         for c0 in range(lo, hi, 64):
             yd = np.zeros(n)
             G = np.empty(n)
-            ws = _ws_for(yd, V0[0], Ns, w_ptr, pair_i, psi)
+            ws = _ws_case(yd, K, 0)
             for b in range(c0, min(hi, c0 + 64)):
                 cb = b if V0.shape[0] > 1 else 0
-                cst = (V0[cb], dv_ptr, dv_d, dv_t, dv_c, dv_v[cb], qa_ptr, qa_a, qa_b, qa_v[cb],
-                       KC[cb], coef, Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx,
-                       k_val[cb], pair_i, pair_j, theta, psi, g[cb], q_lo, nq, pay[cb], Jp[cb],
-                       Nmax)
-                _case_ws(Y[b], yd, cst, M[b], G, ws)
+                _case_ws(Y[b], yd, _case_cst(K, cb), M[b], G, ws)
                 CS[b] = ws[0]
 
 
@@ -502,6 +508,9 @@ def use_parallel(B: int) -> bool:
 
 
 def _args(k: dict) -> tuple:
+    """The packed constants of ``pack`` as the kernels take them (one tuple, 32 entries: V0,
+    the DV and QA sparsity, KC, coef, Ns, q0, offs, W's sparsity, gw, Kall's, the pairs,
+    theta, psi, g, q_lo, nq, pay, Jp, Nmax)."""
     return (k["V0"], *k["DV"], *k["QA"], k["KC"], k["coef"], k["Ns"], k["q0"], k["offs"], *k["W"],
             k["gw"], *k["Kall"], k["pair_i"], k["pair_j"], k["theta"], k["psi"], k["g"],
             k["q_lo"], k["nq"], k["pay"], k["Jp"], k["Nmax"])
@@ -514,7 +523,7 @@ def accelerations_numba(packed: dict, y: np.ndarray, yd: np.ndarray, F: np.ndarr
     B = y.shape[0]
     out = np.empty(y.shape)      # C-contiguous whatever y's layout (one signature)
     run_cases(_batch_accel, B, use_parallel(B), c_array(y), c_array(yd), c_array(F),
-              *_args(packed), out)
+              _args(packed), out)
     return out
 
 
@@ -526,7 +535,7 @@ def mass_positions_numba(packed: dict, y: np.ndarray) -> tuple[np.ndarray, np.nd
     B, n = y.shape
     M = np.empty((B, n, n))
     CS = np.empty((B, packed["W"][0].size - 1, 3))
-    run_cases(_batch_mass, B, use_parallel(B), y, *_args(packed), M, CS)
+    run_cases(_batch_mass, B, use_parallel(B), y, _args(packed), M, CS)
     return M, CS
 
 
@@ -535,7 +544,7 @@ def dynamics_numba(model, packed: dict, y: np.ndarray, yd: np.ndarray):
     B, n = y.shape
     M = np.zeros((B, n, n))
     G = np.zeros((B, n))
-    run_cases(_batch, B, use_parallel(B), c_array(y), c_array(yd), *_args(packed), M, G)
+    run_cases(_batch, B, use_parallel(B), c_array(y), c_array(yd), _args(packed), M, G)
     return M, G
 
 
@@ -592,11 +601,17 @@ if HAVE_NUMBA:  # pragma: no branch
                                TAU[r, c])
 
     @njit(cache=True, error_model="numpy")
-    def _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
-                  tab_v, B0, prow, slz, th0, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b,
-                  qa_v, KC, coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val,
-                  pair_i, pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, X, done):
-        """rk4.integrate of chain.rhs for case b, records into X[:, b]; done[b] the steps."""
+    def _run_case(b, x0, steps, prof, inp, K, X, done):
+        """rk4.integrate of chain.rhs for case b, records into X[:, b]; done[b] the steps.
+        Packed (``run_compiled``, ``packed=True``): steps = (dt, n_steps, re, chk, ca, cc, cb1,
+        cb2), prof = the profiles of ``pack_inputs`` (kinds, PA, PT, tab_ptr, tab_t, tab_v),
+        inp = ``_input_constants`` (B0, prow, slz, th0), K = the chain's constants (``_args``)."""
+        dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
+        kinds, PA, PT, tab_ptr, tab_t, tab_v = prof
+        B0, prow, slz, th0 = inp
+        (V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs,
+         w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
+         pay, Jp, Nmax) = K
         S = x0.shape[1]
         n = (S - 1) // 2
         p = B0.shape[2]
@@ -657,17 +672,11 @@ if HAVE_NUMBA:  # pragma: no branch
                 return
 
     @njit(cache=True, error_model="numpy", nogil=True)
-    def _run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
-             tab_v, B0, prow, slz, th0, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b,
-             qa_v, KC, coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i,
-             pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, X, done):
-        """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads)."""
+    def _run(lo, hi, x0, steps, prof, inp, K, X, done):
+        """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads);
+        the packed arguments of ``_run_case``."""
         for b in range(lo, hi):
-            _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr,
-                      tab_t, tab_v, B0, prow, slz, th0, V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr,
-                      qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs, w_ptr, w_idx, w_val, gw, k_ptr,
-                      k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq, pay, Jp, Nmax, X,
-                      done)
+            _run_case(b, x0, steps, prof, inp, K, X, done)
 
 
 def pack_inputs(profiles) -> tuple | None:
@@ -765,13 +774,13 @@ def integrate(model, torque, x0: np.ndarray, dt: float, n_steps: int, record_eve
         B0, rows, slz, th0 = _input_constants(model)
         if B0.shape[0] not in (1, B) or B0.shape[2] != p:
             return None
-        return (B0, rows, slz, th0, *_args(k))
+        return ((B0, rows, slz, th0), _args(k))
 
     from flexsim.model.inputs import NoInput, Profile, TableProfile
 
     bare = isinstance(torque, (Profile, TableProfile, NoInput))
     res = run_compiled(_run, torque, x0, model.n, p, dt, n_steps, record_every, parallel,
-                       use_parallel, engine_args, bare_ok=True)
+                       use_parallel, engine_args, bare_ok=True, packed=True)
     if res is None:
         return None
     t, X, TAU, n_done = res
@@ -780,13 +789,17 @@ def integrate(model, torque, x0: np.ndarray, dt: float, n_steps: int, record_eve
 
 def run_compiled(kernel, torque, x0: np.ndarray, n: int, p: int, dt: float, n_steps: int,
                  record_every: int, parallel: bool | None, use_parallel_of, engine_args,
-                 bare_ok: bool = False):
+                 bare_ok: bool = False, packed: bool = False):
     """The shared entry of the chains' compiled whole integrations (this module's
     ``integrate`` and ``flexsim.model.chain_nl.integrate``): the torque as packed profiles
     (a ``JointInputs``, or with ``bare_ok`` one bare profile for every joint), the records and
     the RK4 factors, then ``kernel(lo, hi, x0, dt, n_steps, re, check, ca, cc, cb1, cb2,
     *profiles, *engine_args(B), X, done)`` over the cases (threads by ``run_cases`` where
     ``parallel``, None: ``use_parallel_of(B)``) and the records cut by ``finish_records``.
+    ``packed``: the kernel takes the step data and the profiles as two tuples, ``kernel(lo,
+    hi, x0, (dt, n_steps, re, check, ca, cc, cb1, cb2), profiles, *engine_args(B), X, done)``
+    (this module's ``_run``; the flat form stays for ``chain_nl``'s kernels until they pack
+    theirs).
     Returns (t, X, TAU (R, Bt, n_profiles), n_done), or None where the kernel does not apply
     (``FLEXSIM_NO_NUMBA`` set, another torque, inconsistent sizes, ``engine_args`` None)."""
     import os
@@ -824,8 +837,10 @@ def run_compiled(kernel, torque, x0: np.ndarray, n: int, p: int, dt: float, n_st
     ca, cc, cb1, cb2 = compiled_factors(dt)
     if parallel is None:
         parallel = use_parallel_of(B)
-    run_cases(kernel, B, bool(parallel), np.array(x0, dtype=float, order="C"), float(dt),
-              n_steps, re, max(re, CHECK_MIN), ca, cc, cb1, cb2, *run[:6], *args, X, done)
+    steps = (float(dt), n_steps, re, max(re, CHECK_MIN), ca, cc, cb1, cb2)
+    lead = (steps, tuple(run[:6])) if packed else (*steps, *run[:6])
+    run_cases(kernel, B, bool(parallel), np.array(x0, dtype=float, order="C"), *lead, *args, X,
+              done)
     return finish_records(t, X, done, n_steps, re, float(dt), rec, len(profiles))
 
 

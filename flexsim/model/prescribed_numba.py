@@ -52,10 +52,14 @@ def _qdd(kind, P0, P1, t):
 
 
 @njit(cache=True, error_model="numpy")
-def _run(N, I1, mm, fv, kk, SS, d0, phiL, L, kind, P0, P1, x0, dt, n_steps, re, runaway,
-         ca, cc, cb1, cb2, X):
+def _run(N, link, law, x0, steps, runaway, X):
     """Integrate one case; X (n_rec + 1, 2N+3) receives the records.  Returns (steps done,
-    reason: 0 none, 1 non-finite, 2 runaway, records written)."""
+    reason: 0 none, 1 non-finite, 2 runaway, records written).  Packed: link = (I_1, m, f, k,
+    S, φ'(0), φ(L), L), law = (kind, P0, P1), steps = (dt, n_steps, record_every, ca, cc, cb1,
+    cb2)."""
+    I1, mm, fv, kk, SS, d0, phiL, L = link
+    kind, P0, P1 = law
+    dt, n_steps, re, ca, cc, cb1, cb2 = steps
     n = N + 1
     ns = 2 * n + 1
     na = N + 2
@@ -181,10 +185,10 @@ def integrate(model, law: tuple[int, float, float], x0: np.ndarray, dt: float,
     re = int(record_every)
     X = np.empty((n_steps // re + 2, 2 * N + 3))
     c = np.ascontiguousarray
-    n_done, reason, n_rec = _run(
-        N, float(model.I1[0]), c(model.m[0]), c(model.f[0]), c(model.k[0]), c(model.S[0]),
-        c(model.dphi0[0]), c(model.phi_tip[0]), float(model.length[0]), int(kind), float(P0),
-        float(P1), np.array(x0[0], dtype=float), float(dt), int(n_steps), re, float(runaway),
-        *compiled_factors(dt), X)
+    link = (float(model.I1[0]), c(model.m[0]), c(model.f[0]), c(model.k[0]), c(model.S[0]),
+            c(model.dphi0[0]), c(model.phi_tip[0]), float(model.length[0]))
+    steps = (float(dt), int(n_steps), re, *compiled_factors(dt))
+    n_done, reason, n_rec = _run(N, link, (int(kind), float(P0), float(P1)),
+                                 np.array(x0[0], dtype=float), steps, float(runaway), X)
     why = {0: None, 1: "non-finite state", 2: f"runaway: |tip deflection| > {runaway:g} L"}
     return X[:n_rec, None, :], int(n_done), why[int(reason)]
