@@ -34,7 +34,7 @@ from flexsim.rk4 import integrate as rk4_integrate
 from flexsim.scenario import load_scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # tests.oracles
-from tests.oracles.exact_rk4 import make_rhs  # noqa: E402
+from tests.oracles.exact_rk4 import integrate, make_rhs  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED = ROOT / "scenarios" / "seed_open_loop.yaml"
@@ -74,7 +74,7 @@ def theta_T(spec, N: int, dt: float | None = None) -> tuple[float, float, int]:
     dt = step_for(mo) if dt is None else dt
     n = round(DURATION / dt)
     every = round(T_MAN / dt)
-    _, X = ex.integrate(mo, seed_torque(spec), ex.initial_state(mo, spec), dt, n,
+    _, X = integrate(mo, seed_torque(spec), ex.initial_state(mo, spec), dt, n,
                         record_every=every)
     return float(ex.frame_angles(mo, X[1:2, :mo.nv])[0][0, 0]), dt, n
 
@@ -152,7 +152,7 @@ def main() -> None:
                 pin.aba(mo.pin_model, w.data, q, v, w.f, pin.Convention.WORLD)
                 for _ in range(reps)], 3)
             zero = tuple(tau)
-            t_rk, _ = median_time(lambda mo=mo, x=x, zero=zero: ex.integrate(
+            t_rk, _ = median_time(lambda mo=mo, x=x, zero=zero: integrate(
                 mo, lambda t, tm: zero, x, 1e-5, 500), 3)
             print(f"   {nl:5d} {'yes' if out_of_plane else ' no'} {mo.nv:4d} "
                   f"{t_rhs / reps * 1e6:8.1f} {t_aba / reps * 1e6:8.1f} {t_rk / 500 * 1e6:10.1f}")
@@ -163,10 +163,10 @@ def main() -> None:
     tq = seed_torque(spec)
     f = make_rhs(mo, lambda t, tm: np.array(tq(t, tm)))
     t_gen, (_, X, _) = median_time(lambda: rk4_integrate(f, x0, 4e-3, 1000, 500), args.repeats)
-    t_lean, _ = median_time(lambda: ex.integrate(mo, tq, x0[:, 0], 4e-3, 1000, record_every=500),
+    t_lean, _ = median_time(lambda: integrate(mo, tq, x0[:, 0], 4e-3, 1000, record_every=500),
                             args.repeats)
     th = ex.frame_angles(mo, X[1:2, :mo.nv, 0])[0][0, 0]
-    print(f"   flexsim.rk4: {t_gen:.3f} s, exact.integrate: {t_lean:.3f} s (θ(T) = {th:.9f})")
+    print(f"   flexsim.rk4: {t_gen:.3f} s, exact_rk4.integrate (integrate_stages): {t_lean:.3f} s (θ(T) = {th:.9f})")
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from flexsim.model import exact as ex
 from flexsim.model.beam import beam_modes
 from flexsim.rk4 import integrate as rk4_integrate
 from flexsim.scenario import load_scenario
-from tests.oracles.exact_rk4 import make_rhs
+from tests.oracles.exact_rk4 import integrate, make_rhs
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED = ROOT / "scenarios" / "seed_open_loop.yaml"
@@ -55,7 +55,7 @@ def _maneuver(N, theta_f, T, duration, dt=1e-3):
     mo = ex.exact_model(spec, segments=N)
     sub = max(1, int(np.ceil(dt * ex.max_frequency(mo) / 2.5)))
     lk = spec.links[0]
-    t, X = ex.integrate(mo, _sine(lk.length, lk.mass_per_length, theta_f, T),
+    t, X = integrate(mo, _sine(lk.length, lk.mass_per_length, theta_f, T),
                         ex.initial_state(mo, spec), dt, int(round(duration / dt)), substeps=sub)
     return t, ex.outputs(mo, X), mo
 
@@ -127,7 +127,7 @@ def test_flexsim_rk4_drives_make_rhs():
     mo = ex.exact_model(spec, segments=4)
     torque = _sine(spec.links[0].length, spec.links[0].mass_per_length, 2.0, 1.0)
     x0 = ex.initial_state(mo, spec)
-    t, X = ex.integrate(mo, torque, x0, 1e-3, 200)
+    t, X = integrate(mo, torque, x0, 1e-3, 200)
     _, X2, n = rk4_integrate(make_rhs(mo, lambda t, tm: np.array(torque(t, tm))),
                              x0[:, None].copy(), 1e-3, 200)
     assert n == 200
@@ -316,7 +316,7 @@ def test_energy_conservation_3d_with_gravity_torsion_payload():
     for k in (1, 2):
         dt = 0.2 / ex.max_frequency(mo) / k
         n = int(0.15 / dt)
-        _, X = ex.integrate(mo, lambda t, tm: (0.0, 0.0, 0.0), x0, dt, n)
+        _, X = integrate(mo, lambda t, tm: (0.0, 0.0, 0.0), x0, dt, n)
         E = _total(ex.outputs(mo, X))
         drift[k] = np.max(np.abs(E - E[0])) / np.max(ex.outputs(mo, X)["energy/kinetic"])
     print("energy drift", drift)
@@ -339,7 +339,7 @@ def test_work_of_joint_torques_is_energy_change():
         return tuple(a * np.sin(2 * np.pi * t) for a in amp)
 
     dt = 1e-4
-    t, X = ex.integrate(mo, torque, ex.initial_state(mo, spec), dt, 5000)
+    t, X = integrate(mo, torque, ex.initial_state(mo, spec), dt, 5000)
     out = ex.outputs(mo, X)
     P = np.einsum("tp,tp->t", np.array([torque(ti, ti) for ti in t]), out["q_dot"])
     W = np.concatenate([[0.0], np.cumsum(0.5 * (P[1:] + P[:-1]) * dt)])
@@ -352,7 +352,7 @@ def test_damping_dissipates():
     mo = ex.exact_model(spec, segments=6)
     x0 = ex.initial_state(mo, spec)
     x0[mo.links[0].spring_slice] = 0.05
-    _, X = ex.integrate(mo, lambda t, tm: (0.0,), x0, 1e-3, 1000)
+    _, X = integrate(mo, lambda t, tm: (0.0,), x0, 1e-3, 1000)
     E = _total(ex.outputs(mo, X))
     assert np.all(np.diff(E) < 1e-12)
     # the slowest elastic mode (ω₁, ratio ζ) bounds the decay: E ≲ E0 exp(−2 ζ ω₁ t)
@@ -368,7 +368,7 @@ def test_rigid_limit():
         lk = spec.links[0]
         mo = ex.exact_model(spec, segments=2)
         sub = int(np.ceil(1e-3 * ex.max_frequency(mo) / 2.5))
-        _, X = ex.integrate(mo, _sine(lk.length, lk.mass_per_length, 2.0, 1.0),
+        _, X = integrate(mo, _sine(lk.length, lk.mass_per_length, 2.0, 1.0),
                             ex.initial_state(mo, spec), 1e-3, 1000, substeps=sub,
                             record_every=1000)
         out = ex.outputs(mo, X)

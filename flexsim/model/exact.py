@@ -666,41 +666,6 @@ def rhs(model: ExactModel, t: float, x: np.ndarray, tau: np.ndarray,
     return out
 
 
-def integrate(model: ExactModel, torque, x0: np.ndarray, dt: float, n_steps: int,
-              substeps: int = 1, record_every: int = 1, t0: float = 0.0,
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """Classical RK4 for one state with a torque callable: ``integrate_stages`` with the torque
-    sampled at every stage beforehand (cut after a non-finite state, as it is).
-
-    Parameters
-    ----------
-    torque : ``torque(t, t_mid) -> (p,)`` [N m], called at every stage with ``t_mid`` the
-        midpoint of the *outer* step of length dt (piecewise inputs switch on the dt grid)
-    x0 : (2 nv,); dt : outer step [s]; n_steps : outer steps; substeps : RK4 steps per dt
-        (choose dt/substeps · ω_max ≤ 2.5, ``max_frequency``); record_every : outer steps
-        between records
-
-    Returns
-    -------
-    t : (R,) [s], X : (R, 2 nv) recorded states (time first), R = n_steps // record_every + 1
-    """
-    x0 = np.asarray(x0, float)
-    nv = model.nv
-    h = dt / substeps
-    p = int(model.actuated.size)
-    k = np.arange(n_steps * substeps)
-    tk = t0 + (k // substeps) * dt + (k % substeps) * h     # substep starts
-    tm = t0 + (k // substeps + 0.5) * dt                    # the outer step's midpoint
-    tau = np.empty((k.size, 3, p))
-    for i in range(k.size):
-        for j, c in enumerate((0.0, 0.5, 1.0)):
-            tau[i, j] = np.asarray(torque(tk[i] + c * h, tm[i]), float).reshape(p)
-    x = np.concatenate([x0, [0.0]])                         # the work row of integrate_stages
-    Xw, _ = integrate_stages(model, tau, x, h, k.size, record_every * substeps)
-    t = t0 + dt * record_every * np.arange(Xw.shape[0])
-    return t, Xw[:, :2 * nv]
-
-
 def _stage_rhs(model: ExactModel, drive: int | None) -> Callable[..., None]:
     """The state derivative of ``integrate_stages`` at one stage, ``ev(y, T, k)`` writing
     [α̇, α̈, dW/dt] into k: one ``pin.aba`` with the joint torques T, or (``drive`` = j) the
