@@ -166,7 +166,7 @@ def main() -> None:
     t_lean, _ = median_time(lambda: integrate(mo, tq, x0[:, 0], 4e-3, 1000, record_every=500),
                             args.repeats)
     th = ex.frame_angles(mo, X[1:2, :mo.nv, 0])[0][0, 0]
-    print(f"   flexsim.rk4: {t_gen:.3f} s, exact_rk4.integrate (integrate_stages): {t_lean:.3f} s (θ(T) = {th:.9f})")
+    print(f"   flexsim.rk4: {t_gen:.3f} s, integrate_stages: {t_lean:.3f} s (θ(T) = {th:.9f})")
 
 
 if __name__ == "__main__":

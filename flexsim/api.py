@@ -38,7 +38,7 @@ from flexsim.scenario import Scenario
 from flexsim.scenario import load_scenario as _load_scenario
 
 __all__ = ["DivergenceError", "ScenarioError", "build_model", "load_scenario", "read_log",
-           "read_summary", "run", "simulate", "sweep", "write_run"]
+           "read_summary", "run", "run_sweep", "simulate", "sweep", "write_run"]
 
 
 def load_scenario(path: str | Path, overrides: Sequence[str] = (),
@@ -186,12 +186,13 @@ def write_run(result: Any, path: str | Path, plots: bool = True) -> list[Path]:
             return []
 
 
-def sweep(path: str | Path, out_dir: str | Path, vary: Sequence[str] = (),
-          overrides: Sequence[str] = (), *, zip_: bool = False, random: int | None = None,
-          seed: int | None = None, workers: int | None = None, resume: bool = False,
-          keep_histories: bool = False, plots: bool = False, allow_outside: bool = False,
-          **kwargs: Any):
-    """Parameter study (``flexsim sweep``): ``flexsim.sweep.load_sweep`` + ``run_sweep``.
+def run_sweep(path: str | Path, out_dir: str | Path, vary: Sequence[str] = (),
+              overrides: Sequence[str] = (), *, zip_: bool = False, random: int | None = None,
+              seed: int | None = None, workers: int | None = None, resume: bool = False,
+              keep_histories: bool = False, plots: bool = False, allow_outside: bool = False,
+              **kwargs: Any):
+    """Parameter study (``flexsim sweep``): ``flexsim.sweep.load_sweep`` +
+    ``flexsim.sweep.run_sweep`` (which takes the loaded ``Sweep``; this one takes the file).
 
     ``vary`` items are ``KEY=SPEC`` (``start:stop:count``, ``log:start:stop:count``, ``a,b,c``);
     further keyword arguments (``dask``, ``batch_size``, ``progress``, ``on_start``) go to
@@ -201,17 +202,24 @@ def sweep(path: str | Path, out_dir: str | Path, vary: Sequence[str] = (),
 
     Example::
 
-        rep = flexsim.sweep("scenarios/seed_open_loop.yaml", "results/sw",
-                            ["input.maneuver_time=0.8:1.2:5"], ["simulation.duration=1.5"])
-        from flexsim.sweep import read_summary
-        table = read_summary(rep.out_dir / "summary.h5")  # column -> array
+        rep = flexsim.run_sweep("scenarios/seed_open_loop.yaml", "results/sw",
+                                ["input.maneuver_time=0.8:1.2:5"], ["simulation.duration=1.5"])
+        table = flexsim.read_summary(rep.out_dir / "summary.h5")  # column -> array
     """
-    from flexsim.sweep import load_sweep, run_sweep
+    from flexsim.sweep import load_sweep
+    from flexsim.sweep import run_sweep as run_loaded
 
     sw = load_sweep(path, list(vary), list(overrides), zip_, random, seed, allow_outside,
                     resume_from=out_dir if resume and not vary else None)
-    return run_sweep(sw, out_dir, workers, resume=resume, keep_histories=keep_histories,
-                     plots=plots, **kwargs)
+    return run_loaded(sw, out_dir, workers, resume=resume, keep_histories=keep_histories,
+                      plots=plots, **kwargs)
+
+
+#: the former name of ``run_sweep``: ``flexsim.sweep(...)`` still calls it (``flexsim``'s
+#: ``_Package`` keeps the name bound to this function, not to the subpackage ``flexsim.sweep``)
+#: until ``tests/test_entry_points.py`` and the README's example call ``run_sweep``; then this
+#: alias, the ``read_summary`` attribute below and ``_Package`` go
+sweep = run_sweep
 
 
 def read_summary(path: str | Path) -> dict[str, Any]:
@@ -220,20 +228,21 @@ def read_summary(path: str | Path) -> dict[str, Any]:
 
     Example::
 
-        rep = flexsim.sweep("scenarios/seed_open_loop.yaml", "results/sw",
-                            ["input.maneuver_time=0.8:1.2:5"])
+        rep = flexsim.run_sweep("scenarios/seed_open_loop.yaml", "results/sw",
+                                ["input.maneuver_time=0.8:1.2:5"])
         table = flexsim.read_summary(rep.out_dir / "summary.h5")
         table["theta_error_end_rad"]
 
-    Also reachable as ``flexsim.sweep.read_summary`` (an attribute of the API function, which
-    hides the submodule of the same name).  A missing or malformed file raises
+    Also reachable as ``flexsim.sweep.read_summary`` (the sweep package's function; while the
+    former name ``flexsim.sweep`` is bound to ``run_sweep``, an attribute of it).  A missing or
+    malformed file raises
     ``ScenarioError("SUMMARY", ...)``."""
     from flexsim.sweep import read_summary as _read_summary
 
     return _read_summary(path)
 
 
-sweep.read_summary = read_summary   # flexsim.sweep.read_summary(...) as the docstrings write it
+sweep.read_summary = read_summary   # flexsim.sweep.read_summary(...) while the alias lasts
 
 
 def read_log(path: str | Path) -> Log:

@@ -78,7 +78,8 @@ def test_names_are_the_functions_after_submodule_import():
     import flexsim.sweep  # noqa: F401
 
     assert flexsim.simulate is flexsim.api.simulate
-    assert flexsim.sweep is flexsim.api.sweep
+    assert flexsim.run_sweep is flexsim.api.run_sweep
+    assert flexsim.sweep is flexsim.api.run_sweep      # the former name, until it goes
 
 
 def test_errors(tmp_path):

@@ -194,7 +194,7 @@ def test_sweep_rows_carry_the_estimates_flexsim_run_gives(tmp_path):
     every row without asking."""
     ov = ["simulation.duration=0.4"]
     vary = ["input.theta_final=0.5,2.0"]
-    flexsim.sweep(SEED, tmp_path / "m", vary, ov, workers=1, estimates=True)
+    flexsim.run_sweep(SEED, tmp_path / "m", vary, ov, workers=1, estimates=True)
     rows = flexsim.read_summary(tmp_path / "m" / "summary.h5")
     for i, tf in enumerate((0.5, 2.0)):
         j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])
@@ -202,7 +202,7 @@ def test_sweep_rows_carry_the_estimates_flexsim_run_gives(tmp_path):
         for k in ("error_estimate_modes_angle_rad", "error_estimate_dt_scaled"):
             assert rows[k][j] == s[k], k
     ex = ["simulation.duration=0.1", "model.engine=exact", "model.segments=8"]
-    flexsim.sweep(SEED, tmp_path / "e", vary, ex, workers=1)
+    flexsim.run_sweep(SEED, tmp_path / "e", vary, ex, workers=1)
     rows = flexsim.read_summary(tmp_path / "e" / "summary.h5")
     s = flexsim.run(SEED, [*ex, "input.theta_final=2.0"]).summary
     j = int(np.flatnonzero(np.asarray(rows["case"]) == 1)[0])

@@ -237,8 +237,8 @@ def test_python_control_statespace_with_names():
 # ------------------------------------------------------------------------------- 4. API ---
 
 def test_read_summary_through_the_api_names(tmp_path):
-    rep = flexsim.sweep(SEED, tmp_path / "sw", ["input.maneuver_time=0.8,1.0"],
-                        ["simulation.duration=0.3"], workers=1)
+    rep = flexsim.run_sweep(SEED, tmp_path / "sw", ["input.maneuver_time=0.8,1.0"],
+                            ["simulation.duration=0.3"], workers=1)
     a = flexsim.sweep.read_summary(rep.out_dir / "summary.h5")   # as the docstring writes it
     b = flexsim.read_summary(rep.out_dir / "summary.h5")
     c = read_summary(rep.out_dir / "summary.h5")
@@ -291,7 +291,7 @@ def test_resume_from_the_summary_alone(tmp_path):
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
     # the API reads it back too (nothing left to run)
-    assert flexsim.sweep(SEED, part, resume=True, workers=1).n_run == 0
+    assert flexsim.run_sweep(SEED, part, resume=True, workers=1).n_run == 0
     # the same --set again changes nothing; another one is another sweep
     r = invoke("sweep", SEED, "--resume", "--out", part, "--workers", 1, "--no-plots",
                "--set", "simulation.duration=0.7")

@@ -335,7 +335,7 @@ def test_13_workers_are_capped(s1, tmp_path):
     refused(invoke("sweep", s1, *SWEEP2, "--out", tmp_path / "w", "--workers", 100_000),
             "--workers", str(cap))
     with pytest.raises(ScenarioError) as e:
-        flexsim.sweep(s1, tmp_path / "w", ["input.maneuver_time=0.5,1.0"], workers=cap + 1)
+        flexsim.run_sweep(s1, tmp_path / "w", ["input.maneuver_time=0.5,1.0"], workers=cap + 1)
     assert e.value.key == "--workers" and not (tmp_path / "w").exists()
 
 
@@ -353,8 +353,8 @@ def test_13_no_more_workers_than_cases(s1, tmp_path, monkeypatch):
     monkeypatch.setattr(execute, "_start_pool", fake_pool)
     monkeypatch.setattr(os, "cpu_count", lambda: 2)
     with pytest.raises(RuntimeError):
-        flexsim.sweep(s1, tmp_path / "w", ["input.maneuver_time=0.5,0.7,1.0"], workers=8,
-                      batch_size=1)
+        flexsim.run_sweep(s1, tmp_path / "w", ["input.maneuver_time=0.5,0.7,1.0"], workers=8,
+                          batch_size=1)
     assert asked == [3]
 
 
@@ -434,8 +434,8 @@ def test_23_sweep_warnings_are_counted_per_case(order, s1, tmp_path):
     data = s1_data()
     data["input"]["profile"] = "bang-bang"
     sc = write_yaml(tmp_path / "bb.yaml", data)
-    rep = flexsim.sweep(sc, tmp_path / "K", ["input.maneuver_time=" + ",".join(map(str, order))],
-                        workers=1)
+    rep = flexsim.run_sweep(sc, tmp_path / "K",
+                            ["input.maneuver_time=" + ",".join(map(str, order))], workers=1)
     assert [w for w in rep.warnings if "switching" in w] == [
         "input: switching time not a multiple of dt; RK4 loses accuracy in that step "
         "(1 of 3 cases)"]
@@ -632,11 +632,11 @@ def test_26_the_api_raises_scenario_error_with_the_key(s1, tmp_path):
 
     sc = flexsim.load_scenario(s1)
     bad = [
-        (lambda: flexsim.sweep(s1, tmp_path / "b", ["input.maneuver_time=0.5,1.0"],
-                               batch_size=-1, workers=1), "--batch-size"),
+        (lambda: flexsim.run_sweep(s1, tmp_path / "b", ["input.maneuver_time=0.5,1.0"],
+                                   batch_size=-1, workers=1), "--batch-size"),
         (lambda: flexsim.load_scenario(s1, [1]), "--set"),
-        (lambda: flexsim.sweep(s1, tmp_path / "s", ["input.maneuver_time=0.5:1:3"],
-                               random=5, seed=-1, workers=1), "--seed"),
+        (lambda: flexsim.run_sweep(s1, tmp_path / "s", ["input.maneuver_time=0.5:1:3"],
+                                   random=5, seed=-1, workers=1), "--seed"),
         (lambda: campbell(sc, [float("nan")]), "--speed"),
         (lambda: campbell(sc, [-1.0]), "--speed"),
         (lambda: campbell(sc, np.zeros(100_000)), "--speed"),

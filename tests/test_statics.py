@@ -91,7 +91,7 @@ def test_sweep_starts_static_as_run_does(cantilever, tmp_path):
     tip deflection at t = 0 and the same vibration energy at the end as ``flexsim run``)."""
     from flexsim.sweep import read_summary
 
-    rep = flexsim.sweep(cantilever, tmp_path / "sw", ["links.0.EI=300,400"], workers=1)
+    rep = flexsim.run_sweep(cantilever, tmp_path / "sw", ["links.0.EI=300,400"], workers=1)
     rows = read_summary(rep.out_dir / "summary.h5")
     for j, EI in enumerate(rows["links.0.EI"]):
         ref = flexsim.run(cantilever, [f"links.0.EI={EI}"])
