@@ -23,8 +23,6 @@ from flexsim.rk4 import integrate
 from flexsim.scenario import load_scenario
 from tests.conftest import ROOT
 
-pytestmark = pytest.mark.skipif(not chain_numba.HAVE_NUMBA, reason="numba is not installed")
-
 
 def _system(name: str, *sets: str):
     return build(load_scenario(ROOT / "scenarios" / f"{name}.yaml", list(sets)))

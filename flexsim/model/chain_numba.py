@@ -5,8 +5,9 @@ does the small algebra of ``chain_fast.dynamics_T`` without numpy's per-call ove
 dominates there (one case: ~100 numpy calls per evaluation), and uses the sparsity of the slot
 Gram matrix W, of the constant partials DV1 and of the invariant matrices.  The model's
 constants carry a leading case axis of size 1 (one arm for the whole batch) or B (a sweep over
-link properties: each case its own integrals).  Used whenever numba is installed; otherwise
-``chain_fast`` runs.  Both are tested equal to the dense reference.
+link properties: each case its own integrals).  numba is a hard dependency: every chain model
+is packed for these kernels (``chain_fast`` evaluates small batches, the designed torques and
+the numpy path the tests compare with).  Both are tested equal to the dense reference.
 
 ``_case_ws`` evaluates M(y) and G(y, ẏ) of one case into scratch arrays allocated once
 (``_workspace``), slot-major so that the product with W runs over contiguous rows.  On it:
@@ -27,16 +28,20 @@ disk.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
+from flexsim.model.cholesky import solve_spd  # M ÿ = r (shared with chain_nl)
 from flexsim.model.kernel_policy import c_array, not_cached, run_cases
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
-
-try:  # pragma: no cover - exercised when numba is present
-    import numba  # noqa: F401
-    from numba import njit
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover
-    HAVE_NUMBA = False
+from flexsim.model.profiles_numba import (
+    KIND_NONE,
+    KIND_TABLE,
+    KINDS,
+    interp,
+    shape,
+    torque,
+)
+from flexsim.model.rk4_numba import record_and_check, rk4_stage
 
 QUAD_NEG = (2, 5, -2, -1)
 
@@ -51,9 +56,7 @@ def _csr_rows(dense: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def pack(model, inv) -> dict | None:
-    """Padded constant arrays for the kernel (leading case axis Bc = 1 or B), or None."""
-    if not HAVE_NUMBA:
-        return None
+    """Padded constant arrays for the kernel (leading case axis Bc = 1 or B)."""
     links = model.links
     l = len(links)
     Bc = max(int(model.W.shape[0]), int(model.gravity.shape[0]))
@@ -181,320 +184,318 @@ def _owned(k: dict) -> dict:
     return {key: own(v) for key, v in k.items()}
 
 
-if HAVE_NUMBA:  # pragma: no branch
-    from flexsim.model.cholesky import solve_spd  # M ÿ = r (shared with chain_nl)
 
 
-    FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
+FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
 
-    @njit(cache=True, error_model="numpy")
-    def _workspace(n, l, Kt, m, ntmax, N1, P):
-        """Scratch arrays of ``_case_ws`` (one set per case and thread, reused every call)."""
-        return (np.zeros((Kt, 3)), np.zeros((Kt, 3)), np.zeros((Kt, 3 * m)),
-                np.zeros((Kt, 3 * m)), np.zeros((3, ntmax)), np.zeros((3, ntmax)),
-                np.zeros((3, ntmax)), np.zeros((ntmax, 3 * m)), np.zeros((N1, m)),
-                np.zeros((l, 4, N1)), np.zeros(N1), np.zeros(1 + 2 * P), np.zeros(m, np.int64),
-                np.zeros(l), np.zeros(l))
+@njit(cache=True, error_model="numpy")
+def _workspace(n, l, Kt, m, ntmax, N1, P):
+    """Scratch arrays of ``_case_ws`` (one set per case and thread, reused every call)."""
+    return (np.zeros((Kt, 3)), np.zeros((Kt, 3)), np.zeros((Kt, 3 * m)),
+            np.zeros((Kt, 3 * m)), np.zeros((3, ntmax)), np.zeros((3, ntmax)),
+            np.zeros((3, ntmax)), np.zeros((ntmax, 3 * m)), np.zeros((N1, m)),
+            np.zeros((l, 4, N1)), np.zeros(N1), np.zeros(1 + 2 * P), np.zeros(m, np.int64),
+            np.zeros(l), np.zeros(l))
 
-    @njit(cache=True, error_model="numpy", fastmath=FASTMATH)
-    def _case_ws(y, yd, cst, M, G, ws):
-        """M (n, n) and G (n) of one case (overwritten), the algorithm of ``chain_fast``.
+@njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+def _case_ws(y, yd, cst, M, G, ws):
+    """M (n, n) and G (n) of one case (overwritten), the algorithm of ``chain_fast``.
 
-        ``cst``: the case's constants, the arrays of ``_args`` with the case axis taken (a
-        tuple: a call with more than 30 arguments is a ``*args`` call in Python 3.11 bytecode,
-        whose tuple costs about 1 µs per call here).
+    ``cst``: the case's constants, the arrays of ``_args`` with the case axis taken (a
+    tuple: a call with more than 30 arguments is a ``*args`` call in Python 3.11 bytecode,
+    whose tuple costs about 1 µs per call here).
 
-        Slot arrays are slot-major with the components of the m = p + 1 rows (the p rigid
-        partials J_r, then the accelerations with ÿ = 0) contiguous: ST (Kt, 3m), so that the
-        product with the sparse slot Gram matrix W runs over contiguous rows.  ``ws`` from
-        ``_workspace``: no allocation here."""
-        (V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs,
-         w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
-         pay, Jp, Nmax) = cst
-        C, CD, ST, XW, V, VD, VDD, Y, Q, Aqs, Aqd, trig, rig, cth, sth = ws
-        n = y.shape[0]
-        l = Ns.shape[0]
-        Kt = w_ptr.shape[0] - 1
-        base = psi >= 0
-        r0 = 1 if base else 0
-        p = l + r0
-        m = p + 1
-        m3 = 3 * m
-        pa = 3 * p                       # column of the acceleration row's x component
-        G[:] = 0.0                       # M: every entry is assigned below
-        C[:, :] = 0.0
-        CD[:, :] = 0.0
-        ST[:, :] = 0.0
-        XW[:, :] = 0.0
-        for i in range(l):
-            N = Ns[i]
-            nt = 9 + N
-            q0 = q0s[i]
-            th = y[theta[i]]
-            w = yd[theta[i]]
-            c = np.cos(th)
-            s = np.sin(th)
-            cth[i] = c
-            sth[i] = s
-            for d in range(3):
-                for t in range(nt):
-                    V[d, t] = V0[i, d, t]
-                    VD[d, t] = 0.0
-                    VDD[d, t] = 0.0
-            for e in range(dv_ptr[i], dv_ptr[i + 1]):
-                V[dv_d[e], dv_t[e]] += dv_v[e] * y[q0 + dv_c[e]]
-                VD[dv_d[e], dv_t[e]] += dv_v[e] * yd[q0 + dv_c[e]]
-            for r in range(4):
-                col = QUAD_COLS[r] if QUAD_COLS[r] >= 0 else nt + QUAD_COLS[r]
-                for a in range(N):
-                    Aqs[i, r, a] = 0.0
-                    Aqd[a] = 0.0
-                for e in range(qa_ptr[4 * i + r], qa_ptr[4 * i + r + 1]):
-                    a = qa_a[e]
-                    b = qa_b[e]
-                    Aqs[i, r, a] += qa_v[e] * y[q0 + b]
-                    Aqd[a] += qa_v[e] * yd[q0 + b]
-                qAq = 0.0
-                qdAq = 0.0
-                qdAqd = 0.0
-                for a in range(N):
-                    sa = Aqs[i, r, a]
-                    qAq += sa * y[q0 + a]
-                    qdAq += sa * yd[q0 + a]
-                    qdAqd += Aqd[a] * yd[q0 + a]
-                V[0, col] += coef[i, r] * qAq
-                VD[0, col] += 2.0 * coef[i, r] * qdAq
-                VDD[0, col] = 2.0 * coef[i, r] * qdAqd
-            zi = 3 * (r0 + i)
+    Slot arrays are slot-major with the components of the m = p + 1 rows (the p rigid
+    partials J_r, then the accelerations with ÿ = 0) contiguous: ST (Kt, 3m), so that the
+    product with the sparse slot Gram matrix W runs over contiguous rows.  ``ws`` from
+    ``_workspace``: no allocation here."""
+    (V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs,
+     w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
+     pay, Jp, Nmax) = cst
+    C, CD, ST, XW, V, VD, VDD, Y, Q, Aqs, Aqd, trig, rig, cth, sth = ws
+    n = y.shape[0]
+    l = Ns.shape[0]
+    Kt = w_ptr.shape[0] - 1
+    base = psi >= 0
+    r0 = 1 if base else 0
+    p = l + r0
+    m = p + 1
+    m3 = 3 * m
+    pa = 3 * p                       # column of the acceleration row's x component
+    G[:] = 0.0                       # M: every entry is assigned below
+    C[:, :] = 0.0
+    CD[:, :] = 0.0
+    ST[:, :] = 0.0
+    XW[:, :] = 0.0
+    for i in range(l):
+        N = Ns[i]
+        nt = 9 + N
+        q0 = q0s[i]
+        th = y[theta[i]]
+        w = yd[theta[i]]
+        c = np.cos(th)
+        s = np.sin(th)
+        cth[i] = c
+        sth[i] = s
+        for d in range(3):
             for t in range(nt):
-                rv0 = c * V[0, t] - s * V[1, t]
-                rv1 = s * V[0, t] + c * V[1, t]
-                rv2 = V[2, t]
-                rd0 = c * VD[0, t] - s * VD[1, t]
-                rd1 = s * VD[0, t] + c * VD[1, t]
-                rd2 = VD[2, t]
-                rdd0 = c * VDD[0, t] - s * VDD[1, t]
-                rdd1 = s * VDD[0, t] + c * VDD[1, t]
-                rdd2 = VDD[2, t]
-                z0 = -rv1
-                z1 = rv0
-                cd0 = w * z0 + rd0
-                cd1 = w * z1 + rd1
-                cd2 = rd2
-                a0 = -w * w * rv0 - 2.0 * w * rd1 + rdd0
-                a1 = -w * w * rv1 + 2.0 * w * rd0 + rdd1
-                a2 = rdd2
-                # slot k: the link's own slot (t >= 3) or slot t of every outboard link
-                j0 = i if t >= 3 else i + 1
-                j1 = i + 1 if t >= 3 else l
-                for j in range(j0, j1):
-                    k = offs[i] + t - 3 if t >= 3 else offs[j] + t
-                    C[k, 0] += rv0
-                    C[k, 1] += rv1
-                    C[k, 2] += rv2
-                    CD[k, 0] += cd0
-                    CD[k, 1] += cd1
-                    CD[k, 2] += cd2
-                    ST[k, pa] += a0
-                    ST[k, pa + 1] += a1
-                    ST[k, pa + 2] += a2
-                    ST[k, zi] += z0
-                    ST[k, zi + 1] += z1
-        if base:
-            pd = yd[psi]
-            for k in range(Kt):
-                ST[k, 0] = C[k, 2]
-                ST[k, 1] = 0.0
-                ST[k, 2] = -C[k, 0]
-                ST[k, pa] += 2.0 * pd * CD[k, 2] - pd * pd * C[k, 0]
-                ST[k, pa + 2] -= 2.0 * pd * CD[k, 0] + pd * pd * C[k, 2]
-        # XW = W ST (W symmetric, sparse: CSR rows), rows contiguous
+                V[d, t] = V0[i, d, t]
+                VD[d, t] = 0.0
+                VDD[d, t] = 0.0
+        for e in range(dv_ptr[i], dv_ptr[i + 1]):
+            V[dv_d[e], dv_t[e]] += dv_v[e] * y[q0 + dv_c[e]]
+            VD[dv_d[e], dv_t[e]] += dv_v[e] * yd[q0 + dv_c[e]]
+        for r in range(4):
+            col = QUAD_COLS[r] if QUAD_COLS[r] >= 0 else nt + QUAD_COLS[r]
+            for a in range(N):
+                Aqs[i, r, a] = 0.0
+                Aqd[a] = 0.0
+            for e in range(qa_ptr[4 * i + r], qa_ptr[4 * i + r + 1]):
+                a = qa_a[e]
+                b = qa_b[e]
+                Aqs[i, r, a] += qa_v[e] * y[q0 + b]
+                Aqd[a] += qa_v[e] * yd[q0 + b]
+            qAq = 0.0
+            qdAq = 0.0
+            qdAqd = 0.0
+            for a in range(N):
+                sa = Aqs[i, r, a]
+                qAq += sa * y[q0 + a]
+                qdAq += sa * yd[q0 + a]
+                qdAqd += Aqd[a] * yd[q0 + a]
+            V[0, col] += coef[i, r] * qAq
+            VD[0, col] += 2.0 * coef[i, r] * qdAq
+            VDD[0, col] = 2.0 * coef[i, r] * qdAqd
+        zi = 3 * (r0 + i)
+        for t in range(nt):
+            rv0 = c * V[0, t] - s * V[1, t]
+            rv1 = s * V[0, t] + c * V[1, t]
+            rv2 = V[2, t]
+            rd0 = c * VD[0, t] - s * VD[1, t]
+            rd1 = s * VD[0, t] + c * VD[1, t]
+            rd2 = VD[2, t]
+            rdd0 = c * VDD[0, t] - s * VDD[1, t]
+            rdd1 = s * VDD[0, t] + c * VDD[1, t]
+            rdd2 = VDD[2, t]
+            z0 = -rv1
+            z1 = rv0
+            cd0 = w * z0 + rd0
+            cd1 = w * z1 + rd1
+            cd2 = rd2
+            a0 = -w * w * rv0 - 2.0 * w * rd1 + rdd0
+            a1 = -w * w * rv1 + 2.0 * w * rd0 + rdd1
+            a2 = rdd2
+            # slot k: the link's own slot (t >= 3) or slot t of every outboard link
+            j0 = i if t >= 3 else i + 1
+            j1 = i + 1 if t >= 3 else l
+            for j in range(j0, j1):
+                k = offs[i] + t - 3 if t >= 3 else offs[j] + t
+                C[k, 0] += rv0
+                C[k, 1] += rv1
+                C[k, 2] += rv2
+                CD[k, 0] += cd0
+                CD[k, 1] += cd1
+                CD[k, 2] += cd2
+                ST[k, pa] += a0
+                ST[k, pa + 1] += a1
+                ST[k, pa + 2] += a2
+                ST[k, zi] += z0
+                ST[k, zi + 1] += z1
+    if base:
+        pd = yd[psi]
         for k in range(Kt):
-            for e in range(w_ptr[k], w_ptr[k + 1]):
-                k2 = w_idx[e]
-                wv = w_val[e]
-                for j in range(m3):
-                    XW[k, j] += wv * ST[k2, j]
-        if g != 0.0:
+            ST[k, 0] = C[k, 2]
+            ST[k, 1] = 0.0
+            ST[k, 2] = -C[k, 0]
+            ST[k, pa] += 2.0 * pd * CD[k, 2] - pd * pd * C[k, 0]
+            ST[k, pa + 2] -= 2.0 * pd * CD[k, 0] + pd * pd * C[k, 2]
+    # XW = W ST (W symmetric, sparse: CSR rows), rows contiguous
+    for k in range(Kt):
+        for e in range(w_ptr[k], w_ptr[k + 1]):
+            k2 = w_idx[e]
+            wv = w_val[e]
+            for j in range(m3):
+                XW[k, j] += wv * ST[k2, j]
+    if g != 0.0:
+        for k in range(Kt):
+            XW[k, pa + 1] += g * gw[k]
+    if base:
+        rig[0] = psi
+    for i in range(l):
+        rig[r0 + i] = theta[i]
+    for a in range(p):               # M_rr' = J_r·W J_r' (symmetric), G_r = J_r·(W a + g)
+        for b in range(a, m):
+            sacc = 0.0
             for k in range(Kt):
-                XW[k, pa + 1] += g * gw[k]
-        if base:
-            rig[0] = psi
-        for i in range(l):
-            rig[r0 + i] = theta[i]
-        for a in range(p):               # M_rr' = J_r·W J_r' (symmetric), G_r = J_r·(W a + g)
-            for b in range(a, m):
-                sacc = 0.0
-                for k in range(Kt):
-                    sacc += (ST[k, 3 * a] * XW[k, 3 * b] + ST[k, 3 * a + 1] * XW[k, 3 * b + 1]
-                             + ST[k, 3 * a + 2] * XW[k, 3 * b + 2])
-                if b < p:
-                    M[rig[a], rig[b]] = sacc
-                    M[rig[b], rig[a]] = sacc
+                sacc += (ST[k, 3 * a] * XW[k, 3 * b] + ST[k, 3 * a + 1] * XW[k, 3 * b + 1]
+                         + ST[k, 3 * a + 2] * XW[k, 3 * b + 2])
+            if b < p:
+                M[rig[a], rig[b]] = sacc
+                M[rig[b], rig[a]] = sacc
+            else:
+                G[rig[a]] = sacc
+    for i in range(l):
+        N = Ns[i]
+        if N == 0:
+            continue
+        nt = 9 + N
+        q0 = q0s[i]
+        c = cth[i]
+        s = sth[i]
+        for t in range(3, nt):           # Y = R_iᵀ (the rows of XW each term maps onto)
+            kk = offs[i] + t - 3
+            for j in range(m3):
+                Y[t, j] = XW[kk, j]
+        for t in range(3):
+            for j in range(m3):
+                Y[t, j] = 0.0
+            for jj in range(i + 1, l):
+                kk = offs[jj] + t
+                for j in range(m3):
+                    Y[t, j] += XW[kk, j]
+        for t in range(nt):
+            for a in range(m):
+                y0 = Y[t, 3 * a]
+                y1 = Y[t, 3 * a + 1]
+                Y[t, 3 * a] = c * y0 + s * y1
+                Y[t, 3 * a + 1] = -s * y0 + c * y1
+        for cc in range(N):
+            for a in range(m):
+                Q[cc, a] = 0.0
+        for e in range(dv_ptr[i], dv_ptr[i + 1]):
+            cc = dv_c[e]
+            tt = dv_t[e]
+            d = dv_d[e]
+            v = dv_v[e]
+            for a in range(m):
+                Q[cc, a] += Y[tt, 3 * a + d] * v
+        c0, c1, c2, c3 = 2, 5, nt - 2, nt - 1        # QUAD_COLS
+        f0, f1, f2, f3 = (2.0 * coef[i, 0], 2.0 * coef[i, 1], 2.0 * coef[i, 2],
+                          2.0 * coef[i, 3])
+        for cc in range(N):
+            g0 = f0 * Aqs[i, 0, cc]
+            g1 = f1 * Aqs[i, 1, cc]
+            g2 = f2 * Aqs[i, 2, cc]
+            g3 = f3 * Aqs[i, 3, cc]
+            for a in range(m):
+                sacc = Q[cc, a]
+                sacc += Y[c0, 3 * a] * g0
+                sacc += Y[c1, 3 * a] * g1
+                sacc += Y[c2, 3 * a] * g2
+                sacc += Y[c3, 3 * a] * g3
+                if a < p:
+                    M[q0 + cc, rig[a]] = sacc
+                    M[rig[a], q0 + cc] = sacc
                 else:
-                    G[rig[a]] = sacc
-        for i in range(l):
-            N = Ns[i]
-            if N == 0:
+                    G[q0 + cc] += sacc
+            sacc = 0.0
+            for k in range(N):
+                sacc += KC[i, cc, k] * y[q0 + k] + KC[i, cc, Nmax + k] * yd[q0 + k]
+            G[q0 + cc] += sacc
+    if nq > 0:
+        P = pair_i.shape[0]
+        trig[0] = 1.0
+        for kk in range(P):
+            if pair_i[kk] == pair_j[kk]:     # cos 0, sin 0
+                trig[1 + 2 * kk] = 1.0
+                trig[2 + 2 * kk] = 0.0
                 continue
-            nt = 9 + N
-            q0 = q0s[i]
-            c = cth[i]
-            s = sth[i]
-            for t in range(3, nt):           # Y = R_iᵀ (the rows of XW each term maps onto)
-                kk = offs[i] + t - 3
-                for j in range(m3):
-                    Y[t, j] = XW[kk, j]
-            for t in range(3):
-                for j in range(m3):
-                    Y[t, j] = 0.0
-                for jj in range(i + 1, l):
-                    kk = offs[jj] + t
-                    for j in range(m3):
-                        Y[t, j] += XW[kk, j]
-            for t in range(nt):
-                for a in range(m):
-                    y0 = Y[t, 3 * a]
-                    y1 = Y[t, 3 * a + 1]
-                    Y[t, 3 * a] = c * y0 + s * y1
-                    Y[t, 3 * a + 1] = -s * y0 + c * y1
-            for cc in range(N):
-                for a in range(m):
-                    Q[cc, a] = 0.0
-            for e in range(dv_ptr[i], dv_ptr[i + 1]):
-                cc = dv_c[e]
-                tt = dv_t[e]
-                d = dv_d[e]
-                v = dv_v[e]
-                for a in range(m):
-                    Q[cc, a] += Y[tt, 3 * a + d] * v
-            c0, c1, c2, c3 = 2, 5, nt - 2, nt - 1        # QUAD_COLS
-            f0, f1, f2, f3 = (2.0 * coef[i, 0], 2.0 * coef[i, 1], 2.0 * coef[i, 2],
-                              2.0 * coef[i, 3])
-            for cc in range(N):
-                g0 = f0 * Aqs[i, 0, cc]
-                g1 = f1 * Aqs[i, 1, cc]
-                g2 = f2 * Aqs[i, 2, cc]
-                g3 = f3 * Aqs[i, 3, cc]
-                for a in range(m):
-                    sacc = Q[cc, a]
-                    sacc += Y[c0, 3 * a] * g0
-                    sacc += Y[c1, 3 * a] * g1
-                    sacc += Y[c2, 3 * a] * g2
-                    sacc += Y[c3, 3 * a] * g3
-                    if a < p:
-                        M[q0 + cc, rig[a]] = sacc
-                        M[rig[a], q0 + cc] = sacc
-                    else:
-                        G[q0 + cc] += sacc
+            dlt = y[theta[pair_j[kk]]] - y[theta[pair_i[kk]]]
+            trig[1 + 2 * kk] = np.cos(dlt)
+            trig[2 + 2 * kk] = np.sin(dlt)
+        for a in range(nq):
+            for b in range(nq):
+                row = a * nq + b
                 sacc = 0.0
-                for k in range(N):
-                    sacc += KC[i, cc, k] * y[q0 + k] + KC[i, cc, Nmax + k] * yd[q0 + k]
-                G[q0 + cc] += sacc
-        if nq > 0:
-            P = pair_i.shape[0]
-            trig[0] = 1.0
-            for kk in range(P):
-                if pair_i[kk] == pair_j[kk]:     # cos 0, sin 0
-                    trig[1 + 2 * kk] = 1.0
-                    trig[2 + 2 * kk] = 0.0
+                for e in range(k_ptr[row], k_ptr[row + 1]):
+                    sacc += k_val[e] * trig[k_idx[e]]
+                M[q_lo + a, q_lo + b] = sacc
+    for r in range(pay.shape[0]):   # constant rank-one terms (``pack``)
+        jr = Jp[0, r]
+        if jr != 0.0:
+            for a in range(n):
+                pa_ = pay[r, a]
+                if pa_ == 0.0:
                     continue
-                dlt = y[theta[pair_j[kk]]] - y[theta[pair_i[kk]]]
-                trig[1 + 2 * kk] = np.cos(dlt)
-                trig[2 + 2 * kk] = np.sin(dlt)
-            for a in range(nq):
-                for b in range(nq):
-                    row = a * nq + b
-                    sacc = 0.0
-                    for e in range(k_ptr[row], k_ptr[row + 1]):
-                        sacc += k_val[e] * trig[k_idx[e]]
-                    M[q_lo + a, q_lo + b] = sacc
-        for r in range(pay.shape[0]):   # constant rank-one terms (``pack``)
-            jr = Jp[0, r]
-            if jr != 0.0:
-                for a in range(n):
-                    pa_ = pay[r, a]
-                    if pa_ == 0.0:
-                        continue
-                    for b in range(n):
-                        if pay[r, b] != 0.0:
-                            M[a, b] += jr * pa_ * pay[r, b]
-            cr = Jp[1, r]
-            if cr != 0.0:
-                sacc = 0.0
                 for b in range(n):
-                    sacc += pay[r, b] * yd[b]
-                sacc *= cr
-                for a in range(n):
-                    G[a] += sacc * pay[r, a]
+                    if pay[r, b] != 0.0:
+                        M[a, b] += jr * pa_ * pay[r, b]
+        cr = Jp[1, r]
+        if cr != 0.0:
+            sacc = 0.0
+            for b in range(n):
+                sacc += pay[r, b] * yd[b]
+            sacc *= cr
+            for a in range(n):
+                G[a] += sacc * pay[r, a]
 
-    @njit(cache=True, error_model="numpy")
-    def _ws_for(y, V0, Ns, w_ptr, pair_i, psi):
-        l = Ns.shape[0]
-        m = l + (2 if psi >= 0 else 1)
-        return _workspace(y.shape[0], l, w_ptr.shape[0] - 1, m, V0.shape[2],
-                          max(np.max(Ns), 1), pair_i.shape[0])
+@njit(cache=True, error_model="numpy")
+def _ws_for(y, V0, Ns, w_ptr, pair_i, psi):
+    l = Ns.shape[0]
+    m = l + (2 if psi >= 0 else 1)
+    return _workspace(y.shape[0], l, w_ptr.shape[0] - 1, m, V0.shape[2],
+                      max(np.max(Ns), 1), pair_i.shape[0])
 
-    QUAD_COLS = np.array(QUAD_NEG, np.int64)
+QUAD_COLS = np.array(QUAD_NEG, np.int64)
 
-    @njit(cache=True, error_model="numpy", inline="always")
-    def _case_cst(K, cb):
-        """The constants of case cb (index 0 where the batch shares one arm) from the packed
-        constants K (``_args``): ``_case_ws``'s ``cst``."""
-        (V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs,
-         w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
-         pay, Jp, Nmax) = K
-        return (V0[cb], dv_ptr, dv_d, dv_t, dv_c, dv_v[cb], qa_ptr, qa_a, qa_b, qa_v[cb],
-                KC[cb], coef, Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx,
-                k_val[cb], pair_i, pair_j, theta, psi, g[cb], q_lo, nq, pay[cb], Jp[cb], Nmax)
+@njit(cache=True, error_model="numpy", inline="always")
+def _case_cst(K, cb):
+    """The constants of case cb (index 0 where the batch shares one arm) from the packed
+    constants K (``_args``): ``_case_ws``'s ``cst``."""
+    (V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs,
+     w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
+     pay, Jp, Nmax) = K
+    return (V0[cb], dv_ptr, dv_d, dv_t, dv_c, dv_v[cb], qa_ptr, qa_a, qa_b, qa_v[cb],
+            KC[cb], coef, Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx,
+            k_val[cb], pair_i, pair_j, theta, psi, g[cb], q_lo, nq, pay[cb], Jp[cb], Nmax)
 
-    @njit(cache=True, error_model="numpy", inline="always")
-    def _ws_case(y, K, cb):
-        """``_ws_for`` of case cb on the packed constants K (V0, Ns, w_ptr, pair_i, psi are
-        entries 0, 12, 15, 22, 25 of ``_args``)."""
-        return _ws_for(y, K[0][cb], K[12], K[15], K[22], K[25])
+@njit(cache=True, error_model="numpy", inline="always")
+def _ws_case(y, K, cb):
+    """``_ws_for`` of case cb on the packed constants K (V0, Ns, w_ptr, pair_i, psi are
+    entries 0, 12, 15, 22, 25 of ``_args``)."""
+    return _ws_for(y, K[0][cb], K[12], K[15], K[22], K[25])
 
-    @njit(cache=True, error_model="numpy", nogil=True)
-    def _batch(lo, hi, Y, YD, K, M, G):
-        """M and G of the cases lo <= b < hi (K: the packed constants, ``_args``)."""
-        V0 = K[0]
-        for b in range(lo, hi):
-            cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
-            _case_ws(Y[b], YD[b], _case_cst(K, cb), M[b], G[b],
-                     _ws_case(Y[b], K, cb))
-
-
-    @njit(cache=True, error_model="numpy", nogil=True)
-    def _batch_accel(lo, hi, Y, YD, F, K, YDD):
-        """ÿ of the cases lo <= b < hi (K: the packed constants, ``_args``)."""
-        n = Y.shape[1]
-        V0 = K[0]
-        for b in range(lo, hi):
-            M = np.empty((n, n))
-            G = np.empty(n)
-            cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
-            _case_ws(Y[b], YD[b], _case_cst(K, cb), M, G,
-                     _ws_case(Y[b], K, cb))
-            rr = np.empty(n)
-            for i in range(n):
-                rr[i] = F[b, i] - G[i]
-            solve_spd(M, rr, YDD[b])
+@njit(cache=True, error_model="numpy", nogil=True)
+def _batch(lo, hi, Y, YD, K, M, G):
+    """M and G of the cases lo <= b < hi (K: the packed constants, ``_args``)."""
+    V0 = K[0]
+    for b in range(lo, hi):
+        cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
+        _case_ws(Y[b], YD[b], _case_cst(K, cb), M[b], G[b],
+                 _ws_case(Y[b], K, cb))
 
 
-    @njit(cache=True, error_model="numpy", nogil=True)
-    def _batch_mass(lo, hi, Y, K, M, CS):
-        """M(y) and the slot values C (Kt, 3) of the cases lo <= b < hi (ẏ = 0); chunks of 64
-        cases share one workspace (K: the packed constants, ``_args``)."""
-        n = Y.shape[1]
-        V0 = K[0]
-        for c0 in range(lo, hi, 64):
-            yd = np.zeros(n)
-            G = np.empty(n)
-            ws = _ws_case(yd, K, 0)
-            for b in range(c0, min(hi, c0 + 64)):
-                cb = b if V0.shape[0] > 1 else 0
-                _case_ws(Y[b], yd, _case_cst(K, cb), M[b], G, ws)
-                CS[b] = ws[0]
+@njit(cache=True, error_model="numpy", nogil=True)
+def _batch_accel(lo, hi, Y, YD, F, K, YDD):
+    """ÿ of the cases lo <= b < hi (K: the packed constants, ``_args``)."""
+    n = Y.shape[1]
+    V0 = K[0]
+    for b in range(lo, hi):
+        M = np.empty((n, n))
+        G = np.empty(n)
+        cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
+        _case_ws(Y[b], YD[b], _case_cst(K, cb), M, G,
+                 _ws_case(Y[b], K, cb))
+        rr = np.empty(n)
+        for i in range(n):
+            rr[i] = F[b, i] - G[i]
+        solve_spd(M, rr, YDD[b])
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def _batch_mass(lo, hi, Y, K, M, CS):
+    """M(y) and the slot values C (Kt, 3) of the cases lo <= b < hi (ẏ = 0); chunks of 64
+    cases share one workspace (K: the packed constants, ``_args``)."""
+    n = Y.shape[1]
+    V0 = K[0]
+    for c0 in range(lo, hi, 64):
+        yd = np.zeros(n)
+        G = np.empty(n)
+        ws = _ws_case(yd, K, 0)
+        for b in range(c0, min(hi, c0 + 64)):
+            cb = b if V0.shape[0] > 1 else 0
+            _case_ws(Y[b], yd, _case_cst(K, cb), M[b], G, ws)
+            CS[b] = ws[0]
 
 
 
@@ -565,118 +566,107 @@ def dynamics_numba(model, packed: dict, y: np.ndarray, yd: np.ndarray):
 
 CHECK_MIN = 50              # rk4.integrate checks every max(record_every, 50) steps
 
-if HAVE_NUMBA:  # pragma: no branch
-    from flexsim.model.profiles_numba import (
-        KIND_NONE,
-        KIND_TABLE,
-        KINDS,
-        interp,
-        shape,
-        torque,
-    )
-    from flexsim.model.rk4_numba import record_and_check, rk4_stage
+_KINDS = KINDS
 
-    _KINDS = KINDS
+@njit(cache=True, error_model="numpy")
+def _joint_torques(ci, t, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, out):
+    """``JointInputs(profiles)(t, tm)[ci]`` into out (p,)."""
+    for j in range(kinds.shape[0]):
+        k = kinds[j]
+        if k == KIND_TABLE:
+            out[j] = interp(t, tab_t, tab_v, tab_ptr[j], tab_ptr[j + 1])
+        elif k == KIND_NONE:
+            out[j] = 0.0
+        else:
+            T = PT[j, ci]
+            out[j] = torque(k, PA[j, ci], T, shape(k, T, t), tm)
 
-    @njit(cache=True, error_model="numpy")
-    def _joint_torques(ci, t, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, out):
-        """``JointInputs(profiles)(t, tm)[ci]`` into out (p,)."""
-        for j in range(kinds.shape[0]):
-            k = kinds[j]
-            if k == KIND_TABLE:
-                out[j] = interp(t, tab_t, tab_v, tab_ptr[j], tab_ptr[j + 1])
-            elif k == KIND_NONE:
-                out[j] = 0.0
-            else:
-                T = PT[j, ci]
-                out[j] = torque(k, PA[j, ci], T, shape(k, T, t), tm)
+@njit(cache=True, error_model="numpy")
+def _torque_records(t_rec, dt, kinds, PA, PT, tab_ptr, tab_t, tab_v, TAU):
+    """TAU[r, c] = torque(t_r, t_r + dt/2)[c] for every torque case c (run_plant_batch)."""
+    for r in range(t_rec.shape[0]):
+        tr = t_rec[r]
+        for c in range(TAU.shape[1]):
+            _joint_torques(c, tr, tr + 0.5 * dt, kinds, PA, PT, tab_ptr, tab_t, tab_v,
+                           TAU[r, c])
 
-    @njit(cache=True, error_model="numpy")
-    def _torque_records(t_rec, dt, kinds, PA, PT, tab_ptr, tab_t, tab_v, TAU):
-        """TAU[r, c] = torque(t_r, t_r + dt/2)[c] for every torque case c (run_plant_batch)."""
-        for r in range(t_rec.shape[0]):
-            tr = t_rec[r]
-            for c in range(TAU.shape[1]):
-                _joint_torques(c, tr, tr + 0.5 * dt, kinds, PA, PT, tab_ptr, tab_t, tab_v,
-                               TAU[r, c])
-
-    @njit(cache=True, error_model="numpy")
-    def _run_case(b, x0, steps, prof, inp, K, X, done):
-        """rk4.integrate of chain.rhs for case b, records into X[:, b]; done[b] the steps.
-        Packed (``run_compiled``, ``packed=True``): steps = (dt, n_steps, re, chk, ca, cc, cb1,
-        cb2), prof = the profiles of ``pack_inputs`` (kinds, PA, PT, tab_ptr, tab_t, tab_v),
-        inp = ``_input_constants`` (B0, prow, slz, th0), K = the chain's constants (``_args``)."""
-        dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
-        kinds, PA, PT, tab_ptr, tab_t, tab_v = prof
-        B0, prow, slz, th0 = inp
-        (V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs,
-         w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
-         pay, Jp, Nmax) = K
-        S = x0.shape[1]
-        n = (S - 1) // 2
-        p = B0.shape[2]
-        cb = b if V0.shape[0] > 1 else 0
-        cp = b if B0.shape[0] > 1 else 0
-        ci = b if PA.shape[1] > 1 else 0
-        V0b, dvb, qvb, KCb, wb = V0[cb], dv_v[cb], qa_v[cb], KC[cb], w_val[cb]
-        gwb, kvb, gb, payb, Jpb = gw[cb], k_val[cb], g[cb], pay[cb], Jp[cb]
-        B0b, slzb = B0[cp], slz[cp]
-        npsi = prow.shape[0]
-        x = x0[b].copy()
-        xs = np.empty(S)
-        acc = np.empty(S)
-        kb = np.empty(S)
-        M = np.empty((n, n))
-        G = np.empty(n)
-        F = np.empty(n)
-        rr = np.empty(n)
-        ydd = np.empty(n)
-        Tq = np.empty(p)
-        ws = _ws_for(x[:n], V0b, Ns, w_ptr, pair_i, psi)
-        cst = (V0b, dv_ptr, dv_d, dv_t, dv_c, dvb, qa_ptr, qa_a, qa_b, qvb, KCb, coef, Ns, q0s,
-               offs, w_ptr, w_idx, wb, gwb, k_ptr, k_idx, kvb, pair_i, pair_j, theta, psi, gb,
-               q_lo, nq, payb, Jpb, Nmax)
+@njit(cache=True, error_model="numpy")
+def _run_case(b, x0, steps, prof, inp, K, X, done):
+    """rk4.integrate of chain.rhs for case b, records into X[:, b]; done[b] the steps.
+    Packed (``run_compiled``, ``packed=True``): steps = (dt, n_steps, re, chk, ca, cc, cb1,
+    cb2), prof = the profiles of ``pack_inputs`` (kinds, PA, PT, tab_ptr, tab_t, tab_v),
+    inp = ``_input_constants`` (B0, prow, slz, th0), K = the chain's constants (``_args``)."""
+    dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
+    kinds, PA, PT, tab_ptr, tab_t, tab_v = prof
+    B0, prow, slz, th0 = inp
+    (V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs,
+     w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
+     pay, Jp, Nmax) = K
+    S = x0.shape[1]
+    n = (S - 1) // 2
+    p = B0.shape[2]
+    cb = b if V0.shape[0] > 1 else 0
+    cp = b if B0.shape[0] > 1 else 0
+    ci = b if PA.shape[1] > 1 else 0
+    V0b, dvb, qvb, KCb, wb = V0[cb], dv_v[cb], qa_v[cb], KC[cb], w_val[cb]
+    gwb, kvb, gb, payb, Jpb = gw[cb], k_val[cb], g[cb], pay[cb], Jp[cb]
+    B0b, slzb = B0[cp], slz[cp]
+    npsi = prow.shape[0]
+    x = x0[b].copy()
+    xs = np.empty(S)
+    acc = np.empty(S)
+    kb = np.empty(S)
+    M = np.empty((n, n))
+    G = np.empty(n)
+    F = np.empty(n)
+    rr = np.empty(n)
+    ydd = np.empty(n)
+    Tq = np.empty(p)
+    ws = _ws_for(x[:n], V0b, Ns, w_ptr, pair_i, psi)
+    cst = (V0b, dv_ptr, dv_d, dv_t, dv_c, dvb, qa_ptr, qa_a, qa_b, qvb, KCb, coef, Ns, q0s,
+           offs, w_ptr, w_idx, wb, gwb, k_ptr, k_idx, kvb, pair_i, pair_j, theta, psi, gb,
+           q_lo, nq, payb, Jpb, Nmax)
+    for i in range(S):
+        X[0, b, i] = x[i]
+    done[b] = n_steps
+    half = 0.5 * dt
+    for s in range(1, n_steps + 1):
+        t = (s - 1) * dt
+        tm = t + half
         for i in range(S):
-            X[0, b, i] = x[i]
-        done[b] = n_steps
-        half = 0.5 * dt
-        for s in range(1, n_steps + 1):
-            t = (s - 1) * dt
-            tm = t + half
-            for i in range(S):
-                xs[i] = x[i]
-            for stg in range(4):
-                ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
-                _joint_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
-                for i in range(n):
-                    f = 0.0
-                    for k in range(p):
-                        f += B0b[i, k] * Tq[k]
-                    F[i] = f
-                if npsi:
-                    cz = np.cos(xs[th0])
-                    for r in range(npsi):
-                        F[prow[r]] -= cz * slzb[r] * Tq[0]
-                _case_ws(xs[:n], xs[n:2 * n], cst, M, G, ws)
-                for i in range(n):
-                    rr[i] = F[i] - G[i]
-                solve_spd(M, rr, ydd)
-                w = 0.0
-                for i in range(n):
-                    kb[i] = xs[n + i]
-                    kb[n + i] = ydd[i]
-                    w += F[i] * xs[n + i]
-                kb[2 * n] = w
-                rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
-            if not record_and_check(s, re, chk, n_steps, x, X, b, done):
-                return
+            xs[i] = x[i]
+        for stg in range(4):
+            ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
+            _joint_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
+            for i in range(n):
+                f = 0.0
+                for k in range(p):
+                    f += B0b[i, k] * Tq[k]
+                F[i] = f
+            if npsi:
+                cz = np.cos(xs[th0])
+                for r in range(npsi):
+                    F[prow[r]] -= cz * slzb[r] * Tq[0]
+            _case_ws(xs[:n], xs[n:2 * n], cst, M, G, ws)
+            for i in range(n):
+                rr[i] = F[i] - G[i]
+            solve_spd(M, rr, ydd)
+            w = 0.0
+            for i in range(n):
+                kb[i] = xs[n + i]
+                kb[n + i] = ydd[i]
+                w += F[i] * xs[n + i]
+            kb[2 * n] = w
+            rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
+        if not record_and_check(s, re, chk, n_steps, x, X, b, done):
+            return
 
-    @njit(cache=True, error_model="numpy", nogil=True)
-    def _run(lo, hi, x0, steps, prof, inp, K, X, done):
-        """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads);
-        the packed arguments of ``_run_case``."""
-        for b in range(lo, hi):
-            _run_case(b, x0, steps, prof, inp, K, X, done)
+@njit(cache=True, error_model="numpy", nogil=True)
+def _run(lo, hi, x0, steps, prof, inp, K, X, done):
+    """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads);
+    the packed arguments of ``_run_case``."""
+    for b in range(lo, hi):
+        _run_case(b, x0, steps, prof, inp, K, X, done)
 
 
 def pack_inputs(profiles) -> tuple | None:
@@ -759,11 +749,12 @@ def integrate(model, torque, x0: np.ndarray, dt: float, n_steps: int, record_eve
 
     x0 (B, 2n+1).  Returns (t (R,), X (R, B, 2n+1), tau, n_done) with the records cut after a
     failure as ``rk4.integrate`` cuts them; tau (R, Bt, p) as ``np.stack`` of the torques at
-    the record times (R, Bt) for a bare profile.  None where the kernel does not apply (numba
-    missing or ``FLEXSIM_NO_NUMBA`` set, a torque it does not evaluate, inconsistent sizes):
+    the record times (R, Bt) for a bare profile.  None where the kernel does not apply
+    (``FLEXSIM_NO_NUMBA`` set, a torque it does not evaluate, inconsistent sizes, a model
+    without links or packed constants):
     the caller takes the numpy path.  ``parallel``: None chooses by ``use_parallel``.
     """
-    if not HAVE_NUMBA or model.packed is None or not model.links:
+    if model.packed is None or not model.links:
         return None
     k = model.packed
     p = model.n_joints
@@ -861,6 +852,4 @@ def first_use_compiles(stepped: bool = False) -> bool:
     """True when the paper's chain kernel of a run is not in numba's disk cache yet (a first
     run on this machine compiles it, ~10-30 s): the whole integration, or with ``stepped``
     the accelerations a Python-stepped run (a closed loop) calls."""
-    if not HAVE_NUMBA:
-        return False
     return not_cached(_batch_accel if stepped else _run)
