@@ -283,10 +283,12 @@ def labelled(log: Log, system: Any, diverged: bool = False) -> tuple[Log, tuple[
         attrs.update(label_attrs(sc.spec, shapes, log))
     notes: tuple[str, ...] = ()
     T, t = log.attrs.get("maneuver_time"), log.data.get("time")
+    if T is not None:     # a prescribed law's end time is an array of one (or B) entries
+        T = float(np.max(T))
     if (not diverged and T is not None and t is not None and len(t)
-            and float(T) > float(t[-1]) + 1e-12):
+            and T > float(t[-1]) + 1e-12):
         notes = (f"the run ends at t = {float(t[-1]):.6g} s, before the maneuver time "
-                 f"T = {float(T):.6g} s: the summary's values are at the end of the run, "
+                 f"T = {T:.6g} s: the summary's values are at the end of the run, "
                  "not at T",)
         attrs["warnings"] = "\n".join(w for w in (str(attrs.get("warnings") or ""), notes[0])
                                       if w)

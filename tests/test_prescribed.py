@@ -203,3 +203,21 @@ def test_compiled_prescribed_motion_equals_the_numpy_loop(name, sets, re):
     assert err.max() < 1e-10, err
     np.testing.assert_allclose(a[0].torque, b[0].torque, rtol=0,
                                atol=1e-9 * np.abs(b[0].torque).max())
+
+
+def test_the_run_entry_on_a_prescribed_rest_to_rest_law():
+    """``flexsim.run`` (the path of ``flexsim run``: labels, notes, summary) on a prescribed
+    rest-to-rest law, whose end time is an array of one: the joint angle is the law's rigid
+    trajectory, so q(T) = θ_f (to the constraint solve's round-off), and a run shorter than T
+    says that its summary is not at T (it raised a TypeError on that array before)."""
+    import flexsim
+
+    law = "input={prescribe: rest-to-rest, profile: versine, theta_final: 1.0, maneuver_time: 1.0}"
+    res = flexsim.run(SC / "seed_open_loop.yaml", [law, "simulation.duration=1.2"])
+    t = res.log["time"]
+    iT = int(np.argmin(np.abs(t - 1.0)))
+    assert t[iT] == pytest.approx(1.0, abs=1e-12)
+    assert res.log["q"][iT, 0] == pytest.approx(1.0, abs=1e-8)
+    assert not any("before the maneuver time" in w for w in res.monitor_warnings)
+    short = flexsim.run(SC / "seed_open_loop.yaml", [law, "simulation.duration=0.5"])
+    assert any("before the maneuver time T = 1 s" in w for w in short.monitor_warnings)
