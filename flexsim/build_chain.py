@@ -29,6 +29,7 @@ from flexsim.controllers.profiles import (
 from flexsim.errors import ScenarioError, check_finite
 from flexsim.model.beam import BeamModes, beam_modes, link_shapes
 from flexsim.model.chain import ChainModel, LinkIntegrals, chain_model, link_integrals, mass_matrix
+from flexsim.model.inputs import rest_to_rest_shape
 from flexsim.model.linalg import eigvalsh_pair
 from flexsim.model.plant import NLChainPlant, coordinate_names
 from flexsim.model.tableau import RK4_IMAG_LIMIT
@@ -281,12 +282,13 @@ def joint_inputs(scenario: Scenario, rigid: ChainModel, x0: np.ndarray,
         θ_i(t) = θ_i(0) + θ̇_i(0) t + θ_f,i s(t/T_i),     s(1) = 1, s'(0) = s'(1) = 0,
 
     s the normalised displacement the profile produces on a rigid body (its shape integrated
-    twice, ``rest_to_rest_shape``; s = 1 after T_i), and the torques are the rigid arm's inverse
-    dynamics along it, T = B_r⁻¹ (M_r(θ) θ̈ + G_r(θ, θ̇)) (``flexsim.model.chain.dynamics`` of
-    ``rigid``; B_r maps the joint torques onto the frame angles, as for
-    ``reference/torque_rigid`` in ``flexsim.drivers.closed_loop_chain``).  After T_i the torque
-    holds the arm there (zero without gravity, the static gravity torque with it).  Coordinates
-    without ``theta_final`` keep their own torque (``amplitude`` profile, table, or none):
+    twice, ``flexsim.model.inputs.rest_to_rest_shape``; s = 1 after T_i), and the torques are
+    the rigid arm's inverse dynamics along it, T = B_r⁻¹ (M_r(θ) θ̈ + G_r(θ, θ̇))
+    (``flexsim.model.chain.dynamics`` of ``rigid``; B_r maps the joint torques onto the frame
+    angles, as for ``reference/torque_rigid`` in ``flexsim.drivers.closed_loop_chain``).  After
+    T_i the torque holds the arm there (zero without gravity, the static gravity torque with
+    it).  Coordinates without ``theta_final`` keep their own torque (``amplitude`` profile,
+    table, or none):
     where some coordinates are designed and others are not, the inverse dynamics is solved
     for the designed coordinates' torques and the other coordinates' accelerations together,
     M_r[:, F] θ̈_F − B_r[:, D] T_D = B_r[:, F] T_F − G_r − M_r[:, D] θ̈_D, integrating θ_F
@@ -403,40 +405,6 @@ def _rigid_initial(spec: ScenarioSpec, rigid: ChainModel) -> tuple[np.ndarray, n
     y[rigid.theta_index] = ini.theta
     yd[rigid.theta_index] = ini.theta_dot
     return y, yd
-
-
-def rest_to_rest_shape(kind: str, sigma: np.ndarray, branch: np.ndarray,
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """s, s', s'' (derivatives in σ) of the normalised rest-to-rest displacement of a rigid
-    body driven by the profile ``kind`` (``flexsim.controllers.profiles``: s'' = p/κ), at
-    σ = t/T; ``branch`` (σ at which the piece is chosen, as ``t_mid`` for ``Profile``) selects
-    the bang-bang half and whether the maneuver is over (then s = 1, s' = s'' = 0).
-
-    sine:      s = σ − sin(2πσ)/(2π)
-    versine:   s = σ − 2 sin(2πσ)/(3π) + sin(4πσ)/(12π)
-    bang-bang: s = 2σ² (σ < ½), 1 − 2(1 − σ)² (½ ≤ σ < 1)
-    """
-    s_ = np.clip(sigma, 0.0, 1.0)
-    w = 2.0 * np.pi * s_
-    if kind == "sine":
-        s, d1, d2 = s_ - np.sin(w) / (2 * np.pi), 1.0 - np.cos(w), 2 * np.pi * np.sin(w)
-    elif kind == "versine":
-        s = s_ - 2.0 * np.sin(w) / (3 * np.pi) + np.sin(2 * w) / (12 * np.pi)
-        d1 = (4.0 / 3.0) * (1.0 - np.cos(w)) - (1.0 / 3.0) * (1.0 - np.cos(2 * w))
-        d2 = (8 * np.pi / 3) * np.sin(w) - (4 * np.pi / 3) * np.sin(2 * w)
-    elif kind == "bang-bang":
-        first = branch < 0.5
-        s = np.where(first, 2.0 * s_**2, 1.0 - 2.0 * (1.0 - s_)**2)
-        d1 = np.where(first, 4.0 * s_, 4.0 * (1.0 - s_))
-        d2 = np.where(first, 4.0, -4.0)
-    else:
-        raise ValueError(kind)
-    on = branch < 1.0
-    started = branch >= 0.0
-    s = np.where(on, np.where(started, s, 0.0), 1.0)
-    d1 = np.where(on & started, d1, 0.0)
-    d2 = np.where(on & started, d2, 0.0)
-    return s, d1, d2
 
 
 def _designed_motion(designed: dict, y0: np.ndarray, yd0: np.ndarray, t: np.ndarray,

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexsim.model.inputs import rest_to_rest_shape
 from flexsim.scenario.tables import read_time_table
 
 
@@ -63,7 +64,9 @@ class TriangularVelocity:
 
 @dataclass(frozen=True)
 class RestToRest:
-    """The rigid-link trajectory of an open-loop profile (sine, versine, bang-bang)."""
+    """The rigid-link trajectory of an open-loop profile (sine, versine, bang-bang):
+    θ_a = start + θ_f s(t/T), s the one rest-to-rest shape
+    (``flexsim.model.inputs.rest_to_rest_shape``)."""
 
     profile: str
     theta_final: np.ndarray
@@ -72,26 +75,7 @@ class RestToRest:
 
     def __call__(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         thf, T = self.theta_final, self.maneuver_time
-        s = np.clip(t / T, 0.0, 1.0)
-        w = 2.0 * np.pi * s
-        if self.profile == "sine":
-            x = s - np.sin(w) / (2 * np.pi)
-            xd = 1.0 - np.cos(w)
-            xdd = 2 * np.pi * np.sin(w)
-        elif self.profile == "versine":
-            c = 8.0 * np.pi / 3.0
-            x = c * (s / (2 * np.pi) - np.sin(w) / (4 * np.pi**2) - s / (8 * np.pi)
-                     + np.sin(2 * w) / (32 * np.pi**2))
-            xd = c * ((1 - np.cos(w)) / (2 * np.pi) - (1 - np.cos(2 * w)) / (8 * np.pi))
-            xdd = c * (np.sin(w) - 0.5 * np.sin(2 * w))
-        elif self.profile == "bang-bang":
-            up = s < 0.5
-            x = np.where(up, 2 * s**2, 1.0 - 2 * (1 - s) ** 2)
-            xd = np.where(up, 4 * s, 4 * (1 - s))
-            xdd = np.where(up, 4.0, -4.0)
-        else:
-            raise ValueError(self.profile)
-        xdd = np.where(t >= T, 0.0, xdd)
+        x, xd, xdd = rest_to_rest_shape(self.profile, t / T)
         return self.start + thf * x, thf * xd / T, thf * xdd / T**2
 
     @property

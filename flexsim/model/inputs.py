@@ -110,3 +110,50 @@ def sample_inputs(torque, t: np.ndarray, t_mid: np.ndarray) -> np.ndarray | None
         else:
             return None
     return np.stack(cols, axis=-1) if cols else np.zeros((t.size, 0))
+
+
+def rest_to_rest_shape(kind: str, sigma: np.ndarray | float,
+                       branch: np.ndarray | float | None = None,
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """s, s', s'' (derivatives in σ) of the normalised rest-to-rest displacement of a rigid
+    body driven by the profile ``kind`` (``Profile``: s'' = p/κ, so that s(1) = 1 and
+    s'(0) = s'(1) = 0), at σ = t/T.  The one copy: the rigid trajectories of rest-to-rest
+    references and prescribed laws (``flexsim.controllers.references.RestToRest``) and the
+    designed joint torques (``flexsim.build_chain.joint_inputs``); the compiled prescribed
+    motion evaluates the same s'' formulas in scalar code (``prescribed_numba._qdd``, libm's
+    sine: equal to round-off, tested).  With w = 2πσ and c = 8π/3:
+
+        sine:      s = σ − sin w/(2π),   s' = 1 − cos w,   s'' = 2π sin w
+        versine:   s = c [σ/(2π) − sin w/(4π²) − σ/(8π) + sin 2w/(32π²)]
+                     (= σ − 2 sin w/(3π) + sin 2w/(12π)),
+                   s' = c [(1 − cos w)/(2π) − (1 − cos 2w)/(8π)],   s'' = c (sin w − ½ sin 2w)
+        bang-bang: s = 2σ², s' = 4σ, s'' = 4 (branch < ½);  1 − 2(1 − σ)², 4(1 − σ), −4
+
+    ``branch`` (default σ; as ``t_mid`` for ``Profile``, the σ at which the piece is chosen)
+    selects the bang-bang half and the phase: before 0 s = s' = s'' = 0, from 1 on s = 1 and
+    s' = s'' = 0 (the body holds θ_f).
+    """
+    branch = sigma if branch is None else branch
+    s_ = np.clip(sigma, 0.0, 1.0)
+    w = 2.0 * np.pi * s_
+    if kind == "sine":
+        s, d1, d2 = s_ - np.sin(w) / (2 * np.pi), 1.0 - np.cos(w), 2 * np.pi * np.sin(w)
+    elif kind == "versine":
+        c = 8.0 * np.pi / 3.0
+        s = c * (s_ / (2 * np.pi) - np.sin(w) / (4 * np.pi**2) - s_ / (8 * np.pi)
+                 + np.sin(2 * w) / (32 * np.pi**2))
+        d1 = c * ((1 - np.cos(w)) / (2 * np.pi) - (1 - np.cos(2 * w)) / (8 * np.pi))
+        d2 = c * (np.sin(w) - 0.5 * np.sin(2 * w))
+    elif kind == "bang-bang":
+        first = branch < 0.5
+        s = np.where(first, 2.0 * s_**2, 1.0 - 2.0 * (1.0 - s_)**2)
+        d1 = np.where(first, 4.0 * s_, 4.0 * (1.0 - s_))
+        d2 = np.where(first, 4.0, -4.0)
+    else:
+        raise ValueError(kind)
+    on = branch < 1.0
+    started = branch >= 0.0
+    s = np.where(on, np.where(started, s, 0.0), 1.0)
+    d1 = np.where(on & started, d1, 0.0)
+    d2 = np.where(on & started, d2, 0.0)
+    return s, d1, d2

@@ -32,7 +32,8 @@ PROFILE_KIND = {"sine": SINE, "bang-bang": BANG, "versine": VERSINE}
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _qdd(kind, P0, P1, t):
-    """q̈ of the law at (nudged) time t: ``SpinUp.__call__`` / ``RestToRest.__call__``."""
+    """q̈ of the law at (nudged) time t: ``SpinUp.__call__`` / ``RestToRest.__call__`` (the s''
+    of ``flexsim.model.inputs.rest_to_rest_shape`` in scalar code, the same formulas)."""
     if kind == SPIN_UP:
         if t < P1:
             a = 2.0 * np.pi / P1
