@@ -17,6 +17,7 @@ the test fails when one of them is fixed (so the entry is deleted, not forgotten
 from __future__ import annotations
 
 import ast
+import functools
 import re
 from pathlib import Path
 
@@ -86,6 +87,7 @@ def _is_compiled(fn: ast.FunctionDef, rebound: set[str]) -> bool:
                                      for d in fn.decorator_list)
 
 
+@functools.lru_cache(maxsize=4)     # the package is read once for the two rules
 def _scan(root: Path = ROOT) -> tuple[dict[str, int], dict[str, tuple[int, str]], set[str]]:
     """(long non-compiled functions -> lines, compiled functions -> (positional parameters,
     ``module.name`` as Python refers to it), names used outside compiled bodies:
@@ -124,7 +126,7 @@ def _wide_entries(root: Path = ROOT) -> dict[str, int]:
 
 
 def test_no_long_function_outside_compiled_kernels():
-    long_fns, _, _ = _scan()
+    long_fns, _, _ = _scan(ROOT)
     new = {q: n for q, n in long_fns.items() if q not in PENDING_LONG}
     assert not new, f"functions longer than {MAX_LINES} lines (split them): {new}"
     fixed = PENDING_LONG - set(long_fns)
@@ -132,7 +134,7 @@ def test_no_long_function_outside_compiled_kernels():
 
 
 def test_no_wide_compiled_entry():
-    wide = _wide_entries()
+    wide = _wide_entries(ROOT)
     new = {q: n for q, n in wide.items() if q not in PENDING_WIDE}
     assert not new, (f"compiled entry points with more than {MAX_POSITIONAL} positional "
                      f"parameters (pack them into tuples): {new}")
