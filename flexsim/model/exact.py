@@ -133,7 +133,7 @@ steady rotation ``speed`` of the first actuated coordinate if given.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -666,39 +666,37 @@ def rhs(model: ExactModel, t: float, x: np.ndarray, tau: np.ndarray,
     return out
 
 
-def integrate(model: ExactModel, torque, x0: np.ndarray, dt: float, n_steps: int,
-              substeps: int = 1, record_every: int = 1, t0: float = 0.0,
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """Classical RK4 for one state with a torque callable: ``integrate_stages`` with the torque
-    sampled at every stage beforehand (cut after a non-finite state, as it is).
-
-    Parameters
-    ----------
-    torque : ``torque(t, t_mid) -> (p,)`` [N m], called at every stage with ``t_mid`` the
-        midpoint of the *outer* step of length dt (piecewise inputs switch on the dt grid)
-    x0 : (2 nv,); dt : outer step [s]; n_steps : outer steps; substeps : RK4 steps per dt
-        (choose dt/substeps · ω_max ≤ 2.5, ``max_frequency``); record_every : outer steps
-        between records
-
-    Returns
-    -------
-    t : (R,) [s], X : (R, 2 nv) recorded states (time first), R = n_steps // record_every + 1
-    """
-    x0 = np.asarray(x0, float)
+def _stage_rhs(model: ExactModel, drive: int | None) -> Callable[..., None]:
+    """The state derivative of ``integrate_stages`` at one stage, ``ev(y, T, k)`` writing
+    [α̇, α̈, dW/dt] into k: one ``pin.aba`` with the joint torques T, or (``drive`` = j) the
+    two passes of the prescribed acceleration T[0] = q̈_j and its constraint torque."""
     nv = model.nv
-    h = dt / substeps
-    p = int(model.actuated.size)
-    k = np.arange(n_steps * substeps)
-    tk = t0 + (k // substeps) * dt + (k % substeps) * h     # substep starts
-    tm = t0 + (k // substeps + 0.5) * dt                    # the outer step's midpoint
-    tau = np.empty((k.size, 3, p))
-    for i in range(k.size):
-        for j, c in enumerate((0.0, 0.5, 1.0)):
-            tau[i, j] = np.asarray(torque(tk[i] + c * h, tm[i]), float).reshape(p)
-    x = np.concatenate([x0, [0.0]])                         # the work row of integrate_stages
-    Xw, _ = integrate_stages(model, tau, x, h, k.size, record_every * substeps)
-    t = t0 + dt * record_every * np.arange(Xw.shape[0])
-    return t, Xw[:, :2 * nv]
+    act = np.asarray(model.actuated)
+    pm, d = model.pin_model, model.pin_model.createData()
+    world = pin.Convention.WORLD
+    f = np.empty(nv)
+    zero, unit = np.zeros(nv), np.zeros(nv)
+    if drive is not None:
+        unit[drive] = 1.0
+
+    no_torque = np.zeros(act.size)
+
+    def ev(y: np.ndarray, T: np.ndarray, k: np.ndarray) -> None:
+        q, v = y[:nv], y[nv:2 * nv]
+        k[:nv] = v
+        if drive is None:
+            _forces(model, q, v, T, f)
+            k[nv:2 * nv] = pin.aba(pm, d, q, v, f, world)
+            k[2 * nv] = T @ v[act]
+            return
+        _forces(model, q, v, no_torque, f)
+        a0 = pin.aba(pm, d, q, v, f, world)
+        c = pin.aba(pm, d, q, zero, unit, world)
+        drive_T = (T[0] - a0[drive]) / c[drive]
+        k[nv:2 * nv] = a0 + c * drive_T
+        k[2 * nv] = drive_T * v[drive]
+
+    return ev
 
 
 def integrate_stages(model: ExactModel, tau: np.ndarray, x0: np.ndarray, h: float,
@@ -728,37 +726,13 @@ def integrate_stages(model: ExactModel, tau: np.ndarray, x0: np.ndarray, h: floa
     X : (R, 2 nv + 1) recorded states (time first, R = n_steps // record_every + 1, cut after
     a non-finite state), n_done : steps completed (checked every 50 steps and at the end)
     """
-    nv = model.nv
-    act = np.asarray(model.actuated)
-    pm, d = model.pin_model, model.pin_model.createData()
-    world = pin.Convention.WORLD
     x = np.array(x0, dtype=np.float64)
     n = x.size
     X = np.empty((n_steps // record_every + 1, n))
     X[0] = x
     ks = [np.empty(n) for _ in range(4)]
-    xs, f = np.empty(n), np.empty(nv)
-
-    zero, unit = np.zeros(nv), np.zeros(nv)
-    if drive is not None:
-        unit[drive] = 1.0
-
-    no_torque = np.zeros(act.size)
-
-    def ev(y: np.ndarray, T: np.ndarray, k: np.ndarray) -> None:
-        q, v = y[:nv], y[nv:2 * nv]
-        k[:nv] = v
-        if drive is None:
-            _forces(model, q, v, T, f)
-            k[nv:2 * nv] = pin.aba(pm, d, q, v, f, world)
-            k[2 * nv] = T @ v[act]
-            return
-        _forces(model, q, v, no_torque, f)
-        a0 = pin.aba(pm, d, q, v, f, world)
-        c = pin.aba(pm, d, q, zero, unit, world)
-        drive_T = (T[0] - a0[drive]) / c[drive]
-        k[nv:2 * nv] = a0 + c * drive_T
-        k[2 * nv] = drive_T * v[drive]
+    xs = np.empty(n)
+    ev = _stage_rhs(model, drive)
 
     k1, k2, k3, k4 = ks
     for i in range(n_steps):
