@@ -25,11 +25,8 @@ ROOT = Path(__file__).resolve().parents[1]
 MAX_LINES = 80
 MAX_POSITIONAL = 20
 
-#: too long, in files issue 26 owns (``flexsim/sweep/kernel.py``)
-PENDING_LONG = {
-    "flexsim.sweep.kernel.run_single_task",
-    "flexsim.sweep.kernel.run_chain_task",
-}
+#: too long (none left; a new one must be split, not listed)
+PENDING_LONG: set[str] = set()
 #: compiled entries with more than 20 positional parameters, in files issue 26 owns
 #: (``chain_nl``'s follow ``chain_numba.run_compiled``'s flat convention, ``packed=False``)
 PENDING_WIDE = {

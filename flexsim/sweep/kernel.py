@@ -124,6 +124,77 @@ def run_batch_task(batch: AnyBatch) -> BatchResult:
     return run_single_task(batch)
 
 
+def _single_numpy(batch: Batch, t_rec: np.ndarray, iT: np.ndarray, keep: bool) -> tuple:
+    """``run_single_task``'s numpy loop (``compiled=False``): the final states (2N+3, B), the
+    energies and the reductions the compiled kernel returns, and the histories if kept."""
+    model, B, dt = batch.model, batch.size, batch.dt
+    N = model.n_modes
+    n = N + 1
+    re, n_steps = batch.record_every, batch.n_steps
+    n_rec = t_rec.size
+    f = rhs(model, batch.torque)
+    at_T = {int(r): np.flatnonzero(iT == r) for r in np.unique(iT[iT >= 0])}
+    phiL = np.ascontiguousarray(model.phi_tip.T)           # (N, B')
+    hist = np.empty((n_rec, 2 * N + 3, B)) if keep else None
+    hist_tau = np.empty((n_rec, B)) if keep else None
+    x = np.ascontiguousarray(batch.x0.T)
+    max_w = np.zeros(B)
+    max_tau = np.zeros(B)
+    theta_T = np.full(B, np.nan)
+    work_T = np.full(B, np.nan)
+    done = np.full(B, n_steps)          # steps completed while finite
+    bad = np.zeros(B, bool)
+
+    def record(r: int, x: np.ndarray) -> None:
+        w = np.zeros(B)
+        for i in range(N):
+            w += phiL[i] * x[1 + i]
+        np.maximum(max_w, np.abs(w), out=max_w)
+        tr = t_rec[r]
+        tau = batch.torque(tr, tr + 0.5 * dt)
+        np.maximum(max_tau, np.abs(tau), out=max_tau)
+        rows = at_T.get(r)
+        if rows is not None:
+            theta_T[rows] = x[0, rows]
+            work_T[rows] = x[2 * n, rows]
+        if hist is not None:
+            hist[r] = x
+            hist_tau[r] = tau
+
+    with np.errstate(all="ignore"):
+        x = _integrate_isolating(f, x, dt, n_steps, re, record, bad, done)
+        u, th_d, u_d = x[1:n].T, x[n], x[n + 1:2 * n].T
+        E = energy(model, u, th_d, u_d)
+    return x, E, max_w, max_tau, theta_T, work_T, done, bad, hist, hist_tau
+
+
+def _single_metrics(batch: Batch, t_rec: np.ndarray, iT: np.ndarray, x: np.ndarray, n: int,
+                    E, max_w, max_tau, theta_T, work_T) -> dict[str, np.ndarray]:
+    """The single-link batch's metric columns from its reductions (``run_single_task``)."""
+    B = batch.size
+    L = batch.length
+    th_f = batch.theta_final
+    has_T = iT >= 0
+    ratio = max_w / L
+    m = {
+        "theta_final_rad": th_f,
+        "maneuver_time_s": np.where(has_T, t_rec[np.maximum(iT, 0)], np.nan),
+        "theta_at_T_rad": theta_T,
+        "theta_error_at_T_rad": theta_T - th_f,
+        "theta_end_rad": x[0].copy(),
+        "theta_error_end_rad": x[0] - th_f,
+        "max_abs_tip_deflection_m": max_w,
+        "tip_deflection_ratio": ratio,
+        "max_abs_torque_Nm": max_tau,
+        "max_abs_tracking_error_rad": np.full(B, np.nan),
+        "rms_tracking_error_rad": np.full(B, np.nan),
+        "work_at_T_J": work_T,
+        "work_end_J": x[2 * n].copy(),
+        "residual_vibration_energy_J": E.vibration,
+    }
+    return m
+
+
 def run_single_task(batch: Batch, compiled: bool | None = None) -> BatchResult:
     """Integrate a single-link batch (RK4, Eqs. 54-55) and reduce every case to its metrics.
 
@@ -162,61 +233,11 @@ def run_single_task(batch: Batch, compiled: bool | None = None) -> BatchResult:
         with np.errstate(all="ignore"):
             E = energy(model, x[1:n].T, x[n], x[n + 1:2 * n].T)
     else:
-        f = rhs(model, batch.torque)
-        at_T = {int(r): np.flatnonzero(iT == r) for r in np.unique(iT[iT >= 0])}
-        phiL = np.ascontiguousarray(model.phi_tip.T)           # (N, B')
-        hist = np.empty((n_rec, 2 * N + 3, B)) if keep else None
-        hist_tau = np.empty((n_rec, B)) if keep else None
-        x = np.ascontiguousarray(batch.x0.T)
-        max_w = np.zeros(B)
-        max_tau = np.zeros(B)
-        theta_T = np.full(B, np.nan)
-        work_T = np.full(B, np.nan)
-        done = np.full(B, n_steps)          # steps completed while finite
-        bad = np.zeros(B, bool)
-
-        def record(r: int, x: np.ndarray) -> None:
-            w = np.zeros(B)
-            for i in range(N):
-                w += phiL[i] * x[1 + i]
-            np.maximum(max_w, np.abs(w), out=max_w)
-            tr = t_rec[r]
-            tau = batch.torque(tr, tr + 0.5 * dt)
-            np.maximum(max_tau, np.abs(tau), out=max_tau)
-            rows = at_T.get(r)
-            if rows is not None:
-                theta_T[rows] = x[0, rows]
-                work_T[rows] = x[2 * n, rows]
-            if hist is not None:
-                hist[r] = x
-                hist_tau[r] = tau
-
-        with np.errstate(all="ignore"):
-            x = _integrate_isolating(f, x, dt, n_steps, re, record, bad, done)
-            u, th_d, u_d = x[1:n].T, x[n], x[n + 1:2 * n].T
-            E = energy(model, u, th_d, u_d)
-    L = batch.length
-    th_f = batch.theta_final
-    has_T = iT >= 0
-    ratio = max_w / L
-    m = {
-        "theta_final_rad": th_f,
-        "maneuver_time_s": np.where(has_T, t_rec[np.maximum(iT, 0)], np.nan),
-        "theta_at_T_rad": theta_T,
-        "theta_error_at_T_rad": theta_T - th_f,
-        "theta_end_rad": x[0].copy(),
-        "theta_error_end_rad": x[0] - th_f,
-        "max_abs_tip_deflection_m": max_w,
-        "tip_deflection_ratio": ratio,
-        "max_abs_torque_Nm": max_tau,
-        "max_abs_tracking_error_rad": np.full(B, np.nan),
-        "rms_tracking_error_rad": np.full(B, np.nan),
-        "work_at_T_J": work_T,
-        "work_end_J": x[2 * n].copy(),
-        "residual_vibration_energy_J": E.vibration,
-    }
+        x, E, max_w, max_tau, theta_T, work_T, done, bad, hist, hist_tau = _single_numpy(
+            batch, t_rec, iT, keep)
+    m = _single_metrics(batch, t_rec, iT, x, n, E, max_w, max_tau, theta_T, work_T)
     _nan_where(bad, m, ("theta_final_rad",))
-    _flag_divergence(m, bad, done * dt, ratio)
+    _flag_divergence(m, bad, done * dt, m["tip_deflection_ratio"])
     logs = _case_logs(batch, t_rec, hist, hist_tau, done) if keep else None
     return BatchResult(batch.case_ids, m, logs, time.perf_counter() - t_start, B * n_steps)
 
@@ -266,6 +287,41 @@ def _flag_divergence(m: dict[str, np.ndarray], bad: np.ndarray, t_bad: np.ndarra
     m["diverged"] = bad.copy()
     m["diverged_at_s"] = np.where(bad, t_bad, np.nan)
     m["small_motion_violated"] = ~bad & (tip_ratio > SMALL_MOTION_LIMIT)
+
+
+def _chain_metrics(batch: ChainBatch, t_rec, iT, x, coords, E, max_w, max_wz, max_tau, th_T,
+                   work_T) -> dict[str, np.ndarray]:
+    """The chain batch's metric columns, common and per coordinate and link, from its
+    reductions (``run_chain_task``)."""
+    B, n, links = batch.size, batch.model.n, batch.model.links
+    th_end = x[coords]
+    th_f = batch.theta_final.T                                   # (p, B)
+    ratio = np.max(np.maximum(max_w, max_wz) / batch.length.T, axis=0)
+    nanB = np.full(B, np.nan)
+    m: dict[str, np.ndarray] = {
+        "theta_final_rad": nanB, "maneuver_time_s": np.where(iT >= 0, t_rec[np.maximum(iT, 0)],
+                                                             np.nan),
+        "theta_at_T_rad": nanB, "theta_error_at_T_rad": nanB, "theta_end_rad": nanB,
+        "theta_error_end_rad": nanB,
+        "max_abs_tip_deflection_m": np.max(max_w, axis=0),
+        "tip_deflection_ratio": ratio,
+        "max_abs_torque_Nm": np.max(max_tau, axis=0),
+        "max_abs_tracking_error_rad": nanB, "rms_tracking_error_rad": nanB,
+        "work_at_T_J": work_T, "work_end_J": x[2 * n].copy(),
+        "residual_vibration_energy_J": E["vibration"],
+    }
+    for c, name in enumerate(batch.names):
+        m[f"{name}_final_rad"] = th_f[c]
+        m[f"{name}_at_T_rad"] = th_T[c]
+        m[f"{name}_error_at_T_rad"] = th_T[c] - th_f[c]
+        m[f"{name}_end_rad"] = th_end[c].copy()
+        m[f"{name}_error_end_rad"] = th_end[c] - th_f[c]
+        m[f"max_abs_torque_{name}_Nm"] = max_tau[c]
+    for j, L in enumerate(links):
+        m[f"max_abs_tip_deflection_link{j + 1}_m"] = max_w[j]
+        if L.N_z:
+            m[f"max_abs_tip_deflection_out_link{j + 1}_m"] = max_wz[j]
+    return m
 
 
 def run_chain_task(batch: ChainBatch) -> BatchResult:
@@ -322,35 +378,9 @@ def run_chain_task(batch: ChainBatch) -> BatchResult:
     with np.errstate(all="ignore"):
         x = _integrate_isolating(f, x, dt, n_steps, re, record, bad, done)
         E = chain_energy(model, np.ascontiguousarray(x[:n].T), np.ascontiguousarray(x[n:2 * n].T))
-    th_end = x[coords]
-    th_f = batch.theta_final.T                                   # (p, B)
-    ratio = np.max(np.maximum(max_w, max_wz) / batch.length.T, axis=0)
-    nanB = np.full(B, np.nan)
-    m: dict[str, np.ndarray] = {
-        "theta_final_rad": nanB, "maneuver_time_s": np.where(iT >= 0, t_rec[np.maximum(iT, 0)],
-                                                             np.nan),
-        "theta_at_T_rad": nanB, "theta_error_at_T_rad": nanB, "theta_end_rad": nanB,
-        "theta_error_end_rad": nanB,
-        "max_abs_tip_deflection_m": np.max(max_w, axis=0),
-        "tip_deflection_ratio": ratio,
-        "max_abs_torque_Nm": np.max(max_tau, axis=0),
-        "max_abs_tracking_error_rad": nanB, "rms_tracking_error_rad": nanB,
-        "work_at_T_J": work_T, "work_end_J": x[2 * n].copy(),
-        "residual_vibration_energy_J": E["vibration"],
-    }
-    for c, name in enumerate(batch.names):
-        m[f"{name}_final_rad"] = th_f[c]
-        m[f"{name}_at_T_rad"] = th_T[c]
-        m[f"{name}_error_at_T_rad"] = th_T[c] - th_f[c]
-        m[f"{name}_end_rad"] = th_end[c].copy()
-        m[f"{name}_error_end_rad"] = th_end[c] - th_f[c]
-        m[f"max_abs_torque_{name}_Nm"] = max_tau[c]
-    for j, L in enumerate(links):
-        m[f"max_abs_tip_deflection_link{j + 1}_m"] = max_w[j]
-        if L.N_z:
-            m[f"max_abs_tip_deflection_out_link{j + 1}_m"] = max_wz[j]
+    m = _chain_metrics(batch, t_rec, iT, x, coords, E, max_w, max_wz, max_tau, th_T, work_T)
     _nan_where(bad, m, ("theta_final_rad",) + tuple(f"{c}_final_rad" for c in batch.names))
-    _flag_divergence(m, bad, done * dt, ratio)
+    _flag_divergence(m, bad, done * dt, m["tip_deflection_ratio"])
     logs = _chain_logs(batch, t_rec, hist, hist_tau, done) if keep else None
     return BatchResult(batch.case_ids, m, logs, time.perf_counter() - t_start, B * n_steps)
 
