@@ -323,8 +323,8 @@ def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str
     out: dict[str, float] = {}
     warnings: list[str] = []
     fewer, m_stride = E.mode_variant(spec)
-    dt_ov, stride = E.dt_variant(spec)
-    variants = [("modes", fewer, 1.0, m_stride), ("dt", dt_ov, 2.0**E.RK4_ORDER - 1.0, stride)]
+    dt_ov, dt_div, stride, halved = E.step_variant(spec, log)   # 2·dt, or dt/2 near the limit
+    variants = [("modes", fewer, 1.0, m_stride), ("dt", dt_ov, dt_div, stride)]
     if measures_model(spec, log):
         variants.append(("model", list(E.PHYSICS_MODEL), 1.0, 1))
     for name, ov, div, st in variants:
@@ -334,12 +334,13 @@ def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str
                                   f"error_estimate_{name}_scaled"), 0.0)
             continue
         variant, why, refused = _variant(scenario, ov)
-        if refused and name == "dt":   # 2·dt beyond RK4's limit: half the step, 16/15 |Δ|
+        if refused and name == "dt" and not halved:   # 2·dt beyond RK4's limit: dt/2
+            halved = True
             ov, div, st = E.half_dt_variant(spec)
             variant, why, _ = _variant(scenario, ov)
         vals = E.estimate(name, log, variant, lengths, div, st)
         out |= vals
-        w = E.warning(name, vals, why)
+        w = E.warning(name, vals, why, halved and name == "dt")
         if w:
             warnings.append(w)
     return out, warnings

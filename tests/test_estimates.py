@@ -225,3 +225,43 @@ def test_a_refused_variant_never_fails_the_run(monkeypatch):
     res = flexsim.run(path, ov)
     assert res.diverged is None and np.isnan(res.summary["error_estimate_dt_scaled"])
     assert any(w.startswith("time step:") for w in res.monitor_warnings)
+
+
+#: issue 23's time-step case: a three-link arm in a vertical plane on the defaults (three
+#: clamped-loaded modes per link, exact kinematics), thin links whose stiffest coupled mode is
+#: ω_max = 4173 rad/s (the issue's 4175), rest-to-rest torques designed for the rigid arm that
+#: leave it raised at T = 1 s, where the run ends
+THREE_LINK = """\
+name: three-link-vertical
+links:
+""" + "".join("  - {length: 0.5, mass_per_length: 1.0, EI: 23.5}\n" for _ in range(3)) + """\
+plane: vertical
+gravity: 9.81
+simulation: {duration: 1.0, dt: 0.0002}
+input:
+  - {profile: sine, theta_final: 1.0, maneuver_time: 1.0}
+  - {profile: sine, theta_final: 0.5, maneuver_time: 1.0}
+  - {profile: sine, theta_final: 0.5, maneuver_time: 1.0}
+"""
+
+
+@pytest.mark.slow
+def test_three_link_arm_warns_at_0p2_ms_and_is_quiet_at_0p05_ms(tmp_path):
+    """At dt = 0.2 ms (stability ratio 0.30) θ₁(T) is 0.13 rad off the run at 0.05 ms, whose
+    own error is 200× smaller (0.7 mrad against 0.025 ms, measured): the step estimate, taken
+    against dt/2 this near RK4's limit, is within 1.5× of that error and warns; at 0.05 ms it
+    is quiet.  (The doubled step underestimated 5×: 0.028 rad.)"""
+    path = tmp_path / "three.yaml"
+    path.write_text(THREE_LINK)
+    coarse = flexsim.run(path)
+    fine = flexsim.run(path, ["simulation.dt=0.00005"])
+    s, f = coarse.summary, fine.summary
+    assert abs(s["monitor_omega_max_rad_s"] - 4175.0) < 0.01 * 4175.0
+    assert abs(s["theta1_at_T_rad"] - f["theta1_at_T_rad"]) > 0.1
+    err = float(np.max(np.abs(coarse.log["q"] - fine.log["q"][::4])))
+    est = s["error_estimate_dt_angle_rad"]
+    assert err / 1.5 <= est <= 1.5 * err, (err, est)
+    step = [w for w in coarse.monitor_warnings if w.startswith("time step:")]
+    assert len(step) == 1 and "half the step" in step[0]
+    assert f["error_estimate_dt_scaled"] < 0.01 < s["error_estimate_dt_scaled"]
+    assert not any(w.startswith("time step:") for w in fine.monitor_warnings)

@@ -51,6 +51,18 @@ from flexsim.results.log import Log
 
 #: scaled estimate above which a run warns (= flexsim.analysis.verify.DEFAULT_TOLERANCE)
 WARN_SCALED = 0.05
+#: scaled time-step estimate above which a run warns: the judge's relative tolerance (the
+#: default ``model.tolerance``, 1 %).  The step's error is numerical, removed by a smaller
+#: ``simulation.dt`` at the cost of run time alone, so it must stay negligible next to the
+#: modelling errors ``flexsim verify`` judges at 5 %, as the judge's own error does
+DT_WARN_SCALED = 0.01
+#: the run's RK4 stability ratio (dt·ω_max / 2√2) above which the step error is estimated
+#: against half the step, not twice it: at 2·dt the stiffest mode sits at ω_max·2·dt > 0.71,
+#: where RK4 damps it numerically (|R| < 0.99996 per step) and the doubled run's error is no
+#: longer 16× the run's (measured 3.5× and 8.5× on the three-link arm of
+#: tests/test_estimates.py at ratios 0.30 and 0.15), so |f_dt − f_2dt| / 15 underestimates
+#: (5× and 2× there); |f_dt − f_dt/2| · 16/15 holds wherever dt/2 is the better run
+DOUBLED_STEP_RATIO = 0.125
 #: RK4's global order: the error of the run at dt from the difference with 2·dt
 RK4_ORDER = 4
 
@@ -115,6 +127,16 @@ def dt_variant(spec) -> tuple[list[str], int]:
     return ov, 2
 
 
+def step_variant(spec, log: Log) -> tuple[list[str], float, int, bool]:
+    """The time-step variant of a run: (overrides, divisor of the difference, stride, whether
+    at half the step).  Twice the step (``dt_variant``, divisor 15) unless the run's stability
+    ratio is above ``DOUBLED_STEP_RATIO``: then half the step (``half_dt_variant``)."""
+    if float(log.attrs.get("monitor_rk4_stability_ratio", 0.0)) > DOUBLED_STEP_RATIO:
+        return (*half_dt_variant(spec), True)
+    ov, stride = dt_variant(spec)
+    return ov, 2.0**RK4_ORDER - 1.0, stride, False
+
+
 def half_dt_variant(spec) -> tuple[list[str], float, int]:
     """Where twice the step is beyond RK4's stability limit: the overrides of the run at half
     the step (every s-th record, ``VARIANT_RECORDS``), the divisor of the difference (15/16:
@@ -174,11 +196,15 @@ def estimate(name: str, run: Log, variant: Log | None, lengths: np.ndarray,
     return dict(zip(keys, (d["q"], max(d["tip_position"], d["tip_deflection"]), scaled)))
 
 
-def warning(name: str, values: dict[str, float], diverged: str | None = None) -> str | None:
-    """The run's warning for an estimate above ``WARN_SCALED`` (or a variant that diverged)."""
+def warning(name: str, values: dict[str, float], diverged: str | None = None,
+            halved: bool = False) -> str | None:
+    """The run's warning for an estimate above its threshold (``WARN_SCALED``; the time step:
+    ``DT_WARN_SCALED``) or for a variant that diverged; ``halved``: the time-step variant ran
+    at half the step."""
     what = {"modes": ("the same run with one mode fewer per link", "add modes (see flexsim "
                       "converge)"),
-            "dt": ("the same run at twice the step", "reduce simulation.dt"),
+            "dt": (f"the same run at {'half' if halved else 'twice'} the step",
+                   "reduce simulation.dt"),
             "model": ("the same run on flexsim's defaults: exact kinematics, the full kinetic "
                       "energy, orientation constraints", "run the defaults, or verify against "
                       "the exact engine (flexsim verify)")}[name]
@@ -192,11 +218,12 @@ def warning(name: str, values: dict[str, float], diverged: str | None = None) ->
         return (f"modes: {what[0]} does not run to its end ({diverged}): no estimate of the "
                 "truncation error")
     s = values.get(f"error_estimate_{name}_scaled", float("nan"))
-    if not s > WARN_SCALED:
+    limit = DT_WARN_SCALED if name == "dt" else WARN_SCALED
+    if not s > limit:
         return None
     label = {"modes": "modes: the estimated truncation error", "dt": "time step: the "
              "estimated RK4 error", "model": "paper's model: its deviation from physics"}[name]
     return (f"{label} ({what[0]}) reaches {100 * s:.3g} % of the scale flexsim verify uses "
             f"({values[f'error_estimate_{name}_angle_rad']:.3g} rad on the encoders, "
             f"{values[f'error_estimate_{name}_tip_m']:.3g} m at the tip), above "
-            f"{100 * WARN_SCALED:g} %: {what[1]}")
+            f"{100 * limit:g} %: {what[1]}")
