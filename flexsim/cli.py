@@ -358,9 +358,10 @@ def sweep_cmd(
     verify_tol: Annotated[float, typer.Option(
         "--verify-tolerance", help="tolerance of --verify's verify_within_tolerance")] = 0.05,
     estimates: Annotated[bool, typer.Option(
-        "--estimates", help="also estimate every case's own errors (modes, time step, the "
-                            "paper's model), as flexsim run does: columns error_estimate_*; "
-                            "about 2-4x the time")] = False,
+        "--estimates/--no-estimates", help="every case's own error estimates (modes, time "
+                                           "step, the paper's model), as flexsim run gives "
+                                           "them: columns error_estimate_*; --no-estimates "
+                                           "skips them (the sweep alone: 1.5-3x faster)")] = True,
 ) -> None:
     """Parameter study: vary scenario keys over a grid, a zip or a random sample."""
 

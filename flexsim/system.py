@@ -37,7 +37,13 @@ from flexsim.model.beam import link_shapes
 from flexsim.results.log import Log
 from flexsim.results.summary import summary
 from flexsim.scenario import Scenario, ScenarioSpec
-from flexsim.scenario.kind import beyond_single_link, kind_name, paper_model, prescribes_motion
+from flexsim.scenario.kind import (
+    beyond_single_link,
+    exact_engine,
+    kind_name,
+    paper_model,
+    prescribes_motion,
+)
 
 
 @dataclass(frozen=True)
@@ -299,30 +305,38 @@ FITTED_WARNING = "small motion:"
 
 
 #: the kinds of run that estimate their truncation and time-step errors by variants (the exact
-#: engine reports its own discretisation error; closed loops are not covered yet)
-ESTIMATED_KINDS = ("single-link", "chain", "prescribed")
+#: engine reports its own discretisation error; a closed loop on the exact plant is judged by
+#: ``flexsim verify``'s 8-segment loop, the modal closed loops estimate theirs)
+ESTIMATED_KINDS = ("single-link", "chain", "prescribed", "closed-loop")
+
+
+def estimated_kind(scenario: Scenario) -> bool:
+    """Whether a scenario's run estimates its own errors by variants (``estimates_apply``,
+    before building it): a modal run of an ``ESTIMATED_KINDS`` kind, not the exact plant."""
+    return (run_kind(scenario).name in ESTIMATED_KINDS and scenario.spec.simulation.estimates
+            and not exact_engine(scenario.spec) and bool(scenario.text))
 
 
 def estimates_apply(built: Built) -> bool:
     """Whether ``run_system`` estimates the run's own errors (``own_errors``): a scenario
     built by ``build_system`` (the sweep's batched cases are not), a modal kind of run
     (``ESTIMATED_KINDS``) and ``simulation.estimates`` true."""
-    sc = built.scenario
-    return (sc is not None and built.kind.name in ESTIMATED_KINDS
-            and sc.spec.simulation.estimates and bool(sc.text))
+    return built.scenario is not None and estimated_kind(built.scenario)
 
 
 def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str]]:
     """The run's truncation and time-step estimates (``flexsim.results.estimates``): the
-    scenario with one mode fewer per link, and at twice the step, each run as ``run_system``
-    runs it (without estimates of its own); their summary entries and warnings."""
+    scenario with one mode fewer per link (a closed loop: one more), and at twice the step
+    (half of it near RK4's limit), each run as ``run_system`` runs it (without estimates of
+    its own); their summary entries and warnings."""
     from flexsim.results import estimates as E
 
     spec = scenario.spec
     lengths = np.array([L.length for L in spec.links])
     out: dict[str, float] = {}
     warnings: list[str] = []
-    fewer, m_stride = E.mode_variant(spec)
+    more = run_kind(scenario).name == "closed-loop"   # a loop: one mode more (spillover)
+    fewer, m_stride = E.mode_variant(spec, more)
     dt_ov, dt_div, stride, halved = E.step_variant(spec, log)   # 2·dt, or dt/2 near the limit
     variants = [("modes", fewer, 1.0, m_stride), ("dt", dt_ov, dt_div, stride)]
     if measures_model(spec, log):
@@ -340,7 +354,7 @@ def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str
             variant, why, _ = _variant(scenario, ov)
         vals = E.estimate(name, log, variant, lengths, div, st)
         out |= vals
-        w = E.warning(name, vals, why, halved and name == "dt")
+        w = E.warning(name, vals, why, halved and name == "dt", more)
         if w:
             warnings.append(w)
     return out, warnings
@@ -369,7 +383,7 @@ def _variant(scenario: Scenario, overrides: list[str]) -> tuple[Log | None, str 
     from flexsim.scenario import with_overrides
 
     try:
-        res = run_system(Built(*_built_parts(with_overrides(scenario, overrides))))
+        res = run_system(Built(*_built_parts(with_overrides(scenario, overrides, keep_text=False))))
     except ScenarioError as exc:
         return None, str(exc), True
     return (res.log if res.diverged is None else None), res.diverged, False

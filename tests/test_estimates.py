@@ -189,12 +189,15 @@ def test_converge_over_the_time_step_reports_the_step_estimate():
 
 
 def test_sweep_rows_carry_the_estimates_flexsim_run_gives(tmp_path):
-    """``flexsim sweep --estimates``: each row's ``error_estimate_*`` columns are those of
-    ``flexsim run`` on that case; an exact-engine sweep carries the judge's own estimate in
-    every row without asking."""
+    """``flexsim sweep``: by default each row's ``error_estimate_*`` columns are those of
+    ``flexsim run`` on that case (``--no-estimates``: none); an exact-engine sweep carries the
+    judge's own estimate in every row and reruns no case for the modal estimates."""
     ov = ["simulation.duration=0.4"]
     vary = ["input.theta_final=0.5,2.0"]
-    flexsim.sweep(SEED, tmp_path / "m", vary, ov, workers=1, estimates=True)
+    flexsim.sweep(SEED, tmp_path / "n", vary, ov, workers=1, estimates=False)
+    assert not any(k.startswith("error_estimate_")
+                   for k in flexsim.read_summary(tmp_path / "n" / "summary.h5"))
+    flexsim.sweep(SEED, tmp_path / "m", vary, ov, workers=1)
     rows = flexsim.read_summary(tmp_path / "m" / "summary.h5")
     for i, tf in enumerate((0.5, 2.0)):
         j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])
@@ -202,8 +205,17 @@ def test_sweep_rows_carry_the_estimates_flexsim_run_gives(tmp_path):
         for k in ("error_estimate_modes_angle_rad", "error_estimate_dt_scaled"):
             assert rows[k][j] == s[k], k
     ex = ["simulation.duration=0.1", "model.engine=exact", "model.segments=8"]
-    flexsim.sweep(SEED, tmp_path / "e", vary, ex, workers=1)
+    import flexsim.system as S
+
+    def no_rerun(scenario):
+        raise AssertionError("an exact case is rerun for modal estimates")
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(S, "build_system", no_rerun)
+        flexsim.sweep(SEED, tmp_path / "e", vary, ex, workers=1)
     rows = flexsim.read_summary(tmp_path / "e" / "summary.h5")
+    assert not any(k.startswith("error_estimate_") and np.isfinite(rows[k]).any()
+                   for k in rows)
     s = flexsim.run(SEED, [*ex, "input.theta_final=2.0"]).summary
     j = int(np.flatnonzero(np.asarray(rows["case"]) == 1)[0])
     assert rows["exact_error_estimate_angle_rad"][j] == s["exact_error_estimate_angle_rad"]
@@ -265,3 +277,48 @@ def test_three_link_arm_warns_at_0p2_ms_and_is_quiet_at_0p05_ms(tmp_path):
     assert len(step) == 1 and "half the step" in step[0]
     assert f["error_estimate_dt_scaled"] < 0.01 < s["error_estimate_dt_scaled"]
     assert not any(w.startswith("time step:") for w in fine.monitor_warnings)
+
+
+CLOSED = ROOT / "scenarios"
+
+
+@pytest.mark.parametrize("name, dt", [("closed_loop_fig9_rigid_frame", 0.001),
+                                      ("closed_loop_fig9_rigid_frame", 0.002),
+                                      ("closed_loop_fig11_modal3", 0.001)])
+def test_closed_loop_time_step_estimate_against_a_finer_step(name, dt):
+    """A modal closed loop estimates its step error as an open loop does: at dt = 1 ms
+    against 2·dt (the sample time h = 2 ms is a multiple of it), at dt = h against dt/2
+    (2·dt is no divisor of h); within 1.5× of the error measured against dt/8 (measured:
+    within 1 %)."""
+    ov = ["simulation.duration=0.6", f"simulation.dt={dt}"]
+    run = flexsim.run(CLOSED / f"{name}.yaml", ov)
+    fine = flexsim.run(CLOSED / f"{name}.yaml", [*ov[:1], f"simulation.dt={dt / 8}",
+                                                  "simulation.log_every=8",
+                                                  "simulation.estimates=false"]).log
+    err = float(np.max(np.abs(run.log["q"] - fine["q"])))
+    est = run.summary["error_estimate_dt_angle_rad"]
+    assert err / 1.5 <= est <= 1.5 * err, (err, est)
+
+
+def test_closed_loop_truncation_probe_has_one_mode_more():
+    """Closed loops are probed with one mode more per link (spillover): the Fig. 10 loop
+    (one controlled mode of three) diverges with a fourth plant mode, and says so; the Fig. 9
+    loop warns (6.4 %), rightly: against eight plant modes it is 0.18 rad off (16 %, measured).
+    A closed loop on the exact plant reruns nothing (flexsim verify judges it)."""
+    from flexsim.system import estimated_kind
+
+    fig10 = flexsim.run(CLOSED / "closed_loop_fig10_modal1.yaml", ["simulation.duration=0.6"])
+    assert np.isnan(fig10.summary["error_estimate_modes_scaled"])
+    assert any(w.startswith("modes: the same run with one mode more") and "destabilises" in w
+               for w in fig10.monitor_warnings)
+    fig9 = flexsim.run(CLOSED / "closed_loop_fig9_rigid_frame.yaml")
+    s = fig9.summary
+    assert s["error_estimate_modes_scaled"] > 0.05
+    assert any(w.startswith("modes: the estimated truncation error (the same run with one "
+                            "mode more") for w in fig9.monitor_warnings)
+    four = flexsim.run(CLOSED / "closed_loop_fig9_rigid_frame.yaml",
+                       ["links.0.modes=4", "simulation.estimates=false"]).log
+    full = float(np.max(np.abs(fig9.log["q"] - four["q"])))    # the variant keeps 400 records
+    assert 0.95 * full <= s["error_estimate_modes_angle_rad"] <= full
+    exact = flexsim.load_scenario(ROOT / "scenarios" / "control" / "exact_two_link.yaml")
+    assert not estimated_kind(exact)

@@ -88,15 +88,19 @@ def _stride(R: int, ok=lambda s: True) -> int:
     return 1
 
 
-def mode_variant(spec) -> tuple[list[str] | None, int]:
+def mode_variant(spec, more: bool = False) -> tuple[list[str] | None, int]:
     """The overrides of the ``modes`` variant (one mode fewer per link and direction, where
-    a link has any; None for a rigid arm) and the stride of the run's records it keeps."""
+    a link has any; None for a rigid arm) and the stride of the run's records it keeps.
+    ``more`` (closed loops): one mode more instead, where a link has any — in feedback the
+    modes a run leaves out are what matters (spillover: they may destabilise the loop, which
+    a run with fewer modes can never show)."""
     out = []
+    step = 1 if more else -1
     for j, L in enumerate(spec.links):
         if L.modes > 0:
-            out.append(f"links.{j}.modes={L.modes - 1}")
+            out.append(f"links.{j}.modes={L.modes + step}")
         if getattr(L, "modes_out", 0) > 0:
-            out.append(f"links.{j}.modes_out={L.modes_out - 1}")
+            out.append(f"links.{j}.modes_out={L.modes_out + step}")
     _, R = _records(spec)
     s = _stride(R)
     le = spec.simulation.log_every
@@ -197,12 +201,14 @@ def estimate(name: str, run: Log, variant: Log | None, lengths: np.ndarray,
 
 
 def warning(name: str, values: dict[str, float], diverged: str | None = None,
-            halved: bool = False) -> str | None:
+            halved: bool = False, more: bool = False) -> str | None:
     """The run's warning for an estimate above its threshold (``WARN_SCALED``; the time step:
     ``DT_WARN_SCALED``) or for a variant that diverged; ``halved``: the time-step variant ran
-    at half the step."""
-    what = {"modes": ("the same run with one mode fewer per link", "add modes (see flexsim "
-                      "converge)"),
+    at half the step; ``more``: the modes variant had one mode more (closed loops)."""
+    what = {"modes": (f"the same run with one mode {'more' if more else 'fewer'} per link",
+                      "add modes (see flexsim converge)" if not more else
+                      "the loop is sensitive to the modes it leaves out (spillover): verify it "
+                      "on the exact plant (flexsim verify)"),
             "dt": (f"the same run at {'half' if halved else 'twice'} the step",
                    "reduce simulation.dt"),
             "model": ("the same run on flexsim's defaults: exact kinematics, the full kinetic "
@@ -215,6 +221,9 @@ def warning(name: str, values: dict[str, float], diverged: str | None = None,
         if name == "model":
             return (f"paper's model: {what[0]} does not run to its end ({diverged}): no "
                     "estimate of the model's error")
+        if more:
+            return (f"modes: {what[0]} does not run to its end ({diverged}): the first mode "
+                    f"the loop leaves out destabilises it; {what[1]}")
         return (f"modes: {what[0]} does not run to its end ({diverged}): no estimate of the "
                 "truncation error")
     s = values.get(f"error_estimate_{name}_scaled", float("nan"))

@@ -17,7 +17,9 @@ the scenario's folder (after ``..`` and symbolic links) unless ``allow_outside=T
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import math
 import os
 import re
@@ -325,15 +327,25 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
     return dataclasses.replace(sc, path=path)
 
 
-def with_overrides(scenario: Scenario, overrides: list[str] | tuple[str, ...]) -> Scenario:
+def with_overrides(scenario: Scenario, overrides: list[str] | tuple[str, ...],
+                   keep_text: bool = True) -> Scenario:
     """A validated scenario with ``KEY=VALUE`` overrides applied to its text (the variants
-    that estimate a run's own errors: fewer modes, twice the step, half the segments)."""
-    data = load_yaml_text(scenario.text) if scenario.text else None
+    that estimate a run's own errors: fewer modes, twice the step, half the segments).
+    ``keep_text=False``: the variant's ``text`` is empty (a variant whose log nobody writes
+    and that derives no variant of its own; ``validate``)."""
+    data = copy.deepcopy(_parsed_text(scenario.text)) if scenario.text else None
     if not isinstance(data, dict):
         raise ScenarioError("scenario", "no scenario text to derive a variant from")
     for item in overrides:
         apply_override(data, *parse_override(item))
-    return validate(data, scenario.base_dir, scenario.name, allow_outside=scenario.allow_outside)
+    return validate(data, scenario.base_dir, scenario.name, keep_text=keep_text,
+                    allow_outside=scenario.allow_outside)
+
+
+@functools.lru_cache(maxsize=4)
+def _parsed_text(text: str) -> Any:
+    """``load_yaml_text(text)``, parsed once for a run's several variants (callers copy it)."""
+    return load_yaml_text(text)
 
 
 def steps_for(duration: float, dt: float) -> int:

@@ -338,7 +338,7 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
               progress: Callable[[int, int], None] | None = None,
               on_start: Callable[[int, int], None] | None = None,
               overwrite: bool = False, verify: float | None = None,
-              estimates: bool = False) -> SweepReport:
+              estimates: bool = True) -> SweepReport:
     """Plan, run (locally, in processes or on Dask) and write a sweep; see ``flexsim.sweep``.
 
     ``progress(n_new, case_steps)`` is called after each batch; ``on_start(n_total, n_done)``
@@ -349,10 +349,11 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
     saying how many cases summary.h5 holds.  Guarantees: ``flexsim.results.outputs``.
     ``verify``: a tolerance; every case is also run on the exact engine and compared
     (``flexsim.analysis.verify``), adding the columns ``verify_*`` (one case at a time, in this
-    process).  ``estimates``: every case's own error estimates (modes, time step, the paper's
-    model: ``flexsim.results.estimates``), the columns ``error_estimate_*``, each case run as
-    ``flexsim run`` runs it (one case at a time, in this process; about 2-4x the sweep's
-    time).  Exact-engine cases carry their own ``exact_error_estimate_*`` always.
+    process).  ``estimates`` (default): every case's own error estimates (modes, time step, the
+    paper's model: ``flexsim.results.estimates``), the columns ``error_estimate_*``, each case
+    that estimates them (``flexsim.system.estimates_apply``) run as ``flexsim run`` runs it
+    (one case at a time, in this process; 1.5-3x the sweep's time on the seed link).
+    Exact-engine cases carry their own ``exact_error_estimate_*`` always.
     """
     out = Path(out_dir)
     workers = check_workers(workers)
@@ -717,7 +718,7 @@ def _estimate_rows(sweep: SweepDef, ids: np.ndarray) -> dict[str, np.ndarray]:
     (``flexsim.system.own_errors``): the ``error_estimate_*`` columns (NaN where a case
     diverged or its kind has none)."""
     from flexsim.results.metrics import ESTIMATE_METRICS
-    from flexsim.system import build_system, run_system
+    from flexsim.system import build_system, estimated_kind, run_system
 
     keys = [k for k in ESTIMATE_METRICS if k.startswith("error_estimate_")]
     cols = {k: np.full(len(ids), np.nan) for k in keys}
@@ -725,8 +726,10 @@ def _estimate_rows(sweep: SweepDef, ids: np.ndarray) -> dict[str, np.ndarray]:
         data = copy.deepcopy(sweep.base)
         for k, v in zip(sweep.keys, sweep.cases[int(i)]):
             apply_override(data, k, copy.deepcopy(v))
-        res = run_system(build_system(validate(data, sweep.base_dir, sweep.name,
-                                               allow_outside=sweep.allow_outside)))
+        sc = validate(data, sweep.base_dir, sweep.name, allow_outside=sweep.allow_outside)
+        if not estimated_kind(sc):       # exact engine, closed loop: nothing to rerun
+            continue
+        res = run_system(build_system(sc))
         for k in keys:
             if k in res.summary:
                 cols[k][r] = res.summary[k]

@@ -205,8 +205,9 @@ class SweepDef:
     source_digest: str | None = None
     #: ``--verify``'s tolerance (None: no verification); part of the identity
     verify: float | None = None
-    #: ``--estimates``: every case's own error estimates (issue 23); part of the identity
-    estimates: bool = False
+    #: every case's own error estimates (issue 23; ``--no-estimates``: none); part of the
+    #: identity
+    estimates: bool = True
 
     @property
     def keys(self) -> tuple[str, ...]:
