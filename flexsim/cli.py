@@ -357,11 +357,14 @@ def sweep_cmd(
                          "columns verify_* (flexsim verify's scaled deviations)")] = False,
     verify_tol: Annotated[float, typer.Option(
         "--verify-tolerance", help="tolerance of --verify's verify_within_tolerance")] = 0.05,
-    estimates: Annotated[bool, typer.Option(
-        "--estimates/--no-estimates", help="every case's own error estimates (modes, time "
-                                           "step, the paper's model), as flexsim run gives "
-                                           "them: columns error_estimate_*; --no-estimates "
-                                           "skips them (the sweep alone: 1.5-3x faster)")] = True,
+    estimates: Annotated[bool | None, typer.Option(
+        "--estimates/--no-estimates", help="each case's own error estimates (modes, time "
+                                           "step, the paper's model) as flexsim run gives "
+                                           "them, columns error_estimate_*: by default for "
+                                           "the open-loop cases (1.5-3x the sweep), "
+                                           "--estimates for closed loops too (about 4x each "
+                                           "loop), --no-estimates for none",
+        show_default=False)] = None,
 ) -> None:
     """Parameter study: vary scenario keys over a grid, a zip or a random sample."""
 

@@ -358,7 +358,7 @@ def test_closed_loop_on_the_nonlinear_plant_in_the_stiff_limit(name):
     import flexsim
 
     path = f"scenarios/{name}.yaml"
-    stiff = ["links.0.EI=75665.0"]
+    stiff = ["links.0.EI=75665.0", "simulation.estimates=false"]   # not about estimates
     a = flexsim.run(path, stiff)
     b = flexsim.run(path, stiff + DEFAULTS + ["links.0.shape=pinned-free"])
     assert a.diverged is None and b.diverged is None

@@ -322,3 +322,22 @@ def test_closed_loop_truncation_probe_has_one_mode_more():
     assert 0.95 * full <= s["error_estimate_modes_angle_rad"] <= full
     exact = flexsim.load_scenario(ROOT / "scenarios" / "control" / "exact_two_link.yaml")
     assert not estimated_kind(exact)
+
+
+def test_closed_loop_sweep_rows_carry_estimates_when_asked(tmp_path):
+    """A closed-loop sweep reruns no case by default (each rerun costs about 4× its loop,
+    unbatched); with ``estimates=True`` (``--estimates``) each row carries what ``flexsim run``
+    gives that case."""
+    path = CLOSED / "closed_loop_fig9_rigid_frame.yaml"
+    ov, vary = ["simulation.duration=0.3"], ["controller.weights.position=2.5e5,1e5"]
+    flexsim.sweep(path, tmp_path / "d", vary, ov, workers=1)
+    rows = flexsim.read_summary(tmp_path / "d" / "summary.h5")
+    assert not any(k.startswith("error_estimate_") and np.isfinite(rows[k]).any()
+                   for k in rows)
+    flexsim.sweep(path, tmp_path / "e", vary, ov, workers=1, estimates=True)
+    rows = flexsim.read_summary(tmp_path / "e" / "summary.h5")
+    for i, w in enumerate((2.5e5, 1e5)):
+        j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])
+        s = flexsim.run(path, [*ov, f"controller.weights.position={w}"]).summary
+        for k in ("error_estimate_modes_angle_rad", "error_estimate_dt_scaled"):
+            assert rows[k][j] == s[k], k

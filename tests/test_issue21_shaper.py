@@ -29,7 +29,7 @@ def _loop(shaper=None, modes=1, stiffening=False, dt=1e-3, h=2e-3, duration=3.0,
     data = {"links": [{"length": L, "mass_per_length": RHO, "EI": EI, "modes": modes}],
             "model": {"stiffening": stiffening, "kinematics": "second-order",
                       "kinetic_energy": "quadratic", "orientation_constraints": False},
-            "simulation": {"duration": duration, "dt": dt},
+            "simulation": {"duration": duration, "dt": dt, "estimates": False},
             "controller": {"law": "computed-torque", "sample_time": h, "model": "rigid",
                            "feedback": "joint", "gains": {"C1": 0.0, "C2": 0.0}},
             "reference": ref, "sensors": [{"kind": "encoder"}]}

@@ -277,8 +277,9 @@ def test_workers_bound_the_threads_of_an_in_process_sweep(tmp_path, monkeypatch)
     before = numba.get_num_threads()
     sw = load_sweep(SEED, ["input.maneuver_time=0.6:1.2:10", "input.theta_final=1:2:7"],
                     ["simulation.duration=0.3"])
-    run_sweep(sw, tmp_path / "one", workers=1, plots=False)
-    run_sweep(sw, tmp_path / "two", workers=2, batch_size=len(sw.cases), plots=False)
+    run_sweep(sw, tmp_path / "one", workers=1, plots=False, estimates=False)
+    run_sweep(sw, tmp_path / "two", workers=2, batch_size=len(sw.cases), plots=False,
+              estimates=False)
     assert seen == [1, min(2, numba.config.NUMBA_NUM_THREADS)]
     assert numba.get_num_threads() == before
     a, b = _table(tmp_path / "one" / "summary.h5"), _table(tmp_path / "two" / "summary.h5")

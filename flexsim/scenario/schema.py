@@ -171,8 +171,10 @@ class SimulationSpec(_Strict):
                                                                       "(a divisor of the steps)")
     estimates: bool = Field(default=True,
                             description="estimate the run's own errors from the modes and the "
-                                        "time step (the run repeated with one mode fewer and "
-                                        "at twice the step; about 1.5-2x the run's time)")
+                                        "time step (the run repeated with one mode fewer, a "
+                                        "closed loop with one more, and at twice the step, "
+                                        "half of it near RK4's limit; about 1.5-4x the run's "
+                                        "time)")
 
 
 class InitialSpec(_Strict):

@@ -338,7 +338,7 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
               progress: Callable[[int, int], None] | None = None,
               on_start: Callable[[int, int], None] | None = None,
               overwrite: bool = False, verify: float | None = None,
-              estimates: bool = True) -> SweepReport:
+              estimates: bool | None = None) -> SweepReport:
     """Plan, run (locally, in processes or on Dask) and write a sweep; see ``flexsim.sweep``.
 
     ``progress(n_new, case_steps)`` is called after each batch; ``on_start(n_total, n_done)``
@@ -349,11 +349,12 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
     saying how many cases summary.h5 holds.  Guarantees: ``flexsim.results.outputs``.
     ``verify``: a tolerance; every case is also run on the exact engine and compared
     (``flexsim.analysis.verify``), adding the columns ``verify_*`` (one case at a time, in this
-    process).  ``estimates`` (default): every case's own error estimates (modes, time step, the
-    paper's model: ``flexsim.results.estimates``), the columns ``error_estimate_*``, each case
-    that estimates them (``flexsim.system.estimates_apply``) run as ``flexsim run`` runs it
-    (one case at a time, in this process; 1.5-3x the sweep's time on the seed link).
-    Exact-engine cases carry their own ``exact_error_estimate_*`` always.
+    process).  ``estimates``: each case's own error estimates (modes, time step, the paper's
+    model: ``flexsim.results.estimates``), the columns ``error_estimate_*``, every case that
+    estimates them (``flexsim.system.estimated_kind``) run as ``flexsim run`` runs it (one
+    case at a time, in this process): None (default) the open-loop cases (1.5-3x the sweep's
+    time on the seed link), True also the closed loops (about 4x the loop each, unbatched),
+    False none.  Exact-engine cases carry their own ``exact_error_estimate_*`` always.
     """
     out = Path(out_dir)
     workers = check_workers(workers)
@@ -364,8 +365,9 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
         verify = check_tolerance(verify, "--verify-tolerance")
     if resume and overwrite:
         raise ScenarioError("--overwrite", "give either --resume or --overwrite, not both")
-    if verify != sweep.verify or estimates != sweep.estimates:   # part of the identity
-        sweep = replace(sweep, verify=verify, estimates=bool(estimates))
+    if verify != sweep.verify or estimates is not sweep.estimates:   # part of the identity
+        sweep = replace(sweep, verify=verify,
+                        estimates=None if estimates is None else bool(estimates))
     _check_sweep_folder(sweep, out, keep_histories, plots)
     created = _make_folder(out)
     ok = False
@@ -676,7 +678,7 @@ def _take(store: SummaryStore, sweep: SweepDef, res: BatchResult, verify: float 
     if verify is not None:
         for k, col in _verify_rows(sweep, res.case_ids, verify).items():
             store.column(k)[res.case_ids] = col
-    if sweep.estimates:
+    if sweep.estimates is not False:
         for k, col in _estimate_rows(sweep, res.case_ids).items():
             store.column(k)[res.case_ids] = col
 
@@ -716,7 +718,8 @@ def _verify_rows(sweep: SweepDef, ids: np.ndarray, tolerance: float) -> dict[str
 def _estimate_rows(sweep: SweepDef, ids: np.ndarray) -> dict[str, np.ndarray]:
     """The cases ``ids`` run as ``flexsim run`` runs them, with their own error estimates
     (``flexsim.system.own_errors``): the ``error_estimate_*`` columns (NaN where a case
-    diverged or its kind has none)."""
+    diverged, its kind has none or, unless ``sweep.estimates`` is True, it is a closed
+    loop)."""
     from flexsim.results.metrics import ESTIMATE_METRICS
     from flexsim.system import build_system, estimated_kind, run_system
 
@@ -727,8 +730,9 @@ def _estimate_rows(sweep: SweepDef, ids: np.ndarray) -> dict[str, np.ndarray]:
         for k, v in zip(sweep.keys, sweep.cases[int(i)]):
             apply_override(data, k, copy.deepcopy(v))
         sc = validate(data, sweep.base_dir, sweep.name, allow_outside=sweep.allow_outside)
-        if not estimated_kind(sc):       # exact engine, closed loop: nothing to rerun
-            continue
+        if not estimated_kind(sc) or (sc.spec.controller is not None
+                                      and sweep.estimates is not True):
+            continue                     # exact engine (a closed loop unless asked): no rerun
         res = run_system(build_system(sc))
         for k in keys:
             if k in res.summary:

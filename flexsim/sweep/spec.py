@@ -205,9 +205,10 @@ class SweepDef:
     source_digest: str | None = None
     #: ``--verify``'s tolerance (None: no verification); part of the identity
     verify: float | None = None
-    #: every case's own error estimates (issue 23; ``--no-estimates``: none); part of the
-    #: identity
-    estimates: bool = True
+    #: every case's own error estimates (issue 23): None (the default) for the open-loop cases,
+    #: True (``--estimates``) for every case, closed loops included, False
+    #: (``--no-estimates``) for none; part of the identity
+    estimates: bool | None = None
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -263,8 +264,8 @@ def sweep_hash(sweep: SweepDef, files: dict[str, str]) -> str:
         parts.append(["scenario file", sweep.source_digest])
     if sweep.verify is not None:
         parts.append(["verify", repr(float(sweep.verify))])
-    if sweep.estimates:
-        parts.append(["estimates"])
+    if sweep.estimates is not False:       # False: as the summaries before issue 23 held
+        parts.append(["estimates"] if sweep.estimates else ["estimates", "open loops"])
     blob = json.dumps(parts, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
