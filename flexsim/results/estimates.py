@@ -1,18 +1,22 @@
 """A run's own errors from the modes and the time step (issue 23): the variants that estimate
 them and the comparison of their logs with the run's.
 
-Every modal run (``flexsim run``, ``flexsim.run``, ``flexsim converge``) is repeated twice,
-cheaply, by ``flexsim.system.run_system``:
+Every modal run (``flexsim run``, ``flexsim.run``, ``flexsim converge``, the open-loop rows of
+``flexsim sweep``), open or closed loop, is repeated twice by ``flexsim.system.run_system``:
 
 =========  ==========================================  ========================================
 estimate   the variant                                 error of the run, from the difference
 =========  ==========================================  ========================================
 ``modes``  every link with one in-plane (and one       |f_N − f_{N−1}|: the error of the run
-           out-of-plane) mode fewer                    with one mode fewer, an upper estimate
-                                                       of the run's own while the modes converge
-                                                       (measured 1.8-3.1× the true error, below)
-``dt``     the step doubled (``simulation.dt`` × 2;    |f_dt − f_2dt| / 15 (RK4: order 4;
-           halved where 2·dt is beyond RK4's limit)    halved: |f_dt − f_dt/2| · 16/15)
+           out-of-plane) mode fewer; a closed loop:    with one mode fewer, an upper estimate
+           one mode more (the modes a loop leaves      of the run's own while the modes converge
+           out can destabilise it: spillover, which    (measured 1.8-3.1× the true error, below);
+           fewer modes never show)                     a loop: |f_N − f_{N+1}|, a probe (below)
+``dt``     the step doubled (``simulation.dt`` × 2);   |f_dt − f_2dt| / 15 (RK4: order 4;
+           halved where 2·dt is beyond RK4's limit,    halved: |f_dt − f_dt/2| · 16/15)
+           or no divisor of a loop's sample time, or
+           the run's stability ratio is above
+           ``DOUBLED_STEP_RATIO`` (pre-asymptotic)
 ``model``  the paper's reduced model only: the same run  |f_paper − f_defaults|: the paper's
            on flexsim's defaults (``PHYSICS_MODEL``)   simplifications (second-order field,
                                                        quadratic energy, no orientation
@@ -24,8 +28,10 @@ estimate   the variant                                 error of the run, from th
 The ``model`` estimate replaces a fitted prediction (40 (max |tip|/L)², the monitors'
 ``predicted_deviation``): it sees what breaks the paper's model wherever it breaks — out-of-plane
 bending carried across a joint, the inertia about ψ near the vertical, the (w/L)² growth — and
-what does not (the stiffened spin-up).  Sweeps run no variants; their ``small_motion_violated``
-flag keeps the fitted rule and its threshold (``flexsim.results.monitors``).
+what does not (the stiffened spin-up).  A sweep's batches run no variants (its
+``error_estimate_*`` columns come from each case rerun as ``flexsim run`` runs it); their
+``small_motion_violated`` flag keeps the fitted rule and its threshold
+(``flexsim.results.monitors``).
 
 The difference is taken on the frame-independent outputs along the whole run, at the common
 record times: the encoders ``q`` [rad], the inertial ``tip_position`` [m] (distance) and the
@@ -33,9 +39,18 @@ tip deflections in the run's own frame [m].  Each is scaled as ``flexsim verify`
 (angles by max(peak |q − q(0)|, 0.1 rad), the tip position by the arm length, the tip
 deflection by its peak, at least 1e-3 L), and the largest scaled value is the estimate's
 ``..._scaled``; a warning says so when it exceeds ``WARN_SCALED`` = 5 %, the default tolerance
-of ``flexsim verify``: the truncation (or the step) alone could then make the modal answer fail
-verification.  The exact engine's answer, the judge, is held to the tighter ``model.tolerance``
-(1e-3 rad, 1 %) by ``flexsim.drivers.exact_run.converged_log``.
+of ``flexsim verify``: the truncation alone could then make the modal answer fail
+verification.  The time step warns above ``DT_WARN_SCALED`` = 1 %, the judge's tolerance: its
+error is numerical and a smaller step removes it.  The exact engine's answer, the judge, is
+held to ``model.tolerance`` (1e-3 rad, 1 %) by ``flexsim.drivers.exact_run.converged_log``.
+
+Closed loops (modal plants; a loop on the exact plant is judged by ``flexsim verify``): the
+step estimate is as accurate as in open loop (within 1 % of the error against dt/8 on the
+Fig. 9 and Fig. 11 loops).  The modal answer of a loop need not converge with the modes — the
+paper's high-gain laws destabilise on the modes they leave out — so the ``modes`` estimate
+there is a probe, not a bound: the Fig. 10, full-actuation and two-link loops diverge with one
+mode more (a warning says so), the Fig. 9 loop is 6.4 % off with four modes and 16 % with
+eight, the gentle one-sensor loop 3.7 % with four and diverges from five.
 
 Measured on the seed link on the defaults (clamped-loaded functions, θ_f = 2 rad, T = 1 s,
 3 s), true errors against the exact engine converged to 2e-5 rad: 3 modes: estimate 0.178 rad,
