@@ -348,13 +348,13 @@ def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str
                                   f"error_estimate_{name}_scaled"), 0.0)
             continue
         variant, why, refused = _variant(scenario, ov)
-        if refused and name == "dt" and not halved:   # 2·dt beyond RK4's limit: dt/2
-            halved = True
-            ov, div, st = E.half_dt_variant(spec)
-            variant, why, _ = _variant(scenario, ov)
+        if refused and name == "dt":   # the other step: 2·dt beyond RK4's limit or no divisor
+            halved = not halved        # of a loop's sample time: dt/2; dt/2 refused: 2·dt
+            ov, div, st = E.half_dt_variant(spec) if halved else E.doubled_dt_variant(spec)
+            variant, why, refused = _variant(scenario, ov)
         vals = E.estimate(name, log, variant, lengths, div, st)
         out |= vals
-        w = E.warning(name, vals, why, halved and name == "dt", more)
+        w = E.warning(name, vals, why, halved and name == "dt", more, refused)
         if w:
             warnings.append(w)
     return out, warnings

@@ -341,3 +341,24 @@ def test_closed_loop_sweep_rows_carry_estimates_when_asked(tmp_path):
         s = flexsim.run(path, [*ov, f"controller.weights.position={w}"]).summary
         for k in ("error_estimate_modes_angle_rad", "error_estimate_dt_scaled"):
             assert rows[k][j] == s[k], k
+
+
+def test_step_estimate_near_the_limit_takes_half_the_step_else_twice(monkeypatch):
+    """The seed link at dt = 4 ms (stability ratio 0.15 > 0.125) is estimated against dt/2
+    (the same |Δ|·16/15 as a run of its own at dt/2 gives; 70.6 µrad against 70.4 µrad
+    measured at dt/8, where 2·dt gives 56.7); were dt/2 refused (a step cap), against 2·dt,
+    quietly."""
+    from flexsim.results import estimates as E
+
+    ov = ["input.theta_final=1.0", "simulation.duration=1.0", "simulation.dt=0.004"]
+    run = flexsim.run(SEED, ov)
+    assert run.summary["monitor_rk4_stability_ratio"] > E.DOUBLED_STEP_RATIO
+    half = flexsim.run(SEED, [*ov[:2], "simulation.dt=0.002", "simulation.log_every=2",
+                              "simulation.estimates=false"]).log
+    d = float(np.max(np.abs(run.log["q"] - half["q"])))
+    assert run.summary["error_estimate_dt_angle_rad"] == pytest.approx(d * 16 / 15, rel=0.02)
+    monkeypatch.setattr(E, "half_dt_variant",
+                        lambda spec: (["simulation.dt=-1.0"], 15 / 16, 1))
+    res = flexsim.run(SEED, ov)
+    assert 0.5 * d < res.summary["error_estimate_dt_angle_rad"] < 1.5 * d   # 0.86 d measured
+    assert not any(w.startswith("time step:") for w in res.monitor_warnings)

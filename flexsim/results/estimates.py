@@ -152,8 +152,14 @@ def step_variant(spec, log: Log) -> tuple[list[str], float, int, bool]:
     ratio is above ``DOUBLED_STEP_RATIO``: then half the step (``half_dt_variant``)."""
     if float(log.attrs.get("monitor_rk4_stability_ratio", 0.0)) > DOUBLED_STEP_RATIO:
         return (*half_dt_variant(spec), True)
+    return (*doubled_dt_variant(spec), False)
+
+
+def doubled_dt_variant(spec) -> tuple[list[str], float, int]:
+    """``dt_variant``'s overrides with the divisor of the difference (15: RK4's error at dt
+    is 1/15 of its difference with 2·dt) and the stride."""
     ov, stride = dt_variant(spec)
-    return ov, 2.0**RK4_ORDER - 1.0, stride, False
+    return ov, 2.0**RK4_ORDER - 1.0, stride
 
 
 def half_dt_variant(spec) -> tuple[list[str], float, int]:
@@ -216,10 +222,11 @@ def estimate(name: str, run: Log, variant: Log | None, lengths: np.ndarray,
 
 
 def warning(name: str, values: dict[str, float], diverged: str | None = None,
-            halved: bool = False, more: bool = False) -> str | None:
+            halved: bool = False, more: bool = False, refused: bool = False) -> str | None:
     """The run's warning for an estimate above its threshold (``WARN_SCALED``; the time step:
-    ``DT_WARN_SCALED``) or for a variant that diverged; ``halved``: the time-step variant ran
-    at half the step; ``more``: the modes variant had one mode more (closed loops)."""
+    ``DT_WARN_SCALED``) or for a variant that diverged (``refused``: that could not be built,
+    ``diverged`` then says why); ``halved``: the time-step variant ran at half the step;
+    ``more``: the modes variant had one mode more (closed loops)."""
     what = {"modes": (f"the same run with one mode {'more' if more else 'fewer'} per link",
                       "add modes (see flexsim converge)" if not more else
                       "the loop is sensitive to the modes it leaves out (spillover): verify it "
@@ -229,6 +236,9 @@ def warning(name: str, values: dict[str, float], diverged: str | None = None,
             "model": ("the same run on flexsim's defaults: exact kinematics, the full kinetic "
                       "energy, orientation constraints", "run the defaults, or verify against "
                       "the exact engine (flexsim verify)")}[name]
+    if diverged is not None and refused:
+        label = {"modes": "modes", "dt": "time step", "model": "paper's model"}[name]
+        return f"{label}: {what[0]} cannot run ({diverged}): no estimate of its error"
     if diverged is not None:
         if name == "dt":
             return (f"time step: {what[0]} diverges ({diverged}): dt is within a factor 2 of "
