@@ -12,6 +12,7 @@ import pytest
 import flexsim
 from flexsim.drivers.exact_run import build_exact_plant
 from flexsim.drivers.simulate_chain import run_plant_batch
+from flexsim.errors import ScenarioError
 from flexsim.rk4 import integrate
 from tests.conftest import ROOT
 
@@ -197,6 +198,8 @@ def test_sweep_rows_carry_the_estimates_flexsim_run_gives(tmp_path):
     flexsim.sweep(SEED, tmp_path / "n", vary, ov, workers=1, estimates=False)
     assert not any(k.startswith("error_estimate_")
                    for k in flexsim.read_summary(tmp_path / "n" / "summary.h5"))
+    with pytest.raises(ScenarioError, match="written with --no-estimates"):
+        flexsim.sweep(SEED, tmp_path / "n", vary, ov, workers=1, resume=True)
     flexsim.sweep(SEED, tmp_path / "m", vary, ov, workers=1)
     rows = flexsim.read_summary(tmp_path / "m" / "summary.h5")
     for i, tf in enumerate((0.5, 2.0)):

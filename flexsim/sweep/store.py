@@ -6,6 +6,7 @@ for ``--resume`` (``SummaryStore.load``) and by ``read_summary``.  The columns: 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import os
@@ -25,6 +26,11 @@ if TYPE_CHECKING:
     from flexsim.sweep.kernel import BatchResult
 
 # ------------------------------------------------------------------------------ output ---
+
+#: how a sweep's ``estimates`` setting reads in a message
+_ESTIMATES = {None: "with the default estimates (open-loop cases)",
+              True: "with --estimates (every case)", False: "with --no-estimates"}
+
 
 class SummaryStore:
     """All rows of a sweep (NaN until done) and their atomic writing to summary.h5/.csv."""
@@ -127,6 +133,13 @@ class SummaryStore:
         if digest is not None and digest != self.sweep.source_digest:
             return (f"the scenario file changed since {path} was written; restore it, or run "
                     "with --overwrite to start the sweep again")
+        files = new if isinstance(new, dict) else {}
+        for alt in (None, True, False):      # written with other --estimates options (issue 23)
+            if alt is not self.sweep.estimates and sweep_hash(
+                    dataclasses.replace(self.sweep, estimates=alt), files) == sid:
+                return (f"{path} was written {_ESTIMATES[alt]}, this run is "
+                        f"{_ESTIMATES[self.sweep.estimates]}; give the same option, or "
+                        "--overwrite to start again")
         if isinstance(old, dict) and (old or new) and sweep_hash(self.sweep, old) == sid:
             changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
             return (f"inputs changed since {path} was written: {', '.join(changed)}; restore "
