@@ -155,9 +155,10 @@ def _sweep():
 def test_process_pool_and_dask_identical_to_in_process(tmp_path):
     pytest.importorskip("dask.distributed")
     sw = _sweep()
-    run_sweep(sw, tmp_path / "a", workers=1, batch_size=12, plots=False)
-    run_sweep(sw, tmp_path / "b", workers=2, batch_size=3, plots=False)
-    rep = run_sweep(sw, tmp_path / "c", workers=2, dask="local", batch_size=4, plots=False)
+    kw = {"plots": False, "estimates": False}   # the estimates run in-process in all three
+    run_sweep(sw, tmp_path / "a", workers=1, batch_size=12, **kw)
+    run_sweep(sw, tmp_path / "b", workers=2, batch_size=3, **kw)
+    rep = run_sweep(sw, tmp_path / "c", workers=2, dask="local", batch_size=4, **kw)
     assert rep.n_batches == 3
     a, b, c = (_table(tmp_path / d / "summary.h5") for d in "abc")
     assert len(a["case"]) == 12

@@ -90,7 +90,7 @@ def test_chain_final_angle_error_and_maneuver(tmp_path):
     fixed = ["simulation.duration=0.5", "simulation.dt=0.0005", inp,
              "input.1.maneuver_time=0.45"]
     sw = load_sweep(TWO, ["input.1.amplitude=0,5"], fixed)
-    run_sweep(sw, tmp_path, workers=1, plots=False)
+    run_sweep(sw, tmp_path, workers=1, plots=False, estimates=False)   # not about estimates
     rows = read_summary(tmp_path / "summary.h5")
     for i, (a1,) in enumerate(sw.cases):
         ref = chain_summary(simulate_chain(build(load_scenario(
