@@ -361,7 +361,8 @@ def sweep_cmd(
         "--estimates/--no-estimates", help="each case's own error estimates (modes, time "
                                            "step, the paper's model) as flexsim run gives "
                                            "them, columns error_estimate_*: by default for "
-                                           "the open-loop cases (1.5-3x the sweep), "
+                                           "the open-loop cases (each rerun alone: 1.3-8x "
+                                           "the sweep), "
                                            "--estimates for closed loops too (about 4x each "
                                            "loop), --no-estimates for none",
         show_default=False)] = None,

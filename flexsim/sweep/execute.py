@@ -352,8 +352,9 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
     process).  ``estimates``: each case's own error estimates (modes, time step, the paper's
     model: ``flexsim.results.estimates``), the columns ``error_estimate_*``, every case that
     estimates them (``flexsim.system.estimated_kind``) run as ``flexsim run`` runs it (one
-    case at a time, in this process): None (default) the open-loop cases (1.5-3x the sweep's
-    time on the seed link), True also the closed loops (about 4x the loop each, unbatched),
+    case at a time, in this process): None (default) the open-loop cases (measured 8x a
+    200-case seed sweep, whose batch is ~30x cheaper per case than a run, 1.3x a 5-case
+    two-link one), True also the closed loops (about 4x the loop each, unbatched),
     False none.  Exact-engine cases carry their own ``exact_error_estimate_*`` always.
     """
     out = Path(out_dir)
