@@ -74,7 +74,7 @@ DT_WARN_SCALED = 0.01
 #: the run's RK4 stability ratio (dt·ω_max / 2√2) above which the step error is estimated
 #: against half the step, not twice it: at 2·dt the stiffest mode sits at ω_max·2·dt > 0.71,
 #: where RK4 damps it numerically (|R| < 0.99996 per step) and the doubled run's error is no
-#: longer 16× the run's (measured 3.5× and 8.5× on the three-link arm of
+#: longer 16× the run's (measured 4.0× and 8.5× on the three-link arm of
 #: tests/test_estimates.py at ratios 0.30 and 0.15), so |f_dt − f_2dt| / 15 underestimates
 #: (5× and 2× there); |f_dt − f_dt/2| · 16/15 holds wherever dt/2 is the better run
 DOUBLED_STEP_RATIO = 0.125
