@@ -357,10 +357,13 @@ def sweep_cmd(
                          "columns verify_* (flexsim verify's scaled deviations)")] = False,
     verify_tol: Annotated[float, typer.Option(
         "--verify-tolerance", help="tolerance of --verify's verify_within_tolerance")] = 0.05,
-    estimates: Annotated[bool, typer.Option(
-        "--estimates", help="also estimate every case's own errors (modes, time step, the "
-                            "paper's model), as flexsim run does: columns error_estimate_*; "
-                            "about 2-4x the time")] = False,
+    estimates: Annotated[bool | None, typer.Option(
+        "--estimates/--no-estimates", help="each case's own error estimates (modes, time "
+                                           "step, the paper's model) as flexsim run gives "
+                                           "them, columns error_estimate_*; each case is "
+                                           "rerun alone with its variants: 1.3-8x the sweep "
+                                           "(default: none)",
+        show_default=False)] = False,
 ) -> None:
     """Parameter study: vary scenario keys over a grid, a zip or a random sample."""
 

@@ -12,6 +12,7 @@ import pytest
 import flexsim
 from flexsim.drivers.exact_run import build_exact_plant
 from flexsim.drivers.simulate_chain import run_plant_batch
+from flexsim.errors import ScenarioError
 from flexsim.rk4 import integrate
 from tests.conftest import ROOT
 
@@ -190,10 +191,17 @@ def test_converge_over_the_time_step_reports_the_step_estimate():
 
 def test_sweep_rows_carry_the_estimates_flexsim_run_gives(tmp_path):
     """``flexsim sweep --estimates``: each row's ``error_estimate_*`` columns are those of
-    ``flexsim run`` on that case; an exact-engine sweep carries the judge's own estimate in
-    every row without asking."""
+    ``flexsim run`` on that case (by default, ``--no-estimates``: none; a resume with the
+    other option is refused, naming both); an exact-engine sweep carries the judge's own
+    estimate in every row and reruns no case for the modal estimates."""
     ov = ["simulation.duration=0.4"]
     vary = ["input.theta_final=0.5,2.0"]
+    flexsim.run_sweep(SEED, tmp_path / "n", vary, ov, workers=1)
+    assert not any(k.startswith("error_estimate_")
+                   for k in flexsim.read_summary(tmp_path / "n" / "summary.h5"))
+    with pytest.raises(ScenarioError, match="written without estimates"):
+        flexsim.run_sweep(SEED, tmp_path / "n", vary, ov, workers=1, resume=True,
+                          estimates=True)
     flexsim.run_sweep(SEED, tmp_path / "m", vary, ov, workers=1, estimates=True)
     rows = flexsim.read_summary(tmp_path / "m" / "summary.h5")
     for i, tf in enumerate((0.5, 2.0)):
@@ -202,8 +210,17 @@ def test_sweep_rows_carry_the_estimates_flexsim_run_gives(tmp_path):
         for k in ("error_estimate_modes_angle_rad", "error_estimate_dt_scaled"):
             assert rows[k][j] == s[k], k
     ex = ["simulation.duration=0.1", "model.engine=exact", "model.segments=8"]
-    flexsim.run_sweep(SEED, tmp_path / "e", vary, ex, workers=1)
+    import flexsim.system as S
+
+    def no_rerun(scenario):
+        raise AssertionError("an exact case is rerun for modal estimates")
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(S, "build_system", no_rerun)
+        flexsim.run_sweep(SEED, tmp_path / "e", vary, ex, workers=1)
     rows = flexsim.read_summary(tmp_path / "e" / "summary.h5")
+    assert not any(k.startswith("error_estimate_") and np.isfinite(rows[k]).any()
+                   for k in rows)
     s = flexsim.run(SEED, [*ex, "input.theta_final=2.0"]).summary
     j = int(np.flatnonzero(np.asarray(rows["case"]) == 1)[0])
     assert rows["exact_error_estimate_angle_rad"][j] == s["exact_error_estimate_angle_rad"]
@@ -225,3 +242,128 @@ def test_a_refused_variant_never_fails_the_run(monkeypatch):
     res = flexsim.run(path, ov)
     assert res.diverged is None and np.isnan(res.summary["error_estimate_dt_scaled"])
     assert any(w.startswith("time step:") for w in res.monitor_warnings)
+
+
+#: issue 23's time-step case: a three-link arm in a vertical plane on the defaults (three
+#: clamped-loaded modes per link, exact kinematics), thin links whose stiffest coupled mode is
+#: ω_max = 4173 rad/s (the issue's 4175), rest-to-rest torques designed for the rigid arm that
+#: leave it raised at T = 1 s, where the run ends
+THREE_LINK = """\
+name: three-link-vertical
+links:
+""" + "".join("  - {length: 0.5, mass_per_length: 1.0, EI: 23.5}\n" for _ in range(3)) + """\
+plane: vertical
+gravity: 9.81
+simulation: {duration: 1.0, dt: 0.0002}
+input:
+  - {profile: sine, theta_final: 1.0, maneuver_time: 1.0}
+  - {profile: sine, theta_final: 0.5, maneuver_time: 1.0}
+  - {profile: sine, theta_final: 0.5, maneuver_time: 1.0}
+"""
+
+
+@pytest.mark.slow
+def test_three_link_arm_warns_at_0p2_ms_and_is_quiet_at_0p05_ms(tmp_path):
+    """At dt = 0.2 ms (stability ratio 0.30) θ₁(T) is 0.13 rad off the run at 0.05 ms, whose
+    own error is 200× smaller (0.7 mrad against 0.025 ms, measured): the step estimate, taken
+    against dt/2 this near RK4's limit, is within 1.5× of that error and warns; at 0.05 ms it
+    is quiet.  (The doubled step underestimated 5×: 0.028 rad.)"""
+    path = tmp_path / "three.yaml"
+    path.write_text(THREE_LINK)
+    coarse = flexsim.run(path)
+    fine = flexsim.run(path, ["simulation.dt=0.00005"])
+    s, f = coarse.summary, fine.summary
+    assert abs(s["monitor_omega_max_rad_s"] - 4175.0) < 0.01 * 4175.0
+    assert abs(s["theta1_at_T_rad"] - f["theta1_at_T_rad"]) > 0.1
+    err = float(np.max(np.abs(coarse.log["q"] - fine.log["q"][::4])))
+    est = s["error_estimate_dt_angle_rad"]
+    assert err / 1.5 <= est <= 1.5 * err, (err, est)
+    step = [w for w in coarse.monitor_warnings if w.startswith("time step:")]
+    assert len(step) == 1 and "half the step" in step[0]
+    assert f["error_estimate_dt_scaled"] < 0.01 < s["error_estimate_dt_scaled"]
+    assert not any(w.startswith("time step:") for w in fine.monitor_warnings)
+
+
+CLOSED = ROOT / "scenarios"
+
+
+@pytest.mark.parametrize("name, dt", [("closed_loop_fig9_rigid_frame", 0.001),
+                                      ("closed_loop_fig9_rigid_frame", 0.002),
+                                      ("closed_loop_fig11_modal3", 0.001)])
+def test_closed_loop_time_step_estimate_against_a_finer_step(name, dt):
+    """A modal closed loop estimates its step error as an open loop does: at dt = 1 ms
+    against 2·dt (the sample time h = 2 ms is a multiple of it), at dt = h against dt/2
+    (2·dt is no divisor of h); within 1.5× of the error measured against dt/8 (measured:
+    within 1 %)."""
+    ov = ["simulation.duration=0.6", f"simulation.dt={dt}"]
+    run = flexsim.run(CLOSED / f"{name}.yaml", ov)
+    fine = flexsim.run(CLOSED / f"{name}.yaml", [*ov[:1], f"simulation.dt={dt / 8}",
+                                                  "simulation.log_every=8",
+                                                  "simulation.estimates=false"]).log
+    err = float(np.max(np.abs(run.log["q"] - fine["q"])))
+    est = run.summary["error_estimate_dt_angle_rad"]
+    assert err / 1.5 <= est <= 1.5 * err, (err, est)
+
+
+def test_closed_loop_truncation_probe_has_one_mode_more():
+    """Closed loops are probed with one mode more per link (spillover): the Fig. 10 loop
+    (one controlled mode of three) diverges with a fourth plant mode, and says so; the Fig. 9
+    loop warns (6.4 %), rightly: against eight plant modes it is 0.18 rad off (16 %, measured).
+    A closed loop on the exact plant reruns nothing (flexsim verify judges it)."""
+    from flexsim.system import estimated_kind
+
+    fig10 = flexsim.run(CLOSED / "closed_loop_fig10_modal1.yaml", ["simulation.duration=0.6"])
+    assert np.isnan(fig10.summary["error_estimate_modes_scaled"])
+    assert any(w.startswith("modes: the same run with one mode more") and "destabilises" in w
+               for w in fig10.monitor_warnings)
+    fig9 = flexsim.run(CLOSED / "closed_loop_fig9_rigid_frame.yaml")
+    s = fig9.summary
+    assert s["error_estimate_modes_scaled"] > 0.05
+    assert any(w.startswith("modes: the estimated truncation error (the same run with one "
+                            "mode more") for w in fig9.monitor_warnings)
+    four = flexsim.run(CLOSED / "closed_loop_fig9_rigid_frame.yaml",
+                       ["links.0.modes=4", "simulation.estimates=false"]).log
+    full = float(np.max(np.abs(fig9.log["q"] - four["q"])))    # the variant keeps 400 records
+    assert 0.95 * full <= s["error_estimate_modes_angle_rad"] <= full
+    exact = flexsim.load_scenario(ROOT / "scenarios" / "control" / "exact_two_link.yaml")
+    assert not estimated_kind(exact)
+
+
+def test_closed_loop_sweep_rows_carry_estimates_when_asked(tmp_path):
+    """A closed-loop sweep reruns no case by default (each rerun costs about 4× its loop,
+    unbatched); with ``estimates=True`` (``--estimates``) each row carries what ``flexsim run``
+    gives that case."""
+    path = CLOSED / "closed_loop_fig9_rigid_frame.yaml"
+    ov, vary = ["simulation.duration=0.3"], ["controller.weights.position=2.5e5,1e5"]
+    flexsim.run_sweep(path, tmp_path / "d", vary, ov, workers=1)
+    rows = flexsim.read_summary(tmp_path / "d" / "summary.h5")
+    assert not any(k.startswith("error_estimate_") and np.isfinite(rows[k]).any()
+                   for k in rows)
+    flexsim.run_sweep(path, tmp_path / "e", vary, ov, workers=1, estimates=True)
+    rows = flexsim.read_summary(tmp_path / "e" / "summary.h5")
+    for i, w in enumerate((2.5e5, 1e5)):
+        j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])
+        s = flexsim.run(path, [*ov, f"controller.weights.position={w}"]).summary
+        for k in ("error_estimate_modes_angle_rad", "error_estimate_dt_scaled"):
+            assert rows[k][j] == s[k], k
+
+
+def test_step_estimate_near_the_limit_takes_half_the_step_else_twice(monkeypatch):
+    """The seed link at dt = 4 ms (stability ratio 0.15 > 0.125) is estimated against dt/2
+    (the same |Δ|·16/15 as a run of its own at dt/2 gives; 70.6 µrad against 70.4 µrad
+    measured at dt/8, where 2·dt gives 56.7); were dt/2 refused (a step cap), against 2·dt,
+    quietly."""
+    from flexsim.results import estimates as E
+
+    ov = ["input.theta_final=1.0", "simulation.duration=1.0", "simulation.dt=0.004"]
+    run = flexsim.run(SEED, ov)
+    assert run.summary["monitor_rk4_stability_ratio"] > E.DOUBLED_STEP_RATIO
+    half = flexsim.run(SEED, [*ov[:2], "simulation.dt=0.002", "simulation.log_every=2",
+                              "simulation.estimates=false"]).log
+    d = float(np.max(np.abs(run.log["q"] - half["q"])))
+    assert run.summary["error_estimate_dt_angle_rad"] == pytest.approx(d * 16 / 15, rel=0.02)
+    monkeypatch.setattr(E, "half_dt_variant",
+                        lambda spec: (["simulation.dt=-1.0"], 15 / 16, 1))
+    res = flexsim.run(SEED, ov)
+    assert 0.5 * d < res.summary["error_estimate_dt_angle_rad"] < 1.5 * d   # 0.86 d measured
+    assert not any(w.startswith("time step:") for w in res.monitor_warnings)

@@ -155,9 +155,10 @@ def _sweep():
 def test_process_pool_and_dask_identical_to_in_process(tmp_path):
     pytest.importorskip("dask.distributed")
     sw = _sweep()
-    run_sweep(sw, tmp_path / "a", workers=1, batch_size=12, plots=False)
-    run_sweep(sw, tmp_path / "b", workers=2, batch_size=3, plots=False)
-    rep = run_sweep(sw, tmp_path / "c", workers=2, dask="local", batch_size=4, plots=False)
+    kw = {"plots": False, "estimates": False}   # the estimates run in-process in all three
+    run_sweep(sw, tmp_path / "a", workers=1, batch_size=12, **kw)
+    run_sweep(sw, tmp_path / "b", workers=2, batch_size=3, **kw)
+    rep = run_sweep(sw, tmp_path / "c", workers=2, dask="local", batch_size=4, **kw)
     assert rep.n_batches == 3
     a, b, c = (_table(tmp_path / d / "summary.h5") for d in "abc")
     assert len(a["case"]) == 12
@@ -277,8 +278,9 @@ def test_workers_bound_the_threads_of_an_in_process_sweep(tmp_path, monkeypatch)
     before = numba.get_num_threads()
     sw = load_sweep(SEED, ["input.maneuver_time=0.6:1.2:10", "input.theta_final=1:2:7"],
                     ["simulation.duration=0.3"])
-    run_sweep(sw, tmp_path / "one", workers=1, plots=False)
-    run_sweep(sw, tmp_path / "two", workers=2, batch_size=len(sw.cases), plots=False)
+    run_sweep(sw, tmp_path / "one", workers=1, plots=False, estimates=False)
+    run_sweep(sw, tmp_path / "two", workers=2, batch_size=len(sw.cases), plots=False,
+              estimates=False)
     assert seen == [1, min(2, numba.config.NUMBA_NUM_THREADS)]
     assert numba.get_num_threads() == before
     a, b = _table(tmp_path / "one" / "summary.h5"), _table(tmp_path / "two" / "summary.h5")

@@ -338,7 +338,7 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
               progress: Callable[[int, int], None] | None = None,
               on_start: Callable[[int, int], None] | None = None,
               overwrite: bool = False, verify: float | None = None,
-              estimates: bool = False) -> SweepReport:
+              estimates: bool | None = False) -> SweepReport:
     """Plan, run (locally, in processes or on Dask) and write a sweep; see ``flexsim.sweep``.
 
     ``progress(n_new, case_steps)`` is called after each batch; ``on_start(n_total, n_done)``
@@ -349,10 +349,15 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
     saying how many cases summary.h5 holds.  Guarantees: ``flexsim.results.outputs``.
     ``verify``: a tolerance; every case is also run on the exact engine and compared
     (``flexsim.analysis.verify``), adding the columns ``verify_*`` (one case at a time, in this
-    process).  ``estimates``: every case's own error estimates (modes, time step, the paper's
-    model: ``flexsim.results.estimates``), the columns ``error_estimate_*``, each case run as
-    ``flexsim run`` runs it (one case at a time, in this process; about 2-4x the sweep's
-    time).  Exact-engine cases carry their own ``exact_error_estimate_*`` always.
+    process).  ``estimates``: each case's own error estimates (modes, time step, the paper's
+    model: ``flexsim.results.estimates``), the columns ``error_estimate_*``, every case that
+    estimates them (``flexsim.system.estimated_kind``) run as ``flexsim run`` runs it (one
+    case at a time, in this process): False (the default) none, True every case, closed
+    loops included (about 4x the loop each), None the open-loop cases.  Not by default: the
+    reruns are not batched, so they cost 8x a 200-case seed sweep (whose batch is ~30x
+    cheaper per case than a run) and 1.3x a 5-case two-link one (issue 26 keeps the
+    defaults fast; batching the variants is issue 23's next step).  Exact-engine cases carry
+    their own ``exact_error_estimate_*`` always.
     """
     out = Path(out_dir)
     workers = check_workers(workers)
@@ -363,8 +368,9 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
         verify = check_tolerance(verify, "--verify-tolerance")
     if resume and overwrite:
         raise ScenarioError("--overwrite", "give either --resume or --overwrite, not both")
-    if verify != sweep.verify or estimates != sweep.estimates:   # part of the identity
-        sweep = replace(sweep, verify=verify, estimates=bool(estimates))
+    if verify != sweep.verify or estimates is not sweep.estimates:   # part of the identity
+        sweep = replace(sweep, verify=verify,
+                        estimates=None if estimates is None else bool(estimates))
     _check_sweep_folder(sweep, out, keep_histories, plots)
     created = _make_folder(out)
     ok = False
@@ -675,7 +681,7 @@ def _take(store: SummaryStore, sweep: SweepDef, res: BatchResult, verify: float 
     if verify is not None:
         for k, col in _verify_rows(sweep, res.case_ids, verify).items():
             store.column(k)[res.case_ids] = col
-    if sweep.estimates:
+    if sweep.estimates is not False:
         for k, col in _estimate_rows(sweep, res.case_ids).items():
             store.column(k)[res.case_ids] = col
 
@@ -715,9 +721,10 @@ def _verify_rows(sweep: SweepDef, ids: np.ndarray, tolerance: float) -> dict[str
 def _estimate_rows(sweep: SweepDef, ids: np.ndarray) -> dict[str, np.ndarray]:
     """The cases ``ids`` run as ``flexsim run`` runs them, with their own error estimates
     (``flexsim.system.own_errors``): the ``error_estimate_*`` columns (NaN where a case
-    diverged or its kind has none)."""
+    diverged, its kind has none or, unless ``sweep.estimates`` is True, it is a closed
+    loop)."""
     from flexsim.results.metrics import ESTIMATE_METRICS
-    from flexsim.system import build_system, run_system
+    from flexsim.system import build_system, estimated_kind, run_system
 
     keys = [k for k in ESTIMATE_METRICS if k.startswith("error_estimate_")]
     cols = {k: np.full(len(ids), np.nan) for k in keys}
@@ -725,8 +732,11 @@ def _estimate_rows(sweep: SweepDef, ids: np.ndarray) -> dict[str, np.ndarray]:
         data = copy.deepcopy(sweep.base)
         for k, v in zip(sweep.keys, sweep.cases[int(i)]):
             apply_override(data, k, copy.deepcopy(v))
-        res = run_system(build_system(validate(data, sweep.base_dir, sweep.name,
-                                               allow_outside=sweep.allow_outside)))
+        sc = validate(data, sweep.base_dir, sweep.name, allow_outside=sweep.allow_outside)
+        if not estimated_kind(sc) or (sc.spec.controller is not None
+                                      and sweep.estimates is not True):
+            continue                     # exact engine (a closed loop unless asked): no rerun
+        res = run_system(build_system(sc))
         for k in keys:
             if k in res.summary:
                 cols[k][r] = res.summary[k]

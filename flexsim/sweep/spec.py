@@ -205,8 +205,10 @@ class SweepDef:
     source_digest: str | None = None
     #: ``--verify``'s tolerance (None: no verification); part of the identity
     verify: float | None = None
-    #: ``--estimates``: every case's own error estimates (issue 23); part of the identity
-    estimates: bool = False
+    #: every case's own error estimates (issue 23): False (the default, ``--no-estimates``)
+    #: none, True (``--estimates``) every case, closed loops included, None the open-loop
+    #: cases (``run_sweep``'s docstring says why not by default); part of the identity
+    estimates: bool | None = False
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -262,8 +264,8 @@ def sweep_hash(sweep: SweepDef, files: dict[str, str]) -> str:
         parts.append(["scenario file", sweep.source_digest])
     if sweep.verify is not None:
         parts.append(["verify", repr(float(sweep.verify))])
-    if sweep.estimates:
-        parts.append(["estimates"])
+    if sweep.estimates is not False:       # False: as the summaries before issue 23 held
+        parts.append(["estimates"] if sweep.estimates else ["estimates", "open loops"])
     blob = json.dumps(parts, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
