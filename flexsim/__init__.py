@@ -12,18 +12,14 @@ The Python API (``flexsim.api``) is re-exported here::
                             ["input.maneuver_time=0.8:1.2:5"])     # a parameter study
     table = flexsim.read_summary("results/sweep-seed-open-loop/summary.h5")  # a sweep's rows
 
-``flexsim.run_sweep`` is the sweep API function.  ``flexsim.sweep(...)`` is its former name,
-still bound to it (``_Package`` below keeps the name from being rebound to the subpackage
-``flexsim.sweep``) until ``tests/test_entry_points.py`` and the README call ``run_sweep``;
-import the package's parts by their full name (``from flexsim.sweep import load_sweep``; the
-single link's driver is ``flexsim.drivers.simulate``).  The functions are loaded on first use,
+``flexsim.run_sweep`` is the sweep API function; ``flexsim.sweep`` is the sweep package
+(``from flexsim.sweep import load_sweep``; the single link's driver is
+``flexsim.drivers.simulate``).  The functions are loaded on first use,
 so ``import flexsim`` (and the CLI's start) stays light.
 """
 
 from __future__ import annotations
 
-import sys
-import types
 from typing import Any
 
 from flexsim import _cache
@@ -32,7 +28,7 @@ from flexsim._version import __version__
 _cache.configure()   # numba's cache folder per kernel source (before numba is imported)
 
 __all__ = ["build_model", "load_scenario", "read_log", "read_summary", "run", "run_sweep",
-           "simulate", "sweep", "write_run"]
+           "simulate", "write_run"]
 _ = __version__   # re-exported: flexsim.__version__ (kept in flexsim._version, a leaf)
 
 
@@ -46,17 +42,3 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted({*globals(), *__all__})
-
-
-class _Package(types.ModuleType):
-    """Keeps the API names bound to the functions when the subpackage ``flexsim.sweep`` is
-    imported (the import system would set it as an attribute here): only for the former name
-    ``flexsim.sweep(...)`` of ``run_sweep``; it goes with that name."""
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        if name in __all__ and isinstance(value, types.ModuleType):
-            return
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package

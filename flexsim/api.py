@@ -38,7 +38,7 @@ from flexsim.scenario import Scenario
 from flexsim.scenario import load_scenario as _load_scenario
 
 __all__ = ["DivergenceError", "ScenarioError", "build_model", "load_scenario", "read_log",
-           "read_summary", "run", "run_sweep", "simulate", "sweep", "write_run"]
+           "read_summary", "run", "run_sweep", "simulate", "write_run"]
 
 
 def load_scenario(path: str | Path, overrides: Sequence[str] = (),
@@ -215,13 +215,6 @@ def run_sweep(path: str | Path, out_dir: str | Path, vary: Sequence[str] = (),
                       plots=plots, **kwargs)
 
 
-#: the former name of ``run_sweep``: ``flexsim.sweep(...)`` still calls it (``flexsim``'s
-#: ``_Package`` keeps the name bound to this function, not to the subpackage ``flexsim.sweep``)
-#: until ``tests/test_entry_points.py`` and the README's example call ``run_sweep``; then this
-#: alias, the ``read_summary`` attribute below and ``_Package`` go
-sweep = run_sweep
-
-
 def read_summary(path: str | Path) -> dict[str, Any]:
     """A sweep's ``summary.h5`` as columns (``flexsim.sweep.read_summary``): ``case``, every
     varied key, every metric, each an array in case-row order.
@@ -233,16 +226,12 @@ def read_summary(path: str | Path) -> dict[str, Any]:
         table = flexsim.read_summary(rep.out_dir / "summary.h5")
         table["theta_error_end_rad"]
 
-    Also reachable as ``flexsim.sweep.read_summary`` (the sweep package's function; while the
-    former name ``flexsim.sweep`` is bound to ``run_sweep``, an attribute of it).  A missing or
-    malformed file raises
-    ``ScenarioError("SUMMARY", ...)``."""
+    Also ``flexsim.sweep.read_summary`` (the sweep package's function).  A missing or
+    malformed file raises ``ScenarioError("SUMMARY", ...)``."""
     from flexsim.sweep import read_summary as _read_summary
 
     return _read_summary(path)
 
-
-sweep.read_summary = read_summary   # flexsim.sweep.read_summary(...) while the alias lasts
 
 
 def read_log(path: str | Path) -> Log:

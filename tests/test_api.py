@@ -1,5 +1,6 @@
 """The Python API: ``simulate(load_scenario(...))`` is what ``flexsim run`` writes, to the bit."""
 
+import types
 from pathlib import Path
 
 import h5py
@@ -79,7 +80,7 @@ def test_names_are_the_functions_after_submodule_import():
 
     assert flexsim.simulate is flexsim.api.simulate
     assert flexsim.run_sweep is flexsim.api.run_sweep
-    assert flexsim.sweep is flexsim.api.run_sweep      # the former name, until it goes
+    assert isinstance(flexsim.sweep, types.ModuleType)  # the package (the API: run_sweep)
 
 
 def test_errors(tmp_path):

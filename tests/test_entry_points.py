@@ -79,7 +79,7 @@ def test_every_entry_point_agrees(tmp_path, name, engine):
                 got = conv.metrics[k][0]
                 assert got == v or (np.isnan(v) and np.isnan(got)), k
     # a one-case sweep
-    rep = flexsim.sweep(path, tmp_path / "sweep", [SHORT], short[1:], workers=1)
+    rep = flexsim.run_sweep(path, tmp_path / "sweep", [SHORT], short[1:], workers=1)
     row = {k: v[0] for k, v in read_summary(rep.out_dir / "summary.h5").items()
            if np.ndim(v) == 1}
     assert bool(row["diverged"]) == (res.diverged is not None)
