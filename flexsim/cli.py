@@ -360,9 +360,9 @@ def sweep_cmd(
     estimates: Annotated[bool | None, typer.Option(
         "--estimates/--no-estimates", help="each case's own error estimates (modes, time "
                                            "step, the paper's model) as flexsim run gives "
-                                           "them, columns error_estimate_*; each case is "
-                                           "rerun alone with its variants: 1.3-8x the sweep "
-                                           "(default: none)",
+                                           "them, columns error_estimate_*; the variants "
+                                           "run batched: 1.7x a seed sweep on the defaults, "
+                                           "7x on the paper's model (default: none)",
         show_default=False)] = False,
 ) -> None:
     """Parameter study: vary scenario keys over a grid, a zip or a random sample."""

@@ -330,9 +330,11 @@ def test_closed_loop_truncation_probe_has_one_mode_more():
 
 
 def test_closed_loop_sweep_rows_carry_estimates_when_asked(tmp_path):
-    """A closed-loop sweep reruns no case by default (each rerun costs about 4× its loop,
-    unbatched); with ``estimates=True`` (``--estimates``) each row carries what ``flexsim run``
-    gives that case."""
+    """A closed-loop sweep reruns no case by default; with ``estimates=True``
+    (``--estimates``) each row carries what ``flexsim run`` gives that case: the variants run
+    batched with the weights along the batch axis, which matches the case alone to round-off
+    (the closed-loop batch contract, 1e-12 of the angles, not bit for bit), so the estimate,
+    a difference of two such runs of ~1e-6 rad, to 1e-9 of itself."""
     path = CLOSED / "closed_loop_fig9_rigid_frame.yaml"
     ov, vary = ["simulation.duration=0.3"], ["controller.weights.position=2.5e5,1e5"]
     flexsim.run_sweep(path, tmp_path / "d", vary, ov, workers=1)
@@ -345,7 +347,8 @@ def test_closed_loop_sweep_rows_carry_estimates_when_asked(tmp_path):
         j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])
         s = flexsim.run(path, [*ov, f"controller.weights.position={w}"]).summary
         for k in ("error_estimate_modes_angle_rad", "error_estimate_dt_scaled"):
-            assert rows[k][j] == s[k], k
+            assert rows[k][j] == pytest.approx(s[k], rel=1e-9, abs=0.0), k
+            assert s[k] > 0.0, k
 
 
 def test_step_estimate_near_the_limit_takes_half_the_step_else_twice(monkeypatch):
@@ -367,3 +370,58 @@ def test_step_estimate_near_the_limit_takes_half_the_step_else_twice(monkeypatch
     res = flexsim.run(SEED, ov)
     assert 0.5 * d < res.summary["error_estimate_dt_angle_rad"] < 1.5 * d   # 0.86 d measured
     assert not any(w.startswith("time step:") for w in res.monitor_warnings)
+
+
+def test_batched_sweep_estimates_on_the_defaults_equal_flexsim_run(tmp_path, monkeypatch):
+    """On the defaults (the nonlinear chain's batches) the ``--estimates`` variants run as
+    batches (``flexsim.sweep.estimates``), never case by case, and every row's columns equal
+    ``flexsim run``'s bit for bit (a batched case gives the bits of its run alone)."""
+    import flexsim.sweep.execute as X
+
+    def no_serial(sweep, ids):
+        raise AssertionError(f"cases {list(ids)} rerun one by one")
+
+    monkeypatch.setattr(X, "_estimate_rows", no_serial)
+    ov = ["simulation.duration=0.4", "model.kinematics=exact", "model.kinetic_energy=full",
+          "model.orientation_constraints=true"]
+    vary = ["input.theta_final=0.5,2.0,3.0"]
+    flexsim.run_sweep(SEED, tmp_path / "b", vary, ov, workers=1, estimates=True, plots=False)
+    rows = flexsim.read_summary(tmp_path / "b" / "summary.h5")
+    for i, tf in enumerate((0.5, 2.0, 3.0)):
+        j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])
+        s = flexsim.run(SEED, [*ov, f"input.theta_final={tf}"]).summary
+        for k in ("error_estimate_modes_angle_rad", "error_estimate_modes_tip_m",
+                  "error_estimate_dt_angle_rad", "error_estimate_dt_scaled"):
+            assert rows[k][j] == s[k] and s[k] > 0.0, k
+
+
+@pytest.mark.parametrize("scenario", ["seed_open_loop.yaml", "planar_two_link.yaml"])
+def test_batched_sweep_estimates_on_the_papers_model_equal_flexsim_run(tmp_path, monkeypatch,
+                                                                       scenario):
+    """The paper model's fast paths (the single link's and the chain's batches) keep logs
+    with the monitors' attributes, so their ``--estimates`` variants (the model variant on
+    the defaults included) run batched too, and every row equals ``flexsim run``'s: bit for
+    bit on the single link, to round-off on the chain."""
+    import flexsim.sweep.execute as X
+
+    def no_serial(sweep, ids):
+        raise AssertionError(f"cases {list(ids)} rerun one by one")
+
+    monkeypatch.setattr(X, "_estimate_rows", no_serial)
+    path = ROOT / "scenarios" / scenario
+    ov = ["simulation.duration=0.3"]
+    key = "input.maneuver_time" if scenario.startswith("seed") else "input.0.amplitude"
+    values = (0.8, 1.0) if scenario.startswith("seed") else (60.0, 90.0)
+    vary = [f"{key}={values[0]},{values[1]}"]
+    flexsim.run_sweep(path, tmp_path / "p", vary, ov, workers=1, estimates=True, plots=False)
+    rows = flexsim.read_summary(tmp_path / "p" / "summary.h5")
+    for i, v in enumerate(values):
+        j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])
+        s = flexsim.run(path, [*ov, f"{key}={v}"]).summary
+        keys = [k for k in s if k.startswith("error_estimate_")]
+        assert {"error_estimate_modes_scaled", "error_estimate_dt_scaled"} <= set(keys)
+        for k in keys:     # (a paper chain's batch runs chain.rhs on the batch axis, a run
+            # the compiled kernel: the same trajectories to ~1e-15 rad, test_sweep_kinds; an
+            # estimate is a difference of two such runs)
+            assert rows[k][j] == (s[k] if scenario.startswith("seed")
+                                  else pytest.approx(s[k], rel=1e-9, abs=1e-13)), k

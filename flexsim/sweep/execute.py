@@ -39,6 +39,7 @@ from flexsim.results.outputs import (
 )
 from flexsim.scenario import apply_override, validate
 from flexsim.scenario.bounds import check_tolerance
+from flexsim.sweep.estimates import ESTIMATE_BATCH, estimate_rows
 from flexsim.sweep.kernel import BatchResult, run_batch_task
 from flexsim.sweep.plan import (
     DEFAULT_BATCH,
@@ -351,12 +352,11 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
     (``flexsim.analysis.verify``), adding the columns ``verify_*`` (one case at a time, in this
     process).  ``estimates``: each case's own error estimates (modes, time step, the paper's
     model: ``flexsim.results.estimates``), the columns ``error_estimate_*``, every case that
-    estimates them (``flexsim.system.estimated_kind``) run as ``flexsim run`` runs it (one
-    case at a time, in this process): False (the default) none, True every case, closed
-    loops included (about 4x the loop each), None the open-loop cases.  Not by default: the
-    reruns are not batched, so they cost 8x a 200-case seed sweep (whose batch is ~30x
-    cheaper per case than a run) and 1.3x a 5-case two-link one (issue 26 keeps the
-    defaults fast; batching the variants is issue 23's next step).  Exact-engine cases carry
+    estimates them (``flexsim.system.estimated_kind``) as ``flexsim run`` gives them, each
+    variant run for the batch's cases as batches (``flexsim.sweep.estimates``): False (the
+    default) none, True every case, closed loops included, None the open-loop cases.  Not by
+    default: measured 1.7x a 200-case seed sweep on the defaults, 7x a 1,000-case one on the
+    paper's model (whose model variant is a run on the defaults).  Exact-engine cases carry
     their own ``exact_error_estimate_*`` always.
     """
     out = Path(out_dir)
@@ -621,7 +621,7 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
             _take(store, sweep, res, verify)
             steps += res.case_steps
             integ += res.seconds
-            if res.logs:
+            if res.logs and keep_histories:
                 _write_histories(out, recorded, res)
             now = time.perf_counter()
             if now - last_write > 1.0:
@@ -664,11 +664,14 @@ def _plan(sweep: SweepDef, todo: list[int], workers: int, dask: str | None,
     bs = batch_size or sweep.batch_size or (HISTORY_BATCH if keep_histories else DEFAULT_BATCH)
     if keep_histories:
         bs = min(bs, HISTORY_BATCH)
+    keep = keep_histories or sweep.estimates is not False   # the estimates compare the logs
+    if keep and not keep_histories:
+        bs = min(bs, ESTIMATE_BATCH)
     pool = (_start_pool(min(workers, len(todo))) if not dask and workers > 1 and len(todo) > bs
             else None)
     try:
         cases = plan_cases(sweep, todo, keep_text=keep_histories)
-        return pool, _warnings(cases), make_batches(cases, bs, keep_histories)
+        return pool, _warnings(cases), make_batches(cases, bs, keep)
     except BaseException:
         if pool is not None:
             _stop_pool(pool, [])
@@ -682,8 +685,12 @@ def _take(store: SummaryStore, sweep: SweepDef, res: BatchResult, verify: float 
         for k, col in _verify_rows(sweep, res.case_ids, verify).items():
             store.column(k)[res.case_ids] = col
     if sweep.estimates is not False:
-        for k, col in _estimate_rows(sweep, res.case_ids).items():
+        cols, serial = estimate_rows(sweep, res)
+        for k, col in cols.items():
             store.column(k)[res.case_ids] = col
+        if serial.size:                  # the cases the batched variants cannot take
+            for k, col in _estimate_rows(sweep, serial).items():
+                store.column(k)[serial] = col
 
 
 def _write_histories(out: Path, recorded, res: BatchResult) -> None:

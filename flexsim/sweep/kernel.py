@@ -243,9 +243,11 @@ def run_single_task(batch: Batch, compiled: bool | None = None) -> BatchResult:
 
 
 def _case_logs(batch: Batch, t_rec, hist, hist_tau, done) -> list[Log]:
-    """Per-case run logs (as ``flexsim run`` writes them) from the batch's records."""
+    """Per-case run logs (as ``flexsim run`` writes them: the monitors' attributes too) from
+    the batch's records."""
     from flexsim.drivers.simulate import Trajectory, run_batch, to_log
     from flexsim.model.single_link import rigid_single_link
+    from flexsim.results.monitors import monitor_run
     from flexsim.system import labelled
 
     systems = batch.systems
@@ -265,7 +267,7 @@ def _case_logs(batch: Batch, t_rec, hist, hist_tau, done) -> list[Log]:
                           hist_tau[:r, j:j + 1], int(done[j]))
         rig = Trajectory(rigid.t[:r], rigid.X[:r, j:j + 1], rigid.torque[:r, j:j + 1],
                          int(done[j]))
-        logs.append(labelled(to_log(s, traj, rig), s)[0])
+        logs.append(labelled(monitor_run(to_log(s, traj, rig), s)[0], s)[0])
     return logs
 
 
@@ -386,9 +388,11 @@ def run_chain_task(batch: ChainBatch) -> BatchResult:
 
 
 def _chain_logs(batch: ChainBatch, t_rec, hist, hist_tau, done) -> list[Log]:
-    """Per-case chain logs (as ``flexsim run`` writes them) from the batch's records."""
+    """Per-case chain logs (as ``flexsim run`` writes them: the monitors' attributes too) from
+    the batch's records."""
     from flexsim.drivers.simulate import Trajectory
     from flexsim.drivers.simulate_chain import chain_log, run_chain_batch
+    from flexsim.results.monitors import monitor_run
     from flexsim.system import labelled
 
     n, nr = batch.model.n, batch.rigid_model.n
@@ -406,7 +410,7 @@ def _chain_logs(batch: ChainBatch, t_rec, hist, hist_tau, done) -> list[Log]:
         rig = Trajectory(rigid.t[:r], rigid.X[:r, j:j + 1], rigid.torque[:r, j:j + 1],
                          int(done[j]))
         with np.errstate(all="ignore"):
-            logs.append(labelled(chain_log(s, traj, rig), s)[0])
+            logs.append(labelled(monitor_run(chain_log(s, traj, rig), s)[0], s)[0])
     return logs
 
 

@@ -1,0 +1,127 @@
+"""The sweep's ``--estimates`` columns with the variants batched (issue 23 on issue 26's
+batches): every case's own error estimates as ``flexsim run`` makes them
+(``flexsim.system.own_errors``: one mode fewer per link, a closed loop one more; twice the
+step, or half of it near RK4's limit; the paper's model against the defaults), but each
+variant runs for all the cases of a batch that ask for it as one more planned and batched
+sweep (``plan_cases``, ``make_batches``, ``run_batch_task``) instead of case by case.
+
+A batched case gives the bits of its run alone (the sweep's contract), so the columns equal
+``flexsim run``'s (tested).  The decisions that read the run's log (the stability ratio, the
+paper model's fitted deviation) need the monitors' attributes, which the logs of the two
+paper-model fast paths (``run_single_task``, ``run_chain_task``) do not carry: those cases,
+and a variant the scenario rules refuse, go case by case (``case_by_case``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexsim.errors import ScenarioError
+from flexsim.sweep.kernel import BatchResult, run_batch_task
+from flexsim.sweep.plan import DEFAULT_BATCH, case_data, make_batches, plan_cases
+
+#: cases per batch when the logs are kept for the estimates (a log of 1,000 records of the
+#: seed link is ~0.2 MB)
+ESTIMATE_BATCH = 200
+
+#: the monitors' attributes the variant decisions read (``results.estimates.step_variant``,
+#: ``system.measures_model``)
+_NEEDED = ("monitor_rk4_stability_ratio",)
+
+
+@dataclass(frozen=True)
+class _Variants:
+    """The cases of one variant as ``plan_cases`` reads a sweep: the case's values, then the
+    variant's overrides (applied after them, as ``with_overrides`` applies them to the run)."""
+
+    base: dict
+    base_dir: Path
+    name: str
+    keys: tuple[str, ...]
+    cases: tuple[tuple[Any, ...], ...]
+    allow_outside: bool
+
+    def labels(self, i: int) -> tuple[Any, ...]:
+        return self.cases[i]
+
+
+def estimate_keys() -> list[str]:
+    from flexsim.results.metrics import ESTIMATE_METRICS
+
+    return [k for k in ESTIMATE_METRICS if k.startswith("error_estimate_")]
+
+
+def estimate_rows(sweep, res: BatchResult) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The ``error_estimate_*`` columns of a finished batch (its logs kept), and the case ids
+    that must go case by case (``case_by_case``); NaN where a case diverged or its kind has
+    no estimate (the exact engine; a closed loop unless ``sweep.estimates`` is True)."""
+    from flexsim.results import estimates as E
+    from flexsim.scenario import validate
+    from flexsim.system import estimated_kind, measures_model
+
+    keys = estimate_keys()
+    ids = np.asarray(res.case_ids)
+    cols = {k: np.full(ids.size, np.nan) for k in keys}
+    serial: list[int] = []
+    wanted: dict[tuple[str, tuple[str, ...]], list[tuple]] = {}
+    for r, i in enumerate(ids.tolist()):
+        log = res.logs[r]
+        sc = validate(case_data(sweep.base, sweep.keys, sweep.cases[i]), sweep.base_dir,
+                      sweep.name, allow_outside=sweep.allow_outside)
+        loop = sc.spec.controller is not None
+        if not estimated_kind(sc) or (loop and sweep.estimates is not True):
+            continue
+        if bool(res.metrics["diverged"][r]):
+            continue                      # a diverged run has no estimates (flexsim run's)
+        if any(k not in log.attrs for k in _NEEDED):
+            serial.append(i)
+            continue
+        spec = sc.spec
+        fewer, m_stride = E.mode_variant(spec, loop)
+        dt_ov, dt_div, stride, halved = E.step_variant(spec, log)
+        variants = [("modes", fewer, 1.0, m_stride), ("dt", dt_ov, dt_div, stride)]
+        if measures_model(spec, log):
+            variants.append(("model", list(E.PHYSICS_MODEL), 1.0, 1))
+        for name, ov, div, st in variants:
+            if ov is None:
+                for s in ("angle_rad", "tip_m", "scaled"):
+                    cols[f"error_estimate_{name}_{s}"][r] = 0.0
+                continue
+            wanted.setdefault((name, tuple(ov)), []).append((r, i, div, st, halved, spec))
+    lengths = {}
+    for (name, ov), rows in wanted.items():
+        try:
+            logs = _run_variant(sweep, [row[1] for row in rows], ov)
+        except ScenarioError:             # refused as input: the serial path's fallbacks
+            serial += [row[1] for row in rows]
+            continue
+        for (r, i, div, st, _, spec), vlog in zip(rows, logs):
+            L = lengths.setdefault(i, np.array([lk.length for lk in spec.links]))
+            for k, v in E.estimate(name, res.logs[r], vlog, L, div, st).items():
+                cols[k][r] = v
+    serial_ids = np.array(sorted(set(serial)), dtype=int)
+    for k in cols:                        # the serial cases' columns come from there
+        cols[k][np.isin(ids, serial_ids)] = np.nan
+    return cols, serial_ids
+
+
+def _run_variant(sweep, ids: list[int], overrides: tuple[str, ...]) -> list[Any]:
+    """The logs (None where diverged) of the cases ``ids`` with ``overrides`` after their own
+    values, planned and run in batches."""
+    from flexsim.scenario import parse_override
+
+    pairs = [parse_override(o) for o in overrides]
+    var = _Variants(sweep.base, sweep.base_dir, sweep.name,
+                    tuple(sweep.keys) + tuple(k for k, _ in pairs),
+                    tuple(tuple(sweep.cases[i]) + tuple(v for _, v in pairs) for i in ids),
+                    sweep.allow_outside)
+    cases = plan_cases(var)
+    out: list[Any] = [None] * len(ids)
+    for b in make_batches(cases, min(DEFAULT_BATCH, ESTIMATE_BATCH), keep_histories=True):
+        rb = run_batch_task(b)
+        for cid, lg, bad in zip(rb.case_ids, rb.logs, rb.metrics["diverged"]):
+            out[int(cid)] = None if bad else lg
+    return out
