@@ -230,7 +230,7 @@ def _moments(N, g, K, mp, wts, CI, V, y, yd, M, Gv, Kq, Cq, cth, sth):
     return S0, S1
 
 
-@njit(inline="always")
+@njit(cache=True, fastmath={"contract", "reassoc"})
 def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
     """M (n, n), G (n,), B (n, 1) of one state into the given arrays; out (6,): gravity
     potential [J], the end point (3) [m] inertial, the tip deflection in the frame in and out
@@ -243,10 +243,11 @@ def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
     L = 4 + 2 * N
     th = y[0]
     cth, sth = np.cos(th), np.sin(th)
+    rig = ws[8]
+    if N > 0 or rig[0] == 0.0:      # (a link without modes: its integrals are constant)
+        _integrals(N, exact, P, dP, Qm, Fw, y, yd, F, CI, V, K, L)
     if N == 0:              # a rigid link (a rigid arm): α ≡ 0, ρ constant, G from gravity
-        rig = ws[8]
-        if rig[0] == 0.0:   # its integrals and first and second moments, once
-            _integrals(N, exact, P, dP, Qm, Fw, y, yd, F, CI, V, K, L)
+        if rig[0] == 0.0:   # its first and second moments, once
             nn = K + 1 if mp > 0.0 else K
             for i in range(nn):
                 wi = wts[i]
@@ -258,7 +259,6 @@ def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
         M[0, 0] = rig[3]
         Gv[0] = g * (cth * S0 - sth * S1)   # Σ w ρ × a⁰: the centrifugal parts cancel
     else:
-        _integrals(N, exact, P, dP, Qm, Fw, y, yd, F, CI, V, K, L)
         S0, S1 = _moments(N, g, K, mp, wts, CI, V, y, yd, M, Gv, Kq, Cq, cth, sth)
     # payload rotary inertia on the end section's rotation, hub and friction on the encoder
     if Jp > 0.0:
@@ -374,7 +374,7 @@ def _accel(scal, arrs, y, yd, T0, Fx, acc, ws, O, r, b):
     return pw
 
 
-@njit(cache=True, fastmath={"contract", "reassoc"})
+@njit(cache=True)
 def accel_batch(scal, arrs, Y, YD, T, Fx, Acc, Pw):
     """ÿ (B, n) and the input power (B,) of every state (serial)."""
     ws = workspace(scal[0], scal[3] * scal[4])
@@ -383,7 +383,7 @@ def accel_batch(scal, arrs, Y, YD, T, Fx, Acc, Pw):
         Pw[b] = _accel(scal, arrs, Y[b], YD[b], T[b, 0], Fx[b], Acc[b], ws, O, -1, b)
 
 
-@njit(cache=True, nogil=True, fastmath={"contract", "reassoc"})
+@njit(cache=True, nogil=True)
 def run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
         tab_v, scal, arrs, O, X, done):
     """rk4.integrate of the link's dynamics for the cases lo <= b < hi (``chain_nl._run``'s
