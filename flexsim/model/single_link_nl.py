@@ -21,11 +21,15 @@ at the end E, its rotary inertia J_p on the end section's rotation θ + α_E, j_
 hub J_h and joint friction c_j on the encoder rate).  With one link the orientation
 constraints change nothing: the root section is the frame turned by α_B either way.
 
-Everything is O(nodes × modes) plus a (1+N)² Cholesky: 1.6 µs per evaluation and solve for
+Everything is O(nodes × modes) plus a (1+N)² Cholesky: 1.0 µs per evaluation and solve for
 N = 3 (``benchmarks/bench_defaults.py``, quiet 2-core machine), against 4.3 µs for the general
 chain kernel, whose answers it reproduces to round-off (``tests/test_single_link_nl.py``).
-Its outputs (``batch``) go through the integration's compiled entry (``run``, n_steps
-``EVALUATE``): one compile, not two.  ``chain_nl.evaluate``,
+cos/sin of the tangent field are fdlibm's kernel polynomials where the link is bent less than
+45° (``_sincos``: they vectorise over the nodes, libm calls do not).  The log's values that
+need the terms (energies, end point, tip: ``N_RECORD``) come from each step's first stage,
+which evaluates the recorded state (``run``), so a run's log costs no second pass; the terms
+of given states have their own small entry (``terms_batch``: ~2 s of compile on a cold cache
+where ``run`` takes ~12 s).  ``chain_nl.evaluate``,
 ``accelerations`` and ``integrate`` take this path by themselves where it applies
 (``applies``); ``chain_nl`` stays the oracle.  Importing this module needs numba.
 """
@@ -291,25 +295,48 @@ def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
     out[5] = 0.0
 
 
+@njit(cache=True)
+def terms_batch(scal, arrs, x0, X, O):
+    """``terms`` of the states x0 (B, 2n+1) into X (B, n²+2n+6) = [M, G, B, out] and, unless
+    O is empty, their log values into O (1, B, ``N_RECORD``) (``_record``, as ``run`` makes
+    them: the same bits).  Its own small entry: the first ``flexsim run`` of a build that
+    only needs a mass matrix (the start's check, a closed loop, an estimate's variant)
+    compiles ~2 s, not ``run``'s 12 s."""
+    B = x0.shape[0]
+    n = (x0.shape[1] - 1) // 2
+    ws = workspace(scal[0], scal[3] * scal[4])
+    M, Gv, Bm, out = ws[2], ws[3], ws[4], ws[5]
+    want = O.shape[0] == 1 and O.shape[1] == B
+    for b in range(B):
+        terms(scal, arrs, x0[b, :n], x0[b, n:2 * n], M, Gv, Bm, out, ws)
+        k = 0
+        for a in range(n):
+            for c in range(n):
+                X[b, k] = M[a, c]
+                k += 1
+        for a in range(n):
+            X[b, k + a] = Gv[a]
+            X[b, k + n + a] = Bm[a, 0]
+        for a in range(6):
+            X[b, k + 2 * n + a] = out[a]
+        if want:
+            _record(M, out, x0[b, n:2 * n], O, 0, b)
+
+
 def batch(scal, arrs, Y, YD, Ms, Gs, Bs, outs, recs=None):
     """``terms`` of every state (B, n) into Ms (B, n, n), Gs (B, n), Bs (B, n, 1), outs (B, 6),
-    and where given the log's records (B, ``N_RECORD``) (``_record``): through ``run``'s
-    evaluation mode (one compiled entry for runs and their outputs: a second one costs
-    seconds of compile on a cold cache)."""
+    and where given the log's records (B, ``N_RECORD``) (``_record``): ``terms_batch``."""
     B, n = Y.shape
     x0 = np.zeros((B, 2 * n + 1))
     x0[:, :n] = Y
     x0[:, n:2 * n] = YD
-    X = np.empty((1, B, n * n + 2 * n + 6))
+    X = np.empty((B, n * n + 2 * n + 6))
     O = np.empty((1, B, N_RECORD)) if recs is not None else np.empty((0, 0, N_RECORD))
-    z1, zi = np.zeros(1), np.zeros(1, np.int64)
-    run(0, B, x0, 0.0, EVALUATE, 1, 1, 0.0, 0.0, 0.0, 0.0, zi, np.zeros((1, 1)),
-        np.ones((1, 1)), np.zeros(2, np.int64), z1, z1, scal, arrs, O, X,
-        np.zeros(B, np.int64))
-    Ms[:] = X[0, :, :n * n].reshape(B, n, n)
-    Gs[:] = X[0, :, n * n:n * n + n]
-    Bs[:] = X[0, :, n * n + n:n * n + 2 * n].reshape(B, n, 1)
-    outs[:] = X[0, :, n * n + 2 * n:]
+    terms_batch(scal, arrs, x0, X, O)
+    Ms[:] = X[:, :n * n].reshape(B, n, n)
+    Gs[:] = X[:, n * n:n * n + n]
+    Bs[:] = X[:, n * n + n:n * n + 2 * n].reshape(B, n, 1)
+    outs[:] = X[:, n * n + 2 * n:]
     if recs is not None:
         recs[:] = O[0]
 
@@ -353,10 +380,6 @@ def _record(M, out, yd, O, r, b):
         O[r, b, 3 + a] = out[1 + a]
 
 
-#: ``run``'s n_steps that asks for the terms of the states x0 instead of an integration
-EVALUATE = -1
-
-
 @njit(inline="always")
 def _accel(scal, arrs, y, yd, T0, Fx, acc, ws, O, r, b):
     """ÿ = M⁻¹ (B T + F_x − G) into acc for one state; returns the power (B T + F_x)ᵀ ẏ.
@@ -391,27 +414,12 @@ def run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_p
     O (R, B, ``N_RECORD``), unless empty: each record's log values (``_record``), from the
     terms of the next step's first stage (which evaluates exactly the recorded state), the
     last record's from one more evaluation: the log costs no second pass over the states."""
+    if n_steps < 0:
+        return
     S = x0.shape[1]
     n = (S - 1) // 2
     ws = workspace(scal[0], scal[3] * scal[4])
     want = O.shape[0] == X.shape[0] and O.shape[1] == X.shape[1]
-    if n_steps == EVALUATE:           # the terms of the states (``batch``)
-        M, Gv, Bm, out = ws[2], ws[3], ws[4], ws[5]
-        for b in range(lo, hi):
-            terms(scal, arrs, x0[b, :n], x0[b, n:2 * n], M, Gv, Bm, out, ws)
-            k = 0
-            for a in range(n):
-                for c in range(n):
-                    X[0, b, k] = M[a, c]
-                    k += 1
-            for a in range(n):
-                X[0, b, k + a] = Gv[a]
-                X[0, b, k + n + a] = Bm[a, 0]
-            for a in range(6):
-                X[0, b, k + 2 * n + a] = out[a]
-            if want:
-                _record(M, out, x0[b, n:2 * n], O, 0, b)
-        return
     xs = np.empty(S)
     acc = np.empty(S)
     kb = np.empty(S)
