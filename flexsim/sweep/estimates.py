@@ -27,8 +27,8 @@ from flexsim.sweep.plan import DEFAULT_BATCH, case_data, make_batches, plan_case
 #: seed link is ~0.2 MB)
 ESTIMATE_BATCH = 200
 
-#: the monitors' attributes the variant decisions read (``results.estimates.step_variant``,
-#: ``system.measures_model``)
+#: the monitors' attributes the variant decisions read (``results.estimates.step_variant``;
+#: ``system.measures_model`` reads the fitted deviation, which the same report writes)
 _NEEDED = ("monitor_rk4_stability_ratio",)
 
 
@@ -49,6 +49,7 @@ class _Variants:
 
 
 def estimate_keys() -> list[str]:
+    """The modal, time-step and model estimate columns (``ESTIMATE_METRICS``)."""
     from flexsim.results.metrics import ESTIMATE_METRICS
 
     return [k for k in ESTIMATE_METRICS if k.startswith("error_estimate_")]

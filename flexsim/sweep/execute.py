@@ -39,7 +39,7 @@ from flexsim.results.outputs import (
 )
 from flexsim.scenario import apply_override, validate
 from flexsim.scenario.bounds import check_tolerance
-from flexsim.sweep.estimates import ESTIMATE_BATCH, estimate_rows
+from flexsim.sweep.estimates import ESTIMATE_BATCH, estimate_keys, estimate_rows
 from flexsim.sweep.kernel import BatchResult, run_batch_task
 from flexsim.sweep.plan import (
     DEFAULT_BATCH,
@@ -730,10 +730,9 @@ def _estimate_rows(sweep: SweepDef, ids: np.ndarray) -> dict[str, np.ndarray]:
     (``flexsim.system.own_errors``): the ``error_estimate_*`` columns (NaN where a case
     diverged, its kind has none or, unless ``sweep.estimates`` is True, it is a closed
     loop)."""
-    from flexsim.results.metrics import ESTIMATE_METRICS
     from flexsim.system import build_system, estimated_kind, run_system
 
-    keys = [k for k in ESTIMATE_METRICS if k.startswith("error_estimate_")]
+    keys = estimate_keys()
     cols = {k: np.full(len(ids), np.nan) for k in keys}
     for r, i in enumerate(ids):
         data = copy.deepcopy(sweep.base)
