@@ -31,7 +31,6 @@ PENDING_LONG: set[str] = set()
 #: (``chain_nl``'s follow ``chain_numba.run_compiled``'s flat convention, ``packed=False``)
 PENDING_WIDE = {
     "flexsim.model.chain_nl._run",
-    "flexsim.model.single_link_nl.run",
     "flexsim.model.single_link_numba._run",
     "flexsim.model.single_link_numba._run_blocks",
 }

@@ -950,7 +950,7 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
             return (*one, O)
 
         res = run_compiled(run, torque, x0, m.n, m.n_joints, dt, n_steps, record_every,
-                           parallel, use_parallel, args)
+                           parallel, use_parallel, args, packed=True)
         if res is None or not records:
             return res
         return (*res, O[:res[0].size])

@@ -407,13 +407,16 @@ def accel_batch(scal, arrs, Y, YD, T, Fx, Acc, Pw):
 
 
 @njit(cache=True, nogil=True)
-def run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
-        tab_v, scal, arrs, O, X, done):
+def run(lo, hi, x0, steps, profiles, scal, arrs, O, X, done):
     """rk4.integrate of the link's dynamics for the cases lo <= b < hi (``chain_nl._run``'s
-    contract: the profiles evaluated inside, records into X[:, b], done[b] the steps).
+    contract, packed: ``chain_numba.run_compiled(..., packed=True)``'s steps = (dt, n_steps,
+    re, chk, ca, cc, cb1, cb2) and the six arrays of the profiles; evaluated inside, records
+    into X[:, b], done[b] the steps).
     O (R, B, ``N_RECORD``), unless empty: each record's log values (``_record``), from the
     terms of the next step's first stage (which evaluates exactly the recorded state), the
     last record's from one more evaluation: the log costs no second pass over the states."""
+    dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
+    kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
     if n_steps < 0:
         return
     S = x0.shape[1]
