@@ -338,16 +338,10 @@ def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str
     out: dict[str, float] = {}
     warnings: list[str] = []
     more = run_kind(scenario).name == "closed-loop"   # a loop: one mode more (spillover)
-    fewer, m_stride = E.mode_variant(spec, more)
-    dt_ov, dt_div, stride, halved = E.step_variant(spec, log)   # 2·dt, or dt/2 near the limit
-    variants = [("modes", fewer, 1.0, m_stride), ("dt", dt_ov, dt_div, stride)]
-    if measures_model(spec, log):
-        variants.append(("model", list(E.PHYSICS_MODEL), 1.0, 1))
+    variants, halved = estimate_variants(spec, log, more)
     for name, ov, div, st in variants:
         if ov is None:
-            out |= dict.fromkeys((f"error_estimate_{name}_angle_rad",
-                                  f"error_estimate_{name}_tip_m",
-                                  f"error_estimate_{name}_scaled"), 0.0)
+            out |= dict.fromkeys(E.estimate_names(name), 0.0)
             continue
         variant, why, refused = _variant(scenario, ov)
         if refused and name == "dt":   # the other step: 2·dt beyond RK4's limit or no divisor
@@ -360,6 +354,23 @@ def own_errors(scenario: Scenario, log: Log) -> tuple[dict[str, float], list[str
         if w:
             warnings.append(w)
     return out, warnings
+
+
+def estimate_variants(spec: ScenarioSpec, log: Log, loop: bool
+                      ) -> tuple[list[tuple[str, list[str] | None, float, int]], bool]:
+    """The variants that estimate a run's own errors (``own_errors``; a sweep's batched
+    ``flexsim.sweep.estimates``): (name, overrides or None where there is nothing to vary,
+    divisor of the difference, stride of the run's records) for the modes (a closed loop,
+    ``loop``: one mode more), the time step (2·dt, or dt/2 near RK4's limit) and, where
+    ``measures_model``, the paper's model; and whether the step variant is at dt/2."""
+    from flexsim.results import estimates as E
+
+    fewer, m_stride = E.mode_variant(spec, loop)
+    dt_ov, dt_div, stride, halved = E.step_variant(spec, log)
+    variants = [("modes", fewer, 1.0, m_stride), ("dt", dt_ov, dt_div, stride)]
+    if measures_model(spec, log):
+        variants.append(("model", list(E.PHYSICS_MODEL), 1.0, 1))
+    return variants, halved
 
 
 def measures_model(spec: ScenarioSpec, log: Log) -> bool:

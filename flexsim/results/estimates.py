@@ -206,13 +206,19 @@ def difference(run: Log, variant: Log, stride: int = 1) -> dict[str, float]:
     return out
 
 
+def estimate_names(name: str) -> tuple[str, str, str]:
+    """The summary keys of one estimate: ``error_estimate_<name>_angle_rad``, ``_tip_m``,
+    ``_scaled``."""
+    return tuple(f"error_estimate_{name}_{s}" for s in ("angle_rad", "tip_m", "scaled"))
+
+
 def estimate(name: str, run: Log, variant: Log | None, lengths: np.ndarray,
              divisor: float = 1.0, stride: int = 1) -> dict[str, float]:
     """The summary entries of one estimate: ``error_estimate_<name>_angle_rad``,
     ``..._tip_m`` (the larger of the tip position and tip deflection) and ``..._scaled``; NaN
     where the variant diverged (``variant`` None)."""
     nan = float("nan")
-    keys = [f"error_estimate_{name}_{s}" for s in ("angle_rad", "tip_m", "scaled")]
+    keys = estimate_names(name)
     if variant is None:
         return dict.fromkeys(keys, nan)
     d = {k: v / divisor for k, v in difference(run, variant, stride).items()}

@@ -61,7 +61,7 @@ def estimate_rows(sweep, res: BatchResult) -> tuple[dict[str, np.ndarray], np.nd
     no estimate (the exact engine; a closed loop unless ``sweep.estimates`` is True)."""
     from flexsim.results import estimates as E
     from flexsim.scenario import validate
-    from flexsim.system import estimated_kind, measures_model
+    from flexsim.system import estimate_variants, estimated_kind
 
     keys = estimate_keys()
     ids = np.asarray(res.case_ids)
@@ -81,17 +81,13 @@ def estimate_rows(sweep, res: BatchResult) -> tuple[dict[str, np.ndarray], np.nd
             serial.append(i)
             continue
         spec = sc.spec
-        fewer, m_stride = E.mode_variant(spec, loop)
-        dt_ov, dt_div, stride, halved = E.step_variant(spec, log)
-        variants = [("modes", fewer, 1.0, m_stride), ("dt", dt_ov, dt_div, stride)]
-        if measures_model(spec, log):
-            variants.append(("model", list(E.PHYSICS_MODEL), 1.0, 1))
+        variants, _ = estimate_variants(spec, log, loop)   # (``flexsim run``'s own)
         for name, ov, div, st in variants:
             if ov is None:
-                for s in ("angle_rad", "tip_m", "scaled"):
-                    cols[f"error_estimate_{name}_{s}"][r] = 0.0
+                for k in E.estimate_names(name):
+                    cols[k][r] = 0.0
                 continue
-            wanted.setdefault((name, tuple(ov)), []).append((r, i, div, st, halved, spec))
+            wanted.setdefault((name, tuple(ov)), []).append((r, i, div, st, spec))
     lengths = {}
     for (name, ov), rows in wanted.items():
         try:
@@ -99,7 +95,7 @@ def estimate_rows(sweep, res: BatchResult) -> tuple[dict[str, np.ndarray], np.nd
         except ScenarioError:             # refused as input: the serial path's fallbacks
             serial += [row[1] for row in rows]
             continue
-        for (r, i, div, st, _, spec), vlog in zip(rows, logs):
+        for (r, i, div, st, spec), vlog in zip(rows, logs):
             L = lengths.setdefault(i, np.array([lk.length for lk in spec.links]))
             for k, v in E.estimate(name, res.logs[r], vlog, L, div, st).items():
                 cols[k][r] = v
