@@ -360,10 +360,11 @@ def sweep_cmd(
     estimates: Annotated[bool | None, typer.Option(
         "--estimates/--no-estimates", help="each case's own error estimates (modes, time "
                                            "step, the paper's model) as flexsim run gives "
-                                           "them, columns error_estimate_*; the variants "
-                                           "run batched: 1.7x a seed sweep on the defaults, "
-                                           "7x on the paper's model (default: none)",
-        show_default=False)] = False,
+                                           "them, columns error_estimate_*: by default of "
+                                           "the open-loop cases, --estimates also of the "
+                                           "closed loops (slow: their variants run case by "
+                                           "case), --no-estimates none (faster)",
+        show_default=False)] = None,
 ) -> None:
     """Parameter study: vary scenario keys over a grid, a zip or a random sample."""
 

@@ -13,6 +13,7 @@ import flexsim
 from flexsim.drivers.exact_run import build_exact_plant
 from flexsim.drivers.simulate_chain import run_plant_batch
 from flexsim.errors import ScenarioError
+from flexsim.results import estimates as E
 from flexsim.rk4 import integrate
 from tests.conftest import ROOT
 
@@ -190,24 +191,31 @@ def test_converge_over_the_time_step_reports_the_step_estimate():
 
 
 def test_sweep_rows_carry_the_estimates_flexsim_run_gives(tmp_path):
-    """``flexsim sweep --estimates``: each row's ``error_estimate_*`` columns are those of
-    ``flexsim run`` on that case (by default, ``--no-estimates``: none; a resume with the
-    other option is refused, naming both); an exact-engine sweep carries the judge's own
-    estimate in every row and reruns no case for the modal estimates."""
+    """A sweep's rows carry, by default, each open-loop case's ``error_estimate_*`` columns,
+    those of ``flexsim run`` on that case (``--no-estimates``: none; a resume with the other
+    option is refused, naming both); an exact-engine sweep carries the judge's own estimate
+    in every row and reruns no case for the modal estimates."""
     ov = ["simulation.duration=0.4"]
     vary = ["input.theta_final=0.5,2.0"]
-    flexsim.run_sweep(SEED, tmp_path / "n", vary, ov, workers=1)
+    flexsim.run_sweep(SEED, tmp_path / "n", vary, ov, workers=1, estimates=False)
     assert not any(k.startswith("error_estimate_")
                    for k in flexsim.read_summary(tmp_path / "n" / "summary.h5"))
     with pytest.raises(ScenarioError, match="written without estimates"):
-        flexsim.run_sweep(SEED, tmp_path / "n", vary, ov, workers=1, resume=True,
-                          estimates=True)
-    flexsim.run_sweep(SEED, tmp_path / "m", vary, ov, workers=1, estimates=True)
+        flexsim.run_sweep(SEED, tmp_path / "n", vary, ov, workers=1, resume=True)
+    rep = flexsim.run_sweep(SEED, tmp_path / "m", vary, ov, workers=1)
     rows = flexsim.read_summary(tmp_path / "m" / "summary.h5")
+    for name in ("modes", "dt", "model"):      # the sweep warns as each case's run warns
+        sc = np.asarray(rows[f"error_estimate_{name}_scaled"])
+        n_over = int((sc > (E.DT_WARN_SCALED if name == "dt" else E.WARN_SCALED)).sum())
+        said = [w for w in rep.warnings if f"error_estimate_{name}_scaled" in w]
+        assert len(said) == (n_over > 0)
+        assert not said or f"in {n_over} of {int(np.isfinite(sc).sum())} estimated" in said[0]
+    assert any("error_estimate_model_scaled" in w for w in rep.warnings)   # θ_f = 2 rad
     for i, tf in enumerate((0.5, 2.0)):
         j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])
         s = flexsim.run(SEED, [*ov, f"input.theta_final={tf}"]).summary
-        for k in ("error_estimate_modes_angle_rad", "error_estimate_dt_scaled"):
+        for k in ("error_estimate_modes_angle_rad", "error_estimate_dt_scaled",
+                  "error_estimate_model_angle_rad"):
             assert rows[k][j] == s[k], k
     ex = ["simulation.duration=0.1", "model.engine=exact", "model.segments=8"]
     import flexsim.system as S
@@ -230,7 +238,6 @@ def test_a_refused_variant_never_fails_the_run(monkeypatch):
     """The spin-up's 2·dt is beyond RK4's limit (refused as input), so its estimate runs at
     dt/2; were that refused too (a step cap), the run still succeeds, with no step estimate
     and a warning that says why."""
-    from flexsim.results import estimates as E
 
     path = ROOT / "scenarios" / "spinup_6_stiffening.yaml"
     ov = ["input.t_s=2.0", "simulation.duration=2.0"]
@@ -356,7 +363,6 @@ def test_step_estimate_near_the_limit_takes_half_the_step_else_twice(monkeypatch
     (the same |Δ|·16/15 as a run of its own at dt/2 gives; 70.6 µrad against 70.4 µrad
     measured at dt/8, where 2·dt gives 56.7); were dt/2 refused (a step cap), against 2·dt,
     quietly."""
-    from flexsim.results import estimates as E
 
     ov = ["input.theta_final=1.0", "simulation.duration=1.0", "simulation.dt=0.004"]
     run = flexsim.run(SEED, ov)

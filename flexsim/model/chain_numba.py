@@ -495,7 +495,10 @@ def _batch_mass(lo, hi, Y, K, M, CS):
         for b in range(c0, min(hi, c0 + 64)):
             cb = b if V0.shape[0] > 1 else 0
             _case_ws(Y[b], yd, _case_cst(K, cb), M[b], G, ws)
-            CS[b] = ws[0]
+            C = ws[0]
+            for i in range(C.shape[0]):     # (loops: a slice assignment compiles numba's
+                for j in range(C.shape[1]):  # shape-error formatting, ~2 s cold)
+                    CS[b, i, j] = C[i, j]
 
 
 

@@ -32,7 +32,7 @@ All functions take a leading batch axis B; model arrays have leading size B or 1
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -278,12 +278,17 @@ def energy(model: SingleLinkModel, u: np.ndarray, th_d: np.ndarray, u_d: np.ndar
     )
 
 
-def rigid_single_link(integrals: ModalIntegrals, length: float) -> SingleLinkModel:
-    """The link without its modes (I_1 θ̈ = T): the rigid comparison link of a run (Figs. 6-7)."""
+def rigid_single_link(integrals: ModalIntegrals | Sequence[ModalIntegrals],
+                      length: float | Sequence[float]) -> SingleLinkModel:
+    """The link without its modes (I_1 θ̈ = T): the rigid comparison link of a run (Figs. 6-7);
+    of a batch of links where given sequences (one case each)."""
     from dataclasses import replace
 
-    empty = replace(integrals, m=np.zeros((0, 0)), k=np.zeros((0, 0)), h=np.zeros((0, 0)),
-                    e=np.zeros((0, 0)), f=np.zeros(0), t=np.zeros(0), phi_root=np.zeros(0),
-                    dphi_root=np.zeros(0), phi_tip=np.zeros(0), dphi_tip=np.zeros(0),
-                    G_root=np.zeros((0, 0)), G_tip=np.zeros((0, 0)))
-    return single_link_model([empty], [length])
+    many = isinstance(integrals, (list, tuple))
+    ints = list(integrals) if many else [integrals]
+    lengths = [float(v) for v in length] if many else [float(length)]
+    empty = [replace(i, m=np.zeros((0, 0)), k=np.zeros((0, 0)), h=np.zeros((0, 0)),
+                     e=np.zeros((0, 0)), f=np.zeros(0), t=np.zeros(0), phi_root=np.zeros(0),
+                     dphi_root=np.zeros(0), phi_tip=np.zeros(0), dphi_tip=np.zeros(0),
+                     G_root=np.zeros((0, 0)), G_tip=np.zeros((0, 0))) for i in ints]
+    return single_link_model(empty, lengths)

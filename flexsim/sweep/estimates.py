@@ -122,3 +122,36 @@ def _run_variant(sweep, ids: list[int], overrides: tuple[str, ...]) -> list[Any]
         for cid, lg, bad in zip(rb.case_ids, rb.logs, rb.metrics["diverged"]):
             out[int(cid)] = None if bad else lg
     return out
+
+
+def estimate_warnings(metrics: dict[str, np.ndarray], done: np.ndarray) -> list[str]:
+    """The sweep's warnings of its rows' estimates, one per estimate that exceeds the
+    threshold ``flexsim run`` warns above (``results.estimates.WARN_SCALED``; the time step
+    ``DT_WARN_SCALED``) in some case: how many cases, and the largest (with its encoder and
+    tip errors)."""
+    from flexsim.results import estimates as E
+
+    out = []
+    labels = {"modes": ("modes: the estimated truncation error", "add modes (see flexsim "
+                        "converge)"),
+              "dt": ("time step: the estimated RK4 error", "reduce simulation.dt"),
+              "model": ("paper's model: its deviation from physics", "run the defaults, or "
+                        "verify against the exact engine (flexsim verify)")}
+    for name, (label, advice) in labels.items():
+        k_ang, k_tip, k_sc = E.estimate_names(name)
+        if k_sc not in metrics:
+            continue
+        sc = np.asarray(metrics[k_sc], float)[done]
+        limit = E.DT_WARN_SCALED if name == "dt" else E.WARN_SCALED
+        over = np.flatnonzero(sc > limit)
+        if over.size == 0:
+            continue
+        j = over[np.argmax(sc[over])]
+        ang = np.asarray(metrics[k_ang], float)[done][j]
+        tip = np.asarray(metrics[k_tip], float)[done][j]
+        n_est = int(np.isfinite(sc).sum())
+        out.append(f"{label} exceeds {100 * limit:g} % of the scale flexsim verify uses in "
+                   f"{over.size} of {n_est} estimated cases (largest {100 * sc[j]:.3g} %: "
+                   f"{ang:.3g} rad on the encoders, {tip:.3g} m at the tip; columns "
+                   f"{k_sc}, ...): {advice}")
+    return out

@@ -39,7 +39,12 @@ from flexsim.results.outputs import (
 )
 from flexsim.scenario import apply_override, validate
 from flexsim.scenario.bounds import check_tolerance
-from flexsim.sweep.estimates import ESTIMATE_BATCH, estimate_keys, estimate_rows
+from flexsim.sweep.estimates import (
+    ESTIMATE_BATCH,
+    estimate_keys,
+    estimate_rows,
+    estimate_warnings,
+)
 from flexsim.sweep.kernel import BatchResult, run_batch_task
 from flexsim.sweep.plan import (
     DEFAULT_BATCH,
@@ -339,7 +344,7 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
               progress: Callable[[int, int], None] | None = None,
               on_start: Callable[[int, int], None] | None = None,
               overwrite: bool = False, verify: float | None = None,
-              estimates: bool | None = False) -> SweepReport:
+              estimates: bool | None = None) -> SweepReport:
     """Plan, run (locally, in processes or on Dask) and write a sweep; see ``flexsim.sweep``.
 
     ``progress(n_new, case_steps)`` is called after each batch; ``on_start(n_total, n_done)``
@@ -353,10 +358,13 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
     process).  ``estimates``: each case's own error estimates (modes, time step, the paper's
     model: ``flexsim.results.estimates``), the columns ``error_estimate_*``, every case that
     estimates them (``flexsim.system.estimated_kind``) as ``flexsim run`` gives them, each
-    variant run for the batch's cases as batches (``flexsim.sweep.estimates``): False (the
-    default) none, True every case, closed loops included, None the open-loop cases.  Not by
-    default: measured 1.7x a 200-case seed sweep on the defaults, 7x a 1,000-case one on the
-    paper's model (whose model variant is a run on the defaults).  Exact-engine cases carry
+    variant run for the batch's cases as batches (``flexsim.sweep.estimates``): None (the
+    default) the open-loop cases, True every case, closed loops included, False none; the
+    report's warnings count the cases whose estimate exceeds ``flexsim run``'s threshold.
+    Measured: 1.7x a 200-case seed sweep on the defaults, 7x a 1,000-case one on the paper's
+    model (whose model variant is a run on the defaults); closed loops not by default (54x
+    a Fig. 11 gain sweep: the paper's law diverges on the defaults, and the diverged batch
+    reruns case by case in the Python loop, docs/errors.md).  Exact-engine cases carry
     their own ``exact_error_estimate_*`` always.
     """
     out = Path(out_dir)
@@ -649,6 +657,7 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
         _record(out, recorded, sweep_outputs(sweep, out, False, True)[2:])
     plot_paths = plot_sweep(out, sweep, store) if plots else []
     done = store.done
+    warnings = warnings + estimate_warnings(store.metrics, done)
     return SweepReport(
         len(sweep.cases), len(todo), len(batches), t_plan, t_run, steps, integ,
         int(store.metrics["diverged"][done].sum()),

@@ -252,11 +252,12 @@ def _case_logs(batch: Batch, t_rec, hist, hist_tau, done) -> list[Log]:
 
     systems = batch.systems
     assert systems is not None
-    rigid_models = [rigid_single_link(s.integrals, float(s.model.length[0])) for s in systems]
-    rm = rigid_models[0]
-    if len({id(s.integrals) for s in systems}) > 1:
-        rm = replace(rm, I1=np.concatenate([r.I1 for r in rigid_models]),
-                     length=np.concatenate([r.length for r in rigid_models]))
+    # one rigid link where the cases share it (a varied EI does not change it), else per case
+    shared = len({(s.integrals.I_origin, s.integrals.mass, float(s.model.length[0]))
+                  for s in systems}) == 1
+    rm = rigid_single_link([s.integrals for s in systems] if not shared else systems[0].integrals,
+                           [float(s.model.length[0]) for s in systems] if not shared
+                           else float(systems[0].model.length[0]))
     N = batch.model.n_modes
     x0r = np.stack([batch.x0[:, 0], batch.x0[:, N + 1], np.zeros(batch.size)], axis=1)
     rigid = run_batch(rm, batch.torque, x0r, batch.dt, batch.n_steps, batch.record_every)

@@ -205,10 +205,11 @@ class SweepDef:
     source_digest: str | None = None
     #: ``--verify``'s tolerance (None: no verification); part of the identity
     verify: float | None = None
-    #: every case's own error estimates (issue 23): False (the default, ``--no-estimates``)
-    #: none, True (``--estimates``) every case, closed loops included, None the open-loop
-    #: cases (``run_sweep``'s docstring says why not by default); part of the identity
-    estimates: bool | None = False
+    #: every case's own error estimates (issue 23): None (the default) the open-loop cases,
+    #: True (``--estimates``) every case, closed loops included, False (``--no-estimates``)
+    #: none (``run_sweep``'s docstring says why closed loops not by default); part of the
+    #: identity
+    estimates: bool | None = None
 
     @property
     def keys(self) -> tuple[str, ...]:

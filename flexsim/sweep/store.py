@@ -28,9 +28,9 @@ if TYPE_CHECKING:
 # ------------------------------------------------------------------------------ output ---
 
 #: how a sweep's ``estimates`` setting reads in a message
-_ESTIMATES = {None: "with estimates of the open-loop cases",
+_ESTIMATES = {None: "with estimates of the open-loop cases (the default)",
               True: "with --estimates (every case)",
-              False: "without estimates (the default, --no-estimates)"}
+              False: "without estimates (--no-estimates)"}
 
 
 class SummaryStore:
