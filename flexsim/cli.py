@@ -360,11 +360,9 @@ def sweep_cmd(
     estimates: Annotated[bool | None, typer.Option(
         "--estimates/--no-estimates", help="each case's own error estimates (modes, time "
                                            "step, the paper's model) as flexsim run gives "
-                                           "them, columns error_estimate_*: by default of "
-                                           "the open-loop cases, --estimates also of the "
-                                           "closed loops (slow: their variants run case by "
-                                           "case), --no-estimates none (faster)",
-        show_default=False)] = None,
+                                           "them, columns error_estimate_*, and the "
+                                           "warnings of those above threshold (default: "
+                                           "on; off is 1.7-7x faster)")] = True,
 ) -> None:
     """Parameter study: vary scenario keys over a grid, a zip or a random sample."""
 

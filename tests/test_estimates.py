@@ -207,10 +207,10 @@ def test_sweep_rows_carry_the_estimates_flexsim_run_gives(tmp_path):
     for name in ("modes", "dt", "model"):      # the sweep warns as each case's run warns
         sc = np.asarray(rows[f"error_estimate_{name}_scaled"])
         n_over = int((sc > (E.DT_WARN_SCALED if name == "dt" else E.WARN_SCALED)).sum())
-        said = [w for w in rep.warnings if f"error_estimate_{name}_scaled" in w]
+        said = [w for w in rep.warnings if f"column error_estimate_{name}_scaled" in w]
         assert len(said) == (n_over > 0)
         assert not said or f"in {n_over} of {int(np.isfinite(sc).sum())} estimated" in said[0]
-    assert any("error_estimate_model_scaled" in w for w in rep.warnings)   # θ_f = 2 rad
+    assert any("column error_estimate_model_scaled" in w for w in rep.warnings)   # θ_f = 2
     for i, tf in enumerate((0.5, 2.0)):
         j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])
         s = flexsim.run(SEED, [*ov, f"input.theta_final={tf}"]).summary
@@ -336,19 +336,20 @@ def test_closed_loop_truncation_probe_has_one_mode_more():
     assert not estimated_kind(exact)
 
 
-def test_closed_loop_sweep_rows_carry_estimates_when_asked(tmp_path):
-    """A closed-loop sweep reruns no case by default; with ``estimates=True``
-    (``--estimates``) each row carries what ``flexsim run`` gives that case: the variants run
+def test_closed_loop_sweep_rows_carry_estimates(tmp_path):
+    """A closed-loop sweep with ``--no-estimates`` (``estimates=False``) or open loops only
+    (``None``) estimates nothing; by default each row carries what ``flexsim run`` gives
+    that case: the variants run
     batched with the weights along the batch axis, which matches the case alone to round-off
     (the closed-loop batch contract, 1e-12 of the angles, not bit for bit), so the estimate,
     a difference of two such runs of ~1e-6 rad, to 1e-9 of itself."""
     path = CLOSED / "closed_loop_fig9_rigid_frame.yaml"
     ov, vary = ["simulation.duration=0.3"], ["controller.weights.position=2.5e5,1e5"]
-    flexsim.run_sweep(path, tmp_path / "d", vary, ov, workers=1)
+    flexsim.run_sweep(path, tmp_path / "d", vary, ov, workers=1, estimates=None)
     rows = flexsim.read_summary(tmp_path / "d" / "summary.h5")
     assert not any(k.startswith("error_estimate_") and np.isfinite(rows[k]).any()
                    for k in rows)
-    flexsim.run_sweep(path, tmp_path / "e", vary, ov, workers=1, estimates=True)
+    flexsim.run_sweep(path, tmp_path / "e", vary, ov, workers=1)
     rows = flexsim.read_summary(tmp_path / "e" / "summary.h5")
     for i, w in enumerate((2.5e5, 1e5)):
         j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])

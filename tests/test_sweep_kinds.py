@@ -141,8 +141,8 @@ def _cl_ref(path: Path, values: dict) -> dict | float:
     cl = build_chain_closed_loop(validate(data, path.parent, "x"))
     try:
         return closed_loop_summary(simulate_chain_closed_loop(cl))
-    except DivergenceError as exc:
-        return float(exc.log["time"][-1])
+    except DivergenceError as exc:      # the time it names ("by t = ... s", 4 digits)
+        return float(str(exc).split("by t = ")[1].split(" s")[0])
 
 
 def test_closed_loop_sensor_sets_equal_single(tmp_path):
@@ -195,8 +195,8 @@ def test_closed_loop_initial_states_share_a_batch(tmp_path):
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_closed_loop_diverged_case_isolated(tmp_path):
     """θ(0) = 0.02 rad makes this loop diverge (single-case run: DivergenceError); in a batch
-    with θ(0) = 0 (the driver stops a batch at a divergence) it is flagged and the other case
-    still equals its single-case run."""
+    with θ(0) = 0 it is flagged, at the time its single-case run names (the driver ends that
+    case alone), and the other case still equals its single-case run."""
     sweep = {"vary": {"initial.theta": [[0.0], [0.02]]}}
     path = _cl_file(tmp_path, sweep)
     run_sweep(load_sweep(path), tmp_path / "o", workers=1, plots=False)
@@ -206,10 +206,41 @@ def test_closed_loop_diverged_case_isolated(tmp_path):
     assert isinstance(ref0, dict) and isinstance(ref1, float)
     assert list(rows["diverged"][np.argsort(rows["case"])]) == [False, True]
     assert np.isnan(rows["max_abs_tracking_error_rad"][_row(rows, 1)])
-    assert rows["diverged_at_s"][_row(rows, 1)] > ref1 - 0.0025   # by the sample after
+    assert rows["diverged_at_s"][_row(rows, 1)] == pytest.approx(ref1, rel=5e-4)  # its own
     assert close(rows["max_abs_tracking_error_rad"][_row(rows, 0)],
                  ref0["max_abs_tracking_error_rad"])
     assert close(rows["rms_tracking_error_rad"][_row(rows, 0)], ref0["rms_tracking_error_rad"])
+
+
+def test_closed_loop_batch_ends_a_diverging_case_alone(tmp_path, monkeypatch):
+    """The paper's law on the defaults' plant over its weights: at 1e6 it runs away by
+    0.22 s.  The batch ends that case where its run alone ends (same divergence time) and
+    goes on with the others, without rerunning anything; the other rows equal the cases run
+    alone (--batch-size 1) to 1e-4 of their tracking error (this loop, at the edge of
+    stability, amplifies round-off: 2e-5 relative measured)."""
+    import flexsim.sweep.kernel as K
+
+    fig11 = ROOT / "closed_loop_fig11_modal3.yaml"
+    sw = load_sweep(fig11, ["controller.weights.position=1e3,1e5,1e6"],
+                    ["simulation.duration=0.3", "model.kinematics=exact",
+                     "model.kinetic_energy=full", "model.orientation_constraints=true"])
+    alone = run_sweep(sw, tmp_path / "alone", workers=1, plots=False, batch_size=1,
+                      estimates=False)
+    assert alone.n_batches == 3
+
+    def no_rerun(*a, **k):
+        raise AssertionError("the batch was rerun")
+
+    monkeypatch.setattr(K, "_rerun_parts", no_rerun)
+    rep = run_sweep(sw, tmp_path / "batched", workers=1, plots=False, estimates=False)
+    assert rep.n_batches == 1 and rep.diverged == 1
+    a = read_summary(tmp_path / "batched" / "summary.h5")
+    b = read_summary(tmp_path / "alone" / "summary.h5")
+    oa, ob = np.argsort(a["case"]), np.argsort(b["case"])
+    assert a["diverged"][oa].tolist() == b["diverged"][ob].tolist() == [False, False, True]
+    assert a["diverged_at_s"][oa][2] == b["diverged_at_s"][ob][2]
+    e_a, e_b = a["max_abs_tracking_error_rad"][oa][:2], b["max_abs_tracking_error_rad"][ob][:2]
+    assert np.all(np.abs(e_a - e_b) <= 1e-4 * e_b)
 
 
 # ---------------------------------------------------------------------------- prescribed ---

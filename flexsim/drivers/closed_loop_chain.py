@@ -1084,6 +1084,9 @@ class ChainClosedLoopTrajectory:
     q_d: np.ndarray
     y: np.ndarray                # (R, B, S)
     y_d: np.ndarray
+    #: (B,) the steps each case completed: a case whose state stops being finite ends at
+    #: that sample (as it would alone) while the others go on; ``traj.n_done`` is the largest
+    done_cases: np.ndarray | None = None
 
 
 def run_chain_closed_loop(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
@@ -1091,8 +1094,10 @@ def run_chain_closed_loop(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
     """Integrate a batch of closed-loop cases (x0 : (B, n_state)) for ``n_steps`` RK4 steps.
 
     Python work per sample and per step is independent of the batch size B.  A case that
-    diverges stops the run at the next sample (``traj.n_done``); the overflow on the way there
-    is expected and not warned about."""
+    diverges ends at the next sample (``done_cases``; its records after that are not its
+    own): its state is zeroed and the other cases go on, so a batch gives each case what it
+    gives alone; the run ends when every case has ended (``traj.n_done``).  The overflow on
+    the way there is expected and not warned about."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         return _run(cl, x0, n_steps, record_every)
 
@@ -1113,13 +1118,18 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
     v_dd, ud_prev = np.zeros((B, vi.size)), None
     state: dict = {"xr": xr, "xi": cl.damping.init(B) if cl.damping is not None else None,
                    "lqg": cl.lqg.init(B, cl.lqg_x0) if cl.lqg is not None else None}
+    ended = np.full(B, -1)               # the sample step at which each case ended (-1: runs)
 
     def sample(k: int, t: float, x: np.ndarray):
         """Measure, estimate, control; the plant's right-hand side under the (delayed) torque
         held until the next sample, or None: the run ends."""
         nonlocal v_dd, ud_prev
-        if not np.isfinite(x).all():
-            return None
+        bad = ~np.isfinite(x).all(axis=0)
+        if bad.any():                    # those cases end here; the batch goes on without them
+            ended[bad & (ended < 0)] = k
+            if (ended >= 0).all():
+                return None
+            x[:, bad] = 0.0
         q, q_d, s, s_d = measure(cl, x, rng)
         est = estimate(cl, q, q_d, s, s_d)
         if cl.kind == "top-row":
@@ -1171,7 +1181,8 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
     traj = Trajectory(tt, X[:r], R["tau"], n_done)
     rig = Trajectory(tt, XR[:r], R["tau"], n_done)
     return ChainClosedLoopTrajectory(traj, rig, R["tau_c"], ChainEstimate(R["y"], R["yd"]),
-                                     R["q"], R["qd"], R["s"], R["sd"])
+                                     R["q"], R["qd"], R["s"], R["sd"],
+                                     np.where(ended >= 0, ended, n_done))
 
 
 def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory) -> Log:

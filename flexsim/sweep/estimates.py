@@ -125,33 +125,41 @@ def _run_variant(sweep, ids: list[int], overrides: tuple[str, ...]) -> list[Any]
 
 
 def estimate_warnings(metrics: dict[str, np.ndarray], done: np.ndarray) -> list[str]:
-    """The sweep's warnings of its rows' estimates, one per estimate that exceeds the
-    threshold ``flexsim run`` warns above (``results.estimates.WARN_SCALED``; the time step
-    ``DT_WARN_SCALED``) in some case: how many cases, and the largest (with its encoder and
-    tip errors)."""
+    """The sweep's warnings of its rows' estimates, as ``flexsim run`` warns of each case's:
+    one per estimate that exceeds its threshold (``results.estimates.WARN_SCALED``; the time
+    step ``DT_WARN_SCALED``) in some case (how many cases, and the largest with its encoder
+    and tip errors), and one per estimate whose variant did not run to its end in some
+    estimated case (NaN there while another of the case's estimates is finite; a case that
+    needs no variant holds 0)."""
     from flexsim.results import estimates as E
 
-    out = []
     labels = {"modes": ("modes: the estimated truncation error", "add modes (see flexsim "
-                        "converge)"),
+                        "converge); a closed loop's variant has one mode more: a loop "
+                        "sensitive to it spills over, verify it on the exact plant"),
               "dt": ("time step: the estimated RK4 error", "reduce simulation.dt"),
               "model": ("paper's model: its deviation from physics", "run the defaults, or "
                         "verify against the exact engine (flexsim verify)")}
-    for name, (label, advice) in labels.items():
-        k_ang, k_tip, k_sc = E.estimate_names(name)
-        if k_sc not in metrics:
-            continue
-        sc = np.asarray(metrics[k_sc], float)[done]
+    cols = {name: [np.asarray(metrics[k], float)[done] for k in E.estimate_names(name)]
+            for name in labels if E.estimate_names(name)[2] in metrics}
+    if not cols:
+        return []
+    estimated = np.any([np.isfinite(c[2]) for c in cols.values()], axis=0)
+    out = []
+    for name, (ang, tip, sc) in cols.items():
+        label, advice = labels[name]
         limit = E.DT_WARN_SCALED if name == "dt" else E.WARN_SCALED
         over = np.flatnonzero(sc > limit)
-        if over.size == 0:
-            continue
-        j = over[np.argmax(sc[over])]
-        ang = np.asarray(metrics[k_ang], float)[done][j]
-        tip = np.asarray(metrics[k_tip], float)[done][j]
-        n_est = int(np.isfinite(sc).sum())
-        out.append(f"{label} exceeds {100 * limit:g} % of the scale flexsim verify uses in "
-                   f"{over.size} of {n_est} estimated cases (largest {100 * sc[j]:.3g} %: "
-                   f"{ang:.3g} rad on the encoders, {tip:.3g} m at the tip; columns "
-                   f"{k_sc}, ...): {advice}")
+        if over.size:
+            j = over[np.argmax(sc[over])]
+            out.append(f"{label} exceeds {100 * limit:g} % of the scale flexsim verify uses "
+                       f"in {over.size} of {int(estimated.sum())} estimated cases (largest "
+                       f"{100 * sc[j]:.3g} %: {ang[j]:.3g} rad on the encoders, {tip[j]:.3g} "
+                       f"m at the tip; column error_estimate_{name}_scaled): {advice}")
+        lost = int((estimated & np.isnan(sc)).sum())
+        if lost:
+            what = {"modes": "the run with other modes", "dt": "the run at another step",
+                    "model": "the same run on flexsim's defaults"}[name]
+            out.append(f"{label.split(':')[0]}: {what} does not run to its end in {lost} of "
+                       f"{int(estimated.sum())} estimated cases: no estimate there (NaN in "
+                       f"error_estimate_{name}_*)")
     return out

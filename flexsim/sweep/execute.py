@@ -344,7 +344,7 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
               progress: Callable[[int, int], None] | None = None,
               on_start: Callable[[int, int], None] | None = None,
               overwrite: bool = False, verify: float | None = None,
-              estimates: bool | None = None) -> SweepReport:
+              estimates: bool | None = True) -> SweepReport:
     """Plan, run (locally, in processes or on Dask) and write a sweep; see ``flexsim.sweep``.
 
     ``progress(n_new, case_steps)`` is called after each batch; ``on_start(n_total, n_done)``
@@ -358,13 +358,12 @@ def run_sweep(sweep: SweepDef, out_dir: str | Path, workers: int | None = None,
     process).  ``estimates``: each case's own error estimates (modes, time step, the paper's
     model: ``flexsim.results.estimates``), the columns ``error_estimate_*``, every case that
     estimates them (``flexsim.system.estimated_kind``) as ``flexsim run`` gives them, each
-    variant run for the batch's cases as batches (``flexsim.sweep.estimates``): None (the
-    default) the open-loop cases, True every case, closed loops included, False none; the
-    report's warnings count the cases whose estimate exceeds ``flexsim run``'s threshold.
-    Measured: 1.7x a 200-case seed sweep on the defaults, 7x a 1,000-case one on the paper's
-    model (whose model variant is a run on the defaults); closed loops not by default (54x
-    a Fig. 11 gain sweep: the paper's law diverges on the defaults, and the diverged batch
-    reruns case by case in the Python loop, docs/errors.md).  Exact-engine cases carry
+    variant run for the batch's cases as batches (``flexsim.sweep.estimates``): True (the
+    default) every case, closed loops included, None the open-loop cases, False none; the
+    report's warnings count the cases whose estimate exceeds ``flexsim run``'s threshold or
+    whose variant did not run to its end.  Measured: 1.7x a 200-case seed sweep on the
+    defaults, 7x a 1,000-case one on the paper's model (whose model variant is a run on the
+    defaults), 3.7x a 200-case Fig. 11 gain sweep (docs/errors.md).  Exact-engine cases carry
     their own ``exact_error_estimate_*`` always.
     """
     out = Path(out_dir)
@@ -657,11 +656,10 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
         _record(out, recorded, sweep_outputs(sweep, out, False, True)[2:])
     plot_paths = plot_sweep(out, sweep, store) if plots else []
     done = store.done
-    warnings = warnings + estimate_warnings(store.metrics, done)
     return SweepReport(
         len(sweep.cases), len(todo), len(batches), t_plan, t_run, steps, integ,
-        int(store.metrics["diverged"][done].sum()),
-        int(store.metrics["small_motion_violated"][done].sum()), warnings, plot_paths, out)
+        int(store.metrics["diverged"][done].sum()), int(store.metrics["small_motion_violated"][
+            done].sum()), warnings + estimate_warnings(store.metrics, done), plot_paths, out)
 
 
 def _plan(sweep: SweepDef, todo: list[int], workers: int, dask: str | None,

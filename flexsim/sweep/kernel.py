@@ -519,16 +519,35 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
     cl0 = _stacked_gains(batch.systems)
     x0 = np.concatenate([cl.plant_system.x0 for cl in batch.systems])
     res = run_chain_closed_loop(cl0, x0, cl0.n_steps, cl0.record_every)
-    stopped = res.traj.n_done < cl0.n_steps
-    if stopped and batch.size > 1:  # the driver stops the whole batch: rerun it in parts
-        return _rerun_parts(batch, ~np.isfinite(res.traj.X[-1]).all(axis=1))
+    done = res.done_cases                # each case ends where it would alone (the driver)
+    ended = done < cl0.n_steps
+    if res.traj.n_done < cl0.n_steps and batch.size > 1 and not ended.all():
+        # stopped for another reason (the estimate ran away): rerun in parts
+        return _rerun_parts(batch, ended)
+    re = cl0.record_every
     for j, cl in enumerate(batch.systems):
-        one = _slice_records(res, j)
+        r = (int(done[j]) - 1) // re + 1 if ended[j] else res.traj.t.size
+        one = _cut(_slice_records(res, j), r, int(done[j]))
         ran = run_system(Built(replace(kind, simulate=lambda c, one=one: finish_log(c, one)), cl))
         ok = ran.diverged is None
-        n = res.traj.n_done if ok or stopped else int(round(ran.log["time"][-1] / cl.dt))
+        n = int(done[j]) if ok or ended[j] else int(round(ran.log["time"][-1] / cl.dt))
         out.append((ran.log, n, ok))
     return out
+
+
+def _cut(obj: Any, r: int, n_done: int) -> Any:
+    """A record dataclass of one case (``_slice_records``) cut to its first r records and
+    ``n_done`` steps (a case of a closed-loop batch that ended before the others)."""
+    import dataclasses
+
+    if isinstance(obj, np.ndarray):
+        return obj[:r] if obj.ndim >= 1 else obj
+    if dataclasses.is_dataclass(obj):
+        return replace(obj, **{f.name: (n_done if f.name == "n_done" else
+                                        _cut(getattr(obj, f.name), r, n_done))
+                               for f in dataclasses.fields(obj)
+                               if f.name != "done_cases"})
+    return obj
 
 
 def _rerun_parts(batch: GroupBatch, bad: np.ndarray) -> list[tuple[Log, int, bool]]:

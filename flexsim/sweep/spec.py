@@ -205,11 +205,10 @@ class SweepDef:
     source_digest: str | None = None
     #: ``--verify``'s tolerance (None: no verification); part of the identity
     verify: float | None = None
-    #: every case's own error estimates (issue 23): None (the default) the open-loop cases,
-    #: True (``--estimates``) every case, closed loops included, False (``--no-estimates``)
-    #: none (``run_sweep``'s docstring says why closed loops not by default); part of the
-    #: identity
-    estimates: bool | None = None
+    #: every case's own error estimates (issue 23): True (the default) every case, closed
+    #: loops included, None the open-loop cases, False (``--no-estimates``) none (what they
+    #: cost: ``run_sweep``'s docstring); part of the identity
+    estimates: bool | None = True
 
     @property
     def keys(self) -> tuple[str, ...]:

@@ -28,8 +28,8 @@ if TYPE_CHECKING:
 # ------------------------------------------------------------------------------ output ---
 
 #: how a sweep's ``estimates`` setting reads in a message
-_ESTIMATES = {None: "with estimates of the open-loop cases (the default)",
-              True: "with --estimates (every case)",
+_ESTIMATES = {None: "with estimates of the open-loop cases",
+              True: "with estimates of every case (the default)",
               False: "without estimates (--no-estimates)"}
 
 
