@@ -9,7 +9,9 @@ load average before and after:
   (``chain_nl.general_kernel``: what the defaults ran before), and the paper's model
   (``flexsim.model.single_link_numba``); one kernel evaluation [µs] of each nonlinear kernel;
 * a seed sweep on the defaults and on the paper's model, ``--cases`` cases (θ_f × T grid) of
-  ``--steps`` steps, the whole ``flexsim sweep`` command with 2 workers, and a scipy
+  ``--steps`` steps, the whole ``flexsim sweep`` command with 2 workers, with
+  ``--no-estimates`` and as it runs by default (each case's own error estimates; skipped
+  with ``--no-estimates`` here), and a scipy
   ``solve_ivp`` loop (RK45, rtol 1e-8) over ``--ivp-cases`` of the same cases on the
   defaults' equations (``NLChainPlant.dynamics``), extrapolated per case, and the ratios;
 * with ``--cold``: the first ``flexsim run`` of each shipped scenario kind with an empty numba
@@ -17,6 +19,7 @@ load average before and after:
 
     python benchmarks/bench_defaults.py [--cases 2000] [--steps 1000] [--repeats 5]
                                         [--ivp-cases 3] [--cold] [--no-sweep]
+                                        [--no-estimates]
 """
 
 from __future__ import annotations
@@ -97,7 +100,8 @@ def one_run(args) -> None:
               f"({best / B * 1e6:.2f})")
 
 
-def sweep_command(tmp: str, sets: list[str], cases: int, steps: int) -> tuple[float, dict]:
+def sweep_command(tmp: str, sets: list[str], cases: int, steps: int,
+                  flags: tuple[str, ...] = ()) -> tuple[float, dict]:
     import json
 
     k = int(round(cases ** 0.5))
@@ -105,7 +109,7 @@ def sweep_command(tmp: str, sets: list[str], cases: int, steps: int) -> tuple[fl
             "--vary", f"input.theta_final=0.5:2.5:{k}",
             "--vary", f"input.maneuver_time=0.8:1.5:{cases // k}",
             "--set", f"simulation.duration={steps / 1000:g}", "--no-plots", "--json",
-            "--out", tmp, "--overwrite"]
+            "--out", tmp, "--overwrite", *flags]
     for s in sets:
         args += ["--set", s]
     t0 = time.perf_counter()
@@ -129,10 +133,15 @@ def sweeps(args) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         print(f"seed sweep, {args.cases} cases x {args.steps} steps, whole command, 2 workers:")
         res = {}
-        for name, sets in (("defaults", DEFAULTS), ("paper's model", [])):
-            wall, rep = sweep_command(f"{tmp}/{len(res)}", sets, args.cases, args.steps)
+        for name, sets, flags in (("defaults", DEFAULTS, ("--no-estimates",)),
+                                  ("paper's model", [], ("--no-estimates",)),
+                                  ("defaults, estimates", DEFAULTS, ()),
+                                  ("paper, estimates", [], ())):
+            if flags == () and args.no_estimates:
+                continue
+            wall, rep = sweep_command(f"{tmp}/{len(res)}", sets, args.cases, args.steps, flags)
             res[name] = wall
-            print(f"  {name:14s} {wall:7.2f} s  (plan {rep['plan_s']:.2f} s, run "
+            print(f"  {name:20s} {wall:7.2f} s  (plan {rep['plan_s']:.2f} s, run "
                   f"{rep['run_s']:.2f} s, {rep['case_steps_per_s']:.3g} case-steps/s in the run "
                   f"phase, {rep['cases']} cases)")
         per = ivp_per_case(args.ivp_cases, args.steps)
@@ -170,6 +179,9 @@ def main() -> None:
     ap.add_argument("--ivp-cases", type=int, default=3)
     ap.add_argument("--cold", action="store_true")
     ap.add_argument("--no-sweep", action="store_true")
+    ap.add_argument("--no-estimates", action="store_true",
+                    help="time the sweeps without their estimates only (by default a sweep "
+                         "estimates every case: issue 23)")
     args = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores; {load()}")
     one_run(args)
