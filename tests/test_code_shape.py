@@ -28,9 +28,7 @@ MAX_POSITIONAL = 20
 #: too long (none left; a new one must be split, not listed)
 PENDING_LONG: set[str] = set()
 #: compiled entries with more than 20 positional parameters, in files issue 26 owns
-#: (``chain_nl``'s follow ``chain_numba.run_compiled``'s flat convention, ``packed=False``)
 PENDING_WIDE = {
-    "flexsim.model.chain_nl._run",
     "flexsim.model.single_link_numba._run",
     "flexsim.model.single_link_numba._run_blocks",
 }

@@ -1102,6 +1102,19 @@ def run_chain_closed_loop(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
         return _run(cl, x0, n_steps, record_every)
 
 
+def _end_diverged(x: np.ndarray, k: int, ended: np.ndarray) -> bool:
+    """The cases (columns of the batch-last state x) not finite at sample step k end there
+    (``ended``, -1 while a case runs); their state is zeroed so that the batch goes on
+    without them.  True when every case has ended: the run stops."""
+    bad = ~np.isfinite(x).all(axis=0)
+    if bad.any():
+        ended[bad & (ended < 0)] = k
+        if (ended >= 0).all():
+            return True
+        x[:, bad] = 0.0
+    return False
+
+
 def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
          record_every: int) -> ChainClosedLoopTrajectory:
     dt, sps = cl.dt, cl.steps_per_sample
@@ -1124,12 +1137,8 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
         """Measure, estimate, control; the plant's right-hand side under the (delayed) torque
         held until the next sample, or None: the run ends."""
         nonlocal v_dd, ud_prev
-        bad = ~np.isfinite(x).all(axis=0)
-        if bad.any():                    # those cases end here; the batch goes on without them
-            ended[bad & (ended < 0)] = k
-            if (ended >= 0).all():
-                return None
-            x[:, bad] = 0.0
+        if _end_diverged(x, k, ended):
+            return None
         q, q_d, s, s_d = measure(cl, x, rng)
         est = estimate(cl, q, q_d, s, s_d)
         if cl.kind == "top-row":

@@ -909,9 +909,14 @@ if COMPILED:  # pragma: no branch
                 return
 
     @njit(cache=True, nogil=True)
-    def _run(lo, hi, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr, tab_t,
-             tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, X, done):
-        """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads)."""
+    def _run(lo, hi, x0, steps, profiles, scal, arrs, X, done):
+        """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads);
+        packed as ``chain_numba.run_compiled(..., packed=True)`` passes them: steps = (dt,
+        n_steps, re, chk, ca, cc, cb1, cb2), the six arrays of the profiles, scal =
+        ``_scal``."""
+        dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
+        kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
+        n, l, base, exact, constrained, g, P, G, mp, Jp = scal
         for b in range(lo, hi):
             _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT,
                       tab_ptr, tab_t, tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp,
@@ -955,7 +960,7 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
             return res
         return (*res, O[:res[0].size])
     res = run_compiled(_run, torque, x0, m.n, m.n_joints, dt, n_steps, record_every, parallel,
-                       use_parallel, lambda B: (*_scal(m), _constants(m)))
+                       use_parallel, lambda B: (_scal(m), _constants(m)), packed=True)
     return res if res is None or not records else (*res, None)
 
 
