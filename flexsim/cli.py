@@ -746,6 +746,9 @@ def loop_cmd(
     modes: Annotated[int | None, typer.Option(
         "--modes", help="elastic modes of every link (the modal plant's, the control "
                         "model's default) [default: the scenario's]")] = None,
+    along: Annotated[float, typer.Option(
+        "--along", help="seconds of the run's start the loop is also linearised along "
+                        "(on its own trajectory; 0: about the start only)")] = 0.05,
     set_: SetOpt = None,
     as_json: Annotated[bool, typer.Option(
         "--json", help='print {"spectral_radius": ..., "worst_frequency_rad_s": ..., '
@@ -755,15 +758,16 @@ def loop_cmd(
 ) -> None:
     """Linearise the sampled closed loop (sensing, estimation, law, delay, hold, plant) about
     the start: the spectral radius max|z| of its sample-to-sample map, the worst eigenvalue's
-    frequency and damping, and stable / marginal / unstable (marginal: |max|z| - 1| within
-    max(1e-6, 10 x the printed resolution)).  Writes nothing."""
+    frequency and damping, the modes the loop does not reach, and stable / marginal /
+    unstable (marginal: |max|z| - 1| within max(1e-6, 10 x the printed resolution)); and
+    along the first --along seconds of its run (unstable there: unstable).  Writes nothing."""
 
     def body() -> None:
         from flexsim.analysis.loop import format_report, loop_analysis
         from flexsim.scenario import load_scenario
 
         sc = load_scenario(scenario, set_ or [], allow_outside)
-        rep = loop_analysis(sc, plant, modes)
+        rep = loop_analysis(sc, plant, modes, along)
         if as_json:
             print(json.dumps(rep.as_dict()))
         else:

@@ -272,7 +272,8 @@ CONTROL = ROOT / "scenarios" / "control"
 def test_shipped_control_scenarios_build_and_their_loops():
     """The study's scenarios build; exact_single's frozen shaper brackets the plant's own
     frequencies (the seed link's pinned-free 15.83, 51.29 rad/s, each also × 2^±1/2); its
-    loop is marginal to 1e-9 (frame feedback leaves the undamped elastic modes alone), the
+    loop is stable on the modes it reaches, the undamped elastic modes that frame feedback
+    leaves alone named as unreached, |z| = 1 to 1e-6 (third pass: it was "marginal"), the
     two-link design's stable, the two-link loop without the rotors unstable."""
     from flexsim.analysis.loop import build_loop, loop_analysis
     from flexsim.drivers.closed_loop_chain import plant_frequencies
@@ -284,13 +285,16 @@ def test_shipped_control_scenarios_build_and_their_loops():
     for wp in plant_frequencies(cl.system, cl.plant)[:2]:
         for f in (2**-0.5, 1.0, 2**0.5):
             assert np.min(np.abs(w / (f * wp) - 1)) < 1e-3
-    rep = loop_analysis(sc)
-    assert rep.verdict == "marginal" and abs(rep.spectral_radius - 1) < 1e-9
+    rep = loop_analysis(sc, span=0.0)
+    assert rep.verdict == "stable" and abs(rep.spectral_radius - 1) < 1e-9
+    assert rep.n_unreached >= 2 and rep.unreached_deviation < 1e-6
+    assert rep.reached_radius < 1 - rep.band
     two = flexsim.load_scenario(CONTROL / "exact_two_link.yaml", ["model.segments=8"])
     assert loop_analysis(two).verdict == "stable"
     bare = flexsim.load_scenario(CONTROL / "exact_two_link.yaml",
                                  ["model.segments=8", "links.0.hub_inertia=0",
-                                  "links.1.hub_inertia=0"])
+                                  "links.1.hub_inertia=0", "links.0.joint_damping=0",
+                                  "links.1.joint_damping=0", "controller.zeta=1"])
     assert loop_analysis(bare).verdict == "unstable"
     sw = load_sweep(CONTROL / "which_controller.yaml")
     assert len(sw.cases) == 9

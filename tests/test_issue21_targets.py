@@ -41,7 +41,9 @@ def _single(controller: dict, link: dict, model: dict | None = None):
 def test_loop_map_resolves_an_undamped_mode_on_the_exact_plant():
     """Fig. 9's loop on the exact plant: the first pinned mode is invisible to the frame, so
     its eigenvalue is the plant's e^{iω₁h}; the map resolves |z| = 1 to 1e-9 (it was 1.0003
-    with the nested differences) and the verdict is marginal, not unstable or stable."""
+    with the nested differences).  About the start the verdict is stable with that mode
+    named as unreached (third pass: it was "marginal"); along the run it is unstable (the
+    deadbeat law's amplitude-dependent divergence, ``test_issue21_verdicts``)."""
     from flexsim.analysis.loop import build_loop, loop_analysis
     from flexsim.drivers.closed_loop_chain import plant_frequencies
     from flexsim.drivers.loop_map import analyse
@@ -56,8 +58,10 @@ def test_loop_map_resolves_an_undamped_mode_on_the_exact_plant():
     assert abs(s[k]) == pytest.approx(w1, rel=1e-7)
     assert abs(abs(lm.eigenvalues[k]) - 1.0) < 1e-9
     assert abs(lm.spectral_radius - 1.0) < 1e-9 and lm.resolution < 1e-9
+    assert lm.unreached[k] and lm.verdict == "stable"
     rep = loop_analysis(sc)
-    assert rep.verdict == "marginal" and rep.band == pytest.approx(1e-6)
+    assert rep.start_verdict == "stable" and rep.band == pytest.approx(1e-6)
+    assert rep.verdict == "unstable" and rep.run.verdict == "unstable"
 
 
 def test_flexible_lead_is_the_beams_static_lag():

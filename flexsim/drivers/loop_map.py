@@ -35,6 +35,7 @@ integrator's grace.  Each eigenvalue is a closed-loop mode: s = ln(λ)/h, freque
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -57,6 +58,9 @@ class LoopModes:
     h: float
     n_states: int
     resolution: float = 0.0
+    shift: np.ndarray | None = None    # each eigenvalue's distance to the broken loop's
+    shift_2: np.ndarray | None = None  # (Φ_open) nearest one, with steps δ and 2 δ
+    eigenvalues_2: np.ndarray | None = None  # Φ's, with the step 2 δ
 
     @property
     def band(self) -> float:
@@ -71,11 +75,60 @@ class LoopModes:
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.log(self.eigenvalues.astype(complex)) / self.h
 
+    @cached_property
+    def eigen_resolution(self) -> float:
+        """How far Φ's eigenvalues with |z| >= 1/2 move between the steps δ and 2 δ (the
+        largest such move, each eigenvalue to its nearest): the finite-difference noise of an
+        eigenvalue, which near-defective clusters of aliased undamped modes amplify.  (The
+        eigenvalues near 0 are left out: a deadbeat law's Jordan blocks there move by the
+        square root of the noise, and are far from the question of stability.)"""
+        if self.eigenvalues_2 is None:
+            return 0.0
+        lam, lam2 = self.eigenvalues[np.abs(self.eigenvalues) >= 0.5], self.eigenvalues_2
+        if not lam.size:
+            return 0.0
+        return float(np.max(np.min(np.abs(lam[:, None] - lam2[None, :]), axis=1)))
+
+    @cached_property
+    def fixed(self) -> np.ndarray:
+        """Eigenvalues the feedback does not move: at both steps within 10 ×
+        ``eigen_resolution`` of an eigenvalue of the broken loop Φ_open = Φ − B C.  A PBH
+        test in one number: a mode the law cannot see (C v = 0) or cannot excite (wᴴ B = 0)
+        is a mode of Φ_open too (module docstring)."""
+        if self.shift is None:
+            return np.zeros(self.eigenvalues.size, bool)
+        return ((np.maximum(self.shift, self.shift_2) <= 10.0 * self.eigen_resolution)
+                & (np.abs(self.eigenvalues) >= 0.5))
+
+    @property
+    def unreached(self) -> np.ndarray:
+        """The ``fixed`` eigenvalues (|z| >= 1/2 only) near the unit circle (|z| >= 1 − band): the plant's
+        undamped modes that the loop leaves undamped."""
+        return self.fixed & (np.abs(self.eigenvalues) >= 1.0 - self.band)
+
+    @property
+    def reached_radius(self) -> float:
+        """max |z| over the modes the feedback moves (``fixed`` left out)."""
+        lam = np.abs(self.eigenvalues[~self.fixed])
+        return float(lam.max()) if lam.size else 0.0
+
+    @property
+    def n_unreached(self) -> int:
+        """Modes near the circle that the loop leaves where the plant has them (conjugate
+        pairs count once)."""
+        lam = self.eigenvalues[self.unreached]
+        return int(np.sum(lam.imag >= 0))
+
     @property
     def verdict(self) -> str:
+        """unstable: some |z| > 1 + band (reached by the loop or not); marginal: a mode the
+        loop reaches within the band of the circle; stable: every mode the loop reaches
+        inside it — the modes it does not reach (``unreached``) are the plant's own, and
+        are reported beside the verdict, not hidden in it."""
         rho, band = self.spectral_radius, self.band
-        return ("unstable" if rho > 1 + band else "marginal" if rho >= 1 - band
-                else "stable")
+        if rho > 1 + band:
+            return "unstable"
+        return "marginal" if self.reached_radius >= 1 - band else "stable"
 
     def oscillatory(self) -> tuple[np.ndarray, np.ndarray]:
         """Frequencies ω [rad/s] and damping ratios of the oscillatory modes (one per
@@ -103,18 +156,23 @@ class _Hold:
         return np.zeros(1)
 
 
-def _quiet(cl):
-    """The loop without sensor noise and encoder resolution, the reference held at start."""
+def _quiet(cl, hold: bool = True):
+    """The loop without sensor noise and encoder resolution, the reference held at start
+    (``hold``) or as it runs."""
     links = tuple(replace(ls, noise=0 * ls.noise, rate_noise=0 * ls.rate_noise)
                   for ls in cl.links)
-    refs = tuple(_Hold(np.asarray(fn(0.0)[0], float).reshape(1)) for fn in cl.references)
+    refs = (tuple(_Hold(np.asarray(fn(0.0)[0], float).reshape(1)) for fn in cl.references)
+            if hold else cl.references)
     return replace(cl, links=links, enc_noise=0 * cl.enc_noise,
                    enc_rate_noise=0 * cl.enc_rate_noise, enc_resolution=0 * cl.enc_resolution,
                    references=refs)
 
 
-def sample_map(cl, z: np.ndarray) -> np.ndarray:
-    """z_{k+1} (n_z, B) from z_k (n_z, B) at t = 0 (module docstring)."""
+def sample_map(cl, z: np.ndarray, du: np.ndarray | None = None, t: float = 0.0,
+               torque_out: list | None = None) -> np.ndarray:
+    """z_{k+1} (n_z, B) from z_k (n_z, B) at t_k = ``t`` (module docstring); ``du`` (B, P) is
+    added to the controller's output torque (the loop broken there: ``loop_input``), and the
+    output (B, P) is appended to ``torque_out`` when given."""
     x0 = cl.plant_system.x0
     nx = x0.shape[1] - 1
     B = z.shape[1]
@@ -146,17 +204,21 @@ def sample_map(cl, z: np.ndarray) -> np.ndarray:
         off = cl.damping.offset(xi, cl.p)
         add, xi = cl.damping(xi, s, z_applied_torque(cl, z, B))
     if nlq:
-        T_c, xl = cl.lqg_step(xl, 0.0, q, s)
+        T_c, xl = cl.lqg_step(xl, t, q, s)
     else:
-        T_c = control_torque(cl, est, 0.0, pending, v_dd, (q, q_d, s, s_d), off)
+        T_c = control_torque(cl, est, t, pending, v_dd, (q, q_d, s, s_d), off)
     if cl.damping is not None:
         T_c = T_c.copy()
         T_c[:, :add.shape[1]] += add
+    if du is not None:
+        T_c = T_c + du
+    if torque_out is not None:
+        torque_out.append(T_c)
     pending.append(T_c)
     T = pending.pop(0)
     f = cl.plant.dynamics(T)
     for i in range(cl.steps_per_sample):
-        x = rk_step(RK4, f, i * cl.dt, x, cl.dt)
+        x = rk_step(RK4, f, t + i * cl.dt, x, cl.dt)
     parts = [x[:nx]] + [p.T for p in pending]
     if nxi:
         parts.append(xi.T)
@@ -199,29 +261,101 @@ def _at_rest_rates(cl):
     return replace(cl, plant=replace(plant, rate_eps=1.0))
 
 
+def _jacobians(cl, z0: np.ndarray, d: float, t: float = 0.0):
+    """Φ = ∂z_{k+1}/∂z_k (n, n), C = ∂T/∂z_k (P, n) of the controller's output torque and
+    B = ∂z_{k+1}/∂T (n, P), by central differences of step ``d`` about ``z0`` at t_k = t
+    (Φ = Φ_open + B C: the loop broken at the torque, ``loop_input``); and z_{k+1}(z0)."""
+    n, P = z0.size, cl.n_inputs
+    Z = np.repeat(z0[:, None], 2 * n + 2 * P + 1, axis=1)
+    idx = np.arange(n)
+    Z[idx, 2 * idx] += d
+    Z[idx, 2 * idx + 1] -= d
+    du = np.zeros((Z.shape[1], P))
+    jdx = np.arange(P)
+    du[2 * n + 2 * jdx, jdx] += d
+    du[2 * n + 2 * jdx + 1, jdx] -= d
+    torque: list = []
+    with np.errstate(all="ignore"):
+        out = sample_map(cl, Z, du, t, torque)
+    T = torque[0]
+    Phi = (out[:, 0:2 * n:2] - out[:, 1:2 * n:2]) / (2 * d)
+    C = ((T[0:2 * n:2] - T[1:2 * n:2]) / (2 * d)).T
+    B = (out[:, 2 * n:2 * n + 2 * P:2] - out[:, 2 * n + 1:2 * n + 2 * P:2]) / (2 * d)
+    return Phi, C, B, out[:, -1]
+
+
 def analyse(cl) -> LoopModes:
     """The linearised loop of a built closed loop ``cl`` (``build_chain_closed_loop``): Φ by
-    central differences with steps δ and 2 δ (module docstring)."""
+    central differences with steps δ and 2 δ (module docstring), each eigenvalue's shift by
+    the feedback (``LoopModes.shift``)."""
     cl = _at_rest_rates(_quiet(cl))
     n, z0 = _state_size(cl)
-    steps = (EPS, 2.0 * EPS)
-    Z = np.repeat(z0[:, None], 4 * n, axis=1)
-    idx = np.arange(n)
-    for i, d in enumerate(steps):
-        Z[idx, 2 * n * i + 2 * idx] += d
-        Z[idx, 2 * n * i + 2 * idx + 1] -= d
-    with np.errstate(all="ignore"):
-        out = sample_map(cl, Z)
-    lams = []
-    for i, d in enumerate(steps):
-        o = out[:, 2 * n * i:2 * n * (i + 1)]
-        Phi = (o[:, 0::2] - o[:, 1::2]) / (2 * d)
+    lams, shifts = [], []
+    for d in (EPS, 2.0 * EPS):
+        Phi, C, B, _ = _jacobians(cl, z0, d)
         if not np.all(np.isfinite(Phi)):
             raise ScenarioError("controller", "the sampled loop map is not finite at the start")
         lam = np.linalg.eigvals(Phi)
-        lams.append(lam[np.argsort(-np.abs(lam), kind="stable")])
+        lam = lam[np.argsort(-np.abs(lam), kind="stable")]
+        mu = np.linalg.eigvals(Phi - B @ C)
+        lams.append(lam)
+        shifts.append(np.min(np.abs(lam[:, None] - mu[None, :]), axis=1))
     res = abs(abs(lams[0][0]) - abs(lams[1][0]))
-    return LoopModes(lams[0], cl.h, n, float(res))
+    return LoopModes(lams[0], cl.h, n, float(res), shifts[0], shifts[1], lams[1])
+
+
+@dataclass(frozen=True)
+class RunGrowth:
+    """The loop linearised along its own run (``along_run``): the spectral radius of the
+    product of the sample-to-sample Jacobians over ``n_samples`` samples, as a growth per
+    sample ``rate`` = ρ(Φ_N ⋯ Φ_1)^(1/N), with its resolution (steps δ and 2 δ)."""
+
+    n_samples: int
+    h: float
+    rate: float
+    resolution: float
+    growth: float        # ρ(Φ_N ⋯ Φ_1): how much the worst small error grows over the span
+
+    @property
+    def band(self) -> float:
+        return max(FLOOR, 10.0 * self.resolution)
+
+    @property
+    def verdict(self) -> str:
+        r, band = self.rate, self.band
+        return "unstable" if r > 1 + band else "marginal" if r >= 1 - band else "stable"
+
+
+RUN_EPS = 1e-4
+
+
+def along_run(cl, span: float) -> RunGrowth:
+    """The loop linearised along its own noise-free run over the first ``span`` seconds
+    (module docstring, "Along the run")."""
+    cl = _quiet(cl, hold=False)
+    n, z0 = _state_size(cl)
+    N = max(1, int(round(span / cl.h)))
+    rates, growths = [], []
+    for d in (RUN_EPS, 2.0 * RUN_EPS):
+        z = z0.copy()
+        prod = np.eye(n)
+        done = 0
+        for k in range(N):
+            Phi, _, _, z_next = _jacobians(cl, z, d, k * cl.h)
+            if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(z_next))):
+                break
+            prod = Phi @ prod
+            # keep the product's scale finite (a diverging run): its spectral radius is
+            # rescaled back below
+            z = z_next
+            done = k + 1
+        lam = np.linalg.eigvals(prod)
+        g = float(np.max(np.abs(lam)))
+        growths.append(g)
+        rates.append(g ** (1.0 / max(done, 1)))
+    if done == 0:
+        raise ScenarioError("controller", "the sampled loop map is not finite at the start")
+    return RunGrowth(done, cl.h, rates[0], abs(rates[0] - rates[1]), growths[0])
 
 
 def loop_warnings(cl, duration: float | None = None) -> list[str]:
