@@ -104,15 +104,30 @@ def test_shipped_exact_two_link_loop_is_stable_with_a_resolved_margin():
 
 
 @pytest.mark.slow
-def test_two_link_design_meets_the_targets():
-    """exact_two_link.yaml (flexible feedforward) on the exact plant: no divergence over 3 s,
-    tip-angle error <= 0.05 rad, residual tip vibration <= 0.01 m (8 segments per link;
-    16 and 32 in docs/control.md)."""
-    res = flexsim.run(CONTROL / "exact_two_link.yaml", ["model.segments=8"])
-    s = res.summary
-    assert res.diverged is None
-    assert s["max_abs_tip_angle_error_rad"] <= 0.05
-    assert s["residual_tip_vibration_m"] <= 0.01
+def test_two_link_design_holds_at_half_the_stiffness():
+    """exact_two_link.yaml's controller frozen on the nominal arm (PD gains, the flexible
+    lead Λ, the shaped references), both links at EI/2: no divergence over 3 s, tip-angle
+    error and residual tip vibration within twice the targets (0.05 rad, 0.01 m) — the
+    issue's robustness target (8 segments per link; before the third pass's frozen ZV at
+    3.0 rad/s the residual was 2.06 x the target).  This replaces the nominal check (the
+    nominal numbers, 4-5 times inside the targets, are in docs/control.md)."""
+    from dataclasses import replace
+
+    from flexsim.drivers.closed_loop_chain import simulate_chain_closed_loop
+    from flexsim.results.summary import summary
+    from flexsim.system import _build_loop
+
+    f = CONTROL / "exact_two_link.yaml"
+    nom = _build_loop(flexsim.load_scenario(f, ["model.segments=8"]))
+    soft = _build_loop(flexsim.load_scenario(
+        f, ["model.segments=8", f"links.0.EI={EI / 2}", f"links.1.EI={EI / 2}"]))
+    assert not np.allclose(soft.pd.lead, nom.pd.lead)   # the frozen lead is not EI/2's own
+    log = simulate_chain_closed_loop(replace(soft, pd=nom.pd, references=nom.references))
+    t = np.asarray(log.data["time"])
+    assert t[-1] == pytest.approx(3.0) and np.all(np.isfinite(log.data["torque"]))
+    s = summary(log)
+    assert s["max_abs_tip_angle_error_rad"] <= 2 * 0.05
+    assert s["residual_tip_vibration_m"] <= 2 * 0.01
 
 
 @pytest.mark.slow

@@ -81,7 +81,7 @@ def loop_analysis(scenario: Scenario, plant: str | None = None, modes: int | Non
     """Linearise the scenario's sampled closed loop about its start and along the first
     ``span`` seconds of its run (0: the start only); ``plant`` ``modal`` | ``exact``
     overrides ``model.engine``, ``modes`` every link's ``modes``."""
-    from flexsim.drivers.loop_map import analyse, along_run
+    from flexsim.drivers.loop_map import along_run, analyse
 
     spec = scenario.spec
     if spec.controller is None:

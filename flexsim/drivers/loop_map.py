@@ -20,7 +20,7 @@ near-defective clusters).  About a start at rest (α̇₀ = 0) the rate reading 
 (y depends on α only), so the analysis takes ε = 1 s there: the rate column of Φ is then the
 same central difference of y with step δ as every other column, exact to O(δ²).  Φ is formed
 with δ = ``EPS`` and with 2 δ; the difference of their spectral radii is the linearisation's
-``resolution`` (measured: 1e-13 to 1e-11 on the exact plant, 1e-15 on the modal one).
+``resolution`` (measured: 1e-14 to 2e-9 on the exact plant, 1e-15 on the modal one).
 
 The spectral radius ρ = max |λ(Φ)| decides: stable (ρ < 1 − band), marginal (|ρ − 1| ≤ band)
 or unstable, band = max(``FLOOR``, 10 × resolution).  ``FLOOR`` = 1e-6: an eigenvalue within
@@ -30,6 +30,31 @@ adds to a mode with ω dt ≈ 0.2 ((ω dt)⁶/144 per step) — an undamped mode
 elastic modes that frame feedback leaves alone) is reported marginal, not stable by the
 integrator's grace.  Each eigenvalue is a closed-loop mode: s = ln(λ)/h, frequency ω = |s|
 [rad/s], damping ratio ζ = −Re s/|s|.
+
+Modes the loop does not reach (issue 21, third pass).  The map is also differentiated with
+respect to an additive torque at the controller's output (``du``): B = ∂z_{k+1}/∂T (n, P),
+and the output's own derivative C = ∂T/∂z_k (P, n), so Φ = Φ_open + B C with Φ_open the loop
+broken at the torque (the plant and the controller's internal states, not driven by the law).
+A mode (λ, v, w) of Φ that the law cannot see (C v = 0) or cannot excite (wᴴ B = 0) is a mode of
+Φ_open too, with the same eigenvalue (the PBH test); so an eigenvalue within 10 × the
+eigenvalues' own finite-difference noise (their move between δ and 2 δ) of one of Φ_open's,
+at both steps, is one the feedback leaves where the plant has it (``LoopModes.fixed``).  The
+undamped elastic modes that frame feedback cannot see (the pinned-free modes are decoupled from
+the frame, ∫ m x φ dx = 0) are such modes: on the exact plant they sit at the plant's own
+e^{iω_k h}, |z| = 1 to 1e-9.  The verdict is decided on the modes the loop reaches: stable
+when all of them are inside the circle by more than the band, with the unreached ones named
+beside it; unstable when any eigenvalue, reached or not, is outside by more than the band.
+
+Along the run.  A linearisation about rest cannot show a divergence that grows with
+amplitude (the paper's deadbeat laws on the exact plant: the 785 N m start-up torque bends
+the link, the rigid model misses a quarter of the torque, the deadbeat gains feed it back).
+``along_run`` runs the noise-free loop from its start with its real references, Jacobian by
+Jacobian of this same map (steps ``RUN_EPS`` and 2 ``RUN_EPS``: the exact plant's sensor rates
+are then the run's own nested differences, ε = 1e-6 s, resolved to ~1e-6), and reports the
+spectral radius of their product over N samples as a growth per sample ρ(Φ_N ⋯ Φ_1)^(1/N):
+for a time-invariant loop exactly ρ(Φ) (tested), along a diverging run the finite-time growth
+of the worst small error (Fig. 11 on the exact plant: ×1600 in its first 0.05 s, 1.34 per
+sample; on the paper's modal plant 0.99995).
 """
 
 from __future__ import annotations
@@ -102,7 +127,7 @@ class LoopModes:
 
     @property
     def unreached(self) -> np.ndarray:
-        """The ``fixed`` eigenvalues (|z| >= 1/2 only) near the unit circle (|z| >= 1 − band): the plant's
+        """The ``fixed`` eigenvalues near the unit circle (|z| >= 1 − band): the plant's
         undamped modes that the loop leaves undamped."""
         return self.fixed & (np.abs(self.eigenvalues) >= 1.0 - self.band)
 
@@ -338,21 +363,21 @@ def along_run(cl, span: float) -> RunGrowth:
     rates, growths = [], []
     for d in (RUN_EPS, 2.0 * RUN_EPS):
         z = z0.copy()
-        prod = np.eye(n)
+        prod, log_scale = np.eye(n), 0.0
         done = 0
         for k in range(N):
             Phi, _, _, z_next = _jacobians(cl, z, d, k * cl.h)
             if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(z_next))):
-                break
+                break          # the run diverged: the span ends there
             prod = Phi @ prod
-            # keep the product's scale finite (a diverging run): its spectral radius is
-            # rescaled back below
+            nrm = float(np.max(np.abs(prod)))   # the product kept finite, its scale apart
+            if nrm > 0 and np.isfinite(nrm):
+                prod, log_scale = prod / nrm, log_scale + np.log(nrm)
             z = z_next
             done = k + 1
-        lam = np.linalg.eigvals(prod)
-        g = float(np.max(np.abs(lam)))
-        growths.append(g)
-        rates.append(g ** (1.0 / max(done, 1)))
+        log_g = np.log(max(float(np.max(np.abs(np.linalg.eigvals(prod)))), 1e-300)) + log_scale
+        growths.append(float(np.exp(min(log_g, 700.0))))
+        rates.append(float(np.exp(log_g / max(done, 1))))
     if done == 0:
         raise ScenarioError("controller", "the sampled loop map is not finite at the start")
     return RunGrowth(done, cl.h, rates[0], abs(rates[0] - rates[1]), growths[0])

@@ -4,9 +4,12 @@
 # kd = 2 zeta omega J, J the rigid arm's joint inertia) with feedforward: flexible - the rigid
 # arm's inverse dynamics plus the quasi-static lead that keeps each link's chord, not its
 # encoder, on the reference (from the 3-mode control model at the start) - and
-# the references ZV-shaped on the closed loop's own first mode (joint: loop; 3.45 rad/s,
-# damping 0.05 from flexsim loop).  Without the rotors no sampled linear loop of the laws
-# tried is stable on this arm (docs/control.md).  A gentle move: 0.5 and 0.6 rad in 1.5 s.
+# the references ZV-shaped at 3.0 rad/s, damping 0.05, frozen (third pass): the closed loop's
+# own first mode is 3.45 rad/s (flexsim loop; joint: loop designs there), 2.52 at EI/2 and
+# 4.65 at EI x 2; the softer arm vibrates more for the same excitation, so the frozen design
+# sits below the nominal mode (docs/control.md, "Targets").  Without the rotors no sampled
+# linear loop of the laws tried is stable on this arm (docs/control.md).  A gentle move: 0.5
+# and 0.6 rad in 1.5 s.
 # The rate feedback is the drives' own (third pass): each joint's servo amplifier closes an
 # analog velocity loop, T = c (w_cmd - qdot), far faster than the 2 ms sample; its passive part
 # -c qdot is links[j].joint_damping (c = 0.95 x 2 omega J_j: 1300 and 164 N m s/rad), the
@@ -55,9 +58,9 @@ controller:
   model: rigid
 reference:                # absolute frame angles theta_1, theta_2
   - {shape: rest-to-rest, profile: sine, theta_final: 0.5, maneuver_time: 1.5,
-     shaper: {kind: zv, joint: loop, modes: [1]}}
+     shaper: {kind: zv, frequencies: [3.0], damping: 0.05}}
   - {shape: rest-to-rest, profile: sine, theta_final: 0.6, maneuver_time: 1.5,
-     shaper: {kind: zv, joint: loop, modes: [1]}}
+     shaper: {kind: zv, frequencies: [3.0], damping: 0.05}}
 sensors:
   - {kind: encoder, link: 0}
   - {kind: encoder, link: 1}
