@@ -111,3 +111,25 @@ def test_two_link_design_is_stable_at_twice_the_segments():
     f = ROOT / "scenarios" / "control" / "exact_two_link.yaml"
     rep = loop_analysis(flexsim.load_scenario(f, ["model.segments=32"]), span=0.0)
     assert rep.verdict == "stable" and rep.spectral_radius < 1 - 5 * rep.band
+
+
+def test_loop_designed_shaper_sits_on_the_loops_first_elastic_mode():
+    """``shaper.joint: loop`` (no longer in the shipped two-link file, which freezes its ZV):
+    on exact_two_link (8 segments) the design frequency is an oscillatory mode of the
+    unshaped loop, below the plant's first locked-joint frequency (a joint held by a finite
+    PD spring is softer than a locked one) and above 0.7 of it."""
+    from dataclasses import replace
+
+    from flexsim.drivers.loop_map import analyse
+    from flexsim.system import _build_loop
+
+    f = ROOT / "scenarios" / "control" / "exact_two_link.yaml"
+    sh = "{kind: zv, joint: loop, modes: [1], damping: 0.05}"
+    cl = _build_loop(flexsim.load_scenario(f, ["model.segments=8",
+                                               f"reference.0.shaper={sh}"]))
+    w = cl.references[0].omegas[0]
+    bare = replace(cl, references=tuple(getattr(r, "base", r) for r in cl.references))
+    w_loop, _ = analyse(bare).oscillatory()
+    assert np.min(np.abs(w_loop / w - 1)) < 1e-9
+    w_locked = float(cl.plant_frequencies("locked")[0])
+    assert 0.7 * w_locked < w < w_locked
