@@ -133,3 +133,16 @@ def test_loop_designed_shaper_sits_on_the_loops_first_elastic_mode():
     assert np.min(np.abs(w_loop / w - 1)) < 1e-9
     w_locked = float(cl.plant_frequencies("locked")[0])
     assert 0.7 * w_locked < w < w_locked
+
+
+def test_along_span_out_of_range_names_the_option():
+    from flexsim.analysis.loop import loop_analysis
+    from flexsim.errors import ScenarioError
+
+    sc = _single({"law": "pointwise-optimal", "feedback": "joint",
+                  "weights": {"position": 1.0 / 0.002**2, "velocity": 1.0}},
+                 {"modes": 0}, sensors=[{"kind": "encoder"}])
+    for bad in (-0.1, 2.0, float("nan")):
+        with pytest.raises(ScenarioError) as e:
+            loop_analysis(sc, span=bad)
+        assert e.value.key == "--along"
