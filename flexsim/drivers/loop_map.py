@@ -196,7 +196,7 @@ def _quiet(cl, hold: bool = True):
 def sample_map(cl, z: np.ndarray, du: np.ndarray | None = None, t: float = 0.0,
                torque_out: list | None = None) -> np.ndarray:
     """z_{k+1} (n_z, B) from z_k (n_z, B) at t_k = ``t`` (module docstring); ``du`` (B, P) is
-    added to the controller's output torque (the loop broken there: ``loop_input``), and the
+    added to the controller's output torque (the loop broken there: ``_jacobians``), and the
     output (B, P) is appended to ``torque_out`` when given."""
     x0 = cl.plant_system.x0
     nx = x0.shape[1] - 1
@@ -289,7 +289,7 @@ def _at_rest_rates(cl):
 def _jacobians(cl, z0: np.ndarray, d: float, t: float = 0.0):
     """Φ = ∂z_{k+1}/∂z_k (n, n), C = ∂T/∂z_k (P, n) of the controller's output torque and
     B = ∂z_{k+1}/∂T (n, P), by central differences of step ``d`` about ``z0`` at t_k = t
-    (Φ = Φ_open + B C: the loop broken at the torque, ``loop_input``); and z_{k+1}(z0)."""
+    (Φ = Φ_open + B C: the loop broken at the torque); and z_{k+1}(z0)."""
     n, P = z0.size, cl.n_inputs
     Z = np.repeat(z0[:, None], 2 * n + 2 * P + 1, axis=1)
     idx = np.arange(n)
@@ -360,7 +360,7 @@ def along_run(cl, span: float) -> RunGrowth:
     cl = _quiet(cl, hold=False)
     n, z0 = _state_size(cl)
     N = max(1, int(round(span / cl.h)))
-    rates, growths = [], []
+    rates, growths, dones = [], [], []
     for d in (RUN_EPS, 2.0 * RUN_EPS):
         z = z0.copy()
         prod, log_scale = np.eye(n), 0.0
@@ -378,9 +378,10 @@ def along_run(cl, span: float) -> RunGrowth:
         log_g = np.log(max(float(np.max(np.abs(np.linalg.eigvals(prod)))), 1e-300)) + log_scale
         growths.append(float(np.exp(min(log_g, 700.0))))
         rates.append(float(np.exp(log_g / max(done, 1))))
-    if done == 0:
+        dones.append(done)
+    if dones[0] == 0:
         raise ScenarioError("controller", "the sampled loop map is not finite at the start")
-    return RunGrowth(done, cl.h, rates[0], abs(rates[0] - rates[1]), growths[0])
+    return RunGrowth(dones[0], cl.h, rates[0], abs(rates[0] - rates[1]), growths[0])
 
 
 def loop_warnings(cl, duration: float | None = None) -> list[str]:
