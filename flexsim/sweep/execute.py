@@ -45,9 +45,7 @@ from flexsim.sweep.plan import (
     DEFAULT_BATCH,
     HISTORY_BATCH,
     Batch,
-    Case,
-    make_batches,
-    plan_cases,
+    plan_batches,
 )
 from flexsim.sweep.plots import plot_sweep
 from flexsim.sweep.spec import SweepDef, attr_text, one_line
@@ -670,8 +668,8 @@ def _plan(sweep: SweepDef, todo: list[int], workers: int, dask: str | None,
     pool = (_start_pool(min(workers, len(todo))) if not dask and workers > 1 and len(todo) > bs
             else None)
     try:
-        cases = plan_cases(sweep, todo, keep_text=keep_histories)
-        return pool, _warnings(cases), make_batches(cases, bs, keep)
+        warnings, batches = plan_batches(sweep, todo, bs, keep, keep_text=keep_histories)
+        return pool, warnings, batches
     except BaseException:
         if pool is not None:
             _stop_pool(pool, [])
@@ -747,17 +745,3 @@ def _estimate_rows(sweep: SweepDef, ids: np.ndarray) -> dict[str, np.ndarray]:
             if k in res.summary:
                 cols[k][r] = res.summary[k]
     return cols
-
-
-def _warnings(cases: list[Case]) -> list[str]:
-    if not cases:
-        return []
-    out: dict[str, int] = {}
-    for c in cases:                          # each case's own warnings, each counted once
-        mine = {w.split(":")[0] + ": " + ("switching time not a multiple of dt; RK4 loses "
-                                          "accuracy in that step" if "switching" in w
-                                          else w.split(":", 1)[-1].strip())
-                for w in c.system.warnings}
-        for w in sorted(mine):
-            out[w] = out.get(w, 0) + 1
-    return [f"{w} ({n} of {len(cases)} cases)" for w, n in out.items()]

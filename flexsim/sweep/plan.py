@@ -50,7 +50,7 @@ from flexsim.build_chain import chain_with_input
 from flexsim.controllers.profiles import NoInput, Profile, TableProfile
 from flexsim.errors import ScenarioError
 from flexsim.model.single_link import SingleLinkModel
-from flexsim.scenario import Scenario, apply_override, validate
+from flexsim.scenario import Scenario, apply_override, dump_yaml, one_input, validate
 from flexsim.scenario.loader import is_index
 from flexsim.sweep.spec import SweepDef
 
@@ -87,7 +87,7 @@ def _case_kind(sc: Scenario) -> str:
 
 
 def plan_cases(sweep: SweepDef, indices: list[int] | None = None,
-               keep_text: bool = False) -> list[Case]:
+               keep_text: bool = False, fast: bool = True) -> list[Case]:
     """Validate and build every case (or those in ``indices``); raises ``ScenarioError``.
 
     Single link and chains: the arm is built once per distinct scenario-without-input (so each
@@ -96,9 +96,16 @@ def plan_cases(sweep: SweepDef, indices: list[int] | None = None,
     loops and prescribed motion: every case is built from its own scenario
     (``build_chain_closed_loop``, ``build_prescribed``), identical scenarios once.
     ``keep_text``: keep each case's YAML text (only needed where its log is written).
+
+    The first case is validated as ``flexsim run`` validates it; when every varied key is a
+    number ``flexsim.sweep.values`` knows (a profile's times and targets, link data, weights,
+    gains), the other cases are checked as arrays and take the first one's validated spec with
+    their numbers put in (no pydantic per case; any flagged case is validated on its own, so
+    its error is the same).  ``fast=False``: every case validated on its own (the reference
+    the tests compare with).
     """
     with _gc_paused():
-        return _plan_cases(sweep, indices, keep_text)
+        return _plan_cases(sweep, indices, keep_text, fast)
 
 
 @contextmanager
@@ -146,59 +153,346 @@ def case_data(base: dict, keys: tuple[str, ...], values: tuple[Any, ...]) -> dic
     return data
 
 
-def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool) -> list[Case]:
-    cache: dict[str, System] = {}
-    built: dict[str, Any] = {}
+class _Builder:
+    """The builds of one planning: the arm once per distinct scenario-without-input, the
+    input per case (``plan_cases``)."""
+
+    def __init__(self, keys: tuple[str, ...], keep_text: bool) -> None:
+        self.cache: dict[str, System] = {}
+        self.built: dict[str, Any] = {}
+        self.keep_text = keep_text
+        # a sweep over the input alone: every case's scenario-without-input is the base's (no
+        # validator derives another key from the input), so its build key is computed once
+        self.input_only = all(k == "input" or k.startswith("input.") for k in keys)
+        self.link_key: str | None = None
+        self.chain_key: str | None = None
+
+    def system(self, sc: Scenario, kind: str) -> Any:
+        if kind == "single-link":
+            key = self.link_key if self.link_key is not None else _build_key(sc.spec)
+            if self.input_only:
+                self.link_key = key
+            base = self.cache.get(key)
+            if base is None:
+                base = self.cache[key] = build(sc)
+                return base
+            torque, theta_f, T = build_input(sc, base.integrals.I_origin)
+            warns = tuple(link_warnings(sc.spec) + input_warnings(torque, sc.spec.simulation.dt))
+            return replace(base, scenario=sc, torque=torque, theta_final=theta_f,
+                           maneuver_time=T, warnings=warns)   # this case's own
+        if kind == "chain" and sc.spec.initial.equilibrium != "static":
+            # the arm is built once, the input per case
+            key = self.chain_key if self.chain_key is not None else _build_key(sc.spec)
+            if self.input_only:
+                self.chain_key = key
+            base = self.built.get(key)
+            if base is None:
+                system = self.built[key] = _build_other(kind, sc)
+                return system
+            return chain_with_input(base, sc)
+        key = sc.spec.model_dump_json()
+        system = self.built.get(key)
+        if system is None:
+            system = self.built[key] = _build_other(kind, sc)
+        elif self.keep_text:
+            system = _with_scenario(kind, system, sc)
+        return system
+
+
+def _case_error(sweep: SweepDef, i: int, exc: ScenarioError) -> ScenarioError:
+    """A case's error, naming the case and its values."""
+    where = ", ".join(f"{k}={lab}" for k, lab in zip(sweep.keys, sweep.labels(i)))
+    return ScenarioError(exc.key, f"{exc.message} (sweep case {i}: {where})")
+
+
+def _validated(sweep: SweepDef, i: int, keep_text: bool) -> Scenario:
+    """Case ``i`` validated on its own (``flexsim.scenario.validate``)."""
+    data = case_data(sweep.base, sweep.keys, sweep.cases[i])
+    return validate(data, sweep.base_dir, sweep.name, keep_text=keep_text,
+                    allow_outside=sweep.allow_outside)
+
+
+@dataclass(frozen=True)
+class _Fast:
+    """The cases of a sweep whose varied keys are numbers (``flexsim.sweep.values``): the
+    validated first case, the leaves, the values as columns, the cases to validate alone."""
+
+    first: int
+    scenario: Scenario
+    leaves: list
+    tree: dict                     # ``values.update_tree`` of the leaves
+    columns: list[np.ndarray]      # per leaf, (len(order),) float64
+    suspect: np.ndarray            # (len(order),) bool
+    position: dict[int, int]       # case index -> row of the columns
+
+    def spec(self, i: int) -> Any:
+        from flexsim.sweep.values import case_spec
+
+        r = self.position[i]
+        return case_spec(self.scenario.spec, self.tree,
+                         tuple([float(c[r]) for c in self.columns]))
+
+
+def _fast_plan(sweep: SweepDef, order: list[int], keep_text: bool) -> _Fast | None:
+    """Validate the first case of ``order`` (raising its error) and, when every varied key is
+    a number ``flexsim.sweep.values`` knows, check the values of the others as arrays; None
+    where the sweep is planned case by case."""
+    from flexsim.sweep.values import number_array, resolve, suspects, update_tree
+
+    if not order:
+        return None
+    first = order[0]
+    try:
+        sc = _validated(sweep, first, keep_text)
+    except ScenarioError as exc:
+        raise _case_error(sweep, first, exc) from None
+    leaves = resolve(sc.spec, sweep.keys)
+    if leaves is None:
+        return None
+    cols, bads = [], []
+    for j in range(len(leaves)):
+        x, bad = number_array([sweep.cases[i][j] for i in order])
+        cols.append(x)
+        bads.append(bad)
+    sus = suspects(leaves, cols, bads, sc.spec)
+    sus[0] = False
+    return _Fast(first, sc, leaves, update_tree(leaves), cols, sus,
+                 {i: r for r, i in enumerate(order)})
+
+
+def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool,
+                fast: bool = True) -> list[Case]:
+    order = list(range(len(sweep.cases))) if indices is None else list(indices)
+    plan = _fast_plan(sweep, order, keep_text) if fast else None
+    if plan is not None:
+        cases = _input_cases(sweep, order, plan, keep_text)
+        if cases is not None:
+            return cases
+    return _each_case(sweep, order, plan, keep_text)
+
+
+def _each_case(sweep: SweepDef, order: list[int], plan: _Fast | None,
+               keep_text: bool) -> list[Case]:
+    """Every case built on its own (its scenario validated, or the first one's with its
+    numbers put in where ``plan`` checked them)."""
+    from flexsim.sweep.values import case_scenario
+
+    builder = _Builder(sweep.keys, keep_text)
+    same_kind = plan is not None and all(leaf.is_input for leaf in plan.leaves)
+    kind0 = _case_kind(plan.scenario) if plan is not None else None
     out = []
-    keys = sweep.keys
-    # a sweep over the input alone: every case's scenario-without-input is the base's (no
-    # validator derives another key from the input), so its build key is computed once
-    input_only = all(k == "input" or k.startswith("input.") for k in keys)
-    link_key: str | None = None
-    chain_key: str | None = None
-    for i in (range(len(sweep.cases)) if indices is None else indices):
-        values = sweep.cases[i]
+    for r, i in enumerate(order):
         try:
-            data = case_data(sweep.base, keys, values)
-            sc = validate(data, sweep.base_dir, sweep.name, keep_text=keep_text,
-                          allow_outside=sweep.allow_outside)
-            kind = _case_kind(sc)
-            if kind == "single-link":
-                key = link_key if link_key is not None else _build_key(sc.spec)
-                if input_only:
-                    link_key = key
-                base = cache.get(key)
-                if base is None:
-                    base = cache[key] = build(sc)
-                    system = base
-                else:
-                    torque, theta_f, T = build_input(sc, base.integrals.I_origin)
-                    warns = tuple(link_warnings(sc.spec)
-                                  + input_warnings(torque, sc.spec.simulation.dt))
-                    system = replace(base, scenario=sc, torque=torque, theta_final=theta_f,
-                                     maneuver_time=T, warnings=warns)   # this case's own
-            elif kind == "chain" and sc.spec.initial.equilibrium != "static":
-                # the arm is built once, the input per case
-                key = chain_key if chain_key is not None else _build_key(sc.spec)
-                if input_only:
-                    chain_key = key
-                base = built.get(key)
-                if base is None:
-                    system = built[key] = _build_other(kind, sc)
-                else:
-                    system = chain_with_input(base, sc)
+            if plan is None or plan.suspect[r]:
+                sc = _validated(sweep, i, keep_text)
+            elif i == plan.first:
+                sc = plan.scenario
             else:
-                key = sc.spec.model_dump_json()
-                system = built.get(key)
-                if system is None:
-                    system = built[key] = _build_other(kind, sc)
-                elif keep_text:
-                    system = _with_scenario(kind, system, sc)
+                sc = case_scenario(plan.scenario, plan.spec(i), _text(sweep, i, keep_text))
+            kind = kind0 if same_kind and not plan.suspect[r] else _case_kind(sc)
+            system = builder.system(sc, kind)
         except ScenarioError as exc:
-            where = ", ".join(f"{k}={lab}" for k, lab in zip(keys, sweep.labels(i)))
-            raise ScenarioError(exc.key, f"{exc.message} (sweep case {i}: {where})") from None
+            raise _case_error(sweep, i, exc) from None
         out.append(Case(i, system, kind))
     return out
+
+
+def _text(sweep: SweepDef, i: int, keep_text: bool) -> str:
+    """Case ``i``'s YAML text as ``validate`` keeps it (empty unless ``keep_text``)."""
+    return dump_yaml(case_data(sweep.base, sweep.keys, sweep.cases[i])) if keep_text else ""
+
+
+# ---------------------------------------------------- sweeps over a torque profile's numbers ---
+
+@dataclass(frozen=True)
+class _Inputs:
+    """The designed torque profiles of an input sweep on one arm, one entry per planned case
+    (``_input_arrays``): A and T as ``build_input`` / ``build_chain._joint_profile`` compute
+    them case by case (the same elementwise operations, so the same bits), θ_f (NaN: none)
+    and where a switching time is off the step grid."""
+
+    first: Any                     # the first case's built system (the arm of every case)
+    kind: str
+    A: np.ndarray
+    T: np.ndarray
+    theta_final: np.ndarray
+    off_grid: np.ndarray           # (n,) bool
+    first_off: np.ndarray          # (n,) the first switching time off the grid (where one is)
+
+
+def _input_arrays(plan: _Fast, order: list[int]) -> _Inputs | None:
+    """The profiles of a sweep over ``input``'s numbers on one coordinate without gravity
+    (the single link, or a one-link chain: the closed-form design), or None (planned case by
+    case): other keys, a flagged case, a table or prescribed input, a designed amplitude
+    that is not finite (its case's error is then raised case by case)."""
+    from flexsim.controllers.profiles import design_amplitude
+    from flexsim.scenario.schema import TorqueProfileInput, one_input
+
+    spec = plan.scenario.spec
+    kind = _case_kind(plan.scenario)
+    inp = one_input(spec)
+    if (plan.suspect.any() or not all(leaf.is_input for leaf in plan.leaves)
+            or kind not in ("single-link", "chain") or not isinstance(inp, TorqueProfileInput)
+            or spec.initial.equilibrium == "static"):
+        return None
+    system = _Builder((), False).system(plan.scenario, kind)   # the first case, as built
+    if kind == "single-link":
+        inertia = system.integrals.I_origin
+    else:
+        rigid = system.rigid_model
+        if rigid.n != 1 or np.any(rigid.gravity):      # not joint_inputs' scalar design
+            return None
+        chain_with_input(system, plan.scenario)          # (caches the rigid arm's M)
+        inertia = system.__dict__["_rigid_mass"][0, 0]
+    n = len(order)
+    col = {leaf.field: plan.columns[j] for j, leaf in enumerate(plan.leaves)}
+
+    def value(name: str) -> np.ndarray:
+        return col[name] if name in col else np.full(n, float(getattr(inp, name)))
+
+    T = value("maneuver_time")
+    if inp.amplitude is not None:
+        A, theta = value("amplitude"), np.full(n, np.nan)
+    else:
+        theta = value("theta_final")
+        A = design_amplitude(inp.profile, inertia, theta, T)
+    if not np.all(np.isfinite(A)):
+        return None
+    dt = spec.simulation.dt
+    bp = np.stack([0.5 * T, T], axis=-1) if inp.profile == "bang-bang" else T[:, None]
+    off = np.abs(bp / dt - np.round(bp / dt)) > 1e-6          # (input_warnings, _off_grid)
+    first_off = bp[np.arange(n), np.argmax(off, axis=1)]
+    return _Inputs(system, kind, A, T, theta, off.any(axis=1), first_off)
+
+
+def _input_cases(sweep: SweepDef, order: list[int], plan: _Fast,
+                 keep_text: bool) -> list[Case] | None:
+    """The cases of an input sweep (``_input_arrays``) as ``_each_case`` builds them: the first
+    case's system with each case's scenario, profile, target, maneuver time and warnings."""
+    from flexsim.sweep.values import case_scenario
+
+    ins = _input_arrays(plan, order)
+    if ins is None:
+        return None
+    s0 = ins.first
+    out = [Case(order[0], s0, ins.kind)]
+    arm, _ = _input_warning_sets(ins)
+    chain = ins.kind == "chain"
+    if chain:
+        from flexsim.build_chain import JointInputs
+    prof = one_input(plan.scenario.spec).profile
+    for r in range(1, len(order)):
+        i = order[r]
+        sc = case_scenario(plan.scenario, plan.spec(i), _text(sweep, i, keep_text))
+        th = None if math.isnan(ins.theta_final[r]) else float(ins.theta_final[r])
+        T = float(ins.T[r])
+        tq = Profile(prof, ins.A[r:r + 1].copy(), ins.T[r:r + 1].copy())
+        warns = ((*arm, f"input: switching time {float(ins.first_off[r]):g} s is not a "
+                        "multiple of dt; RK4 loses accuracy in that step")
+                 if ins.off_grid[r] else arm)
+        if chain:
+            system = _fast_replace(s0, scenario=sc, torque=JointInputs((tq,)),
+                                   theta_final=(th,), maneuver_time=T, warnings=warns)
+        else:
+            system = _fast_replace(s0, scenario=sc, torque=tq, theta_final=th, maneuver_time=T,
+                                   warnings=warns)
+        out.append(Case(i, system, ins.kind))
+    return out
+
+
+def _input_warning_sets(ins: _Inputs) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """A case's warnings without and with a switching time off the grid (the arm's own, then
+    the input's, as ``build`` / ``chain_with_input`` list them), as ``count_warnings`` counts
+    them (an off-grid warning by its kind, not its time)."""
+    spec = ins.first.scenario.spec
+    if ins.kind == "chain":
+        from flexsim.build_chain import arm_warnings
+
+        arm = tuple(arm_warnings(spec))
+    else:
+        arm = tuple(link_warnings(spec))
+    return arm, (*arm, OFF_GRID)
+
+
+#: the off-grid warning of ``input_warnings`` / ``build_chain._off_grid`` as a sweep counts it
+OFF_GRID = "input: switching time not a multiple of dt; RK4 loses accuracy in that step"
+
+_FIELDS: dict[type, tuple[str, ...]] = {}
+
+
+def _fast_replace(obj: Any, **changes: Any) -> Any:
+    """``dataclasses.replace`` of a frozen dataclass without ``__post_init__`` (its fields
+    copied, ``changes`` set; caches kept in ``__dict__`` are not carried over)."""
+    import dataclasses
+
+    cls = type(obj)
+    names = _FIELDS.get(cls)
+    if names is None:
+        assert not hasattr(cls, "__post_init__"), cls
+        names = _FIELDS[cls] = tuple(f.name for f in dataclasses.fields(cls))
+    d = obj.__dict__
+    new = object.__new__(cls)
+    nd = {k: d[k] for k in names}
+    nd.update(changes)
+    object.__setattr__(new, "__dict__", nd)
+    return new
+
+
+def count_warnings(per_case: list[tuple[str, ...]]) -> list[str]:
+    """The sweep's warnings: each case's own (a switching time off the grid counted by kind,
+    not by its time), each counted once per case, in the order they first appear."""
+    if not per_case:
+        return []
+    groups: dict[tuple[str, ...], int] = {}
+    for w in per_case:                       # identical sets counted together, in order
+        groups[w] = groups.get(w, 0) + 1
+    out: dict[str, int] = {}
+    for ws, k in groups.items():
+        mine = {w.split(":")[0] + ": " + ("switching time not a multiple of dt; RK4 loses "
+                                          "accuracy in that step" if "switching" in w
+                                          else w.split(":", 1)[-1].strip())
+                for w in ws}
+        for w in sorted(mine):
+            out[w] = out.get(w, 0) + k
+    return [f"{w} ({n} of {len(per_case)} cases)" for w, n in out.items()]
+
+
+def plan_batches(sweep: SweepDef, indices: list[int], batch_size: int, keep: bool = False,
+                 keep_text: bool = False) -> tuple[list[str], list[AnyBatch]]:
+    """``count_warnings`` and ``make_batches(plan_cases(...))`` of the cases ``indices``:
+    what ``flexsim.sweep.execute`` runs.  A single-link sweep over ``input``'s numbers
+    without kept logs (``keep``) is stacked straight from the arrays (``_input_arrays``), no
+    object per case; the batches are those ``make_batches`` makes of its cases, bit for bit."""
+    order = list(indices)
+    plan = _fast_plan(sweep, order, keep_text)
+    ins = None if plan is None or keep else _input_arrays(plan, order)
+    if ins is None or ins.kind != "single-link":
+        cases = (_input_cases(sweep, order, plan, keep_text) if plan is not None else None)
+        if cases is None:
+            cases = _each_case(sweep, order, plan, keep_text)
+        return count_warnings([c.system.warnings for c in cases]), make_batches(
+            cases, batch_size, keep)
+    warn = _input_warning_sets(ins)
+    n = len(order)
+    per_case = [warn[1] if o else warn[0] for o in ins.off_grid[1:].tolist()]
+    per_case.insert(0, tuple(ins.first.warnings))
+    s0 = ins.first
+    ids = np.array(order)
+    out: list[AnyBatch] = []
+    n_chunks = math.ceil(n / batch_size)
+    size = math.ceil(n / n_chunks)
+    prof = one_input(plan.scenario.spec).profile
+    L = float(s0.model.length[0])
+    for j in range(0, n, size):
+        sl = slice(j, min(j + size, n))
+        B = sl.stop - sl.start
+        out.append(Batch(
+            case_ids=ids[sl].copy(), model=s0.model,
+            torque=Profile(prof, ins.A[sl].copy(), ins.T[sl].copy()),
+            x0=np.repeat(s0.x0, B, axis=0), dt=s0.dt, n_steps=s0.n_steps,
+            record_every=s0.record_every, theta_final=ins.theta_final[sl].copy(),
+            maneuver_time=ins.T[sl].copy(), length=np.full(B, L)))
+    return count_warnings(per_case), out
 
 
 def _build_other(kind: str, sc: Scenario) -> Any:
