@@ -102,9 +102,16 @@ def _check_plan(sw, indices=None, batch_size=7, keep=False) -> list:
     # the defaults (one-link nonlinear chain), the paper's chain (a payload)
     (["input.maneuver_time=0.5:1.5:5", "input.theta_final=-1,2"], DEFAULTS),
     (["input.maneuver_time=0.5:1.5:4"], ["payload.mass=0.5"]),
+    (["input.maneuver_time=0.5:1.5:4"], [*DEFAULTS, "links.0.hub_inertia=0.1"]),
     # link data: every case its own arm
     (["links.0.EI=600,756.65", "links.0.length=3,3.657"], []),
     (["links.0.mass_per_length=3.5,4.015", "links.0.damping=0,0.01"], []),
+    # inputs and link data: an arm per distinct link, shared by its cases
+    (["links.0.EI=600,756.65", "input.maneuver_time=0.8:1.5:7"], []),
+    (["input.theta_final=1,2", "links.0.length=3,3.657,3", "links.0.EI=700,700,756.65"], []),
+    (["links.0.EI=600,756.65", "input.maneuver_time=0.5,0.75"], DEFAULTS),
+    (["payload.mass=0.1,0.5", "input.maneuver_time=0.5,0.75"], []),
+    (["links.0.hub_inertia=0,0.1", "input.maneuver_time=0.5,0.75"], []),   # two kinds
 ])
 def test_plan_equals_per_case_validation(vary, overrides):
     sw = load_sweep(SEED, vary, [*overrides, *SHORT])
@@ -211,3 +218,29 @@ def test_rows_bit_identical_to_per_case_planning(tmp_path, monkeypatch):
     assert row["input.maneuver_time"] == 1.2 and row["input.theta_final"] == 2
     for k in ("max_abs_tip_deflection_m", "max_abs_torque_Nm", "theta_end_rad"):
         np.testing.assert_allclose(row[k], res.summary[k], rtol=1e-9, atol=1e-12, err_msg=k)
+
+
+@pytest.mark.parametrize("vary, overrides, arrays", [
+    (["input.maneuver_time=0.8:1.5:7", "input.theta_final=0.5:2.5:3"], [], True),
+    (["links.0.EI=600,756.65", "input.maneuver_time=0.8:1.5:7"], [], True),
+    (["input.maneuver_time=0.5:1.5:5"], DEFAULTS, True),
+    (["links.0.hub_inertia=0,0.1"], [], False),              # single link and chain
+    (["links.0.modes=2,3"], [], None),                       # not a number of FAST_FIELDS
+    (["input.maneuver_time=0.0015,1"], [], None),           # the first case is refused
+])
+def test_path_taken(vary, overrides, arrays):
+    """Which planning the sweeps above take: the numbers put in (``_fast_plan``), designed as
+    arrays (``_input_arrays``), or case by case."""
+    from flexsim.sweep.plan import _fast_plan, _input_arrays
+
+    sw = load_sweep(SEED, vary, [*overrides, *SHORT])
+    order = list(range(len(sw.cases)))
+    if "0.0015" in vary[0]:
+        with pytest.raises(ScenarioError, match="sweep case 0"):
+            _fast_plan(sw, order, False)
+        return
+    plan = _fast_plan(sw, order, False)
+    assert (plan is None) == (arrays is None)
+    if plan is not None:
+        assert not plan.suspect.any()
+        assert (_input_arrays(plan, order, sw, False) is not None) == arrays

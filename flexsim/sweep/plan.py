@@ -224,13 +224,12 @@ class _Fast:
     columns: list[np.ndarray]      # per leaf, (len(order),) float64
     suspect: np.ndarray            # (len(order),) bool
     position: dict[int, int]       # case index -> row of the columns
+    rows: list[tuple[float, ...]]  # the columns' rows as Python floats
 
     def spec(self, i: int) -> Any:
         from flexsim.sweep.values import case_spec
 
-        r = self.position[i]
-        return case_spec(self.scenario.spec, self.tree,
-                         tuple([float(c[r]) for c in self.columns]))
+        return case_spec(self.scenario.spec, self.tree, self.rows[self.position[i]])
 
 
 def _fast_plan(sweep: SweepDef, order: list[int], keep_text: bool) -> _Fast | None:
@@ -257,18 +256,15 @@ def _fast_plan(sweep: SweepDef, order: list[int], keep_text: bool) -> _Fast | No
     sus = suspects(leaves, cols, bads, sc.spec)
     sus[0] = False
     return _Fast(first, sc, leaves, update_tree(leaves), cols, sus,
-                 {i: r for r, i in enumerate(order)})
+                 {i: r for r, i in enumerate(order)}, list(zip(*[c.tolist() for c in cols])))
 
 
 def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool,
                 fast: bool = True) -> list[Case]:
     order = list(range(len(sweep.cases))) if indices is None else list(indices)
     plan = _fast_plan(sweep, order, keep_text) if fast else None
-    if plan is not None:
-        cases = _input_cases(sweep, order, plan, keep_text)
-        if cases is not None:
-            return cases
-    return _each_case(sweep, order, plan, keep_text)
+    cases = None if plan is None else _input_cases(sweep, order, plan, keep_text)
+    return cases if cases is not None else _each_case(sweep, order, plan, keep_text)
 
 
 def _each_case(sweep: SweepDef, order: list[int], plan: _Fast | None,
@@ -302,17 +298,20 @@ def _text(sweep: SweepDef, i: int, keep_text: bool) -> str:
     return dump_yaml(case_data(sweep.base, sweep.keys, sweep.cases[i])) if keep_text else ""
 
 
-# ---------------------------------------------------- sweeps over a torque profile's numbers ---
+# ------------------------------------------ sweeps over a torque profile's numbers and arms ---
 
 @dataclass(frozen=True)
 class _Inputs:
-    """The designed torque profiles of an input sweep on one arm, one entry per planned case
-    (``_input_arrays``): A and T as ``build_input`` / ``build_chain._joint_profile`` compute
-    them case by case (the same elementwise operations, so the same bits), θ_f (NaN: none)
-    and where a switching time is off the step grid."""
+    """The arms and designed torque profiles of a sweep over numbers (``_input_arrays``), one
+    entry per planned case: A and T as ``build_input`` / ``build_chain._joint_profile``
+    compute them case by case (the same elementwise operations, so the same bits), θ_f (NaN:
+    none) and where a switching time is off the step grid."""
 
-    first: Any                     # the first case's built system (the arm of every case)
     kind: str
+    arms: list                     # per distinct arm: the system its first case built
+    arm_warnings: list             # per arm: a later case's warnings but the input's
+    arm: np.ndarray                # (n,) the arm of each case
+    builds: np.ndarray             # (n,) bool: the case that built its arm (its own system)
     A: np.ndarray
     T: np.ndarray
     theta_final: np.ndarray
@@ -320,32 +319,73 @@ class _Inputs:
     first_off: np.ndarray          # (n,) the first switching time off the grid (where one is)
 
 
-def _input_arrays(plan: _Fast, order: list[int]) -> _Inputs | None:
-    """The profiles of a sweep over ``input``'s numbers on one coordinate without gravity
-    (the single link, or a one-link chain: the closed-form design), or None (planned case by
-    case): other keys, a flagged case, a table or prescribed input, a designed amplitude
-    that is not finite (its case's error is then raised case by case)."""
+def _arms(plan: _Fast, n: int) -> tuple[list[int], np.ndarray]:
+    """(the row of each distinct arm's first case, the arm of every row): cases with the
+    same link and payload numbers, bit for bit, share an arm (as their scenarios without
+    input are the same: ``_build_key``)."""
+    cols = [c for leaf, c in zip(plan.leaves, plan.columns) if not leaf.is_input]
+    if not cols:
+        return [0], np.zeros(n, int)
+    rows = np.ascontiguousarray(np.stack(cols, axis=1))
+    seen: dict[bytes, int] = {}
+    arm = np.empty(n, int)
+    firsts = []
+    for r in range(n):
+        k = rows[r].tobytes()
+        a = seen.get(k)
+        if a is None:
+            a = seen[k] = len(firsts)
+            firsts.append(r)
+        arm[r] = a
+    return firsts, arm
+
+
+def _input_arrays(plan: _Fast, order: list[int], sweep: SweepDef,
+                  keep_text: bool) -> _Inputs | None:
+    """The arms and profiles of a sweep over ``input``'s numbers and link or payload data on
+    one coordinate without gravity (the single link, or a one-link chain: the closed-form
+    design), or None (planned case by case, ``_each_case``): other keys, a flagged case, a
+    table or prescribed input, arms of different kinds, or any error (a case's error is then
+    raised case by case, in the order of the cases)."""
+    from flexsim.build_chain import arm_warnings
     from flexsim.controllers.profiles import design_amplitude
-    from flexsim.scenario.schema import TorqueProfileInput, one_input
+    from flexsim.scenario.schema import TorqueProfileInput
+    from flexsim.sweep.values import case_scenario
 
     spec = plan.scenario.spec
     kind = _case_kind(plan.scenario)
     inp = one_input(spec)
-    if (plan.suspect.any() or not all(leaf.is_input for leaf in plan.leaves)
-            or kind not in ("single-link", "chain") or not isinstance(inp, TorqueProfileInput)
-            or spec.initial.equilibrium == "static"):
+    if (plan.suspect.any() or kind not in ("single-link", "chain")
+            or not isinstance(inp, TorqueProfileInput) or spec.initial.equilibrium == "static"
+            or not all(leaf.is_input or leaf.path[0] in ("links", "payload")
+                       for leaf in plan.leaves)):
         return None
-    system = _Builder((), False).system(plan.scenario, kind)   # the first case, as built
-    if kind == "single-link":
-        inertia = system.integrals.I_origin
-    else:
-        rigid = system.rigid_model
-        if rigid.n != 1 or np.any(rigid.gravity):      # not joint_inputs' scalar design
-            return None
-        chain_with_input(system, plan.scenario)          # (caches the rigid arm's M)
-        inertia = system.__dict__["_rigid_mass"][0, 0]
     n = len(order)
-    col = {leaf.field: plan.columns[j] for j, leaf in enumerate(plan.leaves)}
+    firsts, arm = _arms(plan, n)
+    arms, inertia, warns = [], [], []
+    try:
+        for r in firsts:
+            i = order[r]
+            sc = (plan.scenario if r == 0 else
+                  case_scenario(plan.scenario, plan.spec(i), _text(sweep, i, keep_text)))
+            if _case_kind(sc) != kind:
+                return None
+            if kind == "single-link":
+                system = build(sc)
+                inertia.append(system.integrals.I_origin)
+                warns.append(tuple(link_warnings(sc.spec)))
+            else:
+                system = _build_other(kind, sc)
+                rigid = system.rigid_model
+                if rigid.n != 1 or np.any(rigid.gravity):  # not joint_inputs' scalar design
+                    return None
+                chain_with_input(system, sc)                 # (caches the rigid arm's M)
+                inertia.append(system.__dict__["_rigid_mass"][0, 0])
+                warns.append(tuple(arm_warnings(sc.spec)))
+            arms.append(system)
+    except ScenarioError:
+        return None
+    col = {leaf.field: c for leaf, c in zip(plan.leaves, plan.columns) if leaf.is_input}
 
     def value(name: str) -> np.ndarray:
         return col[name] if name in col else np.full(n, float(getattr(inp, name)))
@@ -355,63 +395,55 @@ def _input_arrays(plan: _Fast, order: list[int]) -> _Inputs | None:
         A, theta = value("amplitude"), np.full(n, np.nan)
     else:
         theta = value("theta_final")
-        A = design_amplitude(inp.profile, inertia, theta, T)
+        A = design_amplitude(inp.profile, np.array(inertia, dtype=float)[arm], theta, T)
     if not np.all(np.isfinite(A)):
         return None
     dt = spec.simulation.dt
     bp = np.stack([0.5 * T, T], axis=-1) if inp.profile == "bang-bang" else T[:, None]
     off = np.abs(bp / dt - np.round(bp / dt)) > 1e-6          # (input_warnings, _off_grid)
     first_off = bp[np.arange(n), np.argmax(off, axis=1)]
-    return _Inputs(system, kind, A, T, theta, off.any(axis=1), first_off)
+    builds = np.zeros(n, bool)
+    builds[firsts] = True
+    return _Inputs(kind, arms, warns, arm, builds, A, T, theta, off.any(axis=1), first_off)
 
 
-def _input_cases(sweep: SweepDef, order: list[int], plan: _Fast,
-                 keep_text: bool) -> list[Case] | None:
-    """The cases of an input sweep (``_input_arrays``) as ``_each_case`` builds them: the first
-    case's system with each case's scenario, profile, target, maneuver time and warnings."""
+def _input_cases(sweep: SweepDef, order: list[int], plan: _Fast, keep_text: bool,
+                 ins: _Inputs | None = None) -> list[Case] | None:
+    """The cases of a sweep over numbers (``_input_arrays``) as ``_each_case`` builds them:
+    the system of each case's arm with the case's scenario, profile, target, maneuver time and
+    warnings (the case that built the arm: that system itself)."""
     from flexsim.sweep.values import case_scenario
 
-    ins = _input_arrays(plan, order)
+    ins = ins or _input_arrays(plan, order, sweep, keep_text)
     if ins is None:
         return None
-    s0 = ins.first
-    out = [Case(order[0], s0, ins.kind)]
-    arm, _ = _input_warning_sets(ins)
     chain = ins.kind == "chain"
     if chain:
         from flexsim.build_chain import JointInputs
     prof = one_input(plan.scenario.spec).profile
-    for r in range(1, len(order)):
-        i = order[r]
+    A, Ts, theta = ins.A.tolist(), ins.T.tolist(), ins.theta_final.tolist()
+    out = []
+    for r, i in enumerate(order):
+        a = int(ins.arm[r])
+        if ins.builds[r]:
+            out.append(Case(i, ins.arms[a], ins.kind))
+            continue
         sc = case_scenario(plan.scenario, plan.spec(i), _text(sweep, i, keep_text))
-        th = None if math.isnan(ins.theta_final[r]) else float(ins.theta_final[r])
-        T = float(ins.T[r])
-        tq = Profile(prof, ins.A[r:r + 1].copy(), ins.T[r:r + 1].copy())
+        th = None if math.isnan(theta[r]) else theta[r]
+        T = Ts[r]
+        tq = Profile(prof, np.array([A[r]]), np.array([T]))
+        arm = ins.arm_warnings[a]
         warns = ((*arm, f"input: switching time {float(ins.first_off[r]):g} s is not a "
                         "multiple of dt; RK4 loses accuracy in that step")
                  if ins.off_grid[r] else arm)
         if chain:
-            system = _fast_replace(s0, scenario=sc, torque=JointInputs((tq,)),
+            system = _fast_replace(ins.arms[a], scenario=sc, torque=JointInputs((tq,)),
                                    theta_final=(th,), maneuver_time=T, warnings=warns)
         else:
-            system = _fast_replace(s0, scenario=sc, torque=tq, theta_final=th, maneuver_time=T,
-                                   warnings=warns)
+            system = _fast_replace(ins.arms[a], scenario=sc, torque=tq, theta_final=th,
+                                   maneuver_time=T, warnings=warns)
         out.append(Case(i, system, ins.kind))
     return out
-
-
-def _input_warning_sets(ins: _Inputs) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """A case's warnings without and with a switching time off the grid (the arm's own, then
-    the input's, as ``build`` / ``chain_with_input`` list them), as ``count_warnings`` counts
-    them (an off-grid warning by its kind, not its time)."""
-    spec = ins.first.scenario.spec
-    if ins.kind == "chain":
-        from flexsim.build_chain import arm_warnings
-
-        arm = tuple(arm_warnings(spec))
-    else:
-        arm = tuple(link_warnings(spec))
-    return arm, (*arm, OFF_GRID)
 
 
 #: the off-grid warning of ``input_warnings`` / ``build_chain._off_grid`` as a sweep counts it
@@ -460,38 +492,56 @@ def count_warnings(per_case: list[tuple[str, ...]]) -> list[str]:
 def plan_batches(sweep: SweepDef, indices: list[int], batch_size: int, keep: bool = False,
                  keep_text: bool = False) -> tuple[list[str], list[AnyBatch]]:
     """``count_warnings`` and ``make_batches(plan_cases(...))`` of the cases ``indices``:
-    what ``flexsim.sweep.execute`` runs.  A single-link sweep over ``input``'s numbers
-    without kept logs (``keep``) is stacked straight from the arrays (``_input_arrays``), no
-    object per case; the batches are those ``make_batches`` makes of its cases, bit for bit."""
-    order = list(indices)
+    what ``flexsim.sweep.execute`` runs.  A single-link sweep over ``input``'s numbers and
+    link data without kept logs (``keep``) is stacked straight from the arrays
+    (``_input_arrays``, an arm built per distinct link), no object per case; the batches are
+    those ``make_batches`` makes of its cases, bit for bit."""
+    with _gc_paused():
+        return _plan_batches(list(indices), sweep, batch_size, keep, keep_text)
+
+
+def _plan_batches(order: list[int], sweep: SweepDef, batch_size: int, keep: bool,
+                  keep_text: bool) -> tuple[list[str], list[AnyBatch]]:
     plan = _fast_plan(sweep, order, keep_text)
-    ins = None if plan is None or keep else _input_arrays(plan, order)
-    if ins is None or ins.kind != "single-link":
-        cases = (_input_cases(sweep, order, plan, keep_text) if plan is not None else None)
-        if cases is None:
-            cases = _each_case(sweep, order, plan, keep_text)
-        return count_warnings([c.system.warnings for c in cases]), make_batches(
-            cases, batch_size, keep)
-    warn = _input_warning_sets(ins)
+    ins = None if plan is None else _input_arrays(plan, order, sweep, keep_text)
+    if ins is not None and ins.kind == "single-link" and not keep:
+        return _single_link_batches(plan, order, ins, batch_size)
+    cases = None if ins is None else _input_cases(sweep, order, plan, keep_text, ins)
+    if cases is not None and len(ins.arms) == 1:   # one arm, profile kind, grid: one structure
+        batches = _split(cases, batch_size, keep)
+    else:
+        cases = cases or _each_case(sweep, order, plan, keep_text)
+        batches = make_batches(cases, batch_size, keep)
+    return count_warnings([c.system.warnings for c in cases]), batches
+
+
+def _single_link_batches(plan: _Fast, order: list[int], ins: _Inputs, batch_size: int,
+                         ) -> tuple[list[str], list[AnyBatch]]:
+    """``make_batches`` of the single-link cases of ``ins`` (one structure: the mode count,
+    model flags, profile kind and grid are the first case's), stacked from the arrays."""
+    per_case = [tuple(ins.arms[a].warnings) if b else
+                (*ins.arm_warnings[a], OFF_GRID) if o else ins.arm_warnings[a]
+                for a, b, o in zip(ins.arm.tolist(), ins.builds.tolist(),
+                                   ins.off_grid.tolist())]
     n = len(order)
-    per_case = [warn[1] if o else warn[0] for o in ins.off_grid[1:].tolist()]
-    per_case.insert(0, tuple(ins.first.warnings))
-    s0 = ins.first
     ids = np.array(order)
-    out: list[AnyBatch] = []
+    prof = one_input(plan.scenario.spec).profile
+    x0 = np.concatenate([s.x0 for s in ins.arms])
+    length = np.array([float(s.model.length[0]) for s in ins.arms])
     n_chunks = math.ceil(n / batch_size)
     size = math.ceil(n / n_chunks)
-    prof = one_input(plan.scenario.spec).profile
-    L = float(s0.model.length[0])
+    s0 = ins.arms[0]
+    out: list[AnyBatch] = []
     for j in range(0, n, size):
         sl = slice(j, min(j + size, n))
-        B = sl.stop - sl.start
+        arm = ins.arm[sl]
         out.append(Batch(
-            case_ids=ids[sl].copy(), model=s0.model,
-            torque=Profile(prof, ins.A[sl].copy(), ins.T[sl].copy()),
-            x0=np.repeat(s0.x0, B, axis=0), dt=s0.dt, n_steps=s0.n_steps,
-            record_every=s0.record_every, theta_final=ins.theta_final[sl].copy(),
-            maneuver_time=ins.T[sl].copy(), length=np.full(B, L)))
+            case_ids=ids[sl].copy(),
+            model=_stack_models([ins.arms[a].model for a in arm.tolist()]),
+            torque=Profile(prof, ins.A[sl].copy(), ins.T[sl].copy()), x0=x0[arm],
+            dt=s0.dt, n_steps=s0.n_steps, record_every=s0.record_every,
+            theta_final=ins.theta_final[sl].copy(), maneuver_time=ins.T[sl].copy(),
+            length=length[arm]))
     return count_warnings(per_case), out
 
 
@@ -753,8 +803,12 @@ def make_batches(cases: list[Case], batch_size: int, keep_histories: bool = Fals
         groups.setdefault(structure_key(c), []).append(c)
     out = []
     for group in groups.values():
-        n_chunks = math.ceil(len(group) / batch_size)
-        size = math.ceil(len(group) / n_chunks)
-        for j in range(0, len(group), size):
-            out.append(make_batch(group[j:j + size], keep_histories))
+        out += _split(group, batch_size, keep_histories)
     return out
+
+
+def _split(group: list[Case], batch_size: int, keep_histories: bool) -> list[AnyBatch]:
+    """Cases of one structure in batches of at most ``batch_size``, of equal sizes."""
+    n_chunks = math.ceil(len(group) / batch_size)
+    size = math.ceil(len(group) / n_chunks)
+    return [make_batch(group[j:j + size], keep_histories) for j in range(0, len(group), size)]
