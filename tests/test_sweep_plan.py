@@ -110,7 +110,8 @@ def _check_plan(sw, indices=None, batch_size=7, keep=False) -> list:
     (["links.0.EI=600,756.65", "input.maneuver_time=0.8:1.5:7"], []),
     (["input.theta_final=1,2", "links.0.length=3,3.657,3", "links.0.EI=700,700,756.65"], []),
     (["links.0.EI=600,756.65", "input.maneuver_time=0.5,0.75"], DEFAULTS),
-    (["payload.mass=0.1,0.5", "input.maneuver_time=0.5,0.75"], []),
+    (["input.maneuver_time=0.5,0.75", "links.0.EI=600,756.65"], DEFAULTS),  # arms interleaved
+    (["input.maneuver_time=0.5,0.75", "payload.mass=0.1,0.5"], []),
     (["links.0.hub_inertia=0,0.1", "input.maneuver_time=0.5,0.75"], []),   # two kinds
 ])
 def test_plan_equals_per_case_validation(vary, overrides):

@@ -507,10 +507,16 @@ def _plan_batches(order: list[int], sweep: SweepDef, batch_size: int, keep: bool
     if ins is not None and ins.kind == "single-link" and not keep:
         return _single_link_batches(plan, order, ins, batch_size)
     cases = None if ins is None else _input_cases(sweep, order, plan, keep_text, ins)
-    if cases is not None and len(ins.arms) == 1:   # one arm, profile kind, grid: one structure
-        batches = _split(cases, batch_size, keep)
+    if cases is not None:
+        # the cases of one arm share its structure (``structure_key`` of its first case: the
+        # arm, profile kind and grid), so it is taken once per arm, not per case
+        key = [structure_key(Case(-1, s, ins.kind)) for s in ins.arms]
+        groups: dict[tuple, list[Case]] = {}
+        for a, c in zip(ins.arm.tolist(), cases):
+            groups.setdefault(key[a], []).append(c)
+        batches = [b for g in groups.values() for b in _split(g, batch_size, keep)]
     else:
-        cases = cases or _each_case(sweep, order, plan, keep_text)
+        cases = _each_case(sweep, order, plan, keep_text)
         batches = make_batches(cases, batch_size, keep)
     return count_warnings([c.system.warnings for c in cases]), batches
 
