@@ -113,6 +113,18 @@ def _check_plan(sw, indices=None, batch_size=7, keep=False) -> list:
     (["input.maneuver_time=0.5,0.75", "links.0.EI=600,756.65"], DEFAULTS),  # arms interleaved
     (["input.maneuver_time=0.5,0.75", "payload.mass=0.1,0.5"], []),
     (["links.0.hub_inertia=0,0.1", "input.maneuver_time=0.5,0.75"], []),   # two kinds
+    # ``input`` as a list of one profile (the key through the list index)
+    (["input.0.maneuver_time=0.9,1.1", "input.0.theta_final=1,2"],
+     ["input=[{profile: versine, theta_final: 2.0, maneuver_time: 1.0}]"]),
+    (["input.0.maneuver_time=0.9,1.1"],
+     [*DEFAULTS, "input=[{profile: sine, theta_final: 2.0, maneuver_time: 1.0}]"]),
+    # two joints (the Fig. 2 arm's designed torques): the numbers put in, inputs built per case
+    (["input.1.maneuver_time=0.9,1.1", "links.1.EI=100,120"],
+     ["links=[{length: 1.0, mass_per_length: 1.0, EI: 100.0, modes: 1}, "
+      "{length: 1.0, mass_per_length: 1.0, EI: 100.0, modes: 1}]",
+      "input=[{profile: sine, theta_final: 1.0, maneuver_time: 1.0}, "
+      "{profile: bang-bang, amplitude: 0.5, maneuver_time: 1.0}]",
+      "initial.theta=[0.0, 0.0]", "initial.theta_dot=[0.0, 0.0]"]),
 ])
 def test_plan_equals_per_case_validation(vary, overrides):
     sw = load_sweep(SEED, vary, [*overrides, *SHORT])
