@@ -12,6 +12,8 @@ Sweeps:
   gains-fig11      Fig. 11 loop: weights position x velocity (30 x 30)
   mixed-paper      seed link: EI (10 arms) x maneuver_time (40) x theta_final (25)
   mixed-defaults   the same on the defaults
+  inputs-paper-keep  inputs-paper with every case's system kept in its batch (what
+                   ``--keep-histories`` and the error estimates need)
 
 Run:  python benchmarks/bench_plan.py [--repeats 5] [--only inputs-paper ...]
 """
@@ -39,6 +41,7 @@ SWEEPS = {
     "inputs-defaults": (SEED, INPUTS, DEFAULTS),
     "link-paper": (SEED, LINK, []),
     "link-defaults": (SEED, LINK, DEFAULTS),
+    "inputs-paper-keep": (SEED, INPUTS, []),
     "mixed-paper": (SEED, MIXED, []),
     "mixed-defaults": (SEED, MIXED, DEFAULTS),
     "gains-fig11": (FIG11, ["controller.weights.position=1e5:5e5:30",
@@ -56,19 +59,20 @@ def main() -> None:
     args = ap.parse_args()
     print(f"load {os.getloadavg()[0]:.2f}, {os.cpu_count()} cores; CPU us per case, median "
           f"of {args.repeats} (min)")
-    print(f"{'sweep':16s} {'cases':>6s} {'old':>16s} {'new':>16s} {'ratio':>6s}")
+    print(f"{'sweep':18s} {'cases':>6s} {'old':>16s} {'new':>16s} {'ratio':>6s}")
     for name in args.only:
         path, vary, ov = SWEEPS[name]
         sw = load_sweep(path, vary, ov)
         todo = list(range(len(sw.cases)))
+        keep = name.endswith("-keep")
 
         def old() -> None:
             with _gc_paused():      # (plan_cases pauses the collector; make_batches too here)
-                make_batches(plan_cases(sw, todo, fast=False), DEFAULT_BATCH)
+                make_batches(plan_cases(sw, todo, fast=False), DEFAULT_BATCH, keep)
 
         def new() -> None:
             with _gc_paused():
-                plan_batches(sw, todo, DEFAULT_BATCH)
+                plan_batches(sw, todo, DEFAULT_BATCH, keep)
 
         new()                       # warm: imports, compiled kernels of the builders
         t_old, t_new = [], []
@@ -78,7 +82,7 @@ def main() -> None:
                 f()
                 ts.append((time.process_time() - t0) / len(todo) * 1e6)
         mo, mn = statistics.median(t_old), statistics.median(t_new)
-        print(f"{name:16s} {len(todo):6d} {mo:8.1f} ({min(t_old):5.1f}) {mn:8.1f} "
+        print(f"{name:18s} {len(todo):6d} {mo:8.1f} ({min(t_old):5.1f}) {mn:8.1f} "
               f"({min(t_new):5.1f}) {mo / mn:6.1f}", flush=True)
 
 

@@ -15,8 +15,16 @@ import pytest
 
 import flexsim
 from flexsim.errors import ScenarioError
-from flexsim.sweep import load_sweep, make_batches, plan_cases, read_summary
-from flexsim.sweep.plan import Batch, ChainBatch, GroupBatch, plan_batches
+from flexsim.sweep import (
+    Batch,
+    ChainBatch,
+    GroupBatch,
+    load_sweep,
+    make_batches,
+    plan_batches,
+    plan_cases,
+    read_summary,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED = ROOT / "scenarios" / "seed_open_loop.yaml"

@@ -6,9 +6,12 @@ only those above it in this list (no cycles), and nothing private of another:
 ``flexsim.sweep.spec``     the definition: value specs (``VarySpec``, ``parse_spec``), the study
                            (``SweepDef``, ``load_sweep``), its identity (``sweep_hash``) and the
                            copy stored in summary.h5 for ``--resume`` without ``--vary``
+``flexsim.sweep.values``   the varied numbers as arrays: checked against the schema's
+                           bounds and rules, put into the validated first case's spec
 ``flexsim.sweep.plan``     every case validated and built (``plan_cases``), grouped by
                            structure (``structure_key``) and stacked into batches
-                           (``make_batches``); how each kind of run is batched
+                           (``make_batches``, ``plan_batches``); how each kind of run is
+                           batched
 ``flexsim.sweep.kernel``   a batch integrated and each case reduced to its metrics
                            (``run_batch_task``); the table of metrics; divergence isolation
 ``flexsim.sweep.store``    every row and its writing to summary.h5 / summary.csv
@@ -52,6 +55,7 @@ from flexsim.sweep.plan import (
     make_batch,
     make_batches,
     make_chain_batch,
+    plan_batches,
     plan_cases,
     structure_key,
 )
@@ -76,6 +80,7 @@ __all__ = [
     "METRICS", "SMALL_MOTION_LIMIT", "SummaryStore", "SweepDef", "SweepInterrupted",
     "SweepReport", "VarySpec", "canonical_metric", "case_data", "default_out_dir", "is_metric",
     "load_sweep", "make_batch", "make_batches", "make_chain_batch", "metric_unit",
-    "parse_spec", "parse_vary", "plan_cases", "plot_sweep", "read_summary", "run_batch_task",
-    "run_chain_task", "run_group_task", "run_single_task", "run_sweep", "structure_key",
+    "parse_spec", "parse_vary", "plan_batches", "plan_cases", "plot_sweep", "read_summary",
+    "run_batch_task", "run_chain_task", "run_group_task", "run_single_task", "run_sweep",
+    "structure_key",
 ]

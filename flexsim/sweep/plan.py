@@ -30,6 +30,17 @@ Cases of one *structure* are integrated together along the batch axis.
 A link property that varies gets its own modes and modal integrals (``flexsim.build`` /
 ``build_chain`` run for every distinct link).  Planning skips the YAML text of each case
 (``validate(..., keep_text=False)``) unless ``--keep-histories`` writes the case logs.
+
+Validation once (issue 26)
+--------------------------
+The first case is validated; where every varied key is a number of
+``flexsim.sweep.values.FAST_FIELDS`` the others are checked as arrays and take its spec with
+their numbers put in (``flexsim.sweep.values``: which rules are rechecked and how).  A sweep
+over a torque profile's numbers and link or payload data on one coordinate is designed as
+arrays (``_input_arrays``: an arm per distinct link, the amplitudes with its inertia), and on
+the single link stacked straight into batches (``plan_batches``); everything else is built
+case by case as above.  ``plan_cases(..., fast=False)`` validates every case (the tests'
+reference: the same cases, batches and rows bit for bit, the same errors).
 (How a diverging case is isolated: ``flexsim.sweep.kernel``.)
 """
 
