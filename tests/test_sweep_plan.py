@@ -111,6 +111,10 @@ def _check_plan(sw, indices=None, batch_size=7, keep=False) -> list:
     (["input.maneuver_time=0.5:1.5:5", "input.theta_final=-1,2"], DEFAULTS),
     (["input.maneuver_time=0.5:1.5:4"], ["payload.mass=0.5"]),
     (["input.maneuver_time=0.5:1.5:4"], [*DEFAULTS, "links.0.hub_inertia=0.1"]),
+    # off-grid switching times (the first one named in the warning): T, T/2 of bang-bang
+    (["input.maneuver_time=0.5:1.5:7"], DEFAULTS),
+    (["input.maneuver_time=0.5,0.5005,0.501"], ["input.profile=bang-bang"]),
+    (["input.maneuver_time=0.5,0.5005,0.501"], [*DEFAULTS, "input.profile=bang-bang"]),
     # link data: every case its own arm
     (["links.0.EI=600,756.65", "links.0.length=3,3.657"], []),
     (["links.0.mass_per_length=3.5,4.015", "links.0.damping=0,0.01"], []),
