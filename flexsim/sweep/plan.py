@@ -475,7 +475,7 @@ def _fast_replace(obj: Any, **changes: Any) -> Any:
         names = _FIELDS[cls] = tuple(f.name for f in dataclasses.fields(cls))
     d = obj.__dict__
     new = object.__new__(cls)
-    nd = {k: d[k] for k in names}
+    nd = d.copy() if len(d) == len(names) else {k: d[k] for k in names}
     nd.update(changes)
     object.__setattr__(new, "__dict__", nd)
     return new
