@@ -30,6 +30,17 @@ Cases of one *structure* are integrated together along the batch axis.
 A link property that varies gets its own modes and modal integrals (``flexsim.build`` /
 ``build_chain`` run for every distinct link).  Planning skips the YAML text of each case
 (``validate(..., keep_text=False)``) unless ``--keep-histories`` writes the case logs.
+
+Validation once (issue 26)
+--------------------------
+The first case is validated; where every varied key is a number of
+``flexsim.sweep.values.FAST_FIELDS`` the others are checked as arrays and take its spec with
+their numbers put in (``flexsim.sweep.values``: which rules are rechecked and how).  A sweep
+over a torque profile's numbers and link or payload data on one coordinate is designed as
+arrays (``_input_arrays``: an arm per distinct link, the amplitudes with its inertia), and on
+the single link stacked straight into batches (``plan_batches``); everything else is built
+case by case as above.  ``plan_cases(..., fast=False)`` validates every case (the tests'
+reference: the same cases, batches and rows bit for bit, the same errors).
 (How a diverging case is isolated: ``flexsim.sweep.kernel``.)
 """
 
@@ -50,7 +61,7 @@ from flexsim.build_chain import chain_with_input
 from flexsim.controllers.profiles import NoInput, Profile, TableProfile
 from flexsim.errors import ScenarioError
 from flexsim.model.single_link import SingleLinkModel
-from flexsim.scenario import Scenario, apply_override, validate
+from flexsim.scenario import Scenario, apply_override, dump_yaml, one_input, validate
 from flexsim.scenario.loader import is_index
 from flexsim.sweep.spec import SweepDef
 
@@ -87,7 +98,7 @@ def _case_kind(sc: Scenario) -> str:
 
 
 def plan_cases(sweep: SweepDef, indices: list[int] | None = None,
-               keep_text: bool = False) -> list[Case]:
+               keep_text: bool = False, fast: bool = True) -> list[Case]:
     """Validate and build every case (or those in ``indices``); raises ``ScenarioError``.
 
     Single link and chains: the arm is built once per distinct scenario-without-input (so each
@@ -96,9 +107,16 @@ def plan_cases(sweep: SweepDef, indices: list[int] | None = None,
     loops and prescribed motion: every case is built from its own scenario
     (``build_chain_closed_loop``, ``build_prescribed``), identical scenarios once.
     ``keep_text``: keep each case's YAML text (only needed where its log is written).
+
+    The first case is validated as ``flexsim run`` validates it; when every varied key is a
+    number ``flexsim.sweep.values`` knows (a profile's times and targets, link data, weights,
+    gains), the other cases are checked as arrays and take the first one's validated spec with
+    their numbers put in (no pydantic per case; any flagged case is validated on its own, so
+    its error is the same).  ``fast=False``: every case validated on its own (the reference
+    the tests compare with).
     """
     with _gc_paused():
-        return _plan_cases(sweep, indices, keep_text)
+        return _plan_cases(sweep, indices, keep_text, fast)
 
 
 @contextmanager
@@ -146,59 +164,402 @@ def case_data(base: dict, keys: tuple[str, ...], values: tuple[Any, ...]) -> dic
     return data
 
 
-def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool) -> list[Case]:
-    cache: dict[str, System] = {}
-    built: dict[str, Any] = {}
+class _Builder:
+    """The builds of one planning: the arm once per distinct scenario-without-input, the
+    input per case (``plan_cases``)."""
+
+    def __init__(self, keys: tuple[str, ...], keep_text: bool) -> None:
+        self.cache: dict[str, System] = {}
+        self.built: dict[str, Any] = {}
+        self.keep_text = keep_text
+        # a sweep over the input alone: every case's scenario-without-input is the base's (no
+        # validator derives another key from the input), so its build key is computed once
+        self.input_only = all(k == "input" or k.startswith("input.") for k in keys)
+        self.link_key: str | None = None
+        self.chain_key: str | None = None
+
+    def system(self, sc: Scenario, kind: str) -> Any:
+        if kind == "single-link":
+            key = self.link_key if self.link_key is not None else _build_key(sc.spec)
+            if self.input_only:
+                self.link_key = key
+            base = self.cache.get(key)
+            if base is None:
+                base = self.cache[key] = build(sc)
+                return base
+            torque, theta_f, T = build_input(sc, base.integrals.I_origin)
+            warns = tuple(link_warnings(sc.spec) + input_warnings(torque, sc.spec.simulation.dt))
+            return replace(base, scenario=sc, torque=torque, theta_final=theta_f,
+                           maneuver_time=T, warnings=warns)   # this case's own
+        if kind == "chain" and sc.spec.initial.equilibrium != "static":
+            # the arm is built once, the input per case
+            key = self.chain_key if self.chain_key is not None else _build_key(sc.spec)
+            if self.input_only:
+                self.chain_key = key
+            base = self.built.get(key)
+            if base is None:
+                system = self.built[key] = _build_other(kind, sc)
+                return system
+            return chain_with_input(base, sc)
+        key = sc.spec.model_dump_json()
+        system = self.built.get(key)
+        if system is None:
+            system = self.built[key] = _build_other(kind, sc)
+        elif self.keep_text:
+            system = _with_scenario(kind, system, sc)
+        return system
+
+
+def _case_error(sweep: SweepDef, i: int, exc: ScenarioError) -> ScenarioError:
+    """A case's error, naming the case and its values."""
+    where = ", ".join(f"{k}={lab}" for k, lab in zip(sweep.keys, sweep.labels(i)))
+    return ScenarioError(exc.key, f"{exc.message} (sweep case {i}: {where})")
+
+
+def _validated(sweep: SweepDef, i: int, keep_text: bool) -> Scenario:
+    """Case ``i`` validated on its own (``flexsim.scenario.validate``)."""
+    data = case_data(sweep.base, sweep.keys, sweep.cases[i])
+    return validate(data, sweep.base_dir, sweep.name, keep_text=keep_text,
+                    allow_outside=sweep.allow_outside)
+
+
+@dataclass(frozen=True)
+class _Fast:
+    """The cases of a sweep whose varied keys are numbers (``flexsim.sweep.values``): the
+    validated first case, the leaves, the values as columns, the cases to validate alone."""
+
+    first: int
+    scenario: Scenario
+    leaves: list
+    tree: dict                     # ``values.update_tree`` of the leaves
+    columns: list[np.ndarray]      # per leaf, (len(order),) float64
+    suspect: np.ndarray            # (len(order),) bool
+    position: dict[int, int]       # case index -> row of the columns
+    rows: list[tuple[float, ...]]  # the columns' rows as Python floats
+
+    def spec(self, i: int) -> Any:
+        from flexsim.sweep.values import case_spec
+
+        return case_spec(self.scenario.spec, self.tree, self.rows[self.position[i]])
+
+
+def _fast_plan(sweep: SweepDef, order: list[int], keep_text: bool) -> _Fast | None:
+    """Validate the first case of ``order`` (raising its error) and, when every varied key is
+    a number ``flexsim.sweep.values`` knows, check the values of the others as arrays; None
+    where the sweep is planned case by case."""
+    from flexsim.sweep.values import number_array, resolve, suspects, update_tree
+
+    if not order:
+        return None
+    first = order[0]
+    try:
+        sc = _validated(sweep, first, keep_text)
+    except ScenarioError as exc:
+        raise _case_error(sweep, first, exc) from None
+    leaves = resolve(sc.spec, sweep.keys)
+    if leaves is None:
+        return None
+    cols, bads = [], []
+    for j in range(len(leaves)):
+        x, bad = number_array([sweep.cases[i][j] for i in order])
+        cols.append(x)
+        bads.append(bad)
+    sus = suspects(leaves, cols, bads, sc.spec)
+    sus[0] = False
+    return _Fast(first, sc, leaves, update_tree(leaves), cols, sus,
+                 {i: r for r, i in enumerate(order)}, list(zip(*[c.tolist() for c in cols])))
+
+
+def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool,
+                fast: bool = True) -> list[Case]:
+    order = list(range(len(sweep.cases))) if indices is None else list(indices)
+    plan = _fast_plan(sweep, order, keep_text) if fast else None
+    cases = None if plan is None else _input_cases(sweep, order, plan, keep_text)
+    return cases if cases is not None else _each_case(sweep, order, plan, keep_text)
+
+
+def _each_case(sweep: SweepDef, order: list[int], plan: _Fast | None,
+               keep_text: bool) -> list[Case]:
+    """Every case built on its own (its scenario validated, or the first one's with its
+    numbers put in where ``plan`` checked them)."""
+    from flexsim.sweep.values import case_scenario
+
+    builder = _Builder(sweep.keys, keep_text)
+    same_kind = plan is not None and all(leaf.is_input for leaf in plan.leaves)
+    kind0 = _case_kind(plan.scenario) if plan is not None else None
     out = []
-    keys = sweep.keys
-    # a sweep over the input alone: every case's scenario-without-input is the base's (no
-    # validator derives another key from the input), so its build key is computed once
-    input_only = all(k == "input" or k.startswith("input.") for k in keys)
-    link_key: str | None = None
-    chain_key: str | None = None
-    for i in (range(len(sweep.cases)) if indices is None else indices):
-        values = sweep.cases[i]
+    for r, i in enumerate(order):
         try:
-            data = case_data(sweep.base, keys, values)
-            sc = validate(data, sweep.base_dir, sweep.name, keep_text=keep_text,
-                          allow_outside=sweep.allow_outside)
-            kind = _case_kind(sc)
-            if kind == "single-link":
-                key = link_key if link_key is not None else _build_key(sc.spec)
-                if input_only:
-                    link_key = key
-                base = cache.get(key)
-                if base is None:
-                    base = cache[key] = build(sc)
-                    system = base
-                else:
-                    torque, theta_f, T = build_input(sc, base.integrals.I_origin)
-                    warns = tuple(link_warnings(sc.spec)
-                                  + input_warnings(torque, sc.spec.simulation.dt))
-                    system = replace(base, scenario=sc, torque=torque, theta_final=theta_f,
-                                     maneuver_time=T, warnings=warns)   # this case's own
-            elif kind == "chain" and sc.spec.initial.equilibrium != "static":
-                # the arm is built once, the input per case
-                key = chain_key if chain_key is not None else _build_key(sc.spec)
-                if input_only:
-                    chain_key = key
-                base = built.get(key)
-                if base is None:
-                    system = built[key] = _build_other(kind, sc)
-                else:
-                    system = chain_with_input(base, sc)
+            if plan is None or plan.suspect[r]:
+                sc = _validated(sweep, i, keep_text)
+            elif i == plan.first:
+                sc = plan.scenario
             else:
-                key = sc.spec.model_dump_json()
-                system = built.get(key)
-                if system is None:
-                    system = built[key] = _build_other(kind, sc)
-                elif keep_text:
-                    system = _with_scenario(kind, system, sc)
+                sc = case_scenario(plan.scenario, plan.spec(i), _text(sweep, i, keep_text))
+            kind = kind0 if same_kind and not plan.suspect[r] else _case_kind(sc)
+            system = builder.system(sc, kind)
         except ScenarioError as exc:
-            where = ", ".join(f"{k}={lab}" for k, lab in zip(keys, sweep.labels(i)))
-            raise ScenarioError(exc.key, f"{exc.message} (sweep case {i}: {where})") from None
+            raise _case_error(sweep, i, exc) from None
         out.append(Case(i, system, kind))
     return out
+
+
+def _text(sweep: SweepDef, i: int, keep_text: bool) -> str:
+    """Case ``i``'s YAML text as ``validate`` keeps it (empty unless ``keep_text``)."""
+    return dump_yaml(case_data(sweep.base, sweep.keys, sweep.cases[i])) if keep_text else ""
+
+
+# ------------------------------------------ sweeps over a torque profile's numbers and arms ---
+
+@dataclass(frozen=True)
+class _Inputs:
+    """The arms and designed torque profiles of a sweep over numbers (``_input_arrays``), one
+    entry per planned case: A and T as ``build_input`` / ``build_chain._joint_profile``
+    compute them case by case (the same elementwise operations, so the same bits), θ_f (NaN:
+    none) and where a switching time is off the step grid."""
+
+    kind: str
+    arms: list                     # per distinct arm: the system its first case built
+    arm_warnings: list             # per arm: a later case's warnings but the input's
+    arm: np.ndarray                # (n,) the arm of each case
+    builds: np.ndarray             # (n,) bool: the case that built its arm (its own system)
+    A: np.ndarray
+    T: np.ndarray
+    theta_final: np.ndarray
+    off_grid: np.ndarray           # (n,) bool
+    first_off: np.ndarray          # (n,) the first switching time off the grid (where one is)
+
+
+def _arms(plan: _Fast, n: int) -> tuple[list[int], np.ndarray]:
+    """(the row of each distinct arm's first case, the arm of every row): cases with the
+    same link and payload numbers, bit for bit, share an arm (as their scenarios without
+    input are the same: ``_build_key``)."""
+    cols = [c for leaf, c in zip(plan.leaves, plan.columns) if not leaf.is_input]
+    if not cols:
+        return [0], np.zeros(n, int)
+    rows = np.ascontiguousarray(np.stack(cols, axis=1))
+    seen: dict[bytes, int] = {}
+    arm = np.empty(n, int)
+    firsts = []
+    for r in range(n):
+        k = rows[r].tobytes()
+        a = seen.get(k)
+        if a is None:
+            a = seen[k] = len(firsts)
+            firsts.append(r)
+        arm[r] = a
+    return firsts, arm
+
+
+def _input_arrays(plan: _Fast, order: list[int], sweep: SweepDef,
+                  keep_text: bool) -> _Inputs | None:
+    """The arms and profiles of a sweep over ``input``'s numbers and link or payload data on
+    one coordinate without gravity (the single link, or a one-link chain: the closed-form
+    design), or None (planned case by case, ``_each_case``): other keys, a flagged case, a
+    table or prescribed input, arms of different kinds, or any error (a case's error is then
+    raised case by case, in the order of the cases)."""
+    from flexsim.build_chain import arm_warnings
+    from flexsim.controllers.profiles import design_amplitude
+    from flexsim.scenario.schema import TorqueProfileInput
+    from flexsim.sweep.values import case_scenario
+
+    spec = plan.scenario.spec
+    kind = _case_kind(plan.scenario)
+    inp = one_input(spec)
+    if (plan.suspect.any() or kind not in ("single-link", "chain")
+            or not isinstance(inp, TorqueProfileInput) or spec.initial.equilibrium == "static"
+            or not all(leaf.is_input or leaf.path[0] in ("links", "payload")
+                       for leaf in plan.leaves)):
+        return None
+    n = len(order)
+    firsts, arm = _arms(plan, n)
+    arms, inertia, warns = [], [], []
+    try:
+        for r in firsts:
+            i = order[r]
+            sc = (plan.scenario if r == 0 else
+                  case_scenario(plan.scenario, plan.spec(i), _text(sweep, i, keep_text)))
+            if _case_kind(sc) != kind:
+                return None
+            if kind == "single-link":
+                system = build(sc)
+                inertia.append(system.integrals.I_origin)
+                warns.append(tuple(link_warnings(sc.spec)))
+            else:
+                system = _build_other(kind, sc)
+                rigid = system.rigid_model
+                if rigid.n != 1 or np.any(rigid.gravity):  # not joint_inputs' scalar design
+                    return None
+                chain_with_input(system, sc)                 # (caches the rigid arm's M)
+                inertia.append(system.__dict__["_rigid_mass"][0, 0])
+                warns.append(tuple(arm_warnings(sc.spec)))
+            arms.append(system)
+    except ScenarioError:
+        return None
+    col = {leaf.field: c for leaf, c in zip(plan.leaves, plan.columns) if leaf.is_input}
+
+    def value(name: str) -> np.ndarray:
+        return col[name] if name in col else np.full(n, float(getattr(inp, name)))
+
+    T = value("maneuver_time")
+    if inp.amplitude is not None:
+        A, theta = value("amplitude"), np.full(n, np.nan)
+    else:
+        theta = value("theta_final")
+        A = design_amplitude(inp.profile, np.array(inertia, dtype=float)[arm], theta, T)
+    if not np.all(np.isfinite(A)):
+        return None
+    dt = spec.simulation.dt
+    bp = np.stack([0.5 * T, T], axis=-1) if inp.profile == "bang-bang" else T[:, None]
+    off = np.abs(bp / dt - np.round(bp / dt)) > 1e-6          # (input_warnings, _off_grid)
+    first_off = bp[np.arange(n), np.argmax(off, axis=1)]
+    builds = np.zeros(n, bool)
+    builds[firsts] = True
+    return _Inputs(kind, arms, warns, arm, builds, A, T, theta, off.any(axis=1), first_off)
+
+
+def _input_cases(sweep: SweepDef, order: list[int], plan: _Fast, keep_text: bool,
+                 ins: _Inputs | None = None) -> list[Case] | None:
+    """The cases of a sweep over numbers (``_input_arrays``) as ``_each_case`` builds them:
+    the system of each case's arm with the case's scenario, profile, target, maneuver time and
+    warnings (the case that built the arm: that system itself)."""
+    from flexsim.sweep.values import case_scenario
+
+    ins = ins or _input_arrays(plan, order, sweep, keep_text)
+    if ins is None:
+        return None
+    chain = ins.kind == "chain"
+    if chain:
+        from flexsim.build_chain import JointInputs
+    prof = one_input(plan.scenario.spec).profile
+    A, Ts, theta = ins.A.tolist(), ins.T.tolist(), ins.theta_final.tolist()
+    out = []
+    for r, i in enumerate(order):
+        a = int(ins.arm[r])
+        if ins.builds[r]:
+            out.append(Case(i, ins.arms[a], ins.kind))
+            continue
+        sc = case_scenario(plan.scenario, plan.spec(i), _text(sweep, i, keep_text))
+        th = None if math.isnan(theta[r]) else theta[r]
+        T = Ts[r]
+        tq = Profile(prof, np.array([A[r]]), np.array([T]))
+        arm = ins.arm_warnings[a]
+        warns = ((*arm, f"input: switching time {float(ins.first_off[r]):g} s is not a "
+                        "multiple of dt; RK4 loses accuracy in that step")
+                 if ins.off_grid[r] else arm)
+        if chain:
+            system = _fast_replace(ins.arms[a], scenario=sc, torque=JointInputs((tq,)),
+                                   theta_final=(th,), maneuver_time=T, warnings=warns)
+        else:
+            system = _fast_replace(ins.arms[a], scenario=sc, torque=tq, theta_final=th,
+                                   maneuver_time=T, warnings=warns)
+        out.append(Case(i, system, ins.kind))
+    return out
+
+
+#: the off-grid warning of ``input_warnings`` / ``build_chain._off_grid`` as a sweep counts it
+OFF_GRID = "input: switching time not a multiple of dt; RK4 loses accuracy in that step"
+
+_FIELDS: dict[type, tuple[str, ...]] = {}
+
+
+def _fast_replace(obj: Any, **changes: Any) -> Any:
+    """``dataclasses.replace`` of a frozen dataclass without ``__post_init__`` (its fields
+    copied, ``changes`` set; caches kept in ``__dict__`` are not carried over)."""
+    import dataclasses
+
+    cls = type(obj)
+    names = _FIELDS.get(cls)
+    if names is None:
+        assert not hasattr(cls, "__post_init__"), cls
+        names = _FIELDS[cls] = tuple(f.name for f in dataclasses.fields(cls))
+    d = obj.__dict__
+    new = object.__new__(cls)
+    nd = d.copy() if len(d) == len(names) else {k: d[k] for k in names}
+    nd.update(changes)
+    object.__setattr__(new, "__dict__", nd)
+    return new
+
+
+def count_warnings(per_case: list[tuple[str, ...]]) -> list[str]:
+    """The sweep's warnings: each case's own (a switching time off the grid counted by kind,
+    not by its time), each counted once per case, in the order they first appear."""
+    if not per_case:
+        return []
+    groups: dict[tuple[str, ...], int] = {}
+    for w in per_case:                       # identical sets counted together, in order
+        groups[w] = groups.get(w, 0) + 1
+    out: dict[str, int] = {}
+    for ws, k in groups.items():
+        mine = {w.split(":")[0] + ": " + ("switching time not a multiple of dt; RK4 loses "
+                                          "accuracy in that step" if "switching" in w
+                                          else w.split(":", 1)[-1].strip())
+                for w in ws}
+        for w in sorted(mine):
+            out[w] = out.get(w, 0) + k
+    return [f"{w} ({n} of {len(per_case)} cases)" for w, n in out.items()]
+
+
+def plan_batches(sweep: SweepDef, indices: list[int], batch_size: int, keep: bool = False,
+                 keep_text: bool = False) -> tuple[list[str], list[AnyBatch]]:
+    """``count_warnings`` and ``make_batches(plan_cases(...))`` of the cases ``indices``:
+    what ``flexsim.sweep.execute`` runs.  A single-link sweep over ``input``'s numbers and
+    link data without kept logs (``keep``) is stacked straight from the arrays
+    (``_input_arrays``, an arm built per distinct link), no object per case; the batches are
+    those ``make_batches`` makes of its cases, bit for bit."""
+    with _gc_paused():
+        return _plan_batches(list(indices), sweep, batch_size, keep, keep_text)
+
+
+def _plan_batches(order: list[int], sweep: SweepDef, batch_size: int, keep: bool,
+                  keep_text: bool) -> tuple[list[str], list[AnyBatch]]:
+    plan = _fast_plan(sweep, order, keep_text)
+    ins = None if plan is None else _input_arrays(plan, order, sweep, keep_text)
+    if ins is not None and ins.kind == "single-link" and not keep:
+        return _single_link_batches(plan, order, ins, batch_size)
+    cases = None if ins is None else _input_cases(sweep, order, plan, keep_text, ins)
+    if cases is not None:
+        # the cases of one arm share its structure (``structure_key`` of its first case: the
+        # arm, profile kind and grid), so it is taken once per arm, not per case
+        key = [structure_key(Case(-1, s, ins.kind)) for s in ins.arms]
+        groups: dict[tuple, list[Case]] = {}
+        for a, c in zip(ins.arm.tolist(), cases):
+            groups.setdefault(key[a], []).append(c)
+        batches = [b for g in groups.values() for b in _split(g, batch_size, keep)]
+    else:
+        cases = _each_case(sweep, order, plan, keep_text)
+        batches = make_batches(cases, batch_size, keep)
+    return count_warnings([c.system.warnings for c in cases]), batches
+
+
+def _single_link_batches(plan: _Fast, order: list[int], ins: _Inputs, batch_size: int,
+                         ) -> tuple[list[str], list[AnyBatch]]:
+    """``make_batches`` of the single-link cases of ``ins`` (one structure: the mode count,
+    model flags, profile kind and grid are the first case's), stacked from the arrays."""
+    per_case = [tuple(ins.arms[a].warnings) if b else
+                (*ins.arm_warnings[a], OFF_GRID) if o else ins.arm_warnings[a]
+                for a, b, o in zip(ins.arm.tolist(), ins.builds.tolist(),
+                                   ins.off_grid.tolist())]
+    n = len(order)
+    ids = np.array(order)
+    prof = one_input(plan.scenario.spec).profile
+    x0 = np.concatenate([s.x0 for s in ins.arms])
+    length = np.array([float(s.model.length[0]) for s in ins.arms])
+    n_chunks = math.ceil(n / batch_size)
+    size = math.ceil(n / n_chunks)
+    s0 = ins.arms[0]
+    out: list[AnyBatch] = []
+    for j in range(0, n, size):
+        sl = slice(j, min(j + size, n))
+        arm = ins.arm[sl]
+        out.append(Batch(
+            case_ids=ids[sl].copy(),
+            model=_stack_models([ins.arms[a].model for a in arm.tolist()]),
+            torque=Profile(prof, ins.A[sl].copy(), ins.T[sl].copy()), x0=x0[arm],
+            dt=s0.dt, n_steps=s0.n_steps, record_every=s0.record_every,
+            theta_final=ins.theta_final[sl].copy(), maneuver_time=ins.T[sl].copy(),
+            length=length[arm]))
+    return count_warnings(per_case), out
 
 
 def _build_other(kind: str, sc: Scenario) -> Any:
@@ -459,8 +820,12 @@ def make_batches(cases: list[Case], batch_size: int, keep_histories: bool = Fals
         groups.setdefault(structure_key(c), []).append(c)
     out = []
     for group in groups.values():
-        n_chunks = math.ceil(len(group) / batch_size)
-        size = math.ceil(len(group) / n_chunks)
-        for j in range(0, len(group), size):
-            out.append(make_batch(group[j:j + size], keep_histories))
+        out += _split(group, batch_size, keep_histories)
     return out
+
+
+def _split(group: list[Case], batch_size: int, keep_histories: bool) -> list[AnyBatch]:
+    """Cases of one structure in batches of at most ``batch_size``, of equal sizes."""
+    n_chunks = math.ceil(len(group) / batch_size)
+    size = math.ceil(len(group) / n_chunks)
+    return [make_batch(group[j:j + size], keep_histories) for j in range(0, len(group), size)]
