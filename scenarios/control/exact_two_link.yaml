@@ -17,9 +17,9 @@
 # sampled PD keeps its position gain and 5 % of its rate gain (zeta 0.05).  A sampled rate
 # feedback anti-damps every mode between the Nyquist frequency pi/h and 2 pi/h (aliased):
 # with the whole rate gain sampled the loop was unstable by 1e-5 at 32 segments (a mode at
-# 1908 rad/s, seen at 1233).  Measured (exact plant): 16 + 16 segments tip-angle error
-# 0.0106 rad, residual 0.37 mm, loop max|z| = 1 - 5.7e-5; 32 + 32: 0.0107 rad, 0.39 mm,
-# 1 - 7.9e-6; 64 + 64: loop 1 - 1.4e-6 (docs/control.md, "Targets").  The logged torque is
+# 1908 rad/s, seen at 1233).  Measured (exact plant, this file): tip-angle error 0.0119 rad,
+# residual 2.2 mm at 16 and at 32 segments; loop max|z| = 1 - 5.7e-5 (16 + 16 segments),
+# 1 - 7.9e-6 (32 + 32), 1 - 1.4e-6 (64 + 64) (docs/control.md, "Targets").  The logged torque is
 # the sampled command; the motor's is the command minus c qdot.
 name: control-exact-two-link
 source: issue 21 (the planar two-link arm of Baruh & Tadikonda, Sec. IV, on the exact plant)
