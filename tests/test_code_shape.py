@@ -27,11 +27,8 @@ MAX_POSITIONAL = 20
 
 #: too long (none left; a new one must be split, not listed)
 PENDING_LONG: set[str] = set()
-#: compiled entries with more than 20 positional parameters, in files issue 26 owns
-PENDING_WIDE = {
-    "flexsim.model.single_link_numba._run",
-    "flexsim.model.single_link_numba._run_blocks",
-}
+#: compiled entries with more than 20 positional parameters (none left)
+PENDING_WIDE: set[str] = set()
 
 _COMPILER = re.compile(r"\b(njit|jit)\b")
 

@@ -389,11 +389,17 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _run(lo, hi, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, n_steps,
-         re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
-         X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
+def _run(lo, hi, md, pr, x0, st, fl, outs):
     """The cases lo <= b < hi one by one, in order (``run_cases`` runs chunks of them on
-    threads)."""
+    threads).  Packed (``integrate``): md = (N, Q, a, bv, gc, d0, den0, phiL) the link, pr =
+    (kind, A, T, tab_t, tab_f) the torque profile, st = (dt, n_steps, re, chk, ca, cc, cb1,
+    cb2) the steps, fl = (isolate, keep, t_rec, iT), outs = (X, TAU, xf, done, bad, max_w,
+    max_tau, th_T, w_T)."""
+    N, Q, a, bv, gc, d0, den0, phiL = md
+    kind, A, T, tab_t, tab_f = pr
+    dt, n_steps, re, chk, ca, cc, cb1, cb2 = st
+    isolate, keep, t_rec, iT = fl
+    X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T = outs
     for b in range(lo, hi):
         _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
               n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
@@ -401,14 +407,17 @@ def _run(lo, hi, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, 
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _run_blocks(lo, hi, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
-                n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
-                X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T, redo):
+def _run_blocks(lo, hi, md, pr, x0, st, fl, outs, redo):
     """The whole blocks of ``LANES`` cases in lo <= b < hi (lo a multiple of ``LANES``) by
-    ``_block``; redo[k] = 1 where block k must be run again
+    ``_block`` (arguments packed as ``_run``'s); redo[k] = 1 where block k must be run again
     by ``_run`` (a case that stops).  It does not call ``_case``: linking that would make LLVM
     optimise the one-case loop again into this library (seconds of a cold compile), and a
     single run, which needs only ``_run``, loads nothing of this."""
+    N, Q, a, bv, gc, d0, den0, phiL = md
+    kind, A, T, tab_t, tab_f = pr
+    dt, n_steps, re, chk, ca, cc, cb1, cb2 = st
+    isolate, keep, t_rec, iT = fl
+    X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T = outs
     b = lo
     while b + LANES <= hi:
         if not _block(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
@@ -532,9 +541,10 @@ def integrate(model: SingleLinkModel, torque, x0: np.ndarray, dt: float, n_steps
     cb1, cb2 = dt * b_[0], dt * b_[1]              # and (dt * b_i)
     if parallel is None:
         parallel = use_parallel(B)
-    args = (N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, float(dt), n_steps,
-            re, max(re, CHECK_MIN), ca, cc, cb1, cb2, bool(isolate), bool(keep), t_rec, iT, X,
-            TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
+    args = ((N, Q, a, bv, gc, d0, den0, phiL), (kind, A, T, tab_t, tab_f), x0,
+            (float(dt), n_steps, re, max(re, CHECK_MIN), ca, cc, cb1, cb2),
+            (bool(isolate), bool(keep), t_rec, iT),
+            (X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T))
     n_block = B // LANES                       # whole blocks of cases
     if n_block:
         redo = np.zeros(n_block, np.int8)
