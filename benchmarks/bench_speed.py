@@ -1,7 +1,7 @@
 """Speed end to end (issue 12): every figure and ratio measured in this one run (medians).
 
 * seed link, one run (scenarios/seed_open_loop.yaml: 3 modes, 3 s at dt = 1 ms):
-  - the whole ``flexsim run ... --no-plots`` command, compiled and with FLEXSIM_NO_NUMBA=1;
+  - the whole ``flexsim run ... --no-plots`` command;
   - the integration alone (``flexsim.drivers.simulate.run_batch``, 3000 RK4 steps, every step
     recorded), compiled and numpy, in RK4 steps/s;
   - the compiled scalar RK4 proxy of the same equations: the serial kernel with one case and no
@@ -11,7 +11,7 @@
   - integration alone in process (the batches of ``flexsim sweep``, metrics included): the
     serial kernel on one core, the parallel kernel on numba's threads;
   - the whole ``flexsim sweep --no-plots`` command: --workers 1 (one core), --workers 2 with
-    one batch (numba's threads in process), --workers 2 (two processes), and the numpy path;
+    one batch (numba's threads in process), --workers 2 (two processes);
   - a scipy ``solve_ivp`` (RK45, rtol 1e-8) loop over a few cases of the grid, extrapolated to
     the 10,000 cases;
 * one seed run with a busy loop pinned to another core, against the quiet time above.
@@ -19,7 +19,7 @@
 The machine's load average is printed at the start and the end: on a shared machine "quiet"
 means "without our own busy loop".
 
-    python benchmarks/bench_speed.py [--repeats 5] [--ivp-cases 3] [--skip-numpy-sweep]
+    python benchmarks/bench_speed.py [--repeats 5] [--ivp-cases 3]
 """
 
 from __future__ import annotations
@@ -98,7 +98,6 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--ivp-cases", type=int, default=3)
-    ap.add_argument("--skip-numpy-sweep", action="store_true")
     a = ap.parse_args()
     R = a.repeats
 
@@ -115,9 +114,8 @@ def main() -> None:
     res: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
         # ---------------------------------------------------------------- seed, one run
-        sc = seed_commands(tmp, R, {"compiled": {}, "numpy": {"FLEXSIM_NO_NUMBA": "1"}})
+        sc = seed_commands(tmp, R, {"compiled": {}})
         res["seed_cmd"], cpu_c = sc["compiled"]
-        res["seed_cmd_numpy"], cpu_n = sc["numpy"]
         s = build(load_scenario(SEED))
         args = (s.model, s.torque, s.x0, s.dt, s.n_steps, s.record_every)
         run_batch(*args, compiled=True)
@@ -132,9 +130,7 @@ def main() -> None:
         r_proxy = n_proxy / res["proxy"]
         print(f"\nseed link, one run ({steps} RK4 steps, every step recorded, + the rigid "
               "comparison in the command)")
-        print(f"  whole command  compiled {res['seed_cmd']:.3f} s (CPU {cpu_c:.3f} s)   numpy "
-              f"{res['seed_cmd_numpy']:.3f} s (CPU {cpu_n:.3f} s)   ratio "
-              f"{res['seed_cmd_numpy'] / res['seed_cmd']:.2f}x")
+        print(f"  whole command  {res['seed_cmd']:.3f} s (CPU {cpu_c:.3f} s)")
         print(f"  integration    compiled {res['seed_int'] * 1e3:.2f} ms = {r_int:.3g} steps/s   "
               f"numpy {res['seed_int_numpy'] * 1e3:.0f} ms = {r_np:.3g} steps/s   ratio "
               f"{r_int / r_np:.0f}x")
@@ -194,9 +190,6 @@ def main() -> None:
                 reps.append(rep)
             rep = reps[walls.index(statistics.median_low(walls))]
             rows.append((label, statistics.median(walls), rep))
-        if not a.skip_numpy_sweep:
-            wall, rep = sweep_cmd(2, {"FLEXSIM_NO_NUMBA": "1"})
-            rows.append(("--workers 2, numpy path (FLEXSIM_NO_NUMBA=1)", wall, rep))
         print("  whole `flexsim sweep --no-plots` command (fresh process each):")
         for label, wall, rep in rows:
             print(f"    {label:<46} {wall:6.2f} s   run phase {rep['run_s']:.2f} s = "

@@ -200,12 +200,6 @@ def test_run_plant_batch_routes_the_chain_through_the_kernel(monkeypatch):
     assert calls and traj.n_done == 4
     _assert_same((traj.t, traj.X, traj.torque, traj.n_done),
                  _numpy_path(s.plant, lam, s.x0, s.dt, 4, 1), s.model.n, tol=0.0)
-    monkeypatch.setenv("FLEXSIM_NO_NUMBA", "1")
-    assert s.plant.integrate(s.torque, s.x0, s.dt, 4, 1) is None
-    calls.clear()
-    run_plant_batch(s.plant, s.torque, s.x0, s.dt, 4, 1)
-    assert calls
-    monkeypatch.delenv("FLEXSIM_NO_NUMBA")
 
     class Other:             # a plant whose whole integration does not apply: generic path
         def integrate(self, *args):

@@ -21,8 +21,6 @@ from flexsim.model.plant import NLChainPlant
 from flexsim.rk4 import integrate as rk4_integrate
 from flexsim.scenario import load_scenario
 
-pytestmark = pytest.mark.skipif(not nl.COMPILED, reason="the compiled kernels need numba")
-
 FIG2 = "scenarios/fig2_arm.yaml"
 PLANAR = "scenarios/planar_two_link.yaml"
 #: the engine's defaults (the scenario file may spell out the paper's model)
@@ -162,7 +160,7 @@ def test_integrate_equals_python_stepping(kind):
 def test_integrate_batch_threads_and_divergence():
     """A batch with per-case amplitudes and initial states: serial and threaded runs equal
     bit for bit and the Python stepping; a case whose state is not finite cuts the records
-    as rk4.integrate does; unsupported torques and FLEXSIM_NO_NUMBA give None."""
+    as rk4.integrate does; unsupported torques give None."""
     s = _system(FIG2, "simulation.duration=0.008")
     plant = s.plant
     B = 3
@@ -184,13 +182,6 @@ def test_integrate_batch_threads_and_divergence():
     assert plant.integrate(JointInputs((Profile("triangle", np.ones(1), np.ones(1)),) * 3),
                            s.x0, s.dt, 4) is None
     assert compiled_plant_batch(plant, s.torque, s.x0, s.dt, 4, 1) is not None
-
-
-def test_no_numba_switch(monkeypatch):
-    s = _system(FIG2, "simulation.duration=0.001")
-    monkeypatch.setenv("FLEXSIM_NO_NUMBA", "1")
-    assert s.plant.integrate(s.torque, s.x0, s.dt, 4) is None
-    assert compiled_plant_batch(s.plant, s.torque, s.x0, s.dt, 4, 1) is None
 
 
 def test_run_system_equals_python_stepped(monkeypatch):

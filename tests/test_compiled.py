@@ -22,7 +22,6 @@ from flexsim.controllers.profiles import NoInput, Profile, TableProfile  # noqa:
 from flexsim.drivers.simulate import run_batch  # noqa: E402
 from flexsim.model import single_link_numba as K  # noqa: E402
 from flexsim.model.single_link import single_link_model  # noqa: E402
-from flexsim.model.single_link_numba import compiled_kernel  # noqa: E402
 from flexsim.scenario import load_scenario  # noqa: E402
 from flexsim.sweep import load_sweep, make_batches, plan_cases, run_single_task  # noqa: E402
 
@@ -284,20 +283,24 @@ def test_sweep_batch_metrics_equal_numpy_path_with_isolated_divergence():
         assert c["diverged"][0] and not c["diverged"][1:].any()
 
 
-def test_environment_selects_the_numpy_path(monkeypatch):
-    assert compiled_kernel() is K
-    monkeypatch.setenv("FLEXSIM_NO_NUMBA", "1")
-    assert compiled_kernel() is None
+def test_a_torque_the_kernel_does_not_evaluate_takes_the_numpy_path():
+    """A Python torque (a callable): the default takes the numpy path (the same bits as
+    ``compiled=False``), ``compiled=True`` refuses it."""
     s = system("simulation.duration=0.05")
-    np.testing.assert_array_equal(run_batch(s.model, s.torque, s.x0, s.dt, s.n_steps).X,
-                                  run_batch(s.model, s.torque, s.x0, s.dt, s.n_steps,
+
+    def lam(t, tm):
+        return np.full(1, 50.0) * np.sin(t)
+
+    assert not K.supports(lam)
+    np.testing.assert_array_equal(run_batch(s.model, lam, s.x0, s.dt, s.n_steps).X,
+                                  run_batch(s.model, lam, s.x0, s.dt, s.n_steps,
                                             compiled=False).X)
-    assert not K.supports(lambda t, tm: np.zeros(1))
+    with pytest.raises(TypeError, match="does not evaluate"):
+        run_batch(s.model, lam, s.x0, s.dt, s.n_steps, compiled=True)
 
 
 def _python(code: str, cwd: Path) -> str:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    env.pop("FLEXSIM_NO_NUMBA", None)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                        cwd=cwd, timeout=120)
     assert r.returncode == 0, r.stderr

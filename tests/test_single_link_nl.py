@@ -19,8 +19,6 @@ from flexsim.model import chain_nl as nl
 from flexsim.rk4 import integrate as rk4_integrate
 from flexsim.scenario import load_scenario
 
-pytestmark = pytest.mark.skipif(not nl.COMPILED, reason="the compiled kernels need numba")
-
 SEED = "scenarios/seed_open_loop.yaml"
 DEFAULTS = ["model.kinematics=exact", "model.kinetic_energy=full",
             "model.orientation_constraints=true"]

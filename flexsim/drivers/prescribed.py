@@ -364,17 +364,15 @@ def run_prescribed(model: SingleLinkModel, motion: Motion, x0: np.ndarray, dt: f
     is non-finite or its |tip deflection| exceeds ``runaway``·L; ``reason`` says which.
 
     ``compiled``: None (default) steps one case of a spin-up or rest-to-rest law in one
-    compiled call (``flexsim.model.prescribed_numba``) where numba is available and
-    ``FLEXSIM_NO_NUMBA`` unset, else (a batch, a table of angles) the numpy loop below; False:
+    compiled call (``flexsim.model.prescribed_numba``), else (a batch, a table of angles) the
+    numpy loop below; False:
     the numpy loop; True: the compiled call (which must apply).  The two agree to round-off
     (≤ 1e-11 relative, tested).
     """
     N = model.n_modes
     if compiled is not False:
-        from flexsim.model.single_link_numba import compiled_kernel
-
         law = _compiled_law(motion)
-        if law is not None and (compiled or compiled_kernel() is not None):
+        if law is not None:
             from flexsim.model import prescribed_numba
 
             rec = prescribed_numba.integrate(model, law, x0, dt, n_steps, record_every, runaway)

@@ -28,11 +28,10 @@ def run_batch(model, torque, x0: np.ndarray, dt: float, n_steps: int,
     """Integrate a batch of cases of one structure (x0 : (B, 2N+3)).
 
     ``compiled``: None (default) runs the compiled kernel (``flexsim.model.single_link_numba``)
-    when numba is installed, ``FLEXSIM_NO_NUMBA`` is not set and the torque is one of the
-    profiles it evaluates, else the numpy path; True runs the kernel (whatever the environment
-    says); False the numpy path.  Both give the records of ``flexsim.rk4.integrate`` (equal to
-    ~1e-15 relative): on divergence the records stop at the first check that finds a case not
-    finite.
+    when the torque is one of the profiles it evaluates, else the numpy path; True runs the
+    kernel; False the numpy path (the tests' reference).  Both give the records of
+    ``flexsim.rk4.integrate`` (equal to ~1e-15 relative): on divergence the records stop at the
+    first check that finds a case not finite.
 
     The numpy loop runs in the batch-last layout (state (2N+3, B)); the result is time, batch,
     state.

@@ -44,10 +44,10 @@ def compiled_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_step
     (``ChainPlant.integrate``: ``flexsim.model.chain_numba.integrate``;
     ``NLChainPlant.integrate``: ``flexsim.model.chain_nl.integrate``; the exact engine's
     ``ExactPlant.integrate``: its inputs sampled beforehand), or None where the plant has none
-    or it does not apply (a torque it does not evaluate, numba missing, ``FLEXSIM_NO_NUMBA``
-    set).  Every plant's ``integrate`` has this contract: (t, X (R, B, n_state), torque
-    records (R, B, p), n_done), or None; a fifth element, where present, is the log's values
-    the integration made itself (``Trajectory.records``)."""
+    or it does not apply (a torque it does not evaluate).  Every plant's ``integrate`` has this
+    contract: (t, X (R, B, n_state), torque records (R, B, p), n_done), or None; a fifth
+    element, where present, is the log's values the integration made itself
+    (``Trajectory.records``)."""
     fn = getattr(plant, "integrate", None)
     res = fn(torque, x0, dt, n_steps, record_every) if fn is not None else None
     if res is None:

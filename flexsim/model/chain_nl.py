@@ -57,22 +57,18 @@ one compiled call (``NLChainPlant.integrate``, ``simulate_chain.run_plant_batch`
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from flexsim.model.beam import BeamModes
+from flexsim.model.chain_numba import _joint_torques
 from flexsim.model.cholesky import solve_spd
 from flexsim.model.kernel_policy import c_array, not_cached
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 from flexsim.model.linalg import eigvalsh_pair
-
-try:  # pragma: no cover - exercised when numba is present
-    from numba import njit
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover
-    HAVE_NUMBA = False
+from flexsim.model.rk4_numba import record_and_check, rk4_stage
 
 #: Gauss points per quadrature panel.
 POINTS_PER_PANEL = 6
@@ -698,25 +694,22 @@ def _accel_batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, T
                             T[b], Fx[b], Acc[b], ws)
 
 
-#: whether the kernels above are compiled (numba present, ``FLEXSIM_NO_NUMBA`` unset at import)
-COMPILED = HAVE_NUMBA and os.environ.get("FLEXSIM_NO_NUMBA", "").strip() in ("", "0")
-#: M ÿ = r by Cholesky (``flexsim.model.cholesky``; its Python form without the compiler)
-_solve_spd = solve_spd if COMPILED else solve_spd.py_func
+#: M ÿ = r by Cholesky (``flexsim.model.cholesky``)
+_solve_spd = solve_spd
 
-if COMPILED:
-    _cross = njit(cache=True, inline="always")(_cross)
-    _rot_step = njit(cache=True)(_rot_step)
-    _copy_frame = njit(cache=True, inline="always")(_copy_frame)
-    _workspace = njit(cache=True)(_workspace)
-    _case = njit(cache=True, fastmath={"contract"})(_case)
-    # inlined into its two callers: one library less that links (and LLVM re-optimises) the
-    # whole of ``_case`` (~5 s of a cold compile each)
-    _accel_case = njit(cache=True, inline="always")(_accel_case)
-    # serial: every compiled caller links (and LLVM re-optimises) the whole of ``_case``, so
-    # each one costs seconds of compile on a cold cache; threads only in ``integrate``, which
-    # runs chunks of cases of its one serial compile on them (``kernel_policy.run_cases``)
-    _batch = njit(cache=True)(_batch)
-    _accel_batch = njit(cache=True)(_accel_batch)
+_cross = njit(cache=True, inline="always")(_cross)
+_rot_step = njit(cache=True)(_rot_step)
+_copy_frame = njit(cache=True, inline="always")(_copy_frame)
+_workspace = njit(cache=True)(_workspace)
+_case = njit(cache=True, fastmath={"contract"})(_case)
+# inlined into its two callers: one library less that links (and LLVM re-optimises) the
+# whole of ``_case`` (~5 s of a cold compile each)
+_accel_case = njit(cache=True, inline="always")(_accel_case)
+# serial: every compiled caller links (and LLVM re-optimises) the whole of ``_case``, so
+# each one costs seconds of compile on a cold cache; threads only in ``integrate``, which
+# runs chunks of cases of its one serial compile on them (``kernel_policy.run_cases``)
+_batch = njit(cache=True)(_batch)
+_accel_batch = njit(cache=True)(_accel_batch)
 
 #: batches smaller than this run serially (``kernel_policy.use_parallel``)
 PARALLEL_MIN_CASES = 32
@@ -724,7 +717,7 @@ PARALLEL_MIN_CASES = 32
 
 def use_parallel(B: int) -> bool:
     """Threads for a batch of B cases (``flexsim.model.kernel_policy.use_parallel``)."""
-    return COMPILED and _use_parallel(B, PARALLEL_MIN_CASES)
+    return _use_parallel(B, PARALLEL_MIN_CASES)
 
 
 # --- batch entry points --------------------------------------------------------------------
@@ -772,7 +765,7 @@ def _constants(m: NLChain) -> tuple:
 def _planar(m: NLChain) -> tuple | None:
     """The arguments of ``flexsim.model.single_link_nl``'s kernel when the chain is one planar
     link (its own compiled kernel: the same equations, ~6x faster), else None; built once."""
-    if not (COMPILED and m.__dict__.get("_planar_ok", True)):
+    if not m.__dict__.get("_planar_ok", True):
         return None
     c = m.__dict__.get("_planar_constants")
     if c is None:
@@ -865,62 +858,59 @@ def accelerations(m: NLChain, y: np.ndarray, yd: np.ndarray, T: np.ndarray,
 # last step — the operations of the numpy path in its order, so the two agree to round-off
 # (sin/cos of the profiles from libm where numpy may use its own).
 
-if COMPILED:  # pragma: no branch
-    from flexsim.model.chain_numba import _joint_torques
-    from flexsim.model.rk4_numba import record_and_check, rk4_stage
 
-    @njit(cache=True, inline="always")     # into ``_run``: no library of its own to link
-    def _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr,
-                  tab_t, tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, X,
-                  done):
-        """rk4.integrate of the plant's dynamics for case b, records into X[:, b]; done[b]
-        the steps completed."""
-        S = x0.shape[1]
-        p = kinds.shape[0]
-        ci = b if PA.shape[1] > 1 else 0
-        ws = _workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p)
-        x = x0[b].copy()
-        xs = np.empty(S)
-        acc = np.empty(S)
-        kb = np.empty(S)
-        ydd = np.empty(n)
-        Tq = np.empty(p)
-        Fx = np.zeros(n)
+@njit(cache=True, inline="always")     # into ``_run``: no library of its own to link
+def _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr,
+              tab_t, tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, X,
+              done):
+    """rk4.integrate of the plant's dynamics for case b, records into X[:, b]; done[b]
+    the steps completed."""
+    S = x0.shape[1]
+    p = kinds.shape[0]
+    ci = b if PA.shape[1] > 1 else 0
+    ws = _workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p)
+    x = x0[b].copy()
+    xs = np.empty(S)
+    acc = np.empty(S)
+    kb = np.empty(S)
+    ydd = np.empty(n)
+    Tq = np.empty(p)
+    Fx = np.zeros(n)
+    for i in range(S):
+        X[0, b, i] = x[i]
+    done[b] = n_steps
+    half = 0.5 * dt
+    for s in range(1, n_steps + 1):
+        t = (s - 1) * dt
+        tm = t + half
         for i in range(S):
-            X[0, b, i] = x[i]
-        done[b] = n_steps
-        half = 0.5 * dt
-        for s in range(1, n_steps + 1):
-            t = (s - 1) * dt
-            tm = t + half
-            for i in range(S):
-                xs[i] = x[i]
-            for stg in range(4):
-                ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
-                _joint_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
-                pw = _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs,
-                                 xs[:n], xs[n:2 * n], Tq, Fx, ydd, ws)
-                for i in range(n):
-                    kb[i] = xs[n + i]
-                    kb[n + i] = ydd[i]
-                kb[2 * n] = pw
-                rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
-            if not record_and_check(s, re, chk, n_steps, x, X, b, done):
-                return
+            xs[i] = x[i]
+        for stg in range(4):
+            ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
+            _joint_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
+            pw = _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs,
+                             xs[:n], xs[n:2 * n], Tq, Fx, ydd, ws)
+            for i in range(n):
+                kb[i] = xs[n + i]
+                kb[n + i] = ydd[i]
+            kb[2 * n] = pw
+            rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
+        if not record_and_check(s, re, chk, n_steps, x, X, b, done):
+            return
 
-    @njit(cache=True, nogil=True)
-    def _run(lo, hi, x0, steps, profiles, scal, arrs, X, done):
-        """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads);
-        packed as ``chain_numba.run_compiled(..., packed=True)`` passes them: steps = (dt,
-        n_steps, re, chk, ca, cc, cb1, cb2), the six arrays of the profiles, scal =
-        ``_scal``."""
-        dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
-        kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
-        n, l, base, exact, constrained, g, P, G, mp, Jp = scal
-        for b in range(lo, hi):
-            _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT,
-                      tab_ptr, tab_t, tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp,
-                      arrs, X, done)
+@njit(cache=True, nogil=True)
+def _run(lo, hi, x0, steps, profiles, scal, arrs, X, done):
+    """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads);
+    packed as ``chain_numba.run_compiled(..., packed=True)`` passes them: steps = (dt,
+    n_steps, re, chk, ca, cc, cb1, cb2), the six arrays of the profiles, scal =
+    ``_scal``."""
+    dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
+    kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
+    n, l, base, exact, constrained, g, P, G, mp, Jp = scal
+    for b in range(lo, hi):
+        _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT,
+                  tab_ptr, tab_t, tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp,
+                  arrs, X, done)
 
 
 def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
@@ -933,13 +923,11 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
     no-input profiles (one per joint, or one for all).  Returns (t (R,), X (R, B, 2n+1),
     tau (R, Bt, p), n_done) with the records cut after a non-finite state as
     ``rk4.integrate`` cuts them (``flexsim.model.chain_numba.integrate``'s tuple).  None where
-    it does not apply (numba missing or ``FLEXSIM_NO_NUMBA`` set, another torque,
-    inconsistent sizes): the caller steps the plant's dynamics.  ``parallel``: threads over
+    it does not apply (another torque, inconsistent sizes): the caller steps the plant's
+    dynamics.  ``parallel``: threads over
     cases; None chooses by ``use_parallel``.  With ``records`` a fifth element: the log's
     values of every record that need the terms (R, B, ``single_link_nl.N_RECORD``), made by
     the integration itself on the planar single link's kernel, else None."""
-    if not COMPILED:
-        return None
     from flexsim.model.chain_numba import run_compiled
 
     one = _planar(m)
@@ -1032,8 +1020,6 @@ def first_use_compiles(stepped: bool = False, planar: bool = False) -> bool:
     the general one): the whole integration, or with ``stepped`` the accelerations a
     Python-stepped run (a closed loop) calls; ``planar``: the planar single link's kernel
     (``_planar``)."""
-    if not COMPILED:
-        return False
     if planar:
         from flexsim.model import single_link_nl as one
 

@@ -753,8 +753,8 @@ def integrate(model, torque, x0: np.ndarray, dt: float, n_steps: int, record_eve
     x0 (B, 2n+1).  Returns (t (R,), X (R, B, 2n+1), tau, n_done) with the records cut after a
     failure as ``rk4.integrate`` cuts them; tau (R, Bt, p) as ``np.stack`` of the torques at
     the record times (R, Bt) for a bare profile.  None where the kernel does not apply
-    (``FLEXSIM_NO_NUMBA`` set, a torque it does not evaluate, inconsistent sizes, a model
-    without links or packed constants):
+    (a torque it does not evaluate, inconsistent sizes, a model without links or packed
+    constants):
     the caller takes the numpy path.  ``parallel``: None chooses by ``use_parallel``.
     """
     if model.packed is None or not model.links:
@@ -795,11 +795,7 @@ def run_compiled(kernel, torque, x0: np.ndarray, n: int, p: int, dt: float, n_st
     (this module's ``_run``; the flat form stays for ``chain_nl``'s kernels until they pack
     theirs).
     Returns (t, X, TAU (R, Bt, n_profiles), n_done), or None where the kernel does not apply
-    (``FLEXSIM_NO_NUMBA`` set, another torque, inconsistent sizes, ``engine_args`` None)."""
-    import os
-
-    if os.environ.get("FLEXSIM_NO_NUMBA", "").strip() not in ("", "0"):
-        return None
+    (another torque, inconsistent sizes, ``engine_args`` None)."""
     from flexsim.model.inputs import JointInputs, NoInput, Profile, TableProfile
 
     if bare_ok and isinstance(torque, (Profile, TableProfile, NoInput)):

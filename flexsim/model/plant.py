@@ -221,9 +221,9 @@ class ChainPlant:
                   record_every: int = 1):
         """The whole RK4 integration compiled (``flexsim.model.chain_numba.integrate``):
         (t (R,), X (R, B, 2n+1), torque records, n_done), equal to stepping ``dynamics`` with
-        ``flexsim.rk4.integrate`` to round-off; None where the kernel does not apply (numba
-        missing or ``FLEXSIM_NO_NUMBA`` set, a torque other than ``JointInputs`` of sine /
-        versine / bang-bang / table / no-input profiles): then step ``dynamics``."""
+        ``flexsim.rk4.integrate`` to round-off; None where the kernel does not apply (a
+        torque other than ``JointInputs`` of sine / versine / bang-bang / table / no-input
+        profiles): then step ``dynamics``."""
         if self.model.packed is None:
             return None
         from flexsim.model.chain_numba import integrate

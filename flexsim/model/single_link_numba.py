@@ -48,7 +48,6 @@ Divergence: every ``max(record_every, 50)`` steps and at the last step (the sche
 from __future__ import annotations
 
 import math
-import os
 import sys
 from dataclasses import dataclass
 
@@ -569,39 +568,20 @@ def warm_up() -> None:
     integrate(model, NoInput(), np.zeros((1, 3)), 1e-3, 1, 1, parallel=False)
 
 
-def compiled_kernel():
-    """This module (the compiled whole integration) unless the environment variable
-    ``FLEXSIM_NO_NUMBA`` is set to something other than empty or ``0``; then None, and callers
-    take the numpy path (``single_link.rhs`` stepped by ``flexsim.rk4``).  Callers import this
-    module on first use: numba's import and start (~0.5 s) is paid only by commands that
-    integrate a link."""
-    if os.environ.get("FLEXSIM_NO_NUMBA", "").strip() not in ("", "0"):
-        return None
-    return sys.modules[__name__]
-
-
 def compiled_records(model: SingleLinkModel, torque, x0: np.ndarray, dt: float, n_steps: int,
                      record_every: int = 1, compiled: bool | None = None):
     """The whole RK4 integration of a batch x0 (B, 2N+3) compiled
     (``flexsim.model.single_link_numba.integrate``): (t (R,), X (R, B, 2N+3), torque (R, B),
     n_done) with the records and the divergence cut of ``flexsim.rk4.integrate``; None where it
-    does not apply — ``compiled`` None: numba missing, ``FLEXSIM_NO_NUMBA`` set or a torque the
-    kernel does not evaluate; False: never; True: always (a torque it does not evaluate raises
+    does not apply — ``compiled`` None: a torque the kernel does not evaluate; False: never
+    (the numpy path, the tests' reference); True: always (a torque it does not evaluate raises
     TypeError).  Then step ``rhs`` with ``flexsim.rk4.integrate`` (the same records to ~1e-15
     relative, tested)."""
-    if compiled:
-        from flexsim.model import single_link_numba as kernel
-
-        if not kernel.supports(torque):
-            raise TypeError(f"the compiled kernel does not evaluate {type(torque).__name__}")
-    elif compiled is None:
-        kernel = compiled_kernel()
-        if kernel is not None and not kernel.supports(torque):
-            kernel = None
-    else:
-        kernel = None
-    if kernel is None or not x0.shape[0]:
+    if compiled and not supports(torque):
+        raise TypeError(f"the compiled kernel does not evaluate {type(torque).__name__}")
+    if compiled is False or not supports(torque) or not x0.shape[0]:
         return None
+    kernel = sys.modules[__name__]
     n_rec = n_steps // record_every + 1
     t = 0.0 + dt * record_every * np.arange(n_rec)     # rk4.integrate's record times
     res = kernel.integrate(model, torque, x0, dt, n_steps, record_every, isolate=False,

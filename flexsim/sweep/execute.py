@@ -89,11 +89,9 @@ def _worker_init(parent: int) -> None:
     threading.Thread(target=watch, name="flexsim-parent-watch", daemon=True).start()
     atexit.register(gc.freeze)
     try:
-        from flexsim.model.single_link_numba import compiled_kernel
+        from flexsim.model.single_link_numba import warm_up
 
-        kernel = compiled_kernel()
-        if kernel is not None:
-            kernel.warm_up()
+        warm_up()
     except Exception:  # noqa: BLE001 - a batch that needs the kernel reports it
         pass
 
@@ -212,12 +210,7 @@ def _stop_pool(ex: Any, futs: list) -> None:
 @contextmanager
 def _numba_threads(workers: int) -> Iterator[None]:
     """In-process batches use at most ``workers`` of numba's threads (``--workers 1``: one
-    core), restored after; nothing without the compiled kernel."""
-    from flexsim.model.single_link_numba import compiled_kernel
-
-    if compiled_kernel() is None:
-        yield
-        return
+    core), restored after."""
     import numba
 
     before = numba.get_num_threads()

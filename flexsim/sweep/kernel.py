@@ -212,14 +212,9 @@ def run_single_task(batch: Batch, compiled: bool | None = None) -> BatchResult:
     t_rec = dt * re * np.arange(n_rec)
     iT = _nearest_index(t_rec, batch.maneuver_time)
     keep = batch.systems is not None
-    if compiled:
+    kernel = None
+    if compiled is not False:
         from flexsim.model import single_link_numba as kernel
-    elif compiled is None:
-        from flexsim.model.single_link_numba import compiled_kernel
-
-        kernel = compiled_kernel()
-    else:
-        kernel = None
     if kernel is not None and not kernel.supports(batch.torque):
         kernel = None
     if kernel is not None:
