@@ -1084,9 +1084,9 @@ class ChainClosedLoopTrajectory:
     q_d: np.ndarray
     y: np.ndarray                # (R, B, S)
     y_d: np.ndarray
-    #: (B,) the steps each case completed: a case whose state stops being finite ends at
-    #: that sample (as it would alone) while the others go on; ``traj.n_done`` is the largest
-    done_cases: np.ndarray | None = None
+    #: (B,) the sample step at which each case ended, its state no longer finite (as it would
+    #: end alone, while the others went on), -1 for a case that ran to ``traj.n_done``
+    ended: np.ndarray | None = None
 
 
 def run_chain_closed_loop(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
@@ -1094,9 +1094,10 @@ def run_chain_closed_loop(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
     """Integrate a batch of closed-loop cases (x0 : (B, n_state)) for ``n_steps`` RK4 steps.
 
     Python work per sample and per step is independent of the batch size B.  A case that
-    diverges ends at the next sample (``done_cases``; its records after that are not its
-    own): its state is zeroed and the other cases go on, so a batch gives each case what it
-    gives alone; the run ends when every case has ended (``traj.n_done``).  The overflow on
+    diverges ends at the next sample (``ended``; its records after that are not its own): its
+    state is zeroed and the other cases go on, so a batch gives each case what it gives
+    alone; the run ends when every case has ended (``traj.n_done``), or for all at once when
+    the estimate runs away (a singular matrix).  The overflow on
     the way there is expected and not warned about."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         return _run(cl, x0, n_steps, record_every)
@@ -1190,8 +1191,7 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
     traj = Trajectory(tt, X[:r], R["tau"], n_done)
     rig = Trajectory(tt, XR[:r], R["tau"], n_done)
     return ChainClosedLoopTrajectory(traj, rig, R["tau_c"], ChainEstimate(R["y"], R["yd"]),
-                                     R["q"], R["qd"], R["s"], R["sd"],
-                                     np.where(ended >= 0, ended, n_done))
+                                     R["q"], R["qd"], R["s"], R["sd"], ended)
 
 
 def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory) -> Log:

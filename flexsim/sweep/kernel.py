@@ -514,8 +514,8 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
     cl0 = _stacked_gains(batch.systems)
     x0 = np.concatenate([cl.plant_system.x0 for cl in batch.systems])
     res = run_chain_closed_loop(cl0, x0, cl0.n_steps, cl0.record_every)
-    done = res.done_cases                # each case ends where it would alone (the driver)
-    ended = done < cl0.n_steps
+    ended = res.ended >= 0               # each such case ended where it would alone (the driver)
+    done = np.where(ended, res.ended, res.traj.n_done)
     if res.traj.n_done < cl0.n_steps and batch.size > 1 and not ended.all():
         # stopped for another reason (the estimate ran away): rerun in parts
         return _rerun_parts(batch, ended)
@@ -541,7 +541,7 @@ def _cut(obj: Any, r: int, n_done: int) -> Any:
         return replace(obj, **{f.name: (n_done if f.name == "n_done" else
                                         _cut(getattr(obj, f.name), r, n_done))
                                for f in dataclasses.fields(obj)
-                               if f.name != "done_cases"})
+                               if f.name != "ended"})
     return obj
 
 
