@@ -226,6 +226,7 @@ def run_system(built: Built) -> RunResult:
     from flexsim.drivers.trajectory import DivergenceError
     from flexsim.results.monitors import monitor_run
 
+    warming = _warm_model_variant(built)
     with np.errstate(all="ignore"):
         try:
             log = built.kind.simulate(built.system)
@@ -249,6 +250,8 @@ def run_system(built: Built) -> RunResult:
                                         "holding_torque": np.array(built.holding_torque)})
     warnings = (tuple(rep.warnings) if rep else ()) + notes
     if estimates_apply(built):
+        if warming is not None:          # its kernels in the disk cache before the variant
+            warming.wait()
         est, more = own_errors(built.scenario, log)
         summary |= est
         log.attrs.update(est)
@@ -317,6 +320,49 @@ def estimated_kind(scenario: Scenario) -> bool:
     before building it): a modal run of an ``ESTIMATED_KINDS`` kind, not the exact plant."""
     return (run_kind(scenario).name in ESTIMATED_KINDS and scenario.spec.simulation.estimates
             and not exact_engine(scenario.spec) and bool(scenario.text))
+
+
+def _warm_model_variant(built: Built) -> Any:
+    """On a cold numba cache, where a paper-model run's estimates will run the nonlinear chain
+    (``Built._variant_note``), a child process that compiles that chain's kernels into the
+    disk cache (``_compile_model_variant``) while this process compiles and runs its own
+    engine: on 2 cores the first run waits for the longer of the two compiles, not their sum
+    (measured: docs/benchmarks.md).  A plain ``python -c`` child fed the pickled scenario
+    (multiprocessing's spawn would re-run an unguarded user script), started only then (a
+    warm cache starts nothing), silent, and its failure costs nothing: the variant then
+    compiles here as before.  None where there is nothing to warm."""
+    if not estimates_apply(built) or built._variant_note() is None:
+        return None
+    import pickle
+    import subprocess
+    import sys
+
+    code = ("import pickle, sys\nfrom flexsim.system import _compile_model_variant\n"
+            "_compile_model_variant(pickle.loads(sys.stdin.buffer.read()))\n")
+    try:
+        data = pickle.dumps(built.scenario)
+        p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        p.stdin.write(data)
+        p.stdin.close()
+    except Exception:  # noqa: BLE001 - a speed-up only
+        return None
+    return p
+
+
+def _compile_model_variant(scenario: Scenario) -> None:
+    """(In the child of ``_warm_model_variant``.)  The model variant of ``scenario`` as
+    ``own_errors`` runs it, for four steps (a loop: two samples): its kernels, with the
+    signatures of the real variant, land in numba's disk cache."""
+    from flexsim.results import estimates as E
+    from flexsim.scenario import with_overrides
+
+    spec = scenario.spec
+    h = spec.controller.sample_time if spec.controller is not None else 0.0
+    T = max(4 * spec.simulation.dt, 2 * (h or 0.0))
+    sc = with_overrides(scenario, [*E.PHYSICS_MODEL, f"simulation.duration={T!r}",
+                                   "simulation.estimates=false"], keep_text=False)
+    run_system(Built(*_built_parts(sc)))
 
 
 def estimates_apply(built: Built) -> bool:

@@ -423,3 +423,38 @@ def test_a_repeated_run_compiles_nothing(path, sets):
         again = flexsim.run(path, sets)
     assert not timer.done
     assert again.summary == first.summary
+
+
+@pytest.mark.parametrize("name", ["seed_open_loop.yaml", "closed_loop_fig11_modal3.yaml"])
+def test_the_model_variants_warm_up_compiles_the_variants_own_signatures(tmp_path, name):
+    """A cold paper-model run compiles its model variant's kernels in a child meanwhile
+    (``system._compile_model_variant``: the variant for a few steps).  That helps only if the
+    real variant then needs no other signature: in a fresh process, after the warm-up, the
+    variant as ``own_errors`` runs it adds no signature to any of flexsim's kernels."""
+    out = _python(
+        "import gc\nfrom numba.core.registry import CPUDispatcher\n"
+        "from flexsim import system as S\nfrom flexsim.results import estimates as E\n"
+        "from flexsim.scenario import load_scenario\n"
+        f"sc = load_scenario({str(ROOT / 'scenarios' / name)!r})\n"
+        "def sigs():\n"
+        "    return {(d.py_func.__module__, d.py_func.__qualname__, str(s))\n"
+        "            for d in gc.get_objects() if isinstance(d, CPUDispatcher)\n"
+        "            and d.py_func.__module__.startswith('flexsim') for s in d.signatures}\n"
+        "S._compile_model_variant(sc)\nbefore = sigs()\n"
+        "log, why, refused = S._variant(sc, list(E.PHYSICS_MODEL))\n"
+        "print(len(before), len(sigs() - before), refused)\n", tmp_path)
+    n_before, n_new, refused = out.split()
+    assert int(n_before) > 0 and int(n_new) == 0 and refused == "False"
+
+
+def test_the_warm_up_child_runs_only_where_its_kernels_are_cold(monkeypatch):
+    """A warm cache starts no child; a cold one (the note says so) starts one that ends
+    cleanly (exit status 0: the pickled scenario read, the variant run)."""
+    from flexsim import system as S
+
+    built = S.build_system(load_scenario(SEED, ["simulation.duration=0.05"]))
+    monkeypatch.setattr(S.Built, "_variant_note", lambda self: None)
+    assert S._warm_model_variant(built) is None
+    monkeypatch.setattr(S.Built, "_variant_note", lambda self: "cold")
+    p = S._warm_model_variant(built)
+    assert p is not None and p.wait(timeout=120) == 0
