@@ -355,14 +355,11 @@ def _compile_model_variant(scenario: Scenario) -> None:
     ``own_errors`` runs it, for four steps (a loop: two samples): its kernels, with the
     signatures of the real variant, land in numba's disk cache."""
     from flexsim.results import estimates as E
-    from flexsim.scenario import with_overrides
 
     spec = scenario.spec
     h = spec.controller.sample_time if spec.controller is not None else 0.0
     T = max(4 * spec.simulation.dt, 2 * (h or 0.0))
-    sc = with_overrides(scenario, [*E.PHYSICS_MODEL, f"simulation.duration={T!r}",
-                                   "simulation.estimates=false"], keep_text=False)
-    run_system(Built(*_built_parts(sc)))
+    _variant(scenario, [*E.PHYSICS_MODEL, f"simulation.duration={T!r}"])
 
 
 def estimates_apply(built: Built) -> bool:
