@@ -2,7 +2,8 @@
 link integrals), closed loops (list-valued ``sensors`` cases), prescribed motion, histories and
 the planning shortcut.  Every sweep row is checked against the single-case run of its scenario
 (``simulate_chain`` / ``simulate_chain_closed_loop`` / ``simulate_prescribed`` and their
-summaries)."""
+summaries).  The sweeps here run ``estimates=False``: the rows' own error estimates are
+tested in tests/test_estimates.py."""
 
 from __future__ import annotations
 
@@ -50,7 +51,7 @@ def _chain_ref(overrides: list[str]) -> dict:
 def test_chain_shared_arm_batched_equals_single(tmp_path):
     """Varied joint inputs on one arm: one batch, every row equals simulate_chain's summary."""
     sw = load_sweep(TWO, ["input.0.amplitude=40,60", "input.1.amplitude=5,15"], SHORT2)
-    rep = run_sweep(sw, tmp_path, workers=1, plots=False)
+    rep = run_sweep(sw, tmp_path, workers=1, plots=False, estimates=False)
     assert rep.n_batches == 1 and rep.n_run == 4
     rows = read_summary(tmp_path / "summary.h5")
     assert not rows["diverged"].any()
@@ -70,7 +71,7 @@ def test_chain_per_case_links_batched_equals_single(tmp_path):
     structure (vertical plane, gravity on) forms its own batch."""
     sw = load_sweep(TWO, ["links.1.EI=400,756.65", "payload.mass=0,0.5",
                           "plane=horizontal,vertical"], SHORT2 + ["gravity=9.81"])
-    rep = run_sweep(sw, tmp_path, workers=1, plots=False)
+    rep = run_sweep(sw, tmp_path, workers=1, plots=False, estimates=False)
     assert rep.n_batches == 2 and rep.n_run == 8
     rows = read_summary(tmp_path / "summary.h5")
     for i, (EI, pm, plane) in enumerate(sw.cases):
@@ -106,7 +107,7 @@ def test_chain_final_angle_error_and_maneuver(tmp_path):
 
 def test_chain_histories_match_run_logs(tmp_path):
     sw = load_sweep(TWO, ["input.1.amplitude=5,15"], SHORT2)
-    run_sweep(sw, tmp_path, workers=1, keep_histories=True, plots=False)
+    run_sweep(sw, tmp_path, workers=1, keep_histories=True, plots=False, estimates=False)
     for i, a1 in enumerate([5, 15]):
         log = read_log(tmp_path / "histories" / f"case_{i:06d}.h5")
         ref = simulate_chain(build(load_scenario(TWO, SHORT2 + [f"input.1.amplitude={a1}"])))
@@ -151,7 +152,7 @@ def test_closed_loop_sensor_sets_equal_single(tmp_path):
     base = yaml.safe_load((ROOT / "sweeps" / "sensor_count.yaml").read_text())["sweep"]
     path = _cl_file(tmp_path, base)
     sw = load_sweep(path)
-    rep = run_sweep(sw, tmp_path / "o", workers=1)
+    rep = run_sweep(sw, tmp_path / "o", workers=1, estimates=False)
     assert rep.n_run == 3 and rep.n_batches == 3
     rows = read_summary(tmp_path / "o" / "summary.h5")
     labels = list(base["vary"]["sensors"])
@@ -175,7 +176,7 @@ def test_closed_loop_initial_states_share_a_batch(tmp_path):
     and still equal their single-case runs."""
     sweep = {"vary": {"initial.theta": [[0.0], [0.002], [-0.001]]}}
     path = _cl_file(tmp_path, sweep)
-    rep = run_sweep(load_sweep(path), tmp_path / "o", workers=1, plots=False)
+    rep = run_sweep(load_sweep(path), tmp_path / "o", workers=1, plots=False, estimates=False)
     assert rep.n_batches == 1
     rows = read_summary(tmp_path / "o" / "summary.h5")
     assert not rows["diverged"].any()
@@ -199,7 +200,7 @@ def test_closed_loop_diverged_case_isolated(tmp_path):
     case alone), and the other case still equals its single-case run."""
     sweep = {"vary": {"initial.theta": [[0.0], [0.02]]}}
     path = _cl_file(tmp_path, sweep)
-    run_sweep(load_sweep(path), tmp_path / "o", workers=1, plots=False)
+    run_sweep(load_sweep(path), tmp_path / "o", workers=1, plots=False, estimates=False)
     rows = read_summary(tmp_path / "o" / "summary.h5")
     ref0 = _cl_ref(path, {"initial.theta": [0.0]})
     ref1 = _cl_ref(path, {"initial.theta": [0.02]})
@@ -249,7 +250,7 @@ def test_prescribed_spin_up_equals_single(tmp_path):
     spin = ROOT / "spinup_4_stiffening.yaml"
     short = ["simulation.duration=2.0", "input.t_s=1.5"]
     sw = load_sweep(spin, ["input.omega_s=2,4"], short)
-    run_sweep(sw, tmp_path, workers=1, plots=False)
+    run_sweep(sw, tmp_path, workers=1, plots=False, estimates=False)
     rows = read_summary(tmp_path / "summary.h5")
     for i, (w,) in enumerate(sw.cases):
         log = simulate_prescribed(build_prescribed(load_scenario(spin,
@@ -294,9 +295,9 @@ def test_nonlinear_chain_cases_of_one_arm_share_a_batch(tmp_path, path, vary, se
     import flexsim
 
     sw = load_sweep(path, vary, DEFAULTS + sets)
-    rep = run_sweep(sw, tmp_path / "batched", workers=1, plots=False)
+    rep = run_sweep(sw, tmp_path / "batched", workers=1, plots=False, estimates=False)
     assert rep.n_batches == 1 and rep.n_run == len(sw.cases)
-    one = run_sweep(sw, tmp_path / "alone", workers=1, plots=False, batch_size=1)
+    one = run_sweep(sw, tmp_path / "alone", workers=1, plots=False, batch_size=1, estimates=False)
     assert one.n_batches == len(sw.cases)
     a = read_summary(tmp_path / "batched" / "summary.h5")
     b = read_summary(tmp_path / "alone" / "summary.h5")
@@ -320,9 +321,9 @@ def test_closed_loop_gain_sweep_shares_a_batch(tmp_path):
     fig11 = ROOT / "closed_loop_fig11_modal3.yaml"
     sw = load_sweep(fig11, ["controller.weights.position=1e4,1e5,2.5e5,1e6"],
                     ["simulation.duration=0.3"])
-    rep = run_sweep(sw, tmp_path / "batched", workers=1, plots=False)
+    rep = run_sweep(sw, tmp_path / "batched", workers=1, plots=False, estimates=False)
     assert rep.n_batches == 1 and rep.n_run == 4
-    one = run_sweep(sw, tmp_path / "alone", workers=1, plots=False, batch_size=1)
+    one = run_sweep(sw, tmp_path / "alone", workers=1, plots=False, batch_size=1, estimates=False)
     assert one.n_batches == 4
     a = read_summary(tmp_path / "batched" / "summary.h5")
     b = read_summary(tmp_path / "alone" / "summary.h5")
@@ -345,8 +346,8 @@ def test_nonlinear_chain_batch_with_a_diverging_case(tmp_path):
                     DEFAULTS + ["simulation.duration=0.4", "input.maneuver_time=0.2"])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        run_sweep(sw, tmp_path / "b", workers=1, plots=False)
-        run_sweep(sw, tmp_path / "a", workers=1, plots=False, batch_size=1)
+        run_sweep(sw, tmp_path / "b", workers=1, plots=False, estimates=False)
+        run_sweep(sw, tmp_path / "a", workers=1, plots=False, batch_size=1, estimates=False)
     a = read_summary(tmp_path / "a" / "summary.h5")
     b = read_summary(tmp_path / "b" / "summary.h5")
     assert np.array_equal(a["diverged"], b["diverged"])
