@@ -227,21 +227,33 @@ def estimate(name: str, run: Log, variant: Log | None, lengths: np.ndarray,
     return dict(zip(keys, (d["q"], max(d["tip_position"], d["tip_deflection"]), scaled)))
 
 
+#: each estimate's warning: what it measures, and what to do about it (a closed loop's modes:
+#: ``LOOP_MODES_ADVICE``); shared by ``warning`` and the sweep's ``estimate_warnings``
+LABELS = {"modes": "modes: the estimated truncation error",
+          "dt": "time step: the estimated RK4 error",
+          "model": "paper's model: its deviation from physics"}
+ADVICE = {"modes": "add modes (see flexsim converge)", "dt": "reduce simulation.dt",
+          "model": "run the defaults, or verify against the exact engine (flexsim verify)"}
+LOOP_MODES_ADVICE = ("the loop is sensitive to the modes it leaves out (spillover): verify it "
+                     "on the exact plant (flexsim verify)")
+
+
+def warn_limit(name: str) -> float:
+    """The scaled estimate above which ``name``'s estimate warns."""
+    return DT_WARN_SCALED if name == "dt" else WARN_SCALED
+
+
 def warning(name: str, values: dict[str, float], diverged: str | None = None,
             halved: bool = False, more: bool = False, refused: bool = False) -> str | None:
     """The run's warning for an estimate above its threshold (``WARN_SCALED``; the time step:
     ``DT_WARN_SCALED``) or for a variant that diverged (``refused``: that could not be built,
     ``diverged`` then says why); ``halved``: the time-step variant ran at half the step;
     ``more``: the modes variant had one mode more (closed loops)."""
-    what = {"modes": (f"the same run with one mode {'more' if more else 'fewer'} per link",
-                      "add modes (see flexsim converge)" if not more else
-                      "the loop is sensitive to the modes it leaves out (spillover): verify it "
-                      "on the exact plant (flexsim verify)"),
-            "dt": (f"the same run at {'half' if halved else 'twice'} the step",
-                   "reduce simulation.dt"),
-            "model": ("the same run on flexsim's defaults: exact kinematics, the full kinetic "
-                      "energy, orientation constraints", "run the defaults, or verify against "
-                      "the exact engine (flexsim verify)")}[name]
+    what = ({"modes": f"the same run with one mode {'more' if more else 'fewer'} per link",
+             "dt": f"the same run at {'half' if halved else 'twice'} the step",
+             "model": "the same run on flexsim's defaults: exact kinematics, the full kinetic "
+                      "energy, orientation constraints"}[name],
+            LOOP_MODES_ADVICE if more and name == "modes" else ADVICE[name])
     if diverged is not None and refused:
         label = {"modes": "modes", "dt": "time step", "model": "paper's model"}[name]
         return f"{label}: {what[0]} cannot run ({diverged}): no estimate of its error"
@@ -258,12 +270,10 @@ def warning(name: str, values: dict[str, float], diverged: str | None = None,
         return (f"modes: {what[0]} does not run to its end ({diverged}): no estimate of the "
                 "truncation error")
     s = values.get(f"error_estimate_{name}_scaled", float("nan"))
-    limit = DT_WARN_SCALED if name == "dt" else WARN_SCALED
+    limit = warn_limit(name)
     if not s > limit:
         return None
-    label = {"modes": "modes: the estimated truncation error", "dt": "time step: the "
-             "estimated RK4 error", "model": "paper's model: its deviation from physics"}[name]
-    return (f"{label} ({what[0]}) reaches {100 * s:.3g} % of the scale flexsim verify uses "
+    return (f"{LABELS[name]} ({what[0]}) reaches {100 * s:.3g} % of the scale flexsim verify uses "
             f"({values[f'error_estimate_{name}_angle_rad']:.3g} rad on the encoders, "
             f"{values[f'error_estimate_{name}_tip_m']:.3g} m at the tip), above "
             f"{100 * limit:g} %: {what[1]}")

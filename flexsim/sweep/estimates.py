@@ -133,21 +133,16 @@ def estimate_warnings(metrics: dict[str, np.ndarray], done: np.ndarray) -> list[
     needs no variant holds 0)."""
     from flexsim.results import estimates as E
 
-    labels = {"modes": ("modes: the estimated truncation error", "add modes (see flexsim "
-                        "converge); a closed loop's variant has one mode more: a loop "
-                        "sensitive to it spills over, verify it on the exact plant"),
-              "dt": ("time step: the estimated RK4 error", "reduce simulation.dt"),
-              "model": ("paper's model: its deviation from physics", "run the defaults, or "
-                        "verify against the exact engine (flexsim verify)")}
     cols = {name: [np.asarray(metrics[k], float)[done] for k in E.estimate_names(name)]
-            for name in labels if E.estimate_names(name)[2] in metrics}
+            for name in E.LABELS if E.estimate_names(name)[2] in metrics}
     if not cols:
         return []
     estimated = np.any([np.isfinite(c[2]) for c in cols.values()], axis=0)
     out = []
     for name, (ang, tip, sc) in cols.items():
-        label, advice = labels[name]
-        limit = E.DT_WARN_SCALED if name == "dt" else E.WARN_SCALED
+        label, limit = E.LABELS[name], E.warn_limit(name)
+        advice = E.ADVICE[name] + ("; a closed loop's variant has one mode more: " +
+                                   E.LOOP_MODES_ADVICE if name == "modes" else "")
         over = np.flatnonzero(sc > limit)
         if over.size:
             j = over[np.argmax(sc[over])]

@@ -412,16 +412,23 @@ def _chain_logs(batch: ChainBatch, t_rec, hist, hist_tau, done) -> list[Log]:
 
 # ----------------------------------------------------------- closed loops, prescribed ---
 
-def _slice_records(obj: Any, j: int) -> Any:
-    """Case j (kept as a batch of one) of a record dataclass whose arrays are (R, B, ...)."""
+def _slice_records(obj: Any, j: int, r: int | None = None,
+                   n_done: int | None = None) -> Any:
+    """Case j (kept as a batch of one) of a record dataclass whose arrays are (R, B, ...);
+    with r, its first r records and times and ``n_done`` its steps (a case of a closed-loop
+    batch that ended before the others)."""
     import dataclasses
 
     if isinstance(obj, np.ndarray):
-        return obj[:, j:j + 1] if obj.ndim >= 2 else obj
+        return obj[:r, j:j + 1] if obj.ndim >= 2 else obj
     if dataclasses.is_dataclass(obj):
-        return replace(obj, **{f.name: _slice_records(getattr(obj, f.name), j)
-                               for f in dataclasses.fields(obj)
-                               if f.name not in ("t", "n_done")})
+        new = {f.name: _slice_records(getattr(obj, f.name), j, r, n_done)
+               for f in dataclasses.fields(obj) if f.name not in ("t", "n_done")}
+        if r is not None and hasattr(obj, "t"):
+            new["t"] = obj.t[:r]
+        if n_done is not None and hasattr(obj, "n_done"):
+            new["n_done"] = n_done
+        return replace(obj, **new)
     return obj
 
 
@@ -522,27 +529,12 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
     re = cl0.record_every
     for j, cl in enumerate(batch.systems):
         r = (int(done[j]) - 1) // re + 1 if ended[j] else res.traj.t.size
-        one = _cut(_slice_records(res, j), r, int(done[j]))
+        one = _slice_records(res, j, r, int(done[j]))
         ran = run_system(Built(replace(kind, simulate=lambda c, one=one: finish_log(c, one)), cl))
         ok = ran.diverged is None
         n = int(done[j]) if ok or ended[j] else int(round(ran.log["time"][-1] / cl.dt))
         out.append((ran.log, n, ok))
     return out
-
-
-def _cut(obj: Any, r: int, n_done: int) -> Any:
-    """A record dataclass of one case (``_slice_records``) cut to its first r records and
-    ``n_done`` steps (a case of a closed-loop batch that ended before the others)."""
-    import dataclasses
-
-    if isinstance(obj, np.ndarray):
-        return obj[:r] if obj.ndim >= 1 else obj
-    if dataclasses.is_dataclass(obj):
-        return replace(obj, **{f.name: (n_done if f.name == "n_done" else
-                                        _cut(getattr(obj, f.name), r, n_done))
-                               for f in dataclasses.fields(obj)
-                               if f.name != "ended"})
-    return obj
 
 
 def _rerun_parts(batch: GroupBatch, bad: np.ndarray) -> list[tuple[Log, int, bool]]:
