@@ -433,8 +433,11 @@ def _case_ws(y, yd, cst, M, G, ws):
 def _ws_for(y, V0, Ns, w_ptr, pair_i, psi):
     l = Ns.shape[0]
     m = l + (2 if psi >= 0 else 1)
-    return _workspace(y.shape[0], l, w_ptr.shape[0] - 1, m, V0.shape[2],
-                      max(np.max(Ns), 1), pair_i.shape[0])
+    nmax = np.int64(1)
+    for j in range(l):          # (a loop: np.max compiles numba's reduction, 1.3 s cold)
+        nmax = max(nmax, Ns[j])
+    return _workspace(y.shape[0], l, w_ptr.shape[0] - 1, m, V0.shape[2], nmax,
+                      pair_i.shape[0])
 
 QUAD_COLS = np.array(QUAD_NEG, np.int64)
 
@@ -593,12 +596,16 @@ def _torque_records(t_rec, dt, kinds, PA, PT, tab_ptr, tab_t, tab_v, TAU):
             _joint_torques(c, tr, tr + 0.5 * dt, kinds, PA, PT, tab_ptr, tab_t, tab_v,
                            TAU[r, c])
 
-@njit(cache=True, error_model="numpy")
-def _run_case(b, x0, steps, prof, inp, K, X, done):
-    """rk4.integrate of chain.rhs for case b, records into X[:, b]; done[b] the steps.
-    Packed (``run_compiled``, ``packed=True``): steps = (dt, n_steps, re, chk, ca, cc, cb1,
-    cb2), prof = the profiles of ``pack_inputs`` (kinds, PA, PT, tab_ptr, tab_t, tab_v),
-    inp = ``_input_constants`` (B0, prow, slz, th0), K = the chain's constants (``_args``)."""
+@njit(cache=True, error_model="numpy", nogil=True)
+def _run(lo, hi, x0, steps, prof, inp, K, X, done):
+    """rk4.integrate of chain.rhs for the cases lo <= b < hi, in order (``run_cases`` runs
+    chunks of them on threads), records into X[:, b]; done[b] the steps.  Packed
+    (``run_compiled``, ``packed=True``): steps = (dt, n_steps, re, chk, ca, cc, cb1, cb2),
+    prof = the profiles of ``pack_inputs`` (kinds, PA, PT, tab_ptr, tab_t, tab_v), inp =
+    ``_input_constants`` (B0, prow, slz, th0), K = the chain's constants (``_args``).
+    The case loop is inside this one entry, not a loop over a per-case kernel: numba links
+    and re-optimises every callee into each caller (a per-case callee cost 5.5 s of every
+    cold compile)."""
     dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
     kinds, PA, PT, tab_ptr, tab_t, tab_v = prof
     B0, prow, slz, th0 = inp
@@ -608,68 +615,62 @@ def _run_case(b, x0, steps, prof, inp, K, X, done):
     S = x0.shape[1]
     n = (S - 1) // 2
     p = B0.shape[2]
-    cb = b if V0.shape[0] > 1 else 0
-    cp = b if B0.shape[0] > 1 else 0
-    ci = b if PA.shape[1] > 1 else 0
-    V0b, dvb, qvb, KCb, wb = V0[cb], dv_v[cb], qa_v[cb], KC[cb], w_val[cb]
-    gwb, kvb, gb, payb, Jpb = gw[cb], k_val[cb], g[cb], pay[cb], Jp[cb]
-    B0b, slzb = B0[cp], slz[cp]
-    npsi = prow.shape[0]
-    x = x0[b].copy()
-    xs = np.empty(S)
-    acc = np.empty(S)
-    kb = np.empty(S)
-    M = np.empty((n, n))
-    G = np.empty(n)
-    F = np.empty(n)
-    rr = np.empty(n)
-    ydd = np.empty(n)
-    Tq = np.empty(p)
-    ws = _ws_for(x[:n], V0b, Ns, w_ptr, pair_i, psi)
-    cst = (V0b, dv_ptr, dv_d, dv_t, dv_c, dvb, qa_ptr, qa_a, qa_b, qvb, KCb, coef, Ns, q0s,
-           offs, w_ptr, w_idx, wb, gwb, k_ptr, k_idx, kvb, pair_i, pair_j, theta, psi, gb,
-           q_lo, nq, payb, Jpb, Nmax)
-    for i in range(S):
-        X[0, b, i] = x[i]
-    done[b] = n_steps
-    half = 0.5 * dt
-    for s in range(1, n_steps + 1):
-        t = (s - 1) * dt
-        tm = t + half
-        for i in range(S):
-            xs[i] = x[i]
-        for stg in range(4):
-            ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
-            _joint_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
-            for i in range(n):
-                f = 0.0
-                for k in range(p):
-                    f += B0b[i, k] * Tq[k]
-                F[i] = f
-            if npsi:
-                cz = np.cos(xs[th0])
-                for r in range(npsi):
-                    F[prow[r]] -= cz * slzb[r] * Tq[0]
-            _case_ws(xs[:n], xs[n:2 * n], cst, M, G, ws)
-            for i in range(n):
-                rr[i] = F[i] - G[i]
-            solve_spd(M, rr, ydd)
-            w = 0.0
-            for i in range(n):
-                kb[i] = xs[n + i]
-                kb[n + i] = ydd[i]
-                w += F[i] * xs[n + i]
-            kb[2 * n] = w
-            rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
-        if not record_and_check(s, re, chk, n_steps, x, X, b, done):
-            return
-
-@njit(cache=True, error_model="numpy", nogil=True)
-def _run(lo, hi, x0, steps, prof, inp, K, X, done):
-    """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads);
-    the packed arguments of ``_run_case``."""
     for b in range(lo, hi):
-        _run_case(b, x0, steps, prof, inp, K, X, done)
+        cb = b if V0.shape[0] > 1 else 0
+        cp = b if B0.shape[0] > 1 else 0
+        ci = b if PA.shape[1] > 1 else 0
+        V0b, dvb, qvb, KCb, wb = V0[cb], dv_v[cb], qa_v[cb], KC[cb], w_val[cb]
+        gwb, kvb, gb, payb, Jpb = gw[cb], k_val[cb], g[cb], pay[cb], Jp[cb]
+        B0b, slzb = B0[cp], slz[cp]
+        npsi = prow.shape[0]
+        x = x0[b].copy()
+        xs = np.empty(S)
+        acc = np.empty(S)
+        kb = np.empty(S)
+        M = np.empty((n, n))
+        G = np.empty(n)
+        F = np.empty(n)
+        rr = np.empty(n)
+        ydd = np.empty(n)
+        Tq = np.empty(p)
+        ws = _ws_for(x[:n], V0b, Ns, w_ptr, pair_i, psi)
+        cst = (V0b, dv_ptr, dv_d, dv_t, dv_c, dvb, qa_ptr, qa_a, qa_b, qvb, KCb, coef, Ns, q0s,
+               offs, w_ptr, w_idx, wb, gwb, k_ptr, k_idx, kvb, pair_i, pair_j, theta, psi, gb,
+               q_lo, nq, payb, Jpb, Nmax)
+        for i in range(S):
+            X[0, b, i] = x[i]
+        done[b] = n_steps
+        half = 0.5 * dt
+        for s in range(1, n_steps + 1):
+            t = (s - 1) * dt
+            tm = t + half
+            for i in range(S):
+                xs[i] = x[i]
+            for stg in range(4):
+                ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
+                _joint_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
+                for i in range(n):
+                    f = 0.0
+                    for k in range(p):
+                        f += B0b[i, k] * Tq[k]
+                    F[i] = f
+                if npsi:
+                    cz = np.cos(xs[th0])
+                    for r in range(npsi):
+                        F[prow[r]] -= cz * slzb[r] * Tq[0]
+                _case_ws(xs[:n], xs[n:2 * n], cst, M, G, ws)
+                for i in range(n):
+                    rr[i] = F[i] - G[i]
+                solve_spd(M, rr, ydd)
+                w = 0.0
+                for i in range(n):
+                    kb[i] = xs[n + i]
+                    kb[n + i] = ydd[i]
+                    w += F[i] * xs[n + i]
+                kb[2 * n] = w
+                rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
+            if not record_and_check(s, re, chk, n_steps, x, X, b, done):
+                break
 
 
 def pack_inputs(profiles) -> tuple | None:
