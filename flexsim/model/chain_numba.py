@@ -459,50 +459,62 @@ def _ws_case(y, K, cb):
     return _ws_for(y, K[0][cb], K[12], K[15], K[22], K[25])
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _batch(lo, hi, Y, YD, K, M, G):
-    """M and G of the cases lo <= b < hi (K: the packed constants, ``_args``)."""
-    V0 = K[0]
-    for b in range(lo, hi):
-        cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
-        _case_ws(Y[b], YD[b], _case_cst(K, cb), M[b], G[b],
-                 _ws_case(Y[b], K, cb))
+def _terms(lo, hi, mode, Y, YD, F, K, M, G, CS):
+    """The terms of the cases lo <= b < hi (K: the packed constants, ``_args``), one entry
+    for what a build, a closed loop and a log need (numba links and re-optimises ``_case_ws``
+    into every entry that calls it: ~2.5 s of a cold compile each):
 
-
-@njit(cache=True, error_model="numpy", nogil=True)
-def _batch_accel(lo, hi, Y, YD, F, K, YDD):
-    """ÿ of the cases lo <= b < hi (K: the packed constants, ``_args``)."""
+    mode 0  M[b], G[b] of Y[b], YD[b]                                 (``_batch``)
+    mode 1  ÿ of M ÿ = F − G into G[b] (G: (B, n))                     (``_batch_accel``)
+    mode 2  M[b] and the slot values CS[b] (Kt, 3) of Y[b] at ẏ = 0;
+            chunks of 64 cases share one workspace                     (``_batch_mass``)
+    """
     n = Y.shape[1]
     V0 = K[0]
+    if mode == 2:
+        for c0 in range(lo, hi, 64):
+            yd = np.zeros(n)
+            Gs = np.empty(n)
+            ws = _ws_case(yd, K, 0)
+            for b in range(c0, min(hi, c0 + 64)):
+                cb = b if V0.shape[0] > 1 else 0
+                _case_ws(Y[b], yd, _case_cst(K, cb), M[b], Gs, ws)
+                C = ws[0]
+                for i in range(C.shape[0]):     # (loops: a slice assignment compiles numba's
+                    for j in range(C.shape[1]):  # shape-error formatting, ~2 s cold)
+                        CS[b, i, j] = C[i, j]
+        return
     for b in range(lo, hi):
-        M = np.empty((n, n))
-        G = np.empty(n)
         cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
-        _case_ws(Y[b], YD[b], _case_cst(K, cb), M, G,
-                 _ws_case(Y[b], K, cb))
-        rr = np.empty(n)
-        for i in range(n):
-            rr[i] = F[b, i] - G[i]
-        solve_spd(M, rr, YDD[b])
+        if mode == 0:
+            _case_ws(Y[b], YD[b], _case_cst(K, cb), M[b], G[b], _ws_case(Y[b], K, cb))
+        else:
+            Mb = np.empty((n, n))
+            Gb = np.empty(n)
+            _case_ws(Y[b], YD[b], _case_cst(K, cb), Mb, Gb, _ws_case(Y[b], K, cb))
+            rr = np.empty(n)
+            for i in range(n):
+                rr[i] = F[b, i] - Gb[i]
+            solve_spd(Mb, rr, G[b])
 
 
-@njit(cache=True, error_model="numpy", nogil=True)
-def _batch_mass(lo, hi, Y, K, M, CS):
-    """M(y) and the slot values C (Kt, 3) of the cases lo <= b < hi (ẏ = 0); chunks of 64
-    cases share one workspace (K: the packed constants, ``_args``)."""
-    n = Y.shape[1]
-    V0 = K[0]
-    for c0 in range(lo, hi, 64):
-        yd = np.zeros(n)
-        G = np.empty(n)
-        ws = _ws_case(yd, K, 0)
-        for b in range(c0, min(hi, c0 + 64)):
-            cb = b if V0.shape[0] > 1 else 0
-            _case_ws(Y[b], yd, _case_cst(K, cb), M[b], G, ws)
-            C = ws[0]
-            for i in range(C.shape[0]):     # (loops: a slice assignment compiles numba's
-                for j in range(C.shape[1]):  # shape-error formatting, ~2 s cold)
-                    CS[b, i, j] = C[i, j]
+_E2 = np.zeros((0, 0))        # the arrays a mode of ``_terms`` does not use
+_E3 = np.zeros((0, 0, 0))
 
+
+def _batch(lo: int, hi: int, Y, YD, K, M, G) -> None:
+    """M and G of the cases lo <= b < hi (``_terms`` mode 0)."""
+    _terms(lo, hi, 0, Y, YD, _E2, K, M, G, _E3)
+
+
+def _batch_accel(lo: int, hi: int, Y, YD, F, K, YDD) -> None:
+    """ÿ of the cases lo <= b < hi (``_terms`` mode 1)."""
+    _terms(lo, hi, 1, Y, YD, F, K, _E3, YDD, _E3)
+
+
+def _batch_mass(lo: int, hi: int, Y, K, M, CS) -> None:
+    """M(y) and the slot values of the cases lo <= b < hi (``_terms`` mode 2)."""
+    _terms(lo, hi, 2, Y, _E2, _E2, K, M, _E2, CS)
 
 
 #: batches smaller than this run the serial kernel (threads only where a batch amortises them)
@@ -852,4 +864,4 @@ def first_use_compiles(stepped: bool = False) -> bool:
     """True when the paper's chain kernel of a run is not in numba's disk cache yet (a first
     run on this machine compiles it, ~10-30 s): the whole integration, or with ``stepped``
     the accelerations a Python-stepped run (a closed loop) calls."""
-    return not_cached(_batch_accel if stepped else _run)
+    return not_cached(_terms if stepped else _run)
