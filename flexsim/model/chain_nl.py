@@ -677,21 +677,40 @@ def _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, T,
     return pw
 
 
-def _batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, Ms, Gs, Bs, outs):
-    """M, G, B and the outputs of every case (serial: one workspace for the batch)."""
-    ws = _workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], Bs.shape[2])
+def _terms(scal, arrs, mode, Y, YD, T, Fx, Ms, Gs, Bs, outs, Acc, Pw):
+    """One entry for the terms of a batch (numba links and re-optimises ``_case`` into every
+    entry that calls it: seconds of a cold compile each), serial, one workspace:
+
+    mode 0  M, G, B and the outputs of every case into Ms, Gs, Bs, outs      (``_batch``)
+    mode 1  ÿ (B, n) = M⁻¹ (B T + F_x − G) into Acc and the power (B T + F_x)ᵀ ẏ
+            into Pw                                                          (``_accel_batch``)
+    """
+    n, l, base, exact, constrained, g, P, G, mp, Jp = scal
+    p = Bs.shape[2] if mode == 0 else T.shape[1]
+    ws = _workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p)
     for b in range(Y.shape[0]):
-        _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b], YD[b], Ms[b], Gs[b],
-              Bs[b], outs[b], ws)
+        if mode == 0:
+            _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b], YD[b], Ms[b],
+                  Gs[b], Bs[b], outs[b], ws)
+        else:
+            Pw[b] = _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b],
+                                YD[b], T[b], Fx[b], Acc[b], ws)
+
+
+_E1, _E2, _E3 = np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0, 0))   # unused arrays of a mode
+
+
+def _batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, Ms, Gs, Bs, outs):
+    """M, G, B and the outputs of every case (``_terms`` mode 0)."""
+    _terms((n, l, base, exact, constrained, g, P, G, mp, Jp), arrs, 0, Y, YD, _E2, _E2, Ms, Gs,
+           Bs, outs, _E2, _E1)
 
 
 def _accel_batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, T, Fx, Acc,
                  Pw):
-    """ÿ (B, n) = M⁻¹ (B T + F_x − G) and the power (B T + F_x)ᵀ ẏ for each case (serial)."""
-    ws = _workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], T.shape[1])
-    for b in range(Y.shape[0]):
-        Pw[b] = _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b], YD[b],
-                            T[b], Fx[b], Acc[b], ws)
+    """ÿ (B, n) = M⁻¹ (B T + F_x − G) and the power (B T + F_x)ᵀ ẏ (``_terms`` mode 1)."""
+    _terms((n, l, base, exact, constrained, g, P, G, mp, Jp), arrs, 1, Y, YD, T, Fx, _E3, _E2,
+           _E3, _E2, Acc, Pw)
 
 
 #: M ÿ = r by Cholesky (``flexsim.model.cholesky``)
@@ -708,8 +727,7 @@ _accel_case = njit(cache=True, inline="always")(_accel_case)
 # serial: every compiled caller links (and LLVM re-optimises) the whole of ``_case``, so
 # each one costs seconds of compile on a cold cache; threads only in ``integrate``, which
 # runs chunks of cases of its one serial compile on them (``kernel_policy.run_cases``)
-_batch = njit(cache=True)(_batch)
-_accel_batch = njit(cache=True)(_accel_batch)
+_terms = njit(cache=True)(_terms)
 
 #: batches smaller than this run serially (``kernel_policy.use_parallel``)
 PARALLEL_MIN_CASES = 32
@@ -1024,4 +1042,4 @@ def first_use_compiles(stepped: bool = False, planar: bool = False) -> bool:
         from flexsim.model import single_link_nl as one
 
         return not_cached(one.accel_batch if stepped else one.run)
-    return not_cached(_accel_batch if stepped else _run)
+    return not_cached(_terms if stepped else _run)
