@@ -93,6 +93,13 @@ def roots(shape: str, n: int) -> np.ndarray:
     """
     if shape not in SHAPES:
         raise ValueError(f"unknown shape {shape!r}; expected one of {', '.join(SHAPES)}")
+    return _roots(shape, int(n)).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _roots(shape: str, n: int) -> np.ndarray:
+    """``roots``, solved once per shape and count (a sweep over link data builds an arm per
+    case: three Brent solves each, ~60 µs)."""
     if shape == "clamped-loaded":   # without a load
         shape = "clamped-free"
     out = np.empty(n)

@@ -57,6 +57,7 @@ one compiled call (``NLChainPlant.integrate``, ``simulate_chain.run_plant_batch`
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,9 +84,11 @@ def default_panels(n_modes: int) -> int:
 
 # --- constants -----------------------------------------------------------------------------
 
+@functools.lru_cache(maxsize=16)
 def _panel_rules(G: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Gauss-Legendre points t (G,), weights w (G,) on [−1, 1] and the integration matrix
-    Q (G, G): ∫_{−1}^{t_g} f ≈ Σ_k Q_gk f(t_k), exact for polynomials of degree G − 1."""
+    Q (G, G): ∫_{−1}^{t_g} f ≈ Σ_k Q_gk f(t_k), exact for polynomials of degree G − 1.
+    Computed once per G (read-only arrays: every build of a nonlinear chain asks, ~0.7 ms)."""
     from numpy.polynomial import legendre as leg
 
     t, w = leg.leggauss(G)
@@ -94,6 +97,8 @@ def _panel_rules(G: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     Q = np.empty((G, G))
     for k in range(G):
         Q[:, k] = leg.legval(t, leg.legint(C[:, k], lbnd=-1.0))
+    for a in (t, w, Q):
+        a.setflags(write=False)
     return t, w, Q
 
 
