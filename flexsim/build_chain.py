@@ -27,7 +27,7 @@ from flexsim.controllers.profiles import (
     torque_table_warning,
 )
 from flexsim.errors import ScenarioError, check_finite
-from flexsim.model.beam import BeamModes, beam_modes, link_shapes
+from flexsim.model.beam import SHAPE_DEFS, BeamModes, beam_modes, link_shapes
 from flexsim.model.chain import ChainModel, LinkIntegrals, chain_model, link_integrals, mass_matrix
 from flexsim.model.inputs import rest_to_rest_shape
 from flexsim.model.linalg import eigvalsh_pair
@@ -71,9 +71,9 @@ def link_modes(spec: ScenarioSpec, j: int, n_y: int, n_z: int,
     link = spec.links[j]
     shape, shape_out = link_shapes(spec, j)
     my = beam_modes(shape, n_y, link.length, link.mass_per_length, link.EI,
-                    tip=tip_load(spec, j) if shape == "clamped-loaded" else (0.0, 0.0, 0.0))
+                    tip=tip_load(spec, j) if SHAPE_DEFS[shape].loaded else (0.0, 0.0, 0.0))
     mz = (beam_modes(shape_out, n_z, link.length, link.mass_per_length, link.EI_out,
-                     tip=(tip_load(spec, j, True) if shape_out == "clamped-loaded"
+                     tip=(tip_load(spec, j, True) if SHAPE_DEFS[shape_out].loaded
                           else (0.0, 0.0, 0.0)))
           if n_z else None)
     return my, mz
@@ -173,8 +173,7 @@ def arm_warnings(spec: ScenarioSpec) -> list[str]:
     warnings: list[str] = []
     for j, lk in enumerate(spec.links):
         if (lk.hub_inertia > 0 and lk.modes and spec.model.engine == "modal"
-                and link_shapes(spec, j)[0] in ("pinned-free",
-                                                  "free-free")):
+                and not SHAPE_DEFS[link_shapes(spec, j)[0]].curvature_at_root):
             warnings.append(f"links[{j}].hub_inertia: the {link_shapes(spec, j)[0]} functions "
                             "have no curvature at the joint, where the hub puts a bending "
                             "moment: the frequencies converge slowly with modes (2.4 % high at "

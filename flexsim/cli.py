@@ -296,7 +296,8 @@ def table1_cmd(
     EI: Annotated[float, typer.Option("--EI", help="bending stiffness EI [N m^2]")] = 756.65,
     length: Annotated[float, typer.Option("--length", help="length L [m]")] = 3.657,
     shape: Annotated[str, typer.Option(
-        "--shape", help="pinned-free | free-free | clamped-free")] = "pinned-free",
+        "--shape", help="admissible functions: pinned-free, free-free, clamped-free, ... (an "
+                        "unknown name lists them all)")] = "pinned-free",
 ) -> None:
     """Table 1 of the paper: stiffening h_ij, modal mass m_ii, stiffness k_ii = ω_i² [1/s²]."""
 

@@ -91,3 +91,30 @@ def test_clamped_loaded_modes_satisfy_beam_equation_and_loaded_end(tip):
     # the roots increase and lie below the unloaded ones (a load lowers every frequency)
     free = roots("clamped-free", 12)
     assert np.all(np.diff(modes.lam) > 0) and np.all(modes.lam < free + 1e-12)
+
+
+def test_every_reader_of_a_shape_takes_it_from_its_shape_def():
+    """A family of admissible functions is one ``ShapeDef`` (issue 22: a new shape touches
+    ``model/beam.py`` alone): the schema's accepted names, the log's tip-deflection frames and
+    the first link's pin check read ``SHAPE_DEFS``; and the registry's roots are the
+    textbook ones (Blevins, Table 8-1: λ₁ of pinned-free 3.9266, clamped-free 1.8751,
+    free-free 4.7300)."""
+    import typing
+    from pathlib import Path
+
+    from flexsim.errors import ScenarioError
+    from flexsim.model.beam import SHAPE_DEFS, SHAPES, roots
+    from flexsim.results.labels import FRAME_OF_SHAPE
+    from flexsim.scenario import load_scenario
+    from flexsim.scenario.schema import ShapeName
+
+    assert typing.get_args(ShapeName) == SHAPES
+    assert FRAME_OF_SHAPE == {k: d.frame for k, d in SHAPE_DEFS.items()}
+    for name, lam1 in (("pinned-free", 3.9266), ("clamped-free", 1.8751),
+                       ("free-free", 4.7300), ("clamped-loaded", 1.8751)):
+        assert abs(roots(name, 1)[0] - lam1) < 1e-4
+    free_root = [k for k, d in SHAPE_DEFS.items() if d.root == "free"]
+    assert free_root == ["free-free"]
+    with pytest.raises(ScenarioError, match=r"links\[0\]\.shape.*free-free"):
+        load_scenario(Path(__file__).parents[1] / "scenarios" / "seed_open_loop.yaml",
+                      ["links.0.shape=free-free"])

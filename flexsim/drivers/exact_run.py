@@ -373,7 +373,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
         joint_names,
         link_data,
     )
-    from flexsim.model.beam import link_shapes
+    from flexsim.model.beam import SHAPE_DEFS, link_shapes
     from flexsim.model.chain import chain_model
 
     spec = scenario.spec
@@ -382,9 +382,9 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
     check_exact_memory(segs)
     model = exact.exact_model(spec, segs)
     shapes = [link_shapes(spec, j) for j in range(len(spec.links))]
-    clamped_shapes = ("clamped-free", "clamped-loaded")
-    out_mean = tuple(so not in clamped_shapes for _, so in shapes)
-    plant = ExactPlant(model, clamped=tuple(si in clamped_shapes for si, _ in shapes),
+    tangent = lambda sh: SHAPE_DEFS[sh].frame == "root-tangent"  # noqa: E731
+    out_mean = tuple(not tangent(so) for _, so in shapes)
+    plant = ExactPlant(model, clamped=tuple(tangent(si) for si, _ in shapes),
                        out_mean=out_mean)
     if prescribed:
         from flexsim.drivers.prescribed import build_motion

@@ -56,27 +56,77 @@ import numpy as np
 from flexsim.errors import ScenarioError
 
 Shape = Literal["pinned-free", "clamped-free", "free-free", "clamped-loaded"]
-SHAPES: tuple[str, ...] = ("pinned-free", "clamped-free", "free-free", "clamped-loaded")
 
 
-def _characteristic(shape: str, lam: float) -> float:
-    """Frequency equation in a form bounded for large λ (divided by cosh λ)."""
-    if shape == "pinned-free":  # tan λ = tanh λ  <=>  sin λ - cos λ tanh λ = 0
-        return np.sin(lam) - np.cos(lam) * np.tanh(lam)
-    if shape == "clamped-free":  # cos λ cosh λ = -1
-        return np.cos(lam) + 1.0 / np.cosh(lam)
-    if shape == "free-free":  # cos λ cosh λ = 1
-        return np.cos(lam) - 1.0 / np.cosh(lam)
-    raise ValueError(f"unknown shape {shape!r}; expected one of {', '.join(SHAPES)}")
+def _pinned_free(lam: float) -> float:      # tan λ = tanh λ  <=>  sin λ - cos λ tanh λ = 0
+    return np.sin(lam) - np.cos(lam) * np.tanh(lam)
 
 
-def _bracket(shape: str, a: int) -> tuple[float, float]:
-    """Interval holding exactly the a-th elastic root (a = 1, 2, ...)."""
-    if shape == "pinned-free":
-        return a * np.pi, a * np.pi + 0.5 * np.pi
-    if shape == "clamped-free":
-        return (a - 1) * np.pi + 1e-9, a * np.pi
-    return a * np.pi, (a + 1) * np.pi  # free-free
+def _clamped_free(lam: float) -> float:     # cos λ cosh λ = -1
+    return np.cos(lam) + 1.0 / np.cosh(lam)
+
+
+def _free_free(lam: float) -> float:        # cos λ cosh λ = 1
+    return np.cos(lam) - 1.0 / np.cosh(lam)
+
+
+@dataclass(frozen=True)
+class ShapeDef:
+    """One family of admissible functions: everything flexsim needs to know of it, here
+    alone (a new family is a new entry of ``SHAPE_DEFS``; the schema, the log labels, the
+    builders and the exact engine's damped modes read these fields).
+
+    ``characteristic(λ)``  the frequency equation, bounded for large λ (divided by cosh λ)
+    ``bracket(a)``         an interval holding exactly the a-th elastic root (a = 1, 2, ...)
+    ``boundary``           the derivative orders imposed zero at s = 0 and at s = L
+    ``root``               the joint end: ``"pinned"`` (φ = 0, free to turn: no curvature
+                           there), ``"clamped"`` (φ = φ' = 0) or ``"free"`` (not held: not on
+                           a pinned first link)
+    ``frame``              the reference line of the tip deflection: ``"mean-axis"`` or
+                           ``"root-tangent"`` (``flexsim.results.labels``)
+    ``centred``            the frame at the link's middle, x ∈ [−L/2, L/2] (Eq. 47)
+    (the sign convention: φ' > 0 at a pinned root, else φ > 0 at the free end)
+    ``loaded``             the tip condition carries the outboard arm and payload
+                           (``flexsim.build_chain.tip_load``; without a load the roots are
+                           ``unloaded``'s)
+    """
+
+    name: str
+    characteristic: Any
+    bracket: Any
+    boundary: tuple[tuple[int, ...], tuple[int, ...]]
+    root: str
+    frame: str
+    centred: bool = False
+    loaded: bool = False
+    unloaded: str | None = None
+
+    @property
+    def curvature_at_root(self) -> bool:
+        """Whether the functions can bend at the joint (a hub's bending moment needs it)."""
+        return self.root == "clamped"
+
+
+SHAPE_DEFS: dict[str, ShapeDef] = {d.name: d for d in (
+    ShapeDef("pinned-free", _pinned_free, lambda a: (a * np.pi, a * np.pi + 0.5 * np.pi),
+             ((0, 2), (2, 3)), root="pinned", frame="mean-axis"),
+    ShapeDef("clamped-free", _clamped_free, lambda a: ((a - 1) * np.pi + 1e-9, a * np.pi),
+             ((0, 1), (2, 3)), root="clamped", frame="root-tangent"),
+    ShapeDef("free-free", _free_free, lambda a: (a * np.pi, (a + 1) * np.pi),
+             ((2, 3), (2, 3)), root="free", frame="mean-axis", centred=True),
+    ShapeDef("clamped-loaded", None, None, ((0, 1), (2, 3)), root="clamped",
+             frame="root-tangent", loaded=True, unloaded="clamped-free"),
+)}
+SHAPES: tuple[str, ...] = tuple(SHAPE_DEFS)
+
+
+def shape_def(shape: str) -> ShapeDef:
+    """The ``ShapeDef`` of a family name; a one-line error for an unknown one."""
+    try:
+        return SHAPE_DEFS[shape]
+    except KeyError:
+        raise ValueError(f"unknown shape {shape!r}; expected one of {', '.join(SHAPES)}"
+                         ) from None
 
 
 def roots(shape: str, n: int) -> np.ndarray:
@@ -91,8 +141,7 @@ def roots(shape: str, n: int) -> np.ndarray:
     -------
     lam : (n,) roots, e.g. pinned-free 3.9266, 7.0686, 10.2102 (Blevins, Table 8-1).
     """
-    if shape not in SHAPES:
-        raise ValueError(f"unknown shape {shape!r}; expected one of {', '.join(SHAPES)}")
+    shape_def(shape)
     return _roots(shape, int(n)).copy()
 
 
@@ -100,13 +149,13 @@ def roots(shape: str, n: int) -> np.ndarray:
 def _roots(shape: str, n: int) -> np.ndarray:
     """``roots``, solved once per shape and count (a sweep over link data builds an arm per
     case: three Brent solves each, ~60 µs)."""
-    if shape == "clamped-loaded":   # without a load
-        shape = "clamped-free"
+    d = SHAPE_DEFS[shape]
+    if d.unloaded is not None:          # without a load
+        d = SHAPE_DEFS[d.unloaded]
     out = np.empty(n)
     for a in range(1, n + 1):
-        lo, hi = _bracket(shape, a)
-        out[a - 1] = _brentq(lambda z: _characteristic(shape, z), lo, hi, xtol=1e-15,
-                             rtol=1e-15, maxiter=200)
+        lo, hi = d.bracket(a)
+        out[a - 1] = _brentq(d.characteristic, lo, hi, xtol=1e-15, rtol=1e-15, maxiter=200)
     return out
 
 
@@ -168,15 +217,6 @@ def _basis(beta: np.ndarray, L: float, s: np.ndarray, deriv: int) -> np.ndarray:
     sgn1 = -1.0 if deriv % 2 else 1.0
     out = np.stack([trig[0], trig[1], sgn1 * e1, e2], axis=-1)
     return out * (beta[:, None, None] ** deriv)
-
-
-_BOUNDARY = {
-    # (derivative orders imposed zero at s = 0, at s = L)
-    "pinned-free": ((0, 2), (2, 3)),
-    "clamped-free": ((0, 1), (2, 3)),
-    "clamped-loaded": ((0, 1), (2, 3)),   # without a load
-    "free-free": ((2, 3), (2, 3)),
-}
 
 
 @dataclass(frozen=True)
@@ -267,20 +307,21 @@ def beam_modes(shape: str, n: int, length: float, mass_per_length: float, EI: fl
 
     ``tip``: the clamped-loaded end load (m_t [kg], S_t [kg m], J_t [kg m²]); the other
     shapes take none."""
-    if shape == "clamped-loaded" and any(float(v) != 0.0 for v in tip):
+    d = shape_def(shape)
+    if d.loaded and any(float(v) != 0.0 for v in tip):
         return _loaded_modes(n, float(length), float(mass_per_length), float(EI),
                              tuple(float(v) for v in tip))
     lam = roots(shape, n)
     L = float(length)
     beta = lam / L
-    at0, atL = _BOUNDARY[shape]
+    at0, atL = d.boundary
     coef = np.empty((n, 4))
     for a in range(n):
         rows = [_basis(beta[a:a + 1], L, np.array([0.0]), d)[0, 0] / beta[a] ** d for d in at0]
         rows += [_basis(beta[a:a + 1], L, np.array([L]), d)[0, 0] / beta[a] ** d for d in atL]
         _, _, vt = np.linalg.svd(np.array(rows))
         coef[a] = vt[-1]
-    x0 = -0.5 * L if shape == "free-free" else 0.0
+    x0 = -0.5 * L if d.centred else 0.0
     return _normalised(shape, L, float(mass_per_length), float(EI), lam, coef, x0)
 
 
@@ -304,12 +345,10 @@ def _normalised(shape: str, L: float, mass_per_length: float, EI: float, lam: np
     xq, wq = gauss_legendre(modes, n)
     norms = np.sqrt(mass_per_length * np.einsum("ap,p->a", modes.phi(xq) ** 2, wq))
     coef = coef / norms[:, None]
-    # sign convention
-    if shape == "pinned-free":
+    # sign convention: φ' > 0 at a pinned root, else φ > 0 at the free end
+    if SHAPE_DEFS[shape].root == "pinned":
         ref = _basis(beta, L, np.array([0.0]), 1)[:, 0] @ np.eye(4)
         ref = np.einsum("ak,ak->a", ref, coef)
-    elif shape in ("clamped-free", "clamped-loaded"):
-        ref = np.einsum("ak,ak->a", _basis(beta, L, np.array([L]), 0)[:, 0], coef)
     else:
         ref = np.einsum("ak,ak->a", _basis(beta, L, np.array([L]), 0)[:, 0], coef)
     coef = coef * np.where(ref < 0, -1.0, 1.0)[:, None]

@@ -140,7 +140,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg as sla
 
-from flexsim.model.beam import link_shapes
+from flexsim.model.beam import SHAPE_DEFS, link_shapes
 from flexsim.model.energy import energy_datasets, relative_kinetic
 
 #: E/ρ of structural metals [m²/s²], for the default polar radius of gyration.
@@ -388,16 +388,16 @@ def _root_for_damping(ld: dict) -> list[tuple[str, int]]:
     if ld["damping_modes"] == "clamped":
         return []
     trans, rot = [], []
-    shape, shape_out = ld["shape"], ld["shape_out"]
-    if shape != "clamped-free":
+    root, root_out = SHAPE_DEFS[ld["shape"]].root, SHAPE_DEFS[ld["shape_out"]].root
+    if root != "clamped":
         rot.append(("R", 2))
-        if shape == "free-free":
+        if root == "free":
             trans += [("P", 0), ("P", 1)]
-    if ld["EI_out"] is not None and shape_out != "clamped-free":
+    if ld["EI_out"] is not None and root_out != "clamped":
         rot.append(("R", 1))
-        if shape_out == "free-free":
+        if root_out == "free":
             trans.append(("P", 2))
-    if ld["GJ"] is not None and shape == "free-free":
+    if ld["GJ"] is not None and root == "free":
         rot.append(("R", 0))
     return trans + rot
 
@@ -534,10 +534,9 @@ def _links_data(spec, segs: list[int], rps: list[float | None], damping_modes: s
         if rp is None:
             rp = float(np.sqrt(2.0 * lk.EI / lk.mass_per_length / SPECIFIC_STIFFNESS))
         GJ = getattr(lk, "GJ", None)
-        # the damping's boundary conditions: the modal engine's functions, clamped-loaded
-        # ones as clamped-free (the root the same; the damped modes are the link's own)
-        shape, shape_out = (sh.replace("clamped-loaded", "clamped-free")
-                            for sh in link_shapes(spec, j))
+        # the damping's boundary conditions: the roots of the modal engine's functions
+        # (``ShapeDef.root``; the damped modes are the link's own)
+        shape, shape_out = link_shapes(spec, j)
         links_data.append(dict(L=float(lk.length), m=float(lk.mass_per_length),
                                EI=float(lk.EI),
                                EI_out=None if lk.EI_out is None else float(lk.EI_out),

@@ -24,9 +24,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from flexsim.model.beam import SHAPE_DEFS
+
 #: reference line of the tip deflection by admissible functions
-FRAME_OF_SHAPE = {"pinned-free": "mean-axis", "free-free": "mean-axis",
-                  "clamped-free": "root-tangent", "clamped-loaded": "root-tangent"}
+FRAME_OF_SHAPE = {name: d.frame for name, d in SHAPE_DEFS.items()}
 
 
 def tip_deflection_frames(shapes: Any) -> tuple[str, ...]:

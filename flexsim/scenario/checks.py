@@ -13,6 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from flexsim.errors import ScenarioError, one_line
+from flexsim.model.beam import SHAPE_DEFS
 from flexsim.scenario.kind import paper_model
 from flexsim.scenario.schema import MAX_COORDINATES, MAX_LINKS, ScenarioSpec, n_joints
 from flexsim.scenario.tables import inside_folder
@@ -51,12 +52,13 @@ def check_chain(spec: ScenarioSpec) -> None:
         raise ScenarioError("links", f"{n} coordinates (joint angles and modes), more than the "
                                      f"{MAX_COORDINATES} of one arm; use fewer modes per link")
     for j, link in enumerate(spec.links):
-        if j == 0 and link.shape == "free-free":
-            raise ScenarioError("links[0].shape", "free-free functions do not vanish at the pin "
-                                                  "of link 1; use pinned-free or clamped-free")
-        if j == 0 and link.shape_out == "free-free" and link.modes_out:
-            raise ScenarioError("links[0].shape_out", "free-free functions do not vanish at the "
-                                                      "pin of link 1")
+        if j == 0 and link.shape and SHAPE_DEFS[link.shape].root == "free":
+            raise ScenarioError("links[0].shape", f"{link.shape} functions do not vanish at the "
+                                                  "pin of link 1; use pinned-free or clamped-free")
+        if (j == 0 and link.shape_out and SHAPE_DEFS[link.shape_out].root == "free"
+                and link.modes_out):
+            raise ScenarioError("links[0].shape_out", f"{link.shape_out} functions do not vanish "
+                                                      "at the pin of link 1")
         if link.modes_out and link.EI_out is None:
             raise ScenarioError(f"links[{j}].EI_out", "required when modes_out > 0")
     p = n_joints(spec)

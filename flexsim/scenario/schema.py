@@ -38,6 +38,11 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from flexsim.model.beam import SHAPES
+
+#: the admissible-function families (``flexsim.model.beam.SHAPE_DEFS``: one entry each)
+ShapeName = Literal[SHAPES]
+
 MAX_MODES = 50  # the shapes stay exact beyond, but RK4 would need dt < 2.8/ω_50 ≈ 4 µs
 
 # Bounds of the physical magnitudes: wide enough for any arm, narrow enough that no product of
@@ -78,7 +83,7 @@ class LinkSpec(_Strict):
                                    description="m [kg/m]")
     EI: float = Field(ge=MIN_EI, le=MAX_EI, description="in-plane bending stiffness [N m^2]")
     modes: int = Field(default=3, ge=0, le=MAX_MODES, description="in-plane elastic modes")
-    shape: Literal["pinned-free", "clamped-free", "free-free", "clamped-loaded"] | None = Field(
+    shape: ShapeName | None = Field(
         default=None, description="admissible functions; default clamped-loaded (joint-tangent "
                                   "frames) with model.orientation_constraints, else the "
                                   "paper's pinned-free (link 1), free-free (links 2, 3, ...)")
@@ -86,7 +91,7 @@ class LinkSpec(_Strict):
                            description="out-of-plane elastic modes (z)")
     EI_out: float | None = Field(default=None, ge=MIN_EI, le=MAX_EI,
                                  description="out-of-plane bending stiffness [N m^2]")
-    shape_out: Literal["pinned-free", "clamped-free", "free-free", "clamped-loaded"] | None = Field(
+    shape_out: ShapeName | None = Field(
         default=None, description="out-of-plane admissible functions; default: shape")
     damping: float = Field(default=0.0, ge=0, lt=1, description="modal damping ratio ζ")
     GJ: float | None = Field(default=None, ge=MIN_EI, le=MAX_EI,
