@@ -9,7 +9,7 @@ steps and the divergence checks — so a run is one call without per-step alloca
 
 Arithmetic: the same operations in the same order as ``rhs`` and ``rk_step`` (the constants come
 from ``single_link.rhs_constants``, so both paths start from the same numbers); ``_block`` repeats
-``_case``'s lane by lane, so a change to Eqs. 54-55 goes into ``single_link.rhs``, ``_case`` and
+``_run``'s lane by lane, so a change to Eqs. 54-55 goes into ``single_link.rhs``, ``_run`` and
 ``_block`` alike (tests/test_compiled.py fails otherwise).  Against the
 numpy path with per-case constants the records are bit-equal (tested); a shared link's product
 ``Q u`` numpy hands to BLAS, which sums in another order: 1e-15 to 6e-14 relative on the seed
@@ -19,14 +19,14 @@ No fastmath (``error_model="numpy"``: a division by zero gives inf/NaN as in num
 divergence): every case's numbers depend on that case alone, the same in the serial and the
 parallel kernel and whatever the batch it is integrated in (tested bit-equal).
 
-Layout: one case is one scalar RK4 loop in one function body (``_case``: no calls with array
+Layout: one case is one scalar RK4 loop in one function body (``_run``: no calls with array
 arguments inside the step loop, each of which would cost the reference counts of its arrays).
 ``_run`` walks the cases lo <= b < hi in order (``nogil``).  The whole blocks of ``LANES``
 cases of a batch (a sweep over the input, the initial state or the link itself) run
 ``_run_blocks`` instead: ``LANES`` cases side by side in one loop body (``_block``, the
 coordinates (coordinate, lane) so that the innermost loops run over the lanes and compile to
 SIMD instructions), the same operations per case in the same order — the same bits as
-``_case`` (tested) — at ~3x the one-case loop's rate on this host (``LANES``); the cases after
+``_run`` (tested) — at ~3x the one-case loop's rate on this host (``LANES``); the cases after
 the last whole block, and a block in which a case stops (divergence without ``isolate``), go
 through ``_run``.  Threads (``kernel_policy.run_cases``: contiguous chunks of cases — of
 whole blocks — numba's thread count: ``NUMBA_NUM_THREADS`` or ``numba.set_num_threads``, each
@@ -84,137 +84,15 @@ LANES = 64
 # ------------------------------------------------------------------------------ kernels ---
 
 @njit(cache=True, error_model="numpy")
-def _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, n_steps, re,
-          chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
-          X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
-    """Integrate case b.  One function body (no calls with array arguments in the step loop:
-    each would cost the reference counts of its arrays)."""
-    n = N + 1
-    ns = 2 * n + 1
-    K = 3 * N + 2
-    bm = b if Q.shape[0] > 1 else 0
-    bp = b if A.shape[0] > 1 else 0
-    q = Q[bm]
-    al, dl = a[bm], den0[bm]
-    bvl, gcl, d0l, phl = bv[bm], gc[bm], d0[bm], phiL[bm]
-    Ab, Tb = A[bp], T[bp]
-    x = x0[b].copy()
-    xs = np.empty(ns)
-    acc = np.empty(ns)
-    kb = np.empty(ns)
-    U = np.empty(K)
-    t_val = np.nan                   # the stage time ``val`` holds the shape of the torque at
-    val = 0.0
-    half = 0.5 * dt
-    for s in range(n_steps + 1):
-        if s:
-            t = (s - 1) * dt
-            tm = t + half
-            tq = 0.0
-            for i in range(ns):
-                xs[i] = x[i]                     # stage 1 evaluates at x
-            for stg in range(4):
-                if stg != 2:             # stages 2 and 3 share (t + dt/2, t_mid)
-                    ts = t if stg == 0 else (tm if stg == 1 else t + dt)
-                    if ts != t_val:
-                        if kind == KIND_TABLE:
-                            val = interp(ts, tab_t, tab_f, 0, tab_t.shape[0])
-                        else:
-                            val = _shape(kind, Tb, ts)
-                        t_val = ts
-                    tq = _torque(kind, Ab, Tb, val, tm)
-                # rhs (single_link.rhs, the same operations in the same order)
-                for k in range(K):
-                    U[k] = 0.0
-                for j in range(N):
-                    uj = xs[1 + j]
-                    for k in range(K):
-                        U[k] += q[k, j] * uj
-                uSu = 0.0
-                udSu = 0.0
-                for i in range(N):
-                    uSu += xs[1 + i] * U[i]
-                    udSu += xs[n + 1 + i] * U[i]
-                th_d = xs[n]
-                th2 = th_d * th_d
-                num = tq * al
-                if N:
-                    num += U[3 * N]
-                    num -= th2 * U[3 * N + 1]
-                    udSu *= th_d
-                    num -= 2.0 * udSu
-                uSu += dl
-                num /= uSu
-                for i in range(n):
-                    kb[i] = xs[n + i]
-                kb[n] = num
-                w = th_d
-                for i in range(N):
-                    od = bvl[i] * tq
-                    od -= U[N + i]
-                    od += th2 * U[2 * N + i]
-                    od -= gcl[i] * num
-                    kb[n + 1 + i] = od
-                    w += d0l[i] * xs[n + 1 + i]
-                kb[2 * n] = tq * w
-                rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)   # rk4.rk_step's combinations
-            check = s % chk == 0 or s == n_steps
-            finite = True
-            if check:
-                for i in range(ns):
-                    if not math.isfinite(x[i]):
-                        finite = False
-                if not finite and isolate:       # sweep._integrate_isolating: zero, go on
-                    if not bad[b]:
-                        bad[b] = True
-                        done[b] = s
-                    for i in range(ns):
-                        x[i] = 0.0
-        else:
-            check = False
-            finite = True
-        if s % re == 0:                          # the record
-            r = s // re
-            w = 0.0
-            for i in range(N):
-                w += phl[i] * x[1 + i]
-            aw = abs(w)
-            if aw > max_w[b] or aw != aw:        # np.maximum: NaN sticks
-                max_w[b] = aw
-            tr = t_rec[r]
-            if kind == KIND_TABLE:
-                vr = interp(tr, tab_t, tab_f, 0, tab_t.shape[0])
-            else:
-                vr = _shape(kind, Tb, tr)
-            tau = _torque(kind, Ab, Tb, vr, tr + 0.5 * dt)
-            at = abs(tau)
-            if at > max_tau[b] or at != at:
-                max_tau[b] = at
-            if iT[b] == r:
-                th_T[b] = x[0]
-                w_T[b] = x[2 * n]
-            if keep:
-                for i in range(ns):
-                    X[r, b, i] = x[i]
-                TAU[r, b] = tau
-        if check and not finite and not isolate:  # rk4.integrate: recorded, then stop
-            bad[b] = True
-            done[b] = s
-            break
-    for i in range(ns):
-        xf[b, i] = x[i]
-
-
-@njit(cache=True, error_model="numpy")
 def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt, n_steps, re,
            chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
            X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T):
     """Integrate the ``LANES`` cases b0 <= b < b0 + LANES side by side (a shared link or, when
     Q.shape[0] > 1, each case its own: the constants copied per lane at the start):
-    ``_case``'s operations in ``_case``'s order for every case, each array (coordinate, lane)
+    ``_run``'s operations in ``_run``'s order for every case, each array (coordinate, lane)
     so that the innermost loops run over the lanes with a compile-time trip count and LLVM
     turns them into SIMD instructions (the same IEEE operations per lane: the same bits as
-    ``_case``, tested).  Returns False when a case diverged without ``isolate`` (it must stop
+    ``_run``, tested).  Returns False when a case diverged without ``isolate`` (it must stop
     there): the block's outputs are reset and the caller runs it again case by case
     (``_run``); True otherwise."""
     W = LANES
@@ -356,7 +234,7 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
                         done[b] = s
                     for i in range(ns):
                         x[i, lane] = 0.0
-        if s % re == 0:                          # the record, as _case's
+        if s % re == 0:                          # the record, as _run.s
             r = s // re
             tr = t_rec[r]
             vr = interp(tr, tab_t, tab_f, 0, tab_t.shape[0]) if kind == KIND_TABLE else 0.0
@@ -393,23 +271,137 @@ def _run(lo, hi, md, pr, x0, st, fl, outs):
     threads).  Packed (``integrate``): md = (N, Q, a, bv, gc, d0, den0, phiL) the link, pr =
     (kind, A, T, tab_t, tab_f) the torque profile, st = (dt, n_steps, re, chk, ca, cc, cb1,
     cb2) the steps, fl = (isolate, keep, t_rec, iT), outs = (X, TAU, xf, done, bad, max_w,
-    max_tau, th_T, w_T)."""
+    max_tau, th_T, w_T).  One function body, the case loop inside: no calls with array
+    arguments in the step loop (each would cost the reference counts of its arrays), and no
+    per-case callee (numba links and re-optimises every callee into each caller: seconds of a
+    cold compile)."""
     N, Q, a, bv, gc, d0, den0, phiL = md
     kind, A, T, tab_t, tab_f = pr
     dt, n_steps, re, chk, ca, cc, cb1, cb2 = st
     isolate, keep, t_rec, iT = fl
     X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T = outs
     for b in range(lo, hi):
-        _case(b, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt,
-              n_steps, re, chk, ca, cc, cb1, cb2, isolate, keep, t_rec, iT,
-              X, TAU, xf, done, bad, max_w, max_tau, th_T, w_T)
+        n = N + 1
+        ns = 2 * n + 1
+        K = 3 * N + 2
+        bm = b if Q.shape[0] > 1 else 0
+        bp = b if A.shape[0] > 1 else 0
+        q = Q[bm]
+        al, dl = a[bm], den0[bm]
+        bvl, gcl, d0l, phl = bv[bm], gc[bm], d0[bm], phiL[bm]
+        Ab, Tb = A[bp], T[bp]
+        x = x0[b].copy()
+        xs = np.empty(ns)
+        acc = np.empty(ns)
+        kb = np.empty(ns)
+        U = np.empty(K)
+        t_val = np.nan                   # the stage time ``val`` holds the shape of the torque at
+        val = 0.0
+        half = 0.5 * dt
+        for s in range(n_steps + 1):
+            if s:
+                t = (s - 1) * dt
+                tm = t + half
+                tq = 0.0
+                for i in range(ns):
+                    xs[i] = x[i]                     # stage 1 evaluates at x
+                for stg in range(4):
+                    if stg != 2:             # stages 2 and 3 share (t + dt/2, t_mid)
+                        ts = t if stg == 0 else (tm if stg == 1 else t + dt)
+                        if ts != t_val:
+                            if kind == KIND_TABLE:
+                                val = interp(ts, tab_t, tab_f, 0, tab_t.shape[0])
+                            else:
+                                val = _shape(kind, Tb, ts)
+                            t_val = ts
+                        tq = _torque(kind, Ab, Tb, val, tm)
+                    # rhs (single_link.rhs, the same operations in the same order)
+                    for k in range(K):
+                        U[k] = 0.0
+                    for j in range(N):
+                        uj = xs[1 + j]
+                        for k in range(K):
+                            U[k] += q[k, j] * uj
+                    uSu = 0.0
+                    udSu = 0.0
+                    for i in range(N):
+                        uSu += xs[1 + i] * U[i]
+                        udSu += xs[n + 1 + i] * U[i]
+                    th_d = xs[n]
+                    th2 = th_d * th_d
+                    num = tq * al
+                    if N:
+                        num += U[3 * N]
+                        num -= th2 * U[3 * N + 1]
+                        udSu *= th_d
+                        num -= 2.0 * udSu
+                    uSu += dl
+                    num /= uSu
+                    for i in range(n):
+                        kb[i] = xs[n + i]
+                    kb[n] = num
+                    w = th_d
+                    for i in range(N):
+                        od = bvl[i] * tq
+                        od -= U[N + i]
+                        od += th2 * U[2 * N + i]
+                        od -= gcl[i] * num
+                        kb[n + 1 + i] = od
+                        w += d0l[i] * xs[n + 1 + i]
+                    kb[2 * n] = tq * w
+                    rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)   # rk4.rk_step's combinations
+                check = s % chk == 0 or s == n_steps
+                finite = True
+                if check:
+                    for i in range(ns):
+                        if not math.isfinite(x[i]):
+                            finite = False
+                    if not finite and isolate:       # sweep._integrate_isolating: zero, go on
+                        if not bad[b]:
+                            bad[b] = True
+                            done[b] = s
+                        for i in range(ns):
+                            x[i] = 0.0
+            else:
+                check = False
+                finite = True
+            if s % re == 0:                          # the record
+                r = s // re
+                w = 0.0
+                for i in range(N):
+                    w += phl[i] * x[1 + i]
+                aw = abs(w)
+                if aw > max_w[b] or aw != aw:        # np.maximum: NaN sticks
+                    max_w[b] = aw
+                tr = t_rec[r]
+                if kind == KIND_TABLE:
+                    vr = interp(tr, tab_t, tab_f, 0, tab_t.shape[0])
+                else:
+                    vr = _shape(kind, Tb, tr)
+                tau = _torque(kind, Ab, Tb, vr, tr + 0.5 * dt)
+                at = abs(tau)
+                if at > max_tau[b] or at != at:
+                    max_tau[b] = at
+                if iT[b] == r:
+                    th_T[b] = x[0]
+                    w_T[b] = x[2 * n]
+                if keep:
+                    for i in range(ns):
+                        X[r, b, i] = x[i]
+                    TAU[r, b] = tau
+            if check and not finite and not isolate:  # rk4.integrate: recorded, then stop
+                bad[b] = True
+                done[b] = s
+                break
+        for i in range(ns):
+            xf[b, i] = x[i]
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
 def _run_blocks(lo, hi, md, pr, x0, st, fl, outs, redo):
     """The whole blocks of ``LANES`` cases in lo <= b < hi (lo a multiple of ``LANES``) by
     ``_block`` (arguments packed as ``_run``'s); redo[k] = 1 where block k must be run again
-    by ``_run`` (a case that stops).  It does not call ``_case``: linking that would make LLVM
+    by ``_run`` (a case that stops).  It does not call ``_run``: linking that would make LLVM
     optimise the one-case loop again into this library (seconds of a cold compile), and a
     single run, which needs only ``_run``, loads nothing of this."""
     N, Q, a, bv, gc, d0, den0, phiL = md
@@ -533,7 +525,7 @@ def integrate(model: SingleLinkModel, torque, x0: np.ndarray, dt: float, n_steps
     max_tau = np.zeros(B)
     th_T = np.full(B, np.nan)
     w_T = np.full(B, np.nan)
-    b_, c_ = RK4.b, RK4.c                          # the classical tableau, as _case assumes
+    b_, c_ = RK4.b, RK4.c                          # the classical tableau, as _run assumes
     assert c_ == (0.0, 0.5, 0.5, 1.0) and b_[0] == b_[3] and b_[1] == b_[2]
     assert RK4.a[2] == (0.0, RK4.a[1][0]) and RK4.a[3][:2] == (0.0, 0.0)
     ca, cc = dt * RK4.a[1][0], dt * RK4.a[3][2]    # the numpy path's (dt * a_ij) factors
