@@ -75,7 +75,7 @@ and ``control/torque_computed`` (N, p + a: the law's output, before the delay); 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import Any
 
@@ -534,9 +534,30 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
                            pd=pd, damping=damping, lqg=lqg, lqg_x0=lqg_x0)
 
 
+#: the open-loop systems of the latest loops, by what their builders read (``_loop_system``)
+_LOOP_SYSTEMS: dict[tuple, tuple[Any, list, int]] = {}
+
+
 def _loop_system(scenario: Scenario, single: bool) -> tuple[Any, list, int]:
     """The built open-loop system the loop drives (the closed-form single link or the chain),
-    its modes per link and its number of actuated coordinates."""
+    its modes per link and its number of actuated coordinates.  The open-loop builders read
+    nothing of ``controller``, so loops that differ there only (a gain sweep: every case and
+    its estimates' variants) share one build (frozen, with each its own ``scenario``): ~4 ms
+    of each case's build on the Fig. 11 loop."""
+    key = (single, scenario.spec.model_dump_json(exclude={"controller"}),
+           str(scenario.base_dir), scenario.allow_outside)
+    hit = _LOOP_SYSTEMS.get(key)
+    if hit is None:
+        hit = _build_loop_system(scenario, single)
+        if len(_LOOP_SYSTEMS) >= 8:
+            _LOOP_SYSTEMS.pop(next(iter(_LOOP_SYSTEMS)))
+        _LOOP_SYSTEMS[key] = hit
+    system, modes, p = hit
+    return replace(system, scenario=scenario), modes, p
+
+
+def _build_loop_system(scenario: Scenario, single: bool) -> tuple[Any, list, int]:
+    """``_loop_system``'s build."""
     if single:
         from flexsim.build import build
 
