@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from flexsim.model.beam import _bracket, _brentq, _characteristic
+from flexsim.model.beam import SHAPE_DEFS, _brentq
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED = ROOT / "scenarios" / "seed_open_loop.yaml"
@@ -46,10 +46,8 @@ def test_brentq_is_scipys_to_the_bit(shape):
     from scipy.optimize import brentq
 
     for a in range(1, 51):
-        lo, hi = _bracket(shape, a)
-
-        def f(z):
-            return _characteristic(shape, z)
+        lo, hi = SHAPE_DEFS[shape].bracket(a)
+        f = SHAPE_DEFS[shape].characteristic
 
         for xtol, rtol in ((1e-15, 1e-15), (1e-12, 1e-10), (2e-12, 8.881784197001252e-16)):
             assert _brentq(f, lo, hi, xtol, rtol, 200) == brentq(f, lo, hi, xtol=xtol,

@@ -306,23 +306,39 @@ def beam_modes(shape: str, n: int, length: float, mass_per_length: float, EI: fl
     """Build ``n`` elastic modes of unit modal mass of a uniform beam (module docstring).
 
     ``tip``: the clamped-loaded end load (m_t [kg], S_t [kg m], J_t [kg m²]); the other
-    shapes take none."""
-    d = shape_def(shape)
-    if d.loaded and any(float(v) != 0.0 for v in tip):
-        return _loaded_modes(n, float(length), float(mass_per_length), float(EI),
-                             tuple(float(v) for v in tip))
+    shapes take none.  Built once per argument set (the modes are frozen, their arrays
+    read-only): a sweep's cases and their variants build the same links again and again."""
+    shape_def(shape)
+    return _beam_modes(shape, int(n), float(length), float(mass_per_length), float(EI),
+                       tuple(float(v) for v in tip))
+
+
+@functools.lru_cache(maxsize=256)
+def _beam_modes(shape: str, n: int, length: float, mass_per_length: float, EI: float,
+                tip: tuple[float, float, float]) -> BeamModes:
+    sd = SHAPE_DEFS[shape]
+    if sd.loaded and any(float(v) != 0.0 for v in tip):
+        return _frozen(_loaded_modes(n, length, mass_per_length, EI, tip))
     lam = roots(shape, n)
     L = float(length)
     beta = lam / L
-    at0, atL = d.boundary
+    at0, atL = sd.boundary
     coef = np.empty((n, 4))
     for a in range(n):
         rows = [_basis(beta[a:a + 1], L, np.array([0.0]), d)[0, 0] / beta[a] ** d for d in at0]
         rows += [_basis(beta[a:a + 1], L, np.array([L]), d)[0, 0] / beta[a] ** d for d in atL]
         _, _, vt = np.linalg.svd(np.array(rows))
         coef[a] = vt[-1]
-    x0 = -0.5 * L if d.centred else 0.0
-    return _normalised(shape, L, float(mass_per_length), float(EI), lam, coef, x0)
+    x0 = -0.5 * L if sd.centred else 0.0
+    return _frozen(_normalised(shape, L, float(mass_per_length), float(EI), lam, coef, x0))
+
+
+def _frozen(modes: BeamModes) -> BeamModes:
+    """``modes`` with read-only arrays (``beam_modes`` hands the same object to every
+    caller)."""
+    modes.lam.setflags(write=False)
+    modes.coef.setflags(write=False)
+    return modes
 
 
 def _loaded_modes(n: int, L: float, m: float, EI: float, tip: tuple[float, float, float],
