@@ -24,6 +24,10 @@ from pathlib import Path
 
 #: cache folders of older kernel sources kept besides the current one
 KEEP = 3
+#: [s] a folder used this recently is kept whatever their number: another process may be
+#: running on it (another checkout or version of flexsim; every process touches its folder
+#: as it starts); a few MB each
+IN_USE_S = 86400.0
 
 
 def kernel_source_hash(model_dir: Path) -> str:
@@ -66,10 +70,16 @@ def configure() -> str | None:
 
 
 def _prune(root: Path, current: Path) -> None:
-    """Remove all but the ``KEEP`` newest other folders of flexsim's cache (only folders
-    named as ``configure`` names them)."""
+    """Remove the other folders of flexsim's cache (only folders named as ``configure``
+    names them) beyond the ``KEEP`` newest that no process has started on for ``IN_USE_S``.
+    (Counting alone removed the folder of a second checkout that was running: its kernels
+    then compiled again mid-run.)"""
+    import time
+
     old = [p for p in root.iterdir() if p != current and p.is_dir()
            and re.fullmatch(r"[0-9a-f]{12}", p.name)]
     old.sort(key=lambda p: p.stat().st_mtime, reverse=True)
+    now = time.time()
     for p in old[KEEP:]:
-        shutil.rmtree(p, ignore_errors=True)
+        if now - p.stat().st_mtime > IN_USE_S:
+            shutil.rmtree(p, ignore_errors=True)

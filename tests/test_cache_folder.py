@@ -33,13 +33,17 @@ def test_the_folder_changes_with_any_kernel_source(tmp_path):
 def test_configure_sets_the_folder_unless_the_user_did(tmp_path):
     """In a fresh interpreter: ``import flexsim`` points NUMBA_CACHE_DIR into the cache home
     (under the hash of flexsim/model), keeps a user's own NUMBA_CACHE_DIR, and prunes old
-    folders to ``KEEP``."""
+    folders to ``KEEP`` but those in use (touched within ``IN_USE_S``)."""
     home = tmp_path / "cache"
     old = home / "flexsim" / "numba"
     for i in range(_cache.KEEP + 2):
         (old / f"{i:012x}").mkdir(parents=True)
         os.utime(old / f"{i:012x}", (1e9 + i, 1e9 + i))
     (old / "not-ours").mkdir()
+    recent = [old / f"e{i:011x}" for i in range(_cache.KEEP + 1)]
+    for i, p in enumerate(recent):      # more than KEEP started on a minute ago by other
+        p.mkdir()                       # processes (other checkouts): in use, all kept
+        os.utime(p, (os.path.getmtime(old) - 60 + i,) * 2)
     code = "import flexsim, os; print(os.environ['NUMBA_CACHE_DIR'])"
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["XDG_CACHE_HOME"] = str(home)
@@ -52,8 +56,7 @@ def test_configure_sets_the_folder_unless_the_user_did(tmp_path):
     want = old / _cache.kernel_source_hash(Path(flexsim.__file__).parent / "model")
     assert Path(out) == want and want.is_dir()
     kept = sorted(p.name for p in old.iterdir())
-    assert kept == sorted([want.name, "not-ours"]
-                          + [f"{i:012x}" for i in range(2, _cache.KEEP + 2)])
+    assert kept == sorted([want.name, "not-ours"] + [p.name for p in recent])
     env["NUMBA_CACHE_DIR"] = str(tmp_path / "mine")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                          text=True, check=True).stdout.strip()
