@@ -76,7 +76,7 @@ and ``control/torque_computed`` (N, p + a: the law's output, before the delay); 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, partial
 from typing import Any
 
 import numpy as np
@@ -89,17 +89,13 @@ from flexsim.controllers.laws import (
     predict,
 )
 from flexsim.controllers.references import build_reference
-from flexsim.drivers.closed_loop import (
-    SingleLinkLoopPlant,
-    single_link_control,
-    single_link_plant,
-)
-from flexsim.drivers.simulate_chain import chain_log
+from flexsim.drivers.closed_loop import single_link_control
+from flexsim.drivers.simulate_chain import plant_log
 from flexsim.drivers.trajectory import DivergenceError, Trajectory
 from flexsim.errors import ScenarioError
 from flexsim.model.beam import BeamModes
 from flexsim.model.chain import ChainModel, chain_model, dynamics, link_integrals, outputs
-from flexsim.model.plant import ChainPlant, NLChainPlant
+from flexsim.model.plant import Plant, Sensors
 from flexsim.results.log import Log
 from flexsim.rk4 import RK4, rk_step, run_steps
 from flexsim.scenario import Scenario, ScenarioSpec
@@ -125,147 +121,41 @@ class HoldReference:
         return np.zeros(1)
 
 
-# --- plants on the modal chain and the exact engine -------------------------------------------
+# --- the plant under a held torque, the rigid comparison arm -----------------------------------
 
-def _rhs(model: ChainModel, act: np.ndarray, T: np.ndarray):
-    """Batch-last right-hand side of M ÿ + G = [B, B_act] T under the held torques T
-    (B, p + a)."""
-    from flexsim.model.chain_fast import input_matrix
-
-    n = model.n
-    packed = model.packed
-    if packed is not None:   # compiled: M, G and the Cholesky solve per case, in one call
-        from flexsim.model.chain_numba import accelerations_numba
-
-    def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
-        y, yd = x[:n].T, x[n:2 * n].T
-        Bm = input_matrix(model, y)
-        if act.shape[1]:
-            Bm = np.concatenate([Bm, np.broadcast_to(act, (y.shape[0],) + act.shape)], axis=2)
-        F = np.einsum("bnp,bp->bn", Bm, T)
-        if packed is not None:
-            ydd = accelerations_numba(packed, y, yd, F)
-        else:
-            M, G, _ = dynamics(model, y, yd)
-            ydd = np.linalg.solve(M, (F - G)[..., None])[..., 0]
-        out = np.empty_like(x)
-        out[:n] = x[n:2 * n]
-        out[n:2 * n] = ydd.T
-        out[2 * n] = np.einsum("bn,bn->b", F, yd)
-        return out
-
-    return f
+def held(T: np.ndarray):
+    """The torque input of ``Plant.dynamics`` that holds T (B, p + a) over a sample."""
+    return lambda t, t_mid: T
 
 
 def _rigid_index(model: ChainModel) -> np.ndarray:
     return np.concatenate([[0] if model.base_rotation else [], model.theta_index]).astype(int)
 
 
-@dataclass(frozen=True)
-class _RigidArm:
-    """The rigid comparison arm of a chain plant (all modes removed), RK4 at dt."""
-
-    rigid: ChainModel
-    rigid_act: np.ndarray     # (p, a) point-torquer columns on the rigid arm
-
-    def rigid_start(self, x0: np.ndarray) -> np.ndarray:
-        start = self.outputs(x0)   # the plant's frame angles and rates
-        nr = self.rigid.n
-        xr = np.zeros((2 * nr + 1, x0.shape[0]))
-        xr[:nr], xr[nr:2 * nr] = start["theta"].T, start["theta_dot"].T
-        return xr
-
-    def rigid_step(self, T: np.ndarray):
-        fr = _rhs(self.rigid, self.rigid_act, T)
-        return lambda t, xr, dt: rk_step(RK4, fr, t, xr, dt)
-
-    def torque_rigid(self, ref: np.ndarray, ref_d: np.ndarray, ref_dd: np.ndarray) -> np.ndarray:
-        rm, ri = self.rigid, _rigid_index(self.rigid)
-        yr, yrd = np.zeros((ref.shape[0], rm.n)), np.zeros((ref.shape[0], rm.n))
-        yr[:, ri], yrd[:, ri] = ref, ref_d
-        Mr, Gr, Br = dynamics(rm, yr, yrd)
-        return np.linalg.solve(Br, (np.einsum("bij,bj->bi", Mr, ref_dd) + Gr)[..., None])[..., 0]
-
-    def tip_rigid(self, ref: np.ndarray) -> np.ndarray:
-        """The rigid arm's end point (R, 3) at the reference angles."""
-        rm, ri = self.rigid, _rigid_index(self.rigid)
-        yr = np.zeros((ref.shape[0], rm.n))
-        yr[:, ri] = ref
-        return outputs(rm, yr)["tip_position"]
+def rigid_start(plant: Any, rigid_plant: Any, x0: np.ndarray) -> np.ndarray:
+    """The rigid arm's batch-last state (n_state_r, B) at t = 0: the plant's frame angles and
+    rates of the cases x0 (B, n_state), zero work."""
+    start = plant.outputs(x0)
+    nr = (rigid_plant.n_state - 1) // 2
+    xr = np.zeros((rigid_plant.n_state, x0.shape[0]))
+    xr[:nr], xr[nr:2 * nr] = start["theta"].T, start["theta_dot"].T
+    return xr
 
 
-@dataclass(frozen=True)
-class ModalChainLoopPlant(_RigidArm):
-    """The modal chain (``flexsim.model.chain``) with its point torquers ``act`` (n, a)."""
-
-    model: ChainModel = None
-    act: np.ndarray = None
-    C: tuple = ()             # per link (S_j, N_y,j) on the plant's in-plane modes ...
-    q_plant: tuple = ()       # ... which are these coordinates of y
-
-    def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
-        return ChainPlant(self.model).outputs(X)
-
-    def dynamics(self, T: np.ndarray):
-        return _rhs(self.model, self.act, T)
-
-    def readings(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
-        n = self.model.n
-        yv, ydv = x[:n].T, x[n:2 * n].T
-        q, q_d = outputs(self.model, yv)["q"], outputs(self.model, ydv)["q"]
-        B = q.shape[0]
-        y = [yv[:, qi] @ C.T for C, qi in zip(self.C, self.q_plant)]
-        y_d = [ydv[:, qi] @ C.T for C, qi in zip(self.C, self.q_plant)]
-        return (q, q_d, np.concatenate(y, axis=1) if y else np.zeros((B, 0)),
-                np.concatenate(y_d, axis=1) if y_d else np.zeros((B, 0)))
-
-    def base_log(self, cl: ChainClosedLoop, traj: Trajectory, rigid: Trajectory) -> Log:
-        return chain_log(cl.system, traj, rigid)
+def torque_rigid(rigid_plant: Any, ref: np.ndarray, ref_d: np.ndarray,
+                 ref_dd: np.ndarray) -> np.ndarray:
+    """B_r⁻¹ (M_r θ̈_a + G_r) (R, p): the torques the rigid arm needs along the reference
+    (``rigid_plant.terms``; I_1 θ̈_a on one link, Fig. 12)."""
+    yr = np.array(ref, dtype=float)
+    Mr, Gr, Br = rigid_plant.terms(yr, np.array(ref_d, dtype=float))
+    return np.linalg.solve(Br, (np.einsum("bij,bj->bi", Mr, ref_dd) + Gr)[..., None])[..., 0]
 
 
-@dataclass(frozen=True)
-class NLChainLoopPlant(ModalChainLoopPlant):
-    """The nonlinear modal chain (``flexsim.model.chain_nl``: exact kinematics, full energy,
-    orientation constraints) with its point torquers; the sensors read the same modal
-    coordinates (slopes and curvatures of the field exactly, deflections to first order)."""
-
-    nl: Any = None
-
-    def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
-        return NLChainPlant(self.nl).outputs(X)
-
-    def dynamics(self, T: np.ndarray):
-        return NLChainPlant(self.nl).dynamics(lambda t, t_mid: T, self.act)
-
-
-@dataclass(frozen=True)
-class ExactLoopPlant(_RigidArm):
-    """The exact engine's plant (``flexsim.drivers.exact_run.ExactSystem``), joint torques only."""
-
-    exact: Any = None
-    where: tuple = ()         # (link, kind, at) of each distributed sensor
-    rate_eps: float = 1e-6    # [s] the sensor rates' central difference (``exact_run.measure``)
-
-    def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]:
-        return self.exact.plant.outputs(X)
-
-    def dynamics(self, T: np.ndarray):
-        return self.exact.plant.dynamics(lambda t, t_mid: T, self._work)
-
-    @cached_property
-    def _work(self):
-        """The exact engine's scratch, made once for the run's right-hand sides."""
-        from flexsim.model import exact
-
-        return exact.workspace(self.exact.plant.model)
-
-    def readings(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
-        from flexsim.drivers.exact_run import measure as measure_exact
-
-        return measure_exact(self.exact.plant, x, list(self.where), self.rate_eps)
-
-    def base_log(self, cl: ChainClosedLoop, traj: Trajectory, rigid: Trajectory) -> Log:
-        return chain_log(self.exact, traj, rigid)
+def tip_rigid(rigid_plant: Any, ref: np.ndarray) -> np.ndarray:
+    """The rigid arm's end point (R, 3) at the reference angles (``rigid_plant.outputs``)."""
+    X = np.zeros((ref.shape[0], rigid_plant.n_state))
+    X[:, :ref.shape[1]] = ref
+    return rigid_plant.outputs(X)["tip_position"]
 
 
 # --- the control model on a chain -------------------------------------------------------------
@@ -336,13 +226,17 @@ class LinkSensing:
 @dataclass(frozen=True)
 class ChainClosedLoop:
     """A built closed-loop run (module docstring).  ``system``: what the controller is built on
-    and (but for the exact engine) the plant, a ``flexsim.build.System`` (closed-form single
-    link) or a ``flexsim.build_chain.ChainSystem``; ``plant`` integrates; ``control`` has
-    ``terms(y, ẏ, v̈) -> M'', G''`` on coordinates ``n_c``, ``theta_index``, ``rigid_index``
-    (r), ``modal_index`` (v) and ``controlled`` (r, or all for ``full``)."""
+    and (but for the exact engine, ``exact_system``) the plant's system, a
+    ``flexsim.build.System`` (closed-form single link) or a ``flexsim.build_chain.ChainSystem``;
+    ``plant`` (a ``flexsim.model.plant.Plant``, that system's ``plant``) integrates under the
+    held torques with the point torquers' columns ``act`` and is read by ``sensors``;
+    ``rigid_plant`` (that system's) is the rigid comparison arm, driven by the same torques
+    (``rigid_act``); ``control`` has ``terms(y, ẏ, v̈) -> M'', G''`` on coordinates ``n_c``,
+    ``theta_index``, ``rigid_index`` (r), ``modal_index`` (v) and ``controlled`` (r, or all
+    for ``full``)."""
 
     system: Any
-    plant: Any
+    plant: Plant
     kind: str                 # rigid | reduced | top-row | full
     control: Any              # ChainControl | flexsim.controllers.models.*ControlModel
     n_c: int
@@ -371,6 +265,11 @@ class ChainClosedLoop:
     user_law: Any = None      # flexsim.controllers.designs.CallableLaw (flexsim.run(law=...))
     lqg: Any = None           # flexsim.controllers.lqg.LQGLaw (law: lqg)
     lqg_x0: Any = None        # its initial estimate (2n,)
+    rigid_plant: Plant | None = None
+    sensors: Sensors = Sensors()
+    act: np.ndarray | None = None        # (n, a) point-torquer columns on the plant
+    rigid_act: np.ndarray | None = None  # (p, a) and on the rigid arm
+    exact_system: Any = None  # flexsim.drivers.exact_run.ExactSystem (model.engine: exact)
 
     @property
     def chain(self):
@@ -393,7 +292,7 @@ class ChainClosedLoop:
     @property
     def exact(self):
         """``flexsim.drivers.exact_run.ExactSystem``: the plant, when ``model.engine: exact``."""
-        return getattr(self.plant, "exact", None)
+        return self.exact_system
 
     @property
     def plant_system(self):
@@ -517,21 +416,22 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
         ct = (c.gains.C1 * I, c.gains.C2 * I)
     refs = _references(scenario)
     warnings += _law_warnings(spec, c, h)
-    plant, dt = _loop_plant(scenario, system, single, C, links, plant_modes, warnings)
+    fields, dt = _loop_plant(scenario, system, single, C, links, plant_modes, warnings)
+    plant, rigid = fields.pop("plant"), fields["rigid_plant"]
     refs = shape_references(scenario, refs, system, plant)
     pd = damping = None
     if c.law == "pd" or c.omega is not None:
-        pd, ct = _omega_laws(spec, c, system, single, plant_modes, plant, p, I, ct)
+        pd, ct = _omega_laws(spec, c, system, single, plant_modes, rigid, p, I, ct)
     if c.damping is not None:
         damping = _damping_layer(spec, c, system, plant, single, links, C, h, p0)
     lqg = lqg_x0 = None
     if c.law == "lqg":
-        lqg, lqg_x0 = _lqg_law(c, system, single, C, h, plant)
+        lqg, lqg_x0 = _lqg_law(c, system, single, C, h, rigid)
     return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
                            modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,
                            enc_rate, enc_res, c.feedback_kind, refs, h, int(round(h / dt)),
                            c.delay_steps, c.predict, c.noise_seed, b_cond, tuple(warnings),
-                           pd=pd, damping=damping, lqg=lqg, lqg_x0=lqg_x0)
+                           pd=pd, damping=damping, lqg=lqg, lqg_x0=lqg_x0, **fields)
 
 
 def _loop_system(scenario: Scenario, single: bool) -> tuple[Any, list, int]:
@@ -621,34 +521,36 @@ def _law_warnings(spec: ScenarioSpec, c: Any, h: float) -> list[str]:
 
 def _loop_plant(scenario: Scenario, system: Any, single: bool, C: list[np.ndarray],
                 links: list[LinkSensing], plant_modes: list, warnings: list[str],
-                ) -> tuple[Any, float]:
-    """The loop plant the controller drives (single link, paper chain, nonlinear chain or the
-    exact engine) and its step dt; the exact plant's new warnings are appended."""
+                ) -> tuple[dict, float]:
+    """The plant the controller drives (the built system's ``plant``: single link, paper
+    chain, nonlinear chain, or the exact engine's system for ``engine: exact``), its rigid
+    comparison arm (``rigid_plant``), the point torquers' columns on both, the sensors, as
+    ``ChainClosedLoop`` fields; and the step dt.  The exact plant's new warnings are
+    appended."""
     spec = scenario.spec
+    where = tuple((j, k, float(a)) for j, ls in enumerate(links) for k, a in zip(ls.kinds, ls.at))
     if single:
-        return single_link_plant(system, C[0]), system.dt
+        sensors = Sensors(where, tuple(C), (np.arange(1, system.model.n_modes + 1),))
+        return dict(plant=system.plant, rigid_plant=system.rigid_plant, sensors=sensors), system.dt
     rigid_act = _act_columns(system.rigid_model, [_link_modes(spec, j, 0)
                                                   for j in range(len(spec.links))],
                              spec.actuators)
+    index = tuple(L.q_index[:L.N_y] for L in system.model.links)
     if exact_engine(spec):  # the controller as built; the plant it drives is exact
         from flexsim.drivers.exact_run import build_exact_plant
 
         ex = build_exact_plant(scenario)
         warnings += [w for w in ex.warnings if w not in warnings]
-        where = tuple((j, k, float(a)) for j, ls in enumerate(links)
-                      for k, a in zip(ls.kinds, ls.at))
-        return ExactLoopPlant(system.rigid_model, rigid_act, exact=ex, where=where), ex.dt
-    kw = dict(model=system.model,
-              act=_act_columns(system.model, plant_modes, spec.actuators), C=tuple(C),
-              q_plant=tuple(L.q_index[:L.N_y] for L in system.model.links))
-    plant = (ModalChainLoopPlant(system.rigid_model, rigid_act, **kw)
-             if system.nl is None else
-             NLChainLoopPlant(system.rigid_model, rigid_act, nl=system.nl, **kw))
-    return plant, system.dt
+        return dict(plant=ex.plant, rigid_plant=ex.rigid_plant, rigid_act=rigid_act,
+                    sensors=Sensors(where, tuple(C), index, rate_eps=1e-6),
+                    exact_system=ex), ex.dt
+    return dict(plant=system.plant, rigid_plant=system.rigid_plant, rigid_act=rigid_act,
+                act=_act_columns(system.model, plant_modes, spec.actuators),
+                sensors=Sensors(where, tuple(C), index)), system.dt
 
 
 def _omega_laws(spec: ScenarioSpec, c: Any, system: Any, single: bool, plant_modes: list,
-                plant: Any, p: int, I: np.ndarray, ct: Any) -> tuple[Any, Any]:
+                rigid_plant: Plant, p: int, I: np.ndarray, ct: Any) -> tuple[Any, Any]:
     """Law 'pd' (``PDLaw``: kp, kd from the gains or from omega, zeta on the rigid joint
     inertia; its feedforward) or the computed-torque gains of omega, zeta: (pd, ct)."""
     J = rigid_joint_inertia(spec, system, single)
@@ -666,11 +568,12 @@ def _omega_laws(spec: ScenarioSpec, c: Any, system: Any, single: bool, plant_mod
     D = relative_map(p, bool(spec.base_rotation))
     lead = (_flexible_lead(spec, c, system, single, plant_modes, D)
             if c.feedforward == "flexible" else None)
-    return PDLaw(kp, kd, D, None if c.feedforward == "none" else plant.torque_rigid, lead), ct
+    ff = None if c.feedforward == "none" else partial(torque_rigid, rigid_plant)
+    return PDLaw(kp, kd, D, ff, lead), ct
 
 
-def _lqg_law(c: Any, system: Any, single: bool, C: list[np.ndarray], h: float, plant: Any,
-             ) -> tuple[Any, np.ndarray]:
+def _lqg_law(c: Any, system: Any, single: bool, C: list[np.ndarray], h: float,
+             rigid_plant: Plant) -> tuple[Any, np.ndarray]:
     """Law 'lqg': the design on the linearised start (encoders and distributed sensors as
     outputs) and its estimator's initial state [y, ẏ]."""
     from flexsim.controllers.lqg import design
@@ -682,7 +585,7 @@ def _lqg_law(c: Any, system: Any, single: bool, C: list[np.ndarray], h: float, p
     Cz[:E.shape[0], :n_l] = E
     Cz[E.shape[0]:, v_l] = Cv
     try:
-        lqg = design(M_l, K_l, B_l, Cz, r_l, v_l, h, c.lqg, plant.torque_rigid,
+        lqg = design(M_l, K_l, B_l, Cz, r_l, v_l, h, c.lqg, partial(torque_rigid, rigid_plant),
                      c.feedforward == "flexible")
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise ScenarioError("controller.feedforward", f"'flexible': {exc}") from None
@@ -840,15 +743,14 @@ def plant_frequencies(system: Any, plant: Any, joint: str = "free") -> np.ndarra
     nonlinear chain (its M at y0) or the exact engine (``flexsim.model.exact.frequencies``)."""
     from flexsim.model.linalg import eigvalsh_pair
 
-    ex = getattr(plant, "exact", None)
-    if ex is not None:
+    if plant.engine == "exact":
         from flexsim.model import exact
 
         try:
-            return exact.frequencies(ex.plant.model, locked=joint == "locked", part="in")
+            return exact.frequencies(plant.model, locked=joint == "locked", part="in")
         except ValueError:
-            return exact.frequencies(ex.plant.model, locked=joint == "locked")
-    if isinstance(plant, SingleLinkLoopPlant):
+            return exact.frequencies(plant.model, locked=joint == "locked")
+    if plant.engine == "single-link":
         from flexsim.analysis.modes import in_plane_frequencies, stiffening_matrix
 
         m = system.model
@@ -962,7 +864,7 @@ def measure(cl: ChainClosedLoop, x: np.ndarray, rng: np.random.Generator,
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Encoders q, q̇ (B, p) (Eq. 27) and the distributed readings y, ẏ (B, S) in link order,
     with their noise and the encoder resolution (module docstring, step 1)."""
-    q, q_d, y, y_d = cl.plant.readings(x)
+    q, q_d, y, y_d = cl.plant.readings(x, cl.sensors)
     if cl.noisy:
         q = q + cl.enc_noise * rng.standard_normal(q.shape)
         q_d = q_d + cl.enc_rate_noise * rng.standard_normal(q.shape)
@@ -1123,7 +1025,7 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
     P = cl.n_inputs
     rng = np.random.default_rng(cl.seed)
     x = np.ascontiguousarray(x0.T, dtype=float)
-    xr = cl.plant.rigid_start(np.asarray(x0, float))
+    xr = rigid_start(cl.plant, cl.rigid_plant, np.asarray(x0, float))
     n_rec = n_steps // record_every + 1
     X, XR = np.empty((n_rec, B, x.shape[0])), np.empty((n_rec, B, xr.shape[0]))
     rec: dict[str, list] = {k: [] for k in ("tau", "tau_c", "y", "yd", "q", "qd", "s", "sd")}
@@ -1150,9 +1052,9 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
             T_c, state["lqg"] = lqg_torque(cl, state["lqg"], t, q, s)
             pending.append(T_c)
             T = pending.pop(0)
-            state.update(T=T, rigid_step=cl.plant.rigid_step(T), T_c=T_c, est=est, q=q,
-                         q_d=q_d, s=s, s_d=s_d)
-            return cl.plant.dynamics(T)
+            state.update(T=T, rigid=cl.rigid_plant.dynamics(held(T), cl.rigid_act), T_c=T_c,
+                         est=est, q=q, q_d=q_d, s=s, s_d=s_d)
+            return cl.plant.dynamics(held(T), cl.act)
         off = None
         if cl.damping is not None:
             T_held = state.get("T")
@@ -1168,9 +1070,9 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
             T_c[:, :add.shape[1]] += add
         pending.append(T_c)
         T = pending.pop(0)
-        state.update(T=T, rigid_step=cl.plant.rigid_step(T), T_c=T_c, est=est, q=q, q_d=q_d,
-                     s=s, s_d=s_d)
-        return cl.plant.dynamics(T)
+        state.update(T=T, rigid=cl.rigid_plant.dynamics(held(T), cl.rigid_act), T_c=T_c,
+                     est=est, q=q, q_d=q_d, s=s, s_d=s_d)
+        return cl.plant.dynamics(held(T), cl.act)
 
     def record(r: int, x: np.ndarray) -> None:
         X[r], XR[r] = x.T, state["xr"].T
@@ -1181,7 +1083,7 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
             rec[key].append(v)
 
     def after_step(t: float, x: np.ndarray) -> None:
-        state["xr"] = state["rigid_step"](t, state["xr"], dt)
+        state["xr"] = rk_step(RK4, state["rigid"], t, state["xr"], dt)
 
     res = run_steps(None, x, dt, n_steps, record_every, record, sample=sample, sample_every=sps,
                     after_step=after_step, divergence="none")
@@ -1196,7 +1098,7 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
 
 def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory) -> Log:
     """Case 0 of a closed-loop run as the log (module docstring)."""
-    log = cl.plant.base_log(cl, res.traj, res.rigid)
+    log = plant_log(cl.plant_system, res.traj, res.rigid)
     data, units, attrs = dict(log.data), dict(log.units), dict(log.attrs)
     t = res.traj.t
     refs = [np.zeros((t.size, cl.p)) for _ in range(3)]
@@ -1208,8 +1110,8 @@ def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory
     eri = cl.rigid_index
     data.update({
         "reference/theta": ref, "reference/theta_dot": ref_d, "reference/theta_ddot": ref_dd,
-        "reference/torque_rigid": cl.plant.torque_rigid(ref, ref_d, ref_dd),
-        "reference/tip_position": cl.plant.tip_rigid(ref),
+        "reference/torque_rigid": torque_rigid(cl.rigid_plant, ref, ref_d, ref_dd),
+        "reference/tip_position": tip_rigid(cl.rigid_plant, ref),
         "tracking_error": ref - data["theta"], "tracking_error_rate": ref_d - data["theta_dot"],
         "estimate/theta": res.est.y[:, 0, eri], "estimate/theta_dot": res.est.y_d[:, 0, eri],
         "estimate/modal": res.est.y[:, 0, mi], "estimate/modal_dot": res.est.y_d[:, 0, mi],

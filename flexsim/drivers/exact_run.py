@@ -28,7 +28,14 @@ import numpy as np
 
 from flexsim.errors import ScenarioError
 from flexsim.model import exact
-from flexsim.model.plant import COMMON_UNITS, ChainPlant, Torque, coordinate_names
+from flexsim.model.plant import (
+    COMMON_UNITS,
+    ChainPlant,
+    Sensors,
+    Torque,
+    coordinate_names,
+    no_point_torquers,
+)
 from flexsim.progress import report
 from flexsim.results.log import Log
 from flexsim.run_setup import RunSetup
@@ -68,13 +75,16 @@ class ExactPlant:
     def n_state(self) -> int:
         return 2 * self.model.nv + 1
 
-    def dynamics(self, torque: Torque, work: exact.ExactWork | None = None):
-        """f(t, x, t_mid) by Pinocchio's ABA; ``work``: scratch to reuse (a closed loop makes
-        one right-hand side per sample), else a fresh ``exact.workspace``."""
+    def dynamics(self, torque: Torque, act: np.ndarray | None = None):
+        """f(t, x, t_mid) by Pinocchio's ABA, joint torques only (``act``: none; the scenario
+        refuses point torquers on this engine).  The scratch (``exact.workspace``, ~0.1 ms to
+        make) is the plant's own, made on first use: a closed loop makes one right-hand side
+        per sample."""
+        no_point_torquers(act, self.engine)
         model = self.model
         nv = model.nv
         act = model.actuated
-        work = exact.workspace(model) if work is None else work
+        work = self._work()
 
         def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
             T = np.atleast_2d(torque(t, t_mid))                     # (B|1, p)
@@ -85,6 +95,22 @@ class ExactPlant:
             return out
 
         return f
+
+    def _work(self) -> exact.ExactWork:
+        work = self.__dict__.get("_scratch")
+        if work is None:
+            work = exact.workspace(self.model)
+            object.__setattr__(self, "_scratch", work)   # frozen plant: a cache, not state
+        return work
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_scratch"}
+
+    def readings(self, x: np.ndarray, sensors: Sensors) -> tuple[np.ndarray, ...]:
+        """Encoders (the joint coordinates) and the distributed sensors ``sensors.where``
+        (``measure``: rates by a central difference of step ``sensors.rate_eps``)."""
+        eps = 1e-6 if sensors.rate_eps is None else sensors.rate_eps
+        return measure(self, x, list(sensors.where), eps)
 
     def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
                   record_every: int = 1):
@@ -213,7 +239,7 @@ class ExactPrescribedPlant(ExactPlant):
         a[o] = np.linalg.solve(M[np.ix_(o, o)], f[o] - h[o] - M[o, j] * qdd)
         return a, float(M[j] @ a + h[j] - f[j])
 
-    def dynamics(self, torque: Torque):
+    def dynamics(self, torque: Torque, act: np.ndarray | None = None):
         from flexsim.drivers.prescribed import _eval_time
 
         model = self.model

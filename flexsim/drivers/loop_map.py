@@ -241,7 +241,7 @@ def sample_map(cl, z: np.ndarray, du: np.ndarray | None = None, t: float = 0.0,
         torque_out.append(T_c)
     pending.append(T_c)
     T = pending.pop(0)
-    f = cl.plant.dynamics(T)
+    f = cl.plant.dynamics(lambda t_, t_mid: T, cl.act)
     for i in range(cl.steps_per_sample):
         x = rk_step(RK4, f, t + i * cl.dt, x, cl.dt)
     parts = [x[:nx]] + [p.T for p in pending]
@@ -277,13 +277,12 @@ def _state_size(cl) -> tuple[int, np.ndarray]:
 def _at_rest_rates(cl):
     """The loop with the exact plant's sensor-rate step ε = 1 s where the start is at rest
     (module docstring: the rate reading is then linear in α̇ and exact to O(δ²))."""
-    plant = cl.plant
-    if not hasattr(plant, "rate_eps"):
+    if cl.sensors.rate_eps is None:   # rates read exactly (a modal plant)
         return cl
-    nv = plant.exact.plant.model.nv
+    nv = (cl.plant.n_state - 1) // 2
     if np.any(cl.plant_system.x0[0, nv:2 * nv]):
         return cl
-    return replace(cl, plant=replace(plant, rate_eps=1.0))
+    return replace(cl, sensors=replace(cl.sensors, rate_eps=1.0))
 
 
 def _jacobians(cl, z0: np.ndarray, d: float, t: float = 0.0):

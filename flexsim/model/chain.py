@@ -426,12 +426,15 @@ def energy(model: ChainModel, y: np.ndarray, yd: np.ndarray) -> dict[str, np.nda
             "vibration": pot + relative_kinetic(M, yd, rig)}
 
 
-def rhs(model: ChainModel, torque) -> callable:
+def rhs(model: ChainModel, torque, act: np.ndarray | None = None) -> callable:
     """Right-hand side in the batch-last layout x (2n+1, B) = [y, ẏ, W]; W = ∫ Tᵀ Bᵀ ẏ dt.
 
     B(y) is constant but for the base torque's out-of-plane term −cos θ_1 φ'_z(0) (Eq. 22),
-    so its constant part is built once here.
+    so its constant part is built once here.  With point torquers ``act`` (n, a) (Eq. 30's
+    constant columns, ``torque`` then (B|1, p + a)): ``rhs_torquers``.
     """
+    if act is not None:
+        return rhs_torquers(model, torque, act)
     from flexsim.model.chain_fast import dynamics_T
 
     n = model.n
@@ -466,6 +469,37 @@ def rhs(model: ChainModel, torque) -> callable:
         out[:n] = ydT
         out[n:2 * n] = ydd.T
         out[2 * n] = np.einsum("nb,nb->b", F, ydT)
+        return out
+
+    return f
+
+
+def rhs_torquers(model: ChainModel, torque, act: np.ndarray) -> callable:
+    """Batch-last right-hand side of M ÿ + G = [B(y), B_act] T (Eqs. 18-22, 30): the input
+    matrix of each state (``chain_fast.input_matrix``) with the point torquers' constant
+    columns ``act`` (n, a) appended; ``torque(t, t_mid)`` (B, p + a), joint torquers first
+    (the closed-loop driver's held torque); the last row integrates Fᵀ ẏ."""
+    n = model.n
+    packed = model.packed
+    if packed is not None:   # compiled: M, G and the Cholesky solve per case, in one call
+        from flexsim.model.chain_numba import accelerations_numba
+
+    def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
+        T = torque(t, t_mid)
+        y, yd = x[:n].T, x[n:2 * n].T
+        Bm = input_matrix(model, y)
+        if act.shape[1]:
+            Bm = np.concatenate([Bm, np.broadcast_to(act, (y.shape[0],) + act.shape)], axis=2)
+        F = np.einsum("bnp,bp->bn", Bm, T)
+        if packed is not None:
+            ydd = accelerations_numba(packed, y, yd, F)
+        else:
+            M, G, _ = dynamics(model, y, yd)
+            ydd = np.linalg.solve(M, (F - G)[..., None])[..., 0]
+        out = np.empty_like(x)
+        out[:n] = x[n:2 * n]
+        out[n:2 * n] = ydd.T
+        out[2 * n] = np.einsum("bn,bn->b", F, yd)
         return out
 
     return f

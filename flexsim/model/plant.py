@@ -11,9 +11,13 @@ state lives in the driver).  What a driver needs of it:
                   ``theta1``, ``theta2``, ... (one joint torque each)
 ``n_state``       rows of the batch-last state x (n_state, B); the last row is the work
                   W = ∫ Tᵀ q̇ dt of the joint torques on the joint rates (Eq. 57 generalised)
-``dynamics(torque)``  the right-hand side f(t, x, t_mid) -> ẋ for ``flexsim.rk4.integrate``,
-                  the joint torques ``torque(t, t_mid) -> (B, p)`` [N m] evaluated inside
-                  each stage (``t_mid`` keeps piecewise inputs fourth order)
+``dynamics(torque, act=None)``  the right-hand side f(t, x, t_mid) -> ẋ for
+                  ``flexsim.rk4.integrate``, the joint torques ``torque(t, t_mid) -> (B|1, p)``
+                  [N m] evaluated inside each stage (``t_mid`` keeps piecewise inputs fourth
+                  order); with point torquers ``act`` (n, a), the constant input columns of
+                  their moments (Eq. 30's form; none on the single link and the exact engine),
+                  ``torque`` gives (B|1, p + a), joint torquers first.  A closed loop holds a
+                  torque over each sample: ``torque`` returns that array
 ``terms(y, ẏ)``   M (B, n, n), G (B, n), B (B, n, p) of M(y) ÿ + G(y, ẏ) = B(y) T (Eq. 18-22
                   for the chains, Eqs. 54-55 for the single link; the exact engine's CRBA and
                   bias forces): the mass matrix, the bias forces (Coriolis, centrifugal,
@@ -25,13 +29,19 @@ state lives in the driver).  What a driver needs of it:
                   (R, 3), ``energy/kinetic``, ``strain``, ``gravity``, ``work``, ``vibration``
                   (``flexsim.model.energy``) [SI]; ``units`` gives
                   their units
+``readings(x, sensors)``  the noise-free sensor readings of the batch-last state x
+                  (n_state, B): encoders q, q̇ (B, p) (Eq. 27) and the distributed sensors
+                  y, ẏ (B, S) of ``sensors`` (a ``Sensors``: link, kind, position each, and
+                  their output matrices on a modal plant's modes), in link order
 ``integrate(torque, x0, dt, n_steps, record_every)``  optional: the compiled whole
                   integration (t, X (R, B, n_state), torque records (R, B, p), n_done), or
                   None where it does not apply; a fifth element, where a plant adds one, is
                   the log values its integration made (``outputs(X, records)`` takes them:
                   the nonlinear chain's planar single link)
-``omega_max``     the highest elastic frequency [rad/s] at the initial configuration, for the
-                  RK4 stability check dt·ω_max ≤ 2√2
+
+The RK4 stability limit dt·ω_max ≤ 2√2 is checked where each model is built, on its own
+frequencies (``flexsim.build.linear_frequencies``, the exact model's ``omega_max``, the
+monitors' ``flexsim.results.monitors``), not through the plant.
 
 ``log_attrs(system)``  the plant's own attributes of the run log (the chains: ``coordinates``,
                   ``n_links``, ``engine``; the single link: none, the paper's layout)
@@ -39,8 +49,11 @@ state lives in the driver).  What a driver needs of it:
 Implementations: ``SingleLinkPlant`` (the closed form of Eqs. 54-55, ``flexsim.model.single_link``:
 the fast path and the oracle; the modal chain reproduces it to 1e-11, tested), ``ChainPlant``
 (the paper's modal chain), ``NLChainPlant`` (the nonlinear modal chain) and the exact engine's
-``flexsim.model.exact.ExactPlant``.  The open-loop driver (``flexsim.drivers.simulate_chain``:
-``run_plant_batch``, ``plant_log``, ``simulate_plant``) runs every one of them.
+``flexsim.drivers.exact_run.ExactPlant``.  The open-loop driver (``flexsim.drivers.simulate_chain``:
+``run_plant_batch``, ``plant_log``, ``simulate_plant``) and the closed-loop driver
+(``flexsim.drivers.closed_loop_chain``: the plant and, beside it, the rigid comparison arm
+``rigid_plant`` of the built run, both stepped by ``dynamics`` under the held torque, sensed by
+``readings``) run every one of them.
 """
 
 from __future__ import annotations
@@ -72,14 +85,49 @@ class Plant(Protocol):
     @property
     def n_state(self) -> int: ...
 
-    def dynamics(self, torque: Torque) -> RHS: ...
+    def dynamics(self, torque: Torque, act: np.ndarray | None = None) -> RHS: ...
 
     def terms(self, y: np.ndarray, yd: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]: ...
 
+    def readings(self, x: np.ndarray, sensors: Sensors
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: ...
+
     def units(self) -> dict[str, str]: ...
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """The distributed sensors a plant's ``readings`` reads (``flexsim.sensing``'s kinds).
+
+    ``where``: (link, kind, at) of each, in link order (``at`` [m] from the link root); a
+    modal plant reads y_j = C_j q_j with ``C`` (per link, (S_j, N_y,j): the shapes' values,
+    slopes or curvatures at the sensors, ``flexsim.sensing.output_matrix``) on the in-plane
+    coordinates ``index`` (per link) of y; the exact engine reads ``where`` on its elements
+    and takes the rates by a central difference of step ``rate_eps`` [s] along the velocity
+    (``flexsim.drivers.exact_run.measure``)."""
+
+    where: tuple[tuple[int, str, float], ...] = ()
+    C: tuple[np.ndarray, ...] = ()
+    index: tuple[np.ndarray, ...] = ()
+    rate_eps: float | None = None
+
+
+def _linear_readings(sensors: Sensors, yv: np.ndarray, ydv: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """y, ẏ (B, S) of sensors linear in the modal coordinates (a modal chain's, batch first)."""
+    B = yv.shape[0]
+    y = [yv[:, qi] @ C.T for C, qi in zip(sensors.C, sensors.index)]
+    y_d = [ydv[:, qi] @ C.T for C, qi in zip(sensors.C, sensors.index)]
+    return (np.concatenate(y, axis=1) if y else np.zeros((B, 0)),
+            np.concatenate(y_d, axis=1) if y_d else np.zeros((B, 0)))
+
+
+def no_point_torquers(act: np.ndarray | None, engine: str) -> None:
+    if act is not None and act.shape[1]:
+        raise ValueError(f"the {engine} plant takes no point torquers")
 
 
 def coordinate_names(base_rotation: bool, n_links: int) -> tuple[str, ...]:
@@ -130,8 +178,26 @@ class SingleLinkPlant:
     def n_state(self) -> int:
         return 2 * self.model.n_modes + 3
 
-    def dynamics(self, torque: Torque) -> RHS:
-        return _sl.rhs(self.model, torque)
+    def dynamics(self, torque: Torque, act: np.ndarray | None = None) -> RHS:
+        """Eqs. 54-55 (``flexsim.model.single_link.rhs``) under ``torque`` (B|1,) or (B|1, 1)."""
+        no_point_torquers(act, self.engine)
+
+        def one(t: float, t_mid: float) -> np.ndarray:
+            T = torque(t, t_mid)
+            return T[:, 0] if np.ndim(T) == 2 else T
+
+        return _sl.rhs(self.model, one)
+
+    def readings(self, x: np.ndarray, sensors: Sensors
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """q = θ + φ'_a(0) u_a, q̇ (B, 1) (Eq. 27) and y = C u, ẏ (B, S) (``sensors.C[0]``)."""
+        n = self.model.n_modes + 1
+        dphi0 = self.model.dphi0[0]
+        u, u_d = x[1:n], x[n + 1:2 * n]
+        q = x[0] + dphi0 @ u
+        q_d = x[n] + dphi0 @ u_d
+        C = sensors.C[0] if sensors.C else np.zeros((0, n - 1))
+        return q[:, None], q_d[:, None], (C @ u).T, (C @ u_d).T
 
     def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
                   record_every: int = 1):
@@ -205,10 +271,22 @@ class ChainPlant:
     def n_state(self) -> int:
         return 2 * self.model.n + 1
 
-    def dynamics(self, torque: Torque) -> RHS:
+    def dynamics(self, torque: Torque, act: np.ndarray | None = None) -> RHS:
+        """``flexsim.model.chain.rhs`` (with the point torquers' columns ``act``)."""
         from flexsim.model.chain import rhs
 
-        return rhs(self.model, torque)
+        return rhs(self.model, torque, act)
+
+    def readings(self, x: np.ndarray, sensors: Sensors
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The encoders of Eq. 27 (``flexsim.model.chain.outputs``: linear in y, so the same
+        map gives the rates) and y_j = C_j q_j per link."""
+        from flexsim.model.chain import outputs
+
+        n = self.model.n
+        yv, ydv = x[:n].T, x[n:2 * n].T
+        q, q_d = outputs(self.model, yv)["q"], outputs(self.model, ydv)["q"]
+        return (q, q_d) + _linear_readings(sensors, yv, ydv)
 
     def terms(self, y: np.ndarray, yd: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -277,6 +355,18 @@ class NLChainPlant:
     @property
     def n_state(self) -> int:
         return 2 * self.nl.n + 1
+
+    def readings(self, x: np.ndarray, sensors: Sensors
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The encoders q = E y (``flexsim.model.chain_nl.encoder_matrix``, Eq. 27, as the log's
+        ``q``) and y_j = C_j q_j per link: the modal coordinates read as on the paper's chain
+        (slopes and curvatures of the field exactly, deflections to first order)."""
+        from flexsim.model.chain_nl import encoder_matrix
+
+        n = self.nl.n
+        yv, ydv = x[:n].T, x[n:2 * n].T
+        E = encoder_matrix(self.nl)
+        return (yv @ E.T, ydv @ E.T) + _linear_readings(sensors, yv, ydv)
 
     def dynamics(self, torque: Torque, act: np.ndarray | None = None) -> RHS:
         """f(t, x, t_mid) on the batch-last x (2n+1, B); ``torque(t, t_mid)`` gives the joint
