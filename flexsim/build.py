@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -48,9 +49,10 @@ class System(RunSetup):
 
         return SingleLinkPlant(self.model)
 
-    @property
+    @cached_property
     def rigid_plant(self):
-        """The rigid comparison link I_1 θ̈ = T (``single_link.rigid_single_link``)."""
+        """The rigid comparison link I_1 θ̈ = T (``single_link.rigid_single_link``), made once
+        per system (a closed loop steps it and reads its terms and outputs)."""
         from flexsim.model.plant import SingleLinkPlant
         from flexsim.model.single_link import rigid_single_link
 

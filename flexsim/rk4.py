@@ -21,18 +21,34 @@ from flexsim.progress import report
 RHS = Callable[[float, np.ndarray, float], np.ndarray]
 
 
+_PLANS: dict[int, tuple] = {}
+
+
+def _plan(tableau: ButcherTableau) -> tuple:
+    """(c_i, ((j, a_ij) for the nonzero a_ij)) per stage, made once per tableau."""
+    plan = _PLANS.get(id(tableau))
+    if plan is None or plan[0] is not tableau:
+        stages = tuple((ci, tuple((j, aij) for j, aij in enumerate(tableau.a[i]) if aij))
+                       for i, ci in enumerate(tableau.c))
+        plan = _PLANS[id(tableau)] = (tableau, stages, tableau.b)
+    return plan
+
+
 def rk_step(tableau: ButcherTableau, f: RHS, t: float, x: np.ndarray, dt: float) -> np.ndarray:
-    """One explicit Runge-Kutta step; ``x`` may have any shape.  Returns a new array."""
+    """One explicit Runge-Kutta step; ``x`` may have any shape.  Returns a new array.
+
+    k_i = f(t + c_i dt, x + Σ_j (dt a_ij) k_j, t_mid) over the nonzero a_ij in order, then
+    x + Σ_i (dt b_i) k_i accumulated in order (the compiled kernels' order)."""
     t_mid = t + 0.5 * dt
+    _, stages, b = _plan(tableau)
     ks: list[np.ndarray] = []
-    for i, ci in enumerate(tableau.c):
+    for ci, row in stages:
         xi = x
-        for aij, kj in zip(tableau.a[i], ks):
-            if aij:
-                xi = xi + (dt * aij) * kj
+        for j, aij in row:
+            xi = xi + (dt * aij) * ks[j]
         ks.append(f(t + ci * dt, xi, t_mid))
     out = x.copy()
-    for bi, ki in zip(tableau.b, ks):
+    for bi, ki in zip(b, ks):
         out += (dt * bi) * ki
     return out
 

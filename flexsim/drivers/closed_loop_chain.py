@@ -97,7 +97,7 @@ from flexsim.model.beam import BeamModes
 from flexsim.model.chain import ChainModel, chain_model, dynamics, link_integrals, outputs
 from flexsim.model.plant import Plant, Sensors
 from flexsim.results.log import Log
-from flexsim.rk4 import RK4, rk_step, run_steps
+from flexsim.rk4 import run_steps
 from flexsim.scenario import Scenario, ScenarioSpec
 from flexsim.scenario.kind import exact_engine, loop_closed_form, needs_chain, paper_model
 from flexsim.sensing import UNITS, ModalExtractor, modal_extractor, output_matrix
@@ -1018,28 +1018,43 @@ def _end_diverged(x: np.ndarray, k: int, ended: np.ndarray) -> bool:
     return False
 
 
+def _with_rigid(cl: ChainClosedLoop, T: np.ndarray, nx: int):
+    """The right-hand side of the plant (rows :nx) and its rigid arm (the rest) under the held
+    torque T: one RK4 step advances both (its combinations act row by row: the same numbers
+    as stepping each alone)."""
+    f = cl.plant.dynamics(held(T), cl.act)
+    fr = cl.rigid_plant.dynamics(held(T), cl.rigid_act)
+
+    def both(t: float, z: np.ndarray, t_mid: float) -> np.ndarray:
+        return np.concatenate((f(t, z[:nx], t_mid), fr(t, z[nx:], t_mid)))
+
+    return both
+
+
 def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
          record_every: int) -> ChainClosedLoopTrajectory:
     dt, sps = cl.dt, cl.steps_per_sample
     B = x0.shape[0]
     P = cl.n_inputs
     rng = np.random.default_rng(cl.seed)
-    x = np.ascontiguousarray(x0.T, dtype=float)
     xr = rigid_start(cl.plant, cl.rigid_plant, np.asarray(x0, float))
+    nx = x0.shape[1]
+    z = np.ascontiguousarray(np.concatenate([np.asarray(x0, float).T, xr]))  # [x; x_r]
     n_rec = n_steps // record_every + 1
-    X, XR = np.empty((n_rec, B, x.shape[0])), np.empty((n_rec, B, xr.shape[0]))
+    X, XR = np.empty((n_rec, B, nx)), np.empty((n_rec, B, xr.shape[0]))
     rec: dict[str, list] = {k: [] for k in ("tau", "tau_c", "y", "yd", "q", "qd", "s", "sd")}
     pending = [np.zeros((B, P)) for _ in range(cl.delay)]
     vi = cl.modal_index
     v_dd, ud_prev = np.zeros((B, vi.size)), None
-    state: dict = {"xr": xr, "xi": cl.damping.init(B) if cl.damping is not None else None,
+    state: dict = {"xi": cl.damping.init(B) if cl.damping is not None else None,
                    "lqg": cl.lqg.init(B, cl.lqg_x0) if cl.lqg is not None else None}
     ended = np.full(B, -1)               # the sample step at which each case ended (-1: runs)
 
-    def sample(k: int, t: float, x: np.ndarray):
-        """Measure, estimate, control; the plant's right-hand side under the (delayed) torque
-        held until the next sample, or None: the run ends."""
+    def sample(k: int, t: float, z: np.ndarray):
+        """Measure, estimate, control; the right-hand side of the plant and its rigid arm
+        under the (delayed) torque held until the next sample, or None: the run ends."""
         nonlocal v_dd, ud_prev
+        x = z[:nx]
         if _end_diverged(x, k, ended):
             return None
         q, q_d, s, s_d = measure(cl, x, rng)
@@ -1052,9 +1067,8 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
             T_c, state["lqg"] = lqg_torque(cl, state["lqg"], t, q, s)
             pending.append(T_c)
             T = pending.pop(0)
-            state.update(T=T, rigid=cl.rigid_plant.dynamics(held(T), cl.rigid_act), T_c=T_c,
-                         est=est, q=q, q_d=q_d, s=s, s_d=s_d)
-            return cl.plant.dynamics(held(T), cl.act)
+            state.update(T=T, T_c=T_c, est=est, q=q, q_d=q_d, s=s, s_d=s_d)
+            return _with_rigid(cl, T, nx)
         off = None
         if cl.damping is not None:
             T_held = state.get("T")
@@ -1070,23 +1084,19 @@ def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
             T_c[:, :add.shape[1]] += add
         pending.append(T_c)
         T = pending.pop(0)
-        state.update(T=T, rigid=cl.rigid_plant.dynamics(held(T), cl.rigid_act), T_c=T_c,
-                     est=est, q=q, q_d=q_d, s=s, s_d=s_d)
-        return cl.plant.dynamics(held(T), cl.act)
+        state.update(T=T, T_c=T_c, est=est, q=q, q_d=q_d, s=s, s_d=s_d)
+        return _with_rigid(cl, T, nx)
 
-    def record(r: int, x: np.ndarray) -> None:
-        X[r], XR[r] = x.T, state["xr"].T
+    def record(r: int, z: np.ndarray) -> None:
+        X[r], XR[r] = z[:nx].T, z[nx:].T
         est = state["est"]
         for key, v in (("tau", state["T"]), ("tau_c", state["T_c"]), ("y", est.y),
                        ("yd", est.y_d), ("q", state["q"]), ("qd", state["q_d"]),
                        ("s", state["s"]), ("sd", state["s_d"])):
             rec[key].append(v)
 
-    def after_step(t: float, x: np.ndarray) -> None:
-        state["xr"] = rk_step(RK4, state["rigid"], t, state["xr"], dt)
-
-    res = run_steps(None, x, dt, n_steps, record_every, record, sample=sample, sample_every=sps,
-                    after_step=after_step, divergence="none")
+    res = run_steps(None, z, dt, n_steps, record_every, record, sample=sample, sample_every=sps,
+                    divergence="none")
     n_done, r = res.n_done, res.n_records
     tt = dt * record_every * np.arange(r)
     R = {key: np.stack(v) for key, v in rec.items()}

@@ -73,8 +73,7 @@ def plant_log(system, traj: Trajectory, rigid: Trajectory) -> Log:
             plant.outputs(traj.X[:, 0, :], traj.records[:, 0, :]))
     data = {"time": traj.t, **outs}
     data["torque"] = traj.torque[:, 0, :]
-    R = rigid.X.shape[0]
-    nr = (system.rigid_plant.n_state - 1) // 2
+    R, nr = rigid.X.shape[0], (rigid.X.shape[2] - 1) // 2   # the rigid plant's [y, ẏ, W]
     data["rigid/theta"] = rigid.X[:R, 0, :nr]
     data["rigid/theta_dot"] = rigid.X[:R, 0, nr:2 * nr]
     units = {"time": "s", "torque": "N m", "rigid/theta": "rad", "rigid/theta_dot": "rad/s",

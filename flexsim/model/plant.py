@@ -181,12 +181,7 @@ class SingleLinkPlant:
     def dynamics(self, torque: Torque, act: np.ndarray | None = None) -> RHS:
         """Eqs. 54-55 (``flexsim.model.single_link.rhs``) under ``torque`` (B|1,) or (B|1, 1)."""
         no_point_torquers(act, self.engine)
-
-        def one(t: float, t_mid: float) -> np.ndarray:
-            T = torque(t, t_mid)
-            return T[:, 0] if np.ndim(T) == 2 else T
-
-        return _sl.rhs(self.model, one)
+        return _sl.rhs(self.model, torque)
 
     def readings(self, x: np.ndarray, sensors: Sensors
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

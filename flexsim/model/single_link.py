@@ -167,7 +167,8 @@ def rhs_constants(model: SingleLinkModel) -> tuple[np.ndarray, ...]:
 
 
 def rhs(model: SingleLinkModel, torque) -> Callable:
-    """Right-hand side of Eqs. 54-55 in the batch-last layout: x (2N+3, B) -> ẋ (2N+3, B).
+    """Right-hand side of Eqs. 54-55 in the batch-last layout: x (2N+3, B) -> ẋ (2N+3, B);
+    ``torque(t, t_mid)`` (B|1,) or (B|1, 1) [N m].
 
     State rows x = [θ, u (N), θ̇, u̇ (N), W]; W is the work of Eq. 57, Ẇ = T (θ̇ + φ'_a(0) u̇_a),
     integrated with the state so that work and energy change agree to the integrator's accuracy.
@@ -182,6 +183,8 @@ def rhs(model: SingleLinkModel, torque) -> Callable:
     N = model.n_modes
     n = N + 1
     Q, a, bvec, gcol, d0c, den0 = rhs_constants(model)
+    if N == 0:
+        return _rigid_rhs(torque, a, den0)
     K = 3 * N + 2
     Q2 = np.ascontiguousarray(Q[:, :, 0]) if Q.shape[-1] == 1 and N else None  # shared link
     buffers: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -196,7 +199,7 @@ def rhs(model: SingleLinkModel, torque) -> Callable:
         T = cache.get((t, t_mid))
         if T is None:
             cache.clear()
-            T = cache[(t, t_mid)] = torque(t, t_mid)
+            T = cache[(t, t_mid)] = _one_column(torque(t, t_mid))
         u, th_d, u_d = x[1:n], x[n], x[n + 1:2 * n]
         out = np.empty_like(x)
         if Q2 is not None:
@@ -206,10 +209,10 @@ def rhs(model: SingleLinkModel, torque) -> Callable:
             for j in range(N):
                 np.multiply(Q[:, j], u[j], out=tmp)
                 np.add(U, tmp, out=U)
-        Su = U[:N]
-        uSu = np.zeros(B)
-        udSu = np.zeros(B)
-        for i in range(N):
+        Su = U[:N]     # (N >= 1 here) the sums start at their first term: 0 + a = a
+        uSu = u[0] * Su[0]
+        udSu = u_d[0] * Su[0]
+        for i in range(1, N):
             uSu += u[i] * Su[i]
             udSu += u_d[i] * Su[i]
         th2 = th_d * th_d
@@ -228,10 +231,39 @@ def rhs(model: SingleLinkModel, torque) -> Callable:
         od += th2 * U[2 * N:3 * N]
         od -= gcol * num
         out[:n] = x[n:2 * n]
-        w = th_d.copy()
-        for i in range(N):
+        w = th_d + d0c[0] * u_d[0]
+        for i in range(1, N):
             w += d0c[i] * u_d[i]
         np.multiply(T, w, out=out[2 * n])
+        return out
+
+    return f
+
+
+def _one_column(T):
+    """The torque (B,) of a torque given as (B, 1) (a closed loop's held torque), else T."""
+    return T[:, 0] if getattr(T, "ndim", 0) == 2 else T
+
+
+def _rigid_rhs(torque, a: np.ndarray, den0: np.ndarray) -> Callable:
+    """``rhs`` of a link without modes (the rigid comparison link I_1 θ̈ = T): θ̈ = T a / den0
+    and Ẇ = T θ̇ by the same operations as the general right-hand side with N = 0 (the same
+    bits), without its per-stage bookkeeping (a closed loop steps it beside the plant).  θ̈ is
+    made once per torque array (a closed loop's held torque is one array for a sample; an
+    open-loop profile returns a new one per call)."""
+    memo: list = [None, None, None]
+
+    def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
+        T = torque(t, t_mid)
+        if T is not memo[0]:
+            col = _one_column(T)
+            acc = np.multiply(col, a)
+            acc /= den0
+            memo[:] = T, col, acc
+        out = np.empty_like(x)
+        out[0] = x[1]
+        out[1] = memo[2]
+        np.multiply(memo[1], x[1], out=out[2])
         return out
 
     return f
