@@ -2,17 +2,20 @@ r"""The closed-loop driver: every sampled closed loop — the paper's single lin
 point torquers along the links (Eq. 30), the exact engine — with the control models of Eqs. 23
 and 28-30.
 
-The plant, chosen from the scenario once (``build_chain_closed_loop``): the paper's single link
-(``flexsim.scenario.kind.loop_closed_form``: one undamped link in a horizontal plane, in-plane
-modes only, no point torquers) integrates Eqs. 54-55 in closed form
-(``flexsim.drivers.closed_loop.SingleLinkLoopPlant``, log
-of ``flexsim.drivers.simulate.to_log``); any other arm the modal chain (``ModalChainLoopPlant``,
-log of ``flexsim.drivers.simulate_chain.chain_log``); ``model.engine: exact`` the exact plant
-(``ExactLoopPlant``), the controller keeping the modal chain's control model.  A plant provides
-``dynamics(T)`` (the RK4 right-hand side under the torques T (B, p + a) held over a sample:
-the input passed explicitly, a new right-hand side per sample),
-``readings(x)`` (noise-free q, q̇ (B, p), y, ẏ (B, S)), ``rigid_start``/``rigid_step`` (the
-rigid comparison arm ``rigid/*``, driven by the same torques), ``torque_rigid`` and ``base_log``.
+The plant, chosen from the scenario once (``build_chain_closed_loop``), is the built system's
+``flexsim.model.plant.Plant``: the paper's single link (``flexsim.scenario.kind.loop_closed_form``:
+one undamped link in a horizontal plane, in-plane modes only, no point torquers) integrates
+Eqs. 54-55 in closed form (``SingleLinkPlant``); any other arm the modal chain (``ChainPlant``,
+or ``NLChainPlant`` off the paper's model); ``model.engine: exact`` the exact engine's plant
+(``flexsim.drivers.exact_run.ExactPlant``), the controller keeping the modal chain's control
+model.  The driver uses the Plant protocol only: ``plant.dynamics(held(T), act)`` (the RK4
+right-hand side under the torques T (B, p + a) held over a sample, the point torquers as the
+constant input columns ``act``), ``plant.readings(x, sensors)`` (noise-free q, q̇ (B, p), y, ẏ
+(B, S)) and ``plant.outputs``; the rigid comparison arm ``rigid/*`` is the system's
+``rigid_plant``, driven by the same torques and advanced in the same RK4 step as the plant
+(their states stacked); ``reference/torque_rigid`` and ``reference/tip_position`` come from its
+``terms`` and ``outputs``; the log is the open-loop driver's ``plant_log`` plus the loop's
+datasets.
 
 Coordinates (``flexsim.model.chain``): y = [ψ?, θ_1..θ_l, q_1, q_2, ...], θ_j absolute frame
 angles; the plant obeys M(y) ÿ + G(y, ẏ) = B(y) T (Eqs. 18-22), partitioned as Eq. 20 into the
