@@ -147,7 +147,8 @@ def test_the_single_link_rigid_arm_is_the_exact_held_torque_solution(tmp_path):
                                rtol=0, atol=1e-14)
 
 
-@pytest.mark.parametrize("name", ["closed_loop_fig11_modal3.yaml", "closed_loop_full_actuation.yaml"])
+@pytest.mark.parametrize("name", ["closed_loop_fig11_modal3.yaml",
+                                  "closed_loop_full_actuation.yaml"])
 def test_one_step_of_plant_and_rigid_arm_is_each_stepped_alone(name, tmp_path):
     cl = _loop(name, tmp_path)
     x = _states(cl, B=2)
