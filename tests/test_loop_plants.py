@@ -179,3 +179,26 @@ def test_the_exact_plant_keeps_its_scratch_out_of_pickles(tmp_path):
     act = plant.model.actuated
     np.testing.assert_array_equal(q, x[act].T)
     assert y.shape == (2, len(cl.sensors.where))
+
+
+@pytest.mark.parametrize("joint", ["free", "locked"])
+def test_plant_frequencies_agree_across_engines_and_with_the_analysis(joint, tmp_path):
+    # the closed-form link against Campbell's in_plane_frequencies at Ω = 0 and against the
+    # modal chain of the same link (it reproduces the closed form), one engine each
+    from flexsim.analysis.modes import in_plane_frequencies, stiffening_matrix
+
+    d = yaml.safe_load((SCEN / "closed_loop_fig11_modal3.yaml").read_text())
+    d["simulation"]["duration"] = 0.01
+    sc = validate(d, tmp_path, "f")
+    one = build_chain_closed_loop(sc)
+    chain = build_chain_closed_loop(sc, modal_chain=True)
+    assert (one.plant.engine, chain.plant.engine) == ("single-link", "modal-chain")
+    w1 = one.plant_frequencies(joint)
+    ig, m = one.system.integrals, one.system.model
+    ref = in_plane_frequencies(ig, [0.0], stiffening_matrix(ig, m.stiffening, m.softening),
+                               joint)[0]
+    np.testing.assert_allclose(w1, ref, rtol=1e-14)
+    if joint == "free":   # (locked: the chain holds its frame angle θ, not the joint: on
+        # pinned-free functions (f = 0) those are its free frequencies; docs/notes-issue22.md)
+        np.testing.assert_allclose(chain.plant_frequencies(joint), w1, rtol=1e-9)
+    assert w1.size == 3 and np.all(np.diff(w1) > 0)

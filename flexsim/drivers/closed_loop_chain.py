@@ -739,47 +739,12 @@ class PendingShape:
         return np.asarray(self.base.end_time)
 
 
-def plant_frequencies(system: Any, plant: Any, joint: str = "free") -> np.ndarray:
-    """The plant's elastic frequencies [rad/s] linearised at its start configuration, at rest,
-    with the joints ``free`` (torque driven) or ``locked``, ascending: the closed-form single
-    link (``flexsim.analysis.modes.in_plane_frequencies``), the modal chain (M(y0), K), the
-    nonlinear chain (its M at y0) or the exact engine (``flexsim.model.exact.frequencies``)."""
-    from flexsim.model.linalg import eigvalsh_pair
-
-    if plant.engine == "exact":
-        from flexsim.model import exact
-
-        try:
-            return exact.frequencies(plant.model, locked=joint == "locked", part="in")
-        except ValueError:
-            return exact.frequencies(plant.model, locked=joint == "locked")
-    if plant.engine == "single-link":
-        from flexsim.analysis.modes import in_plane_frequencies, stiffening_matrix
-
-        m = system.model
-        S = stiffening_matrix(system.integrals, m.stiffening, m.softening)
-        return in_plane_frequencies(system.integrals, [0.0], S, joint)[0]
-    y0 = np.asarray(system.x0[:1, :system.model.n], float)
-    if system.nl is not None:
-        from flexsim.model.chain_nl import evaluate, modal_index, stiffness_matrix
-
-        M = evaluate(system.nl, y0, np.zeros_like(y0))["M"][0]
-        K = stiffness_matrix(system.nl)
-        qi = modal_index(system.nl)
-    else:
-        from flexsim.model.chain import mass_matrix
-
-        model = system.model
-        M = mass_matrix(model, y0)[0]
-        K = np.zeros_like(M)
-        for L in model.links:
-            K[np.ix_(L.q_index, L.q_index)] = L.k[0]
-        qi = np.concatenate([L.q_index for L in model.links]).astype(int)
-    if joint == "locked":
-        lam = eigvalsh_pair(K[np.ix_(qi, qi)], M[np.ix_(qi, qi)])
-    else:
-        lam = eigvalsh_pair(K, M)[M.shape[0] - qi.size:]
-    return np.sqrt(np.clip(lam, 0.0, None))
+def plant_frequencies(system: Any, plant: Plant, joint: str = "free") -> np.ndarray:
+    """The plant's elastic frequencies [rad/s] linearised at the start configuration of
+    ``system`` (the controller's built system), at rest, with the joints ``free`` (torque
+    driven) or ``locked``, ascending (``Plant.frequencies``: the closed-form single link, the
+    modal chain (M(y0), K), the nonlinear chain (its M at y0) or the exact engine)."""
+    return plant.frequencies(np.asarray(system.x0[0], float), joint)
 
 
 def shape_references(scenario: Scenario, refs: tuple, system: Any, plant: Any) -> tuple:

@@ -106,6 +106,15 @@ class ExactPlant:
     def __getstate__(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k != "_scratch"}
 
+    def frequencies(self, x0: np.ndarray | None = None, joint: str = "free") -> np.ndarray:
+        """The in-plane frequencies of the model linearised about its undeformed rest
+        (``flexsim.model.exact.frequencies``; all of them where the parts cannot be told
+        apart); x0 unused."""
+        try:
+            return exact.frequencies(self.model, locked=joint == "locked", part="in")
+        except ValueError:
+            return exact.frequencies(self.model, locked=joint == "locked")
+
     def readings(self, x: np.ndarray, sensors: Sensors) -> tuple[np.ndarray, ...]:
         """Encoders (the joint coordinates) and the distributed sensors ``sensors.where``
         (``measure``: rates by a central difference of step ``sensors.rate_eps``)."""

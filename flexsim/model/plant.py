@@ -33,6 +33,10 @@ state lives in the driver).  What a driver needs of it:
                   (n_state, B): encoders q, q̇ (B, p) (Eq. 27) and the distributed sensors
                   y, ẏ (B, S) of ``sensors`` (a ``Sensors``: link, kind, position each, and
                   their output matrices on a modal plant's modes), in link order
+``frequencies(x0, joint)``  the elastic frequencies [rad/s], ascending, of the plant
+                  linearised at rest at the configuration of the state x0, with the joints
+                  ``free`` (torque driven) or ``locked`` (the closed loop's shapers and
+                  damping layer design on them)
 ``integrate(torque, x0, dt, n_steps, record_every)``  optional: the compiled whole
                   integration (t, X (R, B, n_state), torque records (R, B, p), n_done), or
                   None where it does not apply; a fifth element, where a plant adds one, is
@@ -41,7 +45,7 @@ state lives in the driver).  What a driver needs of it:
 
 The RK4 stability limit dt·ω_max ≤ 2√2 is checked where each model is built, on its own
 frequencies (``flexsim.build.linear_frequencies``, the exact model's ``omega_max``, the
-monitors' ``flexsim.results.monitors``), not through the plant.
+monitors' ``flexsim.results.monitors``): the plant promises no ``omega_max`` of its own.
 
 ``log_attrs(system)``  the plant's own attributes of the run log (the chains: ``coordinates``,
                   ``n_links``, ``engine``; the single link: none, the paper's layout)
@@ -66,6 +70,7 @@ import numpy as np
 
 from flexsim.model import single_link as _sl
 from flexsim.model.energy import energy_datasets, relative_kinetic
+from flexsim.model.linalg import eigvalsh_pair
 
 if TYPE_CHECKING:  # the chain's modules load with the first chain (a single link needs none)
     from flexsim.model.chain import ChainModel
@@ -95,6 +100,8 @@ class Plant(Protocol):
     def readings(self, x: np.ndarray, sensors: Sensors
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: ...
 
+    def frequencies(self, x0: np.ndarray, joint: str = "free") -> np.ndarray: ...
+
     def units(self) -> dict[str, str]: ...
 
 
@@ -123,6 +130,17 @@ def _linear_readings(sensors: Sensors, yv: np.ndarray, ydv: np.ndarray
     y_d = [ydv[:, qi] @ C.T for C, qi in zip(sensors.C, sensors.index)]
     return (np.concatenate(y, axis=1) if y else np.zeros((B, 0)),
             np.concatenate(y_d, axis=1) if y_d else np.zeros((B, 0)))
+
+
+def _elastic_frequencies(M: np.ndarray, K: np.ndarray, qi: np.ndarray, joint: str
+                         ) -> np.ndarray:
+    """√λ of K v = λ M v on the elastic coordinates qi (``locked``: the others held) or of the
+    whole chain with its rigid modes dropped (``free``), ascending, negatives clipped to 0."""
+    if joint == "locked":
+        lam = eigvalsh_pair(K[np.ix_(qi, qi)], M[np.ix_(qi, qi)])
+    else:
+        lam = eigvalsh_pair(K, M)[M.shape[0] - qi.size:]
+    return np.sqrt(np.clip(lam, 0.0, None))
 
 
 def no_point_torquers(act: np.ndarray | None, engine: str) -> None:
@@ -182,6 +200,23 @@ class SingleLinkPlant:
         """Eqs. 54-55 (``flexsim.model.single_link.rhs``) under ``torque`` (B|1,) or (B|1, 1)."""
         no_point_torquers(act, self.engine)
         return _sl.rhs(self.model, torque)
+
+    def frequencies(self, x0: np.ndarray | None = None, joint: str = "free") -> np.ndarray:
+        """In-plane frequencies at rest (Eqs. 54-55 linearised, ``flexsim.analysis.modes.
+        in_plane_frequencies`` at Ω = 0): eig(k, m − f fᵀ/I_1) with the joint free, eig(k,
+        m − φ'fᵀ − fφ'ᵀ + I_1 φ'φ'ᵀ) locked; NaN for a negative eigenvalue (x0 unused)."""
+        md = self.model
+        m, f, d, I1 = md.m[0], md.f[0], md.dphi0[0], float(md.I1[0])
+        if joint == "locked":
+            Mr = m - np.outer(d, f) - np.outer(f, d) + I1 * np.outer(d, d)
+        else:
+            Mr = m - np.outer(f, f) / I1
+        if not md.n_modes:
+            return np.zeros(0)
+        lam = eigvalsh_pair(md.k[0] - md.S[0] * 0.0**2, Mr)
+        lam = np.where(np.abs(lam) < 1e-12 * max(1.0, float(np.max(np.abs(lam)))), 0.0, lam)
+        with np.errstate(invalid="ignore"):
+            return np.where(lam >= 0.0, np.sqrt(np.abs(lam)), np.nan)
 
     def readings(self, x: np.ndarray, sensors: Sensors
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -272,6 +307,18 @@ class ChainPlant:
 
         return rhs(self.model, torque, act)
 
+    def frequencies(self, x0: np.ndarray, joint: str = "free") -> np.ndarray:
+        """Elastic frequencies of M(y0) and the links' stiffness K (``_elastic_frequencies``)."""
+        from flexsim.model.chain import mass_matrix
+
+        model = self.model
+        M = mass_matrix(model, np.asarray(x0, float)[None, :model.n])[0]
+        K = np.zeros_like(M)
+        for L in model.links:
+            K[np.ix_(L.q_index, L.q_index)] = L.k[0]
+        qi = np.concatenate([L.q_index for L in model.links]).astype(int)
+        return _elastic_frequencies(M, K, qi, joint)
+
     def readings(self, x: np.ndarray, sensors: Sensors
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The encoders of Eq. 27 (``flexsim.model.chain.outputs``: linear in y, so the same
@@ -350,6 +397,14 @@ class NLChainPlant:
     @property
     def n_state(self) -> int:
         return 2 * self.nl.n + 1
+
+    def frequencies(self, x0: np.ndarray, joint: str = "free") -> np.ndarray:
+        """Elastic frequencies of its M(y0) and stiffness (``_elastic_frequencies``)."""
+        from flexsim.model.chain_nl import evaluate, modal_index, stiffness_matrix
+
+        y0 = np.asarray(x0, float)[None, :self.nl.n]
+        M = evaluate(self.nl, y0, np.zeros_like(y0))["M"][0]
+        return _elastic_frequencies(M, stiffness_matrix(self.nl), modal_index(self.nl), joint)
 
     def readings(self, x: np.ndarray, sensors: Sensors
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
