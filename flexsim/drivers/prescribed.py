@@ -52,7 +52,7 @@ from flexsim.controllers.references import RestToRest
 from flexsim.drivers.simulate import to_log
 from flexsim.drivers.trajectory import DivergenceError, Trajectory
 from flexsim.errors import ScenarioError
-from flexsim.model.single_link import SingleLinkModel, mass_matrix, matvec
+from flexsim.model.single_link import SingleLinkModel
 from flexsim.results.log import Log
 from flexsim.results.monitors import RUNAWAY_LIMIT, attach_monitors
 from flexsim.rk4 import run_steps
@@ -222,23 +222,13 @@ def _build_nonlinear(scenario: Scenario) -> PrescribedSystem:
 
 def nonlinear_constrained(nl, y: np.ndarray, yd: np.ndarray, q_dd: np.ndarray,
                           ) -> tuple[np.ndarray, np.ndarray]:
-    """ÿ (B, n) and the drive torque T (B,) of the nonlinear chain with joint 1 following q̈:
-    [[M, −b], [cᵀ, 0]] [ÿ; T] = [−G; q̈] with b the joint torque's column of B(y) and c the
-    encoder row (equal to b: with the orientation constraints the torque acts on exactly the
-    joint angle)."""
-    from flexsim.model.chain_nl import encoder_matrix, evaluate
+    """ÿ (B, n) and the drive torque T (B,) of the nonlinear chain with joint 1 following q̈
+    (``plant_constrained`` on ``NLChainPlant.terms``, c the encoder row: equal to the torque's
+    column b, with the orientation constraints the torque acts on exactly the joint angle)."""
+    from flexsim.model.chain_nl import encoder_matrix
+    from flexsim.model.plant import NLChainPlant
 
-    ev = evaluate(nl, y, yd)
-    M, G, b = ev["M"], ev["G"], ev["B"][:, :, 0]
-    B, n = y.shape
-    c = encoder_matrix(nl)[0]
-    A = np.zeros((B, n + 1, n + 1))
-    A[:, :n, :n] = M
-    A[:, :n, n] = -b
-    A[:, n, :n] = c
-    r = np.concatenate([-G, np.broadcast_to(q_dd, (B,))[:, None]], axis=1)
-    sol = np.linalg.solve(A, r[..., None])[..., 0]
-    return sol[:, :n], sol[:, n]
+    return plant_constrained(NLChainPlant(nl), y, yd, encoder_matrix(nl)[0], q_dd)
 
 
 def _simulate_nonlinear(ps: PrescribedSystem) -> Log:
@@ -285,30 +275,45 @@ def _simulate_nonlinear(ps: PrescribedSystem) -> Log:
     return log
 
 
+def constrained_solve(M: np.ndarray, G: np.ndarray, b: np.ndarray, c: np.ndarray,
+                      q_dd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """ÿ (B, n) and the drive torque T (B,) [N m] of M ÿ + G = b T with the joint angle
+    q = cᵀ y following q̈ (module doc): [[M, −b], [cᵀ, 0]] [ÿ; T] = [−G; q̈], batched (one
+    (n+1)² solve per case).  M (B, n, n), G (B, n), b (B, n) the driven joint's column of the
+    plant's input matrix, c (n,) or (B, n) its encoder row (Eq. 27), q_dd (B,)."""
+    B, n = G.shape
+    A = np.zeros((B, n + 1, n + 1))
+    A[:, :n, :n] = M
+    A[:, :n, n] = -b
+    A[:, n, :n] = c
+    r = np.concatenate([-G, np.broadcast_to(q_dd, (B,))[:, None]], axis=1)
+    sol = np.linalg.solve(A, r[..., None])[..., 0]
+    return sol[:, :n], sol[:, n]
+
+
+def plant_constrained(plant, y: np.ndarray, yd: np.ndarray, c: np.ndarray | None,
+                      q_dd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``constrained_solve`` on ``plant.terms(y, ẏ)`` (y, ẏ (B, n)), joint 1 driven; ``c``
+    None: the torque's own column (q = bᵀ y: a moment at the pin does work T δq, Eq. 58)."""
+    M, G, Bm = plant.terms(y, yd)
+    b = Bm[:, :, 0]
+    return constrained_solve(M, G, b, b if c is None else c, q_dd)
+
+
 def constrained_accelerations(model: SingleLinkModel, u: np.ndarray, th_d: np.ndarray,
                               u_d: np.ndarray, q_dd: np.ndarray,
                               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """θ̈ (B,), ü (B, N) and the drive torque T (B,) [N m] under q̈ prescribed (module doc).
+    """θ̈ (B,), ü (B, N) and the drive torque T (B,) [N m] of the single link under q̈
+    prescribed (``plant_constrained`` on ``SingleLinkPlant.terms``: Eqs. 54-55, c = b).
 
-    u, u_d : (B, N) [sqrt(kg) m, /s]; th_d, q_dd : (B,) [rad/s, rad/s²].  Solves the augmented
-    system [[M, −b], [bᵀ, 0]] [ÿ; T] = [−G; q̈] batched (one (N+2)² solve per case).
-    """
-    B, N = u.shape
-    M = mass_matrix(model, u)
-    Su = matvec(model.S, u)
-    G = np.empty((B, N + 1))
-    G[:, 0] = 2.0 * th_d * np.einsum("bi,bi->b", Su, u_d)
-    G[:, 1:] = matvec(model.k, u) - (th_d * th_d)[:, None] * Su
-    b = np.empty((B, N + 1))
-    b[:, 0] = 1.0
-    b[:, 1:] = np.broadcast_to(model.dphi0, (B, N))
-    A = np.zeros((B, N + 2, N + 2))
-    A[:, :N + 1, :N + 1] = M
-    A[:, :N + 1, N + 1] = -b
-    A[:, N + 1, :N + 1] = b
-    rhs_ = np.concatenate([-G, q_dd[:, None]], axis=1)
-    sol = np.linalg.solve(A, rhs_[..., None])[..., 0]
-    return sol[:, 0], sol[:, 1:N + 1], sol[:, N + 1]
+    u, u_d : (B, N) [sqrt(kg) m, /s]; th_d, q_dd : (B,) [rad/s, rad/s²]."""
+    from flexsim.model.plant import SingleLinkPlant
+
+    B = u.shape[0]
+    y = np.concatenate([np.zeros((B, 1)), u], axis=1)    # M, G, b do not depend on θ
+    yd = np.concatenate([th_d[:, None], u_d], axis=1)
+    ydd, T = plant_constrained(SingleLinkPlant(model), y, yd, None, q_dd)
+    return ydd[:, 0], ydd[:, 1:], T
 
 
 def _eval_time(t: float, t_mid: float) -> float:
@@ -318,20 +323,22 @@ def _eval_time(t: float, t_mid: float) -> float:
 
 def prescribed_rhs(model: SingleLinkModel, motion: Motion):
     """ẋ of the state [θ, u, θ̇, u̇, W] (batch-first (B, 2N+3)) under the prescribed law."""
+    from flexsim.model.plant import SingleLinkPlant
+
     N = model.n_modes
     n = N + 1
     d0 = model.dphi0
+    plant = SingleLinkPlant(model)
 
     def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
         B = x.shape[0]
         _, _, qdd = motion(_eval_time(t, t_mid))
         qdd = np.broadcast_to(np.ravel(qdd)[:1] if np.size(qdd) == 1 else qdd, (B,))
-        u, th_d, u_d = x[:, 1:n], x[:, n], x[:, n + 1:2 * n]
-        th_dd, u_dd, T = constrained_accelerations(model, u, th_d, u_d, qdd)
+        th_d, u_d = x[:, n], x[:, n + 1:2 * n]
+        ydd, T = plant_constrained(plant, x[:, :n], x[:, n:2 * n], None, qdd)
         out = np.empty_like(x)
         out[:, :n] = x[:, n:2 * n]
-        out[:, n] = th_dd
-        out[:, n + 1:2 * n] = u_dd
+        out[:, n:2 * n] = ydd
         out[:, 2 * n] = T * (th_d + np.sum(np.broadcast_to(d0, u_d.shape) * u_d, axis=1))
         return out
 
