@@ -33,6 +33,7 @@ from flexsim.model.plant import (
     ChainPlant,
     Sensors,
     Torque,
+    chain_log_attrs,
     coordinate_names,
     no_point_torquers,
 )
@@ -192,6 +193,9 @@ class ExactPlant:
             if mean:
                 data["tip_deflection_out"][:, j] = data["tip_deflection_out_mean"][:, j]
         return data
+
+    def log_attrs(self, system) -> dict:
+        return chain_log_attrs(self, system)
 
     def units(self) -> dict[str, str]:
         return {**COMMON_UNITS, "tip_deflection_out_mean": "m", "theta_principal": "rad",

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexsim.drivers.trajectory import DivergenceError, Trajectory
-from flexsim.model.plant import ChainPlant, Plant, chain_log_attrs
+from flexsim.model.plant import ChainPlant, Plant
 from flexsim.results.log import Log
 from flexsim.rk4 import integrate
 
@@ -45,11 +45,11 @@ def compiled_plant_batch(plant: Plant, torque, x0: np.ndarray, dt: float, n_step
     ``NLChainPlant.integrate``: ``flexsim.model.chain_nl.integrate``; the exact engine's
     ``ExactPlant.integrate``: its inputs sampled beforehand), or None where the plant has none
     or it does not apply (a torque it does not evaluate).  Every plant's ``integrate`` has this
-    contract: (t, X (R, B, n_state), torque records (R, B, p), n_done), or None; a fifth
+    contract (the Plant protocol's, where it does not apply it returns None): (t, X (R, B,
+    n_state), torque records (R, B, p), n_done), or None; a fifth
     element, where present, is the log's values the integration made itself
     (``Trajectory.records``)."""
-    fn = getattr(plant, "integrate", None)
-    res = fn(torque, x0, dt, n_steps, record_every) if fn is not None else None
+    res = plant.integrate(torque, x0, dt, n_steps, record_every)
     if res is None:
         return None
     t, X, tau, n_done, *rec = res
@@ -82,8 +82,7 @@ def plant_log(system, traj: Trajectory, rigid: Trajectory) -> Log:
     attrs = {"scenario": system.scenario.text, "name": system.scenario.name,
              "complete": traj.n_done == system.n_steps, "dt": system.dt,
              "warnings": "\n".join(system.warnings)}
-    log_attrs = getattr(plant, "log_attrs", None)
-    attrs.update(log_attrs(system) if log_attrs is not None else chain_log_attrs(plant, system))
+    attrs.update(plant.log_attrs(system))
     if system.maneuver_time is not None:
         attrs["maneuver_time"] = system.maneuver_time
     if isinstance(system.theta_final, (tuple, list)):   # one per coordinate (None: not given)

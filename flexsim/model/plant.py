@@ -37,18 +37,19 @@ state lives in the driver).  What a driver needs of it:
                   linearised at rest at the configuration of the state x0, with the joints
                   ``free`` (torque driven) or ``locked`` (the closed loop's shapers and
                   damping layer design on them)
-``integrate(torque, x0, dt, n_steps, record_every)``  optional: the compiled whole
-                  integration (t, X (R, B, n_state), torque records (R, B, p), n_done), or
-                  None where it does not apply; a fifth element, where a plant adds one, is
-                  the log values its integration made (``outputs(X, records)`` takes them:
-                  the nonlinear chain's planar single link)
+``integrate(torque, x0, dt, n_steps, record_every)``  the compiled whole integration
+                  (t, X (R, B, n_state), torque records (R, B, p), n_done), or None where it
+                  does not apply (then the driver steps ``dynamics``); a fifth element, where
+                  a plant adds one, is the log values its integration made (``outputs(X,
+                  records)`` takes them: the nonlinear chain's planar single link)
 
 The RK4 stability limit dt·ω_max ≤ 2√2 is checked where each model is built, on its own
 frequencies (``flexsim.build.linear_frequencies``, the exact model's ``omega_max``, the
 monitors' ``flexsim.results.monitors``): the plant promises no ``omega_max`` of its own.
 
-``log_attrs(system)``  the plant's own attributes of the run log (the chains: ``coordinates``,
-                  ``n_links``, ``engine``; the single link: none, the paper's layout)
+``log_attrs(system)``  the plant's own attributes of the run log (the chains and the exact
+                  engine: ``coordinates``, ``n_links``, ``engine``, ``chain_log_attrs``; the
+                  single link: none, the paper's layout)
 
 Implementations: ``SingleLinkPlant`` (the closed form of Eqs. 54-55, ``flexsim.model.single_link``:
 the fast path and the oracle; the modal chain reproduces it to 1e-11, tested), ``ChainPlant``
@@ -102,7 +103,12 @@ class Plant(Protocol):
 
     def frequencies(self, x0: np.ndarray, joint: str = "free") -> np.ndarray: ...
 
+    def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
+                  record_every: int = 1) -> tuple | None: ...
+
     def units(self) -> dict[str, str]: ...
+
+    def log_attrs(self, system) -> dict: ...
 
 
 @dataclass(frozen=True)
@@ -377,6 +383,9 @@ class ChainPlant:
         }
         return data
 
+    def log_attrs(self, system) -> dict:
+        return chain_log_attrs(self, system)
+
     def units(self) -> dict[str, str]:
         return COMMON_UNITS
 
@@ -504,6 +513,9 @@ class NLChainPlant:
             "tip_deflection": tips[0], "tip_deflection_out": tips[1],
             "tip_position": tips[2], **en,
         }
+
+    def log_attrs(self, system) -> dict:
+        return chain_log_attrs(self, system)
 
     def units(self) -> dict[str, str]:
         return COMMON_UNITS
