@@ -202,3 +202,35 @@ def test_plant_frequencies_agree_across_engines_and_with_the_analysis(joint, tmp
         # pinned-free functions (f = 0) those are its free frequencies; docs/notes-issue22.md)
         np.testing.assert_allclose(chain.plant_frequencies(joint), w1, rtol=1e-9)
     assert w1.size == 3 and np.all(np.diff(w1) > 0)
+
+
+def test_the_drivers_ask_the_plant_nothing_but_its_protocol():
+    # no isinstance/getattr/hasattr probing of a plant in the open- and closed-loop drivers,
+    # and none of the deleted loop-plant adapters left in flexsim (planted probes are found)
+    import ast
+
+    root = Path(__file__).resolve().parents[1] / "flexsim"
+
+    def probes(src: str) -> list[str]:
+        found = []
+        for node in ast.walk(ast.parse(src)):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                    and node.func.id in ("isinstance", "getattr", "hasattr") and node.args):
+                text = ast.unparse(node)
+                first = ast.unparse(node.args[0])
+                if "plant" in first.lower() or (node.func.id == "isinstance"
+                                                and "Plant" in ast.unparse(node.args[1])):
+                    found.append(text)
+        return found
+
+    assert probes("isinstance(cl.plant, SingleLinkPlant)\ngetattr(plant, 'exact', None)\n"
+                  "isinstance(x, ChainPlant)\ngetattr(cl, 'lqg', None)") == [
+        "isinstance(cl.plant, SingleLinkPlant)", "getattr(plant, 'exact', None)",
+        "isinstance(x, ChainPlant)"]
+    for name in ("closed_loop_chain.py", "closed_loop.py", "loop_map.py", "simulate_chain.py"):
+        assert probes((root / "drivers" / name).read_text()) == [], name
+    gone = ("SingleLinkLoopPlant", "ModalChainLoopPlant", "NLChainLoopPlant", "ExactLoopPlant",
+            "_RigidArm")
+    for path in root.rglob("*.py"):
+        text = path.read_text()
+        assert not any(g in text for g in gone), path

@@ -1134,9 +1134,6 @@ def to_chain_closed_loop_log(cl: ChainClosedLoop, res: ChainClosedLoopTrajectory
         attrs["extraction_cond"] = max(conds)
     if cl.b_cond is not None:
         attrs["input_matrix_cond"] = cl.b_cond
-    if cl.exact is not None:
-        attrs.update({"engine": "exact", "segments": np.array(cl.exact.segments),
-                      "substeps": cl.exact.substeps})
     return Log(data, units, attrs)
 
 

@@ -195,7 +195,10 @@ class ExactPlant:
         return data
 
     def log_attrs(self, system) -> dict:
-        return chain_log_attrs(self, system)
+        """``chain_log_attrs`` (``engine: exact``) and the run's ``segments`` per link and RK4
+        ``substeps`` per record step (``system``: an ``ExactSystem``)."""
+        return {**chain_log_attrs(self, system), "segments": np.array(system.segments),
+                "substeps": system.substeps}
 
     def units(self) -> dict[str, str]:
         return {**COMMON_UNITS, "tip_deflection_out_mean": "m", "theta_principal": "rad",
@@ -543,8 +546,6 @@ def run_exact(system: ExactSystem) -> Log:
                                   f"{traj.n_done * system.dt:.4g} s", log)
     else:
         log = simulate_plant(system)
-    log.attrs.update({"engine": "exact", "segments": np.array(system.segments),
-                      "substeps": system.substeps})
     tf = log.attrs.get("theta_final")
     if tf is not None and np.size(tf) == 1:  # one coordinate: a number, as the single link's
         log.attrs["theta_final"] = float(np.ravel(tf)[0])
