@@ -54,9 +54,9 @@ class System(RunSetup):
         """The rigid comparison link I_1 θ̈ = T (``single_link.rigid_single_link``), made once
         per system (a closed loop steps it and reads its terms and outputs)."""
         from flexsim.model.plant import SingleLinkPlant
-        from flexsim.model.single_link import rigid_single_link
+        from flexsim.model.single_link import without_modes
 
-        return SingleLinkPlant(rigid_single_link(self.integrals, float(self.model.length[0])))
+        return SingleLinkPlant(without_modes(self.model))
 
     @property
     def joint_names(self) -> tuple[str, ...]:

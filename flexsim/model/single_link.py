@@ -310,6 +310,18 @@ def energy(model: SingleLinkModel, u: np.ndarray, th_d: np.ndarray, u_d: np.ndar
     )
 
 
+def without_modes(model: SingleLinkModel) -> SingleLinkModel:
+    """``rigid_single_link`` of the links of ``model`` made from the model itself (no modal
+    integrals rebuilt): the same I_1 and lengths, no modes, the same flags and numbers."""
+    from dataclasses import replace
+
+    B = model.I1.shape[0]
+    z2, z3 = np.zeros((B, 0)), np.zeros((B, 0, 0))
+    return replace(model, n_modes=0, m=z3, k=z3, h=z3.copy(), f=z2, dphi0=z2.copy(),
+                   phi_tip=z2.copy(), G_tip=z3.copy(), S=z3.copy(), m_inv=z3.copy(),
+                   g=z2.copy(), c=np.zeros(B), stiffening=True, softening=True)
+
+
 def rigid_single_link(integrals: ModalIntegrals | Sequence[ModalIntegrals],
                       length: float | Sequence[float]) -> SingleLinkModel:
     """The link without its modes (I_1 θ̈ = T): the rigid comparison link of a run (Figs. 6-7);
