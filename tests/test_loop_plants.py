@@ -234,3 +234,22 @@ def test_the_drivers_ask_the_plant_nothing_but_its_protocol():
     for path in root.rglob("*.py"):
         text = path.read_text()
         assert not any(g in text for g in gone), path
+
+
+def test_the_rigid_link_of_a_system_is_rigid_single_link_of_its_integrals():
+    import dataclasses
+
+    from flexsim.build import build
+    from flexsim.scenario import load_scenario
+
+    for name in ("seed_open_loop.yaml", "closed_loop_fig11_modal3.yaml"):
+        s = build(load_scenario(SCEN / name))
+        ref = sl.rigid_single_link(s.integrals, float(s.model.length[0]))
+        got = s.rigid_plant.model
+        assert got.n_modes == 0 and got is s.rigid_plant.model   # made once per system
+        for f in dataclasses.fields(ref):
+            a, b = getattr(ref, f.name), getattr(got, f.name)
+            if isinstance(a, np.ndarray):
+                assert a.shape == b.shape and a.tobytes() == b.tobytes(), f.name
+            else:
+                assert a == b, f.name
