@@ -11,9 +11,13 @@ state lives in the driver).  What a driver needs of it:
                   ``theta1``, ``theta2``, ... (one joint torque each)
 ``n_state``       rows of the batch-last state x (n_state, B); the last row is the work
                   W = ∫ Tᵀ q̇ dt of the joint torques on the joint rates (Eq. 57 generalised)
-``dynamics(torque)``  the right-hand side f(t, x, t_mid) -> ẋ for ``flexsim.rk4.integrate``,
-                  the joint torques ``torque(t, t_mid) -> (B, p)`` [N m] evaluated inside
-                  each stage (``t_mid`` keeps piecewise inputs fourth order)
+``dynamics(torque, act=None)``  the right-hand side f(t, x, t_mid) -> ẋ for
+                  ``flexsim.rk4.integrate``, the joint torques ``torque(t, t_mid) -> (B|1, p)``
+                  [N m] evaluated inside each stage (``t_mid`` keeps piecewise inputs fourth
+                  order); with point torquers ``act`` (n, a), the constant input columns of
+                  their moments (Eq. 30's form; none on the single link and the exact engine),
+                  ``torque`` gives (B|1, p + a), joint torquers first.  A closed loop holds a
+                  torque over each sample: ``torque`` returns that array
 ``terms(y, ẏ)``   M (B, n, n), G (B, n), B (B, n, p) of M(y) ÿ + G(y, ẏ) = B(y) T (Eq. 18-22
                   for the chains, Eqs. 54-55 for the single link; the exact engine's CRBA and
                   bias forces): the mass matrix, the bias forces (Coriolis, centrifugal,
@@ -25,22 +29,36 @@ state lives in the driver).  What a driver needs of it:
                   (R, 3), ``energy/kinetic``, ``strain``, ``gravity``, ``work``, ``vibration``
                   (``flexsim.model.energy``) [SI]; ``units`` gives
                   their units
-``integrate(torque, x0, dt, n_steps, record_every)``  optional: the compiled whole
-                  integration (t, X (R, B, n_state), torque records (R, B, p), n_done), or
-                  None where it does not apply; a fifth element, where a plant adds one, is
-                  the log values its integration made (``outputs(X, records)`` takes them:
-                  the nonlinear chain's planar single link)
-``omega_max``     the highest elastic frequency [rad/s] at the initial configuration, for the
-                  RK4 stability check dt·ω_max ≤ 2√2
+``readings(x, sensors)``  the noise-free sensor readings of the batch-last state x
+                  (n_state, B): encoders q, q̇ (B, p) (Eq. 27) and the distributed sensors
+                  y, ẏ (B, S) of ``sensors`` (a ``Sensors``: link, kind, position each, and
+                  their output matrices on a modal plant's modes), in link order
+``frequencies(x0, joint)``  the elastic frequencies [rad/s], ascending, of the plant
+                  linearised at rest at the configuration of the state x0, with the joints
+                  ``free`` (torque driven) or ``locked`` (the closed loop's shapers and
+                  damping layer design on them)
+``integrate(torque, x0, dt, n_steps, record_every)``  the compiled whole integration
+                  (t, X (R, B, n_state), torque records (R, B, p), n_done), or None where it
+                  does not apply (then the driver steps ``dynamics``); a fifth element, where
+                  a plant adds one, is the log values its integration made (``outputs(X,
+                  records)`` takes them: the nonlinear chain's planar single link)
 
-``log_attrs(system)``  the plant's own attributes of the run log (the chains: ``coordinates``,
-                  ``n_links``, ``engine``; the single link: none, the paper's layout)
+The RK4 stability limit dt·ω_max ≤ 2√2 is checked where each model is built, on its own
+frequencies (``flexsim.build.linear_frequencies``, the exact model's ``omega_max``, the
+monitors' ``flexsim.results.monitors``): the plant promises no ``omega_max`` of its own.
+
+``log_attrs(system)``  the plant's own attributes of the run log (the chains and the exact
+                  engine: ``coordinates``, ``n_links``, ``engine``, ``chain_log_attrs``; the
+                  single link: none, the paper's layout)
 
 Implementations: ``SingleLinkPlant`` (the closed form of Eqs. 54-55, ``flexsim.model.single_link``:
 the fast path and the oracle; the modal chain reproduces it to 1e-11, tested), ``ChainPlant``
 (the paper's modal chain), ``NLChainPlant`` (the nonlinear modal chain) and the exact engine's
-``flexsim.model.exact.ExactPlant``.  The open-loop driver (``flexsim.drivers.simulate_chain``:
-``run_plant_batch``, ``plant_log``, ``simulate_plant``) runs every one of them.
+``flexsim.drivers.exact_run.ExactPlant``.  The open-loop driver (``flexsim.drivers.simulate_chain``:
+``run_plant_batch``, ``plant_log``, ``simulate_plant``) and the closed-loop driver
+(``flexsim.drivers.closed_loop_chain``: the plant and, beside it, the rigid comparison arm
+``rigid_plant`` of the built run, both stepped by ``dynamics`` under the held torque, sensed by
+``readings``) run every one of them.
 """
 
 from __future__ import annotations
@@ -53,6 +71,7 @@ import numpy as np
 
 from flexsim.model import single_link as _sl
 from flexsim.model.energy import energy_datasets, relative_kinetic
+from flexsim.model.linalg import eigvalsh_pair
 
 if TYPE_CHECKING:  # the chain's modules load with the first chain (a single link needs none)
     from flexsim.model.chain import ChainModel
@@ -72,14 +91,67 @@ class Plant(Protocol):
     @property
     def n_state(self) -> int: ...
 
-    def dynamics(self, torque: Torque) -> RHS: ...
+    def dynamics(self, torque: Torque, act: np.ndarray | None = None) -> RHS: ...
 
     def terms(self, y: np.ndarray, yd: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
     def outputs(self, X: np.ndarray) -> dict[str, np.ndarray]: ...
 
+    def readings(self, x: np.ndarray, sensors: Sensors
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: ...
+
+    def frequencies(self, x0: np.ndarray, joint: str = "free") -> np.ndarray: ...
+
+    def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
+                  record_every: int = 1) -> tuple | None: ...
+
     def units(self) -> dict[str, str]: ...
+
+    def log_attrs(self, system) -> dict: ...
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """The distributed sensors a plant's ``readings`` reads (``flexsim.sensing``'s kinds).
+
+    ``where``: (link, kind, at) of each, in link order (``at`` [m] from the link root); a
+    modal plant reads y_j = C_j q_j with ``C`` (per link, (S_j, N_y,j): the shapes' values,
+    slopes or curvatures at the sensors, ``flexsim.sensing.output_matrix``) on the in-plane
+    coordinates ``index`` (per link) of y; the exact engine reads ``where`` on its elements
+    and takes the rates by a central difference of step ``rate_eps`` [s] along the velocity
+    (``flexsim.drivers.exact_run.measure``)."""
+
+    where: tuple[tuple[int, str, float], ...] = ()
+    C: tuple[np.ndarray, ...] = ()
+    index: tuple[np.ndarray, ...] = ()
+    rate_eps: float | None = None
+
+
+def _linear_readings(sensors: Sensors, yv: np.ndarray, ydv: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """y, ẏ (B, S) of sensors linear in the modal coordinates (a modal chain's, batch first)."""
+    B = yv.shape[0]
+    y = [yv[:, qi] @ C.T for C, qi in zip(sensors.C, sensors.index)]
+    y_d = [ydv[:, qi] @ C.T for C, qi in zip(sensors.C, sensors.index)]
+    return (np.concatenate(y, axis=1) if y else np.zeros((B, 0)),
+            np.concatenate(y_d, axis=1) if y_d else np.zeros((B, 0)))
+
+
+def _elastic_frequencies(M: np.ndarray, K: np.ndarray, qi: np.ndarray, joint: str
+                         ) -> np.ndarray:
+    """√λ of K v = λ M v on the elastic coordinates qi (``locked``: the others held) or of the
+    whole chain with its rigid modes dropped (``free``), ascending, negatives clipped to 0."""
+    if joint == "locked":
+        lam = eigvalsh_pair(K[np.ix_(qi, qi)], M[np.ix_(qi, qi)])
+    else:
+        lam = eigvalsh_pair(K, M)[M.shape[0] - qi.size:]
+    return np.sqrt(np.clip(lam, 0.0, None))
+
+
+def no_point_torquers(act: np.ndarray | None, engine: str) -> None:
+    if act is not None and act.shape[1]:
+        raise ValueError(f"the {engine} plant takes no point torquers")
 
 
 def coordinate_names(base_rotation: bool, n_links: int) -> tuple[str, ...]:
@@ -130,8 +202,38 @@ class SingleLinkPlant:
     def n_state(self) -> int:
         return 2 * self.model.n_modes + 3
 
-    def dynamics(self, torque: Torque) -> RHS:
+    def dynamics(self, torque: Torque, act: np.ndarray | None = None) -> RHS:
+        """Eqs. 54-55 (``flexsim.model.single_link.rhs``) under ``torque`` (B|1,) or (B|1, 1)."""
+        no_point_torquers(act, self.engine)
         return _sl.rhs(self.model, torque)
+
+    def frequencies(self, x0: np.ndarray | None = None, joint: str = "free") -> np.ndarray:
+        """In-plane frequencies at rest (Eqs. 54-55 linearised, ``flexsim.analysis.modes.
+        in_plane_frequencies`` at Ω = 0): eig(k, m − f fᵀ/I_1) with the joint free, eig(k,
+        m − φ'fᵀ − fφ'ᵀ + I_1 φ'φ'ᵀ) locked; NaN for a negative eigenvalue (x0 unused)."""
+        md = self.model
+        m, f, d, I1 = md.m[0], md.f[0], md.dphi0[0], float(md.I1[0])
+        if joint == "locked":
+            Mr = m - np.outer(d, f) - np.outer(f, d) + I1 * np.outer(d, d)
+        else:
+            Mr = m - np.outer(f, f) / I1
+        if not md.n_modes:
+            return np.zeros(0)
+        lam = eigvalsh_pair(md.k[0] - md.S[0] * 0.0**2, Mr)
+        lam = np.where(np.abs(lam) < 1e-12 * max(1.0, float(np.max(np.abs(lam)))), 0.0, lam)
+        with np.errstate(invalid="ignore"):
+            return np.where(lam >= 0.0, np.sqrt(np.abs(lam)), np.nan)
+
+    def readings(self, x: np.ndarray, sensors: Sensors
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """q = θ + φ'_a(0) u_a, q̇ (B, 1) (Eq. 27) and y = C u, ẏ (B, S) (``sensors.C[0]``)."""
+        n = self.model.n_modes + 1
+        dphi0 = self.model.dphi0[0]
+        u, u_d = x[1:n], x[n + 1:2 * n]
+        q = x[0] + dphi0 @ u
+        q_d = x[n] + dphi0 @ u_d
+        C = sensors.C[0] if sensors.C else np.zeros((0, n - 1))
+        return q[:, None], q_d[:, None], (C @ u).T, (C @ u_d).T
 
     def integrate(self, torque: Torque, x0: np.ndarray, dt: float, n_steps: int,
                   record_every: int = 1):
@@ -205,10 +307,34 @@ class ChainPlant:
     def n_state(self) -> int:
         return 2 * self.model.n + 1
 
-    def dynamics(self, torque: Torque) -> RHS:
+    def dynamics(self, torque: Torque, act: np.ndarray | None = None) -> RHS:
+        """``flexsim.model.chain.rhs`` (with the point torquers' columns ``act``)."""
         from flexsim.model.chain import rhs
 
-        return rhs(self.model, torque)
+        return rhs(self.model, torque, act)
+
+    def frequencies(self, x0: np.ndarray, joint: str = "free") -> np.ndarray:
+        """Elastic frequencies of M(y0) and the links' stiffness K (``_elastic_frequencies``)."""
+        from flexsim.model.chain import mass_matrix
+
+        model = self.model
+        M = mass_matrix(model, np.asarray(x0, float)[None, :model.n])[0]
+        K = np.zeros_like(M)
+        for L in model.links:
+            K[np.ix_(L.q_index, L.q_index)] = L.k[0]
+        qi = np.concatenate([L.q_index for L in model.links]).astype(int)
+        return _elastic_frequencies(M, K, qi, joint)
+
+    def readings(self, x: np.ndarray, sensors: Sensors
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The encoders of Eq. 27 (``flexsim.model.chain.outputs``: linear in y, so the same
+        map gives the rates) and y_j = C_j q_j per link."""
+        from flexsim.model.chain import outputs
+
+        n = self.model.n
+        yv, ydv = x[:n].T, x[n:2 * n].T
+        q, q_d = outputs(self.model, yv)["q"], outputs(self.model, ydv)["q"]
+        return (q, q_d) + _linear_readings(sensors, yv, ydv)
 
     def terms(self, y: np.ndarray, yd: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -257,6 +383,9 @@ class ChainPlant:
         }
         return data
 
+    def log_attrs(self, system) -> dict:
+        return chain_log_attrs(self, system)
+
     def units(self) -> dict[str, str]:
         return COMMON_UNITS
 
@@ -277,6 +406,26 @@ class NLChainPlant:
     @property
     def n_state(self) -> int:
         return 2 * self.nl.n + 1
+
+    def frequencies(self, x0: np.ndarray, joint: str = "free") -> np.ndarray:
+        """Elastic frequencies of its M(y0) and stiffness (``_elastic_frequencies``)."""
+        from flexsim.model.chain_nl import evaluate, modal_index, stiffness_matrix
+
+        y0 = np.asarray(x0, float)[None, :self.nl.n]
+        M = evaluate(self.nl, y0, np.zeros_like(y0))["M"][0]
+        return _elastic_frequencies(M, stiffness_matrix(self.nl), modal_index(self.nl), joint)
+
+    def readings(self, x: np.ndarray, sensors: Sensors
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The encoders q = E y (``flexsim.model.chain_nl.encoder_matrix``, Eq. 27, as the log's
+        ``q``) and y_j = C_j q_j per link: the modal coordinates read as on the paper's chain
+        (slopes and curvatures of the field exactly, deflections to first order)."""
+        from flexsim.model.chain_nl import encoder_matrix
+
+        n = self.nl.n
+        yv, ydv = x[:n].T, x[n:2 * n].T
+        E = encoder_matrix(self.nl)
+        return (yv @ E.T, ydv @ E.T) + _linear_readings(sensors, yv, ydv)
 
     def dynamics(self, torque: Torque, act: np.ndarray | None = None) -> RHS:
         """f(t, x, t_mid) on the batch-last x (2n+1, B); ``torque(t, t_mid)`` gives the joint
@@ -364,6 +513,9 @@ class NLChainPlant:
             "tip_deflection": tips[0], "tip_deflection_out": tips[1],
             "tip_position": tips[2], **en,
         }
+
+    def log_attrs(self, system) -> dict:
+        return chain_log_attrs(self, system)
 
     def units(self) -> dict[str, str]:
         return COMMON_UNITS
