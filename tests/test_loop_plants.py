@@ -198,9 +198,9 @@ def test_plant_frequencies_agree_across_engines_and_with_the_analysis(joint, tmp
     ref = in_plane_frequencies(ig, [0.0], stiffening_matrix(ig, m.stiffening, m.softening),
                                joint)[0]
     np.testing.assert_allclose(w1, ref, rtol=1e-14)
-    if joint == "free":   # (locked: the chain holds its frame angle θ, not the joint: on
-        # pinned-free functions (f = 0) those are its free frequencies; docs/notes-issue22.md)
-        np.testing.assert_allclose(chain.plant_frequencies(joint), w1, rtol=1e-9)
+    # locked: the chain holds its encoder (q = θ + φ'(0)·u), not its frame angle θ (which
+    # on pinned-free functions gave the free frequencies, 15.8 for 4.07 rad/s)
+    np.testing.assert_allclose(chain.plant_frequencies(joint), w1, rtol=1e-9)
     assert w1.size == 3 and np.all(np.diff(w1) > 0)
 
 
@@ -253,3 +253,24 @@ def test_the_rigid_link_of_a_system_is_rigid_single_link_of_its_integrals():
                 assert a.shape == b.shape and a.tobytes() == b.tobytes(), f.name
             else:
                 assert a == b, f.name
+
+
+def test_locked_frequencies_of_a_chain_hold_its_joints_against_the_exact_engine():
+    # a two-link arm with its joints locked: the nonlinear chain (clamped-loaded functions,
+    # 6 modes per link) against the exact engine's finite elements of the same arm, an
+    # independent model: holding the encoders q = E y, not the frame angles, is what locks
+    # a joint (the second link's joint angle includes link 1's tip slope)
+    from flexsim.build_chain import build_chain
+    from flexsim.drivers.exact_run import build_exact_plant
+    from flexsim.scenario import load_scenario
+
+    base = SCEN / "planar_two_link.yaml"
+    shapes = ["links.0.shape=clamped-loaded", "links.1.shape=clamped-loaded"]
+    sy = build_chain(load_scenario(base, ["model.kinematics=exact", "model.kinetic_energy=full",
+                                          "model.orientation_constraints=true",
+                                          "links.0.modes=6", "links.1.modes=6", *shapes]))
+    ex = build_exact_plant(load_scenario(base, ["model.engine=exact", *shapes]))
+    for joint, tol in (("locked", 2e-3), ("free", 1e-3)):
+        w = sy.plant.frequencies(sy.x0[0], joint)[:4]
+        w_fe = ex.plant.frequencies(None, joint)[:4]
+        np.testing.assert_allclose(w, w_fe, rtol=tol)

@@ -138,12 +138,17 @@ def _linear_readings(sensors: Sensors, yv: np.ndarray, ydv: np.ndarray
             np.concatenate(y_d, axis=1) if y_d else np.zeros((B, 0)))
 
 
-def _elastic_frequencies(M: np.ndarray, K: np.ndarray, qi: np.ndarray, joint: str
-                         ) -> np.ndarray:
-    """√λ of K v = λ M v on the elastic coordinates qi (``locked``: the others held) or of the
-    whole chain with its rigid modes dropped (``free``), ascending, negatives clipped to 0."""
+def _elastic_frequencies(M: np.ndarray, K: np.ndarray, qi: np.ndarray, joint: str,
+                         E: np.ndarray) -> np.ndarray:
+    """√λ of K v = λ M v with the joints locked (``locked``: the encoders q = E y held, Eq. 27,
+    so on the null space of E, as the closed form's Eq. 54 holds q = θ + φ'·u) or of the
+    whole chain with its rigid modes dropped (``free``), ascending, negatives clipped to 0.
+    (Holding the frame angles instead gives the free frequencies on pinned-free functions,
+    whose frame is not the joint: 15.8 against 4.07 rad/s on the Fig. 11 link.)"""
     if joint == "locked":
-        lam = eigvalsh_pair(K[np.ix_(qi, qi)], M[np.ix_(qi, qi)])
+        _, _, vt = np.linalg.svd(E)
+        Nl = vt[E.shape[0]:].T                  # (n, n − p): the motions the encoders miss
+        lam = eigvalsh_pair(Nl.T @ K @ Nl, Nl.T @ M @ Nl)
     else:
         lam = eigvalsh_pair(K, M)[M.shape[0] - qi.size:]
     return np.sqrt(np.clip(lam, 0.0, None))
@@ -323,7 +328,10 @@ class ChainPlant:
         for L in model.links:
             K[np.ix_(L.q_index, L.q_index)] = L.k[0]
         qi = np.concatenate([L.q_index for L in model.links]).astype(int)
-        return _elastic_frequencies(M, K, qi, joint)
+        from flexsim.model.chain import outputs
+
+        E = outputs(model, np.eye(model.n))["q"].T          # q = E y (Eq. 27: linear in y)
+        return _elastic_frequencies(M, K, qi, joint, E)
 
     def readings(self, x: np.ndarray, sensors: Sensors
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -409,11 +417,12 @@ class NLChainPlant:
 
     def frequencies(self, x0: np.ndarray, joint: str = "free") -> np.ndarray:
         """Elastic frequencies of its M(y0) and stiffness (``_elastic_frequencies``)."""
-        from flexsim.model.chain_nl import evaluate, modal_index, stiffness_matrix
+        from flexsim.model.chain_nl import encoder_matrix, evaluate, modal_index, stiffness_matrix
 
         y0 = np.asarray(x0, float)[None, :self.nl.n]
         M = evaluate(self.nl, y0, np.zeros_like(y0))["M"][0]
-        return _elastic_frequencies(M, stiffness_matrix(self.nl), modal_index(self.nl), joint)
+        return _elastic_frequencies(M, stiffness_matrix(self.nl), modal_index(self.nl), joint,
+                                    encoder_matrix(self.nl))
 
     def readings(self, x: np.ndarray, sensors: Sensors
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
