@@ -913,6 +913,14 @@ def _run(lo, hi, x0, steps, profiles, scal, arrs, X, done):
                   arrs, X, done)
 
 
+def _lanes_for(B: int) -> bool:
+    """Whether a batch of B cases of the planar single link runs in lanes
+    (``flexsim.model.single_link_lanes.use_lanes``: the same bits per case)."""
+    from flexsim.model.single_link_lanes import use_lanes
+
+    return use_lanes(B)
+
+
 def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
               record_every: int = 1, parallel: bool | None = None, records: bool = False):
     """``flexsim.rk4.integrate(NLChainPlant(m).dynamics(torque), x0.T, dt, n_steps,
@@ -927,13 +935,18 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
     dynamics.  ``parallel``: threads over
     cases; None chooses by ``use_parallel``.  With ``records`` a fifth element: the log's
     values of every record that need the terms (R, B, ``single_link_nl.N_RECORD``), made by
-    the integration itself on the planar single link's kernel, else None."""
+    the integration itself on the planar single link's kernel, else None.  There a batch of
+    at least ``single_link_lanes.MIN_CASES`` cases runs in lanes (``run_lanes``: each case
+    the bits of its run alone); a single run never does."""
     from flexsim.model.chain_numba import run_compiled
 
     one = _planar(m)
     if one is not None:
         from flexsim.model.single_link_nl import N_RECORD, run
 
+        kernel = run
+        if np.ndim(x0) == 2 and _lanes_for(np.shape(x0)[0]):
+            from flexsim.model.single_link_lanes import run_lanes as kernel
         n_rec = int(n_steps) // max(int(record_every), 1) + 1
         O = np.empty((0, 0, N_RECORD))
 
@@ -942,7 +955,7 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
             O = np.empty((n_rec, B, N_RECORD)) if records else O
             return (*one, O)
 
-        res = run_compiled(run, torque, x0, m.n, m.n_joints, dt, n_steps, record_every,
+        res = run_compiled(kernel, torque, x0, m.n, m.n_joints, dt, n_steps, record_every,
                            parallel, use_parallel, args, packed=True)
         if res is None or not records:
             return res

@@ -234,7 +234,7 @@ def _moments(N, g, K, mp, wts, CI, V, y, yd, M, Gv, Kq, Cq, cth, sth):
     return S0, S1
 
 
-@njit(cache=True, fastmath={"contract", "reassoc"})
+@njit(cache=True)
 def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
     """M (n, n), G (n,), B (n, 1) of one state into the given arrays; out (6,): gravity
     potential [J], the end point (3) [m] inertial, the tip deflection in the frame in and out

@@ -1,0 +1,131 @@
+"""Lanes for the planar single link on the modal defaults (``flexsim.model.single_link_lanes``,
+issue 26): every case of a batch integrated ``LANES`` at a time has the bits of its run alone
+on the one-case kernel (``single_link_nl.run``) — its records, its ``done`` and its log values
+— for every input kind, exact and second-order fields, gravity, payload, hub and friction, a
+rigid arm, links bent beyond 45° beside links that are not (the libm and the polynomial
+branch in one block), cases that diverge inside a block (each ends alone, where it would
+alone), a part-filled last block and threaded chunks.  The reference is the one-case kernel
+itself (``tests/test_single_link_nl.py`` ties that to the general chain kernel, the oracle).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexsim.build import build
+from flexsim.controllers.profiles import JointInputs, NoInput, Profile, TableProfile
+from flexsim.model import chain_nl as nl
+from flexsim.model import single_link_lanes as lanes
+from flexsim.model.chain_numba import run_compiled
+from flexsim.model.single_link_nl import N_RECORD, run
+from flexsim.scenario import load_scenario
+
+SEED = "scenarios/seed_open_loop.yaml"
+DEFAULTS = ["model.kinematics=exact", "model.kinetic_energy=full",
+            "model.orientation_constraints=true"]
+W = lanes.LANES
+B = 2 * W + 5                  # two whole blocks and a part-filled one
+DT, STEPS, EVERY = 5e-4, 120, 3
+
+
+def _torque(kind: str, n: int, j: int | None = None) -> JointInputs:
+    """Per-case amplitudes and times (sine, bang-bang), or one profile for all; case j's."""
+    pick = slice(None) if j is None else slice(j, j + 1)
+    if kind in ("sine", "bang-bang"):
+        A, T = np.linspace(150.0, 450.0, n), np.linspace(0.015, 0.04, n)
+        return JointInputs((Profile(kind, A[pick], T[pick]),))
+    if kind == "versine":
+        return JointInputs((Profile("versine", np.array([300.0]), np.array([0.02])),))
+    if kind == "table":
+        return JointInputs((TableProfile(np.array([0.0, 0.004, 0.009, 0.009, 0.015]),
+                                         np.array([0.0, 300.0, -100.0, 200.0, 0.0])),))
+    return JointInputs((NoInput(),))
+
+
+def _direct(kernel, m, torque, x0, parallel=False):
+    """``kernel``'s records X, ``done`` per case and log values O, uncut (``chain_nl.
+    integrate``'s call of ``run_compiled``, the outputs kept before the batch is cut at its
+    earliest stop)."""
+    got = {}
+    n_rec = STEPS // EVERY + 1
+
+    def k(lo, hi, *args):
+        kernel(lo, hi, *args)
+        got.update(X=args[-2], done=args[-1], O=args[-3])
+
+    one = nl._planar(m)
+    O = np.full((n_rec, x0.shape[0], N_RECORD), -7.0)
+    assert run_compiled(k, torque, x0, m.n, m.n_joints, DT, STEPS, EVERY, parallel, None,
+                        lambda _: (*one, O), packed=True) is not None
+    return got
+
+
+def _states(s, m, kind):
+    """B initial states: rates of their own; a few cases bent beyond 45° (the libm branch),
+    one that starts non-finite and one that overflows within the first check's 50 steps."""
+    x0 = np.repeat(s.x0, B, axis=0)
+    n = m.n
+    x0[:, n] = np.linspace(-2.0, 2.0, B)
+    if n > 1:
+        x0[:, n + 1] = np.linspace(-3.0, 3.0, B)
+        x0[5::11, 1] = 1.1 / np.abs(m.dPy[0][:, 0]).max()            # slopes to 1.1 rad
+        x0[W + 3, n + 1] = 1e150                                     # overflows
+    x0[7, 0] = np.inf                                                # non-finite at once
+    return x0
+
+
+CASES = [("sine", ()), ("bang-bang", ()), ("versine", ()), ("table", ()), ("none", ()),
+         ("sine", ("model.kinematics=second-order",)),
+         ("sine", ("plane=vertical", "gravity=9.81", "payload.mass=1.5", "payload.inertia=0.3",
+                   "links.0.hub_inertia=2.0", "links.0.joint_damping=0.7",
+                   "links.0.damping=0.02")),
+         ("sine", ("links.0.modes=0",)),
+         ("versine", ("links.0.shape=clamped-free", "links.0.modes=5"))]
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize("kind, sets", CASES)
+def test_lanes_give_each_case_the_bits_of_its_run_alone(kind, sets):
+    """Every record, log value and ``done`` of every case of a batch in lanes equals the case
+    integrated alone on the one-case kernel (the diverging cases: up to their stop, which is
+    theirs; the other cases of their block go on)."""
+    s = build(load_scenario(SEED, DEFAULTS + list(sets)))
+    m = s.nl
+    x0 = _states(s, m, kind)
+    many = _direct(lanes.run_lanes, m, _torque(kind, B), x0)
+    done = many["done"]
+    assert done[7] == 50 and (done == STEPS).sum() >= B - 2
+    if m.n > 1:
+        assert done[W + 3] < STEPS                        # overflowed inside its block
+    for j in range(B):
+        alone = _direct(run, m, _torque(kind, B, j), x0[j:j + 1])
+        assert alone["done"][0] == done[j], j
+        r = done[j] // EVERY + 1
+        np.testing.assert_array_equal(alone["X"][:r, 0], many["X"][:r, j], err_msg=f"X {j}")
+        np.testing.assert_array_equal(alone["O"][:r, 0], many["O"][:r, j], err_msg=f"O {j}")
+    assert np.isfinite(many["O"][:, 0]).all() and (many["O"][:, 0, 0] > 0.0).any()
+
+
+def test_threaded_chunks_and_the_route_of_integrate():
+    """``chain_nl.integrate`` takes the lanes for a batch of ``MIN_CASES`` cases or more and
+    the one-case kernel below; threaded chunks (not multiples of ``LANES``) give the serial
+    bits, and a batch's records equal those of its cases run one by one."""
+    s = build(load_scenario(SEED, DEFAULTS + ["links.0.damping=0.01"]))
+    m = s.nl
+    x0 = np.repeat(s.x0, B, axis=0)
+    x0[:, m.n] = np.linspace(-1.0, 1.0, B)
+    torque = _torque("sine", B)
+    ser = _direct(lanes.run_lanes, m, torque, x0)
+    thr = _direct(lanes.run_lanes, m, torque, x0, parallel=True)
+    for k in ("X", "done", "O"):
+        np.testing.assert_array_equal(ser[k], thr[k], err_msg=k)
+    assert lanes.use_lanes(lanes.MIN_CASES) and not lanes.use_lanes(lanes.MIN_CASES - 1)
+    t, X, tau, n_done, rec = nl.integrate(m, torque, x0, DT, STEPS, EVERY, parallel=False,
+                                          records=True)
+    assert lanes.run_lanes.signatures and n_done == STEPS
+    np.testing.assert_array_equal(X, ser["X"])
+    np.testing.assert_array_equal(rec, ser["O"])
+    few = nl.integrate(m, _torque("sine", B, 4), x0[4:5], DT, STEPS, EVERY, records=True)
+    np.testing.assert_array_equal(few[1][:, 0], X[:, 4])
+    np.testing.assert_array_equal(few[4][:, 0], rec[:, 4])
