@@ -58,148 +58,6 @@ def lane_workspace(N, K):
             np.zeros((4, W)))
 
 
-@njit(inline="always")
-def _field_lanes(N, exact, K, dP, xs, AL, F, R):
-    """The tangent field F at the nodes of the lanes' states xs (S, W) (``single_link_nl.
-    _integrals``' first half, per lane its operations in its order)."""
-    W = LANES
-    n = 1 + N
-    for i in range(K):
-        for lane in range(W):
-            AL[0, i, lane] = 0.0
-            AL[1, i, lane] = 0.0
-        for c in range(N):
-            f = dP[c, i]
-            for lane in range(W):
-                AL[0, i, lane] += f * xs[1 + c, lane]
-                AL[1, i, lane] += f * xs[n + 1 + c, lane]
-    if exact:
-        s1, s2, s3, s4, s5, s6 = _S
-        c1, c2, c3, c4, c5, c6 = _C
-        for lane in range(W):
-            R[7, lane] = 0.0
-        for i in range(K):
-            for lane in range(W):
-                R[7, lane] = max(R[7, lane], abs(AL[0, i, lane]))
-                x = AL[0, i, lane]
-                z = x * x
-                F[1, i, lane] = x + x * z * (s1 + z * (s2 + z * (s3 + z * (s4 + z * (
-                    s5 + z * s6)))))
-                r = c1 + z * (c2 + z * (c3 + z * (c4 + z * (c5 + z * c6))))
-                F[0, i, lane] = 1.0 - 0.5 * z + z * z * r
-        for lane in range(W):
-            if not R[7, lane] <= _QUARTER_PI:       # (``_sincos``: libm beyond 45°)
-                for i in range(K):
-                    F[0, i, lane] = np.cos(AL[0, i, lane])
-                    F[1, i, lane] = np.sin(AL[0, i, lane])
-        for i in range(K):
-            for lane in range(W):
-                a2 = AL[1, i, lane] * AL[1, i, lane]
-                F[2, i, lane] = -F[0, i, lane] * a2
-                F[3, i, lane] = -F[1, i, lane] * a2
-        for c in range(N):
-            for i in range(K):
-                f = dP[c, i]
-                for lane in range(W):
-                    F[4 + 2 * c, i, lane] = -F[1, i, lane] * f
-                    F[5 + 2 * c, i, lane] = F[0, i, lane] * f
-    else:
-        for i in range(K):
-            for lane in range(W):
-                al, ald = AL[0, i, lane], AL[1, i, lane]
-                F[0, i, lane] = 1.0 - 0.5 * al * al
-                F[1, i, lane] = al
-                F[2, i, lane] = -ald * ald
-                F[3, i, lane] = 0.0
-        for c in range(N):
-            for i in range(K):
-                f = dP[c, i]
-                for lane in range(W):
-                    F[4 + 2 * c, i, lane] = -AL[0, i, lane] * f
-                    F[5 + 2 * c, i, lane] = f
-
-
-@njit(inline="always")
-def _cumulative_lanes(P, K, L, Qm, Fw, F, CI, R):
-    """CI = the integrals of F from the joint end, per quantity and panel (``_integrals``'
-    second half; the end values in column K)."""
-    W = LANES
-    for col in range(L):
-        for lane in range(W):
-            R[6, lane] = 0.0
-        for p_ in range(P):
-            b0 = p_ * 6
-            for gg_ in range(6):
-                q0, q1, q2 = Qm[gg_, 0], Qm[gg_, 1], Qm[gg_, 2]
-                q3, q4, q5 = Qm[gg_, 3], Qm[gg_, 4], Qm[gg_, 5]
-                for lane in range(W):
-                    CI[col, b0 + gg_, lane] = R[6, lane] + (
-                        q0 * F[col, b0, lane] + q1 * F[col, b0 + 1, lane]
-                        + q2 * F[col, b0 + 2, lane] + q3 * F[col, b0 + 3, lane]
-                        + q4 * F[col, b0 + 4, lane] + q5 * F[col, b0 + 5, lane])
-            w0, w1, w2, w3, w4, w5 = Fw[0], Fw[1], Fw[2], Fw[3], Fw[4], Fw[5]
-            for lane in range(W):
-                R[6, lane] += (w0 * F[col, b0, lane] + w1 * F[col, b0 + 1, lane]
-                               + w2 * F[col, b0 + 2, lane] + w3 * F[col, b0 + 3, lane]
-                               + w4 * F[col, b0 + 4, lane] + w5 * F[col, b0 + 5, lane])
-        for lane in range(W):
-            CI[col, K, lane] = R[6, lane]
-
-
-@njit(inline="always")
-def _moments_lanes(N, g, nn, wts, CI, xs, M, Gv, R, S, Kq, Cq):
-    """``single_link_nl._moments`` per lane (its sums over the nodes in its order): M's upper
-    triangle, G, and the first moments Σ w ρ into S (rows 1, 2)."""
-    W = LANES
-    n = 1 + N
-    for a in range(n):
-        for c in range(n):
-            for lane in range(W):
-                M[a, c, lane] = 0.0
-        for lane in range(W):
-            Gv[a, lane] = 0.0
-    for lane in range(W):
-        S[1, lane] = 0.0
-        S[2, lane] = 0.0
-    for i in range(nn):
-        wi = wts[i]
-        for lane in range(W):
-            R[2, lane] = 0.0
-            R[3, lane] = 0.0
-        for c in range(N):                   # ρ̇ = Ξ q̇
-            for lane in range(W):
-                R[2, lane] += CI[4 + 2 * c, i, lane] * xs[n + 1 + c, lane]
-                R[3, lane] += CI[5 + 2 * c, i, lane] * xs[n + 1 + c, lane]
-        for lane in range(W):
-            thd = xs[n, lane]
-            t2 = thd * thd
-            ap0, ap1 = R[1, lane] * g, R[0, lane] * g
-            r0, r1 = CI[0, i, lane], CI[1, i, lane]
-            f0 = wi * (ap0 + CI[2, i, lane] - t2 * r0 - 2.0 * thd * R[3, lane])
-            f1 = wi * (ap1 + CI[3, i, lane] - t2 * r1 + 2.0 * thd * R[2, lane])
-            R[4, lane] = f0
-            R[5, lane] = f1
-            S[1, lane] += wi * r0
-            S[2, lane] += wi * r1
-            M[0, 0, lane] += wi * (r0 * r0 + r1 * r1)
-            Gv[0, lane] += r0 * f1 - r1 * f0
-        for c in range(N):
-            for lane in range(W):
-                x0, x1 = CI[4 + 2 * c, i, lane], CI[5 + 2 * c, i, lane]
-                M[0, 1 + c, lane] += wi * (CI[0, i, lane] * x1 - CI[1, i, lane] * x0)
-                Gv[1 + c, lane] += x0 * R[4, lane] + x1 * R[5, lane]
-            for d in range(c, N):
-                for lane in range(W):
-                    M[1 + c, 1 + d, lane] += wi * (
-                        CI[4 + 2 * c, i, lane] * CI[4 + 2 * d, i, lane]
-                        + CI[5 + 2 * c, i, lane] * CI[5 + 2 * d, i, lane])
-    for c in range(N):
-        for d in range(N):
-            kq, cq = Kq[c, d], Cq[c, d]
-            for lane in range(W):
-                Gv[1 + c, lane] += kq * xs[1 + d, lane] + cq * xs[n + 1 + d, lane]
-
-
 @njit(cache=True)
 def _terms_lanes(scal, arrs, xs, lw):
     """``single_link_nl.terms`` of the lanes' states xs (S, W): M (symmetric), G and out into
@@ -207,7 +65,8 @@ def _terms_lanes(scal, arrs, xs, lw):
     N, exact, g, P, G, mp, Jp, Jh, cj = scal
     dP, wts, Qm, Fw, sB, sE, phiB, Kq, Cq = arrs
     AL, F, CI, M, Gv, out, R, rig = lw
-    W = LANES
+    W = xs.shape[1]
+    n = 1 + N
     K = P * G
     L = 4 + 2 * N
     nn = K + 1 if mp > 0.0 else K
@@ -215,8 +74,81 @@ def _terms_lanes(scal, arrs, xs, lw):
         R[0, lane] = np.cos(xs[0, lane])
         R[1, lane] = np.sin(xs[0, lane])
     if N > 0 or rig[0, 0] == 0.0:    # (a link without modes: its integrals are constant)
-        _field_lanes(N, exact, K, dP, xs, AL, F, R)
-        _cumulative_lanes(P, K, L, Qm, Fw, F, CI, R)
+        # the tangent field at the nodes (``single_link_nl._integrals``' first half)
+        for i in range(K):
+            for lane in range(W):
+                AL[0, i, lane] = 0.0
+                AL[1, i, lane] = 0.0
+            for c in range(N):
+                f = dP[c, i]
+                for lane in range(W):
+                    AL[0, i, lane] += f * xs[1 + c, lane]
+                    AL[1, i, lane] += f * xs[n + 1 + c, lane]
+        if exact:
+            s1, s2, s3, s4, s5, s6 = _S
+            c1, c2, c3, c4, c5, c6 = _C
+            for lane in range(W):
+                R[7, lane] = 0.0
+            for i in range(K):
+                for lane in range(W):
+                    R[7, lane] = max(R[7, lane], abs(AL[0, i, lane]))
+                    x = AL[0, i, lane]
+                    z = x * x
+                    F[1, i, lane] = x + x * z * (s1 + z * (s2 + z * (s3 + z * (s4 + z * (
+                        s5 + z * s6)))))
+                    r = c1 + z * (c2 + z * (c3 + z * (c4 + z * (c5 + z * c6))))
+                    F[0, i, lane] = 1.0 - 0.5 * z + z * z * r
+            for lane in range(W):
+                if not R[7, lane] <= _QUARTER_PI:       # (``_sincos``: libm beyond 45°)
+                    for i in range(K):
+                        F[0, i, lane] = np.cos(AL[0, i, lane])
+                        F[1, i, lane] = np.sin(AL[0, i, lane])
+            for i in range(K):
+                for lane in range(W):
+                    a2 = AL[1, i, lane] * AL[1, i, lane]
+                    F[2, i, lane] = -F[0, i, lane] * a2
+                    F[3, i, lane] = -F[1, i, lane] * a2
+            for c in range(N):
+                for i in range(K):
+                    f = dP[c, i]
+                    for lane in range(W):
+                        F[4 + 2 * c, i, lane] = -F[1, i, lane] * f
+                        F[5 + 2 * c, i, lane] = F[0, i, lane] * f
+        else:
+            for i in range(K):
+                for lane in range(W):
+                    al, ald = AL[0, i, lane], AL[1, i, lane]
+                    F[0, i, lane] = 1.0 - 0.5 * al * al
+                    F[1, i, lane] = al
+                    F[2, i, lane] = -ald * ald
+                    F[3, i, lane] = 0.0
+            for c in range(N):
+                for i in range(K):
+                    f = dP[c, i]
+                    for lane in range(W):
+                        F[4 + 2 * c, i, lane] = -AL[0, i, lane] * f
+                        F[5 + 2 * c, i, lane] = f
+        # its integrals from the joint end, per quantity and panel (the end in column K)
+        for col in range(L):
+            for lane in range(W):
+                R[6, lane] = 0.0
+            for p_ in range(P):
+                b0 = p_ * 6
+                for gg_ in range(6):
+                    q0, q1, q2 = Qm[gg_, 0], Qm[gg_, 1], Qm[gg_, 2]
+                    q3, q4, q5 = Qm[gg_, 3], Qm[gg_, 4], Qm[gg_, 5]
+                    for lane in range(W):
+                        CI[col, b0 + gg_, lane] = R[6, lane] + (
+                            q0 * F[col, b0, lane] + q1 * F[col, b0 + 1, lane]
+                            + q2 * F[col, b0 + 2, lane] + q3 * F[col, b0 + 3, lane]
+                            + q4 * F[col, b0 + 4, lane] + q5 * F[col, b0 + 5, lane])
+                w0, w1, w2, w3, w4, w5 = Fw[0], Fw[1], Fw[2], Fw[3], Fw[4], Fw[5]
+                for lane in range(W):
+                    R[6, lane] += (w0 * F[col, b0, lane] + w1 * F[col, b0 + 1, lane]
+                                   + w2 * F[col, b0 + 2, lane] + w3 * F[col, b0 + 3, lane]
+                                   + w4 * F[col, b0 + 4, lane] + w5 * F[col, b0 + 5, lane])
+            for lane in range(W):
+                CI[col, K, lane] = R[6, lane]
     if N == 0:                       # the rigid arm: its moments once, G from gravity
         if rig[0, 0] == 0.0:
             for i in range(nn):
@@ -232,16 +164,54 @@ def _terms_lanes(scal, arrs, xs, lw):
             M[0, 0, lane] = rig[3, lane]
             Gv[0, lane] = g * (R[0, lane] * rig[1, lane] - R[1, lane] * rig[2, lane])
     else:
-        _moments_lanes(N, g, nn, wts, CI, xs, M, Gv, R, rig, Kq, Cq)
-    _finish_lanes(N, g, K, Jp, Jh, cj, sB, sE, phiB, xs, CI, M, Gv, out, R, rig)
-
-
-@njit(inline="always")
-def _finish_lanes(N, g, K, Jp, Jh, cj, sB, sE, phiB, xs, CI, M, Gv, out, R, S):
-    """The payload's rotary inertia, the hub, the joint friction, M's lower triangle and the
-    outputs (``terms``' end), per lane."""
-    W = LANES
-    n = 1 + N
+        # the moments over the nodes (``single_link_nl._moments``' sums in its order)
+        for a in range(n):
+            for c in range(n):
+                for lane in range(W):
+                    M[a, c, lane] = 0.0
+            for lane in range(W):
+                Gv[a, lane] = 0.0
+        for lane in range(W):
+            rig[1, lane] = 0.0
+            rig[2, lane] = 0.0
+        for i in range(nn):
+            wi = wts[i]
+            for lane in range(W):
+                R[2, lane] = 0.0
+                R[3, lane] = 0.0
+            for c in range(N):                   # ρ̇ = Ξ q̇
+                for lane in range(W):
+                    R[2, lane] += CI[4 + 2 * c, i, lane] * xs[n + 1 + c, lane]
+                    R[3, lane] += CI[5 + 2 * c, i, lane] * xs[n + 1 + c, lane]
+            for lane in range(W):
+                thd = xs[n, lane]
+                t2 = thd * thd
+                ap0, ap1 = R[1, lane] * g, R[0, lane] * g
+                r0, r1 = CI[0, i, lane], CI[1, i, lane]
+                f0 = wi * (ap0 + CI[2, i, lane] - t2 * r0 - 2.0 * thd * R[3, lane])
+                f1 = wi * (ap1 + CI[3, i, lane] - t2 * r1 + 2.0 * thd * R[2, lane])
+                R[4, lane] = f0
+                R[5, lane] = f1
+                rig[1, lane] += wi * r0
+                rig[2, lane] += wi * r1
+                M[0, 0, lane] += wi * (r0 * r0 + r1 * r1)
+                Gv[0, lane] += r0 * f1 - r1 * f0
+            for c in range(N):
+                for lane in range(W):
+                    x0, x1 = CI[4 + 2 * c, i, lane], CI[5 + 2 * c, i, lane]
+                    M[0, 1 + c, lane] += wi * (CI[0, i, lane] * x1 - CI[1, i, lane] * x0)
+                    Gv[1 + c, lane] += x0 * R[4, lane] + x1 * R[5, lane]
+                for d in range(c, N):
+                    for lane in range(W):
+                        M[1 + c, 1 + d, lane] += wi * (
+                            CI[4 + 2 * c, i, lane] * CI[4 + 2 * d, i, lane]
+                            + CI[5 + 2 * c, i, lane] * CI[5 + 2 * d, i, lane])
+        for c in range(N):
+            for d in range(N):
+                kq, cq = Kq[c, d], Cq[c, d]
+                for lane in range(W):
+                    Gv[1 + c, lane] += kq * xs[1 + d, lane] + cq * xs[n + 1 + d, lane]
+    # payload rotary inertia, hub, friction, M's lower triangle, the outputs (``terms``' end)
     if Jp > 0.0:
         for a in range(n):
             for b in range(a, n):
@@ -268,7 +238,7 @@ def _finish_lanes(N, g, K, Jp, Jh, cj, sB, sE, phiB, xs, CI, M, Gv, out, R, S):
     for lane in range(W):
         cth, sth = R[0, lane], R[1, lane]
         e0, e1 = CI[0, K, lane], CI[1, K, lane]
-        out[0, lane] = g * (sth * S[1, lane] + cth * S[2, lane])
+        out[0, lane] = g * (sth * rig[1, lane] + cth * rig[2, lane])
         out[1, lane] = cth * e0 - sth * e1
         out[2, lane] = sth * e0 + cth * e1
         out[3, lane] = 0.0
@@ -284,8 +254,7 @@ def _solve_lanes(M, r, out, s, bad):
     """out = M⁻¹ r per lane (M (n, n, W), r and out (n, W)): ``cholesky.solve_spd``'s
     operations in its order, NaN in the lanes whose M is not positive definite; s, bad (W,)
     scratch."""
-    n = M.shape[0]
-    W = LANES
+    n, W = M.shape[0], M.shape[2]
     for lane in range(W):
         bad[lane] = 0.0
     for i in range(n):
@@ -325,139 +294,113 @@ def _solve_lanes(M, r, out, s, bad):
                 out[a, lane] = np.nan
 
 
-@njit(inline="always")
-def _stage_lanes(scal, arrs, xs, tq, Fx, kb, lw, sc, O, r, b0, live):
-    """One RK4 stage's derivative kb (S, W) of the lanes' states xs: ``single_link_nl._accel``
-    per lane (the torques tq (W,), the log values into O[r] where r >= 0 for the live
-    lanes)."""
-    W = LANES
-    n = (xs.shape[0] - 1) // 2
-    M, Gv, out = lw[3], lw[4], lw[5]
-    rhs, ydd, s, bad = sc
-    _terms_lanes(scal, arrs, xs, lw)
-    if r >= 0:
-        for lane in range(W):
-            if live[lane]:
-                _record(M[:, :, lane], out[:, lane], xs[n:2 * n, lane], O, r, b0 + lane)
-    sB = arrs[4]
-    for lane in range(W):
-        kb[2 * n, lane] = 0.0
-    for a in range(n):
-        for lane in range(W):
-            v = Fx[a] + sB[a] * tq[lane]
-            kb[2 * n, lane] += v * xs[n + a, lane]
-            rhs[a, lane] = v - Gv[a, lane]
-    _solve_lanes(M, rhs, ydd, s, bad)
-    for a in range(n):
-        for lane in range(W):
-            kb[a, lane] = xs[n + a, lane]
-            kb[n + a, lane] = ydd[a, lane]
+@njit(cache=True)
+def _record_lane(M, out, xs, O, r, b, lane):
+    """``single_link_nl._record`` of one lane (its M, out and state in M (n, n, W), out (6, W),
+    xs (S, W)) into O[r, b]."""
+    n = M.shape[0]
+    _record(M[:, :, lane], out[:, lane], xs[n:2 * n, lane], O, r, b)
 
 
 @njit(cache=True, nogil=True)
 def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, O, X, done):
     """``single_link_nl.run`` for the cases lo <= b < hi, ``LANES`` at a time (its contract:
-    the same arguments, records, ``done`` and log values O, per case the same bits)."""
+    the same arguments, records, ``done`` and log values O, per case the same bits): per
+    block of cases ``run``'s steps and stages per lane, each stage's derivative ``_accel``'s
+    (``_terms_lanes``, the log values of the live lanes, the input power, ``_solve_lanes``);
+    after each step ``record_and_check`` per live lane (a lane whose state is not finite
+    stops: its state kept for the last record, zeroed in the block).  Written as one body
+    (numba's inlining of helpers cost seconds of every cold compile)."""
     dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
+    kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
     if n_steps < 0:
         return
-    W = LANES
     S = x0.shape[1]
     n = (S - 1) // 2
     lw = lane_workspace(scal[0], scal[3] * scal[4])
-    sc = (np.empty((n, W)), np.empty((n, W)), np.empty(W), np.empty(W))
+    M, Gv, out = lw[3], lw[4], lw[5]
+    sB = arrs[4]
+    W = M.shape[2]
+    rhs, ydd, sv, bad = np.empty((n, W)), np.empty((n, W)), np.empty(W), np.empty(W)
     want = O.shape[0] == X.shape[0] and O.shape[1] == X.shape[1]
-    st = (np.empty((S, W)), np.empty((S, W)), np.empty((S, W)), np.empty((S, W)),
-          np.empty((S, W)))
+    x, xs, acc, kb, xf = (np.empty((S, W)), np.empty((S, W)), np.empty((S, W)),
+                          np.empty((S, W)), np.empty((S, W)))
     ci = np.empty(W, np.int64)
     live = np.empty(W, np.bool_)
-    for b0 in range(lo, hi, W):
-        _block(b0, hi, x0, steps, profiles, scal, arrs, O, X, done, lw, sc, st, ci, live,
-               want)
-
-
-@njit(inline="always")
-def _block(b0, hi, x0, steps, profiles, scal, arrs, O, X, done, lw, sc, st, ci, live, want):
-    """The cases b0 <= b < min(b0 + LANES, hi) side by side (``run``'s steps per lane; the
-    unused lanes repeat case b0 and write nothing)."""
-    dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
-    kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
-    W = LANES
-    S = x0.shape[1]
-    n = (S - 1) // 2
-    x, xs, acc, kb, xf = st
     tq = np.empty(W)
     Tq = np.empty(1)
     Fx = np.zeros(n)
-    n_live = 0
-    for lane in range(W):
-        b = b0 + lane
-        live[lane] = b < hi
-        bb = b if live[lane] else b0
-        ci[lane] = bb if PA.shape[1] > 1 else 0
-        for i in range(S):
-            x[i, lane] = x0[bb, i]
-        if live[lane]:
-            n_live += 1
-            for i in range(S):
-                X[0, b, i] = x0[b, i]
-            done[b] = n_steps
     half = 0.5 * dt
-    for s in range(1, n_steps + 1):
-        t = (s - 1) * dt
-        tm = t + half
-        for i in range(S):
-            for lane in range(W):
-                xs[i, lane] = x[i, lane]
-        for stg in range(4):
-            ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
-            for lane in range(W):
-                _joint_torques(ci[lane], ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
-                tq[lane] = Tq[0]
-            r = (s - 1) // re if want and stg == 0 and (s - 1) % re == 0 else -1
-            _stage_lanes(scal, arrs, xs, tq, Fx, kb, lw, sc, O, r, b0, live)
-            rk4_stage_lanes(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
-        n_live -= _record_and_check_lanes(s, re, chk, n_steps, x, xf, X, b0, done, live)
-        if n_live == 0:
-            break
-    for lane in range(W):                # the final states (a stopped case's where it stopped)
-        if live[lane] or b0 + lane >= hi:
-            for i in range(S):
-                xf[i, lane] = x[i, lane]
-    if want:                             # the last record: no step after it
-        _terms_lanes(scal, arrs, xf, lw)
+    for b0 in range(lo, hi, W):      # a block: the unused lanes repeat case b0, write nothing
+        n_live = 0
         for lane in range(W):
             b = b0 + lane
-            if b < hi and done[b] % re == 0:
-                _record(lw[3][:, :, lane], lw[5][:, lane], xf[n:2 * n, lane], O,
-                        done[b] // re, b)
-
-
-@njit(inline="always")
-def _record_and_check_lanes(s, re, chk, n_steps, x, xf, X, b0, done, live):
-    """``rk4_numba.record_and_check`` per live lane; a lane whose state is not finite stops
-    (its state kept in xf, zeroed in x).  Returns how many lanes stopped."""
-    S, W = x.shape
-    if s % re == 0:
-        r = s // re
-        for lane in range(W):
-            if live[lane]:
-                for i in range(S):
-                    X[r, b0 + lane, i] = x[i, lane]
-    stopped = 0
-    if s % chk == 0 or s == n_steps:
-        for lane in range(W):
-            if not live[lane]:
-                continue
-            ok = True
+            live[lane] = b < hi
+            bb = b if live[lane] else b0
+            ci[lane] = bb if PA.shape[1] > 1 else 0
             for i in range(S):
-                if not np.isfinite(x[i, lane]):
-                    ok = False
-            if not ok:
-                done[b0 + lane] = s
-                live[lane] = False
-                stopped += 1
+                x[i, lane] = x0[bb, i]
+            if live[lane]:
+                n_live += 1
+                for i in range(S):
+                    X[0, b, i] = x0[b, i]
+                done[b] = n_steps
+        for s in range(1, n_steps + 1):
+            t = (s - 1) * dt
+            tm = t + half
+            for i in range(S):
+                for lane in range(W):
+                    xs[i, lane] = x[i, lane]
+            for stg in range(4):
+                ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
+                for lane in range(W):
+                    _joint_torques(ci[lane], ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
+                    tq[lane] = Tq[0]
+                _terms_lanes(scal, arrs, xs, lw)
+                if want and stg == 0 and (s - 1) % re == 0:
+                    for lane in range(W):
+                        if live[lane]:
+                            _record_lane(M, out, xs, O, (s - 1) // re, b0 + lane, lane)
+                for lane in range(W):
+                    kb[2 * n, lane] = 0.0
+                for a in range(n):           # ``_accel``: B T + F_x, its power, the rhs
+                    for lane in range(W):
+                        v = Fx[a] + sB[a] * tq[lane]
+                        kb[2 * n, lane] += v * xs[n + a, lane]
+                        rhs[a, lane] = v - Gv[a, lane]
+                _solve_lanes(M, rhs, ydd, sv, bad)
+                for a in range(n):
+                    for lane in range(W):
+                        kb[a, lane] = xs[n + a, lane]
+                        kb[n + a, lane] = ydd[a, lane]
+                rk4_stage_lanes(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
+            if s % re == 0:                  # ``record_and_check`` per live lane
+                for lane in range(W):
+                    if live[lane]:
+                        for i in range(S):
+                            X[s // re, b0 + lane, i] = x[i, lane]
+            if s % chk == 0 or s == n_steps:
+                for lane in range(W):
+                    ok = True
+                    for i in range(S):
+                        if not np.isfinite(x[i, lane]):
+                            ok = False
+                    if live[lane] and not ok:
+                        done[b0 + lane] = s
+                        live[lane] = False
+                        n_live -= 1
+                        for i in range(S):
+                            xf[i, lane] = x[i, lane]
+                            x[i, lane] = 0.0
+            if n_live == 0:
+                break
+        for lane in range(W):            # the final states (a stopped case's where it stopped)
+            if live[lane] or b0 + lane >= hi:
                 for i in range(S):
                     xf[i, lane] = x[i, lane]
-                    x[i, lane] = 0.0
-    return stopped
+        if want:                         # the last record: no step after it
+            _terms_lanes(scal, arrs, xf, lw)
+            for lane in range(W):
+                b = b0 + lane
+                if b < hi and done[b] % re == 0:
+                    _record_lane(M, out, xf, O, done[b] // re, b, lane)
