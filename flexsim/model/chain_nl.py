@@ -913,12 +913,12 @@ def _run(lo, hi, x0, steps, profiles, scal, arrs, X, done):
                   arrs, X, done)
 
 
-def _lanes_for(B: int) -> bool:
+def _lanes_for(B: int, n_steps: int) -> bool:
     """Whether a batch of B cases of the planar single link runs in lanes
     (``flexsim.model.single_link_lanes.use_lanes``: the same bits per case)."""
     from flexsim.model.single_link_lanes import use_lanes
 
-    return use_lanes(B)
+    return use_lanes(B, n_steps)
 
 
 def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
@@ -937,7 +937,7 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
     values of every record that need the terms (R, B, ``single_link_nl.N_RECORD``), made by
     the integration itself on the planar single link's kernel, else None.  There a batch of
     at least ``single_link_lanes.MIN_CASES`` cases runs in lanes (``run_lanes``: each case
-    the bits of its run alone); a single run never does."""
+    the bits of its run alone; ``use_lanes``); a single run never does."""
     from flexsim.model.chain_numba import run_compiled
 
     one = _planar(m)
@@ -945,7 +945,7 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
         from flexsim.model.single_link_nl import N_RECORD, run
 
         kernel = run
-        if np.ndim(x0) == 2 and _lanes_for(np.shape(x0)[0]):
+        if np.ndim(x0) == 2 and _lanes_for(np.shape(x0)[0], n_steps):
             from flexsim.model.single_link_lanes import run_lanes as kernel
         n_rec = int(n_steps) // max(int(record_every), 1) + 1
         O = np.empty((0, 0, N_RECORD))

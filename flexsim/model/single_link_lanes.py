@@ -15,8 +15,9 @@ would depend on the shape of the code LLVM sees, and so would the bits).  Measur
 unused lanes repeat its first case and write nothing.  A case whose state is not finite at a
 check (every max(record_every, 50) steps and at the last) ends there with its own ``done``,
 as alone (``record_and_check``); the others go on.  ``chain_nl.integrate`` takes this path
-for batches of at least ``MIN_CASES`` cases (``use_lanes``); a single run never does, so it
-compiles nothing of this module.  A batch shares one link (the sweep batches cases of one
+for batches of at least ``MIN_CASES`` cases once this kernel is compiled, or once a process's
+batches are big enough to pay for its compile (``use_lanes``); a single run never does, so
+it compiles nothing of this module.  A batch shares one link (the sweep batches cases of one
 arm: ``flexsim.sweep.plan.structure_key``).  Importing this module needs numba.
 """
 
@@ -26,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from flexsim.model.chain_numba import _joint_torques
+from flexsim.model.kernel_policy import not_cached
 from flexsim.model.rk4_numba import rk4_stage_lanes
 from flexsim.model.single_link_nl import _C, _QUARTER_PI, _S, _record
 
@@ -36,11 +38,28 @@ LANES = 32
 #: batches from this size run in lanes (``use_lanes``): a half-full block still beats the
 #: one-case loop (16 x 1.36 µs against 32 x 0.55 µs)
 MIN_CASES = 16
+#: case-steps after which batches run in lanes even where their kernel is not in numba's disk
+#: cache yet: its first compile costs ~13 s more than the one-case ``run``'s (a cold 64-case
+#: sweep 14.5-16.4 s before, 25.5-28.7 s with lanes compiled) and saves ~6.4 µs per
+#: case-step (the arm and its rigid arm), so it pays from ~2e6 case-steps on
+COMPILE_PAYS = 2_000_000
+#: case-steps of this process's batches of at least ``MIN_CASES`` cases that ran on the
+#: one-case kernel because the lanes' was not compiled (``use_lanes``)
+_cold_work = [0]
 
 
-def use_lanes(B: int) -> bool:
-    """Whether ``chain_nl.integrate`` runs a batch of B cases of the planar link in lanes."""
-    return B >= MIN_CASES
+def use_lanes(B: int, n_steps: int) -> bool:
+    """Whether ``chain_nl.integrate`` runs a batch of B cases of the planar link in lanes:
+    B >= ``MIN_CASES``, and their kernel compiled already, or this process's batches that
+    ran without it (this one included) worth ``COMPILE_PAYS`` case-steps (rent, then buy: a
+    cold sweep too small to pay for the compile never compiles it, a bigger one waits at
+    most about that compile).  Either path gives the same bits."""
+    if B < MIN_CASES:
+        return False
+    if run_lanes.signatures or not not_cached(run_lanes):
+        return True
+    _cold_work[0] += B * max(int(n_steps), 0)
+    return _cold_work[0] >= COMPILE_PAYS
 
 
 @njit(cache=True)
