@@ -29,9 +29,12 @@ cos/sin of the tangent field are fdlibm's kernel polynomials where the link is b
 need the terms (energies, end point, tip: ``N_RECORD``) come from each step's first stage,
 which evaluates the recorded state (``run``), so a run's log costs no second pass; the terms
 of given states have their own small entry (``terms_batch``: ~2 s of compile on a cold cache
-where ``run`` takes ~12 s).  ``chain_nl.evaluate``,
-``accelerations`` and ``integrate`` take this path by themselves where it applies
-(``applies``); ``chain_nl`` stays the oracle.  Importing this module needs numba.
+where ``run`` takes ~12 s).  No fastmath (``terms`` had contract and reassoc: 7-11 %
+faster, but then LLVM's choice of fused and reordered operations depends on the shape of the
+code around them): the lanes of ``flexsim.model.single_link_lanes`` run the same IEEE
+operations in the same order per case, and so give each case of a batch these bits.
+``chain_nl.evaluate``, ``accelerations`` and ``integrate`` take this path by themselves
+where it applies (``applies``); ``chain_nl`` stays the oracle.  Importing this module needs numba.
 """
 
 from __future__ import annotations
@@ -213,24 +216,42 @@ def _moments(N, g, K, mp, wts, CI, V, y, yd, M, Gv, Kq, Cq, cth, sth):
         G0 += r0 * f1 - r1 * f0
     M[0, 0] = M00
     Gv[0] = G0
-    for c in range(N):
+    for c in range(N):           # M's row 1 + c and G: two columns d per pass over the nodes
+        oc = 4 + 2 * c           # (independent sums; each in the nodes' order)
         m0 = 0.0
         gc = 0.0
+        ma = 0.0
+        mb = 0.0
+        od = oc
+        oe = od + 2 if c + 1 < N else od
         for i in range(nn):
-            x0, x1 = CI[4 + 2 * c, i], CI[5 + 2 * c, i]
-            m0 += wts[i] * (CI[0, i] * x1 - CI[1, i] * x0)
+            x0, x1 = CI[oc, i], CI[oc + 1, i]
+            wi = wts[i]
+            m0 += wi * (CI[0, i] * x1 - CI[1, i] * x0)
             gc += x0 * V[2, i] + x1 * V[3, i]
+            ma += wi * (x0 * CI[od, i] + x1 * CI[od + 1, i])
+            mb += wi * (x0 * CI[oe, i] + x1 * CI[oe + 1, i])
         M[0, 1 + c] = m0
+        M[1 + c, 1 + c] = ma
+        if c + 1 < N:
+            M[1 + c, 2 + c] = mb
+        for d in range(c + 2, N, 2):
+            od = 4 + 2 * d
+            oe = od + 2 if d + 1 < N else od
+            ma = 0.0
+            mb = 0.0
+            for i in range(nn):
+                x0, x1 = CI[oc, i], CI[oc + 1, i]
+                wi = wts[i]
+                ma += wi * (x0 * CI[od, i] + x1 * CI[od + 1, i])
+                mb += wi * (x0 * CI[oe, i] + x1 * CI[oe + 1, i])
+            M[1 + c, 1 + d] = ma
+            if d + 1 < N:
+                M[1 + c, 2 + d] = mb
         s = gc
         for d in range(N):
             s += Kq[c, d] * y[1 + d] + Cq[c, d] * yd[1 + d]
         Gv[1 + c] = s
-        for d in range(c, N):
-            mm = 0.0
-            for i in range(nn):
-                mm += wts[i] * (CI[4 + 2 * c, i] * CI[4 + 2 * d, i]
-                                + CI[5 + 2 * c, i] * CI[5 + 2 * d, i])
-            M[1 + c, 1 + d] = mm
     return S0, S1
 
 
