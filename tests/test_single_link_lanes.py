@@ -120,7 +120,7 @@ def test_threaded_chunks_and_the_route_of_integrate():
     thr = _direct(lanes.run_lanes, m, torque, x0, parallel=True)
     for k in ("X", "done", "O"):
         np.testing.assert_array_equal(ser[k], thr[k], err_msg=k)
-    assert nl._lanes_for(B, STEPS)                 # compiled (above): lanes from MIN_CASES
+    assert nl._lanes_for(B, STEPS, m.n)      # compiled (above): lanes from MIN_CASES
     t, X, tau, n_done, rec = nl.integrate(m, torque, x0, DT, STEPS, EVERY, parallel=False,
                                           records=True)
     assert lanes.run_lanes.signatures and n_done == STEPS
@@ -133,18 +133,20 @@ def test_threaded_chunks_and_the_route_of_integrate():
 
 def test_lanes_are_chosen_where_compiled_or_where_their_compile_pays(monkeypatch):
     """From ``MIN_CASES`` cases where their kernel is compiled; where it is not, only once
-    the process's batches (this one included) reach ``COMPILE_PAYS`` case-steps (a small
-    cold sweep keeps the one-case kernel's compile); never below ``MIN_CASES``."""
-    pays = lanes.COMPILE_PAYS
+    the process's batches of a flexible link (this one included) reach ``COMPILE_PAYS``
+    case-steps (a small cold sweep keeps the one-case kernel's compile; a rigid arm does
+    not count); never below ``MIN_CASES``."""
+    pays, k = lanes.COMPILE_PAYS, lanes.MIN_CASES
     monkeypatch.setattr(lanes, "run_lanes", type("K", (), {"signatures": []})())
-    monkeypatch.setattr(lanes, "not_cached", lambda *k: False)
-    assert lanes.use_lanes(lanes.MIN_CASES, 1)
-    assert not lanes.use_lanes(lanes.MIN_CASES - 1, 10 * pays)
-    monkeypatch.setattr(lanes, "not_cached", lambda *k: True)
+    monkeypatch.setattr(lanes, "not_cached", lambda *a: False)
+    assert lanes.use_lanes(k, 1, 4) and lanes.use_lanes(k, 1, 1)
+    assert not lanes.use_lanes(k - 1, 10 * pays, 4)
+    monkeypatch.setattr(lanes, "not_cached", lambda *a: True)
     monkeypatch.setattr(lanes, "_cold_work", [0])
-    assert not lanes.use_lanes(lanes.MIN_CASES, pays // (2 * lanes.MIN_CASES))   # half
-    assert not lanes.use_lanes(lanes.MIN_CASES - 1, 10 * pays)      # (too few: not counted)
-    assert not lanes.use_lanes(lanes.MIN_CASES, pays // (4 * lanes.MIN_CASES))   # 3/4
-    assert lanes.use_lanes(lanes.MIN_CASES, pays // (4 * lanes.MIN_CASES))       # paid
+    assert not lanes.use_lanes(k, pays // (2 * k), 4)               # half paid
+    assert not lanes.use_lanes(k - 1, 10 * pays, 4)                 # (too few: not counted)
+    assert not lanes.use_lanes(k, 10 * pays, 1)                     # (rigid: not counted)
+    assert not lanes.use_lanes(k, pays // (4 * k), 4)               # 3/4
+    assert lanes.use_lanes(k, pays // (4 * k), 4)                   # paid
     monkeypatch.setattr(lanes, "_cold_work", [0])
-    assert lanes.use_lanes(2 * lanes.MIN_CASES, pays)                # one big batch
+    assert lanes.use_lanes(2 * k, pays, 4)                          # one big batch

@@ -913,12 +913,12 @@ def _run(lo, hi, x0, steps, profiles, scal, arrs, X, done):
                   arrs, X, done)
 
 
-def _lanes_for(B: int, n_steps: int) -> bool:
-    """Whether a batch of B cases of the planar single link runs in lanes
+def _lanes_for(B: int, n_steps: int, n: int) -> bool:
+    """Whether a batch of B cases of the planar single link (n coordinates) runs in lanes
     (``flexsim.model.single_link_lanes.use_lanes``: the same bits per case)."""
     from flexsim.model.single_link_lanes import use_lanes
 
-    return use_lanes(B, n_steps)
+    return use_lanes(B, n_steps, n)
 
 
 def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
@@ -945,7 +945,7 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
         from flexsim.model.single_link_nl import N_RECORD, run
 
         kernel = run
-        if np.ndim(x0) == 2 and _lanes_for(np.shape(x0)[0], n_steps):
+        if np.ndim(x0) == 2 and _lanes_for(np.shape(x0)[0], n_steps, m.n):
             from flexsim.model.single_link_lanes import run_lanes as kernel
         n_rec = int(n_steps) // max(int(record_every), 1) + 1
         O = np.empty((0, 0, N_RECORD))

@@ -38,26 +38,30 @@ LANES = 32
 #: batches from this size run in lanes (``use_lanes``): a half-full block still beats the
 #: one-case loop (16 x 1.36 µs against 32 x 0.55 µs)
 MIN_CASES = 16
-#: case-steps after which batches run in lanes even where their kernel is not in numba's disk
-#: cache yet: its first compile costs ~13 s more than the one-case ``run``'s (a cold 64-case
-#: sweep 14.5-16.4 s before, 25.5-28.7 s with lanes compiled) and saves ~6.4 µs per
-#: case-step (the arm and its rigid arm), so it pays from ~2e6 case-steps on
+#: case-steps of a flexible link after which batches run in lanes even where their kernel is
+#: not in numba's disk cache yet: its first compile costs ~13 s more than the one-case
+#: ``run``'s (a cold 64-case sweep compiling it: 14.5-16.4 s before, 25.5-28.7 s) and saves
+#: ~4.4 µs per case-step of the link and ~1.6 µs of its rigid arm, so it pays from ~2e6 on
 COMPILE_PAYS = 2_000_000
-#: case-steps of this process's batches of at least ``MIN_CASES`` cases that ran on the
-#: one-case kernel because the lanes' was not compiled (``use_lanes``)
+#: case-steps of this process's batches of a flexible link (at least ``MIN_CASES`` cases)
+#: that ran on the one-case kernel because the lanes' was not compiled (``use_lanes``)
 _cold_work = [0]
 
 
-def use_lanes(B: int, n_steps: int) -> bool:
-    """Whether ``chain_nl.integrate`` runs a batch of B cases of the planar link in lanes:
-    B >= ``MIN_CASES``, and their kernel compiled already, or this process's batches that
-    ran without it (this one included) worth ``COMPILE_PAYS`` case-steps (rent, then buy: a
-    cold sweep too small to pay for the compile never compiles it, a bigger one waits at
-    most about that compile).  Either path gives the same bits."""
+def use_lanes(B: int, n_steps: int, n: int) -> bool:
+    """Whether ``chain_nl.integrate`` runs a batch of B cases of the planar link with n
+    coordinates in lanes: B >= ``MIN_CASES``, and their kernel compiled already, or this
+    process's batches of a flexible link (n > 1) that ran without it, this one included,
+    worth ``COMPILE_PAYS`` case-steps (rent, then buy: a cold sweep too small to pay for the
+    compile never compiles it, a bigger one waits at most about that compile; a rigid arm,
+    cheap on either path, takes the lanes once they are compiled).  Either path gives the
+    same bits."""
     if B < MIN_CASES:
         return False
     if run_lanes.signatures or not not_cached(run_lanes):
         return True
+    if n < 2:
+        return False
     _cold_work[0] += B * max(int(n_steps), 0)
     return _cold_work[0] >= COMPILE_PAYS
 
