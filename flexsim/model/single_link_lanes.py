@@ -2,8 +2,9 @@
 batch integrated side by side, each case the bits of its run alone on
 ``flexsim.model.single_link_nl.run`` (tested).
 
-Every array of the evaluation is (..., lane) with the lane innermost and ``LANES`` a
-compile-time constant, so that the loops over the lanes compile to SIMD instructions; the
+Every array of the evaluation is (..., lane) with the lane innermost, so that the loops over
+the lanes compile to SIMD instructions (their trip count read from the arrays: a
+compile-time 32 let LLVM unroll every loop's scalar fallback, and ran slower); the
 node-vectorised one-case kernel (``single_link_nl.terms``) runs the same IEEE operations in
 the same order per case (neither is compiled with fastmath: a contraction or a reassociation
 would depend on the shape of the code LLVM sees, and so would the bits).  Measured (this
@@ -71,8 +72,8 @@ def lane_workspace(N, K):
     """Scratch of ``_terms_lanes`` for ``LANES`` cases: α and α̇ at the nodes (2, K, W), the
     tangent field F (L, K, W) and its integrals CI (L, K+1, W) (``single_link_nl.workspace``
     per lane), M (n, n, W), G (n, W), out (6, W), eight rows of per-lane scalars (cos θ,
-    sin θ, ρ̇ (2), w a⁰ (2), the running integral, max |α|) and the rigid arm's moments
-    (4, W): made, Σ w ρ (2), Σ w |ρ|²."""
+    sin θ, ρ̇ (2), w a⁰ (2), the running integral, max |α|) and the moments (4, W): for a
+    rigid arm whether made, Σ w ρ (2), Σ w |ρ|² (constant); for a flexible link Σ w ρ."""
     W = LANES
     L = 4 + 2 * N
     n = 1 + N
