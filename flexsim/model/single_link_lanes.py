@@ -4,12 +4,13 @@ batch integrated side by side, each case the bits of its run alone on
 
 Every array of the evaluation is (..., lane) with the lane innermost, so that the loops over
 the lanes compile to SIMD instructions (their trip count read from the arrays: a
-compile-time 32 let LLVM unroll every loop's scalar fallback, and ran slower); the
+compile-time count let LLVM unroll every loop's scalar fallback, and ran slower); the
 node-vectorised one-case kernel (``single_link_nl.terms``) runs the same IEEE operations in
 the same order per case (neither is compiled with fastmath: a contraction or a reassociation
 would depend on the shape of the code LLVM sees, and so would the bits).  Measured (this
-2-core host, the seed link's 3 modes): one evaluation and solve 0.55 µs per case against
-1.36 µs for the one-case kernel (``benchmarks/bench_lanes.py``, ``docs/notes-issue26l.md``).
+2-core host, the seed link's 3 modes): one evaluation and solve 0.49 µs per case against
+1.36 µs for the one-case kernel; the whole integration 2.4-2.8x the one-case loop's rate
+per core (``benchmarks/bench_lanes.py``, ``docs/notes-issue26l.md``).
 
 ``run_lanes`` has ``single_link_nl.run``'s contract (the same arguments, the same records,
 ``done`` and log values): the cases lo <= b < hi in blocks of ``LANES``; the last block's
@@ -32,13 +33,14 @@ from flexsim.model.kernel_policy import not_cached
 from flexsim.model.rk4_numba import rk4_stage_lanes
 from flexsim.model.single_link_nl import _C, _QUARTER_PI, _S, _record
 
-#: cases side by side.  Measured, one evaluation and solve per case (seed link, 3 modes):
-#: 16 lanes 0.84 µs, 32 lanes 0.55 µs, 64 lanes 0.49 µs, the one-case kernel 1.36 µs; 32
-#: keeps a block's tangent field and integrals (2 x 60 kB) near the core
-LANES = 32
+#: cases side by side.  Measured, the whole integration per core (``run_lanes``, 512 seed-link
+#: cases x 1000 steps, side by side in one process): 16 lanes 3.05e5 case-steps/s, 32 lanes
+#: 4.17-4.19e5, 64 lanes 4.71-4.97e5, the one-case ``run`` 1.70-1.79e5; a block's tangent
+#: field and integrals (2 x 120 kB at 64) stay in the core's L2 (512 kB)
+LANES = 64
 #: batches from this size run in lanes (``use_lanes``): a half-full block still beats the
-#: one-case loop (16 x 1.36 µs against 32 x 0.55 µs)
-MIN_CASES = 16
+#: one-case loop (32 x 1/1.75e5 s against 64 x 1/4.8e5 s per step)
+MIN_CASES = 32
 #: case-steps of a flexible link after which batches run in lanes even where their kernel is
 #: not in numba's disk cache yet: its first compile costs ~13 s more than the one-case
 #: ``run``'s (a cold 64-case sweep compiling it: 14.5-16.4 s before, 25.5-28.7 s) and saves
