@@ -15,11 +15,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
-import time
 from pathlib import Path
 
 import numpy as np
+from bench_defaults import times_of  # (run as a script: benchmarks/ is on the path)
 
 from flexsim.build import build
 from flexsim.controllers.profiles import JointInputs, Profile
@@ -58,15 +57,6 @@ def batch(sets: list[str], cases: int, steps: int):
         assert res is not None and res[3] == steps
         return res[1], O
     return go
-
-
-def times_of(fn, repeats: int) -> tuple[float, float]:
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts), min(ts)
 
 
 def main() -> None:
