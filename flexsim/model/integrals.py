@@ -76,8 +76,29 @@ def G(modes: BeamModes, x: np.ndarray | float) -> np.ndarray:
     return out
 
 
+#: the integrals of the latest frozen modes (``modal_integrals``), by the modes' identity
+_OF_MODES: dict[int, tuple[BeamModes, ModalIntegrals]] = {}
+
+
 def modal_integrals(modes: BeamModes) -> ModalIntegrals:
-    """Evaluate every modal integral of Eqs. 39, 41, 47, 49 for one link."""
+    """Evaluate every modal integral of Eqs. 39, 41, 47, 49 for one link.  Modes made by
+    ``beam_modes`` (one object per argument set, read-only arrays) are integrated once: a
+    sweep's cases and their variants ask for the same links again (a gain sweep: each case's
+    control model, ~1.4 ms)."""
+    if modes.coef.flags.writeable:          # built by hand: could change under the cache
+        return _modal_integrals(modes)
+    hit = _OF_MODES.get(id(modes))
+    if hit is not None and hit[0] is modes:
+        return hit[1]
+    out = _modal_integrals(modes)
+    if len(_OF_MODES) >= 256:
+        _OF_MODES.pop(next(iter(_OF_MODES)))
+    _OF_MODES[id(modes)] = (modes, out)
+    return out
+
+
+def _modal_integrals(modes: BeamModes) -> ModalIntegrals:
+    """``modal_integrals``'s evaluation."""
     m_l, EI, L = modes.mass_per_length, modes.EI, modes.length
     x, w = gauss_legendre(modes)
     phi, d1, d2 = modes.phi(x), modes.phi(x, 1), modes.phi(x, 2)
