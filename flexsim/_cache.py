@@ -20,6 +20,7 @@ import os
 import re
 import shutil
 import sys
+import time
 from pathlib import Path
 
 #: cache folders of older kernel sources kept besides the current one
@@ -74,8 +75,6 @@ def _prune(root: Path, current: Path) -> None:
     names them) beyond the ``KEEP`` newest that no process has started on for ``IN_USE_S``.
     (Counting alone removed the folder of a second checkout that was running: its kernels
     then compiled again mid-run.)"""
-    import time
-
     old = [p for p in root.iterdir() if p != current and p.is_dir()
            and re.fullmatch(r"[0-9a-f]{12}", p.name)]
     old.sort(key=lambda p: p.stat().st_mtime, reverse=True)

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsim.errors import ScenarioError
-from flexsim.model.beam import BeamModes
+from flexsim.model.beam import BeamModes, of_modes
 
 DERIV = {"deflection": 0, "slope": 1, "curvature": 2}
 UNITS = {"deflection": "m", "slope": "rad", "curvature": "1/m"}
@@ -37,36 +37,14 @@ COND_WARN = 1e3
 COND_SINGULAR = 1e10
 
 
-#: the latest results of ``output_matrix`` / ``modal_extractor`` on frozen modes, by key
-_MADE: dict[tuple, tuple] = {}
-
-
-def _memo(modes: BeamModes, args: tuple, make):
-    """``make()``, once per frozen modes (``beam_modes``'s: one object per argument set,
-    read-only arrays) and arguments: a sweep's cases and their variants build the same
-    sensors again (a gain sweep: ~1.5 ms of each case's build).  Modes built by hand (their
-    arrays writable) are not remembered."""
-    if modes.coef.flags.writeable:
-        return make()
-    key = (id(modes), *args)
-    hit = _MADE.get(key)
-    if hit is not None and hit[0] is modes:
-        return hit[1]
-    out = make()
-    if len(_MADE) >= 256:
-        _MADE.pop(next(iter(_MADE)))
-    _MADE[key] = (modes, out)
-    return out
-
-
 def output_matrix(modes: BeamModes, kinds: list[str] | tuple[str, ...],
                   at: np.ndarray, offset: float = 0.0) -> np.ndarray:
     """C_ia = φ_a^{(d_i)}(x_i) (S, N) for sensors of ``kinds`` at frame positions
     x_i = ``at`` + ``offset`` [m] (``offset``: the frame coordinate of the link root, −L/2 for
     the mass-centre frames of links 2, 3, ... of a chain).  A copy of the remembered matrix
-    (``_memo``)."""
+    (``flexsim.model.beam.of_modes``)."""
     at = np.asarray(at, dtype=float)
-    return _memo(modes, ("C", tuple(kinds), at.tobytes(), float(offset)),
+    return of_modes(modes, ("C", tuple(kinds), at.tobytes(), float(offset)),
                  lambda: _output_matrix(modes, kinds, at, offset)).copy()
 
 
@@ -101,11 +79,11 @@ def modal_extractor(modes_c: BeamModes, kinds: tuple[str, ...], at: np.ndarray,
     for an ill-conditioned one.  ``key`` names the sensor list in the messages; ``at`` is
     measured from the link root, ``offset`` is the root's frame coordinate
     (``output_matrix``); ``index``: the sensors' positions in the scenario's list, for the
-    messages (default 0, 1, ...).  Remembered per frozen modes and arguments (``_memo``; an
-    error is raised again each time).
+    messages (default 0, 1, ...).  Remembered per frozen modes and arguments
+    (``flexsim.model.beam.of_modes``; an error is raised again each time).
     """
     at = np.asarray(at, dtype=float)
-    ext, warnings = _memo(modes_c, ("E", tuple(kinds), at.tobytes(), key, float(offset),
+    ext, warnings = of_modes(modes_c, ("E", tuple(kinds), at.tobytes(), key, float(offset),
                                     None if index is None else tuple(index)),
                           lambda: _modal_extractor(modes_c, kinds, at, key, offset, index))
     return ext, list(warnings)

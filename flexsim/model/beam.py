@@ -341,6 +341,29 @@ def _frozen(modes: BeamModes) -> BeamModes:
     return modes
 
 
+#: what ``of_modes`` remembers: (id(modes), *args) -> (modes, value)
+_OF_MODES: dict[tuple, tuple] = {}
+
+
+def of_modes(modes: BeamModes, args: tuple, make: Any) -> Any:
+    """``make()``, once per frozen modes (``beam_modes``'s: one object per argument set,
+    read-only arrays) and ``args``: a sweep's cases and their variants ask for the same
+    links' integrals and sensors again (a gain sweep: ~3 ms of each case's build).  Modes
+    built by hand (writable arrays: they could change under the memo) are not remembered;
+    at most 256 values are kept."""
+    if modes.coef.flags.writeable:
+        return make()
+    key = (id(modes), *args)
+    hit = _OF_MODES.get(key)
+    if hit is not None and hit[0] is modes:
+        return hit[1]
+    out = make()
+    if len(_OF_MODES) >= 256:
+        _OF_MODES.pop(next(iter(_OF_MODES)))
+    _OF_MODES[key] = (modes, out)
+    return out
+
+
 def _loaded_modes(n: int, L: float, m: float, EI: float, tip: tuple[float, float, float],
                   ) -> BeamModes:
     lam = loaded_roots(n, L, m, tip)

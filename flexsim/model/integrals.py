@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexsim.model.beam import BeamModes, gauss_legendre, leggauss, quadrature_order
+from flexsim.model.beam import BeamModes, gauss_legendre, leggauss, of_modes, quadrature_order
 
 
 @dataclass(frozen=True)
@@ -76,25 +76,12 @@ def G(modes: BeamModes, x: np.ndarray | float) -> np.ndarray:
     return out
 
 
-#: the integrals of the latest frozen modes (``modal_integrals``), by the modes' identity
-_OF_MODES: dict[int, tuple[BeamModes, ModalIntegrals]] = {}
-
-
 def modal_integrals(modes: BeamModes) -> ModalIntegrals:
     """Evaluate every modal integral of Eqs. 39, 41, 47, 49 for one link.  Modes made by
     ``beam_modes`` (one object per argument set, read-only arrays) are integrated once: a
     sweep's cases and their variants ask for the same links again (a gain sweep: each case's
-    control model, ~1.4 ms)."""
-    if modes.coef.flags.writeable:          # built by hand: could change under the cache
-        return _modal_integrals(modes)
-    hit = _OF_MODES.get(id(modes))
-    if hit is not None and hit[0] is modes:
-        return hit[1]
-    out = _modal_integrals(modes)
-    if len(_OF_MODES) >= 256:
-        _OF_MODES.pop(next(iter(_OF_MODES)))
-    _OF_MODES[id(modes)] = (modes, out)
-    return out
+    control model, ~1.4 ms; ``flexsim.model.beam.of_modes``)."""
+    return of_modes(modes, ("integrals",), lambda: _modal_integrals(modes))
 
 
 def _modal_integrals(modes: BeamModes) -> ModalIntegrals:
