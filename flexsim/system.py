@@ -317,9 +317,16 @@ ESTIMATED_KINDS = ("single-link", "chain", "prescribed", "closed-loop")
 
 def estimated_kind(scenario: Scenario) -> bool:
     """Whether a scenario's run estimates its own errors by variants (``estimates_apply``,
-    before building it): a modal run of an ``ESTIMATED_KINDS`` kind, not the exact plant."""
-    return (run_kind(scenario).name in ESTIMATED_KINDS and scenario.spec.simulation.estimates
-            and not exact_engine(scenario.spec) and bool(scenario.text))
+    before building it): a modal run of an ``ESTIMATED_KINDS`` kind, not the exact plant
+    (``estimated_spec``), of a scenario with its text (a sweep's batched cases have none)."""
+    return estimated_spec(scenario.spec) and bool(scenario.text)
+
+
+def estimated_spec(spec: ScenarioSpec) -> bool:
+    """``estimated_kind`` of a validated spec: a modal run of an ``ESTIMATED_KINDS`` kind with
+    ``simulation.estimates``, not the exact plant."""
+    return (run_kind(spec).name in ESTIMATED_KINDS and spec.simulation.estimates
+            and not exact_engine(spec))
 
 
 def _warm_model_variant(built: Built) -> Any:

@@ -432,3 +432,31 @@ def test_batched_sweep_estimates_on_the_papers_model_equal_flexsim_run(tmp_path,
             # estimate is a difference of two such runs)
             assert rows[k][j] == (s[k] if scenario.startswith("seed")
                                   else pytest.approx(s[k], rel=1e-9, abs=1e-13)), k
+
+
+def test_sweep_estimates_run_on_the_workers_and_equal_flexsim_run(tmp_path, monkeypatch):
+    """With a pool the estimates' variants run in the workers beside their batches
+    (``execute._batch_task``), not in the parent afterwards: the parent never calls
+    ``estimate_rows``, and every row's columns equal ``flexsim run``'s bit for bit (the
+    seed link on the paper's model, three batches on two workers)."""
+    import flexsim.sweep.execute as X
+
+    def not_here(sweep, res):
+        raise AssertionError("estimates computed in the parent")
+
+    monkeypatch.setattr(X, "_estimates_of", not_here)   # (the spawned workers keep theirs)
+    path = ROOT / "scenarios" / "seed_open_loop.yaml"
+    ov = ["simulation.duration=0.3"]
+    values = (0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
+    vary = ["input.maneuver_time=" + ",".join(map(str, values))]
+    rep = flexsim.run_sweep(path, tmp_path / "w", vary, ov, workers=2, batch_size=2,
+                            estimates=True, plots=False)
+    assert rep.n_batches == 3
+    rows = flexsim.read_summary(tmp_path / "w" / "summary.h5")
+    for i, v in enumerate(values):
+        j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])
+        s = flexsim.run(path, [*ov, f"input.maneuver_time={v}"]).summary
+        keys = [k for k in s if k.startswith("error_estimate_")]
+        assert {"error_estimate_modes_scaled", "error_estimate_dt_scaled"} <= set(keys)
+        for k in keys:
+            assert rows[k][j] == s[k], k

@@ -21,7 +21,7 @@ import numpy as np
 
 from flexsim.errors import ScenarioError
 from flexsim.sweep.kernel import BatchResult, run_batch_task
-from flexsim.sweep.plan import DEFAULT_BATCH, case_data, make_batches, plan_cases
+from flexsim.sweep.plan import DEFAULT_BATCH, case_specs, make_batches, plan_cases
 
 #: cases per batch when the logs are kept for the estimates (a log of 1,000 records of the
 #: seed link is ~0.2 MB)
@@ -60,27 +60,25 @@ def estimate_rows(sweep, res: BatchResult) -> tuple[dict[str, np.ndarray], np.nd
     that must go case by case (``case_by_case``); NaN where a case diverged or its kind has
     no estimate (the exact engine; a closed loop unless ``sweep.estimates`` is True)."""
     from flexsim.results import estimates as E
-    from flexsim.scenario import validate
-    from flexsim.system import estimate_variants, estimated_kind
+    from flexsim.system import estimate_variants, estimated_spec
 
     keys = estimate_keys()
     ids = np.asarray(res.case_ids)
     cols = {k: np.full(ids.size, np.nan) for k in keys}
     serial: list[int] = []
     wanted: dict[tuple[str, tuple[str, ...]], list[tuple]] = {}
+    specs = case_specs(sweep, ids.tolist())
     for r, i in enumerate(ids.tolist()):
         log = res.logs[r]
-        sc = validate(case_data(sweep.base, sweep.keys, sweep.cases[i]), sweep.base_dir,
-                      sweep.name, allow_outside=sweep.allow_outside)
-        loop = sc.spec.controller is not None
-        if not estimated_kind(sc) or (loop and sweep.estimates is not True):
+        spec = specs[r]
+        loop = spec.controller is not None
+        if not estimated_spec(spec) or (loop and sweep.estimates is not True):
             continue
         if bool(res.metrics["diverged"][r]):
             continue                      # a diverged run has no estimates (flexsim run's)
         if any(k not in log.attrs for k in _NEEDED):
             serial.append(i)
             continue
-        spec = sc.spec
         variants, _ = estimate_variants(spec, log, loop)   # (``flexsim run``'s own)
         for name, ov, div, st in variants:
             if ov is None:

@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -221,15 +222,47 @@ def _numba_threads(workers: int) -> Iterator[None]:
         numba.set_num_threads(before)
 
 
-def _batches_local(batches: list[Batch], workers: int, pool: Any = None
+def _batch_task(batch: Batch, sweep: SweepDef | None = None, keep_logs: bool = True
+                ) -> BatchResult:
+    """One batch's task where it runs (this process, a pool worker or Dask): the batch
+    (``run_batch_task``) and, with ``sweep`` (a sweep that estimates), its cases' estimate
+    columns (``_estimates_of``) in ``extra["estimates"]``, so that the variants run on every
+    worker rather than all in the parent after the batches (measured: a 1,000-case gain
+    sweep with its estimates ran on one core); its logs go back only where ``keep_logs``
+    (``--keep-histories``)."""
+    res = run_batch_task(batch)
+    if sweep is not None:
+        res.extra["estimates"] = _estimates_of(sweep, res)
+        if not keep_logs:
+            res.logs = None
+    return res
+
+
+def _estimates_of(sweep: SweepDef, res: BatchResult) -> dict[str, np.ndarray]:
+    """The ``error_estimate_*`` columns of a finished batch (its logs kept): its variants
+    batched (``estimate_rows``), the cases they cannot take as ``flexsim run`` runs them
+    (``_estimate_rows``)."""
+    cols, serial = estimate_rows(sweep, res)
+    if serial.size:
+        at = np.searchsorted(serial, np.asarray(res.case_ids))
+        mine = np.isin(res.case_ids, serial)
+        for k, col in _estimate_rows(sweep, serial).items():
+            cols[k] = np.where(mine, col[np.minimum(at, serial.size - 1)], cols[k])
+    return cols
+
+
+def _batches_local(batches: list[Batch], workers: int, pool: Any = None,
+                   task: Callable[[Batch], BatchResult] | None = None
                    ) -> Iterator[BatchResult]:
     """The batches' results as they finish: in this process (one worker or one batch) or in
     a pool of ``workers`` processes (``pool``: one started already, ``_start_pool``; this
-    generator shuts it down)."""
+    generator shuts it down); each batch by ``task`` (a picklable ``_batch_task``;
+    default: ``run_batch_task``)."""
+    task = task or run_batch_task
     if pool is None and (workers <= 1 or len(batches) <= 1):
         with _numba_threads(workers):
             for b in batches:
-                yield run_batch_task(b)
+                yield task(b)
         return
     from concurrent.futures import as_completed
 
@@ -243,7 +276,7 @@ def _batches_local(batches: list[Batch], workers: int, pool: Any = None
     try:
         if ex is None:
             ex = _start_pool(min(workers, len(batches)))   # no idle workers
-        futs = [ex.submit(run_batch_task, b) for b in batches]
+        futs = [ex.submit(task, b) for b in batches]
         for fut in as_completed(futs):
             yield fut.result()
         finished = True
@@ -261,7 +294,8 @@ def _batches_local(batches: list[Batch], workers: int, pool: Any = None
                 _stop_pool(ex, futs)
 
 
-def _batches_dask(batches: list[Batch], address: str, workers: int) -> Iterator[BatchResult]:
+def _batches_dask(batches: list[Batch], address: str, workers: int,
+                  task: Callable[[Batch], BatchResult] | None = None) -> Iterator[BatchResult]:
     """Connect to the scheduler (or start a LocalCluster) now, so that a bad address fails
     before any work; the returned iterator yields the results as they finish."""
     try:
@@ -284,15 +318,16 @@ def _batches_dask(batches: list[Batch], address: str, workers: int) -> Iterator[
         if cluster is not None:
             cluster.close()
         raise
-    return _dask_results(client, cluster, batches)
+    return _dask_results(client, cluster, batches, task or run_batch_task)
 
 
-def _dask_results(client: Any, cluster: Any, batches: list[Batch]) -> Iterator[BatchResult]:
+def _dask_results(client: Any, cluster: Any, batches: list[Batch],
+                  task: Callable[[Batch], BatchResult]) -> Iterator[BatchResult]:
     from dask.distributed import as_completed
 
     try:
         try:
-            futs = [client.submit(run_batch_task, b, pure=False) for b in batches]
+            futs = [client.submit(task, b, pure=False) for b in batches]
             for _, res in as_completed(futs, with_results=True):
                 yield res
         finally:
@@ -590,8 +625,10 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
     _refuse_foreign(out, sweep_outputs(sweep, out, keep_histories, plots, todo), recorded)
     pool, warnings, batches = _plan(sweep, todo, workers, dask, keep_histories, batch_size)
     t_plan = time.perf_counter() - t0
-    it = (_batches_dask(batches, dask, workers) if dask
-          else _batches_local(batches, workers, pool))
+    task = (partial(_batch_task, sweep=sweep, keep_logs=keep_histories)
+            if sweep.estimates is not False else None)
+    it = (_batches_dask(batches, dask, workers, task) if dask
+          else _batches_local(batches, workers, pool, task))
     if on_start:
         try:
             on_start(len(sweep.cases), int(store.done.sum()))
@@ -665,6 +702,9 @@ def _plan(sweep: SweepDef, todo: list[int], workers: int, dask: str | None,
     keep = keep_histories or sweep.estimates is not False   # the estimates compare the logs
     if keep and not keep_histories:
         bs = min(bs, ESTIMATE_BATCH)
+    if not dask and workers > 1 and len(todo) > bs:   # whole rounds: every worker as busy
+        rounds = math.ceil(math.ceil(len(todo) / bs) / workers)
+        bs = math.ceil(len(todo) / (rounds * workers))
     pool = (_start_pool(min(workers, len(todo))) if not dask and workers > 1 and len(todo) > bs
             else None)
     try:
@@ -683,12 +723,11 @@ def _take(store: SummaryStore, sweep: SweepDef, res: BatchResult, verify: float 
         for k, col in _verify_rows(sweep, res.case_ids, verify).items():
             store.column(k)[res.case_ids] = col
     if sweep.estimates is not False:
-        cols, serial = estimate_rows(sweep, res)
+        cols = res.extra.get("estimates")
+        if cols is None:                 # (a batch run without ``_batch_task``)
+            cols = _estimates_of(sweep, res)
         for k, col in cols.items():
             store.column(k)[res.case_ids] = col
-        if serial.size:                  # the cases the batched variants cannot take
-            for k, col in _estimate_rows(sweep, serial).items():
-                store.column(k)[serial] = col
 
 
 def _write_histories(out: Path, recorded, res: BatchResult) -> None:

@@ -270,6 +270,23 @@ def _fast_plan(sweep: SweepDef, order: list[int], keep_text: bool) -> _Fast | No
                  {i: r for r, i in enumerate(order)}, list(zip(*[c.tolist() for c in cols])))
 
 
+def case_specs(sweep: SweepDef, order: list[int]) -> list[Any]:
+    """The validated spec of each case of ``order`` as ``plan_cases`` validates it (the first
+    case's with the others' numbers put in where ``_fast_plan`` checked them, else each
+    validated on its own): what a finished case's estimates read, without a build."""
+    plan = _fast_plan(sweep, order, False) if order else None
+    out = []
+    for r, i in enumerate(order):
+        if plan is None or plan.suspect[r]:
+            try:
+                out.append(_validated(sweep, i, False).spec)
+            except ScenarioError as exc:
+                raise _case_error(sweep, i, exc) from None
+        else:
+            out.append(plan.scenario.spec if i == plan.first else plan.spec(i))
+    return out
+
+
 def _plan_cases(sweep: SweepDef, indices: list[int] | None, keep_text: bool,
                 fast: bool = True) -> list[Case]:
     order = list(range(len(sweep.cases))) if indices is None else list(indices)
