@@ -263,7 +263,8 @@ def _case_logs(batch: Batch, t_rec, hist, hist_tau, done) -> list[Log]:
                           hist_tau[:r, j:j + 1], int(done[j]))
         rig = Trajectory(rigid.t[:r], rigid.X[:r, j:j + 1], rigid.torque[:r, j:j + 1],
                          int(done[j]))
-        logs.append(labelled(monitor_run(to_log(s, traj, rig), s)[0], s)[0])
+        log = to_log(s, traj, rig)
+        logs.append(labelled(monitor_run(log, s)[0], s)[0] if batch.monitors else log)
     return logs
 
 

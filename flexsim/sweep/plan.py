@@ -683,6 +683,9 @@ class Batch:
     maneuver_time: np.ndarray     # (B,) NaN where none
     length: np.ndarray            # (B,)
     systems: tuple[System, ...] | None = None   # only with --keep-histories
+    #: the kept logs carry the monitors' report and labels (``flexsim run``'s); an estimate's
+    #: variant (``flexsim.sweep.estimates``) needs its datasets only
+    monitors: bool = True
 
     @property
     def size(self) -> int:
