@@ -251,6 +251,22 @@ def _estimates_of(sweep: SweepDef, res: BatchResult) -> dict[str, np.ndarray]:
     return cols
 
 
+def _task_for(sweep: SweepDef, keep_histories: bool) -> Callable[[Batch], BatchResult] | None:
+    """What each batch runs: ``_batch_task`` with the sweep where it estimates (its variants
+    beside the batch), else ``run_batch_task`` (None)."""
+    if sweep.estimates is False:
+        return None
+    return partial(_batch_task, sweep=sweep, keep_logs=keep_histories)
+
+
+def _results(batches: list[Batch], workers: int, pool: Any, dask: str | None,
+             task: Callable[[Batch], BatchResult] | None) -> Iterator[BatchResult]:
+    """The batches' results as they finish, on Dask (``dask``) or here and in a local pool."""
+    if dask:
+        return _batches_dask(batches, dask, workers, task)
+    return _batches_local(batches, workers, pool, task)
+
+
 def _batches_local(batches: list[Batch], workers: int, pool: Any = None,
                    task: Callable[[Batch], BatchResult] | None = None
                    ) -> Iterator[BatchResult]:
@@ -625,10 +641,7 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
     _refuse_foreign(out, sweep_outputs(sweep, out, keep_histories, plots, todo), recorded)
     pool, warnings, batches = _plan(sweep, todo, workers, dask, keep_histories, batch_size)
     t_plan = time.perf_counter() - t0
-    task = (partial(_batch_task, sweep=sweep, keep_logs=keep_histories)
-            if sweep.estimates is not False else None)
-    it = (_batches_dask(batches, dask, workers, task) if dask
-          else _batches_local(batches, workers, pool, task))
+    it = _results(batches, workers, pool, dask, _task_for(sweep, keep_histories))
     if on_start:
         try:
             on_start(len(sweep.cases), int(store.done.sum()))
