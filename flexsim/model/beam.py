@@ -316,6 +316,18 @@ def beam_modes(shape: str, n: int, length: float, mass_per_length: float, EI: fl
 @functools.lru_cache(maxsize=256)
 def _beam_modes(shape: str, n: int, length: float, mass_per_length: float, EI: float,
                 tip: tuple[float, float, float]) -> BeamModes:
+    m = _mode_shapes(shape, n, length, mass_per_length, tip)
+    return BeamModes(shape, m.length, m.mass_per_length, float(EI), m.lam, m.coef, m.x0)
+
+
+@functools.lru_cache(maxsize=256)
+def _mode_shapes(shape: str, n: int, length: float, mass_per_length: float,
+                 tip: tuple[float, float, float]) -> BeamModes:
+    """The roots and coefficients of ``_beam_modes``, which do not depend on EI (the
+    frequency equations, boundary rows and unit modal mass read λ, L, m and the load only):
+    computed once per shape, length, mass and load, shared (read-only) by every EI, so that
+    a sweep over EI builds its modes once.  (Its ``EI`` is a placeholder.)"""
+    EI = 1.0
     sd = SHAPE_DEFS[shape]
     if sd.loaded and any(float(v) != 0.0 for v in tip):
         return _frozen(_loaded_modes(n, length, mass_per_length, EI, tip))
