@@ -23,7 +23,7 @@ tests check both against the nested quadrature of the definitions.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -81,11 +81,38 @@ def modal_integrals(modes: BeamModes) -> ModalIntegrals:
     ``beam_modes`` (one object per argument set, read-only arrays) are integrated once: a
     sweep's cases and their variants ask for the same links again (a gain sweep: each case's
     control model, ~1.4 ms; ``flexsim.model.beam.of_modes``)."""
-    return of_modes(modes, ("integrals",), lambda: _modal_integrals(modes))
+    return of_modes(modes, ("integrals",), lambda: _with_stiffness(modes))
 
 
-def _modal_integrals(modes: BeamModes) -> ModalIntegrals:
-    """``modal_integrals``'s evaluation."""
+#: the integrals of the latest mode shapes (``_with_stiffness``), by the shapes' coefficients
+_OF_SHAPES: dict[tuple, tuple[np.ndarray, ModalIntegrals, np.ndarray]] = {}
+
+
+def _with_stiffness(modes: BeamModes) -> ModalIntegrals:
+    """``_modal_integrals`` of frozen modes.  Only k reads EI, as EI · ∫φ''φ'': the rest, and
+    that integral, are made once per mode shapes (``beam_modes`` shares the coefficients of
+    every EI), so that a sweep over EI integrates its link once; the same bits."""
+    key = (id(modes.coef), modes.shape, modes.length, modes.mass_per_length, modes.x0)
+    hit = _OF_SHAPES.get(key)
+    if hit is None or hit[0] is not modes.coef:
+        x, w = gauss_legendre(modes)
+        d2 = modes.phi(x, 2)
+        hit = (modes.coef, _modal_integrals(modes, stiffness=False), (d2 * w, d2.T))
+        if len(_OF_SHAPES) >= 256:
+            _OF_SHAPES.pop(next(iter(_OF_SHAPES)))
+        _OF_SHAPES[key] = hit
+    d2w, d2T = hit[2]
+    return replace(hit[1], k=_stiffness(modes.EI, d2w, d2T))
+
+
+def _stiffness(EI: float, d2w: np.ndarray, d2T: np.ndarray) -> np.ndarray:
+    """k_ab = EI ∫ φ''_a φ''_b dx (Eq. 39) from φ'' times the weights (N, K) and φ''ᵀ (K, N)
+    at the nodes, in ``_modal_integrals``' order of operations."""
+    return EI * d2w @ d2T
+
+
+def _modal_integrals(modes: BeamModes, stiffness: bool = True) -> ModalIntegrals:
+    """``modal_integrals``'s evaluation (without ``stiffness``: k left empty)."""
     m_l, EI, L = modes.mass_per_length, modes.EI, modes.length
     x, w = gauss_legendre(modes)
     phi, d1, d2 = modes.phi(x), modes.phi(x, 1), modes.phi(x, 2)
@@ -96,7 +123,7 @@ def _modal_integrals(modes: BeamModes) -> ModalIntegrals:
     I_origin = m_l * (hi**3 - lo**3) / 3.0
     return ModalIntegrals(
         m=m_l * (phi * w) @ phi.T,
-        k=EI * (d2 * w) @ d2.T,
+        k=_stiffness(EI, d2 * w, d2.T) if stiffness else np.zeros((modes.n, modes.n)),
         h=(d1 * (S * w)) @ d1.T,
         e=(d1 * (P * w)) @ d1.T,
         f=m_l * phi @ (x * w),
