@@ -70,6 +70,11 @@ from flexsim.model.kernel_policy import c_array, not_cached
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 from flexsim.model.linalg import eigvalsh_pair
 from flexsim.model.rk4_numba import record_and_check, rk4_stage
+from flexsim.model.single_link_nl import _C, _QUARTER_PI, _S
+
+#: the sin/cos polynomials of the section angles (``single_link_nl._sincos``), compiled in
+_S1, _S2, _S3, _S4, _S5, _S6 = _S
+_C1, _C2, _C3, _C4, _C5, _C6 = _C
 
 #: Gauss points per quadrature panel.
 POINTS_PER_PANEL = 6
@@ -269,7 +274,7 @@ def _workspace(n, l, K, Nm, p):
             np.zeros((K, L)), np.zeros((K + 1, L)), np.zeros((nb, nb)),
             np.zeros(nb), np.zeros((6, n)), np.zeros((nb, n)), np.zeros(n, np.int64),
             np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros((n, p)),
-            np.zeros(4 + 2 * l), np.zeros(n), np.zeros(n))
+            np.zeros(4 + 2 * l), np.zeros(n), np.zeros(n), np.zeros((K, 4)))
 
 
 def _copy_frame(R0, w0, J0, a0, R1, w1, J1, a1):
@@ -289,7 +294,7 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
     ``ws``: ``_workspace`` (overwritten)."""
     (Ny, Nz, qoff, thi, dPy, dPz, wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km, Cm,
      cG, cpsi, jrows, jcoef) = arrs
-    (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, _M, _G, _B, _o, _r, _z) = ws
+    (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, _M, _G, _B, _o, _r, _z, AN) = ws
     K = P * G
     p = Bm.shape[1]
     for a in range(n):
@@ -374,8 +379,12 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             # the paper: T_ψ acts about the vertical on link 1 at the pin
             for a in range(n):
                 Bm[a, 0] = Jwr[1, a]
-        # tangent field at the nodes, one row per node: FI[i] = [d, ḋ, d̈⁰, ∂d/∂q_c ..]
-        # (∂d/∂q_c at columns 9 + 3c ..; the z part of the in-plane ones is 0)
+        # the section angles at the nodes, AN[i] = [α, α̇, β, β̇], and their cos/sin: fdlibm's
+        # kernel polynomials where the link is bent less than 45° everywhere (they vectorise
+        # in the lanes, ``flexsim.model.chain_lanes``, which choose per lane and link the
+        # same way), else libm
+        amx = 0.0
+        bmx = 0.0
         for i in range(K):
             al = 0.0
             ald = 0.0
@@ -387,8 +396,28 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             for c in range(nz):
                 be += dPz[j, i, c] * y[o + ny + c]
                 bed += dPz[j, i, c] * yd[o + ny + c]
+            AN[i, 0], AN[i, 1], AN[i, 2], AN[i, 3] = al, ald, be, bed
+            amx = max(amx, abs(al))
+            bmx = max(bmx, abs(be))
+        poly = amx <= _QUARTER_PI and bmx <= _QUARTER_PI
+        # tangent field at the nodes, one row per node: FI[i] = [d, ḋ, d̈⁰, ∂d/∂q_c ..]
+        # (∂d/∂q_c at columns 9 + 3c ..; the z part of the in-plane ones is 0)
+        for i in range(K):
+            al, ald, be, bed = AN[i, 0], AN[i, 1], AN[i, 2], AN[i, 3]
             if exact:
-                ca, sa, cb, sb = np.cos(al), np.sin(al), np.cos(be), np.sin(be)
+                if poly:
+                    z = al * al
+                    sa = al + al * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (
+                        _S5 + z * _S6)))))
+                    r = _C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))
+                    ca = 1.0 - 0.5 * z + z * z * r
+                    z = be * be
+                    sb = be + be * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (
+                        _S5 + z * _S6)))))
+                    r = _C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))
+                    cb = 1.0 - 0.5 * z + z * z * r
+                else:
+                    ca, sa, cb, sb = np.cos(al), np.sin(al), np.cos(be), np.sin(be)
                 d0, d1, d2 = ca * cb, sa * cb, sb
                 da0, da1 = -sa * cb, ca * cb
                 db0, db1, db2 = -ca * sb, -sa * sb, cb
@@ -725,7 +754,7 @@ _cross = njit(cache=True, inline="always")(_cross)
 _rot_step = njit(cache=True)(_rot_step)
 _copy_frame = njit(cache=True, inline="always")(_copy_frame)
 _workspace = njit(cache=True)(_workspace)
-_case = njit(cache=True, fastmath={"contract"})(_case)
+_case = njit(cache=True)(_case)
 # inlined into its two callers: one library less that links (and LLVM re-optimises) the
 # whole of ``_case`` (~5 s of a cold compile each)
 _accel_case = njit(cache=True, inline="always")(_accel_case)

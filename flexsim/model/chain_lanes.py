@@ -1,0 +1,748 @@
+"""Lanes for the general nonlinear chain (issue 26): ``LANES`` cases of a batch integrated side
+by side, each case the bits of its run alone on ``flexsim.model.chain_nl._run`` (tested).
+
+``_case_lanes`` is ``chain_nl._case`` (exact or second-order field, the full kinetic energy,
+with or without the orientation constraints of Eq. 13; Eqs. 18-22, 27, 50) with every per-case
+quantity given a last axis over the lanes, so that the loops over the lanes compile to SIMD
+instructions; per case it runs the same IEEE operations in the same order (neither kernel is
+compiled with fastmath: a contraction or a reassociation depends on the shape of the code LLVM
+sees, and so would the bits).  Per case the one-case kernel chooses, per link, the polynomial
+sin/cos of the section angles at the nodes or libm's (``chain_nl._case``: libm where the link is
+bent beyond 45° anywhere); the lanes make the same choice per lane and link.
+
+What the lanes share: the arm (one ``NLChain``: the sweep batches the nonlinear chain's cases per
+arm, ``flexsim.sweep.plan.structure_key``), hence the nonzero pattern of the joint Jacobians;
+``_case`` assembles Zᵀ 𝕄 Z on the columns where a case's J_P or J_ω is not zero, the lanes on
+the columns where one lane's is.  A column that is zero in a lane adds exact zeros there
+(+0 to sums that never are −0), so the bits are the same for every finite evaluation; only
+in a lane's first non-finite evaluation (a diverging case) could NaN land in other entries —
+its state is not finite either way, and it stops at the same check.
+
+``run_lanes`` has ``chain_nl._run``'s contract (the same arguments, records and ``done``): the
+cases lo <= b < hi in blocks of ``LANES``; the last block's unused lanes repeat its first case
+and write nothing.  A case whose state is not finite at a check (every max(record_every, 50)
+steps and at the last) ends there with its own ``done``, as alone (``record_and_check``); its
+lane is zeroed and the others go on.  ``chain_nl.integrate`` takes this path for batches of at
+least ``MIN_CASES`` cases once the kernel is compiled, or once a process's batches are big
+enough to pay for its compile (``use_lanes``); a single run never does.  Importing this module
+needs numba.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from flexsim.model.chain_numba import _joint_torques
+from flexsim.model.kernel_policy import not_cached
+from flexsim.model.rk4_numba import rk4_stage_lanes
+from flexsim.model.single_link_lanes import _solve_lanes
+from flexsim.model.single_link_nl import _C, _QUARTER_PI, _S
+
+#: cases side by side (``docs/notes-issue26c.md``: measured 16, 32 and 64 side by side)
+LANES = 32
+#: batches from this size run in lanes (``use_lanes``)
+MIN_CASES = 16
+#: case-steps after which a process's batches run in lanes even where their kernel is not in
+#: numba's disk cache yet (``use_lanes``; the compile's cost over the per-case-step saving)
+COMPILE_PAYS = 1_000_000
+#: case-steps of this process's batches (at least ``MIN_CASES`` cases) that ran on the
+#: one-case kernel because the lanes' was not compiled (``use_lanes``)
+_cold_work = [0]
+
+
+def use_lanes(B: int, n_steps: int) -> bool:
+    """Whether ``chain_nl.integrate`` runs a batch of B cases in lanes: B >= ``MIN_CASES``,
+    and their kernel compiled already, or this process's batches that ran without it, this one
+    included, worth ``COMPILE_PAYS`` case-steps (rent, then buy: a cold sweep too small to pay
+    for the compile never compiles it).  Either path gives the same bits."""
+    if B < MIN_CASES:
+        return False
+    if run_lanes.signatures or not not_cached(run_lanes):
+        return True
+    _cold_work[0] += B * max(int(n_steps), 0)
+    return _cold_work[0] >= COMPILE_PAYS
+
+
+@njit(cache=True)
+def lane_workspace(n, l, K, Nm, p, W):
+    """Scratch of ``_case_lanes`` for W cases (``chain_nl._workspace`` with a lane axis)."""
+    nb = 6 + Nm
+    L = 9 + 3 * Nm
+    return (np.zeros((23, 3, W)), np.zeros((4, 3, 3, W)), np.zeros((5, 3, n, W)),
+            np.zeros((L, K, W)), np.zeros((L, K + 1, W)), np.zeros((nb, nb, W)),
+            np.zeros((nb, W)), np.zeros((6, n, W)), np.zeros((nb, n, W)), np.zeros(n, np.int64),
+            np.zeros((3, n, W)), np.zeros((n, n, W)), np.zeros((n, W)), np.zeros((n, p, W)),
+            np.zeros((4 + 2 * l, W)), np.zeros((32, W)), np.zeros((8, K, W)))
+
+
+@njit(cache=True)
+def _rot_lanes(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
+    """``chain_nl._rot_step`` per lane: R (3, 3, W), w, aw (3, W), Jw (3, n, W), ang and
+    rate (W,)."""
+    W = R.shape[2]
+    for lane in range(W):
+        u0, u1, u2 = R[0, axis, lane], R[1, axis, lane], R[2, axis, lane]
+        r = sgn * rate[lane]
+        w0, w1, w2 = w[0, lane], w[1, lane], w[2, lane]
+        aw[0, lane] += r * (w1 * u2 - w2 * u1)
+        aw[1, lane] += r * (w2 * u0 - w0 * u2)
+        aw[2, lane] += r * (w0 * u1 - w1 * u0)
+        w[0, lane] = w0 + r * u0
+        w[1, lane] = w1 + r * u1
+        w[2, lane] = w2 + r * u2
+    n = cvec.shape[0]
+    for a in range(n):
+        ca = sgn * cvec[a]
+        if ca != 0.0:
+            for lane in range(W):
+                Jw[0, a, lane] += R[0, axis, lane] * ca
+                Jw[1, a, lane] += R[1, axis, lane] * ca
+                Jw[2, a, lane] += R[2, axis, lane] * ca
+    i1, i2 = (axis + 1) % 3, (axis + 2) % 3
+    for lane in range(W):
+        c, s = np.cos(sgn * ang[lane]), np.sin(sgn * ang[lane])
+        for r_ in range(3):
+            a1, a2 = R[r_, i1, lane], R[r_, i2, lane]
+            R[r_, i1, lane] = c * a1 + s * a2
+            R[r_, i2, lane] = -s * a1 + c * a2
+
+
+@njit(cache=True)
+def _copy_lanes(R0, w0, J0, a0, R1, w1, J1, a1):
+    """``chain_nl._copy_frame`` of every lane."""
+    W = R0.shape[2]
+    for r in range(3):
+        for lane in range(W):
+            w1[r, lane] = w0[r, lane]
+            a1[r, lane] = a0[r, lane]
+        for c in range(3):
+            for lane in range(W):
+                R1[r, c, lane] = R0[r, c, lane]
+        for c in range(J0.shape[1]):
+            for lane in range(W):
+                J1[r, c, lane] = J0[r, c, lane]
+
+
+@njit(cache=True)
+def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
+    """``chain_nl._case`` of the lanes' states xs (S, W) (y = xs[:n], ẏ = xs[n:2n]): M, G,
+    B and out into ws's (``lane_workspace``: ws[11], ws[12], ws[13], ws[14]), per lane the
+    one-case kernel's bits."""
+    (Ny, Nz, qoff, thi, dPy, dPz, wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km, Cm,
+     cG, cpsi, jrows, jcoef) = arrs
+    (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, M, Gv, Bm, out, sc, AB) = ws
+    W = xs.shape[1]
+    K = P * G
+    p = Bm.shape[1]
+    for a in range(n):
+        for lane in range(W):
+            Gv[a, lane] = 0.0
+        for b in range(n):
+            for lane in range(W):
+                M[a, b, lane] = 0.0
+        for b in range(p):
+            for lane in range(W):
+                Bm[a, b, lane] = 0.0
+    p0 = 1 if base else 0
+    Rb, RE, R, Rr = R3[0], R3[1], R3[2], R3[3]
+    Jwb, JwE, Jw, Jwr, JP = J3[0], J3[1], J3[2], J3[3], J3[4]
+    wb, awb, wE, awE, w, aw, wr, awr = V3[0], V3[1], V3[2], V3[3], V3[4], V3[5], V3[6], V3[7]
+    Pp, aP, tmp, v1, v2, v3, wl, awl, aPl = (V3[8], V3[9], V3[10], V3[11], V3[12], V3[13],
+                                             V3[14], V3[15], V3[16])
+    cum, cumd, cumdd, Rr_, Rrd, Rrdd = V3[17], V3[18], V3[19], V3[20], V3[21], V3[22]
+    aB, aE, bB, bE, aBd, aEd, bBd, bEd = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5], sc[6], sc[7]
+    gam, gamd, Vg, amx, bmx, pl = sc[8], sc[9], sc[10], sc[11], sc[12], sc[13]
+    ms, S0, S1, S2 = sc[14], sc[15], sc[16], sc[17]
+    I00, I11, I22, I01, I02, I12 = sc[18], sc[19], sc[20], sc[21], sc[22], sc[23]
+    F0, F1, F2, T0, T1, T2 = sc[24], sc[25], sc[26], sc[27], sc[28], sc[29]
+    ax = V3[10]          # (tmp: the joint axis until the next joint point)
+    for r in range(3):
+        for lane in range(W):
+            wb[r, lane] = 0.0
+            awb[r, lane] = 0.0
+            Pp[r, lane] = 0.0
+            aP[r, lane] = 0.0
+        for c in range(3):
+            for lane in range(W):
+                Rb[r, c, lane] = 1.0 if r == c else 0.0
+        for a in range(n):
+            for lane in range(W):
+                Jwb[r, a, lane] = 0.0
+                JP[r, a, lane] = 0.0
+    if base:
+        _rot_lanes(Rb, wb, Jwb, awb, 1, 1.0, xs[0], xs[n], cpsi)
+        for lane in range(W):
+            Bm[0, 0, lane] = 1.0
+    _copy_lanes(Rb, wb, Jwb, awb, RE, wE, JwE, awE)
+    for lane in range(W):
+        aP[1, lane] = g
+        Vg[lane] = 0.0
+    for j in range(l):
+        ny, nz = Ny[j], Nz[j]
+        N = ny + nz
+        o = qoff[j]
+        for lane in range(W):
+            aB[lane] = 0.0
+            aE[lane] = 0.0
+            bB[lane] = 0.0
+            bE[lane] = 0.0
+            aBd[lane] = 0.0
+            aEd[lane] = 0.0
+            bBd[lane] = 0.0
+            bEd[lane] = 0.0
+        for a in range(n):
+            c1, c2, c3, c4 = cAB[j, a], cAE[j, a], cBB[j, a], cBE[j, a]
+            for lane in range(W):
+                y_, yd_ = xs[a, lane], xs[n + a, lane]
+                aB[lane] += c1 * y_
+                aE[lane] += c2 * y_
+                bB[lane] += c3 * y_
+                bE[lane] += c4 * y_
+                aBd[lane] += c1 * yd_
+                aEd[lane] += c2 * yd_
+                bBd[lane] += c3 * yd_
+                bEd[lane] += c4 * yd_
+        if constrained:
+            _copy_lanes(RE, wE, JwE, awE, R, w, Jw, aw)
+            for lane in range(W):
+                ax[0, lane], ax[1, lane], ax[2, lane] = RE[0, 2, lane], RE[1, 2, lane], RE[2, 2, lane]
+                gam[lane] = 0.0
+                gamd[lane] = 0.0
+            for a in range(n):
+                cg = cG[j, a]
+                for lane in range(W):
+                    gam[lane] += cg * xs[a, lane]
+                    gamd[lane] += cg * xs[n + a, lane]
+            _rot_lanes(R, w, Jw, aw, 2, 1.0, gam, gamd, cG[j])
+            _rot_lanes(R, w, Jw, aw, 1, 1.0, bB, bBd, cBB[j])
+            _rot_lanes(R, w, Jw, aw, 2, -1.0, aB, aBd, cAB[j])
+        else:
+            _copy_lanes(Rb, wb, Jwb, awb, R, w, Jw, aw)
+            for lane in range(W):
+                ax[0, lane], ax[1, lane], ax[2, lane] = Rb[0, 2, lane], Rb[1, 2, lane], Rb[2, 2, lane]
+            t_ = thi[j]
+            _rot_lanes(R, w, Jw, aw, 2, 1.0, xs[t_], xs[n + t_], cG[j])
+        _copy_lanes(R, w, Jw, aw, Rr, wr, Jwr, awr)
+        _rot_lanes(Rr, wr, Jwr, awr, 2, 1.0, aB, aBd, cAB[j])
+        _rot_lanes(Rr, wr, Jwr, awr, 1, -1.0, bB, bBd, cBB[j])
+        col = p0 + j
+        for a in range(n):
+            for lane in range(W):
+                Bm[a, col, lane] = (ax[0, lane] * (Jwr[0, a, lane] - JwE[0, a, lane])
+                                    + ax[1, lane] * (Jwr[1, a, lane] - JwE[1, a, lane])
+                                    + ax[2, lane] * (Jwr[2, a, lane] - JwE[2, a, lane]))
+        if base and j == 0 and not constrained:
+            for a in range(n):
+                for lane in range(W):
+                    Bm[a, 0, lane] = Jwr[1, a, lane]
+        # the section angles at the nodes: AB = [α, α̇, β, β̇, cos α, sin α, cos β, sin β]
+        for i in range(K):
+            for lane in range(W):
+                AB[0, i, lane] = 0.0
+                AB[1, i, lane] = 0.0
+                AB[2, i, lane] = 0.0
+                AB[3, i, lane] = 0.0
+            for c in range(ny):
+                f = dPy[j, i, c]
+                for lane in range(W):
+                    AB[0, i, lane] += f * xs[o + c, lane]
+                    AB[1, i, lane] += f * xs[n + o + c, lane]
+            for c in range(nz):
+                f = dPz[j, i, c]
+                for lane in range(W):
+                    AB[2, i, lane] += f * xs[o + ny + c, lane]
+                    AB[3, i, lane] += f * xs[n + o + ny + c, lane]
+        if exact:
+            for lane in range(W):
+                amx[lane] = 0.0
+                bmx[lane] = 0.0
+            s1, s2, s3, s4, s5, s6 = _S
+            c1, c2, c3, c4, c5, c6 = _C
+            for i in range(K):
+                for lane in range(W):
+                    amx[lane] = max(amx[lane], abs(AB[0, i, lane]))
+                    bmx[lane] = max(bmx[lane], abs(AB[2, i, lane]))
+                    x = AB[0, i, lane]
+                    z = x * x
+                    AB[5, i, lane] = x + x * z * (s1 + z * (s2 + z * (s3 + z * (s4 + z * (
+                        s5 + z * s6)))))
+                    r = c1 + z * (c2 + z * (c3 + z * (c4 + z * (c5 + z * c6))))
+                    AB[4, i, lane] = 1.0 - 0.5 * z + z * z * r
+                    x = AB[2, i, lane]
+                    z = x * x
+                    AB[7, i, lane] = x + x * z * (s1 + z * (s2 + z * (s3 + z * (s4 + z * (
+                        s5 + z * s6)))))
+                    r = c1 + z * (c2 + z * (c3 + z * (c4 + z * (c5 + z * c6))))
+                    AB[6, i, lane] = 1.0 - 0.5 * z + z * z * r
+            for lane in range(W):
+                if not (amx[lane] <= _QUARTER_PI and bmx[lane] <= _QUARTER_PI):
+                    for i in range(K):
+                        AB[4, i, lane] = np.cos(AB[0, i, lane])
+                        AB[5, i, lane] = np.sin(AB[0, i, lane])
+                        AB[6, i, lane] = np.cos(AB[2, i, lane])
+                        AB[7, i, lane] = np.sin(AB[2, i, lane])
+            # the tangent field FI[col, i] = [d, ḋ, d̈⁰, ∂d/∂q_c ..] (``_case``'s rows)
+            for i in range(K):
+                for lane in range(W):
+                    ald, bed = AB[1, i, lane], AB[3, i, lane]
+                    ca, sa, cb, sb = AB[4, i, lane], AB[5, i, lane], AB[6, i, lane], AB[7, i, lane]
+                    da0, da1 = -sa * cb, ca * cb
+                    db0, db1, db2 = -ca * sb, -sa * sb, cb
+                    FI[0, i, lane] = ca * cb
+                    FI[1, i, lane] = sa * cb
+                    FI[2, i, lane] = sb
+                    FI[3, i, lane] = da0 * ald + db0 * bed
+                    FI[4, i, lane] = da1 * ald + db1 * bed
+                    FI[5, i, lane] = db2 * bed
+                    FI[6, i, lane] = (-ca * cb * ald * ald + 2.0 * (sa * sb) * ald * bed
+                                      - ca * cb * bed * bed)
+                    FI[7, i, lane] = (-sa * cb * ald * ald + 2.0 * (-ca * sb) * ald * bed
+                                      - sa * cb * bed * bed)
+                    FI[8, i, lane] = -sb * bed * bed
+                for c in range(ny):
+                    f = dPy[j, i, c]
+                    for lane in range(W):
+                        sa, cb, ca = AB[5, i, lane], AB[6, i, lane], AB[4, i, lane]
+                        FI[9 + 3 * c, i, lane] = (-sa * cb) * f
+                        FI[10 + 3 * c, i, lane] = (ca * cb) * f
+                        FI[11 + 3 * c, i, lane] = 0.0
+                for c in range(ny, N):
+                    f = dPz[j, i, c - ny]
+                    for lane in range(W):
+                        ca, sa, cb, sb = (AB[4, i, lane], AB[5, i, lane], AB[6, i, lane],
+                                          AB[7, i, lane])
+                        FI[9 + 3 * c, i, lane] = (-ca * sb) * f
+                        FI[10 + 3 * c, i, lane] = (-sa * sb) * f
+                        FI[11 + 3 * c, i, lane] = cb * f
+        else:
+            for i in range(K):
+                for lane in range(W):
+                    al, ald, be, bed = AB[0, i, lane], AB[1, i, lane], AB[2, i, lane], AB[3, i, lane]
+                    FI[0, i, lane] = 1.0 - 0.5 * al * al - 0.5 * be * be
+                    FI[1, i, lane] = al
+                    FI[2, i, lane] = be
+                    FI[3, i, lane] = -al * ald + -be * bed
+                    FI[4, i, lane] = ald
+                    FI[5, i, lane] = bed
+                    FI[6, i, lane] = -ald * ald - bed * bed
+                    FI[7, i, lane] = 0.0
+                    FI[8, i, lane] = 0.0
+                for c in range(ny):
+                    f = dPy[j, i, c]
+                    for lane in range(W):
+                        FI[9 + 3 * c, i, lane] = -AB[0, i, lane] * f
+                        FI[10 + 3 * c, i, lane] = 1.0 * f
+                        FI[11 + 3 * c, i, lane] = 0.0
+                for c in range(ny, N):
+                    f = dPz[j, i, c - ny]
+                    for lane in range(W):
+                        FI[9 + 3 * c, i, lane] = -AB[2, i, lane] * f
+                        FI[10 + 3 * c, i, lane] = 0.0 * f
+                        FI[11 + 3 * c, i, lane] = 1.0 * f
+        # cumulative integrals from the joint end: CI[col, i] = [ρ, ρ̇, ρ̈⁰, Ξ], the end in K
+        L = 9 + 3 * N
+        for col in range(L):
+            for lane in range(W):
+                CI[col, K, lane] = 0.0
+            for p_ in range(P):
+                b0 = p_ * G
+                for gg_ in range(G):
+                    i = b0 + gg_
+                    for lane in range(W):
+                        CI[col, i, lane] = CI[col, K, lane]
+                    for kk in range(G):
+                        q_ = Qm[j, gg_, kk]
+                        for lane in range(W):
+                            CI[col, i, lane] += q_ * FI[col, b0 + kk, lane]
+                for kk in range(G):
+                    f = Fw[j, kk]
+                    for lane in range(W):
+                        CI[col, K, lane] += f * FI[col, b0 + kk, lane]
+        for k in range(3):
+            for lane in range(W):
+                cum[k, lane] = CI[k, K, lane]
+                cumd[k, lane] = CI[3 + k, K, lane]
+                cumdd[k, lane] = CI[6 + k, K, lane]
+        for k in range(3):
+            for lane in range(W):
+                wl[k, lane] = (R[0, k, lane] * w[0, lane] + R[1, k, lane] * w[1, lane]
+                               + R[2, k, lane] * w[2, lane])
+                awl[k, lane] = (R[0, k, lane] * aw[0, lane] + R[1, k, lane] * aw[1, lane]
+                                + R[2, k, lane] * aw[2, lane])
+                aPl[k, lane] = (R[0, k, lane] * aP[0, lane] + R[1, k, lane] * aP[1, lane]
+                                + R[2, k, lane] * aP[2, lane])
+        # the moments of the nodes (the payload the last node of the last link)
+        nb = 6 + N
+        for a in range(6, nb):
+            for lane in range(W):
+                gg[a, lane] = 0.0
+            for b in range(nb):
+                for lane in range(W):
+                    MM[b, a, lane] = 0.0
+        last = j == l - 1
+        n_nodes = K + 1 if (last and mp > 0.0) else K
+        for k in range(14, 30):
+            for lane in range(W):
+                sc[k, lane] = 0.0
+        for i in range(n_nodes):
+            wi = wts[j, i] if i < K else mp
+            for lane in range(W):
+                wl0, wl1, wl2 = wl[0, lane], wl[1, lane], wl[2, lane]
+                al0, al1, al2 = awl[0, lane], awl[1, lane], awl[2, lane]
+                r0, r1, r2 = CI[0, i, lane], CI[1, i, lane], CI[2, i, lane]
+                rd0, rd1, rd2 = CI[3, i, lane], CI[4, i, lane], CI[5, i, lane]
+                a0 = aPl[0, lane] + (al1 * r2 - al2 * r1) + CI[6, i, lane]
+                a1 = aPl[1, lane] + (al2 * r0 - al0 * r2) + CI[7, i, lane]
+                a2 = aPl[2, lane] + (al0 * r1 - al1 * r0) + CI[8, i, lane]
+                c0 = wl1 * r2 - wl2 * r1
+                c1 = wl2 * r0 - wl0 * r2
+                c2 = wl0 * r1 - wl1 * r0
+                a0 += wl1 * c2 - wl2 * c1
+                a1 += wl2 * c0 - wl0 * c2
+                a2 += wl0 * c1 - wl1 * c0
+                a0 += 2.0 * (wl1 * rd2 - wl2 * rd1)
+                a1 += 2.0 * (wl2 * rd0 - wl0 * rd2)
+                a2 += 2.0 * (wl0 * rd1 - wl1 * rd0)
+                f0, f1, f2 = wi * a0, wi * a1, wi * a2
+                tmp[0, lane] = f0
+                tmp[1, lane] = f1
+                tmp[2, lane] = f2
+                ms[lane] += wi
+                S0[lane] += wi * r0
+                S1[lane] += wi * r1
+                S2[lane] += wi * r2
+                I00[lane] += wi * (r0 * r0)
+                I11[lane] += wi * (r1 * r1)
+                I22[lane] += wi * (r2 * r2)
+                I01[lane] += wi * (r0 * r1)
+                I02[lane] += wi * (r0 * r2)
+                I12[lane] += wi * (r1 * r2)
+                F0[lane] += f0
+                F1[lane] += f1
+                F2[lane] += f2
+                T0[lane] += r1 * f2 - r2 * f1
+                T1[lane] += r2 * f0 - r0 * f2
+                T2[lane] += r0 * f1 - r1 * f0
+            for c in range(N):
+                q = 6 + c
+                for lane in range(W):
+                    r0, r1, r2 = CI[0, i, lane], CI[1, i, lane], CI[2, i, lane]
+                    x0, x1, x2 = CI[9 + 3 * c, i, lane], CI[10 + 3 * c, i, lane], CI[11 + 3 * c, i, lane]
+                    MM[0, q, lane] += wi * x0
+                    MM[1, q, lane] += wi * x1
+                    MM[2, q, lane] += wi * x2
+                    MM[3, q, lane] += wi * (r1 * x2 - r2 * x1)
+                    MM[4, q, lane] += wi * (r2 * x0 - r0 * x2)
+                    MM[5, q, lane] += wi * (r0 * x1 - r1 * x0)
+                    gg[q, lane] += x0 * tmp[0, lane] + x1 * tmp[1, lane] + x2 * tmp[2, lane]
+                for d in range(c, N):
+                    for lane in range(W):
+                        MM[q, 6 + d, lane] += wi * (
+                            CI[9 + 3 * c, i, lane] * CI[9 + 3 * d, i, lane]
+                            + CI[10 + 3 * c, i, lane] * CI[10 + 3 * d, i, lane]
+                            + CI[11 + 3 * c, i, lane] * CI[11 + 3 * d, i, lane])
+        for lane in range(W):
+            for a in range(6):
+                for b in range(6):
+                    MM[a, b, lane] = 0.0
+            MM[0, 0, lane] = ms[lane]
+            MM[1, 1, lane] = ms[lane]
+            MM[2, 2, lane] = ms[lane]
+            MM[0, 4, lane] = MM[4, 0, lane] = S2[lane]
+            MM[0, 5, lane] = MM[5, 0, lane] = -S1[lane]
+            MM[1, 3, lane] = MM[3, 1, lane] = -S2[lane]
+            MM[1, 5, lane] = MM[5, 1, lane] = S0[lane]
+            MM[2, 3, lane] = MM[3, 2, lane] = S1[lane]
+            MM[2, 4, lane] = MM[4, 2, lane] = -S0[lane]
+            MM[3, 3, lane] = I11[lane] + I22[lane]
+            MM[4, 4, lane] = I00[lane] + I22[lane]
+            MM[5, 5, lane] = I00[lane] + I11[lane]
+            MM[3, 4, lane] = MM[4, 3, lane] = -I01[lane]
+            MM[3, 5, lane] = MM[5, 3, lane] = -I02[lane]
+            MM[4, 5, lane] = MM[5, 4, lane] = -I12[lane]
+            gg[0, lane], gg[1, lane], gg[2, lane] = F0[lane], F1[lane], F2[lane]
+            gg[3, lane], gg[4, lane], gg[5, lane] = T0[lane], T1[lane], T2[lane]
+            Vg[lane] += g * (ms[lane] * Pp[1, lane] + R[1, 0, lane] * S0[lane]
+                             + R[1, 1, lane] * S1[lane] + R[1, 2, lane] * S2[lane])
+        # Z = [Rᵀ J_P; Rᵀ J_ω; E] on the columns where a lane's J_P or J_ω is not zero
+        na = 0
+        for a in range(n):
+            nzc = False
+            for lane in range(W):
+                if (JP[0, a, lane] != 0.0 or JP[1, a, lane] != 0.0 or JP[2, a, lane] != 0.0
+                        or Jw[0, a, lane] != 0.0 or Jw[1, a, lane] != 0.0
+                        or Jw[2, a, lane] != 0.0):
+                    nzc = True
+            if nzc:
+                act[na] = a
+                for k in range(3):
+                    for lane in range(W):
+                        Zr[k, na, lane] = (R[0, k, lane] * JP[0, a, lane]
+                                           + R[1, k, lane] * JP[1, a, lane]
+                                           + R[2, k, lane] * JP[2, a, lane])
+                        Zr[3 + k, na, lane] = (R[0, k, lane] * Jw[0, a, lane]
+                                               + R[1, k, lane] * Jw[1, a, lane]
+                                               + R[2, k, lane] * Jw[2, a, lane])
+                na += 1
+        for ia in range(na):
+            for s in range(6):
+                for lane in range(W):
+                    acc = 0.0
+                    for r in range(6):
+                        acc += MM[s, r, lane] * Zr[r, ia, lane]
+                    Yz[s, ia, lane] = acc
+            for c in range(N):
+                for lane in range(W):
+                    acc = 0.0
+                    for r in range(6):
+                        acc += MM[r, 6 + c, lane] * Zr[r, ia, lane]
+                    Yz[6 + c, ia, lane] = acc
+        for ia in range(na):
+            a = act[ia]
+            for ib in range(na):
+                b = act[ib]
+                for lane in range(W):
+                    acc = 0.0
+                    for r in range(6):
+                        acc += Zr[r, ia, lane] * Yz[r, ib, lane]
+                    M[a, b, lane] += acc
+            for lane in range(W):
+                acc = 0.0
+                for r in range(6):
+                    acc += Zr[r, ia, lane] * gg[r, lane]
+                Gv[a, lane] += acc
+        for c in range(N):
+            q = o + c
+            for ib in range(na):
+                b = act[ib]
+                for lane in range(W):
+                    v = Yz[6 + c, ib, lane]
+                    M[q, b, lane] += v
+                    M[b, q, lane] += v
+            for lane in range(W):
+                M[q, q, lane] += MM[6 + c, 6 + c, lane]
+            for d in range(c + 1, N):
+                for lane in range(W):
+                    v = MM[6 + c, 6 + d, lane]
+                    M[q, o + d, lane] += v
+                    M[o + d, q, lane] += v
+            for lane in range(W):
+                s = 0.0
+                for d in range(N):
+                    s += Km[j, c, d] * xs[o + d, lane] + Cm[j, c, d] * xs[n + o + d, lane]
+                Gv[q, lane] += gg[6 + c, lane] + s
+        # next joint point P ← P + R ρ_E, its Jacobian and a⁰
+        for lane in range(W):
+            for k in range(3):
+                Rr_[k, lane] = (R[k, 0, lane] * cum[0, lane] + R[k, 1, lane] * cum[1, lane]
+                                + R[k, 2, lane] * cum[2, lane])
+                Rrd[k, lane] = (R[k, 0, lane] * cumd[0, lane] + R[k, 1, lane] * cumd[1, lane]
+                                + R[k, 2, lane] * cumd[2, lane])
+                Rrdd[k, lane] = (R[k, 0, lane] * cumdd[0, lane]
+                                 + R[k, 1, lane] * cumdd[1, lane]
+                                 + R[k, 2, lane] * cumdd[2, lane])
+            p0_, p1_, p2_ = Rr_[0, lane], Rr_[1, lane], Rr_[2, lane]
+            w0, w1, w2 = w[0, lane], w[1, lane], w[2, lane]
+            # v2 = α⁰ × Rρ, v1 = ω × Rρ, v3 = ω × v1, tmp = ω × Rρ̇
+            e0, e1, e2 = aw[0, lane], aw[1, lane], aw[2, lane]
+            v20 = e1 * p2_ - e2 * p1_
+            v21 = e2 * p0_ - e0 * p2_
+            v22 = e0 * p1_ - e1 * p0_
+            v10 = w1 * p2_ - w2 * p1_
+            v11 = w2 * p0_ - w0 * p2_
+            v12 = w0 * p1_ - w1 * p0_
+            v30 = w1 * v12 - w2 * v11
+            v31 = w2 * v10 - w0 * v12
+            v32 = w0 * v11 - w1 * v10
+            d0, d1, d2 = Rrd[0, lane], Rrd[1, lane], Rrd[2, lane]
+            t0 = w1 * d2 - w2 * d1
+            t1 = w2 * d0 - w0 * d2
+            t2 = w0 * d1 - w1 * d0
+            aP[0, lane] += v20 + v30 + 2.0 * t0 + Rrdd[0, lane]
+            aP[1, lane] += v21 + v31 + 2.0 * t1 + Rrdd[1, lane]
+            aP[2, lane] += v22 + v32 + 2.0 * t2 + Rrdd[2, lane]
+            Pp[0, lane] += p0_
+            Pp[1, lane] += p1_
+            Pp[2, lane] += p2_
+        for a in range(n):
+            for lane in range(W):
+                j0, j1, j2 = Jw[0, a, lane], Jw[1, a, lane], Jw[2, a, lane]
+                JP[0, a, lane] -= Rr_[1, lane] * j2 - Rr_[2, lane] * j1
+                JP[1, a, lane] -= Rr_[2, lane] * j0 - Rr_[0, lane] * j2
+                JP[2, a, lane] -= Rr_[0, lane] * j1 - Rr_[1, lane] * j0
+        for c in range(N):
+            for k in range(3):
+                for lane in range(W):
+                    JP[k, o + c, lane] += (R[k, 0, lane] * CI[9 + 3 * c, K, lane]
+                                           + R[k, 1, lane] * CI[10 + 3 * c, K, lane]
+                                           + R[k, 2, lane] * CI[11 + 3 * c, K, lane])
+        # end section R_E = R R_z(α_E) R_y(−β_E)
+        _copy_lanes(R, w, Jw, aw, RE, wE, JwE, awE)
+        _rot_lanes(RE, wE, JwE, awE, 2, 1.0, aE, aEd, cAE[j])
+        _rot_lanes(RE, wE, JwE, awE, 1, -1.0, bE, bEd, cBE[j])
+        if last and Jp > 0.0:
+            # payload rotary inertia diag(0, 0, J) in the end section: I α⁰ + ω × I ω
+            for lane in range(W):
+                wbx = 0.0
+                wby = 0.0
+                wbz = 0.0
+                abz = 0.0
+                for m_ in range(3):
+                    wbx += RE[m_, 0, lane] * wE[m_, lane]
+                    wby += RE[m_, 1, lane] * wE[m_, lane]
+                    wbz += RE[m_, 2, lane] * wE[m_, lane]
+                    abz += RE[m_, 2, lane] * awE[m_, lane]
+                tmp[0, lane] = wby * Jp * wbz
+                tmp[1, lane] = -wbx * Jp * wbz
+                tmp[2, lane] = Jp * abz
+            for a in range(n):
+                for lane in range(W):
+                    jx = (RE[0, 0, lane] * JwE[0, a, lane] + RE[1, 0, lane] * JwE[1, a, lane]
+                          + RE[2, 0, lane] * JwE[2, a, lane])
+                    jy = (RE[0, 1, lane] * JwE[0, a, lane] + RE[1, 1, lane] * JwE[1, a, lane]
+                          + RE[2, 1, lane] * JwE[2, a, lane])
+                    jz = (RE[0, 2, lane] * JwE[0, a, lane] + RE[1, 2, lane] * JwE[1, a, lane]
+                          + RE[2, 2, lane] * JwE[2, a, lane])
+                    Jv[2, a, lane] = jz
+                    Gv[a, lane] += jx * tmp[0, lane] + jy * tmp[1, lane] + jz * tmp[2, lane]
+            for a in range(n):
+                nzc = False
+                for lane in range(W):
+                    if Jv[2, a, lane] != 0.0:
+                        nzc = True
+                if nzc:
+                    for b in range(n):
+                        for lane in range(W):
+                            M[a, b, lane] += Jp * Jv[2, a, lane] * Jv[2, b, lane]
+        if last:
+            for lane in range(W):
+                out[0, lane] = Vg[lane]
+                out[1, lane] = Pp[0, lane]
+                out[2, lane] = Pp[1, lane]
+                out[3, lane] = Pp[2, lane]
+        if 4 + 2 * j + 1 < out.shape[0]:
+            for lane in range(W):
+                tyv = cum[1, lane]
+                tzv = cum[2, lane]
+                for c in range(ny):
+                    tyv += phiBy[j, c] * xs[o + c, lane]
+                for c in range(nz):
+                    tzv += phiBz[j, c] * xs[o + ny + c, lane]
+                out[4 + 2 * j, lane] = tyv
+                out[5 + 2 * j, lane] = tzv
+    # hubs and joint friction: M += jcoef[0, r] s_r s_rᵀ, G += jcoef[1, r] s_r (s_r·ẏ)
+    for r in range(jrows.shape[0]):
+        jr = jcoef[0, r]
+        if jr != 0.0:
+            for a in range(n):
+                sa = jrows[r, a]
+                if sa != 0.0:
+                    for b in range(n):
+                        f = jr * sa * jrows[r, b]
+                        for lane in range(W):
+                            M[a, b, lane] += f
+        cr = jcoef[1, r]
+        if cr != 0.0:
+            for lane in range(W):
+                s = 0.0
+                for b in range(n):
+                    s += jrows[r, b] * xs[n + b, lane]
+                s *= cr
+                for a in range(n):
+                    Gv[a, lane] += s * jrows[r, a]
+
+
+@njit(cache=True, nogil=True)
+def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, X, done):
+    """``chain_nl._run`` for the cases lo <= b < hi, ``LANES`` at a time (its contract: the
+    same arguments, records and ``done``, per case the same bits): per block of cases the
+    steps and stages per lane, each stage's derivative ``chain_nl._accel_case``'s
+    (``_case_lanes``, B T + F_x, the input power, ``_solve_lanes``); after each step
+    ``record_and_check`` per live lane (a lane whose state is not finite stops: its lane
+    zeroed in the block)."""
+    dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
+    kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
+    n, l, base, exact, constrained, g, P, G, mp, Jp = scal
+    if n_steps < 0:
+        return
+    S = x0.shape[1]
+    p = kinds.shape[0]
+    W = LANES
+    ws = lane_workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p, W)
+    M, Gv, Bm = ws[11], ws[12], ws[13]
+    rhs, ydd, sv, bad, pw = (np.empty((n, W)), np.empty((n, W)), np.empty(W), np.empty(W),
+                             np.empty(W))
+    x, xs, acc, kb = np.empty((S, W)), np.empty((S, W)), np.empty((S, W)), np.empty((S, W))
+    ci = np.empty(W, np.int64)
+    live = np.empty(W, np.bool_)
+    Tl = np.empty((p, W))
+    Tq = np.empty(p)
+    Fx = np.zeros(n)
+    half = 0.5 * dt
+    for b0 in range(lo, hi, W):      # a block: the unused lanes repeat case b0, write nothing
+        n_live = 0
+        for lane in range(W):
+            b = b0 + lane
+            live[lane] = b < hi
+            bb = b if live[lane] else b0
+            ci[lane] = bb if PA.shape[1] > 1 else 0
+            for i in range(S):
+                x[i, lane] = x0[bb, i]
+            if live[lane]:
+                n_live += 1
+                for i in range(S):
+                    X[0, b, i] = x0[b, i]
+                done[b] = n_steps
+        for s in range(1, n_steps + 1):
+            t = (s - 1) * dt
+            tm = t + half
+            for i in range(S):
+                for lane in range(W):
+                    xs[i, lane] = x[i, lane]
+            for stg in range(4):
+                ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
+                for lane in range(W):
+                    _joint_torques(ci[lane], ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
+                    for k in range(p):
+                        Tl[k, lane] = Tq[k]
+                _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws)
+                for lane in range(W):
+                    pw[lane] = 0.0
+                for a in range(n):           # ``_accel_case``: B T + F_x, its power, the rhs
+                    for lane in range(W):
+                        sv[lane] = Fx[a]
+                    for k in range(p):
+                        for lane in range(W):
+                            sv[lane] += Bm[a, k, lane] * Tl[k, lane]
+                    for lane in range(W):
+                        pw[lane] += sv[lane] * xs[n + a, lane]
+                        rhs[a, lane] = sv[lane] - Gv[a, lane]
+                _solve_lanes(M, rhs, ydd, sv, bad)
+                for a in range(n):
+                    for lane in range(W):
+                        kb[a, lane] = xs[n + a, lane]
+                        kb[n + a, lane] = ydd[a, lane]
+                for lane in range(W):
+                    kb[2 * n, lane] = pw[lane]
+                rk4_stage_lanes(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
+            if s % re == 0:                  # ``record_and_check`` per live lane
+                for lane in range(W):
+                    if live[lane]:
+                        for i in range(S):
+                            X[s // re, b0 + lane, i] = x[i, lane]
+            if s % chk == 0 or s == n_steps:
+                for lane in range(W):
+                    ok = True
+                    for i in range(S):
+                        if not np.isfinite(x[i, lane]):
+                            ok = False
+                    if live[lane] and not ok:
+                        done[b0 + lane] = s
+                        live[lane] = False
+                        n_live -= 1
+                    if not ok:
+                        for i in range(S):
+                            x[i, lane] = 0.0
+            if n_live == 0:
+                break
