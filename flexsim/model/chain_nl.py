@@ -973,6 +973,14 @@ def _lanes_for(B: int, n_steps: int, n: int) -> bool:
     return use_lanes(B, n_steps, n)
 
 
+def _chain_lanes_for(B: int, n_steps: int) -> bool:
+    """Whether a batch of B cases of the general chain runs in lanes
+    (``flexsim.model.chain_lanes.use_lanes``: the same bits per case)."""
+    from flexsim.model.chain_lanes import use_lanes
+
+    return use_lanes(B, n_steps)
+
+
 def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
               record_every: int = 1, parallel: bool | None = None, records: bool = False):
     """``flexsim.rk4.integrate(NLChainPlant(m).dynamics(torque), x0.T, dt, n_steps,
@@ -1012,8 +1020,13 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
         if res is None or not records:
             return res
         return (*res, O[:res[0].size])
-    res = run_compiled(_run, torque, x0, m.n, m.n_joints, dt, n_steps, record_every, parallel,
-                       use_parallel, lambda B: (_scal(m), _constants(m)), packed=True)
+    kernel, align = _run, 1
+    if np.ndim(x0) == 2 and _chain_lanes_for(np.shape(x0)[0], n_steps):
+        from flexsim.model.chain_lanes import LANES as align
+        from flexsim.model.chain_lanes import run_lanes as kernel
+    res = run_compiled(kernel, torque, x0, m.n, m.n_joints, dt, n_steps, record_every,
+                       parallel, use_parallel, lambda B: (_scal(m), _constants(m)), packed=True,
+                       align=align)
     return res if res is None or not records else (*res, None)
 
 

@@ -796,7 +796,7 @@ def integrate(model, torque, x0: np.ndarray, dt: float, n_steps: int, record_eve
 
 def run_compiled(kernel, torque, x0: np.ndarray, n: int, p: int, dt: float, n_steps: int,
                  record_every: int, parallel: bool | None, use_parallel_of, engine_args,
-                 bare_ok: bool = False, packed: bool = False):
+                 bare_ok: bool = False, packed: bool = False, align: int = 1):
     """The shared entry of the chains' compiled whole integrations (this module's
     ``integrate`` and ``flexsim.model.chain_nl.integrate``): the torque as packed profiles
     (a ``JointInputs``, or with ``bare_ok`` one bare profile for every joint), the records and
@@ -806,7 +806,8 @@ def run_compiled(kernel, torque, x0: np.ndarray, n: int, p: int, dt: float, n_st
     ``packed``: the kernel takes the step data and the profiles as two tuples, ``kernel(lo,
     hi, x0, (dt, n_steps, re, check, ca, cc, cb1, cb2), profiles, *engine_args(B), X, done)``
     (this module's ``_run``; the flat form stays for ``chain_nl``'s kernels until they pack
-    theirs).
+    theirs).  ``align``: threaded chunks in multiples of it (``run_cases``: a kernel of lanes
+    runs whole blocks on every thread but the last).
     Returns (t, X, TAU (R, Bt, n_profiles), n_done), or None where the kernel does not apply
     (another torque, inconsistent sizes, ``engine_args`` None)."""
     from flexsim.model.inputs import JointInputs, NoInput, Profile, TableProfile
@@ -843,7 +844,7 @@ def run_compiled(kernel, torque, x0: np.ndarray, n: int, p: int, dt: float, n_st
     steps = (float(dt), n_steps, re, max(re, CHECK_MIN), ca, cc, cb1, cb2)
     lead = (steps, tuple(run[:6])) if packed else (*steps, *run[:6])
     run_cases(kernel, B, bool(parallel), np.array(x0, dtype=float, order="C"), *lead, *args, X,
-              done)
+              done, align=align)
     return finish_records(t, X, done, n_steps, re, float(dt), rec, len(profiles))
 
 
