@@ -148,9 +148,10 @@ def test_lanes_are_chosen_where_compiled_or_where_their_compile_pays(monkeypatch
     assert lanes.use_lanes(k, 1) and not lanes.use_lanes(k - 1, 10 * pays)
     monkeypatch.setattr(lanes, "not_cached", lambda *a: True)
     monkeypatch.setattr(lanes, "_cold_work", [0])
-    assert not lanes.use_lanes(k, pays // (2 * k))                # half paid
+    half, quarter = -(-pays // (2 * k)), -(-pays // (4 * k))    # steps (rounded up)
+    assert not lanes.use_lanes(k, half)                           # half paid
     assert not lanes.use_lanes(k - 1, 10 * pays)                  # (too few: not counted)
-    assert not lanes.use_lanes(k, pays // (4 * k))                # 3/4
-    assert lanes.use_lanes(k, pays // (4 * k))                    # paid
+    assert not lanes.use_lanes(k, quarter)                        # 3/4
+    assert lanes.use_lanes(k, quarter)                            # paid
     monkeypatch.setattr(lanes, "_cold_work", [0])
     assert lanes.use_lanes(2 * k, pays)                           # one big batch

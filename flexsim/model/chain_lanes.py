@@ -41,11 +41,13 @@ from flexsim.model.single_link_nl import _C, _QUARTER_PI, _S
 
 #: cases side by side (``docs/notes-issue26c.md``: measured 16, 32 and 64 side by side)
 LANES = 32
-#: batches from this size run in lanes (``use_lanes``)
-MIN_CASES = 16
+#: batches from this size run in lanes (``use_lanes``): a part-filled block of 24 still beats
+#: the one-case loop (measured per evaluation, best of 12: 32 lanes 7.7 µs per case, the
+#: one-case kernel 13.3 µs; 32 x 7.7 < 24 x 13.3)
+MIN_CASES = 24
 #: case-steps after which a process's batches run in lanes even where their kernel is not in
 #: numba's disk cache yet (``use_lanes``; the compile's cost over the per-case-step saving)
-COMPILE_PAYS = 1_000_000
+COMPILE_PAYS = 2_000_000
 #: case-steps of this process's batches (at least ``MIN_CASES`` cases) that ran on the
 #: one-case kernel because the lanes' was not compiled (``use_lanes``)
 _cold_work = [0]
@@ -148,11 +150,10 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
     Rb, RE, R, Rr = R3[0], R3[1], R3[2], R3[3]
     Jwb, JwE, Jw, Jwr, JP = J3[0], J3[1], J3[2], J3[3], J3[4]
     wb, awb, wE, awE, w, aw, wr, awr = V3[0], V3[1], V3[2], V3[3], V3[4], V3[5], V3[6], V3[7]
-    Pp, aP, tmp, v1, v2, v3, wl, awl, aPl = (V3[8], V3[9], V3[10], V3[11], V3[12], V3[13],
-                                             V3[14], V3[15], V3[16])
+    Pp, aP, tmp, wl, awl, aPl = V3[8], V3[9], V3[10], V3[14], V3[15], V3[16]
     cum, cumd, cumdd, Rr_, Rrd, Rrdd = V3[17], V3[18], V3[19], V3[20], V3[21], V3[22]
     aB, aE, bB, bE, aBd, aEd, bBd, bEd = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5], sc[6], sc[7]
-    gam, gamd, Vg, amx, bmx, pl = sc[8], sc[9], sc[10], sc[11], sc[12], sc[13]
+    gam, gamd, Vg, amx, bmx = sc[8], sc[9], sc[10], sc[11], sc[12]
     ms, S0, S1, S2 = sc[14], sc[15], sc[16], sc[17]
     I00, I11, I22, I01, I02, I12 = sc[18], sc[19], sc[20], sc[21], sc[22], sc[23]
     F0, F1, F2, T0, T1, T2 = sc[24], sc[25], sc[26], sc[27], sc[28], sc[29]
@@ -206,7 +207,8 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
         if constrained:
             _copy_lanes(RE, wE, JwE, awE, R, w, Jw, aw)
             for lane in range(W):
-                ax[0, lane], ax[1, lane], ax[2, lane] = RE[0, 2, lane], RE[1, 2, lane], RE[2, 2, lane]
+                ax[0, lane], ax[1, lane] = RE[0, 2, lane], RE[1, 2, lane]
+                ax[2, lane] = RE[2, 2, lane]
                 gam[lane] = 0.0
                 gamd[lane] = 0.0
             for a in range(n):
@@ -220,7 +222,8 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
         else:
             _copy_lanes(Rb, wb, Jwb, awb, R, w, Jw, aw)
             for lane in range(W):
-                ax[0, lane], ax[1, lane], ax[2, lane] = Rb[0, 2, lane], Rb[1, 2, lane], Rb[2, 2, lane]
+                ax[0, lane], ax[1, lane] = Rb[0, 2, lane], Rb[1, 2, lane]
+                ax[2, lane] = Rb[2, 2, lane]
             t_ = thi[j]
             _rot_lanes(R, w, Jw, aw, 2, 1.0, xs[t_], xs[n + t_], cG[j])
         _copy_lanes(R, w, Jw, aw, Rr, wr, Jwr, awr)
@@ -286,7 +289,8 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
             for i in range(K):
                 for lane in range(W):
                     ald, bed = AB[1, i, lane], AB[3, i, lane]
-                    ca, sa, cb, sb = AB[4, i, lane], AB[5, i, lane], AB[6, i, lane], AB[7, i, lane]
+                    ca, sa = AB[4, i, lane], AB[5, i, lane]
+                    cb, sb = AB[6, i, lane], AB[7, i, lane]
                     da0, da1 = -sa * cb, ca * cb
                     db0, db1, db2 = -ca * sb, -sa * sb, cb
                     FI[0, i, lane] = ca * cb
@@ -318,7 +322,8 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
         else:
             for i in range(K):
                 for lane in range(W):
-                    al, ald, be, bed = AB[0, i, lane], AB[1, i, lane], AB[2, i, lane], AB[3, i, lane]
+                    al, ald = AB[0, i, lane], AB[1, i, lane]
+                    be, bed = AB[2, i, lane], AB[3, i, lane]
                     FI[0, i, lane] = 1.0 - 0.5 * al * al - 0.5 * be * be
                     FI[1, i, lane] = al
                     FI[2, i, lane] = be
@@ -341,24 +346,71 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                         FI[10 + 3 * c, i, lane] = 0.0 * f
                         FI[11 + 3 * c, i, lane] = 1.0 * f
         # cumulative integrals from the joint end: CI[col, i] = [ρ, ρ̇, ρ̈⁰, Ξ], the end in K
+        # (``_case``'s running sums, each in its order: CI_K + q_0 F_0 + q_1 F_1 + ..; the
+        # z part of an in-plane mode's Ξ is +0 there, set here)
         L = 9 + 3 * N
-        for col in range(L):
-            for lane in range(W):
-                CI[col, K, lane] = 0.0
-            for p_ in range(P):
-                b0 = p_ * G
-                for gg_ in range(G):
-                    i = b0 + gg_
-                    for lane in range(W):
-                        CI[col, i, lane] = CI[col, K, lane]
-                    for kk in range(G):
-                        q_ = Qm[j, gg_, kk]
+        if G == 6:
+            Qj, Fj = Qm[j], Fw[j]
+            q00, q01, q02 = Qj[0, 0], Qj[0, 1], Qj[0, 2]
+            q03, q04, q05 = Qj[0, 3], Qj[0, 4], Qj[0, 5]
+            q10, q11, q12 = Qj[1, 0], Qj[1, 1], Qj[1, 2]
+            q13, q14, q15 = Qj[1, 3], Qj[1, 4], Qj[1, 5]
+            q20, q21, q22 = Qj[2, 0], Qj[2, 1], Qj[2, 2]
+            q23, q24, q25 = Qj[2, 3], Qj[2, 4], Qj[2, 5]
+            q30, q31, q32 = Qj[3, 0], Qj[3, 1], Qj[3, 2]
+            q33, q34, q35 = Qj[3, 3], Qj[3, 4], Qj[3, 5]
+            q40, q41, q42 = Qj[4, 0], Qj[4, 1], Qj[4, 2]
+            q43, q44, q45 = Qj[4, 3], Qj[4, 4], Qj[4, 5]
+            q50, q51, q52 = Qj[5, 0], Qj[5, 1], Qj[5, 2]
+            q53, q54, q55 = Qj[5, 3], Qj[5, 4], Qj[5, 5]
+            w0, w1, w2, w3, w4, w5 = Fj[0], Fj[1], Fj[2], Fj[3], Fj[4], Fj[5]
+            for col in range(L):
+                if col >= 9 and (col - 9) % 3 == 2 and (col - 9) // 3 < ny:
+                    for i in range(K + 1):
                         for lane in range(W):
-                            CI[col, i, lane] += q_ * FI[col, b0 + kk, lane]
-                for kk in range(G):
-                    f = Fw[j, kk]
+                            CI[col, i, lane] = 0.0
+                    continue
+                Fc, Cc = FI[col], CI[col]
+                for lane in range(W):
+                    Cc[K, lane] = 0.0
+                for p_ in range(P):
+                    b0 = p_ * 6
                     for lane in range(W):
-                        CI[col, K, lane] += f * FI[col, b0 + kk, lane]
+                        f0, f1, f2 = Fc[b0, lane], Fc[b0 + 1, lane], Fc[b0 + 2, lane]
+                        f3, f4, f5 = Fc[b0 + 3, lane], Fc[b0 + 4, lane], Fc[b0 + 5, lane]
+                        e = Cc[K, lane]
+                        Cc[b0, lane] = (e + q00 * f0 + q01 * f1 + q02 * f2 + q03 * f3 + q04 * f4
+                                        + q05 * f5)
+                        Cc[b0 + 1, lane] = (e + q10 * f0 + q11 * f1 + q12 * f2 + q13 * f3
+                                            + q14 * f4 + q15 * f5)
+                        Cc[b0 + 2, lane] = (e + q20 * f0 + q21 * f1 + q22 * f2 + q23 * f3
+                                            + q24 * f4 + q25 * f5)
+                        Cc[b0 + 3, lane] = (e + q30 * f0 + q31 * f1 + q32 * f2 + q33 * f3
+                                            + q34 * f4 + q35 * f5)
+                        Cc[b0 + 4, lane] = (e + q40 * f0 + q41 * f1 + q42 * f2 + q43 * f3
+                                            + q44 * f4 + q45 * f5)
+                        Cc[b0 + 5, lane] = (e + q50 * f0 + q51 * f1 + q52 * f2 + q53 * f3
+                                            + q54 * f4 + q55 * f5)
+                        Cc[K, lane] = (e + w0 * f0 + w1 * f1 + w2 * f2 + w3 * f3 + w4 * f4
+                                       + w5 * f5)
+        else:
+            for col in range(L):
+                for lane in range(W):
+                    CI[col, K, lane] = 0.0
+                for p_ in range(P):
+                    b0 = p_ * G
+                    for gg_ in range(G):
+                        i = b0 + gg_
+                        for lane in range(W):
+                            CI[col, i, lane] = CI[col, K, lane]
+                        for kk in range(G):
+                            q_ = Qm[j, gg_, kk]
+                            for lane in range(W):
+                                CI[col, i, lane] += q_ * FI[col, b0 + kk, lane]
+                    for kk in range(G):
+                        f = Fw[j, kk]
+                        for lane in range(W):
+                            CI[col, K, lane] += f * FI[col, b0 + kk, lane]
         for k in range(3):
             for lane in range(W):
                 cum[k, lane] = CI[k, K, lane]
@@ -428,7 +480,8 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                 q = 6 + c
                 for lane in range(W):
                     r0, r1, r2 = CI[0, i, lane], CI[1, i, lane], CI[2, i, lane]
-                    x0, x1, x2 = CI[9 + 3 * c, i, lane], CI[10 + 3 * c, i, lane], CI[11 + 3 * c, i, lane]
+                    x0, x1 = CI[9 + 3 * c, i, lane], CI[10 + 3 * c, i, lane]
+                    x2 = CI[11 + 3 * c, i, lane]
                     MM[0, q, lane] += wi * x0
                     MM[1, q, lane] += wi * x1
                     MM[2, q, lane] += wi * x2

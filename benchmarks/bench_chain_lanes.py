@@ -1,0 +1,184 @@
+"""Benchmark of issue 26 item 1 for the general chain: the lanes of the nonlinear chain
+(``flexsim.model.chain_lanes.run_lanes``) beside its one-case kernel (``chain_nl._run``), on
+the Fig. 2 arm on the defaults (exact kinematics, full kinetic energy, orientation
+constraints; ``bench_chain.NL_SETS``), side by side in one process, medians (the best in
+brackets) and the load average before and after:
+
+* one case: RK4 steps per second of ``chain_nl.integrate`` (the one-case kernel: a single run
+  never takes the lanes);
+* a batch of ``--cases`` cases x ``--steps`` steps (each its own θ_1 amplitude,
+  ``bench_chain.batch_of``): case-steps per second of the one-case kernel and of the lanes,
+  with threads as ``integrate`` chooses them and on one thread (the per-core ratio); the two
+  kernels' records are asserted equal bit for bit;
+* ``--cold``: the first call of each kernel in a fresh process with a fresh
+  ``NUMBA_CACHE_DIR`` (its compile): a single run (``_run``), then a 64-case batch in lanes;
+* ``--sweep N``: the whole ``flexsim sweep`` of the arm on the defaults, N cases over the
+  θ_1 amplitude (``--sweep-duration`` s each, ``--no-estimates --no-plots``), this checkout
+  and, with ``--before ROOT``, another checkout (``PYTHONPATH=ROOT``) alternately.
+
+    python benchmarks/bench_chain_lanes.py [--cases 1000] [--steps 100] [--repeats 3]
+        [--cold] [--sweep 256 [--sweep-duration 0.1] [--before /path/to/base]]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from bench_chain import FIG2, NL_SETS, batch_of
+
+from flexsim.build import build
+from flexsim.model import chain_lanes, chain_nl
+from flexsim.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def times_of(fn, repeats: int) -> tuple[float, float]:
+    """(median, best) wall time of ``repeats`` calls."""
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts), min(ts)
+
+
+def load() -> str:
+    a, b, c = os.getloadavg()
+    return f"load average {a:.2f} {b:.2f} {c:.2f}"
+
+
+def rates(args) -> None:
+    s = build(load_scenario(FIG2, NL_SETS))
+    m = s.nl
+    print(f"Fig. 2 arm on the defaults: n = {m.n}, {m.panels * m.points} nodes per link, "
+          f"{chain_lanes.LANES} lanes, dt = {s.dt}")
+    steps1 = 10 * args.steps
+
+    def one():
+        chain_nl.integrate(m, s.torque, s.x0, s.dt, steps1, 1)
+
+    one()
+    med, best = times_of(one, args.repeats)
+    print(f"  one case ({steps1} steps): {steps1 / med:,.0f} RK4 steps/s ({steps1 / best:,.0f})")
+    torque, x0 = batch_of(s, args.cases)
+    B, steps = args.cases, args.steps
+    got = {}
+    for par in (None, False):
+        for name in ("one-case", "lanes"):
+            off = name == "one-case"
+
+            def run(off=off, par=par, name=name):
+                keep = chain_lanes.MIN_CASES
+                chain_lanes.MIN_CASES = 10 ** 9 if off else keep
+                try:
+                    got[name] = chain_nl.integrate(m, torque, x0, s.dt, steps, 1,
+                                                   parallel=par)[1]
+                finally:
+                    chain_lanes.MIN_CASES = keep
+
+            chain_lanes.COMPILE_PAYS = 0              # the bench: the lanes compiled at once
+            run()
+            med, best = times_of(run, args.repeats)
+            label = "threads as integrate chooses" if par is None else "one thread"
+            print(f"  batch {B} x {steps}, {label}, {name}: {B * steps / med:,.0f} "
+                  f"case-steps/s ({B * steps / best:,.0f})", flush=True)
+        assert np.array_equal(got["one-case"], got["lanes"]), "the lanes' bits differ"
+    print("  records of the two kernels equal bit for bit")
+
+
+COLD = """
+import time, sys
+sys.path.insert(0, {bench!r})
+t0 = time.perf_counter()
+from bench_chain import FIG2, NL_SETS, batch_of
+from flexsim.build import build
+from flexsim.model import chain_lanes, chain_nl
+from flexsim.scenario import load_scenario
+s = build(load_scenario(FIG2, NL_SETS))
+t1 = time.perf_counter()
+chain_nl.integrate(s.nl, s.torque, s.x0, s.dt, 10, 1)
+t2 = time.perf_counter()
+torque, x0 = batch_of(s, 64)
+chain_lanes.COMPILE_PAYS = 0
+chain_nl.integrate(s.nl, torque, x0, s.dt, 10, 1, parallel=False)
+t3 = time.perf_counter()
+print(t1 - t0, t2 - t1, t3 - t2)
+"""
+
+
+def cold(args) -> None:
+    for _ in range(args.repeats):
+        with tempfile.TemporaryDirectory() as tmp:
+            env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
+            code = COLD.format(bench=str(ROOT / "benchmarks"))
+            out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                                 text=True, check=True, cwd=ROOT)
+            a, b, c = (float(v) for v in out.stdout.split())
+            print(f"  cold: imports and build {a:.1f} s, first single run (compiles _run) "
+                  f"{b:.1f} s, then first 64-case batch in lanes (compiles run_lanes) {c:.1f} s; "
+                  f"{load()}", flush=True)
+
+
+def sweep(args) -> None:
+    sets = [f"--set={kv}" for kv in NL_SETS + [f"simulation.duration={args.sweep_duration}"]]
+    roots = [("this checkout", str(ROOT))]
+    if args.before:
+        roots.append(("before", args.before))
+    res = {name: [] for name, _ in roots}
+    for r in range(args.repeats + 1):                 # the first round: warm-up (caches)
+        for name, root in roots:
+            with tempfile.TemporaryDirectory() as tmp:
+                argv = [sys.executable, "-m", "flexsim.cli", "sweep", str(FIG2), "--vary",
+                        f"input.1.amplitude=4:12:{args.sweep}", *sets, "--no-estimates",
+                        "--no-plots", "--json", "--out", str(Path(tmp) / "sw"), "--workers",
+                        str(args.workers)]
+                env = dict(os.environ, PYTHONPATH=root)
+                t0 = time.perf_counter()
+                out = subprocess.run(argv, env=env, capture_output=True, text=True, check=True,
+                                     cwd=root)
+                wall = time.perf_counter() - t0
+                info = json.loads(out.stdout)
+                if r:
+                    res[name].append((wall, info["run_s"]))
+                print(f"  sweep {args.sweep} cases x {info['case_steps'] // args.sweep} steps, "
+                      f"{name}{' (warm-up)' if not r else ''}: whole command {wall:.1f} s, "
+                      f"run phase {info['run_s']:.1f} s; {load()}", flush=True)
+    for name, v in res.items():
+        print(f"  sweep, {name}: median whole command {statistics.median(w for w, _ in v):.1f} s,"
+              f" run phase {statistics.median(r for _, r in v):.1f} s")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", type=int, default=1000)
+    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--cold", action="store_true")
+    ap.add_argument("--sweep", type=int, default=0)
+    ap.add_argument("--sweep-duration", type=float, default=0.1)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--before", default="")
+    ap.add_argument("--no-rates", action="store_true")
+    args = ap.parse_args()
+    print(f"machine: {os.cpu_count()} cores, {load()}")
+    if not args.no_rates:
+        rates(args)
+    if args.cold:
+        cold(args)
+    if args.sweep:
+        sweep(args)
+    print(load())
+
+
+if __name__ == "__main__":
+    main()
