@@ -2,7 +2,8 @@
 a batch integrated ``LANES`` at a time has the bits of its run alone on the one-case kernel
 (``chain_nl._run``) — its records and its ``done`` — for every input kind (sine, bang-bang and
 versine profiles with per-case amplitudes and times, one profile for all joints, tables, no
-input), exact and second-order fields, with and without the orientation constraints, the
+input, a designed input: the rigid inverse dynamics' table beside profiles), exact and
+second-order fields, with and without the orientation constraints, the
 Fig. 2 arm (base rotation, out-of-plane modes, payload mass and rotary inertia, gravity) and a
 planar two-link arm with hubs, joint friction and modal damping; links bent beyond 45° in plane
 and out of it beside links that are not (libm and the polynomials in one block), cases that
@@ -83,6 +84,7 @@ def _states(s, m):
 
 CASES = [(FIG2, "sine", ()), (FIG2, "bang-bang", ()), (FIG2, "versine", ()),
          (FIG2, "table", ()), (FIG2, "none", ()),
+         (FIG2, "scenario", ("input.1.amplitude=null", "input.1.theta_final=0.4")),
          (FIG2, "sine", ("model.kinematics=second-order",)),
          (FIG2, "sine", ("model.orientation_constraints=false",)),
          (TWO, "sine", ("links.0.hub_inertia=0.4", "links.1.joint_damping=0.7",
@@ -100,13 +102,19 @@ def test_lanes_give_each_case_the_bits_of_its_run_alone(path, kind, sets):
     m = s.nl
     assert nl._planar(m) is None                      # the general kernel's chain
     x0 = _states(s, m)
-    many = _direct(lanes.run_lanes, m, _torque(kind, m.n_joints, B), x0)
+    if kind == "scenario":                # θ_1 designed: the rigid inverse dynamics' table
+        assert type(s.torque.profiles[1]) is TableProfile
+
+    def torque(j=None):
+        return s.torque if kind == "scenario" else _torque(kind, m.n_joints, B, j)
+
+    many = _direct(lanes.run_lanes, m, torque(), x0)
     done = many["done"]
     assert done[7] == 50 and done[W + 3] < STEPS and (done == STEPS).sum() == B - 2
     bent = np.abs(many["X"][:, 5, m.qoff[0]]).max() * np.abs(m.dPy[0][:, 0]).max()
     assert bent > np.pi / 4                           # the libm branch in a block
     for j in range(B):
-        alone = _direct(nl._run, m, _torque(kind, m.n_joints, B, j), x0[j:j + 1])
+        alone = _direct(nl._run, m, torque(j), x0[j:j + 1])
         assert alone["done"][0] == done[j], j
         r = done[j] // EVERY + 1
         np.testing.assert_array_equal(alone["X"][:r, 0], many["X"][:r, j], err_msg=f"X {j}")
