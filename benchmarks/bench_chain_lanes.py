@@ -42,13 +42,15 @@ from flexsim.scenario import load_scenario
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def times_of(fn, repeats: int) -> tuple[float, float]:
-    """(median, best) wall time of ``repeats`` calls."""
+def times_of(fn, repeats: int, clock=time.perf_counter) -> tuple[float, float]:
+    """(median, best) time of ``repeats`` calls: wall time, or with ``clock`` =
+    ``time.process_time`` this process's CPU time (one thread: less sensitive to the other
+    processes of a loaded machine)."""
     ts = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        ts.append(time.perf_counter() - t0)
+        ts.append(clock() - t0)
     return statistics.median(ts), min(ts)
 
 
@@ -69,7 +71,9 @@ def rates(args) -> None:
 
     one()
     med, best = times_of(one, args.repeats)
-    print(f"  one case ({steps1} steps): {steps1 / med:,.0f} RK4 steps/s ({steps1 / best:,.0f})")
+    cm, cb = times_of(one, args.repeats, time.process_time)
+    print(f"  one case ({steps1} steps): {steps1 / med:,.0f} RK4 steps/s ({steps1 / best:,.0f});"
+          f" per CPU second {steps1 / cm:,.0f} ({steps1 / cb:,.0f})")
     torque, x0 = batch_of(s, args.cases)
     B, steps = args.cases, args.steps
     got = {}
@@ -90,8 +94,12 @@ def rates(args) -> None:
             run()
             med, best = times_of(run, args.repeats)
             label = "threads as integrate chooses" if par is None else "one thread"
+            cpu = ""
+            if par is False:
+                cm, cb = times_of(run, args.repeats, time.process_time)
+                cpu = f"; per CPU second {B * steps / cm:,.0f} ({B * steps / cb:,.0f})"
             print(f"  batch {B} x {steps}, {label}, {name}: {B * steps / med:,.0f} "
-                  f"case-steps/s ({B * steps / best:,.0f})", flush=True)
+                  f"case-steps/s ({B * steps / best:,.0f}){cpu}", flush=True)
         assert np.array_equal(got["one-case"], got["lanes"]), "the lanes' bits differ"
     print("  records of the two kernels equal bit for bit")
 

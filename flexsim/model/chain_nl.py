@@ -50,7 +50,8 @@ torque T_ψ about the vertical y (with the constraints on the turntable: ∂ψ/�
 
 Everything per case is one compiled function (``_case``, numba ``cache=True``, scratch
 arrays from ``_workspace``: no allocation per call); the same Python function is the fallback
-when numba is missing.  ``tests/nl_reference.py`` keeps the straightforward form as the oracle.
+when numba is missing.  ``flexsim.model.chain_lanes`` runs the same arithmetic for a block of
+cases side by side (a batch's cases each with the bits of its run alone).  ``tests/nl_reference.py`` keeps the straightforward form as the oracle.
 ``integrate`` runs a whole RK4 integration of ``NLChainPlant`` with the open-loop profiles in
 one compiled call (``NLChainPlant.integrate``, ``simulate_chain.run_plant_batch``).
 """
@@ -997,7 +998,9 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
     values of every record that need the terms (R, B, ``single_link_nl.N_RECORD``), made by
     the integration itself on the planar single link's kernel, else None.  There a batch of
     at least ``single_link_lanes.MIN_CASES`` cases runs in lanes (``run_lanes``: each case
-    the bits of its run alone; ``use_lanes``); a single run never does."""
+    the bits of its run alone; ``use_lanes``); a single run never does.  On the general
+    kernel likewise a batch of at least ``chain_lanes.MIN_CASES`` cases
+    (``chain_lanes.run_lanes``, ``chain_lanes.use_lanes``; threaded chunks in whole blocks)."""
     from flexsim.model.chain_numba import run_compiled
 
     one = _planar(m)
