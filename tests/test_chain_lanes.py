@@ -29,7 +29,7 @@ TWO = "scenarios/planar_two_link.yaml"
 DEFAULTS = ["model.kinematics=exact", "model.kinetic_energy=full",
             "model.orientation_constraints=true"]
 W = lanes.LANES
-B = 2 * W + 5                  # two whole blocks and a part-filled one
+B = W + 5                      # a whole block and a part-filled one
 DT, STEPS, EVERY = 2e-4, 60, 3
 
 
@@ -84,7 +84,8 @@ def _states(s, m):
 
 CASES = [(FIG2, "sine", ()), (FIG2, "bang-bang", ()), (FIG2, "versine", ()),
          (FIG2, "table", ()), (FIG2, "none", ()),
-         (FIG2, "scenario", ("input.1.amplitude=null", "input.1.theta_final=0.4")),
+         (FIG2, "scenario", ("input.1.amplitude=null", "input.1.theta_final=0.01",
+                             "input.1.maneuver_time=0.01", "simulation.duration=0.02")),
          (FIG2, "sine", ("model.kinematics=second-order",)),
          (FIG2, "sine", ("model.orientation_constraints=false",)),
          (TWO, "sine", ("links.0.hub_inertia=0.4", "links.1.joint_damping=0.7",

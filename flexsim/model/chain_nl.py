@@ -51,7 +51,8 @@ torque T_ψ about the vertical y (with the constraints on the turntable: ∂ψ/�
 Everything per case is one compiled function (``_case``, numba ``cache=True``, scratch
 arrays from ``_workspace``: no allocation per call); the same Python function is the fallback
 when numba is missing.  ``flexsim.model.chain_lanes`` runs the same arithmetic for a block of
-cases side by side (a batch's cases each with the bits of its run alone).  ``tests/nl_reference.py`` keeps the straightforward form as the oracle.
+cases side by side (a batch's cases each with the bits of its run alone).
+``tests/nl_reference.py`` keeps the straightforward form as the oracle.
 ``integrate`` runs a whole RK4 integration of ``NLChainPlant`` with the open-loop profiles in
 one compiled call (``NLChainPlant.integrate``, ``simulate_chain.run_plant_batch``).
 """
