@@ -1,36 +1,51 @@
-"""Scenario -> everything one run needs: modes, modal integrals, model, input, initial state.
+"""Scenario -> the built open-loop run of its engine: the one builder (``build``) and the
+engine registry (``ENGINES``, issue 22).
 
-Checks that need the physics live here: the RK4 stability limit dt·ω_max ≤ 2√2 for the highest
-elastic mode (ω_max at rest; rotation only raises it through stiffening, so a run that spins fast
-should keep a margin), and warnings for profile switching times off the step grid.
+An engine is one record (``Engine``): its name (its plant's ``engine``), its builder (Scenario
+-> a built run with ``plant``, ``rigid_plant``, ``torque``, ``x0``, the step grid and the
+warnings: ``flexsim.run_setup.RunSetup``), the builder of the system a closed loop controls
+with (``loop_system``) and the system whose plant that loop drives (``loop_plant``), the
+sensors' rate step, and whether its first use compiles kernels.  Everything else a reader
+needs of an engine it asks the built run (``monitors``) or its plant (the Plant protocol,
+``flexsim.model.plant``): no reader branches on the engine.  ``flexsim.scenario.kind.
+engine_name`` picks the engine of a scenario.
+
+=====================  =====================================================================
+``single-link``        the paper's closed form (Eqs. 54-55), built here (``build_single_link``)
+``modal-chain``        the paper's reduced chain (Eqs. 35-38), ``flexsim.build_chain``
+``nonlinear-chain``    the modal chain off the paper's model (``flexsim.model.chain_nl``),
+                       ``flexsim.build_chain``
+``exact``              rigid finite elements on Pinocchio, ``flexsim.drivers.exact_run``
+=====================  =====================================================================
+
+A new engine: its plant module (the Plant protocol and its builder) and its record here.
+The inputs of every engine are read by ``flexsim.inputs``.
+
+Checks that need the physics live in the builders: the RK4 stability limit dt·ω_max ≤ 2√2 for
+the highest elastic mode (ω_max at rest; rotation only raises it through stiffening, so a run
+that spins fast should keep a margin), and warnings for profile switching times off the step
+grid.
 """
 
 from __future__ import annotations
 
-import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
 import numpy as np
 
-from flexsim.controllers.profiles import (
-    NoInput,
-    Profile,
-    TableProfile,
-    design_amplitude,
-    read_torque_table,
-    torque_table_warning,
-)
 from flexsim.errors import ScenarioError, check_finite  # noqa: F401  (re-exported)
+from flexsim.inputs import build_input, input_warnings  # (also flexsim.sweep.plan's)
 from flexsim.model.beam import BeamModes, beam_modes, tip_deflection_coordinates
 from flexsim.model.integrals import ModalIntegrals, modal_integrals
 from flexsim.model.linalg import eigvalsh_pair
 from flexsim.model.single_link import SingleLinkModel, single_link_model
 from flexsim.model.tableau import RK4_IMAG_LIMIT
 from flexsim.run_setup import RunSetup
-from flexsim.scenario import Scenario, check_tip_deflection, one_input, steps_for
-from flexsim.scenario.kind import needs_chain
+from flexsim.scenario import Scenario, check_tip_deflection, steps_for
+from flexsim.scenario.kind import engine_name
 
 
 @dataclass(frozen=True)
@@ -62,6 +77,23 @@ class System(RunSetup):
     def joint_names(self) -> tuple[str, ...]:
         return ("theta",)
 
+    @property
+    def plane_modes(self) -> list[BeamModes]:
+        """The in-plane functions per link (one link)."""
+        return [self.modes]
+
+    @property
+    def sensor_index(self) -> tuple[np.ndarray, ...]:
+        """The in-plane modal coordinates of y per link that distributed sensors read."""
+        return (np.arange(1, self.model.n_modes + 1),)
+
+    def monitors(self, log, joint: str = "free"):
+        """The validity monitors of a run of this link
+        (``flexsim.results.monitors.check_system``)."""
+        from flexsim.results.monitors import check_system
+
+        return check_system(log, self, joint)
+
 
 def linear_frequencies(integrals: ModalIntegrals) -> np.ndarray:
     """Elastic natural frequencies [rad/s] of the link linearised at rest, (N,).
@@ -82,55 +114,6 @@ def linear_frequencies(integrals: ModalIntegrals) -> np.ndarray:
     return np.sqrt(np.clip(lam[1:], 0.0, None))
 
 
-def build_input(scenario: Scenario, I1: float) -> tuple[Profile | TableProfile | NoInput,
-                                                        float | None, float | None]:
-    """The torque profile, θ_f and T of a scenario's ``input`` (None where they do not apply)."""
-    inp = one_input(scenario.spec)
-    if inp is None or getattr(inp, "prescribe", None) is not None:  # kinematic: no torque input
-        return NoInput(), None, None  # (flexsim.drivers.prescribed drives the joint, issue #6)
-    if inp.profile == "table":
-        t, tau = read_torque_table(scenario.base_dir / inp.file)
-        return TableProfile(t, tau), None, float(t[-1])
-    T = np.array([inp.maneuver_time])
-    if inp.amplitude is not None:
-        A = np.array([inp.amplitude])
-        theta_f = None
-    else:
-        A = design_amplitude(inp.profile, I1, inp.theta_final, T)
-        theta_f = float(inp.theta_final)
-    return Profile(inp.profile, A, T), theta_f, float(T[0])
-
-
-def input_warnings(torque: Profile | TableProfile | NoInput, dt: float) -> list[str]:
-    """The warnings of a single link's built input (a torque table's, a switching time off the
-    step grid); ``ScenarioError`` for a designed amplitude that is not finite.  A sweep
-    calls it for every case (its warnings are counted per case)."""
-    warnings: list[str] = []
-    if isinstance(torque, TableProfile):
-        w = torque_table_warning(torque.time, torque.torque, "input.file")
-        return [w] if w else []
-    if isinstance(torque, Profile):
-        if torque.A.size == 1 and torque.T.size == 1:   # one case (a sweep plans 10⁴): floats
-            if not math.isfinite(float(torque.A[0])):
-                raise ScenarioError("input", "the designed torque amplitude is not finite; "
-                                             "check the magnitudes of the link data and "
-                                             "theta_final")
-            T = float(torque.T[0])
-            bp = [0.5 * T, T] if torque.kind == "bang-bang" else [T]
-            off = [b for b in bp if abs(b / dt - round(b / dt)) > 1e-6]
-        else:
-            if not np.all(np.isfinite(torque.A)):
-                raise ScenarioError("input", "the designed torque amplitude is not finite; "
-                                             "check the magnitudes of the link data and "
-                                             "theta_final")
-            arr = torque.breakpoints.ravel()
-            off = arr[np.abs(arr / dt - np.round(arr / dt)) > 1e-6].tolist()
-        if off:
-            warnings.append(f"input: switching time {off[0]:g} s is not a multiple of dt; RK4 "
-                            "loses accuracy in that step")
-    return warnings
-
-
 def link_warnings(spec: Any) -> list[str]:
     """The warnings of a single link that do not depend on its input."""
     if spec.gravity:
@@ -139,17 +122,10 @@ def link_warnings(spec: Any) -> list[str]:
     return []
 
 
-def build(scenario: Scenario):
-    """Assemble the run; raises ``ScenarioError`` for inputs that validate but cannot run.
-
-    Returns a ``System`` (the paper's single link, Eqs. 54-55) or, for anything more, a
-    ``flexsim.build_chain.ChainSystem``.
-    """
+def build_single_link(scenario: Scenario) -> System:
+    """Assemble the paper's single link (Eqs. 54-55); raises ``ScenarioError`` for inputs that
+    validate but cannot run."""
     spec = scenario.spec
-    if needs_chain(spec):
-        from flexsim.build_chain import build_chain  # (the chain's modules: not for one link)
-
-        return build_chain(scenario)
     link = spec.links[0]
     shape = link.shape or "pinned-free"
     modes = beam_modes(shape, link.modes, link.length, link.mass_per_length, link.EI)
@@ -184,3 +160,94 @@ def build(scenario: Scenario):
                   n_steps=steps_for(spec.simulation.duration, dt),
                   record_every=spec.simulation.log_every, theta_final=theta_f, maneuver_time=T,
                   warnings=tuple(warnings), modes=modes, integrals=integrals, model=model)
+
+
+# ------------------------------------------------------------------- the engine registry ---
+
+def _build_chain(scenario: Scenario):
+    """``flexsim.build_chain.build_chain`` (the chain's modules load with the first chain)."""
+    from flexsim.build_chain import build_chain
+
+    return build_chain(scenario)
+
+
+def _build_exact(scenario: Scenario):
+    """``flexsim.drivers.exact_run.build_exact_plant`` (Pinocchio loads with the first)."""
+    from flexsim.drivers.exact_run import build_exact_plant
+
+    return build_exact_plant(scenario)
+
+
+def _own_plant(scenario: Scenario, system: Any) -> Any:
+    """A modal engine's closed loop drives the plant of the system it controls with."""
+    return system
+
+
+def _exact_plant(scenario: Scenario, system: Any) -> Any:
+    """The exact engine's closed loop drives the exact plant (``build_exact_plant``) and
+    controls with the modal chain's model (``system``)."""
+    return _build_exact(scenario)
+
+
+def _modal_chain_compiles(system: Any, stepped: bool) -> bool:
+    """Whether the paper chain's compiled kernels are not in numba's disk cache yet."""
+    if system.model.packed is None:
+        return False
+    from flexsim.model.chain_numba import first_use_compiles
+
+    return first_use_compiles(stepped=stepped)
+
+
+def _nonlinear_chain_compiles(system: Any, stepped: bool) -> bool:
+    """Whether the nonlinear chain's compiled kernels are not in numba's disk cache yet."""
+    from flexsim.model.chain_nl import _planar, first_use_compiles
+
+    return first_use_compiles(stepped=stepped, planar=_planar(system.nl) is not None)
+
+
+@dataclass(frozen=True)
+class Engine:
+    """One physics engine (module docstring): ``build`` (Scenario -> its built open-loop run),
+    ``loop_system`` (the system a closed loop on it controls with: its control model, its
+    modes and sensor layout), ``loop_plant`` ((scenario, that system) -> the built run whose
+    ``plant`` and ``rigid_plant`` the loop drives), ``rate_eps`` (the ``Sensors.rate_eps`` of
+    its readings: the exact engine's central difference [s], None where the readings are
+    linear), ``compiles`` ((built run, stepped) -> whether its first use compiles kernels into
+    numba's cache; None: nothing worth a note) and ``kernels`` (the note's words)."""
+
+    name: str
+    build: Callable[[Scenario], Any]
+    loop_system: Callable[[Scenario], Any]
+    loop_plant: Callable[[Scenario, Any], Any] = _own_plant
+    rate_eps: float | None = None
+    compiles: Callable[[Any, bool], bool] | None = None
+    kernels: str = ""
+
+
+#: every engine, by the name its plant carries (``Plant.engine``, ``engine_name``)
+ENGINES: dict[str, Engine] = {e.name: e for e in (
+    Engine("single-link", build_single_link, build_single_link),
+    Engine("modal-chain", _build_chain, _build_chain, compiles=_modal_chain_compiles,
+           kernels="the modal chain's"),
+    Engine("nonlinear-chain", _build_chain, _build_chain, compiles=_nonlinear_chain_compiles,
+           kernels="the nonlinear chain's"),
+    Engine("exact", _build_exact, _build_chain, loop_plant=_exact_plant, rate_eps=1e-6),
+)}
+
+
+def engine_of(system: Any) -> Engine:
+    """The ``Engine`` record of a built run (by its plant's ``engine``)."""
+    return ENGINES[system.plant.engine]
+
+
+def build(scenario: Scenario, *, modal: bool = False) -> Any:
+    """Assemble the open-loop run of a scenario on its engine (``engine_name``, ``ENGINES``);
+    raises ``ScenarioError`` for inputs that validate but cannot run.  ``modal``: the modal
+    model even where ``model.engine: exact`` (what ``flexsim linearize`` and the sweep's
+    plots read).
+
+    Returns a ``System`` (the paper's single link, Eqs. 54-55), a
+    ``flexsim.build_chain.ChainSystem`` (the chains) or a
+    ``flexsim.drivers.exact_run.ExactSystem``.
+    """
+    return ENGINES[engine_name(scenario.spec, modal=modal)].build(scenario)

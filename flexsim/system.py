@@ -65,10 +65,10 @@ def _single_link() -> RunKind:
 
 
 def _chain() -> RunKind:
-    from flexsim.build_chain import build_chain
+    from flexsim.build import build
     from flexsim.drivers.simulate_chain import simulate_chain
 
-    return RunKind("chain", build_chain, simulate_chain, summary)
+    return RunKind("chain", build, simulate_chain, summary)
 
 
 def _build_loop(scenario: Scenario) -> Any:
@@ -92,9 +92,10 @@ def _prescribed() -> RunKind:
 
 
 def _exact() -> RunKind:
-    from flexsim.drivers.exact_run import build_exact, simulate_exact
+    from flexsim.build import build
+    from flexsim.drivers.exact_run import simulate_exact
 
-    return RunKind("exact", build_exact, simulate_exact, summary)
+    return RunKind("exact", build, simulate_exact, summary)
 
 
 _KINDS: dict[str, Callable[[], RunKind]] = {
@@ -133,25 +134,14 @@ class Built:
         """A line for the user when this run's compiled chain kernels are not in numba's disk
         cache yet (the first run on a machine compiles them; later runs load them), else
         None.  Only the chain engines' kernels take long enough to be worth saying."""
+        from flexsim.build import engine_of
+
         base = getattr(self.system, "system", self.system)   # a closed loop's, a prescribed run's
-        engine = base.plant.engine
-        if engine == "nonlinear-chain":
-            from flexsim.model.chain_nl import _planar, first_use_compiles
-
-            what = "the nonlinear chain's"
-            if not first_use_compiles(stepped=self.kind.name == "closed-loop",
-                                      planar=_planar(base.nl) is not None):
-                return self._variant_note()
-            return f"compiling {what} kernels (first run on this machine)"
-        elif engine == "modal-chain" and base.model.packed is not None:
-            from flexsim.model.chain_numba import first_use_compiles
-
-            what = "the modal chain's"
-        else:
+        engine = engine_of(base)
+        if engine.compiles is None or not engine.compiles(base,
+                                                          self.kind.name == "closed-loop"):
             return self._variant_note()
-        if not first_use_compiles(stepped=self.kind.name == "closed-loop"):
-            return self._variant_note()
-        return f"compiling {what} kernels (first run on this machine)"
+        return f"compiling {engine.kernels} kernels (first run on this machine)"
 
     def _variant_note(self) -> str | None:
         """The note for a run on the paper's model whose estimates may run the nonlinear

@@ -118,9 +118,10 @@ def test_the_cycle_finder_finds_a_planted_cycle_and_passes_a_dag():
 
 
 def test_function_level_imports_are_edges():
-    # a lazy import inside a function counts: results.monitors reaches the builders that way
+    # a lazy import inside a function counts: the engine registry reaches the chain's and the
+    # exact engine's builders that way (flexsim.build._build_chain, _build_exact)
     g = import_graph()
-    assert "flexsim.build" in g["flexsim.results.monitors"]
+    assert {"flexsim.build_chain", "flexsim.drivers.exact_run"} <= g["flexsim.build"]
     assert "flexsim.scenario.kind" in g["flexsim.system"]
     assert len(g) > 80
 

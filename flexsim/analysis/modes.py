@@ -73,55 +73,21 @@ import numpy as np
 
 from flexsim.errors import ScenarioError
 from flexsim.model.beam import beam_modes
-from flexsim.model.integrals import ModalIntegrals, modal_integrals
+from flexsim.model.integrals import (  # noqa: F401  (the single link's frequencies: re-exported)
+    JOINTS,
+    ModalIntegrals,
+    _freq,
+    in_plane_frequencies,
+    modal_integrals,
+    reduced_mass,
+    stiffening_matrix,
+)
 from flexsim.model.linalg import eigvalsh_pair
 from flexsim.scenario import Scenario, ScenarioSpec
 from flexsim.scenario.bounds import MAX_SPEEDS as BOUNDS_MAX_SPEEDS
 from flexsim.scenario.bounds import check_modes, check_speeds
 from flexsim.scenario.checks import check_chain_model
 from flexsim.scenario.kind import exact_engine, needs_chain, paper_model
-
-JOINTS = ("locked", "free")
-
-
-def stiffening_matrix(integrals: ModalIntegrals, stiffening: bool = True,
-                      softening: bool | None = None) -> np.ndarray:
-    """S = Sm m − Sh h of ``flexsim.model.single_link`` for the model flags, (N, N)."""
-    softening = stiffening if softening is None else softening
-    return float(softening) * integrals.m - float(stiffening) * integrals.h
-
-
-def _freq(lam: np.ndarray) -> np.ndarray:
-    """√λ with NaN for negative (unstable) eigenvalues; tiny negatives from round-off -> 0."""
-    lam = np.where(np.abs(lam) < 1e-12 * max(1.0, float(np.max(np.abs(lam)))), 0.0, lam)
-    with np.errstate(invalid="ignore"):
-        return np.where(lam >= 0.0, np.sqrt(np.abs(lam)), np.nan)
-
-
-def reduced_mass(integrals: ModalIntegrals, joint: str) -> np.ndarray:
-    """The elastic mass matrix once the rigid rotation is constrained (locked) or eliminated."""
-    m, f, d, I1 = integrals.m, integrals.f, integrals.dphi_root, integrals.I_origin
-    if joint == "locked":
-        return m - np.outer(d, f) - np.outer(f, d) + I1 * np.outer(d, d)
-    if joint == "free":
-        return m - np.outer(f, f) / I1
-    raise ValueError(f"joint must be one of {JOINTS}, got {joint!r}")
-
-
-def in_plane_frequencies(integrals: ModalIntegrals, speeds: np.ndarray | list[float],
-                         S: np.ndarray | None = None, joint: str = "locked") -> np.ndarray:
-    """In-plane frequencies [rad/s] at each steady speed Ω [rad/s]: (n_speeds, N), ascending.
-
-    ``S`` defaults to m − h (stiffening and softening); K(Ω) = k − S Ω² (module doc).
-    """
-    S = integrals.m - integrals.h if S is None else S
-    Mr = reduced_mass(integrals, joint)
-    speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
-    N = integrals.m.shape[0]
-    out = np.empty((speeds.size, N))
-    for i, W in enumerate(speeds):
-        out[i] = _freq(eigvalsh_pair(integrals.k - S * W**2, Mr)) if N else []
-    return out
 
 
 def out_of_plane_integrals(length: float, mass_per_length: float, EI_out: float,

@@ -84,6 +84,7 @@ from typing import Any
 
 import numpy as np
 
+from flexsim.build import ENGINES, Engine
 from flexsim.controllers.laws import (
     PointwiseOptimalGains,
     computed_torque,
@@ -102,7 +103,13 @@ from flexsim.model.plant import Plant, Sensors
 from flexsim.results.log import Log
 from flexsim.rk4 import run_steps
 from flexsim.scenario import Scenario, ScenarioSpec
-from flexsim.scenario.kind import exact_engine, loop_closed_form, needs_chain, paper_model
+from flexsim.scenario.kind import (
+    engine_name,
+    exact_engine,
+    loop_closed_form,
+    needs_chain,
+    paper_model,
+)
 from flexsim.sensing import UNITS, ModalExtractor, modal_extractor, output_matrix
 
 B_COND_WARN = 1e3
@@ -382,8 +389,9 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     c = spec.controller
     if c is None:
         raise ValueError("scenario has no controller")
-    single = loop_closed_form(spec) and not modal_chain
-    system, plant_modes, p = _loop_system(scenario, single)
+    single = loop_closed_form(spec) and not modal_chain   # the closed form's control model
+    engine = ENGINES[engine_name(spec, loop=True, closed_form=not modal_chain)]
+    system, plant_modes, p = _loop_system(scenario, engine)
     warnings = list(system.warnings)
     p0 = 1 if spec.base_rotation else 0
     kind = "reduced" if c.model == "modal" else c.model
@@ -419,7 +427,7 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
         ct = (c.gains.C1 * I, c.gains.C2 * I)
     refs = _references(scenario)
     warnings += _law_warnings(spec, c, h)
-    fields, dt = _loop_plant(scenario, system, single, C, links, plant_modes, warnings)
+    fields, dt = _loop_plant(scenario, system, engine, C, links, plant_modes, warnings)
     plant, rigid = fields.pop("plant"), fields["rigid_plant"]
     refs = shape_references(scenario, refs, system, plant)
     pd = damping = None
@@ -441,35 +449,24 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
 _LOOP_SYSTEMS: dict[tuple, tuple[Any, list, int]] = {}
 
 
-def _loop_system(scenario: Scenario, single: bool) -> tuple[Any, list, int]:
-    """The built open-loop system the loop drives (the closed-form single link or the chain),
-    its modes per link and its number of actuated coordinates.  The open-loop builders read
-    nothing of ``controller``, so loops that differ there only (a gain sweep: every case and
-    its estimates' variants) share one build (frozen, with each its own ``scenario``): ~4 ms
-    of each case's build on the Fig. 11 loop."""
-    key = (single, scenario.spec.model_dump_json(exclude={"controller"}),
+def _loop_system(scenario: Scenario, engine: Engine) -> tuple[Any, list, int]:
+    """The built open-loop system the loop controls with (``engine.loop_system``: the
+    closed-form single link or the chain), its in-plane modes per link and its number of
+    actuated coordinates.  The open-loop builders read nothing of ``controller``, so loops
+    that differ there only (a gain sweep: every case and its estimates' variants) share one
+    build (frozen, with each its own ``scenario``): ~4 ms of each case's build on the Fig. 11
+    loop."""
+    key = (engine.name, scenario.spec.model_dump_json(exclude={"controller"}),
            str(scenario.base_dir), scenario.allow_outside)
     hit = _LOOP_SYSTEMS.get(key)
     if hit is None:
-        hit = _build_loop_system(scenario, single)
+        system = engine.loop_system(scenario)
+        hit = system, system.plane_modes, len(system.joint_names)
         if len(_LOOP_SYSTEMS) >= 8:
             _LOOP_SYSTEMS.pop(next(iter(_LOOP_SYSTEMS)))
         _LOOP_SYSTEMS[key] = hit
     system, modes, p = hit
     return replace(system, scenario=scenario), modes, p
-
-
-def _build_loop_system(scenario: Scenario, single: bool) -> tuple[Any, list, int]:
-    """``_loop_system``'s build."""
-    if single:
-        from flexsim.build import build
-
-        system = build(scenario)
-        return system, [system.modes], 1
-    from flexsim.build_chain import build_chain
-
-    system = build_chain(scenario)
-    return system, [m[0] for m in system.modes], system.model.n_joints
 
 
 def _encoder_noise(spec: ScenarioSpec, p: int, p0: int,
@@ -543,34 +540,30 @@ def _law_warnings(spec: ScenarioSpec, c: Any, h: float) -> list[str]:
     return warnings
 
 
-def _loop_plant(scenario: Scenario, system: Any, single: bool, C: list[np.ndarray],
+def _loop_plant(scenario: Scenario, system: Any, engine: Engine, C: list[np.ndarray],
                 links: list[LinkSensing], plant_modes: list, warnings: list[str],
                 ) -> tuple[dict, float]:
-    """The plant the controller drives (the built system's ``plant``: single link, paper
-    chain, nonlinear chain, or the exact engine's system for ``engine: exact``), its rigid
-    comparison arm (``rigid_plant``), the point torquers' columns on both, the sensors, as
-    ``ChainClosedLoop`` fields; and the step dt.  The exact plant's new warnings are
-    appended."""
+    """The plant the controller drives (``engine.loop_plant``: the built system's own
+    ``plant``, or the exact engine's built run), its rigid comparison arm (``rigid_plant``),
+    the point torquers' columns on those that take them (``Plant.point_torquers``), the
+    sensors, as ``ChainClosedLoop`` fields; and the step dt.  A plant built apart from
+    ``system`` brings its new warnings (appended) and is the loop's ``exact_system``."""
     spec = scenario.spec
     where = tuple((j, k, float(a)) for j, ls in enumerate(links) for k, a in zip(ls.kinds, ls.at))
-    if single:
-        sensors = Sensors(where, tuple(C), (np.arange(1, system.model.n_modes + 1),))
-        return dict(plant=system.plant, rigid_plant=system.rigid_plant, sensors=sensors), system.dt
-    rigid_act = _act_columns(system.rigid_model, [_link_modes(spec, j, 0)
-                                                  for j in range(len(spec.links))],
-                             spec.actuators)
-    index = tuple(L.q_index[:L.N_y] for L in system.model.links)
-    if exact_engine(spec):  # the controller as built; the plant it drives is exact
-        from flexsim.drivers.exact_run import build_exact_plant
-
-        ex = build_exact_plant(scenario)
-        warnings += [w for w in ex.warnings if w not in warnings]
-        return dict(plant=ex.plant, rigid_plant=ex.rigid_plant, rigid_act=rigid_act,
-                    sensors=Sensors(where, tuple(C), index, rate_eps=1e-6),
-                    exact_system=ex), ex.dt
-    return dict(plant=system.plant, rigid_plant=system.rigid_plant, rigid_act=rigid_act,
-                act=_act_columns(system.model, plant_modes, spec.actuators),
-                sensors=Sensors(where, tuple(C), index)), system.dt
+    run = engine.loop_plant(scenario, system)
+    fields: dict[str, Any] = dict(
+        plant=run.plant, rigid_plant=run.rigid_plant,
+        sensors=Sensors(where, tuple(C), system.sensor_index, rate_eps=engine.rate_eps))
+    if run.rigid_plant.point_torquers:
+        fields["rigid_act"] = _act_columns(system.rigid_model,
+                                           [_link_modes(spec, j, 0)
+                                            for j in range(len(spec.links))], spec.actuators)
+    if run.plant.point_torquers:
+        fields["act"] = _act_columns(system.model, plant_modes, spec.actuators)
+    if run is not system:   # the controller as built; the plant it drives is its own
+        warnings += [w for w in run.warnings if w not in warnings]
+        fields["exact_system"] = run
+    return fields, run.dt
 
 
 def _omega_laws(spec: ScenarioSpec, c: Any, system: Any, single: bool, plant_modes: list,

@@ -61,6 +61,7 @@ class ExactPlant:
 
     model: exact.ExactModel
     engine: str = "exact"
+    point_torquers = False   # (a class attribute: not a field)
     clamped: tuple[bool, ...] = ()
     out_mean: tuple[bool, ...] = ()
 
@@ -194,6 +195,13 @@ class ExactPlant:
                 data["tip_deflection_out"][:, j] = data["tip_deflection_out_mean"][:, j]
         return data
 
+    def open_loop_log(self, system) -> Log:
+        """The open-loop run of ``system`` (its plant: this one), by the open-loop driver of
+        every plant (``flexsim.drivers.simulate_chain.simulate_plant``)."""
+        from flexsim.drivers.simulate_chain import simulate_plant
+
+        return simulate_plant(system)
+
     def log_attrs(self, system) -> dict:
         """``chain_log_attrs`` (``engine: exact``) and the run's ``segments`` per link and RK4
         ``substeps`` per record step (``system``: an ``ExactSystem``)."""
@@ -233,9 +241,9 @@ class ExactPrescribedPlant(ExactPlant):
         return ExactPlant.integrate(self, torque, x0, dt, n_steps, record_every)
 
     def _stage_inputs(self, torque: Torque, t: np.ndarray, t_mid: np.ndarray) -> np.ndarray:
-        from flexsim.drivers.prescribed import _eval_time
+        from flexsim.inputs import eval_time
 
-        return np.ravel(self.motion(_eval_time(t, t_mid))[2]) * np.ones(t.size)
+        return np.ravel(self.motion(eval_time(t, t_mid))[2]) * np.ones(t.size)
 
     def accelerations(self, q: np.ndarray, v: np.ndarray, qdd: float, work
                       ) -> tuple[np.ndarray, float]:
@@ -256,14 +264,14 @@ class ExactPrescribedPlant(ExactPlant):
         return a, float(M[j] @ a + h[j] - f[j])
 
     def dynamics(self, torque: Torque, act: np.ndarray | None = None):
-        from flexsim.drivers.prescribed import _eval_time
+        from flexsim.inputs import eval_time
 
         model = self.model
         nv, j = model.nv, int(model.actuated[0])
         work = exact.workspace(model)
 
         def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
-            qdd = float(np.ravel(self.motion(_eval_time(t, t_mid))[2])[0])
+            qdd = float(np.ravel(self.motion(eval_time(t, t_mid))[2])[0])
             out = np.empty_like(x)
             out[:nv] = x[nv:2 * nv]
             for b in range(x.shape[1]):
@@ -273,6 +281,28 @@ class ExactPrescribedPlant(ExactPlant):
             return out
 
         return f
+
+    def open_loop_log(self, system) -> Log:
+        """The prescribed run of ``system``: the open-loop driver of every plant
+        (``run_plant_batch``), then the drive torque at the records and the prescribed law as
+        the rigid arm, as ``flexsim.drivers.prescribed`` logs them."""
+        from flexsim.drivers.simulate_chain import plant_log, run_plant_batch
+        from flexsim.drivers.trajectory import DivergenceError, Trajectory
+
+        traj = run_plant_batch(self, system.torque, system.x0, system.dt, system.n_steps,
+                               system.record_every)
+        t = traj.t
+        tau = self.drive_torque(t + 1e-9 * system.dt, traj.X[:, 0, :])
+        q, qd, _ = self.motion(t)
+        XR = np.zeros((t.size, 1, 3))
+        XR[:, 0, 0], XR[:, 0, 1] = q, qd
+        traj = Trajectory(t, traj.X, tau[:, None, None], traj.n_done)
+        log = plant_log(system, traj, Trajectory(t, XR, traj.torque, traj.n_done))
+        log.attrs["prescribed"] = one_input(system.scenario.spec).prescribe
+        if traj.n_done < system.n_steps:
+            raise DivergenceError(f"the state became non-finite by t = "
+                                  f"{traj.n_done * system.dt:.4g} s", log)
+        return log
 
     def drive_torque(self, t: np.ndarray, X: np.ndarray) -> np.ndarray:
         """The drive torque [N m] at records X (R, n_state) at times t (R,)."""
@@ -375,12 +405,10 @@ class ExactSystem(RunSetup):
         """The rigid comparison arm's ``ChainModel`` (as ``ChainSystem.rigid_model``)."""
         return self.rigid_plant.model
 
-
-def build_exact(scenario: Scenario) -> ExactSystem:
-    """Assemble an exact-engine run (open loop, prescribed motion).  Closed loops around the
-    exact plant are the closed-loop driver's (``flexsim.drivers.closed_loop_chain``): it keeps the
-    controller's control model and builds this plant with ``build_exact_plant``."""
-    return build_exact_plant(scenario)
+    def monitors(self, log: Log, joint: str = "free") -> None:
+        """None: the exact engine has no validity monitors (it is the judge; its own error is
+        its discretisation's, ``converged_log``)."""
+        return None
 
 
 #: peak memory of an exact-engine run per (total segments)³ [bytes]: measured 0.1 GB at 100
@@ -409,12 +437,8 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
     """The exact plant of a scenario (its controller, if any, is the caller's), with
     ``segments`` per link (default ``flexsim.model.exact.segments_of``); raises
     ``ScenarioError`` for what the exact engine cannot run."""
-    from flexsim.build_chain import (
-        gravity_of,
-        joint_inputs,
-        joint_names,
-        link_data,
-    )
+    from flexsim.build_chain import gravity_of, joint_names, link_data
+    from flexsim.inputs import joint_inputs
     from flexsim.model.beam import SHAPE_DEFS, link_shapes
     from flexsim.model.chain import chain_model
 
@@ -429,7 +453,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
     plant = ExactPlant(model, clamped=tuple(tangent(si) for si, _ in shapes),
                        out_mean=out_mean)
     if prescribed:
-        from flexsim.drivers.prescribed import build_motion
+        from flexsim.inputs import build_motion
 
         plant = ExactPrescribedPlant(model, clamped=plant.clamped, out_mean=out_mean,
                                      motion=build_motion(scenario))
@@ -442,8 +466,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
         xr[0, 0] = spec.initial.psi
     xr[0, rigid.theta_index] = spec.initial.theta
     if prescribed:  # start on the law: the joint angle and rate at t = 0, no torque input
-        from flexsim.build_chain import JointInputs
-        from flexsim.controllers.profiles import NoInput
+        from flexsim.controllers.profiles import JointInputs, NoInput
 
         q0, qd0, _ = (float(np.ravel(v)[0]) for v in plant.motion(0.0))
         j1 = model.links[0].joint
@@ -451,8 +474,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
         torque, theta_f, T_max, warnings = (JointInputs((NoInput(),)), (None,),
                                             plant.motion.end_time, [])
     elif spec.controller is not None:  # the controller's torques replace the input
-        from flexsim.build_chain import JointInputs
-        from flexsim.controllers.profiles import NoInput
+        from flexsim.controllers.profiles import JointInputs, NoInput
 
         torque, theta_f, T_max, warnings = (JointInputs(tuple(NoInput() for _ in
                                                               joint_names(spec))),
@@ -471,8 +493,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
                          maneuver_time=T_max, warnings=tuple(warnings), plant=plant,
                          rigid_plant=ChainPlant(rigid), joint_names=joint_names(spec),
                          segments=tuple(segs), substeps=sub)
-    if (spec.initial.equilibrium == "static" and spec.controller is None
-            and not isinstance(plant, ExactPrescribedPlant)):
+    if spec.initial.equilibrium == "static" and spec.controller is None and not prescribed:
         from flexsim.model.statics import static_start  # every segment level starts static
 
         system = static_start(system)[0]
@@ -523,29 +544,10 @@ def simulate_exact(system: ExactSystem, estimate: bool = True) -> Log:
 
 
 def run_exact(system: ExactSystem) -> Log:
-    """One exact-engine run at ``system.segments`` (the open-loop driver of every plant;
-    prescribed motion: the same driver, then the drive torque at the records and the prescribed
-    law as the rigid arm, as ``flexsim.drivers.prescribed`` logs them)."""
-    from flexsim.drivers.simulate_chain import plant_log, run_plant_batch, simulate_plant
-    from flexsim.drivers.trajectory import DivergenceError, Trajectory
-
-    if isinstance(system.plant, ExactPrescribedPlant):
-        plant = system.plant
-        traj = run_plant_batch(plant, system.torque, system.x0, system.dt, system.n_steps,
-                               system.record_every)
-        t = traj.t
-        tau = plant.drive_torque(t + 1e-9 * system.dt, traj.X[:, 0, :])
-        q, qd, _ = plant.motion(t)
-        XR = np.zeros((t.size, 1, 3))
-        XR[:, 0, 0], XR[:, 0, 1] = q, qd
-        traj = Trajectory(t, traj.X, tau[:, None, None], traj.n_done)
-        log = plant_log(system, traj, Trajectory(t, XR, traj.torque, traj.n_done))
-        log.attrs["prescribed"] = one_input(system.scenario.spec).prescribe
-        if traj.n_done < system.n_steps:
-            raise DivergenceError(f"the state became non-finite by t = "
-                                  f"{traj.n_done * system.dt:.4g} s", log)
-    else:
-        log = simulate_plant(system)
+    """One exact-engine run at ``system.segments``: its plant's ``open_loop_log`` (the
+    open-loop driver of every plant; prescribed motion: the same driver, then the drive torque
+    at the records and the prescribed law as the rigid arm)."""
+    log = system.plant.open_loop_log(system)
     tf = log.attrs.get("theta_final")
     if tf is not None and np.size(tf) == 1:  # one coordinate: a number, as the single link's
         log.attrs["theta_final"] = float(np.ravel(tf)[0])

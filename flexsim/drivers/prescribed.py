@@ -52,93 +52,20 @@ from flexsim.controllers.references import RestToRest
 from flexsim.drivers.simulate import to_log
 from flexsim.drivers.trajectory import DivergenceError, Trajectory
 from flexsim.errors import ScenarioError
+from flexsim.inputs import (  # noqa: F401  (the laws: re-exported)
+    AngleTable,
+    Motion,
+    SpinUp,
+    build_motion,
+    eval_time,
+    motion_breaks,
+)
 from flexsim.model.single_link import SingleLinkModel
 from flexsim.results.log import Log
 from flexsim.results.monitors import RUNAWAY_LIMIT, attach_monitors
 from flexsim.rk4 import run_steps
 from flexsim.scenario import Scenario, one_input
 from flexsim.scenario.kind import paper_model, prescribes_motion
-from flexsim.scenario.tables import read_time_table
-
-
-@dataclass(frozen=True)
-class SpinUp:
-    """Kane-Ryan-Banerjee spin-up law: rate Ω_s [rad/s] reached smoothly at T_s [s]."""
-
-    omega_s: float
-    t_s: float
-    start: float = 0.0
-
-    def __call__(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """q [rad], q̇ [rad/s], q̈ [rad/s²] at time(s) t [s]."""
-        t = np.asarray(t, dtype=float)
-        W, Ts = self.omega_s, self.t_s
-        tc = np.minimum(t, Ts)
-        a = 2.0 * np.pi / Ts
-        q = (W / Ts) * (0.5 * tc**2 + (np.cos(a * tc) - 1.0) / a**2)
-        qd = (W / Ts) * (tc - np.sin(a * tc) / a)
-        qdd = np.where(t < Ts, (W / Ts) * (1.0 - np.cos(a * tc)), 0.0)
-        q = q + W * (t - tc)
-        return self.start + q, qd, qdd
-
-    @property
-    def end_time(self) -> float:
-        return self.t_s
-
-
-@dataclass(frozen=True)
-class AngleTable:
-    """q(t) from a table of angles, a not-a-knot cubic spline; the final rate is held after."""
-
-    time: np.ndarray
-    angle: np.ndarray
-    start: float = 0.0
-
-    def __post_init__(self) -> None:
-        from scipy.interpolate import CubicSpline  # (scipy.interpolate: ~0.2 s to import)
-
-        object.__setattr__(self, "_spline", CubicSpline(self.time, self.angle))
-
-    def __call__(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t = np.asarray(t, dtype=float)
-        sp, t_end = self._spline, self.time[-1]
-        tc = np.clip(t, self.time[0], t_end)
-        rate_end = sp(t_end, 1)
-        q = self.start + sp(tc) + rate_end * (t - tc)
-        return q, sp(tc, 1), np.where(t > t_end, 0.0, sp(tc, 2))
-
-    @property
-    def end_time(self) -> float:
-        return float(self.time[-1])
-
-
-Motion = SpinUp | RestToRest | AngleTable
-
-
-def build_motion(scenario: Scenario) -> Motion:
-    """The prescribed law of a scenario's ``input`` (validated by ``flexsim.scenario``)."""
-    inp = one_input(scenario.spec)
-    start = float(scenario.spec.initial.theta[0])
-    if inp.prescribe == "spin-up":
-        return SpinUp(float(inp.omega_s), float(inp.t_s), start)
-    if inp.prescribe == "rest-to-rest":
-        return RestToRest(inp.profile, np.array([inp.theta_final]),
-                          np.array([inp.maneuver_time]), np.array([start]))
-    t, q = read_time_table(scenario.base_dir / inp.file, "input.file", ("time", "angle"))
-    if t[0] != 0.0:
-        raise ScenarioError("input.file", f"the first time must be 0, got {t[0]:g}")
-    if t.size < 3:
-        raise ScenarioError("input.file", "needs at least three rows of time, angle")
-    return AngleTable(t, q - q[0], start + float(q[0]))
-
-
-def _motion_breaks(motion: Motion) -> list[float]:
-    if isinstance(motion, SpinUp):
-        return [motion.t_s]
-    if isinstance(motion, RestToRest):
-        T = float(np.ravel(motion.maneuver_time)[0])
-        return [0.5 * T, T] if motion.profile == "bang-bang" else [T]
-    return [float(motion.time[-1])]
 
 
 @dataclass(frozen=True)
@@ -175,7 +102,7 @@ def build_prescribed(scenario: Scenario) -> PrescribedSystem:
     _check_start_rate(scenario, rate0)
     warnings = list(system.warnings)
     dt = system.dt
-    for tb in _motion_breaks(motion):
+    for tb in motion_breaks(motion):
         if abs(tb / dt - round(tb / dt)) > 1e-6 and not isinstance(motion, AngleTable):
             warnings.append(f"input: switching time {tb:g} s is not a multiple of dt; RK4 "
                             "loses accuracy in that step")
@@ -244,7 +171,7 @@ def _simulate_nonlinear(ps: PrescribedSystem) -> Log:
     c = encoder_matrix(nl)[0]
 
     def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
-        qdd = np.ravel(motion(_eval_time(t, t_mid))[2])[:1]
+        qdd = np.ravel(motion(eval_time(t, t_mid))[2])[:1]
         ydd, T = nonlinear_constrained(nl, x[:n].T, x[n:2 * n].T, qdd)
         out = np.empty_like(x)
         out[:n] = x[n:2 * n]
@@ -316,11 +243,6 @@ def constrained_accelerations(model: SingleLinkModel, u: np.ndarray, th_d: np.nd
     return ydd[:, 0], ydd[:, 1:], T
 
 
-def _eval_time(t: float, t_mid: float) -> float:
-    """A stage time nudged into its step, so piecewise q̈ takes the branch inside the step."""
-    return t + 1e-9 * (t_mid - t)
-
-
 def prescribed_rhs(model: SingleLinkModel, motion: Motion):
     """ẋ of the state [θ, u, θ̇, u̇, W] (batch-first (B, 2N+3)) under the prescribed law."""
     from flexsim.model.plant import SingleLinkPlant
@@ -332,7 +254,7 @@ def prescribed_rhs(model: SingleLinkModel, motion: Motion):
 
     def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
         B = x.shape[0]
-        _, _, qdd = motion(_eval_time(t, t_mid))
+        _, _, qdd = motion(eval_time(t, t_mid))
         qdd = np.broadcast_to(np.ravel(qdd)[:1] if np.size(qdd) == 1 else qdd, (B,))
         th_d, u_d = x[:, n], x[:, n + 1:2 * n]
         ydd, T = plant_constrained(plant, x[:, :n], x[:, n:2 * n], None, qdd)

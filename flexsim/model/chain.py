@@ -59,6 +59,7 @@ from flexsim.model.beam import BeamModes, gauss_legendre
 from flexsim.model.chain_fast import input_matrix  # noqa: F401  (Eq. 22, used here)
 from flexsim.model.energy import relative_kinetic
 from flexsim.model.integrals import G as G_of
+from flexsim.model.linalg import eigvalsh_pair
 
 
 @dataclass(frozen=True)
@@ -541,3 +542,14 @@ def outputs(model: ChainModel, y: np.ndarray) -> dict[str, np.ndarray]:
         r = np.stack([c * r[:, 0] + s * r[:, 2], r[:, 1], -s * r[:, 0] + c * r[:, 2]], axis=-1)
     return {"q": np.stack(enc, axis=-1), "tip_deflection": np.stack(tip_y, axis=-1),
             "tip_deflection_out": np.stack(tip_z, axis=-1), "tip_position": r}
+
+
+def chain_frequencies(model: ChainModel, y: np.ndarray) -> np.ndarray:
+    """Elastic frequencies [rad/s] of the chain linearised at configuration y (1, n), at rest."""
+    M = mass_matrix(model, y)[0]
+    K = np.zeros_like(M)
+    for L in model.links:
+        K[np.ix_(L.q_index, L.q_index)] = L.k[0]
+    lam = eigvalsh_pair(K, M)
+    n_rigid = model.n - model.n_modes
+    return np.sqrt(np.clip(lam[n_rigid:], 0.0, None))

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsim.model.beam import BeamModes, gauss_legendre, leggauss, of_modes, quadrature_order
+from flexsim.model.linalg import eigvalsh_pair
 
 
 @dataclass(frozen=True)
@@ -110,3 +111,47 @@ def _modal_integrals(modes: BeamModes) -> ModalIntegrals:
         I_origin=float(I_origin),
         mass=float(m_l * L),
     )
+
+
+def stiffening_matrix(integrals: ModalIntegrals, stiffening: bool = True,
+                      softening: bool | None = None) -> np.ndarray:
+    """S = Sm m − Sh h of ``flexsim.model.single_link`` for the model flags, (N, N)."""
+    softening = stiffening if softening is None else softening
+    return float(softening) * integrals.m - float(stiffening) * integrals.h
+
+
+#: the joint of a single link's frequencies: held (``locked``) or free to turn
+JOINTS = ("locked", "free")
+
+
+def _freq(lam: np.ndarray) -> np.ndarray:
+    """√λ with NaN for negative (unstable) eigenvalues; tiny negatives from round-off -> 0."""
+    lam = np.where(np.abs(lam) < 1e-12 * max(1.0, float(np.max(np.abs(lam)))), 0.0, lam)
+    with np.errstate(invalid="ignore"):
+        return np.where(lam >= 0.0, np.sqrt(np.abs(lam)), np.nan)
+
+
+def reduced_mass(integrals: ModalIntegrals, joint: str) -> np.ndarray:
+    """The elastic mass matrix once the rigid rotation is constrained (locked) or eliminated."""
+    m, f, d, I1 = integrals.m, integrals.f, integrals.dphi_root, integrals.I_origin
+    if joint == "locked":
+        return m - np.outer(d, f) - np.outer(f, d) + I1 * np.outer(d, d)
+    if joint == "free":
+        return m - np.outer(f, f) / I1
+    raise ValueError(f"joint must be one of {JOINTS}, got {joint!r}")
+
+
+def in_plane_frequencies(integrals: ModalIntegrals, speeds: np.ndarray | list[float],
+                         S: np.ndarray | None = None, joint: str = "locked") -> np.ndarray:
+    """In-plane frequencies [rad/s] at each steady speed Ω [rad/s]: (n_speeds, N), ascending.
+
+    ``S`` defaults to m − h (stiffening and softening); K(Ω) = k − S Ω² (module doc).
+    """
+    S = integrals.m - integrals.h if S is None else S
+    Mr = reduced_mass(integrals, joint)
+    speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
+    N = integrals.m.shape[0]
+    out = np.empty((speeds.size, N))
+    for i, W in enumerate(speeds):
+        out[i] = _freq(eigvalsh_pair(integrals.k - S * W**2, Mr)) if N else []
+    return out

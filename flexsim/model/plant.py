@@ -7,6 +7,8 @@ state lives in the driver).  What a driver needs of it:
                   paper's substructure synthesis, ``flexsim.model.chain``),
                   ``"nonlinear-chain"`` (``flexsim.model.chain_nl``) or ``"exact"``
                   (geometrically exact links, ``flexsim.model.exact``)
+``point_torquers``  whether ``dynamics`` takes point torquers' columns ``act`` (the modal
+                  chains; a closed loop hands them only to a plant that takes them)
 ``coordinates``   the actuated coordinates, ψ first with a base rotation: ``psi``,
                   ``theta1``, ``theta2``, ... (one joint torque each)
 ``n_state``       rows of the batch-last state x (n_state, B); the last row is the work
@@ -84,6 +86,7 @@ class Plant(Protocol):
     """What every physics engine provides (module docstring)."""
 
     engine: str
+    point_torquers: bool     # whether ``dynamics`` takes point torquers' columns ``act``
 
     @property
     def coordinates(self) -> tuple[str, ...]: ...
@@ -198,6 +201,7 @@ class SingleLinkPlant:
 
     model: _sl.SingleLinkModel
     engine: str = "single-link"
+    point_torquers = False   # (class attributes: not fields)
 
     @property
     def coordinates(self) -> tuple[str, ...]:
@@ -303,6 +307,7 @@ class ChainPlant:
 
     model: ChainModel
     engine: str = "modal-chain"
+    point_torquers = True
 
     @property
     def coordinates(self) -> tuple[str, ...]:
@@ -406,6 +411,7 @@ class NLChainPlant:
 
     nl: object                 # flexsim.model.chain_nl.NLChain
     engine: str = "nonlinear-chain"
+    point_torquers = True
 
     @property
     def coordinates(self) -> tuple[str, ...]:

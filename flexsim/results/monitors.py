@@ -109,7 +109,7 @@ def inertia_ratio(integrals: ModalIntegrals, u: np.ndarray) -> np.ndarray:
 
 def omega_max(integrals: ModalIntegrals, speed: float, S: np.ndarray, joint: str) -> float:
     """Highest elastic frequency [rad/s] at rest and at ``speed`` (the larger; 0 without modes)."""
-    from flexsim.analysis.modes import in_plane_frequencies
+    from flexsim.model.integrals import in_plane_frequencies
 
     if integrals.m.shape[0] == 0:
         return 0.0
@@ -193,7 +193,7 @@ def check(log: Log, integrals: ModalIntegrals, length: float, dt: float, S: np.n
 def check_system(log: Log, system, joint: str = "free") -> MonitorReport:
     """``check`` with the data of a built ``flexsim.build.System`` (or anything with
     ``.system``: closed-loop and prescribed runs)."""
-    from flexsim.analysis.modes import stiffening_matrix
+    from flexsim.model.integrals import stiffening_matrix
 
     base = getattr(system, "system", system)
     model = base.model
@@ -213,8 +213,7 @@ def check_chain(log: Log, system) -> MonitorReport:
     max_j |tip_j| / L_j; ω_max is the chain's highest frequency linearised at rest in the
     initial configuration (rotation stiffening not included).
     """
-    from flexsim.build_chain import chain_frequencies
-    from flexsim.model.chain import mass_matrix
+    from flexsim.model.chain import chain_frequencies, mass_matrix
 
     model = system.model
     nl = system.nl   # the nonlinear chain's, None on the paper's model
@@ -297,26 +296,20 @@ def truncate(log: Log, t_end: float) -> Log:
 def monitor_run(log: Log, system) -> tuple[Log, MonitorReport | None]:
     """The monitors of one ``flexsim run``: the log with the report in its attributes.
 
-    The report is ``check_system``'s for a single link (``flexsim.build.System``),
-    ``check_chain``'s for a chain (``flexsim.build_chain.ChainSystem``), that of the system it
-    wraps (``.system``) for a closed loop or a prescribed run; the exact engine has none.
+    The report is the built run's (``monitors``: ``check_system``'s for a single link,
+    ``flexsim.build.System``; ``check_chain``'s for a chain, ``flexsim.build_chain.
+    ChainSystem``; None on the exact engine), that of the system it wraps (``.system``) for
+    a closed loop or a prescribed run.
     Prescribed runs carry their report already (checked with the joint locked); torque-driven
     and closed-loop runs are checked with the joint free.  A run that diverged by the runaway
     check is cut at that time and marked incomplete.
     """
-    from flexsim.build import System
-
     base = getattr(system, "system", system)   # closed loops, prescribed runs: their plant's
     if "modal" not in log.data:
         return log, None
-    if isinstance(base, System):
-        rep = check_system(log, base, "locked" if "prescribed" in log.attrs else "free")
-    else:
-        from flexsim.build_chain import ChainSystem  # (the chain's modules: not for one link)
-
-        if not isinstance(base, ChainSystem):   # the exact engine: no monitors
-            return log, None
-        rep = check_chain(log, base)
+    rep = base.monitors(log, "locked" if "prescribed" in log.attrs else "free")
+    if rep is None:   # an engine without monitors (the exact engine)
+        return log, None
     if "monitor_warnings" in log.attrs:  # the driver attached it already
         return log, rep
     if rep.diverged and rep.diverged_check.startswith("runaway") and log.attrs.get("complete",

@@ -21,6 +21,9 @@ from flexsim.scenario.schema import ScenarioSpec, one_input
 
 #: the values of ``kind_name``
 KINDS = ("single-link", "chain", "closed-loop", "prescribed", "exact")
+#: the values of ``engine_name``: the physics engines (``flexsim.build.ENGINES``), named as
+#: their plants name themselves (``Plant.engine``)
+ENGINES = ("single-link", "modal-chain", "nonlinear-chain", "exact")
 
 
 def paper_model(spec: ScenarioSpec) -> bool:
@@ -70,6 +73,22 @@ def prescribes_motion(spec: ScenarioSpec) -> bool:
 def exact_engine(spec: ScenarioSpec) -> bool:
     """Whether the scenario runs the geometrically exact engine (``model.engine: exact``)."""
     return getattr(spec.model, "engine", "modal") == "exact"
+
+
+def engine_name(spec: ScenarioSpec, *, loop: bool = False, modal: bool = False,
+                closed_form: bool = True) -> str:
+    """The engine whose plant runs a scenario (``ENGINES``; ``flexsim.build.ENGINES`` holds
+    each one's builder): ``exact`` for ``model.engine: exact`` (unless ``modal``: the modal
+    model of the scenario, which the exact engine's closed loop controls with and ``flexsim
+    verify`` compares), the closed form ``single-link`` where it applies (``needs_chain``
+    false; in a closed loop, ``loop``: ``loop_closed_form``), else the paper's ``modal-chain``
+    or the ``nonlinear-chain`` (``paper_model``).  ``closed_form=False``: never the closed
+    form (the modal chain of the same link, which cross-checks it)."""
+    if exact_engine(spec) and not modal:
+        return "exact"
+    if closed_form and (loop_closed_form(spec) if loop else not needs_chain(spec)):
+        return "single-link"
+    return "modal-chain" if paper_model(spec) else "nonlinear-chain"
 
 
 def kind_name(spec: ScenarioSpec) -> str:
