@@ -122,7 +122,7 @@ def linearize(scenario: Scenario, speed: float = 0.0) -> LinearModel:
         return linearize_chain(scenario, speed)
     bare = spec.model_copy(update={"input": None, "controller": None, "reference": None,
                                    "sensors": []})
-    system = build(replace(scenario, spec=bare))
+    system = build(replace(scenario, spec=bare), modal=True)   # (the modal model of any engine)
     if not isinstance(system, System):  # pragma: no cover - needs_chain covers it
         raise ScenarioError("links", "linearize needs a single link")
     ig, modes = system.integrals, system.modes

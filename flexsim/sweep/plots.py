@@ -26,7 +26,7 @@ def _first_period(sweep: SweepDef) -> float | None:
     try:
         sc: Scenario = validate(copy.deepcopy(sweep.base), sweep.base_dir, sweep.name,
                                 allow_outside=sweep.allow_outside)
-        system = build(sc)
+        system = build(sc, modal=True)   # the modal model (T₁) of any engine
     except ScenarioError:
         return None
     if not isinstance(system, System) or not system.modes.n:
