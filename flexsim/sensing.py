@@ -4,7 +4,8 @@ Measurements of one link (frame coordinate x from the pin, plant modes φ_a, a =
 
 * joint encoder:  q = θ + φ'_a(0) u_a (Eq. 27) [rad] and q̇ [rad/s]; optional quantisation to a
   ``resolution`` [rad] (q only) and Gaussian noise;
-* distributed sensors at x_i, each with its rate:
+* distributed sensors at x_i, each with its rate, of a kind of
+  ``flexsim.model.sensor_kinds.SENSOR_KINDS`` (the d-th derivative of the deflection):
   ``slope``       u'(x_i)  = φ'_a(x_i) u_a   [rad]      (the paper's strain sensor, Eq. 59)
   ``deflection``  u(x_i)   = φ_a(x_i) u_a    [m]
   ``curvature``   u''(x_i) = φ''_a(x_i) u_a  [1/m]      (what a strain gauge reads: ε = −y u'')
@@ -30,9 +31,11 @@ import numpy as np
 
 from flexsim.errors import ScenarioError
 from flexsim.model.beam import BeamModes, of_modes
+from flexsim.model.sensor_kinds import SENSOR_KINDS
 
-DERIV = {"deflection": 0, "slope": 1, "curvature": 2}
-UNITS = {"deflection": "m", "slope": "rad", "curvature": "1/m"}
+#: the derivative order and unit of each distributed kind (``flexsim.model.sensor_kinds``)
+DERIV = {k: s.deriv for k, s in SENSOR_KINDS.items()}
+UNITS = {k: s.unit for k, s in SENSOR_KINDS.items()}
 COND_WARN = 1e3
 COND_SINGULAR = 1e10
 

@@ -338,29 +338,70 @@ def sensor_readings(plant: ExactPlant, Q: np.ndarray, kinds_at: list[tuple[int, 
     theta, _, org, _, _ = exact.frame_angles(model, Q, None, clamped=plant.clamped)
     Qf, _ = exact._zero_psi(model, Q, None)
     R, p, _, _ = exact.kinematics(model, Qf, None)
+    at_state = _ExactState(model, Q, theta, org, R, p)
     out = np.zeros((B, len(kinds_at)))
     for i, (j, kind, at) in enumerate(kinds_at):
-        lk = model.links[j]
-        if kind == "curvature":
-            zs = lk.spring_index[lk.spring_axis == 2]
-            s_k = (np.arange(lk.parts) + 0.5) * lk.delta
-            out[:, i] = _interp_rows(Q[:, zs], s_k, at) / lk.delta
-            continue
-        g, u, ell, _, _, _ = exact._elements(model, R, p, None, None, j)
-        start = np.concatenate([[0.0], np.cumsum(ell)[:-1]])
-        e = int(np.clip(np.searchsorted(start, at, side="right") - 1, 0, ell.size - 1))
-        th = theta[:, j]
-        if kind == "slope":
-            ang = np.unwrap(np.arctan2(u[:, :, 1], u[:, :, 0]), axis=1)
-            nodes = start + 0.5 * ell
-            nodes[0], nodes[-1] = 0.0, lk.length
-            a = _interp_rows(ang, nodes, at) - th
-            out[:, i] = (a + np.pi) % (2.0 * np.pi) - np.pi
-        else:  # deflection
-            r = g[:, e] + (at - start[e] - 0.5 * ell[e]) * u[:, e]
-            rel = r - org[:, j]
-            out[:, i] = -np.sin(th) * rel[:, 0] + np.cos(th) * rel[:, 1]
+        out[:, i] = EXACT_READINGS[kind](at_state, j, at)
     return out
+
+
+@dataclass(frozen=True)
+class _ExactState:
+    """What every reading of ``sensor_readings`` takes of the exact plant at Q (B, nv): its
+    model, Q, the frame angles θ (B, l) and origins, the elements' rotations R and positions
+    p (``exact.kinematics``)."""
+
+    model: object
+    Q: np.ndarray
+    theta: np.ndarray
+    org: np.ndarray
+    R: np.ndarray
+    p: np.ndarray
+
+
+def _element_at(st: _ExactState, j: int, at: float) -> tuple:
+    """Link j's elements (centres g, axes u, lengths ℓ), their start positions and the index
+    of the element holding ``at``."""
+    g, u, ell, _, _, _ = exact._elements(st.model, st.R, st.p, None, None, j)
+    start = np.concatenate([[0.0], np.cumsum(ell)[:-1]])
+    e = int(np.clip(np.searchsorted(start, at, side="right") - 1, 0, ell.size - 1))
+    return g, u, ell, start, e
+
+
+def _read_curvature(st: _ExactState, j: int, at: float) -> np.ndarray:
+    """The in-plane spring angles over Δ, interpolated between the springs at
+    s_k = (k − ½)Δ [1/m]."""
+    lk = st.model.links[j]
+    zs = lk.spring_index[lk.spring_axis == 2]
+    s_k = (np.arange(lk.parts) + 0.5) * lk.delta
+    return _interp_rows(st.Q[:, zs], s_k, at) / lk.delta
+
+
+def _read_slope(st: _ExactState, j: int, at: float) -> np.ndarray:
+    """The material angle at s minus θ_j [rad], interpolated between element centres (the
+    ends at s = 0 and L)."""
+    lk = st.model.links[j]
+    _, u, ell, start, _ = _element_at(st, j, at)
+    ang = np.unwrap(np.arctan2(u[:, :, 1], u[:, :, 0]), axis=1)
+    nodes = start + 0.5 * ell
+    nodes[0], nodes[-1] = 0.0, lk.length
+    a = _interp_rows(ang, nodes, at) - st.theta[:, j]
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _read_deflection(st: _ExactState, j: int, at: float) -> np.ndarray:
+    """e2(θ_j)·(r(s) − o_j) [m], r(s) on the element polygon."""
+    g, u, ell, start, e = _element_at(st, j, at)
+    th = st.theta[:, j]
+    r = g[:, e] + (at - start[e] - 0.5 * ell[e]) * u[:, e]
+    rel = r - st.org[:, j]
+    return -np.sin(th) * rel[:, 0] + np.cos(th) * rel[:, 1]
+
+
+#: the exact engine's reading of each distributed sensor kind
+#: (``flexsim.model.sensor_kinds.SENSOR_KINDS``, tested to cover them all)
+EXACT_READINGS = {"slope": _read_slope, "deflection": _read_deflection,
+                  "curvature": _read_curvature}
 
 
 def _interp_rows(V: np.ndarray, nodes: np.ndarray, at: float) -> np.ndarray:

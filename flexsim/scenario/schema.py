@@ -39,6 +39,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from flexsim.model.beam import SHAPES
+from flexsim.model.sensor_kinds import SENSOR_KINDS
 
 #: the admissible-function families (``flexsim.model.beam.SHAPE_DEFS``: one entry each)
 ShapeName = Literal[SHAPES]
@@ -318,7 +319,7 @@ class ControllerSpec(_Strict):
 
 
 class SensorSpec(_Strict):
-    kind: Literal["encoder", "slope", "deflection", "curvature"]
+    kind: Literal[("encoder", *SENSOR_KINDS)]   # type: ignore[valid-type]  (the registry's)
     link: int = Field(default=0, ge=0, description="index into links (0-based)")
     at: float | None = Field(default=None, description="position from the link root [m]")
     noise: float = Field(default=0.0, ge=0, le=MAX_NOISE,
