@@ -86,10 +86,10 @@ import numpy as np
 
 from flexsim.build import ENGINES, Engine
 from flexsim.controllers.laws import (
+    LAWS,
     PointwiseOptimalGains,
-    computed_torque,
+    held_references,
     pointwise_optimal_gains,
-    pointwise_optimal_torque,
     predict,
 )
 from flexsim.controllers.references import build_reference
@@ -419,30 +419,22 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     controlled = np.arange(n) if kind == "full" else rigid_index
     I = np.eye(controlled.size)
     h = c.sample_time
-    po = ct = None
-    if c.law == "pointwise-optimal":
-        w_ = c.weights
-        po = pointwise_optimal_gains(h, w_.position * I, w_.velocity * I, w_.effort * I)
-    elif c.gains is not None:
-        ct = (c.gains.C1 * I, c.gains.C2 * I)
     refs = _references(scenario)
     warnings += _law_warnings(spec, c, h)
     fields, dt = _loop_plant(scenario, system, engine, C, links, plant_modes, warnings)
     plant, rigid = fields.pop("plant"), fields["rigid_plant"]
     refs = shape_references(scenario, refs, system, plant)
-    pd = damping = None
-    if c.law == "pd" or c.omega is not None:
-        pd, ct = _omega_laws(spec, c, system, single, plant_modes, rigid, p, I, ct)
+    law = LAWS[c.law].build(LawContext(spec, c, system, single, plant_modes, rigid, p, I, C,
+                                       h))
+    damping = None
     if c.damping is not None:
         damping = _damping_layer(spec, c, system, plant, single, links, C, h, p0)
-    lqg = lqg_x0 = None
-    if c.law == "lqg":
-        lqg, lqg_x0 = _lqg_law(c, system, single, C, h, rigid)
     return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
-                           modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,
-                           enc_rate, enc_res, c.feedback_kind, refs, h, int(round(h / dt)),
+                           modal_index, controlled, c.law, law.pop("po_gains", None),
+                           law.pop("ct_gains", None), tuple(links), enc_noise, enc_rate,
+                           enc_res, c.feedback_kind, refs, h, int(round(h / dt)),
                            c.delay_steps, c.predict, c.noise_seed, b_cond, tuple(warnings),
-                           pd=pd, damping=damping, lqg=lqg, lqg_x0=lqg_x0, **fields)
+                           damping=damping, **law, **fields)
 
 
 #: the open-loop systems of the latest loops, by what their builders read (``_loop_system``)
@@ -566,47 +558,41 @@ def _loop_plant(scenario: Scenario, system: Any, engine: Engine, C: list[np.ndar
     return fields, run.dt
 
 
-def _omega_laws(spec: ScenarioSpec, c: Any, system: Any, single: bool, plant_modes: list,
-                rigid_plant: Plant, p: int, I: np.ndarray, ct: Any) -> tuple[Any, Any]:
-    """Law 'pd' (``PDLaw``: kp, kd from the gains or from omega, zeta on the rigid joint
-    inertia; its feedforward) or the computed-torque gains of omega, zeta: (pd, ct)."""
-    J = rigid_joint_inertia(spec, system, single)
-    z = 1.0 if c.zeta is None else c.zeta
-    if c.law == "computed-torque":
-        return None, (2.0 * z * c.omega * I, c.omega**2 * I)
-    from flexsim.controllers.designs import PDLaw, relative_map
+@dataclass(frozen=True)
+class LawContext:
+    """What a law's construction (``flexsim.controllers.laws.Law.build``) takes of the loop
+    being built: the spec, its controller ``c``, the system the loop controls with (the
+    closed-form link where ``single``), its in-plane modes, the rigid comparison arm, the p
+    actuated coordinates, I on the controlled ones, the plant's output matrices C and the
+    sample time h; and the driver's designs on them (below)."""
 
-    if c.omega is not None:
-        kp, kd = J * c.omega**2, 2.0 * z * c.omega * J
-    else:
-        kp = np.broadcast_to(np.asarray(c.kp, float), (p,)).copy()
-        kd = np.broadcast_to(np.asarray(0.0 if c.kd is None else c.kd, float),
-                             (p,)).copy()
-    D = relative_map(p, bool(spec.base_rotation))
-    lead = (_flexible_lead(spec, c, system, single, plant_modes, D)
-            if c.feedforward == "flexible" else None)
-    ff = None if c.feedforward == "none" else partial(torque_rigid, rigid_plant)
-    return PDLaw(kp, kd, D, ff, lead), ct
+    spec: ScenarioSpec
+    c: Any
+    system: Any
+    single: bool
+    plant_modes: list
+    rigid_plant: Plant
+    p: int
+    I: np.ndarray
+    C: list
+    h: float
 
+    @property
+    def rigid_torque(self):
+        """The rigid arm's inverse dynamics along a reference (``torque_rigid``)."""
+        return partial(torque_rigid, self.rigid_plant)
 
-def _lqg_law(c: Any, system: Any, single: bool, C: list[np.ndarray], h: float,
-             rigid_plant: Plant) -> tuple[Any, np.ndarray]:
-    """Law 'lqg': the design on the linearised start (encoders and distributed sensors as
-    outputs) and its estimator's initial state [y, ẏ]."""
-    from flexsim.controllers.lqg import design
+    def joint_inertia(self) -> np.ndarray:
+        return rigid_joint_inertia(self.spec, self.system, self.single)
 
-    M_l, K_l, B_l, r_l, v_l, Cv = linear_start(system, single, C)
-    E = encoder_rows(system, single)
-    n_l = M_l.shape[0]
-    Cz = np.zeros((E.shape[0] + Cv.shape[0], 2 * n_l))
-    Cz[:E.shape[0], :n_l] = E
-    Cz[E.shape[0]:, v_l] = Cv
-    try:
-        lqg = design(M_l, K_l, B_l, Cz, r_l, v_l, h, c.lqg, partial(torque_rigid, rigid_plant),
-                     c.feedforward == "flexible")
-    except (ValueError, np.linalg.LinAlgError) as exc:
-        raise ScenarioError("controller.feedforward", f"'flexible': {exc}") from None
-    return lqg, np.asarray(system.x0[0, :2 * n_l], float).copy()   # [y, ẏ] at the start
+    def flexible_lead(self, D: np.ndarray) -> np.ndarray:
+        return _flexible_lead(self.spec, self.c, self.system, self.single, self.plant_modes, D)
+
+    def linear_start(self) -> tuple:
+        return linear_start(self.system, self.single, self.C)
+
+    def encoder_rows(self) -> np.ndarray:
+        return encoder_rows(self.system, self.single)
 
 
 def paper_law_mismatch(spec: ScenarioSpec) -> str:
@@ -935,23 +921,17 @@ def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
             M, G = cl.control.terms(y, y_d, v_dd)
             t_eval = t_eval + cl.h
     th, thd = y[:, ctl], y_d[:, ctl]
-    if cl.po_gains is not None and cl.user_law is None:
-        r, r_d, _ = _ref(cl, t_eval + cl.h, B)
-        return pointwise_optimal_torque(cl.po_gains, M, G, th, thd, r, r_d)
-    r, r_d, r_dd_k = _ref(cl, t_eval, B)
-    _, _, r_dd = _ref(cl, t_eval + 0.5 * cl.h, B)
-    if offset is not None and cl.damping.Phi_w is not None:
-        r, r_d = r + offset[0], r_d + offset[1]
-    if cl.user_law is not None:
-        q, q_d, s, s_d = meas
-        return cl.user_law(t_eval, q, q_d, th, thd, s, s_d, r, r_d, r_dd)
-    if cl.pd is not None:
-        if cl.pd.lead is not None:   # feedforward: flexible (the jerk over one sample)
-            jerk = (r_dd - _ref(cl, t_eval - 0.5 * cl.h, B)[2]) / cl.h
-            r, r_d = r + r_dd_k @ cl.pd.lead.T, r_d + jerk @ cl.pd.lead.T
-        return cl.pd(th, thd, r, r_d, r_dd)
-    C1, C2 = cl.ct_gains
-    return computed_torque(C1, C2, M, G, th, thd, r, r_d, r_dd)
+    ref = partial(_ref_at, cl, B)
+    if cl.user_law is None:       # the law's own torque (flexsim.controllers.laws.LAWS)
+        return LAWS[cl.law].torque(cl, M, G, th, thd, t_eval, ref, offset)
+    r, r_d, _, r_dd = held_references(cl, t_eval, ref, offset)
+    q, q_d, s, s_d = meas
+    return cl.user_law(t_eval, q, q_d, th, thd, s, s_d, r, r_d, r_dd)
+
+
+def _ref_at(cl: ChainClosedLoop, B: int, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``_ref`` with the batch first (a law's ``ref(t)``)."""
+    return _ref(cl, t, B)
 
 
 # --- the run ----------------------------------------------------------------------------------

@@ -160,74 +160,11 @@ def _check_loop_timing(spec: ScenarioSpec) -> None:
 
 
 def _check_law_keys(spec: ScenarioSpec) -> None:
-    """The keys of the chosen law (weights, gains, omega, lqg, kp/kd, feedforward, zeta)."""
-    c = spec.controller
-    if c.law == "pointwise-optimal":
-        if c.weights is None:
-            raise ScenarioError("controller.weights", "required for law 'pointwise-optimal'")
-        if c.gains is not None:
-            raise ScenarioError("controller.gains", "only for law 'computed-torque' (the "
-                                                    "pointwise-optimal gains follow from weights)")
-        w = c.weights
-        if w.position == 0 and w.velocity == 0:
-            raise ScenarioError("controller.weights", "position or velocity must be > 0")
-    elif c.law == "computed-torque":
-        if (c.gains is None) == (c.omega is None):
-            raise ScenarioError("controller.gains", "law 'computed-torque' takes gains "
-                                                    "(C1, C2) or omega (with zeta), one of them")
-        if c.weights is not None:
-            raise ScenarioError("controller.weights", "only for law 'pointwise-optimal'")
-    elif c.law == "lqg":
-        if c.lqg is None:
-            raise ScenarioError("controller.lqg", "required for law 'lqg'")
-        for key in ("weights", "gains", "omega"):
-            if getattr(c, key) is not None:
-                raise ScenarioError(f"controller.{key}", "not used by law 'lqg' (controller.lqg)")
-        if c.delay_steps:
-            raise ScenarioError("controller.delay_steps", "law 'lqg' is designed without delay: "
-                                                          "0")
-        if c.damping is not None:
-            raise ScenarioError("controller.damping", "law 'lqg' damps the modes of its model "
-                                                      "itself")
-    else:
-        _check_pd(spec)
-    if c.law != "lqg" and c.lqg is not None:
-        raise ScenarioError("controller.lqg", "only for law 'lqg'")
-    if c.law != "pd":
-        for key in ("kp", "kd"):
-            if getattr(c, key) is not None:
-                raise ScenarioError(f"controller.{key}", "only for law 'pd'")
-        if c.feedforward == "none" or (c.feedforward == "flexible" and c.law != "lqg"):
-            laws = "laws 'pd' and 'lqg'" if c.feedforward == "flexible" else "law 'pd'"
-            raise ScenarioError("controller.feedforward", f"{c.feedforward!r} is for {laws}, "
-                                                          f"not {c.law!r}")
-    if c.law == "pointwise-optimal" and c.omega is not None:
-        raise ScenarioError("controller.omega", "not used by law 'pointwise-optimal'")
-    if c.zeta is not None and c.omega is None:
-        raise ScenarioError("controller.zeta", "only with controller.omega")
+    """The keys of the chosen law (weights, gains, omega, lqg, kp/kd, feedforward, zeta): the
+    law's record (``flexsim.controllers.laws.check_law_keys``)."""
+    from flexsim.controllers.laws import check_law_keys
 
-
-def _check_pd(spec: ScenarioSpec) -> None:
-    """Law 'pd': kp (and kd) or omega, one gain or one per joint, on the rigid model."""
-    c = spec.controller
-    for key in ("weights", "gains"):
-        if getattr(c, key) is not None:
-            raise ScenarioError(f"controller.{key}", "not used by law 'pd' (kp, kd or "
-                                                     "omega, zeta)")
-    if (c.kp is None) == (c.omega is None):
-        raise ScenarioError("controller.kp", "law 'pd' takes kp (and kd) or omega (with "
-                                             "zeta), one of them")
-    p = len(spec.links) + (1 if spec.base_rotation else 0)
-    for key in ("kp", "kd"):
-        v = getattr(c, key)
-        if isinstance(v, list) and len(v) != p:
-            raise ScenarioError(f"controller.{key}", f"one gain per joint ({p}), got "
-                                                     f"{len(v)}")
-        if isinstance(v, float) and v < 0:
-            raise ScenarioError(f"controller.{key}", f"must be >= 0, got {v:g}")
-    if c.model != "rigid":
-        raise ScenarioError("controller.model", "law 'pd' uses no control model "
-                                                "(its feedforward is the rigid arm's)")
+    check_law_keys(spec)
 
 
 def _check_actuators(spec: ScenarioSpec) -> None:

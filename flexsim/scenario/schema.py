@@ -38,6 +38,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from flexsim.controllers.laws import LAWS
 from flexsim.model.beam import SHAPES
 from flexsim.model.sensor_kinds import SENSOR_KINDS
 
@@ -275,7 +276,7 @@ class LQGSpec(_Strict):
 
 
 class ControllerSpec(_Strict):
-    law: Literal["pointwise-optimal", "computed-torque", "pd", "lqg"]
+    law: Literal[tuple(LAWS)]   # type: ignore[valid-type]  (flexsim.controllers.laws.LAWS)
     sample_time: float = Field(ge=MIN_TIME, le=MAX_TIME,
                                description="h [s], a multiple of simulation.dt")
     weights: WeightsSpec | None = None
