@@ -115,3 +115,18 @@ def test_the_monitors_are_the_built_runs():
         for k, v in rep.values().items():               # what the run's log carries
             assert np.array_equal(log.attrs[k], v, equal_nan=True), k
         assert np.isfinite(rep.omega_max) and rep.omega_max > 0
+
+
+def test_every_engine_has_a_campbell_diagram_and_the_dispatch_is_engine_name():
+    from flexsim.analysis.modes import CAMPBELL, campbell, chain_campbell, link_campbell
+
+    assert set(CAMPBELL) == set(ENGINES)
+    # the modal damping does not decide the engine of the undamped frequencies
+    damped = _sc("seed_open_loop", "links.0.damping=0.01")
+    assert engine_name(damped.spec) == "modal-chain"
+    assert engine_name(damped.spec, undamped=True) == "single-link"
+    speeds = np.array([0.0, 5.0])
+    a, b = campbell(damped, speeds), link_campbell(_sc("seed_open_loop"), speeds)
+    assert a.in_plane.tobytes() == b.in_plane.tobytes()
+    c = chain_campbell(_sc("planar_two_link"), speeds)
+    assert campbell(_sc("planar_two_link"), speeds).in_plane.tobytes() == c.in_plane.tobytes()

@@ -87,7 +87,7 @@ from flexsim.scenario import Scenario, ScenarioSpec
 from flexsim.scenario.bounds import MAX_SPEEDS as BOUNDS_MAX_SPEEDS
 from flexsim.scenario.bounds import check_modes, check_speeds
 from flexsim.scenario.checks import check_chain_model
-from flexsim.scenario.kind import exact_engine, needs_chain, paper_model
+from flexsim.scenario.kind import engine_name, needs_chain, paper_model
 
 
 def out_of_plane_integrals(length: float, mass_per_length: float, EI_out: float,
@@ -180,7 +180,7 @@ def default_joint(scenario: Scenario) -> str:
 def campbell(scenario: Scenario, speeds: np.ndarray | None = None, joint: str | None = None,
              n_modes: int | None = None) -> Campbell:
     """Frequencies of the scenario's first link against speed (default speeds: 0 to the
-    spin-up's Ω_s, or to 3 ω_1 at rest, 51 values); chains (``uses_chain``) through
+    spin-up's Ω_s, or to 3 ω_1 at rest, 51 values) on its engine (``CAMPBELL``): chains through
     ``chain_campbell``.  ``speeds`` and ``n_modes`` have the bounds of ``flexsim modes``
     (``flexsim.scenario.bounds``); outside them ``ScenarioError``."""
     if speeds is not None:
@@ -189,11 +189,14 @@ def campbell(scenario: Scenario, speeds: np.ndarray | None = None, joint: str | 
         n_modes = check_modes(n_modes, "--modes")
     if joint is not None and joint not in JOINTS:
         raise ScenarioError("--joint", f"must be one of {', '.join(JOINTS)}, got {joint!r}")
+    return CAMPBELL[engine_name(scenario.spec, undamped=True)](scenario, speeds, joint, n_modes)
+
+
+def link_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
+                  joint: str | None = None, n_modes: int | None = None) -> Campbell:
+    """``campbell`` on the closed form of the single link (Eqs. 54-55 linearised about steady
+    rotation, module docstring)."""
     spec = scenario.spec
-    if exact_engine(spec):
-        return exact_campbell(scenario, speeds, joint, n_modes)
-    if uses_chain(spec):
-        return chain_campbell(scenario, speeds, joint, n_modes)
     link = spec.links[0]
     N = link.modes if n_modes is None else n_modes
     shape = link.shape or "pinned-free"
@@ -525,6 +528,12 @@ def chain_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
                      f"{spec.model.kinematics} kinematics, full energy"
                      + (", orientation constraints" if spec.model.orientation_constraints
                         else "")), tuple(notes))
+
+
+#: the Campbell diagram of each engine (``flexsim.scenario.kind.engine_name`` with the modal
+#: damping left out: it does not change the undamped frequencies)
+CAMPBELL = {"single-link": link_campbell, "modal-chain": chain_campbell,
+            "nonlinear-chain": chain_campbell, "exact": exact_campbell}
 
 
 def plot_campbell(c: Campbell, stem: Path, hz: bool = False) -> list[Path]:

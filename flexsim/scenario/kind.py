@@ -76,17 +76,19 @@ def exact_engine(spec: ScenarioSpec) -> bool:
 
 
 def engine_name(spec: ScenarioSpec, *, loop: bool = False, modal: bool = False,
-                closed_form: bool = True) -> str:
+                closed_form: bool = True, undamped: bool = False) -> str:
     """The engine whose plant runs a scenario (``ENGINES``; ``flexsim.build.ENGINES`` holds
     each one's builder): ``exact`` for ``model.engine: exact`` (unless ``modal``: the modal
     model of the scenario, which the exact engine's closed loop controls with and ``flexsim
     verify`` compares), the closed form ``single-link`` where it applies (``needs_chain``
     false; in a closed loop, ``loop``: ``loop_closed_form``), else the paper's ``modal-chain``
     or the ``nonlinear-chain`` (``paper_model``).  ``closed_form=False``: never the closed
-    form (the modal chain of the same link, which cross-checks it)."""
+    form (the modal chain of the same link, which cross-checks it); ``undamped``: as
+    ``needs_chain``'s (the undamped frequencies of ``flexsim campbell``)."""
     if exact_engine(spec) and not modal:
         return "exact"
-    if closed_form and (loop_closed_form(spec) if loop else not needs_chain(spec)):
+    if closed_form and (loop_closed_form(spec) if loop
+                        else not needs_chain(spec, undamped=undamped)):
         return "single-link"
     return "modal-chain" if paper_model(spec) else "nonlinear-chain"
 
