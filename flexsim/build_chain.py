@@ -1,14 +1,12 @@
-"""Scenario -> a chain run (issue #3): per-link modes and integrals, the ChainModel, inputs.
+"""Scenario -> a chain run (issue #3): per-link modes and integrals, the ChainModel, the
+nonlinear chain off the paper's model; the builder of the ``modal-chain`` and
+``nonlinear-chain`` engines (``flexsim.build.ENGINES``).
 
-Used by ``flexsim.build.build`` whenever the scenario is more than the paper's single link in a
-horizontal plane (several links, base rotation, vertical plane with gravity, out-of-plane
+``flexsim.build.build`` takes it whenever the scenario is more than the paper's single link in
+a horizontal plane (several links, base rotation, vertical plane with gravity, out-of-plane
 modes, payload or damping); the single horizontal link keeps its closed-form kernel of Eqs.
-54-55, which the chain engine reproduces to round-off (tested).
-
-Rest-to-rest design for a chain (``theta_final`` of a joint's profile): the rigid arm reaches
-θ_f at T exactly, through the rigid inverse dynamics along the profile's rest-to-rest
-trajectory (a feed-forward torque table; ``joint_inputs``).  Give ``amplitude`` for the bare
-profile instead.
+54-55, which the chain engine reproduces to round-off (tested).  The joint torques are
+``flexsim.inputs.joint_inputs``'s (the rest-to-rest design on the rigid arm).
 """
 
 from __future__ import annotations

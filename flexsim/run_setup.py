@@ -1,6 +1,7 @@
 """The fields every built open-loop run holds (``RunSetup``), below the builders that fill
-them (``flexsim.build``: the single link, ``flexsim.build_chain``: the modal chain,
-``flexsim.drivers.exact_run``: the exact engine), so that none of them imports another for it."""
+them (the engines of ``flexsim.build.ENGINES``: ``flexsim.build`` the single link,
+``flexsim.build_chain`` the modal chains, ``flexsim.drivers.exact_run`` the exact engine), so
+that none of them imports another for it."""
 
 from __future__ import annotations
 

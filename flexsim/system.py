@@ -12,10 +12,12 @@ gives its build, driver and summary):
                        ``flexsim.drivers.closed_loop_chain``: the single link's closed form, the
                        modal chain or the exact engine as the plant)
 ``exact``              ``model.engine: exact`` without a controller: the geometrically exact
-                       plant (``flexsim.drivers.exact_run``), open loop or prescribed
+                       plant (built by ``flexsim.build.build``, run by
+                       ``flexsim.drivers.exact_run``), open loop or prescribed
 ``prescribed``         ``input.prescribe`` (``flexsim.drivers.prescribed``)
-``chain``              open loop on the modal chain (``flexsim.build_chain``)
-``single-link``        open loop on the closed form of Eqs. 54-55 (``flexsim.build``)
+``chain``              open loop on the modal chain (``flexsim.build.build``: its engine's
+                       builder, ``flexsim.build_chain``)
+``single-link``        open loop on the closed form of Eqs. 54-55 (``flexsim.build.build``)
 =====================  =====================================================================
 
 The divergence policy lives here too (``run_system``): a non-finite state or the monitors'

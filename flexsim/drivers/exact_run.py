@@ -1,11 +1,13 @@
-"""Open-loop runs on the geometrically exact plant (``model.engine: exact``, issue 11).
+"""The exact engine's plant, builder and runs (``model.engine: exact``, issue 11; its record in
+``flexsim.build.ENGINES``: ``build_exact_plant`` builds it, ``EXACT_READINGS`` reads its
+sensors).
 
 The exact engine (``flexsim.model.exact``: rigid finite elements on Pinocchio) runs the same
 scenario files as the modal engine and writes the same log layout with the same definitions
 (frame angles, encoders, tip deflections, tip position, energies, work), so that the two can be
 compared (``flexsim verify``).  It is driven by the one open-loop driver of every plant
 (``flexsim.drivers.simulate_chain.simulate_plant``) with the same joint torques, designed on the
-same rigid arm (``flexsim.build_chain.joint_inputs``), and the same rigid comparison arm.
+same rigid arm (``flexsim.inputs.joint_inputs``), and the same rigid comparison arm.
 
 Step.  The highest segment frequency of the exact model grows like N² with the segments per
 link; the run keeps the scenario's dt as its record grid and takes ``substeps`` RK4 steps per
@@ -16,7 +18,8 @@ Not on the exact engine (refused naming the key): point torquers along the links
 (``actuators``), prescribed motion of a chain or with a base rotation (``input.prescribe``: the
 single link only) and an initial deformation (``initial.modal``, ``modal_dot``,
 ``tip_deflection``: the links start undeformed).  Closed loops run the exact plant in the
-closed-loop driver (``flexsim.drivers.closed_loop_chain``, ``build_exact_plant``).
+closed-loop driver (``flexsim.drivers.closed_loop_chain``: the engine record's
+``loop_plant``, ``build_exact_plant``).
 """
 
 from __future__ import annotations
