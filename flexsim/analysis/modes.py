@@ -189,7 +189,10 @@ def campbell(scenario: Scenario, speeds: np.ndarray | None = None, joint: str | 
         n_modes = check_modes(n_modes, "--modes")
     if joint is not None and joint not in JOINTS:
         raise ScenarioError("--joint", f"must be one of {', '.join(JOINTS)}, got {joint!r}")
-    return CAMPBELL[engine_name(scenario.spec, undamped=True)](scenario, speeds, joint, n_modes)
+    engine = engine_name(scenario.spec, undamped=True)
+    if engine not in CAMPBELL:
+        raise ScenarioError("model.engine", f"no Campbell diagram on the {engine} engine")
+    return CAMPBELL[engine](scenario, speeds, joint, n_modes)
 
 
 def link_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
