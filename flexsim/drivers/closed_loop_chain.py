@@ -106,7 +106,6 @@ from flexsim.scenario import Scenario, ScenarioSpec
 from flexsim.scenario.kind import (
     engine_name,
     exact_engine,
-    loop_closed_form,
     needs_chain,
     paper_model,
 )
@@ -389,8 +388,8 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     c = spec.controller
     if c is None:
         raise ValueError("scenario has no controller")
-    single = loop_closed_form(spec) and not modal_chain   # the closed form's control model
     engine = ENGINES[engine_name(spec, loop=True, closed_form=not modal_chain)]
+    single = engine.name == "single-link"    # the closed form's control model too
     system, plant_modes, p = _loop_system(scenario, engine)
     warnings = list(system.warnings)
     p0 = 1 if spec.base_rotation else 0
@@ -543,14 +542,15 @@ def _loop_plant(scenario: Scenario, system: Any, engine: Engine, C: list[np.ndar
     spec = scenario.spec
     where = tuple((j, k, float(a)) for j, ls in enumerate(links) for k, a in zip(ls.kinds, ls.at))
     run = engine.loop_plant(scenario, system)
+    plant, rigid = run.plant, run.rigid_plant
     fields: dict[str, Any] = dict(
-        plant=run.plant, rigid_plant=run.rigid_plant,
+        plant=plant, rigid_plant=rigid,
         sensors=Sensors(where, tuple(C), system.sensor_index, rate_eps=engine.rate_eps))
-    if run.rigid_plant.point_torquers:
+    if rigid.point_torquers:
         fields["rigid_act"] = _act_columns(system.rigid_model,
                                            [_link_modes(spec, j, 0)
                                             for j in range(len(spec.links))], spec.actuators)
-    if run.plant.point_torquers:
+    if plant.point_torquers:
         fields["act"] = _act_columns(system.model, plant_modes, spec.actuators)
     if run is not system:   # the controller as built; the plant it drives is its own
         warnings += [w for w in run.warnings if w not in warnings]
@@ -558,7 +558,7 @@ def _loop_plant(scenario: Scenario, system: Any, engine: Engine, C: list[np.ndar
     return fields, run.dt
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)     # (made once per loop build: not frozen, its init is cheaper)
 class LawContext:
     """What a law's construction (``flexsim.controllers.laws.Law.build``) takes of the loop
     being built: the spec, its controller ``c``, the system the loop controls with (the

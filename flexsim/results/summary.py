@@ -9,8 +9,9 @@ log                        summary
 ``closed_loop`` attribute  ``loop_summary``: tracking errors, torques, ``loop_metrics``
                            (``closed_loop_summary`` for the single link's closed form,
                            ``chain_closed_loop_summary`` for a chain plant's log)
-``engine = exact``         ``exact_summary``: the modal engine's summary of the same scenario
-                           plus the exact engine's own error
+``engine`` attribute       ``exact_summary``: the modal engine's summary of the same scenario
+                           plus the engine's own error, named after it (the exact engine's:
+                           ``exact_*``; only the non-modal engines write ``engine``)
 ``prescribed`` attribute   ``prescribed_summary`` (the joint driven kinematically)
 ``coordinates`` attribute  ``chain_summary`` (per coordinate and per link)
 otherwise                  ``single_link_summary`` (the paper's single link, Eqs. 54-55)
@@ -35,7 +36,7 @@ def summary(log: Log) -> dict[str, float]:
     attrs = log.attrs
     if attrs.get("closed_loop"):
         return loop_summary(log)
-    if attrs.get("engine") == "exact":
+    if "engine" in attrs:    # an engine other than the modal ones names itself (the exact one)
         return exact_summary(log)
     if "prescribed" in attrs:
         return prescribed_summary(log)
@@ -130,14 +131,16 @@ def prescribed_summary(log: Log) -> dict[str, float]:
 
 def exact_summary(log: Log) -> dict[str, float]:
     """The summary the modal engine reports for the same scenario (single link: the Eqs.
-    54-55 summary; chains: the chain summary), so the two compare key by key, and the exact
-    engine's own error (``converged_log``): ``exact_error_estimate_angle_rad``,
-    ``exact_error_estimate_tip_m``, ``exact_error_estimate_tip_relative``,
-    ``exact_tolerance_met``, ``exact_segments`` (the finest level)."""
-    est = {f"exact_{k}": float(log.attrs[k]) for k in (
+    54-55 summary; chains: the chain summary), so the two compare key by key, and the
+    engine's own error (the exact engine's ``converged_log``), named after the log's
+    ``engine``: ``exact_error_estimate_angle_rad``, ``exact_error_estimate_tip_m``,
+    ``exact_error_estimate_tip_relative``, ``exact_tolerance_met``, ``exact_segments`` (the
+    finest level)."""
+    engine = str(log.attrs["engine"])
+    est = {f"{engine}_{k}": float(log.attrs[k]) for k in (
         "error_estimate_angle_rad", "error_estimate_tip_m", "error_estimate_tip_relative",
         "tolerance_met") if k in log.attrs}
-    est["exact_segments"] = float(np.max(np.atleast_1d(log.attrs.get("segments", 0))))
+    est[f"{engine}_segments"] = float(np.max(np.atleast_1d(log.attrs.get("segments", 0))))
     if "prescribed" in log.attrs:
         return prescribed_summary(log) | est
     if log["theta"].shape[1] == 1 and log["tip_deflection"].shape[1] == 1:
