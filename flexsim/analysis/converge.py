@@ -145,7 +145,7 @@ def common_dt(sc: Scenario, n_max: int) -> float:
 
 def _chain_common_dt(sc: Scenario, n_max: int) -> float:
     """dt_c for a chain: its highest elastic frequency in the initial configuration at n_max
-    modes per link and direction (``flexsim.build_chain.chain_frequencies``)."""
+    modes per link and direction (``flexsim.model.chain.chain_frequencies``)."""
     from flexsim.build_chain import chain_frequencies, gravity_of, initial_state, link_data
     from flexsim.model.chain import chain_model
     from flexsim.model.tableau import RK4_IMAG_LIMIT

@@ -39,7 +39,7 @@ become
     for one link it is the single-link ``locked`` formula (tested to 1e-9).
 ``free``  no joint torque, the joint coordinates carry no restoring force: K_eff = ∂G_q/∂q,
     M_eff = M_qq − M_qr M_rr⁻¹ M_rq.  At rest without gravity this is
-    ``flexsim.build_chain.chain_frequencies`` exactly; in rotation (or under gravity) the
+    ``flexsim.model.chain.chain_frequencies`` exactly; in rotation (or under gravity) the
     stiffness of the joint coordinates themselves (an elbow in the centrifugal field) and their
     coupling to the modes are left out, as the single-link ``free`` formula leaves out nothing
     only because its joint coordinate is cyclic.

@@ -119,7 +119,7 @@ def rest_to_rest_shape(kind: str, sigma: np.ndarray | float,
     body driven by the profile ``kind`` (``Profile``: s'' = p/κ, so that s(1) = 1 and
     s'(0) = s'(1) = 0), at σ = t/T.  The one copy: the rigid trajectories of rest-to-rest
     references and prescribed laws (``flexsim.controllers.references.RestToRest``) and the
-    designed joint torques (``flexsim.build_chain.joint_inputs``); the compiled prescribed
+    designed joint torques (``flexsim.inputs.joint_inputs``); the compiled prescribed
     motion evaluates the same s'' formulas in scalar code (``prescribed_numba._qdd``, libm's
     sine: equal to round-off, tested).  With w = 2πσ and c = 8π/3:
 
