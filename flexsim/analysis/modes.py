@@ -39,7 +39,7 @@ become
     for one link it is the single-link ``locked`` formula (tested to 1e-9).
 ``free``  no joint torque, the joint coordinates carry no restoring force: K_eff = ∂G_q/∂q,
     M_eff = M_qq − M_qr M_rr⁻¹ M_rq.  At rest without gravity this is
-    ``flexsim.build_chain.chain_frequencies`` exactly; in rotation (or under gravity) the
+    ``flexsim.model.chain.chain_frequencies`` exactly; in rotation (or under gravity) the
     stiffness of the joint coordinates themselves (an elbow in the centrifugal field) and their
     coupling to the modes are left out, as the single-link ``free`` formula leaves out nothing
     only because its joint coordinate is cyclic.
@@ -73,55 +73,21 @@ import numpy as np
 
 from flexsim.errors import ScenarioError
 from flexsim.model.beam import beam_modes
-from flexsim.model.integrals import ModalIntegrals, modal_integrals
+from flexsim.model.integrals import (  # noqa: F401  (the single link's frequencies: re-exported)
+    JOINTS,
+    ModalIntegrals,
+    _freq,
+    in_plane_frequencies,
+    modal_integrals,
+    reduced_mass,
+    stiffening_matrix,
+)
 from flexsim.model.linalg import eigvalsh_pair
 from flexsim.scenario import Scenario, ScenarioSpec
 from flexsim.scenario.bounds import MAX_SPEEDS as BOUNDS_MAX_SPEEDS
 from flexsim.scenario.bounds import check_modes, check_speeds
 from flexsim.scenario.checks import check_chain_model
-from flexsim.scenario.kind import exact_engine, needs_chain, paper_model
-
-JOINTS = ("locked", "free")
-
-
-def stiffening_matrix(integrals: ModalIntegrals, stiffening: bool = True,
-                      softening: bool | None = None) -> np.ndarray:
-    """S = Sm m − Sh h of ``flexsim.model.single_link`` for the model flags, (N, N)."""
-    softening = stiffening if softening is None else softening
-    return float(softening) * integrals.m - float(stiffening) * integrals.h
-
-
-def _freq(lam: np.ndarray) -> np.ndarray:
-    """√λ with NaN for negative (unstable) eigenvalues; tiny negatives from round-off -> 0."""
-    lam = np.where(np.abs(lam) < 1e-12 * max(1.0, float(np.max(np.abs(lam)))), 0.0, lam)
-    with np.errstate(invalid="ignore"):
-        return np.where(lam >= 0.0, np.sqrt(np.abs(lam)), np.nan)
-
-
-def reduced_mass(integrals: ModalIntegrals, joint: str) -> np.ndarray:
-    """The elastic mass matrix once the rigid rotation is constrained (locked) or eliminated."""
-    m, f, d, I1 = integrals.m, integrals.f, integrals.dphi_root, integrals.I_origin
-    if joint == "locked":
-        return m - np.outer(d, f) - np.outer(f, d) + I1 * np.outer(d, d)
-    if joint == "free":
-        return m - np.outer(f, f) / I1
-    raise ValueError(f"joint must be one of {JOINTS}, got {joint!r}")
-
-
-def in_plane_frequencies(integrals: ModalIntegrals, speeds: np.ndarray | list[float],
-                         S: np.ndarray | None = None, joint: str = "locked") -> np.ndarray:
-    """In-plane frequencies [rad/s] at each steady speed Ω [rad/s]: (n_speeds, N), ascending.
-
-    ``S`` defaults to m − h (stiffening and softening); K(Ω) = k − S Ω² (module doc).
-    """
-    S = integrals.m - integrals.h if S is None else S
-    Mr = reduced_mass(integrals, joint)
-    speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
-    N = integrals.m.shape[0]
-    out = np.empty((speeds.size, N))
-    for i, W in enumerate(speeds):
-        out[i] = _freq(eigvalsh_pair(integrals.k - S * W**2, Mr)) if N else []
-    return out
+from flexsim.scenario.kind import engine_name, needs_chain, paper_model
 
 
 def out_of_plane_integrals(length: float, mass_per_length: float, EI_out: float,
@@ -214,7 +180,7 @@ def default_joint(scenario: Scenario) -> str:
 def campbell(scenario: Scenario, speeds: np.ndarray | None = None, joint: str | None = None,
              n_modes: int | None = None) -> Campbell:
     """Frequencies of the scenario's first link against speed (default speeds: 0 to the
-    spin-up's Ω_s, or to 3 ω_1 at rest, 51 values); chains (``uses_chain``) through
+    spin-up's Ω_s, or to 3 ω_1 at rest, 51 values) on its engine (``CAMPBELL``): chains through
     ``chain_campbell``.  ``speeds`` and ``n_modes`` have the bounds of ``flexsim modes``
     (``flexsim.scenario.bounds``); outside them ``ScenarioError``."""
     if speeds is not None:
@@ -223,11 +189,17 @@ def campbell(scenario: Scenario, speeds: np.ndarray | None = None, joint: str | 
         n_modes = check_modes(n_modes, "--modes")
     if joint is not None and joint not in JOINTS:
         raise ScenarioError("--joint", f"must be one of {', '.join(JOINTS)}, got {joint!r}")
+    engine = engine_name(scenario.spec, undamped=True)
+    if engine not in CAMPBELL:
+        raise ScenarioError("model.engine", f"no Campbell diagram on the {engine} engine")
+    return CAMPBELL[engine](scenario, speeds, joint, n_modes)
+
+
+def link_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
+                  joint: str | None = None, n_modes: int | None = None) -> Campbell:
+    """``campbell`` on the closed form of the single link (Eqs. 54-55 linearised about steady
+    rotation, module docstring)."""
     spec = scenario.spec
-    if exact_engine(spec):
-        return exact_campbell(scenario, speeds, joint, n_modes)
-    if uses_chain(spec):
-        return chain_campbell(scenario, speeds, joint, n_modes)
     link = spec.links[0]
     N = link.modes if n_modes is None else n_modes
     shape = link.shape or "pinned-free"
@@ -559,6 +531,12 @@ def chain_campbell(scenario: Scenario, speeds: np.ndarray | None = None,
                      f"{spec.model.kinematics} kinematics, full energy"
                      + (", orientation constraints" if spec.model.orientation_constraints
                         else "")), tuple(notes))
+
+
+#: the Campbell diagram of each engine (``flexsim.scenario.kind.engine_name`` with the modal
+#: damping left out: it does not change the undamped frequencies)
+CAMPBELL = {"single-link": link_campbell, "modal-chain": chain_campbell,
+            "nonlinear-chain": chain_campbell, "exact": exact_campbell}
 
 
 def plot_campbell(c: Campbell, stem: Path, hz: bool = False) -> list[Path]:

@@ -84,11 +84,12 @@ from typing import Any
 
 import numpy as np
 
+from flexsim.build import ENGINES, Engine
 from flexsim.controllers.laws import (
+    LAWS,
     PointwiseOptimalGains,
-    computed_torque,
+    held_references,
     pointwise_optimal_gains,
-    pointwise_optimal_torque,
     predict,
 )
 from flexsim.controllers.references import build_reference
@@ -102,7 +103,12 @@ from flexsim.model.plant import Plant, Sensors
 from flexsim.results.log import Log
 from flexsim.rk4 import run_steps
 from flexsim.scenario import Scenario, ScenarioSpec
-from flexsim.scenario.kind import exact_engine, loop_closed_form, needs_chain, paper_model
+from flexsim.scenario.kind import (
+    engine_name,
+    exact_engine,
+    needs_chain,
+    paper_model,
+)
 from flexsim.sensing import UNITS, ModalExtractor, modal_extractor, output_matrix
 
 B_COND_WARN = 1e3
@@ -407,8 +413,9 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     c = spec.controller
     if c is None:
         raise ValueError("scenario has no controller")
-    single = loop_closed_form(spec) and not modal_chain
-    system, plant_modes, p = _loop_system(scenario, single)
+    engine = ENGINES[engine_name(spec, loop=True, closed_form=not modal_chain)]
+    single = engine.name == "single-link"    # the closed form's control model too
+    system, plant_modes, p = _loop_system(scenario, engine)
     warnings = list(system.warnings)
     p0 = 1 if spec.base_rotation else 0
     kind = "reduced" if c.model == "modal" else c.model
@@ -436,65 +443,46 @@ def build_chain_closed_loop(scenario: Scenario, modal_chain: bool = False) -> Ch
     controlled = np.arange(n) if kind == "full" else rigid_index
     I = np.eye(controlled.size)
     h = c.sample_time
-    po = ct = None
-    if c.law == "pointwise-optimal":
-        w_ = c.weights
-        po = pointwise_optimal_gains(h, w_.position * I, w_.velocity * I, w_.effort * I)
-    elif c.gains is not None:
-        ct = (c.gains.C1 * I, c.gains.C2 * I)
     refs = _references(scenario)
     warnings += _law_warnings(spec, c, h)
-    fields, dt = _loop_plant(scenario, system, single, C, links, plant_modes, warnings)
+    fields, dt = _loop_plant(scenario, system, engine, C, links, plant_modes, warnings)
     plant, rigid = fields.pop("plant"), fields["rigid_plant"]
     refs = shape_references(scenario, refs, system, plant)
-    pd = damping = None
-    if c.law == "pd" or c.omega is not None:
-        pd, ct = _omega_laws(spec, c, system, single, plant_modes, rigid, p, I, ct)
+    law = LAWS[c.law].build(LawContext(spec, c, system, single, plant_modes, rigid, p, I, C,
+                                       h))
+    damping = None
     if c.damping is not None:
         damping = _damping_layer(spec, c, system, plant, single, links, C, h, p0)
-    lqg = lqg_x0 = None
-    if c.law == "lqg":
-        lqg, lqg_x0 = _lqg_law(c, system, single, C, h, rigid)
     return ChainClosedLoop(system, plant, kind, control, n, theta_index, rigid_index,
-                           modal_index, controlled, c.law, po, ct, tuple(links), enc_noise,
-                           enc_rate, enc_res, c.feedback_kind, refs, h, int(round(h / dt)),
+                           modal_index, controlled, c.law, law.pop("po_gains", None),
+                           law.pop("ct_gains", None), tuple(links), enc_noise, enc_rate,
+                           enc_res, c.feedback_kind, refs, h, int(round(h / dt)),
                            c.delay_steps, c.predict, c.noise_seed, b_cond, tuple(warnings),
-                           pd=pd, damping=damping, lqg=lqg, lqg_x0=lqg_x0, **fields)
+                           damping=damping, **law, **fields)
 
 
 #: the open-loop systems of the latest loops, by what their builders read (``_loop_system``)
 _LOOP_SYSTEMS: dict[tuple, tuple[Any, list, int]] = {}
 
 
-def _loop_system(scenario: Scenario, single: bool) -> tuple[Any, list, int]:
-    """The built open-loop system the loop drives (the closed-form single link or the chain),
-    its modes per link and its number of actuated coordinates.  The open-loop builders read
-    nothing of ``controller``, so loops that differ there only (a gain sweep: every case and
-    its estimates' variants) share one build (frozen, with each its own ``scenario``): ~4 ms
-    of each case's build on the Fig. 11 loop."""
-    key = (single, scenario.spec.model_dump_json(exclude={"controller"}),
+def _loop_system(scenario: Scenario, engine: Engine) -> tuple[Any, list, int]:
+    """The built open-loop system the loop controls with (``engine.loop_system``: the
+    closed-form single link or the chain), its in-plane modes per link and its number of
+    actuated coordinates.  The open-loop builders read nothing of ``controller``, so loops
+    that differ there only (a gain sweep: every case and its estimates' variants) share one
+    build (frozen, with each its own ``scenario``): ~4 ms of each case's build on the Fig. 11
+    loop."""
+    key = (engine.name, scenario.spec.model_dump_json(exclude={"controller"}),
            str(scenario.base_dir), scenario.allow_outside)
     hit = _LOOP_SYSTEMS.get(key)
     if hit is None:
-        hit = _build_loop_system(scenario, single)
+        system = engine.loop_system(scenario)
+        hit = system, system.plane_modes, len(system.joint_names)
         if len(_LOOP_SYSTEMS) >= 8:
             _LOOP_SYSTEMS.pop(next(iter(_LOOP_SYSTEMS)))
         _LOOP_SYSTEMS[key] = hit
     system, modes, p = hit
     return replace(system, scenario=scenario), modes, p
-
-
-def _build_loop_system(scenario: Scenario, single: bool) -> tuple[Any, list, int]:
-    """``_loop_system``'s build."""
-    if single:
-        from flexsim.build import build
-
-        system = build(scenario)
-        return system, [system.modes], 1
-    from flexsim.build_chain import build_chain
-
-    system = build_chain(scenario)
-    return system, [m[0] for m in system.modes], system.model.n_joints
 
 
 def _encoder_noise(spec: ScenarioSpec, p: int, p0: int,
@@ -568,77 +556,68 @@ def _law_warnings(spec: ScenarioSpec, c: Any, h: float) -> list[str]:
     return warnings
 
 
-def _loop_plant(scenario: Scenario, system: Any, single: bool, C: list[np.ndarray],
+def _loop_plant(scenario: Scenario, system: Any, engine: Engine, C: list[np.ndarray],
                 links: list[LinkSensing], plant_modes: list, warnings: list[str],
                 ) -> tuple[dict, float]:
-    """The plant the controller drives (the built system's ``plant``: single link, paper
-    chain, nonlinear chain, or the exact engine's system for ``engine: exact``), its rigid
-    comparison arm (``rigid_plant``), the point torquers' columns on both, the sensors, as
-    ``ChainClosedLoop`` fields; and the step dt.  The exact plant's new warnings are
-    appended."""
+    """The plant the controller drives (``engine.loop_plant``: the built system's own
+    ``plant``, or the exact engine's built run), its rigid comparison arm (``rigid_plant``),
+    the point torquers' columns on those that take them (``Plant.point_torquers``), the
+    sensors, as ``ChainClosedLoop`` fields; and the step dt.  A plant built apart from
+    ``system`` brings its new warnings (appended) and is the loop's ``exact_system``."""
     spec = scenario.spec
     where = tuple((j, k, float(a)) for j, ls in enumerate(links) for k, a in zip(ls.kinds, ls.at))
-    if single:
-        sensors = Sensors(where, tuple(C), (np.arange(1, system.model.n_modes + 1),))
-        return dict(plant=system.plant, rigid_plant=system.rigid_plant, sensors=sensors), system.dt
-    rigid_act = _act_columns(system.rigid_model, [_link_modes(spec, j, 0)
-                                                  for j in range(len(spec.links))],
-                             spec.actuators)
-    index = tuple(L.q_index[:L.N_y] for L in system.model.links)
-    if exact_engine(spec):  # the controller as built; the plant it drives is exact
-        from flexsim.drivers.exact_run import build_exact_plant
-
-        ex = build_exact_plant(scenario)
-        warnings += [w for w in ex.warnings if w not in warnings]
-        return dict(plant=ex.plant, rigid_plant=ex.rigid_plant, rigid_act=rigid_act,
-                    sensors=Sensors(where, tuple(C), index, rate_eps=1e-6),
-                    exact_system=ex), ex.dt
-    return dict(plant=system.plant, rigid_plant=system.rigid_plant, rigid_act=rigid_act,
-                act=_act_columns(system.model, plant_modes, spec.actuators),
-                sensors=Sensors(where, tuple(C), index)), system.dt
+    run = engine.loop_plant(scenario, system)
+    plant, rigid = run.plant, run.rigid_plant
+    fields: dict[str, Any] = dict(
+        plant=plant, rigid_plant=rigid,
+        sensors=Sensors(where, tuple(C), system.sensor_index, rate_eps=engine.rate_eps))
+    if rigid.point_torquers:
+        fields["rigid_act"] = _act_columns(system.rigid_model,
+                                           [_link_modes(spec, j, 0)
+                                            for j in range(len(spec.links))], spec.actuators)
+    if plant.point_torquers:
+        fields["act"] = _act_columns(system.model, plant_modes, spec.actuators)
+    if run is not system:   # the controller as built; the plant it drives is its own
+        warnings += [w for w in run.warnings if w not in warnings]
+        fields["exact_system"] = run
+    return fields, run.dt
 
 
-def _omega_laws(spec: ScenarioSpec, c: Any, system: Any, single: bool, plant_modes: list,
-                rigid_plant: Plant, p: int, I: np.ndarray, ct: Any) -> tuple[Any, Any]:
-    """Law 'pd' (``PDLaw``: kp, kd from the gains or from omega, zeta on the rigid joint
-    inertia; its feedforward) or the computed-torque gains of omega, zeta: (pd, ct)."""
-    J = rigid_joint_inertia(spec, system, single)
-    z = 1.0 if c.zeta is None else c.zeta
-    if c.law == "computed-torque":
-        return None, (2.0 * z * c.omega * I, c.omega**2 * I)
-    from flexsim.controllers.designs import PDLaw, relative_map
+@dataclass(slots=True)     # (made once per loop build: not frozen, its init is cheaper)
+class LawContext:
+    """What a law's construction (``flexsim.controllers.laws.Law.build``) takes of the loop
+    being built: the spec, its controller ``c``, the system the loop controls with (the
+    closed-form link where ``single``), its in-plane modes, the rigid comparison arm, the p
+    actuated coordinates, I on the controlled ones, the plant's output matrices C and the
+    sample time h; and the driver's designs on them (below)."""
 
-    if c.omega is not None:
-        kp, kd = J * c.omega**2, 2.0 * z * c.omega * J
-    else:
-        kp = np.broadcast_to(np.asarray(c.kp, float), (p,)).copy()
-        kd = np.broadcast_to(np.asarray(0.0 if c.kd is None else c.kd, float),
-                             (p,)).copy()
-    D = relative_map(p, bool(spec.base_rotation))
-    lead = (_flexible_lead(spec, c, system, single, plant_modes, D)
-            if c.feedforward == "flexible" else None)
-    ff = None if c.feedforward == "none" else partial(torque_rigid, rigid_plant)
-    return PDLaw(kp, kd, D, ff, lead), ct
+    spec: ScenarioSpec
+    c: Any
+    system: Any
+    single: bool
+    plant_modes: list
+    rigid_plant: Plant
+    p: int
+    I: np.ndarray
+    C: list
+    h: float
 
+    @property
+    def rigid_torque(self):
+        """The rigid arm's inverse dynamics along a reference (``torque_rigid``)."""
+        return partial(torque_rigid, self.rigid_plant)
 
-def _lqg_law(c: Any, system: Any, single: bool, C: list[np.ndarray], h: float,
-             rigid_plant: Plant) -> tuple[Any, np.ndarray]:
-    """Law 'lqg': the design on the linearised start (encoders and distributed sensors as
-    outputs) and its estimator's initial state [y, ẏ]."""
-    from flexsim.controllers.lqg import design
+    def joint_inertia(self) -> np.ndarray:
+        return rigid_joint_inertia(self.spec, self.system, self.single)
 
-    M_l, K_l, B_l, r_l, v_l, Cv = linear_start(system, single, C)
-    E = encoder_rows(system, single)
-    n_l = M_l.shape[0]
-    Cz = np.zeros((E.shape[0] + Cv.shape[0], 2 * n_l))
-    Cz[:E.shape[0], :n_l] = E
-    Cz[E.shape[0]:, v_l] = Cv
-    try:
-        lqg = design(M_l, K_l, B_l, Cz, r_l, v_l, h, c.lqg, partial(torque_rigid, rigid_plant),
-                     c.feedforward == "flexible")
-    except (ValueError, np.linalg.LinAlgError) as exc:
-        raise ScenarioError("controller.feedforward", f"'flexible': {exc}") from None
-    return lqg, np.asarray(system.x0[0, :2 * n_l], float).copy()   # [y, ẏ] at the start
+    def flexible_lead(self, D: np.ndarray) -> np.ndarray:
+        return _flexible_lead(self.spec, self.c, self.system, self.single, self.plant_modes, D)
+
+    def linear_start(self) -> tuple:
+        return linear_start(self.system, self.single, self.C)
+
+    def encoder_rows(self) -> np.ndarray:
+        return encoder_rows(self.system, self.single)
 
 
 def paper_law_mismatch(spec: ScenarioSpec) -> str:
@@ -967,23 +946,17 @@ def control_torque(cl: ChainClosedLoop, est: ChainEstimate, t_k: float,
             M, G = cl.control.terms(y, y_d, v_dd)
             t_eval = t_eval + cl.h
     th, thd = y[:, ctl], y_d[:, ctl]
-    if cl.po_gains is not None and cl.user_law is None:
-        r, r_d, _ = _ref(cl, t_eval + cl.h, B)
-        return pointwise_optimal_torque(cl.po_gains, M, G, th, thd, r, r_d)
-    r, r_d, r_dd_k = _ref(cl, t_eval, B)
-    _, _, r_dd = _ref(cl, t_eval + 0.5 * cl.h, B)
-    if offset is not None and cl.damping.Phi_w is not None:
-        r, r_d = r + offset[0], r_d + offset[1]
-    if cl.user_law is not None:
-        q, q_d, s, s_d = meas
-        return cl.user_law(t_eval, q, q_d, th, thd, s, s_d, r, r_d, r_dd)
-    if cl.pd is not None:
-        if cl.pd.lead is not None:   # feedforward: flexible (the jerk over one sample)
-            jerk = (r_dd - _ref(cl, t_eval - 0.5 * cl.h, B)[2]) / cl.h
-            r, r_d = r + r_dd_k @ cl.pd.lead.T, r_d + jerk @ cl.pd.lead.T
-        return cl.pd(th, thd, r, r_d, r_dd)
-    C1, C2 = cl.ct_gains
-    return computed_torque(C1, C2, M, G, th, thd, r, r_d, r_dd)
+    ref = partial(_ref_at, cl, B)
+    if cl.user_law is None:       # the law's own torque (flexsim.controllers.laws.LAWS)
+        return LAWS[cl.law].torque(cl, M, G, th, thd, t_eval, ref, offset)
+    r, r_d, _, r_dd = held_references(cl, t_eval, ref, offset)
+    q, q_d, s, s_d = meas
+    return cl.user_law(t_eval, q, q_d, th, thd, s, s_d, r, r_d, r_dd)
+
+
+def _ref_at(cl: ChainClosedLoop, B: int, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``_ref`` with the batch first (a law's ``ref(t)``)."""
+    return _ref(cl, t, B)
 
 
 # --- the run ----------------------------------------------------------------------------------

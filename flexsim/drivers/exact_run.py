@@ -1,11 +1,13 @@
-"""Open-loop runs on the geometrically exact plant (``model.engine: exact``, issue 11).
+"""The exact engine's plant, builder and runs (``model.engine: exact``, issue 11; its record in
+``flexsim.build.ENGINES``: ``build_exact_plant`` builds it, ``EXACT_READINGS`` reads its
+sensors).
 
 The exact engine (``flexsim.model.exact``: rigid finite elements on Pinocchio) runs the same
 scenario files as the modal engine and writes the same log layout with the same definitions
 (frame angles, encoders, tip deflections, tip position, energies, work), so that the two can be
 compared (``flexsim verify``).  It is driven by the one open-loop driver of every plant
 (``flexsim.drivers.simulate_chain.simulate_plant``) with the same joint torques, designed on the
-same rigid arm (``flexsim.build_chain.joint_inputs``), and the same rigid comparison arm.
+same rigid arm (``flexsim.inputs.joint_inputs``), and the same rigid comparison arm.
 
 Step.  The highest segment frequency of the exact model grows like N² with the segments per
 link; the run keeps the scenario's dt as its record grid and takes ``substeps`` RK4 steps per
@@ -16,7 +18,8 @@ Not on the exact engine (refused naming the key): point torquers along the links
 (``actuators``), prescribed motion of a chain or with a base rotation (``input.prescribe``: the
 single link only) and an initial deformation (``initial.modal``, ``modal_dot``,
 ``tip_deflection``: the links start undeformed).  Closed loops run the exact plant in the
-closed-loop driver (``flexsim.drivers.closed_loop_chain``, ``build_exact_plant``).
+closed-loop driver (``flexsim.drivers.closed_loop_chain``: the engine record's
+``loop_plant``, ``build_exact_plant``).
 """
 
 from __future__ import annotations
@@ -61,6 +64,7 @@ class ExactPlant:
 
     model: exact.ExactModel
     engine: str = "exact"
+    point_torquers = False   # (a class attribute: not a field)
     clamped: tuple[bool, ...] = ()
     out_mean: tuple[bool, ...] = ()
 
@@ -194,6 +198,13 @@ class ExactPlant:
                 data["tip_deflection_out"][:, j] = data["tip_deflection_out_mean"][:, j]
         return data
 
+    def open_loop_log(self, system) -> Log:
+        """The open-loop run of ``system`` (its plant: this one), by the open-loop driver of
+        every plant (``flexsim.drivers.simulate_chain.simulate_plant``)."""
+        from flexsim.drivers.simulate_chain import simulate_plant
+
+        return simulate_plant(system)
+
     def log_attrs(self, system) -> dict:
         """``chain_log_attrs`` (``engine: exact``) and the run's ``segments`` per link and RK4
         ``substeps`` per record step (``system``: an ``ExactSystem``)."""
@@ -233,9 +244,9 @@ class ExactPrescribedPlant(ExactPlant):
         return ExactPlant.integrate(self, torque, x0, dt, n_steps, record_every)
 
     def _stage_inputs(self, torque: Torque, t: np.ndarray, t_mid: np.ndarray) -> np.ndarray:
-        from flexsim.drivers.prescribed import _eval_time
+        from flexsim.inputs import eval_time
 
-        return np.ravel(self.motion(_eval_time(t, t_mid))[2]) * np.ones(t.size)
+        return np.ravel(self.motion(eval_time(t, t_mid))[2]) * np.ones(t.size)
 
     def accelerations(self, q: np.ndarray, v: np.ndarray, qdd: float, work
                       ) -> tuple[np.ndarray, float]:
@@ -256,14 +267,14 @@ class ExactPrescribedPlant(ExactPlant):
         return a, float(M[j] @ a + h[j] - f[j])
 
     def dynamics(self, torque: Torque, act: np.ndarray | None = None):
-        from flexsim.drivers.prescribed import _eval_time
+        from flexsim.inputs import eval_time
 
         model = self.model
         nv, j = model.nv, int(model.actuated[0])
         work = exact.workspace(model)
 
         def f(t: float, x: np.ndarray, t_mid: float) -> np.ndarray:
-            qdd = float(np.ravel(self.motion(_eval_time(t, t_mid))[2])[0])
+            qdd = float(np.ravel(self.motion(eval_time(t, t_mid))[2])[0])
             out = np.empty_like(x)
             out[:nv] = x[nv:2 * nv]
             for b in range(x.shape[1]):
@@ -273,6 +284,28 @@ class ExactPrescribedPlant(ExactPlant):
             return out
 
         return f
+
+    def open_loop_log(self, system) -> Log:
+        """The prescribed run of ``system``: the open-loop driver of every plant
+        (``run_plant_batch``), then the drive torque at the records and the prescribed law as
+        the rigid arm, as ``flexsim.drivers.prescribed`` logs them."""
+        from flexsim.drivers.simulate_chain import plant_log, run_plant_batch
+        from flexsim.drivers.trajectory import DivergenceError, Trajectory
+
+        traj = run_plant_batch(self, system.torque, system.x0, system.dt, system.n_steps,
+                               system.record_every)
+        t = traj.t
+        tau = self.drive_torque(t + 1e-9 * system.dt, traj.X[:, 0, :])
+        q, qd, _ = self.motion(t)
+        XR = np.zeros((t.size, 1, 3))
+        XR[:, 0, 0], XR[:, 0, 1] = q, qd
+        traj = Trajectory(t, traj.X, tau[:, None, None], traj.n_done)
+        log = plant_log(system, traj, Trajectory(t, XR, traj.torque, traj.n_done))
+        log.attrs["prescribed"] = one_input(system.scenario.spec).prescribe
+        if traj.n_done < system.n_steps:
+            raise DivergenceError(f"the state became non-finite by t = "
+                                  f"{traj.n_done * system.dt:.4g} s", log)
+        return log
 
     def drive_torque(self, t: np.ndarray, X: np.ndarray) -> np.ndarray:
         """The drive torque [N m] at records X (R, n_state) at times t (R,)."""
@@ -308,29 +341,70 @@ def sensor_readings(plant: ExactPlant, Q: np.ndarray, kinds_at: list[tuple[int, 
     theta, _, org, _, _ = exact.frame_angles(model, Q, None, clamped=plant.clamped)
     Qf, _ = exact._zero_psi(model, Q, None)
     R, p, _, _ = exact.kinematics(model, Qf, None)
+    at_state = _ExactState(model, Q, theta, org, R, p)
     out = np.zeros((B, len(kinds_at)))
     for i, (j, kind, at) in enumerate(kinds_at):
-        lk = model.links[j]
-        if kind == "curvature":
-            zs = lk.spring_index[lk.spring_axis == 2]
-            s_k = (np.arange(lk.parts) + 0.5) * lk.delta
-            out[:, i] = _interp_rows(Q[:, zs], s_k, at) / lk.delta
-            continue
-        g, u, ell, _, _, _ = exact._elements(model, R, p, None, None, j)
-        start = np.concatenate([[0.0], np.cumsum(ell)[:-1]])
-        e = int(np.clip(np.searchsorted(start, at, side="right") - 1, 0, ell.size - 1))
-        th = theta[:, j]
-        if kind == "slope":
-            ang = np.unwrap(np.arctan2(u[:, :, 1], u[:, :, 0]), axis=1)
-            nodes = start + 0.5 * ell
-            nodes[0], nodes[-1] = 0.0, lk.length
-            a = _interp_rows(ang, nodes, at) - th
-            out[:, i] = (a + np.pi) % (2.0 * np.pi) - np.pi
-        else:  # deflection
-            r = g[:, e] + (at - start[e] - 0.5 * ell[e]) * u[:, e]
-            rel = r - org[:, j]
-            out[:, i] = -np.sin(th) * rel[:, 0] + np.cos(th) * rel[:, 1]
+        out[:, i] = EXACT_READINGS[kind](at_state, j, at)
     return out
+
+
+@dataclass(frozen=True)
+class _ExactState:
+    """What every reading of ``sensor_readings`` takes of the exact plant at Q (B, nv): its
+    model, Q, the frame angles θ (B, l) and origins, the elements' rotations R and positions
+    p (``exact.kinematics``)."""
+
+    model: object
+    Q: np.ndarray
+    theta: np.ndarray
+    org: np.ndarray
+    R: np.ndarray
+    p: np.ndarray
+
+
+def _element_at(st: _ExactState, j: int, at: float) -> tuple:
+    """Link j's elements (centres g, axes u, lengths ℓ), their start positions and the index
+    of the element holding ``at``."""
+    g, u, ell, _, _, _ = exact._elements(st.model, st.R, st.p, None, None, j)
+    start = np.concatenate([[0.0], np.cumsum(ell)[:-1]])
+    e = int(np.clip(np.searchsorted(start, at, side="right") - 1, 0, ell.size - 1))
+    return g, u, ell, start, e
+
+
+def _read_curvature(st: _ExactState, j: int, at: float) -> np.ndarray:
+    """The in-plane spring angles over Δ, interpolated between the springs at
+    s_k = (k − ½)Δ [1/m]."""
+    lk = st.model.links[j]
+    zs = lk.spring_index[lk.spring_axis == 2]
+    s_k = (np.arange(lk.parts) + 0.5) * lk.delta
+    return _interp_rows(st.Q[:, zs], s_k, at) / lk.delta
+
+
+def _read_slope(st: _ExactState, j: int, at: float) -> np.ndarray:
+    """The material angle at s minus θ_j [rad], interpolated between element centres (the
+    ends at s = 0 and L)."""
+    lk = st.model.links[j]
+    _, u, ell, start, _ = _element_at(st, j, at)
+    ang = np.unwrap(np.arctan2(u[:, :, 1], u[:, :, 0]), axis=1)
+    nodes = start + 0.5 * ell
+    nodes[0], nodes[-1] = 0.0, lk.length
+    a = _interp_rows(ang, nodes, at) - st.theta[:, j]
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _read_deflection(st: _ExactState, j: int, at: float) -> np.ndarray:
+    """e2(θ_j)·(r(s) − o_j) [m], r(s) on the element polygon."""
+    g, u, ell, start, e = _element_at(st, j, at)
+    th = st.theta[:, j]
+    r = g[:, e] + (at - start[e] - 0.5 * ell[e]) * u[:, e]
+    rel = r - st.org[:, j]
+    return -np.sin(th) * rel[:, 0] + np.cos(th) * rel[:, 1]
+
+
+#: the exact engine's reading of each distributed sensor kind
+#: (``flexsim.model.sensor_kinds.SENSOR_KINDS``, tested to cover them all)
+EXACT_READINGS = {"slope": _read_slope, "deflection": _read_deflection,
+                  "curvature": _read_curvature}
 
 
 def _interp_rows(V: np.ndarray, nodes: np.ndarray, at: float) -> np.ndarray:
@@ -375,12 +449,10 @@ class ExactSystem(RunSetup):
         """The rigid comparison arm's ``ChainModel`` (as ``ChainSystem.rigid_model``)."""
         return self.rigid_plant.model
 
-
-def build_exact(scenario: Scenario) -> ExactSystem:
-    """Assemble an exact-engine run (open loop, prescribed motion).  Closed loops around the
-    exact plant are the closed-loop driver's (``flexsim.drivers.closed_loop_chain``): it keeps the
-    controller's control model and builds this plant with ``build_exact_plant``."""
-    return build_exact_plant(scenario)
+    def monitors(self, log: Log, joint: str = "free") -> None:
+        """None: the exact engine has no validity monitors (it is the judge; its own error is
+        its discretisation's, ``converged_log``)."""
+        return None
 
 
 #: peak memory of an exact-engine run per (total segments)³ [bytes]: measured 0.1 GB at 100
@@ -409,12 +481,8 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
     """The exact plant of a scenario (its controller, if any, is the caller's), with
     ``segments`` per link (default ``flexsim.model.exact.segments_of``); raises
     ``ScenarioError`` for what the exact engine cannot run."""
-    from flexsim.build_chain import (
-        gravity_of,
-        joint_inputs,
-        joint_names,
-        link_data,
-    )
+    from flexsim.build_chain import gravity_of, joint_names, link_data
+    from flexsim.inputs import joint_inputs
     from flexsim.model.beam import SHAPE_DEFS, link_shapes
     from flexsim.model.chain import chain_model
 
@@ -429,7 +497,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
     plant = ExactPlant(model, clamped=tuple(tangent(si) for si, _ in shapes),
                        out_mean=out_mean)
     if prescribed:
-        from flexsim.drivers.prescribed import build_motion
+        from flexsim.inputs import build_motion
 
         plant = ExactPrescribedPlant(model, clamped=plant.clamped, out_mean=out_mean,
                                      motion=build_motion(scenario))
@@ -442,8 +510,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
         xr[0, 0] = spec.initial.psi
     xr[0, rigid.theta_index] = spec.initial.theta
     if prescribed:  # start on the law: the joint angle and rate at t = 0, no torque input
-        from flexsim.build_chain import JointInputs
-        from flexsim.controllers.profiles import NoInput
+        from flexsim.controllers.profiles import JointInputs, NoInput
 
         q0, qd0, _ = (float(np.ravel(v)[0]) for v in plant.motion(0.0))
         j1 = model.links[0].joint
@@ -451,8 +518,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
         torque, theta_f, T_max, warnings = (JointInputs((NoInput(),)), (None,),
                                             plant.motion.end_time, [])
     elif spec.controller is not None:  # the controller's torques replace the input
-        from flexsim.build_chain import JointInputs
-        from flexsim.controllers.profiles import NoInput
+        from flexsim.controllers.profiles import JointInputs, NoInput
 
         torque, theta_f, T_max, warnings = (JointInputs(tuple(NoInput() for _ in
                                                               joint_names(spec))),
@@ -471,8 +537,7 @@ def build_exact_plant(scenario: Scenario, segments: list[int] | None = None) -> 
                          maneuver_time=T_max, warnings=tuple(warnings), plant=plant,
                          rigid_plant=ChainPlant(rigid), joint_names=joint_names(spec),
                          segments=tuple(segs), substeps=sub)
-    if (spec.initial.equilibrium == "static" and spec.controller is None
-            and not isinstance(plant, ExactPrescribedPlant)):
+    if spec.initial.equilibrium == "static" and spec.controller is None and not prescribed:
         from flexsim.model.statics import static_start  # every segment level starts static
 
         system = static_start(system)[0]
@@ -523,29 +588,10 @@ def simulate_exact(system: ExactSystem, estimate: bool = True) -> Log:
 
 
 def run_exact(system: ExactSystem) -> Log:
-    """One exact-engine run at ``system.segments`` (the open-loop driver of every plant;
-    prescribed motion: the same driver, then the drive torque at the records and the prescribed
-    law as the rigid arm, as ``flexsim.drivers.prescribed`` logs them)."""
-    from flexsim.drivers.simulate_chain import plant_log, run_plant_batch, simulate_plant
-    from flexsim.drivers.trajectory import DivergenceError, Trajectory
-
-    if isinstance(system.plant, ExactPrescribedPlant):
-        plant = system.plant
-        traj = run_plant_batch(plant, system.torque, system.x0, system.dt, system.n_steps,
-                               system.record_every)
-        t = traj.t
-        tau = plant.drive_torque(t + 1e-9 * system.dt, traj.X[:, 0, :])
-        q, qd, _ = plant.motion(t)
-        XR = np.zeros((t.size, 1, 3))
-        XR[:, 0, 0], XR[:, 0, 1] = q, qd
-        traj = Trajectory(t, traj.X, tau[:, None, None], traj.n_done)
-        log = plant_log(system, traj, Trajectory(t, XR, traj.torque, traj.n_done))
-        log.attrs["prescribed"] = one_input(system.scenario.spec).prescribe
-        if traj.n_done < system.n_steps:
-            raise DivergenceError(f"the state became non-finite by t = "
-                                  f"{traj.n_done * system.dt:.4g} s", log)
-    else:
-        log = simulate_plant(system)
+    """One exact-engine run at ``system.segments``: its plant's ``open_loop_log`` (the
+    open-loop driver of every plant; prescribed motion: the same driver, then the drive torque
+    at the records and the prescribed law as the rigid arm)."""
+    log = system.plant.open_loop_log(system)
     tf = log.attrs.get("theta_final")
     if tf is not None and np.size(tf) == 1:  # one coordinate: a number, as the single link's
         log.attrs["theta_final"] = float(np.ravel(tf)[0])
