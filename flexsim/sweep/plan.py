@@ -103,8 +103,8 @@ def plan_cases(sweep: SweepDef, indices: list[int] | None = None,
 
     Single link and chains: the arm is built once per distinct scenario-without-input (so each
     distinct link gets its own modes and integrals; ``build``, ``build_chain``), the input of
-    every case from its own values (``build_input``, ``build_chain.chain_with_input``).  Closed
-    loops and prescribed motion: every case is built from its own scenario
+    every case from its own values (``inputs.build_input``, ``build_chain.chain_with_input``).
+    Closed loops and prescribed motion: every case is built from its own scenario
     (``build_chain_closed_loop``, ``build_prescribed``), identical scenarios once.
     ``keep_text``: keep each case's YAML text (only needed where its log is written).
 
@@ -331,7 +331,7 @@ def _text(sweep: SweepDef, i: int, keep_text: bool) -> str:
 @dataclass(frozen=True)
 class _Inputs:
     """The arms and designed torque profiles of a sweep over numbers (``_input_arrays``), one
-    entry per planned case: A and T as ``build_input`` / ``build_chain._joint_profile``
+    entry per planned case: A and T as ``inputs.build_input`` / ``inputs._joint_profile``
     compute them case by case (the same elementwise operations, so the same bits), θ_f (NaN:
     none) and where a switching time is off the step grid."""
 
@@ -474,7 +474,7 @@ def _input_cases(sweep: SweepDef, order: list[int], plan: _Fast, keep_text: bool
     return out
 
 
-#: the off-grid warning of ``input_warnings`` / ``build_chain._off_grid`` as a sweep counts it
+#: the off-grid warning of ``inputs.input_warnings`` / ``inputs._off_grid`` as a sweep counts it
 OFF_GRID = "input: switching time not a multiple of dt; RK4 loses accuracy in that step"
 
 _FIELDS: dict[type, tuple[str, ...]] = {}
