@@ -5,7 +5,9 @@ planned) or on Dask, the periodic and final summary writes, Ctrl-C (``SweepInter
 ``--verify`` and the plots (``flexsim.sweep.plots``).
 
 Batches reach the pool and Dask as ``flexsim.sweep.kernel.run_batch_task`` (a module-level
-function: it pickles by reference); this module's name for it is the one a test replaces.
+function: it pickles by reference), with their estimates' variants as ``_batch_task`` (the
+same, then ``estimate_rows`` in the same process); this module's name for
+``run_batch_task`` is the one a test replaces.
 """
 
 from __future__ import annotations
@@ -736,10 +738,7 @@ def _take(store: SummaryStore, sweep: SweepDef, res: BatchResult, verify: float 
         for k, col in _verify_rows(sweep, res.case_ids, verify).items():
             store.column(k)[res.case_ids] = col
     if sweep.estimates is not False:
-        cols = res.extra.get("estimates")
-        if cols is None:                 # (a batch run without ``_batch_task``)
-            cols = _estimates_of(sweep, res)
-        for k, col in cols.items():
+        for k, col in res.extra["estimates"].items():   # (``_batch_task``'s)
             store.column(k)[res.case_ids] = col
 
 
