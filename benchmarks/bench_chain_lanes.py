@@ -34,29 +34,13 @@ from pathlib import Path
 
 import numpy as np
 from bench_chain import FIG2, NL_SETS, batch_of
+from bench_defaults import load, times_of  # (run as a script: benchmarks/ is on the path)
 
 from flexsim.build import build
 from flexsim.model import chain_lanes, chain_nl
 from flexsim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def times_of(fn, repeats: int, clock=time.perf_counter) -> tuple[float, float]:
-    """(median, best) time of ``repeats`` calls: wall time, or with ``clock`` =
-    ``time.process_time`` this process's CPU time (one thread: less sensitive to the other
-    processes of a loaded machine)."""
-    ts = []
-    for _ in range(repeats):
-        t0 = clock()
-        fn()
-        ts.append(clock() - t0)
-    return statistics.median(ts), min(ts)
-
-
-def load() -> str:
-    a, b, c = os.getloadavg()
-    return f"load average {a:.2f} {b:.2f} {c:.2f}"
 
 
 def rates(args) -> None:

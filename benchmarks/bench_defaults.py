@@ -50,12 +50,15 @@ COLD = [("seed_open_loop.yaml", []), ("seed_open_loop.yaml", DEFAULTS),
                                                 ["model.segments=8"])]
 
 
-def times_of(fn, repeats: int) -> tuple[float, float]:
+def times_of(fn, repeats: int, clock=time.perf_counter) -> tuple[float, float]:
+    """(median, best) time of ``repeats`` calls: wall time, or with ``clock`` =
+    ``time.process_time`` this process's CPU time (one thread: less sensitive to the other
+    processes of a loaded machine)."""
     ts = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        ts.append(time.perf_counter() - t0)
+        ts.append(clock() - t0)
     return statistics.median(ts), min(ts)
 
 

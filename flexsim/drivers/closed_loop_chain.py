@@ -97,7 +97,7 @@ from flexsim.drivers.closed_loop import single_link_control
 from flexsim.drivers.simulate_chain import plant_log
 from flexsim.drivers.trajectory import DivergenceError, Trajectory
 from flexsim.errors import ScenarioError
-from flexsim.model.beam import BeamModes
+from flexsim.model.beam import BeamModes, remember
 from flexsim.model.chain import ChainModel, chain_model, dynamics, link_integrals, outputs
 from flexsim.model.plant import Plant, Sensors
 from flexsim.results.log import Log
@@ -349,29 +349,23 @@ def _link_modes(spec: ScenarioSpec, j: int, n: int) -> BeamModes:
     return link_modes(spec, j, n, 0)[0]
 
 
-#: the control chains of the latest loops (``_control_chain``), by the modes' identity and
-#: the data the chain reads; each entry keeps its modes, so that no identity is reused
-_CONTROL_CHAINS: dict[tuple, tuple[list[BeamModes], ChainModel]] = {}
+#: the control chains of the latest loops (``_control_chain``; ``beam.remember``)
+_CONTROL_CHAINS: dict[tuple, tuple] = {}
 
 
 def _control_chain(spec: ScenarioSpec, modes: list[BeamModes]) -> ChainModel:
     """The chain with the in-plane ``modes`` per link (no out-of-plane ones), else as the
-    plant.  Made once per modes (``beam_modes``' frozen objects) and link data: the cases of
+    plant.  Made once per frozen modes (``beam_modes``' objects) and link data: the cases of
     a gain sweep and their estimates' variants share it (4.6 ms of each case's build on the
     Fig. 11 loop run on the defaults); the chain is frozen and read only."""
     from flexsim.build_chain import gravity_of
 
-    key = (tuple(id(m) for m in modes), spec.base_rotation, gravity_of(spec),
-           spec.model.stiffening, repr(spec.payload),
+    if any(m.coef.flags.writeable for m in modes):     # modes built by hand: not remembered
+        return _make_control_chain(spec, modes)
+    key = (spec.base_rotation, gravity_of(spec), spec.model.stiffening, repr(spec.payload),
            tuple((L.damping, L.hub_inertia, L.joint_damping) for L in spec.links))
-    hit = _CONTROL_CHAINS.get(key)
-    if hit is not None and all(a is b for a, b in zip(hit[0], modes)):
-        return hit[1]
-    model = _make_control_chain(spec, modes)
-    if len(_CONTROL_CHAINS) >= 8:
-        _CONTROL_CHAINS.pop(next(iter(_CONTROL_CHAINS)))
-    _CONTROL_CHAINS[key] = (list(modes), model)
-    return model
+    return remember(_CONTROL_CHAINS, tuple(modes), key,
+                    lambda: _make_control_chain(spec, modes), size=8)
 
 
 def _make_control_chain(spec: ScenarioSpec, modes: list[BeamModes]) -> ChainModel:

@@ -353,7 +353,24 @@ def _frozen(modes: BeamModes) -> BeamModes:
     return modes
 
 
-#: what ``of_modes`` remembers: (id(modes), *args) -> (modes, value)
+def remember(store: dict, anchors: tuple, key: tuple, make: Any, size: int = 256) -> Any:
+    """``make()``, once per ``key`` and the objects ``anchors`` (by identity: frozen modes or
+    read-only arrays, kept in the entry so that no identity is reused while it lives); at
+    most ``size`` values in ``store``, the oldest dropped first.  The one bounded memo of the
+    builds a sweep repeats (``of_modes``, the integrals per mode shapes, the loops' control
+    chains)."""
+    full = (tuple(id(a) for a in anchors), *key)
+    hit = store.get(full)
+    if hit is not None and all(a is b for a, b in zip(hit[0], anchors)):
+        return hit[1]
+    out = make()
+    if len(store) >= size:
+        store.pop(next(iter(store)))
+    store[full] = (anchors, out)
+    return out
+
+
+#: what ``of_modes`` remembers (``remember``)
 _OF_MODES: dict[tuple, tuple] = {}
 
 
@@ -365,15 +382,7 @@ def of_modes(modes: BeamModes, args: tuple, make: Any) -> Any:
     at most 256 values are kept."""
     if modes.coef.flags.writeable:
         return make()
-    key = (id(modes), *args)
-    hit = _OF_MODES.get(key)
-    if hit is not None and hit[0] is modes:
-        return hit[1]
-    out = make()
-    if len(_OF_MODES) >= 256:
-        _OF_MODES.pop(next(iter(_OF_MODES)))
-    _OF_MODES[key] = (modes, out)
-    return out
+    return remember(_OF_MODES, (modes,), args, make)
 
 
 def _loaded_modes(n: int, L: float, m: float, EI: float, tip: tuple[float, float, float],

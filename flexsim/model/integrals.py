@@ -27,7 +27,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from flexsim.model.beam import BeamModes, gauss_legendre, leggauss, of_modes, quadrature_order
+from flexsim.model.beam import (
+    BeamModes,
+    gauss_legendre,
+    leggauss,
+    of_modes,
+    quadrature_order,
+    remember,
+)
 from flexsim.model.linalg import eigvalsh_pair
 
 
@@ -85,25 +92,23 @@ def modal_integrals(modes: BeamModes) -> ModalIntegrals:
     return of_modes(modes, ("integrals",), lambda: _with_stiffness(modes))
 
 
-#: the integrals of the latest mode shapes (``_with_stiffness``), by the shapes' coefficients
-_OF_SHAPES: dict[tuple, tuple[np.ndarray, ModalIntegrals, np.ndarray]] = {}
+#: the integrals of the latest mode shapes (``_with_stiffness``; ``beam.remember``)
+_OF_SHAPES: dict[tuple, tuple] = {}
 
 
 def _with_stiffness(modes: BeamModes) -> ModalIntegrals:
     """``_modal_integrals`` of frozen modes.  Only k reads EI, as EI · ∫φ''φ'': the rest, and
     that integral, are made once per mode shapes (``beam_modes`` shares the coefficients of
     every EI), so that a sweep over EI integrates its link once; the same bits."""
-    key = (id(modes.coef), modes.shape, modes.length, modes.mass_per_length, modes.x0)
-    hit = _OF_SHAPES.get(key)
-    if hit is None or hit[0] is not modes.coef:
+    def make() -> tuple[ModalIntegrals, np.ndarray, np.ndarray]:
         x, w = gauss_legendre(modes)
         d2 = modes.phi(x, 2)
-        hit = (modes.coef, _modal_integrals(modes, stiffness=False), (d2 * w, d2.T))
-        if len(_OF_SHAPES) >= 256:
-            _OF_SHAPES.pop(next(iter(_OF_SHAPES)))
-        _OF_SHAPES[key] = hit
-    d2w, d2T = hit[2]
-    return replace(hit[1], k=_stiffness(modes.EI, d2w, d2T))
+        return _modal_integrals(modes, stiffness=False), d2 * w, d2.T
+
+    unit, d2w, d2T = remember(_OF_SHAPES, (modes.coef,),
+                              (modes.shape, modes.length, modes.mass_per_length, modes.x0),
+                              make)
+    return replace(unit, k=_stiffness(modes.EI, d2w, d2T))
 
 
 def _stiffness(EI: float, d2w: np.ndarray, d2T: np.ndarray) -> np.ndarray:
