@@ -1,6 +1,14 @@
+import sys
 from pathlib import Path
 
 import pytest
+
+# Python's bytecode cache on, whatever PYTHONDONTWRITEBYTECODE says (some CI images set it):
+# without it both xdist workers re-run pytest's assertion rewriting of every test module
+# (~5 s each) and every process the suite starts (CLI runs, sweep pools, the compile child)
+# compiles flexsim's modules from source again.  The caches go to ``__pycache__``
+# (git-ignored); nothing a test checks depends on them.
+sys.dont_write_bytecode = False
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED = ROOT / "scenarios" / "seed_open_loop.yaml"

@@ -261,27 +261,28 @@ links:
 """ + "".join("  - {length: 0.5, mass_per_length: 1.0, EI: 23.5}\n" for _ in range(3)) + """\
 plane: vertical
 gravity: 9.81
-simulation: {duration: 1.0, dt: 0.0002}
+simulation: {duration: 0.5, dt: 0.0002}
 input:
-  - {profile: sine, theta_final: 1.0, maneuver_time: 1.0}
-  - {profile: sine, theta_final: 0.5, maneuver_time: 1.0}
-  - {profile: sine, theta_final: 0.5, maneuver_time: 1.0}
+  - {profile: sine, theta_final: 1.0, maneuver_time: 0.5}
+  - {profile: sine, theta_final: 0.5, maneuver_time: 0.5}
+  - {profile: sine, theta_final: 0.5, maneuver_time: 0.5}
 """
 
 
 @pytest.mark.slow
 def test_three_link_arm_warns_at_0p2_ms_and_is_quiet_at_0p05_ms(tmp_path):
-    """At dt = 0.2 ms (stability ratio 0.30) θ₁(T) is 0.13 rad off the run at 0.05 ms, whose
-    own error is 200× smaller (0.7 mrad against 0.025 ms, measured): the step estimate, taken
-    against dt/2 this near RK4's limit, is within 1.5× of that error and warns; at 0.05 ms it
-    is quiet.  (The doubled step underestimated 5×: 0.028 rad.)"""
+    """At dt = 0.2 ms (stability ratio 0.30) the coordinates are 0.18 rad and θ₁(T) 0.021 rad
+    off the run at 0.05 ms, whose own error is 170× smaller (1.1 mrad against 0.025 ms,
+    measured): the step estimate, taken against dt/2 this near RK4's limit, is within 1.5× of
+    that error (measured 0.88×) and warns; at 0.05 ms it is quiet.  (A 0.5-s maneuver: the
+    step error builds up as fast as in the 1-s one, at half the steps.)"""
     path = tmp_path / "three.yaml"
     path.write_text(THREE_LINK)
     coarse = flexsim.run(path)
     fine = flexsim.run(path, ["simulation.dt=0.00005"])
     s, f = coarse.summary, fine.summary
     assert abs(s["monitor_omega_max_rad_s"] - 4175.0) < 0.01 * 4175.0
-    assert abs(s["theta1_at_T_rad"] - f["theta1_at_T_rad"]) > 0.1
+    assert abs(s["theta1_at_T_rad"] - f["theta1_at_T_rad"]) > 0.01
     err = float(np.max(np.abs(coarse.log["q"] - fine.log["q"][::4])))
     est = s["error_estimate_dt_angle_rad"]
     assert err / 1.5 <= est <= 1.5 * err, (err, est)
