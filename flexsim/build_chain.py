@@ -18,7 +18,7 @@ import numpy as np
 from flexsim.controllers.profiles import JointInputs  # noqa: F401  (flexsim.sweep's import)
 from flexsim.errors import ScenarioError, check_finite
 from flexsim.inputs import joint_inputs, rigid_initial
-from flexsim.model.beam import SHAPE_DEFS, BeamModes, beam_modes, link_shapes
+from flexsim.model.beam import SHAPE_DEFS, BeamModes, beam_modes, link_shapes, remember
 from flexsim.model.chain import (  # chain_frequencies: also the monitors' and the tests'
     ChainModel,
     LinkIntegrals,
@@ -208,12 +208,10 @@ def build_chain(scenario: Scenario) -> ChainSystem:
     modes, ints = link_data(spec)
     g = gravity_of(spec)
     model = chain_model([ints], spec.base_rotation, g)
-    rigid_modes, rigid_ints = link_data(spec, rigid=True)
-    rigid = chain_model([rigid_ints], spec.base_rotation, g)
+    rigid, rigid_nl = rigid_arm(spec)
     x0 = initial_state(spec, model)
     dt = spec.simulation.dt
     nl = None if paper_model(spec) else nonlinear_chain(spec, modes, ints)
-    rigid_nl = None if nl is None else nonlinear_chain(spec, rigid_modes, rigid_ints)
     warnings = arm_warnings(spec)
     M0 = (mass_matrix(model, x0[:, :model.n]) if nl is None else
           NLChainPlant(nl).mass_matrix(x0[:, :model.n]))[0]
@@ -244,6 +242,33 @@ def build_chain(scenario: Scenario) -> ChainSystem:
                        maneuver_time=T_max, warnings=tuple(warnings + w), modes=tuple(modes),
                        integrals=tuple(ints), model=model, rigid_model=rigid,
                        joint_names=joint_names(spec), nl=nl, rigid_nl=rigid_nl)
+
+
+#: the rigid arms of the latest builds (``rigid_arm``; ``beam.remember``)
+_RIGID: dict[tuple, tuple] = {}
+
+
+def rigid_arm(spec: ScenarioSpec) -> tuple[ChainModel, object]:
+    """The rigid arm of a chain run (its links' modes removed): the ``ChainModel`` and, off
+    the paper's model, its nonlinear chain (None on the paper's model).  It reads the links'
+    shapes (their frames), lengths, masses, hubs and joint friction, the payload and the
+    ``model`` options, never EI, damping or the mode counts: made once per those values
+    (frozen, shared), so that a sweep over EI or the modes builds its rigid arm once (half of
+    a chain case's build: ``benchmarks/bench_plan.py``)."""
+    pay = spec.payload
+    key = (tuple((link_shapes(spec, j)[0], lk.length, lk.mass_per_length, lk.hub_inertia,
+                  lk.joint_damping) for j, lk in enumerate(spec.links)),
+           (pay.mass, pay.inertia) if pay else None, spec.model.stiffening,
+           bool(spec.base_rotation), gravity_of(spec), spec.model.kinematics,
+           spec.model.orientation_constraints, spec.model.quadrature_panels, paper_model(spec))
+
+    def make() -> tuple[ChainModel, object]:
+        rigid_modes, rigid_ints = link_data(spec, rigid=True)
+        rigid = chain_model([rigid_ints], spec.base_rotation, gravity_of(spec))
+        nl = None if paper_model(spec) else nonlinear_chain(spec, rigid_modes, rigid_ints)
+        return rigid, nl
+
+    return remember(_RIGID, (), key, make)
 
 
 def nonlinear_chain(spec: ScenarioSpec, modes: list, ints: list[LinkIntegrals]):

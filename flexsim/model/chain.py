@@ -55,7 +55,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from flexsim.model.beam import BeamModes, gauss_legendre
+from flexsim.model.beam import BeamModes, gauss_legendre, remember
 from flexsim.model.chain_fast import input_matrix  # noqa: F401  (Eq. 22, used here)
 from flexsim.model.energy import relative_kinetic
 from flexsim.model.integrals import G as G_of
@@ -103,10 +103,43 @@ def link_integrals(modes_y: BeamModes, modes_z: BeamModes | None, EI_out: float 
                    hub_inertia: float = 0.0, joint_damping: float = 0.0) -> LinkIntegrals:
     """Modal integrals of one link (Eqs. 39, 41, 47, 49) for the chain engine; the hub inertia
     and joint friction of its joint are carried along (``flexsim.model.chain_fast.joint_rows``:
-    they enter M and G as constant terms, not the link's integrals)."""
+    they enter M and G as constant terms, not the link's integrals).  Only k (Eq. 41) and the
+    modal damping read EI: the rest is made once per mode shapes and payload (``_unit``:
+    ``beam_modes`` shares the shapes of every EI), so that a sweep over EI integrates each
+    link once; the same bits."""
     my = modes_y
-    lo, hi = my.x_range
     mz = modes_z if modes_z is not None and modes_z.n else None
+    args = (payload_mass, payload_inertia, stiffening, hub_inertia, joint_damping)
+    if my.coef.flags.writeable or (mz is not None and mz.coef.flags.writeable):
+        unit, d2, m_bare = _unit(my, mz, *args)      # (modes built by hand: not remembered)
+    else:
+        anchors = (my.coef,) if mz is None else (my.coef, mz.coef)
+        key = (my.shape, my.length, my.mass_per_length, my.x0,
+               None if mz is None else (mz.shape, mz.x0), *args)
+        unit, d2, m_bare = remember(_UNITS, anchors, key, lambda: _unit(my, mz, *args))
+    Ny = my.n
+    N = unit.m.shape[0]
+    k = np.zeros((N, N))
+    d2yw, d2y = d2[0]
+    k[:Ny, :Ny] = my.EI * d2yw @ d2y.T
+    if mz:
+        d2zw, d2z = d2[1]
+        k[Ny:, Ny:] = float(EI_out) * d2zw @ d2z.T
+    omega = np.sqrt(np.clip(np.diag(k) / np.diag(m_bare), 0, None)) if N else np.zeros(0)
+    return replace(unit, k=k, c=np.diag(2.0 * damping * omega))
+
+
+#: the EI-free integrals of the latest mode shapes (``_unit``; ``beam.remember``)
+_UNITS: dict[tuple, tuple] = {}
+
+
+def _unit(my: BeamModes, mz: BeamModes | None, payload_mass: float, payload_inertia: float,
+          stiffening: bool, hub_inertia: float, joint_damping: float,
+          ) -> tuple[LinkIntegrals, tuple, np.ndarray]:
+    """``link_integrals`` without EI: the integrals (k and c empty), φ'' times the weights and
+    φ'' at the nodes per direction (k = EI (φ''w) φ''ᵀ, ``link_integrals``) and the modal mass
+    before the payload's share (what the modal damping reads)."""
+    lo, hi = my.x_range
     Ny, Nz = my.n, (mz.n if mz else 0)
     N = Ny + Nz
     n_q = max(Ny, Nz)
@@ -136,14 +169,10 @@ def link_integrals(modes_y: BeamModes, modes_z: BeamModes | None, EI_out: float 
             out[Ny:, Ny:] = G_of(mz, xx)[0]
         return out
 
-    k = np.zeros((N, N))
     d2y = my.phi(x, 2)
-    k[:Ny, :Ny] = my.EI * (d2y * w) @ d2y.T
-    if mz:
-        d2z = mz.phi(x, 2)
-        k[Ny:, Ny:] = float(EI_out) * (d2z * w) @ d2z.T
+    d2 = [(d2y * w, d2y)] + ([(mz.phi(x, 2) * w, mz.phi(x, 2))] if mz else [])
     m_modal = rho * (phi * w) @ phi.T
-    omega = np.sqrt(np.clip(np.diag(k) / np.diag(m_modal), 0, None)) if N else np.zeros(0)
+    m_bare = m_modal
     e = same * ((d1 * (P * w)) @ d1.T)
     h = same * ((d1 * (S * w)) @ d1.T)
     G_B, G_E = G_at(lo), G_at(hi)
@@ -161,12 +190,14 @@ def link_integrals(modes_y: BeamModes, modes_z: BeamModes | None, EI_out: float 
         m_modal = m_modal + payload_mass * (np.outer(pe, pe) * same)
         e = e + payload_mass * G_E
         h = h + payload_mass * hi * G_E
+    for a in (t, f, m_modal, m_bare, e, h, dirs, phi_ends, slope_ends, G_B, G_E):
+        a.setflags(write=False)           # shared by every EI of these shapes
     return LinkIntegrals(
         N_y=Ny, N_z=Nz, length=my.length, mass=mass, S1=S1, I0=I0, t=t, f=f, m=m_modal, e=e,
-        h=h, k=k, c=np.diag(2.0 * damping * omega), dirs=dirs, x_B=lo, x_E=hi,
+        h=h, k=np.zeros((0, 0)), c=np.zeros((0, 0)), dirs=dirs, x_B=lo, x_E=hi,
         phi_B=phi_ends[:, 0], phi_E=phi_ends[:, 1], slope_B=slope_ends[:, 0],
         slope_E=slope_ends[:, 1], G_B=G_B, G_E=G_E, J_payload=float(payload_inertia),
-        J_hub=float(hub_inertia), c_joint=float(joint_damping))
+        J_hub=float(hub_inertia), c_joint=float(joint_damping)), tuple(d2), m_bare
 
 
 # --- the assembled model --------------------------------------------------------------------
