@@ -60,14 +60,34 @@ def configure() -> str | None:
         return None
     try:
         root = cache_home() / "flexsim" / "numba"
-        folder = root / kernel_source_hash(Path(__file__).resolve().parent / "model")
+        package = Path(__file__).resolve().parent
+        folder = root / kernel_source_hash(package / "model")
+        fresh = not folder.is_dir()
         folder.mkdir(parents=True, exist_ok=True)
+        if fresh:
+            _byte_compile(package)
         os.utime(folder)                       # the newest: kept by ``_prune``
         _prune(root, folder)
     except OSError:
         return None
     os.environ["NUMBA_CACHE_DIR"] = str(folder)
     return str(folder)
+
+
+def _byte_compile(package: Path) -> None:
+    """Byte-compile flexsim's own modules into their ``__pycache__`` where they have no
+    current bytecode, once per version of the kernels (``configure``: with a fresh cache
+    folder), whatever ``PYTHONDONTWRITEBYTECODE`` says.  ``pip install`` does this for a
+    regular install; an editable one (``pip install -e .``) leaves it to the first imports,
+    which that variable forbids, and then every run and every sweep worker compiles ~100
+    modules from source again (~0.15 s of CPU per process, measured on the seed run).  A
+    read-only install is left as it is."""
+    import compileall
+
+    try:
+        compileall.compile_dir(str(package), quiet=2)
+    except Exception:  # noqa: BLE001 - a speed-up only
+        pass
 
 
 def _prune(root: Path, current: Path) -> None:
