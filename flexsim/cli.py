@@ -175,7 +175,7 @@ def run(
         from flexsim.report import run_summary
         from flexsim.results.outputs import check_outputs, run_outputs, scenario_inputs
         from flexsim.scenario import load_scenario
-        from flexsim.system import build_system, run_system
+        from flexsim.system import COMPILE_WAIT, build_system, run_system
 
         sc = load_scenario(scenario, set_ or [], allow_outside)
         path = out_file or Path("results") / f"{_safe_name(sc.name)}.h5"
@@ -199,11 +199,14 @@ def run(
         with _Progress(f"simulating {sc.name}", err.is_terminal and not as_json,
                        f"simulating {sc.name} ({built.kind.name}"
                        + (f", {steps} RK4 steps" if steps else "") + ") ..."), \
-                event.install_listener("numba:compile", event.TimingListener()) as compiled:
+                event.install_listener("numba:compile", event.TimingListener()) as compiled, \
+                event.install_listener(COMPILE_WAIT, event.TimingListener()) as waited:
             res = run_system(built)
-        if compiled.done and compiled.duration > COMPILE_NOTE_S and not as_json:
-            err.print(f"note: compiled flexsim's kernels in {compiled.duration:.1f} s (first run "
-                      "on this machine; numba keeps them in its disk cache for the next runs)",
+        spent = ((compiled.duration if compiled.done else 0.0)
+                 + (waited.duration if waited.done else 0.0))
+        if spent > COMPILE_NOTE_S and not as_json:
+            err.print(f"note: compiled flexsim's kernels in {spent:.1f} s (first run on this "
+                      "machine; numba keeps them in its disk cache for the next runs)",
                       markup=False)
         if res.diverged is None:
             for w in res.monitor_warnings:

@@ -243,7 +243,10 @@ def run_system(built: Built) -> RunResult:
     warnings = (tuple(rep.warnings) if rep else ()) + notes
     if estimates_apply(built):
         if warming is not None:          # its kernels in the disk cache before the variant
-            warming.wait()
+            from numba.core import event  # (numba is loaded: the child's kernels are cold)
+
+            with event.trigger_event(COMPILE_WAIT):   # (the CLI's compile note counts it)
+                warming.wait()
         est, more = own_errors(built.scenario, log)
         summary |= est
         log.attrs.update(est)
@@ -319,6 +322,11 @@ def estimated_spec(spec: ScenarioSpec) -> bool:
     ``simulation.estimates``, not the exact plant."""
     return (run_kind(spec).name in ESTIMATED_KINDS and spec.simulation.estimates
             and not exact_engine(spec))
+
+
+#: the numba event kind of the wait for ``_warm_model_variant``'s child: part of what a first
+#: run spends compiling (``flexsim run``'s note adds it to the compiles of its own process)
+COMPILE_WAIT = "flexsim:compile-wait"
 
 
 def _warm_model_variant(built: Built) -> Any:

@@ -404,6 +404,30 @@ def test_run_says_how_long_its_kernels_took_to_compile(tmp_path, monkeypatch):
     assert r.exit_code == 0 and "compiled flexsim" not in r.stderr
 
 
+def test_compile_note_counts_the_wait_for_the_warm_up_child(tmp_path, monkeypatch):
+    """A first run that waits for the warm-up child's compile (``system.COMPILE_WAIT``) says
+    so in its note: the wait is part of the seconds it reports, not left out."""
+    import time
+
+    from typer.testing import CliRunner
+
+    import flexsim.cli as cli
+    import flexsim.system as system
+
+    class Child:                       # a warm-up child that takes 0.3 s to compile
+        def wait(self):
+            time.sleep(0.3)
+
+    monkeypatch.setattr(system, "_warm_model_variant", lambda built: Child())
+    monkeypatch.setattr(cli, "COMPILE_NOTE_S", 0.25)
+    r = CliRunner().invoke(cli.app, ["run", "scenarios/seed_open_loop.yaml", "--no-plots",
+                                     "--set", "simulation.duration=0.01",
+                                     "--out", str(tmp_path / "a.h5")])
+    assert r.exit_code == 0, r.output
+    notes = [ln for ln in r.stderr.splitlines() if "compiled flexsim's kernels in" in ln]
+    assert len(notes) == 1 and float(notes[0].split(" in ")[1].split(" s ")[0]) >= 0.3
+
+
 @pytest.mark.parametrize("path,sets", [
     ("scenarios/seed_open_loop.yaml", ["simulation.duration=0.3"]),
     ("scenarios/fig2_arm.yaml", ["model.kinematics=exact", "model.kinetic_energy=full",
