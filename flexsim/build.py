@@ -18,7 +18,10 @@ engine_name`` picks the engine of a scenario.
 ``exact``              rigid finite elements on Pinocchio, ``flexsim.drivers.exact_run``
 =====================  =====================================================================
 
-A new engine: its plant module (the Plant protocol and its builder) and its record here.
+A new engine: its plant module (the Plant protocol, its builder and, where it has them, its
+Campbell diagram and its prescribed start and run) and its record here; the one builder, the
+drivers (open loop, closed loop, prescribed), ``flexsim modes``, the monitors and the summary
+ask the record, the built run or its plant (``tests/test_engines.py`` registers a toy engine).
 The inputs of every engine are read by ``flexsim.inputs``.
 
 Checks that need the physics live in the builders: the RK4 stability limit dt·ω_max ≤ 2√2 for
@@ -205,6 +208,55 @@ def _nonlinear_chain_compiles(system: Any, stepped: bool) -> bool:
     return first_use_compiles(stepped=stepped, planar=_planar(system.nl) is not None)
 
 
+def _link_campbell(scenario: Scenario, *args: Any) -> Any:
+    """``flexsim.analysis.linear_modes.link_campbell`` (the closed form's Campbell diagram)."""
+    from flexsim.analysis.linear_modes import link_campbell
+
+    return link_campbell(scenario, *args)
+
+
+def _chain_campbell(scenario: Scenario, *args: Any) -> Any:
+    """``flexsim.analysis.linear_modes.chain_campbell`` (both chain engines)."""
+    from flexsim.analysis.linear_modes import chain_campbell
+
+    return chain_campbell(scenario, *args)
+
+
+def _exact_campbell(scenario: Scenario, *args: Any) -> Any:
+    """``flexsim.analysis.linear_modes.exact_campbell`` (the exact engine linearised)."""
+    from flexsim.analysis.linear_modes import exact_campbell
+
+    return exact_campbell(scenario, *args)
+
+
+def _prescribe_link(scenario: Scenario, own_build: Callable[[Scenario], Any]) -> Any:
+    """``flexsim.drivers.prescribed_engines.start_link``."""
+    from flexsim.drivers.prescribed_engines import start_link
+
+    return start_link(scenario, own_build)
+
+
+def _run_link(ps: Any) -> Any:
+    """``flexsim.drivers.prescribed_engines.run_link``."""
+    from flexsim.drivers.prescribed_engines import run_link
+
+    return run_link(ps)
+
+
+def _prescribe_nonlinear(scenario: Scenario, own_build: Callable[[Scenario], Any]) -> Any:
+    """``flexsim.drivers.prescribed_engines.start_nonlinear``."""
+    from flexsim.drivers.prescribed_engines import start_nonlinear
+
+    return start_nonlinear(scenario, own_build)
+
+
+def _run_nonlinear(ps: Any) -> Any:
+    """``flexsim.drivers.prescribed_engines.run_nonlinear``."""
+    from flexsim.drivers.prescribed_engines import run_nonlinear
+
+    return run_nonlinear(ps)
+
+
 @dataclass(frozen=True)
 class Engine:
     """One physics engine (module docstring): ``build`` (Scenario -> its built open-loop run),
@@ -213,7 +265,12 @@ class Engine:
     ``plant`` and ``rigid_plant`` the loop drives), ``rate_eps`` (the ``Sensors.rate_eps`` of
     its readings: the exact engine's central difference [s], None where the readings are
     linear), ``compiles`` ((built run, stepped) -> whether its first use compiles kernels into
-    numba's cache; None: nothing worth a note) and ``kernels`` (the note's words)."""
+    numba's cache; None: nothing worth a note), ``kernels`` (the note's words), ``campbell``
+    ((scenario, speeds, joint, n_modes) -> its ``flexsim.analysis.linear_modes.Campbell``, what
+    ``flexsim modes`` shows; None: refused naming ``model.engine``), ``prescribe`` ((scenario,
+    its ``build``) -> a ``flexsim.drivers.prescribed_engines.PrescribedSystem`` started on the
+    law of ``input.prescribe``; None: refused naming ``input.prescribe``) and
+    ``run_prescribed`` (that system -> the log: the prescribed driver's integration)."""
 
     name: str
     build: Callable[[Scenario], Any]
@@ -222,16 +279,22 @@ class Engine:
     rate_eps: float | None = None
     compiles: Callable[[Any, bool], bool] | None = None
     kernels: str = ""
+    campbell: Callable[..., Any] | None = None
+    prescribe: Callable[[Scenario, Callable[[Scenario], Any]], Any] | None = None
+    run_prescribed: Callable[[Any], Any] | None = None
 
 
 #: every engine, by the name its plant carries (``Plant.engine``, ``engine_name``)
 ENGINES: dict[str, Engine] = {e.name: e for e in (
-    Engine("single-link", build_single_link, build_single_link),
+    Engine("single-link", build_single_link, build_single_link, campbell=_link_campbell,
+           prescribe=_prescribe_link, run_prescribed=_run_link),
     Engine("modal-chain", _build_chain, _build_chain, compiles=_modal_chain_compiles,
-           kernels="the modal chain's"),
+           kernels="the modal chain's", campbell=_chain_campbell),
     Engine("nonlinear-chain", _build_chain, _build_chain, compiles=_nonlinear_chain_compiles,
-           kernels="the nonlinear chain's"),
-    Engine("exact", _build_exact, _build_chain, loop_plant=_exact_plant, rate_eps=1e-6),
+           kernels="the nonlinear chain's", campbell=_chain_campbell,
+           prescribe=_prescribe_nonlinear, run_prescribed=_run_nonlinear),
+    Engine("exact", _build_exact, _build_chain, loop_plant=_exact_plant, rate_eps=1e-6,
+           campbell=_exact_campbell),
 )}
 
 

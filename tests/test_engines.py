@@ -118,9 +118,9 @@ def test_the_monitors_are_the_built_runs():
 
 
 def test_every_engine_has_a_campbell_diagram_and_the_dispatch_is_engine_name():
-    from flexsim.analysis.modes import CAMPBELL, campbell, chain_campbell, link_campbell
+    from flexsim.analysis.modes import campbell, chain_campbell, link_campbell
 
-    assert set(CAMPBELL) == set(ENGINES)
+    assert all(rec.campbell is not None for rec in ENGINES.values())
     # the modal damping does not decide the engine of the undamped frequencies
     damped = _sc("seed_open_loop", "links.0.damping=0.01")
     assert engine_name(damped.spec) == "modal-chain"
@@ -130,3 +130,25 @@ def test_every_engine_has_a_campbell_diagram_and_the_dispatch_is_engine_name():
     assert a.in_plane.tobytes() == b.in_plane.tobytes()
     c = chain_campbell(_sc("planar_two_link"), speeds)
     assert campbell(_sc("planar_two_link"), speeds).in_plane.tobytes() == c.in_plane.tobytes()
+
+
+def test_prescribed_motion_is_the_records_and_refused_where_an_engine_has_none():
+    from flexsim.drivers.prescribed import build_prescribed, simulate_prescribed
+
+    assert {n for n, r in ENGINES.items() if r.prescribe is not None} == {
+        "single-link", "nonlinear-chain"}
+    assert all((r.prescribe is None) == (r.run_prescribed is None) for r in ENGINES.values())
+    spin = ("simulation.duration=0.05",)
+    ps = build_prescribed(_sc("spinup_4_stiffening", *spin))
+    assert engine_of(ps.system) is ENGINES["single-link"]
+    nl = build_prescribed(_sc("spinup_4_stiffening", *spin, "model.kinematics=exact",
+                              "model.kinetic_energy=full"))
+    assert engine_of(nl.system) is ENGINES["nonlinear-chain"]
+    # the drive torque at t = 0: the law starts at rest (q̈(0) = 0) on an undeformed link
+    for p in (ps, nl):
+        assert abs(float(np.asarray(simulate_prescribed(p)["torque"])[0, 0])) < 1e-12
+    # the paper's modal chain has no prescribed motion: refused naming the key
+    from flexsim.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match="input.prescribe"):
+        build_prescribed(_sc("spinup_4_stiffening", *spin, "links.0.damping=0.01"))

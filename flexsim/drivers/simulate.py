@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexsim.build import System
-from flexsim.drivers.simulate_chain import plant_log, simulate_plant
+from flexsim.drivers.simulate_chain import simulate_plant, to_log  # noqa: F401  (re-exported)
 from flexsim.drivers.trajectory import Trajectory
 from flexsim.model.single_link import rhs
 from flexsim.results.log import Log
@@ -45,13 +45,6 @@ def run_batch(model, torque, x0: np.ndarray, dt: float, n_steps: int,
                              record_every)
     tau = np.stack([torque(ti, ti + 0.5 * dt) for ti in t])
     return Trajectory(t, X.transpose(0, 2, 1), tau, n_done)
-
-
-def to_log(system: System, traj: Trajectory, rigid: Trajectory) -> Log:
-    """Case 0 of a single-link trajectory (torque records (R, B)) as the run log: the plant log
-    of ``flexsim.drivers.simulate_chain.plant_log`` on ``System.plant``."""
-    tau = traj.torque.reshape(traj.torque.shape[0], traj.X.shape[1], -1)
-    return plant_log(system, Trajectory(traj.t, traj.X, tau, traj.n_done), rigid)
 
 
 def simulate(system: System) -> Log:

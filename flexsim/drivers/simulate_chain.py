@@ -124,3 +124,8 @@ def simulate_plant(system) -> Log:
 simulate_chain = simulate_plant
 
 
+def to_log(system, traj: Trajectory, rigid: Trajectory) -> Log:
+    """Case 0 of a single-link trajectory (torque records (R, B)) as the run log: ``plant_log``
+    on ``System.plant``."""
+    tau = traj.torque.reshape(traj.torque.shape[0], traj.X.shape[1], -1)
+    return plant_log(system, Trajectory(traj.t, traj.X, tau, traj.n_done), rigid)
