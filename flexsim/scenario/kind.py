@@ -17,13 +17,14 @@ nothing but ``flexsim.scenario``.
 
 from __future__ import annotations
 
-from flexsim.scenario.schema import ScenarioSpec, one_input
+from flexsim.scenario.schema import MODEL_ENGINES, ScenarioSpec, one_input
 
 #: the values of ``kind_name``
 KINDS = ("single-link", "chain", "closed-loop", "prescribed", "exact")
 #: the values of ``engine_name``: the physics engines (``flexsim.build.ENGINES``), named as
-#: their plants name themselves (``Plant.engine``)
-ENGINES = ("single-link", "modal-chain", "nonlinear-chain", "exact")
+#: their plants name themselves (``Plant.engine``): the three modal engines, then those a
+#: scenario selects by name (``model.engine``, ``MODEL_ENGINES``)
+ENGINES = ("single-link", "modal-chain", "nonlinear-chain", *MODEL_ENGINES[1:])
 
 
 def paper_model(spec: ScenarioSpec) -> bool:
@@ -85,8 +86,9 @@ def engine_name(spec: ScenarioSpec, *, loop: bool = False, modal: bool = False,
     or the ``nonlinear-chain`` (``paper_model``).  ``closed_form=False``: never the closed
     form (the modal chain of the same link, which cross-checks it); ``undamped``: as
     ``needs_chain``'s (the undamped frequencies of ``flexsim campbell``)."""
-    if exact_engine(spec) and not modal:
-        return "exact"
+    chosen = getattr(spec.model, "engine", "modal")
+    if chosen != "modal" and not modal:          # an engine selected by name (exact)
+        return chosen
     if closed_form and (loop_closed_form(spec) if loop
                         else not needs_chain(spec, undamped=undamped)):
         return "single-link"

@@ -131,11 +131,17 @@ class ToleranceSpec(_Strict):
                                    "deflection (at least 1e-4 of the arm length) [1]")
 
 
+#: the values of ``model.engine``: ``modal`` (the modal engines, chosen from the model keys by
+#: ``flexsim.scenario.kind.engine_name``), then each engine a scenario selects by its name
+#: (``flexsim.build.ENGINES``)
+MODEL_ENGINES = ("modal", "exact")
+
+
 class ModelSpec(_Strict):
     stiffening: bool = Field(default=True, description="centrifugal stiffening h_ab terms")
     softening: bool | None = Field(
         default=None, description="the m_ab θ̇² u u (softening) terms; default: same as stiffening")
-    engine: Literal["modal", "exact"] = Field(
+    engine: Literal[MODEL_ENGINES] = Field(
         default="modal", description="modal: substructure synthesis on admissible functions "
                                      "(the model keys below; defaults exact kinematics, full "
                                      "energy, orientation constraints; the paper's reduced "
