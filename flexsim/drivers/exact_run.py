@@ -77,6 +77,11 @@ class ExactPlant:
         return coordinate_names(self.model.base_rotation, len(self.model.links))
 
     @property
+    def actuated_index(self) -> np.ndarray:
+        """Its actuated joints' coordinates in α (``ExactModel.actuated``)."""
+        return np.asarray(self.model.actuated, int)
+
+    @property
     def n_state(self) -> int:
         return 2 * self.model.nv + 1
 
@@ -208,7 +213,8 @@ class ExactPlant:
     def log_attrs(self, system) -> dict:
         """``chain_log_attrs`` (``engine: exact``) and the run's ``segments`` per link and RK4
         ``substeps`` per record step (``system``: an ``ExactSystem``)."""
-        return {**chain_log_attrs(self, system), "segments": np.array(system.segments),
+        return {**chain_log_attrs(self, system), "engine": self.engine,
+                "segments": np.array(system.segments),
                 "substeps": system.substeps}
 
     def units(self) -> dict[str, str]:

@@ -49,9 +49,11 @@ The RK4 stability limit dt·ω_max ≤ 2√2 is checked where each model is buil
 frequencies (``flexsim.build.linear_frequencies``, the exact model's ``omega_max``, the
 monitors' ``flexsim.results.monitors``): the plant promises no ``omega_max`` of its own.
 
-``log_attrs(system)``  the plant's own attributes of the run log (the chains and the exact
-                  engine: ``coordinates``, ``n_links``, ``engine``, ``chain_log_attrs``; the
-                  single link: none, the paper's layout)
+``log_attrs(system)``  the plant's own attributes of the run log: every plant its
+                  ``coordinates`` and its ``layout`` (``LAYOUTS``: ``single-link``, the paper's
+                  datasets of Eqs. 54-55; ``chain``, per coordinate and per link); the chains
+                  and the exact engine also ``n_links`` (``chain_log_attrs``), the exact
+                  engine its ``engine``
 
 Implementations: ``SingleLinkPlant`` (the closed form of Eqs. 54-55, ``flexsim.model.single_link``:
 the fast path and the oracle; the modal chain reproduces it to 1e-11, tested), ``ChainPlant``
@@ -90,6 +92,9 @@ class Plant(Protocol):
 
     @property
     def coordinates(self) -> tuple[str, ...]: ...
+
+    @property
+    def actuated_index(self) -> np.ndarray: ...
 
     @property
     def n_state(self) -> int: ...
@@ -170,15 +175,20 @@ def coordinate_names(base_rotation: bool, n_links: int) -> tuple[str, ...]:
     return (("psi",) if base_rotation else ()) + tuple(f"theta{j + 1}" for j in range(n_links))
 
 
+#: the values of a run log's ``layout`` attribute (``Plant.log_attrs``): ``single-link`` (the
+#: paper's datasets of one link, Eqs. 54-55: ``flexsim.results.summary.single_link_summary``,
+#: the export's ``theta_1`` columns) and ``chain`` (per coordinate and per link: the chains'
+#: and the exact engine's)
+LAYOUTS = ("single-link", "chain")
+
+
 def chain_log_attrs(plant, system) -> dict:
-    """The log attributes of a chain plant (the default of ``plant_log``): the coordinate
-    names, the number of links and, for an engine other than the two modal chains, its name
+    """The log attributes of a chain plant (``plant_log``): the coordinate names, the layout
+    (``chain``) and the number of links.  An engine other than the two modal chains adds its
+    ``engine`` name in its own ``log_attrs`` (the exact one); the modal chains' logs name none
     (the scenario stored with the log says which modal model ran: logs stay as they were)."""
-    attrs = {"coordinates": ",".join(system.joint_names),
-             "n_links": len(system.scenario.spec.links)}
-    if plant.engine not in ("modal-chain", "nonlinear-chain"):
-        attrs["engine"] = plant.engine
-    return attrs
+    return {"coordinates": ",".join(system.joint_names), "layout": "chain",
+            "n_links": len(system.scenario.spec.links)}
 
 
 COMMON_UNITS = {"theta": "rad", "q": "rad", "theta_dot": "rad/s", "q_dot": "rad/s",
@@ -206,6 +216,11 @@ class SingleLinkPlant:
     @property
     def coordinates(self) -> tuple[str, ...]:
         return ("theta",)
+
+    @property
+    def actuated_index(self) -> np.ndarray:
+        """Its actuated coordinate in y = [θ, u]: θ."""
+        return np.array([0])
 
     @property
     def n_state(self) -> int:
@@ -298,7 +313,8 @@ class SingleLinkPlant:
         return COMMON_UNITS
 
     def log_attrs(self, system) -> dict:
-        return {}
+        """Its coordinate (``theta``) and the paper's single-link layout (``LAYOUTS``)."""
+        return {"coordinates": ",".join(self.coordinates), "layout": "single-link"}
 
 
 @dataclass(frozen=True)
@@ -314,6 +330,13 @@ class ChainPlant:
         return coordinate_names(self.model.base_rotation, len(self.model.links))
 
     @property
+    def actuated_index(self) -> np.ndarray:
+        """Its actuated coordinates in y = [ψ?, θ, q]: ψ (base rotation), the frame angles."""
+        model = self.model
+        lead = [0] if model.base_rotation else []
+        return np.concatenate([lead, model.theta_index]).astype(int)
+
+    @property
     def n_state(self) -> int:
         return 2 * self.model.n + 1
 
@@ -322,6 +345,25 @@ class ChainPlant:
         from flexsim.model.chain import rhs
 
         return rhs(self.model, torque, act)
+
+    #: its M is the paper's, truncated at quadratic order (Eq. 38): the monitors check that it
+    #: stays positive definite (``flexsim.results.monitors.check_chain``)
+    truncated_mass = True
+
+    def mass_matrix(self, y: np.ndarray) -> np.ndarray:
+        """M(y) (B, n, n) for y (B, n) (``flexsim.model.chain.mass_matrix``)."""
+        from flexsim.model.chain import mass_matrix
+
+        return mass_matrix(self.model, y)
+
+    def omega_max(self, x0: np.ndarray) -> float:
+        """The highest elastic frequency [rad/s] linearised at rest in the configuration of
+        x0 (1, n_state), joints free (``flexsim.model.chain.chain_frequencies``); 0 without
+        modes.  The monitors' RK4 margin reads it."""
+        from flexsim.model.chain import chain_frequencies
+
+        w = chain_frequencies(self.model, np.asarray(x0)[:, :self.model.n])
+        return float(w[-1]) if w.size else 0.0
 
     def frequencies(self, x0: np.ndarray, joint: str = "free") -> np.ndarray:
         """Elastic frequencies of M(y0) and the links' stiffness K (``_elastic_frequencies``)."""
@@ -418,6 +460,11 @@ class NLChainPlant:
         return coordinate_names(self.nl.base_rotation, self.nl.n_links)
 
     @property
+    def actuated_index(self) -> np.ndarray:
+        """Its actuated coordinates in y: the first ``n_joints`` (ψ?, the frame angles)."""
+        return np.arange(int(self.nl.n_joints))
+
+    @property
     def n_state(self) -> int:
         return 2 * self.nl.n + 1
 
@@ -475,11 +522,23 @@ class NLChainPlant:
 
         return integrate(self.nl, torque, x0, dt, n_steps, record_every, records=True)
 
+    #: its M is the full kinetic energy's, positive definite by construction
+    truncated_mass = False
+
     def mass_matrix(self, y: np.ndarray) -> np.ndarray:
         """M(y) (B, n, n) for y (B, n)."""
         from flexsim.model.chain_nl import evaluate
 
         return evaluate(self.nl, y, np.zeros_like(y))["M"]
+
+    def omega_max(self, x0: np.ndarray) -> float:
+        """As ``ChainPlant.omega_max``, by ``flexsim.model.chain_nl.frequencies`` (kept per
+        chain and configuration: a sweep's cases on one arm compute it once); 0 without
+        modes."""
+        from flexsim.model.chain_nl import frequencies
+
+        w = frequencies(self.nl, np.asarray(x0)[0, :self.nl.n])
+        return float(w[-1]) if w.size else 0.0
 
     def terms(self, y: np.ndarray, yd: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -26,20 +26,6 @@ from __future__ import annotations
 import numpy as np
 
 
-def rigid_index(plant) -> np.ndarray:
-    """The indices of a plant's actuated (joint / frame) coordinates in y, by its ``engine``
-    (``flexsim.model.plant``)."""
-    if plant.engine == "exact":
-        return np.asarray(plant.model.actuated, int)
-    if plant.engine == "nonlinear-chain":
-        return np.arange(int(plant.nl.n_joints))
-    if plant.engine == "modal-chain":
-        model = plant.model
-        lead = [0] if model.base_rotation else []
-        return np.concatenate([lead, model.theta_index]).astype(int)
-    return np.array([0])   # the single link: θ first
-
-
 def static_equilibrium(plant, y0: np.ndarray, tol: float = 1e-11, max_iter: int = 40
                        ) -> tuple[np.ndarray, np.ndarray, float]:
     """(y, T, residual): the configuration y (n,) with the joint coordinates of y0 and the
@@ -48,7 +34,7 @@ def static_equilibrium(plant, y0: np.ndarray, tol: float = 1e-11, max_iter: int 
     Jacobian evaluated in one batch call of ``plant.terms``."""
     y0 = np.asarray(y0, float).reshape(-1)
     n = y0.size
-    rig = rigid_index(plant)
+    rig = np.asarray(plant.actuated_index, int)
     el = np.setdiff1d(np.arange(n), rig)
     p = rig.size
     z = np.concatenate([y0[el], np.zeros(p)])

@@ -28,9 +28,10 @@ def plot_run(log: Any, stem: Path) -> list[Path]:
     link's; return their paths.  A diverged log is drawn up to where it diverged, marked
     (``flexsim.plots.base.finite_part``)."""
     from flexsim.plots.base import finite_part
+    from flexsim.results.logcheck import log_layout
 
     log = finite_part(log)
-    if "n_links" in log.attrs:
+    if log_layout(log.attrs) == "chain":
         from flexsim.plots.chain import plot_chain
 
         return plot_chain(log, Path(stem))

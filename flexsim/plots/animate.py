@@ -27,6 +27,7 @@ from flexsim.errors import ScenarioError
 from flexsim.plots.base import plt
 from flexsim.progress import report
 from flexsim.results.log import Log
+from flexsim.results.logcheck import log_layout
 from flexsim.results.outputs import atomic_write
 
 MAX_FRAMES = 2000
@@ -86,7 +87,7 @@ def arm_shapes(log: Log, times: np.ndarray, scale: float = 1.0,
     for key in ("time", "theta", "modal"):
         if key not in log.data:
             raise ScenarioError("LOG", f"the log has no dataset {key!r}; not a flexsim run log")
-    if "n_links" in log.attrs:
+    if log_layout(log.attrs) == "chain":
         from flexsim.plots.chain import _arm_shapes
 
         return _arm_shapes(log, times, scale=scale, inertial=inertial)
@@ -95,7 +96,8 @@ def arm_shapes(log: Log, times: np.ndarray, scale: float = 1.0,
 
 def _labels(log: Log) -> list[str]:
     n = np.asarray(log["theta"]).shape[1]
-    names = [s for s in str(log.attrs.get("coordinates", "")).split(",") if s]
+    names = ([s for s in str(log.attrs.get("coordinates", "")).split(",") if s]
+             if log_layout(log.attrs) == "chain" else [])     # (the single link: θ)
     return names if len(names) == n else (["θ"] if n == 1 else [f"θ{j + 1}" for j in range(n)])
 
 

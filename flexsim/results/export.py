@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from flexsim.errors import ScenarioError
+from flexsim.results.logcheck import log_layout
 from flexsim.results.outputs import (
     atomic_write,
     check_outputs,
@@ -60,7 +61,8 @@ def _names(attrs: dict, key: str) -> list[str]:
 def _component_names(name: str, n: int, ndim: int, attrs: dict | None = None) -> list[str]:
     """``work`` (one-dimensional), ``tip_position_x/y/z``; ``modal_<link>_<in|out>_<k>`` by
     the log's ``modal_coordinates``; per link ``tip_deflection_link1``; per coordinate
-    ``theta_psi``, ``torque_theta1`` by the log's ``coordinates``; else ``name_1 .. name_n``."""
+    ``theta_psi``, ``torque_theta1`` by the log's ``coordinates`` (a chain's layout,
+    ``flexsim.results.logcheck.log_layout``); else ``name_1 .. name_n``."""
     attrs = attrs or {}
     if ndim == 1:
         return [name]
@@ -75,7 +77,9 @@ def _component_names(name: str, n: int, ndim: int, attrs: dict | None = None) ->
         n_links = -1
     if name in PER_LINK and n == n_links:
         return [f"{name}_link{j + 1}" for j in range(n)]
-    coords = _names(attrs, "coordinates")
+    # the single link's layout keeps its columns ``theta_1``, ``torque_1`` (its logs name their
+    # coordinate ``theta`` too, since this version; the columns did not change)
+    coords = _names(attrs, "coordinates") if log_layout(attrs) == "chain" else []
     if coords and len(coords) == n:
         return [f"{name}_{c}" for c in coords]
     return [f"{name}_{j + 1}" for j in range(n)]

@@ -145,6 +145,18 @@ def check_time(data: dict[str, np.ndarray], path: Path, key: str = "LOG") -> Non
         raise ScenarioError(key, f"{path}: 'time' must be finite and non-decreasing")
 
 
+def log_layout(attrs: dict) -> str:
+    """The layout of a run log (``flexsim.model.plant.LAYOUTS``): its ``layout`` attribute,
+    which every log flexsim writes carries.  A file written before that attribute existed (or
+    a crafted one) is read by the rule such files were written by: a chain log named its
+    ``coordinates`` and ``n_links``, a single-link log neither.  The one reader of the layout:
+    the summary, the export, the plots and the animation ask here."""
+    layout = attrs.get("layout")
+    if layout is not None:
+        return str(layout)
+    return "chain" if ("coordinates" in attrs or "n_links" in attrs) else "single-link"
+
+
 def check_drawable(data: dict[str, np.ndarray], attrs: dict[str, Any], path: Path,
                    required: tuple[str, ...] = ("theta", "tip_deflection"),
                    key: str = "LOG") -> None:
@@ -175,3 +187,17 @@ def check_drawable(data: dict[str, np.ndarray], attrs: dict[str, Any], path: Pat
     for k in ("scenario", "name", "coordinates"):
         if k in attrs and not isinstance(attrs[k], str):
             raise ScenarioError(key, f"{path}: attribute {k} must be text")
+    _check_layout(attrs, path, key)
+
+
+def _check_layout(attrs: dict, path: Path, key: str) -> None:
+    """``layout`` one of ``flexsim.model.plant.LAYOUTS`` where given; a chain's log (by
+    ``flexsim.results.logcheck.log_layout``) names its ``n_links``, which its figures read."""
+    from flexsim.model.plant import LAYOUTS
+
+    if "layout" in attrs and attrs["layout"] not in LAYOUTS:
+        raise ScenarioError(key, f"{path}: attribute layout must be one of "
+                                 f"{', '.join(LAYOUTS)}, got {one_line(repr(attrs['layout']))}")
+    if log_layout(attrs) == "chain" and "n_links" not in attrs:
+        raise ScenarioError(key, f"{path}: a chain log (attribute layout or coordinates) "
+                                 "needs the attribute n_links")

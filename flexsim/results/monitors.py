@@ -213,11 +213,9 @@ def check_chain(log: Log, system) -> MonitorReport:
     max_j |tip_j| / L_j; ω_max is the chain's highest frequency linearised at rest in the
     initial configuration (rotation stiffening not included).
     """
-    from flexsim.model.chain import chain_frequencies, mass_matrix
-
-    model = system.model
-    nl = system.nl   # the nonlinear chain's, None on the paper's model
-    mass = mass_matrix if nl is None else (lambda _m, yy: system.plant.mass_matrix(yy))
+    model = system.model      # (the paper chain's layout: also the nonlinear chain's)
+    plant = system.plant
+    paper = plant.truncated_mass   # the paper's truncated M: its validity check applies
     t = np.asarray(log["time"])
     n = model.n
     rig = np.array(([model.psi_index] if model.base_rotation else []) + list(model.theta_index))
@@ -227,40 +225,33 @@ def check_chain(log: Log, system) -> MonitorReport:
     y[:, qi] = np.asarray(log["modal"])
     finite = np.isfinite(y).all(axis=1) & (np.abs(y).max(axis=1, initial=0.0) < 1e100)
     yf = np.where(finite[:, None], y, 0.0)
-    if nl is None:   # the truncated M of the paper's model: its validity check
+    if paper:
         y0 = yf.copy()
         y0[:, qi] = 0.0
-        lam = np.linalg.eigvalsh(mass(model, yf))[:, 0]
-        lam0 = np.linalg.eigvalsh(mass(model, y0))[:, 0]
+        lam = np.linalg.eigvalsh(plant.mass_matrix(yf))[:, 0]
+        lam0 = np.linalg.eigvalsh(plant.mass_matrix(y0))[:, 0]
         r = np.where(finite, lam / lam0, np.inf)
     else:            # the full kinetic energy's M is positive definite by construction
         r = np.full(t.size, np.nan)
     L = np.array([float(Lk.L[0]) for Lk in model.links])
     tip = np.where(finite, np.max(np.abs(np.asarray(log["tip_deflection"])) / L, axis=1),
                    -np.inf)
-    i_r, i_t = (int(np.argmin(r)) if nl is None else 0), int(np.argmax(tip))
+    i_r, i_t = (int(np.argmin(r)) if paper else 0), int(np.argmax(tip))
     peak = float(np.max(np.abs(np.where(finite[:, None], np.asarray(log["theta_dot"]), 0.0))))
-    if not model.n_modes:
-        wmax = 0.0
-    elif nl is None:
-        wmax = float(chain_frequencies(model, system.x0[:, :n])[-1])
-    else:
-        from flexsim.model.chain_nl import frequencies
-
-        wmax = float(frequencies(nl, system.x0[0, :n])[-1])
+    wmax = plant.omega_max(system.x0) if model.n_modes else 0.0
     margin = system.dt * wmax
     diverged, at, which = _divergence(t, finite, tip, log.attrs.get("complete", True))
     warnings: list[str] = []
-    if nl is None and r[i_r] < INERTIA_RATIO_LIMIT:   # the truncated M (the paper's model)
+    if paper and r[i_r] < INERTIA_RATIO_LIMIT:   # the truncated M (the paper's model)
         warnings.append(f"small motions: λ_min(M)/λ_min(M at q = 0) falls to {r[i_r]:.3g} "
                         f"< {INERTIA_RATIO_LIMIT:g} at t = {t[i_r]:.4g} s")
     warnings += _common_warnings(tip[i_t], t[i_t], margin, f"{wmax:.4g} rad/s at rest",
-                                 paper=nl is None)
+                                 paper=paper)
     if diverged:
         warnings.append(f"diverged: {which} at t = {at:.4g} s")
-    return MonitorReport(float(r[i_r]), float(t[i_r]) if nl is None else float("nan"),
+    return MonitorReport(float(r[i_r]), float(t[i_r]) if paper else float("nan"),
                          float(tip[i_t]), float(t[i_t]), peak,
-                         wmax, margin, diverged, at, which, tuple(warnings), nl is None)
+                         wmax, margin, diverged, at, which, tuple(warnings), paper)
 
 
 def with_report(log: Log, rep: MonitorReport) -> Log:

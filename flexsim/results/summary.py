@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexsim.results.log import Log
+from flexsim.results.logcheck import log_layout
 from flexsim.results.loop_metrics import loop_metrics
 
 
@@ -40,7 +41,7 @@ def summary(log: Log) -> dict[str, float]:
         return exact_summary(log)
     if "prescribed" in attrs:
         return prescribed_summary(log)
-    if "coordinates" in attrs:
+    if log_layout(attrs) == "chain":
         return chain_summary(log)
     return single_link_summary(log)
 
@@ -153,7 +154,7 @@ def loop_summary(log: Log) -> dict[str, float]:
     closed-form single link, ``chain_closed_loop_summary`` for a chain plant's log (which names
     its ``coordinates``); both with ``flexsim.results.loop_metrics.loop_metrics`` (tip-angle
     error, residual vibration, control energy)."""
-    out = (chain_closed_loop_summary(log) if "coordinates" in log.attrs
+    out = (chain_closed_loop_summary(log) if log_layout(log.attrs) == "chain"
            else closed_loop_summary(log))
     if "reference/theta" in log.data:
         out.update(loop_metrics(log))
