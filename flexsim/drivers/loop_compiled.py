@@ -43,8 +43,9 @@ other loop runs the numpy driver: the chains (modal and nonlinear — the sweep 
 variant on the defaults is a nonlinear one-link chain), the exact engine, the laws ``pd`` and
 ``lqg``, a Python law, the damping layer.
 
-Only sweeps use it (``flexsim.sweep.kernel._run_group``): ``flexsim run`` keeps the numpy
-driver whose answers the entry-point tests pin, and loads nothing of this module.  The kernel
+Only sweeps use it (``flexsim.sweep.kernel._run_group``, batches of at least ``MIN_CASES``:
+``compiled`` routes): ``flexsim run`` — and a sweep's batch of one, which is that run — keeps
+the numpy driver whose answers the entry-point tests pin, and loads nothing of this module.  The kernel
 compiles on its first use on a machine (numba's disk cache, ``cache=True``; it says so on
 stderr, ``_note_compile``) and loads from the cache afterwards.
 """
@@ -54,8 +55,11 @@ from __future__ import annotations
 import math
 import sys
 import time
+import llvmlite.ir as ir
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from flexsim.controllers.models import ModalControlModel, RigidControlModel
 from flexsim.drivers.closed_loop_chain import (
@@ -93,16 +97,76 @@ def applies(cl: ChainClosedLoop) -> bool:
                  else cl.ct_gains is not None))
 
 
+#: batches of fewer cases run the numpy driver: a batch of one is what ``flexsim run`` runs,
+#: and there the sweep gives the run's bits (the entry points' contract for the kinds a sweep
+#: runs case by case, tests/test_entry_points.py); a batch of several differs from its cases
+#: run alone by round-off on either path (BLAS's kernels depend on the batch's size)
+MIN_CASES = 2
+
+
+def compiled(cl: ChainClosedLoop, B: int) -> bool:
+    """The routing predicate of a sweep's closed-loop batch of B cases: the compiled loop
+    where it ``applies`` and B >= ``MIN_CASES``, else the numpy driver."""
+    return B >= MIN_CASES and applies(cl)
+
+
 def run_loop_batch(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
                    record_every: int = 1) -> ChainClosedLoopTrajectory:
-    """A sweep's batch of closed loops: compiled where ``applies``, else the numpy driver
-    (the same records to round-off)."""
-    if applies(cl):
+    """A sweep's batch of closed loops x0 (B, n_state): compiled where ``compiled``, else the
+    numpy driver (the same records to round-off)."""
+    if compiled(cl, np.shape(x0)[0]):
         return run_compiled_loop(cl, x0, n_steps, record_every)
     return run_chain_closed_loop(cl, x0, n_steps, record_every)
 
 
 # ------------------------------------------------------------------------------- kernel ---
+
+#: how numpy's matmul sums a product on this build (OpenBLAS, measured: ``_dot``): ``SEQ``
+#: term by term (a vector times a matrix, a one-row or one-column product), ``GEMM`` fused
+#: multiply-adds from the first term (a matrix times a matrix of two or more columns),
+#: ``GEMV`` the second term, then fused multiply-adds of the first and the rest (a
+#: C-contiguous matrix times a vector)
+SEQ, GEMM, GEMV = 0, 1, 2
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a b + c rounded once (``llvm.fma.f64``: the FMA instruction of BLAS's kernels)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        fn = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(ir.DoubleType(), [ir.DoubleType()] * 3),
+            "llvm.fma.f64")
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@njit(inline="always")
+def _dot(mode, a, x, off):
+    """Σ_j a_j x_{off+j} summed as numpy's matmul sums it for this product (``SEQ``,
+    ``GEMM``, ``GEMV``: the loop then gives numpy's bits where OpenBLAS's kernels are the
+    measured ones; elsewhere it differs by round-off)."""
+    n = a.shape[0]
+    if mode == SEQ or n == 0:
+        s = 0.0
+        for j in range(n):
+            s += a[j] * x[off + j]
+        return s
+    if mode == GEMM:
+        s = 0.0
+        for j in range(n):
+            s = _fma(a[j], x[off + j], s)
+        return s
+    if n == 1:
+        return a[0] * x[off]
+    s = a[1] * x[off + 1]
+    s = _fma(a[0], x[off], s)
+    for j in range(2, n):
+        s = _fma(a[j], x[off + j], s)
+    return s
+
 
 @njit(cache=True, error_model="numpy", nogil=True)
 def _cases(lo, hi, plant, rigid, sense, noise, est, ctl, law, steps, refs, x0, out):
@@ -112,9 +176,9 @@ def _cases(lo, hi, plant, rigid, sense, noise, est, ctl, law, steps, refs, x0, o
     (first sample its control model was singular: it stops there, −1: never)."""
     N, Q, a, bv, gc, d0, den0 = plant
     a_r, den0_r = rigid
-    C, noisy, enc_n, enc_rn, enc_res, s_n, s_rn = sense
+    C, c_mode, noisy, enc_n, enc_rn, enc_res, s_n, s_rn = sense
     NQ, NQD, NY, NYD = noise
-    Nc, E, slope_B, frame = est
+    Nc, E, e_mode, slope_B, frame = est
     kind, I1c, Sc, kc, d0c, gcc, cc, fc = ctl
     lw, C1, C2, C3, C4 = law
     dt, n_steps, re, sps, h, hh, delay, predict, ca, ccf, cb1, cb2 = steps
@@ -167,21 +231,12 @@ def _cases(lo, hi, plant, rigid, sense, noise, est, ctl, law, steps, refs, x0, o
                     for i in range(ns):
                         x[i] = 0.0
                 # measure (SingleLinkPlant.readings; noise; resolution)
-                s1 = 0.0
-                s2 = 0.0
-                for i in range(N):
-                    s1 += d0[0, i] * x[1 + i]
-                    s2 += d0[0, i] * x[n + 1 + i]
-                q = x[0] + s1
-                qd = x[n] + s2
+                d0r = d0[0]
+                q = x[0] + _dot(SEQ, d0r, x, 1)
+                qd = x[n] + _dot(SEQ, d0r, x, n + 1)
                 for j in range(S):
-                    s1 = 0.0
-                    s2 = 0.0
-                    for i in range(N):
-                        s1 += C[j, i] * x[1 + i]
-                        s2 += C[j, i] * x[n + 1 + i]
-                    y[j] = s1
-                    yd[j] = s2
+                    y[j] = _dot(c_mode, C[j], x, 1)
+                    yd[j] = _dot(c_mode, C[j], x, n + 1)
                 if noisy:
                     q = q + enc_n * NQ[m, b]
                     qd = qd + enc_rn * NQD[m, b]
@@ -192,23 +247,13 @@ def _cases(lo, hi, plant, rigid, sense, noise, est, ctl, law, steps, refs, x0, o
                     q = enc_res * np.rint(q / enc_res)
                 # estimate (û = B_M⁺ y, Eqs. 62-63; θ̂ by Eq. 27 inverted)
                 for i in range(Nc):
-                    s1 = 0.0
-                    s2 = 0.0
-                    for j in range(S):
-                        s1 += E[i, j] * y[j]
-                        s2 += E[i, j] * yd[j]
-                    ey[1 + i] = s1
-                    eyd[1 + i] = s2
+                    ey[1 + i] = _dot(e_mode, E[i], y, 0)
+                    eyd[1 + i] = _dot(e_mode, E[i], yd, 0)
                 th = 0.0 + q
                 thd = 0.0 + qd
                 if frame:
-                    s1 = 0.0
-                    s2 = 0.0
-                    for i in range(Nc):
-                        s1 += ey[1 + i] * slope_B[i]
-                        s2 += eyd[1 + i] * slope_B[i]
-                    th = th - s1
-                    thd = thd - s2
+                    th = th - _dot(GEMV, slope_B, ey, 1)
+                    thd = thd - _dot(GEMV, slope_B, eyd, 1)
                 ey[0] = th
                 eyd[0] = thd
                 if kind == 2:         # top-row: ü̂ over the last sample (0 at the first)
@@ -278,12 +323,8 @@ def _cases(lo, hi, plant, rigid, sense, noise, est, ctl, law, steps, refs, x0, o
             for i in range(3):
                 xrs[i] = xr[i]
             for stg in range(4):
-                for kk in range(K):
-                    U[kk] = 0.0
-                for j in range(N):
-                    uj = xs[1 + j]
-                    for kk in range(K):
-                        U[kk] += Q[kk, j] * uj
+                for kk in range(K):          # np.matmul(Q, u): BLAS's FMAs in its order
+                    U[kk] = _dot(GEMM, Q[kk], xs, 1)
                 uSu = 0.0
                 udSu = 0.0
                 for i in range(N):
@@ -326,20 +367,14 @@ def _model(kind, Nc, I1, Sm, km, d0, g, c, f, y, yd, vdd, Su):
         return I1, 0.0
     th_d = yd[0]
     for i in range(Nc):
-        s = 0.0
-        for j in range(Nc):
-            s += Sm[i, j] * y[1 + j]
-        Su[i] = s
+        Su[i] = _dot(GEMM, Sm[i], y, 1)
     uSu = 0.0
     udSu = 0.0
     for i in range(Nc):
         uSu += y[1 + i] * Su[i]
         udSu += yd[1 + i] * Su[i]
     if kind == 2:             # Eq. 29: M' = I_1 + ûSû, G' = 2θ̇ û̇·Sû + f·ü̂
-        fv = 0.0
-        for i in range(Nc):
-            fv += vdd[i] * f[i]
-        return I1 + uSu, 2.0 * th_d * udSu + fv
+        return I1 + uSu, 2.0 * th_d * udSu + _dot(GEMV, f, vdd, 0)
     # Eq. 28 in closed form: θ̈ at T = 0 and T = 1 (single_link._accelerations_T)
     a0 = _theta_dd(0.0, Nc, I1, km, d0, g, c, y, th_d, uSu, udSu, Su)
     a1 = _theta_dd(1.0, Nc, I1, km, d0, g, c, y, th_d, uSu, udSu, Su)
@@ -354,9 +389,7 @@ def _theta_dd(T, Nc, I1, km, d0, g, c, y, th_d, uSu, udSu, Su):
     Ft = T - 2.0 * th_d * udSu
     gs = 0.0
     for i in range(Nc):
-        ku = 0.0
-        for j in range(Nc):
-            ku += km[i, j] * y[1 + j]
+        ku = _dot(GEMM, km[i], y, 1)
         gs += g[i] * (T * d0[i] - ku + th_d * th_d * Su[i])
     return (Ft - gs) / ((I1 + uSu) - c)
 
@@ -431,12 +464,12 @@ def _pack(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int, re: int) -> tuple:
     S = C.shape[0]
     sps = cl.steps_per_sample
     n_samp = n_steps // sps + 1
-    sense = (C, bool(cl.noisy), float(cl.enc_noise[0]), float(cl.enc_rate_noise[0]),
+    sense = (C, SEQ if S == 1 else GEMM, bool(cl.noisy), float(cl.enc_noise[0]), float(cl.enc_rate_noise[0]),
              float(cl.enc_resolution[0]), _c(np.broadcast_to(ls.noise, (S,))),
              _c(np.broadcast_to(ls.rate_noise, (S,))))
     Nc = ls.n_c
     E = _c(ls.extractor.E if ls.extractor is not None else np.zeros((Nc, S)))
-    est = (Nc, E, _c(ls.slope_B), cl.feedback == "frame")
+    est = (Nc, E, SEQ if Nc == 1 else GEMM, _c(ls.slope_B), cl.feedback == "frame")
     kind = MODELS[cl.kind]
     if kind == 0:
         I1 = float(cl.control.I1)

@@ -499,8 +499,9 @@ def _log_metrics(log: Log, kind: str, lengths: np.ndarray) -> dict[str, float]:
 
 def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
     """(log, steps done, finished) per case of a batch run with its own driver: closed loops
-    of one controller batched along the case axis (the one closed-loop driver,
-    ``flexsim.drivers.closed_loop_chain.run_chain_closed_loop``), every other kind case by case;
+    of one controller batched along the case axis (the closed-loop driver,
+    ``flexsim.drivers.closed_loop_chain.run_chain_closed_loop``, or its compiled twin where
+    ``flexsim.drivers.loop_compiled.applies``), every other kind case by case;
     every case's log goes through ``flexsim.system.run_system`` (what ``flexsim run`` does:
     monitors,
     divergence policy)."""
@@ -517,11 +518,12 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
             n = int(round(res.log["time"][-1] / dt))
             out.append((res.log, n, res.diverged is None))
         return out
-    from flexsim.drivers.closed_loop_chain import finish_log, run_chain_closed_loop
+    from flexsim.drivers.closed_loop_chain import finish_log
+    from flexsim.drivers.loop_compiled import run_loop_batch
 
     cl0 = _stacked_gains(batch.systems)
     x0 = np.concatenate([cl.plant_system.x0 for cl in batch.systems])
-    res = run_chain_closed_loop(cl0, x0, cl0.n_steps, cl0.record_every)
+    res = run_loop_batch(cl0, x0, cl0.n_steps, cl0.record_every)   # compiled where it applies
     ended = res.ended >= 0               # each such case ended where it would alone (the driver)
     done = np.where(ended, res.ended, res.traj.n_done)
     if res.traj.n_done < cl0.n_steps and batch.size > 1 and not ended.all():
