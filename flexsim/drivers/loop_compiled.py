@@ -45,9 +45,9 @@ variant on the defaults is a nonlinear one-link chain), the exact engine, the la
 
 Only sweeps use it (``flexsim.sweep.kernel._run_group``, batches of at least ``MIN_CASES``:
 ``compiled`` routes): ``flexsim run`` — and a sweep's batch of one, which is that run — keeps
-the numpy driver whose answers the entry-point tests pin, and loads nothing of this module.  The kernel
-compiles on its first use on a machine (numba's disk cache, ``cache=True``; it says so on
-stderr, ``_note_compile``) and loads from the cache afterwards.
+the numpy driver whose answers the entry-point tests pin, and loads nothing of this module.
+The kernel compiles on its first use on a machine (numba's disk cache, ``cache=True``; it
+says so on stderr, ``_note_compile``) and loads from the cache afterwards.
 """
 
 from __future__ import annotations
@@ -55,6 +55,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+
 import llvmlite.ir as ir
 import numpy as np
 from numba import njit, types
@@ -121,12 +122,17 @@ def run_loop_batch(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
 
 # ------------------------------------------------------------------------------- kernel ---
 
-#: how numpy's matmul sums a product on this build (OpenBLAS, measured: ``_dot``): ``SEQ``
-#: term by term (a vector times a matrix, a one-row or one-column product), ``GEMM`` fused
-#: multiply-adds from the first term (a matrix times a matrix of two or more columns),
-#: ``GEMV`` the second term, then fused multiply-adds of the first and the rest (a
-#: C-contiguous matrix times a vector)
-SEQ, GEMM, GEMV = 0, 1, 2
+#: how numpy sums a product on this build (OpenBLAS and numpy's einsum, measured: ``_dot``):
+#: ``GEMM`` fused multiply-adds from the first term (a matrix times a matrix of two or more
+#: rows and columns); ``GEMV`` the second term, then fused multiply-adds of the first and the
+#: rest (a C-contiguous matrix times a vector: bits for up to 3 terms); ``VECMAT`` a vector
+#: times a matrix (or a one-row, one-column product): the even and odd terms of each whole
+#: four in two fused chains, added, then the rest term by term (bits for up to 5 terms;
+#: OpenBLAS sums the last B mod 4 cases of a batch, and batches of fewer than four, otherwise:
+#: ``_dot``'s ``edge``, numpy's batch-versus-alone round-off); ``EINSUM``
+#: ``einsum("bi,bi->b")``: four lanes j mod 4 summed, then (0 + 2) + (1 + 3) (bits for up to 4
+#: terms).  Past those counts the sums differ from numpy's by round-off.
+GEMM, GEMV, VECMAT, EINSUM = 1, 2, 3, 4
 
 
 @intrinsic
@@ -144,27 +150,61 @@ def _fma(typingctx, a, b, c):
 
 
 @njit(inline="always")
-def _dot(mode, a, x, off):
-    """Σ_j a_j x_{off+j} summed as numpy's matmul sums it for this product (``SEQ``,
-    ``GEMM``, ``GEMV``: the loop then gives numpy's bits where OpenBLAS's kernels are the
-    measured ones; elsewhere it differs by round-off)."""
+def _dot(mode, a, x, off, edge=0):
+    """Σ_j a_j x_{off+j} summed as numpy sums this product (``GEMM``, ``GEMV``, ``VECMAT``,
+    ``EINSUM``: then the loop gives numpy's bits where its kernels are the measured ones).
+    ``edge`` (``VECMAT`` only): 0 a case in the batch's whole fours, 1 one of the last B mod 4
+    cases (summed term by term), 2 a batch of fewer than four (each four as (0 + 1) + (2 + 3))."""
     n = a.shape[0]
-    if mode == SEQ or n == 0:
-        s = 0.0
-        for j in range(n):
-            s += a[j] * x[off + j]
-        return s
+    if n == 0:
+        return 0.0
     if mode == GEMM:
         s = 0.0
         for j in range(n):
             s = _fma(a[j], x[off + j], s)
         return s
-    if n == 1:
-        return a[0] * x[off]
-    s = a[1] * x[off + 1]
-    s = _fma(a[0], x[off], s)
-    for j in range(2, n):
-        s = _fma(a[j], x[off + j], s)
+    if mode == GEMV:
+        if n == 1:
+            return a[0] * x[off]
+        s = a[1] * x[off + 1]
+        s = _fma(a[0], x[off], s)
+        for j in range(2, n):
+            s = _fma(a[j], x[off + j], s)
+        return s
+    if mode == EINSUM:
+        l0 = 0.0
+        l1 = 0.0
+        l2 = 0.0
+        l3 = 0.0
+        for j in range(n):
+            p = a[j] * x[off + j]
+            r = j % 4
+            if r == 0:
+                l0 += p
+            elif r == 1:
+                l1 += p
+            elif r == 2:
+                l2 += p
+            else:
+                l3 += p
+        return (l0 + l2) + (l1 + l3)
+    s = 0.0                                   # VECMAT (``edge``: the case's rows' kernel)
+    nb = (n // 4) * 4
+    if edge == 1:
+        nb = 0
+    if nb and edge == 0:
+        e = 0.0
+        o = 0.0
+        for j in range(0, nb, 2):
+            e = _fma(a[j], x[off + j], e)
+            o = _fma(a[j + 1], x[off + j + 1], o)
+        s = e + o
+    elif nb:
+        for j in range(0, nb, 4):
+            s += ((a[j] * x[off + j] + a[j + 1] * x[off + j + 1])
+                  + (a[j + 2] * x[off + j + 2] + a[j + 3] * x[off + j + 3]))
+    for j in range(nb, n):
+        s += a[j] * x[off + j]
     return s
 
 
@@ -189,7 +229,9 @@ def _cases(lo, hi, plant, rigid, sense, noise, est, ctl, law, steps, refs, x0, o
     S = C.shape[0]
     ne = 1 + Nc
     nc = 1 if kind == 0 else 1 + Nc
+    B = x0.shape[0]
     for b in range(lo, hi):
+        edge = 2 if B < 4 else (1 if b >= B - B % 4 else 0)
         x = x0[b].copy()
         xr = np.zeros(3)
         xr[0] = x[0]                  # rigid_start: the plant's frame angle and rate, W = 0
@@ -232,11 +274,11 @@ def _cases(lo, hi, plant, rigid, sense, noise, est, ctl, law, steps, refs, x0, o
                         x[i] = 0.0
                 # measure (SingleLinkPlant.readings; noise; resolution)
                 d0r = d0[0]
-                q = x[0] + _dot(SEQ, d0r, x, 1)
-                qd = x[n] + _dot(SEQ, d0r, x, n + 1)
+                q = x[0] + _dot(VECMAT, d0r, x, 1, edge)
+                qd = x[n] + _dot(VECMAT, d0r, x, n + 1, edge)
                 for j in range(S):
-                    y[j] = _dot(c_mode, C[j], x, 1)
-                    yd[j] = _dot(c_mode, C[j], x, n + 1)
+                    y[j] = _dot(c_mode, C[j], x, 1, edge)
+                    yd[j] = _dot(c_mode, C[j], x, n + 1, edge)
                 if noisy:
                     q = q + enc_n * NQ[m, b]
                     qd = qd + enc_rn * NQD[m, b]
@@ -247,8 +289,8 @@ def _cases(lo, hi, plant, rigid, sense, noise, est, ctl, law, steps, refs, x0, o
                     q = enc_res * np.rint(q / enc_res)
                 # estimate (û = B_M⁺ y, Eqs. 62-63; θ̂ by Eq. 27 inverted)
                 for i in range(Nc):
-                    ey[1 + i] = _dot(e_mode, E[i], y, 0)
-                    eyd[1 + i] = _dot(e_mode, E[i], yd, 0)
+                    ey[1 + i] = _dot(e_mode, E[i], y, 0, edge)
+                    eyd[1 + i] = _dot(e_mode, E[i], yd, 0, edge)
                 th = 0.0 + q
                 thd = 0.0 + qd
                 if frame:
@@ -373,7 +415,9 @@ def _model(kind, Nc, I1, Sm, km, d0, g, c, f, y, yd, vdd, Su):
     for i in range(Nc):
         uSu += y[1 + i] * Su[i]
         udSu += yd[1 + i] * Su[i]
-    if kind == 2:             # Eq. 29: M' = I_1 + ûSû, G' = 2θ̇ û̇·Sû + f·ü̂
+    if kind == 2:             # Eq. 29: M' = I_1 + ûSû, G' = 2θ̇ û̇·Sû + f·ü̂ (einsum's sums)
+        uSu = _dot(EINSUM, Su, y, 1)
+        udSu = _dot(EINSUM, Su, yd, 1)
         return I1 + uSu, 2.0 * th_d * udSu + _dot(GEMV, f, vdd, 0)
     # Eq. 28 in closed form: θ̈ at T = 0 and T = 1 (single_link._accelerations_T)
     a0 = _theta_dd(0.0, Nc, I1, km, d0, g, c, y, th_d, uSu, udSu, Su)
@@ -464,12 +508,12 @@ def _pack(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int, re: int) -> tuple:
     S = C.shape[0]
     sps = cl.steps_per_sample
     n_samp = n_steps // sps + 1
-    sense = (C, SEQ if S == 1 else GEMM, bool(cl.noisy), float(cl.enc_noise[0]), float(cl.enc_rate_noise[0]),
-             float(cl.enc_resolution[0]), _c(np.broadcast_to(ls.noise, (S,))),
-             _c(np.broadcast_to(ls.rate_noise, (S,))))
+    sense = (C, VECMAT if S == 1 else GEMM, bool(cl.noisy), float(cl.enc_noise[0]),
+             float(cl.enc_rate_noise[0]), float(cl.enc_resolution[0]),
+             _c(np.broadcast_to(ls.noise, (S,))), _c(np.broadcast_to(ls.rate_noise, (S,))))
     Nc = ls.n_c
     E = _c(ls.extractor.E if ls.extractor is not None else np.zeros((Nc, S)))
-    est = (Nc, E, SEQ if Nc == 1 else GEMM, _c(ls.slope_B), cl.feedback == "frame")
+    est = (Nc, E, VECMAT if Nc == 1 else GEMM, _c(ls.slope_B), cl.feedback == "frame")
     kind = MODELS[cl.kind]
     if kind == 0:
         I1 = float(cl.control.I1)
