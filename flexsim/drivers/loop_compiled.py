@@ -438,6 +438,43 @@ def _theta_dd(T, Nc, I1, km, d0, g, c, y, th_d, uSu, udSu, Su):
     return (Ft - gs) / ((I1 + uSu) - c)
 
 
+@njit(cache=True, error_model="numpy")
+def _products(mode, A, X, edge):
+    """Row i of A (K, n) against column b of X (n, B) by ``_dot`` (``sums_match_numpy``)."""
+    K, B = A.shape[0], X.shape[1]
+    out = np.empty((K, B))
+    col = np.empty(X.shape[0])
+    for b in range(B):
+        for j in range(X.shape[0]):
+            col[j] = X[j, b]
+        e = 2 if B < 4 else (1 if b >= B - B % 4 else 0) if edge else 0
+        for i in range(K):
+            out[i, b] = _dot(mode, A[i], col, 0, e)
+    return out
+
+
+def sums_match_numpy(seed: int = 0) -> bool:
+    """Whether ``_dot`` sums as this machine's numpy does (its BLAS's kernels are the measured
+    ones: then the compiled loop gives the numpy driver's bits, tested): the products of the
+    kinds and sizes the loop evaluates, on random numbers, batches of 2 to 9."""
+    rng = np.random.default_rng(seed)
+    for B in (2, 3, 5, 9):
+        for n in (1, 2, 3, 4, 5):
+            A, X = rng.standard_normal((3, n)), rng.standard_normal((n, B))
+            if not np.array_equal(A @ X, _products(GEMM, A, X, False)):
+                return False
+            if not np.array_equal(A[0] @ X, _products(VECMAT, A[:1], X, True)[0]):
+                return False
+            if n <= 3 and not np.array_equal(np.ascontiguousarray(X.T) @ A[0],
+                                              _products(GEMV, A[:1], X, False)[0]):
+                return False
+            if n <= 4 and not np.array_equal(
+                    np.einsum("bi,bi->b", np.ascontiguousarray(X.T), np.tile(A[0], (B, 1))),
+                    _products(EINSUM, A[:1], X, False)[0]):
+                return False
+    return True
+
+
 # ------------------------------------------------------------------------------- driver ---
 
 def _c(a, dtype=float) -> np.ndarray:
