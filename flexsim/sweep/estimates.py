@@ -21,7 +21,14 @@ import numpy as np
 
 from flexsim.errors import ScenarioError
 from flexsim.sweep.kernel import BatchResult, run_batch_task
-from flexsim.sweep.plan import DEFAULT_BATCH, Batch, case_specs, make_batches, plan_cases
+from flexsim.sweep.plan import (
+    DEFAULT_BATCH,
+    Batch,
+    GroupBatch,
+    case_specs,
+    make_batches,
+    plan_cases,
+)
 
 #: cases per batch when the logs are kept for the estimates (a log of 1,000 records of the
 #: seed link is ~0.2 MB)
@@ -118,6 +125,8 @@ def _run_variant(sweep, ids: list[int], overrides: tuple[str, ...]) -> list[Any]
     for b in make_batches(cases, min(DEFAULT_BATCH, ESTIMATE_BATCH), keep_histories=True):
         if isinstance(b, Batch):     # a single-link batch: whether a case diverged is the
             b = replace(b, monitors=False)   # kernel's (below); the logs' datasets suffice
+        elif isinstance(b, GroupBatch):      # closed loops: the logs and whether each
+            b = replace(b, metrics=False)    # diverged, no summary columns
         rb = run_batch_task(b)
         for cid, lg, bad in zip(rb.case_ids, rb.logs, rb.metrics["diverged"]):
             out[int(cid)] = None if bad else lg

@@ -622,7 +622,9 @@ def run_group_task(batch: GroupBatch) -> BatchResult:
         plant = case_plant(Case(-1, sys_, batch.kind))
         steps += n_done
         lengths = np.array([L.length for L in plant.scenario.spec.links])
-        if not ok:
+        if not batch.metrics:            # an estimate's variant: its log and whether it
+            bad[j] = not ok              # diverged (``GroupBatch.metrics``)
+        elif not ok:
             bad[j] = True
             m["diverged_at_s"][j] = n_done * plant.dt
             try:  # a diverged case keeps its inputs (targets, maneuver time), as batches do

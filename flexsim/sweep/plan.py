@@ -723,6 +723,9 @@ class GroupBatch:
     kind: str
     systems: tuple[Any, ...]
     keep: bool = False
+    #: the summary columns of each case (False: only ``diverged``, an estimate's variant,
+    #: whose log is what is read: ``flexsim.sweep.estimates``)
+    metrics: bool = True
 
     @property
     def size(self) -> int:
