@@ -150,48 +150,36 @@ def _fma(typingctx, a, b, c):
 
 
 @njit(inline="always")
-def _dot(mode, a, x, off, edge=0):
-    """Σ_j a_j x_{off+j} summed as numpy sums this product (``GEMM``, ``GEMV``, ``VECMAT``,
-    ``EINSUM``: then the loop gives numpy's bits where its kernels are the measured ones).
-    ``edge`` (``VECMAT`` only): 0 a case in the batch's whole fours, 1 one of the last B mod 4
-    cases (summed term by term), 2 a batch of fewer than four (each four as (0 + 1) + (2 + 3))."""
+def _gemm(a, x, off):
+    """Σ_j a_j x_{off+j} as ``GEMM``: fused multiply-adds from the first term."""
+    s = 0.0
+    for j in range(a.shape[0]):
+        s = _fma(a[j], x[off + j], s)
+    return s
+
+
+@njit(inline="always")
+def _gemv(a, x, off):
+    """As ``GEMV``: the second term, then fused multiply-adds of the first and the rest."""
     n = a.shape[0]
     if n == 0:
         return 0.0
-    if mode == GEMM:
-        s = 0.0
-        for j in range(n):
-            s = _fma(a[j], x[off + j], s)
-        return s
-    if mode == GEMV:
-        if n == 1:
-            return a[0] * x[off]
-        s = a[1] * x[off + 1]
-        s = _fma(a[0], x[off], s)
-        for j in range(2, n):
-            s = _fma(a[j], x[off + j], s)
-        return s
-    if mode == EINSUM:
-        l0 = 0.0
-        l1 = 0.0
-        l2 = 0.0
-        l3 = 0.0
-        for j in range(n):
-            p = a[j] * x[off + j]
-            r = j % 4
-            if r == 0:
-                l0 += p
-            elif r == 1:
-                l1 += p
-            elif r == 2:
-                l2 += p
-            else:
-                l3 += p
-        return (l0 + l2) + (l1 + l3)
-    s = 0.0                                   # VECMAT (``edge``: the case's rows' kernel)
-    nb = (n // 4) * 4
-    if edge == 1:
-        nb = 0
+    if n == 1:
+        return a[0] * x[off]
+    s = a[1] * x[off + 1]
+    s = _fma(a[0], x[off], s)
+    for j in range(2, n):
+        s = _fma(a[j], x[off + j], s)
+    return s
+
+
+@njit(inline="always")
+def _vecmat(a, x, off, edge):
+    """As ``VECMAT``; ``edge``: 0 a case in the batch's whole fours, 1 one of the last B mod 4
+    cases (term by term), 2 a batch of fewer than four (each four as (0 + 1) + (2 + 3))."""
+    n = a.shape[0]
+    s = 0.0
+    nb = 0 if edge == 1 else (n // 4) * 4
     if nb and edge == 0:
         e = 0.0
         o = 0.0
@@ -206,6 +194,41 @@ def _dot(mode, a, x, off, edge=0):
     for j in range(nb, n):
         s += a[j] * x[off + j]
     return s
+
+
+@njit(inline="always")
+def _einsum(a, x, off):
+    """As ``EINSUM``: four lanes j mod 4, then (0 + 2) + (1 + 3)."""
+    l0 = 0.0
+    l1 = 0.0
+    l2 = 0.0
+    l3 = 0.0
+    for j in range(a.shape[0]):
+        p = a[j] * x[off + j]
+        r = j % 4
+        if r == 0:
+            l0 += p
+        elif r == 1:
+            l1 += p
+        elif r == 2:
+            l2 += p
+        else:
+            l3 += p
+    return (l0 + l2) + (l1 + l3)
+
+
+@njit(inline="always")
+def _dot(mode, a, x, off, edge=0):
+    """Σ_j a_j x_{off+j} summed as numpy sums a product of the kind ``mode`` (``GEMM``,
+    ``GEMV``, ``VECMAT``, ``EINSUM``): then the loop gives numpy's bits where its kernels are
+    the measured ones."""
+    if mode == GEMM:
+        return _gemm(a, x, off)
+    if mode == GEMV:
+        return _gemv(a, x, off)
+    if mode == EINSUM:
+        return _einsum(a, x, off)
+    return _vecmat(a, x, off, edge)
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
@@ -274,11 +297,15 @@ def _cases(lo, hi, plant, rigid, sense, noise, est, ctl, law, steps, refs, x0, o
                         x[i] = 0.0
                 # measure (SingleLinkPlant.readings; noise; resolution)
                 d0r = d0[0]
-                q = x[0] + _dot(VECMAT, d0r, x, 1, edge)
-                qd = x[n] + _dot(VECMAT, d0r, x, n + 1, edge)
+                q = x[0] + _vecmat(d0r, x, 1, edge)
+                qd = x[n] + _vecmat(d0r, x, n + 1, edge)
                 for j in range(S):
-                    y[j] = _dot(c_mode, C[j], x, 1, edge)
-                    yd[j] = _dot(c_mode, C[j], x, n + 1, edge)
+                    if c_mode == GEMM:
+                        y[j] = _gemm(C[j], x, 1)
+                        yd[j] = _gemm(C[j], x, n + 1)
+                    else:
+                        y[j] = _vecmat(C[j], x, 1, edge)
+                        yd[j] = _vecmat(C[j], x, n + 1, edge)
                 if noisy:
                     q = q + enc_n * NQ[m, b]
                     qd = qd + enc_rn * NQD[m, b]
@@ -289,13 +316,17 @@ def _cases(lo, hi, plant, rigid, sense, noise, est, ctl, law, steps, refs, x0, o
                     q = enc_res * np.rint(q / enc_res)
                 # estimate (û = B_M⁺ y, Eqs. 62-63; θ̂ by Eq. 27 inverted)
                 for i in range(Nc):
-                    ey[1 + i] = _dot(e_mode, E[i], y, 0, edge)
-                    eyd[1 + i] = _dot(e_mode, E[i], yd, 0, edge)
+                    if e_mode == GEMM:
+                        ey[1 + i] = _gemm(E[i], y, 0)
+                        eyd[1 + i] = _gemm(E[i], yd, 0)
+                    else:
+                        ey[1 + i] = _vecmat(E[i], y, 0, edge)
+                        eyd[1 + i] = _vecmat(E[i], yd, 0, edge)
                 th = 0.0 + q
                 thd = 0.0 + qd
                 if frame:
-                    th = th - _dot(GEMV, slope_B, ey, 1)
-                    thd = thd - _dot(GEMV, slope_B, eyd, 1)
+                    th = th - _gemv(slope_B, ey, 1)
+                    thd = thd - _gemv(slope_B, eyd, 1)
                 ey[0] = th
                 eyd[0] = thd
                 if kind == 2:         # top-row: ü̂ over the last sample (0 at the first)
@@ -306,20 +337,21 @@ def _cases(lo, hi, plant, rigid, sense, noise, est, ctl, law, steps, refs, x0, o
                 for i in range(nc):
                     yc[i] = ey[i]
                     ycd[i] = eyd[i]
-                Mm, Gm = _model(kind, nc - 1, I1c, Sc, kc, d0c, gcc, cc, fc, yc, ycd, vdd, Su)
                 sing = False
-                if predict:
-                    for j in range(delay):
+                Mm = 1.0
+                Gm = 0.0
+                for j in range(delay + 1 if predict else 1):
+                    if j:             # Eq. 25 under the j-th queued torque, then the model
                         if Mm == 0.0:
                             sing = True
-                        F = (pend[j] - Gm) / Mm
+                        F = (pend[j - 1] - Gm) / Mm
                         th_p = yc[0] + h * ycd[0] + hh * F
                         yc[0] = th_p
                         ycd[0] = ycd[0] + h * F
                         for i in range(1, nc):
                             yc[i] += h * ycd[i]
-                        Mm, Gm = _model(kind, nc - 1, I1c, Sc, kc, d0c, gcc, cc, fc, yc, ycd,
-                                        vdd, Su)
+                    Mm, Gm = _model(kind, nc - 1, I1c, Sc, kc, d0c, gcc, cc, fc, yc, ycd, vdd,
+                                    Su)
                 r_, rd_, rdd_ = refs[m, 0], refs[m, 1], refs[m, 2]
                 if lw == 0:           # Eq. 26 against the reference at t_eval + h
                     if Mm == 0.0:
@@ -366,7 +398,7 @@ def _cases(lo, hi, plant, rigid, sense, noise, est, ctl, law, steps, refs, x0, o
                 xrs[i] = xr[i]
             for stg in range(4):
                 for kk in range(K):          # np.matmul(Q, u): BLAS's FMAs in its order
-                    U[kk] = _dot(GEMM, Q[kk], xs, 1)
+                    U[kk] = _gemm(Q[kk], xs, 1)
                 uSu = 0.0
                 udSu = 0.0
                 for i in range(N):
@@ -409,16 +441,16 @@ def _model(kind, Nc, I1, Sm, km, d0, g, c, f, y, yd, vdd, Su):
         return I1, 0.0
     th_d = yd[0]
     for i in range(Nc):
-        Su[i] = _dot(GEMM, Sm[i], y, 1)
+        Su[i] = _gemm(Sm[i], y, 1)
     uSu = 0.0
     udSu = 0.0
     for i in range(Nc):
         uSu += y[1 + i] * Su[i]
         udSu += yd[1 + i] * Su[i]
     if kind == 2:             # Eq. 29: M' = I_1 + ûSû, G' = 2θ̇ û̇·Sû + f·ü̂ (einsum's sums)
-        uSu = _dot(EINSUM, Su, y, 1)
-        udSu = _dot(EINSUM, Su, yd, 1)
-        return I1 + uSu, 2.0 * th_d * udSu + _dot(GEMV, f, vdd, 0)
+        uSu = _einsum(Su, y, 1)
+        udSu = _einsum(Su, yd, 1)
+        return I1 + uSu, 2.0 * th_d * udSu + _gemv(f, vdd, 0)
     # Eq. 28 in closed form: θ̈ at T = 0 and T = 1 (single_link._accelerations_T)
     a0 = _theta_dd(0.0, Nc, I1, km, d0, g, c, y, th_d, uSu, udSu, Su)
     a1 = _theta_dd(1.0, Nc, I1, km, d0, g, c, y, th_d, uSu, udSu, Su)
@@ -433,7 +465,7 @@ def _theta_dd(T, Nc, I1, km, d0, g, c, y, th_d, uSu, udSu, Su):
     Ft = T - 2.0 * th_d * udSu
     gs = 0.0
     for i in range(Nc):
-        ku = _dot(GEMM, km[i], y, 1)
+        ku = _gemm(km[i], y, 1)
         gs += g[i] * (T * d0[i] - ku + th_d * th_d * Su[i])
     return (Ft - gs) / ((I1 + uSu) - c)
 
