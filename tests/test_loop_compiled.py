@@ -102,7 +102,7 @@ def _assert_same(a, b, bits: bool) -> None:
 @pytest.mark.parametrize("name, overrides, values", COMBOS)
 def test_compiled_loop_equals_the_numpy_driver(name, overrides, values):
     cl, x0 = _batch(name, overrides, values)
-    assert LC.applies(cl) and LC.compiled(cl, x0.shape[0])
+    assert LC.applies(cl)
     with np.errstate(all="ignore"):
         ref = run_chain_closed_loop(cl, x0, cl.n_steps, cl.record_every)
     got = LC.run_compiled_loop(cl, x0, cl.n_steps, cl.record_every)
@@ -121,13 +121,25 @@ def test_the_combinations_reach_divergence_and_stop():
     assert stop.traj.t.size == (stop.traj.n_done - 1) // cl.record_every + 1
 
 
-def test_routing_is_one_predicate():
-    """The compiled loop takes the single link's loops of two or more cases; a batch of one
-    (what ``flexsim run`` runs) and the loops it does not cover (the chains, the nonlinear
-    chain of the defaults, the laws pd and lqg) stay on the numpy driver, and it refuses them
-    when called directly."""
+def test_routing_is_one_predicate(monkeypatch):
+    """The compiled loop takes the single link's loops of two or more cases once it is loaded,
+    or once this process's closed-loop work pays for loading it (or for compiling it, a
+    cold cache); a batch of one (what ``flexsim run`` runs) and the loops it does not cover
+    (the chains, the nonlinear chain of the defaults, full actuation) stay on the numpy
+    driver, and it refuses them when called directly."""
     cl, x0 = _batch("closed_loop_fig11_modal3", [], WEIGHTS[:2])
-    assert LC.compiled(cl, 2) and not LC.compiled(cl, 1)
+    assert not LC.compiled(cl, 1, 10**9)
+    LC.run_compiled_loop(cl, x0, 1, 1)                    # loaded: every batch of two
+    assert LC.compiled(cl, 2, 1)
+    monkeypatch.setattr(LC, "_loaded", lambda: False)    # as in a process that has not
+    monkeypatch.setattr(LC, "_rented", [0])              # loaded it yet
+    monkeypatch.setattr(LC, "not_cached", lambda k: False)
+    assert not LC.compiled(cl, 100, LC.LOAD_PAYS // 200)  # half of what pays for the load
+    assert LC.compiled(cl, 100, LC.LOAD_PAYS // 200)      # the rest: it loads
+    monkeypatch.setattr(LC, "_rented", [0])
+    monkeypatch.setattr(LC, "not_cached", lambda k: True)   # a cold cache: the compile
+    assert not LC.compiled(cl, 100, LC.LOAD_PAYS // 100)
+    assert LC.compiled(cl, 1000, LC.COMPILE_PAYS // 1000)
     for name, ov in (("closed_loop_fig11_modal3", ["model.kinematics=exact",
                                                    "model.kinetic_energy=full",
                                                    "model.orientation_constraints=true"]),
@@ -156,6 +168,8 @@ def test_gain_sweep_rows_equal_flexsim_run(tmp_path, monkeypatch):
         return orig(cl, x0, *a, **k)
 
     monkeypatch.setattr(LC, "run_compiled_loop", counted)
+    monkeypatch.setattr(LC, "LOAD_PAYS", 0)          # small batches: compiled all the same
+    monkeypatch.setattr(LC, "COMPILE_PAYS", 0)
     weights = (5e4, 2.5e5, 1e6)
     vary = ["controller.weights.position=" + ",".join(f"{w:g}" for w in weights)]
     flexsim.run_sweep(FIG11, tmp_path / "c", vary, [SHORT], workers=1, plots=False)

@@ -24,15 +24,22 @@ same for the closed-form single link (``SingleLinkPlant``, Eqs. 54-55) in one nu
 5. the delay queue of d samples and the zero-order hold; between samples the RK4 steps of the
    plant and of the rigid link I_1 θ̈ = T under the held torque.
 
-Every operation is the numpy driver's, in its order; the sums that numpy hands to BLAS (the
-products Q u of ``single_link.rhs``, the sensors' C u, B_M⁺ y, the control model's S û) are
-summed here term by term, so a case differs from the numpy loop by round-off: measured on the
-Fig. 11 loop and every law, model, feedback and sensor combination below, ≤ 3e-14 relative over
-a 1-s run (tests/test_loop_compiled.py asserts 1e-11).  A case's numbers depend on that case
-alone: each case runs on its own (``_cases`` walks them in order), so the batch stops where the
-numpy driver stops it — at the first sample where every case has ended (its plant state not
-finite: zeroed from there, as ``_end_diverged`` does) or where some case's 1×1 control model is
-singular (numpy's ``LinAlgError``) — and the records are cut there (``_assemble``).
+Every operation is the numpy driver's, in its order, and the sums that numpy hands to BLAS or
+to ``einsum`` (the products Q u of ``single_link.rhs``, the encoder's φ'(0)·u, the sensors' C u,
+B_M⁺ y, the slopes' φ'(0)·û, the control model's S û and k û) are summed in the orders this
+machine's numpy sums them (measured: ``GEMM``, ``GEMV``, ``VECMAT``, ``EINSUM``; OpenBLAS's
+fused multiply-adds included, with ``llvm.fma``, and its kernel for the last B mod 4 cases of
+a batch): a batch gives the numpy driver's records bit for bit (tested over every law, model,
+feedback, delay and sensor set below, plants of 1 to 5 modes and batches of 2 to 6), where
+``sums_match_numpy`` holds.  Past the measured sizes (a plant of 6 or more modes, 4 or more
+control modes), or on a numpy whose BLAS sums otherwise, a case differs from the numpy driver
+by round-off, as the numpy driver's own case in a batch differs from the case alone: 4.7e-12 of
+the state and 9.8e-12 of the torque on the Fig. 11 loop, which feeds round-off back at the
+velocity gain C1 ≈ 1/h (measured; tests/test_loop_compiled.py asserts 1e-11 there).  Each case
+runs on its own (``_cases`` walks them in order), so the batch stops where the numpy driver
+stops it — at the first sample where every case has ended (its plant state not finite: zeroed
+from there, as ``_end_diverged`` does) or where some case's 1×1 control model is singular
+(numpy's ``LinAlgError``) — and the records are cut there (``_assemble``).
 
 What it covers (``applies``, the one routing predicate): the single-link closed form with its
 rigid comparison link, no point torquers, the laws ``pointwise-optimal`` and
@@ -103,19 +110,45 @@ def applies(cl: ChainClosedLoop) -> bool:
 #: runs case by case, tests/test_entry_points.py); a batch of several differs from its cases
 #: run alone by round-off on either path (BLAS's kernels depend on the batch's size)
 MIN_CASES = 2
+#: case-steps of closed loops this process ran on the numpy driver after which it loads the
+#: kernel from numba's disk cache (~0.7 s in a process that has used no numba kernel yet,
+#: measured at load 2.7: numba's own start and the load; the numpy driver costs ~3 µs per
+#: case-step of the Fig. 11 loop, the kernel ~0.7 µs): a small sweep does not wait for it, a
+#: batch of 100 cases of 1,000 steps takes it at once
+LOAD_PAYS = 100_000
+#: and after which it compiles the kernel where the disk cache lacks it (its first use on a
+#: machine, ~10 s at load 2.7, measured; paid once: later sweeps load it): about the numpy
+#: driver's cost of 500 cases of 1,000 steps, so that tests and small studies never compile
+#: it and a real gain sweep compiles it in its first process
+COMPILE_PAYS = 500_000
+#: case-steps this process ran on the numpy driver while the kernel was not loaded
+_rented = [0]
 
 
-def compiled(cl: ChainClosedLoop, B: int) -> bool:
-    """The routing predicate of a sweep's closed-loop batch of B cases: the compiled loop
-    where it ``applies`` and B >= ``MIN_CASES``, else the numpy driver."""
-    return B >= MIN_CASES and applies(cl)
+def compiled(cl: ChainClosedLoop, B: int, n_steps: int = 0) -> bool:
+    """The routing predicate of a sweep's closed-loop batch of B cases of ``n_steps`` steps:
+    the compiled loop where it ``applies``, B >= ``MIN_CASES`` and the kernel is loaded or
+    worth loading (this process's closed-loop work, this batch's included, past ``LOAD_PAYS``
+    case-steps, or ``COMPILE_PAYS`` where it must compile first); else the numpy driver.
+    Either path gives the same records (bit for bit where ``sums_match_numpy``)."""
+    if B < MIN_CASES or not applies(cl):
+        return False
+    if _loaded():
+        return True
+    _rented[0] += B * max(int(n_steps), 0)
+    return _rented[0] >= (COMPILE_PAYS if not_cached(_cases) else LOAD_PAYS)
+
+
+def _loaded() -> bool:
+    """Whether this process has the kernel loaded (or compiled) already."""
+    return bool(_cases.signatures)
 
 
 def run_loop_batch(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
                    record_every: int = 1) -> ChainClosedLoopTrajectory:
     """A sweep's batch of closed loops x0 (B, n_state): compiled where ``compiled``, else the
-    numpy driver (the same records to round-off)."""
-    if compiled(cl, np.shape(x0)[0]):
+    numpy driver (the same records)."""
+    if compiled(cl, np.shape(x0)[0], n_steps):
         return run_compiled_loop(cl, x0, n_steps, record_every)
     return run_chain_closed_loop(cl, x0, n_steps, record_every)
 
@@ -617,7 +650,7 @@ def _pack(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int, re: int) -> tuple:
 def _note_compile() -> float | None:
     """Say on stderr that the kernel compiles (its first use on this machine); the start
     time, or None where it loads from numba's cache or is loaded already."""
-    if _cases.signatures or not not_cached(_cases):
+    if _loaded() or not not_cached(_cases):
         return None
     print("note: compiling the sweep's closed-loop kernel (first use on this machine)",
           file=sys.stderr, flush=True)
