@@ -10,7 +10,8 @@ slope sensors, the pointwise-optimal law with its delay predicted) over its posi
   whether their records are bit-equal.
 * **The whole command** (``--command``): ``flexsim sweep ... --vary
   controller.weights.position=log:1e4:1e6:N --no-plots`` with and without ``--no-estimates``,
-  wall time; the numpy driver's numbers come from the same command on a checkout without the
+  wall time and CPU time (the command and its worker processes: less sensitive to the
+  load); the numpy driver's numbers come from the same command on a checkout without the
   compiled loop (``--before PATH``: its root, run with ``PYTHONPATH=PATH``), alternated with
   this one so that both see the same load.
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import tempfile
@@ -79,13 +81,16 @@ def command(n: int, workers: int, before: str | None, repeats: int) -> None:
                             f"controller.weights.position=log:1e4:1e6:{n}", "--no-plots",
                             "--out", f"{tmp}/o", "--workers", str(workers), *extra]
                     env = dict(os.environ, PYTHONPATH=root)
+                    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
                     t0 = time.perf_counter()
                     subprocess.run(args, cwd=root, env=env, check=True,
                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                     wall = time.perf_counter() - t0
+                    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
                 what = " ".join(extra) or "(estimates)"
-                print(f"{tag:6s} {n} cases, {workers} workers {what:16s} {wall:6.2f} s wall  "
-                      f"({load()})")
+                print(f"{tag:6s} {n} cases, {workers} workers {what:16s} {wall:6.2f} s wall "
+                      f"{cpu:6.2f} s CPU (the command and its workers)  ({load()})")
 
 
 def main() -> None:
