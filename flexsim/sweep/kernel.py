@@ -501,7 +501,8 @@ def _run_group(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
     """(log, steps done, finished) per case of a batch run with its own driver: closed loops
     of one controller batched along the case axis (the closed-loop driver,
     ``flexsim.drivers.closed_loop_chain.run_chain_closed_loop``, or its compiled twin where
-    ``flexsim.drivers.loop_compiled.applies``), every other kind case by case;
+    ``flexsim.drivers.loop_compiled.compiled`` routes there: the same records), every other
+    kind case by case;
     every case's log goes through ``flexsim.system.run_system`` (what ``flexsim run`` does:
     monitors,
     divergence policy)."""
