@@ -81,6 +81,7 @@ from flexsim.model.kernel_policy import not_cached
 from flexsim.model.plant import SingleLinkPlant
 from flexsim.model.rk4_numba import rk4_stage
 from flexsim.model.single_link import rhs_constants
+from flexsim.model.single_link_numba import eqs_54_55
 from flexsim.model.tableau import RK4
 
 #: the control models the kernel evaluates (``ChainClosedLoop.kind``), by code
@@ -432,33 +433,7 @@ def _cases(lo, hi, plant, rigid, sense, noise, est, ctl, law, steps, refs, x0, o
             for stg in range(4):
                 for kk in range(K):          # np.matmul(Q, u): BLAS's FMAs in its order
                     U[kk] = _gemm(Q[kk], xs, 1)
-                uSu = 0.0
-                udSu = 0.0
-                for i in range(N):
-                    uSu += xs[1 + i] * U[i]
-                    udSu += xs[n + 1 + i] * U[i]
-                th_d = xs[n]
-                th2 = th_d * th_d
-                num = T * a
-                if N:
-                    num += U[3 * N]
-                    num -= th2 * U[3 * N + 1]
-                    udSu *= th_d
-                    num -= 2.0 * udSu
-                uSu += den0
-                num /= uSu
-                for i in range(n):
-                    kb[i] = xs[n + i]
-                kb[n] = num
-                w = th_d
-                for i in range(N):
-                    od = bv[i] * T
-                    od -= U[N + i]
-                    od += th2 * U[2 * N + i]
-                    od -= gc[i] * num
-                    kb[n + 1 + i] = od
-                    w += d0[0, i] * xs[n + 1 + i]
-                kb[2 * n] = T * w
+                eqs_54_55(N, n, xs, U, T, a, den0, bv, gc, d0[0], kb)
                 kbr[0] = xrs[1]
                 kbr[1] = T * a_r / den0_r
                 kbr[2] = T * xrs[1]

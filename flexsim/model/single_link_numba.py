@@ -265,6 +265,41 @@ def _block(b0, N, Q, a, bv, gc, d0, den0, phiL, kind, A, T, tab_t, tab_f, x0, dt
     return True
 
 
+@njit(inline="always")
+def eqs_54_55(N, n, xs, U, tq, al, dl, bv, gc, d0, kb):
+    """ẋ of the single link at the stage state xs under the torque tq into kb (Eqs. 54-55:
+    ``single_link.rhs``'s operations in its order), from the products U = Q u, which the
+    caller sums in its own order (this kernel as numpy's loop does; ``flexsim.drivers.
+    loop_compiled`` as its BLAS does); al, dl, bv, gc, d0: ``rhs_constants``."""
+    uSu = 0.0
+    udSu = 0.0
+    for i in range(N):
+        uSu += xs[1 + i] * U[i]
+        udSu += xs[n + 1 + i] * U[i]
+    th_d = xs[n]
+    th2 = th_d * th_d
+    num = tq * al
+    if N:
+        num += U[3 * N]
+        num -= th2 * U[3 * N + 1]
+        udSu *= th_d
+        num -= 2.0 * udSu
+    uSu += dl
+    num /= uSu
+    for i in range(n):
+        kb[i] = xs[n + i]
+    kb[n] = num
+    w = th_d
+    for i in range(N):
+        od = bv[i] * tq
+        od -= U[N + i]
+        od += th2 * U[2 * N + i]
+        od -= gc[i] * num
+        kb[n + 1 + i] = od
+        w += d0[i] * xs[n + 1 + i]
+    kb[2 * n] = tq * w
+
+
 @njit(cache=True, error_model="numpy", nogil=True)
 def _run(lo, hi, md, pr, x0, st, fl, outs):
     """The cases lo <= b < hi one by one, in order (``run_cases`` runs chunks of them on
@@ -322,33 +357,7 @@ def _run(lo, hi, md, pr, x0, st, fl, outs):
                         uj = xs[1 + j]
                         for k in range(K):
                             U[k] += q[k, j] * uj
-                    uSu = 0.0
-                    udSu = 0.0
-                    for i in range(N):
-                        uSu += xs[1 + i] * U[i]
-                        udSu += xs[n + 1 + i] * U[i]
-                    th_d = xs[n]
-                    th2 = th_d * th_d
-                    num = tq * al
-                    if N:
-                        num += U[3 * N]
-                        num -= th2 * U[3 * N + 1]
-                        udSu *= th_d
-                        num -= 2.0 * udSu
-                    uSu += dl
-                    num /= uSu
-                    for i in range(n):
-                        kb[i] = xs[n + i]
-                    kb[n] = num
-                    w = th_d
-                    for i in range(N):
-                        od = bvl[i] * tq
-                        od -= U[N + i]
-                        od += th2 * U[2 * N + i]
-                        od -= gcl[i] * num
-                        kb[n + 1 + i] = od
-                        w += d0l[i] * xs[n + 1 + i]
-                    kb[2 * n] = tq * w
+                    eqs_54_55(N, n, xs, U, tq, al, dl, bvl, gcl, d0l, kb)
                     rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)   # rk4.rk_step's combinations
                 check = s % chk == 0 or s == n_steps
                 finite = True
