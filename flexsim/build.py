@@ -257,6 +257,23 @@ def _run_nonlinear(ps: Any) -> Any:
     return run_nonlinear(ps)
 
 
+def _prescribe_exact(scenario: Scenario, own_build: Callable[[Scenario], Any]) -> Any:
+    """The exact engine started on its law: its own build, whose plant carries the law as a
+    constraint of its joint (``flexsim.drivers.exact_run.ExactPrescribedPlant``)."""
+    from flexsim.drivers.prescribed_engines import PrescribedSystem
+
+    system = own_build(scenario)
+    return PrescribedSystem(system, system.plant.motion, tuple(system.warnings))
+
+
+def _run_exact_prescribed(ps: Any) -> Any:
+    """``flexsim.drivers.exact_run.simulate_exact``: converged over its segment levels, as the
+    exact engine's open loop."""
+    from flexsim.drivers.exact_run import simulate_exact
+
+    return simulate_exact(ps.system)
+
+
 @dataclass(frozen=True)
 class Engine:
     """One physics engine (module docstring): ``build`` (Scenario -> its built open-loop run),
@@ -294,7 +311,8 @@ ENGINES: dict[str, Engine] = {e.name: e for e in (
            kernels="the nonlinear chain's", campbell=_chain_campbell,
            prescribe=_prescribe_nonlinear, run_prescribed=_run_nonlinear),
     Engine("exact", _build_exact, _build_chain, loop_plant=_exact_plant, rate_eps=1e-6,
-           campbell=_exact_campbell),
+           campbell=_exact_campbell, prescribe=_prescribe_exact,
+           run_prescribed=_run_exact_prescribed),
 )}
 
 

@@ -11,10 +11,11 @@ gives its build, driver and summary):
 ``closed-loop``        a controller, on any arm and either engine (the one closed-loop driver,
                        ``flexsim.drivers.closed_loop_chain``: the single link's closed form, the
                        modal chain or the exact engine as the plant)
-``exact``              ``model.engine: exact`` without a controller: the geometrically exact
-                       plant (built by ``flexsim.build.build``, run by
-                       ``flexsim.drivers.exact_run``), open loop or prescribed
-``prescribed``         ``input.prescribe`` (``flexsim.drivers.prescribed``)
+``exact``              ``model.engine: exact`` without a controller, open loop: the
+                       geometrically exact plant (built by ``flexsim.build.build``, run by
+                       ``flexsim.drivers.exact_run``)
+``prescribed``         ``input.prescribe`` on any engine (``flexsim.drivers.prescribed``: the
+                       ``prescribe`` and ``run_prescribed`` of the engine's record)
 ``chain``              open loop on the modal chain (``flexsim.build.build``: its engine's
                        builder, ``flexsim.build_chain``)
 ``single-link``        open loop on the closed form of Eqs. 54-55 (``flexsim.build.build``)

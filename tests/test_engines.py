@@ -136,7 +136,7 @@ def test_prescribed_motion_is_the_records_and_refused_where_an_engine_has_none()
     from flexsim.drivers.prescribed import build_prescribed, simulate_prescribed
 
     assert {n for n, r in ENGINES.items() if r.prescribe is not None} == {
-        "single-link", "nonlinear-chain"}
+        "single-link", "nonlinear-chain", "exact"}
     assert all((r.prescribe is None) == (r.run_prescribed is None) for r in ENGINES.values())
     spin = ("simulation.duration=0.05",)
     ps = build_prescribed(_sc("spinup_4_stiffening", *spin))
@@ -145,7 +145,10 @@ def test_prescribed_motion_is_the_records_and_refused_where_an_engine_has_none()
                               "model.kinetic_energy=full"))
     assert engine_of(nl.system) is ENGINES["nonlinear-chain"]
     # the drive torque at t = 0: the law starts at rest (q̈(0) = 0) on an undeformed link
-    for p in (ps, nl):
+    ex = build_prescribed(_sc("spinup_4_stiffening", *spin, "model.engine=exact",
+                              "model.segments=4"))
+    assert engine_of(ex.system) is ENGINES["exact"]
+    for p in (ps, nl, ex):
         assert abs(float(np.asarray(simulate_prescribed(p)["torque"])[0, 0])) < 1e-12
     # the paper's modal chain has no prescribed motion: refused naming the key
     from flexsim.errors import ScenarioError

@@ -83,7 +83,8 @@ def test_closed_form_rules():
 def test_dispatch_order_and_engines():
     assert kind_name(_spec("seed_open_loop", "model.engine=exact")) == "exact"
     assert exact_engine(_spec("spinup_6_stiffening", "model.engine=exact"))
-    assert kind_name(_spec("spinup_6_stiffening", "model.engine=exact")) == "exact"
+    # prescribed motion on the exact engine: the one prescribed driver (its engine record)
+    assert kind_name(_spec("spinup_6_stiffening", "model.engine=exact")) == "prescribed"
     # a controller decides first, whatever the engine
     assert kind_name(_spec("closed_loop_fig11_modal3", "model.engine=exact")) == "closed-loop"
     assert kind_name(_spec("seed_open_loop", "model.kinematics=exact",

@@ -8,8 +8,8 @@ nothing but ``flexsim.scenario``.
 
 =====================  =====================================================================
 ``closed-loop``        a controller, on any arm and either engine
-``exact``              ``model.engine: exact`` without a controller (open loop or prescribed)
-``prescribed``         ``input.prescribe`` on the modal engines
+``exact``              ``model.engine: exact`` without a controller, open loop
+``prescribed``         ``input.prescribe`` on any engine (the one prescribed driver)
 ``chain``              open loop on the modal chain (paper's or nonlinear, ``paper_model``)
 ``single-link``        open loop on the closed form of Eqs. 54-55
 =====================  =====================================================================
@@ -99,8 +99,8 @@ def kind_name(spec: ScenarioSpec) -> str:
     """The kind of run of a scenario (module docstring); the only dispatch in flexsim."""
     if spec.controller is not None:  # any plant: the closed-loop driver builds it
         return "closed-loop"
+    if prescribes_motion(spec):  # (None, a list, a torque input: none); on either engine
+        return "prescribed"
     if exact_engine(spec):
         return "exact"
-    if prescribes_motion(spec):  # (None, a list, a torque input: none)
-        return "prescribed"
     return "chain" if needs_chain(spec) else "single-link"
