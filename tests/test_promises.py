@@ -746,8 +746,18 @@ def test_18_pool_workers_ignore_ctrl_c_from_their_start(tmp_path):
         assert fut.result(timeout=120) is True
     finally:
         ex.shutdown()
-    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as plain:
-        assert plain.submit(_sigint_ignored).result(timeout=120) is False   # the control
+    # the control: a pool started from a process that handles SIGINT, without the guard
+    # (set here: a suite launched in the background inherits SIGINT ignored, and so would
+    # every child)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        plain = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
+        fut = plain.submit(_sigint_ignored)
+    finally:
+        if before is not None:           # (None: not a handler Python installed)
+            signal.signal(signal.SIGINT, before)
+    with plain:
+        assert fut.result(timeout=120) is False
 
 
 def test_31_kill_9_leaves_no_leaked_semaphore_warning(tmp_path):
