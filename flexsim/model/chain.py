@@ -169,8 +169,7 @@ def _unit(my: BeamModes, mz: BeamModes | None, payload_mass: float, payload_iner
             out[Ny:, Ny:] = G_of(mz, xx)[0]
         return out
 
-    d2y = my.phi(x, 2)
-    d2 = [(d2y * w, d2y)] + ([(mz.phi(x, 2) * w, mz.phi(x, 2))] if mz else [])
+    d2 = [(d2_ * w, d2_) for d2_ in [my.phi(x, 2)] + ([mz.phi(x, 2)] if mz else [])]
     m_modal = rho * (phi * w) @ phi.T
     m_bare = m_modal
     e = same * ((d1 * (P * w)) @ d1.T)
@@ -190,7 +189,8 @@ def _unit(my: BeamModes, mz: BeamModes | None, payload_mass: float, payload_iner
         m_modal = m_modal + payload_mass * (np.outer(pe, pe) * same)
         e = e + payload_mass * G_E
         h = h + payload_mass * hi * G_E
-    for a in (t, f, m_modal, m_bare, e, h, dirs, phi_ends, slope_ends, G_B, G_E):
+    for a in (t, f, m_modal, m_bare, e, h, dirs, phi_ends, slope_ends, G_B, G_E,
+              *(a_ for pair in d2 for a_ in pair)):
         a.setflags(write=False)           # shared by every EI of these shapes
     return LinkIntegrals(
         N_y=Ny, N_z=Nz, length=my.length, mass=mass, S1=S1, I0=I0, t=t, f=f, m=m_modal, e=e,
