@@ -11,6 +11,7 @@ modes, payload or damping); the single horizontal link keeps its closed-form ker
 
 from __future__ import annotations
 
+from contextvars import ContextVar
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -201,6 +202,14 @@ def chain_with_input(system: ChainSystem, scenario: Scenario) -> ChainSystem:
                    maneuver_time=T_max, warnings=tuple(arm_warnings(scenario.spec) + w))
 
 
+#: whether ``build_chain`` checks the start (M positive definite, dt within RK4's limit):
+#: always, but in the cold run's warm-up child (``flexsim.system._compile_model_variant``),
+#: which builds the model variant only to compile its integration while the parent, its
+#: build (``_prebuild_model_variant``): the check's kernels (the nonlinear chain's terms at
+#: the start) are the parent's share
+START_CHECK: ContextVar[bool] = ContextVar("start_check", default=True)
+
+
 def build_chain(scenario: Scenario) -> ChainSystem:
     """Assemble a chain run; raises ``ScenarioError`` for inputs that validate but cannot run."""
     spec = scenario.spec
@@ -213,28 +222,8 @@ def build_chain(scenario: Scenario) -> ChainSystem:
     dt = spec.simulation.dt
     nl = None if paper_model(spec) else nonlinear_chain(spec, modes, ints)
     warnings = arm_warnings(spec)
-    M0 = (mass_matrix(model, x0[:, :model.n]) if nl is None else
-          NLChainPlant(nl).mass_matrix(x0[:, :model.n]))[0]
-    if not np.all(np.isfinite(M0)) or np.linalg.eigvalsh(M0)[0] <= 0.0:
-        if spec.initial.tip_deflection is not None and any(spec.initial.tip_deflection):
-            raise ScenarioError("initial.tip_deflection", "the initial deformation is outside "
-                                                          "the range of the small-motions "
-                                                          "model: the mass matrix is not "
-                                                          "positive definite there")
-        if spec.initial.modal is not None and np.any(np.asarray(spec.initial.modal) != 0.0):
-            raise ScenarioError("initial.modal", "the initial deformation is outside the range "
-                                                 "of the small-motions model: the mass matrix "
-                                                 "is not positive definite there")
-        raise ScenarioError("links", "the link and payload data give a mass matrix that is not "
-                                     "finite and positive definite; check the magnitudes of "
-                                     "length, mass_per_length, EI and payload")
-    if model.n_modes:
-        w = (chain_frequencies(model, x0[:, :model.n]) if nl is None
-             else _nl_frequencies(nl, x0[0, :model.n]))
-        if dt * w[-1] > RK4_IMAG_LIMIT:
-            raise ScenarioError("simulation.dt", f"{dt:g} s is beyond the RK4 stability limit "
-                                f"of the highest mode (ω = {w[-1]:.1f} rad/s in the initial "
-                                f"configuration): need dt ≤ {RK4_IMAG_LIMIT / w[-1]:.3g} s")
+    if START_CHECK.get():
+        _check_start(spec, model, nl, x0, dt)
     torque, theta_f, T_max, w = joint_inputs(scenario, rigid, x0)
     return ChainSystem(scenario=scenario, torque=torque, x0=x0, dt=dt,
                        n_steps=steps_for(spec.simulation.duration, dt),
@@ -290,6 +279,33 @@ def nonlinear_chain(spec: ScenarioSpec, modes: list, ints: list[LinkIntegrals]):
 def joint_names(spec: ScenarioSpec) -> tuple[str, ...]:
     """The actuated coordinates of a scenario (``flexsim.model.plant.coordinate_names``)."""
     return coordinate_names(bool(spec.base_rotation), len(spec.links))
+
+
+def _check_start(spec: ScenarioSpec, model, nl, x0: np.ndarray, dt: float) -> None:
+    """``build_chain``'s check of the start: the mass matrix finite and positive definite,
+    and dt within RK4's stability limit of the highest mode there (``ScenarioError``)."""
+    M0 = (mass_matrix(model, x0[:, :model.n]) if nl is None else
+          NLChainPlant(nl).mass_matrix(x0[:, :model.n]))[0]
+    if not np.all(np.isfinite(M0)) or np.linalg.eigvalsh(M0)[0] <= 0.0:
+        if spec.initial.tip_deflection is not None and any(spec.initial.tip_deflection):
+            raise ScenarioError("initial.tip_deflection", "the initial deformation is outside "
+                                                          "the range of the small-motions "
+                                                          "model: the mass matrix is not "
+                                                          "positive definite there")
+        if spec.initial.modal is not None and np.any(np.asarray(spec.initial.modal) != 0.0):
+            raise ScenarioError("initial.modal", "the initial deformation is outside the range "
+                                                 "of the small-motions model: the mass matrix "
+                                                 "is not positive definite there")
+        raise ScenarioError("links", "the link and payload data give a mass matrix that is not "
+                                     "finite and positive definite; check the magnitudes of "
+                                     "length, mass_per_length, EI and payload")
+    if model.n_modes:
+        w = (chain_frequencies(model, x0[:, :model.n]) if nl is None
+             else _nl_frequencies(nl, x0[0, :model.n]))
+        if dt * w[-1] > RK4_IMAG_LIMIT:
+            raise ScenarioError("simulation.dt", f"{dt:g} s is beyond the RK4 stability limit "
+                                f"of the highest mode (ω = {w[-1]:.1f} rad/s in the initial "
+                                f"configuration): need dt ≤ {RK4_IMAG_LIMIT / w[-1]:.3g} s")
 
 
 def _nl_frequencies(nl, y: np.ndarray) -> np.ndarray:

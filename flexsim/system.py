@@ -246,6 +246,7 @@ def run_system(built: Built) -> RunResult:
         if warming is not None:          # its kernels in the disk cache before the variant
             from numba.core import event  # (numba is loaded: the child's kernels are cold)
 
+            _prebuild_model_variant(built.scenario)   # the parent's half of the compile
             with event.trigger_event(COMPILE_WAIT):   # (the CLI's compile note counts it)
                 warming.wait()
         est, more = own_errors(built.scenario, log)
@@ -332,15 +333,21 @@ COMPILE_WAIT = "flexsim:compile-wait"
 
 def _warm_model_variant(built: Built) -> Any:
     """On a cold numba cache, where a paper-model run's estimates will run the nonlinear chain
-    (``Built._variant_note``), a child process that compiles that chain's kernels into the
-    disk cache (``_compile_model_variant``) while this process compiles and runs its own
-    engine: on 2 cores the first run waits for the longer of the two compiles, not their sum
-    (measured: docs/benchmarks.md).  A plain ``python -c`` child fed the pickled scenario
-    (multiprocessing's spawn would re-run an unguarded user script), started only then (a
-    warm cache starts nothing), silent, and its failure costs nothing: the variant then
-    compiles here as before.  None where there is nothing to warm."""
+    (``Built._variant_note``), a child process that compiles that chain's integration into
+    the disk cache (``_compile_model_variant``) while this process compiles and runs its own
+    engine, then the variant's build (``_prebuild_model_variant``): on 2 cores the first run
+    waits for the longest of the compiles, not their sum (measured: docs/benchmarks.md).
+    None where there is nothing to warm (``_start_warm_up``)."""
     if not estimates_apply(built) or built._variant_note() is None:
         return None
+    return _start_warm_up(built.scenario)
+
+
+def _start_warm_up(scenario: Scenario) -> Any:
+    """The warm-up child: a plain ``python -c`` child fed the pickled scenario
+    (multiprocessing's spawn would re-run an unguarded user script) that runs
+    ``_compile_model_variant`` on it, silent; its failure costs nothing (the kernels then
+    compile in this process as before).  The Popen, or None."""
     import pickle
     import subprocess
     import sys
@@ -348,7 +355,7 @@ def _warm_model_variant(built: Built) -> Any:
     code = ("import pickle, sys\nfrom flexsim.system import _compile_model_variant\n"
             "_compile_model_variant(pickle.loads(sys.stdin.buffer.read()))\n")
     try:
-        data = pickle.dumps(built.scenario)
+        data = pickle.dumps(scenario)
         p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         p.stdin.write(data)
@@ -360,14 +367,54 @@ def _warm_model_variant(built: Built) -> Any:
 
 def _compile_model_variant(scenario: Scenario) -> None:
     """(In the child of ``_warm_model_variant``.)  The model variant of ``scenario`` as
-    ``own_errors`` runs it, for four steps (a loop: two samples): its kernels, with the
-    signatures of the real variant, land in numba's disk cache."""
+    ``own_errors`` runs it, for four steps (a loop: two samples), built without its start
+    check; an open loop only integrated (the rigid arm's start and the log would evaluate
+    the terms), a closed loop simulated, without the monitors: the integration's kernels,
+    with the signatures of the real variant, land in numba's disk cache.  The kernels of the
+    check and the monitors (the terms at given states) are the parent's share
+    (``_prebuild_model_variant``), compiled there at the same time.  (The same split for a
+    run on the defaults themselves, a child compiling its integration while the parent
+    builds, was tried: the child alone takes as long as the whole sequential compile.)"""
+    from flexsim.build_chain import START_CHECK
     from flexsim.results import estimates as E
+    from flexsim.scenario import with_overrides
 
     spec = scenario.spec
     h = spec.controller.sample_time if spec.controller is not None else 0.0
     T = max(4 * spec.simulation.dt, 2 * (h or 0.0))
-    _variant(scenario, [*E.PHYSICS_MODEL, f"simulation.duration={T!r}"])
+    variant = with_overrides(scenario, [*E.PHYSICS_MODEL, f"simulation.duration={T!r}"],
+                             keep_text=False)
+    token = START_CHECK.set(False)
+    try:
+        kind = run_kind(variant)
+        system, _ = _build(kind, variant)
+    finally:
+        START_CHECK.reset(token)
+    with np.errstate(all="ignore"):
+        if kind.name == "chain":    # open loop: the integration (the rigid arm's: the same)
+            from flexsim.drivers.simulate_chain import run_plant_batch
+
+            run_plant_batch(system.plant, system.torque, system.x0, system.dt,
+                            system.n_steps, system.record_every)
+        else:                       # a closed loop: its sampled loop, stepped
+            kind.simulate(system)
+
+
+def _prebuild_model_variant(scenario: Scenario) -> None:
+    """(In the parent, while ``_warm_model_variant``'s child compiles the integration.)  The
+    model variant's build, start check included: its kernels (the nonlinear chain's terms at
+    given states, which the monitors use as well) compile here.  A speed-up only: a failure
+    is left to the real variant to report."""
+    from flexsim.results import estimates as E
+    from flexsim.scenario import with_overrides
+
+    try:
+        variant = with_overrides(scenario, list(E.PHYSICS_MODEL), keep_text=False)
+        kind = run_kind(variant)
+        if kind.name == "chain":    # (a closed loop's child compiles its terms itself, first)
+            _build(kind, variant)
+    except Exception:  # noqa: BLE001 - a speed-up only
+        pass
 
 
 def estimates_apply(built: Built) -> bool:

@@ -452,9 +452,12 @@ def test_a_repeated_run_compiles_nothing(path, sets):
 @pytest.mark.parametrize("name", ["seed_open_loop.yaml", "closed_loop_fig11_modal3.yaml"])
 def test_the_model_variants_warm_up_compiles_the_variants_own_signatures(tmp_path, name):
     """A cold paper-model run compiles its model variant's kernels in a child meanwhile
-    (``system._compile_model_variant``: the variant for a few steps).  That helps only if the
-    real variant then needs no other signature: in a fresh process, after the warm-up, the
-    variant as ``own_errors`` runs it adds no signature to any of flexsim's kernels."""
+    (``system._compile_model_variant``: the variant for a few steps, its integration) and in
+    the parent (``_prebuild_model_variant``: its build, start check included).  That helps
+    only if the real variant then needs no other signature: in a fresh process, after both
+    halves, the variant as ``own_errors`` runs it adds no signature to any of flexsim's
+    kernels; and for an open loop the child's half leaves the parent's to compile (it would
+    otherwise do the parent's work twice)."""
     out = _python(
         "import gc\nfrom numba.core.registry import CPUDispatcher\n"
         "from flexsim import system as S\nfrom flexsim.results import estimates as E\n"
@@ -464,11 +467,13 @@ def test_the_model_variants_warm_up_compiles_the_variants_own_signatures(tmp_pat
         "    return {(d.py_func.__module__, d.py_func.__qualname__, str(s))\n"
         "            for d in gc.get_objects() if isinstance(d, CPUDispatcher)\n"
         "            and d.py_func.__module__.startswith('flexsim') for s in d.signatures}\n"
-        "S._compile_model_variant(sc)\nbefore = sigs()\n"
+        "S._compile_model_variant(sc)\nchild = sigs()\n"
+        "S._prebuild_model_variant(sc)\nbefore = sigs()\n"
         "log, why, refused = S._variant(sc, list(E.PHYSICS_MODEL))\n"
-        "print(len(before), len(sigs() - before), refused)\n", tmp_path)
-    n_before, n_new, refused = out.split()
-    assert int(n_before) > 0 and int(n_new) == 0 and refused == "False"
+        "print(len(child), len(before - child), len(sigs() - before), refused)\n", tmp_path)
+    n_child, n_parent, n_new, refused = out.split()
+    assert int(n_child) > 0 and int(n_new) == 0 and refused == "False"
+    assert int(n_parent) > 0 or "closed_loop" in name   # (a loop's child compiles it all)
 
 
 def test_the_warm_up_child_runs_only_where_its_kernels_are_cold(monkeypatch):
