@@ -372,7 +372,8 @@ def _compile_model_variant(scenario: Scenario) -> None:
     the terms), a closed loop simulated, without the monitors: the integration's kernels,
     with the signatures of the real variant, land in numba's disk cache.  The kernels of the
     check and the monitors (the terms at given states) are the parent's share
-    (``_prebuild_model_variant``), compiled there at the same time.  (The same split for a
+    (``_prebuild_model_variant``), compiled there at the same time; of a closed loop the
+    child takes the plant's kernels, the parent the control model's.  (The same split for a
     run on the defaults themselves, a child compiling its integration while the parent
     builds, was tried: the child alone takes as long as the whole sequential compile.)"""
     from flexsim.build_chain import START_CHECK
@@ -390,29 +391,45 @@ def _compile_model_variant(scenario: Scenario) -> None:
         system, _ = _build(kind, variant)
     finally:
         START_CHECK.reset(token)
+    from flexsim.drivers.closed_loop_chain import ChainClosedLoop, warm_kernels
+
     with np.errstate(all="ignore"):
         if kind.name == "chain":    # open loop: the integration (the rigid arm's: the same)
             from flexsim.drivers.simulate_chain import run_plant_batch
 
             run_plant_batch(system.plant, system.torque, system.x0, system.dt,
                             system.n_steps, system.record_every)
-        else:                       # a closed loop: its sampled loop, stepped
+        elif isinstance(system, ChainClosedLoop):   # a loop: the plant's kernels (the control
+            warm_kernels(system, "plant")           # model's are the parent's)
+        else:
             kind.simulate(system)
 
 
 def _prebuild_model_variant(scenario: Scenario) -> None:
     """(In the parent, while ``_warm_model_variant``'s child compiles the integration.)  The
     model variant's build, start check included: its kernels (the nonlinear chain's terms at
-    given states, which the monitors use as well) compile here.  A speed-up only: a failure
-    is left to the real variant to report."""
+    given states, which the monitors use as well) compile here; of a closed loop, the build
+    without the check and its control model's terms (``warm_kernels``).  A speed-up only: a
+    failure is left to the real variant to report."""
+    from flexsim.build_chain import START_CHECK
+    from flexsim.drivers.closed_loop_chain import ChainClosedLoop, warm_kernels
     from flexsim.results import estimates as E
     from flexsim.scenario import with_overrides
 
     try:
         variant = with_overrides(scenario, list(E.PHYSICS_MODEL), keep_text=False)
         kind = run_kind(variant)
-        if kind.name == "chain":    # (a closed loop's child compiles its terms itself, first)
+        if kind.name == "chain":
             _build(kind, variant)
+        elif kind.name == "closed-loop":   # a loop: its control model's kernels (the plant's
+            token = START_CHECK.set(False)  # terms, the check's, are the child's)
+            try:
+                system, _ = _build(kind, variant)
+            finally:
+                START_CHECK.reset(token)
+            if isinstance(system, ChainClosedLoop):
+                with np.errstate(all="ignore"):
+                    warm_kernels(system, "control")
     except Exception:  # noqa: BLE001 - a speed-up only
         pass
 

@@ -456,8 +456,9 @@ def test_the_model_variants_warm_up_compiles_the_variants_own_signatures(tmp_pat
     the parent (``_prebuild_model_variant``: its build, start check included).  That helps
     only if the real variant then needs no other signature: in a fresh process, after both
     halves, the variant as ``own_errors`` runs it adds no signature to any of flexsim's
-    kernels; and for an open loop the child's half leaves the parent's to compile (it would
-    otherwise do the parent's work twice)."""
+    kernels; and the child's half leaves the parent's to compile (it would otherwise do the
+    parent's work twice): of an open loop the terms of the start check, of a closed loop
+    its control model's."""
     out = _python(
         "import gc\nfrom numba.core.registry import CPUDispatcher\n"
         "from flexsim import system as S\nfrom flexsim.results import estimates as E\n"
@@ -473,7 +474,7 @@ def test_the_model_variants_warm_up_compiles_the_variants_own_signatures(tmp_pat
         "print(len(child), len(before - child), len(sigs() - before), refused)\n", tmp_path)
     n_child, n_parent, n_new, refused = out.split()
     assert int(n_child) > 0 and int(n_new) == 0 and refused == "False"
-    assert int(n_parent) > 0 or "closed_loop" in name   # (a loop's child compiles it all)
+    assert int(n_parent) > 0
 
 
 def test_the_warm_up_child_runs_only_where_its_kernels_are_cold(monkeypatch):

@@ -1012,6 +1012,25 @@ def _with_rigid(cl: ChainClosedLoop, T: np.ndarray, nx: int):
     return both
 
 
+def warm_kernels(cl: ChainClosedLoop, part: str) -> None:
+    """Evaluate once, at the start, what the sampled loop (``_run``) evaluates, so that a cold
+    numba cache compiles those kernels with the loop's signatures: ``part`` "plant", the
+    plant's terms (the rigid arm's start) and the accelerations of the plant and its rigid
+    arm; "control", the control model's terms.  The warm-up of a cold paper-model run splits
+    the two between its child and itself (``flexsim.system._compile_model_variant``,
+    ``_prebuild_model_variant``)."""
+    x0 = np.asarray(cl.plant_system.x0, float)
+    B = x0.shape[0]
+    if part == "plant":
+        xr = rigid_start(cl.plant, cl.rigid_plant, x0)
+        z = np.ascontiguousarray(np.concatenate([x0.T, xr]))
+        _with_rigid(cl, np.zeros((B, cl.n_inputs)), x0.shape[1])(0.0, z, 0.5 * cl.dt)
+    elif cl.control is not None:
+        n_c = cl.n_c
+        cl.control.terms(np.zeros((B, n_c)), np.zeros((B, n_c)),
+                         np.zeros((B, cl.modal_index.size)))
+
+
 def _run(cl: ChainClosedLoop, x0: np.ndarray, n_steps: int,
          record_every: int) -> ChainClosedLoopTrajectory:
     dt, sps = cl.dt, cl.steps_per_sample
