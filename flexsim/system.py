@@ -246,7 +246,7 @@ def run_system(built: Built) -> RunResult:
         if warming is not None:          # its kernels in the disk cache before the variant
             from numba.core import event  # (numba is loaded: the child's kernels are cold)
 
-            _prebuild_model_variant(built.scenario)   # the parent's half of the compile
+            _prebuild_model_variant(built.scenario, warming)   # the parent's half
             with event.trigger_event(COMPILE_WAIT):   # (the CLI's compile note counts it)
                 warming.wait()
         est, more = own_errors(built.scenario, log)
@@ -405,12 +405,15 @@ def _compile_model_variant(scenario: Scenario) -> None:
             kind.simulate(system)
 
 
-def _prebuild_model_variant(scenario: Scenario) -> None:
+def _prebuild_model_variant(scenario: Scenario, child: Any = None) -> None:
     """(In the parent, while ``_warm_model_variant``'s child compiles the integration.)  The
     model variant's build, start check included: its kernels (the nonlinear chain's terms at
     given states, which the monitors use as well) compile here; of a closed loop, the build
-    without the check and its control model's terms (``warm_kernels``).  A speed-up only: a
-    failure is left to the real variant to report."""
+    without the check and its control model's terms (``warm_kernels``).  The planar link's
+    ``terms`` is a kernel of both halves: the build waits until the child has it in the disk
+    cache (or has ended), then loads it, so no core compiles it twice (on a loaded machine
+    a second compile costs wall time).  A speed-up only: a failure is left to the real
+    variant to report."""
     from flexsim.build_chain import START_CHECK
     from flexsim.drivers.closed_loop_chain import ChainClosedLoop, warm_kernels
     from flexsim.results import estimates as E
@@ -420,6 +423,7 @@ def _prebuild_model_variant(scenario: Scenario) -> None:
         variant = with_overrides(scenario, list(E.PHYSICS_MODEL), keep_text=False)
         kind = run_kind(variant)
         if kind.name == "chain":
+            _await_terms(variant, child)
             _build(kind, variant)
         elif kind.name == "closed-loop":   # a loop: its control model's kernels (the plant's
             token = START_CHECK.set(False)  # terms, the check's, are the child's)
@@ -432,6 +436,27 @@ def _prebuild_model_variant(scenario: Scenario) -> None:
                     warm_kernels(system, "control")
     except Exception:  # noqa: BLE001 - a speed-up only
         pass
+
+
+def _await_terms(scenario: Scenario, child: Any, timeout_s: float = 300.0) -> None:
+    """Where ``scenario`` runs on the planar link's kernel, wait until ``child`` (a Popen, or
+    None: no wait) has ``single_link_nl.terms`` in numba's disk cache, or has ended, or
+    ``timeout_s`` has passed (``_prebuild_model_variant``)."""
+    import time
+
+    from flexsim.model import single_link_nl
+    from flexsim.model.chain_nl import POINTS_PER_PANEL
+    from flexsim.model.kernel_policy import not_cached
+
+    spec = scenario.spec
+    if child is None or not single_link_nl.applies(
+            len(spec.links), spec.base_rotation, spec.links[0].modes_out if spec.links else 1,
+            POINTS_PER_PANEL):
+        return
+    t_end = time.monotonic() + timeout_s
+    while (not_cached(single_link_nl.terms) and child.poll() is None
+           and time.monotonic() < t_end):
+        time.sleep(0.05)
 
 
 def estimates_apply(built: Built) -> bool:
