@@ -393,7 +393,8 @@ def test_batched_sweep_estimates_on_the_defaults_equal_flexsim_run(tmp_path, mon
     ov = ["simulation.duration=0.4", "model.kinematics=exact", "model.kinetic_energy=full",
           "model.orientation_constraints=true"]
     vary = ["input.theta_final=0.5,2.0,3.0"]
-    flexsim.run_sweep(SEED, tmp_path / "b", vary, ov, workers=1, estimates=True, plots=False)
+    rep = flexsim.run_sweep(SEED, tmp_path / "b", vary, ov, workers=1, estimates=True,
+                            plots=False)
     rows = flexsim.read_summary(tmp_path / "b" / "summary.h5")
     for i, tf in enumerate((0.5, 2.0, 3.0)):
         j = int(np.flatnonzero(np.asarray(rows["case"]) == i)[0])
@@ -401,6 +402,27 @@ def test_batched_sweep_estimates_on_the_defaults_equal_flexsim_run(tmp_path, mon
         for k in ("error_estimate_modes_angle_rad", "error_estimate_modes_tip_m",
                   "error_estimate_dt_angle_rad", "error_estimate_dt_scaled"):
             assert rows[k][j] == s[k] and s[k] > 0.0, k
+        # a run on the defaults has no paper-model estimate (``flexsim run`` leaves it out):
+        # NaN in the sweep's column, and no warning that its variant was lost
+        assert "error_estimate_model_scaled" not in s
+        assert np.isnan(rows["error_estimate_model_scaled"][j])
+    assert not any("does not run to its end" in w for w in rep.warnings), rep.warnings
+
+
+def test_sweep_warns_of_an_estimate_variant_lost_where_it_ran(tmp_path):
+    """Where the variant of an estimate ran and did not reach its end, the sweep says so, in
+    how many cases, as ``flexsim run`` says so of each (the Fig. 11 loop: on the defaults,
+    its model variant diverges)."""
+    path = ROOT / "scenarios" / "closed_loop_fig11_modal3.yaml"
+    ov = ["simulation.duration=0.6"]
+    one = flexsim.run(path, ov)
+    assert np.isnan(one.summary["error_estimate_model_scaled"])
+    assert any(w.startswith("paper's model:") and "does not run to its end" in w
+               for w in one.monitor_warnings)
+    rep = flexsim.run_sweep(path, tmp_path / "f", ["controller.weights.position=2e5,3e5"],
+                            ov, workers=1, estimates=True, plots=False)
+    lost = [w for w in rep.warnings if "does not run to its end" in w]
+    assert len(lost) == 1 and lost[0].startswith("paper's model") and " in 2 of 2 " in lost[0]
 
 
 @pytest.mark.parametrize("scenario", ["seed_open_loop.yaml", "planar_two_link.yaml"])

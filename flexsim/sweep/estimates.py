@@ -62,16 +62,22 @@ def estimate_keys() -> list[str]:
     return [k for k in ESTIMATE_METRICS if k.startswith("error_estimate_")]
 
 
-def estimate_rows(sweep, res: BatchResult) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """The ``error_estimate_*`` columns of a finished batch (its logs kept), and the case ids
-    that must go case by case (``case_by_case``); NaN where a case diverged or its kind has
-    no estimate (the exact engine; a closed loop unless ``sweep.estimates`` is True)."""
+def estimate_rows(sweep, res: BatchResult
+                  ) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, np.ndarray]]:
+    """The ``error_estimate_*`` columns of a finished batch (its logs kept), the case ids
+    that must go case by case (``case_by_case``) and, per estimate, where its variant ran
+    (``ran``: NaN in a column is a variant that did not run to its end only there; elsewhere
+    the estimate does not apply, as ``flexsim run`` leaves it out: the paper model's on a run
+    on the defaults, or on a single link well inside small motions); NaN where a case
+    diverged or its kind has no estimate (the exact engine; a closed loop unless
+    ``sweep.estimates`` is True)."""
     from flexsim.results import estimates as E
     from flexsim.system import estimate_variants, estimated_spec
 
     keys = estimate_keys()
     ids = np.asarray(res.case_ids)
     cols = {k: np.full(ids.size, np.nan) for k in keys}
+    ran = {name: np.zeros(ids.size, bool) for name in E.LABELS}
     serial: list[int] = []
     wanted: dict[tuple[str, tuple[str, ...]], list[tuple]] = {}
     specs = case_specs(sweep, ids.tolist())
@@ -101,13 +107,16 @@ def estimate_rows(sweep, res: BatchResult) -> tuple[dict[str, np.ndarray], np.nd
             serial += [row[1] for row in rows]
             continue
         for (r, i, div, st, spec), vlog in zip(rows, logs):
+            ran[name][r] = True
             L = lengths.setdefault(i, np.array([lk.length for lk in spec.links]))
             for k, v in E.estimate(name, res.logs[r], vlog, L, div, st).items():
                 cols[k][r] = v
     serial_ids = np.array(sorted(set(serial)), dtype=int)
     for k in cols:                        # the serial cases' columns come from there
         cols[k][np.isin(ids, serial_ids)] = np.nan
-    return cols, serial_ids
+    for name in ran:
+        ran[name][np.isin(ids, serial_ids)] = False
+    return cols, serial_ids, ran
 
 
 def _run_variant(sweep, ids: list[int], overrides: tuple[str, ...]) -> list[Any]:
@@ -133,13 +142,16 @@ def _run_variant(sweep, ids: list[int], overrides: tuple[str, ...]) -> list[Any]
     return out
 
 
-def estimate_warnings(metrics: dict[str, np.ndarray], done: np.ndarray) -> list[str]:
+def estimate_warnings(metrics: dict[str, np.ndarray], done: np.ndarray,
+                      lost: dict[str, int] | None = None) -> list[str]:
     """The sweep's warnings of its rows' estimates, as ``flexsim run`` warns of each case's:
     one per estimate that exceeds its threshold (``results.estimates.WARN_SCALED``; the time
     step ``DT_WARN_SCALED``) in some case (how many cases, and the largest with its encoder
     and tip errors), and one per estimate whose variant did not run to its end in some
-    estimated case (NaN there while another of the case's estimates is finite; a case that
-    needs no variant holds 0)."""
+    estimated case: ``lost`` (estimate name → cases), counted where the variants ran
+    (``estimate_rows``' ``ran``: NaN where an estimate does not apply is no loss); without
+    it, where the column is NaN while another of the case's estimates is finite (a case that
+    needs no variant of modes or step holds 0)."""
     from flexsim.results import estimates as E
 
     cols = {name: [np.asarray(metrics[k], float)[done] for k in E.estimate_names(name)]
@@ -159,11 +171,12 @@ def estimate_warnings(metrics: dict[str, np.ndarray], done: np.ndarray) -> list[
                        f"in {over.size} of {int(estimated.sum())} estimated cases (largest "
                        f"{100 * sc[j]:.3g} %: {ang[j]:.3g} rad on the encoders, {tip[j]:.3g} "
                        f"m at the tip; column error_estimate_{name}_scaled): {advice}")
-        lost = int((estimated & np.isnan(sc)).sum())
-        if lost:
+        n_lost = (int((estimated & np.isnan(sc)).sum()) if lost is None
+                  else int(lost.get(name, 0)))
+        if n_lost:
             what = {"modes": "the run with other modes", "dt": "the run at another step",
                     "model": "the same run on flexsim's defaults"}[name]
-            out.append(f"{label.split(':')[0]}: {what} does not run to its end in {lost} of "
+            out.append(f"{label.split(':')[0]}: {what} does not run to its end in {n_lost} of "
                        f"{int(estimated.sum())} estimated cases: no estimate there (NaN in "
                        f"error_estimate_{name}_*)")
     return out

@@ -234,23 +234,30 @@ def _batch_task(batch: Batch, sweep: SweepDef | None = None, keep_logs: bool = T
     (``--keep-histories``)."""
     res = run_batch_task(batch)
     if sweep is not None:
-        res.extra["estimates"] = _estimates_of(sweep, res)
+        res.extra["estimates"], res.extra["estimates_lost"] = _estimates_of(sweep, res)
         if not keep_logs:
             res.logs = None
     return res
 
 
-def _estimates_of(sweep: SweepDef, res: BatchResult) -> dict[str, np.ndarray]:
+def _estimates_of(sweep: SweepDef, res: BatchResult
+                  ) -> tuple[dict[str, np.ndarray], dict[str, int]]:
     """The ``error_estimate_*`` columns of a finished batch (its logs kept): its variants
     batched (``estimate_rows``), the cases they cannot take as ``flexsim run`` runs them
-    (``_estimate_rows``)."""
-    cols, serial = estimate_rows(sweep, res)
+    (``_estimate_rows``); and per estimate the cases whose variant ran but did not run to
+    its end (``estimate_warnings``' ``lost``)."""
+    cols, serial, ran = estimate_rows(sweep, res)
     if serial.size:
         at = np.searchsorted(serial, np.asarray(res.case_ids))
         mine = np.isin(res.case_ids, serial)
-        for k, col in _estimate_rows(sweep, serial).items():
+        one, one_ran = _estimate_rows(sweep, serial)
+        for k, col in one.items():
             cols[k] = np.where(mine, col[np.minimum(at, serial.size - 1)], cols[k])
-    return cols
+        for name, r in one_ran.items():
+            ran[name] = np.where(mine, r[np.minimum(at, serial.size - 1)], ran[name])
+    lost = {name: int((r & np.isnan(cols[f"error_estimate_{name}_scaled"])).sum())
+            for name, r in ran.items()}
+    return cols, lost
 
 
 def _task_for(sweep: SweepDef, keep_histories: bool) -> Callable[[Batch], BatchResult] | None:
@@ -654,6 +661,7 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
     t1 = time.perf_counter()
     steps = 0
     integ = 0.0
+    lost: dict[str, int] = {}        # per estimate: variants run that did not reach their end
     last_write = -math.inf
     cleared = not overwrite
 
@@ -668,7 +676,7 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
                 _clear_sweep_files(out, recorded)
                 cleared = True
             _record(out, recorded, [store.h5_path, out / "summary.csv"])
-            _take(store, sweep, res, verify)
+            _take(store, sweep, res, verify, lost)
             steps += res.case_steps
             integ += res.seconds
             if res.logs and keep_histories:
@@ -702,7 +710,7 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
     return SweepReport(
         len(sweep.cases), len(todo), len(batches), t_plan, t_run, steps, integ,
         int(store.metrics["diverged"][done].sum()), int(store.metrics["small_motion_violated"][
-            done].sum()), warnings + estimate_warnings(store.metrics, done), plot_paths, out)
+            done].sum()), warnings + estimate_warnings(store.metrics, done, lost), plot_paths, out)
 
 
 def _plan(sweep: SweepDef, todo: list[int], workers: int, dask: str | None,
@@ -731,8 +739,10 @@ def _plan(sweep: SweepDef, todo: list[int], workers: int, dask: str | None,
         raise
 
 
-def _take(store: SummaryStore, sweep: SweepDef, res: BatchResult, verify: float | None) -> None:
-    """A finished batch's rows into the table, with its ``--verify`` and estimate columns."""
+def _take(store: SummaryStore, sweep: SweepDef, res: BatchResult, verify: float | None,
+          lost: dict[str, int]) -> None:
+    """A finished batch's rows into the table, with its ``--verify`` and estimate columns;
+    its estimates' variants that did not run to their end counted into ``lost``."""
     store.add(res)
     if verify is not None:
         for k, col in _verify_rows(sweep, res.case_ids, verify).items():
@@ -740,6 +750,8 @@ def _take(store: SummaryStore, sweep: SweepDef, res: BatchResult, verify: float 
     if sweep.estimates is not False:
         for k, col in res.extra["estimates"].items():   # (``_batch_task``'s)
             store.column(k)[res.case_ids] = col
+        for name, n in res.extra["estimates_lost"].items():
+            lost[name] = lost.get(name, 0) + n
 
 
 def _write_histories(out: Path, recorded, res: BatchResult) -> None:
@@ -774,15 +786,18 @@ def _verify_rows(sweep: SweepDef, ids: np.ndarray, tolerance: float) -> dict[str
     return cols
 
 
-def _estimate_rows(sweep: SweepDef, ids: np.ndarray) -> dict[str, np.ndarray]:
+def _estimate_rows(sweep: SweepDef, ids: np.ndarray
+                   ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """The cases ``ids`` run as ``flexsim run`` runs them, with their own error estimates
     (``flexsim.system.own_errors``): the ``error_estimate_*`` columns (NaN where a case
     diverged, its kind has none or, unless ``sweep.estimates`` is True, it is a closed
-    loop)."""
+    loop) and, per estimate, where its variant ran (in the run's summary)."""
+    from flexsim.results.estimates import LABELS
     from flexsim.system import build_system, estimated_kind, run_system
 
     keys = estimate_keys()
     cols = {k: np.full(len(ids), np.nan) for k in keys}
+    ran = {name: np.zeros(len(ids), bool) for name in LABELS}
     for r, i in enumerate(ids):
         data = copy.deepcopy(sweep.base)
         for k, v in zip(sweep.keys, sweep.cases[int(i)]):
@@ -795,4 +810,6 @@ def _estimate_rows(sweep: SweepDef, ids: np.ndarray) -> dict[str, np.ndarray]:
         for k in keys:
             if k in res.summary:
                 cols[k][r] = res.summary[k]
-    return cols
+        for name in ran:
+            ran[name][r] = f"error_estimate_{name}_scaled" in res.summary
+    return cols, ran
