@@ -121,14 +121,31 @@ def estimate_rows(sweep, res: BatchResult
 
 def _run_variant(sweep, ids: list[int], overrides: tuple[str, ...]) -> list[Any]:
     """The logs (None where diverged) of the cases ``ids`` with ``overrides`` after their own
-    values, planned and run in batches."""
-    from flexsim.scenario import parse_override
+    values, planned and run in batches.  Overrides of keys the sweep does not vary (none a
+    prefix of another) go into the base scenario, so that the cases vary the sweep's own keys
+    only and plan as the sweep does (``plan_cases``' array path: no validation per case);
+    the same scenarios either way (a key set once, before or after the others)."""
+    import copy
+
+    from flexsim.scenario import apply_override, parse_override
 
     pairs = [parse_override(o) for o in overrides]
-    var = _Variants(sweep.base, sweep.base_dir, sweep.name,
-                    tuple(sweep.keys) + tuple(k for k, _ in pairs),
-                    tuple(tuple(sweep.cases[i]) + tuple(v for _, v in pairs) for i in ids),
-                    sweep.allow_outside)
+    keys = tuple(sweep.keys)
+
+    def related(a: str, b: str) -> bool:
+        return a == b or a.startswith(b + ".") or b.startswith(a + ".")
+
+    if not any(related(k, o) for k in keys for o, _ in pairs):
+        base = copy.deepcopy(sweep.base)
+        for k, v in pairs:
+            apply_override(base, k, copy.deepcopy(v))
+        var = _Variants(base, sweep.base_dir, sweep.name, keys,
+                        tuple(tuple(sweep.cases[i]) for i in ids), sweep.allow_outside)
+    else:
+        var = _Variants(sweep.base, sweep.base_dir, sweep.name,
+                        keys + tuple(k for k, _ in pairs),
+                        tuple(tuple(sweep.cases[i]) + tuple(v for _, v in pairs) for i in ids),
+                        sweep.allow_outside)
     cases = plan_cases(var)
     out: list[Any] = [None] * len(ids)
     for b in make_batches(cases, min(DEFAULT_BATCH, ESTIMATE_BATCH), keep_histories=True):
