@@ -160,8 +160,9 @@ class Built:
                                         POINTS_PER_PANEL)
         if not first_use_compiles(stepped=False, planar=planar):
             return None
-        return ("the paper model's deviation is measured on the nonlinear chain, whose kernels "
-                "this first run on the machine compiles")
+        return ("where the fitted prediction warns, the paper model's deviation is measured on "
+                "the nonlinear chain, whose kernels this first run on the machine compiles "
+                "meanwhile")
 
 
 def build_system(scenario: Scenario) -> Built:
@@ -224,12 +225,14 @@ def run_system(built: Built) -> RunResult:
         try:
             log = built.kind.simulate(built.system)
         except DivergenceError as exc:
+            _stop_warm_up(warming)
             partial, rep = monitor_run(exc.log, built.system)
             partial = labelled(partial, built.system, diverged=True)[0]
             return RunResult(partial, {}, tuple(rep.warnings) if rep else (), str(exc),
                              built.inputs)
         log, rep = monitor_run(log, built.system)
         if rep is not None and rep.diverged:
+            _stop_warm_up(warming)
             return RunResult(labelled(log, built.system, diverged=True)[0], {},
                              tuple(rep.warnings),
                              f"{rep.diverged_check} at t = {rep.diverged_at:.4g} s",
@@ -243,12 +246,13 @@ def run_system(built: Built) -> RunResult:
                                         "holding_torque": np.array(built.holding_torque)})
     warnings = (tuple(rep.warnings) if rep else ()) + notes
     if estimates_apply(built):
-        if warming is not None:          # its kernels in the disk cache before the variant
-            from numba.core import event  # (numba is loaded: the child's kernels are cold)
-
+        if warming is not None and measures_model(built.scenario.spec, log):
+            from numba.core import event  # its kernels in the disk cache before the variant
+            # (numba is loaded: the child's kernels are cold)
             _prebuild_model_variant(built.scenario, warming)   # the parent's half
             with event.trigger_event(COMPILE_WAIT):   # (the CLI's compile note counts it)
                 warming.wait()
+        _stop_warm_up(warming)
         est, more = own_errors(built.scenario, log)
         summary |= est
         log.attrs.update(est)
@@ -343,6 +347,20 @@ def _warm_model_variant(built: Built) -> Any:
     return _start_warm_up(built.scenario)
 
 
+def _stop_warm_up(child: Any) -> None:
+    """End a warm-up child whose kernels the run will not use after all (a run that
+    diverged, or whose fitted prediction holds, so no model variant runs: ``measures_model``,
+    known only after the run).  numba writes each cache file whole (a temporary file, then a
+    rename), so a child stopped mid-compile leaves no broken entry."""
+    if child is None or child.poll() is not None:
+        return
+    child.terminate()
+    try:
+        child.wait(timeout=10)
+    except Exception:  # noqa: BLE001 - the child is stopped or gone either way
+        child.kill()
+
+
 def _start_warm_up(scenario: Scenario) -> Any:
     """The warm-up child: a plain ``python -c`` child fed the pickled scenario
     (multiprocessing's spawn would re-run an unguarded user script) that runs
@@ -375,7 +393,8 @@ def _compile_model_variant(scenario: Scenario) -> None:
     (``_prebuild_model_variant``), compiled there at the same time; of a closed loop the
     child takes the plant's kernels, the parent the control model's.  (The same split for a
     run on the defaults themselves, a child compiling its integration while the parent
-    builds, was tried: the child alone takes as long as the whole sequential compile.)"""
+    builds, was tried: the child alone takes as long as the whole sequential compile; on the
+    Fig. 2 arm on the defaults, cold, 13.7-14.2 s wall with it against 13.4-14.4 s without.)"""
     from flexsim.build_chain import START_CHECK
     from flexsim.results import estimates as E
     from flexsim.scenario import with_overrides

@@ -107,9 +107,10 @@ def test_equals_numpy_path(name):
     assert rel_dev(c.torque[:, :1], p.torque[:, :1]) <= RTOL
     if name == "clamped-free f coupling":
         # I₁ − f·m⁻¹f is 1/700 of I₁ here: numpy's own two summation orders (BLAS for a shared
-        # link, mode order per case) already differ by ~1e-11 relative
+        # link, mode order per case) differ by 1e-12 to 1e-11 relative, as the BLAS build sums
+        # (7.7e-13 and ~1e-11 on two installs), so the shared-link path is held to 1e-10
         assert np.abs(s.model.f).max() > 1.0
-        assert rel_dev(p.X, p2.X[:, :1]) > RTOL and dev <= 1e-10
+        assert dev <= 1e-10
     else:
         assert dev <= RTOL
 
@@ -418,7 +419,12 @@ def test_compile_note_counts_the_wait_for_the_warm_up_child(tmp_path, monkeypatc
         def wait(self):
             time.sleep(0.3)
 
+        def poll(self):
+            return 0
+
     monkeypatch.setattr(system, "_warm_model_variant", lambda built: Child())
+    monkeypatch.setattr(system, "_prebuild_model_variant", lambda scenario, child: None)
+    monkeypatch.setattr(system, "measures_model", lambda spec, log: True)   # it is waited for
     monkeypatch.setattr(cli, "COMPILE_NOTE_S", 0.25)
     r = CliRunner().invoke(cli.app, ["run", "scenarios/seed_open_loop.yaml", "--no-plots",
                                      "--set", "simulation.duration=0.01",
@@ -426,6 +432,37 @@ def test_compile_note_counts_the_wait_for_the_warm_up_child(tmp_path, monkeypatc
     assert r.exit_code == 0, r.output
     notes = [ln for ln in r.stderr.splitlines() if "compiled flexsim's kernels in" in ln]
     assert len(notes) == 1 and float(notes[0].split(" in ")[1].split(" s ")[0]) >= 0.3
+
+
+def test_a_run_that_runs_no_model_variant_stops_its_warm_up_child(tmp_path, monkeypatch):
+    """Whether a paper-model run measures its model deviation (``measures_model``) is known
+    only after the run: where its fitted prediction holds (this short run: 1e-4), the
+    warm-up child compiling the variant's kernels is stopped, not waited for, and the
+    variant's build is not made."""
+    import flexsim.system as system
+
+    calls: list[str] = []
+
+    class Child:
+        def wait(self, timeout=None):
+            calls.append("wait")
+
+        def poll(self):
+            return None
+
+        def terminate(self):
+            calls.append("terminate")
+
+    monkeypatch.setattr(system, "_warm_model_variant", lambda built: Child())
+    monkeypatch.setattr(system, "_prebuild_model_variant",
+                        lambda scenario, child: calls.append("prebuild"))
+    from flexsim.scenario import load_scenario
+
+    sc = load_scenario(SEED, ["simulation.duration=0.05"])
+    res = system.run_system(system.build_system(sc))
+    assert not system.measures_model(sc.spec, res.log)
+    assert "error_estimate_model_scaled" not in res.summary
+    assert calls == ["terminate", "wait"]
 
 
 @pytest.mark.parametrize("path,sets", [
