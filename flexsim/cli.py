@@ -182,7 +182,14 @@ def run(
         inputs = scenario_inputs(sc, scenario)
         _check_writable(path, inputs, suffixes=(".h5",))
         check_outputs(run_outputs(path, not no_plots), inputs)   # every name, before the run
-        built = build_system(sc)
+        from numba.core import event
+
+        said = _compile_note(lambda: err.print(
+            "note: compiling flexsim's kernels (first run on this machine) ...", markup=False),
+            quiet=as_json)
+        with event.install_listener("numba:compile", said), \
+                event.install_listener("numba:compile", event.TimingListener()) as in_build:
+            built = build_system(sc)      # (a chain's start check compiles its terms)
         for w in built.warnings:
             err.print(f"warning: {w}", markup=False)
         if built.kind.name == "closed-loop":
@@ -191,19 +198,19 @@ def run(
             for w in loop_warnings(built.system, sc.spec.simulation.duration):
                 err.print(f"warning: {w}", markup=False)
         note = built.compile_note()
-        if note and not as_json:
+        if note and not as_json and not said.said:
+            said.said = True
             err.print(f"note: {note}", markup=False)
         steps = getattr(built.system, "n_steps", None)
-        from numba.core import event
 
         with _Progress(f"simulating {sc.name}", err.is_terminal and not as_json,
                        f"simulating {sc.name} ({built.kind.name}"
                        + (f", {steps} RK4 steps" if steps else "") + ") ..."), \
+                event.install_listener("numba:compile", said), \
                 event.install_listener("numba:compile", event.TimingListener()) as compiled, \
                 event.install_listener(COMPILE_WAIT, event.TimingListener()) as waited:
             res = run_system(built)
-        spent = ((compiled.duration if compiled.done else 0.0)
-                 + (waited.duration if waited.done else 0.0))
+        spent = sum(t.duration for t in (in_build, compiled, waited) if t.done)
         if spent > COMPILE_NOTE_S and not as_json:
             err.print(f"note: compiled flexsim's kernels in {spent:.1f} s (first run on this "
                       "machine; numba keeps them in its disk cache for the next runs)",
@@ -226,6 +233,28 @@ def run(
             _say(run_summary(sc.name, res.summary, path, plots, frame))
 
     _guard(body)
+
+
+def _compile_note(say: Any, quiet: bool = False) -> Any:
+    """A numba compile listener that says, once, that the run compiles, when the first compile
+    starts (``say``), in the build (a chain's start check) or in the run; its ``said`` also
+    stands for the engine's own note (``Built.compile_note``) printed after the build.
+    (numba is imported here, not with the CLI: ``flexsim --help`` does not load it.)"""
+    from numba.core import event
+
+    class CompileNote(event.Listener):
+        def __init__(self) -> None:
+            self.said = quiet
+
+        def on_start(self, ev: Any) -> None:
+            if not self.said:
+                self.said = True
+                say()
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    return CompileNote()
 
 
 class _Progress:

@@ -434,6 +434,40 @@ def test_compile_note_counts_the_wait_for_the_warm_up_child(tmp_path, monkeypatc
     assert len(notes) == 1 and float(notes[0].split(" in ")[1].split(" s ")[0]) >= 0.3
 
 
+def test_compile_note_counts_the_compiles_of_the_build(tmp_path, monkeypatch):
+    """A chain's build compiles (its start check evaluates the terms at the initial state):
+    those seconds count in the run's compile note, and the user is told once, when the first
+    compile starts, that the run compiles (a cold Fig. 2 run on the defaults said 'compiled
+    in 2.9 s' after 12 s of compiles, 8.8 s of them in the build, unannounced)."""
+    import time
+
+    from numba.core import event
+    from typer.testing import CliRunner
+
+    import flexsim.cli as cli
+    import flexsim.system as system
+
+    real = system.build_system
+
+    def compiling_build(sc, *a, **k):
+        for _ in range(2):                       # two compiles of 0.2 s in the build
+            with event.trigger_event("numba:compile", data={}):
+                time.sleep(0.2)
+        return real(sc, *a, **k)
+
+    monkeypatch.setattr(system, "build_system", compiling_build)
+    monkeypatch.setattr(cli, "COMPILE_NOTE_S", 0.25)
+    r = CliRunner().invoke(cli.app, ["run", "scenarios/seed_open_loop.yaml", "--no-plots",
+                                     "--set", "simulation.duration=0.01",
+                                     "--out", str(tmp_path / "a.h5")])
+    assert r.exit_code == 0, r.output
+    lines = r.stderr.splitlines()
+    starts = [i for i, ln in enumerate(lines) if ln.startswith("note: compiling")]
+    done = [ln for ln in lines if "compiled flexsim's kernels in" in ln]
+    assert len(starts) == 1 and len(done) == 1
+    assert float(done[0].split(" in ")[1].split(" s ")[0]) >= 0.4
+
+
 def test_a_run_that_runs_no_model_variant_stops_its_warm_up_child(tmp_path, monkeypatch):
     """Whether a paper-model run measures its model deviation (``measures_model``) is known
     only after the run: where its fitted prediction holds (this short run: 1e-4), the

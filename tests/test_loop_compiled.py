@@ -194,9 +194,14 @@ def test_gain_sweep_rows_equal_flexsim_run(tmp_path, monkeypatch):
         for k in ("max_abs_tracking_error_rad", "rms_tracking_error_rad", "max_abs_torque_Nm",
                   "max_abs_tip_deflection_m", "work_end_J", "theta_end_rad"):
             np.testing.assert_allclose(rows[k][j], s[k], rtol=1e-9, atol=1e-12, err_msg=k)
-        for k, rel in (("error_estimate_modes_angle_rad", 1e-9),
-                       ("error_estimate_modes_tip_m", 1e-9),
-                       ("error_estimate_dt_angle_rad", 1e-9), ("error_estimate_dt_scaled", 1e-9),
-                       ("error_estimate_model_angle_rad", 1e-3)):
+        # the step's estimate, |θ_dt − θ_2dt|/15 ~ 6e-7 rad, is a difference of two runs that
+        # agree with flexsim run's to a few ulps of a ~1-rad angle (the batch's BLAS sums in
+        # another order): 1e-14 rad besides 1e-9 of itself (measured 8.7e-16 rad, 1.4e-9 of it,
+        # on one install; 0.0273-rad scale: 1e-12 of the scaled value)
+        for k, rel, ab in (("error_estimate_modes_angle_rad", 1e-9, 0.0),
+                           ("error_estimate_modes_tip_m", 1e-9, 0.0),
+                           ("error_estimate_dt_angle_rad", 1e-9, 1e-14),
+                           ("error_estimate_dt_scaled", 1e-9, 1e-12),
+                           ("error_estimate_model_angle_rad", 1e-3, 0.0)):
             assert s[k] > 0.0, k
-            assert rows[k][j] == pytest.approx(s[k], rel=rel, abs=0.0), k
+            assert rows[k][j] == pytest.approx(s[k], rel=rel, abs=ab), k
