@@ -82,6 +82,13 @@ def lane_workspace(n, l, K, Nm, p, W):
 def _rot_lanes(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
     """``chain_nl._rot_step`` per lane: R (3, 3, W), w, aw (3, W), Jw (3, n, W), ang and
     rate (W,)."""
+    n = cvec.shape[0]
+    nz = False
+    for a in range(n):
+        if cvec[a] != 0.0:
+            nz = True
+    if not nz:
+        return
     W = R.shape[2]
     for lane in range(W):
         u0, u1, u2 = R[0, axis, lane], R[1, axis, lane], R[2, axis, lane]
@@ -93,7 +100,6 @@ def _rot_lanes(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
         w[0, lane] = w0 + r * u0
         w[1, lane] = w1 + r * u1
         w[2, lane] = w2 + r * u2
-    n = cvec.shape[0]
     for a in range(n):
         ca = sgn * cvec[a]
         if ca != 0.0:
@@ -140,7 +146,7 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
     for a in range(n):
         for lane in range(W):
             Gv[a, lane] = 0.0
-        for b in range(n):
+        for b in range(a + 1):
             for lane in range(W):
                 M[a, b, lane] = 0.0
         for b in range(p):
@@ -371,28 +377,26 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                             CI[col, i, lane] = 0.0
                     continue
                 Fc, Cc = FI[col], CI[col]
+                e = Cc[K]
                 for lane in range(W):
-                    Cc[K, lane] = 0.0
+                    e[lane] = 0.0
                 for p_ in range(P):
                     b0 = p_ * 6
-                    for lane in range(W):
-                        f0, f1, f2 = Fc[b0, lane], Fc[b0 + 1, lane], Fc[b0 + 2, lane]
-                        f3, f4, f5 = Fc[b0 + 3, lane], Fc[b0 + 4, lane], Fc[b0 + 5, lane]
-                        e = Cc[K, lane]
-                        Cc[b0, lane] = (e + q00 * f0 + q01 * f1 + q02 * f2 + q03 * f3 + q04 * f4
-                                        + q05 * f5)
-                        Cc[b0 + 1, lane] = (e + q10 * f0 + q11 * f1 + q12 * f2 + q13 * f3
-                                            + q14 * f4 + q15 * f5)
-                        Cc[b0 + 2, lane] = (e + q20 * f0 + q21 * f1 + q22 * f2 + q23 * f3
-                                            + q24 * f4 + q25 * f5)
-                        Cc[b0 + 3, lane] = (e + q30 * f0 + q31 * f1 + q32 * f2 + q33 * f3
-                                            + q34 * f4 + q35 * f5)
-                        Cc[b0 + 4, lane] = (e + q40 * f0 + q41 * f1 + q42 * f2 + q43 * f3
-                                            + q44 * f4 + q45 * f5)
-                        Cc[b0 + 5, lane] = (e + q50 * f0 + q51 * f1 + q52 * f2 + q53 * f3
-                                            + q54 * f4 + q55 * f5)
-                        Cc[K, lane] = (e + w0 * f0 + w1 * f1 + w2 * f2 + w3 * f3 + w4 * f4
-                                       + w5 * f5)
+                    f0, f1, f2 = Fc[b0], Fc[b0 + 1], Fc[b0 + 2]
+                    f3, f4, f5 = Fc[b0 + 3], Fc[b0 + 4], Fc[b0 + 5]
+                    # one stored row per loop (so that the lanes vectorise), e last
+                    for gg_ in range(7):
+                        if gg_ < 6:
+                            q0, q1, q2 = Qj[gg_, 0], Qj[gg_, 1], Qj[gg_, 2]
+                            q3, q4, q5 = Qj[gg_, 3], Qj[gg_, 4], Qj[gg_, 5]
+                            dst = Cc[b0 + gg_]
+                        else:
+                            q0, q1, q2, q3, q4, q5 = w0, w1, w2, w3, w4, w5
+                            dst = e
+                        for lane in range(W):
+                            dst[lane] = (e[lane] + q0 * f0[lane] + q1 * f1[lane]
+                                         + q2 * f2[lane] + q3 * f3[lane] + q4 * f4[lane]
+                                         + q5 * f5[lane])
         else:
             for col in range(L):
                 for lane in range(W):
@@ -553,7 +557,7 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                     Yz[6 + c, ia, lane] = acc
         for ia in range(na):
             a = act[ia]
-            for ib in range(na):
+            for ib in range(ia + 1):
                 b = act[ib]
                 for lane in range(W):
                     acc = 0.0
@@ -569,17 +573,17 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
             q = o + c
             for ib in range(na):
                 b = act[ib]
+                hi_, lo_ = max(q, b), min(q, b)
                 for lane in range(W):
-                    v = Yz[6 + c, ib, lane]
-                    M[q, b, lane] += v
-                    M[b, q, lane] += v
+                    M[hi_, lo_, lane] += Yz[6 + c, ib, lane]
+                if q == b:
+                    for lane in range(W):
+                        M[q, q, lane] += Yz[6 + c, ib, lane]
             for lane in range(W):
                 M[q, q, lane] += MM[6 + c, 6 + c, lane]
             for d in range(c + 1, N):
                 for lane in range(W):
-                    v = MM[6 + c, 6 + d, lane]
-                    M[q, o + d, lane] += v
-                    M[o + d, q, lane] += v
+                    M[o + d, q, lane] += MM[6 + c, 6 + d, lane]
             for lane in range(W):
                 s = 0.0
                 for d in range(N):
@@ -665,7 +669,7 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                     if Jv[2, a, lane] != 0.0:
                         nzc = True
                 if nzc:
-                    for b in range(n):
+                    for b in range(a + 1):
                         for lane in range(W):
                             M[a, b, lane] += Jp * Jv[2, a, lane] * Jv[2, b, lane]
         if last:
@@ -691,7 +695,7 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
             for a in range(n):
                 sa = jrows[r, a]
                 if sa != 0.0:
-                    for b in range(n):
+                    for b in range(a + 1):
                         f = jr * sa * jrows[r, b]
                         for lane in range(W):
                             M[a, b, lane] += f
@@ -704,6 +708,11 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                 s *= cr
                 for a in range(n):
                     Gv[a, lane] += s * jrows[r, a]
+    # M's upper triangle: the mirror of the lower one (as ``chain_nl._case``)
+    for a in range(n):
+        for b in range(a):
+            for lane in range(W):
+                M[b, a, lane] = M[a, b, lane]
 
 
 @njit(cache=True, nogil=True)

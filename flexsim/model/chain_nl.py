@@ -228,7 +228,17 @@ def _cross(a, b, out):
 
 def _rot_step(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
     """R ← R R_axis(sgn·ang) for an angle ang = cvec·y with rate anġ: the angular velocity,
-    its Jacobian and the velocity-product angular acceleration follow (module docstring)."""
+    its Jacobian and the velocity-product angular acceleration follow (module docstring).
+    Nothing where cvec is zero (a clamped root's slope: the angle and its rate are then
+    exactly 0 and the step the identity, for every finite state; ``chain_lanes._rot_lanes``
+    skips the same)."""
+    n = cvec.shape[0]
+    nz = False
+    for a in range(n):
+        if cvec[a] != 0.0:
+            nz = True
+    if not nz:
+        return
     u0, u1, u2 = R[0, axis], R[1, axis], R[2, axis]
     r = sgn * rate
     # aw += r (w × u) with the angular velocity before this rotation
@@ -238,7 +248,6 @@ def _rot_step(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
     w[0] += r * u0
     w[1] += r * u1
     w[2] += r * u2
-    n = cvec.shape[0]
     for a in range(n):
         ca = sgn * cvec[a]
         if ca != 0.0:
@@ -276,7 +285,7 @@ def _workspace(n, l, K, Nm, p):
             np.zeros((K, L)), np.zeros((K + 1, L)), np.zeros((nb, nb)),
             np.zeros(nb), np.zeros((6, n)), np.zeros((nb, n)), np.zeros(n, np.int64),
             np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros((n, p)),
-            np.zeros(4 + 2 * l), np.zeros(n), np.zeros(n), np.zeros((K, 4)))
+            np.zeros(4 + 2 * l), np.zeros(n), np.zeros(n), np.zeros((K, 4)), np.zeros(L))
 
 
 def _copy_frame(R0, w0, J0, a0, R1, w1, J1, a1):
@@ -296,12 +305,12 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
     ``ws``: ``_workspace`` (overwritten)."""
     (Ny, Nz, qoff, thi, dPy, dPz, wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km, Cm,
      cG, cpsi, jrows, jcoef) = arrs
-    (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, _M, _G, _B, _o, _r, _z, AN) = ws
+    (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, _M, _G, _B, _o, _r, _z, AN, EV) = ws
     K = P * G
     p = Bm.shape[1]
     for a in range(n):
         Gv[a] = 0.0
-        for b in range(n):
+        for b in range(a + 1):
             M[a, b] = 0.0
         for b in range(p):
             Bm[a, b] = 0.0
@@ -456,22 +465,46 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
         # cumulative integrals from the joint end, one row per node: CI[i] = [ρ, ρ̇, ρ̈⁰, Ξ]
         # (Ξ_c at columns 9 + 3c ..), the running end values (ρ_E, Ξ_E, ...) in CI[K]
         L = 9 + 3 * N
-        for col in range(L):
-            CI[K, col] = 0.0
-        for p_ in range(P):
-            b0 = p_ * G
-            for gg_ in range(G):
-                i = b0 + gg_
-                for col in range(L):
-                    CI[i, col] = CI[K, col]
-                for kk in range(G):
-                    q_ = Qm[j, gg_, kk]
+        if G == 6:
+            # CI_i = e + q_0 F_0 + .. + q_5 F_5 per entry (the running sums' operations in
+            # their order), one stored row per loop (so that it vectorises), e in EV
+            for col in range(L):
+                EV[col] = 0.0
+            for p_ in range(P):
+                b0 = p_ * 6
+                f0, f1, f2 = FI[b0], FI[b0 + 1], FI[b0 + 2]
+                f3, f4, f5 = FI[b0 + 3], FI[b0 + 4], FI[b0 + 5]
+                for gg_ in range(7):
+                    if gg_ < 6:
+                        q0, q1, q2 = Qm[j, gg_, 0], Qm[j, gg_, 1], Qm[j, gg_, 2]
+                        q3, q4, q5 = Qm[j, gg_, 3], Qm[j, gg_, 4], Qm[j, gg_, 5]
+                        dst = CI[b0 + gg_]
+                    else:
+                        q0, q1, q2 = Fw[j, 0], Fw[j, 1], Fw[j, 2]
+                        q3, q4, q5 = Fw[j, 3], Fw[j, 4], Fw[j, 5]
+                        dst = EV
                     for col in range(L):
-                        CI[i, col] += q_ * FI[b0 + kk, col]
-            for kk in range(G):
-                f = Fw[j, kk]
-                for col in range(L):
-                    CI[K, col] += f * FI[b0 + kk, col]
+                        dst[col] = (EV[col] + q0 * f0[col] + q1 * f1[col] + q2 * f2[col]
+                                    + q3 * f3[col] + q4 * f4[col] + q5 * f5[col])
+            for col in range(L):
+                CI[K, col] = EV[col]
+        else:
+            for col in range(L):
+                CI[K, col] = 0.0
+            for p_ in range(P):
+                b0 = p_ * G
+                for gg_ in range(G):
+                    i = b0 + gg_
+                    for col in range(L):
+                        CI[i, col] = CI[K, col]
+                    for kk in range(G):
+                        q_ = Qm[j, gg_, kk]
+                        for col in range(L):
+                            CI[i, col] += q_ * FI[b0 + kk, col]
+                for kk in range(G):
+                    f = Fw[j, kk]
+                    for col in range(L):
+                        CI[K, col] += f * FI[b0 + kk, col]
         for k in range(3):
             cum[k] = CI[K, k]
             cumd[k] = CI[K, 3 + k]
@@ -587,7 +620,7 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
                 Yz[6 + c, ia] = acc
         for ia in range(na):
             a = act[ia]
-            for ib in range(na):
+            for ib in range(ia + 1):
                 acc = 0.0
                 for r in range(6):
                     acc += Zr[r, ia] * Yz[r, ib]
@@ -601,13 +634,16 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             for ib in range(na):
                 b = act[ib]
                 v = Yz[6 + c, ib]
-                M[q, b] += v
-                M[b, q] += v
+                if q > b:
+                    M[q, b] += v
+                elif q < b:
+                    M[b, q] += v
+                else:
+                    M[q, q] += v
+                    M[q, q] += v
             M[q, q] += MM[6 + c, 6 + c]
             for d in range(c + 1, N):
-                v = MM[6 + c, 6 + d]
-                M[q, o + d] += v
-                M[o + d, q] += v
+                M[o + d, q] += MM[6 + c, 6 + d]
             # elastic and damping forces
             s = 0.0
             for d in range(N):
@@ -662,7 +698,7 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             for a in range(n):
                 za = Jv[2, a]
                 if za != 0.0:
-                    for b in range(n):
+                    for b in range(a + 1):
                         M[a, b] += Jp * za * Jv[2, b]
         if last:
             out[0] = Vg
@@ -684,7 +720,7 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             for a in range(n):
                 sa = jrows[r, a]
                 if sa != 0.0:
-                    for b in range(n):
+                    for b in range(a + 1):
                         M[a, b] += jr * sa * jrows[r, b]
         cr = jcoef[1, r]
         if cr != 0.0:
@@ -694,6 +730,10 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             s *= cr
             for a in range(n):
                 Gv[a] += s * jrows[r, a]
+    # M's upper triangle: the mirror of the lower one (the solve reads only the lower)
+    for a in range(n):
+        for b in range(a):
+            M[b, a] = M[a, b]
 
 
 def _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, T, Fx, acc,
