@@ -480,8 +480,25 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                 T0[lane] += r1 * f2 - r2 * f1
                 T1[lane] += r2 * f0 - r0 * f2
                 T2[lane] += r0 * f1 - r1 * f0
+            # an in-plane mode's Ξ has a zero z part: its terms left out (``chain_nl._case``)
             for c in range(N):
                 q = 6 + c
+                if c < ny:
+                    for lane in range(W):
+                        r0, r1, r2 = CI[0, i, lane], CI[1, i, lane], CI[2, i, lane]
+                        x0, x1 = CI[9 + 3 * c, i, lane], CI[10 + 3 * c, i, lane]
+                        MM[0, q, lane] += wi * x0
+                        MM[1, q, lane] += wi * x1
+                        MM[3, q, lane] -= wi * (r2 * x1)
+                        MM[4, q, lane] += wi * (r2 * x0)
+                        MM[5, q, lane] += wi * (r0 * x1 - r1 * x0)
+                        gg[q, lane] += x0 * tmp[0, lane] + x1 * tmp[1, lane]
+                    for d in range(c, N):
+                        for lane in range(W):
+                            MM[q, 6 + d, lane] += wi * (
+                                CI[9 + 3 * c, i, lane] * CI[9 + 3 * d, i, lane]
+                                + CI[10 + 3 * c, i, lane] * CI[10 + 3 * d, i, lane])
+                    continue
                 for lane in range(W):
                     r0, r1, r2 = CI[0, i, lane], CI[1, i, lane], CI[2, i, lane]
                     x0, x1 = CI[9 + 3 * c, i, lane], CI[10 + 3 * c, i, lane]

@@ -285,7 +285,7 @@ def _workspace(n, l, K, Nm, p):
             np.zeros((K, L)), np.zeros((K + 1, L)), np.zeros((nb, nb)),
             np.zeros(nb), np.zeros((6, n)), np.zeros((nb, n)), np.zeros(n, np.int64),
             np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros((n, p)),
-            np.zeros(4 + 2 * l), np.zeros(n), np.zeros(n), np.zeros((K, 4)), np.zeros(L))
+            np.zeros(4 + 2 * l), np.zeros(n), np.zeros(n), np.zeros((8, K)), np.zeros(L))
 
 
 def _copy_frame(R0, w0, J0, a0, R1, w1, J1, a1):
@@ -390,7 +390,9 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             # the paper: T_ψ acts about the vertical on link 1 at the pin
             for a in range(n):
                 Bm[a, 0] = Jwr[1, a]
-        # the section angles at the nodes, AN[i] = [α, α̇, β, β̇], and their cos/sin: fdlibm's
+        # the section angles at the nodes, AN[:, i] = [α, α̇, β, β̇, cos α, sin α, cos β,
+        # sin β], their cos/sin (each in a loop of its own over the nodes, so that it
+        # vectorises): fdlibm's
         # kernel polynomials where the link is bent less than 45° everywhere (they vectorise
         # in the lanes, ``flexsim.model.chain_lanes``, which choose per lane and link the
         # same way), else libm
@@ -407,28 +409,32 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             for c in range(nz):
                 be += dPz[j, i, c] * y[o + ny + c]
                 bed += dPz[j, i, c] * yd[o + ny + c]
-            AN[i, 0], AN[i, 1], AN[i, 2], AN[i, 3] = al, ald, be, bed
+            AN[0, i], AN[1, i], AN[2, i], AN[3, i] = al, ald, be, bed
             amx = max(amx, abs(al))
             bmx = max(bmx, abs(be))
         poly = amx <= _QUARTER_PI and bmx <= _QUARTER_PI
+        if exact and poly:
+            for k in range(2):
+                x_, c_, s_ = AN[2 * k], AN[4 + 2 * k], AN[5 + 2 * k]
+                for i in range(K):
+                    x = x_[i]
+                    z = x * x
+                    s_[i] = x + x * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (
+                        _S5 + z * _S6)))))
+                for i in range(K):
+                    z = x_[i] * x_[i]
+                    r = _C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))
+                    c_[i] = 1.0 - 0.5 * z + z * z * r
+        elif exact:
+            for i in range(K):
+                AN[4, i], AN[5, i] = np.cos(AN[0, i]), np.sin(AN[0, i])
+                AN[6, i], AN[7, i] = np.cos(AN[2, i]), np.sin(AN[2, i])
         # tangent field at the nodes, one row per node: FI[i] = [d, ḋ, d̈⁰, ∂d/∂q_c ..]
         # (∂d/∂q_c at columns 9 + 3c ..; the z part of the in-plane ones is 0)
         for i in range(K):
-            al, ald, be, bed = AN[i, 0], AN[i, 1], AN[i, 2], AN[i, 3]
+            al, ald, be, bed = AN[0, i], AN[1, i], AN[2, i], AN[3, i]
             if exact:
-                if poly:
-                    z = al * al
-                    sa = al + al * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (
-                        _S5 + z * _S6)))))
-                    r = _C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))
-                    ca = 1.0 - 0.5 * z + z * z * r
-                    z = be * be
-                    sb = be + be * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (
-                        _S5 + z * _S6)))))
-                    r = _C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))
-                    cb = 1.0 - 0.5 * z + z * z * r
-                else:
-                    ca, sa, cb, sb = np.cos(al), np.sin(al), np.cos(be), np.sin(be)
+                ca, sa, cb, sb = AN[4, i], AN[5, i], AN[6, i], AN[7, i]
                 d0, d1, d2 = ca * cb, sa * cb, sb
                 da0, da1 = -sa * cb, ca * cb
                 db0, db1, db2 = -ca * sb, -sa * sb, cb
@@ -563,7 +569,20 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             T0 += r1 * f2 - r2 * f1
             T1 += r2 * f0 - r0 * f2
             T2 += r0 * f1 - r1 * f0
-            for c in range(N):
+            # the in-plane modes' Ξ has a zero z part (+0): its terms, exact zeros added to
+            # sums that start at +0, are left out (the same bits; ``chain_lanes`` likewise)
+            for c in range(ny):
+                x0, x1 = CI[i, 9 + 3 * c], CI[i, 10 + 3 * c]
+                q = 6 + c
+                MM[0, q] += wi * x0
+                MM[1, q] += wi * x1
+                MM[3, q] -= wi * (r2 * x1)
+                MM[4, q] += wi * (r2 * x0)
+                MM[5, q] += wi * (r0 * x1 - r1 * x0)
+                gg[q] += x0 * f0 + x1 * f1
+                for d in range(c, N):
+                    MM[q, 6 + d] += wi * (x0 * CI[i, 9 + 3 * d] + x1 * CI[i, 10 + 3 * d])
+            for c in range(ny, N):
                 x0, x1, x2 = CI[i, 9 + 3 * c], CI[i, 10 + 3 * c], CI[i, 11 + 3 * c]
                 q = 6 + c
                 MM[0, q] += wi * x0
