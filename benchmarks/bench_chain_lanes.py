@@ -12,12 +12,19 @@ brackets) and the load average before and after:
   kernels' records are asserted equal bit for bit;
 * ``--cold``: the first call of each kernel in a fresh process with a fresh
   ``NUMBA_CACHE_DIR`` (its compile): a single run (``_run``), then a 64-case batch in lanes;
+* ``--against ROOT``: this checkout's kernels beside another checkout's (ROOT's
+  ``chain_nl`` and ``chain_lanes`` loaded under other names into this process; the rest of
+  flexsim is this checkout's, so ROOT must differ only in those two modules): one case
+  (RK4 steps/s of ``integrate``, ``--steps`` x 10 steps) and a batch of ``--cases`` in
+  lanes on one thread (case-steps/s), interleaved rounds, per CPU second and wall; the
+  records of the two checkouts compared (bits, the largest relative difference);
 * ``--sweep N``: the whole ``flexsim sweep`` of the arm on the defaults, N cases over the
   θ_1 amplitude (``--sweep-duration`` s each, ``--no-estimates --no-plots``), this checkout
   and, with ``--before ROOT``, another checkout (``PYTHONPATH=ROOT``) alternately.
 
     python benchmarks/bench_chain_lanes.py [--cases 1000] [--steps 100] [--repeats 3]
-        [--cold] [--sweep 256 [--sweep-duration 0.1] [--before /path/to/base]]
+        [--cold] [--against /path/to/base] [--sweep 256 [--sweep-duration 0.1]
+        [--before /path/to/base]]
 """
 
 from __future__ import annotations
@@ -121,6 +128,63 @@ def cold(args) -> None:
                   f"{load()}", flush=True)
 
 
+def _load_as(name: str, path: Path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod          # (numba's cache pickles the module's name)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def against(args) -> None:
+    from flexsim.model.chain_numba import run_compiled
+
+    root = Path(args.against)
+    other = {"nl": _load_as("base_chain_nl", root / "flexsim/model/chain_nl.py"),
+             "lanes": _load_as("base_chain_lanes", root / "flexsim/model/chain_lanes.py")}
+    s = build(load_scenario(FIG2, NL_SETS))
+    m = s.nl
+    torque, x0 = batch_of(s, args.cases)
+    steps1, steps = 10 * args.steps, args.steps
+
+    def one(mod):
+        return lambda: mod.integrate(m, s.torque, s.x0, s.dt, steps1, 1)
+
+    def lanes(kern):
+        return lambda: run_compiled(kern, torque, x0, m.n, m.n_joints, s.dt, steps, 1, False,
+                                    chain_nl.use_parallel,
+                                    lambda B: (chain_nl._scal(m), chain_nl._constants(m)),
+                                    packed=True, align=chain_lanes.LANES)
+
+    fns = {"one case, other": (one(other["nl"]), steps1), "one case, this": (one(chain_nl), steps1),
+           "lanes, other": (lanes(other["lanes"].run_lanes), args.cases * steps),
+           "lanes, this": (lanes(chain_lanes.run_lanes), args.cases * steps)}
+    got = {k: f() for k, (f, _) in fns.items()}          # compile or load
+    for a, b in (("one case, other", "one case, this"), ("lanes, other", "lanes, this")):
+        xa, xb = got[a][1], got[b][1]
+        rel = float(np.max(np.abs(xa - xb)) / np.max(np.abs(xa)))
+        print(f"  {b} vs other: records equal bit for bit {np.array_equal(xa, xb)}, "
+              f"largest difference {rel:.1e} of the largest state")
+    print(f"  other = {root}; {load()}", flush=True)
+    cpu = {k: [] for k in fns}
+    wall = {k: [] for k in fns}
+    for _ in range(args.repeats):
+        for k, (f, work) in fns.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            f()
+            wall[k].append(work / (time.perf_counter() - t0))
+            cpu[k].append(work / (time.process_time() - c0))
+    for k in fns:
+        unit = "RK4 steps/s" if k.startswith("one") else f"case-steps/s ({args.cases} cases)"
+        print(f"  {k:16s} {statistics.median(wall[k]):9,.0f} wall (best {max(wall[k]):9,.0f}),"
+              f" {statistics.median(cpu[k]):9,.0f} per CPU second  {unit}")
+    for k in ("one case", "lanes"):
+        r = statistics.median(cpu[f"{k}, this"]) / statistics.median(cpu[f"{k}, other"])
+        print(f"  {k}: this / other = {r:.2f} (per CPU second, medians)")
+
+
 def sweep(args) -> None:
     sets = [f"--set={kv}" for kv in NL_SETS + [f"simulation.duration={args.sweep_duration}"]]
     roots = [("this checkout", str(ROOT))]
@@ -160,11 +224,14 @@ def main() -> None:
     ap.add_argument("--sweep-duration", type=float, default=0.1)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--before", default="")
+    ap.add_argument("--against", default="")
     ap.add_argument("--no-rates", action="store_true")
     args = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores, {load()}")
     if not args.no_rates:
         rates(args)
+    if args.against:
+        against(args)
     if args.cold:
         cold(args)
     if args.sweep:

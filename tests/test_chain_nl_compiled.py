@@ -80,8 +80,8 @@ def test_fast_kernel_equals_reference(key):
     ref = evaluate_reference(m, y, yd)
     for k in ("M", "G", "B", "gravity", "end", "tip_deflection", "tip_deflection_out"):
         assert _rel(got[k], ref[k]) < 1e-12, (k, _rel(got[k], ref[k]))
-    assert np.array_equal(got["M"], np.swapaxes(got["M"], 1, 2)) or _rel(
-        got["M"], np.swapaxes(got["M"], 1, 2)) < 1e-14
+    # assembled on its lower triangle, the upper one its mirror: exactly symmetric
+    assert np.array_equal(got["M"], np.swapaxes(got["M"], 1, 2))
 
 
 @pytest.mark.parametrize("key", ["exact-constrained-clamped", "second-order-free-pinned",
@@ -111,6 +111,30 @@ def test_accelerations_equal_reference(key):
     y2[1, 0] = np.nan
     a2, _ = nl.accelerations(m, y2, yd[:2], T[:2], F[:2])
     assert np.all(np.isnan(a2[1])) and np.array_equal(a2[0], acc[0])
+
+
+def test_hubs_and_joint_friction_are_rank_one_terms_on_the_encoder_rates():
+    """On the general kernel (two links, out-of-plane modes, orientation constraints) the hub
+    inertias J_h,j and joint friction c_j add exactly Σ J_h,j e_jᵀ e_j to M and Σ c_j e_jᵀ
+    (e_j·ẏ) to G (e_j the encoder row of joint j, ``encoder_matrix``): against the same arm
+    without them, 1e-12 relative; M exactly symmetric."""
+    J, c = (0.4, 0.25), (0.7, 0.3)
+    sets = ["plane=vertical", "gravity=9.81", "links.0.modes_out=2", "links.0.EI_out=900"]
+    hub = [f"links.{j}.hub_inertia={J[j]}" for j in range(2)] + [
+        f"links.{j}.joint_damping={c[j]}" for j in range(2)]
+    m0, _ = _chain(PLANAR, sets)
+    m1, _ = _chain(PLANAR, sets + hub)
+    assert m1.n_links == 2 and int(m1.Nz.sum()) == 2 and nl._planar(m1) is None
+    y, yd = _states(m1, 4, 21)
+    e0, e1 = nl.evaluate(m0, y, yd), nl.evaluate(m1, y, yd)
+    E = nl.encoder_matrix(m1)
+    p0 = 1 if m1.base_rotation else 0
+    dM = sum(J[j] * np.outer(E[p0 + j], E[p0 + j]) for j in range(2))
+    for b in range(4):
+        dG = sum(c[j] * E[p0 + j] * (E[p0 + j] @ yd[b]) for j in range(2))
+        assert _rel(e1["M"][b] - e0["M"][b], dM) < 1e-12
+        assert _rel(e1["G"][b] - e0["G"][b], dG) < 1e-12
+    assert np.array_equal(e1["M"], np.swapaxes(e1["M"], 1, 2))
 
 
 def _python_path(plant, torque, x0, dt, n_steps, re):

@@ -83,12 +83,6 @@ def _rot_lanes(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
     """``chain_nl._rot_step`` per lane: R (3, 3, W), w, aw (3, W), Jw (3, n, W), ang and
     rate (W,)."""
     n = cvec.shape[0]
-    nz = False
-    for a in range(n):
-        if cvec[a] != 0.0:
-            nz = True
-    if not nz:
-        return
     W = R.shape[2]
     for lane in range(W):
         u0, u1, u2 = R[0, axis, lane], R[1, axis, lane], R[2, axis, lane]
@@ -357,18 +351,6 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
         L = 9 + 3 * N
         if G == 6:
             Qj, Fj = Qm[j], Fw[j]
-            q00, q01, q02 = Qj[0, 0], Qj[0, 1], Qj[0, 2]
-            q03, q04, q05 = Qj[0, 3], Qj[0, 4], Qj[0, 5]
-            q10, q11, q12 = Qj[1, 0], Qj[1, 1], Qj[1, 2]
-            q13, q14, q15 = Qj[1, 3], Qj[1, 4], Qj[1, 5]
-            q20, q21, q22 = Qj[2, 0], Qj[2, 1], Qj[2, 2]
-            q23, q24, q25 = Qj[2, 3], Qj[2, 4], Qj[2, 5]
-            q30, q31, q32 = Qj[3, 0], Qj[3, 1], Qj[3, 2]
-            q33, q34, q35 = Qj[3, 3], Qj[3, 4], Qj[3, 5]
-            q40, q41, q42 = Qj[4, 0], Qj[4, 1], Qj[4, 2]
-            q43, q44, q45 = Qj[4, 3], Qj[4, 4], Qj[4, 5]
-            q50, q51, q52 = Qj[5, 0], Qj[5, 1], Qj[5, 2]
-            q53, q54, q55 = Qj[5, 3], Qj[5, 4], Qj[5, 5]
             w0, w1, w2, w3, w4, w5 = Fj[0], Fj[1], Fj[2], Fj[3], Fj[4], Fj[5]
             for col in range(L):
                 if col >= 9 and (col - 9) % 3 == 2 and (col - 9) // 3 < ny:

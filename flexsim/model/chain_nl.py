@@ -229,16 +229,9 @@ def _cross(a, b, out):
 def _rot_step(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
     """R ← R R_axis(sgn·ang) for an angle ang = cvec·y with rate anġ: the angular velocity,
     its Jacobian and the velocity-product angular acceleration follow (module docstring).
-    Nothing where cvec is zero (a clamped root's slope: the angle and its rate are then
-    exactly 0 and the step the identity, for every finite state; ``chain_lanes._rot_lanes``
-    skips the same)."""
+    (Skipping the steps whose cvec is zero, a clamped root's slopes, was measured slower:
+    ``docs/notes-issue26f.md``.)"""
     n = cvec.shape[0]
-    nz = False
-    for a in range(n):
-        if cvec[a] != 0.0:
-            nz = True
-    if not nz:
-        return
     u0, u1, u2 = R[0, axis], R[1, axis], R[2, axis]
     r = sgn * rate
     # aw += r (w × u) with the angular velocity before this rotation
