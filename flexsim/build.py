@@ -42,9 +42,10 @@ import numpy as np
 from flexsim.errors import ScenarioError, check_finite  # noqa: F401  (re-exported)
 from flexsim.inputs import build_input, input_warnings  # (also flexsim.sweep.plan's)
 from flexsim.model.beam import BeamModes, beam_modes, tip_deflection_coordinates
-from flexsim.model.integrals import ModalIntegrals, modal_integrals
+from flexsim.model.integrals import ModalIntegrals, integrals_row
 from flexsim.model.linalg import eigvalsh_pair
-from flexsim.model.single_link import SingleLinkModel, single_link_model
+from flexsim.model.link_arms import link_arms
+from flexsim.model.single_link import SingleLinkModel
 from flexsim.model.tableau import RK4_IMAG_LIMIT
 from flexsim.run_setup import RunSetup
 from flexsim.scenario import Scenario, check_tip_deflection, steps_for
@@ -132,14 +133,16 @@ def build_single_link(scenario: Scenario) -> System:
     link = spec.links[0]
     shape = link.shape or "pinned-free"
     modes = beam_modes(shape, link.modes, link.length, link.mass_per_length, link.EI)
-    integrals = modal_integrals(modes)
+    # the sweep's one evaluation of its arms (``flexsim.model.link_arms``), here with one arm
+    arms = link_arms(modes.unit, np.array([modes.length]), np.array([modes.mass_per_length]),
+                     np.array([modes.EI]), spec.model.stiffening, spec.model.softening)
+    integrals = integrals_row(arms.integrals, 0)
     check_finite(integrals, "links[0]")
-    model = single_link_model([integrals], [link.length], spec.model.stiffening,
-                              spec.model.softening)
+    model = arms.model
     dt = spec.simulation.dt
     warnings: list[str] = []
     if modes.n:
-        w_max = float(linear_frequencies(integrals)[-1])
+        w_max = float(arms.omega_max[0])
         if dt * w_max > RK4_IMAG_LIMIT:
             raise ScenarioError(
                 "simulation.dt", f"{dt:g} s is beyond the RK4 stability limit of the highest "

@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -230,6 +230,8 @@ class BeamModes:
     lam : (N,) roots λ_a = β_a L
     coef : (N, 4) coefficients on the bounded basis (see module docstring)
     x0 : frame coordinate of the root end: 0 (pinned/clamped-free) or -L/2 (free-free)
+    unit : the key (shape, n, load ratios) of the dimensionless functions these are scaled
+           from (``unit_shapes``; ``beam_modes``'s modes), None for modes built by hand
     """
 
     shape: str
@@ -239,6 +241,7 @@ class BeamModes:
     lam: np.ndarray
     coef: np.ndarray
     x0: float
+    unit: tuple | None = field(default=None, compare=False, repr=False)
 
     @property
     def n(self) -> int:
@@ -317,22 +320,48 @@ def beam_modes(shape: str, n: int, length: float, mass_per_length: float, EI: fl
 def _beam_modes(shape: str, n: int, length: float, mass_per_length: float, EI: float,
                 tip: tuple[float, float, float]) -> BeamModes:
     m = _mode_shapes(shape, n, length, mass_per_length, tip)
-    return BeamModes(shape, m.length, m.mass_per_length, float(EI), m.lam, m.coef, m.x0)
+    return BeamModes(shape, m.length, m.mass_per_length, float(EI), m.lam, m.coef, m.x0,
+                     unit=m.unit)
 
 
 @functools.lru_cache(maxsize=256)
 def _mode_shapes(shape: str, n: int, length: float, mass_per_length: float,
                  tip: tuple[float, float, float]) -> BeamModes:
     """The roots and coefficients of ``_beam_modes``, which do not depend on EI (the
-    frequency equations, boundary rows and unit modal mass read λ, L, m and the load only):
-    computed once per shape, length, mass and load, shared (read-only) by every EI, so that
-    a sweep over EI builds its modes once.  (Its ``EI`` is a placeholder.)"""
-    EI = 1.0
+    frequency equations, boundary rows and unit modal mass read λ, L, m and the load only).
+    A uniform link's functions are functions of ξ = x/L: φ_a(x) = φ̂_a(ξ)/√(m L), with φ̂ the
+    dimensionless functions of unit length and mass (``unit_shapes``, solved once per shape,
+    count and load ratios m_t/(mL), S_t/(mL²), J_t/(mL³)), so only the scale 1/√(m L) is
+    computed here.  (Its ``EI`` is a placeholder.)"""
+    L, m = float(length), float(mass_per_length)
+    key = (shape, int(n), load_ratios(shape, L, m, tip))
+    u = unit_shapes(*key)
+    coef = u.coef * (1.0 / math.sqrt(m * L))
+    return _frozen(BeamModes(shape, L, m, 1.0, u.lam, coef, u.x0 * L, unit=key))
+
+
+def load_ratios(shape: str, length: float, mass_per_length: float,
+                tip: tuple[float, float, float]) -> tuple[float, float, float]:
+    """The dimensionless end load (m_t/(mL), S_t/(mL²), J_t/(mL³)) of a clamped-loaded link
+    (zeros for an unloaded one: its functions are ``unloaded``'s)."""
+    if not (SHAPE_DEFS[shape].loaded and any(float(v) != 0.0 for v in tip)):
+        return (0.0, 0.0, 0.0)
+    mL = float(mass_per_length) * float(length)
+    return (float(tip[0]) / mL, float(tip[1]) / (mL * length),
+            float(tip[2]) / (mL * length * length))
+
+
+@functools.lru_cache(maxsize=256)
+def unit_shapes(shape: str, n: int, ratios: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                ) -> BeamModes:
+    """The dimensionless functions φ̂_a(ξ) of a link of unit length, unit mass per length and
+    EI = 1 (ξ ∈ [0, 1], or [−½, ½] centred), with the end load ``ratios``
+    (``load_ratios``): every link of the shape is these scaled (``_mode_shapes``)."""
+    L, m, EI = 1.0, 1.0, 1.0
     sd = SHAPE_DEFS[shape]
-    if sd.loaded and any(float(v) != 0.0 for v in tip):
-        return _frozen(_loaded_modes(n, length, mass_per_length, EI, tip))
+    if sd.loaded and any(float(v) != 0.0 for v in ratios):
+        return _frozen(_loaded_modes(n, L, m, EI, ratios))
     lam = roots(shape, n)
-    L = float(length)
     beta = lam / L
     at0, atL = sd.boundary
     coef = np.empty((n, 4))
@@ -342,7 +371,7 @@ def _mode_shapes(shape: str, n: int, length: float, mass_per_length: float,
         _, _, vt = np.linalg.svd(np.array(rows))
         coef[a] = vt[-1]
     x0 = -0.5 * L if sd.centred else 0.0
-    return _frozen(_normalised(shape, L, float(mass_per_length), float(EI), lam, coef, x0))
+    return _frozen(_normalised(shape, L, m, EI, lam, coef, x0))
 
 
 def _frozen(modes: BeamModes) -> BeamModes:

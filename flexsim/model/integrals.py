@@ -23,7 +23,8 @@ tests check both against the nested quadrature of the definitions.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+import functools
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -34,6 +35,7 @@ from flexsim.model.beam import (
     of_modes,
     quadrature_order,
     remember,
+    unit_shapes,
 )
 from flexsim.model.linalg import eigvalsh_pair
 
@@ -86,10 +88,71 @@ def G(modes: BeamModes, x: np.ndarray | float) -> np.ndarray:
 
 def modal_integrals(modes: BeamModes) -> ModalIntegrals:
     """Evaluate every modal integral of Eqs. 39, 41, 47, 49 for one link.  Modes made by
-    ``beam_modes`` (one object per argument set, read-only arrays) are integrated once: a
-    sweep's cases and their variants ask for the same links again (a gain sweep: each case's
-    control model, ~1.4 ms; ``flexsim.model.beam.of_modes``)."""
+    ``beam_modes`` are the dimensionless functions scaled (``BeamModes.unit``): their
+    integrals are the dimensionless ones scaled by powers of m, L and EI
+    (``scaled_integrals``, the one evaluation a sweep runs over its arms at once), and are
+    made once per modes object: a sweep's cases and their variants ask for the same links
+    again (a gain sweep: each case's control model, ~1.4 ms; ``flexsim.model.beam.of_modes``).
+    Modes built by hand are integrated by quadrature (``_modal_integrals``)."""
+    if modes.unit is not None:
+        return of_modes(modes, ("integrals",), lambda: integrals_row(scaled_integrals(
+            modes.unit, np.array([modes.length]), np.array([modes.mass_per_length]),
+            np.array([modes.EI])), 0))
     return of_modes(modes, ("integrals",), lambda: _with_stiffness(modes))
+
+
+@functools.lru_cache(maxsize=256)
+def unit_integrals(key: tuple) -> ModalIntegrals:
+    """The modal integrals of the dimensionless functions ``beam.unit_shapes(*key)`` (unit
+    length, mass per length and EI), by quadrature; read-only arrays."""
+    out = _modal_integrals(unit_shapes(*key))
+    for f in fields(out):
+        a = getattr(out, f.name)
+        if isinstance(a, np.ndarray):
+            a.setflags(write=False)
+    return out
+
+
+def scaled_integrals(key: tuple, L: np.ndarray, m: np.ndarray, EI: np.ndarray,
+                     ) -> ModalIntegrals:
+    """The modal integrals (Eqs. 39, 41, 47, 49) of B uniform links of the functions ``key``
+    (``BeamModes.unit``), lengths L [m], masses per length m [kg/m] and stiffnesses EI
+    [N m²], each (B,): every field with a leading axis B (``I_origin`` and ``mass`` (B,)).
+
+    With ξ = x/L and the mass-normalised functions φ_a(x) = φ̂_a(ξ)/√(mL) (``beam``):
+
+        m_ab = m̂_ab,  k_ab = EI/(m L⁴) k̂_ab,  h_ab = ĥ_ab,  e_ab = ê_ab/L,
+        f_a = L √(mL) f̂_a,  t_a = √(mL) t̂_a,  φ = φ̂/√(mL),  φ' = φ̂'/(L √(mL)),
+        G_ab = Ĝ_ab/(m L²),  I_origin = m L³ Î,  mass = m L,
+
+    the hats the integrals of ``unit_integrals``.  Elementwise products only, so a link's
+    numbers do not depend on which others share the call (a single run is this with B = 1).
+    """
+    U = unit_integrals(key)
+    L, m, EI = (np.asarray(v, dtype=float).reshape(-1) for v in (L, m, EI))
+    B = L.size
+    mL = m * L
+    root = np.sqrt(mL)                  # √(m L)
+    amp = 1.0 / root                    # the functions' scale
+    v = lambda c: c[:, None]            # noqa: E731  (per case, over modes)
+    M = lambda c: c[:, None, None]      # noqa: E731
+
+    def rep(a: np.ndarray) -> np.ndarray:
+        return np.repeat(a[None], B, axis=0)
+
+    return ModalIntegrals(
+        m=rep(U.m), k=M(EI / (mL * L * L * L)) * U.k, h=rep(U.h), e=U.e / M(L),
+        f=v(L * root) * U.f, t=v(root) * U.t, phi_root=v(amp) * U.phi_root,
+        dphi_root=v(amp / L) * U.dphi_root, phi_tip=v(amp) * U.phi_tip,
+        dphi_tip=v(amp / L) * U.dphi_tip, G_root=U.G_root / M(mL * L),
+        G_tip=U.G_tip / M(mL * L), I_origin=(mL * L * L) * U.I_origin, mass=mL * U.mass)
+
+
+def integrals_row(I: ModalIntegrals, b: int) -> ModalIntegrals:
+    """Link ``b`` of batched integrals (``scaled_integrals``) as one link's."""
+    return ModalIntegrals(**{f.name: (float(getattr(I, f.name)[b]) if f.name in
+                                      ("I_origin", "mass") else getattr(I, f.name)[b])
+                             for f in fields(I)})
 
 
 #: the integrals of the latest mode shapes (``_with_stiffness``; ``beam.remember``)
