@@ -60,6 +60,7 @@ from flexsim.build import System, build, build_input, input_warnings, link_warni
 from flexsim.build_chain import chain_with_input
 from flexsim.controllers.profiles import NoInput, Profile, TableProfile
 from flexsim.errors import ScenarioError
+from flexsim.model.link_arms import model_rows
 from flexsim.model.single_link import SingleLinkModel
 from flexsim.scenario import Scenario, apply_override, dump_yaml, one_input, validate
 from flexsim.scenario.loader import is_index
@@ -345,6 +346,9 @@ class _Inputs:
     theta_final: np.ndarray
     off_grid: np.ndarray           # (n,) bool
     first_off: np.ndarray          # (n,) the first switching time off the grid (where one is)
+    #: single links built at once (``_link_arms``): every arm's data, ``arms`` then holds the
+    #: first arm's system alone (``_single_link_batches`` reads no other)
+    link: Any = None
 
 
 def _arms(plan: _Fast, n: int) -> tuple[list[int], np.ndarray]:
@@ -368,8 +372,40 @@ def _arms(plan: _Fast, n: int) -> tuple[list[int], np.ndarray]:
     return firsts, arm
 
 
+#: the link data the single link's arms are built from at once (``_link_arms``)
+LINK_FIELDS = ("length", "mass_per_length", "EI")
+
+
+def _link_arms(plan: _Fast, firsts: list[int], first: System) -> Any:
+    """Every distinct arm of a single-link sweep over ``links[0]``'s length, mass per length
+    and EI in one evaluation (``flexsim.model.link_arms``: the integrals, the closed form's
+    data and the highest frequency, scaled from the dimensionless link), or None where an arm
+    fails a check of ``build_single_link`` (non-finite integrals, the RK4 limit: the cases are
+    then built one by one, so that the first error is raised).  ``first`` is the first arm's
+    own build; every arm shares its initial state (no ``initial.tip_deflection``)."""
+    from flexsim.model.link_arms import link_arms
+    from flexsim.model.tableau import RK4_IMAG_LIMIT
+    from flexsim.scenario import check_tip_deflection
+
+    spec = plan.scenario.spec
+    if first.modes.unit is None or (check_tip_deflection(spec) is not None and first.modes.n):
+        return None
+    link = spec.links[0]
+    col = {leaf.field: c for leaf, c in zip(plan.leaves, plan.columns) if not leaf.is_input}
+    rows = np.array(firsts)
+    L, m, EI = (col[name][rows] if name in col else np.full(rows.size, float(getattr(link, name)))
+                for name in LINK_FIELDS)
+    arms = link_arms(first.modes.unit, L, m, EI, spec.model.stiffening, spec.model.softening)
+    for a in vars(arms.integrals).values():
+        if not np.all(np.isfinite(a)):
+            return None
+    if first.modes.n and np.any(spec.simulation.dt * arms.omega_max > RK4_IMAG_LIMIT):
+        return None
+    return arms
+
+
 def _input_arrays(plan: _Fast, order: list[int], sweep: SweepDef,
-                  keep_text: bool) -> _Inputs | None:
+                  keep_text: bool, at_once: bool = False) -> _Inputs | None:
     """The arms and profiles of a sweep over ``input``'s numbers and link or payload data on
     one coordinate without gravity (the single link, or a one-link chain: the closed-form
     design), or None (planned case by case, ``_each_case``): other keys, a flagged case, a
@@ -391,8 +427,19 @@ def _input_arrays(plan: _Fast, order: list[int], sweep: SweepDef,
     n = len(order)
     firsts, arm = _arms(plan, n)
     arms, inertia, warns = [], [], []
+    link = None
+    at_once = (at_once and kind == "single-link" and len(firsts) > 1
+               and all(leaf.is_input or (leaf.path[:2] == ("links", 0)
+                                         and leaf.field in LINK_FIELDS) for leaf in plan.leaves))
     try:
-        for r in firsts:
+        if at_once:          # the first arm built, the others with it at array speed
+            arms = [build(plan.scenario)]
+            link = _link_arms(plan, firsts, arms[0])
+            if link is None:
+                return None
+            inertia = link.integrals.I_origin
+            warns = [tuple(link_warnings(spec))] * len(firsts)
+        for r in ([] if at_once else firsts):
             i = order[r]
             sc = (plan.scenario if r == 0 else
                   case_scenario(plan.scenario, plan.spec(i), _text(sweep, i, keep_text)))
@@ -432,7 +479,7 @@ def _input_arrays(plan: _Fast, order: list[int], sweep: SweepDef,
     first_off = bp[np.arange(n), np.argmax(off, axis=1)]
     builds = np.zeros(n, bool)
     builds[firsts] = True
-    return _Inputs(kind, arms, warns, arm, builds, A, T, theta, off.any(axis=1), first_off)
+    return _Inputs(kind, arms, warns, arm, builds, A, T, theta, off.any(axis=1), first_off, link)
 
 
 def _input_cases(sweep: SweepDef, order: list[int], plan: _Fast, keep_text: bool,
@@ -531,7 +578,7 @@ def plan_batches(sweep: SweepDef, indices: list[int], batch_size: int, keep: boo
 def _plan_batches(order: list[int], sweep: SweepDef, batch_size: int, keep: bool,
                   keep_text: bool) -> tuple[list[str], list[AnyBatch]]:
     plan = _fast_plan(sweep, order, keep_text)
-    ins = None if plan is None else _input_arrays(plan, order, sweep, keep_text)
+    ins = None if plan is None else _input_arrays(plan, order, sweep, keep_text, at_once=not keep)
     if ins is not None and ins.kind == "single-link" and not keep:
         return _single_link_batches(plan, order, ins, batch_size)
     cases = None if ins is None else _input_cases(sweep, order, plan, keep_text, ins)
@@ -553,15 +600,21 @@ def _single_link_batches(plan: _Fast, order: list[int], ins: _Inputs, batch_size
                          ) -> tuple[list[str], list[AnyBatch]]:
     """``make_batches`` of the single-link cases of ``ins`` (one structure: the mode count,
     model flags, profile kind and grid are the first case's), stacked from the arrays."""
-    per_case = [tuple(ins.arms[a].warnings) if b else
+    # (a case that built its arm has its own input's warnings, the same count: ``count_warnings``)
+    per_case = [tuple(ins.arms[a].warnings) if b and a < len(ins.arms) else
                 (*ins.arm_warnings[a], OFF_GRID) if o else ins.arm_warnings[a]
                 for a, b, o in zip(ins.arm.tolist(), ins.builds.tolist(),
                                    ins.off_grid.tolist())]
     n = len(order)
     ids = np.array(order)
     prof = one_input(plan.scenario.spec).profile
-    x0 = np.concatenate([s.x0 for s in ins.arms])
-    length = np.array([float(s.model.length[0]) for s in ins.arms])
+    if ins.link is not None:       # every arm's data in one model, one initial state
+        n_arms = len(ins.arm_warnings)
+        x0 = np.repeat(ins.arms[0].x0, n_arms, axis=0)
+        length = ins.link.model.length
+    else:
+        x0 = np.concatenate([s.x0 for s in ins.arms])
+        length = np.array([float(s.model.length[0]) for s in ins.arms])
     n_chunks = math.ceil(n / batch_size)
     size = math.ceil(n / n_chunks)
     s0 = ins.arms[0]
@@ -569,9 +622,13 @@ def _single_link_batches(plan: _Fast, order: list[int], ins: _Inputs, batch_size
     for j in range(0, n, size):
         sl = slice(j, min(j + size, n))
         arm = ins.arm[sl]
+        if ins.link is None:
+            model = _stack_models([ins.arms[a].model for a in arm.tolist()])
+        else:           # one arm: leading size 1, as ``_stack_models`` gives its shared model
+            model = model_rows(ins.link.model, arm[:1] if np.all(arm == arm[0]) else arm)
         out.append(Batch(
             case_ids=ids[sl].copy(),
-            model=_stack_models([ins.arms[a].model for a in arm.tolist()]),
+            model=model,
             torque=Profile(prof, ins.A[sl].copy(), ins.T[sl].copy()), x0=x0[arm],
             dt=s0.dt, n_steps=s0.n_steps, record_every=s0.record_every,
             theta_final=ins.theta_final[sl].copy(), maneuver_time=ins.T[sl].copy(),
