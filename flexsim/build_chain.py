@@ -136,9 +136,36 @@ def link_data(spec: ScenarioSpec, rigid: bool = False,
             payload_inertia=pay.inertia if (pay and last) else 0.0,
             stiffening=spec.model.stiffening, hub_inertia=link.hub_inertia,
             joint_damping=link.joint_damping))
-        check_finite(ints[-1], f"links[{j}]")
+        if not _all_finite(ints[-1]):
+            check_finite(ints[-1], f"links[{j}]")
         modes.append((my, mz))
     return modes, ints
+
+
+def _all_finite(I: LinkIntegrals) -> bool:
+    """Whether every number of a link's integrals is finite (one pass over them all; where
+    not, ``check_finite`` names the first and raises)."""
+    parts = [np.ravel(v) for v in vars(I).values() if isinstance(v, (np.ndarray, float))]
+    return bool(np.isfinite(np.concatenate(parts)).all())
+
+
+#: the rigid arms' mass matrices at their initial states (``rigid_mass``; ``beam.remember``)
+_RIGID_M: dict[tuple, tuple] = {}
+
+
+def rigid_mass(spec: ScenarioSpec, rigid: ChainModel) -> np.ndarray:
+    """The rigid arm's M (Eq. 18) at the scenario's initial state, what ``joint_inputs``
+    designs with: made once per rigid arm (``rigid_arm``'s, shared) and initial state, so that
+    the cases of a sweep that share an arm, and the sweep's own design, do not make it again;
+    read-only."""
+    y0r, _ = rigid_initial(spec, rigid)
+
+    def make() -> np.ndarray:
+        Mr = mass_matrix(rigid, y0r[None])[0]
+        Mr.setflags(write=False)
+        return Mr
+
+    return remember(_RIGID_M, (rigid,), (y0r.tobytes(),), make)
 
 
 def gravity_of(spec: ScenarioSpec) -> float:
@@ -191,11 +218,7 @@ def chain_with_input(system: ChainSystem, scenario: Scenario) -> ChainSystem:
     ``input`` (and name, description, source) only: the arm, modes and initial state are
     reused, the joint torques, targets and their warnings are this scenario's (a sweep plans
     its cases so: ``flexsim.sweep.plan``)."""
-    Mr = system.__dict__.get("_rigid_mass")
-    if Mr is None:      # the rigid arm's M at the start: the same for every input
-        y0r, _ = rigid_initial(system.scenario.spec, system.rigid_model)
-        Mr = mass_matrix(system.rigid_model, y0r[None])[0]
-        object.__setattr__(system, "_rigid_mass", Mr)   # frozen: a cache, not a field
+    Mr = rigid_mass(system.scenario.spec, system.rigid_model)   # the same for every input
     torque, theta_f, T_max, w = joint_inputs(scenario, system.rigid_model, system.x0, Mr)
     return replace(system, scenario=scenario, torque=torque, theta_final=theta_f,
                    maneuver_time=T_max, warnings=tuple(arm_warnings(scenario.spec) + w))
@@ -235,7 +258,7 @@ def build_chain(scenario: Scenario) -> ChainSystem:
             raise ScenarioError("simulation.dt", f"{dt:g} s is beyond the RK4 stability limit "
                                 f"of the highest mode (ω = {w[-1]:.1f} rad/s in the initial "
                                 f"configuration): need dt ≤ {RK4_IMAG_LIMIT / w[-1]:.3g} s")
-    torque, theta_f, T_max, w = joint_inputs(scenario, rigid, x0)
+    torque, theta_f, T_max, w = joint_inputs(scenario, rigid, x0, rigid_mass(spec, rigid))
     return ChainSystem(scenario=scenario, torque=torque, x0=x0, dt=dt,
                        n_steps=steps_for(spec.simulation.duration, dt),
                        record_every=spec.simulation.log_every, theta_final=theta_f,

@@ -374,6 +374,25 @@ def unit_shapes(shape: str, n: int, ratios: tuple[float, float, float] = (0.0, 0
     return _frozen(_normalised(shape, L, m, EI, lam, coef, x0))
 
 
+@functools.lru_cache(maxsize=256)
+def unit_panel_data(key: tuple, panels: int, t: tuple[float, ...],
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The dimensionless functions ``unit_shapes(*key)`` on ``panels`` equal panels of the unit
+    link, each with the points ``t`` (on [−1, 1]): φ̂' at the nodes (N, panels·len(t)), and
+    φ̂'(ξ_B), φ̂'(ξ_E), φ̂(ξ_B) (N,) at the joint and free ends; read-only.  A link's are these
+    times 1/(L √(mL)) (slopes) and 1/√(mL) (values): the nonlinear chain's node data
+    (``flexsim.model.chain_nl.nl_chain``)."""
+    u = unit_shapes(*key)
+    lo, hi = u.x_range
+    h = (hi - lo) / panels
+    tt = np.asarray(t, dtype=float)
+    x = (lo + h * (np.arange(panels)[:, None] + 0.5 * (tt[None, :] + 1.0))).ravel()
+    out = (u.phi(x, 1), u.phi(lo, 1)[:, 0], u.phi(hi, 1)[:, 0], u.phi(lo)[:, 0])
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
 def _frozen(modes: BeamModes) -> BeamModes:
     """``modes`` with read-only arrays (``beam_modes`` hands the same object to every
     caller)."""

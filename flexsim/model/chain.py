@@ -51,6 +51,7 @@ Shapes: batch-first, y (B, n) = [ψ?, θ_1..θ_l, q_1 (in-plane, then out-of-pla
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -110,23 +111,96 @@ def link_integrals(modes_y: BeamModes, modes_z: BeamModes | None, EI_out: float 
     my = modes_y
     mz = modes_z if modes_z is not None and modes_z.n else None
     args = (payload_mass, payload_inertia, stiffening, hub_inertia, joint_damping)
+    scaled = my.unit is not None and (mz is None or mz.unit is not None)
     if my.coef.flags.writeable or (mz is not None and mz.coef.flags.writeable):
         unit, d2, m_bare = _unit(my, mz, *args)      # (modes built by hand: not remembered)
     else:
         anchors = (my.coef,) if mz is None else (my.coef, mz.coef)
         key = (my.shape, my.length, my.mass_per_length, my.x0,
                None if mz is None else (mz.shape, mz.x0), *args)
-        unit, d2, m_bare = remember(_UNITS, anchors, key, lambda: _unit(my, mz, *args))
+        make = _scaled_unit if scaled else _unit
+        unit, d2, m_bare = remember(_UNITS, anchors, key, lambda: make(my, mz, *args))
     Ny = my.n
     N = unit.m.shape[0]
     k = np.zeros((N, N))
-    d2yw, d2y = d2[0]
-    k[:Ny, :Ny] = my.EI * d2yw @ d2y.T
-    if mz:
-        d2zw, d2z = d2[1]
-        k[Ny:, Ny:] = float(EI_out) * d2zw @ d2z.T
+    if scaled:      # k = EI/(m L⁴) k̂ (``_scaled_unit``: d2 holds k̂ and 1/(m L⁴) per direction)
+        k_hat, s = d2[0]
+        k[:Ny, :Ny] = (my.EI * s) * k_hat
+        if mz:
+            k_hat, s = d2[1]
+            k[Ny:, Ny:] = (float(EI_out) * s) * k_hat
+    else:
+        d2yw, d2y = d2[0]
+        k[:Ny, :Ny] = my.EI * d2yw @ d2y.T
+        if mz:
+            d2zw, d2z = d2[1]
+            k[Ny:, Ny:] = float(EI_out) * d2zw @ d2z.T
     omega = np.sqrt(np.clip(np.diag(k) / np.diag(m_bare), 0, None)) if N else np.zeros(0)
     return replace(unit, k=k, c=np.diag(2.0 * damping * omega))
+
+
+@functools.lru_cache(maxsize=256)
+def _dimensionless(key_y: tuple, key_z: tuple | None, stiffening: bool,
+                   ) -> tuple[LinkIntegrals, tuple, np.ndarray]:
+    """``_unit`` of the dimensionless functions (``beam.unit_shapes``: unit length, mass per
+    length and EI), without payload, hub or joint friction; k̂ = ∫ φ̂''φ̂'' dξ per direction."""
+    from flexsim.model.beam import unit_shapes
+
+    uy = unit_shapes(*key_y)
+    uz = unit_shapes(*key_z) if key_z is not None else None
+    I, d2, m_bare = _unit(uy, uz, 0.0, 0.0, stiffening, 0.0, 0.0)
+    k_hat = tuple(w_ @ d_.T for w_, d_ in d2)
+    for a in k_hat:
+        a.setflags(write=False)
+    return I, k_hat, m_bare
+
+
+def _scaled_unit(my: BeamModes, mz: BeamModes | None, payload_mass: float,
+                 payload_inertia: float, stiffening: bool, hub_inertia: float,
+                 joint_damping: float) -> tuple[LinkIntegrals, tuple, np.ndarray]:
+    """``_unit`` of modes made by ``beam_modes``: the dimensionless link's integrals
+    (``_dimensionless``) scaled by powers of m and L (ξ = x/L, φ = φ̂/√(mL)), as
+    ``flexsim.model.integrals.scaled_integrals`` scales the single link's:
+
+        mass = m L,  S1 = m L² Ŝ1,  I0 = m L³ Î0,  t = √(mL) t̂,  f = L √(mL) f̂,  m = m̂,
+        e = ê/L,  h = ĥ,  x_B, x_E = L ξ_B, L ξ_E,  φ = φ̂/√(mL),  φ' = φ̂'/(L √(mL)),
+        G = Ĝ/(m L²),  k = EI/(m L⁴) k̂ (``link_integrals``),
+
+    then the payload's share added as ``_unit`` adds it.  In ``d2``: (k̂, 1/(m L⁴)) per
+    direction."""
+    U, k_hat, m_bare = _dimensionless(my.unit, None if mz is None else mz.unit, stiffening)
+    L, rho = my.length, my.mass_per_length
+    mL = rho * L
+    root = float(np.sqrt(mL))
+    amp = 1.0 / root
+    gs = 1.0 / (mL * L)
+    mass, S1, I0 = mL * U.mass, (mL * L) * U.S1, (mL * L * L) * U.I0
+    t, f = root * U.t, (L * root) * U.f
+    m_modal = U.m.copy()
+    e, h = U.e / L, U.h.copy()
+    hi = L * U.x_E
+    phi_E, slope_E, G_E = amp * U.phi_E, (amp / L) * U.slope_E, gs * U.G_E
+    if payload_mass:
+        pe = phi_E
+        same = U.dirs @ U.dirs.T
+        mass += payload_mass
+        S1 += payload_mass * hi
+        I0 += payload_mass * hi**2
+        t = t + payload_mass * pe
+        f = f + payload_mass * hi * pe
+        m_modal = m_modal + payload_mass * (np.outer(pe, pe) * same)
+        e = e + payload_mass * G_E
+        h = h + payload_mass * hi * G_E
+    out = LinkIntegrals(
+        N_y=U.N_y, N_z=U.N_z, length=L, mass=mass, S1=S1, I0=I0, t=t, f=f, m=m_modal, e=e, h=h,
+        k=np.zeros((0, 0)), c=np.zeros((0, 0)), dirs=U.dirs, x_B=L * U.x_B, x_E=hi,
+        phi_B=amp * U.phi_B, phi_E=phi_E, slope_B=(amp / L) * U.slope_B, slope_E=slope_E,
+        G_B=gs * U.G_B, G_E=G_E, J_payload=float(payload_inertia), J_hub=float(hub_inertia),
+        c_joint=float(joint_damping))
+    for a in (t, f, m_modal, e, h, out.phi_B, phi_E, out.slope_B, slope_E, out.G_B, G_E):
+        a.setflags(write=False)
+    s = 1.0 / (mL * L * L * L)
+    return out, tuple((kh, s) for kh in k_hat), m_bare
 
 
 #: the EI-free integrals of the latest mode shapes (``_unit``; ``beam.remember``)
@@ -234,6 +308,10 @@ class ChainLinkArrays:
         return self.N_y + self.N_z
 
 
+#: a ``ChainModel`` field made on first use (``ChainModel.__post_init__``)
+_LAZY = object()
+
+
 @dataclass(frozen=True)
 class ChainModel:
     """Constant data of M(y) ÿ + G(y, ẏ) = B T for a batch of chains of one structure."""
@@ -250,12 +328,41 @@ class ChainModel:
     gw: np.ndarray         # (B, K) gravity weights of the slots
     terms: tuple           # TermTable per link
     slot_offsets: np.ndarray  # first global slot of each link
-    invariants: object = None  # flexsim.model.chain_fast.Invariants
-    packed: object = None      # flexsim.model.chain_numba.pack(...) when numba applies
+    invariants: object = _LAZY  # flexsim.model.chain_fast.Invariants (made on first use)
+    packed: object = _LAZY      # flexsim.model.chain_numba.pack(...) (made on first use)
 
     @property
     def n_modes(self) -> int:
         return self.n - len(self.links) - (1 if self.base_rotation else 0)
+
+    def __post_init__(self) -> None:
+        # ``invariants`` and ``packed`` left out are made on first use (``__getattr__``): a
+        # nonlinear chain's run reads this model's layout only (its own kernel integrates), so
+        # its build does not pay for the paper chain's dynamics data (issue 26); given (None
+        # included: the numpy path, as the tests ask for it), they are kept
+        for name in ("invariants", "packed"):
+            if self.__dict__.get(name, _LAZY) is _LAZY:
+                self.__dict__.pop(name, None)
+
+    def __getattr__(self, name: str):
+        """``invariants`` (``chain_fast.precompute``) and ``packed`` (``chain_numba.pack``),
+        made on first use and kept (the model is frozen: a cache, set once)."""
+        if name == "invariants":
+            from flexsim.model.chain_fast import precompute
+
+            value = precompute(self)
+        elif name == "packed":
+            from flexsim.model.chain_numba import pack
+
+            value = pack(self, self.invariants)
+        else:
+            raise AttributeError(name)
+        object.__setattr__(self, name, value)
+        return value
+
+
+# (the class-level defaults would shadow ``__getattr__``)
+del ChainModel.invariants, ChainModel.packed
 
 
 # slot layout per link: 0,1,2 = basis 1 of order 0,1,2; 3 = basis x; 4..4+N-1 = φ_c; then
@@ -319,11 +426,7 @@ def chain_model(links: list[list[LinkIntegrals]], base_rotation: bool,
                       theta_index=np.arange(p0, p0 + n_links), n_joints=p0 + n_links,
                        K_total=Kt, W=W, gw=gw, terms=_term_tables(tuple(arrays)),
                        slot_offsets=offsets)
-    from flexsim.model.chain_fast import precompute
-    from flexsim.model.chain_numba import pack
-
-    model = replace(model, invariants=precompute(model))
-    return replace(model, packed=pack(model, model.invariants))
+    return model
 
 
 # --- vector helpers (batch-first (B, 3, ...) arrays) ---------------------------------------
@@ -383,7 +486,7 @@ def mass_matrix(model: ChainModel, y: np.ndarray) -> np.ndarray:
     states, the rest-to-rest design's, takes numpy; the two agree to round-off)."""
     from flexsim.model.chain_fast import dynamics_T
 
-    if model.packed is not None and np.shape(y)[0] >= SMALL_BATCH:
+    if np.shape(y)[0] >= SMALL_BATCH and model.packed is not None:
         from flexsim.model.chain_numba import mass_positions_numba
 
         return mass_positions_numba(model.packed, y)[0]

@@ -65,7 +65,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from flexsim.model.beam import BeamModes
+from flexsim.model.beam import BeamModes, unit_panel_data
 from flexsim.model.chain_numba import _joint_torques
 from flexsim.model.cholesky import solve_spd
 from flexsim.model.kernel_policy import c_array, not_cached
@@ -187,13 +187,34 @@ def nl_chain(modes: list[tuple[BeamModes, BeamModes | None]], stiffness: list[np
     phiBy, phiBz = np.zeros((l, nym)), np.zeros((l, nzm))
     Km, Cm = np.zeros((l, Nm, Nm)), np.zeros((l, Nm, Nm))
     for j, (my, mz) in enumerate(modes):
-        lo, hi = my.x_range
+        o = qoff[j]
+        if my.unit is not None and (mz is None or mz.unit is not None):
+            # the dimensionless link's node data scaled (``beam.unit_panel_data``): the same
+            # panels and points on ξ = x/L, slopes × 1/(L√(mL)), values × 1/√(mL)
+            L, mL = my.length, my.mass_per_length * my.length
+            amp = 1.0 / np.sqrt(mL)
+            hw = (L / P) * (0.5 * w)
+            wts[j] = my.mass_per_length * np.tile(hw, P)
+            Qm[j] = (L / P) * (0.5 * Q)
+            Fw[j] = hw
+            for mo, dP, cB, cE, phB, oo in ((my, dPy, cAB, cAE, phiBy, o),
+                                            (mz, dPz, cBB, cBE, phiBz, o + my.n)):
+                if mo is not None and mo.n:
+                    d1, s_B, s_E, p_B = unit_panel_data(mo.unit, P, tuple(t.tolist()))
+                    dP[j, :, :mo.n] = (amp / L) * d1.T
+                    cB[j, oo:oo + mo.n] = (amp / L) * s_B
+                    cE[j, oo:oo + mo.n] = (amp / L) * s_E
+                    phB[j, :mo.n] = amp * p_B
+            N = int(Ny[j] + Nz[j])
+            Km[j, :N, :N] = stiffness[j]
+            Cm[j, :N, :N] = damping[j]
+            continue
+        lo, hi = my.x_range            # (modes built by hand)
         h = (hi - lo) / P
         x = (lo + h * (np.arange(P)[:, None] + 0.5 * (t[None, :] + 1.0))).ravel()
         wts[j] = my.mass_per_length * np.tile(0.5 * h * w, P)
         Qm[j] = 0.5 * h * Q
         Fw[j] = 0.5 * h * w
-        o = qoff[j]
         if my.n:
             dPy[j, :, :my.n] = my.phi(x, 1).T
             cAB[j, o:o + my.n] = my.phi(lo, 1)[:, 0]

@@ -411,7 +411,7 @@ def _input_arrays(plan: _Fast, order: list[int], sweep: SweepDef,
     design), or None (planned case by case, ``_each_case``): other keys, a flagged case, a
     table or prescribed input, arms of different kinds, or any error (a case's error is then
     raised case by case, in the order of the cases)."""
-    from flexsim.build_chain import arm_warnings
+    from flexsim.build_chain import arm_warnings, rigid_mass
     from flexsim.controllers.profiles import design_amplitude
     from flexsim.scenario.schema import TorqueProfileInput
     from flexsim.sweep.values import case_scenario
@@ -454,8 +454,7 @@ def _input_arrays(plan: _Fast, order: list[int], sweep: SweepDef,
                 rigid = system.rigid_model
                 if rigid.n != 1 or np.any(rigid.gravity):  # not joint_inputs' scalar design
                     return None
-                chain_with_input(system, sc)                 # (caches the rigid arm's M)
-                inertia.append(system.__dict__["_rigid_mass"][0, 0])
+                inertia.append(rigid_mass(sc.spec, rigid)[0, 0])   # (joint_inputs' design)
                 warns.append(tuple(arm_warnings(sc.spec)))
             arms.append(system)
     except ScenarioError:
