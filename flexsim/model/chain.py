@@ -399,11 +399,15 @@ def chain_model(links: list[list[LinkIntegrals]], base_rotation: bool,
     for j in range(n_links):
         Is = [case[j] for case in links]
         N = Is[0].m.shape[0]
-        st = lambda name: np.stack([np.asarray(getattr(I, name), float) for I in Is])  # noqa
+        if len(Is) == 1:   # one case (every build): its arrays copied, as np.stack copies
+            st = lambda name: np.array(getattr(Is[0], name), float)[None]  # noqa: E731
+        else:
+            st = lambda name: np.stack([np.asarray(getattr(I, name), float) for I in Is])  # noqa
         Ws, gws = zip(*(_slot_gram(I) for I in Is))
         arrays.append(ChainLinkArrays(
             N_y=Is[0].N_y, N_z=Is[0].N_z, L=st("length"), x_B=st("x_B"), x_E=st("x_E"),
-            dirs=Is[0].dirs, W=np.stack(Ws), gw=np.stack(gws), e=st("e"), h=st("h"),
+            dirs=Is[0].dirs, W=Ws[0][None] if len(Is) == 1 else np.stack(Ws),
+            gw=gws[0][None] if len(Is) == 1 else np.stack(gws), e=st("e"), h=st("h"),
             k=st("k"), c=st("c"), phi_B=st("phi_B"), phi_E=st("phi_E"), slope_B=st("slope_B"),
             slope_E=st("slope_E"), G_B=st("G_B"), G_E=st("G_E"), J_payload=st("J_payload"),
             q_index=np.arange(off, off + N),
