@@ -359,17 +359,12 @@ def _arms(plan: _Fast, n: int) -> tuple[list[int], np.ndarray]:
     if not cols:
         return [0], np.zeros(n, int)
     rows = np.ascontiguousarray(np.stack(cols, axis=1))
-    seen: dict[bytes, int] = {}
-    arm = np.empty(n, int)
-    firsts = []
-    for r in range(n):
-        k = rows[r].tobytes()
-        a = seen.get(k)
-        if a is None:
-            a = seen[k] = len(firsts)
-            firsts.append(r)
-        arm[r] = a
-    return firsts, arm
+    # each row as one opaque value (its bytes: -0.0 and 0.0 differ, as the scenarios' do)
+    v = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).ravel()
+    _, first, inverse = np.unique(v, return_index=True, return_inverse=True)
+    rank = np.empty(first.size, int)
+    rank[np.argsort(first, kind="stable")] = np.arange(first.size)   # by first appearance
+    return np.sort(first).tolist(), rank[inverse.ravel()]
 
 
 #: the link data the single link's arms are built from at once (``_link_arms``)
