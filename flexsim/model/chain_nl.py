@@ -249,10 +249,7 @@ def _cross(a, b, out):
 
 def _rot_step(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
     """R ← R R_axis(sgn·ang) for an angle ang = cvec·y with rate anġ: the angular velocity,
-    its Jacobian and the velocity-product angular acceleration follow (module docstring).
-    (Skipping the steps whose cvec is zero, a clamped root's slopes, was measured slower:
-    ``docs/notes-issue26f.md``.)"""
-    n = cvec.shape[0]
+    its Jacobian and the velocity-product angular acceleration follow (module docstring)."""
     u0, u1, u2 = R[0, axis], R[1, axis], R[2, axis]
     r = sgn * rate
     # aw += r (w × u) with the angular velocity before this rotation
@@ -262,6 +259,7 @@ def _rot_step(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
     w[0] += r * u0
     w[1] += r * u1
     w[2] += r * u2
+    n = cvec.shape[0]
     for a in range(n):
         ca = sgn * cvec[a]
         if ca != 0.0:
@@ -299,7 +297,7 @@ def _workspace(n, l, K, Nm, p):
             np.zeros((K, L)), np.zeros((K + 1, L)), np.zeros((nb, nb)),
             np.zeros(nb), np.zeros((6, n)), np.zeros((nb, n)), np.zeros(n, np.int64),
             np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros((n, p)),
-            np.zeros(4 + 2 * l), np.zeros(n), np.zeros(n), np.zeros((8, K)), np.zeros(L))
+            np.zeros(4 + 2 * l), np.zeros(n), np.zeros(n), np.zeros((K, 4)))
 
 
 def _copy_frame(R0, w0, J0, a0, R1, w1, J1, a1):
@@ -319,12 +317,12 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
     ``ws``: ``_workspace`` (overwritten)."""
     (Ny, Nz, qoff, thi, dPy, dPz, wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km, Cm,
      cG, cpsi, jrows, jcoef) = arrs
-    (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, _M, _G, _B, _o, _r, _z, AN, EV) = ws
+    (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, _M, _G, _B, _o, _r, _z, AN) = ws
     K = P * G
     p = Bm.shape[1]
     for a in range(n):
         Gv[a] = 0.0
-        for b in range(a + 1):
+        for b in range(n):
             M[a, b] = 0.0
         for b in range(p):
             Bm[a, b] = 0.0
@@ -404,9 +402,7 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             # the paper: T_ψ acts about the vertical on link 1 at the pin
             for a in range(n):
                 Bm[a, 0] = Jwr[1, a]
-        # the section angles at the nodes, AN[:, i] = [α, α̇, β, β̇, cos α, sin α, cos β,
-        # sin β], their cos/sin (each in a loop of its own over the nodes, so that it
-        # vectorises): fdlibm's
+        # the section angles at the nodes, AN[i] = [α, α̇, β, β̇], and their cos/sin: fdlibm's
         # kernel polynomials where the link is bent less than 45° everywhere (they vectorise
         # in the lanes, ``flexsim.model.chain_lanes``, which choose per lane and link the
         # same way), else libm
@@ -423,32 +419,28 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             for c in range(nz):
                 be += dPz[j, i, c] * y[o + ny + c]
                 bed += dPz[j, i, c] * yd[o + ny + c]
-            AN[0, i], AN[1, i], AN[2, i], AN[3, i] = al, ald, be, bed
+            AN[i, 0], AN[i, 1], AN[i, 2], AN[i, 3] = al, ald, be, bed
             amx = max(amx, abs(al))
             bmx = max(bmx, abs(be))
         poly = amx <= _QUARTER_PI and bmx <= _QUARTER_PI
-        if exact and poly:
-            for k in range(2):
-                x_, c_, s_ = AN[2 * k], AN[4 + 2 * k], AN[5 + 2 * k]
-                for i in range(K):
-                    x = x_[i]
-                    z = x * x
-                    s_[i] = x + x * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (
-                        _S5 + z * _S6)))))
-                for i in range(K):
-                    z = x_[i] * x_[i]
-                    r = _C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))
-                    c_[i] = 1.0 - 0.5 * z + z * z * r
-        elif exact:
-            for i in range(K):
-                AN[4, i], AN[5, i] = np.cos(AN[0, i]), np.sin(AN[0, i])
-                AN[6, i], AN[7, i] = np.cos(AN[2, i]), np.sin(AN[2, i])
         # tangent field at the nodes, one row per node: FI[i] = [d, ḋ, d̈⁰, ∂d/∂q_c ..]
         # (∂d/∂q_c at columns 9 + 3c ..; the z part of the in-plane ones is 0)
         for i in range(K):
-            al, ald, be, bed = AN[0, i], AN[1, i], AN[2, i], AN[3, i]
+            al, ald, be, bed = AN[i, 0], AN[i, 1], AN[i, 2], AN[i, 3]
             if exact:
-                ca, sa, cb, sb = AN[4, i], AN[5, i], AN[6, i], AN[7, i]
+                if poly:
+                    z = al * al
+                    sa = al + al * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (
+                        _S5 + z * _S6)))))
+                    r = _C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))
+                    ca = 1.0 - 0.5 * z + z * z * r
+                    z = be * be
+                    sb = be + be * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (
+                        _S5 + z * _S6)))))
+                    r = _C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))
+                    cb = 1.0 - 0.5 * z + z * z * r
+                else:
+                    ca, sa, cb, sb = np.cos(al), np.sin(al), np.cos(be), np.sin(be)
                 d0, d1, d2 = ca * cb, sa * cb, sb
                 da0, da1 = -sa * cb, ca * cb
                 db0, db1, db2 = -ca * sb, -sa * sb, cb
@@ -485,46 +477,22 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
         # cumulative integrals from the joint end, one row per node: CI[i] = [ρ, ρ̇, ρ̈⁰, Ξ]
         # (Ξ_c at columns 9 + 3c ..), the running end values (ρ_E, Ξ_E, ...) in CI[K]
         L = 9 + 3 * N
-        if G == 6:
-            # CI_i = e + q_0 F_0 + .. + q_5 F_5 per entry (the running sums' operations in
-            # their order), one stored row per loop (so that it vectorises), e in EV
-            for col in range(L):
-                EV[col] = 0.0
-            for p_ in range(P):
-                b0 = p_ * 6
-                f0, f1, f2 = FI[b0], FI[b0 + 1], FI[b0 + 2]
-                f3, f4, f5 = FI[b0 + 3], FI[b0 + 4], FI[b0 + 5]
-                for gg_ in range(7):
-                    if gg_ < 6:
-                        q0, q1, q2 = Qm[j, gg_, 0], Qm[j, gg_, 1], Qm[j, gg_, 2]
-                        q3, q4, q5 = Qm[j, gg_, 3], Qm[j, gg_, 4], Qm[j, gg_, 5]
-                        dst = CI[b0 + gg_]
-                    else:
-                        q0, q1, q2 = Fw[j, 0], Fw[j, 1], Fw[j, 2]
-                        q3, q4, q5 = Fw[j, 3], Fw[j, 4], Fw[j, 5]
-                        dst = EV
-                    for col in range(L):
-                        dst[col] = (EV[col] + q0 * f0[col] + q1 * f1[col] + q2 * f2[col]
-                                    + q3 * f3[col] + q4 * f4[col] + q5 * f5[col])
-            for col in range(L):
-                CI[K, col] = EV[col]
-        else:
-            for col in range(L):
-                CI[K, col] = 0.0
-            for p_ in range(P):
-                b0 = p_ * G
-                for gg_ in range(G):
-                    i = b0 + gg_
-                    for col in range(L):
-                        CI[i, col] = CI[K, col]
-                    for kk in range(G):
-                        q_ = Qm[j, gg_, kk]
-                        for col in range(L):
-                            CI[i, col] += q_ * FI[b0 + kk, col]
+        for col in range(L):
+            CI[K, col] = 0.0
+        for p_ in range(P):
+            b0 = p_ * G
+            for gg_ in range(G):
+                i = b0 + gg_
+                for col in range(L):
+                    CI[i, col] = CI[K, col]
                 for kk in range(G):
-                    f = Fw[j, kk]
+                    q_ = Qm[j, gg_, kk]
                     for col in range(L):
-                        CI[K, col] += f * FI[b0 + kk, col]
+                        CI[i, col] += q_ * FI[b0 + kk, col]
+            for kk in range(G):
+                f = Fw[j, kk]
+                for col in range(L):
+                    CI[K, col] += f * FI[b0 + kk, col]
         for k in range(3):
             cum[k] = CI[K, k]
             cumd[k] = CI[K, 3 + k]
@@ -583,20 +551,7 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             T0 += r1 * f2 - r2 * f1
             T1 += r2 * f0 - r0 * f2
             T2 += r0 * f1 - r1 * f0
-            # the in-plane modes' Ξ has a zero z part (+0): its terms, exact zeros added to
-            # sums that start at +0, are left out (the same bits; ``chain_lanes`` likewise)
-            for c in range(ny):
-                x0, x1 = CI[i, 9 + 3 * c], CI[i, 10 + 3 * c]
-                q = 6 + c
-                MM[0, q] += wi * x0
-                MM[1, q] += wi * x1
-                MM[3, q] -= wi * (r2 * x1)
-                MM[4, q] += wi * (r2 * x0)
-                MM[5, q] += wi * (r0 * x1 - r1 * x0)
-                gg[q] += x0 * f0 + x1 * f1
-                for d in range(c, N):
-                    MM[q, 6 + d] += wi * (x0 * CI[i, 9 + 3 * d] + x1 * CI[i, 10 + 3 * d])
-            for c in range(ny, N):
+            for c in range(N):
                 x0, x1, x2 = CI[i, 9 + 3 * c], CI[i, 10 + 3 * c], CI[i, 11 + 3 * c]
                 q = 6 + c
                 MM[0, q] += wi * x0
@@ -653,7 +608,7 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
                 Yz[6 + c, ia] = acc
         for ia in range(na):
             a = act[ia]
-            for ib in range(ia + 1):
+            for ib in range(na):
                 acc = 0.0
                 for r in range(6):
                     acc += Zr[r, ia] * Yz[r, ib]
@@ -667,16 +622,13 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             for ib in range(na):
                 b = act[ib]
                 v = Yz[6 + c, ib]
-                if q > b:
-                    M[q, b] += v
-                elif q < b:
-                    M[b, q] += v
-                else:
-                    M[q, q] += v
-                    M[q, q] += v
+                M[q, b] += v
+                M[b, q] += v
             M[q, q] += MM[6 + c, 6 + c]
             for d in range(c + 1, N):
-                M[o + d, q] += MM[6 + c, 6 + d]
+                v = MM[6 + c, 6 + d]
+                M[q, o + d] += v
+                M[o + d, q] += v
             # elastic and damping forces
             s = 0.0
             for d in range(N):
@@ -731,7 +683,7 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             for a in range(n):
                 za = Jv[2, a]
                 if za != 0.0:
-                    for b in range(a + 1):
+                    for b in range(n):
                         M[a, b] += Jp * za * Jv[2, b]
         if last:
             out[0] = Vg
@@ -753,7 +705,7 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             for a in range(n):
                 sa = jrows[r, a]
                 if sa != 0.0:
-                    for b in range(a + 1):
+                    for b in range(n):
                         M[a, b] += jr * sa * jrows[r, b]
         cr = jcoef[1, r]
         if cr != 0.0:
@@ -763,10 +715,6 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             s *= cr
             for a in range(n):
                 Gv[a] += s * jrows[r, a]
-    # M's upper triangle: the mirror of the lower one (the solve reads only the lower)
-    for a in range(n):
-        for b in range(a):
-            M[b, a] = M[a, b]
 
 
 def _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, T, Fx, acc,
