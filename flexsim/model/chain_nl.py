@@ -188,44 +188,25 @@ def nl_chain(modes: list[tuple[BeamModes, BeamModes | None]], stiffness: list[np
     Km, Cm = np.zeros((l, Nm, Nm)), np.zeros((l, Nm, Nm))
     for j, (my, mz) in enumerate(modes):
         o = qoff[j]
-        if my.unit is not None and (mz is None or mz.unit is not None):
-            # the dimensionless link's node data scaled (``beam.unit_panel_data``): the same
-            # panels and points on ξ = x/L, slopes × 1/(L√(mL)), values × 1/√(mL)
-            L, mL = my.length, my.mass_per_length * my.length
-            amp = 1.0 / np.sqrt(mL)
-            hw = (L / P) * (0.5 * w)
-            wts[j] = my.mass_per_length * np.tile(hw, P)
-            Qm[j] = (L / P) * (0.5 * Q)
-            Fw[j] = hw
-            for mo, dP, cB, cE, phB, oo in ((my, dPy, cAB, cAE, phiBy, o),
-                                            (mz, dPz, cBB, cBE, phiBz, o + my.n)):
-                if mo is not None and mo.n:
-                    d1, s_B, s_E, p_B = unit_panel_data(mo.unit, P, tuple(t.tolist()))
-                    dP[j, :, :mo.n] = (amp / L) * d1.T
-                    cB[j, oo:oo + mo.n] = (amp / L) * s_B
-                    cE[j, oo:oo + mo.n] = (amp / L) * s_E
-                    phB[j, :mo.n] = amp * p_B
-            N = int(Ny[j] + Nz[j])
-            Km[j, :N, :N] = stiffness[j]
-            Cm[j, :N, :N] = damping[j]
-            continue
-        lo, hi = my.x_range            # (modes built by hand)
-        h = (hi - lo) / P
-        x = (lo + h * (np.arange(P)[:, None] + 0.5 * (t[None, :] + 1.0))).ravel()
-        wts[j] = my.mass_per_length * np.tile(0.5 * h * w, P)
-        Qm[j] = 0.5 * h * Q
-        Fw[j] = 0.5 * h * w
-        if my.n:
-            dPy[j, :, :my.n] = my.phi(x, 1).T
-            cAB[j, o:o + my.n] = my.phi(lo, 1)[:, 0]
-            cAE[j, o:o + my.n] = my.phi(hi, 1)[:, 0]
-            phiBy[j, :my.n] = my.phi(lo)[:, 0]
-        if mz is not None and mz.n:
-            oz = o + my.n
-            dPz[j, :, :mz.n] = mz.phi(x, 1).T
-            cBB[j, oz:oz + mz.n] = mz.phi(lo, 1)[:, 0]
-            cBE[j, oz:oz + mz.n] = mz.phi(hi, 1)[:, 0]
-            phiBz[j, :mz.n] = mz.phi(lo)[:, 0]
+        # the dimensionless link's node data scaled (``beam.unit_panel_data``: the same panels
+        # and points on ξ = x/L), or, for modes built by hand, the functions evaluated
+        scaled = my.unit is not None and (mz is None or mz.unit is not None)
+        if scaled:
+            h, x, lo, hi = my.length / P, None, 0.0, 0.0
+            Qm[j] = h * (0.5 * Q)
+            Fw[j] = h * (0.5 * w)
+        else:
+            lo, hi = my.x_range
+            h = (hi - lo) / P
+            x = (lo + h * (np.arange(P)[:, None] + 0.5 * (t[None, :] + 1.0))).ravel()
+            Qm[j] = 0.5 * h * Q
+            Fw[j] = 0.5 * h * w
+        wts[j] = my.mass_per_length * np.tile(Fw[j], P)
+        for mo, dP, cB, cE, phB, oo in ((my, dPy, cAB, cAE, phiBy, o),
+                                        (mz, dPz, cBB, cBE, phiBz, o + my.n)):
+            if mo is not None and mo.n:
+                (dP[j, :, :mo.n], cB[j, oo:oo + mo.n], cE[j, oo:oo + mo.n],
+                 phB[j, :mo.n]) = _node_data(mo, P, t, x, lo, hi)
         N = int(Ny[j] + Nz[j])
         Km[j, :N, :N] = stiffness[j]
         Cm[j, :N, :N] = damping[j]
@@ -237,6 +218,19 @@ def nl_chain(modes: list[tuple[BeamModes, BeamModes | None]], stiffness: list[np
         payload_mass=float(payload_mass), payload_inertia=float(payload_inertia),
         hub_inertia=None if hub_inertia is None else np.asarray(hub_inertia, float),
         joint_damping=None if joint_damping is None else np.asarray(joint_damping, float))
+
+
+def _node_data(mo: BeamModes, P: int, t: np.ndarray, x: np.ndarray | None, lo: float,
+               hi: float) -> tuple[np.ndarray, ...]:
+    """One mode set's node data for ``nl_chain``: φ' at the nodes (K, n), φ'(x_B), φ'(x_E)
+    and φ(x_B) (n,).  With ``x`` None, scaled from the dimensionless link's (slopes
+    × 1/(L√(mL)), values × 1/√(mL)); else evaluated at the nodes ``x`` and the ends lo, hi."""
+    if x is None:
+        L = mo.length
+        amp = 1.0 / np.sqrt(mo.mass_per_length * L)
+        d1, s_B, s_E, p_B = unit_panel_data(mo.unit, P, tuple(t.tolist()))
+        return (amp / L) * d1.T, (amp / L) * s_B, (amp / L) * s_E, amp * p_B
+    return mo.phi(x, 1).T, mo.phi(lo, 1)[:, 0], mo.phi(hi, 1)[:, 0], mo.phi(lo)[:, 0]
 
 
 # --- small helpers of the kernel (also used by the tests' reference kernel) ---------------
