@@ -175,7 +175,7 @@ def run(
         from flexsim.report import run_summary
         from flexsim.results.outputs import check_outputs, run_outputs, scenario_inputs
         from flexsim.scenario import load_scenario
-        from flexsim.system import COMPILE_WAIT, build_system, run_system
+        from flexsim.system import COMPILE_WAIT, run_system
 
         sc = load_scenario(scenario, set_ or [], allow_outside)
         path = out_file or Path("results") / f"{_safe_name(sc.name)}.h5"
@@ -184,23 +184,7 @@ def run(
         check_outputs(run_outputs(path, not no_plots), inputs)   # every name, before the run
         from numba.core import event
 
-        said = _compile_note(lambda: err.print(
-            "note: compiling flexsim's kernels (first run on this machine) ...", markup=False),
-            quiet=as_json)
-        with event.install_listener("numba:compile", said), \
-                event.install_listener("numba:compile", event.TimingListener()) as in_build:
-            built = build_system(sc)      # (a chain's start check compiles its terms)
-        for w in built.warnings:
-            err.print(f"warning: {w}", markup=False)
-        if built.kind.name == "closed-loop":
-            from flexsim.drivers.loop_map import loop_warnings
-
-            for w in loop_warnings(built.system, sc.spec.simulation.duration):
-                err.print(f"warning: {w}", markup=False)
-        note = built.compile_note()
-        if note and not as_json and not said.said:
-            said.said = True
-            err.print(f"note: {note}", markup=False)
+        built, said, in_build = _build_noted(sc, as_json)
         steps = getattr(built.system, "n_steps", None)
 
         with _Progress(f"simulating {sc.name}", err.is_terminal and not as_json,
@@ -233,6 +217,33 @@ def run(
             _say(run_summary(sc.name, res.summary, path, plots, frame))
 
     _guard(body)
+
+
+def _build_noted(sc: Any, as_json: bool) -> tuple[Any, Any, Any]:
+    """``flexsim run``'s build, its warnings and compile note on stderr: (the built run, the
+    compile-note listener (``_compile_note``), the timing of the build's compiles)."""
+    from numba.core import event
+
+    from flexsim.system import build_system
+
+    said = _compile_note(lambda: err.print(
+        "note: compiling flexsim's kernels (first run on this machine) ...", markup=False),
+        quiet=as_json)
+    with event.install_listener("numba:compile", said), \
+            event.install_listener("numba:compile", event.TimingListener()) as in_build:
+        built = build_system(sc)      # (a chain's start check compiles its terms)
+    for w in built.warnings:
+        err.print(f"warning: {w}", markup=False)
+    if built.kind.name == "closed-loop":
+        from flexsim.drivers.loop_map import loop_warnings
+
+        for w in loop_warnings(built.system, sc.spec.simulation.duration):
+            err.print(f"warning: {w}", markup=False)
+    note = built.compile_note()
+    if note and not as_json and not said.said:
+        said.said = True
+        err.print(f"note: {note}", markup=False)
+    return built, said, in_build
 
 
 def _compile_note(say: Any, quiet: bool = False) -> Any:
