@@ -125,6 +125,7 @@ def ivp_per_case(n_cases: int, steps: int) -> float:
 
     s = build(load_scenario(SEED, DEFAULTS + [f"simulation.duration={steps / 1000:g}"]))
     f = s.plant.dynamics(s.torque)
+    f(0.0, s.x0[0][:, None], 0.0)   # untimed: the first call loads (or compiles) the kernels
     t0 = time.perf_counter()
     for _ in range(n_cases):
         solve_ivp(lambda t, x: f(t, x[:, None], t)[:, 0], (0.0, steps / 1000), s.x0[0],
