@@ -15,10 +15,12 @@ load average before and after:
   ``solve_ivp`` loop (RK45, rtol 1e-8) over ``--ivp-cases`` of the same cases on the
   defaults' equations (``NLChainPlant.dynamics``), extrapolated per case, and the ratios;
 * with ``--cold``: the first ``flexsim run`` of each shipped scenario kind with an empty numba
-  cache (``NUMBA_CACHE_DIR`` a fresh folder), wall and CPU seconds.
+  cache (``NUMBA_CACHE_DIR`` a fresh folder), wall and CPU seconds; ``--cold-against ROOT``
+  runs another checkout's beside it, alternately, ``--cold-rounds`` times.
 
     python benchmarks/bench_defaults.py [--cases 2000] [--steps 1000] [--repeats 5]
-                                        [--ivp-cases 3] [--cold] [--no-sweep]
+                                        [--ivp-cases 3] [--cold [--cold-against ROOT]
+                                        [--cold-rounds 2]] [--no-sweep]
                                         [--no-estimates]
 """
 
@@ -157,22 +159,29 @@ def sweeps(args) -> None:
 
 
 def cold(args) -> None:
+    """Each COLD scenario's first run on a fresh numba cache, from a fresh folder (``python
+    -m`` from a checkout would import that checkout's flexsim), this checkout and, with
+    ``--cold-against ROOT``, ROOT's beside it, alternately, ``--cold-rounds`` times."""
+    roots = [("this", ROOT)] + ([("other", Path(args.cold_against))] if args.cold_against
+                                else [])
     print("cold first `flexsim run` (fresh numba cache; wall / CPU seconds):")
     for name, sets in COLD:
-        with tempfile.TemporaryDirectory() as tmp:
-            env = dict(os.environ, NUMBA_CACHE_DIR=f"{tmp}/cache")
-            cmd = [sys.executable, "-m", "flexsim.cli", "run", str(ROOT / "scenarios" / name),
-                   "--no-plots", "--out", f"{tmp}/a.h5"]
-            for s in sets:
-                cmd += ["--set", s]
-            before = resource.getrusage(resource.RUSAGE_CHILDREN)
-            t0 = time.perf_counter()
-            subprocess.run(cmd, env=env, capture_output=True, check=False)
-            wall = time.perf_counter() - t0
-            after = resource.getrusage(resource.RUSAGE_CHILDREN)
-            cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-            label = name + (" (defaults)" if sets == DEFAULTS else "")
-            print(f"  {label:44s} {wall:6.1f} s wall  {cpu:6.1f} s CPU")
+        label = name + (" (defaults)" if sets == DEFAULTS else "")
+        for _ in range(args.cold_rounds):
+            for who, root in roots:
+                with tempfile.TemporaryDirectory() as tmp:
+                    env = dict(os.environ, NUMBA_CACHE_DIR=f"{tmp}/cache", PYTHONPATH=str(root))
+                    cmd = [sys.executable, "-m", "flexsim.cli", "run",
+                           str(root / "scenarios" / name), "--no-plots", "--out", f"{tmp}/a.h5"]
+                    for x in sets:
+                        cmd += ["--set", x]
+                    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+                    t0 = time.perf_counter()
+                    subprocess.run(cmd, env=env, cwd=tmp, capture_output=True, check=False)
+                    wall = time.perf_counter() - t0
+                    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+                cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+                print(f"  {label:44s} {who:5s} {wall:6.1f} s wall  {cpu:6.1f} s CPU", flush=True)
 
 
 def main() -> None:
@@ -182,6 +191,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--ivp-cases", type=int, default=3)
     ap.add_argument("--cold", action="store_true")
+    ap.add_argument("--cold-against", default="", help="another checkout's root, run beside")
+    ap.add_argument("--cold-rounds", type=int, default=1)
     ap.add_argument("--no-sweep", action="store_true")
     ap.add_argument("--no-estimates", action="store_true",
                     help="time the sweeps without their estimates only (by default a sweep "
