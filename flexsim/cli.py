@@ -246,6 +246,16 @@ def _build_noted(sc: Any, as_json: bool) -> tuple[Any, Any, Any]:
     return built, said, in_build
 
 
+def _compiles_noted(as_json: bool, what: str) -> Any:
+    """A context in which this process's first numba compile says, once, that the command
+    compiles (``_compile_note``): a cold sweep's planning builds its cases in this process."""
+    from numba.core import event
+
+    return event.install_listener("numba:compile", _compile_note(lambda: err.print(
+        f"note: compiling flexsim's kernels (first {what} on this machine) ...",
+        markup=False), quiet=as_json))
+
+
 def _compile_note(say: Any, quiet: bool = False) -> Any:
     """A numba compile listener that says, once, that the run compiles, when the first compile
     starts (``say``), in the build (a chain's start check) or in the run; its ``said`` also
@@ -422,9 +432,11 @@ def sweep_cmd(
         target = out_dir or default_out_dir(sw.name)
         bar = _SweepProgress(disable=as_json)
         try:
-            rep = run_sweep(sw, target, workers, dask, resume, keep_histories, batch_size,
-                            not no_plots, bar.advance, bar.start, overwrite=overwrite,
-                            verify=verify_tol if verify else None, estimates=estimates)
+            with _compiles_noted(as_json, "sweep"):   # planning builds the cases here (a
+                rep = run_sweep(sw, target, workers, dask, resume, keep_histories,  # chain's
+                                batch_size, not no_plots, bar.advance, bar.start,  # start
+                                overwrite=overwrite,                   # check compiles)
+                                verify=verify_tol if verify else None, estimates=estimates)
         except KeyboardInterrupt as exc:
             bar.stop()
             _say_interrupted(exc, target)

@@ -468,6 +468,36 @@ def test_compile_note_counts_the_compiles_of_the_build(tmp_path, monkeypatch):
     assert float(done[0].split(" in ")[1].split(" s ")[0]) >= 0.4
 
 
+def test_a_sweep_says_once_that_it_compiles(tmp_path, monkeypatch):
+    """A cold sweep's planning builds its cases in the main process (a chain's start check
+    compiles its terms: ~9 s on the defaults): ``flexsim sweep`` says so when the first
+    compile starts, once, and not at all with ``--json``."""
+    from numba.core import event
+    from typer.testing import CliRunner
+
+    import flexsim.cli as cli
+    import flexsim.sweep as S
+
+    real = S.run_sweep
+
+    def compiling(*a, **k):
+        for _ in range(2):
+            with event.trigger_event("numba:compile", data={}):
+                pass
+        return real(*a, **k)
+
+    monkeypatch.setattr(S, "run_sweep", compiling)
+    args = ["sweep", "scenarios/seed_open_loop.yaml", "--vary", "input.theta_final=1,2",
+            "--set", "simulation.duration=0.01", "--no-plots", "--workers", "1",
+            "--no-estimates"]
+    r = CliRunner().invoke(cli.app, [*args, "--out", str(tmp_path / "a")])
+    assert r.exit_code == 0, r.output
+    assert sum(ln.startswith("note: compiling") for ln in r.stderr.splitlines()) == 1
+    r = CliRunner().invoke(cli.app, [*args, "--out", str(tmp_path / "b"), "--json"])
+    assert r.exit_code == 0, r.output
+    assert "note: compiling" not in r.stderr
+
+
 def test_a_run_that_runs_no_model_variant_stops_its_warm_up_child(tmp_path, monkeypatch):
     """Whether a paper-model run measures its model deviation (``measures_model``) is known
     only after the run: where its fitted prediction holds (this short run: 1e-4), the

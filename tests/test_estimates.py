@@ -483,3 +483,26 @@ def test_sweep_estimates_run_on_the_workers_and_equal_flexsim_run(tmp_path, monk
         assert {"error_estimate_modes_scaled", "error_estimate_dt_scaled"} <= set(keys)
         for k in keys:
             assert rows[k][j] == s[k], k
+
+
+def test_sweep_modes_warning_gives_flexsim_runs_advice_open_loop_or_loop(tmp_path):
+    """An open-loop sweep's truncation warning gives ``flexsim run``'s advice (add modes),
+    not the closed loops' (spillover; their modes variant has one mode more): a sweep of
+    the seed link on the defaults with 3 modes warns as each of its runs does."""
+    from flexsim.results import estimates as E
+    from flexsim.sweep.estimates import estimate_warnings
+
+    path = ROOT / "scenarios" / "seed_open_loop.yaml"
+    ov = [*E.PHYSICS_MODEL, "simulation.duration=0.2"]
+    one = flexsim.run(path, [*ov, "input.theta_final=1"])
+    w1 = [w for w in one.monitor_warnings if w.startswith("modes:")]
+    assert len(w1) == 1 and w1[0].endswith(E.ADVICE["modes"])
+    rep = flexsim.run_sweep(path, tmp_path / "s", ["input.theta_final=1,2"], ov, workers=1,
+                            estimates=True, plots=False)
+    ws = [w for w in rep.warnings if w.startswith("modes:")]
+    assert len(ws) == 1 and ws[0].endswith(": " + E.ADVICE["modes"]), ws
+    assert E.LOOP_MODES_ADVICE not in ws[0]
+    m = {k: np.array([0.0, 0.0]) for k in E.estimate_names("modes")}
+    m["error_estimate_modes_scaled"] = np.array([0.01, 0.2])
+    loop = estimate_warnings(m, np.array([True, True]), loop=True)
+    assert len(loop) == 1 and loop[0].endswith(": " + E.LOOP_MODES_ADVICE)

@@ -160,7 +160,7 @@ def _run_variant(sweep, ids: list[int], overrides: tuple[str, ...]) -> list[Any]
 
 
 def estimate_warnings(metrics: dict[str, np.ndarray], done: np.ndarray,
-                      lost: dict[str, int] | None = None) -> list[str]:
+                      lost: dict[str, int] | None = None, loop: bool = False) -> list[str]:
     """The sweep's warnings of its rows' estimates, as ``flexsim run`` warns of each case's:
     one per estimate that exceeds its threshold (``results.estimates.WARN_SCALED``; the time
     step ``DT_WARN_SCALED``) in some case (how many cases, and the largest with its encoder
@@ -168,7 +168,8 @@ def estimate_warnings(metrics: dict[str, np.ndarray], done: np.ndarray,
     estimated case: ``lost`` (estimate name → cases), counted where the variants ran
     (``estimate_rows``' ``ran``: NaN where an estimate does not apply is no loss); without
     it, where the column is NaN while another of the case's estimates is finite (a case that
-    needs no variant of modes or step holds 0)."""
+    needs no variant of modes or step holds 0).  ``loop``: a sweep of closed loops, whose
+    modes variant has one mode more (``flexsim run``'s advice for loops, ``warning``)."""
     from flexsim.results import estimates as E
 
     cols = {name: [np.asarray(metrics[k], float)[done] for k in E.estimate_names(name)]
@@ -179,8 +180,7 @@ def estimate_warnings(metrics: dict[str, np.ndarray], done: np.ndarray,
     out = []
     for name, (ang, tip, sc) in cols.items():
         label, limit = E.LABELS[name], E.warn_limit(name)
-        advice = E.ADVICE[name] + ("; a closed loop's variant has one mode more: " +
-                                   E.LOOP_MODES_ADVICE if name == "modes" else "")
+        advice = E.LOOP_MODES_ADVICE if loop and name == "modes" else E.ADVICE[name]
         over = np.flatnonzero(sc > limit)
         if over.size:
             j = over[np.argmax(sc[over])]

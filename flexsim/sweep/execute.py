@@ -706,11 +706,11 @@ def _run_locked(sweep: SweepDef, out: Path, workers: int, dask: str | None, resu
     if plots:                                # recorded first: a kill leaves no orphan
         _record(out, recorded, sweep_outputs(sweep, out, False, True)[2:])
     plot_paths = plot_sweep(out, sweep, store) if plots else []
-    done = store.done
-    return SweepReport(
-        len(sweep.cases), len(todo), len(batches), t_plan, t_run, steps, integ,
-        int(store.metrics["diverged"][done].sum()), int(store.metrics["small_motion_violated"][
-            done].sum()), warnings + estimate_warnings(store.metrics, done, lost), plot_paths, out)
+    done, loop = store.done, sweep.base.get("controller") is not None   # (loops: one mode more)
+    return SweepReport(len(sweep.cases), len(todo), len(batches), t_plan, t_run, steps, integ,
+                       int(store.metrics["diverged"][done].sum()),
+                       int(store.metrics["small_motion_violated"][done].sum()), warnings
+                       + estimate_warnings(store.metrics, done, lost, loop), plot_paths, out)
 
 
 def _plan(sweep: SweepDef, todo: list[int], workers: int, dask: str | None,
