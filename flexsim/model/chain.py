@@ -155,6 +155,15 @@ def _dimensionless(key_y: tuple, key_z: tuple | None, stiffening: bool,
     return I, k_hat, m_bare
 
 
+
+def _with_payload(mp: float, hi: float, pe: np.ndarray, same: np.ndarray, G_E: np.ndarray,
+                  mass: float, S1: float, I0: float, t: np.ndarray, f: np.ndarray,
+                  m_modal: np.ndarray, e: np.ndarray, h: np.ndarray) -> tuple:
+    """A link's integrals with the payload mass mp at its free end x_E = hi (its functions
+    pe and G_E there; ``same`` the directions' Gram matrix): mass, S1, I0, t, f, m, e, h."""
+    return (mass + mp, S1 + mp * hi, I0 + mp * hi**2, t + mp * pe, f + mp * hi * pe,
+            m_modal + mp * (np.outer(pe, pe) * same), e + mp * G_E, h + mp * hi * G_E)
+
 def _scaled_unit(my: BeamModes, mz: BeamModes | None, payload_mass: float,
                  payload_inertia: float, stiffening: bool, hub_inertia: float,
                  joint_damping: float) -> tuple[LinkIntegrals, tuple, np.ndarray]:
@@ -181,16 +190,8 @@ def _scaled_unit(my: BeamModes, mz: BeamModes | None, payload_mass: float,
     hi = L * U.x_E
     phi_E, slope_E, G_E = amp * U.phi_E, (amp / L) * U.slope_E, gs * U.G_E
     if payload_mass:
-        pe = phi_E
-        same = U.dirs @ U.dirs.T
-        mass += payload_mass
-        S1 += payload_mass * hi
-        I0 += payload_mass * hi**2
-        t = t + payload_mass * pe
-        f = f + payload_mass * hi * pe
-        m_modal = m_modal + payload_mass * (np.outer(pe, pe) * same)
-        e = e + payload_mass * G_E
-        h = h + payload_mass * hi * G_E
+        mass, S1, I0, t, f, m_modal, e, h = _with_payload(
+            payload_mass, hi, phi_E, U.dirs @ U.dirs.T, G_E, mass, S1, I0, t, f, m_modal, e, h)
     out = LinkIntegrals(
         N_y=U.N_y, N_z=U.N_z, length=L, mass=mass, S1=S1, I0=I0, t=t, f=f, m=m_modal, e=e, h=h,
         k=np.zeros((0, 0)), c=np.zeros((0, 0)), dirs=U.dirs, x_B=L * U.x_B, x_E=hi,
@@ -254,15 +255,8 @@ def _unit(my: BeamModes, mz: BeamModes | None, payload_mass: float, payload_iner
     mass, S1, I0 = rho * (hi - lo), rho * (hi**2 - lo**2) / 2, rho * (hi**3 - lo**3) / 3
     t, f = rho * phi @ w, rho * phi @ (x * w)
     if payload_mass:
-        pe = phi_ends[:, 1]
-        mass += payload_mass
-        S1 += payload_mass * hi
-        I0 += payload_mass * hi**2
-        t = t + payload_mass * pe
-        f = f + payload_mass * hi * pe
-        m_modal = m_modal + payload_mass * (np.outer(pe, pe) * same)
-        e = e + payload_mass * G_E
-        h = h + payload_mass * hi * G_E
+        mass, S1, I0, t, f, m_modal, e, h = _with_payload(
+            payload_mass, hi, phi_ends[:, 1], same, G_E, mass, S1, I0, t, f, m_modal, e, h)
     for a in (t, f, m_modal, m_bare, e, h, dirs, phi_ends, slope_ends, G_B, G_E,
               *(a_ for pair in d2 for a_ in pair)):
         a.setflags(write=False)           # shared by every EI of these shapes
