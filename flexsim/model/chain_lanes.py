@@ -39,11 +39,16 @@ from flexsim.model.rk4_numba import rk4_stage_lanes
 from flexsim.model.single_link_lanes import _solve_lanes
 from flexsim.model.single_link_nl import _C, _QUARTER_PI, _S
 
-#: cases side by side (``docs/notes-issue26c.md``: measured 16, 32 and 64 side by side)
-LANES = 32
+#: cases side by side, a compile-time constant of the kernels (their loops over the lanes of a
+#: known trip count: no remainder loops; ``docs/notes-issue26c.md`` measured 16, 32 and 64 with
+#: the count read from the arrays; with the constant, per lane and evaluation of ``_case_lanes``
+#: on the Fig. 2 arm, medians of 7: 16 lanes 4.5 µs, 32 lanes 3.0 µs, 64 lanes 2.3 µs, 128
+#: lanes as 64)
+LANES = 64
 #: batches from this size run in lanes (``use_lanes``): a part-filled block of 24 still beats
 #: the one-case loop (measured per evaluation, best of 12: 32 lanes 7.7 µs per case, the
-#: one-case kernel 13.3 µs; 32 x 7.7 < 24 x 13.3)
+#: one-case kernel 13.3 µs; 32 x 7.7 < 24 x 13.3; 64 lanes, about 2.5 µs per case:
+#: 64 x 2.5 < 24 x 13.3)
 MIN_CASES = 24
 #: case-steps after which a process's batches run in lanes even where their kernel is not in
 #: numba's disk cache yet (``use_lanes``; the compile's cost over the per-case-step saving)
@@ -81,9 +86,9 @@ def lane_workspace(n, l, K, Nm, p, W):
 @njit(cache=True)
 def _rot_lanes(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
     """``chain_nl._rot_step`` per lane: R (3, 3, W), w, aw (3, W), Jw (3, n, W), ang and
-    rate (W,)."""
+    rate (W,); W = ``LANES``."""
     n = cvec.shape[0]
-    W = R.shape[2]
+    W = LANES
     for lane in range(W):
         u0, u1, u2 = R[0, axis, lane], R[1, axis, lane], R[2, axis, lane]
         r = sgn * rate[lane]
@@ -112,8 +117,8 @@ def _rot_lanes(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
 
 @njit(cache=True)
 def _copy_lanes(R0, w0, J0, a0, R1, w1, J1, a1):
-    """``chain_nl._copy_frame`` of every lane."""
-    W = R0.shape[2]
+    """``chain_nl._copy_frame`` of every lane (W = ``LANES``)."""
+    W = LANES
     for r in range(3):
         for lane in range(W):
             w1[r, lane] = w0[r, lane]
@@ -130,11 +135,11 @@ def _copy_lanes(R0, w0, J0, a0, R1, w1, J1, a1):
 def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
     """``chain_nl._case`` of the lanes' states xs (S, W) (y = xs[:n], ẏ = xs[n:2n]): M, G,
     B and out into ws's (``lane_workspace``: ws[11], ws[12], ws[13], ws[14]), per lane the
-    one-case kernel's bits."""
+    one-case kernel's bits; W = ``LANES`` (the workspace's and xs's last axis)."""
     (Ny, Nz, qoff, thi, dPy, dPz, wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km, Cm,
      cG, cpsi, jrows, jcoef) = arrs
     (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, M, Gv, Bm, out, sc, AB) = ws
-    W = xs.shape[1]
+    W = LANES
     K = P * G
     p = Bm.shape[1]
     for a in range(n):
