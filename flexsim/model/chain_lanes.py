@@ -80,13 +80,15 @@ def lane_workspace(n, l, K, Nm, p, W):
             np.zeros((L, K, W)), np.zeros((L, K + 1, W)), np.zeros((nb, nb, W)),
             np.zeros((nb, W)), np.zeros((6, n, W)), np.zeros((nb, n, W)), np.zeros(n, np.int64),
             np.zeros((3, n, W)), np.zeros((n, n, W)), np.zeros((n, W)), np.zeros((n, p, W)),
-            np.zeros((4 + 2 * l, W)), np.zeros((32, W)), np.zeros((8, K, W)))
+            np.zeros((4 + 2 * l, W)), np.zeros((32, W)), np.zeros((8, K, W)),
+            np.zeros((3, K + 1, W)))
 
 
 @njit(cache=True)
-def _rot_lanes(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
+def _rot_lanes(R, w, Jw, aw, axis, sgn, ang, rate, cvec, cs):
     """``chain_nl._rot_step`` per lane: R (3, 3, W), w, aw (3, W), Jw (3, n, W), ang and
-    rate (W,); W = ``LANES``."""
+    rate (W,); W = ``LANES``; cs (2, W) scratch: the cosines and sines (libm's, as
+    ``_rot_step``), then R's update in loops of their own (they vectorise)."""
     n = cvec.shape[0]
     W = LANES
     for lane in range(W):
@@ -107,12 +109,16 @@ def _rot_lanes(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
                 Jw[1, a, lane] += R[1, axis, lane] * ca
                 Jw[2, a, lane] += R[2, axis, lane] * ca
     i1, i2 = (axis + 1) % 3, (axis + 2) % 3
+    cw, sw = cs[0], cs[1]
     for lane in range(W):
-        c, s = np.cos(sgn * ang[lane]), np.sin(sgn * ang[lane])
-        for r_ in range(3):
+        a = sgn * ang[lane]
+        cw[lane] = np.cos(a)
+        sw[lane] = np.sin(a)
+    for r_ in range(3):
+        for lane in range(W):
             a1, a2 = R[r_, i1, lane], R[r_, i2, lane]
-            R[r_, i1, lane] = c * a1 + s * a2
-            R[r_, i2, lane] = -s * a1 + c * a2
+            R[r_, i1, lane] = cw[lane] * a1 + sw[lane] * a2
+            R[r_, i2, lane] = -sw[lane] * a1 + cw[lane] * a2
 
 
 @njit(cache=True)
@@ -138,7 +144,7 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
     one-case kernel's bits; W = ``LANES`` (the workspace's and xs's last axis)."""
     (Ny, Nz, qoff, thi, dPy, dPz, wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km, Cm,
      cG, cpsi, jrows, jcoef) = arrs
-    (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, M, Gv, Bm, out, sc, AB) = ws
+    (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, M, Gv, Bm, out, sc, AB, FN) = ws
     W = LANES
     K = P * G
     p = Bm.shape[1]
@@ -162,6 +168,7 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
     ms, S0, S1, S2 = sc[14], sc[15], sc[16], sc[17]
     I00, I11, I22, I01, I02, I12 = sc[18], sc[19], sc[20], sc[21], sc[22], sc[23]
     F0, F1, F2, T0, T1, T2 = sc[24], sc[25], sc[26], sc[27], sc[28], sc[29]
+    csw = sc[30:32]      # (``_rot_lanes``'s cosines and sines)
     ax = V3[10]          # (tmp: the joint axis until the next joint point)
     for r in range(3):
         for lane in range(W):
@@ -177,7 +184,7 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                 Jwb[r, a, lane] = 0.0
                 JP[r, a, lane] = 0.0
     if base:
-        _rot_lanes(Rb, wb, Jwb, awb, 1, 1.0, xs[0], xs[n], cpsi)
+        _rot_lanes(Rb, wb, Jwb, awb, 1, 1.0, xs[0], xs[n], cpsi, csw)
         for lane in range(W):
             Bm[0, 0, lane] = 1.0
     _copy_lanes(Rb, wb, Jwb, awb, RE, wE, JwE, awE)
@@ -221,19 +228,19 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                 for lane in range(W):
                     gam[lane] += cg * xs[a, lane]
                     gamd[lane] += cg * xs[n + a, lane]
-            _rot_lanes(R, w, Jw, aw, 2, 1.0, gam, gamd, cG[j])
-            _rot_lanes(R, w, Jw, aw, 1, 1.0, bB, bBd, cBB[j])
-            _rot_lanes(R, w, Jw, aw, 2, -1.0, aB, aBd, cAB[j])
+            _rot_lanes(R, w, Jw, aw, 2, 1.0, gam, gamd, cG[j], csw)
+            _rot_lanes(R, w, Jw, aw, 1, 1.0, bB, bBd, cBB[j], csw)
+            _rot_lanes(R, w, Jw, aw, 2, -1.0, aB, aBd, cAB[j], csw)
         else:
             _copy_lanes(Rb, wb, Jwb, awb, R, w, Jw, aw)
             for lane in range(W):
                 ax[0, lane], ax[1, lane] = Rb[0, 2, lane], Rb[1, 2, lane]
                 ax[2, lane] = Rb[2, 2, lane]
             t_ = thi[j]
-            _rot_lanes(R, w, Jw, aw, 2, 1.0, xs[t_], xs[n + t_], cG[j])
+            _rot_lanes(R, w, Jw, aw, 2, 1.0, xs[t_], xs[n + t_], cG[j], csw)
         _copy_lanes(R, w, Jw, aw, Rr, wr, Jwr, awr)
-        _rot_lanes(Rr, wr, Jwr, awr, 2, 1.0, aB, aBd, cAB[j])
-        _rot_lanes(Rr, wr, Jwr, awr, 1, -1.0, bB, bBd, cBB[j])
+        _rot_lanes(Rr, wr, Jwr, awr, 2, 1.0, aB, aBd, cAB[j], csw)
+        _rot_lanes(Rr, wr, Jwr, awr, 1, -1.0, bB, bBd, cBB[j], csw)
         col = p0 + j
         for a in range(n):
             for lane in range(W):
@@ -267,22 +274,24 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                 bmx[lane] = 0.0
             s1, s2, s3, s4, s5, s6 = _S
             c1, c2, c3, c4, c5, c6 = _C
+            # one stored row per loop (a loop that stores several does not vectorise)
             for i in range(K):
                 for lane in range(W):
                     amx[lane] = max(amx[lane], abs(AB[0, i, lane]))
+                for lane in range(W):
                     bmx[lane] = max(bmx[lane], abs(AB[2, i, lane]))
-                    x = AB[0, i, lane]
-                    z = x * x
-                    AB[5, i, lane] = x + x * z * (s1 + z * (s2 + z * (s3 + z * (s4 + z * (
-                        s5 + z * s6)))))
-                    r = c1 + z * (c2 + z * (c3 + z * (c4 + z * (c5 + z * c6))))
-                    AB[4, i, lane] = 1.0 - 0.5 * z + z * z * r
-                    x = AB[2, i, lane]
-                    z = x * x
-                    AB[7, i, lane] = x + x * z * (s1 + z * (s2 + z * (s3 + z * (s4 + z * (
-                        s5 + z * s6)))))
-                    r = c1 + z * (c2 + z * (c3 + z * (c4 + z * (c5 + z * c6))))
-                    AB[6, i, lane] = 1.0 - 0.5 * z + z * z * r
+                for h in range(2):
+                    xr, sr, cr = AB[2 * h, i], AB[5 + 2 * h, i], AB[4 + 2 * h, i]
+                    for lane in range(W):
+                        x = xr[lane]
+                        z = x * x
+                        sr[lane] = x + x * z * (s1 + z * (s2 + z * (s3 + z * (s4 + z * (
+                            s5 + z * s6)))))
+                    for lane in range(W):
+                        x = xr[lane]
+                        z = x * x
+                        r = c1 + z * (c2 + z * (c3 + z * (c4 + z * (c5 + z * c6))))
+                        cr[lane] = 1.0 - 0.5 * z + z * z * r
             for lane in range(W):
                 if not (amx[lane] <= _QUARTER_PI and bmx[lane] <= _QUARTER_PI):
                     for i in range(K):
@@ -292,23 +301,43 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                         AB[7, i, lane] = np.sin(AB[2, i, lane])
             # the tangent field FI[col, i] = [d, ḋ, d̈⁰, ∂d/∂q_c ..] (``_case``'s rows)
             for i in range(K):
-                for lane in range(W):
-                    ald, bed = AB[1, i, lane], AB[3, i, lane]
-                    ca, sa = AB[4, i, lane], AB[5, i, lane]
-                    cb, sb = AB[6, i, lane], AB[7, i, lane]
-                    da0, da1 = -sa * cb, ca * cb
-                    db0, db1, db2 = -ca * sb, -sa * sb, cb
-                    FI[0, i, lane] = ca * cb
-                    FI[1, i, lane] = sa * cb
-                    FI[2, i, lane] = sb
-                    FI[3, i, lane] = da0 * ald + db0 * bed
-                    FI[4, i, lane] = da1 * ald + db1 * bed
-                    FI[5, i, lane] = db2 * bed
-                    FI[6, i, lane] = (-ca * cb * ald * ald + 2.0 * (sa * sb) * ald * bed
-                                      - ca * cb * bed * bed)
-                    FI[7, i, lane] = (-sa * cb * ald * ald + 2.0 * (-ca * sb) * ald * bed
-                                      - sa * cb * bed * bed)
-                    FI[8, i, lane] = -sb * bed * bed
+                ald, bed = AB[1, i], AB[3, i]
+                ca, sa, cb, sb = AB[4, i], AB[5, i], AB[6, i], AB[7, i]
+                for r_ in range(9):          # one stored row per loop
+                    dst = FI[r_, i]
+                    if r_ == 0:
+                        for lane in range(W):
+                            dst[lane] = ca[lane] * cb[lane]
+                    elif r_ == 1:
+                        for lane in range(W):
+                            dst[lane] = sa[lane] * cb[lane]
+                    elif r_ == 2:
+                        for lane in range(W):
+                            dst[lane] = sb[lane]
+                    elif r_ == 3:
+                        for lane in range(W):
+                            dst[lane] = ((-sa[lane] * cb[lane]) * ald[lane]
+                                         + (-ca[lane] * sb[lane]) * bed[lane])
+                    elif r_ == 4:
+                        for lane in range(W):
+                            dst[lane] = ((ca[lane] * cb[lane]) * ald[lane]
+                                         + (-sa[lane] * sb[lane]) * bed[lane])
+                    elif r_ == 5:
+                        for lane in range(W):
+                            dst[lane] = cb[lane] * bed[lane]
+                    elif r_ == 6:
+                        for lane in range(W):
+                            dst[lane] = (-ca[lane] * cb[lane] * ald[lane] * ald[lane]
+                                         + 2.0 * (sa[lane] * sb[lane]) * ald[lane] * bed[lane]
+                                         - ca[lane] * cb[lane] * bed[lane] * bed[lane])
+                    elif r_ == 7:
+                        for lane in range(W):
+                            dst[lane] = (-sa[lane] * cb[lane] * ald[lane] * ald[lane]
+                                         + 2.0 * (-ca[lane] * sb[lane]) * ald[lane] * bed[lane]
+                                         - sa[lane] * cb[lane] * bed[lane] * bed[lane])
+                    else:
+                        for lane in range(W):
+                            dst[lane] = -sb[lane] * bed[lane] * bed[lane]
                 for c in range(ny):
                     f = dPy[j, i, c]
                     for lane in range(W):
@@ -428,45 +457,73 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
         for k in range(14, 30):
             for lane in range(W):
                 sc[k, lane] = 0.0
+        # the nodes' inertial forces f = w_i a_i (``_case``'s a, f) and their moments about the
+        # frame, one stored row per loop (a loop that stores several does not vectorise),
+        # each summed over the nodes in their order
         for i in range(n_nodes):
             wi = wts[j, i] if i < K else mp
+            p0r, p1r, p2r = CI[0, i], CI[1, i], CI[2, i]
+            d0r, d1r, d2r = CI[3, i], CI[4, i], CI[5, i]
             for lane in range(W):
                 wl0, wl1, wl2 = wl[0, lane], wl[1, lane], wl[2, lane]
-                al0, al1, al2 = awl[0, lane], awl[1, lane], awl[2, lane]
-                r0, r1, r2 = CI[0, i, lane], CI[1, i, lane], CI[2, i, lane]
-                rd0, rd1, rd2 = CI[3, i, lane], CI[4, i, lane], CI[5, i, lane]
-                a0 = aPl[0, lane] + (al1 * r2 - al2 * r1) + CI[6, i, lane]
-                a1 = aPl[1, lane] + (al2 * r0 - al0 * r2) + CI[7, i, lane]
-                a2 = aPl[2, lane] + (al0 * r1 - al1 * r0) + CI[8, i, lane]
-                c0 = wl1 * r2 - wl2 * r1
-                c1 = wl2 * r0 - wl0 * r2
-                c2 = wl0 * r1 - wl1 * r0
+                a0 = (aPl[0, lane] + (awl[1, lane] * p2r[lane] - awl[2, lane] * p1r[lane])
+                      + CI[6, i, lane])
+                c1 = wl2 * p0r[lane] - wl0 * p2r[lane]
+                c2 = wl0 * p1r[lane] - wl1 * p0r[lane]
                 a0 += wl1 * c2 - wl2 * c1
+                a0 += 2.0 * (wl1 * d2r[lane] - wl2 * d1r[lane])
+                FN[0, i, lane] = wi * a0
+            for lane in range(W):
+                wl0, wl1, wl2 = wl[0, lane], wl[1, lane], wl[2, lane]
+                a1 = (aPl[1, lane] + (awl[2, lane] * p0r[lane] - awl[0, lane] * p2r[lane])
+                      + CI[7, i, lane])
+                c0 = wl1 * p2r[lane] - wl2 * p1r[lane]
+                c2 = wl0 * p1r[lane] - wl1 * p0r[lane]
                 a1 += wl2 * c0 - wl0 * c2
+                a1 += 2.0 * (wl2 * d0r[lane] - wl0 * d2r[lane])
+                FN[1, i, lane] = wi * a1
+            for lane in range(W):
+                wl0, wl1, wl2 = wl[0, lane], wl[1, lane], wl[2, lane]
+                a2 = (aPl[2, lane] + (awl[0, lane] * p1r[lane] - awl[1, lane] * p0r[lane])
+                      + CI[8, i, lane])
+                c0 = wl1 * p2r[lane] - wl2 * p1r[lane]
+                c1 = wl2 * p0r[lane] - wl0 * p2r[lane]
                 a2 += wl0 * c1 - wl1 * c0
-                a0 += 2.0 * (wl1 * rd2 - wl2 * rd1)
-                a1 += 2.0 * (wl2 * rd0 - wl0 * rd2)
-                a2 += 2.0 * (wl0 * rd1 - wl1 * rd0)
-                f0, f1, f2 = wi * a0, wi * a1, wi * a2
-                tmp[0, lane] = f0
-                tmp[1, lane] = f1
-                tmp[2, lane] = f2
+                a2 += 2.0 * (wl0 * d1r[lane] - wl1 * d0r[lane])
+                FN[2, i, lane] = wi * a2
+            fn0, fn1, fn2 = FN[0, i], FN[1, i], FN[2, i]
+            for lane in range(W):
                 ms[lane] += wi
-                S0[lane] += wi * r0
-                S1[lane] += wi * r1
-                S2[lane] += wi * r2
-                I00[lane] += wi * (r0 * r0)
-                I11[lane] += wi * (r1 * r1)
-                I22[lane] += wi * (r2 * r2)
-                I01[lane] += wi * (r0 * r1)
-                I02[lane] += wi * (r0 * r2)
-                I12[lane] += wi * (r1 * r2)
-                F0[lane] += f0
-                F1[lane] += f1
-                F2[lane] += f2
-                T0[lane] += r1 * f2 - r2 * f1
-                T1[lane] += r2 * f0 - r0 * f2
-                T2[lane] += r0 * f1 - r1 * f0
+            for lane in range(W):
+                S0[lane] += wi * p0r[lane]
+            for lane in range(W):
+                S1[lane] += wi * p1r[lane]
+            for lane in range(W):
+                S2[lane] += wi * p2r[lane]
+            for lane in range(W):
+                I00[lane] += wi * (p0r[lane] * p0r[lane])
+            for lane in range(W):
+                I11[lane] += wi * (p1r[lane] * p1r[lane])
+            for lane in range(W):
+                I22[lane] += wi * (p2r[lane] * p2r[lane])
+            for lane in range(W):
+                I01[lane] += wi * (p0r[lane] * p1r[lane])
+            for lane in range(W):
+                I02[lane] += wi * (p0r[lane] * p2r[lane])
+            for lane in range(W):
+                I12[lane] += wi * (p1r[lane] * p2r[lane])
+            for lane in range(W):
+                F0[lane] += fn0[lane]
+            for lane in range(W):
+                F1[lane] += fn1[lane]
+            for lane in range(W):
+                F2[lane] += fn2[lane]
+            for lane in range(W):
+                T0[lane] += p1r[lane] * fn2[lane] - p2r[lane] * fn1[lane]
+            for lane in range(W):
+                T1[lane] += p2r[lane] * fn0[lane] - p0r[lane] * fn2[lane]
+            for lane in range(W):
+                T2[lane] += p0r[lane] * fn1[lane] - p1r[lane] * fn0[lane]
             # an in-plane mode's Ξ has a zero z part: its terms left out (``chain_nl._case``)
             for c in range(N):
                 q = 6 + c
@@ -479,7 +536,7 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                         MM[3, q, lane] -= wi * (r2 * x1)
                         MM[4, q, lane] += wi * (r2 * x0)
                         MM[5, q, lane] += wi * (r0 * x1 - r1 * x0)
-                        gg[q, lane] += x0 * tmp[0, lane] + x1 * tmp[1, lane]
+                        gg[q, lane] += x0 * FN[0, i, lane] + x1 * FN[1, i, lane]
                     for d in range(c, N):
                         for lane in range(W):
                             MM[q, 6 + d, lane] += wi * (
@@ -496,7 +553,7 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                     MM[3, q, lane] += wi * (r1 * x2 - r2 * x1)
                     MM[4, q, lane] += wi * (r2 * x0 - r0 * x2)
                     MM[5, q, lane] += wi * (r0 * x1 - r1 * x0)
-                    gg[q, lane] += x0 * tmp[0, lane] + x1 * tmp[1, lane] + x2 * tmp[2, lane]
+                    gg[q, lane] += x0 * FN[0, i, lane] + x1 * FN[1, i, lane] + x2 * FN[2, i, lane]
                 for d in range(c, N):
                     for lane in range(W):
                         MM[q, 6 + d, lane] += wi * (
@@ -640,8 +697,8 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                                            + R[k, 2, lane] * CI[11 + 3 * c, K, lane])
         # end section R_E = R R_z(α_E) R_y(−β_E)
         _copy_lanes(R, w, Jw, aw, RE, wE, JwE, awE)
-        _rot_lanes(RE, wE, JwE, awE, 2, 1.0, aE, aEd, cAE[j])
-        _rot_lanes(RE, wE, JwE, awE, 1, -1.0, bE, bEd, cBE[j])
+        _rot_lanes(RE, wE, JwE, awE, 2, 1.0, aE, aEd, cAE[j], csw)
+        _rot_lanes(RE, wE, JwE, awE, 1, -1.0, bE, bEd, cBE[j], csw)
         if last and Jp > 0.0:
             # payload rotary inertia diag(0, 0, J) in the end section: I α⁰ + ω × I ω
             for lane in range(W):
