@@ -226,9 +226,7 @@ def _build_noted(sc: Any, as_json: bool) -> tuple[Any, Any, Any]:
 
     from flexsim.system import build_system
 
-    said = _compile_note(lambda: err.print(
-        "note: compiling flexsim's kernels (first run on this machine) ...", markup=False),
-        quiet=as_json)
+    said = _compile_note("run", as_json)
     with event.install_listener("numba:compile", said), \
             event.install_listener("numba:compile", event.TimingListener()) as in_build:
         built = build_system(sc)      # (a chain's start check compiles its terms)
@@ -251,15 +249,14 @@ def _compiles_noted(as_json: bool, what: str) -> Any:
     compiles (``_compile_note``): a cold sweep's planning builds its cases in this process."""
     from numba.core import event
 
-    return event.install_listener("numba:compile", _compile_note(lambda: err.print(
-        f"note: compiling flexsim's kernels (first {what} on this machine) ...",
-        markup=False), quiet=as_json))
+    return event.install_listener("numba:compile", _compile_note(what, as_json))
 
 
-def _compile_note(say: Any, quiet: bool = False) -> Any:
-    """A numba compile listener that says, once, that the run compiles, when the first compile
-    starts (``say``), in the build (a chain's start check) or in the run; its ``said`` also
-    stands for the engine's own note (``Built.compile_note``) printed after the build.
+def _compile_note(what: str, quiet: bool = False) -> Any:
+    """A numba compile listener that says on stderr, once, that the command (``what``: run,
+    sweep) compiles, when the first compile starts, in the build (a chain's start check) or
+    in the run; its ``said`` also stands for the engine's own note (``Built.compile_note``)
+    printed after the build; ``quiet`` (``--json``): nothing.
     (numba is imported here, not with the CLI: ``flexsim --help`` does not load it.)"""
     from numba.core import event
 
@@ -270,7 +267,8 @@ def _compile_note(say: Any, quiet: bool = False) -> Any:
         def on_start(self, ev: Any) -> None:
             if not self.said:
                 self.said = True
-                say()
+                err.print(f"note: compiling flexsim's kernels (first {what} on this machine) "
+                          "...", markup=False)
 
         def on_end(self, ev: Any) -> None:
             pass

@@ -340,11 +340,27 @@ def _warm_model_variant(built: Built) -> Any:
     (``Built._variant_note``), a child process that compiles that chain's integration into
     the disk cache (``_compile_model_variant``) while this process compiles and runs its own
     engine, then the variant's build (``_prebuild_model_variant``): on 2 cores the first run
-    waits for the longest of the compiles, not their sum (measured: docs/benchmarks.md).
-    None where there is nothing to warm (``_start_warm_up``)."""
+    waits for the longest of the compiles, not their sum (measured: docs/benchmarks.md).  A
+    plain ``python -c`` child fed the pickled scenario (multiprocessing's spawn would re-run
+    an unguarded user script), silent; its failure costs nothing (the kernels then compile
+    in this process as before).  The Popen, or None where there is nothing to warm."""
+    import pickle
+    import subprocess
+    import sys
+
     if not estimates_apply(built) or built._variant_note() is None:
         return None
-    return _start_warm_up(built.scenario)
+    code = ("import pickle, sys\nfrom flexsim.system import _compile_model_variant\n"
+            "_compile_model_variant(pickle.loads(sys.stdin.buffer.read()))\n")
+    try:
+        data = pickle.dumps(built.scenario)
+        p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        p.stdin.write(data)
+        p.stdin.close()
+    except Exception:  # noqa: BLE001 - a speed-up only
+        return None
+    return p
 
 
 def _stop_warm_up(child: Any) -> None:
@@ -359,28 +375,6 @@ def _stop_warm_up(child: Any) -> None:
         child.wait(timeout=10)
     except Exception:  # noqa: BLE001 - the child is stopped or gone either way
         child.kill()
-
-
-def _start_warm_up(scenario: Scenario) -> Any:
-    """The warm-up child: a plain ``python -c`` child fed the pickled scenario
-    (multiprocessing's spawn would re-run an unguarded user script) that runs
-    ``_compile_model_variant`` on it, silent; its failure costs nothing (the kernels then
-    compile in this process as before).  The Popen, or None."""
-    import pickle
-    import subprocess
-    import sys
-
-    code = ("import pickle, sys\nfrom flexsim.system import _compile_model_variant\n"
-            "_compile_model_variant(pickle.loads(sys.stdin.buffer.read()))\n")
-    try:
-        data = pickle.dumps(scenario)
-        p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        p.stdin.write(data)
-        p.stdin.close()
-    except Exception:  # noqa: BLE001 - a speed-up only
-        return None
-    return p
 
 
 def _compile_model_variant(scenario: Scenario) -> None:
