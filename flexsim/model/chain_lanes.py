@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from flexsim.model.chain_numba import _joint_torques
+from flexsim.model.chain_numba import block_torques
 from flexsim.model.kernel_policy import not_cached
 from flexsim.model.rk4_numba import rk4_stage_lanes
 from flexsim.model.single_link_lanes import _solve_lanes
@@ -800,7 +800,6 @@ def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, X, done):
     ci = np.empty(W, np.int64)
     live = np.empty(W, np.bool_)
     Tl = np.empty((p, W))
-    Tq = np.empty(p)
     Fx = np.zeros(n)
     half = 0.5 * dt
     for b0 in range(lo, hi, W):      # a block: the unused lanes repeat case b0, write nothing
@@ -825,10 +824,7 @@ def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, X, done):
                     xs[i, lane] = x[i, lane]
             for stg in range(4):
                 ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
-                for lane in range(W):
-                    _joint_torques(ci[lane], ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
-                    for k in range(p):
-                        Tl[k, lane] = Tq[k]
+                block_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tl)
                 _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws)
                 for lane in range(W):
                     pw[lane] = 0.0

@@ -600,13 +600,78 @@ def _joint_torques(ci, t, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, out):
             out[j] = torque(k, PA[j, ci], T, shape(k, T, t), tm)
 
 @njit(cache=True, error_model="numpy")
+def block_torques(ci, t, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, TQ):
+    """TQ[j, lane] = ``_joint_torques(ci[lane], t, tm, ...)[j]`` for the lanes of a block
+    (TQ (p, W)): the same operations, with the branch on each joint's kind outside the loop
+    over the lanes.  Measured (the seed link's sine): 15-22 ns per lane against 134 ns per
+    ``_joint_torques`` call, whose table branch alone, never taken, cost ~80 ns a call; in
+    the lanes kernels 0.45 µs per case-step (``docs/benchmarks.md``)."""
+    W = TQ.shape[1]
+    for j in range(kinds.shape[0]):
+        k = kinds[j]
+        if k == KIND_TABLE:     # a table is every case's: one value for the block
+            v = interp(t, tab_t, tab_v, tab_ptr[j], tab_ptr[j + 1])
+            for lane in range(W):
+                TQ[j, lane] = v
+        elif k == KIND_NONE:
+            for lane in range(W):
+                TQ[j, lane] = 0.0
+        else:
+            for lane in range(W):
+                c = ci[lane]
+                T = PT[j, c]
+                TQ[j, lane] = torque(k, PA[j, c], T, shape(k, T, t), tm)
+
+
+#: steps whose stage torques ``step_torques`` makes at a time for a one-case kernel
+CHUNK = 64
+
+
+@njit(cache=True, error_model="numpy")
+def step_torques(ci, s0, n, dt, kinds, PA, PT, tab_ptr, tab_t, tab_v, TB):
+    """TB[j, i, stg] = the torque of joint j at stage stg of step s0 + i (i < n) of case ci:
+    ``_joint_torques(ci, ts, tm, ...)`` at the stage times of the compiled RK4 loops (t =
+    (s - 1) dt, tm = t + dt/2, ts = t, tm, tm, t + dt: the same expressions, the same bits),
+    for a one-case kernel, one call per ``CHUNK`` steps (``block_torques``: a call per stage
+    cost ~0.1 µs)."""
+    half = 0.5 * dt
+    for j in range(kinds.shape[0]):
+        k = kinds[j]
+        for i in range(n):
+            t = (s0 + i - 1) * dt
+            tm = t + half
+            for stg in range(4):
+                ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
+                if k == KIND_TABLE:
+                    TB[j, i, stg] = interp(ts, tab_t, tab_v, tab_ptr[j], tab_ptr[j + 1])
+                elif k == KIND_NONE:
+                    TB[j, i, stg] = 0.0
+                else:
+                    T = PT[j, ci]
+                    TB[j, i, stg] = torque(k, PA[j, ci], T, shape(k, T, ts), tm)
+
+
+@njit(cache=True, error_model="numpy")
 def _torque_records(t_rec, dt, kinds, PA, PT, tab_ptr, tab_t, tab_v, TAU):
-    """TAU[r, c] = torque(t_r, t_r + dt/2)[c] for every torque case c (run_plant_batch)."""
-    for r in range(t_rec.shape[0]):
-        tr = t_rec[r]
-        for c in range(TAU.shape[1]):
-            _joint_torques(c, tr, tr + 0.5 * dt, kinds, PA, PT, tab_ptr, tab_t, tab_v,
-                           TAU[r, c])
+    """TAU[r, c] = torque(t_r, t_r + dt/2)[c] for every torque case c (run_plant_batch):
+    ``block_torques``' loops (the cases as its lanes)."""
+    Bt = TAU.shape[1]
+    for j in range(kinds.shape[0]):
+        k = kinds[j]
+        for r in range(t_rec.shape[0]):
+            tr = t_rec[r]
+            tm = tr + 0.5 * dt
+            if k == KIND_TABLE:
+                v = interp(tr, tab_t, tab_v, tab_ptr[j], tab_ptr[j + 1])
+                for c in range(Bt):
+                    TAU[r, c, j] = v
+            elif k == KIND_NONE:
+                for c in range(Bt):
+                    TAU[r, c, j] = 0.0
+            else:
+                for c in range(Bt):
+                    T = PT[j, c]
+                    TAU[r, c, j] = torque(k, PA[j, c], T, shape(k, T, tr), tm)
 
 @njit(cache=True, error_model="numpy", nogil=True)
 def _run(lo, hi, x0, steps, prof, inp, K, X, done):

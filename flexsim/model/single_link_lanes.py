@@ -28,10 +28,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from flexsim.model.chain_numba import _joint_torques
+from flexsim.model.chain_numba import block_torques
 from flexsim.model.kernel_policy import not_cached
 from flexsim.model.rk4_numba import rk4_stage_lanes
-from flexsim.model.single_link_nl import _C, _QUARTER_PI, _S, _record
+from flexsim.model.single_link_nl import _C, _QUARTER_PI, _S
 
 #: cases side by side.  Measured, the whole integration per core (``run_lanes``, 512 seed-link
 #: cases x 1000 steps, side by side in one process): 16 lanes 3.05e5 case-steps/s, 32 lanes
@@ -321,11 +321,51 @@ def _solve_lanes(M, r, out, s, bad):
 
 
 @njit(cache=True)
-def _record_lane(M, out, xs, O, r, b, lane):
-    """``single_link_nl._record`` of one lane (its M, out and state in M (n, n, W), out (6, W),
-    xs (S, W)) into O[r, b]."""
-    n = M.shape[0]
-    _record(M[:, :, lane], out[:, lane], xs[n:2 * n, lane], O, r, b)
+def _record_lanes(M, out, xs, O, rows, b0, sv):
+    """``single_link_nl._record`` of the lanes (their M, out and state in M (n, n, W), out
+    (6, W), xs (S, W)) into O[rows[lane], b0 + lane] where rows[lane] >= 0: its operations
+    in its order per lane, the lanes innermost (one call per record: a call per lane, with
+    its views, cost ~0.1 µs a lane); sv (W,) scratch."""
+    n, W = M.shape[0], M.shape[2]
+    kin = np.zeros(W)
+    for a in range(n):
+        for lane in range(W):
+            sv[lane] = M[a, a, lane] * xs[n + a, lane]
+        for c in range(a + 1, n):
+            for lane in range(W):
+                sv[lane] += 2.0 * M[a, c, lane] * xs[n + c, lane]
+        for lane in range(W):
+            kin[lane] += xs[n + a, lane] * sv[lane]
+    krel = np.zeros(W)
+    if n > 1:                # δ = (−M₀₀⁻¹ M₀ₑ ẏₑ, ẏₑ): the rate relative to the rigid fit
+        d0 = np.zeros(W)
+        for c in range(1, n):
+            for lane in range(W):
+                d0[lane] += M[0, c, lane] * xs[n + c, lane]
+        for lane in range(W):
+            d0[lane] = -d0[lane] / M[0, 0, lane]
+            krel[lane] = M[0, 0, lane] * d0[lane] * d0[lane]
+        for c in range(1, n):
+            for lane in range(W):
+                krel[lane] += 2.0 * M[0, c, lane] * d0[lane] * xs[n + c, lane]
+                sv[lane] = M[c, c, lane] * xs[n + c, lane]
+            for e in range(c + 1, n):
+                for lane in range(W):
+                    sv[lane] += 2.0 * M[c, e, lane] * xs[n + e, lane]
+            for lane in range(W):
+                krel[lane] += xs[n + c, lane] * sv[lane]
+        for lane in range(W):
+            krel[lane] = max(0.5 * krel[lane], 0.0)
+    for lane in range(W):
+        r = rows[lane]
+        if r < 0:
+            continue
+        b = b0 + lane
+        O[r, b, 0] = 0.5 * kin[lane]
+        O[r, b, 1] = out[0, lane]
+        O[r, b, 2] = krel[lane]
+        for a in range(5):
+            O[r, b, 3 + a] = out[1 + a, lane]
 
 
 @njit(cache=True, nogil=True)
@@ -352,9 +392,10 @@ def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, O, X, done):
     x, xs, acc, kb, xf = (np.empty((S, W)), np.empty((S, W)), np.empty((S, W)),
                           np.empty((S, W)), np.empty((S, W)))
     ci = np.empty(W, np.int64)
+    rows = np.empty(W, np.int64)
     live = np.empty(W, np.bool_)
-    tq = np.empty(W)
-    Tq = np.empty(1)
+    TQ = np.empty((1, W))
+    tq = TQ[0]
     Fx = np.zeros(n)
     half = 0.5 * dt
     for b0 in range(lo, hi, W):      # a block: the unused lanes repeat case b0, write nothing
@@ -379,14 +420,12 @@ def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, O, X, done):
                     xs[i, lane] = x[i, lane]
             for stg in range(4):
                 ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
-                for lane in range(W):
-                    _joint_torques(ci[lane], ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
-                    tq[lane] = Tq[0]
+                block_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, TQ)
                 _terms_lanes(scal, arrs, xs, lw)
                 if want and stg == 0 and (s - 1) % re == 0:
                     for lane in range(W):
-                        if live[lane]:
-                            _record_lane(M, out, xs, O, (s - 1) // re, b0 + lane, lane)
+                        rows[lane] = (s - 1) // re if live[lane] else -1
+                    _record_lanes(M, out, xs, O, rows, b0, sv)
                 for lane in range(W):
                     kb[2 * n, lane] = 0.0
                 for a in range(n):           # ``_accel``: B T + F_x, its power, the rhs
@@ -428,5 +467,5 @@ def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, O, X, done):
             _terms_lanes(scal, arrs, xf, lw)
             for lane in range(W):
                 b = b0 + lane
-                if b < hi and done[b] % re == 0:
-                    _record_lane(M, out, xf, O, done[b] // re, b, lane)
+                rows[lane] = done[b] // re if b < hi and done[b] % re == 0 else -1
+            _record_lanes(M, out, xf, O, rows, b0, sv)
