@@ -182,7 +182,9 @@ def test_help_units_and_defaults():
     sw = _help("sweep")
     assert "[default: results/sweep-<scenario name>" in sw.split("--out", 1)[1]
     assert "[default: the machine's cores]" in sw.split("--workers", 1)[1]
-    assert "[default: 2500]" in sw.split("--batch-size", 1)[1]
+    from flexsim.sweep.plan import DEFAULT_BATCH
+
+    assert f"[default: {DEFAULT_BATCH}]" in sw.split("--batch-size", 1)[1]
     assert "read back" in sw.split("--resume", 1)[1].split("--overwrite", 1)[0]
 
 

@@ -322,3 +322,26 @@ def test_nearest_record_index_is_argmins():
                             0.5 * (t_rec[1:] + t_rec[:-1]), [np.nan]])
         want = np.array([np.argmin(np.abs(t_rec - x)) if np.isfinite(x) else -1 for x in T])
         np.testing.assert_array_equal(_nearest_index(t_rec, T), want)
+
+
+def test_batches_are_cut_in_whole_lane_blocks():
+    """A block of the kernels' lanes runs all its lanes however few are live: a 10,000-case
+    sweep with its estimates (192 per batch) is cut into 52 batches of three whole blocks and
+    the rest, not 50 of 200 (4 blocks each, 28 % of the lanes idle)."""
+    from flexsim.sweep.plan import LANE_BLOCK, lane_aligned
+
+    assert lane_aligned(186, 192) == 192 == 3 * LANE_BLOCK
+    assert lane_aligned(200, 200) == 192            # down where up would pass the cap
+    assert lane_aligned(2500, 2560) == 2560
+    assert lane_aligned(50, 192) == 50              # below a block: as it is
+    n_chunks = -(-10_000 // 192)
+    size = lane_aligned(-(-10_000 // n_chunks), 192)
+    sizes = [min(size, 10_000 - j) for j in range(0, 10_000, size)]
+    assert sizes == [192] * 52 + [16]
+
+
+def test_lane_block_is_the_kernels_lanes():
+    from flexsim.model import chain_lanes, single_link_lanes, single_link_numba
+    from flexsim.sweep.plan import LANE_BLOCK
+
+    assert LANE_BLOCK == single_link_lanes.LANES == chain_lanes.LANES == single_link_numba.LANES

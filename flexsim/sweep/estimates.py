@@ -31,8 +31,8 @@ from flexsim.sweep.plan import (
 )
 
 #: cases per batch when the logs are kept for the estimates (a log of 1,000 records of the
-#: seed link is ~0.2 MB)
-ESTIMATE_BATCH = 200
+#: seed link is ~0.2 MB): three blocks of the kernels' lanes (``plan.LANE_BLOCK``)
+ESTIMATE_BATCH = 192
 
 #: the monitors' attributes the variant decisions read (``results.estimates.step_variant``;
 #: ``system.measures_model`` reads the fitted deviation, which the same report writes)

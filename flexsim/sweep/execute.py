@@ -53,6 +53,7 @@ from flexsim.sweep.plan import (
     DEFAULT_BATCH,
     HISTORY_BATCH,
     Batch,
+    lane_aligned,
     plan_batches,
 )
 from flexsim.sweep.plots import plot_sweep
@@ -727,7 +728,7 @@ def _plan(sweep: SweepDef, todo: list[int], workers: int, dask: str | None,
         bs = min(bs, ESTIMATE_BATCH)
     if not dask and workers > 1 and len(todo) > bs:   # whole rounds: every worker as busy
         rounds = math.ceil(math.ceil(len(todo) / bs) / workers)
-        bs = math.ceil(len(todo) / (rounds * workers))
+        bs = lane_aligned(math.ceil(len(todo) / (rounds * workers)), bs)
     pool = (_start_pool(min(workers, len(todo))) if not dask and workers > 1 and len(todo) > bs
             else None)
     try:

@@ -66,8 +66,22 @@ from flexsim.scenario import Scenario, apply_override, dump_yaml, one_input, val
 from flexsim.scenario.loader import is_index
 from flexsim.sweep.spec import SweepDef
 
-DEFAULT_BATCH = 2500      # cases per batch (peak memory ~ 30 state-sized arrays of this width)
+DEFAULT_BATCH = 2560      # cases per batch (peak memory ~ 30 state-sized arrays of this width)
 HISTORY_BATCH = 64        # cases per batch with --keep-histories (full records are kept)
+#: the compiled kernels' lanes (``single_link_numba.LANES``, ``single_link_lanes.LANES``,
+#: ``chain_lanes.LANES``): batches are cut in whole blocks of them where they can be, since
+#: a block runs all its lanes however few are live (200 cases ran as 256: 28 % of wasted work)
+LANE_BLOCK = 64
+
+
+def lane_aligned(size: int, cap: int) -> int:
+    """``size`` cases per batch rounded up to whole ``LANE_BLOCK`` blocks where that stays
+    within ``cap``, else down to whole blocks (at least one block; a size below a block is
+    kept)."""
+    if size <= LANE_BLOCK:
+        return size
+    up = -(-size // LANE_BLOCK) * LANE_BLOCK
+    return up if up <= cap else max(LANE_BLOCK, cap // LANE_BLOCK * LANE_BLOCK)
 
 
 # ----------------------------------------------------------------------------- planning ---
@@ -899,7 +913,8 @@ def make_batches(cases: list[Case], batch_size: int, keep_histories: bool = Fals
 
 
 def _split(group: list[Case], batch_size: int, keep_histories: bool) -> list[AnyBatch]:
-    """Cases of one structure in batches of at most ``batch_size``, of equal sizes."""
+    """Cases of one structure in batches of at most ``batch_size``, of equal sizes in whole
+    lane blocks (``lane_aligned``; the last batch takes the rest)."""
     n_chunks = math.ceil(len(group) / batch_size)
-    size = math.ceil(len(group) / n_chunks)
+    size = lane_aligned(math.ceil(len(group) / n_chunks), batch_size)
     return [make_batch(group[j:j + size], keep_histories) for j in range(0, len(group), size)]
