@@ -56,8 +56,9 @@ def _direct(kernel, m, torque, x0, parallel=False):
 
     one = nl._planar(m)
     O = np.full((n_rec, x0.shape[0], N_RECORD), -7.0)
+    args = (*one, lanes.per_case([one]), O) if kernel is lanes.run_lanes else (*one, O)
     assert run_compiled(k, torque, x0, m.n, m.n_joints, DT, STEPS, EVERY, parallel, None,
-                        lambda _: (*one, O), packed=True) is not None
+                        lambda _: args, packed=True) is not None
     return got
 
 
@@ -150,3 +151,45 @@ def test_lanes_are_chosen_where_compiled_or_where_their_compile_pays(monkeypatch
     assert lanes.use_lanes(k, pays // (4 * k), 4)                   # paid
     monkeypatch.setattr(lanes, "_cold_work", [0])
     assert lanes.use_lanes(2 * k, pays, 4)                          # one big batch
+
+
+#: link data a sweep varies that the lanes take per case (``single_link_lanes.PER_CASE``)
+ARMS = [(), ("links.0.EI=500.0",), ("links.0.mass_per_length=5.5",),
+        ("links.0.damping=0.03", "links.0.hub_inertia=1.5"),
+        ("links.0.joint_damping=0.4", "payload.inertia=0.6"), ("gravity=3.0",),
+        ("links.0.EI=1500.0", "links.0.mass_per_length=2.0", "gravity=0.0")]
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize("n_modes", [3, 0])
+def test_cases_with_their_own_link_data_share_a_batch(n_modes):
+    """A batch over link data (EI, mass per length, damping, hub, joint friction, payload
+    inertia, gravity: each case's own constants in its lanes) gives every case the bits of
+    its own arm's run alone, records and log values; arms that differ beyond those (another
+    length: other panel rules) are refused, not run wrongly."""
+    base = DEFAULTS + ["plane=vertical", "payload.mass=0.8", "payload.inertia=0.2",
+                       "links.0.hub_inertia=0.5", "links.0.joint_damping=0.1",
+                       "gravity=9.81", f"links.0.modes={n_modes}"]
+    systems = [build(load_scenario(SEED, base + list(a))) for a in ARMS]
+    arms = [s.nl for s in systems]
+    keys = {lanes.shared_key(*nl._planar(a)) for a in arms}
+    assert len(keys) == 1
+    Bc = W + 9
+    cases = tuple(arms[j % len(arms)] for j in range(Bc))
+    x0 = np.repeat(systems[0].x0, Bc, axis=0)
+    x0[:, arms[0].n] = np.linspace(-1.5, 1.5, Bc)
+    torque = _torque("sine", Bc)
+    t, X, tau, n_done, rec = nl.integrate(cases[0], torque, x0, DT, STEPS, EVERY,
+                                          records=True, cases=cases)
+    assert n_done == STEPS
+    for j in range(Bc):
+        alone = nl.integrate(cases[j], _torque("sine", Bc, j), x0[j:j + 1], DT, STEPS, EVERY,
+                             records=True)
+        np.testing.assert_array_equal(alone[1][:, 0], X[:, j], err_msg=f"X {j}")
+        np.testing.assert_array_equal(alone[4][:, 0], rec[:, j], err_msg=f"O {j}")
+    # the arms differ: not one case's run repeated
+    assert np.ptp(X[-1, :len(arms), :arms[0].n], axis=0).max() > 1e-3
+    longer = build(load_scenario(SEED, base + ["links.0.length=3.0"])).nl
+    with pytest.raises(ValueError, match="PER_CASE"):
+        nl.integrate(cases[0], _torque("sine", 2), x0[:2], DT, STEPS, EVERY,
+                     cases=(cases[0], longer))

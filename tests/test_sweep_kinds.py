@@ -313,6 +313,37 @@ def test_nonlinear_chain_cases_of_one_arm_share_a_batch(tmp_path, path, vary, se
     assert a["work_end_J"][j] == ref["work_end_J"]
 
 
+def test_link_data_sweep_on_the_defaults_shares_a_batch(tmp_path, monkeypatch):
+    """A sweep over the seed link's EI and mass per length on the defaults: one batch in
+    lanes whose cases carry their own arms (``single_link_lanes.PER_CASE``), its estimate
+    variants batched alike; every column, the estimates included, equals the same sweep run
+    case by case (--batch-size 1) bit for bit, the arms change the answer, and a sweep too
+    small for the lanes runs per arm with the same columns."""
+    from flexsim.sweep import kernel
+
+    sw = load_sweep(SEED, ["links.0.EI=500,700,900,1100,1300",
+                           "links.0.mass_per_length=3,4,5,6,7,8,9"],
+                    DEFAULTS + ["simulation.duration=0.2", "links.0.hub_inertia=0.5"])
+    monkeypatch.setattr(kernel, "_lanes_for", lambda B, n_steps, n: B >= 32)
+    rep = run_sweep(sw, tmp_path / "batched", workers=1, plots=False)
+    assert rep.n_batches == 1 and rep.n_run == 35
+    one = run_sweep(sw, tmp_path / "alone", workers=1, plots=False, batch_size=1)
+    a = read_summary(tmp_path / "batched" / "summary.h5")
+    b = read_summary(tmp_path / "alone" / "summary.h5")
+    assert a.keys() == b.keys() and one.n_batches == 35
+    for k in a:
+        if np.asarray(a[k]).dtype.kind == "f":
+            assert np.array_equal(a[k], b[k], equal_nan=True), k
+    assert np.isfinite(a["error_estimate_modes_scaled"]).all()
+    tip = a["max_abs_tip_deflection_m"]
+    assert tip.max() > 1.2 * tip.min()
+    monkeypatch.setattr(kernel, "_lanes_for", lambda B, n_steps, n: False)
+    few = run_sweep(sw, tmp_path / "per-arm", workers=1, plots=False, estimates=False)
+    c = read_summary(tmp_path / "per-arm" / "summary.h5")
+    assert few.n_batches == 1
+    assert np.array_equal(c["max_abs_tip_deflection_m"], tip)
+
+
 def test_closed_loop_gain_sweep_shares_a_batch(tmp_path):
     """The paper's law (Eq. 26) over its weights: one batch of the closed-loop driver, each
     case with its own gains along the batch axis; every row equals the case run alone

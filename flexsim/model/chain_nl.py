@@ -999,7 +999,8 @@ def _chain_lanes_for(B: int, n_steps: int) -> bool:
 
 
 def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
-              record_every: int = 1, parallel: bool | None = None, records: bool = False):
+              record_every: int = 1, parallel: bool | None = None, records: bool = False,
+              cases: tuple[NLChain, ...] | None = None):
     """``flexsim.rk4.integrate(NLChainPlant(m).dynamics(torque), x0.T, dt, n_steps,
     record_every)`` and the torque records of ``simulate_chain.run_plant_batch`` in one
     compiled call.
@@ -1016,26 +1017,45 @@ def integrate(m: NLChain, torque, x0: np.ndarray, dt: float, n_steps: int,
     at least ``single_link_lanes.MIN_CASES`` cases runs in lanes (``run_lanes``: each case
     the bits of its run alone; ``use_lanes``); a single run never does.  On the general
     kernel likewise a batch of at least ``chain_lanes.MIN_CASES`` cases
-    (``chain_lanes.run_lanes``, ``chain_lanes.use_lanes``; threaded chunks in whole blocks)."""
+    (``chain_lanes.run_lanes``, ``chain_lanes.use_lanes``; threaded chunks in whole blocks).
+    ``cases``: one planar single link per case of x0, m the first (a sweep's batch over link
+    data: each case's node weights, K, C, gravity, payload inertia, hub and friction its own,
+    ``single_link_lanes.PER_CASE``; the rest shared, ``single_link_lanes.shared_key``, else
+    ValueError): always in lanes, each case the bits of its run alone."""
     from flexsim.model.chain_numba import run_compiled
 
     one = _planar(m)
+    if cases is not None:
+        consts = [_planar(c) for c in cases]
+        if (one is None or any(c is None for c in consts) or np.ndim(x0) != 2
+                or len(consts) != np.shape(x0)[0]):
+            raise ValueError("per-case arms need one planar single link per case")
+        from flexsim.model.single_link_lanes import shared_key
+
+        key = shared_key(*one)
+        if any(shared_key(*c) != key for c in consts):
+            raise ValueError("per-case arms differ beyond single_link_lanes.PER_CASE")
     if one is not None:
         from flexsim.model.single_link_nl import N_RECORD, run
 
-        kernel = run
-        if np.ndim(x0) == 2 and _lanes_for(np.shape(x0)[0], n_steps, m.n):
+        kernel, align, per = run, 1, None
+        if cases is not None or (np.ndim(x0) == 2
+                                 and _lanes_for(np.shape(x0)[0], n_steps, m.n)):
+            from flexsim.model.single_link_lanes import LANES as align
+            from flexsim.model.single_link_lanes import per_case
             from flexsim.model.single_link_lanes import run_lanes as kernel
+
+            per = per_case(consts if cases is not None else [one])
         n_rec = int(n_steps) // max(int(record_every), 1) + 1
         O = np.empty((0, 0, N_RECORD))
 
         def args(B):
             nonlocal O
             O = np.empty((n_rec, B, N_RECORD)) if records else O
-            return (*one, O)
+            return (*one, O) if per is None else (*one, per, O)
 
         res = run_compiled(kernel, torque, x0, m.n, m.n_joints, dt, n_steps, record_every,
-                           parallel, use_parallel, args, packed=True)
+                           parallel, use_parallel, args, packed=True, align=align)
         if res is None or not records:
             return res
         return (*res, O[:res[0].size])

@@ -453,6 +453,9 @@ class NLChainPlant:
 
     nl: object                 # flexsim.model.chain_nl.NLChain
     engine: str = "nonlinear-chain"
+    #: a batch's arms, one per case, nl the first (a sweep over link data on one planar
+    #: link: ``chain_nl.integrate``'s ``cases``); empty: every case is nl's
+    cases: tuple = ()
     point_torquers = True
 
     @property
@@ -520,7 +523,8 @@ class NLChainPlant:
         integration (``outputs``'s ``records``), else None."""
         from flexsim.model.chain_nl import integrate
 
-        return integrate(self.nl, torque, x0, dt, n_steps, record_every, records=True)
+        return integrate(self.nl, torque, x0, dt, n_steps, record_every, records=True,
+                         cases=self.cases or None)
 
     #: its M is the full kinetic energy's, positive definite by construction
     truncated_mass = False

@@ -75,22 +75,57 @@ def lane_workspace(N, K):
     tangent field F (L, K, W) and its integrals CI (L, K+1, W) (``single_link_nl.workspace``
     per lane), M (n, n, W), G (n, W), out (6, W), eight rows of per-lane scalars (cos θ,
     sin θ, ρ̇ (2), w a⁰ (2), the running integral, max |α|) and the moments (4, W): for a
-    rigid arm whether made, Σ w ρ (2), Σ w |ρ|² (constant); for a flexible link Σ w ρ."""
+    rigid arm whether made, Σ w ρ (2), Σ w |ρ|² (constant); for a flexible link Σ w ρ; then
+    each lane's own constants (``per_case``): the node weights (K+1, W), K and C (N, N, W),
+    (g, J_p, J_h, c_j) (4, W), φ' at the nodes (N, K, W), the encoder's and the end
+    section's rows (n, W) and φ(x_B) (N, W)."""
     W = LANES
     L = 4 + 2 * N
     n = 1 + N
     return (np.zeros((2, K, W)), np.zeros((L, K, W)), np.zeros((L, K + 1, W)),
             np.zeros((n, n, W)), np.zeros((n, W)), np.zeros((6, W)), np.zeros((8, W)),
-            np.zeros((4, W)))
+            np.zeros((4, W)), np.zeros((K + 1, W)), np.zeros((N, N, W)), np.zeros((N, N, W)),
+            np.zeros((4, W)), np.zeros((N, K, W)), np.zeros((n, W)), np.zeros((n, W)),
+            np.zeros((N, W)))
+
+
+#: the constants of ``single_link_nl.constants`` each case of a batch may have its own
+#: (``per_case``: what a sweep over EI, mass, damping, payload, hub, friction or gravity
+#: changes); the panel rules (the link's length) and the structure (N, the field, the
+#: panels, whether there is a payload mass, payload inertia, hub, friction) the batch
+#: shares (``shared_key``)
+PER_CASE = ("node weights", "K", "C", "g", "J_p", "J_h", "c_j", "φ' at the nodes",
+            "encoder row", "end-section row", "φ(x_B)")
+
+
+def per_case(consts: list[tuple]) -> tuple:
+    """The lanes' per-case constants of each case's ``single_link_nl.constants`` (scal,
+    arrs): wts (B, K+1), K, C (B, N, N), (g, J_p, J_h, c_j) (B, 4), φ' (B, N, K), the encoder
+    and end-section rows (B, n), φ(x_B) (B, N)."""
+    f = np.ascontiguousarray
+
+    def st(i):
+        return f(np.stack([a[i] for _, a in consts]))
+
+    return (st(1), st(7), st(8), f(np.array([[s[2], s[6], s[7], s[8]] for s, _ in consts],
+                                            float)), st(0), st(4), st(5), st(6))
+
+
+def shared_key(scal: tuple, arrs: tuple) -> tuple:
+    """What the cases of one lanes batch must share (``PER_CASE``: the rest): equal keys,
+    one batch."""
+    N, exact, g, P, G, mp, Jp, Jh, cj = scal
+    return (N, exact, P, G, mp > 0.0, Jp > 0.0, Jh > 0.0, cj != 0.0, arrs[2].tobytes(),
+            arrs[3].tobytes())
 
 
 @njit(cache=True)
 def _terms_lanes(scal, arrs, xs, lw):
     """``single_link_nl.terms`` of the lanes' states xs (S, W): M (symmetric), G and out into
     lw's (``lane_workspace``), per lane the one-case kernel's bits."""
-    N, exact, g, P, G, mp, Jp, Jh, cj = scal
-    dP, wts, Qm, Fw, sB, sE, phiB, Kq, Cq = arrs
-    AL, F, CI, M, Gv, out, R, rig = lw
+    N, exact, g, P, G, mp, Jp, Jh, cj = scal      # (g and the values: each lane's, pc)
+    Qm, Fw = arrs[2], arrs[3]                      # (the others: each lane's, ``per_case``)
+    AL, F, CI, M, Gv, out, R, rig, wl, Kl, Cl, pc, dPl, sBl, sEl, phBl = lw
     W = xs.shape[1]
     n = 1 + N
     K = P * G
@@ -106,8 +141,8 @@ def _terms_lanes(scal, arrs, xs, lw):
                 AL[0, i, lane] = 0.0
                 AL[1, i, lane] = 0.0
             for c in range(N):
-                f = dP[c, i]
                 for lane in range(W):
+                    f = dPl[c, i, lane]
                     AL[0, i, lane] += f * xs[1 + c, lane]
                     AL[1, i, lane] += f * xs[n + 1 + c, lane]
         if exact:
@@ -136,8 +171,8 @@ def _terms_lanes(scal, arrs, xs, lw):
                     F[3, i, lane] = -F[1, i, lane] * a2
             for c in range(N):
                 for i in range(K):
-                    f = dP[c, i]
                     for lane in range(W):
+                        f = dPl[c, i, lane]
                         F[4 + 2 * c, i, lane] = -F[1, i, lane] * f
                         F[5 + 2 * c, i, lane] = F[0, i, lane] * f
         else:
@@ -150,8 +185,8 @@ def _terms_lanes(scal, arrs, xs, lw):
                     F[3, i, lane] = 0.0
             for c in range(N):
                 for i in range(K):
-                    f = dP[c, i]
                     for lane in range(W):
+                        f = dPl[c, i, lane]
                         F[4 + 2 * c, i, lane] = -AL[0, i, lane] * f
                         F[5 + 2 * c, i, lane] = f
         # its integrals from the joint end, per quantity and panel (the end in column K)
@@ -178,8 +213,8 @@ def _terms_lanes(scal, arrs, xs, lw):
     if N == 0:                       # the rigid arm: its moments once, G from gravity
         if rig[0, 0] == 0.0:
             for i in range(nn):
-                wi = wts[i]
                 for lane in range(W):
+                    wi = wl[i, lane]
                     rig[1, lane] += wi * CI[0, i, lane]
                     rig[2, lane] += wi * CI[1, i, lane]
                     rig[3, lane] += wi * (CI[0, i, lane] * CI[0, i, lane]
@@ -188,7 +223,7 @@ def _terms_lanes(scal, arrs, xs, lw):
                 rig[0, lane] = 1.0
         for lane in range(W):
             M[0, 0, lane] = rig[3, lane]
-            Gv[0, lane] = g * (R[0, lane] * rig[1, lane] - R[1, lane] * rig[2, lane])
+            Gv[0, lane] = pc[0, lane] * (R[0, lane] * rig[1, lane] - R[1, lane] * rig[2, lane])
     else:
         # the moments over the nodes (``single_link_nl._moments``' sums in its order)
         for a in range(n):
@@ -201,7 +236,6 @@ def _terms_lanes(scal, arrs, xs, lw):
             rig[1, lane] = 0.0
             rig[2, lane] = 0.0
         for i in range(nn):
-            wi = wts[i]
             for lane in range(W):
                 R[2, lane] = 0.0
                 R[3, lane] = 0.0
@@ -210,9 +244,10 @@ def _terms_lanes(scal, arrs, xs, lw):
                     R[2, lane] += CI[4 + 2 * c, i, lane] * xs[n + 1 + c, lane]
                     R[3, lane] += CI[5 + 2 * c, i, lane] * xs[n + 1 + c, lane]
             for lane in range(W):
+                wi = wl[i, lane]
                 thd = xs[n, lane]
                 t2 = thd * thd
-                ap0, ap1 = R[1, lane] * g, R[0, lane] * g
+                ap0, ap1 = R[1, lane] * pc[0, lane], R[0, lane] * pc[0, lane]
                 r0, r1 = CI[0, i, lane], CI[1, i, lane]
                 f0 = wi * (ap0 + CI[2, i, lane] - t2 * r0 - 2.0 * thd * R[3, lane])
                 f1 = wi * (ap1 + CI[3, i, lane] - t2 * r1 + 2.0 * thd * R[2, lane])
@@ -225,38 +260,39 @@ def _terms_lanes(scal, arrs, xs, lw):
             for c in range(N):
                 for lane in range(W):
                     x0, x1 = CI[4 + 2 * c, i, lane], CI[5 + 2 * c, i, lane]
-                    M[0, 1 + c, lane] += wi * (CI[0, i, lane] * x1 - CI[1, i, lane] * x0)
+                    M[0, 1 + c, lane] += wl[i, lane] * (CI[0, i, lane] * x1
+                                                        - CI[1, i, lane] * x0)
                     Gv[1 + c, lane] += x0 * R[4, lane] + x1 * R[5, lane]
                 for d in range(c, N):
                     for lane in range(W):
-                        M[1 + c, 1 + d, lane] += wi * (
+                        M[1 + c, 1 + d, lane] += wl[i, lane] * (
                             CI[4 + 2 * c, i, lane] * CI[4 + 2 * d, i, lane]
                             + CI[5 + 2 * c, i, lane] * CI[5 + 2 * d, i, lane])
         for c in range(N):
             for d in range(N):
-                kq, cq = Kq[c, d], Cq[c, d]
                 for lane in range(W):
-                    Gv[1 + c, lane] += kq * xs[1 + d, lane] + cq * xs[n + 1 + d, lane]
+                    Gv[1 + c, lane] += (Kl[c, d, lane] * xs[1 + d, lane]
+                                        + Cl[c, d, lane] * xs[n + 1 + d, lane])
     # payload rotary inertia, hub, friction, M's lower triangle, the outputs (``terms``' end)
     if Jp > 0.0:
         for a in range(n):
             for b in range(a, n):
                 for lane in range(W):
-                    M[a, b, lane] += Jp * sE[a] * sE[b]
+                    M[a, b, lane] += pc[1, lane] * sEl[a, lane] * sEl[b, lane]
     if Jh > 0.0:
         for a in range(n):
             for b in range(a, n):
                 for lane in range(W):
-                    M[a, b, lane] += Jh * sB[a] * sB[b]
+                    M[a, b, lane] += pc[2, lane] * sBl[a, lane] * sBl[b, lane]
     if cj != 0.0:
         for lane in range(W):
             R[6, lane] = 0.0
         for a in range(n):
             for lane in range(W):
-                R[6, lane] += sB[a] * xs[n + a, lane]
+                R[6, lane] += sBl[a, lane] * xs[n + a, lane]
         for a in range(n):
             for lane in range(W):
-                Gv[a, lane] += cj * R[6, lane] * sB[a]
+                Gv[a, lane] += pc[3, lane] * R[6, lane] * sBl[a, lane]
     for a in range(n):
         for b in range(a + 1, n):
             for lane in range(W):
@@ -264,7 +300,7 @@ def _terms_lanes(scal, arrs, xs, lw):
     for lane in range(W):
         cth, sth = R[0, lane], R[1, lane]
         e0, e1 = CI[0, K, lane], CI[1, K, lane]
-        out[0, lane] = g * (sth * rig[1, lane] + cth * rig[2, lane])
+        out[0, lane] = pc[0, lane] * (sth * rig[1, lane] + cth * rig[2, lane])
         out[1, lane] = cth * e0 - sth * e1
         out[2, lane] = sth * e0 + cth * e1
         out[3, lane] = 0.0
@@ -272,7 +308,7 @@ def _terms_lanes(scal, arrs, xs, lw):
         out[4, lane] = e1
     for c in range(N):
         for lane in range(W):
-            out[4, lane] += phiB[c] * xs[1 + c, lane]
+            out[4, lane] += phBl[c, lane] * xs[1 + c, lane]
 
 
 @njit(cache=True, error_model="numpy")
@@ -369,7 +405,7 @@ def _record_lanes(M, out, xs, O, rows, b0, sv):
 
 
 @njit(cache=True, nogil=True)
-def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, O, X, done):
+def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, per, O, X, done):
     """``single_link_nl.run`` for the cases lo <= b < hi, ``LANES`` at a time (its contract:
     the same arguments, records, ``done`` and log values O, per case the same bits): per
     block of cases ``run``'s steps and stages per lane, each stage's derivative ``_accel``'s
@@ -384,8 +420,10 @@ def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, O, X, done):
     S = x0.shape[1]
     n = (S - 1) // 2
     lw = lane_workspace(scal[0], scal[3] * scal[4])
-    M, Gv, out = lw[3], lw[4], lw[5]
-    sB = arrs[4]
+    M, Gv, out, rig = lw[3], lw[4], lw[5], lw[7]
+    wl, Kl, Cl, pc, dPl, sBl, sEl, phBl = lw[8:]
+    pw_, pK, pC, pp, pdP, psB, psE, pphB = per
+    N, K = dPl.shape[0], dPl.shape[1]
     W = M.shape[2]
     rhs, ydd, sv, bad = np.empty((n, W)), np.empty((n, W)), np.empty(W), np.empty(W)
     want = O.shape[0] == X.shape[0] and O.shape[1] == X.shape[1]
@@ -405,6 +443,26 @@ def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, O, X, done):
             live[lane] = b < hi
             bb = b if live[lane] else b0
             ci[lane] = bb if PA.shape[1] > 1 else 0
+            cb = bb if pw_.shape[0] > 1 else 0     # the case's own constants (``per_case``)
+            for i in range(wl.shape[0]):
+                wl[i, lane] = pw_[cb, i]
+            for c in range(N):
+                for d in range(N):
+                    Kl[c, d, lane] = pK[cb, c, d]
+                    Cl[c, d, lane] = pC[cb, c, d]
+            for k in range(4):
+                pc[k, lane] = pp[cb, k]
+            for c in range(N):
+                phBl[c, lane] = pphB[cb, c]
+                for i in range(K):
+                    dPl[c, i, lane] = pdP[cb, c, i]
+            for a in range(n):
+                sBl[a, lane] = psB[cb, a]
+                sEl[a, lane] = psE[cb, a]
+            rig[0, lane] = 0.0                     # (a rigid arm's moments: this block's)
+            rig[1, lane] = 0.0
+            rig[2, lane] = 0.0
+            rig[3, lane] = 0.0
             for i in range(S):
                 x[i, lane] = x0[bb, i]
             if live[lane]:
@@ -430,7 +488,7 @@ def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, O, X, done):
                     kb[2 * n, lane] = 0.0
                 for a in range(n):           # ``_accel``: B T + F_x, its power, the rhs
                     for lane in range(W):
-                        v = Fx[a] + sB[a] * tq[lane]
+                        v = Fx[a] + sBl[a, lane] * tq[lane]
                         kb[2 * n, lane] += v * xs[n + a, lane]
                         rhs[a, lane] = v - Gv[a, lane]
                 _solve_lanes(M, rhs, ydd, sv, bad)

@@ -590,14 +590,20 @@ def _run_nl_batch(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
 
     systems = batch.systems
     s0, B = systems[0], batch.size
+    plant, rplant = s0.plant, s0.rigid_plant
+    if any(s.nl is not s0.nl for s in systems):     # arms of their own (``lanes_key``)
+        if not _lanes_for(B, s0.n_steps, s0.nl.n):    # too few for the lanes: per arm
+            return _per_arm(batch)
+        plant = replace(plant, cases=tuple(s.nl for s in systems))
+        rplant = replace(rplant, cases=tuple(s.rigid_nl for s in systems))
     torque = JointInputs(tuple(_stack_profile([s.torque.profiles[i] for s in systems], B)
                                for i in range(len(s0.torque.profiles))))
     x0 = np.concatenate([s.x0 for s in systems])
-    traj = run_plant_batch(s0.plant, torque, x0, s0.dt, s0.n_steps, s0.record_every)
+    traj = run_plant_batch(plant, torque, x0, s0.dt, s0.n_steps, s0.record_every)
     if traj.n_done < s0.n_steps:
         return _rerun_parts(batch, ~np.isfinite(traj.X[-1]).all(axis=1))
     x0r = np.concatenate([rigid_initial_state(s) for s in systems])
-    rigid = run_plant_batch(s0.rigid_plant, torque, x0r, s0.dt, s0.n_steps, s0.record_every)
+    rigid = run_plant_batch(rplant, torque, x0r, s0.dt, s0.n_steps, s0.record_every)
     kind = kind_by_name(batch.kind)
     out = []
     for j, s in enumerate(systems):      # (the torques are stacked per case: (R, B, p))
@@ -606,6 +612,27 @@ def _run_nl_batch(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
         n = int(round(ran.log["time"][-1] / s0.dt))
         out.append((ran.log, n, ran.diverged is None))
     return out
+
+
+def _per_arm(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
+    """A batch of arms of their own too small for the lanes (``_run_nl_batch``): the cases
+    of each arm as one batch, the results in the batch's order."""
+    groups: dict[int, list[int]] = {}
+    for j, s in enumerate(batch.systems):
+        groups.setdefault(id(s.nl), []).append(j)
+    res: dict[int, tuple[Log, int, bool]] = {}
+    for idx in groups.values():
+        got = _run_nl_batch(GroupBatch(batch.case_ids[idx], batch.kind,
+                                       tuple(batch.systems[j] for j in idx), batch.keep))
+        res.update(zip(idx, got))
+    return [res[j] for j in range(batch.size)]
+
+
+def _lanes_for(B: int, n_steps: int, n: int) -> bool:
+    """Whether B cases of a planar link run in lanes (``chain_nl``'s choice)."""
+    from flexsim.model.chain_nl import _lanes_for as take
+
+    return take(B, n_steps, n)
 
 
 def run_group_task(batch: GroupBatch) -> BatchResult:

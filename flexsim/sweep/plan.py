@@ -707,6 +707,36 @@ def gains_batch(cl: Any) -> bool:
     return getattr(cl, "po_gains", None) is not None and cl.user_law is None
 
 
+def lanes_key(system: Any) -> tuple | None:
+    """What the cases of a nonlinear-chain batch share where their arm is one planar link
+    whose data the lanes take per case (``flexsim.model.single_link_lanes.shared_key`` of
+    the arm and of its rigid arm: EI, mass, damping, payload, hub, friction and gravity may
+    differ; the length, the modes and the field may not); None for other arms, which batch
+    per arm."""
+    nl, rigid = getattr(system, "nl", None), getattr(system, "rigid_nl", None)
+    one = _arm_key(nl) if nl is not None else None
+    two = _arm_key(rigid) if rigid is not None else None
+    return None if one is None or two is None else (one, two)
+
+
+def _arm_key(m: Any) -> tuple | None:
+    """``single_link_lanes.shared_key`` of a planar link's arm, or None; kept on the arm (a
+    sweep's cases of one arm ask for it once each)."""
+    key = m.__dict__.get("_lanes_key", False)
+    if key is False:
+        from flexsim.model.chain_nl import _planar
+
+        one = _planar(m)
+        if one is not None:
+            from flexsim.model.single_link_lanes import shared_key
+
+            key = shared_key(*one)
+        else:
+            key = None
+        object.__setattr__(m, "_lanes_key", key)     # frozen: a cache, not a field
+    return key
+
+
 def structure_key(case: Case | System) -> tuple:
     """Cases with equal keys are integrated together in one batch."""
     if not isinstance(case, Case):
@@ -718,10 +748,14 @@ def structure_key(case: Case | System) -> tuple:
         if system.scenario.spec.initial.equilibrium == "static":
             return ("chain-nl", case.index)
         # the nonlinear chain: cases of one arm, input kind and grid in one batch
-        # (``flexsim.sweep.kernel._run_nl_batch``)
-        return ("chain-nl", _build_key(system.scenario.spec),
-                tuple(_input_key(p) for p in system.torque.profiles), system.dt,
-                system.n_steps, system.record_every)
+        # (``flexsim.sweep.kernel._run_nl_batch``); of one planar link, cases whose arms
+        # differ only in the data the lanes take per case (``lanes_key``) as well
+        inputs = (tuple(_input_key(p) for p in system.torque.profiles), system.dt,
+                  system.n_steps, system.record_every)
+        lk = lanes_key(system)
+        if lk is not None:
+            return ("chain-nl-planar", lk, *inputs)
+        return ("chain-nl", _build_key(system.scenario.spec), *inputs)
     if case.kind == "chain":
         m = system.model
         return ("chain", tuple((L.N_y, L.N_z) for L in m.links), m.base_rotation,
