@@ -28,7 +28,7 @@ from flexsim.model.chain import (  # chain_frequencies: also the monitors' and t
     link_integrals,
     mass_matrix,
 )
-from flexsim.model.plant import NLChainPlant, coordinate_names
+from flexsim.model.plant import coordinate_names
 from flexsim.model.tableau import RK4_IMAG_LIMIT
 from flexsim.run_setup import RunSetup
 from flexsim.scenario import (
@@ -307,8 +307,13 @@ def joint_names(spec: ScenarioSpec) -> tuple[str, ...]:
 def _check_start(spec: ScenarioSpec, model, nl, x0: np.ndarray, dt: float) -> None:
     """``build_chain``'s check of the start: the mass matrix finite and positive definite,
     and dt within RK4's stability limit of the highest mode there (``ScenarioError``)."""
-    M0 = (mass_matrix(model, x0[:, :model.n]) if nl is None else
-          NLChainPlant(nl).mass_matrix(x0[:, :model.n]))[0]
+    w = None
+    if nl is None:
+        M0 = mass_matrix(model, x0[:, :model.n])[0]
+    else:       # (one evaluation for both: ``chain_nl.mass_and_frequencies``)
+        from flexsim.model.chain_nl import mass_and_frequencies
+
+        M0, w = mass_and_frequencies(nl, x0[:1, :model.n])
     if not np.all(np.isfinite(M0)) or np.linalg.eigvalsh(M0)[0] <= 0.0:
         if spec.initial.tip_deflection is not None and any(spec.initial.tip_deflection):
             raise ScenarioError("initial.tip_deflection", "the initial deformation is outside "
@@ -323,17 +328,10 @@ def _check_start(spec: ScenarioSpec, model, nl, x0: np.ndarray, dt: float) -> No
                                      "finite and positive definite; check the magnitudes of "
                                      "length, mass_per_length, EI and payload")
     if model.n_modes:
-        w = (chain_frequencies(model, x0[:, :model.n]) if nl is None
-             else _nl_frequencies(nl, x0[0, :model.n]))
+        if w is None:
+            w = chain_frequencies(model, x0[:, :model.n])
         if dt * w[-1] > RK4_IMAG_LIMIT:
             raise ScenarioError("simulation.dt", f"{dt:g} s is beyond the RK4 stability limit "
                                 f"of the highest mode (ω = {w[-1]:.1f} rad/s in the initial "
                                 f"configuration): need dt ≤ {RK4_IMAG_LIMIT / w[-1]:.3g} s")
 
-
-def _nl_frequencies(nl, y: np.ndarray) -> np.ndarray:
-    """``flexsim.model.chain_nl.frequencies`` (imported on use: numba's start is paid only by
-    the runs that take the nonlinear chain)."""
-    from flexsim.model.chain_nl import frequencies
-
-    return frequencies(nl, y)

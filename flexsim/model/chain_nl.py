@@ -1094,10 +1094,23 @@ def frequencies(m: NLChain, y: np.ndarray) -> np.ndarray:
 
 
 def _frequencies(m: NLChain, y: np.ndarray) -> np.ndarray:
+    return mass_and_frequencies(m, y)[1]
+
+
+def mass_and_frequencies(m: NLChain, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """M(y) (n, n) at rest at configuration y (1, n) and ``frequencies``' elastic
+    frequencies [rad/s] from it: one evaluation (a build's start check needs both; it
+    evaluated M twice, ~0.3 ms of every case of a sweep over link data); the frequencies
+    kept as ``frequencies`` keeps them."""
+    y = np.atleast_2d(np.asarray(y, float))
     M = evaluate(m, y, np.zeros_like(y))["M"][0]
     lam = eigvalsh_pair(stiffness_matrix(m), M)
-    n_rigid = m.n_joints
-    return np.sqrt(np.clip(lam[n_rigid:], 0.0, None))
+    w = np.sqrt(np.clip(lam[m.n_joints:], 0.0, None))
+    cache = m.__dict__.setdefault("_frequencies", {})
+    if len(cache) > 64:
+        cache.clear()
+    cache[y.tobytes()] = w
+    return M, w.copy()
 
 
 def encoder_matrix(m: NLChain) -> np.ndarray:
