@@ -164,15 +164,7 @@ def _integrals(N, exact, P, dP, Qm, Fw, y, yd, F, CI, V, K, L):
                 F[4 + 2 * c, i] = -V[0, i] * f
                 F[5 + 2 * c, i] = f
     # cumulative integrals from the joint end, per quantity and panel (its GAUSS = 6 values
-    # in registers; the end values in column K), the panel rules in locals (reloading Qm
-    # after each store to CI, which numba cannot prove apart, cost ~6 % of an evaluation)
-    q00, q01, q02, q03, q04, q05 = Qm[0, 0], Qm[0, 1], Qm[0, 2], Qm[0, 3], Qm[0, 4], Qm[0, 5]
-    q10, q11, q12, q13, q14, q15 = Qm[1, 0], Qm[1, 1], Qm[1, 2], Qm[1, 3], Qm[1, 4], Qm[1, 5]
-    q20, q21, q22, q23, q24, q25 = Qm[2, 0], Qm[2, 1], Qm[2, 2], Qm[2, 3], Qm[2, 4], Qm[2, 5]
-    q30, q31, q32, q33, q34, q35 = Qm[3, 0], Qm[3, 1], Qm[3, 2], Qm[3, 3], Qm[3, 4], Qm[3, 5]
-    q40, q41, q42, q43, q44, q45 = Qm[4, 0], Qm[4, 1], Qm[4, 2], Qm[4, 3], Qm[4, 4], Qm[4, 5]
-    q50, q51, q52, q53, q54, q55 = Qm[5, 0], Qm[5, 1], Qm[5, 2], Qm[5, 3], Qm[5, 4], Qm[5, 5]
-    w0, w1, w2, w3, w4, w5 = Fw[0], Fw[1], Fw[2], Fw[3], Fw[4], Fw[5]
+    # in registers; the end values in column K)
     for col in range(L):
         run_ = 0.0
         for p_ in range(P):
@@ -183,19 +175,11 @@ def _integrals(N, exact, P, dP, Qm, Fw, y, yd, F, CI, V, K, L):
             f3 = F[col, b0 + 3]
             f4 = F[col, b0 + 4]
             f5 = F[col, b0 + 5]
-            c0 = run_ + (q00 * f0 + q01 * f1 + q02 * f2 + q03 * f3 + q04 * f4 + q05 * f5)
-            c1 = run_ + (q10 * f0 + q11 * f1 + q12 * f2 + q13 * f3 + q14 * f4 + q15 * f5)
-            c2 = run_ + (q20 * f0 + q21 * f1 + q22 * f2 + q23 * f3 + q24 * f4 + q25 * f5)
-            c3 = run_ + (q30 * f0 + q31 * f1 + q32 * f2 + q33 * f3 + q34 * f4 + q35 * f5)
-            c4 = run_ + (q40 * f0 + q41 * f1 + q42 * f2 + q43 * f3 + q44 * f4 + q45 * f5)
-            c5 = run_ + (q50 * f0 + q51 * f1 + q52 * f2 + q53 * f3 + q54 * f4 + q55 * f5)
-            CI[col, b0] = c0
-            CI[col, b0 + 1] = c1
-            CI[col, b0 + 2] = c2
-            CI[col, b0 + 3] = c3
-            CI[col, b0 + 4] = c4
-            CI[col, b0 + 5] = c5
-            run_ += (w0 * f0 + w1 * f1 + w2 * f2 + w3 * f3 + w4 * f4 + w5 * f5)
+            for gg_ in range(6):
+                CI[col, b0 + gg_] = run_ + (Qm[gg_, 0] * f0 + Qm[gg_, 1] * f1 + Qm[gg_, 2] * f2
+                                            + Qm[gg_, 3] * f3 + Qm[gg_, 4] * f4 + Qm[gg_, 5] * f5)
+            run_ += (Fw[0] * f0 + Fw[1] * f1 + Fw[2] * f2 + Fw[3] * f3 + Fw[4] * f4
+                     + Fw[5] * f5)
         CI[col, K] = run_
 
 
@@ -275,15 +259,10 @@ def _moments(N, g, K, mp, wts, CI, V, y, yd, M, Gv, Kq, Cq, cth, sth):
 def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
     """M (n, n), G (n,), B (n, 1) of one state into the given arrays; out (6,): gravity
     potential [J], the end point (3) [m] inertial, the tip deflection in the frame in and out
-    of plane [m] (``chain_nl._case``'s outputs for one link): ``_terms``."""
-    _terms(scal, arrs, y, yd, M, Gv, Bm, out, ws)
-
-
-@njit(inline="always")
-def _terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
-    """``terms``' body, inlined into ``run`` and ``accel_batch``: a call of ``terms`` there
-    cost ~0.3 µs of the ~1.5-µs evaluation (its ~25 array arguments' reference counts;
-    measured 1.46e5 against 1.9e5 RK4 steps/s on the seed link)."""
+    of plane [m] (``chain_nl._case``'s outputs for one link).  Called, not inlined, by
+    ``run``: inlined (numba's ``inline="always"``) the evaluation was ~0.3 µs faster (1.9e5
+    against 1.6e5 RK4 steps/s on the seed link) but the cold compile of ``run`` took 14.7 s
+    instead of 6.2 s, and of ``terms_batch`` 6.3 s instead of 1.3 s."""
     N, exact, g, P, G, mp, Jp, Jh, cj = scal
     dP, wts, Qm, Fw, sB, sE, phiB, Kq, Cq = arrs
     F, CI, V = ws[0], ws[1], ws[7]
@@ -430,7 +409,7 @@ def _accel(scal, arrs, y, yd, T0, Fx, acc, ws, O, r, b):
     """ÿ = M⁻¹ (B T + F_x − G) into acc for one state; returns the power (B T + F_x)ᵀ ẏ.
     With r >= 0 the state's log values into O[r, b] (``_record``)."""
     M, Gv, Bm, out, rhs = ws[2], ws[3], ws[4], ws[5], ws[6]
-    _terms(scal, arrs, y, yd, M, Gv, Bm, out, ws)
+    terms(scal, arrs, y, yd, M, Gv, Bm, out, ws)
     if r >= 0:
         _record(M, out, yd, O, r, b)
     pw = 0.0
@@ -499,5 +478,5 @@ def run(lo, hi, x0, steps, profiles, scal, arrs, O, X, done):
                 break
         if want and done[b] % re == 0:   # the last record: no step after it
             M, Gv, Bm, out = ws[2], ws[3], ws[4], ws[5]
-            _terms(scal, arrs, x[:n], x[n:2 * n], M, Gv, Bm, out, ws)
+            terms(scal, arrs, x[:n], x[n:2 * n], M, Gv, Bm, out, ws)
             _record(M, out, x[n:2 * n], O, done[b] // re, b)
