@@ -87,6 +87,10 @@ class ChainSystem(RunSetup):
     joint_names: tuple[str, ...]
     nl: object = None   # flexsim.model.chain_nl.NLChain unless the paper's model
     rigid_nl: object = None   # the same nonlinear chain without modes (its rigid arm)
+    #: whether its run integrates the rigid arm beside it (the log's ``rigid/``): not for an
+    #: estimate's variant, whose log is read for its q, tip position and tip deflection only
+    #: (``flexsim.results.estimates``; ``flexsim.system._variant``, the sweep's variants)
+    rigid_arm: bool = True
 
     @property
     def plant(self):

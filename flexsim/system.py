@@ -29,7 +29,7 @@ report, and ``RunResult.diverged`` says why.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -561,4 +561,6 @@ def _built_parts(scenario: Scenario) -> tuple[RunKind, Any, tuple, None, tuple[f
     (``_build``)."""
     kind = run_kind(scenario)
     system, holding = _build(kind, scenario)
+    if getattr(system, "rigid_arm", False):     # a variant's log needs no rigid arm
+        system = replace(system, rigid_arm=False)
     return kind, system, (), None, holding

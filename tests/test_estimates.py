@@ -506,3 +506,26 @@ def test_sweep_modes_warning_gives_flexsim_runs_advice_open_loop_or_loop(tmp_pat
     m["error_estimate_modes_scaled"] = np.array([0.01, 0.2])
     loop = estimate_warnings(m, np.array([True, True]), loop=True)
     assert len(loop) == 1 and loop[0].endswith(": " + E.LOOP_MODES_ADVICE)
+
+
+def test_a_variant_runs_no_rigid_arm_and_reads_the_same_log():
+    """An estimate's variant (``system._variant``) is built without the rigid arm beside it
+    (``ChainSystem.rigid_arm``: only its q, tip position and tip deflection are read): its log
+    has no ``rigid/`` datasets, and every dataset the estimates read equals the same run's
+    with the rigid arm, bit for bit."""
+    from dataclasses import replace
+
+    from flexsim.scenario import load_scenario
+    from flexsim.system import _built_parts, run_kind
+
+    sc = load_scenario(SEED, DEFAULTS + ["simulation.duration=0.2"])
+    kind, system, *_ = _built_parts(sc)
+    assert system.rigid_arm is False
+    bare = kind.simulate(system)
+    full = kind.simulate(replace(system, rigid_arm=True))
+    assert "rigid/theta" not in bare.data and "rigid/theta" in full.data
+    assert run_kind(sc).name == kind.name
+    for k in ("q", "tip_position", "tip_deflection", "time"):
+        assert np.array_equal(bare[k], full[k]), k
+    assert kind.summary(bare)["max_abs_tip_deflection_m"] == \
+        kind.summary(full)["max_abs_tip_deflection_m"]

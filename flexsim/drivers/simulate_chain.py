@@ -62,21 +62,25 @@ def run_chain_batch(model, torque, x0: np.ndarray, dt: float, n_steps: int,
     return run_plant_batch(ChainPlant(model), torque, x0, dt, n_steps, record_every)
 
 
-def plant_log(system, traj: Trajectory, rigid: Trajectory) -> Log:
+def plant_log(system, traj: Trajectory, rigid: Trajectory | None) -> Log:
     """Case 0 of an open-loop run of ``system.plant`` as the log (module docstring).
 
     ``system`` provides ``plant``, ``rigid_plant`` (the rigid arm, driven by the same torques),
     ``scenario``, ``n_steps``, ``dt``, ``warnings``, ``joint_names``, ``theta_final`` and
-    ``maneuver_time``; ``rigid`` is the rigid arm's trajectory."""
+    ``maneuver_time``; ``rigid`` is the rigid arm's trajectory (None: a run without it, an
+    estimate's variant: no ``rigid/`` datasets)."""
     plant = system.plant
     outs = (plant.outputs(traj.X[:, 0, :]) if traj.records is None else
             plant.outputs(traj.X[:, 0, :], traj.records[:, 0, :]))
     data = {"time": traj.t, **outs}
     data["torque"] = traj.torque[:, 0, :]
-    R, nr = rigid.X.shape[0], (rigid.X.shape[2] - 1) // 2   # the rigid plant's [y, ẏ, W]
-    data["rigid/theta"] = rigid.X[:R, 0, :nr]
-    data["rigid/theta_dot"] = rigid.X[:R, 0, nr:2 * nr]
-    units = {"time": "s", "torque": "N m", "rigid/theta": "rad", "rigid/theta_dot": "rad/s",
+    if rigid is not None:
+        R, nr = rigid.X.shape[0], (rigid.X.shape[2] - 1) // 2   # the rigid plant's [y, ẏ, W]
+        data["rigid/theta"] = rigid.X[:R, 0, :nr]
+        data["rigid/theta_dot"] = rigid.X[:R, 0, nr:2 * nr]
+    units = {"time": "s", "torque": "N m", **{k: v for k, v in
+                                              {"rigid/theta": "rad", "rigid/theta_dot": "rad/s"}
+                                              .items() if k in data},
              **{k: v for k, v in plant.units().items() if k in data}}
     units.update({k: "J" for k in data if k.startswith("energy/")})
     attrs = {"scenario": system.scenario.text, "name": system.scenario.name,
@@ -112,8 +116,9 @@ def simulate_plant(system) -> Log:
     ``DivergenceError`` (with the partial log) on divergence."""
     traj = run_plant_batch(system.plant, system.torque, system.x0, system.dt, system.n_steps,
                            system.record_every)
-    rigid = run_plant_batch(system.rigid_plant, system.torque, rigid_initial_state(system),
-                            system.dt, traj.n_done, system.record_every)
+    rigid = (run_plant_batch(system.rigid_plant, system.torque, rigid_initial_state(system),
+                             system.dt, traj.n_done, system.record_every)
+             if getattr(system, "rigid_arm", True) else None)
     log = plant_log(system, traj, rigid)
     if traj.n_done < system.n_steps:
         raise DivergenceError(f"the state became non-finite by t = "

@@ -88,12 +88,15 @@ def chain_summary(log: Log) -> dict[str, float]:
     i = int(np.argmin(np.abs(t - T))) if T is not None else len(t) - 1
     if T is not None:
         out["maneuver_time_s"] = float(t[i])
+    rigid = "rigid/theta" in log.data     # (not in an estimate variant's log)
     for c, name in enumerate(names):
         if T is not None:
             out[f"{name}_at_T_rad"] = float(log["theta"][i, c])
-            out[f"rigid_{name}_at_T_rad"] = float(log["rigid/theta"][i, c])
+            if rigid:
+                out[f"rigid_{name}_at_T_rad"] = float(log["rigid/theta"][i, c])
         out[f"{name}_end_rad"] = float(log["theta"][-1, c])
-        out[f"rigid_{name}_end_rad"] = float(log["rigid/theta"][-1, c])
+        if rigid:
+            out[f"rigid_{name}_end_rad"] = float(log["rigid/theta"][-1, c])
     for j in range(log["tip_deflection"].shape[1]):
         out[f"max_abs_tip_deflection_link{j + 1}_m"] = float(
             np.max(np.abs(log["tip_deflection"][:, j])))

@@ -602,12 +602,15 @@ def _run_nl_batch(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
     traj = run_plant_batch(plant, torque, x0, s0.dt, s0.n_steps, s0.record_every)
     if traj.n_done < s0.n_steps:
         return _rerun_parts(batch, ~np.isfinite(traj.X[-1]).all(axis=1))
-    x0r = np.concatenate([rigid_initial_state(s) for s in systems])
-    rigid = run_plant_batch(rplant, torque, x0r, s0.dt, s0.n_steps, s0.record_every)
+    rigid = None       # an estimate's variant (``GroupBatch.metrics``) runs no rigid arm
+    if batch.metrics and s0.rigid_arm:
+        x0r = np.concatenate([rigid_initial_state(s) for s in systems])
+        rigid = run_plant_batch(rplant, torque, x0r, s0.dt, s0.n_steps, s0.record_every)
     kind = kind_by_name(batch.kind)
     out = []
     for j, s in enumerate(systems):      # (the torques are stacked per case: (R, B, p))
-        log = plant_log(s, _slice_records(traj, j), _slice_records(rigid, j))
+        log = plant_log(s, _slice_records(traj, j),
+                        None if rigid is None else _slice_records(rigid, j))
         ran = run_system(Built(replace(kind, simulate=lambda c, log=log: log), s))
         n = int(round(ran.log["time"][-1] / s0.dt))
         out.append((ran.log, n, ran.diverged is None))
