@@ -19,8 +19,14 @@ check (every max(record_every, 50) steps and at the last) ends there with its ow
 as alone (``record_and_check``); the others go on.  ``chain_nl.integrate`` takes this path
 for batches of at least ``MIN_CASES`` cases once this kernel is compiled, or once a process's
 batches are big enough to pay for its compile (``use_lanes``); a single run never does, so
-it compiles nothing of this module.  A batch shares one link (the sweep batches cases of one
-arm: ``flexsim.sweep.plan.structure_key``).  Importing this module needs numba.
+it compiles nothing of this module.  Each case brings its own link data (``per_case``: the
+node weights, K, C, gravity, payload inertia, hub, friction, the shapes at the nodes; a
+sweep over EI, mass, damping or payload is one batch, ``flexsim.sweep.plan.lanes_key``);
+the cases of a batch share the panel rules (the link's length) and the structure
+(``shared_key``).  Per-lane constants cost ~5 % against constants shared by all lanes
+(measured side by side on the seed sweep: 1.86-2.03 against 1.79-1.88 µs per case-step on
+one thread), and made the sweep over 200 EIs 1.7 s instead of 2.8 s (a batch per case).
+Importing this module needs numba.
 """
 
 from __future__ import annotations
@@ -42,7 +48,7 @@ LANES = 64
 #: one-case loop (32 x 1/1.75e5 s against 64 x 1/4.8e5 s per step)
 MIN_CASES = 32
 #: case-steps of a flexible link after which batches run in lanes even where their kernel is
-#: not in numba's disk cache yet: its first compile costs ~13 s more than the one-case
+#: not in numba's disk cache yet: its first compile costs ~13-15 s more than the one-case
 #: ``run``'s (a cold 64-case sweep compiling it: 14.5-16.4 s before, 25.5-28.7 s) and saves
 #: ~4.4 µs per case-step of the link and ~1.6 µs of its rigid arm, so it pays from ~2e6 on
 COMPILE_PAYS = 2_000_000
