@@ -363,6 +363,18 @@ def _solve_lanes(M, r, out, s, bad):
 
 
 @njit(cache=True)
+def _row_lanes(M, xs, a, sv):
+    """sv[lane] = M_aa ẏ_a + Σ_{c>a} 2 M_ac ẏ_c per lane (M's upper triangle; ẏ = xs[n:2n]):
+    ``single_link_nl._record``'s row sums in its order."""
+    n, W = M.shape[0], M.shape[2]
+    for lane in range(W):
+        sv[lane] = M[a, a, lane] * xs[n + a, lane]
+    for c in range(a + 1, n):
+        for lane in range(W):
+            sv[lane] += 2.0 * M[a, c, lane] * xs[n + c, lane]
+
+
+@njit(cache=True)
 def _record_lanes(M, out, xs, O, rows, b0, sv):
     """``single_link_nl._record`` of the lanes (their M, out and state in M (n, n, W), out
     (6, W), xs (S, W)) into O[rows[lane], b0 + lane] where rows[lane] >= 0: its operations
@@ -371,11 +383,7 @@ def _record_lanes(M, out, xs, O, rows, b0, sv):
     n, W = M.shape[0], M.shape[2]
     kin = np.zeros(W)
     for a in range(n):
-        for lane in range(W):
-            sv[lane] = M[a, a, lane] * xs[n + a, lane]
-        for c in range(a + 1, n):
-            for lane in range(W):
-                sv[lane] += 2.0 * M[a, c, lane] * xs[n + c, lane]
+        _row_lanes(M, xs, a, sv)
         for lane in range(W):
             kin[lane] += xs[n + a, lane] * sv[lane]
     krel = np.zeros(W)
@@ -390,10 +398,7 @@ def _record_lanes(M, out, xs, O, rows, b0, sv):
         for c in range(1, n):
             for lane in range(W):
                 krel[lane] += 2.0 * M[0, c, lane] * d0[lane] * xs[n + c, lane]
-                sv[lane] = M[c, c, lane] * xs[n + c, lane]
-            for e in range(c + 1, n):
-                for lane in range(W):
-                    sv[lane] += 2.0 * M[c, e, lane] * xs[n + e, lane]
+            _row_lanes(M, xs, c, sv)
             for lane in range(W):
                 krel[lane] += xs[n + c, lane] * sv[lane]
         for lane in range(W):
