@@ -577,12 +577,14 @@ def _stacked_gains(systems: tuple) -> Any:
 
 
 def _run_nl_batch(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
-    """Nonlinear-chain cases of one arm, input kind and grid (``structure_key``): integrated
-    together (``run_plant_batch``: one compiled call for the batch, each case the bits of its
-    own run), then each case's log and summary as ``flexsim run`` makes them
-    (``plant_log``, ``flexsim.system.run_system``).  A batch in which a case stops being
-    finite is rerun in parts (``_rerun_parts``: the compiled call cuts every case's records
-    there)."""
+    """Nonlinear-chain cases of one arm, input kind and grid (``structure_key``; of one planar
+    link, arms that differ in the lanes' per-case data: ``lanes_key``, each case's arm on
+    the plant, ``NLChainPlant.cases``, or per arm where the lanes do not pay,
+    ``_per_arm``): integrated together (``run_plant_batch``: one compiled call for the
+    batch, each case the bits of its own run), then each case's log and summary as
+    ``flexsim run`` makes them (``plant_log``, ``flexsim.system.run_system``; an estimate's
+    variant without the rigid arm).  A batch in which a case stops being finite is rerun in
+    parts (``_rerun_parts``: the compiled call cuts every case's records there)."""
     from flexsim.build_chain import JointInputs
     from flexsim.drivers.simulate_chain import plant_log, rigid_initial_state, run_plant_batch
     from flexsim.sweep.plan import _stack_profile

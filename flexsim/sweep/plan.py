@@ -18,6 +18,8 @@ Cases of one *structure* are integrated together along the batch axis.
 * The nonlinear chain (the modal defaults; structure: the arm, the input kind, dt, steps): the
   cases of one arm run as one compiled integration (``flexsim.sweep.kernel._run_nl_batch``),
   each case the bits of its own run; each case's log and summary as ``flexsim run`` makes them.
+  One planar link: also the cases whose arms differ only in the data the lanes take per case
+  (EI, mass, damping, payload, hub, friction, gravity: ``lanes_key``), in lanes.
 * Closed loops: the driver (``flexsim.drivers.closed_loop_chain.run_chain_closed_loop``) holds
   one controller, so the cases that differ in the initial state only form one batch, and for
   the paper's law (Eq. 26) also those that differ in its weights (each case's gains along the
