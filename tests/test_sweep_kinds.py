@@ -387,3 +387,28 @@ def test_nonlinear_chain_batch_with_a_diverging_case(tmp_path):
     ok = ~a["diverged"]
     for k in ("theta_end_rad", "max_abs_tip_deflection_m", "work_end_J"):
         assert np.array_equal(a[k][ok], b[k][ok]), k
+
+
+def test_link_data_batch_with_diverging_cases(tmp_path, monkeypatch):
+    """A lanes batch of arms of their own (EI) in which the θ_f = 40 rad cases run away: each
+    flagged with its own divergence time as when run alone, the other rows equal the sweep
+    run case by case bit for bit (the batch reruns in parts, the parts per arm)."""
+    import warnings
+
+    from flexsim.sweep import kernel
+
+    monkeypatch.setattr(kernel, "_lanes_for", lambda B, n_steps, n: B >= 32)
+    sw = load_sweep(SEED, ["links.0.EI=500:1300:11", "input.theta_final=0.5,1.0,40.0"],
+                    DEFAULTS + ["simulation.duration=0.3", "input.maneuver_time=0.2"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rep = run_sweep(sw, tmp_path / "b", workers=1, plots=False, estimates=False)
+        run_sweep(sw, tmp_path / "a", workers=1, plots=False, batch_size=1, estimates=False)
+    assert rep.n_batches == 1 and rep.n_run == 33
+    a = read_summary(tmp_path / "a" / "summary.h5")
+    b = read_summary(tmp_path / "b" / "summary.h5")
+    assert np.array_equal(a["diverged"], b["diverged"]) and a["diverged"].sum() == 11
+    assert np.array_equal(a["diverged_at_s"], b["diverged_at_s"], equal_nan=True)
+    ok = ~a["diverged"]
+    for k in ("theta_end_rad", "max_abs_tip_deflection_m", "work_end_J"):
+        assert np.array_equal(a[k][ok], b[k][ok]), k
