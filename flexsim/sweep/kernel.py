@@ -552,7 +552,8 @@ def _rerun_parts(batch: GroupBatch, bad: np.ndarray) -> list[tuple[Log, int, boo
     res: dict[int, tuple[Log, int, bool]] = {}
     for idx in parts:
         got = _run_group(GroupBatch(batch.case_ids[idx], batch.kind,
-                                    tuple(batch.systems[j] for j in idx), batch.keep))
+                                    tuple(batch.systems[j] for j in idx), batch.keep,
+                                    batch.metrics))
         res.update(zip(idx.tolist(), got))
     return [res[j] for j in range(B)]
 
@@ -628,7 +629,8 @@ def _per_arm(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
     res: dict[int, tuple[Log, int, bool]] = {}
     for idx in groups.values():
         got = _run_nl_batch(GroupBatch(batch.case_ids[idx], batch.kind,
-                                       tuple(batch.systems[j] for j in idx), batch.keep))
+                                       tuple(batch.systems[j] for j in idx), batch.keep,
+                                       batch.metrics))
         res.update(zip(idx, got))
     return [res[j] for j in range(batch.size)]
 
