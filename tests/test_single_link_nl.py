@@ -228,3 +228,31 @@ def test_records_made_by_the_integration_equal_those_of_the_states(sets, steps, 
             assert np.abs(v - ref[k]).max() <= 1e-12 * scale, k
         assert own["energy/vibration"].max() > 0.0
     assert not np.isfinite(rec[-1, 2]).all()
+
+
+def test_the_frame_angles_sin_cos_are_within_an_ulp_of_libm():
+    """``sincos_reduced`` (the frame angle's cos/sin of the planar kernels, no libm call) against
+    numpy's libm over 1.2e6 arguments up to ``THETA_REDUCED``: small, large, and next to
+    multiples of π/2 (where the reduction cancels): within one ulp, and exact at 0."""
+    from numba import njit
+
+    from flexsim.model.single_link_nl import THETA_REDUCED, sincos_reduced
+
+    @njit
+    def both(x, c, s):
+        for i in range(x.size):
+            c[i], s[i] = sincos_reduced(x[i])
+
+    rng = np.random.default_rng(7)
+    k = np.arange(-60_000, 60_000)
+    x = np.concatenate([rng.uniform(-7.0, 7.0, 300_000),
+                        rng.uniform(-THETA_REDUCED, THETA_REDUCED, 300_000),
+                        rng.normal(0.0, 1e-3, 200_000), [0.0, -0.0, THETA_REDUCED],
+                        k * (np.pi / 2) + rng.normal(0.0, 1e-9, k.size),
+                        np.nextafter(k * (np.pi / 2), np.inf)])
+    c, s = np.empty_like(x), np.empty_like(x)
+    both(x, c, s)
+    for got, ref in ((c, np.cos(x)), (s, np.sin(x))):
+        ulps = np.abs(got - ref) / np.spacing(np.maximum(np.abs(ref), 1e-300))
+        assert ulps.max() <= 1.0
+    assert c[800_000] == 1.0 and s[800_000] == 0.0

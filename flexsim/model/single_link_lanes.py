@@ -37,7 +37,7 @@ from numba import njit
 from flexsim.model.chain_numba import block_torques
 from flexsim.model.kernel_policy import not_cached
 from flexsim.model.rk4_numba import rk4_stage_lanes
-from flexsim.model.single_link_nl import _C, _QUARTER_PI, _S
+from flexsim.model.single_link_nl import _C, _QUARTER_PI, _S, THETA_REDUCED, sincos_reduced
 
 #: cases side by side.  Measured, the whole integration per core (``run_lanes``, 512 seed-link
 #: cases x 1000 steps, side by side in one process): 16 lanes 3.05e5 case-steps/s, 32 lanes
@@ -137,9 +137,12 @@ def _terms_lanes(scal, arrs, xs, lw):
     K = P * G
     L = 4 + 2 * N
     nn = K + 1 if mp > 0.0 else K
+    for lane in range(W):           # (``terms``' choice per lane: libm beyond THETA_REDUCED)
+        R[0, lane], R[1, lane] = sincos_reduced(xs[0, lane])
     for lane in range(W):
-        R[0, lane] = np.cos(xs[0, lane])
-        R[1, lane] = np.sin(xs[0, lane])
+        if not abs(xs[0, lane]) <= THETA_REDUCED:
+            R[0, lane] = np.cos(xs[0, lane])
+            R[1, lane] = np.sin(xs[0, lane])
     if N > 0 or rig[0, 0] == 0.0:    # (a link without modes: its integrals are constant)
         # the tangent field at the nodes (``single_link_nl._integrals``' first half)
         for i in range(K):

@@ -99,6 +99,47 @@ _C = (4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.480158728947672
 _QUARTER_PI = 0.7853981633974483
 
 
+#: fdlibm's π/2 in parts (``__ieee754_rem_pio2``'s second step: 33 + 33 + 53 bits) and 2/π
+_INVPIO2 = 6.36619772367581382433e-01
+_PIO2_1 = 1.57079632673412561417e+00
+_PIO2_2, _PIO2_2T = 6.07710050630396597660e-11, 2.02226624879595063154e-21
+#: |θ| [rad] up to which ``sincos_reduced`` holds (two reduction steps suffice to ~1e6)
+THETA_REDUCED = 1.0e5
+
+
+@njit(inline="always")
+def sincos_reduced(x):
+    """(cos x, sin x) for |x| <= ``THETA_REDUCED`` without a libm call, so that a loop over
+    lanes vectorises: x reduced by π/2 in two steps (fdlibm's medium case), fdlibm's kernel
+    polynomials with the reduction's tail, the quadrant by selects.  Within 1 ulp of libm
+    (tests/test_single_link_nl.py: 1.2e6 arguments, near multiples of π/2 included); ~2.5 ns
+    a pair against ~26 ns for libm's.  The frame angle's cos/sin of ``terms`` and of the
+    lanes (one call per case and evaluation: 8 libm calls a step; the rigid arm's lanes spent
+    most of their time there); beyond ``THETA_REDUCED`` the callers take libm's, per case."""
+    s1, s2, s3, s4, s5, s6 = _S
+    c1, c2, c3, c4, c5, c6 = _C
+    t = abs(x)
+    fn = np.floor(t * _INVPIO2 + 0.5)
+    r0 = t - fn * _PIO2_1           # exact: fn < 2^17, _PIO2_1 has 33 bits
+    w = fn * _PIO2_2                 # the rest of π/2 (_PIO2_1T) as _PIO2_2 + _PIO2_2T
+    r = r0 - w
+    w = fn * _PIO2_2T - ((r0 - r) - w)
+    y0 = r - w
+    y1 = (r - y0) - w
+    z = y0 * y0
+    v = z * y0
+    ks = y0 - ((z * (0.5 * y1 - v * (s2 + z * (s3 + z * (s4 + z * (s5 + z * s6)))))
+                - y1) - v * s1)
+    rc = z * (c1 + z * (c2 + z * (c3 + z * (c4 + z * (c5 + z * c6)))))
+    hz = 0.5 * z
+    wc = 1.0 - hz
+    kc = wc + (((1.0 - wc) - hz) + (z * rc - y0 * y1))
+    q = fn - 4.0 * np.floor(fn * 0.25)
+    sn = ks if q == 0.0 else (kc if q == 1.0 else (-ks if q == 2.0 else -kc))
+    cs = kc if q == 0.0 else (-ks if q == 1.0 else (-kc if q == 2.0 else ks))
+    return cs, (-sn if x < 0.0 else sn)
+
+
 @njit(inline="always")
 def _sincos(a, ca, sa, K):
     """ca[i], sa[i] = cos a[i], sin a[i] for i < K.  Where every |a| <= π/4 (a link bent
@@ -270,7 +311,9 @@ def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
     n = 1 + N
     L = 4 + 2 * N
     th = y[0]
-    cth, sth = np.cos(th), np.sin(th)
+    cth, sth = sincos_reduced(th)
+    if not abs(th) <= THETA_REDUCED:
+        cth, sth = np.cos(th), np.sin(th)
     rig = ws[8]
     if N > 0 or rig[0] == 0.0:      # (a link without modes: its integrals are constant)
         _integrals(N, exact, P, dP, Qm, Fw, y, yd, F, CI, V, K, L)
