@@ -24,7 +24,7 @@ from flexsim.build import build
 from flexsim.controllers.profiles import JointInputs, Profile
 from flexsim.model import chain_nl
 from flexsim.model.chain_numba import run_compiled
-from flexsim.model.single_link_lanes import LANES, run_lanes
+from flexsim.model.single_link_lanes import LANES, per_case, run_lanes
 from flexsim.model.single_link_nl import N_RECORD, run
 from flexsim.scenario import load_scenario
 
@@ -52,8 +52,9 @@ def batch(sets: list[str], cases: int, steps: int):
 
     def go(kernel):
         O = np.empty((n_rec, cases, N_RECORD))
+        args = (*one, per_case([one]), O) if kernel is run_lanes else (*one, O)
         res = run_compiled(kernel, torque, x0, m.n, m.n_joints, s.dt, steps, 1, False, None,
-                           lambda _: (*one, O), packed=True)
+                           lambda _: args, packed=True)
         assert res is not None and res[3] == steps
         return res[1], O
     return go
