@@ -78,10 +78,9 @@ def plant_log(system, traj: Trajectory, rigid: Trajectory | None) -> Log:
         R, nr = rigid.X.shape[0], (rigid.X.shape[2] - 1) // 2   # the rigid plant's [y, ẏ, W]
         data["rigid/theta"] = rigid.X[:R, 0, :nr]
         data["rigid/theta_dot"] = rigid.X[:R, 0, nr:2 * nr]
-    units = {"time": "s", "torque": "N m", **{k: v for k, v in
-                                              {"rigid/theta": "rad", "rigid/theta_dot": "rad/s"}
-                                              .items() if k in data},
-             **{k: v for k, v in plant.units().items() if k in data}}
+    units = {k: v for k, v in {"time": "s", "torque": "N m", "rigid/theta": "rad",
+                               "rigid/theta_dot": "rad/s", **plant.units()}.items()
+             if k in data}
     units.update({k: "J" for k in data if k.startswith("energy/")})
     attrs = {"scenario": system.scenario.text, "name": system.scenario.name,
              "complete": traj.n_done == system.n_steps, "dt": system.dt,

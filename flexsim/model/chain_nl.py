@@ -1084,17 +1084,8 @@ def frequencies(m: NLChain, y: np.ndarray) -> np.ndarray:
     configuration (the monitors ask for every case of a sweep on one arm; a copy is
     returned)."""
     y = np.atleast_2d(np.asarray(y, float))
-    cache = m.__dict__.setdefault("_frequencies", {})
-    key = y.tobytes()
-    if key not in cache:
-        if len(cache) > 64:
-            cache.clear()
-        cache[key] = _frequencies(m, y)
-    return cache[key].copy()
-
-
-def _frequencies(m: NLChain, y: np.ndarray) -> np.ndarray:
-    return mass_and_frequencies(m, y)[1]
+    w = m.__dict__.get("_frequencies", {}).get(y.tobytes())
+    return (mass_and_frequencies(m, y)[1] if w is None else w.copy())
 
 
 def mass_and_frequencies(m: NLChain, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1106,7 +1097,7 @@ def mass_and_frequencies(m: NLChain, y: np.ndarray) -> tuple[np.ndarray, np.ndar
     M = evaluate(m, y, np.zeros_like(y))["M"][0]
     lam = eigvalsh_pair(stiffness_matrix(m), M)
     w = np.sqrt(np.clip(lam[m.n_joints:], 0.0, None))
-    cache = m.__dict__.setdefault("_frequencies", {})
+    cache = m.__dict__.setdefault("_frequencies", {})   # (``frequencies``' cache)
     if len(cache) > 64:
         cache.clear()
     cache[y.tobytes()] = w

@@ -654,24 +654,15 @@ def step_torques(ci, s0, n, dt, kinds, PA, PT, tab_ptr, tab_t, tab_v, TB):
 @njit(cache=True, error_model="numpy")
 def _torque_records(t_rec, dt, kinds, PA, PT, tab_ptr, tab_t, tab_v, TAU):
     """TAU[r, c] = torque(t_r, t_r + dt/2)[c] for every torque case c (run_plant_batch):
-    ``block_torques``' loops (the cases as its lanes)."""
-    Bt = TAU.shape[1]
-    for j in range(kinds.shape[0]):
-        k = kinds[j]
-        for r in range(t_rec.shape[0]):
-            tr = t_rec[r]
-            tm = tr + 0.5 * dt
-            if k == KIND_TABLE:
-                v = interp(tr, tab_t, tab_v, tab_ptr[j], tab_ptr[j + 1])
-                for c in range(Bt):
-                    TAU[r, c, j] = v
-            elif k == KIND_NONE:
-                for c in range(Bt):
-                    TAU[r, c, j] = 0.0
-            else:
-                for c in range(Bt):
-                    T = PT[j, c]
-                    TAU[r, c, j] = torque(k, PA[j, c], T, shape(k, T, tr), tm)
+    ``block_torques`` per record, the cases as its lanes."""
+    ci = np.arange(TAU.shape[1])
+    TQ = np.empty((TAU.shape[2], TAU.shape[1]))
+    for r in range(t_rec.shape[0]):
+        tr = t_rec[r]
+        block_torques(ci, tr, tr + 0.5 * dt, kinds, PA, PT, tab_ptr, tab_t, tab_v, TQ)
+        for c in range(TAU.shape[1]):
+            for j in range(TAU.shape[2]):
+                TAU[r, c, j] = TQ[j, c]
 
 @njit(cache=True, error_model="numpy", nogil=True)
 def _run(lo, hi, x0, steps, prof, inp, K, X, done):

@@ -378,20 +378,22 @@ def _row_lanes(M, xs, a, sv):
 
 
 @njit(cache=True)
-def _record_lanes(M, out, xs, O, rows, b0, sv):
+def _record_lanes(M, out, xs, O, rows, b0, sv, acc):
     """``single_link_nl._record`` of the lanes (their M, out and state in M (n, n, W), out
     (6, W), xs (S, W)) into O[rows[lane], b0 + lane] where rows[lane] >= 0: its operations
     in its order per lane, the lanes innermost (one call per record: a call per lane, with
-    its views, cost ~0.1 µs a lane); sv (W,) scratch."""
+    its views, cost ~0.1 µs a lane); sv (W,) and acc (3, W) scratch."""
     n, W = M.shape[0], M.shape[2]
-    kin = np.zeros(W)
+    kin, krel, d0 = acc[0], acc[1], acc[2]
+    for lane in range(W):
+        kin[lane] = 0.0
+        krel[lane] = 0.0
+        d0[lane] = 0.0
     for a in range(n):
         _row_lanes(M, xs, a, sv)
         for lane in range(W):
             kin[lane] += xs[n + a, lane] * sv[lane]
-    krel = np.zeros(W)
     if n > 1:                # δ = (−M₀₀⁻¹ M₀ₑ ẏₑ, ẏₑ): the rate relative to the rigid fit
-        d0 = np.zeros(W)
         for c in range(1, n):
             for lane in range(W):
                 d0[lane] += M[0, c, lane] * xs[n + c, lane]
@@ -445,6 +447,7 @@ def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, per, O, X, done):
                           np.empty((S, W)), np.empty((S, W)))
     ci = np.empty(W, np.int64)
     rows = np.empty(W, np.int64)
+    racc = np.empty((3, W))
     live = np.empty(W, np.bool_)
     TQ = np.empty((1, W))
     tq = TQ[0]
@@ -497,7 +500,7 @@ def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, per, O, X, done):
                 if want and stg == 0 and (s - 1) % re == 0:
                     for lane in range(W):
                         rows[lane] = (s - 1) // re if live[lane] else -1
-                    _record_lanes(M, out, xs, O, rows, b0, sv)
+                    _record_lanes(M, out, xs, O, rows, b0, sv, racc)
                 for lane in range(W):
                     kb[2 * n, lane] = 0.0
                 for a in range(n):           # ``_accel``: B T + F_x, its power, the rhs
@@ -540,4 +543,4 @@ def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, per, O, X, done):
             for lane in range(W):
                 b = b0 + lane
                 rows[lane] = done[b] // re if b < hi and done[b] % re == 0 else -1
-            _record_lanes(M, out, xf, O, rows, b0, sv)
+            _record_lanes(M, out, xf, O, rows, b0, sv, racc)
