@@ -38,6 +38,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from flexsim.build import build
@@ -197,7 +198,7 @@ def main() -> None:
     ap.add_argument("--no-nl", action="store_true", help="skip the nonlinear-chain section")
     ap.add_argument("--nl-only", action="store_true", help="only the nonlinear-chain section")
     args = ap.parse_args()
-    print(f"machine: {os.cpu_count()} cores, numba threads {chain_numba.numba.get_num_threads()}"
+    print(f"machine: {os.cpu_count()} cores, numba threads {numba.get_num_threads()}"
           f", {load()}")
     if args.nl_only:
         nl_section(args)

@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit
 
 from flexsim.model.chain_numba import block_torques
-from flexsim.model.kernel_policy import not_cached
+from flexsim.model.kernel_policy import BORROWED, not_cached
 from flexsim.model.rk4_numba import rk4_stage_lanes
 from flexsim.model.single_link_lanes import _solve_lanes
 from flexsim.model.single_link_nl import _C, _QUARTER_PI, _S
@@ -84,7 +84,7 @@ def lane_workspace(n, l, K, Nm, p, W):
             np.zeros((3, K + 1, W)))
 
 
-@njit(cache=True)
+@njit(cache=True, **BORROWED)
 def _rot_lanes(R, w, Jw, aw, axis, sgn, ang, rate, cvec, cs):
     """``chain_nl._rot_step`` per lane: R (3, 3, W), w, aw (3, W), Jw (3, n, W), ang and
     rate (W,); W = ``LANES``; cs (2, W) scratch: the cosines and sines (libm's, as
@@ -121,7 +121,7 @@ def _rot_lanes(R, w, Jw, aw, axis, sgn, ang, rate, cvec, cs):
             R[r_, i2, lane] = -sw[lane] * a1 + cw[lane] * a2
 
 
-@njit(cache=True)
+@njit(cache=True, **BORROWED)
 def _copy_lanes(R0, w0, J0, a0, R1, w1, J1, a1):
     """``chain_nl._copy_frame`` of every lane (W = ``LANES``)."""
     W = LANES
@@ -137,7 +137,7 @@ def _copy_lanes(R0, w0, J0, a0, R1, w1, J1, a1):
                 J1[r, c, lane] = J0[r, c, lane]
 
 
-@njit(cache=True)
+@njit(cache=True, **BORROWED)
 def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
     """``chain_nl._case`` of the lanes' states xs (S, W) (y = xs[:n], ẏ = xs[n:2n]): M, G,
     B and out into ws's (``lane_workspace``: ws[11], ws[12], ws[13], ws[14]), per lane the

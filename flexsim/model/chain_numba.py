@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from flexsim.model.cholesky import solve_spd  # M ÿ = r (shared with chain_nl)
-from flexsim.model.kernel_policy import c_array, not_cached, run_cases
+from flexsim.model.kernel_policy import BORROWED, c_array, not_cached, run_cases
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 from flexsim.model.profiles_numba import (
     KIND_NONE,
@@ -586,7 +586,7 @@ CHECK_MIN = 50              # rk4.integrate checks every max(record_every, 50) s
 
 _KINDS = KINDS
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def _joint_torques(ci, t, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, out):
     """``JointInputs(profiles)(t, tm)[ci]`` into out (p,)."""
     for j in range(kinds.shape[0]):
@@ -599,7 +599,7 @@ def _joint_torques(ci, t, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, out):
             T = PT[j, ci]
             out[j] = torque(k, PA[j, ci], T, shape(k, T, t), tm)
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def block_torques(ci, t, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, TQ):
     """TQ[j, lane] = ``_joint_torques(ci[lane], t, tm, ...)[j]`` for the lanes of a block
     (TQ (p, W)): the same operations, with the branch on each joint's kind outside the loop
@@ -627,7 +627,7 @@ def block_torques(ci, t, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, TQ):
 CHUNK = 64
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def step_torques(ci, s0, n, dt, kinds, PA, PT, tab_ptr, tab_t, tab_v, TB):
     """TB[j, i, stg] = the torque of joint j at stage stg of step s0 + i (i < n) of case ci:
     ``_joint_torques(ci, ts, tm, ...)`` at the stage times of the compiled RK4 loops (t =

@@ -7,8 +7,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from flexsim.model.kernel_policy import BORROWED
 
-@njit(cache=True, error_model="numpy")
+
+@njit(cache=True, error_model="numpy", **BORROWED)
 def solve_spd(M, r, out):
     """out = M⁻¹ r by Cholesky (M's lower triangle overwritten by the factor); NaN when M is
     not positive definite."""

@@ -12,12 +12,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from flexsim.model.kernel_policy import BORROWED
+
 KIND_NONE, KIND_SINE, KIND_BANG, KIND_VERSINE, KIND_TABLE = 0, 1, 2, 3, 4
 KINDS = {"sine": KIND_SINE, "bang-bang": KIND_BANG, "versine": KIND_VERSINE}
 TWO_PI = 2 * np.pi          # the constant of ``Profile.__call__`` (2 * np.pi * s)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def interp(x, xp, fp, lo, hi):
     """np.interp(x, xp[lo:hi], fp[lo:hi], left=0, right=0) for one x (numpy's branches and
     arithmetic)."""

@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 
 from flexsim.model.chain_numba import block_torques
-from flexsim.model.kernel_policy import not_cached
+from flexsim.model.kernel_policy import BORROWED, not_cached
 from flexsim.model.rk4_numba import rk4_stage_lanes
 from flexsim.model.single_link_nl import _C, _QUARTER_PI, _S, THETA_REDUCED, sincos_reduced
 
@@ -125,7 +125,7 @@ def shared_key(scal: tuple, arrs: tuple) -> tuple:
             arrs[3].tobytes())
 
 
-@njit(cache=True)
+@njit(cache=True, **BORROWED)
 def _terms_lanes(scal, arrs, xs, lw):
     """``single_link_nl.terms`` of the lanes' states xs (S, W): M (symmetric), G and out into
     lw's (``lane_workspace``), per lane the one-case kernel's bits."""
@@ -320,7 +320,7 @@ def _terms_lanes(scal, arrs, xs, lw):
             out[4, lane] += phBl[c, lane] * xs[1 + c, lane]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def _solve_lanes(M, r, out, s, bad):
     """out = M⁻¹ r per lane (M (n, n, W), r and out (n, W)): ``cholesky.solve_spd``'s
     operations in its order, NaN in the lanes whose M is not positive definite; s, bad (W,)
@@ -365,7 +365,7 @@ def _solve_lanes(M, r, out, s, bad):
                 out[a, lane] = np.nan
 
 
-@njit(cache=True)
+@njit(cache=True, **BORROWED)
 def _row_lanes(M, xs, a, sv):
     """sv[lane] = M_aa ẏ_a + Σ_{c>a} 2 M_ac ẏ_c per lane (M's upper triangle; ẏ = xs[n:2n]):
     ``single_link_nl._record``'s row sums in its order."""
@@ -377,7 +377,7 @@ def _row_lanes(M, xs, a, sv):
             sv[lane] += 2.0 * M[a, c, lane] * xs[n + c, lane]
 
 
-@njit(cache=True)
+@njit(cache=True, **BORROWED)
 def _record_lanes(M, out, xs, O, rows, b0, sv, acc):
     """``single_link_nl._record`` of the lanes (their M, out and state in M (n, n, W), out
     (6, W), xs (S, W)) into O[rows[lane], b0 + lane] where rows[lane] >= 0: its operations

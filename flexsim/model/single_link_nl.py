@@ -44,6 +44,7 @@ from numba import njit
 
 from flexsim.model.chain_numba import CHUNK, step_torques
 from flexsim.model.cholesky import solve_spd
+from flexsim.model.kernel_policy import BORROWED
 from flexsim.model.rk4_numba import record_and_check, rk4_stage
 
 #: Gauss points per quadrature panel (``chain_nl.POINTS_PER_PANEL``): the cumulative
@@ -296,7 +297,7 @@ def _moments(N, g, K, mp, wts, CI, V, y, yd, M, Gv, Kq, Cq, cth, sth):
     return S0, S1
 
 
-@njit(cache=True)
+@njit(cache=True, **BORROWED)
 def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
     """M (n, n), G (n,), B (n, 1) of one state into the given arrays; out (6,): gravity
     potential [J], the end point (3) [m] inertial, the tip deflection in the frame in and out
@@ -481,25 +482,33 @@ def run(lo, hi, x0, steps, profiles, scal, arrs, O, X, done):
     into X[:, b], done[b] the steps).
     O (R, B, ``N_RECORD``), unless empty: each record's log values (``_record``), from the
     terms of the next step's first stage (which evaluates exactly the recorded state), the
-    last record's from one more evaluation: the log costs no second pass over the states."""
-    dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
-    kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
-    if n_steps < 0:
+    last record's from one more evaluation: the log costs no second pass over the states.
+    This entry allocates the scratch; its loops (``_run_cases``) count no references
+    (``kernel_policy.BORROWED``)."""
+    if steps[1] < 0:
         return
     S = x0.shape[1]
     n = (S - 1) // 2
     ws = workspace(scal[0], scal[3] * scal[4])
+    _run_cases(lo, hi, x0, steps, profiles, scal, arrs, O, X, done, ws, np.empty((4, S)),
+               np.empty(n), np.empty((1, CHUNK, 4)), np.zeros(n))
+
+
+@njit(cache=True, nogil=True, **BORROWED)
+def _run_cases(lo, hi, x0, steps, profiles, scal, arrs, O, X, done, ws, buf, ydd, TB, Fx):
+    """``run``'s loops over the cases and steps, in its scratch: buf (4, S) the state, the
+    stage state, the RK4 sum and the stage derivative; ydd (n,), TB (1, ``CHUNK``, 4) the
+    stage torques, Fx (n,) zero."""
+    dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
+    kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
+    S = x0.shape[1]
+    n = (S - 1) // 2
     want = O.shape[0] == X.shape[0] and O.shape[1] == X.shape[1]
-    xs = np.empty(S)
-    acc = np.empty(S)
-    kb = np.empty(S)
-    ydd = np.empty(n)
-    TB = np.empty((1, CHUNK, 4))
-    Fx = np.zeros(n)
+    x, xs, acc, kb = buf[0], buf[1], buf[2], buf[3]
     for b in range(lo, hi):
         ci = b if PA.shape[1] > 1 else 0
-        x = x0[b].copy()
         for i in range(S):
+            x[i] = x0[b, i]
             X[0, b, i] = x[i]
         done[b] = n_steps
         for s in range(1, n_steps + 1):
