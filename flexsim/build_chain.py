@@ -106,7 +106,7 @@ class ChainSystem(RunSetup):
         from flexsim.model.plant import ChainPlant, NLChainPlant
 
         if self.rigid_nl is not None:      # the flexible run's own compiled kernel, no other
-            return NLChainPlant(self.rigid_nl)
+            return NLChainPlant(self.rigid_nl, records=False)   # (logged by its angles alone)
         return ChainPlant(self.rigid_model)
 
     @property

@@ -400,7 +400,7 @@ def sweep_cmd(
     keep_histories: Annotated[bool, typer.Option(
         "--keep-histories", help="also write every case's log to OUT/histories/")] = False,
     batch_size: Annotated[int | None, typer.Option(
-        "--batch-size", help="cases per vectorised batch [default: 2560]")] = None,
+        "--batch-size", help="cases per vectorised batch [default: 640]")] = None,
     no_plots: NoPlotsOpt = False,
     as_json: JsonOpt = False,
     allow_outside: AllowOutside = False,

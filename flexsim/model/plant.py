@@ -456,6 +456,11 @@ class NLChainPlant:
     #: a batch's arms, one per case, nl the first (a sweep over link data on one planar
     #: link: ``chain_nl.integrate``'s ``cases``); empty: every case is nl's
     cases: tuple = ()
+    #: whether ``integrate`` makes the log's values of its records (energies, end point, tip:
+    #: its fifth element); the rigid arm beside a run is logged by its angles alone
+    #: (``simulate_chain.plant_log``), and a sweep batch's records of them cost ~0.06 MB a
+    #: case of 1,000 steps of fresh memory
+    records: bool = True
     point_torquers = True
 
     @property
@@ -523,7 +528,7 @@ class NLChainPlant:
         integration (``outputs``'s ``records``), else None."""
         from flexsim.model.chain_nl import integrate
 
-        return integrate(self.nl, torque, x0, dt, n_steps, record_every, records=True,
+        return integrate(self.nl, torque, x0, dt, n_steps, record_every, records=self.records,
                          cases=self.cases or None)
 
     #: its M is the full kinetic energy's, positive definite by construction

@@ -169,10 +169,12 @@ def _terms_lanes(scal, arrs, xs, lw):
                     r = c1 + z * (c2 + z * (c3 + z * (c4 + z * (c5 + z * c6))))
                     F[0, i, lane] = 1.0 - 0.5 * z + z * z * r
             for lane in range(W):
-                if not R[7, lane] <= _QUARTER_PI:       # (``_sincos``: libm beyond 45°)
+                if not R[7, lane] <= _QUARTER_PI:       # (``_sincos``' choice beyond 45°)
                     for i in range(K):
-                        F[0, i, lane] = np.cos(AL[0, i, lane])
-                        F[1, i, lane] = np.sin(AL[0, i, lane])
+                        a = AL[0, i, lane]
+                        F[0, i, lane], F[1, i, lane] = sincos_reduced(a)
+                        if not abs(a) <= THETA_REDUCED:
+                            F[0, i, lane], F[1, i, lane] = np.cos(a), np.sin(a)
             for i in range(K):
                 for lane in range(W):
                     a2 = AL[1, i, lane] * AL[1, i, lane]

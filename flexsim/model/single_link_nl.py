@@ -163,8 +163,9 @@ def _sincos(a, ca, sa, K):
             ca[i] = 1.0 - 0.5 * z + z * z * r
     else:
         for i in range(K):
-            ca[i] = np.cos(a[i])
-            sa[i] = np.sin(a[i])
+            ca[i], sa[i] = sincos_reduced(a[i])
+            if not abs(a[i]) <= THETA_REDUCED:
+                ca[i], sa[i] = np.cos(a[i]), np.sin(a[i])
 
 
 @njit(inline="always")

@@ -68,7 +68,16 @@ from flexsim.scenario import Scenario, apply_override, dump_yaml, one_input, val
 from flexsim.scenario.loader import is_index
 from flexsim.sweep.spec import SweepDef
 
-DEFAULT_BATCH = 2560      # cases per batch (peak memory ~ 30 state-sized arrays of this width)
+#: cases per batch (peak memory ~ 30 state-sized arrays of this width).  640, not 2,560: a
+#: batch's records are fresh memory (~0.14 MB a case of 1,000 steps on the defaults, the
+#: rigid arm's beside them), and on Linux a process's first use of that much memory costs
+#: the kernel's page work — numpy asks for huge pages, which the kernel may compact memory
+#: to find: 1.6 s of system time for 0.7 GB on the 2-core VM (4 KB pages: 0.25 s; pages
+#: freed by an earlier batch: 0.05 s).  The 10,000-case seed sweep on the defaults, 2
+#: workers: 13.1-16.5 s (3.8-4.2 s system) at 2,560 and 1,280 cases a batch, 11.8-12.1 s
+#: (0.5-0.9 s) at 320 and 640; the paper's model's and the estimates' sweeps alike within
+#: the noise.  Smaller batches also keep both workers busy on sweeps of a few thousand cases.
+DEFAULT_BATCH = 640
 HISTORY_BATCH = 64        # cases per batch with --keep-histories (full records are kept)
 #: the compiled kernels' lanes (``single_link_numba.LANES``, ``single_link_lanes.LANES``,
 #: ``chain_lanes.LANES``): batches are cut in whole blocks of them where they can be, since
