@@ -161,10 +161,12 @@ def test_chains_and_out_of_plane_links_keep_the_general_kernel():
 
 
 def test_sincos_polynomials_within_an_ulp_of_libm():
-    """The node-vectorised cos/sin (fdlibm's kernel polynomials on |α| <= π/4, libm beyond)
-    against numpy's libm on 20,001 angles in [-π/4, π/4] and on a set with one beyond:
-    within 1.5 ulp of 1 (cos) and of |α| (sin); beyond π/4 libm's own values, bit for bit."""
-    from flexsim.model.single_link_nl import _sincos
+    """The node-vectorised cos/sin (fdlibm's kernel polynomials on |α| <= π/4, the reduced
+    pair ``sincos_reduced`` beyond, libm beyond ``THETA_REDUCED``) against numpy's libm on
+    20,001 angles in [-π/4, π/4]: within 1.5 ulp of 1 (cos) and of |α| (sin); a set with
+    one beyond π/4 (every node then by the reduced pair: within an ulp of libm), and one
+    beyond ``THETA_REDUCED`` (libm's own values, bit for bit)."""
+    from flexsim.model.single_link_nl import THETA_REDUCED, _sincos, sincos_reduced
 
     a = np.linspace(-np.pi / 4, np.pi / 4, 20001)
     ca, sa = np.empty_like(a), np.empty_like(a)
@@ -175,7 +177,15 @@ def test_sincos_polynomials_within_an_ulp_of_libm():
     b = np.array([0.1, -0.3, 2.5, 0.7])
     cb, sb = np.empty_like(b), np.empty_like(b)
     _sincos(b, cb, sb, b.size)
-    assert np.array_equal(cb, np.cos(b)) and np.array_equal(sb, np.sin(b))
+    red = np.array([sincos_reduced(v) for v in b])
+    assert np.array_equal(cb, red[:, 0]) and np.array_equal(sb, red[:, 1])
+    assert np.abs(cb - np.cos(b)).max() <= ulp and np.abs(sb - np.sin(b)).max() <= ulp
+    c = np.array([0.1, 3.0 * THETA_REDUCED, -0.7])
+    cc, sc = np.empty_like(c), np.empty_like(c)
+    _sincos(c, cc, sc, c.size)
+    assert cc[1] == np.cos(c[1]) and sc[1] == np.sin(c[1])
+    assert np.array_equal(cc[[0, 2]], red[[0, 3], 0])
+    assert np.array_equal(sc[[0, 2]], [red[0, 1], -red[3, 1]])
 
 
 @pytest.mark.parametrize("slope", [1.3, 0.0])
