@@ -21,11 +21,13 @@ at the end E, its rotary inertia J_p on the end section's rotation θ + α_E, j_
 hub J_h and joint friction c_j on the encoder rate).  With one link the orientation
 constraints change nothing: the root section is the frame turned by α_B either way.
 
-Everything is O(nodes × modes) plus a (1+N)² Cholesky: 1.0 µs per evaluation and solve for
-N = 3 (``benchmarks/bench_defaults.py``, quiet 2-core machine), against 4.3 µs for the general
-chain kernel, whose answers it reproduces to round-off (``tests/test_single_link_nl.py``).
+Everything is O(nodes × modes) plus a (1+N)² Cholesky: 0.9-1.0 µs per evaluation and solve
+for N = 3 (``benchmarks/bench_defaults.py``, 2-core machine), against 3.5-4 µs for the general
+chain kernel, whose answers it reproduces to round-off (``tests/test_single_link_nl.py``);
+~0.2 µs of it went to counting references of the arrays ``terms`` takes until its loops ran
+without (``kernel_policy.BORROWED``).
 cos/sin of the tangent field are fdlibm's kernel polynomials where the link is bent less than
-45° (``_sincos``: they vectorise over the nodes, libm calls do not).  The log's values that
+45°, its reduced pair beyond (``_sincos``: they vectorise over the nodes, libm calls do not).  The log's values that
 need the terms (energies, end point, tip: ``N_RECORD``) come from each step's first stage,
 which evaluates the recorded state (``run``), so a run's log costs no second pass; the terms
 of given states have their own small entry (``terms_batch``: ~2 s of compile on a cold cache
@@ -144,11 +146,12 @@ def sincos_reduced(x):
 @njit(inline="always")
 def _sincos(a, ca, sa, K):
     """ca[i], sa[i] = cos a[i], sin a[i] for i < K.  Where every |a| <= π/4 (a link bent
-    less than 45° everywhere: always, short of a wreck) by fdlibm's kernel polynomials, which
-    vectorise over the nodes (numba calls libm's sin and cos one value at a time; its SVML
-    path needs an SVML-patched llvmlite, which the PyPI wheels are not), within an ulp of
-    libm; beyond, by libm.  Measured: 0.6 µs of the 1.7 µs of an evaluation went to 48 libm
-    calls."""
+    less than 45° everywhere) by fdlibm's kernel polynomials, which vectorise over the nodes
+    (numba calls libm's sin and cos one value at a time; its SVML path needs an
+    SVML-patched llvmlite, which the PyPI wheels are not), within an ulp of libm; beyond, by
+    ``sincos_reduced`` (~2.5 ns a pair, also within an ulp; libm's ~26 ns), libm beyond
+    ``THETA_REDUCED``.  Measured: 0.6 µs of the 1.7 µs of an evaluation went to 48 libm
+    calls; the seed sweep's fast maneuvers bend the link past 45°."""
     amax = 0.0
     for i in range(K):
         amax = max(amax, abs(a[i]))
@@ -305,7 +308,10 @@ def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
     of plane [m] (``chain_nl._case``'s outputs for one link).  Called, not inlined, by
     ``run``: inlined (numba's ``inline="always"``) the evaluation was ~0.3 µs faster (1.9e5
     against 1.6e5 RK4 steps/s on the seed link) but the cold compile of ``run`` took 14.7 s
-    instead of 6.2 s, and of ``terms_batch`` 6.3 s instead of 1.3 s."""
+    instead of 6.2 s, and of ``terms_batch`` 6.3 s instead of 1.3 s.  That 0.3 µs was the
+    reference counts of the call's 18 arrays and their rows (numba counts each array a
+    function takes or views, an atomic add and subtract): compiled without them
+    (``kernel_policy.BORROWED``), the call costs what inlining saved, 2.3-3.2e5 steps/s."""
     N, exact, g, P, G, mp, Jp, Jh, cj = scal
     dP, wts, Qm, Fw, sB, sE, phiB, Kq, Cq = arrs
     F, CI, V = ws[0], ws[1], ws[7]
