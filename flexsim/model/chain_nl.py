@@ -1144,5 +1144,5 @@ def first_use_compiles(stepped: bool = False, planar: bool = False) -> bool:
     if planar:
         from flexsim.model import single_link_nl as one
 
-        return not_cached(one.accel_batch if stepped else one.run)
+        return not_cached(one.accel_batch if stepped else one._run_cases)
     return not_cached(_terms if stepped else _run)

@@ -27,11 +27,11 @@ chain kernel, whose answers it reproduces to round-off (``tests/test_single_link
 ~0.2 µs of it went to counting references of the arrays ``terms`` takes until its loops ran
 without (``kernel_policy.BORROWED``).
 cos/sin of the tangent field are fdlibm's kernel polynomials where the link is bent less than
-45°, its reduced pair beyond (``_sincos``: they vectorise over the nodes, libm calls do not).  The log's values that
-need the terms (energies, end point, tip: ``N_RECORD``) come from each step's first stage,
-which evaluates the recorded state (``run``), so a run's log costs no second pass; the terms
-of given states have their own small entry (``terms_batch``: ~2 s of compile on a cold cache
-where ``run`` takes ~12 s).  No fastmath (``terms`` had contract and reassoc: 7-11 %
+45°, its reduced pair beyond (``_sincos``: they vectorise over the nodes, libm calls do
+not).  The log's values that need the terms (energies, end point, tip: ``N_RECORD``) come
+from each step's first stage, which evaluates the recorded state (``run``), so a run's log
+costs no second pass; the terms of given states have their own small entry
+(``terms_batch``: ~1 s of compile on a cold cache where ``run`` takes ~7 s).  No fastmath (``terms`` had contract and reassoc: 7-11 %
 faster, but then LLVM's choice of fused and reordered operations depends on the shape of the
 code around them): the lanes of ``flexsim.model.single_link_lanes`` run the same IEEE
 operations in the same order per case, and so give each case of a batch these bits.
@@ -481,8 +481,8 @@ def accel_batch(scal, arrs, Y, YD, T, Fx, Acc, Pw):
         Pw[b] = _accel(scal, arrs, Y[b], YD[b], T[b, 0], Fx[b], Acc[b], ws, O, -1, b)
 
 
-@njit(cache=True, nogil=True)
-def run(lo, hi, x0, steps, profiles, scal, arrs, O, X, done):
+def run(lo: int, hi: int, x0: np.ndarray, steps: tuple, profiles: tuple, scal: tuple,
+        arrs: tuple, O: np.ndarray, X: np.ndarray, done: np.ndarray) -> None:
     """rk4.integrate of the link's dynamics for the cases lo <= b < hi (``chain_nl._run``'s
     contract, packed: ``chain_numba.run_compiled(..., packed=True)``'s steps = (dt, n_steps,
     re, chk, ca, cc, cb1, cb2) and the six arrays of the profiles; evaluated inside, records
@@ -490,15 +490,21 @@ def run(lo, hi, x0, steps, profiles, scal, arrs, O, X, done):
     O (R, B, ``N_RECORD``), unless empty: each record's log values (``_record``), from the
     terms of the next step's first stage (which evaluates exactly the recorded state), the
     last record's from one more evaluation: the log costs no second pass over the states.
-    This entry allocates the scratch; its loops (``_run_cases``) count no references
-    (``kernel_policy.BORROWED``)."""
+    This wrapper (Python: one call per chunk of cases, on its thread) allocates the scratch;
+    the compiled loops (``_run_cases``) count no references (``kernel_policy.BORROWED``):
+    2.1-2.3e5 RK4 steps/s on the seed link, 1.9-2.2e5 for the same loops compiled with the
+    counts, 1.6-1.7e5 before either (side by side).  Tried: ``run`` a compiled kernel
+    allocating the scratch and calling ``_run_cases``, 2.5-3.0e5 (LLVM inlines the loops
+    into it, where the scratch's allocations tell it what does not alias), but the cold
+    first ``flexsim run`` of the seed link 9.4-12.3 s instead of 7.0-8.9 (each compiled
+    kernel re-optimises the code it links): not taken."""
     if steps[1] < 0:
         return
     S = x0.shape[1]
     n = (S - 1) // 2
-    ws = workspace(scal[0], scal[3] * scal[4])
-    _run_cases(lo, hi, x0, steps, profiles, scal, arrs, O, X, done, ws, np.empty((4, S)),
-               np.empty(n), np.empty((1, CHUNK, 4)), np.zeros(n))
+    _run_cases(lo, hi, x0, steps, profiles, scal, arrs, O, X, done,
+               workspace(scal[0], scal[3] * scal[4]), np.empty((4, S)), np.empty(n),
+               np.empty((1, CHUNK, 4)), np.zeros(n))
 
 
 @njit(cache=True, nogil=True, **BORROWED)
