@@ -32,8 +32,8 @@ not).  The log's values that need the terms (energies, end point, tip: ``N_RECOR
 from each step's first stage, which evaluates the recorded state (``run``), so a run's log
 costs no second pass; the terms of given states have their own small entry
 (``terms_batch``: ~1 s of compile on a cold cache where ``run`` takes ~7 s).  No fastmath
-(``terms`` had contract and reassoc: 7-11 % faster, but then LLVM's choice of fused and reordered operations depends on the shape of the
-code around them): the lanes of ``flexsim.model.single_link_lanes`` run the same IEEE
+(``terms`` had contract and reassoc: 7-11 % faster, but then LLVM's choice of fused and
+reordered operations depends on the shape of the code around them): the lanes of ``flexsim.model.single_link_lanes`` run the same IEEE
 operations in the same order per case, and so give each case of a batch these bits.
 ``chain_nl.evaluate``, ``accelerations`` and ``integrate`` take this path by themselves
 where it applies (``applies``); ``chain_nl`` stays the oracle.  Importing this module needs numba.
