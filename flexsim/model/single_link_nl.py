@@ -26,17 +26,18 @@ for N = 3 (``benchmarks/bench_defaults.py``, 2-core machine), against 3.5-4 µs 
 chain kernel, whose answers it reproduces to round-off (``tests/test_single_link_nl.py``);
 ~0.2 µs of it went to counting references of the arrays ``terms`` takes until its loops ran
 without (``kernel_policy.BORROWED``).
-cos/sin of the tangent field are fdlibm's kernel polynomials where the link is bent less than
-45°, its reduced pair beyond (``_sincos``: they vectorise over the nodes, libm calls do
+cos/sin of the tangent field are fdlibm's kernel polynomials where the link is bent less
+than 45°, its reduced pair beyond (``_sincos``: they vectorise over the nodes, libm calls do
 not).  The log's values that need the terms (energies, end point, tip: ``N_RECORD``) come
 from each step's first stage, which evaluates the recorded state (``run``), so a run's log
-costs no second pass; the terms of given states have their own small entry
-(``terms_batch``: ~1 s of compile on a cold cache where ``run`` takes ~7 s).  No fastmath
-(``terms`` had contract and reassoc: 7-11 % faster, but then LLVM's choice of fused and
-reordered operations depends on the shape of the code around them): the lanes of ``flexsim.model.single_link_lanes`` run the same IEEE
-operations in the same order per case, and so give each case of a batch these bits.
-``chain_nl.evaluate``, ``accelerations`` and ``integrate`` take this path by themselves
-where it applies (``applies``); ``chain_nl`` stays the oracle.  Importing this module needs numba.
+costs no second pass; the terms of given states have their own small entry (``terms_batch``:
+~1 s of compile on a cold cache where ``run`` takes ~7 s).  No fastmath (``terms`` had
+contract and reassoc: 7-11 % faster, but then LLVM's choice of fused and reordered
+operations depends on the shape of the code around them): the lanes of
+``flexsim.model.single_link_lanes`` run the same IEEE operations in the same order per case,
+and so give each case of a batch these bits.  ``chain_nl.evaluate``, ``accelerations`` and
+``integrate`` take this path by themselves where it applies (``applies``); ``chain_nl``
+stays the oracle.  Importing this module needs numba.
 """
 
 from __future__ import annotations
