@@ -68,7 +68,7 @@ from numba import njit
 from flexsim.model.beam import BeamModes, unit_panel_data
 from flexsim.model.chain_numba import _joint_torques
 from flexsim.model.cholesky import solve_spd
-from flexsim.model.kernel_policy import c_array, not_cached
+from flexsim.model.kernel_policy import BORROWED, c_array, not_cached
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 from flexsim.model.linalg import eigvalsh_pair
 from flexsim.model.rk4_numba import record_and_check, rk4_stage
@@ -928,58 +928,57 @@ def accelerations(m: NLChain, y: np.ndarray, yd: np.ndarray, T: np.ndarray,
 # (sin/cos of the profiles from libm where numpy may use its own).
 
 
-@njit(cache=True, inline="always")     # into ``_run``: no library of its own to link
-def _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT, tab_ptr,
-              tab_t, tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, X,
-              done):
-    """rk4.integrate of the plant's dynamics for case b, records into X[:, b]; done[b]
-    the steps completed."""
-    S = x0.shape[1]
-    p = kinds.shape[0]
-    ci = b if PA.shape[1] > 1 else 0
-    ws = _workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p)
-    x = x0[b].copy()
-    xs = np.empty(S)
-    acc = np.empty(S)
-    kb = np.empty(S)
-    ydd = np.empty(n)
-    Tq = np.empty(p)
-    Fx = np.zeros(n)
-    for i in range(S):
-        X[0, b, i] = x[i]
-    done[b] = n_steps
-    half = 0.5 * dt
-    for s in range(1, n_steps + 1):
-        t = (s - 1) * dt
-        tm = t + half
-        for i in range(S):
-            xs[i] = x[i]
-        for stg in range(4):
-            ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
-            _joint_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
-            pw = _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs,
-                             xs[:n], xs[n:2 * n], Tq, Fx, ydd, ws)
-            for i in range(n):
-                kb[i] = xs[n + i]
-                kb[n + i] = ydd[i]
-            kb[2 * n] = pw
-            rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
-        if not record_and_check(s, re, chk, n_steps, x, X, b, done):
-            return
-
-@njit(cache=True, nogil=True)
-def _run(lo, hi, x0, steps, profiles, scal, arrs, X, done):
+def _run(lo: int, hi: int, x0: np.ndarray, steps: tuple, profiles: tuple, scal: tuple,
+         arrs: tuple, X: np.ndarray, done: np.ndarray) -> None:
     """The cases lo <= b < hi, in order (``run_cases`` runs chunks of them on threads);
     packed as ``chain_numba.run_compiled(..., packed=True)`` passes them: steps = (dt,
     n_steps, re, chk, ca, cc, cb1, cb2), the six arrays of the profiles, scal =
-    ``_scal``."""
+    ``_scal``.  This wrapper (Python: one call per chunk, on its thread) allocates the
+    scratch; the compiled loops (``_run_cases``) count no references
+    (``kernel_policy.BORROWED``, as ``single_link_nl.run``)."""
+    n, l, base, exact, constrained, g, P, G, mp, Jp = scal
+    S = x0.shape[1]
+    p = profiles[0].shape[0]
+    _run_cases(lo, hi, x0, steps, profiles, scal, arrs, X, done,
+               _workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p),
+               np.empty((4, S)), np.empty(n), np.empty(p), np.zeros(n))
+
+
+@njit(cache=True, nogil=True, **BORROWED)
+def _run_cases(lo, hi, x0, steps, profiles, scal, arrs, X, done, ws, buf, ydd, Tq, Fx):
+    """rk4.integrate of the plant's dynamics for the cases lo <= b < hi, records into
+    X[:, b]; done[b] the steps completed (``_run``'s loops, in its scratch: ws
+    ``_workspace``, buf (4, S) the state, stage state, RK4 sum and stage derivative)."""
     dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
     kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
     n, l, base, exact, constrained, g, P, G, mp, Jp = scal
+    S = x0.shape[1]
+    x, xs, acc, kb = buf[0], buf[1], buf[2], buf[3]
+    y_s, yd_s = xs[:n], xs[n:2 * n]
+    half = 0.5 * dt
     for b in range(lo, hi):
-        _run_case(b, x0, dt, n_steps, re, chk, ca, cc, cb1, cb2, kinds, PA, PT,
-                  tab_ptr, tab_t, tab_v, n, l, base, exact, constrained, g, P, G, mp, Jp,
-                  arrs, X, done)
+        ci = b if PA.shape[1] > 1 else 0
+        for i in range(S):
+            x[i] = x0[b, i]
+            X[0, b, i] = x[i]
+        done[b] = n_steps
+        for s in range(1, n_steps + 1):
+            t = (s - 1) * dt
+            tm = t + half
+            for i in range(S):
+                xs[i] = x[i]
+            for stg in range(4):
+                ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
+                _joint_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
+                pw = _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs,
+                                 y_s, yd_s, Tq, Fx, ydd, ws)
+                for i in range(n):
+                    kb[i] = xs[n + i]
+                    kb[n + i] = ydd[i]
+                kb[2 * n] = pw
+                rk4_stage(stg, x, xs, acc, kb, ca, cc, cb1, cb2)
+            if not record_and_check(s, re, chk, n_steps, x, X, b, done):
+                break
 
 
 def _lanes_for(B: int, n_steps: int, n: int) -> bool:
@@ -1145,4 +1144,4 @@ def first_use_compiles(stepped: bool = False, planar: bool = False) -> bool:
         from flexsim.model import single_link_nl as one
 
         return not_cached(one.accel_batch if stepped else one._run_cases)
-    return not_cached(_terms if stepped else _run)
+    return not_cached(_terms if stepped else _run_cases)
