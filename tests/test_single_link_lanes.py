@@ -124,7 +124,7 @@ def test_threaded_chunks_and_the_route_of_integrate():
     assert nl._lanes_for(B, STEPS, m.n)      # compiled (above): lanes from MIN_CASES
     t, X, tau, n_done, rec = nl.integrate(m, torque, x0, DT, STEPS, EVERY, parallel=False,
                                           records=True)
-    assert lanes.run_lanes.signatures and n_done == STEPS
+    assert lanes._run_blocks.signatures and n_done == STEPS
     np.testing.assert_array_equal(X, ser["X"])
     np.testing.assert_array_equal(rec, ser["O"])
     few = nl.integrate(m, _torque("sine", B, 4), x0[4:5], DT, STEPS, EVERY, records=True)

@@ -67,7 +67,7 @@ def use_lanes(B: int, n_steps: int, n: int) -> bool:
     same bits."""
     if B < MIN_CASES:
         return False
-    if run_lanes.signatures or not not_cached(run_lanes):
+    if _run_blocks.signatures or not not_cached(_run_blocks):
         return True
     if n < 2:
         return False
@@ -422,38 +422,50 @@ def _record_lanes(M, out, xs, O, rows, b0, sv, acc):
             O[r, b, 3 + a] = out[1 + a, lane]
 
 
-@njit(cache=True, nogil=True)
-def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, per, O, X, done):
+def run_lanes(lo: int, hi: int, x0: np.ndarray, steps: tuple, profiles: tuple, scal: tuple,
+              arrs: tuple, per: tuple, O: np.ndarray, X: np.ndarray, done: np.ndarray) -> None:
     """``single_link_nl.run`` for the cases lo <= b < hi, ``LANES`` at a time (its contract:
     the same arguments, records, ``done`` and log values O, per case the same bits): per
     block of cases ``run``'s steps and stages per lane, each stage's derivative ``_accel``'s
     (``_terms_lanes``, the log values of the live lanes, the input power, ``_solve_lanes``);
     after each step ``record_and_check`` per live lane (a lane whose state is not finite
-    stops: its state kept for the last record, zeroed in the block).  Written as one body
-    (numba's inlining of helpers cost seconds of every cold compile)."""
-    dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
-    kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
-    if n_steps < 0:
+    stops: its state kept for the last record, zeroed in the block).  This wrapper (Python,
+    one call per chunk of cases on its thread) allocates the scratch; the compiled loops
+    (``_run_blocks``, one body: numba's inlining of helpers cost seconds of every cold
+    compile) count no references (``kernel_policy.BORROWED``, as ``single_link_nl.run``)."""
+    if steps[1] < 0:
         return
     S = x0.shape[1]
     n = (S - 1) // 2
-    lw = lane_workspace(scal[0], scal[3] * scal[4])
+    W = LANES
+    _run_blocks(lo, hi, x0, steps, profiles, scal, arrs, per, O, X, done,
+                lane_workspace(scal[0], scal[3] * scal[4]), np.empty((2, n, W)),
+                np.empty((2, W)), np.empty((5, S, W)), np.empty((2, W), np.int64),
+                np.empty((3, W)), np.empty(W, np.bool_), np.empty((1, W)), np.zeros(n))
+
+
+@njit(cache=True, nogil=True, **BORROWED)
+def _run_blocks(lo, hi, x0, steps, profiles, scal, arrs, per, O, X, done, lw, R2, V2, S5, I2,
+                racc, live, TQ, Fx):
+    """``run_lanes``' loops in its scratch: lw ``lane_workspace``, R2 (2, n, W) the rhs and
+    ÿ, V2 (2, W) the solve's scratch, S5 (5, S, W) the states x, xs, the RK4 sum, the stage
+    derivative and the final states, I2 (2, W) the lanes' profile columns and record rows,
+    racc (3, W), live (W,), TQ (1, W) the stage torques, Fx (n,) zero."""
+    dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
+    kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
+    S = x0.shape[1]
+    n = (S - 1) // 2
     M, Gv, out, rig = lw[3], lw[4], lw[5], lw[7]
     wl, Kl, Cl, pc, dPl, sBl, sEl, phBl = lw[8:]
     pw_, pK, pC, pp, pdP, psB, psE, pphB = per
     N, K = dPl.shape[0], dPl.shape[1]
     W = M.shape[2]
-    rhs, ydd, sv, bad = np.empty((n, W)), np.empty((n, W)), np.empty(W), np.empty(W)
+    rhs, ydd = R2[0], R2[1]
+    sv, bad = V2[0], V2[1]
     want = O.shape[0] == X.shape[0] and O.shape[1] == X.shape[1]
-    x, xs, acc, kb, xf = (np.empty((S, W)), np.empty((S, W)), np.empty((S, W)),
-                          np.empty((S, W)), np.empty((S, W)))
-    ci = np.empty(W, np.int64)
-    rows = np.empty(W, np.int64)
-    racc = np.empty((3, W))
-    live = np.empty(W, np.bool_)
-    TQ = np.empty((1, W))
+    x, xs, acc, kb, xf = S5[0], S5[1], S5[2], S5[3], S5[4]
+    ci, rows = I2[0], I2[1]
     tq = TQ[0]
-    Fx = np.zeros(n)
     half = 0.5 * dt
     for b0 in range(lo, hi, W):      # a block: the unused lanes repeat case b0, write nothing
         n_live = 0
