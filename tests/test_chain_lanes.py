@@ -152,7 +152,7 @@ def test_lanes_are_chosen_where_compiled_or_where_their_compile_pays(monkeypatch
     the process's batches (this one included) reach ``COMPILE_PAYS`` case-steps (a small cold
     sweep keeps the one-case kernel's compile); never below ``MIN_CASES``."""
     pays, k = lanes.COMPILE_PAYS, lanes.MIN_CASES
-    monkeypatch.setattr(lanes, "run_lanes", type("K", (), {"signatures": []})())
+    monkeypatch.setattr(lanes, "_run_blocks", type("K", (), {"signatures": []})())
     monkeypatch.setattr(lanes, "not_cached", lambda *a: False)
     assert lanes.use_lanes(k, 1) and not lanes.use_lanes(k - 1, 10 * pays)
     monkeypatch.setattr(lanes, "not_cached", lambda *a: True)

@@ -65,7 +65,7 @@ def use_lanes(B: int, n_steps: int) -> bool:
     for the compile never compiles it).  Either path gives the same bits."""
     if B < MIN_CASES:
         return False
-    if run_lanes.signatures or not not_cached(run_lanes):
+    if _run_blocks.signatures or not not_cached(_run_blocks):
         return True
     _cold_work[0] += B * max(int(n_steps), 0)
     return _cold_work[0] >= COMPILE_PAYS
@@ -776,31 +776,45 @@ def _case_lanes(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, xs, ws):
                 M[b, a, lane] = M[a, b, lane]
 
 
-@njit(cache=True, nogil=True)
-def run_lanes(lo, hi, x0, steps, profiles, scal, arrs, X, done):
+def run_lanes(lo: int, hi: int, x0: np.ndarray, steps: tuple, profiles: tuple, scal: tuple,
+              arrs: tuple, X: np.ndarray, done: np.ndarray) -> None:
     """``chain_nl._run`` for the cases lo <= b < hi, ``LANES`` at a time (its contract: the
     same arguments, records and ``done``, per case the same bits): per block of cases the
     steps and stages per lane, each stage's derivative ``chain_nl._accel_case``'s
     (``_case_lanes``, B T + F_x, the input power, ``_solve_lanes``); after each step
     ``record_and_check`` per live lane (a lane whose state is not finite stops: its lane
-    zeroed in the block)."""
+    zeroed in the block).  This wrapper (Python, one call per chunk of cases on its thread)
+    allocates the scratch; the compiled loops (``_run_blocks``) count no references
+    (``kernel_policy.BORROWED``, as ``chain_nl._run``)."""
+    n, l, base, exact, constrained, g, P, G, mp, Jp = scal
+    if steps[1] < 0:
+        return
+    S = x0.shape[1]
+    p = profiles[0].shape[0]
+    W = LANES
+    _run_blocks(lo, hi, x0, steps, profiles, scal, arrs, X, done,
+                lane_workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p, W),
+                np.empty((2, n, W)), np.empty((3, W)), np.empty((4, S, W)),
+                np.empty(W, np.int64), np.empty(W, np.bool_), np.empty((p, W)), np.zeros(n))
+
+
+@njit(cache=True, nogil=True, **BORROWED)
+def _run_blocks(lo, hi, x0, steps, profiles, scal, arrs, X, done, ws, R2, V3, S4, ci, live,
+                Tl, Fx):
+    """``run_lanes``' loops in its scratch: ws ``lane_workspace``, R2 (2, n, W) the rhs and
+    ÿ, V3 (3, W) the solve's scratch and the input power, S4 (4, S, W) the states x, xs,
+    the RK4 sum and the stage derivative, ci (W,) the lanes' profile columns, live (W,),
+    Tl (p, W) the stage torques, Fx (n,) zero."""
     dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
     kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
     n, l, base, exact, constrained, g, P, G, mp, Jp = scal
-    if n_steps < 0:
-        return
     S = x0.shape[1]
     p = kinds.shape[0]
     W = LANES
-    ws = lane_workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p, W)
     M, Gv, Bm = ws[11], ws[12], ws[13]
-    rhs, ydd, sv, bad, pw = (np.empty((n, W)), np.empty((n, W)), np.empty(W), np.empty(W),
-                             np.empty(W))
-    x, xs, acc, kb = np.empty((S, W)), np.empty((S, W)), np.empty((S, W)), np.empty((S, W))
-    ci = np.empty(W, np.int64)
-    live = np.empty(W, np.bool_)
-    Tl = np.empty((p, W))
-    Fx = np.zeros(n)
+    rhs, ydd = R2[0], R2[1]
+    sv, bad, pw = V3[0], V3[1], V3[2]
+    x, xs, acc, kb = S4[0], S4[1], S4[2], S4[3]
     half = 0.5 * dt
     for b0 in range(lo, hi, W):      # a block: the unused lanes repeat case b0, write nothing
         n_live = 0
