@@ -18,11 +18,13 @@ import numpy as np
 #: numba options of a compiled kernel that allocates nothing and is called per evaluation or
 #: step: no reference counting of its array arguments and views (numba's ``_nrt=False``, the
 #: option numba's own string kernels use).  Each array a numba function takes or views costs an
-#: atomic increment and decrement of its memory's count (~5 ns each); ``single_link_nl.terms``
-#: spent ~210 ns of its ~830 ns an evaluation there (its 9 + 9 arrays and their rows), and
-#: ``chain_numba._joint_torques`` most of its 134 ns a call.  Same machine arithmetic, same
-#: bits; numba refuses to compile an allocation under it, so "allocates nothing" is checked.
-#: The caller keeps every array alive for the call (they all come from its scratch).
+#: atomic increment and decrement of its memory's count (~5 ns each), and the call that does
+#: it is opaque to LLVM, which then reloads a loop's values after it; ``single_link_nl.terms``
+#: spent ~210 ns of its ~830 ns an evaluation there (its 9 + 9 arrays and their rows).  Same
+#: machine arithmetic, same bits; numba refuses to compile an allocation under it, so
+#: "allocates nothing" is checked.  The caller keeps every array alive for the call (they
+#: come from its scratch): the integrations' loops are such kernels, called by a Python
+#: wrapper that allocates (``single_link_nl.run``, ``chain_nl._run``, the lanes' ``run_lanes``).
 BORROWED = {"_nrt": False}
 
 #: the worker threads of ``run_cases`` (one executor, started on the first threaded batch)

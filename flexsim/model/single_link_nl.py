@@ -312,7 +312,7 @@ def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
     instead of 6.2 s, and of ``terms_batch`` 6.3 s instead of 1.3 s.  That 0.3 µs was the
     reference counts of the call's 18 arrays and their rows (numba counts each array a
     function takes or views, an atomic add and subtract): compiled without them
-    (``kernel_policy.BORROWED``), the call costs what inlining saved, 2.3-3.2e5 steps/s."""
+    (``kernel_policy.BORROWED``) a call in a tight loop costs 0.58-0.62 µs, not 0.82-0.84."""
     N, exact, g, P, G, mp, Jp, Jh, cj = scal
     dP, wts, Qm, Fw, sB, sE, phiB, Kq, Cq = arrs
     F, CI, V = ws[0], ws[1], ws[7]
