@@ -159,6 +159,29 @@ def _common_warnings(tip_ratio: float, t_tip: float, margin: float, omega_text: 
     return out
 
 
+def _rows_all(a: np.ndarray) -> np.ndarray:
+    """``a.all(axis=1)`` of a boolean (R, k) array with few columns, column by column:
+    numpy's reduction over a short last axis costs ~10 µs a call on a 1,000-record log, a
+    per-case cost of a sweep (these monitors run on every case)."""
+    if a.shape[1] == 0:
+        return a.all(axis=1)
+    out = a[:, 0].copy()
+    for k in range(1, a.shape[1]):
+        out &= a[:, k]
+    return out
+
+
+def _rows_max(a: np.ndarray) -> np.ndarray:
+    """``np.max(a, axis=1)`` of an (R, k) array with few columns, column by column (the same
+    values, NaN included: ``np.maximum`` propagates it as the reduction does)."""
+    if a.shape[1] == 0:
+        return np.max(a, axis=1)
+    out = a[:, 0].copy()
+    for k in range(1, a.shape[1]):
+        np.maximum(out, a[:, k], out=out)
+    return out
+
+
 def check(log: Log, integrals: ModalIntegrals, length: float, dt: float, S: np.ndarray,
           joint: str = "free") -> MonitorReport:
     """Run every check on ``log`` (datasets ``time``, ``modal``, ``tip_deflection``,
@@ -168,7 +191,7 @@ def check(log: Log, integrals: ModalIntegrals, length: float, dt: float, S: np.n
     w = np.asarray(log["tip_deflection"])[:, 0]
     th_d = np.asarray(log["theta_dot"])[:, 0]
     warnings: list[str] = []
-    finite = np.isfinite(u).all(axis=1) & np.isfinite(w) & np.isfinite(th_d)
+    finite = _rows_all(np.isfinite(u)) & np.isfinite(w) & np.isfinite(th_d)
     r = inertia_ratio(integrals, u) if u.shape[1] else np.ones_like(t)
     tip = np.abs(w) / length
     rf = np.where(finite, r, np.inf)
@@ -223,7 +246,7 @@ def check_chain(log: Log, system) -> MonitorReport:
     y = np.zeros((t.size, n))
     y[:, rig] = np.asarray(log["theta"])
     y[:, qi] = np.asarray(log["modal"])
-    finite = np.isfinite(y).all(axis=1) & (np.abs(y).max(axis=1, initial=0.0) < 1e100)
+    finite = _rows_all(np.abs(y) < 1e100)       # (not NaN, not infinite, not huge)
     yf = np.where(finite[:, None], y, 0.0)
     if paper:
         y0 = yf.copy()
@@ -234,7 +257,7 @@ def check_chain(log: Log, system) -> MonitorReport:
     else:            # the full kinetic energy's M is positive definite by construction
         r = np.full(t.size, np.nan)
     L = np.array([float(Lk.L[0]) for Lk in model.links])
-    tip = np.where(finite, np.max(np.abs(np.asarray(log["tip_deflection"])) / L, axis=1),
+    tip = np.where(finite, _rows_max(np.abs(np.asarray(log["tip_deflection"])) / L),
                    -np.inf)
     i_r, i_t = (int(np.argmin(r)) if paper else 0), int(np.argmax(tip))
     peak = float(np.max(np.abs(np.where(finite[:, None], np.asarray(log["theta_dot"]), 0.0))))
