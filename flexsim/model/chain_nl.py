@@ -768,10 +768,10 @@ def _accel_batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, T
 _solve_spd = solve_spd
 
 _cross = njit(cache=True, inline="always")(_cross)
-_rot_step = njit(cache=True)(_rot_step)
+_rot_step = njit(cache=True, **BORROWED)(_rot_step)
 _copy_frame = njit(cache=True, inline="always")(_copy_frame)
 _workspace = njit(cache=True)(_workspace)
-_case = njit(cache=True)(_case)
+_case = njit(cache=True, **BORROWED)(_case)
 # inlined into its two callers: one library less that links (and LLVM re-optimises) the
 # whole of ``_case`` (~5 s of a cold compile each)
 _accel_case = njit(cache=True, inline="always")(_accel_case)
