@@ -184,3 +184,20 @@ def test_chain_monitors_quiet_on_shipped_and_trip_on_large_deflection(tmp_path):
                                  "--out", str(tmp_path / "c.h5"),
                                  "--set", f"initial.modal={[u1 * 0.3 / 0.21, 0, 0, 0, 0, 0]}"])
     assert r.exit_code == 2 and r.stderr.startswith("error: initial.modal:"), r.output
+
+
+def test_row_reductions_equal_numpys():
+    """The monitors' column-by-column row reductions (``_rows_all``, ``_rows_max``) against
+    numpy's ``all`` / ``max`` over axis 1: NaN, infinities and huge values in some rows, one
+    to five columns, and no column (``all``: every row true)."""
+    from flexsim.results.monitors import _rows_all, _rows_max
+
+    rng = np.random.default_rng(3)
+    for k in range(1, 6):
+        a = rng.normal(size=(200, k)) * 1e3
+        a[5, 0], a[17, k - 1], a[40, k // 2], a[41, 0] = np.nan, np.inf, -np.inf, 1e200
+        np.testing.assert_array_equal(_rows_max(np.abs(a)), np.max(np.abs(a), axis=1))
+        b = np.abs(a) < 1e100
+        np.testing.assert_array_equal(_rows_all(b), b.all(axis=1))
+        assert not _rows_all(b)[[5, 17, 40, 41]].any() and _rows_all(b).sum() == 196
+    np.testing.assert_array_equal(_rows_all(np.zeros((7, 0), bool)), np.ones(7, bool))

@@ -787,8 +787,6 @@ def run_lanes(lo: int, hi: int, x0: np.ndarray, steps: tuple, profiles: tuple, s
     allocates the scratch; the compiled loops (``_run_blocks``) count no references
     (``kernel_policy.BORROWED``, as ``chain_nl._run``)."""
     n, l, base, exact, constrained, g, P, G, mp, Jp = scal
-    if steps[1] < 0:
-        return
     S = x0.shape[1]
     p = profiles[0].shape[0]
     W = LANES

@@ -433,8 +433,6 @@ def run_lanes(lo: int, hi: int, x0: np.ndarray, steps: tuple, profiles: tuple, s
     one call per chunk of cases on its thread) allocates the scratch; the compiled loops
     (``_run_blocks``, one body: numba's inlining of helpers cost seconds of every cold
     compile) count no references (``kernel_policy.BORROWED``, as ``single_link_nl.run``)."""
-    if steps[1] < 0:
-        return
     S = x0.shape[1]
     n = (S - 1) // 2
     W = LANES

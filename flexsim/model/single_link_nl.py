@@ -499,8 +499,6 @@ def run(lo: int, hi: int, x0: np.ndarray, steps: tuple, profiles: tuple, scal: t
     into it, where the scratch's allocations tell it what does not alias), but the cold
     first ``flexsim run`` of the seed link 9.4-12.3 s instead of 7.0-8.9 (each compiled
     kernel re-optimises the code it links): not taken."""
-    if steps[1] < 0:
-        return
     S = x0.shape[1]
     n = (S - 1) // 2
     _run_cases(lo, hi, x0, steps, profiles, scal, arrs, O, X, done,

@@ -607,12 +607,12 @@ def _run_nl_batch(batch: GroupBatch) -> list[tuple[Log, int, bool]]:
         return _rerun_parts(batch, ~np.isfinite(traj.X[-1]).all(axis=1))
     rigid = None       # an estimate's variant (``GroupBatch.metrics``) runs no rigid arm
     if batch.metrics and s0.rigid_arm:
-        starts: dict[tuple, np.ndarray] = {}   # (cases of one arm and start: one evaluation)
-        for s in systems:
-            key = (id(s.nl), s.x0.tobytes())
-            if key not in starts:
-                starts[key] = rigid_initial_state(s)
-        x0r = np.concatenate([starts[id(s.nl), s.x0.tobytes()] for s in systems])
+        keys = [(id(s.nl), s.x0.tobytes()) for s in systems]   # (an arm and start: once)
+        starts: dict[tuple, np.ndarray] = {}
+        for k, s in zip(keys, systems):
+            if k not in starts:
+                starts[k] = rigid_initial_state(s)
+        x0r = np.concatenate([starts[k] for k in keys])
         rigid = run_plant_batch(rplant, torque, x0r, s0.dt, s0.n_steps, s0.record_every)
     kind = kind_by_name(batch.kind)
     out = []
