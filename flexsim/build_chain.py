@@ -260,6 +260,76 @@ def build_chain(scenario: Scenario) -> ChainSystem:
                        joint_names=joint_names(spec), nl=nl, rigid_nl=rigid_nl)
 
 
+def scaled_arms(system: ChainSystem, length: np.ndarray, mass_per_length: np.ndarray,
+                EI: np.ndarray) -> list[ChainSystem] | None:
+    """``build_chain`` of ``system``'s scenario with ``links[0]``'s length, mass per length and
+    EI replaced by each entry of the (B,) arrays, in one evaluation (issue 26: a sweep's arms
+    over link data, ~0.3 ms a case built one by one): the functions, integrals, models and
+    nonlinear chains of every arm scaled from the dimensionless link at once
+    (``beam.scaled_modes``, ``chain.scaled_link_integrals``, ``chain.model_rows``,
+    ``chain_nl.one_link_rows``), the same bits as each arm's own build (tested), then each
+    arm's start check.  The systems keep ``system``'s scenario and input (the caller puts each
+    case's in).  None where it does not apply (not one planar link of the nonlinear chain with
+    ``beam_modes`` functions and no end load or initial tip deflection) or where an arm fails
+    a check of its build (then build the arms one by one: the first error is raised)."""
+    from flexsim.model.beam import scaled_modes
+    from flexsim.model.chain import model_rows, scaled_link_integrals
+    from flexsim.model.chain_nl import masses_and_frequencies, one_link_rows
+
+    spec = system.scenario.spec
+    if (system.nl is None or system.rigid_nl is None or len(spec.links) != 1
+            or len(system.modes) != 1 or system.modes[0][1] is not None
+            or check_tip_deflection(spec) is not None):
+        return None
+    my = system.modes[0][0]
+    link, pay = spec.links[0], spec.payload
+    if my.unit is None or my.unit[2] != (0.0, 0.0, 0.0) or (
+            SHAPE_DEFS[my.shape].loaded and any(tip_load(spec, 0))):
+        return None
+    L, m, EI = (np.asarray(v, float).reshape(-1) for v in (length, mass_per_length, EI))
+    g = gravity_of(spec)
+    args = dict(payload_mass=pay.mass if pay else 0.0,
+                payload_inertia=pay.inertia if pay else 0.0,
+                stiffening=spec.model.stiffening, hub_inertia=link.hub_inertia,
+                joint_damping=link.joint_damping)
+    modes = scaled_modes(my.shape, my.n, L, m, EI)
+    ints = scaled_link_integrals(modes, link.damping, **args)
+    if ints is None:            # (not finite: the first arm's error, alone)
+        return None
+    models = model_rows(chain_model([[I] for I in ints], spec.base_rotation, g))
+    nls = one_link_rows(system.nl, modes, np.stack([I.k for I in ints]),
+                        np.stack([I.c for I in ints]))
+    # the rigid arms, one per distinct length and mass (``rigid_arm``'s key: not EI)
+    pairs = list(zip(L.tolist(), m.tolist()))
+    first = system.modes[0][0]
+    own = (first.length, first.mass_per_length)
+    distinct = list(dict.fromkeys(p for p in pairs if p != own))
+    rigid = {own: (system.rigid_model, system.rigid_nl)}
+    if distinct:
+        Lr, mr = (np.array(v) for v in zip(*distinct))
+        r_modes = scaled_modes(my.shape, 0, Lr, mr, np.full(Lr.size, float(link.EI)))
+        r_ints = scaled_link_integrals(r_modes, link.damping, **args)
+        r_models = model_rows(chain_model([[I] for I in r_ints], spec.base_rotation, g))
+        empty = np.zeros((Lr.size, 0, 0))
+        r_nls = one_link_rows(system.rigid_nl, r_modes, empty, empty)
+        rigid.update(zip(distinct, zip(r_models, r_nls)))
+    # ``_check_start`` of every arm at once: M finite and positive definite, dt within RK4's
+    # limit of the highest mode (where one fails: the arms built one by one raise its error)
+    try:
+        M0, w = masses_and_frequencies(nls, system.x0[:1, :system.model.n])
+    except np.linalg.LinAlgError:
+        return None
+    if not (np.isfinite(M0).all() and np.all(np.linalg.eigvalsh(M0)[:, 0] > 0.0)
+            and (not my.n or not np.any(spec.simulation.dt * w[:, -1] > RK4_IMAG_LIMIT))):
+        return None
+    out = []
+    for b, pair in enumerate(pairs):
+        rm, rnl = rigid[pair]
+        out.append(replace(system, modes=((modes[b], None),), integrals=(ints[b],),
+                           model=models[b], rigid_model=rm, nl=nls[b], rigid_nl=rnl))
+    return out
+
+
 #: the rigid arms of the latest builds (``rigid_arm``; ``beam.remember``)
 _RIGID: dict[tuple, tuple] = {}
 
@@ -308,11 +378,16 @@ def joint_names(spec: ScenarioSpec) -> tuple[str, ...]:
     return coordinate_names(bool(spec.base_rotation), len(spec.links))
 
 
-def _check_start(spec: ScenarioSpec, model, nl, x0: np.ndarray, dt: float) -> None:
+def _check_start(spec: ScenarioSpec, model, nl, x0: np.ndarray, dt: float,
+                 start: tuple[np.ndarray, np.ndarray] | None = None) -> None:
     """``build_chain``'s check of the start: the mass matrix finite and positive definite,
-    and dt within RK4's stability limit of the highest mode there (``ScenarioError``)."""
+    and dt within RK4's stability limit of the highest mode there (``ScenarioError``).
+    ``start``: the nonlinear chain's (M, frequencies) there, made already
+    (``chain_nl.masses_and_frequencies``)."""
     w = None
-    if nl is None:
+    if start is not None:
+        M0, w = start
+    elif nl is None:
         M0 = mass_matrix(model, x0[:, :model.n])[0]
     else:       # (one evaluation for both: ``chain_nl.mass_and_frequencies``)
         from flexsim.model.chain_nl import mass_and_frequencies

@@ -203,3 +203,85 @@ def test_link_sweep_builds_arms_at_once_and_refuses_like_per_case():
     with pytest.raises(ScenarioError) as new:
         plan_batches(bad, [0, 1], 7)
     assert str(new.value) == str(old.value) and "sweep case 1" in str(new.value)
+
+
+@pytest.mark.parametrize("extra", [
+    [],
+    ["payload.mass=0.5", "payload.inertia=0.01"],
+    ["links.0.hub_inertia=0.1", "links.0.damping=0.01", "links.0.joint_damping=0.3"],
+    ["initial.modal=[0.001, 0, 0]", "initial.theta=[0.3]"],
+    ["links.0.modes=5", "links.0.shape=clamped-free"],
+    ["plane=vertical"],
+])
+def test_scaled_arms_are_each_arms_own_build(extra):
+    """``build_chain.scaled_arms`` (a sweep's one-link nonlinear arms at once) against each
+    arm's own ``build_chain``: every field bit for bit (functions, integrals, models, the
+    nonlinear chains and their rigid arms) and the start's frequencies the monitors read."""
+    from test_sweep_plan import same
+
+    from flexsim.build_chain import build_chain, scaled_arms
+    from flexsim.scenario import load_scenario
+
+    s0 = build_chain(load_scenario(SEED, DEFAULTS + extra))
+    L0, m0 = s0.modes[0][0].length, s0.modes[0][0].mass_per_length
+    rng = np.random.default_rng(3)
+    L = np.r_[L0, rng.uniform(3.0, 4.0, 3), L0]
+    m = np.r_[m0, rng.uniform(3.0, 5.0, 3), m0]
+    EI = np.r_[rng.uniform(500.0, 900.0, 4), 800.0]
+    L[3], m[3] = L[1], m[1]               # two arms share a rigid arm (EI differs)
+    arms = scaled_arms(s0, L, m, EI)
+    assert arms is not None and len(arms) == L.size
+    assert arms[1].rigid_model is arms[3].rigid_model and arms[4].rigid_nl is s0.rigid_nl
+    for b, arm in enumerate(arms):
+        ref = build_chain(load_scenario(SEED, DEFAULTS + extra + [
+            f"links.0.length={float(L[b])!r}", f"links.0.mass_per_length={float(m[b])!r}",
+            f"links.0.EI={float(EI[b])!r}"]))
+        same(arm, ref.__class__(**{**vars(ref), "scenario": s0.scenario, "torque": s0.torque,
+                                   "theta_final": s0.theta_final, "warnings": s0.warnings,
+                                   "maneuver_time": s0.maneuver_time}), f"arm {b}")
+        fa, fr = arm.nl.__dict__["_frequencies"], ref.nl.__dict__["_frequencies"]
+        assert fa.keys() == fr.keys()
+        assert all(fa[k].tobytes() == fr[k].tobytes() for k in fa)
+
+
+@pytest.mark.parametrize("extra, why", [
+    ([], "the paper's model: no nonlinear chain"),
+    ([*DEFAULTS, "links.0.shape=clamped-loaded", "payload.mass=0.5"], "an end load"),
+    ([*DEFAULTS, "initial.tip_deflection=[0.01]"], "an initial tip deflection"),
+    ([*DEFAULTS, "links.0.modes_out=1", "links.0.EI_out=900"], "out-of-plane functions"),
+])
+def test_scaled_arms_refuse(extra, why):
+    from flexsim.build_chain import build_chain, scaled_arms
+    from flexsim.scenario import load_scenario
+
+    s0 = build_chain(load_scenario(SEED, extra))      # (the paper's model: its chain engine)
+    assert scaled_arms(s0, np.array([3.0]), np.array([4.0]), np.array([700.0])) is None, why
+
+
+def test_scaled_arms_refuse_an_arm_beyond_the_rk4_limit():
+    """An arm that fails its start check: None (the sweep builds its arms one by one and
+    raises that arm's own error: ``test_sweep_plan``)."""
+    from flexsim.build_chain import build_chain, scaled_arms
+    from flexsim.scenario import load_scenario
+
+    s0 = build_chain(load_scenario(SEED, DEFAULTS))
+    assert scaled_arms(s0, np.array([3.6, 3.6]), np.array([4.0, 4.0]),
+                       np.array([700.0, 800.0])) is not None
+    assert scaled_arms(s0, np.array([3.6, 3.6]), np.array([4.0, 4.0]),
+                       np.array([700.0, 1e9])) is None
+
+
+def test_defaults_link_sweep_scales_its_arms():
+    """A sweep over link data on the defaults plans its arms at once: the first case built,
+    the other arms scaled (``plan._chain_arms``); their batches are those of per-case planning
+    bit for bit (``test_sweep_plan.test_plan_equals_per_case_validation``)."""
+    from flexsim.sweep.plan import _fast_plan, _input_arrays
+
+    sw = load_sweep(SEED, ["links.0.EI=700:800:3", "links.0.length=3.5,3.7"],
+                    [*DEFAULTS, "simulation.duration=0.05"])
+    order = list(range(len(sw.cases)))
+    plan = _fast_plan(sw, order, False)
+    ins = _input_arrays(plan, order, sw, False, at_once=True)
+    assert ins is not None and ins.kind == "chain" and len(ins.arms) == 6
+    assert ins.builds.tolist() == [True] + [False] * 5
+    assert len({id(a.rigid_model) for a in ins.arms}) == 2      # one per length

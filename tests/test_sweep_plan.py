@@ -123,6 +123,13 @@ def _check_plan(sw, indices=None, batch_size=7, keep=False) -> list:
     (["input.theta_final=1,2", "links.0.length=3,3.657,3", "links.0.EI=700,700,756.65"], []),
     (["links.0.EI=600,756.65", "input.maneuver_time=0.5,0.75"], DEFAULTS),
     (["input.maneuver_time=0.5,0.75", "links.0.EI=600,756.65"], DEFAULTS),  # arms interleaved
+    # link data on the defaults: the arms scaled at once (``build_chain.scaled_arms``)
+    (["links.0.EI=600,756.65", "links.0.length=3,3.657"], DEFAULTS),
+    (["links.0.mass_per_length=3.5,4.015,3.5", "links.0.EI=700,800,900"],
+     [*DEFAULTS, "payload.mass=0.5", "links.0.hub_inertia=0.1", "links.0.damping=0.01"]),
+    (["links.0.length=3,3.657", "input.theta_final=1,2", "links.0.EI=700,800"],
+     [*DEFAULTS, "initial.modal=[0.001, 0, 0]"]),
+    (["links.0.EI=600,756.65"], [*DEFAULTS, "plane=vertical"]),   # gravity: arm by arm
     (["input.maneuver_time=0.5,0.75", "payload.mass=0.1,0.5"], []),
     (["links.0.hub_inertia=0,0.1", "input.maneuver_time=0.5,0.75"], []),   # two kinds
     # ``input`` as a list of one profile (the key through the list index)
@@ -181,6 +188,8 @@ def _error(sw, fast: bool) -> str:
     (SEED, ["input.amplitude=1,-2e15"], ["input.theta_final=null"]),
     (SEED, ["input.maneuver_time=1,2,-3"], DEFAULTS),             # the nonlinear chain
     (SEED, ["links.0.EI=700,-3"], []),
+    (SEED, ["links.0.EI=700,-3"], DEFAULTS),
+    (SEED, ["links.0.EI=700,1e9"], DEFAULTS),                     # beyond the RK4 limit
     (SEED, ["links.0.mass_per_length=4,0"], []),
     (SEED, ["links.0.damping=0,1"], []),                          # lt 1
     (SEED, ["links.0.hub_inertia=0,-1"], []),

@@ -340,6 +340,24 @@ def _mode_shapes(shape: str, n: int, length: float, mass_per_length: float,
     return _frozen(BeamModes(shape, L, m, 1.0, u.lam, coef, u.x0 * L, unit=key))
 
 
+def scaled_modes(shape: str, n: int, length: np.ndarray, mass_per_length: np.ndarray,
+                 EI: np.ndarray) -> list[BeamModes]:
+    """``beam_modes(shape, n, L_b, m_b, EI_b)`` of unloaded links (no end load, or a shape
+    that takes none), one per entry of the (B,) arrays, in one evaluation: the same
+    dimensionless functions scaled by 1/√(m L) (``_mode_shapes``), the same bits (issue 26: a
+    sweep's arms over link data)."""
+    shape_def(shape)
+    key = (shape, int(n), (0.0, 0.0, 0.0))
+    u = unit_shapes(*key)
+    L, m = np.asarray(length, float), np.asarray(mass_per_length, float)
+    coef = u.coef[None] * (1.0 / np.sqrt(m * L))[:, None, None]
+    coef.setflags(write=False)
+    return [BeamModes(shape, Lb, mb, float(eb), u.lam, coef[b], x0, unit=key)
+            for b, (Lb, mb, eb, x0) in enumerate(zip(L.tolist(), m.tolist(),
+                                                     np.asarray(EI, float).tolist(),
+                                                     (u.x0 * L).tolist()))]
+
+
 def load_ratios(shape: str, length: float, mass_per_length: float,
                 tip: tuple[float, float, float]) -> tuple[float, float, float]:
     """The dimensionless end load (m_t/(mL), S_t/(mL²), J_t/(mL³)) of a clamped-loaded link

@@ -52,7 +52,7 @@ Shapes: batch-first, y (B, n) = [ψ?, θ_1..θ_l, q_1 (in-plane, then out-of-pla
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -175,33 +175,89 @@ def _scaled_unit(my: BeamModes, mz: BeamModes | None, payload_mass: float,
         e = ê/L,  h = ĥ,  x_B, x_E = L ξ_B, L ξ_E,  φ = φ̂/√(mL),  φ' = φ̂'/(L √(mL)),
         G = Ĝ/(m L²),  k = EI/(m L⁴) k̂ (``link_integrals``),
 
-    then the payload's share added as ``_unit`` adds it.  In ``d2``: (k̂, 1/(m L⁴)) per
-    direction."""
+    then the payload's share added as ``_unit`` adds it (``_scaled_rows`` with one link).  In
+    ``d2``: (k̂, 1/(m L⁴)) per direction."""
     U, k_hat, m_bare = _dimensionless(my.unit, None if mz is None else mz.unit, stiffening)
     L, rho = my.length, my.mass_per_length
+    out = _scaled_rows(U, np.array([L]), np.array([rho]), payload_mass, payload_inertia,
+                       hub_inertia, joint_damping)[0]
+    s = 1.0 / (rho * L * L * L * L)
+    return out, tuple((kh, s) for kh in k_hat), m_bare
+
+
+def _scaled_rows(U: LinkIntegrals, L: np.ndarray, rho: np.ndarray, payload_mass: float,
+                 payload_inertia: float, hub_inertia: float, joint_damping: float,
+                 k: np.ndarray | None = None, c: np.ndarray | None = None,
+                 finite: bool = False) -> list[LinkIntegrals] | None:
+    """``_scaled_unit``'s integrals of B links of the dimensionless integrals U, lengths L and
+    masses per length rho (B,) each, in one evaluation: elementwise the operations of one link,
+    so each link's numbers are the bits of its own; k, c (B, N, N) or empty; read-only arrays
+    (rows of shared (B, ...) arrays).  With ``finite``: None where a number is not finite."""
+    B = L.size
     mL = rho * L
-    root = float(np.sqrt(mL))
+    root = np.sqrt(mL)
     amp = 1.0 / root
     gs = 1.0 / (mL * L)
     mass, S1, I0 = mL * U.mass, (mL * L) * U.S1, (mL * L * L) * U.I0
-    t, f = root * U.t, (L * root) * U.f
-    m_modal = U.m.copy()
-    e, h = U.e / L, U.h.copy()
+    t, f = root[:, None] * U.t, (L * root)[:, None] * U.f
+    m_modal = np.broadcast_to(U.m, (B, *U.m.shape))
+    e, h = U.e / L[:, None, None], np.broadcast_to(U.h, (B, *U.h.shape))
     hi = L * U.x_E
-    phi_E, slope_E, G_E = amp * U.phi_E, (amp / L) * U.slope_E, gs * U.G_E
-    if payload_mass:
-        mass, S1, I0, t, f, m_modal, e, h = _with_payload(
-            payload_mass, hi, phi_E, U.dirs @ U.dirs.T, G_E, mass, S1, I0, t, f, m_modal, e, h)
-    out = LinkIntegrals(
-        N_y=U.N_y, N_z=U.N_z, length=L, mass=mass, S1=S1, I0=I0, t=t, f=f, m=m_modal, e=e, h=h,
-        k=np.zeros((0, 0)), c=np.zeros((0, 0)), dirs=U.dirs, x_B=L * U.x_B, x_E=hi,
-        phi_B=amp * U.phi_B, phi_E=phi_E, slope_B=(amp / L) * U.slope_B, slope_E=slope_E,
-        G_B=gs * U.G_B, G_E=G_E, J_payload=float(payload_inertia), J_hub=float(hub_inertia),
+    phi_E, slope_E = amp[:, None] * U.phi_E, (amp / L)[:, None] * U.slope_E
+    G_E = gs[:, None, None] * U.G_E
+    if payload_mass:            # (``_with_payload``'s operations, per link)
+        mp = payload_mass
+        same = U.dirs @ U.dirs.T
+        mass, S1, I0 = mass + mp, S1 + mp * hi, I0 + mp * hi**2
+        t, f = t + mp * phi_E, f + (mp * hi)[:, None] * phi_E
+        m_modal = m_modal + mp * ((phi_E[:, :, None] * phi_E[:, None, :]) * same)
+        e, h = e + mp * G_E, h + (mp * hi)[:, None, None] * G_E
+    phi_B, slope_B = amp[:, None] * U.phi_B, (amp / L)[:, None] * U.slope_B
+    G_B = gs[:, None, None] * U.G_B
+    if k is None:
+        k = c = np.broadcast_to(np.zeros((0, 0)), (B, 0, 0))
+    arrays = (t, f, m_modal, e, h, phi_B, phi_E, slope_B, slope_E, G_B, G_E, k, c)
+    if finite and not all(np.isfinite(a).all() for a in (mass, S1, I0, hi, *arrays)):
+        return None
+    for a in arrays:
+        if a.flags.writeable:
+            a.setflags(write=False)
+    x_B = (L * U.x_B).tolist()
+    return [LinkIntegrals(
+        N_y=U.N_y, N_z=U.N_z, length=Lb, mass=mb, S1=sb, I0=ib, t=t[b], f=f[b], m=m_modal[b],
+        e=e[b], h=h[b], k=k[b], c=c[b], dirs=U.dirs, x_B=xb, x_E=he, phi_B=phi_B[b],
+        phi_E=phi_E[b], slope_B=slope_B[b], slope_E=slope_E[b], G_B=G_B[b], G_E=G_E[b],
+        J_payload=float(payload_inertia), J_hub=float(hub_inertia),
         c_joint=float(joint_damping))
-    for a in (t, f, m_modal, e, h, out.phi_B, phi_E, out.slope_B, slope_E, out.G_B, G_E):
-        a.setflags(write=False)
-    s = 1.0 / (mL * L * L * L)
-    return out, tuple((kh, s) for kh in k_hat), m_bare
+        for b, (Lb, mb, sb, ib, xb, he) in enumerate(zip(
+            L.tolist(), mass.tolist(), S1.tolist(), I0.tolist(), x_B, hi.tolist()))]
+
+
+def scaled_link_integrals(modes: list[BeamModes], damping: float, payload_mass: float = 0.0,
+                          payload_inertia: float = 0.0, stiffening: bool = True,
+                          hub_inertia: float = 0.0, joint_damping: float = 0.0,
+                          ) -> list[LinkIntegrals] | None:
+    """``link_integrals(mo, None, None, damping, ...)`` of each in-plane mode set of
+    ``modes`` (``beam_modes``' of one shape, count and load ratios: one ``unit`` key; their
+    own L, m and EI), in one evaluation, each the bits of its own call (issue 26: a sweep's
+    arms over link data); None where a number of any is not finite."""
+    key = modes[0].unit
+    if key is None or any(mo.unit != key for mo in modes):
+        raise ValueError("scaled_link_integrals needs modes of one unit key")
+    U, k_hat, m_bare = _dimensionless(key, None, stiffening)
+    L = np.array([mo.length for mo in modes])
+    rho = np.array([mo.mass_per_length for mo in modes])
+    EI = np.array([mo.EI for mo in modes])
+    s = 1.0 / (rho * L * L * L * L)                 # (``_scaled_unit``, ``link_integrals``)
+    k = (EI * s)[:, None, None] * k_hat[0]
+    N = k.shape[1]
+    omega = (np.sqrt(np.clip(np.diagonal(k, axis1=1, axis2=2) / np.diag(m_bare), 0, None))
+             if N else np.zeros((L.size, 0)))
+    c = np.zeros_like(k)
+    i = np.arange(N)
+    c[:, i, i] = 2.0 * damping * omega
+    return _scaled_rows(U, L, rho, payload_mass, payload_inertia, hub_inertia, joint_damping,
+                        k, c, finite=True)
 
 
 #: the EI-free integrals of the latest mode shapes (``_unit``; ``beam.remember``)
@@ -361,26 +417,39 @@ del ChainModel.invariants, ChainModel.packed
 
 # slot layout per link: 0,1,2 = basis 1 of order 0,1,2; 3 = basis x; 4..4+N-1 = φ_c; then
 # we (foreshortening paired with basis 1) and wh (paired with basis x)
-def _slot_gram(I: LinkIntegrals) -> tuple[np.ndarray, np.ndarray]:
+def _slot_grams(Is: list[LinkIntegrals]) -> tuple[np.ndarray, np.ndarray]:
+    """W (B, K, K) and gw (B, K) of links of one structure (``chain_model``), the integrals
+    copied into their slots (one assignment per slot pair for all links)."""
+    I = Is[0]
     N = I.m.shape[0]
     K = 6 + N
-    W = np.zeros((K, K))
+    B = len(Is)
+    mass = np.array([x.mass for x in Is], float)
+    S1 = np.array([x.S1 for x in Is], float)
+    I0 = np.array([x.I0 for x in Is], float)
+    t = np.stack([x.t for x in Is]) if N else np.zeros((B, 0))
+    f = np.stack([x.f for x in Is]) if N else np.zeros((B, 0))
+    W = np.zeros((B, K, K))
     order = np.array([0, 1, 2, 0] + [1] * N + [2, 2])
     for p in range(3):
         for r in range(3):
             if p + r <= 2:
-                W[p, r] = I.mass
-        W[p, 3] = W[3, p] = I.S1
+                W[:, p, r] = mass
+        W[:, p, 3] = W[:, 3, p] = S1
         if p + 1 <= 2:
-            W[p, 4:4 + N] = I.t
-            W[4:4 + N, p] = I.t
-    W[3, 3] = I.I0
-    W[3, 4:4 + N] = W[4:4 + N, 3] = I.f
-    W[4:4 + N, 4:4 + N] = I.m
-    W[0, K - 2] = W[K - 2, 0] = 1.0
-    W[3, K - 1] = W[K - 1, 3] = 1.0
-    assert np.all(W[np.add.outer(order, order) > 2] == 0)
-    gw = np.concatenate([[I.mass] * 3, [I.S1], I.t, [1.0, 0.0]])
+            W[:, p, 4:4 + N] = t
+            W[:, 4:4 + N, p] = t
+    W[:, 3, 3] = I0
+    W[:, 3, 4:4 + N] = W[:, 4:4 + N, 3] = f
+    W[:, 4:4 + N, 4:4 + N] = np.stack([x.m for x in Is]) if N else 0.0
+    W[:, 0, K - 2] = W[:, K - 2, 0] = 1.0
+    W[:, 3, K - 1] = W[:, K - 1, 3] = 1.0
+    assert np.all(W[:, np.add.outer(order, order) > 2] == 0)
+    gw = np.zeros((B, K))
+    gw[:, :3] = mass[:, None]
+    gw[:, 3] = S1
+    gw[:, 4:4 + N] = t
+    gw[:, K - 2] = 1.0
     return W, gw
 
 
@@ -397,11 +466,10 @@ def chain_model(links: list[list[LinkIntegrals]], base_rotation: bool,
             st = lambda name: np.array(getattr(Is[0], name), float)[None]  # noqa: E731
         else:
             st = lambda name: np.stack([np.asarray(getattr(I, name), float) for I in Is])  # noqa
-        Ws, gws = zip(*(_slot_gram(I) for I in Is))
+        Ws, gws = _slot_grams(Is)
         arrays.append(ChainLinkArrays(
             N_y=Is[0].N_y, N_z=Is[0].N_z, L=st("length"), x_B=st("x_B"), x_E=st("x_E"),
-            dirs=Is[0].dirs, W=Ws[0][None] if len(Is) == 1 else np.stack(Ws),
-            gw=gws[0][None] if len(Is) == 1 else np.stack(gws), e=st("e"), h=st("h"),
+            dirs=Is[0].dirs, W=Ws, gw=gws, e=st("e"), h=st("h"),
             k=st("k"), c=st("c"), phi_B=st("phi_B"), phi_E=st("phi_E"), slope_B=st("slope_B"),
             slope_E=st("slope_E"), G_B=st("G_B"), G_E=st("G_E"), J_payload=st("J_payload"),
             q_index=np.arange(off, off + N),
@@ -425,6 +493,39 @@ def chain_model(links: list[list[LinkIntegrals]], base_rotation: bool,
                        K_total=Kt, W=W, gw=gw, terms=_term_tables(tuple(arrays)),
                        slot_offsets=offsets)
     return model
+
+
+#: the fields of ``ChainLinkArrays`` with a leading batch axis (``model_rows``)
+_BATCHED = ("L", "x_B", "x_E", "W", "gw", "e", "h", "k", "c", "phi_B", "phi_E", "slope_B",
+            "slope_E", "G_B", "G_E", "J_payload", "J_hub", "c_joint")
+
+
+def model_rows(model: ChainModel) -> list[ChainModel]:
+    """Each case of a batch model as a model of its own (leading size 1): what
+    ``chain_model([links[b]], ...)`` makes of case b alone, the same bits (issue 26: a sweep's
+    arms built at once).  The rows are views of the batch's arrays (writable, as
+    ``chain_model``'s own: numba compiles a read-only array as another type)."""
+    B = model.W.shape[0]
+    g_one = model.gravity.size == 1
+    names = [f.name for f in fields(ChainLinkArrays)]
+    out = []
+    per_link = []
+    for Lk in model.links:
+        vals = {f: getattr(Lk, f) for f in names}
+        per_link.append(({f: v for f, v in vals.items() if f not in _BATCHED or v is None},
+                         [(f, v) for f, v in vals.items() if f in _BATCHED and v is not None]))
+    for b in range(B):
+        sl = slice(b, b + 1)
+        links = tuple(ChainLinkArrays(**shared, **{f: v[sl] for f, v in rows})
+                      for shared, rows in per_link)
+        terms = tuple(TermTable(T.V0[sl], T.DV1[sl], T.A[sl], T.coef) for T in model.terms)
+        out.append(ChainModel(
+            links=links, base_rotation=model.base_rotation,
+            gravity=model.gravity if g_one else model.gravity[sl], n=model.n,
+            psi_index=model.psi_index, theta_index=model.theta_index,
+            n_joints=model.n_joints, K_total=model.K_total, W=model.W[sl], gw=model.gw[sl],
+            terms=terms, slot_offsets=model.slot_offsets))
+    return out
 
 
 # --- vector helpers (batch-first (B, 3, ...) arrays) ---------------------------------------

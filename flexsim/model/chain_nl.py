@@ -192,16 +192,16 @@ def nl_chain(modes: list[tuple[BeamModes, BeamModes | None]], stiffness: list[np
         # and points on ξ = x/L), or, for modes built by hand, the functions evaluated
         scaled = my.unit is not None and (mz is None or mz.unit is not None)
         if scaled:
-            h, x, lo, hi = my.length / P, None, 0.0, 0.0
-            Qm[j] = h * (0.5 * Q)
-            Fw[j] = h * (0.5 * w)
+            x, lo, hi = None, 0.0, 0.0
+            Qm[j], Fw[j], wts[j] = (a[0] for a in _panel_rows(
+                P, np.array([my.length]), np.array([my.mass_per_length])))
         else:
             lo, hi = my.x_range
             h = (hi - lo) / P
             x = (lo + h * (np.arange(P)[:, None] + 0.5 * (t[None, :] + 1.0))).ravel()
             Qm[j] = 0.5 * h * Q
             Fw[j] = 0.5 * h * w
-        wts[j] = my.mass_per_length * np.tile(Fw[j], P)
+            wts[j] = my.mass_per_length * np.tile(Fw[j], P)
         for mo, dP, cB, cE, phB, oo in ((my, dPy, cAB, cAE, phiBy, o),
                                         (mz, dPz, cBB, cBE, phiBz, o + my.n)):
             if mo is not None and mo.n:
@@ -226,11 +226,63 @@ def _node_data(mo: BeamModes, P: int, t: np.ndarray, x: np.ndarray | None, lo: f
     and φ(x_B) (n,).  With ``x`` None, scaled from the dimensionless link's (slopes
     × 1/(L√(mL)), values × 1/√(mL)); else evaluated at the nodes ``x`` and the ends lo, hi."""
     if x is None:
-        L = mo.length
-        amp = 1.0 / np.sqrt(mo.mass_per_length * L)
-        d1, s_B, s_E, p_B = unit_panel_data(mo.unit, P, tuple(t.tolist()))
-        return (amp / L) * d1.T, (amp / L) * s_B, (amp / L) * s_E, amp * p_B
+        return tuple(a[0] for a in _node_rows(mo.unit, P, np.array([mo.length]),
+                                              np.array([mo.mass_per_length])))
     return mo.phi(x, 1).T, mo.phi(lo, 1)[:, 0], mo.phi(hi, 1)[:, 0], mo.phi(lo)[:, 0]
+
+
+def _panel_rows(P: int, L: np.ndarray, rho: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The panel rules Qm (B, G, G), Fw (B, G) [m] and node masses (B, P·G) [kg] of links
+    of lengths L and masses per length rho (B,) on P equal panels of ``_panel_rules``."""
+    _, w, Q = _panel_rules(POINTS_PER_PANEL)
+    h = L / P
+    Fw = h[:, None] * (0.5 * w)
+    return h[:, None, None] * (0.5 * Q), Fw, rho[:, None] * np.tile(Fw, (1, P))
+
+
+def _node_rows(unit: tuple, P: int, L: np.ndarray, rho: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``_node_data`` of the dimensionless functions ``unit`` scaled to links of lengths L and
+    masses per length rho (B,): φ' at the nodes (B, K, n), φ'(x_B), φ'(x_E), φ(x_B) (B, n)."""
+    t, _, _ = _panel_rules(POINTS_PER_PANEL)
+    amp = 1.0 / np.sqrt(rho * L)
+    d1, s_B, s_E, p_B = unit_panel_data(unit, P, tuple(t.tolist()))
+    a = (amp / L)[:, None]
+    return a[:, :, None] * d1.T, a * s_B, a * s_E, amp[:, None] * p_B
+
+
+def one_link_rows(m: NLChain, modes: list[BeamModes], stiffness: np.ndarray,
+                  damping: np.ndarray) -> list[NLChain]:
+    """``nl_chain([(modes[b], None)], [stiffness[b]], [damping[b]], ...)`` of each entry, with
+    the options of ``m`` (a one-link chain of in-plane ``beam_modes`` functions of one unit
+    key, its other data shared: payload, hub, friction, gravity), in one evaluation, the
+    same bits (issue 26: a sweep's arms over link data).  stiffness, damping (B, N, N).  The
+    chains' arrays are views of (B, ...) arrays, writable as ``nl_chain``'s are (numba
+    compiles a read-only array as another type)."""
+    if m.n_links != 1 or int(m.Nz[0]) or any(mo.unit != modes[0].unit for mo in modes):
+        raise ValueError("one_link_rows needs one-link chains of one unit key, in plane")
+    B, N = len(modes), int(m.Ny[0])
+    L = np.array([mo.length for mo in modes])
+    rho = np.array([mo.mass_per_length for mo in modes])
+    Qm, Fw, wts = _panel_rows(m.panels, L, rho)
+    dPy = np.zeros((B, *m.dPy.shape[1:]))
+    cAB, cAE = np.zeros((B, m.n)), np.zeros((B, m.n))
+    phiBy = np.zeros((B, m.phiBy.shape[1]))
+    o = int(m.qoff[0])
+    if N:
+        dPy[:, :, :N], cAB[:, o:o + N], cAE[:, o:o + N], phiBy[:, :N] = _node_rows(
+            modes[0].unit, m.panels, L, rho)
+    Km = np.zeros((B, *m.K.shape[1:]))
+    Cm = np.zeros((B, *m.C.shape[1:]))
+    Km[:, :N, :N] = stiffness
+    Cm[:, :N, :N] = damping
+    keep = {f: getattr(m, f) for f in ("n", "n_links", "base_rotation", "exact",
+                                          "constrained", "gravity", "panels", "points", "Ny",
+                                          "Nz", "qoff", "theta_idx", "dPz", "cBB", "cBE",
+                                          "phiBz", "payload_mass", "payload_inertia",
+                                          "hub_inertia", "joint_damping")}
+    return [NLChain(dPy=dPy[b:b + 1], wts=wts[b:b + 1], Qm=Qm[b:b + 1], Fw=Fw[b:b + 1],
+                    cAB=cAB[b:b + 1], cAE=cAE[b:b + 1], phiBy=phiBy[b:b + 1], K=Km[b:b + 1],
+                    C=Cm[b:b + 1], **keep) for b in range(B)]
 
 
 # --- small helpers of the kernel (also used by the tests' reference kernel) ---------------
@@ -1092,14 +1144,26 @@ def mass_and_frequencies(m: NLChain, y: np.ndarray) -> tuple[np.ndarray, np.ndar
     frequencies [rad/s] from it: one evaluation (a build's start check needs both; it
     evaluated M twice, ~0.3 ms of every case of a sweep over link data); the frequencies
     kept as ``frequencies`` keeps them."""
+    M, w = masses_and_frequencies([m], y)
+    return M[0], w[0]
+
+
+def masses_and_frequencies(ms: list[NLChain], y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``mass_and_frequencies`` of chains of one structure at one configuration y (1, n): M
+    (B, n, n) and the frequencies (B, N), one eigen solve for all (each chain's the bits of
+    its own; a sweep's arms over link data, issue 26), kept per chain as ``frequencies``
+    keeps them."""
     y = np.atleast_2d(np.asarray(y, float))
-    M = evaluate(m, y, np.zeros_like(y))["M"][0]
-    lam = eigvalsh_pair(stiffness_matrix(m), M)
-    w = np.sqrt(np.clip(lam[m.n_joints:], 0.0, None))
-    cache = m.__dict__.setdefault("_frequencies", {})   # (``frequencies``' cache)
-    if len(cache) > 64:
-        cache.clear()
-    cache[y.tobytes()] = w
+    yd = np.zeros_like(y)
+    M = np.stack([evaluate(m, y, yd)["M"][0] for m in ms])
+    lam = eigvalsh_pair(np.stack([stiffness_matrix(m) for m in ms]), M)
+    w = np.sqrt(np.clip(lam[:, ms[0].n_joints:], 0.0, None))
+    key = y.tobytes()
+    for m, wb in zip(ms, w):
+        cache = m.__dict__.setdefault("_frequencies", {})   # (``frequencies``' cache)
+        if len(cache) > 64:
+            cache.clear()
+        cache[key] = wb
     return M, w.copy()
 
 

@@ -16,7 +16,9 @@ import numpy as np
 
 def eigvalsh_pair(K: np.ndarray, M: np.ndarray) -> np.ndarray:
     """Ascending eigenvalues λ of K v = λ M v for symmetric K and symmetric positive-definite
-    M, (n,); raises ``numpy.linalg.LinAlgError`` when M is not positive definite."""
+    M, (n,); raises ``numpy.linalg.LinAlgError`` when M is not positive definite.  Stacks
+    (..., n, n) give (..., n), each pencil the bits of its own call (numpy's linear algebra
+    runs LAPACK once per matrix of a stack)."""
     L = np.linalg.cholesky(M)
-    A = np.linalg.solve(L, np.linalg.solve(L, K).T)   # L⁻¹ K L⁻ᵀ (K symmetric)
-    return np.linalg.eigvalsh(0.5 * (A + A.T))
+    A = np.linalg.solve(L, np.swapaxes(np.linalg.solve(L, K), -1, -2))   # L⁻¹ K L⁻ᵀ
+    return np.linalg.eigvalsh(0.5 * (A + np.swapaxes(A, -1, -2)))

@@ -424,14 +424,60 @@ def _link_arms(plan: _Fast, firsts: list[int], first: System) -> Any:
     return arms
 
 
+def _chain_arms(plan: _Fast, firsts: list[int]) -> tuple[list, list[float]] | None:
+    """The distinct arms of a sweep over ``links[0]``'s length, mass per length and EI on a
+    one-link nonlinear chain (the defaults): the first case's build, the others scaled from
+    it at once (``flexsim.build_chain.scaled_arms``), each with the first case's input, and
+    the inertia of each arm's design (``rigid_mass``, once per rigid arm); None where that
+    does not apply or an arm fails its checks (built one by one then)."""
+    from flexsim.build_chain import rigid_mass, scaled_arms
+
+    first = _build_other("chain", plan.scenario)
+    rigid = first.rigid_model
+    if rigid.n != 1 or np.any(rigid.gravity):          # not joint_inputs' scalar design
+        return None
+    link = plan.scenario.spec.links[0]
+    col = {leaf.field: c for leaf, c in zip(plan.leaves, plan.columns) if not leaf.is_input}
+    rows = np.array(firsts[1:])
+    L, m, EI = (col[name][rows] if name in col else np.full(rows.size, float(getattr(link, name)))
+                for name in LINK_FIELDS)
+    rest = scaled_arms(first, L, m, EI)
+    if rest is None:
+        return None
+    arms = [first, *rest]
+    by_rigid: dict[int, float] = {}            # (arms of one length and mass: one)
+    for a in arms:
+        if id(a.rigid_model) not in by_rigid:
+            by_rigid[id(a.rigid_model)] = rigid_mass(plan.scenario.spec, a.rigid_model)[0, 0]
+    return arms, [by_rigid[id(a.rigid_model)] for a in arms]
+
+
+def _one_arm(kind: str, sc: Scenario) -> tuple[Any, float, tuple[str, ...]] | None:
+    """A sweep's arm built from its first case (``_input_arrays``): the system, the inertia
+    the rest-to-rest design reads and the arm's warnings; None for a chain whose rigid arm
+    is not one coordinate without gravity (not ``joint_inputs``' scalar design)."""
+    from flexsim.build_chain import arm_warnings, rigid_mass
+
+    if kind == "single-link":
+        system = build(sc)
+        return system, system.integrals.I_origin, tuple(link_warnings(sc.spec))
+    system = _build_other(kind, sc)
+    rigid = system.rigid_model
+    if rigid.n != 1 or np.any(rigid.gravity):
+        return None
+    return system, rigid_mass(sc.spec, rigid)[0, 0], tuple(arm_warnings(sc.spec))
+
+
 def _input_arrays(plan: _Fast, order: list[int], sweep: SweepDef,
                   keep_text: bool, at_once: bool = False) -> _Inputs | None:
     """The arms and profiles of a sweep over ``input``'s numbers and link or payload data on
     one coordinate without gravity (the single link, or a one-link chain: the closed-form
     design), or None (planned case by case, ``_each_case``): other keys, a flagged case, a
     table or prescribed input, arms of different kinds, or any error (a case's error is then
-    raised case by case, in the order of the cases)."""
-    from flexsim.build_chain import arm_warnings, rigid_mass
+    raised case by case, in the order of the cases).  ``at_once``: the single link's arms in
+    one evaluation (``_link_arms``: no system per arm, so not for kept logs); a one-link
+    nonlinear chain's arms are scaled from the first at once either way (``_chain_arms``)."""
+    from flexsim.build_chain import arm_warnings
     from flexsim.controllers.profiles import design_amplitude
     from flexsim.scenario.schema import TorqueProfileInput
     from flexsim.sweep.values import case_scenario
@@ -448,9 +494,12 @@ def _input_arrays(plan: _Fast, order: list[int], sweep: SweepDef,
     firsts, arm = _arms(plan, n)
     arms, inertia, warns = [], [], []
     link = None
-    at_once = (at_once and kind == "single-link" and len(firsts) > 1
-               and all(leaf.is_input or (leaf.path[:2] == ("links", 0)
-                                         and leaf.field in LINK_FIELDS) for leaf in plan.leaves))
+    scaled = len(firsts) > 1 and all(leaf.is_input or (leaf.path[:2] == ("links", 0)
+                                                       and leaf.field in LINK_FIELDS)
+                                     for leaf in plan.leaves)
+    chain_arms = scaled and kind == "chain"         # (each case keeps its system either way)
+    at_once = at_once and scaled and kind == "single-link"
+    builds = None
     try:
         if at_once:          # the first arm built, the others with it at array speed
             arms = [build(plan.scenario)]
@@ -459,24 +508,22 @@ def _input_arrays(plan: _Fast, order: list[int], sweep: SweepDef,
                 return None
             inertia = link.integrals.I_origin
             warns = [tuple(link_warnings(spec))] * len(firsts)
-        for r in ([] if at_once else firsts):
+        elif chain_arms:     # the first arm built, the others scaled from it at once
+            got = _chain_arms(plan, firsts)
+            if got is not None:
+                arms, inertia = got
+                warns = [tuple(arm_warnings(spec))] * len(firsts)
+                builds = np.arange(n) == 0      # (the others: the first case's input put in)
+        for r in ([] if at_once or builds is not None else firsts):
             i = order[r]
             sc = (plan.scenario if r == 0 else
                   case_scenario(plan.scenario, plan.spec(i), _text(sweep, i, keep_text)))
-            if _case_kind(sc) != kind:
+            one = _one_arm(kind, sc) if _case_kind(sc) == kind else None
+            if one is None:
                 return None
-            if kind == "single-link":
-                system = build(sc)
-                inertia.append(system.integrals.I_origin)
-                warns.append(tuple(link_warnings(sc.spec)))
-            else:
-                system = _build_other(kind, sc)
-                rigid = system.rigid_model
-                if rigid.n != 1 or np.any(rigid.gravity):  # not joint_inputs' scalar design
-                    return None
-                inertia.append(rigid_mass(sc.spec, rigid)[0, 0])   # (joint_inputs' design)
-                warns.append(tuple(arm_warnings(sc.spec)))
-            arms.append(system)
+            arms.append(one[0])
+            inertia.append(one[1])
+            warns.append(one[2])
     except ScenarioError:
         return None
     col = {leaf.field: c for leaf, c in zip(plan.leaves, plan.columns) if leaf.is_input}
@@ -496,8 +543,9 @@ def _input_arrays(plan: _Fast, order: list[int], sweep: SweepDef,
     bp = np.stack([0.5 * T, T], axis=-1) if inp.profile == "bang-bang" else T[:, None]
     off = np.abs(bp / dt - np.round(bp / dt)) > 1e-6          # (input_warnings, _off_grid)
     first_off = bp[np.arange(n), np.argmax(off, axis=1)]
-    builds = np.zeros(n, bool)
-    builds[firsts] = True
+    if builds is None:
+        builds = np.zeros(n, bool)
+        builds[firsts] = True
     return _Inputs(kind, arms, warns, arm, builds, A, T, theta, off.any(axis=1), first_off, link)
 
 
