@@ -59,7 +59,7 @@ def main() -> None:
     roots = [("this", ROOT)] + ([("other", Path(args.against))] if args.against else [])
     print(f"load {os.getloadavg()[0]:.2f}; {args.cases} cases, EI x {args.lengths} lengths, "
           "1,000 steps each, 2 workers")
-    for who, root in roots:          # untimed: each checkout's kernels in its numba cache
+    for _, root in roots:            # untimed: each checkout's kernels in its numba cache
         sweep(root, 64, 1, False)
     for _ in range(args.rounds):
         for estimates in (False, True):

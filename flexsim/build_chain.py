@@ -301,8 +301,7 @@ def scaled_arms(system: ChainSystem, length: np.ndarray, mass_per_length: np.nda
                         np.stack([I.c for I in ints]))
     # the rigid arms, one per distinct length and mass (``rigid_arm``'s key: not EI)
     pairs = list(zip(L.tolist(), m.tolist()))
-    first = system.modes[0][0]
-    own = (first.length, first.mass_per_length)
+    own = (my.length, my.mass_per_length)
     distinct = list(dict.fromkeys(p for p in pairs if p != own))
     rigid = {own: (system.rigid_model, system.rigid_nl)}
     if distinct:
@@ -378,16 +377,12 @@ def joint_names(spec: ScenarioSpec) -> tuple[str, ...]:
     return coordinate_names(bool(spec.base_rotation), len(spec.links))
 
 
-def _check_start(spec: ScenarioSpec, model, nl, x0: np.ndarray, dt: float,
-                 start: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+def _check_start(spec: ScenarioSpec, model, nl, x0: np.ndarray, dt: float) -> None:
     """``build_chain``'s check of the start: the mass matrix finite and positive definite,
-    and dt within RK4's stability limit of the highest mode there (``ScenarioError``).
-    ``start``: the nonlinear chain's (M, frequencies) there, made already
-    (``chain_nl.masses_and_frequencies``)."""
+    and dt within RK4's stability limit of the highest mode there (``ScenarioError``; a
+    sweep's scaled arms take the same two tests at once: ``scaled_arms``)."""
     w = None
-    if start is not None:
-        M0, w = start
-    elif nl is None:
+    if nl is None:
         M0 = mass_matrix(model, x0[:, :model.n])[0]
     else:       # (one evaluation for both: ``chain_nl.mass_and_frequencies``)
         from flexsim.model.chain_nl import mass_and_frequencies
