@@ -161,6 +161,14 @@ def test_plan_keeps_text_and_histories():
     for co, cn in zip(old, new):
         assert cn.system.scenario.text == co.system.scenario.text != ""
     _check_plan(sw, keep=True)
+    # link data on the defaults: the arms scaled at once, each case's text its own
+    sw = load_sweep(SEED, ["links.0.EI=700,800", "links.0.length=3.5,3.7"], [*DEFAULTS, *SHORT])
+    old = plan_cases(sw, keep_text=True, fast=False)
+    new = plan_cases(sw, keep_text=True)
+    for co, cn in zip(old, new):
+        same(cn.system, co.system, f"case {co.index}")
+        assert cn.system.scenario.text != ""
+    _check_plan(sw, keep=True)
 
 
 def test_plan_of_gain_sweep():
