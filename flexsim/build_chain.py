@@ -267,9 +267,10 @@ def scaled_arms(system: ChainSystem, length: np.ndarray, mass_per_length: np.nda
     over link data, ~0.3 ms a case built one by one): the functions, integrals, models and
     nonlinear chains of every arm scaled from the dimensionless link at once
     (``beam.scaled_modes``, ``chain.scaled_link_integrals``, ``chain.model_rows``,
-    ``chain_nl.one_link_rows``), the same bits as each arm's own build (tested), then each
-    arm's start check.  The systems keep ``system``'s scenario and input (the caller puts each
-    case's in).  None where it does not apply (not one planar link of the nonlinear chain with
+    ``chain_nl.one_link_rows``), the same bits as each arm's own build (tested), and the
+    start checks of all arms at once (``chain_nl.masses_and_frequencies``: their frequencies
+    kept for the monitors, as a build keeps them).  The systems keep ``system``'s scenario and
+    input (the caller puts each case's in).  None where it does not apply (not one planar link of the nonlinear chain with
     ``beam_modes`` functions and no end load or initial tip deflection) or where an arm fails
     a check of its build (then build the arms one by one: the first error is raised)."""
     from flexsim.model.beam import scaled_modes
