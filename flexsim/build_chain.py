@@ -270,9 +270,10 @@ def scaled_arms(system: ChainSystem, length: np.ndarray, mass_per_length: np.nda
     ``chain_nl.one_link_rows``), the same bits as each arm's own build (tested), and the
     start checks of all arms at once (``chain_nl.masses_and_frequencies``: their frequencies
     kept for the monitors, as a build keeps them).  The systems keep ``system``'s scenario and
-    input (the caller puts each case's in).  None where it does not apply (not one planar link of the nonlinear chain with
-    ``beam_modes`` functions and no end load or initial tip deflection) or where an arm fails
-    a check of its build (then build the arms one by one: the first error is raised)."""
+    input (the caller puts each case's in).  None where it does not apply (not one planar
+    link of the nonlinear chain with ``beam_modes`` functions and no end load or initial tip
+    deflection) or where an arm fails a check of its build (then build the arms one by one:
+    the first error is raised)."""
     from flexsim.model.beam import scaled_modes
     from flexsim.model.chain import model_rows, scaled_link_integrals
     from flexsim.model.chain_nl import masses_and_frequencies, one_link_rows
