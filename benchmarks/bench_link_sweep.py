@@ -60,7 +60,7 @@ def main() -> None:
     print(f"load {os.getloadavg()[0]:.2f}; {args.cases} cases, EI x {args.lengths} lengths, "
           "1,000 steps each, 2 workers")
     for _, root in roots:            # untimed: each checkout's kernels in its numba cache
-        sweep(root, 64, 1, False)
+        sweep(root, 640, 1, False)
     for _ in range(args.rounds):
         for estimates in (False, True):
             for who, root in roots:

@@ -274,7 +274,7 @@ def scaled_arms(system: ChainSystem, length: np.ndarray, mass_per_length: np.nda
     link of the nonlinear chain with ``beam_modes`` functions and no end load or initial tip
     deflection) or where an arm fails a check of its build (then build the arms one by one:
     the first error is raised)."""
-    from flexsim.model.beam import scaled_modes
+    from flexsim.model.beam import pair_index, scaled_modes
     from flexsim.model.chain import model_rows, scaled_link_integrals
     from flexsim.model.chain_nl import masses_and_frequencies, one_link_rows
 
@@ -298,9 +298,13 @@ def scaled_arms(system: ChainSystem, length: np.ndarray, mass_per_length: np.nda
     ints = scaled_link_integrals(modes, link.damping, **args)
     if ints is None:            # (not finite: the first arm's error, alone)
         return None
-    models = model_rows(chain_model([[I] for I in ints], spec.base_rotation, g))
-    nls = one_link_rows(system.nl, modes, np.stack([I.k for I in ints]),
-                        np.stack([I.c for I in ints]))
+    # (arms of one length and mass share every array but k and c: ``beam.pair_index``)
+    _, _, index = pair_index(L, m)
+    reps = np.unique(index, return_index=True)[1]
+    k, c = np.stack([I.k for I in ints]), np.stack([I.c for I in ints])
+    models = model_rows(chain_model([[ints[r]] for r in reps], spec.base_rotation, g), index,
+                        k, c)
+    nls = one_link_rows(system.nl, modes, k, c)
     # the rigid arms, one per distinct length and mass (``rigid_arm``'s key: not EI)
     pairs = list(zip(L.tolist(), m.tolist()))
     own = (my.length, my.mass_per_length)

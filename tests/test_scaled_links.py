@@ -232,6 +232,13 @@ def test_scaled_arms_are_each_arms_own_build(extra):
     arms = scaled_arms(s0, L, m, EI)
     assert arms is not None and len(arms) == L.size
     assert arms[1].rigid_model is arms[3].rigid_model and arms[4].rigid_nl is s0.rigid_nl
+    # arms of one length and mass share every array but the stiffness and damping (a batch
+    # pickles each once), and keep their own k, c
+    a, b = arms[1], arms[3]
+    assert a.nl.wts is b.nl.wts and a.nl.dPy is b.nl.dPy and a.nl.K is not b.nl.K
+    assert a.integrals[0].t is b.integrals[0].t and a.integrals[0].k is not b.integrals[0].k
+    assert a.model.W is b.model.W and a.model.links[0].k is not b.model.links[0].k
+    assert a.modes[0][0].coef is b.modes[0][0].coef
     for b, arm in enumerate(arms):
         ref = build_chain(load_scenario(SEED, DEFAULTS + extra + [
             f"links.0.length={float(L[b])!r}", f"links.0.mass_per_length={float(m[b])!r}",
@@ -242,6 +249,9 @@ def test_scaled_arms_are_each_arms_own_build(extra):
         fa, fr = arm.nl.__dict__["_frequencies"], ref.nl.__dict__["_frequencies"]
         assert fa.keys() == fr.keys()
         assert all(fa[k].tobytes() == fr[k].tobytes() for k in fa)
+        # the planar link's kernel constants, made once per length and mass
+        same(arm.nl.__dict__["_planar_constants"], ref.nl.__dict__["_planar_constants"],
+             f"arm {b} constants")
 
 
 @pytest.mark.parametrize("extra, why", [

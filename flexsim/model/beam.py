@@ -340,22 +340,38 @@ def _mode_shapes(shape: str, n: int, length: float, mass_per_length: float,
     return _frozen(BeamModes(shape, L, m, 1.0, u.lam, coef, u.x0 * L, unit=key))
 
 
+def pair_index(length: np.ndarray, mass_per_length: np.ndarray,
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The distinct (length, mass per length) pairs of B links, in order of first appearance,
+    (U,) each, and the pair of each link (B,): what a sweep's arms share where only their EI
+    (or damping) differs (``scaled_modes``, ``chain.scaled_link_integrals``,
+    ``chain_nl.one_link_rows``: one array object per pair, pickled once per batch)."""
+    L, m = np.asarray(length, float).reshape(-1), np.asarray(mass_per_length, float).reshape(-1)
+    first: dict[tuple[float, float], int] = {}
+    index = np.array([first.setdefault(p, len(first)) for p in zip(L.tolist(), m.tolist())],
+                     dtype=np.int64)
+    rows = np.unique(index, return_index=True)[1]     # (each pair's first link)
+    return L[rows], m[rows], index
+
+
 def scaled_modes(shape: str, n: int, length: np.ndarray, mass_per_length: np.ndarray,
                  EI: np.ndarray) -> list[BeamModes]:
     """``beam_modes(shape, n, L_b, m_b, EI_b)`` of unloaded links (no end load, or a shape
     that takes none), one per entry of the (B,) arrays, in one evaluation: the same
     dimensionless functions scaled by 1/√(m L) (``_mode_shapes``), the same bits (issue 26: a
-    sweep's arms over link data)."""
+    sweep's arms over link data); links of one length and mass share their coefficients'
+    array (``pair_index``)."""
     shape_def(shape)
     key = (shape, int(n), (0.0, 0.0, 0.0))
     u = unit_shapes(*key)
-    L, m = np.asarray(length, float), np.asarray(mass_per_length, float)
-    coef = u.coef[None] * (1.0 / np.sqrt(m * L))[:, None, None]
+    Lu, mu, index = pair_index(length, mass_per_length)
+    coef = u.coef[None] * (1.0 / np.sqrt(mu * Lu))[:, None, None]
     coef.setflags(write=False)
-    return [BeamModes(shape, Lb, mb, float(eb), u.lam, coef[b], x0, unit=key)
-            for b, (Lb, mb, eb, x0) in enumerate(zip(L.tolist(), m.tolist(),
-                                                     np.asarray(EI, float).tolist(),
-                                                     (u.x0 * L).tolist()))]
+    rows = list(coef)
+    x0 = (u.x0 * Lu).tolist()
+    L, m = Lu.tolist(), mu.tolist()
+    return [BeamModes(shape, L[r], m[r], float(eb), u.lam, rows[r], x0[r], unit=key)
+            for r, eb in zip(index.tolist(), np.asarray(EI, float).reshape(-1).tolist())]
 
 
 def load_ratios(shape: str, length: float, mass_per_length: float,

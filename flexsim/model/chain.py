@@ -56,7 +56,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from flexsim.model.beam import BeamModes, gauss_legendre, remember
+from flexsim.model.beam import BeamModes, gauss_legendre, pair_index, remember
 from flexsim.model.chain_fast import input_matrix  # noqa: F401  (Eq. 22, used here)
 from flexsim.model.energy import relative_kinetic
 from flexsim.model.integrals import G as G_of
@@ -188,11 +188,15 @@ def _scaled_unit(my: BeamModes, mz: BeamModes | None, payload_mass: float,
 def _scaled_rows(U: LinkIntegrals, L: np.ndarray, rho: np.ndarray, payload_mass: float,
                  payload_inertia: float, hub_inertia: float, joint_damping: float,
                  k: np.ndarray | None = None, c: np.ndarray | None = None,
-                 finite: bool = False) -> list[LinkIntegrals] | None:
-    """``_scaled_unit``'s integrals of B links of the dimensionless integrals U, lengths L and
-    masses per length rho (B,) each, in one evaluation: elementwise the operations of one link,
-    so each link's numbers are the bits of its own; k, c (B, N, N) or empty; read-only arrays
-    (rows of shared (B, ...) arrays).  With ``finite``: None where a number is not finite."""
+                 finite: bool = False, index: np.ndarray | None = None,
+                 ) -> list[LinkIntegrals] | None:
+    """``_scaled_unit``'s integrals of links of the dimensionless integrals U, lengths L and
+    masses per length rho (U,) each, in one evaluation: elementwise the operations of one link,
+    so each link's numbers are the bits of its own; read-only arrays (rows of shared (U, ...)
+    arrays).  ``index`` (B,): the (L, rho) of each of B links (None: one link per entry), whose
+    k, c (B, N, N) are their own (None: empty), every other array the row's object (links that
+    differ in EI only share them: a batch pickles each once).  With ``finite``: None where a
+    number is not finite."""
     B = L.size
     mL = rho * L
     root = np.sqrt(mL)
@@ -214,23 +218,25 @@ def _scaled_rows(U: LinkIntegrals, L: np.ndarray, rho: np.ndarray, payload_mass:
         e, h = e + mp * G_E, h + (mp * hi)[:, None, None] * G_E
     phi_B, slope_B = amp[:, None] * U.phi_B, (amp / L)[:, None] * U.slope_B
     G_B = gs[:, None, None] * U.G_B
+    index = np.arange(B) if index is None else index
     if k is None:
-        k = c = np.broadcast_to(np.zeros((0, 0)), (B, 0, 0))
+        k = c = np.broadcast_to(np.zeros((0, 0)), (index.size, 0, 0))
     arrays = (t, f, m_modal, e, h, phi_B, phi_E, slope_B, slope_E, G_B, G_E, k, c)
     if finite and not all(np.isfinite(a).all() for a in (mass, S1, I0, hi, *arrays)):
         return None
     for a in arrays:
         if a.flags.writeable:
             a.setflags(write=False)
-    x_B = (L * U.x_B).tolist()
-    return [LinkIntegrals(
-        N_y=U.N_y, N_z=U.N_z, length=Lb, mass=mb, S1=sb, I0=ib, t=t[b], f=f[b], m=m_modal[b],
-        e=e[b], h=h[b], k=k[b], c=c[b], dirs=U.dirs, x_B=xb, x_E=he, phi_B=phi_B[b],
-        phi_E=phi_E[b], slope_B=slope_B[b], slope_E=slope_E[b], G_B=G_B[b], G_E=G_E[b],
-        J_payload=float(payload_inertia), J_hub=float(hub_inertia),
-        c_joint=float(joint_damping))
-        for b, (Lb, mb, sb, ib, xb, he) in enumerate(zip(
-            L.tolist(), mass.tolist(), S1.tolist(), I0.tolist(), x_B, hi.tolist()))]
+    rows = [dict(length=Lb, mass=mb, S1=sb, I0=ib, t=t[r], f=f[r], m=m_modal[r], e=e[r],
+                 h=h[r], x_B=xb, x_E=he, phi_B=phi_B[r], phi_E=phi_E[r], slope_B=slope_B[r],
+                 slope_E=slope_E[r], G_B=G_B[r], G_E=G_E[r])
+            for r, (Lb, mb, sb, ib, xb, he) in enumerate(zip(
+                L.tolist(), mass.tolist(), S1.tolist(), I0.tolist(), (L * U.x_B).tolist(),
+                hi.tolist()))]
+    return [LinkIntegrals(N_y=U.N_y, N_z=U.N_z, k=k[b], c=c[b], dirs=U.dirs,
+                          J_payload=float(payload_inertia), J_hub=float(hub_inertia),
+                          c_joint=float(joint_damping), **rows[r])
+            for b, r in enumerate(index.tolist())]
 
 
 def scaled_link_integrals(modes: list[BeamModes], damping: float, payload_mass: float = 0.0,
@@ -248,6 +254,7 @@ def scaled_link_integrals(modes: list[BeamModes], damping: float, payload_mass: 
     L = np.array([mo.length for mo in modes])
     rho = np.array([mo.mass_per_length for mo in modes])
     EI = np.array([mo.EI for mo in modes])
+    Lu, rhou, index = pair_index(L, rho)
     s = 1.0 / (rho * L * L * L * L)                 # (``_scaled_unit``, ``link_integrals``)
     k = (EI * s)[:, None, None] * k_hat[0]
     N = k.shape[1]
@@ -256,8 +263,8 @@ def scaled_link_integrals(modes: list[BeamModes], damping: float, payload_mass: 
     c = np.zeros_like(k)
     i = np.arange(N)
     c[:, i, i] = 2.0 * damping * omega
-    return _scaled_rows(U, L, rho, payload_mass, payload_inertia, hub_inertia, joint_damping,
-                        k, c, finite=True)
+    return _scaled_rows(U, Lu, rhou, payload_mass, payload_inertia, hub_inertia,
+                        joint_damping, k, c, finite=True, index=index)
 
 
 #: the EI-free integrals of the latest mode shapes (``_unit``; ``beam.remember``)
@@ -500,31 +507,47 @@ _BATCHED = ("L", "x_B", "x_E", "W", "gw", "e", "h", "k", "c", "phi_B", "phi_E", 
             "slope_E", "G_B", "G_E", "J_payload", "J_hub", "c_joint")
 
 
-def model_rows(model: ChainModel) -> list[ChainModel]:
+def model_rows(model: ChainModel, index: np.ndarray | None = None,
+               k: np.ndarray | None = None, c: np.ndarray | None = None) -> list[ChainModel]:
     """Each case of a batch model as a model of its own (leading size 1): what
     ``chain_model([links[b]], ...)`` makes of case b alone, the same bits (issue 26: a sweep's
     arms built at once).  The rows are views of the batch's arrays (writable, as
-    ``chain_model``'s own: numba compiles a read-only array as another type)."""
-    B = model.W.shape[0]
+    ``chain_model``'s own: numba compiles a read-only array as another type).  ``index`` (B,):
+    the row of each of B models (None: one per row), a one-link model's k and c (B, N, N) its
+    own where given, every other array the row's object (arms that differ in EI only share
+    them: a batch pickles each once)."""
+    U = model.W.shape[0]
+    index = np.arange(U) if index is None else index
     g_one = model.gravity.size == 1
     names = [f.name for f in fields(ChainLinkArrays)]
-    out = []
-    per_link = []
-    for Lk in model.links:
-        vals = {f: getattr(Lk, f) for f in names}
-        per_link.append(({f: v for f, v in vals.items() if f not in _BATCHED or v is None},
-                         [(f, v) for f, v in vals.items() if f in _BATCHED and v is not None]))
-    for b in range(B):
-        sl = slice(b, b + 1)
-        links = tuple(ChainLinkArrays(**shared, **{f: v[sl] for f, v in rows})
-                      for shared, rows in per_link)
-        terms = tuple(TermTable(T.V0[sl], T.DV1[sl], T.A[sl], T.coef) for T in model.terms)
-        out.append(ChainModel(
-            links=links, base_rotation=model.base_rotation,
+    own = () if k is None else ("k", "c")
+    if own and len(model.links) != 1:
+        raise ValueError("model_rows: k and c of their own for one-link models only")
+    rows = []
+    for r in range(U):
+        sl = slice(r, r + 1)
+        links = []
+        for Lk in model.links:
+            d = {}
+            for f in names:
+                v = getattr(Lk, f)
+                d[f] = v[sl] if f in _BATCHED and v is not None else v
+            links.append(d)
+        rows.append((links, dict(
+            base_rotation=model.base_rotation,
             gravity=model.gravity if g_one else model.gravity[sl], n=model.n,
             psi_index=model.psi_index, theta_index=model.theta_index,
             n_joints=model.n_joints, K_total=model.K_total, W=model.W[sl], gw=model.gw[sl],
-            terms=terms, slot_offsets=model.slot_offsets))
+            terms=tuple(TermTable(T.V0[sl], T.DV1[sl], T.A[sl], T.coef) for T in model.terms),
+            slot_offsets=model.slot_offsets)))
+    if not own:
+        shared = [(tuple(ChainLinkArrays(**d) for d in links), rest) for links, rest in rows]
+        return [ChainModel(links=shared[r][0], **shared[r][1]) for r in index.tolist()]
+    out = []
+    for b, r in enumerate(index.tolist()):
+        links, rest = rows[r]
+        link = ChainLinkArrays(**{**links[0], "k": k[b:b + 1], "c": c[b:b + 1]})
+        out.append(ChainModel(links=(link,), **rest))
     return out
 
 

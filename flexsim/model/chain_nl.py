@@ -65,7 +65,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from flexsim.model.beam import BeamModes, unit_panel_data
+from flexsim.model.beam import BeamModes, pair_index, unit_panel_data
 from flexsim.model.chain_numba import _joint_torques
 from flexsim.model.cholesky import solve_spd
 from flexsim.model.kernel_policy import BORROWED, c_array, not_cached
@@ -256,17 +256,21 @@ def one_link_rows(m: NLChain, modes: list[BeamModes], stiffness: np.ndarray,
     the options of ``m`` (a one-link chain of in-plane ``beam_modes`` functions of one unit
     key, its other data shared: payload, hub, friction, gravity), in one evaluation, the
     same bits (issue 26: a sweep's arms over link data).  stiffness, damping (B, N, N).  The
-    chains' arrays are views of (B, ...) arrays, writable as ``nl_chain``'s are (numba
-    compiles a read-only array as another type)."""
+    chains' arrays are views of (U, ...) arrays, writable as ``nl_chain``'s are (numba
+    compiles a read-only array as another type); chains of one length and mass
+    (``beam.pair_index``) share every array but K and C, and so do the planar link's kernel
+    constants (``_planar``), made here once per length and mass (a batch pickles each
+    shared array once)."""
     if m.n_links != 1 or int(m.Nz[0]) or any(mo.unit != modes[0].unit for mo in modes):
         raise ValueError("one_link_rows needs one-link chains of one unit key, in plane")
     B, N = len(modes), int(m.Ny[0])
-    L = np.array([mo.length for mo in modes])
-    rho = np.array([mo.mass_per_length for mo in modes])
+    L, rho, index = pair_index([mo.length for mo in modes],
+                               [mo.mass_per_length for mo in modes])
+    U = L.size
     Qm, Fw, wts = _panel_rows(m.panels, L, rho)
-    dPy = np.zeros((B, *m.dPy.shape[1:]))
-    cAB, cAE = np.zeros((B, m.n)), np.zeros((B, m.n))
-    phiBy = np.zeros((B, m.phiBy.shape[1]))
+    dPy = np.zeros((U, *m.dPy.shape[1:]))
+    cAB, cAE = np.zeros((U, m.n)), np.zeros((U, m.n))
+    phiBy = np.zeros((U, m.phiBy.shape[1]))
     o = int(m.qoff[0])
     if N:
         dPy[:, :, :N], cAB[:, o:o + N], cAE[:, o:o + N], phiBy[:, :N] = _node_rows(
@@ -280,9 +284,22 @@ def one_link_rows(m: NLChain, modes: list[BeamModes], stiffness: np.ndarray,
                                           "Nz", "qoff", "theta_idx", "dPz", "cBB", "cBE",
                                           "phiBz", "payload_mass", "payload_inertia",
                                           "hub_inertia", "joint_damping")}
-    return [NLChain(dPy=dPy[b:b + 1], wts=wts[b:b + 1], Qm=Qm[b:b + 1], Fw=Fw[b:b + 1],
-                    cAB=cAB[b:b + 1], cAE=cAE[b:b + 1], phiBy=phiBy[b:b + 1], K=Km[b:b + 1],
-                    C=Cm[b:b + 1], **keep) for b in range(B)]
+    rows = [dict(dPy=dPy[r:r + 1], wts=wts[r:r + 1], Qm=Qm[r:r + 1], Fw=Fw[r:r + 1],
+                 cAB=cAB[r:r + 1], cAE=cAE[r:r + 1], phiBy=phiBy[r:r + 1]) for r in range(U)]
+    out = [NLChain(K=Km[b:b + 1], C=Cm[b:b + 1], **rows[r], **keep)
+           for b, r in enumerate(index.tolist())]
+    consts: dict[int, tuple | None] = {}
+    for b, r in enumerate(index.tolist()):      # ``_planar``'s constants, K and C each own
+        if r not in consts:
+            consts[r] = _planar(out[b])
+        elif consts[r] is not None:
+            scal, arrs = consts[r]
+            kc = tuple(np.ascontiguousarray(a[0, :N, :N], dtype=float)
+                       for a in (out[b].K, out[b].C))
+            object.__setattr__(out[b], "_planar_constants", (scal, (*arrs[:7], *kc)))
+        else:
+            object.__setattr__(out[b], "_planar_ok", False)
+    return out
 
 
 # --- small helpers of the kernel (also used by the tests' reference kernel) ---------------
