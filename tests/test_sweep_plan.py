@@ -242,7 +242,9 @@ def test_rows_bit_identical_to_per_case_planning(tmp_path, monkeypatch):
     sweeps = [(SEED, ["input.maneuver_time=0.8:1.2:3", "input.theta_final=1,2"], SHORT),
               (SEED, ["links.0.EI=700,756.65"], SHORT),
               (SEED, ["input.maneuver_time=0.02,0.03"], [*DEFAULTS, "input.theta_final=0.01",
-                                                      "simulation.duration=0.03"])]
+                                                      "simulation.duration=0.03"]),
+              # link data on the defaults: the arms scaled at once, 40 cases in lanes
+              (SEED, ["links.0.EI=700:800:40"], [*DEFAULTS, "simulation.duration=0.03"])]
     new = [_rows(p, v, o, tmp_path, f"new{k}") for k, (p, v, o) in enumerate(sweeps)]
 
     def old_plan(sweep, todo, bs, keep, keep_text=False):
@@ -260,6 +262,12 @@ def test_rows_bit_identical_to_per_case_planning(tmp_path, monkeypatch):
     assert row["input.maneuver_time"] == 1.2 and row["input.theta_final"] == 2
     for k in ("max_abs_tip_deflection_m", "max_abs_torque_Nm", "theta_end_rad"):
         np.testing.assert_allclose(row[k], res.summary[k], rtol=1e-9, atol=1e-12, err_msg=k)
+    row = {k: v[17] for k, v in new[3].items() if np.ndim(v) == 1}
+    res = flexsim.run(SEED, [*DEFAULTS, "simulation.duration=0.03",
+                             f"links.0.EI={float(row['links.0.EI'])!r}"])
+    for k, r in (("max_abs_tip_deflection_m",) * 2, ("max_abs_torque_Nm",) * 2,
+                 ("theta_end_rad", "theta1_end_rad")):     # (the chain's name per coordinate)
+        assert row[k] == res.summary[r], (k, row[k], res.summary[r])   # (lanes: the bits)
 
 
 @pytest.mark.parametrize("vary, overrides, arrays", [
