@@ -299,8 +299,7 @@ def scaled_arms(system: ChainSystem, length: np.ndarray, mass_per_length: np.nda
     if ints is None:            # (not finite: the first arm's error, alone)
         return None
     # (arms of one length and mass share every array but k and c: ``beam.pair_index``)
-    _, _, index = pair_index(L, m)
-    reps = np.unique(index, return_index=True)[1]
+    _, _, index, reps = pair_index(L, m)
     k, c = np.stack([I.k for I in ints]), np.stack([I.c for I in ints])
     models = model_rows(chain_model([[ints[r]] for r in reps], spec.base_rotation, g), index,
                         k, c)

@@ -341,17 +341,18 @@ def _mode_shapes(shape: str, n: int, length: float, mass_per_length: float,
 
 
 def pair_index(length: np.ndarray, mass_per_length: np.ndarray,
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The distinct (length, mass per length) pairs of B links, in order of first appearance,
-    (U,) each, and the pair of each link (B,): what a sweep's arms share where only their EI
-    (or damping) differs (``scaled_modes``, ``chain.scaled_link_integrals``,
-    ``chain_nl.one_link_rows``: one array object per pair, pickled once per batch)."""
+    (U,) each, the pair of each link (B,) and each pair's first link (U,): what a sweep's
+    arms share where only their EI (or damping) differs (``scaled_modes``,
+    ``chain.scaled_link_integrals``, ``chain_nl.one_link_rows``: one array object per pair,
+    pickled once per batch)."""
     L, m = np.asarray(length, float).reshape(-1), np.asarray(mass_per_length, float).reshape(-1)
     first: dict[tuple[float, float], int] = {}
     index = np.array([first.setdefault(p, len(first)) for p in zip(L.tolist(), m.tolist())],
                      dtype=np.int64)
     rows = np.unique(index, return_index=True)[1]     # (each pair's first link)
-    return L[rows], m[rows], index
+    return L[rows], m[rows], index, rows
 
 
 def scaled_modes(shape: str, n: int, length: np.ndarray, mass_per_length: np.ndarray,
@@ -364,7 +365,7 @@ def scaled_modes(shape: str, n: int, length: np.ndarray, mass_per_length: np.nda
     shape_def(shape)
     key = (shape, int(n), (0.0, 0.0, 0.0))
     u = unit_shapes(*key)
-    Lu, mu, index = pair_index(length, mass_per_length)
+    Lu, mu, index, _ = pair_index(length, mass_per_length)
     coef = u.coef[None] * (1.0 / np.sqrt(mu * Lu))[:, None, None]
     coef.setflags(write=False)
     rows = list(coef)

@@ -197,15 +197,15 @@ def _scaled_rows(U: LinkIntegrals, L: np.ndarray, rho: np.ndarray, payload_mass:
     k, c (B, N, N) are their own (None: empty), every other array the row's object (links that
     differ in EI only share them: a batch pickles each once).  With ``finite``: None where a
     number is not finite."""
-    B = L.size
+    n_pairs = L.size
     mL = rho * L
     root = np.sqrt(mL)
     amp = 1.0 / root
     gs = 1.0 / (mL * L)
     mass, S1, I0 = mL * U.mass, (mL * L) * U.S1, (mL * L * L) * U.I0
     t, f = root[:, None] * U.t, (L * root)[:, None] * U.f
-    m_modal = np.broadcast_to(U.m, (B, *U.m.shape))
-    e, h = U.e / L[:, None, None], np.broadcast_to(U.h, (B, *U.h.shape))
+    m_modal = np.broadcast_to(U.m, (n_pairs, *U.m.shape))
+    e, h = U.e / L[:, None, None], np.broadcast_to(U.h, (n_pairs, *U.h.shape))
     hi = L * U.x_E
     phi_E, slope_E = amp[:, None] * U.phi_E, (amp / L)[:, None] * U.slope_E
     G_E = gs[:, None, None] * U.G_E
@@ -218,7 +218,7 @@ def _scaled_rows(U: LinkIntegrals, L: np.ndarray, rho: np.ndarray, payload_mass:
         e, h = e + mp * G_E, h + (mp * hi)[:, None, None] * G_E
     phi_B, slope_B = amp[:, None] * U.phi_B, (amp / L)[:, None] * U.slope_B
     G_B = gs[:, None, None] * U.G_B
-    index = np.arange(B) if index is None else index
+    index = np.arange(n_pairs) if index is None else index
     if k is None:
         k = c = np.broadcast_to(np.zeros((0, 0)), (index.size, 0, 0))
     arrays = (t, f, m_modal, e, h, phi_B, phi_E, slope_B, slope_E, G_B, G_E, k, c)
@@ -254,7 +254,7 @@ def scaled_link_integrals(modes: list[BeamModes], damping: float, payload_mass: 
     L = np.array([mo.length for mo in modes])
     rho = np.array([mo.mass_per_length for mo in modes])
     EI = np.array([mo.EI for mo in modes])
-    Lu, rhou, index = pair_index(L, rho)
+    Lu, rhou, index, _ = pair_index(L, rho)
     s = 1.0 / (rho * L * L * L * L)                 # (``_scaled_unit``, ``link_integrals``)
     k = (EI * s)[:, None, None] * k_hat[0]
     N = k.shape[1]

@@ -264,7 +264,7 @@ def one_link_rows(m: NLChain, modes: list[BeamModes], stiffness: np.ndarray,
     if m.n_links != 1 or int(m.Nz[0]) or any(mo.unit != modes[0].unit for mo in modes):
         raise ValueError("one_link_rows needs one-link chains of one unit key, in plane")
     B, N = len(modes), int(m.Ny[0])
-    L, rho, index = pair_index([mo.length for mo in modes],
+    L, rho, index, _ = pair_index([mo.length for mo in modes],
                                [mo.mass_per_length for mo in modes])
     U = L.size
     Qm, Fw, wts = _panel_rows(m.panels, L, rho)
@@ -289,7 +289,9 @@ def one_link_rows(m: NLChain, modes: list[BeamModes], stiffness: np.ndarray,
     out = [NLChain(K=Km[b:b + 1], C=Cm[b:b + 1], **rows[r], **keep)
            for b, r in enumerate(index.tolist())]
     consts: dict[int, tuple | None] = {}
-    for b, r in enumerate(index.tolist()):      # ``_planar``'s constants, K and C each own
+    # ``_planar``'s constants once per pair; K and C, the last two arrays of
+    # ``single_link_nl.constants``, each chain's own
+    for b, r in enumerate(index.tolist()):
         if r not in consts:
             consts[r] = _planar(out[b])
         elif consts[r] is not None:
