@@ -78,7 +78,7 @@ from flexsim.model.single_link_nl import _C, _QUARTER_PI, _S
 _S1, _S2, _S3, _S4, _S5, _S6 = _S
 _C1, _C2, _C3, _C4, _C5, _C6 = _C
 
-#: Gauss points per quadrature panel.
+#: Gauss points per quadrature panel (``_case`` writes the six of a panel out).
 POINTS_PER_PANEL = 6
 
 
@@ -174,6 +174,7 @@ def nl_chain(modes: list[tuple[BeamModes, BeamModes | None]], stiffness: list[np
     qoff = (p0 + l + np.concatenate([[0], np.cumsum(Ny + Nz)[:-1]])).astype(np.int64)
     P = panels or default_panels(int(max(Ny.max(), Nz.max(), 1)))
     G = POINTS_PER_PANEL
+    assert G == 6, "_case writes the six points of a panel out"
     t, w, Q = _panel_rules(G)
     K = P * G
     nym, nzm = max(int(Ny.max()), 1), max(int(Nz.max()), 1)
@@ -360,7 +361,7 @@ def _workspace(n, l, K, Nm, p):
     L = 9 + 3 * Nm
     return (np.zeros((23, 3)), np.zeros((4, 3, 3)), np.zeros((5, 3, n)),
             np.zeros((K, L)), np.zeros((K + 1, L)), np.zeros((nb, nb)),
-            np.zeros(nb), np.zeros((6, n)), np.zeros((nb, n)), np.zeros(n, np.int64),
+            np.zeros(nb), np.zeros((n, 6)), np.zeros((n, nb)), np.zeros(n, np.int64),
             np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros((n, p)),
             np.zeros(4 + 2 * l), np.zeros(n), np.zeros(n), np.zeros((K, 4)))
 
@@ -541,23 +542,28 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
                 FI[i, 11 + 3 * c] = db2 * f
         # cumulative integrals from the joint end, one row per node: CI[i] = [ρ, ρ̇, ρ̈⁰, Ξ]
         # (Ξ_c at columns 9 + 3c ..), the running end values (ρ_E, Ξ_E, ...) in CI[K]
+        # (the six points of a panel written out, ``POINTS_PER_PANEL``: the loop over the
+        # columns then vectorises, each sum in the points' order as in the lanes)
         L = 9 + 3 * N
+        CK = CI[K]
         for col in range(L):
-            CI[K, col] = 0.0
+            CK[col] = 0.0
         for p_ in range(P):
             b0 = p_ * G
+            F0, F1, F2, F3, F4, F5 = (FI[b0], FI[b0 + 1], FI[b0 + 2], FI[b0 + 3], FI[b0 + 4],
+                                      FI[b0 + 5])
             for gg_ in range(G):
-                i = b0 + gg_
+                Ci = CI[b0 + gg_]
+                Qg = Qm[j, gg_]
+                q0, q1, q2, q3, q4, q5 = Qg[0], Qg[1], Qg[2], Qg[3], Qg[4], Qg[5]
                 for col in range(L):
-                    CI[i, col] = CI[K, col]
-                for kk in range(G):
-                    q_ = Qm[j, gg_, kk]
-                    for col in range(L):
-                        CI[i, col] += q_ * FI[b0 + kk, col]
-            for kk in range(G):
-                f = Fw[j, kk]
-                for col in range(L):
-                    CI[K, col] += f * FI[b0 + kk, col]
+                    Ci[col] = (((((CK[col] + q0 * F0[col]) + q1 * F1[col]) + q2 * F2[col])
+                                + q3 * F3[col]) + q4 * F4[col]) + q5 * F5[col]
+            Fg = Fw[j]
+            q0, q1, q2, q3, q4, q5 = Fg[0], Fg[1], Fg[2], Fg[3], Fg[4], Fg[5]
+            for col in range(L):
+                CK[col] = (((((CK[col] + q0 * F0[col]) + q1 * F1[col]) + q2 * F2[col])
+                            + q3 * F3[col]) + q4 * F4[col]) + q5 * F5[col]
         for k in range(3):
             cum[k] = CI[K, k]
             cumd[k] = CI[K, 3 + k]
@@ -657,36 +663,34 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
                     or Jw[1, a] != 0.0 or Jw[2, a] != 0.0):
                 act[na] = a
                 for k in range(3):
-                    Zr[k, na] = R[0, k] * JP[0, a] + R[1, k] * JP[1, a] + R[2, k] * JP[2, a]
-                    Zr[3 + k, na] = R[0, k] * Jw[0, a] + R[1, k] * Jw[1, a] + R[2, k] * Jw[2, a]
+                    Zr[na, k] = R[0, k] * JP[0, a] + R[1, k] * JP[1, a] + R[2, k] * JP[2, a]
+                    Zr[na, 3 + k] = R[0, k] * Jw[0, a] + R[1, k] * Jw[1, a] + R[2, k] * Jw[2, a]
                 na += 1
+        # (Yz[ia] = column ia of 𝕄 Z, each sum over r in order from 0.0; the 6 × 6 block of 𝕄
+        # is symmetric, so its rows 0-5 serve every s; Zr[ia], Z's column ia, read once)
+        M0, M1, M2, M3, M4, M5 = MM[0], MM[1], MM[2], MM[3], MM[4], MM[5]
         for ia in range(na):
-            for s in range(6):
-                acc = 0.0
-                for r in range(6):
-                    acc += MM[s, r] * Zr[r, ia]
-                Yz[s, ia] = acc
-            for c in range(N):
-                acc = 0.0
-                for r in range(6):
-                    acc += MM[r, 6 + c] * Zr[r, ia]
-                Yz[6 + c, ia] = acc
+            Zi = Zr[ia]
+            z0, z1, z2, z3, z4, z5 = Zi[0], Zi[1], Zi[2], Zi[3], Zi[4], Zi[5]
+            Yi = Yz[ia]
+            for s in range(nb):
+                Yi[s] = (((((0.0 + M0[s] * z0) + M1[s] * z1) + M2[s] * z2) + M3[s] * z3)
+                         + M4[s] * z4) + M5[s] * z5
         for ia in range(na):
             a = act[ia]
+            Zi = Zr[ia]
+            z0, z1, z2, z3, z4, z5 = Zi[0], Zi[1], Zi[2], Zi[3], Zi[4], Zi[5]
             for ib in range(na):
-                acc = 0.0
-                for r in range(6):
-                    acc += Zr[r, ia] * Yz[r, ib]
-                M[a, act[ib]] += acc
-            acc = 0.0
-            for r in range(6):
-                acc += Zr[r, ia] * gg[r]
-            Gv[a] += acc
+                Yb = Yz[ib]
+                M[a, act[ib]] += (((((0.0 + z0 * Yb[0]) + z1 * Yb[1]) + z2 * Yb[2]) + z3 * Yb[3])
+                                  + z4 * Yb[4]) + z5 * Yb[5]
+            Gv[a] += (((((0.0 + z0 * gg[0]) + z1 * gg[1]) + z2 * gg[2]) + z3 * gg[3])
+                      + z4 * gg[4]) + z5 * gg[5]
         for c in range(N):
             q = o + c
             for ib in range(na):
                 b = act[ib]
-                v = Yz[6 + c, ib]
+                v = Yz[ib, 6 + c]
                 M[q, b] += v
                 M[b, q] += v
             M[q, q] += MM[6 + c, 6 + c]
