@@ -363,7 +363,8 @@ def _workspace(n, l, K, Nm, p):
             np.zeros((K, L)), np.zeros((K + 1, L)), np.zeros((nb, nb)),
             np.zeros(nb), np.zeros((n, 6)), np.zeros((n, nb)), np.zeros(n, np.int64),
             np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros((n, p)),
-            np.zeros(4 + 2 * l), np.zeros(n), np.zeros(n), np.zeros((K, 4)))
+            np.zeros(4 + 2 * l), np.zeros(n), np.zeros(n), np.zeros((K, 4)),
+            np.zeros((K + 1, 3)))
 
 
 def _copy_frame(R0, w0, J0, a0, R1, w1, J1, a1):
@@ -383,7 +384,7 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
     ``ws``: ``_workspace`` (overwritten)."""
     (Ny, Nz, qoff, thi, dPy, dPz, wts, Qm, Fw, cAB, cAE, cBB, cBE, phiBy, phiBz, Km, Cm,
      cG, cpsi, jrows, jcoef) = arrs
-    (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, _M, _G, _B, _o, _r, _z, AN) = ws
+    (V3, R3, J3, FI, CI, MM, gg, Zr, Yz, act, Jv, _M, _G, _B, _o, _r, _z, AN, Fn) = ws
     K = P * G
     p = Bm.shape[1]
     for a in range(n):
@@ -606,6 +607,7 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             a1 += 2.0 * (wl2 * rd0 - wl0 * rd2)
             a2 += 2.0 * (wl0 * rd1 - wl1 * rd0)
             f0, f1, f2 = wi * a0, wi * a1, wi * a2
+            Fn[i, 0], Fn[i, 1], Fn[i, 2] = f0, f1, f2
             ms += wi
             S0 += wi * r0
             S1 += wi * r1
@@ -622,19 +624,46 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             T0 += r1 * f2 - r2 * f1
             T1 += r2 * f0 - r0 * f2
             T2 += r0 * f1 - r1 * f0
-            for c in range(N):
-                x0, x1, x2 = CI[i, 9 + 3 * c], CI[i, 10 + 3 * c], CI[i, 11 + 3 * c]
-                q = 6 + c
-                MM[0, q] += wi * x0
-                MM[1, q] += wi * x1
-                MM[2, q] += wi * x2
-                MM[3, q] += wi * (r1 * x2 - r2 * x1)
-                MM[4, q] += wi * (r2 * x0 - r0 * x2)
-                MM[5, q] += wi * (r0 * x1 - r1 * x0)
-                gg[q] += x0 * f0 + x1 * f1 + x2 * f2
-                for d in range(c, N):
-                    MM[q, 6 + d] += wi * (x0 * CI[i, 9 + 3 * d] + x1 * CI[i, 10 + 3 * d]
-                                          + x2 * CI[i, 11 + 3 * d])
+        # the modal columns, one mode (and three partners) at a time over the nodes: the sums
+        # in registers, each over the nodes in order from 0.0 (as the lanes sum them)
+        for c in range(N):
+            c0, c1, c2 = 9 + 3 * c, 10 + 3 * c, 11 + 3 * c
+            m0 = m1 = m2 = m3 = m4 = m5 = g_ = 0.0
+            for i in range(n_nodes):
+                wi = wts[j, i] if i < K else mp
+                r0, r1, r2 = CI[i, 0], CI[i, 1], CI[i, 2]
+                x0, x1, x2 = CI[i, c0], CI[i, c1], CI[i, c2]
+                m0 += wi * x0
+                m1 += wi * x1
+                m2 += wi * x2
+                m3 += wi * (r1 * x2 - r2 * x1)
+                m4 += wi * (r2 * x0 - r0 * x2)
+                m5 += wi * (r0 * x1 - r1 * x0)
+                g_ += x0 * Fn[i, 0] + x1 * Fn[i, 1] + x2 * Fn[i, 2]
+            q = 6 + c
+            MM[0, q], MM[1, q], MM[2, q], MM[3, q], MM[4, q], MM[5, q] = m0, m1, m2, m3, m4, m5
+            gg[q] = g_
+            d = c
+            while d + 2 < N:
+                e0, e1, e2 = 9 + 3 * d, 12 + 3 * d, 15 + 3 * d
+                m0 = m1 = m2 = 0.0
+                for i in range(n_nodes):
+                    wi = wts[j, i] if i < K else mp
+                    x0, x1, x2 = CI[i, c0], CI[i, c1], CI[i, c2]
+                    m0 += wi * (x0 * CI[i, e0] + x1 * CI[i, e0 + 1] + x2 * CI[i, e0 + 2])
+                    m1 += wi * (x0 * CI[i, e1] + x1 * CI[i, e1 + 1] + x2 * CI[i, e1 + 2])
+                    m2 += wi * (x0 * CI[i, e2] + x1 * CI[i, e2 + 1] + x2 * CI[i, e2 + 2])
+                MM[q, 6 + d], MM[q, 7 + d], MM[q, 8 + d] = m0, m1, m2
+                d += 3
+            while d < N:
+                e0 = 9 + 3 * d
+                m0 = 0.0
+                for i in range(n_nodes):
+                    wi = wts[j, i] if i < K else mp
+                    m0 += wi * (CI[i, c0] * CI[i, e0] + CI[i, c1] * CI[i, e0 + 1]
+                                + CI[i, c2] * CI[i, e0 + 2])
+                MM[q, 6 + d] = m0
+                d += 1
         # the 6 × 6 block: m I, −[S]×, Σ w (|ρ|² I − ρρᵀ)
         for a in range(6):
             for b in range(6):
