@@ -84,6 +84,29 @@ def test_fast_kernel_equals_reference(key):
         got["M"], np.swapaxes(got["M"], 1, 2)) < 1e-14
 
 
+def test_workspace_carries_nothing_between_calls():
+    """A thread's scratch (``chain_nl._scratch``) serves every chain of its sizes: ``_case``
+    writes every entry it reads.  Terms and accelerations in a workspace filled with NaN
+    equal those in a fresh one bit for bit, for two chains of the same sizes."""
+    for key in ("exact-constrained-clamped", "second-order-free-pinned"):
+        m, _ = _chain(*OPTIONS[key])
+        y, yd = _states(m, 5, 3)
+        T = np.random.default_rng(4).normal(size=(5, m.n_joints))
+        fresh = nl.evaluate(m, y, yd)
+        acc, pw = nl.accelerations(m, y, yd, T)
+        ws = nl._SCRATCH.sets[(m.n, m.n_links, m.panels * m.points,
+                               m.dPy.shape[2] + m.dPz.shape[2], m.n_joints)]
+        for a in ws:
+            a.fill(0 if a.dtype.kind == "i" else np.nan)
+        again = nl.evaluate(m, y, yd)
+        for k in ("M", "G", "B", "gravity", "end", "tip_deflection", "tip_deflection_out"):
+            assert np.array_equal(again[k], fresh[k]), k
+        for a in ws:
+            a.fill(0 if a.dtype.kind == "i" else np.nan)
+        acc2, pw2 = nl.accelerations(m, y, yd, T)
+        assert np.array_equal(acc2, acc) and np.array_equal(pw2, pw)
+
+
 @pytest.mark.parametrize("key", ["exact-constrained-clamped", "second-order-free-pinned",
                                  "planar-vertical-out-of-plane-no-payload"])
 def test_accelerations_equal_reference(key):

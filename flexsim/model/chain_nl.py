@@ -60,6 +60,7 @@ one compiled call (``NLChainPlant.integrate``, ``simulate_chain.run_plant_batch`
 from __future__ import annotations
 
 import functools
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -356,7 +357,10 @@ def _rot_step(R, w, Jw, aw, axis, sgn, ang, rate, cvec):
 #   components of the tangent's partials, identically zero, skipped.
 
 def _workspace(n, l, K, Nm, p):
-    """Scratch arrays of ``_case`` / ``_accel_case`` (one set per thread, reused)."""
+    """Scratch arrays of ``_case`` / ``_accel_case`` (one set per thread, reused; numpy, made
+    in Python: a compiled allocator would be one more kernel to compile on a cold cache,
+    ~0.5-0.9 s).  Every entry ``_case`` reads it writes first, so a set serves any chain of
+    its sizes (as it serves every case and stage of a batch)."""
     nb = 6 + Nm
     L = 9 + 3 * Nm
     return (np.zeros((23, 3)), np.zeros((4, 3, 3)), np.zeros((5, 3, n)),
@@ -365,6 +369,22 @@ def _workspace(n, l, K, Nm, p):
             np.zeros((3, n)), np.zeros((n, n)), np.zeros(n), np.zeros((n, p)),
             np.zeros(4 + 2 * l), np.zeros(n), np.zeros(n), np.zeros((K, 4)),
             np.zeros((K + 1, 3)))
+
+
+_SCRATCH = threading.local()
+
+
+def _scratch(n, l, K, Nm, p) -> tuple:
+    """This thread's ``_workspace`` of these sizes, made once (a batch of terms, an
+    accelerations call of a stepped run: one per stage)."""
+    sets = getattr(_SCRATCH, "sets", None)
+    if sets is None or len(sets) > 32:
+        sets = _SCRATCH.sets = {}
+    key = (n, l, K, Nm, p)
+    ws = sets.get(key)
+    if ws is None:
+        ws = sets[key] = _workspace(n, l, K, Nm, p)
+    return ws
 
 
 def _copy_frame(R0, w0, J0, a0, R1, w1, J1, a1):
@@ -832,17 +852,16 @@ def _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, T,
     return pw
 
 
-def _terms(scal, arrs, mode, Y, YD, T, Fx, Ms, Gs, Bs, outs, Acc, Pw):
+def _terms(scal, arrs, mode, Y, YD, T, Fx, Ms, Gs, Bs, outs, Acc, Pw, ws):
     """One entry for the terms of a batch (numba links and re-optimises ``_case`` into every
-    entry that calls it: seconds of a cold compile each), serial, one workspace:
+    entry that calls it: seconds of a cold compile each), serial, in one workspace ws
+(``_scratch``):
 
     mode 0  M, G, B and the outputs of every case into Ms, Gs, Bs, outs      (``_batch``)
     mode 1  ÿ (B, n) = M⁻¹ (B T + F_x − G) into Acc and the power (B T + F_x)ᵀ ẏ
             into Pw                                                          (``_accel_batch``)
     """
     n, l, base, exact, constrained, g, P, G, mp, Jp = scal
-    p = Bs.shape[2] if mode == 0 else T.shape[1]
-    ws = _workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p)
     for b in range(Y.shape[0]):
         if mode == 0:
             _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b], YD[b], Ms[b],
@@ -858,14 +877,16 @@ _E1, _E2, _E3 = np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0, 0))   # unused ar
 def _batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, Ms, Gs, Bs, outs):
     """M, G, B and the outputs of every case (``_terms`` mode 0)."""
     _terms((n, l, base, exact, constrained, g, P, G, mp, Jp), arrs, 0, Y, YD, _E2, _E2, Ms, Gs,
-           Bs, outs, _E2, _E1)
+           Bs, outs, _E2, _E1, _scratch(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2],
+                                        Bs.shape[2]))
 
 
 def _accel_batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, T, Fx, Acc,
                  Pw):
     """ÿ (B, n) = M⁻¹ (B T + F_x − G) and the power (B T + F_x)ᵀ ẏ (``_terms`` mode 1)."""
     _terms((n, l, base, exact, constrained, g, P, G, mp, Jp), arrs, 1, Y, YD, T, Fx, _E3, _E2,
-           _E3, _E2, Acc, Pw)
+           _E3, _E2, Acc, Pw, _scratch(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2],
+                                       T.shape[1]))
 
 
 #: M ÿ = r by Cholesky (``flexsim.model.cholesky``)
@@ -874,7 +895,6 @@ _solve_spd = solve_spd
 _cross = njit(cache=True, inline="always")(_cross)
 _rot_step = njit(cache=True, **BORROWED)(_rot_step)
 _copy_frame = njit(cache=True, inline="always")(_copy_frame)
-_workspace = njit(cache=True)(_workspace)
 _case = njit(cache=True, **BORROWED)(_case)
 # inlined into its two callers: one library less that links (and LLVM re-optimises) the
 # whole of ``_case`` (~5 s of a cold compile each)
@@ -882,7 +902,7 @@ _accel_case = njit(cache=True, inline="always")(_accel_case)
 # serial: every compiled caller links (and LLVM re-optimises) the whole of ``_case``, so
 # each one costs seconds of compile on a cold cache; threads only in ``integrate``, which
 # runs chunks of cases of its one serial compile on them (``kernel_policy.run_cases``)
-_terms = njit(cache=True)(_terms)
+_terms = njit(cache=True, **BORROWED)(_terms)
 
 #: batches smaller than this run serially (``kernel_policy.use_parallel``)
 PARALLEL_MIN_CASES = 32
