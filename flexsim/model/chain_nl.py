@@ -594,12 +594,9 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
             wl[k] = R[0, k] * w[0] + R[1, k] * w[1] + R[2, k] * w[2]
             awl[k] = R[0, k] * aw[0] + R[1, k] * aw[1] + R[2, k] * aw[2]
             aPl[k] = R[0, k] * aP[0] + R[1, k] * aP[1] + R[2, k] * aP[2]
-        # the moments of the nodes (the payload the last node of the last link)
+        # the moments of the nodes (the payload the last node of the last link); every entry
+        # of 𝕄 and g read below is assigned (the modal block's lower triangle is not read)
         nb = 6 + N
-        for a in range(6, nb):
-            gg[a] = 0.0
-            for b in range(nb):
-                MM[b, a] = 0.0
         last = j == l - 1
         n_nodes = K + 1 if (last and mp > 0.0) else K
         ms = 0.0
