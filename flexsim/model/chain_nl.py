@@ -374,16 +374,18 @@ def _workspace(n, l, K, Nm, p):
 _SCRATCH = threading.local()
 
 
-def _scratch(n, l, K, Nm, p) -> tuple:
-    """This thread's ``_workspace`` of these sizes, made once (a batch of terms, an
+def _scratch(scal: tuple, arrs: tuple, p: int) -> tuple:
+    """This thread's ``_workspace`` for the chain of ``scal``, ``arrs`` (``_scal``,
+    ``_constants``) with p joint torques, made once per sizes (a batch of terms, an
     accelerations call of a stepped run: one per stage)."""
+    n, l, P, G = scal[0], scal[1], scal[6], scal[7]
+    key = (n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p)
     sets = getattr(_SCRATCH, "sets", None)
     if sets is None or len(sets) > 32:
         sets = _SCRATCH.sets = {}
-    key = (n, l, K, Nm, p)
     ws = sets.get(key)
     if ws is None:
-        ws = sets[key] = _workspace(n, l, K, Nm, p)
+        ws = sets[key] = _workspace(*key)
     return ws
 
 
@@ -852,7 +854,7 @@ def _accel_case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, T,
 def _terms(scal, arrs, mode, Y, YD, T, Fx, Ms, Gs, Bs, outs, Acc, Pw, ws):
     """One entry for the terms of a batch (numba links and re-optimises ``_case`` into every
     entry that calls it: seconds of a cold compile each), serial, in one workspace ws
-(``_scratch``):
+    (``_scratch``):
 
     mode 0  M, G, B and the outputs of every case into Ms, Gs, Bs, outs      (``_batch``)
     mode 1  ÿ (B, n) = M⁻¹ (B T + F_x − G) into Acc and the power (B T + F_x)ᵀ ẏ
@@ -873,17 +875,17 @@ _E1, _E2, _E3 = np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0, 0))   # unused ar
 
 def _batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, Ms, Gs, Bs, outs):
     """M, G, B and the outputs of every case (``_terms`` mode 0)."""
-    _terms((n, l, base, exact, constrained, g, P, G, mp, Jp), arrs, 0, Y, YD, _E2, _E2, Ms, Gs,
-           Bs, outs, _E2, _E1, _scratch(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2],
-                                        Bs.shape[2]))
+    scal = (n, l, base, exact, constrained, g, P, G, mp, Jp)
+    _terms(scal, arrs, 0, Y, YD, _E2, _E2, Ms, Gs, Bs, outs, _E2, _E1,
+           _scratch(scal, arrs, Bs.shape[2]))
 
 
 def _accel_batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, T, Fx, Acc,
                  Pw):
     """ÿ (B, n) = M⁻¹ (B T + F_x − G) and the power (B T + F_x)ᵀ ẏ (``_terms`` mode 1)."""
-    _terms((n, l, base, exact, constrained, g, P, G, mp, Jp), arrs, 1, Y, YD, T, Fx, _E3, _E2,
-           _E3, _E2, Acc, Pw, _scratch(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2],
-                                       T.shape[1]))
+    scal = (n, l, base, exact, constrained, g, P, G, mp, Jp)
+    _terms(scal, arrs, 1, Y, YD, T, Fx, _E3, _E2, _E3, _E2, Acc, Pw,
+           _scratch(scal, arrs, T.shape[1]))
 
 
 #: M ÿ = r by Cholesky (``flexsim.model.cholesky``)
@@ -1055,13 +1057,13 @@ def _run(lo: int, hi: int, x0: np.ndarray, steps: tuple, profiles: tuple, scal: 
     packed as ``chain_numba.run_compiled(..., packed=True)`` passes them: steps = (dt,
     n_steps, re, chk, ca, cc, cb1, cb2), the six arrays of the profiles, scal =
     ``_scal``.  This wrapper (Python: one call per chunk, on its thread) allocates the
-    scratch; the compiled loops (``_run_cases``) count no references
-    (``kernel_policy.BORROWED``, as ``single_link_nl.run``)."""
-    n, l, base, exact, constrained, g, P, G, mp, Jp = scal
+    scratch (the workspace: this thread's, ``_scratch``); the compiled loops
+    (``_run_cases``) count no references (``kernel_policy.BORROWED``, as
+    ``single_link_nl.run``)."""
+    n = scal[0]
     S = x0.shape[1]
     p = profiles[0].shape[0]
-    _run_cases(lo, hi, x0, steps, profiles, scal, arrs, X, done,
-               _workspace(n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p),
+    _run_cases(lo, hi, x0, steps, profiles, scal, arrs, X, done, _scratch(scal, arrs, p),
                np.empty((4, S)), np.empty(n), np.empty(p), np.zeros(n))
 
 
