@@ -126,7 +126,8 @@ def test_accelerations_equal_reference(key):
         a_ref = np.linalg.solve(ref["M"][b], f - ref["G"][b])
         assert _rel(acc[b], a_ref) < 1e-10
         assert pw[b] == pytest.approx(f @ yd[b], rel=1e-12, abs=1e-12 * np.abs(f * yd[b]).sum())
-    # one case alone gives the same bits as inside a batch (workspaces are per chunk)
+    # one case alone gives the same bits as inside a batch (workspaces are per chunk; a
+    # batch of 40 calls _case by address from _terms, one case links it in _accel_rows)
     one, _ = nl.accelerations(m, y[7:8], yd[7:8], T[7:8], F[7:8])
     assert np.array_equal(one[0], acc[7])
     # a state that is not finite gives NaN accelerations, the other cases are untouched
