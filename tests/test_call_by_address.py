@@ -53,9 +53,9 @@ def test_the_caller_does_not_link_the_callee_in():
     X, y, out = np.ones((2, 3)), np.ones(3), np.empty((2, 3))
     call_by_address(_caller, _axpy, (1.0, y, y, y), 1.0, X, y, out)
     _direct(1.0, X, y, out)
-    (fn_sig,) = [s for s in _axpy.signatures if s[1].layout == "C"]
+    (fn_sig,) = [s for s in _axpy.signatures if s[2].layout == "C"]
     callee = _axpy.overloads[fn_sig].library
     (direct_sig,) = _direct.signatures
-    (caller_sig,) = [s for s in _caller.signatures if s[2].layout == "C"]
+    (caller_sig,) = [s for s in _caller.signatures if s[3].layout == "C"]
     assert callee in _direct.overloads[direct_sig].library._linking_libraries
     assert callee not in _caller.overloads[caller_sig].library._linking_libraries

@@ -94,8 +94,7 @@ def test_workspace_carries_nothing_between_calls():
         T = np.random.default_rng(4).normal(size=(5, m.n_joints))
         fresh = nl.evaluate(m, y, yd)
         acc, pw = nl.accelerations(m, y, yd, T)
-        ws = nl._SCRATCH.sets[(m.n, m.n_links, m.panels * m.points,
-                               m.dPy.shape[2] + m.dPz.shape[2], m.n_joints)]
+        ws = nl._scratch(nl._scal(m), nl._constants(m), m.n_joints)   # the set they used
         for a in ws:
             a.fill(0 if a.dtype.kind == "i" else np.nan)
         again = nl.evaluate(m, y, yd)

@@ -209,6 +209,27 @@ def test_planar_kernel_beyond_45_degrees_and_rigid(slope):
     assert _rel(a, a2) < 1e-12 and _rel(p, p2) < 1e-12
 
 
+@pytest.mark.parametrize("modes", [3, 0])
+def test_the_scratch_serves_any_link_of_its_sizes(modes):
+    """A thread's scratch (``single_link_nl.scratch``) is reused across calls and links of its
+    sizes: a workspace filled with NaN gives the bits of a fresh one, and a link without
+    modes (whose moments ``terms`` sums once per call) gives its own terms after another
+    rigid link of other mass (the moments are cleared per call)."""
+    from flexsim.model import single_link_nl as one
+
+    light, heavy = (_system(f"links.0.modes={modes}", "plane=vertical", "gravity=9.81",
+                            f"links.0.mass_per_length={mass}").nl for mass in (2.0, 6.0))
+    y, yd = _states(light, 4, 9)
+    fresh = [nl.evaluate(m, y, yd) for m in (light, heavy)]
+    for a in one.scratch(nl._planar(light)[0]):
+        a.fill(np.nan)
+    for m, ref in zip((light, heavy, light), fresh + fresh[:1]):
+        again = nl.evaluate(m, y, yd)
+        for k in ("M", "G", "B", "gravity", "end", "tip_deflection"):
+            assert np.array_equal(again[k], ref[k]), k
+    assert not np.array_equal(fresh[0]["M"], fresh[1]["M"])
+
+
 @pytest.mark.parametrize("sets, steps, every", [((), 40, 3), (("plane=vertical", "gravity=9.81",
                                                                "payload.mass=1.5"), 41, 1)])
 def test_records_made_by_the_integration_equal_those_of_the_states(sets, steps, every):

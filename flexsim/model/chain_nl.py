@@ -60,7 +60,6 @@ one compiled call (``NLChainPlant.integrate``, ``simulate_chain.run_plant_batch`
 from __future__ import annotations
 
 import functools
-import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,7 +68,13 @@ from numba import njit
 from flexsim.model.beam import BeamModes, pair_index, unit_panel_data
 from flexsim.model.chain_numba import _joint_torques
 from flexsim.model.cholesky import solve_spd
-from flexsim.model.kernel_policy import BORROWED, c_array, call_by_address, not_cached
+from flexsim.model.kernel_policy import (
+    BORROWED,
+    c_array,
+    call_by_address,
+    not_cached,
+    thread_scratch,
+)
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 from flexsim.model.linalg import eigvalsh_pair
 from flexsim.model.rk4_numba import record_and_check, rk4_stage
@@ -371,22 +376,11 @@ def _workspace(n, l, K, Nm, p):
             np.zeros((K + 1, 3)))
 
 
-_SCRATCH = threading.local()
-
-
 def _scratch(scal: tuple, arrs: tuple, p: int) -> tuple:
     """This thread's ``_workspace`` for the chain of ``scal``, ``arrs`` (``_scal``,
-    ``_constants``) with p joint torques, made once per sizes (a batch of terms, an
-    accelerations call of a stepped run: one per stage)."""
+    ``_constants``) with p joint torques (``kernel_policy.thread_scratch``)."""
     n, l, P, G = scal[0], scal[1], scal[6], scal[7]
-    key = (n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p)
-    sets = getattr(_SCRATCH, "sets", None)
-    if sets is None or len(sets) > 32:
-        sets = _SCRATCH.sets = {}
-    ws = sets.get(key)
-    if ws is None:
-        ws = sets[key] = _workspace(*key)
-    return ws
+    return thread_scratch((n, l, P * G, arrs[4].shape[2] + arrs[5].shape[2], p), _workspace)
 
 
 def _copy_frame(R0, w0, J0, a0, R1, w1, J1, a1):
@@ -1307,5 +1301,6 @@ def first_use_compiles(stepped: bool = False, planar: bool = False) -> bool:
     if planar:
         from flexsim.model import single_link_nl as one
 
-        return not_cached(one.accel_batch if stepped else one._run_cases)
+        return not_cached(one.terms, one.terms_batch,
+                          one._accel_rows if stepped else one._run_cases)
     return not_cached(_case, _terms, *((_accel_rows,) if stepped else (_run_cases,)))

@@ -104,6 +104,22 @@ def c_array(a) -> np.ndarray:
     return np.array(a, dtype=np.float64, order="C")
 
 
+_SCRATCH = threading.local()
+
+
+def thread_scratch(key: tuple, make):
+    """This thread's scratch arrays ``make(*key)`` for the sizes ``key``, made once (a batch
+    of terms, the accelerations of a stepped run's every stage); the kernels that use one
+    write every entry they read first, so a set serves any model of its sizes."""
+    sets = getattr(_SCRATCH, "sets", None)
+    if sets is None or len(sets) > 32:
+        sets = _SCRATCH.sets = {}
+    ws = sets.get((make, key))
+    if ws is None:
+        ws = sets[(make, key)] = make(*key)
+    return ws
+
+
 #: the compiled entries of ``call_by_address``, by caller, callee and argument fingerprints
 _ENTRIES: dict = {}
 

@@ -47,7 +47,7 @@ from numba import njit
 
 from flexsim.model.chain_numba import CHUNK, step_torques
 from flexsim.model.cholesky import solve_spd
-from flexsim.model.kernel_policy import BORROWED
+from flexsim.model.kernel_policy import BORROWED, call_by_address, thread_scratch
 from flexsim.model.rk4_numba import record_and_check, rk4_stage
 
 #: Gauss points per quadrature panel (``chain_nl.POINTS_PER_PANEL``): the cumulative
@@ -81,17 +81,33 @@ def constants(N: int, exact: bool, gravity: float, panels: int, points: int,
     return scal, (f(np.asarray(dP, float).T), f(w), f(Qm), f(Fw), f(sB), f(sE), f(phiB), f(K), f(C))
 
 
-@njit(cache=True)
-def workspace(N, K):
+def workspace(N: int, K: int) -> tuple:
     """Scratch of ``terms``: the tangent field F (4+2N, K) = [d, d̈⁰, ∂d/∂q] at the nodes,
     its integrals C (4+2N, K+1) = [ρ, ρ̈⁰, Ξ] (the end E in column K), and M, G, B, outputs,
     rhs of one case, and per node ρ̇ and the inertia forces w a⁰ (4, K+1); the last (4,), for
     a link without modes (a rigid arm: its integrals are constant): whether they are made,
-    and its first moments Σ w ρ and its inertia Σ w |ρ|² about the pin."""
+    and its first moments Σ w ρ and its inertia Σ w |ρ|² about the pin.  numpy, made in
+    Python (a compiled allocator was one more kernel to compile on a cold cache, ~0.5 s),
+    one set per thread and sizes (``scratch``): ``terms`` writes every entry it reads."""
     L = 4 + 2 * N
     n = 1 + N
     return (np.zeros((L, K)), np.zeros((L, K + 1)), np.zeros((n, n)), np.zeros(n),
             np.zeros((n, 1)), np.zeros(6), np.zeros(n), np.zeros((4, K + 1)), np.zeros(4))
+
+
+def scratch(scal: tuple) -> tuple:
+    """This thread's ``workspace`` for the link of ``scal`` (``constants``), its rigid-link
+    moments cleared (``ws[8]``): ``terms`` of a link without modes sums them once per call of
+    a compiled entry (a run, a batch), for the link it is given."""
+    ws = thread_scratch((scal[0], scal[3] * scal[4]), workspace)
+    ws[8][:] = 0.0
+    return ws
+
+
+def _like(scal: tuple, arrs: tuple, ws: tuple) -> tuple:
+    """Values of the types of ``terms``' arguments as its compiled callers pass them (the
+    workspace's own rows): ``kernel_policy.call_by_address``'s ``like``."""
+    return (scal, arrs, ws[3], ws[3], ws[2], ws[3], ws[4], ws[5], ws)
 
 
 #: fdlibm's minimax coefficients of sin and cos on [-π/4, π/4] (``__kernel_sin``,
@@ -371,20 +387,20 @@ def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
     out[5] = 0.0
 
 
-@njit(cache=True)
-def terms_batch(scal, arrs, x0, X, O):
+@njit(cache=True, **BORROWED)
+def terms_batch(case, scal, arrs, x0, X, O, ws):
     """``terms`` of the states x0 (B, 2n+1) into X (B, n²+2n+6) = [M, G, B, out] and, unless
     O is empty, their log values into O (1, B, ``N_RECORD``) (``_record``, as ``run`` makes
     them: the same bits).  Its own small entry: the first ``flexsim run`` of a build that
     only needs a mass matrix (the start's check, a closed loop, an estimate's variant)
-    compiles ~2 s, not ``run``'s 12 s."""
+    compiles ~1 s more than ``terms``, not ``run``'s 12 s; ``case`` ``terms``, called by
+    address (``kernel_policy.call_by_address``: not linked in), ws ``scratch``."""
     B = x0.shape[0]
     n = (x0.shape[1] - 1) // 2
-    ws = workspace(scal[0], scal[3] * scal[4])
     M, Gv, Bm, out = ws[2], ws[3], ws[4], ws[5]
     want = O.shape[0] == 1 and O.shape[1] == B
     for b in range(B):
-        terms(scal, arrs, x0[b, :n], x0[b, n:2 * n], M, Gv, Bm, out, ws)
+        case(scal, arrs, x0[b, :n], x0[b, n:2 * n], M, Gv, Bm, out, ws)
         k = 0
         for a in range(n):
             for c in range(n):
@@ -408,7 +424,8 @@ def batch(scal, arrs, Y, YD, Ms, Gs, Bs, outs, recs=None):
     x0[:, n:2 * n] = YD
     X = np.empty((B, n * n + 2 * n + 6))
     O = np.empty((1, B, N_RECORD)) if recs is not None else np.empty((0, 0, N_RECORD))
-    terms_batch(scal, arrs, x0, X, O)
+    ws = scratch(scal)
+    call_by_address(terms_batch, terms, _like(scal, arrs, ws), scal, arrs, x0, X, O, ws)
     Ms[:] = X[:, :n * n].reshape(B, n, n)
     Gs[:] = X[:, n * n:n * n + n]
     Bs[:] = X[:, n * n + n:n * n + 2 * n].reshape(B, n, 1)
@@ -457,11 +474,11 @@ def _record(M, out, yd, O, r, b):
 
 
 @njit(inline="always")
-def _accel(scal, arrs, y, yd, T0, Fx, acc, ws, O, r, b):
+def _accel(case, scal, arrs, y, yd, T0, Fx, acc, ws, O, r, b):
     """ÿ = M⁻¹ (B T + F_x − G) into acc for one state; returns the power (B T + F_x)ᵀ ẏ.
-    With r >= 0 the state's log values into O[r, b] (``_record``)."""
+    With r >= 0 the state's log values into O[r, b] (``_record``).  ``case``: ``terms``."""
     M, Gv, Bm, out, rhs = ws[2], ws[3], ws[4], ws[5], ws[6]
-    terms(scal, arrs, y, yd, M, Gv, Bm, out, ws)
+    case(scal, arrs, y, yd, M, Gv, Bm, out, ws)
     if r >= 0:
         _record(M, out, yd, O, r, b)
     pw = 0.0
@@ -473,13 +490,20 @@ def _accel(scal, arrs, y, yd, T0, Fx, acc, ws, O, r, b):
     return pw
 
 
-@njit(cache=True)
 def accel_batch(scal, arrs, Y, YD, T, Fx, Acc, Pw):
-    """ÿ (B, n) and the input power (B,) of every state (serial)."""
-    ws = workspace(scal[0], scal[3] * scal[4])
-    O = np.empty((0, 0, N_RECORD))
+    """ÿ (B, n) and the input power (B,) of every state (serial; ``_accel_rows``)."""
+    _accel_rows(scal, arrs, Y, YD, T, Fx, Acc, Pw, scratch(scal), _NO_RECORDS)
+
+
+_NO_RECORDS = np.empty((0, 0, N_RECORD))
+
+
+@njit(cache=True, **BORROWED)
+def _accel_rows(scal, arrs, Y, YD, T, Fx, Acc, Pw, ws, O):
+    """``accel_batch``'s loop: ``terms`` linked in (a stepped run calls it per stage, where
+    ``kernel_policy.call_by_address``'s ~10-50 µs a call would count)."""
     for b in range(Y.shape[0]):
-        Pw[b] = _accel(scal, arrs, Y[b], YD[b], T[b, 0], Fx[b], Acc[b], ws, O, -1, b)
+        Pw[b] = _accel(terms, scal, arrs, Y[b], YD[b], T[b, 0], Fx[b], Acc[b], ws, O, -1, b)
 
 
 def run(lo: int, hi: int, x0: np.ndarray, steps: tuple, profiles: tuple, scal: tuple,
@@ -501,16 +525,19 @@ def run(lo: int, hi: int, x0: np.ndarray, steps: tuple, profiles: tuple, scal: t
     kernel re-optimises the code it links): not taken."""
     S = x0.shape[1]
     n = (S - 1) // 2
-    _run_cases(lo, hi, x0, steps, profiles, scal, arrs, O, X, done,
-               workspace(scal[0], scal[3] * scal[4]), np.empty((4, S)), np.empty(n),
-               np.empty((1, CHUNK, 4)), np.zeros(n))
+    ws = scratch(scal)
+    call_by_address(_run_cases, terms, _like(scal, arrs, ws), lo, hi, x0, steps, profiles,
+                    scal, arrs, O, X, done, ws, np.empty((4, S)), np.empty(n),
+                    np.empty((1, CHUNK, 4)), np.zeros(n))
 
 
 @njit(cache=True, nogil=True, **BORROWED)
-def _run_cases(lo, hi, x0, steps, profiles, scal, arrs, O, X, done, ws, buf, ydd, TB, Fx):
+def _run_cases(case, lo, hi, x0, steps, profiles, scal, arrs, O, X, done, ws, buf, ydd, TB,
+               Fx):
     """``run``'s loops over the cases and steps, in its scratch: buf (4, S) the state, the
     stage state, the RK4 sum and the stage derivative; ydd (n,), TB (1, ``CHUNK``, 4) the
-    stage torques, Fx (n,) zero."""
+    stage torques, Fx (n,) zero; ``case`` ``terms``, called by address
+    (``kernel_policy.call_by_address``: not linked in)."""
     dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
     kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
     S = x0.shape[1]
@@ -531,8 +558,8 @@ def _run_cases(lo, hi, x0, steps, profiles, scal, arrs, O, X, done, ws, buf, ydd
                 xs[i] = x[i]
             for stg in range(4):
                 r = (s - 1) // re if want and stg == 0 and (s - 1) % re == 0 else -1
-                pw = _accel(scal, arrs, xs[:n], xs[n:2 * n], TB[0, (s - 1) % CHUNK, stg], Fx,
-                            ydd, ws, O, r, b)
+                pw = _accel(case, scal, arrs, xs[:n], xs[n:2 * n], TB[0, (s - 1) % CHUNK, stg],
+                            Fx, ydd, ws, O, r, b)
                 for i in range(n):
                     kb[i] = xs[n + i]
                     kb[n + i] = ydd[i]
@@ -542,5 +569,5 @@ def _run_cases(lo, hi, x0, steps, profiles, scal, arrs, O, X, done, ws, buf, ydd
                 break
         if want and done[b] % re == 0:   # the last record: no step after it
             M, Gv, Bm, out = ws[2], ws[3], ws[4], ws[5]
-            terms(scal, arrs, x[:n], x[n:2 * n], M, Gv, Bm, out, ws)
+            case(scal, arrs, x[:n], x[n:2 * n], M, Gv, Bm, out, ws)
             _record(M, out, x[n:2 * n], O, done[b] // re, b)
