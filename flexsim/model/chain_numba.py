@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from flexsim.model.cholesky import solve_spd  # M ÿ = r (shared with chain_nl)
-from flexsim.model.kernel_policy import BORROWED, c_array, not_cached, run_cases
+from flexsim.model.kernel_policy import BORROWED, c_array, call_by_address, not_cached, run_cases
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 from flexsim.model.profiles_numba import (
     KIND_NONE,
@@ -664,16 +664,37 @@ def _torque_records(t_rec, dt, kinds, PA, PT, tab_ptr, tab_t, tab_v, TAU):
             for j in range(TAU.shape[2]):
                 TAU[r, c, j] = TQ[j, c]
 
-@njit(cache=True, error_model="numpy", nogil=True)
-def _run(lo, hi, x0, steps, prof, inp, K, X, done):
+def _run(lo: int, hi: int, x0: np.ndarray, steps: tuple, prof: tuple, inp: tuple, K: tuple,
+         X: np.ndarray, done: np.ndarray) -> None:
     """rk4.integrate of chain.rhs for the cases lo <= b < hi, in order (``run_cases`` runs
     chunks of them on threads), records into X[:, b]; done[b] the steps.  Packed
     (``run_compiled``, ``packed=True``): steps = (dt, n_steps, re, chk, ca, cc, cb1, cb2),
     prof = the profiles of ``pack_inputs`` (kinds, PA, PT, tab_ptr, tab_t, tab_v), inp =
     ``_input_constants`` (B0, prow, slz, th0), K = the chain's constants (``_args``).
-    The case loop is inside this one entry, not a loop over a per-case kernel: numba links
-    and re-optimises every callee into each caller (a per-case callee cost 5.5 s of every
-    cold compile)."""
+    The compiled loops (``_run_cases``) call ``_case_ws`` by address
+    (``kernel_policy.call_by_address``: not linked in, ~2.5 s less of a cold compile)."""
+    call_by_address(_run_cases, _case_ws, _like(K, (x0.shape[1] - 1) // 2), lo, hi, x0, steps,
+                    prof, inp, K, X, done)
+
+
+def _like(K: tuple, n: int) -> tuple:
+    """Values of the types of ``_case_ws``'s arguments as ``_run_cases`` passes them (case 0's
+    constants, as ``_case_cst`` takes them; ``kernel_policy.call_by_address``'s ``like``)."""
+    (V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs,
+     w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
+     pay, Jp, Nmax) = K
+    y = np.empty(n)
+    cst = (V0[0], dv_ptr, dv_d, dv_t, dv_c, dv_v[0], qa_ptr, qa_a, qa_b, qa_v[0], KC[0], coef,
+           Ns, q0s, offs, w_ptr, w_idx, w_val[0], gw[0], k_ptr, k_idx, k_val[0], pair_i,
+           pair_j, theta, psi, g[0], q_lo, nq, pay[0], Jp[0], Nmax)
+    return (y, y, cst, np.empty((n, n)), y, _ws_for(y, V0[0], Ns, w_ptr, pair_i, psi))
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def _run_cases(case, lo, hi, x0, steps, prof, inp, K, X, done):
+    """``_run``'s loops; ``case`` ``_case_ws``.  The case loop is inside this one entry, not a
+    loop over a per-case kernel: numba links and re-optimises every callee into each caller
+    (a per-case callee cost 5.5 s of every cold compile)."""
     dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
     kinds, PA, PT, tab_ptr, tab_t, tab_v = prof
     B0, prow, slz, th0 = inp
@@ -726,7 +747,7 @@ def _run(lo, hi, x0, steps, prof, inp, K, X, done):
                     cz = np.cos(xs[th0])
                     for r in range(npsi):
                         F[prow[r]] -= cz * slzb[r] * Tq[0]
-                _case_ws(xs[:n], xs[n:2 * n], cst, M, G, ws)
+                case(xs[:n], xs[n:2 * n], cst, M, G, ws)
                 for i in range(n):
                     rr[i] = F[i] - G[i]
                 solve_spd(M, rr, ydd)
@@ -921,4 +942,4 @@ def first_use_compiles(stepped: bool = False) -> bool:
     """True when the paper's chain kernel of a run is not in numba's disk cache yet (a first
     run on this machine compiles it, ~10-30 s): the whole integration, or with ``stepped``
     the accelerations a Python-stepped run (a closed loop) calls."""
-    return not_cached(_terms if stepped else _run)
+    return not_cached(_case_ws, _terms if stepped else _run_cases)
