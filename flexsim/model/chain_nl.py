@@ -66,15 +66,10 @@ import numpy as np
 from numba import njit
 
 from flexsim.model.beam import BeamModes, pair_index, unit_panel_data
+from flexsim.model.by_address import address_by, call_at
 from flexsim.model.chain_numba import _joint_torques
 from flexsim.model.cholesky import solve_spd
-from flexsim.model.kernel_policy import (
-    BORROWED,
-    c_array,
-    call_by_address,
-    not_cached,
-    thread_scratch,
-)
+from flexsim.model.kernel_policy import BORROWED, c_array, not_cached, thread_scratch
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 from flexsim.model.linalg import eigvalsh_pair
 from flexsim.model.rk4_numba import record_and_check, rk4_stage
@@ -828,13 +823,13 @@ def _case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, B
                 Gv[a] += s * jrows[r, a]
 
 
-def _accel_case(case, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, T, Fx,
-                acc, ws):
+def _accel_case(addr, tok, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, T,
+                Fx, acc, ws):
     """ÿ = M⁻¹ (B T + F_x − G) into acc (n,) for one case; returns the power (B T + F_x)ᵀ ẏ.
-    ``case``: ``_case``, called by address
-    (``kernel_policy.call_by_address``)."""
+    ``_case`` called at addr, tok (``by_address``)."""
     M, Gv, Bm, out, rhs = ws[11], ws[12], ws[13], ws[14], ws[15]
-    case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, Bm, out, ws)
+    call_at(addr, tok, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, yd, M, Gv, Bm,
+            out, ws)
     p = T.shape[0]
     pw = 0.0
     for a in range(n):
@@ -847,9 +842,9 @@ def _accel_case(case, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, y, 
     return pw
 
 
-def _terms(case, scal, arrs, mode, Y, YD, T, Fx, Ms, Gs, Bs, outs, Acc, Pw, ws):
-    """One entry for the terms of a batch, serial, in one workspace ws (``_scratch``), ``case``
-    ``_case``, called by address (``kernel_policy.call_by_address``):
+def _terms(addr, tok, scal, arrs, mode, Y, YD, T, Fx, Ms, Gs, Bs, outs, Acc, Pw, ws):
+    """One entry for the terms of a batch, serial, in one workspace ws (``_scratch``),
+    ``_case`` called at addr, tok (``by_address``: not linked in):
 
     mode 0  M, G, B and the outputs of every case into Ms, Gs, Bs, outs      (``_batch``)
     mode 1  ÿ (B, n) = M⁻¹ (B T + F_x − G) into Acc and the power (B T + F_x)ᵀ ẏ
@@ -858,11 +853,11 @@ def _terms(case, scal, arrs, mode, Y, YD, T, Fx, Ms, Gs, Bs, outs, Acc, Pw, ws):
     n, l, base, exact, constrained, g, P, G, mp, Jp = scal
     for b in range(Y.shape[0]):
         if mode == 0:
-            case(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b], YD[b], Ms[b],
-                 Gs[b], Bs[b], outs[b], ws)
+            call_at(addr, tok, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b],
+                    YD[b], Ms[b], Gs[b], Bs[b], outs[b], ws)
         else:
-            Pw[b] = _accel_case(case, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b],
-                                YD[b], T[b], Fx[b], Acc[b], ws)
+            Pw[b] = _accel_case(addr, tok, n, l, base, exact, constrained, g, P, G, mp, Jp,
+                                arrs, Y[b], YD[b], T[b], Fx[b], Acc[b], ws)
 
 
 _E1, _E2, _E3 = np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0, 0))   # unused arrays of a mode
@@ -872,36 +867,17 @@ def _batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, Ms, Gs,
     """M, G, B and the outputs of every case (``_terms`` mode 0)."""
     scal = (n, l, base, exact, constrained, g, P, G, mp, Jp)
     ws = _scratch(scal, arrs, Bs.shape[2])
-    call_by_address(_terms, _case, _like(scal, arrs, ws), scal, arrs, 0, Y, YD, _E2, _E2, Ms,
-                    Gs, Bs, outs, _E2, _E1, ws)
-
-
-def _accel_rows(scal, arrs, Y, YD, T, Fx, Acc, Pw, ws):
-    """``_terms`` mode 1 with ``_case`` linked in: the entry of a few states at a time (a
-    stepped run's stages), where ``call_by_address``'s ~50 µs a call would count; compiled
-    only by the runs that step."""
-    n, l, base, exact, constrained, g, P, G, mp, Jp = scal
-    for b in range(Y.shape[0]):
-        Pw[b] = _accel_case(_case, n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y[b],
-                            YD[b], T[b], Fx[b], Acc[b], ws)
-
-
-#: batches of accelerations smaller than this run on ``_accel_rows``, the others on ``_terms``
-ROWS_MAX = 8
+    _terms(*_address(scal, arrs, ws), scal, arrs, 0, Y, YD, _E2, _E2, Ms, Gs, Bs, outs, _E2, _E1,
+           ws)
 
 
 def _accel_batch(n, l, base, exact, constrained, g, P, G, mp, Jp, arrs, Y, YD, T, Fx, Acc,
                  Pw):
-    """ÿ (B, n) = M⁻¹ (B T + F_x − G) and the power (B T + F_x)ᵀ ẏ (``_terms`` mode 1, or
-    ``_accel_rows`` for fewer than ``ROWS_MAX`` states: the same machine code of ``_case``,
-    the same bits)."""
+    """ÿ (B, n) = M⁻¹ (B T + F_x − G) and the power (B T + F_x)ᵀ ẏ (``_terms`` mode 1)."""
     scal = (n, l, base, exact, constrained, g, P, G, mp, Jp)
     ws = _scratch(scal, arrs, T.shape[1])
-    if Y.shape[0] < ROWS_MAX:
-        _accel_rows(scal, arrs, Y, YD, T, Fx, Acc, Pw, ws)
-    else:
-        call_by_address(_terms, _case, _like(scal, arrs, ws), scal, arrs, 1, Y, YD, T, Fx, _E3,
-                        _E2, _E3, _E2, Acc, Pw, ws)
+    _terms(*_address(scal, arrs, ws), scal, arrs, 1, Y, YD, T, Fx, _E3, _E2, _E3, _E2, Acc, Pw,
+           ws)
 
 
 #: M ÿ = r by Cholesky (``flexsim.model.cholesky``)
@@ -915,13 +891,14 @@ _accel_case = njit(cache=True, inline="always")(_accel_case)
 # serial; threads only in ``integrate``, which runs chunks of cases of its one serial
 # compile on them (``kernel_policy.run_cases``)
 _terms = njit(cache=True, **BORROWED)(_terms)
-_accel_rows = njit(cache=True, **BORROWED)(_accel_rows)
 
 
-def _like(scal: tuple, arrs: tuple, ws: tuple) -> tuple:
-    """Values of the types of ``_case``'s arguments as its compiled callers pass them (the
-    workspace's own rows: no allocation): ``kernel_policy.call_by_address``'s ``like``."""
-    return (*scal, arrs, ws[12], ws[12], ws[11], ws[12], ws[13], ws[14], ws)
+def _address(scal: tuple, arrs: tuple, ws: tuple) -> tuple[int, int]:
+    """``_case``'s address and type token (``by_address``) for the arguments its compiled
+    callers pass (the workspace's own rows as the values of their types), once per chain (by
+    the identity of its constants, ``_constants``)."""
+    return address_by(_case, arrs, lambda: (*scal, arrs, ws[12], ws[12], ws[11], ws[12], ws[13],
+                                            ws[14], ws))
 
 
 #: batches smaller than this run serially (``kernel_policy.use_parallel``)
@@ -1085,16 +1062,17 @@ def _run(lo: int, hi: int, x0: np.ndarray, steps: tuple, profiles: tuple, scal: 
     S = x0.shape[1]
     p = profiles[0].shape[0]
     ws = _scratch(scal, arrs, p)
-    call_by_address(_run_cases, _case, _like(scal, arrs, ws), lo, hi, x0, steps, profiles, scal,
-                    arrs, X, done, ws, np.empty((4, S)), np.empty(n), np.empty(p), np.zeros(n))
+    _run_cases(*_address(scal, arrs, ws), lo, hi, x0, steps, profiles, scal, arrs, X, done, ws,
+               np.empty((4, S)), np.empty(n), np.empty(p), np.zeros(n))
 
 
 @njit(cache=True, nogil=True, **BORROWED)
-def _run_cases(case, lo, hi, x0, steps, profiles, scal, arrs, X, done, ws, buf, ydd, Tq, Fx):
+def _run_cases(addr, tok, lo, hi, x0, steps, profiles, scal, arrs, X, done, ws, buf, ydd, Tq,
+               Fx):
     """rk4.integrate of the plant's dynamics for the cases lo <= b < hi, records into
     X[:, b]; done[b] the steps completed (``_run``'s loops, in its scratch: ws
     ``_workspace``, buf (4, S) the state, stage state, RK4 sum and stage derivative);
-    ``case`` ``_case``, called by address (``kernel_policy.call_by_address``)."""
+    ``_case`` called at addr, tok (``by_address``: not linked in)."""
     dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
     kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
     n, l, base, exact, constrained, g, P, G, mp, Jp = scal
@@ -1116,7 +1094,7 @@ def _run_cases(case, lo, hi, x0, steps, profiles, scal, arrs, X, done, ws, buf, 
             for stg in range(4):
                 ts = t if stg == 0 else (t + half if stg < 3 else t + dt)
                 _joint_torques(ci, ts, tm, kinds, PA, PT, tab_ptr, tab_t, tab_v, Tq)
-                pw = _accel_case(case, n, l, base, exact, constrained, g, P, G, mp, Jp,
+                pw = _accel_case(addr, tok, n, l, base, exact, constrained, g, P, G, mp, Jp,
                                  arrs, y_s, yd_s, Tq, Fx, ydd, ws)
                 for i in range(n):
                     kb[i] = xs[n + i]
@@ -1303,4 +1281,4 @@ def first_use_compiles(stepped: bool = False, planar: bool = False) -> bool:
 
         return not_cached(one.terms, one.terms_batch,
                           one._accel_rows if stepped else one._run_cases)
-    return not_cached(_case, _terms, *((_accel_rows,) if stepped else (_run_cases,)))
+    return not_cached(_case, _terms, *(() if stepped else (_run_cases,)))

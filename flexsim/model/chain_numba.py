@@ -30,8 +30,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from flexsim.model.by_address import address_by, call_at
 from flexsim.model.cholesky import solve_spd  # M ÿ = r (shared with chain_nl)
-from flexsim.model.kernel_policy import BORROWED, c_array, call_by_address, not_cached, run_cases
+from flexsim.model.kernel_policy import BORROWED, c_array, not_cached, run_cases
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 from flexsim.model.profiles_numba import (
     KIND_NONE,
@@ -459,10 +460,10 @@ def _ws_case(y, K, cb):
     return _ws_for(y, K[0][cb], K[12], K[15], K[22], K[25])
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _terms(lo, hi, mode, Y, YD, F, K, M, G, CS):
+def _terms(addr, tok, lo, hi, mode, Y, YD, F, K, M, G, CS):
     """The terms of the cases lo <= b < hi (K: the packed constants, ``_args``), one entry
-    for what a build, a closed loop and a log need (numba links and re-optimises ``_case_ws``
-    into every entry that calls it: ~2.5 s of a cold compile each):
+    for what a build, a closed loop and a log need, ``_case_ws`` called at addr, tok
+    (``by_address``: not linked in):
 
     mode 0  M[b], G[b] of Y[b], YD[b]                                 (``_batch``)
     mode 1  ÿ of M ÿ = F − G into G[b] (G: (B, n))                     (``_batch_accel``)
@@ -478,7 +479,7 @@ def _terms(lo, hi, mode, Y, YD, F, K, M, G, CS):
             ws = _ws_case(yd, K, 0)
             for b in range(c0, min(hi, c0 + 64)):
                 cb = b if V0.shape[0] > 1 else 0
-                _case_ws(Y[b], yd, _case_cst(K, cb), M[b], Gs, ws)
+                call_at(addr, tok, Y[b], yd, _case_cst(K, cb), M[b], Gs, ws)
                 C = ws[0]
                 for i in range(C.shape[0]):     # (loops: a slice assignment compiles numba's
                     for j in range(C.shape[1]):  # shape-error formatting, ~2 s cold)
@@ -487,11 +488,12 @@ def _terms(lo, hi, mode, Y, YD, F, K, M, G, CS):
     for b in range(lo, hi):
         cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
         if mode == 0:
-            _case_ws(Y[b], YD[b], _case_cst(K, cb), M[b], G[b], _ws_case(Y[b], K, cb))
+            call_at(addr, tok, Y[b], YD[b], _case_cst(K, cb), M[b], G[b],
+                    _ws_case(Y[b], K, cb))
         else:
             Mb = np.empty((n, n))
             Gb = np.empty(n)
-            _case_ws(Y[b], YD[b], _case_cst(K, cb), Mb, Gb, _ws_case(Y[b], K, cb))
+            call_at(addr, tok, Y[b], YD[b], _case_cst(K, cb), Mb, Gb, _ws_case(Y[b], K, cb))
             rr = np.empty(n)
             for i in range(n):
                 rr[i] = F[b, i] - Gb[i]
@@ -504,17 +506,17 @@ _E3 = np.zeros((0, 0, 0))
 
 def _batch(lo: int, hi: int, Y, YD, K, M, G) -> None:
     """M and G of the cases lo <= b < hi (``_terms`` mode 0)."""
-    _terms(lo, hi, 0, Y, YD, _E2, K, M, G, _E3)
+    _terms(*_address(K, Y.shape[1]), lo, hi, 0, Y, YD, _E2, K, M, G, _E3)
 
 
 def _batch_accel(lo: int, hi: int, Y, YD, F, K, YDD) -> None:
     """ÿ of the cases lo <= b < hi (``_terms`` mode 1)."""
-    _terms(lo, hi, 1, Y, YD, F, K, _E3, YDD, _E3)
+    _terms(*_address(K, Y.shape[1]), lo, hi, 1, Y, YD, F, K, _E3, YDD, _E3)
 
 
 def _batch_mass(lo: int, hi: int, Y, K, M, CS) -> None:
     """M(y) and the slot values of the cases lo <= b < hi (``_terms`` mode 2)."""
-    _terms(lo, hi, 2, Y, _E2, _E2, K, M, _E2, CS)
+    _terms(*_address(K, Y.shape[1]), lo, hi, 2, Y, _E2, _E2, K, M, _E2, CS)
 
 
 #: batches smaller than this run the serial kernel (threads only where a batch amortises them)
@@ -671,15 +673,20 @@ def _run(lo: int, hi: int, x0: np.ndarray, steps: tuple, prof: tuple, inp: tuple
     (``run_compiled``, ``packed=True``): steps = (dt, n_steps, re, chk, ca, cc, cb1, cb2),
     prof = the profiles of ``pack_inputs`` (kinds, PA, PT, tab_ptr, tab_t, tab_v), inp =
     ``_input_constants`` (B0, prow, slz, th0), K = the chain's constants (``_args``).
-    The compiled loops (``_run_cases``) call ``_case_ws`` by address
-    (``kernel_policy.call_by_address``: not linked in, ~2.5 s less of a cold compile)."""
-    call_by_address(_run_cases, _case_ws, _like(K, (x0.shape[1] - 1) // 2), lo, hi, x0, steps,
-                    prof, inp, K, X, done)
+    The compiled loops (``_run_cases``) call ``_case_ws`` by address (``by_address``: not
+    linked in)."""
+    _run_cases(*_address(K, (x0.shape[1] - 1) // 2), lo, hi, x0, steps, prof, inp, K, X, done)
+
+
+def _address(K: tuple, n: int) -> tuple[int, int]:
+    """``_case_ws``' address and type token (``by_address``) for the arguments its compiled
+    callers pass, once per packed chain (by the identity of its V0)."""
+    return address_by(_case_ws, K[0], lambda: _like(K, n))
 
 
 def _like(K: tuple, n: int) -> tuple:
-    """Values of the types of ``_case_ws``'s arguments as ``_run_cases`` passes them (case 0's
-    constants, as ``_case_cst`` takes them; ``kernel_policy.call_by_address``'s ``like``)."""
+    """Values of the types of ``_case_ws``'s arguments as its compiled callers pass them (case
+    0's constants, as ``_case_cst`` takes them)."""
     (V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs,
      w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
      pay, Jp, Nmax) = K
@@ -691,10 +698,10 @@ def _like(K: tuple, n: int) -> tuple:
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _run_cases(case, lo, hi, x0, steps, prof, inp, K, X, done):
-    """``_run``'s loops; ``case`` ``_case_ws``.  The case loop is inside this one entry, not a
-    loop over a per-case kernel: numba links and re-optimises every callee into each caller
-    (a per-case callee cost 5.5 s of every cold compile)."""
+def _run_cases(addr, tok, lo, hi, x0, steps, prof, inp, K, X, done):
+    """``_run``'s loops; ``_case_ws`` called at addr, tok.  The case loop is inside this one
+    entry, not a loop over a per-case kernel: a kernel that calls another by name links and
+    re-optimises it (a per-case callee cost 5.5 s of every cold compile)."""
     dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
     kinds, PA, PT, tab_ptr, tab_t, tab_v = prof
     B0, prow, slz, th0 = inp
@@ -747,7 +754,7 @@ def _run_cases(case, lo, hi, x0, steps, prof, inp, K, X, done):
                     cz = np.cos(xs[th0])
                     for r in range(npsi):
                         F[prow[r]] -= cz * slzb[r] * Tq[0]
-                case(xs[:n], xs[n:2 * n], cst, M, G, ws)
+                call_at(addr, tok, xs[:n], xs[n:2 * n], cst, M, G, ws)
                 for i in range(n):
                     rr[i] = F[i] - G[i]
                 solve_spd(M, rr, ydd)

@@ -120,45 +120,6 @@ def thread_scratch(key: tuple, make):
     return ws
 
 
-#: the compiled entries of ``call_by_address``, by caller, callee and argument fingerprints
-_ENTRIES: dict = {}
-
-
-def call_by_address(caller, callee, like: tuple, *args) -> None:
-    """``caller(callee, *args)``, the compiled ``caller`` calling the compiled ``callee`` (numba
-    dispatchers) through its address, for a callee's arguments of the types of ``like``.
-
-    A compiled caller that calls a dispatcher by name links the callee's whole LLVM module into
-    its own and LLVM re-optimises it (numba's ``add_linking_library``): for ``chain_nl._case``
-    seconds of a cold compile for each of its callers, and machine code that never runs (the
-    calls resolve to the callee's own).  Here the caller is compiled for a first-class
-    function argument (``types.FunctionType`` of ``like``'s types; the callee is compiled, or
-    loaded from the disk cache, for them) and run by its compiled entry, which unboxes the
-    dispatcher to the address of the callee's machine code and calls it with numba's own
-    calling convention: the same machine code on the same values, the same bits, no
-    re-optimised copy.  Both cache as any kernel.  The entries are found by numba's
-    fingerprints of ``like`` and ``args`` (what a dispatcher's call computes, ~0.5 µs), so
-    arguments of other types compile (or load) their own entry, never a wrong unboxing.
-
-    Each call costs ~50 µs more than a dispatcher's for ``chain_nl._case``'s signature
-    (unboxing the callee looks its compiled version up by the signature, twice): for a call
-    with a whole batch or integration in it, not for one evaluation (``chain_nl._accel_rows``
-    links the callee instead)."""
-    from numba._dispatcher import compute_fingerprint
-
-    key = (caller, callee, compute_fingerprint(like), compute_fingerprint(args))
-    entry = _ENTRIES.get(key)
-    if entry is None:
-        from numba import typeof, types
-
-        sig = types.void(*(typeof(v) for v in like))
-        callee.compile(sig)
-        types_ = (types.FunctionType(sig), *(typeof(v) for v in args))
-        caller.compile(types_)
-        entry = _ENTRIES[key] = caller.overloads[types_].entry_point
-    entry(callee, *args)
-
-
 def not_cached(*kernels) -> bool:
     """True when numba's disk cache holds no compiled version of one of ``kernels`` yet (its
     first call compiles it: seconds to a minute for the chain engines); False when all are

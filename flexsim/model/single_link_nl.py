@@ -45,9 +45,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from flexsim.model.by_address import address_by, call_at
 from flexsim.model.chain_numba import CHUNK, step_torques
 from flexsim.model.cholesky import solve_spd
-from flexsim.model.kernel_policy import BORROWED, call_by_address, thread_scratch
+from flexsim.model.kernel_policy import BORROWED, thread_scratch
 from flexsim.model.rk4_numba import record_and_check, rk4_stage
 
 #: Gauss points per quadrature panel (``chain_nl.POINTS_PER_PANEL``): the cumulative
@@ -104,10 +105,12 @@ def scratch(scal: tuple) -> tuple:
     return ws
 
 
-def _like(scal: tuple, arrs: tuple, ws: tuple) -> tuple:
-    """Values of the types of ``terms``' arguments as its compiled callers pass them (the
-    workspace's own rows): ``kernel_policy.call_by_address``'s ``like``."""
-    return (scal, arrs, ws[3], ws[3], ws[2], ws[3], ws[4], ws[5], ws)
+def _address(scal: tuple, arrs: tuple, ws: tuple) -> tuple[int, int]:
+    """``terms``' address and type token (``by_address``) for the arguments its compiled
+    callers pass (the workspace's own rows as the values of their types), once per link (by
+    the identity of its constants, ``constants``)."""
+    return address_by(terms, arrs, lambda: (scal, arrs, ws[3], ws[3], ws[2], ws[3], ws[4], ws[5],
+                                            ws))
 
 
 #: fdlibm's minimax coefficients of sin and cos on [-π/4, π/4] (``__kernel_sin``,
@@ -388,19 +391,19 @@ def terms(scal, arrs, y, yd, M, Gv, Bm, out, ws):
 
 
 @njit(cache=True, **BORROWED)
-def terms_batch(case, scal, arrs, x0, X, O, ws):
+def terms_batch(addr, tok, scal, arrs, x0, X, O, ws):
     """``terms`` of the states x0 (B, 2n+1) into X (B, n²+2n+6) = [M, G, B, out] and, unless
     O is empty, their log values into O (1, B, ``N_RECORD``) (``_record``, as ``run`` makes
     them: the same bits).  Its own small entry: the first ``flexsim run`` of a build that
     only needs a mass matrix (the start's check, a closed loop, an estimate's variant)
-    compiles ~1 s more than ``terms``, not ``run``'s 12 s; ``case`` ``terms``, called by
-    address (``kernel_policy.call_by_address``: not linked in), ws ``scratch``."""
+    compiles ~1 s more than ``terms``, not ``run``'s 12 s; ``terms`` called at addr, tok
+    (``by_address``: not linked in), ws ``scratch``."""
     B = x0.shape[0]
     n = (x0.shape[1] - 1) // 2
     M, Gv, Bm, out = ws[2], ws[3], ws[4], ws[5]
     want = O.shape[0] == 1 and O.shape[1] == B
     for b in range(B):
-        case(scal, arrs, x0[b, :n], x0[b, n:2 * n], M, Gv, Bm, out, ws)
+        call_at(addr, tok, scal, arrs, x0[b, :n], x0[b, n:2 * n], M, Gv, Bm, out, ws)
         k = 0
         for a in range(n):
             for c in range(n):
@@ -425,7 +428,7 @@ def batch(scal, arrs, Y, YD, Ms, Gs, Bs, outs, recs=None):
     X = np.empty((B, n * n + 2 * n + 6))
     O = np.empty((1, B, N_RECORD)) if recs is not None else np.empty((0, 0, N_RECORD))
     ws = scratch(scal)
-    call_by_address(terms_batch, terms, _like(scal, arrs, ws), scal, arrs, x0, X, O, ws)
+    terms_batch(*_address(scal, arrs, ws), scal, arrs, x0, X, O, ws)
     Ms[:] = X[:, :n * n].reshape(B, n, n)
     Gs[:] = X[:, n * n:n * n + n]
     Bs[:] = X[:, n * n + n:n * n + 2 * n].reshape(B, n, 1)
@@ -474,11 +477,12 @@ def _record(M, out, yd, O, r, b):
 
 
 @njit(inline="always")
-def _accel(case, scal, arrs, y, yd, T0, Fx, acc, ws, O, r, b):
+def _accel(addr, tok, scal, arrs, y, yd, T0, Fx, acc, ws, O, r, b):
     """ÿ = M⁻¹ (B T + F_x − G) into acc for one state; returns the power (B T + F_x)ᵀ ẏ.
-    With r >= 0 the state's log values into O[r, b] (``_record``).  ``case``: ``terms``."""
+    With r >= 0 the state's log values into O[r, b] (``_record``).  ``terms`` called at
+    addr, tok."""
     M, Gv, Bm, out, rhs = ws[2], ws[3], ws[4], ws[5], ws[6]
-    case(scal, arrs, y, yd, M, Gv, Bm, out, ws)
+    call_at(addr, tok, scal, arrs, y, yd, M, Gv, Bm, out, ws)
     if r >= 0:
         _record(M, out, yd, O, r, b)
     pw = 0.0
@@ -492,18 +496,19 @@ def _accel(case, scal, arrs, y, yd, T0, Fx, acc, ws, O, r, b):
 
 def accel_batch(scal, arrs, Y, YD, T, Fx, Acc, Pw):
     """ÿ (B, n) and the input power (B,) of every state (serial; ``_accel_rows``)."""
-    _accel_rows(scal, arrs, Y, YD, T, Fx, Acc, Pw, scratch(scal), _NO_RECORDS)
+    ws = scratch(scal)
+    _accel_rows(*_address(scal, arrs, ws), scal, arrs, Y, YD, T, Fx, Acc, Pw, ws, _NO_RECORDS)
 
 
 _NO_RECORDS = np.empty((0, 0, N_RECORD))
 
 
 @njit(cache=True, **BORROWED)
-def _accel_rows(scal, arrs, Y, YD, T, Fx, Acc, Pw, ws, O):
-    """``accel_batch``'s loop: ``terms`` linked in (a stepped run calls it per stage, where
-    ``kernel_policy.call_by_address``'s ~10-50 µs a call would count)."""
+def _accel_rows(addr, tok, scal, arrs, Y, YD, T, Fx, Acc, Pw, ws, O):
+    """``accel_batch``'s loop (``terms`` called at addr, tok: not linked in)."""
     for b in range(Y.shape[0]):
-        Pw[b] = _accel(terms, scal, arrs, Y[b], YD[b], T[b, 0], Fx[b], Acc[b], ws, O, -1, b)
+        Pw[b] = _accel(addr, tok, scal, arrs, Y[b], YD[b], T[b, 0], Fx[b], Acc[b], ws, O, -1,
+                       b)
 
 
 def run(lo: int, hi: int, x0: np.ndarray, steps: tuple, profiles: tuple, scal: tuple,
@@ -526,18 +531,17 @@ def run(lo: int, hi: int, x0: np.ndarray, steps: tuple, profiles: tuple, scal: t
     S = x0.shape[1]
     n = (S - 1) // 2
     ws = scratch(scal)
-    call_by_address(_run_cases, terms, _like(scal, arrs, ws), lo, hi, x0, steps, profiles,
-                    scal, arrs, O, X, done, ws, np.empty((4, S)), np.empty(n),
-                    np.empty((1, CHUNK, 4)), np.zeros(n))
+    _run_cases(*_address(scal, arrs, ws), lo, hi, x0, steps, profiles, scal, arrs, O, X, done,
+               ws, np.empty((4, S)), np.empty(n), np.empty((1, CHUNK, 4)), np.zeros(n))
 
 
 @njit(cache=True, nogil=True, **BORROWED)
-def _run_cases(case, lo, hi, x0, steps, profiles, scal, arrs, O, X, done, ws, buf, ydd, TB,
-               Fx):
+def _run_cases(addr, tok, lo, hi, x0, steps, profiles, scal, arrs, O, X, done, ws, buf, ydd,
+               TB, Fx):
     """``run``'s loops over the cases and steps, in its scratch: buf (4, S) the state, the
     stage state, the RK4 sum and the stage derivative; ydd (n,), TB (1, ``CHUNK``, 4) the
-    stage torques, Fx (n,) zero; ``case`` ``terms``, called by address
-    (``kernel_policy.call_by_address``: not linked in)."""
+    stage torques, Fx (n,) zero; ``terms`` called at addr, tok (``by_address``: not linked
+    in)."""
     dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
     kinds, PA, PT, tab_ptr, tab_t, tab_v = profiles
     S = x0.shape[1]
@@ -558,7 +562,7 @@ def _run_cases(case, lo, hi, x0, steps, profiles, scal, arrs, O, X, done, ws, bu
                 xs[i] = x[i]
             for stg in range(4):
                 r = (s - 1) // re if want and stg == 0 and (s - 1) % re == 0 else -1
-                pw = _accel(case, scal, arrs, xs[:n], xs[n:2 * n], TB[0, (s - 1) % CHUNK, stg],
+                pw = _accel(addr, tok, scal, arrs, xs[:n], xs[n:2 * n], TB[0, (s - 1) % CHUNK, stg],
                             Fx, ydd, ws, O, r, b)
                 for i in range(n):
                     kb[i] = xs[n + i]
@@ -569,5 +573,5 @@ def _run_cases(case, lo, hi, x0, steps, profiles, scal, arrs, O, X, done, ws, bu
                 break
         if want and done[b] % re == 0:   # the last record: no step after it
             M, Gv, Bm, out = ws[2], ws[3], ws[4], ws[5]
-            case(scal, arrs, x[:n], x[n:2 * n], M, Gv, Bm, out, ws)
+            call_at(addr, tok, scal, arrs, x[:n], x[n:2 * n], M, Gv, Bm, out, ws)
             _record(M, out, x[n:2 * n], O, done[b] // re, b)
