@@ -219,3 +219,33 @@ def test_mass_positions_equal_chain_fast():
     M0, _, C0 = dynamics_T(m, np.ascontiguousarray(y.T), np.zeros((m.n, 5)), with_G=False)
     np.testing.assert_allclose(M, M0.transpose(2, 0, 1), rtol=0, atol=1e-13 * np.abs(M0).max())
     np.testing.assert_allclose(C, C0.transpose(2, 1, 0), rtol=0, atol=1e-14 * np.abs(C0).max())
+
+
+@pytest.mark.parametrize("name, sets", [("fig2_arm", ()), ("planar_two_link", ()),
+                                        ("planar_two_link", ("links.1.modes=0",))])
+def test_the_workspace_carries_nothing_between_calls(name, sets):
+    """A thread's scratch (``chain_numba._scratch``) serves every call and case of its sizes:
+    ``_case_ws`` writes every entry it reads.  M, G, ÿ, the slot values and a whole
+    integration in a workspace filled with NaN equal those in a fresh one bit for bit."""
+    s = _system(name, *sets)
+    m = s.model
+    rng = np.random.default_rng(5)
+    y = np.repeat(s.x0[:, :m.n], 6, axis=0) + 1e-3 * rng.normal(size=(6, m.n))
+    yd = 1e-2 * rng.normal(size=(6, m.n))
+    F = rng.normal(size=(6, m.n))
+    K = chain_numba._args(m.packed)
+
+    def outputs():
+        M, G = np.empty((6, m.n, m.n)), np.empty((6, m.n))
+        chain_numba._batch(0, 6, y, yd, K, M, G)
+        acc = chain_numba.accelerations_numba(m.packed, y, yd, F)
+        Mp, C = chain_numba.mass_positions_numba(m.packed, y)
+        run = chain_numba.integrate(m, s.torque, s.x0, 1e-3, 30, 3)
+        return M, G, acc, Mp, C, run[1]
+
+    fresh = outputs()
+    for a in chain_numba._scratch(K, m.n):
+        a.fill(0 if a.dtype.kind == "i" else np.nan)
+    again = outputs()
+    for a, b in zip(fresh, again):
+        assert np.isfinite(a).all() and np.array_equal(a, b)

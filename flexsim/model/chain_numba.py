@@ -32,7 +32,7 @@ from numba import njit
 
 from flexsim.model.by_address import address_by, call_at
 from flexsim.model.cholesky import solve_spd  # M ÿ = r (shared with chain_nl)
-from flexsim.model.kernel_policy import BORROWED, c_array, not_cached, run_cases
+from flexsim.model.kernel_policy import BORROWED, c_array, not_cached, run_cases, thread_scratch
 from flexsim.model.kernel_policy import use_parallel as _use_parallel
 from flexsim.model.profiles_numba import (
     KIND_NONE,
@@ -189,9 +189,10 @@ def _owned(k: dict) -> dict:
 
 FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
 
-@njit(cache=True, error_model="numpy")
-def _workspace(n, l, Kt, m, ntmax, N1, P):
-    """Scratch arrays of ``_case_ws`` (one set per case and thread, reused every call)."""
+def _workspace(n: int, l: int, Kt: int, m: int, ntmax: int, N1: int, P: int) -> tuple:
+    """Scratch arrays of ``_case_ws`` (numpy, made in Python: a compiled allocator was one
+    more kernel to compile on a cold cache, ~1.1-1.4 s; one set per thread and sizes,
+    ``_scratch``: ``_case_ws`` writes every entry it reads)."""
     return (np.zeros((Kt, 3)), np.zeros((Kt, 3)), np.zeros((Kt, 3 * m)),
             np.zeros((Kt, 3 * m)), np.zeros((3, ntmax)), np.zeros((3, ntmax)),
             np.zeros((3, ntmax)), np.zeros((ntmax, 3 * m)), np.zeros((N1, m)),
@@ -430,15 +431,15 @@ def _case_ws(y, yd, cst, M, G, ws):
             for a in range(n):
                 G[a] += sacc * pay[r, a]
 
-@njit(cache=True, error_model="numpy")
-def _ws_for(y, V0, Ns, w_ptr, pair_i, psi):
+def _scratch(K: tuple, n: int) -> tuple:
+    """This thread's ``_workspace`` for the packed chain K (``_args``) of n coordinates
+    (``kernel_policy.thread_scratch``)."""
+    V0, Ns, w_ptr, pair_i, psi = K[0], K[12], K[15], K[22], K[25]
     l = Ns.shape[0]
     m = l + (2 if psi >= 0 else 1)
-    nmax = np.int64(1)
-    for j in range(l):          # (a loop: np.max compiles numba's reduction, 1.3 s cold)
-        nmax = max(nmax, Ns[j])
-    return _workspace(y.shape[0], l, w_ptr.shape[0] - 1, m, V0.shape[2], nmax,
-                      pair_i.shape[0])
+    nmax = max(1, int(Ns.max())) if l else 1
+    return thread_scratch((n, l, w_ptr.shape[0] - 1, m, V0.shape[3], nmax, pair_i.shape[0]),
+                          _workspace)
 
 QUAD_COLS = np.array(QUAD_NEG, np.int64)
 
@@ -453,30 +454,23 @@ def _case_cst(K, cb):
             KC[cb], coef, Ns, q0s, offs, w_ptr, w_idx, w_val[cb], gw[cb], k_ptr, k_idx,
             k_val[cb], pair_i, pair_j, theta, psi, g[cb], q_lo, nq, pay[cb], Jp[cb], Nmax)
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _ws_case(y, K, cb):
-    """``_ws_for`` of case cb on the packed constants K (V0, Ns, w_ptr, pair_i, psi are
-    entries 0, 12, 15, 22, 25 of ``_args``)."""
-    return _ws_for(y, K[0][cb], K[12], K[15], K[22], K[25])
-
 @njit(cache=True, error_model="numpy", nogil=True)
-def _terms(addr, tok, lo, hi, mode, Y, YD, F, K, M, G, CS):
+def _terms(addr, tok, lo, hi, mode, Y, YD, F, K, M, G, CS, ws):
     """The terms of the cases lo <= b < hi (K: the packed constants, ``_args``), one entry
     for what a build, a closed loop and a log need, ``_case_ws`` called at addr, tok
     (``by_address``: not linked in):
 
     mode 0  M[b], G[b] of Y[b], YD[b]                                 (``_batch``)
     mode 1  ÿ of M ÿ = F − G into G[b] (G: (B, n))                     (``_batch_accel``)
-    mode 2  M[b] and the slot values CS[b] (Kt, 3) of Y[b] at ẏ = 0;
-            chunks of 64 cases share one workspace                     (``_batch_mass``)
-    """
+    mode 2  M[b] and the slot values CS[b] (Kt, 3) of Y[b] at ẏ = 0    (``_batch_mass``)
+
+    in the workspace ws (``_scratch``)."""
     n = Y.shape[1]
     V0 = K[0]
     if mode == 2:
         for c0 in range(lo, hi, 64):
             yd = np.zeros(n)
             Gs = np.empty(n)
-            ws = _ws_case(yd, K, 0)
             for b in range(c0, min(hi, c0 + 64)):
                 cb = b if V0.shape[0] > 1 else 0
                 call_at(addr, tok, Y[b], yd, _case_cst(K, cb), M[b], Gs, ws)
@@ -488,12 +482,11 @@ def _terms(addr, tok, lo, hi, mode, Y, YD, F, K, M, G, CS):
     for b in range(lo, hi):
         cb = np.int64(b) if V0.shape[0] > 1 else np.int64(0)
         if mode == 0:
-            call_at(addr, tok, Y[b], YD[b], _case_cst(K, cb), M[b], G[b],
-                    _ws_case(Y[b], K, cb))
+            call_at(addr, tok, Y[b], YD[b], _case_cst(K, cb), M[b], G[b], ws)
         else:
             Mb = np.empty((n, n))
             Gb = np.empty(n)
-            call_at(addr, tok, Y[b], YD[b], _case_cst(K, cb), Mb, Gb, _ws_case(Y[b], K, cb))
+            call_at(addr, tok, Y[b], YD[b], _case_cst(K, cb), Mb, Gb, ws)
             rr = np.empty(n)
             for i in range(n):
                 rr[i] = F[b, i] - Gb[i]
@@ -506,17 +499,20 @@ _E3 = np.zeros((0, 0, 0))
 
 def _batch(lo: int, hi: int, Y, YD, K, M, G) -> None:
     """M and G of the cases lo <= b < hi (``_terms`` mode 0)."""
-    _terms(*_address(K, Y.shape[1]), lo, hi, 0, Y, YD, _E2, K, M, G, _E3)
+    n = Y.shape[1]
+    _terms(*_address(K, n), lo, hi, 0, Y, YD, _E2, K, M, G, _E3, _scratch(K, n))
 
 
 def _batch_accel(lo: int, hi: int, Y, YD, F, K, YDD) -> None:
     """ÿ of the cases lo <= b < hi (``_terms`` mode 1)."""
-    _terms(*_address(K, Y.shape[1]), lo, hi, 1, Y, YD, F, K, _E3, YDD, _E3)
+    n = Y.shape[1]
+    _terms(*_address(K, n), lo, hi, 1, Y, YD, F, K, _E3, YDD, _E3, _scratch(K, n))
 
 
 def _batch_mass(lo: int, hi: int, Y, K, M, CS) -> None:
     """M(y) and the slot values of the cases lo <= b < hi (``_terms`` mode 2)."""
-    _terms(*_address(K, Y.shape[1]), lo, hi, 2, Y, _E2, _E2, K, M, _E2, CS)
+    n = Y.shape[1]
+    _terms(*_address(K, n), lo, hi, 2, Y, _E2, _E2, K, M, _E2, CS, _scratch(K, n))
 
 
 #: batches smaller than this run the serial kernel (threads only where a batch amortises them)
@@ -675,7 +671,8 @@ def _run(lo: int, hi: int, x0: np.ndarray, steps: tuple, prof: tuple, inp: tuple
     ``_input_constants`` (B0, prow, slz, th0), K = the chain's constants (``_args``).
     The compiled loops (``_run_cases``) call ``_case_ws`` by address (``by_address``: not
     linked in)."""
-    _run_cases(*_address(K, (x0.shape[1] - 1) // 2), lo, hi, x0, steps, prof, inp, K, X, done)
+    n = (x0.shape[1] - 1) // 2
+    _run_cases(*_address(K, n), lo, hi, x0, steps, prof, inp, K, X, done, _scratch(K, n))
 
 
 def _address(K: tuple, n: int) -> tuple[int, int]:
@@ -694,14 +691,15 @@ def _like(K: tuple, n: int) -> tuple:
     cst = (V0[0], dv_ptr, dv_d, dv_t, dv_c, dv_v[0], qa_ptr, qa_a, qa_b, qa_v[0], KC[0], coef,
            Ns, q0s, offs, w_ptr, w_idx, w_val[0], gw[0], k_ptr, k_idx, k_val[0], pair_i,
            pair_j, theta, psi, g[0], q_lo, nq, pay[0], Jp[0], Nmax)
-    return (y, y, cst, np.empty((n, n)), y, _ws_for(y, V0[0], Ns, w_ptr, pair_i, psi))
+    return (y, y, cst, np.empty((n, n)), y, _scratch(K, n))
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _run_cases(addr, tok, lo, hi, x0, steps, prof, inp, K, X, done):
-    """``_run``'s loops; ``_case_ws`` called at addr, tok.  The case loop is inside this one
-    entry, not a loop over a per-case kernel: a kernel that calls another by name links and
-    re-optimises it (a per-case callee cost 5.5 s of every cold compile)."""
+def _run_cases(addr, tok, lo, hi, x0, steps, prof, inp, K, X, done, ws):
+    """``_run``'s loops in the workspace ws (``_scratch``); ``_case_ws`` called at addr, tok.
+    The case loop is inside this one entry, not a loop over a per-case kernel: a kernel that
+    calls another by name links and re-optimises it (a per-case callee cost 5.5 s of every
+    cold compile)."""
     dt, n_steps, re, chk, ca, cc, cb1, cb2 = steps
     kinds, PA, PT, tab_ptr, tab_t, tab_v = prof
     B0, prow, slz, th0 = inp
@@ -729,7 +727,6 @@ def _run_cases(addr, tok, lo, hi, x0, steps, prof, inp, K, X, done):
         rr = np.empty(n)
         ydd = np.empty(n)
         Tq = np.empty(p)
-        ws = _ws_for(x[:n], V0b, Ns, w_ptr, pair_i, psi)
         cst = (V0b, dv_ptr, dv_d, dv_t, dv_c, dvb, qa_ptr, qa_a, qa_b, qvb, KCb, coef, Ns, q0s,
                offs, w_ptr, w_idx, wb, gwb, k_ptr, k_idx, kvb, pair_i, pair_j, theta, psi, gb,
                q_lo, nq, payb, Jpb, Nmax)
