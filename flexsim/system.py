@@ -170,6 +170,7 @@ def build_system(scenario: Scenario) -> Built:
     from flexsim.results.outputs import scenario_inputs
 
     kind = run_kind(scenario)
+    _warm_callers(scenario)
     system, holding = _build(kind, scenario)
     return Built(kind, system, tuple(scenario_inputs(scenario, scenario.path)), scenario,
                  holding)
@@ -361,6 +362,103 @@ def _warm_model_variant(built: Built) -> Any:
     except Exception:  # noqa: BLE001 - a speed-up only
         return None
     return p
+
+
+#: the children of ``_warm_callers`` still running (stopped when this process exits)
+_CALLER_CHILDREN: list = []
+
+
+def _nonlinear_callee(spec: ScenarioSpec) -> Any:
+    """``chain_nl._case``, the per-case kernel an open loop on the general nonlinear chain
+    calls by address (``flexsim.model.by_address``), or None for another kind of run.  Not
+    the planar link's ``terms``: it compiles in 3-4 s, no longer than its callers, and a
+    child did not shorten the seed link's first run (7.7, 8.9 s against 8.2, 8.3 s)."""
+    if kind_name(spec) not in ("chain", "single-link") or paper_model(spec):
+        return None
+    from flexsim.model import chain_nl, single_link_nl
+
+    if single_link_nl.applies(len(spec.links), spec.base_rotation,
+                              spec.links[0].modes_out if spec.links else 1,
+                              chain_nl.POINTS_PER_PANEL):
+        return None
+    return chain_nl._case
+
+
+def _warm_callers(scenario: Scenario) -> Any:
+    """On a cold numba cache, an open loop on the general nonlinear chain: a child process
+    that compiles the kernels that call its per-case kernel (``_nonlinear_callee``) into the
+    disk cache (``_compile_callers``) while this process compiles that kernel itself, the
+    longest single compile (``chain_nl._case``, 6-9 s).  The callers take its address as an
+    argument (``flexsim.model.by_address``), so they compile without it: on 2 cores the first
+    run waits for the longest compile, not the sum (the Fig. 2 arm on the defaults, cold:
+    14.0, 12.6 s wall against 18.5, 16.0 s without the child, side by side).  Where this
+    process reaches a caller first, it compiles it too (numba writes each cache entry whole,
+    so either copy serves).  A plain ``python -c`` child fed the pickled scenario, silent,
+    only from the main thread of the main process; its failure costs nothing.  The Popen, or
+    None."""
+    import multiprocessing
+    import threading
+
+    try:
+        callee = _nonlinear_callee(scenario.spec)
+        if callee is None or multiprocessing.parent_process() is not None \
+                or threading.current_thread() is not threading.main_thread():
+            return None
+        from flexsim.model.kernel_policy import not_cached
+
+        if not not_cached(callee):
+            return None
+        import atexit
+        import pickle
+        import subprocess
+        import sys
+
+        code = ("import pickle, sys\nfrom flexsim.system import _compile_callers\n"
+                "_compile_callers(pickle.loads(sys.stdin.buffer.read()))\n")
+        data = pickle.dumps(scenario)
+        child = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        child.stdin.write(data)
+        child.stdin.close()
+    except Exception:  # noqa: BLE001 - a speed-up only
+        return None
+    if not _CALLER_CHILDREN:
+        atexit.register(lambda: [_stop_warm_up(c) for c in _CALLER_CHILDREN])
+    _CALLER_CHILDREN.append(child)
+    return child
+
+
+def _compile_callers(scenario: Scenario) -> None:
+    """(In the child of ``_warm_callers``.)  The scenario built without its start check, then
+    its terms and its integration called with the callee's address and token replaced by
+    zeros: each caller compiles for the run's own signatures (into the disk cache), and its
+    first call of the callee refuses the token (``call_at``'s TypeError, before any call), so
+    nothing runs and the callee never compiles here; then the torque records' kernel."""
+    from flexsim.build_chain import START_CHECK
+    from flexsim.model import chain_nl, chain_numba
+
+    chain_nl._address = lambda *args: (0, 0)
+    token = START_CHECK.set(False)
+    try:
+        system, _ = _build(run_kind(scenario), scenario)
+    finally:
+        START_CHECK.reset(token)
+    m = system.nl
+    x0 = np.atleast_2d(system.x0)
+    for call in (lambda: chain_nl.evaluate(m, x0[:, :m.n], x0[:, m.n:2 * m.n]),
+                 lambda: chain_nl.integrate(m, system.torque, x0, system.dt, 2, 1,
+                                            records=True)):
+        try:
+            with np.errstate(all="ignore"):
+                call()
+        except TypeError:
+            pass
+    profiles = getattr(system.torque, "profiles", (system.torque,))
+    rec = chain_numba.pack_inputs(tuple(profiles))
+    if rec is not None:
+        chain_numba.finish_records(np.zeros(1), np.zeros((1, 1, x0.shape[1])),
+                                   np.zeros(1, np.int64), 0, 1, float(system.dt), rec,
+                                   len(profiles))
 
 
 def _stop_warm_up(child: Any) -> None:

@@ -589,3 +589,27 @@ def test_the_warm_up_child_runs_only_where_its_kernels_are_cold(monkeypatch):
     monkeypatch.setattr(S.Built, "_variant_note", lambda self: "cold")
     p = S._warm_model_variant(built)
     assert p is not None and p.wait(timeout=120) == 0
+
+
+@pytest.mark.slow
+def test_the_callers_child_compiles_the_callers_not_the_callee(tmp_path):
+    """``system._compile_callers`` (the child ``_warm_callers`` starts on a cold cache for an
+    open loop on the general nonlinear chain): in a fresh cache the callers of
+    ``chain_nl._case`` (terms, integration) land in the disk cache and ``_case`` does not (it
+    is the parent's compile); an open loop on the planar link or the paper's model starts no
+    child."""
+    sets = ["model.kinematics=exact", "model.kinetic_energy=full",
+            "model.orientation_constraints=true"]
+    out = _python(
+        "import os, tempfile\nos.environ['NUMBA_CACHE_DIR'] = tempfile.mkdtemp()\n"
+        "from flexsim.scenario import load_scenario\n"
+        "from flexsim.system import _compile_callers, _nonlinear_callee\n"
+        "from flexsim.model import chain_nl as nl\n"
+        "from flexsim.model.kernel_policy import not_cached\n"
+        f"sc = load_scenario({str(ROOT / 'scenarios' / 'planar_two_link.yaml')!r}, {sets!r})\n"
+        "assert _nonlinear_callee(sc.spec) is nl._case\n"
+        "_compile_callers(sc)\n"
+        "print(not_cached(nl._case), not_cached(nl._terms), not_cached(nl._run_cases))\n"
+        f"print(_nonlinear_callee(load_scenario({str(SEED)!r}, {sets!r}).spec),\n"
+        f"      _nonlinear_callee(load_scenario({str(SEED)!r}).spec))\n", tmp_path)
+    assert out.split() == ["True", "False", "False", "None", "None"]
