@@ -394,8 +394,9 @@ def _warm_callers(scenario: Scenario) -> Any:
     14.0, 12.6 s wall against 18.5, 16.0 s without the child, side by side).  Where this
     process reaches a caller first, it compiles it too (numba writes each cache entry whole,
     so either copy serves).  A plain ``python -c`` child fed the pickled scenario, silent,
-    only from the main thread of the main process; its failure costs nothing.  The Popen, or
-    None."""
+    only from the main thread of the main process and where a core is idle (the load
+    average below the cores less a half: on a busy machine, a test suite's workers, it would
+    only compete); its failure costs nothing.  The Popen, or None."""
     import multiprocessing
     import threading
 
@@ -404,6 +405,10 @@ def _warm_callers(scenario: Scenario) -> Any:
         if callee is None or multiprocessing.parent_process() is not None \
                 or threading.current_thread() is not threading.main_thread():
             return None
+        import os
+
+        if os.getloadavg()[0] > (os.cpu_count() or 1) - 0.5:
+            return None     # no idle core: the child would only compete with this process
         from flexsim.model.kernel_policy import not_cached
 
         if not not_cached(callee):
