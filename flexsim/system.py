@@ -526,10 +526,10 @@ def _prebuild_model_variant(scenario: Scenario, child: Any = None) -> None:
     model variant's build, start check included: its kernels (the nonlinear chain's terms at
     given states, which the monitors use as well) compile here; of a closed loop, the build
     without the check and its control model's terms (``warm_kernels``).  The planar link's
-    ``terms`` is a kernel of both halves: the build waits until the child has it in the disk
-    cache (or has ended), then loads it, so no core compiles it twice (on a loaded machine
-    a second compile costs wall time).  A speed-up only: a failure is left to the real
-    variant to report."""
+    ``terms`` (the general chain's ``_case``) is a kernel of both halves: the build waits
+    until the child has it in the disk cache (or has ended), then loads it, so no core
+    compiles it twice (on a loaded machine a second compile costs wall time).  A speed-up
+    only: a failure is left to the real variant to report."""
     from flexsim.build_chain import START_CHECK
     from flexsim.drivers.closed_loop_chain import ChainClosedLoop, warm_kernels
     from flexsim.results import estimates as E
@@ -555,23 +555,25 @@ def _prebuild_model_variant(scenario: Scenario, child: Any = None) -> None:
 
 
 def _await_terms(scenario: Scenario, child: Any, timeout_s: float = 300.0) -> None:
-    """Where ``scenario`` runs on the planar link's kernel, wait until ``child`` (a Popen, or
-    None: no wait) has ``single_link_nl.terms`` in numba's disk cache, or has ended, or
-    ``timeout_s`` has passed (``_prebuild_model_variant``)."""
+    """Wait until ``child`` (a Popen, or None: no wait) has the per-case kernel of
+    ``scenario``'s nonlinear chain in numba's disk cache (``single_link_nl.terms`` for the
+    planar link, ``chain_nl._case`` otherwise: a kernel of both halves, which the child's
+    integration compiles first), or has ended, or ``timeout_s`` has passed
+    (``_prebuild_model_variant``)."""
     import time
 
-    from flexsim.model import single_link_nl
-    from flexsim.model.chain_nl import POINTS_PER_PANEL
+    from flexsim.model import chain_nl, single_link_nl
     from flexsim.model.kernel_policy import not_cached
 
-    spec = scenario.spec
-    if child is None or not single_link_nl.applies(
-            len(spec.links), spec.base_rotation, spec.links[0].modes_out if spec.links else 1,
-            POINTS_PER_PANEL):
+    if child is None:
         return
+    spec = scenario.spec
+    planar = single_link_nl.applies(len(spec.links), spec.base_rotation,
+                                    spec.links[0].modes_out if spec.links else 1,
+                                    chain_nl.POINTS_PER_PANEL)
+    kernel = single_link_nl.terms if planar else chain_nl._case
     t_end = time.monotonic() + timeout_s
-    while (not_cached(single_link_nl.terms) and child.poll() is None
-           and time.monotonic() < t_end):
+    while not_cached(kernel) and child.poll() is None and time.monotonic() < t_end:
         time.sleep(0.05)
 
 
