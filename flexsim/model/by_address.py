@@ -9,7 +9,8 @@ calls it with ``call_at(addr, token, *args)``:
 
 * ``address(callee, like)``: the callee compiled (or loaded from numba's disk cache) for the
   types of the values ``like``, as (address of its machine code, token); found again by numba's
-  fingerprint of ``like`` (~0.5 µs).  The token is a CRC-32 of the signature's text.
+  fingerprint of ``like`` (~0.5 µs).  The token is a CRC-32 of the signature's text (two
+  signatures of one callee sharing it: a chance of 2⁻³² per pair).
 * ``call_at`` (an intrinsic): a call of that address with numba's own calling convention, the
   arguments' types those of the call site, and the callee's exceptions propagated.  The call
   site's signature is compiled in as a constant; ``call_at`` checks it against the token and
@@ -65,11 +66,12 @@ def address_by(callee, anchor, like) -> tuple[int, int]:
     """``address(callee, like())`` found again by the identity of ``anchor`` (an object that
     lives as long as the model: its constants' tuple, say), without building ``like`` or
     fingerprinting it: for a caller that asks per call (a stepped run's every stage).  A
-    wrong hit cannot run: ``call_at`` checks the token against the call site's types."""
+    wrong hit cannot run: ``call_at`` checks the token against the call site's types.  The
+    anchors are kept (so their ids stay theirs), at most 64 (then all are dropped)."""
     key = (callee, id(anchor))
     hit = _BY_ANCHOR.get(key)
     if hit is None or hit[0] is not anchor:
-        if len(_BY_ANCHOR) > 256:
+        if len(_BY_ANCHOR) > 64:
             _BY_ANCHOR.clear()
         hit = _BY_ANCHOR[key] = (anchor, address(callee, like()))
     return hit[1]
