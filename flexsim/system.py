@@ -394,9 +394,9 @@ def _warm_callers(scenario: Scenario) -> Any:
     14.0, 12.6 s wall against 18.5, 16.0 s without the child, side by side).  Where this
     process reaches a caller first, it compiles it too (numba writes each cache entry whole,
     so either copy serves).  A plain ``python -c`` child fed the pickled scenario, silent,
-    only from the main thread of the main process and where a core is idle (the load
-    average below the cores less a half: on a busy machine, a test suite's workers, it would
-    only compete); its failure costs nothing.  The Popen, or None."""
+    only from the main thread of the main process and where a core is idle (``_idle_core``:
+    on a busy machine, a test suite's workers, it would only compete); its failure costs
+    nothing.  The Popen, or None."""
     import multiprocessing
     import threading
 
@@ -405,10 +405,8 @@ def _warm_callers(scenario: Scenario) -> Any:
         if callee is None or multiprocessing.parent_process() is not None \
                 or threading.current_thread() is not threading.main_thread():
             return None
-        import os
-
-        if os.getloadavg()[0] > (os.cpu_count() or 1) - 0.5:
-            return None     # no idle core: the child would only compete with this process
+        if not _idle_core():
+            return None     # the child would only compete with this process
         from flexsim.model.kernel_policy import not_cached
 
         if not not_cached(callee):
@@ -431,6 +429,23 @@ def _warm_callers(scenario: Scenario) -> Any:
         atexit.register(lambda: [_stop_warm_up(c) for c in _CALLER_CHILDREN])
     _CALLER_CHILDREN.append(child)
     return child
+
+
+def _idle_core() -> bool:
+    """Whether a core is idle for a helper process: the load average below the cores less a
+    half, and no other thread runnable now beyond the cores less one (``/proc/loadavg``'s
+    running count, where there is one: the load average lags a minute behind, and a test
+    suite's workers start their cold compiles together)."""
+    import os
+
+    cores = os.cpu_count() or 1
+    if os.getloadavg()[0] > cores - 0.5:
+        return False
+    try:
+        running = int(Path("/proc/loadavg").read_text().split()[3].split("/")[0])
+    except (OSError, ValueError, IndexError):
+        return True
+    return running - 1 < cores - 1
 
 
 def _compile_callers(scenario: Scenario) -> None:
