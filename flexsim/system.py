@@ -345,16 +345,23 @@ def _warm_model_variant(built: Built) -> Any:
     plain ``python -c`` child fed the pickled scenario (multiprocessing's spawn would re-run
     an unguarded user script), silent; its failure costs nothing (the kernels then compile
     in this process as before).  The Popen, or None where there is nothing to warm."""
+    if not estimates_apply(built) or built._variant_note() is None:
+        return None
+    return _child("_compile_model_variant", built.scenario)
+
+
+def _child(function: str, scenario: Scenario) -> Any:
+    """A ``python -c`` child that runs ``flexsim.system.<function>`` on the pickled
+    ``scenario`` (fed on its stdin: multiprocessing's spawn would re-run an unguarded user
+    script), silent; the Popen, or None where it could not start (a speed-up only)."""
     import pickle
     import subprocess
     import sys
 
-    if not estimates_apply(built) or built._variant_note() is None:
-        return None
-    code = ("import pickle, sys\nfrom flexsim.system import _compile_model_variant\n"
-            "_compile_model_variant(pickle.loads(sys.stdin.buffer.read()))\n")
+    code = (f"import pickle, sys\nfrom flexsim.system import {function}\n"
+            f"{function}(pickle.loads(sys.stdin.buffer.read()))\n")
     try:
-        data = pickle.dumps(built.scenario)
+        data = pickle.dumps(scenario)
         p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         p.stdin.write(data)
@@ -393,10 +400,9 @@ def _warm_callers(scenario: Scenario) -> Any:
     run waits for the longest compile, not the sum (the Fig. 2 arm on the defaults, cold:
     14.0, 12.6 s wall against 18.5, 16.0 s without the child, side by side).  Where this
     process reaches a caller first, it compiles it too (numba writes each cache entry whole,
-    so either copy serves).  A plain ``python -c`` child fed the pickled scenario, silent,
-    only from the main thread of the main process and where a core is idle (``_idle_core``:
-    on a busy machine, a test suite's workers, it would only compete); its failure costs
-    nothing.  The Popen, or None."""
+    so either copy serves).  A ``_child``, only from the main thread of the main process and
+    where a core is idle (``_idle_core``: on a busy machine, a test suite's workers, it
+    would only compete); its failure costs nothing.  The Popen, or None."""
     import multiprocessing
     import threading
 
@@ -411,23 +417,15 @@ def _warm_callers(scenario: Scenario) -> Any:
 
         if not not_cached(callee):
             return None
-        import atexit
-        import pickle
-        import subprocess
-        import sys
-
-        code = ("import pickle, sys\nfrom flexsim.system import _compile_callers\n"
-                "_compile_callers(pickle.loads(sys.stdin.buffer.read()))\n")
-        data = pickle.dumps(scenario)
-        child = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        child.stdin.write(data)
-        child.stdin.close()
     except Exception:  # noqa: BLE001 - a speed-up only
         return None
-    if not _CALLER_CHILDREN:
-        atexit.register(lambda: [_stop_warm_up(c) for c in _CALLER_CHILDREN])
-    _CALLER_CHILDREN.append(child)
+    child = _child("_compile_callers", scenario)
+    if child is not None:
+        if not _CALLER_CHILDREN:
+            import atexit
+
+            atexit.register(lambda: [_stop_warm_up(c) for c in _CALLER_CHILDREN])
+        _CALLER_CHILDREN.append(child)
     return child
 
 
