@@ -151,14 +151,9 @@ class Built:
         chain (the ``model`` variant, ``measures_model``) before its kernels are cached."""
         if not (estimates_apply(self) and paper_model(self.scenario.spec)):
             return None
-        from flexsim.model import single_link_nl
-        from flexsim.model.chain_nl import POINTS_PER_PANEL, first_use_compiles
+        from flexsim.model.chain_nl import first_use_compiles
 
-        spec = self.scenario.spec
-        planar = single_link_nl.applies(len(spec.links), spec.base_rotation,
-                                        spec.links[0].modes_out if spec.links else 1,
-                                        POINTS_PER_PANEL)
-        if not first_use_compiles(stepped=False, planar=planar):
+        if not first_use_compiles(stepped=False, planar=_planar_link(self.scenario.spec)):
             return None
         return ("where the fitted prediction warns, the paper model's deviation is measured on "
                 "the nonlinear chain, whose kernels this first run on the machine compiles "
@@ -380,15 +375,22 @@ def _nonlinear_callee(spec: ScenarioSpec) -> Any:
     calls by address (``flexsim.model.by_address``), or None for another kind of run.  Not
     the planar link's ``terms``: it compiles in 3-4 s, no longer than its callers, and a
     child did not shorten the seed link's first run (7.7, 8.9 s against 8.2, 8.3 s)."""
-    if kind_name(spec) not in ("chain", "single-link") or paper_model(spec):
+    if kind_name(spec) not in ("chain", "single-link") or paper_model(spec) \
+            or _planar_link(spec):
         return None
+    from flexsim.model import chain_nl
+
+    return chain_nl._case
+
+
+def _planar_link(spec: ScenarioSpec) -> bool:
+    """Whether the scenario's nonlinear chain runs on the planar link's own kernel
+    (``flexsim.model.single_link_nl.applies``)."""
     from flexsim.model import chain_nl, single_link_nl
 
-    if single_link_nl.applies(len(spec.links), spec.base_rotation,
-                              spec.links[0].modes_out if spec.links else 1,
-                              chain_nl.POINTS_PER_PANEL):
-        return None
-    return chain_nl._case
+    return single_link_nl.applies(len(spec.links), spec.base_rotation,
+                                  spec.links[0].modes_out if spec.links else 1,
+                                  chain_nl.POINTS_PER_PANEL)
 
 
 def _warm_callers(scenario: Scenario) -> Any:
@@ -443,7 +445,7 @@ def _idle_core() -> bool:
         running = int(Path("/proc/loadavg").read_text().split()[3].split("/")[0])
     except (OSError, ValueError, IndexError):
         return True
-    return running - 1 < cores - 1
+    return running < cores      # (this process is one of them)
 
 
 def _compile_callers(scenario: Scenario) -> None:
@@ -552,7 +554,7 @@ def _prebuild_model_variant(scenario: Scenario, child: Any = None) -> None:
         variant = with_overrides(scenario, list(E.PHYSICS_MODEL), keep_text=False)
         kind = run_kind(variant)
         if kind.name == "chain":
-            _await_terms(variant, child)
+            _await_case_kernel(variant, child)
             _build(kind, variant)
         elif kind.name == "closed-loop":   # a loop: its control model's kernels (the plant's
             token = START_CHECK.set(False)  # terms, the check's, are the child's)
@@ -567,7 +569,7 @@ def _prebuild_model_variant(scenario: Scenario, child: Any = None) -> None:
         pass
 
 
-def _await_terms(scenario: Scenario, child: Any, timeout_s: float = 300.0) -> None:
+def _await_case_kernel(scenario: Scenario, child: Any, timeout_s: float = 300.0) -> None:
     """Wait until ``child`` (a Popen, or None: no wait) has the per-case kernel of
     ``scenario``'s nonlinear chain in numba's disk cache (``single_link_nl.terms`` for the
     planar link, ``chain_nl._case`` otherwise: a kernel of both halves, which the child's
@@ -580,11 +582,7 @@ def _await_terms(scenario: Scenario, child: Any, timeout_s: float = 300.0) -> No
 
     if child is None:
         return
-    spec = scenario.spec
-    planar = single_link_nl.applies(len(spec.links), spec.base_rotation,
-                                    spec.links[0].modes_out if spec.links else 1,
-                                    chain_nl.POINTS_PER_PANEL)
-    kernel = single_link_nl.terms if planar else chain_nl._case
+    kernel = single_link_nl.terms if _planar_link(scenario.spec) else chain_nl._case
     t_end = time.monotonic() + timeout_s
     while not_cached(kernel) and child.poll() is None and time.monotonic() < t_end:
         time.sleep(0.05)

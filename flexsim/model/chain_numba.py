@@ -683,14 +683,9 @@ def _address(K: tuple, n: int) -> tuple[int, int]:
 
 def _like(K: tuple, n: int) -> tuple:
     """Values of the types of ``_case_ws``'s arguments as its compiled callers pass them (case
-    0's constants, as ``_case_cst`` takes them)."""
-    (V0, dv_ptr, dv_d, dv_t, dv_c, dv_v, qa_ptr, qa_a, qa_b, qa_v, KC, coef, Ns, q0s, offs,
-     w_ptr, w_idx, w_val, gw, k_ptr, k_idx, k_val, pair_i, pair_j, theta, psi, g, q_lo, nq,
-     pay, Jp, Nmax) = K
+    0's constants: ``_case_cst``, run as Python)."""
     y = np.empty(n)
-    cst = (V0[0], dv_ptr, dv_d, dv_t, dv_c, dv_v[0], qa_ptr, qa_a, qa_b, qa_v[0], KC[0], coef,
-           Ns, q0s, offs, w_ptr, w_idx, w_val[0], gw[0], k_ptr, k_idx, k_val[0], pair_i,
-           pair_j, theta, psi, g[0], q_lo, nq, pay[0], Jp[0], Nmax)
+    cst = _case_cst.py_func(K, 0)
     return (y, y, cst, np.empty((n, n)), y, _scratch(K, n))
 
 
